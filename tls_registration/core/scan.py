@@ -1,0 +1,62 @@
+"""The scan: one setup's point cloud with its identity, attributes and recorded status.
+
+Every scan that comes in ends with a status and a reason (DEVELOPERS.md: never silent loss).
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class ScanStatus(str, enum.Enum):
+    PENDING = "pending"          # received, not yet processed
+    REGISTERED = "registered"    # pose determined and accepted by the block adjustment
+    FLAGGED = "flagged"          # registered, but a quality test asks for a check (reason says which)
+    FAILED = "failed"            # could not be used (reason says why); never enters the network
+
+
+def scan_id(index: int) -> str:
+    """Scan ids in arrival order: scan_0000, scan_0001, ..."""
+    return f"scan_{index:04d}"
+
+
+@dataclass
+class Scan:
+    """A scan in its own scanner frame.
+
+    points: (N, 3) float64, metres, scanner frame (REP 103: right-handed, z up of the instrument).
+    attributes: optional per-point arrays of length N, e.g. ``reflectance`` (dB), ``deviation``,
+        ``ring``/``column`` grid indices of an organised scan.
+    """
+
+    index: int
+    stamp_ns: int
+    points: np.ndarray
+    frame_id: str = "scanner"
+    attributes: dict[str, np.ndarray] = field(default_factory=dict)
+    status: ScanStatus = ScanStatus.PENDING
+    reason: str = ""
+    filter_report: dict[str, int] = field(default_factory=dict)
+    grid_shape: tuple[int, int] | None = None   # (rows, cols) of an organised scan
+
+    @property
+    def id(self) -> str:
+        return scan_id(self.index)
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    def fail(self, reason: str) -> "Scan":
+        self.status = ScanStatus.FAILED
+        self.reason = reason
+        return self
+
+    def subset(self, mask: np.ndarray) -> "Scan":
+        """A copy with only the points where ``mask`` is true (attributes follow)."""
+        return Scan(
+            index=self.index, stamp_ns=self.stamp_ns, points=self.points[mask], frame_id=self.frame_id,
+            attributes={k: v[mask] for k, v in self.attributes.items()}, status=self.status,
+            reason=self.reason, filter_report=dict(self.filter_report), grid_shape=None,
+        )
