@@ -1,0 +1,138 @@
+"""sensor_msgs/PointCloud2 <-> numpy, for any sane field layout, without sensor_msgs_py.
+
+Decoding accepts float32/float64 (and integer) x, y, z; reflectance as ``r`` (dB, RIEGL VZ driver layout),
+``reflectance`` or ``intensity``; optional ``deviation``; organised (height > 1) or not; big- or
+little-endian; padded point_step and row_step. Anything inconsistent raises :class:`PointCloudError`
+with the reason, so the caller can record a failed status instead of crashing.
+
+The message object is duck-typed: rosbags typestore messages and rclpy messages both work.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# sensor_msgs/PointField datatypes
+INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
+_DTYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4",
+           FLOAT32: "f4", FLOAT64: "f8"}
+_FROM_NUMPY = {np.dtype(v).str[1:]: k for k, v in _DTYPES.items()}
+
+#: attribute name in a Scan -> accepted PointCloud2 field names (first found wins)
+ATTRIBUTE_FIELDS = {
+    "reflectance": ("r", "reflectance", "intensity"),
+    "deviation": ("deviation",),
+    "ring": ("ring",),
+    "label": ("label",),
+}
+
+
+class PointCloudError(ValueError):
+    """A PointCloud2 that cannot be decoded; the message says why."""
+
+
+def _as_bytes(data) -> memoryview:
+    if isinstance(data, np.ndarray):
+        return memoryview(np.ascontiguousarray(data).view(np.uint8).reshape(-1))
+    return memoryview(data).cast("B")
+
+
+def field_dtype(msg) -> np.dtype:
+    """The structured numpy dtype of one point of ``msg`` (respecting offsets and point_step)."""
+    names, formats, offsets = [], [], []
+    end = ">" if msg.is_bigendian else "<"
+    for f in msg.fields:
+        if f.datatype not in _DTYPES:
+            raise PointCloudError(f"field '{f.name}' has unknown datatype {f.datatype}")
+        count = max(int(f.count), 1)
+        if f.name in names:
+            raise PointCloudError(f"field '{f.name}' appears twice")
+        names.append(f.name)
+        base = np.dtype(end + _DTYPES[f.datatype])
+        formats.append(base if count == 1 else (base, (count,)))
+        offsets.append(int(f.offset))
+    if not names:
+        raise PointCloudError("no fields")
+    try:
+        dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)})
+    except ValueError as e:  # overlapping fields or itemsize too small
+        raise PointCloudError(f"fields do not fit point_step {msg.point_step}: {e}") from None
+    return dt
+
+
+def decode(msg) -> tuple[np.ndarray, dict[str, np.ndarray], tuple[int, int] | None]:
+    """Decode a PointCloud2 into (points (N,3) float64, attributes, grid_shape or None).
+
+    Points with non-finite coordinates are kept (the ingest filter removes and counts them), so
+    nothing disappears without a record. For an organised cloud the attributes include ``ring`` and
+    ``column`` grid indices.
+    """
+    h, w = int(msg.height), int(msg.width)
+    step, row = int(msg.point_step), int(msg.row_step)
+    if h < 0 or w < 0:
+        raise PointCloudError(f"negative size {h}x{w}")
+    if h * w == 0:
+        raise PointCloudError("empty point cloud (zero points)")
+    if step <= 0:
+        raise PointCloudError(f"point_step {step} must be positive")
+    if row < w * step:
+        raise PointCloudError(f"row_step {row} smaller than width*point_step = {w * step}")
+    dt = field_dtype(msg)
+    for name in ("x", "y", "z"):
+        if name not in dt.names:
+            raise PointCloudError(f"required field '{name}' missing (fields: {', '.join(dt.names)})")
+    raw = _as_bytes(msg.data)
+    if len(raw) < row * h:
+        raise PointCloudError(f"data has {len(raw)} bytes, expected row_step*height = {row * h}")
+    buf = np.frombuffer(raw, dtype=np.uint8, count=row * h)
+    if row == w * step:
+        arr = buf.view(dt)
+    else:  # padded rows: take the first width*point_step bytes of each row
+        arr = np.ascontiguousarray(buf.reshape(h, row)[:, : w * step]).reshape(-1).view(dt)
+    pts = np.empty((arr.shape[0], 3), dtype=np.float64)
+    for i, name in enumerate("xyz"):
+        col = arr[name]
+        if col.ndim != 1:
+            raise PointCloudError(f"field '{name}' must have count 1")
+        pts[:, i] = col
+    attrs: dict[str, np.ndarray] = {}
+    for attr, candidates in ATTRIBUTE_FIELDS.items():
+        for c in candidates:
+            if c in dt.names and arr[c].ndim == 1:
+                attrs[attr] = arr[c].astype(np.float32 if attr in ("reflectance", "deviation") else arr[c].dtype.newbyteorder("="))
+                break
+    grid = None
+    if h > 1:
+        grid = (h, w)
+        idx = np.arange(h * w)
+        attrs.setdefault("ring", (idx // w).astype(np.uint32))
+        attrs["column"] = (idx % w).astype(np.uint32)
+    return pts, attrs, grid
+
+
+def encode_fields(points: np.ndarray, attributes: dict[str, np.ndarray] | None = None,
+                  xyz_dtype=np.float32, reflectance_name: str = "r") -> tuple[list[tuple[str, int, int]], int, bytes]:
+    """Pack points (+ attributes) into PointCloud2 field tuples (name, offset, datatype), point_step, data."""
+    attributes = attributes or {}
+    cols: list[tuple[str, np.ndarray]] = [("x", points[:, 0]), ("y", points[:, 1]), ("z", points[:, 2])]
+    for name, values in attributes.items():
+        if name == "column":
+            continue
+        out = reflectance_name if name == "reflectance" else name
+        cols.append((out, values))
+    names, formats = [], []
+    for name, values in cols:
+        dt = np.dtype(xyz_dtype) if name in "xyz" else np.asarray(values).dtype
+        if dt.kind == "f" and dt.itemsize not in (4, 8):
+            dt = np.dtype(np.float32)
+        if dt.kind == "b":
+            dt = np.dtype(np.uint8)
+        if dt.itemsize == 8 and dt.kind in "iu":
+            dt = np.dtype(np.int32 if dt.kind == "i" else np.uint32)
+        names.append(name)
+        formats.append(dt.newbyteorder("<"))
+    rec = np.dtype({"names": names, "formats": formats})  # packed, offsets in order
+    arr = np.empty(points.shape[0], dtype=rec)
+    for name, values in cols:
+        arr[name] = values
+    fields = [(n, rec.fields[n][1], _FROM_NUMPY[rec.fields[n][0].str[1:]]) for n in names]
+    return fields, rec.itemsize, arr.tobytes()
