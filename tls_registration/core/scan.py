@@ -60,3 +60,20 @@ class Scan:
             attributes={k: v[mask] for k, v in self.attributes.items()}, status=self.status,
             reason=self.reason, filter_report=dict(self.filter_report), grid_shape=None,
         )
+
+
+#: diagnostic level of each status (diagnostic_msgs/DiagnosticStatus: OK 0, WARN 1, ERROR 2)
+STATUS_LEVEL = {"registered": 0, "accepted": 0, "pending": 1, "flagged": 1, "failed": 2, "rejected": 2}
+
+
+def status_record(name: str, status: str, reason: str, stage: str, stamp_ns: int = 0,
+                  values: dict | None = None) -> dict:
+    """One entry of ``/tls/network/status``: every scan and every registration gets one.
+
+    name: the scan id (``scan_0003``) or ``registration scan_0002->scan_0003``; stage: the node or
+    core stage that decided (``scan_ingest``, ``icp_registration``, ``block_adjuster``, ...).
+    """
+    v = {"status": status, "reason": reason, "stage": stage, "stamp_ns": str(int(stamp_ns))}
+    v.update({k: str(x) for k, x in (values or {}).items()})
+    return {"level": STATUS_LEVEL.get(status, 1), "name": name, "message": f"{status}: {reason}" if reason else status,
+            "hardware_id": stage, "values": v}

@@ -136,3 +136,15 @@ def encode_fields(points: np.ndarray, attributes: dict[str, np.ndarray] | None =
         arr[name] = values
     fields = [(n, rec.fields[n][1], _FROM_NUMPY[rec.fields[n][0].str[1:]]) for n in names]
     return fields, rec.itemsize, arr.tobytes()
+
+
+def decode_fields(msg) -> dict[str, np.ndarray]:
+    """Every field of a PointCloud2 as a native-endian array (for our own reduced-scan layouts)."""
+    dt = field_dtype(msg)
+    h, w, row, step = int(msg.height), int(msg.width), int(msg.row_step), int(msg.point_step)
+    raw = _as_bytes(msg.data)
+    if len(raw) < row * h or row < w * step:
+        raise PointCloudError("data size does not match row_step*height")
+    buf = np.frombuffer(raw, dtype=np.uint8, count=row * h)
+    arr = np.ascontiguousarray(buf.reshape(h, row)[:, : w * step]).reshape(-1).view(dt)
+    return {n: np.ascontiguousarray(arr[n]).astype(arr[n].dtype.newbyteorder("=")) for n in dt.names}

@@ -1,0 +1,136 @@
+"""What every node shares: the topic contract, QoS, raw (CDR) publishing, and a clean main().
+
+Messages are built and read with :mod:`tls_registration.io.messages` (rosbags typestore) and travel as
+CDR bytes: ``publisher.publish(bytes)`` and ``create_subscription(..., raw=True)``.
+"""
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+from typing import Callable
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+import rclpy  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+
+from ..io import messages as M  # noqa: E402
+
+#: default topic names of the contract (all remappable with --ros-args -r old:=new)
+TOPICS = {
+    "points": ("/scanner/points", M.POINTCLOUD2),
+    "imu": ("/scanner/imu", M.IMU),
+    "mag": ("/scanner/mag", M.MAGNETIC_FIELD),
+    "gnss": ("/scanner/gnss", M.NAVSATFIX),
+    "pressure": ("/scanner/pressure", M.FLUID_PRESSURE),
+    "manual": ("/tls/manual_prealignment", M.POSE_WITH_COV_STAMPED),
+    "scans": ("/tls/scans", M.POINTCLOUD2),
+    "prealignment": ("/tls/prealignment", M.ODOMETRY),
+    "registrations": ("/tls/registrations", M.ODOMETRY),
+    "scan_poses": ("/tls/scan_poses", M.ODOMETRY),
+    "poses": ("/tls/poses", M.POSE_ARRAY),
+    "map": ("/tls/map", M.POINTCLOUD2),
+    "markers": ("/tls/network/markers", M.MARKER_ARRAY),
+    "status": ("/tls/network/status", M.DIAGNOSTIC_ARRAY),
+}
+OUTPUT_TOPICS = ["/tls/scans", "/tls/prealignment", "/tls/registrations", "/tls/scan_poses", "/tls/poses",
+                 "/tls/map", "/tls/network/markers", "/tls/network/status"]
+
+
+def msg_class(msgtype: str):
+    """'sensor_msgs/msg/PointCloud2' -> the rclpy message class."""
+    pkg, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def qos_events(depth: int = 100) -> QoSProfile:
+    """Reliable, volatile: for streams where every message matters (scans, priors, registrations)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_sensor(depth: int = 2000) -> QoSProfile:
+    """Sensor streams (IMU at 100-200 Hz): reliable with a deep queue so a busy node loses nothing."""
+    return qos_events(depth)
+
+
+def qos_latched(depth: int = 1) -> QoSProfile:
+    """Network state snapshots (map, poses, markers): transient local so a late display gets the latest."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class TlsNode(Node):
+    """A Node with raw-CDR helpers bound to the topic contract. Parameters given in a params file
+    are declared automatically, so the nested sections (``icp.*``) reach the core as they are."""
+
+    def __init__(self, name: str, **kw):
+        kw.setdefault("allow_undeclared_parameters", True)
+        kw.setdefault("automatically_declare_parameters_from_overrides", True)
+        super().__init__(name, **kw)
+
+    def raw_publisher(self, key_or_topic: str, msgtype: str | None = None, qos: QoSProfile | None = None):
+        topic, mtype = TOPICS.get(key_or_topic, (key_or_topic, msgtype))
+        pub = self.create_publisher(msg_class(mtype), topic, qos or qos_events())
+
+        def publish(msg):
+            pub.publish(M.serialize(msg, mtype))
+        publish.publisher = pub
+        return publish
+
+    def raw_subscription(self, key_or_topic: str, callback: Callable, msgtype: str | None = None,
+                         qos: QoSProfile | None = None):
+        """Subscribe; ``callback(msg)`` gets the decoded rosbags message. A message that cannot be
+        decoded is logged and reported to ``on_bad_message`` (never raised into the executor)."""
+        topic, mtype = TOPICS.get(key_or_topic, (key_or_topic, msgtype))
+
+        def cb(data: bytes):
+            try:
+                msg = M.deserialize(data, mtype)
+            except Exception as e:  # corrupt CDR
+                self.on_bad_message(topic, f"cannot decode {mtype}: {type(e).__name__}: {e}")
+                return
+            try:
+                callback(msg)
+            except Exception as e:  # a bug or bad content must not take the graph down
+                self.get_logger().error(f"error handling {topic}: {type(e).__name__}: {e}")
+                self.on_bad_message(topic, f"{type(e).__name__}: {e}")
+        return self.create_subscription(msg_class(mtype), topic, cb, qos or qos_events(), raw=True)
+
+    def on_bad_message(self, topic: str, reason: str):
+        self.get_logger().warning(f"bad message on {topic}: {reason}")
+
+    def param(self, name: str, default):
+        if not self.has_parameter(name):
+            self.declare_parameter(name, default)
+        return self.get_parameter(name).value
+
+
+def run(node_factory: Callable[[], Node], args=None) -> int:
+    """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGTERM."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            try:
+                node.close()  # type: ignore[attr-defined]
+            except AttributeError:
+                pass
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def params_dict(node: Node) -> dict:
+    """All parameters of a node (from --params-file / -p) as a nested dict."""
+    from ..core.config import nest
+    flat = {name: p.value for name, p in node._parameters.items() if name != "use_sim_time"}
+    return nest(flat)

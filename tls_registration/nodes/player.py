@@ -1,0 +1,105 @@
+"""bag_player: publish a recorded MCAP file or rosbag2 folder with its original timing.
+
+Parameters:
+  bag (string)                 MCAP file or rosbag2 folder
+  rate (double, 1.0)           playback speed factor
+  loop (bool, false)           start again at the end
+  topics (string[], [])        publish only these (default: all but /ground_truth/*)
+  wait_for_subscribers (int, 0)  before starting, wait until the scan topic has this many subscribers
+  wait_timeout_s (double, 30.0)
+  start_delay_s (double, 0.5)  extra settle time after discovery
+  shutdown_when_done (bool, true)
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import rclpy
+
+from ..io.bags import BagReader
+from .common import TlsNode, msg_class, qos_events, run
+
+
+class BagPlayer(TlsNode):
+    def __init__(self):
+        super().__init__("bag_player")
+        self.bag = self.param("bag", "")
+        self.rate = float(self.param("rate", 1.0))
+        self.loop = bool(self.param("loop", False))
+        self.topics = [t for t in self.param("topics", [""]) if t]
+        self.wait_subs = int(self.param("wait_for_subscribers", 0))
+        self.wait_timeout = float(self.param("wait_timeout_s", 30.0))
+        self.start_delay = float(self.param("start_delay_s", 0.5))
+        self.shutdown_when_done = bool(self.param("shutdown_when_done", True))
+        if not self.bag:
+            raise SystemExit("bag_player: parameter 'bag' is required")
+        if self.rate <= 0:
+            raise SystemExit(f"bag_player: rate must be > 0, got {self.rate}")
+        self.pubs = {}
+        self._stop = threading.Event()
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self.play, daemon=True)
+        self.thread.start()
+
+    def publisher(self, topic, mtype):
+        if topic not in self.pubs:
+            self.pubs[topic] = self.create_publisher(msg_class(mtype), topic, qos_events(2000))
+        return self.pubs[topic]
+
+    def play(self):
+        try:
+            reader = BagReader(self.bag, self.topics or None)
+            # create publishers first so subscribers can match before the first message
+            msgs = [m for m in reader if self.topics or not m.topic.startswith("/ground_truth")]
+            if reader.error:
+                self.get_logger().error(f"{self.bag}: {reader.error}; playing the {len(msgs)} messages before it")
+            for m in msgs:
+                self.publisher(m.topic, m.msgtype)
+            self._wait_for_subscribers()
+            while not self._stop.is_set():
+                self.get_logger().info(f"playing {len(msgs)} messages from {self.bag} at rate {self.rate}")
+                t0_bag = msgs[0].log_time_ns if msgs else 0
+                t0 = time.monotonic()
+                for m in msgs:
+                    due = t0 + (m.log_time_ns - t0_bag) / 1e9 / self.rate
+                    while not self._stop.is_set():
+                        dt = due - time.monotonic()
+                        if dt <= 0:
+                            break
+                        time.sleep(min(dt, 0.1))
+                    if self._stop.is_set():
+                        break
+                    self.pubs[m.topic].publish(m.data)
+                if not self.loop:
+                    break
+            self.get_logger().info("playback finished")
+        except Exception as e:
+            self.get_logger().error(f"playback failed: {type(e).__name__}: {e}")
+        finally:
+            self.done.set()
+            if self.shutdown_when_done and not self._stop.is_set():
+                time.sleep(1.0)  # let the last reliable messages go out
+                rclpy.try_shutdown()
+
+    def _wait_for_subscribers(self):
+        if self.wait_subs > 0:
+            deadline = time.monotonic() + self.wait_timeout
+            key = next((t for t in self.pubs if t.endswith("/points")), None)
+            while key and not self._stop.is_set() and time.monotonic() < deadline:
+                if self.pubs[key].get_subscription_count() >= self.wait_subs:
+                    break
+                time.sleep(0.05)
+        time.sleep(self.start_delay)
+
+    def close(self):
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+
+
+def main(args=None):
+    return run(BagPlayer, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,60 @@
+"""mcap_recorder: record topics of the graph to MCAP (ROS 2 profile, zstd chunks).
+
+Parameters:
+  output (string, default 'session.mcap')       file to write (its folder is created)
+  topics (string[], default [] = every topic)   record only these; otherwise every topic that appears
+  discovery_period_s (double, 0.5)              how often to look for new topics
+Messages are written as received (CDR) with the receive time as log time. The file is finished
+(summary and index written) on Ctrl-C / SIGTERM, so it is readable by rosbags and mcap tools.
+"""
+from __future__ import annotations
+
+import time
+
+from ..io.bags import BagWriter
+from .common import TlsNode, msg_class, qos_events, run
+
+
+class McapRecorder(TlsNode):
+    def __init__(self):
+        super().__init__("mcap_recorder")
+        self.output = self.param("output", "session.mcap")
+        self.wanted = [t for t in self.param("topics", [""]) if t]
+        self.writer = BagWriter(self.output)
+        self.subs = {}
+        self.counts: dict[str, int] = {}
+        self.create_timer(float(self.param("discovery_period_s", 0.5)), self.discover)
+        self.discover()
+        self.get_logger().info(f"recording {'all topics' if not self.wanted else self.wanted} to {self.output}")
+
+    def discover(self):
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subs or (self.wanted and topic not in self.wanted):
+                continue
+            if topic in ("/rosout", "/parameter_events") and not self.wanted:
+                continue
+            mtype = types[0]
+            try:
+                cls = msg_class(mtype)
+            except (ImportError, AttributeError):
+                self.get_logger().warning(f"cannot record {topic}: message type {mtype} not installed")
+                self.subs[topic] = None
+                continue
+            self.subs[topic] = self.create_subscription(
+                cls, topic, lambda data, t=topic, m=mtype: self.on_message(t, m, data), qos_events(1000), raw=True)
+
+    def on_message(self, topic: str, mtype: str, data: bytes):
+        self.writer.write(topic, mtype, data, time.time_ns())
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def close(self):
+        self.writer.close()
+        self.get_logger().info(f"wrote {sum(self.counts.values())} messages on {len(self.counts)} topics to {self.output}")
+
+
+def main(args=None):
+    return run(McapRecorder, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
