@@ -1,0 +1,284 @@
+"""Sensor models of the simulator: IMU, magnetometer, GNSS and barometer along a campaign's timeline.
+
+The scanner stands still during each setup's ``[t_start_ns, t_end_ns]`` and ``settle_s`` before it; in
+between it is carried along a smooth path: minimum-jerk position and orientation between the two setup
+poses, a lift of the tripod, a walking bob, a yaw swing of the operator and a tilt of the carried
+scanner, all vanishing with their first two derivatives at both ends.
+
+Error models (defaults in :data:`DEFAULT_SENSOR_CONFIG`, chosen for the MEMS IMU and sensors built into a
+current terrestrial scanner and matching the guide's Table 1):
+
+* gyro: true rate incl. earth rotation + per-campaign bias (0.05 deg/s, 1 sigma per axis) + bias random
+  walk (rate random walk 10 deg/h/sqrt(h)) + white noise (ARW 0.15 deg/sqrt(h)) + scale factor (0.1 %).
+* accelerometer: specific force (REP 145: incl. gravity, +g on z when level and still) + per-campaign
+  bias 1 mm/s^2 (0.1 mg, the residual after the scanner's compensator calibration, which gives the
+  guide's ~0.01 deg levelling) + bias random walk 2e-5 m/s^2/sqrt(s) + white noise (VRW 0.06 m/s/sqrt(h)).
+  Free-inertial drift of this IMU over a 15 s carry is a few decimetres (Table 1: ~30 cm for 10-20 s);
+  zero-velocity updates at arrival bring it down to centimetres.
+* magnetometer: (I + soft iron) R^T (B_site + B_disturbance) + hard iron + white noise; residual hard
+  iron 0.3 uT and soft iron 0.5 % after calibration (~1 deg heading), plus the setup's steel disturbance
+  while the scanner stands at that setup.
+* GNSS (only while standing at setups with ``sky_open``): RTK 8 mm horizontal / 15 mm vertical (1 sigma,
+  status GBAS) or standalone 2.5 m / 5 m (status FIX). 90 % of the variance is a per-setup constant
+  (multipath, time-correlated), 10 % is white per epoch; the reported covariance is the total.
+* barometer: standard-atmosphere pressure of the true height + white noise of 0.1 m equivalent per
+  sample + a drift random walk of 1 m/sqrt(h) (weather).
+
+Everything is deterministic for a given ``rng``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from tls_registration.core import geodesy
+from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, SensorLog, SiteReference
+from tls_registration.sim.setups import Setup
+
+__all__ = ["DEFAULT_SENSOR_CONFIG", "simulate_sensors", "carry_trajectory"]
+
+DEG = np.pi / 180.0
+
+DEFAULT_SENSOR_CONFIG: dict = {
+    # which sensors exist
+    "imu": True, "mag": True, "gnss": True, "baro": True,
+    # rates
+    "imu_rate_hz": 100.0, "mag_rate_hz": 10.0, "gnss_rate_hz": 1.0, "baro_rate_hz": 10.0,
+    # carry path
+    "settle_s": 3.0,            # at rest before each scan starts
+    "lift_m": 0.25,             # tripod lifted while carried
+    "walk_bob_m": 0.01,         # vertical bob of the steps
+    "step_hz": 1.8,
+    "yaw_swing_deg": 15.0,      # the operator's swing about the vertical (random sign)
+    "carry_tilt_deg": 10.0,     # the scanner tilts while carried (random sign / axis)
+    # gyro
+    "gyro_arw_deg_sqrt_h": 0.15,
+    "gyro_bias_sigma_deg_s": 0.05,
+    "gyro_bias_rw_deg_h_sqrt_h": 10.0,
+    "gyro_scale_sigma": 1e-3,
+    "earth_rate": True,
+    # accelerometer
+    "accel_vrw_m_s_sqrt_h": 0.06,
+    "accel_bias_sigma_m_s2": 1.0e-3,
+    "accel_bias_rw_m_s2_sqrt_s": 2.0e-5,
+    # magnetometer
+    "mag_noise_T": 0.1e-6,
+    "hard_iron_sigma_T": 0.3e-6,
+    "soft_iron_sigma": 5e-3,
+    # GNSS
+    "rtk_sigma_h_m": 0.008, "rtk_sigma_v_m": 0.015,
+    "standalone_sigma_h_m": 2.5, "standalone_sigma_v_m": 5.0,
+    "gnss_setup_fraction": 0.9,  # share of the variance that is constant during a setup
+    # barometer
+    "baro_noise_m": 0.1,
+    "baro_drift_m_sqrt_h": 1.0,
+}
+
+
+def _min_jerk(tau: np.ndarray) -> np.ndarray:
+    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
+
+
+def _bump(tau: np.ndarray) -> np.ndarray:
+    """Smooth bump 0 -> 1 -> 0 with zero first and second derivatives at both ends."""
+    return 64.0 * tau ** 3 * (1.0 - tau) ** 3
+
+
+def _bump_dd(tau: np.ndarray) -> np.ndarray:
+    """Second derivative of :func:`_bump` with respect to tau."""
+    # with u = tau - tau^2: d2/dtau2 [64 u^3] = 64 (6 u (1 - 2 tau)^2 - 6 u^2)
+    u = tau - tau ** 2
+    return 64.0 * (6.0 * u * (1.0 - 2.0 * tau) ** 2 - 6.0 * u ** 2)
+
+
+def carry_trajectory(T0: np.ndarray, T1: np.ndarray, t: np.ndarray, duration_s: float,
+                     params: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World pose along a carry from ``T0`` to ``T1`` at times ``t`` (s since departure, 0..duration).
+
+    Returns rotations (N, 3, 3), positions (N, 3) and accelerations (N, 3) in the world frame.
+    ``params`` holds lift_m, walk_bob_m, step_hz, yaw_swing (rad, signed), tilt (rad), tilt_axis (3,).
+    """
+    D = float(duration_s)
+    tau = np.clip(t / D, 0.0, 1.0)
+    s = _min_jerk(tau)
+    s_dd = (60.0 * tau - 180.0 * tau ** 2 + 120.0 * tau ** 3) / D ** 2
+    p0, p1 = T0[:3, 3], T1[:3, 3]
+    dp = p1 - p0
+    env = _bump(tau)
+    env_dd = _bump_dd(tau) / D ** 2
+    w = 2.0 * np.pi * params["step_hz"]
+    bob = params["walk_bob_m"]
+    lift = params["lift_m"]
+    pos = p0 + s[:, None] * dp
+    pos[:, 2] += lift * env + bob * env * np.sin(w * t)
+    acc = s_dd[:, None] * dp
+    # d2/dt2 [env * sin(wt)] = env'' sin + 2 env' w cos - env w^2 sin
+    env_d = 64.0 * 3.0 * (tau - tau ** 2) ** 2 * (1.0 - 2.0 * tau) / D
+    acc[:, 2] += lift * env_dd + bob * (env_dd * np.sin(w * t) + 2.0 * env_d * w * np.cos(w * t)
+                                        - env * w ** 2 * np.sin(w * t))
+    # orientation: geodesic interpolation, yaw swing about world z, tilt about a body axis
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))
+    R_path = slerp(s)
+    swing = Rotation.from_rotvec(np.outer(params["yaw_swing"] * env * np.sin(np.pi * tau), [0.0, 0.0, 1.0]))
+    tilt = Rotation.from_rotvec(np.outer(params["tilt"] * env, params["tilt_axis"]))
+    R = (swing * R_path * tilt).as_matrix()
+    return R, pos, acc
+
+
+def _rates_from_rotations(R: np.ndarray, dt: float) -> np.ndarray:
+    """Body-frame angular rate that takes R[k] exactly into R[k+1] over dt (last one repeated)."""
+    inc = Rotation.from_matrix(np.einsum("nji,njk->nik", R[:-1], R[1:])).as_rotvec() / dt
+    return np.vstack([inc, inc[-1:] if len(inc) else np.zeros((1, 3))])
+
+
+def _random_walk(rng: np.random.Generator, n: int, sigma_step: float, dims: int = 3) -> np.ndarray:
+    return np.cumsum(rng.normal(0.0, sigma_step, size=(n, dims)), axis=0)
+
+
+def simulate_sensors(setups: list[Setup], site: SiteReference, config: dict | None,
+                     rng: np.random.Generator) -> SensorLog:
+    """Sensor streams for a campaign (see the module docstring for the models and defaults).
+
+    The timeline runs from ``settle_s`` before the first setup's start to the last setup's end. Each
+    carry starts at ``setups[i].t_end_ns`` and arrives ``settle_s`` before ``setups[i+1].t_start_ns``.
+    """
+    cfg = dict(DEFAULT_SENSOR_CONFIG)
+    if config:
+        cfg.update(config)
+    log = SensorLog()
+    if not setups:
+        return log
+    settle_ns = int(cfg["settle_s"] * 1e9)
+    t_begin = int(setups[0].t_start_ns) - settle_ns
+    t_finish = int(setups[-1].t_end_ns)
+    for a, b in zip(setups[:-1], setups[1:]):
+        if b.t_start_ns <= a.t_end_ns:
+            raise ValueError("setups must be time-ordered and non-overlapping")
+
+    # --- carries (planned once so that every sensor sees the same path) ---
+    carries = []
+    for i in range(len(setups) - 1):
+        t0 = int(setups[i].t_end_ns)
+        gap = int(setups[i + 1].t_start_ns) - t0
+        dur = gap - settle_ns if gap - settle_ns > 0.3 * gap else 0.7 * gap
+        axis = rng.normal(size=3)
+        axis[2] = 0.0
+        axis /= max(np.linalg.norm(axis), 1e-9)
+        carries.append(dict(t0=t0, t1=t0 + int(dur), dur=dur * 1e-9, i=i,
+                            params=dict(lift_m=cfg["lift_m"], walk_bob_m=cfg["walk_bob_m"],
+                                        step_hz=cfg["step_hz"],
+                                        yaw_swing=cfg["yaw_swing_deg"] * DEG * rng.choice([-1.0, 1.0]),
+                                        tilt=cfg["carry_tilt_deg"] * DEG * rng.uniform(0.3, 1.0),
+                                        tilt_axis=axis)))
+
+    def truth(t_ns: np.ndarray):
+        """World rotation, position, acceleration at integer-ns times; index of the setup being at."""
+        n = len(t_ns)
+        R = np.empty((n, 3, 3))
+        p = np.empty((n, 3))
+        a = np.zeros((n, 3))
+        at_setup = np.full(n, -1)
+        # default: rest at the setup that is next (before its start) or last (after its end)
+        starts = np.array([s.t_start_ns for s in setups])
+        nxt = np.clip(np.searchsorted(starts - settle_ns, t_ns, side="right") - 1, 0, len(setups) - 1)
+        for k in range(len(setups)):
+            m = nxt == k
+            R[m] = setups[k].T_world_scanner[:3, :3]
+            p[m] = setups[k].T_world_scanner[:3, 3]
+            at_setup[m] = k
+        for c in carries:
+            m = (t_ns >= c["t0"]) & (t_ns < c["t1"])
+            if not np.any(m):
+                continue
+            tt = (t_ns[m] - c["t0"]) * 1e-9
+            Rc, pc, ac = carry_trajectory(setups[c["i"]].T_world_scanner, setups[c["i"] + 1].T_world_scanner,
+                                          tt, c["dur"], c["params"])
+            R[m], p[m], a[m] = Rc, pc, ac
+            at_setup[m] = -1
+        # rest between arrival and the settle window of the next setup
+        for c in carries:
+            m = (t_ns >= c["t1"]) & (t_ns < setups[c["i"] + 1].t_start_ns - settle_ns)
+            R[m] = setups[c["i"] + 1].T_world_scanner[:3, :3]
+            p[m] = setups[c["i"] + 1].T_world_scanner[:3, 3]
+            at_setup[m] = c["i"] + 1
+        return R, p, a, at_setup
+
+    g = geodesy.normal_gravity(site.lat_deg, site.h_m)
+    w_ie = geodesy.earth_rate_enu(site.lat_deg) if cfg["earth_rate"] else np.zeros(3)
+
+    # --- IMU ---
+    if cfg["imu"]:
+        dt = 1.0 / cfg["imu_rate_hz"]
+        t = np.arange(t_begin, t_finish, int(round(dt * 1e9)), dtype=np.int64)
+        n = len(t)
+        R, p, a, _ = truth(t)
+        R_mid, _, a_mid, _ = truth(t + int(round(dt * 0.5e9)))
+        w_true = _rates_from_rotations(R, dt) + np.einsum("nji,j->ni", R, w_ie)
+        f_true = np.einsum("nji,nj->ni", R_mid, a_mid + np.array([0.0, 0.0, g]))
+        arw = cfg["gyro_arw_deg_sqrt_h"] * DEG / 60.0                 # rad/sqrt(s)
+        rrw = cfg["gyro_bias_rw_deg_h_sqrt_h"] * DEG / 3600.0 / 60.0   # rad/s/sqrt(s)
+        scale = 1.0 + rng.normal(0.0, cfg["gyro_scale_sigma"], 3)
+        bg = rng.normal(0.0, cfg["gyro_bias_sigma_deg_s"] * DEG, 3) + _random_walk(rng, n, rrw * np.sqrt(dt))
+        gyro = w_true * scale + bg + rng.normal(0.0, arw / np.sqrt(dt), (n, 3))
+        vrw = cfg["accel_vrw_m_s_sqrt_h"] / 60.0
+        ba = rng.normal(0.0, cfg["accel_bias_sigma_m_s2"], 3) + _random_walk(
+            rng, n, cfg["accel_bias_rw_m_s2_sqrt_s"] * np.sqrt(dt))
+        accel = f_true + ba + rng.normal(0.0, vrw / np.sqrt(dt), (n, 3))
+        log.imu_t, log.imu_gyro, log.imu_accel = t, gyro, accel
+
+    # --- magnetometer ---
+    if cfg["mag"]:
+        t = np.arange(t_begin, t_finish, int(round(1e9 / cfg["mag_rate_hz"])), dtype=np.int64)
+        R, _, _, at = truth(t)
+        dip, dec = site.mag_dip_deg * DEG, site.mag_declination_deg * DEG
+        B = site.mag_total_T * np.array([np.cos(dip) * np.sin(dec), np.cos(dip) * np.cos(dec), -np.sin(dip)])
+        Bw = np.tile(B, (len(t), 1))
+        for k, s in enumerate(setups):
+            Bw[at == k] += np.asarray(s.mag_disturbance_T, float)
+        S = rng.normal(0.0, cfg["soft_iron_sigma"], (3, 3))
+        S = 0.5 * (S + S.T)
+        hard = rng.normal(0.0, cfg["hard_iron_sigma_T"], 3)
+        body = np.einsum("nji,nj->ni", R, Bw)
+        log.mag_t = t
+        log.mag_field = body @ (np.eye(3) + S).T + hard + rng.normal(0.0, cfg["mag_noise_T"], (len(t), 3))
+
+    # --- GNSS ---
+    if cfg["gnss"]:
+        ts, llh, covs, st = [], [], [], []
+        ref = (site.lat_deg, site.lon_deg, site.h_m)
+        f_set = cfg["gnss_setup_fraction"]
+        for s in setups:
+            if not s.sky_open:
+                continue
+            if s.rtk:
+                sig = np.array([cfg["rtk_sigma_h_m"]] * 2 + [cfg["rtk_sigma_v_m"]])
+                status = GNSS_GBAS_FIX
+            else:
+                sig = np.array([cfg["standalone_sigma_h_m"]] * 2 + [cfg["standalone_sigma_v_m"]])
+                status = GNSS_FIX
+            te = np.arange(int(s.t_start_ns) - settle_ns, int(s.t_end_ns) + 1, int(round(1e9 / cfg["gnss_rate_hz"])),
+                           dtype=np.int64)
+            e_setup = rng.normal(0.0, sig * np.sqrt(f_set))
+            enu = s.T_world_scanner[:3, 3] + e_setup + rng.normal(0.0, 1.0, (len(te), 3)) * sig * np.sqrt(1 - f_set)
+            ts.append(te)
+            llh.append(geodesy.enu_to_llh(enu, ref))
+            covs.append(np.tile(np.diag(sig ** 2), (len(te), 1, 1)))
+            st.append(np.full(len(te), status, np.int8))
+        if ts:
+            log.gnss_t = np.concatenate(ts)
+            log.gnss_llh = np.concatenate(llh)
+            log.gnss_cov = np.concatenate(covs)
+            log.gnss_status = np.concatenate(st)
+
+    # --- barometer ---
+    if cfg["baro"]:
+        dt = 1.0 / cfg["baro_rate_hz"]
+        t = np.arange(t_begin, t_finish, int(round(dt * 1e9)), dtype=np.int64)
+        _, p, _, _ = truth(t)
+        drift = _random_walk(rng, len(t), cfg["baro_drift_m_sqrt_h"] / 60.0 * np.sqrt(dt), 1)[:, 0]
+        h = site.h_m + p[:, 2] + drift + rng.normal(0.0, cfg["baro_noise_m"], len(t))
+        pa = geodesy.pressure_from_height(h, site.sea_level_pa)
+        log.pressure_t = t
+        log.pressure_pa = pa
+        log.pressure_var = (cfg["baro_noise_m"] / np.abs(geodesy.dheight_dpressure(pa, site.sea_level_pa))) ** 2
+    return log
