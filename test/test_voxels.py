@@ -1,0 +1,68 @@
+import time
+
+import numpy as np
+import pytest
+
+from tls_registration.core.voxels import (PRESETS, VoxelSizes, auto_voxel_size, pack_keys, preset_voxel_size,
+                                          reduce, unpack_keys, voxel_keys)
+
+
+def test_presets_table2():
+    assert VoxelSizes.small_interior == 0.05 and VoxelSizes.large_interior == 0.10
+    assert VoxelSizes.urban_outdoor == 0.25 and VoxelSizes.outer_urban == 0.50
+    assert preset_voxel_size("urban_outdoor") == 0.25 and set(PRESETS) >= {"small_interior", "outer_urban"}
+    with pytest.raises(ValueError):
+        preset_voxel_size("moon")
+
+
+def test_auto_voxel_size():
+    rng = np.random.default_rng(0)
+    for r, v in ((3.0, 0.05), (15.0, 0.10), (60.0, 0.25), (300.0, 0.50)):
+        a = rng.uniform(0, 2 * np.pi, 5000)
+        d = r * rng.uniform(0.5, 1.0, 5000)
+        p = np.stack([d * np.cos(a), d * np.sin(a), rng.uniform(-1, 2, 5000)], axis=1)
+        assert auto_voxel_size(p) == v
+
+
+def test_keys_roundtrip_negative():
+    idx = np.array([[-5, 0, 7], [1000, -1000, 3], [-(2 ** 20), 2 ** 20 - 1, 0]])
+    assert np.array_equal(unpack_keys(pack_keys(idx)), idx)
+    k = voxel_keys(np.array([[0.01, 0.01, 0.01], [0.02, 0.03, 0.04], [-0.01, 0.0, 0.0]]), 0.05)
+    assert len(k) == 2
+
+
+def test_reduce_centroid_count_normal():
+    rng = np.random.default_rng(1)
+    n = 20000
+    p = np.c_[rng.uniform(0, 1, n), rng.uniform(0, 1, n), np.zeros(n)]
+    p[:, 2] = 100.0 + 0.2 * p[:, 0] + rng.normal(0, 0.001, n)   # tilted plane, far from origin
+    vc = reduce(p, 0.1, viewpoint=np.array([0.5, 0.5, 200.0]))
+    assert vc.counts.sum() == n
+    # centroids equal the mean of each voxel's points
+    k = pack_keys(np.floor(p / 0.1).astype(np.int64))
+    i = np.searchsorted(vc.keys, k[0])
+    assert np.allclose(vc.centroids[i], p[k == k[0]].mean(axis=0), atol=1e-9)
+    good = vc.counts >= 10
+    n_true = np.array([-0.2, 0.0, 1.0]) / np.hypot(0.2, 1.0)
+    assert np.all(vc.normals[good] @ n_true > 0)              # oriented to the viewpoint
+    assert np.mean(vc.normals[good] @ n_true > 0.99) > 0.95   # and correct (slivers cut by a voxel face aside)
+    assert np.median(vc.planarity[good]) < 0.01
+    # an isotropic blob is not planar
+    blob = reduce(rng.normal(0.5, 0.01, (500, 3)), 10.0)
+    assert blob.planarity[0] > 0.2
+
+
+def test_reduce_speed_1M():
+    rng = np.random.default_rng(2)
+    p = rng.uniform(-10, 10, (1_000_000, 3))
+    p[:, 2] = 0.3 * p[:, 0] + rng.normal(0, 0.002, len(p))
+    reduce(p[:1000], 0.05)
+    best = min(_timed(lambda: reduce(p, 0.05)) for _ in range(2))
+    print(f"reduce 1M points at 5 cm: {best:.3f} s")
+    assert best < 0.5
+
+
+def _timed(f):
+    t = time.perf_counter()
+    f()
+    return time.perf_counter() - t

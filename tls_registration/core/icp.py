@@ -1,0 +1,613 @@
+"""Pairwise fine registration (the guide's 5.4): robust point-to-plane ICP on voxel-reduced scans,
+with a realistic covariance, per-DOF determinability and failure tests that say why.
+
+Method
+------
+*Target* (:class:`ReferenceModel`): the already registered scan A, in its own frame, reduced to
+voxels; every voxel with enough points that is planar (surface variation <= ``max_planarity``)
+becomes a local plane (centroid, normal), stored in a ``cKDTree``.  A second, coarser level
+(``coarse_factor`` x voxel) serves the coarse stage.  The scanner origin (default: the frame origin)
+and a spherical min-range image are kept for the free-space test.
+
+*Source*: scan B reduced at the same voxel size; the centroids of its planar-enough voxels are the
+samples (at most ``max_samples``, a random subset).  A voxel centroid averages the range noise of its
+points, so few samples still give sub-millimetre registrations.
+
+*Solver*: Gauss-Newton on the point-to-plane residual ``r = n . (R p + t - c)``, linearised directly
+in the project's parent-frame convention (``R <- Exp(dphi) R, t <- t + dt``, see
+:mod:`tls_registration.core.transforms`): ``dr/ddt = n``, ``dr/ddphi = (R p) x n``.  Weights are the
+Geman-McClure kernel ``w = (k^2 / (k^2 + r^2))^2`` with ``k = kernel_sigmas x 1.4826 MAD(r)`` (never
+below half the noise level), so the kernel anneals as the residuals shrink.  Correspondences are the
+nearest plane centroid within a distance that shrinks from ``max_correspondence_distance`` towards
+``1.5 x voxel`` + a few kernel scales, and whose normal agrees with the sample's normal (|cos| >=
+``normal_cos_min``).  A tiny Levenberg damping keeps undetermined directions (a flat floor's x, y,
+yaw) at their start values instead of letting them wander.  Two stages: coarse (voxel x
+``coarse_factor``, wide distance) then fine.
+
+Covariance
+----------
+``C = f * s0^2 * H^-1`` with ``H = J^T W J`` at the solution, ``s0^2 = sum(w r^2) / (sum(w) - 6)``
+the a-posteriori variance of unit weight, and the **correlation inflation** ``f = n / n_eff``: the
+n correspondences are not independent (neighbouring voxels share range/angle systematics, aliasing
+and the plane fit of the same surface patch), so we count as independent observations only the
+number ``n_eff`` of distinct cells of edge ``correlation_length`` (default 0.5 m at 5 cm voxels) that
+hold at least one correspondence.  This is the usual "effective number of observations" correction;
+the textbook value (f = 1) is over-confident by about sqrt(n / n_eff) in sigma (measured in the
+tests).  C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET frame, in the
+parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.
+
+Determinability
+---------------
+From the marginal covariance blocks (Schur complements of H, i.e. each block with the other block's
+parameters free): eigen-decomposition of the 3x3 translation block and of the 3x3 rotation block.
+Rotation sigmas are scaled to a metric displacement by the lever arm L (RMS distance of the matched
+samples from their centroid).  A direction is *weakly determined* when its metric sigma exceeds
+``weak_ratio`` x the lower median of all six metric sigmas (and ``weak_min_sigma_m``).  The
+information eigenvalues and condition number are those of the scaled information matrix
+(rotations in metres of arc at L).
+
+Failure tests (``reasons`` in plain words with numbers)
+-------------------------------------------------------
+rejected: too few correspondences; overlap fraction (matched / all source samples) below
+``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m``; no convergence; free-space violation
+(more than ``max_freespace_fraction`` of the matched source samples lie where the target scanner saw
+through, i.e. closer to the target origin than the target's nearest return in that direction, by
+``freespace_margin_m``).  flagged (accepted, but check): disagreement with the prior (chi-square,
+6 dof, on ``delta(T, T_init)`` with ``prior_cov + C``); a jump when re-run from perturbed starts
+(``perturb_check``); weakly determined directions.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .transforms import boxplus, delta
+from .voxels import PRESETS, VoxelCloud, pack_keys, reduce, unpack_keys, voxel_keys
+
+__all__ = ["ICPConfig", "ReferenceModel", "RegistrationResult", "register", "CHI2_6DOF_999"]
+
+CHI2_6DOF_999 = 22.4577  # chi-square 6 dof, p = 0.999
+
+
+@dataclass
+class ICPConfig:
+    """Settings of :func:`register`.  Defaults are the small interior preset (5 cm voxels);
+    :meth:`preset` scales every length with the Table 2 voxel size.
+
+    voxel_size: fine voxel (m) of source samples and target planes.
+    coarse_factor: coarse stage voxel = coarse_factor x voxel_size (0 = no coarse stage).
+    coarse_max_distance: first correspondence distance of the coarse stage (m) - must exceed the
+        expected start error (translation + rotation x range).
+    coarse_iterations, max_iterations: Gauss-Newton iterations per stage.
+    max_correspondence_distance: first correspondence distance of the fine stage (m).
+    noise_m: 1-sigma range noise of the scanner (m); reference for the RMS test and kernel floor.
+    max_samples: source samples used (random subset of the planar source voxels).
+    min_target_points, max_planarity: a target voxel becomes a plane with >= this many points and
+        surface variation <= this.  min_source_points, max_source_planarity: same for samples.
+    normal_cos_min: minimum |cos| between sample and plane normals of a correspondence.
+    kernel_sigmas: Geman-McClure scale in robust sigmas (1.4826 MAD).
+    tol_translation_m, tol_rotation_rad: convergence when a step is below both.
+    correlation_length: cell size (m) for the effective number of independent observations.
+    min_correspondences, min_overlap, max_rms_factor, max_freespace_fraction, freespace_margin_m,
+        prior_chi2: failure thresholds (see module docstring).
+    perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
+    weak_ratio, weak_min_sigma_m: weak-direction test.
+    seed: random seed of the sample subset and the perturbations.
+    """
+
+    voxel_size: float = 0.05
+    coarse_factor: float = 4.0
+    coarse_max_distance: float = 1.5
+    coarse_iterations: int = 25
+    max_iterations: int = 25
+    max_correspondence_distance: float = 0.2
+    noise_m: float = 0.002
+    max_samples: int = 20000
+    min_target_points: int = 4
+    max_planarity: float = 0.04
+    min_source_points: int = 4
+    max_source_planarity: float = 0.04
+    normal_cos_min: float = 0.8
+    kernel_sigmas: float = 3.0
+    tol_translation_m: float = 5e-5
+    tol_rotation_rad: float = 5e-6
+    correlation_length: float = 0.5
+    min_correspondences: int = 100
+    min_overlap: float = 0.2
+    max_rms_factor: float = 3.0
+    max_freespace_fraction: float = 0.05
+    freespace_margin_m: float = 0.15
+    prior_chi2: float = CHI2_6DOF_999
+    perturb_check: bool = False
+    perturb_translation_m: float = 0.03
+    perturb_rotation_deg: float = 0.5
+    perturb_runs: int = 2
+    weak_ratio: float = 4.0
+    weak_min_sigma_m: float = 0.0005
+    seed: int = 0
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "ICPConfig":
+        """Config for a Table 2 scene preset; every length scales with the voxel size."""
+        v = PRESETS[name]
+        s = v / 0.05
+        base = cls()
+        cfg = cls(voxel_size=v, coarse_max_distance=base.coarse_max_distance * s,
+                  max_correspondence_distance=base.max_correspondence_distance * s,
+                  noise_m=base.noise_m * (1.0 if s <= 2 else 1.5),
+                  correlation_length=base.correlation_length * s,
+                  freespace_margin_m=base.freespace_margin_m * s,
+                  perturb_translation_m=base.perturb_translation_m * s,
+                  weak_min_sigma_m=base.weak_min_sigma_m * s)
+        for k, val in overrides.items():
+            setattr(cfg, k, val)
+        return cfg
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "ICPConfig":
+        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset.
+        Unknown keys raise ``ValueError``."""
+        d = dict(d or {})
+        name = d.pop("preset", None)
+        known = {f.name for f in fields(cls)}
+        bad = sorted(set(d) - known)
+        if bad:
+            raise ValueError(f"unknown ICP settings: {', '.join(bad)}")
+        cfg = cls.preset(name) if name else cls()
+        for k, val in d.items():
+            setattr(cfg, k, type(getattr(cfg, k))(val))
+        return cfg
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# --------------------------------------------------------------------------------------------
+# target model
+
+
+def _planes(pts: np.ndarray, v: float, min_points: int, max_planarity: float,
+            parent: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Centroids and normals of the usable voxels at size v.
+
+    A voxel is used when it is planar with >= min_points points (own normal), or - with ``parent`` -
+    when its parent voxel (2v), or else its grandparent (4v), is planar with >= min_points points and
+    the voxel's centroid lies on that plane (within 3 sigma of its thickness); the normal then comes
+    from that ancestor.  A sparse scan has only a few points per fine voxel, too few for a stable
+    normal, and a voxel centroid on a plane is a good sample even when it holds a single point.
+    """
+    vc = reduce(pts, v)
+    use = vc.planar(min_points, max_planarity)
+    normals = vc.normals.copy()
+    if parent:
+        fine_idx = unpack_keys(vc.keys)
+        for level in (2, 4):
+            todo = ~use
+            if not todo.any():
+                break
+            vp = reduce(pts, level * v)
+            pk = pack_keys(np.floor_divide(fine_idx[todo], level))
+            j = np.searchsorted(vp.keys, pk)
+            good = vp.planar(min_points, max_planarity)[j]
+            off = np.abs(np.einsum("ij,ij->i", vp.normals[j], vc.centroids[todo] - vp.centroids[j]))
+            good &= off <= 3.0 * np.sqrt(vp.eigenvalues[j, 0]) + 1e-4
+            ti = np.flatnonzero(todo)[good]
+            normals[ti] = vp.normals[j[good]]
+            use[ti] = True
+    return np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use])
+
+
+@dataclass
+class _PlaneLevel:
+    voxel_size: float
+    centroids: np.ndarray
+    normals: np.ndarray
+    tree: cKDTree
+
+    @classmethod
+    def build(cls, pts: np.ndarray, v: float, min_points: int, max_planarity: float,
+              parent: bool) -> "_PlaneLevel":
+        c, n = _planes(pts, v, min_points, max_planarity, parent)
+        return cls(v, c, n, cKDTree(c, balanced_tree=False))
+
+
+_AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
+
+
+def _sph_bins(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r = np.linalg.norm(p, axis=1)
+    az = np.arctan2(p[:, 1], p[:, 0])
+    el = np.arcsin(np.clip(p[:, 2] / np.maximum(r, 1e-12), -1, 1))
+    ia = np.clip(((az + np.pi) / (2 * np.pi) * _AZ_BINS).astype(np.int64), 0, _AZ_BINS - 1)
+    ie = np.clip(((el + np.pi / 2) / np.pi * _EL_BINS).astype(np.int64), 0, _EL_BINS - 1)
+    return ia * _EL_BINS + ie, r
+
+
+@dataclass
+class ReferenceModel:
+    """The registered target scan as local planes (fine and coarse level) in its own frame.
+
+    keys: voxel keys (fine voxel size) of all target points - for overlap bookkeeping.
+    sensor_origin: scanner position in this frame (None: a merged map, no free-space test).
+    min_range_image: (720*360,) nearest return per 0.5 deg direction bin seen from sensor_origin.
+    """
+
+    voxel_size: float
+    fine: _PlaneLevel
+    coarse: _PlaneLevel | None
+    keys: np.ndarray
+    sensor_origin: np.ndarray | None
+    min_range_image: np.ndarray | None
+    n_points: int = 0
+
+    @classmethod
+    def build(cls, points: np.ndarray, voxel_size: float = 0.05, sensor_origin=(0.0, 0.0, 0.0),
+              coarse_factor: float = 4.0, min_points: int = 4, max_planarity: float = 0.04,
+              config: ICPConfig | None = None) -> "ReferenceModel":
+        """Build from the target's points (its own frame).  With ``config`` its voxel size, coarse
+        factor and plane thresholds override the keyword values."""
+        if config is not None:
+            voxel_size, coarse_factor = config.voxel_size, config.coarse_factor
+            min_points, max_planarity = config.min_target_points, config.max_planarity
+        pts = np.asarray(points, dtype=np.float64)
+        fine = _PlaneLevel.build(pts, voxel_size, min_points, max_planarity, parent=True)
+        coarse = None
+        if coarse_factor and coarse_factor > 0:
+            coarse = _PlaneLevel.build(pts, voxel_size * coarse_factor, min_points,
+                                       max(max_planarity, 0.06), parent=False)
+        img = None
+        origin = None
+        if sensor_origin is not None:
+            origin = np.asarray(sensor_origin, float)
+            b, r = _sph_bins(pts - origin)
+            img = np.full(_AZ_BINS * _EL_BINS, np.inf)
+            np.minimum.at(img, b, r)
+        return cls(float(voxel_size), fine, coarse, voxel_keys(pts, voxel_size), origin, img, len(pts))
+
+
+# --------------------------------------------------------------------------------------------
+# result
+
+
+@dataclass
+class RegistrationResult:
+    """Outcome of :func:`register`.
+
+    T: 4x4 ``T_target_source`` (x_target = T x_source).  covariance: 6x6 (x, y, z, rx, ry, rz; m, rad)
+    parent-frame perturbation in the target frame.  status: 'accepted' | 'flagged' | 'rejected'
+    (accepted is False only for 'rejected').  reasons: plain-words findings with numbers.
+    overlap_fraction: matched / all source samples.  rms_m: RMS point-to-plane residual of the
+    matched samples (voxel centroids).  information_eigenvalues: of the scaled information matrix
+    (1/m^2, rotations as arc at lever_arm_m).  weak_directions: dicts with axis, kind, sigma (m or
+    rad), sigma_metric_m, text.  sigmas: sqrt(diag(covariance)).
+    """
+
+    T: np.ndarray
+    covariance: np.ndarray
+    accepted: bool
+    status: str
+    reasons: list[str] = field(default_factory=list)
+    overlap_fraction: float = 0.0
+    n_correspondences: int = 0
+    n_samples: int = 0
+    rms_m: float = float("nan")
+    iterations: int = 0
+    converged: bool = False
+    information_eigenvalues: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    weak_directions: list[dict] = field(default_factory=list)
+    condition_number: float = float("inf")
+    lever_arm_m: float = 0.0
+    inflation: float = 1.0
+    covariance_textbook: np.ndarray | None = None
+    freespace_fraction: float = float("nan")
+    prior_chi2: float | None = None
+    perturb_jumps: list[dict] = field(default_factory=list)
+    time_s: float = 0.0
+
+    @property
+    def sigmas(self) -> np.ndarray:
+        return np.sqrt(np.maximum(np.diag(self.covariance), 0.0))
+
+    def summary(self) -> str:
+        s = self.sigmas
+        return (f"{self.status}: overlap {self.overlap_fraction:.0%}, {self.n_correspondences} corr, "
+                f"rms {self.rms_m * 1e3:.2f} mm, sigma t ({s[0]*1e3:.2f}, {s[1]*1e3:.2f}, {s[2]*1e3:.2f}) mm, "
+                f"r ({np.degrees(s[3]):.4f}, {np.degrees(s[4]):.4f}, {np.degrees(s[5]):.4f}) deg, "
+                f"{self.iterations} it" + ("" if not self.reasons else "; " + "; ".join(self.reasons)))
+
+
+# --------------------------------------------------------------------------------------------
+# solver
+
+
+@dataclass
+class _Samples:
+    p: np.ndarray        # (n, 3) source-frame sample positions
+    n: np.ndarray        # (n, 3) source-frame normals
+
+
+def _samples(pts: np.ndarray, v: float, min_points: int, max_planarity: float, max_n: int, rng,
+             parent: bool) -> _Samples:
+    c, n = _planes(pts, v, min_points, max_planarity, parent)
+    if max_n and len(c) > max_n:
+        idx = np.sort(rng.choice(len(c), max_n, replace=False))
+        c, n = c[idx], n[idx]
+    return _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n))
+
+
+@dataclass
+class _Corr:
+    ok: np.ndarray
+    q: np.ndarray
+    r: np.ndarray
+    w: np.ndarray
+    nt: np.ndarray
+    k: float
+
+
+def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
+                k_prev: float | None) -> _Corr:
+    R, t = T[:3, :3], T[:3, 3]
+    q = S.p @ R.T + t
+    d, j = L.tree.query(q, k=1, distance_upper_bound=dmax, workers=-1)
+    ok = np.isfinite(d)
+    jj = np.where(ok, j, 0)
+    nt = L.normals[jj]
+    r = np.einsum("ij,ij->i", nt, q - L.centroids[jj])
+    ns = S.n @ R.T
+    ok &= np.abs(np.einsum("ij,ij->i", nt, ns)) >= cfg.normal_cos_min
+    ok &= np.abs(r) <= dmax
+    if ok.sum() >= 6:
+        ro = r[ok]
+        mad = 1.4826 * np.median(np.abs(ro - np.median(ro)))
+        k = max(cfg.kernel_sigmas * mad, 0.5 * cfg.noise_m)
+        if k_prev is not None:
+            k = max(k, 0.5 * k_prev)   # anneal: shrink at most by 2 per iteration
+    else:
+        k = dmax
+    w = np.where(ok, (k * k / (k * k + r * r)) ** 2, 0.0)
+    return _Corr(ok, q, r, w, nt, k)
+
+
+def _normal_eq(c: _Corr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    ok = c.ok
+    nt, q, r, w = c.nt[ok], c.q[ok], c.r[ok], c.w[ok]
+    J = np.empty((len(r), 6))
+    J[:, :3] = nt
+    J[:, 3:] = np.cross(q, nt)
+    Jw = J * w[:, None]
+    return Jw.T @ J, Jw.T @ r, J
+
+
+def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: float, iters: int,
+                  cfg: ICPConfig) -> tuple[np.ndarray, int, bool, float, float]:
+    """Returns T, iterations, converged, final dmax, final kernel scale."""
+    T = T.copy()
+    dmax = d0
+    k = None
+    converged = False
+    it = 0
+    for it in range(1, iters + 1):
+        c = _correspond(S, L, T, dmax, cfg, k)
+        k = c.k
+        if c.ok.sum() < 12:
+            break
+        H, g, _ = _normal_eq(c)
+        lam = 1e-9 * np.trace(H) / 6.0 + 1e-12
+        dx = -np.linalg.solve(H + lam * np.eye(6), g)
+        T = boxplus(T, dx)
+        new_d = max(dmin, min(dmax, 3.0 * k + 1.5 * L.voxel_size))
+        step_small = (np.linalg.norm(dx[:3]) < cfg.tol_translation_m
+                      and np.linalg.norm(dx[3:]) < cfg.tol_rotation_rad)
+        if step_small and new_d >= dmax * 0.999:
+            converged = True
+            dmax = new_d
+            break
+        dmax = new_d
+    return T, it, converged, dmax, (k if k is not None else dmax)
+
+
+def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, T0: np.ndarray,
+           cfg: ICPConfig):
+    T = np.asarray(T0, float).copy()
+    iters = 0
+    if S_coarse is not None and target.coarse is not None:
+        vc = target.coarse.voxel_size
+        T, n, _, _, _ = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
+                                      cfg.coarse_iterations, cfg)
+        iters += n
+    v = target.voxel_size
+    T, n, conv, dmax, k = _gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
+                                        1.5 * v, cfg.max_iterations, cfg)
+    return T, iters + n, conv, dmax, k
+
+
+# --------------------------------------------------------------------------------------------
+# covariance and determinability
+
+
+def _fmt_axis(a: np.ndarray) -> str:
+    a = a if a[np.argmax(np.abs(a))] >= 0 else -a
+    return "(" + ", ".join(f"{x:.2f}" for x in a + 0.0) + ")"
+
+
+def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig):
+    Ct, Cr = C[:3, :3], C[3:, 3:]
+    et, vt = np.linalg.eigh(Ct)
+    er, vr = np.linalg.eigh(Cr)
+    st = np.sqrt(np.maximum(et, 0))
+    sr = np.sqrt(np.maximum(er, 0))
+    metric = np.r_[st, sr * lever]
+    ref = float(np.sort(metric)[2])
+    weak = []
+    for i in range(3):
+        for kind, s, sm, ax in (("translation", st[i], st[i], vt[:, i]),
+                                ("rotation", sr[i], sr[i] * lever, vr[:, i])):
+            if sm > cfg.weak_ratio * ref and sm > cfg.weak_min_sigma_m:
+                if kind == "translation":
+                    txt = (f"translation along {_fmt_axis(ax)} weakly determined: sigma "
+                           f"{_fmt_len(s)} vs {_fmt_len(ref)} median")
+                else:
+                    txt = (f"rotation about {_fmt_axis(ax)} weakly determined: sigma "
+                           f"{np.degrees(s):.4f} deg ({_fmt_len(sm)} at {lever:.1f} m) vs {_fmt_len(ref)} median")
+                weak.append({"axis": (ax if ax[np.argmax(np.abs(ax))] >= 0 else -ax).tolist(), "kind": kind,
+                             "sigma": float(s), "sigma_metric_m": float(sm), "reference_m": ref, "text": txt})
+    weak.sort(key=lambda d: -d["sigma_metric_m"])
+    return weak
+
+
+def _fmt_len(x: float) -> str:
+    if x >= 1.0:
+        return f"{x:.2f} m" if x < 1e3 else "> 1 km (undetermined)"
+    if x >= 0.01:
+        return f"{x * 1e3:.0f} mm"
+    return f"{x * 1e3:.2f} mm"
+
+
+def _effective_count(q: np.ndarray, length: float) -> int:
+    if len(q) == 0:
+        return 0
+    return int(len(voxel_keys(q, length)))
+
+
+# --------------------------------------------------------------------------------------------
+# main entry
+
+
+def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarray,
+             config: ICPConfig | None = None, prior_cov: np.ndarray | None = None) -> RegistrationResult:
+    """Register source scan B (points in its own frame) to the target model A.
+
+    T_init: start value of ``T_target_source``.  prior_cov: 6x6 covariance of T_init (our
+    convention); enables the prior-consistency test.  Returns a :class:`RegistrationResult`; never
+    raises on bad data (a failure is a rejected result with reasons).
+    """
+    import time
+    t0 = time.perf_counter()
+    cfg = config or ICPConfig()
+    rng = np.random.default_rng(cfg.seed)
+    T_init = np.asarray(T_init, float)
+    src = np.asarray(source_points, float)
+    v = target.voxel_size
+    S = _samples(src, v, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+    Sc = None
+    if target.coarse is not None and cfg.coarse_factor > 0:
+        Sc = _samples(src, target.coarse.voxel_size, cfg.min_source_points,
+                      max(cfg.max_source_planarity, 0.06), cfg.max_samples, rng, False)
+    n_samples = len(S.p)
+    bad = np.full((6, 6), np.nan)
+    if n_samples < cfg.min_correspondences or len(target.fine.centroids) < 10:
+        return RegistrationResult(T_init.copy(), np.eye(6) * 1e6, False, "rejected",
+                                  [f"too few planar voxels: {n_samples} source samples, "
+                                   f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
+                                  n_samples=n_samples, time_s=time.perf_counter() - t0)
+    T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg)
+
+    # final correspondences and statistics
+    c = _correspond(S, target.fine, T, dmax, cfg, None)
+    H, g, J = _normal_eq(c)
+    ok = c.ok
+    n_corr = int(ok.sum())
+    r, w = c.r[ok], c.w[ok]
+    inl = np.abs(r) <= 3.0 * c.k
+    overlap = float(inl.sum()) / max(n_samples, 1)
+    rms = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("nan")
+    reasons_rej: list[str] = []
+    reasons_flag: list[str] = []
+
+    if n_corr < cfg.min_correspondences:
+        reasons_rej.append(f"too few correspondences: {n_corr} (minimum {cfg.min_correspondences})")
+        return RegistrationResult(T, bad if n_corr < 6 else np.eye(6) * 1e6, False, "rejected", reasons_rej,
+                                  overlap_fraction=overlap, n_correspondences=n_corr, n_samples=n_samples,
+                                  rms_m=rms, iterations=iters, converged=converged,
+                                  time_s=time.perf_counter() - t0)
+
+    sw = float(w.sum())
+    s0sq = float(np.sum(w * r * r) / max(sw - 6.0, 1.0))
+    qm = c.q[ok][inl] if inl.sum() > 6 else c.q[ok]
+    n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
+    inflation = max(float(inl.sum()) / n_eff, 1.0)
+    # covariance via eigen-decomposition (safe for singular H: undetermined -> huge variance)
+    eH, vH = np.linalg.eigh(H)
+    eH_floor = max(eH.max(), 1e-300) * 1e-14
+    Hinv = (vH / np.maximum(eH, eH_floor)) @ vH.T
+    C_text = s0sq * Hinv
+    C = inflation * C_text
+    C = 0.5 * (C + C.T)
+    lever = float(np.sqrt(np.mean(np.sum((qm - qm.mean(axis=0)) ** 2, axis=1))))
+    Sd = np.r_[np.ones(3), np.full(3, max(lever, 1e-3))]
+    Cs = C * np.outer(Sd, Sd)
+    ec = np.linalg.eigvalsh(Cs)
+    info_eig = np.sort(1.0 / np.maximum(ec, 1e-300))
+    cond = float(info_eig[-1] / max(info_eig[0], 1e-300))
+
+    # --- failure tests
+    if overlap < cfg.min_overlap:
+        reasons_rej.append(f"overlap too small: {overlap:.0%} of {n_samples} source voxels found a target "
+                           f"plane within {dmax:.3f} m (minimum {cfg.min_overlap:.0%})")
+    if not np.isfinite(rms) or rms > cfg.max_rms_factor * cfg.noise_m:
+        reasons_rej.append(f"residual RMS {rms * 1e3:.2f} mm is {rms / cfg.noise_m:.1f} x the configured noise "
+                           f"{cfg.noise_m * 1e3:.1f} mm (limit {cfg.max_rms_factor:.1f} x)")
+    if not converged:
+        reasons_rej.append(f"did not converge in {iters} iterations")
+    fs = float("nan")
+    if target.min_range_image is not None:
+        b, rs = _sph_bins(qm - target.sensor_origin)
+        rt = target.min_range_image[b]
+        seen = np.isfinite(rt)
+        if seen.any():
+            viol = rs[seen] < rt[seen] - cfg.freespace_margin_m
+            fs = float(viol.mean())
+            if fs > cfg.max_freespace_fraction:
+                reasons_rej.append(
+                    f"free-space conflict: {fs:.0%} of the matched source voxels lie in space the target "
+                    f"scanner saw through (more than {cfg.freespace_margin_m:.2f} m before its nearest "
+                    f"return; limit {cfg.max_freespace_fraction:.0%})")
+    chi2 = None
+    if prior_cov is not None:
+        d = delta(T, T_init)
+        Sig = np.asarray(prior_cov, float) + C
+        try:
+            chi2 = float(d @ np.linalg.solve(Sig, d))
+        except np.linalg.LinAlgError:
+            chi2 = float(d @ np.linalg.pinv(Sig) @ d)
+        if chi2 > cfg.prior_chi2:
+            reasons_flag.append(
+                f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f} (6 dof, p=0.999); "
+                f"moved {np.linalg.norm(d[:3]) * 1e3:.0f} mm and {np.degrees(np.linalg.norm(d[3:])):.2f} deg "
+                f"from the start")
+    jumps: list[dict] = []
+    if cfg.perturb_check and not reasons_rej:
+        Cinv_ok = C + np.diag(np.r_[np.full(3, (0.1 * cfg.noise_m) ** 2), np.full(3, 1e-10)])
+        for _ in range(cfg.perturb_runs):
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            a = rng.normal(size=3)
+            a /= np.linalg.norm(a)
+            dp = np.r_[u * cfg.perturb_translation_m, a * np.radians(cfg.perturb_rotation_deg)]
+            T2, *_ = _solve(S, Sc, target, boxplus(T, dp), cfg)
+            dd = delta(T2, T)
+            c2 = float(dd @ np.linalg.solve(2 * Cinv_ok, dd))
+            jumps.append({"start_offset": dp.tolist(), "delta": dd.tolist(), "chi2": c2})
+            if c2 > cfg.prior_chi2:
+                reasons_flag.append(
+                    f"jump on re-run from a start perturbed by {cfg.perturb_translation_m * 1e3:.0f} mm / "
+                    f"{cfg.perturb_rotation_deg:.1f} deg: converged {np.linalg.norm(dd[:3]) * 1e3:.2f} mm / "
+                    f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
+                break
+    weak = _determinability(C, max(lever, 1e-3), cfg)
+    reasons_flag.extend(wd["text"] for wd in weak)
+    if reasons_rej:
+        status = "rejected"
+    elif reasons_flag:
+        status = "flagged"
+    else:
+        status = "accepted"
+    return RegistrationResult(
+        T=T, covariance=C, accepted=status != "rejected", status=status, reasons=reasons_rej + reasons_flag,
+        overlap_fraction=overlap, n_correspondences=n_corr, n_samples=n_samples, rms_m=rms,
+        iterations=iters, converged=converged, information_eigenvalues=info_eig, weak_directions=weak,
+        condition_number=cond, lever_arm_m=lever, inflation=inflation, covariance_textbook=C_text,
+        freespace_fraction=fs, prior_chi2=chi2, perturb_jumps=jumps, time_s=time.perf_counter() - t0)

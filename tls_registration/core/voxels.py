@@ -1,0 +1,234 @@
+"""Voxel reduction of point clouds (the guide's 5.5 and Table 2).
+
+A cloud is cut into cubes of edge ``voxel_size``; every occupied voxel keeps the centroid, the
+number of points, the 3x3 covariance of its points and what follows from it: the normal (eigenvector
+of the smallest eigenvalue), the eigenvalues and the *planarity* measure ``lambda_min / sum(lambda)``
+(the "surface variation": 0 for points on a perfect plane, 1/3 for an isotropic blob).
+
+Voxel keys are int64 numbers that pack the three integer cell indices (21 bits each, offset 2**20),
+so the same cell has the same key in every cloud expressed in the same frame with the same voxel
+size; key sets are what :mod:`tls_registration.core.overlap` intersects.
+
+Everything is vectorised numpy (one sort of the keys, then ``np.add.reduceat``); 1 M points take
+roughly 0.1-0.2 s on one core.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "VoxelSizes", "PRESETS", "preset_voxel_size", "auto_voxel_size", "voxel_indices", "pack_keys",
+    "unpack_keys", "voxel_keys", "VoxelCloud", "reduce",
+]
+
+_BITS = 21
+_OFF = 1 << (_BITS - 1)          # indices in [-2**20, 2**20): +-52 km at 5 cm, +-524 km at 0.5 m
+_MASK = (1 << _BITS) - 1
+
+
+class VoxelSizes:
+    """Voxel edge lengths (m) of the guide's Table 2 ("proven useful in practice")."""
+
+    small_interior = 0.05
+    large_interior = 0.10
+    urban_outdoor = 0.25
+    outer_urban = 0.50
+
+
+PRESETS: dict[str, float] = {
+    "small_interior": VoxelSizes.small_interior,
+    "large_interior": VoxelSizes.large_interior,
+    "urban_outdoor": VoxelSizes.urban_outdoor,
+    "outer_urban": VoxelSizes.outer_urban,
+}
+
+
+def preset_voxel_size(name: str) -> float:
+    """Voxel size of a Table 2 scene preset (``small_interior``, ``large_interior``, ...)."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown scene preset {name!r}; known: {', '.join(PRESETS)}") from None
+
+
+def auto_voxel_size(points: np.ndarray, origin: np.ndarray | None = None) -> float:
+    """Pick a Table 2 voxel size from the extent of a scan.
+
+    The extent is the 90th percentile of the horizontal distance of the points from the scanner
+    (``origin``, default the frame origin, i.e. a scan in its own frame).  Up to 8 m: small interior
+    (5 cm); up to 25 m: large interior (10 cm); up to 80 m: urban outdoor (25 cm); beyond: outer
+    urban (50 cm).  These breakpoints are ours (the guide only says sizes depend "roughly on the
+    laser scan range").
+    """
+    pts = np.asarray(points, dtype=float)
+    if len(pts) == 0:
+        return VoxelSizes.small_interior
+    if len(pts) > 200_000:
+        pts = pts[:: len(pts) // 100_000]
+    o = np.zeros(3) if origin is None else np.asarray(origin, float)
+    d = np.hypot(pts[:, 0] - o[0], pts[:, 1] - o[1])
+    r90 = float(np.percentile(d, 90))
+    if r90 <= 8.0:
+        return VoxelSizes.small_interior
+    if r90 <= 25.0:
+        return VoxelSizes.large_interior
+    if r90 <= 80.0:
+        return VoxelSizes.urban_outdoor
+    return VoxelSizes.outer_urban
+
+
+def voxel_indices(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """(N, 3) int64 cell indices ``floor(p / voxel_size)``."""
+    return np.floor(np.asarray(points, dtype=float) / float(voxel_size)).astype(np.int64)
+
+
+def pack_keys(idx: np.ndarray) -> np.ndarray:
+    """Pack (N, 3) int cell indices into int64 keys."""
+    idx = np.asarray(idx, dtype=np.int64) + _OFF
+    if idx.size and (idx.min() < 0 or idx.max() > _MASK):
+        raise ValueError("voxel index out of the packable range (+-2**20 cells); use a larger voxel size")
+    return (idx[:, 0] << (2 * _BITS)) | (idx[:, 1] << _BITS) | idx[:, 2]
+
+
+def unpack_keys(keys: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`pack_keys`: (N, 3) int64 cell indices."""
+    k = np.asarray(keys, dtype=np.int64)
+    out = np.empty((len(k), 3), dtype=np.int64)
+    out[:, 0] = (k >> (2 * _BITS)) & _MASK
+    out[:, 1] = (k >> _BITS) & _MASK
+    out[:, 2] = k & _MASK
+    return out - _OFF
+
+
+def voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Unique sorted int64 keys of the voxels occupied by ``points``."""
+    if len(points) == 0:
+        return np.empty(0, dtype=np.int64)
+    return np.unique(pack_keys(voxel_indices(points, voxel_size)))
+
+
+@dataclass
+class VoxelCloud:
+    """A voxel-reduced cloud; all arrays have one row per occupied voxel, sorted by key.
+
+    keys: int64 packed cell keys.  centroids: (M, 3) mean of the points.  counts: (M,) points per voxel.
+    covariances: (M, 3, 3) point covariance (population, /n).  eigenvalues: (M, 3) ascending.
+    normals: (M, 3) unit eigenvector of the smallest eigenvalue (sign: towards ``viewpoint`` if one was
+    given, else arbitrary).  planarity: (M,) lambda_min / sum(lambda) (0 = planar; NaN-free, 1/3 for
+    voxels with fewer than 3 points, which have no defined normal).
+    """
+
+    voxel_size: float
+    keys: np.ndarray
+    centroids: np.ndarray
+    counts: np.ndarray
+    covariances: np.ndarray
+    eigenvalues: np.ndarray
+    normals: np.ndarray
+    planarity: np.ndarray
+
+    def __len__(self) -> int:
+        return int(len(self.keys))
+
+    def select(self, mask: np.ndarray) -> "VoxelCloud":
+        """The voxels where ``mask`` is true."""
+        return VoxelCloud(self.voxel_size, self.keys[mask], self.centroids[mask], self.counts[mask],
+                          self.covariances[mask], self.eigenvalues[mask], self.normals[mask],
+                          self.planarity[mask])
+
+    def planar(self, min_count: int = 5, max_planarity: float = 0.05) -> np.ndarray:
+        """Mask of voxels that represent a plane well enough to serve as a point-to-plane target."""
+        return (self.counts >= min_count) & (self.planarity <= max_planarity)
+
+
+def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None) -> VoxelCloud:
+    """Voxel-reduce ``points`` (N, 3) at ``voxel_size`` (m): per voxel centroid, count, covariance,
+    normal and planarity (see :class:`VoxelCloud`).
+
+    Second moments are accumulated relative to each voxel's corner, so there is no cancellation even
+    for coordinates of kilometres.  ``viewpoint`` (e.g. the scanner origin) orients the normals
+    towards it.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    v = float(voxel_size)
+    if v <= 0:
+        raise ValueError("voxel_size must be positive")
+    if len(pts) == 0:
+        z3 = np.empty((0, 3))
+        return VoxelCloud(v, np.empty(0, np.int64), z3, np.empty(0, np.int64), np.empty((0, 3, 3)),
+                          z3.copy(), z3.copy(), np.empty(0))
+    idx = voxel_indices(pts, v)
+    keys = pack_keys(idx)
+    order = np.argsort(keys)
+    ks = keys[order]
+    first = np.r_[True, ks[1:] != ks[:-1]]
+    start = np.flatnonzero(first)
+    ukeys = ks[start]
+    m = len(ukeys)
+    group = np.empty(len(ks), dtype=np.int64)
+    group[order] = np.cumsum(first) - 1
+    counts = np.bincount(group, minlength=m)
+    # local coordinates inside the voxel (0..v): no loss of precision in the moments
+    loc = pts - idx * v
+    x, y, z = loc[:, 0], loc[:, 1], loc[:, 2]
+    n = counts.astype(np.float64)
+
+    def s(w):
+        return np.bincount(group, weights=w, minlength=m) / n
+
+    mean = np.stack([s(x), s(y), s(z)], axis=1)
+    cov = np.empty((m, 3, 3))
+    cov[:, 0, 0] = s(x * x) - mean[:, 0] ** 2
+    cov[:, 0, 1] = cov[:, 1, 0] = s(x * y) - mean[:, 0] * mean[:, 1]
+    cov[:, 0, 2] = cov[:, 2, 0] = s(x * z) - mean[:, 0] * mean[:, 2]
+    cov[:, 1, 1] = s(y * y) - mean[:, 1] ** 2
+    cov[:, 1, 2] = cov[:, 2, 1] = s(y * z) - mean[:, 1] * mean[:, 2]
+    cov[:, 2, 2] = s(z * z) - mean[:, 2] ** 2
+    centroids = unpack_keys(ukeys) * v + mean
+    evals, normals = _sym3_eig_min(cov)
+    tot = evals.sum(axis=1)
+    planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
+    planarity[counts < 3] = 1.0 / 3.0
+    if viewpoint is not None:
+        vp = np.asarray(viewpoint, float)
+        flip = np.einsum("ij,ij->i", normals, vp - centroids) < 0
+        normals[flip] *= -1.0
+    return VoxelCloud(v, ukeys, centroids, counts, cov, evals, normals, planarity)
+
+
+def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and the eigenvector of the smallest eigenvalue of many symmetric 3x3
+    matrices, closed form (trigonometric solution; ~10x faster than ``np.linalg.eigh`` on stacks)."""
+    a00, a11, a22 = A[:, 0, 0], A[:, 1, 1], A[:, 2, 2]
+    a01, a02, a12 = A[:, 0, 1], A[:, 0, 2], A[:, 1, 2]
+    q = (a00 + a11 + a22) / 3.0
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+    p = np.sqrt(p2 / 6.0)
+    ok = p > 1e-300
+    ps = np.where(ok, p, 1.0)
+    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
+    r = np.clip(det / (2.0 * ps ** 3), -1.0, 1.0)
+    phi = np.arccos(r) / 3.0
+    l_max = q + 2.0 * p * np.cos(phi)
+    l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    l_mid = 3.0 * q - l_max - l_min
+    evals = np.stack([l_min, l_mid, l_max], axis=1)
+    evals[~ok] = q[~ok, None]
+    evals = np.maximum(evals, 0.0)
+    # null vector of A - l_min I: the largest cross product of two of its rows
+    r0 = np.stack([a00 - l_min, a01, a02], axis=1)
+    r1 = np.stack([a01, a11 - l_min, a12], axis=1)
+    r2 = np.stack([a02, a12, a22 - l_min], axis=1)
+    c = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=1)
+    nn = np.einsum("mki,mki->mk", c, c)
+    best = np.argmax(nn, axis=1)
+    vec = c[np.arange(len(A)), best]
+    norm = np.sqrt(nn[np.arange(len(A)), best])
+    good = norm > 0
+    vec[good] /= norm[good, None]
+    vec[~good] = (0.0, 0.0, 1.0)
+    return evals, vec
