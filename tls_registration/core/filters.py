@@ -1,0 +1,451 @@
+"""Scan ingest filters (the guide's section 3.3), ROS-free and vectorised.
+
+``apply_filters(scan, config, registered_neighbours)`` runs, in this order, each filter
+individually enable-able in :class:`FilterConfig`:
+
+1. ``invalid``        NaN / inf coordinates and zero-range points.
+2. ``range_gate``     points nearer than ``min_range_m`` (default 0.5 m; 1.8 m removes a robot
+                      carriage, guide Fig. 13) or farther than ``max_range_m`` (off by default).
+3. ``reflectance``    points below ``reflectance_min_db`` (default -25 dB: deliberately low so that
+                      black surfaces survive, guide Fig. 10); an upper threshold is off by default so
+                      retro-reflective targets (> 0 dB) are kept.  Needs the ``reflectance`` attribute.
+4. ``deviation``      pulse-shape deviation above ``deviation_max`` (mixed signals).  Needs the
+                      ``deviation`` attribute.
+5. ``mixed_pixels``   mixed pixels found by geometry (for scans without a deviation field, or in
+                      addition to it): along a row or a column of the range image a run of 1..
+                      ``mixed_max_run`` pixels lies strictly *between* the ranges of its two
+                      neighbours, with a jump to each that is large compared with the smoothness of
+                      the surfaces on either side.  Organised scans use ``ring``/``column``; an
+                      unorganised scan is re-gridded from its azimuth / elevation (angular step
+                      estimated from the point count over the covered angular area).
+6. ``flying_points``  isolated points: range-normalised statistical outlier removal (mean distance to
+                      the k nearest neighbours, cKDTree, divided by the range = an angular spacing),
+                      removed when above ``flying_factor`` x the median.  Above
+                      ``flying_max_points`` points (cost gate) the same question is answered on the
+                      range image instead: a point whose 8 grid neighbours all differ in range by
+                      more than the gap is isolated (O(N), vectorised).
+7. ``moving_objects`` points lying in the free space of an overlapping registered scan: that scan saw
+                      *through* the place (its range image, binned in azimuth / elevation with a 3x3
+                      minimum for conservativeness, holds a clearly longer range in the same
+                      direction).  Empty bins are "unknown" and never remove anything.  A neighbour
+                      that would remove more than ``moving_max_fraction`` of the scan is ignored
+                      (probably misregistered) and counted in ``filter_report['moving_neighbours_ignored']``.
+
+``scan.filter_report`` gets ``{filter name: points removed}`` for every filter (0 when disabled or
+when the needed attribute is missing).  A scan with no point left is marked FAILED with the reason.
+
+Speed: filters 1-5 are a few vector operations each (20 M points in a few seconds on 2 cores).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .scan import Scan, ScanStatus
+
+__all__ = ["FilterConfig", "FILTER_NAMES", "apply_filters", "filter_masks", "range_image_from_grid",
+           "regrid_unorganised"]
+
+FILTER_NAMES = ("invalid", "range_gate", "reflectance", "deviation", "mixed_pixels", "flying_points",
+                "moving_objects")
+
+
+@dataclass
+class FilterConfig:
+    """Settings of the ingest filters (all lengths in metres, angles in degrees).
+
+    Defaults are chosen to remove little that is real: a low reflectance floor, no upper
+    reflectance limit, a range gate of 0.5 m (set ``min_range_m=1.8`` for a robot carriage).
+    """
+
+    # 1. invalid
+    invalid: bool = True
+    min_valid_range_m: float = 1e-6          # below this a point is "zero range"
+    # 2. range gate
+    range_gate: bool = True
+    min_range_m: float = 0.5
+    max_range_m: float | None = None         # None: no far limit
+    # 3. reflectance (dB)
+    reflectance: bool = True
+    reflectance_min_db: float | None = -25.0  # careful: dark surfaces reach about -20 dB
+    reflectance_max_db: float | None = None  # None keeps retro-reflectors / glass (> 0 dB)
+    # 4. pulse-shape deviation
+    deviation: bool = True
+    deviation_max: float = 10.0              # larger deviation -> mixed signal (scanner units)
+    # 5. mixed pixels by geometry
+    mixed_pixels: bool = True
+    mixed_gap_m: float = 0.03                # min distance of a mixed point to each neighbour surface
+    mixed_gap_rel: float = 0.003             # ... or this fraction of the range, whichever is larger
+    mixed_smooth_ratio: float = 3.5          # gap must exceed ratio x the step on either smooth side
+    mixed_max_run: int = 2                   # runs of up to this many mixed pixels between surfaces
+    # 6. flying points
+    flying_points: bool = True
+    flying_k: int = 8
+    flying_factor: float = 5.0               # x median of (mean k-NN distance / range)
+    flying_gap_m: float = 0.05               # grid path: range difference to every grid neighbour
+    flying_gap_rel: float = 0.01
+    flying_max_points: int = 3_000_000       # above: grid path instead of cKDTree (cost gate)
+    # 7. moving objects
+    moving_objects: bool = True
+    moving_bin_deg: float = 0.25             # range-image bin of the other scan
+    moving_margin_m: float = 0.15            # other scan's range must be longer by this ...
+    moving_margin_rel: float = 0.02          # ... or this fraction of the range
+    moving_max_range_m: float | None = None  # ignore neighbour returns beyond (None: no limit)
+    moving_max_fraction: float = 0.2         # a neighbour removing more is ignored
+    moving_max_other_points: int = 4_000_000  # other scans are randomly thinned to this
+    seed: int = 0
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "FilterConfig":
+        """Build from a (YAML) dict; unknown keys raise ``ValueError`` naming them."""
+        d = dict(d or {})
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ValueError(f"unknown filter settings: {', '.join(unknown)}")
+        return cls(**d)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+# --------------------------------------------------------------------------------------------- grid
+
+def range_image_from_grid(ring: np.ndarray, column: np.ndarray, values: np.ndarray,
+                          shape: tuple[int, int] | None = None, fill=np.nan) -> np.ndarray:
+    """Dense (rows, cols) image of ``values`` at (ring, column); missing cells get ``fill``."""
+    ring = np.asarray(ring, dtype=np.int64)
+    column = np.asarray(column, dtype=np.int64)
+    if shape is None:
+        shape = (int(ring.max()) + 1 if ring.size else 0, int(column.max()) + 1 if column.size else 0)
+    img = np.full(shape, fill, dtype=np.float64)
+    img[ring, column] = values
+    return img
+
+
+def regrid_unorganised(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """(ring, column, shape) for an unorganised single-setup scan from its azimuth / elevation.
+
+    The angular step is estimated as sqrt(covered angular area / N) with the area counted in 1 deg
+    cells; the lattice phase is the circular mean of the fractional bin positions.  Several points in
+    one cell keep their index (the grid filters then see only the last one written, the others are
+    simply never flagged by grid tests).
+    """
+    n = len(points)
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), (0, 0)
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    az = np.degrees(np.arctan2(y, x)) + 180.0
+    el = np.degrees(np.arctan2(z, np.hypot(x, y))) + 90.0
+    coarse = np.unique((np.floor(el).astype(np.int64) * 361) + np.floor(az).astype(np.int64))
+    area = float(coarse.size)
+    step = max(np.sqrt(area / n), 1e-4)
+
+    def phase(a):
+        f = a / step
+        ang = 2 * np.pi * (f - np.floor(f))
+        s = ang[:: max(1, n // 200_000)]
+        mean = np.arctan2(np.sin(s).mean(), np.cos(s).mean()) / (2 * np.pi)
+        return mean
+
+    col = np.round(az / step - phase(az)).astype(np.int64)
+    row = np.round(el / step - phase(el)).astype(np.int64)
+    col -= col.min()
+    row -= row.min()
+    return row, col, (int(row.max()) + 1, int(col.max()) + 1)
+
+
+def _shift(img: np.ndarray, k: int, axis: int) -> np.ndarray:
+    """out[i] = img[i + k] along axis, NaN outside."""
+    out = np.full_like(img, np.nan)
+    n = img.shape[axis]
+    if abs(k) >= n:
+        return out
+    src = [slice(None)] * 2
+    dst = [slice(None)] * 2
+    if k >= 0:
+        src[axis] = slice(k, n)
+        dst[axis] = slice(0, n - k)
+    else:
+        src[axis] = slice(0, n + k)
+        dst[axis] = slice(-k, n)
+    out[tuple(dst)] = img[tuple(src)]
+    return out
+
+
+def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
+    """Boolean image of mixed pixels in range image R (NaN = no return)."""
+    flag = np.zeros(R.shape, dtype=bool)
+    gap = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * np.nan_to_num(R, nan=0.0))
+    with np.errstate(invalid="ignore"):
+        for axis in (0, 1):
+            if R.shape[axis] < 3:
+                continue
+            for L in range(1, max(1, cfg.mixed_max_run) + 1):
+                left = _shift(R, -1, axis)
+                right = _shift(R, L, axis)
+                lo = np.fmin(left, right)
+                hi = np.fmax(left, right)
+                ok = np.isfinite(left) & np.isfinite(right)
+                inner_min = np.full(R.shape, np.inf)
+                run_ok = ok.copy()
+                for j in range(L):
+                    rj = _shift(R, j, axis) if j else R
+                    gj = _shift(gap, j, axis) if j else gap
+                    dmin = np.fmin(rj - lo, hi - rj)
+                    run_ok &= np.isfinite(rj) & (dmin > gj)
+                    inner_min = np.fmin(inner_min, dmin)
+                if not run_ok.any():
+                    continue
+                left2 = _shift(R, -2, axis)
+                right2 = _shift(R, L + 1, axis)
+                s = np.fmax(np.nan_to_num(np.abs(left - left2), nan=0.0),
+                            np.nan_to_num(np.abs(right2 - right), nan=0.0))
+                run_ok &= inner_min > cfg.mixed_smooth_ratio * s
+                for j in range(L):
+                    flag |= _shift(run_ok.astype(np.float64), -j, axis) == 1.0 if j else run_ok
+    return flag
+
+
+def _isolated_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
+    """Pixels whose 8 grid neighbours all differ in range by more than the flying gap (or are empty)."""
+    gap = np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * np.nan_to_num(R, nan=0.0))
+    close = np.zeros(R.shape, dtype=bool)
+    has_nb = np.zeros(R.shape, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                if dr == 0 and dc == 0:
+                    continue
+                nb = _shift(_shift(R, dr, 0), dc, 1) if dr else _shift(R, dc, 1)
+                fin = np.isfinite(nb)
+                has_nb |= fin
+                close |= fin & (np.abs(nb - R) <= gap)
+    return np.isfinite(R) & has_nb & ~close
+
+
+def _grid_of(scan: Scan, alive: np.ndarray, pts: np.ndarray):
+    """(ring, column, shape) for the alive points (organised or re-gridded)."""
+    a = scan.attributes
+    if "ring" in a and "column" in a:
+        ring = np.asarray(a["ring"])[alive].astype(np.int64)
+        col = np.asarray(a["column"])[alive].astype(np.int64)
+        shape = scan.grid_shape
+        if shape is None or (ring.size and (ring.max() >= shape[0] or col.max() >= shape[1])):
+            shape = (int(ring.max()) + 1, int(col.max()) + 1) if ring.size else (0, 0)
+        if ring.size and (ring.min() < 0 or col.min() < 0):
+            ring = ring - ring.min()
+            col = col - col.min()
+            shape = (int(ring.max()) + 1, int(col.max()) + 1)
+        return ring, col, shape, True
+    ring, col, shape = regrid_unorganised(pts)
+    return ring, col, shape, False
+
+
+def _grid_flags(ring, col, shape, r, fn, cfg) -> np.ndarray:
+    if r.size == 0 or shape[0] == 0 or shape[1] == 0:
+        return np.zeros(r.size, dtype=bool)
+    R = range_image_from_grid(ring, col, r, shape)
+    # cells holding more than one point: only the written one is tested (others never flagged)
+    written = R[ring, col] == r
+    return fn(R, cfg)[ring, col] & written
+
+
+# ------------------------------------------------------------------------------------------ filters
+
+def _flying_tree(pts: np.ndarray, r: np.ndarray, cfg: FilterConfig) -> np.ndarray:
+    from scipy.spatial import cKDTree
+
+    n = len(pts)
+    k = min(cfg.flying_k, n - 1)
+    if k < 1:
+        return np.zeros(n, dtype=bool)
+    tree = cKDTree(pts)
+    d, _ = tree.query(pts, k=k + 1, workers=-1)
+    score = d[:, 1:].mean(axis=1) / np.maximum(r, 1e-3)
+    med = float(np.median(score))
+    if not np.isfinite(med) or med <= 0:
+        return np.zeros(n, dtype=bool)
+    return score > cfg.flying_factor * med
+
+
+def _sph(pts: np.ndarray):
+    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    rxy = np.hypot(x, y)
+    r = np.hypot(rxy, z)
+    az = np.degrees(np.arctan2(y, x)) + 180.0           # [0, 360]
+    el = np.degrees(np.arctan2(z, rxy)) + 90.0          # [0, 180]
+    return r, az, el
+
+
+def _moving_one(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarray,
+                cfg: FilterConfig, rng: np.random.Generator) -> np.ndarray:
+    """Points of this scan in the free space seen by the other scan."""
+    from scipy.ndimage import minimum_filter
+
+    other = np.asarray(other, dtype=np.float64)
+    other = other[np.isfinite(other).all(axis=1)]
+    if len(other) == 0 or len(pts_this) == 0:
+        return np.zeros(len(pts_this), dtype=bool)
+    if len(other) > cfg.moving_max_other_points:
+        other = other[rng.choice(len(other), cfg.moving_max_other_points, replace=False)]
+    ro, azo, elo = _sph(other)
+    keep = ro > 1e-6
+    if cfg.moving_max_range_m is not None:
+        keep &= ro <= cfg.moving_max_range_m
+    ro, azo, elo = ro[keep], azo[keep], elo[keep]
+    if ro.size == 0:
+        return np.zeros(len(pts_this), dtype=bool)
+    # bins no finer than 1.5 x the other scan's angular step (area covered / points), so that
+    # a bin without a return means "not seen", not "between two beams"
+    covered = np.unique(np.floor(elo).astype(np.int64) * 361 + np.floor(azo).astype(np.int64)).size
+    b = max(float(cfg.moving_bin_deg), 1.5 * np.sqrt(covered / ro.size))
+    na, ne = int(np.ceil(360.0 / b)) + 1, int(np.ceil(180.0 / b)) + 1
+    img = np.full(ne * na, np.inf)
+    np.minimum.at(img, (elo / b).astype(np.int64) * na + (azo / b).astype(np.int64), ro)
+    img = img.reshape(ne, na)
+    known = np.isfinite(img)
+    # 3x3 minimum (azimuth wraps) so an edge of the other scan's view never reports free space
+    mn = minimum_filter(img, size=3, mode=("nearest", "wrap"))
+    # this scan's points in the other scan's frame
+    R = T_this_other[:3, :3]
+    t = T_this_other[:3, 3]
+    p_o = (pts_this - t) @ R                              # = R^T (p - t)
+    rp, azp, elp = _sph(p_o)
+    ie = np.clip((elp / b).astype(np.int64), 0, ne - 1)
+    ia = np.clip((azp / b).astype(np.int64), 0, na - 1)
+    seen = mn[ie, ia]
+    margin = np.maximum(cfg.moving_margin_m, cfg.moving_margin_rel * rp)
+    return known[ie, ia] & np.isfinite(seen) & (seen > rp + margin)
+
+
+def filter_masks(scan: Scan, config: FilterConfig | dict | None = None,
+                 registered_neighbours=None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """Per-filter removal masks over the *input* points (each point removed by at most one filter:
+    the first in order that removes it), plus extra report entries."""
+    cfg = config if isinstance(config, FilterConfig) else FilterConfig.from_dict(config)
+    pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3)
+    n = len(pts)
+    masks = {name: np.zeros(n, dtype=bool) for name in FILTER_NAMES}
+    extra: dict[str, int] = {}
+    if n == 0:
+        return masks, extra
+    alive = np.ones(n, dtype=bool)
+
+    def remove(name, idx_mask_full):
+        m = idx_mask_full & alive
+        masks[name] = m
+        alive[m] = False
+
+    finite = np.isfinite(pts).all(axis=1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        r = np.sqrt(np.einsum("ij,ij->i", pts, pts))
+    if cfg.invalid:
+        remove("invalid", ~finite | ~(r > cfg.min_valid_range_m))
+    else:
+        # the geometric filters cannot work on NaN; they simply never flag them
+        pass
+    r_ok = np.where(np.isfinite(r), r, 0.0)
+
+    if cfg.range_gate:
+        m = r_ok < cfg.min_range_m
+        if cfg.max_range_m is not None:
+            m |= r_ok > cfg.max_range_m
+        remove("range_gate", m & finite)
+
+    a = scan.attributes
+    if cfg.reflectance and "reflectance" in a:
+        refl = np.asarray(a["reflectance"], dtype=np.float32)
+        m = np.zeros(n, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            if cfg.reflectance_min_db is not None:
+                m |= refl < cfg.reflectance_min_db      # NaN reflectance: unknown, kept
+            if cfg.reflectance_max_db is not None:
+                m |= refl > cfg.reflectance_max_db
+        remove("reflectance", m)
+
+    if cfg.deviation and "deviation" in a:
+        dev = np.asarray(a["deviation"], dtype=np.float32)
+        with np.errstate(invalid="ignore"):
+            remove("deviation", dev > cfg.deviation_max)
+
+    geo_alive = alive & finite
+    grid = None
+    if cfg.mixed_pixels or (cfg.flying_points and geo_alive.sum() > cfg.flying_max_points):
+        idx = np.flatnonzero(geo_alive)
+        grid = _grid_of(scan, geo_alive, pts[idx])
+
+    if cfg.mixed_pixels:
+        idx = np.flatnonzero(alive & finite)
+        if idx.size:
+            ring, col, shape, _ = grid
+            # grid was built for geo_alive; nothing removed since, so idx matches
+            f = _grid_flags(ring, col, shape, r_ok[idx], _mixed_image, cfg)
+            m = np.zeros(n, dtype=bool)
+            m[idx[f]] = True
+            remove("mixed_pixels", m)
+
+    if cfg.flying_points:
+        idx = np.flatnonzero(alive & finite)
+        if idx.size > 1:
+            m = np.zeros(n, dtype=bool)
+            if idx.size <= cfg.flying_max_points:
+                f = _flying_tree(pts[idx], r_ok[idx], cfg)
+            else:
+                ring, col, shape, _ = grid
+                sel = alive[np.flatnonzero(geo_alive)]
+                f = _grid_flags(ring[sel], col[sel], shape, r_ok[idx], _isolated_image, cfg)
+            m[idx[f]] = True
+            remove("flying_points", m)
+
+    if cfg.moving_objects and registered_neighbours:
+        idx = np.flatnonzero(alive & finite)
+        rng = np.random.default_rng(cfg.seed)
+        m_any = np.zeros(idx.size, dtype=bool)
+        ignored = 0
+        for T_this_other, other_points in registered_neighbours:
+            f = _moving_one(pts[idx], np.asarray(T_this_other, dtype=np.float64), other_points, cfg, rng)
+            if idx.size and f.mean() > cfg.moving_max_fraction:
+                ignored += 1
+                continue
+            m_any |= f
+        m = np.zeros(n, dtype=bool)
+        m[idx[m_any]] = True
+        remove("moving_objects", m)
+        extra["moving_neighbours_ignored"] = ignored
+    return masks, extra
+
+
+def apply_filters(scan: Scan, config: FilterConfig | dict | None = None,
+                  registered_neighbours=None) -> Scan:
+    """Filtered copy of ``scan`` (attributes follow, grid_shape kept) with ``filter_report`` filled.
+
+    registered_neighbours: optional list of ``(T_this_other, other_points)``: a 4x4 mapping the
+    other scan's coordinates into this scan's frame and the other scan's (N, 3) points in its own
+    frame; used by the moving-object filter only.
+    """
+    n = len(scan.points) if scan.points is not None else 0
+    pts = np.asarray(scan.points if scan.points is not None else np.zeros((0, 3)),
+                     dtype=np.float64).reshape(-1, 3)
+    scan_in = dataclasses.replace(scan, points=pts)
+    masks, extra = filter_masks(scan_in, config, registered_neighbours)
+    removed = np.zeros(n, dtype=bool)
+    for m in masks.values():
+        removed |= m
+    keep = ~removed
+    out = Scan(index=scan.index, stamp_ns=scan.stamp_ns, points=pts[keep], frame_id=scan.frame_id,
+               attributes={k: np.asarray(v)[keep] for k, v in scan.attributes.items()
+                           if np.ndim(v) >= 1 and len(v) == n},
+               status=scan.status, reason=scan.reason, grid_shape=scan.grid_shape)
+    report = dict(scan.filter_report)
+    report.update({name: int(m.sum()) for name, m in masks.items()})
+    report.update(extra)
+    out.filter_report = report
+    if n == 0:
+        out.fail("empty scan: no points received")
+    elif len(out) == 0:
+        parts = ", ".join(f"{k} {v}" for k, v in report.items() if v and k in FILTER_NAMES)
+        out.fail(f"all {n} points removed by the filters ({parts})")
+    return out
