@@ -1,0 +1,26 @@
+# Parameters for the "large_interior" scene preset (guide Table 2: 0.10 m voxels).
+# One file serves every node (/** applies to all) and the offline command:
+#   tls-registration run --params config/large_interior.yaml
+#   scan_ingest --ros-args --params-file config/large_interior.yaml
+# ROS parameter types are strict: write floats with a decimal point (20.0, not 20).
+/**:
+  ros__parameters:
+    scene_preset: large_interior
+    voxel_size: 0.10            # m, reduction voxel for registration (Table 2)
+    map_voxel_size: 0.2        # m, merged map on /tls/map
+    max_points: 60000000      # larger scans get a failed status (split them into chunks)
+    filters:                  # guide 3.3; see core/filters.py FilterConfig for all settings
+      min_range_m: 0.5        # range gate; 1.8 removes a robot carriage (guide Fig. 13)
+      reflectance_min_db: -25.0   # careful: dark surfaces reach about -20 dB
+      deviation_max: 10.0     # pulse-shape deviation above this = mixed signal
+      moving_objects: false   # needs registered neighbours (done in the ICP node when enabled)
+    icp:                      # core/icp.py ICPConfig; lengths of the preset scale with the voxel
+      preset: large_interior
+    network:
+      max_neighbours: 3       # register each new scan against this many overlapping scans
+      min_shared_fraction: 0.05
+    adjustment:
+      datum: first            # first | free | control
+      snooping: true          # Baarda data snooping, one blunder at a time
+      alpha0: 0.001           # w-test significance (critical value 3.29)
+      stationing_limit_mm: 10.0   # required stationing accuracy (display colours, warnings)

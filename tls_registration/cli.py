@@ -1,0 +1,211 @@
+"""tls-registration: the command line.
+
+  tls-registration process BAG --out DIR [--params FILE] [--priors FILE]   offline, one process, deterministic
+  tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R]   the node graph as separate processes
+  tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N]
+  tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
+  tls-registration demo                                                     run the bundled demo bag and evaluate
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO_BAG = REPO / "bags" / "demo_two_rooms.mcap"
+DEMO_PARAMS = REPO / "config" / "small_interior.yaml"
+
+
+def _default_params() -> Path | None:
+    if DEMO_PARAMS.exists():
+        return DEMO_PARAMS
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return Path(get_package_share_directory("tls_registration")) / "config" / "small_interior.yaml"
+    except Exception:
+        return None
+
+
+def cmd_process(a) -> int:
+    from .core.pipeline import process_bag
+    summary = process_bag(a.bag, a.out, params_file=a.params, priors_file=a.priors, progress=not a.quiet)
+    print(json.dumps(summary, indent=1))
+    return 0 if summary.get("ok", True) else 1
+
+
+def count_scans(bag) -> int:
+    from .io.bags import BagReader
+    return sum(1 for _ in BagReader(bag, ["/scanner/points"]))
+
+
+def wait_for_results(out: Path, n_scans: int, timeout: float, graph=None) -> bool:
+    """Wait until poses.json lists ``n_scans`` scans with a final status (none pending)."""
+    deadline = time.monotonic() + timeout
+    poses = out / "poses.json"
+    while time.monotonic() < deadline:
+        if poses.exists():
+            try:
+                d = json.loads(poses.read_text())
+                done = [s for s in d["scans"] if s["status"] != "pending"]
+                if len(d["scans"]) >= n_scans and len(done) >= n_scans and d.get("final", True):
+                    return True
+            except (ValueError, KeyError):
+                pass
+        if graph is not None and len(graph.alive()) < 4:
+            print(f"nodes exited early: alive {graph.alive()}", file=sys.stderr)
+            return False
+        time.sleep(0.25)
+    return False
+
+
+def cmd_run(a) -> int:
+    from .launcher import GRAPH, Graph, graph_env
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for f in ("poses.json", "registrations.json"):
+        (out / f).unlink(missing_ok=True)
+    params = a.params or _default_params()
+    domain = a.domain_id if a.domain_id is not None else (os.getpid() % 200) + 20
+    g = Graph(graph_env(domain), log_dir=out / "logs")
+    print(f"starting the graph on ROS_DOMAIN_ID={domain} "
+          f"(discovery {g.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}), params {params}, logs in {out / 'logs'}")
+    if a.record:
+        g.start("mcap_recorder", params={"output": str(out / "session.mcap")})
+    for name in GRAPH:
+        extra = {"output_dir": str(out)} if name == "block_adjuster" else {}
+        g.start(name, params_file=params, params=extra)
+    ok = True
+    try:
+        if a.bag:
+            n = count_scans(a.bag)
+            print(f"replaying {a.bag} ({n} scans) at rate {a.rate}")
+            p = g.start("bag_player", params={"bag": str(Path(a.bag).resolve()), "rate": float(a.rate),
+                                             "wait_for_subscribers": 2 if a.record else 1, "wait_timeout_s": 30.0})
+            t0 = time.monotonic()
+            last = -1
+            while p.proc.poll() is None:
+                time.sleep(0.5)
+                k = _progress(out)
+                if k != last:
+                    print(f"  {time.monotonic() - t0:6.1f} s  {k}/{n} scans done", flush=True)
+                    last = k
+            ok = wait_for_results(out, n, a.timeout, g)
+            print(f"  {time.monotonic() - t0:6.1f} s  {_progress(out)}/{n} scans done" + ("" if ok else " (timed out)"))
+        else:
+            print("graph running; Ctrl-C to stop")
+            while g.alive():
+                time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        codes = g.stop(timeout=5.0)
+        print("stopped: " + ", ".join(f"{k} rc={v}" for k, v in codes.items()))
+    return 0 if ok and all(c == 0 for c in codes.values()) else 1
+
+
+def _progress(out: Path) -> int:
+    try:
+        d = json.loads((out / "poses.json").read_text())
+        return sum(1 for s in d["scans"] if s["status"] != "pending")
+    except (OSError, ValueError, KeyError):
+        return 0
+
+
+def cmd_simulate(a) -> int:
+    from .sim.bag import write_campaign_bag
+    from .sim.campaign import simulate_campaign
+    t0 = time.perf_counter()
+    camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan)
+    t1 = time.perf_counter()
+    counts = write_campaign_bag(camp, a.out)
+    if getattr(camp, "control_points", None):
+        cp = Path(a.out).with_suffix(".control_points.csv")
+        camp.write_control_points_csv(cp)
+        print(f"control points: {cp}")
+    print(f"simulated {len(camp.scans)} setups of scene {camp.scene_name} in {t1 - t0:.1f} s; wrote {a.out} "
+          f"({Path(a.out).stat().st_size / 1e6:.1f} MB): " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    return 0
+
+
+def cmd_evaluate(a) -> int:
+    from .core.evaluation import evaluate, format_table
+    from .io.results import read_poses
+    from .sim.bag import read_truth
+    poses = read_poses(Path(a.dir) / "poses.json")
+    truth = read_truth(a.truth)
+    rows, summary = evaluate(poses["scans"], truth)
+    print(format_table(rows, summary))
+    ok = summary["registered"] == len(truth) == summary["scans"]
+    if a.max_rms_mm is not None and (summary["rms_translation_mm"] or 1e9) > a.max_rms_mm:
+        ok = False
+    if a.max_rms_deg is not None and (summary["rms_rotation_deg"] or 1e9) > a.max_rms_deg:
+        ok = False
+    if a.json:
+        Path(a.json).write_text(json.dumps(summary, indent=1))
+    return 0 if ok else 1
+
+
+def cmd_demo(a) -> int:
+    out = Path(a.out)
+    rc = cmd_run(argparse.Namespace(bag=str(DEMO_BAG), out=str(out), params=str(DEMO_PARAMS), rate=a.rate,
+                                    domain_id=a.domain_id, record=True, timeout=120.0))
+    print()
+    rc2 = cmd_evaluate(argparse.Namespace(dir=str(out), truth=str(DEMO_BAG), max_rms_mm=5.0, max_rms_deg=0.02, json=None))
+    print(f"\nresults in {out}: poses.json, registrations.json, report.html, session.mcap")
+    return rc or rc2
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="tls-registration", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("process", help="register a bag offline (one process, deterministic)")
+    p.add_argument("bag")
+    p.add_argument("--out", required=True)
+    p.add_argument("--params")
+    p.add_argument("--priors", help="manual prealignment JSON")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(fn=cmd_process)
+    p = sub.add_parser("run", help="start the node graph (and replay a bag)")
+    p.add_argument("--bag")
+    p.add_argument("--out", default="out/run")
+    p.add_argument("--params")
+    p.add_argument("--rate", type=float, default=1.0)
+    p.add_argument("--domain-id", type=int)
+    p.add_argument("--no-record", dest="record", action="store_false")
+    p.add_argument("--timeout", type=float, default=120.0, help="wait this long for the last scan after playback")
+    p.set_defaults(fn=cmd_run)
+    p = sub.add_parser("simulate", help="simulate an acquisition campaign into an MCAP bag")
+    p.add_argument("--scene", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--points-per-scan", type=int)
+    p.set_defaults(fn=cmd_simulate)
+    p = sub.add_parser("evaluate", help="per-scan errors against ground truth")
+    p.add_argument("dir")
+    p.add_argument("--truth", required=True)
+    p.add_argument("--max-rms-mm", type=float)
+    p.add_argument("--max-rms-deg", type=float)
+    p.add_argument("--json")
+    p.set_defaults(fn=cmd_evaluate)
+    p = sub.add_parser("demo", help="replay the bundled demo through the node graph and print the errors")
+    p.add_argument("--out", default="out/demo")
+    p.add_argument("--rate", type=float, default=8.0)
+    p.add_argument("--domain-id", type=int)
+    p.set_defaults(fn=cmd_demo)
+    a = ap.parse_args(argv)
+    try:
+        return a.fn(a)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"tls-registration {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
