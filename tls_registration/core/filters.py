@@ -120,7 +120,7 @@ def range_image_from_grid(ring: np.ndarray, column: np.ndarray, values: np.ndarr
     column = np.asarray(column, dtype=np.int64)
     if shape is None:
         shape = (int(ring.max()) + 1 if ring.size else 0, int(column.max()) + 1 if column.size else 0)
-    img = np.full(shape, fill, dtype=np.float64)
+    img = np.full(shape, fill, dtype=np.float32)
     img[ring, column] = values
     return img
 
@@ -157,73 +157,85 @@ def regrid_unorganised(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, tupl
     return row, col, (int(row.max()) + 1, int(col.max()) + 1)
 
 
-def _shift(img: np.ndarray, k: int, axis: int) -> np.ndarray:
-    """out[i] = img[i + k] along axis, NaN outside."""
-    out = np.full_like(img, np.nan)
-    n = img.shape[axis]
-    if abs(k) >= n:
-        return out
-    src = [slice(None)] * 2
-    dst = [slice(None)] * 2
-    if k >= 0:
-        src[axis] = slice(k, n)
-        dst[axis] = slice(0, n - k)
-    else:
-        src[axis] = slice(0, n + k)
-        dst[axis] = slice(-k, n)
-    out[tuple(dst)] = img[tuple(src)]
-    return out
+_PAD = 4
+
+
+def _padded(R: np.ndarray) -> tuple[np.ndarray, int]:
+    """Flat float32 copy of R with a NaN border of _PAD cells (so index arithmetic never wraps)."""
+    rows, cols = R.shape
+    P = np.full((rows + 2 * _PAD, cols + 2 * _PAD), np.nan, dtype=np.float32)
+    P[_PAD:_PAD + rows, _PAD:_PAD + cols] = R
+    return P.reshape(-1), cols + 2 * _PAD
+
+
+def _unpad(flat: np.ndarray, shape, width: int) -> np.ndarray:
+    rows, cols = shape
+    return flat.reshape(-1, width)[_PAD:_PAD + rows, _PAD:_PAD + cols]
+
+
+def _jump_candidates(P: np.ndarray, stride: int, min_jump: float) -> np.ndarray:
+    """Flat indices k with |P[k] - P[k - stride]| > min_jump (NaN never qualifies)."""
+    with np.errstate(invalid="ignore"):
+        d = np.abs(P[stride:] - P[:-stride]) > min_jump
+    return np.flatnonzero(d) + stride
 
 
 def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
-    """Boolean image of mixed pixels in range image R (NaN = no return)."""
-    flag = np.zeros(R.shape, dtype=bool)
-    gap = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * np.nan_to_num(R, nan=0.0))
+    """Boolean image of mixed pixels in range image R (NaN = no return).
+
+    Only pixels with a range jump to their predecessor along an axis are examined (vectorised on
+    that candidate set), which keeps a 20 M pixel image at a few vector passes."""
+    P, width = _padded(R)
+    flag = np.zeros(P.size, dtype=bool)
+    max_run = max(1, min(int(cfg.mixed_max_run), _PAD - 2))
     with np.errstate(invalid="ignore"):
-        for axis in (0, 1):
-            if R.shape[axis] < 3:
+        for stride in (1, width):
+            if (R.shape[1] if stride == 1 else R.shape[0]) < 3:
                 continue
-            for L in range(1, max(1, cfg.mixed_max_run) + 1):
-                left = _shift(R, -1, axis)
-                right = _shift(R, L, axis)
+            c = _jump_candidates(P, stride, cfg.mixed_gap_m)   # first pixel of a run
+            if c.size == 0:
+                continue
+            left, left2 = P[c - stride], P[c - 2 * stride]
+            for L in range(1, max_run + 1):
+                right, right2 = P[c + L * stride], P[c + (L + 1) * stride]
                 lo = np.fmin(left, right)
                 hi = np.fmax(left, right)
                 ok = np.isfinite(left) & np.isfinite(right)
-                inner_min = np.full(R.shape, np.inf)
-                run_ok = ok.copy()
+                inner_min = np.full(c.size, np.inf, dtype=np.float32)
                 for j in range(L):
-                    rj = _shift(R, j, axis) if j else R
-                    gj = _shift(gap, j, axis) if j else gap
+                    rj = P[c + j * stride]
+                    gj = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rj)
                     dmin = np.fmin(rj - lo, hi - rj)
-                    run_ok &= np.isfinite(rj) & (dmin > gj)
+                    ok &= np.isfinite(rj) & (dmin > gj)
                     inner_min = np.fmin(inner_min, dmin)
-                if not run_ok.any():
-                    continue
-                left2 = _shift(R, -2, axis)
-                right2 = _shift(R, L + 1, axis)
                 s = np.fmax(np.nan_to_num(np.abs(left - left2), nan=0.0),
                             np.nan_to_num(np.abs(right2 - right), nan=0.0))
-                run_ok &= inner_min > cfg.mixed_smooth_ratio * s
+                ok &= inner_min > cfg.mixed_smooth_ratio * s
+                hit = c[ok]
                 for j in range(L):
-                    flag |= _shift(run_ok.astype(np.float64), -j, axis) == 1.0 if j else run_ok
-    return flag
+                    flag[hit + j * stride] = True
+    return _unpad(flag, R.shape, width)
 
 
 def _isolated_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
-    """Pixels whose 8 grid neighbours all differ in range by more than the flying gap (or are empty)."""
-    gap = np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * np.nan_to_num(R, nan=0.0))
-    close = np.zeros(R.shape, dtype=bool)
-    has_nb = np.zeros(R.shape, dtype=bool)
-    with np.errstate(invalid="ignore"):
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                if dr == 0 and dc == 0:
-                    continue
-                nb = _shift(_shift(R, dr, 0), dc, 1) if dr else _shift(R, dc, 1)
+    """Pixels whose 8 grid neighbours all differ in range by more than the flying gap (or are empty,
+    at least one not empty)."""
+    P, width = _padded(R)
+    c = _jump_candidates(P, 1, cfg.flying_gap_m)
+    flag = np.zeros(P.size, dtype=bool)
+    if c.size:
+        r0 = P[c]
+        gap = np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * r0)
+        close = np.zeros(c.size, dtype=bool)
+        has_nb = np.zeros(c.size, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            for off in (-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1):
+                nb = P[c + off]
                 fin = np.isfinite(nb)
                 has_nb |= fin
-                close |= fin & (np.abs(nb - R) <= gap)
-    return np.isfinite(R) & has_nb & ~close
+                close |= fin & (np.abs(nb - r0) <= gap)
+        flag[c[np.isfinite(r0) & has_nb & ~close]] = True
+    return _unpad(flag, R.shape, width)
 
 
 def _grid_of(scan: Scan, alive: np.ndarray, pts: np.ndarray):
@@ -249,7 +261,7 @@ def _grid_flags(ring, col, shape, r, fn, cfg) -> np.ndarray:
         return np.zeros(r.size, dtype=bool)
     R = range_image_from_grid(ring, col, r, shape)
     # cells holding more than one point: only the written one is tested (others never flagged)
-    written = R[ring, col] == r
+    written = R[ring, col] == r.astype(np.float32)
     return fn(R, cfg)[ring, col] & written
 
 
