@@ -1,0 +1,223 @@
+"""Terrestrial laser scanner model (RIEGL VZ-like): spherical pattern, noise, artefacts.
+
+A scan is a grid of ``rows`` elevations x ``cols`` azimuths in the *scanner frame* (x forward at
+azimuth 0, z up of the instrument), ordered column by column (the line-scanning mirror sweeps the
+elevations, the head turns in azimuth).  Only rays with a return are kept; ``ring`` (row) and
+``column`` attributes and ``Scan.grid_shape`` recover the organised grid.
+
+Per-point attributes: ``reflectance`` (float32, dB), ``deviation`` (float32, pulse-shape deviation:
+surfaces 0..8, mixed pixels > 20), ``label`` (uint8 truth: 0 surface, 1 mixed pixel, 2 flying point,
+3 moving object), ``ring`` (uint16), ``column`` (uint32).  Deterministic given the generator.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core.scan import Scan
+from .raycast import RayCaster
+from .scenes import Primitive, Scene
+
+__all__ = ["ScannerConfig", "LABEL_SURFACE", "LABEL_MIXED", "LABEL_FLYING", "LABEL_MOVING",
+           "scan_grid", "simulate_scan", "place_people", "levelled_rotation"]
+
+LABEL_SURFACE, LABEL_MIXED, LABEL_FLYING, LABEL_MOVING = 0, 1, 2, 3
+
+
+@dataclass
+class ScannerConfig:
+    """Scanner parameters (angles in degrees, distances in metres).
+
+    points_per_scan: if set, the angular step is derived so that the full grid has about this many
+        rays (``angular_step_deg`` is then ignored).
+    elev_min_deg / elev_max_deg: vertical window (from horizontal); the lower bound is the tripod
+        shadow: nothing is measured below it.
+    range_noise_a_m + range_noise_b_ppm * 1e-6 * range: 1-sigma range noise.
+    mixed_pixel_prob: probability that a ray at a depth discontinuity (a grid neighbour's range
+        differs by more than ``edge_jump_m`` + ``edge_jump_rel`` * range) returns a mixed pixel.
+    flying_point_rate: fraction of rays that return a spurious range (dust, particles).
+    people_per_scan: moving objects per scan (None = the scene's value).
+    residual_tilt_deg: (min, max) of the random residual tilt of a levelled setup (truth).
+    """
+
+    points_per_scan: int | None = None
+    angular_step_deg: float = 0.2
+    elev_min_deg: float = -45.0
+    elev_max_deg: float = 90.0
+    min_range_m: float = 0.5
+    max_range_m: float = 400.0
+    range_noise_a_m: float = 0.0015
+    range_noise_b_ppm: float = 15.0
+    angular_noise_deg: float = 0.0005
+    reflectance_noise_db: float = 0.3
+    reflectance_falloff_db_per_100m: float = 0.5
+    mixed_pixel_prob: float = 0.3
+    edge_jump_m: float = 0.05
+    edge_jump_rel: float = 0.01
+    flying_point_rate: float = 1e-4
+    people_per_scan: int | None = None
+    residual_tilt_deg: tuple[float, float] = (0.01, 0.05)
+    scan_duration_s: float = 20.0
+    settle_s: float = 3.0
+
+    def grid_shape(self) -> tuple[int, int]:
+        """(rows, cols) of the scan grid."""
+        span = self.elev_max_deg - self.elev_min_deg
+        if self.points_per_scan:
+            step = math.sqrt(360.0 * span / float(self.points_per_scan))
+        else:
+            step = self.angular_step_deg
+        return max(int(round(span / step)), 1), max(int(round(360.0 / step)), 1)
+
+
+def scan_grid(cfg: ScannerConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Nominal elevations (rows,) and azimuths (cols,) of the grid, radians (cell centres)."""
+    rows, cols = cfg.grid_shape()
+    e0, e1 = math.radians(cfg.elev_min_deg), math.radians(cfg.elev_max_deg)
+    el = e0 + (np.arange(rows) + 0.5) * (e1 - e0) / rows
+    az = (np.arange(cols) + 0.5) * (2 * math.pi / cols)
+    return el, az
+
+
+def levelled_rotation(yaw_deg: float, tilt_deg: float, tilt_azimuth_deg: float) -> np.ndarray:
+    """R_world_scanner = Exp(tilt about the horizontal axis perpendicular to the tilt azimuth) Rz(yaw):
+    the scanner's z axis leans by ``tilt_deg`` towards world azimuth ``tilt_azimuth_deg``."""
+    from ..core.transforms import exp_so3
+    y = math.radians(yaw_deg)
+    Rz = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
+    a = math.radians(tilt_azimuth_deg)
+    axis = np.array([-math.sin(a), math.cos(a), 0.0])   # rotating z about this axis leans it towards a
+    return exp_so3(axis * math.radians(tilt_deg)) @ Rz
+
+
+def place_people(scene: Scene, n: int, avoid_xy: np.ndarray, rng: np.random.Generator) -> list[Primitive]:
+    """``n`` people (cylinder r 0.2 m, 1.8 m or a 0.45 x 0.3 x 1.75 m box) at random spots of the
+    scene's free areas, at least 1.2 m from ``avoid_xy`` (the scanner)."""
+    out: list[Primitive] = []
+    if not scene.free_areas:
+        return out
+    areas = np.asarray(scene.free_areas, float)
+    w = np.maximum((areas[:, 2] - areas[:, 0]) * (areas[:, 3] - areas[:, 1]), 1e-9)
+    for k in range(n):
+        for _ in range(50):
+            a = areas[rng.choice(len(areas), p=w / w.sum())]
+            x, y = rng.uniform(a[0], a[2]), rng.uniform(a[1], a[3])
+            if math.hypot(x - avoid_xy[0], y - avoid_xy[1]) > 1.2:
+                break
+        else:
+            continue
+        refl = float(rng.uniform(-18, -8))
+        if rng.random() < 0.5:
+            out.append(Primitive("cylinder", (x, y, 0.0), radius=0.2, height=float(rng.uniform(1.6, 1.9)),
+                                 reflectance_db=refl, name=f"person{k}"))
+        else:
+            out.append(Primitive("box", (x, y, 0.875), (0.45, 0.3, 1.75), (0, 0, float(rng.uniform(0, 180))),
+                                 reflectance_db=refl, name=f"person{k}"))
+    return out
+
+
+def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig, rng: np.random.Generator,
+                  index: int = 0, stamp_ns: int = 0, frame_id: str = "riegl_vz_socs",
+                  caster: RayCaster | None = None) -> Scan:
+    """One scan from the true pose ``T_world_scanner``; points (float64, m) in the scanner frame.
+
+    ``caster`` may be a prebuilt caster over ``scene.primitives`` (people are added per scan)."""
+    R, o = T_world_scanner[:3, :3], T_world_scanner[:3, 3]
+    n_people = scene.people_per_scan if cfg.people_per_scan is None else cfg.people_per_scan
+    people = place_people(scene, n_people, o[:2], rng)
+    n_static = len(scene.primitives)
+    if caster is None or people:
+        base = caster.primitives if caster is not None else scene.primitives
+        caster = RayCaster(list(base) + people)
+    el, az = scan_grid(cfg)
+    rows, cols = len(el), len(az)
+    ce, se = np.cos(el), np.sin(el)
+    ca, sa = np.cos(az), np.sin(az)
+    # column-major: ray k = col * rows + row
+    d = np.empty((cols, rows, 3))
+    d[:, :, 0] = ca[:, None] * ce[None, :]
+    d[:, :, 1] = sa[:, None] * ce[None, :]
+    d[:, :, 2] = se[None, :]
+    d = d.reshape(-1, 3)
+    hits = caster.cast(o, d @ R.T, cfg.max_range_m)
+    r_true = hits.range
+    n = r_true.size
+    label = np.zeros(n, np.uint8)
+    label[hits.prim >= n_static] = LABEL_MOVING
+    rng_meas = r_true.copy()
+
+    # --- mixed pixels at depth discontinuities of the grid: a grid neighbour on another primitive
+    # whose range differs by more than the jump threshold; the pixel takes a range between the
+    # foreground and the background
+    grid = np.where(np.isfinite(r_true), r_true, np.nan).reshape(cols, rows)
+    gid = hits.prim.reshape(cols, rows)
+    fg = grid.copy()
+    bg = grid.copy()
+    thr = cfg.edge_jump_m + cfg.edge_jump_rel * grid
+    edge2 = np.zeros(grid.shape, bool)
+    for shift, axis in ((1, 0), (-1, 0), (1, 1), (-1, 1)):
+        g = np.roll(grid, shift, axis=axis)
+        gi = np.roll(gid, shift, axis=axis)
+        if axis == 1:   # no wrap across the vertical window
+            sl = (slice(None), 0) if shift == 1 else (slice(None), -1)
+            g[sl] = np.nan
+        with np.errstate(invalid="ignore"):
+            jump = (gi != gid) & (np.abs(g - grid) > thr)
+        edge2 |= jump
+        fg = np.where(jump, np.fmin(fg, g), fg)
+        bg = np.where(jump, np.fmax(bg, g), bg)
+    edge = edge2.reshape(-1)
+    fg, bg = fg.reshape(-1), bg.reshape(-1)
+    mixed = edge & (rng.random(n) < cfg.mixed_pixel_prob)
+    w = rng.uniform(0.1, 0.9, n)
+    rng_meas[mixed] = fg[mixed] + w[mixed] * (bg[mixed] - fg[mixed])
+    label[mixed] = LABEL_MIXED
+
+    # --- flying points: spurious ranges along random rays (in front of any surface)
+    fly = rng.random(n) < cfg.flying_point_rate
+    upper = np.where(np.isfinite(r_true), r_true * 0.95, 60.0)
+    rng_meas[fly] = rng.uniform(cfg.min_range_m, np.maximum(upper[fly], cfg.min_range_m + 0.1))
+    label[fly] = LABEL_FLYING
+    mixed &= ~fly
+
+    # --- noise (range, angles)
+    sig = cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * np.where(np.isfinite(rng_meas), rng_meas, 0.0)
+    noise_r = rng.standard_normal(n) * sig
+    ang = math.radians(cfg.angular_noise_deg)
+    noise_az = rng.standard_normal(n) * ang
+    noise_el = rng.standard_normal(n) * ang
+    refl_noise = rng.standard_normal(n)
+    dev_noise = rng.gamma(2.0, 1.0, n)
+    dev_mixed = rng.uniform(20.0, 80.0, n)
+
+    keep = np.isfinite(rng_meas) & (rng_meas >= cfg.min_range_m) & (rng_meas <= cfg.max_range_m)
+    idx = np.nonzero(keep)[0]
+    row = (idx % rows).astype(np.uint16)
+    col = (idx // rows).astype(np.uint32)
+    r = rng_meas[idx] + noise_r[idx]
+    a = az[col] + noise_az[idx]
+    e = el[row] + noise_el[idx]
+    ce_ = np.cos(e)
+    pts = np.column_stack((r * ce_ * np.cos(a), r * ce_ * np.sin(a), r * np.sin(e)))
+
+    # --- reflectance (dB) and pulse deviation
+    prim = hits.prim[idx]
+    lab = label[idx]
+    surf = np.array([p.reflectance_db for p in caster.primitives] + [-25.0])[prim]   # -1 -> -25 dB
+    dw = d[idx] @ R.T
+    cos_inc = np.clip(np.abs((hits.normal[idx] * dw).sum(1)), 0.05, 1.0)
+    inc_term = np.where(surf > 0, 0.0, 10.0 * np.log10(cos_inc))
+    refl = surf + inc_term - cfg.reflectance_falloff_db_per_100m * r / 100.0 \
+        + cfg.reflectance_noise_db * (1.0 + r / 100.0) * refl_noise[idx]
+    refl = np.where(lab == LABEL_FLYING, -25.0 + 3.0 * refl_noise[idx], refl)
+    refl = np.where(lab == LABEL_MIXED, refl - 3.0 - 3.0 * w[idx], refl)
+    dev = np.clip(dev_noise[idx] + 3.0 * (1.0 - cos_inc), 0.0, 8.0)
+    dev = np.where(lab == LABEL_MIXED, dev_mixed[idx], dev)
+    dev = np.where(lab == LABEL_FLYING, dev_mixed[idx] * 0.7, dev)
+
+    attrs = {"reflectance": refl.astype(np.float32), "deviation": dev.astype(np.float32), "label": lab,
+             "ring": row, "column": col}
+    return Scan(index=index, stamp_ns=int(stamp_ns), points=pts, frame_id=frame_id, attributes=attrs,
+                grid_shape=(rows, cols))
