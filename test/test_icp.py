@@ -123,3 +123,138 @@ def test_room_good_start_accuracy(room_pair):
     print(res.summary(), f"err {et*1e3:.3f} mm {er:.5f} deg")
     assert res.accepted and res.status == "accepted", res.reasons
     assert et <= 0.001 and er <= 0.005
+
+
+def test_room_large_start_converges(room_pair):
+    """Starts 0.5 m and 5 deg off: the coarse stage (20 cm planes, 1.5 m reach) brings it in."""
+    A, B, T_true = room_pair
+    cfg = ICPConfig()
+    ref = ReferenceModel.build(A, config=cfg)
+    for seed in range(3):
+        res = register(B, ref, perturb(T_true, 0.5, 5.0, seed=seed), cfg)
+        et, er = errors(res.T, T_true)
+        print(res.summary(), f"err {et*1e3:.3f} mm {er:.5f} deg")
+        assert res.accepted, res.reasons
+        assert et <= 0.001 and er <= 0.005
+
+
+def test_room_accuracy_and_covariance_over_noise_draws():
+    """1.5 mm + 15 ppm range noise, several noise draws: error <= 1 mm / 0.005 deg each, and the
+    inflated covariance is not over-confident (the textbook one is)."""
+    sc = room_scene("a")
+    Ta = pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2)
+    Tb = pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4)
+    T_true = tf.inv(Ta) @ Tb
+    cfg = ICPConfig()
+    chi, chi_tb = [], []
+    for s in range(4):
+        A = scan(sc, Ta, 80_000, seed=100 + s)
+        B = scan(sc, Tb, 80_000, seed=200 + s)
+        res = register(B, ReferenceModel.build(A, config=cfg), perturb(T_true, 0.1, 2.0, seed=s), cfg)
+        et, er = errors(res.T, T_true)
+        assert res.status == "accepted", res.reasons
+        assert et <= 0.001 and er <= 0.005
+        d = tf.delta(T_true, res.T)
+        chi.append(d @ np.linalg.solve(res.covariance, d))
+        chi_tb.append(d @ np.linalg.solve(res.covariance_textbook, d))
+        assert res.inflation > 3.0
+        assert np.all(np.isfinite(res.covariance)) and np.allclose(res.covariance, res.covariance.T)
+    print("mean chi2 inflated", np.mean(chi), "textbook", np.mean(chi_tb))
+    assert np.mean(chi) < 12.6   # expectation 6 for a realistic covariance; 12.6 = chi2(6) 95 %
+
+
+def test_two_different_rooms_rejected():
+    ra, rb = room_scene("a"), room_scene("b")
+    Ta = pose(2.0, 2.0, 1.5, 10.0)
+    Tb = pose(2.0, 3.0, 1.4, 40.0)
+    A = scan(ra, Ta, 80_000, seed=1)
+    B = scan(rb, Tb, 80_000, seed=2)
+    cfg = ICPConfig()
+    res = register(B, ReferenceModel.build(A, config=cfg), tf.inv(Ta) @ Tb, cfg)
+    print(res.summary())
+    assert not res.accepted and res.status == "rejected"
+    assert any("free-space" in r or "overlap" in r or "RMS" in r for r in res.reasons)
+
+
+def test_corridor_weak_axis_reported():
+    co = corridor_scene(30.0)
+    Ta = pose(12.0, 1.0, 1.4, 5.0)
+    Tb = pose(17.0, 0.9, 1.5, -8.0)
+    A = scan(co, Ta, 120_000, seed=1)
+    B = scan(co, Tb, 120_000, seed=2)
+    T_true = tf.inv(Ta) @ Tb
+    cfg = ICPConfig()
+    res = register(B, ReferenceModel.build(A, config=cfg), perturb(T_true, 0.05, 1.0), cfg)
+    print(res.summary())
+    et, er = errors(res.T, T_true)
+    assert res.accepted and res.status == "flagged"
+    assert et < 0.005 and er < 0.02
+    axis_A = tf.rot_of(tf.inv(Ta)) @ np.array([1.0, 0, 0])      # corridor axis in scan A's frame
+    wt = [w for w in res.weak_directions if w["kind"] == "translation"]
+    assert wt and abs(np.dot(wt[0]["axis"], axis_A)) > 0.95
+    assert "translation along" in wt[0]["text"] and "weakly determined" in wt[0]["text"]
+    assert res.weak_directions[0] is wt[0]                        # the weakest one
+
+
+def test_repetitive_corridor_wrong_start_rejected():
+    """Pilasters every 5 m; the start is one period (5 m) off along the axis."""
+    co = corridor_scene(30.0, niches=True)
+    Ta = pose(12.0, 1.0, 1.4, 5.0)
+    Tb = pose(17.0, 0.9, 1.5, -8.0)
+    A = scan(co, Ta, 120_000, seed=1)
+    B = scan(co, Tb, 120_000, seed=2)
+    T_wrong = tf.inv(Ta) @ tf.make_T(np.eye(3), [5.0, 0, 0]) @ Tb
+    cfg = ICPConfig()
+    prior = np.diag([0.2 ** 2] * 3 + [np.radians(2) ** 2] * 3)
+    res = register(B, ReferenceModel.build(A, config=cfg), T_wrong, cfg, prior_cov=prior)
+    print(res.summary())
+    assert res.status in ("rejected", "flagged") and res.reasons
+    assert not res.accepted
+
+
+def test_prior_disagreement_flagged(room_pair):
+    A, B, T_true = room_pair
+    cfg = ICPConfig()
+    T0 = perturb(T_true, 0.3, 3.0, seed=5)
+    tight = np.diag([0.01 ** 2] * 3 + [np.radians(0.1) ** 2] * 3)   # prior claims 1 cm / 0.1 deg
+    res = register(B, ReferenceModel.build(A, config=cfg), T0, cfg, prior_cov=tight)
+    assert res.status == "flagged" and res.accepted
+    assert any("disagrees with the prior" in r for r in res.reasons)
+    assert res.prior_chi2 > cfg.prior_chi2
+    loose = np.diag([0.5 ** 2] * 3 + [np.radians(5) ** 2] * 3)
+    res2 = register(B, ReferenceModel.build(A, config=cfg), T0, cfg, prior_cov=loose)
+    assert res2.status == "accepted", res2.reasons
+
+
+def test_perturbation_check_stable_on_good_pair(room_pair):
+    A, B, T_true = room_pair
+    cfg = ICPConfig(perturb_check=True)
+    res = register(B, ReferenceModel.build(A, config=cfg), perturb(T_true, 0.05, 1.0), cfg)
+    assert res.status == "accepted", res.reasons
+    assert len(res.perturb_jumps) == cfg.perturb_runs
+    assert all(j["chi2"] < cfg.prior_chi2 for j in res.perturb_jumps)
+
+
+def test_flat_floor_undetermined_directions():
+    """Only a floor: x, y and yaw are not determined and are reported as such."""
+    rng = np.random.default_rng(3)
+    P = np.c_[rng.uniform(-6, 6, 60000), rng.uniform(-6, 6, 60000), rng.normal(-1.5, 0.0015, 60000)]
+    Q = P.copy()
+    Q[:, 2] = rng.normal(-1.5, 0.0015, 60000)
+    cfg = ICPConfig(min_overlap=0.05)
+    ref = ReferenceModel.build(P, config=cfg, sensor_origin=None)
+    res = register(Q, ref, tf.from_xyz_rpy([0.02, 0.01, 0.01], [0.002, 0.0, 0.01]), cfg)
+    kinds = {(w["kind"]) for w in res.weak_directions}
+    print(res.summary())
+    assert res.status == "flagged"
+    assert kinds == {"translation", "rotation"} and len(res.weak_directions) == 3
+    rot = [w for w in res.weak_directions if w["kind"] == "rotation"][0]
+    assert abs(rot["axis"][2]) > 0.99                               # yaw
+    assert abs(tf.delta(res.T, np.eye(4))[2]) < 0.001               # z recovered
+
+
+def test_config_presets_and_from_dict():
+    c = ICPConfig.from_dict({"preset": "urban_outdoor", "noise_m": 0.004})
+    assert c.voxel_size == 0.25 and c.noise_m == 0.004 and c.max_correspondence_distance == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        ICPConfig.from_dict({"voxel_sise": 0.1})

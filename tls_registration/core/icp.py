@@ -61,6 +61,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
+from scipy.ndimage import minimum_filter
 from scipy.spatial import cKDTree
 
 from .transforms import boxplus, delta
@@ -124,7 +125,7 @@ class ICPConfig:
     perturb_translation_m: float = 0.03
     perturb_rotation_deg: float = 0.5
     perturb_runs: int = 2
-    weak_ratio: float = 4.0
+    weak_ratio: float = 2.5
     weak_min_sigma_m: float = 0.0005
     seed: int = 0
 
@@ -173,7 +174,7 @@ def _planes(pts: np.ndarray, v: float, min_points: int, max_planarity: float,
     """Centroids and normals of the usable voxels at size v.
 
     A voxel is used when it is planar with >= min_points points (own normal), or - with ``parent`` -
-    when its parent voxel (2v), or else its grandparent (4v), is planar with >= min_points points and
+    when its parent voxel (2v), or else the 4v or 8v ancestor, is planar with >= min_points points and
     the voxel's centroid lies on that plane (within 3 sigma of its thickness); the normal then comes
     from that ancestor.  A sparse scan has only a few points per fine voxel, too few for a stable
     normal, and a voxel centroid on a plane is a good sample even when it holds a single point.
@@ -183,7 +184,7 @@ def _planes(pts: np.ndarray, v: float, min_points: int, max_planarity: float,
     normals = vc.normals.copy()
     if parent:
         fine_idx = unpack_keys(vc.keys)
-        for level in (2, 4):
+        for level in (2, 4, 8):
             todo = ~use
             if not todo.any():
                 break
@@ -264,6 +265,9 @@ class ReferenceModel:
             b, r = _sph_bins(pts - origin)
             img = np.full(_AZ_BINS * _EL_BINS, np.inf)
             np.minimum.at(img, b, r)
+            # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
+            # grazing incidence must not make a source point look as if it were in free space
+            img = minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
         return cls(float(voxel_size), fine, coarse, voxel_keys(pts, voxel_size), origin, img, len(pts))
 
 
@@ -399,8 +403,12 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
         dx = -np.linalg.solve(H + lam * np.eye(6), g)
         T = boxplus(T, dx)
         new_d = max(dmin, min(dmax, 3.0 * k + 1.5 * L.voxel_size))
-        step_small = (np.linalg.norm(dx[:3]) < cfg.tol_translation_m
-                      and np.linalg.norm(dx[3:]) < cfg.tol_rotation_rad)
+        # converged: a step below the tolerances, or (weakly determined directions wander by
+        # noise) a step far below its own textbook sigma
+        s0sq = max(float(np.sum(c.w[c.ok] * c.r[c.ok] ** 2) / max(c.w.sum() - 6.0, 1.0)), 1e-12)
+        step_small = ((np.linalg.norm(dx[:3]) < cfg.tol_translation_m
+                       and np.linalg.norm(dx[3:]) < cfg.tol_rotation_rad)
+                      or float(dx @ H @ dx) / s0sq < 0.01)
         if step_small and new_d >= dmax * 0.999:
             converged = True
             dmax = new_d
@@ -554,7 +562,8 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")
     if target.min_range_image is not None:
-        b, rs = _sph_bins(qm - target.sensor_origin)
+        qa = S.p @ T[:3, :3].T + T[:3, 3]
+        b, rs = _sph_bins(qa - target.sensor_origin)
         rt = target.min_range_image[b]
         seen = np.isfinite(rt)
         if seen.any():
@@ -562,7 +571,7 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
             fs = float(viol.mean())
             if fs > cfg.max_freespace_fraction:
                 reasons_rej.append(
-                    f"free-space conflict: {fs:.0%} of the matched source voxels lie in space the target "
+                    f"free-space conflict: {fs:.0%} of the source voxels lie in space the target "
                     f"scanner saw through (more than {cfg.freespace_margin_m:.2f} m before its nearest "
                     f"return; limit {cfg.max_freespace_fraction:.0%})")
     chi2 = None

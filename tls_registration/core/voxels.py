@@ -138,9 +138,14 @@ class VoxelCloud:
                           self.covariances[mask], self.eigenvalues[mask], self.normals[mask],
                           self.planarity[mask])
 
-    def planar(self, min_count: int = 5, max_planarity: float = 0.05) -> np.ndarray:
-        """Mask of voxels that represent a plane well enough to serve as a point-to-plane target."""
-        return (self.counts >= min_count) & (self.planarity <= max_planarity)
+    def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05) -> np.ndarray:
+        """Mask of voxels that represent a plane well enough to serve as a point-to-plane target:
+        enough points, thin (planarity <= max_planarity) and two-dimensional (middle eigenvalue >=
+        ``min_spread`` x largest: points along one scan line are thin too, but their normal is
+        undetermined about the line)."""
+        ev = self.eigenvalues
+        return ((self.counts >= min_count) & (self.planarity <= max_planarity)
+                & (ev[:, 1] >= min_spread * ev[:, 2]))
 
 
 def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None) -> VoxelCloud:
