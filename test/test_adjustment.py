@@ -1,0 +1,396 @@
+"""Block adjustment (core/adjustment.py) against ground truth, an independent dense solver and the
+geodetic identities (sum of partial redundancies = n - u)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tls_registration.core.adjustment import BlockAdjustment, _BlockFactor
+from tls_registration.core.transforms import (adjoint_delta, boxplus, delta, exp_so3, from_xyz_rpy, inv,
+                                              log_so3, rpy_of)
+
+C_REG = np.diag([0.001] * 3 + [math.radians(0.005)] * 3) ** 2     # 1 mm / 0.005 deg
+
+
+# ---------------------------------------------------------------------------------------- simulation
+def meas_from_true(T_true, e):
+    """Measured pose such that T_true = boxplus(T_meas, e) (e = the registration error)."""
+    T = np.eye(4)
+    T[:3, :3] = exp_so3(-e[3:]) @ T_true[:3, :3]
+    T[:3, 3] = T_true[:3, 3] - e[:3]
+    return T
+
+
+def noisy_reg(Ti, Tj, cov, rng):
+    return meas_from_true(inv(Ti) @ Tj, rng.multivariate_normal(np.zeros(6), cov))
+
+
+def random_cov(rng, st=0.001, sr_deg=0.005):
+    """A full (correlated) registration covariance of the given order of magnitude."""
+    s = np.array([st] * 3 + [math.radians(sr_deg)] * 3)
+    Q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    lam = rng.uniform(0.3, 2.0, 6)
+    Cn = Q @ np.diag(lam) @ Q.T
+    return Cn * np.outer(s, s)
+
+
+def grid_network(nx, ny, rng, step=10.0, diag=True):
+    poses, k = {}, 0
+    for a in range(nx):
+        for b in range(ny):
+            poses[k] = from_xyz_rpy([a * step + rng.normal(0, 1), b * step + rng.normal(0, 1), rng.normal(0, 0.3)],
+                                    [rng.normal(0, 0.02), rng.normal(0, 0.02), rng.uniform(-np.pi, np.pi)])
+            k += 1
+    idx = lambda a, b: a * ny + b
+    edges = []
+    for a in range(nx):
+        for b in range(ny):
+            if a + 1 < nx:
+                edges.append((idx(a, b), idx(a + 1, b)))
+            if b + 1 < ny:
+                edges.append((idx(a, b), idx(a, b + 1)))
+            if diag and a + 1 < nx and b + 1 < ny:
+                edges.append((idx(a, b), idx(a + 1, b + 1)))
+    return poses, edges
+
+
+def loop_network(n, rng, radius=30.0):
+    poses = {}
+    for k in range(n):
+        a = 2 * np.pi * k / n
+        poses[k] = from_xyz_rpy([radius * np.cos(a), radius * np.sin(a), rng.normal(0, 0.2)],
+                                [rng.normal(0, 0.01), rng.normal(0, 0.01), a + rng.normal(0, 0.3)])
+    edges = [(k, (k + 1) % n) for k in range(n)]
+    return poses, edges
+
+
+def chained(ba_regs, T0, order):
+    """Poses by chaining the registrations (i, j, T) in order from T0 (no adjustment)."""
+    P = {order[0][0]: T0}
+    for i, j, T in order:
+        P[j] = P[i] @ T
+    return P
+
+
+def pose_err(Ta, Tb):
+    d = delta(Ta, Tb)
+    return np.linalg.norm(d[:3]), np.degrees(np.linalg.norm(d[3:]))
+
+
+# ---------------------------------------------------------------------------------------- Jacobians
+def test_adjoint_delta_numerically():
+    rng = np.random.default_rng(3)
+    Tab = from_xyz_rpy(rng.normal(size=3) * 5, rng.normal(size=3))
+    Tbc = from_xyz_rpy(rng.normal(size=3) * 5, rng.normal(size=3))
+    J1, J2 = adjoint_delta(Tab, Tbc)
+    h = 1e-6
+    for k in range(6):
+        e = np.zeros(6)
+        e[k] = h
+        n1 = (delta(boxplus(Tab, e) @ Tbc, Tab @ Tbc) - delta(boxplus(Tab, -e) @ Tbc, Tab @ Tbc)) / (2 * h)
+        n2 = (delta(Tab @ boxplus(Tbc, e), Tab @ Tbc) - delta(Tab @ boxplus(Tbc, -e), Tab @ Tbc)) / (2 * h)
+        assert np.allclose(n1, J1[:, k], atol=1e-6)
+        assert np.allclose(n2, J2[:, k], atol=1e-6)
+
+
+def test_observation_jacobians_numerically():
+    """Analytic Jacobians of every observation type vs central differences of the residual."""
+    rng = np.random.default_rng(4)
+    ba = BlockAdjustment()
+    T = {k: from_xyz_rpy(rng.normal(size=3) * 10, rng.normal(size=3) * 0.5) for k in range(3)}
+    ba.add_registration(1, 2, from_xyz_rpy([1, 2, 3], [0.1, 0.05, 0.3]), C_REG)
+    ba.add_inclination(1, 0.05, -0.03)
+    ba.add_gnss(2, [1, 2, 3], np.eye(3) * 1e-4, antenna_scan=[0.1, 0.2, 0.5])
+    ba.add_target_observation(2, "A", [3.0, 1.0, 0.5], np.eye(3) * 1e-6)
+    ba.set_control_coordinates("A", [5, 5, 1], np.eye(3) * 1e-6)
+    ba.poses = {k: v.copy() for k, v in T.items()}
+    ba.targets = {"A": np.array([4.0, 6.0, 1.5])}
+    bs, bt = {1: 0, 2: 1}, {"A": 2}
+    groups = ba._linearise(list(ba.obs.values()), bs, bt)
+    h = 1e-6
+    for gi, g in enumerate(groups):
+        for bidx, J in g.slots:
+            for m in range(len(g.obs)):
+                blk = bidx[m]
+                for c in range(6 if blk < 2 else 3):
+                    vals = []
+                    for sgn in (1, -1):
+                        e = np.zeros(6)
+                        e[c] = sgn * h
+                        ba.poses = {k: v.copy() for k, v in T.items()}
+                        ba.targets = {"A": np.array([4.0, 6.0, 1.5])}
+                        if blk < 2:
+                            k = [1, 2][blk]
+                            ba.poses[k] = boxplus(T[k], e)
+                        else:
+                            ba.targets["A"] = ba.targets["A"] + e[:3]
+                        vals.append(ba._linearise(list(ba.obs.values()), bs, bt)[gi].v[m])
+                    num = (vals[0] - vals[1]) / (2 * h)
+                    assert np.allclose(num, J[m, :, c], atol=1e-6), (g.obs[m].kind, c, num, J[m, :, c])
+
+
+# ---------------------------------------------------------------------------------------- selected inverse
+def test_selected_inverse_matches_dense_inverse():
+    rng = np.random.default_rng(5)
+    P, E = grid_network(6, 5, rng)
+    ba = BlockAdjustment()
+    for i, j in E:
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), random_cov(rng))
+    res = ba.solve({0: P[0]}, snooping=False)
+    # dense reference of Q_xx through the assembled normal matrix
+    active = ba._active()
+    bs = {k: b for b, k in enumerate(k for k in ba.scans if k != 0)}
+    A, rw = ba._assemble(ba._linearise(active, bs, {}), len(bs))
+    N = (A.T @ A).toarray()
+    Q = np.linalg.inv(N)
+    for k, b in bs.items():
+        assert np.allclose(res.pose_cov[k], Q[b * 6:b * 6 + 6, b * 6:b * 6 + 6], rtol=1e-6, atol=1e-14)
+    f = _BlockFactor(A.T @ A)
+    f.selected_inverse()
+    for i, j in E:
+        if i and j:
+            assert np.allclose(f.block(bs[i], bs[j]), Q[bs[i] * 6:bs[i] * 6 + 6, bs[j] * 6:bs[j] * 6 + 6],
+                               rtol=1e-6, atol=1e-14)
+
+
+# ---------------------------------------------------------------------------------------- dense reference solver
+def _dense_reference(P0, regs, incl, gnss, tobs, ctrl, fixed_scan, T_fixed, iters=30):
+    """Independent dense Gauss-Newton: body-frame (right) perturbation T <- T Exp(xi), numeric Jacobian."""
+    scans = sorted(P0)
+    free = [k for k in scans if k != fixed_scan]
+    tg = sorted(ctrl)
+    X = {c: np.array(ctrl[c][0], float) for c in tg}
+    T = {k: P0[k].copy() for k in scans}
+    T[fixed_scan] = T_fixed
+
+    def rp(Tk):
+        u = Tk[:3, :3].T @ np.array([0, 0, 1.0])
+        return np.array([math.atan2(u[1], u[2]), math.asin(-u[0])])
+
+    def residuals(T, X):
+        out = []
+        for i, j, Tm, C in regs:
+            L = np.linalg.cholesky(C)
+            out.append(np.linalg.solve(L, delta(inv(T[i]) @ T[j], Tm)))
+        for k, r, p, C in incl:
+            out.append(np.linalg.solve(np.linalg.cholesky(C), rp(T[k]) - [r, p]))
+        for k, p, C in gnss:
+            out.append(np.linalg.solve(np.linalg.cholesky(C), T[k][:3, 3] - p))
+        for k, c, p, C in tobs:
+            out.append(np.linalg.solve(np.linalg.cholesky(C), T[k][:3, :3].T @ (X[c] - T[k][:3, 3]) - p))
+        for c in tg:
+            out.append(np.linalg.solve(np.linalg.cholesky(ctrl[c][1]), X[c] - ctrl[c][0]))
+        return np.concatenate(out)
+
+    def update(T, X, x):
+        T2 = dict(T)
+        for n, k in enumerate(free):
+            xi = x[6 * n:6 * n + 6]
+            D = np.eye(4)
+            D[:3, :3] = exp_so3(xi[3:])
+            D[:3, 3] = xi[:3]
+            T2[k] = T[k] @ D
+        X2 = {c: X[c] + x[6 * len(free) + 3 * m:6 * len(free) + 3 * m + 3] for m, c in enumerate(tg)}
+        return T2, X2
+
+    u = 6 * len(free) + 3 * len(tg)
+    for _ in range(iters):
+        r0 = residuals(T, X)
+        J = np.zeros((len(r0), u))
+        h = 1e-7
+        for c in range(u):
+            e = np.zeros(u)
+            e[c] = h
+            J[:, c] = (residuals(*update(T, X, e)) - residuals(*update(T, X, -e))) / (2 * h)
+        dx = np.linalg.lstsq(J, -r0, rcond=None)[0]
+        T, X = update(T, X, dx)
+        if np.max(np.abs(dx)) < 1e-12:
+            break
+    return T, X
+
+
+def test_same_solution_as_dense_reference():
+    rng = np.random.default_rng(6)
+    P, E = grid_network(3, 3, rng)
+    E = E + [(0, 8), (2, 6)]
+    ba = BlockAdjustment()
+    regs, incl, gnss, tobs, ctrl = [], [], [], [], {}
+    for i, j in E:
+        C = random_cov(rng, 0.003, 0.02)
+        Tm = noisy_reg(P[i], P[j], C * 4, rng)            # noise larger than stated: non-trivial residuals
+        regs.append((i, j, Tm, C))
+        ba.add_registration(i, j, Tm, C)
+    for k in (1, 4, 7):
+        r, p, _ = rpy_of(P[k])
+        r, p = r + rng.normal(0, 3e-4), p + rng.normal(0, 3e-4)
+        C = np.diag([2e-4, 3e-4]) ** 2
+        incl.append((k, r, p, C))
+        ba.add_inclination(k, r, p, cov=C)
+    for k in (5, 8):
+        p = P[k][:3, 3] + rng.normal(0, 0.01, 3)
+        C = np.diag([0.01, 0.01, 0.02]) ** 2
+        gnss.append((k, p, C))
+        ba.add_gnss(k, p, C)
+    tgt = {"A": np.array([5.0, 5.0, 2.0]), "B": np.array([20.0, 3.0, 1.0])}
+    for c, Xc in tgt.items():
+        Xk = Xc + rng.normal(0, 0.002, 3)
+        ctrl[c] = (Xk, np.eye(3) * 0.002**2)
+        ba.set_control_coordinates(c, Xk, np.eye(3) * 0.002**2)
+        for k in (2, 4, 6):
+            p = inv(P[k])[:3, :3] @ Xc + inv(P[k])[:3, 3] + rng.normal(0, 0.002, 3)
+            tobs.append((k, c, p, np.eye(3) * 0.002**2))
+            ba.add_target_observation(k, c, p, np.eye(3) * 0.002**2)
+    P0 = {k: boxplus(P[k], np.r_[rng.normal(0, 0.05, 3), rng.normal(0, 0.01, 3)]) for k in P}
+    P0[0] = P[0]
+    res = ba.solve(dict(P0), snooping=False)
+    Tref, Xref = _dense_reference(P0, regs, incl, gnss, tobs, ctrl, 0, P[0])
+    for k in P:
+        d = delta(res.poses[k], Tref[k])
+        assert np.max(np.abs(d)) < 1e-6, (k, d)
+    for c in tgt:
+        assert np.max(np.abs(res.targets[c] - Xref[c])) < 1e-6
+    assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
+
+
+# ---------------------------------------------------------------------------------------- redundancy
+@pytest.mark.parametrize("datum", ["first", "free", "control"])
+def test_sum_of_partial_redundancies_is_n_minus_u(datum):
+    rng = np.random.default_rng(7)
+    P, E = grid_network(4, 4, rng)
+    ba = BlockAdjustment()
+    for i, j in E:
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), random_cov(rng))
+    for k in (0, 5, 10):
+        r, p, _ = rpy_of(P[k])
+        ba.add_inclination(k, r, p, sigma_deg=0.01)
+    if datum == "control":
+        for k in (0, 3, 12, 15):
+            ba.add_gnss(k, P[k][:3, 3] + rng.normal(0, 0.01, 3), np.eye(3) * 1e-4)
+    ba.set_datum(datum)
+    res = ba.solve({k: P[k] for k in P}, snooping=False)
+    red = res.redundancy
+    assert red["sum_r"] == pytest.approx(red["n_minus_u"], abs=1e-6)
+    expected_u = {"first": 15 * 6, "free": 16 * 6 - 4, "control": 16 * 6}[datum]
+    assert red["u"] == expected_u
+    assert red["n"] == len(E) * 6 + 3 * 2 + (12 if datum == "control" else 0)
+    assert all(0 <= o.r_mean <= 1 + 1e-9 for o in res.observations.values())
+
+
+def test_open_chain_has_zero_redundancy_and_dead_end():
+    rng = np.random.default_rng(8)
+    P, _ = loop_network(8, rng)
+    ba = BlockAdjustment()
+    # loop 0..5 closed, then an open spur 5 -> 6 -> 7
+    for i, j in [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 0), (5, 6), (6, 7)]:
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), C_REG, id=f"r{i}{j}")
+    ba.add_scan(9)                     # not connected at all
+    res = ba.solve({0: P[0]}, snooping=False)
+    for rid in ("r56", "r67"):
+        o = res.observations[rid]
+        assert np.allclose(o.r, 0, atol=1e-9)
+        assert o.controlled == "uncontrolled"
+    assert res.observations["r01"].r_mean > 0.1
+    unc = {u["id"] for u in res.uncontrolled}
+    assert unc == {"r56", "r67"}
+    dead = {d["scan"] for d in res.dead_ends}
+    assert 7 in dead and 6 in dead and 0 not in dead
+    assert 9 in {u["scan"] for u in res.unconnected}
+    assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-9)
+    # every reported measure states its method and threshold
+    d = res.observations["r56"].as_dict()
+    assert "method" in d["partial_redundancy"] and "threshold" in d["partial_redundancy"]
+    assert {"value", "method", "lower", "upper", "passed"} <= set(res.global_test)
+
+
+# ---------------------------------------------------------------------------------------- loop closure
+def simulate_loop_with_gap(rng, n=20, gap=0.05):
+    """20 setups in a loop; every chain registration carries its noise (1 mm / 0.005 deg) plus the same small
+    systematic yaw error (a drifting heading, as from a slightly biased registration), scaled so that the
+    chained poses miss the start by `gap` (5 cm) at closure; the closing registration (n-1 -> 0) is
+    unbiased."""
+    P, E = loop_network(n, rng)
+
+    def biased(T, beta):
+        T = T.copy()
+        T[:3, :3] = exp_so3([0.0, 0.0, beta]) @ T[:3, :3]
+        return T
+
+    def sys_gap(beta):
+        Pc = {0: P[0]}
+        for i, j in E[:-1]:
+            Pc[j] = Pc[i] @ biased(inv(P[i]) @ P[j], beta)
+        return np.linalg.norm(Pc[n - 1][:3, 3] - P[n - 1][:3, 3])
+
+    beta = 1e-4 * gap / sys_gap(1e-4)
+    regs = []
+    for i, j in E:
+        T = noisy_reg(P[i], P[j], C_REG, rng)
+        regs.append((i, j, biased(T, beta) if j != 0 else T))
+    return P, regs
+
+
+def loop_figures(seed=11):
+    rng = np.random.default_rng(seed)
+    P, regs = simulate_loop_with_gap(rng)
+    chain = chained(None, P[0], [r for r in regs if r[1] != 0])
+    ba = BlockAdjustment()
+    for i, j, T in regs:
+        ba.add_registration(i, j, T, C_REG, id=f"r{i}-{j}")
+    res = ba.solve({k: chain[k] for k in chain}, snooping=False)
+    close_chain = delta(inv(chain[19]) @ chain[0], regs[-1][2])
+    close_adj = res.observations["r19-0"].v
+    ec = np.array([pose_err(P[k], chain[k])[0] for k in P])
+    ea = np.array([pose_err(P[k], res.poses[k])[0] for k in P])
+    return dict(gap_chain_mm=1000 * np.linalg.norm(close_chain[:3]),
+                gap_adjusted_mm=1000 * np.linalg.norm(close_adj[:3]),
+                chain_err_max_mm=1000 * ec.max(), chain_err_mean_mm=1000 * ec.mean(),
+                adj_err_max_mm=1000 * ea.max(), adj_err_mean_mm=1000 * ea.mean(),
+                sigma_max_mm=max(res.stationing[k]["position_mm"]["value"] for k in P),
+                errors_adj_mm={k: 1000 * e for k, e in zip(P, ea)},
+                result=res)
+
+
+def test_loop_closure_closes_the_gap():
+    f = loop_figures()
+    assert 35 < f["gap_chain_mm"] < 70          # 50 mm systematic + accumulated noise
+    # the misclosure is distributed over all registrations: the remaining gap at the closing registration
+    # is within the noise of a registration (3-sigma of a 1 mm / axis registration in 3D = 5.2 mm)
+    assert f["gap_adjusted_mm"] < 3 * math.sqrt(3) * 1.0
+    assert f["adj_err_max_mm"] < f["chain_err_max_mm"] / 2.5
+    assert f["adj_err_mean_mm"] < f["chain_err_mean_mm"] / 3
+    # what is left is within the stated stationing accuracy (3 sigma) of every scan
+    res = f["result"]
+    for k, T in res.poses.items():
+        assert f["errors_adj_mm"][k] < 3 * res.stationing[k]["position_mm"]["value"] + 1.0
+    # the systematic part is not noise: the global test sees it
+    assert res.global_test["passed"] is False
+
+
+# ---------------------------------------------------------------------------------------- NEES
+def test_nees_per_dof_is_honest():
+    vals = []
+    for seed in range(6):
+        rng = np.random.default_rng(100 + seed)
+        P, E = grid_network(5, 4, rng) if seed % 2 else loop_network(12, rng)
+        if seed % 2 == 0:
+            E = E + [(0, 6), (3, 9)]
+        ba = BlockAdjustment()
+        for i, j in E:
+            C = random_cov(rng)
+            ba.add_registration(i, j, noisy_reg(P[i], P[j], C, rng), C)
+        for k in list(P)[::3]:
+            C = np.diag([math.radians(0.01)] * 2) ** 2
+            r, p, _ = rpy_of(P[k])
+            r, p = rng.multivariate_normal([r, p], C)
+            ba.add_inclination(k, r, p, cov=C)
+        res = ba.solve({0: P[0]}, snooping=False)
+        for k in P:
+            if k == 0:
+                continue
+            d = delta(P[k], res.poses[k])
+            vals.append(d @ np.linalg.solve(res.pose_cov[k], d) / 6)
+    m = float(np.mean(vals))
+    print("mean NEES per DOF", m)
+    assert 0.5 <= m <= 2.0

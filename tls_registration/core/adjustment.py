@@ -1,0 +1,1192 @@
+"""Block adjustment of a TLS network on SE(3) with the geodetic quality measures (guide 4, 6.2.3, 6.3).
+
+Unknowns: the pose ``T_project_scan`` of every scan that is neither frozen nor the datum scan, and the
+project coordinates of every target (control or tie point) observed in a scan.  Poses are updated with
+the project convention of :mod:`tls_registration.core.transforms`: a parent-frame (project-frame)
+perturbation ``delta = (dt, dphi)``, ``R <- Exp(dphi) R``, ``t <- t + dt``.  Gauss-Newton on this minimal
+parametrisation is iterated to convergence, warm-started from the previous solution.
+
+Observations (each has an ``id``; ``v`` is always *predicted minus observed*, geodetic ``l + v = f(x)``):
+
+* registration ``(i, j, T_ij)`` with ``x_i = T_ij x_j`` and a 6x6 covariance in the parent(i)-frame
+  convention: ``v = delta(T_i^-1 T_j, T_ij)`` (6 components: dx dy dz rx ry rz, m and rad),
+* inclination (roll, pitch of the scan, ``R = Rz(yaw) Ry(pitch) Rx(roll)``; equivalently the gravity
+  direction in the scan frame): ``v = (roll, pitch)(R_k) - observed``,
+* GNSS position of the scan origin (optionally an antenna offset in the scan frame) in the project frame,
+* target observation: target ``c`` seen in scan ``k`` at ``p_scan``: ``v = R_k^T (X_c - t_k) - p_scan``,
+* control coordinates of a target (total station), ``v = X_c - X_known``; targets without known
+  coordinates are tie points.
+
+Datum ('first' / 'free' / 'control'): the datum defect of every connected component is found numerically
+(null space of the design matrix within the 6 rigid motions of that component).  With 'first' the first
+scan is fixed; 'control' takes the datum from GNSS / control points; 'free' applies inner constraints
+(minimum-norm solution, pseudo-inverse in the datum defect) over the scan poses.  Any defect that the
+chosen datum leaves is removed with minimal constraints on one scan and reported in ``warnings``.
+
+Efficiency: sparse normal equations; the covariance blocks the quality measures need (diagonal 6x6 blocks
+and the cross blocks of every observed pair) are computed by block selected inversion (Takahashi
+recursion on the block Cholesky factor) - never a dense Q_xx or Q_vv.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict, deque
+from dataclasses import dataclass, field
+from typing import Any, Hashable, Iterable
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.spatial.transform import Rotation
+from scipy.stats import chi2
+
+from tls_registration.core.transforms import delta, inv, skew
+
+__all__ = [
+    "Registration", "Inclination", "GnssObservation", "TargetObservation", "ControlCoordinates",
+    "ObservationResult", "AdjustmentResult", "BlockAdjustment",
+    "RHO_MGON", "redundancy_class",
+]
+
+RHO_MGON = 200000.0 / math.pi          # mgon per radian
+_REG_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
+
+
+# ----------------------------------------------------------------------------------------------------
+# observations
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class Registration:
+    id: str
+    i: Hashable
+    j: Hashable
+    T: np.ndarray                 # T_i_j, x_i = T x_j
+    cov: np.ndarray               # 6x6 parent(i)-frame perturbation covariance
+    name: str = ""
+    enabled: bool = True
+    kind: str = "registration"
+    components: tuple = _REG_COMPONENTS
+
+    @property
+    def scans(self):
+        return (self.i, self.j)
+
+
+@dataclass
+class Inclination:
+    id: str
+    scan: Hashable
+    roll: float
+    pitch: float
+    cov: np.ndarray               # 2x2 rad^2
+    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
+    enabled: bool = True
+    kind: str = "inclination"
+    components: tuple = ("roll", "pitch")
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+
+@dataclass
+class GnssObservation:
+    id: str
+    scan: Hashable
+    p: np.ndarray                 # project coordinates of the antenna (3,)
+    cov: np.ndarray               # 3x3
+    antenna: np.ndarray = field(default_factory=lambda: np.zeros(3))  # antenna in scan frame
+    enabled: bool = True
+    kind: str = "gnss"
+    components: tuple = ("X", "Y", "Z")
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+
+@dataclass
+class TargetObservation:
+    id: str
+    scan: Hashable
+    target: Hashable
+    p: np.ndarray                 # target in scan frame (3,)
+    cov: np.ndarray               # 3x3, scan frame
+    enabled: bool = True
+    kind: str = "target"
+    components: tuple = ("x", "y", "z")
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+
+@dataclass
+class ControlCoordinates:
+    id: str
+    target: Hashable
+    X: np.ndarray                 # known project coordinates (3,)
+    cov: np.ndarray               # 3x3 (total station); see ``fixed``
+    fixed: bool = False           # True: coordinates are errorless (no unknown, no observation)
+    enabled: bool = True
+    kind: str = "control"
+    components: tuple = ("X", "Y", "Z")
+
+    @property
+    def scans(self):
+        return ()
+
+
+# ----------------------------------------------------------------------------------------------------
+# results
+# ----------------------------------------------------------------------------------------------------
+def redundancy_class(r_mean: float) -> str:
+    """Usual geodetic classification of the (mean) partial redundancy of an observation."""
+    if not np.isfinite(r_mean) or r_mean < 0.01:
+        return "uncontrolled"
+    if r_mean < 0.1:
+        return "weakly controlled"
+    if r_mean < 0.3:
+        return "sufficiently controlled"
+    return "well controlled"
+
+
+@dataclass
+class ObservationResult:
+    id: str
+    kind: str
+    scans: tuple
+    components: tuple
+    v: np.ndarray                 # residuals (predicted - observed), per component
+    sigma: np.ndarray             # a-priori standard deviation per component
+    qvv: np.ndarray               # diagonal of the residual cofactor block Q_vv,ii
+    w: np.ndarray                 # normalised residuals v / (s0 sqrt(qvv)); nan where qvv ~ 0
+    r: np.ndarray                 # partial redundancy per component, diag(Q_vv P)_ii
+    r_sum: float
+    r_mean: float
+    controlled: str               # redundancy_class(r_mean)
+    w_max: float
+    group_test: dict              # chi-square test of the whole observation v^T Qvv^+ v
+    target: Hashable | None = None
+
+    def as_dict(self) -> dict:
+        return {
+            "id": self.id, "kind": self.kind, "scans": list(self.scans),
+            "residuals": {c: float(x) for c, x in zip(self.components, self.v)},
+            "normalised_residuals": {
+                "value": {c: (None if not np.isfinite(x) else float(x)) for c, x in zip(self.components, self.w)},
+                "method": "normalised residual w = v / (s0 sqrt(qvv)) (Baarda)"},
+            "partial_redundancy": {
+                "value": {c: float(x) for c, x in zip(self.components, self.r)},
+                "sum": self.r_sum, "mean": self.r_mean, "class": self.controlled,
+                "method": "r_i = (Q_vv P)_ii", "threshold": 0.01},
+            "group_test": self.group_test,
+        }
+
+
+@dataclass
+class AdjustmentResult:
+    poses: dict                   # scan -> T_project_scan (4x4)
+    pose_cov: dict                # scan -> 6x6 (s0_prior^2 Q_xx block; project-frame perturbation)
+    stationing: dict              # scan -> stationing accuracy (mm, mgon, deg) with method
+    targets: dict                 # target -> project coordinates (3,)
+    target_cov: dict              # target -> 3x3
+    observations: dict            # id -> ObservationResult (the final, accepted observations)
+    redundancy: dict              # n, u, n - u, sum r_i
+    sigma0_prior: float
+    variance_factor: dict         # a-posteriori s0^2 with method
+    global_test: dict             # chi-square test of v^T P v
+    snooping: list                # one dict per removal, in order, with its evidence
+    rejected: list                # ids of observations removed by data snooping (all solves)
+    uncontrolled: list            # registration ids with r ~ 0 (dicts with value/method/threshold)
+    dead_ends: list               # scans no registration controls (dicts with reason)
+    unconnected: list             # scans without any usable connection (dicts with reason)
+    datum: dict
+    mode: str = "full"
+    iterations: int = 0
+    converged: bool = False
+    warnings: list = field(default_factory=list)
+    timing: dict = field(default_factory=dict)
+    cluster: dict | None = None   # cluster mode: clusters, border registrations, border stress
+
+    def registration_results(self) -> list:
+        return [o for o in self.observations.values() if o.kind == "registration"]
+
+
+# ----------------------------------------------------------------------------------------------------
+# small numerics
+# ----------------------------------------------------------------------------------------------------
+def _batch_skew(v: np.ndarray) -> np.ndarray:
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+def _batch_jl_inv(phi: np.ndarray) -> np.ndarray:
+    """Inverse left Jacobian of SO(3): log(Exp(d) Exp(phi)) = phi + Jl^-1(phi) d + O(d^2)."""
+    th = np.linalg.norm(phi, axis=-1)
+    K = _batch_skew(phi)
+    small = th < 1e-5
+    ths = np.where(small, 1.0, th)
+    coef = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
+    return np.eye(3) - 0.5 * K + coef[..., None, None] * (K @ K)
+
+
+def _whitener(cov: np.ndarray) -> np.ndarray:
+    """W with W^T W = cov^-1 (inverse of the Cholesky factor)."""
+    L = np.linalg.cholesky(0.5 * (cov + cov.T))
+    return np.linalg.inv(L)
+
+
+def _as_cov(cov, dim: int, default_sigma: float | None = None) -> np.ndarray:
+    if cov is None:
+        if default_sigma is None:
+            raise ValueError("covariance required")
+        return np.eye(dim) * default_sigma**2
+    c = np.asarray(cov, float)
+    if c.ndim == 0:
+        return np.eye(dim) * float(c) ** 2        # a scalar is a sigma
+    if c.ndim == 1:
+        return np.diag(c**2)                      # a vector of sigmas
+    return c
+
+
+# ----------------------------------------------------------------------------------------------------
+# block selected inversion
+# ----------------------------------------------------------------------------------------------------
+def _block_graph_ordering(nb: int, brow: np.ndarray, bcol: np.ndarray) -> np.ndarray:
+    """Minimum-degree ordering of the block graph (SuperLU's MMD on A^T + A of the block pattern)."""
+    if nb <= 2:
+        return np.arange(nb)
+    G = sp.coo_matrix((np.ones(len(brow)), (brow, bcol)), shape=(nb, nb)).tocsc()
+    G = G + G.T + sp.eye(nb) * (nb + 1.0)        # strictly diagonally dominant -> no pivoting
+    lu = spla.splu(G.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                   options={"SymmetricMode": True})
+    return np.argsort(np.asarray(lu.perm_c))      # perm_c maps old -> new position
+
+
+class _BlockFactor:
+    """Block Cholesky N = L L^T of a symmetric positive definite matrix with 6x6 blocks, its solves, and
+    the Takahashi selected inverse on the block pattern of L (which contains the pattern of N)."""
+
+    B = 6
+
+    def __init__(self, N: sp.spmatrix):
+        B = self.B
+        N = sp.csc_matrix(N)
+        n = N.shape[0]
+        nb = n // B
+        self.n, self.nb = n, nb
+        coo = N.tocoo()
+        br, bc = coo.row // B, coo.col // B
+        key = np.unique(br * nb + bc)
+        br, bc = key // nb, key % nb
+        perm = _block_graph_ordering(nb, br, bc)          # new position -> old block
+        self.perm = perm
+        iperm = np.empty(nb, int)
+        iperm[perm] = np.arange(nb)
+        self.iperm = iperm
+        sperm = (perm[:, None] * B + np.arange(B)).ravel()
+        self.sperm = sperm
+        Np = N[sperm][:, sperm].tocsc()
+        lu = spla.splu(Np, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True, "Equil": False})
+        if not (np.all(lu.perm_r == np.arange(n)) and np.all(lu.perm_c == np.arange(n))):
+            raise np.linalg.LinAlgError("block factor: unexpected pivoting")
+        self.lu = lu
+        d = lu.U.diagonal()
+        if np.any(d <= 0):
+            raise np.linalg.LinAlgError("normal matrix is not positive definite (datum defect?)")
+        self.sqrt_d = np.sqrt(d)
+        # symbolic block pattern of L (elimination on the block graph)
+        nbp_r, nbp_c = iperm[br], iperm[bc]
+        low = nbp_r > nbp_c
+        adj = [[] for _ in range(nb)]
+        for r, c in zip(nbp_r[low], nbp_c[low]):
+            adj[c].append(r)
+        struct: list[np.ndarray] = [None] * nb
+        parent = np.full(nb, -1)
+        children = [[] for _ in range(nb)]
+        for j in range(nb):
+            s = set(adj[j])
+            for ch in children[j]:
+                s.update(x for x in struct[ch] if x > j)
+            arr = np.array(sorted(s), dtype=int)
+            struct[j] = arr
+            if len(arr):
+                parent[j] = arr[0]
+                children[arr[0]].append(j)
+        self.struct = struct
+        # numeric blocks of the Cholesky factor from SuperLU's L (unit) and D
+        L = lu.L.tocsc()
+        L = (L @ sp.diags(self.sqrt_d)).tocoo()
+        self._colptr = np.zeros(nb + 1, int)
+        self._colptr[1:] = np.cumsum([len(s) for s in struct])
+        nnzb = self._colptr[-1]
+        self.Loff = np.zeros((nnzb, B, B))
+        self.Ldiag = np.zeros((nb, B, B))
+        r, c, v = L.row, L.col, L.data
+        rb, cb = r // B, c // B
+        diag = rb == cb
+        self.Ldiag[cb[diag], r[diag] % B, c[diag] % B] = v[diag]
+        off = ~diag
+        if np.any(off):
+            rb_o, cb_o = rb[off], cb[off]
+            pos = np.empty(len(rb_o), int)
+            order = np.argsort(cb_o, kind="stable")
+            for k in np.unique(cb_o):
+                sel = order[np.searchsorted(cb_o[order], k, "left"):np.searchsorted(cb_o[order], k, "right")]
+                loc = np.searchsorted(struct[k], rb_o[sel])
+                if np.any(loc >= len(struct[k])) or np.any(struct[k][np.minimum(loc, len(struct[k]) - 1)] != rb_o[sel]):
+                    raise np.linalg.LinAlgError("block factor: fill outside the symbolic pattern")
+                pos[sel] = self._colptr[k] + loc
+            self.Loff[pos, r[off] % B, c[off] % B] = v[off]
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        bp = b[self.sperm]
+        xp = self.lu.solve(bp)
+        x = np.empty_like(xp)
+        x[self.sperm] = xp
+        return x
+
+    def selected_inverse(self) -> tuple[np.ndarray, dict]:
+        """Z = N^-1 on the block pattern of L.  Returns the diagonal blocks (nb, 6, 6) in the original
+        block order and a function-friendly dict {(i_orig, j_orig): Z block} for the off-diagonal
+        pattern (both orders available through transposition)."""
+        nb, B = self.nb, self.B
+        Zdiag = np.zeros((nb, B, B))
+        Zoff = np.zeros_like(self.Loff)
+        Linv = np.linalg.inv(self.Ldiag)                      # (nb, 6, 6)
+        cp = self._colptr
+        struct = self.struct
+        for j in range(nb - 1, -1, -1):
+            S = struct[j]
+            LiJ = Linv[j]
+            base = LiJ.T @ LiJ
+            s = len(S)
+            if s == 0:
+                Zdiag[j] = base
+                continue
+            LSJ = self.Loff[cp[j]:cp[j + 1]]                    # (s, 6, 6)
+            # gather Z[S, S] (6s x 6s)
+            ZSS = np.empty((s, s, B, B))
+            for a in range(s):
+                k = S[a]
+                ZSS[a, a] = Zdiag[k]
+                if a + 1 < s:
+                    rows = S[a + 1:]
+                    loc = np.searchsorted(struct[k], rows)
+                    blk = Zoff[cp[k] + loc]                    # Z[rows, k]
+                    ZSS[a + 1:, a] = blk
+                    ZSS[a, a + 1:] = np.transpose(blk, (0, 2, 1))
+            Zm = ZSS.transpose(0, 2, 1, 3).reshape(s * B, s * B)
+            Lm = LSJ.reshape(s * B, B)
+            ZSJ = -(Zm @ Lm) @ LiJ                             # (6s, 6)
+            Zoff[cp[j]:cp[j + 1]] = ZSJ.reshape(s, B, B)
+            Zjj = base - LiJ.T @ (Lm.T @ ZSJ)
+            Zdiag[j] = 0.5 * (Zjj + Zjj.T)
+        self._Zdiag, self._Zoff = Zdiag, Zoff
+        # back to the original block order
+        out_diag = Zdiag[self.iperm]
+        return out_diag
+
+    def block(self, a: int, b: int) -> np.ndarray:
+        """Z block (a, b) in original block numbering; must lie in the pattern (after selected_inverse)."""
+        pa, pb = self.iperm[a], self.iperm[b]
+        if pa == pb:
+            return self._Zdiag[pa]
+        if pa < pb:
+            return self.block(b, a).T
+        S = self.struct[pb]
+        loc = np.searchsorted(S, pa)
+        if loc >= len(S) or S[loc] != pa:
+            raise KeyError((a, b))
+        return self._Zoff[self._colptr[pb] + loc]
+
+    def blocks(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Vectorised :meth:`block` for arrays of block pairs."""
+        out = np.empty((len(a), self.B, self.B))
+        pa, pb = self.iperm[a], self.iperm[b]
+        same = pa == pb
+        out[same] = self._Zdiag[pa[same]]
+        swap = pa < pb
+        lo = np.where(swap, pb, pa)        # row (larger position)
+        hi = np.where(swap, pa, pb)        # column (smaller position)
+        idx = np.nonzero(~same)[0]
+        for t in idx:
+            S = self.struct[hi[t]]
+            loc = np.searchsorted(S, lo[t])
+            blk = self._Zoff[self._colptr[hi[t]] + loc]
+            out[t] = blk.T if swap[t] else blk
+        return out
+
+
+# ----------------------------------------------------------------------------------------------------
+# linearisation of the observation groups
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class _Group:
+    obs: list                     # observation objects
+    d: int                        # components per observation
+    v: np.ndarray                 # (m, d)
+    slots: list                   # [(block index array (m,) -1 = fixed, J (m, d, 6))]
+    W: np.ndarray                 # (m, d, d) whitening
+    C: np.ndarray                 # (m, d, d) covariance
+
+
+class BlockAdjustment:
+    """Observations of a TLS network and their least-squares adjustment.
+
+    Typical use (incremental, after every new scan)::
+
+        ba = BlockAdjustment()
+        ba.add_registration(0, 1, T_01, cov_01)
+        ba.add_inclination(1, roll, pitch, sigma_deg=0.01)
+        res = ba.solve()                  # warm-started from the last solution
+    """
+
+    def __init__(self, sigma0_prior: float = 1.0, alpha: float = 0.05, alpha0: float = 0.001,
+                 r_uncontrolled: float = 0.01, r_test_min: float = 1e-3, max_iterations: int = 30,
+                 tol: float = 1e-10, stationing_uses_posterior: bool = False):
+        self.sigma0_prior = float(sigma0_prior)
+        self.alpha = float(alpha)                # global test, two-sided
+        self.alpha0 = float(alpha0)              # data snooping, per component, two-sided
+        self.r_uncontrolled = float(r_uncontrolled)
+        self.r_test_min = float(r_test_min)      # components with r below are not w-tested
+        self.max_iterations = int(max_iterations)
+        self.tol = float(tol)
+        self.stationing_uses_posterior = bool(stationing_uses_posterior)
+        self.obs: dict[str, Any] = {}
+        self.scans: list = []                    # insertion order
+        self._scan_set: set = set()
+        self.poses: dict = {}                    # current (last adjusted / initial) poses
+        self.targets: dict = {}                  # current target coordinates
+        self.frozen: set = set()
+        self.datum = "first"
+        self.datum_scan = None
+        self.rejected: dict[str, dict] = {}      # id -> evidence of its removal
+        self._counter = 0
+
+    # ------------------------------------------------------------------ building the network
+    @property
+    def critical_w(self) -> float:
+        return float(chi2.ppf(1.0 - self.alpha0, 1) ** 0.5)
+
+    def _add_scan(self, k):
+        if k not in self._scan_set:
+            self._scan_set.add(k)
+            self.scans.append(k)
+
+    def add_scan(self, k, T_initial: np.ndarray | None = None):
+        self._add_scan(k)
+        if T_initial is not None:
+            self.poses[k] = np.asarray(T_initial, float).copy()
+
+    def _new_id(self, prefix: str) -> str:
+        self._counter += 1
+        return f"{prefix}{self._counter}"
+
+    def _put(self, o):
+        if o.id in self.obs:
+            raise ValueError(f"observation id {o.id!r} exists")
+        self.obs[o.id] = o
+        return o.id
+
+    def add_registration(self, i, j, T_ij: np.ndarray, cov: np.ndarray, id: str | None = None,
+                         name: str = "") -> str:
+        """Pairwise registration ``x_i = T_ij x_j`` with its 6x6 covariance (parent(i) frame)."""
+        self._add_scan(i)
+        self._add_scan(j)
+        oid = id if id is not None else self._new_id("reg")
+        return self._put(Registration(oid, i, j, np.asarray(T_ij, float).copy(),
+                                      _as_cov(cov, 6), name or oid))
+
+    def add_inclination(self, scan, roll: float | None = None, pitch: float | None = None,
+                        sigma_deg: float | None = 0.01, cov: np.ndarray | None = None,
+                        up_scan: np.ndarray | None = None, id: str | None = None) -> str:
+        """Inclinometer: roll and pitch of the scan (rad), or ``up_scan`` = the measured specific force /
+        up direction in the scan frame (at rest +g on z when level).  sigma_deg per axis or cov 2x2 rad^2."""
+        self._add_scan(scan)
+        if up_scan is not None:
+            u = np.asarray(up_scan, float)
+            u = u / np.linalg.norm(u)
+            roll = math.atan2(u[1], u[2])
+            pitch = math.asin(float(np.clip(-u[0], -1.0, 1.0)))
+        c = _as_cov(cov, 2, None if sigma_deg is None else math.radians(sigma_deg))
+        oid = id if id is not None else f"incl:{scan}:{self._new_id('')}"
+        return self._put(Inclination(oid, scan, float(roll), float(pitch), c))
+
+    def add_gnss(self, scan, p_project: np.ndarray, cov: np.ndarray,
+                 antenna_scan: np.ndarray | None = None, id: str | None = None) -> str:
+        self._add_scan(scan)
+        oid = id if id is not None else f"gnss:{scan}:{self._new_id('')}"
+        a = np.zeros(3) if antenna_scan is None else np.asarray(antenna_scan, float)
+        return self._put(GnssObservation(oid, scan, np.asarray(p_project, float), _as_cov(cov, 3), a))
+
+    def add_target_observation(self, scan, target, p_scan: np.ndarray, cov: np.ndarray,
+                               id: str | None = None) -> str:
+        self._add_scan(scan)
+        oid = id if id is not None else f"tgt:{target}@{scan}:{self._new_id('')}"
+        return self._put(TargetObservation(oid, scan, target, np.asarray(p_scan, float), _as_cov(cov, 3)))
+
+    def set_control_coordinates(self, target, X_project: np.ndarray, cov: np.ndarray | None = None,
+                                fixed: bool = False, id: str | None = None) -> str:
+        """Known project coordinates of a target (total station), with covariance or ``fixed``."""
+        oid = id if id is not None else f"cp:{target}"
+        if oid in self.obs:
+            del self.obs[oid]
+        c = np.zeros((3, 3)) if cov is None else _as_cov(cov, 3)
+        if cov is None:
+            fixed = True
+        return self._put(ControlCoordinates(oid, target, np.asarray(X_project, float), c, bool(fixed)))
+
+    def add_control_point(self, scan, target, p_scan: np.ndarray, cov_scan: np.ndarray,
+                          X_project: np.ndarray | None = None, cov_project: np.ndarray | None = None,
+                          fixed: bool = False) -> str:
+        """Target observed in ``scan`` at ``p_scan``; if ``X_project`` is given, the target's known project
+        coordinates (sigma from the total station in ``cov_project``) are set too."""
+        oid = self.add_target_observation(scan, target, p_scan, cov_scan)
+        if X_project is not None:
+            self.set_control_coordinates(target, X_project, cov_project, fixed=fixed)
+        return oid
+
+    def freeze(self, scan, T: np.ndarray | None = None):
+        """Keep a scan fixed (at ``T`` or its current pose)."""
+        self._add_scan(scan)
+        self.frozen.add(scan)
+        if T is not None:
+            self.poses[scan] = np.asarray(T, float).copy()
+
+    def unfreeze(self, scan):
+        self.frozen.discard(scan)
+
+    def set_datum(self, kind: str = "first", scan=None):
+        if kind not in ("first", "free", "control"):
+            raise ValueError("datum must be 'first', 'free' or 'control'")
+        self.datum = kind
+        self.datum_scan = scan
+
+    def disable_observation(self, oid: str):
+        self.obs[oid].enabled = False
+
+    def enable_observation(self, oid: str):
+        self.obs[oid].enabled = True
+        self.rejected.pop(oid, None)
+
+    def remove_observation(self, oid: str):
+        self.obs.pop(oid)
+        self.rejected.pop(oid, None)
+
+    def observations_of_scan(self, scan) -> list:
+        return [o for o in self.obs.values() if scan in o.scans]
+
+    # ------------------------------------------------------------------ internals
+    def _active(self) -> list:
+        return [o for o in self.obs.values() if o.enabled and o.id not in self.rejected]
+
+    def _datum_scan(self, scans_used: list):
+        if self.datum != "first":
+            return None
+        if self.datum_scan is not None:
+            return self.datum_scan
+        return scans_used[0] if scans_used else None
+
+    def _initialise(self, active: list, initial_poses: dict | None):
+        if initial_poses:
+            for k, T in initial_poses.items():
+                self.poses[k] = np.asarray(T, float).copy()
+        regs = [o for o in active if o.kind == "registration"]
+        adj = defaultdict(list)
+        for o in regs:
+            adj[o.i].append((o.j, o.T))
+            adj[o.j].append((o.i, None if o.T is None else inv(o.T)))
+        gnss = {o.scan: o.p for o in active if o.kind == "gnss"}
+        for start in self.scans:
+            if start in self.poses:
+                continue
+            # nearest posed scan through registrations (BFS), chain from it; else identity / GNSS position
+            seen = {start: None}
+            q = deque([start])
+            found = None
+            while q and found is None:
+                a = q.popleft()
+                for b, _ in adj[a]:
+                    if b not in seen:
+                        seen[b] = a
+                        if b in self.poses:
+                            found = b
+                            break
+                        q.append(b)
+            if found is None:
+                T = np.eye(4)
+                if start in gnss:
+                    T[:3, 3] = gnss[start]
+                self.poses[start] = T
+                # chain the component from here
+                found = start
+                self._chain_from(start, adj)
+                continue
+            self._chain_from(found, adj)
+
+    def _chain_from(self, root, adj):
+        q = deque([root])
+        while q:
+            a = q.popleft()
+            for b, T_ab in adj[a]:
+                if b not in self.poses:
+                    self.poses[b] = self.poses[a] @ T_ab
+                    q.append(b)
+
+    def _linearise(self, active, bidx_scan, bidx_tgt):
+        poses, targets = self.poses, self.targets
+        groups = []
+        regs = [o for o in active if o.kind == "registration"]
+        if regs:
+            Ti = np.stack([poses[o.i] for o in regs])
+            Tj = np.stack([poses[o.j] for o in regs])
+            Tm = np.stack([o.T for o in regs])
+            Ri, ti, Rj, tj = Ti[:, :3, :3], Ti[:, :3, 3], Tj[:, :3, :3], Tj[:, :3, 3]
+            RiT = np.transpose(Ri, (0, 2, 1))
+            RP = RiT @ Rj
+            dtji = tj - ti
+            tP = np.einsum("mab,mb->ma", RiT, dtji)
+            v = np.empty((len(regs), 6))
+            v[:, :3] = tP - Tm[:, :3, 3]
+            v[:, 3:] = Rotation.from_matrix(RP @ np.transpose(Tm[:, :3, :3], (0, 2, 1))).as_rotvec()
+            Jl = _batch_jl_inv(v[:, 3:])
+            Ji = np.zeros((len(regs), 6, 6))
+            Jj = np.zeros((len(regs), 6, 6))
+            Ji[:, :3, :3] = -RiT
+            Ji[:, :3, 3:] = RiT @ _batch_skew(dtji)
+            Ji[:, 3:, 3:] = -Jl @ RiT
+            Jj[:, :3, :3] = RiT
+            Jj[:, 3:, 3:] = Jl @ RiT
+            groups.append(_Group(regs, 6, v, [
+                (np.array([bidx_scan.get(o.i, -1) for o in regs]), Ji),
+                (np.array([bidx_scan.get(o.j, -1) for o in regs]), Jj)],
+                np.stack([self._W(o) for o in regs]), np.stack([o.cov for o in regs])))
+        incl = [o for o in active if o.kind == "inclination"]
+        if incl:
+            R = np.stack([poses[o.scan][:3, :3] @ o.R_offset for o in incl])
+            RT = np.transpose(R, (0, 2, 1))
+            u = RT[:, :, 2]
+            roll = np.arctan2(u[:, 1], u[:, 2])
+            pitch = np.arcsin(np.clip(-u[:, 0], -1, 1))
+            v = np.stack([roll - np.array([o.roll for o in incl]), pitch - np.array([o.pitch for o in incl])], 1)
+            v[:, 0] = (v[:, 0] + np.pi) % (2 * np.pi) - np.pi
+            du = RT @ skew(np.array([0.0, 0.0, 1.0]))          # (m, 3, 3) du/dphi
+            dr = np.zeros((len(incl), 2, 3))
+            den = u[:, 1] ** 2 + u[:, 2] ** 2
+            dr[:, 0, 1] = u[:, 2] / den
+            dr[:, 0, 2] = -u[:, 1] / den
+            dr[:, 1, 0] = -1.0 / np.sqrt(np.maximum(1 - u[:, 0] ** 2, 1e-12))
+            J = np.zeros((len(incl), 2, 6))
+            J[:, :, 3:] = dr @ du
+            groups.append(_Group(incl, 2, v, [(np.array([bidx_scan.get(o.scan, -1) for o in incl]), J)],
+                                 np.stack([self._W(o) for o in incl]), np.stack([o.cov for o in incl])))
+        gn = [o for o in active if o.kind == "gnss"]
+        if gn:
+            T = np.stack([poses[o.scan] for o in gn])
+            Ra = np.einsum("mab,mb->ma", T[:, :3, :3], np.stack([o.antenna for o in gn]))
+            v = T[:, :3, 3] + Ra - np.stack([o.p for o in gn])
+            J = np.zeros((len(gn), 3, 6))
+            J[:, :, :3] = np.eye(3)
+            J[:, :, 3:] = -_batch_skew(Ra)
+            groups.append(_Group(gn, 3, v, [(np.array([bidx_scan.get(o.scan, -1) for o in gn]), J)],
+                                 np.stack([self._W(o) for o in gn]), np.stack([o.cov for o in gn])))
+        to = [o for o in active if o.kind == "target"]
+        if to:
+            T = np.stack([poses[o.scan] for o in to])
+            X = np.stack([targets[o.target] for o in to])
+            RT = np.transpose(T[:, :3, :3], (0, 2, 1))
+            dX = X - T[:, :3, 3]
+            v = np.einsum("mab,mb->ma", RT, dX) - np.stack([o.p for o in to])
+            Jk = np.zeros((len(to), 3, 6))
+            Jk[:, :, :3] = -RT
+            Jk[:, :, 3:] = RT @ _batch_skew(dX)
+            JX = np.zeros((len(to), 3, 6))
+            JX[:, :, :3] = RT
+            groups.append(_Group(to, 3, v, [
+                (np.array([bidx_scan.get(o.scan, -1) for o in to]), Jk),
+                (np.array([bidx_tgt.get(o.target, -1) for o in to]), JX)],
+                np.stack([self._W(o) for o in to]), np.stack([o.cov for o in to])))
+        cc = [o for o in active if o.kind == "control" and not o.fixed and o.target in bidx_tgt]
+        if cc:
+            v = np.stack([targets[o.target] - o.X for o in cc])
+            J = np.zeros((len(cc), 3, 6))
+            J[:, :, :3] = np.eye(3)
+            groups.append(_Group(cc, 3, v, [(np.array([bidx_tgt[o.target] for o in cc]), J)],
+                                 np.stack([self._W(o) for o in cc]), np.stack([o.cov for o in cc])))
+        return groups
+
+    def _W(self, o):
+        W = getattr(o, "_W_cache", None)
+        if W is None or getattr(o, "_W_src", None) is not o.cov:
+            W = _whitener(o.cov)
+            o._W_cache, o._W_src = W, o.cov
+        return W
+
+    @staticmethod
+    def _assemble(groups, nblk):
+        rows, cols, vals, rw = [], [], [], []
+        off = 0
+        for g in groups:
+            m, d = g.v.shape
+            rw.append(np.einsum("mab,mb->ma", g.W, g.v).ravel())
+            r0 = off + np.arange(m)[:, None] * d + np.arange(d)[None, :]          # (m, d)
+            for bidx, J in g.slots:
+                ok = bidx >= 0
+                if not np.any(ok):
+                    continue
+                WJ = g.W[ok] @ J[ok]                                                 # (mk, d, 6)
+                c0 = bidx[ok][:, None] * 6 + np.arange(6)[None, :]                   # (mk, 6)
+                rows.append(np.broadcast_to(r0[ok][:, :, None], WJ.shape).ravel())
+                cols.append(np.broadcast_to(c0[:, None, :], WJ.shape).ravel())
+                vals.append(WJ.ravel())
+            off += m * d
+        n = off
+        if rows:
+            A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                              shape=(n, nblk * 6))
+        else:
+            A = sp.csr_matrix((n, nblk * 6))
+        return A, (np.concatenate(rw) if rw else np.zeros(0))
+
+    # ------------------------------------------------------------------ datum
+    def _rigid_basis(self, blocks_scan, blocks_tgt, comp_of_block, ncomp, nblk):
+        """G (6*nblk x 6*ncomp): the 6 rigid motions of each component (about its centroid), normalised."""
+        pos = {}
+        for k, b in blocks_scan.items():
+            pos[b] = self.poses[k][:3, 3]
+        for c, b in blocks_tgt.items():
+            pos[b] = self.targets[c]
+        cent = np.zeros((ncomp, 3))
+        cnt = np.zeros(ncomp)
+        for b, p in pos.items():
+            cent[comp_of_block[b]] += p
+            cnt[comp_of_block[b]] += 1
+        cent /= np.maximum(cnt, 1)[:, None]
+        G = np.zeros((nblk * 6, ncomp * 6))
+        tgt_blocks = set(blocks_tgt.values())
+        for b, p in pos.items():
+            c = comp_of_block[b]
+            M = np.zeros((6, 6))
+            M[:3, :3] = np.eye(3)
+            M[:3, 3:] = -skew(p - cent[c])
+            if b not in tgt_blocks:
+                M[3:, 3:] = np.eye(3)
+            G[b * 6:b * 6 + 6, c * 6:c * 6 + 6] = M
+        for c in range(ncomp):
+            Gc = G[:, c * 6:c * 6 + 6]
+            nrm = np.linalg.norm(Gc, axis=0)
+            G[:, c * 6:c * 6 + 6] = Gc / np.where(nrm > 0, nrm, 1.0)
+        return G
+
+    def _null_space(self, A, G, comp_of_block, ncomp, blocks_scan, diagN):
+        """Datum defect per component: H (u x D) basis of null(A) within the rigid motions, the pivot
+        parameters that remove it (minimal constraints) and E for the inner constraints (scan rows)."""
+        AG = A @ G
+        thr = 1e-13 * max(float(diagN.max()) if diagN.size else 1.0, 1.0)
+        Hs, piv, info = [], [], []
+        first_block = {}
+        scan_blocks = set(blocks_scan.values())
+        for k, b in blocks_scan.items():
+            first_block.setdefault(comp_of_block[b], b)
+        for c in range(ncomp):
+            M = AG[:, c * 6:c * 6 + 6]
+            Gc = G[:, c * 6:c * 6 + 6]
+            if not np.any(Gc):
+                continue
+            _, s, Vt = np.linalg.svd(np.asarray(M.T @ M), hermitian=True)
+            null = s < thr
+            dfc = int(null.sum())
+            if dfc == 0:
+                continue
+            H = Gc @ Vt[null].T                                             # (u, d)
+            b0 = first_block.get(c)
+            if b0 is None:
+                b0 = int(np.nonzero(np.any(Gc != 0, axis=1))[0][0] // 6)
+            Hb = H[b0 * 6:b0 * 6 + 6]                                       # (6, d)
+            _, _, pv = sla.qr(Hb.T, pivoting=True)
+            piv.extend(int(b0 * 6 + p) for p in pv[:dfc])
+            Hs.append(H)
+            info.append({"component": c, "defect": dfc, "pivot_block": b0})
+        if not Hs:
+            return None, [], info
+        H = np.concatenate(Hs, axis=1)
+        return H, piv, info
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, initial_poses: dict | None = None, snooping: bool = True,
+              max_removals: int | None = None, retest_rejected: bool = False,
+              compute_quality: bool = True) -> AdjustmentResult:
+        """Adjust (Gauss-Newton to convergence, warm start), compute the quality measures and, if
+        ``snooping``, remove the worst blunder (whole observation) one at a time while a normalised
+        residual exceeds the critical value (Baarda, alpha0)."""
+        t0 = time.perf_counter()
+        if retest_rejected:
+            self.rejected.clear()
+        log = []
+        res = self._solve_once(initial_poses, compute_quality=compute_quality or snooping)
+        n_rem = 0
+        crit = self.critical_w
+        while snooping:
+            if max_removals is not None and n_rem >= max_removals:
+                break
+            worst, wmax, comp = None, crit, None
+            for o in res.observations.values():
+                if o.w.size and np.isfinite(o.w).any():
+                    k = int(np.nanargmax(np.abs(o.w)))
+                    if abs(o.w[k]) > wmax:
+                        worst, wmax, comp = o, abs(o.w[k]), k
+            if worst is None or res.redundancy["n_minus_u"] <= 0:
+                break
+            ev = {
+                "id": worst.id, "kind": worst.kind, "scans": list(worst.scans), "removal": n_rem + 1,
+                "w": {"value": float(worst.w[comp]), "component": worst.components[comp],
+                      "method": "normalised residual w = v / (s0 sqrt(qvv)), largest |w| of all "
+                                "observations (Baarda data snooping, one removal per step)",
+                      "threshold": crit, "alpha0": self.alpha0},
+                "residual": {"value": float(worst.v[comp]), "component": worst.components[comp],
+                             "all": {c: float(x) for c, x in zip(worst.components, worst.v)}},
+                "partial_redundancy": float(worst.r[comp]),
+                "group_test": worst.group_test,
+                "variance_factor_before": res.variance_factor["value"],
+            }
+            self.rejected[worst.id] = ev
+            log.append(ev)
+            n_rem += 1
+            res = self._solve_once(None, compute_quality=True)
+        res.snooping = log
+        res.rejected = list(self.rejected)
+        res.timing["total_s"] = time.perf_counter() - t0
+        return res
+
+    def _solve_once(self, initial_poses=None, compute_quality=True) -> AdjustmentResult:
+        t0 = time.perf_counter()
+        warnings = []
+        active = self._active()
+        self._initialise(active, initial_poses)
+        # targets
+        tgt_obs = defaultdict(list)
+        for o in active:
+            if o.kind == "target":
+                tgt_obs[o.target].append(o)
+        ctrl = {o.target: o for o in active if o.kind == "control"}
+        for c, lst in tgt_obs.items():
+            if c not in self.targets:
+                if c in ctrl:
+                    self.targets[c] = ctrl[c].X.copy()
+                else:
+                    o = lst[0]
+                    T = self.poses[o.scan]
+                    self.targets[c] = T[:3, :3] @ o.p + T[:3, 3]
+        for c, o in ctrl.items():
+            if o.fixed:
+                self.targets[c] = o.X.copy()
+        # scans used: those with an active observation
+        obs_scans = set()
+        for o in active:
+            obs_scans.update(o.scans)
+        used = [k for k in self.scans if k in obs_scans]
+        unconnected = [{"scan": k, "reason": "no active observation (scan not connected)"}
+                       for k in self.scans if k not in obs_scans]
+        dscan = self._datum_scan(used)
+        fixed = set(self.frozen)
+        if dscan is not None:
+            fixed.add(dscan)
+            if dscan not in self.poses:
+                self.poses[dscan] = np.eye(4)
+        free_scans = [k for k in used if k not in fixed]
+        blocks_scan = {k: b for b, k in enumerate(free_scans)}
+        free_tgts = [c for c in tgt_obs if not (c in ctrl and ctrl[c].fixed)]
+        blocks_tgt = {c: len(free_scans) + b for b, c in enumerate(free_tgts)}
+        nblk = len(free_scans) + len(free_tgts)
+        # components (union-find over free blocks via observations; fixed items anchor but do not link)
+        parent = list(range(nblk))
+
+        def find(a):
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            return a
+
+        for o in active:
+            bl = []
+            if o.kind == "registration":
+                bl = [blocks_scan.get(o.i), blocks_scan.get(o.j)]
+            elif o.kind == "target":
+                bl = [blocks_scan.get(o.scan), blocks_tgt.get(o.target)]
+            bl = [b for b in bl if b is not None]
+            for b in bl[1:]:
+                ra, rb = find(bl[0]), find(b)
+                if ra != rb:
+                    parent[ra] = rb
+        roots = {}
+        comp_of_block = np.array([roots.setdefault(find(b), len(roots)) for b in range(nblk)], int)
+        ncomp = len(roots)
+
+        it, converged = 0, nblk == 0
+        H, piv, dinfo = None, [], []
+        factor = None
+        groups = None
+        for it in range(1, self.max_iterations + 1):
+            groups = self._linearise(active, blocks_scan, blocks_tgt)
+            A, rw = self._assemble(groups, nblk)
+            if nblk == 0:
+                converged = True
+                break
+            N = (A.T @ A).tocsc()
+            diagN = N.diagonal()
+            # padding of target blocks (3 dummy parameters each)
+            pad = np.zeros(nblk * 6)
+            for b in blocks_tgt.values():
+                pad[b * 6 + 3:b * 6 + 6] = 1.0
+            if it == 1 or H is not None:
+                G = self._rigid_basis(blocks_scan, blocks_tgt, comp_of_block, ncomp, nblk)
+                H, piv, dinfo = self._null_space(A, G, comp_of_block, ncomp, blocks_scan, diagN)
+            scale = float(np.mean(diagN[diagN > 0])) if np.any(diagN > 0) else 1.0
+            reg = pad.copy()
+            if piv:
+                reg[piv] += scale
+            Nr = (N + sp.diags(reg)).tocsc()
+            b = -(A.T @ rw)
+            factor = _BlockFactor(Nr)
+            dx = factor.solve(b)
+            if H is not None:
+                E = self._datum_E(H, piv, blocks_tgt, nblk)
+                Wd = np.linalg.inv(E.T @ H)
+                dx = dx - H @ (Wd @ (E.T @ dx))
+            self._apply(dx, blocks_scan, blocks_tgt)
+            step = float(np.max(np.abs(dx))) if dx.size else 0.0
+            if step < self.tol or (it > 1 and step < 1e-8 and step >= last_step * 0.9):
+                converged = True
+                groups = self._linearise(active, blocks_scan, blocks_tgt)
+                A, rw = self._assemble(groups, nblk)
+                break
+            last_step = step
+        if not converged:
+            warnings.append(f"Gauss-Newton not converged after {self.max_iterations} iterations")
+        t_gn = time.perf_counter() - t0
+        datum = {"kind": self.datum, "fixed_scans": sorted(map(str, fixed)),
+                 "datum_scan": dscan, "defects": dinfo,
+                 "method": {"first": "first scan fixed (plus frozen scans)",
+                            "free": "free network: inner constraints over the scan poses "
+                                    "(minimum-norm solution, pseudo-inverse in the datum defect)",
+                            "control": "datum by GNSS / control points (plus frozen scans)"}[self.datum]}
+        if H is not None:
+            tot = sum(d["defect"] for d in dinfo)
+            if self.datum != "free":
+                warnings.append(f"datum defect of {tot} not fixed by the '{self.datum}' datum "
+                                f"({len(dinfo)} component(s) not connected to the datum); removed by "
+                                "minimal constraints on one scan per component")
+                for d in dinfo:
+                    comp_scans = [k for k, b in blocks_scan.items() if comp_of_block[b] == d["component"]]
+                    for k in comp_scans:
+                        unconnected.append({"scan": k, "reason": f"not connected to the datum (component with "
+                                                                 f"defect {d['defect']}, minimal constraints)"})
+        res = self._quality(groups, A, rw, factor, H, piv, blocks_scan, blocks_tgt, nblk, fixed,
+                            used, unconnected, datum, warnings, compute_quality)
+        res.iterations, res.converged = it, converged
+        res.timing.update({"gauss_newton_s": t_gn, "solve_s": time.perf_counter() - t0})
+        return res
+
+    def _datum_E(self, H, piv, blocks_tgt, nblk):
+        if self.datum == "free":
+            E = H.copy()
+            for b in blocks_tgt.values():
+                E[b * 6:b * 6 + 6] = 0.0
+            return E
+        E = np.zeros_like(H)
+        for c, p in enumerate(piv):
+            E[p, c] = 1.0
+        return E
+
+    def _apply(self, dx, blocks_scan, blocks_tgt):
+        for k, b in blocks_scan.items():
+            d = dx[b * 6:b * 6 + 6]
+            T = self.poses[k]
+            Tn = np.eye(4)
+            Tn[:3, :3] = Rotation.from_rotvec(d[3:]).as_matrix() @ T[:3, :3]
+            Tn[:3, 3] = T[:3, 3] + d[:3]
+            self.poses[k] = Tn
+        for c, b in blocks_tgt.items():
+            self.targets[c] = self.targets[c] + dx[b * 6:b * 6 + 3]
+
+    # ------------------------------------------------------------------ quality
+    def _quality(self, groups, A, rw, factor, H, piv, blocks_scan, blocks_tgt, nblk, fixed, used,
+                 unconnected, datum, warnings, compute) -> AdjustmentResult:
+        t0 = time.perf_counter()
+        s0 = self.sigma0_prior
+        n = int(sum(g.v.size for g in groups)) if groups else 0
+        u_true = len(blocks_scan) * 6 + len(blocks_tgt) * 3
+        defect = 0 if H is None else H.shape[1]
+        u = u_true - defect
+        f = n - u
+        omega = float(rw @ rw)
+        # covariance blocks
+        Qdiag = None
+        corr = None
+        if factor is not None and nblk:
+            Qdiag = factor.selected_inverse()
+            if H is not None:
+                E = self._datum_E(H, piv, blocks_tgt, nblk)
+                Wd = np.linalg.inv(E.T @ H)
+                F = np.column_stack([factor.solve(E[:, c]) for c in range(E.shape[1])])
+                M = E.T @ F
+                corr = (H, Wd, F, M)
+
+        def Qblocks(a, b):
+            """Q_xx blocks for arrays of block index pairs (datum S-transformation applied)."""
+            out = factor.blocks(a, b)
+            if corr is not None:
+                Hh, Wd, F, M = corr
+                Ha = Hh.reshape(nblk, 6, -1)[a]
+                Hb = Hh.reshape(nblk, 6, -1)[b]
+                Fa = F.reshape(nblk, 6, -1)[a]
+                Fb = F.reshape(nblk, 6, -1)[b]
+                HW = Ha @ Wd
+                out = (out - HW @ np.transpose(Fb, (0, 2, 1)) - Fa @ np.transpose(Hb @ Wd, (0, 2, 1))
+                       + HW @ M @ np.transpose(Hb @ Wd, (0, 2, 1)))
+            return out
+
+        obs_res = {}
+        sum_r = 0.0
+        if groups:
+            for g in groups:
+                m, d = g.v.shape
+                AQA = np.zeros((m, d, d))
+                if factor is not None and nblk:
+                    for sa, (ba, Ja) in enumerate(g.slots):
+                        for sb, (bb, Jb) in enumerate(g.slots):
+                            ok = (ba >= 0) & (bb >= 0)
+                            if not np.any(ok):
+                                continue
+                            Q = Qblocks(ba[ok], bb[ok])
+                            AQA[ok] += Ja[ok] @ Q @ np.transpose(Jb[ok], (0, 2, 1))
+                Qvv = g.C - AQA
+                P = np.linalg.inv(g.C)
+                RP = Qvv @ P
+                r = np.einsum("mii->mi", RP)
+                qvv = np.einsum("mii->mi", Qvv)
+                sig = np.sqrt(np.einsum("mii->mi", g.C))
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    w = g.v / (s0 * np.sqrt(np.maximum(qvv, 0)))
+                w = np.where((r > self.r_test_min) & (qvv > 0), w, np.nan)
+                sum_r += float(r.sum())
+                for k, o in enumerate(g.obs):
+                    rs = float(r[k].sum())
+                    # whole-observation test: T = v^T Qvv^+ v / s0^2 ~ chi2(rank)
+                    ev, evec = np.linalg.eigh(0.5 * (Qvv[k] + Qvv[k].T))
+                    keep = ev > 1e-9 * max(float(np.max(np.diag(g.C[k]))), 1e-30)
+                    if keep.any():
+                        z = evec[:, keep].T @ g.v[k]
+                        T = float(np.sum(z**2 / ev[keep])) / s0**2
+                        dof = int(keep.sum())
+                        gt = {"value": T, "dof": dof, "threshold": float(chi2.ppf(1 - self.alpha0, dof)),
+                              "method": "T = v^T Qvv^+ v / s0^2 ~ chi2(rank Qvv) (multi-dimensional "
+                                        "outlier test of the whole observation)", "alpha": self.alpha0}
+                    else:
+                        gt = {"value": None, "dof": 0, "threshold": None,
+                              "method": "not testable (no redundancy)"}
+                    wk = w[k]
+                    obs_res[o.id] = ObservationResult(
+                        o.id, o.kind, tuple(o.scans), o.components, g.v[k].copy(), sig[k], qvv[k], wk,
+                        r[k], rs, rs / d, redundancy_class(rs / d),
+                        float(np.nanmax(np.abs(wk))) if np.isfinite(wk).any() else float("nan"), gt,
+                        target=getattr(o, "target", None))
+        # global test
+        if f > 0:
+            lo, hi = float(chi2.ppf(self.alpha / 2, f)), float(chi2.ppf(1 - self.alpha / 2, f))
+            s0post2 = omega / f
+            stat = omega / s0**2
+            gtest = {"value": stat, "dof": f, "lower": lo, "upper": hi, "alpha": self.alpha,
+                     "passed": bool(lo <= stat <= hi), "threshold": [lo, hi],
+                     "method": "global test: v^T P v / s0_prior^2 ~ chi2(n - u), two-sided"}
+        else:
+            s0post2 = float("nan")
+            gtest = {"value": omega / s0**2, "dof": f, "lower": None, "upper": None, "alpha": self.alpha,
+                     "passed": None, "threshold": None, "method": "no redundancy: global test not possible"}
+        vf = {"value": s0post2, "s0_post": math.sqrt(s0post2) if f > 0 else float("nan"),
+              "method": "s0_post^2 = v^T P v / (n - u)", "expected": s0**2}
+        red = {"n": n, "u": u, "n_minus_u": f, "sum_r": sum_r, "datum_defect": defect,
+               "method": "sum of partial redundancies r_i = (Q_vv P)_ii equals n - u"}
+        # poses, covariances, stationing
+        poses = {k: self.poses[k].copy() for k in used}
+        for k in fixed:
+            if k in self.poses:
+                poses[k] = self.poses[k].copy()
+        pose_cov, station = {}, {}
+        scale = s0**2
+        if self.stationing_uses_posterior and f > 0:
+            scale = s0post2
+        if factor is not None and nblk:
+            bl = np.array(list(blocks_scan.values()), int)
+            Qd = Qblocks(bl, bl) if len(bl) else np.zeros((0, 6, 6))
+            for (k, b), Q in zip(blocks_scan.items(), Qd):
+                pose_cov[k] = scale * 0.5 * (Q + Q.T)
+            tl = np.array(list(blocks_tgt.values()), int)
+            Qt = Qblocks(tl, tl) if len(tl) else np.zeros((0, 6, 6))
+            target_cov = {c: scale * Q[:3, :3] for c, Q in zip(blocks_tgt, Qt)}
+        else:
+            target_cov = {}
+        for k in fixed:
+            pose_cov[k] = np.zeros((6, 6))
+        meth = ("stationing accuracy: sqrt of the diagonal of the 6x6 block of "
+                + ("s0_post^2" if scale is not s0**2 and self.stationing_uses_posterior else "s0_prior^2")
+                + " Q_xx (project-frame perturbation; w.r.t. the datum)")
+        for k, C in pose_cov.items():
+            sd = np.sqrt(np.maximum(np.diag(C), 0))
+            station[k] = {
+                "position_mm": {"value": float(1000 * math.sqrt(max(np.trace(C[:3, :3]), 0))),
+                                "method": "3D: 1000 sqrt(trace C_tt)"},
+                "xyz_mm": (1000 * sd[:3]).tolist(),
+                "orientation_mgon": (RHO_MGON * sd[3:]).tolist(),
+                "orientation_deg": np.degrees(sd[3:]).tolist(),
+                "fixed": k in fixed, "method": meth,
+            }
+        # uncontrolled registrations, dead ends
+        unc, dead = [], []
+        reg_by_scan = defaultdict(list)
+        for o in obs_res.values():
+            if o.kind == "registration":
+                for k in o.scans:
+                    reg_by_scan[k].append(o)
+                if o.r_mean < self.r_uncontrolled:
+                    unc.append({"id": o.id, "scans": list(o.scans),
+                                "value": o.r_mean, "threshold": self.r_uncontrolled,
+                                "method": "mean partial redundancy r = sum diag(Q_vv P) / 6 of the registration"})
+        for k in used:
+            lst = reg_by_scan.get(k, [])
+            if not lst:
+                continue
+            ctl = [o for o in lst if o.r_mean >= self.r_uncontrolled]
+            if len(lst) == 1:
+                dead.append({"scan": k, "reason": "only one registration connects this scan",
+                             "registrations": [o.id for o in lst], "value": lst[0].r_mean,
+                             "threshold": self.r_uncontrolled,
+                             "method": "count of connecting registrations; mean partial redundancy"})
+            elif not ctl:
+                dead.append({"scan": k, "reason": "all connecting registrations uncontrolled (r ~ 0)",
+                             "registrations": [o.id for o in lst],
+                             "value": max(o.r_mean for o in lst), "threshold": self.r_uncontrolled,
+                             "method": "max mean partial redundancy of the connecting registrations"})
+        for k in used:
+            if k not in reg_by_scan and not any(u_["scan"] == k for u_ in unconnected):
+                unconnected.append({"scan": k, "reason": "no registration (only absolute observations)"})
+        if compute and factor is not None and abs(sum_r - f) > 1e-6 * max(f, 1):
+            warnings.append(f"sum of partial redundancies {sum_r:.6f} differs from n - u = {f}")
+        return AdjustmentResult(
+            poses=poses, pose_cov=pose_cov, stationing=station,
+            targets={c: self.targets[c].copy() for c in self.targets},
+            target_cov=target_cov, observations=obs_res, redundancy=red, sigma0_prior=s0,
+            variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
+            uncontrolled=unc, dead_ends=dead, unconnected=unconnected, datum=datum,
+            warnings=warnings, timing={"quality_s": time.perf_counter() - t0})
