@@ -84,9 +84,11 @@ class FilterConfig:
     flying_points: bool = True
     flying_k: int = 8
     flying_factor: float = 5.0               # x median of (mean k-NN distance / range)
-    flying_gap_m: float = 0.05               # grid path: range difference to every grid neighbour
-    flying_gap_rel: float = 0.01
-    flying_max_points: int = 3_000_000       # above: grid path instead of cKDTree (cost gate)
+    flying_gap_m: float = 0.05               # in front of every grid neighbour by this ...
+    flying_gap_rel: float = 0.01             # ... or this fraction of the range
+    flying_min_neighbours: int = 3           # grid neighbours with a return needed to judge
+    flying_sor: bool = True                  # confirm with range-normalised SOR (cKDTree)
+    flying_max_points: int = 3_000_000       # above: no SOR confirmation (cost gate)
     # 7. moving objects
     moving_objects: bool = True
     moving_bin_deg: float = 0.25             # range-image bin of the other scan
@@ -208,33 +210,36 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                     dmin = np.fmin(rj - lo, hi - rj)
                     ok &= np.isfinite(rj) & (dmin > gj)
                     inner_min = np.fmin(inner_min, dmin)
-                s = np.fmax(np.nan_to_num(np.abs(left - left2), nan=0.0),
-                            np.nan_to_num(np.abs(right2 - right), nan=0.0))
-                ok &= inner_min > cfg.mixed_smooth_ratio * s
+                # both sides must show their surface (two pixels each); a hole is no evidence
+                s = np.fmax(np.abs(left - left2), np.abs(right2 - right))
+                ok &= inner_min > cfg.mixed_smooth_ratio * s     # NaN -> False
                 hit = c[ok]
                 for j in range(L):
                     flag[hit + j * stride] = True
     return _unpad(flag, R.shape, width)
 
 
-def _isolated_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
-    """Pixels whose 8 grid neighbours all differ in range by more than the flying gap (or are empty,
-    at least one not empty)."""
+def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
+    """Flying points on the range image: a pixel clearly *in front of* every one of its 8 grid
+    neighbours that has a return (at least ``flying_min_neighbours`` of them).  A thin real
+    structure (pole, cable) has neighbours along itself at its own range, so it is never a spike;
+    a mixed pixel lies between its neighbours, never in front of all of them."""
     P, width = _padded(R)
-    c = _jump_candidates(P, 1, cfg.flying_gap_m)
+    with np.errstate(invalid="ignore"):
+        c = np.flatnonzero(P[1:] - P[:-1] > cfg.flying_gap_m)      # pixel k shorter than k + 1
     flag = np.zeros(P.size, dtype=bool)
     if c.size:
         r0 = P[c]
         gap = np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * r0)
-        close = np.zeros(c.size, dtype=bool)
-        has_nb = np.zeros(c.size, dtype=bool)
+        behind = np.ones(c.size, dtype=bool)
+        count = np.zeros(c.size, dtype=np.int32)
         with np.errstate(invalid="ignore"):
             for off in (-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1):
                 nb = P[c + off]
                 fin = np.isfinite(nb)
-                has_nb |= fin
-                close |= fin & (np.abs(nb - r0) <= gap)
-        flag[c[np.isfinite(r0) & has_nb & ~close]] = True
+                count += fin
+                behind &= ~fin | (nb > r0 + gap)
+        flag[c[np.isfinite(r0) & behind & (count >= cfg.flying_min_neighbours)]] = True
     return _unpad(flag, R.shape, width)
 
 
@@ -254,15 +259,6 @@ def _grid_of(scan: Scan, alive: np.ndarray, pts: np.ndarray):
         return ring, col, shape, True
     ring, col, shape = regrid_unorganised(pts)
     return ring, col, shape, False
-
-
-def _grid_flags(ring, col, shape, r, fn, cfg) -> np.ndarray:
-    if r.size == 0 or shape[0] == 0 or shape[1] == 0:
-        return np.zeros(r.size, dtype=bool)
-    R = range_image_from_grid(ring, col, r, shape)
-    # cells holding more than one point: only the written one is tested (others never flagged)
-    written = R[ring, col] == r.astype(np.float32)
-    return fn(R, cfg)[ring, col] & written
 
 
 # ------------------------------------------------------------------------------------------ filters
@@ -367,6 +363,7 @@ def filter_masks(scan: Scan, config: FilterConfig | dict | None = None,
             m |= r_ok > cfg.max_range_m
         remove("range_gate", m & finite)
 
+    alive_after_gate = alive & finite
     a = scan.attributes
     if cfg.reflectance and "reflectance" in a:
         refl = np.asarray(a["reflectance"], dtype=np.float32)
@@ -383,34 +380,34 @@ def filter_masks(scan: Scan, config: FilterConfig | dict | None = None,
         with np.errstate(invalid="ignore"):
             remove("deviation", dev > cfg.deviation_max)
 
-    geo_alive = alive & finite
-    grid = None
-    if cfg.mixed_pixels or (cfg.flying_points and geo_alive.sum() > cfg.flying_max_points):
-        idx = np.flatnonzero(geo_alive)
-        grid = _grid_of(scan, geo_alive, pts[idx])
+    # geometric context for the grid tests: every valid point inside the range gate (a point removed
+    # for its reflectance or pulse shape still shows where a surface is)
+    if cfg.mixed_pixels or cfg.flying_points:
+        ctx_idx = np.flatnonzero(alive_after_gate)
+        ring, col, shape, _ = _grid_of(scan, alive_after_gate, pts[ctx_idx])
+        R_ctx = (range_image_from_grid(ring, col, r_ok[ctx_idx], shape)
+                 if ctx_idx.size and shape[0] and shape[1] else None)
+        # cells holding several points: only the one written is tested (the others never flagged)
+        written = (R_ctx[ring, col] == r_ok[ctx_idx].astype(np.float32)) if R_ctx is not None else None
+
+    def grid_test(fn):
+        m = np.zeros(n, dtype=bool)
+        if R_ctx is not None:
+            f = fn(R_ctx, cfg)[ring, col] & written
+            m[ctx_idx[f]] = True
+        return m
 
     if cfg.mixed_pixels:
-        idx = np.flatnonzero(alive & finite)
-        if idx.size:
-            ring, col, shape, _ = grid
-            # grid was built for geo_alive; nothing removed since, so idx matches
-            f = _grid_flags(ring, col, shape, r_ok[idx], _mixed_image, cfg)
-            m = np.zeros(n, dtype=bool)
-            m[idx[f]] = True
-            remove("mixed_pixels", m)
+        remove("mixed_pixels", grid_test(_mixed_image))
 
     if cfg.flying_points:
-        idx = np.flatnonzero(alive & finite)
-        if idx.size > 1:
-            m = np.zeros(n, dtype=bool)
-            if idx.size <= cfg.flying_max_points:
-                f = _flying_tree(pts[idx], r_ok[idx], cfg)
-            else:
-                ring, col, shape, _ = grid
-                sel = alive[np.flatnonzero(geo_alive)]
-                f = _grid_flags(ring[sel], col[sel], shape, r_ok[idx], _isolated_image, cfg)
-            m[idx[f]] = True
-            remove("flying_points", m)
+        m = grid_test(_spike_image)
+        if cfg.flying_sor and 1 < int((alive & finite).sum()) <= cfg.flying_max_points:
+            idx = np.flatnonzero(alive & finite)
+            sor = np.zeros(n, dtype=bool)
+            sor[idx[_flying_tree(pts[idx], r_ok[idx], cfg)]] = True
+            m &= sor
+        remove("flying_points", m)
 
     if cfg.moving_objects and registered_neighbours:
         idx = np.flatnonzero(alive & finite)

@@ -1,0 +1,272 @@
+"""Precision / recall of the ingest filters on simulated scans with known mixed pixels, flying points
+and moving objects.
+
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/filter_quality.py [--source sim|synthetic]
+
+Labels (per point, ``attributes['label']`` uint8): 0 surface, 1 mixed pixel, 2 flying point,
+3 moving object.  Filter -> class: ``deviation`` + ``mixed_pixels`` -> 1, ``flying_points`` -> 2,
+``moving_objects`` -> 3.  Precision of a filter = labelled points among the points it removed;
+recall = points of its class it removed / points of its class that reached it... no: of all points
+of its class in the scan (an earlier filter taking them counts as a miss for this one, reported
+separately in the "removed by any filter" column).
+
+``--source sim`` uses the team's simulator (``tls_registration.sim.campaign.simulate_campaign``);
+``--source synthetic`` (and the fallback when the simulator is not importable) uses the box-room
+ray caster below, which the unit tests share.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+
+from tls_registration.core import transforms as tf  # noqa: E402
+from tls_registration.core.filters import FILTER_NAMES, FilterConfig, filter_masks  # noqa: E402
+from tls_registration.core.scan import Scan  # noqa: E402
+
+SURFACE, MIXED, FLYING, MOVING = 0, 1, 2, 3
+
+# ----------------------------------------------------------------------------- synthetic box room
+
+ROOM = (np.array([0.0, 0.0, 0.0]), np.array([20.0, 12.0, 4.0]))
+PILLARS = [(np.array([6.0, 4.0, 0.0]), np.array([7.0, 5.0, 4.0])),
+           (np.array([14.0, 2.0, 0.0]), np.array([15.5, 2.6, 2.5])),
+           (np.array([3.0, 8.5, 0.0]), np.array([4.5, 9.5, 1.0]))]
+
+
+def _hit_box_inside(o, d, lo, hi):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d > 0, (hi - o) / d, np.where(d < 0, (lo - o) / d, np.inf))
+    return t.min(axis=1)
+
+
+def _hit_box_outside(o, d, lo, hi):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (lo - o) / d
+        t2 = (hi - o) / d
+    tn = np.nanmax(np.minimum(t1, t2), axis=1)
+    tf_ = np.nanmin(np.maximum(t1, t2), axis=1)
+    hit = (tn <= tf_) & (tn > 1e-6)
+    return np.where(hit, tn, np.inf)
+
+
+def _hit_cylinder(o, d, c, radius, height):
+    ox, oy = o[0] - c[0], o[1] - c[1]
+    a = d[:, 0] ** 2 + d[:, 1] ** 2
+    b = 2 * (ox * d[:, 0] + oy * d[:, 1])
+    cc = ox * ox + oy * oy - radius * radius
+    disc = b * b - 4 * a * cc
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (-b - np.sqrt(disc)) / (2 * a)
+    z = o[2] + t * d[:, 2]
+    ok = (disc > 0) & (t > 1e-6) & (z >= c[2]) & (z <= c[2] + height)
+    return np.where(ok, t, np.inf)
+
+
+def raycast(origin_world, yaw, people, step_deg=0.3, el_min=-60.0, el_max=80.0):
+    """Range image (rows, cols), person mask, directions and object ids from a levelled scanner."""
+    az = np.radians(np.arange(0.0, 360.0, step_deg))
+    el = np.radians(np.arange(el_min, el_max, step_deg))
+    E, A = np.meshgrid(el, az, indexing="ij")
+    d_s = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], axis=-1).reshape(-1, 3)
+    Rz = tf.from_xyz_rpy([0, 0, 0], [0, 0, yaw])[:3, :3]
+    d_w = d_s @ Rz.T
+    t = _hit_box_inside(origin_world, d_w, *ROOM)
+    obj = np.zeros(t.shape, dtype=np.int64)
+    for k, (lo, hi) in enumerate(PILLARS):
+        tk = _hit_box_outside(origin_world, d_w, lo, hi)
+        obj[tk < t] = k + 1
+        t = np.minimum(t, tk)
+    hit_person = np.zeros(t.shape, dtype=bool)
+    for k, c in enumerate(people):
+        tp = _hit_cylinder(origin_world, d_w, np.asarray(c, float), 0.25, 1.75)
+        hit_person |= tp < t
+        obj[tp < t] = 100 + k
+        t = np.minimum(t, tp)
+    return (t.reshape(E.shape), hit_person.reshape(E.shape), d_s.reshape(E.shape + (3,)),
+            obj.reshape(E.shape))
+
+
+def synthetic_scan(index, origin_world, yaw, people, rng, step_deg=0.3, noise_m=0.003,
+                   mixed_prob=0.6, flying_frac=0.003, with_deviation=False):
+    """A labelled organised Scan and its true pose T_world_scan."""
+    Rimg, person, D, obj = raycast(np.asarray(origin_world, float), yaw, people, step_deg)
+    rows, cols = Rimg.shape
+    label = np.where(person, MOVING, SURFACE).astype(np.uint8)
+    r = Rimg + rng.normal(0.0, noise_m, Rimg.shape)
+    # mixed pixels at depth edges (an occlusion: neighbours on different objects with a range jump):
+    # a pixel of the pair takes a range between its own surface and the neighbour's
+    for axis in (0, 1):
+        nb = np.roll(Rimg, -1, axis=axis)
+        jump = (np.abs(nb - Rimg) > 0.3) & (np.roll(obj, -1, axis=axis) != obj)
+        if axis == 0:
+            jump[-1, :] = False
+        else:
+            jump[:, -1] = False
+        cand = np.argwhere(jump & (rng.random(Rimg.shape) < mixed_prob))
+        for i, j in cand:
+            i2, j2 = (i + 1, j) if axis == 0 else (i, (j + 1) % cols)
+            # mix the pixel of the pair that is still clean
+            pi, pj, qi, qj = (i, j, i2, j2) if rng.random() < 0.5 else (i2, j2, i, j)
+            if label[pi, pj] != SURFACE or label[qi, qj] == MIXED:
+                continue
+            w = rng.uniform(0.15, 0.85)
+            r[pi, pj] = w * Rimg[pi, pj] + (1 - w) * Rimg[qi, qj]
+            label[pi, pj] = MIXED
+    fly = (rng.random(Rimg.shape) < flying_frac) & (label == SURFACE) & (Rimg > 2.0)
+    r[fly] = Rimg[fly] * rng.uniform(0.3, 0.85, fly.sum())
+    label[fly] = FLYING
+    ring, column = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
+    pts = (D * r[..., None]).reshape(-1, 3)
+    refl = rng.uniform(-12.0, -3.0, rows * cols).astype(np.float32)
+    # a black wall (x = 20) stays above the careful -25 dB floor; retro targets above 0 dB
+    pw = tf.apply(tf.from_xyz_rpy(origin_world, [0, 0, yaw]), pts)
+    refl[pw[:, 0] > 19.9] = rng.uniform(-22.0, -18.0, int((pw[:, 0] > 19.9).sum()))
+    refl[(pw[:, 1] < 0.1) & (np.abs(pw[:, 0] - 10) < 0.3) & (np.abs(pw[:, 2] - 2) < 0.3)] = 3.0
+    attrs = {"reflectance": refl, "ring": ring.reshape(-1).astype(np.uint16),
+             "column": column.reshape(-1).astype(np.uint16), "label": label.reshape(-1)}
+    if with_deviation:
+        dev = rng.uniform(0, 4, rows * cols).astype(np.float32)
+        m = label.reshape(-1) == MIXED
+        dev[m] = rng.uniform(15, 40, int(m.sum()))
+        attrs["deviation"] = dev
+    scan = Scan(index=index, stamp_ns=index * 10**9, points=pts, attributes=attrs, grid_shape=(rows, cols))
+    return scan, tf.from_xyz_rpy(origin_world, [0, 0, yaw])
+
+
+def synthetic_campaign(seed=0, step_deg=0.3):
+    """Two overlapping scans of the box room; a different walking person in each."""
+    rng = np.random.default_rng(seed)
+    a, Ta = synthetic_scan(0, [4.0, 3.0, 1.5], 0.0, people=[[10.0, 3.5, 0.0]], rng=rng, step_deg=step_deg)
+    b, Tb = synthetic_scan(1, [15.0, 9.0, 1.5], 0.7, people=[[9.0, 9.0, 0.0]], rng=rng, step_deg=step_deg)
+    return [a, b], [Ta, Tb]
+
+
+# ------------------------------------------------------------------------------------- evaluation
+
+CLASSES = {"deviation": (MIXED, FLYING), "mixed_pixels": (MIXED,), "flying_points": (FLYING,),
+           "moving_objects": (MOVING,)}
+CLASS_NAMES = {"deviation": "mixed pixel + flying point", "mixed_pixels": "mixed pixel",
+               "flying_points": "flying point", "moving_objects": "moving object"}
+
+
+def evaluate(scans, truth, config=None, strip=()):
+    """Accumulated counts over all scans.
+
+    Returns {filter: [tp, removed, class points reaching the filter]} and
+    {label: [removed by any filter, total]}.  ``strip``: attributes to drop first (a scanner
+    without them).  Every other registered scan is a neighbour for the moving-object filter, with
+    the true relative pose."""
+    cfg = config or FilterConfig()
+    acc = {name: [0, 0, 0] for name in FILTER_NAMES}
+    any_removed = {c: [0, 0] for c in (MIXED, FLYING, MOVING)}
+    for i, s in enumerate(scans):
+        if strip:
+            s = Scan(index=s.index, stamp_ns=s.stamp_ns, points=s.points, frame_id=s.frame_id,
+                     attributes={k: v for k, v in s.attributes.items() if k not in strip},
+                     grid_shape=s.grid_shape)
+        label = np.asarray(s.attributes["label"])
+        nbs = [(tf.inv(truth[i]) @ truth[j], scans[j].points) for j in range(len(scans)) if j != i]
+        masks, _ = filter_masks(s, cfg, nbs)
+        alive = np.ones(len(label), dtype=bool)
+        for name in FILTER_NAMES:
+            m = masks[name]
+            a = acc[name]
+            cls = np.isin(label, CLASSES.get(name, ()))
+            a[0] += int((m & cls).sum())
+            a[1] += int(m.sum())
+            a[2] += int((alive & cls).sum())
+            alive &= ~m
+        for c in any_removed:
+            any_removed[c][0] += int((~alive & (label == c)).sum())
+            any_removed[c][1] += int((label == c).sum())
+    return acc, any_removed
+
+
+def _pct(a, b):
+    return f"{100.0 * a / b:.1f}%" if b else "n/a"
+
+
+def table(rows) -> str:
+    """rows: [(chain name, acc, any_removed)] -> markdown."""
+    out = ["| chain | filter | class | removed | precision | recall | class removed by the chain |",
+           "|---|---|---|---:|---:|---:|---:|"]
+    for chain, acc, any_removed in rows:
+        for name in FILTER_NAMES:
+            tp, rem, reach = acc[name]
+            if name not in CLASSES:
+                out.append(f"| {chain} | {name} | - | {rem} | - | - | - |")
+                continue
+            cls = CLASSES[name]
+            tot = [sum(any_removed[c][k] for c in cls) for k in (0, 1)]
+            out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | {rem} | {_pct(tp, rem)} | "
+                       f"{_pct(tp, reach)} | {_pct(*tot)} |")
+    return "\n".join(out)
+
+
+def verdict(rows) -> tuple[bool, list[str]]:
+    """Target: precision and recall >= 90% for every artefact filter that removed something of its
+    class in a chain where it is the first to see that class."""
+    bad = []
+    for chain, acc, _ in rows:
+        for name in CLASSES:
+            tp, rem, reach = acc[name]
+            if rem == 0 and name == "deviation":
+                continue   # no deviation field in this chain
+            if reach < 10:
+                continue   # class already removed upstream in this chain (e.g. flying by deviation)
+            p = tp / rem if rem else 0.0
+            r = tp / reach
+            if p < 0.9 or r < 0.9:
+                bad.append(f"{chain}/{name}: precision {100 * p:.1f}%, recall {100 * r:.1f}%")
+    return not bad, bad
+
+
+def load_sim(seed, scene="two_rooms", points_per_scan=300_000):
+    from tls_registration.sim.campaign import simulate_campaign  # noqa: WPS433
+    camp = simulate_campaign(scene, seed=seed, points_per_scan=points_per_scan)
+    return list(camp.scans), [np.asarray(T) for T in camp.truth]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--source", choices=("auto", "sim", "synthetic"), default="auto")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scene", default="two_rooms")
+    ap.add_argument("--points", type=int, default=300_000, help="grid rays per simulated scan")
+    args = ap.parse_args(argv)
+    source = args.source
+    scans = truth = None
+    if source in ("auto", "sim"):
+        try:
+            scans, truth = load_sim(args.seed, args.scene, args.points)
+            source = "sim"
+        except ImportError as exc:
+            if args.source == "sim":
+                raise
+            print(f"simulator not available ({exc}); using the synthetic box room")
+    if scans is None:
+        scans, truth = synthetic_campaign(args.seed)
+        source = "synthetic"
+    t0 = time.perf_counter()
+    rows = [("default", *evaluate(scans, truth, FilterConfig())),
+            ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance")))]
+    dt = time.perf_counter() - t0
+    npts = sum(len(s) for s in scans)
+    print(f"source: {source}, {len(scans)} scans, {npts} points, both chains {dt:.1f} s, "
+          f"default FilterConfig\n")
+    print("recall = removed of its class / points of its class reaching the filter (chain order: "
+          + " -> ".join(FILTER_NAMES) + ")\n")
+    print(table(rows))
+    ok, bad = verdict(rows)
+    print(f"\ntarget precision and recall >= 90%: {'met' if ok else 'NOT met: ' + '; '.join(bad)}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
