@@ -36,7 +36,7 @@ def random_cov(rng, st=0.001, sr_deg=0.005):
     return Cn * np.outer(s, s)
 
 
-def grid_network(nx, ny, rng, step=10.0, diag=True):
+def grid_network(nx, ny, rng, step=10.0, diag=True, cross=False):
     poses, k = {}, 0
     for a in range(nx):
         for b in range(ny):
@@ -53,6 +53,8 @@ def grid_network(nx, ny, rng, step=10.0, diag=True):
                 edges.append((idx(a, b), idx(a, b + 1)))
             if diag and a + 1 < nx and b + 1 < ny:
                 edges.append((idx(a, b), idx(a + 1, b + 1)))
+            if cross and a + 1 < nx and b + 1 < ny:
+                edges.append((idx(a + 1, b), idx(a, b + 1)))
     return poses, edges
 
 
@@ -394,3 +396,58 @@ def test_nees_per_dof_is_honest():
     m = float(np.mean(vals))
     print("mean NEES per DOF", m)
     assert 0.5 <= m <= 2.0
+
+
+# ---------------------------------------------------------------------------------------- data snooping
+def blunder_networks(n_networks=6, seed=200):
+    """Grids with both diagonals (5x6 .. 6x6 scans, every scan has >= 3 registrations, so that a blunder is
+    identifiable: at a scan with two registrations both have the same |w|); about 10 % of the registrations
+    get a blunder of 0.1-1 m and 1-10 deg (random directions), at most one blunder per scan; initial poses
+    are chained through the registrations (blunders included)."""
+    out = []
+    for s in range(n_networks):
+        rng = np.random.default_rng(seed + s)
+        P, E = grid_network(5 + s % 2, 6, rng, cross=True)
+        ba = BlockAdjustment()
+        used, bad = set(), set()
+        order = rng.permutation(len(E))
+        for n in order:
+            i, j = E[n]
+            if len(bad) < 0.11 * len(E) and i not in used and j not in used:
+                bad.add(n)
+                used.update((i, j))
+        for n, (i, j) in enumerate(E):
+            C = random_cov(rng)
+            T = noisy_reg(P[i], P[j], C, rng)
+            if n in bad:
+                ax = rng.normal(size=3)
+                dt = rng.normal(size=3)
+                e = np.r_[dt / np.linalg.norm(dt) * rng.uniform(0.1, 1.0),
+                          ax / np.linalg.norm(ax) * math.radians(rng.uniform(1, 10))]
+                T = boxplus(T, e)
+            ba.add_registration(i, j, T, C, id=f"r{n}")
+        out.append((ba, P, {f"r{n}" for n in bad}, len(E)))
+    return out
+
+
+def test_data_snooping_finds_blunders():
+    found = n_bad = false = n_good = 0
+    for ba, P, bad, nE in blunder_networks():
+        res = ba.solve({0: P[0]}, snooping=True)
+        rej = set(res.rejected)
+        found += len(rej & bad)
+        n_bad += len(bad)
+        false += len(rej - bad)
+        n_good += nE - len(bad)
+        # evidence of every removal: w, threshold, residual
+        for ev in res.snooping:
+            assert abs(ev["w"]["value"]) > ev["w"]["threshold"] == pytest.approx(3.29, abs=0.01)
+            assert "residual" in ev and "method" in ev["w"]
+        # after cleaning the network fits its noise (the two-sided 5 % test itself fails 1 in 20 clean nets)
+        assert 0.75 < res.variance_factor["value"] < 1.25, res.global_test
+        for k in P:
+            assert 1000 * pose_err(P[k], res.poses[k])[0] < 4 * res.stationing[k]["position_mm"]["value"] + 0.5
+    print(f"blunders found {found}/{n_bad}, good registrations flagged {false}/{n_good}")
+    assert n_bad >= 50
+    assert found >= 0.95 * n_bad
+    assert false <= 0.02 * n_good

@@ -860,6 +860,12 @@ class BlockAdjustment:
                 "group_test": worst.group_test,
                 "variance_factor_before": res.variance_factor["value"],
             }
+            comp_ids = [o.id for o in res.observations.values() if o is not worst and o.w.size
+                        and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
+            ev["identifiable"] = {
+                "value": not comp_ids, "competitors": comp_ids,
+                "method": "another observation with |w| >= 0.99 max|w| (e.g. two registrations in series "
+                          "at a scan with only two connections) makes the blunder not locatable"}
             self.rejected[worst.id] = ev
             log.append(ev)
             n_rem += 1
