@@ -169,17 +169,17 @@ class ICPConfig:
 # target model
 
 
-def _planes(pts: np.ndarray, v: float, min_points: int, max_planarity: float,
+def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
             parent: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Centroids and normals of the usable voxels at size v.
+    """Centroids and normals of the usable voxels of ``vc`` (voxel size v).
 
     A voxel is used when it is planar with >= min_points points (own normal), or - with ``parent`` -
-    when its parent voxel (2v), or else the 4v or 8v ancestor, is planar with >= min_points points and
-    the voxel's centroid lies on that plane (within 3 sigma of its thickness); the normal then comes
-    from that ancestor.  A sparse scan has only a few points per fine voxel, too few for a stable
-    normal, and a voxel centroid on a plane is a good sample even when it holds a single point.
+    when its parent voxel (2v), or else the 4v or 8v ancestor, is planar with >= min_points points
+    and the voxel's centroid lies on that plane (within 3 sigma of its thickness); the normal then
+    comes from that ancestor.  A sparse scan has only a few points per fine voxel, too few for a
+    stable normal, and a voxel centroid on a plane is a good sample even when it holds a single point.
+    Ancestors are merged from the voxel moments (:meth:`VoxelCloud.coarsen`), not from the points.
     """
-    vc = reduce(pts, v)
     use = vc.planar(min_points, max_planarity)
     normals = vc.normals.copy()
     if parent:
@@ -188,7 +188,7 @@ def _planes(pts: np.ndarray, v: float, min_points: int, max_planarity: float,
             todo = ~use
             if not todo.any():
                 break
-            vp = reduce(pts, level * v)
+            vp = vc.coarsen(level)
             pk = pack_keys(np.floor_divide(fine_idx[todo], level))
             j = np.searchsorted(vp.keys, pk)
             good = vp.planar(min_points, max_planarity)[j]
@@ -208,10 +208,9 @@ class _PlaneLevel:
     tree: cKDTree
 
     @classmethod
-    def build(cls, pts: np.ndarray, v: float, min_points: int, max_planarity: float,
-              parent: bool) -> "_PlaneLevel":
-        c, n = _planes(pts, v, min_points, max_planarity, parent)
-        return cls(v, c, n, cKDTree(c, balanced_tree=False))
+    def build(cls, vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool) -> "_PlaneLevel":
+        c, n = _planes(vc, min_points, max_planarity, parent)
+        return cls(vc.voxel_size, c, n, cKDTree(c, balanced_tree=False))
 
 
 _AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
@@ -253,10 +252,11 @@ class ReferenceModel:
             voxel_size, coarse_factor = config.voxel_size, config.coarse_factor
             min_points, max_planarity = config.min_target_points, config.max_planarity
         pts = np.asarray(points, dtype=np.float64)
-        fine = _PlaneLevel.build(pts, voxel_size, min_points, max_planarity, parent=True)
+        vc = reduce(pts, voxel_size)
+        fine = _PlaneLevel.build(vc, min_points, max_planarity, parent=True)
         coarse = None
         if coarse_factor and coarse_factor > 0:
-            coarse = _PlaneLevel.build(pts, voxel_size * coarse_factor, min_points,
+            coarse = _PlaneLevel.build(vc.coarsen(int(round(coarse_factor))), min_points,
                                        max(max_planarity, 0.06), parent=False)
         img = None
         origin = None
@@ -268,7 +268,7 @@ class ReferenceModel:
             # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
             # grazing incidence must not make a source point look as if it were in free space
             img = minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
-        return cls(float(voxel_size), fine, coarse, voxel_keys(pts, voxel_size), origin, img, len(pts))
+        return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, len(pts))
 
 
 # --------------------------------------------------------------------------------------------
@@ -332,9 +332,9 @@ class _Samples:
     n: np.ndarray        # (n, 3) source-frame normals
 
 
-def _samples(pts: np.ndarray, v: float, min_points: int, max_planarity: float, max_n: int, rng,
+def _samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng,
              parent: bool) -> _Samples:
-    c, n = _planes(pts, v, min_points, max_planarity, parent)
+    c, n = _planes(vc, min_points, max_planarity, parent)
     if max_n and len(c) > max_n:
         idx = np.sort(rng.choice(len(c), max_n, replace=False))
         c, n = c[idx], n[idx]
@@ -499,10 +499,12 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
     T_init = np.asarray(T_init, float)
     src = np.asarray(source_points, float)
     v = target.voxel_size
-    S = _samples(src, v, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+    vcs = reduce(src, v)
+    S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
     Sc = None
     if target.coarse is not None and cfg.coarse_factor > 0:
-        Sc = _samples(src, target.coarse.voxel_size, cfg.min_source_points,
+        fac = int(round(target.coarse.voxel_size / v))
+        Sc = _samples(vcs.coarsen(fac), cfg.min_source_points,
                       max(cfg.max_source_planarity, 0.06), cfg.max_samples, rng, False)
     n_samples = len(S.p)
     bad = np.full((6, 6), np.nan)

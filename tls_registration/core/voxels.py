@@ -138,6 +138,39 @@ class VoxelCloud:
                           self.covariances[mask], self.eigenvalues[mask], self.normals[mask],
                           self.planarity[mask])
 
+    def coarsen(self, factor: int) -> "VoxelCloud":
+        """The same cloud at voxel size ``factor x voxel_size`` (integer factor), merged from the voxel
+        moments (exact: same centroids, counts and covariances as reducing the points again, at a
+        fraction of the cost)."""
+        f = int(factor)
+        if f < 1:
+            raise ValueError("factor must be a positive integer")
+        if f == 1 or len(self) == 0:
+            return self
+        v = self.voxel_size * f
+        pidx = np.floor_divide(unpack_keys(self.keys), f)
+        pkeys = pack_keys(pidx)
+        uk, group = np.unique(pkeys, return_inverse=True)
+        m = len(uk)
+        n_i = self.counts.astype(np.float64)
+        counts = np.bincount(group, weights=n_i, minlength=m)
+        mu = self.centroids - pidx * v            # child means in parent-local coordinates
+        mean = np.stack([np.bincount(group, weights=n_i * mu[:, a], minlength=m) for a in range(3)], axis=1)
+        mean /= counts[:, None]
+        second = self.covariances + mu[:, :, None] * mu[:, None, :]
+        cov = np.empty((m, 3, 3))
+        for a in range(3):
+            for b in range(a, 3):
+                val = np.bincount(group, weights=n_i * second[:, a, b], minlength=m) / counts
+                cov[:, a, b] = cov[:, b, a] = val - mean[:, a] * mean[:, b]
+        cnt = counts.astype(np.int64)
+        centroids = unpack_keys(uk) * v + mean
+        evals, normals = _sym3_eig_min(cov)
+        tot = evals.sum(axis=1)
+        planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
+        planarity[cnt < 3] = 1.0 / 3.0
+        return VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity)
+
     def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05) -> np.ndarray:
         """Mask of voxels that represent a plane well enough to serve as a point-to-plane target:
         enough points, thin (planarity <= max_planarity) and two-dimensional (middle eigenvalue >=

@@ -1,0 +1,87 @@
+"""Candidate neighbours of a new scan: which registered scans share space with it (guide 3.1, 5.5).
+
+Each scan is summarised by the set of coarse voxels (0.5-1 m) its reduced points occupy in the
+project frame.  The new scan's set comes from its *prior* pose; when the prior's position sigma is
+large the set is dilated by that many cells, so a true neighbour is not missed because the prior is
+off.  Candidates are ranked by the number of shared voxels (and report the shared fraction of the
+new scan's voxels).  This is a cheap necessary condition for overlap, not a proof of it (the guide's
+3.1: overlap alone does not say which degrees of freedom are determined - ICP tells).
+"""
+from __future__ import annotations
+
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from .transforms import apply
+from .voxels import pack_keys, reduce, unpack_keys, voxel_indices
+
+__all__ = ["scan_keys", "dilate_keys", "candidate_neighbours"]
+
+
+def scan_keys(points: np.ndarray, T_project_scan: np.ndarray, voxel_size: float = 0.5,
+              prior_cov: np.ndarray | None = None, presample: float | None = None,
+              max_dilation: int = 3) -> np.ndarray:
+    """Sorted int64 keys of the project-frame voxels (edge ``voxel_size``) occupied by a scan.
+
+    points: the scan in its own frame (raw or already reduced).  presample: reduce at this voxel
+    size first (default voxel_size / 2) so a 20 M point scan costs little.  prior_cov: 6x6 covariance
+    of T_project_scan; if the largest position sigma (including rotation sigma x the 90th percentile
+    range) exceeds half a voxel, the key set is dilated by ceil(2 sigma / voxel_size) cells (at most
+    ``max_dilation``).
+    """
+    pts = np.asarray(points, float)
+    if len(pts) == 0:
+        return np.empty(0, np.int64)
+    ps = presample if presample is not None else voxel_size / 2.0
+    if ps and ps > 0 and len(pts) > 1000:
+        pts = reduce(pts, ps).centroids
+    q = apply(np.asarray(T_project_scan, float), pts)
+    keys = np.unique(pack_keys(voxel_indices(q, voxel_size)))
+    if prior_cov is not None:
+        C = np.asarray(prior_cov, float)
+        s_t = float(np.sqrt(max(np.linalg.eigvalsh(C[:3, :3]).max(), 0.0)))
+        s_r = float(np.sqrt(max(np.linalg.eigvalsh(C[3:, 3:]).max(), 0.0)))
+        r90 = float(np.percentile(np.linalg.norm(pts, axis=1), 90))
+        sigma = s_t + s_r * r90
+        if sigma > 0.5 * voxel_size:
+            n = int(min(max_dilation, np.ceil(2.0 * sigma / voxel_size)))
+            keys = dilate_keys(keys, n)
+    return keys
+
+
+def dilate_keys(keys: np.ndarray, n: int) -> np.ndarray:
+    """All keys within n cells (Chebyshev distance) of the given ones."""
+    if n <= 0 or len(keys) == 0:
+        return np.asarray(keys, np.int64)
+    idx = unpack_keys(np.asarray(keys, np.int64))
+    r = np.arange(-n, n + 1)
+    off = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
+    out = keys
+    for o in off:  # (2n+1)^3 <= 343 vectorised passes
+        out = np.union1d(out, pack_keys(idx + o)) if len(out) < 5_000_000 else out
+    return out
+
+
+def candidate_neighbours(new_keys: Iterable[int] | np.ndarray, registered: Mapping[int, np.ndarray],
+                         k: int = 5, min_count: int = 1) -> list[tuple[int, int, float]]:
+    """Rank registered scans by shared coarse voxels with the new scan.
+
+    new_keys: voxel keys of the new scan in the project frame (from :func:`scan_keys` with its prior).
+    registered: scan index -> its voxel keys (same voxel size, project frame).
+    Returns up to ``k`` tuples ``(index, overlap_count, overlap_fraction)``, most shared first;
+    overlap_fraction = shared / number of the new scan's keys.  Scans with fewer than ``min_count``
+    shared voxels are left out.
+    """
+    nk = np.unique(np.fromiter(new_keys, dtype=np.int64) if not isinstance(new_keys, np.ndarray)
+                   else new_keys.astype(np.int64))
+    if len(nk) == 0:
+        return []
+    out = []
+    for idx, keys in registered.items():
+        rk = np.asarray(list(keys) if isinstance(keys, (set, frozenset)) else keys, dtype=np.int64)
+        c = int(np.intersect1d(nk, rk, assume_unique=False).size)
+        if c >= min_count:
+            out.append((idx, c, c / len(nk)))
+    out.sort(key=lambda x: (-x[1], x[0]))
+    return out[:k]
