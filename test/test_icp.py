@@ -258,3 +258,26 @@ def test_config_presets_and_from_dict():
     assert c.voxel_size == 0.25 and c.noise_m == 0.004 and c.max_correspondence_distance == pytest.approx(1.0)
     with pytest.raises(ValueError):
         ICPConfig.from_dict({"voxel_sise": 0.1})
+
+
+def test_simulator_pairs_if_available():
+    """The team simulator's two_rooms campaign (when it is there): consecutive pairs with real overlap
+    register to <= 1 mm / 0.005 deg from 0.1 m / 1 deg starts (those with >= 50 % overlap; the others
+    within their covariance)."""
+    sim = pytest.importorskip("tls_registration.sim.campaign")
+    c = sim.simulate_campaign("two_rooms", seed=0, points_per_scan=100_000)
+    cfg = ICPConfig()
+    n_ok = 0
+    for i in range(1, len(c.scans)):
+        T_true = tf.inv(c.truth[i - 1]) @ c.truth[i]
+        res = register(c.scans[i].points, ReferenceModel.build(c.scans[i - 1].points, config=cfg),
+                       perturb(T_true, 0.1, 1.0, seed=i), cfg)
+        et, er = errors(res.T, T_true)
+        print(i, res.summary()[:120], f"err {et*1e3:.3f} mm {er:.5f} deg")
+        if res.accepted:
+            n_ok += 1
+            d = tf.delta(T_true, res.T)
+            assert d @ np.linalg.solve(res.covariance, d) < 22.5        # within its own covariance
+            if res.overlap_fraction >= 0.5:                              # the room-like pairs
+                assert et <= 0.001 and er <= 0.005
+    assert n_ok >= len(c.scans) - 3

@@ -66,3 +66,30 @@ def _timed(f):
     t = time.perf_counter()
     f()
     return time.perf_counter() - t
+
+
+# ---- core/overlap.py -------------------------------------------------------------------------
+
+def test_candidate_neighbours_ranking_and_dilation():
+    from tls_registration.core import transforms as tf
+    from tls_registration.core.overlap import candidate_neighbours, dilate_keys, scan_keys
+    rng = np.random.default_rng(4)
+
+    def cloud(cx):   # a 4 m x 4 m x 3 m box of points around (cx, 0)
+        return np.c_[rng.uniform(cx - 2, cx + 2, 20000), rng.uniform(-2, 2, 20000), rng.uniform(0, 3, 20000)]
+
+    reg = {0: scan_keys(cloud(0.0), np.eye(4)), 1: scan_keys(cloud(3.0), np.eye(4)),
+           2: scan_keys(cloud(30.0), np.eye(4))}
+    new_pts = cloud(0.0)                      # in its own frame; it stands at x = 1.0
+    T = tf.make_T(np.eye(3), [1.0, 0, 0])
+    ranked = candidate_neighbours(scan_keys(new_pts, T), reg, k=5)
+    assert [r[0] for r in ranked] == [0, 1] and 0 < ranked[1][2] < ranked[0][2] <= 1.0
+    # a prior with a 1 m position sigma dilates the key set; the far scan 2 stays out
+    T_bad = tf.make_T(np.eye(3), [4.5, 0, 0])
+    k_tight = scan_keys(new_pts, T_bad)
+    k_wide = scan_keys(new_pts, T_bad, prior_cov=np.diag([1.0] * 3 + [1e-6] * 3))
+    assert len(k_wide) > len(k_tight)
+    assert {r[0] for r in candidate_neighbours(k_wide, reg)} == {0, 1}
+    assert len(dilate_keys(np.array(k_tight[:1]), 1)) == 27
+    # a set works as input too
+    assert candidate_neighbours(set(reg[0].tolist()), reg, k=1)[0][0] == 0
