@@ -1,0 +1,914 @@
+"""Prealignment: a prior pose with an honest 6x6 covariance for every new scan, from whatever sensors the
+scanner has (guide section 5.3, Table 1).
+
+Filter
+------
+An error-state Kalman filter (the linear algebra of every prediction and update is filterpy's
+``KalmanFilter`` with the Joseph-form update) over a nominal state
+
+=========  ==========================================================================================
+``R, p``   scanner pose in the project frame (``T_project_scan``), ``v`` its velocity
+``bg``     gyro bias (body, includes nothing of the earth rate), ``sf`` gyro scale factors
+``ba``     accelerometer bias (body); its horizontal part is what limits levelling (~0.01 deg)
+``psi``    heading of the project frame in ENU (``R_enu_project = Rz(psi)``), from the compass/GNSS
+``o``      ENU position of the project origin (initialised by the first GNSS fix)
+``hb``     barometric height of the project origin (initialised by the first pressure reading)
+=========  ==========================================================================================
+
+The 23 error states are ``dp, dv, dtheta (parent frame), dbg, dba, dsf, dpsi, do, dhb``; the pose part uses
+the project convention of :mod:`tls_registration.core.transforms` (``R_true = Exp(dtheta) R``).
+
+Per scan (``prior_for_scan``), with all samples up to the scan's end added:
+
+1. the carry since the previous scan: still parts are found from the IMU (gyro / specific-force
+   deviation) and skipped, the moving part is integrated strapdown (earth rate compensated) with the
+   error covariance propagated in 0.1 s blocks; without IMU data the motion is unknown
+   (``unknown_*`` process noise, position stays at the previous pose);
+2. the still window (arrival .. scan end): zero-velocity update, the mean specific force (tilt and
+   accelerometer bias), the mean angular rate (gyro bias);
+3. the compass (mean field direction), after the disturbance tests: field magnitude and dip against
+   :class:`SiteReference`, and the innovation gate;
+4. GNSS: epochs of the window with a usable fix are averaged and weighted as ONE epoch with the
+   reported covariance (errors at one setup are time-correlated: multipath); the horizontal part is used
+   only once the project heading ``psi`` is known (compass), the vertical always;
+5. the barometer: mean pressure -> standard-atmosphere height (a drift random walk is modelled).
+
+``set_registered_pose`` is a pose measurement on the state of that scan; later scans are then
+re-processed from it (their sensor data is kept), so the next prior is relative to the registered pose.
+``set_manual_prior`` replaces the pose (and its covariance) of that scan.
+
+Determined components: a component of the prior is *determined* when its sigma is below
+``determined_sigma_m`` / ``determined_sigma_deg``; the others get ``undetermined_var_*`` in the output
+covariance (their correlations zeroed) and ICP must search them.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+from scipy.stats import chi2
+
+from tls_registration.core import geodesy
+from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference
+from tls_registration.core.transforms import delta, exp_so3, make_T, rpy_of, skew
+
+__all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES"]
+
+DEG = math.pi / 180.0
+Z = np.array([0.0, 0.0, 1.0])
+
+# error-state layout
+IP, IV, ITH, IBG, IBA, ISF, IPSI, IO, IHB = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12),
+                                              slice(12, 15), slice(15, 18), 18, slice(19, 22), 22)
+N_STATES = 23
+POSE_IDX = np.r_[0:3, 6:9]
+
+
+@dataclass
+class PrealignmentConfig:
+    """Noise model, gates and thresholds. Defaults: see ``config/prealignment_defaults.yaml``."""
+
+    # IMU (scanner-grade MEMS)
+    gyro_arw_deg_sqrt_h: float = 0.15
+    gyro_bias_sigma_deg_s: float = 0.1          # turn-on bias, before the first still window
+    gyro_bias_rw_deg_h_sqrt_h: float = 10.0
+    gyro_scale_sigma: float = 1e-3
+    accel_vrw_m_s_sqrt_h: float = 0.06
+    accel_bias_sigma_m_s2: float = 1.0e-3       # residual after the compensator calibration
+    accel_bias_rw_m_s2_sqrt_s: float = 2.0e-5
+    earth_rate: bool = True
+    static_accel_floor_m_s2: float = 1e-4       # vibration / model floor of a still-window mean
+    static_gyro_floor_rad_s: float = 2e-6
+    zupt_sigma_m_s: float = 1e-4
+    # stillness detection
+    still_gyro_rad_s: float = 0.005             # 0.5 s moving average of |w - bg|
+    still_accel_m_s2: float = 0.03              # 0.5 s moving average of ||f - ba| - g|
+    still_margin_s: float = 3.0                 # integrated before/after the detected motion
+    still_min_s: float = 1.0                    # shortest usable still window
+    imu_max_gap_s: float = 0.5                  # larger IMU gaps during a carry: motion unknown
+    # no IMU
+    tilt_prior_sigma_deg: float = 10.0          # levelled by the tripod bubble, nothing measured
+    unknown_position_sigma_m: float = 100.0
+    unknown_yaw_sigma_deg: float = 104.0        # uniform heading
+    # compass
+    compass_heading_sigma_deg: float = 2.0
+    mag_magnitude_gate_T: float = 2.0e-6
+    mag_dip_gate_deg: float = 1.5
+    mag_gate_prob: float = 0.999
+    # GNSS
+    gnss_min_status: int = GNSS_FIX
+    gnss_default_sigma_m: tuple = (3.0, 3.0, 6.0)   # when a fix comes without covariance
+    gnss_gate_prob: float = 0.999
+    gnss_heading_gate_deg: float = 10.0         # horizontal GNSS needs the project heading to this
+    # barometer
+    baro_floor_m: float = 0.05
+    baro_drift_m_sqrt_h: float = 1.0
+    # output
+    determined_sigma_m: float = 5.0
+    determined_sigma_deg: float = 10.0
+    undetermined_var_m2: float = 1.0e6
+    undetermined_var_rad2: float = float(math.pi ** 2)
+    max_buffer_s: float = 7200.0
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "PrealignmentConfig":
+        d = dict(d or {})
+        if "prealignment" in d and isinstance(d["prealignment"], dict):
+            d = d["prealignment"]
+        names = {f.name for f in fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"unknown prealignment settings: {sorted(unknown)}")
+        out = cls(**d)
+        if isinstance(out.gnss_default_sigma_m, list):
+            out.gnss_default_sigma_m = tuple(out.gnss_default_sigma_m)
+        return out
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> "PrealignmentConfig":
+        import yaml
+        with open(path) as fh:
+            return cls.from_dict(yaml.safe_load(fh))
+
+
+@dataclass
+class Prior:
+    """The prior pose of one scan in the project frame."""
+
+    index: int
+    stamp_ns: int
+    T_project_scan: np.ndarray
+    covariance: np.ndarray                      # 6x6, (x y z rx ry rz), parent-frame perturbation
+    sources: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    determined: np.ndarray = field(default_factory=lambda: np.zeros(6, bool))
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.covariance))
+
+
+@dataclass
+class _State:
+    R: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    bg: np.ndarray
+    ba: np.ndarray
+    sf: np.ndarray
+    psi: float
+    o: np.ndarray
+    hb: float
+    P: np.ndarray
+    t_ns: int
+    psi_init: bool = False
+    o_init: bool = False
+    hb_init: bool = False
+
+    def copy(self) -> "_State":
+        return copy.deepcopy(self)
+
+
+@dataclass
+class _ScanRecord:
+    index: int
+    start_ns: int
+    end_ns: int
+    state: _State | None = None          # posterior after this scan (incl. registration / manual)
+    prior: Prior | None = None
+    registered: tuple | None = None      # (T, cov)
+    manual: tuple | None = None          # (T, cov)
+
+
+class _Buffer:
+    """Append-only sample buffer with time-ordered arrays on demand."""
+
+    def __init__(self, width: int):
+        self.t: list[int] = []
+        self.v: list[np.ndarray] = []
+        self.width = width
+        self._cache = None
+
+    def add(self, t: int, v) -> None:
+        self.t.append(int(t))
+        self.v.append(np.asarray(v, float))
+        self._cache = None
+
+    def extend(self, t: np.ndarray, v: np.ndarray) -> None:
+        self.t.extend(int(x) for x in t)
+        self.v.extend(np.asarray(v, float))
+        self._cache = None
+
+    @property
+    def last_t(self) -> int | None:
+        return self.t[-1] if self.t else None
+
+    def arrays(self):
+        if self._cache is None:
+            t = np.asarray(self.t, np.int64)
+            v = np.asarray(self.v, float).reshape(len(self.t), *np.shape(self.v[0])) if self.v else \
+                np.zeros((0, self.width))
+            self._cache = (t, v)
+        return self._cache
+
+    def window(self, t0: int, t1: int):
+        t, v = self.arrays()
+        i0, i1 = np.searchsorted(t, t0, "left"), np.searchsorted(t, t1, "right")
+        return t[i0:i1], v[i0:i1]
+
+    def trim_before(self, t0: int) -> None:
+        t, _ = self.arrays()
+        k = int(np.searchsorted(t, t0, "left"))
+        if k > 0:
+            del self.t[:k]
+            del self.v[:k]
+            self._cache = None
+
+
+def _exp_batch(w: np.ndarray) -> np.ndarray:
+    """Rodrigues for an (N, 3) array of rotation vectors."""
+    th = np.linalg.norm(w, axis=1)
+    small = th < 1e-12
+    ths = np.where(small, 1.0, th)
+    k = w / ths[:, None]
+    K = np.zeros((len(w), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 0] = -k[:, 2], k[:, 1], k[:, 2]
+    K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -k[:, 0], -k[:, 1], k[:, 0]
+    s = np.where(small, 0.0, np.sin(th))[:, None, None]
+    c = np.where(small, 0.0, 1.0 - np.cos(th))[:, None, None]
+    return np.eye(3) + s * K + c * (K @ K)
+
+
+def _Rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _yaw_of(R: np.ndarray) -> float:
+    return float(rpy_of(make_T(R))[2])
+
+
+class Prealigner:
+    """Prior poses of scans from IMU, compass, GNSS and barometer (see the module docstring)."""
+
+    def __init__(self, config: PrealignmentConfig | dict | None = None, site: SiteReference | None = None):
+        if not isinstance(config, PrealignmentConfig):
+            config = PrealignmentConfig.from_dict(config)
+        self.cfg = config
+        self.site = site
+        self._site_known = site is not None
+        self.site_ref = site if site is not None else SiteReference()
+        s = self.site_ref
+        self.g = geodesy.normal_gravity(s.lat_deg, s.h_m)
+        self.w_ie_enu = geodesy.earth_rate_enu(s.lat_deg) if (config.earth_rate and self._site_known) \
+            else np.zeros(3)
+        dip, dec = s.mag_dip_deg * DEG, s.mag_declination_deg * DEG
+        self.B_enu = np.array([math.cos(dip) * math.sin(dec), math.cos(dip) * math.cos(dec), -math.sin(dip)])
+        self._imu = _Buffer(6)
+        self._mag = _Buffer(3)
+        self._gnss = _Buffer(13)     # llh(3), cov(9), status(1)
+        self._baro = _Buffer(2)
+        self._scans: dict[int, _ScanRecord] = {}
+        self._pending_notes: list[str] = []
+        self._reject_counts: dict[str, int] = {}
+        self._kf = KalmanFilter(dim_x=N_STATES, dim_z=1)
+        # noise densities (SI)
+        c = config
+        self.q_g = (c.gyro_arw_deg_sqrt_h * DEG / 60.0) ** 2
+        self.q_a = (c.accel_vrw_m_s_sqrt_h / 60.0) ** 2
+        self.q_bg = (c.gyro_bias_rw_deg_h_sqrt_h * DEG / 3600.0 / 60.0) ** 2
+        self.q_ba = c.accel_bias_rw_m_s2_sqrt_s ** 2
+        self.q_hb = (c.baro_drift_m_sqrt_h / 60.0) ** 2
+
+    # ------------------------------------------------------------------ input
+    def _reject(self, what: str, why: str) -> None:
+        key = f"{what}: {why}"
+        n = self._reject_counts.get(key, 0)
+        self._reject_counts[key] = n + 1
+        if n == 0:
+            self._pending_notes.append(f"{what} sample rejected: {why}")
+
+    def _time_ok(self, buf: _Buffer, t_ns, what: str) -> bool:
+        last = buf.last_t
+        if last is not None and int(t_ns) <= last:
+            self._reject(what, "time not increasing")
+            return False
+        return True
+
+    def add_imu(self, t_ns: int, gyro, accel) -> None:
+        """One IMU sample: angular rate (rad/s) and specific force incl. gravity (m/s^2), scanner frame."""
+        g, a = np.asarray(gyro, float), np.asarray(accel, float)
+        if g.shape != (3,) or a.shape != (3,) or not (np.all(np.isfinite(g)) and np.all(np.isfinite(a))):
+            self._reject("imu", "not finite")
+            return
+        if np.linalg.norm(a) < 1e-6:
+            self._reject("imu", "zero specific force")
+            return
+        if self._time_ok(self._imu, t_ns, "imu"):
+            self._imu.add(t_ns, np.r_[g, a])
+
+    def add_mag(self, t_ns: int, field_T) -> None:
+        """One magnetometer sample (tesla, scanner frame)."""
+        m = np.asarray(field_T, float)
+        if m.shape != (3,) or not np.all(np.isfinite(m)):
+            self._reject("magnetometer", "not finite")
+            return
+        if np.linalg.norm(m) < 1e-9:
+            self._reject("magnetometer", "zero field")
+            return
+        if self._time_ok(self._mag, t_ns, "magnetometer"):
+            self._mag.add(t_ns, m)
+
+    def add_gnss(self, t_ns: int, llh, cov, status: int) -> None:
+        """One GNSS fix: lat, lon (deg), ellipsoidal height (m), ENU covariance (3x3, m^2), NavSatStatus."""
+        llh = np.asarray(llh, float)
+        cov = np.zeros((3, 3)) if cov is None else np.asarray(cov, float).reshape(3, 3)
+        if int(status) < self.cfg.gnss_min_status or int(status) == GNSS_NO_FIX:
+            self._reject("gnss", f"status {int(status)} (no usable fix)")
+            return
+        if llh.shape != (3,) or not np.all(np.isfinite(llh)) or abs(llh[0]) > 90.0:
+            self._reject("gnss", "position not finite / invalid")
+            return
+        if not np.all(np.isfinite(cov)):
+            cov = np.zeros((3, 3))
+        if self._time_ok(self._gnss, t_ns, "gnss"):
+            self._gnss.add(t_ns, np.r_[llh, cov.ravel(), float(status)])
+
+    def add_pressure(self, t_ns: int, pa: float, var: float = 0.0) -> None:
+        """One static pressure sample (Pa) and its variance (Pa^2, 0 = unknown)."""
+        if not (np.isfinite(pa) and 1e4 < pa < 2e5):
+            self._reject("barometer", "pressure not finite / implausible")
+            return
+        var = float(var) if np.isfinite(var) and var > 0 else 0.0
+        if self._time_ok(self._baro, t_ns, "barometer"):
+            self._baro.add(t_ns, [float(pa), var])
+
+    def add_log(self, log: SensorLog) -> None:
+        """All samples of a :class:`SensorLog` (bad samples are rejected individually)."""
+        def clean(t, *vals):
+            t = np.asarray(t, np.int64)
+            ok = np.ones(len(t), bool)
+            for v in vals:
+                v = np.asarray(v, float).reshape(len(t), -1)
+                ok &= np.all(np.isfinite(v), axis=1)
+            return ok
+
+        if len(log.imu_t):
+            ok = clean(log.imu_t, log.imu_gyro, log.imu_accel) & (np.linalg.norm(log.imu_accel, axis=1) > 1e-6)
+            if not np.all(ok):
+                self._reject("imu", "not finite or zero specific force")
+            ok &= self._increasing(log.imu_t, self._imu, "imu")
+            self._imu.extend(log.imu_t[ok], np.hstack([log.imu_gyro, log.imu_accel])[ok])
+        if len(log.mag_t):
+            ok = clean(log.mag_t, log.mag_field) & (np.linalg.norm(log.mag_field, axis=1) > 1e-9)
+            if not np.all(ok):
+                self._reject("magnetometer", "not finite or zero field")
+            ok &= self._increasing(log.mag_t, self._mag, "magnetometer")
+            self._mag.extend(log.mag_t[ok], log.mag_field[ok])
+        for k in range(len(log.gnss_t)):
+            self.add_gnss(log.gnss_t[k], log.gnss_llh[k], log.gnss_cov[k], log.gnss_status[k])
+        if len(log.pressure_t):
+            pa = np.asarray(log.pressure_pa, float)
+            var = np.asarray(log.pressure_var, float) if len(log.pressure_var) else np.zeros(len(pa))
+            var = np.where(np.isfinite(var) & (var > 0), var, 0.0)
+            ok = np.isfinite(pa) & (pa > 1e4) & (pa < 2e5)
+            if not np.all(ok):
+                self._reject("barometer", "pressure not finite / implausible")
+            ok &= self._increasing(log.pressure_t, self._baro, "barometer")
+            self._baro.extend(log.pressure_t[ok], np.c_[pa, var][ok])
+
+    def _increasing(self, t: np.ndarray, buf: _Buffer, what: str) -> np.ndarray:
+        last = buf.last_t if buf.last_t is not None else np.iinfo(np.int64).min
+        ok = np.ones(len(t), bool)
+        run = last
+        for k, tk in enumerate(t):      # cheap: only compares integers
+            if tk <= run:
+                ok[k] = False
+            else:
+                run = tk
+        if not np.all(ok):
+            self._reject(what, "time not increasing")
+        return ok
+
+    # ------------------------------------------------------------------ anchors
+    def set_registered_pose(self, index: int, T_project_scan: np.ndarray, covariance: np.ndarray) -> None:
+        """The registered pose of scan ``index``: later priors are relative to it."""
+        T, C = self._check_pose(T_project_scan, covariance)
+        if T is None:
+            self._pending_notes.append(f"registered pose of scan {index} rejected: not finite")
+            return
+        rec = self._scans.get(index)
+        if rec is None:
+            rec = _ScanRecord(index, -1, -1)
+            self._scans[index] = rec
+        rec.registered = (T, C)
+        if rec.state is not None:
+            self._pose_measurement(rec.state, T, C)
+            self._invalidate_after(rec)
+            self._trim()
+
+    def set_manual_prior(self, index: int, T_project_scan: np.ndarray, sigma_xyz_m, sigma_rpy_deg) -> None:
+        """Manual prealignment: replaces the pose of scan ``index`` (and its covariance)."""
+        sx = np.broadcast_to(np.asarray(sigma_xyz_m, float), (3,))
+        sr = np.broadcast_to(np.asarray(sigma_rpy_deg, float), (3,)) * DEG
+        T, C = self._check_pose(T_project_scan, np.diag(np.r_[sx, sr] ** 2))
+        if T is None:
+            self._pending_notes.append(f"manual prior of scan {index} rejected: not finite")
+            return
+        rec = self._scans.get(index)
+        if rec is None:
+            rec = _ScanRecord(index, -1, -1)
+            self._scans[index] = rec
+        rec.manual = (T, C)
+        if rec.state is not None:
+            self._pose_override(rec.state, T, C)
+            rec.prior = self._make_prior(rec, rec.state, ["manual"], ["manual prealignment"])
+            self._invalidate_after(rec)
+
+    def _check_pose(self, T, C):
+        T = np.asarray(T, float)
+        C = np.asarray(C, float)
+        if T.shape != (4, 4) or C.shape != (6, 6) or not (np.all(np.isfinite(T)) and np.all(np.isfinite(C))):
+            return None, None
+        C = 0.5 * (C + C.T)
+        w, V = np.linalg.eigh(C)
+        C = (V * np.maximum(w, 1e-12)) @ V.T
+        return T.copy(), C
+
+    def _invalidate_after(self, rec: _ScanRecord) -> None:
+        if rec.end_ns < 0:
+            return
+        for r in self._scans.values():
+            if r.start_ns > rec.end_ns and r.state is not None:
+                r.state = None
+
+    def _trim(self) -> None:
+        reg = [r.end_ns for r in self._scans.values() if (r.registered or r.manual) and r.state is not None]
+        keep_from = max(reg) if reg else None
+        last = max((r.end_ns for r in self._scans.values()), default=None)
+        if last is not None:
+            lim = last - int(self.cfg.max_buffer_s * 1e9)
+            keep_from = lim if keep_from is None else max(keep_from - int(1e9), lim)
+        if keep_from is not None:
+            for b in (self._imu, self._mag, self._gnss, self._baro):
+                b.trim_before(keep_from)
+
+    # ------------------------------------------------------------------ prior
+    def prior_for_scan(self, index: int, stamp_ns: int, scan_end_ns: int | None = None) -> Prior:
+        """Prior of scan ``index`` acquired from ``stamp_ns`` to ``scan_end_ns`` (scanner still)."""
+        stamp_ns = int(stamp_ns)
+        end = int(scan_end_ns) if scan_end_ns is not None else stamp_ns
+        notes = list(self._pending_notes)
+        self._pending_notes.clear()
+        if end < stamp_ns:
+            notes.append("scan end before its start: end set to start")
+            end = stamp_ns
+        rec = self._scans.get(index)
+        if rec is None:
+            rec = _ScanRecord(index, stamp_ns, end)
+            self._scans[index] = rec
+        rec.start_ns, rec.end_ns, rec.state = stamp_ns, end, None
+        # re-process scans whose state was invalidated, in time order
+        todo = sorted((r for r in self._scans.values() if r.state is None and r.start_ns >= 0),
+                      key=lambda r: r.start_ns)
+        for r in todo:
+            if r.start_ns > stamp_ns:
+                continue
+            self._process(r, notes if r is rec else [])
+        self._trim()
+        return rec.prior
+
+    def _predecessor(self, rec: _ScanRecord) -> _ScanRecord | None:
+        prev = [r for r in self._scans.values() if r.state is not None and 0 <= r.end_ns <= rec.start_ns
+                and r is not rec]
+        return max(prev, key=lambda r: r.end_ns) if prev else None
+
+    def _process(self, rec: _ScanRecord, notes: list[str]) -> None:
+        prev = self._predecessor(rec)
+        sources: list[str] = []
+        if prev is None:
+            st = self._initial_state(rec.start_ns)
+            notes.append("first scan: defines the project frame (origin, levelled, heading)")
+            t_from = None
+        else:
+            st = prev.state.copy()
+            t_from = prev.end_ns
+        arrival = self._carry(st, t_from, rec.start_ns, rec.end_ns, notes, sources)
+        self._still_window(st, arrival, rec.end_ns, notes, sources, first=prev is None)
+        self._compass(st, arrival, rec.end_ns, notes, sources)
+        self._gnss_update(st, arrival, rec.end_ns, notes, sources)
+        self._baro_update(st, arrival, rec.end_ns, notes, sources)
+        st.t_ns = rec.end_ns
+        prior_state = st.copy()
+        if rec.manual is not None:
+            self._pose_override(prior_state, *rec.manual)
+            sources.append("manual")
+            notes.append("manual prealignment overrides the sensors")
+        rec.prior = self._make_prior(rec, prior_state, sources, notes)
+        if rec.registered is not None:
+            self._pose_measurement(prior_state, *rec.registered)
+        rec.state = prior_state
+
+    def _initial_state(self, t_ns: int) -> _State:
+        c = self.cfg
+        P = np.zeros((N_STATES, N_STATES))
+        P[IP, IP] = np.eye(3) * 1e-12
+        P[IV, IV] = np.eye(3) * 1e-6
+        tilt = (c.tilt_prior_sigma_deg * DEG) ** 2
+        P[ITH, ITH] = np.diag([tilt, tilt, 1e-12])
+        P[IBG, IBG] = np.eye(3) * (c.gyro_bias_sigma_deg_s * DEG) ** 2
+        P[IBA, IBA] = np.eye(3) * c.accel_bias_sigma_m_s2 ** 2
+        P[ISF, ISF] = np.eye(3) * c.gyro_scale_sigma ** 2
+        P[IPSI, IPSI] = (c.unknown_yaw_sigma_deg * DEG) ** 2
+        return _State(R=np.eye(3), p=np.zeros(3), v=np.zeros(3), bg=np.zeros(3), ba=np.zeros(3),
+                      sf=np.zeros(3), psi=0.0, o=np.zeros(3), hb=0.0, P=P, t_ns=t_ns)
+
+    # ------------------------------------------------------------------ filter core
+    def _predict(self, st: _State, Phi: np.ndarray, Q: np.ndarray) -> None:
+        kf = self._kf
+        kf.x = np.zeros((N_STATES, 1))
+        kf.P = st.P
+        kf.predict(F=Phi, Q=Q)
+        st.P = 0.5 * (kf.P + kf.P.T)
+        self._mask_uninit(st)
+
+    def _mask_uninit(self, st: _State) -> None:
+        for ok, idx in ((st.o_init, IO), (st.hb_init, IHB)):
+            if not ok:
+                st.P[idx, :] = 0.0
+                st.P[:, idx] = 0.0
+
+    def _nis(self, st: _State, y: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> float:
+        S = H @ st.P @ H.T + Rm
+        return float(y @ np.linalg.solve(S, y))
+
+    def _update(self, st: _State, y: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> None:
+        kf = self._kf
+        kf.x = np.zeros((N_STATES, 1))
+        kf.P = st.P
+        kf.update(np.asarray(y, float).reshape(-1, 1), R=np.atleast_2d(Rm), H=np.atleast_2d(H))
+        dx = kf.x[:, 0]
+        st.P = 0.5 * (kf.P + kf.P.T)
+        self._inject(st, dx)
+
+    def _inject(self, st: _State, dx: np.ndarray) -> None:
+        st.p = st.p + dx[IP]
+        st.v = st.v + dx[IV]
+        st.R = exp_so3(dx[ITH]) @ st.R
+        st.bg = st.bg + dx[IBG]
+        st.ba = st.ba + dx[IBA]
+        st.sf = st.sf + dx[ISF]
+        st.psi = float(st.psi + dx[IPSI])
+        if st.o_init:
+            st.o = st.o + dx[IO]
+        if st.hb_init:
+            st.hb = float(st.hb + dx[IHB])
+
+    def _augment(self, st: _State, idx, value, J: np.ndarray, Rm: np.ndarray) -> None:
+        """Initialise an uninitialised state block as ``value`` = z - h(x): P_ss = J P J^T + R."""
+        JP = J @ st.P
+        idx_arr = np.arange(N_STATES)[idx]
+        st.P[idx_arr, :] = JP
+        st.P[:, idx_arr] = JP.T
+        st.P[np.ix_(idx_arr, idx_arr)] = JP @ J.T + Rm
+
+    def _pose_measurement(self, st: _State, T: np.ndarray, C: np.ndarray) -> None:
+        H = np.zeros((6, N_STATES))
+        H[:, POSE_IDX] = np.eye(6)
+        y = delta(T, make_T(st.R, st.p))
+        self._update(st, y, H, C)
+
+    def _pose_override(self, st: _State, T: np.ndarray, C: np.ndarray) -> None:
+        st.R, st.p = T[:3, :3].copy(), T[:3, 3].copy()
+        st.P[POSE_IDX, :] = 0.0
+        st.P[:, POSE_IDX] = 0.0
+        st.P[np.ix_(POSE_IDX, POSE_IDX)] = C
+
+    def _w_ie_project(self, st: _State) -> np.ndarray:
+        return _Rz(-st.psi) @ self.w_ie_enu
+
+    # ------------------------------------------------------------------ carry
+    def _static_time(self, st: _State, dt_s: float) -> None:
+        if dt_s <= 0:
+            return
+        Q = np.zeros((N_STATES, N_STATES))
+        Q[IBG, IBG] = np.eye(3) * self.q_bg * dt_s
+        Q[IBA, IBA] = np.eye(3) * self.q_ba * dt_s
+        if st.hb_init:
+            Q[IHB, IHB] = self.q_hb * dt_s
+        st.P = st.P + Q
+
+    def _unknown_motion(self, st: _State, dt_s: float) -> None:
+        c = self.cfg
+        Q = np.zeros((N_STATES, N_STATES))
+        Q[IP, IP] = np.eye(3) * c.unknown_position_sigma_m ** 2
+        tilt = (c.tilt_prior_sigma_deg * DEG) ** 2
+        Q[ITH, ITH] = np.diag([tilt, tilt, (c.unknown_yaw_sigma_deg * DEG) ** 2])
+        st.P = st.P + Q
+        st.v = np.zeros(3)
+        self._static_time(st, dt_s)
+
+    def _carry(self, st: _State, t_from: int | None, start: int, end: int, notes, sources) -> int:
+        """Propagate from the previous scan's end to this scan; returns the arrival time (still from then)."""
+        if t_from is None:
+            return start
+        t, x = self._imu.window(t_from, start)
+        gap_s = (start - t_from) * 1e-9
+        if len(t) < 2 or (t[0] - t_from) * 1e-9 > self.cfg.imu_max_gap_s or \
+                (start - t[-1]) * 1e-9 > self.cfg.imu_max_gap_s:
+            self._unknown_motion(st, gap_s)
+            notes.append("no IMU data for the carry: position and heading from other sensors only")
+            return start
+        dts = np.diff(t) * 1e-9
+        # stillness detection
+        gyro, acc = x[:, :3], x[:, 3:]
+        dev_w = np.linalg.norm(gyro - st.bg, axis=1)
+        dev_a = np.abs(np.linalg.norm(acc - st.ba, axis=1) - self.g)
+        nwin = max(1, int(round(0.5 / max(float(np.median(dts)), 1e-4))))
+        ker = np.ones(nwin) / nwin
+        dev_w = np.convolve(dev_w, ker, "same")
+        dev_a = np.convolve(dev_a, ker, "same")
+        moving = (dev_w > self.cfg.still_gyro_rad_s) | (dev_a > self.cfg.still_accel_m_s2)
+        if not np.any(moving):
+            self._static_time(st, gap_s)
+            notes.append("no motion detected since the previous scan")
+            return t_from
+        margin = int(self.cfg.still_margin_s * 1e9)
+        i_mv = np.flatnonzero(moving)
+        t0 = max(int(t[i_mv[0]]) - margin, int(t[0]))
+        t1 = min(int(t[i_mv[-1]]) + margin, int(t[-1]))
+        k0, k1 = int(np.searchsorted(t, t0)), int(np.searchsorted(t, t1, "right"))
+        seg_dt = dts[k0:k1 - 1] if k1 - 1 > k0 else np.zeros(0)
+        if len(seg_dt) and seg_dt.max() > self.cfg.imu_max_gap_s:
+            self._unknown_motion(st, gap_s)
+            notes.append(f"IMU gap of {seg_dt.max():.1f} s during the carry: motion unknown")
+            return t1
+        self._static_time(st, (t0 - t_from) * 1e-9)
+        self._strapdown(st, gyro[k0:k1], acc[k0:k1], seg_dt)
+        sources.append("imu")
+        return t1
+
+    def _strapdown(self, st: _State, gyro: np.ndarray, acc: np.ndarray, dts: np.ndarray) -> None:
+        n = len(dts)
+        if n == 0:
+            return
+        g_vec = np.array([0.0, 0.0, self.g])
+        w_hat = (gyro[:n] - st.bg) / (1.0 + st.sf)
+        f_hat = acc[:n] - st.ba
+        w_ie_p = self._w_ie_project(st)
+        # pass 1 without earth rate to get the attitude history, pass 2 with it
+        R_hist = None
+        for _pass in range(2):
+            w_rel = w_hat.copy()
+            if R_hist is not None:
+                w_rel -= np.einsum("nji,j->ni", R_hist[:-1], w_ie_p)
+            dR = _exp_batch(w_rel * dts[:, None])
+            Rs = np.empty((n + 1, 3, 3))
+            Rs[0] = st.R
+            R = st.R
+            for k in range(n):
+                R = R @ dR[k]
+                Rs[k + 1] = R
+            R_hist = Rs
+        Rm = np.einsum("nij,njk->nik", R_hist[:-1], _exp_batch(w_rel * dts[:, None] * 0.5))
+        a = np.einsum("nij,nj->ni", Rm, f_hat) - g_vec
+        dv = a * dts[:, None]
+        v = st.v + np.vstack([np.zeros(3), np.cumsum(dv, axis=0)])
+        dp = v[:-1] * dts[:, None] + 0.5 * a * dts[:, None] ** 2
+        st.p = st.p + dp.sum(axis=0)
+        st.v = v[-1]
+        st.R = R_hist[-1]
+        # covariance in blocks of ~0.1 s
+        Rf = np.einsum("nij,nj->ni", Rm, f_hat)
+        block = max(1, int(round(0.1 / max(np.median(dts), 1e-4))))
+        Zs = np.zeros((N_STATES, N_STATES))
+        for b0 in range(0, n, block):
+            sl = slice(b0, min(n, b0 + block))
+            d = dts[sl]
+            Dt = float(d.sum())
+            if Dt <= 0:
+                continue
+            A = np.einsum("n,nij->ij", d, np.array([skew(x) for x in Rf[sl]])) / Dt
+            B = np.einsum("n,nij->ij", d, Rm[sl]) / Dt
+            C = np.einsum("n,nij,nj->ij", d, Rm[sl], w_hat[sl]) / Dt     # mean of R diag(w)
+            F = Zs.copy()
+            F[IP, IV] = np.eye(3)
+            F[IV, ITH] = -A
+            F[IV, IBA] = -B
+            F[ITH, IBG] = -B
+            F[ITH, ISF] = -C
+            F[ITH, ITH] = -skew(w_ie_p)
+            F[ITH, IPSI] = skew(Z) @ w_ie_p
+            M = F * Dt
+            Phi = np.eye(N_STATES) + M + 0.5 * M @ M
+            Q = Zs.copy()
+            Q[IP, IP] = np.eye(3) * self.q_a * Dt ** 3 / 3.0
+            Q[IP, IV] = Q[IV, IP] = np.eye(3) * self.q_a * Dt ** 2 / 2.0
+            Q[IV, IV] = np.eye(3) * self.q_a * Dt
+            Q[ITH, ITH] = np.eye(3) * self.q_g * Dt
+            Q[IBG, IBG] = np.eye(3) * self.q_bg * Dt
+            Q[IBA, IBA] = np.eye(3) * self.q_ba * Dt
+            if st.hb_init:
+                Q[IHB, IHB] = self.q_hb * Dt
+            self._predict(st, Phi, Q)
+
+    # ------------------------------------------------------------------ still window
+    def _still_window(self, st: _State, t0: int, t1: int, notes, sources, first: bool) -> None:
+        c = self.cfg
+        t, x = self._imu.window(t0, t1)
+        if len(t) < 2 or (t[-1] - t[0]) * 1e-9 < c.still_min_s:
+            if len(t) == 0:
+                notes.append("no IMU: roll and pitch not measured")
+            else:
+                notes.append("IMU still window too short: roll and pitch not measured")
+            return
+        gyro, acc = x[:, :3], x[:, 3:]
+        dev_w = np.linalg.norm(gyro - st.bg, axis=1)
+        if np.percentile(dev_w, 95) > 5.0 * c.still_gyro_rad_s:
+            notes.append("scanner not still during the scan: levelling skipped")
+            return
+        T = (t[-1] - t[0]) * 1e-9
+        f_mean = acc.mean(axis=0)
+        w_mean = gyro.mean(axis=0)
+        if first or st.P[6, 6] > (1.0 * DEG) ** 2 or st.P[7, 7] > (1.0 * DEG) ** 2:
+            # coarse levelling (keeps the heading): rotate the nominal so that it explains f_mean
+            f_w = st.R @ (f_mean - st.ba)
+            axis = np.cross(f_w / np.linalg.norm(f_w), Z)
+            sa = np.linalg.norm(axis)
+            if sa > 1e-12:
+                ang = math.asin(min(1.0, sa))
+                st.R = exp_so3(axis / sa * ang) @ st.R
+            if first:   # yaw of the first scan is 0 by definition of the project frame
+                st.R = _Rz(-_yaw_of(st.R)) @ st.R
+        # zero velocity
+        H = np.zeros((3, N_STATES))
+        H[:, IV] = np.eye(3)
+        self._update(st, -st.v, H, np.eye(3) * c.zupt_sigma_m_s ** 2)
+        # specific force: f = R^T g z + ba
+        g_p = self.g * Z
+        H = np.zeros((3, N_STATES))
+        H[:, ITH] = st.R.T @ skew(g_p)
+        H[:, IBA] = np.eye(3)
+        y = f_mean - (st.R.T @ g_p + st.ba)
+        Rm = np.eye(3) * (self.q_a / T + c.static_accel_floor_m_s2 ** 2)
+        self._update(st, y, H, Rm)
+        # angular rate: w = bg + (1+sf) R^T w_ie
+        w_ie_p = self._w_ie_project(st)
+        H = np.zeros((3, N_STATES))
+        H[:, IBG] = np.eye(3)
+        H[:, ITH] = st.R.T @ skew(w_ie_p)
+        H[:, IPSI] = -st.R.T @ skew(Z) @ w_ie_p
+        y = w_mean - (st.bg + (1.0 + st.sf) * (st.R.T @ w_ie_p))
+        Rm = np.eye(3) * (self.q_g / T + c.static_gyro_floor_rad_s ** 2)
+        self._update(st, y, H, Rm)
+        # the whole window elapsed at rest
+        self._static_time(st, T)
+        sources.append("accelerometer")
+
+    # ------------------------------------------------------------------ compass
+    def _compass(self, st: _State, t0: int, t1: int, notes, sources) -> None:
+        c = self.cfg
+        t, m = self._mag.window(t0, t1)
+        if len(t) == 0:
+            return
+        m_mean = m.mean(axis=0)
+        mag = float(np.linalg.norm(m_mean))
+        if mag < 1e-9:
+            notes.append("compass rejected: zero mean field")
+            return
+        ref = self.site_ref.mag_total_T
+        if abs(mag - ref) > c.mag_magnitude_gate_T:
+            notes.append(f"compass rejected: field magnitude {mag * 1e6:.1f} uT vs {ref * 1e6:.1f} expected")
+            return
+        tilt_known = st.P[6, 6] < (1.0 * DEG) ** 2 and st.P[7, 7] < (1.0 * DEG) ** 2
+        m_p = st.R @ (m_mean / mag)
+        dip = math.degrees(math.atan2(-m_p[2], math.hypot(m_p[0], m_p[1])))
+        if tilt_known and abs(dip - self.site_ref.mag_dip_deg) > c.mag_dip_gate_deg:
+            notes.append(f"compass rejected: dip {dip:.1f} deg vs {self.site_ref.mag_dip_deg:.1f} expected")
+            return
+        # heading of the horizontal field in the project frame (azimuth, clockwise from +y)
+        az_p = math.atan2(m_p[0], m_p[1])
+        dec = self.site_ref.mag_declination_deg * DEG
+        if not st.psi_init:
+            st.psi = float(az_p - dec)
+            st.psi_init = True
+        else:
+            # large heading uncertainty of the scanner (no gyro): move the linearisation point
+            var_yaw = st.P[8, 8]
+            pred = st.psi + dec
+            innov = (az_p - pred + math.pi) % (2 * math.pi) - math.pi
+            if var_yaw > (20 * DEG) ** 2 and var_yaw > st.P[IPSI, IPSI]:
+                st.R = _Rz(-innov) @ st.R
+        b_p = _Rz(-st.psi) @ self.B_enu
+        h = st.R.T @ b_p
+        H = np.zeros((3, N_STATES))
+        H[:, ITH] = st.R.T @ skew(b_p)
+        H[:, IPSI] = -st.R.T @ skew(Z) @ b_p
+        sig = c.compass_heading_sigma_deg * DEG * math.cos(self.site_ref.mag_dip_deg * DEG)
+        Rm = np.eye(3) * sig ** 2
+        y = m_mean / mag - h
+        nis = self._nis(st, y, H, Rm)
+        if nis > chi2.ppf(c.mag_gate_prob, 2):
+            yaw_off = math.degrees(math.asin(max(-1.0, min(1.0, np.cross(
+                (st.R @ h)[:2] / max(np.linalg.norm((st.R @ h)[:2]), 1e-12),
+                m_p[:2] / max(np.linalg.norm(m_p[:2]), 1e-12))))))
+            notes.append(f"compass rejected: heading {yaw_off:+.1f} deg off the prediction (NIS {nis:.0f})")
+            return
+        self._update(st, y, H, Rm)
+        sources.append("compass")
+
+    # ------------------------------------------------------------------ GNSS
+    def _gnss_update(self, st: _State, t0: int, t1: int, notes, sources) -> None:
+        c = self.cfg
+        t, x = self._gnss.window(t0, t1)
+        if len(t) == 0:
+            return
+        status = x[:, 12].astype(int)
+        best = status.max()
+        sel = status == best
+        ref = (self.site_ref.lat_deg, self.site_ref.lon_deg, self.site_ref.h_m)
+        enu = geodesy.llh_to_enu(x[sel, :3], ref)
+        covs = x[sel, 3:12].reshape(-1, 3, 3)
+        z = enu.mean(axis=0)
+        Cz = covs.mean(axis=0)
+        if not np.all(np.isfinite(Cz)) or np.min(np.linalg.eigvalsh(0.5 * (Cz + Cz.T))) <= 0:
+            Cz = np.diag(np.asarray(c.gnss_default_sigma_m, float) ** 2)
+            notes.append("GNSS without covariance: default sigma used")
+        Cz = 0.5 * (Cz + Cz.T)
+        name = "gnss_rtk" if best >= GNSS_GBAS_FIX else "gnss"
+        Rz = _Rz(st.psi)
+        h_known = st.psi_init and st.P[IPSI, IPSI] < (c.gnss_heading_gate_deg * DEG) ** 2
+        rows = np.arange(3) if h_known else np.array([2])
+        if not h_known:
+            notes.append("GNSS horizontal not used: project heading unknown (no compass)")
+        if not st.o_init:
+            J = np.zeros((3, N_STATES))
+            J[:, IP] = -Rz
+            J[:, IPSI] = -skew(Z) @ Rz @ st.p
+            st.o = z - Rz @ st.p
+            st.o_init = True
+            if not h_known:   # the horizontal origin is unknown as long as the heading is
+                Cz = Cz.copy()
+                Cz[:2, :2] += np.eye(2) * c.undetermined_var_m2
+            self._augment(st, IO, st.o, J, Cz)
+            sources.append(name)
+            return
+        H = np.zeros((3, N_STATES))
+        H[:, IO] = np.eye(3)
+        H[:, IP] = Rz
+        H[:, IPSI] = skew(Z) @ Rz @ st.p
+        y = z - (st.o + Rz @ st.p)
+        H, y, Rm = H[rows], y[rows], Cz[np.ix_(rows, rows)]
+        nis = self._nis(st, y, H, Rm)
+        if nis > chi2.ppf(c.gnss_gate_prob, len(rows)):
+            notes.append(f"GNSS rejected: {np.linalg.norm(y):.2f} m off the prediction (NIS {nis:.0f})")
+            return
+        self._update(st, y, H, Rm)
+        sources.append(name)
+
+    # ------------------------------------------------------------------ barometer
+    def _baro_update(self, st: _State, t0: int, t1: int, notes, sources) -> None:
+        c = self.cfg
+        t, x = self._baro.window(t0, t1)
+        if len(t) == 0:
+            return
+        p0 = self.site_ref.sea_level_pa
+        pa = float(x[:, 0].mean())
+        h = float(geodesy.height_from_pressure(pa, p0))
+        var_pa = x[:, 1]
+        dhdp = float(geodesy.dheight_dpressure(pa, p0))
+        var_h = (float(var_pa.mean()) * dhdp ** 2 / len(t) if np.all(var_pa > 0) else 1.0) + c.baro_floor_m ** 2
+        if not st.hb_init:
+            J = np.zeros((1, N_STATES))
+            J[0, 2] = -1.0
+            st.hb = h - st.p[2]
+            st.hb_init = True
+            self._augment(st, [IHB], st.hb, J, np.array([[var_h]]))
+            return
+        H = np.zeros((1, N_STATES))
+        H[0, 2] = 1.0
+        H[0, IHB] = 1.0
+        y = np.array([h - (st.hb + st.p[2])])
+        Rm = np.array([[var_h]])
+        if self._nis(st, y, H, Rm) > chi2.ppf(0.999, 1):
+            notes.append(f"barometer rejected: {y[0]:+.1f} m off the prediction")
+            return
+        self._update(st, y, H, Rm)
+        sources.append("barometer")
+
+    # ------------------------------------------------------------------ output
+    def _make_prior(self, rec: _ScanRecord, st: _State, sources, notes) -> Prior:
+        c = self.cfg
+        C = st.P[np.ix_(POSE_IDX, POSE_IDX)].copy()
+        sig = np.sqrt(np.maximum(np.diag(C), 0.0))
+        det = np.r_[sig[:3] < c.determined_sigma_m, sig[3:] < c.determined_sigma_deg * DEG]
+        for k in np.flatnonzero(~det):
+            C[k, :] = 0.0
+            C[:, k] = 0.0
+            C[k, k] = c.undetermined_var_m2 if k < 3 else c.undetermined_var_rad2
+        return Prior(index=rec.index, stamp_ns=rec.start_ns, T_project_scan=make_T(st.R, st.p), covariance=C,
+                     sources=list(dict.fromkeys(sources)), notes=list(notes), determined=det)
