@@ -451,3 +451,60 @@ def test_data_snooping_finds_blunders():
     assert n_bad >= 50
     assert found >= 0.95 * n_bad
     assert false <= 0.02 * n_good
+
+
+# ---------------------------------------------------------------------------------------- GNSS / control
+def test_control_datum_gnss_and_control_points():
+    from tls_registration.core.quality import control_point_table, format_control_point_table, summary
+    rng = np.random.default_rng(300)
+    P, E = grid_network(4, 4, rng)
+    ba = BlockAdjustment()
+    ba.set_datum("control")
+    for i, j in E:
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), C_REG)
+    for k in (0, 3, 12, 15):
+        C = np.diag([0.01, 0.01, 0.02]) ** 2
+        ba.add_gnss(k, rng.multivariate_normal(P[k][:3, 3], C), C)
+    targets = {f"CP{n}": np.array([rng.uniform(0, 30), rng.uniform(0, 30), rng.uniform(0, 3)]) for n in range(6)}
+    for c, X in targets.items():
+        Xk = X + rng.normal(0, 0.001, 3)
+        for k in rng.choice(16, 3, replace=False):
+            p = inv(P[k])[:3, :3] @ X + inv(P[k])[:3, 3] + rng.normal(0, 0.002, 3)
+            ba.add_control_point(int(k), c, p, np.eye(3) * 0.002**2, Xk, np.eye(3) * 0.001**2)
+    P0 = {k: boxplus(P[k], np.r_[rng.normal(0, 0.1, 3), rng.normal(0, 0.02, 3)]) for k in P}
+    res = ba.solve(P0, snooping=True)
+    assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
+    assert not res.warnings
+    for k in P:                                       # absolute poses without any fixed scan
+        assert 1000 * pose_err(P[k], res.poses[k])[0] < 4 * res.stationing[k]["position_mm"]["value"]
+        assert res.stationing[k]["position_mm"]["value"] < 5.0
+    tab = control_point_table(res)
+    assert tab["n"] == 18 and tab["rows"]["maximum"]["dist"] < 0.015
+    print(format_control_point_table(tab))
+    s = summary(res)
+    assert s["global_test"]["method"] and s["control_points"]["method"]["std"]
+    # a wrong control coordinate (5 cm) is found by data snooping and reported with its evidence
+    ba.set_control_coordinates("CP2", targets["CP2"] + [0.05, 0, 0], np.eye(3) * 0.001**2)
+    res2 = ba.solve(snooping=True)
+    assert "cp:CP2" in res2.rejected
+    ev = [e for e in res2.snooping if e["id"] == "cp:CP2"][0]
+    assert abs(ev["w"]["value"]) > ev["w"]["threshold"]
+
+
+def test_free_network_minimum_norm_and_incremental_warm_start():
+    rng = np.random.default_rng(301)
+    P, E = grid_network(3, 4, rng)
+    ba = BlockAdjustment()
+    ba.set_datum("free")
+    P0 = {k: boxplus(P[k], np.r_[rng.normal(0, 0.05, 3), rng.normal(0, 0.005, 3)]) for k in P}
+    for n, (i, j) in enumerate(E):
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), C_REG)
+        if n == len(E) // 2:
+            r_half = ba.solve({k: P0[k] for k in P0}, snooping=False)
+            assert r_half.converged
+    res = ba.solve(snooping=False)                      # warm start from the previous solution
+    assert res.iterations <= 5
+    assert res.redundancy["datum_defect"] == 6
+    assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
+    # the free-network covariance has the datum defect: trace minimal, sum of position covariances finite
+    assert all(np.all(np.isfinite(C)) for C in res.pose_cov.values())

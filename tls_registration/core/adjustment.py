@@ -210,6 +210,8 @@ class AdjustmentResult:
     warnings: list = field(default_factory=list)
     timing: dict = field(default_factory=dict)
     cluster: dict | None = None   # cluster mode: clusters, border registrations, border stress
+    control_points: list = field(default_factory=list)   # per target observation of a control point:
+    #   {'target', 'scan', 'id', 'X_known', 'X_scan' (= T_project_scan p_scan, adjusted), 'enabled'}
 
     def registration_results(self) -> list:
         return [o for o in self.observations.values() if o.kind == "registration"]
@@ -1189,8 +1191,17 @@ class BlockAdjustment:
                 unconnected.append({"scan": k, "reason": "no registration (only absolute observations)"})
         if compute and factor is not None and abs(sum_r - f) > 1e-6 * max(f, 1):
             warnings.append(f"sum of partial redundancies {sum_r:.6f} differs from n - u = {f}")
+        cps = []
+        ctrl = {o.target: o for o in self.obs.values() if o.kind == "control" and o.enabled}
+        for o in self.obs.values():
+            if o.kind == "target" and o.target in ctrl and o.scan in self.poses:
+                T = self.poses[o.scan]
+                cps.append({"target": o.target, "scan": o.scan, "id": o.id, "X_known": ctrl[o.target].X.copy(),
+                            "X_scan": T[:3, :3] @ o.p + T[:3, 3],
+                            "used": bool(o.enabled and o.id not in self.rejected
+                                         and ctrl[o.target].id not in self.rejected)})
         return AdjustmentResult(
-            poses=poses, pose_cov=pose_cov, stationing=station,
+            control_points=cps, poses=poses, pose_cov=pose_cov, stationing=station,
             targets={c: self.targets[c].copy() for c in self.targets},
             target_cov=target_cov, observations=obs_res, redundancy=red, sigma0_prior=s0,
             variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
