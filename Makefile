@@ -26,7 +26,7 @@ bench: setup
 	$(PY) bench/run_all.py
 
 demo-bag: setup
-	$(VENV)/bin/tls-registration simulate --scene two_rooms --seed 7 --points-per-scan 120000 --out bags/demo_two_rooms.mcap
+	$(VENV)/bin/tls-registration simulate --scene two_rooms --seed 7 --points-per-scan 100000 --out bags/demo_two_rooms.mcap
 
 clean:
 	rm -rf out .pytest_cache

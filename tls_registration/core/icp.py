@@ -249,10 +249,22 @@ class ReferenceModel:
         """Build from the target's points (its own frame).  With ``config`` its voxel size, coarse
         factor and plane thresholds override the keyword values."""
         if config is not None:
-            voxel_size, coarse_factor = config.voxel_size, config.coarse_factor
-            min_points, max_planarity = config.min_target_points, config.max_planarity
+            voxel_size = config.voxel_size
         pts = np.asarray(points, dtype=np.float64)
-        vc = reduce(pts, voxel_size)
+        return cls.from_voxels(reduce(pts, voxel_size), sensor_origin=sensor_origin, coarse_factor=coarse_factor,
+                               min_points=min_points, max_planarity=max_planarity, config=config,
+                               free_space_points=pts)
+
+    @classmethod
+    def from_voxels(cls, vc: VoxelCloud, sensor_origin=(0.0, 0.0, 0.0), coarse_factor: float = 4.0,
+                    min_points: int = 4, max_planarity: float = 0.04, config: ICPConfig | None = None,
+                    free_space_points: np.ndarray | None = None) -> "ReferenceModel":
+        """Build from the target's voxel-reduced scan (what ``/tls/scans`` carries).  The free-space
+        image is made from ``free_space_points`` if given, else from the voxel centroids."""
+        if config is not None:
+            coarse_factor = config.coarse_factor
+            min_points, max_planarity = config.min_target_points, config.max_planarity
+        voxel_size = vc.voxel_size
         fine = _PlaneLevel.build(vc, min_points, max_planarity, parent=True)
         coarse = None
         if coarse_factor and coarse_factor > 0:
@@ -260,6 +272,7 @@ class ReferenceModel:
                                        max(max_planarity, 0.06), parent=False)
         img = None
         origin = None
+        pts = vc.centroids if free_space_points is None else free_space_points
         if sensor_origin is not None:
             origin = np.asarray(sensor_origin, float)
             b, r = _sph_bins(pts - origin)
@@ -268,7 +281,7 @@ class ReferenceModel:
             # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
             # grazing incidence must not make a source point look as if it were in free space
             img = minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
-        return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, len(pts))
+        return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
 
 
 # --------------------------------------------------------------------------------------------
@@ -492,14 +505,21 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
     convention); enables the prior-consistency test.  Returns a :class:`RegistrationResult`; never
     raises on bad data (a failure is a rejected result with reasons).
     """
+    return register_voxels(reduce(np.asarray(source_points, float), target.voxel_size), target, T_init,
+                           config, prior_cov)
+
+
+def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
+                    config: ICPConfig | None = None, prior_cov: np.ndarray | None = None) -> RegistrationResult:
+    """:func:`register` for a source already reduced at the target's voxel size (``/tls/scans``)."""
     import time
     t0 = time.perf_counter()
     cfg = config or ICPConfig()
     rng = np.random.default_rng(cfg.seed)
     T_init = np.asarray(T_init, float)
-    src = np.asarray(source_points, float)
     v = target.voxel_size
-    vcs = reduce(src, v)
+    if abs(vcs.voxel_size - v) > 1e-12:
+        raise ValueError(f"source voxel size {vcs.voxel_size} differs from the target's {v}")
     S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
     Sc = None
     if target.coarse is not None and cfg.coarse_factor > 0:

@@ -1,35 +1,43 @@
-"""The reduced scan on ``/tls/scans``: one PointCloud2 point per voxel.
+"""The reduced scan on ``/tls/scans``: one PointCloud2 point per voxel, with the voxel's moments.
 
-Fields: x, y, z (voxel centroid, float32, scan frame), normal_x/y/z (float32), count (uint32 points in
-the voxel), planarity (float32, lambda_min / sum(lambda)). Frame id = the scan id; stamp = the source
-PointCloud2's stamp.
+Fields: x, y, z (voxel centroid, float64, scan frame), count (uint32 points in the voxel), cxx, cxy,
+cxz, cyy, cyz, czz (float32, the point covariance of the voxel, m^2). From these the receiver
+rebuilds the exact :class:`~tls_registration.core.voxels.VoxelCloud` (normals, planarity, and any
+coarser level by merging moments), so ICP downstream works on the same data as in one process.
+Frame id = the scan id; stamp = the source PointCloud2's stamp.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.voxels import VoxelCloud, pack_keys, voxel_indices
+from ..core.voxels import VoxelCloud, _sym3_eig_min, pack_keys, voxel_indices
 from . import messages, pointcloud2
+
+_COV = (("cxx", 0, 0), ("cxy", 0, 1), ("cxz", 0, 2), ("cyy", 1, 1), ("cyz", 1, 2), ("czz", 2, 2))
 
 
 def to_msg(stamp_ns: int, scan_id: str, vc: VoxelCloud):
-    attrs = {"normal_x": vc.normals[:, 0].astype(np.float32), "normal_y": vc.normals[:, 1].astype(np.float32),
-             "normal_z": vc.normals[:, 2].astype(np.float32), "count": vc.counts.astype(np.uint32),
-             "planarity": vc.planarity.astype(np.float32)}
-    msg = messages.pointcloud(stamp_ns, scan_id, vc.centroids, attrs, xyz_dtype=np.float32)
-    return msg
+    attrs = {"count": vc.counts.astype(np.uint32)}
+    for name, a, b in _COV:
+        attrs[name] = vc.covariances[:, a, b].astype(np.float32)
+    return messages.pointcloud(stamp_ns, scan_id, vc.centroids, attrs, xyz_dtype=np.float64)
 
 
 def from_msg(msg, voxel_size: float) -> VoxelCloud:
-    """Rebuild a VoxelCloud (covariances are not transmitted: planar-only stand-ins)."""
     f = pointcloud2.decode_fields(msg)
     c = np.stack([f["x"], f["y"], f["z"]], axis=1).astype(np.float64)
-    nrm = np.stack([f["normal_x"], f["normal_y"], f["normal_z"]], axis=1).astype(np.float64)
-    nn = np.linalg.norm(nrm, axis=1, keepdims=True)
-    nrm = nrm / np.where(nn > 0, nn, 1.0)
-    planarity = f["planarity"].astype(np.float64)
-    keys = pack_keys(voxel_indices(c, voxel_size))
     m = len(c)
-    ev = np.zeros((m, 3))
-    cov = np.zeros((m, 3, 3))
-    return VoxelCloud(voxel_size, keys, c, f["count"].astype(np.int64), cov, ev, nrm, planarity)
+    cov = np.empty((m, 3, 3))
+    for name, a, b in _COV:
+        cov[:, a, b] = cov[:, b, a] = f[name]
+    counts = f["count"].astype(np.int64)
+    keys = pack_keys(voxel_indices(c, voxel_size))
+    evals, normals = _sym3_eig_min(cov)
+    tot = evals.sum(axis=1)
+    planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
+    planarity[counts < 3] = 1.0 / 3.0
+    flip = np.einsum("ij,ij->i", normals, -c) < 0   # towards the scanner, as core.voxels.reduce does
+    normals[flip] *= -1.0
+    order = np.argsort(keys, kind="stable")
+    return VoxelCloud(voxel_size, keys[order], c[order], counts[order], cov[order], evals[order],
+                      normals[order], planarity[order])

@@ -6,6 +6,7 @@ Parameters:
   loop (bool, false)           start again at the end
   topics (string[], [])        publish only these (default: all but /ground_truth/*)
   wait_for_subscribers (int, 0)  before starting, wait until the scan topic has this many subscribers
+                               and every other topic at least one
   wait_timeout_s (double, 30.0)
   start_delay_s (double, 0.5)  extra settle time after discovery
   shutdown_when_done (bool, true)
@@ -85,11 +86,14 @@ class BagPlayer(TlsNode):
     def _wait_for_subscribers(self):
         if self.wait_subs > 0:
             deadline = time.monotonic() + self.wait_timeout
-            key = next((t for t in self.pubs if t.endswith("/points")), None)
-            while key and not self._stop.is_set() and time.monotonic() < deadline:
-                if self.pubs[key].get_subscription_count() >= self.wait_subs:
-                    break
+            # every topic needs a reader (the recorder takes all), the scan topic wait_for_subscribers
+            def ready():
+                return all(p.get_subscription_count() >= (self.wait_subs if t.endswith("/points") else 1)
+                           for t, p in self.pubs.items())
+            while not self._stop.is_set() and time.monotonic() < deadline and not ready():
                 time.sleep(0.05)
+            if not ready():
+                self.get_logger().warning("not every topic has its subscribers; playing anyway")
         time.sleep(self.start_delay)
 
     def close(self):

@@ -49,7 +49,7 @@ class McapRecorder(TlsNode):
 
     def close(self):
         self.writer.close()
-        self.get_logger().info(f"wrote {sum(self.counts.values())} messages on {len(self.counts)} topics to {self.output}")
+        print(f"wrote {sum(self.counts.values())} messages on {len(self.counts)} topics to {self.output}", flush=True)
 
 
 def main(args=None):

@@ -1,0 +1,229 @@
+"""The network of one acquisition: every scan and registration with its status, and the periodic
+block adjustment (core/adjustment.py) that turns pairwise registrations into adjusted poses with
+stationing accuracy, partial redundancies, data snooping and a global test (the guide's 6.2-6.3).
+
+Statuses (see core/scan.py): a scan is ``pending`` until adjusted, ``registered`` when its pose is
+controlled, ``flagged`` when a quality test asks for a check (dead end, a registration removed as a
+blunder, stationing accuracy worse than required) and ``failed`` (never in the network) with the
+reason. A registration is ``accepted``, ``flagged`` (ICP or adjustment asks for a check: weak
+direction, prior disagreement, uncontrolled), ``removed`` (data snooping) or ``rejected`` (ICP).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .adjustment import RHO_MGON, BlockAdjustment
+from .transforms import rpy_of
+
+
+@dataclass
+class ScanState:
+    index: int
+    stamp_ns: int
+    status: str = "pending"
+    reason: str = ""
+    T: np.ndarray | None = None
+    covariance: np.ndarray | None = None
+    prior_T: np.ndarray | None = None
+    prior_cov: np.ndarray | None = None
+    sigma_position_mm: float | None = None
+    sigma_orientation_mgon: float | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def id(self) -> str:
+        return f"scan_{self.index:04d}"
+
+
+@dataclass
+class RegistrationState:
+    a: int
+    b: int
+    T: np.ndarray
+    covariance: np.ndarray
+    stamp_ns: int
+    status: str
+    reason: str
+    icp: dict = field(default_factory=dict)
+    redundancy_mean: float | None = None
+    redundancy: list | None = None
+    residuals: list | None = None
+    w_max: float | None = None
+    values: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return f"registration scan_{self.a:04d}->scan_{self.b:04d}"
+
+
+@dataclass
+class NetworkState:
+    scans: list[ScanState]
+    registrations: list[RegistrationState]
+    global_test: dict
+    adjustment: dict
+
+
+class Network:
+    def __init__(self, params: dict | None = None):
+        p = dict((params or {}).get("adjustment", {}) or {})
+        self.datum = str(p.get("datum", "first"))
+        self.snooping = bool(p.get("snooping", True))
+        self.limit_mm = float(p.get("stationing_limit_mm", 10.0))
+        self.max_incl_sigma_deg = float(p.get("max_inclination_sigma_deg", 0.5))
+        self.ba = BlockAdjustment(alpha0=float(p.get("alpha0", 0.001)), alpha=float(p.get("alpha", 0.05)))
+        self.scans: dict[int, ScanState] = {}
+        self.regs: list[RegistrationState] = []
+        self.datum_scan: int | None = None
+        self.last = None
+
+    # ------------------------------------------------------------ building
+    def add_scan(self, index: int, stamp_ns: int, prior_T=None, prior_cov=None) -> ScanState:
+        s = self.scans.setdefault(index, ScanState(index, stamp_ns))
+        s.prior_T, s.prior_cov = prior_T, prior_cov
+        return s
+
+    def fail_scan(self, index: int, stamp_ns: int, reason: str):
+        s = self.scans.setdefault(index, ScanState(index, stamp_ns))
+        s.status, s.reason = "failed", reason
+
+    def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray):
+        """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined."""
+        var = 0.5 * (cov[3, 3] + cov[4, 4])
+        if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
+            return
+        roll, pitch, _ = rpy_of(T_prior)
+        self.ba.add_inclination(index, float(roll), float(pitch), sigma_deg=None,
+                                cov=np.eye(2) * var, id=f"inclination scan_{index:04d}")
+
+    def set_datum(self, index: int, T: np.ndarray):
+        """The first registered scan defines the project frame (levelled by its inclinometer)."""
+        self.datum_scan = index
+        self.ba.add_scan(index, T)
+        self.ba.set_datum(self.datum, scan=index) if self.datum == "first" else self.ba.set_datum(self.datum)
+        s = self.scans[index]
+        s.T = np.asarray(T, float)
+
+    def add_registration(self, a: int, b: int, T_ab, cov, record: dict, T_b_initial=None):
+        """A pairwise registration from the ICP stage: its pose and covariance and its status record
+        (core.registration.pair_record; on the graph it arrives on /tls/network/status)."""
+        v = record["values"]
+        status = v.get("icp_status", v.get("status", "accepted"))
+        reason = v.get("reason", "")
+        info = {"status": status, "reasons_text": reason if status != "accepted" else "", **v}
+        T_ab = np.full((4, 4), np.nan) if T_ab is None else np.asarray(T_ab, float)
+        cov = np.full((6, 6), np.nan) if cov is None else np.asarray(cov, float)
+        reg = RegistrationState(a, b, T_ab, cov, int(v.get("stamp_ns", 0)), status, reason, info)
+        self.regs.append(reg)
+        if status != "rejected":
+            self.ba.add_registration(a, b, reg.T, reg.covariance, id=reg.name, name=reg.name)
+            if T_b_initial is not None and b not in self.ba.poses:
+                self.ba.add_scan(b, T_b_initial)
+        return reg
+
+    # ------------------------------------------------------------ adjusting
+    def adjust(self) -> NetworkState:
+        in_net = [k for k in self.ba.scans]
+        res = self.ba.solve(snooping=self.snooping) if len(in_net) > 1 or self.ba.obs else None
+        self.last = res
+        removed = set(res.rejected) if res else set()
+        dead = {d["scan"]: d for d in (res.dead_ends if res else [])}
+        unconn = {d["scan"]: d for d in (res.unconnected if res else [])}
+        obs = res.observations if res else {}
+        snoop_by_id = {e.get("id"): e for e in (res.snooping if res else [])}
+        for reg in self.regs:
+            if reg.status == "rejected":
+                continue
+            o = obs.get(reg.name)
+            if reg.name in removed:
+                reg.status = "removed"
+                ev = snoop_by_id.get(reg.name) or self.ba.rejected.get(reg.name, {})
+                reg.reason = "removed as a blunder by data snooping: " + _evidence(ev)
+                reg.redundancy_mean = None
+                continue
+            if o is None:
+                continue
+            reg.redundancy_mean = float(o.r_mean)
+            reg.redundancy = [float(x) for x in o.r]
+            reg.residuals = [float(x) for x in o.v]
+            reg.w_max = None if not np.isfinite(o.w_max) else float(o.w_max)
+            notes = [n for n in [reg.icp.get("reasons_text", "")] if n]
+            if o.r_mean < self.ba.r_uncontrolled:
+                notes.append(f"uncontrolled: partial redundancy r = {o.r_mean:.3f} < {self.ba.r_uncontrolled} "
+                             "(r_i = (Q_vv P)_ii, mean over 6 components): no other observation checks it")
+            reg.status = "flagged" if notes or reg.icp.get("status") == "flagged" else "accepted"
+            reg.reason = "; ".join(notes) if notes else (
+                f"controlled: partial redundancy r = {o.r_mean:.2f} ({o.controlled}), max |w| = "
+                f"{o.w_max:.2f} <= {self.ba.critical_w:.2f} (Baarda, alpha0 = {self.ba.alpha0})")
+            reg.values = {"partial_redundancy_mean": f"{o.r_mean:.4f}", "redundancy_class": o.controlled,
+                          "w_max": f"{o.w_max:.3f}", "w_critical": f"{self.ba.critical_w:.3f}",
+                          "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
+                          "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
+        for s in self.scans.values():
+            if s.status == "failed":
+                continue
+            if res is None or s.index not in res.poses:
+                if s.index == self.datum_scan:
+                    s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
+                    s.covariance = np.zeros((6, 6))
+                    s.sigma_position_mm, s.sigma_orientation_mgon = 0.0, 0.0
+                continue
+            s.T = res.poses[s.index]
+            C = res.pose_cov.get(s.index)
+            s.covariance = C
+            st = res.stationing.get(s.index)
+            if st:
+                s.sigma_position_mm = float(st["position_mm"]["value"])
+                s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
+            notes = []
+            if s.index in unconn:
+                s.status, s.reason = "failed", "not registered: " + unconn[s.index]["reason"]
+                s.T = None
+                continue
+            if s.index in dead and s.index != self.datum_scan:
+                notes.append(f"dead end: {dead[s.index]['reason']} (add a connecting scan or a control point)")
+            if s.sigma_position_mm is not None and s.sigma_position_mm > self.limit_mm:
+                notes.append(f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
+                             f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))")
+            removed_here = [r for r in self.regs if r.status == "removed" and s.index in (r.a, r.b)]
+            if removed_here:
+                notes.append("a registration of this scan was removed as a blunder: " +
+                             ", ".join(r.name for r in removed_here))
+            if s.index == self.datum_scan:
+                s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
+            elif notes:
+                s.status, s.reason = "flagged", "; ".join(notes)
+            else:
+                n_reg = sum(1 for r in self.regs if r.status in ("accepted", "flagged") and s.index in (r.a, r.b))
+                s.status = "registered"
+                s.reason = (f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
+                            f"{s.sigma_orientation_mgon:.2f} mgon")
+        g = {}
+        if res is not None:
+            gt = res.global_test
+            if gt.get("passed") is None:
+                g = {"passed": True, "text": gt["method"]}
+            else:
+                g = {"passed": gt["passed"], "value": f"{gt['value']:.2f}", "dof": gt["dof"],
+                     "lower": f"{gt['lower']:.2f}", "upper": f"{gt['upper']:.2f}",
+                     "text": (f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
+                              f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})")}
+        info = {} if res is None else {"redundancy": res.redundancy, "variance_factor": res.variance_factor,
+                                       "global_test": res.global_test, "snooping": res.snooping,
+                                       "datum": res.datum, "mode": res.mode, "iterations": res.iterations,
+                                       "converged": res.converged, "warnings": res.warnings}
+        return NetworkState(sorted(self.scans.values(), key=lambda s: s.index), list(self.regs), g, info)
+
+
+def _evidence(ev: dict) -> str:
+    """Plain words from a data-snooping removal record: the w value, its threshold and the residual."""
+    w = ev.get("w") or {}
+    if not w:
+        return "normalised residual above the critical value"
+    res = ev.get("residual", {})
+    unit = "m" if w.get("component") in ("x", "y", "z") else "rad"
+    return (f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
+            f"(residual {res.get('value', float('nan')):.4g} {unit}; {w.get('method', '')})")

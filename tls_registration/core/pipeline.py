@@ -1,0 +1,309 @@
+"""The registration cascade composed: scan ingest -> prealignment -> ICP -> block adjustment.
+
+:class:`Session` holds one acquisition. The offline command (:func:`process_bag`) feeds it a bag's
+messages in log-time order in one process, deterministically; the nodes each run one of its stages
+(``ScanIngest``, ``Prealigner``, ``RegistrationStage``, ``Network``) behind their topics.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import prealignment
+from .config import load_params, voxel_size_of
+from .ingest import ScanIngest
+from .network import Network, NetworkState
+from .registration import RegistrationStage, pair_record
+from .scan import Scan, scan_id, status_record
+
+INPUT_TOPICS = {
+    "/scanner/points": "points", "/scanner/imu": "imu", "/scanner/mag": "mag", "/scanner/gnss": "gnss",
+    "/scanner/pressure": "pressure", "/tls/manual_prealignment": "manual",
+}
+
+
+@dataclass
+class ScanTiming:
+    index: int
+    ingest_s: float = 0.0
+    prealign_s: float = 0.0
+    icp_s: float = 0.0
+    adjust_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        return self.ingest_s + self.prealign_s + self.icp_s + self.adjust_s
+
+
+@dataclass
+class Output:
+    """A message to publish / record: topic, rosbags message type, message."""
+    topic: str
+    msgtype: str
+    msg: object
+
+
+def load_priors(path: str | Path | None) -> list[dict]:
+    """Manual prealignment JSON: {"scans": [{"index" or "stamp_ns", "T_project_scan", "sigma_xyz_m": [3],
+    "sigma_rpy_deg": [3]}]}."""
+    if not path:
+        return []
+    d = json.loads(Path(path).read_text())
+    out = []
+    for e in d.get("scans", []):
+        if "index" not in e and "stamp_ns" not in e:
+            raise ValueError(f"{path}: a prior needs 'index' or 'stamp_ns': {e}")
+        T = np.asarray(e["T_project_scan"], float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise ValueError(f"{path}: T_project_scan must be a finite 4x4 matrix")
+        out.append({"index": e.get("index"), "stamp_ns": e.get("stamp_ns"), "T": T,
+                    "sigma_xyz_m": list(e.get("sigma_xyz_m", [0.1, 0.1, 0.1])),
+                    "sigma_rpy_deg": list(e.get("sigma_rpy_deg", [1.0, 1.0, 5.0]))})
+    return out
+
+
+class Session:
+    """One acquisition, registered scan by scan as the scans come in."""
+
+    def __init__(self, params: dict | None = None, priors: list[dict] | None = None):
+        self.params = params or {}
+        self.voxel_size = voxel_size_of(self.params)
+        self.map_voxel = float(self.params.get("map_voxel_size", 2 * self.voxel_size))
+        self.ingest = ScanIngest(self.params)
+        self.prealigner = prealignment.Prealigner(
+            prealignment.PrealignmentConfig.from_dict(self.params.get("prealignment")))
+        self.registration = RegistrationStage(self.params, self.voxel_size)
+        self.network = Network(self.params)
+        self.manual = priors or []
+        self.next_index = 0
+        self.centroids: dict[int, np.ndarray] = {}
+        self.timings: list[ScanTiming] = []
+        self.state: NetworkState | None = None
+        self.priors: dict[int, object] = {}
+
+    # ------------------------------------------------------------ sensors
+    def on_sensor(self, kind: str, msg) -> None:
+        from ..io import messages as M
+        t = M.stamp_ns(msg.header)
+        if kind == "imu":
+            a, g = msg.linear_acceleration, msg.angular_velocity
+            self.prealigner.add_imu(t, np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z]))
+        elif kind == "mag":
+            b = msg.magnetic_field
+            self.prealigner.add_mag(t, np.array([b.x, b.y, b.z]))
+        elif kind == "gnss":
+            self.prealigner.add_gnss(t, np.array([msg.latitude, msg.longitude, msg.altitude]),
+                                     np.asarray(msg.position_covariance, float).reshape(3, 3), int(msg.status.status))
+        elif kind == "pressure":
+            self.prealigner.add_pressure(t, float(msg.fluid_pressure), float(msg.variance))
+
+    # ------------------------------------------------------------ scans
+    def new_index(self) -> int:
+        i = self.next_index
+        self.next_index += 1
+        return i
+
+    def fail(self, index: int, stamp_ns: int, reason: str, stage: str) -> list[Output]:
+        self.network.fail_scan(index, stamp_ns, reason)
+        return self.network_outputs(stamp_ns)
+
+    def on_scan(self, scan: Scan, scan_end_ns: int | None = None) -> list[Output]:
+        """Register one scan; returns the messages the graph would publish for it."""
+        from ..io import messages as M
+        from ..io import reduced
+        outs: list[Output] = []
+        timing = ScanTiming(scan.index)
+        self.timings.append(timing)
+        n_in = len(scan)
+        res = self.ingest.process(scan)
+        timing.ingest_s = res.seconds
+        if not res.ok:
+            return self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
+        sid = scan.id
+        outs.append(Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(scan.stamp_ns, sid, res.reduced)))
+        outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, M.diagnostic_array(scan.stamp_ns, [
+            status_record(sid, "pending", "ingested: " + ScanIngest.summary(res, n_in), "scan_ingest", scan.stamp_ns,
+                          res.scan.filter_report)])))
+        # prealignment
+        t0 = time.perf_counter()
+        self._apply_manual(scan.index, scan.stamp_ns)
+        prior = self.prealigner.prior_for_scan(scan.index, scan.stamp_ns, scan_end_ns)
+        self.priors[scan.index] = prior
+        timing.prealign_s = time.perf_counter() - t0
+        outs.append(Output("/tls/prealignment", M.ODOMETRY,
+                           M.odometry(scan.stamp_ns, "project", sid, prior.T_project_scan, prior.covariance)))
+        # registration
+        self.registration.add_scan(scan.index, res.reduced)
+        self.centroids[scan.index] = res.reduced.centroids
+        self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
+        t0 = time.perf_counter()
+        outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance)
+        timing.icp_s = time.perf_counter() - t0
+        outs += self.add_outcome(outcome, scan.stamp_ns, prior)
+        # block adjustment
+        t0 = time.perf_counter()
+        self.state = self.network.adjust()
+        timing.adjust_s = time.perf_counter() - t0
+        for s in self.state.scans:
+            if s.T is not None and s.status in ("registered", "flagged"):
+                if s.index in self.registration.voxels:
+                    self.registration.set_pose(s.index, s.T)
+                self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None else np.zeros((6, 6)))
+        outs += self.network_outputs(scan.stamp_ns)
+        return outs
+
+    def add_outcome(self, outcome, stamp_ns: int, prior) -> list[Output]:
+        """Enter a registration outcome into the network (the same path the block_adjuster node takes
+        from /tls/registrations and the ICP status records)."""
+        from ..io import messages as M
+        outs = []
+        sid = scan_id(outcome.index)
+        if outcome.datum:
+            self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+            self.network.set_datum(outcome.index, outcome.T_project_scan)
+            return outs
+        records = []
+        for p in outcome.pairs:
+            rec = pair_record(p, stamp_ns)
+            records.append(rec)
+            if p.result.accepted:
+                self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec,
+                                              T_b_initial=outcome.T_project_scan)
+                outs.append(Output("/tls/registrations", M.ODOMETRY,
+                                   M.odometry(stamp_ns, scan_id(p.a), sid, p.result.T, p.result.covariance)))
+            else:
+                self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
+        if outcome.accepted:
+            self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+        else:
+            self.network.fail_scan(outcome.index, stamp_ns, outcome.reason)
+            records.append(status_record(sid, "failed", outcome.reason, "icp_registration", stamp_ns))
+        outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, M.diagnostic_array(stamp_ns, records)))
+        return outs
+
+    def _apply_manual(self, index: int, stamp_ns: int):
+        for m in self.manual:
+            if m["index"] == index or (m["stamp_ns"] is not None and int(m["stamp_ns"]) == stamp_ns):
+                self.prealigner.set_manual_prior(index, m["T"], m["sigma_xyz_m"], m["sigma_rpy_deg"])
+
+    def on_manual(self, msg) -> None:
+        from ..io import messages as M
+        _, frame = M.stamp_ns(msg.header), msg.header.frame_id
+        try:
+            index = int(frame.split("_")[-1])
+        except ValueError:
+            return
+        T = M.pose_to_T(msg.pose.pose)
+        cov = np.asarray(msg.pose.covariance, float).reshape(6, 6)
+        sd = np.sqrt(np.maximum(np.diag(cov), 0))
+        self.prealigner.set_manual_prior(index, T, sd[:3].tolist(), np.degrees(sd[3:]).tolist())
+
+    def network_outputs(self, stamp_ns: int) -> list[Output]:
+        from ..io import messages as M
+        from ..io import outputs as O
+        if self.state is None:
+            self.state = self.network.adjust()
+        st = self.state
+        outs = [Output("/tls/scan_poses", M.ODOMETRY, m) for m in O.scan_pose_messages(st)]
+        outs.append(Output("/tls/poses", M.POSE_ARRAY, O.pose_array(st, stamp_ns)))
+        outs.append(Output("/tls/map", M.POINTCLOUD2, O.merged_map(st, self.centroids, self.map_voxel, stamp_ns)))
+        outs.append(Output("/tls/network/markers", M.MARKER_ARRAY,
+                           O.markers(st, stamp_ns, self.network.limit_mm)))
+        outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, O.status_array(st, stamp_ns)))
+        return outs
+
+    # ------------------------------------------------------------ results
+    def poses_json(self) -> dict:
+        st = self.state or self.network.adjust()
+        return {"frame": "project", "final": True, "scans": [
+            {"id": s.id, "index": s.index, "stamp_ns": int(s.stamp_ns), "status": s.status, "reason": s.reason,
+             "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
+             "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
+             "stationing_accuracy": None if s.sigma_position_mm is None else
+             {"position_mm": s.sigma_position_mm, "orientation_mgon": s.sigma_orientation_mgon,
+              "method": "sqrt of the 6x6 covariance block of the block adjustment (s0_prior^2 Q_xx), "
+                        "position 3D = 1000 sqrt(trace C_tt)"}}
+            for s in st.scans]}
+
+    def registrations_json(self) -> dict:
+        st = self.state or self.network.adjust()
+        return {"registrations": [
+            {"name": r.name, "a": f"scan_{r.a:04d}", "b": f"scan_{r.b:04d}", "status": r.status, "reason": r.reason,
+             "T_a_b": r.T, "covariance": r.covariance, "icp": r.icp,
+             "partial_redundancy": {"mean": r.redundancy_mean, "components": r.redundancy,
+                                    "method": "r_i = (Q_vv P)_ii per component (x y z rx ry rz); mean over 6"},
+             "residuals": {"value": r.residuals, "method": "v = delta(T_a^-1 T_b, T_a_b), predicted - observed; m, rad"},
+             "w_max": r.w_max}
+            for r in st.registrations], "network": st.adjustment, "global_test": st.global_test}
+
+
+def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool = True) -> dict:
+    """The offline command: the same core in one process, deterministic (same input, same output)."""
+    from ..io import messages as M
+    from ..io import pointcloud2
+    from ..io.bags import BagReader, BagWriter
+    from ..io.results import write_json
+    from ..io.report import write_report
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    params = load_params(params_file)
+    session = Session(params, load_priors(priors_file))
+    reader = BagReader(bag, INPUT_TOPICS)
+    n_scans = None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        n_scans = sum(1 for _ in BagReader(bag, ["/scanner/points"]))
+        bar = tqdm(total=n_scans, unit="scan", desc="registering")
+    t_start = time.perf_counter()
+    with BagWriter(out / "session.mcap") as w:
+        for m in reader:
+            kind = INPUT_TOPICS.get(m.topic)
+            if kind == "points":
+                index = session.new_index()
+                try:
+                    msg = m.decode()
+                except Exception as e:
+                    outs = session.fail(index, 0, f"malformed PointCloud2: cannot decode: {type(e).__name__}: {e}",
+                                        "scan_ingest")
+                else:
+                    stamp = M.stamp_ns(msg.header)
+                    try:
+                        pts, attrs, grid = pointcloud2.decode(msg)
+                    except pointcloud2.PointCloudError as e:
+                        outs = session.fail(index, stamp, f"malformed PointCloud2: {e}", "scan_ingest")
+                    else:
+                        scan = Scan(index, stamp, pts, msg.header.frame_id, attrs, grid_shape=grid)
+                        outs = session.on_scan(scan, m.log_time_ns)
+                for o in outs:
+                    w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
+                if bar is not None:
+                    bar.update(1)
+            elif kind == "manual":
+                session.on_manual(m.decode())
+            elif kind is not None:
+                try:
+                    session.on_sensor(kind, m.decode())
+                except Exception:  # a corrupt sensor message is skipped (the filter notes gaps)
+                    pass
+    if bar is not None:
+        bar.close()
+    poses = session.poses_json()
+    write_json(out / "poses.json", poses)
+    write_json(out / "registrations.json", session.registrations_json())
+    write_report(out / "report.html", session)
+    tim = [t.total_s for t in session.timings]
+    summary = {"bag": str(bag), "out": str(out), "scans": len(poses["scans"]),
+               "registered": sum(1 for s in poses["scans"] if s["status"] in ("registered", "flagged")),
+               "failed": sum(1 for s in poses["scans"] if s["status"] == "failed"),
+               "seconds": time.perf_counter() - t_start,
+               "latency_median_s": float(np.median(tim)) if tim else None,
+               "latency_max_s": float(np.max(tim)) if tim else None,
+               "bag_error": reader.error}
+    write_json(out / "timing.json", {"scans": [t.__dict__ | {"total_s": t.total_s} for t in session.timings],
+                                     "summary": summary})
+    return summary

@@ -1,0 +1,161 @@
+"""Registration stage: each new scan against the already-registered scans (the guide's 5.4 and 5.3.1).
+
+For a new scan B with its prior pose (prealignment) this stage
+1. finds candidate neighbours by overlap: the registered scans whose coarse voxels intersect B's
+   voxels placed by the prior (core/overlap.py), ranked by shared voxels;
+2. registers B against the best ``max_neighbours`` of them with the fine ICP (core/icp.py), each
+   seeded by the prior expressed relative to that neighbour, with the prior's covariance for the
+   Mahalanobis plausibility test;
+3. returns every pairwise result (accepted or not, with reasons) and a pose estimate of B from the
+   best accepted one.
+Only accepted registrations enter the network; a rejected one is reported and never used.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import icp, overlap
+from .scan import status_record
+from .transforms import inv
+from .voxels import VoxelCloud
+
+
+@dataclass
+class PairwiseRegistration:
+    """One pairwise registration ``T_a_b`` (x_a = T_a_b x_b): scan B (new) into scan A (registered)."""
+
+    a: int
+    b: int
+    result: icp.RegistrationResult
+
+    @property
+    def name(self) -> str:
+        return f"registration scan_{self.a:04d}->scan_{self.b:04d}"
+
+
+@dataclass
+class RegistrationOutcome:
+    index: int
+    pairs: list[PairwiseRegistration] = field(default_factory=list)
+    T_project_scan: np.ndarray | None = None
+    candidates: list[tuple[int, float]] = field(default_factory=list)
+    reason: str = ""
+    datum: bool = False          # the first scan: it defines the project frame, nothing to register
+
+    @property
+    def accepted(self) -> list[PairwiseRegistration]:
+        return [p for p in self.pairs if p.result.accepted]
+
+
+@dataclass
+class _Ref:
+    model: icp.ReferenceModel
+    keys_project: np.ndarray
+
+
+def _finite_cov(C: np.ndarray) -> np.ndarray:
+    """Unknown components (huge or non-finite variance) are capped for the overlap dilation."""
+    C = np.where(np.isfinite(C), C, 0.0)
+    d = np.minimum(np.diag(C), np.r_[np.full(3, 100.0), np.full(3, 1.0)])
+    return np.diag(d)
+
+
+def rotate_cov(cov: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Express a 6x6 parent-frame pose covariance in a frame rotated by R^T (both blocks)."""
+    B = np.zeros((6, 6))
+    B[:3, :3] = R
+    B[3:, 3:] = R
+    return B @ cov @ B.T
+
+
+class RegistrationStage:
+    def __init__(self, params: dict | None = None, voxel_size: float = 0.05):
+        params = params or {}
+        icp_params = dict(params.get("icp", {}) or {})
+        icp_params.setdefault("voxel_size", voxel_size)
+        self.config = icp.ICPConfig.from_dict(icp_params)
+        net = params.get("network", {}) or {}
+        self.max_neighbours = int(net.get("max_neighbours", 3))
+        self.max_attempts = int(net.get("max_attempts", 6))
+        self.min_accepted = int(net.get("min_accepted", 2))
+        self.overlap_voxel = float(net.get("overlap_voxel_m", max(0.5, 10 * self.config.voxel_size)))
+        self.min_shared = float(net.get("min_shared_fraction", 0.05))
+        self.refs: dict[int, _Ref] = {}
+        self.voxels: dict[int, VoxelCloud] = {}
+        self.poses: dict[int, np.ndarray] = {}
+
+    # ------------------------------------------------------------ the registered scans
+    def add_scan(self, index: int, fine: VoxelCloud):
+        """A new (reduced) scan; it becomes a reference once it has a pose (:meth:`set_pose`)."""
+        self.voxels[index] = fine
+
+    def set_pose(self, index: int, T_project_scan: np.ndarray):
+        """(Re)place a registered scan: after each block adjustment all poses are updated."""
+        self.poses[index] = np.asarray(T_project_scan, float)
+        fine = self.voxels[index]
+        if index not in self.refs:
+            model = icp.ReferenceModel.from_voxels(fine, config=self.config)
+            self.refs[index] = _Ref(model, np.empty(0, np.int64))
+        self.refs[index].keys_project = overlap.scan_keys(fine.centroids, self.poses[index], self.overlap_voxel, presample=0)
+
+    # ------------------------------------------------------------ a new scan
+    def register(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray) -> RegistrationOutcome:
+        """Register scan ``index`` (added with :meth:`add_scan`) from its prior. The first scan, with
+        nothing registered yet, is the datum: its pose is its (levelled) prior."""
+        fine = self.voxels[index]
+        out = RegistrationOutcome(index)
+        if not self.refs:
+            out.datum = True
+            out.T_project_scan = np.asarray(T_prior, float)
+            out.reason = "datum: defines the project frame (levelled first scan)"
+            self.set_pose(index, out.T_project_scan)
+            return out
+        keys = overlap.scan_keys(fine.centroids, T_prior, self.overlap_voxel, prior_cov=_finite_cov(prior_cov),
+                                 presample=0)
+        ranked = overlap.candidate_neighbours(keys, {i: r.keys_project for i, r in self.refs.items()},
+                                              k=len(self.refs))
+        out.candidates = [(i, frac) for i, _, frac in ranked]
+        chosen = [i for i, _, frac in ranked if frac >= self.min_shared][: self.max_attempts]
+        if not chosen:
+            out.reason = (f"no registered scan overlaps the prior position (best shared fraction "
+                          f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
+            return out
+        for a in chosen:
+            # the best max_neighbours by overlap; further down the list only while fewer than
+            # min_accepted registrations were accepted (a second connection gives redundancy)
+            n_acc = len(out.accepted)
+            if n_acc >= self.max_neighbours or (len(out.pairs) >= self.max_neighbours and n_acc >= self.min_accepted):
+                break
+            T_a = self.poses[a]
+            T_init = inv(T_a) @ T_prior
+            cov_rel = rotate_cov(prior_cov, T_a[:3, :3].T)
+            res = icp.register_voxels(fine, self.refs[a].model, T_init, self.config, prior_cov=cov_rel)
+            out.pairs.append(PairwiseRegistration(a, index, res))
+        acc = out.accepted
+        if acc:
+            best = min(acc, key=lambda p: np.trace(p.result.covariance[:3, :3]))
+            out.T_project_scan = self.poses[best.a] @ best.result.T
+            self.set_pose(index, out.T_project_scan)   # usable for the next scan before the adjustment
+        else:
+            out.reason = "no registration accepted: " + "; ".join(
+                f"against scan_{p.a:04d}: {', '.join(p.result.reasons) or p.result.status}" for p in out.pairs)
+        return out
+
+
+def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
+    """The ``/tls/network/status`` entry of a pairwise registration as the ICP stage decided it; the
+    block adjuster builds its network from these records plus the ``/tls/registrations`` poses."""
+    r = pair.result
+    s = r.sigmas
+    values = {"icp_status": r.status, "overlap": f"{r.overlap_fraction:.3f}", "correspondences": r.n_correspondences,
+              "rms_mm": f"{1000 * r.rms_m:.3f}", "iterations": r.iterations, "converged": r.converged,
+              "sigma_xyz_mm": " ".join(f"{1000 * x:.3f}" for x in s[:3]),
+              "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
+              "covariance_inflation": f"{r.inflation:.2f}", "icp_s": f"{r.time_s:.3f}"}
+    for k, w in enumerate(r.weak_directions):
+        values[f"weak_direction_{k}"] = w["text"]
+    reason = "; ".join(r.reasons) if r.reasons else (
+        f"overlap {r.overlap_fraction:.0%}, RMS {1000 * r.rms_m:.2f} mm, {r.n_correspondences} correspondences")
+    return status_record(pair.name, r.status, reason, "icp_registration", stamp_ns, values)

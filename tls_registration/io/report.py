@@ -1,0 +1,91 @@
+"""report.html: the session's network and quality measures, printable (simple for now; issue 8 deepens it)."""
+from __future__ import annotations
+
+import base64
+import html
+import io
+from pathlib import Path
+
+import numpy as np
+
+
+def _plan_png(session) -> str:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..core.transforms import apply
+    from .outputs import accuracy_colour, redundancy_colour
+    st = session.state
+    fig, ax = plt.subplots(figsize=(8, 6), dpi=90)
+    for s in st.scans:
+        if s.T is not None and s.index in session.centroids and s.status in ("registered", "flagged"):
+            p = apply(s.T, session.centroids[s.index][::7])
+            ax.scatter(p[:, 0], p[:, 1], s=0.2, c="0.75", linewidths=0)
+    by = {s.index: s for s in st.scans}
+    for r in st.registrations:
+        a, b = by.get(r.a), by.get(r.b)
+        if a is None or b is None or a.T is None or b.T is None or r.status == "rejected":
+            continue
+        col = (0.9, 0.1, 0.1) if r.status == "removed" else redundancy_colour(r.redundancy_mean)[:3]
+        ax.plot([a.T[0, 3], b.T[0, 3]], [a.T[1, 3], b.T[1, 3]], color=col, lw=2)
+    for s in st.scans:
+        if s.T is None:
+            continue
+        col = accuracy_colour(s.sigma_position_mm, session.network.limit_mm)[:3] if s.status == "registered" else \
+            ((1.0, 0.5, 0.0) if s.status == "flagged" else (0.9, 0.1, 0.1))
+        ax.scatter([s.T[0, 3]], [s.T[1, 3]], s=80, color=col, edgecolors="k", zorder=3)
+        ax.annotate(str(s.index), (s.T[0, 3], s.T[1, 3]), xytext=(5, 5), textcoords="offset points")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m] (project)")
+    ax.set_ylabel("y [m] (project)")
+    ax.set_title("plan view: scans coloured by stationing accuracy, registrations by partial redundancy")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode()
+
+
+def write_report(path: str | Path, session) -> None:
+    st = session.state
+    e = html.escape
+    rows = []
+    for s in st.scans:
+        pos = "" if s.T is None else " ".join(f"{x:.3f}" for x in s.T[:3, 3])
+        sp = "" if s.sigma_position_mm is None else f"{s.sigma_position_mm:.2f}"
+        so = "" if s.sigma_orientation_mgon is None else f"{s.sigma_orientation_mgon:.2f}"
+        rows.append(f"<tr class='{e(s.status)}'><td>{e(s.id)}</td><td>{e(s.status)}</td><td>{pos}</td>"
+                    f"<td>{sp}</td><td>{so}</td><td>{e(s.reason)}</td></tr>")
+    regs = []
+    for r in st.registrations:
+        red = "" if r.redundancy_mean is None else f"{r.redundancy_mean:.3f}"
+        res = "" if r.residuals is None else f"{1000 * np.linalg.norm(r.residuals[:3]):.2f} mm"
+        w = "" if r.w_max is None else f"{r.w_max:.2f}"
+        regs.append(f"<tr class='{e(r.status)}'><td>{e(r.name)}</td><td>{e(r.status)}</td><td>{red}</td>"
+                    f"<td>{res}</td><td>{w}</td><td>{e(r.reason)}</td></tr>")
+    g = st.global_test or {}
+    try:
+        img = f"<img src='data:image/png;base64,{_plan_png(session)}' alt='network plan view'>"
+    except Exception as ex:  # a report without a picture is better than none
+        img = f"<p>(plan view not available: {e(str(ex))})</p>"
+    doc = f"""<!doctype html><html><head><meta charset="utf-8"><title>tls_registration report</title>
+<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 6px;font-size:12px}}
+tr.failed,tr.removed,tr.rejected{{background:#fdd}} tr.flagged{{background:#ffe9c6}}</style></head><body>
+<h1>Registration report</h1>
+<p>{len(st.scans)} scans, {sum(1 for s in st.scans if s.status in ('registered', 'flagged'))} registered,
+{sum(1 for s in st.scans if s.status == 'failed')} failed; {len(st.registrations)} pairwise registrations.</p>
+<p><b>Global test:</b> {e(str(g.get('text', 'n/a')))}</p>
+{img}
+<h2>Scans: stationing accuracy</h2>
+<p>Method: square root of the 6x6 pose covariance block of the block adjustment (a-priori variance factor),
+position 3D = 1000 sqrt(trace C_tt) mm, orientation = norm of the three rotation sigmas in mgon; datum = first scan.</p>
+<table><tr><th>scan</th><th>status</th><th>position [m]</th><th>sigma pos [mm]</th><th>sigma rot [mgon]</th><th>reason</th></tr>
+{''.join(rows)}</table>
+<h2>Registrations: residuals and partial redundancy</h2>
+<p>Residual v = delta(T_a^-1 T_b, T_ab) after adjustment (translation norm shown); partial redundancy r = mean of
+diag(Q_vv P) over 6 components (uncontrolled below 0.01); w_max = largest normalised residual |v|/(s0 sqrt(qvv)),
+critical value {session.network.ba.critical_w:.2f} (alpha0 = {session.network.ba.alpha0}).</p>
+<table><tr><th>registration</th><th>status</th><th>r</th><th>|v_t|</th><th>w_max</th><th>reason</th></tr>
+{''.join(regs)}</table>
+</body></html>"""
+    Path(path).write_text(doc)

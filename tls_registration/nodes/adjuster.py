@@ -1,0 +1,154 @@
+"""block_adjuster node: the periodic block adjustment of the whole network.
+
+Subscribes /tls/prealignment (scans and their inclinometer roll/pitch), /tls/registrations (accepted
+pairwise registrations), /tls/scans (reduced clouds, for the map) and /tls/network/status (the other
+stages' verdicts: failed scans, ICP reasons). After new registrations (checked every
+``adjust_period_s``) it adjusts and publishes /tls/scan_poses, /tls/poses, /tls/map,
+/tls/network/markers and /tls/network/status, and, if ``output_dir`` is set, writes poses.json,
+registrations.json and report.html there.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..core.config import voxel_size_of
+from ..core.pipeline import Session
+from ..io import messages as M
+from ..io import reduced
+from ..io.report import write_report
+from ..io.results import write_json
+from .common import TlsNode, params_dict, qos_events, qos_latched, run
+
+
+class _Prior:
+    def __init__(self, T, C):
+        self.T_project_scan, self.covariance = T, C
+
+
+class BlockAdjusterNode(TlsNode):
+    def __init__(self):
+        super().__init__("block_adjuster")
+        p = params_dict(self)
+        self.session = Session(p)              # only its network and map parts are used here
+        self.voxel_size = voxel_size_of(p)
+        self.output_dir = Path(p["output_dir"]) if p.get("output_dir") else None
+        self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
+        self.regs: dict[str, tuple] = {}        # name -> (a, b, T, C) from /tls/registrations
+        self.records: dict[str, dict] = {}      # registration name -> ICP status record
+        self.datum_pending: int | None = None
+        self.entered: set[str] = set()
+        self.inclination_added: set[int] = set()
+        self.dirty = False
+        self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map", "markers")}
+        self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_events(1000))
+        self.pub["status"] = self.raw_publisher("status")
+        self.raw_subscription("prealignment", self.on_prior)
+        self.raw_subscription("registrations", self.on_registration)
+        self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
+        self.raw_subscription("status", self.on_status, qos=qos_events(1000))
+        self.create_timer(float(p.get("adjust_period_s", 0.5)), self.tick)
+
+    # ------------------------------------------------------------ inputs
+    def on_prior(self, m):
+        stamp, _, child, T, C = M.read_odometry(m)
+        index = int(child.split("_")[-1])
+        self.priors[index] = (stamp, T, C)
+        self.session.network.add_scan(index, stamp, T, C)
+        self.dirty = True
+
+    def on_scan(self, m):
+        index = int(m.header.frame_id.split("_")[-1])
+        self.session.centroids[index] = reduced.from_msg(m, self.voxel_size).centroids
+
+    def on_registration(self, m):
+        _, frame, child, T, C = M.read_odometry(m)
+        a, b = int(frame.split("_")[-1]), int(child.split("_")[-1])
+        self.regs[f"registration {frame}->{child}"] = (a, b, T, C)
+        self.dirty = True
+
+    def on_status(self, m):
+        for rec in M.read_diagnostics(m):
+            stage = rec["hardware_id"]
+            if stage == "block_adjuster":
+                continue
+            name, v = rec["name"], rec["values"]
+            if name.startswith("registration "):
+                self.records[name] = rec
+            elif v.get("status") == "failed":
+                index = int(name.split("_")[-1])
+                self.session.network.fail_scan(index, int(v.get("stamp_ns", 0)), v.get("reason", rec["message"]))
+            elif v.get("role") == "datum":
+                self.datum_pending = int(name.split("_")[-1])
+            self.dirty = True
+
+    # ------------------------------------------------------------ the adjustment
+    def _enter(self):
+        net = self.session.network
+        if self.datum_pending is not None and self.datum_pending in self.priors and net.datum_scan is None:
+            i = self.datum_pending
+            _, T, C = self.priors[i]
+            self.session.add_outcome(_Datum(i, T), self.priors[i][0], _Prior(T, C))
+            self.inclination_added.add(i)
+        if net.datum_scan is None:
+            return
+        for name, rec in sorted(self.records.items()):
+            if name in self.entered:
+                continue
+            status = rec["values"].get("icp_status", rec["values"].get("status"))
+            a, b = (int(x.split("_")[-1]) for x in name.split(" ", 1)[1].split("->"))
+            if status == "rejected":
+                net.add_registration(a, b, None, None, rec)
+            elif name in self.regs and a in net.ba.poses:
+                _, _, T, C = self.regs[name]
+                Ta = net.ba.poses.get(a)
+                net.add_registration(a, b, T, C, rec, T_b_initial=None if Ta is None else Ta @ T)
+                if b not in self.inclination_added and b in self.priors:
+                    _, Tp, Cp = self.priors[b]
+                    net.add_inclination(b, Tp, Cp)
+                    self.inclination_added.add(b)
+            else:
+                continue
+            self.entered.add(name)
+
+    def tick(self):
+        if not self.dirty:
+            return
+        self.dirty = False
+        try:
+            self._enter()
+            if self.session.network.datum_scan is None and not any(
+                    s.status == "failed" for s in self.session.network.scans.values()):
+                return
+            self.session.state = self.session.network.adjust()
+            self.publish()
+        except Exception as e:
+            self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")
+
+    def publish(self):
+        now = self.get_clock().now().nanoseconds
+        for o in self.session.network_outputs(now):
+            key = {"/tls/scan_poses": "scan_poses", "/tls/poses": "poses", "/tls/map": "map",
+                   "/tls/network/markers": "markers", "/tls/network/status": "status"}[o.topic]
+            self.pub[key](o.msg)
+        if self.output_dir is not None:
+            write_json(self.output_dir / "poses.json", self.session.poses_json())
+            write_json(self.output_dir / "registrations.json", self.session.registrations_json())
+            write_report(self.output_dir / "report.html", self.session)
+        st = self.session.state
+        n_ok = sum(1 for s in st.scans if s.status in ("registered", "flagged"))
+        self.get_logger().info(f"adjusted: {n_ok}/{len(st.scans)} scans registered; {st.global_test.get('text', '')}")
+
+
+class _Datum:
+    def __init__(self, index, T):
+        self.index, self.T_project_scan, self.datum, self.pairs, self.accepted = index, T, True, [], []
+
+
+def main(args=None):
+    return run(BlockAdjusterNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

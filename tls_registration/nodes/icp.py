@@ -1,0 +1,89 @@
+"""icp_registration node: each new scan against the already-registered scans.
+
+Subscribes /tls/scans (reduced scans), /tls/prealignment (priors) and /tls/scan_poses (adjusted poses
+of the registered scans). Scans are registered in index order as soon as scan and prior are both in;
+every accepted pairwise registration goes out on /tls/registrations (nav_msgs/Odometry, frame = scan A,
+child = scan B, covariance), and every registration - accepted, flagged or rejected, with its reasons,
+weak directions and numbers - and every scan that could not be registered gets a status on
+/tls/network/status. Parameters: ``icp.*``, ``network.*``, ``voxel_size`` / ``scene_preset``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.config import voxel_size_of
+from ..core.registration import RegistrationStage, pair_record
+from ..core.scan import scan_id, status_record
+from ..io import messages as M
+from ..io import reduced
+from .common import TlsNode, params_dict, qos_events, run
+
+
+class IcpRegistrationNode(TlsNode):
+    def __init__(self):
+        super().__init__("icp_registration")
+        p = params_dict(self)
+        self.voxel_size = voxel_size_of(p)
+        self.stage = RegistrationStage(p, self.voxel_size)
+        self.clouds: dict[int, object] = {}
+        self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
+        self.done: set[int] = set()
+        self.pub_reg = self.raw_publisher("registrations")
+        self.pub_status = self.raw_publisher("status")
+        self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
+        self.raw_subscription("prealignment", self.on_prior)
+        self.raw_subscription("scan_poses", self.on_pose, qos=qos_events(1000))
+        self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
+
+    def on_scan(self, m):
+        index = int(m.header.frame_id.split("_")[-1])
+        self.clouds[index] = reduced.from_msg(m, self.voxel_size)
+        self.stage.add_scan(index, self.clouds[index])
+        self.step()
+
+    def on_prior(self, m):
+        stamp, _, child, T, C = M.read_odometry(m)
+        self.priors[int(child.split("_")[-1])] = (stamp, T, C)
+        self.step()
+
+    def on_pose(self, m):
+        _, _, child, T, _ = M.read_odometry(m)
+        index = int(child.split("_")[-1])
+        if index in self.stage.voxels:
+            self.stage.set_pose(index, T)
+
+    def step(self):
+        """Register every scan that has both its cloud and its prior, in index order."""
+        for index in sorted(set(self.clouds) & set(self.priors) - self.done):
+            if any(i < index and i not in self.done for i in self.clouds):
+                break  # an earlier scan still waits for its prior
+            self.done.add(index)
+            stamp, T, C = self.priors[index]
+            try:
+                outcome = self.stage.register(index, T, C)
+            except Exception as e:  # never take the graph down
+                self.get_logger().error(f"{scan_id(index)}: {type(e).__name__}: {e}")
+                self.pub_status(M.diagnostic_array(stamp, [status_record(
+                    scan_id(index), "failed", f"registration error: {type(e).__name__}: {e}", "icp_registration", stamp)]))
+                continue
+            records = []
+            if outcome.datum:
+                records.append(status_record(scan_id(index), "pending", outcome.reason, "icp_registration", stamp,
+                                             {"role": "datum"}))
+            for p in outcome.pairs:
+                rec = pair_record(p, stamp)
+                records.append(rec)
+                if p.result.accepted:
+                    self.pub_reg(M.odometry(stamp, scan_id(p.a), scan_id(index), p.result.T, p.result.covariance))
+                self.get_logger().info(f"{p.name}: {p.result.summary()}")
+            if not outcome.datum and not outcome.accepted:
+                records.append(status_record(scan_id(index), "failed", outcome.reason, "icp_registration", stamp))
+            self.pub_status(M.diagnostic_array(stamp, records))
+
+
+def main(args=None):
+    return run(IcpRegistrationNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
