@@ -114,7 +114,7 @@ def _sensors(setups: list[Setup], site: SiteReference, config: dict | None, seed
     return simulate_sensors(setups, site, config, np.random.default_rng([seed, 424242]))
 
 
-def simulate_campaign(scene: Scene | str, seed: int = 0, points_per_scan: int | None = None,
+def simulate_campaign(scene: Scene | str = "two_rooms", seed: int = 0, points_per_scan: int | None = None,
                       scanner: ScannerConfig | None = None, sensor_config: dict | None = None) -> Campaign:
     """Simulate every setup of ``scene`` (a :class:`Scene` or a name/path for :func:`load_scene`).
 

@@ -239,6 +239,61 @@ class RayCaster:
         self.primitives = list(primitives)
         self._c = [_Compiled(p) for p in self.primitives]
         self.chunk = int(chunk)
+        self._pack()
+
+    def _pack(self) -> None:
+        """Stack the bounding prisms (hulls padded to 8 vertices) for vectorised culling windows."""
+        finite = [i for i, c in enumerate(self._c) if c.kind != "plane"]
+        self._fin = np.array(finite, np.int64)
+        self._planes = [i for i, c in enumerate(self._c) if c.kind == "plane"]
+        H = np.zeros((len(finite), 8, 2))
+        for k, i in enumerate(finite):
+            h = self._c[i].hull
+            H[k, :len(h)] = h
+            H[k, len(h):] = h[-1]
+        self._H = H
+        self._z = np.array([[self._c[i].zmin, self._c[i].zmax] for i in finite]).reshape(-1, 2)
+
+    def extended(self, primitives: Sequence[Primitive]) -> "RayCaster":
+        """A caster over these primitives plus ``primitives`` (appended; ids continue), sharing the
+        already compiled ones (cheap: use it for per-scan moving objects)."""
+        out = RayCaster.__new__(RayCaster)
+        out.primitives = self.primitives + list(primitives)
+        out._c = self._c + [_Compiled(p) for p in primitives]
+        out.chunk = self.chunk
+        out._pack()
+        return out
+
+    def windows(self, o: np.ndarray) -> list[tuple[float, int, tuple]]:
+        """Culling windows ``(dmin, prim, (az_lo, az_hi, el_lo, el_hi, dmin))`` of every primitive
+        visible in principle from ``o``, sorted front to back (radians, metres)."""
+        out = []
+        for i in self._planes:
+            w = self._c[i].window(o)
+            if w is not None:
+                out.append((w[4], i, w))
+        if len(self._fin):
+            q = self._H - o[:2]                                   # (P, 8, 2)
+            e = np.roll(q, -1, axis=1) - q
+            cross = e[..., 0] * (-q[..., 1]) + e[..., 1] * q[..., 0]
+            inside = (cross >= -1e-12).all(1)
+            t = np.clip(-(q * e).sum(2) / np.maximum((e * e).sum(2), 1e-18), 0.0, 1.0)
+            dd = q + t[..., None] * e
+            hmin = np.where(inside, 0.0, np.sqrt((dd ** 2).sum(2)).min(1))
+            hmax = np.sqrt((q ** 2).sum(2)).max(1)
+            ang = np.arctan2(q[..., 1], q[..., 0])
+            rel = (ang - ang[:, :1] + np.pi) % (2 * np.pi) - np.pi
+            az_lo = np.where(inside, -np.pi, ang[:, 0] + rel.min(1))
+            az_hi = np.where(inside, np.pi, ang[:, 0] + rel.max(1))
+            dz_lo, dz_hi = self._z[:, 0] - o[2], self._z[:, 1] - o[2]
+            el_hi = np.arctan2(dz_hi, np.where(dz_hi > 0, hmin, hmax))
+            el_lo = np.arctan2(dz_lo, np.where(dz_lo < 0, hmin, hmax))
+            dmin = np.hypot(hmin, np.maximum(np.maximum(dz_lo, -dz_hi), 0.0))
+            for k in range(len(self._fin)):
+                out.append((float(dmin[k]), int(self._fin[k]),
+                            (float(az_lo[k]), float(az_hi[k]), float(el_lo[k]), float(el_hi[k]), float(dmin[k]))))
+        out.sort()
+        return out
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray, max_range: float = np.inf) -> RayHits:
         o = np.asarray(origin, float)
@@ -247,13 +302,7 @@ class RayCaster:
         best = np.full(n, np.inf)
         pid = np.full(n, -1, np.int32)
         # per-primitive windows, front to back
-        wins = []
-        for i, cp in enumerate(self._c):
-            w = cp.window(o)
-            if w is None or w[4] > max_range:
-                continue
-            wins.append((w[4], i, w))
-        wins.sort()
+        wins = [w for w in self.windows(o) if w[0] <= max_range]
         for s in range(0, n, self.chunk):
             self._cast_chunk(o, D[s:s + self.chunk], best[s:s + self.chunk], pid[s:s + self.chunk], wins)
         best[best > max_range] = np.inf

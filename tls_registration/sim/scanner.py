@@ -128,9 +128,10 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     n_people = scene.people_per_scan if cfg.people_per_scan is None else cfg.people_per_scan
     people = place_people(scene, n_people, o[:2], rng)
     n_static = len(scene.primitives)
-    if caster is None or people:
-        base = caster.primitives if caster is not None else scene.primitives
-        caster = RayCaster(list(base) + people)
+    if caster is None:
+        caster = RayCaster(scene.primitives)
+    if people:
+        caster = caster.extended(people)
     el, az = scan_grid(cfg)
     rows, cols = len(el), len(az)
     ce, se = np.cos(el), np.sin(el)

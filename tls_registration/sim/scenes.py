@@ -190,6 +190,10 @@ class SetupSpec:
     rtk: bool | None = None
     note: str = ""
 
+    def __post_init__(self) -> None:
+        for k in ("x", "y", "yaw_deg", "height", "floor_z", "tilt_deg", "tilt_azimuth_deg"):
+            setattr(self, k, float(getattr(self, k)))
+
     @property
     def position(self) -> np.ndarray:
         return np.array([self.x, self.y, self.floor_z + self.height])
@@ -346,6 +350,11 @@ def _furniture(rng: np.random.Generator, x0, y0, x1, y1, n: int, name: str, keep
 
 
 # ----------------------------------------------------------------------------- the library
+def _doc(fn: Callable) -> str:
+    """First paragraph of a builder's docstring, on one line."""
+    return " ".join((fn.__doc__ or "").split("\n\n")[0].split())
+
+
 def two_rooms(people_per_scan: int = 1) -> Scene:
     """Demo scene, following best practice (guide 7.2): a small building with two rooms (6 x 5 m and
     5 x 4 m, ceiling 2.8 m) joined by a doorway, an entrance in the west and an exit in the east, in a
@@ -402,7 +411,7 @@ def two_rooms(people_per_scan: int = 1) -> Scene:
          SetupSpec(5.5, -4.0, 140, sky_open=True, rtk=True, note="outdoors south")]
     free = [(0.4, 0.4, 5.6, 4.6), (6.5, 0.4, 10.8, 3.6), (-10, -8, 19, -1.5), (-10, 6, 19, 12)]
     return Scene("two_rooms", P, S, cps, sky_open=False, rtk=False, free_areas=free,
-                 people_per_scan=people_per_scan, description=two_rooms.__doc__.split("\n")[0])
+                 people_per_scan=people_per_scan, description=_doc(two_rooms))
 
 
 def _room_chain(n_rooms: int, seed: int, name: str, depth: float = 5.0) -> tuple[list[Primitive], list, list]:
@@ -495,7 +504,7 @@ def large_hall(people_per_scan: int = 2) -> Scene:
     S += [SetupSpec(x, y, (37 * i) % 360) for i, (x, y) in enumerate(
         [(25, 3.5), (34, 9), (35, 18), (26, 17), (16, 17), (7, 18), (5, 9), (12, 3.5)])]
     return Scene("large_hall", P, S, [], free_areas=[(1, 1, L - 1, 20)], people_per_scan=people_per_scan,
-                 description=large_hall.__doc__.split("\n")[0])
+                 description=_doc(large_hall))
 
 
 def corridor(length: float = 60.0, spacing: float = 7.0, people_per_scan: int = 0) -> Scene:
@@ -567,7 +576,7 @@ def courtyard(people_per_scan: int = 2) -> Scene:
          SetupSpec(18, 18, 30), SetupSpec(8, 17, 70)]
     return Scene("courtyard", P, S, [], sky_open=True, rtk=True,
                  free_areas=[(2, 2, 34, 22), (7, -38, 13, -1)], people_per_scan=people_per_scan,
-                 description=courtyard.__doc__.split("\n")[0])
+                 description=_doc(courtyard))
 
 
 def sparse_outdoor(n_trees: int = 30, seed: int = 3, people_per_scan: int = 0) -> Scene:
@@ -591,7 +600,7 @@ def sparse_outdoor(n_trees: int = 30, seed: int = 3, people_per_scan: int = 0) -
     P.append(box((3.0, 9.0, 0.45), (1.8, 0.5, 0.9), 20, -11.0, name="bench"))
     S = [SetupSpec(x, y, (71 * i) % 360) for i, (x, y) in enumerate(path)]
     return Scene("sparse_outdoor", P, S, [], sky_open=True, rtk=True, free_areas=[(-45, -30, 45, 30)],
-                 people_per_scan=people_per_scan, description=sparse_outdoor.__doc__.split("\n")[0])
+                 people_per_scan=people_per_scan, description=_doc(sparse_outdoor))
 
 
 def targets(people_per_scan: int = 0) -> Scene:
@@ -616,14 +625,14 @@ def targets(people_per_scan: int = 0) -> Scene:
     S = [SetupSpec(3.0, 3.0, 20), SetupSpec(7.0, 3.0, 110), SetupSpec(7.0, 6.0, 200), SetupSpec(3.0, 6.3, 290),
          SetupSpec(5.0, 1.2, 0, tilt_deg=3.0, tilt_azimuth_deg=40.0, note="unlevelled (3 deg)")]
     return Scene("targets", P, S, cps, free_areas=[(0.5, 0.5, 9.5, 7.5)], people_per_scan=people_per_scan,
-                 description=targets.__doc__.split("\n")[0])
+                 description=_doc(targets))
 
 
 def scaled_interior(n_setups: int = 50, seed: int = 7, long_jump_every: int = 0,
                     people_per_scan: int = 1) -> Scene:
     """A long chain of rooms for ``n_setups`` setups (one per room centre and one per doorway).
     ``long_jump_every`` > 0 skips a doorway setup every that many rooms (a too-long jump)."""
-    n_rooms = max(1, (n_setups + 1) // 2)
+    n_rooms = max(1, n_setups // 2 + 1)
     P, rooms, doors = _room_chain(n_rooms, seed, "c")
     S: list[SetupSpec] = []
     for k, r in enumerate(rooms):

@@ -1,5 +1,8 @@
 name: two_rooms
-description: 'Demo scene, following best practice (guide 7.2): a small building with two rooms (6 x 5 m and'
+description: 'Demo scene, following best practice (guide 7.2): a small building with two rooms (6 x 5 m and 5 x 4 m, ceiling
+  2.8 m) joined by a doorway, an entrance in the west and an exit in the east, in a yard with trees, poles, a car and garden
+  walls. 10 setups: start outdoors (GNSS), the entrance doorway, room A, the A-B doorway, room B (one setup 0.9 m from a steel
+  shelf), the exit doorway, outdoors east and south. Four flat retro-reflective targets are control points.'
 sky_open: false
 rtk: false
 people_per_scan: 1
@@ -11,16 +14,16 @@ free_areas:
 - [-10.0, -8.0, 19.0, -1.5]
 - [-10.0, 6.0, 19.0, 12.0]
 setups:
-- {x: -3.0, y: 2.5, yaw_deg: 15, sky_open: true, rtk: true, note: 'outdoors, entrance side (GNSS)'}
-- {x: -0.15, y: 2.5, yaw_deg: 100, note: entrance doorway}
-- {x: 1.8, y: 2.0, yaw_deg: 200}
-- {x: 4.2, y: 3.0, yaw_deg: 310}
-- {x: 6.075, y: 2.0, yaw_deg: 45, note: doorway A-B}
-- {x: 8.0, y: 2.4, yaw_deg: 170}
-- {x: 9.6, y: 2.6, yaw_deg: 260, note: 0.9 m from steel shelf}
-- {x: 11.3, y: 2.0, yaw_deg: 330, note: exit doorway}
-- {x: 14.0, y: 2.0, yaw_deg: 80, sky_open: true, rtk: true, note: outdoors east}
-- {x: 5.5, y: -4.0, yaw_deg: 140, sky_open: true, rtk: true, note: outdoors south}
+- {x: -3.0, y: 2.5, yaw_deg: 15.0, sky_open: true, rtk: true, note: 'outdoors, entrance side (GNSS)'}
+- {x: -0.15, y: 2.5, yaw_deg: 100.0, note: entrance doorway}
+- {x: 1.8, y: 2.0, yaw_deg: 200.0}
+- {x: 4.2, y: 3.0, yaw_deg: 310.0}
+- {x: 6.075, y: 2.0, yaw_deg: 45.0, note: doorway A-B}
+- {x: 8.0, y: 2.4, yaw_deg: 170.0}
+- {x: 9.6, y: 2.6, yaw_deg: 260.0, note: 0.9 m from steel shelf}
+- {x: 11.3, y: 2.0, yaw_deg: 330.0, note: exit doorway}
+- {x: 14.0, y: 2.0, yaw_deg: 80.0, sky_open: true, rtk: true, note: outdoors east}
+- {x: 5.5, y: -4.0, yaw_deg: 140.0, sky_open: true, rtk: true, note: outdoors south}
 control_points:
 - name: T1
   xyz: [2.9, 4.999, 1.6]
