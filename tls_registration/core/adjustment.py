@@ -260,6 +260,16 @@ def _as_cov(cov, dim: int, default_sigma: float | None = None) -> np.ndarray:
     return c
 
 
+_CHI2_CACHE: dict = {}
+
+
+def _chi2_ppf(q: float, dof: int) -> float:
+    key = (q, dof)
+    if key not in _CHI2_CACHE:
+        _CHI2_CACHE[key] = float(chi2.ppf(q, dof))
+    return _CHI2_CACHE[key]
+
+
 # ----------------------------------------------------------------------------------------------------
 # block selected inversion
 # ----------------------------------------------------------------------------------------------------
@@ -339,16 +349,13 @@ class _BlockFactor:
         diag = rb == cb
         self.Ldiag[cb[diag], r[diag] % B, c[diag] % B] = v[diag]
         off = ~diag
+        # storage keys of the off-diagonal block pattern, in storage order (column-major, rows sorted)
+        self._keys = np.concatenate([j * nb + st for j, st in enumerate(struct)] or [np.zeros(0, int)])
         if np.any(off):
-            rb_o, cb_o = rb[off], cb[off]
-            pos = np.empty(len(rb_o), int)
-            order = np.argsort(cb_o, kind="stable")
-            for k in np.unique(cb_o):
-                sel = order[np.searchsorted(cb_o[order], k, "left"):np.searchsorted(cb_o[order], k, "right")]
-                loc = np.searchsorted(struct[k], rb_o[sel])
-                if np.any(loc >= len(struct[k])) or np.any(struct[k][np.minimum(loc, len(struct[k]) - 1)] != rb_o[sel]):
-                    raise np.linalg.LinAlgError("block factor: fill outside the symbolic pattern")
-                pos[sel] = self._colptr[k] + loc
+            key = cb[off] * nb + rb[off]
+            pos = np.searchsorted(self._keys, key)
+            if np.any(pos >= len(self._keys)) or np.any(self._keys[np.minimum(pos, len(self._keys) - 1)] != key):
+                raise np.linalg.LinAlgError("block factor: fill outside the symbolic pattern")
             self.Loff[pos, r[off] % B, c[off] % B] = v[off]
 
     def solve(self, b: np.ndarray) -> np.ndarray:
@@ -422,11 +429,15 @@ class _BlockFactor:
         lo = np.where(swap, pb, pa)        # row (larger position)
         hi = np.where(swap, pa, pb)        # column (smaller position)
         idx = np.nonzero(~same)[0]
-        for t in idx:
-            S = self.struct[hi[t]]
-            loc = np.searchsorted(S, lo[t])
-            blk = self._Zoff[self._colptr[hi[t]] + loc]
-            out[t] = blk.T if swap[t] else blk
+        if len(idx):
+            key = hi[idx] * self.nb + lo[idx]
+            pos = np.searchsorted(self._keys, key)
+            if np.any(pos >= len(self._keys)) or np.any(self._keys[np.minimum(pos, len(self._keys) - 1)] != key):
+                raise KeyError("block pair outside the pattern of the factor")
+            blk = self._Zoff[pos]
+            sw = swap[idx]
+            blk[sw] = np.transpose(blk[sw], (0, 2, 1))
+            out[idx] = blk
         return out
 
 
@@ -1089,26 +1100,28 @@ class BlockAdjustment:
                     w = g.v / (s0 * np.sqrt(np.maximum(qvv, 0)))
                 w = np.where((r > self.r_test_min) & (qvv > 0), w, np.nan)
                 sum_r += float(r.sum())
+                # whole-observation test: T = v^T Qvv^+ v / s0^2 ~ chi2(rank)
+                ev, evec = np.linalg.eigh(0.5 * (Qvv + np.transpose(Qvv, (0, 2, 1))))
+                cmax = np.max(np.einsum("mii->mi", g.C), axis=1)
+                keep = ev > 1e-9 * np.maximum(cmax, 1e-30)[:, None]
+                z = np.einsum("mab,ma->mb", evec, g.v)
+                Tg = np.sum(np.where(keep, z**2 / np.where(keep, ev, 1.0), 0.0), axis=1) / s0**2
+                dofs = keep.sum(axis=1)
+                wmaxs = np.max(np.where(np.isfinite(w), np.abs(w), -1.0), axis=1)
                 for k, o in enumerate(g.obs):
                     rs = float(r[k].sum())
-                    # whole-observation test: T = v^T Qvv^+ v / s0^2 ~ chi2(rank)
-                    ev, evec = np.linalg.eigh(0.5 * (Qvv[k] + Qvv[k].T))
-                    keep = ev > 1e-9 * max(float(np.max(np.diag(g.C[k]))), 1e-30)
-                    if keep.any():
-                        z = evec[:, keep].T @ g.v[k]
-                        T = float(np.sum(z**2 / ev[keep])) / s0**2
-                        dof = int(keep.sum())
-                        gt = {"value": T, "dof": dof, "threshold": float(chi2.ppf(1 - self.alpha0, dof)),
+                    dof = int(dofs[k])
+                    if dof:
+                        gt = {"value": float(Tg[k]), "dof": dof, "threshold": _chi2_ppf(1 - self.alpha0, dof),
                               "method": "T = v^T Qvv^+ v / s0^2 ~ chi2(rank Qvv) (multi-dimensional "
                                         "outlier test of the whole observation)", "alpha": self.alpha0}
                     else:
                         gt = {"value": None, "dof": 0, "threshold": None,
                               "method": "not testable (no redundancy)"}
-                    wk = w[k]
                     obs_res[o.id] = ObservationResult(
-                        o.id, o.kind, tuple(o.scans), o.components, g.v[k].copy(), sig[k], qvv[k], wk,
+                        o.id, o.kind, tuple(o.scans), o.components, g.v[k], sig[k], qvv[k], w[k],
                         r[k], rs, rs / d, redundancy_class(rs / d),
-                        float(np.nanmax(np.abs(wk))) if np.isfinite(wk).any() else float("nan"), gt,
+                        float(wmaxs[k]) if wmaxs[k] >= 0 else float("nan"), gt,
                         target=getattr(o, "target", None))
         # global test
         if f > 0:
