@@ -89,11 +89,34 @@ def loop():
           f"{'pass' if g['passed'] else 'FAIL (the systematic drift is detected)'}")
 
 
+def cluster_vs_full(seed=400):
+    from test_adjustment import C_REG, grid_network, noisy_reg
+    from tls_registration.core.adjustment import cluster_adjustment
+    rng = np.random.default_rng(seed)
+    P, E = grid_network(6, 3, rng)
+    ba = BlockAdjustment()
+    for i, j in E:
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), C_REG, id=f"r{i}-{j}")
+    for k in (0, 2, 15, 17):
+        ba.add_gnss(k, P[k][:3, 3] + rng.normal(0, 0.003, 3), np.eye(3) * 0.003**2)
+    for k in P:
+        r, p, _ = rpy_of(P[k])
+        ba.add_inclination(k, r + rng.normal(0, 1.7e-4), p + rng.normal(0, 1.7e-4))
+    ba.set_datum("control")
+    res = cluster_adjustment(ba, {"A": list(range(9)), "B": list(range(9, 18))})
+    st = res.cluster["stress"]
+    cl = np.mean([e["translation_mm_cluster"] for e in st.values()])
+    fu = np.mean([e["translation_mm_full"] for e in st.values()])
+    print(f"cluster mode (2 clusters of 9 scans, {len(st)} border registrations): mean border residual "
+          f"{cl:.2f} mm (cluster) vs {fu:.2f} mm (full adjustment)")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--scans", type=int, nargs="*", default=[100, 1000])
     ap.add_argument("--regs-per-scan", type=float, default=5.0)
     a = ap.parse_args()
     loop()
+    cluster_vs_full()
     for n in a.scans:
         bench(n, int(n * a.regs_per_scan))

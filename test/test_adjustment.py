@@ -508,3 +508,30 @@ def test_free_network_minimum_norm_and_incremental_warm_start():
     assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
     # the free-network covariance has the datum defect: trace minimal, sum of position covariances finite
     assert all(np.all(np.isfinite(C)) for C in res.pose_cov.values())
+
+
+# ---------------------------------------------------------------------------------------- cluster mode
+def test_cluster_mode_leaves_stress_at_borders():
+    from tls_registration.core.adjustment import cluster_adjustment
+    rng = np.random.default_rng(400)
+    P, E = grid_network(6, 3, rng)
+    ba = BlockAdjustment()
+    for i, j in E:
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), C_REG, id=f"r{i}-{j}")
+    for k in (0, 2, 15, 17):
+        C = np.eye(3) * 0.003**2
+        ba.add_gnss(k, P[k][:3, 3] + rng.normal(0, 0.003, 3), C)
+    for k in P:
+        r, p, _ = rpy_of(P[k])
+        ba.add_inclination(k, r + rng.normal(0, 1.7e-4), p + rng.normal(0, 1.7e-4))
+    ba.set_datum("control")
+    clusters = {"A": list(range(9)), "B": list(range(9, 18))}
+    res = cluster_adjustment(ba, clusters)
+    assert res.mode == "cluster" and res.cluster["border_registrations"]
+    st = res.cluster["stress"]
+    cl = sum(e["translation_mm_cluster"] for e in st.values())
+    fu = sum(e["translation_mm_full"] for e in st.values())
+    assert cl > fu                        # frozen inner geometry pushes the contradictions to the borders
+    assert not res.warnings
+    for k in P:
+        assert pose_err(P[k], res.poses[k])[0] < 0.02

@@ -46,7 +46,7 @@ from tls_registration.core.transforms import delta, inv, skew
 
 __all__ = [
     "Registration", "Inclination", "GnssObservation", "TargetObservation", "ControlCoordinates",
-    "ObservationResult", "AdjustmentResult", "BlockAdjustment",
+    "ObservationResult", "AdjustmentResult", "BlockAdjustment", "cluster_adjustment",
     "RHO_MGON", "redundancy_class",
 ]
 
@@ -1220,3 +1220,108 @@ class BlockAdjustment:
             variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
             uncontrolled=unc, dead_ends=dead, unconnected=unconnected, datum=datum,
             warnings=warnings, timing={"quality_s": time.perf_counter() - t0})
+
+
+# ----------------------------------------------------------------------------------------------------
+# cluster mode (guide 7.4)
+# ----------------------------------------------------------------------------------------------------
+def cluster_adjustment(ba: BlockAdjustment, clusters: dict, snooping: bool = False,
+                       compare_full: bool = True) -> AdjustmentResult:
+    """Cluster mode: adjust every cluster on its own (only its inner registrations), then keep each
+    cluster's inner geometry frozen (a rigid body) and adjust the clusters together with the border
+    registrations and the absolute observations.  The stress this leaves at the cluster borders is reported
+    as the residuals of the border registrations, next to those of the full (all scans at once) adjustment
+    when ``compare_full``.  ``clusters``: cluster id -> list of scans.  ``ba`` is not modified."""
+    from tls_registration.core.transforms import adjoint_delta
+
+    ba._initialise(ba._active(), None)
+    of = {k: c for c, ks in clusters.items() for k in ks}
+    active = ba._active()
+    dscan = ba._datum_scan([k for k in ba.scans if any(k in o.scans for o in active)])
+    inner = {}
+    for c, ks in clusters.items():
+        sub = BlockAdjustment(ba.sigma0_prior, ba.alpha, ba.alpha0, ba.r_uncontrolled, ba.r_test_min,
+                              ba.max_iterations, ba.tol)
+        anchor = dscan if dscan in ks else ks[0]
+        sub.freeze(anchor, ba.poses[anchor])
+        for o in active:
+            if o.kind == "registration" and of.get(o.i) == c and of.get(o.j) == c:
+                sub.add_registration(o.i, o.j, o.T, o.cov, id=o.id)
+        sub.solve({k: ba.poses[k] for k in ks if k in ba.poses}, snooping=snooping)
+        inner[c] = {k: sub.poses.get(k, ba.poses.get(k, np.eye(4))) for k in ks}
+    top = BlockAdjustment(ba.sigma0_prior, ba.alpha, ba.alpha0, ba.r_uncontrolled, ba.r_test_min,
+                          ba.max_iterations, ba.tol)
+    top.set_datum(ba.datum, of.get(dscan) if ba.datum == "first" else None)
+    for c in clusters:
+        top.add_scan(c, np.eye(4))        # cluster frame = the frame of its inner solution
+    if ba.datum == "first" and dscan in of:
+        top.freeze(of[dscan], np.eye(4))
+    border = []
+    for o in active:
+        if o.kind == "registration":
+            A, B = of.get(o.i), of.get(o.j)
+            if A is None or B is None or A == B:
+                continue
+            T_Ai, T_Bj = inner[A][o.i], inner[B][o.j]
+            T_Aj = T_Ai @ o.T
+            _, J2 = adjoint_delta(T_Ai, o.T)
+            J1, _ = adjoint_delta(T_Aj, inv(T_Bj))
+            J = J1 @ J2
+            top.add_registration(A, B, T_Aj @ inv(T_Bj), J @ o.cov @ J.T, id=o.id)
+            border.append(o.id)
+        elif o.kind == "inclination" and o.scan in of:
+            top._put(Inclination(o.id, of[o.scan], o.roll, o.pitch, o.cov,
+                                 inner[of[o.scan]][o.scan][:3, :3] @ o.R_offset))
+        elif o.kind == "gnss" and o.scan in of:
+            T = inner[of[o.scan]][o.scan]
+            top._put(GnssObservation(o.id, of[o.scan], o.p, o.cov, T[:3, :3] @ o.antenna + T[:3, 3]))
+        elif o.kind == "target" and o.scan in of:
+            T = inner[of[o.scan]][o.scan]
+            top._put(TargetObservation(o.id, of[o.scan], o.target, T[:3, :3] @ o.p + T[:3, 3],
+                                       T[:3, :3] @ o.cov @ T[:3, :3].T))
+        elif o.kind == "control":
+            top._put(ControlCoordinates(o.id, o.target, o.X, o.cov, o.fixed))
+    res = top.solve(snooping=snooping)
+    poses, covs, station = {}, {}, {}
+    for c, ks in clusters.items():
+        T_PA = top.poses[c]
+        for k in ks:
+            poses[k] = T_PA @ inner[c][k]
+            J1, _ = adjoint_delta(T_PA, inner[c][k])
+            covs[k] = J1 @ res.pose_cov.get(c, np.zeros((6, 6))) @ J1.T
+    for k, C in covs.items():
+        sd = np.sqrt(np.maximum(np.diag(C), 0))
+        station[k] = {"position_mm": {"value": float(1000 * math.sqrt(max(np.trace(C[:3, :3]), 0))),
+                                      "method": "3D: 1000 sqrt(trace C_tt)"},
+                      "xyz_mm": (1000 * sd[:3]).tolist(), "orientation_mgon": (RHO_MGON * sd[3:]).tolist(),
+                      "orientation_deg": np.degrees(sd[3:]).tolist(), "fixed": False,
+                      "method": "cluster mode: covariance of the cluster's rigid-body pose only (inner "
+                                "geometry treated as errorless - optimistic)"}
+    stress = {}
+    full = None
+    if compare_full:
+        import copy
+        ba_full = copy.deepcopy(ba)
+        full = ba_full.solve(snooping=snooping)
+    for rid in border:
+        o = ba.obs[rid]
+        v = delta(inv(poses[o.i]) @ poses[o.j], o.T)
+        e = {"v_cluster": v, "translation_mm_cluster": float(1000 * np.linalg.norm(v[:3])),
+             "rotation_mgon_cluster": float(RHO_MGON * np.linalg.norm(v[3:]))}
+        if full is not None and rid in full.observations:
+            vf = full.observations[rid].v
+            e.update({"v_full": vf, "translation_mm_full": float(1000 * np.linalg.norm(vf[:3])),
+                      "rotation_mgon_full": float(RHO_MGON * np.linalg.norm(vf[3:])),
+                      "w_max_full": full.observations[rid].w_max})
+        if rid in res.observations:
+            e["w_max_cluster"] = res.observations[rid].w_max
+        stress[rid] = e
+    res.poses, res.pose_cov, res.stationing, res.mode = poses, covs, station, "cluster"
+    res.cluster = {
+        "clusters": {c: list(ks) for c, ks in clusters.items()}, "border_registrations": border,
+        "stress": stress,
+        "method": "residuals v = delta(T_i^-1 T_j, T_ij) of the border registrations after the cluster "
+                  "adjustment (inner geometry frozen) and, for comparison, after the full adjustment",
+        "full_global_test": None if full is None else full.global_test,
+    }
+    return res
