@@ -103,7 +103,7 @@ class PrealignmentConfig:
     gnss_min_status: int = GNSS_FIX
     gnss_default_sigma_m: tuple = (3.0, 3.0, 6.0)   # when a fix comes without covariance
     gnss_gate_prob: float = 0.999
-    gnss_heading_gate_deg: float = 10.0         # horizontal GNSS needs the project heading to this
+    gnss_heading_gate_deg: float = 3.0          # horizontal GNSS needs the project heading to this
     # barometer
     baro_floor_m: float = 0.05
     baro_drift_m_sqrt_h: float = 1.0
@@ -185,35 +185,39 @@ class _ScanRecord:
 
 
 class _Buffer:
-    """Append-only sample buffer with time-ordered arrays on demand."""
+    """Time-ordered sample buffer: numpy arrays plus a list of single samples appended since."""
 
     def __init__(self, width: int):
-        self.t: list[int] = []
-        self.v: list[np.ndarray] = []
         self.width = width
-        self._cache = None
+        self._t = np.zeros(0, np.int64)
+        self._v = np.zeros((0, width))
+        self._pend_t: list[int] = []
+        self._pend_v: list[np.ndarray] = []
 
     def add(self, t: int, v) -> None:
-        self.t.append(int(t))
-        self.v.append(np.asarray(v, float))
-        self._cache = None
+        self._pend_t.append(int(t))
+        self._pend_v.append(np.asarray(v, float).reshape(self.width))
 
     def extend(self, t: np.ndarray, v: np.ndarray) -> None:
-        self.t.extend(int(x) for x in t)
-        self.v.extend(np.asarray(v, float))
-        self._cache = None
+        self._flush()
+        self._t = np.concatenate([self._t, np.asarray(t, np.int64)])
+        self._v = np.vstack([self._v, np.asarray(v, float).reshape(-1, self.width)])
 
     @property
     def last_t(self) -> int | None:
-        return self.t[-1] if self.t else None
+        if self._pend_t:
+            return self._pend_t[-1]
+        return int(self._t[-1]) if len(self._t) else None
+
+    def _flush(self) -> None:
+        if self._pend_t:
+            self._t = np.concatenate([self._t, np.asarray(self._pend_t, np.int64)])
+            self._v = np.vstack([self._v, np.asarray(self._pend_v)])
+            self._pend_t, self._pend_v = [], []
 
     def arrays(self):
-        if self._cache is None:
-            t = np.asarray(self.t, np.int64)
-            v = np.asarray(self.v, float).reshape(len(self.t), *np.shape(self.v[0])) if self.v else \
-                np.zeros((0, self.width))
-            self._cache = (t, v)
-        return self._cache
+        self._flush()
+        return self._t, self._v
 
     def window(self, t0: int, t1: int):
         t, v = self.arrays()
@@ -224,9 +228,7 @@ class _Buffer:
         t, _ = self.arrays()
         k = int(np.searchsorted(t, t0, "left"))
         if k > 0:
-            del self.t[:k]
-            del self.v[:k]
-            self._cache = None
+            self._t, self._v = self._t[k:], self._v[k:]
 
 
 def _exp_batch(w: np.ndarray) -> np.ndarray:
@@ -383,13 +385,9 @@ class Prealigner:
 
     def _increasing(self, t: np.ndarray, buf: _Buffer, what: str) -> np.ndarray:
         last = buf.last_t if buf.last_t is not None else np.iinfo(np.int64).min
-        ok = np.ones(len(t), bool)
-        run = last
-        for k, tk in enumerate(t):      # cheap: only compares integers
-            if tk <= run:
-                ok[k] = False
-            else:
-                run = tk
+        t = np.asarray(t, np.int64)
+        prev_max = np.maximum.accumulate(np.r_[last, t[:-1]]) if len(t) else t
+        ok = t > prev_max               # keep samples later than everything before them
         if not np.all(ok):
             self._reject(what, "time not increasing")
         return ok
@@ -813,9 +811,9 @@ class Prealigner:
         y = m_mean / mag - h
         nis = self._nis(st, y, H, Rm)
         if nis > chi2.ppf(c.mag_gate_prob, 2):
-            yaw_off = math.degrees(math.asin(max(-1.0, min(1.0, np.cross(
-                (st.R @ h)[:2] / max(np.linalg.norm((st.R @ h)[:2]), 1e-12),
-                m_p[:2] / max(np.linalg.norm(m_p[:2]), 1e-12))))))
+            hp = st.R @ h
+            yaw_off = math.degrees((math.atan2(m_p[0], m_p[1]) - math.atan2(hp[0], hp[1]) + math.pi)
+                                   % (2 * math.pi) - math.pi)
             notes.append(f"compass rejected: heading {yaw_off:+.1f} deg off the prediction (NIS {nis:.0f})")
             return
         self._update(st, y, H, Rm)
@@ -841,10 +839,11 @@ class Prealigner:
         Cz = 0.5 * (Cz + Cz.T)
         name = "gnss_rtk" if best >= GNSS_GBAS_FIX else "gnss"
         Rz = _Rz(st.psi)
-        h_known = st.psi_init and st.P[IPSI, IPSI] < (c.gnss_heading_gate_deg * DEG) ** 2
+        levelled = st.P[6, 6] < (1.0 * DEG) ** 2 and st.P[7, 7] < (1.0 * DEG) ** 2
+        h_known = st.psi_init and levelled and st.P[IPSI, IPSI] < (c.gnss_heading_gate_deg * DEG) ** 2
         rows = np.arange(3) if h_known else np.array([2])
         if not h_known:
-            notes.append("GNSS horizontal not used: project heading unknown (no compass)")
+            notes.append("GNSS horizontal not used: project heading unknown (no compass / not levelled)")
         if not st.o_init:
             J = np.zeros((3, N_STATES))
             J[:, IP] = -Rz
