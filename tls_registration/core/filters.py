@@ -211,7 +211,7 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                     ok &= np.isfinite(rj) & (dmin > gj)
                     inner_min = np.fmin(inner_min, dmin)
                 # both sides must show their surface (two pixels each); a hole is no evidence
-                s = np.fmax(np.abs(left - left2), np.abs(right2 - right))
+                s = np.maximum(np.abs(left - left2), np.abs(right2 - right))   # NaN propagates
                 ok &= inner_min > cfg.mixed_smooth_ratio * s     # NaN -> False
                 hit = c[ok]
                 for j in range(L):
@@ -221,12 +221,14 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
 
 def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     """Flying points on the range image: a pixel clearly *in front of* every one of its 8 grid
-    neighbours that has a return (at least ``flying_min_neighbours`` of them).  A thin real
+    neighbours that has a return (at least ``flying_min_neighbours`` of them), or a lone return
+    with no neighbour at all.  A thin real
     structure (pole, cable) has neighbours along itself at its own range, so it is never a spike;
     a mixed pixel lies between its neighbours, never in front of all of them."""
     P, width = _padded(R)
     with np.errstate(invalid="ignore"):
-        c = np.flatnonzero(P[1:] - P[:-1] > cfg.flying_gap_m)      # pixel k shorter than k + 1
+        # candidates: pixel k not close to k + 1 (shorter, or k + 1 without a return)
+        c = np.flatnonzero(np.isfinite(P[:-1]) & ~(P[1:] - P[:-1] <= cfg.flying_gap_m))
     flag = np.zeros(P.size, dtype=bool)
     if c.size:
         r0 = P[c]
@@ -239,7 +241,9 @@ def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 fin = np.isfinite(nb)
                 count += fin
                 behind &= ~fin | (nb > r0 + gap)
-        flag[c[np.isfinite(r0) & behind & (count >= cfg.flying_min_neighbours)]] = True
+        # judged against >= flying_min_neighbours returns, or a lone return with no neighbour at all
+        # (a spurious range in the sky)
+        flag[c[np.isfinite(r0) & behind & ((count >= cfg.flying_min_neighbours) | (count == 0))]] = True
     return _unpad(flag, R.shape, width)
 
 
