@@ -404,7 +404,7 @@ def filter_masks(scan: Scan, config: FilterConfig | dict | None = None,
     if cfg.mixed_pixels:
         remove("mixed_pixels", grid_test(_mixed_image))
 
-    if cfg.flying_points:
+    if cfg.flying_points and int((alive & finite).sum()) > cfg.flying_k + 1:   # too few to judge otherwise
         m = grid_test(_spike_image)
         if cfg.flying_sor and 1 < int((alive & finite).sum()) <= cfg.flying_max_points:
             idx = np.flatnonzero(alive & finite)
