@@ -78,8 +78,8 @@ def test_range_noise_sigma_matches_config(dist):
     assert abs(resid.std() / expected - 1.0) < 0.10
 
 
-def _edge_scene():
-    prims = [box((10.5, 0, 0), (1.0, 40, 40), refl=-8), box((4.0, 0.0, 0.0), (0.5, 1.5, 1.5), refl=-10)]
+def _edge_scene(wall_x=7.0):
+    prims = [box((wall_x + 0.5, 0, 0), (1.0, 40, 40), refl=-8), box((4.0, 0.0, 0.0), (0.5, 1.5, 1.5), refl=-10)]
     return _scene(prims)
 
 
@@ -94,7 +94,7 @@ def test_mixed_pixels_rate_and_position():
     assert (runs[0.0].attributes["label"] == LABEL_MIXED).sum() == 0
     assert n_edge > 200
     assert abs(n_mixed / n_edge - 0.4) < 3 * math.sqrt(0.4 * 0.6 / n_edge) + 0.01
-    # every mixed pixel lies between the foreground box (~3.75 m) and the background wall (~10 m) along its
+    # every mixed pixel lies between the foreground box (~3.75 m) and the background wall (~7 m) along its
     # ray: strictly between the smallest and largest true range of its grid neighbourhood
     clean, mix = runs[0.0], runs[0.4]
     rows, cols = clean.grid_shape
@@ -106,10 +106,14 @@ def test_mixed_pixels_rate_and_position():
     nb = np.stack([R[c, w], R[(c + 1) % cols, w], R[c - 1, w], R[c, np.minimum(w + 1, rows - 1)],
                    R[c, np.maximum(w - 1, 0)]])
     assert (r > np.nanmin(nb, 0) + 1e-6).all() and (r < np.nanmax(nb, 0) - 1e-6).all()
-    assert ((r > 3.7) & (r < 10.7)).all()
+    assert ((r > 3.7) & (r < 7.7)).all()
     # pulse-shape deviation separates them from surface points
     dev = mix.attributes["deviation"]
     assert (dev[m] > 20).all() and (dev[mix.attributes["label"] == LABEL_SURFACE] <= 8).all()
+    # echoes further apart than the multi-target separation do not mix
+    far = simulate_scan(_edge_scene(12.0), np.eye(4), ScannerConfig(mixed_pixel_prob=1.0, **base),
+                        np.random.default_rng(5))
+    assert (far.attributes["label"] == LABEL_MIXED).sum() == 0
 
 
 def test_flying_points_and_moving_objects():

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -121,7 +121,9 @@ def simulate_campaign(scene: Scene | str = "two_rooms", seed: int = 0, points_pe
     ``points_per_scan`` overrides ``scanner.points_per_scan`` (grid size, not the number of returns).
     """
     scene = load_scene(scene)
-    cfg = ScannerConfig(**{**(scanner or ScannerConfig()).__dict__})
+    if not scene.setups:
+        raise ValueError(f"scene {scene.name!r} has no setups")
+    cfg = replace(scanner or ScannerConfig())
     if points_per_scan is not None:
         cfg.points_per_scan = int(points_per_scan)
     setups = make_setups(scene, seed, cfg)

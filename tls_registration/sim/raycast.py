@@ -188,11 +188,11 @@ class _Compiled:
     # ---- normals at hit points P (M, 3), world frame (not yet oriented)
     def normals(self, P: np.ndarray) -> np.ndarray:
         if self.kind == "box":
-            q = (P - self.c) @ self.R / self.h
-            k = np.abs(q).argmax(1)
-            nl = np.zeros_like(q)
-            nl[np.arange(len(k)), k] = np.sign(q[np.arange(len(k)), k])
-            return nl @ self.R.T
+            q = np.abs((P - self.c) @ self.R / self.h)
+            k = np.where((q[:, 0] >= q[:, 1]) & (q[:, 0] >= q[:, 2]), 0, np.where(q[:, 1] >= q[:, 2], 1, 2))
+            n = self.R.T[k]                            # local axis k in world = column k of R
+            s = np.sign(((P - self.c) * n).sum(1))
+            return n * s[:, None]
         if self.kind == "cylinder":
             n = np.zeros_like(P)
             n[:, 0], n[:, 1] = P[:, 0] - self.c[0], P[:, 1] - self.c[1]

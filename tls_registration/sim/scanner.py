@@ -36,7 +36,9 @@ class ScannerConfig:
         shadow: nothing is measured below it.
     range_noise_a_m + range_noise_b_ppm * 1e-6 * range: 1-sigma range noise.
     mixed_pixel_prob: probability that a ray at a depth discontinuity (a grid neighbour's range
-        differs by more than ``edge_jump_m`` + ``edge_jump_rel`` * range) returns a mixed pixel.
+        differs by more than ``edge_jump_m`` + ``edge_jump_rel`` * range) returns a mixed pixel;
+        beyond ``mixed_max_separation_m`` the echoes are separable (multi-target) and no mixed pixel
+        forms.
     flying_point_rate: fraction of rays that return a spurious range (dust, particles).
     people_per_scan: moving objects per scan (None = the scene's value).
     residual_tilt_deg: (min, max) of the random residual tilt of a levelled setup (truth).
@@ -56,6 +58,7 @@ class ScannerConfig:
     mixed_pixel_prob: float = 0.3
     edge_jump_m: float = 0.05
     edge_jump_rel: float = 0.01
+    mixed_max_separation_m: float = 5.0
     flying_point_rate: float = 1e-4
     people_per_scan: int | None = None
     residual_tilt_deg: tuple[float, float] = (0.01, 0.05)
@@ -141,8 +144,9 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     d[:, :, 0] = ca[:, None] * ce[None, :]
     d[:, :, 1] = sa[:, None] * ce[None, :]
     d[:, :, 2] = se[None, :]
-    d = d.reshape(-1, 3)
-    hits = caster.cast(o, d @ R.T, cfg.max_range_m)
+    Dw = d.reshape(-1, 3) @ R.T          # world-frame ray directions
+    del d
+    hits = caster.cast(o, Dw, cfg.max_range_m)
     r_true = hits.range
     n = r_true.size
     label = np.zeros(n, np.uint8)
@@ -165,58 +169,63 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
             sl = (slice(None), 0) if shift == 1 else (slice(None), -1)
             g[sl] = np.nan
         with np.errstate(invalid="ignore"):
-            jump = (gi != gid) & (np.abs(g - grid) > thr)
+            sep = np.abs(g - grid)
+            jump = (gi != gid) & (sep > thr) & (sep <= cfg.mixed_max_separation_m)
         edge2 |= jump
         fg = np.where(jump, np.fmin(fg, g), fg)
         bg = np.where(jump, np.fmax(bg, g), bg)
     edge = edge2.reshape(-1)
     fg, bg = fg.reshape(-1), bg.reshape(-1)
     mixed = edge & (rng.random(n) < cfg.mixed_pixel_prob)
-    w = rng.uniform(0.1, 0.9, n)
-    rng_meas[mixed] = fg[mixed] + w[mixed] * (bg[mixed] - fg[mixed])
-    label[mixed] = LABEL_MIXED
+    mix_idx = np.nonzero(mixed)[0]
+    w_mix = rng.uniform(0.1, 0.9, mix_idx.size)      # share of the background in the mixed echo
+    rng_meas[mix_idx] = fg[mix_idx] + w_mix * (bg[mix_idx] - fg[mix_idx])
+    label[mix_idx] = LABEL_MIXED
+    w_full = np.zeros(n)
+    w_full[mix_idx] = w_mix
 
     # --- flying points: spurious ranges along random rays (in front of any surface)
-    fly = rng.random(n) < cfg.flying_point_rate
-    upper = np.where(np.isfinite(r_true), r_true * 0.95, 60.0)
-    rng_meas[fly] = rng.uniform(cfg.min_range_m, np.maximum(upper[fly], cfg.min_range_m + 0.1))
+    fly = np.nonzero(rng.random(n) < cfg.flying_point_rate)[0]
+    upper = np.where(np.isfinite(r_true[fly]), r_true[fly] * 0.95, 60.0)
+    rng_meas[fly] = rng.uniform(cfg.min_range_m, np.maximum(upper, cfg.min_range_m + 0.1))
     label[fly] = LABEL_FLYING
-    mixed &= ~fly
 
-    # --- noise (range, angles)
-    sig = cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * np.where(np.isfinite(rng_meas), rng_meas, 0.0)
-    noise_r = rng.standard_normal(n) * sig
-    ang = math.radians(cfg.angular_noise_deg)
-    noise_az = rng.standard_normal(n) * ang
-    noise_el = rng.standard_normal(n) * ang
-    refl_noise = rng.standard_normal(n)
-    dev_noise = rng.gamma(2.0, 1.0, n)
-    dev_mixed = rng.uniform(20.0, 80.0, n)
-
+    # --- kept returns, then noise (range, angles) drawn per return
     keep = np.isfinite(rng_meas) & (rng_meas >= cfg.min_range_m) & (rng_meas <= cfg.max_range_m)
     idx = np.nonzero(keep)[0]
+    m = idx.size
     row = (idx % rows).astype(np.uint16)
     col = (idx // rows).astype(np.uint32)
-    r = rng_meas[idx] + noise_r[idx]
-    a = az[col] + noise_az[idx]
-    e = el[row] + noise_el[idx]
+    r0 = rng_meas[idx]
+    r = r0 + rng.standard_normal(m) * (cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * r0)
+    ang = math.radians(cfg.angular_noise_deg)
+    a = az[col] + rng.standard_normal(m) * ang
+    e = el[row] + rng.standard_normal(m) * ang
     ce_ = np.cos(e)
-    pts = np.column_stack((r * ce_ * np.cos(a), r * ce_ * np.sin(a), r * np.sin(e)))
+    pts = np.empty((m, 3))
+    pts[:, 0] = r * ce_ * np.cos(a)
+    pts[:, 1] = r * ce_ * np.sin(a)
+    pts[:, 2] = r * np.sin(e)
 
-    # --- reflectance (dB) and pulse deviation
+    # --- reflectance (dB): surface value + Lambertian incidence term (not for retro-reflectors) -
+    # fall-off with range + noise growing with range; pulse deviation: 0..8 on surfaces (higher at
+    # grazing incidence), 20..80 for mixed pixels
     prim = hits.prim[idx]
     lab = label[idx]
     surf = np.array([p.reflectance_db for p in caster.primitives] + [-25.0])[prim]   # -1 -> -25 dB
-    dw = d[idx] @ R.T
-    cos_inc = np.clip(np.abs((hits.normal[idx] * dw).sum(1)), 0.05, 1.0)
+    nrm = hits.normal[idx]
+    dw = Dw[idx]
+    cos_inc = np.clip(np.abs(nrm[:, 0] * dw[:, 0] + nrm[:, 1] * dw[:, 1] + nrm[:, 2] * dw[:, 2]), 0.05, 1.0)
     inc_term = np.where(surf > 0, 0.0, 10.0 * np.log10(cos_inc))
+    refl_noise = rng.standard_normal(m)
     refl = surf + inc_term - cfg.reflectance_falloff_db_per_100m * r / 100.0 \
-        + cfg.reflectance_noise_db * (1.0 + r / 100.0) * refl_noise[idx]
-    refl = np.where(lab == LABEL_FLYING, -25.0 + 3.0 * refl_noise[idx], refl)
-    refl = np.where(lab == LABEL_MIXED, refl - 3.0 - 3.0 * w[idx], refl)
-    dev = np.clip(dev_noise[idx] + 3.0 * (1.0 - cos_inc), 0.0, 8.0)
-    dev = np.where(lab == LABEL_MIXED, dev_mixed[idx], dev)
-    dev = np.where(lab == LABEL_FLYING, dev_mixed[idx] * 0.7, dev)
+        + cfg.reflectance_noise_db * (1.0 + r / 100.0) * refl_noise
+    is_fly, is_mix = lab == LABEL_FLYING, lab == LABEL_MIXED
+    refl = np.where(is_fly, -25.0 + 3.0 * refl_noise, refl)
+    refl = np.where(is_mix, refl - 3.0 - 3.0 * w_full[idx], refl)
+    dev = np.clip(rng.gamma(2.0, 1.0, m) + 3.0 * (1.0 - cos_inc), 0.0, 8.0)
+    odd = np.nonzero(is_fly | is_mix)[0]
+    dev[odd] = rng.uniform(20.0, 80.0, odd.size) * np.where(is_fly[odd], 0.7, 1.0)
 
     attrs = {"reflectance": refl.astype(np.float32), "deviation": dev.astype(np.float32), "label": lab,
              "ring": row, "column": col}
