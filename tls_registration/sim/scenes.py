@@ -341,12 +341,22 @@ def _furniture(rng: np.random.Generator, x0, y0, x1, y1, n: int, name: str, keep
         tries += 1
         sx, sy = rng.uniform(0.4, 1.8), rng.uniform(0.4, 1.0)
         sz = float(rng.choice([0.45, 0.75, 0.9, 1.2, 1.9]))
-        cx, cy = rng.uniform(x0 + 0.5, x1 - 0.5), rng.uniform(y0 + 0.5, y1 - 0.5)
+        hd = math.hypot(sx, sy) / 2 + 0.05           # any rotation stays inside the room
+        if x1 - x0 < 2 * hd or y1 - y0 < 2 * hd:
+            continue
+        cx, cy = rng.uniform(x0 + hd, x1 - hd), rng.uniform(y0 + hd, y1 - hd)
         if any(math.hypot(cx - px, cy - py) < 0.9 + max(sx, sy) / 2 for px, py in keep_clear):
             continue
         out.append(box((cx, cy, sz / 2), (sx, sy, sz), float(rng.uniform(-30, 30)),
                        float(rng.uniform(-20, -5)), name=f"{name}_furn{len(out)}"))
     return out
+
+
+def _clear_setups(P: list[Primitive], S: list[SetupSpec], r: float = 0.8) -> list[Primitive]:
+    """Drop furniture (names containing ``_furn``) closer than ``r`` to a setup's tripod axis."""
+    def near(p: Primitive) -> bool:
+        return any(p.distance_to(np.array([s.x, s.y, min(p.center[2], s.floor_z + 1.0)])) < r for s in S)
+    return [p for p in P if "_furn" not in p.name or not near(p)]
 
 
 # ----------------------------------------------------------------------------- the library
@@ -476,6 +486,7 @@ def small_interior(violate_dead_end: bool = False, people_per_scan: int = 1) -> 
         r = rooms[k + 1]
         S.append(SetupSpec((r[0] + r[2]) / 2, 2.5, 150.0 + 70 * k))
     free = [(r[0] + 0.3, r[1] + 0.3, r[2] - 0.3, r[3] - 0.3) for r in rooms]
+    P = _clear_setups(P, S)
     return Scene("small_interior", P, S, [], free_areas=free, people_per_scan=people_per_scan,
                  flags={"dead_end": True, "anchor_return": not violate_dead_end},
                  description="rooms in a row with a dead-end side room")
@@ -495,8 +506,8 @@ def large_hall(people_per_scan: int = 2) -> Scene:
             cx, cy = min(max(gx, 0.25), L - 0.25), min(max(gy, 0.25), W - 0.25)
             P.append(box((cx, cy, H / 2), (0.3, 0.3, H), 0, -10.0 if inner else -6.0, steel=inner,
                          name=f"col_{int(gx)}_{int(gy * 10)}"))
-    for k in range(4):
-        P.append(box((15.0 + 10 * k % 20, 6.0, 1.5), (3.0, 1.5, 3.0), 5 * k, -16.0, name=f"machine{k}"))
+    for k, (x, y, yaw) in enumerate([(11.0, 6.5, 0.0), (29.0, 6.5, 5.0), (21.0, 8.0, 10.0), (32.0, 14.0, 0.0)]):
+        P.append(box((x, y, 1.5), (3.0, 1.5, 3.0), yaw, -16.0, name=f"machine{k}"))
     P += [box((5 + 8 * k, 22.5, 2.5), (6.0, 1.0, 5.0), 0, -12.0, steel=True, name=f"rack{k}") for k in range(4)]
     P += [box((35, 5, 0.6), (2.4, 1.2, 1.2), 0, -20.0, name="pallets"), box((4, 8, 1.0), (2, 2, 2), 30, -9, name="crate")]
     S = [SetupSpec(20.0, -4.0, 90, sky_open=True, rtk=True, note="outdoors at the gate"),
@@ -640,6 +651,7 @@ def scaled_interior(n_setups: int = 50, seed: int = 7, long_jump_every: int = 0,
         if k < len(doors) and not (long_jump_every and k % long_jump_every == long_jump_every - 1):
             S.append(SetupSpec(doors[k][0], doors[k][1], (97 * k + 45) % 360, note=f"doorway {k}-{k + 1}"))
     S = S[:n_setups]
+    P = _clear_setups(P, S)
     free = [(r[0] + 0.3, r[1] + 0.3, r[2] - 0.3, r[3] - 0.3) for r in rooms]
     return Scene(f"scaled_interior_{n_setups}", P, S, [], free_areas=free, people_per_scan=people_per_scan,
                  flags={"long_jumps": bool(long_jump_every)}, description="long chain of rooms")

@@ -197,26 +197,25 @@ primitives:
   reflectance_db: -6.0
   name: col_40_250
 - kind: box
-  center: [15.0, 6.0, 1.5]
+  center: [11.0, 6.5, 1.5]
   size: [3.0, 1.5, 3.0]
   reflectance_db: -16.0
   name: machine0
 - kind: box
-  center: [25.0, 6.0, 1.5]
+  center: [29.0, 6.5, 1.5]
   size: [3.0, 1.5, 3.0]
   rpy_deg: [0.0, 0.0, 5.0]
   reflectance_db: -16.0
   name: machine1
 - kind: box
-  center: [15.0, 6.0, 1.5]
+  center: [21.0, 8.0, 1.5]
   size: [3.0, 1.5, 3.0]
   rpy_deg: [0.0, 0.0, 10.0]
   reflectance_db: -16.0
   name: machine2
 - kind: box
-  center: [25.0, 6.0, 1.5]
+  center: [32.0, 14.0, 1.5]
   size: [3.0, 1.5, 3.0]
-  rpy_deg: [0.0, 0.0, 15.0]
   reflectance_db: -16.0
   name: machine3
 - kind: box

@@ -79,60 +79,60 @@ primitives:
   reflectance_db: -6.0
   name: r0_ceiling
 - kind: box
-  center: [2.35901, 4.423655, 0.225]
+  center: [2.333074, 4.169492, 0.225]
   size: [1.117335, 0.890042, 0.45]
   rpy_deg: [0.0, 0.0, -17.729432]
   reflectance_db: -11.694044557021583
   name: r0_furn0
 - kind: box
-  center: [1.296662, 3.708811, 0.95]
-  size: [1.077075, 0.611965, 1.9]
-  rpy_deg: [0.0, 0.0, 22.040013]
-  reflectance_db: -18.068604931582236
+  center: [1.309503, 0.754955, 0.45]
+  size: [0.683102, 0.940859, 0.9]
+  rpy_deg: [0.0, 0.0, -17.953863]
+  reflectance_db: -14.813781893665407
   name: r0_furn1
 - kind: box
-  center: [0.78141, 4.083777, 0.45]
-  size: [1.053902, 0.566287, 0.9]
-  rpy_deg: [0.0, 0.0, -4.203078]
-  reflectance_db: -17.78463050056859
+  center: [1.731843, 0.817075, 0.6]
+  size: [1.056471, 0.943681, 1.2]
+  rpy_deg: [0.0, 0.0, -20.410578]
+  reflectance_db: -5.053461866904943
   name: r0_furn2
 - kind: box
-  center: [6.061881, -0.075, 1.4]
-  size: [3.35234, 0.15, 2.8]
-  reflectance_db: -8.191135888847848
+  center: [4.792653, -0.075, 1.4]
+  size: [0.813886, 0.15, 2.8]
+  reflectance_db: -6.235840334724963
   name: r1_s_pier0
 - kind: box
-  center: [8.338051, -0.075, 0.45]
+  center: [5.799596, -0.075, 0.45]
   size: [1.2, 0.15, 0.9]
-  reflectance_db: -8.191135888847848
+  reflectance_db: -6.235840334724963
   name: r1_s_sill0
 - kind: box
-  center: [8.338051, -0.075, 2.45]
+  center: [5.799596, -0.075, 2.45]
   size: [1.2, 0.15, 0.7]
-  reflectance_db: -8.191135888847848
+  reflectance_db: -6.235840334724963
   name: r1_s_lintel0
 - kind: box
-  center: [9.560798, -0.075, 1.4]
-  size: [1.245493, 0.15, 2.8]
-  reflectance_db: -8.191135888847848
+  center: [8.29157, -0.075, 1.4]
+  size: [3.783948, 0.15, 2.8]
+  reflectance_db: -6.235840334724963
   name: r1_s_pier_end
 - kind: box
   center: [10.108544, 1.5, 1.4]
   size: [3.0, 0.15, 2.8]
   rpy_deg: [0.0, 0.0, 90.0]
-  reflectance_db: -8.191135888847848
+  reflectance_db: -6.235840334724963
   name: r1_e_pier0
 - kind: box
   center: [10.108544, 3.5, 2.45]
   size: [1.0, 0.15, 0.7]
   rpy_deg: [0.0, 0.0, 90.0]
-  reflectance_db: -8.191135888847848
+  reflectance_db: -6.235840334724963
   name: r1_e_lintel0
 - kind: box
   center: [10.108544, 4.5, 1.4]
   size: [1.0, 0.15, 2.8]
   rpy_deg: [0.0, 0.0, 90.0]
-  reflectance_db: -8.191135888847848
+  reflectance_db: -6.235840334724963
   name: r1_e_pier_end
 - kind: box
   center: [7.284627, 2.5, 2.9]
@@ -140,70 +140,44 @@ primitives:
   reflectance_db: -6.0
   name: r1_ceiling
 - kind: box
-  center: [7.144781, 4.124537, 0.225]
-  size: [0.681077, 0.607449, 0.45]
-  rpy_deg: [0.0, 0.0, 11.841665]
-  reflectance_db: -14.91019008886332
-  name: r1_furn0
-- kind: box
-  center: [8.840384, 2.851528, 0.95]
-  size: [0.476535, 0.42043, 1.9]
-  rpy_deg: [0.0, 0.0, -11.477415]
-  reflectance_db: -15.23935042577994
-  name: r1_furn1
-- kind: box
-  center: [8.809955, 2.365213, 0.45]
-  size: [0.524932, 0.503602, 0.9]
+  center: [8.856042, 2.360633, 0.375]
+  size: [0.641737, 0.414752, 0.75]
   rpy_deg: [0.0, 0.0, -22.367825]
   reflectance_db: -8.911296889494619
-  name: r1_furn2
-- kind: cylinder
-  center: [5.226602, 4.7, 0.0]
-  radius: 0.2
-  height: 2.8
-  name: r1_column
+  name: r1_furn0
 - kind: box
-  center: [11.838558, -0.075, 1.4]
-  size: [3.610027, 0.15, 2.8]
-  reflectance_db: -6.6064315707038475
-  name: r2_s_pier0
+  center: [9.102957, 0.562021, 0.225]
+  size: [0.673914, 0.437152, 0.45]
+  rpy_deg: [0.0, 0.0, 18.308159]
+  reflectance_db: -17.147449749074887
+  name: r1_furn1
 - kind: box
-  center: [14.243571, -0.075, 0.45]
-  size: [1.2, 0.15, 0.9]
-  reflectance_db: -6.6064315707038475
-  name: r2_s_sill0
-- kind: box
-  center: [14.243571, -0.075, 2.45]
-  size: [1.2, 0.15, 0.7]
-  reflectance_db: -6.6064315707038475
-  name: r2_s_lintel0
-- kind: box
-  center: [15.490805, -0.075, 1.4]
-  size: [1.294468, 0.15, 2.8]
-  reflectance_db: -6.6064315707038475
+  center: [13.085792, -0.075, 1.4]
+  size: [6.104495, 0.15, 2.8]
+  reflectance_db: -6.2308835732603045
   name: r2_s_pier_end
 - kind: box
   center: [13.085792, 5.075, 1.4]
   size: [6.104495, 0.15, 2.8]
-  reflectance_db: -6.6064315707038475
+  reflectance_db: -6.2308835732603045
   name: r2_n_pier_end
 - kind: box
   center: [16.063039, 0.5, 1.4]
   size: [1.0, 0.15, 2.8]
   rpy_deg: [0.0, 0.0, 90.0]
-  reflectance_db: -6.6064315707038475
+  reflectance_db: -6.2308835732603045
   name: r2_e_pier0
 - kind: box
   center: [16.063039, 1.5, 2.45]
   size: [1.0, 0.15, 0.7]
   rpy_deg: [0.0, 0.0, 90.0]
-  reflectance_db: -6.6064315707038475
+  reflectance_db: -6.2308835732603045
   name: r2_e_lintel0
 - kind: box
   center: [16.063039, 3.5, 1.4]
   size: [3.0, 0.15, 2.8]
   rpy_deg: [0.0, 0.0, 90.0]
-  reflectance_db: -6.6064315707038475
+  reflectance_db: -6.2308835732603045
   name: r2_e_pier_end
 - kind: box
   center: [13.085792, 2.5, 2.9]
@@ -211,32 +185,43 @@ primitives:
   reflectance_db: -6.0
   name: r2_ceiling
 - kind: box
-  center: [10.769843, 1.6719, 0.6]
-  size: [1.52719, 0.514102, 1.2]
-  rpy_deg: [0.0, 0.0, 13.626705]
-  reflectance_db: -12.602315734878246
+  center: [11.30009, 2.072739, 0.225]
+  size: [1.652577, 0.855537, 0.45]
+  rpy_deg: [0.0, 0.0, -20.21659]
+  reflectance_db: -5.017962685513973
   name: r2_furn0
 - kind: box
-  center: [11.007554, 2.11615, 0.375]
-  size: [1.445112, 0.424008, 0.75]
-  rpy_deg: [0.0, 0.0, -15.294357]
-  reflectance_db: -7.3216252744815975
+  center: [11.416575, 2.695288, 0.225]
+  size: [1.255372, 0.538998, 0.45]
+  rpy_deg: [0.0, 0.0, 8.218837]
+  reflectance_db: -15.127990292987043
   name: r2_furn1
+- kind: box
+  center: [11.509735, 1.860125, 0.225]
+  size: [1.300833, 0.61124, 0.45]
+  rpy_deg: [0.0, 0.0, -6.283906]
+  reflectance_db: -6.310417479453578
+  name: r2_furn2
+- kind: cylinder
+  center: [11.014751, 4.7, 0.0]
+  radius: 0.2
+  height: 2.8
+  name: r2_column
 - kind: box
   center: [18.181073, -0.075, 1.4]
   size: [4.386067, 0.15, 2.8]
-  reflectance_db: -6.816824069908173
+  reflectance_db: -6.753991891713149
   name: r3_s_pier_end
 - kind: box
   center: [18.181073, 5.075, 1.4]
   size: [4.386067, 0.15, 2.8]
-  reflectance_db: -6.816824069908173
+  reflectance_db: -6.753991891713149
   name: r3_n_pier_end
 - kind: box
   center: [20.299106, 2.5, 1.4]
   size: [5.0, 0.15, 2.8]
   rpy_deg: [0.0, 0.0, 90.0]
-  reflectance_db: -6.816824069908173
+  reflectance_db: -6.753991891713149
   name: r3_e_pier_end
 - kind: box
   center: [18.181073, 2.5, 2.9]
@@ -244,29 +229,28 @@ primitives:
   reflectance_db: -6.0
   name: r3_ceiling
 - kind: box
-  center: [18.981068, 0.641633, 0.6]
-  size: [1.020383, 0.871771, 1.2]
-  rpy_deg: [0.0, 0.0, -8.435275]
-  reflectance_db: -17.554147513677066
+  center: [18.726394, 1.115693, 0.6]
+  size: [0.493451, 0.883841, 1.2]
+  rpy_deg: [0.0, 0.0, -2.103376]
+  reflectance_db: -19.26016016930699
   name: r3_furn0
 - kind: box
-  center: [17.352968, 0.654556, 0.6]
-  size: [0.510138, 0.766588, 1.2]
-  rpy_deg: [0.0, 0.0, -23.08575]
-  reflectance_db: -11.671060660696684
+  center: [19.291464, 1.191375, 0.45]
+  size: [0.587781, 0.707209, 0.9]
+  rpy_deg: [0.0, 0.0, -29.311866]
+  reflectance_db: -18.986520548550935
   name: r3_furn1
 - kind: box
-  center: [17.724539, 1.022636, 0.45]
-  size: [1.291773, 0.59488, 0.9]
-  rpy_deg: [0.0, 0.0, -11.087383]
-  reflectance_db: -14.070976606192708
+  center: [17.267484, 3.364277, 0.225]
+  size: [0.568196, 0.651124, 0.45]
+  rpy_deg: [0.0, 0.0, 2.490821]
+  reflectance_db: -15.680600717434558
   name: r3_furn2
-- kind: box
-  center: [16.844037, 3.725606, 0.45]
-  size: [1.74875, 0.944353, 0.9]
-  rpy_deg: [0.0, 0.0, 11.002484]
-  reflectance_db: -17.841046411236075
-  name: r3_furn3
+- kind: cylinder
+  center: [19.386983, 4.7, 0.0]
+  radius: 0.2
+  height: 2.8
+  name: r3_column
 - kind: box
   center: [4.985711, 5.075, 1.4]
   size: [1.2, 0.15, 2.8]
