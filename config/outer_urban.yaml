@@ -20,7 +20,7 @@
       max_neighbours: 3       # register each new scan against this many overlapping scans
       min_shared_fraction: 0.05
     adjustment:
-      datum: first            # first | free | control
+      datum: levelled         # levelled (first scan position + heading) | first | free | control
       snooping: true          # Baarda data snooping, one blunder at a time
       alpha0: 0.001           # w-test significance (critical value 3.29)
       stationing_limit_mm: 10.0   # required stationing accuracy (display colours, warnings)

@@ -581,8 +581,8 @@ class BlockAdjustment:
         self.frozen.discard(scan)
 
     def set_datum(self, kind: str = "first", scan=None):
-        if kind not in ("first", "free", "control"):
-            raise ValueError("datum must be 'first', 'free' or 'control'")
+        if kind not in ("first", "free", "control", "levelled"):
+            raise ValueError("datum must be 'first', 'free', 'control' or 'levelled'")
         self.datum = kind
         self.datum_scan = scan
 
@@ -810,6 +810,10 @@ class BlockAdjustment:
         Hs, piv, info = [], [], []
         first_block = {}
         scan_blocks = set(blocks_scan.values())
+        if self.datum == "levelled" and self.datum_scan in blocks_scan:
+            # the datum scan carries the minimal constraints of its component (position and heading;
+            # with inclinometers its roll and pitch stay free)
+            first_block[comp_of_block[blocks_scan[self.datum_scan]]] = blocks_scan[self.datum_scan]
         for k, b in blocks_scan.items():
             first_block.setdefault(comp_of_block[b], b)
         for c in range(ncomp):
@@ -999,9 +1003,20 @@ class BlockAdjustment:
                  "method": {"first": "first scan fixed (plus frozen scans)",
                             "free": "free network: inner constraints over the scan poses "
                                     "(minimum-norm solution, pseudo-inverse in the datum defect)",
-                            "control": "datum by GNSS / control points (plus frozen scans)"}[self.datum]}
-        if H is not None:
-            tot = sum(d["defect"] for d in dinfo)
+                            "control": "datum by GNSS / control points (plus frozen scans)",
+                            "levelled": "levelled first scan: its position and heading fixed by minimal "
+                                        "constraints, its roll and pitch estimated from all inclinometer "
+                                        "observations"}[self.datum]}
+        if H is not None and self.datum == "levelled" and self.datum_scan in blocks_scan:
+            dcomp = comp_of_block[blocks_scan[self.datum_scan]]
+            datum["datum_scan"] = self.datum_scan
+            datum["datum_components"] = [d for d in dinfo if d["component"] == dcomp]
+            dinfo_left = [d for d in dinfo if d["component"] != dcomp]
+        else:
+            dinfo_left = dinfo
+        if H is not None and dinfo_left:
+            tot = sum(d["defect"] for d in dinfo_left)
+            dinfo = dinfo_left
             if self.datum != "free":
                 warnings.append(f"datum defect of {tot} not fixed by the '{self.datum}' datum "
                                 f"({len(dinfo)} component(s) not connected to the datum); removed by "

@@ -32,6 +32,7 @@ class ScanState:
     sigma_position_mm: float | None = None
     sigma_orientation_mgon: float | None = None
     notes: list[str] = field(default_factory=list)
+    stage_failed: bool = False      # failed by ingest / prealignment / ICP: final; else recomputed per solve
 
     @property
     def id(self) -> str:
@@ -70,7 +71,7 @@ class NetworkState:
 class Network:
     def __init__(self, params: dict | None = None):
         p = dict((params or {}).get("adjustment", {}) or {})
-        self.datum = str(p.get("datum", "first"))
+        self.datum = str(p.get("datum", "levelled"))
         self.snooping = bool(p.get("snooping", True))
         self.limit_mm = float(p.get("stationing_limit_mm", 10.0))
         self.max_incl_sigma_deg = float(p.get("max_inclination_sigma_deg", 0.5))
@@ -88,7 +89,7 @@ class Network:
 
     def fail_scan(self, index: int, stamp_ns: int, reason: str):
         s = self.scans.setdefault(index, ScanState(index, stamp_ns))
-        s.status, s.reason = "failed", reason
+        s.status, s.reason, s.stage_failed = "failed", reason, True
 
     def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray):
         """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined."""
@@ -103,7 +104,7 @@ class Network:
         """The first registered scan defines the project frame (levelled by its inclinometer)."""
         self.datum_scan = index
         self.ba.add_scan(index, T)
-        self.ba.set_datum(self.datum, scan=index) if self.datum == "first" else self.ba.set_datum(self.datum)
+        self.ba.set_datum(self.datum, scan=index if self.datum in ("first", "levelled") else None)
         s = self.scans[index]
         s.T = np.asarray(T, float)
 
@@ -163,7 +164,7 @@ class Network:
                           "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
                           "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
         for s in self.scans.values():
-            if s.status == "failed":
+            if s.stage_failed:
                 continue
             if res is None or s.index not in res.poses:
                 if s.index == self.datum_scan:
@@ -179,7 +180,7 @@ class Network:
                 s.sigma_position_mm = float(st["position_mm"]["value"])
                 s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
             notes = []
-            if s.index in unconn:
+            if s.index in unconn and s.index != self.datum_scan:
                 s.status, s.reason = "failed", "not registered: " + unconn[s.index]["reason"]
                 s.T = None
                 continue
@@ -193,7 +194,9 @@ class Network:
                 notes.append("a registration of this scan was removed as a blunder: " +
                              ", ".join(r.name for r in removed_here))
             if s.index == self.datum_scan:
-                s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
+                s.status = "registered"
+                s.reason = ("datum: defines the project frame (position and heading; roll and pitch from "
+                            "the inclinometers)") + ("; " + "; ".join(notes) if notes else "")
             elif notes:
                 s.status, s.reason = "flagged", "; ".join(notes)
             else:

@@ -19,6 +19,7 @@ from .ingest import ScanIngest
 from .network import Network, NetworkState
 from .registration import RegistrationStage, pair_record
 from .scan import Scan, scan_id, status_record
+from .sensors import StillnessTracker
 
 INPUT_TOPICS = {
     "/scanner/points": "points", "/scanner/imu": "imu", "/scanner/mag": "mag", "/scanner/gnss": "gnss",
@@ -84,6 +85,7 @@ class Session:
         self.timings: list[ScanTiming] = []
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
+        self.stillness = StillnessTracker()
 
     # ------------------------------------------------------------ sensors
     def on_sensor(self, kind: str, msg) -> None:
@@ -91,7 +93,9 @@ class Session:
         t = M.stamp_ns(msg.header)
         if kind == "imu":
             a, g = msg.linear_acceleration, msg.angular_velocity
-            self.prealigner.add_imu(t, np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z]))
+            gyro, acc = np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z])
+            self.prealigner.add_imu(t, gyro, acc)
+            self.stillness.add(t, gyro, acc)
         elif kind == "mag":
             b = msg.magnetic_field
             self.prealigner.add_mag(t, np.array([b.x, b.y, b.z]))
@@ -111,8 +115,9 @@ class Session:
         self.network.fail_scan(index, stamp_ns, reason)
         return self.network_outputs(stamp_ns)
 
-    def on_scan(self, scan: Scan, scan_end_ns: int | None = None) -> list[Output]:
-        """Register one scan; returns the messages the graph would publish for it."""
+    def on_scan(self, scan: Scan) -> list[Output]:
+        """Register one scan; returns the messages the graph would publish for it. Call it when the
+        scan message arrives (the scan is finished); the end of its still window comes from the IMU."""
         from ..io import messages as M
         from ..io import reduced
         outs: list[Output] = []
@@ -131,7 +136,7 @@ class Session:
         # prealignment
         t0 = time.perf_counter()
         self._apply_manual(scan.index, scan.stamp_ns)
-        prior = self.prealigner.prior_for_scan(scan.index, scan.stamp_ns, scan_end_ns)
+        prior = self.prealigner.prior_for_scan(scan.index, scan.stamp_ns, self.stillness.still_end(scan.stamp_ns))
         self.priors[scan.index] = prior
         timing.prealign_s = time.perf_counter() - t0
         outs.append(Output("/tls/prealignment", M.ODOMETRY,
@@ -278,7 +283,7 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
                         outs = session.fail(index, stamp, f"malformed PointCloud2: {e}", "scan_ingest")
                     else:
                         scan = Scan(index, stamp, pts, msg.header.frame_id, attrs, grid_shape=grid)
-                        outs = session.on_scan(scan, m.log_time_ns)
+                        outs = session.on_scan(scan)
                 for o in outs:
                     w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
                 if bar is not None:

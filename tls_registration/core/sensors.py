@@ -47,3 +47,54 @@ class SiteReference:
     mag_dip_deg: float = 64.5          # inclination, positive down
     mag_declination_deg: float = 3.0   # east of true north
     sea_level_pa: float = 101325.0
+
+
+class StillnessTracker:
+    """Finds the end of the still period in which a scan was taken, from the IMU stream.
+
+    A scan message arrives when the scan is finished, but it carries only its start stamp. The
+    scanner stands still from the start of the scan until the crew lifts it: the end of the scan's
+    still window is the last IMU sample before the first moving one after the start (or the newest
+    sample, if the scanner has not moved yet). Moving = angular rate above ``gyro_thresh_rad_s`` or
+    specific force off gravity by more than ``accel_thresh_m_s2``; since a lift starts gently, the
+    window ends ``margin_s`` before the first moving sample (a second less of still data costs
+    nothing, a second of motion in the still window spoils the levelling and the zero-velocity update).
+    """
+
+    def __init__(self, gyro_thresh_rad_s: float = np.radians(0.2), accel_thresh_m_s2: float = 0.05,
+                 gravity: float = 9.80665, keep_s: float = 600.0, margin_s: float = 1.0):
+        self.g_th, self.a_th, self.g = gyro_thresh_rad_s, accel_thresh_m_s2, gravity
+        self.margin_ns = int(margin_s * 1e9)
+        self.keep_ns = int(keep_s * 1e9)
+        self.t: list[int] = []
+        self.moving: list[bool] = []
+
+    def add(self, t_ns: int, gyro, accel) -> None:
+        g, a = np.asarray(gyro, float), np.asarray(accel, float)
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(a))):
+            return
+        if self.t and t_ns <= self.t[-1]:
+            return
+        self.t.append(int(t_ns))
+        self.moving.append(bool(np.linalg.norm(g) > self.g_th or abs(np.linalg.norm(a) - self.g) > self.a_th))
+        if len(self.t) > 4096 and self.t[-1] - self.t[0] > 2 * self.keep_ns:
+            cut = int(np.searchsorted(np.asarray(self.t), self.t[-1] - self.keep_ns))
+            del self.t[:cut]
+            del self.moving[:cut]
+
+    def still_end(self, start_ns: int) -> int | None:
+        """End of the still window that contains ``start_ns`` (None without IMU data after it)."""
+        if not self.t:
+            return None
+        t = np.asarray(self.t)
+        mv = np.asarray(self.moving)
+        k = int(np.searchsorted(t, start_ns))
+        if k >= len(t):
+            return None
+        after = np.flatnonzero(mv[k:])
+        # a short settle after the scan start may still shake: skip moving samples in the first 0.5 s
+        after = after[t[k + after] > start_ns + 500_000_000] if len(after) else after
+        if len(after) == 0:
+            return int(t[-1])
+        j = k + int(after[0])
+        return max(int(start_ns), int(t[j - 1]) - self.margin_ns)

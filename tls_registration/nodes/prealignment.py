@@ -15,6 +15,7 @@ import numpy as np
 
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
+from ..core.sensors import StillnessTracker
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -29,6 +30,7 @@ class PrealignmentNode(TlsNode):
         self.seen: list[int] = []
         self.registered: set[int] = set()
         self.done: set[int] = set()
+        self.stillness = StillnessTracker()
         self.pub = self.raw_publisher("prealignment")
         self.pub_status = self.raw_publisher("status")
         self.raw_subscription("imu", self.on_imu, qos=qos_sensor())
@@ -42,7 +44,9 @@ class PrealignmentNode(TlsNode):
 
     def on_imu(self, m):
         a, g = m.linear_acceleration, m.angular_velocity
-        self.filter.add_imu(M.stamp_ns(m.header), np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z]))
+        t, gyro, acc = M.stamp_ns(m.header), np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z])
+        self.filter.add_imu(t, gyro, acc)
+        self.stillness.add(t, gyro, acc)
 
     def on_mag(self, m):
         b = m.magnetic_field
@@ -88,7 +92,7 @@ class PrealignmentNode(TlsNode):
                 break  # keep arrival order
             del self.pending[index]
             try:
-                prior = self.filter.prior_for_scan(index, stamp)
+                prior = self.filter.prior_for_scan(index, stamp, self.stillness.still_end(stamp))
             except Exception as e:
                 self.get_logger().error(f"{scan_id(index)}: prior failed: {type(e).__name__}: {e}")
                 self.pub_status(M.diagnostic_array(stamp, [status_record(
