@@ -418,7 +418,7 @@ def two_rooms(people_per_scan: int = 1) -> Scene:
          SetupSpec(8.0, 2.4, 170), SetupSpec(9.6, 2.6, 260, note="0.9 m from steel shelf"),
          SetupSpec(11.3, 2.0, 330, note="exit doorway"),
          SetupSpec(14.0, 2.0, 80, sky_open=True, rtk=True, note="outdoors east"),
-         SetupSpec(5.5, -4.0, 140, sky_open=True, rtk=True, note="outdoors south")]
+         SetupSpec(13.5, -2.0, 140, sky_open=True, rtk=True, note="outdoors south-east corner")]
     free = [(0.4, 0.4, 5.6, 4.6), (6.5, 0.4, 10.8, 3.6), (-10, -8, 19, -1.5), (-10, 6, 19, 12)]
     return Scene("two_rooms", P, S, cps, sky_open=False, rtk=False, free_areas=free,
                  people_per_scan=people_per_scan, description=_doc(two_rooms))

@@ -23,7 +23,7 @@ setups:
 - {x: 9.6, y: 2.6, yaw_deg: 260.0, note: 0.9 m from steel shelf}
 - {x: 11.3, y: 2.0, yaw_deg: 330.0, note: exit doorway}
 - {x: 14.0, y: 2.0, yaw_deg: 80.0, sky_open: true, rtk: true, note: outdoors east}
-- {x: 5.5, y: -4.0, yaw_deg: 140.0, sky_open: true, rtk: true, note: outdoors south}
+- {x: 13.5, y: -2.0, yaw_deg: 140.0, sky_open: true, rtk: true, note: outdoors south-east corner}
 control_points:
 - name: T1
   xyz: [2.9, 4.999, 1.6]
