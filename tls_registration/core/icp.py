@@ -19,8 +19,8 @@ in the project's parent-frame convention (``R <- Exp(dphi) R, t <- t + dt``, see
 Geman-McClure kernel ``w = (k^2 / (k^2 + r^2))^2`` with ``k = kernel_sigmas x 1.4826 MAD(r)`` (never
 below half the noise level), so the kernel anneals as the residuals shrink.  Correspondences are the
 nearest plane centroid within a distance that shrinks from ``max_correspondence_distance`` towards
-``1.5 x voxel`` + a few kernel scales, and whose normal agrees with the sample's normal (|cos| >=
-``normal_cos_min``).  A tiny Levenberg damping keeps undetermined directions (a flat floor's x, y,
+``1.5 x voxel`` + a few kernel scales, and whose normal agrees with the sample's normal (cos >=
+``normal_cos_min``; normals are oriented towards their scanner, so the far face of a thin wall is no match).  A tiny Levenberg damping keeps undetermined directions (a flat floor's x, y,
 yaw) at their start values instead of letting them wander.  Two stages: coarse (voxel x
 ``coarse_factor``, wide distance) then fine.
 
@@ -87,7 +87,8 @@ class ICPConfig:
     max_samples: source samples used (random subset of the planar source voxels).
     min_target_points, max_planarity: a target voxel becomes a plane with >= this many points and
         surface variation <= this.  min_source_points, max_source_planarity: same for samples.
-    normal_cos_min: minimum |cos| between sample and plane normals of a correspondence.
+    normal_cos_min: minimum cos between the (scanner-oriented) sample and plane normals of a
+        correspondence; opposite normals (the far face of a thin wall) never match.
     kernel_sigmas: Geman-McClure scale in robust sigmas (1.4826 MAD).
     tol_translation_m, tol_rotation_rad: convergence when a step is below both.
     correlation_length: cell size (m) for the effective number of independent observations.
@@ -251,7 +252,8 @@ class ReferenceModel:
         if config is not None:
             voxel_size = config.voxel_size
         pts = np.asarray(points, dtype=np.float64)
-        return cls.from_voxels(reduce(pts, voxel_size), sensor_origin=sensor_origin, coarse_factor=coarse_factor,
+        vp = np.zeros(3) if sensor_origin is None else np.asarray(sensor_origin, float)
+        return cls.from_voxels(reduce(pts, voxel_size, viewpoint=vp), sensor_origin=sensor_origin, coarse_factor=coarse_factor,
                                min_points=min_points, max_planarity=max_planarity, config=config,
                                free_space_points=pts)
 
@@ -374,7 +376,8 @@ def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: IC
     nt = L.normals[jj]
     r = np.einsum("ij,ij->i", nt, q - L.centroids[jj])
     ns = S.n @ R.T
-    ok &= np.abs(np.einsum("ij,ij->i", nt, ns)) >= cfg.normal_cos_min
+    # oriented normals (towards each scanner): the two faces of a thin wall never match
+    ok &= np.einsum("ij,ij->i", nt, ns) >= cfg.normal_cos_min
     ok &= np.abs(r) <= dmax
     if ok.sum() >= 6:
         ro = r[ok]
@@ -505,7 +508,8 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
     convention); enables the prior-consistency test.  Returns a :class:`RegistrationResult`; never
     raises on bad data (a failure is a rejected result with reasons).
     """
-    return register_voxels(reduce(np.asarray(source_points, float), target.voxel_size), target, T_init,
+    return register_voxels(reduce(np.asarray(source_points, float), target.voxel_size, viewpoint=np.zeros(3)),
+                           target, T_init,
                            config, prior_cov)
 
 

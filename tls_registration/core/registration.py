@@ -153,7 +153,7 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
               "rms_mm": f"{1000 * r.rms_m:.3f}", "iterations": r.iterations, "converged": r.converged,
               "sigma_xyz_mm": " ".join(f"{1000 * x:.3f}" for x in s[:3]),
               "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
-              "covariance_inflation": f"{r.inflation:.2f}", "icp_s": f"{r.time_s:.3f}"}
+              "covariance_inflation": f"{r.inflation:.2f}"}
     for k, w in enumerate(r.weak_directions):
         values[f"weak_direction_{k}"] = w["text"]
     reason = "; ".join(r.reasons) if r.reasons else (

@@ -116,7 +116,7 @@ class VoxelCloud:
     keys: int64 packed cell keys.  centroids: (M, 3) mean of the points.  counts: (M,) points per voxel.
     covariances: (M, 3, 3) point covariance (population, /n).  eigenvalues: (M, 3) ascending.
     normals: (M, 3) unit eigenvector of the smallest eigenvalue (sign: towards ``viewpoint`` if one was
-    given, else arbitrary).  planarity: (M,) lambda_min / sum(lambda) (0 = planar; NaN-free, 1/3 for
+    given, else arbitrary; coarser levels keep that orientation).  planarity: (M,) lambda_min / sum(lambda) (0 = planar; NaN-free, 1/3 for
     voxels with fewer than 3 points, which have no defined normal).
     """
 
@@ -128,6 +128,7 @@ class VoxelCloud:
     eigenvalues: np.ndarray
     normals: np.ndarray
     planarity: np.ndarray
+    viewpoint: np.ndarray | None = None   # the scanner origin the normals face (kept by coarsen)
 
     def __len__(self) -> int:
         return int(len(self.keys))
@@ -136,7 +137,7 @@ class VoxelCloud:
         """The voxels where ``mask`` is true."""
         return VoxelCloud(self.voxel_size, self.keys[mask], self.centroids[mask], self.counts[mask],
                           self.covariances[mask], self.eigenvalues[mask], self.normals[mask],
-                          self.planarity[mask])
+                          self.planarity[mask], self.viewpoint)
 
     def coarsen(self, factor: int) -> "VoxelCloud":
         """The same cloud at voxel size ``factor x voxel_size`` (integer factor), merged from the voxel
@@ -166,10 +167,14 @@ class VoxelCloud:
         cnt = counts.astype(np.int64)
         centroids = unpack_keys(uk) * v + mean
         evals, normals = _sym3_eig_min(cov)
+        # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
+        # points the way of their count-weighted sum
+        if self.viewpoint is not None:
+            normals[np.einsum("ij,ij->i", normals, self.viewpoint - centroids) < 0] *= -1.0
         tot = evals.sum(axis=1)
         planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
         planarity[cnt < 3] = 1.0 / 3.0
-        return VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity)
+        return VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity, self.viewpoint)
 
     def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05) -> np.ndarray:
         """Mask of voxels that represent a plane well enough to serve as a point-to-plane target:
@@ -229,11 +234,12 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     tot = evals.sum(axis=1)
     planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     planarity[counts < 3] = 1.0 / 3.0
+    vp = None
     if viewpoint is not None:
         vp = np.asarray(viewpoint, float)
         flip = np.einsum("ij,ij->i", normals, vp - centroids) < 0
         normals[flip] *= -1.0
-    return VoxelCloud(v, ukeys, centroids, counts, cov, evals, normals, planarity)
+    return VoxelCloud(v, ukeys, centroids, counts, cov, evals, normals, planarity, vp)
 
 
 def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -40,4 +40,4 @@ def from_msg(msg, voxel_size: float) -> VoxelCloud:
     normals[flip] *= -1.0
     order = np.argsort(keys, kind="stable")
     return VoxelCloud(voxel_size, keys[order], c[order], counts[order], cov[order], evals[order],
-                      normals[order], planarity[order])
+                      normals[order], planarity[order], np.zeros(3))

@@ -1,0 +1,99 @@
+"""End to end over real DDS: the demo bag (plus a malformed scan) through the node graph as separate
+processes on this test's own ROS_DOMAIN_ID; the recorded MCAP is read back with rosbags."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tls_registration.core.evaluation import relative_errors
+from tls_registration.io import messages as M
+from tls_registration.io.bags import BagReader, BagWriter
+from tls_registration.sim.bag import read_truth
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO = REPO / "bags" / "demo_two_rooms.mcap"
+OUTPUTS = ["/tls/scans", "/tls/prealignment", "/tls/registrations", "/tls/scan_poses", "/tls/poses",
+           "/tls/map", "/tls/network/markers", "/tls/network/status"]
+
+
+def _malformed_cloud(stamp_ns):
+    """A PointCloud2 whose data is shorter than row_step says (valid CDR, invalid cloud)."""
+    m = M.pointcloud(stamp_ns, "riegl_vz_socs", np.zeros((1000, 3)))
+    m.data = m.data[: len(m.data) // 3]
+    return m
+
+
+@pytest.fixture(scope="module")
+def graph_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("e2e")
+    bag = tmp / "demo_plus_malformed.mcap"
+    scans = [m for m in BagReader(DEMO, ["/scanner/points"])]
+    t_bad = (scans[3].log_time_ns + scans[4].log_time_ns) // 2
+    with BagWriter(bag) as w:
+        injected = False
+        for m in BagReader(DEMO):
+            if not injected and m.log_time_ns > t_bad:
+                w.write_msg("/scanner/points", M.POINTCLOUD2, _malformed_cloud(t_bad - 10**9), t_bad)
+                injected = True
+            w.write(m.topic, m.msgtype, m.data, m.log_time_ns)
+    out = tmp / "run"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    domain = str(int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 100)
+    proc = subprocess.run([sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(bag), "--out", str(out),
+                           "--rate", "10", "--domain-id", domain, "--params", str(REPO / "config" / "small_interior.yaml")],
+                          env=env, capture_output=True, text=True, timeout=400)
+    return proc, out, bag
+
+
+def test_graph_exits_cleanly(graph_run):
+    proc, out, _ = graph_run
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    # every node was stopped with SIGINT and exited 0 within the launcher's 5 s grace period
+    stopped = [l for l in proc.stdout.splitlines() if l.startswith("stopped:")][-1]
+    for node in ("scan_ingest", "prealignment", "icp_registration", "block_adjuster", "mcap_recorder", "bag_player"):
+        assert f"{node} rc=0" in stopped
+
+
+def test_every_scan_has_a_status_and_the_malformed_one_failed(graph_run):
+    _, out, bag = graph_run
+    poses = json.loads((out / "poses.json").read_text())["scans"]
+    assert len(poses) == 11
+    assert all(s["status"] != "pending" and s["reason"] for s in poses)
+    bad = poses[4]
+    assert bad["status"] == "failed" and "malformed PointCloud2" in bad["reason"], bad
+    assert poses[5]["status"] in ("registered", "flagged"), poses[5]   # the next scan is still registered
+
+
+def test_registered_scans_match_ground_truth(graph_run):
+    _, out, bag = graph_run
+    poses = json.loads((out / "poses.json").read_text())["scans"]
+    truth_by_stamp = {}
+    for m in BagReader(bag, ["/ground_truth/scan_poses"]):
+        stamp, _, _, T, _ = M.read_odometry(m.decode())
+        truth_by_stamp[stamp] = T
+    est = {s["stamp_ns"]: np.array(s["T_project_scan"]) for s in poses if s["status"] in ("registered", "flagged")}
+    assert len(est) >= 9
+    errs = relative_errors(est, truth_by_stamp)
+    t = np.array([e[0] for e in errs.values()])
+    r = np.array([e[1] for e in errs.values()])
+    assert np.sqrt(np.mean(t ** 2)) <= 0.005 and np.sqrt(np.mean(r ** 2)) <= 0.02, (t, r)
+
+
+def test_recorded_mcap_holds_every_output_topic(graph_run):
+    from rosbags.highlevel import AnyReader
+    _, out, _ = graph_run
+    poses = json.loads((out / "poses.json").read_text())["scans"]
+    registered = {s["id"] for s in poses if s["status"] in ("registered", "flagged")}
+    with AnyReader([out / "session.mcap"]) as r:
+        topics = {c.topic for c in r.connections}
+        for t in OUTPUTS:
+            assert t in topics, t
+        sp = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(
+            connections=[c for c in r.connections if c.topic == "/tls/scan_poses"])]
+    final = [m.child_frame_id for m in sp[-len(registered):]]
+    assert sorted(final) == sorted(registered)      # the final adjustment: one message per scan
+    assert all(m.header.frame_id == "project" for m in sp)
