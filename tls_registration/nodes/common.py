@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
 from typing import Callable
 
@@ -110,24 +111,40 @@ class TlsNode(Node):
 
 
 def run(node_factory: Callable[[], Node], args=None) -> int:
-    """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGTERM."""
-    rclpy.init(args=args if args is not None else sys.argv)
+    """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGINT / SIGTERM.
+
+    rclpy's own signal handlers are not used: ours only set a flag, the executor spins in short
+    slices and the node is shut down between callbacks (never in the middle of one), so a node that
+    is busy with a scan still exits 0 within a second or two.
+    """
+    import threading
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor = SingleThreadedExecutor()
     try:
         node = node_factory()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
-            try:
-                node.close()  # type: ignore[attr-defined]
-            except AttributeError:
-                pass
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            executor.remove_node(node)
             node.destroy_node()
+        executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
     return 0
-
 
 def params_dict(node: Node) -> dict:
     """All parameters of a node (from --params-file / -p) as a nested dict."""
