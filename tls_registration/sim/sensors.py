@@ -76,7 +76,8 @@ DEFAULT_SENSOR_CONFIG: dict = {
 
 
 def _min_jerk(tau: np.ndarray) -> np.ndarray:
-    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
+    """Minimum-jerk profile 0 -> 1, clipped to [0, 1] (rounding gave 1 + 1e-15, which Slerp refuses)."""
+    return np.clip(tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2), 0.0, 1.0)
 
 
 def _bump(tau: np.ndarray) -> np.ndarray:

@@ -1,0 +1,127 @@
+"""Benchmark suite: fixed simulated campaigns through `tls-registration process`, against ground truth.
+
+    .venv/bin/python bench/run_campaigns.py [--quick] [--only NAME ...] [--out out/bench] [--markdown FILE]
+
+For every campaign (scene, seed and points per scan fixed): simulate the bag, run the offline command in
+a fresh process (peak memory = that process's max RSS), evaluate the poses against the truth (datum-free,
+relative to the first scan) and print one markdown table row: scans, registered, RMS / max translation
+and rotation error, per-scan latency (ingest + prior + ICP + adjustment) median / max, peak memory.
+The scaled campaigns (50 and 200 setups) also give the per-scan cost at the 10th and the last scan.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+CONFIG = REPO / "config"
+
+#: name, scene, seed, points per scan, params preset
+CAMPAIGNS = [
+    ("two_rooms", "two_rooms", 7, 100_000, "small_interior"),
+    ("small_interior", "small_interior", 3, 100_000, "small_interior"),
+    ("large_hall", "large_hall", 3, 150_000, "large_interior"),
+    ("corridor", "corridor", 3, 100_000, "small_interior"),
+    ("courtyard", "courtyard", 3, 150_000, "urban_outdoor"),
+    ("sparse_outdoor", "sparse_outdoor", 3, 150_000, "urban_outdoor"),
+    ("targets", "targets", 3, 100_000, "small_interior"),
+    ("loop_block", "loop_block", 3, 100_000, "urban_outdoor"),
+    ("interior_50", "interior_50", 1, 60_000, "small_interior"),
+    ("interior_200", "interior_200", 1, 40_000, "small_interior"),
+]
+
+_RUN = """
+import json, resource, sys
+from tls_registration.core.pipeline import process_bag
+s = process_bag(sys.argv[1], sys.argv[2], params_file=sys.argv[3], progress=False)
+s["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+print(json.dumps(s))
+"""
+
+
+def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
+    from tls_registration.core.evaluation import evaluate
+    from tls_registration.io.results import read_poses
+    from tls_registration.sim.bag import read_truth, write_campaign_bag
+    from tls_registration.sim.campaign import simulate_campaign
+    bag = out / f"{name}.mcap"
+    t0 = time.perf_counter()
+    camp = simulate_campaign(scene, seed=seed, points_per_scan=pps)
+    write_campaign_bag(camp, bag)
+    t_sim = time.perf_counter() - t0
+    res_dir = out / name
+    p = subprocess.run([sys.executable, "-c", _RUN, str(bag), str(res_dir), str(CONFIG / f"{preset}.yaml")],
+                       capture_output=True, text=True)
+    if p.returncode != 0:
+        raise RuntimeError(f"{name}: process failed:\n{p.stderr[-3000:]}")
+    s = json.loads(p.stdout.strip().splitlines()[-1])
+    rows, summ = evaluate(read_poses(res_dir / "poses.json")["scans"], read_truth(bag))
+    tim = json.loads((res_dir / "timing.json").read_text())["scans"]
+    tot = [t["total_s"] for t in tim]
+    growth = None
+    if len(tim) >= 50:
+        def cost(k):  # mean of 5 scans around k (ICP + adjustment, the parts that grow with the network)
+            w = tim[max(0, k - 2):k + 3]
+            return sum(t["icp_s"] + t["adjust_s"] for t in w) / len(w)
+        growth = {"cost_10_s": cost(10), "cost_last_s": cost(len(tim) - 3)}
+    return {"name": name, "scene": scene, "seed": seed, "points_per_scan": pps, "preset": preset,
+            "scans": summ["scans"], "registered": summ["registered"],
+            "rms_t_mm": summ["rms_translation_mm"], "max_t_mm": summ["max_translation_mm"],
+            "rms_r_deg": summ["rms_rotation_deg"], "max_r_deg": summ["max_rotation_deg"],
+            "lat_median_s": sorted(tot)[len(tot) // 2], "lat_max_s": max(tot),
+            "peak_rss_mb": s["peak_rss_mb"], "sim_s": t_sim, "process_s": s["seconds"], "growth": growth,
+            "failed": [(r.id, r.status) for r in rows if r.status == "failed"]}
+
+
+def fmt(v, f):
+    return "-" if v is None else format(v, f)
+
+
+def table(results: list[dict]) -> str:
+    lines = ["| campaign | preset | pts/scan | scans | registered | RMS dt [mm] | max dt [mm] | RMS drot [deg] | "
+             "max drot [deg] | latency median / max [s] | peak RSS [MB] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        lines.append(f"| {r['name']} | {r['preset']} | {r['points_per_scan']:,} | {r['scans']} | {r['registered']} | "
+                     f"{fmt(r['rms_t_mm'], '.2f')} | {fmt(r['max_t_mm'], '.2f')} | {fmt(r['rms_r_deg'], '.4f')} | "
+                     f"{fmt(r['max_r_deg'], '.4f')} | {r['lat_median_s']:.2f} / {r['lat_max_s']:.2f} | "
+                     f"{r['peak_rss_mb']:.0f} |")
+    g = [r for r in results if r["growth"]]
+    if g:
+        lines += ["", "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio |",
+                  "|---|---|---|---|"]
+        for r in g:
+            a, b = r["growth"]["cost_10_s"], r["growth"]["cost_last_s"]
+            lines.append(f"| {r['name']} | {a:.2f} | {b:.2f} | {b / a:.2f} |")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--out", default=str(REPO / "out" / "bench"))
+    ap.add_argument("--only", nargs="*")
+    ap.add_argument("--json")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for c in CAMPAIGNS:
+        if a.only and c[0] not in a.only:
+            continue
+        t = time.perf_counter()
+        r = run_one(*c, out)
+        results.append(r)
+        print(f"{c[0]}: {r['registered']}/{r['scans']} registered, RMS {fmt(r['rms_t_mm'], '.2f')} mm / "
+              f"{fmt(r['rms_r_deg'], '.4f')} deg, failed {r['failed']} ({time.perf_counter() - t:.0f} s)",
+              file=sys.stderr, flush=True)
+    print(table(results))
+    if a.json:
+        Path(a.json).write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
