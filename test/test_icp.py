@@ -212,11 +212,15 @@ def test_repetitive_corridor_wrong_start_rejected():
     assert not res.accepted
 
 
-def test_prior_disagreement_flagged(room_pair):
+def test_prior_disagreement_rejected_or_flagged(room_pair):
     A, B, T_true = room_pair
-    cfg = ICPConfig()
     T0 = perturb(T_true, 0.3, 3.0, seed=5)
     tight = np.diag([0.01 ** 2] * 3 + [np.radians(0.1) ** 2] * 3)   # prior claims 1 cm / 0.1 deg
+    cfg = ICPConfig()                                                # default: the prior is trusted
+    res = register(B, ReferenceModel.build(A, config=cfg), T0, cfg, prior_cov=tight)
+    assert res.status == "rejected" and not res.accepted
+    assert any("disagrees with the prior" in r for r in res.reasons)
+    cfg = ICPConfig(prior_reject=False)
     res = register(B, ReferenceModel.build(A, config=cfg), T0, cfg, prior_cov=tight)
     assert res.status == "flagged" and res.accepted
     assert any("disagrees with the prior" in r for r in res.reasons)

@@ -94,6 +94,8 @@ class ICPConfig:
     correlation_length: cell size (m) for the effective number of independent observations.
     min_correspondences, min_overlap, max_rms_factor, max_freespace_fraction, freespace_margin_m,
         prior_chi2: failure thresholds (see module docstring).
+    prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
+        the prior's covariance is honest, so the ICP slid into a wrong minimum) or only flagged.
     perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
     weak_ratio, weak_min_sigma_m: weak-direction test.
     seed: random seed of the sample subset and the perturbations.
@@ -117,11 +119,12 @@ class ICPConfig:
     tol_rotation_rad: float = 5e-6
     correlation_length: float = 0.5
     min_correspondences: int = 100
-    min_overlap: float = 0.2
+    min_overlap: float = 0.1
     max_rms_factor: float = 3.0
     max_freespace_fraction: float = 0.05
     freespace_margin_m: float = 0.15
     prior_chi2: float = CHI2_6DOF_999
+    prior_reject: bool = True
     perturb_check: bool = False
     perturb_translation_m: float = 0.03
     perturb_rotation_deg: float = 0.5
@@ -351,9 +354,44 @@ def _samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, 
              parent: bool) -> _Samples:
     c, n = _planes(vc, min_points, max_planarity, parent)
     if max_n and len(c) > max_n:
-        idx = np.sort(rng.choice(len(c), max_n, replace=False))
+        idx = _normal_space_sample(n, max_n, rng)
         c, n = c[idx], n[idx]
     return _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n))
+
+
+def _normal_space_sample(n: np.ndarray, max_n: int, rng) -> np.ndarray:
+    """Normal-space sampling (Rusinkiewicz & Levoy 2001): the samples are shared equally between
+    normal-direction buckets (12 azimuth x 6 elevation sectors of the unit sphere), so that the few
+    planes that fix a weak direction (the far walls of a hall, the end walls of a corridor) are not
+    drowned by the floor and the ceiling. Sorted indices; deterministic for the rng."""
+    az = np.arctan2(n[:, 1], n[:, 0])
+    el = np.arcsin(np.clip(n[:, 2], -1.0, 1.0))
+    b = (np.clip(((az + np.pi) / (2 * np.pi) * 12).astype(int), 0, 11) * 6
+         + np.clip(((el + np.pi / 2) / np.pi * 6).astype(int), 0, 5))
+    order = np.argsort(b, kind="stable")
+    counts = np.bincount(b, minlength=72)
+    starts = np.r_[0, np.cumsum(counts)[:-1]]
+    # water-filling: every bucket gets min(its size, level); the level uses up max_n
+    sizes = np.sort(counts[counts > 0])
+    left, k_left, level = max_n, len(sizes), 0
+    for sz in sizes:
+        share = left / k_left
+        if sz <= share:
+            left -= sz
+            k_left -= 1
+        else:
+            level = int(share)
+            break
+    else:
+        level = int(sizes[-1])
+    out = []
+    for k in np.flatnonzero(counts):
+        members = order[starts[k]:starts[k] + counts[k]]
+        if counts[k] <= level:
+            out.append(members)
+        else:
+            out.append(rng.choice(members, level, replace=False))
+    return np.sort(np.concatenate(out))
 
 
 @dataclass
@@ -609,7 +647,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
         except np.linalg.LinAlgError:
             chi2 = float(d @ np.linalg.pinv(Sig) @ d)
         if chi2 > cfg.prior_chi2:
-            reasons_flag.append(
+            (reasons_rej if cfg.prior_reject else reasons_flag).append(
                 f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f} (6 dof, p=0.999); "
                 f"moved {np.linalg.norm(d[:3]) * 1e3:.0f} mm and {np.degrees(np.linalg.norm(d[3:])):.2f} deg "
                 f"from the start")

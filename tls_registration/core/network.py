@@ -91,6 +91,13 @@ class Network:
         s = self.scans.setdefault(index, ScanState(index, stamp_ns))
         s.status, s.reason, s.stage_failed = "failed", reason, True
 
+    def unregistered(self, index: int, stamp_ns: int, reason: str):
+        """The ICP stage could not register this scan now. Unlike a stage failure this is not final:
+        a later scan that registers to both it and the network brings it in."""
+        s = self.scans.setdefault(index, ScanState(index, stamp_ns))
+        s.status, s.reason, s.stage_failed = "failed", f"not registered: {reason}", False
+        s.notes = [reason]
+
     def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray):
         """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined."""
         var = 0.5 * (cov[3, 3] + cov[4, 4])
@@ -124,6 +131,13 @@ class Network:
             if T_b_initial is not None and b not in self.ba.poses:
                 self.ba.add_scan(b, T_b_initial)
         return reg
+
+    def _in_registrations(self) -> set[int]:
+        out = {self.datum_scan} if self.datum_scan is not None else set()
+        for r in self.regs:
+            if r.status not in ("rejected", "removed"):
+                out.update((r.a, r.b))
+        return out
 
     # ------------------------------------------------------------ adjusting
     def adjust(self) -> NetworkState:
@@ -166,7 +180,7 @@ class Network:
         for s in self.scans.values():
             if s.stage_failed:
                 continue
-            if res is None or s.index not in res.poses:
+            if res is None or s.index not in res.poses or s.index not in self._in_registrations():
                 if s.index == self.datum_scan:
                     s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
                     s.covariance = np.zeros((6, 6))
@@ -181,7 +195,8 @@ class Network:
                 s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
             notes = []
             if s.index in unconn and s.index != self.datum_scan:
-                s.status, s.reason = "failed", "not registered: " + unconn[s.index]["reason"]
+                why = unconn[s.index]["reason"]
+                s.status, s.reason = "failed", "not registered: " + why + ("; " + s.notes[0] if s.notes else "")
                 s.T = None
                 continue
             if s.index in dead and s.index != self.datum_scan:

@@ -156,7 +156,7 @@ class Session:
         for s in self.state.scans:
             if s.T is not None and s.status in ("registered", "flagged"):
                 if s.index in self.registration.voxels:
-                    self.registration.set_pose(s.index, s.T)
+                    self.registration.anchor(s.index, s.T)
                 self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None else np.zeros((6, 6)))
         outs += self.network_outputs(scan.stamp_ns)
         return outs
@@ -182,11 +182,11 @@ class Session:
                                    M.odometry(stamp_ns, scan_id(p.a), sid, p.result.T, p.result.covariance)))
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
-        if outcome.accepted:
-            self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
-        else:
-            self.network.fail_scan(outcome.index, stamp_ns, outcome.reason)
-            records.append(status_record(sid, "failed", outcome.reason, "icp_registration", stamp_ns))
+        self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+        if not outcome.accepted:
+            self.network.unregistered(outcome.index, stamp_ns, outcome.reason)
+            records.append(status_record(sid, "failed", outcome.reason, "icp_registration", stamp_ns,
+                                         {"role": "unregistered"}))
         outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, M.diagnostic_array(stamp_ns, records)))
         return outs
 

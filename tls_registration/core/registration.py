@@ -12,7 +12,7 @@ Only accepted registrations enter the network; a rejected one is reported and ne
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -85,6 +85,7 @@ class RegistrationStage:
         self.refs: dict[int, _Ref] = {}
         self.voxels: dict[int, VoxelCloud] = {}
         self.poses: dict[int, np.ndarray] = {}
+        self.islands: set[int] = set()     # placed by their prior only, not (yet) in the network
 
     # ------------------------------------------------------------ the registered scans
     def add_scan(self, index: int, fine: VoxelCloud):
@@ -99,6 +100,19 @@ class RegistrationStage:
             model = icp.ReferenceModel.from_voxels(fine, config=self.config)
             self.refs[index] = _Ref(model, np.empty(0, np.int64))
         self.refs[index].keys_project = overlap.scan_keys(fine.centroids, self.poses[index], self.overlap_voxel, presample=0)
+
+    def _config_for_prior(self, fine: VoxelCloud, prior_cov: np.ndarray) -> icp.ICPConfig:
+        """The coarse stage's first correspondence distance follows the prior's uncertainty (3 sigma of
+        position plus rotation x the scan's 90th-percentile range), never above the configured value: a
+        wide search around a good prior only invites wrong partners (columns, repeated facades)."""
+        C = np.where(np.isfinite(prior_cov), prior_cov, 1e12)
+        s_t = float(np.sqrt(max(np.linalg.eigvalsh(C[:3, :3]).max(), 0.0)))
+        s_r = float(np.sqrt(max(np.linalg.eigvalsh(C[3:, 3:]).max(), 0.0)))
+        r90 = float(np.percentile(np.linalg.norm(fine.centroids, axis=1), 90)) if len(fine) else 10.0
+        reach = 3.0 * (s_t + s_r * r90)
+        lo = 4.0 * self.config.voxel_size
+        d = float(np.clip(reach, lo, self.config.coarse_max_distance))
+        return replace(self.config, coarse_max_distance=d)
 
     # ------------------------------------------------------------ a new scan
     def register(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray) -> RegistrationOutcome:
@@ -121,7 +135,9 @@ class RegistrationStage:
         if not chosen:
             out.reason = (f"no registered scan overlaps the prior position (best shared fraction "
                           f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
+            self._island(index, T_prior)
             return out
+        cfg = self._config_for_prior(fine, prior_cov)
         for a in chosen:
             # the best max_neighbours by overlap; further down the list only while fewer than
             # min_accepted registrations were accepted (a second connection gives redundancy)
@@ -131,17 +147,34 @@ class RegistrationStage:
             T_a = self.poses[a]
             T_init = inv(T_a) @ T_prior
             cov_rel = rotate_cov(prior_cov, T_a[:3, :3].T)
-            res = icp.register_voxels(fine, self.refs[a].model, T_init, self.config, prior_cov=cov_rel)
+            res = icp.register_voxels(fine, self.refs[a].model, T_init, cfg, prior_cov=cov_rel)
             out.pairs.append(PairwiseRegistration(a, index, res))
         acc = out.accepted
         if acc:
-            best = min(acc, key=lambda p: np.trace(p.result.covariance[:3, :3]))
+            # the pose estimate comes from the best anchored neighbour (an island's pose is only a prior)
+            anchored = [p for p in acc if p.a not in self.islands] or acc
+            best = min(anchored, key=lambda p: np.trace(p.result.covariance[:3, :3]))
             out.T_project_scan = self.poses[best.a] @ best.result.T
             self.set_pose(index, out.T_project_scan)   # usable for the next scan before the adjustment
+            if all(p.a in self.islands for p in acc):
+                self.islands.add(index)
         else:
             out.reason = "no registration accepted: " + "; ".join(
                 f"against scan_{p.a:04d}: {', '.join(p.result.reasons) or p.result.status}" for p in out.pairs)
+            self._island(index, T_prior)
         return out
+
+    def _island(self, index: int, T_prior: np.ndarray):
+        """A scan that could not be registered stays available, placed by its prior: later scans may
+        register to it, and once one of them also registers to the network, the block adjustment
+        connects it (a scan is never lost because the one before it failed)."""
+        self.set_pose(index, T_prior)
+        self.islands.add(index)
+
+    def anchor(self, index: int, T_project_scan: np.ndarray):
+        """The block adjustment placed this scan in the network (it is no island any more)."""
+        self.islands.discard(index)
+        self.set_pose(index, T_project_scan)
 
 
 def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:

@@ -40,6 +40,7 @@ class BlockAdjusterNode(TlsNode):
         self.datum_pending: int | None = None
         self.entered: set[str] = set()
         self.inclination_added: set[int] = set()
+        self.unregistered: set[int] = set()
         self.dirty = False
         self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map", "markers")}
         self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_events(1000))
@@ -78,7 +79,11 @@ class BlockAdjusterNode(TlsNode):
                 self.records[name] = rec
             elif v.get("status") == "failed":
                 index = int(name.split("_")[-1])
-                self.session.network.fail_scan(index, int(v.get("stamp_ns", 0)), v.get("reason", rec["message"]))
+                if v.get("role") == "unregistered":   # may still be connected by a later scan
+                    self.session.network.unregistered(index, int(v.get("stamp_ns", 0)), v.get("reason", ""))
+                    self.unregistered.add(index)
+                else:
+                    self.session.network.fail_scan(index, int(v.get("stamp_ns", 0)), v.get("reason", rec["message"]))
             elif v.get("role") == "datum":
                 self.datum_pending = int(name.split("_")[-1])
             self.dirty = True
@@ -111,6 +116,12 @@ class BlockAdjusterNode(TlsNode):
             else:
                 continue
             self.entered.add(name)
+        # every scan with a prior carries its inclination (islands too: a later scan may connect them)
+        for b in sorted(self.unregistered - self.inclination_added):
+            if b in self.priors:
+                _, Tp, Cp = self.priors[b]
+                net.add_inclination(b, Tp, Cp)
+                self.inclination_added.add(b)
 
     def tick(self):
         if not self.dirty:

@@ -50,7 +50,7 @@ class IcpRegistrationNode(TlsNode):
         _, _, child, T, _ = M.read_odometry(m)
         index = int(child.split("_")[-1])
         if index in self.stage.voxels:
-            self.stage.set_pose(index, T)
+            self.stage.anchor(index, T)
 
     def step(self):
         """Register every scan that has both its cloud and its prior, in index order."""
@@ -77,7 +77,8 @@ class IcpRegistrationNode(TlsNode):
                     self.pub_reg(M.odometry(stamp, scan_id(p.a), scan_id(index), p.result.T, p.result.covariance))
                 self.get_logger().info(f"{p.name}: {p.result.summary()}")
             if not outcome.datum and not outcome.accepted:
-                records.append(status_record(scan_id(index), "failed", outcome.reason, "icp_registration", stamp))
+                records.append(status_record(scan_id(index), "failed", outcome.reason, "icp_registration", stamp,
+                                             {"role": "unregistered"}))
             self.pub_status(M.diagnostic_array(stamp, records))
 
 
