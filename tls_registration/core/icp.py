@@ -440,11 +440,16 @@ def _normal_eq(c: _Corr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: float, iters: int,
-                  cfg: ICPConfig) -> tuple[np.ndarray, int, bool, float, float]:
-    """Returns T, iterations, converged, final dmax, final kernel scale."""
+                  cfg: ICPConfig, k0: float | None = None) -> tuple[np.ndarray, int, bool, float, float]:
+    """Returns T, iterations, converged, final dmax, final kernel scale.
+
+    The robust kernel starts wide (``k0``, default half the first search distance) and shrinks at most
+    by half per iteration towards its MAD-based value: a kernel scaled from the start by the MAD of the
+    well-determined majority would down-weight as outliers exactly the few planes that fix a weak
+    direction (the end walls of a corridor), and the solution would stay where the prior put it."""
     T = T.copy()
     dmax = d0
-    k = None
+    k = 0.5 * d0 if k0 is None else k0
     converged = False
     it = 0
     for it in range(1, iters + 1):
@@ -475,14 +480,16 @@ def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, 
            cfg: ICPConfig):
     T = np.asarray(T0, float).copy()
     iters = 0
+    k0 = None
     if S_coarse is not None and target.coarse is not None:
         vc = target.coarse.voxel_size
-        T, n, _, _, _ = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
-                                      cfg.coarse_iterations, cfg)
+        T, n, _, _, k0 = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
+                                       cfg.coarse_iterations, cfg)
         iters += n
     v = target.voxel_size
     T, n, conv, dmax, k = _gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
-                                        1.5 * v, cfg.max_iterations, cfg)
+                                        1.5 * v, cfg.max_iterations, cfg,
+                                        k0=None)
     return T, iters + n, conv, dmax, k
 
 

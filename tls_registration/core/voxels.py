@@ -176,14 +176,23 @@ class VoxelCloud:
         planarity[cnt < 3] = 1.0 / 3.0
         return VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity, self.viewpoint)
 
-    def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05) -> np.ndarray:
+    def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05,
+               min_incidence_cos: float = 0.1) -> np.ndarray:
         """Mask of voxels that represent a plane well enough to serve as a point-to-plane target:
         enough points, thin (planarity <= max_planarity) and two-dimensional (middle eigenvalue >=
         ``min_spread`` x largest: points along one scan line are thin too, but their normal is
-        undetermined about the line)."""
+        undetermined about the line). With a viewpoint, the line of sight must not lie in the plane
+        (|cos incidence| >= ``min_incidence_cos``, i.e. incidence below about 84 deg): a sparse vertical
+        scan profile crossing a corner puts its points in one plane through the scanner - a "plane"
+        that is no surface - and a surface seen that grazingly is too noisy to use anyway."""
         ev = self.eigenvalues
-        return ((self.counts >= min_count) & (self.planarity <= max_planarity)
-                & (ev[:, 1] >= min_spread * ev[:, 2]))
+        ok = ((self.counts >= min_count) & (self.planarity <= max_planarity)
+              & (ev[:, 1] >= min_spread * ev[:, 2]))
+        if self.viewpoint is not None and min_incidence_cos > 0:
+            los = self.centroids - self.viewpoint
+            cos = np.abs(np.einsum("ij,ij->i", self.normals, los)) / np.maximum(np.linalg.norm(los, axis=1), 1e-9)
+            ok &= cos >= min_incidence_cos
+        return ok
 
 
 def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None) -> VoxelCloud:
