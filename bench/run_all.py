@@ -1,0 +1,75 @@
+"""Run every benchmark and write docs/BENCHMARKS.md with each command and what it printed.
+
+    make bench            # = .venv/bin/python bench/run_all.py [--only NAME ...]
+
+Each benchmark runs as its own process (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST); its stdout (markdown
+tables) goes into the file under the command that produced it, with the date and the machine's load.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+BENCHES = [
+    ("campaigns", "Registration of simulated campaigns against ground truth (issue 3)",
+     ["bench/run_campaigns.py"]),
+    ("simulator", "Simulator speed: 10 setups x 1 M rays (issue 3)", ["bench/bench_simulator.py"]),
+    ("icp", "Pairwise ICP: ~300k-point pairs, start 300 mm / 3 deg off (issue 5)", ["bench/bench_icp.py"]),
+    ("adjustment", "Block adjustment: loop closure and scale (issue 6)", ["bench/bench_adjustment.py"]),
+    ("prealignment", "Prealignment accuracy and covariance honesty, NEES (issue 4)",
+     ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"]),
+    ("filters", "Ingest filter precision / recall on simulated scans (issue 7)",
+     ["bench/filter_quality.py", "--source", "sim"]),
+]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--only", nargs="*")
+    ap.add_argument("--out", default=str(REPO / "docs" / "BENCHMARKS.md"))
+    a = ap.parse_args(argv)
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    out = Path(a.out)
+    sections = {}
+    if out.exists():   # keep the sections of benchmarks not re-run now
+        cur, buf = None, []
+        for line in out.read_text().splitlines():
+            if line.startswith("## ") and "<!-- bench:" in line:
+                if cur:
+                    sections[cur] = "\n".join(buf)
+                cur, buf = line.split("<!-- bench:")[1].split("-->")[0].strip(), [line]
+            elif cur:
+                buf.append(line)
+        if cur:
+            sections[cur] = "\n".join(buf)
+    for key, title, cmd in BENCHES:
+        if a.only and key not in a.only:
+            continue
+        print(f"running {key}: {' '.join(cmd)}", file=sys.stderr, flush=True)
+        load = os.getloadavg()[0]
+        t0 = datetime.datetime.now(datetime.timezone.utc)
+        p = subprocess.run([sys.executable, *cmd], cwd=REPO, env=env, capture_output=True, text=True)
+        dt = (datetime.datetime.now(datetime.timezone.utc) - t0).total_seconds()
+        body = p.stdout.strip() or "(no output)"
+        if p.returncode != 0:
+            body += f"\n\n(exit code {p.returncode})\n```\n{p.stderr[-2000:]}\n```"
+        sections[key] = (f"## {title} <!-- bench: {key} -->\n\n"
+                         f"Command: `.venv/bin/python {' '.join(cmd)}` - run {t0:%Y-%m-%d %H:%M} UTC, "
+                         f"{dt:.0f} s, load average at start {load:.1f} on {os.cpu_count()} cores.\n\n{body}\n")
+    head = ("# Benchmarks\n\nLatest figures, each under the command that produced it (`make bench` reruns all and "
+            f"rewrites this file). Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+            f"{platform.python_version()}. Simulated campaigns: see bench/run_campaigns.py for scenes, seeds and "
+            "points per scan; errors are datum-free (relative to the first scan).\n\n")
+    order = [k for k, _, _ in BENCHES]
+    out.write_text(head + "\n".join(sections[k] for k in order if k in sections) + "\n")
+    print(f"wrote {out}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
