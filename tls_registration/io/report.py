@@ -18,10 +18,17 @@ def _plan_png(session) -> str:
     from .outputs import accuracy_colour, redundancy_colour
     st = session.state
     fig, ax = plt.subplots(figsize=(8, 6), dpi=90)
-    for s in st.scans:
-        if s.T is not None and s.index in session.centroids and s.status in ("registered", "flagged"):
-            p = apply(s.T, session.centroids[s.index][::7])
-            ax.scatter(p[:, 0], p[:, 1], s=0.2, c="0.75", linewidths=0)
+    clouds = [apply(s.T, session.centroids[s.index][::3]) for s in st.scans
+              if s.T is not None and s.index in session.centroids and s.status in ("registered", "flagged")]
+    if clouds:
+        p = np.concatenate(clouds)
+        ax.scatter(p[:, 0], p[:, 1], s=0.15, c="0.7", linewidths=0)
+        # the extent of the bulk of the map and every scan (stray far returns do not shrink the picture)
+        pos = np.array([s.T[:3, 3] for s in st.scans if s.T is not None])
+        lo = np.minimum(np.percentile(p[:, :2], 1, axis=0), pos[:, :2].min(axis=0)) - 2.0
+        hi = np.maximum(np.percentile(p[:, :2], 99, axis=0), pos[:, :2].max(axis=0)) + 2.0
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
     by = {s.index: s for s in st.scans}
     for r in st.registrations:
         a, b = by.get(r.a), by.get(r.b)
