@@ -2,14 +2,27 @@
 
 Scan ids are given in arrival order (scan_0000, scan_0001, ...), also to scans that fail: a malformed
 message still gets an id and a failed status with the reason on /tls/network/status.
-Parameters: see config/*.yaml (``filters.*``, ``voxel_size`` / ``scene_preset``, ``max_points``).
+Parameters: see config/*.yaml (``filters.*``, ``voxel_size`` / ``scene_preset``, ``max_points``), and
+
+* ``chunk_timeout_s`` (10.0): a chunked scan (frame id ``<frame>#chunk=i/n``, see core/chunks.py)
+  whose chunks stop arriving this long fails with ``incomplete: k of n chunks``; it gets its id when it
+  is complete (or fails);
+* ``watch_dir`` (''): a folder whose scan files (E57, PTX, LAS/LAZ, PLY, PCD) are ingested as scans in
+  arrival order once they stop changing for ``watch_settle_s`` (2.0) s, polled every ``watch_period_s``
+  (0.5); ``watch_existing`` (true) also takes the files present at start. A file's pose is published
+  on /tls/manual_prealignment (frame id = scan id, sigma ``watch_prior_sigma_xyz_m`` /
+  ``watch_prior_sigma_rpy_deg``) before its scan; a file that cannot be read (truncated, corrupt) gets a
+  scan id and a failed status with the reason. ``watch_frame_id`` ('scanner') is the source frame.
 """
 from __future__ import annotations
 
+import time
+
+from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
 from ..core.ingest import ScanIngest
-from ..core.scan import Scan, scan_id, status_record
+from ..core.scan import scan_id, status_record
 from ..io import messages as M
-from ..io import pointcloud2, reduced
+from ..io import reduced
 from .common import TlsNode, params_dict, qos_events, run
 
 
@@ -20,8 +33,24 @@ class ScanIngestNode(TlsNode):
         self.next_index = 0
         self.pub_scans = self.raw_publisher("scans", qos=qos_events(10))
         self.pub_status = self.raw_publisher("status")
+        self.chunks = ChunkAssembler(timeout_s=float(self.param("chunk_timeout_s", 10.0)),
+                                     max_points=self.ingest.max_points)
+        self.watch_dir = str(self.param("watch_dir", ""))
+        self.watcher = None
+        if self.watch_dir:
+            from ..io.scan_sources import DEFAULT_SIGMA_RPY_DEG, DEFAULT_SIGMA_XYZ_M, DirWatcher
+            self.pub_manual = self.raw_publisher("manual")
+            self.watch_frame = str(self.param("watch_frame_id", "scanner"))
+            self.watch_sigma = (list(self.param("watch_prior_sigma_xyz_m", list(DEFAULT_SIGMA_XYZ_M))),
+                                list(self.param("watch_prior_sigma_rpy_deg", list(DEFAULT_SIGMA_RPY_DEG))))
+            self.watcher = DirWatcher(self.watch_dir, settle_s=float(self.param("watch_settle_s", 2.0)),
+                                      existing=bool(self.param("watch_existing", True)))
+            self.last_file_stamp = None
+            self.create_timer(float(self.param("watch_period_s", 0.5)), self.on_watch)
         self.raw_subscription("points", self.on_points, qos=qos_events(10))
-        self.get_logger().info(f"ingest ready: voxel {self.ingest.voxel_size} m")
+        self.create_timer(0.5, self.on_chunk_timer)
+        self.get_logger().info(f"ingest ready: voxel {self.ingest.voxel_size} m"
+                               + (f", watching {self.watch_dir}" if self.watch_dir else ""))
 
     def _new_index(self) -> int:
         i = self.next_index
@@ -38,32 +67,109 @@ class ScanIngestNode(TlsNode):
         rec = status_record(sid, status, reason, "scan_ingest", stamp, values)
         self.pub_status(M.diagnostic_array(self.get_clock().now().nanoseconds, [rec]))
 
+    # ------------------------------------------------------------ topic source (whole or chunked scans)
     def on_points(self, msg):
-        i = self._new_index()
         stamp = M.stamp_ns(msg.header)
         try:
-            self._ingest(i, stamp, msg)
+            info = parse_chunk_frame(msg.header.frame_id)
+        except ChunkError as e:
+            self._status(scan_id(self._new_index()), "failed", f"malformed PointCloud2: {e}", stamp)
+            return
+        if info is not None:
+            self._on_chunk(msg, stamp)
+            return
+        i = self._new_index()
+        self._guarded(i, stamp, lambda: self._ingest(i, stamp, msg))
+
+    def _guarded(self, i, stamp, fn):
+        try:
+            fn()
         except Exception as e:  # never lose a scan silently, never take the node down
             self.get_logger().error(f"{scan_id(i)}: {type(e).__name__}: {e}")
             self._status(scan_id(i), "failed", f"ingest error: {type(e).__name__}: {e}", stamp)
 
-    def _ingest(self, i, stamp, msg):
-        try:
-            pts, attrs, grid = pointcloud2.decode(msg)
-        except pointcloud2.PointCloudError as e:
-            self._status(scan_id(i), "failed", f"malformed PointCloud2: {e}", stamp)
+    def _on_chunk(self, msg, stamp):
+        out = self.chunks.add(msg, time.monotonic_ns(), stamp)
+        self._chunk_notes()
+        for f in self.chunks.take_evicted():
+            self._chunk_failed(f)
+        if out is None:
             return
-        scan = Scan(index=i, stamp_ns=stamp, points=pts, frame_id=msg.header.frame_id, attributes=attrs,
-                    grid_shape=grid)
-        res = self.ingest.process(scan)
+        if isinstance(out, Assembled):
+            i = self._new_index()
+            self.get_logger().info(f"{scan_id(i)}: assembled from {out.n_chunks} chunks")
+            self._guarded(i, stamp, lambda: self._ingest(i, stamp, out.msg, {"chunks": out.n_chunks}))
+        else:
+            self._chunk_failed(out)
+
+    def _chunk_failed(self, f):
+        i = self._new_index()
+        self.get_logger().warning(f"{scan_id(i)}: {f.frame}@{f.stamp_ns}: {f.reason}")
+        self._status(scan_id(i), "failed", f.reason, f.stamp_ns, {"source_frame": f.frame})
+
+    def _chunk_notes(self):
+        for n in self.chunks.notes:
+            self.get_logger().warning(n)
+        self.chunks.notes.clear()
+
+    def on_chunk_timer(self):
+        for f in self.chunks.expire(time.monotonic_ns()):
+            self._chunk_failed(f)
+        self._chunk_notes()
+
+    def close(self):
+        for f in self.chunks.flush("node shut down before the last chunk"):
+            try:
+                self._chunk_failed(f)
+            except Exception:
+                pass
+
+    def _ingest(self, i, stamp, msg, extra=None):
+        res, n_in = self.ingest.process_cloud(i, msg, stamp)
+        self._publish_result(res, n_in, stamp, msg.header.frame_id, extra)
+
+    def _publish_result(self, res, n_in, stamp, frame, extra=None):
+        scan = res.scan
         if not res.ok:
-            self._status(scan.id, "failed", res.scan.reason, stamp, res.scan.filter_report)
+            self._status(scan.id, "failed", scan.reason, stamp, {**scan.filter_report, **(extra or {})})
             return
         self.pub_scans(reduced.to_msg(stamp, scan.id, res.reduced))
-        summary = ScanIngest.summary(res, len(pts))
+        summary = ScanIngest.summary(res, n_in)
+        if not frame:
+            summary += " (empty frame_id)"
         self._status(scan.id, "pending", f"ingested: {summary}", stamp,
-                     {**res.scan.filter_report, "ingest_s": f"{res.seconds:.3f}", "source_frame": msg.header.frame_id})
+                     {**scan.filter_report, "ingest_s": f"{res.seconds:.3f}", "source_frame": frame, **(extra or {})})
         self.get_logger().info(f"{scan.id}: {summary} in {res.seconds:.2f} s")
+
+    # ------------------------------------------------------------ watched folder source
+    def on_watch(self):
+        from ..io.scan_sources import ScanFileError, prior_message, scans_from_file
+        for path in self.watcher.poll():
+            try:
+                scans = scans_from_file(path, self.last_file_stamp)
+            except ScanFileError as e:
+                i = self._new_index()
+                self.get_logger().error(f"{scan_id(i)}: {e}")
+                self._status(scan_id(i), "failed", f"scan file unreadable: {e}", 0, {"file": str(path)})
+                continue
+            except Exception as e:
+                i = self._new_index()
+                self._status(scan_id(i), "failed", f"scan file error: {type(e).__name__}: {e}", 0,
+                             {"file": str(path)})
+                continue
+            for fs in scans:
+                i = self._new_index()
+                self.last_file_stamp = fs.stamp_ns
+                prior = prior_message(fs, i, *self.watch_sigma)
+                if prior is not None:
+                    self.pub_manual(prior)
+                extra = {"file": str(path), "file_entry": fs.entry_index, "stamp_source": fs.stamp_source}
+                self._guarded(i, fs.stamp_ns, lambda: self._ingest_file_scan(i, fs, extra))
+
+    def _ingest_file_scan(self, i, fs, extra):
+        # the very cloud `ingest-files` writes to a bag: the same decoding, attributes and result
+        from ..io.scan_sources import file_scan_cloud
+        self._ingest(i, fs.stamp_ns, file_scan_cloud(fs, self.watch_frame), extra)
 
 
 def main(args=None):
