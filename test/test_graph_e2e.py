@@ -12,7 +12,6 @@ import pytest
 from tls_registration.core.evaluation import relative_errors
 from tls_registration.io import messages as M
 from tls_registration.io.bags import BagReader, BagWriter
-from tls_registration.sim.bag import read_truth
 
 REPO = Path(__file__).resolve().parent.parent
 DEMO = REPO / "bags" / "demo_two_rooms.mcap"

@@ -22,7 +22,7 @@ def small_bag(tmp_path_factory):
 
 def test_process_twice_gives_byte_identical_poses(small_bag, tmp_path):
     s1 = process_bag(small_bag, tmp_path / "a", progress=False)
-    s2 = process_bag(small_bag, tmp_path / "b", progress=False)
+    process_bag(small_bag, tmp_path / "b", progress=False)
     assert s1["scans"] == 5 and s1["registered"] == 5
     assert (tmp_path / "a" / "poses.json").read_bytes() == (tmp_path / "b" / "poses.json").read_bytes()
     assert (tmp_path / "a" / "registrations.json").read_bytes() == (tmp_path / "b" / "registrations.json").read_bytes()

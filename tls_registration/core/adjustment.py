@@ -33,7 +33,7 @@ import math
 import time
 from collections import defaultdict, deque
 from dataclasses import dataclass, field
-from typing import Any, Hashable, Iterable
+from typing import Any, Hashable
 
 import numpy as np
 import scipy.linalg as sla
@@ -960,6 +960,7 @@ class BlockAdjustment:
         H, piv, dinfo = None, [], []
         factor = None
         groups = None
+        last_step = float("inf")
         for it in range(1, self.max_iterations + 1):
             groups = self._linearise(active, blocks_scan, blocks_tgt)
             A, rw = self._assemble(groups, nblk)

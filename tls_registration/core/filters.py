@@ -39,11 +39,11 @@ Speed: filters 1-5 are a few vector operations each (20 M points in a few second
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .scan import Scan, ScanStatus
+from .scan import Scan
 
 __all__ = ["FilterConfig", "FILTER_NAMES", "apply_filters", "filter_masks", "range_image_from_grid",
            "regrid_unorganised"]

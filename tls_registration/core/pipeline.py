@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +67,48 @@ def load_priors(path: str | Path | None) -> list[dict]:
     return out
 
 
+class SensorFeed:
+    """Decoded sensor messages (``/scanner/imu``, ``mag``, ``gnss``, ``pressure``) into the prealignment
+    filter, and the IMU into the stillness tracker that finds the end of each scan's still window: one
+    place for the offline command and the prealignment node."""
+
+    def __init__(self, prealigner: prealignment.Prealigner):
+        self.prealigner = prealigner
+        self.stillness = StillnessTracker()
+
+    def feed(self, kind: str, msg) -> None:
+        from ..io import messages as M
+        t = M.stamp_ns(msg.header)
+        if kind == "imu":
+            a, g = msg.linear_acceleration, msg.angular_velocity
+            gyro, acc = np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z])
+            self.prealigner.add_imu(t, gyro, acc)
+            self.stillness.add(t, gyro, acc)
+        elif kind == "mag":
+            b = msg.magnetic_field
+            self.prealigner.add_mag(t, np.array([b.x, b.y, b.z]))
+        elif kind == "gnss":
+            self.prealigner.add_gnss(t, np.array([msg.latitude, msg.longitude, msg.altitude]),
+                                     np.asarray(msg.position_covariance, float).reshape(3, 3), int(msg.status.status))
+        elif kind == "pressure":
+            self.prealigner.add_pressure(t, float(msg.fluid_pressure), float(msg.variance))
+
+    def manual(self, msg) -> None:
+        """/tls/manual_prealignment (PoseWithCovarianceStamped, frame id = scan id): overrides the prior
+        of that scan with its own sigma. Raises ValueError for a frame id that is no scan id."""
+        from ..io import messages as M
+        try:
+            index = int(msg.header.frame_id.rsplit("_", 1)[-1])
+        except ValueError:
+            raise ValueError(f"manual prealignment needs frame_id = scan id, got {msg.header.frame_id!r}") from None
+        sd = np.sqrt(np.maximum(np.diag(np.asarray(msg.pose.covariance, float).reshape(6, 6)), 0.0))
+        self.prealigner.set_manual_prior(index, M.pose_to_T(msg.pose.pose), sd[:3].tolist(), np.degrees(sd[3:]).tolist())
+
+    def prior(self, index: int, stamp_ns: int):
+        """The prior of a finished scan (its still window ends where the IMU first moves after it)."""
+        return self.prealigner.prior_for_scan(index, stamp_ns, self.stillness.still_end(stamp_ns))
+
+
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
 
@@ -85,25 +127,11 @@ class Session:
         self.timings: list[ScanTiming] = []
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
-        self.stillness = StillnessTracker()
+        self.sensors = SensorFeed(self.prealigner)
 
     # ------------------------------------------------------------ sensors
     def on_sensor(self, kind: str, msg) -> None:
-        from ..io import messages as M
-        t = M.stamp_ns(msg.header)
-        if kind == "imu":
-            a, g = msg.linear_acceleration, msg.angular_velocity
-            gyro, acc = np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z])
-            self.prealigner.add_imu(t, gyro, acc)
-            self.stillness.add(t, gyro, acc)
-        elif kind == "mag":
-            b = msg.magnetic_field
-            self.prealigner.add_mag(t, np.array([b.x, b.y, b.z]))
-        elif kind == "gnss":
-            self.prealigner.add_gnss(t, np.array([msg.latitude, msg.longitude, msg.altitude]),
-                                     np.asarray(msg.position_covariance, float).reshape(3, 3), int(msg.status.status))
-        elif kind == "pressure":
-            self.prealigner.add_pressure(t, float(msg.fluid_pressure), float(msg.variance))
+        self.sensors.feed(kind, msg)
 
     # ------------------------------------------------------------ scans
     def new_index(self) -> int:
@@ -136,7 +164,7 @@ class Session:
         # prealignment
         t0 = time.perf_counter()
         self._apply_manual(scan.index, scan.stamp_ns)
-        prior = self.prealigner.prior_for_scan(scan.index, scan.stamp_ns, self.stillness.still_end(scan.stamp_ns))
+        prior = self.sensors.prior(scan.index, scan.stamp_ns)
         self.priors[scan.index] = prior
         timing.prealign_s = time.perf_counter() - t0
         outs.append(Output("/tls/prealignment", M.ODOMETRY,
@@ -196,16 +224,7 @@ class Session:
                 self.prealigner.set_manual_prior(index, m["T"], m["sigma_xyz_m"], m["sigma_rpy_deg"])
 
     def on_manual(self, msg) -> None:
-        from ..io import messages as M
-        _, frame = M.stamp_ns(msg.header), msg.header.frame_id
-        try:
-            index = int(frame.split("_")[-1])
-        except ValueError:
-            return
-        T = M.pose_to_T(msg.pose.pose)
-        cov = np.asarray(msg.pose.covariance, float).reshape(6, 6)
-        sd = np.sqrt(np.maximum(np.diag(cov), 0))
-        self.prealigner.set_manual_prior(index, T, sd[:3].tolist(), np.degrees(sd[3:]).tolist())
+        self.sensors.manual(msg)
 
     def network_outputs(self, stamp_ns: int) -> list[Output]:
         from ..io import messages as M
@@ -289,7 +308,10 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
                 if bar is not None:
                     bar.update(1)
             elif kind == "manual":
-                session.on_manual(m.decode())
+                try:
+                    session.on_manual(m.decode())
+                except ValueError:  # not a scan id: ignored, as the node does (it logs a warning)
+                    pass
             elif kind is not None:
                 try:
                     session.on_sensor(kind, m.decode())

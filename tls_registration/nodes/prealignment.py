@@ -15,7 +15,7 @@ import numpy as np
 
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
-from ..core.sensors import StillnessTracker
+from ..core.pipeline import SensorFeed
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -30,34 +30,15 @@ class PrealignmentNode(TlsNode):
         self.seen: list[int] = []
         self.registered: set[int] = set()
         self.done: set[int] = set()
-        self.stillness = StillnessTracker()
+        self.sensors = SensorFeed(self.filter)
         self.pub = self.raw_publisher("prealignment")
         self.pub_status = self.raw_publisher("status")
-        self.raw_subscription("imu", self.on_imu, qos=qos_sensor())
-        self.raw_subscription("mag", self.on_mag, qos=qos_sensor())
-        self.raw_subscription("gnss", self.on_gnss, qos=qos_sensor())
-        self.raw_subscription("pressure", self.on_pressure, qos=qos_sensor())
+        for kind in ("imu", "mag", "gnss", "pressure"):
+            self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
         self.raw_subscription("scan_poses", self.on_pose, qos=qos_events(1000))
         self.raw_subscription("manual", self.on_manual)
         self.create_timer(0.2, self.flush)
-
-    def on_imu(self, m):
-        a, g = m.linear_acceleration, m.angular_velocity
-        t, gyro, acc = M.stamp_ns(m.header), np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z])
-        self.filter.add_imu(t, gyro, acc)
-        self.stillness.add(t, gyro, acc)
-
-    def on_mag(self, m):
-        b = m.magnetic_field
-        self.filter.add_mag(M.stamp_ns(m.header), np.array([b.x, b.y, b.z]))
-
-    def on_gnss(self, m):
-        self.filter.add_gnss(M.stamp_ns(m.header), np.array([m.latitude, m.longitude, m.altitude]),
-                             np.asarray(m.position_covariance, float).reshape(3, 3), int(m.status.status))
-
-    def on_pressure(self, m):
-        self.filter.add_pressure(M.stamp_ns(m.header), float(m.fluid_pressure), float(m.variance))
 
     def on_scan(self, m):
         index = int(m.header.frame_id.split("_")[-1])
@@ -74,13 +55,9 @@ class PrealignmentNode(TlsNode):
 
     def on_manual(self, m):
         try:
-            index = int(m.header.frame_id.split("_")[-1])
-        except ValueError:
-            self.get_logger().warning(f"manual prealignment needs frame_id = scan id, got {m.header.frame_id!r}")
-            return
-        T = M.pose_to_T(m.pose.pose)
-        sd = np.sqrt(np.maximum(np.diag(np.asarray(m.pose.covariance, float).reshape(6, 6)), 0.0))
-        self.filter.set_manual_prior(index, T, sd[:3].tolist(), np.degrees(sd[3:]).tolist())
+            self.sensors.manual(m)
+        except ValueError as e:
+            self.get_logger().warning(str(e))
 
     def flush(self):
         for index in sorted(self.pending):
@@ -92,7 +69,7 @@ class PrealignmentNode(TlsNode):
                 break  # keep arrival order
             del self.pending[index]
             try:
-                prior = self.filter.prior_for_scan(index, stamp, self.stillness.still_end(stamp))
+                prior = self.sensors.prior(index, stamp)
             except Exception as e:
                 self.get_logger().error(f"{scan_id(index)}: prior failed: {type(e).__name__}: {e}")
                 self.pub_status(M.diagnostic_array(stamp, [status_record(
