@@ -1,0 +1,145 @@
+"""field_display node: a read-only web page for the crew's tablet, fed only by the published /tls/* topics.
+
+Subscribes /tls/network/status, /tls/scan_poses, /tls/prealignment, /tls/map and /tls/network/markers;
+the model of what is shown lives in :mod:`tls_registration.display.state` (ROS-free), the HTTP/SSE
+server in :mod:`tls_registration.display.server`. Parameters:
+
+  host (string, "127.0.0.1")     interface to bind; set "0.0.0.0" to reach it from a tablet on the LAN
+  port (int, 8765)                HTTP port (0: any free port, logged)
+  max_map_points (int, 50000)     plan-view cells of the map sent to the page
+  min_interval_s (double, 0.2)    at most one page update per this many seconds (bursts are coalesced)
+
+The snapshot topics (map, poses, markers) are subscribed twice, transient local (a display started
+late gets the latest at once from the adjuster) and volatile (a bag_player replay of a recorded
+session publishes volatile); duplicates are dropped.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from ..display.server import DisplayServer
+from ..display.state import DisplayState
+from ..io import messages as M
+from ..io import pointcloud2
+from .common import TlsNode, qos_events, qos_latched, run
+
+ORANGE_G = 0.5
+
+
+class FieldDisplayNode(TlsNode):
+    def __init__(self):
+        super().__init__("field_display")
+        self.state = DisplayState(max_map_points=int(self.param("max_map_points", 50000)))
+        host = str(self.param("host", "127.0.0.1"))
+        port = int(self.param("port", 8765))
+        self.server = DisplayServer(self.state, host, port, float(self.param("min_interval_s", 0.2))).start()
+        self.get_logger().info(f"field display on {self.server.url}")
+        self._seen: dict[str, tuple] = {}
+        self._map_msg = None
+        self._map_event = threading.Event()
+        self._closing = False
+        self._map_thread = threading.Thread(target=self._map_worker, name="field-display-map", daemon=True)
+        self._map_thread.start()
+        self.raw_subscription("status", self.on_status, qos=qos_events(1000))
+        self.raw_subscription("scan_poses", self.on_scan_pose, qos=qos_events(1000))
+        self.raw_subscription("prealignment", self.on_prior, qos=qos_events(1000))
+        for key, cb in (("map", self.on_map), ("markers", self.on_markers), ("poses", lambda m: None)):
+            for qos in (qos_latched(1), qos_events(10)):
+                self.raw_subscription(key, self._dedup(key, cb), qos=qos)
+
+    def _dedup(self, key, cb):
+        def f(m):
+            sig = _signature(m)
+            if self._seen.get(key) == sig:
+                return
+            self._seen[key] = sig
+            cb(m)
+        return f
+
+    # ------------------------------------------------------------ inputs
+    def on_status(self, m):
+        self.state.on_status(M.read_diagnostics(m))
+
+    def on_scan_pose(self, m):
+        stamp, _, child, T, C = M.read_odometry(m)
+        self.state.on_scan_pose(stamp, child, T, C)
+
+    def on_prior(self, m):
+        stamp, _, child, T, C = M.read_odometry(m)
+        self.state.on_prior(stamp, child, T, C)
+
+    def on_map(self, m):
+        self._map_msg = m                 # latest wins; decimated off the executor thread
+        self._map_event.set()
+
+    def _map_worker(self):
+        while not self._closing:
+            if not self._map_event.wait(0.2):
+                continue
+            self._map_event.clear()
+            m, self._map_msg = self._map_msg, None
+            if m is None:
+                continue
+            try:
+                pts, _, _ = pointcloud2.decode(m)
+                self.state.on_map(pts)
+            except Exception as e:    # a bad map must not stop the display
+                self.get_logger().warning(f"cannot show /tls/map: {type(e).__name__}: {e}")
+
+    def on_markers(self, m):
+        self.state.on_markers(marker_positions(m))
+
+    def close(self):
+        self._closing = True
+        self._map_event.set()
+        self.server.stop()
+        self._map_thread.join(timeout=2.0)
+
+
+def _signature(m) -> tuple:
+    h = getattr(m, "header", None)
+    if h is not None:
+        return (M.stamp_ns(h), h.frame_id, getattr(m, "width", None), len(getattr(m, "data", b"")),
+                len(getattr(m, "poses", [])))
+    mk = getattr(m, "markers", [])
+    return (len(mk),) + tuple((M.stamp_ns(x.header), x.ns, x.id, len(x.points), x.text) for x in mk[:1]) + \
+        tuple((x.ns, x.id, len(x.points), x.text) for x in mk[-2:]) + tuple(
+            tuple(round(c, 4) for p in x.points[:50] for c in (p.x, p.y)) for x in mk if x.ns == "scan_positions")
+
+
+def marker_positions(m) -> dict[str, tuple[float, float, str]]:
+    """Scan id -> (x, y, status) from /tls/network/markers (labels carry the ids, the sphere list the
+    positions and status colours, in the same order)."""
+    pos, labels = None, []
+    for mk in m.markers:
+        if mk.ns == "scan_positions":
+            pos = [(p.x, p.y, _colour_status(c)) for p, c in zip(mk.points, mk.colors or [None] * len(mk.points))]
+        elif mk.ns == "scan_labels":
+            labels.append((mk.id, mk.text.split()[0] if mk.text else ""))
+    out = {}
+    if pos is None:
+        return out
+    for k, sid in sorted(labels):
+        if 0 <= k < len(pos) and sid.startswith("scan_") and np.isfinite(pos[k][0]) and np.isfinite(pos[k][1]):
+            out[sid] = pos[k]
+    return out
+
+
+def _colour_status(c) -> str:
+    if c is None:
+        return "registered"
+    if c.r > 0.8 and c.g < 0.3:
+        return "failed"
+    if c.r > 0.9 and abs(c.g - ORANGE_G) < 0.1:
+        return "flagged"
+    return "registered"
+
+
+def main(args=None):
+    return run(FieldDisplayNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
