@@ -96,6 +96,12 @@ class ICPConfig:
         prior_chi2: failure thresholds (see module docstring).
     prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
         the prior's covariance is honest, so the ICP slid into a wrong minimum) or only flagged.
+    prior_in_solution: with a ``prior_cov``, the prior enters the Gauss-Newton and the covariance as
+        an observation (a direction the data do not determine keeps the prior and its sigma).
+    min_support: a translation direction determined by fewer matched planes facing it
+        (``|n.u| >= 0.5``) is reported as weakly determined (e.g. one corridor end wall).
+    min_support_solve: with fewer than this many, the solver does not move along that direction
+        at all (it keeps the start / the prior) and the data give it no information.
     perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
     weak_ratio, weak_min_sigma_m: weak-direction test.
     seed: random seed of the sample subset and the perturbations.
@@ -125,6 +131,9 @@ class ICPConfig:
     freespace_margin_m: float = 0.15
     prior_chi2: float = CHI2_6DOF_999
     prior_reject: bool = True
+    prior_in_solution: bool = True
+    min_support: int = 30
+    min_support_solve: int = 10
     perturb_check: bool = False
     perturb_translation_m: float = 0.03
     perturb_rotation_deg: float = 0.5
@@ -174,7 +183,7 @@ class ICPConfig:
 
 
 def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
-            parent: bool) -> tuple[np.ndarray, np.ndarray]:
+            parent: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centroids and normals of the usable voxels of ``vc`` (voxel size v).
 
     A voxel is used when it is planar with >= min_points points (own normal), or - with ``parent`` -
@@ -183,9 +192,15 @@ def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
     comes from that ancestor.  A sparse scan has only a few points per fine voxel, too few for a
     stable normal, and a voxel centroid on a plane is a good sample even when it holds a single point.
     Ancestors are merged from the voxel moments (:meth:`VoxelCloud.coarsen`), not from the points.
+
+    The third array is the standard deviation of each centroid along its normal, ``sqrt(lambda_min
+    / count)`` with lambda_min the point variance across the plane (the ancestor's for a borrowed
+    normal): a single far point at grazing incidence is much noisier than the centroid of a dense
+    voxel nearby, and the solver weights (and scales its robust kernel) by it.
     """
     use = vc.planar(min_points, max_planarity)
     normals = vc.normals.copy()
+    lam = vc.eigenvalues[:, 0].copy()
     if parent:
         fine_idx = unpack_keys(vc.keys)
         for level in (2, 4, 8):
@@ -200,8 +215,10 @@ def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
             good &= off <= 3.0 * np.sqrt(vp.eigenvalues[j, 0]) + 1e-4
             ti = np.flatnonzero(todo)[good]
             normals[ti] = vp.normals[j[good]]
+            lam[ti] = vp.eigenvalues[j[good], 0]
             use[ti] = True
-    return np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use])
+    sig = np.sqrt(np.maximum(lam[use], (2e-4) ** 2) / np.maximum(vc.counts[use], 1))
+    return np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig
 
 
 @dataclass
@@ -210,11 +227,12 @@ class _PlaneLevel:
     centroids: np.ndarray
     normals: np.ndarray
     tree: cKDTree
+    sigmas: np.ndarray | None = None
 
     @classmethod
     def build(cls, vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool) -> "_PlaneLevel":
-        c, n = _planes(vc, min_points, max_planarity, parent)
-        return cls(vc.voxel_size, c, n, cKDTree(c, balanced_tree=False))
+        c, n, sg = _planes(vc, min_points, max_planarity, parent)
+        return cls(vc.voxel_size, c, n, cKDTree(c, balanced_tree=False), sg)
 
 
 _AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
@@ -348,15 +366,16 @@ class RegistrationResult:
 class _Samples:
     p: np.ndarray        # (n, 3) source-frame sample positions
     n: np.ndarray        # (n, 3) source-frame normals
+    s: np.ndarray | None = None   # (n,) sigma of each sample along its normal (m)
 
 
 def _samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng,
              parent: bool) -> _Samples:
-    c, n = _planes(vc, min_points, max_planarity, parent)
+    c, n, sg = _planes(vc, min_points, max_planarity, parent)
     if max_n and len(c) > max_n:
         idx = _normal_space_sample(n, max_n, rng)
-        c, n = c[idx], n[idx]
-    return _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n))
+        c, n, sg = c[idx], n[idx], sg[idx]
+    return _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg)
 
 
 def _normal_space_sample(n: np.ndarray, max_n: int, rng) -> np.ndarray:
@@ -402,6 +421,7 @@ class _Corr:
     w: np.ndarray
     nt: np.ndarray
     k: float
+    z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
 
 
 def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
@@ -417,36 +437,146 @@ def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: IC
     # oriented normals (towards each scanner): the two faces of a thin wall never match
     ok &= np.einsum("ij,ij->i", nt, ns) >= cfg.normal_cos_min
     ok &= np.abs(r) <= dmax
+    # per-correspondence noise (source centroid + target plane along the normal): a sample noisier
+    # than the median (a single far point, e.g. on a corridor's end wall 20 m away) is scaled down
+    # to the median's noise, so the robust kernel - set by the MAD of the dense majority - does not
+    # discard it as an outlier, and it is weighted by 1/sigma^2 instead
+    scale = np.ones(len(r))
+    if S.s is not None and L.sigmas is not None and ok.sum() >= 6:
+        sig = np.sqrt(S.s ** 2 + L.sigmas[jj] ** 2)
+        sig_med = float(np.median(sig[ok]))
+        scale = sig_med / np.maximum(sig, sig_med)
+    z = r * scale
     if ok.sum() >= 6:
-        ro = r[ok]
+        ro = z[ok]
         mad = 1.4826 * np.median(np.abs(ro - np.median(ro)))
         k = max(cfg.kernel_sigmas * mad, 0.5 * cfg.noise_m)
         if k_prev is not None:
             k = max(k, 0.5 * k_prev)   # anneal: shrink at most by 2 per iteration
     else:
         k = dmax
-    w = np.where(ok, (k * k / (k * k + r * r)) ** 2, 0.0)
-    return _Corr(ok, q, r, w, nt, k)
+    w = np.where(ok, (k * k / (k * k + z * z)) ** 2 * scale ** 2, 0.0)
+    return _Corr(ok, q, r, w, nt, k, z)
 
 
-def _normal_eq(c: _Corr) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+#: a plane whose normal makes |cos| below this with a weakly determined translation direction u
+#: (i.e. is within ~75 deg of parallel to u's plane) carries no usable information along u
+GRAZING_COS = 0.25
+
+
+def _informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = None,
+                         min_support: int = 0) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The translation Jacobian rows (normals) with the *spurious* information removed.
+
+    Along a weakly determined translation direction u (a corridor's axis) the information
+    ``sum w (n.u)^2`` of the many planes parallel to u (the long walls, floor and ceiling) comes only
+    from the noise of their normals (a few-point voxel at grazing incidence, an ancestor's normal) and
+    from the small tilts between source and target voxels - and their residuals are biased along u
+    (the voxel centroids of a grazing wall shift with the sampling pattern).  Together they pull the
+    solution tens of millimetres along u and claim a few millimetres of sigma there (measured on the
+    60 m corridor).  So for each of the two least informed translation directions u: if less than
+    half of its information comes from planes that face it (``|n.u| >= GRAZING_COS``, the end walls),
+    the u-component of the other planes' normals is dropped.  Then only the planes that really see
+    u move the solution along u and count in its covariance; with none, u stays undetermined (its
+    start value, or the prior when one is given).  Returns the cleaned normals and the directions u
+    that were cleaned.
+
+    With ``min_support``: a direction u faced by fewer than that many inlier planes (``|n.u| >= 0.5``;
+    e.g. no end wall matched, or a handful of odd voxels on clutter) is taken out of all normals:
+    the data do not determine it, and a few wrong matches must not move the solution along it (on
+    the corridor the coarse stage slid 0.3 m on 14 such correspondences)."""
+    if len(nt) < 6:
+        return nt, []
+    out = nt
+    cleaned = []
+    Htt = (out * w[:, None]).T @ out
+    _, V = np.linalg.eigh(Htt)
+    for i in range(2):
+        u = V[:, i]
+        a = out @ u
+        if min_support and inl is not None and int(np.sum(inl & (np.abs(a) >= 0.5))) < min_support:
+            out = out - np.outer(a, u)
+            cleaned.append(u)
+            continue
+        graz = np.abs(a) < GRAZING_COS
+        raw = float(np.sum(w * a * a))
+        clean = float(np.sum((w * a * a)[~graz]))
+        if raw > 0 and clean < 0.5 * raw:
+            out = out - np.outer(np.where(graz, a, 0.0), u)
+            cleaned.append(u)
+    return out, cleaned
+
+
+def _normal_eq(c: _Corr, clean: bool = True, min_support: int = 0, dirs: list | None = None):
+    """H, g, J; with ``dirs`` (a list) it receives the translation directions taken out for lack of
+    support (see :func:`_informative_normals`)."""
     ok = c.ok
     nt, q, r, w = c.nt[ok], c.q[ok], c.r[ok], c.w[ok]
     J = np.empty((len(r), 6))
-    J[:, :3] = nt
+    inl = np.abs(c.z[ok]) <= 3.0 * c.k if c.z is not None else None
+    if clean:
+        J[:, :3], cl = _informative_normals(nt, w, inl, min_support)
+        if dirs is not None:
+            dirs.extend(u for u in cl if np.sum(inl & (np.abs(nt @ u) >= 0.5)) < min_support)
+    else:
+        J[:, :3] = nt
     J[:, 3:] = np.cross(q, nt)
     Jw = J * w[:, None]
     return Jw.T @ J, Jw.T @ r, J
 
 
+def _prior_on(dirs: list, Pinv: np.ndarray) -> np.ndarray:
+    """The prior's information restricted to the translation directions the data do not determine."""
+    out = np.zeros((6, 6))
+    for u in dirs:
+        out[:3, :3] += float(u @ Pinv[:3, :3] @ u) * np.outer(u, u)
+    return out
+
+
+def _prior_information(prior_cov: np.ndarray | None) -> np.ndarray | None:
+    """Inverse of the prior covariance (unknown / non-finite components carry no information)."""
+    if prior_cov is None:
+        return None
+    P = np.asarray(prior_cov, float)
+    bad = ~np.isfinite(np.diag(P))
+    P = np.where(np.isfinite(P), P, 0.0)
+    P[bad, :] = 0.0
+    P[:, bad] = 0.0
+    P[bad, bad] = 1e30
+    e, V = np.linalg.eigh(0.5 * (P + P.T))
+    info = np.where(e > 1e-30, 1.0 / np.maximum(e, 1e-300), 0.0)
+    info = np.where(e > 1e20, 0.0, info)
+    return (V * info) @ V.T
+
+
+def _unit_variance(c: _Corr) -> float:
+    ok = c.ok
+    return max(float(np.sum(c.w[ok] * c.r[ok] ** 2) / max(c.w[ok].sum() - 6.0, 1.0)), 1e-12)
+
+
+def _inflation(c: _Corr, cfg: ICPConfig) -> float:
+    ok = c.ok
+    inl = ok & (np.abs(c.z) <= 3.0 * c.k)
+    n = int(inl.sum())
+    if n <= 6:
+        return 1.0
+    return max(n / max(_effective_count(c.q[inl], cfg.correlation_length), 1), 1.0)
+
+
 def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: float, iters: int,
-                  cfg: ICPConfig, k0: float | None = None) -> tuple[np.ndarray, int, bool, float, float]:
+                  cfg: ICPConfig, k0: float | None = None,
+                  prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int, bool, float, float]:
     """Returns T, iterations, converged, final dmax, final kernel scale.
 
     The robust kernel starts wide (``k0``, default half the first search distance) and shrinks at most
     by half per iteration towards its MAD-based value: a kernel scaled from the start by the MAD of the
     well-determined majority would down-weight as outliers exactly the few planes that fix a weak
-    direction (the end walls of a corridor), and the solution would stay where the prior put it."""
+    direction (the end walls of a corridor), and the solution would stay where the prior put it.
+
+    ``prior`` = (T_prior, information matrix): the prior pose enters as an observation
+    ``delta(T, T_prior) ~ N(0, P)``, weighted against the data with the current variance of unit
+    weight (x the correlation inflation): a direction the scan data do not determine keeps the
+    prior instead of wandering."""
     T = T.copy()
     dmax = d0
     k = 0.5 * d0 if k0 is None else k0
@@ -457,9 +587,17 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
         k = c.k
         if c.ok.sum() < 12:
             break
-        H, g, _ = _normal_eq(c)
+        dirs: list = []
+        H, g, _ = _normal_eq(c, min_support=cfg.min_support_solve, dirs=dirs)
         lam = 1e-9 * np.trace(H) / 6.0 + 1e-12
-        dx = -np.linalg.solve(H + lam * np.eye(6), g)
+        if prior is not None and dirs:
+            sig2 = _unit_variance(c) * _inflation(c, cfg)
+            Pu = _prior_on(dirs, prior[1])
+            Hs = H + sig2 * Pu
+            gs = g + sig2 * Pu @ delta(T, prior[0])
+        else:
+            Hs, gs = H, g
+        dx = -np.linalg.solve(Hs + lam * np.eye(6), gs)
         T = boxplus(T, dx)
         new_d = max(dmin, min(dmax, 3.0 * k + 1.5 * L.voxel_size))
         # converged: a step below the tolerances, or (weakly determined directions wander by
@@ -477,19 +615,19 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
 
 
 def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, T0: np.ndarray,
-           cfg: ICPConfig):
+           cfg: ICPConfig, prior: tuple[np.ndarray, np.ndarray] | None = None):
     T = np.asarray(T0, float).copy()
     iters = 0
     k0 = None
     if S_coarse is not None and target.coarse is not None:
         vc = target.coarse.voxel_size
         T, n, _, _, k0 = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
-                                       cfg.coarse_iterations, cfg)
+                                       cfg.coarse_iterations, cfg, prior=prior)
         iters += n
     v = target.voxel_size
     T, n, conv, dmax, k = _gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
                                         1.5 * v, cfg.max_iterations, cfg,
-                                        k0=None)
+                                        k0=None, prior=prior)
     return T, iters + n, conv, dmax, k
 
 
@@ -525,6 +663,27 @@ def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig):
                              "sigma": float(s), "sigma_metric_m": float(sm), "reference_m": ref, "text": txt})
     weak.sort(key=lambda d: -d["sigma_metric_m"])
     return weak
+
+
+def _support(c: _Corr, ok: np.ndarray, C: np.ndarray, cfg: ICPConfig, known: set) -> list[dict]:
+    """Translation directions of the covariance whose information rests on few planes facing them
+    (fewer than ``min_support`` matched samples with ``|n.u| >= 0.5``): one end wall of a corridor
+    far away determines the axis with a small sigma, but on a handful of voxels - a weak direction."""
+    out = []
+    nt = c.nt[ok]
+    inl = np.abs(c.z[ok]) <= 3.0 * c.k
+    et, vt = np.linalg.eigh(C[:3, :3])
+    for i in (2, 1, 0):
+        u = vt[:, i]
+        u = u if u[np.argmax(np.abs(u))] >= 0 else -u
+        n_sup = int(np.sum(inl & (np.abs(nt @ u) >= 0.5)))
+        if n_sup < cfg.min_support and tuple(np.round(u, 6)) not in known:
+            s = float(np.sqrt(max(et[i], 0.0)))
+            out.append({"axis": u.tolist(), "kind": "translation", "sigma": s, "sigma_metric_m": s,
+                        "reference_m": float("nan"), "support": n_sup,
+                        "text": f"translation along {_fmt_axis(u)} weakly determined: only {n_sup} matched planes "
+                                f"face it (minimum {cfg.min_support}); sigma {_fmt_len(s)}"})
+    return out
 
 
 def _fmt_len(x: float) -> str:
@@ -582,17 +741,22 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                                   [f"too few planar voxels: {n_samples} source samples, "
                                    f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
                                   n_samples=n_samples, time_s=time.perf_counter() - t0)
-    T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg)
+    Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
+    prior = None if Pinv is None else (T_init, Pinv)
+    T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
 
     # final correspondences and statistics
     c = _correspond(S, target.fine, T, dmax, cfg, None)
-    H, g, J = _normal_eq(c)
+    dirs_final: list = []
+    H, g, J = _normal_eq(c, min_support=cfg.min_support_solve, dirs=dirs_final)
     ok = c.ok
     n_corr = int(ok.sum())
     r, w = c.r[ok], c.w[ok]
-    inl = np.abs(r) <= 3.0 * c.k
+    inl = np.abs(c.z[ok]) <= 3.0 * c.k
     overlap = float(inl.sum()) / max(n_samples, 1)
-    rms = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("nan")
+    # RMS of the residuals scaled to the median sample noise (a far single point counts as noisy as a
+    # dense near voxel would be: the test is about the fit, not about the range mix)
+    rms = float(np.sqrt(np.mean(c.z[ok][inl] ** 2))) if inl.any() else float("nan")
     reasons_rej: list[str] = []
     reasons_flag: list[str] = []
 
@@ -615,6 +779,26 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     C_text = s0sq * Hinv
     C = inflation * C_text
     C = 0.5 * (C + C.T)
+    C_data = C
+    prior_notes: list[str] = []
+    if prior is not None and dirs_final:
+        # along the directions the data do not determine the prior is an observation of the
+        # solution: C = (C_data^-1 + P_u^-1)^-1
+        sig2 = inflation * s0sq
+        Hp = H + sig2 * _prior_on(dirs_final, Pinv)
+        e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
+        C = sig2 * (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
+        C = 0.5 * (C + C.T)
+        # where does the prior carry (most of) the information?  report those directions
+        ep, vp = np.linalg.eigh(C_data[:3, :3])
+        for i in (2, 1, 0):
+            u = vp[:, i]
+            s_d = float(np.sqrt(max(ep[i], 0.0)))
+            s_c = float(np.sqrt(max(u @ C[:3, :3] @ u, 0.0)))
+            if s_c < 0.7 * s_d:
+                prior_notes.append(
+                    f"translation along {_fmt_axis(u)} not determined by the scan data (sigma from the data "
+                    f"{_fmt_len(s_d)}): the prior is kept there, sigma {_fmt_len(s_c)} with the prior")
     lever = float(np.sqrt(np.mean(np.sum((qm - qm.mean(axis=0)) ** 2, axis=1))))
     Sd = np.r_[np.ones(3), np.full(3, max(lever, 1e-3))]
     Cs = C * np.outer(Sd, Sd)
@@ -648,7 +832,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     chi2 = None
     if prior_cov is not None:
         d = delta(T, T_init)
-        Sig = np.asarray(prior_cov, float) + C
+        Sig = np.asarray(prior_cov, float) + C_data
         try:
             chi2 = float(d @ np.linalg.solve(Sig, d))
         except np.linalg.LinAlgError:
@@ -667,7 +851,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
             a = rng.normal(size=3)
             a /= np.linalg.norm(a)
             dp = np.r_[u * cfg.perturb_translation_m, a * np.radians(cfg.perturb_rotation_deg)]
-            T2, *_ = _solve(S, Sc, target, boxplus(T, dp), cfg)
+            T2, *_ = _solve(S, Sc, target, boxplus(T, dp), cfg, prior)
             dd = delta(T2, T)
             c2 = float(dd @ np.linalg.solve(2 * Cinv_ok, dd))
             jumps.append({"start_offset": dp.tolist(), "delta": dd.tolist(), "chi2": c2})
@@ -677,8 +861,10 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                     f"{cfg.perturb_rotation_deg:.1f} deg: converged {np.linalg.norm(dd[:3]) * 1e3:.2f} mm / "
                     f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
                 break
-    weak = _determinability(C, max(lever, 1e-3), cfg)
+    weak = _determinability(C_data, max(lever, 1e-3), cfg)
+    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak})
     reasons_flag.extend(wd["text"] for wd in weak)
+    reasons_flag.extend(prior_notes)
     if reasons_rej:
         status = "rejected"
     elif reasons_flag:
