@@ -24,8 +24,8 @@ CONFIG = REPO / "config"
 CAMPAIGNS = [
     ("two_rooms", "two_rooms", 7, 100_000, "small_interior"),
     ("small_interior", "small_interior", 3, 100_000, "small_interior"),
-    ("large_hall", "large_hall", 3, 150_000, "large_interior"),
-    ("corridor", "corridor", 3, 100_000, "small_interior"),
+    ("large_hall", "large_hall", 3, 300_000, "large_interior"),
+    ("corridor", "corridor", 3, 200_000, "small_interior"),
     ("courtyard", "courtyard", 3, 150_000, "urban_outdoor"),
     ("sparse_outdoor", "sparse_outdoor", 3, 150_000, "urban_outdoor"),
     ("targets", "targets", 3, 100_000, "small_interior"),
