@@ -17,12 +17,19 @@ points, so few samples still give sub-millimetre registrations.
 in the project's parent-frame convention (``R <- Exp(dphi) R, t <- t + dt``, see
 :mod:`tls_registration.core.transforms`): ``dr/ddt = n``, ``dr/ddphi = (R p) x n``.  Weights are the
 Geman-McClure kernel ``w = (k^2 / (k^2 + r^2))^2`` with ``k = kernel_sigmas x 1.4826 MAD(r)`` (never
-below half the noise level), so the kernel anneals as the residuals shrink.  Correspondences are the
-nearest plane centroid within a distance that shrinks from ``max_correspondence_distance`` towards
-``1.5 x voxel`` + a few kernel scales, and whose normal agrees with the sample's normal (cos >=
-``normal_cos_min``; normals are oriented towards their scanner, so the far face of a thin wall is no match).  A tiny Levenberg damping keeps undetermined directions (a flat floor's x, y,
-yaw) at their start values instead of letting them wander.  Two stages: coarse (voxel x
-``coarse_factor``, wide distance) then fine.
+below half the noise level); the kernel starts wide and shrinks at most by half per iteration.  Every
+match carries its own noise along the normal (the spread of the voxel's points across the plane over
+their count, an ancestor's for a borrowed normal): matches noisier than the median are scaled to the
+median noise before the kernel and weighted by 1/sigma^2, so far, sparse samples - often the only ones
+that fix a weak direction, like a corridor's end walls - are down-weighted but never discarded as
+outliers.  Correspondences are the nearest plane centroid within a distance that shrinks from
+``max_correspondence_distance`` towards ``1.5 x voxel`` + a few kernel scales, and whose normal agrees
+with the sample's normal (cos >= ``normal_cos_min``; normals are oriented towards their scanner, so the
+far face of a thin wall is no match).  Support rule: along a translation direction that fewer than
+``min_support_solve`` matched planes face, the solver does not move (with a prior covariance, the prior
+enters there and the result says so); fewer than ``min_support`` makes the direction weak in the
+report.  A tiny Levenberg damping keeps undetermined directions (a flat floor's x, y, yaw) at their
+start values.  Two stages: coarse (voxel x ``coarse_factor``, wide distance) then fine.
 
 Covariance
 ----------
