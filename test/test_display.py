@@ -129,7 +129,7 @@ def test_failed_scan_prior_far_and_weak_direction():
     assert by["failed"][0]["lvl"] == 2 and snap["warnings"][0]["lvl"] == 2     # errors first
     assert "compass disturbed?" in by["prior_far"][0]["t"] and by["prior_far"][0]["s"] == ["scan_0001"]
     wd = by["weak_direction"][0]
-    assert wd["s"] == ["scan_0001", "scan_0002"] and "right/left" in wd["t"] and "corridor" in wd["t"]
+    assert wd["s"] == ["scan_0001", "scan_0002"] and "left-right axis" in wd["t"] and "corridor" in wd["t"]
     assert len(snap["arrows"]) == 1 and abs(snap["arrows"][0]["dx"]) == pytest.approx(1.0)
     assert "scan_0003" not in {s["id"] for s in snap["scans"] if s["x"] is not None}   # no position known
 

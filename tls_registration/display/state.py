@@ -28,6 +28,8 @@ import numpy as np
 #: partial redundancy classes (mean over the 6 components of a registration)
 R_CONTROLLED, R_WEAK = 0.3, 0.1
 
+#: warnings of one level are listed in this order (what needs a decision on site first)
+KIND_ORDER = ["failed", "blunder", "global_test", "dead_end", "uncontrolled", "accuracy", "prior_far", "weak_direction"]
 _AXIS = re.compile(r"(translation along|rotation about) \(([-\d.]+), ([-\d.]+), ([-\d.]+)\)")
 _SIGMA = re.compile(r"sigma ([\d.]+) (mm|m|cm)")
 _SCAN = re.compile(r"scan_(\d+)$")
@@ -75,6 +77,12 @@ def plan_direction(dx: float, dy: float) -> str:
     return names[k]
 
 
+def plan_axis(dx: float, dy: float) -> str:
+    """An undirected plan axis in words: 'left-right', 'up-down', 'up-right to down-left', ..."""
+    k = int(round(math.atan2(dy, dx) / (math.pi / 4))) % 4
+    return ["left-right", "up-right to down-left", "up-down", "up-left to down-right"][k]
+
+
 def ellipse(C2: np.ndarray) -> list[float] | None:
     """1-sigma error ellipse of a 2x2 covariance (m^2): [semi-major m, semi-minor m, angle rad]."""
     C2 = np.asarray(C2, float)
@@ -90,12 +98,12 @@ def ellipse(C2: np.ndarray) -> list[float] | None:
 def decimate_plan(xyz: np.ndarray, max_points: int = 50_000) -> dict:
     """Plan view of a point cloud: one cell per occupied square of a grid whose size is chosen so that
     at most ``max_points`` cells remain. Returns integer cell coordinates (compact JSON) with the
-    cell's highest z, so the page can shade walls (tall) darker than floor clutter."""
+    number of points stacked in the cell (0-255), so the page can shade walls darker than floor/ceiling."""
     xyz = np.asarray(xyz, float).reshape(-1, 3)
     xyz = xyz[np.all(np.isfinite(xyz), axis=1)]
     if len(xyz) == 0:
         return {"n": 0, "res": 0.05, "x0": 0.0, "y0": 0.0, "xy": [], "z": [], "zmin": 0.0, "zmax": 0.0,
-                "source_points": 0}
+                "source_points": 0, "bbox": None}
     lo = xyz[:, :2].min(axis=0)
     span = float(np.max(xyz[:, :2].max(axis=0) - lo)) + 1e-9
     res = max(0.02, span / 2000.0)
@@ -109,13 +117,19 @@ def decimate_plan(xyz: np.ndarray, max_points: int = 50_000) -> dict:
             break
         res *= 1.25 * math.sqrt(last.sum() / max_points)
     sel = order[last]
+    first = np.r_[True, k_sorted[1:] != k_sorted[:-1]]
     cells = ij[sel]
-    z = xyz[sel, 2]
-    zmin, zmax = float(np.percentile(z, 2)), float(np.percentile(z, 98))
-    zq = np.clip(np.round(255 * (z - zmin) / max(zmax - zmin, 1e-6)), 0, 255).astype(int)
+    # how many map points stack in a cell (the map is voxel-reduced, so: how much of the height is
+    # occupied): walls and furniture dark, floor and ceiling light
+    pos_first = np.flatnonzero(first)
+    count = np.diff(np.r_[pos_first, len(k_sorted)])
+    zmin, zmax = 0.0, 12.0
+    zq = np.clip(np.round(255 * (np.clip(count - 2, 0, zmax) / zmax)), 0, 255).astype(int)
     return {"n": int(len(sel)), "res": float(res), "x0": float(lo[0]), "y0": float(lo[1]),
             "xy": cells.reshape(-1).tolist(), "z": zq.tolist(), "zmin": zmin, "zmax": zmax,
-            "source_points": int(len(xyz))}
+            "source_points": int(len(xyz)),
+            # where most of the map is (a few returns through windows and doors reach far out)
+            "bbox": [float(v) for v in np.r_[np.percentile(xyz[:, :2], 1, axis=0), np.percentile(xyz[:, :2], 99, axis=0)]]}
 
 
 @dataclass
@@ -471,8 +485,8 @@ class DisplayState:
                     sm = _SIGMA.search(text)
                     sig = f" (sigma {sm.group(1)} {sm.group(2)})" if sm else ""
                     where = ("vertically" if abs(ax[2]) > 0.8 else
-                             f"along the {plan_direction(ax[0], ax[1])}/{plan_direction(-ax[0], -ax[1])} direction")
-                    warn("weak_direction", 1, [g.a, g.b], f"{label} is weak {where} of the plan{sig}: the scans "
+                             f"along the {plan_axis(ax[0], ax[1])} axis of the plan")
+                    warn("weak_direction", 1, [g.a, g.b], f"{label} is weak {where}{sig}: the scans "
                          "see too little structure across it (a corridor?)",
                          "add a setup that sees a cross wall, a door or a corner, or a target, from both", mid)
                 else:
@@ -482,7 +496,8 @@ class DisplayState:
         if gt and gt.get("passed") is False:
             warn("global_test", 2, [], "the global test of the network failed: " + str(gt.get("text", ""))[:300],
                  "look at the removed and flagged registrations first")
-        W.sort(key=lambda w: (-w["lvl"], -max([scan_index(x) for x in w["s"]] or [-1])))
+        order = {k: i for i, k in enumerate(KIND_ORDER)}
+        W.sort(key=lambda w: (-w["lvl"], order.get(w["k"], 99), -max([scan_index(x) for x in w["s"]] or [-1])))
         del by_id
         return W, G
 

@@ -21,14 +21,10 @@
     let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
     const add = (x, y) => { if (x === null || y === null) return; x0 = Math.min(x0, x); x1 = Math.max(x1, x); y0 = Math.min(y0, y); y1 = Math.max(y1, y); };
     if (state) for (const s of state.scans) add(s.x, s.y);
-    if (plan && plan.n) { add(plan.x0, plan.y0); add(plan.x0 + plan.res * maxCell(0), plan.y0 + plan.res * maxCell(1)); }
+    if (plan && plan.n && plan.bbox) { add(plan.bbox[0], plan.bbox[1]); add(plan.bbox[2], plan.bbox[3]); }
     if (!isFinite(x0)) { x0 = -5; y0 = -5; x1 = 5; y1 = 5; }
-    return [x0 - 2, y0 - 2, x1 + 2, y1 + 2];
-  }
-  let _maxCell = null;
-  function maxCell(k) {
-    if (!_maxCell) { _maxCell = [0, 0]; const xy = plan.xy; for (let i = 0; i < xy.length; i += 2) { if (xy[i] > _maxCell[0]) _maxCell[0] = xy[i]; if (xy[i + 1] > _maxCell[1]) _maxCell[1] = xy[i + 1]; } }
-    return _maxCell[k] + 1;
+    const pad = Math.max(1, 0.05 * Math.max(x1 - x0, y1 - y0));
+    return [x0 - pad, y0 - pad, x1 + pad, y1 + pad];
   }
   function fit() {
     const [x0, y0, x1, y1] = bounds();
@@ -49,7 +45,7 @@
     if (!plan || !plan.n || !view) return;
     const sz = Math.max(1, plan.res * view.s), xy = plan.xy, z = plan.z;
     for (let i = 0, k = 0; i < xy.length; i += 2, k++) {
-      const g = 200 - Math.round(0.6 * z[k]);        // taller = darker (walls)
+      const g = 222 - Math.round(0.75 * z[k]);       // tall (walls, furniture) dark, flat (floor, ceiling) light
       ctx.fillStyle = "rgb(" + g + "," + g + "," + (g + 8) + ")";
       ctx.fillRect(px(plan.x0 + xy[i] * plan.res), py(plan.y0 + (xy[i + 1] + 1) * plan.res), sz, sz);
     }
@@ -151,7 +147,7 @@
 
   function loadMap(rev) {
     fetch("/api/map?rev=" + rev, { cache: "no-store" }).then((r) => r.json()).then((m) => {
-      plan = m; _maxCell = null; mapRev = m.rev;
+      plan = m; mapRev = m.rev;
       if (!userView) fit();
       drawMap(); drawPlan();
       document.body.dataset.mapPoints = String(m.n);

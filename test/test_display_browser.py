@@ -1,0 +1,183 @@
+"""The field display as a person sees it: the demo bag replayed through the node graph, the
+field_display node started on its own next to it, the page opened in headless Chromium.
+
+Needs Debian's ``chromium`` + ``chromium-driver`` and the ``selenium`` package; skipped (with the
+reason) only where they are missing. ``TLS_DISPLAY_SCREENSHOT=docs/field_display.png`` also saves
+the last view with a dead-end warning there (how the one in docs/ was made).
+"""
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO = REPO / "bags" / "demo_two_rooms.mcap"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+DRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver" if os.path.exists("/usr/bin/chromedriver") else None)
+
+try:
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+    from selenium.webdriver.common.by import By
+except ImportError:  # pragma: no cover
+    webdriver = None
+
+pytestmark = pytest.mark.skipif(
+    webdriver is None or not CHROMIUM or not DRIVER,
+    reason="headless browser test needs `apt-get install chromium chromium-driver` and `pip install selenium` "
+           f"(selenium {'ok' if webdriver else 'missing'}, chromium {CHROMIUM or 'missing'}, chromedriver {DRIVER or 'missing'})")
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait(pred, timeout, what, step=0.1):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = pred()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def _registered_in(out: Path) -> int | None:
+    try:
+        d = json.loads((out / "poses.json").read_text())
+        return sum(1 for s in d["scans"] if s["status"] in ("registered", "flagged"))
+    except (OSError, ValueError, KeyError):
+        return None
+
+
+@pytest.fixture(scope="module")
+def running(tmp_path_factory):
+    from tls_registration.launcher import graph_env
+    tmp = tmp_path_factory.mktemp("display")
+    domain = int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 120
+    env = graph_env(domain)
+    env.pop("TLS_DISPLAY_SCREENSHOT", None)
+    port = _free_port()
+    disp_log = open(tmp / "field_display.log", "wb")
+    disp = subprocess.Popen([sys.executable, "-m", "tls_registration.nodes.display", "--ros-args", "-p", f"port:={port}"],
+                            env=env, stdout=disp_log, stderr=subprocess.STDOUT, start_new_session=True)
+    url = f"http://127.0.0.1:{port}/"
+    import urllib.request
+    _wait(lambda: _get(urllib.request, url + "healthz"), 20, "the display's web server")
+    out = tmp / "run"
+    graph_log = open(tmp / "graph.log", "wb")
+    graph = subprocess.Popen([sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(DEMO), "--out", str(out),
+                              "--rate", "8", "--domain-id", str(domain), "--no-record",
+                              "--params", str(REPO / "config" / "small_interior.yaml")],
+                             env=env, stdout=graph_log, stderr=subprocess.STDOUT, start_new_session=True)
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,900",
+              "--hide-scrollbars", "--no-first-run", "--disable-extensions"):
+        opts.add_argument(a)
+    driver = webdriver.Chrome(service=Service(executable_path=DRIVER), options=opts)
+    driver.set_page_load_timeout(20)
+    driver.get(url)
+    try:
+        yield driver, out, graph, disp, tmp
+    finally:
+        driver.quit()
+        for p in (graph, disp):
+            if p.poll() is None:
+                p.send_signal(2)
+        for p in (graph, disp):
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        disp_log.close()
+        graph_log.close()
+
+
+def _get(ur, url):
+    try:
+        with ur.urlopen(url, timeout=1) as r:
+            return r.status == 200
+    except OSError:
+        return False
+
+
+def _scans_drawn(driver):
+    return driver.find_elements(By.CSS_SELECTOR, "#scans g.scan")
+
+
+def _counts(driver):
+    return {k: int(driver.find_element(By.ID, f"n-{k}").text or 0) for k in ("registered", "flagged", "pending", "failed")}
+
+
+def test_page_shows_the_network_live_with_a_dead_end_warning(running):
+    driver, out, graph, disp, tmp = running
+    assert driver.title == "TLS field display"
+    # early in the replay the newest scan hangs on one registration: the adjuster flags it a dead end
+    dead = _wait(lambda: [w for w in driver.find_elements(By.CSS_SELECTOR, "#warnings li.warning")
+                          if w.get_attribute("data-kind") == "dead_end"], 60, "a dead-end warning on the page")
+    sid = dead[0].get_attribute("data-subject")
+    assert sid.startswith("scan_") and f"{sid} is a dead end" in dead[0].text
+    assert "add a connecting scan or a control point" in dead[0].text.lower()
+    drawn = {g.get_attribute("data-id"): g.get_attribute("data-status") for g in _scans_drawn(driver)}
+    assert drawn.get(sid) == "flagged", drawn
+    n_early = len(drawn)
+    assert n_early >= 2
+    # the next-setup guidance names the dead-end scan and is drawn on the plan
+    guide = driver.find_element(By.CSS_SELECTOR, "#guidance li").text
+    assert f"of {sid}" in guide and "place the next setup within" in guide
+    assert driver.find_elements(By.CSS_SELECTOR, "#guides circle.guide-spot")
+    assert driver.find_elements(By.CSS_SELECTOR, "#edges line.reg")
+    if os.environ.get("TLS_DISPLAY_SCREENSHOT_EARLY"):
+        driver.save_screenshot(os.environ["TLS_DISPLAY_SCREENSHOT_EARLY"])
+
+    # the page follows the adjustments: each one the adjuster writes shows up within a second or two
+    adj0 = int(driver.find_element(By.TAG_NAME, "body").get_attribute("data-adjustments") or 0)
+    k0 = _registered_in(out) or 0
+    k1 = _wait(lambda: (_registered_in(out) or 0) > k0 and _registered_in(out), 60, "a new adjustment")
+    t_file = time.monotonic()
+    _wait(lambda: sum(_counts(driver)[k] for k in ("registered", "flagged")) >= k1, 3.0,
+          f"the page to show {k1} registered scans after the adjustment")
+    latency = time.monotonic() - t_file
+    print(f"page updated {latency:.2f} s after poses.json")
+    assert int(driver.find_element(By.TAG_NAME, "body").get_attribute("data-adjustments")) > adj0
+    assert len(_scans_drawn(driver)) > n_early or len(_scans_drawn(driver)) >= k1
+
+    # the end of the replay: every scan of the bag is drawn, numbered, with the adjuster's statuses.
+    # Meanwhile the last view with a dead-end warning is kept (the screenshot in docs/ when asked for)
+    doc_shot = os.environ.get("TLS_DISPLAY_SCREENSHOT")
+    t0 = time.monotonic()
+    while graph.poll() is None and time.monotonic() - t0 < 150:
+        if doc_shot and driver.find_elements(By.CSS_SELECTOR, '#warnings li.warning[data-kind="dead_end"]'):
+            driver.save_screenshot(doc_shot)
+        time.sleep(0.5)
+    rc = graph.wait(timeout=10)
+    assert rc == 0, (tmp / "graph.log").read_text()[-3000:]
+    poses = json.loads((out / "poses.json").read_text())["scans"]
+    final = {s["id"]: s["status"] for s in poses}
+    _wait(lambda: {g.get_attribute("data-id"): g.get_attribute("data-status") for g in _scans_drawn(driver)} == final,
+          5, "the final statuses on the page")
+    labels = sorted(int(t.text) for t in driver.find_elements(By.CSS_SELECTOR, "#scans g.scan text"))
+    assert labels == sorted(s["index"] for s in poses)
+    c = _counts(driver)
+    assert c["registered"] + c["flagged"] == sum(1 for s in poses if s["status"] in ("registered", "flagged"))
+    assert int(driver.find_element(By.TAG_NAME, "body").get_attribute("data-map-points") or 0) > 1000
+    assert len(driver.find_elements(By.CSS_SELECTOR, "#ellipses ellipse")) >= len(poses) - 1   # datum: none
+    edges = driver.find_elements(By.CSS_SELECTOR, "#edges line.reg")
+    assert len(edges) >= len(poses) - 1
+    assert {e.get_attribute("data-class") for e in edges} <= {"controlled", "weak", "uncontrolled", "removed", "unknown"}
+    shot = tmp / "field_display.png"
+    driver.save_screenshot(str(shot))
+    assert shot.stat().st_size > 10_000
+    # the display node outlived the graph and still serves
+    assert disp.poll() is None
+    assert "field display on http://127.0.0.1:" in (tmp / "field_display.log").read_text()
