@@ -94,8 +94,12 @@ def test_dead_end_warning_names_the_scan_and_guides_the_next_setup():
     # put scan_0004 at (9, 5): near scan_0002 (not connected) -> the guidance closes a loop towards it
     C = np.diag([4e-6, 4e-6, 1e-6, 1e-8, 1e-8, 1e-8])
     st.on_scan_pose(stamp(4), "scan_0004", pose(9.0, 5.0), C)
+    # the ICP stage already paired a newer scan with it: not yet adjusted, so still one registration
+    st.on_status([status_record("registration scan_0004->scan_0005", "accepted", "ok", "icp_registration", stamp(5),
+                                {"icp_status": "accepted"})])
     snap = st.snapshot()
     w = [w for w in snap["warnings"] if w["k"] == "dead_end"]
+    assert "only scan_0003 connects it" in w[0]["t"]
     assert len(w) == 1 and w[0]["s"] == ["scan_0004"]
     assert "scan_0004 is a dead end" in w[0]["t"] and "connecting scan or a control point" in w[0]["t"]
     g = snap["guides"][0]

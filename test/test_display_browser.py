@@ -157,8 +157,11 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     doc_shot = os.environ.get("TLS_DISPLAY_SCREENSHOT")
     t0 = time.monotonic()
     while graph.poll() is None and time.monotonic() - t0 < 150:
-        if doc_shot and driver.find_elements(By.CSS_SELECTOR, '#warnings li.warning[data-kind="dead_end"]'):
-            driver.save_screenshot(doc_shot)
+        dead_sel = '#warnings li.warning[data-kind="dead_end"]'
+        if doc_shot and driver.find_elements(By.CSS_SELECTOR, dead_sel) and len(_scans_drawn(driver)) >= 5:
+            png = driver.get_screenshot_as_png()
+            if driver.find_elements(By.CSS_SELECTOR, dead_sel):      # still the same kind of view
+                Path(doc_shot).write_bytes(png)
         time.sleep(0.5)
     rc = graph.wait(timeout=10)
     assert rc == 0, (tmp / "graph.log").read_text()[-3000:]

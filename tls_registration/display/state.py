@@ -369,7 +369,8 @@ class DisplayState:
                               "x": None if p is None else round(p[0], 3), "y": None if p is None else round(p[1], 3),
                               "src": None if p is None else p[2], "mm": mm,
                               "e": None if e is None else [round(e[0], 5), round(e[1], 5), round(e[2], 3)]})
-        active = [g for g in self.regs.values() if g.status in ("accepted", "flagged")]
+        # the network as the adjuster has it (ICP pairs of a scan not yet adjusted are drawn, not counted)
+        active = [g for g in self.regs.values() if g.status in ("accepted", "flagged") and g.from_snapshot]
         nbrs: dict[str, set[str]] = {}
         for g in active:
             nbrs.setdefault(g.a, set()).add(g.b)
@@ -442,7 +443,7 @@ class DisplayState:
             if s.status == "flagged" and "dead end" in reason:
                 g = self._dead_end_guidance(s.id, pos, nbrs, placed, spacing, reach)
                 nb = sorted(nbrs.get(s.id, ()))
-                via = f" (only {', '.join(nb)} connects it)" if nb else ""
+                via = f" (only {nb[0]} connects it)" if len(nb) == 1 else ""
                 warn("dead_end", 1, [s.id], f"{s.id} is a dead end: a single registration holds it{via}, so "
                      "nothing checks its pose. Add a connecting scan or a control point.",
                      g["t"] if g else "", pos[s.id][:2] if s.id in pos else None)
