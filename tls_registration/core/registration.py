@@ -62,6 +62,27 @@ def _finite_cov(C: np.ndarray) -> np.ndarray:
     return np.diag(d)
 
 
+def _prior_undetermined(cov: np.ndarray, max_sigma_xy_m: float = 50.0, max_sigma_yaw_deg: float = 90.0) -> bool:
+    """The prior says (almost) nothing about x, y or yaw (huge or non-finite variance)."""
+    d = np.diag(np.asarray(cov, float))
+    if not np.all(np.isfinite(d[[0, 1, 5]])):
+        return True
+    return bool(max(d[0], d[1]) > max_sigma_xy_m ** 2 or d[5] > np.radians(max_sigma_yaw_deg) ** 2)
+
+
+def _level_of(T: np.ndarray) -> np.ndarray:
+    """The levelling rotation of a pose (its roll and pitch, yaw removed): levelled <- scan."""
+    R = np.asarray(T, float)[:3, :3]
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return Rz.T @ R
+
+
+def _pairs_text(pairs: list[PairwiseRegistration]) -> str:
+    return "; ".join(f"against scan_{p.a:04d}: {', '.join(p.result.reasons) or p.result.status}" for p in pairs)
+
+
 def rotate_cov(cov: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Express a 6x6 parent-frame pose covariance in a frame rotated by R^T (both blocks)."""
     B = np.zeros((6, 6))
@@ -82,6 +103,11 @@ class RegistrationStage:
         self.min_accepted = int(net.get("min_accepted", 2))
         self.overlap_voxel = float(net.get("overlap_voxel_m", max(0.5, 10 * self.config.voxel_size)))
         self.min_shared = float(net.get("min_shared_fraction", 0.05))
+        # global fallback (core/global_search.py): no pair accepted from the prior, or the prior is
+        # undetermined in x, y or yaw -> a levelled search without a start against 1-2 neighbours
+        self.global_search = bool(net.get("global_search", True))
+        self.global_neighbours = int(net.get("global_neighbours", 2))
+        self.global_params = dict(net.get("global_search_params", {}) or {})
         self.refs: dict[int, _Ref] = {}
         self.voxels: dict[int, VoxelCloud] = {}
         self.poses: dict[int, np.ndarray] = {}
@@ -132,23 +158,34 @@ class RegistrationStage:
                                               k=len(self.refs))
         out.candidates = [(i, frac) for i, _, frac in ranked]
         chosen = [i for i, _, frac in ranked if frac >= self.min_shared][: self.max_attempts]
+        undetermined = _prior_undetermined(prior_cov)
+        if undetermined:
+            # an overlap ranking from a prior that says nothing about x, y or yaw means nothing
+            chosen, ranked = [], []
         if not chosen:
-            out.reason = (f"no registered scan overlaps the prior position (best shared fraction "
-                          f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
-            self._island(index, T_prior)
-            return out
-        cfg = self._config_for_prior(fine, prior_cov)
-        for a in chosen:
-            # the best max_neighbours by overlap; further down the list only while fewer than
-            # min_accepted registrations were accepted (a second connection gives redundancy)
-            n_acc = len(out.accepted)
-            if n_acc >= self.max_neighbours or (len(out.pairs) >= self.max_neighbours and n_acc >= self.min_accepted):
-                break
-            T_a = self.poses[a]
-            T_init = inv(T_a) @ T_prior
-            cov_rel = rotate_cov(prior_cov, T_a[:3, :3].T)
-            res = icp.register_voxels(fine, self.refs[a].model, T_init, cfg, prior_cov=cov_rel)
-            out.pairs.append(PairwiseRegistration(a, index, res))
+            if not self._global_fallback(index, ranked, T_prior, out):
+                out.reason = ("the prior does not determine x, y or yaw" if undetermined else
+                              f"no registered scan overlaps the prior position (best shared fraction "
+                              f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
+                if self.global_search:
+                    out.reason += "; " + _pairs_text(out.pairs)
+                self._island(index, T_prior)
+                return out
+        else:
+            cfg = self._config_for_prior(fine, prior_cov)
+            for a in chosen:
+                # the best max_neighbours by overlap; further down the list only while fewer than
+                # min_accepted registrations were accepted (a second connection gives redundancy)
+                n_acc = len(out.accepted)
+                if n_acc >= self.max_neighbours or (len(out.pairs) >= self.max_neighbours and n_acc >= self.min_accepted):
+                    break
+                T_a = self.poses[a]
+                T_init = inv(T_a) @ T_prior
+                cov_rel = rotate_cov(prior_cov, T_a[:3, :3].T)
+                res = icp.register_voxels(fine, self.refs[a].model, T_init, cfg, prior_cov=cov_rel)
+                out.pairs.append(PairwiseRegistration(a, index, res))
+            if not out.accepted:
+                self._global_fallback(index, ranked, T_prior, out)
         acc = out.accepted
         if acc:
             # the pose estimate comes from the best anchored neighbour (an island's pose is only a prior)
@@ -159,10 +196,30 @@ class RegistrationStage:
             if all(p.a in self.islands for p in acc):
                 self.islands.add(index)
         else:
-            out.reason = "no registration accepted: " + "; ".join(
-                f"against scan_{p.a:04d}: {', '.join(p.result.reasons) or p.result.status}" for p in out.pairs)
+            out.reason = "no registration accepted: " + _pairs_text(out.pairs)
             self._island(index, T_prior)
         return out
+
+    def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome) -> bool:
+        """No pair accepted from the prior (or an undetermined prior): the levelled global search (no
+        start, core/global_search.py) against the best ``global_neighbours`` candidates by overlap, or
+        without a usable overlap the most recently registered scans.  Roll and pitch come from the prior
+        (inclinometer) and the neighbour's pose.  Each attempt is appended to ``out.pairs``; True when
+        one was accepted (it then places the scan like any accepted pair)."""
+        if not self.global_search:
+            return False
+        from . import global_search
+        order = [i for i, _, frac in ranked if frac > 0] + sorted(self.refs, reverse=True)
+        cand = [i for i in dict.fromkeys(order) if i != index][: self.global_neighbours]
+        R_ls = _level_of(T_prior)
+        for a in cand:
+            res = global_search.global_then_icp(self.voxels[index], self.refs[a].model, self.config,
+                                                self.global_params, T_level_source=R_ls,
+                                                T_level_target=_level_of(self.poses[a]))
+            out.pairs.append(PairwiseRegistration(a, index, res))
+            if res.accepted:
+                return True
+        return False
 
     def _island(self, index: int, T_prior: np.ndarray):
         """A scan that could not be registered stays available, placed by its prior: later scans may
