@@ -344,7 +344,6 @@ def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: i
     cfg = cfg or icp.ICPConfig(voxel_size=target_model.voxel_size)
     gcfg = search_config if isinstance(search_config, GlobalSearchConfig) else GlobalSearchConfig.from_dict(search_config)
     hyps = global_hypotheses(source, target_model, gcfg, roll_pitch_known, T_level_source, T_level_target)
-    t_search = time.perf_counter() - t0
     if not hyps:
         return icp.RegistrationResult(np.eye(4), np.eye(6) * 1e6, False, "rejected",
                                       ["global search (no usable prior): too few wall features"],
@@ -355,7 +354,7 @@ def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: i
     for k, h in enumerate(hyps[:n]):
         res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=None)
         note = (f"from the global search (no usable prior): yaw hypothesis {k + 1} of {n}, score "
-                f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg, search {t_search:.2f} s)")
+                f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)")
         res.reasons = [note] + list(res.reasons)
         if res.accepted:
             res.time_s = time.perf_counter() - t0
