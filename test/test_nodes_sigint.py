@@ -24,7 +24,7 @@ def test_each_node_exits_zero_within_5s_of_sigint(tmp_path):
     procs = {name: subprocess.Popen([sys.executable, "-m", mod, "--ros-args", *extra.get(name, [])], env=env,
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
              for name, mod in MODULES.items()}
-    time.sleep(4.0)
+    time.sleep(8.0)   # all started, the recorder discovered the player's topics (the bag loops)
     for name, p in procs.items():
         assert p.poll() is None, f"{name} died early: {p.stdout.read().decode()[-2000:]}"
     t0 = time.monotonic()

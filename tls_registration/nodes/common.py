@@ -117,12 +117,11 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     slices and the node is shut down between callbacks (never in the middle of one), so a node that
     is busy with a scan still exits 0 within a second or two.
     """
-    import threading
-
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    stop = threading.Event()
+    from . import STOP as stop   # set by our SIGINT/SIGTERM handlers (installed at package import)
+
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
