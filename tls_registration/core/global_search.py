@@ -102,9 +102,10 @@ def _cloud_of(target) -> tuple[np.ndarray, np.ndarray]:
     """Centroids and normals of a ReferenceModel (its planes) or a VoxelCloud (its planar voxels)."""
     if isinstance(target, icp.ReferenceModel):
         return target.fine.centroids, target.fine.normals
-    vc: VoxelCloud = target
-    m = (vc.counts >= 3) & (vc.planarity <= 0.06)
-    return vc.centroids[m], vc.normals[m]
+    # the same planes the ICP uses (sparse far voxels borrow the normal of a planar ancestor), so
+    # source and target features are alike
+    c, n, _ = icp._planes(target, 4, 0.04, True)
+    return c, n
 
 
 def _level_rotation(T_level) -> np.ndarray:
