@@ -60,3 +60,40 @@ def test_wrong_parameters_are_clear_errors(small_bag, tmp_path):
     bad.write_text("/**:\n  ros__parameters:\n    scene_preset: moon_base\n")
     with pytest.raises(ConfigError, match="moon_base"):
         process_bag(small_bag, tmp_path / "x", params_file=bad, progress=False)
+
+
+def test_offline_command_reassembles_chunked_scans(small_bag, tmp_path):
+    """Scan 2 arrives as 3 chunks (out of order), scan 3 with one chunk missing: scan 2 is registered,
+    scan 3 fails with 'incomplete', and every later scan still gets its id and registers."""
+    from tls_registration.core.chunks import split_cloud
+    from tls_registration.io import messages as M
+    from tls_registration.io.bags import BagReader, BagWriter
+
+    def make(msg):
+        def mk(frame, h, w, row, data):
+            return M.T[M.POINTCLOUD2](header=M.header(M.stamp_ns(msg.header), frame), height=h, width=w,
+                                      fields=msg.fields, is_bigendian=False, point_step=msg.point_step,
+                                      row_step=row, data=np.asarray(data, np.uint8), is_dense=True)
+        return mk
+
+    bag = tmp_path / "chunked.mcap"
+    k = 0
+    with BagWriter(bag) as w:
+        for m in BagReader(small_bag):
+            if m.topic == "/scanner/points":
+                if k in (2, 3):
+                    msg = m.decode()
+                    parts = split_cloud(msg, 3, make(msg))
+                    parts = [parts[2], parts[0], parts[1]] if k == 2 else parts[:2]
+                    for j, p in enumerate(parts):
+                        w.write_msg(m.topic, M.POINTCLOUD2, p, m.log_time_ns + j)
+                    k += 1
+                    continue
+                k += 1
+            w.write(m.topic, m.msgtype, m.data, m.log_time_ns)
+    s = process_bag(bag, tmp_path / "c", progress=False)
+    d = json.loads((tmp_path / "c" / "poses.json").read_text())["scans"]
+    assert s["scans"] == 5 and [x["status"] for x in d].count("failed") == 1
+    failed = [x for x in d if x["status"] == "failed"][0]
+    assert "incomplete: 2 of 3 chunks" in failed["reason"], failed
+    assert sum(x["status"] in ("registered", "flagged") for x in d) == 4

@@ -4,6 +4,7 @@
   tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R]   the node graph as separate processes
   tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N]
   tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
+  tls-registration ingest-files FILE... [--out BAG] | --watch DIR           scan files -> an input bag
   tls-registration demo                                                     run the bundled demo bag and evaluate
 """
 from __future__ import annotations
@@ -151,6 +152,20 @@ def cmd_evaluate(a) -> int:
     return 0 if ok else 1
 
 
+def cmd_ingest_files(a) -> int:
+    from .io.scan_sources import ingest_files, watch_to_bag
+    kw = dict(frame_id=a.frame_id, period_s=a.period, chunk_points=a.chunk_points)
+    log = None if a.quiet else (lambda s: print(s, file=sys.stderr))
+    if a.watch:
+        r = watch_to_bag(a.watch, a.out, settle_s=a.settle, idle_exit_s=a.idle_exit, log=log, **kw)
+    elif a.files:
+        r = ingest_files(a.files, a.out, log=log, **kw)
+    else:
+        raise ValueError("give scan files or --watch DIR")
+    print(json.dumps({"out": r["out"], "scans": len(r["scans"]), "failed": r["failed"]}, indent=1))
+    return 1 if r["failed"] else 0
+
+
 def cmd_demo(a) -> int:
     out = Path(a.out)
     rc = cmd_run(argparse.Namespace(bag=str(DEMO_BAG), out=str(out), params=str(DEMO_PARAMS), rate=a.rate,
@@ -194,6 +209,17 @@ def main(argv=None) -> int:
     p.add_argument("--max-rms-deg", type=float)
     p.add_argument("--json")
     p.set_defaults(fn=cmd_evaluate)
+    p = sub.add_parser("ingest-files", help="scan files (E57, PTX, LAS/LAZ, PLY, PCD) -> an input bag for process/run")
+    p.add_argument("files", nargs="*")
+    p.add_argument("--out", default="scans.mcap")
+    p.add_argument("--watch", metavar="DIR", help="take new files from DIR as they appear, until Ctrl-C or --idle-exit")
+    p.add_argument("--settle", type=float, default=2.0, help="--watch: read a file once unchanged this long (s)")
+    p.add_argument("--idle-exit", type=float, help="--watch: stop after this many seconds without a new file")
+    p.add_argument("--frame-id", default="scanner", help="sensor frame of the clouds")
+    p.add_argument("--period", type=float, default=1.0, help="log-time spacing of the scans in the bag (s)")
+    p.add_argument("--chunk-points", type=int, help="send scans larger than this as chunks (frame '#chunk=i/n')")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(fn=cmd_ingest_files)
     p = sub.add_parser("demo", help="replay the bundled demo through the node graph and print the errors")
     p.add_argument("--out", default="out/demo")
     p.add_argument("--rate", type=float, default=8.0)

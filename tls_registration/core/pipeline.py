@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import prealignment
+from .chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
 from .config import load_params, voxel_size_of
 from .ingest import ScanIngest
 from .network import Network, NetworkState
@@ -146,13 +147,21 @@ class Session:
     def on_scan(self, scan: Scan) -> list[Output]:
         """Register one scan; returns the messages the graph would publish for it. Call it when the
         scan message arrives (the scan is finished); the end of its still window comes from the IMU."""
+        n_in = len(scan)
+        return self._register(self.ingest.process(scan), n_in)
+
+    def on_cloud(self, index: int, msg) -> list[Output]:
+        """:meth:`on_scan` for a PointCloud2 as it came in (checked and decoded by the ingest stage)."""
+        res, n_in = self.ingest.process_cloud(index, msg)
+        return self._register(res, n_in)
+
+    def _register(self, res, n_in: int) -> list[Output]:
         from ..io import messages as M
         from ..io import reduced
+        scan = res.scan
         outs: list[Output] = []
         timing = ScanTiming(scan.index)
         self.timings.append(timing)
-        n_in = len(scan)
-        res = self.ingest.process(scan)
         timing.ingest_s = res.seconds
         if not res.ok:
             return self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
@@ -265,10 +274,28 @@ class Session:
             for r in st.registrations], "network": st.adjustment, "global_test": st.global_test}
 
 
+def _points(session: Session, assembler: ChunkAssembler, msg, log_time_ns: int) -> list[Output]:
+    """One /scanner/points message: a whole scan, or a chunk (frame '<frame>#chunk=i/n') that completes
+    one. A scan gets its id when it is complete (or has failed), as in the scan_ingest node."""
+    try:
+        chunk = parse_chunk_frame(msg.header.frame_id)
+    except ChunkError as e:
+        return session.fail(session.new_index(), 0, f"malformed chunk frame id: {e}", "scan_ingest")
+    if chunk is not None:
+        r = assembler.add(msg, log_time_ns)
+        outs = [o for f in assembler.take_evicted()
+                for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest")]
+        if r is None:
+            return outs
+        if isinstance(r, ChunkFailure):
+            return outs + session.fail(session.new_index(), r.stamp_ns, r.reason, "scan_ingest")
+        return outs + session._register(*session.ingest.process_cloud(session.new_index(), r.msg, stamp_ns=r.stamp_ns,
+                                                                         frame_id=r.frame))
+    return session.on_cloud(session.new_index(), msg)
+
+
 def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool = True) -> dict:
     """The offline command: the same core in one process, deterministic (same input, same output)."""
-    from ..io import messages as M
-    from ..io import pointcloud2
     from ..io.bags import BagReader, BagWriter
     from ..io.results import write_json
     from ..io.report import write_report
@@ -277,36 +304,37 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
     params = load_params(params_file)
     session = Session(params, load_priors(priors_file))
     reader = BagReader(bag, INPUT_TOPICS)
+    assembler = ChunkAssembler(max_points=session.ingest.max_points)
     n_scans = None
     bar = None
     if progress:
         from tqdm import tqdm
-        n_scans = sum(1 for _ in BagReader(bag, ["/scanner/points"]))
+        from ..io.messages import cdr_frame_id
+        frames = [cdr_frame_id(m.data) for m in BagReader(bag, ["/scanner/points"])]
+        n_scans = sum(1 for f in frames if "#chunk=" not in f or "#chunk=0/" in f)
         bar = tqdm(total=n_scans, unit="scan", desc="registering")
     t_start = time.perf_counter()
     with BagWriter(out / "session.mcap") as w:
         for m in reader:
             kind = INPUT_TOPICS.get(m.topic)
+            # a chunked scan whose chunks stopped coming fails (and gets its id) before anything newer
+            for f in assembler.expire(m.log_time_ns):
+                for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest"):
+                    w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
             if kind == "points":
-                index = session.new_index()
+                outs = []
                 try:
                     msg = m.decode()
                 except Exception as e:
-                    outs = session.fail(index, 0, f"malformed PointCloud2: cannot decode: {type(e).__name__}: {e}",
-                                        "scan_ingest")
+                    outs = session.fail(session.new_index(), 0,
+                                        f"malformed PointCloud2: cannot decode: {type(e).__name__}: {e}", "scan_ingest")
                 else:
-                    stamp = M.stamp_ns(msg.header)
-                    try:
-                        pts, attrs, grid = pointcloud2.decode(msg)
-                    except pointcloud2.PointCloudError as e:
-                        outs = session.fail(index, stamp, f"malformed PointCloud2: {e}", "scan_ingest")
-                    else:
-                        scan = Scan(index, stamp, pts, msg.header.frame_id, attrs, grid_shape=grid)
-                        outs = session.on_scan(scan)
+                    outs = _points(session, assembler, msg, m.log_time_ns)
                 for o in outs:
                     w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
                 if bar is not None:
-                    bar.update(1)
+                    bar.n = session.next_index
+                    bar.refresh()
             elif kind == "manual":
                 try:
                     session.on_manual(m.decode())
@@ -317,6 +345,9 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
                     session.on_sensor(kind, m.decode())
                 except Exception:  # a corrupt sensor message is skipped (the filter notes gaps)
                     pass
+        for f in assembler.flush("the bag ended before the last chunk"):
+            for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest"):
+                w.write_msg(o.topic, o.msgtype, o.msg, f.stamp_ns)
     if bar is not None:
         bar.close()
     poses = session.poses_json()

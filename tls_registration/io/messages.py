@@ -39,6 +39,13 @@ def deserialize(data: bytes, msgtype: str):
     return TYPESTORE.deserialize_cdr(data, msgtype)
 
 
+def cdr_frame_id(data: bytes) -> str:
+    """The header frame_id of a CDR message whose first field is a std_msgs/Header, without decoding
+    the rest (cheap for a 20 M-point cloud): encapsulation (4), stamp (8), string length (4), string."""
+    n = int.from_bytes(data[12:16], "little" if data[1] == 1 else "big")
+    return bytes(data[16:16 + max(n - 1, 0)]).decode("utf-8", "replace")
+
+
 @lru_cache(maxsize=None)
 def msgdef(msgtype: str) -> str:
     """The ``ros2msg`` schema text of a type with all its dependencies (MCAP ROS 2 profile)."""
