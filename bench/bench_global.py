@@ -28,6 +28,7 @@ CAMPAIGNS = {"two_rooms": (7, 100_000, "small_interior"), "small_interior": (3, 
              "courtyard": (3, 150_000, "urban_outdoor"), "large_hall": (3, 300_000, "large_interior"),
              "corridor": (3, 200_000, "small_interior")}
 MIN_SHARED = 0.2
+N_DISJOINT = 4
 
 
 def run(name: str, pps: int | None = None) -> dict:
@@ -37,9 +38,16 @@ def run(name: str, pps: int | None = None) -> dict:
     v = cfg.voxel_size
     vox = [reduce(s.points, v, viewpoint=np.zeros(3)) for s in c.scans]
     keys = [overlap.scan_keys(x.centroids, T, 0.5, presample=0) for x, T in zip(vox, c.truth)]
+    def shared_of(a, b):
+        return len(np.intersect1d(keys[a], keys[b], assume_unique=True)) / max(len(keys[b]), 1)
+
+    pairs = [(a, a + 1) for a in range(len(vox) - 1)]
+    # plus up to N_DISJOINT pairs that share (almost) nothing (< 2 %, true poses): must be rejected
+    far = [(a, b) for a in range(len(vox)) for b in range(a + 2, len(vox)) if shared_of(a, b) < 0.02]
+    far.sort(key=lambda p: -np.linalg.norm(c.truth[p[0]][:3, 3] - c.truth[p[1]][:3, 3]))
+    pairs += far[:N_DISJOINT]
     rows = []
-    for a in range(len(vox) - 1):
-        b = a + 1
+    for a, b in pairs:
         shared = len(np.intersect1d(keys[a], keys[b], assume_unique=True)) / max(len(keys[b]), 1)
         model = icp.ReferenceModel.from_voxels(vox[a], config=cfg)
         T_true = inv(c.truth[a]) @ c.truth[b]

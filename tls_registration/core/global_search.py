@@ -27,7 +27,12 @@ the translation are unknown.
 
 :func:`global_then_icp` verifies the best few hypotheses with the fine ICP (coarse-to-fine from
 each hypothesis, no prior) and returns the first one the ICP accepts - its failure tests (overlap,
-RMS, free space) are what rejects a wrong hypothesis or a pair that does not overlap.
+RMS, free space) are what rejects a wrong hypothesis or a pair that does not overlap - and that also
+passes the *reverse* free-space test (the target's planes must not lie where the source scanner saw
+through).  Without a prior the reverse test matters: a room matched onto an identical room elsewhere
+(rooms in a row, repeated storeys) fits its walls, and the forward test alone often passes, but the
+target scanner's view through the doorways then crosses the source's walls (about 30 % of the target
+planes in the source's free space against 0.1 % for the right match, on the small_interior campaign).
 """
 from __future__ import annotations
 
@@ -72,7 +77,7 @@ class GlobalSearchConfig:
     nms_dist_m: float = 1.0
     z_bin_m: float = 0.05
     max_dz_m: float = 5.0
-    n_verify: int = 4
+    n_verify: int = 6
     icp_coarse_distance_m: float = 1.5
 
     @classmethod
@@ -335,6 +340,36 @@ def global_register(source: VoxelCloud, target, config=None, roll_pitch_known: b
                                            T_level_target)]
 
 
+def _freespace_image(vc: VoxelCloud) -> np.ndarray:
+    """Nearest return per 0.5 deg direction bin of a scan seen from its own origin (3x3 minimum), as
+    the ICP's target model keeps it."""
+    b, r = icp._sph_bins(vc.centroids)
+    img = np.full(icp._AZ_BINS * icp._EL_BINS, np.inf)
+    np.minimum.at(img, b, r)
+    from scipy.ndimage import minimum_filter
+    return minimum_filter(img.reshape(icp._AZ_BINS, icp._EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
+
+
+def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceModel, T: np.ndarray,
+                               margin_m: float, img: np.ndarray | None = None) -> float:
+    """Fraction of the target's planes that lie where the SOURCE scanner saw through (closer to the
+    source origin than its nearest return in that direction by more than ``margin_m``).  The ICP
+    tests the source against the target's free space; without a prior the converse matters as much:
+    a room matched onto an identical room elsewhere fits its walls, but the target scanner's view
+    through the doorways then crosses the source's walls."""
+    img = _freespace_image(source) if img is None else img
+    q = target_model.fine.centroids
+    if len(q) == 0:
+        return 0.0
+    R, t = T[:3, :3], T[:3, 3]
+    p = (q - t) @ R                      # target points in the source frame
+    b, r = icp._sph_bins(p)
+    near = img[b]
+    seen = np.isfinite(near)
+    bad = seen & (r < near - margin_m)
+    return float(bad.sum()) / max(int(seen.sum()), 1)
+
+
 def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: icp.ICPConfig | None = None,
                     search_config=None, roll_pitch_known: bool = True, T_level_source=None,
                     T_level_target=None, n_verify: int | None = None) -> icp.RegistrationResult:
@@ -352,11 +387,21 @@ def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: i
     n = min(len(hyps), n_verify or gcfg.n_verify)
     icfg = replace(cfg, coarse_max_distance=max(cfg.coarse_max_distance, gcfg.icp_coarse_distance_m))
     best_rej = None
+    img = None
     for k, h in enumerate(hyps[:n]):
         res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=None)
         note = (f"from the global search (no usable prior): yaw hypothesis {k + 1} of {n}, score "
                 f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)")
         res.reasons = [note] + list(res.reasons)
+        if res.accepted:
+            if img is None:
+                img = _freespace_image(source)
+            fs = reverse_freespace_fraction(source, target_model, res.T, cfg.freespace_margin_m, img)
+            if fs > cfg.max_freespace_fraction:
+                res.accepted, res.status = False, "rejected"
+                res.reasons.append(f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the "
+                                   f"source scanner saw through (more than {cfg.freespace_margin_m:.2f} m before "
+                                   f"its nearest return; limit {cfg.max_freespace_fraction:.0%})")
         if res.accepted:
             res.time_s = time.perf_counter() - t0
             return res
