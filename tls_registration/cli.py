@@ -97,6 +97,7 @@ def cmd_run(a) -> int:
                     print(f"  {time.monotonic() - t0:6.1f} s  {k}/{n} scans done", flush=True)
                     last = k
             ok = wait_for_results(out, n, a.timeout, g)
+            time.sleep(1.0)   # the last adjustment's messages reach the recorder
             print(f"  {time.monotonic() - t0:6.1f} s  {_progress(out)}/{n} scans done" + ("" if ok else " (timed out)"))
         else:
             print("graph running; Ctrl-C to stop")

@@ -9,6 +9,7 @@ import importlib
 import os
 import signal
 import sys
+import time
 from typing import Callable
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -132,6 +133,10 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        # a node that must not lose what is already on its way (the recorder) takes it in first
+        t_end = time.monotonic() + float(getattr(node, "drain_on_stop_s", 0.0))
+        while rclpy.ok() and time.monotonic() < t_end:
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -16,6 +16,8 @@ from .common import TlsNode, msg_class, qos_events, run
 
 
 class McapRecorder(TlsNode):
+    drain_on_stop_s = 1.0   # on Ctrl-C, first record what is already on its way
+
     def __init__(self):
         super().__init__("mcap_recorder")
         self.output = self.param("output", "session.mcap")
