@@ -14,7 +14,7 @@ setup(
                                                 "config/prealignment_defaults.yaml"]),
         ("share/" + package_name + "/launch", ["launch/onboard.launch.py"]),
     ],
-    package_data={"tls_registration": ["resources/*.xml", "sim/scenes/*.yaml"]},
+    package_data={"tls_registration": ["resources/*.xml", "sim/scenes/*.yaml", "display/static/*"]},
     include_package_data=True,
     install_requires=["setuptools"],
     zip_safe=True,
@@ -33,6 +33,7 @@ setup(
             "block_adjuster = tls_registration.nodes.adjuster:main",
             "mcap_recorder = tls_registration.nodes.recorder:main",
             "bag_player = tls_registration.nodes.player:main",
+            "field_display = tls_registration.nodes.display:main",
         ],
     },
 )

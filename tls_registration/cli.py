@@ -78,6 +78,9 @@ def cmd_run(a) -> int:
           f"(discovery {g.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}), params {params}, logs in {out / 'logs'}")
     if a.record:
         g.start("mcap_recorder", params={"output": str(out / "session.mcap")})
+    if getattr(a, "display", False):
+        g.start("field_display", params={"port": a.display_port, "host": a.display_host})
+        print(f"field display on http://{a.display_host}:{a.display_port}/")
     for name in GRAPH:
         extra = {"output_dir": str(out)} if name == "block_adjuster" else {}
         g.start(name, params_file=params, params=extra)
@@ -170,7 +173,7 @@ def cmd_ingest_files(a) -> int:
 def cmd_demo(a) -> int:
     out = Path(a.out)
     rc = cmd_run(argparse.Namespace(bag=str(DEMO_BAG), out=str(out), params=str(DEMO_PARAMS), rate=a.rate,
-                                    domain_id=a.domain_id, record=True, timeout=120.0))
+                                    domain_id=a.domain_id, record=True, timeout=120.0, display=False))
     print()
     rc2 = cmd_evaluate(argparse.Namespace(dir=str(out), truth=str(DEMO_BAG), max_rms_mm=5.0, max_rms_deg=0.02, json=None))
     print(f"\nresults in {out}: poses.json, registrations.json, report.html, session.mcap")
@@ -196,6 +199,9 @@ def main(argv=None) -> int:
     p.add_argument("--domain-id", type=int)
     p.add_argument("--no-record", dest="record", action="store_false")
     p.add_argument("--timeout", type=float, default=120.0, help="wait this long for the last scan after playback")
+    p.add_argument("--display", action="store_true", help="also start the field display (web page)")
+    p.add_argument("--display-port", type=int, default=8765)
+    p.add_argument("--display-host", default="127.0.0.1", help="0.0.0.0 to serve a tablet on the network")
     p.set_defaults(fn=cmd_run)
     p = sub.add_parser("simulate", help="simulate an acquisition campaign into an MCAP bag")
     p.add_argument("--scene", required=True)

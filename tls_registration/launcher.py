@@ -24,6 +24,7 @@ MODULES = {
     "block_adjuster": "tls_registration.nodes.adjuster",
     "mcap_recorder": "tls_registration.nodes.recorder",
     "bag_player": "tls_registration.nodes.player",
+    "field_display": "tls_registration.nodes.display",
 }
 
 
