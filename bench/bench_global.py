@@ -68,6 +68,23 @@ def run(name: str, pps: int | None = None) -> dict:
     return {"name": name, "voxel": v, "rows": rows}
 
 
+def run_cross(n_pairs: int = 5) -> dict:
+    """Scans of two different interior campaigns (two_rooms vs small_interior): nothing in common,
+    every pair must be rejected."""
+    cfg = icp.ICPConfig.preset("small_interior")
+    A = simulate_campaign("two_rooms", seed=7, points_per_scan=100_000)
+    B = simulate_campaign("small_interior", seed=3, points_per_scan=100_000)
+    rows = []
+    for i in range(n_pairs):
+        va = reduce(A.scans[i].points, cfg.voxel_size, viewpoint=np.zeros(3))
+        vb = reduce(B.scans[i + 1].points, cfg.voxel_size, viewpoint=np.zeros(3))
+        model = icp.ReferenceModel.from_voxels(va, config=cfg)
+        t0 = time.perf_counter()
+        res = gs.global_then_icp(vb, model, cfg)
+        rows.append(dict(pair=(i, i + 1), accepted=res.accepted, time=time.perf_counter() - t0))
+    return {"rows": rows}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--campaigns", nargs="+", default=["two_rooms", "small_interior", "courtyard"])
@@ -97,6 +114,10 @@ def main():
         if a.pairs:
             for x in R:
                 print(name, x)
+    cr = run_cross()["rows"]
+    lines.append(f"| two_rooms x small_interior (no overlap) | 0.05 | | 0 | | {sum(x['accepted'] for x in cr)} | "
+                 f"{sum(not x['accepted'] for x in cr)} of {len(cr)} | "
+                 f"{np.median([x['time'] for x in cr]):.2f} / {max(x['time'] for x in cr):.2f} | | |")
     lines.append(f"\nall: {tot_f} of {tot_o} overlapping pairs found with no prior ({tot_f / max(tot_o, 1):.0%})")
     print("\n".join(lines))
 

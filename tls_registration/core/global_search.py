@@ -54,7 +54,7 @@ __all__ = ["GlobalSearchConfig", "Hypothesis", "global_register", "global_hypoth
 class GlobalSearchConfig:
     """Settings of :func:`global_register` (all lengths in metres).
 
-    cell_m: plan grid cell of the wall occupancy (grown automatically so the padded grid has at most
+    cell_m: plan grid cell of the wall occupancy (at least two voxels; grown so the padded grid has at most
         ``max_grid`` cells per side).  yaw_step_deg: yaw grid.  blur_cells: Gaussian sigma (cells) of
         the target grid.  max_range_m: features farther than this from their scanner are ignored.
     peaks_per_yaw, min_peak_sep_m: translation peaks kept per yaw.  n_hypotheses: returned.
@@ -243,7 +243,7 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
     if len(cs) == 0 or len(ct) == 0:
         return []
     # grid: padded target + source extent, at most max_grid cells per side
-    cell = cfg.cell_m
+    cell = max(cfg.cell_m, 2.0 * float(source.voxel_size))   # never finer than two voxels
     ft0 = _features(ct, nt, Rlt, cfg, cell / 3.0)
     fs0 = _features(cs, ns, Rls, cfg, cell / 3.0)
     if len(ft0.walls) < 10 or len(fs0.walls) < 10:
