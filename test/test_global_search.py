@@ -91,3 +91,25 @@ def test_pipeline_wrong_manual_prior_registers_through_the_global_search(tmp_pat
     regs = json.loads((tmp_path / "out" / "registrations.json").read_text())["registrations"]
     into3 = [r for r in regs if r["b"] == "scan_0003" and r["status"] != "rejected"]
     assert any("from the global search" in r["icp"]["reason"] for r in into3), [r["icp"] for r in into3]
+
+
+def test_stage_undetermined_prior_and_switch(camp, vox):
+    """RegistrationStage: a prior that does not determine x, y, yaw (huge variance) goes straight to
+    the global search and is registered; with ``network.global_search: false`` nothing comes from
+    the global search (the stage behaves as before)."""
+    from tls_registration.core.registration import RegistrationStage
+    huge = np.diag([1e6, 1e6, 1.0, 1e-6, 1e-6, 1e3])
+    T_true = camp.truth[3]
+    for on in (True, False):
+        st = RegistrationStage({"network": {"global_search": on}}, voxel_size=0.05)
+        st.add_scan(2, vox[2])
+        st.register(2, camp.truth[2], np.eye(6) * 1e-6)
+        st.add_scan(3, vox[3])
+        out = st.register(3, np.eye(4), huge)
+        if on:
+            assert out.accepted and out.T_project_scan is not None
+            assert "from the global search" in out.accepted[0].result.reasons[0]
+            dt, dr = _err(T_true, out.T_project_scan)
+            assert dt < 1e-3 and dr < 0.01, (dt, dr)
+        else:
+            assert not any("global search" in " ".join(p.result.reasons) for p in out.pairs)

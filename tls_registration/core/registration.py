@@ -158,7 +158,7 @@ class RegistrationStage:
                                               k=len(self.refs))
         out.candidates = [(i, frac) for i, _, frac in ranked]
         chosen = [i for i, _, frac in ranked if frac >= self.min_shared][: self.max_attempts]
-        undetermined = _prior_undetermined(prior_cov)
+        undetermined = self.global_search and _prior_undetermined(prior_cov)
         if undetermined:
             # an overlap ranking from a prior that says nothing about x, y or yaw means nothing
             chosen, ranked = [], []
