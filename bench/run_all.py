@@ -26,6 +26,16 @@ BENCHES = [
      ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"]),
     ("filters", "Ingest filter precision / recall on simulated scans (issue 7)",
      ["bench/filter_quality.py", "--source", "sim"]),
+    ("ingest", "Ingest of a 20 M-point scan, file and topic (issue 7)", ["bench/bench_ingest.py"]),
+    ("global", "Global fallback: overlapping pairs found with no prior (issue 5)", ["bench/bench_global.py"]),
+]
+#: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
+#: pointing at a benchmark-only environment (see each script's docstring)
+COMPARE = [
+    ("icp_compare", "ICP side by side with small_gicp and Open3D, same pairs and starts (issue 5)",
+     ["bench/bench_icp_compare.py"]),
+    ("adjustment_vs_open3d", "Block adjustment vs Open3D pose-graph optimisation, same graph (issue 6)",
+     ["bench/bench_adjustment_vs_open3d.py"]),
 ]
 
 
@@ -33,6 +43,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--only", nargs="*")
     ap.add_argument("--out", default=str(REPO / "docs" / "BENCHMARKS.md"))
+    ap.add_argument("--compare-python", help="python of an environment with small_gicp and open3d")
     a = ap.parse_args(argv)
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     out = Path(a.out)
@@ -48,25 +59,28 @@ def main(argv=None):
                 buf.append(line)
         if cur:
             sections[cur] = "\n".join(buf)
-    for key, title, cmd in BENCHES:
+    todo = [(k, t, c, sys.executable) for k, t, c in BENCHES]
+    if a.compare_python:
+        todo += [(k, t, c, a.compare_python) for k, t, c in COMPARE]
+    for key, title, cmd, py in todo:
         if a.only and key not in a.only:
             continue
         print(f"running {key}: {' '.join(cmd)}", file=sys.stderr, flush=True)
         load = os.getloadavg()[0]
         t0 = datetime.datetime.now(datetime.timezone.utc)
-        p = subprocess.run([sys.executable, *cmd], cwd=REPO, env=env, capture_output=True, text=True)
+        p = subprocess.run([py, *cmd], cwd=REPO, env=env, capture_output=True, text=True)
         dt = (datetime.datetime.now(datetime.timezone.utc) - t0).total_seconds()
         body = p.stdout.strip() or "(no output)"
         if p.returncode != 0:
             body += f"\n\n(exit code {p.returncode})\n```\n{p.stderr[-2000:]}\n```"
         sections[key] = (f"## {title} <!-- bench: {key} -->\n\n"
-                         f"Command: `.venv/bin/python {' '.join(cmd)}` - run {t0:%Y-%m-%d %H:%M} UTC, "
+                         f"Command: `{'.venv/bin/python' if py == sys.executable else py} {' '.join(cmd)}` - run {t0:%Y-%m-%d %H:%M} UTC, "
                          f"{dt:.0f} s, load average at start {load:.1f} on {os.cpu_count()} cores.\n\n{body}\n")
     head = ("# Benchmarks\n\nLatest figures, each under the command that produced it (`make bench` reruns all and "
             f"rewrites this file). Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
             f"{platform.python_version()}. Simulated campaigns: see bench/run_campaigns.py for scenes, seeds and "
             "points per scan; errors are datum-free (relative to the first scan).\n\n")
-    order = [k for k, _, _ in BENCHES]
+    order = [k for k, _, _ in BENCHES + COMPARE]
     out.write_text(head + "\n".join(sections[k] for k in order if k in sections) + "\n")
     print(f"wrote {out}", file=sys.stderr)
 

@@ -19,6 +19,7 @@
     network:
       max_neighbours: 3       # register each new scan against this many overlapping scans
       min_shared_fraction: 0.05
+      global_search: true     # no usable prior or ICP from it rejected: levelled yaw + translation search
     adjustment:
       datum: levelled         # levelled (first scan position + heading) | first | free | control
       snooping: true          # Baarda data snooping, one blunder at a time
