@@ -393,6 +393,12 @@ def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: i
         note = (f"from the global search (no usable prior): yaw hypothesis {k + 1} of {n}, score "
                 f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)")
         res.reasons = [note] + list(res.reasons)
+        if res.accepted and res.weak_directions:
+            # without a prior nothing holds a weakly determined direction: such a hypothesis cannot be
+            # told from its neighbours along that direction (repeated trees, a corridor)
+            res.accepted, res.status = False, "rejected"
+            res.reasons.append("rejected: a registration found without a prior must determine every direction "
+                               f"({len(res.weak_directions)} weakly determined)")
         if res.accepted:
             if img is None:
                 img = _freespace_image(source)
