@@ -5,7 +5,7 @@ ROS_WHEELS ?= 1
 PY := $(VENV)/bin/python
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: setup demo test bench demo-bag clean
+.PHONY: setup demo test bench demo-bag docs-report clean
 
 setup: $(VENV)/.installed
 
@@ -30,3 +30,7 @@ demo-bag: setup
 
 clean:
 	rm -rf out .pytest_cache
+
+docs-report: setup
+	$(VENV)/bin/tls-registration process bags/demo_two_rooms.mcap --out out/docs_report --quiet
+	cp out/docs_report/report.html docs/example_report.html
