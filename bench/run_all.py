@@ -79,7 +79,9 @@ def main(argv=None):
     head = ("# Benchmarks\n\nLatest figures, each under the command that produced it (`make bench` reruns all and "
             f"rewrites this file). Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
             f"{platform.python_version()}. Simulated campaigns: see bench/run_campaigns.py for scenes, seeds and "
-            "points per scan; errors are datum-free (relative to the first scan).\n\n")
+            "points per scan; errors are datum-free (relative to the first scan); 'registered' counts registered and "
+            "flagged scans (a flagged scan has a pose and a reason to check it: dead end, stationing accuracy, ...); "
+            "failed scans have no pose and are not in the errors.\n\n")
     order = [k for k, _, _ in BENCHES + COMPARE]
     out.write_text(head + "\n".join(sections[k] for k in order if k in sections) + "\n")
     print(f"wrote {out}", file=sys.stderr)
