@@ -177,10 +177,11 @@ class Network:
                           "w_max": f"{o.w_max:.3f}", "w_critical": f"{self.ba.critical_w:.3f}",
                           "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
                           "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
+        in_regs = self._in_registrations()
         for s in self.scans.values():
             if s.stage_failed:
                 continue
-            if res is None or s.index not in res.poses or s.index not in self._in_registrations():
+            if res is None or s.index not in res.poses or s.index not in in_regs:
                 if s.index == self.datum_scan:
                     s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
                     s.covariance = np.zeros((6, 6))

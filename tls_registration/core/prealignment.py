@@ -399,10 +399,7 @@ class Prealigner:
         if T is None:
             self._pending_notes.append(f"registered pose of scan {index} rejected: not finite")
             return
-        rec = self._scans.get(index)
-        if rec is None:
-            rec = _ScanRecord(index, -1, -1)
-            self._scans[index] = rec
+        rec = self._record(index)
         rec.registered = (T, C)
         if rec.state is not None:
             self._pose_measurement(rec.state, T, C)
@@ -417,15 +414,20 @@ class Prealigner:
         if T is None:
             self._pending_notes.append(f"manual prior of scan {index} rejected: not finite")
             return
-        rec = self._scans.get(index)
-        if rec is None:
-            rec = _ScanRecord(index, -1, -1)
-            self._scans[index] = rec
+        rec = self._record(index)
         rec.manual = (T, C)
         if rec.state is not None:
             self._pose_override(rec.state, T, C)
             rec.prior = self._make_prior(rec, rec.state, ["manual"], ["manual prealignment"])
             self._invalidate_after(rec)
+
+    def _record(self, index: int) -> _ScanRecord:
+        """The record of scan ``index``, created (without times yet) if its scan has not come in."""
+        rec = self._scans.get(index)
+        if rec is None:
+            rec = _ScanRecord(index, -1, -1)
+            self._scans[index] = rec
+        return rec
 
     def _check_pose(self, T, C):
         T = np.asarray(T, float)

@@ -451,7 +451,12 @@ def _write_ply(path: Path, p, a, T, binary: bool) -> None:
     hdr.append(f"element vertex {len(p)}")
     hdr += [f"property {_NP_TO_PLY[dt[k].str[1:]]} {k}" for k, _ in cols]
     hdr.append("end_header")
-    arr = np.empty(len(p), dtype=dt)
+    _write_table(path, hdr, dt, cols, binary)
+
+
+def _write_table(path, hdr: list[str], dt: np.dtype, cols, binary: bool) -> None:
+    """Header lines, then the columns as one table (binary records or ascii rows): PLY and PCD alike."""
+    arr = np.empty(len(cols[0][1]) if cols else 0, dtype=dt)
     for k, v in cols:
         arr[k] = v
     with open(path, "wb") as fh:
@@ -572,15 +577,7 @@ def _write_pcd(path: Path, p, a, T, binary: bool) -> None:
            f"WIDTH {len(p)}", "HEIGHT 1", f"VIEWPOINT {vp}", f"POINTS {len(p)}",
            f"DATA {'binary' if binary else 'ascii'}"]
     dt = np.dtype([(k, "<" + v.dtype.str[1:]) for k, v in cols])
-    arr = np.empty(len(p), dtype=dt)
-    for k, v in cols:
-        arr[k] = v
-    with open(path, "wb") as fh:
-        fh.write(("\n".join(hdr) + "\n").encode("ascii"))
-        if binary:
-            fh.write(arr.tobytes())
-        else:
-            _write_ascii_rows(fh, arr, cols)
+    _write_table(path, hdr, dt, cols, binary)
 
 
 # ------------------------------------------------------------------------------------------- PTX

@@ -234,6 +234,23 @@ def _chunk_maker(proto):
     return make
 
 
+def _add_file(sink: "_BagSink", p, failed: list, log) -> None:
+    """Every scan of file ``p`` into the bag; an unreadable file is listed in ``failed`` with the reason."""
+    try:
+        scans = scans_from_file(p, sink.prev_stamp)
+    except ScanFileError as e:
+        failed.append({"file": str(p), "reason": str(e)})
+        if log:
+            log(f"FAILED {p}: {e}")
+        return
+    for fs in scans:
+        sink.add(fs)
+        if log:
+            s = sink.scans[-1]
+            log(f"scan_{s['index']:04d}: {p} [{fs.entry_index}] {s['points']} points, stamp from "
+                f"{fs.stamp_source}" + (", pose prior" if s["prior"] else ""))
+
+
 def ingest_files(paths, out, *, frame_id: str = "scanner", period_s: float = 1.0,
                  sigma_xyz_m=DEFAULT_SIGMA_XYZ_M, sigma_rpy_deg=DEFAULT_SIGMA_RPY_DEG,
                  chunk_points: int | None = None, log=None) -> dict:
@@ -244,19 +261,7 @@ def ingest_files(paths, out, *, frame_id: str = "scanner", period_s: float = 1.0
     failed = []
     try:
         for p in paths:
-            try:
-                scans = scans_from_file(p, sink.prev_stamp)
-            except ScanFileError as e:
-                failed.append({"file": str(p), "reason": str(e)})
-                if log:
-                    log(f"FAILED {p}: {e}")
-                continue
-            for fs in scans:
-                sink.add(fs)
-                if log:
-                    s = sink.scans[-1]
-                    log(f"scan_{s['index']:04d}: {p} [{fs.entry_index}] {s['points']} points, stamp from "
-                        f"{fs.stamp_source}" + (", pose prior" if s["prior"] else ""))
+            _add_file(sink, p, failed, log)
     finally:
         sink.close()
     return {"out": str(out), "scans": sink.scans, "failed": failed}
@@ -277,17 +282,7 @@ def watch_to_bag(folder, out, *, settle_s: float = 2.0, poll_s: float = 0.5, idl
         while not (stop and stop()):
             for p in watcher.poll():
                 last_new = time.monotonic()
-                try:
-                    scans = scans_from_file(p, sink.prev_stamp)
-                except ScanFileError as e:
-                    failed.append({"file": str(p), "reason": str(e)})
-                    if log:
-                        log(f"FAILED {p}: {e}")
-                    continue
-                for fs in scans:
-                    sink.add(fs)
-                    if log:
-                        log(f"scan_{sink.index - 1:04d}: {p} [{fs.entry_index}] {len(fs.entry)} points")
+                _add_file(sink, p, failed, log)
             if idle_exit_s is not None and time.monotonic() - last_new > idle_exit_s:
                 break
             time.sleep(poll_s)
