@@ -111,73 +111,100 @@ def _get(ur, url):
         return False
 
 
-def _scans_drawn(driver):
-    return driver.find_elements(By.CSS_SELECTOR, "#scans g.scan")
+# The page redraws itself on every update, so element handles go stale between two reads. Every
+# look at the page is therefore one script run inside it: one consistent view, read atomically.
+_SNAPSHOT_JS = r"""
+const q = (s) => Array.from(document.querySelectorAll(s));
+const num = (id) => parseInt((document.getElementById(id) || {}).textContent || "0") || 0;
+return {
+  title: document.title,
+  adjustments: parseInt(document.body.getAttribute("data-adjustments") || "0") || 0,
+  map_points: parseInt(document.body.getAttribute("data-map-points") || "0") || 0,
+  warnings: q("#warnings li.warning").map(w => ({kind: w.getAttribute("data-kind"),
+                                                subject: w.getAttribute("data-subject"), text: w.innerText})),
+  scans: q("#scans g.scan").map(g => ({id: g.getAttribute("data-id"), status: g.getAttribute("data-status"),
+                                        label: (g.querySelector("text") || {}).textContent})),
+  counts: {registered: num("n-registered"), flagged: num("n-flagged"), pending: num("n-pending"),
+           failed: num("n-failed")},
+  guidance: q("#guidance li").map(li => li.innerText),
+  guide_spots: q("#guides circle.guide-spot").length,
+  edges: q("#edges line.reg").map(e => e.getAttribute("data-class")),
+  ellipses: q("#ellipses ellipse").length,
+};
+"""
 
 
-def _counts(driver):
-    return {k: int(driver.find_element(By.ID, f"n-{k}").text or 0) for k in ("registered", "flagged", "pending", "failed")}
+def _snap(driver) -> dict:
+    return driver.execute_script(_SNAPSHOT_JS)
+
+
+def _n_registered(snap) -> int:
+    return snap["counts"]["registered"] + snap["counts"]["flagged"]
 
 
 def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     driver, out, graph, disp, tmp = running
-    assert driver.title == "TLS field display"
-    # early in the replay the newest scan hangs on one registration: the adjuster flags it a dead end
-    dead = _wait(lambda: [w for w in driver.find_elements(By.CSS_SELECTOR, "#warnings li.warning")
-                          if w.get_attribute("data-kind") == "dead_end"], 60, "a dead-end warning on the page")
-    sid = dead[0].get_attribute("data-subject")
-    assert sid.startswith("scan_") and f"{sid} is a dead end" in dead[0].text
-    assert "add a connecting scan or a control point" in dead[0].text.lower()
-    drawn = {g.get_attribute("data-id"): g.get_attribute("data-status") for g in _scans_drawn(driver)}
+    assert _snap(driver)["title"] == "TLS field display"
+
+    # early in the replay the newest scan hangs on one registration: the adjuster flags it a dead end.
+    # Wait for a view that shows the warning, checked all in one snapshot
+    def dead_end_view():
+        v = _snap(driver)
+        dead = [w for w in v["warnings"] if w["kind"] == "dead_end"]
+        return (v, dead[0]) if dead and v["guidance"] else None
+    view, dead = _wait(dead_end_view, 60, "a dead-end warning on the page")
+    sid = dead["subject"]
+    assert sid.startswith("scan_") and f"{sid} is a dead end" in dead["text"]
+    assert "add a connecting scan or a control point" in dead["text"].lower()
+    drawn = {g["id"]: g["status"] for g in view["scans"]}
     assert drawn.get(sid) == "flagged", drawn
     n_early = len(drawn)
     assert n_early >= 2
     # the next-setup guidance names the dead-end scan and is drawn on the plan
-    guide = driver.find_element(By.CSS_SELECTOR, "#guidance li").text
-    assert f"of {sid}" in guide and "place the next setup within" in guide
-    assert driver.find_elements(By.CSS_SELECTOR, "#guides circle.guide-spot")
-    assert driver.find_elements(By.CSS_SELECTOR, "#edges line.reg")
+    assert any(f"of {sid}" in g and "place the next setup within" in g for g in view["guidance"]), view["guidance"]
+    assert view["guide_spots"] >= 1
+    assert view["edges"]
     if os.environ.get("TLS_DISPLAY_SCREENSHOT_EARLY"):
         driver.save_screenshot(os.environ["TLS_DISPLAY_SCREENSHOT_EARLY"])
 
     # the page follows the adjustments: each one the adjuster writes shows up within a second or two
-    adj0 = int(driver.find_element(By.TAG_NAME, "body").get_attribute("data-adjustments") or 0)
+    adj0 = view["adjustments"]
     k0 = _registered_in(out) or 0
     k1 = _wait(lambda: (_registered_in(out) or 0) > k0 and _registered_in(out), 60, "a new adjustment")
     t_file = time.monotonic()
-    _wait(lambda: sum(_counts(driver)[k] for k in ("registered", "flagged")) >= k1, 3.0,
-          f"the page to show {k1} registered scans after the adjustment")
+    later = _wait(lambda: (lambda v: v if _n_registered(v) >= k1 else None)(_snap(driver)), 3.0,
+                  f"the page to show {k1} registered scans after the adjustment")
     latency = time.monotonic() - t_file
     print(f"page updated {latency:.2f} s after poses.json")
-    assert int(driver.find_element(By.TAG_NAME, "body").get_attribute("data-adjustments")) > adj0
-    assert len(_scans_drawn(driver)) > n_early or len(_scans_drawn(driver)) >= k1
+    assert later["adjustments"] > adj0
+    assert len(later["scans"]) > n_early or len(later["scans"]) >= k1
 
     # the end of the replay: every scan of the bag is drawn, numbered, with the adjuster's statuses.
     # Meanwhile the last view with a dead-end warning is kept (the screenshot in docs/ when asked for)
     doc_shot = os.environ.get("TLS_DISPLAY_SCREENSHOT")
     t0 = time.monotonic()
+    has_dead = lambda v: any(w["kind"] == "dead_end" for w in v["warnings"])
     while graph.poll() is None and time.monotonic() - t0 < 150:
-        dead_sel = '#warnings li.warning[data-kind="dead_end"]'
-        if doc_shot and driver.find_elements(By.CSS_SELECTOR, dead_sel) and len(_scans_drawn(driver)) >= 5:
-            png = driver.get_screenshot_as_png()
-            if driver.find_elements(By.CSS_SELECTOR, dead_sel):      # still the same kind of view
-                Path(doc_shot).write_bytes(png)
+        if doc_shot:
+            v = _snap(driver)
+            if has_dead(v) and len(v["scans"]) >= 5:
+                png = driver.get_screenshot_as_png()
+                if has_dead(_snap(driver)):      # still the same kind of view
+                    Path(doc_shot).write_bytes(png)
         time.sleep(0.5)
     rc = graph.wait(timeout=10)
     assert rc == 0, (tmp / "graph.log").read_text()[-3000:]
     poses = json.loads((out / "poses.json").read_text())["scans"]
     final = {s["id"]: s["status"] for s in poses}
-    _wait(lambda: {g.get_attribute("data-id"): g.get_attribute("data-status") for g in _scans_drawn(driver)} == final,
-          5, "the final statuses on the page")
-    labels = sorted(int(t.text) for t in driver.find_elements(By.CSS_SELECTOR, "#scans g.scan text"))
+    end = _wait(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final else None)(_snap(driver)),
+                5, "the final statuses on the page")
+    labels = sorted(int(g["label"]) for g in end["scans"])
     assert labels == sorted(s["index"] for s in poses)
-    c = _counts(driver)
-    assert c["registered"] + c["flagged"] == sum(1 for s in poses if s["status"] in ("registered", "flagged"))
-    assert int(driver.find_element(By.TAG_NAME, "body").get_attribute("data-map-points") or 0) > 1000
-    assert len(driver.find_elements(By.CSS_SELECTOR, "#ellipses ellipse")) >= len(poses) - 1   # datum: none
-    edges = driver.find_elements(By.CSS_SELECTOR, "#edges line.reg")
-    assert len(edges) >= len(poses) - 1
-    assert {e.get_attribute("data-class") for e in edges} <= {"controlled", "weak", "uncontrolled", "removed", "unknown"}
+    assert _n_registered(end) == sum(1 for s in poses if s["status"] in ("registered", "flagged"))
+    assert end["map_points"] > 1000
+    assert end["ellipses"] >= len(poses) - 1   # datum: none
+    assert len(end["edges"]) >= len(poses) - 1
+    assert set(end["edges"]) <= {"controlled", "weak", "uncontrolled", "removed", "unknown"}
     shot = tmp / "field_display.png"
     driver.save_screenshot(str(shot))
     assert shot.stat().st_size > 10_000

@@ -5,6 +5,7 @@ CDR bytes: ``publisher.publish(bytes)`` and ``create_subscription(..., raw=True)
 """
 from __future__ import annotations
 
+import faulthandler
 import importlib
 import os
 import signal
@@ -140,6 +141,9 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # a shutdown that hangs (in DDS, say) leaves the stacks of every thread in the node's log
+        # before the launcher has to kill it, so the cause can be found
+        faulthandler.dump_traceback_later(3.0, exit=False)
         if node is not None:
             close = getattr(node, "close", None)
             if close is not None:
@@ -148,6 +152,7 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
             node.destroy_node()
         executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
     return 0
 
 def params_dict(node: Node) -> dict:
