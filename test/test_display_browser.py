@@ -72,12 +72,20 @@ def running(tmp_path_factory):
     url = f"http://127.0.0.1:{port}/"
     import urllib.request
     _wait(lambda: _get(urllib.request, url + "healthz"), 20, "the display's web server")
-    out = tmp / "run"
-    graph_log = open(tmp / "graph.log", "wb")
-    graph = subprocess.Popen([sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(DEMO), "--out", str(out),
+    procs, logs = [], []
+
+    def start_graph(bag: Path, out: Path, name: str):
+        log = open(tmp / f"{name}.log", "wb")
+        logs.append(log)
+        p = subprocess.Popen([sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(bag), "--out", str(out),
                               "--rate", "8", "--domain-id", str(domain), "--no-record",
                               "--params", str(REPO / "config" / "small_interior.yaml")],
-                             env=env, stdout=graph_log, stderr=subprocess.STDOUT, start_new_session=True)
+                             env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        procs.append(p)
+        return p
+
+    out = tmp / "run"
+    graph = start_graph(DEMO, out, "graph")
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,900",
@@ -87,20 +95,21 @@ def running(tmp_path_factory):
     driver.set_page_load_timeout(20)
     driver.get(url)
     try:
-        yield driver, out, graph, disp, tmp
+        yield driver, out, graph, disp, tmp, start_graph
     finally:
         driver.quit()
-        for p in (graph, disp):
+        for p in procs + [disp]:
             if p.poll() is None:
                 p.send_signal(2)
-        for p in (graph, disp):
+        for p in procs + [disp]:
             try:
                 p.wait(timeout=15)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
         disp_log.close()
-        graph_log.close()
+        for log in logs:
+            log.close()
 
 
 def _get(ur, url):
@@ -119,6 +128,8 @@ const num = (id) => parseInt((document.getElementById(id) || {}).textContent || 
 return {
   title: document.title,
   adjustments: parseInt(document.body.getAttribute("data-adjustments") || "0") || 0,
+  session: parseInt(document.body.getAttribute("data-session") || "0") || 0,
+  adjusted_text: (document.getElementById("adjusted") || {}).textContent,
   map_points: parseInt(document.body.getAttribute("data-map-points") || "0") || 0,
   warnings: q("#warnings li.warning").map(w => ({kind: w.getAttribute("data-kind"),
                                                 subject: w.getAttribute("data-subject"), text: w.innerText})),
@@ -143,7 +154,7 @@ def _n_registered(snap) -> int:
 
 
 def test_page_shows_the_network_live_with_a_dead_end_warning(running):
-    driver, out, graph, disp, tmp = running
+    driver, out, graph, disp, tmp, start_graph = running
     assert _snap(driver)["title"] == "TLS field display"
 
     # early in the replay the newest scan hangs on one registration: the adjuster flags it a dead end.
@@ -211,3 +222,28 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     # the display node outlived the graph and still serves
     assert disp.poll() is None
     assert "field display on http://127.0.0.1:" in (tmp / "field_display.log").read_text()
+
+    # the graph is restarted on a new acquisition (another site: the targets room, 5 setups) while the
+    # display keeps running: the page, never reloaded, drops the old network and follows the new one
+    bag2 = tmp / "restart.mcap"
+    sim = subprocess.run([sys.executable, "-m", "tls_registration.cli", "simulate", "--scene", "targets", "--seed", "3",
+                          "--points-per-scan", "30000", "--out", str(bag2)], capture_output=True, text=True,
+                         env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    assert sim.returncode == 0, sim.stderr
+    out2 = tmp / "run2"
+    graph2 = start_graph(bag2, out2, "graph2")
+    session0 = end["session"]
+    restarted = _wait(lambda: (lambda v: v if v["session"] > session0 else None)(_snap(driver)), 60,
+                      "the page to start a new session after the graph restart")
+    assert "graph restarted" in restarted["adjusted_text"]
+    rc2 = graph2.wait(timeout=120)
+    assert rc2 == 0, (tmp / "graph2.log").read_text()[-3000:]
+    poses2 = json.loads((out2 / "poses.json").read_text())["scans"]
+    assert len(poses2) == 5
+    final2 = {s["id"]: s["status"] for s in poses2}
+    end2 = _wait(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final2 else None)(_snap(driver)),
+                 5, "the restarted graph's final statuses on the page")
+    assert len(end2["scans"]) == 5            # nothing of the first acquisition's 10 scans is left over
+    assert _n_registered(end2) == sum(1 for s in poses2 if s["status"] in ("registered", "flagged"))
+    assert end2["map_points"] > 100
+    assert disp.poll() is None

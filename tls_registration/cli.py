@@ -109,7 +109,7 @@ def cmd_run(a) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        codes = g.stop(timeout=5.0)
+        codes = g.stop(timeout=10.0)   # a node in the middle of an ICP on a loaded machine
         print("stopped: " + ", ".join(f"{k} rc={v}" for k, v in codes.items()))
     return 0 if ok and all(c == 0 for c in codes.values()) else 1
 

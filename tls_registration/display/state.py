@@ -182,7 +182,6 @@ class DisplayState:
         self.map_revision = 0
         self.sessions = 0
         self._reset()
-        self._map = decimate_plan(np.zeros((0, 3)))
         self._cache: tuple[int, dict] | None = None
 
     # ------------------------------------------------------------ bookkeeping
@@ -195,6 +194,8 @@ class DisplayState:
         self.global_test: dict = {}
         self.adjustments = 0
         self.last_adjustment_time: float | None = None
+        self._map = decimate_plan(np.zeros((0, 3)))   # the old acquisition's map is not this one's
+        self.map_revision += 1
         self.sessions += 1
 
     def _bump(self):

@@ -139,7 +139,9 @@
     const gt = state.global;
     $("globaltest").textContent = gt && gt.text ? "global test " + gt.text : "\u2013";
     const age = state.last_adjustment ? Math.max(0, Math.round(state.time - state.last_adjustment)) : null;
-    $("adjusted").textContent = state.adjustments ? "adjustment #" + state.adjustments + " (" + (age === null ? "" : age + " s ago") + ")" : "waiting for the first adjustment";
+    const sess = state.session > 1 ? "session " + state.session + " (graph restarted) \u00b7 " : "";
+    $("adjusted").textContent = sess + (state.adjustments ? "adjustment #" + state.adjustments + " (" + (age === null ? "" : age + " s ago") + ")" : "waiting for the first adjustment");
+    document.body.dataset.session = String(state.session);
     document.body.dataset.rev = String(state.rev);
     document.body.dataset.adjustments = String(state.adjustments);
     showSelected();
