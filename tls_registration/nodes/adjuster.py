@@ -19,7 +19,7 @@ from ..io import messages as M
 from ..io import reduced
 from ..io.report import write_report
 from ..io.results import write_json
-from .common import TlsNode, params_dict, qos_events, qos_latched, run
+from .common import SCAN_POSES_KEPT, TlsNode, params_dict, qos_events, qos_latched, run
 
 
 class _Prior:
@@ -43,8 +43,11 @@ class BlockAdjusterNode(TlsNode):
         self.unregistered: set[int] = set()
         self.dirty = False
         self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map", "markers")}
-        self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_events(1000))
-        self.pub["status"] = self.raw_publisher("status")
+        # a display (or any node) that joins a running graph gets the network at once, not at the next
+        # adjustment: the last batch of scan poses and the last snapshot of statuses are kept (latched).
+        # The adjuster publishes only snapshots on /tls/network/status, so depth 1 keeps the whole of it
+        self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_latched(SCAN_POSES_KEPT))
+        self.pub["status"] = self.raw_publisher("status", qos=qos_latched(1))
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("registrations", self.on_registration)
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))

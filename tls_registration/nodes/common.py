@@ -60,6 +60,10 @@ def qos_sensor(depth: int = 2000) -> QoSProfile:
     return qos_events(depth)
 
 
+#: how many /tls/scan_poses messages the adjuster keeps for late joiners (one batch = one per scan)
+SCAN_POSES_KEPT = 5000
+
+
 def qos_latched(depth: int = 1) -> QoSProfile:
     """Network state snapshots (map, poses, markers): transient local so a late display gets the latest."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,

@@ -16,6 +16,7 @@ session publishes volatile); duplicates are dropped.
 from __future__ import annotations
 
 import threading
+from collections import OrderedDict
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from ..display.server import DisplayServer
 from ..display.state import DisplayState
 from ..io import messages as M
 from ..io import pointcloud2
-from .common import TlsNode, qos_events, qos_latched, run
+from .common import SCAN_POSES_KEPT, TlsNode, qos_events, qos_latched, run
 
 ORANGE_G = 0.5
 
@@ -44,6 +45,12 @@ class FieldDisplayNode(TlsNode):
         self._map_thread.start()
         self.raw_subscription("status", self.on_status, qos=qos_events(1000))
         self.raw_subscription("scan_poses", self.on_scan_pose, qos=qos_events(1000))
+        # joining a running graph: the adjuster's latched last snapshot and last scan poses. A latched
+        # subscription only matches latched publishers (the adjuster's), the volatile ones above get the
+        # stream of every node; what arrives on both is applied once
+        self._recent: OrderedDict = OrderedDict()     # keys of the latest messages (bounded)
+        self.raw_subscription("status", self._once(self.on_status), qos=qos_latched(1))
+        self.raw_subscription("scan_poses", self._once(self.on_scan_pose), qos=qos_latched(SCAN_POSES_KEPT))
         self.raw_subscription("prealignment", self.on_prior, qos=qos_events(1000))
         for key, cb in (("map", self.on_map), ("markers", self.on_markers), ("poses", lambda m: None)):
             for qos in (qos_latched(1), qos_events(10)):
@@ -58,11 +65,26 @@ class FieldDisplayNode(TlsNode):
             cb(m)
         return f
 
+    def _once(self, cb):
+        """For the latched subscriptions: skip a message already taken from the volatile stream."""
+        def f(m):
+            if _key(m) in self._recent:
+                return
+            cb(m)
+        return f
+
+    def _taken(self, m):
+        self._recent[_key(m)] = None
+        while len(self._recent) > SCAN_POSES_KEPT + 100:
+            self._recent.popitem(last=False)
+
     # ------------------------------------------------------------ inputs
     def on_status(self, m):
+        self._taken(m)
         self.state.on_status(M.read_diagnostics(m))
 
     def on_scan_pose(self, m):
+        self._taken(m)
         stamp, _, child, T, C = M.read_odometry(m)
         self.state.on_scan_pose(stamp, child, T, C)
 
@@ -96,6 +118,17 @@ class FieldDisplayNode(TlsNode):
         self._map_event.set()
         self.server.stop()
         self._map_thread.join(timeout=2.0)
+
+
+def _key(m) -> tuple:
+    """Identity of a status array or scan pose message, to apply it once when it arrives twice."""
+    h = m.header
+    if hasattr(m, "child_frame_id"):
+        p = m.pose.pose.position
+        return (M.stamp_ns(h), m.child_frame_id, p.x, p.y, p.z)
+    st = getattr(m, "status", [])
+    return (M.stamp_ns(h), h.frame_id, len(st)) + tuple((x.name, x.message) for x in st[:2]) + \
+        tuple((x.name, x.message) for x in st[-2:])
 
 
 def _signature(m) -> tuple:
