@@ -1,14 +1,16 @@
-"""Scan ingest stage: a decoded scan -> filtered -> voxel-reduced, with a status and reason always."""
+"""Scan ingest stage: a decoded scan -> filtered -> voxel-reduced, with a status and reason always;
+the retro-reflective targets (core/targets.py) are extracted from the filtered full-resolution scan."""
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .config import ConfigError, voxel_size_of
 from .filters import FilterConfig, apply_filters
 from .scan import Scan, ScanStatus
+from .targets import Target, TargetConfig, extract_targets
 from .voxels import VoxelCloud, reduce
 
 
@@ -17,6 +19,8 @@ class IngestResult:
     scan: Scan                    # filtered; status FAILED with a reason if unusable
     reduced: VoxelCloud | None    # None when failed
     seconds: float
+    targets: list[Target] = field(default_factory=list)          # scan frame (core/targets.py)
+    rejected_targets: list[dict] = field(default_factory=list)   # bright clusters that are no target, with reasons
 
     @property
     def ok(self) -> bool:
@@ -32,6 +36,10 @@ class ScanIngest:
             self.filters = FilterConfig.from_dict(params.get("filters"))
         except (TypeError, ValueError) as e:
             raise ConfigError(f"filters: {e}") from None
+        try:
+            self.targets = TargetConfig.from_dict(params.get("targets"))
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"targets: {e}") from None
         self.voxel_size = voxel_size_of(params)
         self.max_points = int(params.get("max_points", 60_000_000))
         self.min_voxels = int(params.get("min_voxels", 200))
@@ -60,7 +68,8 @@ class ScanIngest:
             out.fail(f"too little left to register: {len(reduced)} voxels of {self.voxel_size} m "
                      f"(< min_voxels {self.min_voxels}) from {len(out)} points")
             return IngestResult(out, None, time.perf_counter() - t0)
-        return IngestResult(out, reduced, time.perf_counter() - t0)
+        targets, rejected = extract_targets(out.points, out.attributes.get("reflectance"), self.targets)
+        return IngestResult(out, reduced, time.perf_counter() - t0, targets, rejected)
 
     def _gate_implausible(self, scan: Scan) -> Scan:
         """Finite coordinates beyond ``max_coordinate_m`` become NaN (the ``invalid`` filter removes and
