@@ -1,7 +1,9 @@
 """tls-registration: the command line.
 
-  tls-registration process BAG --out DIR [--params FILE] [--priors FILE]   offline, one process, deterministic
-  tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R]   the node graph as separate processes
+  tls-registration process BAG --out DIR [--params FILE] [--priors FILE] [--control-points CSV]
+                                                                           offline, one process, deterministic
+  tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R] [--control-points CSV]
+                                                                           the node graph as separate processes
   tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N]
   tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
   tls-registration ingest-files FILE... [--out BAG] | --watch DIR           scan files -> an input bag
@@ -35,7 +37,8 @@ def _default_params() -> Path | None:
 
 def cmd_process(a) -> int:
     from .core.pipeline import process_bag
-    summary = process_bag(a.bag, a.out, params_file=a.params, priors_file=a.priors, progress=not a.quiet)
+    summary = process_bag(a.bag, a.out, params_file=a.params, priors_file=a.priors, progress=not a.quiet,
+                          control_points_file=a.control_points)
     print(json.dumps(summary, indent=1))
     return 0 if summary.get("ok", True) else 1
 
@@ -83,6 +86,8 @@ def cmd_run(a) -> int:
         print(f"field display on http://{a.display_host}:{a.display_port}/")
     for name in GRAPH:
         extra = {"output_dir": str(out)} if name == "block_adjuster" else {}
+        if name == "block_adjuster" and getattr(a, "control_points", None):
+            extra["control_points.file"] = str(Path(a.control_points).resolve())
         g.start(name, params_file=params, params=extra)
     ok = True
     try:
@@ -173,7 +178,8 @@ def cmd_ingest_files(a) -> int:
 def cmd_demo(a) -> int:
     out = Path(a.out)
     rc = cmd_run(argparse.Namespace(bag=str(DEMO_BAG), out=str(out), params=str(DEMO_PARAMS), rate=a.rate,
-                                    domain_id=a.domain_id, record=True, timeout=120.0, display=False))
+                                    domain_id=a.domain_id, record=True, timeout=120.0, display=False,
+                                    control_points=None))
     print()
     rc2 = cmd_evaluate(argparse.Namespace(dir=str(out), truth=str(DEMO_BAG), max_rms_mm=5.0, max_rms_deg=0.02, json=None))
     print(f"\nresults in {out}: poses.json, registrations.json, report.html, session.mcap")
@@ -189,6 +195,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True)
     p.add_argument("--params")
     p.add_argument("--priors", help="manual prealignment JSON")
+    p.add_argument("--control-points", metavar="CSV",
+                   help="control points name,x,y,z[,sigma] (m): check points after each adjustment, the "
+                        "report's residual table (sets the parameter control_points.file)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(fn=cmd_process)
     p = sub.add_parser("run", help="start the node graph (and replay a bag)")
@@ -199,6 +208,7 @@ def main(argv=None) -> int:
     p.add_argument("--domain-id", type=int)
     p.add_argument("--no-record", dest="record", action="store_false")
     p.add_argument("--timeout", type=float, default=120.0, help="wait this long for the last scan after playback")
+    p.add_argument("--control-points", metavar="CSV", help="control points for the block adjuster (as for process)")
     p.add_argument("--display", action="store_true", help="also start the field display (web page)")
     p.add_argument("--display-port", type=int, default=8765)
     p.add_argument("--display-host", default="127.0.0.1", help="0.0.0.0 to serve a tablet on the network")

@@ -22,7 +22,7 @@ import yaml
 
 from .voxels import PRESETS
 
-SECTIONS = ("filters", "icp", "prealignment", "adjustment", "network")
+SECTIONS = ("filters", "targets", "icp", "prealignment", "adjustment", "network", "control_points")
 
 
 class ConfigError(ValueError):

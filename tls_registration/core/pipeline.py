@@ -3,6 +3,10 @@
 :class:`Session` holds one acquisition. The offline command (:func:`process_bag`) feeds it a bag's
 messages in log-time order in one process, deterministically; the nodes each run one of its stages
 (``ScanIngest``, ``Prealigner``, ``RegistrationStage``, ``Network``) behind their topics.
+
+Control points (``control_points.file``, core/control_points.py): the targets the ingest stage extracts
+(core/targets.py; on the graph they travel on /tls/targets) are checked against the control points after
+every adjustment (:meth:`Session.check_control_points`, which the block_adjuster node calls too).
 """
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ import numpy as np
 from . import prealignment
 from .chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
 from .config import load_params, voxel_size_of
+from .control_points import ControlPointCheck
 from .ingest import ScanIngest
 from .network import Network, NetworkState
 from .registration import RegistrationStage, pair_record
@@ -129,6 +134,8 @@ class Session:
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
         self.sensors = SensorFeed(self.prealigner)
+        self.control = ControlPointCheck.from_params(self.params)   # None without control_points.file
+        self.control_report: dict | None = None
 
     # ------------------------------------------------------------ sensors
     def on_sensor(self, kind: str, msg) -> None:
@@ -157,7 +164,7 @@ class Session:
 
     def _register(self, res, n_in: int) -> list[Output]:
         from ..io import messages as M
-        from ..io import reduced
+        from ..io import reduced, target_cloud
         scan = res.scan
         outs: list[Output] = []
         timing = ScanTiming(scan.index)
@@ -167,6 +174,8 @@ class Session:
             return self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
         sid = scan.id
         outs.append(Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(scan.stamp_ns, sid, res.reduced)))
+        outs.append(Output("/tls/targets", M.POINTCLOUD2, target_cloud.to_msg(scan.stamp_ns, sid, res.targets)))
+        self.add_targets(scan.index, res.targets)
         outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, M.diagnostic_array(scan.stamp_ns, [
             status_record(sid, "pending", "ingested: " + ScanIngest.summary(res, n_in), "scan_ingest", scan.stamp_ns,
                           res.scan.filter_report)])))
@@ -195,6 +204,7 @@ class Session:
                 if s.index in self.registration.voxels:
                     self.registration.anchor(s.index, s.T)
                 self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None else np.zeros((6, 6)))
+        self.check_control_points()
         outs += self.network_outputs(scan.stamp_ns)
         return outs
 
@@ -232,6 +242,20 @@ class Session:
             if m["index"] == index or (m["stamp_ns"] is not None and int(m["stamp_ns"]) == stamp_ns):
                 self.prealigner.set_manual_prior(index, m["T"], m["sigma_xyz_m"], m["sigma_rpy_deg"])
 
+    def add_targets(self, index: int, targets) -> None:
+        """The targets extracted from scan ``index`` (scan frame), for the control-point check."""
+        if self.control is not None:
+            self.control.set_targets(index, targets)
+
+    def check_control_points(self) -> dict | None:
+        """Check points after the latest adjustment (None without control points): the residual table of
+        the guide's Figure 31 for the registered scans (core/control_points.py)."""
+        if self.control is None or self.state is None:
+            return None
+        poses = {s.index: s.T for s in self.state.scans if s.T is not None and s.status in ("registered", "flagged")}
+        self.control_report = self.control.evaluate(poses)
+        return self.control_report
+
     def on_manual(self, msg) -> None:
         self.sensors.manual(msg)
 
@@ -264,7 +288,7 @@ class Session:
 
     def registrations_json(self) -> dict:
         st = self.state or self.network.adjust()
-        return {"registrations": [
+        out = {"registrations": [
             {"name": r.name, "a": f"scan_{r.a:04d}", "b": f"scan_{r.b:04d}", "status": r.status, "reason": r.reason,
              "T_a_b": r.T, "covariance": r.covariance, "icp": r.icp,
              "partial_redundancy": {"mean": r.redundancy_mean, "components": r.redundancy,
@@ -272,6 +296,9 @@ class Session:
              "residuals": {"value": r.residuals, "method": "v = delta(T_a^-1 T_b, T_a_b), predicted - observed; m, rad"},
              "w_max": r.w_max}
             for r in st.registrations], "network": st.adjustment, "global_test": st.global_test}
+        if self.control is not None:
+            out["control_points"] = self.control_report or self.check_control_points()
+        return out
 
 
 def _points(session: Session, assembler: ChunkAssembler, msg, log_time_ns: int) -> list[Output]:
@@ -294,14 +321,18 @@ def _points(session: Session, assembler: ChunkAssembler, msg, log_time_ns: int) 
     return session.on_cloud(session.new_index(), msg)
 
 
-def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool = True) -> dict:
-    """The offline command: the same core in one process, deterministic (same input, same output)."""
+def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool = True,
+                control_points_file=None) -> dict:
+    """The offline command: the same core in one process, deterministic (same input, same output).
+    ``control_points_file`` (CSV name,x,y,z[,sigma]) overrides the parameter ``control_points.file``."""
     from ..io.bags import BagReader, BagWriter
     from ..io.results import write_json
     from ..io.report import write_report
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     params = load_params(params_file)
+    if control_points_file:
+        params["control_points"] = {**(params.get("control_points") or {}), "file": str(control_points_file)}
     session = Session(params, load_priors(priors_file))
     reader = BagReader(bag, INPUT_TOPICS)
     assembler = ChunkAssembler(max_points=session.ingest.max_points)
@@ -362,6 +393,14 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
                "latency_median_s": float(np.median(tim)) if tim else None,
                "latency_max_s": float(np.max(tim)) if tim else None,
                "bag_error": reader.error}
+    cp = session.control_report
+    if cp is not None:
+        tab = cp["table"]["rows"]
+        summary["control_points"] = {"n": cp["table"]["n"], "role": cp["role"],
+                                     "mean_dist_m": tab.get("mean", {}).get("dist"),
+                                     "max_dist_m": tab.get("maximum", {}).get("dist"),
+                                     "redundancy": (cp.get("fit") or {}).get("redundancy"),
+                                     "reason": cp.get("reason", "")}
     write_json(out / "timing.json", {"scans": [t.__dict__ | {"total_s": t.total_s} for t in session.timings],
                                      "summary": summary})
     return summary

@@ -53,6 +53,54 @@ def _plan_png(session) -> str:
     return base64.b64encode(buf.getvalue()).decode()
 
 
+_STATS = (("minimum", "Minimum deviation"), ("maximum", "Maximum deviation"), ("mean", "Mean deviation"),
+          ("std", "Standard deviation"), ("median_abs_dev_std", "Median abs. dev. (std)"))
+
+
+def control_point_section(cp: dict | None) -> str:
+    """The guide's Figure 31 table of the check-point residuals, per-point rows, method and thresholds."""
+    if cp is None:
+        return ""
+    e = html.escape
+    tab = cp["table"]
+    fit = cp.get("fit")
+    head = (f"<h2>Control points: residuals (guide Fig. 31)</h2>"
+            f"<p>{cp['n_control_points']} control points from {e(str(cp.get('file', '')))}; "
+            f"{cp['n_targets']} targets extracted from the registered scans; role <b>{e(cp['role'])}</b>.</p>"
+            f"<p><b>Method:</b> {e(cp['method'])}.<br><b>Matching:</b> {e(cp['matching'])}.</p>")
+    if not cp.get("ok"):
+        return head + f"<p><b>No residual table:</b> {e(cp.get('reason', ''))}</p>"
+    rot = ", ".join(f"{v:.4f}" for v in fit["rotation_deg"])
+    tr = ", ".join(f"{v:.4f}" for v in fit["translation_m"])
+    head += (f"<p><b>Rigid fit project -> control:</b> {fit['n']} matched targets of {fit['n_distinct']} control "
+             f"points, {fit['parameters']} parameters, redundancy {fit['redundancy']} (3 n - 6); translation "
+             f"[{tr}] m, roll/pitch/yaw [{rot}] deg, RMS {1000 * fit['rms_m']:.1f} mm. {e(fit['method'])}.</p>")
+    cols = tab["columns"]
+    rows = "".join(f"<tr><th style='text-align:left'>{label}</th>" +
+                   "".join(f"<td>{tab['rows'][k][c]:.4f}</td>" for c in cols) + "</tr>"
+                   for k, label in _STATS if k in tab["rows"])
+    stat_tab = (f"<table><tr><th></th>{''.join(f'<th>{c} [m]</th>' for c in cols)}</tr>{rows}"
+                f"<tr><th style='text-align:left'>Number of points</th><td colspan='{len(cols)}'>{tab['n']}</td></tr></table>"
+                f"<p>Statistics: {e('; '.join(f'{k}: {v}' for k, v in tab['method'].items()))}.</p>")
+    pts = "".join(f"<tr><td>{e(r['target'])}</td><td>{e(r['scan'])}</td><td>{e(r.get('kind', ''))}</td>"
+                  f"<td>{r.get('n_points', '')}</td><td>{r['dX']:.4f}</td><td>{r['dY']:.4f}</td><td>{r['dZ']:.4f}</td>"
+                  f"<td>{r['dist']:.4f}</td><td>{1000 * r.get('sigma_dist', float('nan')):.1f}</td></tr>"
+                  for r in sorted(cp["rows"], key=lambda r: (r["target"], r["scan"])))
+    per = (f"<table><tr><th>control point</th><th>scan</th><th>target</th><th>points</th><th>dX [m]</th>"
+           f"<th>dY [m]</th><th>dZ [m]</th><th>dist [m]</th><th>sigma [mm]</th></tr>{pts}</table>"
+           f"<p>sigma = predicted 3D standard deviation of the residual from the target centre's covariance and "
+           f"the control point's sigma (without the fit's share).</p>")
+    extra = []
+    if cp.get("not_seen"):
+        extra.append(f"not matched to any target: {e(', '.join(cp['not_seen']))}")
+    if cp.get("unmatched_targets"):
+        extra.append(f"{len(cp['unmatched_targets'])} target(s) farther than the gate from every control point "
+                     f"(tie points only): " + e(", ".join(f"{u['scan']} ({u['kind']})" for u in cp["unmatched_targets"])))
+    note = ("<p>Small check-point residuals alone do not prove a good network (guide 6.3.1): read them with the "
+            "stationing accuracy and the partial redundancies above.</p>")
+    return head + stat_tab + per + "".join(f"<p>{x}.</p>" for x in extra) + note
+
+
 def write_report(path: str | Path, session) -> None:
     st = session.state
     e = html.escape
@@ -94,5 +142,6 @@ diag(Q_vv P) over 6 components (uncontrolled below 0.01); w_max = largest normal
 critical value {session.network.ba.critical_w:.2f} (alpha0 = {session.network.ba.alpha0}).</p>
 <table><tr><th>registration</th><th>status</th><th>r</th><th>|v_t|</th><th>w_max</th><th>reason</th></tr>
 {''.join(regs)}</table>
+{control_point_section(getattr(session, "control_report", None))}
 </body></html>"""
     Path(path).write_text(doc)
