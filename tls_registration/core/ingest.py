@@ -135,4 +135,5 @@ class ScanIngest:
     def summary(result: IngestResult, n_in: int) -> str:
         rep = ", ".join(f"{k} {v}" for k, v in result.scan.filter_report.items() if v)
         vox = f"{len(result.reduced)} voxels" if result.reduced is not None else "no voxels"
-        return f"{n_in} points in, {len(result.scan)} kept ({rep or 'nothing removed'}), {vox}"
+        tg = f", {len(result.targets)} targets" if result.targets else ""
+        return f"{n_in} points in, {len(result.scan)} kept ({rep or 'nothing removed'}), {vox}{tg}"

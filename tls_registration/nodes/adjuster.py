@@ -1,7 +1,8 @@
 """block_adjuster node: the periodic block adjustment of the whole network.
 
 Subscribes /tls/prealignment (scans and their inclinometer roll/pitch), /tls/registrations (accepted
-pairwise registrations), /tls/scans (reduced clouds, for the map) and /tls/network/status (the other
+pairwise registrations), /tls/scans (reduced clouds, for the map), /tls/targets (the targets of each
+scan, for the control-point check when ``control_points.file`` is set) and /tls/network/status (the other
 stages' verdicts: failed scans, ICP reasons). After new registrations (checked every
 ``adjust_period_s``) it adjusts and publishes /tls/scan_poses, /tls/poses, /tls/map,
 /tls/network/markers and /tls/network/status, and, if ``output_dir`` is set, writes poses.json,
@@ -16,7 +17,7 @@ import numpy as np
 from ..core.config import voxel_size_of
 from ..core.pipeline import Session
 from ..io import messages as M
-from ..io import reduced
+from ..io import reduced, target_cloud
 from ..io.report import write_report
 from ..io.results import write_json
 from .common import TlsNode, params_dict, qos_events, qos_latched, run
@@ -48,6 +49,7 @@ class BlockAdjusterNode(TlsNode):
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("registrations", self.on_registration)
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
+        self.raw_subscription("targets", self.on_targets, qos=qos_events(100))
         self.raw_subscription("status", self.on_status, qos=qos_events(1000))
         self.create_timer(float(p.get("adjust_period_s", 0.5)), self.tick)
 
@@ -62,6 +64,12 @@ class BlockAdjusterNode(TlsNode):
     def on_scan(self, m):
         index = int(m.header.frame_id.split("_")[-1])
         self.session.centroids[index] = reduced.from_msg(m, self.voxel_size).centroids
+
+    def on_targets(self, m):
+        if self.session.control is None:
+            return
+        self.session.add_targets(int(m.header.frame_id.split("_")[-1]), target_cloud.from_msg(m))
+        self.dirty = True
 
     def on_registration(self, m):
         _, frame, child, T, C = M.read_odometry(m)
@@ -133,6 +141,7 @@ class BlockAdjusterNode(TlsNode):
                     s.status == "failed" for s in self.session.network.scans.values()):
                 return
             self.session.state = self.session.network.adjust()
+            self.session.check_control_points()
             self.publish()
         except Exception as e:
             self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")

@@ -31,6 +31,7 @@ TOPICS = {
     "pressure": ("/scanner/pressure", M.FLUID_PRESSURE),
     "manual": ("/tls/manual_prealignment", M.POSE_WITH_COV_STAMPED),
     "scans": ("/tls/scans", M.POINTCLOUD2),
+    "targets": ("/tls/targets", M.POINTCLOUD2),
     "prealignment": ("/tls/prealignment", M.ODOMETRY),
     "registrations": ("/tls/registrations", M.ODOMETRY),
     "scan_poses": ("/tls/scan_poses", M.ODOMETRY),
@@ -39,7 +40,7 @@ TOPICS = {
     "markers": ("/tls/network/markers", M.MARKER_ARRAY),
     "status": ("/tls/network/status", M.DIAGNOSTIC_ARRAY),
 }
-OUTPUT_TOPICS = ["/tls/scans", "/tls/prealignment", "/tls/registrations", "/tls/scan_poses", "/tls/poses",
+OUTPUT_TOPICS = ["/tls/scans", "/tls/targets", "/tls/prealignment", "/tls/registrations", "/tls/scan_poses", "/tls/poses",
                  "/tls/map", "/tls/network/markers", "/tls/network/status"]
 
 

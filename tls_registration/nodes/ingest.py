@@ -1,4 +1,6 @@
-"""scan_ingest node: /scanner/points -> filtered, voxel-reduced /tls/scans, with a status for every scan.
+"""scan_ingest node: /scanner/points -> filtered, voxel-reduced /tls/scans, with a status for every scan,
+and the retro-reflective targets of every ingested scan on /tls/targets (io/target_cloud.py, frame id =
+scan id; parameters ``targets.*``, core/targets.py).
 
 Scan ids are given in arrival order (scan_0000, scan_0001, ...), also to scans that fail: a malformed
 message still gets an id and a failed status with the reason on /tls/network/status.
@@ -22,7 +24,7 @@ from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_fra
 from ..core.ingest import ScanIngest
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
-from ..io import reduced
+from ..io import reduced, target_cloud
 from .common import TlsNode, params_dict, qos_events, run
 
 
@@ -32,6 +34,7 @@ class ScanIngestNode(TlsNode):
         self.ingest = ScanIngest(params_dict(self))
         self.next_index = 0
         self.pub_scans = self.raw_publisher("scans", qos=qos_events(10))
+        self.pub_targets = self.raw_publisher("targets", qos=qos_events(100))
         self.pub_status = self.raw_publisher("status")
         self.chunks = ChunkAssembler(timeout_s=float(self.param("chunk_timeout_s", 10.0)),
                                      max_points=self.ingest.max_points)
@@ -133,6 +136,7 @@ class ScanIngestNode(TlsNode):
         if not res.ok:
             self._status(scan.id, "failed", scan.reason, stamp, {**scan.filter_report, **(extra or {})})
             return
+        self.pub_targets(target_cloud.to_msg(stamp, scan.id, res.targets))
         self.pub_scans(reduced.to_msg(stamp, scan.id, res.reduced))
         summary = ScanIngest.summary(res, n_in)
         if not frame:
