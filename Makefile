@@ -32,5 +32,6 @@ clean:
 	rm -rf out .pytest_cache
 
 docs-report: setup
-	$(VENV)/bin/tls-registration process bags/demo_two_rooms.mcap --out out/docs_report --quiet
+	$(VENV)/bin/tls-registration process bags/demo_two_rooms.mcap --out out/docs_report --quiet \
+		--control-points bags/demo_two_rooms.control_points.csv
 	cp out/docs_report/report.html docs/example_report.html

@@ -25,3 +25,13 @@
       snooping: true          # Baarda data snooping, one blunder at a time
       alpha0: 0.001           # w-test significance (critical value 3.29)
       stationing_limit_mm: 10.0   # required stationing accuracy (display colours, warnings)
+    targets:                  # retro-reflective targets of each scan (core/targets.py), on /tls/targets
+      enabled: true
+      min_reflectance_db: 0.0     # retro-reflectors > 0 dB (guide 3.3); natural surfaces stay below
+      min_points: 5
+      max_rms_m: 0.005            # plane / sphere fit RMS above this: not the modelled shape
+      sphere_radii_m: [0.0725]    # known sphere targets (145 mm); a fitted radius must be within 15 mm
+    control_points:           # core/control_points.py; `process/run --control-points CSV` sets file
+      file: ''                # CSV name,x,y,z[,sigma] (m); '' = no control points
+      role: check             # check points after a rigid fit project -> control (the only role so far)
+      match_gate_m: 0.1       # a target matches the nearest control point within this distance
