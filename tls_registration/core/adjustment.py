@@ -284,30 +284,96 @@ def _block_graph_ordering(nb: int, brow: np.ndarray, bcol: np.ndarray) -> np.nda
     return np.argsort(np.asarray(lu.perm_c))      # perm_c maps old -> new position
 
 
-class _BlockFactor:
-    """Block Cholesky N = L L^T of a symmetric positive definite matrix with 6x6 blocks, its solves, and
-    the Takahashi selected inverse on the block pattern of L (which contains the pattern of N)."""
+class _BlockSymbolic:
+    """The symbolic part of a block Cholesky factorisation with 6x6 blocks: the fill-reducing block
+    ordering, the block pattern of L (elimination on the block graph) and the gather indices of the
+    Takahashi recursion.  Depends only on the block pattern of N, so one Gauss-Newton solve (and every
+    later solve with the same observations) computes it once and reuses it for every numeric factor."""
 
     B = 6
 
-    def __init__(self, N: sp.spmatrix):
+    def __init__(self, nb: int, br: np.ndarray, bc: np.ndarray):
         B = self.B
-        N = sp.csc_matrix(N)
-        n = N.shape[0]
-        nb = n // B
-        self.n, self.nb = n, nb
-        coo = N.tocoo()
-        br, bc = coo.row // B, coo.col // B
-        key = np.unique(br * nb + bc)
+        key = np.unique(np.concatenate([br * nb + bc, bc * nb + br, np.arange(nb) * (nb + 1)]))
         br, bc = key // nb, key % nb
+        self.nb = nb
+        self.pattern = key
         perm = _block_graph_ordering(nb, br, bc)          # new position -> old block
         self.perm = perm
         iperm = np.empty(nb, int)
         iperm[perm] = np.arange(nb)
         self.iperm = iperm
-        sperm = (perm[:, None] * B + np.arange(B)).ravel()
-        self.sperm = sperm
-        Np = N[sperm][:, sperm].tocsc()
+        self.sperm = (perm[:, None] * B + np.arange(B)).ravel()
+        # symbolic block pattern of L (elimination on the block graph)
+        nbp_r, nbp_c = iperm[br], iperm[bc]
+        low = nbp_r > nbp_c
+        adj = [[] for _ in range(nb)]
+        for r, c in zip(nbp_r[low].tolist(), nbp_c[low].tolist()):
+            adj[c].append(r)
+        struct: list[np.ndarray] = [None] * nb
+        children = [[] for _ in range(nb)]
+        for j in range(nb):
+            s = set(adj[j])
+            for ch in children[j]:
+                s.update(x for x in struct[ch] if x > j)
+            lst = sorted(s)
+            struct[j] = np.array(lst, dtype=int)
+            if lst:
+                children[lst[0]].append(j)
+        self.struct = struct
+        self.colptr = np.zeros(nb + 1, int)
+        self.colptr[1:] = np.cumsum([len(x) for x in struct])
+        # storage keys of the off-diagonal block pattern, in storage order (column-major, rows sorted)
+        self.keys = np.concatenate([j * nb + st for j, st in enumerate(struct)] or [np.zeros(0, int)])
+        self._gather = None
+
+    @classmethod
+    def of_matrix(cls, N: sp.spmatrix) -> "_BlockSymbolic":
+        coo = sp.coo_matrix(N)
+        nb = N.shape[0] // cls.B
+        return cls(nb, coo.row // cls.B, coo.col // cls.B)
+
+    def position(self, key: np.ndarray) -> np.ndarray:
+        """Storage positions of off-diagonal blocks (column * nb + row, row below column)."""
+        pos = np.searchsorted(self.keys, key)
+        if np.any(pos >= len(self.keys)) or np.any(self.keys[np.minimum(pos, len(self.keys) - 1)] != key):
+            raise np.linalg.LinAlgError("block factor: fill outside the symbolic pattern")
+        return pos
+
+    def gather(self) -> list:
+        """Per column j of L: the storage positions of the blocks Z[S_b, S_a] (a < b) of its pattern S."""
+        if self._gather is None:
+            nb, out = self.nb, []
+            for j in range(nb):
+                S = self.struct[j]
+                s = len(S)
+                if s < 2:
+                    out.append(None)
+                    continue
+                ia, ib = np.triu_indices(s, 1)
+                out.append((ia, ib, self.position(S[ia] * nb + S[ib])))
+            self._gather = out
+        return self._gather
+
+
+class _BlockFactor:
+    """Block Cholesky N = L L^T of a symmetric positive definite matrix with 6x6 blocks, its solves, and
+    the Takahashi selected inverse on the block pattern of L (which contains the pattern of N).
+    ``symbolic``: a :class:`_BlockSymbolic` of N's block pattern (or a superset) to reuse."""
+
+    B = 6
+
+    def __init__(self, N: sp.spmatrix, symbolic: _BlockSymbolic | None = None):
+        B = self.B
+        N = sp.csc_matrix(N)
+        n = N.shape[0]
+        nb = n // B
+        self.n, self.nb = n, nb
+        sym = symbolic if symbolic is not None else _BlockSymbolic.of_matrix(N)
+        self.sym = sym
+        self.perm, self.iperm, self.sperm = sym.perm, sym.iperm, sym.sperm
+        self.struct, self._colptr, self._keys = sym.struct, sym.colptr, sym.keys
+        Np = N[self.sperm][:, self.sperm].tocsc()
         lu = spla.splu(Np, permc_spec="NATURAL", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True, "Equil": False})
         if not (np.all(lu.perm_r == np.arange(n)) and np.all(lu.perm_c == np.arange(n))):
@@ -317,30 +383,16 @@ class _BlockFactor:
         if np.any(d <= 0):
             raise np.linalg.LinAlgError("normal matrix is not positive definite (datum defect?)")
         self.sqrt_d = np.sqrt(d)
-        # symbolic block pattern of L (elimination on the block graph)
-        nbp_r, nbp_c = iperm[br], iperm[bc]
-        low = nbp_r > nbp_c
-        adj = [[] for _ in range(nb)]
-        for r, c in zip(nbp_r[low], nbp_c[low]):
-            adj[c].append(r)
-        struct: list[np.ndarray] = [None] * nb
-        parent = np.full(nb, -1)
-        children = [[] for _ in range(nb)]
-        for j in range(nb):
-            s = set(adj[j])
-            for ch in children[j]:
-                s.update(x for x in struct[ch] if x > j)
-            arr = np.array(sorted(s), dtype=int)
-            struct[j] = arr
-            if len(arr):
-                parent[j] = arr[0]
-                children[arr[0]].append(j)
-        self.struct = struct
-        # numeric blocks of the Cholesky factor from SuperLU's L (unit) and D
-        L = lu.L.tocsc()
+        self.Loff = self.Ldiag = None
+
+    def _blocks_of_L(self):
+        """Numeric blocks of the Cholesky factor from SuperLU's L (unit) and D (only the selected
+        inverse needs them)."""
+        if self.Loff is not None:
+            return
+        B, nb = self.B, self.nb
+        L = self.lu.L.tocsc()
         L = (L @ sp.diags(self.sqrt_d)).tocoo()
-        self._colptr = np.zeros(nb + 1, int)
-        self._colptr[1:] = np.cumsum([len(s) for s in struct])
         nnzb = self._colptr[-1]
         self.Loff = np.zeros((nnzb, B, B))
         self.Ldiag = np.zeros((nb, B, B))
@@ -349,13 +401,8 @@ class _BlockFactor:
         diag = rb == cb
         self.Ldiag[cb[diag], r[diag] % B, c[diag] % B] = v[diag]
         off = ~diag
-        # storage keys of the off-diagonal block pattern, in storage order (column-major, rows sorted)
-        self._keys = np.concatenate([j * nb + st for j, st in enumerate(struct)] or [np.zeros(0, int)])
         if np.any(off):
-            key = cb[off] * nb + rb[off]
-            pos = np.searchsorted(self._keys, key)
-            if np.any(pos >= len(self._keys)) or np.any(self._keys[np.minimum(pos, len(self._keys) - 1)] != key):
-                raise np.linalg.LinAlgError("block factor: fill outside the symbolic pattern")
+            pos = self.sym.position(cb[off] * nb + rb[off])
             self.Loff[pos, r[off] % B, c[off] % B] = v[off]
 
     def solve(self, b: np.ndarray) -> np.ndarray:
@@ -369,12 +416,14 @@ class _BlockFactor:
         """Z = N^-1 on the block pattern of L.  Returns the diagonal blocks (nb, 6, 6) in the original
         block order and a function-friendly dict {(i_orig, j_orig): Z block} for the off-diagonal
         pattern (both orders available through transposition)."""
+        self._blocks_of_L()
         nb, B = self.nb, self.B
         Zdiag = np.zeros((nb, B, B))
         Zoff = np.zeros_like(self.Loff)
         Linv = np.linalg.inv(self.Ldiag)                      # (nb, 6, 6)
         cp = self._colptr
         struct = self.struct
+        gather = self.sym.gather()
         for j in range(nb - 1, -1, -1):
             S = struct[j]
             LiJ = Linv[j]
@@ -386,15 +435,14 @@ class _BlockFactor:
             LSJ = self.Loff[cp[j]:cp[j + 1]]                    # (s, 6, 6)
             # gather Z[S, S] (6s x 6s)
             ZSS = np.empty((s, s, B, B))
-            for a in range(s):
-                k = S[a]
-                ZSS[a, a] = Zdiag[k]
-                if a + 1 < s:
-                    rows = S[a + 1:]
-                    loc = np.searchsorted(struct[k], rows)
-                    blk = Zoff[cp[k] + loc]                    # Z[rows, k]
-                    ZSS[a + 1:, a] = blk
-                    ZSS[a, a + 1:] = np.transpose(blk, (0, 2, 1))
+            ar = np.arange(s)
+            ZSS[ar, ar] = Zdiag[S]
+            g = gather[j]
+            if g is not None:
+                ia, ib, pos = g
+                blk = Zoff[pos]                                 # Z[S_b, S_a]
+                ZSS[ib, ia] = blk
+                ZSS[ia, ib] = np.transpose(blk, (0, 2, 1))
             Zm = ZSS.transpose(0, 2, 1, 3).reshape(s * B, s * B)
             Lm = LSJ.reshape(s * B, B)
             ZSJ = -(Zm @ Lm) @ LiJ                             # (6s, 6)
@@ -960,6 +1008,7 @@ class BlockAdjustment:
         H, piv, dinfo = None, [], []
         factor = None
         groups = None
+        sym = None
         last_step = float("inf")
         for it in range(1, self.max_iterations + 1):
             groups = self._linearise(active, blocks_scan, blocks_tgt)
@@ -982,7 +1031,9 @@ class BlockAdjustment:
                 reg[piv] += scale
             Nr = (N + sp.diags(reg)).tocsc()
             b = -(A.T @ rw)
-            factor = _BlockFactor(Nr)
+            if sym is None:
+                sym = self._symbolic(groups, nblk)
+            factor = _BlockFactor(Nr, sym)
             dx = factor.solve(b)
             if H is not None:
                 E = self._datum_E(H, piv, blocks_tgt, nblk)
@@ -1032,6 +1083,23 @@ class BlockAdjustment:
         res.iterations, res.converged = it, converged
         res.timing.update({"gauss_newton_s": t_gn, "solve_s": time.perf_counter() - t0})
         return res
+
+    def _symbolic(self, groups, nblk) -> _BlockSymbolic:
+        """The symbolic factorisation of the normal matrix's block pattern (which the observations fix),
+        reused from the last solve when the pattern is the same."""
+        keys = [np.arange(nblk) * (nblk + 1)]
+        for g in groups:
+            for ba, _ in g.slots:
+                for bb, _ in g.slots:
+                    ok = (ba >= 0) & (bb >= 0)
+                    keys.append(ba[ok] * nblk + bb[ok])
+        key = np.unique(np.concatenate(keys))
+        c = getattr(self, "_sym_cache", None)
+        if c is not None and c.nb == nblk and len(c.pattern) == len(key) and np.array_equal(c.pattern, key):
+            return c
+        c = _BlockSymbolic(nblk, key // nblk, key % nblk)
+        self._sym_cache = c
+        return c
 
     def _datum_E(self, H, piv, blocks_tgt, nblk):
         if self.datum == "free":
