@@ -343,15 +343,27 @@ class _BlockSymbolic:
     def gather(self) -> list:
         """Per column j of L: the storage positions of the blocks Z[S_b, S_a] (a < b) of its pattern S."""
         if self._gather is None:
-            nb, out = self.nb, []
+            nb, tri, pairs, keys = self.nb, {}, [], []
             for j in range(nb):
                 S = self.struct[j]
                 s = len(S)
                 if s < 2:
+                    pairs.append(None)
+                    continue
+                if s not in tri:
+                    tri[s] = np.triu_indices(s, 1)
+                ia, ib = tri[s]
+                pairs.append((ia, ib))
+                keys.append(S[ia] * nb + S[ib])
+            pos = self.position(np.concatenate(keys)) if keys else np.zeros(0, int)
+            out, o = [], 0
+            for p in pairs:
+                if p is None:
                     out.append(None)
                     continue
-                ia, ib = np.triu_indices(s, 1)
-                out.append((ia, ib, self.position(S[ia] * nb + S[ib])))
+                m = len(p[0])
+                out.append((p[0], p[1], pos[o:o + m]))
+                o += m
             self._gather = out
         return self._gather
 
@@ -391,12 +403,12 @@ class _BlockFactor:
         if self.Loff is not None:
             return
         B, nb = self.B, self.nb
-        L = self.lu.L.tocsc()
-        L = (L @ sp.diags(self.sqrt_d)).tocoo()
+        L = sp.csc_matrix(self.lu.L)
+        c = np.repeat(np.arange(L.shape[1]), np.diff(L.indptr))
+        r, v = L.indices, L.data * self.sqrt_d[c]
         nnzb = self._colptr[-1]
         self.Loff = np.zeros((nnzb, B, B))
         self.Ldiag = np.zeros((nb, B, B))
-        r, c, v = L.row, L.col, L.data
         rb, cb = r // B, c // B
         diag = rb == cb
         self.Ldiag[cb[diag], r[diag] % B, c[diag] % B] = v[diag]
@@ -663,6 +675,8 @@ class BlockAdjustment:
         if initial_poses:
             for k, T in initial_poses.items():
                 self.poses[k] = np.asarray(T, float).copy()
+        if all(k in self.poses for k in self.scans):
+            return                      # every scan has a pose: nothing to chain
         regs = [o for o in active if o.kind == "registration"]
         adj = defaultdict(list)
         for o in regs:
@@ -732,7 +746,7 @@ class BlockAdjustment:
             groups.append(_Group(regs, 6, v, [
                 (np.array([bidx_scan.get(o.i, -1) for o in regs]), Ji),
                 (np.array([bidx_scan.get(o.j, -1) for o in regs]), Jj)],
-                np.stack([self._W(o) for o in regs]), np.stack([o.cov for o in regs])))
+                self._Ws(regs), np.stack([o.cov for o in regs])))
         incl = [o for o in active if o.kind == "inclination"]
         if incl:
             R = np.stack([poses[o.scan][:3, :3] @ o.R_offset for o in incl])
@@ -751,7 +765,7 @@ class BlockAdjustment:
             J = np.zeros((len(incl), 2, 6))
             J[:, :, 3:] = dr @ du
             groups.append(_Group(incl, 2, v, [(np.array([bidx_scan.get(o.scan, -1) for o in incl]), J)],
-                                 np.stack([self._W(o) for o in incl]), np.stack([o.cov for o in incl])))
+                                 self._Ws(incl), np.stack([o.cov for o in incl])))
         gn = [o for o in active if o.kind == "gnss"]
         if gn:
             T = np.stack([poses[o.scan] for o in gn])
@@ -761,7 +775,7 @@ class BlockAdjustment:
             J[:, :, :3] = np.eye(3)
             J[:, :, 3:] = -_batch_skew(Ra)
             groups.append(_Group(gn, 3, v, [(np.array([bidx_scan.get(o.scan, -1) for o in gn]), J)],
-                                 np.stack([self._W(o) for o in gn]), np.stack([o.cov for o in gn])))
+                                 self._Ws(gn), np.stack([o.cov for o in gn])))
         to = [o for o in active if o.kind == "target"]
         if to:
             T = np.stack([poses[o.scan] for o in to])
@@ -777,14 +791,14 @@ class BlockAdjustment:
             groups.append(_Group(to, 3, v, [
                 (np.array([bidx_scan.get(o.scan, -1) for o in to]), Jk),
                 (np.array([bidx_tgt.get(o.target, -1) for o in to]), JX)],
-                np.stack([self._W(o) for o in to]), np.stack([o.cov for o in to])))
+                self._Ws(to), np.stack([o.cov for o in to])))
         cc = [o for o in active if o.kind == "control" and not o.fixed and o.target in bidx_tgt]
         if cc:
             v = np.stack([targets[o.target] - o.X for o in cc])
             J = np.zeros((len(cc), 3, 6))
             J[:, :, :3] = np.eye(3)
             groups.append(_Group(cc, 3, v, [(np.array([bidx_tgt[o.target] for o in cc]), J)],
-                                 np.stack([self._W(o) for o in cc]), np.stack([o.cov for o in cc])))
+                                 self._Ws(cc), np.stack([o.cov for o in cc])))
         return groups
 
     def _W(self, o):
@@ -793,6 +807,18 @@ class BlockAdjustment:
             W = _whitener(o.cov)
             o._W_cache, o._W_src = W, o.cov
         return W
+
+    @staticmethod
+    def _Ws(obs) -> np.ndarray:
+        """Stacked whitening matrices of observations of one kind (cached on the observation; the missing
+        ones computed in one batched Cholesky - the same LAPACK routine per matrix as :func:`_whitener`)."""
+        miss = [o for o in obs if getattr(o, "_W_src", None) is not o.cov]
+        if miss:
+            C = np.stack([o.cov for o in miss])
+            W = np.linalg.inv(np.linalg.cholesky(0.5 * (C + np.transpose(C, (0, 2, 1)))))
+            for o, w in zip(miss, W):
+                o._W_cache, o._W_src = w, o.cov
+        return np.stack([o._W_cache for o in obs])
 
     @staticmethod
     def _assemble(groups, nblk):
@@ -1113,13 +1139,17 @@ class BlockAdjustment:
         return E
 
     def _apply(self, dx, blocks_scan, blocks_tgt):
-        for k, b in blocks_scan.items():
-            d = dx[b * 6:b * 6 + 6]
-            T = self.poses[k]
-            Tn = np.eye(4)
-            Tn[:3, :3] = Rotation.from_rotvec(d[3:]).as_matrix() @ T[:3, :3]
-            Tn[:3, 3] = T[:3, 3] + d[:3]
-            self.poses[k] = Tn
+        if blocks_scan:
+            ks = list(blocks_scan)
+            b = np.fromiter(blocks_scan.values(), int, len(ks))
+            D = dx.reshape(-1, 6)[b]
+            T = np.stack([self.poses[k] for k in ks])
+            Tn = np.zeros_like(T)
+            Tn[:, 3, 3] = 1.0
+            Tn[:, :3, :3] = Rotation.from_rotvec(D[:, 3:]).as_matrix() @ T[:, :3, :3]
+            Tn[:, :3, 3] = T[:, :3, 3] + D[:, :3]
+            for k, Tk in zip(ks, Tn):
+                self.poses[k] = Tk
         for c, b in blocks_tgt.items():
             self.targets[c] = self.targets[c] + dx[b * 6:b * 6 + 3]
 
