@@ -61,9 +61,9 @@ def main(argv=None):
         if o.kind == "registration":
             ba.add_registration(o.i, o.j, o.T, o.cov)
     P0 = chained(ba, a.scans)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     res = ba.solve({k: v.copy() for k, v in P0.items()}, snooping=False)
-    t_ours = time.perf_counter() - t
+    t_ours, c_ours = time.perf_counter() - t, time.process_time() - c
 
     pg = o3d.pipelines.registration.PoseGraph()
     for k in range(a.scans):
@@ -75,11 +75,11 @@ def main(argv=None):
     opt = o3d.pipelines.registration.GlobalOptimizationOption(max_correspondence_distance=1.0,
                                                                edge_prune_threshold=0.0, reference_node=0)
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     o3d.pipelines.registration.global_optimization(
         pg, o3d.pipelines.registration.GlobalOptimizationLevenbergMarquardt(),
         o3d.pipelines.registration.GlobalOptimizationConvergenceCriteria(), opt)
-    t_o3d = time.perf_counter() - t
+    t_o3d, c_o3d = time.perf_counter() - t, time.process_time() - c
     dt = max(np.linalg.norm(delta(np.asarray(pg.nodes[k].pose), res.poses[k])[:3]) for k in range(1, a.scans))
     dr = max(np.linalg.norm(delta(np.asarray(pg.nodes[k].pose), res.poses[k])[3:]) for k in range(1, a.scans))
     Tr = {k: inv(P_true[0]) @ P_true[k] for k in range(a.scans)}
@@ -90,7 +90,9 @@ def main(argv=None):
     print("|---|---|---|---|---|")
     print(f"| {a.scans} scans / {ne} registrations | {t_ours:.2f} ({res.iterations} it) | {t_o3d:.2f} | "
           f"{t_o3d / t_ours:.1f}x | {1000 * dt:.3f} mm, {math.degrees(dr) * 3600:.2f} arcsec |")
-    print(f"\nlargest position error against the truth: ours {1000 * e_ours:.2f} mm, Open3D {1000 * e_o3d:.2f} mm")
+    print(f"\nCPU time (all threads): ours {c_ours:.2f} s, Open3D {c_o3d:.2f} s ({c_o3d / c_ours:.1f}x); "
+          f"load average {os.getloadavg()[0]:.2f}")
+    print(f"largest position error against the truth: ours {1000 * e_ours:.2f} mm, Open3D {1000 * e_o3d:.2f} mm")
 
 
 if __name__ == "__main__":
