@@ -348,6 +348,7 @@ class RegistrationResult:
     lever_arm_m: float = 0.0
     inflation: float = 1.0
     covariance_textbook: np.ndarray | None = None
+    covariance_variants: dict | None = None
     freespace_fraction: float = float("nan")
     prior_chi2: float | None = None
     perturb_jumps: list[dict] = field(default_factory=list)
@@ -701,6 +702,32 @@ def _fmt_len(x: float) -> str:
     return f"{x * 1e3:.2f} mm"
 
 
+#: set by bench/adjustment_nees.py: every result also carries ``covariance_variants`` (study only)
+COVARIANCE_DIAGNOSTICS = False
+
+
+def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray, Hinv: np.ndarray) -> dict:
+    """Covariance variants for the NEES study (bench/adjustment_nees.py), not used by the pipeline:
+    the cluster-robust sandwich H^-1 M H^-1, M = sum over cells of edge L of g g^T with g the sum of the
+    score vectors w r J of the cell's correspondences (L = 0: every correspondence its own cluster, the
+    heteroscedasticity-consistent estimate).  It allows any correlation of the residuals within a cell
+    and any error in the weights; what it cannot see is an error that leaves no trace in the residuals."""
+    from .voxels import pack_keys, voxel_indices
+    gsc = J * (w * r)[:, None]
+    q = c.q[c.ok]
+    out = {}
+    for L in (0.0, 0.1, 0.25, 0.5):
+        if L == 0.0:
+            G = gsc
+        else:
+            _, inv_ = np.unique(pack_keys(voxel_indices(q, L)), return_inverse=True)
+            G = np.zeros((inv_.max() + 1, 6))
+            np.add.at(G, inv_.ravel(), gsc)
+        M = G.T @ G
+        out[f"cluster_{L:g}"] = Hinv @ M @ Hinv
+    return out
+
+
 def _effective_count(q: np.ndarray, length: float) -> int:
     if len(q) == 0:
         return 0
@@ -787,6 +814,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     C = inflation * C_text
     C = 0.5 * (C + C.T)
     C_data = C
+    diag_cov = _sandwich_diagnostics(c, J, w, r, Hinv) if COVARIANCE_DIAGNOSTICS else None
     prior_notes: list[str] = []
     if prior is not None and dirs_final:
         # along the directions the data do not determine the prior is an observation of the
@@ -883,4 +911,5 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
         overlap_fraction=overlap, n_correspondences=n_corr, n_samples=n_samples, rms_m=rms,
         iterations=iters, converged=converged, information_eigenvalues=info_eig, weak_directions=weak,
         condition_number=cond, lever_arm_m=lever, inflation=inflation, covariance_textbook=C_text,
-        freespace_fraction=fs, prior_chi2=chi2, perturb_jumps=jumps, time_s=time.perf_counter() - t0)
+        freespace_fraction=fs, prior_chi2=chi2, perturb_jumps=jumps, time_s=time.perf_counter() - t0,
+        covariance_variants=diag_cov)

@@ -1,0 +1,227 @@
+"""Honesty of the stated uncertainty on simulated campaigns (issue 6 B): NEES of the ICP registrations and
+of the adjusted poses against the simulator's truth, and the variance factor of the final adjustment.
+
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/adjustment_nees.py \
+        [--campaigns two_rooms small_interior courtyard corridor] [--seeds 1 2 3] [--pps 80000] [--out out/nees]
+
+Every campaign (scene, seed, points per scan) is simulated once (the bag is cached in ``--out``) and run
+through the offline pipeline (core/pipeline.py:process_bag, the scene's preset).  Then:
+
+* pairwise: for every registration the adjustment used (ICP status accepted / flagged, not removed by
+  data snooping), ``d = delta(T_true_a^-1 T_true_b, T_a_b)`` (parent(a)-frame perturbation, the
+  covariance convention of core/transforms.py) and ``NEES/dof = d^T C_icp^-1 d / 6``; also the same with
+  the textbook covariance ``C_icp / inflation`` (no correlation correction) for comparison;
+* adjusted poses: the simulator's truth is ``T_project_scan`` in the *true* levelled first scan frame;
+  the estimate's project frame is fixed by the datum scan's adjusted position and heading (levelled
+  datum: its roll and pitch are estimated from the inclinometers and their uncertainty is part of every
+  pose covariance).  So the truth is moved by the levelled rigid motion ``A = [Rz(psi) | t]`` that puts
+  the true datum scan on the estimated one's position and heading, and
+  ``NEES/dof = delta(A T_true_k, T_est_k)^T C_k^-1 delta(...) / 6`` with ``C_k`` the adjustment's pose
+  covariance (s0_prior^2 Q_xx); the datum scan is excluded;
+* the variance factor s0_post^2 = v^T P v / (n - u) of the final adjustment and its global test.
+
+An honest covariance gives a mean NEES per DOF near 1 (chi-square(6)/6: mean 1, median 0.89) and a
+variance factor near 1.  ``--calibrate`` additionally prints, per registration, the correlation model's
+inputs (n inliers, n_eff, inflation) so a model can be fitted on some seeds and checked on others.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from tls_registration.core.transforms import delta, from_xyz_rpy, inv, rpy_of  # noqa: E402
+
+PRESET = {"two_rooms": "small_interior", "small_interior": "small_interior", "corridor": "small_interior",
+          "courtyard": "urban_outdoor", "large_hall": "large_interior", "loop_block": "urban_outdoor",
+          "sparse_outdoor": "urban_outdoor", "targets": "small_interior"}
+
+
+def _nees(d: np.ndarray, C: np.ndarray) -> float:
+    C = 0.5 * (C + C.T)
+    try:
+        return float(d @ np.linalg.solve(C, d)) / len(d)
+    except np.linalg.LinAlgError:
+        return float(d @ np.linalg.pinv(C) @ d) / len(d)
+
+
+def params_file(scene: str, out: Path, icp_overrides: dict | None) -> Path:
+    """The scene's preset, with ``icp`` overrides (an experiment) written next to the results."""
+    base = REPO / "config" / f"{PRESET[scene]}.yaml"
+    if not icp_overrides:
+        return base
+    import yaml
+    d = yaml.safe_load(base.read_text())
+    d["/**"]["ros__parameters"].setdefault("icp", {}).update(icp_overrides)
+    p = out / ("params_" + PRESET[scene] + "_" + "_".join(f"{k}-{v}" for k, v in sorted(icp_overrides.items())) + ".yaml")
+    p.write_text(yaml.safe_dump(d))
+    return p
+
+
+def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_overrides: dict | None = None) -> dict:
+    from tls_registration.core.pipeline import process_bag
+    from tls_registration.io.results import read_poses
+    from tls_registration.sim.bag import read_truth, write_campaign_bag
+    from tls_registration.sim.campaign import simulate_campaign
+    name = f"{scene}_s{seed}_{pps // 1000}k"
+    bag = out / f"{name}.mcap"
+    t0 = time.perf_counter()
+    if not (reuse and bag.exists()):
+        camp = simulate_campaign(scene, seed=seed, points_per_scan=pps)
+        write_campaign_bag(camp, bag)
+    truth = read_truth(bag)
+    t_sim = time.perf_counter() - t0
+    res_dir = out / (name + ("" if not icp_overrides else "_" + "_".join(f"{k}-{v}" for k, v in sorted(icp_overrides.items()))))
+    t0 = time.perf_counter()
+    from tls_registration.core import icp
+    icp.COVARIANCE_DIAGNOSTICS = True
+    seen = []
+    orig = icp.register_voxels
+
+    def spy(*args, **kw):
+        res = orig(*args, **kw)
+        seen.append(res)
+        return res
+    icp.register_voxels = spy
+    try:
+            process_bag(bag, res_dir, params_file=params_file(scene, out, icp_overrides), progress=False)
+    finally:
+        icp.register_voxels = orig
+        icp.COVARIANCE_DIAGNOSTICS = False
+    t_proc = time.perf_counter() - t0
+    poses = read_poses(res_dir / "poses.json")["scans"]
+    regs = json.loads((res_dir / "registrations.json").read_text())
+    net = regs["network"]
+    # ---- pairwise registrations
+    pair = []
+    for r in regs["registrations"]:
+        if r["status"] in ("rejected", "removed") or r["T_a_b"] is None:
+            continue
+        a, b = int(r["a"].split("_")[-1]), int(r["b"].split("_")[-1])
+        if a not in truth or b not in truth:
+            continue
+        T, C = np.array(r["T_a_b"], float), np.array(r["covariance"], float)
+        if not np.all(np.isfinite(C)):
+            continue
+        d = delta(inv(truth[a]) @ truth[b], T)
+        infl = float(r["icp"].get("covariance_inflation", 1.0))
+        var = {}
+        for res in seen:          # the ICP result behind this registration (same pose): its covariance variants
+            if res.covariance_variants and np.allclose(res.T, T, atol=1e-9, rtol=0):
+                var = {k: _nees(d, V) for k, V in res.covariance_variants.items()}
+                break
+        pair.append({"variants": var, "a": a, "b": b, "nees": _nees(d, C), "nees_t": _nees(d[:3], C[:3, :3]),
+                     "nees_r": _nees(d[3:], C[3:, 3:]), "nees_textbook": _nees(d, C / infl), "inflation": infl,
+                     "err_mm": 1000 * float(np.linalg.norm(d[:3])),
+                     "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))),
+                     "n_corr": int(r["icp"].get("correspondences", 0))})
+    # ---- adjusted poses
+    est = {s["index"]: s for s in poses if s["T_project_scan"] is not None and s["status"] in ("registered", "flagged")}
+    datum = net.get("datum", {}).get("datum_scan")
+    pose = []
+    if datum is not None and datum in est and datum in truth:
+        Td, Tt = est[datum]["T_project_scan"], truth[datum]
+        psi = rpy_of(Td)[2] - rpy_of(Tt)[2]
+        A = from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, psi])
+        A[:3, 3] = Td[:3, 3] - A[:3, :3] @ Tt[:3, 3]
+        for k, s in est.items():
+            if k == datum or k not in truth or s["covariance"] is None:
+                continue
+            C = s["covariance"]
+            if not np.all(np.isfinite(C)) or np.trace(C) <= 0:
+                continue
+            d = delta(A @ truth[k], s["T_project_scan"])
+            pose.append({"scan": k, "nees": _nees(d, C), "nees_t": _nees(d[:3], C[:3, :3]),
+                         "nees_r": _nees(d[3:], C[3:, 3:]), "err_mm": 1000 * float(np.linalg.norm(d[:3])),
+                         "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))), "status": s["status"]})
+    vf = net.get("variance_factor", {}).get("value")
+    gt = net.get("global_test", {})
+    return {"name": name, "scene": scene, "seed": seed, "pps": pps, "scans": len(poses), "registered": len(est),
+            "variance_factor": vf, "global_passed": gt.get("passed"), "dof": gt.get("dof"),
+            "removed": len(net.get("snooping", [])), "pairs": pair, "poses": pose, "sim_s": t_sim, "proc_s": t_proc}
+
+
+def _m(x):
+    return float(np.mean(x)) if len(x) else float("nan")
+
+
+def _md(x):
+    return float(np.median(x)) if len(x) else float("nan")
+
+
+def row(r: dict) -> str:
+    p, q = r["pairs"], r["poses"]
+    return (f"| {r['name']} | {r['registered']}/{r['scans']} | {len(p)} | "
+            f"{_m([x['nees'] for x in p]):.2f} / {_md([x['nees'] for x in p]):.2f} | "
+            f"{_m([x['nees_t'] for x in p]):.2f} / {_m([x['nees_r'] for x in p]):.2f} | "
+            f"{_m([x['nees_textbook'] for x in p]):.2f} | {_md([x['inflation'] for x in p]):.1f} | "
+            f"{r['variance_factor'] if r['variance_factor'] is None else format(r['variance_factor'], '.3f')} "
+            f"({'pass' if r['global_passed'] else 'FAIL'}, {r['removed']} removed) | "
+            f"{_m([x['nees'] for x in q]):.2f} / {_md([x['nees'] for x in q]):.2f} | "
+            f"{_m([x['nees_t'] for x in q]):.2f} / {_m([x['nees_r'] for x in q]):.2f} |")
+
+
+HEADER = ("| campaign | registered | pairs | pair NEES/dof mean / median | pair NEES t / r | pair NEES textbook "
+          "(no inflation) | median inflation | variance factor (global test, snooping) | pose NEES/dof mean / "
+          "median | pose NEES t / r |\n|---|---|---|---|---|---|---|---|---|---|")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--campaigns", nargs="*", default=["two_rooms", "small_interior", "courtyard", "corridor"])
+    ap.add_argument("--seeds", nargs="*", type=int, default=[1, 2])
+    ap.add_argument("--pps", type=int, default=80_000)
+    ap.add_argument("--out", default=str(REPO / "out" / "nees"))
+    ap.add_argument("--json")
+    ap.add_argument("--calibrate", action="store_true", help="per-registration detail")
+    ap.add_argument("--icp", nargs="*", default=[], help="ICPConfig overrides KEY=VALUE (experiments)")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for scene in a.campaigns:
+        for seed in a.seeds:
+            r = run(scene, seed, a.pps, out, icp_overrides={k: float(v) for k, v in (x.split("=") for x in a.icp)})
+            results.append(r)
+            print(f"{r['name']}: sim {r['sim_s']:.0f} s, process {r['proc_s']:.0f} s", file=sys.stderr, flush=True)
+            if a.calibrate:
+                for x in r["pairs"]:
+                    print(f"  pair {x['a']}-{x['b']}: nees {x['nees']:.2f} (t {x['nees_t']:.2f}, r {x['nees_r']:.2f}) "
+                          f"textbook {x['nees_textbook']:.1f} inflation {x['inflation']:.1f} err {x['err_mm']:.2f} mm "
+                          f"sigma {x['sigma_mm']:.2f} mm n {x['n_corr']}", file=sys.stderr)
+                for x in r["poses"]:
+                    print(f"  pose {x['scan']}: nees {x['nees']:.2f} (t {x['nees_t']:.2f}, r {x['nees_r']:.2f}) "
+                          f"err {x['err_mm']:.2f} mm sigma {x['sigma_mm']:.2f} mm", file=sys.stderr)
+    keys = sorted({k for r in results for x in r["pairs"] for k in x["variants"]})
+    if keys:
+        print("| campaign | " + " | ".join(f"pair NEES/dof {k} mean / median" for k in keys) + " |")
+        print("|---|" + "---|" * len(keys))
+        for r in results:
+            print(f"| {r['name']} | " + " | ".join(
+                f"{_m([x['variants'][k] for x in r['pairs'] if k in x['variants']]):.2f} / "
+                f"{_md([x['variants'][k] for x in r['pairs'] if k in x['variants']]):.2f}" for k in keys) + " |")
+        print()
+    print(HEADER)
+    for r in results:
+        print(row(r))
+    allp = [x["nees"] for r in results for x in r["pairs"]]
+    allq = [x["nees"] for r in results for x in r["poses"]]
+    vfs = [r["variance_factor"] for r in results if r["variance_factor"] is not None]
+    print(f"| **all** | | {len(allp)} | {_m(allp):.2f} / {_md(allp):.2f} | | | | mean {_m(vfs):.3f} | "
+          f"{_m(allq):.2f} / {_md(allq):.2f} | |")
+    print(f"\nmean NEES per DOF of the adjusted poses over all campaigns: {_m(allq):.2f} "
+          f"({'inside' if 0.5 <= _m(allq) <= 2 else 'OUTSIDE'} [0.5, 2]); of the registrations: {_m(allp):.2f}")
+    if a.json:
+        Path(a.json).write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
