@@ -284,30 +284,108 @@ def _block_graph_ordering(nb: int, brow: np.ndarray, bcol: np.ndarray) -> np.nda
     return np.argsort(np.asarray(lu.perm_c))      # perm_c maps old -> new position
 
 
-class _BlockFactor:
-    """Block Cholesky N = L L^T of a symmetric positive definite matrix with 6x6 blocks, its solves, and
-    the Takahashi selected inverse on the block pattern of L (which contains the pattern of N)."""
+class _BlockSymbolic:
+    """The symbolic part of a block Cholesky factorisation with 6x6 blocks: the fill-reducing block
+    ordering, the block pattern of L (elimination on the block graph) and the gather indices of the
+    Takahashi recursion.  Depends only on the block pattern of N, so one Gauss-Newton solve (and every
+    later solve with the same observations) computes it once and reuses it for every numeric factor."""
 
     B = 6
 
-    def __init__(self, N: sp.spmatrix):
+    def __init__(self, nb: int, br: np.ndarray, bc: np.ndarray):
         B = self.B
-        N = sp.csc_matrix(N)
-        n = N.shape[0]
-        nb = n // B
-        self.n, self.nb = n, nb
-        coo = N.tocoo()
-        br, bc = coo.row // B, coo.col // B
-        key = np.unique(br * nb + bc)
+        key = np.unique(np.concatenate([br * nb + bc, bc * nb + br, np.arange(nb) * (nb + 1)]))
         br, bc = key // nb, key % nb
+        self.nb = nb
+        self.pattern = key
         perm = _block_graph_ordering(nb, br, bc)          # new position -> old block
         self.perm = perm
         iperm = np.empty(nb, int)
         iperm[perm] = np.arange(nb)
         self.iperm = iperm
-        sperm = (perm[:, None] * B + np.arange(B)).ravel()
-        self.sperm = sperm
-        Np = N[sperm][:, sperm].tocsc()
+        self.sperm = (perm[:, None] * B + np.arange(B)).ravel()
+        # symbolic block pattern of L (elimination on the block graph)
+        nbp_r, nbp_c = iperm[br], iperm[bc]
+        low = nbp_r > nbp_c
+        adj = [[] for _ in range(nb)]
+        for r, c in zip(nbp_r[low].tolist(), nbp_c[low].tolist()):
+            adj[c].append(r)
+        struct: list[np.ndarray] = [None] * nb
+        children = [[] for _ in range(nb)]
+        for j in range(nb):
+            s = set(adj[j])
+            for ch in children[j]:
+                s.update(x for x in struct[ch] if x > j)
+            lst = sorted(s)
+            struct[j] = np.array(lst, dtype=int)
+            if lst:
+                children[lst[0]].append(j)
+        self.struct = struct
+        self.colptr = np.zeros(nb + 1, int)
+        self.colptr[1:] = np.cumsum([len(x) for x in struct])
+        # storage keys of the off-diagonal block pattern, in storage order (column-major, rows sorted)
+        self.keys = np.concatenate([j * nb + st for j, st in enumerate(struct)] or [np.zeros(0, int)])
+        self._gather = None
+
+    @classmethod
+    def of_matrix(cls, N: sp.spmatrix) -> "_BlockSymbolic":
+        coo = sp.coo_matrix(N)
+        nb = N.shape[0] // cls.B
+        return cls(nb, coo.row // cls.B, coo.col // cls.B)
+
+    def position(self, key: np.ndarray) -> np.ndarray:
+        """Storage positions of off-diagonal blocks (column * nb + row, row below column)."""
+        pos = np.searchsorted(self.keys, key)
+        if np.any(pos >= len(self.keys)) or np.any(self.keys[np.minimum(pos, len(self.keys) - 1)] != key):
+            raise np.linalg.LinAlgError("block factor: fill outside the symbolic pattern")
+        return pos
+
+    def gather(self) -> list:
+        """Per column j of L: the storage positions of the blocks Z[S_b, S_a] (a < b) of its pattern S."""
+        if self._gather is None:
+            nb, tri, pairs, keys = self.nb, {}, [], []
+            for j in range(nb):
+                S = self.struct[j]
+                s = len(S)
+                if s < 2:
+                    pairs.append(None)
+                    continue
+                if s not in tri:
+                    tri[s] = np.triu_indices(s, 1)
+                ia, ib = tri[s]
+                pairs.append((ia, ib))
+                keys.append(S[ia] * nb + S[ib])
+            pos = self.position(np.concatenate(keys)) if keys else np.zeros(0, int)
+            out, o = [], 0
+            for p in pairs:
+                if p is None:
+                    out.append(None)
+                    continue
+                m = len(p[0])
+                out.append((p[0], p[1], pos[o:o + m]))
+                o += m
+            self._gather = out
+        return self._gather
+
+
+class _BlockFactor:
+    """Block Cholesky N = L L^T of a symmetric positive definite matrix with 6x6 blocks, its solves, and
+    the Takahashi selected inverse on the block pattern of L (which contains the pattern of N).
+    ``symbolic``: a :class:`_BlockSymbolic` of N's block pattern (or a superset) to reuse."""
+
+    B = 6
+
+    def __init__(self, N: sp.spmatrix, symbolic: _BlockSymbolic | None = None):
+        B = self.B
+        N = sp.csc_matrix(N)
+        n = N.shape[0]
+        nb = n // B
+        self.n, self.nb = n, nb
+        sym = symbolic if symbolic is not None else _BlockSymbolic.of_matrix(N)
+        self.sym = sym
+        self.perm, self.iperm, self.sperm = sym.perm, sym.iperm, sym.sperm
+        self.struct, self._colptr, self._keys = sym.struct, sym.colptr, sym.keys
+        Np = N[self.sperm][:, self.sperm].tocsc()
         lu = spla.splu(Np, permc_spec="NATURAL", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True, "Equil": False})
         if not (np.all(lu.perm_r == np.arange(n)) and np.all(lu.perm_c == np.arange(n))):
@@ -317,45 +395,26 @@ class _BlockFactor:
         if np.any(d <= 0):
             raise np.linalg.LinAlgError("normal matrix is not positive definite (datum defect?)")
         self.sqrt_d = np.sqrt(d)
-        # symbolic block pattern of L (elimination on the block graph)
-        nbp_r, nbp_c = iperm[br], iperm[bc]
-        low = nbp_r > nbp_c
-        adj = [[] for _ in range(nb)]
-        for r, c in zip(nbp_r[low], nbp_c[low]):
-            adj[c].append(r)
-        struct: list[np.ndarray] = [None] * nb
-        parent = np.full(nb, -1)
-        children = [[] for _ in range(nb)]
-        for j in range(nb):
-            s = set(adj[j])
-            for ch in children[j]:
-                s.update(x for x in struct[ch] if x > j)
-            arr = np.array(sorted(s), dtype=int)
-            struct[j] = arr
-            if len(arr):
-                parent[j] = arr[0]
-                children[arr[0]].append(j)
-        self.struct = struct
-        # numeric blocks of the Cholesky factor from SuperLU's L (unit) and D
-        L = lu.L.tocsc()
-        L = (L @ sp.diags(self.sqrt_d)).tocoo()
-        self._colptr = np.zeros(nb + 1, int)
-        self._colptr[1:] = np.cumsum([len(s) for s in struct])
+        self.Loff = self.Ldiag = None
+
+    def _blocks_of_L(self):
+        """Numeric blocks of the Cholesky factor from SuperLU's L (unit) and D (only the selected
+        inverse needs them)."""
+        if self.Loff is not None:
+            return
+        B, nb = self.B, self.nb
+        L = sp.csc_matrix(self.lu.L)
+        c = np.repeat(np.arange(L.shape[1]), np.diff(L.indptr))
+        r, v = L.indices, L.data * self.sqrt_d[c]
         nnzb = self._colptr[-1]
         self.Loff = np.zeros((nnzb, B, B))
         self.Ldiag = np.zeros((nb, B, B))
-        r, c, v = L.row, L.col, L.data
         rb, cb = r // B, c // B
         diag = rb == cb
         self.Ldiag[cb[diag], r[diag] % B, c[diag] % B] = v[diag]
         off = ~diag
-        # storage keys of the off-diagonal block pattern, in storage order (column-major, rows sorted)
-        self._keys = np.concatenate([j * nb + st for j, st in enumerate(struct)] or [np.zeros(0, int)])
         if np.any(off):
-            key = cb[off] * nb + rb[off]
-            pos = np.searchsorted(self._keys, key)
-            if np.any(pos >= len(self._keys)) or np.any(self._keys[np.minimum(pos, len(self._keys) - 1)] != key):
-                raise np.linalg.LinAlgError("block factor: fill outside the symbolic pattern")
+            pos = self.sym.position(cb[off] * nb + rb[off])
             self.Loff[pos, r[off] % B, c[off] % B] = v[off]
 
     def solve(self, b: np.ndarray) -> np.ndarray:
@@ -369,12 +428,14 @@ class _BlockFactor:
         """Z = N^-1 on the block pattern of L.  Returns the diagonal blocks (nb, 6, 6) in the original
         block order and a function-friendly dict {(i_orig, j_orig): Z block} for the off-diagonal
         pattern (both orders available through transposition)."""
+        self._blocks_of_L()
         nb, B = self.nb, self.B
         Zdiag = np.zeros((nb, B, B))
         Zoff = np.zeros_like(self.Loff)
         Linv = np.linalg.inv(self.Ldiag)                      # (nb, 6, 6)
         cp = self._colptr
         struct = self.struct
+        gather = self.sym.gather()
         for j in range(nb - 1, -1, -1):
             S = struct[j]
             LiJ = Linv[j]
@@ -386,15 +447,14 @@ class _BlockFactor:
             LSJ = self.Loff[cp[j]:cp[j + 1]]                    # (s, 6, 6)
             # gather Z[S, S] (6s x 6s)
             ZSS = np.empty((s, s, B, B))
-            for a in range(s):
-                k = S[a]
-                ZSS[a, a] = Zdiag[k]
-                if a + 1 < s:
-                    rows = S[a + 1:]
-                    loc = np.searchsorted(struct[k], rows)
-                    blk = Zoff[cp[k] + loc]                    # Z[rows, k]
-                    ZSS[a + 1:, a] = blk
-                    ZSS[a, a + 1:] = np.transpose(blk, (0, 2, 1))
+            ar = np.arange(s)
+            ZSS[ar, ar] = Zdiag[S]
+            g = gather[j]
+            if g is not None:
+                ia, ib, pos = g
+                blk = Zoff[pos]                                 # Z[S_b, S_a]
+                ZSS[ib, ia] = blk
+                ZSS[ia, ib] = np.transpose(blk, (0, 2, 1))
             Zm = ZSS.transpose(0, 2, 1, 3).reshape(s * B, s * B)
             Lm = LSJ.reshape(s * B, B)
             ZSJ = -(Zm @ Lm) @ LiJ                             # (6s, 6)
@@ -615,6 +675,8 @@ class BlockAdjustment:
         if initial_poses:
             for k, T in initial_poses.items():
                 self.poses[k] = np.asarray(T, float).copy()
+        if all(k in self.poses for k in self.scans):
+            return                      # every scan has a pose: nothing to chain
         regs = [o for o in active if o.kind == "registration"]
         adj = defaultdict(list)
         for o in regs:
@@ -684,7 +746,7 @@ class BlockAdjustment:
             groups.append(_Group(regs, 6, v, [
                 (np.array([bidx_scan.get(o.i, -1) for o in regs]), Ji),
                 (np.array([bidx_scan.get(o.j, -1) for o in regs]), Jj)],
-                np.stack([self._W(o) for o in regs]), np.stack([o.cov for o in regs])))
+                self._Ws(regs), np.stack([o.cov for o in regs])))
         incl = [o for o in active if o.kind == "inclination"]
         if incl:
             R = np.stack([poses[o.scan][:3, :3] @ o.R_offset for o in incl])
@@ -703,7 +765,7 @@ class BlockAdjustment:
             J = np.zeros((len(incl), 2, 6))
             J[:, :, 3:] = dr @ du
             groups.append(_Group(incl, 2, v, [(np.array([bidx_scan.get(o.scan, -1) for o in incl]), J)],
-                                 np.stack([self._W(o) for o in incl]), np.stack([o.cov for o in incl])))
+                                 self._Ws(incl), np.stack([o.cov for o in incl])))
         gn = [o for o in active if o.kind == "gnss"]
         if gn:
             T = np.stack([poses[o.scan] for o in gn])
@@ -713,7 +775,7 @@ class BlockAdjustment:
             J[:, :, :3] = np.eye(3)
             J[:, :, 3:] = -_batch_skew(Ra)
             groups.append(_Group(gn, 3, v, [(np.array([bidx_scan.get(o.scan, -1) for o in gn]), J)],
-                                 np.stack([self._W(o) for o in gn]), np.stack([o.cov for o in gn])))
+                                 self._Ws(gn), np.stack([o.cov for o in gn])))
         to = [o for o in active if o.kind == "target"]
         if to:
             T = np.stack([poses[o.scan] for o in to])
@@ -729,14 +791,14 @@ class BlockAdjustment:
             groups.append(_Group(to, 3, v, [
                 (np.array([bidx_scan.get(o.scan, -1) for o in to]), Jk),
                 (np.array([bidx_tgt.get(o.target, -1) for o in to]), JX)],
-                np.stack([self._W(o) for o in to]), np.stack([o.cov for o in to])))
+                self._Ws(to), np.stack([o.cov for o in to])))
         cc = [o for o in active if o.kind == "control" and not o.fixed and o.target in bidx_tgt]
         if cc:
             v = np.stack([targets[o.target] - o.X for o in cc])
             J = np.zeros((len(cc), 3, 6))
             J[:, :, :3] = np.eye(3)
             groups.append(_Group(cc, 3, v, [(np.array([bidx_tgt[o.target] for o in cc]), J)],
-                                 np.stack([self._W(o) for o in cc]), np.stack([o.cov for o in cc])))
+                                 self._Ws(cc), np.stack([o.cov for o in cc])))
         return groups
 
     def _W(self, o):
@@ -745,6 +807,18 @@ class BlockAdjustment:
             W = _whitener(o.cov)
             o._W_cache, o._W_src = W, o.cov
         return W
+
+    @staticmethod
+    def _Ws(obs) -> np.ndarray:
+        """Stacked whitening matrices of observations of one kind (cached on the observation; the missing
+        ones computed in one batched Cholesky - the same LAPACK routine per matrix as :func:`_whitener`)."""
+        miss = [o for o in obs if getattr(o, "_W_src", None) is not o.cov]
+        if miss:
+            C = np.stack([o.cov for o in miss])
+            W = np.linalg.inv(np.linalg.cholesky(0.5 * (C + np.transpose(C, (0, 2, 1)))))
+            for o, w in zip(miss, W):
+                o._W_cache, o._W_src = w, o.cov
+        return np.stack([o._W_cache for o in obs])
 
     @staticmethod
     def _assemble(groups, nblk):
@@ -960,6 +1034,7 @@ class BlockAdjustment:
         H, piv, dinfo = None, [], []
         factor = None
         groups = None
+        sym = None
         last_step = float("inf")
         for it in range(1, self.max_iterations + 1):
             groups = self._linearise(active, blocks_scan, blocks_tgt)
@@ -982,7 +1057,9 @@ class BlockAdjustment:
                 reg[piv] += scale
             Nr = (N + sp.diags(reg)).tocsc()
             b = -(A.T @ rw)
-            factor = _BlockFactor(Nr)
+            if sym is None:
+                sym = self._symbolic(groups, nblk)
+            factor = _BlockFactor(Nr, sym)
             dx = factor.solve(b)
             if H is not None:
                 E = self._datum_E(H, piv, blocks_tgt, nblk)
@@ -1033,6 +1110,23 @@ class BlockAdjustment:
         res.timing.update({"gauss_newton_s": t_gn, "solve_s": time.perf_counter() - t0})
         return res
 
+    def _symbolic(self, groups, nblk) -> _BlockSymbolic:
+        """The symbolic factorisation of the normal matrix's block pattern (which the observations fix),
+        reused from the last solve when the pattern is the same."""
+        keys = [np.arange(nblk) * (nblk + 1)]
+        for g in groups:
+            for ba, _ in g.slots:
+                for bb, _ in g.slots:
+                    ok = (ba >= 0) & (bb >= 0)
+                    keys.append(ba[ok] * nblk + bb[ok])
+        key = np.unique(np.concatenate(keys))
+        c = getattr(self, "_sym_cache", None)
+        if c is not None and c.nb == nblk and len(c.pattern) == len(key) and np.array_equal(c.pattern, key):
+            return c
+        c = _BlockSymbolic(nblk, key // nblk, key % nblk)
+        self._sym_cache = c
+        return c
+
     def _datum_E(self, H, piv, blocks_tgt, nblk):
         if self.datum == "free":
             E = H.copy()
@@ -1045,13 +1139,17 @@ class BlockAdjustment:
         return E
 
     def _apply(self, dx, blocks_scan, blocks_tgt):
-        for k, b in blocks_scan.items():
-            d = dx[b * 6:b * 6 + 6]
-            T = self.poses[k]
-            Tn = np.eye(4)
-            Tn[:3, :3] = Rotation.from_rotvec(d[3:]).as_matrix() @ T[:3, :3]
-            Tn[:3, 3] = T[:3, 3] + d[:3]
-            self.poses[k] = Tn
+        if blocks_scan:
+            ks = list(blocks_scan)
+            b = np.fromiter(blocks_scan.values(), int, len(ks))
+            D = dx.reshape(-1, 6)[b]
+            T = np.stack([self.poses[k] for k in ks])
+            Tn = np.zeros_like(T)
+            Tn[:, 3, 3] = 1.0
+            Tn[:, :3, :3] = Rotation.from_rotvec(D[:, 3:]).as_matrix() @ T[:, :3, :3]
+            Tn[:, :3, 3] = T[:, :3, 3] + D[:, :3]
+            for k, Tk in zip(ks, Tn):
+                self.poses[k] = Tk
         for c, b in blocks_tgt.items():
             self.targets[c] = self.targets[c] + dx[b * 6:b * 6 + 3]
 
