@@ -28,6 +28,9 @@ BENCHES = [
      ["bench/filter_quality.py", "--source", "sim"]),
     ("ingest", "Ingest of a 20 M-point scan, file and topic (issue 7)", ["bench/bench_ingest.py"]),
     ("global", "Global fallback: overlapping pairs found with no prior (issue 5)", ["bench/bench_global.py"]),
+    ("adjustment_nees", "Honest uncertainty on simulated campaigns: NEES of registrations and adjusted poses (issue 6)",
+     ["bench/adjustment_nees.py", "--campaigns", "two_rooms", "small_interior", "courtyard", "corridor",
+      "--seeds", "1", "2", "--pps", "80000"]),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
 #: pointing at a benchmark-only environment (see each script's docstring)
