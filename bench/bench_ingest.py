@@ -7,8 +7,11 @@ The scan: a RIEGL-VZ-like sweep (regular azimuth x elevation grid, published uno
 x, y, z, r, deviation float32 = 20 B/point) of a 30 x 20 x 6 m hall with 2 mm noise. Every case runs
 in its own subprocess, timed from the bytes in memory (topic: the CDR message as the transport hands
 it over) or the file on disk (ply/pcd/las: read_scan_file) to the reduced scan (ScanIngest: filters +
-voxel reduction); peak RSS = resource.getrusage(RUSAGE_SELF).ru_maxrss of that subprocess. 'raw size'
+voxel reduction); peak RSS = VmHWM of that subprocess (/proc/self/status: the high-water mark of its
+own address space; ru_maxrss is not used because Linux carries the parent's RSS at fork over into
+the child's ru_maxrss, which made every case report at least the parent's ~2 GB). 'raw size'
 = points x 16 B (x, y, z, r float32); the target is <= 6 s and peak <= 3x raw on 2 cores.
+``--reuse`` keeps the inputs already in ``--keep DIR`` (same --points) instead of writing them again.
 """
 from __future__ import annotations
 
@@ -71,6 +74,19 @@ def prepare(n: int, d: Path, cases):
 CHILD = r"""
 import json, resource, sys, time
 from pathlib import Path
+
+
+def peak_rss():
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 case, path, voxel = sys.argv[1], Path(sys.argv[2]), float(sys.argv[3])
 import numpy as np
 from tls_registration.core.ingest import ScanIngest
@@ -80,7 +96,7 @@ from tls_registration.io.scan_files import read_scan_file
 ing = ScanIngest({"voxel_size": voxel})
 # warm-up (imports, first-call costs) on a small scan so the timing is the ingest itself
 ing.process(Scan(0, 0, np.random.default_rng(0).uniform(-5, 5, (20000, 3))))
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+base = peak_rss()
 if case == "topic":
     data = path.read_bytes()
     t0 = time.perf_counter()
@@ -94,7 +110,7 @@ else:
     n = len(e)
     res = ing.process(Scan(0, 0, e.points, "scanner", e.attributes, grid_shape=e.grid_shape))
 t1 = time.perf_counter()
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+peak = peak_rss()
 print(json.dumps({"case": case, "n": n, "ok": res.ok, "reason": res.scan.reason,
                   "voxels": 0 if res.reduced is None else len(res.reduced), "read_s": t_dec - t0,
                   "total_s": t1 - t0, "peak": peak, "base": base}))
@@ -117,30 +133,36 @@ def main(argv=None):
     ap.add_argument("--cases", default="topic,ply,pcd,las")
     ap.add_argument("--voxel", type=float, default=0.05)
     ap.add_argument("--keep", help="directory for the generated inputs (kept)")
+    ap.add_argument("--reuse", action="store_true", help="use the inputs already in --keep DIR")
     a = ap.parse_args(argv)
     cases = a.cases.split(",")
     d = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="bench_ingest_"))
     d.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    prepare(a.points, d, cases)
+    todo = [c for c in cases if not (a.reuse and a.keep and (d / ("scan.cdr" if c == "topic" else f"scan.{c}")).is_file())]
+    if todo:
+        prepare(a.points, d, todo)
     print(f"inputs for {a.points:,} points written to {d} in {time.perf_counter() - t0:.1f} s "
-          f"({os.cpu_count()} cores)", file=sys.stderr)
+          f"({os.cpu_count()} cores; reused: {', '.join(c for c in cases if c not in todo) or 'none'}; "
+          f"load average {open('/proc/loadavg').read().split()[0] if os.path.exists('/proc/loadavg') else '?'})",
+          file=sys.stderr)
     raw = a.points * 16
     rows = []
     for c in cases:
         path = d / ("scan.cdr" if c == "topic" else f"scan.{c}")
         r = run_case(c, path, a.voxel)
         r["input_mb"] = path.stat().st_size / 1e6
+        r["load"] = open("/proc/loadavg").read().split()[0] if os.path.exists("/proc/loadavg") else "?"
         rows.append(r)
     print(f"\n{a.points / 1e6:.0f} M points, raw scan size {raw / 1e6:.0f} MB (x, y, z, r float32), voxel {a.voxel} m, "
           f"{os.cpu_count()} cores\n")
-    print("| path | input MB | read/decode s | total s | peak RSS MB | peak / raw | over baseline / raw | voxels | ok |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| path | input MB | read/decode s | total s | peak RSS MB | peak / raw | over baseline / raw | voxels | ok | load avg |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         name = "topic (CDR PointCloud2)" if r["case"] == "topic" else f"file ({r['case'].upper()})"
         print(f"| {name} | {r['input_mb']:.0f} | {r['read_s']:.2f} | {r['total_s']:.2f} | {r['peak'] / 1e6:.0f} | "
               f"{r['peak'] / raw:.2f} | {(r['peak'] - r['base']) / raw:.2f} | {r['voxels']:,} | "
-              f"{'yes' if r['ok'] else r['reason']} |")
+              f"{'yes' if r['ok'] else r['reason']} | {r['load']} |")
     if not a.keep:
         for f in d.iterdir():
             f.unlink()
