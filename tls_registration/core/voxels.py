@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import parallel
+
 __all__ = [
     "VoxelSizes", "PRESETS", "preset_voxel_size", "auto_voxel_size", "voxel_indices", "pack_keys",
     "unpack_keys", "voxel_keys", "VoxelCloud", "reduce",
@@ -195,51 +197,134 @@ class VoxelCloud:
         return ok
 
 
-def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None) -> VoxelCloud:
+def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None,
+           keep: np.ndarray | None = None) -> VoxelCloud:
     """Voxel-reduce ``points`` (N, 3) at ``voxel_size`` (m): per voxel centroid, count, covariance,
     normal and planarity (see :class:`VoxelCloud`).
 
     Second moments are accumulated relative to each voxel's corner, so there is no cancellation even
     for coordinates of kilometres.  ``viewpoint`` (e.g. the scanner origin) orients the normals
-    towards it.
+    towards it.  ``keep``: optional (N,) mask, only those points are reduced (no filtered copy).
+
+    ``points`` may be float32 (also a strided view into a message buffer): it is read in chunks of
+    2**20 points, each converted to float64, so the moments are float64 sums per voxel and the
+    result is the same as for the float64 points.  Voxels are found without sorting the points when
+    the occupied bounding box has at most ``max(2 N, 4 M)`` cells (a dense occupancy grid, one byte
+    and one int32 per cell), else by one sort of the int64 keys.
     """
-    pts = np.asarray(points, dtype=np.float64)
+    pts = np.asarray(points)
+    if pts.dtype not in (np.float32, np.float64):
+        pts = pts.astype(np.float64)
+    pts = pts.reshape(-1, 3)
     v = float(voxel_size)
     if v <= 0:
         raise ValueError("voxel_size must be positive")
-    if len(pts) == 0:
+    if keep is not None:
+        keep = np.asarray(keep, dtype=bool)
+    n = len(pts) if keep is None else int(keep.sum())
+    if n == 0:
         z3 = np.empty((0, 3))
         return VoxelCloud(v, np.empty(0, np.int64), z3, np.empty(0, np.int64), np.empty((0, 3, 3)),
                           z3.copy(), z3.copy(), np.empty(0))
-    idx = voxel_indices(pts, v)
-    keys = pack_keys(idx)
-    order = np.argsort(keys)
-    ks = keys[order]
-    first = np.r_[True, ks[1:] != ks[:-1]]
-    start = np.flatnonzero(first)
-    ukeys = ks[start]
-    m = len(ukeys)
-    group = np.empty(len(ks), dtype=np.int64)
-    group[order] = np.cumsum(first) - 1
-    counts = np.bincount(group, minlength=m)
-    # local coordinates inside the voxel (0..v): no loss of precision in the moments
-    loc = pts - idx * v
-    x, y, z = loc[:, 0], loc[:, 1], loc[:, 2]
-    n = counts.astype(np.float64)
+    chunks = parallel.spans(len(pts))
 
-    def s(w):
-        return np.bincount(group, weights=w, minlength=m) / n
+    def load(a, b):
+        p = parallel.rows(pts, a, b, np.float64, None if keep is None else keep[a:b])
+        return p, np.floor(p / v).astype(np.int64)
 
-    mean = np.stack([s(x), s(y), s(z)], axis=1)
+    def extent(a, b):
+        # min / max of the coordinates (in their own type: converting to float64 and floor(p / v)
+        # are monotone, so the extreme cells are those of the extreme coordinates)
+        p = parallel.rows(pts, a, b, mask=None if keep is None else keep[a:b])
+        if len(p) == 0:
+            return None
+        cols = [p[:, i] for i in range(3)]
+        return [float(c.min()) for c in cols], [float(c.max()) for c in cols]
+
+    ext = [e for e in parallel.run(extent, chunks) if e is not None]
+    lo = np.min([e[0] for e in ext], axis=0)
+    hi = np.max([e[1] for e in ext], axis=0)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()):
+        raise ValueError("voxel index out of the packable range (+-2**20 cells): non-finite points")
+    lo = np.floor(lo / v).astype(np.int64)
+    hi = np.floor(hi / v).astype(np.int64)
+    if lo.min() + _OFF < 0 or hi.max() + _OFF > _MASK:
+        raise ValueError("voxel index out of the packable range (+-2**20 cells); use a larger voxel size")
+    size = (hi - lo + 1).astype(np.int64)
+    ncells = int(size[0]) * int(size[1]) * int(size[2])
+    dense = ncells <= max(2 * n, 1 << 22)
+    cell_of = [None] * len(chunks)      # dense cell (dense) or key (sorted) of the kept points per chunk
+    if dense:
+        cdt = np.int32 if ncells < 2 ** 31 else np.int64
+
+        def cell(idx):
+            return (((idx[:, 0] - lo[0]) * size[1] + (idx[:, 1] - lo[1])) * size[2] + (idx[:, 2] - lo[2])).astype(cdt)
+
+        occ = np.zeros(ncells, dtype=bool)
+
+        def mark(k, _):
+            d = cell(load(*chunks[k])[1])
+            occ[d] = True     # only ever sets True: safe from two threads
+            cell_of[k] = d
+        parallel.run(mark, [(k, 0) for k in range(len(chunks))])
+        cells = np.flatnonzero(occ)
+        del occ
+        m = len(cells)
+        lut = np.empty(ncells, dtype=np.int32 if m < 2 ** 31 else np.int64)
+        lut[cells] = np.arange(m)
+        # dense cell order is (ix, iy, iz) lexicographic: the order of the packed keys
+        ix, rem = np.divmod(cells, size[1] * size[2])
+        iy, iz = np.divmod(rem, size[2])
+        del rem
+        ukeys = pack_keys(np.stack([ix + lo[0], iy + lo[1], iz + lo[2]], axis=1))
+        del cells, ix, iy, iz
+
+        def groups(k):
+            g = lut[cell_of[k]]
+            cell_of[k] = None
+            return g
+    else:
+        keys = np.concatenate([pack_keys(load(a, b)[1]) for a, b in chunks])
+        ukeys, inverse = np.unique(keys, return_inverse=True)
+        del keys
+        m = len(ukeys)
+        starts = np.cumsum([0] + [int(b - a) if keep is None else int(keep[a:b].sum()) for a, b in chunks])
+
+        def groups(k):
+            return inverse[starts[k]:starts[k + 1]]
+    counts = np.zeros(m, dtype=np.int64)
+    S = np.zeros((9, m))              # sums of x, y, z, xx, xy, xz, yy, yz, zz (voxel-local)
+    for k, (a, b) in enumerate(chunks):
+        p, idx = load(a, b)
+        if len(p) == 0:
+            continue
+        g = groups(k)
+        # local coordinates inside the voxel (0..v): no loss of precision in the moments
+        loc = p - idx * v
+        del p, idx
+        x, y, z = loc[:, 0], loc[:, 1], loc[:, 2]
+        np.add.at(counts, g, 1)
+        # in point order into the float64 sums: the same sums as one bincount over all points
+        for k, w in enumerate((x, y, z, x * x, x * y, x * z, y * y, y * z, z * z)):
+            np.add.at(S[k], g, w)
+    if dense:
+        del lut
+    else:
+        del inverse
+    nf = counts.astype(np.float64)
+    S /= nf
+    mean = np.stack([S[0], S[1], S[2]], axis=1)
     cov = np.empty((m, 3, 3))
-    cov[:, 0, 0] = s(x * x) - mean[:, 0] ** 2
-    cov[:, 0, 1] = cov[:, 1, 0] = s(x * y) - mean[:, 0] * mean[:, 1]
-    cov[:, 0, 2] = cov[:, 2, 0] = s(x * z) - mean[:, 0] * mean[:, 2]
-    cov[:, 1, 1] = s(y * y) - mean[:, 1] ** 2
-    cov[:, 1, 2] = cov[:, 2, 1] = s(y * z) - mean[:, 1] * mean[:, 2]
-    cov[:, 2, 2] = s(z * z) - mean[:, 2] ** 2
+    cov[:, 0, 0] = S[3] - mean[:, 0] ** 2
+    cov[:, 0, 1] = cov[:, 1, 0] = S[4] - mean[:, 0] * mean[:, 1]
+    cov[:, 0, 2] = cov[:, 2, 0] = S[5] - mean[:, 0] * mean[:, 2]
+    cov[:, 1, 1] = S[6] - mean[:, 1] ** 2
+    cov[:, 1, 2] = cov[:, 2, 1] = S[7] - mean[:, 1] * mean[:, 2]
+    cov[:, 2, 2] = S[8] - mean[:, 2] ** 2
+    del S
     centroids = unpack_keys(ukeys) * v + mean
-    evals, normals = _sym3_eig_min(cov)
+    del mean
+    evals, normals = _sym3_eig_min_chunked(cov)
     tot = evals.sum(axis=1)
     planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     planarity[counts < 3] = 1.0 / 3.0
@@ -249,6 +334,21 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
         flip = np.einsum("ij,ij->i", normals, vp - centroids) < 0
         normals[flip] *= -1.0
     return VoxelCloud(v, ukeys, centroids, counts, cov, evals, normals, planarity, vp)
+
+
+def _sym3_eig_min_chunked(A: np.ndarray, size: int = 1 << 17) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_sym3_eig_min` in blocks of matrices (row-wise arithmetic: the same result, bounded
+    temporaries), two blocks at a time on two threads."""
+    m = len(A)
+    if m <= size:
+        return _sym3_eig_min(A)
+    evals = np.empty((m, 3))
+    vecs = np.empty((m, 3))
+
+    def block(a, b):
+        evals[a:b], vecs[a:b] = _sym3_eig_min(A[a:b])
+    parallel.run(block, parallel.spans(m, size))
+    return evals, vecs
 
 
 def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
