@@ -43,9 +43,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import parallel
 from .scan import Scan
 
-__all__ = ["FilterConfig", "FILTER_NAMES", "apply_filters", "filter_masks", "range_image_from_grid",
+__all__ = ["FilterConfig", "FILTER_NAMES", "apply_filters", "filter_masks", "filter_codes", "range_image_from_grid",
            "regrid_unorganised"]
 
 FILTER_NAMES = ("invalid", "range_gate", "reflectance", "deviation", "mixed_pixels", "flying_points",
@@ -247,24 +248,6 @@ def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     return _unpad(flag, R.shape, width)
 
 
-def _grid_of(scan: Scan, alive: np.ndarray, pts: np.ndarray):
-    """(ring, column, shape) for the alive points (organised or re-gridded)."""
-    a = scan.attributes
-    if "ring" in a and "column" in a:
-        ring = np.asarray(a["ring"])[alive].astype(np.int64)
-        col = np.asarray(a["column"])[alive].astype(np.int64)
-        shape = scan.grid_shape
-        if shape is None or (ring.size and (ring.max() >= shape[0] or col.max() >= shape[1])):
-            shape = (int(ring.max()) + 1, int(col.max()) + 1) if ring.size else (0, 0)
-        if ring.size and (ring.min() < 0 or col.min() < 0):
-            ring = ring - ring.min()
-            col = col - col.min()
-            shape = (int(ring.max()) + 1, int(col.max()) + 1)
-        return ring, col, shape, True
-    ring, col, shape = regrid_unorganised(pts)
-    return ring, col, shape, False
-
-
 # ------------------------------------------------------------------------------------------ filters
 
 def _flying_tree(pts: np.ndarray, r: np.ndarray, cfg: FilterConfig) -> np.ndarray:
@@ -333,102 +316,333 @@ def _moving_one(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarra
     return known[ie, ia] & np.isfinite(seen) & (seen > rp + margin)
 
 
-def filter_masks(scan: Scan, config: FilterConfig | dict | None = None,
-                 registered_neighbours=None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
-    """Per-filter removal masks over the *input* points (each point removed by at most one filter:
-    the first in order that removes it), plus extra report entries."""
+def _chunk64(pts: np.ndarray, a: int, b: int, bad: np.ndarray | None = None) -> np.ndarray:
+    """float64 copy of points a:b (NaN where ``bad``): the only float64 copy, one chunk at a time."""
+    p = parallel.rows(pts, a, b, np.float64)
+    if bad is not None:
+        p[bad[a:b]] = np.nan
+    return p
+
+
+def _finite_rows(p: np.ndarray) -> np.ndarray:
+    return np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]) & np.isfinite(p[:, 2])
+
+
+def _range64(p: np.ndarray) -> np.ndarray:
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.sqrt(np.einsum("ij,ij->i", p, p))
+
+
+def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, registered_neighbours=None,
+                 bad: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, int]]:
+    """Which filter removes each input point: uint8 code, 0 = kept, ``k + 1`` = ``FILTER_NAMES[k]``
+    (the first filter in order that removes it), plus extra report entries.
+
+    ``bad``: optional mask of points to treat as non-finite (the ingest's implausible coordinates).
+    Works on float32 or float64 points (also strided views into a message buffer) in chunks: the
+    only full-length arrays are the code, the context mask and the range-image cell of each point.
+    """
     cfg = config if isinstance(config, FilterConfig) else FilterConfig.from_dict(config)
-    pts = np.asarray(scan.points, dtype=np.float64).reshape(-1, 3)
+    pts = np.asarray(scan.points)
+    if pts.ndim != 2 or pts.shape[-1:] != (3,):
+        pts = pts.reshape(-1, 3)
     n = len(pts)
-    masks = {name: np.zeros(n, dtype=bool) for name in FILTER_NAMES}
+    code = np.zeros(n, dtype=np.uint8)
     extra: dict[str, int] = {}
     if n == 0:
-        return masks, extra
-    alive = np.ones(n, dtype=bool)
-
-    def remove(name, idx_mask_full):
-        m = idx_mask_full & alive
-        masks[name] = m
-        alive[m] = False
-
-    finite = np.isfinite(pts).all(axis=1)
-    with np.errstate(invalid="ignore", over="ignore"):
-        r = np.sqrt(np.einsum("ij,ij->i", pts, pts))
-    if cfg.invalid:
-        remove("invalid", ~finite | ~(r > cfg.min_valid_range_m))
-    else:
-        # the geometric filters cannot work on NaN; they simply never flag them
-        pass
-    r_ok = np.where(np.isfinite(r), r, 0.0)
-
-    if cfg.range_gate:
-        m = r_ok < cfg.min_range_m
-        if cfg.max_range_m is not None:
-            m |= r_ok > cfg.max_range_m
-        remove("range_gate", m & finite)
-
-    alive_after_gate = alive & finite
+        return code, extra
+    IV, RG, RF, DV, MX, FL, MV = range(1, 8)
     a = scan.attributes
-    if cfg.reflectance and "reflectance" in a:
-        refl = np.asarray(a["reflectance"], dtype=np.float32)
-        m = np.zeros(n, dtype=bool)
+    refl = np.asarray(a["reflectance"]) if cfg.reflectance and "reflectance" in a else None
+    dev = np.asarray(a["deviation"]) if cfg.deviation and "deviation" in a else None
+    ctx = np.zeros(n, dtype=bool)       # valid and inside the range gate: the grid filters' context
+    fin_all = [True]
+
+    def cheap(i0, i1):
+        p = _chunk64(pts, i0, i1, bad)
+        finite = _finite_rows(p)
+        r = _range64(p)
+        c = code[i0:i1]
+        if cfg.invalid:
+            c[~finite | ~(r > cfg.min_valid_range_m)] = IV
+        r_ok = np.where(np.isfinite(r), r, 0.0)
+        if cfg.range_gate:
+            m = r_ok < cfg.min_range_m
+            if cfg.max_range_m is not None:
+                m |= r_ok > cfg.max_range_m
+            c[(c == 0) & m & finite] = RG
+        ctx[i0:i1] = (c == 0) & finite
         with np.errstate(invalid="ignore"):
-            if cfg.reflectance_min_db is not None:
-                m |= refl < cfg.reflectance_min_db      # NaN reflectance: unknown, kept
-            if cfg.reflectance_max_db is not None:
-                m |= refl > cfg.reflectance_max_db
-        remove("reflectance", m)
+            if refl is not None:
+                v = np.asarray(refl[i0:i1], dtype=np.float32)
+                m = np.zeros(i1 - i0, dtype=bool)
+                if cfg.reflectance_min_db is not None:
+                    m |= v < cfg.reflectance_min_db      # NaN reflectance: unknown, kept
+                if cfg.reflectance_max_db is not None:
+                    m |= v > cfg.reflectance_max_db
+                c[(c == 0) & m] = RF
+            if dev is not None:
+                c[(c == 0) & (np.asarray(dev[i0:i1], dtype=np.float32) > cfg.deviation_max)] = DV
+        if not finite.all():
+            fin_all[0] = False
 
-    if cfg.deviation and "deviation" in a:
-        dev = np.asarray(a["deviation"], dtype=np.float32)
-        with np.errstate(invalid="ignore"):
-            remove("deviation", dev > cfg.deviation_max)
+    spans = parallel.spans(n)
+    parallel.run(cheap, spans)
 
-    # geometric context for the grid tests: every valid point inside the range gate (a point removed
-    # for its reflectance or pulse shape still shows where a surface is)
-    if cfg.mixed_pixels or cfg.flying_points:
-        ctx_idx = np.flatnonzero(alive_after_gate)
-        ring, col, shape, _ = _grid_of(scan, alive_after_gate, pts[ctx_idx])
-        R_ctx = (range_image_from_grid(ring, col, r_ok[ctx_idx], shape)
-                 if ctx_idx.size and shape[0] and shape[1] else None)
-        # cells holding several points: only the one written is tested (the others never flagged)
-        written = (R_ctx[ring, col] == r_ok[ctx_idx].astype(np.float32)) if R_ctx is not None else None
-
-    def grid_test(fn):
-        m = np.zeros(n, dtype=bool)
-        if R_ctx is not None:
-            f = fn(R_ctx, cfg)[ring, col] & written
-            m[ctx_idx[f]] = True
+    def alive_finite():
+        m = code == 0
+        if not fin_all[0] or bad is not None:
+            m &= _finite_mask(pts, bad)
         return m
 
-    if cfg.mixed_pixels:
-        remove("mixed_pixels", grid_test(_mixed_image))
-
-    if cfg.flying_points and int((alive & finite).sum()) > cfg.flying_k + 1:   # too few to judge otherwise
-        m = grid_test(_spike_image)
-        if cfg.flying_sor and 1 < int((alive & finite).sum()) <= cfg.flying_max_points:
-            idx = np.flatnonzero(alive & finite)
-            sor = np.zeros(n, dtype=bool)
-            sor[idx[_flying_tree(pts[idx], r_ok[idx], cfg)]] = True
-            m &= sor
-        remove("flying_points", m)
+    if cfg.mixed_pixels or cfg.flying_points:
+        cell, img = _context_image(scan, pts, ctx, bad, spans)
+        if img is not None and cfg.mixed_pixels:
+            _grid_remove(code, cell, _mixed_image(img, cfg), MX, spans)
+        if cfg.flying_points:
+            af = alive_finite()
+            n_af = int(af.sum())
+            if n_af > cfg.flying_k + 1:      # too few to judge otherwise
+                m = np.zeros(n, dtype=bool)
+                if img is not None:
+                    flag = _spike_image(img, cfg).reshape(-1)
+                    for i0, i1 in spans:
+                        cc = cell[i0:i1]
+                        w = cc >= 0
+                        m[i0:i1][w] = flag[cc[w]]
+                if cfg.flying_sor and 1 < n_af <= cfg.flying_max_points:
+                    idx = np.flatnonzero(af)
+                    p = np.asarray(pts[idx], dtype=np.float64)
+                    if bad is not None:
+                        p[bad[idx]] = np.nan
+                    r = _range64(p)
+                    sor = np.zeros(n, dtype=bool)
+                    sor[idx[_flying_tree(p, np.where(np.isfinite(r), r, 0.0), cfg)]] = True
+                    m &= sor
+                code[(code == 0) & m] = FL
+        del cell, img
 
     if cfg.moving_objects and registered_neighbours:
-        idx = np.flatnonzero(alive & finite)
+        idx = np.flatnonzero(alive_finite())
+        p_this = np.asarray(pts[idx], dtype=np.float64)
         rng = np.random.default_rng(cfg.seed)
         m_any = np.zeros(idx.size, dtype=bool)
         ignored = 0
         for T_this_other, other_points in registered_neighbours:
-            f = _moving_one(pts[idx], np.asarray(T_this_other, dtype=np.float64), other_points, cfg, rng)
+            f = _moving_one(p_this, np.asarray(T_this_other, dtype=np.float64), other_points, cfg, rng)
             if idx.size and f.mean() > cfg.moving_max_fraction:
                 ignored += 1
                 continue
             m_any |= f
-        m = np.zeros(n, dtype=bool)
-        m[idx[m_any]] = True
-        remove("moving_objects", m)
+        sel = idx[m_any]
+        code[sel[code[sel] == 0]] = MV
         extra["moving_neighbours_ignored"] = ignored
-    return masks, extra
+    return code, extra
+
+
+def _finite_mask(pts: np.ndarray, bad: np.ndarray | None) -> np.ndarray:
+    out = np.empty(len(pts), dtype=bool)
+    for i0, i1 in parallel.spans(len(pts)):
+        out[i0:i1] = _finite_rows(pts[i0:i1])
+        if bad is not None:
+            out[i0:i1] &= ~bad[i0:i1]
+    return out
+
+
+def _grid_remove(code, cell, flag_img, value, spans):
+    flag = flag_img.reshape(-1)
+    for i0, i1 in spans:
+        cc = cell[i0:i1]
+        c = code[i0:i1]
+        w = cc >= 0
+        hit = np.zeros(i1 - i0, dtype=bool)
+        hit[w] = flag[cc[w]]
+        c[hit & (c == 0)] = value
+
+
+def _context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans):
+    """(cell, image): the range image of the context points (built once, float32, NaN = no return)
+    and each point's flat cell in it, -1 for a point outside the context or not the one written
+    in its cell (several points in one cell: only the last written is tested, as before)."""
+    n = len(pts)
+    n_ctx = int(ctx.sum())
+    a = scan.attributes
+    organised = "ring" in a and "column" in a
+    if n_ctx == 0:
+        return np.full(n, -1, dtype=np.int32), None
+    if organised:
+        ring_a, col_a = np.asarray(a["ring"]), np.asarray(a["column"])
+
+        def ext(i0, i1):
+            m = ctx[i0:i1]
+            rr = ring_a[i0:i1][m].astype(np.int64)
+            cc = col_a[i0:i1][m].astype(np.int64)
+            if rr.size == 0:
+                return None
+            return rr.min(), rr.max(), cc.min(), cc.max()
+
+        e = [x for x in parallel.run(ext, spans) if x is not None]
+        rmin, rmax = min(x[0] for x in e), max(x[1] for x in e)
+        cmin, cmax = min(x[2] for x in e), max(x[3] for x in e)
+        shape = scan.grid_shape
+        if shape is None or rmax >= shape[0] or cmax >= shape[1]:
+            shape = (int(rmax) + 1, int(cmax) + 1)
+        r0 = c0 = 0
+        if rmin < 0 or cmin < 0:
+            r0, c0 = int(rmin), int(cmin)
+            shape = (int(rmax - rmin) + 1, int(cmax - cmin) + 1)
+        width = shape[1]
+        cdt = np.int32 if shape[0] * shape[1] < 2 ** 31 else np.int64
+        cell = np.empty(n, dtype=cdt)
+
+        def cells(i0, i1):
+            m = ctx[i0:i1]
+            out = np.full(i1 - i0, -1, dtype=cdt)
+            out[m] = (ring_a[i0:i1][m].astype(np.int64) - r0) * width + (col_a[i0:i1][m].astype(np.int64) - c0)
+            cell[i0:i1] = out
+        parallel.run(cells, spans)
+    else:
+        cell, shape = _regrid_cells(pts, ctx, n_ctx, bad, spans)
+    if not (shape[0] and shape[1]):
+        return np.full(n, -1, dtype=np.int32), None
+    img = np.full(shape, np.nan, dtype=np.float32)
+    flat = img.reshape(-1)
+    # in point order (the last point written in a cell wins, as with one fancy assignment)
+    r32 = []
+    for i0, i1 in spans:
+        m = ctx[i0:i1]
+        rr = _range64(_chunk64(pts, i0, i1, bad)[m])
+        rr = np.where(np.isfinite(rr), rr, 0.0).astype(np.float32)
+        flat[cell[i0:i1][m]] = rr
+        r32.append(rr)
+    for (i0, i1), rr in zip(spans, r32):
+        m = ctx[i0:i1]
+        cc = cell[i0:i1]
+        sub = cc[m]
+        sub[flat[sub] != rr] = -1        # not the point written in its cell: never flagged
+        cc[m] = sub
+    return cell, img
+
+
+_ANG_EPS = 5e-4   # deg: bound on |angle in float32 - angle in float64| (measured <= 5e-5, see tests)
+
+
+def _angles(p: np.ndarray):
+    """(az, el) in degrees as in :func:`regrid_unorganised`, in the dtype of ``p``."""
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    az = np.degrees(np.arctan2(y, x)) + 180.0
+    el = np.degrees(np.arctan2(z, np.hypot(x, y))) + 90.0
+    return az, el
+
+
+def _angles32(p: np.ndarray):
+    """float32 (az, el) and the rows whose float32 angles cannot be trusted to ``_ANG_EPS``
+    (non-finite, or coordinates that lose range in float32): those are always recomputed."""
+    p32 = np.asarray(p, dtype=np.float32)
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        az, el = _angles(p32)
+        a = [np.abs(p32[:, i]) for i in range(3)]
+        big = np.maximum(np.maximum(a[0], a[1]), a[2])
+        weird = ~(np.isfinite(az) & np.isfinite(el)) | (big > 1e15) | (big < 1e-10)
+    return az, el, weird
+
+
+def _regrid_cells(pts, ctx, n_ctx, bad, spans):
+    """Chunked :func:`regrid_unorganised` of the context points: (flat cell per point, shape).
+
+    The grid is exactly that of the float64 arithmetic of :func:`regrid_unorganised`; the angles are
+    computed in float32 (arctan2 / hypot are about 10x cheaper) and recomputed in float64 for every
+    point where the float32 value is within ``_ANG_EPS`` of a decision (a degree boundary, a rounding
+    half-way point, the extreme angles)."""
+    n = len(pts)
+    stride = max(1, n_ctx // 200_000)
+    counts = [int(ctx[i0:i1].sum()) for i0, i1 in spans]
+    offsets = np.cumsum([0] + counts[:-1])
+    E = _ANG_EPS
+
+    def ctx_points(i0, i1):
+        return parallel.rows(pts, i0, i1, mask=ctx[i0:i1])   # finite, never ``bad``
+
+    def exact(p, rows):
+        return _angles(np.asarray(p[rows], dtype=np.float64))
+
+    def scan_pass(k):
+        i0, i1 = spans[k]
+        p = ctx_points(i0, i1)
+        if len(p) == 0:
+            return None
+        az, el, weird = _angles32(p)
+        occ = np.zeros(181 * 361 + 361, dtype=bool)
+        with np.errstate(invalid="ignore"):
+            fa, fe = np.floor(az), np.floor(el)
+            near = weird | (az - fa < E) | (fa + 1 - az < E) | (el - fe < E) | (fe + 1 - el < E)
+        ok = ~near
+        occ[fe[ok].astype(np.int64) * 361 + fa[ok].astype(np.int64)] = True
+        ext = []
+        good = ~weird
+        for v, ax in ((az, 0), (el, 1)):
+            # the exact extreme lies within 2 eps of the float32 one (or among the weird rows)
+            lo_c = hi_c = weird
+            if good.any():
+                lo_c = weird | (v <= v[good].min() + 2 * E)
+                hi_c = weird | (v >= v[good].max() - 2 * E)
+            ext.append((exact(p, lo_c)[ax].min(), exact(p, hi_c)[ax].max()))
+        azn, eln = exact(p, near)
+        occ[np.floor(eln).astype(np.int64) * 361 + np.floor(azn).astype(np.int64)] = True
+        first = (-offsets[k]) % stride             # ranks (over the context points) ::stride
+        sa, se = _angles(np.asarray(p[first::stride], dtype=np.float64))
+        return occ, sa, se, ext[0][0], ext[0][1], ext[1][0], ext[1][1]
+
+    res = [x for x in parallel.run(lambda k, _: scan_pass(k), [(k, 0) for k in range(len(spans))]) if x is not None]
+    occ = np.logical_or.reduce([x[0] for x in res])
+    area = float(occ.sum())
+    step = max(np.sqrt(area / n_ctx), 1e-4)
+
+    def phase(s):
+        f = s / step
+        ang = 2 * np.pi * (f - np.floor(f))
+        return np.arctan2(np.sin(ang).mean(), np.cos(ang).mean()) / (2 * np.pi)
+
+    ph_az = phase(np.concatenate([x[1] for x in res]))
+    ph_el = phase(np.concatenate([x[2] for x in res]))
+    # round() is monotone: the extreme cells come from the extreme angles
+    cmin = int(np.round(min(x[3] for x in res) / step - ph_az))
+    cmax = int(np.round(max(x[4] for x in res) / step - ph_az))
+    rmin = int(np.round(min(x[5] for x in res) / step - ph_el))
+    rmax = int(np.round(max(x[6] for x in res) / step - ph_el))
+    shape = (rmax - rmin + 1, cmax - cmin + 1)
+    width = shape[1]
+    cdt = np.int32 if shape[0] * shape[1] < 2 ** 31 else np.int64
+    cell = np.empty(n, dtype=cdt)
+    tol = E / step + 1e-9
+
+    def cells(i0, i1):
+        m = ctx[i0:i1]
+        out = np.full(i1 - i0, -1, dtype=cdt)
+        p = ctx_points(i0, i1)
+        if len(p):
+            az, el, weird = _angles32(p)
+            with np.errstate(invalid="ignore"):
+                u = az.astype(np.float64) / step - ph_az
+                w = el.astype(np.float64) / step - ph_el
+                amb = weird | (np.abs(u - np.floor(u) - 0.5) < tol) | (np.abs(w - np.floor(w) - 0.5) < tol)
+            col, row = np.round(u), np.round(w)
+            if amb.any():
+                a64, e64 = exact(p, amb)
+                col[amb] = np.round(a64 / step - ph_az)
+                row[amb] = np.round(e64 / step - ph_el)
+            out[m] = (row.astype(np.int64) - rmin) * width + (col.astype(np.int64) - cmin)
+        cell[i0:i1] = out
+    parallel.run(cells, spans)
+    return cell, shape
+
+
+def filter_masks(scan: Scan, config: FilterConfig | dict | None = None,
+                 registered_neighbours=None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+    """Per-filter removal masks over the *input* points (each point removed by at most one filter:
+    the first in order that removes it), plus extra report entries (see :func:`filter_codes`)."""
+    code, extra = filter_codes(scan, config, registered_neighbours)
+    return {name: code == k + 1 for k, name in enumerate(FILTER_NAMES)}, extra
 
 
 def apply_filters(scan: Scan, config: FilterConfig | dict | None = None,
@@ -439,26 +653,35 @@ def apply_filters(scan: Scan, config: FilterConfig | dict | None = None,
     other scan's coordinates into this scan's frame and the other scan's (N, 3) points in its own
     frame; used by the moving-object filter only.
     """
-    n = len(scan.points) if scan.points is not None else 0
-    pts = np.asarray(scan.points if scan.points is not None else np.zeros((0, 3)),
-                     dtype=np.float64).reshape(-1, 3)
-    scan_in = dataclasses.replace(scan, points=pts)
-    masks, extra = filter_masks(scan_in, config, registered_neighbours)
-    removed = np.zeros(n, dtype=bool)
-    for m in masks.values():
-        removed |= m
-    keep = ~removed
-    out = Scan(index=scan.index, stamp_ns=scan.stamp_ns, points=pts[keep], frame_id=scan.frame_id,
-               attributes={k: np.asarray(v)[keep] for k, v in scan.attributes.items()
-                           if np.ndim(v) >= 1 and len(v) == n},
+    pts = np.asarray(scan.points if scan.points is not None else np.zeros((0, 3))).reshape(-1, 3)
+    code, extra = filter_codes(dataclasses.replace(scan, points=pts), config, registered_neighbours)
+    keep = code == 0
+    out = Scan(index=scan.index, stamp_ns=scan.stamp_ns, points=np.asarray(pts[keep], dtype=np.float64),
+               frame_id=scan.frame_id, attributes=kept_attributes(scan.attributes, keep),
                status=scan.status, reason=scan.reason, grid_shape=scan.grid_shape)
-    report = dict(scan.filter_report)
-    report.update({name: int(m.sum()) for name, m in masks.items()})
-    report.update(extra)
-    out.filter_report = report
-    if n == 0:
+    out.filter_report = filter_report(scan.filter_report, code, extra)
+    return check_filtered(out, len(pts), len(out))
+
+
+def kept_attributes(attributes: dict, keep: np.ndarray) -> dict:
+    n = len(keep)
+    return {k: np.asarray(v)[keep] for k, v in attributes.items() if np.ndim(v) >= 1 and len(v) == n}
+
+
+def filter_report(report: dict, code: np.ndarray, extra: dict) -> dict:
+    """``report`` + {filter name: points removed} + ``extra``."""
+    counts = np.bincount(code, minlength=len(FILTER_NAMES) + 1)
+    out = dict(report)
+    out.update({name: int(counts[k + 1]) for k, name in enumerate(FILTER_NAMES)})
+    out.update(extra)
+    return out
+
+
+def check_filtered(out: Scan, n_in: int, n_kept: int) -> Scan:
+    """Marks ``out`` FAILED when the scan was empty or nothing is left."""
+    if n_in == 0:
         out.fail("empty scan: no points received")
-    elif len(out) == 0:
-        parts = ", ".join(f"{k} {v}" for k, v in report.items() if v and k in FILTER_NAMES)
-        out.fail(f"all {n} points removed by the filters ({parts})")
+    elif n_kept == 0:
+        parts = ", ".join(f"{k} {v}" for k, v in out.filter_report.items() if v and k in FILTER_NAMES)
+        out.fail(f"all {n_in} points removed by the filters ({parts})")
     return out
