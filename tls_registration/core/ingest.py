@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import ConfigError, voxel_size_of
-from .filters import FilterConfig, apply_filters
+from . import parallel
+from .filters import FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
 from .scan import Scan, ScanStatus
 from .voxels import VoxelCloud, reduce
 
@@ -17,10 +18,22 @@ class IngestResult:
     scan: Scan                    # filtered; status FAILED with a reason if unusable
     reduced: VoxelCloud | None    # None when failed
     seconds: float
+    # points kept by the filters; ``scan`` holds them (points, attributes) only with the ingest
+    # parameter ``keep_points: true`` (the reduced scan is what the stages use), else none
+    n_kept: int | None = None
+    keep: np.ndarray | None = None   # (N,) mask over the input points: kept by the filters
+
+    @property
+    def kept(self) -> int:
+        return len(self.scan) if self.n_kept is None else self.n_kept
 
     @property
     def ok(self) -> bool:
         return self.scan.status != ScanStatus.FAILED
+
+
+def _finite_rows(p: np.ndarray) -> np.ndarray:
+    return np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]) & np.isfinite(p[:, 2])
 
 
 class ScanIngest:
@@ -35,6 +48,9 @@ class ScanIngest:
         self.voxel_size = voxel_size_of(params)
         self.max_points = int(params.get("max_points", 60_000_000))
         self.min_voxels = int(params.get("min_voxels", 200))
+        # the filtered full-resolution points in IngestResult.scan (a copy as large as the scan):
+        # off by default, nothing downstream of the ingest uses them
+        self.keep_points = bool(params.get("keep_points", False))
         # scanner-frame coordinates beyond this are not measurements (byte order, units, georeferenced
         # files); also bounded by what the voxel keys can hold (2**20 cells each way)
         self.max_coordinate_m = min(float(params.get("max_coordinate_m", 20_000.0)),
@@ -49,39 +65,61 @@ class ScanIngest:
             scan.fail(f"scan too large: {n} points > max_points {self.max_points} "
                       "(raise max_points or split the scan into chunks)")
             return IngestResult(scan, None, time.perf_counter() - t0)
-        scan = self._gate_implausible(scan)
+        bad = self._implausible(scan)
         if scan.status == ScanStatus.FAILED:
             return IngestResult(scan, None, time.perf_counter() - t0)
-        out = apply_filters(scan, self.filters, registered_neighbours)
+        pts = np.asarray(scan.points).reshape(-1, 3)
+        code, extra = filter_codes(scan, self.filters, registered_neighbours, bad=bad)
+        keep = code == 0
+        if bad is not None:
+            keep &= ~bad      # never reduced, also with the invalid filter off
+        n_kept = int(keep.sum())
+        out = Scan(index=scan.index, stamp_ns=scan.stamp_ns, points=np.zeros((0, 3)), frame_id=scan.frame_id,
+                   status=scan.status, reason=scan.reason, grid_shape=scan.grid_shape)
+        if self.keep_points:
+            out.points = np.asarray(pts[keep], dtype=np.float64)
+            out.attributes = kept_attributes(scan.attributes, keep)
+        out.filter_report = filter_report(scan.filter_report, code, extra)
+        del code
+        check_filtered(out, n, n_kept)
         if out.status == ScanStatus.FAILED:
-            return IngestResult(out, None, time.perf_counter() - t0)
-        reduced = reduce(out.points, self.voxel_size, viewpoint=np.zeros(3))
+            return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
+        reduced = reduce(pts, self.voxel_size, viewpoint=np.zeros(3), keep=keep)
         if len(reduced) < self.min_voxels:
             out.fail(f"too little left to register: {len(reduced)} voxels of {self.voxel_size} m "
-                     f"(< min_voxels {self.min_voxels}) from {len(out)} points")
-            return IngestResult(out, None, time.perf_counter() - t0)
-        return IngestResult(out, reduced, time.perf_counter() - t0)
+                     f"(< min_voxels {self.min_voxels}) from {n_kept} points")
+            return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
+        return IngestResult(out, reduced, time.perf_counter() - t0, n_kept, keep)
 
-    def _gate_implausible(self, scan: Scan) -> Scan:
-        """Finite coordinates beyond ``max_coordinate_m`` become NaN (the ``invalid`` filter removes and
-        counts them; ``filter_report['implausible']`` says how many); a scan made mostly of them fails."""
+    def _implausible(self, scan: Scan) -> np.ndarray | None:
+        """Mask of finite coordinates beyond ``max_coordinate_m``, or None: the filters treat them as
+        NaN (the ``invalid`` filter removes and counts them; ``filter_report['implausible']`` says how
+        many); a scan made mostly of them fails."""
         lim = self.max_coordinate_m
-        with np.errstate(invalid="ignore"):
-            bad = np.abs(scan.points).max(axis=1) > lim if len(scan) else np.zeros(0, bool)
+        pts = np.asarray(scan.points).reshape(-1, 3)
+        n = len(pts)
+        if n == 0:
+            return None
+        bad = np.empty(n, dtype=bool)
+
+        def test(a, b):
+            # = max(|x|, |y|, |z|) > lim, where a NaN coordinate makes the row not implausible
+            c = [np.abs(np.asarray(pts[a:b, i], dtype=np.float64)) for i in range(3)]
+            with np.errstate(invalid="ignore"):
+                bad[a:b] = ((c[0] > lim) | (c[1] > lim) | (c[2] > lim)) & ~(np.isnan(c[0]) | np.isnan(c[1]) | np.isnan(c[2]))
+        chunks = parallel.spans(n)
+        parallel.run(test, chunks)
         k = int(bad.sum())
         if k == 0:
-            return scan
+            return None
         scan.filter_report = {**scan.filter_report, "implausible": k}
-        finite = int(np.isfinite(scan.points).all(axis=1).sum())
+        finite = sum(int(_finite_rows(pts[a:b]).sum()) for a, b in chunks)
         if 2 * k > finite:
-            big = float(np.nanmax(np.abs(scan.points[bad])))
-            return scan.fail(f"implausible coordinates: {k} of {len(scan)} points beyond +-{lim:.0f} m "
-                             f"(max |coordinate| {big:.3g} m): wrong byte order (is_bigendian), units or a "
-                             "georeferenced cloud (subtract an offset first)")
-        pts = scan.points.copy()
-        pts[bad] = np.nan
-        scan.points = pts
-        return scan
+            big = float(np.nanmax(np.abs(np.asarray(pts[bad], dtype=np.float64))))
+            scan.fail(f"implausible coordinates: {k} of {n} points beyond +-{lim:.0f} m "
+                      f"(max |coordinate| {big:.3g} m): wrong byte order (is_bigendian), units or a "
+                      "georeferenced cloud (subtract an offset first)")
+        return bad
 
     def precheck_cloud(self, msg) -> str | None:
         """Cheap checks on a PointCloud2's declared size, before anything is decoded or allocated:
@@ -114,7 +152,7 @@ class ScanIngest:
         if why is not None:
             return IngestResult(empty.fail(why), None, time.perf_counter() - t0), 0
         try:
-            pts, attrs, grid = pointcloud2.decode(msg)
+            pts, attrs, grid = pointcloud2.decode(msg, views=True)
         except pointcloud2.PointCloudError as e:
             return IngestResult(empty.fail(f"malformed PointCloud2: {e}"), None, time.perf_counter() - t0), 0
         scan = Scan(index=index, stamp_ns=stamp_ns, points=pts, frame_id=frame, attributes=attrs, grid_shape=grid)
@@ -126,4 +164,4 @@ class ScanIngest:
     def summary(result: IngestResult, n_in: int) -> str:
         rep = ", ".join(f"{k} {v}" for k, v in result.scan.filter_report.items() if v)
         vox = f"{len(result.reduced)} voxels" if result.reduced is not None else "no voxels"
-        return f"{n_in} points in, {len(result.scan)} kept ({rep or 'nothing removed'}), {vox}"
+        return f"{n_in} points in, {result.kept} kept ({rep or 'nothing removed'}), {vox}"

@@ -59,12 +59,18 @@ def field_dtype(msg) -> np.dtype:
     return dt
 
 
-def decode(msg) -> tuple[np.ndarray, dict[str, np.ndarray], tuple[int, int] | None]:
+def decode(msg, views: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray], tuple[int, int] | None]:
     """Decode a PointCloud2 into (points (N,3) float64, attributes, grid_shape or None).
 
     Points with non-finite coordinates are kept (the ingest filter removes and counts them), so
     nothing disappears without a record. For an organised cloud the attributes include ``ring`` and
     ``column`` grid indices.
+
+    ``views=True`` (the ingest): no copies where the layout allows. x, y, z that are consecutive
+    native-endian float32 fields come as a read-only float32 (N, 3) *strided view* into
+    ``msg.data`` (other float32 layouts as a float32 copy, anything else float64), and native float32
+    reflectance / deviation as views too. The message must then outlive the arrays (it does: they
+    hold a reference to its buffer).
     """
     h, w = int(msg.height), int(msg.width)
     step, row = int(msg.point_step), int(msg.row_step)
@@ -88,17 +94,28 @@ def decode(msg) -> tuple[np.ndarray, dict[str, np.ndarray], tuple[int, int] | No
         arr = buf.view(dt)
     else:  # padded rows: take the first width*point_step bytes of each row
         arr = np.ascontiguousarray(buf.reshape(h, row)[:, : w * step]).reshape(-1).view(dt)
-    pts = np.empty((arr.shape[0], 3), dtype=np.float64)
-    for i, name in enumerate("xyz"):
-        col = arr[name]
-        if col.ndim != 1:
+    for name in "xyz":
+        if arr[name].ndim != 1:
             raise PointCloudError(f"field '{name}' must have count 1")
-        pts[:, i] = col
+    f32 = np.dtype(np.float32)
+    xyz = [dt.fields[c] for c in "xyz"]
+    if views and all(t == f32 for t, _ in xyz) and xyz[1][1] == xyz[0][1] + 4 and xyz[2][1] == xyz[0][1] + 8:
+        pts = np.lib.stride_tricks.as_strided(arr["x"], shape=(arr.shape[0], 3), strides=(dt.itemsize, 4),
+                                              writeable=False)
+    else:
+        out_dt = np.float32 if views and all(t.kind == "f" and t.itemsize == 4 for t, _ in xyz) else np.float64
+        pts = np.empty((arr.shape[0], 3), dtype=out_dt)
+        for i, name in enumerate("xyz"):
+            pts[:, i] = arr[name]
     attrs: dict[str, np.ndarray] = {}
     for attr, candidates in ATTRIBUTE_FIELDS.items():
         for c in candidates:
             if c in dt.names and arr[c].ndim == 1:
-                attrs[attr] = arr[c].astype(np.float32 if attr in ("reflectance", "deviation") else arr[c].dtype.newbyteorder("="))
+                col = arr[c]
+                if attr in ("reflectance", "deviation"):
+                    attrs[attr] = col if views and col.dtype == f32 else col.astype(np.float32)
+                else:
+                    attrs[attr] = col.astype(col.dtype.newbyteorder("="))
                 break
     grid = None
     if h > 1:
