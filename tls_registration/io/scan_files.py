@@ -3,7 +3,7 @@
 ``read_scan_file(path) -> list[ScanFileEntry]`` (one entry per scan in the file) and
 ``write_scan_file(path, points, attributes=None, pose=None)``; the format follows the extension.
 
-* Points are (N, 3) float64 in the file's scan (scanner) frame; ``pose`` is the 4x4 ``T_file_scan``
+* Points are (N, 3) float64 (float32 from binary PLY / PCD when that is exact) in the file's scan (scanner) frame; ``pose`` is the 4x4 ``T_file_scan``
   stored with the scan (E57 scan pose, PTX header transform, PCD VIEWPOINT, our LAS VLR / PLY comment)
   and becomes a *prior* for registration, or ``None`` when the file holds none.
 * Attributes: ``reflectance`` (dB, float32), ``intensity``, ``deviation``, ``ring``/``column`` grid
@@ -76,7 +76,9 @@ def read_scan_file(path) -> list[ScanFileEntry]:
     except Exception as exc:   # any decoder failure becomes a clear error
         raise ScanFileError(f"{path}: cannot read {ext[1:].upper()} file: {type(exc).__name__}: {exc}") from exc
     for e in entries:
-        e.points = np.ascontiguousarray(e.points, dtype=np.float64).reshape(-1, 3)
+        p = np.asarray(e.points)
+        # float32 stays float32 (the binary PLY / PCD readers give it only where it is exact)
+        e.points = np.ascontiguousarray(p, dtype=p.dtype if p.dtype in (np.float32, np.float64) else np.float64).reshape(-1, 3)
         if not e.name:
             e.name = path.stem
     return entries
@@ -410,13 +412,48 @@ def _read_ply(path: Path) -> list[ScanFileEntry]:
                 skip += e[1] * np.dtype([(p, bo + d) for p, d in e[2]]).itemsize
             dt = np.dtype([(p, bo + d) for p, d in props])
             fh.seek(body_start + skip)
-            raw = fh.read(n * dt.itemsize)
-            if len(raw) < n * dt.itemsize:
-                raise ScanFileError(f"{path}: truncated PLY: {len(raw)} of {n * dt.itemsize} vertex bytes")
-            arr = np.frombuffer(raw, dtype=dt, count=n)
+            have = path.stat().st_size - body_start - skip
+            if have < n * dt.itemsize:
+                raise ScanFileError(f"{path}: truncated PLY: {max(have, 0)} of {n * dt.itemsize} vertex bytes")
+            pts, attrs = _read_records(fh, dt, n, [k for k in names if k not in ("x", "y", "z")])
+            return [ScanFileEntry(pts, attrs, pose, path.stem, _grid(attrs))]
     pts = np.column_stack([arr["x"], arr["y"], arr["z"]]).astype(np.float64)
     attrs = {k: v.astype(v.dtype.newbyteorder("=")) for k, v in _attrs_from_struct(arr, names).items()}
     return [ScanFileEntry(pts, attrs, pose, path.stem, _grid(attrs))]
+
+
+def _read_records(fh, dt: np.dtype, n: int, attr_names, chunk: int = 1 << 20):
+    """Binary records (``dt``) from ``fh`` in chunks, without holding the whole body: (points, attributes).
+    Points are float32 when that loses nothing (float32 fields, or float64 values that are all exact
+    in float32, as a float32 scanner's data written as double), else float64; attributes keep their
+    type in native byte order."""
+    xyz32 = all(dt.fields[c][0].kind == "f" and dt.fields[c][0].itemsize <= 4 for c in "xyz")
+    pts = np.empty((n, 3), dtype=np.float32)
+    exact32 = True
+    attrs = {k: np.empty(n, dtype=dt.fields[k][0].newbyteorder("=")) if dt.fields[k][0].shape == ()
+             else np.empty((n,) + dt.fields[k][0].shape, dtype=dt.fields[k][0].base.newbyteorder("="))
+             for k in attr_names}
+    done = 0
+    while done < n:
+        k = min(chunk, n - done)
+        buf = fh.read(k * dt.itemsize)
+        if len(buf) < k * dt.itemsize:
+            raise ScanFileError(f"{getattr(fh, 'name', '?')}: truncated: {done + len(buf) // dt.itemsize} of {n} records")
+        arr = np.frombuffer(buf, dtype=dt, count=k)
+        for i, c in enumerate("xyz"):
+            col = arr[c]
+            if exact32 and not xyz32:
+                c32 = col.astype(np.float32)
+                with np.errstate(invalid="ignore"):
+                    if not np.all((c32 == col) | np.isnan(col)):
+                        exact32 = False
+                        pts = pts.astype(np.float64)     # the rows so far were exact
+            pts[done:done + k, i] = col
+        for name, out in attrs.items():
+            out[done:done + k] = arr[name]
+        done += k
+        del arr, buf
+    return pts, attrs
 
 
 def _grid(attrs):
@@ -544,10 +581,15 @@ def _read_pcd(path: Path) -> list[ScanFileEntry]:
                 k += ct
         elif mode == "binary":
             fh.seek(body_start)
-            raw = fh.read(n * dt.itemsize)
-            if len(raw) < n * dt.itemsize:
-                raise ScanFileError(f"{path}: truncated PCD: {len(raw)} of {n * dt.itemsize} data bytes")
-            arr = np.frombuffer(raw, dtype=dt, count=n)
+            have = path.stat().st_size - body_start
+            if have < n * dt.itemsize:
+                raise ScanFileError(f"{path}: truncated PCD: {max(have, 0)} of {n * dt.itemsize} data bytes")
+            pts, attrs = _read_records(fh, dt, n, [nm for nm, _, _ in parts
+                                                    if nm not in ("x", "y", "z") and not nm.startswith("_pad")])
+            grid = _grid(attrs)
+            if grid is None and height > 1 and width * height == n:
+                grid = (height, width)
+            return [ScanFileEntry(pts, attrs, pose, path.stem, grid)]
         elif mode == "binary_compressed":
             raise ScanFileError(f"{path}: PCD binary_compressed (LZF) is not supported; "
                                 "re-save as binary or ascii (pcl_convert_pcd_ascii_binary)")
