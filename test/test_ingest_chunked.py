@@ -110,3 +110,20 @@ def test_topic_decode_is_a_view_and_ingest_matches_float64(sim):
     assert len(res.scan) == 0 and len(ref.scan.points) == res.kept      # points only on request
     assert np.array_equal(res.reduced.keys, ref.reduced.keys)
     assert np.array_equal(res.reduced.covariances, ref.reduced.covariances)
+
+
+@pytest.mark.parametrize("frame,h,w,extra", [("riegl_vz_socs", 1, 1001, True), ("", 3, 7, False), ("x" * 5, 2, 2, True)])
+def test_pointcloud2_deserialize_is_a_view_equal_to_rosbags(frame, h, w, extra):
+    rng = np.random.default_rng(h * w)
+    pts = rng.normal(size=(h * w, 3)).astype(np.float32)
+    attrs = {"reflectance": rng.normal(size=h * w).astype(np.float32)} if extra else {}
+    msg = M.pointcloud(123_456_789_012, frame, pts, attrs)
+    msg.height, msg.width, msg.row_step = h, w, msg.point_step * w
+    raw = M.serialize(msg, M.POINTCLOUD2)
+    a = M.deserialize(raw, M.POINTCLOUD2)
+    b = M.TYPESTORE.deserialize_cdr(raw, M.POINTCLOUD2)
+    assert a.header == b.header and a.fields == b.fields
+    for f in ("height", "width", "is_bigendian", "point_step", "row_step", "is_dense"):
+        assert getattr(a, f) == getattr(b, f), f
+    assert np.array_equal(a.data, b.data) and np.shares_memory(a.data, np.frombuffer(raw, np.uint8))
+    assert M._pointcloud2_view(raw[:60]) is None          # truncated: left to rosbags (which raises)

@@ -36,7 +36,75 @@ def serialize(msg, msgtype: str) -> bytes:
 
 
 def deserialize(data: bytes, msgtype: str):
+    if msgtype == POINTCLOUD2:
+        msg = _pointcloud2_view(data)
+        if msg is not None:
+            return msg
     return TYPESTORE.deserialize_cdr(data, msgtype)
+
+
+def _pointcloud2_view(data):
+    """A little-endian CDR PointCloud2 with ``data`` as a read-only view into ``data`` (rosbags copies
+    the point buffer: a second copy of a 20 M-point scan); None when anything is unexpected (the
+    caller then uses rosbags, which also reports the error)."""
+    try:
+        buf = memoryview(data).cast("B")
+        if len(buf) < 4 or bytes(buf[:2]) != b"\x00\x01":      # CDR_LE only
+            return None
+        pos = 4                                                 # alignment is relative to here
+
+        def align(k):
+            nonlocal pos
+            pos += (-(pos - 4)) % k
+
+        def u32():
+            nonlocal pos
+            align(4)
+            v = int.from_bytes(buf[pos:pos + 4], "little")
+            pos += 4
+            return v
+
+        def string():
+            nonlocal pos
+            n = u32()
+            if n < 1 or pos + n > len(buf):
+                raise ValueError("bad string")
+            v = bytes(buf[pos:pos + n - 1]).decode("utf-8")
+            pos += n
+            return v
+
+        def u8():
+            nonlocal pos
+            v = buf[pos]
+            pos += 1
+            return v
+
+        sec = u32()
+        sec = sec - (1 << 32) if sec >= 1 << 31 else sec
+        nanosec = u32()
+        frame = string()
+        height, width = u32(), u32()
+        fields = []
+        for _ in range(u32()):
+            name = string()
+            offset = u32()
+            datatype = u8()
+            count = u32()
+            fields.append(T["sensor_msgs/msg/PointField"](name=name, offset=offset, datatype=datatype, count=count))
+        big = u8()
+        point_step, row_step = u32(), u32()
+        n = u32()
+        if pos + n + 1 > len(buf) or big > 1:
+            return None
+        arr = np.frombuffer(buf, dtype=np.uint8, count=n, offset=pos)
+        dense = buf[pos + n]
+        if dense > 1:
+            return None
+    except (ValueError, IndexError, UnicodeDecodeError):
+        return None
+    header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=frame)
+    return T[POINTCLOUD2](header=header, height=height, width=width, fields=fields, is_bigendian=bool(big),
+                          point_step=point_step, row_step=row_step, data=arr, is_dense=bool(dense))
 
 
 def cdr_frame_id(data: bytes) -> str:
