@@ -12,7 +12,12 @@ is not counted.
 NEES = d^T C^-1 d / n over the *determined* components of each prior (d = parent-frame error, C the
 prior's covariance); mean NEES per degree of freedom should lie in [0.5, 2]. Truth:
 ``T_project_scan_i = inv(T_world_project) T_world_scanner_i`` with ``T_world_project`` = position and
-yaw of setup 0 (levelled). Prints a markdown table for docs/BENCHMARKS.md.
+yaw of setup 0 (levelled). Rows marked "ENU frame" run the filter with ``project_frame: enu``: the
+project frame is the local ENU frame of the SiteReference, which is the simulator's world frame
+(``sim/sensors.py`` converts world positions with ``geodesy.enu_to_llh`` about the SiteReference), so
+the truth is ``T_enu_scanner_i = T_world_scanner_i``; there the first scan (prior = its GNSS position and
+compass heading) is counted too, in the column "1st scan pos err". Prints a markdown table for
+docs/BENCHMARKS.md.
 """
 from __future__ import annotations
 
@@ -40,6 +45,8 @@ SENSOR_CONFIGS = {
     "IMU + compass + baro": dict(imu=True, mag=True, gnss=False, baro=True),
     "IMU + compass + RTK": dict(imu=True, mag=True, gnss=True, baro=True),
     "IMU + compass + standalone GNSS": dict(imu=True, mag=True, gnss=True, baro=True),
+    "IMU + compass + RTK, ENU frame": dict(imu=True, mag=True, gnss=True, baro=True),
+    "IMU + compass + standalone GNSS, ENU frame": dict(imu=True, mag=True, gnss=True, baro=True),
 }
 
 
@@ -79,17 +86,24 @@ def truth_project(setups: list[Setup]) -> list[np.ndarray]:
     return [inv(T_wp) @ s.T_world_scanner for s in setups]
 
 
+def truth_enu(setups: list[Setup]) -> list[np.ndarray]:
+    """``T_enu_scanner``: the simulator's world frame is the ENU frame of the SiteReference."""
+    return [s.T_world_scanner.copy() for s in setups]
+
+
 def run_campaign(setups, site, sensor_cfg: dict, seed: int, filter_cfg: PrealignmentConfig | None = None,
-                 register: bool = True):
-    """Simulate and filter one campaign. Returns a list of dicts per scan (from the second one)."""
+                 register: bool = True, first: bool = False):
+    """Simulate and filter one campaign. Returns a list of dicts per scan (from the second one; with
+    ``first`` from the first one). The truth follows the filter's project frame (see the docstring)."""
     log = simulate_sensors(setups, site, sensor_cfg, np.random.default_rng(seed))
-    pa = Prealigner(filter_cfg or PrealignmentConfig(), site)
+    cfg = filter_cfg or PrealignmentConfig()
+    pa = Prealigner(cfg, site)
     pa.add_log(log)
-    truth = truth_project(setups)
+    truth = truth_enu(setups) if cfg.project_frame == "enu" else truth_project(setups)
     rows = []
     for i, s in enumerate(setups):
         prior = pa.prior_for_scan(i, s.t_start_ns, s.t_end_ns)
-        if i:
+        if i or first:
             d = delta(truth[i], prior.T_project_scan)
             det = prior.determined
             C = prior.covariance[np.ix_(det, det)]
@@ -116,18 +130,20 @@ def evaluate(n_setups: int, n_campaigns: int, seed0: int = 7):
     for name, scfg in SENSOR_CONFIGS.items():
         rows = []
         t0 = time.time()
+        enu = "ENU frame" in name
+        fcfg = PrealignmentConfig(project_frame="enu") if enu else None
         for c in range(n_campaigns):
             rng = np.random.default_rng([seed0, c])
             setups = make_setups(n_setups, rng, loop=(c % 2 == 1), **campaign_kind(name))
-            rows += run_campaign(setups, site, scfg, seed=1000 * seed0 + c)
+            rows += run_campaign(setups, site, scfg, seed=1000 * seed0 + c, filter_cfg=fcfg, first=enu)
         out[name] = (rows, time.time() - t0)
     return out
 
 
 def table(results) -> str:
     lines = ["| sensors | setups | determined | mean NEES/dof | pos err RMS / max (m) | yaw err RMS / max (deg) "
-             "| roll/pitch err max (deg) | sigma pos / yaw (median) | time (s) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| roll/pitch err max (deg) | sigma pos / yaw (median) | 1st scan pos err max (m) | time (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     labels = np.array(["x", "y", "z", "rx", "ry", "rz"])
     for name, (rows, secs) in results.items():
         nees = np.array([r["nees"] for r in rows])
@@ -140,9 +156,11 @@ def table(results) -> str:
         te = np.array([r["tilt_err_deg"] for r in rows])
         sp = np.median([np.linalg.norm(r["sigma"][:3]) for r in rows])
         sy = np.median([r["sigma"][5] for r in rows]) / DEG
+        firsts = [r["pos_err_m"] for r in rows if r["index"] == 0]
+        fe = f"{max(firsts):.3f}" if firsts else "-"
         lines.append(f"| {name} | {len(rows)} | {det_str} | {np.nanmean(nees):.2f} | "
                      f"{np.sqrt(np.mean(pe ** 2)):.3f} / {pe.max():.3f} | {np.sqrt(np.mean(ye ** 2)):.3f} / {ye.max():.3f} "
-                     f"| {te.max():.4f} | {sp:.3f} / {sy:.3f} | {secs:.1f} |")
+                     f"| {te.max():.4f} | {sp:.3f} / {sy:.3f} | {fe} | {secs:.1f} |")
     return "\n".join(lines)
 
 
@@ -157,7 +175,8 @@ def main(argv=None) -> int:
           f"per configuration (15 s carries, 40 s scans; indoor campaigns have steel at every 7th setup).\n")
     print(table(res))
     print("\nNEES over the determined components (column 'determined'); position error = 3D norm; errors are the "
-          "parent-frame perturbation of transforms.delta.")
+          "parent-frame perturbation of transforms.delta. ENU-frame rows include the first scan (its prior = GNSS "
+          "position + compass heading), the others start at the second scan.")
     return 0
 
 

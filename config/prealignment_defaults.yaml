@@ -43,3 +43,8 @@ prealignment:
   undetermined_var_m2: 1.0e+6        # variance written for undetermined components
   undetermined_var_rad2: 9.869604401089358  # pi^2
   max_buffer_s: 7200.0               # sensor history kept for re-processing after late registrations
+  # --- project frame ---
+  # first_scan: the levelled first scan (origin, heading); enu: the local east-north-up frame of the site
+  # reference (params section 'site': lat_deg, lon_deg, h_m, ...), first scan at its GNSS position with its
+  # compass heading; auto: enu when a site reference is given and the first scan has a usable GNSS fix
+  project_frame: first_scan

@@ -136,9 +136,11 @@ def test_each_sensor_missing(missing):
             assert det.all()
             assert np.linalg.norm(d[:3]) < 0.1 and abs(d[5]) < 1 * DEG
         else:
-            # RTK + compass + barometer without IMU: roll / pitch are not measured, so the compass
-            # heading (dip 64.5 deg) is too poor to rotate GNSS differences: only the height is known
-            assert det[2] and not det[3] and not det[4]
+            # RTK + compass + barometer without IMU: roll / pitch are not measured by an inclinometer (the
+            # field direction alone holds them to several degrees), so the compass heading (dip 64.5 deg) is
+            # too poor to rotate GNSS differences: only the height is known to centimetres
+            assert det[2] and pr.sigma[3] > 1 * DEG and pr.sigma[4] > 1 * DEG
+            assert not det[0] and not det[1] and not det[5]
             assert abs(d[2]) < 0.1
             assert "imu" not in pr.sources and "gnss_rtk" in pr.sources
         # the honest part: determined errors within 4 sigma
@@ -250,3 +252,58 @@ def test_config_yaml_matches_dataclass_defaults():
     assert cfg == PrealignmentConfig()
     with pytest.raises(ValueError):
         PrealignmentConfig.from_dict({"no_such_setting": 1})
+
+
+# ---------------------------------------------------------------------------------------- ENU project frame
+def test_enu_frame_first_scan_at_its_gnss_position():
+    """project_frame 'enu': the first prior is its GNSS position (RTK noise) and compass heading, in the ENU
+    frame of the SiteReference (= the simulator's world frame); later priors chain from the registered
+    poses and stay within 5 cm. The prior carries the setup's averaged fix for the block adjustment."""
+    setups = make_setups(6, np.random.default_rng(91), outdoor=True, rtk=True)
+    log = simulate_sensors(setups, SITE, SENSOR_CONFIGS["IMU + compass + RTK"], np.random.default_rng(9))
+    pa = Prealigner(PrealignmentConfig(project_frame="enu"), SITE)
+    pa.add_log(log)
+    for i, s in enumerate(setups):
+        pr = pa.prior_for_scan(i, s.t_start_ns, s.t_end_ns)
+        T_true = s.T_world_scanner
+        d = delta(T_true, pr.T_project_scan)
+        assert pr.frame == "enu" and pr.determined.all()
+        assert pr.gnss_enu is not None and pr.gnss_cov.shape == (3, 3)
+        assert np.all(np.abs(d) <= 4.0 * pr.sigma + 1e-9), (i, d, pr.sigma)
+        if i == 0:
+            # position = the averaged fix with its covariance (8 mm / 15 mm), heading = compass (degrees)
+            assert np.allclose(pr.T_project_scan[:3, 3], pr.gnss_enu)
+            assert np.allclose(pr.covariance[:3, :3], pr.gnss_cov)
+            assert np.linalg.norm(d[:2]) < 0.04 and abs(d[2]) < 0.06
+            assert 0.5 * DEG < pr.sigma[5] < 5 * DEG and abs(d[5]) < 4 * pr.sigma[5]
+            assert "compass" in pr.sources and "gnss_rtk" in pr.sources
+        else:
+            assert np.linalg.norm(d[:3]) <= 0.05
+        pa.set_registered_pose(i, T_true, np.diag(np.r_[[0.002] * 3, [0.005 * DEG] * 3] ** 2))
+
+
+def test_enu_frame_without_compass_heading_undetermined():
+    setups = make_setups(2, np.random.default_rng(92), outdoor=True, rtk=True)
+    log = simulate_sensors(setups, SITE, dict(imu=True, mag=False, gnss=True, baro=True), np.random.default_rng(3))
+    pa = Prealigner(PrealignmentConfig(project_frame="enu"), SITE)
+    pa.add_log(log)
+    pr = pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
+    assert list(pr.determined) == [True, True, True, True, True, False]
+    assert np.linalg.norm(pr.T_project_scan[:2, 3] - setups[0].T_world_scanner[:2, 3]) < 0.04
+
+
+def test_project_frame_auto_and_errors():
+    out = make_setups(2, np.random.default_rng(93), outdoor=True, rtk=True)
+    ind = make_setups(2, np.random.default_rng(94))
+    for setups, site, want in ((out, SITE, "enu"), (out, None, "first_scan"), (ind, SITE, "first_scan")):
+        log = simulate_sensors(setups, SITE, SENSOR_CONFIGS["IMU + compass + RTK"], np.random.default_rng(5))
+        pa = Prealigner({"project_frame": "auto"}, site)
+        pa.add_log(log)
+        pr = pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
+        assert pr.frame == want
+        if want == "first_scan":
+            assert np.allclose(pr.T_project_scan[:3, 3], 0.0, atol=1e-6)
+    with pytest.raises(ValueError, match="SiteReference"):
+        Prealigner({"project_frame": "enu"}, None)
+    with pytest.raises(ValueError, match="project_frame"):
+        PrealignmentConfig.from_dict({"project_frame": "utm"})

@@ -33,6 +33,15 @@ Per scan (``prior_for_scan``), with all samples up to the scan's end added:
    only once the project heading ``psi`` is known (compass), the vertical always;
 5. the barometer: mean pressure -> standard-atmosphere height (a drift random walk is modelled).
 
+Project frame (``project_frame``): ``first_scan`` (default) = the levelled first scan, its yaw 0 by
+definition, ``psi`` and ``o`` estimated; ``enu`` = the local ENU frame of the :class:`SiteReference`:
+``psi = 0`` and ``o = 0`` exactly known, the first scan's position unknown until its GNSS fix (then = the
+averaged fix with its covariance) and its yaw unknown until the compass (the nominal yaw is first set by a
+throw-away levelling + compass pass so the filter is linearised near the truth); ``auto`` = ``enu`` when a
+SiteReference is given and the first scan has a usable GNSS fix. Each :class:`Prior` says its ``frame``
+and carries the averaged GNSS fix the filter used (``gnss_enu``, ``gnss_cov``, ENU of the SiteReference,
+antenna = scanner origin) for the block adjustment.
+
 ``set_registered_pose`` is a pose measurement on the state of that scan; later scans are then
 re-processed from it (their sensor data is kept), so the next prior is relative to the registered pose.
 ``set_manual_prior`` replaces the pose (and its covariance) of that scan.
@@ -65,6 +74,7 @@ Z = np.array([0.0, 0.0, 1.0])
 IP, IV, ITH, IBG, IBA, ISF, IPSI, IO, IHB = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12),
                                               slice(12, 15), slice(15, 18), 18, slice(19, 22), 22)
 N_STATES = 23
+PROJECT_FRAMES = ("first_scan", "enu", "auto")
 POSE_IDX = np.r_[0:3, 6:9]
 
 
@@ -113,6 +123,10 @@ class PrealignmentConfig:
     undetermined_var_m2: float = 1.0e6
     undetermined_var_rad2: float = float(math.pi ** 2)
     max_buffer_s: float = 7200.0
+    # project frame: 'first_scan' (the levelled first scan: origin, heading), 'enu' (the local ENU frame of
+    # the SiteReference: needs one) or 'auto' (ENU when a SiteReference is known and the first scan has a
+    # usable GNSS fix, else first_scan). Default first_scan: existing configs keep their frame.
+    project_frame: str = "first_scan"
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "PrealignmentConfig":
@@ -124,6 +138,8 @@ class PrealignmentConfig:
         if unknown:
             raise ValueError(f"unknown prealignment settings: {sorted(unknown)}")
         out = cls(**d)
+        if out.project_frame not in PROJECT_FRAMES:
+            raise ValueError(f"prealignment.project_frame must be one of {PROJECT_FRAMES}, got {out.project_frame!r}")
         if isinstance(out.gnss_default_sigma_m, list):
             out.gnss_default_sigma_m = tuple(out.gnss_default_sigma_m)
         return out
@@ -146,6 +162,9 @@ class Prior:
     sources: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     determined: np.ndarray = field(default_factory=lambda: np.zeros(6, bool))
+    frame: str = "first_scan"                   # the project frame: 'first_scan' or 'enu' (SiteReference)
+    gnss_enu: np.ndarray | None = None          # the setup's averaged GNSS fix used by the filter: ENU of the
+    gnss_cov: np.ndarray | None = None          # SiteReference (m, antenna = scanner origin) and its 3x3 cov
 
     @property
     def sigma(self) -> np.ndarray:
@@ -168,6 +187,8 @@ class _State:
     psi_init: bool = False
     o_init: bool = False
     hb_init: bool = False
+    enu: bool = False          # project frame = ENU of the SiteReference (psi = 0, o = 0 exactly)
+    p_init: bool = True        # False: position unknown until the first GNSS fix sets it (ENU frame)
 
     def copy(self) -> "_State":
         return copy.deepcopy(self)
@@ -263,6 +284,9 @@ class Prealigner:
         self.cfg = config
         self.site = site
         self._site_known = site is not None
+        if config.project_frame == "enu" and site is None:
+            raise ValueError("prealignment.project_frame 'enu' needs a SiteReference (the site's lat/lon/height)")
+        self._frame: str | None = None      # decided with the first scan ('first_scan' / 'enu')
         self.site_ref = site if site is not None else SiteReference()
         s = self.site_ref
         self.g = geodesy.normal_gravity(s.lat_deg, s.h_m)
@@ -491,16 +515,20 @@ class Prealigner:
         prev = self._predecessor(rec)
         sources: list[str] = []
         if prev is None:
-            st = self._initial_state(rec.start_ns)
-            notes.append("first scan: defines the project frame (origin, levelled, heading)")
+            enu = self._enu_frame(rec)
+            st = self._initial_state(rec.start_ns, enu)
+            notes.append("first scan: project frame = ENU of the site reference (position from GNSS, heading from "
+                         "the compass)" if enu else "first scan: defines the project frame (origin, levelled, heading)")
             t_from = None
         else:
             st = prev.state.copy()
             t_from = prev.end_ns
         arrival = self._carry(st, t_from, rec.start_ns, rec.end_ns, notes, sources)
+        if prev is None and st.enu:
+            self._coarse_heading(st, arrival, rec.end_ns)
         self._still_window(st, arrival, rec.end_ns, notes, sources, first=prev is None)
         self._compass(st, arrival, rec.end_ns, notes, sources)
-        self._gnss_update(st, arrival, rec.end_ns, notes, sources)
+        gnss = self._gnss_update(st, arrival, rec.end_ns, notes, sources)
         self._baro_update(st, arrival, rec.end_ns, notes, sources)
         st.t_ns = rec.end_ns
         prior_state = st.copy()
@@ -509,23 +537,51 @@ class Prealigner:
             sources.append("manual")
             notes.append("manual prealignment overrides the sensors")
         rec.prior = self._make_prior(rec, prior_state, sources, notes)
+        if gnss is not None:
+            rec.prior.gnss_enu, rec.prior.gnss_cov = gnss
         if rec.registered is not None:
             self._pose_measurement(prior_state, *rec.registered)
         rec.state = prior_state
 
-    def _initial_state(self, t_ns: int) -> _State:
+    def _enu_frame(self, rec: _ScanRecord) -> bool:
+        """Whether the project frame is the ENU frame of the SiteReference (decided once, at the first scan)."""
+        if self._frame is None:
+            mode = self.cfg.project_frame
+            if mode == "auto":
+                t, _ = self._gnss.window(rec.start_ns, rec.end_ns)
+                mode = "enu" if self._site_known and len(t) else "first_scan"
+            self._frame = mode
+        return self._frame == "enu"
+
+    def _coarse_heading(self, st: _State, t0: int, t1: int) -> None:
+        """ENU frame, first scan: the nominal yaw from a throw-away levelling + compass pass, so that the
+        filter is linearised near the true heading (with a wrong nominal yaw the earth rate would be mispredicted
+        by up to twice its horizontal part, and that error would end up in the gyro bias and the tilt).
+        Only the linearisation point moves; the yaw variance stays 'unknown' until the real compass update."""
+        tmp = st.copy()
+        used: list[str] = []
+        self._still_window(tmp, t0, t1, [], used, first=True)
+        self._compass(tmp, t0, t1, [], used)
+        if "compass" in used:
+            st.R = _Rz(_yaw_of(tmp.R)) @ _Rz(-_yaw_of(st.R)) @ st.R
+
+    def _initial_state(self, t_ns: int, enu: bool = False) -> _State:
+        """First scan. Project frame 'first_scan': the scan is the origin with yaw 0 exactly, psi and o are
+        unknown. 'enu': psi = 0 and o = 0 exactly, the scan's position (until GNSS) and yaw are unknown."""
         c = self.cfg
         P = np.zeros((N_STATES, N_STATES))
-        P[IP, IP] = np.eye(3) * 1e-12
+        yaw_var = (c.unknown_yaw_sigma_deg * DEG) ** 2
+        P[IP, IP] = np.eye(3) * (c.unknown_position_sigma_m ** 2 if enu else 1e-12)
         P[IV, IV] = np.eye(3) * 1e-6
         tilt = (c.tilt_prior_sigma_deg * DEG) ** 2
-        P[ITH, ITH] = np.diag([tilt, tilt, 1e-12])
+        P[ITH, ITH] = np.diag([tilt, tilt, yaw_var if enu else 1e-12])
         P[IBG, IBG] = np.eye(3) * (c.gyro_bias_sigma_deg_s * DEG) ** 2
         P[IBA, IBA] = np.eye(3) * c.accel_bias_sigma_m_s2 ** 2
         P[ISF, ISF] = np.eye(3) * c.gyro_scale_sigma ** 2
-        P[IPSI, IPSI] = (c.unknown_yaw_sigma_deg * DEG) ** 2
+        P[IPSI, IPSI] = 0.0 if enu else yaw_var
         return _State(R=np.eye(3), p=np.zeros(3), v=np.zeros(3), bg=np.zeros(3), ba=np.zeros(3),
-                      sf=np.zeros(3), psi=0.0, o=np.zeros(3), hb=0.0, P=P, t_ns=t_ns)
+                      sf=np.zeros(3), psi=0.0, o=np.zeros(3), hb=0.0, P=P, t_ns=t_ns,
+                      psi_init=enu, o_init=enu, enu=enu, p_init=not enu)
 
     # ------------------------------------------------------------------ filter core
     def _predict(self, st: _State, Phi: np.ndarray, Q: np.ndarray) -> None:
@@ -742,7 +798,7 @@ class Prealigner:
             if sa > 1e-12:
                 ang = math.asin(min(1.0, sa))
                 st.R = exp_so3(axis / sa * ang) @ st.R
-            if first:   # yaw of the first scan is 0 by definition of the project frame
+            if first and not st.enu:   # yaw of the first scan is 0 by definition of the project frame
                 st.R = _Rz(-_yaw_of(st.R)) @ st.R
         # zero velocity
         H = np.zeros((3, N_STATES))
@@ -802,7 +858,7 @@ class Prealigner:
             pred = st.psi + dec
             innov = (az_p - pred + math.pi) % (2 * math.pi) - math.pi
             if var_yaw > (20 * DEG) ** 2 and var_yaw > st.P[IPSI, IPSI]:
-                st.R = _Rz(-innov) @ st.R
+                st.R = _Rz(innov) @ st.R
         b_p = _Rz(-st.psi) @ self.B_enu
         h = st.R.T @ b_p
         H = np.zeros((3, N_STATES))
@@ -822,11 +878,12 @@ class Prealigner:
         sources.append("compass")
 
     # ------------------------------------------------------------------ GNSS
-    def _gnss_update(self, st: _State, t0: int, t1: int, notes, sources) -> None:
+    def _gnss_update(self, st: _State, t0: int, t1: int, notes, sources):
+        """Returns the setup's averaged fix (ENU, 3x3 covariance) when the filter used it, else None."""
         c = self.cfg
         t, x = self._gnss.window(t0, t1)
         if len(t) == 0:
-            return
+            return None
         status = x[:, 12].astype(int)
         best = status.max()
         sel = status == best
@@ -842,10 +899,19 @@ class Prealigner:
         name = "gnss_rtk" if best >= GNSS_GBAS_FIX else "gnss"
         Rz = _Rz(st.psi)
         levelled = st.P[6, 6] < (1.0 * DEG) ** 2 and st.P[7, 7] < (1.0 * DEG) ** 2
-        h_known = st.psi_init and levelled and st.P[IPSI, IPSI] < (c.gnss_heading_gate_deg * DEG) ** 2
+        h_known = st.psi_init and (levelled or st.enu) and st.P[IPSI, IPSI] < (c.gnss_heading_gate_deg * DEG) ** 2
         rows = np.arange(3) if h_known else np.array([2])
         if not h_known:
             notes.append("GNSS horizontal not used: project heading unknown (no compass / not levelled)")
+        if not st.p_init:
+            # ENU project frame, position unknown so far (first scan): the fix is the position
+            st.p = z.copy()
+            st.P[IP, :] = 0.0
+            st.P[:, IP] = 0.0
+            st.P[IP, IP] = Cz
+            st.p_init = True
+            sources.append(name)
+            return z, Cz
         if not st.o_init:
             J = np.zeros((3, N_STATES))
             J[:, IP] = -Rz
@@ -857,7 +923,7 @@ class Prealigner:
                 Cz[:2, :2] += np.eye(2) * c.undetermined_var_m2
             self._augment(st, IO, st.o, J, Cz)
             sources.append(name)
-            return
+            return z, Cz
         H = np.zeros((3, N_STATES))
         H[:, IO] = np.eye(3)
         H[:, IP] = Rz
@@ -867,9 +933,10 @@ class Prealigner:
         nis = self._nis(st, y, H, Rm)
         if nis > chi2.ppf(c.gnss_gate_prob, len(rows)):
             notes.append(f"GNSS rejected: {np.linalg.norm(y):.2f} m off the prediction (NIS {nis:.0f})")
-            return
+            return None
         self._update(st, y, H, Rm)
         sources.append(name)
+        return z, Cz
 
     # ------------------------------------------------------------------ barometer
     def _baro_update(self, st: _State, t0: int, t1: int, notes, sources) -> None:
@@ -912,4 +979,5 @@ class Prealigner:
             C[:, k] = 0.0
             C[k, k] = c.undetermined_var_m2 if k < 3 else c.undetermined_var_rad2
         return Prior(index=rec.index, stamp_ns=rec.start_ns, T_project_scan=make_T(st.R, st.p), covariance=C,
-                     sources=list(dict.fromkeys(sources)), notes=list(notes), determined=det)
+                     sources=list(dict.fromkeys(sources)), notes=list(notes), determined=det,
+                     frame="enu" if st.enu else "first_scan")
