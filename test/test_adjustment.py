@@ -104,6 +104,8 @@ def test_observation_jacobians_numerically():
     T = {k: from_xyz_rpy(rng.normal(size=3) * 10, rng.normal(size=3) * 0.5) for k in range(3)}
     ba.add_registration(1, 2, from_xyz_rpy([1, 2, 3], [0.1, 0.05, 0.3]), C_REG)
     ba.add_inclination(1, 0.05, -0.03)
+    ba.add_heading(1, 0.3, sigma_deg=2.0)
+    ba.add_heading(2, -2.5, sigma_deg=2.0)
     ba.add_gnss(2, [1, 2, 3], np.eye(3) * 1e-4, antenna_scan=[0.1, 0.2, 0.5])
     ba.add_target_observation(2, "A", [3.0, 1.0, 0.5], np.eye(3) * 1e-6)
     ba.set_control_coordinates("A", [5, 5, 1], np.eye(3) * 1e-6)
@@ -489,6 +491,41 @@ def test_control_datum_gnss_and_control_points():
     assert "cp:CP2" in res2.rejected
     ev = [e for e in res2.snooping if e["id"] == "cp:CP2"][0]
     assert abs(ev["w"]["value"]) > ev["w"]["threshold"]
+
+
+def test_heading_observation_and_gnss_datum():
+    """A 'control' datum held by GNSS + inclination + a heading observation: with one GNSS setup the
+    heading sigma of the whole network is the heading observation's; a second GNSS setup 20 m away fixes
+    the heading far better, and the poses (no scan fixed) stay within their stationing sigmas."""
+    rng = np.random.default_rng(301)
+    P, E = grid_network(3, 3, rng)
+    yaw_sigma = math.radians(2.0)
+    ba = BlockAdjustment()
+    ba.set_datum("control")
+    for i, j in E:
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), C_REG)
+    for k in P:
+        r, p_, _ = rpy_of(P[k])
+        ba.add_inclination(k, r + rng.normal(0, 1e-4), p_ + rng.normal(0, 1e-4), sigma_deg=math.degrees(1e-4))
+    Cg = np.diag([0.008, 0.008, 0.015]) ** 2
+    ba.add_gnss(0, rng.multivariate_normal(P[0][:3, 3], Cg), Cg)
+    hid = ba.add_heading(0, rpy_of(P[0])[2] + rng.normal(0, yaw_sigma), sigma_deg=2.0)
+    res = ba.solve(snooping=False)
+    assert not res.warnings and res.redundancy["datum_defect"] == 0
+    assert res.pose_cov[0][5, 5] == pytest.approx(yaw_sigma ** 2, rel=0.05)
+    assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
+    for k in P:
+        d = delta(P[k], res.poses[k])
+        assert np.all(np.abs(d) <= 4 * np.sqrt(np.diag(res.pose_cov[k])) + 1e-9)
+    ba.add_gnss(8, rng.multivariate_normal(P[8][:3, 3], Cg), Cg)
+    res2 = ba.solve(snooping=False)
+    assert math.sqrt(res2.pose_cov[0][5, 5]) < 0.1 * yaw_sigma
+    ba.remove_observation(hid)             # two GNSS setups alone hold the heading: no defect left
+    res3 = ba.solve(snooping=False)
+    assert not res3.warnings and res3.redundancy["datum_defect"] == 0
+    for k in P:
+        d = delta(P[k], res3.poses[k])
+        assert np.all(np.abs(d) <= 4 * np.sqrt(np.diag(res3.pose_cov[k])) + 1e-9)
 
 
 def test_free_network_minimum_norm_and_incremental_warm_start():

@@ -13,6 +13,9 @@ Observations (each has an ``id``; ``v`` is always *predicted minus observed*, ge
 * inclination (roll, pitch of the scan, ``R = Rz(yaw) Ry(pitch) Rx(roll)``; equivalently the gravity
   direction in the scan frame): ``v = (roll, pitch)(R_k) - observed``,
 * GNSS position of the scan origin (optionally an antenna offset in the scan frame) in the project frame,
+* heading (compass, or the heading of a prior): yaw of the scan, ``R = Rz(yaw) Ry(pitch) Rx(roll)``, i.e. the
+  azimuth of the scan's x axis ``atan2(R[1,0], R[0,0])`` counter-clockwise from project x:
+  ``v = wrap(yaw(R_k) - observed)``,
 * target observation: target ``c`` seen in scan ``k`` at ``p_scan``: ``v = R_k^T (X_c - t_k) - p_scan``,
 * control coordinates of a target (total station), ``v = X_c - X_known``; targets without known
   coordinates are tie points.
@@ -45,7 +48,7 @@ from scipy.stats import chi2
 from tls_registration.core.transforms import delta, inv, skew
 
 __all__ = [
-    "Registration", "Inclination", "GnssObservation", "TargetObservation", "ControlCoordinates",
+    "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
     "ObservationResult", "AdjustmentResult", "BlockAdjustment", "cluster_adjustment",
     "RHO_MGON", "redundancy_class",
 ]
@@ -85,6 +88,22 @@ class Inclination:
     enabled: bool = True
     kind: str = "inclination"
     components: tuple = ("roll", "pitch")
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+
+@dataclass
+class Heading:
+    id: str
+    scan: Hashable
+    yaw: float                    # rad, atan2(R[1,0], R[0,0]) of the sensor frame
+    cov: np.ndarray               # 1x1 rad^2
+    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
+    enabled: bool = True
+    kind: str = "heading"
+    components: tuple = ("yaw",)
 
     @property
     def scans(self):
@@ -536,6 +555,14 @@ class BlockAdjustment:
         oid = id if id is not None else f"incl:{scan}:{self._new_id('')}"
         return self._put(Inclination(oid, scan, float(roll), float(pitch), c))
 
+    def add_heading(self, scan, yaw: float, sigma_deg: float | None = None, cov=None,
+                    id: str | None = None) -> str:
+        """Heading (yaw, rad) of the scan: ``atan2(R[1,0], R[0,0])``; sigma_deg or cov (1x1 rad^2)."""
+        self._add_scan(scan)
+        c = _as_cov(cov, 1, None if sigma_deg is None else math.radians(sigma_deg))
+        oid = id if id is not None else f"heading:{scan}:{self._new_id('')}"
+        return self._put(Heading(oid, scan, float(yaw), c.reshape(1, 1)))
+
     def add_gnss(self, scan, p_project: np.ndarray, cov: np.ndarray,
                  antenna_scan: np.ndarray | None = None, id: str | None = None) -> str:
         self._add_scan(scan)
@@ -704,6 +731,19 @@ class BlockAdjustment:
             J[:, :, 3:] = dr @ du
             groups.append(_Group(incl, 2, v, [(np.array([bidx_scan.get(o.scan, -1) for o in incl]), J)],
                                  np.stack([self._W(o) for o in incl]), np.stack([o.cov for o in incl])))
+        hd = [o for o in active if o.kind == "heading"]
+        if hd:
+            # x = R e1 of the sensor; dx = dphi x x; d atan2(x1, x0) = (x0 dx1 - x1 dx0) / (x0^2 + x1^2)
+            X = np.stack([(poses[o.scan][:3, :3] @ o.R_offset)[:, 0] for o in hd])
+            v = np.arctan2(X[:, 1], X[:, 0]) - np.array([o.yaw for o in hd])
+            v = ((v + np.pi) % (2 * np.pi) - np.pi)[:, None]
+            den = np.maximum(X[:, 0] ** 2 + X[:, 1] ** 2, 1e-12)
+            J = np.zeros((len(hd), 1, 6))
+            J[:, 0, 3] = -X[:, 0] * X[:, 2] / den
+            J[:, 0, 4] = -X[:, 1] * X[:, 2] / den
+            J[:, 0, 5] = 1.0
+            groups.append(_Group(hd, 1, v, [(np.array([bidx_scan.get(o.scan, -1) for o in hd]), J)],
+                                 np.stack([self._W(o) for o in hd]), np.stack([o.cov for o in hd])))
         gn = [o for o in active if o.kind == "gnss"]
         if gn:
             T = np.stack([poses[o.scan] for o in gn])
@@ -1288,6 +1328,8 @@ def cluster_adjustment(ba: BlockAdjustment, clusters: dict, snooping: bool = Fal
         elif o.kind == "inclination" and o.scan in of:
             top._put(Inclination(o.id, of[o.scan], o.roll, o.pitch, o.cov,
                                  inner[of[o.scan]][o.scan][:3, :3] @ o.R_offset))
+        elif o.kind == "heading" and o.scan in of:
+            top._put(Heading(o.id, of[o.scan], o.yaw, o.cov, inner[of[o.scan]][o.scan][:3, :3] @ o.R_offset))
         elif o.kind == "gnss" and o.scan in of:
             T = inner[of[o.scan]][o.scan]
             top._put(GnssObservation(o.id, of[o.scan], o.p, o.cov, T[:3, :3] @ o.antenna + T[:3, 3]))
