@@ -22,7 +22,7 @@ import yaml
 
 from .voxels import PRESETS
 
-SECTIONS = ("filters", "icp", "prealignment", "adjustment", "network")
+SECTIONS = ("filters", "icp", "prealignment", "adjustment", "network", "site")
 
 
 class ConfigError(ValueError):
@@ -67,6 +67,27 @@ def nest(flat: dict) -> dict:
             cur = cur.setdefault(p, {})
         cur[parts[-1]] = v
     return out
+
+
+def site_reference_of(params: dict):
+    """The :class:`~tls_registration.core.sensors.SiteReference` of the params section ``site`` (lat_deg,
+    lon_deg, h_m, mag_total_T, mag_dip_deg, mag_declination_deg, sea_level_pa), or None without one: the ENU
+    origin of ``prealignment.project_frame: enu | auto`` and the site's geomagnetic field and gravity."""
+    from dataclasses import fields
+    from .sensors import SiteReference
+    d = params.get("site")
+    if not d:
+        return None
+    if not isinstance(d, dict):
+        raise ConfigError("site must be a mapping (lat_deg, lon_deg, h_m, ...)")
+    names = {f.name for f in fields(SiteReference)}
+    unknown = set(d) - names
+    if unknown:
+        raise ConfigError(f"unknown site settings: {sorted(unknown)}; known: {sorted(names)}")
+    try:
+        return SiteReference(**{k: float(v) for k, v in d.items()})
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"site: {e}") from None
 
 
 def voxel_size_of(params: dict) -> float:

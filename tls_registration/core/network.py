@@ -18,6 +18,8 @@ import numpy as np
 from .adjustment import RHO_MGON, BlockAdjustment
 from .transforms import rpy_of
 
+_WEAK_HEADING_VAR = math.pi ** 2     # heading of the first prior without a compass: 'unknown'
+
 
 @dataclass
 class ScanState:
@@ -79,6 +81,9 @@ class Network:
         self.scans: dict[int, ScanState] = {}
         self.regs: list[RegistrationState] = []
         self.datum_scan: int | None = None
+        self.frame = "first_scan"           # 'enu': the project frame is the ENU frame of the site reference
+        self.heading_id: str | None = None  # ENU frame: heading observation of the first prior
+        self.heading_note = ""
         self.last = None
 
     # ------------------------------------------------------------ building
@@ -107,13 +112,74 @@ class Network:
         self.ba.add_inclination(index, float(roll), float(pitch), sigma_deg=None,
                                 cov=np.eye(2) * var, id=f"inclination scan_{index:04d}")
 
-    def set_datum(self, index: int, T: np.ndarray):
-        """The first registered scan defines the project frame (levelled by its inclinometer)."""
+    def set_datum(self, index: int, T: np.ndarray, frame: str = "first_scan", heading_var: float | None = None):
+        """The first registered scan. ``frame`` 'first_scan': it defines the project frame (levelled by its
+        inclinometer; the configured ``adjustment.datum``). 'enu' (the prior's frame is the ENU frame of the
+        site reference): it starts at its prior pose and the datum is 'control': held by the GNSS fixes
+        (:meth:`add_gnss`) and the inclinations, plus a heading observation of this scan from its prior
+        (variance ``heading_var``, the prior's yaw variance; 'unknown' = pi^2 without a compass) while the
+        GNSS fixes of the connected scans do not determine the heading better (see :meth:`_weak_heading`)."""
         self.datum_scan = index
         self.ba.add_scan(index, T)
-        self.ba.set_datum(self.datum, scan=index if self.datum in ("first", "levelled") else None)
+        self.frame = "enu" if frame == "enu" else "first_scan"
+        if self.frame == "enu":
+            self.ba.set_datum("control")
+            var = float(heading_var) if heading_var is not None and np.isfinite(heading_var) and heading_var > 0 \
+                else _WEAK_HEADING_VAR
+            self.heading_id = self.ba.add_heading(index, float(rpy_of(T)[2]), cov=np.array([[min(var, _WEAK_HEADING_VAR)]]),
+                                                  id=f"heading scan_{index:04d}")
+        else:
+            self.ba.set_datum(self.datum, scan=index if self.datum in ("first", "levelled") else None)
         s = self.scans[index]
         s.T = np.asarray(T, float)
+
+    def add_gnss(self, index: int, p_enu, cov) -> None:
+        """The setup's averaged GNSS fix (ENU of the site reference, antenna = scanner origin) as an absolute
+        observation; only in the ENU project frame (in the first-scan frame GNSS stays in the prealignment)."""
+        if self.frame != "enu" or p_enu is None or cov is None:
+            return
+        p, C = np.asarray(p_enu, float).reshape(3), np.asarray(cov, float).reshape(3, 3)
+        oid = f"gnss scan_{index:04d}"
+        if oid in self.ba.obs or not (np.all(np.isfinite(p)) and np.all(np.isfinite(C))):
+            return
+        C = 0.5 * (C + C.T)
+        if np.min(np.linalg.eigvalsh(C)) <= 0:
+            return
+        self.ba.add_gnss(index, p, C, id=oid)
+
+    def _weak_heading(self) -> None:
+        """ENU frame: the heading observation of the first prior is used while the GNSS fixes of the scans
+        connected to it (accepted registrations) determine the heading worse than it does: best pair
+        sigma_psi = sqrt(s_a^2 + s_b^2) / baseline, s^2 = mean horizontal variance of a fix."""
+        o = self.ba.obs.get(self.heading_id) if self.heading_id else None
+        if o is None:
+            return
+        regs = [r for r in self.ba.obs.values() if r.kind == "registration" and r.enabled and r.id not in self.ba.rejected]
+        adj: dict = {}
+        for r in regs:
+            adj.setdefault(r.i, set()).add(r.j)
+            adj.setdefault(r.j, set()).add(r.i)
+        seen, todo = {self.datum_scan}, [self.datum_scan]
+        while todo:
+            for b in adj.get(todo.pop(), ()):
+                if b not in seen:
+                    seen.add(b)
+                    todo.append(b)
+        g = [x for x in self.ba.obs.values() if x.kind == "gnss" and x.enabled and x.id not in self.ba.rejected
+             and x.scan in seen]
+        best = float("inf")
+        for a in range(len(g)):
+            for b in range(a + 1, len(g)):
+                base = float(np.linalg.norm(g[a].p[:2] - g[b].p[:2]))
+                if base > 0:
+                    s2 = 0.5 * (np.trace(g[a].cov[:2, :2]) + np.trace(g[b].cov[:2, :2]))
+                    best = min(best, math.sqrt(s2) / base)
+        sig = math.sqrt(float(o.cov[0, 0]))
+        o.enabled = not best < sig
+        self.heading_note = (f"heading from the GNSS fixes (best pair {math.degrees(best):.3f} deg) better than the "
+                             f"first prior's ({math.degrees(sig):.2f} deg): prior heading not used" if not o.enabled else
+                             f"heading held by the first prior ({math.degrees(sig):.2f} deg; GNSS pairs: "
+                             + ("none" if not np.isfinite(best) else f"{math.degrees(best):.2f} deg") + ")")
 
     def add_registration(self, a: int, b: int, T_ab, cov, record: dict, T_b_initial=None):
         """A pairwise registration from the ICP stage: its pose and covariance and its status record
@@ -141,6 +207,7 @@ class Network:
 
     # ------------------------------------------------------------ adjusting
     def adjust(self) -> NetworkState:
+        self._weak_heading()
         in_net = [k for k in self.ba.scans]
         res = self.ba.solve(snooping=self.snooping) if len(in_net) > 1 or self.ba.obs else None
         self.last = res
@@ -211,7 +278,9 @@ class Network:
                              ", ".join(r.name for r in removed_here))
             if s.index == self.datum_scan:
                 s.status = "registered"
-                s.reason = ("datum: defines the project frame (position and heading; roll and pitch from "
+                s.reason = (("first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
+                             "and inclinations; " + self.heading_note) if self.frame == "enu" else
+                            "datum: defines the project frame (position and heading; roll and pitch from "
                             "the inclinometers)") + ("; " + "; ".join(notes) if notes else "")
             elif notes:
                 s.status, s.reason = "flagged", "; ".join(notes)
@@ -232,7 +301,9 @@ class Network:
                               f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})")}
         info = {} if res is None else {"redundancy": res.redundancy, "variance_factor": res.variance_factor,
                                        "global_test": res.global_test, "snooping": res.snooping,
-                                       "datum": res.datum, "mode": res.mode, "iterations": res.iterations,
+                                       "datum": res.datum | {"project_frame": self.frame}
+                                       | ({"heading": self.heading_note} if self.frame == "enu" else {}),
+                                       "mode": res.mode, "iterations": res.iterations,
                                        "converged": res.converged, "warnings": res.warnings}
         return NetworkState(sorted(self.scans.values(), key=lambda s: s.index), list(self.regs), g, info)
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import prealignment
 from .chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
-from .config import load_params, voxel_size_of
+from .config import ConfigError, load_params, site_reference_of, voxel_size_of
 from .ingest import ScanIngest
 from .network import Network, NetworkState
 from .registration import RegistrationStage, pair_record
@@ -65,6 +65,36 @@ def load_priors(path: str | Path | None) -> list[dict]:
         out.append({"index": e.get("index"), "stamp_ns": e.get("stamp_ns"), "T": T,
                     "sigma_xyz_m": list(e.get("sigma_xyz_m", [0.1, 0.1, 0.1])),
                     "sigma_rpy_deg": list(e.get("sigma_rpy_deg", [1.0, 1.0, 5.0]))})
+    return out
+
+
+def prior_values(prior) -> dict:
+    """What the block adjustment needs of a prior beyond its pose (the key/values of the prealignment
+    node's status record on /tls/network/status, next to the Odometry on /tls/prealignment): the project
+    frame and, if the filter used one, the setup's averaged GNSS fix (ENU of the site reference, m) with
+    its 3x3 covariance (m^2, row-major)."""
+    v = {"project_frame": getattr(prior, "frame", "first_scan")}
+    g, C = getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None)
+    if g is not None and C is not None:
+        v["gnss_enu_m"] = " ".join(f"{x:.6f}" for x in np.asarray(g, float).ravel())
+        v["gnss_cov_m2"] = " ".join(f"{x:.9e}" for x in np.asarray(C, float).ravel())
+    return v
+
+
+def prior_from_values(T: np.ndarray, C: np.ndarray, values: dict | None):
+    """The inverse of :func:`prior_values` with the Odometry's pose: an object with ``T_project_scan``,
+    ``covariance``, ``frame``, ``gnss_enu``, ``gnss_cov`` (what :meth:`Session.add_outcome` reads)."""
+    v = values or {}
+    out = prealignment.Prior(index=-1, stamp_ns=0, T_project_scan=np.asarray(T, float),
+                             covariance=np.asarray(C, float), frame=v.get("project_frame", "first_scan"))
+    try:
+        if "gnss_enu_m" in v and "gnss_cov_m2" in v:
+            g = np.array([float(x) for x in v["gnss_enu_m"].split()])
+            Cg = np.array([float(x) for x in v["gnss_cov_m2"].split()])
+            if g.shape == (3,) and Cg.shape == (9,):
+                out.gnss_enu, out.gnss_cov = g, Cg.reshape(3, 3)
+    except ValueError:
+        pass
     return out
 
 
@@ -118,8 +148,12 @@ class Session:
         self.voxel_size = voxel_size_of(self.params)
         self.map_voxel = float(self.params.get("map_voxel_size", 2 * self.voxel_size))
         self.ingest = ScanIngest(self.params)
-        self.prealigner = prealignment.Prealigner(
-            prealignment.PrealignmentConfig.from_dict(self.params.get("prealignment")))
+        self.site = site_reference_of(self.params)
+        try:
+            self.prealigner = prealignment.Prealigner(
+                prealignment.PrealignmentConfig.from_dict(self.params.get("prealignment")), self.site)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
         self.registration = RegistrationStage(self.params, self.voxel_size)
         self.network = Network(self.params)
         self.manual = priors or []
@@ -204,9 +238,12 @@ class Session:
         from ..io import messages as M
         outs = []
         sid = scan_id(outcome.index)
+        gnss = (getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
         if outcome.datum:
             self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
-            self.network.set_datum(outcome.index, outcome.T_project_scan)
+            self.network.set_datum(outcome.index, outcome.T_project_scan, frame=getattr(prior, "frame", "first_scan"),
+                                   heading_var=float(np.asarray(prior.covariance)[5, 5]))
+            self.network.add_gnss(outcome.index, *gnss)
             return outs
         records = []
         for p in outcome.pairs:
@@ -220,6 +257,7 @@ class Session:
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
         self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+        self.network.add_gnss(outcome.index, *gnss)
         if not outcome.accepted:
             self.network.unregistered(outcome.index, stamp_ns, outcome.reason)
             records.append(status_record(sid, "failed", outcome.reason, "icp_registration", stamp_ns,
@@ -252,7 +290,12 @@ class Session:
     # ------------------------------------------------------------ results
     def poses_json(self) -> dict:
         st = self.state or self.network.adjust()
-        return {"frame": "project", "final": True, "scans": [
+        frame = {"frame": "project", "project_frame": self.network.frame}
+        if self.network.frame == "enu" and self.site is not None:
+            frame["site_reference"] = {"lat_deg": self.site.lat_deg, "lon_deg": self.site.lon_deg,
+                                       "h_m": self.site.h_m, "method": "project = local east-north-up frame "
+                                       "at this WGS84 point (ellipsoidal height)"}
+        return frame | {"final": True, "scans": [
             {"id": s.id, "index": s.index, "stamp_ns": int(s.stamp_ns), "status": s.status, "reason": s.reason,
              "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
              "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,

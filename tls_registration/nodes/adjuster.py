@@ -2,7 +2,9 @@
 
 Subscribes /tls/prealignment (scans and their inclinometer roll/pitch), /tls/registrations (accepted
 pairwise registrations), /tls/scans (reduced clouds, for the map) and /tls/network/status (the other
-stages' verdicts: failed scans, ICP reasons). After new registrations (checked every
+stages' verdicts: failed scans, ICP reasons; and the prealignment's record of each prior with its project
+frame and averaged GNSS fix, ``core.pipeline.prior_values``: in the ENU project frame the fixes enter the
+adjustment, and the datum waits for the first scan's record). After new registrations (checked every
 ``adjust_period_s``) it adjusts and publishes /tls/scan_poses, /tls/poses, /tls/map,
 /tls/network/markers and /tls/network/status, and, if ``output_dir`` is set, writes poses.json,
 registrations.json and report.html there.
@@ -14,17 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from ..core.config import voxel_size_of
-from ..core.pipeline import Session
+from ..core.pipeline import Session, prior_from_values
 from ..io import messages as M
 from ..io import reduced
 from ..io.report import write_report
 from ..io.results import write_json
 from .common import TlsNode, params_dict, qos_events, qos_latched, run
-
-
-class _Prior:
-    def __init__(self, T, C):
-        self.T_project_scan, self.covariance = T, C
 
 
 class BlockAdjusterNode(TlsNode):
@@ -40,6 +37,8 @@ class BlockAdjusterNode(TlsNode):
         self.datum_pending: int | None = None
         self.entered: set[str] = set()
         self.inclination_added: set[int] = set()
+        self.prior_values: dict[int, dict] = {}   # index -> the prealignment's status values of its prior
+        self.gnss_added: set[int] = set()
         self.unregistered: set[int] = set()
         self.dirty = False
         self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map", "markers")}
@@ -75,6 +74,8 @@ class BlockAdjusterNode(TlsNode):
             if stage == "block_adjuster":
                 continue
             name, v = rec["name"], rec["values"]
+            if stage == "prealignment" and "project_frame" in v:
+                self.prior_values[int(name.split("_")[-1])] = dict(v)
             if name.startswith("registration "):
                 self.records[name] = rec
             elif v.get("status") == "failed":
@@ -91,11 +92,13 @@ class BlockAdjusterNode(TlsNode):
     # ------------------------------------------------------------ the adjustment
     def _enter(self):
         net = self.session.network
-        if self.datum_pending is not None and self.datum_pending in self.priors and net.datum_scan is None:
+        if self.datum_pending is not None and self.datum_pending in self.priors and net.datum_scan is None \
+                and self.datum_pending in self.prior_values:
             i = self.datum_pending
             _, T, C = self.priors[i]
-            self.session.add_outcome(_Datum(i, T), self.priors[i][0], _Prior(T, C))
+            self.session.add_outcome(_Datum(i, T), self.priors[i][0], prior_from_values(T, C, self.prior_values[i]))
             self.inclination_added.add(i)
+            self.gnss_added.add(i)
         if net.datum_scan is None:
             return
         for name, rec in sorted(self.records.items()):
@@ -122,6 +125,13 @@ class BlockAdjusterNode(TlsNode):
                 _, Tp, Cp = self.priors[b]
                 net.add_inclination(b, Tp, Cp)
                 self.inclination_added.add(b)
+        # the GNSS fix of every scan in the network (ENU project frame only; a no-op otherwise)
+        for b in sorted(self.inclination_added - self.gnss_added):
+            if b in self.prior_values and b in self.priors:
+                _, Tp, Cp = self.priors[b]
+                pr = prior_from_values(Tp, Cp, self.prior_values[b])
+                net.add_gnss(b, pr.gnss_enu, pr.gnss_cov)
+                self.gnss_added.add(b)
 
     def tick(self):
         if not self.dirty:

@@ -5,7 +5,12 @@ Subscribes the sensor topics, /tls/scans (which scans exist and their stamps), /
 (registered poses: each prior is relative to where the previous scan really is) and
 /tls/manual_prealignment (overrides, frame id = scan id). A prior waits for the registered pose of
 the previous scan at most ``wait_for_previous_s`` (then it is published from dead reckoning).
-Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``wait_for_previous_s``.
+Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``site.*`` (the SiteReference:
+lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``.
+
+Each prior's status record on /tls/network/status carries, besides notes and sigmas, the values of
+``core.pipeline.prior_values``: ``project_frame`` and the setup's averaged GNSS fix (``gnss_enu_m``,
+``gnss_cov_m2``) that the block_adjuster enters in the ENU project frame.
 """
 from __future__ import annotations
 
@@ -15,7 +20,8 @@ import numpy as np
 
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
-from ..core.pipeline import SensorFeed
+from ..core.config import site_reference_of
+from ..core.pipeline import SensorFeed, prior_values
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -24,7 +30,8 @@ class PrealignmentNode(TlsNode):
     def __init__(self):
         super().__init__("prealignment")
         p = params_dict(self)
-        self.filter = prealignment.Prealigner(prealignment.PrealignmentConfig.from_dict(p.get("prealignment")))
+        self.filter = prealignment.Prealigner(prealignment.PrealignmentConfig.from_dict(p.get("prealignment")),
+                                              site_reference_of(p))
         self.wait_s = float(p.get("wait_for_previous_s", 10.0))
         self.pending: dict[int, tuple[int, float]] = {}   # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
@@ -81,7 +88,8 @@ class PrealignmentNode(TlsNode):
             self.pub_status(M.diagnostic_array(stamp, [status_record(
                 scan_id(index), "pending", f"prior from {', '.join(prior.sources) or 'no sensor'}", "prealignment",
                 stamp, {"notes": note, "sigma_xyz_m": " ".join(f"{x:.4f}" for x in sd[:3]),
-                        "sigma_rpy_deg": " ".join(f"{np.degrees(x):.4f}" for x in sd[3:])})]))
+                        "sigma_rpy_deg": " ".join(f"{np.degrees(x):.4f}" for x in sd[3:]),
+                        **prior_values(prior)})]))
             self.get_logger().info(f"{scan_id(index)}: prior published ({note})")
 
 
