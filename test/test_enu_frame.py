@@ -82,3 +82,24 @@ def test_prior_values_round_trip():
     assert np.allclose(back.gnss_cov, pr.gnss_cov, rtol=1e-8)
     old = prior_from_values(np.eye(4), np.eye(6), {"notes": "x"})          # a record without the values
     assert old.frame == "first_scan" and old.gnss_enu is None
+
+
+def test_without_compass_the_gnss_fixes_give_the_heading(tmp_path):
+    """No magnetometer: the first prior's heading is unknown (its heading observation has sigma 180 deg);
+    from the second GNSS setup on the fixes hold the heading and the prior heading is not used."""
+    camp = simulate_campaign("courtyard", seed=3, points_per_scan=80_000, sensor_config={"mag": False})
+    camp.scans, camp.setups, camp.truth = camp.scans[:4], camp.setups[:4], camp.truth[:4]
+    p = load_params("config/urban_outdoor.yaml")
+    p["site"] = asdict(camp.site)
+    p["prealignment"] = {"project_frame": "enu"}
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": p}}))
+    write_campaign_bag(camp, tmp_path / "c.mcap")
+    s = process_bag(tmp_path / "c.mcap", tmp_path / "out", params_file=tmp_path / "p.yaml", progress=False)
+    assert s["registered"] == 4
+    poses = json.loads((tmp_path / "out" / "poses.json").read_text())
+    datum = json.loads((tmp_path / "out" / "registrations.json").read_text())["network"]["datum"]
+    assert "not used" in datum["heading"] and "180.00 deg" in datum["heading"]
+    for sc, st in zip(poses["scans"], camp.setups):
+        e = delta(st.T_world_scanner, np.array(sc["T_project_scan"]))
+        sig = np.sqrt(np.diag(np.array(sc["covariance"])))
+        assert np.linalg.norm(e[:3]) < 0.04 and np.all(np.abs(e) <= 4.0 * sig + 1e-6), (sc["id"], e, sig)
