@@ -16,7 +16,7 @@ yaw of setup 0 (levelled). Rows marked "ENU frame" run the filter with ``project
 project frame is the local ENU frame of the SiteReference, which is the simulator's world frame
 (``sim/sensors.py`` converts world positions with ``geodesy.enu_to_llh`` about the SiteReference), so
 the truth is ``T_enu_scanner_i = T_world_scanner_i``; there the first scan (prior = its GNSS position and
-compass heading) is counted too, in the column "1st scan pos err". Prints a markdown table for
+compass heading) is reported in its own column "1st scan". Prints a markdown table for
 docs/BENCHMARKS.md.
 """
 from __future__ import annotations
@@ -142,10 +142,12 @@ def evaluate(n_setups: int, n_campaigns: int, seed0: int = 7):
 
 def table(results) -> str:
     lines = ["| sensors | setups | determined | mean NEES/dof | pos err RMS / max (m) | yaw err RMS / max (deg) "
-             "| roll/pitch err max (deg) | sigma pos / yaw (median) | 1st scan pos err max (m) | time (s) |",
+             "| roll/pitch err max (deg) | sigma pos / yaw (median) | 1st scan: pos err max (m) / NEES | time (s) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     labels = np.array(["x", "y", "z", "rx", "ry", "rz"])
-    for name, (rows, secs) in results.items():
+    for name, (all_rows, secs) in results.items():
+        firsts = [r for r in all_rows if r["index"] == 0]
+        rows = [r for r in all_rows if r["index"] > 0]
         nees = np.array([r["nees"] for r in rows])
         dets = np.array([r["det"] for r in rows])
         det_str = ",".join(labels[dets.all(axis=0)]) or "-"
@@ -156,8 +158,8 @@ def table(results) -> str:
         te = np.array([r["tilt_err_deg"] for r in rows])
         sp = np.median([np.linalg.norm(r["sigma"][:3]) for r in rows])
         sy = np.median([r["sigma"][5] for r in rows]) / DEG
-        firsts = [r["pos_err_m"] for r in rows if r["index"] == 0]
-        fe = f"{max(firsts):.3f}" if firsts else "-"
+        fe = (f"{max(r['pos_err_m'] for r in firsts):.3f} / {np.nanmean([r['nees'] for r in firsts]):.2f}"
+              if firsts else "-")
         lines.append(f"| {name} | {len(rows)} | {det_str} | {np.nanmean(nees):.2f} | "
                      f"{np.sqrt(np.mean(pe ** 2)):.3f} / {pe.max():.3f} | {np.sqrt(np.mean(ye ** 2)):.3f} / {ye.max():.3f} "
                      f"| {te.max():.4f} | {sp:.3f} / {sy:.3f} | {fe} | {secs:.1f} |")
@@ -175,8 +177,9 @@ def main(argv=None) -> int:
           f"per configuration (15 s carries, 40 s scans; indoor campaigns have steel at every 7th setup).\n")
     print(table(res))
     print("\nNEES over the determined components (column 'determined'); position error = 3D norm; errors are the "
-          "parent-frame perturbation of transforms.delta. ENU-frame rows include the first scan (its prior = GNSS "
-          "position + compass heading), the others start at the second scan.")
+          "parent-frame perturbation of transforms.delta. All columns but '1st scan' are over the second and later "
+          "scans; '1st scan' (ENU frame only: its prior = GNSS position + compass heading) gives the first scans' "
+          "largest position error and their mean NEES/dof.")
     return 0
 
 
