@@ -22,7 +22,7 @@ import yaml
 
 from .voxels import PRESETS
 
-SECTIONS = ("filters", "icp", "prealignment", "adjustment", "network", "site")
+SECTIONS = ("filters", "targets", "icp", "prealignment", "adjustment", "network", "control_points", "site")
 
 
 class ConfigError(ValueError):

@@ -1,7 +1,8 @@
 """block_adjuster node: the periodic block adjustment of the whole network.
 
 Subscribes /tls/prealignment (scans and their inclinometer roll/pitch), /tls/registrations (accepted
-pairwise registrations), /tls/scans (reduced clouds, for the map) and /tls/network/status (the other
+pairwise registrations), /tls/scans (reduced clouds, for the map), /tls/targets (the targets of each
+scan, for the control-point check when ``control_points.file`` is set) and /tls/network/status (the other
 stages' verdicts: failed scans, ICP reasons; and the prealignment's record of each prior with its project
 frame and averaged GNSS fix, ``core.pipeline.prior_values``: in the ENU project frame the fixes enter the
 adjustment, and the datum waits for the first scan's record). After new registrations (checked every
@@ -18,10 +19,10 @@ import numpy as np
 from ..core.config import voxel_size_of
 from ..core.pipeline import Session, prior_from_values
 from ..io import messages as M
-from ..io import reduced
+from ..io import reduced, target_cloud
 from ..io.report import write_report
 from ..io.results import write_json
-from .common import TlsNode, params_dict, qos_events, qos_latched, run
+from .common import SCAN_POSES_KEPT, TlsNode, params_dict, qos_events, qos_latched, run
 
 
 class BlockAdjusterNode(TlsNode):
@@ -42,11 +43,15 @@ class BlockAdjusterNode(TlsNode):
         self.unregistered: set[int] = set()
         self.dirty = False
         self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map", "markers")}
-        self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_events(1000))
-        self.pub["status"] = self.raw_publisher("status")
+        # a display (or any node) that joins a running graph gets the network at once, not at the next
+        # adjustment: the last batch of scan poses and the last snapshot of statuses are kept (latched).
+        # The adjuster publishes only snapshots on /tls/network/status, so depth 1 keeps the whole of it
+        self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_latched(SCAN_POSES_KEPT))
+        self.pub["status"] = self.raw_publisher("status", qos=qos_latched(1))
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("registrations", self.on_registration)
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
+        self.raw_subscription("targets", self.on_targets, qos=qos_events(100))
         self.raw_subscription("status", self.on_status, qos=qos_events(1000))
         self.create_timer(float(p.get("adjust_period_s", 0.5)), self.tick)
 
@@ -61,6 +66,12 @@ class BlockAdjusterNode(TlsNode):
     def on_scan(self, m):
         index = int(m.header.frame_id.split("_")[-1])
         self.session.centroids[index] = reduced.from_msg(m, self.voxel_size).centroids
+
+    def on_targets(self, m):
+        if self.session.control is None:
+            return
+        self.session.add_targets(int(m.header.frame_id.split("_")[-1]), target_cloud.from_msg(m))
+        self.dirty = True
 
     def on_registration(self, m):
         _, frame, child, T, C = M.read_odometry(m)
@@ -143,6 +154,7 @@ class BlockAdjusterNode(TlsNode):
                     s.status == "failed" for s in self.session.network.scans.values()):
                 return
             self.session.state = self.session.network.adjust()
+            self.session.check_control_points()
             self.publish()
         except Exception as e:
             self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")
