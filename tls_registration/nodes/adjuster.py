@@ -5,7 +5,8 @@ pairwise registrations), /tls/scans (reduced clouds, for the map), /tls/targets 
 scan, for the control-point check when ``control_points.file`` is set) and /tls/network/status (the other
 stages' verdicts: failed scans, ICP reasons; and the prealignment's record of each prior with its project
 frame and averaged GNSS fix, ``core.pipeline.prior_values``: in the ENU project frame the fixes enter the
-adjustment, and the datum waits for the first scan's record). After new registrations (checked every
+adjustment; with ``prealignment.project_frame`` enu or auto in the shared params the datum waits for the
+first scan's record, with the default first_scan it does not). After new registrations (checked every
 ``adjust_period_s``) it adjusts and publishes /tls/scan_poses, /tls/poses, /tls/map,
 /tls/network/markers and /tls/network/status, and, if ``output_dir`` is set, writes poses.json,
 registrations.json and report.html there.
@@ -40,6 +41,8 @@ class BlockAdjusterNode(TlsNode):
         self.inclination_added: set[int] = set()
         self.prior_values: dict[int, dict] = {}   # index -> the prealignment's status values of its prior
         self.gnss_added: set[int] = set()
+        # the frame is decided by the prealignment node; wait for its record only when it may be ENU
+        self.frame_may_be_enu = str((p.get("prealignment") or {}).get("project_frame", "first_scan")) != "first_scan"
         self.unregistered: set[int] = set()
         self.dirty = False
         self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map", "markers")}
@@ -104,10 +107,10 @@ class BlockAdjusterNode(TlsNode):
     def _enter(self):
         net = self.session.network
         if self.datum_pending is not None and self.datum_pending in self.priors and net.datum_scan is None \
-                and self.datum_pending in self.prior_values:
+                and (self.datum_pending in self.prior_values or not self.frame_may_be_enu):
             i = self.datum_pending
             _, T, C = self.priors[i]
-            self.session.add_outcome(_Datum(i, T), self.priors[i][0], prior_from_values(T, C, self.prior_values[i]))
+            self.session.add_outcome(_Datum(i, T), self.priors[i][0], prior_from_values(T, C, self.prior_values.get(i)))
             self.inclination_added.add(i)
             self.gnss_added.add(i)
         if net.datum_scan is None:
