@@ -307,3 +307,32 @@ def test_project_frame_auto_and_errors():
         Prealigner({"project_frame": "enu"}, None)
     with pytest.raises(ValueError, match="project_frame"):
         PrealignmentConfig.from_dict({"project_frame": "utm"})
+
+
+def test_registered_pose_given_again_counts_once_and_replays_from_it():
+    """The block adjustment hands the same poses again after every solve: the next prior must not
+    change (the pose measurement is applied once), and only scans after a changed one are re-processed."""
+    setups = make_setups(5, np.random.default_rng(71))
+    log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(8))
+    truth = truth_project(setups)
+    C = np.diag([1e-4] * 3 + [1e-6] * 3)          # a loose pose: a second measurement would show
+    once, again = Prealigner(None, SITE), Prealigner(None, SITE)
+    for pa in (once, again):
+        pa.add_log(log)
+    for i in range(4):
+        for pa in (once, again):
+            pa.prior_for_scan(i, setups[i].t_start_ns, setups[i].t_end_ns)
+        once.set_registered_pose(i, truth[i], C)
+        for k in range(i + 1):                      # every pose again, as after each adjustment
+            again.set_registered_pose(k, truth[k], C)
+    a = once.prior_for_scan(4, setups[4].t_start_ns, setups[4].t_end_ns)
+    b = again.prior_for_scan(4, setups[4].t_start_ns, setups[4].t_end_ns)
+    assert np.allclose(a.T_project_scan, b.T_project_scan, atol=1e-9)
+    assert np.allclose(a.covariance, b.covariance, rtol=1e-6, atol=1e-15)
+    # a changed pose of scan 3 re-processes scans 3 and 4 only
+    calls = []
+    orig = once._process
+    once._process = lambda rec, notes: (calls.append(rec.index), orig(rec, notes))
+    once.set_registered_pose(3, truth[3], C * 0.5)
+    once.prior_for_scan(4, setups[4].t_start_ns, setups[4].t_end_ns)
+    assert calls == [3, 4]

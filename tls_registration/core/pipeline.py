@@ -145,6 +145,33 @@ class SensorFeed:
         return self.prealigner.prior_for_scan(index, stamp_ns, self.stillness.still_end(stamp_ns))
 
 
+class PoseUpdates:
+    """Which adjusted poses to pass on to the prealignment filter and the registration stage.
+
+    The block adjustment re-solves the whole network after every scan (and /tls/scan_poses carries
+    every pose), but a new scan moves only its neighbourhood (all of it only when a loop closes).
+    Passing every pose on each time re-anchored every scan and re-processed the filter from the first
+    scan: a per-scan cost growing with the campaign. A pose is passed on when it is new or moved by
+    more than ``tol_m`` / ``tol_rad`` since it was last passed on (defaults: 0.1 mm, 5 urad = 0.15 mm
+    at 30 m, far below the prior's and the ICP's uncertainty)."""
+
+    def __init__(self, tol_m: float = 1e-4, tol_rad: float = 5e-6):
+        self.tol_m, self.tol_rad = float(tol_m), float(tol_rad)
+        self.last: dict[int, np.ndarray] = {}
+
+    def changed(self, index: int, T: np.ndarray) -> bool:
+        """True (and remembered) if ``T`` is new for this scan or moved beyond the tolerance."""
+        T = np.asarray(T, float)
+        old = self.last.get(index)
+        if old is not None:
+            dR = old[:3, :3].T @ T[:3, :3]
+            ang = float(np.arccos(np.clip(0.5 * (np.trace(dR) - 1.0), -1.0, 1.0)))
+            if np.linalg.norm(T[:3, 3] - old[:3, 3]) <= self.tol_m and ang <= self.tol_rad:
+                return False
+        self.last[index] = T.copy()
+        return True
+
+
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
 
@@ -170,6 +197,7 @@ class Session:
         self.sensors = SensorFeed(self.prealigner)
         self.control = ControlPointCheck.from_params(self.params)   # None without control_points.file
         self.control_report: dict | None = None
+        self.pose_updates = PoseUpdates()
 
     # ------------------------------------------------------------ sensors
     def on_sensor(self, kind: str, msg) -> None:
@@ -234,7 +262,8 @@ class Session:
         self.state = self.network.adjust()
         timing.adjust_s = time.perf_counter() - t0
         for s in self.state.scans:
-            if s.T is not None and s.status in ("registered", "flagged"):
+            # only the poses this adjustment moved go back to the stages (O(changed), not O(scans))
+            if s.T is not None and s.status in ("registered", "flagged") and self.pose_updates.changed(s.index, s.T):
                 if s.index in self.registration.voxels:
                     self.registration.anchor(s.index, s.T)
                 self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None else np.zeros((6, 6)))

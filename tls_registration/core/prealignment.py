@@ -75,6 +75,7 @@ IP, IV, ITH, IBG, IBA, ISF, IPSI, IO, IHB = (slice(0, 3), slice(3, 6), slice(6, 
                                               slice(12, 15), slice(15, 18), 18, slice(19, 22), 22)
 N_STATES = 23
 PROJECT_FRAMES = ("first_scan", "enu", "auto")
+_KEEP_REGISTERED = 10
 POSE_IDX = np.r_[0:3, 6:9]
 
 
@@ -426,7 +427,9 @@ class Prealigner:
         rec = self._record(index)
         rec.registered = (T, C)
         if rec.state is not None:
-            self._pose_measurement(rec.state, T, C)
+            # re-processed from its predecessor with this pose: a measurement on the posterior would
+            # count a pose given again (after every adjustment) twice, and the scan's last one too
+            rec.state = None
             self._invalidate_after(rec)
             self._trim()
 
@@ -471,8 +474,11 @@ class Prealigner:
                 r.state = None
 
     def _trim(self) -> None:
-        reg = [r.end_ns for r in self._scans.values() if (r.registered or r.manual) and r.state is not None]
-        keep_from = max(reg) if reg else None
+        # samples are kept for the _KEEP_REGISTERED latest registered scans (from the end of the one
+        # before them): a pose the block adjustment moves there re-processes the scans from it with
+        # their own sensor data
+        reg = sorted(r.end_ns for r in self._scans.values() if (r.registered or r.manual) and r.state is not None)
+        keep_from = reg[-_KEEP_REGISTERED - 1] if len(reg) > _KEEP_REGISTERED else None
         last = max((r.end_ns for r in self._scans.values()), default=None)
         if last is not None:
             lim = last - int(self.cfg.max_buffer_s * 1e9)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.config import voxel_size_of
+from ..core.pipeline import PoseUpdates
 from ..core.registration import RegistrationStage, pair_record
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
@@ -28,6 +29,7 @@ class IcpRegistrationNode(TlsNode):
         self.clouds: dict[int, object] = {}
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.done: set[int] = set()
+        self.pose_updates = PoseUpdates()
         self.pub_reg = self.raw_publisher("registrations")
         self.pub_status = self.raw_publisher("status")
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
@@ -49,7 +51,7 @@ class IcpRegistrationNode(TlsNode):
     def on_pose(self, m):
         _, _, child, T, _ = M.read_odometry(m)
         index = int(child.split("_")[-1])
-        if index in self.stage.voxels:
+        if index in self.stage.voxels and self.pose_updates.changed(index, T):   # moved poses only
             self.stage.anchor(index, T)
 
     def step(self):

@@ -21,7 +21,7 @@ import numpy as np
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
 from ..core.config import site_reference_of
-from ..core.pipeline import SensorFeed, prior_values
+from ..core.pipeline import PoseUpdates, SensorFeed, prior_values
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -37,6 +37,7 @@ class PrealignmentNode(TlsNode):
         self.seen: list[int] = []
         self.registered: set[int] = set()
         self.done: set[int] = set()
+        self.pose_updates = PoseUpdates()
         self.sensors = SensorFeed(self.filter)
         self.pub = self.raw_publisher("prealignment")
         self.pub_status = self.raw_publisher("status")
@@ -56,7 +57,8 @@ class PrealignmentNode(TlsNode):
     def on_pose(self, m):
         _, _, child, T, C = M.read_odometry(m)
         index = int(child.split("_")[-1])
-        self.filter.set_registered_pose(index, T, C)
+        if self.pose_updates.changed(index, T):       # every adjustment republishes all poses
+            self.filter.set_registered_pose(index, T, C)
         self.registered.add(index)
         self.flush()
 
