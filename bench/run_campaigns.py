@@ -23,6 +23,7 @@ CONFIG = REPO / "config"
 #: name, scene, seed, points per scan, params preset
 CAMPAIGNS = [
     ("two_rooms", "two_rooms", 7, 100_000, "small_interior"),
+    ("two_rooms_1M", "two_rooms", 7, 1_000_000, "small_interior"),   # latency of 1 M-point scans (issue 5)
     ("small_interior", "small_interior", 3, 100_000, "small_interior"),
     ("large_hall", "large_hall", 3, 300_000, "large_interior"),
     ("corridor", "corridor", 3, 200_000, "small_interior"),

@@ -23,7 +23,7 @@ from ..io import messages as M
 from ..io import reduced, target_cloud
 from ..io.report import write_report
 from ..io.results import write_json
-from .common import SCAN_POSES_KEPT, TlsNode, params_dict, qos_events, qos_latched, run
+from .common import SCAN_POSES_KEPT, TARGETS_KEPT, TlsNode, params_dict, qos_events, qos_latched, run
 
 
 class BlockAdjusterNode(TlsNode):
@@ -54,7 +54,7 @@ class BlockAdjusterNode(TlsNode):
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("registrations", self.on_registration)
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
-        self.raw_subscription("targets", self.on_targets, qos=qos_events(100))
+        self.raw_subscription("targets", self.on_targets, qos=qos_latched(TARGETS_KEPT))
         self.raw_subscription("status", self.on_status, qos=qos_events(1000))
         self.create_timer(float(p.get("adjust_period_s", 0.5)), self.tick)
 

@@ -63,6 +63,8 @@ def qos_sensor(depth: int = 2000) -> QoSProfile:
 
 #: how many /tls/scan_poses messages the adjuster keeps for late joiners (one batch = one per scan)
 SCAN_POSES_KEPT = 5000
+#: how many /tls/targets messages (one per scan) the ingest node keeps for late joiners
+TARGETS_KEPT = 1000
 
 
 def qos_latched(depth: int = 1) -> QoSProfile:

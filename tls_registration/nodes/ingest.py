@@ -25,7 +25,7 @@ from ..core.ingest import ScanIngest
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
 from ..io import reduced, target_cloud
-from .common import TlsNode, params_dict, qos_events, run
+from .common import TARGETS_KEPT, TlsNode, params_dict, qos_events, qos_latched, run
 
 
 class ScanIngestNode(TlsNode):
@@ -34,7 +34,9 @@ class ScanIngestNode(TlsNode):
         self.ingest = ScanIngest(params_dict(self))
         self.next_index = 0
         self.pub_scans = self.raw_publisher("scans", qos=qos_events(10))
-        self.pub_targets = self.raw_publisher("targets", qos=qos_events(100))
+        # latched: a block adjuster that matches this publisher late (discovery, a restart) still gets
+        # the targets of the scans so far (one small message per scan)
+        self.pub_targets = self.raw_publisher("targets", qos=qos_latched(TARGETS_KEPT))
         self.pub_status = self.raw_publisher("status")
         self.chunks = ChunkAssembler(timeout_s=float(self.param("chunk_timeout_s", 10.0)),
                                      max_points=self.ingest.max_points)
