@@ -16,7 +16,7 @@ import numpy as np
 from .transforms import apply
 from .voxels import pack_keys, reduce, unpack_keys, voxel_indices
 
-__all__ = ["scan_keys", "dilate_keys", "candidate_neighbours"]
+__all__ = ["scan_keys", "dilation_cells", "dilate_keys", "candidate_neighbours"]
 
 
 def scan_keys(points: np.ndarray, T_project_scan: np.ndarray, voxel_size: float = 0.5,
@@ -39,15 +39,27 @@ def scan_keys(points: np.ndarray, T_project_scan: np.ndarray, voxel_size: float 
     q = apply(np.asarray(T_project_scan, float), pts)
     keys = np.unique(pack_keys(voxel_indices(q, voxel_size)))
     if prior_cov is not None:
-        C = np.asarray(prior_cov, float)
-        s_t = float(np.sqrt(max(np.linalg.eigvalsh(C[:3, :3]).max(), 0.0)))
-        s_r = float(np.sqrt(max(np.linalg.eigvalsh(C[3:, 3:]).max(), 0.0)))
-        r90 = float(np.percentile(np.linalg.norm(pts, axis=1), 90))
-        sigma = s_t + s_r * r90
-        if sigma > 0.5 * voxel_size:
-            n = int(min(max_dilation, np.ceil(2.0 * sigma / voxel_size)))
+        n = dilation_cells(pts, prior_cov, voxel_size, max_dilation)
+        if n > 0:
             keys = dilate_keys(keys, n)
     return keys
+
+
+def dilation_cells(points: np.ndarray, prior_cov: np.ndarray, voxel_size: float = 0.5, max_dilation: int = 3) -> int:
+    """Cells by which :func:`scan_keys` dilates a scan's keys for its prior's uncertainty: 0 when the
+    largest position sigma (incl. rotation sigma x the 90th percentile range) is below half a voxel,
+    else ceil(2 sigma / voxel_size), at most ``max_dilation``."""
+    pts = np.asarray(points, float)
+    if len(pts) == 0:
+        return 0
+    C = np.asarray(prior_cov, float)
+    s_t = float(np.sqrt(max(np.linalg.eigvalsh(C[:3, :3]).max(), 0.0)))
+    s_r = float(np.sqrt(max(np.linalg.eigvalsh(C[3:, 3:]).max(), 0.0)))
+    r90 = float(np.percentile(np.linalg.norm(pts, axis=1), 90))
+    sigma = s_t + s_r * r90
+    if sigma > 0.5 * voxel_size:
+        return int(min(max_dilation, np.ceil(2.0 * sigma / voxel_size)))
+    return 0
 
 
 def dilate_keys(keys: np.ndarray, n: int) -> np.ndarray:
@@ -63,8 +75,21 @@ def dilate_keys(keys: np.ndarray, n: int) -> np.ndarray:
     return out
 
 
+def _near(keys: np.ndarray, ref_sorted: np.ndarray, n: int) -> np.ndarray:
+    """Mask of ``keys`` with a key of ``ref_sorted`` (sorted, unique) within n cells (Chebyshev)."""
+    idx = unpack_keys(keys)
+    hit = np.zeros(len(keys), bool)
+    r = np.arange(-n, n + 1)
+    for o in np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3):
+        q = pack_keys(idx + o)
+        j = np.minimum(np.searchsorted(ref_sorted, q), len(ref_sorted) - 1)
+        hit |= ref_sorted[j] == q
+    return hit
+
+
 def candidate_neighbours(new_keys: Iterable[int] | np.ndarray, registered: Mapping[int, np.ndarray],
-                         k: int = 5, min_count: int = 1) -> list[tuple[int, int, float]]:
+                         k: int = 5, min_count: int = 1, base_keys: np.ndarray | None = None,
+                         dilation: int = 0) -> list[tuple[int, int, float]]:
     """Rank registered scans by shared coarse voxels with the new scan.
 
     new_keys: voxel keys of the new scan in the project frame (from :func:`scan_keys` with its prior).
@@ -72,15 +97,29 @@ def candidate_neighbours(new_keys: Iterable[int] | np.ndarray, registered: Mappi
     Returns up to ``k`` tuples ``(index, overlap_count, overlap_fraction)``, most shared first;
     overlap_fraction = shared / number of the new scan's keys.  Scans with fewer than ``min_count``
     shared voxels are left out.
+
+    base_keys, dilation: ``new_keys`` is ``base_keys`` (the new scan's keys at its prior, undilated)
+    dilated by ``dilation`` cells for the prior's uncertainty.  Then the count and fraction are those
+    of the *undilated* voxels that lie within ``dilation`` cells of the registered scan: dividing by
+    the dilated set (each voxel grown to up to 7^3 cells) would make a well-overlapping scan with a
+    0.5 m prior look like a 2 % neighbour and drop it below any minimum fraction.
     """
     nk = np.unique(np.fromiter(new_keys, dtype=np.int64) if not isinstance(new_keys, np.ndarray)
                    else new_keys.astype(np.int64))
     if len(nk) == 0:
         return []
+    base = None if base_keys is None or dilation <= 0 else np.unique(np.asarray(base_keys, np.int64))
     out = []
     for idx, keys in registered.items():
         rk = np.asarray(list(keys) if isinstance(keys, (set, frozenset)) else keys, dtype=np.int64)
-        c = int(np.intersect1d(nk, rk, assume_unique=False).size)
+        common = np.intersect1d(nk, rk, assume_unique=False)
+        c = int(common.size)
+        if base is not None and c > 0:
+            # the registered voxels within reach, grown back by the dilation: which base voxels they reach
+            c = int(_near(base, common, dilation).sum())
+            if c >= min_count:
+                out.append((idx, c, c / len(base)))
+            continue
         if c >= min_count:
             out.append((idx, c, c / len(nk)))
     out.sort(key=lambda x: (-x[1], x[0]))

@@ -152,10 +152,13 @@ class RegistrationStage:
             out.reason = "datum: defines the project frame (levelled first scan)"
             self.set_pose(index, out.T_project_scan)
             return out
-        keys = overlap.scan_keys(fine.centroids, T_prior, self.overlap_voxel, prior_cov=_finite_cov(prior_cov),
-                                 presample=0)
+        keys0 = overlap.scan_keys(fine.centroids, T_prior, self.overlap_voxel, presample=0)
+        n_dil = overlap.dilation_cells(fine.centroids, _finite_cov(prior_cov), self.overlap_voxel)
+        keys = overlap.dilate_keys(keys0, n_dil)
+        # the shared fraction is that of the new scan's own voxels within the prior's reach of a
+        # registered scan (not of the dilated set, which is up to 343 x larger)
         ranked = overlap.candidate_neighbours(keys, {i: r.keys_project for i, r in self.refs.items()},
-                                              k=len(self.refs))
+                                              k=len(self.refs), base_keys=keys0, dilation=n_dil)
         out.candidates = [(i, frac) for i, _, frac in ranked]
         chosen = [i for i, _, frac in ranked if frac >= self.min_shared][: self.max_attempts]
         undetermined = self.global_search and _prior_undetermined(prior_cov)
