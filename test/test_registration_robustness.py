@@ -37,3 +37,64 @@ def test_candidate_fraction_not_diluted_by_the_prior_dilation():
     assert fixed > 0.95, fixed       # every voxel of the scan is within the prior's reach
     # without dilation the fraction is unchanged
     assert candidate_neighbours(k0, reg, base_keys=k0, dilation=0)[0][2] == candidate_neighbours(k0, reg)[0][2]
+
+
+def test_restart_from_offset_starts_when_the_prior_run_is_rejected(monkeypatch):
+    """The ICP from a prior 0.5 m off along a weakly determined axis (two doorways in line) converged
+    where the start put it and was rejected (free space); the stage now restarts from starts 2 prior
+    sigmas off, keeps the prior as the prior of every run (``T_prior``), and returns the first
+    accepted restart with a note; with ``network.prior_restarts: 0`` it behaves as before."""
+    from tls_registration.core import icp
+    from tls_registration.core.registration import RegistrationStage
+    from tls_registration.core.voxels import reduce
+
+    calls = []
+
+    def fake(fine, model, T_init, cfg, prior_cov=None, T_prior=None):
+        calls.append((np.array(T_init), None if T_prior is None else np.array(T_prior)))
+        ok = T_prior is not None and T_init[0, 3] < T_prior[0, 3] - 0.3    # only a start 0.5 m back in x
+        return icp.RegistrationResult(np.eye(4), np.eye(6) * 1e-6, ok, "accepted" if ok else "rejected",
+                                      [] if ok else ["free-space conflict: 10%"])
+
+    monkeypatch.setattr(icp, "register_voxels", fake)
+    rng = np.random.default_rng(1)
+    pts = rng.uniform(-3, 3, (5000, 3))
+    for restarts, expect in ((6, True), (0, False)):
+        calls.clear()
+        st = RegistrationStage({"network": {"global_search": False, "prior_restarts": restarts}}, voxel_size=0.05)
+        st.add_scan(0, reduce(pts, 0.05))
+        st.register(0, np.eye(4), np.eye(6) * 1e-6)
+        st.add_scan(1, reduce(pts, 0.05))
+        T_prior = tf.make_T(np.eye(3), [0.5, 0.0, 0.0])
+        cov = np.diag([0.25 ** 2, 0.2 ** 2, 0.05 ** 2] + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
+        out = st.register(1, T_prior, cov)
+        assert bool(out.accepted) is expect
+        assert calls[0][1] is None                                  # first run: the prior itself
+        if expect:
+            assert all(np.allclose(tp, T_prior) for _, tp in calls[1:])  # restarts keep the prior
+            assert np.isclose(calls[-1][0][0, 3], 0.0)                   # 2 sigma = 0.5 m back along x
+            assert "from restart" in out.accepted[0].result.reasons[0]
+        else:
+            assert len(calls) == 1
+
+
+def test_icp_prior_mean_separate_from_start():
+    """register_voxels(T_prior=...): started 0.3 m off, the prior test is against the prior's mean (here
+    the truth), not against the start."""
+    from test_icp import perturb, pose, room_scene, scan
+    from tls_registration.core import icp
+    from tls_registration.core.voxels import reduce
+    sc = room_scene("a")
+    Ta, Tb = pose(2.0, 2.0, 1.5, 10.0), pose(4.0, 2.8, 1.4, 75.0)
+    A, B = scan(sc, Ta, 40_000, seed=1), scan(sc, Tb, 40_000, seed=2)
+    T_true = tf.inv(Ta) @ Tb
+    cfg = icp.ICPConfig()
+    ref = icp.ReferenceModel.build(A, config=cfg)
+    vb = reduce(B, cfg.voxel_size, viewpoint=np.zeros(3))
+    cov = np.diag([0.01 ** 2] * 3 + [np.radians(0.2) ** 2] * 3)
+    T0 = perturb(T_true, 0.3, 2.0)
+    r_start = icp.register_voxels(vb, ref, T0, cfg, prior_cov=cov)
+    r_prior = icp.register_voxels(vb, ref, T0, cfg, prior_cov=cov, T_prior=T_true)
+    assert not r_start.accepted and any("disagrees with the prior" in r for r in r_start.reasons)
+    assert r_prior.accepted and r_prior.prior_chi2 < 22.0
+    assert np.linalg.norm(tf.delta(T_true, r_prior.T)[:3]) < 0.002

@@ -725,8 +725,12 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
 
 
 def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
-                    config: ICPConfig | None = None, prior_cov: np.ndarray | None = None) -> RegistrationResult:
-    """:func:`register` for a source already reduced at the target's voxel size (``/tls/scans``)."""
+                    config: ICPConfig | None = None, prior_cov: np.ndarray | None = None,
+                    T_prior: np.ndarray | None = None) -> RegistrationResult:
+    """:func:`register` for a source already reduced at the target's voxel size (``/tls/scans``).
+
+    T_prior: the prior's mean when the start ``T_init`` is not the prior itself (a restart from an
+    offset start): the prior observation and the prior test use ``T_prior`` (default ``T_init``)."""
     import time
     t0 = time.perf_counter()
     cfg = config or ICPConfig()
@@ -748,8 +752,9 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                                   [f"too few planar voxels: {n_samples} source samples, "
                                    f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
                                   n_samples=n_samples, time_s=time.perf_counter() - t0)
+    T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
     Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
-    prior = None if Pinv is None else (T_init, Pinv)
+    prior = None if Pinv is None else (T_pr, Pinv)
     T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
 
     # final correspondences and statistics
@@ -838,7 +843,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                     f"return; limit {cfg.max_freespace_fraction:.0%})")
     chi2 = None
     if prior_cov is not None:
-        d = delta(T, T_init)
+        d = delta(T, T_pr)
         Sig = np.asarray(prior_cov, float) + C_data
         try:
             chi2 = float(d @ np.linalg.solve(Sig, d))
@@ -848,7 +853,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
             (reasons_rej if cfg.prior_reject else reasons_flag).append(
                 f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f} (6 dof, p=0.999); "
                 f"moved {np.linalg.norm(d[:3]) * 1e3:.0f} mm and {np.degrees(np.linalg.norm(d[3:])):.2f} deg "
-                f"from the start")
+                f"from the prior")
     jumps: list[dict] = []
     if cfg.perturb_check and not reasons_rej:
         Cinv_ok = C + np.diag(np.r_[np.full(3, (0.1 * cfg.noise_m) ** 2), np.full(3, 1e-10)])

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import icp, overlap
 from .scan import status_record
-from .transforms import inv
+from .transforms import boxplus, inv
 from .voxels import VoxelCloud
 
 
@@ -106,6 +106,9 @@ class RegistrationStage:
         # global fallback (core/global_search.py): no pair accepted from the prior, or the prior is
         # undetermined in x, y or yaw -> a levelled search without a start against 1-2 neighbours
         self.global_search = bool(net.get("global_search", True))
+        # restarts from offset starts when the ICP from the prior is rejected (see _from_prior)
+        self.restarts = int(net.get("prior_restarts", 6))
+        self.restart_sigmas = float(net.get("prior_restart_sigmas", 2.0))
         self.global_neighbours = int(net.get("global_neighbours", 2))
         self.global_params = dict(net.get("global_search_params", {}) or {})
         self.refs: dict[int, _Ref] = {}
@@ -185,7 +188,7 @@ class RegistrationStage:
                 T_a = self.poses[a]
                 T_init = inv(T_a) @ T_prior
                 cov_rel = rotate_cov(prior_cov, T_a[:3, :3].T)
-                res = icp.register_voxels(fine, self.refs[a].model, T_init, cfg, prior_cov=cov_rel)
+                res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
                 out.pairs.append(PairwiseRegistration(a, index, res))
             if not out.accepted:
                 self._global_fallback(index, ranked, T_prior, out)
@@ -202,6 +205,39 @@ class RegistrationStage:
             out.reason = "no registration accepted: " + _pairs_text(out.pairs)
             self._island(index, T_prior)
         return out
+
+    def _from_prior(self, fine: VoxelCloud, model: icp.ReferenceModel, T_init: np.ndarray, cfg: icp.ICPConfig,
+                    cov: np.ndarray) -> icp.RegistrationResult:
+        """The ICP from the prior; if rejected, restarts from starts offset by +-``restart_sigmas`` prior
+        sigmas along the prior's two largest position axes and about its largest rotation axis (the
+        prior itself stays the prior of every run: its observation and its chi-square test).
+
+        A start 0.5 m off along a weakly determined direction (two doorways in line: only door jambs
+        face the axis) leaves too few matched planes facing that axis for the solver to move along
+        it, and the run converges where the start put it - rejected by the free-space test.  From a
+        start on the other side of the truth it converges.  The first accepted restart is returned
+        (its reasons say so), else the first run's rejection."""
+        res = icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov)
+        if res.accepted or self.restarts <= 0:
+            return res
+        C = np.where(np.isfinite(cov), cov, 0.0)
+        et, vt = np.linalg.eigh(C[:3, :3])
+        er, vr = np.linalg.eigh(C[3:, 3:])
+        offs = []
+        for i in (2, 1):
+            offs += [np.r_[sgn * self.restart_sigmas * np.sqrt(max(et[i], 0.0)) * vt[:, i], np.zeros(3)] for sgn in (1, -1)]
+        offs += [np.r_[np.zeros(3), sgn * self.restart_sigmas * np.sqrt(max(er[2], 0.0)) * vr[:, 2]] for sgn in (1, -1)]
+        for k, d in enumerate(offs[: self.restarts]):
+            if np.linalg.norm(d[:3]) < 2 * cfg.voxel_size and np.linalg.norm(d[3:]) < np.radians(0.2):
+                continue
+            r2 = icp.register_voxels(fine, model, boxplus(T_init, d), cfg, prior_cov=cov, T_prior=T_init)
+            if r2.accepted:
+                r2.reasons = [f"from restart {k + 1} (start {np.linalg.norm(d[:3]) * 1e3:.0f} mm / "
+                              f"{np.degrees(np.linalg.norm(d[3:])):.1f} deg off the prior, "
+                              f"{self.restart_sigmas:g} prior sigmas); from the prior: "
+                              + ", ".join(res.reasons)] + list(r2.reasons)
+                return r2
+        return res
 
     def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome) -> bool:
         """No pair accepted from the prior (or an undetermined prior): the levelled global search (no
