@@ -41,9 +41,10 @@ def test_candidate_fraction_not_diluted_by_the_prior_dilation():
 
 def test_restart_from_offset_starts_when_the_prior_run_is_rejected(monkeypatch):
     """The ICP from a prior 0.5 m off along a weakly determined axis (two doorways in line) converged
-    where the start put it and was rejected (free space); the stage now restarts from starts 2 prior
-    sigmas off, keeps the prior as the prior of every run (``T_prior``), and returns the first
-    accepted restart with a note; with ``network.prior_restarts: 0`` it behaves as before."""
+    where the start put it and was rejected (free space); the stage now restarts from the rejected
+    result shifted along its weak direction, keeps the prior's chi-square test (``T_prior``) but not
+    the prior in the solution, and accepts only when two restarts agree; with
+    ``network.prior_restarts: 0`` it behaves as before."""
     from tls_registration.core import icp
     from tls_registration.core.registration import RegistrationStage
     from tls_registration.core.voxels import reduce
@@ -51,10 +52,15 @@ def test_restart_from_offset_starts_when_the_prior_run_is_rejected(monkeypatch):
     calls = []
 
     def fake(fine, model, T_init, cfg, prior_cov=None, T_prior=None):
-        calls.append((np.array(T_init), None if T_prior is None else np.array(T_prior)))
-        ok = T_prior is not None and T_init[0, 3] < T_prior[0, 3] - 0.3    # only a start 0.5 m back in x
-        return icp.RegistrationResult(np.eye(4), np.eye(6) * 1e-6, ok, "accepted" if ok else "rejected",
-                                      [] if ok else ["free-space conflict: 10%"])
+        calls.append((np.array(T_init), None if T_prior is None else np.array(T_prior), cfg))
+        ok = T_prior is not None and T_init[0, 3] < 0.3      # only starts near the truth (x = 0) converge
+        if not ok:    # stuck where it started, x weakly determined
+            return icp.RegistrationResult(np.array(T_init), np.eye(6) * 1e-6, False, "rejected",
+                                          ["free-space conflict: 10%"],
+                                          weak_directions=[{"axis": [1.0, 0.0, 0.0], "kind": "translation"}])
+        return icp.RegistrationResult(np.eye(4), np.eye(6) * 1e-6, True, "accepted", [])
+
+    monkeypatch.setattr(RegistrationStage, "_reverse_check", staticmethod(lambda fine, model, res, cfg, img: res))
 
     monkeypatch.setattr(icp, "register_voxels", fake)
     rng = np.random.default_rng(1)
@@ -71,9 +77,12 @@ def test_restart_from_offset_starts_when_the_prior_run_is_rejected(monkeypatch):
         assert bool(out.accepted) is expect
         assert calls[0][1] is None                                  # first run: the prior itself
         if expect:
-            assert all(np.allclose(tp, T_prior) for _, tp in calls[1:])  # restarts keep the prior
-            assert np.isclose(calls[-1][0][0, 3], 0.0)                   # 2 sigma = 0.5 m back along x
-            assert "from restart" in out.accepted[0].result.reasons[0]
+            assert all(np.allclose(tp, T_prior) for _, tp, _ in calls[1:])     # restarts keep the prior test
+            assert not any(c.prior_in_solution for _, _, c in calls[1:])      # but not in the solution
+            # from the rejected result +-0.25 m, +-0.5 m along its weak direction: 0.25 and 0.0 converge
+            # and agree -> accepted after the 4th restart
+            assert [round(float(T[0, 3]), 2) for T, _, _ in calls[1:]] == [0.75, 0.25, 1.0, 0.0]
+            assert "from restarts 2 and 4" in out.accepted[0].result.reasons[0]
         else:
             assert len(calls) == 1
 

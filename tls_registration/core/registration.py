@@ -18,7 +18,7 @@ import numpy as np
 
 from . import icp, overlap
 from .scan import status_record
-from .transforms import boxplus, inv
+from .transforms import boxplus, delta, inv
 from .voxels import VoxelCloud
 
 
@@ -109,6 +109,7 @@ class RegistrationStage:
         # restarts from offset starts when the ICP from the prior is rejected (see _from_prior)
         self.restarts = int(net.get("prior_restarts", 6))
         self.restart_sigmas = float(net.get("prior_restart_sigmas", 2.0))
+        self.restart_step_m = float(net.get("prior_restart_step_m", max(0.25, 5 * self.config.voxel_size)))
         self.global_neighbours = int(net.get("global_neighbours", 2))
         self.global_params = dict(net.get("global_search_params", {}) or {})
         self.refs: dict[int, _Ref] = {}
@@ -208,35 +209,80 @@ class RegistrationStage:
 
     def _from_prior(self, fine: VoxelCloud, model: icp.ReferenceModel, T_init: np.ndarray, cfg: icp.ICPConfig,
                     cov: np.ndarray) -> icp.RegistrationResult:
-        """The ICP from the prior; if rejected, restarts from starts offset by +-``restart_sigmas`` prior
-        sigmas along the prior's two largest position axes and about its largest rotation axis (the
-        prior itself stays the prior of every run: its observation and its chi-square test).
+        """The ICP from the prior (plus the reverse free-space test); if rejected, up to ``restarts``
+        restarts, the first accepted one is returned (its reasons say so), else the first rejection.
 
-        A start 0.5 m off along a weakly determined direction (two doorways in line: only door jambs
-        face the axis) leaves too few matched planes facing that axis for the solver to move along
-        it, and the run converges where the start put it - rejected by the free-space test.  From a
-        start on the other side of the truth it converges.  The first accepted restart is returned
-        (its reasons say so), else the first run's rejection."""
-        res = icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov)
+        Restarts (measured on two_rooms, doorway A-B -> exit doorway, bench/icp_robustness.py): a start
+        0.5 m off along a weakly determined direction (two doorways in line: only door jambs face it)
+        converges with everything else right but 0.4-0.5 m off along that direction - the wide coarse
+        stage matches the jambs to the wrong faces (from the truth itself it slides there), and the
+        free-space test rejects it.  So first from the rejected result shifted by +-1 and +-2
+        ``restart_step_m`` along its weak translation direction(s), with the coarse distance cut to the
+        step; then from the prior offset by +-``restart_sigmas`` prior sigmas along its largest position
+        axis.  Restarts leave the prior out of the solution (along a direction the data do not yet
+        determine it would pull the run back to the prior's value) but keep its chi-square test
+        (``T_prior``)."""
+        img: list = []
+        res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)
         if res.accepted or self.restarts <= 0:
             return res
         C = np.where(np.isfinite(cov), cov, 0.0)
+        step = self.restart_step_m
+        cfg_near = replace(cfg, prior_in_solution=False,
+                           coarse_max_distance=float(np.clip(step, 4 * cfg.voxel_size, cfg.coarse_max_distance)))
+        cfg_far = replace(cfg, prior_in_solution=False)
+        starts = []
+        weak = [np.asarray(w["axis"], float) for w in res.weak_directions if w.get("kind") == "translation"]
+        for u in weak[:1]:
+            for m in (1, -1, 2, -2):
+                starts.append((boxplus(res.T, np.r_[m * step * u, np.zeros(3)]), cfg_near,
+                               f"the rejected result {m * step * 1e3:+.0f} mm along its weak direction {np.round(u, 2).tolist()}"))
         et, vt = np.linalg.eigh(C[:3, :3])
-        er, vr = np.linalg.eigh(C[3:, 3:])
-        offs = []
-        for i in (2, 1):
-            offs += [np.r_[sgn * self.restart_sigmas * np.sqrt(max(et[i], 0.0)) * vt[:, i], np.zeros(3)] for sgn in (1, -1)]
-        offs += [np.r_[np.zeros(3), sgn * self.restart_sigmas * np.sqrt(max(er[2], 0.0)) * vr[:, 2]] for sgn in (1, -1)]
-        for k, d in enumerate(offs[: self.restarts]):
-            if np.linalg.norm(d[:3]) < 2 * cfg.voxel_size and np.linalg.norm(d[3:]) < np.radians(0.2):
+        for sgn in (1, -1):
+            d = np.r_[sgn * self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2], np.zeros(3)]
+            if np.linalg.norm(d[:3]) >= 2 * cfg.voxel_size:
+                starts.append((boxplus(T_init, d), cfg_far, f"the prior {np.linalg.norm(d[:3]) * 1e3:.0f} mm off "
+                                                            f"({self.restart_sigmas:g} prior sigmas)"))
+        done: list = []
+        for k, (T0, c_r, what) in enumerate(starts[: self.restarts]):
+            r2 = icp.register_voxels(fine, model, T0, c_r, prior_cov=cov, T_prior=T_init)
+            r2 = self._reverse_check(fine, model, r2, cfg, img)
+            if not r2.accepted:
                 continue
-            r2 = icp.register_voxels(fine, model, boxplus(T_init, d), cfg, prior_cov=cov, T_prior=T_init)
-            if r2.accepted:
-                r2.reasons = [f"from restart {k + 1} (start {np.linalg.norm(d[:3]) * 1e3:.0f} mm / "
-                              f"{np.degrees(np.linalg.norm(d[3:])):.1f} deg off the prior, "
-                              f"{self.restart_sigmas:g} prior sigmas); from the prior: "
-                              + ", ".join(res.reasons)] + list(r2.reasons)
-                return r2
+            # a restart counts only when another restart, from a different start, converged to the same
+            # pose: along a direction the data hardly determine a run stays near wherever it started
+            # (prior out of the solution), and one such run accepted 160 mm off with a 12 mm sigma
+            for k1, r1, what1 in done:
+                d = delta(r1.T, r2.T)
+                s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
+                if np.linalg.norm(d[:3]) <= max(3.0 * s_t, 2 * cfg.noise_m) and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
+                    r2.reasons = [f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
+                                  f"within {np.linalg.norm(d[:3]) * 1e3:.1f} mm; from the prior: "
+                                  + ", ".join(res.reasons)] + list(r2.reasons)
+                    return r2
+            done.append((k, r2, what))
+        return res
+
+    @staticmethod
+    def _reverse_check(fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
+                       cfg: icp.ICPConfig, img: list) -> icp.RegistrationResult:
+        """The reverse free-space test (the target's planes must not lie where the source scanner saw
+        through) on an accepted result from the prior.  The ICP tests the source against the target's
+        free space only; a room-A scan started in room B of two_rooms fits room B's floor, ceiling, south
+        and west walls (room A's other walls lie behind room B's: no forward conflict) and was accepted
+        6 m off - but room B's east and north walls then lie in space the room-A scanner saw through."""
+        if not res.accepted:
+            return res
+        from .global_search import _freespace_image, reverse_freespace_fraction
+        if not img:
+            img.append(_freespace_image(fine))
+        fs = reverse_freespace_fraction(fine, model, res.T, cfg.freespace_margin_m, img[0])
+        if fs > cfg.max_freespace_fraction:
+            res.accepted, res.status = False, "rejected"
+            res.reasons = list(res.reasons) + [
+                f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the source scanner saw "
+                f"through (more than {cfg.freespace_margin_m:.2f} m before its nearest return; limit "
+                f"{cfg.max_freespace_fraction:.0%})"]
         return res
 
     def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome) -> bool:
