@@ -28,6 +28,8 @@ BENCHES = [
      ["bench/filter_quality.py", "--source", "sim"]),
     ("ingest", "Ingest of a 20 M-point scan, file and topic (issue 7)", ["bench/bench_ingest.py"]),
     ("global", "Global fallback: overlapping pairs found with no prior (issue 5)", ["bench/bench_global.py"]),
+    ("icp_robustness", "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
+     ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"]),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
 #: pointing at a benchmark-only environment (see each script's docstring)

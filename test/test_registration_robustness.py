@@ -107,3 +107,59 @@ def test_icp_prior_mean_separate_from_start():
     assert not r_start.accepted and any("disagrees with the prior" in r for r in r_start.reasons)
     assert r_prior.accepted and r_prior.prior_chi2 < 22.0
     assert np.linalg.norm(tf.delta(T_true, r_prior.T)[:3]) < 0.002
+
+
+def test_global_result_far_from_a_determined_prior_is_flagged(monkeypatch):
+    """The ICP from a determined prior was rejected, the global fallback accepted a pose 23 m / 180 deg
+    from it (courtyard: symmetric facades): the stage flags it (chi-square against the prior) instead
+    of accepting it silently; with an undetermined prior there is nothing to compare with."""
+    from tls_registration.core import global_search, icp
+    from tls_registration.core.registration import RegistrationStage
+    from tls_registration.core.voxels import reduce
+
+    far = tf.make_T(tf.exp_so3(np.r_[0.0, 0.0, np.pi]), [23.0, 0.0, 0.0])
+    monkeypatch.setattr(icp, "register_voxels", lambda *a, **k: icp.RegistrationResult(
+        np.eye(4), np.eye(6), False, "rejected", ["residual RMS too high"]))
+    monkeypatch.setattr(global_search, "global_then_icp", lambda *a, **k: icp.RegistrationResult(
+        far.copy(), np.eye(6) * 1e-8, True, "accepted", ["from the global search (no usable prior)"]))
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-3, 3, (5000, 3))
+    cov = np.diag([0.25 ** 2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
+    for prior_cov, status in ((cov, "flagged"), (np.diag([1e6, 1e6, 1.0, 1e-6, 1e-6, 1e3]), "accepted")):
+        st = RegistrationStage({}, voxel_size=0.05)
+        st.add_scan(0, reduce(pts, 0.05))
+        st.register(0, np.eye(4), np.eye(6) * 1e-6)
+        st.add_scan(1, reduce(pts, 0.05))
+        out = st.register(1, np.eye(4), prior_cov)
+        res = out.accepted[-1].result
+        assert res.status == status, res.reasons
+        if status == "flagged":
+            assert "disagrees with the prior" in res.reasons[-1]
+
+
+def test_rms_limit_covers_the_plane_thickness_of_large_voxels():
+    """At 0.25 m voxels (urban_outdoor) a voxel passes as a plane up to v sqrt(max_planarity / 6) = 20 mm
+    thick; two scans' centroids of the same facade voxel differ by ~10-17 mm at the TRUE pose (courtyard
+    pairs 10-20 m apart were all rejected on RMS > 9 mm).  At 5 cm voxels the noise limit (6 mm) rules."""
+    from test_icp import pose, room_scene, scan
+    from tls_registration.core import icp
+    sc = room_scene("a")
+    Ta, Tb = pose(2.0, 2.0, 1.5, 10.0), pose(4.0, 2.8, 1.4, 75.0)
+    A, B = scan(sc, Ta, 40_000, seed=1), scan(sc, Tb, 40_000, seed=2)
+    T_true = tf.inv(Ta) @ Tb
+    for preset, v in (("urban_outdoor", 0.25), ("small_interior", 0.05)):
+        lim = v * np.sqrt(0.04 / 6)
+        # a noise of 1e-5 m: the noise limit is negligible, the thickness limit decides
+        cfg = icp.ICPConfig.preset(preset, noise_m=1e-5, max_rms_factor=3.0)
+        res = icp.register(B, icp.ReferenceModel.build(A, config=cfg), T_true, cfg)
+        txt = [r for r in res.reasons if r.startswith("residual RMS")]
+        assert bool(txt) == (res.rms_m > lim), (res.rms_m, res.reasons)
+        cfg = icp.ICPConfig.preset(preset, noise_m=1e-5, max_planarity=1e-6, max_source_planarity=1e-6)
+        lim_rej = max(3e-5, v * np.sqrt(1e-6 / 6))
+        res = icp.register(B, icp.ReferenceModel.build(A, config=cfg), T_true, cfg)
+        if res.n_correspondences >= cfg.min_correspondences and res.rms_m > lim_rej:
+            txt = [r for r in res.reasons if r.startswith("residual RMS")]
+            assert txt and f"limit {lim_rej * 1e3:.1f} mm" in txt[0], res.reasons
+    cfg = icp.ICPConfig.preset("urban_outdoor")
+    res = icp.register(B, icp.ReferenceModel.build(A, config=cfg), T_true, cfg)
+    assert not any(r.startswith("residual RMS") for r in res.reasons), res.reasons

@@ -56,7 +56,8 @@ information eigenvalues and condition number are those of the scaled information
 Failure tests (``reasons`` in plain words with numbers)
 -------------------------------------------------------
 rejected: too few correspondences; overlap fraction (matched / all source samples) below
-``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m``; no convergence; free-space violation
+``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m`` (or above the thickness a voxel may have
+as a plane, ``voxel_size x sqrt(max_planarity / 6)``, if larger: 20 mm at 0.25 m); no convergence; free-space violation
 (more than ``max_freespace_fraction`` of the matched source samples lie where the target scanner saw
 through, i.e. closer to the target origin than the target's nearest return in that direction, by
 ``freespace_margin_m``).  flagged (accepted, but check): disagreement with the prior (chi-square,
@@ -822,9 +823,14 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     if overlap < cfg.min_overlap:
         reasons_rej.append(f"overlap too small: {overlap:.0%} of {n_samples} source voxels found a target "
                            f"plane within {dmax:.3f} m (minimum {cfg.min_overlap:.0%})")
-    if not np.isfinite(rms) or rms > cfg.max_rms_factor * cfg.noise_m:
+    # a voxel passes as a plane up to a thickness of v * sqrt(max_planarity / 6) (lambda_min <=
+    # max_planarity * sum(lambda), sum ~ v^2/6): two scans' centroids of such a voxel (a facade with
+    # recesses at 0.25 m voxels) differ by that much at the true pose, whatever the range noise
+    rms_lim = max(cfg.max_rms_factor * cfg.noise_m, v * np.sqrt(max(cfg.max_planarity, cfg.max_source_planarity) / 6.0))
+    if not np.isfinite(rms) or rms > rms_lim:
         reasons_rej.append(f"residual RMS {rms * 1e3:.2f} mm is {rms / cfg.noise_m:.1f} x the configured noise "
-                           f"{cfg.noise_m * 1e3:.1f} mm (limit {cfg.max_rms_factor:.1f} x)")
+                           f"{cfg.noise_m * 1e3:.1f} mm (limit {rms_lim * 1e3:.1f} mm: {cfg.max_rms_factor:.1f} x the "
+                           f"noise or the thickness a {v:.2f} m voxel may have as a plane)")
     if not converged:
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")

@@ -170,7 +170,7 @@ class RegistrationStage:
             # an overlap ranking from a prior that says nothing about x, y or yaw means nothing
             chosen, ranked = [], []
         if not chosen:
-            if not self._global_fallback(index, ranked, T_prior, out):
+            if not self._global_fallback(index, ranked, T_prior, out, prior_cov):
                 out.reason = ("the prior does not determine x, y or yaw" if undetermined else
                               f"no registered scan overlaps the prior position (best shared fraction "
                               f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
@@ -192,7 +192,7 @@ class RegistrationStage:
                 res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
                 out.pairs.append(PairwiseRegistration(a, index, res))
             if not out.accepted:
-                self._global_fallback(index, ranked, T_prior, out)
+                self._global_fallback(index, ranked, T_prior, out, prior_cov)
         acc = out.accepted
         if acc:
             # the pose estimate comes from the best anchored neighbour (an island's pose is only a prior)
@@ -285,7 +285,8 @@ class RegistrationStage:
                 f"{cfg.max_freespace_fraction:.0%})"]
         return res
 
-    def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome) -> bool:
+    def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome,
+                         prior_cov: np.ndarray | None = None) -> bool:
         """No pair accepted from the prior (or an undetermined prior): the levelled global search (no
         start, core/global_search.py) against the best ``global_neighbours`` candidates by overlap, or
         without a usable overlap the most recently registered scans.  Roll and pitch come from the prior
@@ -301,10 +302,30 @@ class RegistrationStage:
             res = global_search.global_then_icp(self.voxels[index], self.refs[a].model, self.config,
                                                 self.global_params, T_level_source=R_ls,
                                                 T_level_target=_level_of(self.poses[a]))
+            if res.accepted and prior_cov is not None and not _prior_undetermined(prior_cov):
+                self._prior_flag(res, self.poses[a], T_prior, prior_cov)
             out.pairs.append(PairwiseRegistration(a, index, res))
             if res.accepted:
                 return True
         return False
+
+    def _prior_flag(self, res: icp.RegistrationResult, T_a: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray):
+        """A global-search result against a *determined* prior (the ICP from the prior was rejected): if
+        it disagrees with the prior beyond the prior's covariance it is flagged, not silently accepted -
+        either the prior was wrong (then the flag asks for a check) or the search matched symmetric
+        facades (courtyard: accepted 23 m / 180 deg off a 0.25 m prior)."""
+        T_b = T_a @ res.T
+        d = delta(T_b, T_prior)
+        C = np.where(np.isfinite(prior_cov), prior_cov, 1e12) + rotate_cov(res.covariance, T_a[:3, :3])
+        try:
+            chi2 = float(d @ np.linalg.solve(C, d))
+        except np.linalg.LinAlgError:
+            chi2 = float(d @ np.linalg.pinv(C) @ d)
+        if chi2 > self.config.prior_chi2:
+            res.status = "flagged"
+            res.reasons = list(res.reasons) + [
+                f"disagrees with the prior: chi-square {chi2:.1f} > {self.config.prior_chi2:.1f} (6 dof, p=0.999); "
+                f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior"]
 
     def _island(self, index: int, T_prior: np.ndarray):
         """A scan that could not be registered stays available, placed by its prior: later scans may
