@@ -8,9 +8,11 @@ selection, the coarse distance from the prior, the prior test, the global fallba
 the prior is rejected), with one registered scan A at its true pose and the new scan B with a prior.
 
 1. *Pairs with real overlap*: every pair (a < b) of a campaign where at least ``MIN_SURFACE`` (25 %) of
-   B's planar 0.2 m voxels lie on the same face of a planar voxel of A at the true poses (both scanners
-   saw the same surface; shared coarse cells alone count the two faces of a wall and rooms seen
-   through a doorway).  Each start is the true pose of B perturbed by exactly 0.5 m and
+   B's planar 0.2 m voxels, and at least ``MIN_WALL`` (15 %) of its wall voxels, lie on the same face
+   of a planar voxel of A at the true poses (both scanners saw the same surface; shared coarse cells
+   alone count the two faces of a wall and rooms seen through a doorway, and a shared floor or
+   ground alone fixes only z, roll and pitch).  Pairs with enough overlap but walls below
+   ``MIN_WALL`` are run too and reported in their own row.  Each start is the true pose of B perturbed by exactly 0.5 m and
    5 deg: variant ``h+yaw`` = horizontal direction, rotation about the vertical; variant ``3d+axis`` =
    3-D direction, rotation about a random axis.  The prior covariance is what a prealigner would state
    for such a start: 0.25 m per axis, 2.5 deg on the perturbed rotations, 0.02 deg on roll / pitch in
@@ -50,6 +52,7 @@ SCENES = {"two_rooms": ("small_interior", 100_000), "small_interior": ("small_in
           "corridor": ("small_interior", 120_000), "courtyard": ("urban_outdoor", 150_000),
           "large_hall": ("large_interior", 150_000)}
 MIN_SURFACE = 0.25
+MIN_WALL = 0.15
 TOL_MM, TOL_DEG = 5.0, 0.05
 OFF_M, OFF_DEG = 0.5, 5.0
 CACHE = Path(os.environ.get("TLS_BENCH_CACHE", "/tmp/tls_icp_robustness_cache"))
@@ -143,7 +146,18 @@ def classify(out, T_true_ab: np.ndarray | None) -> tuple[str, dict]:
             et, er = float(np.linalg.norm(d[:3])) * 1e3, float(np.degrees(np.linalg.norm(d[3:])))
         ok = et <= TOL_MM and er <= TOL_DEG
         kind = "correct" if ok else ("wrong_flagged" if p.result.status == "flagged" else "wrong_unflagged")
-        rank = {"wrong_unflagged": 3, "wrong_flagged": 2, "correct": 1}[kind]
+        if kind == "wrong_flagged" and T_true_ab is not None:
+            # flagged with an honest covariance: the error is within what the result states (a corridor
+            # axis held at the prior with the prior's sigma) - not a silent error
+            d = delta(T_true_ab, p.result.T)
+            C = p.result.covariance + np.diag([1e-6] * 3 + [1e-8] * 3)
+            try:
+                m2 = float(d @ np.linalg.solve(C, d))
+            except np.linalg.LinAlgError:
+                m2 = float("inf")
+            if m2 <= 22.46:
+                kind = "flagged_honest"
+        rank = {"wrong_unflagged": 4, "wrong_flagged": 3, "flagged_honest": 2, "correct": 1}[kind]
         info = {"et_mm": et, "er_deg": er, "status": p.result.status, "global": any(
             "global search" in r for r in p.result.reasons), "why": "; ".join(p.result.reasons)[:200]}
         if worst is None or rank > worst[0]:
@@ -153,46 +167,50 @@ def classify(out, T_true_ab: np.ndarray | None) -> tuple[str, dict]:
 
 # ------------------------------------------------------------------------------------ part 1
 
-def overlapping_pairs(c: Camp) -> list[tuple[int, int, float]]:
-    """Pairs (a < b) with real overlap: at least ``MIN_SURFACE`` of B's planar 0.2 m voxels on the same
-    face of a planar voxel of A (true poses, :func:`surface_overlap`)."""
+def overlapping_pairs(c: Camp) -> list[tuple[int, int, float, float]]:
+    """Pairs (a < b) with overlap: at least ``MIN_SURFACE`` of B's planar 0.2 m voxels on the same face
+    of a planar voxel of A (true poses, :func:`surface_overlap`); returned with that fraction and the
+    fraction of B's *wall* voxels (|n_z| < 0.5) that do (floor and ground alone fix z, roll, pitch only)."""
     out = []
     for b in range(1, len(c.voxels)):
         for a in range(b):
-            sh = surface_overlap(c, a, b)
+            sh, wall = surface_overlap(c, a, b)
             if sh >= MIN_SURFACE:
-                out.append((a, b, sh))
+                out.append((a, b, sh, wall))
     return out
 
 
-def surface_overlap(c: Camp, a: int, b: int) -> float:
-    """Fraction of B's planar 0.2 m voxels (true pose) lying on a planar voxel of A: within 1.5 voxels, along the
-    normal within half a voxel, scanner-oriented normals within 25 deg (both scanners see the same face)."""
+def surface_overlap(c: Camp, a: int, b: int) -> tuple[float, float]:
+    """Fraction of B's planar 0.2 m voxels (true pose) on a surface A also saw, from the same side: an A
+    voxel centroid (fine level, any density) within 0.15 m whose offset along B's normal is below 5 cm
+    (walls are >= 0.15 m thick: the other face does not count), and A's scanner in front of the
+    surface; and the same fraction over B's wall voxels (|n_z| < 0.5 in the project frame)."""
     from scipy.spatial import cKDTree
-    f = max(1, int(round(0.2 / c.voxels[a].voxel_size)))
-    va, vb = c.voxels[a].coarsen(f), c.voxels[b].coarsen(f)
-    v = va.voxel_size
-    pa = (va.planarity < 0.06) & (va.counts >= 4)
+    f = max(1, int(round(0.2 / c.voxels[b].voxel_size)))
+    vb = c.voxels[b].coarsen(f)
     pb = (vb.planarity < 0.06) & (vb.counts >= 4)
-    if pa.sum() < 10 or pb.sum() < 10:
-        return 0.0
+    if pb.sum() < 10:
+        return 0.0, 0.0
+    ca = c.voxels[a].centroids
     T = inv(c.truth[a]) @ c.truth[b]
     q = vb.centroids[pb] @ T[:3, :3].T + T[:3, 3]
     nq = vb.normals[pb] @ T[:3, :3].T
-    ca, na = va.centroids[pa], va.normals[pa]
-    d, j = cKDTree(ca).query(q, distance_upper_bound=1.5 * v)
-    ok = np.isfinite(d)
-    jj = np.where(ok, j, 0)
-    ok &= np.abs(np.einsum("ij,ij->i", na[jj], q - ca[jj])) < 0.5 * v
-    ok &= np.einsum("ij,ij->i", na[jj], nq) > 0.9
-    return float(ok.mean())
+    ok = np.zeros(len(q), bool)
+    tree = cKDTree(ca)
+    for i, nb in enumerate(tree.query_ball_point(q, 0.15)):
+        if nb:
+            off = np.abs((ca[nb] - q[i]) @ nq[i])
+            ok[i] = off.min() < 0.05
+    ok &= np.einsum("ij,ij->i", nq, -q) > 0          # A's scanner (origin) on the side the normal faces
+    wall = np.abs((vb.normals[pb] @ c.truth[b][:3, :3].T)[:, 2]) < 0.5
+    return float(ok.mean()), float(ok[wall].mean()) if wall.any() else 0.0
 
 
 def good_pairs(c: Camp, starts: int, rng, verbose=False) -> list[dict]:
     rows = []
     pairs = overlapping_pairs(c)
     by_a: dict[int, RegistrationStage] = {}
-    for a, b, sh in pairs:
+    for a, b, sh, wall in pairs:
         st = by_a.setdefault(a, stage_for(c.preset))
         T_true = inv(c.truth[a]) @ c.truth[b]
         for variant in ("h+yaw", "3d+axis"):
@@ -200,34 +218,41 @@ def good_pairs(c: Camp, starts: int, rng, verbose=False) -> list[dict]:
                 T0 = perturbed(c.truth[b], variant, rng)
                 out, dt = run_stage(st, c.voxels[a], c.truth[a], c.voxels[b], T0, prior_cov(variant), a, b)
                 kind, info = classify(out, T_true)
-                rows.append(dict(scene=c.name, seed=c.seed, a=a, b=b, shared=sh, variant=variant, kind=kind,
-                                 time=dt, **info))
+                rows.append(dict(scene=c.name, seed=c.seed, a=a, b=b, shared=sh, wall=wall, real=wall >= MIN_WALL,
+                                 variant=variant, kind=kind, time=dt, **info))
                 if verbose and kind != "correct":
                     print(rows[-1], file=sys.stderr)
     return rows
 
 
 def table_good(rows: list[dict]) -> str:
-    lines = [f"| scene | seeds | pairs (surface overlap >= {MIN_SURFACE:.0%}) | registrations | correct | correct flagged | "
-             "wrong, flagged | **wrong, unflagged** | rejected | via global fallback | max error correct "
-             "[mm / deg] | median time [s] |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for scene in dict.fromkeys(r["scene"] for r in rows):
-        R = [r for r in rows if r["scene"] == scene]
-        lines.append(_good_line(scene, R))
-    lines.append(_good_line("**all**", rows))
+    lines = [f"| scene | seeds | pairs | registrations | correct | correct and flagged | flagged, wrong within its "
+             "stated sigma | wrong, flagged | **wrong, unflagged** | rejected | via global fallback | "
+             "max error correct [mm / deg] | median time [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    real = [r for r in rows if r["real"]]
+    for scene in dict.fromkeys(r["scene"] for r in real):
+        lines.append(_good_line(scene, [r for r in real if r["scene"] == scene]))
+    lines.append(_good_line("**all, real overlap**", real))
+    if any(r["scene"] == "corridor" for r in real):
+        lines.append(_good_line("all but the corridor (axis undetermined)", [r for r in real if r["scene"] != "corridor"]))
+    low = [r for r in rows if not r["real"]]
+    if low:
+        lines.append(_good_line(f"(floor/ground overlap only: walls < {MIN_WALL:.0%})", low))
     return "\n".join(lines)
 
 
 def _good_line(name, R):
     n = len(R)
-    cnt = {k: sum(r["kind"] == k for r in R) for k in ("correct", "wrong_flagged", "wrong_unflagged", "rejected")}
+    cnt = {k: sum(r["kind"] == k for r in R) for k in ("correct", "flagged_honest", "wrong_flagged", "wrong_unflagged",
+                                                         "rejected")}
     cor = [r for r in R if r["kind"] == "correct"]
     emax = (max(r["et_mm"] for r in cor), max(r["er_deg"] for r in cor)) if cor else (float("nan"),) * 2
     seeds = sorted({r["seed"] for r in R})
     pairs = len({(r["seed"], r["a"], r["b"], r["scene"]) for r in R})
     return (f"| {name} | {' '.join(map(str, seeds))} | {pairs} | {n} | {cnt['correct']} "
             f"({cnt['correct'] / max(n, 1):.1%}) | {sum(r['status'] == 'flagged' for r in cor)} | "
-            f"{cnt['wrong_flagged']} | {cnt['wrong_unflagged']} | {cnt['rejected']} | "
+            f"{cnt['flagged_honest']} | {cnt['wrong_flagged']} | {cnt['wrong_unflagged']} | {cnt['rejected']} | "
             f"{sum(bool(r.get('global')) for r in R if r['kind'] != 'rejected')} | "
             f"{emax[0]:.2f} / {emax[1]:.4f} | {np.median([r['time'] for r in R]):.2f} |")
 
@@ -320,7 +345,9 @@ def run_wrong(cases: list[dict], verbose=False) -> list[dict]:
         out, dt = run_stage(st, cs["ca"].voxels[cs["a"]], cs["T_a"], cs["vb"], cs["T_prior"], cs["cov"], 0, 1)
         kind, info = classify(out, cs["T_true_ab"])
         outcome = {"rejected": "rejected", "correct": "accepted at the truth", "wrong_flagged": "flagged",
-                   "wrong_unflagged": "ACCEPTED UNFLAGGED"}[kind]
+                   "flagged_honest": "flagged", "wrong_unflagged": "ACCEPTED UNFLAGGED"}[kind]
+        if kind == "correct":
+            outcome += f" ({info['status']})"
         rows.append(dict(name=cs["name"], what=cs["what"], expected=cs["expected"], outcome=outcome, ok=kind != "wrong_unflagged",
                          time=dt, **info))
         if verbose:
@@ -337,8 +364,8 @@ def table_wrong(rows: list[dict], cases: bool = True) -> str:
                        f"{r['why'][:110].replace('|', '/')} | {r['time']:.1f} |")
         out.append("")
     n = len(rows)
-    k = {o: sum(r["outcome"] == o for r in rows) for o in ("rejected", "flagged", "accepted at the truth",
-                                                           "ACCEPTED UNFLAGGED")}
+    k = {o: sum(r["outcome"].startswith(o) for r in rows) for o in ("rejected", "flagged", "accepted at the truth",
+                                                                    "ACCEPTED UNFLAGGED")}
     good = n - k["ACCEPTED UNFLAGGED"]
     out += ["| wrong cases | rejected | flagged | accepted at the truth (global fallback) | **accepted unflagged, "
             "wrong** | rejected or flagged or right |", "|---|---|---|---|---|---|",
@@ -356,6 +383,7 @@ def main(argv=None):
     ap.add_argument("--no-wrong", action="store_true")
     ap.add_argument("--no-good", action="store_true")
     ap.add_argument("-v", "--verbose", action="store_true")
+    ap.add_argument("--json", help="also write every registration's row to this file")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     rng = np.random.default_rng(0)
@@ -372,13 +400,19 @@ def main(argv=None):
         for name in a.scenes:
             for seed in a.seeds:
                 rows += good_pairs(camp(name, seed), a.starts, rng, a.verbose)
-        print(f"### Pairs with real overlap, {a.starts} starts per pair and variant (h+yaw, 3d+axis)\n")
+        print(f"### Pairs with real overlap ({a.starts} start(s) per pair and variant h+yaw, 3d+axis): >= "
+              f"{MIN_SURFACE:.0%} of the new scan's planar 0.2 m voxels and >= {MIN_WALL:.0%} of its wall voxels on "
+              f"the same face of the registered scan (true poses)\n")
         print(table_good(rows))
+        if a.json:
+            import json
+            Path(a.json).write_text(json.dumps(rows, default=float, indent=0))
         bad = [r for r in rows if r["kind"] != "correct"]
         if bad:
             print("\nnot correct:\n")
             for r in bad:
-                print(f"- {r['scene']} seed {r['seed']} {r['a']}->{r['b']} ({r['shared']:.0%} shared) {r['variant']}: "
+                print(f"- {r['scene']} seed {r['seed']} {r['a']}->{r['b']} ({r['shared']:.0%} / walls {r['wall']:.0%} "
+                      f"shared{'' if r['real'] else ', not counted: floor/ground only'}) {r['variant']}: "
                       f"{r['kind']}" + (f", {r['et_mm']:.1f} mm / {r['er_deg']:.3f} deg, {r['status']}"
                                         if r['kind'] != 'rejected' else "") + f": {r['why'][:160]}")
         print()

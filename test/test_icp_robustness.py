@@ -1,8 +1,8 @@
 """A small version of bench/icp_robustness.py (issue 5 must-shows): five setups of two_rooms (doorway
 A-B, room B, the steel-shelf setup, the exit doorway) at 60k points per scan, one start per pair and
 variant 0.5 m / 5 deg off, through RegistrationStage; and a few deliberately wrong cases.  It includes
-the pair that exposed both stage fixes (doorway A-B -> exit doorway: candidate fraction diluted by the
-prior dilation; a start along the weak axis that only converges from a restart)."""
+the pair that exposed the candidate-fraction fix (doorway A-B -> exit doorway: no registration was
+attempted) and the restarts, and the wrong-room case of the reverse free-space test."""
 from __future__ import annotations
 
 import sys
@@ -34,7 +34,9 @@ def test_starts_half_a_metre_and_five_degrees_off(bench, camp):
     assert any((r["a"], r["b"]) == (1, 4) for r in rows)     # doorway A-B -> exit doorway
     bad = [r for r in rows if r["kind"] != "correct"]
     assert not [r for r in bad if r["kind"] == "wrong_unflagged"], bad
-    assert len(bad) <= 1, bad
+    # at 60k points the doorway A-B -> exit doorway pair (x hardly determined: only door jambs face it)
+    # may be rejected from a start 0.5 m off along x; it must never be accepted wrong
+    assert all(r["kind"] == "rejected" and (r["a"], r["b"]) == (1, 4) for r in bad), bad
 
 
 def test_wrong_cases_rejected_or_flagged(bench, camp):
