@@ -56,7 +56,8 @@ information eigenvalues and condition number are those of the scaled information
 Failure tests (``reasons`` in plain words with numbers)
 -------------------------------------------------------
 rejected: too few correspondences; overlap fraction (matched / all source samples) below
-``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m``; no convergence; free-space violation
+``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m`` (or above the thickness a voxel may have
+as a plane, ``voxel_size x sqrt(max_planarity / 6)``, if larger: 20 mm at 0.25 m); no convergence; free-space violation
 (more than ``max_freespace_fraction`` of the matched source samples lie where the target scanner saw
 through, i.e. closer to the target origin than the target's nearest return in that direction, by
 ``freespace_margin_m``).  flagged (accepted, but check): disagreement with the prior (chi-square,
@@ -752,8 +753,12 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
 
 
 def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
-                    config: ICPConfig | None = None, prior_cov: np.ndarray | None = None) -> RegistrationResult:
-    """:func:`register` for a source already reduced at the target's voxel size (``/tls/scans``)."""
+                    config: ICPConfig | None = None, prior_cov: np.ndarray | None = None,
+                    T_prior: np.ndarray | None = None) -> RegistrationResult:
+    """:func:`register` for a source already reduced at the target's voxel size (``/tls/scans``).
+
+    T_prior: the prior's mean when the start ``T_init`` is not the prior itself (a restart from an
+    offset start): the prior observation and the prior test use ``T_prior`` (default ``T_init``)."""
     import time
     t0 = time.perf_counter()
     cfg = config or ICPConfig()
@@ -775,8 +780,9 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                                   [f"too few planar voxels: {n_samples} source samples, "
                                    f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
                                   n_samples=n_samples, time_s=time.perf_counter() - t0)
+    T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
     Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
-    prior = None if Pinv is None else (T_init, Pinv)
+    prior = None if Pinv is None else (T_pr, Pinv)
     T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
 
     # final correspondences and statistics
@@ -845,9 +851,14 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     if overlap < cfg.min_overlap:
         reasons_rej.append(f"overlap too small: {overlap:.0%} of {n_samples} source voxels found a target "
                            f"plane within {dmax:.3f} m (minimum {cfg.min_overlap:.0%})")
-    if not np.isfinite(rms) or rms > cfg.max_rms_factor * cfg.noise_m:
+    # a voxel passes as a plane up to a thickness of v * sqrt(max_planarity / 6) (lambda_min <=
+    # max_planarity * sum(lambda), sum ~ v^2/6): two scans' centroids of such a voxel (a facade with
+    # recesses at 0.25 m voxels) differ by that much at the true pose, whatever the range noise
+    rms_lim = max(cfg.max_rms_factor * cfg.noise_m, v * np.sqrt(max(cfg.max_planarity, cfg.max_source_planarity) / 6.0))
+    if not np.isfinite(rms) or rms > rms_lim:
         reasons_rej.append(f"residual RMS {rms * 1e3:.2f} mm is {rms / cfg.noise_m:.1f} x the configured noise "
-                           f"{cfg.noise_m * 1e3:.1f} mm (limit {cfg.max_rms_factor:.1f} x)")
+                           f"{cfg.noise_m * 1e3:.1f} mm (limit {rms_lim * 1e3:.1f} mm: {cfg.max_rms_factor:.1f} x the "
+                           f"noise or the thickness a {v:.2f} m voxel may have as a plane)")
     if not converged:
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")
@@ -866,7 +877,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                     f"return; limit {cfg.max_freespace_fraction:.0%})")
     chi2 = None
     if prior_cov is not None:
-        d = delta(T, T_init)
+        d = delta(T, T_pr)
         Sig = np.asarray(prior_cov, float) + C_data
         try:
             chi2 = float(d @ np.linalg.solve(Sig, d))
@@ -876,7 +887,7 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
             (reasons_rej if cfg.prior_reject else reasons_flag).append(
                 f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f} (6 dof, p=0.999); "
                 f"moved {np.linalg.norm(d[:3]) * 1e3:.0f} mm and {np.degrees(np.linalg.norm(d[3:])):.2f} deg "
-                f"from the start")
+                f"from the prior")
     jumps: list[dict] = []
     if cfg.perturb_check and not reasons_rej:
         Cinv_ok = C + np.diag(np.r_[np.full(3, (0.1 * cfg.noise_m) ** 2), np.full(3, 1e-10)])

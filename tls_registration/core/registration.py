@@ -18,7 +18,7 @@ import numpy as np
 
 from . import icp, overlap
 from .scan import status_record
-from .transforms import inv
+from .transforms import boxplus, delta, inv
 from .voxels import VoxelCloud
 
 
@@ -106,6 +106,10 @@ class RegistrationStage:
         # global fallback (core/global_search.py): no pair accepted from the prior, or the prior is
         # undetermined in x, y or yaw -> a levelled search without a start against 1-2 neighbours
         self.global_search = bool(net.get("global_search", True))
+        # restarts from offset starts when the ICP from the prior is rejected (see _from_prior)
+        self.restarts = int(net.get("prior_restarts", 6))
+        self.restart_sigmas = float(net.get("prior_restart_sigmas", 2.0))
+        self.restart_step_m = float(net.get("prior_restart_step_m", max(0.25, 5 * self.config.voxel_size)))
         self.global_neighbours = int(net.get("global_neighbours", 2))
         self.global_params = dict(net.get("global_search_params", {}) or {})
         self.refs: dict[int, _Ref] = {}
@@ -152,10 +156,13 @@ class RegistrationStage:
             out.reason = "datum: defines the project frame (levelled first scan)"
             self.set_pose(index, out.T_project_scan)
             return out
-        keys = overlap.scan_keys(fine.centroids, T_prior, self.overlap_voxel, prior_cov=_finite_cov(prior_cov),
-                                 presample=0)
+        keys0 = overlap.scan_keys(fine.centroids, T_prior, self.overlap_voxel, presample=0)
+        n_dil = overlap.dilation_cells(fine.centroids, _finite_cov(prior_cov), self.overlap_voxel)
+        keys = overlap.dilate_keys(keys0, n_dil)
+        # the shared fraction is that of the new scan's own voxels within the prior's reach of a
+        # registered scan (not of the dilated set, which is up to 343 x larger)
         ranked = overlap.candidate_neighbours(keys, {i: r.keys_project for i, r in self.refs.items()},
-                                              k=len(self.refs))
+                                              k=len(self.refs), base_keys=keys0, dilation=n_dil)
         out.candidates = [(i, frac) for i, _, frac in ranked]
         chosen = [i for i, _, frac in ranked if frac >= self.min_shared][: self.max_attempts]
         undetermined = self.global_search and _prior_undetermined(prior_cov)
@@ -163,7 +170,7 @@ class RegistrationStage:
             # an overlap ranking from a prior that says nothing about x, y or yaw means nothing
             chosen, ranked = [], []
         if not chosen:
-            if not self._global_fallback(index, ranked, T_prior, out):
+            if not self._global_fallback(index, ranked, T_prior, out, prior_cov):
                 out.reason = ("the prior does not determine x, y or yaw" if undetermined else
                               f"no registered scan overlaps the prior position (best shared fraction "
                               f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
@@ -182,10 +189,10 @@ class RegistrationStage:
                 T_a = self.poses[a]
                 T_init = inv(T_a) @ T_prior
                 cov_rel = rotate_cov(prior_cov, T_a[:3, :3].T)
-                res = icp.register_voxels(fine, self.refs[a].model, T_init, cfg, prior_cov=cov_rel)
+                res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
                 out.pairs.append(PairwiseRegistration(a, index, res))
             if not out.accepted:
-                self._global_fallback(index, ranked, T_prior, out)
+                self._global_fallback(index, ranked, T_prior, out, prior_cov)
         acc = out.accepted
         if acc:
             # the pose estimate comes from the best anchored neighbour (an island's pose is only a prior)
@@ -200,7 +207,86 @@ class RegistrationStage:
             self._island(index, T_prior)
         return out
 
-    def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome) -> bool:
+    def _from_prior(self, fine: VoxelCloud, model: icp.ReferenceModel, T_init: np.ndarray, cfg: icp.ICPConfig,
+                    cov: np.ndarray) -> icp.RegistrationResult:
+        """The ICP from the prior (plus the reverse free-space test); if rejected, up to ``restarts``
+        restarts, the first accepted one is returned (its reasons say so), else the first rejection.
+
+        Restarts (measured on two_rooms, doorway A-B -> exit doorway, bench/icp_robustness.py): a start
+        0.5 m off along a weakly determined direction (two doorways in line: only door jambs face it)
+        converges with everything else right but 0.4-0.5 m off along that direction - the wide coarse
+        stage matches the jambs to the wrong faces (from the truth itself it slides there), and the
+        free-space test rejects it.  So first from the rejected result shifted by +-1 and +-2
+        ``restart_step_m`` along its weak translation direction(s), with the coarse distance cut to the
+        step; then from the prior offset by +-``restart_sigmas`` prior sigmas along its largest position
+        axis.  Restarts leave the prior out of the solution (along a direction the data do not yet
+        determine it would pull the run back to the prior's value) but keep its chi-square test
+        (``T_prior``)."""
+        img: list = []
+        res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)
+        if res.accepted or self.restarts <= 0:
+            return res
+        C = np.where(np.isfinite(cov), cov, 0.0)
+        step = self.restart_step_m
+        cfg_near = replace(cfg, prior_in_solution=False,
+                           coarse_max_distance=float(np.clip(step, 4 * cfg.voxel_size, cfg.coarse_max_distance)))
+        cfg_far = replace(cfg, prior_in_solution=False)
+        starts = []
+        weak = [np.asarray(w["axis"], float) for w in res.weak_directions if w.get("kind") == "translation"]
+        for u in weak[:1]:
+            for m in (1, -1, 2, -2):
+                starts.append((boxplus(res.T, np.r_[m * step * u, np.zeros(3)]), cfg_near,
+                               f"the rejected result {m * step * 1e3:+.0f} mm along its weak direction {np.round(u, 2).tolist()}"))
+        et, vt = np.linalg.eigh(C[:3, :3])
+        for sgn in (1, -1):
+            d = np.r_[sgn * self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2], np.zeros(3)]
+            if np.linalg.norm(d[:3]) >= 2 * cfg.voxel_size:
+                starts.append((boxplus(T_init, d), cfg_far, f"the prior {np.linalg.norm(d[:3]) * 1e3:.0f} mm off "
+                                                            f"({self.restart_sigmas:g} prior sigmas)"))
+        done: list = []
+        for k, (T0, c_r, what) in enumerate(starts[: self.restarts]):
+            r2 = icp.register_voxels(fine, model, T0, c_r, prior_cov=cov, T_prior=T_init)
+            r2 = self._reverse_check(fine, model, r2, cfg, img)
+            if not r2.accepted:
+                continue
+            # a restart counts only when another restart, from a different start, converged to the same
+            # pose: along a direction the data hardly determine a run stays near wherever it started
+            # (prior out of the solution), and one such run accepted 160 mm off with a 12 mm sigma
+            for k1, r1, what1 in done:
+                d = delta(r1.T, r2.T)
+                s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
+                if np.linalg.norm(d[:3]) <= max(3.0 * s_t, 2 * cfg.noise_m) and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
+                    r2.reasons = [f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
+                                  f"within {np.linalg.norm(d[:3]) * 1e3:.1f} mm; from the prior: "
+                                  + ", ".join(res.reasons)] + list(r2.reasons)
+                    return r2
+            done.append((k, r2, what))
+        return res
+
+    @staticmethod
+    def _reverse_check(fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
+                       cfg: icp.ICPConfig, img: list) -> icp.RegistrationResult:
+        """The reverse free-space test (the target's planes must not lie where the source scanner saw
+        through) on an accepted result from the prior.  The ICP tests the source against the target's
+        free space only; a room-A scan started in room B of two_rooms fits room B's floor, ceiling, south
+        and west walls (room A's other walls lie behind room B's: no forward conflict) and was accepted
+        6 m off - but room B's east and north walls then lie in space the room-A scanner saw through."""
+        if not res.accepted:
+            return res
+        from .global_search import _freespace_image, reverse_freespace_fraction
+        if not img:
+            img.append(_freespace_image(fine))
+        fs = reverse_freespace_fraction(fine, model, res.T, cfg.freespace_margin_m, img[0])
+        if fs > cfg.max_freespace_fraction:
+            res.accepted, res.status = False, "rejected"
+            res.reasons = list(res.reasons) + [
+                f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the source scanner saw "
+                f"through (more than {cfg.freespace_margin_m:.2f} m before its nearest return; limit "
+                f"{cfg.max_freespace_fraction:.0%})"]
+        return res
+
+    def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome,
+                         prior_cov: np.ndarray | None = None) -> bool:
         """No pair accepted from the prior (or an undetermined prior): the levelled global search (no
         start, core/global_search.py) against the best ``global_neighbours`` candidates by overlap, or
         without a usable overlap the most recently registered scans.  Roll and pitch come from the prior
@@ -216,10 +302,30 @@ class RegistrationStage:
             res = global_search.global_then_icp(self.voxels[index], self.refs[a].model, self.config,
                                                 self.global_params, T_level_source=R_ls,
                                                 T_level_target=_level_of(self.poses[a]))
+            if res.accepted and prior_cov is not None and not _prior_undetermined(prior_cov):
+                self._prior_flag(res, self.poses[a], T_prior, prior_cov)
             out.pairs.append(PairwiseRegistration(a, index, res))
             if res.accepted:
                 return True
         return False
+
+    def _prior_flag(self, res: icp.RegistrationResult, T_a: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray):
+        """A global-search result against a *determined* prior (the ICP from the prior was rejected): if
+        it disagrees with the prior beyond the prior's covariance it is flagged, not silently accepted -
+        either the prior was wrong (then the flag asks for a check) or the search matched symmetric
+        facades (courtyard: accepted 23 m / 180 deg off a 0.25 m prior)."""
+        T_b = T_a @ res.T
+        d = delta(T_b, T_prior)
+        C = np.where(np.isfinite(prior_cov), prior_cov, 1e12) + rotate_cov(res.covariance, T_a[:3, :3])
+        try:
+            chi2 = float(d @ np.linalg.solve(C, d))
+        except np.linalg.LinAlgError:
+            chi2 = float(d @ np.linalg.pinv(C) @ d)
+        if chi2 > self.config.prior_chi2:
+            res.status = "flagged"
+            res.reasons = list(res.reasons) + [
+                f"disagrees with the prior: chi-square {chi2:.1f} > {self.config.prior_chi2:.1f} (6 dof, p=0.999); "
+                f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior"]
 
     def _island(self, index: int, T_prior: np.ndarray):
         """A scan that could not be registered stays available, placed by its prior: later scans may
