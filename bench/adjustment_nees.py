@@ -219,6 +219,12 @@ def main(argv=None):
           f"{_m(allq):.2f} / {_md(allq):.2f} | |")
     print(f"\nmean NEES per DOF of the adjusted poses over all campaigns: {_m(allq):.2f} "
           f"({'inside' if 0.5 <= _m(allq) <= 2 else 'OUTSIDE'} [0.5, 2]); of the registrations: {_m(allp):.2f}")
+    # the overall mean can sit inside the band while single campaigns do not: say so per campaign
+    per = [(r["name"], _m([x["nees"] for x in r["poses"]])) for r in results if r["poses"]]
+    outside = [f"{n} {v:.2f}" for n, v in per if not 0.5 <= v <= 2]
+    print(f"per campaign, mean pose NEES/dof inside [0.5, 2]: {len(per) - len(outside)} of {len(per)}"
+          + (f" (outside: {', '.join(outside)})" if outside else "")
+          + f"; global test passed in {sum(1 for r in results if r.get('global_passed'))} of {len(results)} campaigns")
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))
 
