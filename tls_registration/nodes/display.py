@@ -37,54 +37,43 @@ class FieldDisplayNode(TlsNode):
         port = int(self.param("port", 8765))
         self.server = DisplayServer(self.state, host, port, float(self.param("min_interval_s", 0.2))).start()
         self.get_logger().info(f"field display on {self.server.url}")
-        self._seen: dict[str, tuple] = {}
         self._map_msg = None
         self._map_event = threading.Event()
         self._closing = False
         self._map_thread = threading.Thread(target=self._map_worker, name="field-display-map", daemon=True)
         self._map_thread.start()
-        self.raw_subscription("status", self.on_status, qos=qos_events(1000))
-        self.raw_subscription("scan_poses", self.on_scan_pose, qos=qos_events(1000))
-        # joining a running graph: the adjuster's latched last snapshot and last scan poses. A latched
-        # subscription only matches latched publishers (the adjuster's), the volatile ones above get the
-        # stream of every node; what arrives on both is applied once
-        self._recent: OrderedDict = OrderedDict()     # keys of the latest messages (bounded)
-        self.raw_subscription("status", self._once(self.on_status), qos=qos_latched(1))
-        self.raw_subscription("scan_poses", self._once(self.on_scan_pose), qos=qos_latched(SCAN_POSES_KEPT))
+        # every topic on two subscriptions: a volatile one (the stream of every publisher) and a latched
+        # one (what the adjuster keeps for a display that joins a running graph: its last status snapshot,
+        # the last scan poses, map and markers). A latched subscription matches only latched publishers;
+        # a message that arrives on both is applied once
+        self._recent: OrderedDict = OrderedDict()     # identities of the latest messages (bounded)
+        for key, cb, ident, depth, kept in (
+                ("status", self.on_status, _key, 1000, 1),
+                ("scan_poses", self.on_scan_pose, _key, 1000, SCAN_POSES_KEPT),
+                ("map", self.on_map, _signature, 10, 1),
+                ("markers", self.on_markers, _signature, 10, 1),
+                ("poses", lambda m: None, _signature, 10, 1)):
+            once = self._once(key, cb, ident)
+            self.raw_subscription(key, once, qos=qos_events(depth))
+            self.raw_subscription(key, once, qos=qos_latched(kept))
         self.raw_subscription("prealignment", self.on_prior, qos=qos_events(1000))
-        for key, cb in (("map", self.on_map), ("markers", self.on_markers), ("poses", lambda m: None)):
-            for qos in (qos_latched(1), qos_events(10)):
-                self.raw_subscription(key, self._dedup(key, cb), qos=qos)
 
-    def _dedup(self, key, cb):
+    def _once(self, key, cb, ident):
         def f(m):
-            sig = _signature(m)
-            if self._seen.get(key) == sig:
+            k = (key,) + ident(m)
+            if k in self._recent:
                 return
-            self._seen[key] = sig
+            self._recent[k] = None
+            while len(self._recent) > SCAN_POSES_KEPT + 100:
+                self._recent.popitem(last=False)
             cb(m)
         return f
-
-    def _once(self, cb):
-        """For the latched subscriptions: skip a message already taken from the volatile stream."""
-        def f(m):
-            if _key(m) in self._recent:
-                return
-            cb(m)
-        return f
-
-    def _taken(self, m):
-        self._recent[_key(m)] = None
-        while len(self._recent) > SCAN_POSES_KEPT + 100:
-            self._recent.popitem(last=False)
 
     # ------------------------------------------------------------ inputs
     def on_status(self, m):
-        self._taken(m)
         self.state.on_status(M.read_diagnostics(m))
 
     def on_scan_pose(self, m):
-        self._taken(m)
         stamp, _, child, T, C = M.read_odometry(m)
         self.state.on_scan_pose(stamp, child, T, C)
 
@@ -121,7 +110,7 @@ class FieldDisplayNode(TlsNode):
 
 
 def _key(m) -> tuple:
-    """Identity of a status array or scan pose message, to apply it once when it arrives twice."""
+    """Identity of a status array or scan pose message (to apply it once when it arrives twice)."""
     h = m.header
     if hasattr(m, "child_frame_id"):
         p = m.pose.pose.position
