@@ -288,17 +288,15 @@ class DisplayState:
         self.last_adjustment_time = time.time()
 
     def on_scan_pose(self, stamp_ns: int, child: str, T: np.ndarray, C: np.ndarray):
-        with self.lock:
-            self._check_session(child, int(stamp_ns))
-            self.poses[child] = (int(stamp_ns), np.asarray(T, float), np.asarray(C, float))
-            s = self._scan(child)
-            s.stamp_ns = s.stamp_ns or int(stamp_ns)
-            self._bump()
+        self._pose_into("poses", stamp_ns, child, T, C)
 
     def on_prior(self, stamp_ns: int, child: str, T: np.ndarray, C: np.ndarray):
+        self._pose_into("priors", stamp_ns, child, T, C)
+
+    def _pose_into(self, table: str, stamp_ns: int, child: str, T: np.ndarray, C: np.ndarray):
         with self.lock:
-            self._check_session(child, int(stamp_ns))
-            self.priors[child] = (int(stamp_ns), np.asarray(T, float), np.asarray(C, float))
+            self._check_session(child, int(stamp_ns))   # may reset: look the table up after it
+            getattr(self, table)[child] = (int(stamp_ns), np.asarray(T, float), np.asarray(C, float))
             s = self._scan(child)
             s.stamp_ns = s.stamp_ns or int(stamp_ns)
             self._bump()
