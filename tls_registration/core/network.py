@@ -253,18 +253,18 @@ class Network:
                     s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
                     s.covariance = np.zeros((6, 6))
                     s.sigma_position_mm, s.sigma_orientation_mgon = 0.0, 0.0
-                elif s.index not in in_regs:
-                    # every registration it had was removed as a blunder (or rejected): no longer placed
+                elif s.index not in in_regs and any(s.index in (r.a, r.b) for r in self.regs):
+                    # every registration it had was removed as a blunder (or rejected): no longer placed.
+                    # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
                     gone = [r.name for r in self.regs if r.status == "removed" and s.index in (r.a, r.b)]
                     if gone or s.status != "failed":
-                        if any(s.index in (r.a, r.b) for r in self.regs):
-                            s.status = "failed"
-                            s.reason = ("not registered: " + (
-                                "every registration of this scan was removed as a blunder by data snooping ("
-                                + ", ".join(gone) + ")" if gone else "no registration of this scan was accepted")
-                                + ("; " + s.notes[0] if s.notes else ""))
-                            s.T, s.covariance = None, None
-                            s.sigma_position_mm = s.sigma_orientation_mgon = None
+                        s.status = "failed"
+                        s.reason = ("not registered: " + (
+                            "every registration of this scan was removed as a blunder by data snooping ("
+                            + ", ".join(gone) + ")" if gone else "no registration of this scan was accepted")
+                            + ("; " + s.notes[0] if s.notes else ""))
+                        s.T, s.covariance = None, None
+                        s.sigma_position_mm = s.sigma_orientation_mgon = None
                 continue
             s.T = res.poses[s.index]
             C = res.pose_cov.get(s.index)
