@@ -1,13 +1,13 @@
 """Field display without DDS: the state model fed with the records the graph publishes, and the
 read-only HTTP/SSE server."""
 import json
-import socket
 import time
 import urllib.error
 import urllib.request
 
 import numpy as np
 import pytest
+from live import free_port
 
 from tls_registration.core.scan import status_record
 from tls_registration.display.server import DisplayServer
@@ -206,16 +206,10 @@ def test_500_scans_2000_registrations_stay_responsive():
     assert len(body) < 600_000, len(body)
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_server_is_read_only_escapes_nothing_as_html_and_streams_updates():
     st = DisplayState()
     chain(st, 3)
-    srv = DisplayServer(st, "127.0.0.1", _free_port(), min_interval_s=0.05).start()
+    srv = DisplayServer(st, "127.0.0.1", free_port(), min_interval_s=0.05).start()
     try:
         assert srv.httpd.server_address[0] == "127.0.0.1"
         with urllib.request.urlopen(srv.url, timeout=5) as r:

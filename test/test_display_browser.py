@@ -8,13 +8,13 @@ the last view with a dead-end warning there (how the one in docs/ was made).
 import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+from live import free_port, wait_for
 
 REPO = Path(__file__).resolve().parent.parent
 DEMO = REPO / "bags" / "demo_two_rooms.mcap"
@@ -24,7 +24,6 @@ DRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver" if os.path.exi
 try:
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
-    from selenium.webdriver.common.by import By
 except ImportError:  # pragma: no cover
     webdriver = None
 
@@ -32,22 +31,6 @@ pytestmark = pytest.mark.skipif(
     webdriver is None or not CHROMIUM or not DRIVER,
     reason="headless browser test needs `apt-get install chromium chromium-driver` and `pip install selenium` "
            f"(selenium {'ok' if webdriver else 'missing'}, chromium {CHROMIUM or 'missing'}, chromedriver {DRIVER or 'missing'})")
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait(pred, timeout, what, step=0.1):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        v = pred()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 def _registered_in(out: Path) -> int | None:
@@ -65,13 +48,13 @@ def running(tmp_path_factory):
     domain = int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 120
     env = graph_env(domain)
     env.pop("TLS_DISPLAY_SCREENSHOT", None)
-    port = _free_port()
+    port = free_port()
     disp_log = open(tmp / "field_display.log", "wb")
     disp = subprocess.Popen([sys.executable, "-m", "tls_registration.nodes.display", "--ros-args", "-p", f"port:={port}"],
                             env=env, stdout=disp_log, stderr=subprocess.STDOUT, start_new_session=True)
     url = f"http://127.0.0.1:{port}/"
     import urllib.request
-    _wait(lambda: _get(urllib.request, url + "healthz"), 20, "the display's web server")
+    wait_for(lambda: _get(urllib.request, url + "healthz"), 20, "the display's web server")
     procs, logs = [], []
 
     def start_graph(bag: Path, out: Path, name: str):
@@ -163,7 +146,7 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
         v = _snap(driver)
         dead = [w for w in v["warnings"] if w["kind"] == "dead_end"]
         return (v, dead[0]) if dead and v["guidance"] else None
-    view, dead = _wait(dead_end_view, 60, "a dead-end warning on the page")
+    view, dead = wait_for(dead_end_view, 60, "a dead-end warning on the page")
     sid = dead["subject"]
     assert sid.startswith("scan_") and f"{sid} is a dead end" in dead["text"]
     assert "add a connecting scan or a control point" in dead["text"].lower()
@@ -181,9 +164,9 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     # the page follows the adjustments: each one the adjuster writes shows up within a second or two
     adj0 = view["adjustments"]
     k0 = _registered_in(out) or 0
-    k1 = _wait(lambda: (_registered_in(out) or 0) > k0 and _registered_in(out), 60, "a new adjustment")
+    k1 = wait_for(lambda: (_registered_in(out) or 0) > k0 and _registered_in(out), 60, "a new adjustment")
     t_file = time.monotonic()
-    later = _wait(lambda: (lambda v: v if _n_registered(v) >= k1 else None)(_snap(driver)), 3.0,
+    later = wait_for(lambda: (lambda v: v if _n_registered(v) >= k1 else None)(_snap(driver)), 3.0,
                   f"the page to show {k1} registered scans after the adjustment")
     latency = time.monotonic() - t_file
     print(f"page updated {latency:.2f} s after poses.json")
@@ -207,7 +190,7 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     assert rc == 0, (tmp / "graph.log").read_text()[-3000:]
     poses = json.loads((out / "poses.json").read_text())["scans"]
     final = {s["id"]: s["status"] for s in poses}
-    end = _wait(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final else None)(_snap(driver)),
+    end = wait_for(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final else None)(_snap(driver)),
                 5, "the final statuses on the page")
     labels = sorted(int(g["label"]) for g in end["scans"])
     assert labels == sorted(s["index"] for s in poses)
@@ -233,7 +216,7 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     out2 = tmp / "run2"
     graph2 = start_graph(bag2, out2, "graph2")
     session0 = end["session"]
-    restarted = _wait(lambda: (lambda v: v if v["session"] > session0 else None)(_snap(driver)), 60,
+    restarted = wait_for(lambda: (lambda v: v if v["session"] > session0 else None)(_snap(driver)), 60,
                       "the page to start a new session after the graph restart")
     assert "graph restarted" in restarted["adjusted_text"]
     rc2 = graph2.wait(timeout=120)
@@ -241,7 +224,7 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     poses2 = json.loads((out2 / "poses.json").read_text())["scans"]
     assert len(poses2) == 5
     final2 = {s["id"]: s["status"] for s in poses2}
-    end2 = _wait(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final2 else None)(_snap(driver)),
+    end2 = wait_for(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final2 else None)(_snap(driver)),
                  5, "the restarted graph's final statuses on the page")
     assert len(end2["scans"]) == 5            # nothing of the first acquisition's 10 scans is left over
     assert _n_registered(end2) == sum(1 for s in poses2 if s["status"] in ("registered", "flagged"))

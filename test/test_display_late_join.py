@@ -4,7 +4,6 @@ topics (last status snapshot, last scan poses, map, markers), not wait for an ad
 Real nodes over real DDS on this test's own ROS_DOMAIN_ID."""
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -12,31 +11,9 @@ import urllib.request
 from pathlib import Path
 
 import pytest
+from live import free_port, read_json, wait_for
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait(pred, timeout, what, step=0.2):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        v = pred()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def _json(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
 
 
 def _api(url):
@@ -71,16 +48,16 @@ def idle_graph(tmp_path):
 
 def test_display_started_late_shows_the_network_at_once(idle_graph):
     g, out, tmp = idle_graph
-    done = _wait(lambda: (lambda d: d if d and len(d["scans"]) == 5 and
-                          all(s["status"] != "pending" for s in d["scans"]) else None)(_json(out / "poses.json")),
+    done = wait_for(lambda: (lambda d: d if d and len(d["scans"]) == 5 and
+                          all(s["status"] != "pending" for s in d["scans"]) else None)(read_json(out / "poses.json")),
                  120, "all 5 scans adjusted")
     time.sleep(2.0)   # the graph is idle now: the adjuster adjusts only when something new arrives
     mtime = (out / "poses.json").stat().st_mtime
-    port = _free_port()
+    port = free_port()
     g.start("field_display", params={"port": port})
     url = f"http://127.0.0.1:{port}"
     want = {s["id"]: s["status"] for s in done["scans"]}
-    state = _wait(lambda: (lambda st: st if st and {s["id"]: s["st"] for s in st["scans"]} == want else None)(
+    state = wait_for(lambda: (lambda st: st if st and {s["id"]: s["st"] for s in st["scans"]} == want else None)(
         _api(url + "/api/state")), 20, f"the late display to show the adjusted statuses {want}")
     # no new adjustment happened meanwhile: what the page shows came from the latched topics
     assert (out / "poses.json").stat().st_mtime == mtime
@@ -91,6 +68,6 @@ def test_display_started_late_shows_the_network_at_once(idle_graph):
     with_ellipse = [s for s in state["scans"] if s.get("e")]
     assert len(with_ellipse) >= len(want) - 1, state["scans"]
     assert state["regs"], "registrations (edges) from the latched snapshot"
-    m = _wait(lambda: (lambda mp: mp if mp and mp.get("n", 0) > 100 else None)(_api(url + "/api/map")), 20,
+    m = wait_for(lambda: (lambda mp: mp if mp and mp.get("n", 0) > 100 else None)(_api(url + "/api/map")), 20,
               "the latched map")
     assert m["n"] > 100

@@ -3,13 +3,12 @@ fix of each prior from the prealignment's status record (core.pipeline.prior_val
 scan's record before the datum, and writes poses in ENU held by the fixes (datum 'control')."""
 from __future__ import annotations
 
-import json
 import os
-import time
 import warnings
 
 import numpy as np
 import pytest
+from live import read_json, spin_until
 
 from tls_registration.core.pipeline import prior_values
 from tls_registration.core.prealignment import Prior
@@ -47,18 +46,10 @@ def test_adjuster_enters_the_gnss_fix_in_the_enu_frame(tmp_path):
             (("/tls/prealignment", M.ODOMETRY), ("/tls/network/status", M.DIAGNOSTIC_ARRAY))}
 
     def spin(seconds, until):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-            if until():
-                return True
-        return False
+        return spin_until(ex, seconds, until)
 
     def poses():
-        try:
-            return json.loads((out / "poses.json").read_text())
-        except (OSError, ValueError):
-            return None
+        return read_json(out / "poses.json")
 
     stamp = prior.stamp_ns
     try:

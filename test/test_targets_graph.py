@@ -3,13 +3,12 @@ and publishes them on /tls/targets; block_adjuster (``control_points.file``) mat
 residual table into registrations.json and report.html - the same core code as the offline command."""
 from __future__ import annotations
 
-import json
 import os
-import time
 import warnings
 
 import numpy as np
 import pytest
+from live import read_json, spin_until
 
 from tls_registration.io import messages as M
 from tls_registration.launcher import Graph, graph_env
@@ -55,18 +54,10 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
              ("/tls/network/status", M.DIAGNOSTIC_ARRAY))}
 
     def spin(seconds, until):
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-            if until():
-                return True
-        return False
+        return spin_until(ex, seconds, until)
 
     def table():
-        try:
-            return json.loads((out / "registrations.json").read_text()).get("control_points")
-        except (OSError, ValueError):
-            return None
+        return (read_json(out / "registrations.json") or {}).get("control_points")
 
     try:
         assert spin(30, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values())
