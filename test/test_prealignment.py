@@ -336,3 +336,26 @@ def test_registered_pose_given_again_counts_once_and_replays_from_it():
     once.set_registered_pose(3, truth[3], C * 0.5)
     once.prior_for_scan(4, setups[4].t_start_ns, setups[4].t_end_ns)
     assert calls == [3, 4]
+
+
+def test_manual_prior_with_a_zero_quaternion_is_refused_and_the_prior_stays():
+    """/tls/manual_prealignment with orientation (0, 0, 0, 0): a clear error, and the scan keeps the prior
+    its sensors give (nothing of the bad message enters the filter)."""
+    from tls_registration.core.pipeline import SensorFeed
+    from tls_registration.io import messages as M
+    setups = make_setups(2, np.random.default_rng(95))
+    log = simulate_sensors(setups, SITE, SENSOR_CONFIGS["IMU + compass"], np.random.default_rng(6))
+    ref = Prealigner(None, SITE)
+    ref.add_log(log)
+    pa = Prealigner(None, SITE)
+    pa.add_log(log)
+    feed = SensorFeed(pa)
+    msg = M.pose_with_covariance_stamped(setups[1].t_start_ns, "scan_0001", np.eye(4), np.eye(6) * 1e-4)
+    msg.pose.pose.orientation.w = 0.0
+    with pytest.raises(ValueError, match="zero or non-finite quaternion"):
+        feed.manual(msg)
+    for i in (0, 1):
+        a = ref.prior_for_scan(i, setups[i].t_start_ns, setups[i].t_end_ns)
+        b = pa.prior_for_scan(i, setups[i].t_start_ns, setups[i].t_end_ns)
+        assert np.array_equal(a.T_project_scan, b.T_project_scan) and np.array_equal(a.covariance, b.covariance)
+        assert "manual" not in b.sources
