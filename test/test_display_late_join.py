@@ -57,8 +57,10 @@ def test_display_started_late_shows_the_network_at_once(idle_graph):
     g.start("field_display", params={"port": port})
     url = f"http://127.0.0.1:{port}"
     want = {s["id"]: s["status"] for s in done["scans"]}
-    state = wait_for(lambda: (lambda st: st if st and {s["id"]: s["st"] for s in st["scans"]} == want else None)(
-        _api(url + "/api/state")), 20, f"the late display to show the adjusted statuses {want}")
+    # the latched markers alone already colour the scans: wait for the latched status snapshot itself
+    state = wait_for(lambda: (lambda st: st if st and st["adjustments"] >= 1 and
+                              {s["id"]: s["st"] for s in st["scans"]} == want else None)(
+        _api(url + "/api/state")), 20, f"the late display to show the adjuster's snapshot with the statuses {want}")
     # no new adjustment happened meanwhile: what the page shows came from the latched topics
     assert (out / "poses.json").stat().st_mtime == mtime
     assert state["adjustments"] >= 1
