@@ -3,7 +3,7 @@
     .venv/bin/python bench/run_campaigns.py [--quick] [--only NAME ...] [--out out/bench] [--markdown FILE]
 
 For every campaign (scene, seed and points per scan fixed): simulate the bag, run the offline command in
-a fresh process (peak memory = that process's max RSS), evaluate the poses against the truth (datum-free,
+a fresh process (peak memory = that process's VmHWM), evaluate the poses against the truth (datum-free,
 relative to the first scan) and print one markdown table row: scans, registered, RMS / max translation
 and rotation error, per-scan latency (ingest + prior + ICP + adjustment) median / max, peak memory.
 The scaled campaigns (50 and 200 setups) also give the per-scan cost at the 10th and the last scan.
@@ -38,8 +38,23 @@ CAMPAIGNS = [
 _RUN = """
 import json, resource, sys
 from tls_registration.core.pipeline import process_bag
+
+
+def peak_rss_mb():
+    # VmHWM: the high-water mark of this process's own address space. ru_maxrss is not used: Linux
+    # carries the parent's RSS at fork over into the child's ru_maxrss.
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 s = process_bag(sys.argv[1], sys.argv[2], params_file=sys.argv[3], progress=False)
-s["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+s["peak_rss_mb"] = peak_rss_mb()
 print(json.dumps(s))
 """
 
