@@ -79,8 +79,12 @@ class FilterConfig:
     mixed_pixels: bool = True
     mixed_gap_m: float = 0.03                # min distance of a mixed point to each neighbour surface
     mixed_gap_rel: float = 0.003             # ... or this fraction of the range, whichever is larger
-    mixed_smooth_ratio: float = 3.5          # gap must exceed ratio x the step on either smooth side
+    mixed_smooth_ratio: float = 1.0          # miss of each side's extrapolation > ratio x its curvature
     mixed_max_run: int = 2                   # runs of up to this many mixed pixels between surfaces
+    mixed_diagonals: bool = True             # also test along both diagonals of the grid
+    mixed_strip: bool = True                 # keep a pixel continuing smoothly along the perpendicular
+    mixed_continuation: bool = True          # keep a pixel that continues a smooth surface on any line
+    mixed_continuation_frac: float = 0.5     # ... to within this fraction of the gap
     # 6. flying points
     flying_points: bool = True
     flying_k: int = 8
@@ -183,40 +187,95 @@ def _jump_candidates(P: np.ndarray, stride: int, min_jump: float) -> np.ndarray:
     return np.flatnonzero(d) + stride
 
 
+def _side_prediction(a, a2, a3, steps, cfg):
+    """Range a surface side (a next to the run, then a2, a3 farther out) predicts ``steps`` pixels
+    beyond ``a``, and the tolerance of that prediction.
+
+    The prediction is linear in inverse range: along a scan line the rays of a planar fan meet a
+    plane in a line, and 1/r of a line is linear in the ray angle (exactly sinusoidal; the cos of
+    one angular step is 1 to 1e-5), so a plane at any incidence angle, however steep its range
+    gradient, is extrapolated without bias.  The tolerance grows with the side's own step (a
+    surface steep in range) and its curvature (second difference: a cylinder near its silhouette,
+    noise)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, u2 = 1.0 / a, 1.0 / a2
+        up = u + steps * (u - u2)
+        pred = np.where(up > 0, 1.0 / up, np.inf)
+    tol = cfg.mixed_smooth_ratio * np.abs(a - 2 * a2 + a3)   # NaN propagates
+    return pred, tol
+
+
 def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     """Boolean image of mixed pixels in range image R (NaN = no return).
 
-    Only pixels with a range jump to their predecessor along an axis are examined (vectorised on
+    A mixed pixel (a footprint straddling a range discontinuity, its range a blend of foreground
+    and background) lies strictly between the ranges on either side along a grid line (row,
+    column and, with ``mixed_diagonals``, both diagonals), off the continuation of *both* sides:
+    each side's surface, extrapolated across the run in inverse range from its three nearest
+    pixels, misses the pixel by more than the gap and the side's own step / curvature allow.
+    Runs of up to ``mixed_max_run`` such pixels (both sides of an edge mixed) are flagged.  A
+    pixel that also continues smoothly along the perpendicular grid line (``mixed_strip``: both
+    perpendicular neighbours within half its distance to the nearer side, collinear) is a narrow
+    surface at grazing incidence (a door jamb, the top of a low wall seen edge-on), not a mixed
+    pixel, and is kept.
+
+    Only pixels with a range jump to their predecessor along a line are examined (vectorised on
     that candidate set), which keeps a 20 M pixel image at a few vector passes."""
     P, width = _padded(R)
     flag = np.zeros(P.size, dtype=bool)
     max_run = max(1, min(int(cfg.mixed_max_run), _PAD - 2))
+    rows, cols = R.shape
+    # (stride, perpendicular lines for the strip test, length); a diagonal's perpendicular test
+    # uses the row and the column (a strip along a grid line crosses both diagonals)
+    lines = [(1, (width,), cols), (width, (1,), rows)]
+    if cfg.mixed_diagonals:
+        lines += [(width + 1, (1, width), min(rows, cols)), (width - 1, (1, width), min(rows, cols))]
     with np.errstate(invalid="ignore"):
-        for stride in (1, width):
-            if (R.shape[1] if stride == 1 else R.shape[0]) < 3:
+        for stride, perp, length in lines:
+            if length < 3:
                 continue
             c = _jump_candidates(P, stride, cfg.mixed_gap_m)   # first pixel of a run
             if c.size == 0:
                 continue
-            left, left2 = P[c - stride], P[c - 2 * stride]
+            left, left2, left3 = P[c - stride], P[c - 2 * stride], P[c - 3 * stride]
             for L in range(1, max_run + 1):
-                right, right2 = P[c + L * stride], P[c + (L + 1) * stride]
+                right = P[c + L * stride]
+                right2, right3 = P[c + (L + 1) * stride], P[c + (L + 2) * stride]
                 lo = np.fmin(left, right)
                 hi = np.fmax(left, right)
-                ok = np.isfinite(left) & np.isfinite(right)
-                inner_min = np.full(c.size, np.inf, dtype=np.float32)
+                # both sides must show their surface (three pixels each); a hole is no evidence
+                ok = np.isfinite(left) & np.isfinite(right) & np.isfinite(left3) & np.isfinite(right3)
+                keep = np.zeros(c.size, dtype=bool)
                 for j in range(L):
                     rj = P[c + j * stride]
                     gj = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rj)
                     dmin = np.fmin(rj - lo, hi - rj)
                     ok &= np.isfinite(rj) & (dmin > gj)
-                    inner_min = np.fmin(inner_min, dmin)
-                # both sides must show their surface (two pixels each); a hole is no evidence
-                s = np.maximum(np.abs(left - left2), np.abs(right2 - right))   # NaN propagates
-                ok &= inner_min > cfg.mixed_smooth_ratio * s     # NaN -> False
-                hit = c[ok]
+                    pl, tl = _side_prediction(left, left2, left3, j + 1, cfg)
+                    pr, tr = _side_prediction(right, right2, right3, L - j, cfg)
+                    ok &= (np.abs(rj - pl) > np.fmax(gj, tl)) & (np.abs(rj - pr) > np.fmax(gj, tr))
+                    if cfg.mixed_strip:
+                        t = np.maximum(0.5 * dmin, gj)
+                        for q in perp:
+                            a, b = P[c + j * stride + q], P[c + j * stride - q]
+                            keep |= (np.abs(a - rj) < t) & (np.abs(b - rj) < t) & (np.abs(a + b - 2 * rj) < gj)
+                hit = c[ok & ~keep]
                 for j in range(L):
                     flag[hit + j * stride] = True
+        if cfg.mixed_continuation:
+            # a flagged pixel that continues a smooth surface along any grid line (from either
+            # end: two pixels extrapolate it to within the gap, a third confirms the line) is a
+            # surface point (a floor at grazing incidence seen across a diagonal), not a mixed pixel
+            k = np.flatnonzero(flag)
+            rk = P[k]
+            gk = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rk)
+            veto = np.zeros(k.size, dtype=bool)
+            for q in (1, width, width + 1, width - 1):
+                for sgn in (1, -1):
+                    a, a2, a3 = P[k + sgn * q], P[k + 2 * sgn * q], P[k + 3 * sgn * q]
+                    pred, _ = _side_prediction(a, a2, a3, 1, cfg)
+                    veto |= (np.abs(rk - pred) < cfg.mixed_continuation_frac * gk) & (np.abs(a - 2 * a2 + a3) < gk)
+            flag[k[veto]] = False
     return _unpad(flag, R.shape, width)
 
 
