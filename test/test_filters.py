@@ -132,3 +132,119 @@ def test_cheap_filters_are_fast():
     t = time.perf_counter()
     apply_filters(s, FilterConfig(mixed_pixels=False, flying_points=False))
     assert time.perf_counter() - t < 3.0    # ~0.5 s per 4 M points on 2 cores
+
+
+# ------------------------------------------------- mixed pixels by geometry, on known geometry
+
+def _rays(el_deg, az_deg):
+    """Unit ray directions (rows = elevations, cols = azimuths, 3) of a scanner grid."""
+    E, A = np.meshgrid(np.radians(el_deg), np.radians(az_deg), indexing="ij")
+    return np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], axis=-1)
+
+
+def _plane_range(D, n, d):
+    """Range along D to the plane n.x = d (inf where the ray runs away from it)."""
+    with np.errstate(divide="ignore"):
+        t = d / (D @ np.asarray(n, float))
+    return np.where(t > 0, t, np.inf)
+
+
+def _grid_scan(D, R, rng, label=None, noise=(0.0015, 15e-6)):
+    """Organised Scan of ranges R (inf = no return) with the scanner's range noise."""
+    R = R + rng.standard_normal(R.shape) * (noise[0] + noise[1] * np.where(np.isfinite(R), R, 0))
+    ok = np.isfinite(R)
+    ring, col = np.nonzero(ok)
+    attrs = {"ring": ring.astype(np.uint16), "column": col.astype(np.uint16)}
+    if label is not None:
+        attrs["label"] = label[ok].astype(np.uint8)
+    return Scan(0, 0, D[ok] * R[ok][:, None], attributes=attrs, grid_shape=R.shape)
+
+
+_MIXED_ONLY = FilterConfig(flying_points=False, moving_objects=False)
+
+
+def _mix_edge(R, fg, bg, front, rng, axis):
+    """Blend both edge pixels (the last of ``front``, the first behind it along ``axis``) with
+    probability 0.5 each: a range w * fg + (1 - w) * bg; returns the label image."""
+    label = np.zeros(R.shape, np.uint8)
+    f = np.moveaxis(front, axis, 0)
+    n = f.shape[0]
+    last = n - 1 - np.argmax(f[::-1], axis=0)           # last front index along the axis
+    for side in (0, 1):
+        k = last + side
+        other = np.arange(k.size)
+        m = (rng.random(k.size) < 0.5) & (k < n) & f.any(axis=0)
+        idx = (k[m], other[m]) if axis == 0 else (other[m], k[m])
+        w = rng.uniform(0.15, 0.85, m.sum())
+        R[idx] = fg[idx] + w * (bg[idx] - fg[idx])
+        label[idx] = fq.MIXED
+    return label
+
+
+@pytest.mark.parametrize("case", ["wall behind", "grazing floor behind"])
+def test_mixed_pixels_at_a_step_edge_are_flagged(case):
+    """Returns on a step edge (either side, also both sides: a run of two) take a range between
+    foreground and background; they are found, and nothing else.  Behind the edge: a wall (9 m
+    behind a panel at 4 m, a stepped edge), or a floor at grazing incidence whose range grows by
+    0.2 - 0.9 m from row to row (seen over the top of a low panel 5 m away)."""
+    rng = np.random.default_rng(5)
+    if case == "wall behind":
+        D = _rays(np.arange(-20, 20, 0.2), np.arange(-20, 20, 0.2))
+        bg = _plane_range(D, [1, 0, 0], 9.0)
+        fg = _plane_range(D, [1, 0, 0], 4.0)
+        cols = np.arange(D.shape[1])[None, :]
+        front = cols < (100 + np.arange(D.shape[0]) // 40)[:, None]
+        axis = 1
+    else:
+        D = _rays(np.arange(-14, -2, 0.2), np.arange(-20, 20, 0.2))
+        bg = _plane_range(D, [0, 0, -1], 1.5)              # floor 1.5 m below the scanner
+        fg = _plane_range(D, [1, 0, 0], 5.0)               # panel x = 5 up to 0.6 m above the floor
+        front = fg * D[..., 2] < -0.9
+        axis = 0
+    R = np.where(front, fg, bg)
+    label = _mix_edge(R, fg, bg, front, rng, axis)
+    s = _grid_scan(D, R, rng, label)
+    masks, _ = filter_masks(s, _MIXED_ONLY)
+    p, r = _pr(masks["mixed_pixels"], s.attributes["label"], [fq.MIXED])
+    assert (label == fq.MIXED).sum() > 100
+    assert p == 1.0 and r >= 0.95, (p, r)
+
+
+def test_steep_smooth_surfaces_are_not_mixed_pixels():
+    """Surfaces whose range changes by far more than the gap from pixel to pixel but smoothly:
+    a floor seen at grazing incidence (out to 60 m), a corridor wall seen along its length, and
+    the crease where they meet.  No return lies off both continuations: nothing is flagged."""
+    rng = np.random.default_rng(6)
+    D = _rays(np.arange(-30, -1.4, 0.2), np.arange(1.0, 60.0, 0.2))
+    floor = _plane_range(D, [0, 0, -1], 1.5)               # scanner 1.5 m above the floor
+    wall = _plane_range(D, [0, 1, 0], 1.2)                 # wall 1.2 m to the left
+    for R in (floor, wall, np.fmin(floor, wall)):
+        s = _grid_scan(D, np.where(R < 300, R, np.inf), rng)
+        masks, _ = filter_masks(s, _MIXED_ONLY)
+        assert masks["mixed_pixels"].sum() == 0
+
+
+def test_narrow_grazing_face_is_not_a_mixed_pixel():
+    """A door jamb (the end face of a 0.1 m thick wall, seen almost edge-on) gives a two- or
+    three-pixel strip between the room behind the door and the wall, ranges strictly between them
+    along a row like a run of mixed pixels; along the column it is a smooth surface, so it is
+    kept.  A mixed pixel (a blend of the room and the jamb) beside it is still found."""
+    rng = np.random.default_rng(7)
+    D = _rays(np.arange(-20, 20, 0.2), np.arange(-5, 30, 0.2))
+    wall = _plane_range(D, [1, 0, 0], 3.0)                 # front face x = 3 where y > 1
+    jamb = _plane_range(D, [0, 1, 0], 1.0)                 # end face y = 1, 3.0 <= x <= 3.1
+    room = _plane_range(D, [1, 0, 0], 10.0)
+    xj = jamb * D[..., 0]
+    on_jamb = (xj >= 3.0) & (xj <= 3.1)
+    R = np.where(wall * D[..., 1] > 1.0, wall, np.where(on_jamb, jamb, room))
+    strip = (wall * D[..., 1] <= 1.0) & on_jamb
+    assert strip.any(axis=1).all() and strip.sum(axis=1).max() <= 3
+    label = np.zeros(R.shape, np.uint8)
+    i = 150
+    j = int(np.flatnonzero(strip[i]).min()) - 1             # last room pixel before the strip
+    R[i, j] = 0.5 * (R[i, j] + R[i, j + 1])
+    label[i, j] = fq.MIXED
+    s = _grid_scan(D, R, rng, label)
+    masks, _ = filter_masks(s, _MIXED_ONLY)
+    m = masks["mixed_pixels"]
+    assert m[s.attributes["label"] == fq.MIXED].all() and m.sum() == 1, int(m.sum())

@@ -12,10 +12,11 @@ individually enable-able in :class:`FilterConfig`:
 4. ``deviation``      pulse-shape deviation above ``deviation_max`` (mixed signals).  Needs the
                       ``deviation`` attribute.
 5. ``mixed_pixels``   mixed pixels found by geometry (for scans without a deviation field, or in
-                      addition to it): along a row or a column of the range image a run of 1..
-                      ``mixed_max_run`` pixels lies strictly *between* the ranges of its two
-                      neighbours, with a jump to each that is large compared with the smoothness of
-                      the surfaces on either side.  Organised scans use ``ring``/``column``; an
+                      addition to it): along a row, a column or a diagonal of the range image a
+                      run of 1..``mixed_max_run`` pixels lies strictly *between* the ranges of its
+                      two neighbours and off the continuation (linear in inverse range, exact for a
+                      plane at any incidence) of the surface on either side; narrow grazing faces
+                      and smooth continuations are kept.  Organised scans use ``ring``/``column``; an
                       unorganised scan is re-gridded from its azimuth / elevation (angular step
                       estimated from the point count over the covered angular area).
 6. ``flying_points``  isolated points: range-normalised statistical outlier removal (mean distance to
@@ -194,9 +195,9 @@ def _side_prediction(a, a2, a3, steps, cfg):
     The prediction is linear in inverse range: along a scan line the rays of a planar fan meet a
     plane in a line, and 1/r of a line is linear in the ray angle (exactly sinusoidal; the cos of
     one angular step is 1 to 1e-5), so a plane at any incidence angle, however steep its range
-    gradient, is extrapolated without bias.  The tolerance grows with the side's own step (a
-    surface steep in range) and its curvature (second difference: a cylinder near its silhouette,
-    noise)."""
+    gradient, is extrapolated without bias.  The tolerance is ``mixed_smooth_ratio`` x the side's
+    curvature (its second difference: a cylinder near its silhouette, a side that is itself
+    broken); the caller adds the gap (range noise)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         u, u2 = 1.0 / a, 1.0 / a2
         up = u + steps * (u - u2)
@@ -211,13 +212,17 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     A mixed pixel (a footprint straddling a range discontinuity, its range a blend of foreground
     and background) lies strictly between the ranges on either side along a grid line (row,
     column and, with ``mixed_diagonals``, both diagonals), off the continuation of *both* sides:
-    each side's surface, extrapolated across the run in inverse range from its three nearest
-    pixels, misses the pixel by more than the gap and the side's own step / curvature allow.
+    each side's surface, extrapolated across the run in inverse range from its nearest pixels,
+    misses the pixel by more than the gap and the side's curvature allow (so a steep but smooth
+    side, a floor at grazing incidence, does not hide the edge).
     Runs of up to ``mixed_max_run`` such pixels (both sides of an edge mixed) are flagged.  A
     pixel that also continues smoothly along the perpendicular grid line (``mixed_strip``: both
     perpendicular neighbours within half its distance to the nearer side, collinear) is a narrow
     surface at grazing incidence (a door jamb, the top of a low wall seen edge-on), not a mixed
-    pixel, and is kept.
+    pixel, and is kept; so is a flagged pixel that continues a smooth surface along any grid line
+    (``mixed_continuation``: two pixels on one side extrapolate it to within
+    ``mixed_continuation_frac`` x the gap, a third confirms the line), e.g. a grazing floor seen
+    across a diagonal, or the crease where it meets a wall.
 
     Only pixels with a range jump to their predecessor along a line are examined (vectorised on
     that candidate set), which keeps a 20 M pixel image at a few vector passes."""
