@@ -181,29 +181,45 @@ def _unpad(flat: np.ndarray, shape, width: int) -> np.ndarray:
     return flat.reshape(-1, width)[_PAD:_PAD + rows, _PAD:_PAD + cols]
 
 
-def _jump_candidates(P: np.ndarray, stride: int, min_jump: float) -> np.ndarray:
-    """Flat indices k with |P[k] - P[k - stride]| > min_jump (NaN never qualifies)."""
+_CHUNK = 1 << 22
+
+
+def _jump_candidates(P: np.ndarray, stride: int, min_jump: float, inverse: np.ndarray | None = None) -> np.ndarray:
+    """Flat indices k with |P[k] - P[k - stride]| > min_jump (NaN never qualifies).
+
+    With ``inverse`` (= 1 / P) only those also off the continuation of their two predecessors:
+    |P[k] - 1/up| > min_jump with up = 2/P[k - stride] - 1/P[k - 2 stride] (the inverse-range
+    extrapolation of :func:`_side_prediction`), written without a division: |1/U - 1/up| =
+    |U - up| P / up for up > 0, and up <= 0 is a continuation running off to infinity.  This
+    whole-image pass is what keeps the candidate set small on steep smooth surfaces (a floor at
+    grazing incidence jumps by more than the gap from pixel to pixel but is continued exactly)."""
     with np.errstate(invalid="ignore"):
-        d = np.abs(P[stride:] - P[:-stride]) > min_jump
-    return np.flatnonzero(d) + stride
+        if inverse is None:
+            d = np.abs(P[stride:] - P[:-stride]) > min_jump
+            return np.flatnonzero(d) + stride
+        U, s2, out = inverse, 2 * stride, []
+        for k0 in range(s2, P.size, _CHUNK):          # chunks bound the temporaries
+            k1 = min(k0 + _CHUNK, P.size)
+            up = U[k0 - stride:k1 - stride] * 2
+            up -= U[k0 - s2:k1 - s2]
+            d = U[k0:k1] - up
+            np.abs(d, out=d)
+            d *= P[k0:k1]
+            up *= min_jump
+            c = np.flatnonzero((d > up) | (up <= 0)) + k0
+            out.append(c[np.abs(P[c] - P[c - stride]) > min_jump])
+        return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
-def _side_prediction(a, a2, a3, steps, cfg):
-    """Range a surface side (a next to the run, then a2, a3 farther out) predicts ``steps`` pixels
-    beyond ``a``, and the tolerance of that prediction.
-
-    The prediction is linear in inverse range: along a scan line the rays of a planar fan meet a
-    plane in a line, and 1/r of a line is linear in the ray angle (exactly sinusoidal; the cos of
-    one angular step is 1 to 1e-5), so a plane at any incidence angle, however steep its range
-    gradient, is extrapolated without bias.  The tolerance is ``mixed_smooth_ratio`` x the side's
-    curvature (its second difference: a cylinder near its silhouette, a side that is itself
-    broken); the caller adds the gap (range noise)."""
+def _side_prediction(a, a2, steps):
+    """Range that a surface side (``a`` next to the run, ``a2`` beyond it) predicts ``steps``
+    pixels past ``a``: linear in inverse range.  Along a scan line the rays of a planar fan meet a
+    plane in a line, and 1/r of a line is linear in the ray angle (exactly sinusoidal; the cosine
+    of one angular step is 1 to 1e-5), so a plane at any incidence angle, however steep its range
+    gradient, is extrapolated without bias.  inf where the plane runs off to infinity first."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        u, u2 = 1.0 / a, 1.0 / a2
-        up = u + steps * (u - u2)
-        pred = np.where(up > 0, 1.0 / up, np.inf)
-    tol = cfg.mixed_smooth_ratio * np.abs(a - 2 * a2 + a3)   # NaN propagates
-    return pred, tol
+        up = (1.0 + steps) / a - steps / a2
+        return np.where(up > 0, 1.0 / up, np.inf)
 
 
 def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
@@ -235,36 +251,69 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     lines = [(1, (width,), cols), (width, (1,), rows)]
     if cfg.mixed_diagonals:
         lines += [(width + 1, (1, width), min(rows, cols)), (width - 1, (1, width), min(rows, cols))]
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        U = np.reciprocal(P)                       # inverse range, NaN where no return
         for stride, perp, length in lines:
             if length < 3:
                 continue
-            c = _jump_candidates(P, stride, cfg.mixed_gap_m)   # first pixel of a run
-            if c.size == 0:
+            # first pixel of a run: a jump from, and off the continuation of, its predecessors
+            # (necessary for tests (1) and (2) below)
+            c_all = _jump_candidates(P, stride, cfg.mixed_gap_m, inverse=U)
+            if c_all.size == 0:
                 continue
-            left, left2, left3 = P[c - stride], P[c - 2 * stride], P[c - 3 * stride]
+            left_all = P[c_all - stride]
             for L in range(1, max_run + 1):
+                # cheapest test first, then keep only the survivors for the next one
+                # (1) strictly between the two sides, by more than the gap (NaN -> False)
+                c, left = c_all, left_all
                 right = P[c + L * stride]
-                right2, right3 = P[c + (L + 1) * stride], P[c + (L + 2) * stride]
-                lo = np.fmin(left, right)
-                hi = np.fmax(left, right)
-                # both sides must show their surface (three pixels each); a hole is no evidence
-                ok = np.isfinite(left) & np.isfinite(right) & np.isfinite(left3) & np.isfinite(right3)
-                keep = np.zeros(c.size, dtype=bool)
+                lo, hi = np.minimum(left, right), np.maximum(left, right)
+                ok = np.ones(c.size, dtype=bool)
                 for j in range(L):
                     rj = P[c + j * stride]
                     gj = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rj)
-                    dmin = np.fmin(rj - lo, hi - rj)
-                    ok &= np.isfinite(rj) & (dmin > gj)
-                    pl, tl = _side_prediction(left, left2, left3, j + 1, cfg)
-                    pr, tr = _side_prediction(right, right2, right3, L - j, cfg)
-                    ok &= (np.abs(rj - pl) > np.fmax(gj, tl)) & (np.abs(rj - pr) > np.fmax(gj, tr))
+                    ok &= (rj - lo > gj) & (hi - rj > gj)
+                sel = np.flatnonzero(ok)
+                c, left, right = c[sel], left[sel], right[sel]
+                if c.size == 0:
+                    continue
+                # (2) off each side's continuation by more than the gap
+                left2, right2 = P[c - 2 * stride], P[c + (L + 1) * stride]
+                inner = [P[c + j * stride] for j in range(L)]
+                gaps = [np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rj) for rj in inner]
+                miss = []
+                ok = np.ones(c.size, dtype=bool)
+                for j in range(L):
+                    ml = np.abs(inner[j] - _side_prediction(left, left2, j + 1))
+                    mr = np.abs(inner[j] - _side_prediction(right, right2, L - j))
+                    ok &= (ml > gaps[j]) & (mr > gaps[j])
+                    miss.append((ml, mr))
+                sel = np.flatnonzero(ok)
+                if sel.size == 0:
+                    continue
+                c = c[sel]
+                left, left2, right, right2 = left[sel], left2[sel], right[sel], right2[sel]
+                inner = [x[sel] for x in inner]
+                gaps = [x[sel] for x in gaps]
+                miss = [(ml[sel], mr[sel]) for ml, mr in miss]
+                # (3) ... and by more than the side's curvature allows; both sides must show their
+                # surface (three pixels each): a hole is no evidence (NaN -> False)
+                left3, right3 = P[c - 3 * stride], P[c + (L + 2) * stride]
+                tl = cfg.mixed_smooth_ratio * np.abs(left - 2 * left2 + left3)
+                tr = cfg.mixed_smooth_ratio * np.abs(right - 2 * right2 + right3)
+                ok = np.isfinite(tl) & np.isfinite(tr)
+                for j in range(L):
+                    ok &= (miss[j][0] > tl) & (miss[j][1] > tr)
                     if cfg.mixed_strip:
-                        t = np.maximum(0.5 * dmin, gj)
+                        # a narrow surface at grazing incidence continues along the perpendicular
+                        rj = inner[j]
+                        dmin = np.minimum(rj - np.minimum(left, right), np.maximum(left, right) - rj)
+                        t = np.maximum(0.5 * dmin, gaps[j])
                         for q in perp:
                             a, b = P[c + j * stride + q], P[c + j * stride - q]
-                            keep |= (np.abs(a - rj) < t) & (np.abs(b - rj) < t) & (np.abs(a + b - 2 * rj) < gj)
-                hit = c[ok & ~keep]
+                            ok &= ~((np.abs(a - rj) < t) & (np.abs(b - rj) < t)
+                                    & (np.abs(a + b - 2 * rj) < gaps[j]))
+                hit = c[ok]
                 for j in range(L):
                     flag[hit + j * stride] = True
         if cfg.mixed_continuation:
@@ -278,7 +327,7 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
             for q in (1, width, width + 1, width - 1):
                 for sgn in (1, -1):
                     a, a2, a3 = P[k + sgn * q], P[k + 2 * sgn * q], P[k + 3 * sgn * q]
-                    pred, _ = _side_prediction(a, a2, a3, 1, cfg)
+                    pred = _side_prediction(a, a2, 1)
                     veto |= (np.abs(rk - pred) < cfg.mixed_continuation_frac * gk) & (np.abs(a - 2 * a2 + a3) < gk)
             flag[k[veto]] = False
     return _unpad(flag, R.shape, width)
