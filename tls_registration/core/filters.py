@@ -12,10 +12,11 @@ individually enable-able in :class:`FilterConfig`:
 4. ``deviation``      pulse-shape deviation above ``deviation_max`` (mixed signals).  Needs the
                       ``deviation`` attribute.
 5. ``mixed_pixels``   mixed pixels found by geometry (for scans without a deviation field, or in
-                      addition to it): along a row or a column of the range image a run of 1..
-                      ``mixed_max_run`` pixels lies strictly *between* the ranges of its two
-                      neighbours, with a jump to each that is large compared with the smoothness of
-                      the surfaces on either side.  Organised scans use ``ring``/``column``; an
+                      addition to it): along a row, a column or a diagonal of the range image a
+                      run of 1..``mixed_max_run`` pixels lies strictly *between* the ranges of its
+                      two neighbours and off the continuation (linear in inverse range, exact for a
+                      plane at any incidence) of the surface on either side; narrow grazing faces
+                      and smooth continuations are kept.  Organised scans use ``ring``/``column``; an
                       unorganised scan is re-gridded from its azimuth / elevation (angular step
                       estimated from the point count over the covered angular area).
 6. ``flying_points``  isolated points: range-normalised statistical outlier removal (mean distance to
@@ -79,8 +80,12 @@ class FilterConfig:
     mixed_pixels: bool = True
     mixed_gap_m: float = 0.03                # min distance of a mixed point to each neighbour surface
     mixed_gap_rel: float = 0.003             # ... or this fraction of the range, whichever is larger
-    mixed_smooth_ratio: float = 3.5          # gap must exceed ratio x the step on either smooth side
+    mixed_smooth_ratio: float = 1.0          # miss of each side's extrapolation > ratio x its curvature
     mixed_max_run: int = 2                   # runs of up to this many mixed pixels between surfaces
+    mixed_diagonals: bool = True             # also test along both diagonals of the grid
+    mixed_strip: bool = True                 # keep a pixel continuing smoothly along the perpendicular
+    mixed_continuation: bool = True          # keep a pixel that continues a smooth surface on any line
+    mixed_continuation_frac: float = 0.5     # ... to within this fraction of the gap
     # 6. flying points
     flying_points: bool = True
     flying_k: int = 8
@@ -176,47 +181,155 @@ def _unpad(flat: np.ndarray, shape, width: int) -> np.ndarray:
     return flat.reshape(-1, width)[_PAD:_PAD + rows, _PAD:_PAD + cols]
 
 
-def _jump_candidates(P: np.ndarray, stride: int, min_jump: float) -> np.ndarray:
-    """Flat indices k with |P[k] - P[k - stride]| > min_jump (NaN never qualifies)."""
+_CHUNK = 1 << 22
+
+
+def _jump_candidates(P: np.ndarray, stride: int, min_jump: float, inverse: np.ndarray | None = None) -> np.ndarray:
+    """Flat indices k with |P[k] - P[k - stride]| > min_jump (NaN never qualifies).
+
+    With ``inverse`` (= 1 / P) only those also off the continuation of their two predecessors:
+    |P[k] - 1/up| > min_jump with up = 2/P[k - stride] - 1/P[k - 2 stride] (the inverse-range
+    extrapolation of :func:`_side_prediction`), written without a division: |1/U - 1/up| =
+    |U - up| P / up for up > 0, and up <= 0 is a continuation running off to infinity.  This
+    whole-image pass is what keeps the candidate set small on steep smooth surfaces (a floor at
+    grazing incidence jumps by more than the gap from pixel to pixel but is continued exactly)."""
     with np.errstate(invalid="ignore"):
-        d = np.abs(P[stride:] - P[:-stride]) > min_jump
-    return np.flatnonzero(d) + stride
+        if inverse is None:
+            d = np.abs(P[stride:] - P[:-stride]) > min_jump
+            return np.flatnonzero(d) + stride
+        U, s2, out = inverse, 2 * stride, []
+        for k0 in range(s2, P.size, _CHUNK):          # chunks bound the temporaries
+            k1 = min(k0 + _CHUNK, P.size)
+            up = U[k0 - stride:k1 - stride] * 2
+            up -= U[k0 - s2:k1 - s2]
+            d = U[k0:k1] - up
+            np.abs(d, out=d)
+            d *= P[k0:k1]
+            up *= min_jump
+            c = np.flatnonzero((d > up) | (up <= 0)) + k0
+            out.append(c[np.abs(P[c] - P[c - stride]) > min_jump])
+        return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+
+
+def _side_prediction(a, a2, steps):
+    """Range that a surface side (``a`` next to the run, ``a2`` beyond it) predicts ``steps``
+    pixels past ``a``: linear in inverse range.  Along a scan line the rays of a planar fan meet a
+    plane in a line, and 1/r of a line is linear in the ray angle (exactly sinusoidal; the cosine
+    of one angular step is 1 to 1e-5), so a plane at any incidence angle, however steep its range
+    gradient, is extrapolated without bias.  inf where the plane runs off to infinity first."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = (1.0 + steps) / a - steps / a2
+        return np.where(up > 0, 1.0 / up, np.inf)
 
 
 def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     """Boolean image of mixed pixels in range image R (NaN = no return).
 
-    Only pixels with a range jump to their predecessor along an axis are examined (vectorised on
+    A mixed pixel (a footprint straddling a range discontinuity, its range a blend of foreground
+    and background) lies strictly between the ranges on either side along a grid line (row,
+    column and, with ``mixed_diagonals``, both diagonals), off the continuation of *both* sides:
+    each side's surface, extrapolated across the run in inverse range from its nearest pixels,
+    misses the pixel by more than the gap and the side's curvature allow (so a steep but smooth
+    side, a floor at grazing incidence, does not hide the edge).
+    Runs of up to ``mixed_max_run`` such pixels (both sides of an edge mixed) are flagged.  A
+    pixel that also continues smoothly along the perpendicular grid line (``mixed_strip``: both
+    perpendicular neighbours within half its distance to the nearer side, collinear) is a narrow
+    surface at grazing incidence (a door jamb, the top of a low wall seen edge-on), not a mixed
+    pixel, and is kept; so is a flagged pixel that continues a smooth surface along any grid line
+    (``mixed_continuation``: two pixels on one side extrapolate it to within
+    ``mixed_continuation_frac`` x the gap, a third confirms the line), e.g. a grazing floor seen
+    across a diagonal, or the crease where it meets a wall.
+
+    Only pixels with a range jump to their predecessor along a line are examined (vectorised on
     that candidate set), which keeps a 20 M pixel image at a few vector passes."""
     P, width = _padded(R)
     flag = np.zeros(P.size, dtype=bool)
     max_run = max(1, min(int(cfg.mixed_max_run), _PAD - 2))
-    with np.errstate(invalid="ignore"):
-        for stride in (1, width):
-            if (R.shape[1] if stride == 1 else R.shape[0]) < 3:
+    rows, cols = R.shape
+    # (stride, perpendicular lines for the strip test, length); a diagonal's perpendicular test
+    # uses the row and the column (a strip along a grid line crosses both diagonals)
+    lines = [(1, (width,), cols), (width, (1,), rows)]
+    if cfg.mixed_diagonals:
+        lines += [(width + 1, (1, width), min(rows, cols)), (width - 1, (1, width), min(rows, cols))]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        U = np.reciprocal(P)                       # inverse range, NaN where no return
+        for stride, perp, length in lines:
+            if length < 3:
                 continue
-            c = _jump_candidates(P, stride, cfg.mixed_gap_m)   # first pixel of a run
-            if c.size == 0:
+            # first pixel of a run: a jump from, and off the continuation of, its predecessors
+            # (necessary for tests (1) and (2) below)
+            c_all = _jump_candidates(P, stride, cfg.mixed_gap_m, inverse=U)
+            if c_all.size == 0:
                 continue
-            left, left2 = P[c - stride], P[c - 2 * stride]
+            left_all = P[c_all - stride]
             for L in range(1, max_run + 1):
-                right, right2 = P[c + L * stride], P[c + (L + 1) * stride]
-                lo = np.fmin(left, right)
-                hi = np.fmax(left, right)
-                ok = np.isfinite(left) & np.isfinite(right)
-                inner_min = np.full(c.size, np.inf, dtype=np.float32)
+                # cheapest test first, then keep only the survivors for the next one
+                # (1) strictly between the two sides, by more than the gap (NaN -> False)
+                c, left = c_all, left_all
+                right = P[c + L * stride]
+                lo, hi = np.minimum(left, right), np.maximum(left, right)
+                ok = np.ones(c.size, dtype=bool)
                 for j in range(L):
                     rj = P[c + j * stride]
                     gj = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rj)
-                    dmin = np.fmin(rj - lo, hi - rj)
-                    ok &= np.isfinite(rj) & (dmin > gj)
-                    inner_min = np.fmin(inner_min, dmin)
-                # both sides must show their surface (two pixels each); a hole is no evidence
-                s = np.maximum(np.abs(left - left2), np.abs(right2 - right))   # NaN propagates
-                ok &= inner_min > cfg.mixed_smooth_ratio * s     # NaN -> False
+                    ok &= (rj - lo > gj) & (hi - rj > gj)
+                sel = np.flatnonzero(ok)
+                c, left, right = c[sel], left[sel], right[sel]
+                if c.size == 0:
+                    continue
+                # (2) off each side's continuation by more than the gap
+                left2, right2 = P[c - 2 * stride], P[c + (L + 1) * stride]
+                inner = [P[c + j * stride] for j in range(L)]
+                gaps = [np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rj) for rj in inner]
+                miss = []
+                ok = np.ones(c.size, dtype=bool)
+                for j in range(L):
+                    ml = np.abs(inner[j] - _side_prediction(left, left2, j + 1))
+                    mr = np.abs(inner[j] - _side_prediction(right, right2, L - j))
+                    ok &= (ml > gaps[j]) & (mr > gaps[j])
+                    miss.append((ml, mr))
+                sel = np.flatnonzero(ok)
+                if sel.size == 0:
+                    continue
+                c = c[sel]
+                left, left2, right, right2 = left[sel], left2[sel], right[sel], right2[sel]
+                inner = [x[sel] for x in inner]
+                gaps = [x[sel] for x in gaps]
+                miss = [(ml[sel], mr[sel]) for ml, mr in miss]
+                # (3) ... and by more than the side's curvature allows; both sides must show their
+                # surface (three pixels each): a hole is no evidence (NaN -> False)
+                left3, right3 = P[c - 3 * stride], P[c + (L + 2) * stride]
+                tl = cfg.mixed_smooth_ratio * np.abs(left - 2 * left2 + left3)
+                tr = cfg.mixed_smooth_ratio * np.abs(right - 2 * right2 + right3)
+                ok = np.isfinite(tl) & np.isfinite(tr)
+                for j in range(L):
+                    ok &= (miss[j][0] > tl) & (miss[j][1] > tr)
+                    if cfg.mixed_strip:
+                        # a narrow surface at grazing incidence continues along the perpendicular
+                        rj = inner[j]
+                        dmin = np.minimum(rj - np.minimum(left, right), np.maximum(left, right) - rj)
+                        t = np.maximum(0.5 * dmin, gaps[j])
+                        for q in perp:
+                            a, b = P[c + j * stride + q], P[c + j * stride - q]
+                            ok &= ~((np.abs(a - rj) < t) & (np.abs(b - rj) < t)
+                                    & (np.abs(a + b - 2 * rj) < gaps[j]))
                 hit = c[ok]
                 for j in range(L):
                     flag[hit + j * stride] = True
+        if cfg.mixed_continuation:
+            # a flagged pixel that continues a smooth surface along any grid line (from either
+            # end: two pixels extrapolate it to within the gap, a third confirms the line) is a
+            # surface point (a floor at grazing incidence seen across a diagonal), not a mixed pixel
+            k = np.flatnonzero(flag)
+            rk = P[k]
+            gk = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rk)
+            veto = np.zeros(k.size, dtype=bool)
+            for q in (1, width, width + 1, width - 1):
+                for sgn in (1, -1):
+                    a, a2, a3 = P[k + sgn * q], P[k + 2 * sgn * q], P[k + 3 * sgn * q]
+                    pred = _side_prediction(a, a2, 1)
+                    veto |= (np.abs(rk - pred) < cfg.mixed_continuation_frac * gk) & (np.abs(a - 2 * a2 + a3) < gk)
+            flag[k[veto]] = False
     return _unpad(flag, R.shape, width)
 
 
