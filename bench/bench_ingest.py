@@ -1,7 +1,7 @@
 """Benchmark of scan ingest: a 20 M-point scan to a reduced scan, by the topic path and the file paths.
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/bench_ingest.py [--points 20000000]
-        [--cases topic,ply,pcd,las] [--voxel 0.05] [--keep DIR]
+        [--cases topic,ply,pcd,las] [--voxel 0.05] [--keep DIR [--reuse]] [--json FILE]
 
 The scan: a RIEGL-VZ-like sweep (regular azimuth x elevation grid, published unorganised, layout
 x, y, z, r, deviation float32 = 20 B/point) of a 30 x 20 x 6 m hall with 2 mm noise. Every case runs
@@ -11,6 +11,8 @@ voxel reduction); peak RSS = VmHWM of that subprocess (/proc/self/status: the hi
 own address space; ru_maxrss is not used because Linux carries the parent's RSS at fork over into
 the child's ru_maxrss, which made every case report at least the parent's ~2 GB). 'raw size'
 = points x 16 B (x, y, z, r float32); the target is <= 6 s and peak <= 3x raw on 2 cores.
+The machine may be shared: every row also gives the CPU time (user + sys, all threads) of the timed
+part and the 1-minute load average after the case, so a slow wall time can be told from a slow code.
 ``--reuse`` keeps the inputs already in ``--keep DIR`` (same --points) instead of writing them again.
 """
 from __future__ import annotations
@@ -99,21 +101,24 @@ ing.process(Scan(0, 0, np.random.default_rng(0).uniform(-5, 5, (20000, 3))))
 base = peak_rss()
 if case == "topic":
     data = path.read_bytes()
+    c0 = time.process_time()
     t0 = time.perf_counter()
     msg = M.deserialize(data, M.POINTCLOUD2)
     t_dec = time.perf_counter()
     res, n = ing.process_cloud(0, msg)
 else:
+    c0 = time.process_time()
     t0 = time.perf_counter()
     e = read_scan_file(path)[0]
     t_dec = time.perf_counter()
     n = len(e)
     res = ing.process(Scan(0, 0, e.points, "scanner", e.attributes, grid_shape=e.grid_shape))
 t1 = time.perf_counter()
+c1 = time.process_time()
 peak = peak_rss()
 print(json.dumps({"case": case, "n": n, "ok": res.ok, "reason": res.scan.reason,
                   "voxels": 0 if res.reduced is None else len(res.reduced), "read_s": t_dec - t0,
-                  "total_s": t1 - t0, "peak": peak, "base": base}))
+                  "total_s": t1 - t0, "cpu_s": c1 - c0, "peak": peak, "base": base}))
 """
 
 
@@ -134,6 +139,7 @@ def main(argv=None):
     ap.add_argument("--voxel", type=float, default=0.05)
     ap.add_argument("--keep", help="directory for the generated inputs (kept)")
     ap.add_argument("--reuse", action="store_true", help="use the inputs already in --keep DIR")
+    ap.add_argument("--json", help="also write the rows to this JSON file")
     a = ap.parse_args(argv)
     cases = a.cases.split(",")
     d = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="bench_ingest_"))
@@ -156,13 +162,15 @@ def main(argv=None):
         rows.append(r)
     print(f"\n{a.points / 1e6:.0f} M points, raw scan size {raw / 1e6:.0f} MB (x, y, z, r float32), voxel {a.voxel} m, "
           f"{os.cpu_count()} cores\n")
-    print("| path | input MB | read/decode s | total s | peak RSS MB | peak / raw | over baseline / raw | voxels | ok | load avg |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| path | input MB | read/decode s | total s | CPU s | peak RSS MB | peak / raw | over baseline / raw | voxels | ok | load avg |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         name = "topic (CDR PointCloud2)" if r["case"] == "topic" else f"file ({r['case'].upper()})"
-        print(f"| {name} | {r['input_mb']:.0f} | {r['read_s']:.2f} | {r['total_s']:.2f} | {r['peak'] / 1e6:.0f} | "
+        print(f"| {name} | {r['input_mb']:.0f} | {r['read_s']:.2f} | {r['total_s']:.2f} | {r['cpu_s']:.2f} | {r['peak'] / 1e6:.0f} | "
               f"{r['peak'] / raw:.2f} | {(r['peak'] - r['base']) / raw:.2f} | {r['voxels']:,} | "
               f"{'yes' if r['ok'] else r['reason']} | {r['load']} |")
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=1))
     if not a.keep:
         for f in d.iterdir():
             f.unlink()
