@@ -3,13 +3,21 @@
 numpy releases the GIL inside its vector loops, so independent chunks run on two threads in
 parallel; every chunk function writes only its own slice (or returns a value), so the result does
 not depend on the scheduling.
+
+Chunks are 2**18 points: a float64 temporary of a chunk is 2 MB, so the dozen temporaries of a pass
+on two threads stay near 50 MB and mostly in cache, and the threads' malloc arenas recycle them
+(fresh multi-MB temporaries in the main thread are page-faulted in every time: about as costly as
+the arithmetic on them).
 """
 from __future__ import annotations
 
 import os
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 
-CHUNK = 1 << 20                              # points per chunk
+import numpy as np
+
+CHUNK = 1 << 18                              # points per chunk
 WORKERS = min(2, os.cpu_count() or 1)        # the target computer has 2 cores
 
 _pool: ThreadPoolExecutor | None = None
@@ -21,22 +29,62 @@ def spans(n: int, size: int | None = None) -> list[tuple[int, int]]:
     return [(a, min(a + size, n)) for a in range(0, n, size)]
 
 
+def _get_pool() -> ThreadPoolExecutor:
+    global _pool
+    if _pool is None:
+        _pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="tls_chunks")
+    return _pool
+
+
 def run(fn, chunks, workers: int | None = None) -> list:
     """``fn(a, b)`` for every (a, b) in ``chunks``; the results in chunk order."""
-    global _pool
     w = WORKERS if workers is None else workers
     if w <= 1 or len(chunks) < 2:
         return [fn(a, b) for a, b in chunks]
-    if _pool is None:
-        _pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="tls_chunks")
-    return list(_pool.map(lambda ab: fn(*ab), chunks))
+    return list(_get_pool().map(lambda ab: fn(*ab), chunks))
+
+
+def run_ordered(work, merge, chunks, workers: int | None = None) -> None:
+    """``work(a, b)`` for every chunk on the pool, ``merge(k, result)`` in the calling thread in chunk
+    order, one at a time, with at most ``workers + 1`` results waiting.
+
+    For sums that must come out bit-identical to one sequential pass over the points (a float sum
+    depends on its order): the chunks' terms are computed in parallel, added in point order."""
+    w = WORKERS if workers is None else workers
+    if w <= 1 or len(chunks) < 2:
+        for k, (a, b) in enumerate(chunks):
+            merge(k, work(a, b))
+        return
+    pool = _get_pool()
+    pending: deque = deque()
+    nxt = 0
+    for k in range(len(chunks)):
+        while nxt < len(chunks) and len(pending) <= w:
+            pending.append(pool.submit(work, *chunks[nxt]))
+            nxt += 1
+        merge(k, pending.popleft().result())
+
+
+def column(points, j: int, a: int, b: int, dtype=None, mask=None) -> np.ndarray:
+    """Contiguous copy of ``points[a:b, j]`` in ``dtype`` (default: its own), only the rows where
+    ``mask`` (length b - a) is true. One column at a time: a strided column of a message buffer
+    copies several times faster than whole (N, 3) rows, and the per-point arithmetic is per column."""
+    v = points[a:b, j]
+    if mask is not None:
+        v = v[mask]
+        return v if dtype is None or v.dtype == dtype else v.astype(dtype)
+    return np.array(v, dtype=dtype)
+
+
+def columns(points, a: int, b: int, dtype=None, mask=None) -> list[np.ndarray]:
+    """[x, y, z]: :func:`column` for the three coordinates."""
+    return [column(points, j, a, b, dtype, mask) for j in range(3)]
 
 
 def rows(points, a: int, b: int, dtype=None, mask=None):
     """Contiguous copy of ``points[a:b]`` (N, 3) in ``dtype`` (default: its own), only the rows where
     ``mask`` (length b - a) is true. Column by column: a strided view into a message buffer copies
     about 3x faster that way than as a whole."""
-    import numpy as np
     v = points[a:b]
     dt = np.dtype(v.dtype if dtype is None else dtype)
     if not v.flags.c_contiguous:

@@ -9,8 +9,8 @@ Voxel keys are int64 numbers that pack the three integer cell indices (21 bits e
 so the same cell has the same key in every cloud expressed in the same frame with the same voxel
 size; key sets are what :mod:`tls_registration.core.overlap` intersects.
 
-Everything is vectorised numpy (one sort of the keys, then ``np.add.reduceat``); 1 M points take
-roughly 0.1-0.2 s on one core.
+Everything is vectorised numpy in chunks on two threads (a dense occupancy grid numbers the voxels,
+indexed adds in point order sum their moments); 20 M points take about 1.5 s of CPU.
 """
 from __future__ import annotations
 
@@ -206,11 +206,12 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     for coordinates of kilometres.  ``viewpoint`` (e.g. the scanner origin) orients the normals
     towards it.  ``keep``: optional (N,) mask, only those points are reduced (no filtered copy).
 
-    ``points`` may be float32 (also a strided view into a message buffer): it is read in chunks of
-    2**20 points, each converted to float64, so the moments are float64 sums per voxel and the
-    result is the same as for the float64 points.  Voxels are found without sorting the points when
-    the occupied bounding box has at most ``max(2 N, 4 M)`` cells (a dense occupancy grid, one byte
-    and one int32 per cell), else by one sort of the int64 keys.
+    ``points`` may be float32 (also a strided view into a message buffer): it is read in chunks
+    (:mod:`parallel`), one float64 column at a time, so the moments are float64 sums per voxel and
+    the result is the same as for the float64 points.  The sums are taken in point order (the chunks'
+    terms are computed on two threads, added in order), so the result does not depend on the chunking.
+    Voxels are numbered without sorting the points: through a dense occupancy grid when the occupied
+    bounding box has at most ``max(2 N, 4 M)`` cells, else from the sorted union of each chunk's keys.
     """
     pts = np.asarray(points)
     if pts.dtype not in (np.float32, np.float64):
@@ -227,18 +228,40 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
         return VoxelCloud(v, np.empty(0, np.int64), z3, np.empty(0, np.int64), np.empty((0, 3, 3)),
                           z3.copy(), z3.copy(), np.empty(0))
     chunks = parallel.spans(len(pts))
+    lo, hi = _cell_extent(pts, keep, v, chunks)
+    size = hi - lo + 1
+    ncells = int(size[0]) * int(size[1]) * int(size[2])
+    if ncells <= max(2 * n, 1 << 22):
+        ukeys, group_of = _dense_groups(pts, keep, v, lo, size, chunks)
+    else:
+        ukeys, group_of = _sparse_groups(pts, keep, v, chunks)
+    counts, S = _moment_sums(pts, keep, v, chunks, group_of, len(ukeys))
+    del group_of      # frees the dense look-up table
+    mean, cov = _mean_cov(counts, S)
+    del S
+    return _voxel_cloud(v, ukeys, counts, mean, cov, viewpoint)
 
-    def load(a, b):
-        p = parallel.rows(pts, a, b, np.float64, None if keep is None else keep[a:b])
-        return p, np.floor(p / v).astype(np.int64)
 
+def _kept(pts: np.ndarray, keep: np.ndarray | None, a: int, b: int) -> list[np.ndarray]:
+    """float64 x, y, z of the kept points of chunk a:b (contiguous copies)."""
+    return parallel.columns(pts, a, b, np.float64, None if keep is None else keep[a:b])
+
+
+def _cell_index(cols: list[np.ndarray], v: float) -> list[np.ndarray]:
+    """int64 cell index floor(c / v) of each float64 column."""
+    return [np.floor(c / v).astype(np.int64) for c in cols]
+
+
+def _cell_extent(pts, keep, v, chunks) -> tuple[np.ndarray, np.ndarray]:
+    """Lowest and highest cell index (int64, per axis) of the kept points; raises ValueError when they
+    do not fit the packed keys (also for non-finite points)."""
     def extent(a, b):
-        # min / max of the coordinates (in their own type: converting to float64 and floor(p / v)
-        # are monotone, so the extreme cells are those of the extreme coordinates)
-        p = parallel.rows(pts, a, b, mask=None if keep is None else keep[a:b])
-        if len(p) == 0:
+        # min / max of the coordinates in their own type: converting to float64 and floor(p / v) are
+        # monotone, so the extreme cells are those of the extreme coordinates
+        m = None if keep is None else keep[a:b]
+        if m is not None and not m.any():
             return None
-        cols = [p[:, i] for i in range(3)]
+        cols = [parallel.column(pts, j, a, b, mask=m) if m is not None else pts[a:b, j] for j in range(3)]
         return [float(c.min()) for c in cols], [float(c.max()) for c in cols]
 
     ext = [e for e in parallel.run(extent, chunks) if e is not None]
@@ -250,67 +273,86 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     hi = np.floor(hi / v).astype(np.int64)
     if lo.min() + _OFF < 0 or hi.max() + _OFF > _MASK:
         raise ValueError("voxel index out of the packable range (+-2**20 cells); use a larger voxel size")
-    size = (hi - lo + 1).astype(np.int64)
+    return lo, hi
+
+
+def _dense_groups(pts, keep, v, lo, size, chunks):
+    """(sorted keys, group_of) through a dense occupancy grid over the bounding box of the cells: one
+    byte per cell to mark the occupied ones, then an int32 table cell -> voxel row. Dense cells are in
+    (ix, iy, iz) lexicographic order, the order of the packed keys."""
     ncells = int(size[0]) * int(size[1]) * int(size[2])
-    dense = ncells <= max(2 * n, 1 << 22)
-    cell_of = [None] * len(chunks)      # dense cell (dense) or key (sorted) of the kept points per chunk
-    if dense:
-        cdt = np.int32 if ncells < 2 ** 31 else np.int64
+    cdt = np.int32 if ncells < 2 ** 31 else np.int64
 
-        def cell(idx):
-            return (((idx[:, 0] - lo[0]) * size[1] + (idx[:, 1] - lo[1])) * size[2] + (idx[:, 2] - lo[2])).astype(cdt)
+    def dense_cell(idx):
+        ix, iy, iz = idx
+        return (((ix - lo[0]) * size[1] + (iy - lo[1])) * size[2] + (iz - lo[2])).astype(cdt)
 
-        occ = np.zeros(ncells, dtype=bool)
+    occ = np.zeros(ncells, dtype=bool)
 
-        def mark(k, _):
-            d = cell(load(*chunks[k])[1])
-            occ[d] = True     # only ever sets True: safe from two threads
-            cell_of[k] = d
-        parallel.run(mark, [(k, 0) for k in range(len(chunks))])
-        cells = np.flatnonzero(occ)
-        del occ
-        m = len(cells)
-        lut = np.empty(ncells, dtype=np.int32 if m < 2 ** 31 else np.int64)
-        lut[cells] = np.arange(m)
-        # dense cell order is (ix, iy, iz) lexicographic: the order of the packed keys
-        ix, rem = np.divmod(cells, size[1] * size[2])
-        iy, iz = np.divmod(rem, size[2])
-        del rem
-        ukeys = pack_keys(np.stack([ix + lo[0], iy + lo[1], iz + lo[2]], axis=1))
-        del cells, ix, iy, iz
+    def mark(a, b):
+        occ[dense_cell(_cell_index(_kept(pts, keep, a, b), v))] = True   # only ever sets True: safe on two threads
+    parallel.run(mark, chunks)
+    cells = np.flatnonzero(occ)
+    del occ
+    m = len(cells)
+    lut = np.empty(ncells, dtype=np.int32 if m < 2 ** 31 else np.int64)   # only occupied cells are read
+    lut[cells] = np.arange(m, dtype=lut.dtype)
+    ix, rem = np.divmod(cells, size[1] * size[2])
+    iy, iz = np.divmod(rem, size[2])
+    del rem, cells
+    ukeys = pack_keys(np.stack([ix + lo[0], iy + lo[1], iz + lo[2]], axis=1))
+    return ukeys, lambda idx: lut[dense_cell(idx)]
 
-        def groups(k):
-            g = lut[cell_of[k]]
-            cell_of[k] = None
-            return g
-    else:
-        keys = np.concatenate([pack_keys(load(a, b)[1]) for a, b in chunks])
-        ukeys, inverse = np.unique(keys, return_inverse=True)
-        del keys
-        m = len(ukeys)
-        starts = np.cumsum([0] + [int(b - a) if keep is None else int(keep[a:b].sum()) for a, b in chunks])
 
-        def groups(k):
-            return inverse[starts[k]:starts[k + 1]]
+def _sparse_groups(pts, keep, v, chunks):
+    """(sorted keys, group_of) for a sparse bounding box: the sorted union of each chunk's distinct
+    keys (chunk sorts on two threads instead of one argsort of every point's key), and a binary
+    search for a point's row."""
+    def distinct(a, b):
+        return _sorted_unique(pack_keys(np.stack(_cell_index(_kept(pts, keep, a, b), v), axis=1)))
+    ukeys = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
+    return ukeys, lambda idx: np.searchsorted(ukeys, pack_keys(np.stack(idx, axis=1)))
+
+
+def _sorted_unique(a: np.ndarray) -> np.ndarray:
+    """np.unique(a) by a sort (numpy 2's np.unique hashes integers first: several times slower)."""
+    s = np.sort(a)
+    return s[np.concatenate([[True], s[1:] != s[:-1]])] if len(s) else s
+
+
+def _moment_sums(pts, keep, v, chunks, group_of, m: int):
+    """Per voxel: number of points and the sums of x, y, z, xx, xy, xz, yy, yz, zz of the points'
+    coordinates local to their voxel's corner (0..v: no loss of precision), as (counts, S (9, m)).
+    The terms are computed per chunk on the pool, added in point order (the same float64 sums as
+    one sequential pass; ``np.add.at`` is numpy 2's fast indexed add, no slower than bincount)."""
     counts = np.zeros(m, dtype=np.int64)
-    S = np.zeros((9, m))              # sums of x, y, z, xx, xy, xz, yy, yz, zz (voxel-local)
-    for k, (a, b) in enumerate(chunks):
-        p, idx = load(a, b)
-        if len(p) == 0:
-            continue
-        g = groups(k)
-        # local coordinates inside the voxel (0..v): no loss of precision in the moments
-        loc = p - idx * v
-        del p, idx
-        x, y, z = loc[:, 0], loc[:, 1], loc[:, 2]
+    S = np.zeros((9, m))
+
+    def terms(a, b):
+        cols = _kept(pts, keep, a, b)
+        if len(cols[0]) == 0:
+            return None
+        idx = _cell_index(cols, v)
+        g = group_of(idx)
+        x, y, z = (c - i * v for c, i in zip(cols, idx))
+        del cols, idx
+        return g, (x, y, z, x * x, x * y, x * z, y * y, y * z, z * z)
+
+    def add(_, r):
+        if r is None:
+            return
+        g, ts = r
         np.add.at(counts, g, 1)
-        # in point order into the float64 sums: the same sums as one bincount over all points
-        for k, w in enumerate((x, y, z, x * x, x * y, x * z, y * y, y * z, z * z)):
-            np.add.at(S[k], g, w)
-    if dense:
-        del lut
-    else:
-        del inverse
+        for s, t in zip(S, ts):
+            np.add.at(s, g, t)
+    parallel.run_ordered(terms, add, chunks)
+    return counts, S
+
+
+def _mean_cov(counts, S):
+    """(mean (m, 3), population covariance (m, 3, 3)) in voxel-local coordinates from the sums of
+    :func:`_moment_sums` (``S`` is divided in place)."""
+    m = len(counts)
     nf = counts.astype(np.float64)
     S /= nf
     mean = np.stack([S[0], S[1], S[2]], axis=1)
@@ -321,7 +363,12 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     cov[:, 1, 1] = S[6] - mean[:, 1] ** 2
     cov[:, 1, 2] = cov[:, 2, 1] = S[7] - mean[:, 1] * mean[:, 2]
     cov[:, 2, 2] = S[8] - mean[:, 2] ** 2
-    del S
+    return mean, cov
+
+
+def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint) -> VoxelCloud:
+    """The VoxelCloud from the voxel-local means and covariances: centroids, eigen-decomposition,
+    normals (towards ``viewpoint`` if given) and planarity."""
     centroids = unpack_keys(ukeys) * v + mean
     del mean
     evals, normals = _sym3_eig_min_chunked(cov)
