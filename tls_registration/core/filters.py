@@ -163,12 +163,32 @@ def regrid_unorganised(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, tupl
 _PAD = 4
 
 
-def _padded(R: np.ndarray) -> tuple[np.ndarray, int]:
-    """Flat float32 copy of R with a NaN border of _PAD cells (so index arithmetic never wraps)."""
-    rows, cols = R.shape
+def _padded_image(shape) -> np.ndarray:
+    """(rows, cols) float32 NaN image that is the interior of a buffer with a NaN border of _PAD
+    cells: :func:`_padded` then uses that buffer as it is instead of copying the image."""
+    rows, cols = shape
     P = np.full((rows + 2 * _PAD, cols + 2 * _PAD), np.nan, dtype=np.float32)
+    return P[_PAD:_PAD + rows, _PAD:_PAD + cols]
+
+
+def _padded(R: np.ndarray) -> tuple[np.ndarray, int]:
+    """Flat float32 image with a NaN border of _PAD cells (so index arithmetic never wraps) and its
+    row width. For an image made by :func:`_padded_image` (border still NaN) its own buffer, read-only
+    (a 20 M pixel image is 80 MB: no second copy per grid filter), else a padded copy of R."""
+    rows, cols = R.shape
+    width = cols + 2 * _PAD
+    P = R.base
+    if (isinstance(P, np.ndarray) and P.dtype == np.float32 and P.shape == (rows + 2 * _PAD, width)
+            and P.flags.c_contiguous and R.strides == P.strides
+            and R.__array_interface__["data"][0] - P.__array_interface__["data"][0] == 4 * (_PAD * width + _PAD)
+            and np.isnan(P[:_PAD]).all() and np.isnan(P[-_PAD:]).all()
+            and np.isnan(P[:, :_PAD]).all() and np.isnan(P[:, -_PAD:]).all()):
+        flat = P.reshape(-1).view()
+        flat.flags.writeable = False
+        return flat, width
+    P = np.full((rows + 2 * _PAD, width), np.nan, dtype=np.float32)
     P[_PAD:_PAD + rows, _PAD:_PAD + cols] = R
-    return P.reshape(-1), cols + 2 * _PAD
+    return P.reshape(-1), width
 
 
 def _unpad(flat: np.ndarray, shape, width: int) -> np.ndarray:
@@ -177,10 +197,14 @@ def _unpad(flat: np.ndarray, shape, width: int) -> np.ndarray:
 
 
 def _jump_candidates(P: np.ndarray, stride: int, min_jump: float) -> np.ndarray:
-    """Flat indices k with |P[k] - P[k - stride]| > min_jump (NaN never qualifies)."""
-    with np.errstate(invalid="ignore"):
-        d = np.abs(P[stride:] - P[:-stride]) > min_jump
-    return np.flatnonzero(d) + stride
+    """Flat indices k with |P[k] - P[k - stride]| > min_jump (NaN never qualifies), in order. In
+    chunks on two threads: no image-sized temporaries."""
+    def part(a, b):
+        with np.errstate(invalid="ignore"):
+            d = np.abs(P[stride + a:stride + b] - P[a:b]) > min_jump
+        return np.flatnonzero(d) + (stride + a)
+    parts = parallel.run(part, parallel.spans(max(P.size - stride, 0)))
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
 
 
 def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
@@ -225,19 +249,25 @@ def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     neighbours that has a return (at least ``flying_min_neighbours`` of them), or a lone return
     with no neighbour at all.  A thin real
     structure (pole, cable) has neighbours along itself at its own range, so it is never a spike;
-    a mixed pixel lies between its neighbours, never in front of all of them."""
+    a mixed pixel lies between its neighbours, never in front of all of them.
+
+    In chunks of pixels on two threads (each chunk flags only its own pixels)."""
     P, width = _padded(R)
-    with np.errstate(invalid="ignore"):
-        # candidates: pixel k not close to k + 1 (shorter, or k + 1 without a return)
-        c = np.flatnonzero(np.isfinite(P[:-1]) & ~(P[1:] - P[:-1] <= cfg.flying_gap_m))
     flag = np.zeros(P.size, dtype=bool)
-    if c.size:
+    offsets = (-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1)
+
+    def part(a, b):
+        with np.errstate(invalid="ignore"):
+            # candidates: pixel k not close to k + 1 (shorter, or k + 1 without a return)
+            c = np.flatnonzero(np.isfinite(P[a:b]) & ~(P[a + 1:b + 1] - P[a:b] <= cfg.flying_gap_m)) + a
+        if c.size == 0:
+            return
         r0 = P[c]
         gap = np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * r0)
         behind = np.ones(c.size, dtype=bool)
         count = np.zeros(c.size, dtype=np.int32)
         with np.errstate(invalid="ignore"):
-            for off in (-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1):
+            for off in offsets:
                 nb = P[c + off]
                 fin = np.isfinite(nb)
                 count += fin
@@ -245,6 +275,7 @@ def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
         # judged against >= flying_min_neighbours returns, or a lone return with no neighbour at all
         # (a spurious range in the sky)
         flag[c[np.isfinite(r0) & behind & ((count >= cfg.flying_min_neighbours) | (count == 0))]] = True
+    parallel.run(part, parallel.spans(P.size - 1))
     return _unpad(flag, R.shape, width)
 
 
@@ -316,8 +347,17 @@ def _moving_one(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarra
     return known[ie, ia] & np.isfinite(seen) & (seen > rp + margin)
 
 
+def _cols64(pts: np.ndarray, a: int, b: int, bad: np.ndarray | None = None) -> list[np.ndarray]:
+    """float64 x, y, z of points a:b (NaN where ``bad``): contiguous copies of one chunk."""
+    cols = parallel.columns(pts, a, b, np.float64)
+    if bad is not None:
+        for c in cols:
+            c[bad[a:b]] = np.nan
+    return cols
+
+
 def _chunk64(pts: np.ndarray, a: int, b: int, bad: np.ndarray | None = None) -> np.ndarray:
-    """float64 copy of points a:b (NaN where ``bad``): the only float64 copy, one chunk at a time."""
+    """float64 (N, 3) copy of points a:b (NaN where ``bad``)."""
     p = parallel.rows(pts, a, b, np.float64)
     if bad is not None:
         p[bad[a:b]] = np.nan
@@ -333,14 +373,25 @@ def _range64(p: np.ndarray) -> np.ndarray:
         return np.sqrt(np.einsum("ij,ij->i", p, p))
 
 
+def _range_xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """|p| from float64 columns, summed as ``(x x + z z) + y y``: the order numpy's einsum uses in
+    :func:`_range64`, so both give the same bits (the range decides the gates and fills the image)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        s = x * x
+        s += z * z
+        s += y * y
+        return np.sqrt(s, out=s)
+
+
 def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, registered_neighbours=None,
                  bad: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, int]]:
     """Which filter removes each input point: uint8 code, 0 = kept, ``k + 1`` = ``FILTER_NAMES[k]``
     (the first filter in order that removes it), plus extra report entries.
 
     ``bad``: optional mask of points to treat as non-finite (the ingest's implausible coordinates).
-    Works on float32 or float64 points (also strided views into a message buffer) in chunks: the
-    only full-length arrays are the code, the context mask and the range-image cell of each point.
+    Works on float32 or float64 points (also strided views into a message buffer) in chunks on two
+    threads: the only full-length arrays are the code, the context mask, the range (float32) and the
+    range-image cell of each point, and the range image.
     """
     cfg = config if isinstance(config, FilterConfig) else FilterConfig.from_dict(config)
     pts = np.asarray(scan.points)
@@ -351,79 +402,19 @@ def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, register
     extra: dict[str, int] = {}
     if n == 0:
         return code, extra
-    IV, RG, RF, DV, MX, FL, MV = range(1, 8)
-    a = scan.attributes
-    refl = np.asarray(a["reflectance"]) if cfg.reflectance and "reflectance" in a else None
-    dev = np.asarray(a["deviation"]) if cfg.deviation and "deviation" in a else None
-    ctx = np.zeros(n, dtype=bool)       # valid and inside the range gate: the grid filters' context
-    fin_all = [True]
-
-    def cheap(i0, i1):
-        p = _chunk64(pts, i0, i1, bad)
-        finite = _finite_rows(p)
-        r = _range64(p)
-        c = code[i0:i1]
-        if cfg.invalid:
-            c[~finite | ~(r > cfg.min_valid_range_m)] = IV
-        r_ok = np.where(np.isfinite(r), r, 0.0)
-        if cfg.range_gate:
-            m = r_ok < cfg.min_range_m
-            if cfg.max_range_m is not None:
-                m |= r_ok > cfg.max_range_m
-            c[(c == 0) & m & finite] = RG
-        ctx[i0:i1] = (c == 0) & finite
-        with np.errstate(invalid="ignore"):
-            if refl is not None:
-                v = np.asarray(refl[i0:i1], dtype=np.float32)
-                m = np.zeros(i1 - i0, dtype=bool)
-                if cfg.reflectance_min_db is not None:
-                    m |= v < cfg.reflectance_min_db      # NaN reflectance: unknown, kept
-                if cfg.reflectance_max_db is not None:
-                    m |= v > cfg.reflectance_max_db
-                c[(c == 0) & m] = RF
-            if dev is not None:
-                c[(c == 0) & (np.asarray(dev[i0:i1], dtype=np.float32) > cfg.deviation_max)] = DV
-        if not finite.all():
-            fin_all[0] = False
-
     spans = parallel.spans(n)
-    parallel.run(cheap, spans)
-
-    def alive_finite():
-        m = code == 0
-        if not fin_all[0] or bad is not None:
-            m &= _finite_mask(pts, bad)
-        return m
-
-    if cfg.mixed_pixels or cfg.flying_points:
-        cell, img = _context_image(scan, pts, ctx, bad, spans)
+    grid = cfg.mixed_pixels or cfg.flying_points
+    ctx, r32, all_finite = _cheap_filters(pts, bad, cfg, scan.attributes, code, spans, grid)
+    if grid:
+        cell, img = _context_image(scan, pts, ctx, bad, spans, r32)
+        del ctx, r32
         if img is not None and cfg.mixed_pixels:
-            _grid_remove(code, cell, _mixed_image(img, cfg), MX, spans)
+            _grid_remove(code, cell, _mixed_image(img, cfg), _MX, spans)
         if cfg.flying_points:
-            af = alive_finite()
-            n_af = int(af.sum())
-            if n_af > cfg.flying_k + 1:      # too few to judge otherwise
-                m = np.zeros(n, dtype=bool)
-                if img is not None:
-                    flag = _spike_image(img, cfg).reshape(-1)
-                    for i0, i1 in spans:
-                        cc = cell[i0:i1]
-                        w = cc >= 0
-                        m[i0:i1][w] = flag[cc[w]]
-                if cfg.flying_sor and 1 < n_af <= cfg.flying_max_points:
-                    idx = np.flatnonzero(af)
-                    p = np.asarray(pts[idx], dtype=np.float64)
-                    if bad is not None:
-                        p[bad[idx]] = np.nan
-                    r = _range64(p)
-                    sor = np.zeros(n, dtype=bool)
-                    sor[idx[_flying_tree(p, np.where(np.isfinite(r), r, 0.0), cfg)]] = True
-                    m &= sor
-                code[(code == 0) & m] = FL
+            _flying_filter(pts, bad, cfg, code, cell, img, spans, all_finite)
         del cell, img
-
     if cfg.moving_objects and registered_neighbours:
-        idx = np.flatnonzero(alive_finite())
+        idx = np.flatnonzero(_alive_finite(pts, bad, code, spans, all_finite))
         p_this = np.asarray(pts[idx], dtype=np.float64)
         rng = np.random.default_rng(cfg.seed)
         m_any = np.zeros(idx.size, dtype=bool)
@@ -435,9 +426,108 @@ def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, register
                 continue
             m_any |= f
         sel = idx[m_any]
-        code[sel[code[sel] == 0]] = MV
+        code[sel[code[sel] == 0]] = _MV
         extra["moving_neighbours_ignored"] = ignored
     return code, extra
+
+
+_IV, _RG, _RF, _DV, _MX, _FL, _MV = range(1, 8)     # codes: 1 + index in FILTER_NAMES
+
+
+def _cheap_filters(pts, bad, cfg: FilterConfig, attributes: dict, code, spans, grid: bool):
+    """Filters 1-4 (invalid, range gate, reflectance, deviation) into ``code``, one pass over the
+    points. Returns (ctx, r32, all_finite): the grid filters' context (valid and inside the range
+    gate), the float32 range of every point (0 where not finite: the range image's values; None
+    without grid filters) and whether every point is finite."""
+    n = len(pts)
+    refl = np.asarray(attributes["reflectance"]) if cfg.reflectance and "reflectance" in attributes else None
+    dev = np.asarray(attributes["deviation"]) if cfg.deviation and "deviation" in attributes else None
+    ctx = np.zeros(n, dtype=bool)
+    r32 = np.empty(n, dtype=np.float32) if grid else None
+
+    def cheap(i0, i1):
+        x, y, z = _cols64(pts, i0, i1, bad)
+        finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+        r = _range_xyz(x, y, z)
+        del x, y, z
+        c = code[i0:i1]
+        if cfg.invalid:
+            c[~finite | ~(r > cfg.min_valid_range_m)] = _IV
+        r_ok = np.where(np.isfinite(r), r, 0.0)
+        if r32 is not None:
+            r32[i0:i1] = r_ok
+        if cfg.range_gate:
+            m = r_ok < cfg.min_range_m
+            if cfg.max_range_m is not None:
+                m |= r_ok > cfg.max_range_m
+            c[(c == 0) & m & finite] = _RG
+        ctx[i0:i1] = (c == 0) & finite
+        with np.errstate(invalid="ignore"):
+            if refl is not None:
+                v = np.asarray(refl[i0:i1], dtype=np.float32)
+                m = np.zeros(i1 - i0, dtype=bool)
+                if cfg.reflectance_min_db is not None:
+                    m |= v < cfg.reflectance_min_db      # NaN reflectance: unknown, kept
+                if cfg.reflectance_max_db is not None:
+                    m |= v > cfg.reflectance_max_db
+                c[(c == 0) & m] = _RF
+            if dev is not None:
+                c[(c == 0) & (np.asarray(dev[i0:i1], dtype=np.float32) > cfg.deviation_max)] = _DV
+        return bool(finite.all())
+
+    all_finite = all(parallel.run(cheap, spans))
+    return ctx, r32, all_finite
+
+
+def _alive_finite(pts, bad, code, spans, all_finite: bool) -> np.ndarray:
+    """Mask of the points not yet removed that have finite (and not ``bad``) coordinates."""
+    m = np.empty(len(code), dtype=bool)
+
+    def part(i0, i1):
+        m[i0:i1] = code[i0:i1] == 0
+        if not all_finite or bad is not None:
+            x, y, z = (pts[i0:i1, j] for j in range(3))
+            m[i0:i1] &= np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+            if bad is not None:
+                m[i0:i1] &= ~bad[i0:i1]
+    parallel.run(part, spans)
+    return m
+
+
+def _flying_filter(pts, bad, cfg: FilterConfig, code, cell, img, spans, all_finite: bool) -> None:
+    """Filter 6: spikes on the range image, confirmed by range-normalised SOR when the scan is small
+    enough (``flying_max_points``); flagged points get the flying code."""
+    n = len(code)
+    if not all_finite or bad is not None:
+        n_af = int(_alive_finite(pts, bad, code, spans, all_finite).sum())
+    else:
+        n_af = sum(parallel.run(lambda i0, i1: int(np.count_nonzero(code[i0:i1] == 0)), spans))
+    if n_af <= cfg.flying_k + 1:      # too few to judge otherwise
+        return
+    m = np.zeros(n, dtype=bool)
+    if img is not None:
+        flag = _spike_image(img, cfg).reshape(-1)
+
+        def spikes(i0, i1):
+            cc = cell[i0:i1]
+            w = cc >= 0
+            m[i0:i1][w] = flag[cc[w]]
+        parallel.run(spikes, spans)
+        del flag
+    if cfg.flying_sor and 1 < n_af <= cfg.flying_max_points:
+        idx = np.flatnonzero(_alive_finite(pts, bad, code, spans, all_finite))
+        p = np.asarray(pts[idx], dtype=np.float64)
+        if bad is not None:
+            p[bad[idx]] = np.nan
+        r = _range64(p)
+        sor = np.zeros(n, dtype=bool)
+        sor[idx[_flying_tree(p, np.where(np.isfinite(r), r, 0.0), cfg)]] = True
+        m &= sor
+
+    def mark(i0, i1):
+        c = code[i0:i1]
+        c[(c == 0) & m[i0:i1]] = _FL
+    parallel.run(mark, spans)
 
 
 def _finite_mask(pts: np.ndarray, bad: np.ndarray | None) -> np.ndarray:
@@ -450,101 +540,134 @@ def _finite_mask(pts: np.ndarray, bad: np.ndarray | None) -> np.ndarray:
 
 
 def _grid_remove(code, cell, flag_img, value, spans):
+    """Points whose cell is flagged in ``flag_img`` and that are still kept get code ``value``."""
     flag = flag_img.reshape(-1)
-    for i0, i1 in spans:
+
+    def part(i0, i1):
         cc = cell[i0:i1]
         c = code[i0:i1]
         w = cc >= 0
         hit = np.zeros(i1 - i0, dtype=bool)
         hit[w] = flag[cc[w]]
         c[hit & (c == 0)] = value
+    parallel.run(part, spans)
 
 
-def _context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans):
+def _context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans, r32: np.ndarray | None = None):
     """(cell, image): the range image of the context points (built once, float32, NaN = no return)
     and each point's flat cell in it, -1 for a point outside the context or not the one written
-    in its cell (several points in one cell: only the last written is tested, as before)."""
+    in its cell (several points in one cell: only the last written is tested, as before).
+    ``r32``: the points' float32 ranges (0 where not finite) if already known."""
     n = len(pts)
-    n_ctx = int(ctx.sum())
+    n_ctx = int(sum(parallel.run(lambda i0, i1: int(np.count_nonzero(ctx[i0:i1])), spans)))
     a = scan.attributes
     organised = "ring" in a and "column" in a
     if n_ctx == 0:
         return np.full(n, -1, dtype=np.int32), None
     if organised:
-        ring_a, col_a = np.asarray(a["ring"]), np.asarray(a["column"])
-
-        def ext(i0, i1):
-            m = ctx[i0:i1]
-            rr = ring_a[i0:i1][m].astype(np.int64)
-            cc = col_a[i0:i1][m].astype(np.int64)
-            if rr.size == 0:
-                return None
-            return rr.min(), rr.max(), cc.min(), cc.max()
-
-        e = [x for x in parallel.run(ext, spans) if x is not None]
-        rmin, rmax = min(x[0] for x in e), max(x[1] for x in e)
-        cmin, cmax = min(x[2] for x in e), max(x[3] for x in e)
-        shape = scan.grid_shape
-        if shape is None or rmax >= shape[0] or cmax >= shape[1]:
-            shape = (int(rmax) + 1, int(cmax) + 1)
-        r0 = c0 = 0
-        if rmin < 0 or cmin < 0:
-            r0, c0 = int(rmin), int(cmin)
-            shape = (int(rmax - rmin) + 1, int(cmax - cmin) + 1)
-        width = shape[1]
-        cdt = np.int32 if shape[0] * shape[1] < 2 ** 31 else np.int64
-        cell = np.empty(n, dtype=cdt)
-
-        def cells(i0, i1):
-            m = ctx[i0:i1]
-            out = np.full(i1 - i0, -1, dtype=cdt)
-            out[m] = (ring_a[i0:i1][m].astype(np.int64) - r0) * width + (col_a[i0:i1][m].astype(np.int64) - c0)
-            cell[i0:i1] = out
-        parallel.run(cells, spans)
+        cell, shape = _grid_cells(scan, ctx, spans)
     else:
         cell, shape = _regrid_cells(pts, ctx, n_ctx, bad, spans)
     if not (shape[0] and shape[1]):
         return np.full(n, -1, dtype=np.int32), None
-    img = np.full(shape, np.nan, dtype=np.float32)
-    flat = img.reshape(-1)
+    img = _padded_image(shape)           # filled through its padded buffer (img is a view of it)
+    pflat = img.base.reshape(-1)
+    cols, width = shape[1], shape[1] + 2 * _PAD
+
+    def padded(cc):
+        # flat cell of the image -> flat index into the padded buffer
+        cc = cc.astype(np.int64)
+        return cc + (_PAD * width + _PAD) + (cc // cols) * (2 * _PAD)
+
+    def ranges(i0, i1, m):
+        if r32 is not None:
+            return r32[i0:i1][m]
+        rr = _range64(_chunk64(pts, i0, i1, bad)[m])
+        return np.where(np.isfinite(rr), rr, 0.0).astype(np.float32)
+
     # in point order (the last point written in a cell wins, as with one fancy assignment)
-    r32 = []
     for i0, i1 in spans:
         m = ctx[i0:i1]
-        rr = _range64(_chunk64(pts, i0, i1, bad)[m])
-        rr = np.where(np.isfinite(rr), rr, 0.0).astype(np.float32)
-        flat[cell[i0:i1][m]] = rr
-        r32.append(rr)
-    for (i0, i1), rr in zip(spans, r32):
+        pflat[padded(cell[i0:i1][m])] = ranges(i0, i1, m)
+
+    def check(i0, i1):
         m = ctx[i0:i1]
         cc = cell[i0:i1]
         sub = cc[m]
-        sub[flat[sub] != rr] = -1        # not the point written in its cell: never flagged
+        sub[pflat[padded(sub)] != ranges(i0, i1, m)] = -1        # not the point written in its cell: never flagged
         cc[m] = sub
+    parallel.run(check, spans)
     return cell, img
+
+
+def _grid_cells(scan: Scan, ctx: np.ndarray, spans):
+    """(flat cell per point, -1 outside the context; shape) of an organised scan from its
+    ``ring`` / ``column`` attributes."""
+    a = scan.attributes
+    n = len(ctx)
+    ring_a, col_a = np.asarray(a["ring"]), np.asarray(a["column"])
+
+    def ext(i0, i1):
+        m = ctx[i0:i1]
+        rr = ring_a[i0:i1][m].astype(np.int64)
+        cc = col_a[i0:i1][m].astype(np.int64)
+        if rr.size == 0:
+            return None
+        return rr.min(), rr.max(), cc.min(), cc.max()
+
+    e = [x for x in parallel.run(ext, spans) if x is not None]
+    rmin, rmax = min(x[0] for x in e), max(x[1] for x in e)
+    cmin, cmax = min(x[2] for x in e), max(x[3] for x in e)
+    shape = scan.grid_shape
+    if shape is None or rmax >= shape[0] or cmax >= shape[1]:
+        shape = (int(rmax) + 1, int(cmax) + 1)
+    r0 = c0 = 0
+    if rmin < 0 or cmin < 0:
+        r0, c0 = int(rmin), int(cmin)
+        shape = (int(rmax - rmin) + 1, int(cmax - cmin) + 1)
+    width = shape[1]
+    cdt = np.int32 if shape[0] * shape[1] < 2 ** 31 else np.int64
+    cell = np.empty(n, dtype=cdt)
+
+    def cells(i0, i1):
+        m = ctx[i0:i1]
+        out = np.full(i1 - i0, -1, dtype=cdt)
+        out[m] = (ring_a[i0:i1][m].astype(np.int64) - r0) * width + (col_a[i0:i1][m].astype(np.int64) - c0)
+        cell[i0:i1] = out
+    parallel.run(cells, spans)
+    return cell, shape
 
 
 _ANG_EPS = 5e-4   # deg: bound on |angle in float32 - angle in float64| (measured <= 5e-5, see tests)
 
 
-def _angles(p: np.ndarray):
-    """(az, el) in degrees as in :func:`regrid_unorganised`, in the dtype of ``p``."""
-    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+def _angles_xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray):
+    """(az, el) in degrees as in :func:`regrid_unorganised`, in the dtype of the columns."""
     az = np.degrees(np.arctan2(y, x)) + 180.0
     el = np.degrees(np.arctan2(z, np.hypot(x, y))) + 90.0
     return az, el
 
 
-def _angles32(p: np.ndarray):
+def _angles(p: np.ndarray):
+    """(az, el) in degrees as in :func:`regrid_unorganised`, in the dtype of ``p`` (N, 3)."""
+    return _angles_xyz(p[:, 0], p[:, 1], p[:, 2])
+
+
+def _angles32_xyz(x, y, z):
     """float32 (az, el) and the rows whose float32 angles cannot be trusted to ``_ANG_EPS``
     (non-finite, or coordinates that lose range in float32): those are always recomputed."""
-    p32 = np.asarray(p, dtype=np.float32)
+    c = [np.asarray(v, dtype=np.float32) for v in (x, y, z)]
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
-        az, el = _angles(p32)
-        a = [np.abs(p32[:, i]) for i in range(3)]
+        az, el = _angles_xyz(*c)
+        a = [np.abs(v) for v in c]
         big = np.maximum(np.maximum(a[0], a[1]), a[2])
         weird = ~(np.isfinite(az) & np.isfinite(el)) | (big > 1e15) | (big < 1e-10)
     return az, el, weird
+
+
+def _angles32(p: np.ndarray):
+    """:func:`_angles32_xyz` of (N, 3) points."""
+    return _angles32_xyz(p[:, 0], p[:, 1], p[:, 2])
 
 
 def _regrid_cells(pts, ctx, n_ctx, bad, spans):
@@ -556,22 +679,22 @@ def _regrid_cells(pts, ctx, n_ctx, bad, spans):
     half-way point, the extreme angles)."""
     n = len(pts)
     stride = max(1, n_ctx // 200_000)
-    counts = [int(ctx[i0:i1].sum()) for i0, i1 in spans]
+    counts = parallel.run(lambda i0, i1: int(np.count_nonzero(ctx[i0:i1])), spans)
     offsets = np.cumsum([0] + counts[:-1])
+    first_of = {i0: int(o) for (i0, _), o in zip(spans, offsets)}
     E = _ANG_EPS
 
-    def ctx_points(i0, i1):
-        return parallel.rows(pts, i0, i1, mask=ctx[i0:i1])   # finite, never ``bad``
+    def ctx_cols(i0, i1):
+        return parallel.columns(pts, i0, i1, mask=ctx[i0:i1])   # finite, never ``bad``
 
-    def exact(p, rows):
-        return _angles(np.asarray(p[rows], dtype=np.float64))
+    def exact(cols, rows):
+        return _angles_xyz(*(np.asarray(c[rows], dtype=np.float64) for c in cols))
 
-    def scan_pass(k):
-        i0, i1 = spans[k]
-        p = ctx_points(i0, i1)
-        if len(p) == 0:
+    def scan_pass(i0, i1):
+        cols = ctx_cols(i0, i1)
+        if len(cols[0]) == 0:
             return None
-        az, el, weird = _angles32(p)
+        az, el, weird = _angles32_xyz(*cols)
         occ = np.zeros(181 * 361 + 361, dtype=bool)
         with np.errstate(invalid="ignore"):
             fa, fe = np.floor(az), np.floor(el)
@@ -586,14 +709,14 @@ def _regrid_cells(pts, ctx, n_ctx, bad, spans):
             if good.any():
                 lo_c = weird | (v <= v[good].min() + 2 * E)
                 hi_c = weird | (v >= v[good].max() - 2 * E)
-            ext.append((exact(p, lo_c)[ax].min(), exact(p, hi_c)[ax].max()))
-        azn, eln = exact(p, near)
+            ext.append((exact(cols, lo_c)[ax].min(), exact(cols, hi_c)[ax].max()))
+        azn, eln = exact(cols, near)
         occ[np.floor(eln).astype(np.int64) * 361 + np.floor(azn).astype(np.int64)] = True
-        first = (-offsets[k]) % stride             # ranks (over the context points) ::stride
-        sa, se = _angles(np.asarray(p[first::stride], dtype=np.float64))
+        first = (-first_of[i0]) % stride             # ranks (over the context points) ::stride
+        sa, se = _angles_xyz(*(np.asarray(c[first::stride], dtype=np.float64) for c in cols))
         return occ, sa, se, ext[0][0], ext[0][1], ext[1][0], ext[1][1]
 
-    res = [x for x in parallel.run(lambda k, _: scan_pass(k), [(k, 0) for k in range(len(spans))]) if x is not None]
+    res = [x for x in parallel.run(scan_pass, spans) if x is not None]
     occ = np.logical_or.reduce([x[0] for x in res])
     area = float(occ.sum())
     step = max(np.sqrt(area / n_ctx), 1e-4)
@@ -619,16 +742,16 @@ def _regrid_cells(pts, ctx, n_ctx, bad, spans):
     def cells(i0, i1):
         m = ctx[i0:i1]
         out = np.full(i1 - i0, -1, dtype=cdt)
-        p = ctx_points(i0, i1)
-        if len(p):
-            az, el, weird = _angles32(p)
+        cols = ctx_cols(i0, i1)
+        if len(cols[0]):
+            az, el, weird = _angles32_xyz(*cols)
             with np.errstate(invalid="ignore"):
                 u = az.astype(np.float64) / step - ph_az
                 w = el.astype(np.float64) / step - ph_el
                 amb = weird | (np.abs(u - np.floor(u) - 0.5) < tol) | (np.abs(w - np.floor(w) - 0.5) < tol)
             col, row = np.round(u), np.round(w)
             if amb.any():
-                a64, e64 = exact(p, amb)
+                a64, e64 = exact(cols, amb)
                 col[amb] = np.round(a64 / step - ph_az)
                 row[amb] = np.round(e64 / step - ph_el)
             out[m] = (row.astype(np.int64) - rmin) * width + (col.astype(np.int64) - cmin)

@@ -14,6 +14,7 @@ indexed adds in point order sum their moments); 20 M points take about 1.5 s of 
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -287,11 +288,11 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
         ix, iy, iz = idx
         return (((ix - lo[0]) * size[1] + (iy - lo[1])) * size[2] + (iz - lo[2])).astype(cdt)
 
-    occ = np.zeros(ncells, dtype=bool)
-
-    def mark(a, b):
+    def mark(occ, a, b):
         occ[dense_cell(_cell_index(_kept(pts, keep, a, b), v))] = True   # only ever sets True: safe on two threads
-    parallel.run(mark, chunks)
+
+    occ = np.zeros(ncells, dtype=bool)
+    parallel.run(functools.partial(mark, occ), chunks)
     cells = np.flatnonzero(occ)
     del occ
     m = len(cells)
