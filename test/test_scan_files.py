@@ -5,7 +5,8 @@ import pytest
 from tls_registration.core import transforms as tf
 from tls_registration.io.scan_files import ScanFileError, read_scan_file, write_scan_file
 
-TOL = {"e57": 1e-5, "las": 5.1e-5, "ply": 0.0, "pcd": 0.0}   # pye57 stores single precision; LAS 0.1 mm grid
+# pye57 stores single precision; LAS: 0.1 mm grid, read as float32 (+ |p| 2**-24 <= 2.4 um at 40 m)
+TOL = {"e57": 1e-5, "las": 5e-5 + 40 * 2.0 ** -24 + 1e-9, "ply": 0.0, "pcd": 0.0}
 
 
 @pytest.fixture
@@ -29,7 +30,7 @@ def test_round_trip(tmp_path, scan, ext, binary):
     entries = read_scan_file(f)
     assert len(entries) == 1
     e = entries[0]
-    assert e.points.dtype == np.float64 and e.points.shape == p.shape
+    assert e.points.dtype == (np.float32 if ext == "las" else np.float64) and e.points.shape == p.shape
     assert np.abs(e.points - p).max() <= TOL[ext]
     assert e.pose is not None and np.allclose(e.pose, T, atol=1e-12)
     np.testing.assert_array_equal(e.attributes["reflectance"], a["reflectance"])
@@ -37,6 +38,16 @@ def test_round_trip(tmp_path, scan, ext, binary):
     np.testing.assert_array_equal(e.attributes["column"], a["column"])
     if ext != "e57":   # E57 has no pulse-deviation field
         np.testing.assert_array_equal(e.attributes["deviation"], a["deviation"])
+
+
+def test_las_far_coordinates_are_read_as_float64(tmp_path, scan):
+    # float32 would lose more than a tenth of the 0.1 mm grid beyond about 168 m
+    p, a, T = scan
+    far = p + np.array([2000.0, 0.0, 0.0])
+    f = tmp_path / "far.las"
+    write_scan_file(f, far, a, T)
+    e = read_scan_file(f)[0]
+    assert e.points.dtype == np.float64 and np.abs(e.points - far).max() <= 5.1e-5
 
 
 def test_multi_scan_e57_gives_one_entry_per_scan_with_pose(tmp_path, scan):

@@ -793,7 +793,9 @@ def kept_attributes(attributes: dict, keep: np.ndarray) -> dict:
 
 def filter_report(report: dict, code: np.ndarray, extra: dict) -> dict:
     """``report`` + {filter name: points removed} + ``extra``."""
-    counts = np.bincount(code, minlength=len(FILTER_NAMES) + 1)
+    # per chunk: np.bincount converts its input to int64 (a 20 M-point scan: 160 MB at once)
+    counts = sum(parallel.run(lambda a, b: np.bincount(code[a:b], minlength=len(FILTER_NAMES) + 1),
+                              parallel.spans(len(code))), np.zeros(len(FILTER_NAMES) + 1, dtype=np.int64))
     out = dict(report)
     out.update({name: int(counts[k + 1]) for k, name in enumerate(FILTER_NAMES)})
     out.update(extra)

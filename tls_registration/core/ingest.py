@@ -40,6 +40,19 @@ def _finite_rows(p: np.ndarray) -> np.ndarray:
     return np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]) & np.isfinite(p[:, 2])
 
 
+def _kept_mask(code: np.ndarray, bad: np.ndarray | None) -> tuple[np.ndarray, int]:
+    """(mask of the points the filters keep, their number); ``bad`` points are never kept (also
+    with the invalid filter off). In chunks on the pool."""
+    keep = np.empty(len(code), dtype=bool)
+
+    def part(a, b):
+        np.equal(code[a:b], 0, out=keep[a:b])
+        if bad is not None:
+            keep[a:b] &= ~bad[a:b]
+        return int(np.count_nonzero(keep[a:b]))
+    return keep, sum(parallel.run(part, parallel.spans(len(code))))
+
+
 class ScanIngest:
     """Filters (guide 3.3) and voxel reduction (guide 5.5, Table 2) of each incoming scan."""
 
@@ -78,10 +91,7 @@ class ScanIngest:
             return IngestResult(scan, None, time.perf_counter() - t0)
         pts = np.asarray(scan.points).reshape(-1, 3)
         code, extra = filter_codes(scan, self.filters, registered_neighbours, bad=bad)
-        keep = code == 0
-        if bad is not None:
-            keep &= ~bad      # never reduced, also with the invalid filter off
-        n_kept = int(keep.sum())
+        keep, n_kept = _kept_mask(code, bad)
         out = Scan(index=scan.index, stamp_ns=scan.stamp_ns, points=np.zeros((0, 3)), frame_id=scan.frame_id,
                    status=scan.status, reason=scan.reason, grid_shape=scan.grid_shape)
         if self.keep_points:
@@ -105,15 +115,19 @@ class ScanIngest:
         no full-resolution copy of the scan is made)."""
         if refl is None or not self.targets.enabled:
             return [], []
-        with np.errstate(invalid="ignore"):
-            sel = np.flatnonzero(keep & (np.asarray(refl) >= self.targets.min_reflectance_db))
-        return extract_targets(np.asarray(pts[sel], dtype=np.float64), np.asarray(refl)[sel], self.targets)
+        refl = np.asarray(refl)
+
+        def bright(a, b):
+            with np.errstate(invalid="ignore"):
+                return np.flatnonzero(keep[a:b] & (refl[a:b] >= self.targets.min_reflectance_db)) + a
+        sel = np.concatenate(parallel.run(bright, parallel.spans(len(keep))))
+        return extract_targets(np.asarray(pts[sel], dtype=np.float64), refl[sel], self.targets)
 
     def _implausible(self, scan: Scan) -> np.ndarray | None:
         """Mask of finite coordinates beyond ``max_coordinate_m``, or None: the filters treat them as
         NaN (the ``invalid`` filter removes and counts them; ``filter_report['implausible']`` says how
         many); a scan made mostly of them fails."""
-        lim = self.max_coordinate_m
+        lim = np.float64(self.max_coordinate_m)    # a float64 scalar: float32 points compare exactly
         pts = np.asarray(scan.points).reshape(-1, 3)
         n = len(pts)
         if n == 0:
@@ -121,13 +135,13 @@ class ScanIngest:
         bad = np.empty(n, dtype=bool)
 
         def test(a, b):
-            # = max(|x|, |y|, |z|) > lim, where a NaN coordinate makes the row not implausible
-            c = [np.abs(np.asarray(pts[a:b, i], dtype=np.float64)) for i in range(3)]
+            # = max(|x|, |y|, |z|) > lim; np.maximum propagates NaN, and a row with a NaN is not implausible
+            c = [np.abs(pts[a:b, i]) for i in range(3)]
             with np.errstate(invalid="ignore"):
-                bad[a:b] = ((c[0] > lim) | (c[1] > lim) | (c[2] > lim)) & ~(np.isnan(c[0]) | np.isnan(c[1]) | np.isnan(c[2]))
+                bad[a:b] = np.maximum(np.maximum(c[0], c[1]), c[2]) > lim
+            return int(np.count_nonzero(bad[a:b]))
         chunks = parallel.spans(n)
-        parallel.run(test, chunks)
-        k = int(bad.sum())
+        k = sum(parallel.run(test, chunks))
         if k == 0:
             return None
         scan.filter_report = {**scan.filter_report, "implausible": k}

@@ -3,7 +3,8 @@
 ``read_scan_file(path) -> list[ScanFileEntry]`` (one entry per scan in the file) and
 ``write_scan_file(path, points, attributes=None, pose=None)``; the format follows the extension.
 
-* Points are (N, 3) float64 (float32 from binary PLY / PCD when that is exact) in the file's scan (scanner) frame; ``pose`` is the 4x4 ``T_file_scan``
+* Points are (N, 3) float64 (float32 from binary PLY / PCD when that is exact, and from LAS when it
+  keeps a tenth of the file's resolution) in the file's scan (scanner) frame; ``pose`` is the 4x4 ``T_file_scan``
   stored with the scan (E57 scan pose, PTX header transform, PCD VIEWPOINT, our LAS VLR / PLY comment)
   and becomes a *prior* for registration, or ``None`` when the file holds none.
 * Attributes: ``reflectance`` (dB, float32), ``intensity``, ``deviation``, ``ring``/``column`` grid
@@ -221,7 +222,14 @@ def _laz_backend_or_raise(path: Path):
                             "(pip install 'laspy[lazrs]' or 'laspy[laszip]'), or convert the file to LAS")
 
 
-def _read_las(path: Path) -> list[ScanFileEntry]:
+def _read_las(path: Path, float32: bool | None = None) -> list[ScanFileEntry]:
+    """LAS/LAZ in chunks (laspy's chunk_iterator) into preallocated arrays: the file is never held
+    as a whole next to its decoded copy.
+
+    Coordinates are float32 when that keeps them to a tenth of the file's own resolution (``scale``
+    x 0.1; |coordinate| x 2**-24 bounds the float32 rounding: +-168 m at our 0.1 mm grid), float64
+    otherwise (georeferenced files, coarse...). ``float32=None`` decides from the header's bounds and
+    reads again as float64 should a coordinate exceed them."""
     import laspy
 
     if path.suffix.lower() == ".laz":
@@ -232,25 +240,44 @@ def _read_las(path: Path) -> list[ScanFileEntry]:
     if head != b"LASF":
         raise ScanFileError(f"{path}: not a LAS file (signature {head!r})")
     try:
-        las = laspy.read(str(path))
+        with laspy.open(str(path)) as reader:
+            hdr = reader.header
+            n_hdr = int(hdr.point_count)
+            limit = 0.1 * float(np.min(hdr.scales)) * 2.0 ** 24     # |coordinate| keeping float32 within scale / 10
+            if float32 is None:
+                float32 = max(np.abs(hdr.mins).max(), np.abs(hdr.maxs).max()) <= limit
+            pf = hdr.point_format
+            std = set(pf.standard_dimension_names)
+            names = (["intensity"] if "intensity" in std else []) + \
+                [c for c in ("red", "green", "blue") if c in std] + list(pf.extra_dimension_names)
+            pts = np.empty((n_hdr, 3), dtype=np.float32 if float32 else np.float64)
+            attrs: dict[str, np.ndarray] = {}
+            done = 0
+            for chunk in reader.chunk_iterator(1 << 20):
+                k = len(chunk)
+                if done + k > n_hdr:
+                    raise ScanFileError(f"{path}: corrupt LAS file: more points than the header's {n_hdr}")
+                for i, c in enumerate((chunk.x, chunk.y, chunk.z)):
+                    c = np.asarray(c, dtype=np.float64)
+                    if float32 and np.abs(c).max(initial=0.0) > limit:
+                        return _read_las(path, float32=False)     # the header's bounds were wrong
+                    pts[done:done + k, i] = c
+                for nm in names:
+                    col = np.asarray(chunk[nm])
+                    if nm not in attrs:
+                        attrs[nm] = np.empty((n_hdr,) + col.shape[1:], dtype=col.dtype)
+                    attrs[nm][done:done + k] = col
+                done += k
+    except ScanFileError:
+        raise
     except Exception as exc:
         raise ScanFileError(f"{path}: truncated or corrupt LAS file ({size} bytes): {exc}") from exc
-    n_hdr = int(las.header.point_count)
-    pts = np.column_stack([np.asarray(las.x, dtype=np.float64), np.asarray(las.y, dtype=np.float64),
-                           np.asarray(las.z, dtype=np.float64)])
-    if len(pts) != n_hdr:
-        raise ScanFileError(f"{path}: truncated LAS file: header says {n_hdr} points, {len(pts)} read")
-    attrs: dict[str, np.ndarray] = {}
-    std = set(las.point_format.standard_dimension_names)
-    if "intensity" in std and np.any(las.intensity):
-        attrs["intensity"] = np.asarray(las.intensity)
-    for c in ("red", "green", "blue"):
-        if c in std:
-            attrs[c] = np.asarray(las[c])
-    for nm in las.point_format.extra_dimension_names:
-        attrs[nm] = np.asarray(las[nm])
+    if done != n_hdr:
+        raise ScanFileError(f"{path}: truncated LAS file: header says {n_hdr} points, {done} read")
+    if "intensity" in attrs and not np.any(attrs["intensity"]):
+        del attrs["intensity"]          # LAS always has the field; all zero = not recorded
     pose = None
-    for v in las.header.vlrs:
+    for v in hdr.vlrs:
         if getattr(v, "user_id", "") == _LAS_POSE_USER and getattr(v, "record_id", -1) == 1:
             raw = bytes(v.record_data)
             if len(raw) != 128:
