@@ -356,14 +356,6 @@ def _cols64(pts: np.ndarray, a: int, b: int, bad: np.ndarray | None = None) -> l
     return cols
 
 
-def _chunk64(pts: np.ndarray, a: int, b: int, bad: np.ndarray | None = None) -> np.ndarray:
-    """float64 (N, 3) copy of points a:b (NaN where ``bad``)."""
-    p = parallel.rows(pts, a, b, np.float64)
-    if bad is not None:
-        p[bad[a:b]] = np.nan
-    return p
-
-
 def _finite_rows(p: np.ndarray) -> np.ndarray:
     return np.isfinite(p[:, 0]) & np.isfinite(p[:, 1]) & np.isfinite(p[:, 2])
 
@@ -530,15 +522,6 @@ def _flying_filter(pts, bad, cfg: FilterConfig, code, cell, img, spans, all_fini
     parallel.run(mark, spans)
 
 
-def _finite_mask(pts: np.ndarray, bad: np.ndarray | None) -> np.ndarray:
-    out = np.empty(len(pts), dtype=bool)
-    for i0, i1 in parallel.spans(len(pts)):
-        out[i0:i1] = _finite_rows(pts[i0:i1])
-        if bad is not None:
-            out[i0:i1] &= ~bad[i0:i1]
-    return out
-
-
 def _grid_remove(code, cell, flag_img, value, spans):
     """Points whose cell is flagged in ``flag_img`` and that are still kept get code ``value``."""
     flag = flag_img.reshape(-1)
@@ -553,11 +536,11 @@ def _grid_remove(code, cell, flag_img, value, spans):
     parallel.run(part, spans)
 
 
-def _context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans, r32: np.ndarray | None = None):
+def _context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans, r32: np.ndarray):
     """(cell, image): the range image of the context points (built once, float32, NaN = no return)
     and each point's flat cell in it, -1 for a point outside the context or not the one written
     in its cell (several points in one cell: only the last written is tested, as before).
-    ``r32``: the points' float32 ranges (0 where not finite) if already known."""
+    ``r32``: the points' float32 ranges (0 where not finite), from :func:`_cheap_filters`."""
     n = len(pts)
     n_ctx = int(sum(parallel.run(lambda i0, i1: int(np.count_nonzero(ctx[i0:i1])), spans)))
     a = scan.attributes
@@ -580,10 +563,7 @@ def _context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans, r32
         return cc + (_PAD * width + _PAD) + (cc // cols) * (2 * _PAD)
 
     def ranges(i0, i1, m):
-        if r32 is not None:
-            return r32[i0:i1][m]
-        rr = _range64(_chunk64(pts, i0, i1, bad)[m])
-        return np.where(np.isfinite(rr), rr, 0.0).astype(np.float32)
+        return r32[i0:i1][m]
 
     # in point order (the last point written in a cell wins, as with one fancy assignment)
     for i0, i1 in spans:

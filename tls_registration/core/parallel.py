@@ -79,19 +79,3 @@ def column(points, j: int, a: int, b: int, dtype=None, mask=None) -> np.ndarray:
 def columns(points, a: int, b: int, dtype=None, mask=None) -> list[np.ndarray]:
     """[x, y, z]: :func:`column` for the three coordinates."""
     return [column(points, j, a, b, dtype, mask) for j in range(3)]
-
-
-def rows(points, a: int, b: int, dtype=None, mask=None):
-    """Contiguous copy of ``points[a:b]`` (N, 3) in ``dtype`` (default: its own), only the rows where
-    ``mask`` (length b - a) is true. Column by column: a strided view into a message buffer copies
-    about 3x faster that way than as a whole."""
-    v = points[a:b]
-    dt = np.dtype(v.dtype if dtype is None else dtype)
-    if not v.flags.c_contiguous:
-        out = np.empty(v.shape, dtype=dt if mask is None else v.dtype)
-        for i in range(v.shape[1]):
-            out[:, i] = v[:, i]
-        v = out
-    if mask is not None:
-        v = v[mask]
-    return np.asarray(v, dtype=dt) if v.dtype != dt else (v if v.base is not None or mask is not None else v.copy())
