@@ -312,7 +312,19 @@ def _sparse_groups(pts, keep, v, chunks):
     def distinct(a, b):
         return _sorted_unique(pack_keys(np.stack(_cell_index(_kept(pts, keep, a, b), v), axis=1)))
     ukeys = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
-    return ukeys, lambda idx: np.searchsorted(ukeys, pack_keys(np.stack(idx, axis=1)))
+    return ukeys, lambda idx: _rows_of(ukeys, pack_keys(np.stack(idx, axis=1)))
+
+
+def _rows_of(ukeys: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """Index of each of ``keys`` in the sorted ``ukeys`` (all present): the chunk's keys sorted, one
+    binary search per distinct key (a binary search per point is about 3x slower)."""
+    order = np.argsort(keys)
+    ks = keys[order]
+    new = np.concatenate([[True], ks[1:] != ks[:-1]])
+    pos = np.searchsorted(ukeys, ks[new])
+    out = np.empty(len(keys), dtype=np.int64)
+    out[order] = pos[np.cumsum(new) - 1]
+    return out
 
 
 def _sorted_unique(a: np.ndarray) -> np.ndarray:
