@@ -10,7 +10,7 @@ so the same cell has the same key in every cloud expressed in the same frame wit
 size; key sets are what :mod:`tls_registration.core.overlap` intersects.
 
 Everything is vectorised numpy in chunks on two threads (a dense occupancy grid numbers the voxels,
-indexed adds in point order sum their moments); 20 M points take about 1.5 s of CPU.
+indexed adds in point order sum their moments).
 """
 from __future__ import annotations
 
