@@ -650,6 +650,15 @@ def _angles32(p: np.ndarray):
     return _angles32_xyz(p[:, 0], p[:, 1], p[:, 2])
 
 
+def _near_half(u: np.ndarray, tol: float) -> np.ndarray:
+    """|frac(u) - 0.5| < tol: where rounding u could go either way within tol."""
+    f = np.floor(u)
+    np.subtract(u, f, out=f)
+    f -= 0.5
+    np.abs(f, out=f)
+    return f < tol
+
+
 def _regrid_cells(pts, ctx, n_ctx, bad, spans):
     """Chunked :func:`regrid_unorganised` of the context points: (flat cell per point, shape).
 
@@ -681,17 +690,21 @@ def _regrid_cells(pts, ctx, n_ctx, bad, spans):
             near = weird | (az - fa < E) | (fa + 1 - az < E) | (el - fe < E) | (fe + 1 - el < E)
         ok = ~near
         occ[fe[ok].astype(np.int64) * 361 + fa[ok].astype(np.int64)] = True
-        ext = []
+        # rows whose angles are taken in float64: near a degree boundary, and those within 2 eps of
+        # a float32 extreme (the exact extreme lies among them, or among the weird rows)
         good = ~weird
-        for v, ax in ((az, 0), (el, 1)):
-            # the exact extreme lies within 2 eps of the float32 one (or among the weird rows)
+        sets = [near]
+        for v in (az, el):
             lo_c = hi_c = weird
             if good.any():
-                lo_c = weird | (v <= v[good].min() + 2 * E)
-                hi_c = weird | (v >= v[good].max() - 2 * E)
-            ext.append((exact(cols, lo_c)[ax].min(), exact(cols, hi_c)[ax].max()))
-        azn, eln = exact(cols, near)
-        occ[np.floor(eln).astype(np.int64) * 361 + np.floor(azn).astype(np.int64)] = True
+                lo_c = weird | (v <= np.min(v, where=good, initial=np.inf) + 2 * E)
+                hi_c = weird | (v >= np.max(v, where=good, initial=-np.inf) - 2 * E)
+            sets += [lo_c, hi_c]
+        rows = np.flatnonzero(np.logical_or.reduce(sets))
+        az64, el64 = exact(cols, rows)
+        sel = [s[rows] for s in sets]
+        occ[np.floor(el64[sel[0]]).astype(np.int64) * 361 + np.floor(az64[sel[0]]).astype(np.int64)] = True
+        ext = [(az64[sel[1]].min(), az64[sel[2]].max()), (el64[sel[3]].min(), el64[sel[4]].max())]
         first = (-first_of[i0]) % stride             # ranks (over the context points) ::stride
         sa, se = _angles_xyz(*(np.asarray(c[first::stride], dtype=np.float64) for c in cols))
         return occ, sa, se, ext[0][0], ext[0][1], ext[1][0], ext[1][1]
@@ -721,21 +734,23 @@ def _regrid_cells(pts, ctx, n_ctx, bad, spans):
 
     def cells(i0, i1):
         m = ctx[i0:i1]
-        out = np.full(i1 - i0, -1, dtype=cdt)
+        out = cell[i0:i1]
+        out[~m] = -1
         cols = ctx_cols(i0, i1)
         if len(cols[0]):
             az, el, weird = _angles32_xyz(*cols)
             with np.errstate(invalid="ignore"):
-                u = az.astype(np.float64) / step - ph_az
-                w = el.astype(np.float64) / step - ph_el
-                amb = weird | (np.abs(u - np.floor(u) - 0.5) < tol) | (np.abs(w - np.floor(w) - 0.5) < tol)
+                u = az / np.float64(step)          # a float64 scalar: float64 arithmetic
+                u -= ph_az
+                w = el / np.float64(step)
+                w -= ph_el
+                amb = weird | _near_half(u, tol) | _near_half(w, tol)
             col, row = np.round(u), np.round(w)
             if amb.any():
                 a64, e64 = exact(cols, amb)
                 col[amb] = np.round(a64 / step - ph_az)
                 row[amb] = np.round(e64 / step - ph_el)
             out[m] = (row.astype(np.int64) - rmin) * width + (col.astype(np.int64) - cmin)
-        cell[i0:i1] = out
     parallel.run(cells, spans)
     return cell, shape
 
