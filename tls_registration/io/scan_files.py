@@ -449,37 +449,38 @@ def _read_ply(path: Path) -> list[ScanFileEntry]:
     return [ScanFileEntry(pts, attrs, pose, path.stem, _grid(attrs))]
 
 
-def _read_records(fh, dt: np.dtype, n: int, attr_names, chunk: int = 1 << 20):
+def _read_records(fh, dt: np.dtype, n: int, attr_names, chunk: int = 1 << 18):
     """Binary records (``dt``) from ``fh`` in chunks, without holding the whole body: (points, attributes).
     Points are float32 when that loses nothing (float32 fields, or float64 values that are all exact
     in float32, as a float32 scanner's data written as double), else float64; attributes keep their
-    type in native byte order."""
+    type in native byte order. One read buffer for all chunks (a fresh multi-MB buffer per chunk is
+    page-faulted in every time)."""
     xyz32 = all(dt.fields[c][0].kind == "f" and dt.fields[c][0].itemsize <= 4 for c in "xyz")
     pts = np.empty((n, 3), dtype=np.float32)
     exact32 = True
     attrs = {k: np.empty(n, dtype=dt.fields[k][0].newbyteorder("=")) if dt.fields[k][0].shape == ()
              else np.empty((n,) + dt.fields[k][0].shape, dtype=dt.fields[k][0].base.newbyteorder("="))
              for k in attr_names}
+    buf = np.empty(min(chunk, max(n, 1)) * dt.itemsize, dtype=np.uint8)
     done = 0
     while done < n:
         k = min(chunk, n - done)
-        buf = fh.read(k * dt.itemsize)
-        if len(buf) < k * dt.itemsize:
-            raise ScanFileError(f"{getattr(fh, 'name', '?')}: truncated: {done + len(buf) // dt.itemsize} of {n} records")
-        arr = np.frombuffer(buf, dtype=dt, count=k)
+        got = fh.readinto(memoryview(buf)[:k * dt.itemsize])
+        if got < k * dt.itemsize:
+            raise ScanFileError(f"{getattr(fh, 'name', '?')}: truncated: {done + got // dt.itemsize} of {n} records")
+        arr = buf[:k * dt.itemsize].view(dt)
         for i, c in enumerate("xyz"):
             col = arr[c]
             if exact32 and not xyz32:
-                c32 = col.astype(np.float32)
                 with np.errstate(invalid="ignore"):
-                    if not np.all((c32 == col) | np.isnan(col)):
+                    if not np.array_equal(col.astype(np.float32), col, equal_nan=True):
                         exact32 = False
                         pts = pts.astype(np.float64)     # the rows so far were exact
             pts[done:done + k, i] = col
         for name, out in attrs.items():
             out[done:done + k] = arr[name]
         done += k
-        del arr, buf
+        del arr
     return pts, attrs
 
 
