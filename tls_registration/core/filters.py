@@ -633,14 +633,30 @@ def _angles(p: np.ndarray):
     return _angles_xyz(p[:, 0], p[:, 1], p[:, 2])
 
 
+_DEG32 = np.float32(180.0 / np.pi)
+
+
 def _angles32_xyz(x, y, z):
     """float32 (az, el) and the rows whose float32 angles cannot be trusted to ``_ANG_EPS``
-    (non-finite, or coordinates that lose range in float32): those are always recomputed."""
+    (non-finite, or coordinates that lose range in float32): those are always recomputed.
+
+    Only ever used with that margin, so the cheapest float32 arithmetic does: sqrt(x x + y y)
+    instead of hypot and a multiply instead of np.degrees (both several times slower in float32;
+    the error stays below 1e-4 deg, see the tests; ``weird`` rows cover overflow / underflow)."""
     c = [np.asarray(v, dtype=np.float32) for v in (x, y, z)]
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
-        az, el = _angles_xyz(*c)
-        a = [np.abs(v) for v in c]
-        big = np.maximum(np.maximum(a[0], a[1]), a[2])
+        rxy = c[0] * c[0]
+        rxy += c[1] * c[1]
+        np.sqrt(rxy, out=rxy)
+        az = np.arctan2(c[1], c[0])
+        az *= _DEG32
+        az += np.float32(180.0)
+        el = np.arctan2(c[2], rxy)
+        el *= _DEG32
+        el += np.float32(90.0)
+        big = np.abs(c[0])
+        np.maximum(big, np.abs(c[1]), out=big)
+        np.maximum(big, np.abs(c[2]), out=big)
         weird = ~(np.isfinite(az) & np.isfinite(el)) | (big > 1e15) | (big < 1e-10)
     return az, el, weird
 
@@ -650,13 +666,12 @@ def _angles32(p: np.ndarray):
     return _angles32_xyz(p[:, 0], p[:, 1], p[:, 2])
 
 
-def _near_half(u: np.ndarray, tol: float) -> np.ndarray:
-    """|frac(u) - 0.5| < tol: where rounding u could go either way within tol."""
-    f = np.floor(u)
-    np.subtract(u, f, out=f)
-    f -= 0.5
-    np.abs(f, out=f)
-    return f < tol
+def _near_half(u: np.ndarray, rounded: np.ndarray, tol: float) -> np.ndarray:
+    """Where rounding u could go either way within tol: |u - round(u)| > 0.5 - tol (= |frac(u) -
+    0.5| < tol; rows right at the margin are safe either way, they are only recomputed exactly)."""
+    d = np.subtract(u, rounded)
+    np.abs(d, out=d)
+    return d > 0.5 - tol
 
 
 def _regrid_cells(pts, ctx, n_ctx, bad, spans):
@@ -744,8 +759,8 @@ def _regrid_cells(pts, ctx, n_ctx, bad, spans):
                 u -= ph_az
                 w = el / np.float64(step)
                 w -= ph_el
-                amb = weird | _near_half(u, tol) | _near_half(w, tol)
-            col, row = np.round(u), np.round(w)
+                col, row = np.round(u), np.round(w)
+                amb = weird | _near_half(u, col, tol) | _near_half(w, row, tol)
             if amb.any():
                 a64, e64 = exact(cols, amb)
                 col[amb] = np.round(a64 / step - ph_az)
