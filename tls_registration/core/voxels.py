@@ -249,8 +249,14 @@ def _kept(pts: np.ndarray, keep: np.ndarray | None, a: int, b: int) -> list[np.n
 
 
 def _cell_index(cols: list[np.ndarray], v: float) -> list[np.ndarray]:
-    """int64 cell index floor(c / v) of each float64 column."""
-    return [np.floor(c / v).astype(np.int64) for c in cols]
+    """Cell index floor(c / v) of each float64 column, as float64 (whole numbers, exact below 2**53:
+    the dense cell and the local coordinates are computed from them without int conversions)."""
+    return [np.floor(c / v) for c in cols]
+
+
+def _packed(idx: list[np.ndarray]) -> np.ndarray:
+    """Packed keys of float cell indices from :func:`_cell_index`."""
+    return pack_keys(np.stack([i.astype(np.int64) for i in idx], axis=1))
 
 
 def _cell_extent(pts, keep, v, chunks) -> tuple[np.ndarray, np.ndarray]:
@@ -284,9 +290,19 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
     ncells = int(size[0]) * int(size[1]) * int(size[2])
     cdt = np.int32 if ncells < 2 ** 31 else np.int64
 
+    lo_f, size_f = lo.astype(np.float64), size.astype(np.float64)
+
     def dense_cell(idx):
+        # float64 arithmetic on whole numbers below 2**53 (ncells is bounded by the dense test): exact
         ix, iy, iz = idx
-        return (((ix - lo[0]) * size[1] + (iy - lo[1])) * size[2] + (iz - lo[2])).astype(cdt)
+        c = ix - lo_f[0]
+        c *= size_f[1]
+        c += iy
+        c -= lo_f[1]
+        c *= size_f[2]
+        c += iz
+        c -= lo_f[2]
+        return c.astype(cdt)
 
     def mark(occ, a, b):
         occ[dense_cell(_cell_index(_kept(pts, keep, a, b), v))] = True   # only ever sets True: safe on two threads
@@ -310,9 +326,9 @@ def _sparse_groups(pts, keep, v, chunks):
     keys (chunk sorts on two threads instead of one argsort of every point's key), and a binary
     search for a point's row."""
     def distinct(a, b):
-        return _sorted_unique(pack_keys(np.stack(_cell_index(_kept(pts, keep, a, b), v), axis=1)))
+        return _sorted_unique(_packed(_cell_index(_kept(pts, keep, a, b), v)))
     ukeys = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
-    return ukeys, lambda idx: _rows_of(ukeys, pack_keys(np.stack(idx, axis=1)))
+    return ukeys, lambda idx: _rows_of(ukeys, _packed(idx))
 
 
 def _rows_of(ukeys: np.ndarray, keys: np.ndarray) -> np.ndarray:
@@ -347,8 +363,11 @@ def _moment_sums(pts, keep, v, chunks, group_of, m: int):
             return None
         idx = _cell_index(cols, v)
         g = group_of(idx)
-        x, y, z = (c - i * v for c, i in zip(cols, idx))
-        del cols, idx
+        for c, i in zip(cols, idx):     # local coordinates c - i v, in place
+            i *= v
+            c -= i
+        del idx
+        x, y, z = cols
         return g, (x, y, z, x * x, x * y, x * z, y * y, y * z, z * z)
 
     def add(_, r):
