@@ -557,10 +557,16 @@ def _context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans, r32
     pflat = img.base.reshape(-1)
     cols, width = shape[1], shape[1] + 2 * _PAD
 
+    idt = np.int32 if pflat.size < 2 ** 31 else np.int64
+
     def padded(cc):
-        # flat cell of the image -> flat index into the padded buffer
-        cc = cc.astype(np.int64)
-        return cc + (_PAD * width + _PAD) + (cc // cols) * (2 * _PAD)
+        # flat cell of the image -> flat index into the padded buffer: cc + 2 PAD row + PAD (width + 1)
+        cc = cc.astype(idt, copy=False)
+        k = cc // cols
+        k *= 2 * _PAD
+        k += cc
+        k += _PAD * width + _PAD
+        return k
 
     def ranges(i0, i1, m):
         return r32[i0:i1][m]
