@@ -127,3 +127,30 @@ def test_pointcloud2_deserialize_is_a_view_equal_to_rosbags(frame, h, w, extra):
         assert getattr(a, f) == getattr(b, f), f
     assert np.array_equal(a.data, b.data) and np.shares_memory(a.data, np.frombuffer(raw, np.uint8))
     assert M._pointcloud2_view(raw[:60]) is None          # truncated: left to rosbags (which raises)
+
+
+def test_padded_image_is_used_in_place_and_decides_as_a_copy():
+    from tls_registration.core.filters import _mixed_image, _padded, _padded_image, _spike_image
+    rng = np.random.default_rng(3)
+    R = (10.0 + rng.normal(0, 0.002, (60, 80))).astype(np.float32)
+    R[:, 40:47] = 6.0                        # a pillar: range jumps along rows
+    R[:, 39] = 8.0                           # a mixed pixel at its edge
+    R[rng.random(R.shape) < 0.01] = 4.0      # spikes
+    R[rng.random(R.shape) < 0.01] = np.nan   # no return
+    img = _padded_image(R.shape)
+    img[...] = R
+    flat, width = _padded(img)
+    assert np.shares_memory(flat, img) and width == R.shape[1] + 8 and not flat.flags.writeable
+    cfg = FilterConfig()
+    mixed, spikes = _mixed_image(img, cfg), _spike_image(img, cfg)
+    assert mixed.any() and spikes.any()
+    assert np.array_equal(mixed, _mixed_image(R.copy(), cfg)) and np.array_equal(spikes, _spike_image(R.copy(), cfg))
+    img.base[0, 0] = 1.0                     # border no longer NaN: copied, not trusted
+    assert not np.shares_memory(_padded(img)[0], img)
+
+
+def test_run_ordered_merges_in_chunk_order_on_two_threads():
+    spans = parallel.spans(10_000, 97)
+    seen = []
+    parallel.run_ordered(lambda a, b: np.arange(a, b), lambda k, r: seen.append((k, int(r[0]))), spans, workers=2)
+    assert seen == [(k, a) for k, (a, _) in enumerate(spans)]
