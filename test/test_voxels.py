@@ -1,5 +1,3 @@
-import time
-
 import numpy as np
 import pytest
 
@@ -52,20 +50,18 @@ def test_reduce_centroid_count_normal():
     assert blob.planarity[0] > 0.2
 
 
-def test_reduce_speed_1M():
+def test_reduce_1M_against_a_direct_computation():
+    """1 M points over many chunks (the chunked, two-thread sums): every voxel's count and centroid
+    equal a direct group-by on the packed keys (speed is a benchmark: bench/bench_ingest.py)."""
     rng = np.random.default_rng(2)
     p = rng.uniform(-10, 10, (1_000_000, 3))
     p[:, 2] = 0.3 * p[:, 0] + rng.normal(0, 0.002, len(p))
-    reduce(p[:1000], 0.05)
-    best = min(_timed(lambda: reduce(p, 0.05)) for _ in range(2))
-    print(f"reduce 1M points at 5 cm: {best:.3f} s")
-    assert best < 0.5
-
-
-def _timed(f):
-    t = time.perf_counter()
-    f()
-    return time.perf_counter() - t
+    vc = reduce(p, 0.05)
+    k = pack_keys(np.floor(p / 0.05).astype(np.int64))
+    keys, inv, cnt = np.unique(k, return_inverse=True, return_counts=True)
+    assert np.array_equal(vc.keys, keys) and np.array_equal(vc.counts, cnt)
+    sums = np.stack([np.bincount(inv, weights=p[:, j], minlength=len(keys)) for j in range(3)], axis=1)
+    assert np.allclose(vc.centroids, sums / cnt[:, None], rtol=0, atol=1e-9)
 
 
 # ---- core/overlap.py -------------------------------------------------------------------------
