@@ -10,7 +10,8 @@ through the offline pipeline (core/pipeline.py:process_bag, the scene's preset).
 * pairwise: for every registration the adjustment used (ICP status accepted / flagged, not removed by
   data snooping), ``d = delta(T_true_a^-1 T_true_b, T_a_b)`` (parent(a)-frame perturbation, the
   covariance convention of core/transforms.py) and ``NEES/dof = d^T C_icp^-1 d / 6``; also the same with
-  the textbook covariance ``C_icp / inflation`` (no correlation correction) for comparison;
+  the textbook covariance ``s0^2 H^-1`` (no surface-bias term, core/icp.py) for comparison; "inflation" is
+  the factor by which the model widens the textbook translation variance (trace ratio);
 * adjusted poses: the simulator's truth is ``T_project_scan`` in the *true* levelled first scan frame;
   the estimate's project frame is fixed by the datum scan's adjusted position and heading (levelled
   datum: its roll and pitch are estimated from the inclinometers and their uncertainty is part of every
@@ -114,12 +115,15 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
         d = delta(inv(truth[a]) @ truth[b], T)
         infl = float(r["icp"].get("covariance_inflation", 1.0))
         var = {}
+        C_tb = C / infl
         for res in seen:          # the ICP result behind this registration (same pose): its covariance variants
             if res.covariance_variants and np.allclose(res.T, T, atol=1e-9, rtol=0):
                 var = {k: _nees(d, V) for k, V in res.covariance_variants.items()}
+                if res.covariance_textbook is not None:
+                    C_tb = res.covariance_textbook
                 break
         pair.append({"variants": var, "a": a, "b": b, "nees": _nees(d, C), "nees_t": _nees(d[:3], C[:3, :3]),
-                     "nees_r": _nees(d[3:], C[3:, 3:]), "nees_textbook": _nees(d, C / infl), "inflation": infl,
+                     "nees_r": _nees(d[3:], C[3:, 3:]), "nees_textbook": _nees(d, C_tb), "inflation": infl,
                      "err_mm": 1000 * float(np.linalg.norm(d[:3])),
                      "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))),
                      "n_corr": int(r["icp"].get("correspondences", 0))})

@@ -140,7 +140,7 @@ def test_room_large_start_converges(room_pair):
 
 def test_room_accuracy_and_covariance_over_noise_draws():
     """1.5 mm + 15 ppm range noise, several noise draws: error <= 1 mm / 0.005 deg each, and the
-    inflated covariance is not over-confident (the textbook one is)."""
+    covariance with the surface-bias term is not over-confident (the textbook one is)."""
     sc = room_scene("a")
     Ta = pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2)
     Tb = pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4)
@@ -157,9 +157,9 @@ def test_room_accuracy_and_covariance_over_noise_draws():
         d = tf.delta(T_true, res.T)
         chi.append(d @ np.linalg.solve(res.covariance, d))
         chi_tb.append(d @ np.linalg.solve(res.covariance_textbook, d))
-        assert res.inflation > 3.0
+        assert res.inflation > 1.0      # the surface-bias term widens the textbook covariance
         assert np.all(np.isfinite(res.covariance)) and np.allclose(res.covariance, res.covariance.T)
-    print("mean chi2 inflated", np.mean(chi), "textbook", np.mean(chi_tb))
+    print("mean chi2 with the surface-bias term", np.mean(chi), "textbook", np.mean(chi_tb))
     assert np.mean(chi) < 12.6   # expectation 6 for a realistic covariance; 12.6 = chi2(6) 95 %
 
 

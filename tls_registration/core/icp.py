@@ -111,7 +111,9 @@ class ICPConfig:
     min_support_solve: with fewer than this many, the solver does not move along that direction
         at all (it keeps the start / the prior) and the data give it no information.
     perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
-    weak_ratio, weak_min_sigma_m: weak-direction test.
+    weak_ratio, weak_min_sigma_m: weak-direction test: the ratio on the textbook (information) shape,
+        the floor on the stated sigma (0.2 mm at 5 cm voxels; it was 0.5 mm when the stated covariance
+        was inflated by n/n_eff, about 2.5 x larger in sigma than the present surface-bias model).
     seed: random seed of the sample subset and the perturbations.
     """
 
@@ -147,7 +149,7 @@ class ICPConfig:
     perturb_rotation_deg: float = 0.5
     perturb_runs: int = 2
     weak_ratio: float = 2.5
-    weak_min_sigma_m: float = 0.0005
+    weak_min_sigma_m: float = 0.0002
     seed: int = 0
 
     @classmethod
@@ -649,19 +651,26 @@ def _fmt_axis(a: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:.2f}" for x in a + 0.0) + ")"
 
 
-def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig):
-    Ct, Cr = C[:3, :3], C[3:, 3:]
-    et, vt = np.linalg.eigh(Ct)
-    er, vr = np.linalg.eigh(Cr)
-    st = np.sqrt(np.maximum(et, 0))
-    sr = np.sqrt(np.maximum(er, 0))
+def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig, C_shape: np.ndarray | None = None):
+    """Weak directions: axes and ratios from ``C_shape`` (the information geometry, the textbook
+    covariance: the surface-bias term adds a floor to every direction and would hide a weak one),
+    sigmas (and the absolute minimum ``weak_min_sigma_m``) from the stated covariance ``C``."""
+    Cs = C if C_shape is None else C_shape
+    et, vt = np.linalg.eigh(Cs[:3, :3])
+    er, vr = np.linalg.eigh(Cs[3:, 3:])
+    st0 = np.sqrt(np.maximum(et, 0))
+    sr0 = np.sqrt(np.maximum(er, 0))
+    metric0 = np.r_[st0, sr0 * lever]
+    ref0 = float(np.sort(metric0)[2])
+    st = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vt, C[:3, :3], vt), 0))
+    sr = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vr, C[3:, 3:], vr), 0))
     metric = np.r_[st, sr * lever]
     ref = float(np.sort(metric)[2])
     weak = []
     for i in range(3):
-        for kind, s, sm, ax in (("translation", st[i], st[i], vt[:, i]),
-                                ("rotation", sr[i], sr[i] * lever, vr[:, i])):
-            if sm > cfg.weak_ratio * ref and sm > cfg.weak_min_sigma_m:
+        for kind, s, sm, sm0, ax in (("translation", st[i], st[i], st0[i], vt[:, i]),
+                                     ("rotation", sr[i], sr[i] * lever, sr0[i] * lever, vr[:, i])):
+            if sm0 > cfg.weak_ratio * ref0 and sm > cfg.weak_min_sigma_m:
                 if kind == "translation":
                     txt = (f"translation along {_fmt_axis(ax)} weakly determined: sigma "
                            f"{_fmt_len(s)} vs {_fmt_len(ref)} median")
@@ -674,20 +683,21 @@ def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig):
     return weak
 
 
-def _support(c: _Corr, ok: np.ndarray, C: np.ndarray, cfg: ICPConfig, known: set) -> list[dict]:
+def _support(c: _Corr, ok: np.ndarray, C: np.ndarray, cfg: ICPConfig, known: set,
+             C_shape: np.ndarray | None = None) -> list[dict]:
     """Translation directions of the covariance whose information rests on few planes facing them
     (fewer than ``min_support`` matched samples with ``|n.u| >= 0.5``): one end wall of a corridor
     far away determines the axis with a small sigma, but on a handful of voxels - a weak direction."""
     out = []
     nt = c.nt[ok]
     inl = np.abs(c.z[ok]) <= 3.0 * c.k
-    et, vt = np.linalg.eigh(C[:3, :3])
+    _, vt = np.linalg.eigh((C if C_shape is None else C_shape)[:3, :3])   # axes: as _determinability
     for i in (2, 1, 0):
         u = vt[:, i]
         u = u if u[np.argmax(np.abs(u))] >= 0 else -u
         n_sup = int(np.sum(inl & (np.abs(nt @ u) >= 0.5)))
         if n_sup < cfg.min_support and tuple(np.round(u, 6)) not in known:
-            s = float(np.sqrt(max(et[i], 0.0)))
+            s = float(np.sqrt(max(u @ C[:3, :3] @ u, 0.0)))
             out.append({"axis": u.tolist(), "kind": "translation", "sigma": s, "sigma_metric_m": s,
                         "reference_m": float("nan"), "support": n_sup,
                         "text": f"translation along {_fmt_axis(u)} weakly determined: only {n_sup} matched planes "
@@ -727,6 +737,59 @@ def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray,
         M = G.T @ G
         out[f"cluster_{L:g}"] = Hinv @ M @ Hinv
     return out
+
+
+#: I = int_0^inf (phi(u) / Phi(u))^2 du (phi, Phi: standard normal density and distribution), see
+#: :func:`surface_bias_covariance`
+TRUNCATION_INTEGRAL = 0.32035
+
+
+def surface_bias_sigma(noise_m: float, voxel_size: float) -> float:
+    """RMS offset along the normal of a voxel centroid from its surface, caused by the voxel faces
+    cutting the range noise: ``sigma_n * sqrt(2 I sigma_n / v)`` (see :func:`surface_bias_covariance`);
+    0.32 mm for 2 mm noise at 5 cm voxels, 0.26 mm for 3 mm at 0.25 m."""
+    return float(noise_m * np.sqrt(2.0 * TRUNCATION_INTEGRAL * noise_m / voxel_size))
+
+
+def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, Hinv: np.ndarray,
+                            cfg: ICPConfig) -> np.ndarray:
+    """The part of the registration covariance that the residuals cannot show: a systematic offset of
+    the voxel centroids along their surface normal, common to the correspondences of one surface patch.
+
+    Physical model.  The voxel grid cuts each surface; where a surface runs (nearly) parallel to a voxel
+    face at a distance delta, the range noise (sigma_n along the normal) moves the points with
+    noise < -delta into the neighbouring voxel, which then often holds too few points to be a plane of
+    its own: the centroid of the points kept is the mean of a truncated normal, ``sigma_n phi(u) /
+    Phi(u)`` (u = delta / sigma_n) off the surface.  The surface's distance to the nearest face is
+    uniform in [0, v/2] (the grid is placed by the scanner's position, not by the scene), so the mean
+    square offset is ``(2 / v) int_0^(v/2) sigma_n^2 (phi / Phi)^2 d delta = 2 I sigma_n^3 / v`` with
+    ``I = int_0^inf (phi / Phi)^2 du = 0.320`` (:data:`TRUNCATION_INTEGRAL`).  Floors and ceilings are
+    always parallel to the z faces (the scanner is levelled), so the offset is coherent over large
+    patches: it does not average out over the many voxels, and the fit absorbs it into the pose (it
+    leaves no trace in the residuals; measured on two_rooms: with the voxel grid shifted at random the
+    systematic error of a pair changes sign and its spread over grid offsets is 1.5-3 x the textbook
+    sigma, with noise-free scans it vanishes).  sigma_n is the configured scanner noise
+    ``noise_m``; the offset is taken as common to the correspondences of one patch: a cell of edge
+    ``correlation_length`` and one of the six signed normal directions (a wall and the floor in the
+    same cell are separate patches).
+
+    Propagation through the normal equations: the estimate responds to an offset b_s of patch s by
+    ``-H^-1 a_s b_s`` with ``a_s = sum_{i in s} w_i J_i``, so ``C_bias = sigma_b^2 H^-1 (sum_s a_s
+    a_s^T) H^-1``.  Unlike the residual-based cluster sandwich it needs no residuals, so an offset the
+    fit absorbed entirely (the floor's height) still counts.
+    """
+    from .voxels import pack_keys, voxel_indices
+    if len(q) == 0:
+        return np.zeros((6, 6))
+    sb = surface_bias_sigma(cfg.noise_m, cfg.voxel_size)
+    ax = np.argmax(np.abs(nt), axis=1)
+    sgn = np.sign(nt[np.arange(len(nt)), ax]) > 0
+    cell = voxel_indices(q, cfg.correlation_length)
+    key = pack_keys(cell) * 6 + ax * 2 + sgn
+    _, inv_ = np.unique(key, return_inverse=True)
+    A = np.zeros((int(inv_.max()) + 1, 6))
+    np.add.at(A, inv_.ravel(), J * w[:, None])
+    return sb * sb * (Hinv @ (A.T @ A) @ Hinv)
 
 
 def _effective_count(q: np.ndarray, length: float) -> int:
@@ -810,25 +873,26 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     sw = float(w.sum())
     s0sq = float(np.sum(w * r * r) / max(sw - 6.0, 1.0))
     qm = c.q[ok][inl] if inl.sum() > 6 else c.q[ok]
-    n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
-    inflation = max(float(inl.sum()) / n_eff, 1.0)
     # covariance via eigen-decomposition (safe for singular H: undetermined -> huge variance)
     eH, vH = np.linalg.eigh(H)
     eH_floor = max(eH.max(), 1e-300) * 1e-14
     Hinv = (vH / np.maximum(eH, eH_floor)) @ vH.T
     C_text = s0sq * Hinv
-    C = inflation * C_text
+    C = C_text + surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv, cfg)
     C = 0.5 * (C + C.T)
     C_data = C
+    # the factor by which the model widens the textbook translation variance (reported)
+    inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
     diag_cov = _sandwich_diagnostics(c, J, w, r, Hinv) if COVARIANCE_DIAGNOSTICS else None
     prior_notes: list[str] = []
     if prior is not None and dirs_final:
         # along the directions the data do not determine the prior is an observation of the
         # solution: C = (C_data^-1 + P_u^-1)^-1
-        sig2 = inflation * s0sq
-        Hp = H + sig2 * _prior_on(dirs_final, Pinv)
+        ed, vd = np.linalg.eigh(C_data)
+        info = (vd / np.maximum(ed, max(ed.max(), 1e-300) * 1e-14)) @ vd.T
+        Hp = info + _prior_on(dirs_final, Pinv)
         e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
-        C = sig2 * (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
+        C = (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
         C = 0.5 * (C + C.T)
         # where does the prior carry (most of) the information?  report those directions
         ep, vp = np.linalg.eigh(C_data[:3, :3])
@@ -907,8 +971,8 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                     f"{cfg.perturb_rotation_deg:.1f} deg: converged {np.linalg.norm(dd[:3]) * 1e3:.2f} mm / "
                     f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
                 break
-    weak = _determinability(C_data, max(lever, 1e-3), cfg)
-    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak})
+    weak = _determinability(C_data, max(lever, 1e-3), cfg, C_text)
+    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_text)
     reasons_flag.extend(wd["text"] for wd in weak)
     reasons_flag.extend(prior_notes)
     if reasons_rej:
