@@ -178,6 +178,13 @@ HEADER = ("| campaign | registered | pairs | pair NEES/dof mean / median | pair 
           "median | pose NEES t / r |\n|---|---|---|---|---|---|---|---|---|---|")
 
 
+def _num(v: str):
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--campaigns", nargs="*", default=["two_rooms", "small_interior", "courtyard", "corridor"])
@@ -193,7 +200,7 @@ def main(argv=None):
     results = []
     for scene in a.campaigns:
         for seed in a.seeds:
-            r = run(scene, seed, a.pps, out, icp_overrides={k: float(v) for k, v in (x.split("=") for x in a.icp)})
+            r = run(scene, seed, a.pps, out, icp_overrides={k: _num(v) for k, v in (x.split("=") for x in a.icp)})
             results.append(r)
             print(f"{r['name']}: sim {r['sim_s']:.0f} s, process {r['proc_s']:.0f} s", file=sys.stderr, flush=True)
             if a.calibrate:

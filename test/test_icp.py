@@ -140,7 +140,7 @@ def test_room_large_start_converges(room_pair):
 
 def test_room_accuracy_and_covariance_over_noise_draws():
     """1.5 mm + 15 ppm range noise, several noise draws: error <= 1 mm / 0.005 deg each, and the
-    covariance with the surface-bias term is not over-confident (the textbook one is)."""
+    inflated covariance is not over-confident (the textbook one is)."""
     sc = room_scene("a")
     Ta = pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2)
     Tb = pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4)
@@ -157,10 +157,40 @@ def test_room_accuracy_and_covariance_over_noise_draws():
         d = tf.delta(T_true, res.T)
         chi.append(d @ np.linalg.solve(res.covariance, d))
         chi_tb.append(d @ np.linalg.solve(res.covariance_textbook, d))
-        assert res.inflation > 1.0      # the surface-bias term widens the textbook covariance
+        assert res.inflation > 3.0
         assert np.all(np.isfinite(res.covariance)) and np.allclose(res.covariance, res.covariance.T)
-    print("mean chi2 with the surface-bias term", np.mean(chi), "textbook", np.mean(chi_tb))
+    print("mean chi2 inflated", np.mean(chi), "textbook", np.mean(chi_tb))
     assert np.mean(chi) < 12.6   # expectation 6 for a realistic covariance; 12.6 = chi2(6) 95 %
+
+
+def test_surface_bias_covariance_over_noise_draws():
+    """The ``surface_bias`` covariance model (textbook + the voxel-face truncation term): same solution
+    as the default model, a covariance wider than the textbook one but narrower than the n/n_eff
+    inflation, and on this room (not used to derive the model) a mean chi-square near its
+    expectation 6 - neither over-confident (< 12.6, chi2(6) 95 %) nor far too wide (> 2)."""
+    sc = room_scene("a")
+    Ta = pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2)
+    Tb = pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4)
+    T_true = tf.inv(Ta) @ Tb
+    cfg = ICPConfig(covariance_model="surface_bias")
+    chi = []
+    for s in range(4):
+        A = scan(sc, Ta, 80_000, seed=100 + s)
+        B = scan(sc, Tb, 80_000, seed=200 + s)
+        ref = ReferenceModel.build(A, config=cfg)
+        T0 = perturb(T_true, 0.1, 2.0, seed=s)
+        res = register(B, ref, T0, cfg)
+        res0 = register(B, ref, T0, ICPConfig())
+        assert res.status == "accepted", res.reasons
+        assert np.array_equal(res.T, res0.T)                     # the model changes no solution
+        assert np.allclose(res.covariance_textbook, res0.covariance_textbook)
+        d = tf.delta(T_true, res.T)
+        chi.append(d @ np.linalg.solve(res.covariance, d))
+        tr = np.trace(res.covariance[:3, :3])
+        assert np.trace(res.covariance_textbook[:3, :3]) < tr < np.trace(res0.covariance[:3, :3])
+        assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
+    print("mean chi2 surface_bias", np.mean(chi))
+    assert 2.0 < np.mean(chi) < 12.6
 
 
 def test_two_different_rooms_rejected():

@@ -33,15 +33,23 @@ start values.  Two stages: coarse (voxel x ``coarse_factor``, wide distance) the
 
 Covariance
 ----------
-``C = f * s0^2 * H^-1`` with ``H = J^T W J`` at the solution, ``s0^2 = sum(w r^2) / (sum(w) - 6)``
-the a-posteriori variance of unit weight, and the **correlation inflation** ``f = n / n_eff``: the
-n correspondences are not independent (neighbouring voxels share range/angle systematics, aliasing
-and the plane fit of the same surface patch), so we count as independent observations only the
-number ``n_eff`` of distinct cells of edge ``correlation_length`` (default 0.5 m at 5 cm voxels) that
-hold at least one correspondence.  This is the usual "effective number of observations" correction;
-the textbook value (f = 1) is over-confident by about sqrt(n / n_eff) in sigma (measured in the
-tests).  C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET frame, in the
-parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.
+``C = s0^2 H^-1 + C_bias`` with ``H = J^T W J`` at the solution and ``s0^2 = sum(w r^2) / (sum(w) - 6)``
+the a-posteriori variance of unit weight: the textbook term is right for the random part of the error
+(Monte Carlo over noise draws of one pair with a fixed voxel grid: spread 1-1.5 x its sigma).  What it
+misses is a systematic error the residuals do not show: a voxel centroid is offset from its surface
+along the normal where the voxel faces cut the range noise (floors and ceilings of a levelled scanner
+always run parallel to the z faces), coherently over a surface patch; the fit absorbs it into the pose.
+Measured on two_rooms pairs: noise-free scans register to 0.01 mm; with noise the error of a pair
+is repeatable over noise draws (up to 3 mdeg roll from the ceiling) and changes sign when the grid
+is shifted, with a spread 1.5-3 x the textbook sigma.  ``C_bias`` (:func:`surface_bias_covariance`)
+gives every surface patch (a cell of ``correlation_length`` x one of six normal directions) an
+offset of RMS ``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean over a uniform grid position,
+``I = 0.320``, sigma_n = ``noise_m``: 0.32 mm at 5 cm voxels and 2 mm noise) and propagates it
+through the normal equations, ``H^-1 (sum_s a_s a_s^T) H^-1 sigma_b^2`` with ``a_s = sum_(i in s)
+w_i J_i``.  No constant is fitted to the benchmark (bench/adjustment_nees.py checks it against the
+simulator's truth).  C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET
+frame, in the parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.
+``inflation`` reports ``tr(C_t) / tr(C_t textbook)`` of the translation block.
 
 Determinability
 ---------------
@@ -99,7 +107,8 @@ class ICPConfig:
         correspondence; opposite normals (the far face of a thin wall) never match.
     kernel_sigmas: Geman-McClure scale in robust sigmas (1.4826 MAD).
     tol_translation_m, tol_rotation_rad: convergence when a step is below both.
-    correlation_length: cell size (m) for the effective number of independent observations.
+    correlation_length: edge (m) of the surface patches whose centroid offsets are taken as common
+        (the surface-bias term of the covariance; 0.5 m = 10 voxels at 5 cm).
     min_correspondences, min_overlap, max_rms_factor, max_freespace_fraction, freespace_margin_m,
         prior_chi2: failure thresholds (see module docstring).
     prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
@@ -112,8 +121,12 @@ class ICPConfig:
         at all (it keeps the start / the prior) and the data give it no information.
     perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
     weak_ratio, weak_min_sigma_m: weak-direction test: the ratio on the textbook (information) shape,
-        the floor on the stated sigma (0.2 mm at 5 cm voxels; it was 0.5 mm when the stated covariance
-        was inflated by n/n_eff, about 2.5 x larger in sigma than the present surface-bias model).
+        the floor on the stated sigma (0.5 mm at 5 cm voxels, set for the ``inflation`` model; the
+        ``surface_bias`` model states sigmas about 2.5 x smaller, so there the floor hides more).
+    covariance_model: ``inflation`` (default: ``n / n_eff`` x the textbook covariance, n_eff = cells of
+        ``correlation_length`` holding a correspondence) or ``surface_bias`` (textbook + the derived
+        surface-bias term, :func:`surface_bias_covariance`; see the module docstring and
+        docs/BENCHMARKS.md for what each gives on the simulated campaigns).
     seed: random seed of the sample subset and the perturbations.
     """
 
@@ -149,7 +162,8 @@ class ICPConfig:
     perturb_rotation_deg: float = 0.5
     perturb_runs: int = 2
     weak_ratio: float = 2.5
-    weak_min_sigma_m: float = 0.0002
+    weak_min_sigma_m: float = 0.0005
+    covariance_model: str = "inflation"
     seed: int = 0
 
     @classmethod
@@ -602,6 +616,8 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
         H, g, _ = _normal_eq(c, min_support=cfg.min_support_solve, dirs=dirs)
         lam = 1e-9 * np.trace(H) / 6.0 + 1e-12
         if prior is not None and dirs:
+            # (the solver's weight of the prior along undetermined directions keeps the n / n_eff
+            # scaling of the data it always had: the solutions do not change with the covariance model)
             sig2 = _unit_variance(c) * _inflation(c, cfg)
             Pu = _prior_on(dirs, prior[1])
             Hs = H + sig2 * Pu
@@ -662,8 +678,11 @@ def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig, C_shape: np.nd
     sr0 = np.sqrt(np.maximum(er, 0))
     metric0 = np.r_[st0, sr0 * lever]
     ref0 = float(np.sort(metric0)[2])
-    st = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vt, C[:3, :3], vt), 0))
-    sr = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vr, C[3:, 3:], vr), 0))
+    if C_shape is None:
+        st, sr = st0, sr0
+    else:
+        st = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vt, C[:3, :3], vt), 0))
+        sr = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vr, C[3:, 3:], vr), 0))
     metric = np.r_[st, sr * lever]
     ref = float(np.sort(metric)[2])
     weak = []
@@ -691,13 +710,13 @@ def _support(c: _Corr, ok: np.ndarray, C: np.ndarray, cfg: ICPConfig, known: set
     out = []
     nt = c.nt[ok]
     inl = np.abs(c.z[ok]) <= 3.0 * c.k
-    _, vt = np.linalg.eigh((C if C_shape is None else C_shape)[:3, :3])   # axes: as _determinability
+    et, vt = np.linalg.eigh((C if C_shape is None else C_shape)[:3, :3])   # axes: as _determinability
     for i in (2, 1, 0):
         u = vt[:, i]
         u = u if u[np.argmax(np.abs(u))] >= 0 else -u
         n_sup = int(np.sum(inl & (np.abs(nt @ u) >= 0.5)))
         if n_sup < cfg.min_support and tuple(np.round(u, 6)) not in known:
-            s = float(np.sqrt(max(u @ C[:3, :3] @ u, 0.0)))
+            s = float(np.sqrt(max(et[i] if C_shape is None else u @ C[:3, :3] @ u, 0.0)))
             out.append({"axis": u.tolist(), "kind": "translation", "sigma": s, "sigma_metric_m": s,
                         "reference_m": float("nan"), "support": n_sup,
                         "text": f"translation along {_fmt_axis(u)} weakly determined: only {n_sup} matched planes "
@@ -789,7 +808,8 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     _, inv_ = np.unique(key, return_inverse=True)
     A = np.zeros((int(inv_.max()) + 1, 6))
     np.add.at(A, inv_.ravel(), J * w[:, None])
-    return sb * sb * (Hinv @ (A.T @ A) @ Hinv)
+    B = Hinv @ A.T
+    return sb * sb * (B @ B.T)
 
 
 def _effective_count(q: np.ndarray, length: float) -> int:
@@ -878,21 +898,38 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     eH_floor = max(eH.max(), 1e-300) * 1e-14
     Hinv = (vH / np.maximum(eH, eH_floor)) @ vH.T
     C_text = s0sq * Hinv
-    C = C_text + surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv, cfg)
+    # the surface-bias term on the directions the data determine (an undetermined one keeps its huge
+    # textbook variance; squaring its 1/eigenvalue in the sandwich would only make rounding noise)
+    det = eH > max(eH.max(), 1e-300) * 1e-10
+    Hinv_d = (vH[:, det] / eH[det]) @ vH[:, det].T
+    if cfg.covariance_model == "surface_bias":
+        C = C_text + surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg)
+        # the factor by which the model widens the textbook translation variance (reported)
+        inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
+    elif cfg.covariance_model == "inflation":
+        n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
+        inflation = max(float(inl.sum()) / n_eff, 1.0)
+        C = inflation * C_text
+    else:
+        raise ValueError(f"unknown covariance_model {cfg.covariance_model!r} (inflation | surface_bias)")
     C = 0.5 * (C + C.T)
     C_data = C
-    # the factor by which the model widens the textbook translation variance (reported)
-    inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
     diag_cov = _sandwich_diagnostics(c, J, w, r, Hinv) if COVARIANCE_DIAGNOSTICS else None
     prior_notes: list[str] = []
     if prior is not None and dirs_final:
         # along the directions the data do not determine the prior is an observation of the
         # solution: C = (C_data^-1 + P_u^-1)^-1
-        ed, vd = np.linalg.eigh(C_data)
-        info = (vd / np.maximum(ed, max(ed.max(), 1e-300) * 1e-14)) @ vd.T
-        Hp = info + _prior_on(dirs_final, Pinv)
-        e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
-        C = (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
+        if cfg.covariance_model == "inflation":
+            sig2 = inflation * s0sq
+            Hp = H + sig2 * _prior_on(dirs_final, Pinv)
+            e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
+            C = sig2 * (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
+        else:
+            ed, vd = np.linalg.eigh(C_data)
+            info = (vd / np.maximum(ed, max(ed.max(), 1e-300) * 1e-14)) @ vd.T
+            Hp = info + _prior_on(dirs_final, Pinv)
+            e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
+            C = (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
         C = 0.5 * (C + C.T)
         # where does the prior carry (most of) the information?  report those directions
         ep, vp = np.linalg.eigh(C_data[:3, :3])
@@ -971,8 +1008,9 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                     f"{cfg.perturb_rotation_deg:.1f} deg: converged {np.linalg.norm(dd[:3]) * 1e3:.2f} mm / "
                     f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
                 break
-    weak = _determinability(C_data, max(lever, 1e-3), cfg, C_text)
-    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_text)
+    C_shape = C_text if cfg.covariance_model == "surface_bias" else None
+    weak = _determinability(C_data, max(lever, 1e-3), cfg, C_shape)
+    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
     reasons_flag.extend(wd["text"] for wd in weak)
     reasons_flag.extend(prior_notes)
     if reasons_rej:
