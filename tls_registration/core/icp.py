@@ -33,23 +33,33 @@ start values.  Two stages: coarse (voxel x ``coarse_factor``, wide distance) the
 
 Covariance
 ----------
-``C = s0^2 H^-1 + C_bias`` with ``H = J^T W J`` at the solution and ``s0^2 = sum(w r^2) / (sum(w) - 6)``
-the a-posteriori variance of unit weight: the textbook term is right for the random part of the error
-(Monte Carlo over noise draws of one pair with a fixed voxel grid: spread 1-1.5 x its sigma).  What it
-misses is a systematic error the residuals do not show: a voxel centroid is offset from its surface
-along the normal where the voxel faces cut the range noise (floors and ceilings of a levelled scanner
-always run parallel to the z faces), coherently over a surface patch; the fit absorbs it into the pose.
-Measured on two_rooms pairs: noise-free scans register to 0.01 mm; with noise the error of a pair
-is repeatable over noise draws (up to 3 mdeg roll from the ceiling) and changes sign when the grid
-is shifted, with a spread 1.5-3 x the textbook sigma.  ``C_bias`` (:func:`surface_bias_covariance`)
-gives every surface patch (a cell of ``correlation_length`` x one of six normal directions) an
-offset of RMS ``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean over a uniform grid position,
-``I = 0.320``, sigma_n = ``noise_m``: 0.32 mm at 5 cm voxels and 2 mm noise) and propagates it
-through the normal equations, ``H^-1 (sum_s a_s a_s^T) H^-1 sigma_b^2`` with ``a_s = sum_(i in s)
-w_i J_i``.  No constant is fitted to the benchmark (bench/adjustment_nees.py checks it against the
-simulator's truth).  C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET
-frame, in the parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.
-``inflation`` reports ``tr(C_t) / tr(C_t textbook)`` of the translation block.
+``covariance_model`` selects one of two models; both start from the textbook ``s0^2 H^-1`` with
+``H = J^T W J`` at the solution and ``s0^2 = sum(w r^2) / (sum(w) - 6)`` the a-posteriori variance of
+unit weight, and neither changes the solution.
+
+``inflation`` (default): ``C = f s0^2 H^-1``, ``f = n / n_eff`` with n_eff the number of cells of edge
+``correlation_length`` (0.5 m at 5 cm voxels) holding a correspondence (the "effective number of
+observations").  On the simulated campaigns f is 17-30 and C is too wide (pair NEES/dof 0.1-0.85).
+
+``surface_bias``: ``C = s0^2 H^-1 + C_bias``.  The textbook term is right for the random part of the
+error (Monte Carlo over noise draws of one pair with a fixed voxel grid: spread 1-1.5 x its sigma).
+What it misses is a systematic error the residuals do not show: a voxel centroid is offset from its
+surface along the normal where the voxel faces cut the range noise (floors and ceilings of a levelled
+scanner always run parallel to the z faces), coherently over a surface patch, and the fit absorbs it
+into the pose.  Measured on two_rooms pairs: noise-free scans register to 0.01 mm; with noise the
+error of a pair repeats over noise draws (up to 3 mdeg of roll from the ceiling) and changes sign
+when the grid is shifted, with a spread 1.5-3 x the textbook sigma.  ``C_bias``
+(:func:`surface_bias_covariance`) gives every surface patch (a cell of ``correlation_length`` x one of
+six normal directions) an offset of RMS ``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean
+over a uniform grid position, ``I = 0.320``, sigma_n = ``noise_m``: 0.32 mm at 5 cm voxels and 2 mm
+noise) and propagates it through the normal equations, ``sigma_b^2 H^-1 (sum_s a_s a_s^T) H^-1``
+with ``a_s = sum_(i in s) w_i J_i``.  No constant is fitted to a benchmark.  What it does not model:
+offsets of curved or edged patches (trunks, poles, box corners: up to several mm on a few dozen
+samples), which make the heavy tail of the pair NEES (docs/BENCHMARKS.md).
+
+C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET frame, in the
+parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.  ``inflation``
+reports f, or for ``surface_bias`` ``tr(C_t) / tr(C_t textbook)`` of the translation block.
 
 Determinability
 ---------------
@@ -107,8 +117,9 @@ class ICPConfig:
         correspondence; opposite normals (the far face of a thin wall) never match.
     kernel_sigmas: Geman-McClure scale in robust sigmas (1.4826 MAD).
     tol_translation_m, tol_rotation_rad: convergence when a step is below both.
-    correlation_length: edge (m) of the surface patches whose centroid offsets are taken as common
-        (the surface-bias term of the covariance; 0.5 m = 10 voxels at 5 cm).
+    correlation_length: cell edge (m): ``inflation`` counts the cells holding a correspondence as the
+        effective number of observations; ``surface_bias`` takes the centroid offsets within one cell
+        (and normal direction) as common (0.5 m = 10 voxels at 5 cm).
     min_correspondences, min_overlap, max_rms_factor, max_freespace_fraction, freespace_margin_m,
         prior_chi2: failure thresholds (see module docstring).
     prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
