@@ -31,6 +31,9 @@ BENCHES = [
     ("adjustment_nees", "Honest uncertainty on simulated campaigns: NEES of registrations and adjusted poses (issue 6)",
      ["bench/adjustment_nees.py", "--campaigns", "two_rooms", "small_interior", "courtyard", "corridor",
       "--seeds", "1", "2", "--pps", "80000"]),
+    ("adjustment_nees_surface_bias", "Honest uncertainty, ICP covariance_model=surface_bias (issues 5, 6)",
+     ["bench/adjustment_nees.py", "--campaigns", "two_rooms", "small_interior", "courtyard", "corridor",
+      "--seeds", "1", "2", "--pps", "80000", "--icp", "covariance_model=surface_bias"]),
     ("icp_robustness", "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
      ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"]),
 ]

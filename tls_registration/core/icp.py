@@ -49,10 +49,11 @@ scanner always run parallel to the z faces), coherently over a surface patch, an
 into the pose.  Measured on two_rooms pairs: noise-free scans register to 0.01 mm; with noise the
 error of a pair repeats over noise draws (up to 3 mdeg of roll from the ceiling) and changes sign
 when the grid is shifted, with a spread 1.5-3 x the textbook sigma.  ``C_bias``
-(:func:`surface_bias_covariance`) gives every surface patch (a cell of ``correlation_length`` x one of
-six normal directions) an offset of RMS ``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean
+(:func:`surface_bias_covariance`) gives every surface patch (a cell of at least ``correlation_length`` x one
+of six normal directions) an offset of RMS ``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean
 over a uniform grid position, ``I = 0.320``, sigma_n = ``noise_m``: 0.32 mm at 5 cm voxels and 2 mm
-noise) and propagates it through the normal equations, ``sigma_b^2 H^-1 (sum_s a_s a_s^T) H^-1``
+noise; patches as large as the surface stays at one distance from the grid: a levelled floor is one)
+and propagates it through the normal equations, ``sigma_b^2 H^-1 (sum_s a_s a_s^T) H^-1``
 with ``a_s = sum_(i in s) w_i J_i``.  No constant is fitted to a benchmark.  What it does not model:
 offsets of curved or edged patches (trunks, poles, box corners: up to several mm on a few dozen
 samples), which make the heavy tail of the pair NEES (docs/BENCHMARKS.md).
@@ -798,27 +799,46 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     patches: it does not average out over the many voxels, and the fit absorbs it into the pose (it
     leaves no trace in the residuals; measured on two_rooms: with the voxel grid shifted at random the
     systematic error of a pair changes sign and its spread over grid offsets is 1.5-3 x the textbook
-    sigma, with noise-free scans it vanishes).  sigma_n is the configured scanner noise
-    ``noise_m``; the offset is taken as common to the correspondences of one patch: a cell of edge
-    ``correlation_length`` and one of the six signed normal directions (a wall and the floor in the
-    same cell are separate patches).
+    sigma, with noise-free scans it vanishes).  sigma_n is the configured scanner noise ``noise_m``.
+
+    Patches: the offset is common to the correspondences of one patch and independent between patches.
+    The surface's distance to the face changes by a voxel over ``v / sin(beta)`` along the surface
+    (beta: angle between its normal and the nearest grid axis), so that is the patch size, never below
+    ``correlation_length`` (0.5 m at 5 cm), in octaves of it up to 2^8 x: a levelled floor (beta a few
+    hundredths of a degree) is one patch, a wall at 10 deg to the grid axes has 0.5 m patches.  Each of
+    the six signed normal directions has its own patches (a wall and the floor in one cell are two).
+    Checked with 4, 10 and 40 x ``correlation_length`` for the grid-parallel surfaces (within
+    atan(sigma_n / v) of an axis) on two_rooms / small_interior seeds 1 and 2: the pair NEES hardly
+    changes between them, while 0.5 m patches for the floor too leave it over-confident (mean pair
+    NEES/dof 2.4-4.4 against 1.7-2.4).
 
     Propagation through the normal equations: the estimate responds to an offset b_s of patch s by
     ``-H^-1 a_s b_s`` with ``a_s = sum_{i in s} w_i J_i``, so ``C_bias = sigma_b^2 H^-1 (sum_s a_s
     a_s^T) H^-1``.  Unlike the residual-based cluster sandwich it needs no residuals, so an offset the
     fit absorbed entirely (the floor's height) still counts.
     """
-    from .voxels import pack_keys, voxel_indices
+    from .voxels import pack_keys
     if len(q) == 0:
         return np.zeros((6, 6))
     sb = surface_bias_sigma(cfg.noise_m, cfg.voxel_size)
     ax = np.argmax(np.abs(nt), axis=1)
-    sgn = np.sign(nt[np.arange(len(nt)), ax]) > 0
-    cell = voxel_indices(q, cfg.correlation_length)
-    key = pack_keys(cell) * 6 + ax * 2 + sgn
+    nax = nt[np.arange(len(nt)), ax]
+    sgn = nax > 0
+    # coherence length of the offset along the surface: the surface's distance to the voxel face
+    # changes by one voxel over v / sin(beta), beta the angle between its normal and the nearest
+    # grid axis (a levelled floor: beta ~ 0.03 deg, hundreds of metres: the whole floor is one patch);
+    # never below correlation_length; in octaves of it (at most 2^8 x)
+    sin_b = np.sqrt(np.maximum(1.0 - nax * nax, 0.0))
+    ell = cfg.voxel_size / np.maximum(sin_b, 1e-9)
+    lev = np.clip(np.floor(np.log2(np.maximum(ell / cfg.correlation_length, 1.0))), 0, 8).astype(np.int64)
+    L = cfg.correlation_length * 2.0 ** lev
+    cell = np.floor(q / L[:, None]).astype(np.int64)
+    key = (pack_keys(cell) * 6 + ax * 2 + sgn) * 9 + lev
     _, inv_ = np.unique(key, return_inverse=True)
-    A = np.zeros((int(inv_.max()) + 1, 6))
-    np.add.at(A, inv_.ravel(), J * w[:, None])
+    inv_ = inv_.ravel()
+    G = int(inv_.max()) + 1
+    A = np.zeros((G, 6))
+    np.add.at(A, inv_, J * w[:, None])
     B = Hinv @ A.T
     return sb * sb * (B @ B.T)
 
