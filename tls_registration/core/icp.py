@@ -33,15 +33,34 @@ start values.  Two stages: coarse (voxel x ``coarse_factor``, wide distance) the
 
 Covariance
 ----------
-``C = f * s0^2 * H^-1`` with ``H = J^T W J`` at the solution, ``s0^2 = sum(w r^2) / (sum(w) - 6)``
-the a-posteriori variance of unit weight, and the **correlation inflation** ``f = n / n_eff``: the
-n correspondences are not independent (neighbouring voxels share range/angle systematics, aliasing
-and the plane fit of the same surface patch), so we count as independent observations only the
-number ``n_eff`` of distinct cells of edge ``correlation_length`` (default 0.5 m at 5 cm voxels) that
-hold at least one correspondence.  This is the usual "effective number of observations" correction;
-the textbook value (f = 1) is over-confident by about sqrt(n / n_eff) in sigma (measured in the
-tests).  C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET frame, in the
-parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.
+``covariance_model`` selects one of two models; both start from the textbook ``s0^2 H^-1`` with
+``H = J^T W J`` at the solution and ``s0^2 = sum(w r^2) / (sum(w) - 6)`` the a-posteriori variance of
+unit weight, and neither changes the solution.
+
+``inflation`` (default): ``C = f s0^2 H^-1``, ``f = n / n_eff`` with n_eff the number of cells of edge
+``correlation_length`` (0.5 m at 5 cm voxels) holding a correspondence (the "effective number of
+observations").  On the simulated campaigns f is 17-30 and C is too wide (pair NEES/dof 0.1-0.85).
+
+``surface_bias``: ``C = s0^2 H^-1 + C_bias``.  The textbook term is right for the random part of the
+error (Monte Carlo over noise draws of one pair with a fixed voxel grid: spread 1-1.5 x its sigma).
+What it misses is a systematic error the residuals do not show: a voxel centroid is offset from its
+surface along the normal where the voxel faces cut the range noise (floors and ceilings of a levelled
+scanner always run parallel to the z faces), coherently over a surface patch, and the fit absorbs it
+into the pose.  Measured on two_rooms pairs: noise-free scans register to 0.01 mm; with noise the
+error of a pair repeats over noise draws (up to 3 mdeg of roll from the ceiling) and changes sign
+when the grid is shifted, with a spread 1.5-3 x the textbook sigma.  ``C_bias``
+(:func:`surface_bias_covariance`) gives every surface patch (a cell of at least ``correlation_length`` x one
+of six normal directions) an offset of RMS ``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean
+over a uniform grid position, ``I = 0.320``, sigma_n = ``noise_m``: 0.32 mm at 5 cm voxels and 2 mm
+noise; patches as large as the surface stays at one distance from the grid: a levelled floor is one)
+and propagates it through the normal equations, ``sigma_b^2 H^-1 (sum_s a_s a_s^T) H^-1``
+with ``a_s = sum_(i in s) w_i J_i``.  No constant is fitted to a benchmark.  What it does not model:
+offsets of curved or edged patches (trunks, poles, box corners: up to several mm on a few dozen
+samples), which make the heavy tail of the pair NEES (docs/BENCHMARKS.md).
+
+C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET frame, in the
+parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.  ``inflation``
+reports f, or for ``surface_bias`` ``tr(C_t) / tr(C_t textbook)`` of the translation block.
 
 Determinability
 ---------------
@@ -99,7 +118,9 @@ class ICPConfig:
         correspondence; opposite normals (the far face of a thin wall) never match.
     kernel_sigmas: Geman-McClure scale in robust sigmas (1.4826 MAD).
     tol_translation_m, tol_rotation_rad: convergence when a step is below both.
-    correlation_length: cell size (m) for the effective number of independent observations.
+    correlation_length: cell edge (m): ``inflation`` counts the cells holding a correspondence as the
+        effective number of observations; ``surface_bias`` takes the centroid offsets within one cell
+        (and normal direction) as common (0.5 m = 10 voxels at 5 cm).
     min_correspondences, min_overlap, max_rms_factor, max_freespace_fraction, freespace_margin_m,
         prior_chi2: failure thresholds (see module docstring).
     prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
@@ -111,7 +132,13 @@ class ICPConfig:
     min_support_solve: with fewer than this many, the solver does not move along that direction
         at all (it keeps the start / the prior) and the data give it no information.
     perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
-    weak_ratio, weak_min_sigma_m: weak-direction test.
+    weak_ratio, weak_min_sigma_m: weak-direction test: the ratio on the textbook (information) shape,
+        the floor on the stated sigma (0.5 mm at 5 cm voxels, set for the ``inflation`` model; the
+        ``surface_bias`` model states sigmas about 2.5 x smaller, so there the floor hides more).
+    covariance_model: ``inflation`` (default: ``n / n_eff`` x the textbook covariance, n_eff = cells of
+        ``correlation_length`` holding a correspondence) or ``surface_bias`` (textbook + the derived
+        surface-bias term, :func:`surface_bias_covariance`; see the module docstring and
+        docs/BENCHMARKS.md for what each gives on the simulated campaigns).
     seed: random seed of the sample subset and the perturbations.
     """
 
@@ -148,6 +175,7 @@ class ICPConfig:
     perturb_runs: int = 2
     weak_ratio: float = 2.5
     weak_min_sigma_m: float = 0.0005
+    covariance_model: str = "inflation"
     seed: int = 0
 
     @classmethod
@@ -600,6 +628,8 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
         H, g, _ = _normal_eq(c, min_support=cfg.min_support_solve, dirs=dirs)
         lam = 1e-9 * np.trace(H) / 6.0 + 1e-12
         if prior is not None and dirs:
+            # (the solver's weight of the prior along undetermined directions keeps the n / n_eff
+            # scaling of the data it always had: the solutions do not change with the covariance model)
             sig2 = _unit_variance(c) * _inflation(c, cfg)
             Pu = _prior_on(dirs, prior[1])
             Hs = H + sig2 * Pu
@@ -649,19 +679,29 @@ def _fmt_axis(a: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:.2f}" for x in a + 0.0) + ")"
 
 
-def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig):
-    Ct, Cr = C[:3, :3], C[3:, 3:]
-    et, vt = np.linalg.eigh(Ct)
-    er, vr = np.linalg.eigh(Cr)
-    st = np.sqrt(np.maximum(et, 0))
-    sr = np.sqrt(np.maximum(er, 0))
+def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig, C_shape: np.ndarray | None = None):
+    """Weak directions: axes and ratios from ``C_shape`` (the information geometry, the textbook
+    covariance: the surface-bias term adds a floor to every direction and would hide a weak one),
+    sigmas (and the absolute minimum ``weak_min_sigma_m``) from the stated covariance ``C``."""
+    Cs = C if C_shape is None else C_shape
+    et, vt = np.linalg.eigh(Cs[:3, :3])
+    er, vr = np.linalg.eigh(Cs[3:, 3:])
+    st0 = np.sqrt(np.maximum(et, 0))
+    sr0 = np.sqrt(np.maximum(er, 0))
+    metric0 = np.r_[st0, sr0 * lever]
+    ref0 = float(np.sort(metric0)[2])
+    if C_shape is None:
+        st, sr = st0, sr0
+    else:
+        st = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vt, C[:3, :3], vt), 0))
+        sr = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vr, C[3:, 3:], vr), 0))
     metric = np.r_[st, sr * lever]
     ref = float(np.sort(metric)[2])
     weak = []
     for i in range(3):
-        for kind, s, sm, ax in (("translation", st[i], st[i], vt[:, i]),
-                                ("rotation", sr[i], sr[i] * lever, vr[:, i])):
-            if sm > cfg.weak_ratio * ref and sm > cfg.weak_min_sigma_m:
+        for kind, s, sm, sm0, ax in (("translation", st[i], st[i], st0[i], vt[:, i]),
+                                     ("rotation", sr[i], sr[i] * lever, sr0[i] * lever, vr[:, i])):
+            if sm0 > cfg.weak_ratio * ref0 and sm > cfg.weak_min_sigma_m:
                 if kind == "translation":
                     txt = (f"translation along {_fmt_axis(ax)} weakly determined: sigma "
                            f"{_fmt_len(s)} vs {_fmt_len(ref)} median")
@@ -674,20 +714,21 @@ def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig):
     return weak
 
 
-def _support(c: _Corr, ok: np.ndarray, C: np.ndarray, cfg: ICPConfig, known: set) -> list[dict]:
+def _support(c: _Corr, ok: np.ndarray, C: np.ndarray, cfg: ICPConfig, known: set,
+             C_shape: np.ndarray | None = None) -> list[dict]:
     """Translation directions of the covariance whose information rests on few planes facing them
     (fewer than ``min_support`` matched samples with ``|n.u| >= 0.5``): one end wall of a corridor
     far away determines the axis with a small sigma, but on a handful of voxels - a weak direction."""
     out = []
     nt = c.nt[ok]
     inl = np.abs(c.z[ok]) <= 3.0 * c.k
-    et, vt = np.linalg.eigh(C[:3, :3])
+    et, vt = np.linalg.eigh((C if C_shape is None else C_shape)[:3, :3])   # axes: as _determinability
     for i in (2, 1, 0):
         u = vt[:, i]
         u = u if u[np.argmax(np.abs(u))] >= 0 else -u
         n_sup = int(np.sum(inl & (np.abs(nt @ u) >= 0.5)))
         if n_sup < cfg.min_support and tuple(np.round(u, 6)) not in known:
-            s = float(np.sqrt(max(et[i], 0.0)))
+            s = float(np.sqrt(max(et[i] if C_shape is None else u @ C[:3, :3] @ u, 0.0)))
             out.append({"axis": u.tolist(), "kind": "translation", "sigma": s, "sigma_metric_m": s,
                         "reference_m": float("nan"), "support": n_sup,
                         "text": f"translation along {_fmt_axis(u)} weakly determined: only {n_sup} matched planes "
@@ -727,6 +768,79 @@ def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray,
         M = G.T @ G
         out[f"cluster_{L:g}"] = Hinv @ M @ Hinv
     return out
+
+
+#: I = int_0^inf (phi(u) / Phi(u))^2 du (phi, Phi: standard normal density and distribution), see
+#: :func:`surface_bias_covariance`
+TRUNCATION_INTEGRAL = 0.32035
+
+
+def surface_bias_sigma(noise_m: float, voxel_size: float) -> float:
+    """RMS offset along the normal of a voxel centroid from its surface, caused by the voxel faces
+    cutting the range noise: ``sigma_n * sqrt(2 I sigma_n / v)`` (see :func:`surface_bias_covariance`);
+    0.32 mm for 2 mm noise at 5 cm voxels, 0.26 mm for 3 mm at 0.25 m."""
+    return float(noise_m * np.sqrt(2.0 * TRUNCATION_INTEGRAL * noise_m / voxel_size))
+
+
+def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, Hinv: np.ndarray,
+                            cfg: ICPConfig) -> np.ndarray:
+    """The part of the registration covariance that the residuals cannot show: a systematic offset of
+    the voxel centroids along their surface normal, common to the correspondences of one surface patch.
+
+    Physical model.  The voxel grid cuts each surface; where a surface runs (nearly) parallel to a voxel
+    face at a distance delta, the range noise (sigma_n along the normal) moves the points with
+    noise < -delta into the neighbouring voxel, which then often holds too few points to be a plane of
+    its own: the centroid of the points kept is the mean of a truncated normal, ``sigma_n phi(u) /
+    Phi(u)`` (u = delta / sigma_n) off the surface.  The surface's distance to the nearest face is
+    uniform in [0, v/2] (the grid is placed by the scanner's position, not by the scene), so the mean
+    square offset is ``(2 / v) int_0^(v/2) sigma_n^2 (phi / Phi)^2 d delta = 2 I sigma_n^3 / v`` with
+    ``I = int_0^inf (phi / Phi)^2 du = 0.320`` (:data:`TRUNCATION_INTEGRAL`).  Floors and ceilings are
+    always parallel to the z faces (the scanner is levelled), so the offset is coherent over large
+    patches: it does not average out over the many voxels, and the fit absorbs it into the pose (it
+    leaves no trace in the residuals; measured on two_rooms: with the voxel grid shifted at random the
+    systematic error of a pair changes sign and its spread over grid offsets is 1.5-3 x the textbook
+    sigma, with noise-free scans it vanishes).  sigma_n is the configured scanner noise ``noise_m``.
+
+    Patches: the offset is common to the correspondences of one patch and independent between patches.
+    The surface's distance to the face changes by a voxel over ``v / sin(beta)`` along the surface
+    (beta: angle between its normal and the nearest grid axis), so that is the patch size, never below
+    ``correlation_length`` (0.5 m at 5 cm), in octaves of it up to 2^8 x: a levelled floor (beta a few
+    hundredths of a degree) is one patch, a wall at 10 deg to the grid axes has 0.5 m patches.  Each of
+    the six signed normal directions has its own patches (a wall and the floor in one cell are two).
+    Checked with 4, 10 and 40 x ``correlation_length`` for the grid-parallel surfaces (within
+    atan(sigma_n / v) of an axis) on two_rooms / small_interior seeds 1 and 2: the pair NEES hardly
+    changes between them, while 0.5 m patches for the floor too leave it over-confident (mean pair
+    NEES/dof 2.4-4.4 against 1.7-2.4).
+
+    Propagation through the normal equations: the estimate responds to an offset b_s of patch s by
+    ``-H^-1 a_s b_s`` with ``a_s = sum_{i in s} w_i J_i``, so ``C_bias = sigma_b^2 H^-1 (sum_s a_s
+    a_s^T) H^-1``.  Unlike the residual-based cluster sandwich it needs no residuals, so an offset the
+    fit absorbed entirely (the floor's height) still counts.
+    """
+    from .voxels import pack_keys
+    if len(q) == 0:
+        return np.zeros((6, 6))
+    sb = surface_bias_sigma(cfg.noise_m, cfg.voxel_size)
+    ax = np.argmax(np.abs(nt), axis=1)
+    nax = nt[np.arange(len(nt)), ax]
+    sgn = nax > 0
+    # coherence length of the offset along the surface: the surface's distance to the voxel face
+    # changes by one voxel over v / sin(beta), beta the angle between its normal and the nearest
+    # grid axis (a levelled floor: beta ~ 0.03 deg, hundreds of metres: the whole floor is one patch);
+    # never below correlation_length; in octaves of it (at most 2^8 x)
+    sin_b = np.sqrt(np.maximum(1.0 - nax * nax, 0.0))
+    ell = cfg.voxel_size / np.maximum(sin_b, 1e-9)
+    lev = np.clip(np.floor(np.log2(np.maximum(ell / cfg.correlation_length, 1.0))), 0, 8).astype(np.int64)
+    L = cfg.correlation_length * 2.0 ** lev
+    cell = np.floor(q / L[:, None]).astype(np.int64)
+    key = (pack_keys(cell) * 6 + ax * 2 + sgn) * 9 + lev
+    _, inv_ = np.unique(key, return_inverse=True)
+    inv_ = inv_.ravel()
+    G = int(inv_.max()) + 1
+    A = np.zeros((G, 6))
+    np.add.at(A, inv_, J * w[:, None])
+    B = Hinv @ A.T
+    return sb * sb * (B @ B.T)
 
 
 def _effective_count(q: np.ndarray, length: float) -> int:
@@ -810,14 +924,25 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     sw = float(w.sum())
     s0sq = float(np.sum(w * r * r) / max(sw - 6.0, 1.0))
     qm = c.q[ok][inl] if inl.sum() > 6 else c.q[ok]
-    n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
-    inflation = max(float(inl.sum()) / n_eff, 1.0)
     # covariance via eigen-decomposition (safe for singular H: undetermined -> huge variance)
     eH, vH = np.linalg.eigh(H)
     eH_floor = max(eH.max(), 1e-300) * 1e-14
     Hinv = (vH / np.maximum(eH, eH_floor)) @ vH.T
     C_text = s0sq * Hinv
-    C = inflation * C_text
+    # the surface-bias term on the directions the data determine (an undetermined one keeps its huge
+    # textbook variance; squaring its 1/eigenvalue in the sandwich would only make rounding noise)
+    det = eH > max(eH.max(), 1e-300) * 1e-10
+    Hinv_d = (vH[:, det] / eH[det]) @ vH[:, det].T
+    if cfg.covariance_model == "surface_bias":
+        C = C_text + surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg)
+        # the factor by which the model widens the textbook translation variance (reported)
+        inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
+    elif cfg.covariance_model == "inflation":
+        n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
+        inflation = max(float(inl.sum()) / n_eff, 1.0)
+        C = inflation * C_text
+    else:
+        raise ValueError(f"unknown covariance_model {cfg.covariance_model!r} (inflation | surface_bias)")
     C = 0.5 * (C + C.T)
     C_data = C
     diag_cov = _sandwich_diagnostics(c, J, w, r, Hinv) if COVARIANCE_DIAGNOSTICS else None
@@ -825,10 +950,17 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     if prior is not None and dirs_final:
         # along the directions the data do not determine the prior is an observation of the
         # solution: C = (C_data^-1 + P_u^-1)^-1
-        sig2 = inflation * s0sq
-        Hp = H + sig2 * _prior_on(dirs_final, Pinv)
-        e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
-        C = sig2 * (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
+        if cfg.covariance_model == "inflation":
+            sig2 = inflation * s0sq
+            Hp = H + sig2 * _prior_on(dirs_final, Pinv)
+            e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
+            C = sig2 * (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
+        else:
+            ed, vd = np.linalg.eigh(C_data)
+            info = (vd / np.maximum(ed, max(ed.max(), 1e-300) * 1e-14)) @ vd.T
+            Hp = info + _prior_on(dirs_final, Pinv)
+            e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
+            C = (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
         C = 0.5 * (C + C.T)
         # where does the prior carry (most of) the information?  report those directions
         ep, vp = np.linalg.eigh(C_data[:3, :3])
@@ -907,8 +1039,9 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                     f"{cfg.perturb_rotation_deg:.1f} deg: converged {np.linalg.norm(dd[:3]) * 1e3:.2f} mm / "
                     f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
                 break
-    weak = _determinability(C_data, max(lever, 1e-3), cfg)
-    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak})
+    C_shape = C_text if cfg.covariance_model == "surface_bias" else None
+    weak = _determinability(C_data, max(lever, 1e-3), cfg, C_shape)
+    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
     reasons_flag.extend(wd["text"] for wd in weak)
     reasons_flag.extend(prior_notes)
     if reasons_rej:
