@@ -144,31 +144,51 @@ class VoxelCloud:
 
     def coarsen(self, factor: int) -> "VoxelCloud":
         """The same cloud at voxel size ``factor x voxel_size`` (integer factor), merged from the voxel
-        moments (exact: same centroids, counts and covariances as reducing the points again, at a
-        fraction of the cost)."""
+        moments (exact up to rounding: the same centroids, counts and covariances as reducing the
+        points again, at a fraction of the cost).  Powers of two are merged level by level (4 = 2 x 2:
+        each level has about a quarter of the voxels of the one below), and every level is kept on the
+        cloud, so the ancestors of the plane test and the coarse ICP level are computed once."""
         f = int(factor)
         if f < 1:
             raise ValueError("factor must be a positive integer")
         if f == 1 or len(self) == 0:
             return self
+        cache = self.__dict__.setdefault("_coarser", {})
+        if f not in cache:
+            if f % 2 == 0 and f > 2:
+                cache[f] = self.coarsen(2).coarsen(f // 2)
+            else:
+                cache[f] = self._merge(f)
+        return cache[f]
+
+    def _merge(self, f: int) -> "VoxelCloud":
         v = self.voxel_size * f
         pidx = np.floor_divide(unpack_keys(self.keys), f)
         pkeys = pack_keys(pidx)
-        uk, group = np.unique(pkeys, return_inverse=True)
+        # children sorted by parent key (stable: keys sorted within a parent), segment sums
+        order = np.argsort(pkeys, kind="stable")
+        ks = pkeys[order]
+        first = np.flatnonzero(np.concatenate([[True], ks[1:] != ks[:-1]]))
+        uk = ks[first]
+        n_i = self.counts[order].astype(np.float64)
+        pidx = pidx[order]
+        mu = self.centroids[order] - pidx * v      # child means in parent-local coordinates
+        cv = self.covariances[order]
+        W = np.empty((len(order), 10))
+        W[:, 0] = n_i
+        W[:, 1:4] = mu * n_i[:, None]
+        for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+            W[:, 4 + k] = (cv[:, a, b] + mu[:, a] * mu[:, b]) * n_i
+        Ssum = np.add.reduceat(W, first, axis=0)
+        counts = Ssum[:, 0]
         m = len(uk)
-        n_i = self.counts.astype(np.float64)
-        counts = np.bincount(group, weights=n_i, minlength=m)
-        mu = self.centroids - pidx * v            # child means in parent-local coordinates
-        mean = np.stack([np.bincount(group, weights=n_i * mu[:, a], minlength=m) for a in range(3)], axis=1)
-        mean /= counts[:, None]
-        second = self.covariances + mu[:, :, None] * mu[:, None, :]
+        mean = Ssum[:, 1:4] / counts[:, None]
+        sec = Ssum[:, 4:] / counts[:, None]
         cov = np.empty((m, 3, 3))
-        for a in range(3):
-            for b in range(a, 3):
-                val = np.bincount(group, weights=n_i * second[:, a, b], minlength=m) / counts
-                cov[:, a, b] = cov[:, b, a] = val - mean[:, a] * mean[:, b]
-        cnt = counts.astype(np.int64)
-        centroids = unpack_keys(uk) * v + mean
+        for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+            cov[:, a, b] = cov[:, b, a] = sec[:, k] - mean[:, a] * mean[:, b]
+        cnt = np.rint(counts).astype(np.int64)
+        centroids = pidx[first] * v + mean
         evals, normals = _sym3_eig_min(cov)
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
         # points the way of their count-weighted sum
