@@ -72,6 +72,7 @@ import numpy as np
 from scipy.ndimage import minimum_filter
 from scipy.spatial import cKDTree
 
+from . import parallel
 from .transforms import boxplus, delta
 from .voxels import PRESETS, VoxelCloud, pack_keys, reduce, unpack_keys, voxel_keys
 
@@ -296,23 +297,28 @@ class ReferenceModel:
             coarse_factor = config.coarse_factor
             min_points, max_planarity = config.min_target_points, config.max_planarity
         voxel_size = vc.voxel_size
+        origin = None if sensor_origin is None else np.asarray(sensor_origin, float)
+        pts = vc.centroids if free_space_points is None else free_space_points
+        # the free-space image (a pass over all target points) on the second core while this one
+        # makes the planes
+        img = None if origin is None else parallel.submit(_min_range_image, pts, origin)
         fine = _PlaneLevel.build(vc, min_points, max_planarity, parent=True)
         coarse = None
         if coarse_factor and coarse_factor > 0:
             coarse = _PlaneLevel.build(vc.coarsen(int(round(coarse_factor))), min_points,
                                        max(max_planarity, 0.06), parent=False)
-        img = None
-        origin = None
-        pts = vc.centroids if free_space_points is None else free_space_points
-        if sensor_origin is not None:
-            origin = np.asarray(sensor_origin, float)
-            b, r = _sph_bins(pts - origin)
-            img = np.full(_AZ_BINS * _EL_BINS, np.inf)
-            np.minimum.at(img, b, r)
-            # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
-            # grazing incidence must not make a source point look as if it were in free space
-            img = minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
+        img = None if img is None else img.result()
         return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
+
+
+def _min_range_image(pts: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """(720*360,) nearest return per 0.5 deg direction bin of ``pts`` seen from ``origin``."""
+    b, r = _sph_bins(pts - origin)
+    img = np.full(_AZ_BINS * _EL_BINS, np.inf)
+    np.minimum.at(img, b, r)
+    # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
+    # grazing incidence must not make a source point look as if it were in free space
+    return minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
 
 
 # --------------------------------------------------------------------------------------------
@@ -433,11 +439,23 @@ class _Corr:
     z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
 
 
+def _nearest(tree: cKDTree, q: np.ndarray, dmax: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest neighbour of every row of ``q`` within ``dmax`` (distance inf and index n beyond):
+    the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts and
+    joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
+    n = len(q)
+    if n < 4096 or parallel.WORKERS < 2:
+        return tree.query(q, k=1, distance_upper_bound=dmax)
+    parts = parallel.run(lambda a, b: tree.query(q[a:b], k=1, distance_upper_bound=dmax),
+                         parallel.spans(n, (n + 1) // 2))
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
 def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
                 k_prev: float | None) -> _Corr:
     R, t = T[:3, :3], T[:3, 3]
     q = S.p @ R.T + t
-    d, j = L.tree.query(q, k=1, distance_upper_bound=dmax, workers=-1)
+    d, j = _nearest(L.tree, q, dmax)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
     nt = L.normals[jj]

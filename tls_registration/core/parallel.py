@@ -44,6 +44,17 @@ def run(fn, chunks, workers: int | None = None) -> list:
     return list(_get_pool().map(lambda ab: fn(*ab), chunks))
 
 
+def submit(fn, *args):
+    """``fn(*args)`` on the pool; a future (``.result()``). For one independent task that overlaps
+    with the caller's own work; it must not wait on other pool tasks."""
+    if WORKERS <= 1:
+        from concurrent.futures import Future
+        f: Future = Future()
+        f.set_result(fn(*args))
+        return f
+    return _get_pool().submit(fn, *args)
+
+
 def run_ordered(work, merge, chunks, workers: int | None = None) -> None:
     """``work(a, b)`` for every chunk on the pool, ``merge(k, result)`` in the calling thread in chunk
     order, one at a time, with at most ``workers + 1`` results waiting.

@@ -471,15 +471,21 @@ def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     evals = np.stack([l_min, l_mid, l_max], axis=1)
     evals[~ok] = q[~ok, None]
     evals = np.maximum(evals, 0.0)
-    # null vector of A - l_min I: the largest cross product of two of its rows
-    r0 = np.stack([a00 - l_min, a01, a02], axis=1)
-    r1 = np.stack([a01, a11 - l_min, a12], axis=1)
-    r2 = np.stack([a02, a12, a22 - l_min], axis=1)
-    c = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=1)
-    nn = np.einsum("mki,mki->mk", c, c)
-    best = np.argmax(nn, axis=1)
-    vec = c[np.arange(len(A)), best]
-    norm = np.sqrt(nn[np.arange(len(A)), best])
+    # null vector of A - l_min I: the largest cross product of two of its rows, r0 x r1, r0 x r2,
+    # r1 x r2 (component by component: no (m, 3, 3) stacks)
+    d0, d1, d2 = a00 - l_min, a11 - l_min, a22 - l_min
+    c01 = (a01 * a12 - a02 * d1, a02 * a01 - d0 * a12, d0 * d1 - a01 * a01)
+    c02 = (a01 * d2 - a02 * a12, a02 * a02 - d0 * d2, d0 * a12 - a01 * a02)
+    c12 = (d1 * d2 - a12 * a12, a12 * a02 - a01 * d2, a01 * a12 - d1 * a02)
+    n01, n02, n12 = (x * x + y * y + z * z for x, y, z in (c01, c02, c12))
+    b02 = n02 > n01                  # argmax, first of equals
+    best = np.where(b02, n02, n01)
+    b12 = n12 > best
+    best = np.where(b12, n12, best)
+    vec = np.empty((len(A), 3))
+    for i in range(3):
+        vec[:, i] = np.where(b12, c12[i], np.where(b02, c02[i], c01[i]))
+    norm = np.sqrt(best)
     good = norm > 0
     vec[good] /= norm[good, None]
     vec[~good] = (0.0, 0.0, 1.0)
