@@ -165,30 +165,29 @@ class VoxelCloud:
         v = self.voxel_size * f
         pidx = np.floor_divide(unpack_keys(self.keys), f)
         pkeys = pack_keys(pidx)
-        # children sorted by parent key (stable: keys sorted within a parent), segment sums
-        order = np.argsort(pkeys, kind="stable")
+        # parent of every child: sorted distinct parent keys and each child's row among them
+        order = np.argsort(pkeys)
         ks = pkeys[order]
-        first = np.flatnonzero(np.concatenate([[True], ks[1:] != ks[:-1]]))
-        uk = ks[first]
-        n_i = self.counts[order].astype(np.float64)
-        pidx = pidx[order]
-        mu = self.centroids[order] - pidx * v      # child means in parent-local coordinates
-        cv = self.covariances[order]
-        W = np.empty((len(order), 10))
-        W[:, 0] = n_i
-        W[:, 1:4] = mu * n_i[:, None]
-        for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-            W[:, 4 + k] = (cv[:, a, b] + mu[:, a] * mu[:, b]) * n_i
-        Ssum = np.add.reduceat(W, first, axis=0)
-        counts = Ssum[:, 0]
+        new = np.empty(len(ks), dtype=bool)
+        new[:1] = True
+        np.not_equal(ks[1:], ks[:-1], out=new[1:])
+        uk = ks[new]
+        group = np.empty(len(ks), dtype=np.intp)
+        group[order] = np.cumsum(new) - 1
         m = len(uk)
-        mean = Ssum[:, 1:4] / counts[:, None]
-        sec = Ssum[:, 4:] / counts[:, None]
+        n_i = self.counts.astype(np.float64)
+        counts = np.bincount(group, weights=n_i, minlength=m)
+        mu = self.centroids - pidx * v            # child means in parent-local coordinates
+        mean = np.stack([np.bincount(group, weights=n_i * mu[:, a], minlength=m) for a in range(3)], axis=1)
+        mean /= counts[:, None]
         cov = np.empty((m, 3, 3))
-        for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-            cov[:, a, b] = cov[:, b, a] = sec[:, k] - mean[:, a] * mean[:, b]
-        cnt = np.rint(counts).astype(np.int64)
-        centroids = pidx[first] * v + mean
+        for a in range(3):
+            for b in range(a, 3):
+                second = self.covariances[:, a, b] + mu[:, a] * mu[:, b]
+                val = np.bincount(group, weights=n_i * second, minlength=m) / counts
+                cov[:, a, b] = cov[:, b, a] = val - mean[:, a] * mean[:, b]
+        centroids = unpack_keys(uk) * v + mean
+        cnt = counts.astype(np.int64)
         evals, normals = _sym3_eig_min(cov)
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
         # points the way of their count-weighted sum
@@ -338,29 +337,33 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
     iy, iz = np.divmod(rem, size[2])
     del rem, cells
     ukeys = pack_keys(np.stack([ix + lo[0], iy + lo[1], iz + lo[2]], axis=1))
-    return ukeys, lambda idx: lut[dense_cell(idx)]
+    return ukeys, lambda idx, a: lut[dense_cell(idx)]
 
 
 def _sparse_groups(pts, keep, v, chunks):
     """(sorted keys, group_of) for a sparse bounding box: the sorted union of each chunk's distinct
-    keys (chunk sorts on two threads instead of one argsort of every point's key), and a binary
-    search for a point's row."""
+    keys (chunk sorts on two threads instead of one argsort of every point's key).  Each chunk keeps
+    its distinct keys and every point's index among them from that sort, so a point's row is one
+    binary search per distinct key of its chunk, without packing and sorting the chunk again."""
+    memo: dict = {}
+
     def distinct(a, b):
-        return _sorted_unique(_packed(_cell_index(_kept(pts, keep, a, b), v)))
+        k = _packed(_cell_index(_kept(pts, keep, a, b), v))
+        order = np.argsort(k)
+        ks = k[order]
+        new = np.empty(len(ks), dtype=bool)
+        new[:1] = True
+        np.not_equal(ks[1:], ks[:-1], out=new[1:])
+        inv = np.empty(len(k), dtype=np.int32 if len(k) < 2 ** 31 else np.int64)
+        inv[order] = np.cumsum(new) - 1
+        memo[a] = (ks[new], inv)
+        return memo[a][0]
     ukeys = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
-    return ukeys, lambda idx: _rows_of(ukeys, _packed(idx))
 
-
-def _rows_of(ukeys: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    """Index of each of ``keys`` in the sorted ``ukeys`` (all present): the chunk's keys sorted, one
-    binary search per distinct key (a binary search per point is about 3x slower)."""
-    order = np.argsort(keys)
-    ks = keys[order]
-    new = np.concatenate([[True], ks[1:] != ks[:-1]])
-    pos = np.searchsorted(ukeys, ks[new])
-    out = np.empty(len(keys), dtype=np.int64)
-    out[order] = pos[np.cumsum(new) - 1]
-    return out
+    def group_of(idx, a):
+        uk, inv = memo.pop(a)
+        return np.searchsorted(ukeys, uk)[inv]
+    return ukeys, group_of
 
 
 def _sorted_unique(a: np.ndarray) -> np.ndarray:
@@ -382,7 +385,7 @@ def _moment_sums(pts, keep, v, chunks, group_of, m: int):
         if len(cols[0]) == 0:
             return None
         idx = _cell_index(cols, v)
-        g = group_of(idx)
+        g = group_of(idx, a)
         for c, i in zip(cols, idx):     # local coordinates c - i v, in place
             i *= v
             c -= i
