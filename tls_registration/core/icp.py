@@ -652,6 +652,10 @@ def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, 
                                        cfg.coarse_iterations, cfg, prior=prior)
         iters += n
     v = target.voxel_size
+    if hasattr(S_fine, "result"):         # made on the other core during the coarse stage
+        S_fine = S_fine.result()
+    if len(S_fine.p) < cfg.min_correspondences:
+        return T, iters, False, cfg.max_correspondence_distance, cfg.max_correspondence_distance
     T, n, conv, dmax, k = _gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
                                         1.5 * v, cfg.max_iterations, cfg,
                                         k0=None, prior=prior)
@@ -785,23 +789,38 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     v = target.voxel_size
     if abs(vcs.voxel_size - v) > 1e-12:
         raise ValueError(f"source voxel size {vcs.voxel_size} differs from the target's {v}")
-    S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
     Sc = None
     if target.coarse is not None and cfg.coarse_factor > 0:
+        # the fine samples (planes with their ancestors, normal-space subset) on the second core
+        # while this one makes the coarse samples and runs the coarse stage; the coarser levels are
+        # merged first (kept on the cloud, so the two threads share them instead of both merging)
         fac = int(round(target.coarse.voxel_size / v))
-        Sc = _samples(vcs.coarsen(fac), cfg.min_source_points,
-                      max(cfg.max_source_planarity, 0.06), cfg.max_samples, rng, False)
+        vcc = vcs.coarsen(fac)
+        vcs.coarsen(8)
+        S = parallel.submit(_samples, vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples,
+                            rng, True)
+        c, n, sg = _planes(vcc, cfg.min_source_points, max(cfg.max_source_planarity, 0.06), False)
+        if cfg.max_samples and len(c) > cfg.max_samples:
+            S.result()                    # the random subsets in the same order: fine first
+            idx = _normal_space_sample(n, cfg.max_samples, rng)
+            c, n, sg = c[idx], n[idx], sg[idx]
+        Sc = _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg)
+    else:
+        S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+    T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
+    Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
+    prior = None if Pinv is None else (T_pr, Pinv)
+    enough_target = len(target.fine.centroids) >= 10
+    if enough_target:
+        T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
+    S = S.result() if hasattr(S, "result") else S
     n_samples = len(S.p)
     bad = np.full((6, 6), np.nan)
-    if n_samples < cfg.min_correspondences or len(target.fine.centroids) < 10:
+    if n_samples < cfg.min_correspondences or not enough_target:
         return RegistrationResult(T_init.copy(), np.eye(6) * 1e6, False, "rejected",
                                   [f"too few planar voxels: {n_samples} source samples, "
                                    f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
                                   n_samples=n_samples, time_s=time.perf_counter() - t0)
-    T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
-    Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
-    prior = None if Pinv is None else (T_pr, Pinv)
-    T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
 
     # final correspondences and statistics
     c = _correspond(S, target.fine, T, dmax, cfg, None)
