@@ -308,6 +308,7 @@ class ReferenceModel:
             coarse = _PlaneLevel.build(vc.coarsen(int(round(coarse_factor))), min_points,
                                        max(max_planarity, 0.06), parent=False)
         img = None if img is None else img.result()
+        vc.drop_coarser()
         return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
 
 
@@ -781,6 +782,15 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
 
     T_prior: the prior's mean when the start ``T_init`` is not the prior itself (a restart from an
     offset start): the prior observation and the prior test use ``T_prior`` (default ``T_init``)."""
+    try:
+        return _register_voxels(vcs, target, T_init, config, prior_cov, T_prior)
+    finally:
+        vcs.drop_coarser()
+
+
+def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
+                     config: ICPConfig | None, prior_cov: np.ndarray | None,
+                     T_prior: np.ndarray | None) -> RegistrationResult:
     import time
     t0 = time.perf_counter()
     cfg = config or ICPConfig()

@@ -161,6 +161,10 @@ class VoxelCloud:
                 cache[f] = self._merge(f)
         return cache[f]
 
+    def drop_coarser(self) -> None:
+        """Forget the coarser levels kept by :meth:`coarsen` (their memory: about half the cloud's)."""
+        self.__dict__.pop("_coarser", None)
+
     def _merge(self, f: int) -> "VoxelCloud":
         v = self.voxel_size * f
         pidx = np.floor_divide(unpack_keys(self.keys), f)
