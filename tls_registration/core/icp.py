@@ -91,6 +91,7 @@ import numpy as np
 from scipy.ndimage import minimum_filter
 from scipy.spatial import cKDTree
 
+from . import parallel
 from .transforms import boxplus, delta
 from .voxels import PRESETS, VoxelCloud, pack_keys, reduce, unpack_keys, voxel_keys
 
@@ -324,23 +325,29 @@ class ReferenceModel:
             coarse_factor = config.coarse_factor
             min_points, max_planarity = config.min_target_points, config.max_planarity
         voxel_size = vc.voxel_size
+        origin = None if sensor_origin is None else np.asarray(sensor_origin, float)
+        pts = vc.centroids if free_space_points is None else free_space_points
+        # the free-space image (a pass over all target points) on the second core while this one
+        # makes the planes
+        img = None if origin is None else parallel.submit(_min_range_image, pts, origin)
         fine = _PlaneLevel.build(vc, min_points, max_planarity, parent=True)
         coarse = None
         if coarse_factor and coarse_factor > 0:
             coarse = _PlaneLevel.build(vc.coarsen(int(round(coarse_factor))), min_points,
                                        max(max_planarity, 0.06), parent=False)
-        img = None
-        origin = None
-        pts = vc.centroids if free_space_points is None else free_space_points
-        if sensor_origin is not None:
-            origin = np.asarray(sensor_origin, float)
-            b, r = _sph_bins(pts - origin)
-            img = np.full(_AZ_BINS * _EL_BINS, np.inf)
-            np.minimum.at(img, b, r)
-            # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
-            # grazing incidence must not make a source point look as if it were in free space
-            img = minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
+        img = None if img is None else img.result()
+        vc.drop_coarser()
         return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
+
+
+def _min_range_image(pts: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """(720*360,) nearest return per 0.5 deg direction bin of ``pts`` seen from ``origin``."""
+    b, r = _sph_bins(pts - origin)
+    img = np.full(_AZ_BINS * _EL_BINS, np.inf)
+    np.minimum.at(img, b, r)
+    # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
+    # grazing incidence must not make a source point look as if it were in free space
+    return minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
 
 
 # --------------------------------------------------------------------------------------------
@@ -461,11 +468,23 @@ class _Corr:
     z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
 
 
+def _nearest(tree: cKDTree, q: np.ndarray, dmax: float) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest neighbour of every row of ``q`` within ``dmax`` (distance inf and index n beyond):
+    the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts and
+    joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
+    n = len(q)
+    if n < 4096 or parallel.WORKERS < 2:
+        return tree.query(q, k=1, distance_upper_bound=dmax)
+    parts = parallel.run(lambda a, b: tree.query(q[a:b], k=1, distance_upper_bound=dmax),
+                         parallel.spans(n, (n + 1) // 2))
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
 def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
                 k_prev: float | None) -> _Corr:
     R, t = T[:3, :3], T[:3, 3]
     q = S.p @ R.T + t
-    d, j = L.tree.query(q, k=1, distance_upper_bound=dmax, workers=-1)
+    d, j = _nearest(L.tree, q, dmax)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
     nt = L.normals[jj]
@@ -664,6 +683,10 @@ def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, 
                                        cfg.coarse_iterations, cfg, prior=prior)
         iters += n
     v = target.voxel_size
+    if hasattr(S_fine, "result"):         # made on the other core during the coarse stage
+        S_fine = S_fine.result()
+    if len(S_fine.p) < cfg.min_correspondences:
+        return T, iters, False, cfg.max_correspondence_distance, cfg.max_correspondence_distance
     T, n, conv, dmax, k = _gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
                                         1.5 * v, cfg.max_iterations, cfg,
                                         k0=None, prior=prior)
@@ -873,6 +896,15 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
 
     T_prior: the prior's mean when the start ``T_init`` is not the prior itself (a restart from an
     offset start): the prior observation and the prior test use ``T_prior`` (default ``T_init``)."""
+    try:
+        return _register_voxels(vcs, target, T_init, config, prior_cov, T_prior)
+    finally:
+        vcs.drop_coarser()
+
+
+def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
+                     config: ICPConfig | None, prior_cov: np.ndarray | None,
+                     T_prior: np.ndarray | None) -> RegistrationResult:
     import time
     t0 = time.perf_counter()
     cfg = config or ICPConfig()
@@ -881,23 +913,38 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
     v = target.voxel_size
     if abs(vcs.voxel_size - v) > 1e-12:
         raise ValueError(f"source voxel size {vcs.voxel_size} differs from the target's {v}")
-    S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
     Sc = None
     if target.coarse is not None and cfg.coarse_factor > 0:
+        # the fine samples (planes with their ancestors, normal-space subset) on the second core
+        # while this one makes the coarse samples and runs the coarse stage; the coarser levels are
+        # merged first (kept on the cloud, so the two threads share them instead of both merging)
         fac = int(round(target.coarse.voxel_size / v))
-        Sc = _samples(vcs.coarsen(fac), cfg.min_source_points,
-                      max(cfg.max_source_planarity, 0.06), cfg.max_samples, rng, False)
+        vcc = vcs.coarsen(fac)
+        vcs.coarsen(8)
+        S = parallel.submit(_samples, vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples,
+                            rng, True)
+        c, n, sg = _planes(vcc, cfg.min_source_points, max(cfg.max_source_planarity, 0.06), False)
+        if cfg.max_samples and len(c) > cfg.max_samples:
+            S.result()                    # the random subsets in the same order: fine first
+            idx = _normal_space_sample(n, cfg.max_samples, rng)
+            c, n, sg = c[idx], n[idx], sg[idx]
+        Sc = _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg)
+    else:
+        S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+    T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
+    Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
+    prior = None if Pinv is None else (T_pr, Pinv)
+    enough_target = len(target.fine.centroids) >= 10
+    if enough_target:
+        T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
+    S = S.result() if hasattr(S, "result") else S
     n_samples = len(S.p)
     bad = np.full((6, 6), np.nan)
-    if n_samples < cfg.min_correspondences or len(target.fine.centroids) < 10:
+    if n_samples < cfg.min_correspondences or not enough_target:
         return RegistrationResult(T_init.copy(), np.eye(6) * 1e6, False, "rejected",
                                   [f"too few planar voxels: {n_samples} source samples, "
                                    f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
                                   n_samples=n_samples, time_s=time.perf_counter() - t0)
-    T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
-    Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
-    prior = None if Pinv is None else (T_pr, Pinv)
-    T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
 
     # final correspondences and statistics
     c = _correspond(S, target.fine, T, dmax, cfg, None)

@@ -144,31 +144,54 @@ class VoxelCloud:
 
     def coarsen(self, factor: int) -> "VoxelCloud":
         """The same cloud at voxel size ``factor x voxel_size`` (integer factor), merged from the voxel
-        moments (exact: same centroids, counts and covariances as reducing the points again, at a
-        fraction of the cost)."""
+        moments (exact up to rounding: the same centroids, counts and covariances as reducing the
+        points again, at a fraction of the cost).  Powers of two are merged level by level (4 = 2 x 2:
+        each level has about a quarter of the voxels of the one below), and every level is kept on the
+        cloud, so the ancestors of the plane test and the coarse ICP level are computed once."""
         f = int(factor)
         if f < 1:
             raise ValueError("factor must be a positive integer")
         if f == 1 or len(self) == 0:
             return self
+        cache = self.__dict__.setdefault("_coarser", {})
+        if f not in cache:
+            if f % 2 == 0 and f > 2:
+                cache[f] = self.coarsen(2).coarsen(f // 2)
+            else:
+                cache[f] = self._merge(f)
+        return cache[f]
+
+    def drop_coarser(self) -> None:
+        """Forget the coarser levels kept by :meth:`coarsen` (their memory: about half the cloud's)."""
+        self.__dict__.pop("_coarser", None)
+
+    def _merge(self, f: int) -> "VoxelCloud":
         v = self.voxel_size * f
         pidx = np.floor_divide(unpack_keys(self.keys), f)
         pkeys = pack_keys(pidx)
-        uk, group = np.unique(pkeys, return_inverse=True)
+        # parent of every child: sorted distinct parent keys and each child's row among them
+        order = np.argsort(pkeys)
+        ks = pkeys[order]
+        new = np.empty(len(ks), dtype=bool)
+        new[:1] = True
+        np.not_equal(ks[1:], ks[:-1], out=new[1:])
+        uk = ks[new]
+        group = np.empty(len(ks), dtype=np.intp)
+        group[order] = np.cumsum(new) - 1
         m = len(uk)
         n_i = self.counts.astype(np.float64)
         counts = np.bincount(group, weights=n_i, minlength=m)
         mu = self.centroids - pidx * v            # child means in parent-local coordinates
         mean = np.stack([np.bincount(group, weights=n_i * mu[:, a], minlength=m) for a in range(3)], axis=1)
         mean /= counts[:, None]
-        second = self.covariances + mu[:, :, None] * mu[:, None, :]
         cov = np.empty((m, 3, 3))
         for a in range(3):
             for b in range(a, 3):
-                val = np.bincount(group, weights=n_i * second[:, a, b], minlength=m) / counts
+                second = self.covariances[:, a, b] + mu[:, a] * mu[:, b]
+                val = np.bincount(group, weights=n_i * second, minlength=m) / counts
                 cov[:, a, b] = cov[:, b, a] = val - mean[:, a] * mean[:, b]
-        cnt = counts.astype(np.int64)
         centroids = unpack_keys(uk) * v + mean
+        cnt = counts.astype(np.int64)
         evals, normals = _sym3_eig_min(cov)
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
         # points the way of their count-weighted sum
@@ -318,29 +341,33 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
     iy, iz = np.divmod(rem, size[2])
     del rem, cells
     ukeys = pack_keys(np.stack([ix + lo[0], iy + lo[1], iz + lo[2]], axis=1))
-    return ukeys, lambda idx: lut[dense_cell(idx)]
+    return ukeys, lambda idx, a: lut[dense_cell(idx)]
 
 
 def _sparse_groups(pts, keep, v, chunks):
     """(sorted keys, group_of) for a sparse bounding box: the sorted union of each chunk's distinct
-    keys (chunk sorts on two threads instead of one argsort of every point's key), and a binary
-    search for a point's row."""
+    keys (chunk sorts on two threads instead of one argsort of every point's key).  Each chunk keeps
+    its distinct keys and every point's index among them from that sort, so a point's row is one
+    binary search per distinct key of its chunk, without packing and sorting the chunk again."""
+    memo: dict = {}
+
     def distinct(a, b):
-        return _sorted_unique(_packed(_cell_index(_kept(pts, keep, a, b), v)))
+        k = _packed(_cell_index(_kept(pts, keep, a, b), v))
+        order = np.argsort(k)
+        ks = k[order]
+        new = np.empty(len(ks), dtype=bool)
+        new[:1] = True
+        np.not_equal(ks[1:], ks[:-1], out=new[1:])
+        inv = np.empty(len(k), dtype=np.int32 if len(k) < 2 ** 31 else np.int64)
+        inv[order] = np.cumsum(new) - 1
+        memo[a] = (ks[new], inv)
+        return memo[a][0]
     ukeys = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
-    return ukeys, lambda idx: _rows_of(ukeys, _packed(idx))
 
-
-def _rows_of(ukeys: np.ndarray, keys: np.ndarray) -> np.ndarray:
-    """Index of each of ``keys`` in the sorted ``ukeys`` (all present): the chunk's keys sorted, one
-    binary search per distinct key (a binary search per point is about 3x slower)."""
-    order = np.argsort(keys)
-    ks = keys[order]
-    new = np.concatenate([[True], ks[1:] != ks[:-1]])
-    pos = np.searchsorted(ukeys, ks[new])
-    out = np.empty(len(keys), dtype=np.int64)
-    out[order] = pos[np.cumsum(new) - 1]
-    return out
+    def group_of(idx, a):
+        uk, inv = memo.pop(a)
+        return np.searchsorted(ukeys, uk)[inv]
+    return ukeys, group_of
 
 
 def _sorted_unique(a: np.ndarray) -> np.ndarray:
@@ -362,7 +389,7 @@ def _moment_sums(pts, keep, v, chunks, group_of, m: int):
         if len(cols[0]) == 0:
             return None
         idx = _cell_index(cols, v)
-        g = group_of(idx)
+        g = group_of(idx, a)
         for c, i in zip(cols, idx):     # local coordinates c - i v, in place
             i *= v
             c -= i
@@ -451,15 +478,21 @@ def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     evals = np.stack([l_min, l_mid, l_max], axis=1)
     evals[~ok] = q[~ok, None]
     evals = np.maximum(evals, 0.0)
-    # null vector of A - l_min I: the largest cross product of two of its rows
-    r0 = np.stack([a00 - l_min, a01, a02], axis=1)
-    r1 = np.stack([a01, a11 - l_min, a12], axis=1)
-    r2 = np.stack([a02, a12, a22 - l_min], axis=1)
-    c = np.stack([np.cross(r0, r1), np.cross(r0, r2), np.cross(r1, r2)], axis=1)
-    nn = np.einsum("mki,mki->mk", c, c)
-    best = np.argmax(nn, axis=1)
-    vec = c[np.arange(len(A)), best]
-    norm = np.sqrt(nn[np.arange(len(A)), best])
+    # null vector of A - l_min I: the largest cross product of two of its rows, r0 x r1, r0 x r2,
+    # r1 x r2 (component by component: no (m, 3, 3) stacks)
+    d0, d1, d2 = a00 - l_min, a11 - l_min, a22 - l_min
+    c01 = (a01 * a12 - a02 * d1, a02 * a01 - d0 * a12, d0 * d1 - a01 * a01)
+    c02 = (a01 * d2 - a02 * a12, a02 * a02 - d0 * d2, d0 * a12 - a01 * a02)
+    c12 = (d1 * d2 - a12 * a12, a12 * a02 - a01 * d2, a01 * a12 - d1 * a02)
+    n01, n02, n12 = (x * x + y * y + z * z for x, y, z in (c01, c02, c12))
+    b02 = n02 > n01                  # argmax, first of equals
+    best = np.where(b02, n02, n01)
+    b12 = n12 > best
+    best = np.where(b12, n12, best)
+    vec = np.empty((len(A), 3))
+    for i in range(3):
+        vec[:, i] = np.where(b12, c12[i], np.where(b02, c02[i], c01[i]))
+    norm = np.sqrt(best)
     good = norm > 0
     vec[good] /= norm[good, None]
     vec[~good] = (0.0, 0.0, 1.0)
