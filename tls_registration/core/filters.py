@@ -19,12 +19,13 @@ individually enable-able in :class:`FilterConfig`:
                       and smooth continuations are kept.  Organised scans use ``ring``/``column``; an
                       unorganised scan is re-gridded from its azimuth / elevation (angular step
                       estimated from the point count over the covered angular area).
-6. ``flying_points``  isolated points: range-normalised statistical outlier removal (mean distance to
-                      the k nearest neighbours, cKDTree, divided by the range = an angular spacing),
-                      removed when above ``flying_factor`` x the median.  Above
-                      ``flying_max_points`` points (cost gate) the same question is answered on the
-                      range image instead: a point whose 8 grid neighbours all differ in range by
-                      more than the gap is isolated (O(N), vectorised).
+6. ``flying_points``  isolated returns on the range image: a pixel in front of every return of its
+                      5 x 5 window (``flying_radius`` 2) by ``flying_gap_m`` or ``flying_gap_rel`` x
+                      its range, and enclosed (every one of the 8 grid directions has a return
+                      within the radius), or a lone return with nothing in the window; once more
+                      around each flagged pixel with the flagged ones ignored (neighbouring flying
+                      points).  O(N), vectorised on a candidate set.  The range-normalised SOR
+                      confirmation (cKDTree, ``flying_sor``, off by default) only lowered recall.
 7. ``moving_objects`` points lying in the free space of an overlapping registered scan: that scan saw
                       *through* the place (its range image, binned in azimuth / elevation with a 3x3
                       minimum for conservativeness, holds a clearly longer range in the same
@@ -88,13 +89,14 @@ class FilterConfig:
     mixed_continuation_frac: float = 0.5     # ... to within this fraction of the gap
     # 6. flying points
     flying_points: bool = True
-    flying_k: int = 8
-    flying_factor: float = 5.0               # x median of (mean k-NN distance / range)
-    flying_gap_m: float = 0.05               # in front of every grid neighbour by this ...
+    flying_gap_m: float = 0.03               # in front of every return in the window by this ...
     flying_gap_rel: float = 0.01             # ... or this fraction of the range
-    flying_min_neighbours: int = 3           # grid neighbours with a return needed to judge
-    flying_sor: bool = True                  # confirm with range-normalised SOR (cKDTree)
-    flying_max_points: int = 3_000_000       # above: no SOR confirmation (cost gate)
+    flying_radius: int = 2                   # window half-size in grid steps (2: 5 x 5; 1..4)
+    flying_min_directions: int = 8           # of the 8 grid directions, with a return within the radius
+    flying_sor: bool = False                 # also confirm with range-normalised SOR (cKDTree)
+    flying_k: int = 8                        # SOR: neighbours
+    flying_factor: float = 5.0               # SOR: x median of (mean k-NN distance / range)
+    flying_max_points: int = 3_000_000       # SOR: above this many points not run (cost gate)
     # 7. moving objects
     moving_objects: bool = True
     moving_bin_deg: float = 0.25             # range-image bin of the other scan
@@ -334,31 +336,77 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
 
 
 def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
-    """Flying points on the range image: a pixel clearly *in front of* every one of its 8 grid
-    neighbours that has a return (at least ``flying_min_neighbours`` of them), or a lone return
-    with no neighbour at all.  A thin real
-    structure (pole, cable) has neighbours along itself at its own range, so it is never a spike;
-    a mixed pixel lies between its neighbours, never in front of all of them."""
+    """Flying points on the range image: a pixel clearly *in front of* every return within
+    ``flying_radius`` grid steps (the (2 r + 1)^2 window), and enclosed by returns: each of the 8
+    grid directions shows a return within ``flying_radius`` steps (at least
+    ``flying_min_directions`` of them); or a lone return with no other return in the window.
+
+    Why the window and the enclosure: a thin real structure (pole, cable) has returns along itself
+    at its own range, so it is never a spike; a mixed pixel lies between its neighbours, but where
+    the pixels next to it are mixed too (pushed towards the background) it is in front of all 8 of
+    them, not of the foreground surface one step further, which the 5 x 5 window sees.  A pixel at
+    the edge of a region without returns (the object nearer than the minimum range that a scanner
+    in a doorway has beside it, a mixed pixel between that object and the background) is in front
+    of every return it has, but not provably in front of what lies in the empty direction, so it is
+    not judged; an isolated missing return (a dropout) still leaves the direction enclosed two
+    steps out."""
     P, width = _padded(R)
+    rad = max(1, min(int(cfg.flying_radius), _PAD))
+    flag = np.zeros(P.size, dtype=bool)
     with np.errstate(invalid="ignore"):
         # candidates: pixel k not close to k + 1 (shorter, or k + 1 without a return)
         c = np.flatnonzero(np.isfinite(P[:-1]) & ~(P[1:] - P[:-1] <= cfg.flying_gap_m))
-    flag = np.zeros(P.size, dtype=bool)
-    if c.size:
-        r0 = P[c]
-        gap = np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * r0)
-        behind = np.ones(c.size, dtype=bool)
-        count = np.zeros(c.size, dtype=np.int32)
-        with np.errstate(invalid="ignore"):
-            for off in (-width - 1, -width, -width + 1, -1, 1, width - 1, width, width + 1):
-                nb = P[c + off]
-                fin = np.isfinite(nb)
-                count += fin
-                behind &= ~fin | (nb > r0 + gap)
-        # judged against >= flying_min_neighbours returns, or a lone return with no neighbour at all
-        # (a spurious range in the sky)
-        flag[c[np.isfinite(r0) & behind & ((count >= cfg.flying_min_neighbours) | (count == 0))]] = True
+    flag[c[_spike_test(P, width, c, rad, cfg)]] = True
+    if flag.any():
+        # a flying point does not hide another: the pixels in the window of a flagged pixel once
+        # more, with the flagged pixels taken as no return
+        k = np.flatnonzero(flag)
+        near = np.unique((k[:, None] + np.array([dr * width + dc for dr in range(-rad, rad + 1)
+                                                  for dc in range(-rad, rad + 1)])[None, :]).reshape(-1))
+        c2 = near[np.isfinite(P[near]) & ~flag[near]]
+        if c2.size:
+            flag[c2[_spike_test(P, width, c2, rad, cfg, ignore=flag.copy())]] = True
     return _unpad(flag, R.shape, width)
+
+
+def _spike_test(P, width, c, rad, cfg, ignore=None):
+    """The test of :func:`_spike_image` for the flat candidate pixels ``c`` of the padded image P
+    (``ignore``: pixels taken as no return).  Cheapest test first, each on the survivors."""
+    out = np.zeros(c.size, dtype=bool)
+    idx = np.arange(c.size)
+
+    def value(k):
+        v = P[k]
+        return v if ignore is None else np.where(ignore[k], np.nan, v)
+
+    with np.errstate(invalid="ignore"):
+        r0 = P[c]
+        thr = r0 + np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * r0)
+        # behind (or no return) at the 8 neighbours, then the rest of the window
+        ring1 = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
+        outer = [(dr, dc) for dr in range(-rad, rad + 1) for dc in range(-rad, rad + 1)
+                 if max(abs(dr), abs(dc)) > 1]
+        for offs in (ring1, outer):
+            behind = np.ones(c.size, dtype=bool)
+            for dr, dc in offs:
+                behind &= ~(value(c + dr * width + dc) <= thr)      # NaN (no return) -> behind
+            sel = np.flatnonzero(behind)
+            c, thr, idx = c[sel], thr[sel], idx[sel]
+            if c.size == 0:
+                return out
+        # enclosure: directions with a return within rad steps; a lone return has none in the window
+        dirs = np.zeros(c.size, dtype=np.int32)
+        for dr, dc in ring1:
+            seen = np.zeros(c.size, dtype=bool)
+            for s in range(1, rad + 1):
+                seen |= np.isfinite(value(c + s * (dr * width + dc)))
+            dirs += seen
+        lone = dirs == 0
+        for dr, dc in outer:
+            if lone.any() and abs(dr) != abs(dc) and 0 not in (dr, dc):   # cells off the 8 rays
+                lone &= ~np.isfinite(value(c + dr * width + dc))
+        out[idx[(dirs >= cfg.flying_min_directions) | lone]] = True
+    return out
 
 
 # ------------------------------------------------------------------------------------------ filters
@@ -523,6 +571,12 @@ def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, register
                         cc = cell[i0:i1]
                         w = cc >= 0
                         m[i0:i1][w] = flag[cc[w]]
+                    # a flagged cell that several points share (an unorganised scan re-gridded: the
+                    # same range in the same direction, twice) is confirmed by them, not flying
+                    hit = np.flatnonzero(m)
+                    if hit.size:
+                        _, inv, cnt = np.unique(cell[hit], return_inverse=True, return_counts=True)
+                        m[hit[cnt[inv] > 1]] = False
                 if cfg.flying_sor and 1 < n_af <= cfg.flying_max_points:
                     idx = np.flatnonzero(af)
                     p = np.asarray(pts[idx], dtype=np.float64)
