@@ -248,3 +248,107 @@ def test_narrow_grazing_face_is_not_a_mixed_pixel():
     masks, _ = filter_masks(s, _MIXED_ONLY)
     m = masks["mixed_pixels"]
     assert m[s.attributes["label"] == fq.MIXED].all() and m.sum() == 1, int(m.sum())
+
+
+# ------------------------------------------------------- flying points, on known geometry
+
+_FLYING_ONLY = FilterConfig(mixed_pixels=False, moving_objects=False)
+#: the rule before (8 neighbours, judged against >= 3 returns): the witness that a case is hard
+_FLYING_3X3 = FilterConfig(mixed_pixels=False, moving_objects=False, flying_radius=1, flying_min_directions=3)
+
+
+def _fly(R, rng, keep_clear, lo=0.4, hi=0.85):
+    """Flying points on a sparse lattice (7 steps apart, half of its nodes), none within 3 steps
+    of ``keep_clear`` or of the image border, at lo..hi of their range; returns the label image."""
+    from scipy.ndimage import binary_dilation
+    label = np.zeros(R.shape, np.uint8)
+    ii, jj = np.meshgrid(np.arange(R.shape[0]), np.arange(R.shape[1]), indexing="ij")
+    m = (ii % 7 == 3) & (jj % 7 == 3) & (rng.random(R.shape) < 0.5) & np.isfinite(R)
+    m &= ~binary_dilation(keep_clear, iterations=3)
+    m &= (ii >= 3) & (jj >= 3) & (ii < R.shape[0] - 3) & (jj < R.shape[1] - 3)
+    R[m] *= rng.uniform(lo, hi, int(m.sum()))
+    label[m] = fq.FLYING
+    return label
+
+
+def test_mixed_pixel_beside_a_gated_object_is_not_a_flying_point():
+    """A scanner in a doorway: the jamb face 0.4 m ahead is nearer than the minimum range (0.5 m),
+    so it gives no return; the wall pixels on its edges blend it with the wall 1.5 m away (mixed
+    pixels, kept where their range is >= 0.5 m).  Each is in front of every return it has (the
+    foreground is missing), but not enclosed by returns: not a flying point.  Flying points on the
+    wall are all found."""
+    rng = np.random.default_rng(11)
+    D = _rays(np.arange(-20, 20, 0.2), np.arange(-20, 20, 0.2))
+    wall = _plane_range(D, [1, 0, 0], 1.5)
+    jamb = _plane_range(D, [1, 0, 0], 0.4)                 # 5 - 12 deg to the left
+    az = np.degrees(np.arctan2(D[..., 1], D[..., 0]))
+    gated = (az >= 5.0) & (az <= 12.0)
+    R = np.where(gated, np.inf, wall)
+    label = _fly(R, rng, keep_clear=gated)
+    # the wall pixels beside the jamb: half of them a blend of jamb and wall
+    edge = ~gated & (np.roll(gated, 1, axis=1) | np.roll(gated, -1, axis=1))
+    mixed = edge & (rng.random(R.shape) < 0.5)
+    w = rng.uniform(0.1, 0.9, R.shape)
+    R = np.where(mixed, jamb + w * (wall - jamb), R)
+    mixed &= R >= 0.5
+    R[R < 0.5] = np.inf                                    # below the minimum range: no return
+    label[mixed] = fq.MIXED
+    s = _grid_scan(D, R, rng, label)
+    lab = s.attributes["label"]
+    assert (lab == fq.MIXED).sum() > 100 and (lab == fq.FLYING).sum() > 200
+    old, _ = filter_masks(s, _FLYING_3X3)
+    assert old["flying_points"][lab == fq.MIXED].sum() > 50      # the case the 3 x 3 rule got wrong
+    masks, _ = filter_masks(s, _FLYING_ONLY)
+    p, r = _pr(masks["flying_points"], lab, [fq.FLYING])
+    assert p == 1.0 and r == 1.0, (p, r)
+
+
+def test_mixed_pixels_pushed_back_beside_an_edge_are_not_flying_points():
+    """A step edge (a panel at 4 m before a wall at 9 m) with both edge pixels blended, crossed:
+    the panel's last row pushed towards the wall, the wall's first row pulled towards the panel.
+    A pulled pixel can be in front of all 8 neighbours (pushed row above, wall below), but not of
+    the panel one row further: no flying point.  Flying points elsewhere are found."""
+    rng = np.random.default_rng(12)
+    D = _rays(np.arange(-20, 20, 0.2), np.arange(-20, 20, 0.2))
+    panel = _plane_range(D, [1, 0, 0], 4.0)
+    wall = _plane_range(D, [1, 0, 0], 9.0)
+    front = D[..., 2] > 0.0                                # the panel above the scanner's horizon
+    R = np.where(front, panel, wall)
+    i_panel = int(np.argmax(front[:, 0]))                  # its first row; the wall's last: i_panel - 1
+    rows = np.arange(R.shape[0])[:, None]
+    label = _fly(R, rng, keep_clear=np.broadcast_to(np.abs(rows - i_panel) < 2, R.shape))
+    cols = np.arange(R.shape[1])
+    for i, lo, hi in ((i_panel, 0.6, 0.9), (i_panel - 1, 0.05, 0.3)):   # panel row pushed, wall row pulled
+        m = cols[rng.random(cols.size) < 0.7]
+        w = rng.uniform(lo, hi, m.size)
+        R[i, m] = panel[i, m] + w * (wall[i, m] - panel[i, m])
+        label[i, m] = fq.MIXED
+    s = _grid_scan(D, R, rng, label)
+    lab = s.attributes["label"]
+    old, _ = filter_masks(s, _FLYING_3X3)
+    assert old["flying_points"][lab == fq.MIXED].sum() > 5       # the case the 3 x 3 rule got wrong
+    masks, _ = filter_masks(s, _FLYING_ONLY)
+    p, r = _pr(masks["flying_points"], lab, [fq.FLYING])
+    assert (lab == fq.FLYING).sum() > 200 and p == 1.0 and r == 1.0, (p, r)
+
+
+def test_flying_points_beside_each_other_or_a_dropout_are_found():
+    """Two flying points side by side (the nearer hides the other from a one-pass test), and a
+    flying point beside a missing return (a dropout): all found; the wall keeps every point."""
+    rng = np.random.default_rng(13)
+    D = _rays(np.arange(-20, 20, 0.2), np.arange(-20, 20, 0.2))
+    R = _plane_range(D, [1, 0, 0], 6.0)
+    label = np.zeros(R.shape, np.uint8)
+    for k, (i, j) in enumerate([(20 + 12 * a, 20 + 15 * b) for a in range(15) for b in range(12)]):
+        di, dj = [(0, 1), (1, 0), (1, 1), (1, -1)][k % 4]
+        if k % 3 == 2:
+            R[i + di, j + dj] = np.inf                      # a dropout beside it
+        else:
+            R[i + di, j + dj] *= rng.uniform(0.6, 0.9)     # a second flying point beside it
+            label[i + di, j + dj] = fq.FLYING
+        R[i, j] *= rng.uniform(0.3, 0.5)
+        label[i, j] = fq.FLYING
+    s = _grid_scan(D, R, rng, label)
+    masks, _ = filter_masks(s, _FLYING_ONLY)
+    p, r = _pr(masks["flying_points"], s.attributes["label"], [fq.FLYING])
+    assert p == 1.0 and r == 1.0, (p, r)

@@ -349,7 +349,10 @@ def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     in a doorway has beside it, a mixed pixel between that object and the background) is in front
     of every return it has, but not provably in front of what lies in the empty direction, so it is
     not judged; an isolated missing return (a dropout) still leaves the direction enclosed two
-    steps out."""
+    steps out.  (Where the near object's own edge pixels return too, blended and behind, they
+    enclose the pixel beside them: that one can still be taken for a flying point.)  A second pass
+    over the windows of the flagged pixels, with those taken as no return, finds a flying point
+    that another one next to it hid."""
     P, width = _padded(R)
     rad = max(1, min(int(cfg.flying_radius), _PAD))
     flag = np.zeros(P.size, dtype=bool)
@@ -394,7 +397,8 @@ def _spike_test(P, width, c, rad, cfg, ignore=None):
             c, thr, idx = c[sel], thr[sel], idx[sel]
             if c.size == 0:
                 return out
-        # enclosure: directions with a return within rad steps; a lone return has none in the window
+        # enclosure: directions with a return within rad steps (a dropout next to the pixel does
+        # not matter); a lone return has no other return in the window
         dirs = np.zeros(c.size, dtype=np.int32)
         for dr, dc in ring1:
             seen = np.zeros(c.size, dtype=bool)
@@ -403,7 +407,9 @@ def _spike_test(P, width, c, rad, cfg, ignore=None):
             dirs += seen
         lone = dirs == 0
         for dr, dc in outer:
-            if lone.any() and abs(dr) != abs(dc) and 0 not in (dr, dc):   # cells off the 8 rays
+            if not lone.any():
+                break
+            if abs(dr) != abs(dc) and 0 not in (dr, dc):             # the cells off the 8 rays
                 lone &= ~np.isfinite(value(c + dr * width + dc))
         out[idx[(dirs >= cfg.flying_min_directions) | lone]] = True
     return out
