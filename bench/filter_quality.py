@@ -2,6 +2,7 @@
 and moving objects.
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/filter_quality.py [--source sim|synthetic]
+        [--scene two_rooms --seed 0] [--suite [--neighbours 4]]
 
 Labels (per point, ``attributes['label']`` uint8): 0 surface, 1 mixed pixel, 2 flying point,
 3 moving object.  Filter -> class: ``deviation`` + ``mixed_pixels`` -> 1, ``flying_points`` -> 2,
@@ -9,6 +10,11 @@ Labels (per point, ``attributes['label']`` uint8): 0 surface, 1 mixed pixel, 2 f
 recall = points of its class it removed / points of its class that reached it... no: of all points
 of its class in the scan (an earlier filter taking them counts as a miss for this one, reported
 separately in the "removed by any filter" column).
+
+``--suite`` runs the fixed list ``SUITE`` of simulated (scene, seed) campaigns, one table each, then
+a summary row per chain and filter: the minimum precision and recall over the runs where the filter
+is judged (as in the single-run verdict), over all of them and over those held out from the choice
+of that filter's parameters (``CHOSEN_ON``), with a verdict for each.
 
 ``--source sim`` uses the team's simulator (``tls_registration.sim.campaign.simulate_campaign``);
 ``--source synthetic`` (and the fallback when the simulator is not importable) uses the box-room
@@ -155,13 +161,13 @@ CLASS_NAMES = {"deviation": "mixed pixel + flying point", "mixed_pixels": "mixed
                "flying_points": "flying point", "moving_objects": "moving object"}
 
 
-def evaluate(scans, truth, config=None, strip=()):
+def evaluate(scans, truth, config=None, strip=(), neighbours=None):
     """Accumulated counts over all scans.
 
     Returns {filter: [tp, removed, class points reaching the filter]} and
     {label: [removed by any filter, total]}.  ``strip``: attributes to drop first (a scanner
     without them).  Every other registered scan is a neighbour for the moving-object filter, with
-    the true relative pose."""
+    the true relative pose (``neighbours``: only that many, the nearest by true position)."""
     cfg = config or FilterConfig()
     acc = {name: [0, 0, 0] for name in FILTER_NAMES}
     any_removed = {c: [0, 0] for c in (MIXED, FLYING, MOVING)}
@@ -171,7 +177,11 @@ def evaluate(scans, truth, config=None, strip=()):
                      attributes={k: v for k, v in s.attributes.items() if k not in strip},
                      grid_shape=s.grid_shape)
         label = np.asarray(s.attributes["label"])
-        nbs = [(tf.inv(truth[i]) @ truth[j], scans[j].points) for j in range(len(scans)) if j != i]
+        others = [j for j in range(len(scans)) if j != i]
+        if neighbours is not None:
+            others = sorted(others, key=lambda j: float(np.linalg.norm(truth[j][:3, 3] - truth[i][:3, 3])))
+            others = sorted(others[:neighbours])
+        nbs = [(tf.inv(truth[i]) @ truth[j], scans[j].points) for j in others]
         masks, _ = filter_masks(s, cfg, nbs)
         alive = np.ones(len(label), dtype=bool)
         for name in FILTER_NAMES:
@@ -233,13 +243,101 @@ def load_sim(seed, scene="two_rooms", points_per_scan=300_000):
     return list(camp.scans), [np.asarray(T) for T in camp.truth]
 
 
+#: the held-out suite: (scene, seed) of simulated campaigns
+SUITE = [("two_rooms", 0), ("two_rooms", 1), ("small_interior", 0), ("small_interior", 1),
+         ("courtyard", 0), ("courtyard", 1), ("interior_50", 0)]
+#: the runs each filter's parameters were chosen on (the others of SUITE are held out for it);
+#: None: not recorded, every run counts as held out
+CHOSEN_ON = {"deviation": None, "moving_objects": None,
+             "mixed_pixels": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 0)},
+             "flying_points": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 1)}}
+
+
+def _judged(name, acc):
+    """(precision, recall) when the filter is judged in this chain (as :func:`verdict`), else None."""
+    tp, rem, reach = acc[name]
+    if (rem == 0 and name == "deviation") or reach < 10:
+        return None
+    return (tp / rem if rem else 0.0), tp / reach
+
+
+def summary(results) -> tuple[bool, str]:
+    """results: [((scene, seed), rows)] -> (target met on every run, markdown summary)."""
+    out = ["| chain | filter | class | runs judged | min precision | min recall | worst run | "
+           "held out: min precision | held out: min recall | verdict (all runs) |",
+           "|---|---|---|---:|---:|---:|---|---:|---:|---|"]
+    ok_all = True
+    chains = [c for c, _, _ in results[0][1]]
+    for k, chain in enumerate(chains):
+        for name in CLASSES:
+            got, held, idle = [], [], 0
+            for run, rows in results:
+                acc = rows[k][1]
+                pr = _judged(name, acc)
+                if pr is None:
+                    idle += acc[name][1] - acc[name][0]
+                    continue
+                got.append((min(pr), pr, run))
+                if CHOSEN_ON.get(name) is None or run not in CHOSEN_ON[name]:
+                    held.append(pr)
+            if not got:
+                why = ("no deviation field" if name == "deviation" and not any(rows[k][1][name][1] for _, rows in results)
+                       else "class removed upstream")
+                out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | 0 | - | - | - | - | - | "
+                           f"not judged ({why}{'; ' + str(idle) + ' other points removed' if idle else ''}) |")
+                continue
+            worst = min(got)[2]
+            p = min(g[1][0] for g in got)
+            r = min(g[1][1] for g in got)
+            hp = f"{100 * min(h[0] for h in held):.1f}%" if held else "-"
+            hr = f"{100 * min(h[1] for h in held):.1f}%" if held else "-"
+            ok = p >= 0.9 and r >= 0.9
+            ok_all &= ok
+            note = f"; not judged in {len(results) - len(got)} runs" if len(got) < len(results) else ""
+            out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | {len(got)} | {100 * p:.1f}% | {100 * r:.1f}% | "
+                       f"{worst[0]} {worst[1]} | {hp} | {hr} | {'met' if ok else 'NOT met'}{note} |")
+    return ok_all, "\n".join(out)
+
+
+def run_suite(args) -> int:
+    results, t_all = [], time.perf_counter()
+    print(f"suite: {len(SUITE)} simulated campaigns, {args.points} grid rays per scan, default FilterConfig; "
+          f"moving-object neighbours: the {args.neighbours} nearest scans\n")
+    for scene, seed in SUITE:
+        t0 = time.perf_counter()
+        scans, truth = load_sim(seed, scene, args.points)
+        rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours)),
+                ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance"),
+                                            neighbours=args.neighbours))]
+        held = [n for n in ("mixed_pixels", "flying_points") if (scene, seed) not in CHOSEN_ON[n]]
+        print(f"### {scene} seed {seed}: {len(scans)} scans, {sum(len(s) for s in scans)} points, "
+              f"{time.perf_counter() - t0:.0f} s; held out for: {', '.join(held) or 'none'}\n")
+        print(table(rows))
+        ok, bad = verdict(rows)
+        print(f"\ntarget precision and recall >= 90%: {'met' if ok else 'NOT met: ' + '; '.join(bad)}\n", flush=True)
+        results.append(((scene, seed), rows))
+    ok, text = summary(results)
+    print(f"### summary over {len(SUITE)} runs ({time.perf_counter() - t_all:.0f} s)\n")
+    print("parameters chosen on: " + "; ".join(
+        f"{n}: {', '.join(f'{a} {b}' for a, b in sorted(v)) if v else 'not recorded'}" for n, v in CHOSEN_ON.items()) + "\n")
+    print(text)
+    print(f"\ntarget precision and recall >= 90% on every run: {'met' if ok else 'NOT met'}")
+    return 0 if ok else 1
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--source", choices=("auto", "sim", "synthetic"), default="auto")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--scene", default="two_rooms")
     ap.add_argument("--points", type=int, default=300_000, help="grid rays per simulated scan")
+    ap.add_argument("--suite", action="store_true", help="run the fixed list SUITE of (scene, seed) and a summary")
+    ap.add_argument("--neighbours", type=int, default=None,
+                    help="moving-object neighbours: the N nearest scans (default: all; --suite: 4)")
     args = ap.parse_args(argv)
+    if args.suite:
+        args.neighbours = args.neighbours or 4
+        return run_suite(args)
     source = args.source
     scans = truth = None
     if source in ("auto", "sim"):
@@ -254,8 +352,9 @@ def main(argv=None):
         scans, truth = synthetic_campaign(args.seed)
         source = "synthetic"
     t0 = time.perf_counter()
-    rows = [("default", *evaluate(scans, truth, FilterConfig())),
-            ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance")))]
+    rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours)),
+            ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance"),
+                                        neighbours=args.neighbours))]
     dt = time.perf_counter() - t0
     npts = sum(len(s) for s in scans)
     print(f"source: {source}, {len(scans)} scans, {npts} points, both chains {dt:.1f} s, "

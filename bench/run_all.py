@@ -26,6 +26,8 @@ BENCHES = [
      ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"]),
     ("filters", "Ingest filter precision / recall on simulated scans (issue 7)",
      ["bench/filter_quality.py", "--source", "sim"]),
+    ("filters_suite", "Ingest filter precision / recall on 7 simulated campaigns, held out from the choice of "
+     "parameters (issue 7)", ["bench/filter_quality.py", "--suite"]),
     ("ingest", "Ingest of a 20 M-point scan, file and topic (issue 7)", ["bench/bench_ingest.py"]),
     ("global", "Global fallback: overlapping pairs found with no prior (issue 5)", ["bench/bench_global.py"]),
     ("adjustment_nees", "Honest uncertainty on simulated campaigns: NEES of registrations and adjusted poses (issue 6)",
