@@ -572,3 +572,41 @@ def test_cluster_mode_leaves_stress_at_borders():
     assert not res.warnings
     for k in P:
         assert pose_err(P[k], res.poses[k])[0] < 0.02
+
+
+# ------------------------------------------------------------------------- rotations stay on SO(3)
+def _ortho_err(T):
+    R = np.asarray(T)[:3, :3]
+    return float(np.abs(R.T @ R - np.eye(3)).max())
+
+
+def test_chained_registrations_keep_the_poses_on_so3():
+    """The pipeline's chain: each new scan's registration is seeded by inv(T_a) T_prior (inv uses R^T) and
+    its pose is T_a T_ab, so a reference pose off SO(3) passes twice its error on to the next scan. Before
+    the adjustment projected measurements and poses back, this grew x2 per scan (1e-13 at the 5th scan
+    of interior_50, 15 % at the 45th, which then failed to register)."""
+    from tls_registration.core.transforms import orthonormalize, rotation_angle_deg
+    rng = np.random.default_rng(4)
+    ba = BlockAdjustment()
+    ba.add_scan(0, np.eye(4))
+    ba.set_datum("first", scan=0)
+    poses = {0: np.eye(4)}
+    for b in range(1, 60):
+        a = b - 1
+        T_prior = boxplus(poses[a], np.r_[rng.normal(0, 2, 3), rng.normal(0, 0.5, 3)])
+        T_ab = inv(poses[a]) @ T_prior                  # what the ICP is seeded with and returns at best
+        T_ab[:3, :3] *= 1.0 + 1e-9                      # plus rounding of its own
+        ba.add_registration(a, b, T_ab, C_REG)
+        ba.add_scan(b, poses[a] @ T_ab)
+        res = ba.solve(snooping=False)
+        poses = res.poses
+    assert max(_ortho_err(T) for T in poses.values()) < 1e-12
+    assert max(_ortho_err(o.T) for o in ba.obs.values()) < 1e-12
+    # the helper itself, and the angle of a matrix that drifted off SO(3) is not read as 0
+    T = from_xyz_rpy([1, 2, 3], [0.1, -0.2, 0.3])
+    S = T.copy()
+    S[:3, :3] *= 1.01
+    assert np.allclose(orthonormalize(S), T, atol=1e-12)
+    assert np.allclose(orthonormalize(np.stack([S, S])), np.stack([T, T]), atol=1e-12)
+    assert rotation_angle_deg(S[:3, :3] @ T[:3, :3].T) > 0.5
+    assert rotation_angle_deg(exp_so3(np.radians([0, 0, 1e-4]))) == pytest.approx(1e-4, rel=1e-6)

@@ -45,7 +45,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from tls_registration.core.transforms import delta, inv, skew
+from tls_registration.core.transforms import delta, inv, orthonormalize, skew
 
 __all__ = [
     "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
@@ -579,7 +579,7 @@ class BlockAdjustment:
     def add_scan(self, k, T_initial: np.ndarray | None = None):
         self._add_scan(k)
         if T_initial is not None:
-            self.poses[k] = np.asarray(T_initial, float).copy()
+            self.poses[k] = orthonormalize(T_initial)
 
     def _new_id(self, prefix: str) -> str:
         self._counter += 1
@@ -597,8 +597,10 @@ class BlockAdjustment:
         self._add_scan(i)
         self._add_scan(j)
         oid = id if id is not None else self._new_id("reg")
-        return self._put(Registration(oid, i, j, np.asarray(T_ij, float).copy(),
-                                      _as_cov(cov, 6), name or oid))
+        T_ij = np.asarray(T_ij, float)
+        # a measurement off SO(3) (inherited from its reference pose) would carry over to the poses
+        T_ij = orthonormalize(T_ij) if np.all(np.isfinite(T_ij)) else T_ij.copy()
+        return self._put(Registration(oid, i, j, T_ij, _as_cov(cov, 6), name or oid))
 
     def add_inclination(self, scan, roll: float | None = None, pitch: float | None = None,
                         sigma_deg: float | None = 0.01, cov: np.ndarray | None = None,
@@ -662,7 +664,7 @@ class BlockAdjustment:
         self._add_scan(scan)
         self.frozen.add(scan)
         if T is not None:
-            self.poses[scan] = np.asarray(T, float).copy()
+            self.poses[scan] = orthonormalize(T)
 
     def unfreeze(self, scan):
         self.frozen.discard(scan)
@@ -701,7 +703,7 @@ class BlockAdjustment:
     def _initialise(self, active: list, initial_poses: dict | None):
         if initial_poses:
             for k, T in initial_poses.items():
-                self.poses[k] = np.asarray(T, float).copy()
+                self.poses[k] = orthonormalize(T)
         if all(k in self.poses for k in self.scans):
             return                      # every scan has a pose: nothing to chain
         regs = [o for o in active if o.kind == "registration"]
@@ -1188,6 +1190,7 @@ class BlockAdjustment:
             Tn[:, 3, 3] = 1.0
             Tn[:, :3, :3] = Rotation.from_rotvec(D[:, 3:]).as_matrix() @ T[:, :3, :3]
             Tn[:, :3, 3] = T[:, :3, 3] + D[:, :3]
+            Tn = orthonormalize(Tn)     # rounding of the warm-started updates must not accumulate
             for k, Tk in zip(ks, Tn):
                 self.poses[k] = Tk
         for c, b in blocks_tgt.items():

@@ -63,7 +63,7 @@ from scipy.stats import chi2
 
 from tls_registration.core import geodesy
 from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference
-from tls_registration.core.transforms import delta, exp_so3, make_T, rpy_of, skew
+from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rpy_of, skew
 
 __all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES"]
 
@@ -424,6 +424,7 @@ class Prealigner:
         if T is None:
             self._pending_notes.append(f"registered pose of scan {index} rejected: not finite")
             return
+        T = orthonormalize(T)   # rounding off SO(3) would pass on to every later prior
         rec = self._record(index)
         rec.registered = (T, C)
         if rec.state is not None:

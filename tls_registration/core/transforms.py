@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 __all__ = [
     "make_T", "inv", "compose", "rot_of", "trans_of", "exp_so3", "log_so3", "skew",
     "apply", "rpy_of", "from_xyz_rpy", "delta", "boxplus", "adjoint_delta", "rotation_angle_deg",
+    "orthonormalize",
 ]
 
 
@@ -117,6 +118,27 @@ def adjoint_delta(T_a_b: np.ndarray, T_b_c: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def rotation_angle_deg(R: np.ndarray) -> float:
-    """Angle of a rotation matrix in degrees (0..180)."""
-    c = (np.trace(R) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    """Angle of a rotation matrix in degrees (0..180), from ``||R - I||_F = 2 sqrt(2) sin(angle / 2)``.
+
+    Unlike ``arccos((trace R - 1) / 2)`` this is accurate for small angles and is 0 only for R = I: a
+    matrix that drifted off SO(3) (trace above 3, e.g. R scaled by 1.01) read as exactly 0 deg with the
+    arccos, hiding the error."""
+    f = float(np.linalg.norm(np.asarray(R, float) - np.eye(3)))
+    return float(np.degrees(2.0 * np.arcsin(min(1.0, f / (2.0 * np.sqrt(2.0))))))
+
+
+def orthonormalize(T: np.ndarray) -> np.ndarray:
+    """The pose (4x4, or a rotation 3x3, or a stack of either) with its rotation replaced by the nearest
+    rotation matrix (SVD, determinant +1); the translation is kept.
+
+    Products like ``T_a @ inv(T_a) @ T`` with ``inv`` using ``R^T`` double a rotation's departure from
+    orthonormality; chained scan after scan (a registration inherits its reference's, the new pose gets
+    twice that) it grows exponentially: 1e-13 at the 5th scan of a chain, 1 % at the 40th.  Poses and
+    measurements are projected back where they enter the network (core/adjustment.py)."""
+    A = np.array(T, dtype=float, copy=True)
+    R = A[..., :3, :3]
+    U, _, Vt = np.linalg.svd(R)
+    d = np.sign(np.linalg.det(U @ Vt))
+    U[..., :, 2] *= d[..., None]
+    A[..., :3, :3] = U @ Vt
+    return A
