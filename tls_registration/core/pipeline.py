@@ -22,6 +22,7 @@ from .chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
 from .config import ConfigError, load_params, site_reference_of, voxel_size_of
 from .control_points import ControlPointCheck
 from .ingest import ScanIngest
+from .merged_map import MergedMap
 from .network import Network, NetworkState
 from .registration import RegistrationStage, pair_record
 from .scan import Scan, scan_id, status_record
@@ -179,6 +180,9 @@ class Session:
         self.params = params or {}
         self.voxel_size = voxel_size_of(self.params)
         self.map_voxel = float(self.params.get("map_voxel_size", 2 * self.voxel_size))
+        # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
+        # fraction of the map voxel (core/merged_map.py)
+        self.map = MergedMap(self.map_voxel, float(self.params.get("map_move_fraction", 0.1)))
         self.ingest = ScanIngest(self.params)
         self.site = site_reference_of(self.params)
         try:
@@ -334,7 +338,8 @@ class Session:
         st = self.state
         outs = [Output("/tls/scan_poses", M.ODOMETRY, m) for m in O.scan_pose_messages(st)]
         outs.append(Output("/tls/poses", M.POSE_ARRAY, O.pose_array(st, stamp_ns)))
-        outs.append(Output("/tls/map", M.POINTCLOUD2, O.merged_map(st, self.centroids, self.map_voxel, stamp_ns)))
+        self.map.update(st, self.centroids)
+        outs.append(Output("/tls/map", M.POINTCLOUD2, O.map_cloud(self.map.centroids, self.map.counts, stamp_ns)))
         outs.append(Output("/tls/network/markers", M.MARKER_ARRAY,
                            O.markers(st, stamp_ns, self.network.limit_mm)))
         outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, O.status_array(st, stamp_ns)))

@@ -11,8 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.scan import status_record
-from ..core.transforms import apply
-from ..core.voxels import reduce
 from . import messages as M
 
 # colours (r, g, b, a)
@@ -45,20 +43,21 @@ def pose_array(state, stamp_ns: int):
 
 
 def merged_map(state, voxels: dict, voxel_size: float, stamp_ns: int, max_points: int = 2_000_000):
-    """Merged reduced map in ``project``: every registered scan's voxel centroids, re-reduced."""
-    parts = [apply(s.T, voxels[s.index]) for s in state.scans
-             if s.T is not None and s.status in ("registered", "flagged") and s.index in voxels]
-    if parts:
-        pts = np.concatenate(parts)
-        vc = reduce(pts, voxel_size)
-        c = vc.centroids
-        if len(c) > max_points:
-            c = c[np.linspace(0, len(c) - 1, max_points).astype(int)]
-        attrs = {"count": vc.counts.astype(np.uint32)[: len(c)]}
-    else:
-        c = np.zeros((0, 3))
-        attrs = {"count": np.zeros(0, np.uint32)}
-    return M.pointcloud(stamp_ns, "project", c, attrs)
+    """Merged reduced map in ``project`` built from scratch: every registered scan's voxel centroids,
+    re-reduced (the offline command and the block_adjuster keep it incrementally: core/merged_map.py)."""
+    from ..core.merged_map import MergedMap
+    m = MergedMap.rebuilt(state, voxels, voxel_size)
+    return map_cloud(m.centroids, m.counts, stamp_ns, max_points)
+
+
+def map_cloud(centroids: np.ndarray, counts: np.ndarray, stamp_ns: int, max_points: int = 2_000_000):
+    """The /tls/map message: map voxel centroids with their point counts; above ``max_points`` an evenly
+    spaced subset (counts of the same voxels)."""
+    c, n = np.asarray(centroids, float).reshape(-1, 3), np.asarray(counts)
+    if len(c) > max_points:
+        j = np.linspace(0, len(c) - 1, max_points).astype(int)
+        c, n = c[j], n[j]
+    return M.pointcloud(stamp_ns, "project", c, {"count": n.astype(np.uint32)})
 
 
 def markers(state, stamp_ns: int, accuracy_limit_mm: float = 10.0):

@@ -1,0 +1,124 @@
+"""The merged map of the registered scans (``/tls/map``), kept up to date incrementally.
+
+The map is the registered scans' reduced points (voxel centroids, scan frame) placed at their adjusted
+poses and re-reduced at the map voxel size: per map voxel the centroid and the number of points in it.
+Rebuilding it after every scan transforms and re-reduces every scan so far (O(scans)); here each scan's
+contribution (voxel keys, coordinate sums and counts in the project frame) is kept, and after an
+adjustment only what changed is redone:
+
+* a newly registered scan is added at its adjusted pose, in the same update (the map never lags behind
+  the registered scans);
+* a scan no longer registered (failed, its registrations removed) is taken out;
+* a scan whose adjusted pose moved, since its points were placed, by more than ``move_fraction`` of the
+  map voxel at any of its points (bound ``|dt| + angle x its largest range``) is taken out and placed again;
+  a smaller move leaves its points where they are (at most that far from where a rebuild would put them:
+  0.1 x 0.1 m = 10 mm by default, a tenth of the map's own resolution).
+
+With every contribution placed at its current pose the map equals a rebuild from scratch (same voxels,
+same counts; centroids to rounding): :meth:`MergedMap.rebuilt` gives that rebuild, for tests.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .transforms import apply
+from .voxels import pack_keys, voxel_indices
+
+__all__ = ["MergedMap"]
+
+
+def _contribution(T: np.ndarray, centroids: np.ndarray, voxel_size: float):
+    """Keys (sorted, unique), coordinate sums (project frame) and counts of one scan's points."""
+    q = apply(np.asarray(T, float), np.asarray(centroids, float))
+    keys, inv = np.unique(pack_keys(voxel_indices(q, voxel_size)), return_inverse=True)
+    inv = inv.ravel()
+    sums = np.stack([np.bincount(inv, q[:, k], len(keys)) for k in range(3)], axis=1)
+    return keys, sums, np.bincount(inv, minlength=len(keys)).astype(np.int64)
+
+
+def _moved(T_old: np.ndarray, T_new: np.ndarray, r_max: float) -> float:
+    """Upper bound on how far any point within ``r_max`` of the scanner moves from T_old to T_new."""
+    dR = np.asarray(T_new)[:3, :3] @ np.asarray(T_old)[:3, :3].T
+    ang = float(np.arccos(np.clip(0.5 * (np.trace(dR) - 1.0), -1.0, 1.0)))
+    return float(np.linalg.norm(np.asarray(T_new)[:3, 3] - np.asarray(T_old)[:3, 3])) + ang * r_max
+
+
+class MergedMap:
+    """Incremental merged map; :meth:`update` after every adjustment, then :attr:`centroids` / :attr:`counts`."""
+
+    def __init__(self, voxel_size: float, move_fraction: float = 0.1):
+        self.voxel_size = float(voxel_size)
+        self.tol_m = float(move_fraction) * self.voxel_size
+        self.keys = np.empty(0, np.int64)
+        self.sums = np.empty((0, 3))
+        self.n = np.empty(0, np.int64)
+        self._placed: dict[int, tuple] = {}     # scan -> (T placed at, r_max, keys, sums, counts)
+        self.last_update = {"added": 0, "removed": 0, "replaced": 0}
+
+    @staticmethod
+    def registered(state, centroids: dict) -> dict[int, np.ndarray]:
+        """The scans the map shows: registered or flagged, with a pose and reduced points."""
+        return {s.index: s.T for s in state.scans
+                if s.T is not None and s.status in ("registered", "flagged") and s.index in centroids}
+
+    def update(self, state, centroids: dict) -> None:
+        want = self.registered(state, centroids)
+        gone = [i for i in self._placed if i not in want]
+        moved = [i for i, T in want.items() if i in self._placed
+                 and _moved(self._placed[i][0], T, self._placed[i][1]) > self.tol_m]
+        new = [i for i in want if i not in self._placed]
+        for i in sorted(gone + moved):
+            self._take_out(i)
+        for i in sorted(moved + new):
+            self._put_in(i, want[i], centroids[i])
+        self.last_update = {"added": len(new), "removed": len(gone), "replaced": len(moved)}
+
+    def _take_out(self, i: int) -> None:
+        _, _, k, s, c = self._placed.pop(i)
+        j = np.searchsorted(self.keys, k)
+        self.sums[j] -= s
+        self.n[j] -= c
+        keep = self.n > 0
+        if not keep.all():
+            self.keys, self.sums, self.n = self.keys[keep], self.sums[keep], self.n[keep]
+
+    def _put_in(self, i: int, T: np.ndarray, pts: np.ndarray) -> None:
+        pts = np.asarray(pts, float)
+        if len(pts) == 0:
+            self._placed[i] = (np.asarray(T, float).copy(), 0.0, np.empty(0, np.int64), np.empty((0, 3)),
+                               np.empty(0, np.int64))
+            return
+        k, s, c = _contribution(T, pts, self.voxel_size)
+        r_max = float(np.sqrt(np.max(np.einsum("ij,ij->i", pts, pts))))
+        self._placed[i] = (np.asarray(T, float).copy(), r_max, k, s, c)
+        allk = np.union1d(self.keys, k)
+        sums = np.zeros((len(allk), 3))
+        n = np.zeros(len(allk), np.int64)
+        j0 = np.searchsorted(allk, self.keys)
+        sums[j0], n[j0] = self.sums, self.n
+        j1 = np.searchsorted(allk, k)
+        sums[j1] += s
+        n[j1] += c
+        self.keys, self.sums, self.n = allk, sums, n
+
+    @property
+    def centroids(self) -> np.ndarray:
+        return self.sums / self.n[:, None] if len(self.n) else np.zeros((0, 3))
+
+    @property
+    def counts(self) -> np.ndarray:
+        return self.n
+
+    @property
+    def scans(self) -> list[int]:
+        return sorted(self._placed)
+
+    def placed_pose(self, i: int) -> np.ndarray:
+        return self._placed[i][0]
+
+    @classmethod
+    def rebuilt(cls, state, centroids: dict, voxel_size: float) -> "MergedMap":
+        """The map built from scratch at the current poses (what :meth:`update` approximates)."""
+        m = cls(voxel_size, move_fraction=0.0)
+        m.update(state, centroids)
+        return m
