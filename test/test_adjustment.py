@@ -610,3 +610,49 @@ def test_chained_registrations_keep_the_poses_on_so3():
     assert np.allclose(orthonormalize(np.stack([S, S])), np.stack([T, T]), atol=1e-12)
     assert rotation_angle_deg(S[:3, :3] @ T[:3, :3].T) > 0.5
     assert rotation_angle_deg(exp_so3(np.radians([0, 0, 1e-4]))) == pytest.approx(1e-4, rel=1e-6)
+
+
+def test_snooping_removes_the_registration_when_it_cannot_separate_it_from_an_inclination():
+    """A scan held by one registration and its inclinometer: a roll blunder in either shows as the same |w|
+    on both (two observations in series), so data snooping cannot say which is wrong. It removes the
+    registration (it can be registered again; the sensor observation cannot be re-derived) and names the
+    kept inclination in the evidence - before, the tie was decided by rounding and the inclination went."""
+    P = {i: from_xyz_rpy([5.0 * i, 0, 0], [0.0, 0.0, 0.0]) for i in range(4)}
+    for blunder in ("registration", "inclination"):
+        ba = BlockAdjustment()
+        ba.add_scan(0, P[0])
+        ba.set_datum("levelled", scan=0)
+        for i in range(4):
+            r, p, _ = rpy_of(P[i])
+            if blunder == "inclination" and i == 3:
+                r += math.radians(0.1)
+            # scans 0-2: precise inclinations, so the conflict is between scan 3's two observations only
+            ba.add_inclination(i, r, p, sigma_deg=0.005 if i == 3 else 0.0002, id=f"inclination scan_{i}")
+        for a, b in [(0, 1), (1, 2), (0, 2), (2, 3)]:
+            T = inv(P[a]) @ P[b]
+            if blunder == "registration" and b == 3:
+                T = boxplus(T, np.r_[0, 0, 0, math.radians(0.1), 0, 0])
+            ba.add_registration(a, b, T, C_REG, id=f"reg {a}->{b}")
+            ba.add_scan(b, P[a] @ T)
+        w = {o.id: float(np.nanmax(np.abs(o.w))) for o in ba.solve(snooping=False).observations.values()}
+        assert w["reg 2->3"] > ba.critical_w and abs(w["reg 2->3"] - w["inclination scan_3"]) < 0.01 * w["reg 2->3"]
+        res = ba.solve(snooping=True)
+        assert [e["id"] for e in res.snooping] == ["reg 2->3"]
+        ev = res.snooping[0]
+        assert ev["identifiable"]["value"] is False and ev["identifiable"]["competitors"] == ["inclination scan_3"]
+        if "instead_of" in ev:      # the inclination had the (rounding-) larger |w|
+            assert ev["instead_of"]["id"] == "inclination scan_3" and "registration is removed" in ev["instead_of"]["rule"]
+        assert "inclination scan_3" not in ba.rejected
+    # a separable inclination blunder (its |w| clearly the largest) is still removed as the inclination
+    ba = BlockAdjustment()
+    ba.add_scan(0, P[0])
+    ba.set_datum("levelled", scan=0)
+    for i in range(4):
+        r, p, _ = rpy_of(P[i])
+        ba.add_inclination(i, r + (math.radians(0.1) if i == 3 else 0.0), p, sigma_deg=0.005, id=f"inclination scan_{i}")
+    for a, b in [(0, 1), (1, 2), (0, 2), (2, 3), (1, 3)]:
+        ba.add_registration(a, b, inv(P[a]) @ P[b], C_REG, id=f"reg {a}->{b}")
+        ba.add_scan(b, P[b])
+    res = ba.solve(snooping=True)
+    assert [e["id"] for e in res.snooping] == ["inclination scan_3"]
+    assert "instead_of" not in res.snooping[0]

@@ -981,6 +981,21 @@ class BlockAdjustment:
                         worst, wmax, comp = o, abs(o.w[k]), k
             if worst is None or res.redundancy["n_minus_u"] <= 0:
                 break
+            comp_obs = [o for o in res.observations.values() if o is not worst and o.w.size
+                        and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
+            instead_of = None
+            regs = sorted((o for o in comp_obs if o.kind == "registration" and set(o.scans) & set(worst.scans)
+                           and float(np.nanmax(np.abs(o.w))) > crit),
+                          key=lambda o: (-float(np.nanmax(np.abs(o.w))), str(o.id)))
+            if worst.kind != "registration" and regs:
+                # not separable from a registration: remove the registration (it can be re-derived by
+                # registering again; an inclinometer / GNSS / control observation cannot) and keep the
+                # sensor observation; both are named in the evidence
+                instead_of = worst
+                worst = regs[0]
+                comp = int(np.nanargmax(np.abs(worst.w)))
+                wmax = abs(float(worst.w[comp]))
+                comp_obs = [instead_of] + [o for o in comp_obs if o is not worst]
             ev = {
                 "id": worst.id, "kind": worst.kind, "scans": list(worst.scans), "removal": n_rem + 1,
                 "w": {"value": float(worst.w[comp]), "component": worst.components[comp],
@@ -993,12 +1008,19 @@ class BlockAdjustment:
                 "group_test": worst.group_test,
                 "variance_factor_before": res.variance_factor["value"],
             }
-            comp_ids = [o.id for o in res.observations.values() if o is not worst and o.w.size
-                        and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
+            comp_ids = [o.id for o in comp_obs]
             ev["identifiable"] = {
                 "value": not comp_ids, "competitors": comp_ids,
                 "method": "another observation with |w| >= 0.99 max|w| (e.g. two registrations in series "
                           "at a scan with only two connections) makes the blunder not locatable"}
+            if instead_of is not None:
+                k = int(np.nanargmax(np.abs(instead_of.w)))
+                ev["instead_of"] = {
+                    "id": instead_of.id, "kind": instead_of.kind, "w": float(instead_of.w[k]),
+                    "component": instead_of.components[k],
+                    "rule": f"the {instead_of.kind} observation had the largest |w| but the registration's "
+                            "is within 1 % of it (not separable): the registration is removed (it can be "
+                            f"registered again) and the {instead_of.kind} kept"}
             self.rejected[worst.id] = ev
             log.append(ev)
             n_rem += 1

@@ -327,5 +327,10 @@ def _evidence(ev: dict) -> str:
         return "normalised residual above the critical value"
     res = ev.get("residual", {})
     unit = "m" if w.get("component") in ("x", "y", "z") else "rad"
-    return (f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
+    text = (f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
             f"(residual {res.get('value', float('nan')):.4g} {unit}; {w.get('method', '')})")
+    alt = ev.get("instead_of")
+    if alt:
+        text += (f"; not separable from {alt['id']} (|w| = {abs(alt['w']):.2f} on {alt['component']}): "
+                 f"the registration is removed, the {alt['kind']} kept - check both")
+    return text
