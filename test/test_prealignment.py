@@ -359,3 +359,32 @@ def test_manual_prior_with_a_zero_quaternion_is_refused_and_the_prior_stays():
         b = pa.prior_for_scan(i, setups[i].t_start_ns, setups[i].t_end_ns)
         assert np.array_equal(a.T_project_scan, b.T_project_scan) and np.array_equal(a.covariance, b.covariance)
         assert "manual" not in b.sources
+
+
+def test_roll_pitch_carried_without_a_still_window_is_no_inclination_observation():
+    """A setup without a still window (scan ended as the IMU moved) has roll and pitch only carried by the
+    gyros from the previous registered pose: the prior says so, and the network does not take them as an
+    inclinometer observation (they are the previous pose's tilt again; on interior_200 such priors were
+    30-75 mdeg off with 10-14 mdeg sigma)."""
+    from tls_registration.core.network import Network
+    from tls_registration.core.pipeline import prior_from_values, prior_values
+    setups = make_setups(3, np.random.default_rng(71))
+    log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(8))
+    truth = truth_project(setups)
+    pa = Prealigner(None, SITE)
+    pa.add_log(log)
+    C = np.diag([1e-6] * 3 + [1e-8] * 3)
+    p0 = pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
+    pa.set_registered_pose(0, truth[0], C)
+    p1 = pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_start_ns)   # no still window
+    assert p0.roll_pitch_measured is True and "accelerometer" in p0.sources
+    assert p1.roll_pitch_measured is False and any("still window too short" in n for n in p1.notes)
+    # the flag travels with the prior's status values (prealignment node -> block_adjuster)
+    assert prior_from_values(p1.T_project_scan, p1.covariance, prior_values(p1)).roll_pitch_measured is False
+    assert prior_from_values(p0.T_project_scan, p0.covariance, prior_values(p0)).roll_pitch_measured is True
+    assert prior_from_values(p0.T_project_scan, p0.covariance, {}).roll_pitch_measured is None
+    net = Network()
+    for i, p in enumerate((p0, p1)):
+        net.add_inclination(i, p.T_project_scan, p.covariance, measured=p.roll_pitch_measured)
+    assert [o.id for o in net.ba.obs.values() if o.kind == "inclination"] == ["inclination scan_0000"]
+    assert net.not_levelled == {1}

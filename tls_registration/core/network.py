@@ -85,6 +85,7 @@ class Network:
         self.heading_id: str | None = None  # ENU frame: heading observation of the first prior
         self.heading_note = ""
         self.last = None
+        self.not_levelled: set[int] = set()   # scans whose prior's roll and pitch were not measured
 
     # ------------------------------------------------------------ building
     def add_scan(self, index: int, stamp_ns: int, prior_T=None, prior_cov=None) -> ScanState:
@@ -103,8 +104,17 @@ class Network:
         s.status, s.reason, s.stage_failed = "failed", f"not registered: {reason}", False
         s.notes = [reason]
 
-    def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray):
-        """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined."""
+    def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray, measured: bool | None = None):
+        """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined and
+        measured at this setup. ``measured`` False (the prior's roll and pitch were only carried by the
+        gyros from the previous scan: no still window to level in): not an observation - it is the
+        previous scan's adjusted tilt again plus the carry's drift, correlated with what the network
+        already has; taken as independent it pulled a doorway scan of interior_200 50 mdeg off (4 of its
+        13 mdeg sigma) and the data snooping then removed the registrations around it, detaching the
+        rest of the chain. None: unknown (older priors), treated as measured."""
+        if measured is False:
+            self.not_levelled.add(index)
+            return
         var = 0.5 * (cov[3, 3] + cov[4, 4])
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
             return
@@ -301,6 +311,9 @@ class Network:
                 s.status = "registered"
                 s.reason = (f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
                             f"{s.sigma_orientation_mgon:.2f} mgon")
+            if s.index in self.not_levelled:
+                s.reason += ("; roll and pitch not measured at this setup (no still window): held by its "
+                             "registrations only")
         g = {}
         if res is not None:
             gt = res.global_test

@@ -80,6 +80,8 @@ def prior_values(prior) -> dict:
     frame and, if the filter used one, the setup's averaged GNSS fix (ENU of the site reference, m) with
     its 3x3 covariance (m^2, row-major)."""
     v = {"project_frame": getattr(prior, "frame", "first_scan")}
+    if getattr(prior, "roll_pitch_measured", None) is not None:
+        v["roll_pitch_measured"] = "true" if prior.roll_pitch_measured else "false"
     g, C = getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None)
     if g is not None and C is not None:
         v["gnss_enu_m"] = " ".join(f"{x:.6f}" for x in np.asarray(g, float).ravel())
@@ -92,7 +94,8 @@ def prior_from_values(T: np.ndarray, C: np.ndarray, values: dict | None):
     ``covariance``, ``frame``, ``gnss_enu``, ``gnss_cov`` (what :meth:`Session.add_outcome` reads)."""
     v = values or {}
     out = prealignment.Prior(index=-1, stamp_ns=0, T_project_scan=np.asarray(T, float),
-                             covariance=np.asarray(C, float), frame=v.get("project_frame", "first_scan"))
+                             covariance=np.asarray(C, float), frame=v.get("project_frame", "first_scan"),
+                             roll_pitch_measured={"true": True, "false": False}.get(v.get("roll_pitch_measured")))
     try:
         if "gnss_enu_m" in v and "gnss_cov_m2" in v:
             g = np.array([float(x) for x in v["gnss_enu_m"].split()])
@@ -283,7 +286,8 @@ class Session:
         sid = scan_id(outcome.index)
         gnss = (getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
         if outcome.datum:
-            self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+            self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
+                                         measured=getattr(prior, "roll_pitch_measured", None))
             self.network.set_datum(outcome.index, outcome.T_project_scan, frame=getattr(prior, "frame", "first_scan"),
                                    heading_var=float(np.asarray(prior.covariance)[5, 5]))
             self.network.add_gnss(outcome.index, *gnss)
@@ -299,7 +303,8 @@ class Session:
                                    M.odometry(stamp_ns, scan_id(p.a), sid, p.result.T, p.result.covariance)))
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
-        self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+        self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
+                                     measured=getattr(prior, "roll_pitch_measured", None))
         self.network.add_gnss(outcome.index, *gnss)
         if not outcome.accepted:
             self.network.unregistered(outcome.index, stamp_ns, outcome.reason)

@@ -166,6 +166,10 @@ class Prior:
     frame: str = "first_scan"                   # the project frame: 'first_scan' or 'enu' (SiteReference)
     gnss_enu: np.ndarray | None = None          # the setup's averaged GNSS fix used by the filter: ENU of the
     gnss_cov: np.ndarray | None = None          # SiteReference (m, antenna = scanner origin) and its 3x3 cov
+    # roll and pitch measured at this setup (accelerometer levelling in the still window, or a manual
+    # prior); False: only carried by the gyros from the previous scan's pose - not an inclinometer
+    # observation (it is that pose again, plus the carry's drift). None: unknown (treated as measured)
+    roll_pitch_measured: bool | None = None
 
     @property
     def sigma(self) -> np.ndarray:
@@ -987,4 +991,5 @@ class Prealigner:
             C[k, k] = c.undetermined_var_m2 if k < 3 else c.undetermined_var_rad2
         return Prior(index=rec.index, stamp_ns=rec.start_ns, T_project_scan=make_T(st.R, st.p), covariance=C,
                      sources=list(dict.fromkeys(sources)), notes=list(notes), determined=det,
-                     frame="enu" if st.enu else "first_scan")
+                     frame="enu" if st.enu else "first_scan",
+                     roll_pitch_measured="accelerometer" in sources or "manual" in sources)
