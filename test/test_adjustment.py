@@ -612,47 +612,66 @@ def test_chained_registrations_keep_the_poses_on_so3():
     assert rotation_angle_deg(exp_so3(np.radians([0, 0, 1e-4]))) == pytest.approx(1e-4, rel=1e-6)
 
 
-def test_snooping_removes_the_registration_when_it_cannot_separate_it_from_an_inclination():
-    """A scan held by one registration and its inclinometer: a roll blunder in either shows as the same |w|
-    on both (two observations in series), so data snooping cannot say which is wrong. It removes the
-    registration (it can be registered again; the sensor observation cannot be re-derived) and names the
-    kept inclination in the evidence - before, the tie was decided by rounding and the inclination went."""
-    P = {i: from_xyz_rpy([5.0 * i, 0, 0], [0.0, 0.0, 0.0]) for i in range(4)}
-    for blunder in ("registration", "inclination"):
-        ba = BlockAdjustment()
-        ba.add_scan(0, P[0])
-        ba.set_datum("levelled", scan=0)
-        for i in range(4):
-            r, p, _ = rpy_of(P[i])
-            if blunder == "inclination" and i == 3:
-                r += math.radians(0.1)
-            # scans 0-2: precise inclinations, so the conflict is between scan 3's two observations only
-            ba.add_inclination(i, r, p, sigma_deg=0.005 if i == 3 else 0.0002, id=f"inclination scan_{i}")
-        for a, b in [(0, 1), (1, 2), (0, 2), (2, 3)]:
-            T = inv(P[a]) @ P[b]
-            if blunder == "registration" and b == 3:
-                T = boxplus(T, np.r_[0, 0, 0, math.radians(0.1), 0, 0])
-            ba.add_registration(a, b, T, C_REG, id=f"reg {a}->{b}")
-            ba.add_scan(b, P[a] @ T)
-        w = {o.id: float(np.nanmax(np.abs(o.w))) for o in ba.solve(snooping=False).observations.values()}
-        assert w["reg 2->3"] > ba.critical_w and abs(w["reg 2->3"] - w["inclination scan_3"]) < 0.01 * w["reg 2->3"]
-        res = ba.solve(snooping=True)
-        assert [e["id"] for e in res.snooping] == ["reg 2->3"]
-        ev = res.snooping[0]
-        assert ev["identifiable"]["value"] is False and ev["identifiable"]["competitors"] == ["inclination scan_3"]
-        if "instead_of" in ev:      # the inclination had the (rounding-) larger |w|
-            assert ev["instead_of"]["id"] == "inclination scan_3" and "registration is removed" in ev["instead_of"]["rule"]
-        assert "inclination scan_3" not in ba.rejected
-    # a separable inclination blunder (its |w| clearly the largest) is still removed as the inclination
+def _conflict_net(blunder, bridge, n=4):
+    """Scans 0..n-1 on a line; scan 3's roll is held by reg 2->3 and its inclination only (in series: the
+    other scans' inclinations are precise). Not a bridge: reg 1->3 places scan 3 too but says nothing
+    about its rotation (1 deg sigma). A 0.1 deg roll blunder in reg 2->3 or in scan 3's inclination."""
+    P = {i: from_xyz_rpy([5.0 * i, 0, 0], [0.0, 0.0, 0.0]) for i in range(n)}
     ba = BlockAdjustment()
     ba.add_scan(0, P[0])
     ba.set_datum("levelled", scan=0)
     for i in range(4):
         r, p, _ = rpy_of(P[i])
-        ba.add_inclination(i, r + (math.radians(0.1) if i == 3 else 0.0), p, sigma_deg=0.005, id=f"inclination scan_{i}")
-    for a, b in [(0, 1), (1, 2), (0, 2), (2, 3), (1, 3)]:
-        ba.add_registration(a, b, inv(P[a]) @ P[b], C_REG, id=f"reg {a}->{b}")
-        ba.add_scan(b, P[b])
-    res = ba.solve(snooping=True)
-    assert [e["id"] for e in res.snooping] == ["inclination scan_3"]
-    assert "instead_of" not in res.snooping[0]
+        if blunder == "inclination" and i == 3:
+            r += math.radians(0.1)
+        ba.add_inclination(i, r, p, sigma_deg=0.005 if i == 3 else 0.0002, id=f"inclination scan_{i}")
+    links = [(0, 1, C_REG), (1, 2, C_REG), (0, 2, C_REG), (2, 3, C_REG)]
+    if not bridge:
+        links.append((1, 3, np.diag([0.001] * 3 + [math.radians(1.0)] * 3) ** 2))
+    for a, b, C in links:
+        T = inv(P[a]) @ P[b]
+        if blunder == "registration" and (a, b) == (2, 3):
+            T = boxplus(T, np.r_[0, 0, 0, math.radians(0.1), 0, 0])
+        ba.add_registration(a, b, T, C, id=f"reg {a}->{b}")
+        ba.add_scan(b, P[a] @ T)
+    return ba, P
+
+
+def _add_scan_4(ba, P):
+    """A new scan 4 registered to scans 3 and 2, with a precise inclination: redundancy at scan 3."""
+    P4 = from_xyz_rpy([20.0, 0, 0], [0.0, 0.0, 0.0])
+    ba.add_registration(3, 4, inv(P[3]) @ P4, C_REG, id="reg 3->4")
+    ba.add_registration(2, 4, inv(P[2]) @ P4, C_REG, id="reg 2->4")
+    ba.add_inclination(4, 0.0, 0.0, sigma_deg=0.0002, id="inclination scan_4")
+    ba.add_scan(4, P4)
+
+
+def test_snooping_cannot_separate_a_registration_from_an_inclination():
+    """A roll blunder in reg 2->3 or in scan 3's inclination shows as the same |w| on both (two observations
+    in series): data snooping cannot say which is wrong (before, the tie was decided by rounding). If the
+    registration is the only one placing the scan (no redundancy in its translation), removing it would
+    detach the scan and all registered through it: the inclination goes. Else the registration goes (it
+    can be registered again; the sensor observation cannot be re-derived). Either choice is re-tested
+    when a later observation comes in at the scan, which locates the blunder."""
+    for bridge in (True, False):
+        for blunder in ("registration", "inclination"):
+            ba, P = _conflict_net(blunder, bridge=bridge)
+            w = {o.id: float(np.nanmax(np.abs(o.w))) for o in ba.solve(snooping=False).observations.values()}
+            assert w["reg 2->3"] > ba.critical_w
+            assert abs(w["reg 2->3"] - w["inclination scan_3"]) < 0.01 * w["reg 2->3"]
+            res = ba.solve(snooping=True)
+            first = "inclination scan_3" if bridge else "reg 2->3"
+            other = "reg 2->3" if bridge else "inclination scan_3"
+            assert [e["id"] for e in res.snooping] == [first] and list(ba.rejected) == [first]
+            ev = res.snooping[0]
+            assert ev["identifiable"]["value"] is False and ev["identifiable"]["competitors"] == [other]
+            if bridge:
+                assert "only registration placing its scan" in ev["rule"]
+            # scan 4 comes in: the removal is re-tested and the blunder located
+            _add_scan_4(ba, P)
+            res = ba.solve(snooping=True)
+            gone = "reg 2->3" if blunder == "registration" else "inclination scan_3"
+            assert list(ba.rejected) == [gone], (bridge, blunder, list(ba.rejected))
+            assert ba.rejected[gone]["identifiable"]["value"] is True
+            if gone != first:
+                assert any(e["id"] == first and e["action"] == "restored" for e in res.snooping)

@@ -565,6 +565,8 @@ class BlockAdjustment:
         self.datum_scan = None
         self.rejected: dict[str, dict] = {}      # id -> evidence of its removal
         self._counter = 0
+        self._n_put = 0
+        self._seq: dict[str, int] = {}           # id -> order in which the observation was added
 
     # ------------------------------------------------------------------ building the network
     @property
@@ -589,7 +591,26 @@ class BlockAdjustment:
         if o.id in self.obs:
             raise ValueError(f"observation id {o.id!r} exists")
         self.obs[o.id] = o
+        self._n_put += 1
+        self._seq[o.id] = self._n_put
         return o.id
+
+    def _retest_unlocated(self) -> list[str]:
+        """A removal data snooping could not locate (a competitor with the same |w|: two observations in
+        series) is re-tested once a newer observation shares a scan with it: with that redundancy the
+        test may now tell which of the two was wrong (on interior_200 a doorway scan's registration was
+        removed for its inclination's blunder and stayed removed after the next scan's registration
+        would have shown it)."""
+        out = []
+        for oid, ev in list(self.rejected.items()):
+            if (ev.get("identifiable") or {}).get("value", True) or oid not in self.obs:
+                continue
+            sc = set(self.obs[oid].scans)
+            if any(self._seq.get(o.id, 0) > ev.get("n_observations", 0) and sc & set(o.scans)
+                   for o in self.obs.values() if o.id != oid):
+                del self.rejected[oid]
+                out.append(oid)
+        return out
 
     def add_registration(self, i, j, T_ij: np.ndarray, cov: np.ndarray, id: str | None = None,
                          name: str = "") -> str:
@@ -966,6 +987,7 @@ class BlockAdjustment:
         t0 = time.perf_counter()
         if retest_rejected:
             self.rejected.clear()
+        retested = self._retest_unlocated() if snooping else []
         log = []
         res = self._solve_once(initial_poses, compute_quality=compute_quality or snooping)
         n_rem = 0
@@ -987,7 +1009,21 @@ class BlockAdjustment:
             regs = sorted((o for o in comp_obs if o.kind == "registration" and set(o.scans) & set(worst.scans)
                            and float(np.nanmax(np.abs(o.w))) > crit),
                           key=lambda o: (-float(np.nanmax(np.abs(o.w))), str(o.id)))
-            if worst.kind != "registration" and regs:
+            sensors = [o for o in comp_obs if o.kind != "registration" and set(o.scans) & set(worst.scans)]
+            reg = worst if worst.kind == "registration" else (regs[0] if regs else None)
+            other = (sensors[0] if sensors else None) if worst.kind == "registration" else worst
+            bridge = reg is not None and other is not None and bool(np.all(np.asarray(reg.r[:3]) < self.r_test_min))
+            if bridge:
+                # not separable, and the registration is the only link placing its scan (no redundancy in
+                # translation): removing it would detach the scan and everything registered through it
+                # for a tilt conflict. The sensor observation (2-3 components of one scan) goes instead;
+                # a later observation at the scan re-tests the choice (_retest_unlocated)
+                instead_of = reg if worst is reg else None
+                worst = other
+                comp = int(np.nanargmax(np.abs(worst.w)))
+                wmax = abs(float(worst.w[comp]))
+                comp_obs = [reg] + [o for o in comp_obs if o is not worst and o is not reg]
+            elif worst.kind != "registration" and regs:
                 # not separable from a registration: remove the registration (it can be re-derived by
                 # registering again; an inclinometer / GNSS / control observation cannot) and keep the
                 # sensor observation; both are named in the evidence
@@ -1009,22 +1045,33 @@ class BlockAdjustment:
                 "variance_factor_before": res.variance_factor["value"],
             }
             comp_ids = [o.id for o in comp_obs]
+            ev["n_observations"] = self._n_put
             ev["identifiable"] = {
                 "value": not comp_ids, "competitors": comp_ids,
                 "method": "another observation with |w| >= 0.99 max|w| (e.g. two registrations in series "
                           "at a scan with only two connections) makes the blunder not locatable"}
+            if bridge:
+                ev["rule"] = (f"not separable from {comp_obs[0].id}, which is the only registration placing its "
+                              f"scan (translation redundancy 0): the {worst.kind} is removed rather than detach "
+                              "the scan; re-tested when the scan gets another observation")
             if instead_of is not None:
                 k = int(np.nanargmax(np.abs(instead_of.w)))
                 ev["instead_of"] = {
                     "id": instead_of.id, "kind": instead_of.kind, "w": float(instead_of.w[k]),
                     "component": instead_of.components[k],
-                    "rule": f"the {instead_of.kind} observation had the largest |w| but the registration's "
+                    "rule": ev["rule"] if bridge else
+                            f"the {instead_of.kind} observation had the largest |w| but the registration's "
                             "is within 1 % of it (not separable): the registration is removed (it can be "
                             f"registered again) and the {instead_of.kind} kept"}
             self.rejected[worst.id] = ev
             log.append(ev)
             n_rem += 1
             res = self._solve_once(None, compute_quality=True)
+        for oid in retested:
+            if oid not in self.rejected:
+                log.append({"id": oid, "kind": self.obs[oid].kind, "scans": list(self.obs[oid].scans),
+                            "action": "restored", "rule": "removed before without being locatable; re-tested "
+                            "with the newer observations of its scans and no longer rejected"})
         res.snooping = log
         res.rejected = list(self.rejected)
         res.timing["total_s"] = time.perf_counter() - t0

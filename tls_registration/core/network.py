@@ -298,6 +298,11 @@ class Network:
             if removed_here:
                 notes.append("a registration of this scan was removed as a blunder: " +
                              ", ".join(r.name for r in removed_here))
+            sensor_gone = [oid for oid in removed if oid in self.ba.obs and self.ba.obs[oid].kind != "registration"
+                           and s.index in self.ba.obs[oid].scans]
+            if sensor_gone:
+                notes.append("removed as a blunder by data snooping: " + "; ".join(
+                    f"{oid} ({_evidence(snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})" for oid in sensor_gone))
             if s.index == self.datum_scan:
                 s.status = "registered"
                 s.reason = (("first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
@@ -343,7 +348,9 @@ def _evidence(ev: dict) -> str:
     text = (f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
             f"(residual {res.get('value', float('nan')):.4g} {unit}; {w.get('method', '')})")
     alt = ev.get("instead_of")
-    if alt:
+    if ev.get("rule"):      # removed instead of the registration it conflicts with (adjustment.solve)
+        text += "; " + ev["rule"]
+    elif alt:
         text += (f"; not separable from {alt['id']} (|w| = {abs(alt['w']):.2f} on {alt['component']}): "
                  f"the registration is removed, the {alt['kind']} kept - check both")
     return text
