@@ -388,3 +388,34 @@ def test_roll_pitch_carried_without_a_still_window_is_no_inclination_observation
         net.add_inclination(i, p.T_project_scan, p.covariance, measured=p.roll_pitch_measured)
     assert [o.id for o in net.ba.obs.values() if o.kind == "inclination"] == ["inclination scan_0000"]
     assert net.not_levelled == {1}
+
+
+def test_a_detached_scan_no_longer_anchors_later_priors():
+    """The block adjustment detached scan 1 (its registrations removed as blunders): clear_registered_pose
+    re-processes it from its own sensor data, and scan 2's prior is the one it would have had without
+    scan 1's registered pose - not one carried from a pose that is no longer in the network."""
+    setups = make_setups(3, np.random.default_rng(72))
+    log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(9))
+    truth = truth_project(setups)
+    C = np.diag([1e-6] * 3 + [1e-8] * 3)
+
+    def run(give_and_clear: bool):
+        pa = Prealigner(None, SITE)
+        pa.add_log(log)
+        pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
+        pa.set_registered_pose(0, truth[0], C)
+        pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_end_ns)
+        if give_and_clear:
+            wrong = truth[1].copy()
+            wrong[:3, 3] += [0.3, -0.2, 0.0]
+            pa.set_registered_pose(1, wrong, C)
+            anchored = pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns).T_project_scan.copy()
+            assert pa.clear_registered_pose(1) and not pa.clear_registered_pose(1)
+            return pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns), anchored
+        return pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns)
+
+    ref = run(False)
+    cleared, anchored = run(True)
+    assert np.linalg.norm(anchored[:3, 3] - ref.T_project_scan[:3, 3]) > 0.1   # the wrong anchor mattered
+    assert np.allclose(cleared.T_project_scan, ref.T_project_scan, atol=1e-9)
+    assert np.allclose(cleared.covariance, ref.covariance, atol=1e-12)

@@ -270,10 +270,18 @@ class Session:
         timing.adjust_s = time.perf_counter() - t0
         for s in self.state.scans:
             # only the poses this adjustment moved go back to the stages (O(changed), not O(scans))
-            if s.T is not None and s.status in ("registered", "flagged") and self.pose_updates.changed(s.index, s.T):
-                if s.index in self.registration.voxels:
-                    self.registration.anchor(s.index, s.T)
-                self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None else np.zeros((6, 6)))
+            if s.T is not None and s.status in ("registered", "flagged"):
+                if self.pose_updates.changed(s.index, s.T):
+                    if s.index in self.registration.voxels:
+                        self.registration.anchor(s.index, s.T)
+                    self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None
+                                                        else np.zeros((6, 6)))
+            elif s.status == "failed" and self.pose_updates.last.pop(s.index, None) is not None:
+                # detached by the adjustment (its registrations removed as blunders): later priors no longer
+                # start from its pose, and a scan registered only to it is not placed in the network by it
+                self.prealigner.clear_registered_pose(s.index)
+                if s.index in self.registration.refs:
+                    self.registration.islands.add(s.index)
         self.check_control_points()
         outs += self.network_outputs(scan.stamp_ns)
         return outs

@@ -438,6 +438,19 @@ class Prealigner:
             self._invalidate_after(rec)
             self._trim()
 
+    def clear_registered_pose(self, index: int) -> bool:
+        """Scan ``index`` is no longer registered (the block adjustment detached it: its registrations were
+        removed as blunders): later priors no longer start from its pose. It is re-processed from its
+        predecessor with its own sensor data, and so are the scans after it. True if it had a pose."""
+        rec = self._scans.get(index)
+        if rec is None or rec.registered is None:
+            return False
+        rec.registered = None
+        if rec.state is not None:
+            rec.state = None
+            self._invalidate_after(rec)
+        return True
+
     def set_manual_prior(self, index: int, T_project_scan: np.ndarray, sigma_xyz_m, sigma_rpy_deg) -> None:
         """Manual prealignment: replaces the pose of scan ``index`` (and its covariance)."""
         sx = np.broadcast_to(np.asarray(sigma_xyz_m, float), (3,))
