@@ -571,7 +571,11 @@ class BlockAdjustment:
     # ------------------------------------------------------------------ building the network
     @property
     def critical_w(self) -> float:
-        return float(chi2.ppf(1.0 - self.alpha0, 1) ** 0.5)
+        # chi2.ppf costs ~0.3 ms; it was called once per observation per adjustment (O(n) in it alone)
+        c = getattr(self, "_critical_w", None)
+        if c is None or c[0] != self.alpha0:
+            c = self._critical_w = (self.alpha0, float(chi2.ppf(1.0 - self.alpha0, 1) ** 0.5))
+        return c[1]
 
     def _add_scan(self, k):
         if k not in self._scan_set:

@@ -255,6 +255,11 @@ class Network:
                           "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
                           "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
         in_regs = self._in_registrations()
+        regs_of: dict[int, list] = {}      # the registrations of each scan (one pass, not one per scan)
+        for r in self.regs:
+            regs_of.setdefault(r.a, []).append(r)
+            if r.b != r.a:
+                regs_of.setdefault(r.b, []).append(r)
         for s in self.scans.values():
             if s.stage_failed:
                 continue
@@ -263,10 +268,10 @@ class Network:
                     s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
                     s.covariance = np.zeros((6, 6))
                     s.sigma_position_mm, s.sigma_orientation_mgon = 0.0, 0.0
-                elif s.index not in in_regs and any(s.index in (r.a, r.b) for r in self.regs):
+                elif s.index not in in_regs and regs_of.get(s.index):
                     # every registration it had was removed as a blunder (or rejected): no longer placed.
                     # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
-                    gone = [r.name for r in self.regs if r.status == "removed" and s.index in (r.a, r.b)]
+                    gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
                     if gone or s.status != "failed":
                         s.status = "failed"
                         s.reason = ("not registered: " + (
@@ -294,7 +299,7 @@ class Network:
             if s.sigma_position_mm is not None and s.sigma_position_mm > self.limit_mm:
                 notes.append(f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
                              f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))")
-            removed_here = [r for r in self.regs if r.status == "removed" and s.index in (r.a, r.b)]
+            removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
             if removed_here:
                 notes.append("a registration of this scan was removed as a blunder: " +
                              ", ".join(r.name for r in removed_here))
@@ -312,7 +317,7 @@ class Network:
             elif notes:
                 s.status, s.reason = "flagged", "; ".join(notes)
             else:
-                n_reg = sum(1 for r in self.regs if r.status in ("accepted", "flagged") and s.index in (r.a, r.b))
+                n_reg = sum(1 for r in regs_of.get(s.index, ()) if r.status in ("accepted", "flagged"))
                 s.status = "registered"
                 s.reason = (f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
                             f"{s.sigma_orientation_mgon:.2f} mgon")
