@@ -8,6 +8,7 @@
     scene_preset: large_interior
     voxel_size: 0.10            # m, reduction voxel for registration (Table 2)
     map_voxel_size: 0.2        # m, merged map on /tls/map
+    map_move_fraction: 0.1     # /tls/map: a scan is re-placed when the adjustment moves its points by more than this x map_voxel_size
     max_points: 60000000      # larger scans get a failed status (split them into chunks)
     filters:                  # guide 3.3; see core/filters.py FilterConfig for all settings
       min_range_m: 0.5        # range gate; 1.8 removes a robot carriage (guide Fig. 13)
