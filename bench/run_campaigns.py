@@ -68,7 +68,12 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
         def cost(k):  # mean of 5 scans around k (ICP + adjustment, the parts that grow with the network)
             w = tim[max(0, k - 2):k + 3]
             return sum(t["icp_s"] + t["adjust_s"] for t in w) / len(w)
-        growth = {"cost_10_s": cost(10), "cost_last_s": cost(len(tim) - 3)}
+        def cpu(k, part=("icp_cpu_s", "adjust_cpu_s")):   # the same in CPU time (not the machine's load)
+            w = tim[max(0, k - 2):k + 3]
+            return sum(sum(t.get(p, 0.0) for p in part) for t in w) / len(w)
+        growth = {"cost_10_s": cost(10), "cost_last_s": cost(len(tim) - 3),
+                  "cpu_10_s": cpu(10), "cpu_last_s": cpu(len(tim) - 3),
+                  "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)), "adjust_cpu_last_s": cpu(len(tim) - 3, ("adjust_cpu_s",))}
     return {"name": name, "scene": scene, "seed": seed, "points_per_scan": pps, "preset": preset,
             "scans": summ["scans"], "registered": summ["registered"],
             "rms_t_mm": summ["rms_translation_mm"], "max_t_mm": summ["max_translation_mm"],
@@ -93,11 +98,15 @@ def table(results: list[dict]) -> str:
                      f"{r['peak_rss_mb']:.0f} |")
     g = [r for r in results if r["growth"]]
     if g:
-        lines += ["", "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio |",
-                  "|---|---|---|---|"]
+        lines += ["", "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio | "
+                      "the same in CPU time [s] | ratio | adjustment alone, CPU [s] |",
+                  "|---|---|---|---|---|---|---|"]
         for r in g:
-            a, b = r["growth"]["cost_10_s"], r["growth"]["cost_last_s"]
-            lines.append(f"| {r['name']} | {a:.2f} | {b:.2f} | {b / a:.2f} |")
+            G = r["growth"]
+            a, b = G["cost_10_s"], G["cost_last_s"]
+            ca, cb = G.get("cpu_10_s") or float("nan"), G.get("cpu_last_s") or float("nan")
+            lines.append(f"| {r['name']} | {a:.2f} | {b:.2f} | {b / a:.2f} | {ca:.2f} / {cb:.2f} | {cb / ca:.2f} | "
+                         f"{G.get('adjust_cpu_10_s', float('nan')):.3f} / {G.get('adjust_cpu_last_s', float('nan')):.3f} |")
     return "\n".join(lines)
 
 

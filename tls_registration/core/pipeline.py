@@ -41,6 +41,10 @@ class ScanTiming:
     prealign_s: float = 0.0
     icp_s: float = 0.0
     adjust_s: float = 0.0
+    # CPU time of this process (all threads) in the same two stages: on a shared machine the wall time
+    # follows the other processes' load; the CPU time follows the work
+    icp_cpu_s: float = 0.0
+    adjust_cpu_s: float = 0.0
 
     @property
     def total_s(self) -> float:
@@ -260,14 +264,14 @@ class Session:
         self.registration.add_scan(scan.index, res.reduced)
         self.centroids[scan.index] = res.reduced.centroids
         self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance)
-        timing.icp_s = time.perf_counter() - t0
+        timing.icp_s, timing.icp_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         outs += self.add_outcome(outcome, scan.stamp_ns, prior)
         # block adjustment
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         self.state = self.network.adjust()
-        timing.adjust_s = time.perf_counter() - t0
+        timing.adjust_s, timing.adjust_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         for s in self.state.scans:
             # only the poses this adjustment moved go back to the stages (O(changed), not O(scans))
             if s.T is not None and s.status in ("registered", "flagged"):
