@@ -45,7 +45,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from tls_registration.core.transforms import delta, inv, skew
+from tls_registration.core.transforms import delta, inv, orthonormalize, skew
 
 __all__ = [
     "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
@@ -565,11 +565,17 @@ class BlockAdjustment:
         self.datum_scan = None
         self.rejected: dict[str, dict] = {}      # id -> evidence of its removal
         self._counter = 0
+        self._n_put = 0
+        self._seq: dict[str, int] = {}           # id -> order in which the observation was added
 
     # ------------------------------------------------------------------ building the network
     @property
     def critical_w(self) -> float:
-        return float(chi2.ppf(1.0 - self.alpha0, 1) ** 0.5)
+        # chi2.ppf costs ~0.3 ms; it was called once per observation per adjustment (O(n) in it alone)
+        c = getattr(self, "_critical_w", None)
+        if c is None or c[0] != self.alpha0:
+            c = self._critical_w = (self.alpha0, float(chi2.ppf(1.0 - self.alpha0, 1) ** 0.5))
+        return c[1]
 
     def _add_scan(self, k):
         if k not in self._scan_set:
@@ -579,7 +585,7 @@ class BlockAdjustment:
     def add_scan(self, k, T_initial: np.ndarray | None = None):
         self._add_scan(k)
         if T_initial is not None:
-            self.poses[k] = np.asarray(T_initial, float).copy()
+            self.poses[k] = orthonormalize(T_initial)
 
     def _new_id(self, prefix: str) -> str:
         self._counter += 1
@@ -589,7 +595,26 @@ class BlockAdjustment:
         if o.id in self.obs:
             raise ValueError(f"observation id {o.id!r} exists")
         self.obs[o.id] = o
+        self._n_put += 1
+        self._seq[o.id] = self._n_put
         return o.id
+
+    def _retest_unlocated(self) -> list[str]:
+        """A removal data snooping could not locate (a competitor with the same |w|: two observations in
+        series) is re-tested once a newer observation shares a scan with it: with that redundancy the
+        test may now tell which of the two was wrong (on interior_200 a doorway scan's registration was
+        removed for its inclination's blunder and stayed removed after the next scan's registration
+        would have shown it)."""
+        out = []
+        for oid, ev in list(self.rejected.items()):
+            if (ev.get("identifiable") or {}).get("value", True) or oid not in self.obs:
+                continue
+            sc = set(self.obs[oid].scans)
+            if any(self._seq.get(o.id, 0) > ev.get("n_observations", 0) and sc & set(o.scans)
+                   for o in self.obs.values() if o.id != oid):
+                del self.rejected[oid]
+                out.append(oid)
+        return out
 
     def add_registration(self, i, j, T_ij: np.ndarray, cov: np.ndarray, id: str | None = None,
                          name: str = "") -> str:
@@ -597,8 +622,10 @@ class BlockAdjustment:
         self._add_scan(i)
         self._add_scan(j)
         oid = id if id is not None else self._new_id("reg")
-        return self._put(Registration(oid, i, j, np.asarray(T_ij, float).copy(),
-                                      _as_cov(cov, 6), name or oid))
+        T_ij = np.asarray(T_ij, float)
+        # a measurement off SO(3) (inherited from its reference pose) would carry over to the poses
+        T_ij = orthonormalize(T_ij) if np.all(np.isfinite(T_ij)) else T_ij.copy()
+        return self._put(Registration(oid, i, j, T_ij, _as_cov(cov, 6), name or oid))
 
     def add_inclination(self, scan, roll: float | None = None, pitch: float | None = None,
                         sigma_deg: float | None = 0.01, cov: np.ndarray | None = None,
@@ -662,7 +689,7 @@ class BlockAdjustment:
         self._add_scan(scan)
         self.frozen.add(scan)
         if T is not None:
-            self.poses[scan] = np.asarray(T, float).copy()
+            self.poses[scan] = orthonormalize(T)
 
     def unfreeze(self, scan):
         self.frozen.discard(scan)
@@ -701,7 +728,7 @@ class BlockAdjustment:
     def _initialise(self, active: list, initial_poses: dict | None):
         if initial_poses:
             for k, T in initial_poses.items():
-                self.poses[k] = np.asarray(T, float).copy()
+                self.poses[k] = orthonormalize(T)
         if all(k in self.poses for k in self.scans):
             return                      # every scan has a pose: nothing to chain
         regs = [o for o in active if o.kind == "registration"]
@@ -964,6 +991,7 @@ class BlockAdjustment:
         t0 = time.perf_counter()
         if retest_rejected:
             self.rejected.clear()
+        retested = self._retest_unlocated() if snooping else []
         log = []
         res = self._solve_once(initial_poses, compute_quality=compute_quality or snooping)
         n_rem = 0
@@ -979,6 +1007,35 @@ class BlockAdjustment:
                         worst, wmax, comp = o, abs(o.w[k]), k
             if worst is None or res.redundancy["n_minus_u"] <= 0:
                 break
+            comp_obs = [o for o in res.observations.values() if o is not worst and o.w.size
+                        and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
+            instead_of = None
+            regs = sorted((o for o in comp_obs if o.kind == "registration" and set(o.scans) & set(worst.scans)
+                           and float(np.nanmax(np.abs(o.w))) > crit),
+                          key=lambda o: (-float(np.nanmax(np.abs(o.w))), str(o.id)))
+            sensors = [o for o in comp_obs if o.kind != "registration" and set(o.scans) & set(worst.scans)]
+            reg = worst if worst.kind == "registration" else (regs[0] if regs else None)
+            other = (sensors[0] if sensors else None) if worst.kind == "registration" else worst
+            bridge = reg is not None and other is not None and bool(np.all(np.asarray(reg.r[:3]) < self.r_test_min))
+            if bridge:
+                # not separable, and the registration is the only link placing its scan (no redundancy in
+                # translation): removing it would detach the scan and everything registered through it
+                # for a tilt conflict. The sensor observation (2-3 components of one scan) goes instead;
+                # a later observation at the scan re-tests the choice (_retest_unlocated)
+                instead_of = reg if worst is reg else None
+                worst = other
+                comp = int(np.nanargmax(np.abs(worst.w)))
+                wmax = abs(float(worst.w[comp]))
+                comp_obs = [reg] + [o for o in comp_obs if o is not worst and o is not reg]
+            elif worst.kind != "registration" and regs:
+                # not separable from a registration: remove the registration (it can be re-derived by
+                # registering again; an inclinometer / GNSS / control observation cannot) and keep the
+                # sensor observation; both are named in the evidence
+                instead_of = worst
+                worst = regs[0]
+                comp = int(np.nanargmax(np.abs(worst.w)))
+                wmax = abs(float(worst.w[comp]))
+                comp_obs = [instead_of] + [o for o in comp_obs if o is not worst]
             ev = {
                 "id": worst.id, "kind": worst.kind, "scans": list(worst.scans), "removal": n_rem + 1,
                 "w": {"value": float(worst.w[comp]), "component": worst.components[comp],
@@ -991,16 +1048,34 @@ class BlockAdjustment:
                 "group_test": worst.group_test,
                 "variance_factor_before": res.variance_factor["value"],
             }
-            comp_ids = [o.id for o in res.observations.values() if o is not worst and o.w.size
-                        and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
+            comp_ids = [o.id for o in comp_obs]
+            ev["n_observations"] = self._n_put
             ev["identifiable"] = {
                 "value": not comp_ids, "competitors": comp_ids,
                 "method": "another observation with |w| >= 0.99 max|w| (e.g. two registrations in series "
                           "at a scan with only two connections) makes the blunder not locatable"}
+            if bridge:
+                ev["rule"] = (f"not separable from {comp_obs[0].id}, which is the only registration placing its "
+                              f"scan (translation redundancy 0): the {worst.kind} is removed rather than detach "
+                              "the scan; re-tested when the scan gets another observation")
+            if instead_of is not None:
+                k = int(np.nanargmax(np.abs(instead_of.w)))
+                ev["instead_of"] = {
+                    "id": instead_of.id, "kind": instead_of.kind, "w": float(instead_of.w[k]),
+                    "component": instead_of.components[k],
+                    "rule": ev["rule"] if bridge else
+                            f"the {instead_of.kind} observation had the largest |w| but the registration's "
+                            "is within 1 % of it (not separable): the registration is removed (it can be "
+                            f"registered again) and the {instead_of.kind} kept"}
             self.rejected[worst.id] = ev
             log.append(ev)
             n_rem += 1
             res = self._solve_once(None, compute_quality=True)
+        for oid in retested:
+            if oid not in self.rejected:
+                log.append({"id": oid, "kind": self.obs[oid].kind, "scans": list(self.obs[oid].scans),
+                            "action": "restored", "rule": "removed before without being locatable; re-tested "
+                            "with the newer observations of its scans and no longer rejected"})
         res.snooping = log
         res.rejected = list(self.rejected)
         res.timing["total_s"] = time.perf_counter() - t0
@@ -1188,6 +1263,7 @@ class BlockAdjustment:
             Tn[:, 3, 3] = 1.0
             Tn[:, :3, :3] = Rotation.from_rotvec(D[:, 3:]).as_matrix() @ T[:, :3, :3]
             Tn[:, :3, 3] = T[:, :3, 3] + D[:, :3]
+            Tn = orthonormalize(Tn)     # rounding of the warm-started updates must not accumulate
             for k, Tk in zip(ks, Tn):
                 self.poses[k] = Tk
         for c, b in blocks_tgt.items():

@@ -85,6 +85,7 @@ class Network:
         self.heading_id: str | None = None  # ENU frame: heading observation of the first prior
         self.heading_note = ""
         self.last = None
+        self.not_levelled: set[int] = set()   # scans whose prior's roll and pitch were not measured
 
     # ------------------------------------------------------------ building
     def add_scan(self, index: int, stamp_ns: int, prior_T=None, prior_cov=None) -> ScanState:
@@ -103,8 +104,17 @@ class Network:
         s.status, s.reason, s.stage_failed = "failed", f"not registered: {reason}", False
         s.notes = [reason]
 
-    def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray):
-        """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined."""
+    def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray, measured: bool | None = None):
+        """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined and
+        measured at this setup. ``measured`` False (the prior's roll and pitch were only carried by the
+        gyros from the previous scan: no still window to level in): not an observation - it is the
+        previous scan's adjusted tilt again plus the carry's drift, correlated with what the network
+        already has; taken as independent it pulled a doorway scan of interior_200 50 mdeg off (4 of its
+        13 mdeg sigma) and the data snooping then removed the registrations around it, detaching the
+        rest of the chain. None: unknown (older priors), treated as measured."""
+        if measured is False:
+            self.not_levelled.add(index)
+            return
         var = 0.5 * (cov[3, 3] + cov[4, 4])
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
             return
@@ -245,6 +255,11 @@ class Network:
                           "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
                           "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
         in_regs = self._in_registrations()
+        regs_of: dict[int, list] = {}      # the registrations of each scan (one pass, not one per scan)
+        for r in self.regs:
+            regs_of.setdefault(r.a, []).append(r)
+            if r.b != r.a:
+                regs_of.setdefault(r.b, []).append(r)
         for s in self.scans.values():
             if s.stage_failed:
                 continue
@@ -253,10 +268,10 @@ class Network:
                     s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
                     s.covariance = np.zeros((6, 6))
                     s.sigma_position_mm, s.sigma_orientation_mgon = 0.0, 0.0
-                elif s.index not in in_regs and any(s.index in (r.a, r.b) for r in self.regs):
+                elif s.index not in in_regs and regs_of.get(s.index):
                     # every registration it had was removed as a blunder (or rejected): no longer placed.
                     # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
-                    gone = [r.name for r in self.regs if r.status == "removed" and s.index in (r.a, r.b)]
+                    gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
                     if gone or s.status != "failed":
                         s.status = "failed"
                         s.reason = ("not registered: " + (
@@ -284,10 +299,15 @@ class Network:
             if s.sigma_position_mm is not None and s.sigma_position_mm > self.limit_mm:
                 notes.append(f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
                              f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))")
-            removed_here = [r for r in self.regs if r.status == "removed" and s.index in (r.a, r.b)]
+            removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
             if removed_here:
                 notes.append("a registration of this scan was removed as a blunder: " +
                              ", ".join(r.name for r in removed_here))
+            sensor_gone = [oid for oid in removed if oid in self.ba.obs and self.ba.obs[oid].kind != "registration"
+                           and s.index in self.ba.obs[oid].scans]
+            if sensor_gone:
+                notes.append("removed as a blunder by data snooping: " + "; ".join(
+                    f"{oid} ({_evidence(snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})" for oid in sensor_gone))
             if s.index == self.datum_scan:
                 s.status = "registered"
                 s.reason = (("first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
@@ -297,10 +317,13 @@ class Network:
             elif notes:
                 s.status, s.reason = "flagged", "; ".join(notes)
             else:
-                n_reg = sum(1 for r in self.regs if r.status in ("accepted", "flagged") and s.index in (r.a, r.b))
+                n_reg = sum(1 for r in regs_of.get(s.index, ()) if r.status in ("accepted", "flagged"))
                 s.status = "registered"
                 s.reason = (f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
                             f"{s.sigma_orientation_mgon:.2f} mgon")
+            if s.index in self.not_levelled:
+                s.reason += ("; roll and pitch not measured at this setup (no still window): held by its "
+                             "registrations only")
         g = {}
         if res is not None:
             gt = res.global_test
@@ -327,5 +350,12 @@ def _evidence(ev: dict) -> str:
         return "normalised residual above the critical value"
     res = ev.get("residual", {})
     unit = "m" if w.get("component") in ("x", "y", "z") else "rad"
-    return (f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
+    text = (f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
             f"(residual {res.get('value', float('nan')):.4g} {unit}; {w.get('method', '')})")
+    alt = ev.get("instead_of")
+    if ev.get("rule"):      # removed instead of the registration it conflicts with (adjustment.solve)
+        text += "; " + ev["rule"]
+    elif alt:
+        text += (f"; not separable from {alt['id']} (|w| = {abs(alt['w']):.2f} on {alt['component']}): "
+                 f"the registration is removed, the {alt['kind']} kept - check both")
+    return text

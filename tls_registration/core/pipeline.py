@@ -22,6 +22,7 @@ from .chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
 from .config import ConfigError, load_params, site_reference_of, voxel_size_of
 from .control_points import ControlPointCheck
 from .ingest import ScanIngest
+from .merged_map import MergedMap
 from .network import Network, NetworkState
 from .registration import RegistrationStage, pair_record
 from .scan import Scan, scan_id, status_record
@@ -40,6 +41,10 @@ class ScanTiming:
     prealign_s: float = 0.0
     icp_s: float = 0.0
     adjust_s: float = 0.0
+    # CPU time of this process (all threads) in the same two stages: on a shared machine the wall time
+    # follows the other processes' load; the CPU time follows the work
+    icp_cpu_s: float = 0.0
+    adjust_cpu_s: float = 0.0
 
     @property
     def total_s(self) -> float:
@@ -79,6 +84,8 @@ def prior_values(prior) -> dict:
     frame and, if the filter used one, the setup's averaged GNSS fix (ENU of the site reference, m) with
     its 3x3 covariance (m^2, row-major)."""
     v = {"project_frame": getattr(prior, "frame", "first_scan")}
+    if getattr(prior, "roll_pitch_measured", None) is not None:
+        v["roll_pitch_measured"] = "true" if prior.roll_pitch_measured else "false"
     g, C = getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None)
     if g is not None and C is not None:
         v["gnss_enu_m"] = " ".join(f"{x:.6f}" for x in np.asarray(g, float).ravel())
@@ -91,7 +98,8 @@ def prior_from_values(T: np.ndarray, C: np.ndarray, values: dict | None):
     ``covariance``, ``frame``, ``gnss_enu``, ``gnss_cov`` (what :meth:`Session.add_outcome` reads)."""
     v = values or {}
     out = prealignment.Prior(index=-1, stamp_ns=0, T_project_scan=np.asarray(T, float),
-                             covariance=np.asarray(C, float), frame=v.get("project_frame", "first_scan"))
+                             covariance=np.asarray(C, float), frame=v.get("project_frame", "first_scan"),
+                             roll_pitch_measured={"true": True, "false": False}.get(v.get("roll_pitch_measured")))
     try:
         if "gnss_enu_m" in v and "gnss_cov_m2" in v:
             g = np.array([float(x) for x in v["gnss_enu_m"].split()])
@@ -179,6 +187,9 @@ class Session:
         self.params = params or {}
         self.voxel_size = voxel_size_of(self.params)
         self.map_voxel = float(self.params.get("map_voxel_size", 2 * self.voxel_size))
+        # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
+        # fraction of the map voxel (core/merged_map.py)
+        self.map = MergedMap(self.map_voxel, float(self.params.get("map_move_fraction", 0.1)))
         self.ingest = ScanIngest(self.params)
         self.site = site_reference_of(self.params)
         try:
@@ -253,20 +264,28 @@ class Session:
         self.registration.add_scan(scan.index, res.reduced)
         self.centroids[scan.index] = res.reduced.centroids
         self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance)
-        timing.icp_s = time.perf_counter() - t0
+        timing.icp_s, timing.icp_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         outs += self.add_outcome(outcome, scan.stamp_ns, prior)
         # block adjustment
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         self.state = self.network.adjust()
-        timing.adjust_s = time.perf_counter() - t0
+        timing.adjust_s, timing.adjust_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         for s in self.state.scans:
             # only the poses this adjustment moved go back to the stages (O(changed), not O(scans))
-            if s.T is not None and s.status in ("registered", "flagged") and self.pose_updates.changed(s.index, s.T):
-                if s.index in self.registration.voxels:
-                    self.registration.anchor(s.index, s.T)
-                self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None else np.zeros((6, 6)))
+            if s.T is not None and s.status in ("registered", "flagged"):
+                if self.pose_updates.changed(s.index, s.T):
+                    if s.index in self.registration.voxels:
+                        self.registration.anchor(s.index, s.T)
+                    self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None
+                                                        else np.zeros((6, 6)))
+            elif s.status == "failed" and self.pose_updates.last.pop(s.index, None) is not None:
+                # detached by the adjustment (its registrations removed as blunders): later priors no longer
+                # start from its pose, and a scan registered only to it is not placed in the network by it
+                self.prealigner.clear_registered_pose(s.index)
+                if s.index in self.registration.refs:
+                    self.registration.islands.add(s.index)
         self.check_control_points()
         outs += self.network_outputs(scan.stamp_ns)
         return outs
@@ -279,7 +298,8 @@ class Session:
         sid = scan_id(outcome.index)
         gnss = (getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
         if outcome.datum:
-            self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+            self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
+                                         measured=getattr(prior, "roll_pitch_measured", None))
             self.network.set_datum(outcome.index, outcome.T_project_scan, frame=getattr(prior, "frame", "first_scan"),
                                    heading_var=float(np.asarray(prior.covariance)[5, 5]))
             self.network.add_gnss(outcome.index, *gnss)
@@ -295,7 +315,8 @@ class Session:
                                    M.odometry(stamp_ns, scan_id(p.a), sid, p.result.T, p.result.covariance)))
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
-        self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance)
+        self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
+                                     measured=getattr(prior, "roll_pitch_measured", None))
         self.network.add_gnss(outcome.index, *gnss)
         if not outcome.accepted:
             self.network.unregistered(outcome.index, stamp_ns, outcome.reason)
@@ -334,7 +355,8 @@ class Session:
         st = self.state
         outs = [Output("/tls/scan_poses", M.ODOMETRY, m) for m in O.scan_pose_messages(st)]
         outs.append(Output("/tls/poses", M.POSE_ARRAY, O.pose_array(st, stamp_ns)))
-        outs.append(Output("/tls/map", M.POINTCLOUD2, O.merged_map(st, self.centroids, self.map_voxel, stamp_ns)))
+        self.map.update(st, self.centroids)
+        outs.append(Output("/tls/map", M.POINTCLOUD2, O.map_cloud(self.map.centroids, self.map.counts, stamp_ns)))
         outs.append(Output("/tls/network/markers", M.MARKER_ARRAY,
                            O.markers(st, stamp_ns, self.network.limit_mm)))
         outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, O.status_array(st, stamp_ns)))

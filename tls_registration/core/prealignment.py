@@ -63,7 +63,7 @@ from scipy.stats import chi2
 
 from tls_registration.core import geodesy
 from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference
-from tls_registration.core.transforms import delta, exp_so3, make_T, rpy_of, skew
+from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rpy_of, skew
 
 __all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES"]
 
@@ -166,6 +166,10 @@ class Prior:
     frame: str = "first_scan"                   # the project frame: 'first_scan' or 'enu' (SiteReference)
     gnss_enu: np.ndarray | None = None          # the setup's averaged GNSS fix used by the filter: ENU of the
     gnss_cov: np.ndarray | None = None          # SiteReference (m, antenna = scanner origin) and its 3x3 cov
+    # roll and pitch measured at this setup (accelerometer levelling in the still window, or a manual
+    # prior); False: only carried by the gyros from the previous scan's pose - not an inclinometer
+    # observation (it is that pose again, plus the carry's drift). None: unknown (treated as measured)
+    roll_pitch_measured: bool | None = None
 
     @property
     def sigma(self) -> np.ndarray:
@@ -424,6 +428,7 @@ class Prealigner:
         if T is None:
             self._pending_notes.append(f"registered pose of scan {index} rejected: not finite")
             return
+        T = orthonormalize(T)   # rounding off SO(3) would pass on to every later prior
         rec = self._record(index)
         rec.registered = (T, C)
         if rec.state is not None:
@@ -432,6 +437,19 @@ class Prealigner:
             rec.state = None
             self._invalidate_after(rec)
             self._trim()
+
+    def clear_registered_pose(self, index: int) -> bool:
+        """Scan ``index`` is no longer registered (the block adjustment detached it: its registrations were
+        removed as blunders): later priors no longer start from its pose. It is re-processed from its
+        predecessor with its own sensor data, and so are the scans after it. True if it had a pose."""
+        rec = self._scans.get(index)
+        if rec is None or rec.registered is None:
+            return False
+        rec.registered = None
+        if rec.state is not None:
+            rec.state = None
+            self._invalidate_after(rec)
+        return True
 
     def set_manual_prior(self, index: int, T_project_scan: np.ndarray, sigma_xyz_m, sigma_rpy_deg) -> None:
         """Manual prealignment: replaces the pose of scan ``index`` (and its covariance)."""
@@ -986,4 +1004,5 @@ class Prealigner:
             C[k, k] = c.undetermined_var_m2 if k < 3 else c.undetermined_var_rad2
         return Prior(index=rec.index, stamp_ns=rec.start_ns, T_project_scan=make_T(st.R, st.p), covariance=C,
                      sources=list(dict.fromkeys(sources)), notes=list(notes), determined=det,
-                     frame="enu" if st.enu else "first_scan")
+                     frame="enu" if st.enu else "first_scan",
+                     roll_pitch_measured="accelerometer" in sources or "manual" in sources)
