@@ -6,10 +6,12 @@
 The scan: a RIEGL-VZ-like sweep (regular azimuth x elevation grid, published unorganised, layout
 x, y, z, r, deviation float32 = 20 B/point) of a 30 x 20 x 6 m hall with 2 mm noise. Every case runs
 in its own subprocess, timed from the bytes in memory (topic: the CDR message as the transport hands
-it over) or the file on disk (ply/pcd/las: read_scan_file) to the reduced scan (ScanIngest: filters +
-voxel reduction); peak RSS = VmHWM of that subprocess (/proc/self/status: the high-water mark of its
-own address space; ru_maxrss is not used because Linux carries the parent's RSS at fork over into
-the child's ru_maxrss, which made every case report at least the parent's ~2 GB). 'raw size'
+it over) or the file on disk (ply/pcd/las: read_scan_file) to the published reduced scan (ScanIngest:
+filters + voxel reduction, then the /tls/scans PointCloud2 made and serialised to CDR as the scan_ingest
+node hands it to the transport; 'publish s' is that last step); peak RSS = VmHWM of that subprocess
+(/proc/self/status: the high-water mark of its own address space; ru_maxrss is not used because Linux
+carries the parent's RSS at fork over into the child's ru_maxrss, which made every case report at least
+the parent's ~2 GB). 'raw size'
 = points x 16 B (x, y, z, r float32); the target is <= 6 s and peak <= 3x raw on 2 cores.
 The machine may be shared: every row also gives the CPU time (user + sys, all threads) of the timed
 part and the 1-minute load average after the case, so a slow wall time can be told from a slow code.
@@ -94,6 +96,7 @@ import numpy as np
 from tls_registration.core.ingest import ScanIngest
 from tls_registration.core.scan import Scan
 from tls_registration.io import messages as M
+from tls_registration.io import reduced
 from tls_registration.io.scan_files import read_scan_file
 ing = ScanIngest({"voxel_size": voxel})
 # warm-up (imports, first-call costs) on a small scan so the timing is the ingest itself
@@ -113,12 +116,15 @@ else:
     t_dec = time.perf_counter()
     n = len(e)
     res = ing.process(Scan(0, 0, e.points, "scanner", e.attributes, grid_shape=e.grid_shape))
+t_pub = time.perf_counter()   # the /tls/scans message, as the scan_ingest node publishes it
+out = M.serialize(reduced.to_msg(1, "0", res.reduced), M.POINTCLOUD2) if res.ok else b""
 t1 = time.perf_counter()
 c1 = time.process_time()
 peak = peak_rss()
 print(json.dumps({"case": case, "n": n, "ok": res.ok, "reason": res.scan.reason,
                   "voxels": 0 if res.reduced is None else len(res.reduced), "read_s": t_dec - t0,
-                  "total_s": t1 - t0, "cpu_s": c1 - c0, "peak": peak, "base": base}))
+                  "total_s": t1 - t0, "publish_s": t1 - t_pub, "out_mb": len(out) / 1e6, "cpu_s": c1 - c0,
+                  "peak": peak, "base": base}))
 """
 
 
@@ -162,11 +168,11 @@ def main(argv=None):
         rows.append(r)
     print(f"\n{a.points / 1e6:.0f} M points, raw scan size {raw / 1e6:.0f} MB (x, y, z, r float32), voxel {a.voxel} m, "
           f"{os.cpu_count()} cores\n")
-    print("| path | input MB | read/decode s | total s | CPU s | peak RSS MB | peak / raw | over baseline / raw | voxels | ok | load avg |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| path | input MB | read/decode s | publish s | total s | CPU s | peak RSS MB | peak / raw | over baseline / raw | voxels | ok | load avg |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         name = "topic (CDR PointCloud2)" if r["case"] == "topic" else f"file ({r['case'].upper()})"
-        print(f"| {name} | {r['input_mb']:.0f} | {r['read_s']:.2f} | {r['total_s']:.2f} | {r['cpu_s']:.2f} | {r['peak'] / 1e6:.0f} | "
+        print(f"| {name} | {r['input_mb']:.0f} | {r['read_s']:.2f} | {r['publish_s']:.2f} | {r['total_s']:.2f} | {r['cpu_s']:.2f} | {r['peak'] / 1e6:.0f} | "
               f"{r['peak'] / raw:.2f} | {(r['peak'] - r['base']) / raw:.2f} | {r['voxels']:,} | "
               f"{'yes' if r['ok'] else r['reason']} | {r['load']} |")
     if a.json:
