@@ -80,7 +80,7 @@ class FilterConfig:
     # 5. mixed pixels by geometry
     mixed_pixels: bool = True
     mixed_gap_m: float = 0.03                # min distance of a mixed point to each neighbour surface
-    mixed_gap_rel: float = 0.003             # ... or this fraction of the range, whichever is larger
+    mixed_gap_rel: float = 0.0015            # ... or this fraction of the range, whichever is larger
     mixed_smooth_ratio: float = 1.0          # miss of each side's extrapolation > ratio x its curvature
     mixed_max_run: int = 2                   # runs of up to this many mixed pixels between surfaces
     mixed_diagonals: bool = True             # also test along both diagonals of the grid
