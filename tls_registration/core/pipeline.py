@@ -277,7 +277,7 @@ class Session:
             if s.T is not None and s.status in ("registered", "flagged"):
                 if self.pose_updates.changed(s.index, s.T):
                     if s.index in self.registration.voxels:
-                        self.registration.anchor(s.index, s.T)
+                        self.registration.anchor(s.index, s.T, s.covariance)
                     self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None
                                                         else np.zeros((6, 6)))
             elif s.status == "failed" and self.pose_updates.last.pop(s.index, None) is not None:

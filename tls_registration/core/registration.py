@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import scipy.linalg
 
 from . import icp, overlap
 from .scan import status_record
@@ -83,6 +84,37 @@ def _pairs_text(pairs: list[PairwiseRegistration]) -> str:
     return "; ".join(f"against scan_{p.a:04d}: {', '.join(p.result.reasons) or p.result.status}" for p in pairs)
 
 
+def relative_start_cov(cov_b: np.ndarray, cov_a: np.ndarray | None, T_a_b: np.ndarray) -> np.ndarray:
+    """Covariance of the start T_a_b = inv(T_a) T_b prior, in the reference scan a's axes.
+
+    ``cov_b`` is the new scan's prior (project axes), ``cov_a`` the reference's pose covariance
+    (project axes: its stationing accuracy, or its prior while it is placed by its prior only), None
+    when unknown.  The two are not independent: a prior carried from the reference's pose already
+    contains the reference's uncertainty, so adding both would count it twice.  But where the new
+    prior is far *more* certain than the reference (a heading given by GNSS fixes after a first scan
+    whose heading nobody knew), the prior cannot have come from the reference there, and the start is
+    only as good as the reference.  So the start's covariance is the larger of the two in every
+    direction: B + the positive part of (A - B) in the metric of B, A = the reference's error
+    propagated to the relative pose (its rotation moves the new scan by the lever arm), B = the new
+    prior in a's axes (generalised eigenvectors of A against B; exact for A <= B: B unchanged)."""
+    B = np.where(np.isfinite(cov_b), cov_b, 1e12)
+    if cov_a is None or not np.all(np.isfinite(cov_a)):
+        return B
+    p = T_a_b[:3, 3]
+    J = -np.eye(6)
+    J[:3, 3:] = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])   # [p]x
+    A = J @ cov_a @ J.T
+    Bs = 0.5 * (B + B.T) + np.eye(6) * 1e-18
+    try:
+        lam, V = scipy.linalg.eigh(0.5 * (A + A.T), Bs)
+    except (np.linalg.LinAlgError, ValueError):
+        return B
+    if not np.any(lam > 1.0):
+        return B
+    Vinv = np.linalg.inv(V)
+    return B + Vinv.T @ np.diag(np.maximum(lam - 1.0, 0.0)) @ Vinv
+
+
 def rotate_cov(cov: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Express a 6x6 parent-frame pose covariance in a frame rotated by R^T (both blocks)."""
     B = np.zeros((6, 6))
@@ -116,6 +148,9 @@ class RegistrationStage:
         self.voxels: dict[int, VoxelCloud] = {}
         self.poses: dict[int, np.ndarray] = {}
         self.islands: set[int] = set()     # placed by their prior only, not (yet) in the network
+        # pose covariance of each reference (project axes): its prior while placed by it, then the
+        # block adjustment's stationing accuracy (see relative_start_cov)
+        self.pose_covs: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------ the registered scans
     def add_scan(self, index: int, fine: VoxelCloud):
@@ -155,6 +190,7 @@ class RegistrationStage:
             out.T_project_scan = np.asarray(T_prior, float)
             out.reason = "datum: defines the project frame (levelled first scan)"
             self.set_pose(index, out.T_project_scan)
+            self.pose_covs[index] = np.asarray(prior_cov, float)
             return out
         keys0 = overlap.scan_keys(fine.centroids, T_prior, self.overlap_voxel, presample=0)
         n_dil = overlap.dilation_cells(fine.centroids, _finite_cov(prior_cov), self.overlap_voxel)
@@ -176,7 +212,7 @@ class RegistrationStage:
                               f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
                 if self.global_search:
                     out.reason += "; " + _pairs_text(out.pairs)
-                self._island(index, T_prior)
+                self._island(index, T_prior, prior_cov)
                 return out
         else:
             cfg = self._config_for_prior(fine, prior_cov)
@@ -188,7 +224,9 @@ class RegistrationStage:
                     break
                 T_a = self.poses[a]
                 T_init = inv(T_a) @ T_prior
-                cov_rel = rotate_cov(prior_cov, T_a[:3, :3].T)
+                cov_a = self.pose_covs.get(a)
+                cov_rel = relative_start_cov(rotate_cov(prior_cov, T_a[:3, :3].T),
+                                             None if cov_a is None else rotate_cov(cov_a, T_a[:3, :3].T), T_init)
                 res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
                 out.pairs.append(PairwiseRegistration(a, index, res))
             if not out.accepted:
@@ -204,7 +242,7 @@ class RegistrationStage:
                 self.islands.add(index)
         else:
             out.reason = "no registration accepted: " + _pairs_text(out.pairs)
-            self._island(index, T_prior)
+            self._island(index, T_prior, prior_cov)
         return out
 
     def _from_prior(self, fine: VoxelCloud, model: icp.ReferenceModel, T_init: np.ndarray, cfg: icp.ICPConfig,
@@ -327,17 +365,22 @@ class RegistrationStage:
                 f"disagrees with the prior: chi-square {chi2:.1f} > {self.config.prior_chi2:.1f} (6 dof, p=0.999); "
                 f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior"]
 
-    def _island(self, index: int, T_prior: np.ndarray):
+    def _island(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray | None = None):
         """A scan that could not be registered stays available, placed by its prior: later scans may
         register to it, and once one of them also registers to the network, the block adjustment
         connects it (a scan is never lost because the one before it failed)."""
         self.set_pose(index, T_prior)
         self.islands.add(index)
+        if prior_cov is not None:
+            self.pose_covs[index] = np.asarray(prior_cov, float)
 
-    def anchor(self, index: int, T_project_scan: np.ndarray):
-        """The block adjustment placed this scan in the network (it is no island any more)."""
+    def anchor(self, index: int, T_project_scan: np.ndarray, covariance: np.ndarray | None = None):
+        """The block adjustment placed this scan in the network (it is no island any more);
+        ``covariance``: its stationing accuracy (6x6, project axes), when known."""
         self.islands.discard(index)
         self.set_pose(index, T_project_scan)
+        if covariance is not None:
+            self.pose_covs[index] = np.asarray(covariance, float)
 
 
 def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
