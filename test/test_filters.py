@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tls_registration.core import transforms as tf
-from tls_registration.core.filters import FILTER_NAMES, FilterConfig, apply_filters, filter_masks
+from tls_registration.core.filters import FILTER_NAMES, FilterConfig, _moving_one, apply_filters, filter_masks
 from tls_registration.core.scan import Scan, ScanStatus
 
 _spec = importlib.util.spec_from_file_location(
@@ -352,3 +352,31 @@ def test_flying_points_beside_each_other_or_a_dropout_are_found():
     masks, _ = filter_masks(s, _FLYING_ONLY)
     p, r = _pr(masks["flying_points"], s.attributes["label"], [fq.FLYING])
     assert p == 1.0 and r == 1.0, (p, r)
+
+
+def _dirs(az_deg, el_deg):
+    a, e = np.radians(az_deg), np.radians(el_deg)
+    return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], -1)
+
+
+def test_moving_depth_edge_same_at_the_azimuth_seam():
+    """The other scan sees a near surface (2.4 m) on one side of a vertical depth edge and a far one
+    (6 m) on the other; points of this scan on the near surface just at the edge are not in its free
+    space (the 3x3 window reaches the near returns). The answer must not depend on where the edge
+    falls: at heading 180 deg the edge is the other scan's azimuth seam (atan2 = +-180 deg)."""
+    cfg = FilterConfig()
+    step = 0.37                                   # not a divisor of 360: the seam bin is partial
+    az = np.arange(-60.0, 60.0, step) + 0.011
+    el = np.arange(-10.0, 10.0, step)
+    A, E = (g.ravel() for g in np.meshgrid(az, el))
+    rng_other = np.where(A > 0.0, 2.4, 6.0)       # edge at relative azimuth 0
+    el_this = np.arange(-5.0, 5.0, 0.3)
+    # this scan (same origin): points at 2.42 m a bit past the edge (within a bin: the edge of the near surface seen along another beam), and far from it
+    rel_near = np.full(el_this.shape, -0.08)
+    for heading in (0.0, 37.0, 90.0, 180.0, 270.0):
+        other = _dirs(A + heading, E) * rng_other[:, None]
+        this = _dirs(rel_near + heading, el_this) * 2.42
+        free = np.concatenate([_dirs(np.full(el_this.shape, -20.0) + heading, el_this) * 3.0])
+        f = _moving_one(np.vstack([this, free]), np.eye(4), other, cfg, np.random.default_rng(0))
+        assert not f[:len(this)].any(), (heading, int(f[:len(this)].sum()))
+        assert f[len(this):].all(), heading       # 3 m in front of the 6 m surface: free space

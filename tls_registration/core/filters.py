@@ -495,9 +495,14 @@ def _moving_one(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarra
     # a bin without a return means "not seen", not "between two beams"
     covered = np.unique(np.floor(elo).astype(np.int64) * 361 + np.floor(azo).astype(np.int64)).size
     b = max(float(cfg.moving_bin_deg), 1.5 * np.sqrt(covered / ro.size))
-    na, ne = int(np.ceil(360.0 / b)) + 1, int(np.ceil(180.0 / b)) + 1
+    # a whole number of azimuth bins over 360 deg (the last bin meets the first one), so that the
+    # wrapped 3x3 minimum below joins az 359.9 and az 0.1 (with ceil(360 / b) + 1 bins the seam had
+    # a partial and an always-empty column: points at az ~ 360 of this scan never saw the other
+    # scan's returns at az ~ 0 and were removed next to a surface the other scan hit)
+    na, ne = max(1, int(round(360.0 / b))), int(np.ceil(180.0 / b)) + 1
+    ba = 360.0 / na
     img = np.full(ne * na, np.inf)
-    np.minimum.at(img, (elo / b).astype(np.int64) * na + (azo / b).astype(np.int64), ro)
+    np.minimum.at(img, (elo / b).astype(np.int64) * na + (azo / ba).astype(np.int64) % na, ro)
     img = img.reshape(ne, na)
     known = np.isfinite(img)
     # 3x3 minimum (azimuth wraps) so an edge of the other scan's view never reports free space
@@ -508,7 +513,7 @@ def _moving_one(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarra
     p_o = (pts_this - t) @ R                              # = R^T (p - t)
     rp, azp, elp = _sph(p_o)
     ie = np.clip((elp / b).astype(np.int64), 0, ne - 1)
-    ia = np.clip((azp / b).astype(np.int64), 0, na - 1)
+    ia = (azp / ba).astype(np.int64) % na
     seen = mn[ie, ia]
     margin = np.maximum(cfg.moving_margin_m, cfg.moving_margin_rel * rp)
     return known[ie, ia] & np.isfinite(seen) & (seen > rp + margin)
