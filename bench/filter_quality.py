@@ -248,7 +248,9 @@ SUITE = [("two_rooms", 0), ("two_rooms", 1), ("small_interior", 0), ("small_inte
          ("courtyard", 0), ("courtyard", 1), ("interior_50", 0)]
 #: the runs each filter's parameters were chosen on (the others of SUITE are held out for it);
 #: None: not recorded, every run counts as held out
-CHOSEN_ON = {"deviation": None, "moving_objects": None,
+#: moving_objects: no parameter changed; the azimuth-seam fix of the range image was found on
+#: interior_50 0 and the free-space evidence of the misses measured on two_rooms 1
+CHOSEN_ON = {"deviation": None, "moving_objects": {("interior_50", 0), ("two_rooms", 1)},
              "mixed_pixels": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 0)},
              "flying_points": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 1)}}
 
