@@ -311,7 +311,7 @@ def run_suite(args) -> int:
         rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours)),
                 ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance"),
                                             neighbours=args.neighbours))]
-        held = [n for n in ("mixed_pixels", "flying_points") if (scene, seed) not in CHOSEN_ON[n]]
+        held = [n for n in ("mixed_pixels", "flying_points", "moving_objects") if (scene, seed) not in CHOSEN_ON[n]]
         print(f"### {scene} seed {seed}: {len(scans)} scans, {sum(len(s) for s in scans)} points, "
               f"{time.perf_counter() - t0:.0f} s; held out for: {', '.join(held) or 'none'}\n")
         print(table(rows))
