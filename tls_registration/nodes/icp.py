@@ -49,10 +49,10 @@ class IcpRegistrationNode(TlsNode):
         self.step()
 
     def on_pose(self, m):
-        _, _, child, T, _ = M.read_odometry(m)
+        _, _, child, T, C = M.read_odometry(m)
         index = int(child.split("_")[-1])
         if index in self.stage.voxels and self.pose_updates.changed(index, T):   # moved poses only
-            self.stage.anchor(index, T)
+            self.stage.anchor(index, T, C)   # C: its stationing accuracy
 
     def step(self):
         """Register every scan that has both its cloud and its prior, in index order."""
