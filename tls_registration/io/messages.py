@@ -6,6 +6,8 @@ and what the MCAP recorder stores.
 """
 from __future__ import annotations
 
+import dataclasses
+import struct
 from functools import lru_cache
 
 import numpy as np
@@ -32,7 +34,21 @@ DIAG_OK, DIAG_WARN, DIAG_ERROR, DIAG_STALE = 0, 1, 2, 3
 
 
 def serialize(msg, msgtype: str) -> bytes:
+    if msgtype == POINTCLOUD2:
+        return _serialize_pointcloud2(msg)
     return bytes(TYPESTORE.serialize_cdr(msg, msgtype))
+
+
+def _serialize_pointcloud2(msg) -> bytes:
+    """CDR (little-endian) of a PointCloud2, byte for byte what rosbags writes, with one copy of the
+    point buffer instead of two (rosbags' buffer, then ``bytes``: 2 x 50 MB for a reduced 20 M-point
+    scan).  The point buffer is the last sequence before ``is_dense``: everything before it does not
+    depend on the data, so the message is serialised with empty data and the buffer joined in."""
+    data = np.ascontiguousarray(msg.data, dtype=np.uint8).reshape(-1)
+    head = bytes(TYPESTORE.serialize_cdr(dataclasses.replace(msg, data=np.zeros(0, np.uint8)), POINTCLOUD2))
+    if head[:2] != b"\x00\x01" or head[-5:-1] != b"\x00\x00\x00\x00":      # not the expected layout
+        return bytes(TYPESTORE.serialize_cdr(msg, POINTCLOUD2))
+    return b"".join((head[:-5], struct.pack("<I", data.size), memoryview(data), head[-1:]))
 
 
 def deserialize(data: bytes, msgtype: str):
