@@ -354,30 +354,6 @@ def test_flying_points_beside_each_other_or_a_dropout_are_found():
     assert p == 1.0 and r == 1.0, (p, r)
 
 
-def test_mixed_pixels_near_one_side_of_a_far_edge_are_flagged():
-    """A panel 25 m away, 0.4 m in front of a wall (about the smallest step the simulator mixes at
-    that range): blends with 12 - 88 % of the background lie 5 - 35 cm from a side, within the
-    former 0.003 x range gap (7.5 cm) for the nearer shares, though the range noise is 2 mm.  With
-    the gap at 0.0015 x range they are found, and nothing else."""
-    rng = np.random.default_rng(8)
-    D = _rays(np.arange(-10, 10, 0.2), np.arange(-10, 10, 0.2))
-    fg = _plane_range(D, [1, 0, 0], 25.0)
-    bg = _plane_range(D, [1, 0, 0], 25.4)
-    cols = np.arange(D.shape[1])[None, :]
-    front = cols < (50 + np.arange(D.shape[0]) // 25)[:, None]
-    R = np.where(front, fg, bg)
-    label = np.zeros(R.shape, np.uint8)
-    rows = np.arange(R.shape[0])
-    j = (50 + rows // 25) - 1 + (rng.random(rows.size) < 0.5)   # one pixel of each edge pair
-    w = rng.uniform(0.12, 0.88, rows.size)
-    R[rows, j] = fg[rows, j] + w * (bg[rows, j] - fg[rows, j])
-    label[rows, j] = fq.MIXED
-    s = _grid_scan(D, R, rng, label)
-    masks, _ = filter_masks(s, _MIXED_ONLY)
-    p, r = _pr(masks["mixed_pixels"], s.attributes["label"], [fq.MIXED])
-    assert p == 1.0 and r >= 0.95, (p, r)
-
-
 def _dirs(az_deg, el_deg):
     a, e = np.radians(az_deg), np.radians(el_deg)
     return np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], -1)

@@ -80,7 +80,7 @@ class FilterConfig:
     # 5. mixed pixels by geometry
     mixed_pixels: bool = True
     mixed_gap_m: float = 0.03                # min distance of a mixed point to each neighbour surface
-    mixed_gap_rel: float = 0.0015            # ... or this fraction of the range, whichever is larger
+    mixed_gap_rel: float = 0.003             # ... or this fraction of the range, whichever is larger
     mixed_smooth_ratio: float = 1.0          # miss of each side's extrapolation > ratio x its curvature
     mixed_max_run: int = 2                   # runs of up to this many mixed pixels between surfaces
     mixed_diagonals: bool = True             # also test along both diagonals of the grid
@@ -252,14 +252,6 @@ def _side_prediction(a, a2, steps):
         return np.where(up > 0, 1.0 / up, np.inf)
 
 
-def _inverse_curvature(a, a2, a3):
-    """Curvature of a side in inverse range, in range units at ``a``: |1/a - 2/a2 + 1/a3| a^2.
-    Zero (up to noise) on a plane at any incidence, as the extrapolation of :func:`_side_prediction`
-    is exact there; the second difference of the range itself is large on a steep plane (a floor at
-    grazing incidence) and would hide the edge behind it."""
-    return np.abs(1.0 / a - 2.0 / a2 + 1.0 / a3) * (a * a)
-
-
 def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     """Boolean image of mixed pixels in range image R (NaN = no return).
 
@@ -337,8 +329,8 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 # (3) ... and by more than the side's curvature allows; both sides must show their
                 # surface (three pixels each): a hole is no evidence (NaN -> False)
                 left3, right3 = P[c - 3 * stride], P[c + (L + 2) * stride]
-                tl = cfg.mixed_smooth_ratio * _inverse_curvature(left, left2, left3)
-                tr = cfg.mixed_smooth_ratio * _inverse_curvature(right, right2, right3)
+                tl = cfg.mixed_smooth_ratio * np.abs(left - 2 * left2 + left3)
+                tr = cfg.mixed_smooth_ratio * np.abs(right - 2 * right2 + right3)
                 ok = np.isfinite(tl) & np.isfinite(tr)
                 for j in range(L):
                     ok &= (miss[j][0] > tl) & (miss[j][1] > tr)
@@ -366,7 +358,7 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 for sgn in (1, -1):
                     a, a2, a3 = P[k + sgn * q], P[k + 2 * sgn * q], P[k + 3 * sgn * q]
                     pred = _side_prediction(a, a2, 1)
-                    veto |= (np.abs(rk - pred) < cfg.mixed_continuation_frac * gk) & (_inverse_curvature(a, a2, a3) < gk)
+                    veto |= (np.abs(rk - pred) < cfg.mixed_continuation_frac * gk) & (np.abs(a - 2 * a2 + a3) < gk)
             flag[k[veto]] = False
     return _unpad(flag, R.shape, width)
 
