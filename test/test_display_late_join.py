@@ -66,9 +66,11 @@ def test_display_started_late_shows_the_network_at_once(idle_graph):
     assert state["adjustments"] >= 1
     assert sum(1 for s in state["scans"] if s["st"] in ("registered", "flagged")) == \
         sum(1 for s in done["scans"] if s["status"] in ("registered", "flagged"))
-    # the stationing ellipses come with the scan poses: every scan but the datum has one
-    with_ellipse = [s for s in state["scans"] if s.get("e")]
-    assert len(with_ellipse) >= len(want) - 1, state["scans"]
+    # the stationing ellipses come with the scan poses (/tls/scan_poses, latched too, but a topic of its
+    # own: it may arrive after the status snapshot): every scan but the datum gets one
+    state = wait_for(lambda: (lambda st: st if st and sum(1 for s in st["scans"] if s.get("e")) >= len(want) - 1
+                              else None)(_api(url + "/api/state")), 20, "the stationing ellipses of the latched poses")
+    assert (out / "poses.json").stat().st_mtime == mtime
     assert state["regs"], "registrations (edges) from the latched snapshot"
     m = wait_for(lambda: (lambda mp: mp if mp and mp.get("n", 0) > 100 else None)(_api(url + "/api/map")), 20,
               "the latched map")
