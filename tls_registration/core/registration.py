@@ -97,9 +97,9 @@ def relative_start_cov(cov_b: np.ndarray, cov_a: np.ndarray | None, T_a_b: np.nd
     direction: B + the positive part of (A - B) in the metric of B, A = the reference's error
     propagated to the relative pose (its rotation moves the new scan by the lever arm), B = the new
     prior in a's axes (generalised eigenvectors of A against B; exact for A <= B: B unchanged)."""
-    if cov_a is None or not np.all(np.isfinite(cov_a)) or not np.all(np.isfinite(cov_b)):
-        return cov_b    # unknown reference; or a prior already undetermined somewhere (inf: kept as it is)
-    B = np.asarray(cov_b, float)
+    B = np.where(np.isfinite(cov_b), cov_b, 1e12)
+    if cov_a is None or not np.all(np.isfinite(cov_a)):
+        return B
     p = T_a_b[:3, 3]
     J = -np.eye(6)
     J[:3, 3:] = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])   # [p]x
@@ -224,13 +224,7 @@ class RegistrationStage:
                     break
                 T_a = self.poses[a]
                 T_init = inv(T_a) @ T_prior
-                # the reference's uncertainty only where it is undetermined (a first scan whose heading
-                # nobody knew): elsewhere the prior test stays on the new prior alone, which a sparse
-                # scene's sliding ICP results need (sparse_outdoor: 8 of 9 scans entered 38-367 mm off
-                # with the reference's stationing covariance added everywhere)
                 cov_a = self.pose_covs.get(a)
-                if cov_a is not None and not _prior_undetermined(cov_a):
-                    cov_a = None
                 cov_rel = relative_start_cov(rotate_cov(prior_cov, T_a[:3, :3].T),
                                              None if cov_a is None else rotate_cov(cov_a, T_a[:3, :3].T), T_init)
                 res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
