@@ -19,7 +19,7 @@ import scipy.linalg
 
 from . import icp, overlap
 from .scan import status_record
-from .transforms import boxplus, delta, inv
+from .transforms import boxplus, delta, inv, skew
 from .voxels import VoxelCloud
 
 
@@ -100,9 +100,8 @@ def relative_start_cov(cov_b: np.ndarray, cov_a: np.ndarray | None, T_a_b: np.nd
     B = np.where(np.isfinite(cov_b), cov_b, 1e12)
     if cov_a is None or not np.all(np.isfinite(cov_a)):
         return B
-    p = T_a_b[:3, 3]
     J = -np.eye(6)
-    J[:3, 3:] = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])   # [p]x
+    J[:3, 3:] = skew(T_a_b[:3, 3])   # the reference's rotation moves the new scan by the lever arm
     A = J @ cov_a @ J.T
     Bs = 0.5 * (B + B.T) + np.eye(6) * 1e-18
     try:
