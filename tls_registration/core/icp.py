@@ -411,6 +411,7 @@ class _Samples:
     p: np.ndarray        # (n, 3) source-frame sample positions
     n: np.ndarray        # (n, 3) source-frame normals
     s: np.ndarray | None = None   # (n,) sigma of each sample along its normal (m)
+    nn: dict = field(default_factory=dict, repr=False)   # id(plane level) -> its _NearestCache
 
 
 def _samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng,
@@ -468,23 +469,79 @@ class _Corr:
     z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
 
 
-def _nearest(tree: cKDTree, q: np.ndarray, dmax: float) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest neighbour of every row of ``q`` within ``dmax`` (distance inf and index n beyond):
-    the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts and
-    joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
+def _nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` nearest neighbours of every row of ``q`` within ``dmax`` (distance inf and index n
+    beyond): the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts
+    and joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
     n = len(q)
     if n < 4096 or parallel.WORKERS < 2:
-        return tree.query(q, k=1, distance_upper_bound=dmax)
-    parts = parallel.run(lambda a, b: tree.query(q[a:b], k=1, distance_upper_bound=dmax),
+        return tree.query(q, k=k, distance_upper_bound=dmax)
+    parts = parallel.run(lambda a, b: tree.query(q[a:b], k=k, distance_upper_bound=dmax),
                          parallel.spans(n, (n + 1) // 2))
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+class _NearestCache:
+    """Nearest plane centroid of every sample of one sample set in one plane level, kept between the
+    Gauss-Newton iterations: the same answers as a k-d tree query at every iteration (up to exact
+    ties), at a fraction of the cost once the pose moves little.
+
+    A query (two nearest within ``dub``) remembers, per sample, the query position q0, its nearest
+    centroid j and a lower bound ``lb`` on the distance from q0 of every other centroid (the second
+    distance, or ``dub`` when there is none; for a sample without any centroid within ``dub``, a bound
+    on all of them).  A sample now at q, ``delta = |q - q0|`` away, still has j as its nearest when
+    ``|q - c_j| <= lb - delta`` (triangle inequality: every other centroid is at least ``lb - delta``
+    from q), and still has none within ``dmax`` when ``dmax <= lb - delta``.  The samples for which
+    this does not hold are queried again.  ``dub`` is the first (largest) search distance of the
+    stage; a larger one queries everything again."""
+
+    #: safety margin (m) on the reuse test: a sample this close to a tie is queried again
+    EPS = 1e-9
+
+    def __init__(self, L: "_PlaneLevel"):
+        self.L = L
+        self.dub = -1.0
+        self.q0 = self.j = self.lb = self.has = None
+
+    def _query(self, q: np.ndarray):
+        d, j = _nearest(self.L.tree, q, self.dub, k=2)
+        has = np.isfinite(d[:, 0])
+        lb = np.where(np.isfinite(d[:, 1]), d[:, 1], self.dub)
+        lb = np.where(has, lb, self.dub)
+        return d[:, 0], np.where(has, j[:, 0], 0), lb, has
+
+    def query(self, q: np.ndarray, dmax: float) -> tuple[np.ndarray, np.ndarray]:
+        """(distance, index) of the nearest centroid within ``dmax`` of every row of ``q`` (inf and
+        n_centroids beyond), as ``tree.query(q, k=1, distance_upper_bound=dmax)``."""
+        n_c = len(self.L.centroids)
+        if self.q0 is None or dmax > self.dub or len(q) != len(self.q0):
+            self.dub = float(dmax)
+            d1, self.j, self.lb, self.has = self._query(q)
+            self.q0 = q.copy()
+        else:
+            delta = np.sqrt(np.einsum("ij,ij->i", q - self.q0, q - self.q0))
+            dq = q - self.L.centroids[self.j]
+            d1 = np.sqrt(np.einsum("ij,ij->i", dq, dq))
+            lim = self.lb - delta - self.EPS
+            again = np.where(self.has, d1 > lim, dmax > lim)
+            if again.any():
+                ia = np.flatnonzero(again)
+                da, ja, lba, hasa = self._query(q[ia])
+                d1[ia] = da
+                self.j[ia], self.lb[ia], self.has[ia] = ja, lba, hasa
+                self.q0[ia] = q[ia]
+        ok = self.has & (d1 < dmax)
+        return np.where(ok, d1, np.inf), np.where(ok, self.j, n_c)
 
 
 def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
                 k_prev: float | None) -> _Corr:
     R, t = T[:3, :3], T[:3, 3]
     q = S.p @ R.T + t
-    d, j = _nearest(L.tree, q, dmax)
+    nn = S.nn.get(id(L))
+    if nn is None or nn.L is not L:
+        nn = S.nn[id(L)] = _NearestCache(L)
+    d, j = nn.query(q, dmax)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
     nt = L.normals[jj]
