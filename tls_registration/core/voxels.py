@@ -240,6 +240,10 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     pts = np.asarray(points)
     if pts.dtype not in (np.float32, np.float64):
         pts = pts.astype(np.float64)
+    elif pts.dtype.isnative and pts.dtype.kind == "f":
+        # the canonical dtype object: an equal but distinct one (e.g. from a pickle) is carried into
+        # every column copy and makes numpy's indexed adds ~20 x slower
+        pts = pts.view(np.float64 if pts.dtype == np.float64 else np.float32)
     pts = pts.reshape(-1, 3)
     v = float(voxel_size)
     if v <= 0:
@@ -258,7 +262,7 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     if ncells <= max(2 * n, 1 << 22):
         ukeys, group_of = _dense_groups(pts, keep, v, lo, size, chunks)
     else:
-        ukeys, group_of = _sparse_groups(pts, keep, v, chunks)
+        ukeys, group_of = _sparse_groups(pts, keep, v, chunks, lo, size)
     counts, S = _moment_sums(pts, keep, v, chunks, group_of, len(ukeys))
     del group_of      # frees the dense look-up table
     mean, cov = _mean_cov(counts, S)
@@ -344,29 +348,68 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
     return ukeys, lambda idx, a: lut[dense_cell(idx)]
 
 
-def _sparse_groups(pts, keep, v, chunks):
+def _sparse_groups(pts, keep, v, chunks, lo=None, size=None):
     """(sorted keys, group_of) for a sparse bounding box: the sorted union of each chunk's distinct
     keys (chunk sorts on two threads instead of one argsort of every point's key).  Each chunk keeps
     its distinct keys and every point's index among them from that sort, so a point's row is one
-    binary search per distinct key of its chunk, without packing and sorting the chunk again."""
+    binary search per distinct key of its chunk, without packing and sorting the chunk again.
+
+    With the cell box (``lo``, ``size``) small enough, the chunks sort their points' cell numbers in
+    the box (ordered as the packed keys) with the point's index in the low bits of one int64: a plain
+    sort instead of an argsort, and only the distinct cells are packed into keys."""
     memo: dict = {}
+    ncells = None if lo is None else int(size[0]) * int(size[1]) * int(size[2])
+    bits = max(int(max(b - a for a, b in chunks) - 1).bit_length(), 1)
+    use_cells = ncells is not None and ncells <= 2 ** 53 and int(ncells - 1).bit_length() + bits <= 62
+    if use_cells:
+        lo_f, size_f = lo.astype(np.float64), size.astype(np.float64)
+
+    def cell_numbers(idx):
+        # float64 arithmetic on whole numbers below 2**53 (ncells <= 2**53): exact
+        ix, iy, iz = idx
+        c = ix - lo_f[0]
+        c *= size_f[1]
+        c += iy
+        c -= lo_f[1]
+        c *= size_f[2]
+        c += iz
+        c -= lo_f[2]
+        return c.astype(np.int64)
 
     def distinct(a, b):
-        k = _packed(_cell_index(_kept(pts, keep, a, b), v))
-        order = np.argsort(k)
-        ks = k[order]
+        idx = _cell_index(_kept(pts, keep, a, b), v)
+        if use_cells:
+            comb = cell_numbers(idx)
+            del idx
+            comb <<= bits
+            comb |= np.arange(len(comb), dtype=np.int64)
+            comb.sort()
+            ks = comb >> bits
+            comb &= (1 << bits) - 1
+            order = comb
+        else:
+            k = _packed(idx)
+            del idx
+            order = np.argsort(k)
+            ks = k[order]
         new = np.empty(len(ks), dtype=bool)
         new[:1] = True
         np.not_equal(ks[1:], ks[:-1], out=new[1:])
-        inv = np.empty(len(k), dtype=np.int32 if len(k) < 2 ** 31 else np.int64)
+        inv = np.empty(len(ks), dtype=np.int32 if len(ks) < 2 ** 31 else np.int64)
         inv[order] = np.cumsum(new) - 1
         memo[a] = (ks[new], inv)
         return memo[a][0]
-    ukeys = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
+    ucells = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
+    if use_cells:
+        ix, rem = np.divmod(ucells, int(size[1]) * int(size[2]))
+        iy, iz = np.divmod(rem, int(size[2]))
+        ukeys = pack_keys(np.stack([ix + lo[0], iy + lo[1], iz + lo[2]], axis=1))
+    else:
+        ukeys = ucells
 
     def group_of(idx, a):
         uk, inv = memo.pop(a)
-        return np.searchsorted(ukeys, uk)[inv]
+        return np.searchsorted(ucells, uk)[inv]
     return ukeys, group_of
 
 
@@ -443,25 +486,43 @@ def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint) -> VoxelCloud:
 
 
 def _sym3_eig_min_chunked(A: np.ndarray, size: int = 1 << 17) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_sym3_eig_min` in blocks of matrices (row-wise arithmetic: the same result, bounded
-    temporaries), two blocks at a time on two threads."""
+    """:func:`_sym3_eig_min` on the two threads, each on one half of the matrices (row-wise
+    arithmetic: the same result), in spans of at most ``size`` matrices (bounded temporaries)."""
     m = len(A)
-    if m <= size:
+    if m <= 2 * _EIG_BLOCK or parallel.WORKERS < 2:
         return _sym3_eig_min(A)
     evals = np.empty((m, 3))
     vecs = np.empty((m, 3))
 
     def block(a, b):
-        evals[a:b], vecs[a:b] = _sym3_eig_min(A[a:b])
-    parallel.run(block, parallel.spans(m, size))
+        _sym3_eig_min(A[a:b], evals[a:b], vecs[a:b])
+    parallel.run(block, parallel.spans(m, min(size, -(-m // 2))))
     return evals, vecs
 
 
-def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+#: matrices per block of :func:`_sym3_eig_min`: its two dozen temporaries of a block stay in the cache
+_EIG_BLOCK = 8192
+
+
+def _sym3_eig_min(A: np.ndarray, evals: np.ndarray | None = None,
+                  vecs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (ascending) and the eigenvector of the smallest eigenvalue of many symmetric 3x3
-    matrices, closed form (trigonometric solution; ~10x faster than ``np.linalg.eigh`` on stacks)."""
-    a00, a11, a22 = A[:, 0, 0], A[:, 1, 1], A[:, 2, 2]
-    a01, a02, a12 = A[:, 0, 1], A[:, 0, 2], A[:, 1, 2]
+    matrices, closed form (trigonometric solution; ~10x faster than ``np.linalg.eigh`` on stacks),
+    in blocks of :data:`_EIG_BLOCK` matrices (row-wise arithmetic: the result does not depend on the
+    blocks).  ``evals`` / ``vecs``: optional (m, 3) outputs."""
+    m = len(A)
+    evals = np.empty((m, 3)) if evals is None else evals
+    vecs = np.empty((m, 3)) if vecs is None else vecs
+    for a in range(0, m, _EIG_BLOCK):
+        b = min(a + _EIG_BLOCK, m)
+        _sym3_eig_min_block(A[a:b], evals[a:b], vecs[a:b])
+    return evals, vecs
+
+
+def _sym3_eig_min_block(A: np.ndarray, evals: np.ndarray, vec: np.ndarray) -> None:
+    """:func:`_sym3_eig_min` of one block, into ``evals`` and ``vec``."""
+    a00, a11, a22 = A[:, 0, 0].copy(), A[:, 1, 1].copy(), A[:, 2, 2].copy()
+    a01, a02, a12 = A[:, 0, 1].copy(), A[:, 0, 2].copy(), A[:, 1, 2].copy()
     q = (a00 + a11 + a22) / 3.0
     p1 = a01 * a01 + a02 * a02 + a12 * a12
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
@@ -475,9 +536,10 @@ def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     l_max = q + 2.0 * p * np.cos(phi)
     l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
     l_mid = 3.0 * q - l_max - l_min
-    evals = np.stack([l_min, l_mid, l_max], axis=1)
-    evals[~ok] = q[~ok, None]
-    evals = np.maximum(evals, 0.0)
+    evals[:, 0] = np.where(ok, l_min, q)
+    evals[:, 1] = np.where(ok, l_mid, q)
+    evals[:, 2] = np.where(ok, l_max, q)
+    np.maximum(evals, 0.0, out=evals)
     # null vector of A - l_min I: the largest cross product of two of its rows, r0 x r1, r0 x r2,
     # r1 x r2 (component by component: no (m, 3, 3) stacks)
     d0, d1, d2 = a00 - l_min, a11 - l_min, a22 - l_min
@@ -489,11 +551,9 @@ def _sym3_eig_min(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     best = np.where(b02, n02, n01)
     b12 = n12 > best
     best = np.where(b12, n12, best)
-    vec = np.empty((len(A), 3))
-    for i in range(3):
-        vec[:, i] = np.where(b12, c12[i], np.where(b02, c02[i], c01[i]))
     norm = np.sqrt(best)
     good = norm > 0
-    vec[good] /= norm[good, None]
+    norm = np.where(good, norm, 1.0)
+    for i in range(3):
+        vec[:, i] = np.where(b12, c12[i], np.where(b02, c02[i], c01[i])) / norm
     vec[~good] = (0.0, 0.0, 1.0)
-    return evals, vec
