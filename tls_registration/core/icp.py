@@ -245,14 +245,15 @@ def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
             if not todo.any():
                 break
             vp = vc.coarsen(level)
-            pk = pack_keys(np.floor_divide(fine_idx[todo], level))
-            j = np.searchsorted(vp.keys, pk)
-            good = vp.planar(min_points, max_planarity)[j]
-            off = np.abs(np.einsum("ij,ij->i", vp.normals[j], vc.centroids[todo] - vp.centroids[j]))
-            good &= off <= 3.0 * np.sqrt(vp.eigenvalues[j, 0]) + 1e-4
-            ti = np.flatnonzero(todo)[good]
-            normals[ti] = vp.normals[j[good]]
-            lam[ti] = vp.eigenvalues[j[good], 0]
+            ti = np.flatnonzero(todo)
+            j = np.searchsorted(vp.keys, pack_keys(np.floor_divide(fine_idx[ti], level)))
+            pl = vp.planar(min_points, max_planarity)[j]
+            ti, j = ti[pl], j[pl]
+            off = np.abs(np.einsum("ij,ij->i", vp.normals[j], vc.centroids[ti] - vp.centroids[j]))
+            good = off <= 3.0 * np.sqrt(vp.eigenvalues[j, 0]) + 1e-4
+            ti, j = ti[good], j[good]
+            normals[ti] = vp.normals[j]
+            lam[ti] = vp.eigenvalues[j, 0]
             use[ti] = True
     sig = np.sqrt(np.maximum(lam[use], (2e-4) ** 2) / np.maximum(vc.counts[use], 1))
     return np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig
@@ -275,10 +276,15 @@ class _PlaneLevel:
 _AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
 
 
-def _sph_bins(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    r = np.linalg.norm(p, axis=1)
-    az = np.arctan2(p[:, 1], p[:, 0])
-    el = np.arcsin(np.clip(p[:, 2] / np.maximum(r, 1e-12), -1, 1))
+def _sph_bins(p: np.ndarray, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Direction bin and range of every row of ``p`` seen from ``origin`` (default 0), column by
+    column (contiguous copies; ``sqrt(x^2 + y^2 + z^2)`` is ``np.linalg.norm(axis=1)``, bit for bit,
+    at a third of its cost)."""
+    o = np.zeros(3) if origin is None else origin
+    x, y, z = (p[:, i] - o[i] for i in range(3))
+    r = np.sqrt(x * x + y * y + z * z)
+    az = np.arctan2(y, x)
+    el = np.arcsin(np.clip(z / np.maximum(r, 1e-12), -1, 1))
     ia = np.clip(((az + np.pi) / (2 * np.pi) * _AZ_BINS).astype(np.int64), 0, _AZ_BINS - 1)
     ie = np.clip(((el + np.pi / 2) / np.pi * _EL_BINS).astype(np.int64), 0, _EL_BINS - 1)
     return ia * _EL_BINS + ie, r
@@ -342,7 +348,7 @@ class ReferenceModel:
 
 def _min_range_image(pts: np.ndarray, origin: np.ndarray) -> np.ndarray:
     """(720*360,) nearest return per 0.5 deg direction bin of ``pts`` seen from ``origin``."""
-    b, r = _sph_bins(pts - origin)
+    b, r = _sph_bins(pts, origin)
     img = np.full(_AZ_BINS * _EL_BINS, np.inf)
     np.minimum.at(img, b, r)
     # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
@@ -1100,7 +1106,7 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     fs = float("nan")
     if target.min_range_image is not None:
         qa = S.p @ T[:3, :3].T + T[:3, 3]
-        b, rs = _sph_bins(qa - target.sensor_origin)
+        b, rs = _sph_bins(qa, target.sensor_origin)
         rt = target.min_range_image[b]
         seen = np.isfinite(rt)
         if seen.any():
