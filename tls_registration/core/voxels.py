@@ -277,11 +277,12 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     lo, hi = _cell_extent(pts, keep, v, chunks)
     size = hi - lo + 1
     ncells = int(size[0]) * int(size[1]) * int(size[2])
+    local_of = None
     if ncells <= max(2 * n, 1 << 22):
         ukeys, group_of = _dense_groups(pts, keep, v, lo, size, chunks)
     else:
-        ukeys, group_of = _sparse_groups(pts, keep, v, chunks, lo, size)
-    counts, S = _moment_sums(pts, keep, v, chunks, group_of, len(ukeys))
+        ukeys, group_of, local_of = _sparse_groups(pts, keep, v, chunks, lo, size, keep_local=n <= _KEEP_LOCAL)
+    counts, S = _moment_sums(pts, keep, v, chunks, group_of, len(ukeys), local_of)
     del group_of      # frees the dense look-up table
     mean, cov = _mean_cov(counts, S)
     del S
@@ -366,7 +367,20 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
     return ukeys, lambda idx, a: lut[dense_cell(idx)]
 
 
-def _sparse_groups(pts, keep, v, chunks, lo=None, size=None):
+#: up to this many points, the sparse numbering pass keeps every chunk's voxel-local coordinates for the
+#: moment sums (24 bytes a point) instead of reading and flooring the points a second time
+_KEEP_LOCAL = 1 << 20
+
+
+def _local(cols: list[np.ndarray], idx: list[np.ndarray], v: float) -> list[np.ndarray]:
+    """Coordinates local to the voxel corner, ``c - i v``, in place of ``cols`` (``idx`` is scaled)."""
+    for c, i in zip(cols, idx):
+        i *= v
+        c -= i
+    return cols
+
+
+def _sparse_groups(pts, keep, v, chunks, lo=None, size=None, keep_local: bool = False):
     """(sorted keys, group_of) for a sparse bounding box: the sorted union of each chunk's distinct
     keys (chunk sorts on two threads instead of one argsort of every point's key).  Each chunk keeps
     its distinct keys and every point's index among them from that sort, so a point's row is one
@@ -374,8 +388,12 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None):
 
     With the cell box (``lo``, ``size``) small enough, the chunks sort their points' cell numbers in
     the box (ordered as the packed keys) with the point's index in the low bits of one int64: a plain
-    sort instead of an argsort, and only the distinct cells are packed into keys."""
+    sort instead of an argsort, and only the distinct cells are packed into keys.
+
+    Returns (keys, group_of, local_of): ``local_of(a)`` gives chunk a's voxel-local coordinates when
+    ``keep_local`` (kept from this pass), else None."""
     memo: dict = {}
+    local: dict = {}
     ncells = None if lo is None else int(size[0]) * int(size[1]) * int(size[2])
     bits = max(int(max(b - a for a, b in chunks) - 1).bit_length(), 1)
     use_cells = ncells is not None and ncells <= 2 ** 53 and int(ncells - 1).bit_length() + bits <= 62
@@ -395,10 +413,10 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None):
         return c.astype(np.int64)
 
     def distinct(a, b):
-        idx = _cell_index(_kept(pts, keep, a, b), v)
+        cols = _kept(pts, keep, a, b)
+        idx = _cell_index(cols, v)
         if use_cells:
             comb = cell_numbers(idx)
-            del idx
             comb <<= bits
             comb |= np.arange(len(comb), dtype=np.int64)
             comb.sort()
@@ -407,9 +425,11 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None):
             order = comb
         else:
             k = _packed(idx)
-            del idx
             order = np.argsort(k)
             ks = k[order]
+        if keep_local:
+            local[a] = _local(cols, idx, v)
+        del cols, idx
         new = np.empty(len(ks), dtype=bool)
         new[:1] = True
         np.not_equal(ks[1:], ks[:-1], out=new[1:])
@@ -428,7 +448,7 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None):
     def group_of(idx, a):
         uk, inv = memo.pop(a)
         return np.searchsorted(ucells, uk)[inv]
-    return ukeys, group_of
+    return ukeys, group_of, ((lambda a: local.pop(a)) if keep_local else None)
 
 
 def _sorted_unique(a: np.ndarray) -> np.ndarray:
@@ -437,24 +457,29 @@ def _sorted_unique(a: np.ndarray) -> np.ndarray:
     return s[np.concatenate([[True], s[1:] != s[:-1]])] if len(s) else s
 
 
-def _moment_sums(pts, keep, v, chunks, group_of, m: int):
+def _moment_sums(pts, keep, v, chunks, group_of, m: int, local_of=None):
     """Per voxel: number of points and the sums of x, y, z, xx, xy, xz, yy, yz, zz of the points'
     coordinates local to their voxel's corner (0..v: no loss of precision), as (counts, S (9, m)).
     The terms are computed per chunk on the pool, added in point order (the same float64 sums as
-    one sequential pass; ``np.add.at`` is numpy 2's fast indexed add, no slower than bincount)."""
+    one sequential pass; ``np.add.at`` is numpy 2's fast indexed add, no slower than bincount).
+    ``local_of(a)``: chunk a's local coordinates if the numbering pass kept them."""
     counts = np.zeros(m, dtype=np.int64)
     S = np.zeros((9, m))
 
     def terms(a, b):
-        cols = _kept(pts, keep, a, b)
-        if len(cols[0]) == 0:
-            return None
-        idx = _cell_index(cols, v)
-        g = group_of(idx, a)
-        for c, i in zip(cols, idx):     # local coordinates c - i v, in place
-            i *= v
-            c -= i
-        del idx
+        if local_of is not None:
+            cols = local_of(a)
+            if len(cols[0]) == 0:
+                return None
+            g = group_of(None, a)
+        else:
+            cols = _kept(pts, keep, a, b)
+            if len(cols[0]) == 0:
+                return None
+            idx = _cell_index(cols, v)
+            g = group_of(idx, a)
+            _local(cols, idx, v)     # local coordinates c - i v, in place
+            del idx
         x, y, z = cols
         return g, (x, y, z, x * x, x * y, x * z, y * y, y * z, z * z)
 
