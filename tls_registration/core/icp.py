@@ -88,7 +88,6 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
-from scipy.ndimage import minimum_filter
 from scipy.spatial import cKDTree
 
 from . import parallel
@@ -346,14 +345,27 @@ class ReferenceModel:
         return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
 
 
-def _min_range_image(pts: np.ndarray, origin: np.ndarray) -> np.ndarray:
-    """(720*360,) nearest return per 0.5 deg direction bin of ``pts`` seen from ``origin``."""
-    b, r = _sph_bins(pts, origin)
+def _min_range_image(pts: np.ndarray, origin: np.ndarray, block: int = 1 << 15) -> np.ndarray:
+    """(720*360,) nearest return per 0.5 deg direction bin of ``pts`` seen from ``origin`` (in blocks
+    of points: cache-sized temporaries; a minimum does not depend on the order)."""
     img = np.full(_AZ_BINS * _EL_BINS, np.inf)
-    np.minimum.at(img, b, r)
+    for a in range(0, len(pts), block):
+        b, r = _sph_bins(pts[a:a + block], origin)
+        np.minimum.at(img, b, r)
     # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
     # grazing incidence must not make a source point look as if it were in free space
-    return minimum_filter(img.reshape(_AZ_BINS, _EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
+    return _min3x3(img.reshape(_AZ_BINS, _EL_BINS)).ravel()
+
+
+def _min3x3(a: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.minimum_filter(a, size=3, mode=("wrap", "nearest"))`` (exactly: a minimum is
+    exact) as two separable passes of shifted minima, at a quarter of its cost."""
+    m = np.minimum(a, np.roll(a, 1, axis=0))
+    np.minimum(m, np.roll(a, -1, axis=0), out=m)
+    out = m.copy()
+    np.minimum(out[:, 1:], m[:, :-1], out=out[:, 1:])
+    np.minimum(out[:, :-1], m[:, 1:], out=out[:, :-1])
+    return out
 
 
 # --------------------------------------------------------------------------------------------
