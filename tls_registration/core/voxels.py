@@ -197,23 +197,24 @@ class VoxelCloud:
         m = len(uk)
         n_i = self.counts.astype(np.float64)
         counts = np.bincount(group, weights=n_i, minlength=m)
-        mu = self.centroids - pidx * v            # child means in parent-local coordinates
-        mean = np.stack([np.bincount(group, weights=n_i * mu[:, a], minlength=m) for a in range(3)], axis=1)
-        mean /= counts[:, None]
+        # contiguous columns (the same values, read once): child means in parent-local coordinates,
+        # parent means, the six distinct covariance entries
+        mu = [self.centroids[:, a] - pidx[:, a] * v for a in range(3)]
+        mean = [np.bincount(group, weights=n_i * mu[a], minlength=m) / counts for a in range(3)]
+        c6 = self.covariances.reshape(-1, 9)[:, [0, 1, 2, 4, 5, 8]].T.copy()
         cov = np.empty((m, 3, 3))
-        for a in range(3):
-            for b in range(a, 3):
-                second = self.covariances[:, a, b] + mu[:, a] * mu[:, b]
-                val = np.bincount(group, weights=n_i * second, minlength=m) / counts
-                cov[:, a, b] = cov[:, b, a] = val - mean[:, a] * mean[:, b]
-        centroids = unpack_keys(uk) * v + mean
+        for e, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+            second = c6[e] + mu[a] * mu[b]
+            val = np.bincount(group, weights=n_i * second, minlength=m) / counts
+            cov[:, a, b] = cov[:, b, a] = val - mean[a] * mean[b]
+        centroids = unpack_keys(uk) * v + np.stack(mean, axis=1)
         cnt = counts.astype(np.int64)
-        evals, normals = _sym3_eig_min(cov)
+        evals, normals = _sym3_eig_min_chunked(cov)
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
         # points the way of their count-weighted sum
         if self.viewpoint is not None:
             normals[np.einsum("ij,ij->i", normals, self.viewpoint - centroids) < 0] *= -1.0
-        tot = evals.sum(axis=1)
+        tot = evals[:, 0] + evals[:, 1] + evals[:, 2]      # = evals.sum(axis=1), bit for bit
         planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
         planarity[cnt < 3] = 1.0 / 3.0
         return VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity, self.viewpoint)
@@ -517,7 +518,7 @@ def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint) -> VoxelCloud:
     centroids = unpack_keys(ukeys) * v + mean
     del mean
     evals, normals = _sym3_eig_min_chunked(cov)
-    tot = evals.sum(axis=1)
+    tot = evals[:, 0] + evals[:, 1] + evals[:, 2]      # = evals.sum(axis=1), bit for bit
     planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     planarity[counts < 3] = 1.0 / 3.0
     vp = None
