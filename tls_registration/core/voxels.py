@@ -484,13 +484,20 @@ def _moment_sums(pts, keep, v, chunks, group_of, m: int, local_of=None):
         x, y, z = cols
         return g, (x, y, z, x * x, x * y, x * z, y * y, y * z, z * z)
 
+    def add_rows(g, ts, rows):
+        for i in rows:
+            np.add.at(S[i], g, ts[i])
+
     def add(_, r):
         if r is None:
             return
         g, ts = r
+        # the rows are independent sums: five on the pool, the counts and four here; every row is
+        # still added chunk after chunk in point order
+        other = parallel.submit(add_rows, g, ts, range(4, 9))
         np.add.at(counts, g, 1)
-        for s, t in zip(S, ts):
-            np.add.at(s, g, t)
+        add_rows(g, ts, range(4))
+        other.result()
     parallel.run_ordered(terms, add, chunks)
     return counts, S
 
