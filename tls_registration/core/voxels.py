@@ -162,36 +162,54 @@ class VoxelCloud:
         return cache[f]
 
     def drop_coarser(self) -> None:
-        """Forget the coarser levels kept by :meth:`coarsen` (their memory: about half the cloud's)."""
+        """Forget the coarser levels kept by :meth:`coarsen` (their memory: about half the cloud's) and
+        the cell index columns of :meth:`cell_columns`."""
         self.__dict__.pop("_coarser", None)
+        self.__dict__.pop("_cells", None)
+
+    def cell_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The integer cell indices (ix, iy, iz) of the voxels as three contiguous int64 columns
+        (:func:`unpack_keys` of the keys; kept on the cloud)."""
+        cols = self.__dict__.get("_cells")
+        if cols is None:
+            idx = unpack_keys(self.keys)
+            cols = self.__dict__["_cells"] = tuple(np.ascontiguousarray(idx[:, a]) for a in range(3))
+        return cols
 
     def _merge(self, f: int) -> "VoxelCloud":
         v = self.voxel_size * f
-        pidx = np.floor_divide(unpack_keys(self.keys), f)
+        sh = f.bit_length() - 1
+        # parent cell of every child: floor(i / f) (an arithmetic shift for a power of two: the same)
+        pc = [c >> sh if f == 1 << sh else np.floor_divide(c, f) for c in self.cell_columns()]
         # parent of every child: sorted distinct parent keys and each child's row among them - from a
         # sort of the parents' cell numbers in their bounding box (ordered as the packed keys) with the
-        # child's row in the low bits of one int64, or an argsort of the packed keys
-        plo = pidx.min(axis=0)
-        psz = pidx.max(axis=0) - plo + 1
-        bits = max(int(len(pidx) - 1).bit_length(), 1)
-        if (int(psz[0]) * int(psz[1]) * int(psz[2]) - 1).bit_length() + bits <= 62:
-            comb = (pidx[:, 0] - plo[0]) * (int(psz[1]) * int(psz[2]))
-            comb += (pidx[:, 1] - plo[1]) * int(psz[2])
-            comb += pidx[:, 2] - plo[2]
+        # child's row in the low bits of one int64, or an argsort of the packed keys.  The children are
+        # sorted by key, so their (and their parents') x indices ascend
+        plo = [int(pc[0][0]), int(pc[1].min()), int(pc[2].min())]
+        psz = [int(pc[0][-1]) - plo[0] + 1, int(pc[1].max()) - plo[1] + 1, int(pc[2].max()) - plo[2] + 1]
+        nc = len(pc[0])
+        bits = max(int(nc - 1).bit_length(), 1)
+        if (psz[0] * psz[1] * psz[2] - 1).bit_length() + bits <= 62:
+            comb = (pc[0] - plo[0]) * (psz[1] * psz[2])
+            comb += (pc[1] - plo[1]) * psz[2]
+            comb += pc[2] - plo[2]
             comb <<= bits
-            comb |= np.arange(len(pidx), dtype=np.int64)
+            comb |= np.arange(nc, dtype=np.int64)
             comb.sort()
             ks = comb >> bits
             comb &= (1 << bits) - 1
             order = comb
         else:
-            ks = pack_keys(pidx)
+            ks = pack_keys(np.stack(pc, axis=1))
             order = np.argsort(ks)
             ks = ks[order]
         new = np.empty(len(ks), dtype=bool)
         new[:1] = True
         np.not_equal(ks[1:], ks[:-1], out=new[1:])
-        uk = pack_keys(pidx[order[new]])
+        first = order[new]
+        parent_cells = tuple(c[first] for c in pc)
+        pidx_u = np.stack(parent_cells, axis=1)
+        uk = pack_keys(pidx_u)
         group = np.empty(len(ks), dtype=np.intp)
         group[order] = np.cumsum(new) - 1
         m = len(uk)
@@ -199,7 +217,7 @@ class VoxelCloud:
         counts = np.bincount(group, weights=n_i, minlength=m)
         # contiguous columns (the same values, read once): child means in parent-local coordinates,
         # parent means, the six distinct covariance entries
-        mu = [self.centroids[:, a] - pidx[:, a] * v for a in range(3)]
+        mu = [self.centroids[:, a] - pc[a] * v for a in range(3)]
         mean = [np.bincount(group, weights=n_i * mu[a], minlength=m) / counts for a in range(3)]
         c6 = self.covariances.reshape(-1, 9)[:, [0, 1, 2, 4, 5, 8]].T.copy()
         cov = np.empty((m, 3, 3))
@@ -207,7 +225,7 @@ class VoxelCloud:
             second = c6[e] + mu[a] * mu[b]
             val = np.bincount(group, weights=n_i * second, minlength=m) / counts
             cov[:, a, b] = cov[:, b, a] = val - mean[a] * mean[b]
-        centroids = unpack_keys(uk) * v + np.stack(mean, axis=1)
+        centroids = pidx_u * v + np.stack(mean, axis=1)
         cnt = counts.astype(np.int64)
         evals, normals = _sym3_eig_min_chunked(cov)
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
@@ -217,7 +235,9 @@ class VoxelCloud:
         tot = evals[:, 0] + evals[:, 1] + evals[:, 2]      # = evals.sum(axis=1), bit for bit
         planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
         planarity[cnt < 3] = 1.0 / 3.0
-        return VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity, self.viewpoint)
+        out = VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity, self.viewpoint)
+        out.__dict__["_cells"] = parent_cells
+        return out
 
     def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05,
                min_incidence_cos: float = 0.1) -> np.ndarray:
