@@ -270,7 +270,11 @@ class _PlaneLevel:
     @classmethod
     def build(cls, vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool) -> "_PlaneLevel":
         c, n, sg = _planes(vc, min_points, max_planarity, parent)
-        return cls(vc.voxel_size, c, n, cKDTree(c, balanced_tree=False), sg)
+        return cls(vc.voxel_size, c, n, _kdtree(c), sg)
+
+
+def _kdtree(c: np.ndarray) -> cKDTree:
+    return cKDTree(c, balanced_tree=False)
 
 
 _AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
@@ -336,11 +340,14 @@ class ReferenceModel:
         # the free-space image (a pass over all target points) on the second core while this one
         # makes the planes
         img = None if origin is None else parallel.submit(_min_range_image, pts, origin)
-        fine = _PlaneLevel.build(vc, min_points, max_planarity, parent=True)
+        c, n, sg = _planes(vc, min_points, max_planarity, True)
+        # the fine level's k-d tree on the pool while this thread makes the coarse level
+        tree = parallel.submit(_kdtree, c)
         coarse = None
         if coarse_factor and coarse_factor > 0:
             coarse = _PlaneLevel.build(vc.coarsen(int(round(coarse_factor))), min_points,
                                        max(max_planarity, 0.06), parent=False)
+        fine = _PlaneLevel(vc.voxel_size, c, n, tree.result(), sg)
         img = None if img is None else img.result()
         vc.drop_coarser()
         return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
