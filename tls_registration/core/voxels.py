@@ -109,7 +109,7 @@ def voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """Unique sorted int64 keys of the voxels occupied by ``points``."""
     if len(points) == 0:
         return np.empty(0, dtype=np.int64)
-    return np.unique(pack_keys(voxel_indices(points, voxel_size)))
+    return _sorted_unique(pack_keys(voxel_indices(points, voxel_size)))
 
 
 @dataclass
