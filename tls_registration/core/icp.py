@@ -280,7 +280,9 @@ class _PlaneLevel:
 
 
 def _kdtree(c: np.ndarray) -> cKDTree:
-    return cKDTree(c, balanced_tree=False)
+    """The plane centroids' k-d tree (32 points a leaf, no shrunk node boxes: a third less build time
+    for the same query time on the ICP's look-ups; the same nearest neighbours)."""
+    return cKDTree(c, leafsize=32, balanced_tree=False, compact_nodes=False)
 
 
 _AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
@@ -1032,11 +1034,11 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     Sc = None
     if target.coarse is not None and cfg.coarse_factor > 0:
         # the fine samples (planes with their ancestors, normal-space subset) on the second core
-        # while this one makes the coarse samples and runs the coarse stage; the coarser levels are
-        # merged first (kept on the cloud, so the two threads share them instead of both merging)
+        # while this one makes the coarse samples and runs the coarse stage; the coarse level (and the
+        # levels below it) is merged first (kept on the cloud, so the two threads share it instead of
+        # both merging); the 8x ancestors, which only the fine samples need, are merged there
         fac = int(round(target.coarse.voxel_size / v))
         vcc = vcs.coarsen(fac)
-        vcs.coarsen(8)
         S = parallel.submit(_samples, vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples,
                             rng, True)
         c, n, sg = _planes(vcc, cfg.min_source_points, max(cfg.max_source_planarity, 0.06), False)
