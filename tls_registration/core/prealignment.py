@@ -271,6 +271,25 @@ def _exp_batch(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * K + c * (K @ K)
 
 
+def _skew_batch(v: np.ndarray) -> np.ndarray:
+    """skew() of an (N, 3) array: (N, 3, 3)."""
+    K = np.zeros((len(v), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 0] = -v[:, 2], v[:, 1], v[:, 2]
+    K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -v[:, 0], -v[:, 1], v[:, 0]
+    return K
+
+
+def _cumprod_rot(dR: np.ndarray) -> np.ndarray:
+    """Running products dR[0] @ dR[1] @ ... @ dR[k] of an (N, 3, 3) array, for every k (a parallel
+    prefix scan: log2(N) batched products instead of N single ones)."""
+    P = dR.copy()
+    s = 1
+    while s < len(P):
+        P[s:] = P[:-s] @ P[s:]
+        s *= 2
+    return P
+
+
 def _Rz(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -746,14 +765,9 @@ class Prealigner:
             w_rel = w_hat.copy()
             if R_hist is not None:
                 w_rel -= np.einsum("nji,j->ni", R_hist[:-1], w_ie_p)
-            dR = _exp_batch(w_rel * dts[:, None])
-            Rs = np.empty((n + 1, 3, 3))
-            Rs[0] = st.R
-            R = st.R
-            for k in range(n):
-                R = R @ dR[k]
-                Rs[k + 1] = R
-            R_hist = Rs
+            R_hist = np.empty((n + 1, 3, 3))
+            R_hist[0] = st.R
+            R_hist[1:] = st.R @ _cumprod_rot(_exp_batch(w_rel * dts[:, None]))
         Rm = np.einsum("nij,njk->nik", R_hist[:-1], _exp_batch(w_rel * dts[:, None] * 0.5))
         a = np.einsum("nij,nj->ni", Rm, f_hat) - g_vec
         dv = a * dts[:, None]
@@ -762,39 +776,48 @@ class Prealigner:
         st.p = st.p + dp.sum(axis=0)
         st.v = v[-1]
         st.R = R_hist[-1]
-        # covariance in blocks of ~0.1 s
+        # covariance in blocks of ~0.1 s: the blocks' means of the error dynamics (one vectorised pass),
+        # their transition matrices and process noise composed into one (Phi, Q) of the whole carry
+        # (Phi_k ... Phi_1 and sum Phi.. Q_k Phi..^T: the same P as predicting block by block, since
+        # no block couples the states that are masked while uninitialised)
         Rf = np.einsum("nij,nj->ni", Rm, f_hat)
         block = max(1, int(round(0.1 / max(np.median(dts), 1e-4))))
-        Zs = np.zeros((N_STATES, N_STATES))
-        for b0 in range(0, n, block):
-            sl = slice(b0, min(n, b0 + block))
-            d = dts[sl]
-            Dt = float(d.sum())
-            if Dt <= 0:
-                continue
-            A = np.einsum("n,nij->ij", d, np.array([skew(x) for x in Rf[sl]])) / Dt
-            B = np.einsum("n,nij->ij", d, Rm[sl]) / Dt
-            C = np.einsum("n,nij,nj->ij", d, Rm[sl], w_hat[sl]) / Dt     # mean of R diag(w)
-            F = Zs.copy()
-            F[IP, IV] = np.eye(3)
-            F[IV, ITH] = -A
-            F[IV, IBA] = -B
-            F[ITH, IBG] = -B
-            F[ITH, ISF] = -C
-            F[ITH, ITH] = -skew(w_ie_p)
-            F[ITH, IPSI] = skew(Z) @ w_ie_p
-            M = F * Dt
-            Phi = np.eye(N_STATES) + M + 0.5 * M @ M
-            Q = Zs.copy()
-            Q[IP, IP] = np.eye(3) * self.q_a * Dt ** 3 / 3.0
-            Q[IP, IV] = Q[IV, IP] = np.eye(3) * self.q_a * Dt ** 2 / 2.0
-            Q[IV, IV] = np.eye(3) * self.q_a * Dt
-            Q[ITH, ITH] = np.eye(3) * self.q_g * Dt
-            Q[IBG, IBG] = np.eye(3) * self.q_bg * Dt
-            Q[IBA, IBA] = np.eye(3) * self.q_ba * Dt
-            if st.hb_init:
-                Q[IHB, IHB] = self.q_hb * Dt
-            self._predict(st, Phi, Q)
+        b0 = np.arange(0, n, block)
+        Dt = np.add.reduceat(dts, b0)
+        ok = Dt > 0
+        Dts = np.where(ok, Dt, 1.0)
+        A = _skew_batch(np.add.reduceat(dts[:, None] * Rf, b0)) / Dts[:, None, None]
+        B = np.add.reduceat(dts[:, None, None] * Rm, b0) / Dts[:, None, None]
+        C = np.add.reduceat(dts[:, None, None] * Rm * w_hat[:, None, :], b0) / Dts[:, None, None]  # mean R diag(w)
+        A, B, C, Dt = A[ok], B[ok], C[ok], Dt[ok]
+        nb = len(Dt)
+        F = np.zeros((nb, N_STATES, N_STATES))
+        F[:, IP, IV] = np.eye(3)
+        F[:, IV, ITH] = -A
+        F[:, IV, IBA] = -B
+        F[:, ITH, IBG] = -B
+        F[:, ITH, ISF] = -C
+        F[:, ITH, ITH] = -skew(w_ie_p)
+        F[:, ITH, IPSI] = skew(Z) @ w_ie_p
+        M = F * Dt[:, None, None]
+        Phi = np.eye(N_STATES) + M + 0.5 * (M @ M)
+        I3 = np.eye(3)
+        Q = np.zeros((nb, N_STATES, N_STATES))
+        Q[:, IP, IP] = I3 * (self.q_a * Dt ** 3 / 3.0)[:, None, None]
+        Q[:, IP, IV] = Q[:, IV, IP] = I3 * (self.q_a * Dt ** 2 / 2.0)[:, None, None]
+        Q[:, IV, IV] = I3 * (self.q_a * Dt)[:, None, None]
+        Q[:, ITH, ITH] = I3 * (self.q_g * Dt)[:, None, None]
+        Q[:, IBG, IBG] = I3 * (self.q_bg * Dt)[:, None, None]
+        Q[:, IBA, IBA] = I3 * (self.q_ba * Dt)[:, None, None]
+        if st.hb_init:
+            Q[:, IHB, IHB] = self.q_hb * Dt
+        if nb == 0:
+            return
+        Phi_c, Q_c = Phi[0], Q[0]
+        for k in range(1, nb):
+            Phi_c = Phi[k] @ Phi_c
+            Q_c = Phi[k] @ Q_c @ Phi[k].T + Q[k]
+        self._predict(st, Phi_c, Q_c)
 
     # ------------------------------------------------------------------ still window
     def _still_window(self, st: _State, t0: int, t1: int, notes, sources, first: bool) -> None:
