@@ -184,3 +184,36 @@ def test_levelled_rotation_tilt():
     lean = R[:2, 2]
     assert math.degrees(math.atan2(lean[1], lean[0])) % 360 == pytest.approx(200.0, abs=1e-6)
     assert math.degrees(math.atan2(R[1, 0], R[0, 0])) == pytest.approx(75.0, abs=0.01)
+
+
+def test_blend_label_changes_no_generated_value():
+    """The truth of a blended echo (mixed pixel vs a blend lying on a surface of its footprint) is
+    labelling only: with the test off (k = 0) points and every other attribute are bit-identical and
+    only labels 4 go back to 1; the points labelled 4 lie within 3 sigma (+ the noise drawn) of a
+    surface, those labelled 1 off every one by more (noise-free), and blends are a minority."""
+    from tls_registration.sim.scanner import LABEL_BLEND
+    scene = load_scene("courtyard")
+    T = make_T(levelled_rotation(10.0, 0.02, 30.0), scene.setups[0].position)
+    on = simulate_scan(scene, T, ScannerConfig(points_per_scan=120_000), np.random.default_rng(7))
+    off = simulate_scan(scene, T, ScannerConfig(points_per_scan=120_000, mixed_truth_k_sigma=0.0),
+                        np.random.default_rng(7))
+    np.testing.assert_array_equal(on.points, off.points)
+    for k in on.attributes:
+        if k != "label":
+            np.testing.assert_array_equal(on.attributes[k], off.attributes[k])
+    la, lb = on.attributes["label"], off.attributes["label"]
+    diff = la != lb
+    assert (la[diff] == LABEL_BLEND).all() and (lb[diff] == LABEL_MIXED).all()
+    n_blend, n_mixed = int((la == LABEL_BLEND).sum()), int((la == LABEL_MIXED).sum())
+    assert 0 < n_blend < 0.2 * n_mixed
+    # the blends are on a surface: distance to the nearest primitive within noise (+ angular noise)
+    caster = RayCaster(scene.primitives)
+    pw = on.points @ T[:3, :3].T + T[:3, 3]
+    def nearest(p):
+        return np.min([c.surface_distance(p) for c in caster._c], axis=0)
+    d_blend = nearest(pw[la == LABEL_BLEND])
+    d_mixed = nearest(pw[la == LABEL_MIXED])
+    cfg = ScannerConfig()
+    r = np.linalg.norm(on.points[la == LABEL_BLEND], axis=1)
+    sig = cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * r
+    assert np.median(d_blend / sig) < 3.0 and np.median(d_mixed) > 10 * np.median(d_blend)

@@ -211,6 +211,38 @@ class _Compiled:
             return np.tile([0.0, 0.0, 1.0], (len(P), 1))
         return np.tile(self.n, (len(P), 1))
 
+    # ---- distance (m) from points P (M, 3) to the primitive's *surface* (inside a solid: to the
+    # nearest face), for labelling only
+    def surface_distance(self, P: np.ndarray) -> np.ndarray:
+        P = np.asarray(P, float)
+        if self.kind == "box":
+            q = (P - self.c) @ self.R
+            a = np.abs(q) - self.h
+            out = np.linalg.norm(np.maximum(a, 0.0), axis=1)
+            inside = (a <= 0).all(axis=1)
+            return np.where(inside, -a.max(axis=1), out)
+        if self.kind == "cylinder":
+            dr = np.hypot(P[:, 0] - self.c[0], P[:, 1] - self.c[1]) - self.r
+            dz = np.maximum(self.z0 - P[:, 2], P[:, 2] - self.z1)
+            out = np.hypot(np.maximum(dr, 0.0), np.maximum(dz, 0.0))
+            return np.where((dr <= 0) & (dz <= 0), -np.maximum(dr, dz), out)
+        if self.kind == "sphere":
+            return np.abs(np.linalg.norm(P - self.c, axis=1) - self.r)
+        d = P - self.c
+        if self.kind == "disc":
+            h = d @ self.n
+            rad = np.linalg.norm(d - h[:, None] * self.n, axis=1)
+            return np.hypot(h, np.maximum(rad - self.r, 0.0))
+        if self.kind == "square":
+            h = d @ self.n
+            eu = np.maximum(np.abs(d @ self.u) - self.r, 0.0)
+            ev = np.maximum(np.abs(d @ self.v) - self.r, 0.0)
+            return np.sqrt(h * h + eu * eu + ev * ev)
+        h = np.abs(d[:, 2])                                   # plane
+        if self.r > 0:
+            return np.hypot(h, np.maximum(np.hypot(d[:, 0], d[:, 1]) - self.r, 0.0))
+        return h
+
 
 def _inside_and_dist(q: np.ndarray) -> tuple[bool, float]:
     """Is the origin inside the convex CCW polygon ``q`` (vertices relative to the origin), and the
@@ -293,6 +325,16 @@ class RayCaster:
                 out.append((float(dmin[k]), int(self._fin[k]),
                             (float(az_lo[k]), float(az_hi[k]), float(el_lo[k]), float(el_hi[k]), float(dmin[k]))))
         out.sort()
+        return out
+
+    def surface_distance(self, prim: np.ndarray, P: np.ndarray) -> np.ndarray:
+        """Distance (m) from each point ``P[i]`` (world) to the surface of primitive ``prim[i]``
+        (inf where ``prim[i]`` is -1: no surface)."""
+        prim = np.asarray(prim)
+        out = np.full(len(prim), np.inf)
+        for j in np.unique(prim[prim >= 0]):
+            m = prim == j
+            out[m] = self._c[int(j)].surface_distance(P[m])
         return out
 
     def cast(self, origin: np.ndarray, dirs: np.ndarray, max_range: float = np.inf) -> RayHits:

@@ -7,7 +7,7 @@ elevations, the head turns in azimuth).  Only rays with a return are kept; ``rin
 
 Per-point attributes: ``reflectance`` (float32, dB), ``deviation`` (float32, pulse-shape deviation:
 surfaces 0..8, mixed pixels > 20), ``label`` (uint8 truth: 0 surface, 1 mixed pixel, 2 flying point,
-3 moving object), ``ring`` (uint16), ``column`` (uint32).  Deterministic given the generator.
+3 moving object, 4 blended echo lying on a surface of its footprint: see ``ScannerConfig``), ``ring`` (uint16), ``column`` (uint32).  Deterministic given the generator.
 """
 from __future__ import annotations
 
@@ -20,10 +20,11 @@ from ..core.scan import Scan
 from .raycast import RayCaster
 from .scenes import Primitive, Scene
 
-__all__ = ["ScannerConfig", "LABEL_SURFACE", "LABEL_MIXED", "LABEL_FLYING", "LABEL_MOVING",
+__all__ = ["ScannerConfig", "LABEL_SURFACE", "LABEL_MIXED", "LABEL_FLYING", "LABEL_MOVING", "LABEL_BLEND",
+           "blend_on_surface",
            "scan_grid", "simulate_scan", "place_people", "levelled_rotation"]
 
-LABEL_SURFACE, LABEL_MIXED, LABEL_FLYING, LABEL_MOVING = 0, 1, 2, 3
+LABEL_SURFACE, LABEL_MIXED, LABEL_FLYING, LABEL_MOVING, LABEL_BLEND = 0, 1, 2, 3, 4
 
 
 @dataclass
@@ -39,6 +40,12 @@ class ScannerConfig:
         differs by more than ``edge_jump_m`` + ``edge_jump_rel`` * range) returns a mixed pixel;
         beyond ``mixed_max_separation_m`` the echoes are separable (multi-target) and no mixed pixel
         forms.
+    mixed_truth_k_sigma, mixed_truth_subrays: the *label* of such a blended return (never its
+        range): ``LABEL_MIXED`` only if the returned point (noise-free) lies off the surface of every
+        primitive that one of ``mixed_truth_subrays`` x ``mixed_truth_subrays`` sub-rays across the
+        pixel's cell hits by more than ``mixed_truth_k_sigma`` x the 1-sigma range noise; otherwise
+        ``LABEL_BLEND`` (a blend that happens to lie on a surface of its footprint, e.g. at a crease
+        seen at grazing incidence: not an error point, though its pulse shape is that of a mix).
     flying_point_rate: fraction of rays that return a spurious range (dust, particles).
     people_per_scan: moving objects per scan (None = the scene's value).
     residual_tilt_deg: (min, max) of the random residual tilt of a levelled setup (truth).
@@ -59,6 +66,8 @@ class ScannerConfig:
     edge_jump_m: float = 0.05
     edge_jump_rel: float = 0.01
     mixed_max_separation_m: float = 5.0
+    mixed_truth_k_sigma: float = 3.0
+    mixed_truth_subrays: int = 4
     flying_point_rate: float = 1e-4
     people_per_scan: int | None = None
     residual_tilt_deg: tuple[float, float] = (0.01, 0.05)
@@ -121,6 +130,38 @@ def place_people(scene: Scene, n: int, avoid_xy: np.ndarray, rng: np.random.Gene
     return out
 
 
+def blend_on_surface(caster: RayCaster, o: np.ndarray, R: np.ndarray, el: np.ndarray, az: np.ndarray,
+                     idx: np.ndarray, r0: np.ndarray, cfg: ScannerConfig) -> np.ndarray:
+    """For the rays ``idx`` (column-major grid index) whose blended, noise-free range is ``r0``: does
+    the returned point lie within ``cfg.mixed_truth_k_sigma`` x sigma_range(r0) of the surface of a
+    primitive hit by one of the ``S x S`` sub-rays (``S = cfg.mixed_truth_subrays``) spread evenly
+    over the pixel's angular cell?  Such a point is on a surface actually present in its footprint
+    (a crease at grazing incidence, where the range varies continuously across the footprint), no
+    farther from it than range noise puts a surface point; a true mixed pixel lies in the gap between
+    a foreground and a background surface, off both.  Ray casting only: no generator draw."""
+    idx = np.asarray(idx)
+    out = np.zeros(idx.size, bool)
+    if idx.size == 0 or cfg.mixed_truth_k_sigma <= 0:
+        return out
+    rows, cols = len(el), len(az)
+    de = (el[-1] - el[0]) / max(rows - 1, 1) if rows > 1 else math.radians(cfg.elev_max_deg - cfg.elev_min_deg)
+    da = 2 * math.pi / cols
+    row, col = idx % rows, idx // rows
+    S = max(int(cfg.mixed_truth_subrays), 1)
+    f = (np.arange(S) + 0.5) / S - 0.5
+    e = el[row][:, None, None] + f[None, :, None] * de
+    a = az[col][:, None, None] + f[None, None, :] * da
+    e, a = np.broadcast_arrays(e, a)
+    d = np.stack([np.cos(a) * np.cos(e), np.sin(a) * np.cos(e), np.sin(e)], axis=-1).reshape(-1, 3)
+    hits = caster.cast(o, d @ R.T, cfg.max_range_m)
+    # the returned point (noise-free) along the pixel's nominal ray
+    c = np.stack([np.cos(az[col]) * np.cos(el[row]), np.sin(az[col]) * np.cos(el[row]), np.sin(el[row])], axis=-1)
+    p = o + (r0[:, None] * c) @ R.T
+    dist = caster.surface_distance(hits.prim, np.repeat(p, S * S, axis=0)).reshape(idx.size, S * S)
+    sigma = cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * r0
+    return np.isfinite(r0) & (dist.min(axis=1) <= cfg.mixed_truth_k_sigma * sigma)
+
+
 def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig, rng: np.random.Generator,
                   index: int = 0, stamp_ns: int = 0, frame_id: str = "riegl_vz_socs",
                   caster: RayCaster | None = None) -> Scan:
@@ -181,6 +222,9 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     w_mix = rng.uniform(0.1, 0.9, mix_idx.size)      # share of the background in the mixed echo
     rng_meas[mix_idx] = fg[mix_idx] + w_mix * (bg[mix_idx] - fg[mix_idx])
     label[mix_idx] = LABEL_MIXED
+    # truth only (no generator draw, no range changed): a blend lying on a surface of its footprint
+    on_surf = blend_on_surface(caster, o, R, el, az, mix_idx, rng_meas[mix_idx], cfg)
+    label[mix_idx[on_surf]] = LABEL_BLEND
     w_full = np.zeros(n)
     w_full[mix_idx] = w_mix
 
@@ -220,7 +264,7 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     refl_noise = rng.standard_normal(m)
     refl = surf + inc_term - cfg.reflectance_falloff_db_per_100m * r / 100.0 \
         + cfg.reflectance_noise_db * (1.0 + r / 100.0) * refl_noise
-    is_fly, is_mix = lab == LABEL_FLYING, lab == LABEL_MIXED
+    is_fly, is_mix = lab == LABEL_FLYING, (lab == LABEL_MIXED) | (lab == LABEL_BLEND)
     refl = np.where(is_fly, -25.0 + 3.0 * refl_noise, refl)
     refl = np.where(is_mix, refl - 3.0 - 3.0 * w_full[idx], refl)
     dev = np.clip(rng.gamma(2.0, 1.0, m) + 3.0 * (1.0 - cos_inc), 0.0, 8.0)
