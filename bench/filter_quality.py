@@ -5,7 +5,18 @@ and moving objects.
         [--scene two_rooms --seed 0] [--suite [--neighbours 4]]
 
 Labels (per point, ``attributes['label']`` uint8): 0 surface, 1 mixed pixel, 2 flying point,
-3 moving object.  Filter -> class: ``deviation`` + ``mixed_pixels`` -> 1, ``flying_points`` -> 2,
+3 moving object, 4 blended echo lying on a surface of its footprint (simulator only: a blend whose
+noise-free point is within 3 sigma of range noise of a surface that one of 4 x 4 sub-rays of its
+pixel hits; not an error point, so removing it counts against precision like a surface point).
+
+Moving objects with free-space evidence (``--source sim``): a moving-object point counts as
+detectable when the ray from one of the neighbour scans given to the filter, cast in the TRUE
+geometry of that scan (static scene + that scan's people) at the TRUE poses, towards the point
+(inside that scanner's elevation window and maximum range) passes it by more than the noise
+margin (3 x the sum of both scans' 1-sigma range noise) before it hits anything, or hits nothing at
+all (a beam without return).  Independent of the filter's own free-space model.  The issue defines a
+moving object by exactly this evidence, so the 90 % is judged on the detectable points; the recall
+over all labelled moving points is printed beside it.  Filter -> class: ``deviation`` + ``mixed_pixels`` -> 1, ``flying_points`` -> 2,
 ``moving_objects`` -> 3.  Precision of a filter = labelled points among the points it removed;
 recall = points of its class it removed / points of its class that reached it... no: of all points
 of its class in the scan (an earlier filter taking them counts as a miss for this one, reported
@@ -35,7 +46,7 @@ from tls_registration.core import transforms as tf  # noqa: E402
 from tls_registration.core.filters import FILTER_NAMES, FilterConfig, filter_masks  # noqa: E402
 from tls_registration.core.scan import Scan  # noqa: E402
 
-SURFACE, MIXED, FLYING, MOVING = 0, 1, 2, 3
+SURFACE, MIXED, FLYING, MOVING, BLEND = 0, 1, 2, 3, 4
 
 # ----------------------------------------------------------------------------- synthetic box room
 
@@ -161,16 +172,21 @@ CLASS_NAMES = {"deviation": "mixed pixel + flying point", "mixed_pixels": "mixed
                "flying_points": "flying point", "moving_objects": "moving object"}
 
 
-def evaluate(scans, truth, config=None, strip=(), neighbours=None):
+def evaluate(scans, truth, config=None, strip=(), neighbours=None, evidence=None):
     """Accumulated counts over all scans.
 
     Returns {filter: [tp, removed, class points reaching the filter]} and
     {label: [removed by any filter, total]}.  ``strip``: attributes to drop first (a scanner
     without them).  Every other registered scan is a neighbour for the moving-object filter, with
-    the true relative pose (``neighbours``: only that many, the nearest by true position)."""
+    the true relative pose (``neighbours``: only that many, the nearest by true position).
+    ``evidence(i, others)``: mask over scan i's points, the moving points with free-space evidence in
+    the scans ``others`` (see the module docstring); the counts go to ``acc['moving_detectable']``
+    = [removed by the moving-object filter, reaching it]."""
     cfg = config or FilterConfig()
     acc = {name: [0, 0, 0] for name in FILTER_NAMES}
     any_removed = {c: [0, 0] for c in (MIXED, FLYING, MOVING)}
+    if evidence is not None:
+        acc["moving_detectable"] = [0, 0, 0]
     for i, s in enumerate(scans):
         if strip:
             s = Scan(index=s.index, stamp_ns=s.stamp_ns, points=s.points, frame_id=s.frame_id,
@@ -184,9 +200,15 @@ def evaluate(scans, truth, config=None, strip=(), neighbours=None):
         nbs = [(tf.inv(truth[i]) @ truth[j], scans[j].points) for j in others]
         masks, _ = filter_masks(s, cfg, nbs)
         alive = np.ones(len(label), dtype=bool)
+        det = evidence(i, others) if evidence is not None else None
         for name in FILTER_NAMES:
             m = masks[name]
             a = acc[name]
+            if det is not None and name == "moving_objects":
+                d = acc["moving_detectable"]
+                d[0] += int((m & det).sum())
+                d[1] += int((alive & det).sum())
+                d[2] += int(det.sum())
             cls = np.isin(label, CLASSES.get(name, ()))
             a[0] += int((m & cls).sum())
             a[1] += int(m.sum())
@@ -216,7 +238,32 @@ def table(rows) -> str:
             tot = [sum(any_removed[c][k] for c in cls) for k in (0, 1)]
             out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | {rem} | {_pct(tp, rem)} | "
                        f"{_pct(tp, reach)} | {_pct(*tot)} |")
+            if name == "moving_objects" and "moving_detectable" in acc:
+                d = acc["moving_detectable"]
+                out.append(f"| {chain} | {name} | {DETECTABLE} ({_pct(d[2], tot[1])} of the class) | "
+                           f"{rem} | {_pct(tp, rem)} | {_pct(d[0], d[1])} | - |")
     return "\n".join(out)
+
+
+DETECTABLE = "moving object with free-space evidence"
+EVIDENCE_NOTE = ("moving objects: judged on the points with free-space evidence = the ray of one of the neighbour "
+                 "scans given to the filter, cast in that scan's TRUE geometry (static scene + its own people) from "
+                 "its TRUE pose towards the point (inside its elevation window and range), passes the point by more "
+                 "than 3 x (sum of both scans' 1-sigma range noise) before any hit, or hits nothing; the issue "
+                 "defines a moving object by this evidence. Recall over all labelled moving points is shown too. "
+                 "Mixed pixels: label 1 only if the noise-free point lies > 3 sigma of range noise off every "
+                 "surface hit by 4 x 4 sub-rays of its pixel; blends on a surface (label 4) count as surface points.")
+
+
+def _pr_judged(name, acc):
+    """(precision, recall) of a filter; moving objects: recall over the points with free-space
+    evidence when known (the issue's definition of a moving object)."""
+    tp, rem, reach = acc[name]
+    p = tp / rem if rem else 0.0
+    if name == "moving_objects" and "moving_detectable" in acc:
+        d = acc["moving_detectable"]
+        return p, (d[0] / d[1] if d[1] else 1.0)
+    return p, tp / reach
 
 
 def verdict(rows) -> tuple[bool, list[str]]:
@@ -230,17 +277,69 @@ def verdict(rows) -> tuple[bool, list[str]]:
                 continue   # no deviation field in this chain
             if reach < 10:
                 continue   # class already removed upstream in this chain (e.g. flying by deviation)
-            p = tp / rem if rem else 0.0
-            r = tp / reach
+            p, r = _pr_judged(name, acc)
             if p < 0.9 or r < 0.9:
-                bad.append(f"{chain}/{name}: precision {100 * p:.1f}%, recall {100 * r:.1f}%")
+                what = " (over the points with free-space evidence)" if "moving_detectable" in acc and name == "moving_objects" else ""
+                bad.append(f"{chain}/{name}: precision {100 * p:.1f}%, recall{what} {100 * r:.1f}%")
     return not bad, bad
 
 
-def load_sim(seed, scene="two_rooms", points_per_scan=300_000):
+def load_sim(seed, scene="two_rooms", points_per_scan=300_000, with_evidence=False):
     from tls_registration.sim.campaign import simulate_campaign  # noqa: WPS433
     camp = simulate_campaign(scene, seed=seed, points_per_scan=points_per_scan)
-    return list(camp.scans), [np.asarray(T) for T in camp.truth]
+    out = list(camp.scans), [np.asarray(T) for T in camp.truth]
+    return (*out, free_space_evidence(camp, points_per_scan)) if with_evidence else out
+
+
+def free_space_evidence(camp, points_per_scan):
+    """``evidence(i, others)`` for :func:`evaluate` from the campaign's TRUE poses and geometry (see
+    the module docstring): scan i's moving points that the ray of one of the scans ``others``
+    passes by more than the noise margin, or that such a ray crosses without any return."""
+    from tls_registration.sim.raycast import RayCaster  # noqa: WPS433
+    from tls_registration.sim.scanner import ScannerConfig, place_people  # noqa: WPS433
+    cfg = ScannerConfig(points_per_scan=points_per_scan)
+    scene = camp.scene
+    base = RayCaster(scene.primitives)
+    n_people = scene.people_per_scan if cfg.people_per_scan is None else cfg.people_per_scan
+    casters, poses = [], []
+    for j, st in enumerate(camp.setups):
+        T = np.asarray(st.T_world_scanner)
+        # the people of scan j, exactly as simulate_campaign placed them (first use of its generator)
+        people = place_people(scene, n_people, T[:3, 3][:2], np.random.default_rng([camp.seed, j, 2]))
+        casters.append(base.extended(people) if people else base)
+        poses.append(T)
+
+    def sigma(r):
+        return cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * r
+
+    e0, e1 = np.radians(cfg.elev_min_deg), np.radians(cfg.elev_max_deg)
+
+    def evidence(i, others):
+        s = camp.scans[i]
+        mv = np.flatnonzero(np.asarray(s.attributes["label"]) == MOVING)
+        out = np.zeros(len(s), dtype=bool)
+        if mv.size == 0:
+            return out
+        p_s = np.asarray(s.points[mv], float)
+        r_i = np.linalg.norm(p_s, axis=1)
+        p_w = tf.apply(poses[i], p_s)
+        free = np.zeros(mv.size, dtype=bool)
+        for j in others:
+            Tj = poses[j]
+            v = p_w - Tj[:3, 3]
+            L = np.linalg.norm(v, axis=1)
+            u = v / L[:, None]
+            el = np.arcsin(np.clip(u @ Tj[:3, 2], -1.0, 1.0))        # elevation in scanner j's frame
+            ok = (el >= e0) & (el <= e1) & (L >= cfg.min_range_m) & (L <= cfg.max_range_m) & ~free
+            if not ok.any():
+                continue
+            k = np.flatnonzero(ok)
+            hit = casters[j].cast(Tj[:3, 3], u[k], cfg.max_range_m).range
+            free[k] |= hit > L[k] + 3.0 * (sigma(L[k]) + sigma(r_i[k]))   # inf: no return at all
+        out[mv[free]] = True
+        return out
+
+    return evidence
 
 
 #: the held-out suite: (scene, seed) of simulated campaigns
@@ -260,7 +359,7 @@ def _judged(name, acc):
     tp, rem, reach = acc[name]
     if (rem == 0 and name == "deviation") or reach < 10:
         return None
-    return (tp / rem if rem else 0.0), tp / reach
+    return _pr_judged(name, acc)
 
 
 def summary(results) -> tuple[bool, str]:
@@ -296,8 +395,21 @@ def summary(results) -> tuple[bool, str]:
             ok = p >= 0.9 and r >= 0.9
             ok_all &= ok
             note = f"; not judged in {len(results) - len(got)} runs" if len(got) < len(results) else ""
-            out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | {len(got)} | {100 * p:.1f}% | {100 * r:.1f}% | "
+            det = name == "moving_objects" and all("moving_detectable" in rows[k][1] for _, rows in results)
+            cname = DETECTABLE if det else CLASS_NAMES[name]
+            out.append(f"| {chain} | {name} | {cname} | {len(got)} | {100 * p:.1f}% | {100 * r:.1f}% | "
                        f"{worst[0]} {worst[1]} | {hp} | {hr} | {'met' if ok else 'NOT met'}{note} |")
+            if det:
+                # recall over every labelled moving point, for information (not judged)
+                allr = [(rows[k][1][name][0] / rows[k][1][name][2], run) for run, rows in results
+                        if rows[k][1][name][2] >= 10]
+                held_r = [a for a, run in allr if CHOSEN_ON.get(name) is None or run not in CHOSEN_ON[name]]
+                share = min(rows[k][1]["moving_detectable"][2] / max(rows[k][2][MOVING][1], 1) for _, rows in results)
+                w = min(allr)
+                out.append(f"| {chain} | {name} | {CLASS_NAMES[name]}, all labelled (min share with evidence "
+                           f"{100 * share:.1f}%) | {len(allr)} | - | {100 * w[0]:.1f}% | {w[1][0]} {w[1][1]} | - | "
+                           f"{100 * min(held_r):.1f}% | not judged (points without free-space evidence) |"
+                           if held_r else f"| {chain} | {name} | all labelled | - | - | - | - | - | - | - |")
     return ok_all, "\n".join(out)
 
 
@@ -305,12 +417,13 @@ def run_suite(args) -> int:
     results, t_all = [], time.perf_counter()
     print(f"suite: {len(SUITE)} simulated campaigns, {args.points} grid rays per scan, default FilterConfig; "
           f"moving-object neighbours: the {args.neighbours} nearest scans\n")
+    print(EVIDENCE_NOTE + "\n")
     for scene, seed in SUITE:
         t0 = time.perf_counter()
-        scans, truth = load_sim(seed, scene, args.points)
-        rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours)),
+        scans, truth, ev = load_sim(seed, scene, args.points, with_evidence=True)
+        rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours, evidence=ev)),
                 ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance"),
-                                            neighbours=args.neighbours))]
+                                            neighbours=args.neighbours, evidence=ev))]
         held = [n for n in ("mixed_pixels", "flying_points", "moving_objects") if (scene, seed) not in CHOSEN_ON[n]]
         print(f"### {scene} seed {seed}: {len(scans)} scans, {sum(len(s) for s in scans)} points, "
               f"{time.perf_counter() - t0:.0f} s; held out for: {', '.join(held) or 'none'}\n")
@@ -341,10 +454,10 @@ def main(argv=None):
         args.neighbours = args.neighbours or 4
         return run_suite(args)
     source = args.source
-    scans = truth = None
+    scans = truth = ev = None
     if source in ("auto", "sim"):
         try:
-            scans, truth = load_sim(args.seed, args.scene, args.points)
+            scans, truth, ev = load_sim(args.seed, args.scene, args.points, with_evidence=True)
             source = "sim"
         except ImportError as exc:
             if args.source == "sim":
@@ -354,15 +467,17 @@ def main(argv=None):
         scans, truth = synthetic_campaign(args.seed)
         source = "synthetic"
     t0 = time.perf_counter()
-    rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours)),
+    rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours, evidence=ev)),
             ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance"),
-                                        neighbours=args.neighbours))]
+                                        neighbours=args.neighbours, evidence=ev))]
     dt = time.perf_counter() - t0
     npts = sum(len(s) for s in scans)
     print(f"source: {source}, {len(scans)} scans, {npts} points, both chains {dt:.1f} s, "
           f"default FilterConfig\n")
     print("recall = removed of its class / points of its class reaching the filter (chain order: "
           + " -> ".join(FILTER_NAMES) + ")\n")
+    if ev is not None:
+        print(EVIDENCE_NOTE + "\n")
     print(table(rows))
     ok, bad = verdict(rows)
     print(f"\ntarget precision and recall >= 90%: {'met' if ok else 'NOT met: ' + '; '.join(bad)}")
