@@ -380,3 +380,35 @@ def test_moving_depth_edge_same_at_the_azimuth_seam():
         f = _moving_one(np.vstack([this, free]), np.eye(4), other, cfg, np.random.default_rng(0))
         assert not f[:len(this)].any(), (heading, int(f[:len(this)].sum()))
         assert f[len(this):].all(), heading       # 3 m in front of the 6 m surface: free space
+
+
+def test_moving_beam_without_return_is_free_space():
+    """A person's head against the sky: the other scan's beams in that direction came back with
+    nothing (open sky over a 2 m wall), which is free space along the whole beam (``moving_no_return``);
+    directions the other scan never measured (below its lowest return's elevation, the tripod shadow,
+    above its highest, or an azimuth sector outside its window) stay unknown."""
+    step = 0.3
+    az = np.arange(-90.0, 90.0, step) + 0.01      # the other scan measured azimuths -90..90 only
+    el = np.arange(-40.0, 60.0, step) + 0.01
+    A, E = (g.ravel() for g in np.meshgrid(az, el))
+    # a wall 8 m away in x, 2 m high, the scanner at 1.5 m: a return where the beam meets the wall or
+    # the ground below it, nothing above (sky); one dropout inside the wall
+    d = _dirs(A, E)
+    t_wall = 8.0 / np.maximum(d[:, 0], 1e-9)
+    z_wall = 1.5 + t_wall * d[:, 2]
+    high = (A > 60.0) & (A < 85.0)                # a tower there: the band of elevations measured reaches 45 deg
+    t = np.where((d[:, 0] > 0) & (z_wall <= np.where(high, 20.0, 2.0)) & (z_wall >= 0.0), t_wall, np.inf)
+    t = np.where(d[:, 2] < 0, np.minimum(t, -1.5 / d[:, 2]), t)
+    drop = np.argmin(np.abs(A - 10.0) + np.abs(E - 1.0))
+    t[drop] = np.inf
+    other = d[np.isfinite(t)] * t[np.isfinite(t), None]
+    head = _dirs(np.array([0.0, 3.0, -3.0]), np.array([15.0, 15.0, 16.0])) * 4.0     # sky behind
+    dropout = _dirs(np.array([10.0]), np.array([1.0])) * 5.0                        # wall at 8 m beyond, one missing return
+    unseen_az = _dirs(np.array([150.0]), np.array([10.0])) * 4.0                    # azimuth never measured
+    shadow = _dirs(np.array([20.0]), np.array([-55.0])) * 1.6                       # below its window
+    pts = np.vstack([head, dropout, unseen_az, shadow])
+    f = _moving_one(pts, np.eye(4), other, FilterConfig(), np.random.default_rng(0))
+    assert f[:3].all() and f[3]        # the dropout point is in front of the wall returns around it
+    assert not f[4] and not f[5]
+    g = _moving_one(pts, np.eye(4), other, FilterConfig(moving_no_return=False), np.random.default_rng(0))
+    assert not g[:3].any() and g[3] and not g[4:].any()

@@ -29,7 +29,10 @@ individually enable-able in :class:`FilterConfig`:
 7. ``moving_objects`` points lying in the free space of an overlapping registered scan: that scan saw
                       *through* the place (its range image, binned in azimuth / elevation with a 3x3
                       minimum for conservativeness, holds a clearly longer range in the same
-                      direction).  Empty bins are "unknown" and never remove anything.  A neighbour
+                      direction), or had a beam there that came back with nothing
+                      (``moving_no_return``: a 3x3 block of bins without a return above the skyline,
+                      i.e. above the highest return of its azimuth column and of both beside it).  Other empty bins are
+                      "unknown" and never remove anything.  A neighbour
                       that would remove more than ``moving_max_fraction`` of the scan is ignored
                       (probably misregistered) and counted in ``filter_report['moving_neighbours_ignored']``.
 
@@ -104,6 +107,7 @@ class FilterConfig:
     moving_margin_rel: float = 0.02          # ... or this fraction of the range
     moving_max_range_m: float | None = None  # ignore neighbour returns beyond (None: no limit)
     moving_max_fraction: float = 0.2         # a neighbour removing more is ignored
+    moving_no_return: bool = True            # a beam of the other scan without any return is free space
     moving_max_other_points: int = 4_000_000  # other scans are randomly thinned to this
     seed: int = 0
 
@@ -516,7 +520,22 @@ def _moving_one(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarra
     ia = (azp / ba).astype(np.int64) % na
     seen = mn[ie, ia]
     margin = np.maximum(cfg.moving_margin_m, cfg.moving_margin_rel * rp)
-    return known[ie, ia] & np.isfinite(seen) & (seen > rp + margin)
+    out = known[ie, ia] & np.isfinite(seen) & (seen > rp + margin)
+    if cfg.moving_no_return:
+        # the other scan's beams that came back with nothing (the sky over a wall): free space along
+        # their whole length.  Only where the whole 3x3 neighbourhood of bins is without a return
+        # (not a dropout, a removed pixel or the edge of a surface), in azimuth columns the other
+        # scan measured, above their highest return (not its tripod shadow below)
+        # above the skyline only: higher than the highest return of its azimuth column and of both
+        # columns beside it (a surface nearer than the other scanner's minimum range leaves a hole
+        # *below* returns, e.g. a ceiling; it is not taken for sky)
+        rows_idx = np.arange(ne)[:, None]
+        top = np.where(known, rows_idx, -1).max(axis=0)
+        top3 = np.maximum(top, np.maximum(np.roll(top, 1), np.roll(top, -1)))
+        empty = ~np.isfinite(mn)
+        out |= empty[ie, ia] & (top3[ia] >= 0) & (ie > top3[ia] + 1) & (np.roll(top, 1) >= 0)[ia] \
+            & (np.roll(top, -1) >= 0)[ia] & (top[ia] >= 0)
+    return out
 
 
 def _cols64(pts: np.ndarray, a: int, b: int, bad: np.ndarray | None = None) -> list[np.ndarray]:
