@@ -348,8 +348,10 @@ SUITE = [("two_rooms", 0), ("two_rooms", 1), ("small_interior", 0), ("small_inte
 #: the runs each filter's parameters were chosen on (the others of SUITE are held out for it);
 #: None: not recorded, every run counts as held out
 #: moving_objects: no parameter changed; the azimuth-seam fix of the range image was found on
-#: interior_50 0 and the free-space evidence of the misses measured on two_rooms 1
-CHOSEN_ON = {"deviation": None, "moving_objects": {("interior_50", 0), ("two_rooms", 1)},
+#: interior_50 0 and the free-space evidence of the misses measured on two_rooms 1; the beams without
+#: return (moving_no_return) found from two_rooms 1's misses, its skyline rule from a false-removal
+#: failure of a first version on small_interior 0
+CHOSEN_ON = {"deviation": None, "moving_objects": {("interior_50", 0), ("two_rooms", 1), ("small_interior", 0)},
              "mixed_pixels": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 0)},
              "flying_points": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 1)}}
 
