@@ -67,10 +67,15 @@ class MergedMap:
         moved = [i for i, T in want.items() if i in self._placed
                  and _moved(self._placed[i][0], T, self._placed[i][1]) > self.tol_m]
         new = [i for i in want if i not in self._placed]
+        # one merge per update, not one per scan: a merge touches the whole map's arrays (a copy,
+        # O(map)), the contributions only O(their points x log map)
         for i in sorted(gone + moved):
             self._take_out(i)
-        for i in sorted(moved + new):
-            self._put_in(i, want[i], centroids[i])
+        parts = [self._place(i, want[i], centroids[i]) for i in sorted(moved + new)]
+        self._merge([p for p in parts if len(p[0])])
+        if len(self.n) and not (self.n > 0).all():
+            keep = self.n > 0
+            self.keys, self.sums, self.n = self.keys[keep], self.sums[keep], self.n[keep]
         self.last_update = {"added": len(new), "removed": len(gone), "replaced": len(moved)}
 
     def _take_out(self, i: int) -> None:
@@ -78,28 +83,42 @@ class MergedMap:
         j = np.searchsorted(self.keys, k)
         self.sums[j] -= s
         self.n[j] -= c
-        keep = self.n > 0
-        if not keep.all():
-            self.keys, self.sums, self.n = self.keys[keep], self.sums[keep], self.n[keep]
+        self.sums[j[self.n[j] == 0]] = 0.0    # an emptied voxel keeps no rounding residue
 
-    def _put_in(self, i: int, T: np.ndarray, pts: np.ndarray) -> None:
+    def _place(self, i: int, T: np.ndarray, pts: np.ndarray) -> tuple:
+        """Scan ``i``'s contribution at ``T`` (remembered for taking it out again)."""
         pts = np.asarray(pts, float)
         if len(pts) == 0:
-            self._placed[i] = (np.asarray(T, float).copy(), 0.0, np.empty(0, np.int64), np.empty((0, 3)),
-                               np.empty(0, np.int64))
-            return
-        k, s, c = _contribution(T, pts, self.voxel_size)
-        r_max = float(np.sqrt(np.max(np.einsum("ij,ij->i", pts, pts))))
+            k, s, c, r_max = np.empty(0, np.int64), np.empty((0, 3)), np.empty(0, np.int64), 0.0
+        else:
+            k, s, c = _contribution(T, pts, self.voxel_size)
+            r_max = float(np.sqrt(np.max(np.einsum("ij,ij->i", pts, pts))))
         self._placed[i] = (np.asarray(T, float).copy(), r_max, k, s, c)
-        allk = np.union1d(self.keys, k)
-        sums = np.zeros((len(allk), 3))
-        n = np.zeros(len(allk), np.int64)
-        j0 = np.searchsorted(allk, self.keys)
-        sums[j0], n[j0] = self.sums, self.n
-        j1 = np.searchsorted(allk, k)
-        sums[j1] += s
-        n[j1] += c
-        self.keys, self.sums, self.n = allk, sums, n
+        return k, s, c
+
+    def _merge(self, parts: list) -> None:
+        """Add contributions (keys sorted and unique within each) to the sorted map arrays."""
+        if not parts:
+            return
+        if len(parts) == 1:
+            k, s, c = parts[0]
+        else:
+            k, inv = np.unique(np.concatenate([p[0] for p in parts]), return_inverse=True)
+            inv = inv.ravel()
+            S = np.concatenate([p[1] for p in parts])
+            s = np.stack([np.bincount(inv, S[:, d], len(k)) for d in range(3)], axis=1)
+            c = np.bincount(inv, np.concatenate([p[2] for p in parts]), len(k)).astype(np.int64)
+        j = np.searchsorted(self.keys, k)
+        hit = j < len(self.keys)
+        hit[hit] = self.keys[j[hit]] == k[hit]
+        self.sums[j[hit]] += s[hit]
+        self.n[j[hit]] += c[hit]
+        miss = ~hit
+        if miss.any():
+            pos = j[miss]
+            self.keys = np.insert(self.keys, pos, k[miss])
+            self.sums = np.insert(self.sums, pos, s[miss], axis=0)
+            self.n = np.insert(self.n, pos, c[miss])
 
     @property
     def centroids(self) -> np.ndarray:
