@@ -92,11 +92,23 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
         seen.append(res)
         return res
     icp.register_voxels = spy
+    # the inclinometer observations the network receives (roll, pitch of the prior, its variance), to
+    # compare with the truth per scan
+    from tls_registration.core import network as network_mod
+    incl = {}
+    orig_incl = network_mod.Network.add_inclination
+
+    def spy_incl(self, index, T_prior, cov, measured=None):
+        incl[int(index)] = {"rpy": [float(x) for x in rpy_of(np.asarray(T_prior, float))],
+                            "var": float(0.5 * (cov[3, 3] + cov[4, 4])), "measured": measured}
+        return orig_incl(self, index, T_prior, cov, measured)
+    network_mod.Network.add_inclination = spy_incl
     try:
             process_bag(bag, res_dir, params_file=params_file(scene, out, icp_overrides), progress=False)
     finally:
         icp.register_voxels = orig
         icp.COVARIANCE_DIAGNOSTICS = False
+        network_mod.Network.add_inclination = orig_incl
     t_proc = time.perf_counter() - t0
     poses = read_poses(res_dir / "poses.json")["scans"]
     regs = json.loads((res_dir / "registrations.json").read_text())
@@ -145,12 +157,20 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
             d = delta(A @ truth[k], s["T_project_scan"])
             pose.append({"scan": k, "nees": _nees(d, C), "nees_t": _nees(d[:3], C[:3, :3]),
                          "nees_r": _nees(d[3:], C[3:, 3:]), "err_mm": 1000 * float(np.linalg.norm(d[:3])),
-                         "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))), "status": s["status"]})
+                         "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))), "status": s["status"],
+                         "d": d.tolist(), "sigmas": np.sqrt(np.maximum(np.diag(C), 0)).tolist()})
+    # inclinometer observations against the truth (roll, pitch of the true levelled-frame pose)
+    incl_err = []
+    for k, o in sorted(incl.items()):
+        if k in truth:
+            rt = rpy_of(truth[k])
+            incl_err.append({"scan": k, "d_roll": o["rpy"][0] - float(rt[0]), "d_pitch": o["rpy"][1] - float(rt[1]),
+                             "yaw": float(rt[2]), "sigma": math.sqrt(o["var"]), "measured": o["measured"]})
     vf = net.get("variance_factor", {}).get("value")
     gt = net.get("global_test", {})
     return {"name": name, "scene": scene, "seed": seed, "pps": pps, "scans": len(poses), "registered": len(est),
             "variance_factor": vf, "global_passed": gt.get("passed"), "dof": gt.get("dof"),
-            "removed": len(net.get("snooping", [])), "pairs": pair, "poses": pose, "sim_s": t_sim, "proc_s": t_proc}
+            "removed": len(net.get("snooping", [])), "pairs": pair, "poses": pose, "inclinations": incl_err, "sim_s": t_sim, "proc_s": t_proc}
 
 
 def _m(x):
@@ -209,8 +229,15 @@ def main(argv=None):
                           f"textbook {x['nees_textbook']:.1f} inflation {x['inflation']:.1f} err {x['err_mm']:.2f} mm "
                           f"sigma {x['sigma_mm']:.2f} mm n {x['n_corr']}", file=sys.stderr)
                 for x in r["poses"]:
+                    dr, sr = np.degrees(x["d"][3:]) * 1e3, np.degrees(x["sigmas"][3:]) * 1e3
                     print(f"  pose {x['scan']}: nees {x['nees']:.2f} (t {x['nees_t']:.2f}, r {x['nees_r']:.2f}) "
-                          f"err {x['err_mm']:.2f} mm sigma {x['sigma_mm']:.2f} mm", file=sys.stderr)
+                          f"err {x['err_mm']:.2f} mm sigma {x['sigma_mm']:.2f} mm; rotation error (project frame) "
+                          f"{dr[0]:+.1f} {dr[1]:+.1f} {dr[2]:+.1f} mdeg, sigma {sr[0]:.1f} {sr[1]:.1f} {sr[2]:.1f}",
+                          file=sys.stderr)
+                for x in r["inclinations"]:
+                    print(f"  inclination {x['scan']}: roll {np.degrees(x['d_roll']) * 1e3:+.1f} pitch "
+                          f"{np.degrees(x['d_pitch']) * 1e3:+.1f} mdeg off, sigma {np.degrees(x['sigma']) * 1e3:.1f} mdeg, "
+                          f"true yaw {np.degrees(x['yaw']):.0f} deg, measured {x['measured']}", file=sys.stderr)
     keys = sorted({k for r in results for x in r["pairs"] for k in x["variants"]})
     if keys:
         print("| campaign | " + " | ".join(f"pair NEES/dof {k} mean / median" for k in keys) + " |")
