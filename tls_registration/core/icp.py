@@ -771,12 +771,15 @@ def _fmt_len(x: float) -> str:
 COVARIANCE_DIAGNOSTICS = False
 
 
-def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray, Hinv: np.ndarray) -> dict:
+def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray, Hinv: np.ndarray,
+                          cfg_L: float = 0.5, C_bias: np.ndarray | None = None) -> dict:
     """Covariance variants for the NEES study (bench/adjustment_nees.py), not used by the pipeline:
     the cluster-robust sandwich H^-1 M H^-1, M = sum over cells of edge L of g g^T with g the sum of the
     score vectors w r J of the cell's correspondences (L = 0: every correspondence its own cluster, the
     heteroscedasticity-consistent estimate).  It allows any correlation of the residuals within a cell
-    and any error in the weights; what it cannot see is an error that leaves no trace in the residuals."""
+    and any error in the weights; what it cannot see is an error that leaves no trace in the residuals.
+    Also the delete-one-patch jackknife (:func:`patch_jackknife_covariance`) and, with the surface-bias
+    term ``C_bias``, the 0.5 m cluster sandwich and the jackknife each plus ``C_bias``."""
     from .voxels import pack_keys, voxel_indices
     gsc = J * (w * r)[:, None]
     q = c.q[c.ok]
@@ -790,7 +793,60 @@ def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray,
             np.add.at(G, inv_.ravel(), gsc)
         M = G.T @ G
         out[f"cluster_{L:g}"] = Hinv @ M @ Hinv
+    H = (J * w[:, None]).T @ J
+    out["jackknife"] = patch_jackknife_covariance(q, c.nt[c.ok], J, w, r, H, cfg_L)
+    if C_bias is not None:
+        out["jackknife+bias"] = out["jackknife"] + C_bias
+        out["cluster_0.5+bias"] = out["cluster_0.5"] + C_bias
     return out
+
+
+def _patch_index(q: np.ndarray, nt: np.ndarray, length: float) -> np.ndarray:
+    """Patch of every correspondence: its cell of edge ``length`` x the signed grid axis nearest its normal."""
+    from .voxels import pack_keys
+    ax = np.argmax(np.abs(nt), axis=1)
+    sgn = nt[np.arange(len(nt)), ax] > 0
+    key = pack_keys(np.floor(q / length).astype(np.int64)) * 6 + ax * 2 + sgn
+    return np.unique(key, return_inverse=True)[1].ravel()
+
+
+def patch_jackknife_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, r: np.ndarray,
+                               H: np.ndarray, length: float) -> np.ndarray:
+    """Delete-one-patch jackknife of the weighted least-squares solution (cluster-robust, CR3 type):
+    ``sum_s d_s d_s^T`` with ``d_s = (H - H_s)^-1 g_s`` the exact change of the linearised solution when
+    patch s (a cell of edge ``length`` x one signed normal direction) is left out, ``H_s = sum_{i in s}
+    w_i J_i J_i^T``, ``g_s = sum_{i in s} w_i J_i r_i``.  Unlike the plain cluster sandwich it undoes the
+    part of a patch's common offset that the fit absorbed into the pose (the patch's leverage): a curved
+    or edged object (a post, a trunk, a box corner, a person) whose centroids sit millimetres off the
+    other scan's planes, coherently over the object, moves the pose by d_s.  No residual-free error (the
+    voxel-face truncation offset of a surface that alone fixes a direction) can show here; that is
+    :func:`surface_bias_covariance`.
+
+    Study only (a variant of :func:`_sandwich_diagnostics`).  Measured (bench/adjustment_nees.py, 8
+    campaigns, surface_bias run): the jackknife is within 10 % of the plain 0.5 m cluster sandwich
+    on the rooms (pair NEES/dof 4.7-10.3; courtyard 7.9-8.2), and jackknife + the surface-bias term
+    gives pair NEES/dof 1.34-3.14 on the rooms and the courtyard against 0.88-2.94 for textbook +
+    surface-bias: what the residuals show of the patches' offsets is not the missing part."""
+    if len(q) == 0:
+        return np.zeros((6, 6))
+    inv_ = _patch_index(q, nt, length)
+    G = int(inv_.max()) + 1
+    Jw = J * w[:, None]
+    Hs = np.zeros((G, 6, 6))
+    np.add.at(Hs, inv_, Jw[:, :, None] * J[:, None, :])
+    gs = np.zeros((G, 6))
+    np.add.at(gs, inv_, Jw * r[:, None])
+    Hm = H[None, :, :] - Hs
+    e, V = np.linalg.eigh(0.5 * (Hm + np.transpose(Hm, (0, 2, 1))))
+    eH, vH = np.linalg.eigh(H)
+    emax = max(float(eH.max()), 1e-300)
+    e = np.maximum(e, emax * 1e-14)
+    d = np.einsum("gij,gj->gi", V, np.einsum("gji,gj->gi", V, gs) / e)
+    # on the directions the data determine (leaving out the one patch that fixes a direction, e.g. a
+    # corridor's far end wall, would make it undetermined: that patch's d is not an error estimate)
+    Vd = vH[:, eH > emax * 1e-10]
+    d = (d @ Vd) @ Vd.T
+    return d.T @ d
 
 
 #: I = int_0^inf (phi(u) / Phi(u))^2 du (phi, Phi: standard normal density and distribution), see
@@ -980,8 +1036,10 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     # textbook variance; squaring its 1/eigenvalue in the sandwich would only make rounding noise)
     det = eH > max(eH.max(), 1e-300) * 1e-10
     Hinv_d = (vH[:, det] / eH[det]) @ vH[:, det].T
+    C_bias = None
     if cfg.covariance_model == "surface_bias":
-        C = C_text + surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg)
+        C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg)
+        C = C_text + C_bias
         # the factor by which the model widens the textbook translation variance (reported)
         inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
     elif cfg.covariance_model == "inflation":
@@ -992,7 +1050,8 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
         raise ValueError(f"unknown covariance_model {cfg.covariance_model!r} (inflation | surface_bias)")
     C = 0.5 * (C + C.T)
     C_data = C
-    diag_cov = _sandwich_diagnostics(c, J, w, r, Hinv) if COVARIANCE_DIAGNOSTICS else None
+    diag_cov = (_sandwich_diagnostics(c, J, w, r, Hinv, cfg.correlation_length, C_bias)
+                if COVARIANCE_DIAGNOSTICS else None)
     prior_notes: list[str] = []
     if prior is not None and dirs_final:
         # along the directions the data do not determine the prior is an observation of the
