@@ -796,7 +796,8 @@ def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray,
     H = (J * w[:, None]).T @ J
     out["jackknife"] = patch_jackknife_covariance(q, c.nt[c.ok], J, w, r, H, cfg_L)
     if C_bias is not None:
-        out["jackknife+bias"] = out["jackknife"] + C_bias
+        for kk in [k for k in out if k.startswith("jackknife")]:
+            out[kk + "+bias"] = out[kk] + C_bias
         out["cluster_0.5+bias"] = out["cluster_0.5"] + C_bias
     return out
 
@@ -826,7 +827,11 @@ def patch_jackknife_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: 
     campaigns, surface_bias run): the jackknife is within 10 % of the plain 0.5 m cluster sandwich
     on the rooms (pair NEES/dof 4.7-10.3; courtyard 7.9-8.2), and jackknife + the surface-bias term
     gives pair NEES/dof 1.34-3.14 on the rooms and the courtyard against 0.88-2.94 for textbook +
-    surface-bias: what the residuals show of the patches' offsets is not the missing part."""
+    surface-bias: what the residuals show of the patches' offsets is not the missing part.  Larger
+    patches (4 and 16 x correlation_length, 2 m and 8 m in the rooms) came close on one pair
+    (two_rooms 0->1, 8 grid shifts, bench/icp_error_sources.py --variants: y sigma 0.13-0.19 mm
+    against an observed spread of 0.22-0.24 mm, textbook 0.08) but not on the campaigns (pair NEES/dof
+    two_rooms_s1 10.2 / 38.0 mean, small_interior 6.8-11.2): with few patches the jackknife is noisy."""
     if len(q) == 0:
         return np.zeros((6, 6))
     inv_ = _patch_index(q, nt, length)
