@@ -179,6 +179,24 @@ class PoseUpdates:
         self.last[index] = T.copy()
         return True
 
+    def detached(self, index: int) -> bool:
+        """Scan ``index``, passed on before, is now failed in the block adjustment (its registrations
+        removed as blunders): forgotten here, so that a pose it gets again is passed on. True if it had one."""
+        return self.last.pop(index, None) is not None
+
+
+def detached_scans(records: list[dict]) -> list[int]:
+    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
+    keep registered poses (prealignment, ICP) detach them as :meth:`Session._register` does offline."""
+    out = []
+    for r in records:
+        v = r.get("values", {})
+        name = str(r.get("name", ""))
+        if (r.get("hardware_id") == "block_adjuster" and v.get("status") == "failed"
+                and name.startswith("scan_") and name[5:].isdigit()):
+            out.append(int(name[5:]))
+    return out
+
 
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
@@ -280,7 +298,7 @@ class Session:
                         self.registration.anchor(s.index, s.T, s.covariance)
                     self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None
                                                         else np.zeros((6, 6)))
-            elif s.status == "failed" and self.pose_updates.last.pop(s.index, None) is not None:
+            elif s.status == "failed" and self.pose_updates.detached(s.index):
                 # detached by the adjustment (its registrations removed as blunders): later priors no longer
                 # start from its pose, and a scan registered only to it is not placed in the network by it
                 self.prealigner.clear_registered_pose(s.index)

@@ -1,7 +1,7 @@
 """icp_registration node: each new scan against the already-registered scans.
 
-Subscribes /tls/scans (reduced scans), /tls/prealignment (priors) and /tls/scan_poses (adjusted poses
-of the registered scans). Scans are registered in index order as soon as scan and prior are both in;
+Subscribes /tls/scans (reduced scans), /tls/prealignment (priors), /tls/scan_poses (adjusted poses
+of the registered scans) and /tls/network/status (a scan the block adjuster detached is an island again). Scans are registered in index order as soon as scan and prior are both in;
 every accepted pairwise registration goes out on /tls/registrations (nav_msgs/Odometry, frame = scan A,
 child = scan B, covariance), and every registration - accepted, flagged or rejected, with its reasons,
 weak directions and numbers - and every scan that could not be registered gets a status on
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.config import voxel_size_of
-from ..core.pipeline import PoseUpdates
+from ..core.pipeline import PoseUpdates, detached_scans
 from ..core.registration import RegistrationStage, pair_record
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
@@ -35,6 +35,7 @@ class IcpRegistrationNode(TlsNode):
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("scan_poses", self.on_pose, qos=qos_events(1000))
+        self.raw_subscription("status", self.on_network_status, qos=qos_events(1000))
         self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
 
     def on_scan(self, m):
@@ -53,6 +54,13 @@ class IcpRegistrationNode(TlsNode):
         index = int(child.split("_")[-1])
         if index in self.stage.voxels and self.pose_updates.changed(index, T):   # moved poses only
             self.stage.anchor(index, T, C)   # C: its stationing accuracy
+
+    def on_network_status(self, m):
+        """A scan the block adjuster detached (failed, registrations removed as blunders) is an island
+        again: a scan registered only to it is not placed in the network by it (as offline)."""
+        for index in detached_scans(M.read_diagnostics(m)):
+            if self.pose_updates.detached(index) and index in self.stage.refs:
+                self.stage.islands.add(index)
 
     def step(self):
         """Register every scan that has both its cloud and its prior, in index order."""

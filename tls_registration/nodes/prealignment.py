@@ -2,7 +2,8 @@
 frame ``project``, child = scan id, 6x6 covariance).
 
 Subscribes the sensor topics, /tls/scans (which scans exist and their stamps), /tls/scan_poses
-(registered poses: each prior is relative to where the previous scan really is) and
+(registered poses: each prior is relative to where the previous scan really is), /tls/network/status
+(a scan the block adjuster detached is forgotten: later priors do not start from it) and
 /tls/manual_prealignment (overrides, frame id = scan id). A prior waits for the registered pose of
 the previous scan at most ``wait_for_previous_s`` (then it is published from dead reckoning).
 Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``site.*`` (the SiteReference:
@@ -21,7 +22,7 @@ import numpy as np
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
 from ..core.config import site_reference_of
-from ..core.pipeline import PoseUpdates, SensorFeed, prior_values
+from ..core.pipeline import PoseUpdates, SensorFeed, detached_scans, prior_values
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -45,6 +46,7 @@ class PrealignmentNode(TlsNode):
             self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
         self.raw_subscription("scan_poses", self.on_pose, qos=qos_events(1000))
+        self.raw_subscription("status", self.on_network_status, qos=qos_events(1000))
         self.raw_subscription("manual", self.on_manual)
         self.create_timer(0.2, self.flush)
 
@@ -61,6 +63,12 @@ class PrealignmentNode(TlsNode):
             self.filter.set_registered_pose(index, T, C)
         self.registered.add(index)
         self.flush()
+
+    def on_network_status(self, m):
+        """A scan the block adjuster detached: later priors no longer start from its pose (as offline)."""
+        for index in detached_scans(M.read_diagnostics(m)):
+            if self.pose_updates.detached(index):
+                self.filter.clear_registered_pose(index)
 
     def on_manual(self, m):
         try:
