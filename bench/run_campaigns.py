@@ -88,7 +88,8 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
             return sum(sum(t.get(p, 0.0) for p in part) for t in w) / len(w)
         growth = {"cost_10_s": cost(10), "cost_last_s": cost(len(tim) - 3),
                   "cpu_10_s": cpu(10), "cpu_last_s": cpu(len(tim) - 3),
-                  "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)), "adjust_cpu_last_s": cpu(len(tim) - 3, ("adjust_cpu_s",))}
+                  "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)), "adjust_cpu_last_s": cpu(len(tim) - 3, ("adjust_cpu_s",)),
+                  "scan_cpu_10_s": cpu(10, ("scan_cpu_s",)), "scan_cpu_last_s": cpu(len(tim) - 3, ("scan_cpu_s",))}
     return {"name": name, "scene": scene, "seed": seed, "points_per_scan": pps, "preset": preset,
             "scans": summ["scans"], "registered": summ["registered"],
             "rms_t_mm": summ["rms_translation_mm"], "max_t_mm": summ["max_translation_mm"],
@@ -114,14 +115,17 @@ def table(results: list[dict]) -> str:
     g = [r for r in results if r["growth"]]
     if g:
         lines += ["", "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio | "
-                      "the same in CPU time [s] | ratio | adjustment alone, CPU [s] |",
-                  "|---|---|---|---|---|---|---|"]
+                      "the same in CPU time [s] | ratio | adjustment alone, CPU [s] | whole scan (ingest to outputs incl. map), "
+                      "CPU [s] | ratio |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for r in g:
             G = r["growth"]
             a, b = G["cost_10_s"], G["cost_last_s"]
             ca, cb = G.get("cpu_10_s") or float("nan"), G.get("cpu_last_s") or float("nan")
             lines.append(f"| {r['name']} | {a:.2f} | {b:.2f} | {b / a:.2f} | {ca:.2f} / {cb:.2f} | {cb / ca:.2f} | "
-                         f"{G.get('adjust_cpu_10_s', float('nan')):.3f} / {G.get('adjust_cpu_last_s', float('nan')):.3f} |")
+                         f"{G.get('adjust_cpu_10_s', float('nan')):.3f} / {G.get('adjust_cpu_last_s', float('nan')):.3f} | "
+                         f"{G.get('scan_cpu_10_s', float('nan')):.2f} / {G.get('scan_cpu_last_s', float('nan')):.2f} | "
+                         f"{G.get('scan_cpu_last_s', float('nan')) / (G.get('scan_cpu_10_s') or float('nan')):.2f} |")
     return "\n".join(lines)
 
 

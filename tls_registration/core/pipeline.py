@@ -45,6 +45,10 @@ class ScanTiming:
     # follows the other processes' load; the CPU time follows the work
     icp_cpu_s: float = 0.0
     adjust_cpu_s: float = 0.0
+    # the whole scan in this process, from the ingest of its message to its outputs made (incl. the
+    # poses passed back to the stages and the merged map): what a scan really costs
+    scan_s: float = 0.0
+    scan_cpu_s: float = 0.0
 
     @property
     def total_s(self) -> float:
@@ -246,12 +250,20 @@ class Session:
         """Register one scan; returns the messages the graph would publish for it. Call it when the
         scan message arrives (the scan is finished); the end of its still window comes from the IMU."""
         n_in = len(scan)
-        return self._register(self.ingest.process(scan), n_in)
+        t0, c0 = time.perf_counter(), time.process_time()
+        return self._timed(self._register(self.ingest.process(scan), n_in), t0, c0)
 
     def on_cloud(self, index: int, msg) -> list[Output]:
         """:meth:`on_scan` for a PointCloud2 as it came in (checked and decoded by the ingest stage)."""
+        t0, c0 = time.perf_counter(), time.process_time()
         res, n_in = self.ingest.process_cloud(index, msg)
-        return self._register(res, n_in)
+        return self._timed(self._register(res, n_in), t0, c0)
+
+    def _timed(self, outs: list[Output], t0: float, c0: float) -> list[Output]:
+        if self.timings:
+            self.timings[-1].scan_s = time.perf_counter() - t0
+            self.timings[-1].scan_cpu_s = time.process_time() - c0
+        return outs
 
     def _register(self, res, n_in: int) -> list[Output]:
         from ..io import messages as M
@@ -428,8 +440,9 @@ def _points(session: Session, assembler: ChunkAssembler, msg, log_time_ns: int) 
             return outs
         if isinstance(r, ChunkFailure):
             return outs + session.fail(session.new_index(), r.stamp_ns, r.reason, "scan_ingest")
-        return outs + session._register(*session.ingest.process_cloud(session.new_index(), r.msg, stamp_ns=r.stamp_ns,
-                                                                         frame_id=r.frame))
+        t0, c0 = time.perf_counter(), time.process_time()
+        return outs + session._timed(session._register(*session.ingest.process_cloud(
+            session.new_index(), r.msg, stamp_ns=r.stamp_ns, frame_id=r.frame)), t0, c0)
     return session.on_cloud(session.new_index(), msg)
 
 
