@@ -206,7 +206,9 @@ def surface_overlap(c: Camp, a: int, b: int) -> tuple[float, float]:
     return float(ok.mean()), float(ok[wall].mean()) if wall.any() else 0.0
 
 
-def good_pairs(c: Camp, starts: int, rng, verbose=False) -> list[dict]:
+def good_pairs(c: Camp, starts: int, rng, verbose=False, only: set | None = None) -> list[dict]:
+    """``only``: run just these (scene, seed, a, b); the others still draw their starts from ``rng``,
+    so a pair gets the same start as in the full run (a diagnostic for one failing pair)."""
     rows = []
     pairs = overlapping_pairs(c)
     by_a: dict[int, RegistrationStage] = {}
@@ -216,6 +218,8 @@ def good_pairs(c: Camp, starts: int, rng, verbose=False) -> list[dict]:
         for variant in ("h+yaw", "3d+axis"):
             for _ in range(starts):
                 T0 = perturbed(c.truth[b], variant, rng)
+                if only is not None and (c.name, c.seed, a, b) not in only:
+                    continue
                 out, dt = run_stage(st, c.voxels[a], c.truth[a], c.voxels[b], T0, prior_cov(variant), a, b)
                 kind, info = classify(out, T_true)
                 rows.append(dict(scene=c.name, seed=c.seed, a=a, b=b, shared=sh, wall=wall, real=wall >= MIN_WALL,
@@ -384,6 +388,8 @@ def main(argv=None):
     ap.add_argument("--no-good", action="store_true")
     ap.add_argument("-v", "--verbose", action="store_true")
     ap.add_argument("--json", help="also write every registration's row to this file")
+    ap.add_argument("--only", nargs="+", metavar="SCENE:SEED:A:B",
+                    help="run just these pairs, with the starts they get in the run over all --scenes")
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     rng = np.random.default_rng(0)
@@ -397,9 +403,12 @@ def main(argv=None):
           f"cores: {len(os.sched_getaffinity(0))}, load {os.getloadavg()[0]:.1f}\n")
     if not a.no_good:
         rows = []
+        only = None
+        if a.only:
+            only = {(f[0], int(f[1]), int(f[2]), int(f[3])) for f in (o.split(":") for o in a.only)}
         for name in a.scenes:
             for seed in a.seeds:
-                rows += good_pairs(camp(name, seed), a.starts, rng, a.verbose)
+                rows += good_pairs(camp(name, seed), a.starts, rng, a.verbose, only)
         print(f"### Pairs with real overlap ({a.starts} start(s) per pair and variant h+yaw, 3d+axis): >= "
               f"{MIN_SURFACE:.0%} of the new scan's planar 0.2 m voxels and >= {MIN_WALL:.0%} of its wall voxels on "
               f"the same face of the registered scan (true poses)\n")
