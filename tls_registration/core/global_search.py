@@ -358,16 +358,15 @@ def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceMo
     a room matched onto an identical room elsewhere fits its walls, but the target scanner's view
     through the doorways then crosses the source's walls."""
     img = _freespace_image(source) if img is None else img
+    from .overlap import freespace_violations
     q = target_model.fine.centroids
     if len(q) == 0:
         return 0.0
     R, t = T[:3, :3], T[:3, 3]
     p = (q - t) @ R                      # target points in the source frame
-    b, r = icp._sph_bins(p)
-    near = img[b]
-    seen = np.isfinite(near)
-    bad = seen & (r < near - margin_m)
-    return float(bad.sum()) / max(int(seen.sum()), 1)
+    b, _ = icp._sph_bins(p)
+    bad, seen = freespace_violations(p, target_model.fine.normals @ R, img[b], margin_m)
+    return float(bad) / max(seen, 1)
 
 
 def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: icp.ICPConfig | None = None,

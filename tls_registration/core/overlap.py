@@ -16,7 +16,7 @@ import numpy as np
 from .transforms import apply
 from .voxels import pack_keys, reduce, unpack_keys, voxel_indices
 
-__all__ = ["scan_keys", "dilation_cells", "dilate_keys", "candidate_neighbours"]
+__all__ = ["scan_keys", "dilation_cells", "dilate_keys", "candidate_neighbours", "freespace_violations"]
 
 
 def scan_keys(points: np.ndarray, T_project_scan: np.ndarray, voxel_size: float = 0.5,
@@ -124,3 +124,37 @@ def candidate_neighbours(new_keys: Iterable[int] | np.ndarray, registered: Mappi
             out.append((idx, c, c / len(nk)))
     out.sort(key=lambda x: (-x[1], x[0]))
     return out[:k]
+
+
+#: angular reach (deg) of a free-space image bin's nearest return: 0.5 deg bins with the 3 x 3 minimum
+#: filter, so the return that sets a bin's range may lie up to two bins (1 deg) from a point's direction
+FREESPACE_REACH_DEG = 1.0
+
+
+def freespace_violations(q: np.ndarray, n: np.ndarray | None, rt: np.ndarray, margin_m: float,
+                         reach_deg: float = FREESPACE_REACH_DEG) -> tuple[int, int]:
+    """(violations, tested) of the free-space test of points ``q`` (in the frame of the scanner that
+    made the image, its origin at 0) with plane normals ``n`` against that scanner's nearest return
+    ``rt`` in each point's image bin (inf: no return near that direction, not tested).
+
+    A point violates when it lies more than the margin before the nearest return: that scanner saw
+    through it.  The nearest return of a bin is that of a direction up to ``reach_deg`` away; on a
+    surface the ray meets at a grazing angle g (between the ray and the plane) a direction that much
+    away meets the same plane ``r tan(reach) / tan(g)`` farther or nearer along the ray.  So the margin
+    of each point is ``margin_m`` + that length, and a point whose plane contains the ray within the
+    reach (g <= reach: a wall in the plane of the scanner, e.g. the inner face of a wall whose doorway
+    the scanner stands in, which it sees at 0 deg and so never returns from) is not testable at all:
+    at the true pose of large_hall 1->9 such points were 6 % of the source samples, all "violations"."""
+    q = np.asarray(q, float)
+    r = np.linalg.norm(q, axis=1)
+    seen = np.isfinite(rt)
+    extra = np.zeros(len(q))
+    if n is not None and len(q):
+        sin_g = np.abs(np.einsum("ij,ij->i", np.asarray(n, float), q)) / np.maximum(r, 1e-12)
+        tan_reach = np.tan(np.radians(reach_deg))
+        sin_reach = np.sin(np.radians(reach_deg))
+        seen &= sin_g > sin_reach
+        cos_g = np.sqrt(np.maximum(1.0 - sin_g ** 2, 0.0))
+        extra = r * tan_reach * cos_g / np.maximum(sin_g, sin_reach)
+    viol = seen & (r < rt - margin_m - extra)
+    return int(viol.sum()), int(seen.sum())
