@@ -1042,18 +1042,17 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")
     if target.min_range_image is not None:
-        qa = S.p @ T[:3, :3].T + T[:3, 3]
-        b, rs = _sph_bins(qa - target.sensor_origin)
-        rt = target.min_range_image[b]
-        seen = np.isfinite(rt)
-        if seen.any():
-            viol = rs[seen] < rt[seen] - cfg.freespace_margin_m
-            fs = float(viol.mean())
+        from .overlap import freespace_violations
+        qa = S.p @ T[:3, :3].T + T[:3, 3] - target.sensor_origin
+        b, rs = _sph_bins(qa)
+        n_viol, n_seen = freespace_violations(qa, S.n @ T[:3, :3].T, target.min_range_image[b], cfg.freespace_margin_m)
+        if n_seen:
+            fs = n_viol / n_seen
             if fs > cfg.max_freespace_fraction:
                 reasons_rej.append(
                     f"free-space conflict: {fs:.0%} of the source voxels lie in space the target "
-                    f"scanner saw through (more than {cfg.freespace_margin_m:.2f} m before its nearest "
-                    f"return; limit {cfg.max_freespace_fraction:.0%})")
+                    f"scanner saw through (more than {cfg.freespace_margin_m:.2f} m, plus the image's 1 deg "
+                    f"reach along the ray, before its nearest return; limit {cfg.max_freespace_fraction:.0%})")
     chi2 = None
     if prior_cov is not None:
         d = delta(T, T_pr)
