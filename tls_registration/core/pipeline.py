@@ -45,6 +45,10 @@ class ScanTiming:
     # follows the other processes' load; the CPU time follows the work
     icp_cpu_s: float = 0.0
     adjust_cpu_s: float = 0.0
+    # the whole scan in this process, from the ingest of its message to its outputs made (incl. the
+    # poses passed back to the stages and the merged map): what a scan really costs
+    scan_s: float = 0.0
+    scan_cpu_s: float = 0.0
 
     @property
     def total_s(self) -> float:
@@ -179,6 +183,24 @@ class PoseUpdates:
         self.last[index] = T.copy()
         return True
 
+    def detached(self, index: int) -> bool:
+        """Scan ``index``, passed on before, is now failed in the block adjustment (its registrations
+        removed as blunders): forgotten here, so that a pose it gets again is passed on. True if it had one."""
+        return self.last.pop(index, None) is not None
+
+
+def detached_scans(records: list[dict]) -> list[int]:
+    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
+    keep registered poses (prealignment, ICP) detach them as :meth:`Session._register` does offline."""
+    out = []
+    for r in records:
+        v = r.get("values", {})
+        name = str(r.get("name", ""))
+        if (r.get("hardware_id") == "block_adjuster" and v.get("status") == "failed"
+                and name.startswith("scan_") and name[5:].isdigit()):
+            out.append(int(name[5:]))
+    return out
+
 
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
@@ -228,12 +250,20 @@ class Session:
         """Register one scan; returns the messages the graph would publish for it. Call it when the
         scan message arrives (the scan is finished); the end of its still window comes from the IMU."""
         n_in = len(scan)
-        return self._register(self.ingest.process(scan), n_in)
+        t0, c0 = time.perf_counter(), time.process_time()
+        return self._timed(self._register(self.ingest.process(scan), n_in), t0, c0)
 
     def on_cloud(self, index: int, msg) -> list[Output]:
         """:meth:`on_scan` for a PointCloud2 as it came in (checked and decoded by the ingest stage)."""
+        t0, c0 = time.perf_counter(), time.process_time()
         res, n_in = self.ingest.process_cloud(index, msg)
-        return self._register(res, n_in)
+        return self._timed(self._register(res, n_in), t0, c0)
+
+    def _timed(self, outs: list[Output], t0: float, c0: float) -> list[Output]:
+        if self.timings:
+            self.timings[-1].scan_s = time.perf_counter() - t0
+            self.timings[-1].scan_cpu_s = time.process_time() - c0
+        return outs
 
     def _register(self, res, n_in: int) -> list[Output]:
         from ..io import messages as M
@@ -280,7 +310,7 @@ class Session:
                         self.registration.anchor(s.index, s.T, s.covariance)
                     self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None
                                                         else np.zeros((6, 6)))
-            elif s.status == "failed" and self.pose_updates.last.pop(s.index, None) is not None:
+            elif s.status == "failed" and self.pose_updates.detached(s.index):
                 # detached by the adjustment (its registrations removed as blunders): later priors no longer
                 # start from its pose, and a scan registered only to it is not placed in the network by it
                 self.prealigner.clear_registered_pose(s.index)
@@ -410,8 +440,9 @@ def _points(session: Session, assembler: ChunkAssembler, msg, log_time_ns: int) 
             return outs
         if isinstance(r, ChunkFailure):
             return outs + session.fail(session.new_index(), r.stamp_ns, r.reason, "scan_ingest")
-        return outs + session._register(*session.ingest.process_cloud(session.new_index(), r.msg, stamp_ns=r.stamp_ns,
-                                                                         frame_id=r.frame))
+        t0, c0 = time.perf_counter(), time.process_time()
+        return outs + session._timed(session._register(*session.ingest.process_cloud(
+            session.new_index(), r.msg, stamp_ns=r.stamp_ns, frame_id=r.frame)), t0, c0)
     return session.on_cloud(session.new_index(), msg)
 
 
