@@ -553,8 +553,7 @@ class _NearestCache:
             d1, self.j, self.lb, self.has = self._query(q)
             self.q0 = q.copy()
         else:
-            dq = q - self.q0
-            delta = np.sqrt(np.einsum("ij,ij->i", dq, dq))
+            delta = np.sqrt(np.einsum("ij,ij->i", q - self.q0, q - self.q0))
             dq = q - self.L.centroids[self.j]
             d1 = np.sqrt(np.einsum("ij,ij->i", dq, dq))
             lim = self.lb - delta - self.EPS
@@ -713,14 +712,8 @@ def _inflation(c: _Corr, cfg: ICPConfig) -> float:
 
 def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: float, iters: int,
                   cfg: ICPConfig, k0: float | None = None,
-                  prior: tuple[np.ndarray, np.ndarray] | None = None,
-                  stats: dict | None = None) -> tuple[np.ndarray, int, bool, float, float]:
+                  prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int, bool, float, float]:
     """Returns T, iterations, converged, final dmax, final kernel scale.
-
-    ``stats`` (a dict) receives, from the last iteration: ``frozen`` (a translation direction was
-    taken out for lack of supporting planes) and ``displacement``, the largest predicted change of a
-    matched sample's residual under the stage's uncertainty, ``max_i sqrt(J_i C J_i^T)`` with C the
-    textbook covariance x the correlation inflation (inf when there is none).
 
     The robust kernel starts wide (``k0``, default half the first search distance) and shrinks at most
     by half per iteration towards its MAD-based value: a kernel scaled from the start by the MAD of the
@@ -736,17 +729,14 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
     k = 0.5 * d0 if k0 is None else k0
     converged = False
     it = 0
-    last = None
     for it in range(1, iters + 1):
         c = _correspond(S, L, T, dmax, cfg, k)
         k = c.k
         if c.ok.sum() < 12:
-            last = None
             break
         dirs: list = []
-        H, g, J = _normal_eq(c, min_support=cfg.min_support_solve, dirs=dirs)
+        H, g, _ = _normal_eq(c, min_support=cfg.min_support_solve, dirs=dirs)
         lam = 1e-9 * np.trace(H) / 6.0 + 1e-12
-        last = (c, H, J, lam, dirs)
         if prior is not None and dirs:
             # (the solver's weight of the prior along undetermined directions keeps the n / n_eff
             # scaling of the data it always had: the solutions do not change with the covariance model)
@@ -770,15 +760,6 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
             dmax = new_d
             break
         dmax = new_d
-    if stats is not None:
-        stats["frozen"], stats["displacement"] = True, np.inf
-        if last is not None:
-            c, H, J, lam, dirs = last
-            stats["frozen"] = bool(dirs)
-            sig2 = _unit_variance(c) * _inflation(c, cfg)
-            X = np.linalg.solve(H + lam * np.eye(6), J.T)
-            sd2 = sig2 * np.einsum("ij,ji->i", J, X)
-            stats["displacement"] = float(np.sqrt(max(sd2.max(), 0.0))) if len(sd2) else np.inf
     return T, it, converged, dmax, (k if k is not None else dmax)
 
 
@@ -789,17 +770,9 @@ def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, 
     k0 = None
     if S_coarse is not None and target.coarse is not None:
         vc = target.coarse.voxel_size
-        st: dict = {}
-        T, n, conv_c, _, _ = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
-                                           cfg.coarse_iterations, cfg, prior=prior, stats=st)
+        T, n, _, _, k0 = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
+                                       cfg.coarse_iterations, cfg, prior=prior)
         iters += n
-        # the fine stage's kernel starts where the coarse result's uncertainty can put the fine
-        # residuals: 3 x the largest predicted displacement of a matched sample.  Wide (half the
-        # search distance), as for a first stage, when the coarse stage did not converge or could not
-        # determine a direction (a corridor's axis without end walls at the coarse level: the fine
-        # samples of the end walls must not be taken for outliers)
-        if conv_c and not st["frozen"] and np.isfinite(st["displacement"]):
-            k0 = min(3.0 * st["displacement"], 0.5 * cfg.max_correspondence_distance)
     v = target.voxel_size
     if hasattr(S_fine, "result"):         # made on the other core during the coarse stage
         S_fine = S_fine.result()
@@ -807,7 +780,7 @@ def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, 
         return T, iters, False, cfg.max_correspondence_distance, cfg.max_correspondence_distance
     T, n, conv, dmax, k = _gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
                                         1.5 * v, cfg.max_iterations, cfg,
-                                        k0=k0, prior=prior)
+                                        k0=None, prior=prior)
     return T, iters + n, conv, dmax, k
 
 
