@@ -29,11 +29,7 @@ far face of a thin wall is no match).  Support rule: along a translation directi
 ``min_support_solve`` matched planes face, the solver does not move (with a prior covariance, the prior
 enters there and the result says so); fewer than ``min_support`` makes the direction weak in the
 report.  A tiny Levenberg damping keeps undetermined directions (a flat floor's x, y, yaw) at their
-start values.  Two stages: coarse (voxel x ``coarse_factor``, wide distance) then fine.  The fine
-stage's kernel starts at 3 x the largest predicted residual displacement of a matched coarse sample
-under the converged coarse result's covariance (textbook x correlation inflation), so that it does not
-re-anneal from the widest setting; it starts wide, as the coarse stage does, when the coarse stage did
-not converge or froze a direction for lack of support.  Nearest planes are kept between iterations
+start values.  Two stages: coarse (voxel x ``coarse_factor``, wide distance) then fine.  Nearest planes are kept between iterations
 and re-queried only for the samples that moved more than their margin to the second-nearest plane
 (:class:`_NearestCache`: the same correspondences as a fresh k-d tree query).
 
