@@ -250,6 +250,37 @@ def test_narrow_grazing_face_is_not_a_mixed_pixel():
     assert m[s.attributes["label"] == fq.MIXED].all() and m.sum() == 1, int(m.sum())
 
 
+def test_mixed_pixels_on_facades_seen_at_grazing_incidence():
+    """Courtyard (facades with window recesses, sills and balconies seen at grazing incidence), one
+    simulated scan (seed 7, not one of the bench suite's), geometry only.  Precision and recall of
+    the mixed-pixel filter against the simulator's labels (label 1 mixed; a blend lying on a surface
+    of its footprint, label 4, counts as surface).  Without the keep rules for narrow faces seen
+    edge-on (a row neighbour at the same range within range noise, a line continued to within range
+    noise by two pixels, a flat run of three, a line continued past one flagged pixel) the
+    one-pixel bands of sills and slab edges are removed: precision drops by far more than recall
+    gains."""
+    from tls_registration.sim.campaign import make_setups
+    from tls_registration.sim.scanner import ScannerConfig, simulate_scan
+    from tls_registration.sim.scenes import load_scene
+    scene = load_scene("courtyard")
+    cfg = ScannerConfig(points_per_scan=300_000)
+    setup = make_setups(scene, 6, cfg)[5]
+    s = simulate_scan(scene, setup.T_world_scanner, cfg, np.random.default_rng([7, 5, 2]), index=5)
+    lab = s.attributes["label"]
+    g = Scan(0, 0, s.points, attributes={k: s.attributes[k] for k in ("ring", "column")}, grid_shape=s.grid_shape)
+
+    def pr(**kw):
+        m = filter_masks(g, FilterConfig(flying_points=False, moving_objects=False, **kw))[0]["mixed_pixels"]
+        tp = int((m & (lab == fq.MIXED)).sum())
+        return tp / max(int(m.sum()), 1), tp / int((lab == fq.MIXED).sum())
+
+    p, r = pr()
+    assert (lab == fq.MIXED).sum() > 2000
+    assert p >= 0.9 and r >= 0.88, (p, r)
+    p0, r0 = pr(mixed_skip=False, mixed_flat=False, mixed_row_pair_k=0.0, mixed_continuation_k=0.0)
+    assert p - p0 > 0.05 and r0 - r < 0.05, (p, r, p0, r0)
+
+
 # ------------------------------------------------------- flying points, on known geometry
 
 _FLYING_ONLY = FilterConfig(mixed_pixels=False, moving_objects=False)

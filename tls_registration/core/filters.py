@@ -14,9 +14,11 @@ individually enable-able in :class:`FilterConfig`:
 5. ``mixed_pixels``   mixed pixels found by geometry (for scans without a deviation field, or in
                       addition to it): along a row, a column or a diagonal of the range image a
                       run of 1..``mixed_max_run`` pixels lies strictly *between* the ranges of its
-                      two neighbours and off the continuation (linear in inverse range, exact for a
-                      plane at any incidence) of the surface on either side; narrow grazing faces
-                      and smooth continuations are kept.  Organised scans use ``ring``/``column``; an
+                      two neighbours (by ``mixed_between_k`` x the range noise, at least
+                      ``mixed_between_m``) and off the continuation (linear in inverse range, exact
+                      for a plane at any incidence) of the surface on either side; narrow grazing
+                      faces and smooth continuations (also past one flagged pixel, or to within
+                      range noise) are kept.  Organised scans use ``ring``/``column``; an
                       unorganised scan is re-gridded from its azimuth / elevation (angular step
                       estimated from the point count over the covered angular area).
 6. ``flying_points``  isolated returns on the range image: a pixel in front of every return of its
@@ -82,14 +84,24 @@ class FilterConfig:
     deviation_max: float = 10.0              # larger deviation -> mixed signal (scanner units)
     # 5. mixed pixels by geometry
     mixed_pixels: bool = True
-    mixed_gap_m: float = 0.03                # min distance of a mixed point to each neighbour surface
-    mixed_gap_rel: float = 0.003             # ... or this fraction of the range, whichever is larger
+    mixed_noise_m: float = 0.0015            # 1-sigma range noise of the scanner: a + b x range ...
+    mixed_noise_ppm: float = 15.0            # ... (b in ppm of the range)
+    mixed_between_k: float = 5.0             # a mixed point lies between its two sides by > k sigma ...
+    mixed_between_m: float = 0.03            # ... and by at least this (the limb of a small sphere)
+    mixed_gap_m: float = 0.015               # min distance of a mixed point to each side's continuation
+    mixed_gap_rel: float = 0.0008            # ... or this fraction of the range, whichever is larger
     mixed_smooth_ratio: float = 1.0          # miss of each side's extrapolation > ratio x its curvature
     mixed_max_run: int = 2                   # runs of up to this many mixed pixels between surfaces
     mixed_diagonals: bool = True             # also test along both diagonals of the grid
     mixed_strip: bool = True                 # keep a pixel continuing smoothly along the perpendicular
+    mixed_strip_frac: float = 0.25           # ... collinear to within this fraction of the gap
     mixed_continuation: bool = True          # keep a pixel that continues a smooth surface on any line
     mixed_continuation_frac: float = 0.5     # ... to within this fraction of the gap
+    mixed_continuation_k: float = 2.5        # ... or to within k sigma of range noise (two pixels suffice)
+    mixed_skip: bool = True                  # ... also continued past one flagged pixel
+    mixed_flat: bool = True                  # ... also a flat run of three pixels (narrow face edge-on)
+    mixed_row_pair_k: float = 2.0            # keep a pixel with a row neighbour within k sigma (a
+                                             # horizontal face seen edge-on: constant range along a row)
     # 6. flying points
     flying_points: bool = True
     flying_gap_m: float = 0.03               # in front of every return in the window by this ...
@@ -256,23 +268,41 @@ def _side_prediction(a, a2, steps):
         return np.where(up > 0, 1.0 / up, np.inf)
 
 
+def _sigma(r, cfg: FilterConfig):
+    """1-sigma range noise of the scanner at range r (``mixed_noise_m`` + ``mixed_noise_ppm`` x r)."""
+    return cfg.mixed_noise_m + cfg.mixed_noise_ppm * 1e-6 * r
+
+
 def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     """Boolean image of mixed pixels in range image R (NaN = no return).
 
     A mixed pixel (a footprint straddling a range discontinuity, its range a blend of foreground
     and background) lies strictly between the ranges on either side along a grid line (row,
-    column and, with ``mixed_diagonals``, both diagonals), off the continuation of *both* sides:
-    each side's surface, extrapolated across the run in inverse range from its nearest pixels,
-    misses the pixel by more than the gap and the side's curvature allow (so a steep but smooth
-    side, a floor at grazing incidence, does not hide the edge).
+    column and, with ``mixed_diagonals``, both diagonals; by more than ``mixed_between_k`` x the
+    range noise sigma = ``mixed_noise_m`` + ``mixed_noise_ppm`` x r, and at least
+    ``mixed_between_m``: without that floor the limb pixel of a 6-point sphere target, 26 mm
+    behind its neighbour on the sphere, was taken for a mixed pixel), off the continuation of
+    *both* sides: each side's surface, extrapolated across the run in inverse range from its
+    nearest pixels, misses the pixel by more than the gap and the side's curvature allow (so a
+    steep but smooth side, a floor at grazing incidence, does not hide the edge).  (The second
+    difference in inverse range as the curvature, what the extrapolation is linear in, gained
+    0.4 % recall outdoors but removed the edge points of two 6-point sphere targets.)
     Runs of up to ``mixed_max_run`` such pixels (both sides of an edge mixed) are flagged.  A
     pixel that also continues smoothly along the perpendicular grid line (``mixed_strip``: both
-    perpendicular neighbours within half its distance to the nearer side, collinear) is a narrow
+    perpendicular neighbours within half its distance to the nearer side, collinear to within
+    ``mixed_strip_frac`` x the gap) is a narrow
     surface at grazing incidence (a door jamb, the top of a low wall seen edge-on), not a mixed
     pixel, and is kept; so is a flagged pixel that continues a smooth surface along any grid line
     (``mixed_continuation``: two pixels on one side extrapolate it to within
-    ``mixed_continuation_frac`` x the gap, a third confirms the line), e.g. a grazing floor seen
-    across a diagonal, or the crease where it meets a wall.
+    ``mixed_continuation_frac`` x the gap, a third confirms the line; or two pixels to within
+    ``mixed_continuation_k`` sigma of range noise; or, ``mixed_flat``, a flat run of three pixels
+    within the gap of each other, too short for a third; or, ``mixed_skip``, the line continues
+    past one flagged pixel: a real mixed pixel next to a one-pixel strip of surface breaks the
+    strip's own line), e.g. a grazing floor seen across a diagonal, or the crease where it meets a
+    wall.  With ``mixed_row_pair_k`` a flagged pixel with a row neighbour at its range to within
+    that many sigma is kept too: a horizontal face (a sill, the edge of a slab, the ground) has
+    constant range along a row of a levelled scanner, and at grazing incidence its band on the
+    image is one pixel tall and a few long (precision on the courtyard's facades).
 
     Only pixels with a range jump to their predecessor along a line are examined (vectorised on
     that candidate set), which keeps a 20 M pixel image at a few vector passes."""
@@ -305,8 +335,8 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 ok = np.ones(c.size, dtype=bool)
                 for j in range(L):
                     rj = P[c + j * stride]
-                    gj = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rj)
-                    ok &= (rj - lo > gj) & (hi - rj > gj)
+                    bj = np.maximum(cfg.mixed_between_k * _sigma(rj, cfg), cfg.mixed_between_m)
+                    ok &= (rj - lo > bj) & (hi - rj > bj)
                 sel = np.flatnonzero(ok)
                 c, left, right = c[sel], left[sel], right[sel]
                 if c.size == 0:
@@ -346,7 +376,7 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                         for q in perp:
                             a, b = P[c + j * stride + q], P[c + j * stride - q]
                             ok &= ~((np.abs(a - rj) < t) & (np.abs(b - rj) < t)
-                                    & (np.abs(a + b - 2 * rj) < gaps[j]))
+                                    & (np.abs(a + b - 2 * rj) < cfg.mixed_strip_frac * gaps[j]))
                 hit = c[ok]
                 for j in range(L):
                     flag[hit + j * stride] = True
@@ -357,12 +387,31 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
             k = np.flatnonzero(flag)
             rk = P[k]
             gk = np.maximum(cfg.mixed_gap_m, cfg.mixed_gap_rel * rk)
+            sk = _sigma(rk, cfg)
+            tk = cfg.mixed_continuation_frac * gk
             veto = np.zeros(k.size, dtype=bool)
             for q in (1, width, width + 1, width - 1):
                 for sgn in (1, -1):
                     a, a2, a3 = P[k + sgn * q], P[k + 2 * sgn * q], P[k + 3 * sgn * q]
-                    pred = _side_prediction(a, a2, 1)
-                    veto |= (np.abs(rk - pred) < cfg.mixed_continuation_frac * gk) & (np.abs(a - 2 * a2 + a3) < gk)
+                    mk = np.abs(rk - _side_prediction(a, a2, 1))
+                    # two pixels predict it, a third confirms the line ...
+                    veto |= (mk < tk) & (np.abs(a - 2 * a2 + a3) < gk)
+                    # ... or two pixels predict it to within range noise
+                    veto |= mk < cfg.mixed_continuation_k * sk
+                    if cfg.mixed_flat:
+                        # ... or a flat run of three (a narrow face edge-on, too short for a third)
+                        veto |= (mk < tk) & (np.abs(a - rk) < gk) & (np.abs(a2 - a) < gk)
+                    if cfg.mixed_skip:
+                        # ... or the surface continues past one flagged pixel (a real mixed pixel
+                        # beside a one-pixel strip of surface breaks the line next to it)
+                        b, b2, b3 = P[k + 2 * sgn * q], P[k + 3 * sgn * q], P[k + 4 * sgn * q]
+                        veto |= (flag[k + sgn * q] & (np.abs(rk - _side_prediction(b, b2, 2)) < tk)
+                                 & (np.abs(b - 2 * b2 + b3) < gk))
+            if cfg.mixed_row_pair_k > 0:
+                # a horizontal face (a sill, a slab edge, the ground) has constant range along a row
+                # of a levelled scanner: a row neighbour at the same range within range noise
+                rp = cfg.mixed_row_pair_k * sk
+                veto |= (np.abs(P[k + 1] - rk) < rp) | (np.abs(P[k - 1] - rk) < rp)
             flag[k[veto]] = False
     return _unpad(flag, R.shape, width)
 
