@@ -12,8 +12,10 @@ the arithmetic on them).
 from __future__ import annotations
 
 import os
+import threading
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -21,6 +23,35 @@ CHUNK = 1 << 18                              # points per chunk
 WORKERS = min(2, os.cpu_count() or 1)        # the target computer has 2 cores
 
 _pool: ThreadPoolExecutor | None = None
+_local = threading.local()      # .serial: this thread runs its passes alone (a pool thread, or a
+                                # thread inside :func:`serial`)
+
+
+def _mark_serial() -> None:
+    _local.serial = True
+
+
+def is_serial() -> bool:
+    """True in a pool thread and inside :func:`serial`: :func:`run`, :func:`run_ordered` and
+    :func:`submit` then run their work in the calling thread (a pool task never waits on the pool)."""
+    return getattr(_local, "serial", False)
+
+
+@contextmanager
+def serial():
+    """Run this thread's passes without the pool, e.g. while the pool runs the other half of a split
+    task (the results are the same: every pass is independent of its scheduling)."""
+    old = getattr(_local, "serial", False)
+    _local.serial = True
+    try:
+        yield
+    finally:
+        _local.serial = old
+
+
+def threads() -> int:
+    """Threads a pass started in this thread may use: ``WORKERS``, 1 in serial mode."""
+    return 1 if is_serial() else WORKERS
 
 
 def spans(n: int, size: int | None = None) -> list[tuple[int, int]]:
@@ -32,14 +63,14 @@ def spans(n: int, size: int | None = None) -> list[tuple[int, int]]:
 def _get_pool() -> ThreadPoolExecutor:
     global _pool
     if _pool is None:
-        _pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="tls_chunks")
+        _pool = ThreadPoolExecutor(WORKERS, thread_name_prefix="tls_chunks", initializer=_mark_serial)
     return _pool
 
 
 def run(fn, chunks, workers: int | None = None) -> list:
     """``fn(a, b)`` for every (a, b) in ``chunks``; the results in chunk order."""
     w = WORKERS if workers is None else workers
-    if w <= 1 or len(chunks) < 2:
+    if w <= 1 or len(chunks) < 2 or is_serial():
         return [fn(a, b) for a, b in chunks]
     return list(_get_pool().map(lambda ab: fn(*ab), chunks))
 
@@ -47,7 +78,7 @@ def run(fn, chunks, workers: int | None = None) -> list:
 def submit(fn, *args):
     """``fn(*args)`` on the pool; a future (``.result()``). For one independent task that overlaps
     with the caller's own work; it must not wait on other pool tasks."""
-    if WORKERS <= 1:
+    if WORKERS <= 1 or is_serial():
         from concurrent.futures import Future
         f: Future = Future()
         f.set_result(fn(*args))
@@ -62,7 +93,7 @@ def run_ordered(work, merge, chunks, workers: int | None = None) -> None:
     For sums that must come out bit-identical to one sequential pass over the points (a float sum
     depends on its order): the chunks' terms are computed in parallel, added in point order."""
     w = WORKERS if workers is None else workers
-    if w <= 1 or len(chunks) < 2:
+    if w <= 1 or len(chunks) < 2 or is_serial():
         for k, (a, b) in enumerate(chunks):
             merge(k, work(a, b))
         return

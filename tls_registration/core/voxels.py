@@ -177,10 +177,37 @@ class VoxelCloud:
         return cols
 
     def _merge(self, f: int) -> "VoxelCloud":
-        v = self.voxel_size * f
         sh = f.bit_length() - 1
         # parent cell of every child: floor(i / f) (an arithmetic shift for a power of two: the same)
         pc = [c >> sh if f == 1 << sh else np.floor_divide(c, f) for c in self.cell_columns()]
+        nc = len(pc[0])
+        if nc >= _MERGE_SPLIT and parallel.threads() >= 2:
+            # two halves on the two threads: the children below and from the parent column x = s on
+            # (the children are sorted by key, x leading: their parents' x ascend), each merged alone;
+            # the parents of the two halves are distinct and in key order one after the other, and
+            # every parent is computed from its own children in their order: the same numbers
+            px = pc[0]
+            cut = int(np.searchsorted(px, px[nc // 2]))
+            if cut == 0:
+                cut = int(np.searchsorted(px, px[nc // 2], side="right"))
+            if 0 < cut < nc:
+                upper = parallel.submit(self._merge_part, f, [c[cut:] for c in pc], cut, nc)
+                with parallel.serial():
+                    lo = self._merge_part(f, [c[:cut] for c in pc], 0, cut)
+                hi = upper.result()
+                cat = lambda a, b: np.concatenate([a, b])
+                out = VoxelCloud(lo.voxel_size, cat(lo.keys, hi.keys), cat(lo.centroids, hi.centroids),
+                                 cat(lo.counts, hi.counts), cat(lo.covariances, hi.covariances),
+                                 cat(lo.eigenvalues, hi.eigenvalues), cat(lo.normals, hi.normals),
+                                 cat(lo.planarity, hi.planarity), self.viewpoint)
+                out.__dict__["_cells"] = tuple(cat(a, b) for a, b in zip(lo.cell_columns(), hi.cell_columns()))
+                return out
+        return self._merge_part(f, pc, 0, nc)
+
+    def _merge_part(self, f: int, pc: list[np.ndarray], r0: int, r1: int) -> "VoxelCloud":
+        """The parents of children r0:r1 (all their children), ``pc`` the children's parent cells."""
+        v = self.voxel_size * f
+        centroids_c, counts_c, cov_c = self.centroids[r0:r1], self.counts[r0:r1], self.covariances[r0:r1]
         # parent of every child: sorted distinct parent keys and each child's row among them - from a
         # sort of the parents' cell numbers in their bounding box (ordered as the packed keys) with the
         # child's row in the low bits of one int64, or an argsort of the packed keys.  The children are
@@ -213,13 +240,14 @@ class VoxelCloud:
         group = np.empty(len(ks), dtype=np.intp)
         group[order] = np.cumsum(new) - 1
         m = len(uk)
-        n_i = self.counts.astype(np.float64)
+        n_i = counts_c.astype(np.float64)
         counts = np.bincount(group, weights=n_i, minlength=m)
         # contiguous columns (the same values, read once): child means in parent-local coordinates,
         # parent means, the six distinct covariance entries
-        mu = [self.centroids[:, a] - pc[a] * v for a in range(3)]
+        mu = [centroids_c[:, a] - pc[a] * v for a in range(3)]
         mean = [np.bincount(group, weights=n_i * mu[a], minlength=m) / counts for a in range(3)]
-        c6 = self.covariances.reshape(-1, 9)[:, [0, 1, 2, 4, 5, 8]].T.copy()
+        c9 = cov_c.reshape(-1, 9)
+        c6 = [c9[:, i].copy() for i in (0, 1, 2, 4, 5, 8)]      # contiguous columns
         cov = np.empty((m, 3, 3))
         for e, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
             second = c6[e] + mu[a] * mu[b]
@@ -295,7 +323,74 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
         return VoxelCloud(v, np.empty(0, np.int64), z3, np.empty(0, np.int64), np.empty((0, 3, 3)),
                           z3.copy(), z3.copy(), np.empty(0))
     chunks = parallel.spans(len(pts))
+    if _SPLIT_MIN <= n and len(pts) <= _SPLIT_MAX and parallel.threads() >= 2:
+        s = _split_cell(pts, keep, v)
+        if s is not None:
+            return _reduce_halves(pts, keep, v, viewpoint, s)
     lo, hi = _cell_extent(pts, keep, v, chunks)
+    return _reduce(pts, keep, v, viewpoint, chunks, lo, hi, n)
+
+
+#: from ``_SPLIT_MIN`` to ``_SPLIT_MAX`` points, :func:`reduce` runs as two independent halves on the two
+#: threads (the voxels below and from a cell column ``x = s`` on), one synchronisation instead of one
+#: per pass; larger clouds are reduced pass by pass in chunks on both threads (bounded temporaries)
+_SPLIT_MIN, _SPLIT_MAX = 1 << 15, 1 << 23
+
+
+def _split_cell(pts, keep, v) -> int | None:
+    """The cell column ``s`` (x index) at the median of the x cells of a strided subset of the kept
+    points; None when that subset does not spread over two columns (or is not finite)."""
+    step = max(len(pts) // 32768, 1)
+    x = pts[::step, 0]
+    if keep is not None:
+        x = x[keep[::step]]
+    ix = np.floor(np.divide(x, v, dtype=np.float64))
+    if len(ix) < 2 or not np.isfinite(ix).all():
+        return None
+    ix.sort()
+    s = ix[len(ix) // 2]
+    if s <= ix[0]:
+        s = ix[np.searchsorted(ix, s, side="right")] if ix[-1] > s else None
+    return None if s is None or abs(s) > 2 * _OFF else int(s)
+
+
+def _reduce_halves(pts, keep, v, viewpoint, s: int) -> VoxelCloud:
+    """:func:`reduce` as the voxels with x cell below ``s`` (this thread) and from ``s`` on (the pool),
+    each half pass by pass in its own thread; their keys are sorted with x as the leading index, so
+    the result is the two halves one after the other - the same numbers as one reduction (every
+    voxel's sums are taken over its points in point order, the rest is per voxel)."""
+    def half(upper: bool):
+        with parallel.serial():
+            def part(a, b):
+                # floor(x / v) < s  <=>  x / v < s (s a whole number); x / v as float64, as
+                # _cell_index computes it
+                q = np.divide(pts[a:b, 0], v, dtype=np.float64)
+                if np.isnan(q).any():      # in neither half: the extent test below raises for inf
+                    raise ValueError("voxel index out of the packable range (+-2**20 cells): non-finite points")
+                m = q >= s if upper else q < s
+                if keep is not None:
+                    m &= keep[a:b]
+                return m
+            chunks = parallel.spans(len(pts))
+            k = np.concatenate([part(a, b) for a, b in chunks])
+            n = int(np.count_nonzero(k))
+            if n == 0:
+                return None
+            lo, hi = _cell_extent(pts, k, v, chunks)
+            return _reduce(pts, k, v, viewpoint, chunks, lo, hi, n)
+    other = parallel.submit(half, True)
+    c0 = half(False)
+    c1 = other.result()
+    if c0 is None or c1 is None:
+        return c1 if c0 is None else c0
+    cat = lambda a, b: np.concatenate([a, b])
+    return VoxelCloud(v, cat(c0.keys, c1.keys), cat(c0.centroids, c1.centroids), cat(c0.counts, c1.counts),
+                      cat(c0.covariances, c1.covariances), cat(c0.eigenvalues, c1.eigenvalues),
+                      cat(c0.normals, c1.normals), cat(c0.planarity, c1.planarity), c0.viewpoint)
+
+
+def _reduce(pts, keep, v, viewpoint, chunks, lo, hi, n: int) -> VoxelCloud:
+    """:func:`reduce` of the kept points (``n`` of them, cells ``lo``..``hi``), pass by pass."""
     size = hi - lo + 1
     ncells = int(size[0]) * int(size[1]) * int(size[2])
     local_of = None
@@ -560,7 +655,7 @@ def _sym3_eig_min_chunked(A: np.ndarray, size: int = 1 << 17) -> tuple[np.ndarra
     """:func:`_sym3_eig_min` on the two threads, each on one half of the matrices (row-wise
     arithmetic: the same result), in spans of at most ``size`` matrices (bounded temporaries)."""
     m = len(A)
-    if m <= 2 * _EIG_BLOCK or parallel.WORKERS < 2:
+    if m <= 2 * _EIG_BLOCK or parallel.threads() < 2:
         return _sym3_eig_min(A)
     evals = np.empty((m, 3))
     vecs = np.empty((m, 3))
@@ -570,6 +665,9 @@ def _sym3_eig_min_chunked(A: np.ndarray, size: int = 1 << 17) -> tuple[np.ndarra
     parallel.run(block, parallel.spans(m, min(size, -(-m // 2))))
     return evals, vecs
 
+
+#: from this many children, :meth:`VoxelCloud.coarsen` merges two halves on the two threads
+_MERGE_SPLIT = 1 << 14
 
 #: matrices per block of :func:`_sym3_eig_min`: its two dozen temporaries of a block stay in the cache
 _EIG_BLOCK = 8192
