@@ -64,6 +64,34 @@ def test_reduce_1M_against_a_direct_computation():
     assert np.allclose(vc.centroids, sums / cnt[:, None], rtol=0, atol=1e-9)
 
 
+
+def test_reduce_and_coarsen_in_two_halves_equal_the_pass_by_pass_path():
+    """reduce (and coarsen) split into two halves on the two threads give the same numbers, bit for bit,
+    as the pass-by-pass path (parallel.serial()), also for float32 points and a keep mask; a NaN point
+    still raises."""
+    from tls_registration.core import parallel
+    rng = np.random.default_rng(3)
+    p = rng.uniform(-4, 4, (200_000, 3))
+    p[:, 2] = np.where(p[:, 0] > 1, 0.2 * p[:, 1], 0.01 * rng.normal(size=len(p)))
+    keep = rng.random(len(p)) < 0.6
+    fields = ("keys", "centroids", "counts", "covariances", "eigenvalues", "normals", "planarity")
+    for pts, k in ((p, None), (p.astype(np.float32), None), (p + [500.0, -30.0, 2.0], keep)):
+        a = reduce(pts, 0.05, viewpoint=np.zeros(3), keep=k)
+        with parallel.serial():
+            b = reduce(pts, 0.05, viewpoint=np.zeros(3), keep=k)
+        assert all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields)
+        for f in (2, 3):
+            ca = a.coarsen(f)
+            with parallel.serial():
+                cb = b.coarsen(f)
+            assert len(ca) < len(a)
+            assert all(np.array_equal(getattr(ca, x), getattr(cb, x)) for x in fields)
+            assert all(np.array_equal(u, w) for u, w in zip(ca.cell_columns(), cb.cell_columns()))
+    q = p.copy()
+    q[777, 0] = np.nan
+    with pytest.raises(ValueError):
+        reduce(q, 0.05)
+
 # ---- core/overlap.py -------------------------------------------------------------------------
 
 def test_candidate_neighbours_ranking_and_dilation():
