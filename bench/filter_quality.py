@@ -184,6 +184,9 @@ def evaluate(scans, truth, config=None, strip=(), neighbours=None, evidence=None
     = [removed by the moving-object filter, reaching it]."""
     cfg = config or FilterConfig()
     acc = {name: [0, 0, 0] for name in FILTER_NAMES}
+    # per filter: removed points that are error points of any class (a mixed pixel an earlier filter
+    # missed and this one took is no good data lost, though not of this filter's class)
+    acc["error_removed"] = {name: 0 for name in FILTER_NAMES}
     any_removed = {c: [0, 0] for c in (MIXED, FLYING, MOVING)}
     if evidence is not None:
         acc["moving_detectable"] = [0, 0, 0]
@@ -210,6 +213,7 @@ def evaluate(scans, truth, config=None, strip=(), neighbours=None, evidence=None
                 d[1] += int((alive & det).sum())
                 d[2] += int(det.sum())
             cls = np.isin(label, CLASSES.get(name, ()))
+            acc["error_removed"][name] += int((m & np.isin(label, (MIXED, FLYING, MOVING))).sum())
             a[0] += int((m & cls).sum())
             a[1] += int(m.sum())
             a[2] += int((alive & cls).sum())
@@ -226,22 +230,24 @@ def _pct(a, b):
 
 def table(rows) -> str:
     """rows: [(chain name, acc, any_removed)] -> markdown."""
-    out = ["| chain | filter | class | removed | precision | recall | class removed by the chain |",
-           "|---|---|---|---:|---:|---:|---:|"]
+    out = ["| chain | filter | class | removed | precision | recall | class removed by the chain | "
+           "removed that are error points of any class (not judged) |",
+           "|---|---|---|---:|---:|---:|---:|---:|"]
     for chain, acc, any_removed in rows:
         for name in FILTER_NAMES:
             tp, rem, reach = acc[name]
+            err = _pct(acc["error_removed"][name], rem) if "error_removed" in acc else "-"
             if name not in CLASSES:
-                out.append(f"| {chain} | {name} | - | {rem} | - | - | - |")
+                out.append(f"| {chain} | {name} | - | {rem} | - | - | - | {err} |")
                 continue
             cls = CLASSES[name]
             tot = [sum(any_removed[c][k] for c in cls) for k in (0, 1)]
             out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | {rem} | {_pct(tp, rem)} | "
-                       f"{_pct(tp, reach)} | {_pct(*tot)} |")
+                       f"{_pct(tp, reach)} | {_pct(*tot)} | {err} |")
             if name == "moving_objects" and "moving_detectable" in acc:
                 d = acc["moving_detectable"]
                 out.append(f"| {chain} | {name} | {DETECTABLE} ({_pct(d[2], tot[1])} of the class) | "
-                           f"{rem} | {_pct(tp, rem)} | {_pct(d[0], d[1])} | - |")
+                           f"{rem} | {_pct(tp, rem)} | {_pct(d[0], d[1])} | - | {err} |")
     return "\n".join(out)
 
 
