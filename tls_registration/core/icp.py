@@ -60,6 +60,12 @@ with ``a_s = sum_(i in s) w_i J_i``.  No constant is fitted to a benchmark.  Wha
 offsets of curved or edged patches (trunks, poles, box corners: up to several mm on a few dozen
 samples), which make the heavy tail of the pair NEES (docs/BENCHMARKS.md).
 
+Both models add ``C_edge`` (:func:`edge_covariance`): a correspondence whose source and target normals
+differ by theta (two faces of an edge or corner in one voxel) is ambiguous by ``(v / 2) sin(theta)``
+along the normal, independently of the others and of the point count; negligible where many planes
+fix a direction, it is what a direction faced only by a couple of such voxels is worth (large_hall
+1->3: two corner voxels 17 deg apart fix y; sigma there 3.8 mm -> 15 mm, the solution is 13 mm off).
+
 C is 6x6 in the order (x, y, z, rx, ry, rz), metres and radians, in the TARGET frame, in the
 parent-frame perturbation convention of ``transforms.py``, for ``T_target_source``.  ``inflation``
 reports f, or for ``surface_bias`` ``tr(C_t) / tr(C_t textbook)`` of the translation block.
@@ -77,8 +83,9 @@ information eigenvalues and condition number are those of the scaled information
 Failure tests (``reasons`` in plain words with numbers)
 -------------------------------------------------------
 rejected: too few correspondences; overlap fraction (matched / all source samples) below
-``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m`` (or above the thickness a voxel may have
-as a plane, ``voxel_size x sqrt(max_planarity / 6)``, if larger: 20 mm at 0.25 m); no convergence; free-space violation
+``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m`` or, if larger, above the RMS thickness of
+the matched planes themselves (what it is at the true pose, see :func:`_expected_rms`: 33 mm on a
+courtyard pair at 0.25 m voxels whose RMS at the truth is 21 mm); no convergence; free-space violation
 (more than ``max_freespace_fraction`` of the matched source samples lie where the target scanner saw
 through, i.e. closer to the target origin than the target's nearest return in that direction, by
 ``freespace_margin_m``).  flagged (accepted, but check): disagreement with the prior (chi-square,
@@ -221,7 +228,7 @@ class ICPConfig:
 
 
 def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
-            parent: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            parent: bool, spread: bool = False) -> tuple[np.ndarray, ...]:
     """Centroids and normals of the usable voxels of ``vc`` (voxel size v).
 
     A voxel is used when it is planar with >= min_points points (own normal), or - with ``parent`` -
@@ -258,6 +265,9 @@ def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
             lam[ti] = vp.eigenvalues[j, 0]
             use[ti] = True
     sig = np.sqrt(np.maximum(lam[use], (2e-4) ** 2) / np.maximum(vc.counts[use], 1))
+    if spread:
+        return (np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig,
+                np.sqrt(np.maximum(lam[use], 0.0)))
     return np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig
 
 
@@ -268,6 +278,7 @@ class _PlaneLevel:
     normals: np.ndarray
     tree: cKDTree
     sigmas: np.ndarray | None = None
+    spreads: np.ndarray | None = None   # (n,) each plane's own thickness sqrt(lambda_min) (m)
 
     @classmethod
     def build(cls, vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool) -> "_PlaneLevel":
@@ -344,14 +355,14 @@ class ReferenceModel:
         # the free-space image (a pass over all target points) on the second core while this one
         # makes the planes
         img = None if origin is None else parallel.submit(_min_range_image, pts, origin)
-        c, n, sg = _planes(vc, min_points, max_planarity, True)
+        c, n, sg, sp = _planes(vc, min_points, max_planarity, True, spread=True)
         # the fine level's k-d tree on the pool while this thread makes the coarse level
         tree = parallel.submit(_kdtree, c)
         coarse = None
         if coarse_factor and coarse_factor > 0:
             coarse = _PlaneLevel.build(vc.coarsen(int(round(coarse_factor))), min_points,
                                        max(max_planarity, 0.06), parent=False)
-        fine = _PlaneLevel(vc.voxel_size, c, n, tree.result(), sg)
+        fine = _PlaneLevel(vc.voxel_size, c, n, tree.result(), sg, sp)
         img = None if img is None else img.result()
         vc.drop_coarser()
         return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
@@ -441,16 +452,17 @@ class _Samples:
     p: np.ndarray        # (n, 3) source-frame sample positions
     n: np.ndarray        # (n, 3) source-frame normals
     s: np.ndarray | None = None   # (n,) sigma of each sample along its normal (m)
+    spread: np.ndarray | None = None   # (n,) the sample plane's own thickness sqrt(lambda_min) (m)
     nn: dict = field(default_factory=dict, repr=False)   # id(plane level) -> its _NearestCache
 
 
 def _samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng,
              parent: bool) -> _Samples:
-    c, n, sg = _planes(vc, min_points, max_planarity, parent)
+    c, n, sg, sp = _planes(vc, min_points, max_planarity, parent, spread=True)
     if max_n and len(c) > max_n:
         idx = _normal_space_sample(n, max_n, rng)
-        c, n, sg = c[idx], n[idx], sg[idx]
-    return _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg)
+        c, n, sg, sp = c[idx], n[idx], sg[idx], sp[idx]
+    return _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg, spread=sp)
 
 
 def _normal_space_sample(n: np.ndarray, max_n: int, rng) -> np.ndarray:
@@ -497,6 +509,8 @@ class _Corr:
     nt: np.ndarray
     k: float
     z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
+    j: np.ndarray | None = None   # index of each sample's target plane (valid where ok)
+    scale: np.ndarray | None = None   # z / r
 
 
 def _nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -599,7 +613,7 @@ def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: IC
     else:
         k = dmax
     w = np.where(ok, (k * k / (k * k + z * z)) ** 2 * scale ** 2, 0.0)
-    return _Corr(ok, q, r, w, nt, k, z)
+    return _Corr(ok, q, r, w, nt, k, z, jj, scale)
 
 
 #: a plane whose normal makes |cos| below this with a weakly determined translation direction u
@@ -695,6 +709,19 @@ def _prior_information(prior_cov: np.ndarray | None) -> np.ndarray | None:
 def _unit_variance(c: _Corr) -> float:
     ok = c.ok
     return max(float(np.sum(c.w[ok] * c.r[ok] ** 2) / max(c.w[ok].sum() - 6.0, 1.0)), 1e-12)
+
+
+def _expected_rms(S: _Samples, L: _PlaneLevel, c: _Corr, ok: np.ndarray, inl: np.ndarray) -> float:
+    """The residual RMS (scaled residuals ``z`` of the inliers, as the test measures it) expected at
+    the true pose from the matched planes themselves: ``sqrt(mean(scale^2 (t_s^2 + t_t^2)))`` with
+    t_s, t_t the source sample's and the target plane's thickness ``sqrt(lambda_min)`` (range noise
+    included) and ``scale`` the residual's scaling to the median noise (see :func:`_correspond`).
+    0 when the thicknesses are not known (the test then falls back to the noise)."""
+    if S.spread is None or L.spreads is None or c.j is None or not inl.any():
+        return 0.0
+    sel = np.flatnonzero(ok)[inl]
+    sc = c.scale[sel] if c.scale is not None else 1.0
+    return float(np.sqrt(np.mean(sc ** 2 * (S.spread[sel] ** 2 + L.spreads[c.j[sel]] ** 2))))
 
 
 def _inflation(c: _Corr, cfg: ICPConfig) -> float:
@@ -1014,6 +1041,26 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     return sb * sb * (B @ B.T)
 
 
+def edge_covariance(c: _Corr, ok: np.ndarray, S: _Samples, T: np.ndarray, J: np.ndarray, w: np.ndarray,
+                    Hinv: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Covariance of the pose from the correspondences whose source and target normals disagree: with an
+    angle theta between them the two planes meet within the voxel, and the distance of one centroid
+    from the other plane is ambiguous by ``e = (v / 2) sin(theta)`` (v the voxel size) - an error of
+    each such correspondence on its own, not of the range noise, so it does not shrink with the point
+    count.  Propagated through the normal equations: ``H^-1 (sum_i w_i^2 e_i^2 J_i J_i^T) H^-1``
+    (``Hinv``: on the determined directions).  Small where many planes fix a direction (the
+    independent errors average out) and for well matched planes (theta ~ 1 deg: e ~ 1 mm at 0.1 m);
+    large along a direction that only a couple of edge voxels face."""
+    if not ok.any():
+        return np.zeros((6, 6))
+    ns = S.n[ok] @ T[:3, :3].T
+    cos = np.clip(np.einsum("ij,ij->i", ns, c.nt[ok]), -1.0, 1.0)
+    e = 0.5 * voxel_size * np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    A = J * (w * e)[:, None]
+    B = Hinv @ A.T
+    return B @ B.T
+
+
 def _effective_count(q: np.ndarray, length: float) -> int:
     if len(q) == 0:
         return 0
@@ -1140,6 +1187,13 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
         C = inflation * C_text
     else:
         raise ValueError(f"unknown covariance_model {cfg.covariance_model!r} (inflation | surface_bias)")
+    # the error a correspondence carries whatever the noise: a source and a target plane whose normals
+    # differ by theta (two faces of an edge or a corner in one voxel, a curved surface) have no common
+    # plane: their centroid-to-plane distance is ambiguous by ~ (v / 2) sin(theta), independently per
+    # correspondence, and it does not average down with the point count.  A direction that only a
+    # few such planes face (large_hall 1->3: two corner voxels 17 deg apart fix it) gets that spread
+    C_edge = edge_covariance(c, ok, S, T, J, w, Hinv_d, v)
+    C = C + C_edge
     C = 0.5 * (C + C.T)
     C_data = C
     diag_cov = (_sandwich_diagnostics(c, J, w, r, Hinv, cfg.correlation_length, C_bias)
@@ -1152,7 +1206,7 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
             sig2 = inflation * s0sq
             Hp = H + sig2 * _prior_on(dirs_final, Pinv)
             e2, v2 = np.linalg.eigh(0.5 * (Hp + Hp.T))
-            C = sig2 * (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T
+            C = sig2 * (v2 / np.maximum(e2, max(e2.max(), 1e-300) * 1e-14)) @ v2.T + C_edge
         else:
             ed, vd = np.linalg.eigh(C_data)
             info = (vd / np.maximum(ed, max(ed.max(), 1e-300) * 1e-14)) @ vd.T
@@ -1181,14 +1235,17 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     if overlap < cfg.min_overlap:
         reasons_rej.append(f"overlap too small: {overlap:.0%} of {n_samples} source voxels found a target "
                            f"plane within {dmax:.3f} m (minimum {cfg.min_overlap:.0%})")
-    # a voxel passes as a plane up to a thickness of v * sqrt(max_planarity / 6) (lambda_min <=
-    # max_planarity * sum(lambda), sum ~ v^2/6): two scans' centroids of such a voxel (a facade with
-    # recesses at 0.25 m voxels) differ by that much at the true pose, whatever the range noise
-    rms_lim = max(cfg.max_rms_factor * cfg.noise_m, v * np.sqrt(max(cfg.max_planarity, cfg.max_source_planarity) / 6.0))
+    # what the residual RMS should be at the true pose: each residual is the distance of a source
+    # plane's centroid from its target plane, and two scans sample a surface differently (incidence,
+    # occlusion, a facade's recesses within a 0.25 m voxel), so the two centroids differ along the
+    # normal by up to the planes' own thickness - whatever the range noise (which the thickness
+    # includes).  The test asks: are the residuals larger than these matched surfaces allow?
+    rms_exp = _expected_rms(S, target.fine, c, ok, inl)
+    rms_lim = max(cfg.max_rms_factor * cfg.noise_m, rms_exp)
     if not np.isfinite(rms) or rms > rms_lim:
         reasons_rej.append(f"residual RMS {rms * 1e3:.2f} mm is {rms / cfg.noise_m:.1f} x the configured noise "
                            f"{cfg.noise_m * 1e3:.1f} mm (limit {rms_lim * 1e3:.1f} mm: {cfg.max_rms_factor:.1f} x the "
-                           f"noise or the thickness a {v:.2f} m voxel may have as a plane)")
+                           f"noise or the RMS thickness of the matched planes, {rms_exp * 1e3:.1f} mm)")
     if not converged:
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")
