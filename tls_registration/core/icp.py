@@ -83,7 +83,8 @@ information eigenvalues and condition number are those of the scaled information
 Failure tests (``reasons`` in plain words with numbers)
 -------------------------------------------------------
 rejected: too few correspondences; overlap fraction (matched / all source samples) below
-``min_overlap``; RMS above ``max_rms_factor`` x ``noise_m`` or, if larger, above the RMS thickness of
+``min_overlap``; RMS above the largest of ``max_rms_factor`` x ``noise_m``, the thickness a voxel may
+have as a plane (``voxel_size x sqrt(max_planarity / 6)``: 20 mm at 0.25 m) and the RMS thickness of
 the matched planes themselves (what it is at the true pose, see :func:`_expected_rms`: 33 mm on a
 courtyard pair at 0.25 m voxels whose RMS at the truth is 21 mm); no convergence; free-space violation
 (more than ``max_freespace_fraction`` of the matched source samples lie where the target scanner saw
@@ -711,17 +712,28 @@ def _unit_variance(c: _Corr) -> float:
     return max(float(np.sum(c.w[ok] * c.r[ok] ** 2) / max(c.w[ok].sum() - 6.0, 1.0)), 1e-12)
 
 
-def _expected_rms(S: _Samples, L: _PlaneLevel, c: _Corr, ok: np.ndarray, inl: np.ndarray) -> float:
+def _expected_rms(S: _Samples, L: _PlaneLevel, c: _Corr, ok: np.ndarray, inl: np.ndarray,
+                  T: np.ndarray) -> float:
     """The residual RMS (scaled residuals ``z`` of the inliers, as the test measures it) expected at
-    the true pose from the matched planes themselves: ``sqrt(mean(scale^2 (t_s^2 + t_t^2)))`` with
-    t_s, t_t the source sample's and the target plane's thickness ``sqrt(lambda_min)`` (range noise
-    included) and ``scale`` the residual's scaling to the median noise (see :func:`_correspond`).
+    the true pose from the matched planes themselves: ``sqrt(mean(scale^2 (t_s^2 + t_t^2 + (d sin
+    theta)^2)))`` with t_s, t_t the source sample's and the target plane's thickness ``sqrt(lambda_min)``
+    (range noise included), theta the angle between the two planes' normals and d the distance of the
+    sample from the target centroid along the target plane (two scans' voxel grids differ: the nearest
+    target centroid is up to a voxel away, and a normal tilted by theta moves the plane there by
+    d sin theta), and ``scale`` the residual's scaling to the median noise (see :func:`_correspond`).
     0 when the thicknesses are not known (the test then falls back to the noise)."""
     if S.spread is None or L.spreads is None or c.j is None or not inl.any():
         return 0.0
     sel = np.flatnonzero(ok)[inl]
     sc = c.scale[sel] if c.scale is not None else 1.0
-    return float(np.sqrt(np.mean(sc ** 2 * (S.spread[sel] ** 2 + L.spreads[c.j[sel]] ** 2))))
+    jt = c.j[sel]
+    nt = c.nt[sel]
+    d = c.q[sel] - L.centroids[jt]
+    dn = np.einsum("ij,ij->i", d, nt)
+    d_lat2 = np.maximum(np.einsum("ij,ij->i", d, d) - dn * dn, 0.0)
+    cos = np.clip(np.einsum("ij,ij->i", S.n[sel] @ T[:3, :3].T, nt), -1.0, 1.0)
+    tilt2 = d_lat2 * np.maximum(1.0 - cos * cos, 0.0)
+    return float(np.sqrt(np.mean(sc ** 2 * (S.spread[sel] ** 2 + L.spreads[jt] ** 2 + tilt2))))
 
 
 def _inflation(c: _Corr, cfg: ICPConfig) -> float:
@@ -1047,16 +1059,20 @@ def edge_covariance(c: _Corr, ok: np.ndarray, S: _Samples, T: np.ndarray, J: np.
     angle theta between them the two planes meet within the voxel, and the distance of one centroid
     from the other plane is ambiguous by ``e = (v / 2) sin(theta)`` (v the voxel size) - an error of
     each such correspondence on its own, not of the range noise, so it does not shrink with the point
-    count.  Propagated through the normal equations: ``H^-1 (sum_i w_i^2 e_i^2 J_i J_i^T) H^-1``
-    (``Hinv``: on the determined directions).  Small where many planes fix a direction (the
-    independent errors average out) and for well matched planes (theta ~ 1 deg: e ~ 1 mm at 0.1 m);
-    large along a direction that only a couple of edge voxels face."""
+    count.  The residuals show the part ``1 - h_i`` of it (h_i the correspondence's leverage, ``w_i
+    J_i H^-1 J_i^T``), which s0^2 already holds; the part the fit absorbed is propagated through the
+    normal equations: ``H^-1 (sum_i w_i^2 h_i e_i^2 J_i J_i^T) H^-1`` (``Hinv``: on the determined
+    directions).  Nil where many planes fix a direction (h_i ~ 0); large along a direction that only a
+    couple of edge voxels face (h_i ~ 1/2)."""
     if not ok.any():
         return np.zeros((6, 6))
     ns = S.n[ok] @ T[:3, :3].T
     cos = np.clip(np.einsum("ij,ij->i", ns, c.nt[ok]), -1.0, 1.0)
     e = 0.5 * voxel_size * np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
-    A = J * (w * e)[:, None]
+    # only the part of each error the fit absorbed (leverage h_i = w_i J_i H^-1 J_i^T): the rest is in
+    # the residuals and so already in s0^2 (where many planes share a direction h_i ~ 0)
+    h = np.clip(np.einsum("ij,jk,ik->i", J, Hinv, J) * w, 0.0, 1.0)
+    A = J * (w * e * np.sqrt(h))[:, None]
     B = Hinv @ A.T
     return B @ B.T
 
@@ -1240,12 +1256,18 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     # occlusion, a facade's recesses within a 0.25 m voxel), so the two centroids differ along the
     # normal by up to the planes' own thickness - whatever the range noise (which the thickness
     # includes).  The test asks: are the residuals larger than these matched surfaces allow?
-    rms_exp = _expected_rms(S, target.fine, c, ok, inl)
-    rms_lim = max(cfg.max_rms_factor * cfg.noise_m, rms_exp)
+    # (never below the old bounds: the configured noise, and the thickness a fine voxel may have as a
+    # plane, v sqrt(max_planarity / 6) - lambda_min <= max_planarity sum(lambda), sum ~ v^2 / 6 - so
+    # the expectation only widens the test where the matched planes are thicker than that: ancestor
+    # normals of 2-8 v, facades with recesses)
+    rms_exp = _expected_rms(S, target.fine, c, ok, inl, T)
+    rms_plane = v * np.sqrt(max(cfg.max_planarity, cfg.max_source_planarity) / 6.0)
+    rms_lim = max(cfg.max_rms_factor * cfg.noise_m, rms_plane, rms_exp)
     if not np.isfinite(rms) or rms > rms_lim:
         reasons_rej.append(f"residual RMS {rms * 1e3:.2f} mm is {rms / cfg.noise_m:.1f} x the configured noise "
                            f"{cfg.noise_m * 1e3:.1f} mm (limit {rms_lim * 1e3:.1f} mm: {cfg.max_rms_factor:.1f} x the "
-                           f"noise or the RMS thickness of the matched planes, {rms_exp * 1e3:.1f} mm)")
+                           f"noise, the thickness a {v:.2f} m voxel may have as a plane ({rms_plane * 1e3:.1f} mm) or the RMS "
+                           f"thickness of the matched planes ({rms_exp * 1e3:.1f} mm))")
     if not converged:
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")
