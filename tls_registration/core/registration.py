@@ -309,7 +309,10 @@ class RegistrationStage:
             # "Different" along the result's weak translation direction: two starts turned about z
             # from the same prior position end at the same place along it (the doorway pair of
             # two_rooms: 219 mm off, from the prior turned +2.5 and +5 deg)
-            weak2 = [np.asarray(w["axis"], float) for w in r2.weak_directions if w.get("kind") == "translation"]
+            # (only a weak direction the result states to worse than a quarter voxel: along one fixed
+            # to a millimetre by the data - small_interior 6->8, 0.6 mm - the starts do not matter)
+            weak2 = [u for u in (np.asarray(w["axis"], float) for w in r2.weak_directions if w.get("kind") == "translation")
+                     if np.sqrt(max(float(u @ r2.covariance[:3, :3] @ u), 0.0)) > 0.25 * cfg.voxel_size]
             for k1, r1, what1, T01 in done:
                 d = delta(r1.T, r2.T)
                 s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
@@ -317,7 +320,7 @@ class RegistrationStage:
                 # determine s_t is metres, and "agreement" would hold for any two runs - large_hall 1->3
                 # was accepted from two runs 1.0 m apart)
                 tol = min(max(3.0 * s_t, 2 * cfg.noise_m), 0.5 * step)
-                apart = all(abs(float((T01[:3, 3] - T0[:3, 3]) @ u)) >= 0.4 * step for u in weak2[:1])
+                apart = all(abs(float((T01[:3, 3] - T0[:3, 3]) @ u)) >= 0.5 * step for u in weak2[:1])
                 if apart and np.linalg.norm(d[:3]) <= tol and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
                     r2.reasons = [f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
                                   f"within {np.linalg.norm(d[:3]) * 1e3:.1f} mm; from the prior: "
@@ -326,13 +329,11 @@ class RegistrationStage:
             seen_before = any(np.linalg.norm(delta(r1.T, r2.T)[:3]) <= 0.5 * step for _, r1, _, _ in done)
             done.append((k, r2, what, T0))
             if weak2 and not seen_before and not what.startswith("the accepted restart"):
-                # confirm it from starts on both sides of it along its weak direction, half a step away
-                # (within the coarse reach of cfg_near), next in line: where the data determine the
-                # direction both come back; where they do not, each stays near its start
+                # confirm it from starts on both sides of it along its weak direction (next in line)
                 u = weak2[0]
                 queue[:0] = [(boxplus(r2.T, np.r_[m * step * u, np.zeros(3)]), cfg_near,
                               f"the accepted restart {k + 1} {m * step * 1e3:+.0f} mm along its weak direction "
-                              f"{np.round(u, 2).tolist()}") for m in (0.5, -0.5)]
+                              f"{np.round(u, 2).tolist()}") for m in (1, -1)]
         return res
 
     @staticmethod
