@@ -138,7 +138,7 @@ class RegistrationStage:
         # undetermined in x, y or yaw -> a levelled search without a start against 1-2 neighbours
         self.global_search = bool(net.get("global_search", True))
         # restarts from offset starts when the ICP from the prior is rejected (see _from_prior)
-        self.restarts = int(net.get("prior_restarts", 12))
+        self.restarts = int(net.get("prior_restarts", 10))
         self.restart_sigmas = float(net.get("prior_restart_sigmas", 2.0))
         self.restart_step_m = float(net.get("prior_restart_step_m", max(0.25, 5 * self.config.voxel_size)))
         self.global_neighbours = int(net.get("global_neighbours", 2))
@@ -294,46 +294,27 @@ class RegistrationStage:
                 starts.append((boxplus(T_init, d), cfg_far, f"the prior {np.linalg.norm(d[:3]) * 1e3:.0f} mm off "
                                                             f"({self.restart_sigmas:g} prior sigmas)"))
         done: list = []
-        queue = list(starts)
-        k = -1
-        while queue and k + 1 < self.restarts:
-            k += 1
-            T0, c_r, what = queue.pop(0)
+        for k, (T0, c_r, what) in enumerate(starts[: self.restarts]):
             r2 = icp.register_voxels(fine, model, T0, c_r, prior_cov=cov, T_prior=T_init)
             r2 = self._reverse_check(fine, model, r2, cfg, img)
             if not r2.accepted:
                 continue
             # a restart counts only when another restart, from a different start, converged to the same
             # pose: along a direction the data hardly determine a run stays near wherever it started
-            # (prior out of the solution), and one such run accepted 160 mm off with a 12 mm sigma.
-            # "Different" along the result's weak translation direction: two starts turned about z
-            # from the same prior position end at the same place along it (the doorway pair of
-            # two_rooms: 219 mm off, from the prior turned +2.5 and +5 deg)
-            # (only a weak direction the result states to worse than a quarter voxel: along one fixed
-            # to a millimetre by the data - small_interior 6->8, 0.6 mm - the starts do not matter)
-            weak2 = [u for u in (np.asarray(w["axis"], float) for w in r2.weak_directions if w.get("kind") == "translation")
-                     if np.sqrt(max(float(u @ r2.covariance[:3, :3] @ u), 0.0)) > 0.25 * cfg.voxel_size]
-            for k1, r1, what1, T01 in done:
+            # (prior out of the solution), and one such run accepted 160 mm off with a 12 mm sigma
+            for k1, r1, what1 in done:
                 d = delta(r1.T, r2.T)
                 s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
                 # (the tolerance never above half a restart step: with a direction the data do not
                 # determine s_t is metres, and "agreement" would hold for any two runs - large_hall 1->3
                 # was accepted from two runs 1.0 m apart)
                 tol = min(max(3.0 * s_t, 2 * cfg.noise_m), 0.5 * step)
-                apart = all(abs(float((T01[:3, 3] - T0[:3, 3]) @ u)) >= 0.5 * step for u in weak2[:1])
-                if apart and np.linalg.norm(d[:3]) <= tol and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
+                if np.linalg.norm(d[:3]) <= tol and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
                     r2.reasons = [f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
                                   f"within {np.linalg.norm(d[:3]) * 1e3:.1f} mm; from the prior: "
                                   + ", ".join(res.reasons)] + list(r2.reasons)
                     return r2
-            seen_before = any(np.linalg.norm(delta(r1.T, r2.T)[:3]) <= 0.5 * step for _, r1, _, _ in done)
-            done.append((k, r2, what, T0))
-            if weak2 and not seen_before and not what.startswith("the accepted restart"):
-                # confirm it from starts on both sides of it along its weak direction (next in line)
-                u = weak2[0]
-                queue[:0] = [(boxplus(r2.T, np.r_[m * step * u, np.zeros(3)]), cfg_near,
-                              f"the accepted restart {k + 1} {m * step * 1e3:+.0f} mm along its weak direction "
-                              f"{np.round(u, 2).tolist()}") for m in (1, -1)]
+            done.append((k, r2, what))
         return res
 
     @staticmethod
