@@ -138,7 +138,7 @@ class RegistrationStage:
         # undetermined in x, y or yaw -> a levelled search without a start against 1-2 neighbours
         self.global_search = bool(net.get("global_search", True))
         # restarts from offset starts when the ICP from the prior is rejected (see _from_prior)
-        self.restarts = int(net.get("prior_restarts", 10))
+        self.restarts = int(net.get("prior_restarts", 6))
         self.restart_sigmas = float(net.get("prior_restart_sigmas", 2.0))
         self.restart_step_m = float(net.get("prior_restart_step_m", max(0.25, 5 * self.config.voxel_size)))
         self.global_neighbours = int(net.get("global_neighbours", 2))
@@ -255,9 +255,8 @@ class RegistrationStage:
         stage matches the jambs to the wrong faces (from the truth itself it slides there), and the
         free-space test rejects it.  So first from the rejected result shifted by +-1 and +-2
         ``restart_step_m`` along its weak translation direction(s), with the coarse distance cut to the
-        step (only if the rejected run's yaw stayed within 2 prior sigmas); then from the prior turned by
-        +-1 and +-2 prior yaw sigmas about z; then from the prior offset by +-``restart_sigmas`` prior
-        sigmas along its largest position axis.  Restarts leave the prior out of the solution (along a direction the data do not yet
+        step; then from the prior offset by +-``restart_sigmas`` prior sigmas along its largest position
+        axis.  Restarts leave the prior out of the solution (along a direction the data do not yet
         determine it would pull the run back to the prior's value) but keep its chi-square test
         (``T_prior``)."""
         img: list = []
@@ -270,23 +269,11 @@ class RegistrationStage:
                            coarse_max_distance=float(np.clip(step, 4 * cfg.voxel_size, cfg.coarse_max_distance)))
         cfg_far = replace(cfg, prior_in_solution=False)
         starts = []
-        # the rejected result shifted along its weak direction only helps when its rotation is right:
-        # a run that turned beyond 2 prior sigmas (small_interior 6->8: 17.6 deg from a 2.5 deg prior)
-        # converged into a wrong minimum, and shifting it keeps that rotation
-        s_yaw = float(np.sqrt(max(C[5, 5], 0.0)))
-        rot_ok = abs(float(delta(res.T, T_init)[5])) <= 2.0 * s_yaw
         weak = [np.asarray(w["axis"], float) for w in res.weak_directions if w.get("kind") == "translation"]
-        for u in (weak[:1] if rot_ok else []):
+        for u in weak[:1]:
             for m in (1, -1, 2, -2):
                 starts.append((boxplus(res.T, np.r_[m * step * u, np.zeros(3)]), cfg_near,
                                f"the rejected result {m * step * 1e3:+.0f} mm along its weak direction {np.round(u, 2).tolist()}"))
-        # sigma points of the prior's rotation about the vertical (the axis a levelled setup's prior is
-        # least sure of): a start 5 deg off turns the far walls by 0.4 m at 5 m, more than the fine
-        # stage can pull back, so one of these starts is within a sigma of the true yaw
-        if np.radians(0.2) <= s_yaw <= np.radians(20.0):
-            for m in (1, -1, 2, -2):
-                starts.append((boxplus(T_init, np.r_[np.zeros(5), m * s_yaw]), cfg_far,
-                               f"the prior turned {np.degrees(m * s_yaw):+.1f} deg ({m:+d} prior sigma) about z"))
         et, vt = np.linalg.eigh(C[:3, :3])
         for sgn in (1, -1):
             d = np.r_[sgn * self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2], np.zeros(3)]
@@ -305,11 +292,7 @@ class RegistrationStage:
             for k1, r1, what1 in done:
                 d = delta(r1.T, r2.T)
                 s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
-                # (the tolerance never above half a restart step: with a direction the data do not
-                # determine s_t is metres, and "agreement" would hold for any two runs - large_hall 1->3
-                # was accepted from two runs 1.0 m apart)
-                tol = min(max(3.0 * s_t, 2 * cfg.noise_m), 0.5 * step)
-                if np.linalg.norm(d[:3]) <= tol and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
+                if np.linalg.norm(d[:3]) <= max(3.0 * s_t, 2 * cfg.noise_m) and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
                     r2.reasons = [f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
                                   f"within {np.linalg.norm(d[:3]) * 1e3:.1f} mm; from the prior: "
                                   + ", ".join(res.reasons)] + list(r2.reasons)
