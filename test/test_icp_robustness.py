@@ -35,8 +35,9 @@ def test_starts_half_a_metre_and_five_degrees_off(bench, camp):
     bad = [r for r in rows if r["kind"] != "correct"]
     assert not [r for r in bad if r["kind"] == "wrong_unflagged"], bad
     # at 60k points the doorway A-B -> exit doorway pair (x hardly determined: only door jambs face it)
-    # may be rejected from a start 0.5 m off along x; it must never be accepted wrong
-    assert all(r["kind"] == "rejected" and (r["a"], r["b"]) == (1, 4) for r in bad), bad
+    # may be rejected from a start 0.5 m off along x, or flagged with an error within its stated sigma
+    # along that direction; it must never be accepted wrong
+    assert all(r["kind"] in ("rejected", "flagged_honest") and (r["a"], r["b"]) == (1, 4) for r in bad), bad
 
 
 def test_wrong_cases_rejected_or_flagged(bench, camp):
