@@ -445,6 +445,21 @@ def _cell_extent(pts, keep, v, chunks) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def _box_cells(idx, lo_f: np.ndarray, size_f: np.ndarray, dtype) -> np.ndarray:
+    """Cell numbers of the cell indices ``idx`` (three columns) in the box from ``lo_f`` of
+    ``size_f`` cells, in (ix, iy, iz) lexicographic order, the order of the packed keys.  Float64
+    arithmetic on whole numbers, exact while the box has fewer than 2**53 cells."""
+    ix, iy, iz = idx
+    c = ix - lo_f[0]
+    c *= size_f[1]
+    c += iy
+    c -= lo_f[1]
+    c *= size_f[2]
+    c += iz
+    c -= lo_f[2]
+    return c.astype(dtype)
+
+
 def _dense_groups(pts, keep, v, lo, size, chunks):
     """(sorted keys, group_of) through a dense occupancy grid over the bounding box of the cells: one
     byte per cell to mark the occupied ones, then an int32 table cell -> voxel row. Dense cells are in
@@ -455,16 +470,8 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
     lo_f, size_f = lo.astype(np.float64), size.astype(np.float64)
 
     def dense_cell(idx):
-        # float64 arithmetic on whole numbers below 2**53 (ncells is bounded by the dense test): exact
-        ix, iy, iz = idx
-        c = ix - lo_f[0]
-        c *= size_f[1]
-        c += iy
-        c -= lo_f[1]
-        c *= size_f[2]
-        c += iz
-        c -= lo_f[2]
-        return c.astype(cdt)
+        # ncells is bounded by the dense test: below 2**53
+        return _box_cells(idx, lo_f, size_f, cdt)
 
     def mark(occ, a, b):
         occ[dense_cell(_cell_index(_kept(pts, keep, a, b), v))] = True   # only ever sets True: safe on two threads
@@ -517,16 +524,7 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None, keep_local: bool = 
         lo_f, size_f = lo.astype(np.float64), size.astype(np.float64)
 
     def cell_numbers(idx):
-        # float64 arithmetic on whole numbers below 2**53 (ncells <= 2**53): exact
-        ix, iy, iz = idx
-        c = ix - lo_f[0]
-        c *= size_f[1]
-        c += iy
-        c -= lo_f[1]
-        c *= size_f[2]
-        c += iz
-        c -= lo_f[2]
-        return c.astype(np.int64)
+        return _box_cells(idx, lo_f, size_f, np.int64)     # ncells <= 2**53
 
     def distinct(a, b):
         cols = _kept(pts, keep, a, b)
