@@ -45,7 +45,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from tls_registration.core.transforms import delta, inv, orthonormalize, skew
+from tls_registration.core.transforms import delta, inv, orthonormalize, skew, skew_batch
 
 __all__ = [
     "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
@@ -239,21 +239,10 @@ class AdjustmentResult:
 # ----------------------------------------------------------------------------------------------------
 # small numerics
 # ----------------------------------------------------------------------------------------------------
-def _batch_skew(v: np.ndarray) -> np.ndarray:
-    out = np.zeros(v.shape[:-1] + (3, 3))
-    out[..., 0, 1] = -v[..., 2]
-    out[..., 0, 2] = v[..., 1]
-    out[..., 1, 0] = v[..., 2]
-    out[..., 1, 2] = -v[..., 0]
-    out[..., 2, 0] = -v[..., 1]
-    out[..., 2, 1] = v[..., 0]
-    return out
-
-
 def _batch_jl_inv(phi: np.ndarray) -> np.ndarray:
     """Inverse left Jacobian of SO(3): log(Exp(d) Exp(phi)) = phi + Jl^-1(phi) d + O(d^2)."""
     th = np.linalg.norm(phi, axis=-1)
-    K = _batch_skew(phi)
+    K = skew_batch(phi)
     small = th < 1e-5
     ths = np.where(small, 1.0, th)
     coef = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
@@ -793,7 +782,7 @@ class BlockAdjustment:
             Ji = np.zeros((len(regs), 6, 6))
             Jj = np.zeros((len(regs), 6, 6))
             Ji[:, :3, :3] = -RiT
-            Ji[:, :3, 3:] = RiT @ _batch_skew(dtji)
+            Ji[:, :3, 3:] = RiT @ skew_batch(dtji)
             Ji[:, 3:, 3:] = -Jl @ RiT
             Jj[:, :3, :3] = RiT
             Jj[:, 3:, 3:] = Jl @ RiT
@@ -840,7 +829,7 @@ class BlockAdjustment:
             v = T[:, :3, 3] + Ra - np.stack([o.p for o in gn])
             J = np.zeros((len(gn), 3, 6))
             J[:, :, :3] = np.eye(3)
-            J[:, :, 3:] = -_batch_skew(Ra)
+            J[:, :, 3:] = -skew_batch(Ra)
             groups.append(_Group(gn, 3, v, [(np.array([bidx_scan.get(o.scan, -1) for o in gn]), J)],
                                  self._Ws(gn), np.stack([o.cov for o in gn])))
         to = [o for o in active if o.kind == "target"]
@@ -852,7 +841,7 @@ class BlockAdjustment:
             v = np.einsum("mab,mb->ma", RT, dX) - np.stack([o.p for o in to])
             Jk = np.zeros((len(to), 3, 6))
             Jk[:, :, :3] = -RT
-            Jk[:, :, 3:] = RT @ _batch_skew(dX)
+            Jk[:, :, 3:] = RT @ skew_batch(dX)
             JX = np.zeros((len(to), 3, 6))
             JX[:, :, :3] = RT
             groups.append(_Group(to, 3, v, [

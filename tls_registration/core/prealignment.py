@@ -63,7 +63,7 @@ from scipy.stats import chi2
 
 from tls_registration.core import geodesy
 from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference
-from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rpy_of, skew
+from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rpy_of, skew, skew_batch
 
 __all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES"]
 
@@ -262,21 +262,10 @@ def _exp_batch(w: np.ndarray) -> np.ndarray:
     th = np.linalg.norm(w, axis=1)
     small = th < 1e-12
     ths = np.where(small, 1.0, th)
-    k = w / ths[:, None]
-    K = np.zeros((len(w), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 0] = -k[:, 2], k[:, 1], k[:, 2]
-    K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -k[:, 0], -k[:, 1], k[:, 0]
+    K = skew_batch(w / ths[:, None])
     s = np.where(small, 0.0, np.sin(th))[:, None, None]
     c = np.where(small, 0.0, 1.0 - np.cos(th))[:, None, None]
     return np.eye(3) + s * K + c * (K @ K)
-
-
-def _skew_batch(v: np.ndarray) -> np.ndarray:
-    """skew() of an (N, 3) array: (N, 3, 3)."""
-    K = np.zeros((len(v), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 0] = -v[:, 2], v[:, 1], v[:, 2]
-    K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -v[:, 0], -v[:, 1], v[:, 0]
-    return K
 
 
 def _cumprod_rot(dR: np.ndarray) -> np.ndarray:
@@ -786,11 +775,13 @@ class Prealigner:
         Dt = np.add.reduceat(dts, b0)
         ok = Dt > 0
         Dts = np.where(ok, Dt, 1.0)
-        A = _skew_batch(np.add.reduceat(dts[:, None] * Rf, b0)) / Dts[:, None, None]
+        A = skew_batch(np.add.reduceat(dts[:, None] * Rf, b0)) / Dts[:, None, None]
         B = np.add.reduceat(dts[:, None, None] * Rm, b0) / Dts[:, None, None]
         C = np.add.reduceat(dts[:, None, None] * Rm * w_hat[:, None, :], b0) / Dts[:, None, None]  # mean R diag(w)
         A, B, C, Dt = A[ok], B[ok], C[ok], Dt[ok]
         nb = len(Dt)
+        if nb == 0:
+            return
         F = np.zeros((nb, N_STATES, N_STATES))
         F[:, IP, IV] = np.eye(3)
         F[:, IV, ITH] = -A
@@ -811,8 +802,6 @@ class Prealigner:
         Q[:, IBA, IBA] = I3 * (self.q_ba * Dt)[:, None, None]
         if st.hb_init:
             Q[:, IHB, IHB] = self.q_hb * Dt
-        if nb == 0:
-            return
         Phi_c, Q_c = Phi[0], Q[0]
         for k in range(1, nb):
             Phi_c = Phi[k] @ Phi_c
