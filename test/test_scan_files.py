@@ -50,6 +50,24 @@ def test_las_far_coordinates_are_read_as_float64(tmp_path, scan):
     assert e.points.dtype == np.float64 and np.abs(e.points - far).max() <= 5.1e-5
 
 
+def test_las_with_wrong_header_bounds_is_read_again_as_float64(tmp_path, scan):
+    # a header whose bounds claim near coordinates while the records hold far ones: the float32 read
+    # notices the first far coordinate and reads the file again as float64 (no precision lost)
+    p, a, T = scan
+    far = p + np.array([2000.0, 0.0, 0.0])
+    f = tmp_path / "lying.las"
+    write_scan_file(f, far, a, T)
+    raw = bytearray(f.read_bytes())
+    # LAS 1.4 header: max x, min x, max y, min y, max z, min z as float64 at byte 179
+    np.frombuffer(raw, dtype="<f8", count=6, offset=179)[:] = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0]
+    f.write_bytes(bytes(raw))
+    import laspy
+    with laspy.open(str(f)) as r:
+        assert np.abs(r.header.maxs).max() == 1.0           # the lie is in place
+    e = read_scan_file(f)[0]
+    assert e.points.dtype == np.float64 and np.abs(e.points - far).max() <= 5.1e-5
+
+
 def test_multi_scan_e57_gives_one_entry_per_scan_with_pose(tmp_path, scan):
     p, a, T = scan
     T2 = tf.from_xyz_rpy([-3.0, 7.0, 0.2], [0.0, 0.03, -1.0])
