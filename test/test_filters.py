@@ -258,7 +258,8 @@ def test_mixed_pixels_on_facades_seen_at_grazing_incidence():
     edge-on (a row neighbour at the same range within range noise, a line continued to within range
     noise by two pixels, a flat run of three, a line continued past one flagged pixel) the
     one-pixel bands of sills and slab edges are removed: precision drops by far more than recall
-    gains."""
+    gains.  The second-order test (``mixed_quadratic``) with the keep rules at 5 sigma keeps both
+    figures at least as good as the first-order rules at 2.5 sigma (93.5 / 90.2 %)."""
     from tls_registration.sim.campaign import make_setups
     from tls_registration.sim.scanner import ScannerConfig, simulate_scan
     from tls_registration.sim.scenes import load_scene
@@ -276,9 +277,59 @@ def test_mixed_pixels_on_facades_seen_at_grazing_incidence():
 
     p, r = pr()
     assert (lab == fq.MIXED).sum() > 2000
-    assert p >= 0.9 and r >= 0.88, (p, r)
+    assert p >= 0.93 and r >= 0.9, (p, r)
     p0, r0 = pr(mixed_skip=False, mixed_flat=False, mixed_row_pair_k=0.0, mixed_continuation_k=0.0)
-    assert p - p0 > 0.05 and r0 - r < 0.05, (p, r, p0, r0)
+    assert p - p0 > 0.05 and p - p0 > 2 * (r0 - r), (p, r, p0, r0)
+    p1, r1 = pr(mixed_quadratic=False, mixed_continuation_k=2.5)
+    assert r >= r1 and p >= p1 - 0.002, (p, r, p1, r1)
+
+
+def test_mixed_pixel_beside_a_one_pixel_pole_is_found_by_its_second_order_miss():
+    """A pole one pixel wide in front of a wall, a blended pixel beside it on every row.  Along a
+    row the pole side's three pixels (pole, wall, wall) are no surface: their curvature (about 4 m)
+    hides the mixed pixel's miss of the pole's line, so the first-order test alone keeps most of
+    them; the second-order continuation of that side (the pole's parabola) misses them by metres."""
+    from tls_registration.core.filters import _mixed_image
+    R = np.full((20, 40), 16.0, dtype=np.float32) + np.linspace(0, 0.2, 40, dtype=np.float32)[None, :]
+    R[:, 20] = 12.3
+    w = np.random.default_rng(0).uniform(0.2, 0.8, 20)
+    R[:, 19] = 12.3 + w * (R[:, 18] + 0.005 - 12.3)
+    inner = (slice(2, -2), 19)
+    m = _mixed_image(R, FilterConfig())
+    assert m[inner].all() and m.sum() == m[:, 19].sum(), int(m.sum())     # nothing but mixed pixels
+    m1 = _mixed_image(R, FilterConfig(mixed_quadratic=False))
+    assert m1[inner].sum() < m[inner].sum() - 3, (int(m1[inner].sum()), int(m[inner].sum()))
+
+
+def test_sphere_target_limb_is_kept_by_the_limb_rule():
+    """Targets scene, the scan of test_targets_graph (campaign seed 4, 200k rays): the edge pixel of
+    a 6-point sphere target at 5 m, 47 mm behind its neighbour on one diagonal whose next pixel is
+    mixed, is off that one-pixel side's parabola; the sphere continues it on the row and the column
+    (nearer neighbours within the between threshold), so the limb rule keeps it."""
+    from tls_registration.core.transforms import inv
+    from tls_registration.sim.campaign import simulate_campaign
+    from tls_registration.sim.scenes import load_scene
+    scene = load_scene("targets")
+    scene.setups = scene.setups[:1]
+    camp = simulate_campaign(scene, seed=4, points_per_scan=200_000)
+    s = camp.scans[0]
+    T = inv(np.asarray(camp.setups[0].T_world_scanner))
+    g = Scan(0, 0, s.points, attributes={k: s.attributes[k] for k in ("ring", "column")}, grid_shape=s.grid_shape)
+
+    def sphere_points_removed(**kw):
+        m = filter_masks(g, FilterConfig(flying_points=False, moving_objects=False, **kw))[0]["mixed_pixels"]
+        out = []
+        for p in scene.primitives:
+            if p.kind == "sphere":
+                c = T[:3, :3] @ np.asarray(p.center) + T[:3, 3]
+                on = np.abs(np.linalg.norm(s.points - c, axis=1) - p.radius) < 0.01
+                out.append((int(on.sum()), int((m & on).sum())))
+        return out
+
+    kept, lost = sphere_points_removed(), sphere_points_removed(mixed_limb=False)
+    assert len(kept) == 6 and all(n >= 6 for n, _ in kept)
+    assert sum(k for _, k in kept) < sum(k for _, k in lost), (kept, lost)
+    assert all(n - k >= 5 for n, k in kept), kept        # every sphere keeps at least 5 points
 
 
 # ------------------------------------------------------- flying points, on known geometry

@@ -91,13 +91,18 @@ class FilterConfig:
     mixed_gap_m: float = 0.015               # min distance of a mixed point to each side's continuation
     mixed_gap_rel: float = 0.0008            # ... or this fraction of the range, whichever is larger
     mixed_smooth_ratio: float = 1.0          # miss of each side's extrapolation > ratio x its curvature
+    mixed_quadratic: bool = True             # ... or off each side's second-order continuation by the gap
+    mixed_limb: bool = True                  # keep a pixel flagged only by that second-order test ...
+    mixed_limb_lines: int = 2                # ... that has, on this many lines, an unflagged neighbour
+    mixed_limb_m: float = 0.0                # ... nearer by at most the between threshold or this
     mixed_max_run: int = 2                   # runs of up to this many mixed pixels between surfaces
     mixed_diagonals: bool = True             # also test along both diagonals of the grid
     mixed_strip: bool = True                 # keep a pixel continuing smoothly along the perpendicular
     mixed_strip_frac: float = 0.25           # ... collinear to within this fraction of the gap
     mixed_continuation: bool = True          # keep a pixel that continues a smooth surface on any line
     mixed_continuation_frac: float = 0.5     # ... to within this fraction of the gap
-    mixed_continuation_k: float = 2.5        # ... or to within k sigma of range noise (two pixels suffice)
+    mixed_continuation_k: float = 5.0        # ... or to within k sigma of range noise (two pixels suffice;
+                                             # ~2 sd of pixel - linear prediction, sqrt(6) sigma)
     mixed_skip: bool = True                  # ... also continued past one flagged pixel
     mixed_flat: bool = True                  # ... also a flat run of three pixels (narrow face edge-on)
     mixed_row_pair_k: float = 2.0            # keep a pixel with a row neighbour within k sigma (a
@@ -268,6 +273,15 @@ def _side_prediction(a, a2, steps):
         return np.where(up > 0, 1.0 / up, np.inf)
 
 
+def _side_prediction2(a, a2, a3, steps):
+    """Second-order continuation (in inverse range) of a side's three pixels ``a`` (next to the
+    run), ``a2``, ``a3``, ``steps`` pixels past ``a``; inf where it runs off to infinity."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ua, ub, uc = 1.0 / a, 1.0 / a2, 1.0 / a3
+        up = ua + steps * (ua - ub) + 0.5 * steps * (steps + 1) * (ua - 2 * ub + uc)
+        return np.where(up > 0, 1.0 / up, np.inf)
+
+
 def _sigma(r, cfg: FilterConfig):
     """1-sigma range noise of the scanner at range r (``mixed_noise_m`` + ``mixed_noise_ppm`` x r)."""
     return cfg.mixed_noise_m + cfg.mixed_noise_ppm * 1e-6 * r
@@ -286,7 +300,20 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     nearest pixels, misses the pixel by more than the gap and the side's curvature allow (so a
     steep but smooth side, a floor at grazing incidence, does not hide the edge).  (The second
     difference in inverse range as the curvature, what the extrapolation is linear in, gained
-    0.4 % recall outdoors but removed the edge points of two 6-point sphere targets.)
+    0.4 % recall outdoors but removed the edge points of two 6-point sphere targets.)  Where a
+    side's curvature hides the miss because its three pixels are no surface (one pixel of a pole
+    or a railing before a jump, the mixed pixel beside it 1 m behind), ``mixed_quadratic`` flags
+    the pixel if it is also off that side's second-order continuation (in inverse range) by the
+    gap: a pixel on a curved profile continues it, a mixed pixel fits neither side's line nor
+    its parabola.  Such a pixel is kept again (``mixed_limb``) when, on ``mixed_limb_lines``
+    grid lines, an unflagged neighbour lies in front of it by at most the between threshold
+    (or ``mixed_limb_m``): the limb pixel of a small sphere target is off the parabola of a
+    one-pixel side along one line, but the sphere's own surface continues it on the others (a
+    disc on the image, where a mixed pixel lies on a line-like edge).  Courtyard seed 0 (chosen
+    on): recall 88.9 -> 91.4 %, precision 90.4 -> 90.8 % with ``mixed_continuation_k`` 2.5 -> 5
+    (2 sd of a pixel minus its two-pixel prediction, sqrt(6) sigma); without the limb rule one
+    point of a 6-point sphere target in test_targets_graph's scan was removed (with a 1-line
+    rule, or ``mixed_limb_m`` = the 72.5 mm target radius, recall fell to 85.7 / 90.0 %).
     Runs of up to ``mixed_max_run`` such pixels (both sides of an edge mixed) are flagged.  A
     pixel that also continues smoothly along the perpendicular grid line (``mixed_strip``: both
     perpendicular neighbours within half its distance to the nearer side, collinear to within
@@ -308,6 +335,7 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     that candidate set), which keeps a 20 M pixel image at a few vector passes."""
     P, width = _padded(R)
     flag = np.zeros(P.size, dtype=bool)
+    weak = np.zeros(P.size, dtype=bool)          # flagged only by the second-order test
     max_run = max(1, min(int(cfg.mixed_max_run), _PAD - 2))
     rows, cols = R.shape
     # (stride, perpendicular lines for the strip test, length); a diagonal's perpendicular test
@@ -366,8 +394,18 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 tl = cfg.mixed_smooth_ratio * np.abs(left - 2 * left2 + left3)
                 tr = cfg.mixed_smooth_ratio * np.abs(right - 2 * right2 + right3)
                 ok = np.isfinite(tl) & np.isfinite(tr)
+                curved = np.zeros(c.size, dtype=bool)
                 for j in range(L):
-                    ok &= (miss[j][0] > tl) & (miss[j][1] > tr)
+                    cj = (miss[j][0] > tl) & (miss[j][1] > tr)
+                    if cfg.mixed_quadratic:
+                        # where a side's curvature hides the miss (its three pixels are no surface,
+                        # e.g. one pixel of a pole before a jump), off its second-order continuation
+                        ql = _side_prediction2(left, left2, left3, j + 1)
+                        qr = _side_prediction2(right, right2, right3, L - j)
+                        qj = (np.abs(inner[j] - ql) > gaps[j]) & (np.abs(inner[j] - qr) > gaps[j])
+                        curved |= qj & ~cj
+                        cj |= qj
+                    ok &= cj
                     if cfg.mixed_strip:
                         # a narrow surface at grazing incidence continues along the perpendicular
                         rj = inner[j]
@@ -380,6 +418,7 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 hit = c[ok]
                 for j in range(L):
                     flag[hit + j * stride] = True
+                    weak[c[ok & curved] + j * stride] = True
         if cfg.mixed_continuation:
             # a flagged pixel that continues a smooth surface along any grid line (from either
             # end: two pixels extrapolate it to within the gap, a third confirms the line) is a
@@ -412,6 +451,20 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 # of a levelled scanner: a row neighbour at the same range within range noise
                 rp = cfg.mixed_row_pair_k * sk
                 veto |= (np.abs(P[k + 1] - rk) < rp) | (np.abs(P[k - 1] - rk) < rp)
+            if cfg.mixed_quadratic and cfg.mixed_limb:
+                # the limb of a small convex object (a sphere target): its edge pixel is off the
+                # second-order continuation of a side that is a single pixel along one line, but
+                # along another line it lies within the between threshold of an unflagged
+                # neighbour (its own surface); a mixed pixel is between its sides on every line
+                bk = np.maximum(cfg.mixed_between_k * sk, max(cfg.mixed_between_m, cfg.mixed_limb_m))
+                nlines = np.zeros(k.size, dtype=np.int8)
+                for q in (1, width, width + 1, width - 1):
+                    near = np.zeros(k.size, dtype=bool)
+                    for sgn in (1, -1):
+                        kn = k + sgn * q
+                        near |= (P[kn] < rk) & (rk - P[kn] <= bk) & ~flag[kn]
+                    nlines += near
+                veto |= weak[k] & (nlines >= cfg.mixed_limb_lines)
             flag[k[veto]] = False
     return _unpad(flag, R.shape, width)
 

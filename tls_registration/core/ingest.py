@@ -9,7 +9,7 @@ import numpy as np
 
 from .config import ConfigError, voxel_size_of
 from . import parallel
-from .filters import FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
+from .filters import FILTER_NAMES, FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
 from .scan import Scan, ScanStatus
 from .targets import Target, TargetConfig, extract_targets
 from .voxels import VoxelCloud, reduce
@@ -98,6 +98,7 @@ class ScanIngest:
             out.points = np.asarray(pts[keep], dtype=np.float64)
             out.attributes = kept_attributes(scan.attributes, keep)
         out.filter_report = filter_report(scan.filter_report, code, extra)
+        target_sel = self._target_candidates(scan.attributes.get("reflectance"), code, bad)
         del code
         check_filtered(out, n, n_kept)
         if out.status == ScanStatus.FAILED:
@@ -107,21 +108,33 @@ class ScanIngest:
             out.fail(f"too little left to register: {len(reduced)} voxels of {self.voxel_size} m "
                      f"(< min_voxels {self.min_voxels}) from {n_kept} points")
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
-        targets, rejected = self._targets(pts, scan.attributes.get("reflectance"), keep)
+        targets, rejected = ([], []) if target_sel is None else extract_targets(
+            np.asarray(pts[target_sel], dtype=np.float64), np.asarray(scan.attributes["reflectance"])[target_sel],
+            self.targets)
         return IngestResult(out, reduced, time.perf_counter() - t0, n_kept, keep, targets, rejected)
 
-    def _targets(self, pts: np.ndarray, refl, keep: np.ndarray):
-        """Targets from the kept points that are bright enough to be one (a small share of the scan:
-        no full-resolution copy of the scan is made)."""
+    def _target_candidates(self, refl, code: np.ndarray, bad: np.ndarray | None) -> np.ndarray | None:
+        """Indices of the points targets are extracted from (core/targets.py): bright enough to be a
+        target, and kept by the filters - or removed only by the geometric mixed-pixel test when
+        ``targets.exempt_geometry_mixed`` (default): the limb pixels of a small sphere target lie off
+        their neighbours' continuation like a mixed pixel, and a 6-point sphere that loses one is lost,
+        while a real blend at a target's silhouette is darker than a retro-reflector (the reflectance
+        threshold removes it) and carries a high pulse deviation (the deviation filter removes it). A
+        small share of the scan: no full-resolution copy is made. None without reflectance."""
         if refl is None or not self.targets.enabled:
-            return [], []
+            return None
         refl = np.asarray(refl)
+        ok_codes = (0, FILTER_NAMES.index("mixed_pixels") + 1) if self.targets.exempt_geometry_mixed else (0,)
 
         def bright(a, b):
             with np.errstate(invalid="ignore"):
-                return np.flatnonzero(keep[a:b] & (refl[a:b] >= self.targets.min_reflectance_db)) + a
-        sel = np.concatenate(parallel.run(bright, parallel.spans(len(keep))))
-        return extract_targets(np.asarray(pts[sel], dtype=np.float64), refl[sel], self.targets)
+                m = refl[a:b] >= self.targets.min_reflectance_db
+            c = code[a:b]
+            m &= (c == ok_codes[0]) | (c == ok_codes[-1])
+            if bad is not None:
+                m &= ~bad[a:b]
+            return np.flatnonzero(m) + a
+        return np.concatenate(parallel.run(bright, parallel.spans(len(code))))
 
     def _implausible(self, scan: Scan) -> np.ndarray | None:
         """Mask of finite coordinates beyond ``max_coordinate_m``, or None: the filters treat them as

@@ -4,7 +4,9 @@ A target is what the scanner sees of a retro-reflector: returns much brighter th
 (guide 3.3: walls -5..-10 dB, retro-reflective targets > 0 dB) on a small flat disc / square or on a
 sphere of a known size. :func:`extract_targets` works on the filtered full-resolution scan (before voxel
 reduction; mixed pixels at a sphere's silhouette are darker and carry a high pulse deviation, so the
-filters have removed them):
+reflectance and deviation filters have removed them; bright points removed only by the geometric
+mixed-pixel test still count, ``exempt_geometry_mixed``: a sphere's limb pixels look like mixed pixels
+to a range-only test, see core/ingest.py):
 
 1. bright points: ``reflectance >= min_reflectance_db`` (0 dB);
 2. clusters: single linkage of the bright points within ``link_m`` (0.15 m: targets are further apart,
@@ -54,6 +56,8 @@ class TargetConfig:
     sphere_radii_m: tuple[float, ...] = (0.0725,)
     sphere_radius_tol_m: float = 0.015
     sigma_floor_m: float = 0.0005
+    exempt_geometry_mixed: bool = True      # bright points removed only by the geometric mixed-pixel
+                                            # test still count (core/ingest.py: _target_candidates)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "TargetConfig":
@@ -64,6 +68,7 @@ class TargetConfig:
             raise ValueError(f"unknown targets parameter(s) {bad}; known: {sorted(known)}")
         cfg = cls(**d)
         cfg.enabled = bool(cfg.enabled)
+        cfg.exempt_geometry_mixed = bool(cfg.exempt_geometry_mixed)
         cfg.min_points = int(cfg.min_points)
         for k in ("min_reflectance_db", "link_m", "max_rms_m", "sphere_radius_tol_m", "sigma_floor_m"):
             setattr(cfg, k, float(getattr(cfg, k)))
