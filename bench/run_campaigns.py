@@ -90,13 +90,46 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
                   "cpu_10_s": cpu(10), "cpu_last_s": cpu(len(tim) - 3),
                   "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)), "adjust_cpu_last_s": cpu(len(tim) - 3, ("adjust_cpu_s",)),
                   "scan_cpu_10_s": cpu(10, ("scan_cpu_s",)), "scan_cpu_last_s": cpu(len(tim) - 3, ("scan_cpu_s",))}
-    return {"name": name, "scene": scene, "seed": seed, "points_per_scan": pps, "preset": preset,
+    pairs = pair_errors(res_dir / "registrations.json", read_truth(bag))
+    return {"name": name, "scene": scene, "seed": seed, "points_per_scan": pps, "preset": preset, "pairs": pairs,
             "scans": summ["scans"], "registered": summ["registered"],
             "rms_t_mm": summ["rms_translation_mm"], "max_t_mm": summ["max_translation_mm"],
             "rms_r_deg": summ["rms_rotation_deg"], "max_r_deg": summ["max_rotation_deg"],
             "lat_median_s": sorted(tot)[len(tot) // 2], "lat_max_s": max(tot),
             "peak_rss_mb": s["peak_rss_mb"], "sim_s": t_sim, "process_s": s["seconds"], "growth": growth,
             "failed": [(r.id, r.status) for r in rows if r.status == "failed"]}
+
+
+def pair_errors(reg_file: Path, truth: dict) -> dict:
+    """Errors of the pairwise registrations against the truth, T_a_b vs inv(T_a) T_b (the issue's
+    "pairwise accuracy"), for the accepted and the flagged ones separately (a flagged registration is in
+    the network with a stated weakness: for those, the largest error along an axis in units of its own
+    stated sigma on that axis, of the registration's 6x6 covariance, is given too)."""
+    import numpy as np
+    from tls_registration.core.transforms import delta, inv
+    out = {}
+    try:
+        regs = json.loads(reg_file.read_text())["registrations"]
+    except (OSError, KeyError, ValueError):
+        return out
+    T = {int(k): np.asarray(v, float) for k, v in truth.items()}
+    for status in ("accepted", "flagged"):
+        dt, dr, z = [], [], []
+        for r in regs:
+            if r.get("status") != status:
+                continue
+            a, b = int(r["a"].split("_")[-1]), int(r["b"].split("_")[-1])
+            if a not in T or b not in T:
+                continue
+            e = delta(inv(T[a]) @ T[b], np.asarray(r["T_a_b"], float))
+            dt.append(1000 * np.linalg.norm(e[:3]))
+            dr.append(np.degrees(np.linalg.norm(e[3:])))
+            sd = np.sqrt(np.maximum(np.diag(np.asarray(r["covariance"], float)), 1e-30))
+            z.append(float(np.max(np.abs(e) / sd)))
+        if dt:
+            out[status] = {"n": len(dt), "rms_t_mm": float(np.sqrt(np.mean(np.square(dt)))), "max_t_mm": float(max(dt)),
+                           "rms_r_deg": float(np.sqrt(np.mean(np.square(dr)))), "max_z": float(max(z))}
+    return out
 
 
 def fmt(v, f):
@@ -112,6 +145,21 @@ def table(results: list[dict]) -> str:
                      f"{fmt(r['rms_t_mm'], '.2f')} | {fmt(r['max_t_mm'], '.2f')} | {fmt(r['rms_r_deg'], '.4f')} | "
                      f"{fmt(r['max_r_deg'], '.4f')} | {r['lat_median_s']:.2f} / {r['lat_max_s']:.2f} | "
                      f"{r['peak_rss_mb']:.0f} |")
+    lines += ["", "Pairwise registrations against the truth (T_a_b vs inv(T_a) T_b; accepted, and flagged = in the "
+                  "network with a stated weakness, e.g. a weakly determined direction; max |error| / sigma = the "
+                  "largest error on one of the 6 axes in units of the registration's own stated sigma there):", "",
+              "| campaign | accepted | RMS dt [mm] | max dt [mm] | RMS drot [deg] | flagged | RMS dt [mm] | max dt [mm] | "
+              "RMS drot [deg] | max abs(error) / sigma |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        A, F = r.get("pairs", {}).get("accepted"), r.get("pairs", {}).get("flagged")
+
+        def cells(X, z=False):
+            if not X:
+                return "0 | - | - | -" + (" | -" if z else "")
+            c = f"{X['n']} | {X['rms_t_mm']:.2f} | {X['max_t_mm']:.2f} | {X['rms_r_deg']:.4f}"
+            return c + (f" | {X['max_z']:.1f}" if z else "")
+        lines.append(f"| {r['name']} | {cells(A)} | {cells(F, True)} |")
     g = [r for r in results if r["growth"]]
     if g:
         lines += ["", "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio | "
