@@ -494,3 +494,22 @@ def test_moving_beam_without_return_is_free_space():
     assert not f[4] and not f[5]
     g = _moving_one(pts, np.eye(4), other, FilterConfig(moving_no_return=False), np.random.default_rng(0))
     assert not g[:3].any() and g[3] and not g[4:].any()
+
+
+def test_free_space_suspects_are_mixed_pixels_unless_part_of_a_body():
+    """A free-space point whose pixel is a mixed-pixel suspect goes to the mixed pixels when its
+    8-connected patch of free-space pixels holds suspects only (an edge of the static scene); a
+    suspect in a patch with a non-suspect pixel (a person's curved flank beside its body) stays a
+    moving object."""
+    from tls_registration.core.filters import _free_space_mixed
+    sus = np.zeros((6, 8), dtype=bool)
+    cell_of = lambda r, c: r * 8 + c                      # noqa: E731
+    # patch A: a vertical edge of two suspects (rows 0-1, col 1), nothing else free there
+    # patch B: a body at cols 5-6 (non-suspect) with a suspect flank at col 4
+    sus[0, 1] = sus[1, 1] = True
+    sus[2, 4] = sus[3, 4] = True
+    pts = [(0, 1), (1, 1), (2, 4), (3, 4), (2, 5), (3, 5), (2, 6)]
+    cell = np.array([cell_of(r, c) for r, c in pts] + [-1])
+    sel = np.arange(len(cell))
+    got = _free_space_mixed(sel, cell, sus)
+    assert got.tolist() == [True, True, False, False, False, False, False, False]

@@ -49,6 +49,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.ndimage
 
 from . import parallel
 from .scan import Scan
@@ -107,6 +108,8 @@ class FilterConfig:
     mixed_flat: bool = True                  # ... also a flat run of three pixels (narrow face edge-on)
     mixed_row_pair_k: float = 2.0            # keep a pixel with a row neighbour within k sigma (a
                                              # horizontal face seen edge-on: constant range along a row)
+    mixed_free_space: bool = True            # a suspect kept by those vetoes that lies in a neighbour's
+                                             # free space (moving-object test) is a mixed pixel
     # 6. flying points
     flying_points: bool = True
     flying_gap_m: float = 0.03               # in front of every return in the window by this ...
@@ -287,8 +290,10 @@ def _sigma(r, cfg: FilterConfig):
     return cfg.mixed_noise_m + cfg.mixed_noise_ppm * 1e-6 * r
 
 
-def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
-    """Boolean image of mixed pixels in range image R (NaN = no return).
+def _mixed_image(R: np.ndarray, cfg: FilterConfig, suspects: bool = False):
+    """Boolean image of mixed pixels in range image R (NaN = no return); with ``suspects`` also the
+    image of the pixels that pass tests (1) and (2) below (between both sides and off both sides'
+    continuations) but that a later test or veto kept: (mixed, suspect).
 
     A mixed pixel (a footprint straddling a range discontinuity, its range a blend of foreground
     and background) lies strictly between the ranges on either side along a grid line (row,
@@ -336,6 +341,7 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     P, width = _padded(R)
     flag = np.zeros(P.size, dtype=bool)
     weak = np.zeros(P.size, dtype=bool)          # flagged only by the second-order test
+    sus = np.zeros(P.size, dtype=bool) if suspects else None
     max_run = max(1, min(int(cfg.mixed_max_run), _PAD - 2))
     rows, cols = R.shape
     # (stride, perpendicular lines for the strip test, length); a diagonal's perpendicular test
@@ -384,6 +390,9 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                 if sel.size == 0:
                     continue
                 c = c[sel]
+                if sus is not None:
+                    for j in range(L):
+                        sus[c + j * stride] = True
                 left, left2, right, right2 = left[sel], left2[sel], right[sel], right2[sel]
                 inner = [x[sel] for x in inner]
                 gaps = [x[sel] for x in gaps]
@@ -466,7 +475,10 @@ def _mixed_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
                     nlines += near
                 veto |= weak[k] & (nlines >= cfg.mixed_limb_lines)
             flag[k[veto]] = False
-    return _unpad(flag, R.shape, width)
+    if sus is None:
+        return _unpad(flag, R.shape, width)
+    sus &= ~flag
+    return _unpad(flag, R.shape, width), _unpad(sus, R.shape, width)
 
 
 def _spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
@@ -690,11 +702,20 @@ def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, register
     spans = parallel.spans(n)
     grid = cfg.mixed_pixels or cfg.flying_points
     ctx, r32, all_finite = _cheap_filters(pts, bad, cfg, scan.attributes, code, spans, grid)
+    # mixed-pixel suspects kept by the vetoes, confirmed by a neighbour's free space (below): the
+    # range image's cells of the points and the suspect image are kept until then
+    suspects = None
     if grid:
         cell, img = _context_image(scan, pts, ctx, bad, spans, r32)
         del ctx, r32
         if img is not None and cfg.mixed_pixels:
-            _grid_remove(code, cell, _mixed_image(img, cfg), _MX, spans)
+            if cfg.mixed_free_space and cfg.moving_objects and registered_neighbours:
+                mixed, sus = _mixed_image(img, cfg, suspects=True)
+                suspects = (cell, sus)
+            else:
+                mixed = _mixed_image(img, cfg)
+            _grid_remove(code, cell, mixed, _MX, spans)
+            del mixed
         if cfg.flying_points:
             _flying_filter(pts, bad, cfg, code, cell, img, spans, all_finite)
         del cell, img
@@ -711,7 +732,13 @@ def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, register
                 continue
             m_any |= f
         sel = idx[m_any]
-        code[sel[code[sel] == 0]] = _MV
+        sel = sel[code[sel] == 0]
+        if suspects is not None:
+            mx = _free_space_mixed(sel, *suspects)
+            code[sel[mx]] = _MX
+            extra["mixed_pixels_free_space"] = int(np.count_nonzero(mx))
+            sel = sel[~mx]
+        code[sel] = _MV
         extra["moving_neighbours_ignored"] = ignored
     return code, extra
 
@@ -819,6 +846,33 @@ def _flying_filter(pts, bad, cfg: FilterConfig, code, cell, img, spans, all_fini
         c = code[i0:i1]
         c[(c == 0) & m[i0:i1]] = _FL
     parallel.run(mark, spans)
+
+
+def _free_space_mixed(sel: np.ndarray, cell: np.ndarray, sus: np.ndarray) -> np.ndarray:
+    """Of the points ``sel`` found in a neighbour's free space, those that are mixed pixels: their
+    pixel is a mixed-pixel suspect (between its two sides and off both sides' continuations on a grid
+    line, kept only by a veto for surfaces at grazing incidence or curved ones: the free space says
+    there is no surface there), and its 8-connected patch of free-space pixels holds suspects only.
+    A patch with a pixel that is no suspect is the body of a moving object, whose curved flanks are
+    suspects too (a person's limb pixels lie between its nearer pixels and the wall behind). Measured
+    on interior_50 seed 0 without deviation and reflectance: 350 of the moving-object filter's 359
+    false positives were such mixed pixels of the static scene (none within 0.3 m of a moving point)."""
+    c = cell[sel]
+    on = c >= 0
+    flat = sus.reshape(-1)
+    is_sus = np.zeros(sel.size, dtype=bool)
+    is_sus[on] = flat[c[on]]
+    if not is_sus.any():
+        return is_sus
+    free = np.zeros(sus.shape, dtype=bool)
+    free.reshape(-1)[c[on]] = True
+    lab, n_lab = scipy.ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+    lab = lab.reshape(-1)
+    body = np.zeros(n_lab + 1, dtype=bool)
+    body[lab[c[on & ~is_sus]]] = True
+    out = is_sus.copy()
+    out[is_sus] = ~body[lab[c[is_sus]]]
+    return out
 
 
 def _grid_remove(code, cell, flag_img, value, spans):
