@@ -675,3 +675,103 @@ def test_snooping_cannot_separate_a_registration_from_an_inclination():
             assert ba.rejected[gone]["identifiable"]["value"] is True
             if gone != first:
                 assert any(e["id"] == first and e["action"] == "restored" for e in res.snooping)
+
+
+# ------------------------------------------------------------------------- common inclinometer offset
+G = 9.81
+SIG_OFFSET = 1.0e-3 / G            # accelerometer bias 1 mm/s^2 (the prealignment default) as a tilt, rad
+SIG_INCL = 2.5e-5                   # the per-setup part of a levelling (noise of the still-window mean), rad
+
+
+def offset_networks(n_networks, c_true, aligned=False, seed=700):
+    """Grids of 4x4 scans with random headings (``aligned``: all within a few degrees, as along a corridor);
+    every scan's inclination is off by the SAME c_true (roll, pitch; rad: a constant accelerometer bias)
+    plus its own noise SIG_INCL."""
+    out = []
+    for s in range(n_networks):
+        rng = np.random.default_rng(seed + s)
+        P, E = grid_network(4, 4, rng)
+        if aligned:
+            for k in P:
+                r, p, _ = rpy_of(P[k])
+                P[k] = from_xyz_rpy(P[k][:3, 3], [r, p, rng.normal(0.0, math.radians(3.0))])
+        regs = []
+        for i, j in E:
+            C = random_cov(rng)
+            regs.append((i, j, noisy_reg(P[i], P[j], C, rng), C))
+        incl = {}
+        for k in P:
+            r, p, _ = rpy_of(P[k])
+            incl[k] = np.array([r, p]) + np.asarray(c_true) + rng.normal(0, SIG_INCL, 2)
+        out.append((P, regs, incl))
+    return out
+
+
+def offset_adjustment(P, regs, incl, common: bool) -> BlockAdjustment:
+    """``common``: the offset as 2 unknowns with its prior; else the usual independent inclinations whose
+    sigma includes the bias term (as the prealignment's tilt sigma does)."""
+    ba = BlockAdjustment()
+    for i, j, T, C in regs:
+        ba.add_registration(i, j, T, C)
+    if common:
+        ba.add_inclinometer_offset("imu", sigma=SIG_OFFSET)
+    for k, (r, p) in incl.items():
+        var = SIG_INCL ** 2 + (0.0 if common else SIG_OFFSET ** 2)
+        ba.add_inclination(k, r, p, cov=np.eye(2) * var, instrument="imu" if common else None)
+    ba.set_datum("levelled", scan=0)
+    return ba
+
+
+def test_inclinometer_offset_keeps_sum_of_partial_redundancies():
+    """2 more unknowns and 2 more observations (the prior): n - u is unchanged and sum r_i = n - u."""
+    (P, regs, incl), = offset_networks(1, [1e-4, -1e-4])
+    base = offset_adjustment(P, regs, incl, common=False).solve({0: P[0]}, snooping=False)
+    res = offset_adjustment(P, regs, incl, common=True).solve({0: P[0]}, snooping=False)
+    red = res.redundancy
+    assert red["sum_r"] == pytest.approx(red["n_minus_u"], abs=1e-6)
+    assert red["u"] == base.redundancy["u"] + 2 and red["n"] == base.redundancy["n"] + 2
+    assert red["n_minus_u"] == base.redundancy["n_minus_u"]
+    o = res.observations["inclinometer offset imu"]
+    assert o.kind == "inclinometer_offset" and 0 < o.r_sum < 2
+    assert not res.warnings
+    # also in cluster mode (the offset is a parameter of the top adjustment)
+    from tls_registration.core.adjustment import cluster_adjustment
+    ba = offset_adjustment(P, regs, incl, common=True)
+    cl = cluster_adjustment(ba, {"A": list(range(8)), "B": list(range(8, 16))}, compare_full=False)
+    assert "imu" in cl.inclinometer_offsets
+
+
+@pytest.mark.parametrize("aligned", [False, True])
+def test_common_inclinometer_offset_is_recovered_and_pose_nees_is_honest(aligned):
+    """A known common tilt offset of 1.2 and -0.9 prior sigmas in every inclination. Random headings: the
+    adjustment recovers it within its stated sigma, far below the prior's (the headings separate it from the
+    network's tilt). Aligned headings (a corridor): not separable, its sigma stays near the prior's. The poses'
+    NEES is honest either way; with the same data taken as independent inclinations (the bias in each one's
+    sigma, averaged down) the aligned network is overconfident."""
+    c_true = np.array([1.2, -0.9]) * SIG_OFFSET
+    nees = {True: [], False: []}
+    off = []
+    for P, regs, incl in offset_networks(8, c_true, aligned):
+        for common in (True, False):
+            res = offset_adjustment(P, regs, incl, common).solve({0: P[0]}, snooping=False)
+            for k in P:
+                if k == 0:
+                    continue
+                d = delta(P[k], res.poses[k])
+                nees[common].append(d @ np.linalg.solve(res.pose_cov[k], d) / 6)
+            if common:
+                assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
+                est = res.inclinometer_offsets["imu"]
+                e = np.array(est["value_rad"]) - c_true
+                C = np.array(est["cov_rad2"])
+                sd = np.sqrt(np.diag(C))
+                assert np.all(np.abs(e) < 3 * sd), (e, sd)
+                assert np.all(sd < (1.0 if aligned else 0.5) * SIG_OFFSET)
+                off.append(e @ np.linalg.solve(C, e) / 2)
+    m_common, m_indep, m_off = (float(np.mean(x)) for x in (nees[True], nees[False], off))
+    print(f"aligned {aligned}: pose NEES/dof with the common offset {m_common:.2f}, independent {m_indep:.2f}; "
+          f"offset NEES/dof {m_off:.2f}")
+    assert 0.5 <= m_common <= 2.0
+    assert 0.2 <= m_off <= 2.5
+    if aligned:
+        assert m_indep > 2.0        # the common bias averaged down as if independent: overconfident
