@@ -130,19 +130,17 @@ class Network:
         if measured is False:
             self.not_levelled.add(index)
             return
-        if levelling is not None:
+        sc = None if levelling is None else levelling.get("common_sigma_rad")
+        if levelling is not None and sc is not None and np.isfinite(sc) and sc > 0:
+            # (without its common part the levelling's sigma would be overconfident: the prior's is used then)
             C = np.asarray(levelling["cov"], float).reshape(2, 2)
             var = 0.5 * (C[0, 0] + C[1, 1])
             if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
                 return
-            sc = levelling.get("common_sigma_rad")
-            instrument = None
-            if sc is not None and np.isfinite(sc) and sc > 0:
-                instrument = INCLINOMETER
-                if OFFSET_ID not in self.ba.obs:
-                    self.ba.add_inclinometer_offset(INCLINOMETER, sigma=float(sc), id=OFFSET_ID)
+            if OFFSET_ID not in self.ba.obs:
+                self.ba.add_inclinometer_offset(INCLINOMETER, sigma=float(sc), id=OFFSET_ID)
             self.ba.add_inclination(index, float(levelling["roll"]), float(levelling["pitch"]), sigma_deg=None,
-                                    cov=0.5 * (C + C.T), id=f"inclination scan_{index:04d}", instrument=instrument)
+                                    cov=0.5 * (C + C.T), id=f"inclination scan_{index:04d}", instrument=INCLINOMETER)
             return
         var = 0.5 * (cov[3, 3] + cov[4, 4])
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):

@@ -93,7 +93,7 @@ def prior_values(prior) -> dict:
         v["roll_pitch_measured"] = "true" if prior.roll_pitch_measured else "false"
     lev = getattr(prior, "levelling", None)
     if lev is not None:
-        v["levelling_roll_pitch_rad"] = f"{lev['roll']:.12e} {lev['pitch']:.12e}"
+        v["levelling_roll_pitch_rad"] = f"{lev['roll']:.17g} {lev['pitch']:.17g}"
         v["levelling_cov_rad2"] = " ".join(f"{x:.9e}" for x in np.asarray(lev["cov"], float).ravel())
         v["levelling_common_sigma_rad"] = f"{lev['common_sigma_rad']:.9e}"
     g, C = getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None)

@@ -872,18 +872,20 @@ class Prealigner:
         sources.append("accelerometer")
         return self._levelling(f_mean, T, int((t[0] + t[-1]) // 2))
 
-    def _levelling(self, f_mean: np.ndarray, T: float, t_mid: int) -> dict:
+    def _levelling(self, f_mean: np.ndarray, T: float, t_mid: int) -> dict | None:
         """Roll and pitch of the mean specific force alone (the filter's state is not used) with the
         variance of what differs between setups; the constant bias is left in (common to all setups)."""
         c = self.cfg
         self._level_t0 = t_mid if self._level_t0 is None else min(self._level_t0, t_mid)
         f = np.asarray(f_mean, float)
         nf = float(np.linalg.norm(f))
+        d12 = f[1] ** 2 + f[2] ** 2
+        if not (np.isfinite(nf) and nf > 0.5 * self.g and d12 > 1e-6 * nf ** 2):
+            return None                           # not gravity, or the scanner on its side (roll undefined)
         roll = math.atan2(f[1], f[2])
         s = float(np.clip(-f[0] / nf, -1.0, 1.0))
         pitch = math.asin(s)
         J = np.zeros((2, 3))                      # d(roll, pitch) / d f
-        d12 = f[1] ** 2 + f[2] ** 2
         J[0, 1], J[0, 2] = f[2] / d12, -f[1] / d12
         J[1] = -(np.eye(3)[0] / nf - f[0] * f / nf ** 3) / math.sqrt(max(1.0 - s * s, 1e-12))
         var_f = self.q_a / T + c.static_accel_floor_m_s2 ** 2 + self.q_ba * max(t_mid - self._level_t0, 0) * 1e-9
