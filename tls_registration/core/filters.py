@@ -37,6 +37,11 @@ individually enable-able in :class:`FilterConfig`:
                       "unknown" and never remove anything.  A neighbour
                       that would remove more than ``moving_max_fraction`` of the scan is ignored
                       (probably misregistered) and counted in ``filter_report['moving_neighbours_ignored']``.
+                      A free-space point whose pixel the mixed-pixel test found between its sides but
+                      kept by a veto, in a patch of free-space pixels that are all such suspects, is
+                      counted as a mixed pixel instead (``mixed_free_space``; how many:
+                      ``filter_report['mixed_pixels_free_space']``): the free space says there is no
+                      surface there, and it is no moving body (see :func:`_free_space_mixed`).
 
 ``scan.filter_report`` gets ``{filter name: points removed}`` for every filter (0 when disabled or
 when the needed attribute is missing).  A scan with no point left is marked FAILED with the reason.
