@@ -92,21 +92,16 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
         seen.append(res)
         return res
     icp.register_voxels = spy
-    # the inclinometer observations the network receives (roll, pitch of the setup's own levelling, or of
-    # the prior without one, and its variance), to compare with the truth per scan
+    # the inclinometer observations the network receives (roll, pitch of the prior, its variance), to
+    # compare with the truth per scan
     from tls_registration.core import network as network_mod
     incl = {}
     orig_incl = network_mod.Network.add_inclination
 
-    def spy_incl(self, index, T_prior, cov, measured=None, levelling=None):
-        if levelling is not None:
-            incl[int(index)] = {"rpy": [float(levelling["roll"]), float(levelling["pitch"]), 0.0],
-                                "var": float(0.5 * np.trace(np.asarray(levelling["cov"], float))),
-                                "measured": measured, "levelling": True}
-        else:
-            incl[int(index)] = {"rpy": [float(x) for x in rpy_of(np.asarray(T_prior, float))],
-                                "var": float(0.5 * (cov[3, 3] + cov[4, 4])), "measured": measured}
-        return orig_incl(self, index, T_prior, cov, measured, levelling)
+    def spy_incl(self, index, T_prior, cov, measured=None):
+        incl[int(index)] = {"rpy": [float(x) for x in rpy_of(np.asarray(T_prior, float))],
+                            "var": float(0.5 * (cov[3, 3] + cov[4, 4])), "measured": measured}
+        return orig_incl(self, index, T_prior, cov, measured)
     network_mod.Network.add_inclination = spy_incl
     try:
             process_bag(bag, res_dir, params_file=params_file(scene, out, icp_overrides), progress=False)
@@ -174,7 +169,6 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
     vf = net.get("variance_factor", {}).get("value")
     gt = net.get("global_test", {})
     return {"name": name, "scene": scene, "seed": seed, "pps": pps, "scans": len(poses), "registered": len(est),
-            "inclinometer_offset": net.get("inclinometer_offset") or {},
             "variance_factor": vf, "global_passed": gt.get("passed"), "dof": gt.get("dof"),
             "removed": len(net.get("snooping", [])), "pairs": pair, "poses": pose, "inclinations": incl_err, "sim_s": t_sim, "proc_s": t_proc}
 
@@ -244,8 +238,6 @@ def main(argv=None):
                     print(f"  inclination {x['scan']}: roll {np.degrees(x['d_roll']) * 1e3:+.1f} pitch "
                           f"{np.degrees(x['d_pitch']) * 1e3:+.1f} mdeg off, sigma {np.degrees(x['sigma']) * 1e3:.1f} mdeg, "
                           f"true yaw {np.degrees(x['yaw']):.0f} deg, measured {x['measured']}", file=sys.stderr)
-            if r["inclinometer_offset"]:
-                print("  " + r["inclinometer_offset"]["text"], file=sys.stderr)
     keys = sorted({k for r in results for x in r["pairs"] for k in x["variants"]})
     if keys:
         print("| campaign | " + " | ".join(f"pair NEES/dof {k} mean / median" for k in keys) + " |")

@@ -419,35 +419,3 @@ def test_a_detached_scan_no_longer_anchors_later_priors():
     assert np.linalg.norm(anchored[:3, 3] - ref.T_project_scan[:3, 3]) > 0.1   # the wrong anchor mattered
     assert np.allclose(cleared.T_project_scan, ref.T_project_scan, atol=1e-9)
     assert np.allclose(cleared.covariance, ref.covariance, atol=1e-12)
-
-
-def test_levelling_is_the_setups_own_and_leaves_the_common_bias_to_the_adjustment():
-    """Prior.levelling: roll and pitch of each still window alone, so a registered pose fed back does not
-    change it (no data incest); a constant accelerometer bias b is in every levelling as the same tilt
-    (b_y/g, -b_x/g) in the scanner frame, and the levelling's own sigma is only what differs between setups
-    (what is left after that common part lies within it); the common part's sigma is the config's bias
-    sigma / g."""
-    from tls_registration.core.transforms import rpy_of
-    setups = make_setups(6, np.random.default_rng(31))
-    log = simulate_sensors(setups, SITE, dict(mag=False, gnss=False, baro=False, accel_bias_sigma_m_s2=0.0),
-                           np.random.default_rng(5))
-    b = np.array([2.0e-3, -1.5e-3, 0.0])                  # a known constant bias, m/s^2
-    log.imu_accel = log.imu_accel + b
-    fed, alone = _run(setups, log)[0], _run(setups, log, register=False)[0]
-    truth = truth_project(setups)
-    cfg = PrealignmentConfig()
-    g = Prealigner(cfg, SITE).g
-    common = np.array([b[1], -b[0]]) / g
-    for i, (p, q) in enumerate(zip(fed, alone)):
-        lv = p.levelling
-        assert lv is not None and q.levelling is not None
-        assert lv["roll"] == q.levelling["roll"] and lv["pitch"] == q.levelling["pitch"]
-        assert np.array_equal(lv["cov"], q.levelling["cov"])
-        assert lv["common_sigma_rad"] == pytest.approx(cfg.accel_bias_sigma_m_s2 / g)
-        r, pt, _ = rpy_of(truth[i])
-        e = np.array([lv["roll"] - r, lv["pitch"] - pt]) - common
-        sd = np.sqrt(np.diag(lv["cov"]))
-        assert np.all(np.abs(e) < 3.5 * sd), (i, e, sd)
-        assert np.all(sd < 0.3 * np.abs(common))          # the common part is not noise of one setup
-    # the prior's own tilt sigma includes the bias (it is the filter's): not what the adjustment is given
-    assert np.sqrt(fed[0].covariance[3, 3]) > 3 * np.sqrt(fed[0].levelling["cov"][0, 0])

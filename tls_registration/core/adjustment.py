@@ -1,8 +1,7 @@
 """Block adjustment of a TLS network on SE(3) with the geodetic quality measures (guide 4, 6.2.3, 6.3).
 
-Unknowns: the pose ``T_project_scan`` of every scan that is neither frozen nor the datum scan, the
-project coordinates of every target (control or tie point) observed in a scan, and the common offset
-(roll, pitch) of every inclinometer with an offset prior and at least one active inclination.  Poses are updated with
+Unknowns: the pose ``T_project_scan`` of every scan that is neither frozen nor the datum scan, and the
+project coordinates of every target (control or tie point) observed in a scan.  Poses are updated with
 the project convention of :mod:`tls_registration.core.transforms`: a parent-frame (project-frame)
 perturbation ``delta = (dt, dphi)``, ``R <- Exp(dphi) R``, ``t <- t + dt``.  Gauss-Newton on this minimal
 parametrisation is iterated to convergence, warm-started from the previous solution.
@@ -12,13 +11,7 @@ Observations (each has an ``id``; ``v`` is always *predicted minus observed*, ge
 * registration ``(i, j, T_ij)`` with ``x_i = T_ij x_j`` and a 6x6 covariance in the parent(i)-frame
   convention: ``v = delta(T_i^-1 T_j, T_ij)`` (6 components: dx dy dz rx ry rz, m and rad),
 * inclination (roll, pitch of the scan, ``R = Rz(yaw) Ry(pitch) Rx(roll)``; equivalently the gravity
-  direction in the scan frame): ``v = (roll, pitch)(R_k) + c - observed``, where ``c`` is the common
-  offset (roll, pitch; rad) of the inclination's ``instrument`` when one is declared
-  (:meth:`BlockAdjustment.add_inclinometer_offset`), else 0,
-* inclinometer offset prior: ``v = c - c_prior`` (2 components), the prior of the common offset ``c`` of
-  one instrument (e.g. the tilt error b/g of a constant horizontal accelerometer bias b: the same in the
-  scanner frame at every setup, so not averaged down by many setups; it is separable from the poses
-  through the registrations when the setups have different headings),
+  direction in the scan frame): ``v = (roll, pitch)(R_k) - observed``,
 * GNSS position of the scan origin (optionally an antenna offset in the scan frame) in the project frame,
 * heading (compass, or the heading of a prior): yaw of the scan, ``R = Rz(yaw) Ry(pitch) Rx(roll)``, i.e. the
   azimuth of the scan's x axis ``atan2(R[1,0], R[0,0])`` counter-clockwise from project x:
@@ -55,7 +48,7 @@ from scipy.stats import chi2
 from tls_registration.core.transforms import delta, inv, orthonormalize, skew, skew_batch
 
 __all__ = [
-    "Registration", "Inclination", "InclinometerOffset", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
+    "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
     "ObservationResult", "AdjustmentResult", "BlockAdjustment", "cluster_adjustment",
     "RHO_MGON", "redundancy_class",
 ]
@@ -95,28 +88,10 @@ class Inclination:
     enabled: bool = True
     kind: str = "inclination"
     components: tuple = ("roll", "pitch")
-    instrument: Hashable | None = None   # shares that instrument's common offset (if it has a prior)
 
     @property
     def scans(self):
         return (self.scan,)
-
-
-@dataclass
-class InclinometerOffset:
-    """Prior of the common offset ``c`` (roll, pitch; rad) of one inclinometer: every inclination
-    observation of that ``instrument`` is ``(roll, pitch)(R_k) + c``. Two unknowns of the adjustment."""
-    id: str
-    instrument: Hashable
-    cov: np.ndarray               # 2x2 rad^2
-    value: np.ndarray = field(default_factory=lambda: np.zeros(2))    # prior value
-    enabled: bool = True
-    kind: str = "inclinometer_offset"
-    components: tuple = ("roll_offset", "pitch_offset")
-
-    @property
-    def scans(self):
-        return ()
 
 
 @dataclass
@@ -256,8 +231,6 @@ class AdjustmentResult:
     cluster: dict | None = None   # cluster mode: clusters, border registrations, border stress
     control_points: list = field(default_factory=list)   # per target observation of a control point:
     #   {'target', 'scan', 'id', 'X_known', 'X_scan' (= T_project_scan p_scan, adjusted), 'enabled'}
-    inclinometer_offsets: dict = field(default_factory=dict)   # instrument -> the estimated common offset
-    #   {'value_rad' (roll, pitch), 'cov_rad2' 2x2, 'sigma_rad', 'prior_sigma_rad', 'n_inclinations', 'method'}
 
     def registration_results(self) -> list:
         return [o for o in self.observations.values() if o.kind == "registration"]
@@ -576,7 +549,6 @@ class BlockAdjustment:
         self._scan_set: set = set()
         self.poses: dict = {}                    # current (last adjusted / initial) poses
         self.targets: dict = {}                  # current target coordinates
-        self.offsets: dict = {}                  # current common inclinometer offsets (instrument -> (2,))
         self.frozen: set = set()
         self.datum = "first"
         self.datum_scan = None
@@ -646,12 +618,9 @@ class BlockAdjustment:
 
     def add_inclination(self, scan, roll: float | None = None, pitch: float | None = None,
                         sigma_deg: float | None = 0.01, cov: np.ndarray | None = None,
-                        up_scan: np.ndarray | None = None, id: str | None = None,
-                        instrument: Hashable | None = None) -> str:
+                        up_scan: np.ndarray | None = None, id: str | None = None) -> str:
         """Inclinometer: roll and pitch of the scan (rad), or ``up_scan`` = the measured specific force /
-        up direction in the scan frame (at rest +g on z when level).  sigma_deg per axis or cov 2x2 rad^2.
-        ``instrument``: the observation shares that instrument's common offset (if it has a prior,
-        :meth:`add_inclinometer_offset`); its covariance is then only the part that is not common."""
+        up direction in the scan frame (at rest +g on z when level).  sigma_deg per axis or cov 2x2 rad^2."""
         self._add_scan(scan)
         if up_scan is not None:
             u = np.asarray(up_scan, float)
@@ -660,19 +629,7 @@ class BlockAdjustment:
             pitch = math.asin(float(np.clip(-u[0], -1.0, 1.0)))
         c = _as_cov(cov, 2, None if sigma_deg is None else math.radians(sigma_deg))
         oid = id if id is not None else f"incl:{scan}:{self._new_id('')}"
-        return self._put(Inclination(oid, scan, float(roll), float(pitch), c, instrument=instrument))
-
-    def add_inclinometer_offset(self, instrument: Hashable = "inclinometer", sigma: float | None = None,
-                                cov: np.ndarray | None = None, value=(0.0, 0.0), id: str | None = None) -> str:
-        """The common offset (roll, pitch; rad) of ``instrument``'s inclination observations as 2 unknowns
-        with a prior: ``value`` (default 0) with ``sigma`` (rad, per axis) or ``cov`` (2x2 rad^2).  The
-        unknowns exist while at least one active inclination of the instrument does."""
-        if sigma is None and cov is None:
-            raise ValueError("inclinometer offset: sigma or cov required")
-        c = _as_cov(cov if cov is not None else float(sigma), 2)
-        oid = id if id is not None else f"inclinometer offset {instrument}"
-        self.offsets.setdefault(instrument, np.asarray(value, float).reshape(2).copy())
-        return self._put(InclinometerOffset(oid, instrument, c, np.asarray(value, float).reshape(2).copy()))
+        return self._put(Inclination(oid, scan, float(roll), float(pitch), c))
 
     def add_heading(self, scan, yaw: float, sigma_deg: float | None = None, cov=None,
                     id: str | None = None) -> str:
@@ -805,9 +762,8 @@ class BlockAdjustment:
                     self.poses[b] = self.poses[a] @ T_ab
                     q.append(b)
 
-    def _linearise(self, active, bidx_scan, bidx_tgt, bidx_off=None):
+    def _linearise(self, active, bidx_scan, bidx_tgt):
         poses, targets = self.poses, self.targets
-        bidx_off = bidx_off or {}
         groups = []
         regs = [o for o in active if o.kind == "registration"]
         if regs:
@@ -842,10 +798,6 @@ class BlockAdjustment:
             roll = np.arctan2(u[:, 1], u[:, 2])
             pitch = np.arcsin(np.clip(-u[:, 0], -1, 1))
             v = np.stack([roll - np.array([o.roll for o in incl]), pitch - np.array([o.pitch for o in incl])], 1)
-            # the common offset of the instrument (only while it is an unknown: its block exists)
-            ob = np.array([bidx_off.get(o.instrument, -1) if o.instrument is not None else -1 for o in incl])
-            if np.any(ob >= 0):
-                v += np.stack([self.offsets[o.instrument] if b >= 0 else np.zeros(2) for o, b in zip(incl, ob)])
             v[:, 0] = (v[:, 0] + np.pi) % (2 * np.pi) - np.pi
             du = RT @ skew(np.array([0.0, 0.0, 1.0]))          # (m, 3, 3) du/dphi
             dr = np.zeros((len(incl), 2, 3))
@@ -855,19 +807,8 @@ class BlockAdjustment:
             dr[:, 1, 0] = -1.0 / np.sqrt(np.maximum(1 - u[:, 0] ** 2, 1e-12))
             J = np.zeros((len(incl), 2, 6))
             J[:, :, 3:] = dr @ du
-            slots = [(np.array([bidx_scan.get(o.scan, -1) for o in incl]), J)]
-            if np.any(ob >= 0):
-                Jo = np.zeros((len(incl), 2, 6))
-                Jo[:, 0, 0] = Jo[:, 1, 1] = 1.0
-                slots.append((ob, Jo))
-            groups.append(_Group(incl, 2, v, slots, self._Ws(incl), np.stack([o.cov for o in incl])))
-        offs = [o for o in active if o.kind == "inclinometer_offset" and o.instrument in bidx_off]
-        if offs:
-            v = np.stack([self.offsets[o.instrument] - o.value for o in offs])
-            J = np.zeros((len(offs), 2, 6))
-            J[:, 0, 0] = J[:, 1, 1] = 1.0
-            groups.append(_Group(offs, 2, v, [(np.array([bidx_off[o.instrument] for o in offs]), J)],
-                                 self._Ws(offs), np.stack([o.cov for o in offs])))
+            groups.append(_Group(incl, 2, v, [(np.array([bidx_scan.get(o.scan, -1) for o in incl]), J)],
+                                 self._Ws(incl), np.stack([o.cov for o in incl])))
         hd = [o for o in active if o.kind == "heading"]
         if hd:
             # x = R e1 of the sensor; dx = dphi x x; d atan2(x1, x0) = (x0 dx1 - x1 dx0) / (x0^2 + x1^2)
@@ -1049,10 +990,6 @@ class BlockAdjustment:
                 break
             worst, wmax, comp = None, crit, None
             for o in res.observations.values():
-                # the prior of a common inclinometer offset is not removed: its w tests the sensor's
-                # specification (reported with the offset); without it the offset may be undetermined
-                if o.kind == "inclinometer_offset":
-                    continue
                 if o.w.size and np.isfinite(o.w).any():
                     k = int(np.nanargmax(np.abs(o.w)))
                     if abs(o.w[k]) > wmax:
@@ -1060,7 +997,6 @@ class BlockAdjustment:
             if worst is None or res.redundancy["n_minus_u"] <= 0:
                 break
             comp_obs = [o for o in res.observations.values() if o is not worst and o.w.size
-                        and o.kind != "inclinometer_offset"
                         and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
             instead_of = None
             regs = sorted((o for o in comp_obs if o.kind == "registration" and set(o.scans) & set(worst.scans)
@@ -1173,16 +1109,7 @@ class BlockAdjustment:
         blocks_scan = {k: b for b, k in enumerate(free_scans)}
         free_tgts = [c for c in tgt_obs if not (c in ctrl and ctrl[c].fixed)]
         blocks_tgt = {c: len(free_scans) + b for b, c in enumerate(free_tgts)}
-        # common inclinometer offsets: unknowns while an active inclination of the instrument uses them;
-        # a prior without one is no observation (it would count in n without an unknown)
-        incl_instr = {o.instrument for o in active if o.kind == "inclination" and o.instrument is not None}
-        free_offs = list(dict.fromkeys(o.instrument for o in active
-                                       if o.kind == "inclinometer_offset" and o.instrument in incl_instr))
-        active = [o for o in active if o.kind != "inclinometer_offset" or o.instrument in incl_instr]
-        blocks_off = {c: len(free_scans) + len(free_tgts) + b for b, c in enumerate(free_offs)}
-        for c in free_offs:
-            self.offsets.setdefault(c, np.zeros(2))
-        nblk = len(free_scans) + len(free_tgts) + len(free_offs)
+        nblk = len(free_scans) + len(free_tgts)
         # components (union-find over free blocks via observations; fixed items anchor but do not link)
         parent = list(range(nblk))
 
@@ -1214,19 +1141,17 @@ class BlockAdjustment:
         sym = None
         last_step = float("inf")
         for it in range(1, self.max_iterations + 1):
-            groups = self._linearise(active, blocks_scan, blocks_tgt, blocks_off)
+            groups = self._linearise(active, blocks_scan, blocks_tgt)
             A, rw = self._assemble(groups, nblk)
             if nblk == 0:
                 converged = True
                 break
             N = (A.T @ A).tocsc()
             diagN = N.diagonal()
-            # padding of target blocks (3 dummy parameters each) and offset blocks (4 each)
+            # padding of target blocks (3 dummy parameters each)
             pad = np.zeros(nblk * 6)
             for b in blocks_tgt.values():
                 pad[b * 6 + 3:b * 6 + 6] = 1.0
-            for b in blocks_off.values():
-                pad[b * 6 + 2:b * 6 + 6] = 1.0
             if it == 1 or H is not None:
                 G = self._rigid_basis(blocks_scan, blocks_tgt, comp_of_block, ncomp, nblk)
                 H, piv, dinfo = self._null_space(A, G, comp_of_block, ncomp, blocks_scan, diagN)
@@ -1244,11 +1169,11 @@ class BlockAdjustment:
                 E = self._datum_E(H, piv, blocks_tgt, nblk)
                 Wd = np.linalg.inv(E.T @ H)
                 dx = dx - H @ (Wd @ (E.T @ dx))
-            self._apply(dx, blocks_scan, blocks_tgt, blocks_off)
+            self._apply(dx, blocks_scan, blocks_tgt)
             step = float(np.max(np.abs(dx))) if dx.size else 0.0
             if step < self.tol or (it > 1 and step < 1e-8 and step >= last_step * 0.9):
                 converged = True
-                groups = self._linearise(active, blocks_scan, blocks_tgt, blocks_off)
+                groups = self._linearise(active, blocks_scan, blocks_tgt)
                 A, rw = self._assemble(groups, nblk)
                 break
             last_step = step
@@ -1284,7 +1209,7 @@ class BlockAdjustment:
                         unconnected.append({"scan": k, "reason": f"not connected to the datum (component with "
                                                                  f"defect {d['defect']}, minimal constraints)"})
         res = self._quality(groups, A, rw, factor, H, piv, blocks_scan, blocks_tgt, nblk, fixed,
-                            used, unconnected, datum, warnings, compute_quality, blocks_off, active)
+                            used, unconnected, datum, warnings, compute_quality)
         res.iterations, res.converged = it, converged
         res.timing.update({"gauss_newton_s": t_gn, "solve_s": time.perf_counter() - t0})
         return res
@@ -1317,7 +1242,7 @@ class BlockAdjustment:
             E[p, c] = 1.0
         return E
 
-    def _apply(self, dx, blocks_scan, blocks_tgt, blocks_off=None):
+    def _apply(self, dx, blocks_scan, blocks_tgt):
         if blocks_scan:
             ks = list(blocks_scan)
             b = np.fromiter(blocks_scan.values(), int, len(ks))
@@ -1332,17 +1257,14 @@ class BlockAdjustment:
                 self.poses[k] = Tk
         for c, b in blocks_tgt.items():
             self.targets[c] = self.targets[c] + dx[b * 6:b * 6 + 3]
-        for c, b in (blocks_off or {}).items():
-            self.offsets[c] = self.offsets[c] + dx[b * 6:b * 6 + 2]
 
     # ------------------------------------------------------------------ quality
     def _quality(self, groups, A, rw, factor, H, piv, blocks_scan, blocks_tgt, nblk, fixed, used,
-                 unconnected, datum, warnings, compute, blocks_off=None, active=()) -> AdjustmentResult:
+                 unconnected, datum, warnings, compute) -> AdjustmentResult:
         t0 = time.perf_counter()
         s0 = self.sigma0_prior
-        blocks_off = blocks_off or {}
         n = int(sum(g.v.size for g in groups)) if groups else 0
-        u_true = len(blocks_scan) * 6 + len(blocks_tgt) * 3 + len(blocks_off) * 2
+        u_true = len(blocks_scan) * 6 + len(blocks_tgt) * 3
         defect = 0 if H is None else H.shape[1]
         u = u_true - defect
         f = n - u
@@ -1453,23 +1375,8 @@ class BlockAdjustment:
             tl = np.array(list(blocks_tgt.values()), int)
             Qt = Qblocks(tl, tl) if len(tl) else np.zeros((0, 6, 6))
             target_cov = {c: scale * Q[:3, :3] for c, Q in zip(blocks_tgt, Qt)}
-            ol = np.array(list(blocks_off.values()), int)
-            Qo = Qblocks(ol, ol) if len(ol) else np.zeros((0, 6, 6))
-            offset_cov = {c: scale * 0.5 * (Q[:2, :2] + Q[:2, :2].T) for c, Q in zip(blocks_off, Qo)}
         else:
-            target_cov, offset_cov = {}, {}
-        offsets = {}
-        for c, C in offset_cov.items():
-            pri = [o for o in active if o.kind == "inclinometer_offset" and o.instrument == c]
-            n_incl = sum(1 for o in active if o.kind == "inclination" and o.instrument == c)
-            sd = np.sqrt(np.maximum(np.diag(C), 0))
-            offsets[c] = {
-                "value_rad": self.offsets[c].tolist(), "cov_rad2": C.tolist(), "sigma_rad": sd.tolist(),
-                "value_mdeg": (np.degrees(self.offsets[c]) * 1e3).tolist(), "sigma_mdeg": (np.degrees(sd) * 1e3).tolist(),
-                "prior_sigma_rad": np.sqrt(np.diag(pri[0].cov)).tolist() if pri else None,
-                "n_inclinations": n_incl,
-                "method": "common offset c (roll, pitch) of the instrument's inclinations, l + v = (roll, pitch)(R_k) + c, "
-                          "2 unknowns with the prior observation c = 0 +- prior sigma; sigma from s0_prior^2 Q_xx"}
+            target_cov = {}
         for k in fixed:
             pose_cov[k] = np.zeros((6, 6))
         meth = ("stationing accuracy: sqrt of the diagonal of the 6x6 block of "
@@ -1531,7 +1438,7 @@ class BlockAdjustment:
             target_cov=target_cov, observations=obs_res, redundancy=red, sigma0_prior=s0,
             variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
             uncontrolled=unc, dead_ends=dead, unconnected=unconnected, datum=datum,
-            warnings=warnings, timing={"quality_s": time.perf_counter() - t0}, inclinometer_offsets=offsets)
+            warnings=warnings, timing={"quality_s": time.perf_counter() - t0})
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -1583,10 +1490,7 @@ def cluster_adjustment(ba: BlockAdjustment, clusters: dict, snooping: bool = Fal
             border.append(o.id)
         elif o.kind == "inclination" and o.scan in of:
             top._put(Inclination(o.id, of[o.scan], o.roll, o.pitch, o.cov,
-                                 inner[of[o.scan]][o.scan][:3, :3] @ o.R_offset, instrument=o.instrument))
-        elif o.kind == "inclinometer_offset":
-            top._put(InclinometerOffset(o.id, o.instrument, o.cov, o.value.copy()))
-            top.offsets[o.instrument] = ba.offsets.get(o.instrument, o.value).copy()
+                                 inner[of[o.scan]][o.scan][:3, :3] @ o.R_offset))
         elif o.kind == "heading" and o.scan in of:
             top._put(Heading(o.id, of[o.scan], o.yaw, o.cov, inner[of[o.scan]][o.scan][:3, :3] @ o.R_offset))
         elif o.kind == "gnss" and o.scan in of:

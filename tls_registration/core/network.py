@@ -19,8 +19,6 @@ from .adjustment import RHO_MGON, BlockAdjustment
 from .transforms import rpy_of
 
 _WEAK_HEADING_VAR = math.pi ** 2     # heading of the first prior without a compass: 'unknown'
-INCLINOMETER = "accelerometer"       # the instrument of the levellings (its bias: the common offset)
-OFFSET_ID = "inclinometer offset (accelerometer bias)"
 
 
 @dataclass
@@ -70,7 +68,6 @@ class NetworkState:
     registrations: list[RegistrationState]
     global_test: dict
     adjustment: dict
-    inclinometer_offset: dict = field(default_factory=dict)   # the estimated common offset (empty: none)
 
 
 class Network:
@@ -107,40 +104,16 @@ class Network:
         s.status, s.reason, s.stage_failed = "failed", f"not registered: {reason}", False
         s.notes = [reason]
 
-    def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray, measured: bool | None = None,
-                        levelling: dict | None = None):
-        """Roll and pitch of the setup (inclinometer) as an absolute observation, if well determined and
-        measured at this setup.
-
-        ``levelling`` (the prealignment's :attr:`Prior.levelling`): the setup's own still-window levelling,
-        with the covariance of what differs between setups; the accelerometer bias, the same at every
-        setup, is the common inclinometer offset of the adjustment (2 unknowns, prior sigma
-        ``common_sigma_rad`` = accel_bias_sigma / g of the prealignment config) - taken as independent
-        per setup it was averaged down (corridor_s1: -10 to -18 mdeg in scans 0-3, all one sign). The
-        prior's own roll and pitch are not used then: after the first scan they also carry the adjusted
-        poses fed back to the filter (set_registered_pose), which the adjustment would count again.
-
-        Without ``levelling`` (older priors, a manual prior without IMU): the prior's roll and pitch with
-        its covariance, independent per setup. ``measured`` False (the prior's roll and pitch were only
-        carried by the gyros from the previous scan: no still window to level in): not an observation - it
-        is the previous scan's adjusted tilt again plus the carry's drift, correlated with what the network
+    def add_inclination(self, index: int, T_prior: np.ndarray, cov: np.ndarray, measured: bool | None = None):
+        """Roll and pitch of the prior (inclinometer) as an absolute observation, if well determined and
+        measured at this setup. ``measured`` False (the prior's roll and pitch were only carried by the
+        gyros from the previous scan: no still window to level in): not an observation - it is the
+        previous scan's adjusted tilt again plus the carry's drift, correlated with what the network
         already has; taken as independent it pulled a doorway scan of interior_200 50 mdeg off (4 of its
         13 mdeg sigma) and the data snooping then removed the registrations around it, detaching the
         rest of the chain. None: unknown (older priors), treated as measured."""
         if measured is False:
             self.not_levelled.add(index)
-            return
-        sc = None if levelling is None else levelling.get("common_sigma_rad")
-        if levelling is not None and sc is not None and np.isfinite(sc) and sc > 0:
-            # (without its common part the levelling's sigma would be overconfident: the prior's is used then)
-            C = np.asarray(levelling["cov"], float).reshape(2, 2)
-            var = 0.5 * (C[0, 0] + C[1, 1])
-            if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
-                return
-            if OFFSET_ID not in self.ba.obs:
-                self.ba.add_inclinometer_offset(INCLINOMETER, sigma=float(sc), id=OFFSET_ID)
-            self.ba.add_inclination(index, float(levelling["roll"]), float(levelling["pitch"]), sigma_deg=None,
-                                    cov=0.5 * (C + C.T), id=f"inclination scan_{index:04d}", instrument=INCLINOMETER)
             return
         var = 0.5 * (cov[3, 3] + cov[4, 4])
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
@@ -361,26 +334,13 @@ class Network:
                      "lower": f"{gt['lower']:.2f}", "upper": f"{gt['upper']:.2f}",
                      "text": (f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
                               f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})")}
-        offset = {}
-        if res is not None and INCLINOMETER in res.inclinometer_offsets:
-            o = res.inclinometer_offsets[INCLINOMETER]
-            ob = res.observations.get(OFFSET_ID)
-            w = None if ob is None or not np.isfinite(ob.w_max) else float(ob.w_max)
-            v, sd, ps = (np.degrees(np.asarray(o[k], float)) * 1e3 for k in ("value_rad", "sigma_rad", "prior_sigma_rad"))
-            passed = w is None or w <= self.ba.critical_w
-            offset = o | {"w_max": w, "w_critical": self.ba.critical_w, "passed": passed, "text": (
-                f"common inclinometer offset (accelerometer bias as a tilt, scanner frame): roll {v[0]:+.1f} +- "
-                f"{sd[0]:.1f}, pitch {v[1]:+.1f} +- {sd[1]:.1f} mdeg (prior 0 +- {ps[0]:.1f} mdeg, "
-                f"{o['n_inclinations']} levellings)" + ("" if w is None else f"; |w| = {w:.2f}")
-                + ("" if passed else f" > {self.ba.critical_w:.2f}: the bias is outside the sensor's "
-                   "specification (prealignment.accel_bias_sigma_m_s2) - check the inclinometer calibration"))}
-        info = {} if res is None else {"redundancy": res.redundancy, "inclinometer_offset": offset, "variance_factor": res.variance_factor,
+        info = {} if res is None else {"redundancy": res.redundancy, "variance_factor": res.variance_factor,
                                        "global_test": res.global_test, "snooping": res.snooping,
                                        "datum": res.datum | {"project_frame": self.frame}
                                        | ({"heading": self.heading_note} if self.frame == "enu" else {}),
                                        "mode": res.mode, "iterations": res.iterations,
                                        "converged": res.converged, "warnings": res.warnings}
-        return NetworkState(sorted(self.scans.values(), key=lambda s: s.index), list(self.regs), g, info, offset)
+        return NetworkState(sorted(self.scans.values(), key=lambda s: s.index), list(self.regs), g, info)
 
 
 def _evidence(ev: dict) -> str:

@@ -86,16 +86,10 @@ def prior_values(prior) -> dict:
     """What the block adjustment needs of a prior beyond its pose (the key/values of the prealignment
     node's status record on /tls/network/status, next to the Odometry on /tls/prealignment): the project
     frame and, if the filter used one, the setup's averaged GNSS fix (ENU of the site reference, m) with
-    its 3x3 covariance (m^2, row-major), and the setup's own levelling (:attr:`Prior.levelling`: roll
-    pitch rad, its 2x2 covariance rad^2 row-major, the common bias sigma rad)."""
+    its 3x3 covariance (m^2, row-major)."""
     v = {"project_frame": getattr(prior, "frame", "first_scan")}
     if getattr(prior, "roll_pitch_measured", None) is not None:
         v["roll_pitch_measured"] = "true" if prior.roll_pitch_measured else "false"
-    lev = getattr(prior, "levelling", None)
-    if lev is not None:
-        v["levelling_roll_pitch_rad"] = f"{lev['roll']:.17g} {lev['pitch']:.17g}"
-        v["levelling_cov_rad2"] = " ".join(f"{x:.9e}" for x in np.asarray(lev["cov"], float).ravel())
-        v["levelling_common_sigma_rad"] = f"{lev['common_sigma_rad']:.9e}"
     g, C = getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None)
     if g is not None and C is not None:
         v["gnss_enu_m"] = " ".join(f"{x:.6f}" for x in np.asarray(g, float).ravel())
@@ -105,7 +99,7 @@ def prior_values(prior) -> dict:
 
 def prior_from_values(T: np.ndarray, C: np.ndarray, values: dict | None):
     """The inverse of :func:`prior_values` with the Odometry's pose: an object with ``T_project_scan``,
-    ``covariance``, ``frame``, ``gnss_enu``, ``gnss_cov``, ``levelling`` (what :meth:`Session.add_outcome` reads)."""
+    ``covariance``, ``frame``, ``gnss_enu``, ``gnss_cov`` (what :meth:`Session.add_outcome` reads)."""
     v = values or {}
     out = prealignment.Prior(index=-1, stamp_ns=0, T_project_scan=np.asarray(T, float),
                              covariance=np.asarray(C, float), frame=v.get("project_frame", "first_scan"),
@@ -116,15 +110,6 @@ def prior_from_values(T: np.ndarray, C: np.ndarray, values: dict | None):
             Cg = np.array([float(x) for x in v["gnss_cov_m2"].split()])
             if g.shape == (3,) and Cg.shape == (9,):
                 out.gnss_enu, out.gnss_cov = g, Cg.reshape(3, 3)
-    except ValueError:
-        pass
-    try:
-        if "levelling_roll_pitch_rad" in v and "levelling_cov_rad2" in v:
-            rp = [float(x) for x in v["levelling_roll_pitch_rad"].split()]
-            Cl = np.array([float(x) for x in v["levelling_cov_rad2"].split()])
-            if len(rp) == 2 and Cl.shape == (4,):
-                out.levelling = {"roll": rp[0], "pitch": rp[1], "cov": Cl.reshape(2, 2),
-                                 "common_sigma_rad": float(v.get("levelling_common_sigma_rad", "nan"))}
     except ValueError:
         pass
     return out
@@ -344,8 +329,7 @@ class Session:
         gnss = (getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
         if outcome.datum:
             self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
-                                         measured=getattr(prior, "roll_pitch_measured", None),
-                                         levelling=getattr(prior, "levelling", None))
+                                         measured=getattr(prior, "roll_pitch_measured", None))
             self.network.set_datum(outcome.index, outcome.T_project_scan, frame=getattr(prior, "frame", "first_scan"),
                                    heading_var=float(np.asarray(prior.covariance)[5, 5]))
             self.network.add_gnss(outcome.index, *gnss)
@@ -362,8 +346,7 @@ class Session:
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
         self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
-                                     measured=getattr(prior, "roll_pitch_measured", None),
-                                     levelling=getattr(prior, "levelling", None))
+                                     measured=getattr(prior, "roll_pitch_measured", None))
         self.network.add_gnss(outcome.index, *gnss)
         if not outcome.accepted:
             self.network.unregistered(outcome.index, stamp_ns, outcome.reason)

@@ -170,13 +170,6 @@ class Prior:
     # prior); False: only carried by the gyros from the previous scan's pose - not an inclinometer
     # observation (it is that pose again, plus the carry's drift). None: unknown (treated as measured)
     roll_pitch_measured: bool | None = None
-    # the levelling of this setup from its own still window only (no earlier pose, no registered pose fed
-    # back): roll, pitch (rad) of the mean specific force in the scanner frame, NOT corrected for the
-    # accelerometer bias; 'cov' (2x2 rad^2) is the part that differs from setup to setup (noise of the
-    # window mean, its floor, the bias random walk since the first levelling); 'common_sigma_rad' is the
-    # constant bias as a tilt (accel_bias_sigma / g), common to every setup: the block adjustment's
-    # inclinometer offset. None: no still window
-    levelling: dict | None = None
 
     @property
     def sigma(self) -> np.ndarray:
@@ -322,7 +315,6 @@ class Prealigner:
         self._pending_notes: list[str] = []
         self._reject_counts: dict[str, int] = {}
         self._kf = KalmanFilter(dim_x=N_STATES, dim_z=1)
-        self._level_t0: int | None = None   # middle of the first still window (bias random walk origin)
         # noise densities (SI)
         c = config
         self.q_g = (c.gyro_arw_deg_sqrt_h * DEG / 60.0) ** 2
@@ -566,7 +558,7 @@ class Prealigner:
         arrival = self._carry(st, t_from, rec.start_ns, rec.end_ns, notes, sources)
         if prev is None and st.enu:
             self._coarse_heading(st, arrival, rec.end_ns)
-        levelling = self._still_window(st, arrival, rec.end_ns, notes, sources, first=prev is None)
+        self._still_window(st, arrival, rec.end_ns, notes, sources, first=prev is None)
         self._compass(st, arrival, rec.end_ns, notes, sources)
         gnss = self._gnss_update(st, arrival, rec.end_ns, notes, sources)
         self._baro_update(st, arrival, rec.end_ns, notes, sources)
@@ -577,7 +569,6 @@ class Prealigner:
             sources.append("manual")
             notes.append("manual prealignment overrides the sensors")
         rec.prior = self._make_prior(rec, prior_state, sources, notes)
-        rec.prior.levelling = levelling
         if gnss is not None:
             rec.prior.gnss_enu, rec.prior.gnss_cov = gnss
         if rec.registered is not None:
@@ -818,8 +809,7 @@ class Prealigner:
         self._predict(st, Phi_c, Q_c)
 
     # ------------------------------------------------------------------ still window
-    def _still_window(self, st: _State, t0: int, t1: int, notes, sources, first: bool) -> dict | None:
-        """The still-window updates of the filter; returns the setup's own levelling (:attr:`Prior.levelling`)."""
+    def _still_window(self, st: _State, t0: int, t1: int, notes, sources, first: bool) -> None:
         c = self.cfg
         t, x = self._imu.window(t0, t1)
         if len(t) < 2 or (t[-1] - t[0]) * 1e-9 < c.still_min_s:
@@ -827,12 +817,12 @@ class Prealigner:
                 notes.append("no IMU: roll and pitch not measured")
             else:
                 notes.append("IMU still window too short: roll and pitch not measured")
-            return None
+            return
         gyro, acc = x[:, :3], x[:, 3:]
         dev_w = np.linalg.norm(gyro - st.bg, axis=1)
         if np.percentile(dev_w, 95) > 5.0 * c.still_gyro_rad_s:
             notes.append("scanner not still during the scan: levelling skipped")
-            return None
+            return
         T = (t[-1] - t[0]) * 1e-9
         f_mean = acc.mean(axis=0)
         w_mean = gyro.mean(axis=0)
@@ -870,27 +860,6 @@ class Prealigner:
         # the whole window elapsed at rest
         self._static_time(st, T)
         sources.append("accelerometer")
-        return self._levelling(f_mean, T, int((t[0] + t[-1]) // 2))
-
-    def _levelling(self, f_mean: np.ndarray, T: float, t_mid: int) -> dict | None:
-        """Roll and pitch of the mean specific force alone (the filter's state is not used) with the
-        variance of what differs between setups; the constant bias is left in (common to all setups)."""
-        c = self.cfg
-        self._level_t0 = t_mid if self._level_t0 is None else min(self._level_t0, t_mid)
-        f = np.asarray(f_mean, float)
-        nf = float(np.linalg.norm(f))
-        d12 = f[1] ** 2 + f[2] ** 2
-        if not (np.isfinite(nf) and nf > 0.5 * self.g and d12 > 1e-6 * nf ** 2):
-            return None                           # not gravity, or the scanner on its side (roll undefined)
-        roll = math.atan2(f[1], f[2])
-        s = float(np.clip(-f[0] / nf, -1.0, 1.0))
-        pitch = math.asin(s)
-        J = np.zeros((2, 3))                      # d(roll, pitch) / d f
-        J[0, 1], J[0, 2] = f[2] / d12, -f[1] / d12
-        J[1] = -(np.eye(3)[0] / nf - f[0] * f / nf ** 3) / math.sqrt(max(1.0 - s * s, 1e-12))
-        var_f = self.q_a / T + c.static_accel_floor_m_s2 ** 2 + self.q_ba * max(t_mid - self._level_t0, 0) * 1e-9
-        return {"roll": roll, "pitch": pitch, "cov": var_f * (J @ J.T),
-                "common_sigma_rad": c.accel_bias_sigma_m_s2 / self.g, "window_s": float(T), "t_ns": t_mid}
 
     # ------------------------------------------------------------------ compass
     def _compass(self, st: _State, t0: int, t1: int, notes, sources) -> None:

@@ -104,14 +104,6 @@ def status_array(state, stamp_ns: int):
         vals = {"a": f"scan_{r.a:04d}", "b": f"scan_{r.b:04d}"}
         vals.update({k: v for k, v in r.values.items()})
         recs.append(status_record(r.name, r.status, r.reason, "block_adjuster", r.stamp_ns, vals))
-    o = getattr(state, "inclinometer_offset", None)
-    if o:
-        recs.append(status_record("network inclinometer offset", "registered" if o.get("passed") else "flagged",
-                                  o.get("text", ""), "block_adjuster", stamp_ns,
-                                  {"roll_mdeg": f"{o['value_mdeg'][0]:.3f}", "pitch_mdeg": f"{o['value_mdeg'][1]:.3f}",
-                                   "sigma_roll_mdeg": f"{o['sigma_mdeg'][0]:.3f}",
-                                   "sigma_pitch_mdeg": f"{o['sigma_mdeg'][1]:.3f}",
-                                   "n_inclinations": o.get("n_inclinations")}))
     g = state.global_test
     if g:
         recs.append(status_record("network global test", "registered" if g.get("passed") else "flagged",

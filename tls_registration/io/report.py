@@ -101,15 +101,6 @@ def control_point_section(cp: dict | None) -> str:
     return head + stat_tab + per + "".join(f"<p>{x}.</p>" for x in extra) + note
 
 
-def _offset_paragraph(o: dict | None) -> str:
-    """The common inclinometer offset the block adjustment estimated (the accelerometer bias as a tilt)."""
-    if not o:
-        return ""
-    return (f"<p><b>Inclinometer:</b> {html.escape(o.get('text', ''))}. Method: {html.escape(o.get('method', ''))}; "
-            "every setup's levelling (its still window) shares it, their own sigma is only what differs between "
-            "setups.</p>")
-
-
 def write_report(path: str | Path, session) -> None:
     st = session.state
     e = html.escape
@@ -139,7 +130,6 @@ tr.failed,tr.removed,tr.rejected{{background:#fdd}} tr.flagged{{background:#ffe9
 <p>{len(st.scans)} scans, {sum(1 for s in st.scans if s.status in ('registered', 'flagged'))} registered,
 {sum(1 for s in st.scans if s.status == 'failed')} failed; {len(st.registrations)} pairwise registrations.</p>
 <p><b>Global test:</b> {e(str(g.get('text', 'n/a')))}</p>
-{_offset_paragraph(getattr(st, "inclinometer_offset", None))}
 {img}
 <h2>Scans: stationing accuracy</h2>
 <p>Method: square root of the 6x6 pose covariance block of the block adjustment (a-priori variance factor),

@@ -128,7 +128,7 @@ class BlockAdjusterNode(TlsNode):
                 net.add_registration(a, b, T, C, rec, T_b_initial=None if Ta is None else Ta @ T)
                 if b not in self.inclination_added and b in self.priors:
                     _, Tp, Cp = self.priors[b]
-                    net.add_inclination(b, Tp, Cp, measured=self._levelled(b), levelling=self._levelling(b))
+                    net.add_inclination(b, Tp, Cp, measured=self._levelled(b))
                     self.inclination_added.add(b)
             else:
                 continue
@@ -137,7 +137,7 @@ class BlockAdjusterNode(TlsNode):
         for b in sorted(self.unregistered - self.inclination_added):
             if b in self.priors:
                 _, Tp, Cp = self.priors[b]
-                net.add_inclination(b, Tp, Cp, measured=self._levelled(b), levelling=self._levelling(b))
+                net.add_inclination(b, Tp, Cp, measured=self._levelled(b))
                 self.inclination_added.add(b)
         # the GNSS fix of every scan in the network (ENU project frame only; a no-op otherwise)
         for b in sorted(self.inclination_added - self.gnss_added):
@@ -150,13 +150,6 @@ class BlockAdjusterNode(TlsNode):
     def _levelled(self, b: int):
         """Whether scan b's prior measured roll and pitch (its prealignment status values; None = unknown)."""
         return {"true": True, "false": False}.get(self.prior_values.get(b, {}).get("roll_pitch_measured"))
-
-    def _levelling(self, b: int):
-        """Scan b's own still-window levelling from its prealignment status values (None: not given)."""
-        if b not in self.prior_values or b not in self.priors:
-            return None
-        _, Tp, Cp = self.priors[b]
-        return prior_from_values(Tp, Cp, self.prior_values[b]).levelling
 
     def tick(self):
         if not self.dirty:
