@@ -170,6 +170,15 @@ class Prior:
     # prior); False: only carried by the gyros from the previous scan's pose - not an inclinometer
     # observation (it is that pose again, plus the carry's drift). None: unknown (treated as measured)
     roll_pitch_measured: bool | None = None
+    # the prior relative to the scan it was carried from (its predecessor, usually registered):
+    # ``T_relative`` = T_pred_scan (x_pred = T x_scan) from the predecessor's filter pose, and the 6x6
+    # covariance of that relative pose (the predecessor's axes, (x y z rx ry rz), left perturbation of
+    # T_pred_scan): the carry's own uncertainty (IMU between the setups, plus what the absolute sensors
+    # at this setup changed: a compass or GNSS update moves the prior independently of the predecessor,
+    # then the predecessor's uncertainty enters here too). None for the first scan.
+    relative_to: int | None = None
+    T_relative: np.ndarray | None = None
+    relative_cov: np.ndarray | None = None
 
     @property
     def sigma(self) -> np.ndarray:
@@ -194,6 +203,11 @@ class _State:
     hb_init: bool = False
     enu: bool = False          # project frame = ENU of the SiteReference (psi = 0, o = 0 exactly)
     p_init: bool = True        # False: position unknown until the first GNSS fix sets it (ENU frame)
+    # cross-covariance of the error state with the predecessor's pose error at the start of the carry
+    # (a stochastic clone of the predecessor's pose, tracked through every prediction and update;
+    # 23 x 6, None when nothing is cloned): gives the prior relative to the predecessor
+    X: np.ndarray | None = None
+    clone: tuple | None = None   # (predecessor index, its filter pose T, its 6x6 pose covariance) at the clone
 
     def copy(self) -> "_State":
         return copy.deepcopy(self)
@@ -555,6 +569,9 @@ class Prealigner:
         else:
             st = prev.state.copy()
             t_from = prev.end_ns
+            # clone the predecessor's pose: its error's cross-covariance with the state is tracked
+            st.X = st.P[:, POSE_IDX].copy()
+            st.clone = (prev.index, make_T(st.R, st.p), st.P[np.ix_(POSE_IDX, POSE_IDX)].copy())
         arrival = self._carry(st, t_from, rec.start_ns, rec.end_ns, notes, sources)
         if prev is None and st.enu:
             self._coarse_heading(st, arrival, rec.end_ns)
@@ -622,6 +639,8 @@ class Prealigner:
         kf.P = st.P
         kf.predict(F=Phi, Q=Q)
         st.P = 0.5 * (kf.P + kf.P.T)
+        if st.X is not None:
+            st.X = Phi @ st.X
         self._mask_uninit(st)
 
     def _mask_uninit(self, st: _State) -> None:
@@ -629,6 +648,8 @@ class Prealigner:
             if not ok:
                 st.P[idx, :] = 0.0
                 st.P[:, idx] = 0.0
+                if st.X is not None:
+                    st.X[idx, :] = 0.0
 
     def _nis(self, st: _State, y: np.ndarray, H: np.ndarray, Rm: np.ndarray) -> float:
         S = H @ st.P @ H.T + Rm
@@ -641,6 +662,8 @@ class Prealigner:
         kf.update(np.asarray(y, float).reshape(-1, 1), R=np.atleast_2d(Rm), H=np.atleast_2d(H))
         dx = kf.x[:, 0]
         st.P = 0.5 * (kf.P + kf.P.T)
+        if st.X is not None:
+            st.X = st.X - kf.K @ (np.atleast_2d(H) @ st.X)      # (I - K H) X
         self._inject(st, dx)
 
     def _inject(self, st: _State, dx: np.ndarray) -> None:
@@ -663,6 +686,8 @@ class Prealigner:
         st.P[idx_arr, :] = JP
         st.P[:, idx_arr] = JP.T
         st.P[np.ix_(idx_arr, idx_arr)] = JP @ J.T + Rm
+        if st.X is not None:
+            st.X[idx_arr, :] = J @ st.X
 
     def _pose_measurement(self, st: _State, T: np.ndarray, C: np.ndarray) -> None:
         H = np.zeros((6, N_STATES))
@@ -675,6 +700,8 @@ class Prealigner:
         st.P[POSE_IDX, :] = 0.0
         st.P[:, POSE_IDX] = 0.0
         st.P[np.ix_(POSE_IDX, POSE_IDX)] = C
+        if st.X is not None:
+            st.X[POSE_IDX, :] = 0.0      # an override is independent of the predecessor
 
     def _w_ie_project(self, st: _State) -> np.ndarray:
         return _Rz(-st.psi) @ self.w_ie_enu
@@ -945,6 +972,8 @@ class Prealigner:
             st.P[IP, :] = 0.0
             st.P[:, IP] = 0.0
             st.P[IP, IP] = Cz
+            if st.X is not None:
+                st.X[IP, :] = 0.0
             st.p_init = True
             sources.append(name)
             return z, Cz
@@ -1014,7 +1043,43 @@ class Prealigner:
             C[k, :] = 0.0
             C[:, k] = 0.0
             C[k, k] = c.undetermined_var_m2 if k < 3 else c.undetermined_var_rad2
-        return Prior(index=rec.index, stamp_ns=rec.start_ns, T_project_scan=make_T(st.R, st.p), covariance=C,
+        T = make_T(st.R, st.p)
+        rel_to, T_rel, C_rel = self._relative(st, T)
+        return Prior(index=rec.index, stamp_ns=rec.start_ns, T_project_scan=T, covariance=C,
                      sources=list(dict.fromkeys(sources)), notes=list(notes), determined=det,
                      frame="enu" if st.enu else "first_scan",
-                     roll_pitch_measured="accelerometer" in sources or "manual" in sources)
+                     roll_pitch_measured="accelerometer" in sources or "manual" in sources,
+                     relative_to=rel_to, T_relative=T_rel, relative_cov=C_rel)
+
+    def _relative(self, st: _State, T: np.ndarray):
+        """The prior relative to the cloned predecessor p: T_p_b = inv(T_p) T_b and the covariance of its
+        error in p's axes, from the joint covariance of the two pose errors (e_b, e_p; project axes,
+        left perturbation, translation additive):  delta = R_p^T (e_b - K e_p), K = [[I, -[t_b - t_p]x],
+        [0, I]] (p's rotation error moves b by the lever arm), so C = R_p^T (C_bb + K C_pp K^T - X K^T -
+        K X^T) R_p with X = cov(e_b, e_p).  Pure carry (IMU only): the carry's noise alone; a setup whose
+        absolute sensors (compass, GNSS, barometer) moved the prior independently of p: p's uncertainty
+        enters in those directions - never more than C_bb + K C_pp K^T (uncorrelated) allows.  Components
+        above the determined thresholds get the undetermined variance, as in the absolute prior."""
+        if st.X is None or st.clone is None:
+            return None, None, None
+        c = self.cfg
+        k, Tp, Cpp = st.clone
+        Cbb = st.P[np.ix_(POSE_IDX, POSE_IDX)]
+        Xb = st.X[POSE_IDX, :]
+        K = np.eye(6)
+        K[:3, 3:] = -skew(T[:3, 3] - Tp[:3, 3])
+        C = Cbb + K @ Cpp @ K.T - Xb @ K.T - K @ Xb.T
+        B = np.zeros((6, 6))
+        B[:3, :3] = B[3:, 3:] = Tp[:3, :3].T
+        C = B @ C @ B.T
+        C = 0.5 * (C + C.T)
+        w, V = np.linalg.eigh(C)
+        C = (V * np.maximum(w, 0.0)) @ V.T
+        sig = np.sqrt(np.maximum(np.diag(C), 0.0))
+        det = np.r_[sig[:3] < c.determined_sigma_m, sig[3:] < c.determined_sigma_deg * DEG]
+        for j in np.flatnonzero(~det):
+            C[j, :] = 0.0
+            C[:, j] = 0.0
+            C[j, j] = c.undetermined_var_m2 if j < 3 else c.undetermined_var_rad2
+        T_rel = np.linalg.inv(Tp) @ T
+        return int(k), T_rel, C
