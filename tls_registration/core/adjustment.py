@@ -1379,6 +1379,8 @@ class BlockAdjustment:
             target_cov = {}
         for k in fixed:
             pose_cov[k] = np.zeros((6, 6))
+        # what relative_covariances needs of this solve (the factor and the datum correction)
+        self._cov_query = (factor, corr, dict(blocks_scan), nblk, scale, set(fixed)) if factor is not None and nblk else None
         meth = ("stationing accuracy: sqrt of the diagonal of the 6x6 block of "
                 + ("s0_post^2" if scale is not s0**2 and self.stationing_uses_posterior else "s0_prior^2")
                 + " Q_xx (project-frame perturbation; w.r.t. the datum)")
@@ -1439,6 +1441,70 @@ class BlockAdjustment:
             variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
             uncontrolled=unc, dead_ends=dead, unconnected=unconnected, datum=datum,
             warnings=warnings, timing={"quality_s": time.perf_counter() - t0})
+
+
+def relative_covariances(ba: BlockAdjustment, p, scans=None) -> dict:
+    """Covariance of the relative pose T_a^-1 T_p of the last solve, for every scan a (``scans``: only
+    these), in a's axes (left perturbation of T_a_p, translation additive: the convention of the
+    registrations and of the prealignment's relative prior).  From the cross-covariance blocks
+    C_ap = cov(e_a, e_p) (project axes): p's 6 columns of Q_xx by 6 solves with the last factor (the
+    datum S-transformation applied as for the diagonal blocks), O(non-zeros of the factor), then
+    C_rel = R_a^T (C_pp + K C_aa K^T - C_pa K^T - K C_ap) R_a, K = [[I, -[t_p - t_a]x], [0, I]] (a's
+    rotation error moves p by the lever arm).  A fixed scan has zero covariance.  Scans the last
+    solve did not place are left out; {} when there is no factor (nothing adjusted) or p is not in it."""
+    q = getattr(ba, "_cov_query", None)
+    if q is None or p not in ba.poses:
+        return {}
+    factor, corr, blocks_scan, nblk, scale, fixed = q
+    B = 6
+    if p in blocks_scan:
+        bp = blocks_scan[p]
+        E = np.zeros((nblk * B, B))
+        E[bp * B:bp * B + B, :] = np.eye(B)
+        col = np.column_stack([factor.solve(E[:, c]) for c in range(B)])      # Q[:, p]  (n x 6)
+        if corr is not None:
+            Hh, Wd, F, M = corr
+            HW = Hh @ Wd                                                       # n x k
+            HWp, Fp = HW[bp * B:bp * B + B], F[bp * B:bp * B + B]
+            col = col - HW @ Fp.T - F @ HWp.T + HW @ M @ HWp.T
+        col = scale * col
+        C_pp = 0.5 * (col[bp * B:bp * B + B] + col[bp * B:bp * B + B].T)
+    elif p in fixed:
+        col, C_pp = None, np.zeros((B, B))
+    else:
+        return {}
+    Tp = ba.poses[p]
+    out = {}
+    for a in (scans if scans is not None else list(blocks_scan) + list(fixed)):
+        if a not in ba.poses or (a not in blocks_scan and a not in fixed):
+            continue
+        if a in fixed:
+            C_aa, C_ap = np.zeros((B, B)), np.zeros((B, B))
+        else:
+            ba_ = blocks_scan[a]
+            C_ap = np.zeros((B, B)) if col is None else col[ba_ * B:ba_ * B + B]
+            C_aa = _diag_block(factor, corr, ba_, nblk, scale)
+        Ta = ba.poses[a]
+        K = np.eye(B)
+        K[:3, 3:] = -skew(Tp[:3, 3] - Ta[:3, 3])
+        C = C_pp + K @ C_aa @ K.T - C_ap.T @ K.T - K @ C_ap
+        R = np.zeros((B, B))
+        R[:3, :3] = R[3:, 3:] = Ta[:3, :3].T
+        C = R @ C @ R.T
+        out[a] = 0.5 * (C + C.T)
+    return out
+
+
+def _diag_block(factor, corr, b, nblk, scale):
+    """The (datum-corrected) 6x6 diagonal block b of s^2 Q_xx from the selected inverse of the last solve."""
+    Q = factor.blocks(np.array([b]), np.array([b]))[0]
+    if corr is not None:
+        Hh, Wd, F, M = corr
+        Hb = Hh.reshape(nblk, 6, -1)[b]
+        Fb = F.reshape(nblk, 6, -1)[b]
+        HW = Hb @ Wd
+        Q = Q - HW @ Fb.T - Fb @ HW.T + HW @ M @ HW.T
+    return scale * 0.5 * (Q + Q.T)
 
 
 # ----------------------------------------------------------------------------------------------------
