@@ -24,6 +24,7 @@ from .control_points import ControlPointCheck
 from .ingest import ScanIngest
 from .merged_map import MergedMap
 from .network import Network, NetworkState
+from .adjustment import relative_covariances
 from .registration import RegistrationStage, pair_record
 from .scan import Scan, scan_id, status_record
 from .sensors import StillnessTracker
@@ -189,6 +190,15 @@ class PoseUpdates:
         return self.last.pop(index, None) is not None
 
 
+def relative_of(prior):
+    """The prior relative to its predecessor as RegistrationStage.register takes it: (p, T_p_b, cov_p_b),
+    or None (the first scan, or a prior without one)."""
+    p = getattr(prior, "relative_to", None)
+    if p is None or getattr(prior, "T_relative", None) is None or getattr(prior, "relative_cov", None) is None:
+        return None
+    return int(p), np.asarray(prior.T_relative, float), np.asarray(prior.relative_cov, float)
+
+
 def detached_scans(records: list[dict]) -> list[int]:
     """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
     keep registered poses (prealignment, ICP) detach them as :meth:`Session._register` does offline."""
@@ -221,6 +231,9 @@ class Session:
             raise ConfigError(str(e)) from None
         self.registration = RegistrationStage(self.params, self.voxel_size)
         self.network = Network(self.params)
+        # the ICP start against a reference a: the prior relative to its predecessor p plus the network's
+        # relative uncertainty of (a, p), from the last adjustment's factor for the chosen neighbours only
+        self.registration.rel_cov_source = lambda p, scans: relative_covariances(self.network.ba, p, scans)
         self.manual = priors or []
         self.next_index = 0
         self.centroids: dict[int, np.ndarray] = {}
@@ -295,7 +308,7 @@ class Session:
         self.centroids[scan.index] = res.reduced.centroids
         self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
         t0, c0 = time.perf_counter(), time.process_time()
-        outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance)
+        outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance, relative_of(prior))
         timing.icp_s, timing.icp_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         outs += self.add_outcome(outcome, scan.stamp_ns, prior)
         # block adjustment

@@ -114,6 +114,25 @@ def relative_start_cov(cov_b: np.ndarray, cov_a: np.ndarray | None, T_a_b: np.nd
     return B + Vinv.T @ np.diag(np.maximum(lam - 1.0, 0.0)) @ Vinv
 
 
+def composed_start_cov(cov_ap: np.ndarray | None, T_ap: np.ndarray, cov_pb: np.ndarray, T_pb: np.ndarray) -> np.ndarray:
+    """Covariance of the start T_a_b = T_a_p T_p_b (in a's axes) from the network's relative pose of the
+    predecessor p to the reference a (``cov_ap``, a's axes; None or zero for a = p) and the prior
+    relative to p (``cov_pb``, p's axes).  Both are left perturbations with additive translation
+    (T_true = [Exp(dth) R, t + dt]); composed:  dt = dt_ap - [R_ap t_pb]x dth_ap + R_ap dt_pb,
+    dth = dth_ap + R_ap dth_pb.  The two errors are taken as independent: the carry (IMU between the
+    setups) knows nothing of the network; where absolute sensors at the new setup (GNSS in the ENU
+    frame) moved the prior, cov_pb holds p's uncertainty and the sum over-states the start (safe side)."""
+    R = T_ap[:3, :3]
+    J2 = np.zeros((6, 6))
+    J2[:3, :3] = J2[3:, 3:] = R
+    C = J2 @ np.where(np.isfinite(cov_pb), cov_pb, 1e12) @ J2.T
+    if cov_ap is not None:
+        J1 = np.eye(6)
+        J1[:3, 3:] = -skew(R @ T_pb[:3, 3])
+        C = C + J1 @ cov_ap @ J1.T
+    return 0.5 * (C + C.T)
+
+
 def rotate_cov(cov: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Express a 6x6 parent-frame pose covariance in a frame rotated by R^T (both blocks)."""
     B = np.zeros((6, 6))
@@ -150,6 +169,12 @@ class RegistrationStage:
         # pose covariance of each reference (project axes): its prior while placed by it, then the
         # block adjustment's stationing accuracy (see relative_start_cov)
         self.pose_covs: dict[int, np.ndarray] = {}
+        # the network's relative pose covariances to the scan the next prior is carried from:
+        # {p: {a: cov of T_a^-1 T_p in a's axes}} (set_relative_covariances / add_relative_covariance),
+        # or a callable (p, scans) -> {a: cov} queried for the chosen neighbours only (offline: the
+        # block adjustment's last factor, core.adjustment.relative_covariances)
+        self.rel_covs: dict[int, dict[int, np.ndarray]] = {}
+        self.rel_cov_source = None
 
     # ------------------------------------------------------------ the registered scans
     def add_scan(self, index: int, fine: VoxelCloud):
@@ -165,8 +190,55 @@ class RegistrationStage:
             self.refs[index] = _Ref(model, np.empty(0, np.int64))
         self.refs[index].keys_project = overlap.scan_keys(fine.centroids, self.poses[index], self.overlap_voxel, presample=0)
 
+    def set_relative_covariances(self, p: int, covs: dict):
+        """The network's covariances of T_a^-1 T_p (a's axes) for the scans a, p = the scan the next
+        prior will be carried from (the adjustment after p's registration)."""
+        self.rel_covs = {int(p): {int(a): np.asarray(C, float) for a, C in covs.items()}}
+
+    def add_relative_covariance(self, p: int, a: int, cov: np.ndarray, keep: int = 3):
+        """One of :meth:`set_relative_covariances` (the graph: one message per scan a); the latest
+        ``keep`` predecessors are kept."""
+        self.rel_covs.setdefault(int(p), {})[int(a)] = np.asarray(cov, float)
+        for k in sorted(self.rel_covs)[:-keep]:
+            del self.rel_covs[k]
+
+    def _network_relative(self, p: int, scans: list[int]) -> dict:
+        if self.rel_cov_source is not None:
+            try:
+                return self.rel_cov_source(p, scans) or {}
+            except Exception:   # no usable factor: the absolute covariances are used
+                return {}
+        return self.rel_covs.get(p, {})
+
+    def start(self, a: int, T_prior: np.ndarray, prior_cov: np.ndarray, relative=None,
+              net_rel: dict | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+        """The ICP start against reference a and its covariance (a's axes), and which it is.
+
+        With the prior relative to its predecessor p (``relative`` = (p, T_p_b, cov_p_b), from the
+        prealignment) and p placed: the start is T_a_p T_p_b with the current poses of a and p, its
+        covariance the carry's plus the network's relative uncertainty between a and p
+        (:func:`composed_start_cov`; for a = p the carry's alone).  That is what the start's error is:
+        a loop closure to an old scan gets the chain's relative uncertainty, a neighbour of p only
+        what connects them.  Otherwise (first scans, no network covariance for (a, p): a or p an
+        island, a graph node that has not had it yet) the absolute prior and the reference's pose
+        covariance (:func:`relative_start_cov`)."""
+        T_a = self.poses[a]
+        if relative is not None:
+            p, T_pb, C_pb = relative
+            if p is not None and p in self.poses and T_pb is not None and C_pb is not None \
+                    and (a == p or (net_rel is not None and a in net_rel and a not in self.islands
+                                    and p not in self.islands)):
+                T_ap = inv(T_a) @ self.poses[p]
+                C_ap = None if a == p else net_rel[a]
+                return T_ap @ T_pb, composed_start_cov(C_ap, T_ap, C_pb, T_pb), "relative"
+        T_init = inv(T_a) @ T_prior
+        cov_a = self.pose_covs.get(a)
+        return T_init, relative_start_cov(rotate_cov(prior_cov, T_a[:3, :3].T),
+                                          None if cov_a is None else rotate_cov(cov_a, T_a[:3, :3].T), T_init), "absolute"
+
     def _config_for_prior(self, fine: VoxelCloud, prior_cov: np.ndarray) -> icp.ICPConfig:
-        """The coarse stage's first correspondence distance follows the prior's uncertainty (3 sigma of
+        """The coarse stage's first correspondence distance follows the start's uncertainty (``prior_cov``:
+        the start's covariance against the reference, see :meth:`start`; 3 sigma of
         position plus rotation x the scan's 90th-percentile range), never above the configured value: a
         wide search around a good prior only invites wrong partners (columns, repeated facades)."""
         C = np.where(np.isfinite(prior_cov), prior_cov, 1e12)
@@ -179,9 +251,10 @@ class RegistrationStage:
         return replace(self.config, coarse_max_distance=d)
 
     # ------------------------------------------------------------ a new scan
-    def register(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray) -> RegistrationOutcome:
+    def register(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray, relative=None) -> RegistrationOutcome:
         """Register scan ``index`` (added with :meth:`add_scan`) from its prior. The first scan, with
-        nothing registered yet, is the datum: its pose is its (levelled) prior."""
+        nothing registered yet, is the datum: its pose is its (levelled) prior.  ``relative``: the
+        prior relative to its predecessor, (p, T_p_b, cov_p_b) (see :meth:`start`), or None."""
         fine = self.voxels[index]
         out = RegistrationOutcome(index)
         if not self.refs:
@@ -214,18 +287,18 @@ class RegistrationStage:
                 self._island(index, T_prior, prior_cov)
                 return out
         else:
-            cfg = self._config_for_prior(fine, prior_cov)
+            net_rel = None
+            if relative is not None and relative[0] is not None:
+                net_rel = self._network_relative(int(relative[0]), [a for a in chosen if a != relative[0]])
             for a in chosen:
                 # the best max_neighbours by overlap; further down the list only while fewer than
                 # min_accepted registrations were accepted (a second connection gives redundancy)
                 n_acc = len(out.accepted)
                 if n_acc >= self.max_neighbours or (len(out.pairs) >= self.max_neighbours and n_acc >= self.min_accepted):
                     break
-                T_a = self.poses[a]
-                T_init = inv(T_a) @ T_prior
-                cov_a = self.pose_covs.get(a)
-                cov_rel = relative_start_cov(rotate_cov(prior_cov, T_a[:3, :3].T),
-                                             None if cov_a is None else rotate_cov(cov_a, T_a[:3, :3].T), T_init)
+                T_init, cov_rel, _ = self.start(a, T_prior, prior_cov, relative, net_rel)
+                # the coarse reach from the start's own uncertainty (against this reference)
+                cfg = self._config_for_prior(fine, cov_rel)
                 res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
                 out.pairs.append(PairwiseRegistration(a, index, res))
             if not out.accepted:
