@@ -1474,20 +1474,23 @@ def relative_covariances(ba: BlockAdjustment, p, scans=None) -> dict:
     else:
         return {}
     Tp = ba.poses[p]
+    want = [a for a in (scans if scans is not None else list(blocks_scan) + sorted(fixed, key=str))
+            if a in ba.poses and (a in blocks_scan or a in fixed)]
+    free = [a for a in want if a in blocks_scan]
+    bl = np.array([blocks_scan[a] for a in free], int)
+    C_aa = dict(zip(free, _diag_blocks(factor, corr, bl, nblk, scale))) if len(bl) else {}
     out = {}
-    for a in (scans if scans is not None else list(blocks_scan) + list(fixed)):
-        if a not in ba.poses or (a not in blocks_scan and a not in fixed):
-            continue
+    for a in want:
         if a in fixed:
-            C_aa, C_ap = np.zeros((B, B)), np.zeros((B, B))
+            Caa, Cap = np.zeros((B, B)), np.zeros((B, B))
         else:
-            ba_ = blocks_scan[a]
-            C_ap = np.zeros((B, B)) if col is None else col[ba_ * B:ba_ * B + B]
-            C_aa = _diag_block(factor, corr, ba_, nblk, scale)
+            b = blocks_scan[a]
+            Caa = C_aa[a]
+            Cap = np.zeros((B, B)) if col is None else col[b * B:b * B + B]
         Ta = ba.poses[a]
         K = np.eye(B)
         K[:3, 3:] = -skew(Tp[:3, 3] - Ta[:3, 3])
-        C = C_pp + K @ C_aa @ K.T - C_ap.T @ K.T - K @ C_ap
+        C = C_pp + K @ Caa @ K.T - Cap.T @ K.T - K @ Cap
         R = np.zeros((B, B))
         R[:3, :3] = R[3:, 3:] = Ta[:3, :3].T
         C = R @ C @ R.T
@@ -1495,16 +1498,17 @@ def relative_covariances(ba: BlockAdjustment, p, scans=None) -> dict:
     return out
 
 
-def _diag_block(factor, corr, b, nblk, scale):
-    """The (datum-corrected) 6x6 diagonal block b of s^2 Q_xx from the selected inverse of the last solve."""
-    Q = factor.blocks(np.array([b]), np.array([b]))[0]
+def _diag_blocks(factor, corr, b, nblk, scale):
+    """The (datum-corrected) 6x6 diagonal blocks b of s^2 Q_xx from the selected inverse of the last solve."""
+    Q = factor.blocks(b, b)
     if corr is not None:
         Hh, Wd, F, M = corr
         Hb = Hh.reshape(nblk, 6, -1)[b]
         Fb = F.reshape(nblk, 6, -1)[b]
         HW = Hb @ Wd
-        Q = Q - HW @ Fb.T - Fb @ HW.T + HW @ M @ HW.T
-    return scale * 0.5 * (Q + Q.T)
+        Q = (Q - HW @ np.transpose(Fb, (0, 2, 1)) - Fb @ np.transpose(HW, (0, 2, 1))
+             + HW @ M @ np.transpose(HW, (0, 2, 1)))
+    return scale * 0.5 * (Q + np.transpose(Q, (0, 2, 1)))
 
 
 # ----------------------------------------------------------------------------------------------------

@@ -199,6 +199,43 @@ def relative_of(prior):
     return int(p), np.asarray(prior.T_relative, float), np.asarray(prior.relative_cov, float)
 
 
+def relative_prior_msg(stamp_ns: int, index: int, prior):
+    """/tls/prealignment/relative: nav_msgs/Odometry, frame = the predecessor's scan id, child = the scan,
+    pose T_p_b and its covariance (p's axes); the first scan (no predecessor): frame 'project' and the
+    absolute prior."""
+    from ..io import messages as M
+    rel = relative_of(prior)
+    if rel is None:
+        return M.odometry(stamp_ns, "project", scan_id(index), prior.T_project_scan, prior.covariance)
+    return M.odometry(stamp_ns, scan_id(rel[0]), scan_id(index), rel[1], rel[2])
+
+
+def read_relative_prior(msg):
+    """(scan index, (p, T_p_b, cov_p_b) or None) of a /tls/prealignment/relative message."""
+    from ..io import messages as M
+    _, frame, child, T, C = M.read_odometry(msg)
+    index = int(child.split("_")[-1])
+    if not frame.startswith("scan_"):
+        return index, None
+    return index, (int(frame.split("_")[-1]), T, C)
+
+
+def relative_pose_messages(network, stamp_ns: int, state) -> list:
+    """/tls/network/relative_poses after an adjustment: for the latest registered scan p (the one the next
+    prior is carried from) and every scan a placed by the adjustment, nav_msgs/Odometry frame = scan a,
+    child = scan p, pose T_a^-1 T_p, covariance of it in a's axes (core.adjustment.relative_covariances).
+    The ICP node composes the ICP start from these and the relative prior, as the offline Session does."""
+    from ..io import messages as M
+    placed = [s for s in state.scans if s.T is not None and s.status in ("registered", "flagged")]
+    if not placed:
+        return []
+    p = max(s.index for s in placed)
+    covs = relative_covariances(network.ba, p, [s.index for s in placed])
+    T = {s.index: s.T for s in placed}
+    return [M.odometry(stamp_ns, scan_id(a), scan_id(p), np.linalg.inv(T[a]) @ T[p], C)
+            for a, C in sorted(covs.items()) if a in T]
+
+
 def detached_scans(records: list[dict]) -> list[int]:
     """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
     keep registered poses (prealignment, ICP) detach them as :meth:`Session._register` does offline."""
@@ -301,6 +338,7 @@ class Session:
         prior = self.sensors.prior(scan.index, scan.stamp_ns)
         self.priors[scan.index] = prior
         timing.prealign_s = time.perf_counter() - t0
+        outs.append(Output("/tls/prealignment/relative", M.ODOMETRY, relative_prior_msg(scan.stamp_ns, scan.index, prior)))
         outs.append(Output("/tls/prealignment", M.ODOMETRY,
                            M.odometry(scan.stamp_ns, "project", sid, prior.T_project_scan, prior.covariance)))
         # registration

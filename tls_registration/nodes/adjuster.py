@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.config import voxel_size_of
-from ..core.pipeline import Session, prior_from_values
+from ..core.pipeline import Session, prior_from_values, relative_pose_messages
 from ..io import messages as M
 from ..io import reduced, target_cloud
 from ..io.report import write_report
@@ -51,6 +51,9 @@ class BlockAdjusterNode(TlsNode):
         # The adjuster publishes only snapshots on /tls/network/status, so depth 1 keeps the whole of it
         self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_latched(SCAN_POSES_KEPT))
         self.pub["status"] = self.raw_publisher("status", qos=qos_latched(1))
+        # the network's relative poses to the latest registered scan, before /tls/scan_poses (the
+        # prealignment node publishes the next prior once that scan's pose is in): the ICP start
+        self.pub["relative_poses"] = self.raw_publisher("relative_poses", qos=qos_latched(SCAN_POSES_KEPT))
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("registrations", self.on_registration)
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
@@ -168,6 +171,11 @@ class BlockAdjusterNode(TlsNode):
 
     def publish(self):
         now = self.get_clock().now().nanoseconds
+        try:
+            for m in relative_pose_messages(self.session.network, now, self.session.state):
+                self.pub["relative_poses"](m)
+        except Exception as e:   # the ICP stage then starts from the absolute prior
+            self.get_logger().warning(f"relative poses not published: {type(e).__name__}: {e}")
         for o in self.session.network_outputs(now):
             key = {"/tls/scan_poses": "scan_poses", "/tls/poses": "poses", "/tls/map": "map",
                    "/tls/network/markers": "markers", "/tls/network/status": "status"}[o.topic]

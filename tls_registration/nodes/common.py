@@ -33,6 +33,11 @@ TOPICS = {
     "scans": ("/tls/scans", M.POINTCLOUD2),
     "targets": ("/tls/targets", M.POINTCLOUD2),
     "prealignment": ("/tls/prealignment", M.ODOMETRY),
+    # the prior relative to the scan it was carried from (frame = predecessor scan, child = scan;
+    # frame 'project' for the first scan) and the network's relative pose of each scan a to the scan
+    # the next prior is carried from (frame = scan a, child = that scan): the ICP start's covariance
+    "prealignment_relative": ("/tls/prealignment/relative", M.ODOMETRY),
+    "relative_poses": ("/tls/network/relative_poses", M.ODOMETRY),
     "registrations": ("/tls/registrations", M.ODOMETRY),
     "scan_poses": ("/tls/scan_poses", M.ODOMETRY),
     "poses": ("/tls/poses", M.POSE_ARRAY),
@@ -40,7 +45,8 @@ TOPICS = {
     "markers": ("/tls/network/markers", M.MARKER_ARRAY),
     "status": ("/tls/network/status", M.DIAGNOSTIC_ARRAY),
 }
-OUTPUT_TOPICS = ["/tls/scans", "/tls/targets", "/tls/prealignment", "/tls/registrations", "/tls/scan_poses", "/tls/poses",
+OUTPUT_TOPICS = ["/tls/scans", "/tls/targets", "/tls/prealignment", "/tls/prealignment/relative", "/tls/registrations",
+                 "/tls/scan_poses", "/tls/network/relative_poses", "/tls/poses",
                  "/tls/map", "/tls/network/markers", "/tls/network/status"]
 
 

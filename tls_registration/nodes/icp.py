@@ -1,7 +1,12 @@
 """icp_registration node: each new scan against the already-registered scans.
 
-Subscribes /tls/scans (reduced scans), /tls/prealignment (priors), /tls/scan_poses (adjusted poses
-of the registered scans) and /tls/network/status (a scan the block adjuster detached is an island again). Scans are registered in index order as soon as scan and prior are both in;
+Subscribes /tls/scans (reduced scans), /tls/prealignment (priors), /tls/prealignment/relative (the
+prior relative to its predecessor), /tls/network/relative_poses (the network's relative covariances to
+the latest registered scan: with the relative prior the ICP start's covariance, as offline in
+core.pipeline.Session), /tls/scan_poses (adjusted poses of the registered scans) and /tls/network/status
+(a scan the block adjuster detached is an island again). Scans are registered in index order as soon as
+scan and prior are both in (and the relative prior, once the prealignment node has sent any, for at
+most ``wait_for_relative_s``; without it the start comes from the absolute prior);
 every accepted pairwise registration goes out on /tls/registrations (nav_msgs/Odometry, frame = scan A,
 child = scan B, covariance), and every registration - accepted, flagged or rejected, with its reasons,
 weak directions and numbers - and every scan that could not be registered gets a status on
@@ -9,10 +14,12 @@ weak directions and numbers - and every scan that could not be registered gets a
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..core.config import voxel_size_of
-from ..core.pipeline import PoseUpdates, detached_scans
+from ..core.pipeline import PoseUpdates, detached_scans, read_relative_prior
 from ..core.registration import RegistrationStage, pair_record
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
@@ -28,12 +35,18 @@ class IcpRegistrationNode(TlsNode):
         self.stage = RegistrationStage(p, self.voxel_size)
         self.clouds: dict[int, object] = {}
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
+        self.relatives: dict[int, tuple | None] = {}    # index -> (p, T_p_b, cov_p_b) or None (first scan)
+        self.wait_rel_s = float(p.get("wait_for_relative_s", 5.0))
+        self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates()
         self.pub_reg = self.raw_publisher("registrations")
         self.pub_status = self.raw_publisher("status")
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
         self.raw_subscription("prealignment", self.on_prior)
+        self.raw_subscription("prealignment_relative", self.on_relative_prior)
+        self.raw_subscription("relative_poses", self.on_relative_pose, qos=qos_events(1000))
+        self.create_timer(0.2, self.step)
         self.raw_subscription("scan_poses", self.on_pose, qos=qos_events(1000))
         self.raw_subscription("status", self.on_network_status, qos=qos_events(1000))
         self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
@@ -46,8 +59,19 @@ class IcpRegistrationNode(TlsNode):
 
     def on_prior(self, m):
         stamp, _, child, T, C = M.read_odometry(m)
-        self.priors[int(child.split("_")[-1])] = (stamp, T, C)
+        index = int(child.split("_")[-1])
+        self.priors[index] = (stamp, T, C)
+        self.prior_arrival.setdefault(index, time.monotonic())
         self.step()
+
+    def on_relative_prior(self, m):
+        index, rel = read_relative_prior(m)
+        self.relatives[index] = rel
+        self.step()
+
+    def on_relative_pose(self, m):
+        _, frame, child, _, C = M.read_odometry(m)
+        self.stage.add_relative_covariance(int(child.split("_")[-1]), int(frame.split("_")[-1]), C)
 
     def on_pose(self, m):
         _, _, child, T, C = M.read_odometry(m)
@@ -67,10 +91,13 @@ class IcpRegistrationNode(TlsNode):
         for index in sorted(set(self.clouds) & set(self.priors) - self.done):
             if any(i < index and i not in self.done for i in self.clouds):
                 break  # an earlier scan still waits for its prior
+            if self.relatives and index not in self.relatives and \
+                    time.monotonic() - self.prior_arrival.get(index, 0.0) < self.wait_rel_s:
+                break  # the prealignment node sends relative priors: this one is on its way
             self.done.add(index)
             stamp, T, C = self.priors[index]
             try:
-                outcome = self.stage.register(index, T, C)
+                outcome = self.stage.register(index, T, C, self.relatives.get(index))
             except Exception as e:  # never take the graph down
                 self.get_logger().error(f"{scan_id(index)}: {type(e).__name__}: {e}")
                 self.pub_status(M.diagnostic_array(stamp, [status_record(

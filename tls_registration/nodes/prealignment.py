@@ -1,5 +1,8 @@
 """prealignment node: the Kalman-filter prior of every scan on /tls/prealignment (nav_msgs/Odometry,
-frame ``project``, child = scan id, 6x6 covariance).
+frame ``project``, child = scan id, 6x6 covariance), and just before it the same prior relative to the
+scan it was carried from on /tls/prealignment/relative (frame = that predecessor's scan id, child = scan
+id, the relative pose and its 6x6 covariance in the predecessor's axes; frame ``project`` and the
+absolute prior for the first scan): the ICP stage's start (core.registration.RegistrationStage.start).
 
 Subscribes the sensor topics, /tls/scans (which scans exist and their stamps), /tls/scan_poses
 (registered poses: each prior is relative to where the previous scan really is), /tls/network/status
@@ -22,7 +25,7 @@ import numpy as np
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
 from ..core.config import site_reference_of
-from ..core.pipeline import PoseUpdates, SensorFeed, detached_scans, prior_values
+from ..core.pipeline import PoseUpdates, SensorFeed, detached_scans, prior_values, relative_prior_msg
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -41,6 +44,7 @@ class PrealignmentNode(TlsNode):
         self.pose_updates = PoseUpdates()
         self.sensors = SensorFeed(self.filter)
         self.pub = self.raw_publisher("prealignment")
+        self.pub_rel = self.raw_publisher("prealignment_relative")
         self.pub_status = self.raw_publisher("status")
         for kind in ("imu", "mag", "gnss", "pressure"):
             self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
@@ -92,6 +96,7 @@ class PrealignmentNode(TlsNode):
                 self.pub_status(M.diagnostic_array(stamp, [status_record(
                     scan_id(index), "failed", f"prealignment error: {type(e).__name__}: {e}", "prealignment", stamp)]))
                 continue
+            self.pub_rel(relative_prior_msg(stamp, index, prior))
             self.pub(M.odometry(stamp, "project", scan_id(index), prior.T_project_scan, prior.covariance))
             note = "; ".join(prior.notes) if prior.notes else "sources: " + ", ".join(prior.sources or ["none"])
             sd = prior.sigma if hasattr(prior, "sigma") else np.sqrt(np.diag(prior.covariance))
