@@ -30,6 +30,7 @@ class PairwiseRegistration:
     a: int
     b: int
     result: icp.RegistrationResult
+    start: str = ""      # where the ICP started: 'relative' (relative prior + network), 'absolute', 'global'
 
     @property
     def name(self) -> str:
@@ -296,11 +297,11 @@ class RegistrationStage:
                 n_acc = len(out.accepted)
                 if n_acc >= self.max_neighbours or (len(out.pairs) >= self.max_neighbours and n_acc >= self.min_accepted):
                     break
-                T_init, cov_rel, _ = self.start(a, T_prior, prior_cov, relative, net_rel)
+                T_init, cov_rel, kind = self.start(a, T_prior, prior_cov, relative, net_rel)
                 # the coarse reach from the start's own uncertainty (against this reference)
                 cfg = self._config_for_prior(fine, cov_rel)
                 res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
-                out.pairs.append(PairwiseRegistration(a, index, res))
+                out.pairs.append(PairwiseRegistration(a, index, res, kind))
             if not out.accepted:
                 self._global_fallback(index, ranked, T_prior, out, prior_cov)
         acc = out.accepted
@@ -414,7 +415,7 @@ class RegistrationStage:
                                                 T_level_target=_level_of(self.poses[a]))
             if res.accepted and prior_cov is not None and not _prior_undetermined(prior_cov):
                 self._prior_flag(res, self.poses[a], T_prior, prior_cov)
-            out.pairs.append(PairwiseRegistration(a, index, res))
+            out.pairs.append(PairwiseRegistration(a, index, res, "global"))
             if res.accepted:
                 return True
         return False
@@ -465,6 +466,8 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
               "sigma_xyz_mm": " ".join(f"{1000 * x:.3f}" for x in s[:3]),
               "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
               "covariance_inflation": f"{r.inflation:.2f}"}
+    if pair.start:
+        values["start"] = pair.start
     for k, w in enumerate(r.weak_directions):
         values[f"weak_direction_{k}"] = w["text"]
     reason = "; ".join(r.reasons) if r.reasons else (
