@@ -23,7 +23,14 @@ through the offline pipeline (core/pipeline.py:process_bag, the scene's preset).
 
 An honest covariance gives a mean NEES per DOF near 1 (chi-square(6)/6: mean 1, median 0.89) and a
 variance factor near 1.  ``--calibrate`` additionally prints, per registration, the correlation model's
-inputs (n inliers, n_eff, inflation) so a model can be fitted on some seeds and checked on others.
+inputs (n inliers, n_eff, inflation) so a model can be fitted on some seeds and checked on others, and
+where its chi-square lies: the error projected on the eigenvectors of the stated covariance, the two
+largest shares (error / sigma, z2 = its part of d^T C^-1 d; an eigenvector mixes translation and
+rotation, it is named by its larger part: "r(0, 0, 1)" with a translation share is a yaw about a
+point away from the scanner).  ``--calibrate-variants NAME ...`` prints the same for covariance
+variants computed on the same correspondences (core/icp.py:_sandwich_diagnostics: ``inflation``,
+``surface_bias_cells``, ``surface_bias_strips``, the cluster sandwiches, the jackknife); the JSON
+(``--json``) holds the error ``d`` and the per-direction shares of every pair.
 """
 from __future__ import annotations
 
@@ -52,6 +59,32 @@ def _nees(d: np.ndarray, C: np.ndarray) -> float:
         return float(d @ np.linalg.solve(C, d)) / len(d)
     except np.linalg.LinAlgError:
         return float(d @ np.linalg.pinv(C) @ d) / len(d)
+
+
+def _directions(d: np.ndarray, C: np.ndarray) -> list[dict]:
+    """The error ``d`` on the eigenvectors of ``C``: per direction its kind (translation / rotation,
+    whichever dominates the eigenvector), axis, sigma and error (mm or mdeg) and its share ``z2`` of the
+    chi-square ``d^T C^-1 d``; sorted by z2, largest first (where a covariance is too narrow or wide)."""
+    e, V = np.linalg.eigh(0.5 * (C + C.T))
+    e = np.maximum(e, 1e-300)
+    out = []
+    for k in range(len(e)):
+        v = V[:, k]
+        rot = float(np.linalg.norm(v[3:])) > float(np.linalg.norm(v[:3]))
+        ax = v[3:] if rot else v[:3]
+        ax = ax / max(float(np.linalg.norm(ax)), 1e-300)
+        ax = ax * np.sign(ax[np.argmax(np.abs(ax))])
+        sc = np.degrees(1.0) * 1e3 if rot else 1e3
+        p = float(v @ d)
+        out.append({"kind": "r" if rot else "t", "axis": ax.round(2).tolist(), "sigma": float(np.sqrt(e[k]) * sc),
+                    "err": abs(p) * sc, "z2": p * p / float(e[k])})
+    return sorted(out, key=lambda x: -x["z2"])
+
+
+def _fmt_dirs(ds: list[dict], k: int = 2) -> str:
+    return "; ".join(f"{x['kind']}({x['axis'][0]:+.2f},{x['axis'][1]:+.2f},{x['axis'][2]:+.2f}) "
+                     f"{x['err']:.2f}/{x['sigma']:.2f} {'mdeg' if x['kind'] == 'r' else 'mm'} z2 {x['z2']:.1f}"
+                     for x in ds[:k])
 
 
 def params_file(scene: str, out: Path, icp_overrides: dict | None) -> Path:
@@ -131,15 +164,17 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
             continue
         d = delta(inv(truth[a]) @ truth[b], T)
         infl = float(r["icp"].get("covariance_inflation", 1.0))
-        var = {}
+        var, var_dirs = {}, {}
         C_tb = C / infl
         for res in seen:          # the ICP result behind this registration (same pose): its covariance variants
             if res.covariance_variants and np.allclose(res.T, T, atol=1e-9, rtol=0):
                 var = {k: _nees(d, V) for k, V in res.covariance_variants.items()}
+                var_dirs = {k: _directions(d, V) for k, V in res.covariance_variants.items()}
                 if res.covariance_textbook is not None:
                     C_tb = res.covariance_textbook
                 break
-        pair.append({"variants": var, "a": a, "b": b, "nees": _nees(d, C), "nees_t": _nees(d[:3], C[:3, :3]),
+        pair.append({"variants": var, "variant_directions": var_dirs, "directions": _directions(d, C),
+                     "d": d.tolist(), "a": a, "b": b, "nees": _nees(d, C), "nees_t": _nees(d[:3], C[:3, :3]),
                      "nees_r": _nees(d[3:], C[3:, 3:]), "nees_textbook": _nees(d, C_tb), "inflation": infl,
                      "err_mm": 1000 * float(np.linalg.norm(d[:3])),
                      "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))),
@@ -219,6 +254,8 @@ def main(argv=None):
     ap.add_argument("--out", default=str(REPO / "out" / "nees"))
     ap.add_argument("--json")
     ap.add_argument("--calibrate", action="store_true", help="per-registration detail")
+    ap.add_argument("--calibrate-variants", nargs="*", default=[],
+                    help="with --calibrate: also these covariance variants per registration")
     ap.add_argument("--icp", nargs="*", default=[], help="ICPConfig overrides KEY=VALUE (experiments)")
     a = ap.parse_args(argv)
     out = Path(a.out)
@@ -233,7 +270,11 @@ def main(argv=None):
                 for x in r["pairs"]:
                     print(f"  pair {x['a']}-{x['b']}: nees {x['nees']:.2f} (t {x['nees_t']:.2f}, r {x['nees_r']:.2f}) "
                           f"textbook {x['nees_textbook']:.1f} inflation {x['inflation']:.1f} err {x['err_mm']:.2f} mm "
-                          f"sigma {x['sigma_mm']:.2f} mm n {x['n_corr']}", file=sys.stderr)
+                          f"sigma {x['sigma_mm']:.2f} mm n {x['n_corr']}; largest shares (error / sigma): "
+                          f"{_fmt_dirs(x['directions'])}", file=sys.stderr)
+                    for k in [k for k in a.calibrate_variants if k in x["variants"]]:
+                        print(f"    {k}: nees {x['variants'][k]:.2f}; {_fmt_dirs(x['variant_directions'][k])}",
+                              file=sys.stderr)
                 for x in r["poses"]:
                     dr, sr = np.degrees(x["d"][3:]) * 1e3, np.degrees(x["sigmas"][3:]) * 1e3
                     print(f"  pose {x['scan']}: nees {x['nees']:.2f} (t {x['nees_t']:.2f}, r {x['nees_r']:.2f}) "
