@@ -145,7 +145,7 @@ def test_room_accuracy_and_covariance_over_noise_draws():
     Ta = pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2)
     Tb = pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4)
     T_true = tf.inv(Ta) @ Tb
-    cfg = ICPConfig()
+    cfg = ICPConfig(covariance_model="inflation")
     chi, chi_tb = [], []
     for s in range(4):
         A = scan(sc, Ta, 80_000, seed=100 + s)
@@ -180,7 +180,7 @@ def test_surface_bias_covariance_over_noise_draws():
         ref = ReferenceModel.build(A, config=cfg)
         T0 = perturb(T_true, 0.1, 2.0, seed=s)
         res = register(B, ref, T0, cfg)
-        res0 = register(B, ref, T0, ICPConfig())
+        res0 = register(B, ref, T0, ICPConfig(covariance_model="inflation"))
         assert res.status == "accepted", res.reasons
         assert np.array_equal(res.T, res0.T)                     # the model changes no solution
         assert np.allclose(res.covariance_textbook, res0.covariance_textbook)
@@ -191,6 +191,43 @@ def test_surface_bias_covariance_over_noise_draws():
         assert np.all(np.linalg.eigvalsh(res.covariance) > 0)
     print("mean chi2 surface_bias", np.mean(chi))
     assert 2.0 < np.mean(chi) < 12.6
+
+
+def test_surface_bias_strips_wall_height():
+    """A wall's voxel-face offset is the same along its height (its level in the grid changes only
+    across it): the strip patches keep one offset per strip, the cube cells split it into height / L
+    independent ones, so the strips' variance along the wall normal is about height / L times larger
+    (here 3 m / 0.5 m; the cubes also cut the wall at 20 deg to the grid into more pieces along it),
+    and a levelled floor around the scanner is one patch."""
+    from tls_registration.core.icp import surface_bias_covariance
+    cfg = ICPConfig()
+    b = np.radians(20.0)
+    n = np.array([np.cos(b), np.sin(b), 0.0])
+    t = np.array([-np.sin(b), np.cos(b), 0.0])
+    s, z = np.meshgrid(np.arange(-2.0, 2.0, 0.05), np.arange(0.0, 3.0, 0.05))
+    q = 3.0 * n + s.reshape(-1, 1) * t + z.reshape(-1, 1) * np.array([0.0, 0.0, 1.0])
+    nt = np.tile(n, (len(q), 1))
+    J = np.c_[nt, np.cross(q - q.mean(axis=0), nt)]     # the pose at the wall's centre
+    w = np.ones(len(q))
+    H = J.T @ J
+    Hinv = np.linalg.pinv(H, rcond=1e-10)
+    Cs = surface_bias_covariance(q, nt, J, w, Hinv, cfg, patches="strips")
+    Cc = surface_bias_covariance(q, nt, J, w, Hinv, cfg, patches="cells")
+    vs, vc = n @ Cs[:3, :3] @ n, n @ Cc[:3, :3] @ n
+    print("wall: variance along the normal strips / cells", vs / vc)
+    assert 4.0 < vs / vc < 10.0
+    # a levelled floor around the scanner is one patch: one common offset, sigma_b^2 H^-1 a a^T H^-1
+    from tls_registration.core.icp import surface_bias_sigma
+    qf = np.c_[s.reshape(-1), z.reshape(-1) - 1.5, np.full(s.size, -1.5)]
+    nf = np.tile([0.0, 0.0, 1.0], (len(qf), 1))
+    Jf = np.c_[nf, np.cross(qf, nf)]
+    Hf = np.linalg.pinv(Jf.T @ Jf, rcond=1e-10)
+    Cfs = surface_bias_covariance(qf, nf, Jf, w, Hf, cfg, patches="strips")
+    a = Hf @ Jf.sum(axis=0)
+    sb = surface_bias_sigma(cfg.noise_m, cfg.voxel_size)
+    assert np.allclose(Cfs, sb * sb * np.outer(a, a), rtol=1e-9, atol=1e-18)
+    with pytest.raises(ValueError):
+        surface_bias_covariance(q, nt, J, w, Hinv, cfg, patches="cubes")
 
 
 def test_two_different_rooms_rejected():

@@ -41,7 +41,10 @@ unit weight, and neither changes the solution.
 
 ``inflation`` (default): ``C = f s0^2 H^-1``, ``f = n / n_eff`` with n_eff the number of cells of edge
 ``correlation_length`` (0.5 m at 5 cm voxels) holding a correspondence (the "effective number of
-observations").  On the simulated campaigns f is 17-30 and C is too wide (pair NEES/dof 0.1-0.85).
+observations").  On the simulated campaigns f is 13-30 and C is too wide in the well-determined
+directions (pair NEES/dof 0.1-0.7, the adjustment's variance factor 0.1-0.4, its global test failing in
+13 of 16 campaigns) and still too narrow along a corridor's weak yaw / lateral combination: one global
+factor scales every direction alike, but what the residuals miss is direction-dependent (below).
 
 ``surface_bias``: ``C = s0^2 H^-1 + C_bias``.  The textbook term is right for the random part of the
 error (Monte Carlo over noise draws of one pair with a fixed voxel grid: spread 1-1.5 x its sigma).
@@ -51,14 +54,39 @@ scanner always run parallel to the z faces), coherently over a surface patch, an
 into the pose.  Measured on two_rooms pairs: noise-free scans register to 0.01 mm; with noise the
 error of a pair repeats over noise draws (up to 3 mdeg of roll from the ceiling) and changes sign
 when the grid is shifted, with a spread 1.5-3 x the textbook sigma.  ``C_bias``
-(:func:`surface_bias_covariance`) gives every surface patch (a cell of at least ``correlation_length`` x one
-of six normal directions) an offset of RMS ``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean
-over a uniform grid position, ``I = 0.320``, sigma_n = ``noise_m``: 0.32 mm at 5 cm voxels and 2 mm
+(:func:`surface_bias_covariance`) gives every surface patch (``bias_patches=strips``: a strip of one
+plane along which the plane's level in the voxel grid is constant - a wall's full height - of width
+at least ``correlation_length`` across it, per signed normal direction) an offset of RMS
+``sigma_n sqrt(2 I sigma_n / v)`` (truncated-normal mean over a uniform grid position, ``I = 0.320``, sigma_n = ``noise_m``: 0.32 mm at 5 cm voxels and 2 mm
 noise; patches as large as the surface stays at one distance from the grid: a levelled floor is one)
 and propagates it through the normal equations, ``sigma_b^2 H^-1 (sum_s a_s a_s^T) H^-1``
 with ``a_s = sum_(i in s) w_i J_i``.  No constant is fitted to a benchmark.  What it does not model:
 offsets of curved or edged patches (trunks, poles, box corners: up to several mm on a few dozen
 samples), which make the heavy tail of the pair NEES (docs/BENCHMARKS.md).
+
+Measured with bench/adjustment_nees.py (two_rooms, small_interior, courtyard, corridor at 80k points;
+the model chosen on seeds 1, 2 and checked on seeds 3, 4), ``inflation`` -> ``surface_bias`` (strips):
+mean pair NEES/dof 0.12-0.69 -> 0.76-1.73 on the rooms and the courtyard (in [0.5, 2] in 12 of 12
+against 2), 1.6-11.3 -> 2.1-13.5 on the corridors; mean pose NEES/dof in [0.5, 2] in 8 of 16 campaigns
+against 5; variance factor 0.11-0.36 -> 0.44-0.84 (rooms, courtyard), global test passed in 6 of
+16 against 3.  Per direction (the error on
+the eigenvectors of C, mean share of the chi-square, 1 if honest) ``inflation`` gives 0.02-0.23 in
+translation, 0.1-0.75 in roll / pitch and 0.35-1.4 in yaw on the rooms and the courtyard (seeds 3, 4);
+``surface_bias`` is about right in horizontal translation and roll / pitch, still too wide in z (the
+floor is one patch), and too narrow along yaw-like directions (a rotation about a point away from the
+scanner, mixed with the lateral translation): their mean share of the chi-square is 2-5.6 instead of 1
+on the rooms and the courtyard, 7-73 on the corridors.  That error is systematic, not a convergence
+one (a simulated corridor pair re-registered from the truth and from 1 deg / 0.2 m off lands at the
+same pose): on corridor_s1 0->1 the residuals of the final correspondences at the true pose,
+propagated through H^-1, reproduce it, and most of it comes from one wall 2 m from scan 0 and 9 m from
+scan 1 whose ~100 samples sit 1.2-1.6 mm off the other scan's planes over 2 m x 2 m, 4 x the modelled
+voxel-face offset; its cause is open.  Not the
+default yet, because the pipeline's other tests were set on the inflated sigmas: the weak-direction
+floor ``weak_min_sigma_m`` (the corridor's axis falls below it and is no longer flagged: 8 cases
+of test_icp_corridor, test_icp::test_corridor_weak_axis_reported), the GNSS-datum stationing test of
+test_enu_frame (a 39 mm height error against 4 x 8.7 mm), and data snooping, which on all four
+courtyards removes the honest registration 1->2 (|w| 3.3-6.1, mostly on yaw) for the over-confident
+yaw of 1->3 and leaves scans 2-9 on a weak link (pose NEES/dof 1.8-11 there).
 
 Both models add ``C_edge`` (:func:`edge_covariance`): a correspondence whose source and target normals
 differ by theta (two faces of an edge or corner in one voxel) is ambiguous by ``(v / 2) sin(theta)``
@@ -145,10 +173,14 @@ class ICPConfig:
     weak_ratio, weak_min_sigma_m: weak-direction test: the ratio on the textbook (information) shape,
         the floor on the stated sigma (0.5 mm at 5 cm voxels, set for the ``inflation`` model; the
         ``surface_bias`` model states sigmas about 2.5 x smaller, so there the floor hides more).
-    covariance_model: ``inflation`` (default: ``n / n_eff`` x the textbook covariance, n_eff = cells of
-        ``correlation_length`` holding a correspondence) or ``surface_bias`` (textbook + the derived
-        surface-bias term, :func:`surface_bias_covariance`; see the module docstring and
-        docs/BENCHMARKS.md for what each gives on the simulated campaigns).
+    covariance_model: ``inflation`` (default: ``n / n_eff`` x the textbook covariance, n_eff = cells
+        of ``correlation_length`` holding a correspondence) or ``surface_bias`` (textbook + the derived
+        surface-bias term, :func:`surface_bias_covariance`: the honest one on the simulated campaigns,
+        not yet the default because of the weak-direction floor above and the GNSS-datum test, see
+        the module docstring); see docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
+    bias_patches: the surface-bias term's patches (a common offset each): ``strips`` (default: a
+        strip of the surface along which its level in the voxel grid is constant, e.g. a wall's
+        full height) or ``cells`` (the former cubes of edge >= ``correlation_length``, for comparison).
     seed: random seed of the sample subset and the perturbations.
     """
 
@@ -186,6 +218,7 @@ class ICPConfig:
     weak_ratio: float = 2.5
     weak_min_sigma_m: float = 0.0005
     covariance_model: str = "inflation"
+    bias_patches: str = "strips"
     seed: int = 0
 
     @classmethod
@@ -898,7 +931,7 @@ COVARIANCE_DIAGNOSTICS = False
 
 
 def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray, Hinv: np.ndarray,
-                          cfg_L: float = 0.5, C_bias: np.ndarray | None = None) -> dict:
+                          cfg_L: float = 0.5, C_bias: np.ndarray | None = None, extra: dict | None = None) -> dict:
     """Covariance variants for the NEES study (bench/adjustment_nees.py), not used by the pipeline:
     the cluster-robust sandwich H^-1 M H^-1, M = sum over cells of edge L of g g^T with g the sum of the
     score vectors w r J of the cell's correspondences (L = 0: every correspondence its own cluster, the
@@ -925,6 +958,7 @@ def _sandwich_diagnostics(c: _Corr, J: np.ndarray, w: np.ndarray, r: np.ndarray,
         for kk in [k for k in out if k.startswith("jackknife")]:
             out[kk + "+bias"] = out[kk] + C_bias
         out["cluster_0.5+bias"] = out["cluster_0.5"] + C_bias
+    out.update(extra or {})
     return out
 
 
@@ -993,7 +1027,7 @@ def surface_bias_sigma(noise_m: float, voxel_size: float) -> float:
 
 
 def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, Hinv: np.ndarray,
-                            cfg: ICPConfig) -> np.ndarray:
+                            cfg: ICPConfig, patches: str = "cells") -> np.ndarray:
     """The part of the registration covariance that the residuals cannot show: a systematic offset of
     the voxel centroids along their surface normal, common to the correspondences of one surface patch.
 
@@ -1017,6 +1051,19 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     ``correlation_length`` (0.5 m at 5 cm), in octaves of it up to 2^8 x: a levelled floor (beta a few
     hundredths of a degree) is one patch, a wall at 10 deg to the grid axes has 0.5 m patches.  Each of
     the six signed normal directions has its own patches (a wall and the floor in one cell are two).
+    Across that direction the offset does not change at all: the surface's level along the grid axis e
+    nearest its normal changes only along ``g = (e - (e.n) n) / sin(beta)`` and is constant along
+    ``h = n x g`` (on a wall of a levelled scanner: its whole height, the wall's level along e moves by
+    height x tilt, a millimetre at most).  So with ``patches="strips"`` (default) a patch is a strip
+    of the plane (bins of ``n.q`` of ``correlation_length``), of width L along g and unbounded along h;
+    ``"cells"`` cuts it into cubes of edge L as before, which splits one wall strip into
+    height / L patches with independent offsets and so undercounts what the walls' offsets do to the
+    directions the walls fix (horizontal translation, yaw): on seeds 1 and 2 of two_rooms,
+    small_interior, courtyard and corridor (bench/adjustment_nees.py, both patch shapes on the same
+    correspondences) the mean pair NEES/dof drops from 1.17-2.67 (cells) to 0.80-1.88 (strips) on the
+    rooms and the courtyard, 33.3 / 4.0 -> 19.0 / 2.7 on the corridors.  (Strips with the width
+    ``noise_m / sin(beta)`` - the distance over which the level changes by one sigma of noise - were
+    worse than ``v / sin(beta)``: 0.97-2.01.)
     Checked with 4, 10 and 40 x ``correlation_length`` for the grid-parallel surfaces (within
     atan(sigma_n / v) of an axis) on two_rooms / small_interior seeds 1 and 2: the pair NEES hardly
     changes between them, while 0.5 m patches for the floor too leave it over-confident (mean pair
@@ -1039,10 +1086,35 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     # grid axis (a levelled floor: beta ~ 0.03 deg, hundreds of metres: the whole floor is one patch);
     # never below correlation_length; in octaves of it (at most 2^8 x)
     sin_b = np.sqrt(np.maximum(1.0 - nax * nax, 0.0))
+    if patches not in ("strips", "cells"):
+        raise ValueError(f"unknown bias_patches {patches!r} (strips | cells)")
+    strips = patches == "strips"
     ell = cfg.voxel_size / np.maximum(sin_b, 1e-9)
     lev = np.clip(np.floor(np.log2(np.maximum(ell / cfg.correlation_length, 1.0))), 0, 8).astype(np.int64)
     L = cfg.correlation_length * 2.0 ** lev
-    cell = np.floor(q / L[:, None]).astype(np.int64)
+    if strips:
+        # the offset depends only on the surface's level along the grid axis e nearest its normal, and
+        # within the surface that level changes only along g = (e - (e.n) n) / sin(beta); along
+        # h = n x g it is constant: a patch is a strip of width L along g, as long as the surface is
+        # along h (a wall's whole height: the scanner is levelled, so a wall's level along its grid
+        # axis changes by height x tilt, a millimetre), one per plane (bins of n.q of
+        # correlation_length); a floor (sin(beta) ~ 0, L = 2^8 x correlation_length) stays one patch
+        e = np.zeros_like(nt)
+        e[np.arange(len(nt)), ax] = 1.0
+        gr = e - nax[:, None] * nt
+        gn = np.linalg.norm(gr, axis=1)
+        flat = gn < 1e-9
+        gr[flat] = np.where(ax[flat, None] == 0, np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0]))
+        gr = gr - np.einsum("ij,ij->i", gr, nt)[:, None] * nt
+        g = gr / np.linalg.norm(gr, axis=1)[:, None]
+        u = np.einsum("ij,ij->i", q, g)
+        dn = np.einsum("ij,ij->i", q, nt)
+        # (bins centred on the scanner: a floor around it, L = 2^8 x correlation_length, is one patch
+        # and not four quadrants)
+        cell = np.stack([np.floor(u / L + 0.5), np.floor(dn / cfg.correlation_length), np.zeros(len(q))], axis=1)
+        cell = cell.astype(np.int64)
+    else:
+        cell = np.floor(q / L[:, None]).astype(np.int64)
     key = (pack_keys(cell) * 6 + ax * 2 + sgn) * 9 + lev
     _, inv_ = np.unique(key, return_inverse=True)
     inv_ = inv_.ravel()
@@ -1193,7 +1265,7 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     Hinv_d = (vH[:, det] / eH[det]) @ vH[:, det].T
     C_bias = None
     if cfg.covariance_model == "surface_bias":
-        C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg)
+        C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=cfg.bias_patches)
         C = C_text + C_bias
         # the factor by which the model widens the textbook translation variance (reported)
         inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
@@ -1212,8 +1284,15 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     C = C + C_edge
     C = 0.5 * (C + C.T)
     C_data = C
-    diag_cov = (_sandwich_diagnostics(c, J, w, r, Hinv, cfg.correlation_length, C_bias)
-                if COVARIANCE_DIAGNOSTICS else None)
+    diag_cov = None
+    if COVARIANCE_DIAGNOSTICS:
+        # the models side by side on the same correspondences (study only)
+        n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
+        extra = {"inflation": max(float(inl.sum()) / n_eff, 1.0) * C_text + C_edge}
+        for pt in ("cells", "strips"):
+            extra["surface_bias_" + pt] = C_text + C_edge + surface_bias_covariance(
+                c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=pt)
+        diag_cov = _sandwich_diagnostics(c, J, w, r, Hinv, cfg.correlation_length, C_bias, extra)
     prior_notes: list[str] = []
     if prior is not None and dirs_final:
         # along the directions the data do not determine the prior is an observation of the
