@@ -46,13 +46,18 @@ class _Filter:
 
 def test_prealignment_node_forgets_a_detached_scan():
     from tls_registration.nodes.prealignment import PrealignmentNode
-    fake = SimpleNamespace(pose_updates=PoseUpdates(), filter=_Filter())
+    flushes = []
+    fake = SimpleNamespace(pose_updates=PoseUpdates(), filter=_Filter(), failed=set(),
+                           flush=lambda: flushes.append(1))
     fake.pose_updates.changed(3, np.eye(4))
     fake.pose_updates.changed(4, np.eye(4))
     PrealignmentNode.on_network_status(fake, snapshot(RECORDS))
     assert fake.filter.cleared == [3]                  # 7 never had a pose passed on
+    # every scan failed by any stage is no longer waited for by the next prior (not the registration)
+    assert fake.failed == {3, 5, 7} and len(flushes) == 1
     PrealignmentNode.on_network_status(fake, snapshot(RECORDS))
     assert fake.filter.cleared == [3]                  # once per detachment
+    assert len(flushes) == 1                           # nothing new failed: no flush
 
 
 def test_icp_node_makes_a_detached_reference_an_island():
@@ -63,3 +68,22 @@ def test_icp_node_makes_a_detached_reference_an_island():
         fake.pose_updates.changed(i, np.eye(4))
     IcpRegistrationNode.on_network_status(fake, snapshot(RECORDS))
     assert stage.islands == {3}
+
+
+def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
+    """The prior of scan 6 waits for scan 5's registered pose; once scan 5 is reported failed it is
+    published at once (not after wait_for_previous_s of dead reckoning)."""
+    import time
+    from tls_registration.core.prealignment import Prealigner
+    from tls_registration.nodes.prealignment import PrealignmentNode
+    published, pre = [], Prealigner()
+    fake = SimpleNamespace(pending={6: (1, time.monotonic())}, seen=[5, 6], registered=set(),
+                           failed=set(), wait_s=1e9,
+                           sensors=SimpleNamespace(prior=lambda i, st: published.append(i) or pre.prior_for_scan(i, st)),
+                           pub_rel=lambda m: None, pub=lambda m: None, pub_status=lambda m: None,
+                           get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None))
+    PrealignmentNode.flush(fake)
+    assert published == []                              # scan 5 is neither registered nor failed yet
+    fake.failed.add(5)
+    PrealignmentNode.flush(fake)
+    assert published == [6] and not fake.pending

@@ -249,6 +249,18 @@ def detached_scans(records: list[dict]) -> list[int]:
     return out
 
 
+def failed_scans(records: list[dict]) -> set[int]:
+    """The scans a ``/tls/network/status`` message reports failed by any stage (ingest, prealignment, ICP
+    registration, block adjustment): they will get no registered pose for now, so the prealignment node
+    does not wait for one before the next prior (offline the next prior comes after them too)."""
+    out = set()
+    for r in records:
+        name = str(r.get("name", ""))
+        if r.get("values", {}).get("status") == "failed" and name.startswith("scan_") and name[5:].isdigit():
+            out.add(int(name[5:]))
+    return out
+
+
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
 

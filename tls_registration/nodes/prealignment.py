@@ -6,9 +6,12 @@ absolute prior for the first scan): the ICP stage's start (core.registration.Reg
 
 Subscribes the sensor topics, /tls/scans (which scans exist and their stamps), /tls/scan_poses
 (registered poses: each prior is relative to where the previous scan really is), /tls/network/status
-(a scan the block adjuster detached is forgotten: later priors do not start from it) and
-/tls/manual_prealignment (overrides, frame id = scan id). A prior waits for the registered pose of
-the previous scan at most ``wait_for_previous_s`` (then it is published from dead reckoning).
+(a scan the block adjuster detached is forgotten: later priors do not start from it; a scan whose
+registration failed is no longer waited for) and /tls/manual_prealignment (overrides, frame id = scan
+id). A prior waits for the registered pose of the previous scan - or for its failure on
+/tls/network/status - at most ``wait_for_previous_s`` (30 s; then it is published from dead reckoning:
+under load, e.g. a global search on a busy machine, a registration can take longer than 10 s, and a
+prior carried past a pose about to arrive is what the offline pipeline never does).
 Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``site.*`` (the SiteReference:
 lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``.
 
@@ -25,7 +28,7 @@ import numpy as np
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
 from ..core.config import site_reference_of
-from ..core.pipeline import PoseUpdates, SensorFeed, detached_scans, prior_values, relative_prior_msg
+from ..core.pipeline import PoseUpdates, SensorFeed, detached_scans, failed_scans, prior_values, relative_prior_msg
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -36,10 +39,11 @@ class PrealignmentNode(TlsNode):
         p = params_dict(self)
         self.filter = prealignment.Prealigner(prealignment.PrealignmentConfig.from_dict(p.get("prealignment")),
                                               site_reference_of(p))
-        self.wait_s = float(p.get("wait_for_previous_s", 10.0))
+        self.wait_s = float(p.get("wait_for_previous_s", 30.0))
         self.pending: dict[int, tuple[int, float]] = {}   # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.registered: set[int] = set()
+        self.failed: set[int] = set()      # scans whose registration failed (not waited for)
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates()
         self.sensors = SensorFeed(self.filter)
@@ -69,10 +73,16 @@ class PrealignmentNode(TlsNode):
         self.flush()
 
     def on_network_status(self, m):
-        """A scan the block adjuster detached: later priors no longer start from its pose (as offline)."""
-        for index in detached_scans(M.read_diagnostics(m)):
+        """A scan the block adjuster detached: later priors no longer start from its pose (as offline).
+        A scan that failed in any stage will not get a registered pose: the next prior stops waiting."""
+        records = M.read_diagnostics(m)
+        for index in detached_scans(records):
             if self.pose_updates.detached(index):
                 self.filter.clear_registered_pose(index)
+        new = failed_scans(records) - self.failed
+        if new:
+            self.failed |= new
+            self.flush()
 
     def on_manual(self, m):
         try:
@@ -85,7 +95,8 @@ class PrealignmentNode(TlsNode):
             stamp, arrived = self.pending[index]
             earlier = [i for i in self.seen if i < index]
             prev = max(earlier) if earlier else None
-            ready = prev is None or prev in self.registered or time.monotonic() - arrived > self.wait_s
+            ready = (prev is None or prev in self.registered or prev in self.failed
+                     or time.monotonic() - arrived > self.wait_s)
             if not ready:
                 break  # keep arrival order
             del self.pending[index]
