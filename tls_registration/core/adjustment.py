@@ -45,7 +45,7 @@ import scipy.sparse.linalg as spla
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from tls_registration.core.transforms import delta, inv, orthonormalize, skew, skew_batch
+from tls_registration.core.transforms import delta, inv, orthonormalize, rotate_cov, skew, skew_batch
 
 __all__ = [
     "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
@@ -1490,10 +1490,7 @@ def relative_covariances(ba: BlockAdjustment, p, scans=None) -> dict:
         Ta = ba.poses[a]
         K = np.eye(B)
         K[:3, 3:] = -skew(Tp[:3, 3] - Ta[:3, 3])
-        C = C_pp + K @ Caa @ K.T - Cap.T @ K.T - K @ Cap
-        R = np.zeros((B, B))
-        R[:3, :3] = R[3:, 3:] = Ta[:3, :3].T
-        C = R @ C @ R.T
+        C = rotate_cov(C_pp + K @ Caa @ K.T - Cap.T @ K.T - K @ Cap, Ta[:3, :3].T)
         out[a] = 0.5 * (C + C.T)
     return out
 

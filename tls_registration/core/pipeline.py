@@ -236,29 +236,29 @@ def relative_pose_messages(network, stamp_ns: int, state) -> list:
             for a, C in sorted(covs.items()) if a in T]
 
 
-def detached_scans(records: list[dict]) -> list[int]:
-    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
-    keep registered poses (prealignment, ICP) detach them as :meth:`Session._register` does offline."""
+def _failed_scans(records: list[dict], stage: str | None = None) -> list[int]:
+    """The scans (in record order) that a ``/tls/network/status`` snapshot reports failed, by ``stage``
+    (its hardware_id) or by any stage."""
     out = []
     for r in records:
-        v = r.get("values", {})
         name = str(r.get("name", ""))
-        if (r.get("hardware_id") == "block_adjuster" and v.get("status") == "failed"
+        if (r.get("values", {}).get("status") == "failed" and (stage is None or r.get("hardware_id") == stage)
                 and name.startswith("scan_") and name[5:].isdigit()):
             out.append(int(name[5:]))
     return out
+
+
+def detached_scans(records: list[dict]) -> list[int]:
+    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
+    keep registered poses (prealignment, ICP) detach them as :meth:`Session._register` does offline."""
+    return _failed_scans(records, "block_adjuster")
 
 
 def failed_scans(records: list[dict]) -> set[int]:
     """The scans a ``/tls/network/status`` message reports failed by any stage (ingest, prealignment, ICP
     registration, block adjustment): they will get no registered pose for now, so the prealignment node
     does not wait for one before the next prior (offline the next prior comes after them too)."""
-    out = set()
-    for r in records:
-        name = str(r.get("name", ""))
-        if r.get("values", {}).get("status") == "failed" and name.startswith("scan_") and name[5:].isdigit():
-            out.add(int(name[5:]))
-    return out
+    return set(_failed_scans(records))
 
 
 class Session:

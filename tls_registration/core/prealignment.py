@@ -63,7 +63,7 @@ from scipy.stats import chi2
 
 from tls_registration.core import geodesy
 from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference
-from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rpy_of, skew, skew_batch
+from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rotate_cov, rpy_of, skew, skew_batch
 
 __all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES"]
 
@@ -1035,14 +1035,8 @@ class Prealigner:
 
     # ------------------------------------------------------------------ output
     def _make_prior(self, rec: _ScanRecord, st: _State, sources, notes) -> Prior:
-        c = self.cfg
         C = st.P[np.ix_(POSE_IDX, POSE_IDX)].copy()
-        sig = np.sqrt(np.maximum(np.diag(C), 0.0))
-        det = np.r_[sig[:3] < c.determined_sigma_m, sig[3:] < c.determined_sigma_deg * DEG]
-        for k in np.flatnonzero(~det):
-            C[k, :] = 0.0
-            C[:, k] = 0.0
-            C[k, k] = c.undetermined_var_m2 if k < 3 else c.undetermined_var_rad2
+        det = self._mark_undetermined(C)
         T = make_T(st.R, st.p)
         rel_to, T_rel, C_rel = self._relative(st, T)
         return Prior(index=rec.index, stamp_ns=rec.start_ns, T_project_scan=T, covariance=C,
@@ -1050,6 +1044,18 @@ class Prealigner:
                      frame="enu" if st.enu else "first_scan",
                      roll_pitch_measured="accelerometer" in sources or "manual" in sources,
                      relative_to=rel_to, T_relative=T_rel, relative_cov=C_rel)
+
+    def _mark_undetermined(self, C: np.ndarray) -> np.ndarray:
+        """Components of the 6x6 pose covariance ``C`` whose sigma is not below the determined thresholds
+        get the undetermined variance and no correlations (in place); returns the determined mask."""
+        c = self.cfg
+        sig = np.sqrt(np.maximum(np.diag(C), 0.0))
+        det = np.r_[sig[:3] < c.determined_sigma_m, sig[3:] < c.determined_sigma_deg * DEG]
+        for k in np.flatnonzero(~det):
+            C[k, :] = 0.0
+            C[:, k] = 0.0
+            C[k, k] = c.undetermined_var_m2 if k < 3 else c.undetermined_var_rad2
+        return det
 
     def _relative(self, st: _State, T: np.ndarray):
         """The prior relative to the cloned predecessor p: T_p_b = inv(T_p) T_b and the covariance of its
@@ -1062,24 +1068,15 @@ class Prealigner:
         above the determined thresholds get the undetermined variance, as in the absolute prior."""
         if st.X is None or st.clone is None:
             return None, None, None
-        c = self.cfg
         k, Tp, Cpp = st.clone
         Cbb = st.P[np.ix_(POSE_IDX, POSE_IDX)]
         Xb = st.X[POSE_IDX, :]
         K = np.eye(6)
         K[:3, 3:] = -skew(T[:3, 3] - Tp[:3, 3])
-        C = Cbb + K @ Cpp @ K.T - Xb @ K.T - K @ Xb.T
-        B = np.zeros((6, 6))
-        B[:3, :3] = B[3:, 3:] = Tp[:3, :3].T
-        C = B @ C @ B.T
+        C = rotate_cov(Cbb + K @ Cpp @ K.T - Xb @ K.T - K @ Xb.T, Tp[:3, :3].T)
         C = 0.5 * (C + C.T)
         w, V = np.linalg.eigh(C)
         C = (V * np.maximum(w, 0.0)) @ V.T
-        sig = np.sqrt(np.maximum(np.diag(C), 0.0))
-        det = np.r_[sig[:3] < c.determined_sigma_m, sig[3:] < c.determined_sigma_deg * DEG]
-        for j in np.flatnonzero(~det):
-            C[j, :] = 0.0
-            C[:, j] = 0.0
-            C[j, j] = c.undetermined_var_m2 if j < 3 else c.undetermined_var_rad2
+        self._mark_undetermined(C)
         T_rel = np.linalg.inv(Tp) @ T
         return int(k), T_rel, C

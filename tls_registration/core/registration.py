@@ -19,7 +19,7 @@ import scipy.linalg
 
 from . import icp, overlap
 from .scan import status_record
-from .transforms import boxplus, delta, inv, skew
+from .transforms import boxplus, delta, inv, rotate_cov, skew
 from .voxels import VoxelCloud
 
 
@@ -124,22 +124,12 @@ def composed_start_cov(cov_ap: np.ndarray | None, T_ap: np.ndarray, cov_pb: np.n
     setups) knows nothing of the network; where absolute sensors at the new setup (GNSS in the ENU
     frame) moved the prior, cov_pb holds p's uncertainty and the sum over-states the start (safe side)."""
     R = T_ap[:3, :3]
-    J2 = np.zeros((6, 6))
-    J2[:3, :3] = J2[3:, 3:] = R
-    C = J2 @ np.where(np.isfinite(cov_pb), cov_pb, 1e12) @ J2.T
+    C = rotate_cov(np.where(np.isfinite(cov_pb), cov_pb, 1e12), R)
     if cov_ap is not None:
         J1 = np.eye(6)
         J1[:3, 3:] = -skew(R @ T_pb[:3, 3])
         C = C + J1 @ cov_ap @ J1.T
     return 0.5 * (C + C.T)
-
-
-def rotate_cov(cov: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Express a 6x6 parent-frame pose covariance in a frame rotated by R^T (both blocks)."""
-    B = np.zeros((6, 6))
-    B[:3, :3] = R
-    B[3:, 3:] = R
-    return B @ cov @ B.T
 
 
 class RegistrationStage:

@@ -42,6 +42,15 @@ def skew_batch(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def rotate_cov(cov: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Express a 6x6 parent-frame pose covariance (translation, rotation) in a frame rotated by R^T:
+    B cov B^T with B = diag(R, R)."""
+    B = np.zeros((6, 6))
+    B[:3, :3] = R
+    B[3:, 3:] = R
+    return B @ cov @ B.T
+
+
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(np.asarray(phi, dtype=float)).as_matrix()
 
