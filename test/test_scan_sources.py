@@ -175,3 +175,33 @@ def test_demo_bag_is_the_riegl_vz_layout_and_registers_offline(tmp_path):
         assert c.header.frame_id == "riegl_vz_socs"
     s = process_bag(DEMO, tmp_path / "demo", params_file=REPO / "config" / "small_interior.yaml", progress=False)
     assert s["scans"] == 10 and s["registered"] == 10 and s["failed"] == 0, s
+
+
+def test_exact_riegl_vz_driver_layout_xyzr_is_ingested_and_registered(tmp_path):
+    """Issue 7: a PointCloud2 in exactly the RIEGL VZ driver layout - x, y, z, r float32 (point_step 16,
+    no deviation field), frame riegl_vz_socs - goes through the offline command end to end: the demo
+    bag with its clouds re-encoded so, every scan registered, the poses as with the demo's own layout."""
+    from tls_registration.io.bags import BagWriter
+    bag = tmp_path / "xyzr.mcap"
+    with BagWriter(bag) as w:
+        for m in BagReader(DEMO):
+            if m.topic != "/scanner/points":
+                w.write(m.topic, m.msgtype, m.data, m.log_time_ns)
+                continue
+            c = m.decode()
+            pts, attrs, _ = pointcloud2.decode(c)
+            out = M.pointcloud(M.stamp_ns(c.header), c.header.frame_id, np.asarray(pts, np.float32),
+                               {"reflectance": np.asarray(attrs["reflectance"], np.float32)})
+            assert [(f.name, f.offset, f.datatype) for f in out.fields] == [
+                ("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("r", 12, 7)] and out.point_step == 16
+            assert out.header.frame_id == "riegl_vz_socs"
+            w.write_msg(m.topic, m.msgtype, out, m.log_time_ns)
+    s = process_bag(bag, tmp_path / "out", params_file=REPO / "config" / "small_interior.yaml", progress=False)
+    assert s["scans"] == 10 and s["registered"] == 10 and s["failed"] == 0, s
+    ref = process_bag(DEMO, tmp_path / "ref", params_file=REPO / "config" / "small_interior.yaml", progress=False)
+    assert ref["registered"] == 10
+    a = json.loads((tmp_path / "out" / "poses.json").read_text())["scans"]
+    b = json.loads((tmp_path / "ref" / "poses.json").read_text())["scans"]
+    d = max(np.abs(np.array(x["T_project_scan"])[:3, 3] - np.array(y["T_project_scan"])[:3, 3]).max()
+            for x, y in zip(a, b))
+    assert d < 0.002, d          # without the deviation field the geometric mixed-pixel test stands in
