@@ -63,11 +63,54 @@ def test_prealignment_node_forgets_a_detached_scan():
 def test_icp_node_makes_a_detached_reference_an_island():
     from tls_registration.nodes.icp import IcpRegistrationNode
     stage = SimpleNamespace(refs={3: object(), 4: object()}, islands=set())
-    fake = SimpleNamespace(pose_updates=PoseUpdates(), stage=stage)
+    steps = []
+    fake = SimpleNamespace(pose_updates=PoseUpdates(), stage=stage, not_placed=set(), step=lambda: steps.append(1))
     for i in (3, 4):
         fake.pose_updates.changed(i, np.eye(4))
     IcpRegistrationNode.on_network_status(fake, snapshot(RECORDS))
     assert stage.islands == {3}
+    # every scan failed by any stage gets no adjusted pose for now: the next registration does not wait
+    assert fake.not_placed == {3, 5, 7} and len(steps) == 1
+
+
+def test_icp_node_waits_for_the_adjustment_of_the_previous_scan():
+    """Scan 6 (cloud and prior in) is registered only once scan 5, registered before it, is placed by
+    the block adjuster (on /tls/scan_poses) or reported failed: as offline, where the adjustment after
+    scan 5 comes before the registration of scan 6."""
+    import time
+    from tls_registration.nodes.icp import IcpRegistrationNode
+    registered = []
+    outcome = SimpleNamespace(datum=False, pairs=[], accepted=True, reason="")
+    stage = SimpleNamespace(register=lambda i, T, C, rel: registered.append(i) or outcome, voxels={5: 1, 6: 1},
+                            anchor=lambda *a: None)
+
+    def fake_node():
+        f = SimpleNamespace(clouds={5: 1, 6: 1}, priors={6: (1, np.eye(4), np.eye(6))}, done={5}, relatives={},
+                            wait_rel_s=5.0, wait_prev_s=1e9, prior_arrival={6: time.monotonic()}, adjusted=set(),
+                            not_placed=set(), stage=stage, pose_updates=PoseUpdates(),
+                            pub_reg=lambda m: None, pub_status=lambda m: None,
+                            get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None))
+        f._previous_settled = lambda i: IcpRegistrationNode._previous_settled(f, i)
+        f.step = lambda: IcpRegistrationNode.step(f)
+        return f
+
+    fake = fake_node()
+    IcpRegistrationNode.step(fake)
+    assert registered == []                 # scan 5's adjusted pose is not in yet
+    from tls_registration.io import messages as M
+    IcpRegistrationNode.on_pose(fake, M.odometry(1, "project", "scan_0005", np.eye(4), np.eye(6)))
+    assert registered == [6] and 6 in fake.done
+    # the same once scan 5 is reported failed instead
+    registered.clear()
+    fake = fake_node()
+    IcpRegistrationNode.on_network_status(fake, snapshot([r for r in RECORDS if r["name"] == "scan_0005"]))
+    assert 5 in fake.not_placed and registered == [6]
+    # and, without either, once wait_for_previous_s is over
+    registered.clear()
+    fake = fake_node()
+    fake.wait_prev_s = 0.0
+    IcpRegistrationNode.step(fake)
+    assert registered == [6]
 
 
 def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():

@@ -6,7 +6,13 @@ the latest registered scan: with the relative prior the ICP start's covariance, 
 core.pipeline.Session), /tls/scan_poses (adjusted poses of the registered scans) and /tls/network/status
 (a scan the block adjuster detached is an island again). Scans are registered in index order as soon as
 scan and prior are both in (and the relative prior, once the prealignment node has sent any, for at
-most ``wait_for_relative_s``; without it the start comes from the absolute prior);
+most ``wait_for_relative_s``; without it the start comes from the absolute prior) and once the
+previous scan this node registered is placed by the block adjuster (its pose on /tls/scan_poses, so that
+the network's relative covariances to it are in) or known not placed (its registration failed here, or
+any stage reported it failed), for at most ``wait_for_previous_s`` (30 s) after the prior's arrival:
+offline (core.pipeline.Session) the adjustment after scan k-1 always comes before the registration of
+scan k, and on a starved machine a registration started from the stage's own unadjusted pose of k-1 and
+without the network's relative covariances is not what the offline pipeline computes;
 every accepted pairwise registration goes out on /tls/registrations (nav_msgs/Odometry, frame = scan A,
 child = scan B, covariance), and every registration - accepted, flagged or rejected, with its reasons,
 weak directions and numbers - and every scan that could not be registered gets a status on
@@ -19,7 +25,7 @@ import time
 import numpy as np
 
 from ..core.config import voxel_size_of
-from ..core.pipeline import PoseUpdates, detached_scans, read_relative_prior
+from ..core.pipeline import PoseUpdates, detached_scans, failed_scans, read_relative_prior
 from ..core.registration import RegistrationStage, pair_record
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
@@ -37,6 +43,9 @@ class IcpRegistrationNode(TlsNode):
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.relatives: dict[int, tuple | None] = {}    # index -> (p, T_p_b, cov_p_b) or None (first scan)
         self.wait_rel_s = float(p.get("wait_for_relative_s", 5.0))
+        self.wait_prev_s = float(p.get("wait_for_previous_s", 30.0))
+        self.adjusted: set[int] = set()    # scans the block adjuster has placed (seen on /tls/scan_poses)
+        self.not_placed: set[int] = set()  # scans that will get no adjusted pose for now (failed here or elsewhere)
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates()
@@ -78,13 +87,31 @@ class IcpRegistrationNode(TlsNode):
         index = int(child.split("_")[-1])
         if index in self.stage.voxels and self.pose_updates.changed(index, T):   # moved poses only
             self.stage.anchor(index, T, C)   # C: its stationing accuracy
+        if index not in self.adjusted:
+            self.adjusted.add(index)
+            self.step()
 
     def on_network_status(self, m):
         """A scan the block adjuster detached (failed, registrations removed as blunders) is an island
         again: a scan registered only to it is not placed in the network by it (as offline)."""
-        for index in detached_scans(M.read_diagnostics(m)):
+        records = M.read_diagnostics(m)
+        for index in detached_scans(records):
             if self.pose_updates.detached(index) and index in self.stage.refs:
                 self.stage.islands.add(index)
+        new = failed_scans(records) - self.not_placed
+        if new:
+            self.not_placed |= new
+            self.step()
+
+    def _previous_settled(self, index: int) -> bool:
+        """Whether the latest scan registered before ``index`` is placed by the adjustment or known not to
+        be (or the wait for it is over)."""
+        earlier = [i for i in self.done if i < index]
+        if not earlier:
+            return True
+        prev = max(earlier)
+        return (prev in self.adjusted or prev in self.not_placed
+                or time.monotonic() - self.prior_arrival.get(index, 0.0) >= self.wait_prev_s)
 
     def step(self):
         """Register every scan that has both its cloud and its prior, in index order."""
@@ -94,6 +121,8 @@ class IcpRegistrationNode(TlsNode):
             if self.relatives and index not in self.relatives and \
                     time.monotonic() - self.prior_arrival.get(index, 0.0) < self.wait_rel_s:
                 break  # the prealignment node sends relative priors: this one is on its way
+            if not self._previous_settled(index):
+                break  # the adjustment of the previous scan is on its way (the timer re-checks)
             self.done.add(index)
             stamp, T, C = self.priors[index]
             try:
@@ -102,6 +131,7 @@ class IcpRegistrationNode(TlsNode):
                 self.get_logger().error(f"{scan_id(index)}: {type(e).__name__}: {e}")
                 self.pub_status(M.diagnostic_array(stamp, [status_record(
                     scan_id(index), "failed", f"registration error: {type(e).__name__}: {e}", "icp_registration", stamp)]))
+                self.not_placed.add(index)
                 continue
             records = []
             if outcome.datum:
@@ -114,6 +144,7 @@ class IcpRegistrationNode(TlsNode):
                     self.pub_reg(M.odometry(stamp, scan_id(p.a), scan_id(index), p.result.T, p.result.covariance))
                 self.get_logger().info(f"{p.name}: {p.result.summary()}")
             if not outcome.datum and not outcome.accepted:
+                self.not_placed.add(index)
                 records.append(status_record(scan_id(index), "failed", outcome.reason, "icp_registration", stamp,
                                              {"role": "unregistered"}))
             self.pub_status(M.diagnostic_array(stamp, records))
