@@ -40,15 +40,12 @@ import numpy as np
 
 from tls_registration.core import icp
 from tls_registration.core.transforms import boxplus, delta, inv
-from tls_registration.core.voxels import reduce
 from tls_registration.sim.campaign import simulate_campaign
 
 
 def ours(A, B, T0, v):
-    cfg = icp.ICPConfig.preset("small_interior")
-    ref = icp.ReferenceModel.build(A, config=cfg)
-    r = icp.register_voxels(reduce(B, v, viewpoint=np.zeros(3)), ref, T0, cfg)
-    return r.T
+    # = ReferenceModel.build(A) + register_voxels(reduce(B)), bit for bit, the two scans' work side by side
+    return icp.register_pair(A, B, T0, icp.ICPConfig.preset("small_interior")).T
 
 
 def small_gicp_align(kind):

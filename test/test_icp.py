@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from tls_registration.core import transforms as tf
-from tls_registration.core.icp import ICPConfig, ReferenceModel, register
+from tls_registration.core import parallel
+from tls_registration.core.icp import ICPConfig, ReferenceModel, register, register_pair
 
 # ------------------------------------------------------------------------------------------------
 # scenes: a room is an inner box (the ray leaves it through a wall) plus solid axis-aligned boxes
@@ -123,6 +124,30 @@ def test_room_good_start_accuracy(room_pair):
     print(res.summary(), f"err {et*1e3:.3f} mm {er:.5f} deg")
     assert res.accepted and res.status == "accepted", res.reasons
     assert et <= 0.001 and er <= 0.005
+
+
+@pytest.mark.parametrize("workers", [2, 1])
+@pytest.mark.parametrize("origin", [(0.0, 0.0, 0.0), (0.3, -0.2, 0.1), None])
+def test_register_pair_same_as_build_and_register(room_pair, workers, origin, monkeypatch):
+    """register_pair (A's model and B's reduction side by side on the two threads) is
+    ReferenceModel.build(A) + register(B), bit for bit: pose, covariance, status and the free-space
+    fraction (A's image made on the other thread)."""
+    A, B, T_true = room_pair
+    monkeypatch.setattr(parallel, "WORKERS", workers)
+    cfg = ICPConfig()
+    T0 = perturb(T_true, 0.2, 2.0, seed=4)
+    ref = ReferenceModel.build(A, sensor_origin=origin, config=cfg)
+    seq = register(B, ref, T0, cfg)
+    par = register_pair(A, B, T0, cfg, sensor_origin=origin)
+    assert np.array_equal(par.T, seq.T)
+    assert np.array_equal(par.covariance, seq.covariance)
+    assert par.status == seq.status and par.reasons == seq.reasons
+    assert par.iterations == seq.iterations
+    assert (np.isnan(par.freespace_fraction) and np.isnan(seq.freespace_fraction)) == (origin is None)
+    if origin is not None:
+        assert par.freespace_fraction == seq.freespace_fraction
+    et, er = errors(par.T, T_true)
+    assert par.accepted and et <= 0.001 and er <= 0.005
 
 
 def test_room_large_start_converges(room_pair):

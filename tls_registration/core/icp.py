@@ -132,7 +132,7 @@ from . import parallel
 from .transforms import boxplus, delta
 from .voxels import PRESETS, VoxelCloud, pack_keys, reduce, voxel_keys
 
-__all__ = ["ICPConfig", "ReferenceModel", "RegistrationResult", "register", "CHI2_6DOF_999"]
+__all__ = ["ICPConfig", "ReferenceModel", "RegistrationResult", "register", "register_pair", "CHI2_6DOF_999"]
 
 CHI2_6DOF_999 = 22.4577  # chi-square 6 dof, p = 0.999
 
@@ -1170,6 +1170,52 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
     return register_voxels(reduce(np.asarray(source_points, float), target.voxel_size, viewpoint=np.zeros(3)),
                            target, T_init,
                            config, prior_cov)
+
+
+def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray,
+                  config: ICPConfig | None = None, prior_cov: np.ndarray | None = None,
+                  T_prior: np.ndarray | None = None, sensor_origin=(0.0, 0.0, 0.0),
+                  source_viewpoint=(0.0, 0.0, 0.0)) -> RegistrationResult:
+    """Register scan B to scan A from the raw points of both (each in its own scanner frame): the
+    same result, bit for bit, as ``register_voxels(reduce(points_b, v, viewpoint=source_viewpoint),
+    ReferenceModel.build(points_a, sensor_origin=sensor_origin, config=config), ...)``, with the
+    independent work of the two scans on the two cores side by side.
+
+    A's reduction and planes (its reference model) run in this thread, B's reduction and its coarser
+    voxel levels (the plane ancestors of its samples, kept on the cloud) and A's free-space image on
+    the pool, each task alone in its thread: two long independent tasks, one synchronisation, instead
+    of each step split into halves with a hand-over between the two threads after every step.
+    ``sensor_origin``: A's scanner position in A's frame (None: no free-space test, as in
+    :meth:`ReferenceModel.build`); ``source_viewpoint``: the point B's normals face (its scanner)."""
+    import dataclasses
+    cfg = config or ICPConfig()
+    v = cfg.voxel_size
+    pts_a = np.asarray(points_a, dtype=np.float64)
+    origin = None if sensor_origin is None else np.asarray(sensor_origin, float)
+    vp_b = None if source_viewpoint is None else np.asarray(source_viewpoint, float)
+
+    def source_side():
+        vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
+        for f in (2, 4, 8):        # the levels the samples' plane test and the coarse stage read
+            vcs.coarsen(f)
+        img = None if origin is None else _min_range_image(pts_a, origin)
+        return vcs, img
+
+    if parallel.WORKERS < 2 or parallel.is_serial():
+        vcs, img = source_side()
+        fut = None
+    else:
+        fut = parallel.submit(source_side)
+    try:
+        with parallel.serial():
+            va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
+            # the image comes from the other thread: none made here
+            target = ReferenceModel.from_voxels(va, sensor_origin=None, config=cfg)
+    finally:
+        if fut is not None:
+            vcs, img = fut.result()
+    target = dataclasses.replace(target, sensor_origin=origin, min_range_image=img)
+    return register_voxels(vcs, target, T_init, cfg, prior_cov, T_prior)
 
 
 def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
