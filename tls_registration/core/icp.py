@@ -552,7 +552,7 @@ def _nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.
     beyond): the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts
     and joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
     n = len(q)
-    if n < 4096 or parallel.WORKERS < 2:
+    if n < 2048 or parallel.WORKERS < 2:
         return tree.query(q, k=k, distance_upper_bound=dmax)
     parts = parallel.run(lambda a, b: tree.query(q[a:b], k=k, distance_upper_bound=dmax),
                          parallel.spans(n, (n + 1) // 2))
@@ -597,8 +597,9 @@ class _NearestCache:
             d1, self.j, self.lb, self.has = self._query(q)
             self.q0 = q.copy()
         else:
-            delta = np.sqrt(np.einsum("ij,ij->i", q - self.q0, q - self.q0))
-            dq = q - self.L.centroids[self.j]
+            dq0 = q - self.q0
+            delta = np.sqrt(np.einsum("ij,ij->i", dq0, dq0))
+            dq = q - np.take(self.L.centroids, self.j, axis=0)
             d1 = np.sqrt(np.einsum("ij,ij->i", dq, dq))
             lim = self.lb - delta - self.EPS
             again = np.where(self.has, d1 > lim, dmax > lim)
@@ -612,19 +613,32 @@ class _NearestCache:
         return np.where(ok, d1, np.inf), np.where(ok, self.j, n_c)
 
 
+def _median(a: np.ndarray) -> float:
+    """``np.median(a)`` of a non-empty 1-D float array without NaNs, the same value: one selection at
+    the upper middle and the maximum below it (a partition at two ranks, as ``np.median`` makes, costs
+    several times more)."""
+    h = len(a) // 2
+    part = np.partition(a, h)
+    if len(a) % 2:
+        return float(part[h])
+    return float(np.mean([part[:h].max(), part[h]]))
+
+
 def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
                 k_prev: float | None) -> _Corr:
+    # (np.take: a row gather of an (n, 3) array at a quarter of the cost of fancy indexing, the same
+    # values; R.T contiguous: the product's faster kernel, the same values)
     R, t = T[:3, :3], T[:3, 3]
-    q = S.p @ R.T + t
+    q = S.p @ np.ascontiguousarray(R.T) + t
     nn = S.nn.get(id(L))
     if nn is None or nn.L is not L:
         nn = S.nn[id(L)] = _NearestCache(L)
     d, j = nn.query(q, dmax)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
-    nt = L.normals[jj]
-    r = np.einsum("ij,ij->i", nt, q - L.centroids[jj])
-    ns = S.n @ R.T
+    nt = np.take(L.normals, jj, axis=0)
+    r = np.einsum("ij,ij->i", nt, q - np.take(L.centroids, jj, axis=0))
+    ns = S.n @ np.ascontiguousarray(R.T)
     # oriented normals (towards each scanner): the two faces of a thin wall never match
     ok &= np.einsum("ij,ij->i", nt, ns) >= cfg.normal_cos_min
     ok &= np.abs(r) <= dmax
@@ -634,13 +648,13 @@ def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: IC
     # discard it as an outlier, and it is weighted by 1/sigma^2 instead
     scale = np.ones(len(r))
     if S.s is not None and L.sigmas is not None and ok.sum() >= 6:
-        sig = np.sqrt(S.s ** 2 + L.sigmas[jj] ** 2)
-        sig_med = float(np.median(sig[ok]))
+        sig = np.sqrt(S.s ** 2 + np.take(L.sigmas, jj) ** 2)
+        sig_med = _median(sig[ok])
         scale = sig_med / np.maximum(sig, sig_med)
     z = r * scale
     if ok.sum() >= 6:
         ro = z[ok]
-        mad = 1.4826 * np.median(np.abs(ro - np.median(ro)))
+        mad = 1.4826 * _median(np.abs(ro - _median(ro)))
         k = max(cfg.kernel_sigmas * mad, 0.5 * cfg.noise_m)
         if k_prev is not None:
             k = max(k, 0.5 * k_prev)   # anneal: shrink at most by 2 per iteration
@@ -711,7 +725,10 @@ def _normal_eq(c: _Corr, clean: bool = True, min_support: int = 0, dirs: list | 
             dirs.extend(u for u in cl if np.sum(inl & (np.abs(nt @ u) >= 0.5)) < min_support)
     else:
         J[:, :3] = nt
-    J[:, 3:] = np.cross(q, nt)
+    # np.cross(q, nt), the same products and differences, without its copies and axis moves
+    J[:, 3] = q[:, 1] * nt[:, 2] - q[:, 2] * nt[:, 1]
+    J[:, 4] = q[:, 2] * nt[:, 0] - q[:, 0] * nt[:, 2]
+    J[:, 5] = q[:, 0] * nt[:, 1] - q[:, 1] * nt[:, 0]
     Jw = J * w[:, None]
     return Jw.T @ J, Jw.T @ r, J
 
