@@ -704,8 +704,9 @@ def _informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None =
             cleaned.append(u)
             continue
         graz = np.abs(a) < GRAZING_COS
-        raw = float(np.sum(w * a * a))
-        clean = float(np.sum((w * a * a)[~graz]))
+        waa = w * a * a
+        raw = float(np.sum(waa))
+        clean = float(np.sum(waa[~graz]))
         if raw > 0 and clean < 0.5 * raw:
             out = out - np.outer(np.where(graz, a, 0.0), u)
             cleaned.append(u)
@@ -715,10 +716,11 @@ def _informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None =
 def _normal_eq(c: _Corr, clean: bool = True, min_support: int = 0, dirs: list | None = None):
     """H, g, J; with ``dirs`` (a list) it receives the translation directions taken out for lack of
     support (see :func:`_informative_normals`)."""
-    ok = c.ok
-    nt, q, r, w = c.nt[ok], c.q[ok], c.r[ok], c.w[ok]
+    sel = np.flatnonzero(c.ok)     # (row gathers by index: a third of the cost of a boolean mask)
+    nt, q, r, w = (np.take(c.nt, sel, axis=0), np.take(c.q, sel, axis=0), np.take(c.r, sel),
+                   np.take(c.w, sel))
     J = np.empty((len(r), 6))
-    inl = np.abs(c.z[ok]) <= 3.0 * c.k if c.z is not None else None
+    inl = np.abs(np.take(c.z, sel)) <= 3.0 * c.k if c.z is not None else None
     if clean:
         J[:, :3], cl = _informative_normals(nt, w, inl, min_support)
         if dirs is not None:
