@@ -132,7 +132,7 @@ from . import parallel
 from .transforms import boxplus, delta
 from .voxels import PRESETS, VoxelCloud, pack_keys, reduce, voxel_keys
 
-__all__ = ["ICPConfig", "ReferenceModel", "RegistrationResult", "register", "CHI2_6DOF_999"]
+__all__ = ["ICPConfig", "ReferenceModel", "RegistrationResult", "register", "register_pair", "CHI2_6DOF_999"]
 
 CHI2_6DOF_999 = 22.4577  # chi-square 6 dof, p = 0.999
 
@@ -552,7 +552,7 @@ def _nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.
     beyond): the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts
     and joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
     n = len(q)
-    if n < 4096 or parallel.WORKERS < 2:
+    if n < 2048 or parallel.WORKERS < 2:
         return tree.query(q, k=k, distance_upper_bound=dmax)
     parts = parallel.run(lambda a, b: tree.query(q[a:b], k=k, distance_upper_bound=dmax),
                          parallel.spans(n, (n + 1) // 2))
@@ -597,8 +597,9 @@ class _NearestCache:
             d1, self.j, self.lb, self.has = self._query(q)
             self.q0 = q.copy()
         else:
-            delta = np.sqrt(np.einsum("ij,ij->i", q - self.q0, q - self.q0))
-            dq = q - self.L.centroids[self.j]
+            dq0 = q - self.q0
+            delta = np.sqrt(np.einsum("ij,ij->i", dq0, dq0))
+            dq = q - np.take(self.L.centroids, self.j, axis=0)
             d1 = np.sqrt(np.einsum("ij,ij->i", dq, dq))
             lim = self.lb - delta - self.EPS
             again = np.where(self.has, d1 > lim, dmax > lim)
@@ -612,19 +613,32 @@ class _NearestCache:
         return np.where(ok, d1, np.inf), np.where(ok, self.j, n_c)
 
 
+def _median(a: np.ndarray) -> float:
+    """``np.median(a)`` of a non-empty 1-D float array without NaNs, the same value: one selection at
+    the upper middle and the maximum below it (a partition at two ranks, as ``np.median`` makes, costs
+    several times more)."""
+    h = len(a) // 2
+    part = np.partition(a, h)
+    if len(a) % 2:
+        return float(part[h])
+    return float(np.mean([part[:h].max(), part[h]]))
+
+
 def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
                 k_prev: float | None) -> _Corr:
+    # (np.take: a row gather of an (n, 3) array at a quarter of the cost of fancy indexing, the same
+    # values; R.T contiguous: the product's faster kernel, the same values)
     R, t = T[:3, :3], T[:3, 3]
-    q = S.p @ R.T + t
+    q = S.p @ np.ascontiguousarray(R.T) + t
     nn = S.nn.get(id(L))
     if nn is None or nn.L is not L:
         nn = S.nn[id(L)] = _NearestCache(L)
     d, j = nn.query(q, dmax)
     ok = np.isfinite(d)
     jj = np.where(ok, j, 0)
-    nt = L.normals[jj]
-    r = np.einsum("ij,ij->i", nt, q - L.centroids[jj])
-    ns = S.n @ R.T
+    nt = np.take(L.normals, jj, axis=0)
+    r = np.einsum("ij,ij->i", nt, q - np.take(L.centroids, jj, axis=0))
+    ns = S.n @ np.ascontiguousarray(R.T)
     # oriented normals (towards each scanner): the two faces of a thin wall never match
     ok &= np.einsum("ij,ij->i", nt, ns) >= cfg.normal_cos_min
     ok &= np.abs(r) <= dmax
@@ -634,13 +648,13 @@ def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: IC
     # discard it as an outlier, and it is weighted by 1/sigma^2 instead
     scale = np.ones(len(r))
     if S.s is not None and L.sigmas is not None and ok.sum() >= 6:
-        sig = np.sqrt(S.s ** 2 + L.sigmas[jj] ** 2)
-        sig_med = float(np.median(sig[ok]))
+        sig = np.sqrt(S.s ** 2 + np.take(L.sigmas, jj) ** 2)
+        sig_med = _median(sig[ok])
         scale = sig_med / np.maximum(sig, sig_med)
     z = r * scale
     if ok.sum() >= 6:
         ro = z[ok]
-        mad = 1.4826 * np.median(np.abs(ro - np.median(ro)))
+        mad = 1.4826 * _median(np.abs(ro - _median(ro)))
         k = max(cfg.kernel_sigmas * mad, 0.5 * cfg.noise_m)
         if k_prev is not None:
             k = max(k, 0.5 * k_prev)   # anneal: shrink at most by 2 per iteration
@@ -690,8 +704,9 @@ def _informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None =
             cleaned.append(u)
             continue
         graz = np.abs(a) < GRAZING_COS
-        raw = float(np.sum(w * a * a))
-        clean = float(np.sum((w * a * a)[~graz]))
+        waa = w * a * a
+        raw = float(np.sum(waa))
+        clean = float(np.sum(waa[~graz]))
         if raw > 0 and clean < 0.5 * raw:
             out = out - np.outer(np.where(graz, a, 0.0), u)
             cleaned.append(u)
@@ -701,17 +716,21 @@ def _informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None =
 def _normal_eq(c: _Corr, clean: bool = True, min_support: int = 0, dirs: list | None = None):
     """H, g, J; with ``dirs`` (a list) it receives the translation directions taken out for lack of
     support (see :func:`_informative_normals`)."""
-    ok = c.ok
-    nt, q, r, w = c.nt[ok], c.q[ok], c.r[ok], c.w[ok]
+    sel = np.flatnonzero(c.ok)     # (row gathers by index: a third of the cost of a boolean mask)
+    nt, q, r, w = (np.take(c.nt, sel, axis=0), np.take(c.q, sel, axis=0), np.take(c.r, sel),
+                   np.take(c.w, sel))
     J = np.empty((len(r), 6))
-    inl = np.abs(c.z[ok]) <= 3.0 * c.k if c.z is not None else None
+    inl = np.abs(np.take(c.z, sel)) <= 3.0 * c.k if c.z is not None else None
     if clean:
         J[:, :3], cl = _informative_normals(nt, w, inl, min_support)
         if dirs is not None:
             dirs.extend(u for u in cl if np.sum(inl & (np.abs(nt @ u) >= 0.5)) < min_support)
     else:
         J[:, :3] = nt
-    J[:, 3:] = np.cross(q, nt)
+    # np.cross(q, nt), the same products and differences, without its copies and axis moves
+    J[:, 3] = q[:, 1] * nt[:, 2] - q[:, 2] * nt[:, 1]
+    J[:, 4] = q[:, 2] * nt[:, 0] - q[:, 0] * nt[:, 2]
+    J[:, 5] = q[:, 0] * nt[:, 1] - q[:, 1] * nt[:, 0]
     Jw = J * w[:, None]
     return Jw.T @ J, Jw.T @ r, J
 
@@ -1170,6 +1189,52 @@ def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarr
     return register_voxels(reduce(np.asarray(source_points, float), target.voxel_size, viewpoint=np.zeros(3)),
                            target, T_init,
                            config, prior_cov)
+
+
+def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray,
+                  config: ICPConfig | None = None, prior_cov: np.ndarray | None = None,
+                  T_prior: np.ndarray | None = None, sensor_origin=(0.0, 0.0, 0.0),
+                  source_viewpoint=(0.0, 0.0, 0.0)) -> RegistrationResult:
+    """Register scan B to scan A from the raw points of both (each in its own scanner frame): the
+    same result, bit for bit, as ``register_voxels(reduce(points_b, v, viewpoint=source_viewpoint),
+    ReferenceModel.build(points_a, sensor_origin=sensor_origin, config=config), ...)``, with the
+    independent work of the two scans on the two cores side by side.
+
+    A's reduction and planes (its reference model) run in this thread, B's reduction and its coarser
+    voxel levels (the plane ancestors of its samples, kept on the cloud) and A's free-space image on
+    the pool, each task alone in its thread: two long independent tasks, one synchronisation, instead
+    of each step split into halves with a hand-over between the two threads after every step.
+    ``sensor_origin``: A's scanner position in A's frame (None: no free-space test, as in
+    :meth:`ReferenceModel.build`); ``source_viewpoint``: the point B's normals face (its scanner)."""
+    import dataclasses
+    cfg = config or ICPConfig()
+    v = cfg.voxel_size
+    pts_a = np.asarray(points_a, dtype=np.float64)
+    origin = None if sensor_origin is None else np.asarray(sensor_origin, float)
+    vp_b = None if source_viewpoint is None else np.asarray(source_viewpoint, float)
+
+    def source_side():
+        vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
+        for f in (2, 4, 8):        # the levels the samples' plane test and the coarse stage read
+            vcs.coarsen(f)
+        img = None if origin is None else _min_range_image(pts_a, origin)
+        return vcs, img
+
+    if parallel.WORKERS < 2 or parallel.is_serial():
+        vcs, img = source_side()
+        fut = None
+    else:
+        fut = parallel.submit(source_side)
+    try:
+        with parallel.serial():
+            va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
+            # the image comes from the other thread: none made here
+            target = ReferenceModel.from_voxels(va, sensor_origin=None, config=cfg)
+    finally:
+        if fut is not None:
+            vcs, img = fut.result()
+    target = dataclasses.replace(target, sensor_origin=origin, min_range_image=img)
+    return register_voxels(vcs, target, T_init, cfg, prior_cov, T_prior)
 
 
 def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
