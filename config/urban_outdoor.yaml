@@ -9,6 +9,13 @@
     voxel_size: 0.25            # m, reduction voxel for registration (Table 2)
     map_voxel_size: 0.5        # m, merged map on /tls/map
     map_move_fraction: 0.1     # /tls/map: a scan is re-placed when the adjustment moves its points by more than this x map_voxel_size
+    outputs:                  # the network outputs (io/outputs.py OutputPolicy): changes only between full snapshots
+      snapshot_every: 10      # every N-th network update in full (all poses, DELETEALL + all markers, all statuses) with /tls/map and /tls/poses; 1 = every update in full
+      pose_tolerance_m: 0.0001      # /tls/scan_poses: a pose goes out when new or moved by more than this (or the rotation below) since it last went out
+      pose_tolerance_rad: 0.000005
+      sigma_tolerance: 0.05   # ... or when its stationing sigma changed by more than this fraction
+      marker_tolerance_m: 0.001     # a marker is re-sent when it moved by more than this or its colour / label changed
+      idle_flush_s: 1.0       # block_adjuster: the full snapshot (and the files of output_dir) this long after the last update
     max_points: 60000000      # larger scans get a failed status (split them into chunks)
     filters:                  # guide 3.3; see core/filters.py FilterConfig for all settings
       min_range_m: 0.5        # range gate; 1.8 removes a robot carriage (guide Fig. 13)

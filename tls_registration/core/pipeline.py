@@ -161,16 +161,25 @@ class SensorFeed:
 class PoseUpdates:
     """Which adjusted poses to pass on to the prealignment filter and the registration stage.
 
-    The block adjustment re-solves the whole network after every scan (and /tls/scan_poses carries
-    every pose), but a new scan moves only its neighbourhood (all of it only when a loop closes).
+    The block adjustment re-solves the whole network after every scan, but a new scan moves only its
+    neighbourhood (all of it only when a loop closes).
     Passing every pose on each time re-anchored every scan and re-processed the filter from the first
     scan: a per-scan cost growing with the campaign. A pose is passed on when it is new or moved by
     more than ``tol_m`` / ``tol_rad`` since it was last passed on (defaults: 0.1 mm, 5 urad = 0.15 mm
-    at 30 m, far below the prior's and the ICP's uncertainty)."""
+    at 30 m, far below the prior's and the ICP's uncertainty). /tls/scan_poses carries these poses (and
+    every pose in the full snapshots, which the receivers' own PoseUpdates then pass over)."""
 
     def __init__(self, tol_m: float = 1e-4, tol_rad: float = 5e-6):
         self.tol_m, self.tol_rad = float(tol_m), float(tol_rad)
         self.last: dict[int, np.ndarray] = {}
+
+    @classmethod
+    def from_params(cls, params: dict | None) -> "PoseUpdates":
+        """The tolerance of ``outputs.pose_tolerance_m`` / ``pose_tolerance_rad``: the block adjuster
+        publishes on /tls/scan_poses the poses that moved by more than it, and the stages (offline and in
+        the prealignment and ICP nodes) pass on those that moved by more than it: one tolerance for both."""
+        p = dict((params or {}).get("outputs", {}) or {})
+        return cls(float(p.get("pose_tolerance_m", 1e-4)), float(p.get("pose_tolerance_rad", 5e-6)))
 
     def changed(self, index: int, T: np.ndarray) -> bool:
         """True (and remembered) if ``T`` is new for this scan or moved beyond the tolerance."""
@@ -292,7 +301,12 @@ class Session:
         self.sensors = SensorFeed(self.prealigner)
         self.control = ControlPointCheck.from_params(self.params)   # None without control_points.file
         self.control_report: dict | None = None
-        self.pose_updates = PoseUpdates()
+        self.pose_updates = PoseUpdates.from_params(self.params)
+        from ..io.outputs import NetworkOutputs, OutputPolicy
+        try:
+            self.outputs = NetworkOutputs(OutputPolicy(self.params), self.network.limit_mm)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"outputs: {e}") from None
 
     # ------------------------------------------------------------ sensors
     def on_sensor(self, kind: str, msg) -> None:
@@ -440,20 +454,29 @@ class Session:
     def on_manual(self, msg) -> None:
         self.sensors.manual(msg)
 
-    def network_outputs(self, stamp_ns: int) -> list[Output]:
+    def network_outputs(self, stamp_ns: int, full: bool | None = None) -> list[Output]:
+        """The network outputs of this update (io/outputs.py NetworkOutputs): what changed since the last
+        update, and every ``outputs.snapshot_every``-th update (``full`` None) or when ``full`` is True the
+        full snapshot with /tls/map and /tls/poses. The merged map is brought up to date only then (one
+        merge for the scans since: core/merged_map.py)."""
         from ..io import messages as M
         from ..io import outputs as O
         if self.state is None:
             self.state = self.network.adjust()
         st = self.state
-        outs = [Output("/tls/scan_poses", M.ODOMETRY, m) for m in O.scan_pose_messages(st)]
-        outs.append(Output("/tls/poses", M.POSE_ARRAY, O.pose_array(st, stamp_ns)))
-        self.map.update(st, self.centroids)
-        outs.append(Output("/tls/map", M.POINTCLOUD2, O.map_cloud(self.map.centroids, self.map.counts, stamp_ns)))
-        outs.append(Output("/tls/network/markers", M.MARKER_ARRAY,
-                           O.markers(st, stamp_ns, self.network.limit_mm)))
-        outs.append(Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, O.status_array(st, stamp_ns)))
+        outs = [Output(*o) for o in self.outputs.build(st, stamp_ns, full)]
+        if self.outputs.last["full"]:
+            self.map.update(st, self.centroids)
+            k = next(i for i, o in enumerate(outs) if o.topic == "/tls/poses") + 1
+            outs.insert(k, Output("/tls/map", M.POINTCLOUD2, O.map_cloud(self.map.centroids, self.map.counts, stamp_ns)))
         return outs
+
+    def final_outputs(self, stamp_ns: int | None = None) -> list[Output]:
+        """The full snapshot after the last update, if that one was not full (the end of a bag): what is
+        recorded last is the whole network, the map included. ``stamp_ns`` None: the last update's."""
+        if self.state is None or not self.outputs.pending:
+            return []
+        return self.network_outputs(self.outputs.last_stamp_ns if stamp_ns is None else stamp_ns, full=True)
 
     # ------------------------------------------------------------ results
     def poses_json(self) -> dict:
@@ -534,6 +557,7 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
         bar = tqdm(total=n_scans, unit="scan", desc="registering")
     t_start = time.perf_counter()
     with BagWriter(out / "session.mcap") as w:
+        m = None
         for m in reader:
             kind = INPUT_TOPICS.get(m.topic)
             # a chunked scan whose chunks stopped coming fails (and gets its id) before anything newer
@@ -564,9 +588,16 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
                     session.on_sensor(kind, m.decode())
                 except Exception:  # a corrupt sensor message is skipped (the filter notes gaps)
                     pass
+        last_ns = None
         for f in assembler.flush("the bag ended before the last chunk"):
             for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest"):
                 w.write_msg(o.topic, o.msgtype, o.msg, f.stamp_ns)
+            last_ns = f.stamp_ns
+        # the updates between the full snapshots carry only what changed: the session ends with one
+        if last_ns is None:
+            last_ns = m.log_time_ns if m is not None else 0   # the last message of the bag
+        for o in session.final_outputs():
+            w.write_msg(o.topic, o.msgtype, o.msg, last_ns)
     if bar is not None:
         bar.close()
     poses = session.poses_json()

@@ -3,10 +3,11 @@
 Plain Python and numpy (no rclpy): the node feeds decoded messages in, the web server reads compact
 JSON snapshots out. Inputs:
 
-- ``/tls/network/status`` records (``io.messages.read_diagnostics``): the block adjuster publishes a
-  full snapshot (every scan, every registration, the global test) after each adjustment; the other
+- ``/tls/network/status`` records (``io.messages.read_diagnostics``): the block adjuster publishes
+  after each adjustment the records that changed, and every few adjustments a full snapshot (every scan,
+  every registration, the global test; its opening 'network snapshot' record says which); the other
   stages publish single events (ingest failures, priors, ICP pair records with weak directions);
-- ``/tls/scan_poses``: adjusted pose + stationing covariance of every registered scan;
+- ``/tls/scan_poses``: adjusted pose + stationing covariance of each registered scan (when it moved);
 - ``/tls/prealignment``: the prior of each scan (position of a pending scan, "prior far from result");
 - ``/tls/map``: the merged map, reduced here to a plan view of at most ``max_map_points`` cells;
 - ``/tls/network/markers``: only used to place scans before the first status snapshot arrives (a
@@ -27,6 +28,10 @@ import numpy as np
 
 #: partial redundancy classes (mean over the 6 components of a registration)
 R_CONTROLLED, R_WEAK = 0.3, 0.1
+
+#: the record that opens a block-adjuster status array, values["snapshot"] 'full' or 'delta'
+#: (io/outputs.py SNAPSHOT_RECORD; a message without it is a full snapshot)
+SNAPSHOT_RECORD = "network snapshot"
 
 #: warnings of one level are listed in this order (what needs a decision on site first)
 KIND_ORDER = ["failed", "blunder", "global_test", "dead_end", "uncontrolled", "accuracy", "prior_far", "weak_direction"]
@@ -228,7 +233,9 @@ class DisplayState:
                 if name.startswith("scan_"):
                     self._check_session(name, _int(r.get("values", {}).get("stamp_ns")))
             if snap:
-                self._apply_snapshot(snap)
+                # a delta (the changes since the adjuster's last update) says nothing of what it omits
+                self._apply_snapshot(snap, full=not any(
+                    r.get("name") == SNAPSHOT_RECORD and r.get("values", {}).get("snapshot") == "delta" for r in snap))
             for r in events:
                 self._apply_event(r)
             self._bump()
@@ -256,7 +263,7 @@ class DisplayState:
                 s.status, s.reason, s.stage = status, v.get("reason", r.get("message", "")), r.get("hardware_id", "")
                 s.values = v
 
-    def _apply_snapshot(self, snap: list[dict]):
+    def _apply_snapshot(self, snap: list[dict], full: bool = True):
         seen_scans, seen_regs = set(), set()
         for r in snap:
             name, v = str(r.get("name", "")), dict(r.get("values", {}))
@@ -278,12 +285,13 @@ class DisplayState:
                 seen_scans.add(name)
             elif name == "network global test":
                 self.global_test = {"passed": v.get("status") == "registered", "text": v.get("reason", "")}
-        # what an earlier snapshot said and this one does not (a restarted adjuster) is gone; scans and
-        # registrations only stages have reported so far stay until the adjuster includes them
-        for k in [k for k, s in self.scans.items() if s.from_snapshot and k not in seen_scans]:
-            del self.scans[k]
-        for k in [k for k, g in self.regs.items() if g.from_snapshot and k not in seen_regs]:
-            del self.regs[k]
+        # what an earlier full snapshot said and this one does not (a restarted adjuster) is gone; scans
+        # and registrations only stages have reported so far stay until the adjuster includes them
+        if full:
+            for k in [k for k, s in self.scans.items() if s.from_snapshot and k not in seen_scans]:
+                del self.scans[k]
+            for k in [k for k, g in self.regs.items() if g.from_snapshot and k not in seen_regs]:
+                del self.regs[k]
         self.adjustments += 1
         self.last_adjustment_time = time.time()
 
@@ -301,10 +309,16 @@ class DisplayState:
             s.stamp_ns = s.stamp_ns or int(stamp_ns)
             self._bump()
 
-    def on_markers(self, positions: dict[str, tuple[float, float, str]]):
-        """Scan positions from /tls/network/markers: id -> (x, y, 'flagged'|'failed'|'registered')."""
+    def on_markers(self, positions: dict[str, tuple[float, float, str]], deleted=(), reset: bool = True):
+        """Scan positions from /tls/network/markers: id -> (x, y, 'flagged'|'failed'|'registered').
+        ``reset``: the message replaces every marker (a full MarkerArray, opened by DELETEALL); else
+        the positions are added or modified and the ``deleted`` ids removed."""
         with self.lock:
-            self.marker_pos = dict(positions)
+            if reset:
+                self.marker_pos = {}
+            for sid in deleted:
+                self.marker_pos.pop(sid, None)
+            self.marker_pos.update(positions)
             for sid, (_, _, st) in positions.items():
                 s = self._scan(sid)
                 if not s.from_snapshot and s.status == "pending":

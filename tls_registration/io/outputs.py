@@ -5,6 +5,10 @@ Shared by the block_adjuster node and the offline command, so both publish/recor
 ``/tls/poses`` (PoseArray), ``/tls/map`` (merged reduced map in ``project``), ``/tls/network/markers``
 (scan positions coloured by stationing accuracy, registrations coloured by partial redundancy) and
 ``/tls/network/status`` (a status with reason for every scan and every registration).
+
+:class:`NetworkOutputs` publishes them incrementally: after each network update only what changed
+(moved poses, changed markers and statuses), every ``outputs.snapshot_every``-th update and the last
+one in full (with /tls/map and /tls/poses, which only go out then). See :class:`OutputPolicy`.
 """
 from __future__ import annotations
 
@@ -61,52 +65,238 @@ def map_cloud(centroids: np.ndarray, counts: np.ndarray, stamp_ns: int, max_poin
 
 
 def markers(state, stamp_ns: int, accuracy_limit_mm: float = 10.0):
-    out = []
-    pos = [(s, s.T[:3, 3]) for s in state.scans if s.T is not None]
-    colours = []
-    for s, _ in pos:
-        if s.status == "failed":
-            colours.append(RED)
-        elif s.status == "flagged":
-            colours.append(ORANGE)
-        else:
-            colours.append(accuracy_colour(s.sigma_position_mm, accuracy_limit_mm))
-    out.append(M.marker(stamp_ns, "project", "scan_positions", 0, 7, points=[p for _, p in pos], colors=colours,
-                        scale=(0.3, 0.3, 0.3)))
-    for k, (s, p) in enumerate(pos):
-        label = s.id + ("" if s.sigma_position_mm is None else f"  {s.sigma_position_mm:.1f} mm")
-        pose = np.eye(4)
-        pose[:3, 3] = p + np.array([0, 0, 0.5])
-        out.append(M.marker(stamp_ns, "project", "scan_labels", k, 9, pose=pose, scale=(0, 0, 0.25),
-                            rgba=(1, 1, 1, 1), text=label))
-    by_index = {s.index: s for s in state.scans}
-    pts, cols = [], []
-    for r in state.registrations:
-        a, b = by_index.get(r.a), by_index.get(r.b)
-        if a is None or b is None or a.T is None or b.T is None or r.status == "rejected":
-            continue
-        c = RED if r.status == "removed" else redundancy_colour(r.redundancy_mean)
-        pts += [a.T[:3, 3], b.T[:3, 3]]
-        cols += [c, c]
-    out.append(M.marker(stamp_ns, "project", "registrations", 0, 5, points=pts, colors=cols, scale=(0.05, 0, 0)))
-    return M.marker_array(out)
+    """The full /tls/network/markers: DELETEALL, then one sphere and one label per scan with a pose
+    (ns ``scan_positions`` / ``scan_labels``, id = scan index) and one line per drawn registration (ns
+    ``registrations``, id = its number in the network). :class:`NetworkOutputs` sends the changes only."""
+    return NetworkOutputs(limit_mm=accuracy_limit_mm)._markers(state, stamp_ns, True)
 
 
 def status_array(state, stamp_ns: int):
-    recs = []
-    for s in state.scans:
-        vals = {"index": s.index}
-        if s.sigma_position_mm is not None:
-            vals["stationing_sigma_position_mm"] = f"{s.sigma_position_mm:.3f}"
-            vals["stationing_sigma_orientation_mgon"] = f"{s.sigma_orientation_mgon:.3f}"
-        recs.append(status_record(s.id, s.status, s.reason, "block_adjuster", s.stamp_ns, vals))
-    for r in state.registrations:
-        vals = {"a": f"scan_{r.a:04d}", "b": f"scan_{r.b:04d}"}
-        vals.update({k: v for k, v in r.values.items()})
-        recs.append(status_record(r.name, r.status, r.reason, "block_adjuster", r.stamp_ns, vals))
-    g = state.global_test
-    if g:
-        recs.append(status_record("network global test", "registered" if g.get("passed") else "flagged",
-                                  g.get("text", ""), "block_adjuster", stamp_ns,
-                                  {k: v for k, v in g.items() if k != "text"}))
-    return M.diagnostic_array(stamp_ns, recs)
+    """The full /tls/network/status snapshot (opened by the 'network snapshot' record)."""
+    return NetworkOutputs()._status(state, stamp_ns, True)[0]
+
+
+# ---------------------------------------------------------------- what changed since the last update
+#: the record that opens every block-adjuster status array: whether it is the full snapshot (every scan,
+#: every registration, the global test: what an earlier snapshot said and this one does not is gone) or
+#: the changes since the last update (records whose status or reason changed; the rest is as before)
+SNAPSHOT_RECORD = "network snapshot"
+#: Marker actions (visualization_msgs/Marker)
+ADD, DELETE, DELETEALL = 0, 2, 3
+
+
+def snapshot_kind(records: list[dict]) -> str:
+    """'full' or 'delta' for the block-adjuster records of one /tls/network/status message ('full'
+    for a message without the opening record: older recordings published full snapshots only)."""
+    for r in records:
+        if r.get("name") == SNAPSHOT_RECORD and r.get("hardware_id") == "block_adjuster":
+            return "delta" if r.get("values", {}).get("snapshot") == "delta" else "full"
+    return "full"
+
+
+class OutputPolicy:
+    """How often the network outputs go out in full (parameters ``outputs.*``).
+
+    * ``snapshot_every`` (10): every N-th network update (and the last one: at the end of the bag
+      offline, ``idle_flush_s`` after the last update in the graph) is a full snapshot: /tls/map and
+      /tls/poses (only then), every scan pose, DELETEALL + every marker, the whole status array. The
+      updates in between publish only what changed. 1 = every update in full (the behaviour before).
+    * ``pose_tolerance_m`` / ``pose_tolerance_rad`` (0.1 mm, 5 urad): a pose goes out on
+      /tls/scan_poses when it is new or moved by more than this since it last went out (the receivers
+      pass on exactly these: core.pipeline.PoseUpdates.from_params, the same parameters, which the
+      offline Session uses too), or when
+    * ``sigma_tolerance`` (0.05): its stationing accuracy (3D position sigma) changed by more than this
+      fraction since (the field display's error ellipse).
+    * ``marker_tolerance_m`` (0.001): a scan's marker is re-sent when it moved by more than this, or its
+      colour or label changed; a registration's line when one of its ends moved or its colour changed.
+    * ``idle_flush_s`` (1.0, block_adjuster only): the full snapshot after this long without an update
+      when the last update was not full (the trailing edge of the throttle).
+    """
+
+    def __init__(self, params: dict | None = None):
+        p = dict((params or {}).get("outputs", {}) or {})
+        self.snapshot_every = max(1, int(p.get("snapshot_every", 10)))
+        self.pose_tol_m = float(p.get("pose_tolerance_m", 1e-4))
+        self.pose_tol_rad = float(p.get("pose_tolerance_rad", 5e-6))
+        self.sigma_tol = float(p.get("sigma_tolerance", 0.05))
+        self.marker_tol_m = float(p.get("marker_tolerance_m", 0.001))
+        self.idle_flush_s = float(p.get("idle_flush_s", 1.0))
+
+
+def _scan_colour(s, limit_mm: float):
+    if s.status == "failed":
+        return RED
+    if s.status == "flagged":
+        return ORANGE
+    return accuracy_colour(s.sigma_position_mm, limit_mm)
+
+
+def _scan_values(s) -> dict:
+    vals = {"index": s.index}
+    if s.sigma_position_mm is not None:
+        vals["stationing_sigma_position_mm"] = f"{s.sigma_position_mm:.3f}"
+        vals["stationing_sigma_orientation_mgon"] = f"{s.sigma_orientation_mgon:.3f}"
+    return vals
+
+
+def _reg_values(r) -> dict:
+    return {"a": f"scan_{r.a:04d}", "b": f"scan_{r.b:04d}", **r.values}
+
+
+def _global_record(g: dict, stamp_ns: int):
+    return status_record("network global test", "registered" if g.get("passed") else "flagged",
+                         g.get("text", ""), "block_adjuster", stamp_ns, {k: v for k, v in g.items() if k != "text"})
+
+
+class NetworkOutputs:
+    """The network outputs after each update, each topic carrying what changed (a ROS engineer's
+    incremental publishing), a full snapshot every ``policy.snapshot_every``-th update.
+
+    Per update (``build``): /tls/scan_poses for the scans whose pose is new or moved beyond the tolerance
+    (or whose stationing sigma changed), /tls/network/markers with ADD for the scan and registration
+    markers that changed and DELETE for those gone (one marker per scan in ``scan_positions`` /
+    ``scan_labels`` and one per registration in ``registrations``, id = scan index / registration
+    number), /tls/network/status opened by a 'network snapshot' record (delta) and the records whose
+    status or reason changed. A full update publishes everything (markers after a DELETEALL) plus
+    /tls/poses; the caller adds /tls/map. Deciding what changed is a comparison per scan and
+    registration of a few numbers and strings; the messages are built only for what changed.
+    """
+
+    def __init__(self, policy: OutputPolicy | None = None, limit_mm: float = 10.0):
+        from ..core.pipeline import PoseUpdates
+        self.policy = policy or OutputPolicy()
+        self.limit_mm = float(limit_mm)
+        self.moved = PoseUpdates(self.policy.pose_tol_m, self.policy.pose_tol_rad)
+        self.sigma: dict[int, float | None] = {}      # stationing sigma last sent with the pose
+        self.scan_sig: dict[int, tuple] = {}          # scan -> (status, reason) last sent
+        self.reg_sig: dict[int, tuple] = {}
+        self.global_sig: tuple | None = None
+        self.scan_mk: dict[int, tuple] = {}           # scan -> (x, y, z, colour, label) last drawn
+        self.reg_mk: dict[int, tuple] = {}
+        self.updates = 0
+        self.pending = False          # an update since the last full one (the trailing snapshot is due)
+        self.last_stamp_ns = 0
+        self.last = {"full": False, "scan_poses": 0, "markers": 0, "status": 0}
+
+    def full_due(self) -> bool:
+        """Whether the next update is a full one."""
+        return self.updates % self.policy.snapshot_every == 0
+
+    def build(self, state, stamp_ns: int, full: bool | None = None) -> list[tuple[str, str, object]]:
+        """(topic, msgtype, message) of this update; ``full`` None: every ``snapshot_every``-th."""
+        full = self.full_due() if full is None else bool(full)
+        self.updates += 1
+        self.pending = not full
+        self.last_stamp_ns = int(stamp_ns)
+        poses = self._scan_poses(state, full)
+        out = [("/tls/scan_poses", M.ODOMETRY, m) for m in poses]
+        if full:
+            out.append(("/tls/poses", M.POSE_ARRAY, pose_array(state, stamp_ns)))
+        mk = self._markers(state, stamp_ns, full)
+        if mk is not None:
+            out.append(("/tls/network/markers", M.MARKER_ARRAY, mk))
+        st, n_rec = self._status(state, stamp_ns, full)
+        out.append(("/tls/network/status", M.DIAGNOSTIC_ARRAY, st))
+        self.last = {"full": full, "scan_poses": len(poses), "markers": 0 if mk is None else len(mk.markers),
+                     "status": n_rec}
+        return out
+
+    # ------------------------------------------------------------ per topic
+    def _scan_poses(self, state, full: bool) -> list:
+        out = []
+        tol = self.policy.sigma_tol
+        for s in state.scans:
+            if s.T is None or s.status not in ("registered", "flagged"):
+                if s.index in self.sigma:        # no longer placed: a pose it gets again is new
+                    del self.sigma[s.index]
+                    self.moved.detached(s.index)
+                continue
+            moved = self.moved.changed(s.index, s.T)
+            sig, old = s.sigma_position_mm, self.sigma.get(s.index, -1.0)
+            sig_changed = (sig is None) != (old is None) or (
+                sig is not None and old is not None and abs(sig - old) > tol * max(abs(old), 1e-9))
+            if moved or sig_changed or full:
+                self.sigma[s.index] = sig
+                out.append(M.odometry(s.stamp_ns, "project", s.id, s.T, s.covariance))
+        return out
+
+    def _markers(self, state, stamp_ns: int, full: bool):
+        q = self.policy.marker_tol_m
+        out = []
+        if full:
+            out.append(M.marker(stamp_ns, "project", "", 0, 0, action=DELETEALL))
+            self.scan_mk, self.reg_mk = {}, {}
+        by_index = {s.index: s for s in state.scans}
+        seen = set()
+        for s in state.scans:
+            if s.T is None:
+                continue
+            seen.add(s.index)
+            p = s.T[:3, 3]
+            label = s.id + ("" if s.sigma_position_mm is None else f"  {s.sigma_position_mm:.1f} mm")
+            col = _scan_colour(s, self.limit_mm)
+            old = self.scan_mk.get(s.index)
+            if old is not None and old[1] == col and old[2] == label and float(np.max(np.abs(old[0] - p))) <= q:
+                continue
+            self.scan_mk[s.index] = (p.copy(), col, label)
+            pose = np.eye(4)
+            pose[:3, 3] = p
+            out.append(M.marker(stamp_ns, "project", "scan_positions", s.index, 2, pose=pose, scale=(0.3, 0.3, 0.3),
+                                rgba=col))
+            pose = pose.copy()
+            pose[2, 3] += 0.5
+            out.append(M.marker(stamp_ns, "project", "scan_labels", s.index, 9, pose=pose, scale=(0, 0, 0.25),
+                                rgba=(1, 1, 1, 1), text=label))
+        for i in [i for i in self.scan_mk if i not in seen]:
+            del self.scan_mk[i]
+            out += [M.marker(stamp_ns, "project", ns, i, 2 if ns == "scan_positions" else 9, action=DELETE)
+                    for ns in ("scan_positions", "scan_labels")]
+        drawn = set()
+        for k, r in enumerate(state.registrations):
+            a, b = by_index.get(r.a), by_index.get(r.b)
+            if a is None or b is None or a.T is None or b.T is None or r.status == "rejected":
+                continue
+            drawn.add(k)
+            c = RED if r.status == "removed" else redundancy_colour(r.redundancy_mean)
+            pa, pb = a.T[:3, 3], b.T[:3, 3]
+            old = self.reg_mk.get(k)
+            if old is not None and old[2] == c and float(np.max(np.abs(old[0] - pa))) <= q \
+                    and float(np.max(np.abs(old[1] - pb))) <= q:
+                continue
+            self.reg_mk[k] = (pa.copy(), pb.copy(), c)
+            out.append(M.marker(stamp_ns, "project", "registrations", k, 5, points=[pa, pb], colors=[c, c],
+                                scale=(0.05, 0, 0)))
+        for k in [k for k in self.reg_mk if k not in drawn]:
+            del self.reg_mk[k]
+            out.append(M.marker(stamp_ns, "project", "registrations", k, 5, action=DELETE))
+        return M.marker_array(out) if out else None
+
+    def _status(self, state, stamp_ns: int, full: bool):
+        recs = []
+        n_s = n_r = 0
+        for s in state.scans:
+            sig = (s.status, s.reason)
+            if full or self.scan_sig.get(s.index) != sig:
+                self.scan_sig[s.index] = sig
+                recs.append(status_record(s.id, s.status, s.reason, "block_adjuster", s.stamp_ns, _scan_values(s)))
+                n_s += 1
+        for k, r in enumerate(state.registrations):
+            sig = (r.status, r.reason)
+            if full or self.reg_sig.get(k) != sig:
+                self.reg_sig[k] = sig
+                recs.append(status_record(r.name, r.status, r.reason, "block_adjuster", r.stamp_ns, _reg_values(r)))
+                n_r += 1
+        g = state.global_test
+        if g:
+            sig = (bool(g.get("passed")), g.get("text", ""))
+            if full or sig != self.global_sig:
+                self.global_sig = sig
+                recs.append(_global_record(g, stamp_ns))
+        kind = "full" if full else "delta"
+        head = {"level": 0, "name": SNAPSHOT_RECORD, "hardware_id": "block_adjuster",
+                "message": (f"full snapshot: {len(state.scans)} scans, {len(state.registrations)} registrations"
+                            if full else f"changes since the last update: {n_s} of {len(state.scans)} scans, "
+                            f"{n_r} of {len(state.registrations)} registrations"),
+                "values": {"snapshot": kind, "update": str(self.updates), "scans": str(len(state.scans)),
+                           "registrations": str(len(state.registrations)), "stamp_ns": str(int(stamp_ns))}}
+        return M.diagnostic_array(stamp_ns, [head] + recs), len(recs)

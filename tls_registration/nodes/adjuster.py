@@ -7,12 +7,16 @@ stages' verdicts: failed scans, ICP reasons; and the prealignment's record of ea
 frame and averaged GNSS fix, ``core.pipeline.prior_values``: in the ENU project frame the fixes enter the
 adjustment; with ``prealignment.project_frame`` enu or auto in the shared params the datum waits for the
 first scan's record, with the default first_scan it does not). After new registrations (checked every
-``adjust_period_s``) it adjusts and publishes /tls/scan_poses, /tls/poses, /tls/map,
-/tls/network/markers and /tls/network/status, and, if ``output_dir`` is set, writes poses.json,
+``adjust_period_s``) it adjusts and publishes what changed on /tls/scan_poses (moved poses),
+/tls/network/markers (changed markers) and /tls/network/status (changed statuses), every
+``outputs.snapshot_every``-th adjustment and ``outputs.idle_flush_s`` after the last one the full snapshot
+(every pose, DELETEALL + every marker, every status) with /tls/poses and /tls/map (io/outputs.py
+OutputPolicy), and with each full snapshot, if ``output_dir`` is set, writes poses.json,
 registrations.json and report.html there.
 """
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -45,12 +49,18 @@ class BlockAdjusterNode(TlsNode):
         self.frame_may_be_enu = str((p.get("prealignment") or {}).get("project_frame", "first_scan")) != "first_scan"
         self.unregistered: set[int] = set()
         self.dirty = False
-        self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map", "markers")}
+        self.last_update = time.monotonic()
+        # /tls/map and /tls/poses go out with the full snapshots only (every outputs.snapshot_every-th
+        # update, and outputs.idle_flush_s after the last one): the latest is kept (latched)
+        self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map")}
         # a display (or any node) that joins a running graph gets the network at once, not at the next
-        # adjustment: the last batch of scan poses and the last snapshot of statuses are kept (latched).
-        # The adjuster publishes only snapshots on /tls/network/status, so depth 1 keeps the whole of it
+        # adjustment: the markers and statuses are sent as changes between full snapshots, so the last
+        # snapshot_every messages are kept (latched): the last full one and every change after it; and
+        # the last SCAN_POSES_KEPT scan poses (the last full batch and the moved poses after it)
+        kept = self.session.outputs.policy.snapshot_every
+        self.pub["markers"] = self.raw_publisher("markers", qos=qos_latched(kept))
         self.pub["scan_poses"] = self.raw_publisher("scan_poses", qos=qos_latched(SCAN_POSES_KEPT))
-        self.pub["status"] = self.raw_publisher("status", qos=qos_latched(1))
+        self.pub["status"] = self.raw_publisher("status", qos=qos_latched(kept))
         # the network's relative poses to the latest registered scan, before /tls/scan_poses (the
         # prealignment node publishes the next prior once that scan's pose is in): the ICP start
         self.pub["relative_poses"] = self.raw_publisher("relative_poses", qos=qos_latched(SCAN_POSES_KEPT))
@@ -156,8 +166,16 @@ class BlockAdjusterNode(TlsNode):
 
     def tick(self):
         if not self.dirty:
+            # the trailing edge: the full snapshot (map, poses, files) once the updates have stopped
+            if self.session.outputs.pending and \
+                    time.monotonic() - self.last_update >= self.session.outputs.policy.idle_flush_s:
+                try:
+                    self.publish(full=True)
+                except Exception as e:
+                    self.get_logger().error(f"snapshot failed: {type(e).__name__}: {e}")
             return
         self.dirty = False
+        self.last_update = time.monotonic()
         try:
             self._enter()
             if self.session.network.datum_scan is None and not any(
@@ -169,24 +187,35 @@ class BlockAdjusterNode(TlsNode):
         except Exception as e:
             self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")
 
-    def publish(self):
+    def publish(self, full: bool | None = None):
+        """The outputs of an adjustment (``full`` None: the changes, every ``outputs.snapshot_every``-th
+        time the full snapshot) or the trailing full snapshot (``full`` True, no new adjustment). The
+        files in ``output_dir`` are written with the full snapshots."""
         now = self.get_clock().now().nanoseconds
-        try:
-            for m in relative_pose_messages(self.session.network, now, self.session.state):
-                self.pub["relative_poses"](m)
-        except Exception as e:   # the ICP stage then starts from the absolute prior
-            self.get_logger().warning(f"relative poses not published: {type(e).__name__}: {e}")
-        for o in self.session.network_outputs(now):
+        if full is None:
+            try:
+                for m in relative_pose_messages(self.session.network, now, self.session.state):
+                    self.pub["relative_poses"](m)
+            except Exception as e:   # the ICP stage then starts from the absolute prior
+                self.get_logger().warning(f"relative poses not published: {type(e).__name__}: {e}")
+        for o in self.session.network_outputs(now, full):
             key = {"/tls/scan_poses": "scan_poses", "/tls/poses": "poses", "/tls/map": "map",
                    "/tls/network/markers": "markers", "/tls/network/status": "status"}[o.topic]
             self.pub[key](o.msg)
-        if self.output_dir is not None:
+        last = self.session.outputs.last
+        if last["full"] and self.output_dir is not None:
             write_json(self.output_dir / "poses.json", self.session.poses_json())
             write_json(self.output_dir / "registrations.json", self.session.registrations_json())
             write_report(self.output_dir / "report.html", self.session)
         st = self.session.state
         n_ok = sum(1 for s in st.scans if s.status in ("registered", "flagged"))
-        self.get_logger().info(f"adjusted: {n_ok}/{len(st.scans)} scans registered; {st.global_test.get('text', '')}")
+        what = (f"full snapshot ({len(st.scans)} scans)" if last["full"] else
+                f"{last['scan_poses']} poses, {last['markers']} markers, {last['status']} statuses changed")
+        if full:
+            self.get_logger().info(f"published the {what}")
+        else:
+            self.get_logger().info(f"adjusted: {n_ok}/{len(st.scans)} scans registered; "
+                                   f"{st.global_test.get('text', '')}; published {what}")
 
 
 class _Datum:

@@ -100,7 +100,8 @@ class FieldDisplayNode(TlsNode):
                 self.get_logger().warning(f"cannot show /tls/map: {type(e).__name__}: {e}")
 
     def on_markers(self, m):
-        self.state.on_markers(marker_positions(m))
+        pos, deleted, reset = marker_changes(m)
+        self.state.on_markers(pos, deleted, reset)
 
     def close(self):
         self._closing = True
@@ -126,23 +127,48 @@ def _signature(m) -> tuple:
         return (M.stamp_ns(h), h.frame_id, getattr(m, "width", None), len(getattr(m, "data", b"")),
                 len(getattr(m, "poses", [])))
     mk = getattr(m, "markers", [])
-    return (len(mk),) + tuple((M.stamp_ns(x.header), x.ns, x.id, len(x.points), x.text) for x in mk[:1]) + \
-        tuple((x.ns, x.id, len(x.points), x.text) for x in mk[-2:]) + tuple(
-            tuple(round(c, 4) for p in x.points[:50] for c in (p.x, p.y)) for x in mk if x.ns == "scan_positions")
+    return (len(mk),) + tuple((M.stamp_ns(x.header), x.ns, x.id, x.action, len(x.points), x.text) for x in mk[:1]) + \
+        tuple((x.ns, x.id, x.action, len(x.points), x.text) for x in mk[-2:]) + tuple(
+            tuple(round(c, 4) for p in x.points[:50] for c in (p.x, p.y)) for x in mk if x.ns == "scan_positions"
+            and x.type == 7) + tuple((x.id, round(x.pose.position.x, 4), round(x.pose.position.y, 4))
+                                     for x in mk[:50] if x.ns == "scan_positions" and x.type == 2)
 
 
-def marker_positions(m) -> dict[str, tuple[float, float, str]]:
-    """Scan id -> (x, y, status) from /tls/network/markers (labels carry the ids, the sphere list the
-    positions and status colours, in the same order)."""
-    pos, labels = None, []
+def marker_changes(m) -> tuple[dict[str, tuple[float, float, str]], list[str], bool]:
+    """(positions, deleted ids, reset) of a /tls/network/markers message: scan id -> (x, y, status) of
+    the scan markers it adds or modifies, the scan ids whose markers it deletes, and whether it replaces
+    every marker (it opens with DELETEALL, or it is a single sphere list: the format of older
+    recordings)."""
+    sid_of = {}
     for mk in m.markers:
-        if mk.ns == "scan_positions":
+        if mk.ns == "scan_labels" and mk.text:
+            sid_of[mk.id] = mk.text.split()[0]
+    if any(mk.ns == "scan_positions" and mk.type == 7 for mk in m.markers):
+        return _sphere_list_positions(m), [], True
+    reset = any(mk.action == 3 for mk in m.markers)
+    pos, deleted = {}, []
+    for mk in m.markers:
+        if mk.ns != "scan_positions":
+            continue
+        sid = sid_of.get(mk.id, f"scan_{mk.id:04d}")
+        if mk.action == 2:
+            deleted.append(sid)
+        elif mk.action == 0:
+            p = mk.pose.position
+            if sid.startswith("scan_") and np.isfinite(p.x) and np.isfinite(p.y):
+                pos[sid] = (p.x, p.y, _colour_status(mk.color))
+    return pos, deleted, reset
+
+
+def _sphere_list_positions(m) -> dict[str, tuple[float, float, str]]:
+    """Scan id -> (x, y, status) of the older markers: one sphere list with the labels in the same order."""
+    pos, labels = [], []
+    for mk in m.markers:
+        if mk.ns == "scan_positions" and mk.type == 7:
             pos = [(p.x, p.y, _colour_status(c)) for p, c in zip(mk.points, mk.colors or [None] * len(mk.points))]
         elif mk.ns == "scan_labels":
             labels.append((mk.id, mk.text.split()[0] if mk.text else ""))
     out = {}
-    if pos is None:
-        return out
     for k, sid in sorted(labels):
         if 0 <= k < len(pos) and sid.startswith("scan_") and np.isfinite(pos[k][0]) and np.isfinite(pos[k][1]):
             out[sid] = pos[k]

@@ -48,7 +48,7 @@ class IcpRegistrationNode(TlsNode):
         self.not_placed: set[int] = set()  # scans that will get no adjusted pose for now (failed here or elsewhere)
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
-        self.pose_updates = PoseUpdates()
+        self.pose_updates = PoseUpdates.from_params(p)   # the tolerance the adjuster publishes with
         self.pub_reg = self.raw_publisher("registrations")
         self.pub_status = self.raw_publisher("status")
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))

@@ -45,7 +45,7 @@ class PrealignmentNode(TlsNode):
         self.registered: set[int] = set()
         self.failed: set[int] = set()      # scans whose registration failed (not waited for)
         self.done: set[int] = set()
-        self.pose_updates = PoseUpdates()
+        self.pose_updates = PoseUpdates.from_params(p)   # the tolerance the adjuster publishes with
         self.sensors = SensorFeed(self.filter)
         self.pub = self.raw_publisher("prealignment")
         self.pub_rel = self.raw_publisher("prealignment_relative")
@@ -67,7 +67,7 @@ class PrealignmentNode(TlsNode):
     def on_pose(self, m):
         _, _, child, T, C = M.read_odometry(m)
         index = int(child.split("_")[-1])
-        if self.pose_updates.changed(index, T):       # every adjustment republishes all poses
+        if self.pose_updates.changed(index, T):       # a full snapshot re-sends every pose
             self.filter.set_registered_pose(index, T, C)
         self.registered.add(index)
         self.flush()
