@@ -7,6 +7,7 @@ and what the MCAP recorder stores.
 from __future__ import annotations
 
 import dataclasses
+import math
 import struct
 from functools import lru_cache
 
@@ -155,8 +156,37 @@ def _vec3(v):
 
 
 def _quat(R: np.ndarray):
-    x, y, z, w = Rotation.from_matrix(R).as_quat()
+    x, y, z, w = quat_xyzw(R)
     return T["geometry_msgs/msg/Quaternion"](x=float(x), y=float(y), z=float(z), w=float(w))
+
+
+def quat_xyzw(R: np.ndarray) -> tuple[float, float, float, float]:
+    """The quaternion (x, y, z, w) of a rotation matrix: for an orthonormal one (to 1e-10) the method of
+    scipy's Rotation.from_matrix (the largest of trace and diagonal, then normalised; bit-identical
+    results for orthonormal matrices) in plain floats, a tenth of its time: every pose message of the
+    outputs takes one; otherwise scipy itself (it finds the nearest rotation first)."""
+    m = np.asarray(R, dtype=float)
+    if m.shape != (3, 3) or not np.all(np.isfinite(m)) or np.abs(m @ m.T - _I3).max() > 1e-10:
+        return tuple(Rotation.from_matrix(m).as_quat())
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = m.tolist()
+    tr = m00 + m11 + m22
+    d = (m00, m11, m22, tr)
+    c = max(range(4), key=d.__getitem__)
+    if c == 3:
+        q = [m21 - m12, m02 - m20, m10 - m01, 1.0 + tr]
+    else:
+        mm = ((m00, m01, m02), (m10, m11, m12), (m20, m21, m22))
+        i = c
+        j, k = (i + 1) % 3, (i + 2) % 3
+        q = [0.0, 0.0, 0.0, mm[k][j] - mm[j][k]]
+        q[i] = 1.0 - tr + 2.0 * mm[i][i]
+        q[j] = mm[j][i] + mm[i][j]
+        q[k] = mm[k][i] + mm[i][k]
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return q[0] / n, q[1] / n, q[2] / n, q[3] / n
+
+
+_I3 = np.eye(3)
 
 
 def pose_msg(Tm: np.ndarray):
@@ -285,13 +315,21 @@ def marker(ns_stamp: int, frame_id: str, namespace: str, mid: int, mtype: int, p
     return T["visualization_msgs/msg/Marker"](
         header=header(ns_stamp, frame_id), ns=namespace, id=int(mid), type=int(mtype), action=int(action),
         pose=pose_msg(pose if pose is not None else np.eye(4)), scale=_vec3(scale), color=color(*rgba),
-        lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0), frame_locked=False,
+        lifetime=_MARKER_PARTS["lifetime"], frame_locked=False,
         points=[P(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in (points if points is not None else [])],
         colors=[color(*c) for c in (colors if colors is not None else [])],
-        texture_resource="", texture=T["sensor_msgs/msg/CompressedImage"](header=header(0, ""), format="", data=np.zeros(0, np.uint8)),
+        texture_resource="", texture=_MARKER_PARTS["texture"],
         uv_coordinates=[], text=text, mesh_resource="",
-        mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+        mesh_file=_MARKER_PARTS["mesh_file"],
         mesh_use_embedded_materials=False)
+
+
+#: the parts every marker of ours has empty (shared: messages are built, serialised and not changed)
+_MARKER_PARTS = {
+    "lifetime": T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
+    "texture": T["sensor_msgs/msg/CompressedImage"](header=header(0, ""), format="", data=np.zeros(0, np.uint8)),
+    "mesh_file": T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+}
 
 
 def marker_array(markers: list):
