@@ -69,6 +69,10 @@ def qos_sensor(depth: int = 2000) -> QoSProfile:
 
 #: how many /tls/scan_poses messages the adjuster keeps for late joiners (one batch = one per scan)
 SCAN_POSES_KEPT = 5000
+#: how many block-adjuster /tls/network/status and /tls/network/markers messages a late subscriber (the
+#: field display) asks for: the adjuster keeps the last outputs.snapshot_every (10) of them, the last full
+#: snapshot and the changes after it (a reader gets at most what the writer keeps)
+SNAPSHOT_HISTORY = 100
 #: how many /tls/targets messages (one per scan) the ingest node keeps for late joiners
 TARGETS_KEPT = 1000
 

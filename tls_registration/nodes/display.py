@@ -24,7 +24,7 @@ from ..display.server import DisplayServer
 from ..display.state import DisplayState
 from ..io import messages as M
 from ..io import pointcloud2
-from .common import SCAN_POSES_KEPT, TlsNode, qos_events, qos_latched, run
+from .common import SCAN_POSES_KEPT, SNAPSHOT_HISTORY, TlsNode, qos_events, qos_latched, run
 
 ORANGE_G = 0.5
 
@@ -43,15 +43,16 @@ class FieldDisplayNode(TlsNode):
         self._map_thread = threading.Thread(target=self._map_worker, name="field-display-map", daemon=True)
         self._map_thread.start()
         # every topic on two subscriptions: a volatile one (the stream of every publisher) and a latched
-        # one (what the adjuster keeps for a display that joins a running graph: its last status snapshot,
-        # the last scan poses, map and markers). A latched subscription matches only latched publishers;
+        # one (what the adjuster keeps for a display that joins a running graph: its last full status and
+        # marker snapshot and the changes after it, the last scan poses, the map). Applied in order, they
+        # give the whole network. A latched subscription matches only latched publishers;
         # a message that arrives on both is applied once
         self._recent: OrderedDict = OrderedDict()     # identities of the latest messages (bounded)
         for key, cb, ident, depth, kept in (
-                ("status", self.on_status, _key, 1000, 1),
+                ("status", self.on_status, _key, 1000, SNAPSHOT_HISTORY),
                 ("scan_poses", self.on_scan_pose, _key, 1000, SCAN_POSES_KEPT),
                 ("map", self.on_map, _signature, 10, 1),
-                ("markers", self.on_markers, _signature, 10, 1),
+                ("markers", self.on_markers, _signature, 100, SNAPSHOT_HISTORY),
                 ("poses", lambda m: None, _signature, 10, 1)):
             once = self._once(key, cb, ident)
             self.raw_subscription(key, once, qos=qos_events(depth))
