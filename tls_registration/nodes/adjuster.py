@@ -50,6 +50,7 @@ class BlockAdjusterNode(TlsNode):
         self.unregistered: set[int] = set()
         self.dirty = False
         self.last_update = time.monotonic()
+        self.files_final = True     # the output_dir files are of the trailing snapshot (no update since)
         # /tls/map and /tls/poses go out with the full snapshots only (every outputs.snapshot_every-th
         # update, and outputs.idle_flush_s after the last one): the latest is kept (latched)
         self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map")}
@@ -167,7 +168,7 @@ class BlockAdjusterNode(TlsNode):
     def tick(self):
         if not self.dirty:
             # the trailing edge: the full snapshot (map, poses, files) once the updates have stopped
-            if self.session.outputs.pending and \
+            if (self.session.outputs.pending or not self.files_final) and self.session.state is not None and \
                     time.monotonic() - self.last_update >= self.session.outputs.policy.idle_flush_s:
                 try:
                     self.publish(full=True)
@@ -176,6 +177,7 @@ class BlockAdjusterNode(TlsNode):
             return
         self.dirty = False
         self.last_update = time.monotonic()
+        self.files_final = False
         try:
             self._enter()
             if self.session.network.datum_scan is None and not any(
@@ -204,7 +206,9 @@ class BlockAdjusterNode(TlsNode):
             self.pub[key](o.msg)
         last = self.session.outputs.last
         if last["full"] and self.output_dir is not None:
-            write_json(self.output_dir / "poses.json", self.session.poses_json())
+            # "final": written by the trailing snapshot (no adjustment since); a periodic full snapshot is
+            # not final - `tls-registration run` waits for a final poses.json with every scan done
+            write_json(self.output_dir / "poses.json", self.session.poses_json() | {"final": bool(full)})
             write_json(self.output_dir / "registrations.json", self.session.registrations_json())
             write_report(self.output_dir / "report.html", self.session)
         st = self.session.state
@@ -212,6 +216,7 @@ class BlockAdjusterNode(TlsNode):
         what = (f"full snapshot ({len(st.scans)} scans)" if last["full"] else
                 f"{last['scan_poses']} poses, {last['markers']} markers, {last['status']} statuses changed")
         if full:
+            self.files_final = True
             self.get_logger().info(f"published the {what}")
         else:
             self.get_logger().info(f"adjusted: {n_ok}/{len(st.scans)} scans registered; "
