@@ -6,7 +6,7 @@ For every campaign (scene, seed and points per scan fixed): simulate the bag, ru
 a fresh process (peak memory = that process's VmHWM), evaluate the poses against the truth (datum-free,
 relative to the first scan) and print one markdown table row: scans, registered, RMS / max translation
 and rotation error, per-scan latency (ingest + prior + ICP + adjustment) median / max, peak memory.
-The scaled campaigns (50 and 200 setups) also give the per-scan cost at the 10th and the last scan.
+The scaled campaigns (50 and 200 setups) also give the per-scan cost at the 10th and the last scan (means over 10 scans).
 """
 from __future__ import annotations
 
@@ -80,16 +80,19 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
     tot = [t["total_s"] for t in tim]
     growth = None
     if len(tim) >= 50:
-        def cost(k):  # mean of 5 scans around k (ICP + adjustment, the parts that grow with the network)
-            w = tim[max(0, k - 2):k + 3]
+        # mean over the 10 scans around k (scans k-5 .. k+4): each window holds one full network snapshot
+        # (outputs.snapshot_every = 10; the map and all poses go out only then), so the whole-scan cost
+        # is not flattered or penalised by where the snapshots fall
+        def cost(k):  # ICP + adjustment, the parts that grow with the network
+            w = tim[max(0, k - 5):k + 5]
             return sum(t["icp_s"] + t["adjust_s"] for t in w) / len(w)
         def cpu(k, part=("icp_cpu_s", "adjust_cpu_s")):   # the same in CPU time (not the machine's load)
-            w = tim[max(0, k - 2):k + 3]
+            w = tim[max(0, k - 5):k + 5]
             return sum(sum(t.get(p, 0.0) for p in part) for t in w) / len(w)
-        growth = {"cost_10_s": cost(10), "cost_last_s": cost(len(tim) - 3),
-                  "cpu_10_s": cpu(10), "cpu_last_s": cpu(len(tim) - 3),
-                  "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)), "adjust_cpu_last_s": cpu(len(tim) - 3, ("adjust_cpu_s",)),
-                  "scan_cpu_10_s": cpu(10, ("scan_cpu_s",)), "scan_cpu_last_s": cpu(len(tim) - 3, ("scan_cpu_s",))}
+        growth = {"cost_10_s": cost(10), "cost_last_s": cost(len(tim) - 5),
+                  "cpu_10_s": cpu(10), "cpu_last_s": cpu(len(tim) - 5),
+                  "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)), "adjust_cpu_last_s": cpu(len(tim) - 5, ("adjust_cpu_s",)),
+                  "scan_cpu_10_s": cpu(10, ("scan_cpu_s",)), "scan_cpu_last_s": cpu(len(tim) - 5, ("scan_cpu_s",))}
     pairs = pair_errors(res_dir / "registrations.json", read_truth(bag))
     return {"name": name, "scene": scene, "seed": seed, "points_per_scan": pps, "preset": preset, "pairs": pairs,
             "scans": summ["scans"], "registered": summ["registered"],
@@ -162,8 +165,10 @@ def table(results: list[dict]) -> str:
         lines.append(f"| {r['name']} | {cells(A)} | {cells(F, True)} |")
     g = [r for r in results if r["growth"]]
     if g:
-        lines += ["", "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio | "
-                      "the same in CPU time [s] | ratio | adjustment alone, CPU [s] | whole scan (ingest to outputs incl. map), "
+        lines += ["", "Per-scan cost, each the mean over 10 scans (scans 5-14 = 'the 10th', the last 10 = 'the last'; each "
+                  "window holds one full network snapshot, outputs.snapshot_every = 10):", "",
+                  "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio | "
+                      "the same in CPU time [s] | ratio | adjustment alone, CPU [s] | whole scan (ingest to outputs, incl. the map every 10th), "
                       "CPU [s] | ratio |",
                   "|---|---|---|---|---|---|---|---|---|"]
         for r in g:
