@@ -113,3 +113,31 @@ def test_stage_undetermined_prior_and_switch(camp, vox):
             assert dt < 1e-3 and dr < 0.01, (dt, dr)
         else:
             assert not any("global search" in " ".join(p.result.reasons) for p in out.pairs)
+
+
+def test_search_within_the_prior_window(camp, vox):
+    """With a prior (core/registration.py runs this when the ICP from a determined prior is rejected)
+    the search keeps to the prior's 3-sigma region: every hypothesis lies within its yaw and plan
+    window, the ICP from them (with the prior's test) registers a start 0.5 m / 5 deg off; a prior
+    whose window misses the truth gives no accepted result (the prior test rejects what the ICP finds)."""
+    cfg = icp.ICPConfig()
+    model = icp.ReferenceModel.from_voxels(vox[2], config=cfg)
+    T_true = inv(camp.truth[2]) @ camp.truth[3]
+    T_prior = boxplus(T_true, np.r_[0.4, -0.3, 0.0, 0.0, 0.0, np.radians(5.0)])
+    cov = np.diag([0.25 ** 2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
+    gcfg = gs.GlobalSearchConfig()
+    yaw_half, radius = 3 * 2.5 + 0.5 * gcfg.yaw_step_deg, 3 * 0.25
+    hyps = gs.global_hypotheses(vox[3], model, gcfg, window=(T_prior, yaw_half, radius))
+    assert hyps
+    for h in hyps:
+        d = delta(T_prior, h.T)
+        assert np.degrees(abs(d[5])) <= yaw_half + gcfg.yaw_step_deg, np.degrees(d[5])
+        assert np.all(np.abs(h.T[:2, 3] - T_prior[:2, 3]) <= radius + 2 * gcfg.cell_m + 1e-9), h.T[:2, 3] - T_prior[:2, 3]
+    res = gs.global_then_icp(vox[3], model, cfg, prior=(T_prior, cov))
+    assert res.accepted, res.reasons
+    assert "from the global search (the prior's confidence region)" in res.reasons[0]
+    dt, dr = _err(T_true, res.T)
+    assert dt < 1e-3 and dr < 0.01, (dt, dr)
+    T_far = boxplus(T_true, np.r_[2.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    res = gs.global_then_icp(vox[3], model, cfg, prior=(T_far, np.diag([0.1 ** 2] * 3 + [np.radians(0.5) ** 2] * 3)))
+    assert not res.accepted

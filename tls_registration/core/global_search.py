@@ -228,8 +228,14 @@ def _height(src_f: np.ndarray, tgt_f: np.ndarray, R2: np.ndarray, t2: np.ndarray
 
 def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | dict | None = None,
                       roll_pitch_known: bool = True, T_level_source=None,
-                      T_level_target=None) -> list[Hypothesis]:
-    """The ranked hypotheses (with yaw and score) behind :func:`global_register`."""
+                      T_level_target=None, window=None) -> list[Hypothesis]:
+    """The ranked hypotheses (with yaw and score) behind :func:`global_register`.
+
+    ``window`` = (T_prior, yaw_half_deg, radius_m): search only the prior's confidence region - the
+    yaws within ``yaw_half_deg`` of the prior's (in the levelled frames) and the plan translations
+    within ``radius_m`` of its (a box of that half-width).  A scene with repeated structure (rooms in
+    a row, a column grid) has its best correlation peaks elsewhere; near a determined prior only the
+    peaks the prior allows matter."""
     cfg = config if isinstance(config, GlobalSearchConfig) else GlobalSearchConfig.from_dict(
         config if isinstance(config, dict) else None)
     cs, ns = _cloud_of(source)
@@ -273,7 +279,27 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
     s_origin = np.array([-r_s, -r_s])
     sep = max(1, int(round(cfg.min_peak_sep_m / cell)))
     raw = []
-    for yaw in np.arange(0.0, 360.0, cfg.yaw_step_deg):
+    yaws = np.arange(0.0, 360.0, cfg.yaw_step_deg)
+    allowed = None
+    if window is not None:
+        # the prior in the levelled frames: R_lt_ls = Rlt R Rls^T, t_lt = Rlt t
+        T_pr, yaw_half, radius = window
+        M = Rlt @ np.asarray(T_pr, float)[:3, :3] @ Rls.T
+        yaw0 = float(np.degrees(np.arctan2(M[1, 0], M[0, 0])))
+        t0 = (Rlt @ np.asarray(T_pr, float)[:3, 3])[:2]
+        n_half = int(np.ceil(min(yaw_half, 180.0) / cfg.yaw_step_deg))
+        yaws = (yaw0 + cfg.yaw_step_deg * np.arange(-n_half, n_half + 1)) % 360.0
+        # the signed lags whose translation lies within the window (t2 = t_lo - s_origin + cell lag)
+        li = np.arange(shape[0])
+        li = np.where(li <= shape[0] // 2, li, li - shape[0])
+        lj = np.arange(shape[1])
+        lj = np.where(lj <= shape[1] // 2, lj, lj - shape[1])
+        base = t_lo - s_origin
+        allowed = ((np.abs(base[0] + cell * li - t0[0]) <= radius + cell)[:, None]
+                   & (np.abs(base[1] + cell * lj - t0[1]) <= radius + cell)[None, :]).ravel()
+        if not allowed.any():
+            return []
+    for yaw in yaws:
         a = np.radians(yaw)
         R2 = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
         xy = fs0.walls @ R2.T
@@ -284,7 +310,7 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
             P = FT[ch] * np.conj(sfft.rfft2(S, workers=-1))
             acc = P if acc is None else acc + P
         C = sfft.irfft2(acc, s=shape, workers=-1)
-        flat = C.ravel()
+        flat = C.ravel() if allowed is None else np.where(allowed, C.ravel(), -np.inf)
         top = np.argpartition(flat, -64)[-64:]
         top = top[np.argsort(flat[top])[::-1]]
         kept: list[tuple[int, int]] = []
@@ -293,6 +319,8 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
             if any(min(abs(i - p) % shape[0], -abs(i - p) % shape[0]) <= sep
                    and min(abs(j - q) % shape[1], -abs(j - q) % shape[1]) <= sep for p, q in kept):
                 continue
+            if not np.isfinite(flat[idx]):
+                break
             kept.append((i, j))
             di, dj = _subcell(C, i, j)
             # circular lag -> signed lag
@@ -371,28 +399,51 @@ def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceMo
 
 def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: icp.ICPConfig | None = None,
                     search_config=None, roll_pitch_known: bool = True, T_level_source=None,
-                    T_level_target=None, n_verify: int | None = None) -> icp.RegistrationResult:
+                    T_level_target=None, n_verify: int | None = None, prior=None,
+                    window_sigmas: float = 3.0) -> icp.RegistrationResult:
     """Global search, then the fine ICP from the best ``n_verify`` hypotheses; the first accepted
     result (best score first), else the best rejected one (most correspondences).  The result's
-    reasons say that it comes from the global search, which hypothesis and its score."""
+    reasons say that it comes from the global search, which hypothesis and its score.
+
+    ``prior`` = (T_prior, prior_cov) (``T_target_source`` and its covariance in the target's axes):
+    the search is restricted to the prior's ``window_sigmas`` confidence region (yaw and plan
+    position, see :func:`global_hypotheses`) and every hypothesis is verified with the prior - its
+    test (chi-square on the distance from the prior) rejects a result the prior rules out, and along
+    a direction the data do not determine the prior is kept (flagged, not rejected).  What this
+    serves: an ICP from a determined prior that slid into a wrong basin (the coarse stage's wide
+    search in rooms in a row), where the search without the prior ranks the repeated structure's
+    peaks first.  Unlike the search without a prior, a result with weakly determined directions is
+    accepted (flagged): on a corridor the hypotheses along the axis may then stop 0.25-0.4 m off
+    with a few mm of stated sigma (docs/BENCHMARKS.md, icp_robustness)."""
     t0 = time.perf_counter()
     cfg = cfg or icp.ICPConfig(voxel_size=target_model.voxel_size)
     gcfg = search_config if isinstance(search_config, GlobalSearchConfig) else GlobalSearchConfig.from_dict(search_config)
-    hyps = global_hypotheses(source, target_model, gcfg, roll_pitch_known, T_level_source, T_level_target)
+    window = None
+    if prior is not None:
+        P = np.where(np.isfinite(prior[1]), prior[1], 1e12)
+        s_xy = float(np.sqrt(max(np.linalg.eigvalsh(P[:2, :2]).max(), 0.0)))
+        s_yaw = float(np.degrees(np.sqrt(max(P[5, 5], 0.0))))
+        window = (prior[0], window_sigmas * s_yaw + 0.5 * gcfg.yaw_step_deg, window_sigmas * s_xy)
+    hyps = global_hypotheses(source, target_model, gcfg, roll_pitch_known, T_level_source, T_level_target,
+                             window=window)
+    what = "the prior's confidence region" if prior is not None else "no usable prior"
     if not hyps:
         return icp.RegistrationResult(np.eye(4), np.eye(6) * 1e6, False, "rejected",
-                                      ["global search (no usable prior): too few wall features"],
+                                      [f"global search ({what}): too few wall features"],
                                       time_s=time.perf_counter() - t0)
     n = min(len(hyps), n_verify or gcfg.n_verify)
     icfg = replace(cfg, coarse_max_distance=max(cfg.coarse_max_distance, gcfg.icp_coarse_distance_m))
     best_rej = None
     img = None
     for k, h in enumerate(hyps[:n]):
-        res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=None)
-        note = (f"from the global search (no usable prior): yaw hypothesis {k + 1} of {n}, score "
+        if prior is None:
+            res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=None)
+        else:
+            res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=prior[1], T_prior=prior[0])
+        note = (f"from the global search ({what}): yaw hypothesis {k + 1} of {n}, score "
                 f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)")
         res.reasons = [note] + list(res.reasons)
-        if res.accepted and res.weak_directions:
+        if res.accepted and res.weak_directions and prior is None:
             # without a prior nothing holds a weakly determined direction: such a hypothesis cannot be
             # told from its neighbours along that direction (repeated trees, a corridor)
             res.accepted, res.status = False, "rejected"

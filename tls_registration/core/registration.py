@@ -290,7 +290,7 @@ class RegistrationStage:
                 T_init, cov_rel, kind = self.start(a, T_prior, prior_cov, relative, net_rel)
                 # the coarse reach from the start's own uncertainty (against this reference)
                 cfg = self._config_for_prior(fine, cov_rel)
-                res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel)
+                res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel, self.poses[a])
                 out.pairs.append(PairwiseRegistration(a, index, res, kind))
             if not out.accepted:
                 self._global_fallback(index, ranked, T_prior, out, prior_cov)
@@ -309,7 +309,7 @@ class RegistrationStage:
         return out
 
     def _from_prior(self, fine: VoxelCloud, model: icp.ReferenceModel, T_init: np.ndarray, cfg: icp.ICPConfig,
-                    cov: np.ndarray) -> icp.RegistrationResult:
+                    cov: np.ndarray, T_a: np.ndarray | None = None) -> icp.RegistrationResult:
         """The ICP from the prior (plus the reverse free-space test); if rejected, up to ``restarts``
         restarts, the first accepted one is returned (its reasons say so), else the first rejection.
 
@@ -322,11 +322,36 @@ class RegistrationStage:
         step; then from the prior offset by +-``restart_sigmas`` prior sigmas along its largest position
         axis.  Restarts leave the prior out of the solution (along a direction the data do not yet
         determine it would pull the run back to the prior's value) but keep its chi-square test
-        (``T_prior``)."""
+        (``T_prior``).
+
+        Before the restarts, with the reference's pose ``T_a`` known and a determined prior: the
+        levelled search of core/global_search.py restricted to the prior's 3-sigma region (yaw and
+        plan position), each hypothesis verified by the ICP with the prior (its chi-square test; the
+        first accepted one is returned).  Measured (bench/icp_robustness.py, small_interior 6->8 of
+        seeds 0 and 1, h+yaw): from 0.5 m / 5 deg the coarse stage's wide search follows wrong
+        partners and turns the yaw 17 deg away from the prior (7 prior sigmas) into another basin;
+        the restarts then started from that result, and two of them agreed on a pose 206 mm off along
+        its weak direction (flagged); the search without the prior ranks the repeated rooms' peaks
+        first (yaw 240 deg).  Within the prior's window the best hypotheses are within a grid step of
+        the truth and the ICP from them is at 0.1-0.2 mm.  Not enough for large_hall 0->1 (the hall
+        seen from outside through the gate): there the ICP started at the true pose moves 1.3 m / 8.8 deg
+        away and does not converge (coarse stage, 3 m search: the y / yaw mode rests on ~10 coarse
+        correspondences, 4 of them 0.2-0.5 m off, which turn it), and from the windowed hypotheses
+        it stops 4 mm / 0.2 deg off without converging.  On the corridor (axis undetermined) 4 of the
+        13 pairs rejected before are accepted flagged from it, 2 of them 250-410 mm off along the
+        axis with 3-6 mm stated there (wrong, flagged); none accepted unflagged."""
         img: list = []
         res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)
         if res.accepted or self.restarts <= 0:
             return res
+        if self.global_search and T_a is not None and not _prior_undetermined(cov):
+            # the levelled search within the prior's confidence region (see above)
+            from . import global_search
+            r3 = global_search.global_then_icp(fine, model, cfg, self.global_params, T_level_source=_level_of(T_a @ T_init),
+                                               T_level_target=_level_of(T_a), prior=(T_init, cov))
+            if r3.accepted and self._within_prior(r3, T_init, cov, cfg):
+                r3.reasons = list(r3.reasons) + ["from the prior: " + ", ".join(res.reasons)]
+                return r3
         C = np.where(np.isfinite(cov), cov, 0.0)
         step = self.restart_step_m
         cfg_near = replace(cfg, prior_in_solution=False,
@@ -363,6 +388,30 @@ class RegistrationStage:
                     return r2
             done.append((k, r2, what))
         return res
+
+    @staticmethod
+    def _within_prior(res: icp.RegistrationResult, T_init: np.ndarray, cov: np.ndarray, cfg: icp.ICPConfig) -> bool:
+        """The prior test on a result that did not start at the prior: the ICP's own (its
+        ``prior_chi2``, when it was run against ``T_init``), else the chi-square of ``delta(T, T_init)``
+        with the prior's plus the result's covariance (the reference's axes); with ``prior_reject``
+        off a failing result is flagged instead of dropped."""
+        chi2 = res.prior_chi2
+        if chi2 is None:
+            d = delta(res.T, T_init)
+            C = np.where(np.isfinite(cov), cov, 1e12) + res.covariance
+            try:
+                chi2 = float(d @ np.linalg.solve(C, d))
+            except np.linalg.LinAlgError:
+                chi2 = float(d @ np.linalg.pinv(C) @ d)
+        if chi2 <= cfg.prior_chi2:
+            return True
+        if cfg.prior_reject:
+            return False
+        if res.prior_chi2 is not None:       # the ICP flagged it already
+            return True
+        res.status = "flagged"
+        res.reasons = list(res.reasons) + [f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f}"]
+        return True
 
     @staticmethod
     def _reverse_check(fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
