@@ -117,3 +117,31 @@ def test_candidate_neighbours_ranking_and_dilation():
     assert len(dilate_keys(np.array(k_tight[:1]), 1)) == 27
     # a set works as input too
     assert candidate_neighbours(set(reg[0].tolist()), reg, k=1)[0][0] == 0
+
+
+def test_voxel_eig_skips_voxels_of_fewer_than_three_points_and_the_rebuild_matches():
+    """Voxels of 1 or 2 points get (0, 0, trace) and a placeholder normal without an eigen-solve; the
+    others exactly _sym3_eig_min's values; the reduced-scan message rebuilds the same cloud."""
+    from tls_registration.core.voxels import _sym3_eig_min, reduce, voxel_eig
+    from tls_registration.io import messages as M
+    from tls_registration.io import reduced
+    rng = np.random.default_rng(5)
+    wall = np.c_[rng.uniform(0, 4, 20000), np.full(20000, 3.0) + rng.normal(0, 0.002, 20000), rng.uniform(0, 3, 20000)]
+    sparse = rng.uniform(-20, 20, (300, 3))           # far apart: mostly single points
+    vc = reduce(np.vstack([wall, sparse]), 0.05, viewpoint=np.zeros(3))
+    small = vc.counts < 3
+    assert small.sum() > 100 and (~small).sum() > 1000
+    ev_ref, n_ref = _sym3_eig_min(vc.covariances)
+    big = ~small
+    assert np.array_equal(vc.eigenvalues[big], ev_ref[big])
+    assert np.array_equal(np.abs(vc.normals[big]), np.abs(n_ref[big]))      # up to the viewpoint flip
+    tr = np.trace(vc.covariances[small], axis1=1, axis2=2)
+    assert np.allclose(vc.eigenvalues[small], np.c_[np.zeros((small.sum(), 2)), tr])
+    assert np.allclose(ev_ref[small].sum(axis=1), tr)      # rank <= 1: the trace is the one eigenvalue
+    assert not vc.planar(min_count=1)[small].any()
+    e, n = voxel_eig(vc.covariances[big], vc.counts[big])
+    assert np.array_equal(e, ev_ref[big])
+    msg = M.deserialize(M.serialize(reduced.to_msg(1, "scan_0000", vc), M.POINTCLOUD2), M.POINTCLOUD2)
+    back = reduced.from_msg(msg, 0.05)
+    assert np.array_equal(back.keys, vc.keys) and np.array_equal(back.counts, vc.counts)
+    assert np.array_equal(back.planar(4, 0.04), vc.planar(4, 0.04))

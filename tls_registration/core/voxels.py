@@ -255,7 +255,7 @@ class VoxelCloud:
             cov[:, a, b] = cov[:, b, a] = val - mean[a] * mean[b]
         centroids = pidx_u * v + np.stack(mean, axis=1)
         cnt = counts.astype(np.int64)
-        evals, normals = _sym3_eig_min_chunked(cov)
+        evals, normals = voxel_eig(cov, cnt)
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
         # points the way of their count-weighted sum
         if self.viewpoint is not None:
@@ -277,7 +277,7 @@ class VoxelCloud:
         scan profile crossing a corner puts its points in one plane through the scanner - a "plane"
         that is no surface - and a surface seen that grazingly is too noisy to use anyway."""
         ev = self.eigenvalues
-        ok = ((self.counts >= min_count) & (self.planarity <= max_planarity)
+        ok = ((self.counts >= max(int(min_count), 3)) & (self.planarity <= max_planarity)
               & (ev[:, 1] >= min_spread * ev[:, 2]))
         if self.viewpoint is not None and min_incidence_cos > 0:
             los = self.centroids - self.viewpoint
@@ -637,7 +637,7 @@ def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint) -> VoxelCloud:
     normals (towards ``viewpoint`` if given) and planarity."""
     centroids = unpack_keys(ukeys) * v + mean
     del mean
-    evals, normals = _sym3_eig_min_chunked(cov)
+    evals, normals = voxel_eig(cov, counts)
     tot = evals[:, 0] + evals[:, 1] + evals[:, 2]      # = evals.sum(axis=1), bit for bit
     planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     planarity[counts < 3] = 1.0 / 3.0
@@ -647,6 +647,29 @@ def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint) -> VoxelCloud:
         flip = np.einsum("ij,ij->i", normals, vp - centroids) < 0
         normals[flip] *= -1.0
     return VoxelCloud(v, ukeys, centroids, counts, cov, evals, normals, planarity, vp)
+
+
+def voxel_eig(cov: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (ascending) and normal (eigenvector of the smallest) of each voxel's covariance, for
+    voxels of at least 3 points; a voxel of 1 or 2 points has no plane: its eigenvalues are (0, 0,
+    trace) (exact for a covariance of rank <= 1) and its normal is a placeholder, +z, that nothing uses
+    (:meth:`VoxelCloud.planar` needs >= 3 points; its planarity is 1/3).  Half the voxels of a scan at
+    5 cm hold fewer than 3 points; the others get exactly :func:`_sym3_eig_min`'s values (row-wise
+    arithmetic).  Shared by :func:`reduce`, :meth:`VoxelCloud.coarsen` and io/reduced.py's rebuild."""
+    big = np.asarray(counts) >= 3
+    if big.all():
+        return _sym3_eig_min_chunked(cov)
+    m = len(cov)
+    evals = np.zeros((m, 3))
+    normals = np.zeros((m, 3))
+    normals[:, 2] = 1.0
+    idx = np.flatnonzero(big)
+    if len(idx):
+        e, n = _sym3_eig_min_chunked(cov[idx])
+        evals[idx], normals[idx] = e, n
+    small = np.flatnonzero(~big)
+    evals[small, 2] = np.maximum(cov[small, 0, 0] + cov[small, 1, 1] + cov[small, 2, 2], 0.0)
+    return evals, normals
 
 
 def _sym3_eig_min_chunked(A: np.ndarray, size: int = 1 << 17) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.voxels import VoxelCloud, _sym3_eig_min, pack_keys, voxel_indices
+from ..core.voxels import VoxelCloud, pack_keys, voxel_eig, voxel_indices
 from . import messages, pointcloud2
 
 _COV = (("cxx", 0, 0), ("cxy", 0, 1), ("cxz", 0, 2), ("cyy", 1, 1), ("cyz", 1, 2), ("czz", 2, 2))
@@ -32,7 +32,7 @@ def from_msg(msg, voxel_size: float) -> VoxelCloud:
         cov[:, a, b] = cov[:, b, a] = f[name]
     counts = f["count"].astype(np.int64)
     keys = pack_keys(voxel_indices(c, voxel_size))
-    evals, normals = _sym3_eig_min(cov)
+    evals, normals = voxel_eig(cov, counts)
     tot = evals.sum(axis=1)
     planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     planarity[counts < 3] = 1.0 / 3.0
