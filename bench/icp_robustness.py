@@ -19,7 +19,13 @@ the prior is rejected), with one registered scan A at its true pose and the new 
    the ``h+yaw`` variant (the start is then a 2-sigma start: chi-square 8 of 6 dof).
    Correct = accepted (or flagged) and within ``TOL_MM`` / ``TOL_DEG`` of the truth; wrong = accepted
    but farther (split into flagged, i.e. marked in the network, and unflagged, the serious failure);
-   rejected = no pair accepted.
+   rejected = no pair accepted.  Every pair is also judged at the truth (:func:`geometry_at_truth`: the
+   fine ICP stage started at the true pose, and the largest stated sigma there): where it exceeds the
+   tolerance the pair's shared geometry does not determine some direction to 5 mm / 0.05 deg (a
+   corridor's axis, a hall seen through its gate), no start can be "correct" there, and the right
+   outcome is the weak direction reported (flagged within its sigma) or a rejection; the table gives
+   these pairs, over all scenes, a row of their own beside the determined ones (the per-pair form of
+   the "all but the corridor" row, which drops a whole scene).
 2. *Deliberately wrong cases* (see :func:`wrong_cases`: each states what it is and the expected
    outcome): success = rejected, or flagged (accepted with a status the network marks), or accepted
    at the truth (the global fallback may find the true pose despite the wrong start - that is right);
@@ -206,6 +212,23 @@ def surface_overlap(c: Camp, a: int, b: int) -> tuple[float, float]:
     return float(ok.mean()), float(ok[wall].mean()) if wall.any() else 0.0
 
 
+def geometry_at_truth(model, vox_b: VoxelCloud, T_true: np.ndarray, cfg) -> tuple[bool, tuple[float, float]]:
+    """Whether the pair's shared geometry determines every direction to the correctness tolerance: the
+    fine ICP stage started AT the true pose (no coarse stage, no prior), and the largest marginal sigma
+    of its stated covariance there, translation (mm) and rotation (deg), within ``TOL_MM`` / ``TOL_DEG``.
+    A corridor's axis (sigma of metres or more), a hall seen through its gate whose far walls do not fix
+    the direction along the gate - a pair no method can register to 5 mm from its data: the right
+    outcome there is the weak direction reported (flagged) or a rejection, as on the corridor.  Computed
+    once per pair, independently of the starts."""
+    from dataclasses import replace
+    from tls_registration.core import icp
+    r = icp.register_voxels(vox_b, model, T_true, replace(cfg, coarse_iterations=0))
+    C = np.asarray(r.covariance, float)
+    st = float(np.sqrt(max(np.linalg.eigvalsh(C[:3, :3]).max(), 0.0))) * 1e3
+    sr = float(np.degrees(np.sqrt(max(np.linalg.eigvalsh(C[3:, 3:]).max(), 0.0))))
+    return bool(np.isfinite(st) and np.isfinite(sr) and st <= TOL_MM and sr <= TOL_DEG), (st, sr)
+
+
 def good_pairs(c: Camp, starts: int, rng, verbose=False, only: set | None = None) -> list[dict]:
     """``only``: run just these (scene, seed, a, b); the others still draw their starts from ``rng``,
     so a pair gets the same start as in the full run (a diagnostic for one failing pair)."""
@@ -215,6 +238,7 @@ def good_pairs(c: Camp, starts: int, rng, verbose=False, only: set | None = None
     for a, b, sh, wall in pairs:
         st = by_a.setdefault(a, stage_for(c.preset))
         T_true = inv(c.truth[a]) @ c.truth[b]
+        geo = None
         for variant in ("h+yaw", "3d+axis"):
             for _ in range(starts):
                 T0 = perturbed(c.truth[b], variant, rng)
@@ -222,15 +246,17 @@ def good_pairs(c: Camp, starts: int, rng, verbose=False, only: set | None = None
                     continue
                 out, dt = run_stage(st, c.voxels[a], c.truth[a], c.voxels[b], T0, prior_cov(variant), a, b)
                 kind, info = classify(out, T_true)
+                if geo is None:
+                    geo = geometry_at_truth(st.refs[a].model, c.voxels[b], T_true, st.config)
                 rows.append(dict(scene=c.name, seed=c.seed, a=a, b=b, shared=sh, wall=wall, real=wall >= MIN_WALL,
-                                 variant=variant, kind=kind, time=dt, **info))
+                                 variant=variant, kind=kind, time=dt, determined=geo[0], geo_sigma=geo[1], **info))
                 if verbose and kind != "correct":
                     print(rows[-1], file=sys.stderr)
     return rows
 
 
 def table_good(rows: list[dict]) -> str:
-    lines = [f"| scene | seeds | pairs | registrations | correct | correct and flagged | flagged, wrong within its "
+    lines = ["| scene | seeds | pairs | registrations | correct | correct and flagged | flagged, wrong within its "
              "stated sigma | wrong, flagged | **wrong, unflagged** | rejected | via global fallback | "
              "max error correct [mm / deg] | median time [s] |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -240,6 +266,13 @@ def table_good(rows: list[dict]) -> str:
     lines.append(_good_line("**all, real overlap**", real))
     if any(r["scene"] == "corridor" for r in real):
         lines.append(_good_line("all but the corridor (axis undetermined)", [r for r in real if r["scene"] != "corridor"]))
+    det = [r for r in real if r.get("determined")]
+    weak = [r for r in real if not r.get("determined", True)]
+    if weak:
+        lines.append(_good_line(f"all scenes, geometry determined at the truth (every stated sigma there <= "
+                                f"{TOL_MM:.0f} mm / {TOL_DEG} deg)", det))
+        lines.append(_good_line("all scenes, geometry weak at the truth (right: rejected, or flagged within its "
+                                "stated sigma)", weak))
     low = [r for r in rows if not r["real"]]
     if low:
         lines.append(_good_line(f"(floor/ground overlap only: walls < {MIN_WALL:.0%})", low))
@@ -421,7 +454,9 @@ def main(argv=None):
             print("\nnot correct:\n")
             for r in bad:
                 print(f"- {r['scene']} seed {r['seed']} {r['a']}->{r['b']} ({r['shared']:.0%} / walls {r['wall']:.0%} "
-                      f"shared{'' if r['real'] else ', not counted: floor/ground only'}) {r['variant']}: "
+                      f"shared{'' if r['real'] else ', not counted: floor/ground only'}; at the truth sigma "
+                      f"{r['geo_sigma'][0]:.3g} mm / {r['geo_sigma'][1]:.3g} deg{'' if r['determined'] else ': weak'}) "
+                      f"{r['variant']}: "
                       f"{r['kind']}" + (f", {r['et_mm']:.1f} mm / {r['er_deg']:.3f} deg, {r['status']}"
                                         if r['kind'] != 'rejected' else "") + f": {r['why'][:160]}")
         print()
