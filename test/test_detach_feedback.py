@@ -130,3 +130,28 @@ def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
     fake.failed.add(5)
     PrealignmentNode.flush(fake)
     assert published == [6] and not fake.pending
+
+
+def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
+    """The trailing full snapshot (the one whose poses.json says final, which `tls-registration run`
+    waits for) goes out idle_flush_s after the last adjustment - also when that adjustment was itself a
+    periodic full snapshot (nothing pending), whose files said final: false - and only once."""
+    import time
+    from tls_registration.nodes.adjuster import BlockAdjusterNode
+    calls = []
+    outputs = SimpleNamespace(pending=False, policy=SimpleNamespace(idle_flush_s=0.5))
+    fake = SimpleNamespace(dirty=False, files_final=False, last_update=time.monotonic() - 1.0,
+                           session=SimpleNamespace(outputs=outputs, state=object()),
+                           get_logger=lambda: SimpleNamespace(error=lambda *_: None))
+
+    def publish(full=None):
+        calls.append(full)
+        fake.files_final = bool(full)
+    fake.publish = publish
+    BlockAdjusterNode.tick(fake)
+    assert calls == [True] and fake.files_final
+    BlockAdjusterNode.tick(fake)
+    assert calls == [True]                  # nothing new: no second trailing snapshot
+    fake.files_final, fake.last_update = False, time.monotonic()
+    BlockAdjusterNode.tick(fake)
+    assert calls == [True]                  # an update just now: wait for idle_flush_s
