@@ -170,8 +170,11 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
                   f"the page to show {k1} registered scans after the adjustment")
     latency = time.monotonic() - t_file
     print(f"page updated {latency:.2f} s after poses.json")
-    assert later["adjustments"] > adj0
     assert len(later["scans"]) > n_early or len(later["scans"]) >= k1
+    # the adjuster writes its files with the full snapshots only, while the page also applies the changes
+    # sent after every adjustment: the page may be ahead of poses.json (then k1 was already drawn), so
+    # that it counts new adjustments is checked on the page itself
+    wait_for(lambda: _snap(driver)["adjustments"] > adj0, 60, "the page to count a new adjustment")
 
     # the end of the replay: every scan of the bag is drawn, numbered, with the adjuster's statuses.
     # Meanwhile the last view with a dead-end warning is kept (the screenshot in docs/ when asked for)
