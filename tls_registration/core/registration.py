@@ -64,6 +64,16 @@ def _finite_cov(C: np.ndarray) -> np.ndarray:
     return np.diag(d)
 
 
+def _prior_chi2(d: np.ndarray, prior_cov: np.ndarray, result_cov: np.ndarray) -> float:
+    """Chi-square of a result's distance ``d`` (6) from the prior, with the prior's covariance (its
+    undetermined components as 1e12) plus the result's, both in the same axes."""
+    C = np.where(np.isfinite(prior_cov), prior_cov, 1e12) + result_cov
+    try:
+        return float(d @ np.linalg.solve(C, d))
+    except np.linalg.LinAlgError:
+        return float(d @ np.linalg.pinv(C) @ d)
+
+
 def _prior_undetermined(cov: np.ndarray, max_sigma_xy_m: float = 50.0, max_sigma_yaw_deg: float = 90.0) -> bool:
     """The prior says (almost) nothing about x, y or yaw (huge or non-finite variance)."""
     d = np.diag(np.asarray(cov, float))
@@ -397,12 +407,7 @@ class RegistrationStage:
         off a failing result is flagged instead of dropped."""
         chi2 = res.prior_chi2
         if chi2 is None:
-            d = delta(res.T, T_init)
-            C = np.where(np.isfinite(cov), cov, 1e12) + res.covariance
-            try:
-                chi2 = float(d @ np.linalg.solve(C, d))
-            except np.linalg.LinAlgError:
-                chi2 = float(d @ np.linalg.pinv(C) @ d)
+            chi2 = _prior_chi2(delta(res.T, T_init), cov, res.covariance)
         if chi2 <= cfg.prior_chi2:
             return True
         if cfg.prior_reject:
@@ -466,11 +471,7 @@ class RegistrationStage:
         facades (courtyard: accepted 23 m / 180 deg off a 0.25 m prior)."""
         T_b = T_a @ res.T
         d = delta(T_b, T_prior)
-        C = np.where(np.isfinite(prior_cov), prior_cov, 1e12) + rotate_cov(res.covariance, T_a[:3, :3])
-        try:
-            chi2 = float(d @ np.linalg.solve(C, d))
-        except np.linalg.LinAlgError:
-            chi2 = float(d @ np.linalg.pinv(C) @ d)
+        chi2 = _prior_chi2(d, prior_cov, rotate_cov(res.covariance, T_a[:3, :3]))
         if chi2 > self.config.prior_chi2:
             res.status = "flagged"
             res.reasons = list(res.reasons) + [
