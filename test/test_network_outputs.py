@@ -10,8 +10,9 @@ import pytest
 from tls_registration.core.network import NetworkState, RegistrationState, ScanState
 from tls_registration.core.pipeline import PoseUpdates, process_bag
 from tls_registration.core.transforms import boxplus, from_xyz_rpy
+from tls_registration.core.scan import snapshot_kind
 from tls_registration.io import messages as M
-from tls_registration.io.outputs import DELETE, DELETEALL, NetworkOutputs, OutputPolicy, snapshot_kind
+from tls_registration.io.outputs import DELETE, DELETEALL, NetworkOutputs, OutputPolicy
 
 
 class Receiver:

@@ -178,8 +178,9 @@ class PoseUpdates:
         """The tolerance of ``outputs.pose_tolerance_m`` / ``pose_tolerance_rad``: the block adjuster
         publishes on /tls/scan_poses the poses that moved by more than it, and the stages (offline and in
         the prealignment and ICP nodes) pass on those that moved by more than it: one tolerance for both."""
-        p = dict((params or {}).get("outputs", {}) or {})
-        return cls(float(p.get("pose_tolerance_m", 1e-4)), float(p.get("pose_tolerance_rad", 5e-6)))
+        from ..io.outputs import OutputPolicy
+        policy = OutputPolicy(params)
+        return cls(policy.pose_tol_m, policy.pose_tol_rad)
 
     def changed(self, index: int, T: np.ndarray) -> bool:
         """True (and remembered) if ``T`` is new for this scan or moved beyond the tolerance."""

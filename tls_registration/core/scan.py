@@ -77,3 +77,18 @@ def status_record(name: str, status: str, reason: str, stage: str, stamp_ns: int
     v.update({k: str(x) for k, x in (values or {}).items()})
     return {"level": STATUS_LEVEL.get(status, 1), "name": name, "message": f"{status}: {reason}" if reason else status,
             "hardware_id": stage, "values": v}
+
+
+#: the record that opens every block-adjuster status array: whether it is the full snapshot (every scan,
+#: every registration, the global test: what an earlier snapshot said and this one does not is gone) or
+#: the changes since the last update (records whose status or reason changed; the rest is as before)
+SNAPSHOT_RECORD = "network snapshot"
+
+
+def snapshot_kind(records: list[dict]) -> str:
+    """'full' or 'delta' for the block-adjuster records of one /tls/network/status message ('full'
+    for a message without the opening record: older recordings published full snapshots only)."""
+    for r in records:
+        if r.get("name") == SNAPSHOT_RECORD and r.get("hardware_id") == "block_adjuster":
+            return "delta" if r.get("values", {}).get("snapshot") == "delta" else "full"
+    return "full"

@@ -26,12 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..core.scan import snapshot_kind
+
 #: partial redundancy classes (mean over the 6 components of a registration)
 R_CONTROLLED, R_WEAK = 0.3, 0.1
-
-#: the record that opens a block-adjuster status array, values["snapshot"] 'full' or 'delta'
-#: (io/outputs.py SNAPSHOT_RECORD; a message without it is a full snapshot)
-SNAPSHOT_RECORD = "network snapshot"
 
 #: warnings of one level are listed in this order (what needs a decision on site first)
 KIND_ORDER = ["failed", "blunder", "global_test", "dead_end", "uncontrolled", "accuracy", "prior_far", "weak_direction"]
@@ -234,8 +232,7 @@ class DisplayState:
                     self._check_session(name, _int(r.get("values", {}).get("stamp_ns")))
             if snap:
                 # a delta (the changes since the adjuster's last update) says nothing of what it omits
-                self._apply_snapshot(snap, full=not any(
-                    r.get("name") == SNAPSHOT_RECORD and r.get("values", {}).get("snapshot") == "delta" for r in snap))
+                self._apply_snapshot(snap, full=snapshot_kind(snap) == "full")
             for r in events:
                 self._apply_event(r)
             self._bump()

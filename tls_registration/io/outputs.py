@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.scan import status_record
+from ..core.scan import SNAPSHOT_RECORD, status_record
 from . import messages as M
 
 # colours (r, g, b, a)
@@ -34,11 +34,6 @@ def accuracy_colour(sigma_mm: float | None, limit_mm: float):
     if sigma_mm is None or not np.isfinite(sigma_mm):
         return GREY
     return GREEN if sigma_mm <= 0.5 * limit_mm else (YELLOW if sigma_mm <= limit_mm else RED)
-
-
-def scan_pose_messages(state) -> list:
-    return [M.odometry(s.stamp_ns, "project", s.id, s.T, s.covariance) for s in state.scans if s.T is not None
-            and s.status in ("registered", "flagged")]
 
 
 def pose_array(state, stamp_ns: int):
@@ -64,34 +59,9 @@ def map_cloud(centroids: np.ndarray, counts: np.ndarray, stamp_ns: int, max_poin
     return M.pointcloud(stamp_ns, "project", c, {"count": n.astype(np.uint32)})
 
 
-def markers(state, stamp_ns: int, accuracy_limit_mm: float = 10.0):
-    """The full /tls/network/markers: DELETEALL, then one sphere and one label per scan with a pose
-    (ns ``scan_positions`` / ``scan_labels``, id = scan index) and one line per drawn registration (ns
-    ``registrations``, id = its number in the network). :class:`NetworkOutputs` sends the changes only."""
-    return NetworkOutputs(limit_mm=accuracy_limit_mm)._markers(state, stamp_ns, True)
-
-
-def status_array(state, stamp_ns: int):
-    """The full /tls/network/status snapshot (opened by the 'network snapshot' record)."""
-    return NetworkOutputs()._status(state, stamp_ns, True)[0]
-
-
 # ---------------------------------------------------------------- what changed since the last update
-#: the record that opens every block-adjuster status array: whether it is the full snapshot (every scan,
-#: every registration, the global test: what an earlier snapshot said and this one does not is gone) or
-#: the changes since the last update (records whose status or reason changed; the rest is as before)
-SNAPSHOT_RECORD = "network snapshot"
 #: Marker actions (visualization_msgs/Marker)
 ADD, DELETE, DELETEALL = 0, 2, 3
-
-
-def snapshot_kind(records: list[dict]) -> str:
-    """'full' or 'delta' for the block-adjuster records of one /tls/network/status message ('full'
-    for a message without the opening record: older recordings published full snapshots only)."""
-    for r in records:
-        if r.get("name") == SNAPSHOT_RECORD and r.get("hardware_id") == "block_adjuster":
-            return "delta" if r.get("values", {}).get("snapshot") == "delta" else "full"
-    return "full"
 
 
 class OutputPolicy:

@@ -24,6 +24,7 @@ from ..display.server import DisplayServer
 from ..display.state import DisplayState
 from ..io import messages as M
 from ..io import pointcloud2
+from ..io.outputs import ADD, DELETE, DELETEALL
 from .common import SCAN_POSES_KEPT, SNAPSHOT_HISTORY, TlsNode, qos_events, qos_latched, run
 
 ORANGE_G = 0.5
@@ -146,15 +147,15 @@ def marker_changes(m) -> tuple[dict[str, tuple[float, float, str]], list[str], b
             sid_of[mk.id] = mk.text.split()[0]
     if any(mk.ns == "scan_positions" and mk.type == 7 for mk in m.markers):
         return _sphere_list_positions(m), [], True
-    reset = any(mk.action == 3 for mk in m.markers)
+    reset = any(mk.action == DELETEALL for mk in m.markers)
     pos, deleted = {}, []
     for mk in m.markers:
         if mk.ns != "scan_positions":
             continue
         sid = sid_of.get(mk.id, f"scan_{mk.id:04d}")
-        if mk.action == 2:
+        if mk.action == DELETE:
             deleted.append(sid)
-        elif mk.action == 0:
+        elif mk.action == ADD:
             p = mk.pose.position
             if sid.startswith("scan_") and np.isfinite(p.x) and np.isfinite(p.y):
                 pos[sid] = (p.x, p.y, _colour_status(mk.color))
