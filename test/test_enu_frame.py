@@ -22,8 +22,7 @@ N = 5
 @pytest.fixture(scope="module")
 def courtyard(tmp_path_factory):
     d = tmp_path_factory.mktemp("enu")
-    camp = simulate_campaign("courtyard", seed=3, points_per_scan=80_000)
-    camp.scans, camp.setups, camp.truth = camp.scans[:N], camp.setups[:N], camp.truth[:N]
+    camp = simulate_campaign("courtyard", seed=3, points_per_scan=80_000).first(N)
     write_campaign_bag(camp, d / "courtyard.mcap")
     p = load_params("config/urban_outdoor.yaml")
     p["site"] = asdict(camp.site)
@@ -87,8 +86,7 @@ def test_prior_values_round_trip():
 def test_without_compass_the_gnss_fixes_give_the_heading(tmp_path):
     """No magnetometer: the first prior's heading is unknown (its heading observation has sigma 180 deg);
     from the second GNSS setup on the fixes hold the heading and the prior heading is not used."""
-    camp = simulate_campaign("courtyard", seed=3, points_per_scan=80_000, sensor_config={"mag": False})
-    camp.scans, camp.setups, camp.truth = camp.scans[:4], camp.setups[:4], camp.truth[:4]
+    camp = simulate_campaign("courtyard", seed=3, points_per_scan=80_000, sensor_config={"mag": False}).first(4)
     p = load_params("config/urban_outdoor.yaml")
     p["site"] = asdict(camp.site)
     p["prealignment"] = {"project_frame": "enu"}

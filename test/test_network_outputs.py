@@ -175,8 +175,7 @@ def processed(tmp_path_factory):
     from tls_registration.sim.bag import write_campaign_bag
     from tls_registration.sim.campaign import simulate_campaign
     d = tmp_path_factory.mktemp("outputs")
-    camp = simulate_campaign("two_rooms", seed=7, points_per_scan=40_000)
-    camp.scans, camp.setups, camp.truth = camp.scans[:6], camp.setups[:6], camp.truth[:6]
+    camp = simulate_campaign("two_rooms", seed=7, points_per_scan=40_000).first(6)
     bag = d / "six.mcap"
     write_campaign_bag(camp, bag)
     params = d / "params.yaml"

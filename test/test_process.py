@@ -13,8 +13,7 @@ from tls_registration.sim.campaign import simulate_campaign
 @pytest.fixture(scope="module")
 def small_bag(tmp_path_factory):
     d = tmp_path_factory.mktemp("proc")
-    camp = simulate_campaign("two_rooms", seed=7, points_per_scan=80_000)
-    camp.scans, camp.setups, camp.truth = camp.scans[:5], camp.setups[:5], camp.truth[:5]
+    camp = simulate_campaign("two_rooms", seed=7, points_per_scan=80_000).first(5)
     bag = d / "five.mcap"
     write_campaign_bag(camp, bag)
     return bag

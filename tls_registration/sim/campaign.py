@@ -48,6 +48,11 @@ class Campaign:
     seed: int = 0
     scene: Scene | None = None
 
+    def first(self, n: int) -> "Campaign":
+        """The campaign cut to its first ``n`` setups (scans, setups and truth; the sensor log is kept
+        whole): a short bag for a test."""
+        return replace(self, setups=self.setups[:n], scans=self.scans[:n], truth=self.truth[:n])
+
     def write_control_points_csv(self, path: str | Path, seed: int | None = None) -> Path:
         """Control points as a total station delivers them: ``name,x,y,z,sigma`` (m, project frame),
         each coordinate perturbed by N(0, sigma) (deterministic: seed defaults to the campaign's)."""
