@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from tls_registration.core.pipeline import PoseUpdates, detached_scans
+from tls_registration.core.pipeline import PoseUpdates, PreviousScanWait, detached_scans
 from tls_registration.core.scan import status_record
 from tls_registration.io import messages as M
 
@@ -47,14 +47,14 @@ class _Filter:
 def test_prealignment_node_forgets_a_detached_scan():
     from tls_registration.nodes.prealignment import PrealignmentNode
     flushes = []
-    fake = SimpleNamespace(pose_updates=PoseUpdates(), filter=_Filter(), failed=set(),
+    fake = SimpleNamespace(pose_updates=PoseUpdates(), filter=_Filter(), wait=PreviousScanWait(),
                            flush=lambda: flushes.append(1))
     fake.pose_updates.changed(3, np.eye(4))
     fake.pose_updates.changed(4, np.eye(4))
     PrealignmentNode.on_network_status(fake, snapshot(RECORDS))
     assert fake.filter.cleared == [3]                  # 7 never had a pose passed on
     # every scan failed by any stage is no longer waited for by the next prior (not the registration)
-    assert fake.failed == {3, 5, 7} and len(flushes) == 1
+    assert fake.wait.failed == {3, 5, 7} and len(flushes) == 1
     PrealignmentNode.on_network_status(fake, snapshot(RECORDS))
     assert fake.filter.cleared == [3]                  # once per detachment
     assert len(flushes) == 1                           # nothing new failed: no flush
@@ -64,13 +64,13 @@ def test_icp_node_makes_a_detached_reference_an_island():
     from tls_registration.nodes.icp import IcpRegistrationNode
     stage = SimpleNamespace(refs={3: object(), 4: object()}, islands=set())
     steps = []
-    fake = SimpleNamespace(pose_updates=PoseUpdates(), stage=stage, not_placed=set(), step=lambda: steps.append(1))
+    fake = SimpleNamespace(pose_updates=PoseUpdates(), stage=stage, wait=PreviousScanWait(), step=lambda: steps.append(1))
     for i in (3, 4):
         fake.pose_updates.changed(i, np.eye(4))
     IcpRegistrationNode.on_network_status(fake, snapshot(RECORDS))
     assert stage.islands == {3}
     # every scan failed by any stage gets no adjusted pose for now: the next registration does not wait
-    assert fake.not_placed == {3, 5, 7} and len(steps) == 1
+    assert fake.wait.failed == {3, 5, 7} and len(steps) == 1
 
 
 def test_icp_node_waits_for_the_adjustment_of_the_previous_scan():
@@ -86,8 +86,8 @@ def test_icp_node_waits_for_the_adjustment_of_the_previous_scan():
 
     def fake_node():
         f = SimpleNamespace(clouds={5: 1, 6: 1}, priors={6: (1, np.eye(4), np.eye(6))}, done={5}, relatives={},
-                            wait_rel_s=5.0, wait_prev_s=1e9, prior_arrival={6: time.monotonic()}, adjusted=set(),
-                            not_placed=set(), stage=stage, pose_updates=PoseUpdates(),
+                            wait_rel_s=5.0, wait=PreviousScanWait(1e9), prior_arrival={6: time.monotonic()},
+                            stage=stage, pose_updates=PoseUpdates(),
                             pub_reg=lambda m: None, pub_status=lambda m: None,
                             get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None))
         f._previous_settled = lambda i: IcpRegistrationNode._previous_settled(f, i)
@@ -104,11 +104,11 @@ def test_icp_node_waits_for_the_adjustment_of_the_previous_scan():
     registered.clear()
     fake = fake_node()
     IcpRegistrationNode.on_network_status(fake, snapshot([r for r in RECORDS if r["name"] == "scan_0005"]))
-    assert 5 in fake.not_placed and registered == [6]
+    assert 5 in fake.wait.failed and registered == [6]
     # and, without either, once wait_for_previous_s is over
     registered.clear()
     fake = fake_node()
-    fake.wait_prev_s = 0.0
+    fake.wait.wait_s = 0.0
     IcpRegistrationNode.step(fake)
     assert registered == [6]
 
@@ -120,14 +120,13 @@ def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
     from tls_registration.core.prealignment import Prealigner
     from tls_registration.nodes.prealignment import PrealignmentNode
     published, pre = [], Prealigner()
-    fake = SimpleNamespace(pending={6: (1, time.monotonic())}, seen=[5, 6], registered=set(),
-                           failed=set(), wait_s=1e9,
+    fake = SimpleNamespace(pending={6: (1, time.monotonic())}, seen=[5, 6], wait=PreviousScanWait(1e9),
                            sensors=SimpleNamespace(prior=lambda i, st: published.append(i) or pre.prior_for_scan(i, st)),
                            pub_rel=lambda m: None, pub=lambda m: None, pub_status=lambda m: None,
                            get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None))
     PrealignmentNode.flush(fake)
     assert published == []                              # scan 5 is neither registered nor failed yet
-    fake.failed.add(5)
+    fake.wait.failed.add(5)
     PrealignmentNode.flush(fake)
     assert published == [6] and not fake.pending
 

@@ -271,6 +271,36 @@ def failed_scans(records: list[dict]) -> set[int]:
     return set(_failed_scans(records))
 
 
+class PreviousScanWait:
+    """The wait of a node for the previous scan's adjustment, as offline where the adjustment after scan
+    k-1 comes before the prior and the registration of scan k: ready once that scan is placed (its pose
+    on /tls/scan_poses), known not placed (reported failed by any stage, :func:`failed_scans`, or failed
+    in this node) or after ``wait_s``. Used by the prealignment and ICP nodes."""
+
+    def __init__(self, wait_s: float = 30.0):
+        self.wait_s = float(wait_s)
+        self.placed: set[int] = set()
+        self.failed: set[int] = set()
+
+    def placed_now(self, index: int) -> bool:
+        """Scan ``index`` has a pose from the adjustment; True the first time."""
+        new = index not in self.placed
+        self.placed.add(index)
+        return new
+
+    def note_failures(self, records: list[dict]) -> bool:
+        """The scans a /tls/network/status message reports failed; True if any is new."""
+        new = failed_scans(records) - self.failed
+        self.failed |= new
+        return bool(new)
+
+    def ready(self, prev: int | None, since: float) -> bool:
+        """Whether a scan whose predecessor is ``prev`` (None: none) and that has waited since ``since``
+        (time.monotonic()) may go on."""
+        return (prev is None or prev in self.placed or prev in self.failed
+                or time.monotonic() - since >= self.wait_s)
+
+
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
 

@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from ..core.config import voxel_size_of
-from ..core.pipeline import PoseUpdates, detached_scans, failed_scans, read_relative_prior
+from ..core.pipeline import PoseUpdates, PreviousScanWait, detached_scans, read_relative_prior
 from ..core.registration import RegistrationStage, pair_record
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
@@ -43,9 +43,8 @@ class IcpRegistrationNode(TlsNode):
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.relatives: dict[int, tuple | None] = {}    # index -> (p, T_p_b, cov_p_b) or None (first scan)
         self.wait_rel_s = float(p.get("wait_for_relative_s", 5.0))
-        self.wait_prev_s = float(p.get("wait_for_previous_s", 30.0))
-        self.adjusted: set[int] = set()    # scans the block adjuster has placed (seen on /tls/scan_poses)
-        self.not_placed: set[int] = set()  # scans that will get no adjusted pose for now (failed here or elsewhere)
+        # the previous scan's adjustment (placed: seen on /tls/scan_poses; failed: here or elsewhere)
+        self.wait = PreviousScanWait(float(p.get("wait_for_previous_s", 30.0)))
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)   # the tolerance the adjuster publishes with
@@ -87,8 +86,7 @@ class IcpRegistrationNode(TlsNode):
         index = int(child.split("_")[-1])
         if index in self.stage.voxels and self.pose_updates.changed(index, T):   # moved poses only
             self.stage.anchor(index, T, C)   # C: its stationing accuracy
-        if index not in self.adjusted:
-            self.adjusted.add(index)
+        if self.wait.placed_now(index):
             self.step()
 
     def on_network_status(self, m):
@@ -98,20 +96,14 @@ class IcpRegistrationNode(TlsNode):
         for index in detached_scans(records):
             if self.pose_updates.detached(index) and index in self.stage.refs:
                 self.stage.islands.add(index)
-        new = failed_scans(records) - self.not_placed
-        if new:
-            self.not_placed |= new
+        if self.wait.note_failures(records):
             self.step()
 
     def _previous_settled(self, index: int) -> bool:
         """Whether the latest scan registered before ``index`` is placed by the adjustment or known not to
         be (or the wait for it is over)."""
         earlier = [i for i in self.done if i < index]
-        if not earlier:
-            return True
-        prev = max(earlier)
-        return (prev in self.adjusted or prev in self.not_placed
-                or time.monotonic() - self.prior_arrival.get(index, 0.0) >= self.wait_prev_s)
+        return self.wait.ready(max(earlier) if earlier else None, self.prior_arrival.get(index, 0.0))
 
     def step(self):
         """Register every scan that has both its cloud and its prior, in index order."""
@@ -131,7 +123,7 @@ class IcpRegistrationNode(TlsNode):
                 self.get_logger().error(f"{scan_id(index)}: {type(e).__name__}: {e}")
                 self.pub_status(M.diagnostic_array(stamp, [status_record(
                     scan_id(index), "failed", f"registration error: {type(e).__name__}: {e}", "icp_registration", stamp)]))
-                self.not_placed.add(index)
+                self.wait.failed.add(index)
                 continue
             records = []
             if outcome.datum:
@@ -144,7 +136,7 @@ class IcpRegistrationNode(TlsNode):
                     self.pub_reg(M.odometry(stamp, scan_id(p.a), scan_id(index), p.result.T, p.result.covariance))
                 self.get_logger().info(f"{p.name}: {p.result.summary()}")
             if not outcome.datum and not outcome.accepted:
-                self.not_placed.add(index)
+                self.wait.failed.add(index)
                 records.append(status_record(scan_id(index), "failed", outcome.reason, "icp_registration", stamp,
                                              {"role": "unregistered"}))
             self.pub_status(M.diagnostic_array(stamp, records))

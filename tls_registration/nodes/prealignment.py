@@ -28,7 +28,7 @@ import numpy as np
 from ..core import prealignment
 from ..core.scan import scan_id, status_record
 from ..core.config import site_reference_of
-from ..core.pipeline import PoseUpdates, SensorFeed, detached_scans, failed_scans, prior_values, relative_prior_msg
+from ..core.pipeline import PoseUpdates, PreviousScanWait, SensorFeed, detached_scans, prior_values, relative_prior_msg
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -39,11 +39,9 @@ class PrealignmentNode(TlsNode):
         p = params_dict(self)
         self.filter = prealignment.Prealigner(prealignment.PrealignmentConfig.from_dict(p.get("prealignment")),
                                               site_reference_of(p))
-        self.wait_s = float(p.get("wait_for_previous_s", 30.0))
+        self.wait = PreviousScanWait(float(p.get("wait_for_previous_s", 30.0)))
         self.pending: dict[int, tuple[int, float]] = {}   # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
-        self.registered: set[int] = set()
-        self.failed: set[int] = set()      # scans whose registration failed (not waited for)
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)   # the tolerance the adjuster publishes with
         self.sensors = SensorFeed(self.filter)
@@ -69,7 +67,7 @@ class PrealignmentNode(TlsNode):
         index = int(child.split("_")[-1])
         if self.pose_updates.changed(index, T):       # a full snapshot re-sends every pose
             self.filter.set_registered_pose(index, T, C)
-        self.registered.add(index)
+        self.wait.placed_now(index)
         self.flush()
 
     def on_network_status(self, m):
@@ -79,9 +77,7 @@ class PrealignmentNode(TlsNode):
         for index in detached_scans(records):
             if self.pose_updates.detached(index):
                 self.filter.clear_registered_pose(index)
-        new = failed_scans(records) - self.failed
-        if new:
-            self.failed |= new
+        if self.wait.note_failures(records):
             self.flush()
 
     def on_manual(self, m):
@@ -95,9 +91,7 @@ class PrealignmentNode(TlsNode):
             stamp, arrived = self.pending[index]
             earlier = [i for i in self.seen if i < index]
             prev = max(earlier) if earlier else None
-            ready = (prev is None or prev in self.registered or prev in self.failed
-                     or time.monotonic() - arrived > self.wait_s)
-            if not ready:
+            if not self.wait.ready(prev, arrived):
                 break  # keep arrival order
             del self.pending[index]
             try:
