@@ -136,12 +136,23 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
                             "var": float(0.5 * (cov[3, 3] + cov[4, 4])), "measured": measured}
         return orig_incl(self, index, T_prior, cov, measured)
     network_mod.Network.add_inclination = spy_incl
+    # the block adjustment of the last solve (its factor gives the joint pose covariance)
+    from tls_registration.core import adjustment as adjustment_mod
+    solved = []
+    orig_solve = adjustment_mod.BlockAdjustment.solve
+
+    def spy_solve(self, *args, **kw):
+        res = orig_solve(self, *args, **kw)
+        solved.append(self)
+        return res
+    adjustment_mod.BlockAdjustment.solve = spy_solve
     try:
             process_bag(bag, res_dir, params_file=params_file(scene, out, icp_overrides), progress=False)
     finally:
         icp.register_voxels = orig
         icp.COVARIANCE_DIAGNOSTICS = False
         network_mod.Network.add_inclination = orig_incl
+        adjustment_mod.BlockAdjustment.solve = orig_solve
     t_proc = time.perf_counter() - t0
     poses = read_poses(res_dir / "poses.json")["scans"]
     regs = json.loads((res_dir / "registrations.json").read_text())
@@ -194,6 +205,7 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
                          "nees_r": _nees(d[3:], C[3:, 3:]), "err_mm": 1000 * float(np.linalg.norm(d[:3])),
                          "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))), "status": s["status"],
                          "d": d.tolist(), "sigmas": np.sqrt(np.maximum(np.diag(C), 0)).tolist()})
+    campaign_test = _campaign_test(solved[-1] if solved else None, pose, est)
     # inclinometer observations against the truth (roll, pitch of the true levelled-frame pose)
     incl_err = []
     for k, o in sorted(incl.items()):
@@ -205,7 +217,46 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
     gt = net.get("global_test", {})
     return {"name": name, "scene": scene, "seed": seed, "pps": pps, "scans": len(poses), "registered": len(est),
             "variance_factor": vf, "global_passed": gt.get("passed"), "dof": gt.get("dof"),
-            "removed": len(net.get("snooping", [])), "pairs": pair, "poses": pose, "inclinations": incl_err, "sim_s": t_sim, "proc_s": t_proc}
+            "removed": len(net.get("snooping", [])), "pairs": pair, "poses": pose, "campaign_test": campaign_test, "inclinations": incl_err, "sim_s": t_sim, "proc_s": t_proc}
+
+
+def _campaign_test(ba, pose: list, est: dict, draws: int = 20000, seed: int = 0) -> dict | None:
+    """Is the campaign's mean pose NEES/dof consistent with the stated uncertainty?  The poses of one
+    network are not independent samples: they share their registrations (every pose of a chain carries
+    its first link's error), so under an honest covariance their mean NEES/dof spreads far wider than
+    chi-square(6m)/(6m) - with all poses on one link, as wide as chi-square(6)/6 ([0.21, 2.41] at 95 %).
+    With the joint covariance S of the adjusted poses (core/adjustment.py:joint_pose_covariance, the same
+    solve whose diagonal blocks C_k the poses state) the statistic q = sum_k d_k^T C_k^-1 d_k / (6m) has,
+    for d ~ N(0, S), mean 1 and the distribution of a weighted sum of chi-square(1) (weights: the
+    eigenvalues of W^1/2 S W^1/2, W = blockdiag(C_k^-1)); its 2.5 / 97.5 % quantiles are taken from
+    ``draws`` samples (fixed seed), and its effective dof (2 E^2 / Var) is reported.  None when there is no
+    joint covariance (no poses, or the stated blocks do not match the last solve's)."""
+    if ba is None or not pose:
+        return None
+    from tls_registration.core.adjustment import joint_pose_covariance
+    scans = [x["scan"] for x in pose]
+    try:
+        S = joint_pose_covariance(ba, scans)
+    except ValueError:
+        return None
+    m = len(scans)
+    W = np.zeros_like(S)
+    for i, k in enumerate(scans):
+        C = np.asarray(est[k]["covariance"], float)
+        blk = S[6 * i:6 * i + 6, 6 * i:6 * i + 6]
+        # the stated blocks must be the last solve's (else the test would mix two solutions)
+        if not np.allclose(blk, C, rtol=1e-6, atol=1e-15 + 1e-6 * np.abs(C).max()):
+            return None
+        W[6 * i:6 * i + 6, 6 * i:6 * i + 6] = np.linalg.inv(0.5 * (C + C.T))
+    ew, vw = np.linalg.eigh(W)
+    Wh = (vw * np.sqrt(np.maximum(ew, 0.0))) @ vw.T
+    lam = np.clip(np.linalg.eigvalsh(Wh @ S @ Wh), 0.0, None)
+    rng = np.random.default_rng(seed)
+    q = (rng.standard_normal((draws, len(lam))) ** 2) @ lam / (6 * m)
+    lo, hi = (float(v) for v in np.quantile(q, [0.025, 0.975]))
+    obs = float(np.mean([x["nees"] for x in pose]))
+    return {"mean": obs, "lo": lo, "hi": hi, "dof_eff": float(lam.sum() ** 2 / max((lam ** 2).sum(), 1e-300)),
+            "p_upper": float(np.mean(q >= obs)), "consistent": bool(lo <= obs <= hi), "weights": lam.tolist()}
 
 
 def _m(x):
@@ -225,12 +276,19 @@ def row(r: dict) -> str:
             f"{r['variance_factor'] if r['variance_factor'] is None else format(r['variance_factor'], '.3f')} "
             f"({'pass' if r['global_passed'] else 'FAIL'}, {r['removed']} removed) | "
             f"{_m([x['nees'] for x in q]):.2f} / {_md([x['nees'] for x in q]):.2f} | "
-            f"{_m([x['nees_t'] for x in q]):.2f} / {_m([x['nees_r'] for x in q]):.2f} |")
+            f"{_m([x['nees_t'] for x in q]):.2f} / {_m([x['nees_r'] for x in q]):.2f} | {_fmt_ct(r.get('campaign_test'))} |")
+
+
+def _fmt_ct(ct: dict | None) -> str:
+    if not ct:
+        return "-"
+    return (f"[{ct['lo']:.2f}, {ct['hi']:.2f}] ({ct['dof_eff']:.0f}): "
+            + ("consistent" if ct["consistent"] else ("TOO NARROW" if ct["mean"] > ct["hi"] else "too wide")))
 
 
 HEADER = ("| campaign | registered | pairs | pair NEES/dof mean / median | pair NEES t / r | pair NEES textbook "
           "(no inflation) | median inflation | variance factor (global test, snooping) | pose NEES/dof mean / "
-          "median | pose NEES t / r |\n|---|---|---|---|---|---|---|---|---|---|")
+          "median | pose NEES t / r | pose NEES/dof 95 % range if honest (eff. dof) |\n|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def _num(v: str):
@@ -294,8 +352,18 @@ def main(argv=None):
     allp = [x["nees"] for r in results for x in r["pairs"]]
     allq = [x["nees"] for r in results for x in r["poses"]]
     vfs = [r["variance_factor"] for r in results if r["variance_factor"] is not None]
+    # the overall mean's own range if every stated covariance were honest (campaigns independent)
+    lam = np.concatenate([np.asarray(r["campaign_test"]["weights"]) for r in results if r.get("campaign_test")]
+                         or [np.zeros(0)])
+    n_all = sum(len(r["poses"]) for r in results if r.get("campaign_test"))
+    all_ct = None
+    if len(lam) and n_all == len(allq):
+        qa = (np.random.default_rng(0).standard_normal((20000, len(lam))) ** 2) @ lam / (6 * n_all)
+        lo, hi = np.quantile(qa, [0.025, 0.975])
+        all_ct = {"mean": _m(allq), "lo": float(lo), "hi": float(hi), "consistent": bool(lo <= _m(allq) <= hi),
+                  "dof_eff": float(lam.sum() ** 2 / max((lam ** 2).sum(), 1e-300))}
     print(f"| **all** | | {len(allp)} | {_m(allp):.2f} / {_md(allp):.2f} | | | | mean {_m(vfs):.3f} | "
-          f"{_m(allq):.2f} / {_md(allq):.2f} | |")
+          f"{_m(allq):.2f} / {_md(allq):.2f} | | {_fmt_ct(all_ct)} |")
     print(f"\nmean NEES per DOF of the adjusted poses over all campaigns: {_m(allq):.2f} "
           f"({'inside' if 0.5 <= _m(allq) <= 2 else 'OUTSIDE'} [0.5, 2]); of the registrations: {_m(allp):.2f}")
     # the overall mean can sit inside the band while single campaigns do not: say so per campaign
@@ -304,6 +372,13 @@ def main(argv=None):
     print(f"per campaign, mean pose NEES/dof inside [0.5, 2]: {len(per) - len(outside)} of {len(per)}"
           + (f" (outside: {', '.join(outside)})" if outside else "")
           + f"; global test passed in {sum(1 for r in results if r.get('global_passed'))} of {len(results)} campaigns")
+    # the band above is the issue's; a campaign's poses share their registrations, so its own mean spreads
+    # wider than that band even when honest: judged against its own 95 % range under the joint covariance
+    cts = [(r["name"], r["campaign_test"]) for r in results if r.get("campaign_test")]
+    bad = [f"{n} {c['mean']:.2f} > {c['hi']:.2f}" if c["mean"] > c["hi"] else f"{n} {c['mean']:.2f} < {c['lo']:.2f}"
+           for n, c in cts if not c["consistent"]]
+    print(f"per campaign, mean pose NEES/dof within its own 95 % range under the stated joint covariance: "
+          f"{len(cts) - len(bad)} of {len(cts)}" + (f" (outside: {', '.join(bad)})" if bad else ""))
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))
 

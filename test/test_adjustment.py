@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from tls_registration.core.adjustment import BlockAdjustment, _BlockFactor
+from tls_registration.core.adjustment import BlockAdjustment, _BlockFactor, joint_pose_covariance
 from tls_registration.core.transforms import (adjoint_delta, boxplus, delta, exp_so3, from_xyz_rpy, inv,
                                               log_so3, rpy_of)
 
@@ -151,6 +151,13 @@ def test_selected_inverse_matches_dense_inverse():
     Q = np.linalg.inv(N)
     for k, b in bs.items():
         assert np.allclose(res.pose_cov[k], Q[b * 6:b * 6 + 6, b * 6:b * 6 + 6], rtol=1e-6, atol=1e-14)
+    # the joint covariance of all poses: every block of the dense inverse, off-diagonal ones included
+    order = sorted(bs, key=bs.get)
+    J = joint_pose_covariance(ba, [0] + order)
+    assert np.all(J[:6, :] == 0) and np.all(J[:, :6] == 0)          # the fixed datum scan
+    assert np.allclose(J[6:, 6:], Q, rtol=1e-6, atol=1e-14)
+    with pytest.raises(ValueError):
+        joint_pose_covariance(ba, ["no such scan"])
     f = _BlockFactor(A.T @ A)
     f.selected_inverse()
     for i, j in E:
@@ -280,6 +287,12 @@ def test_sum_of_partial_redundancies_is_n_minus_u(datum):
     assert red["u"] == expected_u
     assert red["n"] == len(E) * 6 + 3 * 2 + (12 if datum == "control" else 0)
     assert all(0 <= o.r_mean <= 1 + 1e-9 for o in res.observations.values())
+    # the joint pose covariance (with the datum's S-transformation for the free network) has the stated
+    # pose covariances on its diagonal
+    J = joint_pose_covariance(ba, sorted(P))
+    for n, k in enumerate(sorted(P)):
+        C = res.pose_cov.get(k, np.zeros((6, 6)))
+        assert np.allclose(J[6 * n:6 * n + 6, 6 * n:6 * n + 6], C, rtol=1e-6, atol=1e-14 + 1e-6 * np.abs(C).max())
 
 
 def test_open_chain_has_zero_redundancy_and_dead_end():

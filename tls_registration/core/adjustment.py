@@ -1459,15 +1459,7 @@ def relative_covariances(ba: BlockAdjustment, p, scans=None) -> dict:
     B = 6
     if p in blocks_scan:
         bp = blocks_scan[p]
-        E = np.zeros((nblk * B, B))
-        E[bp * B:bp * B + B, :] = np.eye(B)
-        col = np.column_stack([factor.solve(E[:, c]) for c in range(B)])      # Q[:, p]  (n x 6)
-        if corr is not None:
-            Hh, Wd, F, M = corr
-            HW = Hh @ Wd                                                       # n x k
-            HWp, Fp = HW[bp * B:bp * B + B], F[bp * B:bp * B + B]
-            col = col - HW @ Fp.T - F @ HWp.T + HW @ M @ HWp.T
-        col = scale * col
+        col = _q_columns(q, bp)                                                # s^2 Q[:, p]  (n x 6)
         C_pp = 0.5 * (col[bp * B:bp * B + B] + col[bp * B:bp * B + B].T)
     elif p in fixed:
         col, C_pp = None, np.zeros((B, B))
@@ -1493,6 +1485,50 @@ def relative_covariances(ba: BlockAdjustment, p, scans=None) -> dict:
         C = rotate_cov(C_pp + K @ Caa @ K.T - Cap.T @ K.T - K @ Cap, Ta[:3, :3].T)
         out[a] = 0.5 * (C + C.T)
     return out
+
+
+def _q_columns(q, bp: int) -> np.ndarray:
+    """The 6 columns of the (datum-corrected) s^2 Q_xx of the last solve that belong to block ``bp``
+    (n x 6): 6 solves with the factor, then the datum S-transformation as for the diagonal blocks."""
+    factor, corr, blocks_scan, nblk, scale, fixed = q
+    B = 6
+    E = np.zeros((nblk * B, B))
+    E[bp * B:bp * B + B, :] = np.eye(B)
+    col = np.column_stack([factor.solve(E[:, c]) for c in range(B)])
+    if corr is not None:
+        Hh, Wd, F, M = corr
+        HW = Hh @ Wd                                                           # n x k
+        HWp, Fp = HW[bp * B:bp * B + B], F[bp * B:bp * B + B]
+        col = col - HW @ Fp.T - F @ HWp.T + HW @ M @ HWp.T
+    return scale * col
+
+
+def joint_pose_covariance(ba: BlockAdjustment, scans: list) -> np.ndarray:
+    """The joint covariance (6m x 6m, the m ``scans`` in this order) of the adjusted poses of the last
+    solve, in the convention of ``AdjustmentResult.pose_cov`` (project-frame perturbation, s0_prior^2
+    Q_xx): its diagonal blocks are the pose covariances, the others the cross-covariances, which are
+    far from zero where scans hang on the same registrations (every pose of a chain carries the error of
+    its first link).  A fixed scan has zero rows.  For tests of the stated uncertainty over a whole
+    network (bench/adjustment_nees.py: the spread of a campaign's summed NEES).  O(m) x 6 solves with
+    the last factor.  Raises ``ValueError`` when there is no factor or a scan is not in the last solve."""
+    q = getattr(ba, "_cov_query", None)
+    if q is None:
+        raise ValueError("no adjustment solved yet")
+    blocks_scan, fixed = q[2], q[5]
+    B, m = 6, len(scans)
+    for a in scans:
+        if a not in blocks_scan and a not in fixed:
+            raise ValueError(f"scan {a!r} is not in the last solve")
+    C = np.zeros((B * m, B * m))
+    for j, p in enumerate(scans):
+        if p in fixed:
+            continue
+        col = _q_columns(q, blocks_scan[p])
+        for i, a in enumerate(scans):
+            if a in blocks_scan:
+                b = blocks_scan[a]
+                C[i * B:i * B + B, j * B:j * B + B] = col[b * B:b * B + B]
+    return 0.5 * (C + C.T)
 
 
 def _diag_blocks(factor, corr, b, nblk, scale):
