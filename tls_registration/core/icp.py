@@ -545,6 +545,7 @@ class _Corr:
     z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
     j: np.ndarray | None = None   # index of each sample's target plane (valid where ok)
     scale: np.ndarray | None = None   # z / r
+    t: np.ndarray | None = None   # the pose's translation: the source origin in the target frame
 
 
 def _nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -661,7 +662,7 @@ def _correspond(S: _Samples, L: _PlaneLevel, T: np.ndarray, dmax: float, cfg: IC
     else:
         k = dmax
     w = np.where(ok, (k * k / (k * k + z * z)) ** 2 * scale ** 2, 0.0)
-    return _Corr(ok, q, r, w, nt, k, z, jj, scale)
+    return _Corr(ok, q, r, w, nt, k, z, jj, scale, t.copy())
 
 
 #: a plane whose normal makes |cos| below this with a weakly determined translation direction u
@@ -727,6 +728,13 @@ def _normal_eq(c: _Corr, clean: bool = True, min_support: int = 0, dirs: list | 
             dirs.extend(u for u in cl if np.sum(inl & (np.abs(nt @ u) >= 0.5)) < min_support)
     else:
         J[:, :3] = nt
+    # the rotation's moment arm is R p = q - t, not q: the pose is perturbed as R <- Exp(dphi) R,
+    # t <- t + dt (transforms.boxplus, the covariance convention), which turns the source about its own
+    # origin; with q (a turn about the target origin, the translation turning with it) H, the steps and
+    # the covariance belonged to the parameters (dt - dphi x t, dphi), and the stated covariance put a
+    # yaw's uncertainty into the wrong lateral translation by the baseline |t| (corridor_s1 0->1: 7 m)
+    if c.t is not None:
+        q = q - c.t
     # np.cross(q, nt), the same products and differences, without its copies and axis moves
     J[:, 3] = q[:, 1] * nt[:, 2] - q[:, 2] * nt[:, 1]
     J[:, 4] = q[:, 2] * nt[:, 0] - q[:, 0] * nt[:, 2]
