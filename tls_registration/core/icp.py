@@ -75,12 +75,16 @@ translation, 0.1-0.75 in roll / pitch and 0.35-1.4 in yaw on the rooms and the c
 ``surface_bias`` is about right in horizontal translation and roll / pitch, still too wide in z (the
 floor is one patch), and too narrow along yaw-like directions (a rotation about a point away from the
 scanner, mixed with the lateral translation): their mean share of the chi-square is 2-5.6 instead of 1
-on the rooms and the courtyard, 7-73 on the corridors.  That error is systematic, not a convergence
-one (a simulated corridor pair re-registered from the truth and from 1 deg / 0.2 m off lands at the
-same pose): on corridor_s1 0->1 the residuals of the final correspondences at the true pose,
-propagated through H^-1, reproduce it, and most of it comes from one wall 2 m from scan 0 and 9 m from
-scan 1 whose ~100 samples sit 1.2-1.6 mm off the other scan's planes over 2 m x 2 m, 4 x the modelled
-voxel-face offset; its cause is open.  Not the
+on the rooms and the courtyard, 7-73 on the corridors.  (All figures of this paragraph were measured
+with a wrong rotation Jacobian, since fixed: ``q x n``, a turn about the target origin, instead of
+``(q - t) x n = (R p) x n``, a turn about the source origin as ``boxplus`` applies it; H and C then
+belonged to the parameters ``(dt - dphi x t, dphi)``, and every stated covariance put the rotation's
+uncertainty into the wrong translation by the baseline |t|.  That was the "systematic y-yaw error" of
+the corridors: corridor_s1 0->1 (7 m baseline) had pair NEES/dof 19.3 with the inflated covariance and
+197 with the textbook one, 0.36 and 3.7 after the fix.  After it, on seeds 1, 2 of the four
+campaigns: mean pair NEES/dof of the textbook covariance 1.4-3.3 (was 3.6-126), of ``surface_bias``
+0.38-0.98 (was 0.76-12.0), of ``inflation`` 0.05-0.33 (was 0.14-9.0): bench/adjustment_nees.py,
+docs/BENCHMARKS.md.)  Not the
 default yet, because the pipeline's other tests were set on the inflated sigmas: the weak-direction
 floor ``weak_min_sigma_m`` (the corridor's axis falls below it and is no longer flagged: 8 cases
 of test_icp_corridor, test_icp::test_corridor_weak_axis_reported), the GNSS-datum stationing test of
