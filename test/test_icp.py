@@ -377,3 +377,30 @@ def test_simulator_pairs_if_available():
             if res.overlap_fraction >= 0.5:                              # the room-like pairs
                 assert et <= 0.001 and er <= 0.005
     assert n_ok >= len(c.scans) - 3
+
+
+def test_jacobian_is_that_of_boxplus():
+    """The normal equations' Jacobian is the derivative of the point-to-plane residuals under the
+    perturbation the solver applies and the covariance is stated in (``transforms.boxplus``: R <- Exp(dphi) R,
+    t <- t + dt, a turn about the source origin), also for a pose 7 m from the target origin: with
+    ``q x n`` (a turn about the target origin) the rotation columns were off by ``t x n`` and every
+    stated covariance put the rotation's uncertainty into the wrong translation (corridor_s1 0->1)."""
+    from tls_registration.core import icp
+    rng = np.random.default_rng(3)
+    n = 200
+    p = rng.uniform(-5, 5, (n, 3))
+    nt = rng.normal(size=(n, 3))
+    nt /= np.linalg.norm(nt, axis=1)[:, None]
+    c = rng.uniform(-5, 5, (n, 3))
+    T = tf.make_T(tf.exp_so3(np.radians([0.3, -0.2, 53.0])), np.array([7.0, 0.4, -0.1]))
+
+    def resid(T_):
+        return np.einsum("ij,ij->i", nt, p @ T_[:3, :3].T + T_[:3, 3] - c)
+    q = p @ T[:3, :3].T + T[:3, 3]
+    r = resid(T)
+    ones = np.ones(n, bool)
+    corr = icp._Corr(ones, q, r, np.ones(n), nt, 1.0, r, np.arange(n), np.ones(n), T[:3, 3].copy())
+    _, _, J = icp._normal_eq(corr, clean=False)
+    eps = 1e-6
+    Jfd = np.stack([(resid(tf.boxplus(T, eps * np.eye(6)[k])) - r) / eps for k in range(6)], axis=1)
+    assert np.abs(J - Jfd).max() < 1e-4
