@@ -163,3 +163,42 @@ def test_rms_limit_covers_the_plane_thickness_of_large_voxels():
     cfg = icp.ICPConfig.preset("urban_outdoor")
     res = icp.register(B, icp.ReferenceModel.build(A, config=cfg), T_true, cfg)
     assert not any(r.startswith("residual RMS") for r in res.reasons), res.reasons
+
+
+def test_a_diverged_prior_is_reported_not_raised():
+    """A prior hundreds of km away (a diverged prealignment) or not finite: the scan is reported with the
+    reason (the voxel keys of the overlap search would overflow), the stage stays usable."""
+    from tls_registration.core.registration import RegistrationStage
+    from tls_registration.core.voxels import reduce
+    rng = np.random.default_rng(4)
+    pts = rng.uniform(-3, 3, (5000, 3))
+    st = RegistrationStage({}, voxel_size=0.05)
+    st.add_scan(0, reduce(pts, 0.05))
+    st.register(0, np.eye(4), np.eye(6) * 1e-6)
+    for k, t in ((1, [6.0e5, 0.0, 0.0]), (2, [np.nan, 0.0, 0.0])):
+        st.add_scan(k, reduce(pts, 0.05))
+        out = st.register(k, tf.make_T(np.eye(3), t), np.eye(6) * 1e-2)
+        assert not out.accepted and "prior unusable" in out.reason, out.reason
+    st.add_scan(3, reduce(pts, 0.05))
+    assert st.register(3, np.eye(4), np.diag([0.01] * 3 + [1e-4] * 3)).accepted
+
+
+def test_session_records_a_registration_error_as_a_failed_scan(monkeypatch):
+    """Whatever the registration raises, the offline Session ends the scan failed with the error and goes
+    on (as the ICP node does), instead of taking the whole run down."""
+    from tls_registration.core.pipeline import Session
+    from tls_registration.core.scan import Scan
+    s = Session({})
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-3, 3, (20000, 3)).astype(np.float32)
+    s.on_scan(Scan(0, 10**9, pts))
+
+    def boom(*a, **k):
+        raise ValueError("synthetic failure")
+    monkeypatch.setattr(s.registration, "register", boom)
+    s.on_scan(Scan(1, 2 * 10**9, pts))
+    s1 = s.network.scans[1]
+    assert s1.status == "failed" and "registration error: ValueError: synthetic failure" in s1.reason
+    monkeypatch.undo()
+    s.on_scan(Scan(2, 3 * 10**9, pts))            # the session goes on
+    assert 2 in s.network.scans

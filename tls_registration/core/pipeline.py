@@ -403,7 +403,12 @@ class Session:
         self.centroids[scan.index] = res.reduced.centroids
         self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
         t0, c0 = time.perf_counter(), time.process_time()
-        outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance, relative_of(prior))
+        try:
+            outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance,
+                                                 relative_of(prior))
+        except Exception as e:  # never take the run down: the scan ends failed with the error (as the ICP node)
+            return outs + self.fail(scan.index, scan.stamp_ns, f"registration error: {type(e).__name__}: {e}",
+                                    "icp_registration")
         timing.icp_s, timing.icp_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         outs += self.add_outcome(outcome, scan.stamp_ns, prior)
         # block adjustment

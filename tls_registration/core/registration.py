@@ -265,6 +265,14 @@ class RegistrationStage:
             self.set_pose(index, out.T_project_scan)
             self.pose_covs[index] = np.asarray(prior_cov, float)
             return out
+        T_prior = np.asarray(T_prior, float)
+        lim = 0.5 * self.overlap_voxel * 2.0 ** 20        # the voxel keys' range, 262 km at 0.5 m cells
+        if not np.all(np.isfinite(T_prior)) or np.max(np.abs(T_prior[:3, 3])) > lim:
+            # a diverged or corrupt prior: no overlap can be found from it (and the voxel keys would
+            # overflow); the scan is reported with the reason instead of taking the pipeline down
+            out.reason = (f"prior unusable: position {np.round(T_prior[:3, 3], 1).tolist()} m is not finite or "
+                          f"beyond {lim / 1e3:.0f} km from the project origin (a diverged prealignment?)")
+            return out
         keys0 = overlap.scan_keys(fine.centroids, T_prior, self.overlap_voxel, presample=0)
         n_dil = overlap.dilation_cells(fine.centroids, _finite_cov(prior_cov), self.overlap_voxel)
         keys = overlap.dilate_keys(keys0, n_dil)
