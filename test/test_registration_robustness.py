@@ -67,7 +67,10 @@ def test_restart_from_offset_starts_when_the_prior_run_is_rejected(monkeypatch):
     pts = rng.uniform(-3, 3, (5000, 3))
     for restarts, expect in ((6, True), (0, False)):
         calls.clear()
-        st = RegistrationStage({"network": {"global_search": False, "prior_restarts": restarts}}, voxel_size=0.05)
+        # (no axial search: source and target are the same points, so its profile finds the truth at once
+        # and its fine ICP calls would come before the restarts this test is about; test_axial_search.py)
+        st = RegistrationStage({"network": {"global_search": False, "prior_restarts": restarts, "axial_search": False}},
+                               voxel_size=0.05)
         st.add_scan(0, reduce(pts, 0.05))
         st.register(0, np.eye(4), np.eye(6) * 1e-6)
         st.add_scan(1, reduce(pts, 0.05))

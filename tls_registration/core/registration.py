@@ -12,6 +12,7 @@ Only accepted registrations enter the network; a rejected one is reported and ne
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -161,6 +162,11 @@ class RegistrationStage:
         self.restarts = int(net.get("prior_restarts", 6))
         self.restart_sigmas = float(net.get("prior_restart_sigmas", 2.0))
         self.restart_step_m = float(net.get("prior_restart_step_m", max(0.25, 5 * self.config.voxel_size)))
+        # the 1-D search along a weakly determined translation direction within the prior (see _axial)
+        self.axial_search = bool(net.get("axial_search", True))
+        self.axial_step_m = float(net.get("axial_step_m", 0.5 * self.config.voxel_size))
+        self.axial_ratio = float(net.get("axial_max_peak_ratio", 0.5))
+        self.axial_max_offsets = int(net.get("axial_max_offsets", 400))
         self.global_neighbours = int(net.get("global_neighbours", 2))
         self.global_params = dict(net.get("global_search_params", {}) or {})
         self.refs: dict[int, _Ref] = {}
@@ -351,9 +357,19 @@ class RegistrationStage:
         13 pairs rejected before are accepted flagged from it, 2 of them 250-410 mm off along the
         axis with 3-6 mm stated there (wrong, flagged); none accepted unflagged."""
         img: list = []
+        ax: dict = {"notes": [], "searched": []}
         res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)
+        r_ax = self._axial(fine, model, res, T_init, cov, cfg, img, ax, "the ICP from the prior")
+        if r_ax is None and not res.accepted and any(w.get("kind") == "translation" for w in res.weak_directions):
+            # a rejected run may have turned away from the prior's rotation too (the corridor: tens of
+            # degrees of yaw from a start 0.5 m off along the axis): the prior itself along the same direction
+            at_prior = replace(res, T=np.asarray(T_init, float).copy(), accepted=False, status="rejected", reasons=[])
+            r_ax = self._axial(fine, model, at_prior, T_init, cov, cfg, img, ax,
+                               "the prior itself (the weak direction of the ICP from it)")
+        if r_ax is not None:
+            return r_ax
         if res.accepted or self.restarts <= 0:
-            return res
+            return self._noted(res, ax)
         if self.global_search and T_a is not None and not _prior_undetermined(cov):
             # the levelled search within the prior's confidence region (see above)
             from . import global_search
@@ -361,7 +377,8 @@ class RegistrationStage:
                                                T_level_target=_level_of(T_a), prior=(T_init, cov))
             if r3.accepted and self._within_prior(r3, T_init, cov, cfg):
                 r3.reasons = list(r3.reasons) + ["from the prior: " + ", ".join(res.reasons)]
-                return r3
+                r_ax = self._axial(fine, model, r3, T_init, cov, cfg, img, ax, "the windowed global search's result")
+                return r_ax if r_ax is not None else self._noted(r3, ax)
         C = np.where(np.isfinite(cov), cov, 0.0)
         step = self.restart_step_m
         cfg_near = replace(cfg, prior_in_solution=False,
@@ -383,6 +400,10 @@ class RegistrationStage:
         for k, (T0, c_r, what) in enumerate(starts[: self.restarts]):
             r2 = icp.register_voxels(fine, model, T0, c_r, prior_cov=cov, T_prior=T_init)
             r2 = self._reverse_check(fine, model, r2, cfg, img)
+            r_ax = self._axial(fine, model, r2, T_init, cov, cfg, img, ax, f"restart {k + 1} (start: {what})")
+            if r_ax is not None:
+                r_ax.reasons = list(r_ax.reasons) + ["from the prior: " + ", ".join(res.reasons)]
+                return r_ax
             if not r2.accepted:
                 continue
             # a restart counts only when another restart, from a different start, converged to the same
@@ -395,9 +416,129 @@ class RegistrationStage:
                     r2.reasons = [f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
                                   f"within {np.linalg.norm(d[:3]) * 1e3:.1f} mm; from the prior: "
                                   + ", ".join(res.reasons)] + list(r2.reasons)
-                    return r2
+                    return self._noted(r2, ax)
             done.append((k, r2, what))
+        return self._noted(res, ax)
+
+    @staticmethod
+    def _noted(res: icp.RegistrationResult, ax: dict) -> icp.RegistrationResult:
+        """The result with what the axial searches on the way found (and why they did not pick)."""
+        if ax["notes"]:
+            res.reasons = list(res.reasons) + ax["notes"]
+            ax["notes"] = []
         return res
+
+    def _axial(self, fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult, T_init: np.ndarray,
+               cov: np.ndarray, cfg: icp.ICPConfig, img: list, ax: dict, what: str) -> icp.RegistrationResult | None:
+        """The 1-D search along the weakly determined translation direction u of ``res`` (accepted,
+        flagged or rejected) within the prior (core/axial.py): the offsets over the prior's 3-sigma
+        interval along u (grid ``axial_step_m``), scored by the source planes facing u that meet a
+        target plane there.  When the best peak has at least ``min_support_solve`` votes (what the
+        solver needs to move along a direction at all) and the next one farther than the exclusion is
+        at most ``axial_max_peak_ratio`` of it, the fine ICP (no coarse stage, the prior out of the
+        solution, its chi-square test kept) runs from the result shifted to the peak.  Its result must
+        be accepted (and pass the reverse free-space test), determined in translation (largest stated
+        sigma at most a third of the grid step), still at the peak (moved less than a step along u)
+        and within the prior; and it is verified by the same profile along its own least determined
+        translation direction, which must have its distinct peak at the result (within a step).  A
+        distinct peak elsewhere there (a result of a rotated run: right in rotation after the fine
+        ICP, off along the true weak direction) gets one more round from that peak.  Else None, and
+        ``ax['notes']`` says why (comparable peaks: a repetitive structure along u, not picked).  A
+        pose already searched (same u, within a step across it and 0.02 deg) is not searched again."""
+        weak = [w for w in res.weak_directions if w.get("kind") == "translation"]
+        if not self.axial_search or not weak or res.T is None or not np.all(np.isfinite(res.T)) \
+                or not np.all(np.isfinite(np.asarray(cov, float)[:3, :3])):
+            return None
+        w = max(weak, key=lambda w_: float(w_.get("sigma", 0.0)))
+        u = np.asarray(w["axis"], float)
+        u = u / np.linalg.norm(u)
+        step = self.axial_step_m
+        for T_s, u_s in ax["searched"]:
+            d = delta(T_s, res.T)
+            if abs(float(u @ u_s)) > 0.99 and np.linalg.norm(d[:3] - (d[:3] @ u) * u) <= step \
+                    and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
+                return None
+        ax["searched"].append((res.T.copy(), u))
+        t0 = time.perf_counter()
+        T, cur, steps = res.T, res, []
+        for rnd in range(3):
+            prof, desc, fail = self._axial_profile(fine, model, T, u, T_init, cov, cfg, ax)
+            if rnd == 0:
+                desc = f"{desc} on {what} ({res.status})"
+            elif fail is None and abs(prof.peak) <= step:
+                # verified: the refined result is at the distinct peak of its least determined direction
+                steps.append(f"verified along its least determined direction {np.round(u, 2).tolist()}: {desc}")
+                came = f"; {what}: " + ", ".join(res.reasons) if res.reasons else ""
+                cur.reasons = [f"from the axial search: {'; '.join(steps)} ({time.perf_counter() - t0:.2f} s){came}"] \
+                    + ax["notes"] + list(cur.reasons)
+                ax["notes"] = []
+                return cur
+            if fail is None and rnd == 2:
+                fail = f"its distinct peak is {prof.peak * 1e3:+.0f} mm away: not confirmed"
+            if fail is None and cur.accepted and abs(prof.peak) <= self.axial_step_m and rnd == 0:
+                fail = "the result is at its peak"
+            if fail is not None:
+                ax["notes"].append(f"axial search: {'; '.join(steps + [desc])}: {fail} "
+                                   f"({time.perf_counter() - t0:.2f} s)")
+                return None
+            T1 = T.copy()
+            T1[:3, 3] += prof.peak * u
+            c_ax = replace(cfg, coarse_factor=0.0, prior_in_solution=False)
+            r2 = self._reverse_check(fine, model, icp.register_voxels(fine, model, T1, c_ax, prior_cov=cov, T_prior=T_init),
+                                     cfg, img)
+            Ct = 0.5 * (r2.covariance[:3, :3] + r2.covariance[:3, :3].T)
+            et, vt = np.linalg.eigh(Ct)
+            s_u = float(np.sqrt(max(u @ Ct @ u, 0.0)))
+            s_max = float(np.sqrt(max(et[-1], 0.0)))
+            moved = float((r2.T[:3, 3] - T1[:3, 3]) @ u)
+            if not r2.accepted:
+                fail = "rejected: " + ", ".join(r2.reasons[:2])
+            elif not s_max <= step / 3.0:
+                fail = (f"does not determine its translation: largest sigma "
+                        f"{s_max * 1e3:.1f} mm, {s_u * 1e3:.1f} mm along it (limit {step / 3 * 1e3:.1f} mm)")
+            elif abs(moved) > step:
+                fail = f"moved {moved * 1e3:+.0f} mm along it, off the peak"
+            elif not self._within_prior(r2, T_init, cov, cfg):
+                fail = "disagrees with the prior"
+            steps.append(f"{desc}; the fine ICP from the peak: " + (fail or (
+                f"sigma along it {s_u * 1e3:.2f} mm (largest {s_max * 1e3:.2f} mm), {moved * 1e3:+.1f} mm from the peak")))
+            if fail is not None:
+                ax["notes"].append(f"axial search: {'; '.join(steps)} ({time.perf_counter() - t0:.2f} s)")
+                return None
+            T, cur = r2.T, r2
+            u = vt[:, -1] if vt[np.argmax(np.abs(vt[:, -1])), -1] >= 0 else -vt[:, -1]
+        return None
+
+    def _axial_profile(self, fine: VoxelCloud, model: icp.ReferenceModel, T: np.ndarray, u: np.ndarray,
+                       T_init: np.ndarray, cov: np.ndarray, cfg: icp.ICPConfig, ax: dict):
+        """The profile of :meth:`_axial` at ``T`` along ``u`` over the prior's 3-sigma interval along
+        u; (profile, its description, None) or (profile or None, description, why no peak is taken)."""
+        from . import axial
+        step = self.axial_step_m
+        u_txt = np.round(u, 2).tolist()
+        s_p = float(np.sqrt(max(u @ np.asarray(cov, float)[:3, :3] @ u, 0.0)))
+        if not np.isfinite(s_p) or 6.0 * s_p / step > self.axial_max_offsets:
+            return None, f"along {u_txt}", (f"not run: the prior's 3-sigma interval there (+-{3 * s_p:.3g} m) is wider "
+                                            f"than {self.axial_max_offsets} steps of {step * 1e3:.0f} mm")
+        d0 = float((T[:3, 3] - T_init[:3, 3]) @ u)
+        lo, hi = -3.0 * s_p - d0, 3.0 * s_p - d0
+        h = max(3.0 * cfg.noise_m, 0.1 * cfg.voxel_size)
+        if "samples" not in ax:
+            ax["samples"] = axial.facing_samples(fine, cfg)
+        prof = axial.axial_profile(ax["samples"], model, T, u, lo, hi, step, h, max(2.0 * step, 4.0 * h),
+                                   cfg.normal_cos_min)
+        desc = (f"along {u_txt}, offsets {lo * 1e3:+.0f} to {hi * 1e3:+.0f} mm (the prior's 3 sigma, step "
+                f"{step * 1e3:.0f} mm), {prof.n_facing} source planes facing it: ")
+        if prof.peak_score == 0:
+            desc += "no votes"
+        else:
+            desc += (f"best peak {prof.peak * 1e3:+.0f} mm with {prof.peak_score} votes, next {prof.second_score} at "
+                     f"{prof.second * 1e3:+.0f} mm (ratio {prof.ratio:.2f}, limit {self.axial_ratio:.2f})")
+        if prof.peak_score < cfg.min_support_solve:
+            return prof, desc, f"no peak (minimum {cfg.min_support_solve} votes)"
+        if prof.ratio > self.axial_ratio:
+            return prof, desc, "comparable peaks (a repetitive structure along it): not picked"
+        return prof, desc, None
 
     @staticmethod
     def _within_prior(res: icp.RegistrationResult, T_init: np.ndarray, cov: np.ndarray, cfg: icp.ICPConfig) -> bool:
