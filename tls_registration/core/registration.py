@@ -355,7 +355,30 @@ class RegistrationStage:
         correspondences, 4 of them 0.2-0.5 m off, which turn it), and from the windowed hypotheses
         it stops 4 mm / 0.2 deg off without converging.  On the corridor (axis undetermined) 4 of the
         13 pairs rejected before are accepted flagged from it, 2 of them 250-410 mm off along the
-        axis with 3-6 mm stated there (wrong, flagged); none accepted unflagged."""
+        axis with 3-6 mm stated there (wrong, flagged); none accepted unflagged.
+
+        Axial search (:meth:`_axial`, core/axial.py) on every result on the way that has a weakly
+        determined translation direction u - the ICP from the prior (accepted-flagged or rejected),
+        after a rejected one the prior itself along the same u, the windowed global search's result,
+        each restart: a 1-D profile over the prior's 3-sigma interval along u, a distinct peak refined
+        by the fine ICP and verified (see there).  Measured (bench/icp_robustness.py --seeds 0 1
+        --starts 1): the corridor pairs determined at the truth (1->2, 2->3, 5->6 of both seeds,
+        0.7-2.4 mm stated there: the end wall 9-23 m away fixes the axis) came out 157-488 mm off along
+        the axis from 0.5 m / 5 deg starts (flagged), or rejected; their profiles have one peak of 89-97
+        votes (1->2) or 12-15 (2->3, 5->6: the far end wall) against 1-4 elsewhere (ratio 0.01-0.33),
+        and 11 of the 12 registrations are now within 0.2-1.8 mm: "all scenes, geometry determined at
+        the truth" 322 -> 333 of 334 (96.4 -> 99.7 %).  The one left (5->6 seed 0, h+yaw) turns
+        9-72 deg away in yaw in every run, so no result is right in rotation to search from.  The
+        pairs weak at the truth (corridor 3->4, 4->5, 6->8: no end wall within reach, their profiles
+        have 1-5 votes at the truth; large_hall 0->1, 1->3) stay as they were (5 correct, 8 flagged
+        within their sigma, 3 wrong and flagged, 8 rejected of 24); the other scenes, the 25 deliberately wrong cases (19 rejected,
+        2 flagged, 4 at the truth; corridor shifts of 3 and 7 m: the end wall lies outside the
+        prior's interval) and the campaigns (corridor 2.10 mm, two_rooms 0.24 mm RMS) are unchanged.
+        Cost: a profile is one k-d tree query of the facing samples at 61 offsets, 0.01 s CPU for the
+        ~350 that face a corridor's axis, 0.2 s for 13 000 (a rotated run whose weak direction lies
+        across the corridor: its side walls face it); a fine ICP only from a distinct peak.  CPU over
+        all two_rooms and corridor registrations of the bench: 149.0 s without, 149.8 s with the
+        search (at load 6-7 on 2 cores)."""
         img: list = []
         ax: dict = {"notes": [], "searched": []}
         res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)
@@ -435,11 +458,12 @@ class RegistrationStage:
         interval along u (grid ``axial_step_m``), scored by the source planes facing u that meet a
         target plane there.  When the best peak has at least ``min_support_solve`` votes (what the
         solver needs to move along a direction at all) and the next one farther than the exclusion is
-        at most ``axial_max_peak_ratio`` of it, the fine ICP (no coarse stage, the prior out of the
+        at most ``axial_max_peak_ratio`` of it, and the peak is not at the result itself (within the
+        vote half-width: nothing to move), the fine ICP (no coarse stage, the prior out of the
         solution, its chi-square test kept) runs from the result shifted to the peak.  Its result must
         be accepted (and pass the reverse free-space test), determined in translation (largest stated
-        sigma at most a third of the grid step), still at the peak (moved less than a step along u)
-        and within the prior; and it is verified by the same profile along its own least determined
+        sigma at most a third of the grid step) and in rotation (no weakly determined rotation), still
+        at the peak (moved less than a step along u) and within the prior; and it is verified by the same profile along its own least determined
         translation direction, which must have its distinct peak at the result (within a step).  A
         distinct peak elsewhere there (a result of a rotated run: right in rotation after the fine
         ICP, off along the true weak direction) gets one more round from that peak.  Else None, and
@@ -475,8 +499,11 @@ class RegistrationStage:
                 return cur
             if fail is None and rnd == 2:
                 fail = f"its distinct peak is {prof.peak * 1e3:+.0f} mm away: not confirmed"
-            if fail is None and cur.accepted and abs(prof.peak) <= self.axial_step_m and rnd == 0:
-                fail = "the result is at its peak"
+            if fail is None and rnd == 0 and abs(prof.peak) <= prof.h:
+                # nothing to move along u: a fine ICP from there would only be a re-run (large_hall 0->1,
+                # the hall seen through its gate: rejected from the prior, the re-run without the coarse
+                # stage converged with its yaw weak, 0.08 deg off, and took the campaign from 0.7 to 24 mm)
+                fail = "the result is at its peak: nothing to move"
             if fail is not None:
                 ax["notes"].append(f"axial search: {'; '.join(steps + [desc])}: {fail} "
                                    f"({time.perf_counter() - t0:.2f} s)")
@@ -496,6 +523,8 @@ class RegistrationStage:
             elif not s_max <= step / 3.0:
                 fail = (f"does not determine its translation: largest sigma "
                         f"{s_max * 1e3:.1f} mm, {s_u * 1e3:.1f} mm along it (limit {step / 3 * 1e3:.1f} mm)")
+            elif any(w_.get("kind") == "rotation" for w_ in r2.weak_directions):
+                fail = "its rotation is weakly determined (the search is along a translation only)"
             elif abs(moved) > step:
                 fail = f"moved {moved * 1e3:+.0f} mm along it, off the peak"
             elif not self._within_prior(r2, T_init, cov, cfg):
