@@ -373,7 +373,8 @@ class RegistrationStage:
         have 1-5 votes at the truth; large_hall 0->1, 1->3) stay as they were (5 correct, 8 flagged
         within their sigma, 3 wrong and flagged, 8 rejected of 24); the other scenes, the 25 deliberately wrong cases (19 rejected,
         2 flagged, 4 at the truth; corridor shifts of 3 and 7 m: the end wall lies outside the
-        prior's interval) and the campaigns (corridor 2.10 mm, two_rooms 0.24 mm RMS) are unchanged.
+        prior's interval) and the campaigns of bench/run_campaigns.py (all but the two scaled ones:
+        corridor 2.10 mm, two_rooms 0.24, large_hall 0.68 mm RMS ...) are unchanged, to the digit.
         Cost: a profile is one k-d tree query of the facing samples at 61 offsets, 0.01 s CPU for the
         ~350 that face a corridor's axis, 0.2 s for 13 000 (a rotated run whose weak direction lies
         across the corridor: its side walls face it); a fine ICP only from a distinct peak.  CPU over
