@@ -39,12 +39,16 @@ Covariance
 ``H = J^T W J`` at the solution and ``s0^2 = sum(w r^2) / (sum(w) - 6)`` the a-posteriori variance of
 unit weight, and neither changes the solution.
 
-``inflation`` (default): ``C = f s0^2 H^-1``, ``f = n / n_eff`` with n_eff the number of cells of edge
+``inflation`` (default) and ``surface_bias``, below; measured with bench/adjustment_nees.py (two_rooms,
+small_interior, courtyard, corridor at 80k points, seeds 1 and 2; docs/BENCHMARKS.md) after the fix of
+the rotation Jacobian (below): mean pair NEES/dof of the textbook covariance 1.4-3.3 per campaign, of
+``inflation`` 0.05-0.33, of ``surface_bias`` 0.38-0.98; mean pose NEES/dof of the adjustment 0.66 and
+1.41, each campaign inside its own 95 % range (the poses of one network share their registrations)
+in 4 and 5 of 8; the adjustment's global test passed in 1 and 3 of 8.
+
+``inflation``: ``C = f s0^2 H^-1``, ``f = n / n_eff`` with n_eff the number of cells of edge
 ``correlation_length`` (0.5 m at 5 cm voxels) holding a correspondence (the "effective number of
-observations").  On the simulated campaigns f is 13-30 and C is too wide in the well-determined
-directions (pair NEES/dof 0.1-0.7, the adjustment's variance factor 0.1-0.4, its global test failing in
-13 of 16 campaigns) and still too narrow along a corridor's weak yaw / lateral combination: one global
-factor scales every direction alike, but what the residuals miss is direction-dependent (below).
+observations").  f is 13-30 on the campaigns: C is 3-20 x too wide (in variance) in every direction.
 
 ``surface_bias``: ``C = s0^2 H^-1 + C_bias``.  The textbook term is right for the random part of the
 error (Monte Carlo over noise draws of one pair with a fixed voxel grid: spread 1-1.5 x its sigma).
@@ -84,13 +88,22 @@ the corridors: corridor_s1 0->1 (7 m baseline) had pair NEES/dof 19.3 with the i
 197 with the textbook one, 0.36 and 3.7 after the fix.  After it, on seeds 1, 2 of the four
 campaigns: mean pair NEES/dof of the textbook covariance 1.4-3.3 (was 3.6-126), of ``surface_bias``
 0.38-0.98 (was 0.76-12.0), of ``inflation`` 0.05-0.33 (was 0.14-9.0): bench/adjustment_nees.py,
-docs/BENCHMARKS.md.)  Not the
-default yet, because the pipeline's other tests were set on the inflated sigmas: the weak-direction
-floor ``weak_min_sigma_m`` (the corridor's axis falls below it and is no longer flagged: 8 cases
-of test_icp_corridor, test_icp::test_corridor_weak_axis_reported), the GNSS-datum stationing test of
-test_enu_frame (a 39 mm height error against 4 x 8.7 mm), and data snooping, which on all four
-courtyards removes the honest registration 1->2 (|w| 3.3-6.1, mostly on yaw) for the over-confident
-yaw of 1->3 and leaves scans 2-9 on a weak link (pose NEES/dof 1.8-11 there).
+docs/BENCHMARKS.md.)  Not
+the default yet, for what the pipeline decides on the stated sigmas: the prior's chi-square test of
+a registration (the prior relative to the reference, whose network covariance shrinks with the model)
+rejects more at the smaller sigmas: on the large_hall campaign 0->2 (73 mm / 0.11 deg from the prior,
+chi-square 23.7 > 22.5) is rejected, scan 0 then hangs on 0->1 alone (its yaw weak) and the campaign
+goes from 0.59 to 22.2 mm RMS; interior_50 10.1 -> 13.7 mm (bench/run_campaigns.py, measured before the
+axial search was merged; courtyard 1.05 ->
+0.41, loop_block 1.38 -> 0.94, sparse_outdoor 5 -> 8 of 9 placed, the other way).  The weak-direction
+floor ``weak_min_sigma_m``, set on the inflated sigmas, is applied to the correlation-inflated
+textbook covariance whichever model states C (:func:`_determinability`: a corridor's axis held to
+0.3 mm by its end walls is still its weakest direction, 2.5 x the median by the information shape).
+The GNSS-datum test of test_enu_frame and data snooping on the courtyards (which removed the honest
+1->2 for the over-confident yaw of 1->3), which had also kept it from being the default, came from
+the wrong Jacobian: they pass / remove nothing now.  Still too narrow with it: a bridge pair whose
+error is mostly what the filters left of moving objects and mixed pixels (two_rooms_s1 0->1: 0.65 mm
+off at 0.16 mm stated, and every pose after it).
 
 Both models add ``C_edge`` (:func:`edge_covariance`): a correspondence whose source and target normals
 differ by theta (two faces of an edge or corner in one voxel) is ambiguous by ``(v / 2) sin(theta)``
@@ -175,13 +188,12 @@ class ICPConfig:
         at all (it keeps the start / the prior) and the data give it no information.
     perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
     weak_ratio, weak_min_sigma_m: weak-direction test: the ratio on the textbook (information) shape,
-        the floor on the stated sigma (0.5 mm at 5 cm voxels, set for the ``inflation`` model; the
-        ``surface_bias`` model states sigmas about 2.5 x smaller, so there the floor hides more).
+        the floor (0.5 mm at 5 cm voxels) on the correlation-inflated textbook sigma (the ``inflation``
+        model's, whichever model states the covariance: what counts as weak does not change with it).
     covariance_model: ``inflation`` (default: ``n / n_eff`` x the textbook covariance, n_eff = cells
-        of ``correlation_length`` holding a correspondence) or ``surface_bias`` (textbook + the derived
-        surface-bias term, :func:`surface_bias_covariance`: the honest one on the simulated campaigns,
-        not yet the default because of the weak-direction floor above and the GNSS-datum test, see
-        the module docstring); see docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
+        of ``correlation_length`` holding a correspondence; 3-20 x too wide) or ``surface_bias``
+        (textbook + the derived surface-bias term, :func:`surface_bias_covariance`: the honest one on
+        the simulated campaigns, not yet the default, see the module docstring); see docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
     bias_patches: the surface-bias term's patches (a common offset each): ``strips`` (default: a
         strip of the surface along which its level in the voxel grid is constant, e.g. a wall's
         full height) or ``cells`` (the former cubes of edge >= ``correlation_length``, for comparison).
@@ -892,10 +904,15 @@ def _fmt_axis(a: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:.2f}" for x in a + 0.0) + ")"
 
 
-def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig, C_shape: np.ndarray | None = None):
+def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig, C_shape: np.ndarray | None = None,
+                     C_floor: np.ndarray | None = None):
     """Weak directions: axes and ratios from ``C_shape`` (the information geometry, the textbook
     covariance: the surface-bias term adds a floor to every direction and would hide a weak one),
-    sigmas (and the absolute minimum ``weak_min_sigma_m``) from the stated covariance ``C``."""
+    sigmas from the stated covariance ``C``; the absolute minimum ``weak_min_sigma_m`` is applied to
+    ``C_floor`` (default ``C``): with ``surface_bias`` the correlation-inflated textbook covariance, so
+    that what counts as weak is the same whichever model states the covariance (the floor was set on
+    the inflated sigmas; a corridor's axis held by its end walls to 0.3 mm stated is still its weak
+    direction, 2.5 x the median by the information shape)."""
     Cs = C if C_shape is None else C_shape
     et, vt = np.linalg.eigh(Cs[:3, :3])
     er, vr = np.linalg.eigh(Cs[3:, 3:])
@@ -910,11 +927,17 @@ def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig, C_shape: np.nd
         sr = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vr, C[3:, 3:], vr), 0))
     metric = np.r_[st, sr * lever]
     ref = float(np.sort(metric)[2])
+    if C_floor is None:
+        sf_t, sf_r = st, sr
+    else:
+        sf_t = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vt, C_floor[:3, :3], vt), 0))
+        sf_r = np.sqrt(np.maximum(np.einsum("ji,jk,ki->i", vr, C_floor[3:, 3:], vr), 0))
     weak = []
     for i in range(3):
-        for kind, s, sm, sm0, ax in (("translation", st[i], st[i], st0[i], vt[:, i]),
-                                     ("rotation", sr[i], sr[i] * lever, sr0[i] * lever, vr[:, i])):
-            if sm0 > cfg.weak_ratio * ref0 and sm > cfg.weak_min_sigma_m:
+        for kind, s, sm, sm0, sf, ax in (("translation", st[i], st[i], st0[i], sf_t[i], vt[:, i]),
+                                         ("rotation", sr[i], sr[i] * lever, sr0[i] * lever, sf_r[i] * lever,
+                                          vr[:, i])):
+            if sm0 > cfg.weak_ratio * ref0 and sf > cfg.weak_min_sigma_m:
                 if kind == "translation":
                     txt = (f"translation along {_fmt_axis(ax)} weakly determined: sigma "
                            f"{_fmt_len(s)} vs {_fmt_len(ref)} median")
@@ -1472,7 +1495,11 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
                     f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
                 break
     C_shape = C_text if cfg.covariance_model == "surface_bias" else None
-    weak = _determinability(C_data, max(lever, 1e-3), cfg, C_shape)
+    C_floor = None
+    if cfg.covariance_model == "surface_bias":
+        n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
+        C_floor = max(float(inl.sum()) / n_eff, 1.0) * C_text + C_edge
+    weak = _determinability(C_data, max(lever, 1e-3), cfg, C_shape, C_floor)
     weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
     reasons_flag.extend(wd["text"] for wd in weak)
     reasons_flag.extend(prior_notes)
