@@ -150,6 +150,47 @@ def test_register_pair_same_as_build_and_register(room_pair, workers, origin, mo
     assert par.accepted and et <= 0.001 and er <= 0.005
 
 
+@pytest.mark.parametrize("case", ["coarse_subset", "perturb", "prior", "no_coarse", "few_target_planes",
+                                  "no_source"])
+def test_register_pair_same_as_build_and_register_paths(room_pair, case):
+    """register_pair's two threads hand over A's coarse level and B's coarse samples and run the coarse
+    stage before A's fine planes exist: still ReferenceModel.build(A) + register(B) bit for bit on the
+    other paths - coarse samples that need a random subset (drawn after the fine samples'), the
+    perturbation re-runs (drawing from the same generator next), a prior, no coarse stage, a target too
+    small to register (the coarse stage's result is dropped) and a source without samples."""
+    A, B, T_true = room_pair
+    cfg = ICPConfig()
+    prior_cov = None
+    if case == "coarse_subset":
+        cfg = ICPConfig(max_samples=300)
+    elif case == "perturb":
+        cfg = ICPConfig(max_samples=2000, perturb_check=True)
+    elif case == "prior":
+        prior_cov = np.diag([0.1 ** 2] * 3 + [np.radians(1.0) ** 2] * 3)
+    elif case == "no_coarse":
+        cfg = ICPConfig(coarse_factor=0)
+    elif case == "few_target_planes":
+        A = A[:40]
+    elif case == "no_source":
+        B = B[:30]
+    T0 = perturb(T_true, 0.2, 2.0, seed=4)
+    if case == "no_coarse":
+        T0 = perturb(T_true, 0.02, 0.2, seed=4)
+    seq = register(B, ReferenceModel.build(A, config=cfg), T0, cfg, prior_cov=prior_cov)
+    par = register_pair(A, B, T0, cfg, prior_cov=prior_cov)
+    assert np.array_equal(par.T, seq.T)
+    assert np.array_equal(par.covariance, seq.covariance)
+    assert par.status == seq.status and par.reasons == seq.reasons
+    assert par.iterations == seq.iterations and par.n_samples == seq.n_samples
+    assert par.perturb_jumps == seq.perturb_jumps and par.prior_chi2 == seq.prior_chi2
+    if case in ("few_target_planes", "no_source"):
+        assert par.status == "rejected" and "too few planar voxels" in par.reasons[0]
+    else:
+        assert par.accepted, par.reasons
+        if case == "perturb":
+            assert len(par.perturb_jumps) == cfg.perturb_runs
+
+
 def test_room_large_start_converges(room_pair):
     """Starts 0.5 m and 5 deg off: the coarse stage (20 cm planes, 1.5 m reach) brings it in."""
     A, B, T_true = room_pair

@@ -123,6 +123,8 @@ through, i.e. closer to the target origin than the target's nearest return in th
 """
 from __future__ import annotations
 
+import time
+from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
@@ -850,16 +852,24 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
     return T, it, converged, dmax, (k if k is not None else dmax)
 
 
-def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, T0: np.ndarray,
-           cfg: ICPConfig, prior: tuple[np.ndarray, np.ndarray] | None = None):
+def _coarse_stage(S_coarse: _Samples | None, coarse: _PlaneLevel | None, T0: np.ndarray, cfg: ICPConfig,
+                  prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int]:
+    """The coarse stage of :func:`_solve` (none without coarse samples or level): (T, iterations)."""
     T = np.asarray(T0, float).copy()
-    iters = 0
-    k0 = None
-    if S_coarse is not None and target.coarse is not None:
-        vc = target.coarse.voxel_size
-        T, n, _, _, k0 = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
-                                       cfg.coarse_iterations, cfg, prior=prior)
-        iters += n
+    if S_coarse is None or coarse is None:
+        return T, 0
+    T, n, _, _, _ = _gauss_newton(S_coarse, coarse, T, cfg.coarse_max_distance, 1.5 * coarse.voxel_size,
+                                  cfg.coarse_iterations, cfg, prior=prior)
+    return T, n
+
+
+def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, T0: np.ndarray,
+           cfg: ICPConfig, prior: tuple[np.ndarray, np.ndarray] | None = None,
+           coarse_done: tuple[np.ndarray, int] | None = None):
+    """Coarse then fine stage: (T, iterations, converged, final dmax, final kernel scale).
+    ``coarse_done``: the coarse stage's (T, iterations) if already run (:func:`register_pair`)."""
+    T, iters = (_coarse_stage(S_coarse, target.coarse, T0, cfg, prior) if coarse_done is None
+                else coarse_done)
     v = target.voxel_size
     if hasattr(S_fine, "result"):         # made on the other core during the coarse stage
         S_fine = S_fine.result()
@@ -1200,41 +1210,106 @@ def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray
     ReferenceModel.build(points_a, sensor_origin=sensor_origin, config=config), ...)``, with the
     independent work of the two scans on the two cores side by side.
 
-    A's reduction and planes (its reference model) run in this thread, B's reduction and its coarser
-    voxel levels (the plane ancestors of its samples, kept on the cloud) and A's free-space image on
-    the pool, each task alone in its thread: two long independent tasks, one synchronisation, instead
-    of each step split into halves with a hand-over between the two threads after every step.
+    Two threads, each running its tasks alone, one hand-over each way (:func:`_pair_source_side`):
+    this one reduces A and makes A's coarse level, the pool reduces B and makes B's coarse samples;
+    then this thread runs the coarse stage (it needs nothing else) and A's free-space image while the
+    pool makes B's fine samples and A's fine planes and their k-d tree; the fine stage and the tests
+    follow as in :func:`register_voxels`.  (The coarse stage runs before it is known whether A has
+    the 10 fine planes a registration needs; without them its result is dropped, as
+    :func:`register_voxels` would not have run it.)
     ``sensor_origin``: A's scanner position in A's frame (None: no free-space test, as in
     :meth:`ReferenceModel.build`); ``source_viewpoint``: the point B's normals face (its scanner)."""
     import dataclasses
+    t0 = time.perf_counter()
     cfg = config or ICPConfig()
     v = cfg.voxel_size
     pts_a = np.asarray(points_a, dtype=np.float64)
     origin = None if sensor_origin is None else np.asarray(sensor_origin, float)
     vp_b = None if source_viewpoint is None else np.asarray(source_viewpoint, float)
 
-    def source_side():
+    if parallel.WORKERS < 2 or parallel.is_serial():
         vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
         for f in (2, 4, 8):        # the levels the samples' plane test and the coarse stage read
             vcs.coarsen(f)
         img = None if origin is None else _min_range_image(pts_a, origin)
-        return vcs, img
+        va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
+        target = ReferenceModel.from_voxels(va, sensor_origin=None, config=cfg)
+        target = dataclasses.replace(target, sensor_origin=origin, min_range_image=img)
+        return register_voxels(vcs, target, T_init, cfg, prior_cov, T_prior)
 
-    if parallel.WORKERS < 2 or parallel.is_serial():
-        vcs, img = source_side()
-        fut = None
-    else:
-        fut = parallel.submit(source_side)
+    T_init = np.asarray(T_init, float)
+    rng = np.random.default_rng(cfg.seed)
+    # A's coarse level: as ReferenceModel.from_voxels makes it
+    fac = int(round(cfg.coarse_factor)) if cfg.coarse_factor and cfg.coarse_factor > 0 else 0
+    a_ready: Future = Future()       # A's cloud with its coarse level merged (this thread -> the pool)
+    coarse_src: Future = Future()    # B's coarse samples (the pool -> this thread)
+    fut = parallel.submit(_pair_source_side, points_b, vp_b, cfg, fac, rng, a_ready, coarse_src)
     try:
         with parallel.serial():
             va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
-            # the image comes from the other thread: none made here
-            target = ReferenceModel.from_voxels(va, sensor_origin=None, config=cfg)
+            coarse = None
+            if fac:
+                coarse = _PlaneLevel.build(va.coarsen(fac), cfg.min_target_points, max(cfg.max_planarity, 0.06),
+                                           parent=False)
+            a_ready.set_result(va)
+            Sc = coarse_src.result()
+            # the coarse stage as _solve runs it (the source's coarse factor is the target level's)
+            coarse_done: tuple | BaseException | None = None
+            if Sc is not None and coarse is not None:
+                try:
+                    _, _, prior = _prior_of(cfg, prior_cov, T_init, T_prior)
+                    coarse_done = _coarse_stage(Sc, coarse, T_init, cfg, prior)
+                except Exception as e:       # raised below only if register_voxels would have run it
+                    coarse_done = e
+            img = None if origin is None else _min_range_image(pts_a, origin)
+    except BaseException as e:
+        if not a_ready.done():
+            a_ready.set_exception(e)
+        raise
     finally:
-        if fut is not None:
-            vcs, img = fut.result()
-    target = dataclasses.replace(target, sensor_origin=origin, min_range_image=img)
-    return register_voxels(vcs, target, T_init, cfg, prior_cov, T_prior)
+        S, fine = fut.result()          # (re-raises the pool's error)
+    target = ReferenceModel(float(va.voxel_size), fine, coarse, va.keys, origin, img, int(va.counts.sum()))
+    va.drop_coarser()
+    if isinstance(coarse_done, BaseException) and len(fine.centroids) >= 10:
+        raise coarse_done
+    return _register_samples(S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0,
+                             None if Sc is None or coarse is None else coarse_done)
+
+
+def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Future, coarse_src: Future):
+    """The pool's part of :func:`register_pair`: B's reduction, its coarse samples (handed over as soon
+    as they exist, unless they need a random subset: the fine samples draw from ``rng`` first), its fine
+    samples, then - once the other thread has A's cloud and coarse level - A's fine planes and k-d tree
+    (as :meth:`ReferenceModel.from_voxels` makes them).  Returns (fine samples, A's fine level)."""
+    v = cfg.voxel_size
+    try:
+        vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
+        cn = None
+        sub = False
+        if fac:
+            # the source's coarse factor: the target's coarse level size over v (1 for an empty A,
+            # whose registration is rejected before any stage runs: any samples serve)
+            c, n, sg = _planes(vcs.coarsen(fac), cfg.min_source_points, max(cfg.max_source_planarity, 0.06), False)
+            sub = bool(cfg.max_samples and len(c) > cfg.max_samples)
+            cn = (c, n, sg)
+            if not sub:
+                coarse_src.set_result(_Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg))
+        else:
+            coarse_src.set_result(None)
+        S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+        if sub:
+            c, n, sg = cn
+            idx = _normal_space_sample(n, cfg.max_samples, rng)
+            c, n, sg = c[idx], n[idx], sg[idx]
+            coarse_src.set_result(_Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg))
+        va = a_ready.result()
+        c, n, sg, sp = _planes(va, cfg.min_target_points, cfg.max_planarity, True, spread=True)
+        fine = _PlaneLevel(va.voxel_size, c, n, _kdtree(c), sg, sp)
+        return S, fine
+    except BaseException as e:
+        if not coarse_src.done():
+            coarse_src.set_exception(e)
+        raise
 
 
 def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
@@ -1253,7 +1328,6 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
 def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                      config: ICPConfig | None, prior_cov: np.ndarray | None,
                      T_prior: np.ndarray | None) -> RegistrationResult:
-    import time
     t0 = time.perf_counter()
     cfg = config or ICPConfig()
     rng = np.random.default_rng(cfg.seed)
@@ -1279,12 +1353,27 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
         Sc = _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg)
     else:
         S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+    return _register_samples(S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0)
+
+
+def _prior_of(cfg: ICPConfig, prior_cov: np.ndarray | None, T_init: np.ndarray, T_prior: np.ndarray | None):
+    """(the prior's mean, its information or None, the solver's prior observation or None)."""
     T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
     Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
-    prior = None if Pinv is None else (T_pr, Pinv)
+    return T_pr, Pinv, (None if Pinv is None else (T_pr, Pinv))
+
+
+def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np.ndarray, cfg: ICPConfig,
+                      prior_cov: np.ndarray | None, T_prior: np.ndarray | None, rng, t0: float,
+                      coarse_done: tuple[np.ndarray, int] | None = None) -> RegistrationResult:
+    """:func:`register_voxels` from the source samples on: ``S`` the fine samples (or a future of them),
+    ``Sc`` the coarse ones, ``rng`` the generator that made them (the perturbation test draws from it
+    next), ``t0`` the start time; ``coarse_done``: the coarse stage already run (:func:`register_pair`)."""
+    T_pr, Pinv, prior = _prior_of(cfg, prior_cov, T_init, T_prior)
+    v = target.voxel_size
     enough_target = len(target.fine.centroids) >= 10
     if enough_target:
-        T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
+        T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior, coarse_done)
     S = S.result() if hasattr(S, "result") else S
     n_samples = len(S.p)
     bad = np.full((6, 6), np.nan)
