@@ -1178,6 +1178,14 @@ def edge_covariance(c: _Corr, ok: np.ndarray, S: _Samples, T: np.ndarray, J: np.
     return B @ B.T
 
 
+def _freespace_counts(S: _Samples, T: np.ndarray, target: ReferenceModel, cfg: ICPConfig) -> tuple[int, int]:
+    """(violations, tested) of the free-space test of the samples at pose T against the target's image."""
+    from .overlap import freespace_violations
+    qa = S.p @ T[:3, :3].T + T[:3, 3] - target.sensor_origin
+    b, rs = _sph_bins(qa)
+    return freespace_violations(qa, S.n @ T[:3, :3].T, target.min_range_image[b], cfg.freespace_margin_m)
+
+
 def _effective_count(q: np.ndarray, length: float) -> int:
     if len(q) == 0:
         return 0
@@ -1383,6 +1391,9 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
                                    f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
                                   n_samples=n_samples, time_s=time.perf_counter() - t0)
 
+    # the free-space test (the pose and the samples are final) on the second core while this one makes
+    # the final correspondences and the covariance
+    fs_job = None if target.min_range_image is None else parallel.submit(_freespace_counts, S, T, target, cfg)
     # final correspondences and statistics
     c = _correspond(S, target.fine, T, dmax, cfg, None)
     dirs_final: list = []
@@ -1417,6 +1428,8 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     # textbook variance; squaring its 1/eigenvalue in the sandwich would only make rounding noise)
     det = eH > max(eH.max(), 1e-300) * 1e-10
     Hinv_d = (vH[:, det] / eH[det]) @ vH[:, det].T
+    # C_edge (below) on the second core while this one makes the model's covariance and the expected RMS
+    edge_job = parallel.submit(edge_covariance, c, ok, S, T, J, w, Hinv_d, v)
     C_bias = None
     if cfg.covariance_model == "surface_bias":
         C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=cfg.bias_patches)
@@ -1434,7 +1447,8 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     # plane: their centroid-to-plane distance is ambiguous by ~ (v / 2) sin(theta), independently per
     # correspondence, and it does not average down with the point count.  A direction that only a
     # few such planes face (large_hall 1->3: two corner voxels 17 deg apart fix it) gets that spread
-    C_edge = edge_covariance(c, ok, S, T, J, w, Hinv_d, v)
+    rms_exp = _expected_rms(S, target.fine, c, ok, inl, T)      # (for the RMS test below)
+    C_edge = edge_job.result()
     C = C + C_edge
     C = 0.5 * (C + C.T)
     C_data = C
@@ -1493,7 +1507,6 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     # plane, v sqrt(max_planarity / 6) - lambda_min <= max_planarity sum(lambda), sum ~ v^2 / 6 - so
     # the expectation only widens the test where the matched planes are thicker than that: ancestor
     # normals of 2-8 v, facades with recesses)
-    rms_exp = _expected_rms(S, target.fine, c, ok, inl, T)
     rms_plane = v * np.sqrt(max(cfg.max_planarity, cfg.max_source_planarity) / 6.0)
     rms_lim = max(cfg.max_rms_factor * cfg.noise_m, rms_plane, rms_exp)
     if not np.isfinite(rms) or rms > rms_lim:
@@ -1504,11 +1517,8 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     if not converged:
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")
-    if target.min_range_image is not None:
-        from .overlap import freespace_violations
-        qa = S.p @ T[:3, :3].T + T[:3, 3] - target.sensor_origin
-        b, rs = _sph_bins(qa)
-        n_viol, n_seen = freespace_violations(qa, S.n @ T[:3, :3].T, target.min_range_image[b], cfg.freespace_margin_m)
+    if fs_job is not None:
+        n_viol, n_seen = fs_job.result()
         if n_seen:
             fs = n_viol / n_seen
             if fs > cfg.max_freespace_fraction:

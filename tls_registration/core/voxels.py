@@ -238,7 +238,9 @@ class VoxelCloud:
         pidx_u = np.stack(parent_cells, axis=1)
         uk = pack_keys(pidx_u)
         group = np.empty(len(ks), dtype=np.intp)
-        group[order] = np.cumsum(new) - 1
+        g = np.cumsum(new, dtype=np.intp)
+        g -= 1
+        group[order] = g
         m = len(uk)
         n_i = counts_c.astype(np.float64)
         counts = np.bincount(group, weights=n_i, minlength=m)
@@ -259,7 +261,7 @@ class VoxelCloud:
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
         # points the way of their count-weighted sum
         if self.viewpoint is not None:
-            normals[np.einsum("ij,ij->i", normals, self.viewpoint - centroids) < 0] *= -1.0
+            normals *= _signs(np.einsum("ij,ij->i", normals, self.viewpoint - centroids) < 0)
         tot = evals[:, 0] + evals[:, 1] + evals[:, 2]      # = evals.sum(axis=1), bit for bit
         planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
         planarity[cnt < 3] = 1.0 / 3.0
@@ -548,7 +550,9 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None, keep_local: bool = 
         new[:1] = True
         np.not_equal(ks[1:], ks[:-1], out=new[1:])
         inv = np.empty(len(ks), dtype=np.int32 if len(ks) < 2 ** 31 else np.int64)
-        inv[order] = np.cumsum(new) - 1
+        g = np.cumsum(new, dtype=inv.dtype)       # (in inv's type: no int64 temporaries to cast)
+        g -= 1
+        inv[order] = g
         memo[a] = (ks[new], inv)
         return memo[a][0]
     ucells = _sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
@@ -561,7 +565,7 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None, keep_local: bool = 
 
     def group_of(idx, a):
         uk, inv = memo.pop(a)
-        return np.searchsorted(ucells, uk)[inv]
+        return np.take(np.searchsorted(ucells, uk), inv)     # (a[inv], without converting inv to intp)
     return ukeys, group_of, ((lambda a: local.pop(a)) if keep_local else None)
 
 
@@ -644,9 +648,14 @@ def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint) -> VoxelCloud:
     vp = None
     if viewpoint is not None:
         vp = np.asarray(viewpoint, float)
-        flip = np.einsum("ij,ij->i", normals, vp - centroids) < 0
-        normals[flip] *= -1.0
+        normals *= _signs(np.einsum("ij,ij->i", normals, vp - centroids) < 0)
     return VoxelCloud(v, ukeys, centroids, counts, cov, evals, normals, planarity, vp)
+
+
+def _signs(flip: np.ndarray) -> np.ndarray:
+    """(m, 1) factors -1 where ``flip``, else 1: ``normals *= _signs(flip)`` is ``normals[flip] *= -1``
+    (x * 1 = x), without the boolean gather and scatter."""
+    return np.where(flip, -1.0, 1.0)[:, None]
 
 
 def voxel_eig(cov: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
