@@ -92,6 +92,30 @@ def test_reduce_and_coarsen_in_two_halves_equal_the_pass_by_pass_path():
     with pytest.raises(ValueError):
         reduce(q, 0.05)
 
+def test_parent_rows_are_the_rows_of_the_parent_cells():
+    """VoxelCloud.parent_rows(f): every voxel's row in coarsen(f) as the merge found it - the row of the
+    key of cell floor(i / f) there - for powers of two (merged level by level), other factors and a
+    merge in two halves on the two threads (the upper half's rows offset by the lower's parents)."""
+    from tls_registration.core import parallel
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-6, 6, (120_000, 3))
+    for threads in (True, False):
+        vc = reduce(p, 0.05, viewpoint=np.zeros(3))
+        for f in (1, 2, 3, 4, 6, 8):
+            if threads:
+                rows = vc.parent_rows(f)
+            else:
+                with parallel.serial():
+                    rows = vc.parent_rows(f)
+            vp = vc.coarsen(f)
+            want = np.searchsorted(vp.keys, pack_keys(np.floor_divide(unpack_keys(vc.keys), f)))
+            assert np.array_equal(rows, want)
+            assert np.array_equal(vp.keys[rows], pack_keys(np.floor_divide(unpack_keys(vc.keys), f)))
+        vc.drop_coarser()
+        assert "_up" not in vc.__dict__
+    assert len(reduce(p[:0], 0.05).parent_rows(4)) == 0
+
+
 # ---- core/overlap.py -------------------------------------------------------------------------
 
 def test_candidate_neighbours_ranking_and_dilation():

@@ -132,7 +132,7 @@ from scipy.spatial import cKDTree
 
 from . import parallel
 from .transforms import boxplus, delta
-from .voxels import PRESETS, VoxelCloud, pack_keys, reduce, voxel_keys
+from .voxels import PRESETS, VoxelCloud, reduce, voxel_keys
 
 __all__ = ["ICPConfig", "ReferenceModel", "RegistrationResult", "register", "register_pair", "CHI2_6DOF_999"]
 
@@ -283,15 +283,13 @@ def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
     normals = vc.normals.copy()
     lam = vc.eigenvalues[:, 0].copy()
     if parent:
-        cells = vc.cell_columns()
         for level in (2, 4, 8):
             todo = ~use
             if not todo.any():
                 break
             vp = vc.coarsen(level)
             ti = np.flatnonzero(todo)
-            sh = level.bit_length() - 1      # floor(i / level) as an arithmetic shift
-            j = np.searchsorted(vp.keys, pack_keys(np.stack([c[ti] >> sh for c in cells], axis=1)))
+            j = vc.parent_rows(level)[ti]     # the row of cell floor(i / level) among vp's keys
             pl = vp.planar(min_points, max_planarity)[j]
             ti, j = ti[pl], j[pl]
             off = np.abs(np.einsum("ij,ij->i", vp.normals[j], vc.centroids[ti] - vp.centroids[j]))

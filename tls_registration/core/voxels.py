@@ -158,13 +158,29 @@ class VoxelCloud:
             if f % 2 == 0 and f > 2:
                 cache[f] = self.coarsen(2).coarsen(f // 2)
             else:
-                cache[f] = self._merge(f)
+                out = self._merge(f)
+                self.__dict__.setdefault("_up", {})[f] = out.__dict__.pop("_child_rows")
+                cache[f] = out
         return cache[f]
+
+    def parent_rows(self, factor: int) -> np.ndarray:
+        """The row of every voxel's parent in :meth:`coarsen` ``(factor)`` (merged if not kept yet): the
+        row of the key of cell ``floor(i / factor)`` there, as the merge found it (no search)."""
+        f = int(factor)
+        if f < 1:
+            raise ValueError("factor must be a positive integer")
+        if f == 1 or len(self) == 0:
+            return np.arange(len(self))
+        if f % 2 == 0 and f > 2:
+            return self.coarsen(2).parent_rows(f // 2)[self.parent_rows(2)]
+        self.coarsen(f)
+        return self.__dict__["_up"][f]
 
     def drop_coarser(self) -> None:
         """Forget the coarser levels kept by :meth:`coarsen` (their memory: about half the cloud's) and
         the cell index columns of :meth:`cell_columns`."""
         self.__dict__.pop("_coarser", None)
+        self.__dict__.pop("_up", None)
         self.__dict__.pop("_cells", None)
 
     def cell_columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -201,6 +217,8 @@ class VoxelCloud:
                                  cat(lo.eigenvalues, hi.eigenvalues), cat(lo.normals, hi.normals),
                                  cat(lo.planarity, hi.planarity), self.viewpoint)
                 out.__dict__["_cells"] = tuple(cat(a, b) for a, b in zip(lo.cell_columns(), hi.cell_columns()))
+                out.__dict__["_child_rows"] = cat(lo.__dict__.pop("_child_rows"),
+                                                  hi.__dict__.pop("_child_rows") + len(lo.keys))
                 return out
         return self._merge_part(f, pc, 0, nc)
 
@@ -267,6 +285,7 @@ class VoxelCloud:
         planarity[cnt < 3] = 1.0 / 3.0
         out = VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity, self.viewpoint)
         out.__dict__["_cells"] = parent_cells
+        out.__dict__["_child_rows"] = group        # each child's row among these parents
         return out
 
     def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05,
