@@ -269,13 +269,14 @@ class VoxelCloud:
         c9 = cov_c.reshape(-1, 9)
         c6 = [c9[:, i].copy() for i in (0, 1, 2, 4, 5, 8)]      # contiguous columns
         cov = np.empty((m, 3, 3))
+        ent = {}
         for e, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
             second = c6[e] + mu[a] * mu[b]
             val = np.bincount(group, weights=n_i * second, minlength=m) / counts
-            cov[:, a, b] = cov[:, b, a] = val - mean[a] * mean[b]
+            cov[:, a, b] = cov[:, b, a] = ent[a, b] = val - mean[a] * mean[b]
         centroids = pidx_u * v + np.stack(mean, axis=1)
         cnt = counts.astype(np.int64)
-        evals, normals = voxel_eig(cov, cnt)
+        evals, normals = voxel_eig(cov, cnt, [ent[0, 0], ent[1, 1], ent[2, 2], ent[0, 1], ent[0, 2], ent[1, 2]])
         # keep the children's orientation (towards the viewpoint, if they had one): the parent normal
         # points the way of their count-weighted sum
         if self.viewpoint is not None:
@@ -421,9 +422,9 @@ def _reduce(pts, keep, v, viewpoint, chunks, lo, hi, n: int) -> VoxelCloud:
         ukeys, group_of, local_of = _sparse_groups(pts, keep, v, chunks, lo, size, keep_local=n <= _KEEP_LOCAL)
     counts, S = _moment_sums(pts, keep, v, chunks, group_of, len(ukeys), local_of)
     del group_of      # frees the dense look-up table
-    mean, cov = _mean_cov(counts, S)
+    mean, cov, cols = _mean_cov(counts, S)
     del S
-    return _voxel_cloud(v, ukeys, counts, mean, cov, viewpoint)
+    return _voxel_cloud(v, ukeys, counts, mean, cov, viewpoint, cols)
 
 
 def _kept(pts: np.ndarray, keep: np.ndarray | None, a: int, b: int) -> list[np.ndarray]:
@@ -639,28 +640,35 @@ def _moment_sums(pts, keep, v, chunks, group_of, m: int, local_of=None):
 
 
 def _mean_cov(counts, S):
-    """(mean (m, 3), population covariance (m, 3, 3)) in voxel-local coordinates from the sums of
-    :func:`_moment_sums` (``S`` is divided in place)."""
+    """(mean (m, 3), population covariance (m, 3, 3), its entry columns for :func:`voxel_eig`) in
+    voxel-local coordinates from the sums of :func:`_moment_sums` (``S`` is divided in place)."""
     m = len(counts)
     nf = counts.astype(np.float64)
     S /= nf
     mean = np.stack([S[0], S[1], S[2]], axis=1)
     cov = np.empty((m, 3, 3))
-    cov[:, 0, 0] = S[3] - mean[:, 0] ** 2
-    cov[:, 0, 1] = cov[:, 1, 0] = S[4] - mean[:, 0] * mean[:, 1]
-    cov[:, 0, 2] = cov[:, 2, 0] = S[5] - mean[:, 0] * mean[:, 2]
-    cov[:, 1, 1] = S[6] - mean[:, 1] ** 2
-    cov[:, 1, 2] = cov[:, 2, 1] = S[7] - mean[:, 1] * mean[:, 2]
-    cov[:, 2, 2] = S[8] - mean[:, 2] ** 2
-    return mean, cov
+    # (S[a] holds the same values as mean[:, a], contiguous)
+    c00 = S[3] - S[0] ** 2
+    c01 = S[4] - S[0] * S[1]
+    c02 = S[5] - S[0] * S[2]
+    c11 = S[6] - S[1] ** 2
+    c12 = S[7] - S[1] * S[2]
+    c22 = S[8] - S[2] ** 2
+    cov[:, 0, 0] = c00
+    cov[:, 0, 1] = cov[:, 1, 0] = c01
+    cov[:, 0, 2] = cov[:, 2, 0] = c02
+    cov[:, 1, 1] = c11
+    cov[:, 1, 2] = cov[:, 2, 1] = c12
+    cov[:, 2, 2] = c22
+    return mean, cov, [c00, c11, c22, c01, c02, c12]
 
 
-def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint) -> VoxelCloud:
+def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint, cols=None) -> VoxelCloud:
     """The VoxelCloud from the voxel-local means and covariances: centroids, eigen-decomposition,
-    normals (towards ``viewpoint`` if given) and planarity."""
+    normals (towards ``viewpoint`` if given) and planarity (``cols``: see :func:`voxel_eig`)."""
     centroids = unpack_keys(ukeys) * v + mean
     del mean
-    evals, normals = voxel_eig(cov, counts)
+    evals, normals = voxel_eig(cov, counts, cols)
     tot = evals[:, 0] + evals[:, 1] + evals[:, 2]      # = evals.sum(axis=1), bit for bit
     planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     planarity[counts < 3] = 1.0 / 3.0
@@ -677,40 +685,50 @@ def _signs(flip: np.ndarray) -> np.ndarray:
     return np.where(flip, -1.0, 1.0)[:, None]
 
 
-def voxel_eig(cov: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def voxel_eig(cov: np.ndarray, counts: np.ndarray, cols=None) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (ascending) and normal (eigenvector of the smallest) of each voxel's covariance, for
     voxels of at least 3 points; a voxel of 1 or 2 points has no plane: its eigenvalues are (0, 0,
     trace) (exact for a covariance of rank <= 1) and its normal is a placeholder, +z, that nothing uses
     (:meth:`VoxelCloud.planar` needs >= 3 points; its planarity is 1/3).  Half the voxels of a scan at
     5 cm hold fewer than 3 points; the others get exactly :func:`_sym3_eig_min`'s values (row-wise
-    arithmetic).  Shared by :func:`reduce`, :meth:`VoxelCloud.coarsen` and io/reduced.py's rebuild."""
+    arithmetic).  Shared by :func:`reduce`, :meth:`VoxelCloud.coarsen` and io/reduced.py's rebuild.
+    ``cols``: optional contiguous columns (c00, c11, c22, c01, c02, c12) of ``cov`` (the same values; the
+    entries are read from them instead of gathered from the stack)."""
+    cols = _cov_columns(cov) if cols is None else cols
     big = np.asarray(counts) >= 3
     if big.all():
-        return _sym3_eig_min_chunked(cov)
+        return _sym3_eig_min_chunked(cols)
     m = len(cov)
     evals = np.zeros((m, 3))
     normals = np.zeros((m, 3))
     normals[:, 2] = 1.0
     idx = np.flatnonzero(big)
     if len(idx):
-        e, n = _sym3_eig_min_chunked(cov[idx])
+        e, n = _sym3_eig_min_chunked([np.take(c, idx) for c in cols])
         evals[idx], normals[idx] = e, n
     small = np.flatnonzero(~big)
-    evals[small, 2] = np.maximum(cov[small, 0, 0] + cov[small, 1, 1] + cov[small, 2, 2], 0.0)
+    evals[small, 2] = np.maximum(np.take(cols[0], small) + np.take(cols[1], small) + np.take(cols[2], small), 0.0)
     return evals, normals
 
 
-def _sym3_eig_min_chunked(A: np.ndarray, size: int = 1 << 17) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_sym3_eig_min` on the two threads, each on one half of the matrices (row-wise
-    arithmetic: the same result), in spans of at most ``size`` matrices (bounded temporaries)."""
-    m = len(A)
-    if m <= 2 * _EIG_BLOCK or parallel.threads() < 2:
-        return _sym3_eig_min(A)
+def _cov_columns(A: np.ndarray) -> list[np.ndarray]:
+    """The six distinct entries (a00, a11, a22, a01, a02, a12) of a stack of symmetric 3x3 matrices (views)."""
+    return [A[:, 0, 0], A[:, 1, 1], A[:, 2, 2], A[:, 0, 1], A[:, 0, 2], A[:, 1, 2]]
+
+
+def _sym3_eig_min_chunked(cols: list[np.ndarray], size: int = 1 << 17) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_sym3_eig_min` of the matrices given by their entry columns (:func:`_cov_columns`) on the
+    two threads, each on one half of the matrices (row-wise arithmetic: the same result), in spans of
+    at most ``size`` matrices (bounded temporaries)."""
+    m = len(cols[0])
     evals = np.empty((m, 3))
     vecs = np.empty((m, 3))
+    if m <= 2 * _EIG_BLOCK or parallel.threads() < 2:
+        _sym3_eig_min_cols(cols, 0, m, evals, vecs)
+        return evals, vecs
 
     def block(a, b):
-        _sym3_eig_min(A[a:b], evals[a:b], vecs[a:b])
+        _sym3_eig_min_cols(cols, a, b, evals[a:b], vecs[a:b])
     parallel.run(block, parallel.spans(m, min(size, -(-m // 2))))
     return evals, vecs
 
@@ -731,16 +749,21 @@ def _sym3_eig_min(A: np.ndarray, evals: np.ndarray | None = None,
     m = len(A)
     evals = np.empty((m, 3)) if evals is None else evals
     vecs = np.empty((m, 3)) if vecs is None else vecs
-    for a in range(0, m, _EIG_BLOCK):
-        b = min(a + _EIG_BLOCK, m)
-        _sym3_eig_min_block(A[a:b], evals[a:b], vecs[a:b])
+    _sym3_eig_min_cols(_cov_columns(A), 0, m, evals, vecs)
     return evals, vecs
 
 
-def _sym3_eig_min_block(A: np.ndarray, evals: np.ndarray, vec: np.ndarray) -> None:
-    """:func:`_sym3_eig_min` of one block, into ``evals`` and ``vec``."""
-    a00, a11, a22 = A[:, 0, 0].copy(), A[:, 1, 1].copy(), A[:, 2, 2].copy()
-    a01, a02, a12 = A[:, 0, 1].copy(), A[:, 0, 2].copy(), A[:, 1, 2].copy()
+def _sym3_eig_min_cols(cols: list[np.ndarray], r0: int, r1: int, evals: np.ndarray, vecs: np.ndarray) -> None:
+    """:func:`_sym3_eig_min` of the matrices r0:r1 of the entry columns ``cols``, into ``evals`` and
+    ``vecs`` (r1 - r0 rows), in blocks of :data:`_EIG_BLOCK`."""
+    for a in range(r0, r1, _EIG_BLOCK):
+        b = min(a + _EIG_BLOCK, r1)
+        _sym3_eig_min_block([np.ascontiguousarray(c[a:b]) for c in cols], evals[a - r0:b - r0], vecs[a - r0:b - r0])
+
+
+def _sym3_eig_min_block(cols: list[np.ndarray], evals: np.ndarray, vec: np.ndarray) -> None:
+    """:func:`_sym3_eig_min` of one block (its entry columns, contiguous), into ``evals`` and ``vec``."""
+    a00, a11, a22, a01, a02, a12 = cols
     q = (a00 + a11 + a22) / 3.0
     p1 = a01 * a01 + a02 * a02 + a12 * a12
     b00, b11, b22 = a00 - q, a11 - q, a22 - q
