@@ -332,15 +332,33 @@ _AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
 def _sph_bins(p: np.ndarray, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Direction bin and range of every row of ``p`` seen from ``origin`` (default 0), column by
     column (contiguous copies; ``sqrt(x^2 + y^2 + z^2)`` is ``np.linalg.norm(axis=1)``, bit for bit,
-    at a third of its cost)."""
-    o = np.zeros(3) if origin is None else origin
-    x, y, z = (p[:, i] - o[i] for i in range(3))
-    r = np.sqrt(x * x + y * y + z * z)
+    at a third of its cost; the steps in place, in the order of the plain expressions)."""
+    if origin is None or not np.any(origin):
+        x, y, z = (np.array(p[:, i], dtype=np.float64) for i in range(3))     # (c - 0 = c)
+    else:
+        x, y, z = (p[:, i] - origin[i] for i in range(3))
+    r = x * x
+    r += y * y
+    r += z * z
+    np.sqrt(r, out=r)
     az = np.arctan2(y, x)
-    el = np.arcsin(np.clip(z / np.maximum(r, 1e-12), -1, 1))
-    ia = np.clip(((az + np.pi) / (2 * np.pi) * _AZ_BINS).astype(np.int64), 0, _AZ_BINS - 1)
-    ie = np.clip(((el + np.pi / 2) / np.pi * _EL_BINS).astype(np.int64), 0, _EL_BINS - 1)
-    return ia * _EL_BINS + ie, r
+    np.maximum(r, 1e-12, out=x)
+    np.divide(z, x, out=z)
+    np.clip(z, -1, 1, out=z)
+    el = np.arcsin(z, out=z)
+    az += np.pi                      # ia = clip(int((az + pi) / (2 pi) * AZ), 0, AZ - 1)
+    az /= 2 * np.pi
+    az *= _AZ_BINS
+    ia = az.astype(np.int64)
+    np.clip(ia, 0, _AZ_BINS - 1, out=ia)
+    el += np.pi / 2                  # ie = clip(int((el + pi / 2) / pi * EL), 0, EL - 1)
+    el /= np.pi
+    el *= _EL_BINS
+    ie = el.astype(np.int64)
+    np.clip(ie, 0, _EL_BINS - 1, out=ie)
+    ia *= _EL_BINS
+    ia += ie
+    return ia, r
 
 
 @dataclass
