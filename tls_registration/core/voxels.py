@@ -268,12 +268,12 @@ class VoxelCloud:
         mean = [np.bincount(group, weights=n_i * mu[a], minlength=m) / counts for a in range(3)]
         c9 = cov_c.reshape(-1, 9)
         c6 = [c9[:, i].copy() for i in (0, 1, 2, 4, 5, 8)]      # contiguous columns
-        cov = np.empty((m, 3, 3))
         ent = {}
         for e, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
             second = c6[e] + mu[a] * mu[b]
             val = np.bincount(group, weights=n_i * second, minlength=m) / counts
-            cov[:, a, b] = cov[:, b, a] = ent[a, b] = val - mean[a] * mean[b]
+            ent[a, b] = val - mean[a] * mean[b]
+        cov = _sym_stack(ent[0, 0], ent[0, 1], ent[0, 2], ent[1, 1], ent[1, 2], ent[2, 2])
         centroids = pidx_u * v + np.stack(mean, axis=1)
         cnt = counts.astype(np.int64)
         evals, normals = voxel_eig(cov, cnt, [ent[0, 0], ent[1, 1], ent[2, 2], ent[0, 1], ent[0, 2], ent[1, 2]])
@@ -642,11 +642,9 @@ def _moment_sums(pts, keep, v, chunks, group_of, m: int, local_of=None):
 def _mean_cov(counts, S):
     """(mean (m, 3), population covariance (m, 3, 3), its entry columns for :func:`voxel_eig`) in
     voxel-local coordinates from the sums of :func:`_moment_sums` (``S`` is divided in place)."""
-    m = len(counts)
     nf = counts.astype(np.float64)
     S /= nf
     mean = np.stack([S[0], S[1], S[2]], axis=1)
-    cov = np.empty((m, 3, 3))
     # (S[a] holds the same values as mean[:, a], contiguous)
     c00 = S[3] - S[0] ** 2
     c01 = S[4] - S[0] * S[1]
@@ -654,13 +652,21 @@ def _mean_cov(counts, S):
     c11 = S[6] - S[1] ** 2
     c12 = S[7] - S[1] * S[2]
     c22 = S[8] - S[2] ** 2
-    cov[:, 0, 0] = c00
-    cov[:, 0, 1] = cov[:, 1, 0] = c01
-    cov[:, 0, 2] = cov[:, 2, 0] = c02
-    cov[:, 1, 1] = c11
-    cov[:, 1, 2] = cov[:, 2, 1] = c12
-    cov[:, 2, 2] = c22
-    return mean, cov, [c00, c11, c22, c01, c02, c12]
+    return mean, _sym_stack(c00, c01, c02, c11, c12, c22), [c00, c11, c22, c01, c02, c12]
+
+
+def _sym_stack(c00, c01, c02, c11, c12, c22) -> np.ndarray:
+    """The (m, 3, 3) symmetric matrices of the six entry columns: written as nine contiguous rows and
+    transposed in one copy (the same array as nine strided column writes, at less than half their cost)."""
+    m = len(c00)
+    t = np.empty((9, m))
+    t[0] = c00
+    t[1] = t[3] = c01
+    t[2] = t[6] = c02
+    t[4] = c11
+    t[5] = t[7] = c12
+    t[8] = c22
+    return np.ascontiguousarray(t.T).reshape(m, 3, 3)
 
 
 def _voxel_cloud(v: float, ukeys, counts, mean, cov, viewpoint, cols=None) -> VoxelCloud:
