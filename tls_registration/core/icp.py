@@ -292,17 +292,22 @@ def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
             j = vc.parent_rows(level)[ti]     # the row of cell floor(i / level) among vp's keys
             pl = vp.planar(min_points, max_planarity)[j]
             ti, j = ti[pl], j[pl]
-            off = np.abs(np.einsum("ij,ij->i", vp.normals[j], vc.centroids[ti] - vp.centroids[j]))
-            good = off <= 3.0 * np.sqrt(vp.eigenvalues[j, 0]) + 1e-4
-            ti, j = ti[good], j[good]
-            normals[ti] = vp.normals[j]
-            lam[ti] = vp.eigenvalues[j, 0]
+            # (rows gathered once each, by index: np.take)
+            nj = np.take(vp.normals, j, axis=0)
+            lj = vp.eigenvalues[j, 0]
+            off = np.abs(np.einsum("ij,ij->i", nj, np.take(vc.centroids, ti, axis=0) - np.take(vp.centroids, j, axis=0)))
+            good = off <= 3.0 * np.sqrt(lj) + 1e-4
+            ti = ti[good]
+            normals[ti] = nj[good]
+            lam[ti] = lj[good]
             use[ti] = True
-    sig = np.sqrt(np.maximum(lam[use], (2e-4) ** 2) / np.maximum(vc.counts[use], 1))
+    sel = np.flatnonzero(use)
+    lam_u = np.take(lam, sel)
+    sig = np.sqrt(np.maximum(lam_u, (2e-4) ** 2) / np.maximum(np.take(vc.counts, sel), 1))
+    c, n = np.take(vc.centroids, sel, axis=0), np.take(normals, sel, axis=0)      # (contiguous)
     if spread:
-        return (np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig,
-                np.sqrt(np.maximum(lam[use], 0.0)))
-    return np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig
+        return c, n, sig, np.sqrt(np.maximum(lam_u, 0.0))
+    return c, n, sig
 
 
 @dataclass
