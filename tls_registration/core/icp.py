@@ -1195,7 +1195,9 @@ def edge_covariance(c: _Corr, ok: np.ndarray, S: _Samples, T: np.ndarray, J: np.
     # the residuals and so already in s0^2 (where many planes share a direction h_i ~ 0)
     h = np.clip(np.einsum("ij,jk,ik->i", J, Hinv, J) * w, 0.0, 1.0)
     A = J * (w * e * np.sqrt(h))[:, None]
-    B = Hinv @ A.T
+    # (A.T as a contiguous copy: the same product; OpenBLAS's threaded kernel for the transposed operand
+    # costs up to 50 x more on a busy machine)
+    B = Hinv @ np.ascontiguousarray(A.T)
     return B @ B.T
 
 
