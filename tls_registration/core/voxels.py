@@ -435,7 +435,11 @@ def _kept(pts: np.ndarray, keep: np.ndarray | None, a: int, b: int) -> list[np.n
 def _cell_index(cols: list[np.ndarray], v: float) -> list[np.ndarray]:
     """Cell index floor(c / v) of each float64 column, as float64 (whole numbers, exact below 2**53:
     the dense cell and the local coordinates are computed from them without int conversions)."""
-    return [np.floor(c / v) for c in cols]
+    out = []
+    for c in cols:
+        q = c / v
+        out.append(np.floor(q, out=q))      # (in place: one temporary a column)
+    return out
 
 
 def _packed(idx: list[np.ndarray]) -> np.ndarray:
