@@ -123,6 +123,7 @@ through, i.e. closer to the target origin than the target's nearest return in th
 """
 from __future__ import annotations
 
+import threading
 import time
 from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field, fields
@@ -1243,9 +1244,11 @@ def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray
 
     Two threads, each running its tasks alone, one hand-over each way (:func:`_pair_source_side`):
     this one reduces A and makes A's coarse level, the pool reduces B and makes B's coarse samples;
-    then this thread runs the coarse stage (it needs nothing else) and A's free-space image while the
-    pool makes B's fine samples and A's fine planes and their k-d tree; the fine stage and the tests
-    follow as in :func:`register_voxels`.  (The coarse stage runs before it is known whether A has
+    then this thread runs the coarse stage (it needs nothing else) while the pool makes B's fine
+    samples and A's fine planes and their k-d tree, and A's free-space image is made by whichever is
+    free first (the pool while it waits for A's cloud or after A's planes, this thread after the coarse
+    stage); the
+    fine stage and the tests follow as in :func:`register_voxels`.  (The coarse stage runs before it is known whether A has
     the 10 fine planes a registration needs; without them its result is dropped, as
     :func:`register_voxels` would not have run it.)
     ``sensor_origin``: A's scanner position in A's frame (None: no free-space test, as in
@@ -1274,7 +1277,10 @@ def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray
     fac = int(round(cfg.coarse_factor)) if cfg.coarse_factor and cfg.coarse_factor > 0 else 0
     a_ready: Future = Future()       # A's cloud with its coarse level merged (this thread -> the pool)
     coarse_src: Future = Future()    # B's coarse samples (the pool -> this thread)
-    fut = parallel.submit(_pair_source_side, points_b, vp_b, cfg, fac, rng, a_ready, coarse_src)
+    # A's free-space image: made by the thread free first (the pool, if A's cloud is not ready when it
+    # has B's samples; else this one after the coarse stage)
+    img_task = None if origin is None else _Once(_min_range_image, pts_a, origin)
+    fut = parallel.submit(_pair_source_side, points_b, vp_b, cfg, fac, rng, a_ready, coarse_src, img_task)
     try:
         with parallel.serial():
             va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
@@ -1292,7 +1298,7 @@ def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray
                     coarse_done = _coarse_stage(Sc, coarse, T_init, cfg, prior)
                 except Exception as e:       # raised below only if register_voxels would have run it
                     coarse_done = e
-            img = None if origin is None else _min_range_image(pts_a, origin)
+            img = None if img_task is None else img_task.result()
     except BaseException as e:
         if not a_ready.done():
             a_ready.set_exception(e)
@@ -1307,11 +1313,39 @@ def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray
                              None if Sc is None or coarse is None else coarse_done)
 
 
-def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Future, coarse_src: Future):
+class _Once:
+    """``fn(*args)`` run once, by the first thread that calls :meth:`run` or :meth:`result`; the
+    others get its result (or its exception) from :meth:`result`."""
+
+    def __init__(self, fn, *args):
+        self._call = (fn, args)
+        self._lock = threading.Lock()
+        self._claimed = False
+        self._fut: Future = Future()
+
+    def run(self) -> None:
+        with self._lock:
+            if self._claimed:
+                return
+            self._claimed = True
+        fn, args = self._call
+        try:
+            self._fut.set_result(fn(*args))
+        except BaseException as e:      # (handed to result())
+            self._fut.set_exception(e)
+
+    def result(self):
+        self.run()
+        return self._fut.result()
+
+
+def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Future, coarse_src: Future,
+                      img_task: "_Once | None" = None):
     """The pool's part of :func:`register_pair`: B's reduction, its coarse samples (handed over as soon
     as they exist, unless they need a random subset: the fine samples draw from ``rng`` first), its fine
-    samples, then - once the other thread has A's cloud and coarse level - A's fine planes and k-d tree
-    (as :meth:`ReferenceModel.from_voxels` makes them).  Returns (fine samples, A's fine level)."""
+    samples, A's free-space image (``img_task``) if A's cloud is not ready then, and - once the other
+    thread has A's cloud and coarse level - A's fine planes and k-d tree (as
+    :meth:`ReferenceModel.from_voxels` makes them), then the image if the other thread has not taken it.  Returns (fine samples, A's fine level)."""
     v = cfg.voxel_size
     try:
         vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
@@ -1333,9 +1367,13 @@ def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Fu
             idx = _normal_space_sample(n, cfg.max_samples, rng)
             c, n, sg = c[idx], n[idx], sg[idx]
             coarse_src.set_result(_Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg))
+        if img_task is not None and not a_ready.done():
+            img_task.run()               # (A's cloud is not ready yet: the image meanwhile)
         va = a_ready.result()
         c, n, sg, sp = _planes(va, cfg.min_target_points, cfg.max_planarity, True, spread=True)
         fine = _PlaneLevel(va.voxel_size, c, n, _kdtree(c), sg, sp)
+        if img_task is not None:
+            img_task.run()               # (unless the other thread has made it, or is making it)
         return S, fine
     except BaseException as e:
         if not coarse_src.done():
