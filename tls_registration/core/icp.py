@@ -140,6 +140,9 @@ through, i.e. closer to the target origin than the target's nearest return in th
 """
 from __future__ import annotations
 
+import threading
+import time
+from concurrent.futures import Future
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
@@ -147,7 +150,7 @@ from scipy.spatial import cKDTree
 
 from . import parallel
 from .transforms import boxplus, delta
-from .voxels import PRESETS, VoxelCloud, pack_keys, reduce, voxel_keys
+from .voxels import PRESETS, VoxelCloud, reduce, voxel_keys
 
 __all__ = ["ICPConfig", "ReferenceModel", "RegistrationResult", "register", "register_pair", "CHI2_6DOF_999"]
 
@@ -297,28 +300,31 @@ def _planes(vc: VoxelCloud, min_points: int, max_planarity: float,
     normals = vc.normals.copy()
     lam = vc.eigenvalues[:, 0].copy()
     if parent:
-        cells = vc.cell_columns()
         for level in (2, 4, 8):
             todo = ~use
             if not todo.any():
                 break
             vp = vc.coarsen(level)
             ti = np.flatnonzero(todo)
-            sh = level.bit_length() - 1      # floor(i / level) as an arithmetic shift
-            j = np.searchsorted(vp.keys, pack_keys(np.stack([c[ti] >> sh for c in cells], axis=1)))
+            j = vc.parent_rows(level)[ti]     # the row of cell floor(i / level) among vp's keys
             pl = vp.planar(min_points, max_planarity)[j]
             ti, j = ti[pl], j[pl]
-            off = np.abs(np.einsum("ij,ij->i", vp.normals[j], vc.centroids[ti] - vp.centroids[j]))
-            good = off <= 3.0 * np.sqrt(vp.eigenvalues[j, 0]) + 1e-4
-            ti, j = ti[good], j[good]
-            normals[ti] = vp.normals[j]
-            lam[ti] = vp.eigenvalues[j, 0]
+            # (rows gathered once each, by index: np.take)
+            nj = np.take(vp.normals, j, axis=0)
+            lj = vp.eigenvalues[j, 0]
+            off = np.abs(np.einsum("ij,ij->i", nj, np.take(vc.centroids, ti, axis=0) - np.take(vp.centroids, j, axis=0)))
+            good = off <= 3.0 * np.sqrt(lj) + 1e-4
+            ti = ti[good]
+            normals[ti] = nj[good]
+            lam[ti] = lj[good]
             use[ti] = True
-    sig = np.sqrt(np.maximum(lam[use], (2e-4) ** 2) / np.maximum(vc.counts[use], 1))
+    sel = np.flatnonzero(use)
+    lam_u = np.take(lam, sel)
+    sig = np.sqrt(np.maximum(lam_u, (2e-4) ** 2) / np.maximum(np.take(vc.counts, sel), 1))
+    c, n = np.take(vc.centroids, sel, axis=0), np.take(normals, sel, axis=0)      # (contiguous)
     if spread:
-        return (np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig,
-                np.sqrt(np.maximum(lam[use], 0.0)))
-    return np.ascontiguousarray(vc.centroids[use]), np.ascontiguousarray(normals[use]), sig
+        return c, n, sig, np.sqrt(np.maximum(lam_u, 0.0))
+    return c, n, sig
 
 
 @dataclass
@@ -348,15 +354,33 @@ _AZ_BINS, _EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
 def _sph_bins(p: np.ndarray, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Direction bin and range of every row of ``p`` seen from ``origin`` (default 0), column by
     column (contiguous copies; ``sqrt(x^2 + y^2 + z^2)`` is ``np.linalg.norm(axis=1)``, bit for bit,
-    at a third of its cost)."""
-    o = np.zeros(3) if origin is None else origin
-    x, y, z = (p[:, i] - o[i] for i in range(3))
-    r = np.sqrt(x * x + y * y + z * z)
+    at a third of its cost; the steps in place, in the order of the plain expressions)."""
+    if origin is None or not np.any(origin):
+        x, y, z = (np.array(p[:, i], dtype=np.float64) for i in range(3))     # (c - 0 = c)
+    else:
+        x, y, z = (p[:, i] - origin[i] for i in range(3))
+    r = x * x
+    r += y * y
+    r += z * z
+    np.sqrt(r, out=r)
     az = np.arctan2(y, x)
-    el = np.arcsin(np.clip(z / np.maximum(r, 1e-12), -1, 1))
-    ia = np.clip(((az + np.pi) / (2 * np.pi) * _AZ_BINS).astype(np.int64), 0, _AZ_BINS - 1)
-    ie = np.clip(((el + np.pi / 2) / np.pi * _EL_BINS).astype(np.int64), 0, _EL_BINS - 1)
-    return ia * _EL_BINS + ie, r
+    np.maximum(r, 1e-12, out=x)
+    np.divide(z, x, out=z)
+    np.clip(z, -1, 1, out=z)
+    el = np.arcsin(z, out=z)
+    az += np.pi                      # ia = clip(int((az + pi) / (2 pi) * AZ), 0, AZ - 1)
+    az /= 2 * np.pi
+    az *= _AZ_BINS
+    ia = az.astype(np.int64)
+    np.clip(ia, 0, _AZ_BINS - 1, out=ia)
+    el += np.pi / 2                  # ie = clip(int((el + pi / 2) / pi * EL), 0, EL - 1)
+    el /= np.pi
+    el *= _EL_BINS
+    ie = el.astype(np.int64)
+    np.clip(ie, 0, _EL_BINS - 1, out=ie)
+    ia *= _EL_BINS
+    ia += ie
+    return ia, r
 
 
 @dataclass
@@ -874,16 +898,24 @@ def _gauss_newton(S: _Samples, L: _PlaneLevel, T: np.ndarray, d0: float, dmin: f
     return T, it, converged, dmax, (k if k is not None else dmax)
 
 
-def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, T0: np.ndarray,
-           cfg: ICPConfig, prior: tuple[np.ndarray, np.ndarray] | None = None):
+def _coarse_stage(S_coarse: _Samples | None, coarse: _PlaneLevel | None, T0: np.ndarray, cfg: ICPConfig,
+                  prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int]:
+    """The coarse stage of :func:`_solve` (none without coarse samples or level): (T, iterations)."""
     T = np.asarray(T0, float).copy()
-    iters = 0
-    k0 = None
-    if S_coarse is not None and target.coarse is not None:
-        vc = target.coarse.voxel_size
-        T, n, _, _, k0 = _gauss_newton(S_coarse, target.coarse, T, cfg.coarse_max_distance, 1.5 * vc,
-                                       cfg.coarse_iterations, cfg, prior=prior)
-        iters += n
+    if S_coarse is None or coarse is None:
+        return T, 0
+    T, n, _, _, _ = _gauss_newton(S_coarse, coarse, T, cfg.coarse_max_distance, 1.5 * coarse.voxel_size,
+                                  cfg.coarse_iterations, cfg, prior=prior)
+    return T, n
+
+
+def _solve(S_fine: _Samples, S_coarse: _Samples | None, target: ReferenceModel, T0: np.ndarray,
+           cfg: ICPConfig, prior: tuple[np.ndarray, np.ndarray] | None = None,
+           coarse_done: tuple[np.ndarray, int] | None = None):
+    """Coarse then fine stage: (T, iterations, converged, final dmax, final kernel scale).
+    ``coarse_done``: the coarse stage's (T, iterations) if already run (:func:`register_pair`)."""
+    T, iters = (_coarse_stage(S_coarse, target.coarse, T0, cfg, prior) if coarse_done is None
+                else coarse_done)
     v = target.voxel_size
     if hasattr(S_fine, "result"):         # made on the other core during the coarse stage
         S_fine = S_fine.result()
@@ -1199,8 +1231,18 @@ def edge_covariance(c: _Corr, ok: np.ndarray, S: _Samples, T: np.ndarray, J: np.
     # the residuals and so already in s0^2 (where many planes share a direction h_i ~ 0)
     h = np.clip(np.einsum("ij,jk,ik->i", J, Hinv, J) * w, 0.0, 1.0)
     A = J * (w * e * np.sqrt(h))[:, None]
-    B = Hinv @ A.T
+    # (A.T as a contiguous copy: the same product; OpenBLAS's threaded kernel for the transposed operand
+    # costs up to 50 x more on a busy machine)
+    B = Hinv @ np.ascontiguousarray(A.T)
     return B @ B.T
+
+
+def _freespace_counts(S: _Samples, T: np.ndarray, target: ReferenceModel, cfg: ICPConfig) -> tuple[int, int]:
+    """(violations, tested) of the free-space test of the samples at pose T against the target's image."""
+    from .overlap import freespace_violations
+    qa = S.p @ T[:3, :3].T + T[:3, 3] - target.sensor_origin
+    b, rs = _sph_bins(qa)
+    return freespace_violations(qa, S.n @ T[:3, :3].T, target.min_range_image[b], cfg.freespace_margin_m)
 
 
 def _effective_count(q: np.ndarray, length: float) -> int:
@@ -1235,41 +1277,143 @@ def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray
     ReferenceModel.build(points_a, sensor_origin=sensor_origin, config=config), ...)``, with the
     independent work of the two scans on the two cores side by side.
 
-    A's reduction and planes (its reference model) run in this thread, B's reduction and its coarser
-    voxel levels (the plane ancestors of its samples, kept on the cloud) and A's free-space image on
-    the pool, each task alone in its thread: two long independent tasks, one synchronisation, instead
-    of each step split into halves with a hand-over between the two threads after every step.
+    Two threads, each running its tasks alone, one hand-over each way (:func:`_pair_source_side`):
+    this one reduces A and makes A's coarse level, the pool reduces B and makes B's coarse samples;
+    then this thread runs the coarse stage (it needs nothing else) while the pool makes B's fine
+    samples and A's fine planes and their k-d tree, and A's free-space image is made by whichever is
+    free first (the pool while it waits for A's cloud or after A's planes, this thread after the coarse
+    stage); the
+    fine stage and the tests follow as in :func:`register_voxels`.  (The coarse stage runs before it is known whether A has
+    the 10 fine planes a registration needs; without them its result is dropped, as
+    :func:`register_voxels` would not have run it.)
     ``sensor_origin``: A's scanner position in A's frame (None: no free-space test, as in
     :meth:`ReferenceModel.build`); ``source_viewpoint``: the point B's normals face (its scanner)."""
     import dataclasses
+    t0 = time.perf_counter()
     cfg = config or ICPConfig()
     v = cfg.voxel_size
     pts_a = np.asarray(points_a, dtype=np.float64)
     origin = None if sensor_origin is None else np.asarray(sensor_origin, float)
     vp_b = None if source_viewpoint is None else np.asarray(source_viewpoint, float)
 
-    def source_side():
+    if parallel.WORKERS < 2 or parallel.is_serial():
         vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
         for f in (2, 4, 8):        # the levels the samples' plane test and the coarse stage read
             vcs.coarsen(f)
         img = None if origin is None else _min_range_image(pts_a, origin)
-        return vcs, img
+        va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
+        target = ReferenceModel.from_voxels(va, sensor_origin=None, config=cfg)
+        target = dataclasses.replace(target, sensor_origin=origin, min_range_image=img)
+        return register_voxels(vcs, target, T_init, cfg, prior_cov, T_prior)
 
-    if parallel.WORKERS < 2 or parallel.is_serial():
-        vcs, img = source_side()
-        fut = None
-    else:
-        fut = parallel.submit(source_side)
+    T_init = np.asarray(T_init, float)
+    rng = np.random.default_rng(cfg.seed)
+    # A's coarse level: as ReferenceModel.from_voxels makes it
+    fac = int(round(cfg.coarse_factor)) if cfg.coarse_factor and cfg.coarse_factor > 0 else 0
+    a_ready: Future = Future()       # A's cloud with its coarse level merged (this thread -> the pool)
+    coarse_src: Future = Future()    # B's coarse samples (the pool -> this thread)
+    # A's free-space image: made by the thread free first (the pool, if A's cloud is not ready when it
+    # has B's samples; else this one after the coarse stage)
+    img_task = None if origin is None else _Once(_min_range_image, pts_a, origin)
+    fut = parallel.submit(_pair_source_side, points_b, vp_b, cfg, fac, rng, a_ready, coarse_src, img_task)
     try:
         with parallel.serial():
             va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
-            # the image comes from the other thread: none made here
-            target = ReferenceModel.from_voxels(va, sensor_origin=None, config=cfg)
+            coarse = None
+            if fac:
+                coarse = _PlaneLevel.build(va.coarsen(fac), cfg.min_target_points, max(cfg.max_planarity, 0.06),
+                                           parent=False)
+            a_ready.set_result(va)
+            Sc = coarse_src.result()
+            # the coarse stage as _solve runs it (the source's coarse factor is the target level's)
+            coarse_done: tuple | BaseException | None = None
+            if Sc is not None and coarse is not None:
+                try:
+                    _, _, prior = _prior_of(cfg, prior_cov, T_init, T_prior)
+                    coarse_done = _coarse_stage(Sc, coarse, T_init, cfg, prior)
+                except Exception as e:       # raised below only if register_voxels would have run it
+                    coarse_done = e
+            img = None if img_task is None else img_task.result()
+    except BaseException as e:
+        if not a_ready.done():
+            a_ready.set_exception(e)
+        raise
     finally:
-        if fut is not None:
-            vcs, img = fut.result()
-    target = dataclasses.replace(target, sensor_origin=origin, min_range_image=img)
-    return register_voxels(vcs, target, T_init, cfg, prior_cov, T_prior)
+        S, fine = fut.result()          # (re-raises the pool's error)
+    target = ReferenceModel(float(va.voxel_size), fine, coarse, va.keys, origin, img, int(va.counts.sum()))
+    va.drop_coarser()
+    if isinstance(coarse_done, BaseException) and len(fine.centroids) >= 10:
+        raise coarse_done
+    return _register_samples(S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0,
+                             None if Sc is None or coarse is None else coarse_done)
+
+
+class _Once:
+    """``fn(*args)`` run once, by the first thread that calls :meth:`run` or :meth:`result`; the
+    others get its result (or its exception) from :meth:`result`."""
+
+    def __init__(self, fn, *args):
+        self._call = (fn, args)
+        self._lock = threading.Lock()
+        self._claimed = False
+        self._fut: Future = Future()
+
+    def run(self) -> None:
+        with self._lock:
+            if self._claimed:
+                return
+            self._claimed = True
+        fn, args = self._call
+        try:
+            self._fut.set_result(fn(*args))
+        except BaseException as e:      # (handed to result())
+            self._fut.set_exception(e)
+
+    def result(self):
+        self.run()
+        return self._fut.result()
+
+
+def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Future, coarse_src: Future,
+                      img_task: "_Once | None" = None):
+    """The pool's part of :func:`register_pair`: B's reduction, its coarse samples (handed over as soon
+    as they exist, unless they need a random subset: the fine samples draw from ``rng`` first), its fine
+    samples, A's free-space image (``img_task``) if A's cloud is not ready then, and - once the other
+    thread has A's cloud and coarse level - A's fine planes and k-d tree (as
+    :meth:`ReferenceModel.from_voxels` makes them), then the image if the other thread has not taken it.  Returns (fine samples, A's fine level)."""
+    v = cfg.voxel_size
+    try:
+        vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
+        cn = None
+        sub = False
+        if fac:
+            # the source's coarse factor: the target's coarse level size over v (1 for an empty A,
+            # whose registration is rejected before any stage runs: any samples serve)
+            c, n, sg = _planes(vcs.coarsen(fac), cfg.min_source_points, max(cfg.max_source_planarity, 0.06), False)
+            sub = bool(cfg.max_samples and len(c) > cfg.max_samples)
+            cn = (c, n, sg)
+            if not sub:
+                coarse_src.set_result(_Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg))
+        else:
+            coarse_src.set_result(None)
+        S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+        if sub:
+            c, n, sg = cn
+            idx = _normal_space_sample(n, cfg.max_samples, rng)
+            c, n, sg = c[idx], n[idx], sg[idx]
+            coarse_src.set_result(_Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg))
+        if img_task is not None and not a_ready.done():
+            img_task.run()               # (A's cloud is not ready yet: the image meanwhile)
+        va = a_ready.result()
+        c, n, sg, sp = _planes(va, cfg.min_target_points, cfg.max_planarity, True, spread=True)
+        fine = _PlaneLevel(va.voxel_size, c, n, _kdtree(c), sg, sp)
+        if img_task is not None:
+            img_task.run()               # (unless the other thread has made it, or is making it)
+        return S, fine
+    except BaseException as e:
+        if not coarse_src.done():
+            coarse_src.set_exception(e)
+        raise
 
 
 def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
@@ -1288,7 +1432,6 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
 def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
                      config: ICPConfig | None, prior_cov: np.ndarray | None,
                      T_prior: np.ndarray | None) -> RegistrationResult:
-    import time
     t0 = time.perf_counter()
     cfg = config or ICPConfig()
     rng = np.random.default_rng(cfg.seed)
@@ -1314,12 +1457,27 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
         Sc = _Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg)
     else:
         S = _samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
+    return _register_samples(S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0)
+
+
+def _prior_of(cfg: ICPConfig, prior_cov: np.ndarray | None, T_init: np.ndarray, T_prior: np.ndarray | None):
+    """(the prior's mean, its information or None, the solver's prior observation or None)."""
     T_pr = T_init if T_prior is None else np.asarray(T_prior, float)
     Pinv = _prior_information(prior_cov) if cfg.prior_in_solution else None
-    prior = None if Pinv is None else (T_pr, Pinv)
+    return T_pr, Pinv, (None if Pinv is None else (T_pr, Pinv))
+
+
+def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np.ndarray, cfg: ICPConfig,
+                      prior_cov: np.ndarray | None, T_prior: np.ndarray | None, rng, t0: float,
+                      coarse_done: tuple[np.ndarray, int] | None = None) -> RegistrationResult:
+    """:func:`register_voxels` from the source samples on: ``S`` the fine samples (or a future of them),
+    ``Sc`` the coarse ones, ``rng`` the generator that made them (the perturbation test draws from it
+    next), ``t0`` the start time; ``coarse_done``: the coarse stage already run (:func:`register_pair`)."""
+    T_pr, Pinv, prior = _prior_of(cfg, prior_cov, T_init, T_prior)
+    v = target.voxel_size
     enough_target = len(target.fine.centroids) >= 10
     if enough_target:
-        T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior)
+        T, iters, converged, dmax, k = _solve(S, Sc, target, T_init, cfg, prior, coarse_done)
     S = S.result() if hasattr(S, "result") else S
     n_samples = len(S.p)
     bad = np.full((6, 6), np.nan)
@@ -1329,6 +1487,9 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
                                    f"{len(target.fine.centroids)} target planes (minimum {cfg.min_correspondences})"],
                                   n_samples=n_samples, time_s=time.perf_counter() - t0)
 
+    # the free-space test (the pose and the samples are final) on the second core while this one makes
+    # the final correspondences and the covariance
+    fs_job = None if target.min_range_image is None else parallel.submit(_freespace_counts, S, T, target, cfg)
     # final correspondences and statistics
     c = _correspond(S, target.fine, T, dmax, cfg, None)
     dirs_final: list = []
@@ -1363,6 +1524,8 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     # textbook variance; squaring its 1/eigenvalue in the sandwich would only make rounding noise)
     det = eH > max(eH.max(), 1e-300) * 1e-10
     Hinv_d = (vH[:, det] / eH[det]) @ vH[:, det].T
+    # C_edge (below) on the second core while this one makes the model's covariance and the expected RMS
+    edge_job = parallel.submit(edge_covariance, c, ok, S, T, J, w, Hinv_d, v)
     C_bias = None
     if cfg.covariance_model == "surface_bias":
         C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=cfg.bias_patches)
@@ -1380,7 +1543,8 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     # plane: their centroid-to-plane distance is ambiguous by ~ (v / 2) sin(theta), independently per
     # correspondence, and it does not average down with the point count.  A direction that only a
     # few such planes face (large_hall 1->3: two corner voxels 17 deg apart fix it) gets that spread
-    C_edge = edge_covariance(c, ok, S, T, J, w, Hinv_d, v)
+    rms_exp = _expected_rms(S, target.fine, c, ok, inl, T)      # (for the RMS test below)
+    C_edge = edge_job.result()
     C = C + C_edge
     C = 0.5 * (C + C.T)
     C_data = C
@@ -1439,7 +1603,6 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     # plane, v sqrt(max_planarity / 6) - lambda_min <= max_planarity sum(lambda), sum ~ v^2 / 6 - so
     # the expectation only widens the test where the matched planes are thicker than that: ancestor
     # normals of 2-8 v, facades with recesses)
-    rms_exp = _expected_rms(S, target.fine, c, ok, inl, T)
     rms_plane = v * np.sqrt(max(cfg.max_planarity, cfg.max_source_planarity) / 6.0)
     rms_lim = max(cfg.max_rms_factor * cfg.noise_m, rms_plane, rms_exp)
     if not np.isfinite(rms) or rms > rms_lim:
@@ -1450,11 +1613,8 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     if not converged:
         reasons_rej.append(f"did not converge in {iters} iterations")
     fs = float("nan")
-    if target.min_range_image is not None:
-        from .overlap import freespace_violations
-        qa = S.p @ T[:3, :3].T + T[:3, 3] - target.sensor_origin
-        b, rs = _sph_bins(qa)
-        n_viol, n_seen = freespace_violations(qa, S.n @ T[:3, :3].T, target.min_range_image[b], cfg.freespace_margin_m)
+    if fs_job is not None:
+        n_viol, n_seen = fs_job.result()
         if n_seen:
             fs = n_viol / n_seen
             if fs > cfg.max_freespace_fraction:
