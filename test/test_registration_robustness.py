@@ -205,3 +205,34 @@ def test_session_records_a_registration_error_as_a_failed_scan(monkeypatch):
     monkeypatch.undo()
     s.on_scan(Scan(2, 3 * 10**9, pts))            # the session goes on
     assert 2 in s.network.scans
+
+
+def test_restarts_that_do_not_determine_their_translation_do_not_confirm_each_other(monkeypatch):
+    """Two restarts whose results state the weak axis undetermined (sigma 300 m) would agree within
+    3 sigma wherever they stopped (interior_200: 0.5 m off, 458 mm RMS): they are not taken."""
+    from tls_registration.core import icp
+    from tls_registration.core.registration import RegistrationStage
+    from tls_registration.core.voxels import reduce
+
+    def fake(fine, model, T_init, cfg, prior_cov=None, T_prior=None):
+        weak = [{"axis": [1.0, 0.0, 0.0], "kind": "translation"}]
+        if T_prior is None:      # the run from the prior: rejected, stuck where it started
+            return icp.RegistrationResult(np.array(T_init), np.eye(6) * 1e-6, False, "rejected",
+                                          ["free-space conflict: 10%"], weak_directions=weak)
+        C = np.eye(6) * 1e-6
+        C[0, 0] = 300.0 ** 2     # every restart: accepted where it started, x undetermined
+        return icp.RegistrationResult(np.array(T_init), C, True, "flagged", ["x not determined"],
+                                      weak_directions=weak)
+
+    monkeypatch.setattr(RegistrationStage, "_reverse_check", staticmethod(lambda fine, model, res, cfg, img: res))
+    monkeypatch.setattr(icp, "register_voxels", fake)
+    pts = np.random.default_rng(1).uniform(-3, 3, (5000, 3))
+    st = RegistrationStage({"network": {"global_search": False, "prior_restarts": 6, "axial_search": False}},
+                           voxel_size=0.05)
+    st.add_scan(0, reduce(pts, 0.05))
+    st.register(0, np.eye(4), np.eye(6) * 1e-6)
+    st.add_scan(1, reduce(pts, 0.05))
+    cov = np.diag([0.25 ** 2, 0.2 ** 2, 0.05 ** 2] + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
+    out = st.register(1, tf.make_T(np.eye(3), [0.5, 0.0, 0.0]), cov)
+    assert not out.accepted
+    assert not any("from restarts" in r for p in out.pairs for r in p.result.reasons)

@@ -440,7 +440,14 @@ class RegistrationStage:
                 continue
             # a restart counts only when another restart, from a different start, converged to the same
             # pose: along a direction the data hardly determine a run stays near wherever it started
-            # (prior out of the solution), and one such run accepted 160 mm off with a 12 mm sigma
+            # (prior out of the solution), and one such run accepted 160 mm off with a 12 mm sigma.  Nor
+            # can two runs confirm each other when one does not determine its translation to a third of
+            # the restart step: their agreement tolerance (3 sigma) would span the starts themselves
+            # (interior_200 after the rotation Jacobian's fix: restarts 250-500 mm apart "agreed" along
+            # an axis stated at 300-440 m, eight registrations entered 0.5 m off, 458 mm RMS)
+            if np.sqrt(max(np.linalg.eigvalsh(0.5 * (r2.covariance[:3, :3] + r2.covariance[:3, :3].T)).max(), 0.0)) \
+                    > step / 3.0:
+                continue
             for k1, r1, what1 in done:
                 d = delta(r1.T, r2.T)
                 s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
