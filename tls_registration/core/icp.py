@@ -1515,6 +1515,9 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     sw = float(w.sum())
     s0sq = float(np.sum(w * r * r) / max(sw - 6.0, 1.0))
     qm = c.q[ok][inl] if inl.sum() > 6 else c.q[ok]
+    # the correlation factor n / n_eff (cells of correlation_length holding a correspondence): the
+    # ``inflation`` model's, and what the weak-direction floor and the study variants take
+    f_corr = max(float(inl.sum()) / max(_effective_count(qm, cfg.correlation_length), 1), 1.0)
     # covariance via eigen-decomposition (safe for singular H: undetermined -> huge variance)
     eH, vH = np.linalg.eigh(H)
     eH_floor = max(eH.max(), 1e-300) * 1e-14
@@ -1533,8 +1536,7 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
         # the factor by which the model widens the textbook translation variance (reported)
         inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
     elif cfg.covariance_model == "inflation":
-        n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
-        inflation = max(float(inl.sum()) / n_eff, 1.0)
+        inflation = f_corr
         C = inflation * C_text
     else:
         raise ValueError(f"unknown covariance_model {cfg.covariance_model!r} (inflation | surface_bias)")
@@ -1551,8 +1553,7 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     diag_cov = None
     if COVARIANCE_DIAGNOSTICS:
         # the models side by side on the same correspondences (study only)
-        n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
-        extra = {"inflation": max(float(inl.sum()) / n_eff, 1.0) * C_text + C_edge}
+        extra = {"inflation": f_corr * C_text + C_edge}
         for pt in ("cells", "strips"):
             extra["surface_bias_" + pt] = C_text + C_edge + surface_bias_covariance(
                 c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=pt)
@@ -1655,10 +1656,7 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
                     f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
                 break
     C_shape = C_text if cfg.covariance_model == "surface_bias" else None
-    C_floor = None
-    if cfg.covariance_model == "surface_bias":
-        n_eff = max(_effective_count(qm, cfg.correlation_length), 1)
-        C_floor = max(float(inl.sum()) / n_eff, 1.0) * C_text + C_edge
+    C_floor = f_corr * C_text + C_edge if cfg.covariance_model == "surface_bias" else None
     weak = _determinability(C_data, max(lever, 1e-3), cfg, C_shape, C_floor)
     weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
     reasons_flag.extend(wd["text"] for wd in weak)
