@@ -12,7 +12,7 @@ from . import parallel
 from .filters import FILTER_NAMES, FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
 from .scan import Scan, ScanStatus
 from .targets import Target, TargetConfig, extract_targets
-from .voxels import VoxelCloud, reduce
+from .voxels import VoxelCloud, packable_extent_m, reduce
 
 
 @dataclass
@@ -75,7 +75,7 @@ class ScanIngest:
         # scanner-frame coordinates beyond this are not measurements (byte order, units, georeferenced
         # files); also bounded by what the voxel keys can hold (2**20 cells each way)
         self.max_coordinate_m = min(float(params.get("max_coordinate_m", 20_000.0)),
-                                    0.99 * self.voxel_size * 2 ** 20)
+                                    0.99 * packable_extent_m(self.voxel_size))
 
     def process(self, scan: Scan, registered_neighbours=None) -> IngestResult:
         t0 = time.perf_counter()

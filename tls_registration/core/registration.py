@@ -21,7 +21,7 @@ import scipy.linalg
 from . import icp, overlap
 from .scan import status_record
 from .transforms import boxplus, delta, inv, rotate_cov, skew
-from .voxels import VoxelCloud
+from .voxels import VoxelCloud, packable_extent_m
 
 
 @dataclass
@@ -272,7 +272,7 @@ class RegistrationStage:
             self.pose_covs[index] = np.asarray(prior_cov, float)
             return out
         T_prior = np.asarray(T_prior, float)
-        lim = 0.5 * self.overlap_voxel * 2.0 ** 20        # the voxel keys' range, 262 km at 0.5 m cells
+        lim = 0.5 * packable_extent_m(self.overlap_voxel)   # half the voxel keys' range: 262 km at 0.5 m cells
         if not np.all(np.isfinite(T_prior)) or np.max(np.abs(T_prior[:3, 3])) > lim:
             # a diverged or corrupt prior: no overlap can be found from it (and the voxel keys would
             # overflow); the scan is reported with the reason instead of taking the pipeline down

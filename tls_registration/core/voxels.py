@@ -23,7 +23,7 @@ from . import parallel
 
 __all__ = [
     "VoxelSizes", "PRESETS", "preset_voxel_size", "auto_voxel_size", "voxel_indices", "pack_keys",
-    "unpack_keys", "voxel_keys", "VoxelCloud", "reduce",
+    "unpack_keys", "voxel_keys", "VoxelCloud", "reduce", "packable_extent_m",
 ]
 
 _BITS = 21
@@ -85,6 +85,12 @@ def auto_voxel_size(points: np.ndarray, origin: np.ndarray | None = None) -> flo
 def voxel_indices(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """(N, 3) int64 cell indices ``floor(p / voxel_size)``."""
     return np.floor(np.asarray(points, dtype=float) / float(voxel_size)).astype(np.int64)
+
+
+def packable_extent_m(voxel_size: float) -> float:
+    """The largest |coordinate| (m) whose cell index :func:`pack_keys` can hold: 2**20 cells of
+    ``voxel_size`` (52 km at 5 cm, 524 km at 0.5 m)."""
+    return float(voxel_size) * _OFF
 
 
 def pack_keys(idx: np.ndarray) -> np.ndarray:
