@@ -251,12 +251,17 @@ def _campaign_test(ba, pose: list, est: dict, draws: int = 20000, seed: int = 0)
     ew, vw = np.linalg.eigh(W)
     Wh = (vw * np.sqrt(np.maximum(ew, 0.0))) @ vw.T
     lam = np.clip(np.linalg.eigvalsh(Wh @ S @ Wh), 0.0, None)
-    rng = np.random.default_rng(seed)
-    q = (rng.standard_normal((draws, len(lam))) ** 2) @ lam / (6 * m)
+    return {**_nees_range(lam, m, float(np.mean([x["nees"] for x in pose])), draws, seed), "weights": lam.tolist()}
+
+
+def _nees_range(lam: np.ndarray, n_poses: int, obs: float, draws: int = 20000, seed: int = 0) -> dict:
+    """The 2.5 / 97.5 % quantiles of the mean NEES/dof of ``n_poses`` poses whose summed NEES is the
+    weighted sum of chi-square(1) with weights ``lam`` (``draws`` samples, fixed seed), its effective
+    dof (2 E^2 / Var) and where the observed mean ``obs`` lies."""
+    q = (np.random.default_rng(seed).standard_normal((draws, len(lam))) ** 2) @ lam / (6 * n_poses)
     lo, hi = (float(v) for v in np.quantile(q, [0.025, 0.975]))
-    obs = float(np.mean([x["nees"] for x in pose]))
     return {"mean": obs, "lo": lo, "hi": hi, "dof_eff": float(lam.sum() ** 2 / max((lam ** 2).sum(), 1e-300)),
-            "p_upper": float(np.mean(q >= obs)), "consistent": bool(lo <= obs <= hi), "weights": lam.tolist()}
+            "p_upper": float(np.mean(q >= obs)), "consistent": bool(lo <= obs <= hi)}
 
 
 def _m(x):
@@ -358,10 +363,7 @@ def main(argv=None):
     n_all = sum(len(r["poses"]) for r in results if r.get("campaign_test"))
     all_ct = None
     if len(lam) and n_all == len(allq):
-        qa = (np.random.default_rng(0).standard_normal((20000, len(lam))) ** 2) @ lam / (6 * n_all)
-        lo, hi = np.quantile(qa, [0.025, 0.975])
-        all_ct = {"mean": _m(allq), "lo": float(lo), "hi": float(hi), "consistent": bool(lo <= _m(allq) <= hi),
-                  "dof_eff": float(lam.sum() ** 2 / max((lam ** 2).sum(), 1e-300))}
+        all_ct = _nees_range(lam, n_all, _m(allq))
     print(f"| **all** | | {len(allp)} | {_m(allp):.2f} / {_md(allp):.2f} | | | | mean {_m(vfs):.3f} | "
           f"{_m(allq):.2f} / {_md(allq):.2f} | | {_fmt_ct(all_ct)} |")
     print(f"\nmean NEES per DOF of the adjusted poses over all campaigns: {_m(allq):.2f} "
