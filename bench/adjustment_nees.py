@@ -215,8 +215,9 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
                              "yaw": float(rt[2]), "sigma": math.sqrt(o["var"]), "measured": o["measured"]})
     vf = net.get("variance_factor", {}).get("value")
     gt = net.get("global_test", {})
+    vc = {k: c.get("value") for k, c in net.get("variance_components", {}).items()}
     return {"name": name, "scene": scene, "seed": seed, "pps": pps, "scans": len(poses), "registered": len(est),
-            "variance_factor": vf, "global_passed": gt.get("passed"), "dof": gt.get("dof"),
+            "variance_factor": vf, "variance_components": vc, "global_passed": gt.get("passed"), "dof": gt.get("dof"),
             "removed": len(net.get("snooping", [])), "pairs": pair, "poses": pose, "campaign_test": campaign_test, "inclinations": incl_err, "sim_s": t_sim, "proc_s": t_proc}
 
 
@@ -279,9 +280,16 @@ def row(r: dict) -> str:
             f"{_m([x['nees_t'] for x in p]):.2f} / {_m([x['nees_r'] for x in p]):.2f} | "
             f"{_m([x['nees_textbook'] for x in p]):.2f} | {_md([x['inflation'] for x in p]):.1f} | "
             f"{r['variance_factor'] if r['variance_factor'] is None else format(r['variance_factor'], '.3f')} "
-            f"({'pass' if r['global_passed'] else 'FAIL'}, {r['removed']} removed) | "
+            f"({'pass' if r['global_passed'] else 'FAIL'}, {r['removed']} removed) | {_fmt_vc(r.get('variance_components'))} | "
             f"{_m([x['nees'] for x in q]):.2f} / {_md([x['nees'] for x in q]):.2f} | "
             f"{_m([x['nees_t'] for x in q]):.2f} / {_m([x['nees_r'] for x in q]):.2f} | {_fmt_ct(r.get('campaign_test'))} |")
+
+
+def _fmt_vc(vc: dict | None) -> str:
+    """The variance components of the final adjustment, by observation kind (reg., incl., ...)."""
+    short = {"registration": "reg", "inclination": "incl", "heading": "head", "gnss": "gnss", "target": "tgt",
+             "control": "ctrl"}
+    return " / ".join(f"{short.get(k, k)} {v:.2f}" for k, v in (vc or {}).items() if v is not None) or "-"
 
 
 def _fmt_ct(ct: dict | None) -> str:
@@ -292,8 +300,9 @@ def _fmt_ct(ct: dict | None) -> str:
 
 
 HEADER = ("| campaign | registered | pairs | pair NEES/dof mean / median | pair NEES t / r | pair NEES textbook "
-          "(no inflation) | median inflation | variance factor (global test, snooping) | pose NEES/dof mean / "
-          "median | pose NEES t / r | pose NEES/dof 95 % range if honest (eff. dof) |\n|---|---|---|---|---|---|---|---|---|---|---|")
+          "(no inflation) | median inflation | variance factor (global test, snooping) | variance components "
+          "s0_k^2 by kind | pose NEES/dof mean / median | pose NEES t / r | pose NEES/dof 95 % range if honest (eff. dof) |"
+          "\n|---|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def _num(v: str):
@@ -364,8 +373,11 @@ def main(argv=None):
     all_ct = None
     if len(lam) and n_all == len(allq):
         all_ct = _nees_range(lam, n_all, _m(allq))
+    kinds = sorted({k for r in results for k in (r.get("variance_components") or {})})
+    vc_all = {k: _m([r["variance_components"][k] for r in results
+                     if (r.get("variance_components") or {}).get(k) is not None]) for k in kinds}
     print(f"| **all** | | {len(allp)} | {_m(allp):.2f} / {_md(allp):.2f} | | | | mean {_m(vfs):.3f} | "
-          f"{_m(allq):.2f} / {_md(allq):.2f} | | {_fmt_ct(all_ct)} |")
+          f"mean {_fmt_vc(vc_all)} | {_m(allq):.2f} / {_md(allq):.2f} | | {_fmt_ct(all_ct)} |")
     print(f"\nmean NEES per DOF of the adjusted poses over all campaigns: {_m(allq):.2f} "
           f"({'inside' if 0.5 <= _m(allq) <= 2 else 'OUTSIDE'} [0.5, 2]); of the registrations: {_m(allp):.2f}")
     # the overall mean can sit inside the band while single campaigns do not: say so per campaign

@@ -413,6 +413,32 @@ def test_nees_per_dof_is_honest():
     assert 0.5 <= m <= 2.0
 
 
+def test_variance_components_say_which_group_is_stated_too_wide():
+    """Registrations stated 2 x too wide in sigma (drawn with C / 4), inclinometers honest: the global
+    variance factor is below 1 and the registrations' own component s0_k^2 = v^T P v / r_k shows it
+    (~0.25), the inclinometers' stays ~1; the components' v^T P v add up to the global one and their
+    redundancies to n - u."""
+    rng = np.random.default_rng(31)
+    P, E = grid_network(6, 5, rng, cross=True)
+    ba = BlockAdjustment()
+    for i, j in E:
+        C = random_cov(rng)
+        ba.add_registration(i, j, noisy_reg(P[i], P[j], C / 4, rng), C)
+    Ci = np.diag([math.radians(0.01)] * 2) ** 2
+    for k in P:
+        r, p, _ = rpy_of(P[k])
+        ba.add_inclination(k, *rng.multivariate_normal([r, p], Ci), cov=Ci)
+    res = ba.solve({0: P[0]}, snooping=False)
+    vc = res.variance_components
+    assert set(vc) == {"registration", "inclination"}
+    assert 0.15 < vc["registration"]["value"] < 0.35, vc
+    assert 0.6 < vc["inclination"]["value"] < 1.6, vc
+    assert res.variance_factor["value"] < 0.5
+    assert sum(c["redundancy"] for c in vc.values()) == pytest.approx(res.redundancy["n_minus_u"], rel=1e-9)
+    assert sum(c["vtpv"] for c in vc.values()) == pytest.approx(res.global_test["value"], rel=1e-9)
+    assert vc["registration"]["observations"] == len(E) and vc["inclination"]["components"] == 2 * len(P)
+
+
 # ---------------------------------------------------------------------------------------- data snooping
 def blunder_networks(n_networks=6, seed=200):
     """Grids with both diagonals (5x6 .. 6x6 scans, every scan has >= 3 registrations, so that a blunder is

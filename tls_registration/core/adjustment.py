@@ -216,6 +216,7 @@ class AdjustmentResult:
     redundancy: dict              # n, u, n - u, sum r_i
     sigma0_prior: float
     variance_factor: dict         # a-posteriori s0^2 with method
+    variance_components: dict     # observation kind -> its own s0_k^2 (v^T P v / r of the group)
     global_test: dict             # chi-square test of v^T P v
     snooping: list                # one dict per removal, in order, with its evidence
     rejected: list                # ids of observations removed by data snooping (all solves)
@@ -1297,6 +1298,7 @@ class BlockAdjustment:
 
         obs_res = {}
         sum_r = 0.0
+        comp: dict = {}        # kind -> [v^T P v, sum of r, observations, components]
         if groups:
             for g in groups:
                 m, d = g.v.shape
@@ -1319,6 +1321,13 @@ class BlockAdjustment:
                     w = g.v / (s0 * np.sqrt(np.maximum(qvv, 0)))
                 w = np.where((r > self.r_test_min) & (qvv > 0), w, np.nan)
                 sum_r += float(r.sum())
+                vpv = np.einsum("ma,mab,mb->m", g.v, P, g.v)
+                for k, o in enumerate(g.obs):
+                    c_ = comp.setdefault(o.kind, [0.0, 0.0, 0, 0])
+                    c_[0] += float(vpv[k])
+                    c_[1] += float(r[k].sum())
+                    c_[2] += 1
+                    c_[3] += d
                 # whole-observation test: T = v^T Qvv^+ v / s0^2 ~ chi2(rank)
                 ev, evec = np.linalg.eigh(0.5 * (Qvv + np.transpose(Qvv, (0, 2, 1))))
                 cmax = np.max(np.einsum("mii->mi", g.C), axis=1)
@@ -1358,6 +1367,13 @@ class BlockAdjustment:
               "method": "s0_post^2 = v^T P v / (n - u)", "expected": s0**2}
         red = {"n": n, "u": u, "n_minus_u": f, "sum_r": sum_r, "datum_defect": defect,
                "method": "sum of partial redundancies r_i = (Q_vv P)_ii equals n - u"}
+        # which observation group the variance factor comes from: each kind's own estimate
+        vc = {k: {"value": (om / (s0**2 * rs)) if rs > 1e-9 else None, "vtpv": om / s0**2, "redundancy": rs,
+                  "observations": no, "components": nc,
+                  "method": "s0_k^2 = v_k^T P_k v_k / (s0_prior^2 r_k), r_k = the group's sum of partial "
+                            "redundancies (Foerstner's simplified variance component estimate; 1 = the "
+                            "group's stated sigmas fit, < 1 too wide, > 1 too narrow)"}
+              for k, (om, rs, no, nc) in sorted(comp.items())}
         # poses, covariances, stationing
         poses = {k: self.poses[k].copy() for k in used}
         for k in fixed:
@@ -1439,7 +1455,7 @@ class BlockAdjustment:
             targets={c: self.targets[c].copy() for c in self.targets},
             target_cov=target_cov, observations=obs_res, redundancy=red, sigma0_prior=s0,
             variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
-            uncontrolled=unc, dead_ends=dead, unconnected=unconnected, datum=datum,
+            variance_components=vc, uncontrolled=unc, dead_ends=dead, unconnected=unconnected, datum=datum,
             warnings=warnings, timing={"quality_s": time.perf_counter() - t0})
 
 

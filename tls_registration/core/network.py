@@ -21,6 +21,13 @@ from .transforms import rpy_of
 _WEAK_HEADING_VAR = math.pi ** 2     # heading of the first prior without a compass: 'unknown'
 
 
+def _components_text(vc: dict) -> str:
+    """'; by observation kind (s0_k^2 = v^T P v / r_k, 1 if its sigmas fit): registration 0.52 (r 103.2),
+    ...' - which group the variance factor comes from (core/adjustment.py ``variance_components``)."""
+    parts = [f"{k} {c['value']:.2f} (r {c['redundancy']:.1f})" for k, c in (vc or {}).items()
+             if c.get("value") is not None]
+    return ("; by observation kind (s0_k^2 = v^T P v / r_k, 1 if its sigmas fit): " + ", ".join(parts)) if parts else ""
+
 @dataclass
 class ScanState:
     index: int
@@ -333,8 +340,10 @@ class Network:
                 g = {"passed": gt["passed"], "value": f"{gt['value']:.2f}", "dof": gt["dof"],
                      "lower": f"{gt['lower']:.2f}", "upper": f"{gt['upper']:.2f}",
                      "text": (f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
-                              f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})")}
+                              f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})"
+                              + _components_text(res.variance_components))}
         info = {} if res is None else {"redundancy": res.redundancy, "variance_factor": res.variance_factor,
+                                       "variance_components": res.variance_components,
                                        "global_test": res.global_test, "snooping": res.snooping,
                                        "datum": res.datum | {"project_frame": self.frame}
                                        | ({"heading": self.heading_note} if self.frame == "enu" else {}),
