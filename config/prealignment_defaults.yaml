@@ -48,3 +48,7 @@ prealignment:
   # reference (params section 'site': lat_deg, lon_deg, h_m, ...), first scan at its GNSS position with its
   # compass heading; auto: enu when a site reference is given and the first scan has a usable GNSS fix
   project_frame: first_scan
+  # --- feedback of the registered poses ---
+  # false: a registered (adjusted) pose measures the scan's position and heading only; its roll and
+  # pitch are the adjustment's compromise of this filter's own levelling and would count it twice
+  registered_tilt_feedback: false

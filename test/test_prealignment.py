@@ -419,3 +419,43 @@ def test_a_detached_scan_no_longer_anchors_later_priors():
     assert np.linalg.norm(anchored[:3, 3] - ref.T_project_scan[:3, 3]) > 0.1   # the wrong anchor mattered
     assert np.allclose(cleared.T_project_scan, ref.T_project_scan, atol=1e-9)
     assert np.allclose(cleared.covariance, ref.covariance, atol=1e-12)
+
+
+def test_registered_pose_moves_position_and_heading_not_the_levelling():
+    """A registered (adjusted) pose measures position and heading: a roll in it (the adjustment's
+    compromise of the inclinometers, which are this filter's own levelling) does not enter the next
+    prior relative to it - the relative tilt stays what the accelerometers at the two setups say -
+    while position and heading follow the registered pose.  With ``registered_tilt_feedback`` (the
+    former behaviour) the relative prior took the adjusted roll as exact: the next scan levels itself
+    again from its accelerometers, so the offset ended up in the relative tilt."""
+    from tls_registration.core.transforms import rpy_of
+    setups = make_setups(3, np.random.default_rng(72))
+    log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(9))
+    truth = truth_project(setups)
+    C = np.diag([1e-6] * 3 + [1e-10] * 3)
+
+    def next_prior(tilt_feedback, T1):
+        pa = Prealigner(PrealignmentConfig(registered_tilt_feedback=tilt_feedback), SITE)
+        pa.add_log(log)
+        pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
+        pa.set_registered_pose(0, truth[0], C)
+        pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_end_ns)
+        pa.set_registered_pose(1, T1, C)
+        pr = pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns)
+        assert pr.relative_to == 1
+        return pr.T_project_scan, pr.T_project_scan @ np.linalg.inv(pr.T_relative)   # scan 2, the scan-1 pose it is relative to
+
+    shift = from_xyz_rpy([0.3, -0.2, 0.0], [0.0, 0.0, 0.5 * DEG])     # position and heading
+    tilt = from_xyz_rpy([0.0, 0.0, 0.0], [0.05 * DEG, 0.0, 0.0])      # 50 mdeg of roll (project frame)
+    for fb in (True, False):
+        T2, _ = next_prior(fb, truth[1])
+        T2s, _ = next_prior(fb, shift @ truth[1])
+        d = delta(T2s, shift @ T2)                                      # scan 2 moves with scan 1
+        assert abs(d[5]) < 0.1 * DEG and np.linalg.norm(d[:3]) < 0.05, d
+        _, P1 = next_prior(fb, truth[1])
+        _, P1t = next_prior(fb, tilt @ truth[1])
+        droll = abs(delta(P1t, P1)[3]) / DEG
+        if fb:
+            assert droll > 0.04, droll                                  # the adjusted roll, taken as exact
+        else:
+            assert droll < 0.005, droll                                 # the filter's own levelling of scan 1

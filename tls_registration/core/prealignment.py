@@ -128,6 +128,12 @@ class PrealignmentConfig:
     # the SiteReference: needs one) or 'auto' (ENU when a SiteReference is known and the first scan has a
     # usable GNSS fix, else first_scan). Default first_scan: existing configs keep their frame.
     project_frame: str = "first_scan"
+    # the registered (adjusted) pose of a scan is a measurement of its position and heading only: its
+    # roll and pitch are the adjustment's compromise of this filter's own levelling (the inclinometer
+    # observation of every scan is its prior's roll and pitch), and taking them back as independent
+    # counted that levelling twice - the tilt and accelerometer bias became over-confident (see
+    # set_registered_pose).  True: all six components, as before.
+    registered_tilt_feedback: bool = False
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "PrealignmentConfig":
@@ -445,7 +451,14 @@ class Prealigner:
 
     # ------------------------------------------------------------------ anchors
     def set_registered_pose(self, index: int, T_project_scan: np.ndarray, covariance: np.ndarray) -> None:
-        """The registered pose of scan ``index``: later priors are relative to it."""
+        """The registered pose of scan ``index``: later priors are relative to it.  It is a measurement of
+        the position and the heading (and of roll and pitch only with ``registered_tilt_feedback``): the
+        adjusted roll and pitch contain this filter's own levelling of the scan (the block adjustment's
+        inclinometer observation is the prior's roll and pitch), so fed back as an independent
+        measurement they counted it twice.  Measured (relative priors of the ICP stage against the truth,
+        corridor / two_rooms / courtyard / small_interior seed 1): tilt NEES/dof 4.65 / 1.43 / 2.28 / 1.43
+        with all six components, 2.47 / 0.85 / 1.10 / 0.64 with position and heading; the corridor's
+        prior 1->2 (16 mdeg roll off at 4.1 mdeg stated) rejected a correct registration."""
         T, C = self._check_pose(T_project_scan, covariance)
         if T is None:
             self._pending_notes.append(f"registered pose of scan {index} rejected: not finite")
@@ -693,7 +706,8 @@ class Prealigner:
         H = np.zeros((6, N_STATES))
         H[:, POSE_IDX] = np.eye(6)
         y = delta(T, make_T(st.R, st.p))
-        self._update(st, y, H, C)
+        keep = list(range(6)) if self.cfg.registered_tilt_feedback else [0, 1, 2, 5]
+        self._update(st, y[keep], H[keep], C[np.ix_(keep, keep)])
 
     def _pose_override(self, st: _State, T: np.ndarray, C: np.ndarray) -> None:
         st.R, st.p = T[:3, :3].copy(), T[:3, 3].copy()
