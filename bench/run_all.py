@@ -33,9 +33,9 @@ BENCHES = [
     ("adjustment_nees", "Honest uncertainty on simulated campaigns: NEES of registrations and adjusted poses (issue 6)",
      ["bench/adjustment_nees.py", "--campaigns", "two_rooms", "small_interior", "courtyard", "corridor",
       "--seeds", "1", "2", "--pps", "80000"]),
-    ("adjustment_nees_surface_bias", "Honest uncertainty, ICP covariance_model=surface_bias (issues 5, 6)",
+    ("adjustment_nees_inflation", "Honest uncertainty, ICP covariance_model=inflation, the former default (issues 5, 6)",
      ["bench/adjustment_nees.py", "--campaigns", "two_rooms", "small_interior", "courtyard", "corridor",
-      "--seeds", "1", "2", "--pps", "80000", "--icp", "covariance_model=surface_bias"]),
+      "--seeds", "1", "2", "--pps", "80000", "--icp", "covariance_model=inflation"]),
     ("icp_robustness", "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
      ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"]),
 ]

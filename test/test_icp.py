@@ -329,6 +329,52 @@ def test_corridor_weak_axis_reported():
     assert res.weak_directions[0] is wt[0]                        # the weakest one
 
 
+def test_weak_direction_not_narrower_than_the_inflated_covariance():
+    """surface_bias (the default) states a weakly determined direction at least as wide as the
+    correlation-inflated textbook covariance (the inflation model's): the surface-bias term, an average
+    over the many patches facing a direction, does not hold where few do (large_hall 0->1: 82 mdeg of
+    yaw off at 24 mdeg stated).  The corridor axis: equal to the inflation model's variance there, on
+    the same correspondences; other directions keep the narrower surface-bias sigmas."""
+    co = corridor_scene(30.0)
+    Ta = pose(12.0, 1.0, 1.4, 5.0)
+    Tb = pose(17.0, 0.9, 1.5, -8.0)
+    A = scan(co, Ta, 120_000, seed=1)
+    B = scan(co, Tb, 120_000, seed=2)
+    T0 = perturb(tf.inv(Ta) @ Tb, 0.05, 1.0)
+    cfg = ICPConfig()
+    assert cfg.covariance_model == "surface_bias"
+    ref = ReferenceModel.build(A, config=cfg)
+    res = register(B, ref, T0, cfg)
+    res_i = register(B, ref, T0, ICPConfig(covariance_model="inflation"))
+    assert np.array_equal(res.T, res_i.T)
+    wt = [w for w in res.weak_directions if w["kind"] == "translation"]
+    assert wt
+    e = np.r_[wt[0]["axis"], 0, 0, 0]
+    s2, s2_i = e @ res.covariance @ e, e @ res_i.covariance @ e
+    assert s2 == pytest.approx(s2_i, rel=1e-6)
+    assert np.sqrt(s2) == pytest.approx(wt[0]["sigma"], rel=1e-6)      # the reported sigma is the stated one
+    assert np.trace(res.covariance[3:, 3:]) < np.trace(res_i.covariance[3:, 3:])
+
+
+def test_raise_along_sets_the_variance_along_a_direction_only():
+    from tls_registration.core.icp import _raise_along
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(6, 6))
+    C = M @ M.T + 0.1 * np.eye(6)
+    C_floor = 4.0 * C
+    ax = rng.normal(size=3)
+    ax /= np.linalg.norm(ax)
+    e = np.r_[0, 0, 0, ax]
+    C2 = _raise_along(C, C_floor, [{"kind": "rotation", "axis": ax.tolist()}])
+    assert e @ C2 @ e == pytest.approx(e @ C_floor @ e, rel=1e-9)
+    assert np.all(np.linalg.eigvalsh(C2) > 0)
+    f = rng.normal(size=6)
+    f -= (f @ C @ e) / (e @ C @ C @ e) * (C @ e)        # f^T C e = 0: uncorrelated with e's functional
+    assert f @ C2 @ f == pytest.approx(f @ C @ f, rel=1e-9)
+    # never lowered
+    assert np.array_equal(_raise_along(C, 0.5 * C, [{"kind": "rotation", "axis": ax.tolist()}]), 0.5 * (C + C.T))
+
+
 def test_repetitive_corridor_wrong_start_rejected():
     """Pilasters every 5 m; the start is one period (5 m) off along the axis."""
     co = corridor_scene(30.0, niches=True)

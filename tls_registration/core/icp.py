@@ -39,7 +39,7 @@ Covariance
 ``H = J^T W J`` at the solution and ``s0^2 = sum(w r^2) / (sum(w) - 6)`` the a-posteriori variance of
 unit weight, and neither changes the solution.
 
-``inflation`` (default) and ``surface_bias``, below; measured with bench/adjustment_nees.py (two_rooms,
+``surface_bias`` (default) and ``inflation``, below; measured with bench/adjustment_nees.py (two_rooms,
 small_interior, courtyard, corridor at 80k points, seeds 1 and 2; docs/BENCHMARKS.md) after the fix of
 the rotation Jacobian (below): mean pair NEES/dof of the textbook covariance 1.4-3.3 per campaign, of
 ``inflation`` 0.05-0.33, of ``surface_bias`` 0.38-0.98; mean pose NEES/dof of the adjustment 0.66 and
@@ -88,14 +88,16 @@ the corridors: corridor_s1 0->1 (7 m baseline) had pair NEES/dof 19.3 with the i
 197 with the textbook one, 0.36 and 3.7 after the fix.  After it, on seeds 1, 2 of the four
 campaigns: mean pair NEES/dof of the textbook covariance 1.4-3.3 (was 3.6-126), of ``surface_bias``
 0.38-0.98 (was 0.76-12.0), of ``inflation`` 0.05-0.33 (was 0.14-9.0): bench/adjustment_nees.py,
-docs/BENCHMARKS.md.)  Not
-the default yet, for what the pipeline decides on the stated sigmas: the prior's chi-square test of
-a registration (the prior relative to the reference, whose network covariance shrinks with the model)
-rejects more at the smaller sigmas: on the large_hall campaign 0->2 (73 mm / 0.11 deg from the prior,
-chi-square 23.7 > 22.5) is rejected, scan 0 then hangs on 0->1 alone (its yaw weak) and the campaign
-goes from 0.59 to 22.2 mm RMS; interior_50 10.1 -> 13.7 mm (bench/run_campaigns.py, measured before the
-axial search was merged; courtyard 1.05 ->
-0.41, loop_block 1.38 -> 0.94, sparse_outdoor 5 -> 8 of 9 placed, the other way).  The weak-direction
+docs/BENCHMARKS.md.)  It became the default once two things the pipeline decides on the stated
+sigmas no longer failed at its smaller sigmas: (1) along a *weakly determined* direction (see
+Determinability) the surface-bias term, an average over the many patches that face a direction, does
+not hold - a few patches or a short lever fix it - and large_hall 0->1 was 82 mdeg off in yaw at 24
+mdeg stated; there C is raised to the correlation-inflated textbook covariance (:func:`_raise_along`:
+100 mdeg); (2) the relative priors, whose roll and pitch were over-confident while the prealignment
+took the adjusted tilt back as an independent measurement (core/prealignment.py
+``registered_tilt_feedback``), rejected correct registrations in the prior's chi-square test
+(corridor_s1 1->2, 143 mm / 16 mdeg roll from the prior: 2 of 9 scans placed).  With both: large_hall
+22.2 -> 0.69 mm RMS, corridor_s1 9 of 9 (bench/run_campaigns.py, bench/adjustment_nees.py).  The weak-direction
 floor ``weak_min_sigma_m``, set on the inflated sigmas, is applied to the correlation-inflated
 textbook covariance whichever model states C (:func:`_determinability`: a corridor's axis held to
 0.3 mm by its end walls is still its weakest direction, 2.5 x the median by the information shape).
@@ -193,10 +195,11 @@ class ICPConfig:
     weak_ratio, weak_min_sigma_m: weak-direction test: the ratio on the textbook (information) shape,
         the floor (0.5 mm at 5 cm voxels) on the correlation-inflated textbook sigma (the ``inflation``
         model's, whichever model states the covariance: what counts as weak does not change with it).
-    covariance_model: ``inflation`` (default: ``n / n_eff`` x the textbook covariance, n_eff = cells
-        of ``correlation_length`` holding a correspondence; 3-20 x too wide) or ``surface_bias``
-        (textbook + the derived surface-bias term, :func:`surface_bias_covariance`: the honest one on
-        the simulated campaigns, not yet the default, see the module docstring); see docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
+    covariance_model: ``surface_bias`` (default: textbook + the derived surface-bias term,
+        :func:`surface_bias_covariance`, raised to the inflated one along weak directions: the honest
+        one on the simulated campaigns, see the module docstring) or ``inflation`` (``n / n_eff`` x the
+        textbook covariance, n_eff = cells of ``correlation_length`` holding a correspondence; 3-20 x
+        too wide); see docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
     bias_patches: the surface-bias term's patches (a common offset each): ``strips`` (default: a
         strip of the surface along which its level in the voxel grid is constant, e.g. a wall's
         full height) or ``cells`` (the former cubes of edge >= ``correlation_length``, for comparison).
@@ -236,7 +239,7 @@ class ICPConfig:
     perturb_runs: int = 2
     weak_ratio: float = 2.5
     weak_min_sigma_m: float = 0.0005
-    covariance_model: str = "inflation"
+    covariance_model: str = "surface_bias"
     bias_patches: str = "strips"
     seed: int = 0
 
@@ -982,6 +985,26 @@ def _determinability(C: np.ndarray, lever: float, cfg: ICPConfig, C_shape: np.nd
     return weak
 
 
+def _raise_along(C: np.ndarray, C_floor: np.ndarray, weak: list[dict]) -> np.ndarray:
+    """``C`` with its variance along each weak direction (``axis`` of kind translation or rotation, a
+    6-vector e zero in the other block) raised to ``C_floor``'s where it is smaller: the rank-one update
+    ``C + a (C e)(C e)^T`` with ``a = (e^T C_floor e - e^T C e) / (e^T C e)^2``, which leaves the other
+    parameters' distribution given e's functional unchanged (the information along e is lowered)."""
+    C = np.array(C, float)
+    for wd in weak:
+        e = np.zeros(6)
+        ax = np.asarray(wd["axis"], float)
+        if wd["kind"] == "translation":
+            e[:3] = ax
+        else:
+            e[3:] = ax
+        Ce = C @ e
+        s, t = float(e @ Ce), float(e @ C_floor @ e)
+        if s > 0 and t > s:
+            C = C + ((t - s) / (s * s)) * np.outer(Ce, Ce)
+    return 0.5 * (C + C.T)
+
+
 def _support(c: _Corr, ok: np.ndarray, C: np.ndarray, cfg: ICPConfig, known: set,
              C_shape: np.ndarray | None = None) -> list[dict]:
     """Translation directions of the covariance whose information rests on few planes facing them
@@ -1549,6 +1572,20 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     C_edge = edge_job.result()
     C = C + C_edge
     C = 0.5 * (C + C.T)
+    lever = float(np.sqrt(np.mean(np.sum((qm - qm.mean(axis=0)) ** 2, axis=1))))
+    # weak directions: from the information shape (the textbook covariance) for surface_bias, whose
+    # bias term floors every direction; the absolute floor on the correlation-inflated textbook sigma
+    C_shape = C_text if cfg.covariance_model == "surface_bias" else None
+    C_floor = f_corr * C_text + C_edge if cfg.covariance_model == "surface_bias" else None
+    weak = _determinability(C, max(lever, 1e-3), cfg, C_shape, C_floor)
+    weak += _support(c, ok, C, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
+    if C_floor is not None and weak:
+        # along a weakly determined direction the surface-bias model (a bias per plane patch, averaged
+        # over the many patches that face a direction) does not hold: few patches or a short lever fix
+        # it, and their correlated errors are what the correlation-inflated sigma bounds
+        C = _raise_along(C, C_floor, weak)
+        weak = _determinability(C, max(lever, 1e-3), cfg, C_shape, C_floor)
+        weak += _support(c, ok, C, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
     C_data = C
     diag_cov = None
     if COVARIANCE_DIAGNOSTICS:
@@ -1584,7 +1621,6 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
                 prior_notes.append(
                     f"translation along {_fmt_axis(u)} not determined by the scan data (sigma from the data "
                     f"{_fmt_len(s_d)}): the prior is kept there, sigma {_fmt_len(s_c)} with the prior")
-    lever = float(np.sqrt(np.mean(np.sum((qm - qm.mean(axis=0)) ** 2, axis=1))))
     Sd = np.r_[np.ones(3), np.full(3, max(lever, 1e-3))]
     Cs = C * np.outer(Sd, Sd)
     ec = np.linalg.eigvalsh(Cs)
@@ -1655,10 +1691,6 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
                     f"{cfg.perturb_rotation_deg:.1f} deg: converged {np.linalg.norm(dd[:3]) * 1e3:.2f} mm / "
                     f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
                 break
-    C_shape = C_text if cfg.covariance_model == "surface_bias" else None
-    C_floor = f_corr * C_text + C_edge if cfg.covariance_model == "surface_bias" else None
-    weak = _determinability(C_data, max(lever, 1e-3), cfg, C_shape, C_floor)
-    weak += _support(c, ok, C_data, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
     reasons_flag.extend(wd["text"] for wd in weak)
     reasons_flag.extend(prior_notes)
     if reasons_rej:
