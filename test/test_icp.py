@@ -259,6 +259,20 @@ def test_surface_bias_covariance_over_noise_draws():
     assert 2.0 < np.mean(chi) < 12.6
 
 
+def test_incidence_bias_factor():
+    """The surface-bias offset of a correspondence scales with the normal part of each scanner's range
+    noise, ``(noise |cos|)^(3/2)``, both scans adding: a wall faced squarely by both gives sqrt(2), a floor
+    seen at grazing incidence far less."""
+    from tls_registration.core.icp import incidence_bias_factor
+    q = np.array([[5.0, 0.0, 0.0], [5.0, 0.0, -1.5]])
+    nt = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    f = incidence_bias_factor(q, nt, np.array([1.0, 0.0, 0.0]))
+    c_t, c_s = 1.5 / np.hypot(5.0, 1.5), 1.5 / np.hypot(4.0, 1.5)
+    assert f[0] == pytest.approx(np.sqrt(2.0))
+    assert f[1] == pytest.approx(np.sqrt(c_t ** 3 + c_s ** 3))
+    assert f[1] < 0.4
+
+
 def test_surface_bias_strips_wall_height():
     """A wall's voxel-face offset is the same along its height (its level in the grid changes only
     across it): the strip patches keep one offset per strip, the cube cells split it into height / L

@@ -1136,7 +1136,7 @@ def surface_bias_sigma(noise_m: float, voxel_size: float) -> float:
 
 
 def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, Hinv: np.ndarray,
-                            cfg: ICPConfig, patches: str = "cells") -> np.ndarray:
+                            cfg: ICPConfig, patches: str = "cells", origin: np.ndarray | None = None) -> np.ndarray:
     """The part of the registration covariance that the residuals cannot show: a systematic offset of
     the voxel centroids along their surface normal, common to the correspondences of one surface patch.
 
@@ -1152,7 +1152,14 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     patches: it does not average out over the many voxels, and the fit absorbs it into the pose (it
     leaves no trace in the residuals; measured on two_rooms: with the voxel grid shifted at random the
     systematic error of a pair changes sign and its spread over grid offsets is 1.5-3 x the textbook
-    sigma, with noise-free scans it vanishes).  sigma_n is the configured scanner noise ``noise_m``.
+    sigma, with noise-free scans it vanishes).  sigma_n is the configured scanner noise ``noise_m``
+    along the ray, so ``noise_m |cos(incidence)|`` along the normal; with ``origin`` (the source
+    scanner in the target frame) each correspondence's offset is scaled by
+    :func:`incidence_bias_factor`: both scans' centroids, each at its own incidence (a floor seen at
+    grazing incidence has a few times less than a wall faced squarely; without it the model was 5 x too
+    wide in z, roll and pitch - bench/icp_error_sources.py - and the registrations' variance
+    component of the campaigns' adjustments 0.23-0.74; with it 0.32-0.63, the corridors 1.4 and 2.3; pair
+    NEES/dof 0.52-1.31, bench/adjustment_nees.py).  Without ``origin``: one centroid at normal incidence.
 
     Patches: the offset is common to the correspondences of one patch and independent between patches.
     The surface's distance to the face changes by a voxel over ``v / sin(beta)`` along the surface
@@ -1229,7 +1236,33 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     inv_ = inv_.ravel()
     G = int(inv_.max()) + 1
     A = np.zeros((G, 6))
-    np.add.at(A, inv_, J * w[:, None])
+    f = np.ones(len(q)) if origin is None else incidence_bias_factor(q, nt, origin)
+    np.add.at(A, inv_, J * (w * f)[:, None])
+    B = Hinv @ A.T
+    return sb * sb * (B @ B.T)
+
+
+def incidence_bias_factor(q: np.ndarray, nt: np.ndarray, origin: np.ndarray) -> np.ndarray:
+    """Per correspondence, the surface-bias offset's RMS relative to :func:`surface_bias_sigma` (one
+    centroid at normal incidence): ``sqrt(c_s^3 + c_t^3)``, c = |cos| of the angle between a scanner's
+    ray and the normal - the source scanner at ``origin``, the target's at 0 (``q``, ``nt`` and ``origin``
+    in the target frame).  The range noise lies along the ray, so along the normal it is
+    ``noise_m c`` and the offset ``~ sigma_n^(3/2)``; both the source centroid and the target plane
+    (through the target's centroids) are offset, each by its own grid: the variances add."""
+    r_s = q - np.asarray(origin, float)[None, :]
+    c_s = np.abs(np.einsum("ij,ij->i", r_s, nt)) / np.maximum(np.linalg.norm(r_s, axis=1), 1e-12)
+    c_t = np.abs(np.einsum("ij,ij->i", q, nt)) / np.maximum(np.linalg.norm(q, axis=1), 1e-12)
+    return np.sqrt(c_s ** 3 + c_t ** 3)
+    r_s = q - np.asarray(origin, float)[None, :]
+    cs = np.abs(np.einsum("ij,ij->i", r_s, nt)) / np.maximum(np.linalg.norm(r_s, axis=1), 1e-9)
+    f = cs ** 1.5
+    if mode == "sum":
+        ct = np.abs(np.einsum("ij,ij->i", q, nt)) / np.maximum(np.linalg.norm(q, axis=1), 1e-9)
+        f = np.sqrt(cs ** 3 + ct ** 3)
+    if mode == "both":
+        ct = np.abs(np.einsum("ij,ij->i", q, nt)) / np.maximum(np.linalg.norm(q, axis=1), 1e-9)
+        f = np.sqrt(0.5 * (cs ** 3 + ct ** 3))
+    np.add.at(A, inv_, J * (w * f)[:, None])
     B = Hinv @ A.T
     return sb * sb * (B @ B.T)
 
@@ -1554,7 +1587,7 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     edge_job = parallel.submit(edge_covariance, c, ok, S, T, J, w, Hinv_d, v)
     C_bias = None
     if cfg.covariance_model == "surface_bias":
-        C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=cfg.bias_patches)
+        C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=cfg.bias_patches, origin=T[:3, 3])
         C = C_text + C_bias
         # the factor by which the model widens the textbook translation variance (reported)
         inflation = float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
@@ -1593,7 +1626,7 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
         extra = {"inflation": f_corr * C_text + C_edge}
         for pt in ("cells", "strips"):
             extra["surface_bias_" + pt] = C_text + C_edge + surface_bias_covariance(
-                c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=pt)
+                c.q[ok], c.nt[ok], J, w, Hinv_d, cfg, patches=pt, origin=T[:3, 3])
         diag_cov = _sandwich_diagnostics(c, J, w, r, Hinv, cfg.correlation_length, C_bias, extra)
     prior_notes: list[str] = []
     if prior is not None and dirs_final:
