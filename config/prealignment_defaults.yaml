@@ -49,6 +49,6 @@ prealignment:
   # compass heading; auto: enu when a site reference is given and the first scan has a usable GNSS fix
   project_frame: first_scan
   # --- feedback of the registered poses ---
-  # false: a registered (adjusted) pose measures the scan's position and heading only; its roll and
-  # pitch are the adjustment's compromise of this filter's own levelling and would count it twice
+  # false: a registered (adjusted) pose is a measurement less the information of the scan's own
+  # inclination (the prior's roll and pitch, already in the filter); true: the whole adjusted pose
   registered_tilt_feedback: false

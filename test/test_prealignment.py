@@ -421,25 +421,25 @@ def test_a_detached_scan_no_longer_anchors_later_priors():
     assert np.allclose(cleared.covariance, ref.covariance, atol=1e-12)
 
 
-def test_registered_pose_moves_position_and_heading_not_the_levelling():
-    """A registered (adjusted) pose measures position and heading: a roll in it (the adjustment's
-    compromise of the inclinometers, which are this filter's own levelling) does not enter the next
-    prior relative to it - the relative tilt stays what the accelerometers at the two setups say -
-    while position and heading follow the registered pose.  With ``registered_tilt_feedback`` (the
-    former behaviour) the relative prior took the adjusted roll as exact: the next scan levels itself
-    again from its accelerometers, so the offset ended up in the relative tilt."""
+def test_registered_pose_feeds_back_what_the_filter_does_not_know():
+    """A registered (adjusted) pose is a measurement of the pose less this scan's own inclination (the
+    prior's roll and pitch, which the adjustment took as an observation): a registered tilt whose
+    information is just that inclination's moves nothing, while position and heading follow the
+    registered pose; a registered tilt much tighter than the inclination (the registrations determine
+    it) is taken up.  With ``registered_tilt_feedback`` the adjusted tilt is always taken as given."""
     from tls_registration.core.transforms import rpy_of
     setups = make_setups(3, np.random.default_rng(72))
     log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(9))
     truth = truth_project(setups)
-    C = np.diag([1e-6] * 3 + [1e-10] * 3)
 
-    def next_prior(tilt_feedback, T1):
+    def run(tilt_feedback, T1, tilt_var=None):
         pa = Prealigner(PrealignmentConfig(registered_tilt_feedback=tilt_feedback), SITE)
         pa.add_log(log)
         pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
-        pa.set_registered_pose(0, truth[0], C)
-        pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_end_ns)
+        pa.set_registered_pose(0, truth[0], np.diag([1e-6] * 3 + [1e-10] * 3))
+        p1 = pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_end_ns)
+        var = 0.5 * (p1.covariance[3, 3] + p1.covariance[4, 4]) if tilt_var is None else tilt_var
+        C = np.diag([1e-6] * 3 + [var, var, 1e-10])
         pa.set_registered_pose(1, T1, C)
         pr = pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns)
         assert pr.relative_to == 1
@@ -448,14 +448,19 @@ def test_registered_pose_moves_position_and_heading_not_the_levelling():
     shift = from_xyz_rpy([0.3, -0.2, 0.0], [0.0, 0.0, 0.5 * DEG])     # position and heading
     tilt = from_xyz_rpy([0.0, 0.0, 0.0], [0.05 * DEG, 0.0, 0.0])      # 50 mdeg of roll (project frame)
     for fb in (True, False):
-        T2, _ = next_prior(fb, truth[1])
-        T2s, _ = next_prior(fb, shift @ truth[1])
+        T2, _ = run(fb, truth[1])
+        T2s, _ = run(fb, shift @ truth[1])
         d = delta(T2s, shift @ T2)                                      # scan 2 moves with scan 1
         assert abs(d[5]) < 0.1 * DEG and np.linalg.norm(d[:3]) < 0.05, d
-        _, P1 = next_prior(fb, truth[1])
-        _, P1t = next_prior(fb, tilt @ truth[1])
-        droll = abs(delta(P1t, P1)[3]) / DEG
-        if fb:
-            assert droll > 0.04, droll                                  # the adjusted roll, taken as exact
-        else:
-            assert droll < 0.005, droll                                 # the filter's own levelling of scan 1
+    # the registered tilt carries no more than the scan's own inclination: nothing of it is taken
+    _, P1 = run(False, truth[1])
+    _, P1t = run(False, tilt @ truth[1])
+    assert abs(delta(P1t, P1)[3]) / DEG < 0.005
+    # ... but taken as given with registered_tilt_feedback
+    _, P1 = run(True, truth[1])
+    _, P1t = run(True, tilt @ truth[1])
+    assert abs(delta(P1t, P1)[3]) / DEG > 0.02
+    # a registered tilt the registrations determine far better than the inclination is taken up
+    _, P1 = run(False, truth[1], tilt_var=(0.0005 * DEG) ** 2)
+    _, P1t = run(False, tilt @ truth[1], tilt_var=(0.0005 * DEG) ** 2)
+    assert abs(delta(P1t, P1)[3]) / DEG > 0.04

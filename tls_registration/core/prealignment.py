@@ -128,11 +128,10 @@ class PrealignmentConfig:
     # the SiteReference: needs one) or 'auto' (ENU when a SiteReference is known and the first scan has a
     # usable GNSS fix, else first_scan). Default first_scan: existing configs keep their frame.
     project_frame: str = "first_scan"
-    # the registered (adjusted) pose of a scan is a measurement of its position and heading only: its
-    # roll and pitch are the adjustment's compromise of this filter's own levelling (the inclinometer
-    # observation of every scan is its prior's roll and pitch), and taking them back as independent
-    # counted that levelling twice - the tilt and accelerometer bias became over-confident (see
-    # set_registered_pose).  True: all six components, as before.
+    # the registered (adjusted) pose of a scan is a measurement less the information of the scan's own
+    # inclination (the prior's roll and pitch, which the adjustment took as an observation and this
+    # filter already has): taken back whole it counted that levelling twice and the relative priors'
+    # tilt became over-confident (see set_registered_pose).  True: the whole adjusted pose, as before.
     registered_tilt_feedback: bool = False
 
     @classmethod
@@ -452,13 +451,20 @@ class Prealigner:
     # ------------------------------------------------------------------ anchors
     def set_registered_pose(self, index: int, T_project_scan: np.ndarray, covariance: np.ndarray) -> None:
         """The registered pose of scan ``index``: later priors are relative to it.  It is a measurement of
-        the position and the heading (and of roll and pitch only with ``registered_tilt_feedback``): the
-        adjusted roll and pitch contain this filter's own levelling of the scan (the block adjustment's
-        inclinometer observation is the prior's roll and pitch), so fed back as an independent
-        measurement they counted it twice.  Measured (relative priors of the ICP stage against the truth,
-        corridor / two_rooms / courtyard / small_interior seed 1): tilt NEES/dof 4.65 / 1.43 / 2.28 / 1.43
-        with all six components, 2.47 / 0.85 / 1.10 / 0.64 with position and heading; the corridor's
-        prior 1->2 (16 mdeg roll off at 4.1 mdeg stated) rejected a correct registration."""
+        the pose less what this filter already knows of it: where the filter levelled the setup (a still
+        window), the block adjustment took the prior's roll and pitch as the scan's inclination
+        observation, so the information ``1 / var`` of that inclination is taken out of the adjusted
+        pose's before it is measured (``_pose_measurement``); what is left is the pose as the
+        registrations and the other scans give it (position and heading, and the tilt where the
+        network determines it better than the setup's own levelling).  ``registered_tilt_feedback``:
+        the whole adjusted pose (the former behaviour).  Measured on the relative priors of the ICP
+        stage against the truth (corridor / two_rooms / courtyard / small_interior seed 1), tilt
+        NEES/dof 4.65 / 1.43 / 2.28 / 1.43 with the whole pose, 1.98 / 1.20 / 2.96 / 1.05 without the
+        inclination's information; corridor_s1's prior 1->2 (16 mdeg of roll off at 4.1 mdeg stated) had
+        rejected a correct registration.  (Feeding back position and heading only was worse: the
+        filter's tilt then rests on its accelerometer bias alone, which drifted on interior_200 to a
+        roll 97 mdeg off at 3.5 mdeg stated, and a scan whose prior came before its IMU data - tilt
+        unknown to 20 deg - took a heading measurement whose correlation turned the tilt by degrees.)"""
         T, C = self._check_pose(T_project_scan, covariance)
         if T is None:
             self._pending_notes.append(f"registered pose of scan {index} rejected: not finite")
@@ -602,7 +608,13 @@ class Prealigner:
         if gnss is not None:
             rec.prior.gnss_enu, rec.prior.gnss_cov = gnss
         if rec.registered is not None:
-            self._pose_measurement(prior_state, *rec.registered)
+            # the adjusted roll and pitch are this filter's own levelling again where it levelled this
+            # setup (its inclinometer observation); where it did not (no still window), they come from
+            # the registrations alone and are a measurement like the position
+            incl = None
+            if rec.prior.roll_pitch_measured and not self.cfg.registered_tilt_feedback:
+                incl = 0.5 * float(rec.prior.covariance[3, 3] + rec.prior.covariance[4, 4])
+            self._pose_measurement(prior_state, *rec.registered, incl_var=incl)
         rec.state = prior_state
 
     def _enu_frame(self, rec: _ScanRecord) -> bool:
@@ -702,12 +714,32 @@ class Prealigner:
         if st.X is not None:
             st.X[idx_arr, :] = J @ st.X
 
-    def _pose_measurement(self, st: _State, T: np.ndarray, C: np.ndarray) -> None:
+    def _pose_measurement(self, st: _State, T: np.ndarray, C: np.ndarray, incl_var: float | None = None) -> None:
+        """The registered pose as a measurement of the pose states.  ``incl_var``: the variance of this
+        scan's own inclination observation in the adjustment (its prior's roll and pitch, i.e. this
+        filter's levelling - already in the state): its information ``diag(0, 0, 0, 1/var, 1/var, 0)``
+        is taken out of the adjusted pose's (``C^-1``) so that it is not counted twice; what is left is
+        the pose as the other observations (the registrations, the other scans) give it, measured in
+        the subspace where it still has information."""
         H = np.zeros((6, N_STATES))
         H[:, POSE_IDX] = np.eye(6)
         y = delta(T, make_T(st.R, st.p))
-        keep = list(range(6)) if self.cfg.registered_tilt_feedback else [0, 1, 2, 5]
-        self._update(st, y[keep], H[keep], C[np.ix_(keep, keep)])
+        if incl_var is None or not (np.isfinite(incl_var) and incl_var > 0):
+            self._update(st, y, H, C)
+            return
+        Ia = np.linalg.inv(0.5 * (C + C.T))
+        Ir = Ia.copy()
+        Ir[3, 3] -= 1.0 / incl_var
+        Ir[4, 4] -= 1.0 / incl_var
+        lam, V = np.linalg.eigh(0.5 * (Ir + Ir.T))
+        k = lam > 1e-9 * max(float(lam.max()), 1e-300)
+        if not np.any(k):
+            return
+        Vk, lk = V[:, k], lam[k]
+        # the estimate of the other observations, x_r = Ir^-1 (Ia y - I_incl 0), in the kept subspace
+        # (the inclination's value is the prior's tilt, the state itself: 0 in y's coordinates)
+        z = (Vk.T @ (Ia @ y)) / lk
+        self._update(st, z, Vk.T @ H, np.diag(1.0 / lk))
 
     def _pose_override(self, st: _State, T: np.ndarray, C: np.ndarray) -> None:
         st.R, st.p = T[:3, :3].copy(), T[:3, 3].copy()
