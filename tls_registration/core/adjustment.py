@@ -986,11 +986,14 @@ class BlockAdjustment:
         res = self._solve_once(initial_poses, compute_quality=compute_quality or snooping)
         n_rem = 0
         crit = self.critical_w
+        kept: set = set()      # registrations over the critical value that are kept (see the cut-edge rule)
         while snooping:
             if max_removals is not None and n_rem >= max_removals:
                 break
             worst, wmax, comp = None, crit, None
             for o in res.observations.values():
+                if o.id in kept:
+                    continue
                 if o.w.size and np.isfinite(o.w).any():
                     k = int(np.nanargmax(np.abs(o.w)))
                     if abs(o.w[k]) > wmax:
@@ -1017,6 +1020,25 @@ class BlockAdjustment:
                 comp = int(np.nanargmax(np.abs(worst.w)))
                 wmax = abs(float(worst.w[comp]))
                 comp_obs = [reg] + [o for o in comp_obs if o is not worst and o is not reg]
+            elif (worst.kind == "registration" and bool(np.all(np.asarray(worst.r[:3]) < self.r_test_min))
+                  and worst.group_test.get("threshold") is not None
+                  and worst.group_test["value"] <= worst.group_test["threshold"]):
+                # a cut edge (no other registration places the scans beyond it: translation redundancy 0)
+                # whose single component is over the critical value but whose whole observation passes
+                # its own test (T = v^T Qvv^+ v / s0^2 against chi2(rank), alpha0): a tilt the chain
+                # carries a little differently from the inclinations on both sides, not locatable on it;
+                # removing it would detach every scan beyond it.  Kept and reported; a cut edge that
+                # fails its group test too is removed as any blunder
+                kept.add(worst.id)
+                gt = worst.group_test
+                log.append({"id": worst.id, "kind": worst.kind, "scans": list(worst.scans), "action": "kept",
+                            "w": {"value": float(worst.w[comp]), "component": worst.components[comp],
+                                  "threshold": crit, "method": "normalised residual w = v / (s0 sqrt(qvv))"},
+                            "group_test": gt,
+                            "rule": (f"the only registration placing the scans beyond it (translation redundancy 0) "
+                                     f"and its whole observation passes its test (T = {gt['value']:.1f} <= "
+                                     f"{gt['threshold']:.1f}, {gt['dof']} dof): kept, check it")})
+                continue
             elif worst.kind != "registration" and regs:
                 # not separable from a registration: remove the registration (it can be re-derived by
                 # registering again; an inclinometer / GNSS / control observation cannot) and keep the

@@ -250,6 +250,10 @@ class Network:
             reg.residuals = [float(x) for x in o.v]
             reg.w_max = None if not np.isfinite(o.w_max) else float(o.w_max)
             notes = [n for n in [reg.icp.get("reasons_text", "")] if n]
+            kev = snoop_by_id.get(reg.name)
+            if kev and kev.get("action") == "kept":
+                notes.append(f"data snooping: |w| = {abs(kev['w']['value']):.2f} > {kev['w']['threshold']:.2f} on "
+                             f"component {kev['w']['component']}, but {kev['rule']}")
             if o.r_mean < self.ba.r_uncontrolled:
                 notes.append(f"uncontrolled: partial redundancy r = {o.r_mean:.3f} < {self.ba.r_uncontrolled} "
                              "(r_i = (Q_vv P)_ii, mean over 6 components): no other observation checks it")
