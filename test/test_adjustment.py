@@ -714,3 +714,45 @@ def test_snooping_cannot_separate_a_registration_from_an_inclination():
             assert ba.rejected[gone]["identifiable"]["value"] is True
             if gone != first:
                 assert any(e["id"] == first and e["action"] == "restored" for e in res.snooping)
+
+
+def _chain_with_tilted_link(roll_deg):
+    """Scans 0..4 in a chain (every registration a cut edge), an inclination at every scan; reg 1->2
+    carries ``roll_deg`` of roll the inclinations on both sides do not share."""
+    P = {i: from_xyz_rpy([5.0 * i, 0, 0], [0.0, 0.0, 0.0]) for i in range(5)}
+    ba = BlockAdjustment()
+    ba.add_scan(0, P[0])
+    ba.set_datum("levelled", scan=0)
+    for i in range(5):
+        ba.add_inclination(i, 0.0, 0.0, sigma_deg=0.003, id=f"inclination scan_{i}")
+    for a in range(4):
+        T = inv(P[a]) @ P[a + 1]
+        if a == 1:
+            T = boxplus(T, np.r_[0, 0, 0, math.radians(roll_deg), 0, 0])
+        ba.add_registration(a, a + 1, T, C_REG, id=f"reg {a}->{a + 1}")
+        ba.add_scan(a + 1, P[a] @ T)
+    return ba
+
+
+def test_snooping_keeps_a_cut_edge_whose_whole_observation_passes():
+    """A registration that is the only link to the scans beyond it, with one component just over the
+    critical value but the whole observation within its own test (T = v^T Qvv^+ v / s0^2): removing it
+    would detach every scan beyond it for what is not locatable on it - it is kept and reported.  The
+    same registration with a gross error (its group test fails) is removed."""
+    w0 = max(float(np.nanmax(np.abs(o.w))) for o in _chain_with_tilted_link(0.01).solve(snooping=False)
+             .observations.values() if o.id == "reg 1->2")
+    ba = _chain_with_tilted_link(0.01 * 3.5 / w0)
+    pre = ba.solve(snooping=False)
+    o = pre.observations["reg 1->2"]
+    assert 3.4 < float(np.nanmax(np.abs(o.w))) < 3.6 and np.nanmax(np.abs(o.w)) > ba.critical_w
+    assert max(float(np.nanmax(np.abs(x.w))) for x in pre.observations.values() if x.id != "reg 1->2") < 3.5
+    assert o.group_test["value"] <= o.group_test["threshold"]
+    res = ba.solve(snooping=True)
+    assert not ba.rejected and set(res.poses) == set(range(5))
+    kept = [e for e in res.snooping if e.get("action") == "kept"]
+    assert [e["id"] for e in kept] == ["reg 1->2"]
+    assert "translation redundancy 0" in kept[0]["rule"] and kept[0]["group_test"]["value"] <= kept[0]["group_test"]["threshold"]
+    # a gross tilt in the same link fails its group test: removed as a blunder
+    ba = _chain_with_tilted_link(0.5)
+    res = ba.solve(snooping=True)
+    assert "reg 1->2" in ba.rejected
