@@ -1,6 +1,6 @@
 """Benchmark and figures of the block adjustment (core/adjustment.py).
 
-    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/bench_adjustment.py [--scans 1000 --regs 5000]
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/bench_adjustment.py [--scans 100 1000 5000] [--regs-per-scan 5]
 
 Prints: loop-closure figures (20-setup loop, 5 cm gap), and the timing of a full solve incl. all partial
 redundancies and stationing accuracies for a random geometric network (scans on a 2-D site, each
@@ -52,6 +52,18 @@ def network(n_scans, n_regs, rng):
     return ba, P, len(edges)
 
 
+def _vm_hwm_mb() -> float:
+    """Peak resident memory of this process (Linux VmHWM), MB; nan elsewhere."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return float("nan")
+
+
 def bench(n_scans, n_regs, seed=0):
     rng = np.random.default_rng(seed)
     ba, P, ne = network(n_scans, n_regs, rng)
@@ -70,7 +82,8 @@ def bench(n_scans, n_regs, seed=0):
     print(f"{n_scans} scans / {ne} registrations: cold solve {t_cold:.2f} s ({it_cold} it), "
           f"warm solve {t_warm:.2f} s ({res.iterations} it) [GN {res.timing['gauss_newton_s']:.2f} s, quality "
           f"{res.timing['quality_s']:.2f} s], n={red['n']} u={red['u']} n-u={red['n_minus_u']} "
-          f"sum r={red['sum_r']:.3f}, peak python memory {peak / 1e6:.0f} MB")
+          f"sum r={red['sum_r']:.3f}, peak python memory {peak / 1e6:.0f} MB (tracemalloc of one solve), "
+          f"process peak RSS so far {_vm_hwm_mb():.0f} MB")
     return t_warm
 
 
@@ -113,7 +126,7 @@ def cluster_vs_full(seed=400):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("--scans", type=int, nargs="*", default=[100, 1000])
+    ap.add_argument("--scans", type=int, nargs="*", default=[100, 1000, 5000])   # 5000: the memory of a large network (issue 6)
     ap.add_argument("--regs-per-scan", type=float, default=5.0)
     a = ap.parse_args()
     loop()

@@ -1235,9 +1235,9 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     _, inv_ = np.unique(key, return_inverse=True)
     inv_ = inv_.ravel()
     G = int(inv_.max()) + 1
-    A = np.zeros((G, 6))
     f = np.ones(len(q)) if origin is None else incidence_bias_factor(q, nt, origin)
-    np.add.at(A, inv_, J * (w * f)[:, None])
+    Jw = J * (w * f)[:, None]
+    A = np.stack([np.bincount(inv_, weights=Jw[:, c], minlength=G) for c in range(6)], axis=1)
     B = Hinv @ A.T
     return sb * sb * (B @ B.T)
 
@@ -1253,18 +1253,6 @@ def incidence_bias_factor(q: np.ndarray, nt: np.ndarray, origin: np.ndarray) -> 
     c_s = np.abs(np.einsum("ij,ij->i", r_s, nt)) / np.maximum(np.linalg.norm(r_s, axis=1), 1e-12)
     c_t = np.abs(np.einsum("ij,ij->i", q, nt)) / np.maximum(np.linalg.norm(q, axis=1), 1e-12)
     return np.sqrt(c_s ** 3 + c_t ** 3)
-    r_s = q - np.asarray(origin, float)[None, :]
-    cs = np.abs(np.einsum("ij,ij->i", r_s, nt)) / np.maximum(np.linalg.norm(r_s, axis=1), 1e-9)
-    f = cs ** 1.5
-    if mode == "sum":
-        ct = np.abs(np.einsum("ij,ij->i", q, nt)) / np.maximum(np.linalg.norm(q, axis=1), 1e-9)
-        f = np.sqrt(cs ** 3 + ct ** 3)
-    if mode == "both":
-        ct = np.abs(np.einsum("ij,ij->i", q, nt)) / np.maximum(np.linalg.norm(q, axis=1), 1e-9)
-        f = np.sqrt(0.5 * (cs ** 3 + ct ** 3))
-    np.add.at(A, inv_, J * (w * f)[:, None])
-    B = Hinv @ A.T
-    return sb * sb * (B @ B.T)
 
 
 def edge_covariance(c: _Corr, ok: np.ndarray, S: _Samples, T: np.ndarray, J: np.ndarray, w: np.ndarray,
