@@ -40,11 +40,16 @@ Covariance
 unit weight, and neither changes the solution.
 
 ``surface_bias`` (default) and ``inflation``, below; measured with bench/adjustment_nees.py (two_rooms,
-small_interior, courtyard, corridor at 80k points, seeds 1 and 2; docs/BENCHMARKS.md) after the fix of
-the rotation Jacobian (below): mean pair NEES/dof of the textbook covariance 1.4-3.3 per campaign, of
-``inflation`` 0.05-0.33, of ``surface_bias`` 0.38-0.98; mean pose NEES/dof of the adjustment 0.66 and
-1.41, each campaign inside its own 95 % range (the poses of one network share their registrations)
-in 4 and 5 of 8; the adjustment's global test passed in 1 and 3 of 8.
+small_interior, courtyard, corridor at 80k points, seeds 1 and 2; docs/BENCHMARKS.md) with the current
+code (the rotation Jacobian fixed, the incidence of the surface-bias offsets, the prealignment fed back
+less each scan's own inclination): mean pair NEES/dof of ``surface_bias`` 0.52-1.31 per campaign
+(0.79 over all), of ``inflation`` 0.05-0.22; the registrations' variance component in the adjustment
+0.33-0.91 and 0.06-0.61; the adjustment's global test passed in 5 and 1 of 8; mean pose NEES/dof 1.58
+and 0.58 over all (the issue's band [0.5, 2]; their own 95 % range [0.73, 1.34]: too narrow and too
+wide), each campaign inside its own range in 4 and 5 of 8 (``surface_bias``: two_rooms_s1 and the two
+courtyards too narrow - a bridge pair with what the filters left of moving objects, and the
+courtyards' tilt, whose inclinations share the filter's accelerometer bias - small_interior_s2 too
+wide).
 
 ``inflation``: ``C = f s0^2 H^-1``, ``f = n / n_eff`` with n_eff the number of cells of edge
 ``correlation_length`` (0.5 m at 5 cm voxels) holding a correspondence (the "effective number of
