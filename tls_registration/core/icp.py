@@ -1163,8 +1163,8 @@ def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.
     :func:`incidence_bias_factor`: both scans' centroids, each at its own incidence (a floor seen at
     grazing incidence has a few times less than a wall faced squarely; without it the model was 5 x too
     wide in z, roll and pitch - bench/icp_error_sources.py - and the registrations' variance
-    component of the campaigns' adjustments 0.23-0.74; with it 0.32-0.63, the corridors 1.4 and 2.3; pair
-    NEES/dof 0.52-1.31, bench/adjustment_nees.py).  Without ``origin``: one centroid at normal incidence.
+    component of the campaigns' adjustments 0.23-0.74; with it 0.33-0.91 and pair NEES/dof 0.52-1.31,
+    bench/adjustment_nees.py).  Without ``origin``: one centroid at normal incidence.
 
     Patches: the offset is common to the correspondences of one patch and independent between patches.
     The surface's distance to the face changes by a voxel over ``v / sin(beta)`` along the surface
@@ -1603,15 +1603,18 @@ def _register_samples(S, Sc: _Samples | None, target: ReferenceModel, T_init: np
     # bias term floors every direction; the absolute floor on the correlation-inflated textbook sigma
     C_shape = C_text if cfg.covariance_model == "surface_bias" else None
     C_floor = f_corr * C_text + C_edge if cfg.covariance_model == "surface_bias" else None
-    weak = _determinability(C, max(lever, 1e-3), cfg, C_shape, C_floor)
-    weak += _support(c, ok, C, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
+    def weak_of(C_):
+        w0 = _determinability(C_, max(lever, 1e-3), cfg, C_shape, C_floor)
+        return w0 + _support(c, ok, C_, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in w0}, C_shape)
+
+    weak = weak_of(C)
     if C_floor is not None and weak:
         # along a weakly determined direction the surface-bias model (a bias per plane patch, averaged
         # over the many patches that face a direction) does not hold: few patches or a short lever fix
-        # it, and their correlated errors are what the correlation-inflated sigma bounds
+        # it, and their correlated errors are what the correlation-inflated sigma bounds; the same
+        # directions again, their sigmas now the raised ones
         C = _raise_along(C, C_floor, weak)
-        weak = _determinability(C, max(lever, 1e-3), cfg, C_shape, C_floor)
-        weak += _support(c, ok, C, cfg, {tuple(np.round(w_["axis"], 6)) for w_ in weak}, C_shape)
+        weak = weak_of(C)
     C_data = C
     diag_cov = None
     if COVARIANCE_DIAGNOSTICS:

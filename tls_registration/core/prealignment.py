@@ -608,9 +608,9 @@ class Prealigner:
         if gnss is not None:
             rec.prior.gnss_enu, rec.prior.gnss_cov = gnss
         if rec.registered is not None:
-            # the adjusted roll and pitch are this filter's own levelling again where it levelled this
-            # setup (its inclinometer observation); where it did not (no still window), they come from
-            # the registrations alone and are a measurement like the position
+            # where the filter levelled this setup, the adjustment's inclination observation of it is
+            # this prior's tilt: its information is taken out of the adjusted pose; where it did not (no
+            # still window) there is no such observation and the whole adjusted pose is measured
             incl = None
             if rec.prior.roll_pitch_measured and not self.cfg.registered_tilt_feedback:
                 incl = 0.5 * float(rec.prior.covariance[3, 3] + rec.prior.covariance[4, 4])
@@ -727,7 +727,11 @@ class Prealigner:
         if incl_var is None or not (np.isfinite(incl_var) and incl_var > 0):
             self._update(st, y, H, C)
             return
-        Ia = np.linalg.inv(0.5 * (C + C.T))
+        try:
+            Ia = np.linalg.inv(0.5 * (C + C.T))      # (set_registered_pose floors C's eigenvalues at 1e-12)
+        except np.linalg.LinAlgError:
+            self._update(st, y, H, C)
+            return
         Ir = Ia.copy()
         Ir[3, 3] -= 1.0 / incl_var
         Ir[4, 4] -= 1.0 / incl_var
