@@ -21,6 +21,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "test"))
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
+from _memory import peak_rss_bytes  # noqa: E402  (bench/, the script's directory)
 from tls_registration.core.adjustment import BlockAdjustment  # noqa: E402
 from tls_registration.core.transforms import from_xyz_rpy, rpy_of  # noqa: E402
 
@@ -52,18 +53,6 @@ def network(n_scans, n_regs, rng):
     return ba, P, len(edges)
 
 
-def _vm_hwm_mb() -> float:
-    """Peak resident memory of this process (Linux VmHWM), MB; nan elsewhere."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return float("nan")
-
-
 def bench(n_scans, n_regs, seed=0):
     rng = np.random.default_rng(seed)
     ba, P, ne = network(n_scans, n_regs, rng)
@@ -83,7 +72,7 @@ def bench(n_scans, n_regs, seed=0):
           f"warm solve {t_warm:.2f} s ({res.iterations} it) [GN {res.timing['gauss_newton_s']:.2f} s, quality "
           f"{res.timing['quality_s']:.2f} s], n={red['n']} u={red['u']} n-u={red['n_minus_u']} "
           f"sum r={red['sum_r']:.3f}, peak python memory {peak / 1e6:.0f} MB (tracemalloc of one solve), "
-          f"process peak RSS so far {_vm_hwm_mb():.0f} MB")
+          f"process peak RSS so far {peak_rss_bytes() / 2**20:.0f} MB")
     return t_warm
 
 

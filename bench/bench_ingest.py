@@ -76,19 +76,9 @@ def prepare(n: int, d: Path, cases):
 
 
 CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
 from pathlib import Path
-
-
-def peak_rss():
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+from _memory import peak_rss_bytes as peak_rss
 
 
 case, path, voxel = sys.argv[1], Path(sys.argv[2]), float(sys.argv[3])
@@ -130,7 +120,7 @@ print(json.dumps({"case": case, "n": n, "ok": res.ok, "reason": res.scan.reason,
 
 def run_case(case, path, voxel):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "bench"), env.get("PYTHONPATH", "")])   # bench/_memory.py
     p = subprocess.run([sys.executable, "-c", CHILD, case, str(path), str(voxel)], env=env, capture_output=True,
                        text=True)
     if p.returncode != 0:

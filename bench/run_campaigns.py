@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -19,6 +20,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config"
+BENCH = Path(__file__).resolve().parent   # bench/_memory.py for the child process
 
 #: name, scene, seed, points per scan, params preset
 CAMPAIGNS = [
@@ -36,25 +38,13 @@ CAMPAIGNS = [
 ]
 
 _RUN = """
-import json, resource, sys
+import json, sys
+from _memory import peak_rss_bytes
 from tls_registration.core.pipeline import process_bag
 
 
-def peak_rss_mb():
-    # VmHWM: the high-water mark of this process's own address space. ru_maxrss is not used: Linux
-    # carries the parent's RSS at fork over into the child's ru_maxrss.
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
 s = process_bag(sys.argv[1], sys.argv[2], params_file=sys.argv[3], progress=False)
-s["peak_rss_mb"] = peak_rss_mb()
+s["peak_rss_mb"] = peak_rss_bytes() / 2**20
 print(json.dumps(s))
 """
 
@@ -70,8 +60,9 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
     write_campaign_bag(camp, bag)
     t_sim = time.perf_counter() - t0
     res_dir = out / name
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(BENCH), os.environ.get("PYTHONPATH")])))
     p = subprocess.run([sys.executable, "-c", _RUN, str(bag), str(res_dir), str(CONFIG / f"{preset}.yaml")],
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, env=env)
     if p.returncode != 0:
         raise RuntimeError(f"{name}: process failed:\n{p.stderr[-3000:]}")
     s = json.loads(p.stdout.strip().splitlines()[-1])
