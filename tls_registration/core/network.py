@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .adjustment import RHO_MGON, BlockAdjustment
+from .prealignment import inclination_variance
 from .transforms import rpy_of
 
 _WEAK_HEADING_VAR = math.pi ** 2     # heading of the first prior without a compass: 'unknown'
@@ -122,7 +123,7 @@ class Network:
         if measured is False:
             self.not_levelled.add(index)
             return
-        var = 0.5 * (cov[3, 3] + cov[4, 4])
+        var = inclination_variance(cov)
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
             return
         roll, pitch, _ = rpy_of(T_prior)

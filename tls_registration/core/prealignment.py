@@ -65,7 +65,7 @@ from tls_registration.core import geodesy
 from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference
 from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rotate_cov, rpy_of, skew, skew_batch
 
-__all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES"]
+__all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES", "inclination_variance"]
 
 DEG = math.pi / 180.0
 Z = np.array([0.0, 0.0, 1.0])
@@ -77,6 +77,15 @@ N_STATES = 23
 PROJECT_FRAMES = ("first_scan", "enu", "auto")
 _KEEP_REGISTERED = 10
 POSE_IDX = np.r_[0:3, 6:9]
+
+
+def inclination_variance(cov: np.ndarray) -> float:
+    """The variance of a prior's roll and pitch as one inclination observation (rad^2, the mean of the
+    two): what the block adjustment weights a scan's inclination with (core/network.py
+    ``add_inclination``), and so what the filter takes out of that scan's adjusted pose before it is
+    fed back (:meth:`Prealigner.set_registered_pose`)."""
+    cov = np.asarray(cov, float)
+    return 0.5 * float(cov[3, 3] + cov[4, 4])
 
 
 @dataclass
@@ -613,7 +622,7 @@ class Prealigner:
             # still window) there is no such observation and the whole adjusted pose is measured
             incl = None
             if rec.prior.roll_pitch_measured and not self.cfg.registered_tilt_feedback:
-                incl = 0.5 * float(rec.prior.covariance[3, 3] + rec.prior.covariance[4, 4])
+                incl = inclination_variance(rec.prior.covariance)
             self._pose_measurement(prior_state, *rec.registered, incl_var=incl)
         rec.state = prior_state
 
