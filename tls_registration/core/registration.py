@@ -83,6 +83,16 @@ def _prior_undetermined(cov: np.ndarray, max_sigma_xy_m: float = 50.0, max_sigma
     return bool(max(d[0], d[1]) > max_sigma_xy_m ** 2 or d[5] > np.radians(max_sigma_yaw_deg) ** 2)
 
 
+def _largest_translation_sigma(C: np.ndarray) -> tuple[float, np.ndarray]:
+    """The largest translation sigma of a 6x6 pose covariance and its direction (its largest component
+    positive): a result determines its translation to a third of a search step when the sigma is at most
+    step / 3 (the restarts' agreement and the axial search, :meth:`RegistrationStage._axial`)."""
+    Ct = 0.5 * (C[:3, :3] + C[:3, :3].T)
+    et, vt = np.linalg.eigh(Ct)
+    v = vt[:, -1] if vt[np.argmax(np.abs(vt[:, -1])), -1] >= 0 else -vt[:, -1]
+    return float(np.sqrt(max(et[-1], 0.0))), v
+
+
 def _level_of(T: np.ndarray) -> np.ndarray:
     """The levelling rotation of a pose (its roll and pitch, yaw removed): levelled <- scan."""
     R = np.asarray(T, float)[:3, :3]
@@ -445,8 +455,7 @@ class RegistrationStage:
             # the restart step: their agreement tolerance (3 sigma) would span the starts themselves
             # (interior_200 after the rotation Jacobian's fix: restarts 250-500 mm apart "agreed" along
             # an axis stated at 300-440 m, eight registrations entered 0.5 m off, 458 mm RMS)
-            if np.sqrt(max(np.linalg.eigvalsh(0.5 * (r2.covariance[:3, :3] + r2.covariance[:3, :3].T)).max(), 0.0)) \
-                    > step / 3.0:
+            if _largest_translation_sigma(r2.covariance)[0] > step / 3.0:
                 continue
             for k1, r1, what1 in done:
                 d = delta(r1.T, r2.T)
@@ -529,10 +538,8 @@ class RegistrationStage:
             c_ax = replace(cfg, coarse_factor=0.0, prior_in_solution=False)
             r2 = self._reverse_check(fine, model, icp.register_voxels(fine, model, T1, c_ax, prior_cov=cov, T_prior=T_init),
                                      cfg, img)
-            Ct = 0.5 * (r2.covariance[:3, :3] + r2.covariance[:3, :3].T)
-            et, vt = np.linalg.eigh(Ct)
-            s_u = float(np.sqrt(max(u @ Ct @ u, 0.0)))
-            s_max = float(np.sqrt(max(et[-1], 0.0)))
+            s_max, v_max = _largest_translation_sigma(r2.covariance)
+            s_u = float(np.sqrt(max(u @ r2.covariance[:3, :3] @ u, 0.0)))
             moved = float((r2.T[:3, 3] - T1[:3, 3]) @ u)
             if not r2.accepted:
                 fail = "rejected: " + ", ".join(r2.reasons[:2])
@@ -551,7 +558,7 @@ class RegistrationStage:
                 ax["notes"].append(f"axial search: {'; '.join(steps)} ({time.perf_counter() - t0:.2f} s)")
                 return None
             T, cur = r2.T, r2
-            u = vt[:, -1] if vt[np.argmax(np.abs(vt[:, -1])), -1] >= 0 else -vt[:, -1]
+            u = v_max
         return None
 
     def _axial_profile(self, fine: VoxelCloud, model: icp.ReferenceModel, T: np.ndarray, u: np.ndarray,
