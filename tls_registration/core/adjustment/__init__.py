@@ -45,7 +45,10 @@ import scipy.sparse.linalg as spla
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from tls_registration.core.transforms import delta, inv, orthonormalize, rotate_cov, skew, skew_batch
+from tls_registration.core.transforms import delta, inv, orthonormalize, rotate_cov, skew
+
+from .observations import (ControlCoordinates, GnssObservation, Heading, Inclination, Registration, TargetObservation,
+                           as_cov, linearise)
 
 __all__ = [
     "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
@@ -54,108 +57,6 @@ __all__ = [
 ]
 
 RHO_MGON = 200000.0 / math.pi          # mgon per radian
-_REG_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
-
-
-# ----------------------------------------------------------------------------------------------------
-# observations
-# ----------------------------------------------------------------------------------------------------
-@dataclass
-class Registration:
-    id: str
-    i: Hashable
-    j: Hashable
-    T: np.ndarray                 # T_i_j, x_i = T x_j
-    cov: np.ndarray               # 6x6 parent(i)-frame perturbation covariance
-    name: str = ""
-    enabled: bool = True
-    kind: str = "registration"
-    components: tuple = _REG_COMPONENTS
-
-    @property
-    def scans(self):
-        return (self.i, self.j)
-
-
-@dataclass
-class Inclination:
-    id: str
-    scan: Hashable
-    roll: float
-    pitch: float
-    cov: np.ndarray               # 2x2 rad^2
-    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
-    enabled: bool = True
-    kind: str = "inclination"
-    components: tuple = ("roll", "pitch")
-
-    @property
-    def scans(self):
-        return (self.scan,)
-
-
-@dataclass
-class Heading:
-    id: str
-    scan: Hashable
-    yaw: float                    # rad, atan2(R[1,0], R[0,0]) of the sensor frame
-    cov: np.ndarray               # 1x1 rad^2
-    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
-    enabled: bool = True
-    kind: str = "heading"
-    components: tuple = ("yaw",)
-
-    @property
-    def scans(self):
-        return (self.scan,)
-
-
-@dataclass
-class GnssObservation:
-    id: str
-    scan: Hashable
-    p: np.ndarray                 # project coordinates of the antenna (3,)
-    cov: np.ndarray               # 3x3
-    antenna: np.ndarray = field(default_factory=lambda: np.zeros(3))  # antenna in scan frame
-    enabled: bool = True
-    kind: str = "gnss"
-    components: tuple = ("X", "Y", "Z")
-
-    @property
-    def scans(self):
-        return (self.scan,)
-
-
-@dataclass
-class TargetObservation:
-    id: str
-    scan: Hashable
-    target: Hashable
-    p: np.ndarray                 # target in scan frame (3,)
-    cov: np.ndarray               # 3x3, scan frame
-    enabled: bool = True
-    kind: str = "target"
-    components: tuple = ("x", "y", "z")
-
-    @property
-    def scans(self):
-        return (self.scan,)
-
-
-@dataclass
-class ControlCoordinates:
-    id: str
-    target: Hashable
-    X: np.ndarray                 # known project coordinates (3,)
-    cov: np.ndarray               # 3x3 (total station); see ``fixed``
-    fixed: bool = False           # True: coordinates are errorless (no unknown, no observation)
-    enabled: bool = True
-    kind: str = "control"
-    components: tuple = ("X", "Y", "Z")
-
-    @property
-    def scans(self):
-        return ()
 
 
 # ----------------------------------------------------------------------------------------------------
@@ -240,35 +141,6 @@ class AdjustmentResult:
 # ----------------------------------------------------------------------------------------------------
 # small numerics
 # ----------------------------------------------------------------------------------------------------
-def _batch_jl_inv(phi: np.ndarray) -> np.ndarray:
-    """Inverse left Jacobian of SO(3): log(Exp(d) Exp(phi)) = phi + Jl^-1(phi) d + O(d^2)."""
-    th = np.linalg.norm(phi, axis=-1)
-    K = skew_batch(phi)
-    small = th < 1e-5
-    ths = np.where(small, 1.0, th)
-    coef = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
-    return np.eye(3) - 0.5 * K + coef[..., None, None] * (K @ K)
-
-
-def _whitener(cov: np.ndarray) -> np.ndarray:
-    """W with W^T W = cov^-1 (inverse of the Cholesky factor)."""
-    L = np.linalg.cholesky(0.5 * (cov + cov.T))
-    return np.linalg.inv(L)
-
-
-def _as_cov(cov, dim: int, default_sigma: float | None = None) -> np.ndarray:
-    if cov is None:
-        if default_sigma is None:
-            raise ValueError("covariance required")
-        return np.eye(dim) * default_sigma**2
-    c = np.asarray(cov, float)
-    if c.ndim == 0:
-        return np.eye(dim) * float(c) ** 2        # a scalar is a sigma
-    if c.ndim == 1:
-        return np.diag(c**2)                      # a vector of sigmas
-    return c
-
-
 _CHI2_CACHE: dict = {}
 
 
@@ -510,19 +382,6 @@ class _BlockFactor:
         return out
 
 
-# ----------------------------------------------------------------------------------------------------
-# linearisation of the observation groups
-# ----------------------------------------------------------------------------------------------------
-@dataclass
-class _Group:
-    obs: list                     # observation objects
-    d: int                        # components per observation
-    v: np.ndarray                 # (m, d)
-    slots: list                   # [(block index array (m,) -1 = fixed, J (m, d, 6))]
-    W: np.ndarray                 # (m, d, d) whitening
-    C: np.ndarray                 # (m, d, d) covariance
-
-
 class BlockAdjustment:
     """Observations of a TLS network and their least-squares adjustment.
 
@@ -615,7 +474,7 @@ class BlockAdjustment:
         T_ij = np.asarray(T_ij, float)
         # a measurement off SO(3) (inherited from its reference pose) would carry over to the poses
         T_ij = orthonormalize(T_ij) if np.all(np.isfinite(T_ij)) else T_ij.copy()
-        return self._put(Registration(oid, i, j, T_ij, _as_cov(cov, 6), name or oid))
+        return self._put(Registration(oid, i, j, T_ij, as_cov(cov, 6), name or oid))
 
     def add_inclination(self, scan, roll: float | None = None, pitch: float | None = None,
                         sigma_deg: float | None = 0.01, cov: np.ndarray | None = None,
@@ -628,7 +487,7 @@ class BlockAdjustment:
             u = u / np.linalg.norm(u)
             roll = math.atan2(u[1], u[2])
             pitch = math.asin(float(np.clip(-u[0], -1.0, 1.0)))
-        c = _as_cov(cov, 2, None if sigma_deg is None else math.radians(sigma_deg))
+        c = as_cov(cov, 2, None if sigma_deg is None else math.radians(sigma_deg))
         oid = id if id is not None else f"incl:{scan}:{self._new_id('')}"
         return self._put(Inclination(oid, scan, float(roll), float(pitch), c))
 
@@ -636,7 +495,7 @@ class BlockAdjustment:
                     id: str | None = None) -> str:
         """Heading (yaw, rad) of the scan: ``atan2(R[1,0], R[0,0])``; sigma_deg or cov (1x1 rad^2)."""
         self._add_scan(scan)
-        c = _as_cov(cov, 1, None if sigma_deg is None else math.radians(sigma_deg))
+        c = as_cov(cov, 1, None if sigma_deg is None else math.radians(sigma_deg))
         oid = id if id is not None else f"heading:{scan}:{self._new_id('')}"
         return self._put(Heading(oid, scan, float(yaw), c.reshape(1, 1)))
 
@@ -645,13 +504,13 @@ class BlockAdjustment:
         self._add_scan(scan)
         oid = id if id is not None else f"gnss:{scan}:{self._new_id('')}"
         a = np.zeros(3) if antenna_scan is None else np.asarray(antenna_scan, float)
-        return self._put(GnssObservation(oid, scan, np.asarray(p_project, float), _as_cov(cov, 3), a))
+        return self._put(GnssObservation(oid, scan, np.asarray(p_project, float), as_cov(cov, 3), a))
 
     def add_target_observation(self, scan, target, p_scan: np.ndarray, cov: np.ndarray,
                                id: str | None = None) -> str:
         self._add_scan(scan)
         oid = id if id is not None else f"tgt:{target}@{scan}:{self._new_id('')}"
-        return self._put(TargetObservation(oid, scan, target, np.asarray(p_scan, float), _as_cov(cov, 3)))
+        return self._put(TargetObservation(oid, scan, target, np.asarray(p_scan, float), as_cov(cov, 3)))
 
     def set_control_coordinates(self, target, X_project: np.ndarray, cov: np.ndarray | None = None,
                                 fixed: bool = False, id: str | None = None) -> str:
@@ -659,7 +518,7 @@ class BlockAdjustment:
         oid = id if id is not None else f"cp:{target}"
         if oid in self.obs:
             del self.obs[oid]
-        c = np.zeros((3, 3)) if cov is None else _as_cov(cov, 3)
+        c = np.zeros((3, 3)) if cov is None else as_cov(cov, 3)
         if cov is None:
             fixed = True
         return self._put(ControlCoordinates(oid, target, np.asarray(X_project, float), c, bool(fixed)))
@@ -764,118 +623,7 @@ class BlockAdjustment:
                     q.append(b)
 
     def _linearise(self, active, bidx_scan, bidx_tgt):
-        poses, targets = self.poses, self.targets
-        groups = []
-        regs = [o for o in active if o.kind == "registration"]
-        if regs:
-            Ti = np.stack([poses[o.i] for o in regs])
-            Tj = np.stack([poses[o.j] for o in regs])
-            Tm = np.stack([o.T for o in regs])
-            Ri, ti, Rj, tj = Ti[:, :3, :3], Ti[:, :3, 3], Tj[:, :3, :3], Tj[:, :3, 3]
-            RiT = np.transpose(Ri, (0, 2, 1))
-            RP = RiT @ Rj
-            dtji = tj - ti
-            tP = np.einsum("mab,mb->ma", RiT, dtji)
-            v = np.empty((len(regs), 6))
-            v[:, :3] = tP - Tm[:, :3, 3]
-            v[:, 3:] = Rotation.from_matrix(RP @ np.transpose(Tm[:, :3, :3], (0, 2, 1))).as_rotvec()
-            Jl = _batch_jl_inv(v[:, 3:])
-            Ji = np.zeros((len(regs), 6, 6))
-            Jj = np.zeros((len(regs), 6, 6))
-            Ji[:, :3, :3] = -RiT
-            Ji[:, :3, 3:] = RiT @ skew_batch(dtji)
-            Ji[:, 3:, 3:] = -Jl @ RiT
-            Jj[:, :3, :3] = RiT
-            Jj[:, 3:, 3:] = Jl @ RiT
-            groups.append(_Group(regs, 6, v, [
-                (np.array([bidx_scan.get(o.i, -1) for o in regs]), Ji),
-                (np.array([bidx_scan.get(o.j, -1) for o in regs]), Jj)],
-                self._Ws(regs), np.stack([o.cov for o in regs])))
-        incl = [o for o in active if o.kind == "inclination"]
-        if incl:
-            R = np.stack([poses[o.scan][:3, :3] @ o.R_offset for o in incl])
-            RT = np.transpose(R, (0, 2, 1))
-            u = RT[:, :, 2]
-            roll = np.arctan2(u[:, 1], u[:, 2])
-            pitch = np.arcsin(np.clip(-u[:, 0], -1, 1))
-            v = np.stack([roll - np.array([o.roll for o in incl]), pitch - np.array([o.pitch for o in incl])], 1)
-            v[:, 0] = (v[:, 0] + np.pi) % (2 * np.pi) - np.pi
-            du = RT @ skew(np.array([0.0, 0.0, 1.0]))          # (m, 3, 3) du/dphi
-            dr = np.zeros((len(incl), 2, 3))
-            den = u[:, 1] ** 2 + u[:, 2] ** 2
-            dr[:, 0, 1] = u[:, 2] / den
-            dr[:, 0, 2] = -u[:, 1] / den
-            dr[:, 1, 0] = -1.0 / np.sqrt(np.maximum(1 - u[:, 0] ** 2, 1e-12))
-            J = np.zeros((len(incl), 2, 6))
-            J[:, :, 3:] = dr @ du
-            groups.append(_Group(incl, 2, v, [(np.array([bidx_scan.get(o.scan, -1) for o in incl]), J)],
-                                 self._Ws(incl), np.stack([o.cov for o in incl])))
-        hd = [o for o in active if o.kind == "heading"]
-        if hd:
-            # x = R e1 of the sensor; dx = dphi x x; d atan2(x1, x0) = (x0 dx1 - x1 dx0) / (x0^2 + x1^2)
-            X = np.stack([(poses[o.scan][:3, :3] @ o.R_offset)[:, 0] for o in hd])
-            v = np.arctan2(X[:, 1], X[:, 0]) - np.array([o.yaw for o in hd])
-            v = ((v + np.pi) % (2 * np.pi) - np.pi)[:, None]
-            den = np.maximum(X[:, 0] ** 2 + X[:, 1] ** 2, 1e-12)
-            J = np.zeros((len(hd), 1, 6))
-            J[:, 0, 3] = -X[:, 0] * X[:, 2] / den
-            J[:, 0, 4] = -X[:, 1] * X[:, 2] / den
-            J[:, 0, 5] = 1.0
-            groups.append(_Group(hd, 1, v, [(np.array([bidx_scan.get(o.scan, -1) for o in hd]), J)],
-                                 self._Ws(hd), np.stack([o.cov for o in hd])))
-        gn = [o for o in active if o.kind == "gnss"]
-        if gn:
-            T = np.stack([poses[o.scan] for o in gn])
-            Ra = np.einsum("mab,mb->ma", T[:, :3, :3], np.stack([o.antenna for o in gn]))
-            v = T[:, :3, 3] + Ra - np.stack([o.p for o in gn])
-            J = np.zeros((len(gn), 3, 6))
-            J[:, :, :3] = np.eye(3)
-            J[:, :, 3:] = -skew_batch(Ra)
-            groups.append(_Group(gn, 3, v, [(np.array([bidx_scan.get(o.scan, -1) for o in gn]), J)],
-                                 self._Ws(gn), np.stack([o.cov for o in gn])))
-        to = [o for o in active if o.kind == "target"]
-        if to:
-            T = np.stack([poses[o.scan] for o in to])
-            X = np.stack([targets[o.target] for o in to])
-            RT = np.transpose(T[:, :3, :3], (0, 2, 1))
-            dX = X - T[:, :3, 3]
-            v = np.einsum("mab,mb->ma", RT, dX) - np.stack([o.p for o in to])
-            Jk = np.zeros((len(to), 3, 6))
-            Jk[:, :, :3] = -RT
-            Jk[:, :, 3:] = RT @ skew_batch(dX)
-            JX = np.zeros((len(to), 3, 6))
-            JX[:, :, :3] = RT
-            groups.append(_Group(to, 3, v, [
-                (np.array([bidx_scan.get(o.scan, -1) for o in to]), Jk),
-                (np.array([bidx_tgt.get(o.target, -1) for o in to]), JX)],
-                self._Ws(to), np.stack([o.cov for o in to])))
-        cc = [o for o in active if o.kind == "control" and not o.fixed and o.target in bidx_tgt]
-        if cc:
-            v = np.stack([targets[o.target] - o.X for o in cc])
-            J = np.zeros((len(cc), 3, 6))
-            J[:, :, :3] = np.eye(3)
-            groups.append(_Group(cc, 3, v, [(np.array([bidx_tgt[o.target] for o in cc]), J)],
-                                 self._Ws(cc), np.stack([o.cov for o in cc])))
-        return groups
-
-    def _W(self, o):
-        W = getattr(o, "_W_cache", None)
-        if W is None or getattr(o, "_W_src", None) is not o.cov:
-            W = _whitener(o.cov)
-            o._W_cache, o._W_src = W, o.cov
-        return W
-
-    @staticmethod
-    def _Ws(obs) -> np.ndarray:
-        """Stacked whitening matrices of observations of one kind (cached on the observation; the missing
-        ones computed in one batched Cholesky - the same LAPACK routine per matrix as :func:`_whitener`)."""
-        miss = [o for o in obs if getattr(o, "_W_src", None) is not o.cov]
-        if miss:
-            C = np.stack([o.cov for o in miss])
-            W = np.linalg.inv(np.linalg.cholesky(0.5 * (C + np.transpose(C, (0, 2, 1)))))
-            for o, w in zip(miss, W):
-                o._W_cache, o._W_src = w, o.cov
-        return np.stack([o._W_cache for o in obs])
+        return linearise(active, self.poses, self.targets, bidx_scan, bidx_tgt)
 
     @staticmethod
     def _assemble(groups, nblk):

@@ -1,0 +1,328 @@
+"""The observation kinds of the block adjustment, each with its observation equation: residual and Jacobian.
+
+Every observation is linearised at the current poses and targets, all observations of one kind at once
+(vectorised over the kind).  ``v`` is *predicted minus observed* (geodetic ``l + v = f(x)``); the Jacobian
+``J = dv/dx`` is taken with respect to the perturbation of the unknowns the observation touches: for a
+scan pose the project-frame perturbation ``delta = (dt, dphi)``, ``R <- Exp(dphi) R``, ``t <- t + dt``
+(6 columns), for a target its coordinates ``X <- X + dX`` (the first 3 of its 6 columns; the other 3 are
+padding so that every unknown is a 6-block).
+
+A :class:`LinearisedGroup` holds the observations of one kind with their residuals, their Jacobian blocks
+(one slot per unknown they touch) and their whitening ``W`` (``W^T W = C^-1``); the adjustment stacks the
+whitened rows ``W J`` and ``W v`` into the design matrix (:mod:`.linear_system`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Hashable
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from tls_registration.core.transforms import skew, skew_batch
+
+__all__ = [
+    "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
+    "LinearisedGroup", "OBSERVATION_KINDS", "as_cov", "linearise", "whiteners",
+]
+
+REG_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
+
+
+# ----------------------------------------------------------------------------------------------------
+# the linearised observations of one kind
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class LinearisedGroup:
+    obs: list                     # observation objects
+    d: int                        # components per observation
+    v: np.ndarray                 # (m, d)
+    slots: list                   # [(block index array (m,) -1 = fixed, J (m, d, 6))]
+    W: np.ndarray                 # (m, d, d) whitening
+    C: np.ndarray                 # (m, d, d) covariance
+
+    @classmethod
+    def of(cls, obs: list, d: int, v: np.ndarray, slots: list) -> "LinearisedGroup":
+        """The group of ``obs`` with residuals ``v`` and Jacobian ``slots``; whitening and covariance
+        stacked from the observations."""
+        return cls(obs, d, v, slots, whiteners(obs), np.stack([o.cov for o in obs]))
+
+
+def whiteners(obs) -> np.ndarray:
+    """Stacked whitening matrices W (W^T W = C^-1, the inverse of the Cholesky factor of C) of observations
+    of one kind: cached on the observation while its covariance is the same object; the missing ones
+    computed in one batched Cholesky."""
+    miss = [o for o in obs if getattr(o, "_W_src", None) is not o.cov]
+    if miss:
+        C = np.stack([o.cov for o in miss])
+        W = np.linalg.inv(np.linalg.cholesky(0.5 * (C + np.transpose(C, (0, 2, 1)))))
+        for o, w in zip(miss, W):
+            o._W_cache, o._W_src = w, o.cov
+    return np.stack([o._W_cache for o in obs])
+
+
+def as_cov(cov, dim: int, default_sigma: float | None = None) -> np.ndarray:
+    """The covariance of an observation from what the caller gives: ``None`` (``default_sigma`` on every
+    component), a scalar (a sigma), a vector (one sigma per component) or the matrix itself."""
+    if cov is None:
+        if default_sigma is None:
+            raise ValueError("covariance required")
+        return np.eye(dim) * default_sigma**2
+    c = np.asarray(cov, float)
+    if c.ndim == 0:
+        return np.eye(dim) * float(c) ** 2        # a scalar is a sigma
+    if c.ndim == 1:
+        return np.diag(c**2)                      # a vector of sigmas
+    return c
+
+
+def _blocks(keys, bidx: dict) -> np.ndarray:
+    """Block index of each unknown (-1: not an unknown, i.e. fixed)."""
+    return np.array([bidx.get(k, -1) for k in keys])
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _batch_jl_inv(phi: np.ndarray) -> np.ndarray:
+    """Inverse left Jacobian of SO(3): log(Exp(d) Exp(phi)) = phi + Jl^-1(phi) d + O(d^2)."""
+    th = np.linalg.norm(phi, axis=-1)
+    K = skew_batch(phi)
+    small = th < 1e-5
+    ths = np.where(small, 1.0, th)
+    coef = np.where(small, 1.0 / 12.0, 1.0 / ths**2 - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths)))
+    return np.eye(3) - 0.5 * K + coef[..., None, None] * (K @ K)
+
+
+# ----------------------------------------------------------------------------------------------------
+# observation kinds
+# ----------------------------------------------------------------------------------------------------
+@dataclass
+class Registration:
+    """Pairwise registration ``x_i = T_ij x_j`` with a 6x6 covariance in the parent(i)-frame convention.
+
+    ``v = delta(T_i^-1 T_j, T_ij)`` = (t_P - t_ij, Log(R_P R_ij^T)) with the predicted relative pose
+    ``R_P = R_i^T R_j``, ``t_P = R_i^T (t_j - t_i)``.  With ``Jl^-1`` the inverse left Jacobian of SO(3)
+    at the rotation residual:
+    ``dv/d(dt_i, dphi_i) = [[-R_i^T, R_i^T [t_j - t_i]x], [0, -Jl^-1 R_i^T]]``,
+    ``dv/d(dt_j, dphi_j) = [[R_i^T, 0], [0, Jl^-1 R_i^T]]``."""
+    id: str
+    i: Hashable
+    j: Hashable
+    T: np.ndarray                 # T_i_j, x_i = T x_j
+    cov: np.ndarray               # 6x6 parent(i)-frame perturbation covariance
+    name: str = ""
+    enabled: bool = True
+    kind: str = "registration"
+    components: tuple = REG_COMPONENTS
+
+    @property
+    def scans(self):
+        return (self.i, self.j)
+
+    @staticmethod
+    def linearise(regs: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup:
+        Ti = np.stack([poses[o.i] for o in regs])
+        Tj = np.stack([poses[o.j] for o in regs])
+        Tm = np.stack([o.T for o in regs])
+        Ri, ti, Rj, tj = Ti[:, :3, :3], Ti[:, :3, 3], Tj[:, :3, :3], Tj[:, :3, 3]
+        RiT = np.transpose(Ri, (0, 2, 1))
+        RP = RiT @ Rj
+        dtji = tj - ti
+        tP = np.einsum("mab,mb->ma", RiT, dtji)
+        v = np.empty((len(regs), 6))
+        v[:, :3] = tP - Tm[:, :3, 3]
+        v[:, 3:] = Rotation.from_matrix(RP @ np.transpose(Tm[:, :3, :3], (0, 2, 1))).as_rotvec()
+        Jl = _batch_jl_inv(v[:, 3:])
+        Ji = np.zeros((len(regs), 6, 6))
+        Jj = np.zeros((len(regs), 6, 6))
+        Ji[:, :3, :3] = -RiT
+        Ji[:, :3, 3:] = RiT @ skew_batch(dtji)
+        Ji[:, 3:, 3:] = -Jl @ RiT
+        Jj[:, :3, :3] = RiT
+        Jj[:, 3:, 3:] = Jl @ RiT
+        return LinearisedGroup.of(regs, 6, v, [(_blocks([o.i for o in regs], bidx_scan), Ji),
+                                               (_blocks([o.j for o in regs], bidx_scan), Jj)])
+
+
+@dataclass
+class Inclination:
+    """Inclinometer: roll and pitch of the scan (``R = Rz(yaw) Ry(pitch) Rx(roll)``), equivalently the
+    gravity direction in the sensor frame ``u = R^T e_z`` (``R`` of the sensor: scan @ R_offset).
+
+    ``v = (atan2(u_y, u_z), asin(-u_x)) - (roll, pitch)`` (roll wrapped to (-pi, pi]).  A rotation ``dphi``
+    of the scan moves ``u`` by ``du = R^T [e_z]x dphi``; the chain rule through the two angles gives
+    ``dv/d(dphi)`` (no dependence on the position)."""
+    id: str
+    scan: Hashable
+    roll: float
+    pitch: float
+    cov: np.ndarray               # 2x2 rad^2
+    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
+    enabled: bool = True
+    kind: str = "inclination"
+    components: tuple = ("roll", "pitch")
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+    @staticmethod
+    def linearise(incl: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup:
+        R = np.stack([poses[o.scan][:3, :3] @ o.R_offset for o in incl])
+        RT = np.transpose(R, (0, 2, 1))
+        u = RT[:, :, 2]
+        roll = np.arctan2(u[:, 1], u[:, 2])
+        pitch = np.arcsin(np.clip(-u[:, 0], -1, 1))
+        v = np.stack([roll - np.array([o.roll for o in incl]), pitch - np.array([o.pitch for o in incl])], 1)
+        v[:, 0] = _wrap(v[:, 0])
+        du = RT @ skew(np.array([0.0, 0.0, 1.0]))          # (m, 3, 3) du/dphi
+        dr = np.zeros((len(incl), 2, 3))
+        den = u[:, 1] ** 2 + u[:, 2] ** 2
+        dr[:, 0, 1] = u[:, 2] / den
+        dr[:, 0, 2] = -u[:, 1] / den
+        dr[:, 1, 0] = -1.0 / np.sqrt(np.maximum(1 - u[:, 0] ** 2, 1e-12))
+        J = np.zeros((len(incl), 2, 6))
+        J[:, :, 3:] = dr @ du
+        return LinearisedGroup.of(incl, 2, v, [(_blocks([o.scan for o in incl], bidx_scan), J)])
+
+
+@dataclass
+class Heading:
+    """Heading (compass, or the heading of a prior): yaw of the sensor, ``R = Rz(yaw) Ry(pitch) Rx(roll)``,
+    i.e. the azimuth of its x axis ``x = R e_1``, ``atan2(x_1, x_0)`` counter-clockwise from project x.
+
+    ``v = wrap(atan2(x_1, x_0) - yaw)``; a rotation moves ``x`` by ``dx = dphi x x`` and
+    ``d atan2(x_1, x_0) = (x_0 dx_1 - x_1 dx_0) / (x_0^2 + x_1^2)``, so
+    ``dv/d(dphi) = (-x_0 x_2, -x_1 x_2, x_0^2 + x_1^2) / (x_0^2 + x_1^2)``."""
+    id: str
+    scan: Hashable
+    yaw: float                    # rad, atan2(R[1,0], R[0,0]) of the sensor frame
+    cov: np.ndarray               # 1x1 rad^2
+    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
+    enabled: bool = True
+    kind: str = "heading"
+    components: tuple = ("yaw",)
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+    @staticmethod
+    def linearise(hd: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup:
+        X = np.stack([(poses[o.scan][:3, :3] @ o.R_offset)[:, 0] for o in hd])
+        v = np.arctan2(X[:, 1], X[:, 0]) - np.array([o.yaw for o in hd])
+        v = _wrap(v)[:, None]
+        den = np.maximum(X[:, 0] ** 2 + X[:, 1] ** 2, 1e-12)
+        J = np.zeros((len(hd), 1, 6))
+        J[:, 0, 3] = -X[:, 0] * X[:, 2] / den
+        J[:, 0, 4] = -X[:, 1] * X[:, 2] / den
+        J[:, 0, 5] = 1.0
+        return LinearisedGroup.of(hd, 1, v, [(_blocks([o.scan for o in hd], bidx_scan), J)])
+
+
+@dataclass
+class GnssObservation:
+    """GNSS position of the scan's antenna (``a`` in the scan frame, the origin by default) in the
+    project frame: ``v = t + R a - p``, ``dv/d(dt, dphi) = [I, -[R a]x]``."""
+    id: str
+    scan: Hashable
+    p: np.ndarray                 # project coordinates of the antenna (3,)
+    cov: np.ndarray               # 3x3
+    antenna: np.ndarray = field(default_factory=lambda: np.zeros(3))  # antenna in scan frame
+    enabled: bool = True
+    kind: str = "gnss"
+    components: tuple = ("X", "Y", "Z")
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+    @staticmethod
+    def linearise(gn: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup:
+        T = np.stack([poses[o.scan] for o in gn])
+        Ra = np.einsum("mab,mb->ma", T[:, :3, :3], np.stack([o.antenna for o in gn]))
+        v = T[:, :3, 3] + Ra - np.stack([o.p for o in gn])
+        J = np.zeros((len(gn), 3, 6))
+        J[:, :, :3] = np.eye(3)
+        J[:, :, 3:] = -skew_batch(Ra)
+        return LinearisedGroup.of(gn, 3, v, [(_blocks([o.scan for o in gn], bidx_scan), J)])
+
+
+@dataclass
+class TargetObservation:
+    """Target ``c`` (control or tie point) seen in scan ``k`` at ``p_scan``: ``v = R_k^T (X_c - t_k) - p_scan``,
+    ``dv/d(dt_k, dphi_k) = [-R_k^T, R_k^T [X_c - t_k]x]``, ``dv/dX_c = R_k^T``."""
+    id: str
+    scan: Hashable
+    target: Hashable
+    p: np.ndarray                 # target in scan frame (3,)
+    cov: np.ndarray               # 3x3, scan frame
+    enabled: bool = True
+    kind: str = "target"
+    components: tuple = ("x", "y", "z")
+
+    @property
+    def scans(self):
+        return (self.scan,)
+
+    @staticmethod
+    def linearise(to: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup:
+        T = np.stack([poses[o.scan] for o in to])
+        X = np.stack([targets[o.target] for o in to])
+        RT = np.transpose(T[:, :3, :3], (0, 2, 1))
+        dX = X - T[:, :3, 3]
+        v = np.einsum("mab,mb->ma", RT, dX) - np.stack([o.p for o in to])
+        Jk = np.zeros((len(to), 3, 6))
+        Jk[:, :, :3] = -RT
+        Jk[:, :, 3:] = RT @ skew_batch(dX)
+        JX = np.zeros((len(to), 3, 6))
+        JX[:, :, :3] = RT
+        return LinearisedGroup.of(to, 3, v, [(_blocks([o.scan for o in to], bidx_scan), Jk),
+                                             (_blocks([o.target for o in to], bidx_tgt), JX)])
+
+
+@dataclass
+class ControlCoordinates:
+    """Known project coordinates of a target (total station): ``v = X_c - X_known``, ``dv/dX_c = I``.
+    ``fixed``: the coordinates are errorless - the target is no unknown and this no observation."""
+    id: str
+    target: Hashable
+    X: np.ndarray                 # known project coordinates (3,)
+    cov: np.ndarray               # 3x3 (total station); see ``fixed``
+    fixed: bool = False           # True: coordinates are errorless (no unknown, no observation)
+    enabled: bool = True
+    kind: str = "control"
+    components: tuple = ("X", "Y", "Z")
+
+    @property
+    def scans(self):
+        return ()
+
+    @staticmethod
+    def linearise(cc: list, poses: dict, targets: dict, bidx_scan: dict,
+                  bidx_tgt: dict) -> LinearisedGroup | None:
+        cc = [o for o in cc if not o.fixed and o.target in bidx_tgt]
+        if not cc:
+            return None
+        v = np.stack([targets[o.target] - o.X for o in cc])
+        J = np.zeros((len(cc), 3, 6))
+        J[:, :, :3] = np.eye(3)
+        return LinearisedGroup.of(cc, 3, v, [(np.array([bidx_tgt[o.target] for o in cc]), J)])
+
+
+# the order of the groups in the design matrix
+OBSERVATION_KINDS = (Registration, Inclination, Heading, GnssObservation, TargetObservation, ControlCoordinates)
+
+
+def linearise(active: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> list[LinearisedGroup]:
+    """The active observations linearised at ``poses`` and ``targets``, one group per kind present (in the
+    order of :data:`OBSERVATION_KINDS`).  ``bidx_scan`` / ``bidx_tgt``: block index of each unknown."""
+    groups = []
+    for cls in OBSERVATION_KINDS:
+        obs = [o for o in active if o.kind == cls.kind]
+        g = cls.linearise(obs, poses, targets, bidx_scan, bidx_tgt) if obs else None
+        if g is not None:
+            groups.append(g)
+    return groups
