@@ -34,18 +34,19 @@ from __future__ import annotations
 
 import math
 import time
-from collections import defaultdict, deque
+from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any, Hashable
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
 from tls_registration.core.transforms import delta, inv, orthonormalize, rotate_cov, skew
 
+from .datum import DatumConstraints, components, datum_report, null_space, rigid_basis
+from .initial_values import chain_poses, initial_targets
+from .linear_system import Unknowns, assemble, block_pattern, regularised_normal_matrix
 from .sparse_solver import BlockFactor, BlockSymbolic
 from .observations import (ControlCoordinates, GnssObservation, Heading, Inclination, Registration, TargetObservation,
                            as_cov, linearise)
@@ -153,6 +154,19 @@ def _chi2_ppf(q: float, dof: int) -> float:
     return _CHI2_CACHE[key]
 
 
+@dataclass
+class GaussNewton:
+    """Where the Gauss-Newton iteration ended: the groups linearised at the solution and their whitened
+    residuals, the last factor, the datum constraints (None without a defect) and the defects found."""
+    groups: list | None = None
+    rw: np.ndarray | None = None
+    factor: BlockFactor | None = None
+    datum: DatumConstraints | None = None
+    defects: list = field(default_factory=list)
+    iterations: int = 0
+    converged: bool = False
+
+
 class BlockAdjustment:
     """Observations of a TLS network and their least-squares adjustment.
 
@@ -187,6 +201,7 @@ class BlockAdjustment:
         self._counter = 0
         self._n_put = 0
         self._seq: dict[str, int] = {}           # id -> order in which the observation was added
+        self._sym_cache = None                   # BlockSymbolic of the last solve's block pattern
 
     # ------------------------------------------------------------------ building the network
     @property
@@ -335,160 +350,32 @@ class BlockAdjustment:
         return [o for o in self.obs.values() if scan in o.scans]
 
     # ------------------------------------------------------------------ internals
-    def _active(self) -> list:
+    def active(self) -> list:
+        """The observations the next solve uses: enabled and not removed by data snooping."""
         return [o for o in self.obs.values() if o.enabled and o.id not in self.rejected]
 
-    def _datum_scan(self, scans_used: list):
+    _active = active                     # the name test_adjustment.py uses
+
+    def fixed_datum_scan(self, scans_used: list):
+        """The scan the 'first' datum holds fixed (the configured one, else the first scan used); None for
+        the other datums."""
         if self.datum != "first":
             return None
         if self.datum_scan is not None:
             return self.datum_scan
         return scans_used[0] if scans_used else None
 
-    def _initialise(self, active: list, initial_poses: dict | None):
+    def initialise(self, active: list, initial_poses: dict | None):
+        """Take the given initial poses and chain the scans still without one (:mod:`.initial_values`)."""
         if initial_poses:
             for k, T in initial_poses.items():
                 self.poses[k] = orthonormalize(T)
-        if all(k in self.poses for k in self.scans):
-            return                      # every scan has a pose: nothing to chain
-        regs = [o for o in active if o.kind == "registration"]
-        adj = defaultdict(list)
-        for o in regs:
-            adj[o.i].append((o.j, o.T))
-            adj[o.j].append((o.i, None if o.T is None else inv(o.T)))
-        gnss = {o.scan: o.p for o in active if o.kind == "gnss"}
-        for start in self.scans:
-            if start in self.poses:
-                continue
-            # nearest posed scan through registrations (BFS), chain from it; else identity / GNSS position
-            seen = {start: None}
-            q = deque([start])
-            found = None
-            while q and found is None:
-                a = q.popleft()
-                for b, _ in adj[a]:
-                    if b not in seen:
-                        seen[b] = a
-                        if b in self.poses:
-                            found = b
-                            break
-                        q.append(b)
-            if found is None:
-                T = np.eye(4)
-                if start in gnss:
-                    T[:3, 3] = gnss[start]
-                self.poses[start] = T
-                # chain the component from here
-                found = start
-                self._chain_from(start, adj)
-                continue
-            self._chain_from(found, adj)
-
-    def _chain_from(self, root, adj):
-        q = deque([root])
-        while q:
-            a = q.popleft()
-            for b, T_ab in adj[a]:
-                if b not in self.poses:
-                    self.poses[b] = self.poses[a] @ T_ab
-                    q.append(b)
+        chain_poses(self.poses, self.scans, active)
 
     def _linearise(self, active, bidx_scan, bidx_tgt):
         return linearise(active, self.poses, self.targets, bidx_scan, bidx_tgt)
 
-    @staticmethod
-    def _assemble(groups, nblk):
-        rows, cols, vals, rw = [], [], [], []
-        off = 0
-        for g in groups:
-            m, d = g.v.shape
-            rw.append(np.einsum("mab,mb->ma", g.W, g.v).ravel())
-            r0 = off + np.arange(m)[:, None] * d + np.arange(d)[None, :]          # (m, d)
-            for bidx, J in g.slots:
-                ok = bidx >= 0
-                if not np.any(ok):
-                    continue
-                WJ = g.W[ok] @ J[ok]                                                 # (mk, d, 6)
-                c0 = bidx[ok][:, None] * 6 + np.arange(6)[None, :]                   # (mk, 6)
-                rows.append(np.broadcast_to(r0[ok][:, :, None], WJ.shape).ravel())
-                cols.append(np.broadcast_to(c0[:, None, :], WJ.shape).ravel())
-                vals.append(WJ.ravel())
-            off += m * d
-        n = off
-        if rows:
-            A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                              shape=(n, nblk * 6))
-        else:
-            A = sp.csr_matrix((n, nblk * 6))
-        return A, (np.concatenate(rw) if rw else np.zeros(0))
-
-    # ------------------------------------------------------------------ datum
-    def _rigid_basis(self, blocks_scan, blocks_tgt, comp_of_block, ncomp, nblk):
-        """G (6*nblk x 6*ncomp): the 6 rigid motions of each component (about its centroid), normalised."""
-        pos = {}
-        for k, b in blocks_scan.items():
-            pos[b] = self.poses[k][:3, 3]
-        for c, b in blocks_tgt.items():
-            pos[b] = self.targets[c]
-        cent = np.zeros((ncomp, 3))
-        cnt = np.zeros(ncomp)
-        for b, p in pos.items():
-            cent[comp_of_block[b]] += p
-            cnt[comp_of_block[b]] += 1
-        cent /= np.maximum(cnt, 1)[:, None]
-        G = np.zeros((nblk * 6, ncomp * 6))
-        tgt_blocks = set(blocks_tgt.values())
-        for b, p in pos.items():
-            c = comp_of_block[b]
-            M = np.zeros((6, 6))
-            M[:3, :3] = np.eye(3)
-            M[:3, 3:] = -skew(p - cent[c])
-            if b not in tgt_blocks:
-                M[3:, 3:] = np.eye(3)
-            G[b * 6:b * 6 + 6, c * 6:c * 6 + 6] = M
-        for c in range(ncomp):
-            Gc = G[:, c * 6:c * 6 + 6]
-            nrm = np.linalg.norm(Gc, axis=0)
-            G[:, c * 6:c * 6 + 6] = Gc / np.where(nrm > 0, nrm, 1.0)
-        return G
-
-    def _null_space(self, A, G, comp_of_block, ncomp, blocks_scan, diagN):
-        """Datum defect per component: H (u x D) basis of null(A) within the rigid motions, the pivot
-        parameters that remove it (minimal constraints) and E for the inner constraints (scan rows)."""
-        AG = A @ G
-        thr = 1e-13 * max(float(diagN.max()) if diagN.size else 1.0, 1.0)
-        Hs, piv, info = [], [], []
-        first_block = {}
-        scan_blocks = set(blocks_scan.values())
-        if self.datum == "levelled" and self.datum_scan in blocks_scan:
-            # the datum scan carries the minimal constraints of its component (position and heading;
-            # with inclinometers its roll and pitch stay free)
-            first_block[comp_of_block[blocks_scan[self.datum_scan]]] = blocks_scan[self.datum_scan]
-        for k, b in blocks_scan.items():
-            first_block.setdefault(comp_of_block[b], b)
-        for c in range(ncomp):
-            M = AG[:, c * 6:c * 6 + 6]
-            Gc = G[:, c * 6:c * 6 + 6]
-            if not np.any(Gc):
-                continue
-            _, s, Vt = np.linalg.svd(np.asarray(M.T @ M), hermitian=True)
-            null = s < thr
-            dfc = int(null.sum())
-            if dfc == 0:
-                continue
-            H = Gc @ Vt[null].T                                             # (u, d)
-            b0 = first_block.get(c)
-            if b0 is None:
-                b0 = int(np.nonzero(np.any(Gc != 0, axis=1))[0][0] // 6)
-            Hb = H[b0 * 6:b0 * 6 + 6]                                       # (6, d)
-            _, _, pv = sla.qr(Hb.T, pivoting=True)
-            piv.extend(int(b0 * 6 + p) for p in pv[:dfc])
-            Hs.append(H)
-            info.append({"component": c, "defect": dfc, "pivot_block": b0})
-        if not Hs:
-            return None, [], info
-        H = np.concatenate(Hs, axis=1)
-        return H, piv, info
+    _assemble = staticmethod(assemble)
 
     # ------------------------------------------------------------------ solve
     def solve(self, initial_poses: dict | None = None, snooping: bool = True,
@@ -613,35 +500,36 @@ class BlockAdjustment:
         return res
 
     def _solve_once(self, initial_poses=None, compute_quality=True) -> AdjustmentResult:
+        """One adjustment of the active observations: initial values, unknowns, Gauss-Newton to
+        convergence, the datum record and the quality measures."""
         t0 = time.perf_counter()
-        warnings = []
-        active = self._active()
-        self._initialise(active, initial_poses)
-        # targets
-        tgt_obs = defaultdict(list)
-        for o in active:
-            if o.kind == "target":
-                tgt_obs[o.target].append(o)
-        ctrl = {o.target: o for o in active if o.kind == "control"}
-        for c, lst in tgt_obs.items():
-            if c not in self.targets:
-                if c in ctrl:
-                    self.targets[c] = ctrl[c].X.copy()
-                else:
-                    o = lst[0]
-                    T = self.poses[o.scan]
-                    self.targets[c] = T[:3, :3] @ o.p + T[:3, 3]
-        for c, o in ctrl.items():
-            if o.fixed:
-                self.targets[c] = o.X.copy()
-        # scans used: those with an active observation
+        active = self.active()
+        self.initialise(active, initial_poses)
+        tgt_obs, ctrl = initial_targets(self.targets, self.poses, active)
+        unk = self._unknowns(active, tgt_obs, ctrl)
+        comp_of_block, ncomp = components(active, unk.blocks_scan, unk.blocks_tgt, unk.nblk)
+        gn = self._gauss_newton(active, unk, comp_of_block, ncomp)
+        warnings = [] if gn.converged else [f"Gauss-Newton not converged after {self.max_iterations} iterations"]
+        t_gn = time.perf_counter() - t0
+        datum, w, unconnected = datum_report(self.datum, self.datum_scan, unk.fixed, unk.datum_scan, gn.defects,
+                                             gn.datum is not None, unk.blocks_scan, comp_of_block)
+        warnings += w
+        unk.unconnected += unconnected
+        res = self._quality(gn, unk, datum, warnings, compute_quality)
+        res.iterations, res.converged = gn.iterations, gn.converged
+        res.timing.update({"gauss_newton_s": t_gn, "solve_s": time.perf_counter() - t0})
+        return res
+
+    def _unknowns(self, active: list, tgt_obs: dict, ctrl: dict) -> Unknowns:
+        """The scans used (those with an active observation), the fixed ones and the blocks of the free
+        scans and targets."""
         obs_scans = set()
         for o in active:
             obs_scans.update(o.scans)
         used = [k for k in self.scans if k in obs_scans]
         unconnected = [{"scan": k, "reason": "no active observation (scan not connected)"}
                        for k in self.scans if k not in obs_scans]
-        dscan = self._datum_scan(used)
+        dscan = self.fixed_datum_scan(used)
         fixed = set(self.frozen)
         if dscan is not None:
             fixed.add(dscan)
@@ -651,138 +539,57 @@ class BlockAdjustment:
         blocks_scan = {k: b for b, k in enumerate(free_scans)}
         free_tgts = [c for c in tgt_obs if not (c in ctrl and ctrl[c].fixed)]
         blocks_tgt = {c: len(free_scans) + b for b, c in enumerate(free_tgts)}
-        nblk = len(free_scans) + len(free_tgts)
-        # components (union-find over free blocks via observations; fixed items anchor but do not link)
-        parent = list(range(nblk))
+        return Unknowns(used, fixed, dscan, blocks_scan, blocks_tgt, unconnected)
 
-        def find(a):
-            while parent[a] != a:
-                parent[a] = parent[parent[a]]
-                a = parent[a]
-            return a
-
-        for o in active:
-            bl = []
-            if o.kind == "registration":
-                bl = [blocks_scan.get(o.i), blocks_scan.get(o.j)]
-            elif o.kind == "target":
-                bl = [blocks_scan.get(o.scan), blocks_tgt.get(o.target)]
-            bl = [b for b in bl if b is not None]
-            for b in bl[1:]:
-                ra, rb = find(bl[0]), find(b)
-                if ra != rb:
-                    parent[ra] = rb
-        roots = {}
-        comp_of_block = np.array([roots.setdefault(find(b), len(roots)) for b in range(nblk)], int)
-        ncomp = len(roots)
-
-        it, converged = 0, nblk == 0
-        H, piv, dinfo = None, [], []
-        factor = None
-        groups = None
+    def _gauss_newton(self, active: list, unk: Unknowns, comp_of_block: np.ndarray, ncomp: int) -> GaussNewton:
+        """Gauss-Newton on the minimal parametrisation from the current poses and targets: each step solves
+        the regularised normal equations and is S-transformed to the datum (:mod:`.datum`); stops when the
+        largest step is below ``tol`` (or below 1e-8 and no longer shrinking), and relinearises there."""
+        nblk = unk.nblk
+        gn = GaussNewton(converged=nblk == 0)
+        H, piv = None, []
         sym = None
         last_step = float("inf")
         for it in range(1, self.max_iterations + 1):
-            groups = self._linearise(active, blocks_scan, blocks_tgt)
-            A, rw = self._assemble(groups, nblk)
+            gn.iterations = it
+            gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt)
+            A, gn.rw = self._assemble(gn.groups, nblk)
             if nblk == 0:
-                converged = True
+                gn.converged = True
                 break
             N = (A.T @ A).tocsc()
-            diagN = N.diagonal()
-            # padding of target blocks (3 dummy parameters each)
-            pad = np.zeros(nblk * 6)
-            for b in blocks_tgt.values():
-                pad[b * 6 + 3:b * 6 + 6] = 1.0
             if it == 1 or H is not None:
-                G = self._rigid_basis(blocks_scan, blocks_tgt, comp_of_block, ncomp, nblk)
-                H, piv, dinfo = self._null_space(A, G, comp_of_block, ncomp, blocks_scan, diagN)
-            scale = float(np.mean(diagN[diagN > 0])) if np.any(diagN > 0) else 1.0
-            reg = pad.copy()
-            if piv:
-                reg[piv] += scale
-            Nr = (N + sp.diags(reg)).tocsc()
-            b = -(A.T @ rw)
+                G = rigid_basis(self.poses, self.targets, unk.blocks_scan, unk.blocks_tgt, comp_of_block, ncomp, nblk)
+                H, piv, gn.defects = null_space(A, G, comp_of_block, ncomp, unk.blocks_scan, N.diagonal(),
+                                                self.datum, self.datum_scan)
+            b = -(A.T @ gn.rw)
             if sym is None:
-                sym = self._symbolic(groups, nblk)
-            factor = BlockFactor(Nr, sym)
-            dx = factor.solve(b)
-            if H is not None:
-                E = self._datum_E(H, piv, blocks_tgt, nblk)
-                Wd = np.linalg.inv(E.T @ H)
-                dx = dx - H @ (Wd @ (E.T @ dx))
-            self._apply(dx, blocks_scan, blocks_tgt)
+                sym = self._symbolic(gn.groups, nblk)
+            gn.factor = BlockFactor(regularised_normal_matrix(N, piv, unk.blocks_tgt, nblk), sym)
+            dx = gn.factor.solve(b)
+            gn.datum = None if H is None else DatumConstraints.of(H, piv, unk.blocks_tgt, self.datum)
+            if gn.datum is not None:
+                dx = gn.datum.project(dx)
+            self._apply(dx, unk.blocks_scan, unk.blocks_tgt)
             step = float(np.max(np.abs(dx))) if dx.size else 0.0
             if step < self.tol or (it > 1 and step < 1e-8 and step >= last_step * 0.9):
-                converged = True
-                groups = self._linearise(active, blocks_scan, blocks_tgt)
-                A, rw = self._assemble(groups, nblk)
+                gn.converged = True
+                gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt)
+                A, gn.rw = self._assemble(gn.groups, nblk)
                 break
             last_step = step
-        if not converged:
-            warnings.append(f"Gauss-Newton not converged after {self.max_iterations} iterations")
-        t_gn = time.perf_counter() - t0
-        datum = {"kind": self.datum, "fixed_scans": sorted(map(str, fixed)),
-                 "datum_scan": dscan, "defects": dinfo,
-                 "method": {"first": "first scan fixed (plus frozen scans)",
-                            "free": "free network: inner constraints over the scan poses "
-                                    "(minimum-norm solution, pseudo-inverse in the datum defect)",
-                            "control": "datum by GNSS / control points (plus frozen scans)",
-                            "levelled": "levelled first scan: its position and heading fixed by minimal "
-                                        "constraints, its roll and pitch estimated from all inclinometer "
-                                        "observations"}[self.datum]}
-        if H is not None and self.datum == "levelled" and self.datum_scan in blocks_scan:
-            dcomp = comp_of_block[blocks_scan[self.datum_scan]]
-            datum["datum_scan"] = self.datum_scan
-            datum["datum_components"] = [d for d in dinfo if d["component"] == dcomp]
-            dinfo_left = [d for d in dinfo if d["component"] != dcomp]
-        else:
-            dinfo_left = dinfo
-        if H is not None and dinfo_left:
-            tot = sum(d["defect"] for d in dinfo_left)
-            dinfo = dinfo_left
-            if self.datum != "free":
-                warnings.append(f"datum defect of {tot} not fixed by the '{self.datum}' datum "
-                                f"({len(dinfo)} component(s) not connected to the datum); removed by "
-                                "minimal constraints on one scan per component")
-                for d in dinfo:
-                    comp_scans = [k for k, b in blocks_scan.items() if comp_of_block[b] == d["component"]]
-                    for k in comp_scans:
-                        unconnected.append({"scan": k, "reason": f"not connected to the datum (component with "
-                                                                 f"defect {d['defect']}, minimal constraints)"})
-        res = self._quality(groups, A, rw, factor, H, piv, blocks_scan, blocks_tgt, nblk, fixed,
-                            used, unconnected, datum, warnings, compute_quality)
-        res.iterations, res.converged = it, converged
-        res.timing.update({"gauss_newton_s": t_gn, "solve_s": time.perf_counter() - t0})
-        return res
+        return gn
 
     def _symbolic(self, groups, nblk) -> BlockSymbolic:
         """The symbolic factorisation of the normal matrix's block pattern (which the observations fix),
         reused from the last solve when the pattern is the same."""
-        keys = [np.arange(nblk) * (nblk + 1)]
-        for g in groups:
-            for ba, _ in g.slots:
-                for bb, _ in g.slots:
-                    ok = (ba >= 0) & (bb >= 0)
-                    keys.append(ba[ok] * nblk + bb[ok])
-        key = np.unique(np.concatenate(keys))
-        c = getattr(self, "_sym_cache", None)
+        key = block_pattern(groups, nblk)
+        c = self._sym_cache
         if c is not None and c.nb == nblk and len(c.pattern) == len(key) and np.array_equal(c.pattern, key):
             return c
         c = BlockSymbolic(nblk, key // nblk, key % nblk)
         self._sym_cache = c
         return c
-
-    def _datum_E(self, H, piv, blocks_tgt, nblk):
-        if self.datum == "free":
-            E = H.copy()
-            for b in blocks_tgt.values():
-                E[b * 6:b * 6 + 6] = 0.0
-            return E
-        E = np.zeros_like(H)
-        for c, p in enumerate(piv):
-            E[p, c] = 1.0
-        return E
 
     def _apply(self, dx, blocks_scan, blocks_tgt):
         if blocks_scan:
@@ -801,9 +608,12 @@ class BlockAdjustment:
             self.targets[c] = self.targets[c] + dx[b * 6:b * 6 + 3]
 
     # ------------------------------------------------------------------ quality
-    def _quality(self, groups, A, rw, factor, H, piv, blocks_scan, blocks_tgt, nblk, fixed, used,
-                 unconnected, datum, warnings, compute) -> AdjustmentResult:
+    def _quality(self, gn, unk, datum, warnings, compute) -> AdjustmentResult:
         t0 = time.perf_counter()
+        groups, rw, factor = gn.groups, gn.rw, gn.factor
+        H = None if gn.datum is None else gn.datum.H
+        blocks_scan, blocks_tgt, nblk, fixed, used = unk.blocks_scan, unk.blocks_tgt, unk.nblk, unk.fixed, unk.used
+        unconnected = unk.unconnected
         s0 = self.sigma0_prior
         n = int(sum(g.v.size for g in groups)) if groups else 0
         u_true = len(blocks_scan) * 6 + len(blocks_tgt) * 3
@@ -817,8 +627,7 @@ class BlockAdjustment:
         if factor is not None and nblk:
             Qdiag = factor.selected_inverse()
             if H is not None:
-                E = self._datum_E(H, piv, blocks_tgt, nblk)
-                Wd = np.linalg.inv(E.T @ H)
+                E, Wd = gn.datum.E, gn.datum.Wd
                 F = np.column_stack([factor.solve(E[:, c]) for c in range(E.shape[1])])
                 M = E.T @ F
                 corr = (H, Wd, F, M)
@@ -1113,10 +922,10 @@ def cluster_adjustment(ba: BlockAdjustment, clusters: dict, snooping: bool = Fal
     when ``compare_full``.  ``clusters``: cluster id -> list of scans.  ``ba`` is not modified."""
     from tls_registration.core.transforms import adjoint_delta
 
-    ba._initialise(ba._active(), None)
+    ba.initialise(ba.active(), None)
     of = {k: c for c, ks in clusters.items() for k in ks}
-    active = ba._active()
-    dscan = ba._datum_scan([k for k in ba.scans if any(k in o.scans for o in active)])
+    active = ba.active()
+    dscan = ba.fixed_datum_scan([k for k in ba.scans if any(k in o.scans for o in active)])
     inner = {}
     for c, ks in clusters.items():
         sub = BlockAdjustment(ba.sigma0_prior, ba.alpha, ba.alpha0, ba.r_uncontrolled, ba.r_test_min,
