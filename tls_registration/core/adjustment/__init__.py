@@ -34,19 +34,23 @@ from __future__ import annotations
 
 import math
 import time
-from collections import defaultdict
+
 from dataclasses import dataclass, field
-from typing import Any, Hashable
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from tls_registration.core.transforms import delta, inv, orthonormalize, rotate_cov, skew
+from tls_registration.core.transforms import delta, inv, orthonormalize
 
 from .datum import DatumConstraints, components, datum_report, null_space, rigid_basis
 from .initial_values import chain_poses, initial_targets
 from .linear_system import Unknowns, assemble, block_pattern, regularised_normal_matrix
+from .marginals import Marginals
+from .quality import (RHO_MGON, AdjustmentResult, ObservationResult, control_point_records, global_test,
+                      network_control, observation_results, redundancy_class, stationing_accuracy,
+                      variance_components)
 from .sparse_solver import BlockFactor, BlockSymbolic
 from .observations import (ControlCoordinates, GnssObservation, Heading, Inclination, Registration, TargetObservation,
                            as_cov, linearise)
@@ -59,99 +63,6 @@ __all__ = [
     "RHO_MGON", "redundancy_class",
 ]
 
-RHO_MGON = 200000.0 / math.pi          # mgon per radian
-
-
-# ----------------------------------------------------------------------------------------------------
-# results
-# ----------------------------------------------------------------------------------------------------
-def redundancy_class(r_mean: float) -> str:
-    """Usual geodetic classification of the (mean) partial redundancy of an observation."""
-    if not np.isfinite(r_mean) or r_mean < 0.01:
-        return "uncontrolled"
-    if r_mean < 0.1:
-        return "weakly controlled"
-    if r_mean < 0.3:
-        return "sufficiently controlled"
-    return "well controlled"
-
-
-@dataclass
-class ObservationResult:
-    id: str
-    kind: str
-    scans: tuple
-    components: tuple
-    v: np.ndarray                 # residuals (predicted - observed), per component
-    sigma: np.ndarray             # a-priori standard deviation per component
-    qvv: np.ndarray               # diagonal of the residual cofactor block Q_vv,ii
-    w: np.ndarray                 # normalised residuals v / (s0 sqrt(qvv)); nan where qvv ~ 0
-    r: np.ndarray                 # partial redundancy per component, diag(Q_vv P)_ii
-    r_sum: float
-    r_mean: float
-    controlled: str               # redundancy_class(r_mean)
-    w_max: float
-    group_test: dict              # chi-square test of the whole observation v^T Qvv^+ v
-    target: Hashable | None = None
-
-    def as_dict(self) -> dict:
-        return {
-            "id": self.id, "kind": self.kind, "scans": list(self.scans),
-            "residuals": {c: float(x) for c, x in zip(self.components, self.v)},
-            "normalised_residuals": {
-                "value": {c: (None if not np.isfinite(x) else float(x)) for c, x in zip(self.components, self.w)},
-                "method": "normalised residual w = v / (s0 sqrt(qvv)) (Baarda)"},
-            "partial_redundancy": {
-                "value": {c: float(x) for c, x in zip(self.components, self.r)},
-                "sum": self.r_sum, "mean": self.r_mean, "class": self.controlled,
-                "method": "r_i = (Q_vv P)_ii", "threshold": 0.01},
-            "group_test": self.group_test,
-        }
-
-
-@dataclass
-class AdjustmentResult:
-    poses: dict                   # scan -> T_project_scan (4x4)
-    pose_cov: dict                # scan -> 6x6 (s0_prior^2 Q_xx block; project-frame perturbation)
-    stationing: dict              # scan -> stationing accuracy (mm, mgon, deg) with method
-    targets: dict                 # target -> project coordinates (3,)
-    target_cov: dict              # target -> 3x3
-    observations: dict            # id -> ObservationResult (the final, accepted observations)
-    redundancy: dict              # n, u, n - u, sum r_i
-    sigma0_prior: float
-    variance_factor: dict         # a-posteriori s0^2 with method
-    variance_components: dict     # observation kind -> its own s0_k^2 (v^T P v / r of the group)
-    global_test: dict             # chi-square test of v^T P v
-    snooping: list                # one dict per removal, in order, with its evidence
-    rejected: list                # ids of observations removed by data snooping (all solves)
-    uncontrolled: list            # registration ids with r ~ 0 (dicts with value/method/threshold)
-    dead_ends: list               # scans no registration controls (dicts with reason)
-    unconnected: list             # scans without any usable connection (dicts with reason)
-    datum: dict
-    mode: str = "full"
-    iterations: int = 0
-    converged: bool = False
-    warnings: list = field(default_factory=list)
-    timing: dict = field(default_factory=dict)
-    cluster: dict | None = None   # cluster mode: clusters, border registrations, border stress
-    control_points: list = field(default_factory=list)   # per target observation of a control point:
-    #   {'target', 'scan', 'id', 'X_known', 'X_scan' (= T_project_scan p_scan, adjusted), 'enabled'}
-
-    def registration_results(self) -> list:
-        return [o for o in self.observations.values() if o.kind == "registration"]
-
-
-# ----------------------------------------------------------------------------------------------------
-# small numerics
-# ----------------------------------------------------------------------------------------------------
-_CHI2_CACHE: dict = {}
-
-
-def _chi2_ppf(q: float, dof: int) -> float:
-    key = (q, dof)
-    if key not in _CHI2_CACHE:
-        _CHI2_CACHE[key] = float(chi2.ppf(q, dof))
-    return _CHI2_CACHE[key]
 
 
 @dataclass
@@ -202,6 +113,7 @@ class BlockAdjustment:
         self._n_put = 0
         self._seq: dict[str, int] = {}           # id -> order in which the observation was added
         self._sym_cache = None                   # BlockSymbolic of the last solve's block pattern
+        self.marginals: Marginals | None = None  # covariances of the last solve
 
     # ------------------------------------------------------------------ building the network
     @property
@@ -608,265 +520,57 @@ class BlockAdjustment:
             self.targets[c] = self.targets[c] + dx[b * 6:b * 6 + 3]
 
     # ------------------------------------------------------------------ quality
-    def _quality(self, gn, unk, datum, warnings, compute) -> AdjustmentResult:
+    def _quality(self, gn: GaussNewton, unk: Unknowns, datum: dict, warnings: list, compute: bool) -> AdjustmentResult:
+        """The quality measures of the solve (:mod:`.quality`) and its covariances (:mod:`.marginals`, kept
+        as ``self.marginals`` for the relative and joint covariances)."""
         t0 = time.perf_counter()
-        groups, rw, factor = gn.groups, gn.rw, gn.factor
-        H = None if gn.datum is None else gn.datum.H
-        blocks_scan, blocks_tgt, nblk, fixed, used = unk.blocks_scan, unk.blocks_tgt, unk.nblk, unk.fixed, unk.used
-        unconnected = unk.unconnected
         s0 = self.sigma0_prior
-        n = int(sum(g.v.size for g in groups)) if groups else 0
-        u_true = len(blocks_scan) * 6 + len(blocks_tgt) * 3
-        defect = 0 if H is None else H.shape[1]
-        u = u_true - defect
+        n = int(sum(g.v.size for g in gn.groups)) if gn.groups else 0
+        defect = 0 if gn.datum is None else gn.datum.H.shape[1]
+        u = len(unk.blocks_scan) * 6 + len(unk.blocks_tgt) * 3 - defect
         f = n - u
-        omega = float(rw @ rw)
-        # covariance blocks
-        Qdiag = None
-        corr = None
-        if factor is not None and nblk:
-            Qdiag = factor.selected_inverse()
-            if H is not None:
-                E, Wd = gn.datum.E, gn.datum.Wd
-                F = np.column_stack([factor.solve(E[:, c]) for c in range(E.shape[1])])
-                M = E.T @ F
-                corr = (H, Wd, F, M)
-
-        def Qblocks(a, b):
-            """Q_xx blocks for arrays of block index pairs (datum S-transformation applied)."""
-            out = factor.blocks(a, b)
-            if corr is not None:
-                Hh, Wd, F, M = corr
-                Ha = Hh.reshape(nblk, 6, -1)[a]
-                Hb = Hh.reshape(nblk, 6, -1)[b]
-                Fa = F.reshape(nblk, 6, -1)[a]
-                Fb = F.reshape(nblk, 6, -1)[b]
-                HW = Ha @ Wd
-                out = (out - HW @ np.transpose(Fb, (0, 2, 1)) - Fa @ np.transpose(Hb @ Wd, (0, 2, 1))
-                       + HW @ M @ np.transpose(Hb @ Wd, (0, 2, 1)))
-            return out
-
-        obs_res = {}
-        sum_r = 0.0
-        comp: dict = {}        # kind -> [v^T P v, sum of r, observations, components]
-        if groups:
-            for g in groups:
-                m, d = g.v.shape
-                AQA = np.zeros((m, d, d))
-                if factor is not None and nblk:
-                    for sa, (ba, Ja) in enumerate(g.slots):
-                        for sb, (bb, Jb) in enumerate(g.slots):
-                            ok = (ba >= 0) & (bb >= 0)
-                            if not np.any(ok):
-                                continue
-                            Q = Qblocks(ba[ok], bb[ok])
-                            AQA[ok] += Ja[ok] @ Q @ np.transpose(Jb[ok], (0, 2, 1))
-                Qvv = g.C - AQA
-                P = np.linalg.inv(g.C)
-                RP = Qvv @ P
-                r = np.einsum("mii->mi", RP)
-                qvv = np.einsum("mii->mi", Qvv)
-                sig = np.sqrt(np.einsum("mii->mi", g.C))
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    w = g.v / (s0 * np.sqrt(np.maximum(qvv, 0)))
-                w = np.where((r > self.r_test_min) & (qvv > 0), w, np.nan)
-                sum_r += float(r.sum())
-                vpv = np.einsum("ma,mab,mb->m", g.v, P, g.v)
-                for k, o in enumerate(g.obs):
-                    c_ = comp.setdefault(o.kind, [0.0, 0.0, 0, 0])
-                    c_[0] += float(vpv[k])
-                    c_[1] += float(r[k].sum())
-                    c_[2] += 1
-                    c_[3] += d
-                # whole-observation test: T = v^T Qvv^+ v / s0^2 ~ chi2(rank)
-                ev, evec = np.linalg.eigh(0.5 * (Qvv + np.transpose(Qvv, (0, 2, 1))))
-                cmax = np.max(np.einsum("mii->mi", g.C), axis=1)
-                keep = ev > 1e-9 * np.maximum(cmax, 1e-30)[:, None]
-                z = np.einsum("mab,ma->mb", evec, g.v)
-                Tg = np.sum(np.where(keep, z**2 / np.where(keep, ev, 1.0), 0.0), axis=1) / s0**2
-                dofs = keep.sum(axis=1)
-                wmaxs = np.max(np.where(np.isfinite(w), np.abs(w), -1.0), axis=1)
-                for k, o in enumerate(g.obs):
-                    rs = float(r[k].sum())
-                    dof = int(dofs[k])
-                    if dof:
-                        gt = {"value": float(Tg[k]), "dof": dof, "threshold": _chi2_ppf(1 - self.alpha0, dof),
-                              "method": "T = v^T Qvv^+ v / s0^2 ~ chi2(rank Qvv) (multi-dimensional "
-                                        "outlier test of the whole observation)", "alpha": self.alpha0}
-                    else:
-                        gt = {"value": None, "dof": 0, "threshold": None,
-                              "method": "not testable (no redundancy)"}
-                    obs_res[o.id] = ObservationResult(
-                        o.id, o.kind, tuple(o.scans), o.components, g.v[k], sig[k], qvv[k], w[k],
-                        r[k], rs, rs / d, redundancy_class(rs / d),
-                        float(wmaxs[k]) if wmaxs[k] >= 0 else float("nan"), gt,
-                        target=getattr(o, "target", None))
-        # global test
-        if f > 0:
-            lo, hi = float(chi2.ppf(self.alpha / 2, f)), float(chi2.ppf(1 - self.alpha / 2, f))
-            s0post2 = omega / f
-            stat = omega / s0**2
-            gtest = {"value": stat, "dof": f, "lower": lo, "upper": hi, "alpha": self.alpha,
-                     "passed": bool(lo <= stat <= hi), "threshold": [lo, hi],
-                     "method": "global test: v^T P v / s0_prior^2 ~ chi2(n - u), two-sided"}
-        else:
-            s0post2 = float("nan")
-            gtest = {"value": omega / s0**2, "dof": f, "lower": None, "upper": None, "alpha": self.alpha,
-                     "passed": None, "threshold": None, "method": "no redundancy: global test not possible"}
-        vf = {"value": s0post2, "s0_post": math.sqrt(s0post2) if f > 0 else float("nan"),
-              "method": "s0_post^2 = v^T P v / (n - u)", "expected": s0**2}
+        omega = float(gn.rw @ gn.rw)
+        gtest, vf, s0post2 = global_test(omega, f, s0, self.alpha)
+        scale = s0post2 if self.stationing_uses_posterior and f > 0 else s0**2
+        marg = (Marginals(gn.factor, gn.datum, dict(unk.blocks_scan), set(unk.fixed), unk.nblk, scale)
+                if gn.factor is not None and unk.nblk else None)
+        self.marginals = marg
+        obs_res, sum_r, by_kind = observation_results(gn.groups, marg, s0, self.alpha0, self.r_test_min)
         red = {"n": n, "u": u, "n_minus_u": f, "sum_r": sum_r, "datum_defect": defect,
                "method": "sum of partial redundancies r_i = (Q_vv P)_ii equals n - u"}
-        # which observation group the variance factor comes from: each kind's own estimate
-        vc = {k: {"value": (om / (s0**2 * rs)) if rs > 1e-9 else None, "vtpv": om / s0**2, "redundancy": rs,
-                  "observations": no, "components": nc,
-                  "method": "s0_k^2 = v_k^T P_k v_k / (s0_prior^2 r_k), r_k = the group's sum of partial "
-                            "redundancies (Foerstner's simplified variance component estimate; 1 = the "
-                            "group's stated sigmas fit, < 1 too wide, > 1 too narrow)"}
-              for k, (om, rs, no, nc) in sorted(comp.items())}
-        # poses, covariances, stationing
-        poses = {k: self.poses[k].copy() for k in used}
-        for k in fixed:
+        poses = {k: self.poses[k].copy() for k in unk.used}
+        for k in unk.fixed:
             if k in self.poses:
                 poses[k] = self.poses[k].copy()
-        pose_cov, station = {}, {}
-        scale = s0**2
-        if self.stationing_uses_posterior and f > 0:
-            scale = s0post2
-        if factor is not None and nblk:
-            bl = np.array(list(blocks_scan.values()), int)
-            Qd = Qblocks(bl, bl) if len(bl) else np.zeros((0, 6, 6))
-            for (k, b), Q in zip(blocks_scan.items(), Qd):
-                pose_cov[k] = scale * 0.5 * (Q + Q.T)
-            tl = np.array(list(blocks_tgt.values()), int)
-            Qt = Qblocks(tl, tl) if len(tl) else np.zeros((0, 6, 6))
-            target_cov = {c: scale * Q[:3, :3] for c, Q in zip(blocks_tgt, Qt)}
-        else:
-            target_cov = {}
-        for k in fixed:
-            pose_cov[k] = np.zeros((6, 6))
-        # what relative_covariances needs of this solve (the factor and the datum correction)
-        self._cov_query = (factor, corr, dict(blocks_scan), nblk, scale, set(fixed)) if factor is not None and nblk else None
+        pose_cov = marg.pose_covariances() if marg is not None else {k: np.zeros((6, 6)) for k in unk.fixed}
+        target_cov = marg.target_covariances(unk.blocks_tgt) if marg is not None else {}
         meth = ("stationing accuracy: sqrt of the diagonal of the 6x6 block of "
-                + ("s0_post^2" if scale is not s0**2 and self.stationing_uses_posterior else "s0_prior^2")
+                + ("s0_post^2" if self.stationing_uses_posterior else "s0_prior^2")
                 + " Q_xx (project-frame perturbation; w.r.t. the datum)")
-        for k, C in pose_cov.items():
-            sd = np.sqrt(np.maximum(np.diag(C), 0))
-            station[k] = {
-                "position_mm": {"value": float(1000 * math.sqrt(max(np.trace(C[:3, :3]), 0))),
-                                "method": "3D: 1000 sqrt(trace C_tt)"},
-                "xyz_mm": (1000 * sd[:3]).tolist(),
-                "orientation_mgon": (RHO_MGON * sd[3:]).tolist(),
-                "orientation_deg": np.degrees(sd[3:]).tolist(),
-                "fixed": k in fixed, "method": meth,
-            }
-        # uncontrolled registrations, dead ends
-        unc, dead = [], []
-        reg_by_scan = defaultdict(list)
-        for o in obs_res.values():
-            if o.kind == "registration":
-                for k in o.scans:
-                    reg_by_scan[k].append(o)
-                if o.r_mean < self.r_uncontrolled:
-                    unc.append({"id": o.id, "scans": list(o.scans),
-                                "value": o.r_mean, "threshold": self.r_uncontrolled,
-                                "method": "mean partial redundancy r = sum diag(Q_vv P) / 6 of the registration"})
-        for k in used:
-            lst = reg_by_scan.get(k, [])
-            if not lst:
-                continue
-            ctl = [o for o in lst if o.r_mean >= self.r_uncontrolled]
-            if len(lst) == 1:
-                dead.append({"scan": k, "reason": "only one registration connects this scan",
-                             "registrations": [o.id for o in lst], "value": lst[0].r_mean,
-                             "threshold": self.r_uncontrolled,
-                             "method": "count of connecting registrations; mean partial redundancy"})
-            elif not ctl:
-                dead.append({"scan": k, "reason": "all connecting registrations uncontrolled (r ~ 0)",
-                             "registrations": [o.id for o in lst],
-                             "value": max(o.r_mean for o in lst), "threshold": self.r_uncontrolled,
-                             "method": "max mean partial redundancy of the connecting registrations"})
-        for k in used:
-            if k not in reg_by_scan and not any(u_["scan"] == k for u_ in unconnected):
-                unconnected.append({"scan": k, "reason": "no registration (only absolute observations)"})
-        if compute and factor is not None and abs(sum_r - f) > 1e-6 * max(f, 1):
+        station = {k: stationing_accuracy(C, k in unk.fixed, meth) for k, C in pose_cov.items()}
+        unc, dead, no_reg = network_control(obs_res, unk.used, unk.unconnected, self.r_uncontrolled)
+        unk.unconnected += no_reg
+        if compute and marg is not None and abs(sum_r - f) > 1e-6 * max(f, 1):
             warnings.append(f"sum of partial redundancies {sum_r:.6f} differs from n - u = {f}")
-        cps = []
-        ctrl = {o.target: o for o in self.obs.values() if o.kind == "control" and o.enabled}
-        for o in self.obs.values():
-            if o.kind == "target" and o.target in ctrl and o.scan in self.poses:
-                T = self.poses[o.scan]
-                cps.append({"target": o.target, "scan": o.scan, "id": o.id, "X_known": ctrl[o.target].X.copy(),
-                            "X_scan": T[:3, :3] @ o.p + T[:3, 3],
-                            "used": bool(o.enabled and o.id not in self.rejected
-                                         and ctrl[o.target].id not in self.rejected)})
         return AdjustmentResult(
-            control_points=cps, poses=poses, pose_cov=pose_cov, stationing=station,
-            targets={c: self.targets[c].copy() for c in self.targets},
+            control_points=control_point_records(self.obs, self.poses, self.rejected), poses=poses,
+            pose_cov=pose_cov, stationing=station, targets={c: self.targets[c].copy() for c in self.targets},
             target_cov=target_cov, observations=obs_res, redundancy=red, sigma0_prior=s0,
             variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
-            variance_components=vc, uncontrolled=unc, dead_ends=dead, unconnected=unconnected, datum=datum,
-            warnings=warnings, timing={"quality_s": time.perf_counter() - t0})
+            variance_components=variance_components(by_kind, s0), uncontrolled=unc, dead_ends=dead,
+            unconnected=unk.unconnected, datum=datum, warnings=warnings,
+            timing={"quality_s": time.perf_counter() - t0})
 
 
 def relative_covariances(ba: BlockAdjustment, p, scans=None) -> dict:
     """Covariance of the relative pose T_a^-1 T_p of the last solve, for every scan a (``scans``: only
     these), in a's axes (left perturbation of T_a_p, translation additive: the convention of the
-    registrations and of the prealignment's relative prior).  From the cross-covariance blocks
-    C_ap = cov(e_a, e_p) (project axes): p's 6 columns of Q_xx by 6 solves with the last factor (the
-    datum S-transformation applied as for the diagonal blocks), O(non-zeros of the factor), then
-    C_rel = R_a^T (C_pp + K C_aa K^T - C_pa K^T - K C_ap) R_a, K = [[I, -[t_p - t_a]x], [0, I]] (a's
-    rotation error moves p by the lever arm).  A fixed scan has zero covariance.  Scans the last
+    registrations and of the prealignment's relative prior), from p's columns of Q_xx
+    (:meth:`.marginals.Marginals.relative_covariances`).  A fixed scan has zero covariance.  Scans the last
     solve did not place are left out; {} when there is no factor (nothing adjusted) or p is not in it."""
-    q = getattr(ba, "_cov_query", None)
-    if q is None or p not in ba.poses:
+    if ba.marginals is None or p not in ba.poses:
         return {}
-    factor, corr, blocks_scan, nblk, scale, fixed = q
-    B = 6
-    if p in blocks_scan:
-        bp = blocks_scan[p]
-        col = _q_columns(q, bp)                                                # s^2 Q[:, p]  (n x 6)
-        C_pp = 0.5 * (col[bp * B:bp * B + B] + col[bp * B:bp * B + B].T)
-    elif p in fixed:
-        col, C_pp = None, np.zeros((B, B))
-    else:
-        return {}
-    Tp = ba.poses[p]
-    want = [a for a in (scans if scans is not None else list(blocks_scan) + sorted(fixed, key=str))
-            if a in ba.poses and (a in blocks_scan or a in fixed)]
-    free = [a for a in want if a in blocks_scan]
-    bl = np.array([blocks_scan[a] for a in free], int)
-    C_aa = dict(zip(free, _diag_blocks(factor, corr, bl, nblk, scale))) if len(bl) else {}
-    out = {}
-    for a in want:
-        if a in fixed:
-            Caa, Cap = np.zeros((B, B)), np.zeros((B, B))
-        else:
-            b = blocks_scan[a]
-            Caa = C_aa[a]
-            Cap = np.zeros((B, B)) if col is None else col[b * B:b * B + B]
-        Ta = ba.poses[a]
-        K = np.eye(B)
-        K[:3, 3:] = -skew(Tp[:3, 3] - Ta[:3, 3])
-        C = rotate_cov(C_pp + K @ Caa @ K.T - Cap.T @ K.T - K @ Cap, Ta[:3, :3].T)
-        out[a] = 0.5 * (C + C.T)
-    return out
-
-
-def _q_columns(q, bp: int) -> np.ndarray:
-    """The 6 columns of the (datum-corrected) s^2 Q_xx of the last solve that belong to block ``bp``
-    (n x 6): 6 solves with the factor, then the datum S-transformation as for the diagonal blocks."""
-    factor, corr, blocks_scan, nblk, scale, fixed = q
-    B = 6
-    E = np.zeros((nblk * B, B))
-    E[bp * B:bp * B + B, :] = np.eye(B)
-    col = np.column_stack([factor.solve(E[:, c]) for c in range(B)])
-    if corr is not None:
-        Hh, Wd, F, M = corr
-        HW = Hh @ Wd                                                           # n x k
-        HWp, Fp = HW[bp * B:bp * B + B], F[bp * B:bp * B + B]
-        col = col - HW @ Fp.T - F @ HWp.T + HW @ M @ HWp.T
-    return scale * col
+    return ba.marginals.relative_covariances(ba.poses, p, scans)
 
 
 def joint_pose_covariance(ba: BlockAdjustment, scans: list) -> np.ndarray:
@@ -875,39 +579,11 @@ def joint_pose_covariance(ba: BlockAdjustment, scans: list) -> np.ndarray:
     Q_xx): its diagonal blocks are the pose covariances, the others the cross-covariances, which are
     far from zero where scans hang on the same registrations (every pose of a chain carries the error of
     its first link).  A fixed scan has zero rows.  For tests of the stated uncertainty over a whole
-    network (bench/adjustment_nees.py: the spread of a campaign's summed NEES).  O(m) x 6 solves with
-    the last factor.  Raises ``ValueError`` when there is no factor or a scan is not in the last solve."""
-    q = getattr(ba, "_cov_query", None)
-    if q is None:
+    network (the spread of a campaign's summed NEES).  O(m) x 6 solves with the last factor.  Raises
+    ``ValueError`` when there is no factor or a scan is not in the last solve."""
+    if ba.marginals is None:
         raise ValueError("no adjustment solved yet")
-    blocks_scan, fixed = q[2], q[5]
-    B, m = 6, len(scans)
-    for a in scans:
-        if a not in blocks_scan and a not in fixed:
-            raise ValueError(f"scan {a!r} is not in the last solve")
-    C = np.zeros((B * m, B * m))
-    for j, p in enumerate(scans):
-        if p in fixed:
-            continue
-        col = _q_columns(q, blocks_scan[p])
-        for i, a in enumerate(scans):
-            if a in blocks_scan:
-                b = blocks_scan[a]
-                C[i * B:i * B + B, j * B:j * B + B] = col[b * B:b * B + B]
-    return 0.5 * (C + C.T)
-
-
-def _diag_blocks(factor, corr, b, nblk, scale):
-    """The (datum-corrected) 6x6 diagonal blocks b of s^2 Q_xx from the selected inverse of the last solve."""
-    Q = factor.blocks(b, b)
-    if corr is not None:
-        Hh, Wd, F, M = corr
-        Hb = Hh.reshape(nblk, 6, -1)[b]
-        Fb = F.reshape(nblk, 6, -1)[b]
-        HW = Hb @ Wd
-        Q = (Q - HW @ np.transpose(Fb, (0, 2, 1)) - Fb @ np.transpose(HW, (0, 2, 1))
-             + HW @ M @ np.transpose(HW, (0, 2, 1)))
-    return scale * 0.5 * (Q + np.transpose(Q, (0, 2, 1)))
+    return ba.marginals.joint_pose_covariance(scans)
 
 
 # ----------------------------------------------------------------------------------------------------
