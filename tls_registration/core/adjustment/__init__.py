@@ -51,6 +51,7 @@ from .marginals import Marginals
 from .quality import (RHO_MGON, AdjustmentResult, ObservationResult, control_point_records, global_test,
                       network_control, observation_results, redundancy_class, stationing_accuracy,
                       variance_components)
+from .snooping import restored_records, retest_unlocated, snoop
 from .sparse_solver import BlockFactor, BlockSymbolic
 from .observations import (ControlCoordinates, GnssObservation, Heading, Inclination, Registration, TargetObservation,
                            as_cov, linearise)
@@ -118,7 +119,8 @@ class BlockAdjustment:
     # ------------------------------------------------------------------ building the network
     @property
     def critical_w(self) -> float:
-        # chi2.ppf costs ~0.3 ms; it was called once per observation per adjustment (O(n) in it alone)
+        """The critical value of the normalised residuals, sqrt(chi2_1(1 - alpha0)) (cached: it changes only
+        with alpha0, and every adjustment asks for it)."""
         c = getattr(self, "_critical_w", None)
         if c is None or c[0] != self.alpha0:
             c = self._critical_w = (self.alpha0, float(chi2.ppf(1.0 - self.alpha0, 1) ** 0.5))
@@ -145,23 +147,6 @@ class BlockAdjustment:
         self._n_put += 1
         self._seq[o.id] = self._n_put
         return o.id
-
-    def _retest_unlocated(self) -> list[str]:
-        """A removal data snooping could not locate (a competitor with the same |w|: two observations in
-        series) is re-tested once a newer observation shares a scan with it: with that redundancy the
-        test may now tell which of the two was wrong (on interior_200 a doorway scan's registration was
-        removed for its inclination's blunder and stayed removed after the next scan's registration
-        would have shown it)."""
-        out = []
-        for oid, ev in list(self.rejected.items()):
-            if (ev.get("identifiable") or {}).get("value", True) or oid not in self.obs:
-                continue
-            sc = set(self.obs[oid].scans)
-            if any(self._seq.get(o.id, 0) > ev.get("n_observations", 0) and sc & set(o.scans)
-                   for o in self.obs.values() if o.id != oid):
-                del self.rejected[oid]
-                out.append(oid)
-        return out
 
     def add_registration(self, i, j, T_ij: np.ndarray, cov: np.ndarray, id: str | None = None,
                          name: str = "") -> str:
@@ -295,118 +280,17 @@ class BlockAdjustment:
               compute_quality: bool = True) -> AdjustmentResult:
         """Adjust (Gauss-Newton to convergence, warm start), compute the quality measures and, if
         ``snooping``, remove the worst blunder (whole observation) one at a time while a normalised
-        residual exceeds the critical value (Baarda, alpha0)."""
+        residual exceeds the critical value (Baarda, alpha0; :mod:`.snooping`)."""
         t0 = time.perf_counter()
         if retest_rejected:
             self.rejected.clear()
-        retested = self._retest_unlocated() if snooping else []
-        log = []
+        retested = retest_unlocated(self.rejected, self.obs, self._seq) if snooping else []
         res = self._solve_once(initial_poses, compute_quality=compute_quality or snooping)
-        n_rem = 0
-        crit = self.critical_w
-        kept: set = set()      # registrations over the critical value that are kept (see the cut-edge rule)
-        while snooping:
-            if max_removals is not None and n_rem >= max_removals:
-                break
-            worst, wmax, comp = None, crit, None
-            for o in res.observations.values():
-                if o.id in kept:
-                    continue
-                if o.w.size and np.isfinite(o.w).any():
-                    k = int(np.nanargmax(np.abs(o.w)))
-                    if abs(o.w[k]) > wmax:
-                        worst, wmax, comp = o, abs(o.w[k]), k
-            if worst is None or res.redundancy["n_minus_u"] <= 0:
-                break
-            comp_obs = [o for o in res.observations.values() if o is not worst and o.w.size
-                        and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
-            instead_of = None
-            regs = sorted((o for o in comp_obs if o.kind == "registration" and set(o.scans) & set(worst.scans)
-                           and float(np.nanmax(np.abs(o.w))) > crit),
-                          key=lambda o: (-float(np.nanmax(np.abs(o.w))), str(o.id)))
-            sensors = [o for o in comp_obs if o.kind != "registration" and set(o.scans) & set(worst.scans)]
-            reg = worst if worst.kind == "registration" else (regs[0] if regs else None)
-            other = (sensors[0] if sensors else None) if worst.kind == "registration" else worst
-            bridge = reg is not None and other is not None and bool(np.all(np.asarray(reg.r[:3]) < self.r_test_min))
-            if bridge:
-                # not separable, and the registration is the only link placing its scan (no redundancy in
-                # translation): removing it would detach the scan and everything registered through it
-                # for a tilt conflict. The sensor observation (2-3 components of one scan) goes instead;
-                # a later observation at the scan re-tests the choice (_retest_unlocated)
-                instead_of = reg if worst is reg else None
-                worst = other
-                comp = int(np.nanargmax(np.abs(worst.w)))
-                wmax = abs(float(worst.w[comp]))
-                comp_obs = [reg] + [o for o in comp_obs if o is not worst and o is not reg]
-            elif (worst.kind == "registration" and bool(np.all(np.asarray(worst.r[:3]) < self.r_test_min))
-                  and worst.group_test.get("threshold") is not None
-                  and worst.group_test["value"] <= worst.group_test["threshold"]):
-                # a cut edge (no other registration places the scans beyond it: translation redundancy 0)
-                # whose single component is over the critical value but whose whole observation passes
-                # its own test (T = v^T Qvv^+ v / s0^2 against chi2(rank), alpha0): a tilt the chain
-                # carries a little differently from the inclinations on both sides, not locatable on it;
-                # removing it would detach every scan beyond it.  Kept and reported; a cut edge that
-                # fails its group test too is removed as any blunder
-                kept.add(worst.id)
-                gt = worst.group_test
-                log.append({"id": worst.id, "kind": worst.kind, "scans": list(worst.scans), "action": "kept",
-                            "w": {"value": float(worst.w[comp]), "component": worst.components[comp],
-                                  "threshold": crit, "method": "normalised residual w = v / (s0 sqrt(qvv))"},
-                            "group_test": gt,
-                            "rule": (f"the only registration placing the scans beyond it (translation redundancy 0) "
-                                     f"and its whole observation passes its test (T = {gt['value']:.1f} <= "
-                                     f"{gt['threshold']:.1f}, {gt['dof']} dof): kept, check it")})
-                continue
-            elif worst.kind != "registration" and regs:
-                # not separable from a registration: remove the registration (it can be re-derived by
-                # registering again; an inclinometer / GNSS / control observation cannot) and keep the
-                # sensor observation; both are named in the evidence
-                instead_of = worst
-                worst = regs[0]
-                comp = int(np.nanargmax(np.abs(worst.w)))
-                wmax = abs(float(worst.w[comp]))
-                comp_obs = [instead_of] + [o for o in comp_obs if o is not worst]
-            ev = {
-                "id": worst.id, "kind": worst.kind, "scans": list(worst.scans), "removal": n_rem + 1,
-                "w": {"value": float(worst.w[comp]), "component": worst.components[comp],
-                      "method": "normalised residual w = v / (s0 sqrt(qvv)), largest |w| of all "
-                                "observations (Baarda data snooping, one removal per step)",
-                      "threshold": crit, "alpha0": self.alpha0},
-                "residual": {"value": float(worst.v[comp]), "component": worst.components[comp],
-                             "all": {c: float(x) for c, x in zip(worst.components, worst.v)}},
-                "partial_redundancy": float(worst.r[comp]),
-                "group_test": worst.group_test,
-                "variance_factor_before": res.variance_factor["value"],
-            }
-            comp_ids = [o.id for o in comp_obs]
-            ev["n_observations"] = self._n_put
-            ev["identifiable"] = {
-                "value": not comp_ids, "competitors": comp_ids,
-                "method": "another observation with |w| >= 0.99 max|w| (e.g. two registrations in series "
-                          "at a scan with only two connections) makes the blunder not locatable"}
-            if bridge:
-                ev["rule"] = (f"not separable from {comp_obs[0].id}, which is the only registration placing its "
-                              f"scan (translation redundancy 0): the {worst.kind} is removed rather than detach "
-                              "the scan; re-tested when the scan gets another observation")
-            if instead_of is not None:
-                k = int(np.nanargmax(np.abs(instead_of.w)))
-                ev["instead_of"] = {
-                    "id": instead_of.id, "kind": instead_of.kind, "w": float(instead_of.w[k]),
-                    "component": instead_of.components[k],
-                    "rule": ev["rule"] if bridge else
-                            f"the {instead_of.kind} observation had the largest |w| but the registration's "
-                            "is within 1 % of it (not separable): the registration is removed (it can be "
-                            f"registered again) and the {instead_of.kind} kept"}
-            self.rejected[worst.id] = ev
-            log.append(ev)
-            n_rem += 1
-            res = self._solve_once(None, compute_quality=True)
-        for oid in retested:
-            if oid not in self.rejected:
-                log.append({"id": oid, "kind": self.obs[oid].kind, "scans": list(self.obs[oid].scans),
-                            "action": "restored", "rule": "removed before without being locatable; re-tested "
-                            "with the newer observations of its scans and no longer rejected"})
-        res.snooping = log
+        log = []
+        if snooping:
+            res, log = snoop(res, self._solve_once, self.rejected, crit=self.critical_w, alpha0=self.alpha0,
+                             r_test_min=self.r_test_min, n_observations=self._n_put, max_removals=max_removals)
+        res.snooping = log + restored_records(retested, self.rejected, self.obs)
         res.rejected = list(self.rejected)
         res.timing["total_s"] = time.perf_counter() - t0
         return res
