@@ -22,7 +22,7 @@ from tls_registration.core.transforms import rotate_cov, skew
 from .datum import DatumConstraints
 from .sparse_solver import BlockFactor
 
-__all__ = ["Marginals"]
+__all__ = ["Marginals", "joint_pose_covariance", "relative_covariances"]
 
 B = 6
 
@@ -152,3 +152,28 @@ class Marginals:
                     b = self.blocks_scan[a]
                     C[i * B:i * B + B, j * B:j * B + B] = col[b * B:b * B + B]
         return 0.5 * (C + C.T)
+
+
+# ------------------------------------------------------------ of the last solve of a BlockAdjustment
+def relative_covariances(ba, p, scans=None) -> dict:
+    """Covariance of the relative pose T_a^-1 T_p of the last solve of the adjustment ``ba``, for every scan a (``scans``: only
+    these), in a's axes (left perturbation of T_a_p, translation additive: the convention of the
+    registrations and of the prealignment's relative prior), from p's columns of Q_xx
+    (:meth:`.marginals.Marginals.relative_covariances`).  A fixed scan has zero covariance.  Scans the last
+    solve did not place are left out; {} when there is no factor (nothing adjusted) or p is not in it."""
+    if ba.marginals is None or p not in ba.poses:
+        return {}
+    return ba.marginals.relative_covariances(ba.poses, p, scans)
+
+
+def joint_pose_covariance(ba, scans: list) -> np.ndarray:
+    """The joint covariance (6m x 6m, the m ``scans`` in this order) of the adjusted poses of the last
+    solve, in the convention of ``AdjustmentResult.pose_cov`` (project-frame perturbation, s0_prior^2
+    Q_xx): its diagonal blocks are the pose covariances, the others the cross-covariances, which are
+    far from zero where scans hang on the same registrations (every pose of a chain carries the error of
+    its first link).  A fixed scan has zero rows.  For tests of the stated uncertainty over a whole
+    network (the spread of a campaign's summed NEES).  O(m) x 6 solves with the last factor.  Raises
+    ``ValueError`` when there is no factor or a scan is not in the last solve."""
+    if ba.marginals is None:
+        raise ValueError("no adjustment solved yet")
+    return ba.marginals.joint_pose_covariance(scans)
