@@ -1,5 +1,5 @@
 """The network of one acquisition: every scan and registration with its status, and the periodic
-block adjustment (core/adjustment.py) that turns pairwise registrations into adjusted poses with
+block adjustment (core/adjustment/) that turns pairwise registrations into adjusted poses with
 stationing accuracy, partial redundancies, data snooping and a global test (the guide's 6.2-6.3).
 
 Statuses (see core/scan.py): a scan is ``pending`` until adjusted, ``registered`` when its pose is
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .adjustment import RHO_MGON, BlockAdjustment
+from .adjustment import RHO_MGON, AdjustmentResult, BlockAdjustment
 from .prealignment import inclination_variance
 from .transforms import rpy_of
 
@@ -24,7 +24,7 @@ _WEAK_HEADING_VAR = math.pi ** 2     # heading of the first prior without a comp
 
 def _components_text(vc: dict) -> str:
     """'; by observation kind (s0_k^2 = v^T P v / r_k, 1 if its sigmas fit): registration 0.52 (r 103.2),
-    ...' - which group the variance factor comes from (core/adjustment.py ``variance_components``)."""
+    ...' - which group the variance factor comes from (core/adjustment ``variance_components``)."""
     parts = [f"{k} {c['value']:.2f} (r {c['redundancy']:.1f})" for k, c in (vc or {}).items()
              if c.get("value") is not None]
     return ("; by observation kind (s0_k^2 = v^T P v / r_k, 1 if its sigmas fit): " + ", ".join(parts)) if parts else ""
@@ -68,6 +68,23 @@ class RegistrationState:
     @property
     def name(self) -> str:
         return f"registration scan_{self.a:04d}->scan_{self.b:04d}"
+
+
+@dataclass
+class _Outcome:
+    """One adjustment's result (None: nothing adjusted) indexed for the status updates: the ids data
+    snooping removed, its records by id, the dead ends and the unconnected scans by scan."""
+    res: AdjustmentResult | None
+    removed: set
+    snoop_by_id: dict
+    dead_ends: dict
+    unconnected: dict
+
+    @classmethod
+    def of(cls, res: AdjustmentResult | None) -> "_Outcome":
+        return cls(res, set(res.rejected) if res else set(), {e.get("id"): e for e in (res.snooping if res else [])},
+                   {d["scan"]: d for d in (res.dead_ends if res else [])},
+                   {d["scan"]: d for d in (res.unconnected if res else [])})
 
 
 @dataclass
@@ -117,9 +134,9 @@ class Network:
         measured at this setup. ``measured`` False (the prior's roll and pitch were only carried by the
         gyros from the previous scan: no still window to level in): not an observation - it is the
         previous scan's adjusted tilt again plus the carry's drift, correlated with what the network
-        already has; taken as independent it pulled a doorway scan of interior_200 50 mdeg off (4 of its
-        13 mdeg sigma) and the data snooping then removed the registrations around it, detaching the
-        rest of the chain. None: unknown (older priors), treated as measured."""
+        already has; taken as independent it counts that tilt twice, pulls the scan off by more than its
+        sigma, and data snooping then removes the registrations around it, detaching the rest of the
+        chain. None: unknown (older priors), treated as measured."""
         if measured is False:
             self.not_levelled.add(index)
             return
@@ -225,47 +242,58 @@ class Network:
 
     # ------------------------------------------------------------ adjusting
     def adjust(self) -> NetworkState:
+        """Adjust the network and update the status of every registration and scan from the result."""
         self._weak_heading()
         in_net = [k for k in self.ba.scans]
         res = self.ba.solve(snooping=self.snooping) if len(in_net) > 1 or self.ba.obs else None
         self.last = res
-        removed = set(res.rejected) if res else set()
-        dead = {d["scan"]: d for d in (res.dead_ends if res else [])}
-        unconn = {d["scan"]: d for d in (res.unconnected if res else [])}
-        obs = res.observations if res else {}
-        snoop_by_id = {e.get("id"): e for e in (res.snooping if res else [])}
+        out = _Outcome.of(res)
+        self._update_registrations(out)
+        self._update_scans(out)
+        return NetworkState(sorted(self.scans.values(), key=lambda s: s.index), list(self.regs),
+                            _global_test_record(res), self._adjustment_info(res))
+
+    def _update_registrations(self, out: _Outcome) -> None:
+        """Status, reason and quality figures of every registration the adjustment used or removed."""
+        obs = out.res.observations if out.res else {}
         for reg in self.regs:
             if reg.status == "rejected":
                 continue
-            o = obs.get(reg.name)
-            if reg.name in removed:
+            if reg.name in out.removed:
                 reg.status = "removed"
-                ev = snoop_by_id.get(reg.name) or self.ba.rejected.get(reg.name, {})
+                ev = out.snoop_by_id.get(reg.name) or self.ba.rejected.get(reg.name, {})
                 reg.reason = "removed as a blunder by data snooping: " + _evidence(ev)
                 reg.redundancy_mean = None
                 continue
-            if o is None:
-                continue
-            reg.redundancy_mean = float(o.r_mean)
-            reg.redundancy = [float(x) for x in o.r]
-            reg.residuals = [float(x) for x in o.v]
-            reg.w_max = None if not np.isfinite(o.w_max) else float(o.w_max)
-            notes = [n for n in [reg.icp.get("reasons_text", "")] if n]
-            kev = snoop_by_id.get(reg.name)
-            if kev and kev.get("action") == "kept":
-                notes.append(f"data snooping: |w| = {abs(kev['w']['value']):.2f} > {kev['w']['threshold']:.2f} on "
-                             f"component {kev['w']['component']}, but {kev['rule']}")
-            if o.r_mean < self.ba.r_uncontrolled:
-                notes.append(f"uncontrolled: partial redundancy r = {o.r_mean:.3f} < {self.ba.r_uncontrolled} "
-                             "(r_i = (Q_vv P)_ii, mean over 6 components): no other observation checks it")
-            reg.status = "flagged" if notes or reg.icp.get("status") == "flagged" else "accepted"
-            reg.reason = "; ".join(notes) if notes else (
-                f"controlled: partial redundancy r = {o.r_mean:.2f} ({o.controlled}), max |w| = "
-                f"{o.w_max:.2f} <= {self.ba.critical_w:.2f} (Baarda, alpha0 = {self.ba.alpha0})")
-            reg.values = {"partial_redundancy_mean": f"{o.r_mean:.4f}", "redundancy_class": o.controlled,
-                          "w_max": f"{o.w_max:.3f}", "w_critical": f"{self.ba.critical_w:.3f}",
-                          "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
-                          "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
+            o = obs.get(reg.name)
+            if o is not None:
+                self._registration_quality(reg, o, out.snoop_by_id.get(reg.name))
+
+    def _registration_quality(self, reg: RegistrationState, o, kev: dict | None) -> None:
+        """A registration in the adjustment: accepted when controlled, flagged when the ICP stage flagged it,
+        it is uncontrolled, or data snooping kept it over the critical value (a cut edge)."""
+        reg.redundancy_mean = float(o.r_mean)
+        reg.redundancy = [float(x) for x in o.r]
+        reg.residuals = [float(x) for x in o.v]
+        reg.w_max = None if not np.isfinite(o.w_max) else float(o.w_max)
+        notes = [n for n in [reg.icp.get("reasons_text", "")] if n]
+        if kev and kev.get("action") == "kept":
+            notes.append(f"data snooping: |w| = {abs(kev['w']['value']):.2f} > {kev['w']['threshold']:.2f} on "
+                         f"component {kev['w']['component']}, but {kev['rule']}")
+        if o.r_mean < self.ba.r_uncontrolled:
+            notes.append(f"uncontrolled: partial redundancy r = {o.r_mean:.3f} < {self.ba.r_uncontrolled} "
+                         "(r_i = (Q_vv P)_ii, mean over 6 components): no other observation checks it")
+        reg.status = "flagged" if notes or reg.icp.get("status") == "flagged" else "accepted"
+        reg.reason = "; ".join(notes) if notes else (
+            f"controlled: partial redundancy r = {o.r_mean:.2f} ({o.controlled}), max |w| = "
+            f"{o.w_max:.2f} <= {self.ba.critical_w:.2f} (Baarda, alpha0 = {self.ba.alpha0})")
+        reg.values = {"partial_redundancy_mean": f"{o.r_mean:.4f}", "redundancy_class": o.controlled,
+                      "w_max": f"{o.w_max:.3f}", "w_critical": f"{self.ba.critical_w:.3f}",
+                      "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
+                      "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
+
+    def _update_scans(self, out: _Outcome) -> None:
+        """Status, reason, pose and stationing accuracy of every scan not failed by an earlier stage."""
         in_regs = self._in_registrations()
         regs_of: dict[int, list] = {}      # the registrations of each scan (one pass, not one per scan)
         for r in self.regs:
@@ -275,86 +303,109 @@ class Network:
         for s in self.scans.values():
             if s.stage_failed:
                 continue
-            if res is None or s.index not in res.poses or s.index not in in_regs:
-                if s.index == self.datum_scan:
-                    s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
-                    s.covariance = np.zeros((6, 6))
-                    s.sigma_position_mm, s.sigma_orientation_mgon = 0.0, 0.0
-                elif s.index not in in_regs and regs_of.get(s.index):
-                    # every registration it had was removed as a blunder (or rejected): no longer placed.
-                    # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
-                    gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
-                    if gone or s.status != "failed":
-                        s.status = "failed"
-                        s.reason = ("not registered: " + (
-                            "every registration of this scan was removed as a blunder by data snooping ("
-                            + ", ".join(gone) + ")" if gone else "no registration of this scan was accepted")
-                            + ("; " + s.notes[0] if s.notes else ""))
-                        s.T, s.covariance = None, None
-                        s.sigma_position_mm = s.sigma_orientation_mgon = None
-                continue
-            s.T = res.poses[s.index]
-            C = res.pose_cov.get(s.index)
-            s.covariance = C
-            st = res.stationing.get(s.index)
-            if st:
-                s.sigma_position_mm = float(st["position_mm"]["value"])
-                s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
-            notes = []
-            if s.index in unconn and s.index != self.datum_scan:
-                why = unconn[s.index]["reason"]
-                s.status, s.reason = "failed", "not registered: " + why + ("; " + s.notes[0] if s.notes else "")
-                s.T = None
-                continue
-            if s.index in dead and s.index != self.datum_scan:
-                notes.append(f"dead end: {dead[s.index]['reason']} (add a connecting scan or a control point)")
-            if s.sigma_position_mm is not None and s.sigma_position_mm > self.limit_mm:
-                notes.append(f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
-                             f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))")
-            removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
-            if removed_here:
-                notes.append("a registration of this scan was removed as a blunder: " +
-                             ", ".join(r.name for r in removed_here))
-            sensor_gone = [oid for oid in removed if oid in self.ba.obs and self.ba.obs[oid].kind != "registration"
-                           and s.index in self.ba.obs[oid].scans]
-            if sensor_gone:
-                notes.append("removed as a blunder by data snooping: " + "; ".join(
-                    f"{oid} ({_evidence(snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})" for oid in sensor_gone))
-            if s.index == self.datum_scan:
-                s.status = "registered"
-                s.reason = (("first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
-                             "and inclinations; " + self.heading_note) if self.frame == "enu" else
-                            "datum: defines the project frame (position and heading; roll and pitch from "
-                            "the inclinometers)") + ("; " + "; ".join(notes) if notes else "")
-            elif notes:
-                s.status, s.reason = "flagged", "; ".join(notes)
+            if out.res is None or s.index not in out.res.poses or s.index not in in_regs:
+                self._unplaced_scan(s, in_regs, regs_of)
             else:
-                n_reg = sum(1 for r in regs_of.get(s.index, ()) if r.status in ("accepted", "flagged"))
-                s.status = "registered"
-                s.reason = (f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
-                            f"{s.sigma_orientation_mgon:.2f} mgon")
-            if s.index in self.not_levelled:
-                s.reason += ("; roll and pitch not measured at this setup (no still window): held by its "
-                             "registrations only")
-        g = {}
-        if res is not None:
-            gt = res.global_test
-            if gt.get("passed") is None:
-                g = {"passed": True, "text": gt["method"]}
-            else:
-                g = {"passed": gt["passed"], "value": f"{gt['value']:.2f}", "dof": gt["dof"],
-                     "lower": f"{gt['lower']:.2f}", "upper": f"{gt['upper']:.2f}",
-                     "text": (f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
-                              f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})"
-                              + _components_text(res.variance_components))}
-        info = {} if res is None else {"redundancy": res.redundancy, "variance_factor": res.variance_factor,
-                                       "variance_components": res.variance_components,
-                                       "global_test": res.global_test, "snooping": res.snooping,
-                                       "datum": res.datum | {"project_frame": self.frame}
-                                       | ({"heading": self.heading_note} if self.frame == "enu" else {}),
-                                       "mode": res.mode, "iterations": res.iterations,
-                                       "converged": res.converged, "warnings": res.warnings}
-        return NetworkState(sorted(self.scans.values(), key=lambda s: s.index), list(self.regs), g, info)
+                self._placed_scan(s, out, regs_of)
+
+    def _unplaced_scan(self, s: ScanState, in_regs: set, regs_of: dict) -> None:
+        """A scan the adjustment did not place: the datum scan (before any adjustment), or a scan whose
+        registrations were all removed or rejected (no longer placed)."""
+        if s.index == self.datum_scan:
+            s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
+            s.covariance = np.zeros((6, 6))
+            s.sigma_position_mm, s.sigma_orientation_mgon = 0.0, 0.0
+        elif s.index not in in_regs and regs_of.get(s.index):
+            # every registration it had was removed as a blunder (or rejected): no longer placed.
+            # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
+            gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
+            if gone or s.status != "failed":
+                s.status = "failed"
+                s.reason = ("not registered: " + (
+                    "every registration of this scan was removed as a blunder by data snooping ("
+                    + ", ".join(gone) + ")" if gone else "no registration of this scan was accepted")
+                    + ("; " + s.notes[0] if s.notes else ""))
+                s.T, s.covariance = None, None
+                s.sigma_position_mm = s.sigma_orientation_mgon = None
+
+    def _placed_scan(self, s: ScanState, out: _Outcome, regs_of: dict) -> None:
+        """A scan the adjustment placed: its pose and stationing accuracy, and its status from the quality
+        tests (dead end, stationing accuracy over the limit, a removed observation of it)."""
+        s.T = out.res.poses[s.index]
+        C = out.res.pose_cov.get(s.index)
+        s.covariance = C
+        st = out.res.stationing.get(s.index)
+        if st:
+            s.sigma_position_mm = float(st["position_mm"]["value"])
+            s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
+        if s.index in out.unconnected and s.index != self.datum_scan:
+            why = out.unconnected[s.index]["reason"]
+            s.status, s.reason = "failed", "not registered: " + why + ("; " + s.notes[0] if s.notes else "")
+            s.T = None
+            return
+        notes = self._scan_notes(s, out, regs_of)
+        if s.index == self.datum_scan:
+            s.status = "registered"
+            s.reason = (("first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
+                         "and inclinations; " + self.heading_note) if self.frame == "enu" else
+                        "datum: defines the project frame (position and heading; roll and pitch from "
+                        "the inclinometers)") + ("; " + "; ".join(notes) if notes else "")
+        elif notes:
+            s.status, s.reason = "flagged", "; ".join(notes)
+        else:
+            n_reg = sum(1 for r in regs_of.get(s.index, ()) if r.status in ("accepted", "flagged"))
+            s.status = "registered"
+            s.reason = (f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
+                        f"{s.sigma_orientation_mgon:.2f} mgon")
+        if s.index in self.not_levelled:
+            s.reason += ("; roll and pitch not measured at this setup (no still window): held by its "
+                         "registrations only")
+
+    def _scan_notes(self, s: ScanState, out: _Outcome, regs_of: dict) -> list[str]:
+        """What asks for a check of a placed scan, in plain words with the numbers."""
+        notes = []
+        dead = out.dead_ends
+        if s.index in dead and s.index != self.datum_scan:
+            notes.append(f"dead end: {dead[s.index]['reason']} (add a connecting scan or a control point)")
+        if s.sigma_position_mm is not None and s.sigma_position_mm > self.limit_mm:
+            notes.append(f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
+                         f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))")
+        removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
+        if removed_here:
+            notes.append("a registration of this scan was removed as a blunder: " +
+                         ", ".join(r.name for r in removed_here))
+        sensor_gone = [oid for oid in out.removed if oid in self.ba.obs and self.ba.obs[oid].kind != "registration"
+                       and s.index in self.ba.obs[oid].scans]
+        if sensor_gone:
+            notes.append("removed as a blunder by data snooping: " + "; ".join(
+                f"{oid} ({_evidence(out.snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})" for oid in sensor_gone))
+        return notes
+
+    def _adjustment_info(self, res) -> dict:
+        """The adjustment's figures for the network status record ({} before any adjustment)."""
+        if res is None:
+            return {}
+        return {"redundancy": res.redundancy, "variance_factor": res.variance_factor,
+                "variance_components": res.variance_components,
+                "global_test": res.global_test, "snooping": res.snooping,
+                "datum": res.datum | {"project_frame": self.frame}
+                | ({"heading": self.heading_note} if self.frame == "enu" else {}),
+                "mode": res.mode, "iterations": res.iterations,
+                "converged": res.converged, "warnings": res.warnings}
+
+
+def _global_test_record(res) -> dict:
+    """The global test in plain words for the network status record ({} before any adjustment)."""
+    if res is None:
+        return {}
+    gt = res.global_test
+    if gt.get("passed") is None:
+        return {"passed": True, "text": gt["method"]}
+    return {"passed": gt["passed"], "value": f"{gt['value']:.2f}", "dof": gt["dof"],
+            "lower": f"{gt['lower']:.2f}", "upper": f"{gt['upper']:.2f}",
+            "text": (f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
+                     f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})"
+                     + _components_text(res.variance_components))}
 
 
 def _evidence(ev: dict) -> str:
