@@ -378,7 +378,8 @@ class Network:
                        and s.index in self.ba.obs[oid].scans]
         if sensor_gone:
             notes.append("removed as a blunder by data snooping: " + "; ".join(
-                f"{oid} ({_evidence(out.snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})" for oid in sensor_gone))
+                f"{oid} ({_evidence(out.snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})"
+                for oid in sensor_gone))
         return notes
 
     def _adjustment_info(self, res) -> dict:

@@ -24,8 +24,9 @@ Datum ('first' / 'levelled' / 'free' / 'control'): the datum defect of every con
 numerically (null space of the design matrix within the 6 rigid motions of that component).  With 'first'
 the first scan is fixed; 'levelled' fixes its position and heading by minimal constraints and estimates its
 roll and pitch from the inclinometers; 'control' takes the datum from GNSS / control points; 'free' applies
-inner constraints (minimum-norm solution, pseudo-inverse in the datum defect) over the scan poses.  Any defect that the
-chosen datum leaves is removed with minimal constraints on one scan and reported in ``warnings``.
+inner constraints (minimum-norm solution, pseudo-inverse in the datum defect) over the scan poses.  Any
+defect that the chosen datum leaves is removed with minimal constraints on one scan and reported in
+``warnings``.
 
 Efficiency: sparse normal equations; the covariance blocks the quality measures need (diagonal 6x6 blocks
 and the cross blocks of every observed pair) are computed by block selected inversion (Takahashi

@@ -156,11 +156,11 @@ class Marginals:
 
 # ------------------------------------------------------------ of the last solve of a BlockAdjustment
 def relative_covariances(ba, p, scans=None) -> dict:
-    """Covariance of the relative pose T_a^-1 T_p of the last solve of the adjustment ``ba``, for every scan a (``scans``: only
-    these), in a's axes (left perturbation of T_a_p, translation additive: the convention of the
-    registrations and of the prealignment's relative prior), from p's columns of Q_xx
-    (:meth:`.marginals.Marginals.relative_covariances`).  A fixed scan has zero covariance.  Scans the last
-    solve did not place are left out; {} when there is no factor (nothing adjusted) or p is not in it."""
+    """Covariance of the relative pose T_a^-1 T_p of the last solve of the adjustment ``ba``, for every
+    scan a (``scans``: only these), in a's axes (left perturbation of T_a_p, translation additive: the
+    convention of the registrations and of the prealignment's relative prior), from p's columns of Q_xx
+    (:meth:`Marginals.relative_covariances`).  A fixed scan has zero covariance.  Scans the last solve did
+    not place are left out; {} when there is no factor (nothing adjusted) or p is not in it."""
     if ba.marginals is None or p not in ba.poses:
         return {}
     return ba.marginals.relative_covariances(ba.poses, p, scans)
