@@ -371,7 +371,7 @@ def test_weak_direction_not_narrower_than_the_inflated_covariance():
 
 
 def test_raise_along_sets_the_variance_along_a_direction_only():
-    from tls_registration.core.icp import _raise_along
+    from tls_registration.core.icp import raise_along as _raise_along
     rng = np.random.default_rng(3)
     M = rng.normal(size=(6, 6))
     C = M @ M.T + 0.1 * np.eye(6)
@@ -500,8 +500,8 @@ def test_jacobian_is_that_of_boxplus():
     q = p @ T[:3, :3].T + T[:3, 3]
     r = resid(T)
     ones = np.ones(n, bool)
-    corr = icp._Corr(ones, q, r, np.ones(n), nt, 1.0, r, np.arange(n), np.ones(n), T[:3, 3].copy())
-    _, _, J = icp._normal_eq(corr, clean=False)
+    corr = icp.Correspondences(ones, q, r, np.ones(n), nt, 1.0, r, np.arange(n), np.ones(n), T[:3, 3].copy())
+    _, _, J = icp.normal_equations(corr, clean=False)
     eps = 1e-6
     Jfd = np.stack([(resid(tf.boxplus(T, eps * np.eye(6)[k])) - r) / eps for k in range(6)], axis=1)
     assert np.abs(J - Jfd).max() < 1e-4

@@ -57,7 +57,7 @@ class AxialProfile:
 
 def facing_samples(fine: VoxelCloud, cfg: icp.ICPConfig) -> tuple[np.ndarray, np.ndarray]:
     """The source's plane samples as the ICP makes them (own or borrowed ancestor normals), source frame."""
-    c, n, _ = icp._planes(fine, cfg.min_source_points, cfg.max_source_planarity, True)
+    c, n, _ = icp.voxel_planes(fine, cfg.min_source_points, cfg.max_source_planarity, True)
     return c, n
 
 

@@ -109,7 +109,7 @@ def _cloud_of(target) -> tuple[np.ndarray, np.ndarray]:
         return target.fine.centroids, target.fine.normals
     # the same planes the ICP uses (sparse far voxels borrow the normal of a planar ancestor), so
     # source and target features are alike
-    c, n, _ = icp._planes(target, 4, 0.04, True)
+    c, n, _ = icp.voxel_planes(target, 4, 0.04, True)
     return c, n
 
 
@@ -371,11 +371,11 @@ def global_register(source: VoxelCloud, target, config=None, roll_pitch_known: b
 def _freespace_image(vc: VoxelCloud) -> np.ndarray:
     """Nearest return per 0.5 deg direction bin of a scan seen from its own origin (3x3 minimum), as
     the ICP's target model keeps it."""
-    b, r = icp._sph_bins(vc.centroids)
-    img = np.full(icp._AZ_BINS * icp._EL_BINS, np.inf)
+    b, r = icp.spherical_bins(vc.centroids)
+    img = np.full(icp.AZ_BINS * icp.EL_BINS, np.inf)
     np.minimum.at(img, b, r)
     from scipy.ndimage import minimum_filter
-    return minimum_filter(img.reshape(icp._AZ_BINS, icp._EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
+    return minimum_filter(img.reshape(icp.AZ_BINS, icp.EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
 
 
 def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceModel, T: np.ndarray,
@@ -392,7 +392,7 @@ def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceMo
         return 0.0
     R, t = T[:3, :3], T[:3, 3]
     p = (q - t) @ R                      # target points in the source frame
-    b, _ = icp._sph_bins(p)
+    b, _ = icp.spherical_bins(p)
     bad, seen = freespace_violations(p, target_model.fine.normals @ R, img[b], margin_m)
     return float(bad) / max(seen, 1)
 

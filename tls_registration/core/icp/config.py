@@ -1,0 +1,129 @@
+"""The ICP's settings (:class:`ICPConfig`) and the prior test's chi-square bound."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+from ..voxels import PRESETS
+
+
+CHI2_6DOF_999 = 22.4577  # chi-square 6 dof, p = 0.999
+
+
+@dataclass
+class ICPConfig:
+    """Settings of :func:`register`.  Defaults are the small interior preset (5 cm voxels);
+    :meth:`preset` scales every length with the Table 2 voxel size.
+
+    voxel_size: fine voxel (m) of source samples and target planes.
+    coarse_factor: coarse stage voxel = coarse_factor x voxel_size (0 = no coarse stage).
+    coarse_max_distance: first correspondence distance of the coarse stage (m) - must exceed the
+        expected start error (translation + rotation x range).
+    coarse_iterations, max_iterations: Gauss-Newton iterations per stage.
+    max_correspondence_distance: first correspondence distance of the fine stage (m).
+    noise_m: 1-sigma range noise of the scanner (m); reference for the RMS test and kernel floor.
+    max_samples: source samples used (random subset of the planar source voxels).
+    min_target_points, max_planarity: a target voxel becomes a plane with >= this many points and
+        surface variation <= this.  min_source_points, max_source_planarity: same for samples.
+    normal_cos_min: minimum cos between the (scanner-oriented) sample and plane normals of a
+        correspondence; opposite normals (the far face of a thin wall) never match.
+    kernel_sigmas: Geman-McClure scale in robust sigmas (1.4826 MAD).
+    tol_translation_m, tol_rotation_rad: convergence when a step is below both.
+    correlation_length: cell edge (m): ``inflation`` counts the cells holding a correspondence as the
+        effective number of observations; ``surface_bias`` takes the centroid offsets within one cell
+        (and normal direction) as common (0.5 m = 10 voxels at 5 cm).
+    min_correspondences, min_overlap, max_rms_factor, max_freespace_fraction, freespace_margin_m,
+        prior_chi2: failure thresholds (see module docstring).
+    prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
+        the prior's covariance is honest, so the ICP slid into a wrong minimum) or only flagged.
+    prior_in_solution: with a ``prior_cov``, the prior enters the Gauss-Newton and the covariance as
+        an observation (a direction the data do not determine keeps the prior and its sigma).
+    min_support: a translation direction determined by fewer matched planes facing it
+        (``|n.u| >= 0.5``) is reported as weakly determined (e.g. one corridor end wall).
+    min_support_solve: with fewer than this many, the solver does not move along that direction
+        at all (it keeps the start / the prior) and the data give it no information.
+    perturb_check, perturb_translation_m, perturb_rotation_deg, perturb_runs: re-run test.
+    weak_ratio, weak_min_sigma_m: weak-direction test: the ratio on the textbook (information) shape,
+        the floor (0.5 mm at 5 cm voxels) on the correlation-inflated textbook sigma (the ``inflation``
+        model's, whichever model states the covariance: what counts as weak does not change with it).
+    covariance_model: ``surface_bias`` (default: textbook + the derived surface-bias term,
+        :func:`surface_bias_covariance`, raised to the inflated one along weak directions: the honest
+        one on the simulated campaigns, see the module docstring) or ``inflation`` (``n / n_eff`` x the
+        textbook covariance, n_eff = cells of ``correlation_length`` holding a correspondence; 3-20 x
+        too wide); see docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
+    bias_patches: the surface-bias term's patches (a common offset each): ``strips`` (default: a
+        strip of the surface along which its level in the voxel grid is constant, e.g. a wall's
+        full height) or ``cells`` (the former cubes of edge >= ``correlation_length``, for comparison).
+    seed: random seed of the sample subset and the perturbations.
+    """
+
+    voxel_size: float = 0.05
+    coarse_factor: float = 4.0
+    coarse_max_distance: float = 1.5
+    coarse_iterations: int = 25
+    max_iterations: int = 25
+    max_correspondence_distance: float = 0.2
+    noise_m: float = 0.002
+    max_samples: int = 20000
+    min_target_points: int = 4
+    max_planarity: float = 0.04
+    min_source_points: int = 4
+    max_source_planarity: float = 0.04
+    normal_cos_min: float = 0.8
+    kernel_sigmas: float = 3.0
+    tol_translation_m: float = 5e-5
+    tol_rotation_rad: float = 5e-6
+    correlation_length: float = 0.5
+    min_correspondences: int = 100
+    min_overlap: float = 0.1
+    max_rms_factor: float = 3.0
+    max_freespace_fraction: float = 0.05
+    freespace_margin_m: float = 0.15
+    prior_chi2: float = CHI2_6DOF_999
+    prior_reject: bool = True
+    prior_in_solution: bool = True
+    min_support: int = 30
+    min_support_solve: int = 10
+    perturb_check: bool = False
+    perturb_translation_m: float = 0.03
+    perturb_rotation_deg: float = 0.5
+    perturb_runs: int = 2
+    weak_ratio: float = 2.5
+    weak_min_sigma_m: float = 0.0005
+    covariance_model: str = "surface_bias"
+    bias_patches: str = "strips"
+    seed: int = 0
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "ICPConfig":
+        """Config for a Table 2 scene preset; every length scales with the voxel size."""
+        v = PRESETS[name]
+        s = v / 0.05
+        base = cls()
+        cfg = cls(voxel_size=v, coarse_max_distance=base.coarse_max_distance * s,
+                  max_correspondence_distance=base.max_correspondence_distance * s,
+                  noise_m=base.noise_m * (1.0 if s <= 2 else 1.5),
+                  correlation_length=base.correlation_length * s,
+                  freespace_margin_m=base.freespace_margin_m * s,
+                  perturb_translation_m=base.perturb_translation_m * s,
+                  weak_min_sigma_m=base.weak_min_sigma_m * s)
+        for k, val in overrides.items():
+            setattr(cfg, k, val)
+        return cfg
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "ICPConfig":
+        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset.
+        Unknown keys raise ``ValueError``."""
+        d = dict(d or {})
+        name = d.pop("preset", None)
+        known = {f.name for f in fields(cls)}
+        bad = sorted(set(d) - known)
+        if bad:
+            raise ValueError(f"unknown ICP settings: {', '.join(bad)}")
+        cfg = cls.preset(name) if name else cls()
+        for k, val in d.items():
+            setattr(cfg, k, type(getattr(cfg, k))(val))
+        return cfg
+
+    def to_dict(self) -> dict:
+        return asdict(self)

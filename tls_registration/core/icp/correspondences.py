@@ -1,0 +1,192 @@
+"""Correspondences of the source samples with the target planes: nearest plane centroids (kept
+between iterations by :class:`NearestCache`), the robust weights, and the informative normals."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .. import parallel
+from .config import ICPConfig
+from .planes import PlaneLevel, Samples
+
+
+@dataclass
+class Correspondences:
+    ok: np.ndarray
+    q: np.ndarray
+    r: np.ndarray
+    w: np.ndarray
+    nt: np.ndarray
+    k: float
+    z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
+    j: np.ndarray | None = None   # index of each sample's target plane (valid where ok)
+    scale: np.ndarray | None = None   # z / r
+    t: np.ndarray | None = None   # the pose's translation: the source origin in the target frame
+
+
+def nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` nearest neighbours of every row of ``q`` within ``dmax`` (distance inf and index n
+    beyond): the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts
+    and joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
+    n = len(q)
+    if n < 2048 or parallel.WORKERS < 2:
+        return tree.query(q, k=k, distance_upper_bound=dmax)
+    parts = parallel.run(lambda a, b: tree.query(q[a:b], k=k, distance_upper_bound=dmax),
+                         parallel.spans(n, (n + 1) // 2))
+    return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+
+class NearestCache:
+    """Nearest plane centroid of every sample of one sample set in one plane level, kept between the
+    Gauss-Newton iterations: the same answers as a k-d tree query at every iteration (up to exact
+    ties), at a fraction of the cost once the pose moves little.
+
+    A query (two nearest within ``dub``) remembers, per sample, the query position q0, its nearest
+    centroid j and a lower bound ``lb`` on the distance from q0 of every other centroid (the second
+    distance, or ``dub`` when there is none; for a sample without any centroid within ``dub``, a bound
+    on all of them).  A sample now at q, ``delta = |q - q0|`` away, still has j as its nearest when
+    ``|q - c_j| <= lb - delta`` (triangle inequality: every other centroid is at least ``lb - delta``
+    from q), and still has none within ``dmax`` when ``dmax <= lb - delta``.  The samples for which
+    this does not hold are queried again.  ``dub`` is the first (largest) search distance of the
+    stage; a larger one queries everything again."""
+
+    #: safety margin (m) on the reuse test: a sample this close to a tie is queried again
+    EPS = 1e-9
+
+    def __init__(self, L: "PlaneLevel"):
+        self.L = L
+        self.dub = -1.0
+        self.q0 = self.j = self.lb = self.has = None
+
+    def _query(self, q: np.ndarray):
+        d, j = nearest(self.L.tree, q, self.dub, k=2)
+        has = np.isfinite(d[:, 0])
+        lb = np.where(np.isfinite(d[:, 1]), d[:, 1], self.dub)
+        lb = np.where(has, lb, self.dub)
+        return d[:, 0], np.where(has, j[:, 0], 0), lb, has
+
+    def query(self, q: np.ndarray, dmax: float) -> tuple[np.ndarray, np.ndarray]:
+        """(distance, index) of the nearest centroid within ``dmax`` of every row of ``q`` (inf and
+        n_centroids beyond), as ``tree.query(q, k=1, distance_upper_bound=dmax)``."""
+        n_c = len(self.L.centroids)
+        if self.q0 is None or dmax > self.dub or len(q) != len(self.q0):
+            self.dub = float(dmax)
+            d1, self.j, self.lb, self.has = self._query(q)
+            self.q0 = q.copy()
+        else:
+            dq0 = q - self.q0
+            delta = np.sqrt(np.einsum("ij,ij->i", dq0, dq0))
+            dq = q - np.take(self.L.centroids, self.j, axis=0)
+            d1 = np.sqrt(np.einsum("ij,ij->i", dq, dq))
+            lim = self.lb - delta - self.EPS
+            again = np.where(self.has, d1 > lim, dmax > lim)
+            if again.any():
+                ia = np.flatnonzero(again)
+                da, ja, lba, hasa = self._query(q[ia])
+                d1[ia] = da
+                self.j[ia], self.lb[ia], self.has[ia] = ja, lba, hasa
+                self.q0[ia] = q[ia]
+        ok = self.has & (d1 < dmax)
+        return np.where(ok, d1, np.inf), np.where(ok, self.j, n_c)
+
+
+def median(a: np.ndarray) -> float:
+    """``np.median(a)`` of a non-empty 1-D float array without NaNs, the same value: one selection at
+    the upper middle and the maximum below it (a partition at two ranks, as ``np.median`` makes, costs
+    several times more)."""
+    h = len(a) // 2
+    part = np.partition(a, h)
+    if len(a) % 2:
+        return float(part[h])
+    return float(np.mean([part[:h].max(), part[h]]))
+
+
+def correspond(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
+               k_prev: float | None) -> Correspondences:
+    # (np.take: a row gather of an (n, 3) array at a quarter of the cost of fancy indexing, the same
+    # values; R.T contiguous: the product's faster kernel, the same values)
+    R, t = T[:3, :3], T[:3, 3]
+    q = S.p @ np.ascontiguousarray(R.T) + t
+    nn = S.nn.get(id(L))
+    if nn is None or nn.L is not L:
+        nn = S.nn[id(L)] = NearestCache(L)
+    d, j = nn.query(q, dmax)
+    ok = np.isfinite(d)
+    jj = np.where(ok, j, 0)
+    nt = np.take(L.normals, jj, axis=0)
+    r = np.einsum("ij,ij->i", nt, q - np.take(L.centroids, jj, axis=0))
+    ns = S.n @ np.ascontiguousarray(R.T)
+    # oriented normals (towards each scanner): the two faces of a thin wall never match
+    ok &= np.einsum("ij,ij->i", nt, ns) >= cfg.normal_cos_min
+    ok &= np.abs(r) <= dmax
+    # per-correspondence noise (source centroid + target plane along the normal): a sample noisier
+    # than the median (a single far point, e.g. on a corridor's end wall 20 m away) is scaled down
+    # to the median's noise, so the robust kernel - set by the MAD of the dense majority - does not
+    # discard it as an outlier, and it is weighted by 1/sigma^2 instead
+    scale = np.ones(len(r))
+    if S.s is not None and L.sigmas is not None and ok.sum() >= 6:
+        sig = np.sqrt(S.s ** 2 + np.take(L.sigmas, jj) ** 2)
+        sig_med = median(sig[ok])
+        scale = sig_med / np.maximum(sig, sig_med)
+    z = r * scale
+    if ok.sum() >= 6:
+        ro = z[ok]
+        mad = 1.4826 * median(np.abs(ro - median(ro)))
+        k = max(cfg.kernel_sigmas * mad, 0.5 * cfg.noise_m)
+        if k_prev is not None:
+            k = max(k, 0.5 * k_prev)   # anneal: shrink at most by 2 per iteration
+    else:
+        k = dmax
+    w = np.where(ok, (k * k / (k * k + z * z)) ** 2 * scale ** 2, 0.0)
+    return Correspondences(ok, q, r, w, nt, k, z, jj, scale, t.copy())
+
+
+#: a plane whose normal makes |cos| below this with a weakly determined translation direction u
+#: (i.e. is within ~75 deg of parallel to u's plane) carries no usable information along u
+GRAZING_COS = 0.25
+
+
+def informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = None,
+                        min_support: int = 0) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The translation Jacobian rows (normals) with the *spurious* information removed.
+
+    Along a weakly determined translation direction u (a corridor's axis) the information
+    ``sum w (n.u)^2`` of the many planes parallel to u (the long walls, floor and ceiling) comes only
+    from the noise of their normals (a few-point voxel at grazing incidence, an ancestor's normal) and
+    from the small tilts between source and target voxels - and their residuals are biased along u
+    (the voxel centroids of a grazing wall shift with the sampling pattern).  Together they pull the
+    solution tens of millimetres along u and claim a few millimetres of sigma there (measured on the
+    60 m corridor).  So for each of the two least informed translation directions u: if less than
+    half of its information comes from planes that face it (``|n.u| >= GRAZING_COS``, the end walls),
+    the u-component of the other planes' normals is dropped.  Then only the planes that really see
+    u move the solution along u and count in its covariance; with none, u stays undetermined (its
+    start value, or the prior when one is given).  Returns the cleaned normals and the directions u
+    that were cleaned.
+
+    With ``min_support``: a direction u faced by fewer than that many inlier planes (``|n.u| >= 0.5``;
+    e.g. no end wall matched, or a handful of odd voxels on clutter) is taken out of all normals:
+    the data do not determine it, and a few wrong matches must not move the solution along it (on
+    the corridor the coarse stage slid 0.3 m on 14 such correspondences)."""
+    if len(nt) < 6:
+        return nt, []
+    out = nt
+    cleaned = []
+    Htt = (out * w[:, None]).T @ out
+    _, V = np.linalg.eigh(Htt)
+    for i in range(2):
+        u = V[:, i]
+        a = out @ u
+        if min_support and inl is not None and int(np.sum(inl & (np.abs(a) >= 0.5))) < min_support:
+            out = out - np.outer(a, u)
+            cleaned.append(u)
+            continue
+        graz = np.abs(a) < GRAZING_COS
+        waa = w * a * a
+        raw = float(np.sum(waa))
+        clean = float(np.sum(waa[~graz]))
+        if raw > 0 and clean < 0.5 * raw:
+            out = out - np.outer(np.where(graz, a, 0.0), u)
+            cleaned.append(u)
+    return out, cleaned
