@@ -10,7 +10,7 @@ through the offline pipeline (core/pipeline.py:process_bag, the scene's preset).
 * pairwise: for every registration the adjustment used (ICP status accepted / flagged, not removed by
   data snooping), ``d = delta(T_true_a^-1 T_true_b, T_a_b)`` (parent(a)-frame perturbation, the
   covariance convention of core/transforms.py) and ``NEES/dof = d^T C_icp^-1 d / 6``; also the same with
-  the textbook covariance ``s0^2 H^-1`` (no surface-bias term, core/icp.py) for comparison; "inflation" is
+  the textbook covariance ``s0^2 H^-1`` (no surface-bias term, core/icp/covariance.py) for comparison; "inflation" is
   the factor by which the model widens the textbook translation variance (trace ratio);
 * adjusted poses: the simulator's truth is ``T_project_scan`` in the *true* levelled first scan frame;
   the estimate's project frame is fixed by the datum scan's adjusted position and heading (levelled
@@ -28,7 +28,7 @@ where its chi-square lies: the error projected on the eigenvectors of the stated
 largest shares (error / sigma, z2 = its part of d^T C^-1 d; an eigenvector mixes translation and
 rotation, it is named by its larger part: "r(0, 0, 1)" with a translation share is a yaw about a
 point away from the scanner).  ``--calibrate-variants NAME ...`` prints the same for covariance
-variants computed on the same correspondences (core/icp.py:_sandwich_diagnostics: ``inflation``,
+variants computed on the same correspondences (bench/_covariance_study.py: ``inflation``,
 ``surface_bias_cells``, ``surface_bias_strips``, the cluster sandwiches, the jackknife); the JSON
 (``--json``) holds the error ``d`` and the per-direction shares of every pair.
 """
@@ -115,14 +115,15 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
     t_sim = time.perf_counter() - t0
     res_dir = out / (name + ("" if not icp_overrides else "_" + "_".join(f"{k}-{v}" for k, v in sorted(icp_overrides.items()))))
     t0 = time.perf_counter()
+    from _covariance_study import covariance_variants   # (bench/, the script's directory)
+
     from tls_registration.core import icp
-    icp.COVARIANCE_DIAGNOSTICS = True
-    seen = []
+    seen = []       # (result, its covariance variants) of every ICP run
     orig = icp.register_voxels
 
-    def spy(*args, **kw):
-        res = orig(*args, **kw)
-        seen.append(res)
+    def spy(vcs, target, T_init, config=None, *args, **kw):
+        res = orig(vcs, target, T_init, config, *args, **kw)
+        seen.append((res, covariance_variants(vcs, target, res, config)))
         return res
     icp.register_voxels = spy
     # the inclinometer observations the network receives (roll, pitch of the prior, its variance), to
@@ -150,7 +151,6 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
             process_bag(bag, res_dir, params_file=params_file(scene, out, icp_overrides), progress=False)
     finally:
         icp.register_voxels = orig
-        icp.COVARIANCE_DIAGNOSTICS = False
         network_mod.Network.add_inclination = orig_incl
         adjustment_mod.BlockAdjustment.solve = orig_solve
     t_proc = time.perf_counter() - t0
@@ -172,10 +172,10 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
         infl = float(r["icp"].get("covariance_inflation", 1.0))
         var, var_dirs = {}, {}
         C_tb = C / infl
-        for res in seen:          # the ICP result behind this registration (same pose): its covariance variants
-            if res.covariance_variants and np.allclose(res.T, T, atol=1e-9, rtol=0):
-                var = {k: _nees(d, V) for k, V in res.covariance_variants.items()}
-                var_dirs = {k: _directions(d, V) for k, V in res.covariance_variants.items()}
+        for res, variants in seen:    # the ICP result behind this registration (same pose): its covariance variants
+            if variants and np.allclose(res.T, T, atol=1e-9, rtol=0):
+                var = {k: _nees(d, V) for k, V in variants.items()}
+                var_dirs = {k: _directions(d, V) for k, V in variants.items()}
                 if res.covariance_textbook is not None:
                     C_tb = res.covariance_textbook
                 break

@@ -16,9 +16,9 @@ scene's preset, in four modes:
 For each mode: mean and standard deviation of the error (translation mm, rotation mdeg) next to the
 textbook sigma ``s0^2 H^-1`` and the ``surface_bias`` model's sigma.  A mean far outside its standard
 error with ``noise`` that vanishes with ``grid`` is the voxel-face truncation offset that
-core/icp.py:surface_bias_covariance models.  ``--no-people`` / ``--no-mixed`` take the moving objects /
+core/icp/covariance.py:surface_bias_covariance models.  ``--no-people`` / ``--no-mixed`` take the moving objects /
 the mixed pixels and flying points out of the scans, ``--variants`` also prints the mean sigmas of the
-covariance study variants (core/icp.py:_sandwich_diagnostics).
+covariance study variants (bench/_covariance_study.py).
 
 Measured on two_rooms 0->1 (8 draws): with people, mixed pixels and a fixed grid the spread along y is
 0.17 mm against 0.08 textbook / 0.10 surface_bias; without both it is 0.08 (the textbook's random part
@@ -38,9 +38,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from _covariance_study import covariance_variants  # noqa: E402  (bench/, the script's directory)
+
 from tls_registration.core import icp  # noqa: E402
 from tls_registration.core.ingest import ScanIngest  # noqa: E402
 from tls_registration.core.transforms import delta, inv, make_T  # noqa: E402
+from tls_registration.core.voxels import PRESETS  # noqa: E402
 from tls_registration.sim.campaign import make_setups  # noqa: E402
 from tls_registration.sim.raycast import RayCaster  # noqa: E402
 from tls_registration.sim.scanner import ScannerConfig, simulate_scan  # noqa: E402
@@ -52,7 +55,6 @@ PRESET = {"two_rooms": "small_interior", "small_interior": "small_interior", "co
 
 def run(scene_name: str, a: int, b: int, draws: int, pps: int, modes=("clean", "noise", "grid", "noise+grid"),
         people: bool = True, mixed: bool = True, variants: bool = False) -> None:
-    icp.COVARIANCE_DIAGNOSTICS = variants
     preset = PRESET[scene_name]
     scene = load_scene(scene_name)
     noisy = ScannerConfig(points_per_scan=pps)
@@ -63,7 +65,7 @@ def run(scene_name: str, a: int, b: int, draws: int, pps: int, modes=("clean", "
     clean = replace(noisy, range_noise_a_m=0.0, range_noise_b_ppm=0.0, angular_noise_deg=0.0)
     Tw = [s.T_world_scanner for s in make_setups(scene, 1, noisy)]
     T_true = inv(Tw[a]) @ Tw[b]
-    v = icp.PRESETS[preset]
+    v = PRESETS[preset]
     ing = ScanIngest({"voxel_size": v})
     cfg = icp.ICPConfig.preset(preset, covariance_model="surface_bias")
     caster = RayCaster(scene.primitives)
@@ -85,12 +87,12 @@ def run(scene_name: str, a: int, b: int, draws: int, pps: int, modes=("clean", "
             sb.points = sb.points + ob
             A, B = ing.process(sa).reduced, ing.process(sb).reduced
             Ta, Tb = make_T(np.eye(3), oa), make_T(np.eye(3), ob)
-            res = icp.register_voxels(B, icp.ReferenceModel.from_voxels(A, sensor_origin=oa, config=cfg),
-                                      Ta @ T_true @ inv(Tb), cfg)
+            model = icp.ReferenceModel.from_voxels(A, sensor_origin=oa, config=cfg)
+            res = icp.register_voxels(B, model, Ta @ T_true @ inv(Tb), cfg)
             E.append(delta(T_true, inv(Ta) @ res.T @ Tb))
             St.append(np.sqrt(np.diag(res.covariance_textbook)))
             Sb.append(np.sqrt(np.diag(res.covariance)))
-            for kk, V in (res.covariance_variants or {}).items():
+            for kk, V in (covariance_variants(B, model, res, cfg) if variants else {}).items():
                 Sv.setdefault(kk, []).append(np.sqrt(np.maximum(np.diag(V), 0)))
         E, St, Sb = np.array(E), np.mean(St, axis=0), np.mean(Sb, axis=0)
         sd = E.std(0, ddof=1) if len(E) > 1 else np.full(6, np.nan)

@@ -5,7 +5,6 @@ from dataclasses import asdict, dataclass, fields
 
 from ..voxels import PRESETS
 
-
 CHI2_6DOF_999 = 22.4577  # chi-square 6 dof, p = 0.999
 
 
@@ -32,7 +31,7 @@ class ICPConfig:
         effective number of observations; ``surface_bias`` takes the centroid offsets within one cell
         (and normal direction) as common (0.5 m = 10 voxels at 5 cm).
     min_correspondences, min_overlap, max_rms_factor, max_freespace_fraction, freespace_margin_m,
-        prior_chi2: failure thresholds (see module docstring).
+        prior_chi2: failure thresholds (see the package docstring and :mod:`.acceptance`).
     prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
         the prior's covariance is honest, so the ICP slid into a wrong minimum) or only flagged.
     prior_in_solution: with a ``prior_cov``, the prior enters the Gauss-Newton and the covariance as
@@ -46,13 +45,13 @@ class ICPConfig:
         the floor (0.5 mm at 5 cm voxels) on the correlation-inflated textbook sigma (the ``inflation``
         model's, whichever model states the covariance: what counts as weak does not change with it).
     covariance_model: ``surface_bias`` (default: textbook + the derived surface-bias term,
-        :func:`surface_bias_covariance`, raised to the inflated one along weak directions: the honest
-        one on the simulated campaigns, see the module docstring) or ``inflation`` (``n / n_eff`` x the
-        textbook covariance, n_eff = cells of ``correlation_length`` holding a correspondence; 3-20 x
-        too wide); see docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
+        :func:`~.covariance.surface_bias_covariance`, raised to the inflated one along weak
+        directions) or ``inflation`` (``n / n_eff`` x the textbook covariance, n_eff = cells of
+        ``correlation_length`` holding a correspondence); see the package docstring, and
+        docs/BENCHMARKS.md for what each gives.  Neither changes a solution.
     bias_patches: the surface-bias term's patches (a common offset each): ``strips`` (default: a
         strip of the surface along which its level in the voxel grid is constant, e.g. a wall's
-        full height) or ``cells`` (the former cubes of edge >= ``correlation_length``, for comparison).
+        full height) or ``cells`` (cubes of edge >= ``correlation_length``, for comparison).
     seed: random seed of the sample subset and the perturbations.
     """
 

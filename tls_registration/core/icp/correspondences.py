@@ -1,5 +1,6 @@
 """Correspondences of the source samples with the target planes: nearest plane centroids (kept
-between iterations by :class:`NearestCache`), the robust weights, and the informative normals."""
+between iterations by :class:`NearestCache`), the robust weights, the informative normals, and the
+final correspondences at a solution (:class:`FinalFit`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -14,12 +15,13 @@ from .planes import PlaneLevel, Samples
 
 @dataclass
 class Correspondences:
-    ok: np.ndarray
-    q: np.ndarray
-    r: np.ndarray
-    w: np.ndarray
-    nt: np.ndarray
-    k: float
+    """The matches of every sample at one pose (arrays over all samples; valid where ``ok``)."""
+    ok: np.ndarray                # (n,) matched: a plane within the distance, normals agreeing
+    q: np.ndarray                 # (n, 3) the samples at the pose, target frame
+    r: np.ndarray                 # (n,) point-to-plane residuals n . (q - c)
+    w: np.ndarray                 # (n,) robust weights (0 where not ok)
+    nt: np.ndarray                # (n, 3) the matched target planes' normals
+    k: float                      # the robust kernel's scale (m)
     z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
     j: np.ndarray | None = None   # index of each sample's target plane (valid where ok)
     scale: np.ndarray | None = None   # z / r
@@ -29,7 +31,7 @@ class Correspondences:
 def nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` nearest neighbours of every row of ``q`` within ``dmax`` (distance inf and index n
     beyond): the two halves on the two threads of :mod:`parallel` (a query with ``workers=-1`` starts
-    and joins new threads every call: on the ICP's 20 000 samples that costs as much as the search)."""
+    and joins new threads every call, which on the ICP's sample counts costs about as much as the search)."""
     n = len(q)
     if n < 2048 or parallel.WORKERS < 2:
         return tree.query(q, k=k, distance_upper_bound=dmax)
@@ -94,8 +96,8 @@ class NearestCache:
 
 def median(a: np.ndarray) -> float:
     """``np.median(a)`` of a non-empty 1-D float array without NaNs, the same value: one selection at
-    the upper middle and the maximum below it (a partition at two ranks, as ``np.median`` makes, costs
-    several times more)."""
+    the upper middle and the maximum below it (cheaper than the partition at two ranks that
+    ``np.median`` makes)."""
     h = len(a) // 2
     part = np.partition(a, h)
     if len(a) % 2:
@@ -105,8 +107,13 @@ def median(a: np.ndarray) -> float:
 
 def correspond(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
                k_prev: float | None) -> Correspondences:
-    # (np.take: a row gather of an (n, 3) array at a quarter of the cost of fancy indexing, the same
-    # values; R.T contiguous: the product's faster kernel, the same values)
+    """The correspondences of the samples ``S`` at pose ``T`` with the planes of level ``L``: the nearest
+    plane centroid within ``dmax`` (:class:`NearestCache`), kept where the oriented normals agree
+    (``normal_cos_min``) and the residual is within ``dmax``; the residuals scaled to the median match
+    noise; the Geman-McClure weights with the kernel ``k = kernel_sigmas x 1.4826 MAD`` (at least half
+    the noise, and at least half of ``k_prev``: the kernel shrinks at most by half per iteration)."""
+    # (np.take: a row gather of an (n, 3) array, cheaper than fancy indexing, the same values;
+    # R.T contiguous: the product's faster kernel, the same values)
     R, t = T[:3, :3], T[:3, 3]
     q = S.p @ np.ascontiguousarray(R.T) + t
     nn = S.nn.get(id(L))
@@ -157,18 +164,18 @@ def informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = 
     from the noise of their normals (a few-point voxel at grazing incidence, an ancestor's normal) and
     from the small tilts between source and target voxels - and their residuals are biased along u
     (the voxel centroids of a grazing wall shift with the sampling pattern).  Together they pull the
-    solution tens of millimetres along u and claim a few millimetres of sigma there (measured on the
-    60 m corridor).  So for each of the two least informed translation directions u: if less than
-    half of its information comes from planes that face it (``|n.u| >= GRAZING_COS``, the end walls),
-    the u-component of the other planes' normals is dropped.  Then only the planes that really see
+    solution along u and claim a sigma there that they do not have.  So for each of the two least
+    informed translation directions u: if less than half of its information comes from planes that
+    face it (``|n.u| >= GRAZING_COS``, the end walls), the u-component of the other planes' normals is
+    dropped.  Then only the planes that really see
     u move the solution along u and count in its covariance; with none, u stays undetermined (its
     start value, or the prior when one is given).  Returns the cleaned normals and the directions u
     that were cleaned.
 
     With ``min_support``: a direction u faced by fewer than that many inlier planes (``|n.u| >= 0.5``;
     e.g. no end wall matched, or a handful of odd voxels on clutter) is taken out of all normals:
-    the data do not determine it, and a few wrong matches must not move the solution along it (on
-    the corridor the coarse stage slid 0.3 m on 14 such correspondences)."""
+    the data do not determine it, and a few wrong matches must not move the solution along it (a
+    coarse stage can slide far on a handful of such correspondences)."""
     if len(nt) < 6:
         return nt, []
     out = nt
@@ -190,3 +197,44 @@ def informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = 
             out = out - np.outer(np.where(graz, a, 0.0), u)
             cleaned.append(u)
     return out, cleaned
+
+
+@dataclass
+class FinalFit:
+    """The correspondences at the solution, with what the covariance and the acceptance tests take
+    from them.  The arrays r, w, J, inl are over the matched samples (``c.ok``)."""
+    c: Correspondences
+    H: np.ndarray               # 6x6 normal matrix J^T W J
+    J: np.ndarray               # (n_corr, 6) Jacobian rows (informative normals, rotation arms R p x n)
+    dirs: list                  # translation directions without support: taken out of J, the prior's there
+    r: np.ndarray               # residuals
+    w: np.ndarray               # weights
+    inl: np.ndarray             # inliers: |z| <= 3 k
+    n_samples: int
+    dmax: float                 # the final correspondence distance (m)
+
+    @property
+    def ok(self) -> np.ndarray:
+        return self.c.ok
+
+    @property
+    def n_corr(self) -> int:
+        return int(self.c.ok.sum())
+
+    @property
+    def overlap(self) -> float:
+        """Matched inliers over all source samples."""
+        return float(self.inl.sum()) / max(self.n_samples, 1)
+
+    @property
+    def rms(self) -> float:
+        """RMS of the inliers' residuals scaled to the median sample noise (a far single point counts as
+        noisy as a dense near voxel would be: the test is about the fit, not about the range mix)."""
+        return float(np.sqrt(np.mean(self.c.z[self.ok][self.inl] ** 2))) if self.inl.any() else float("nan")
+
+    @property
+    def q_matched(self) -> np.ndarray:
+        """Target-frame positions of the inliers (of all matches when there are 6 or fewer inliers): the
+        lever arm and the effective count are taken over them."""
+        return self.c.q[self.ok][self.inl] if self.inl.sum() > 6 else self.c.q[self.ok]
+

@@ -10,7 +10,7 @@ AZ_BINS, EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
 def spherical_bins(p: np.ndarray, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Direction bin and range of every row of ``p`` seen from ``origin`` (default 0), column by
     column (contiguous copies; ``sqrt(x^2 + y^2 + z^2)`` is ``np.linalg.norm(axis=1)``, bit for bit,
-    at a third of its cost; the steps in place, in the order of the plain expressions)."""
+    at a fraction of its cost; the steps in place, in the order of the plain expressions)."""
     if origin is None or not np.any(origin):
         x, y, z = (np.array(p[:, i], dtype=np.float64) for i in range(3))     # (c - 0 = c)
     else:
@@ -53,7 +53,7 @@ def min_range_image(pts: np.ndarray, origin: np.ndarray, block: int = 1 << 15) -
 
 def min3x3(a: np.ndarray) -> np.ndarray:
     """``scipy.ndimage.minimum_filter(a, size=3, mode=("wrap", "nearest"))`` (exactly: a minimum is
-    exact) as two separable passes of shifted minima, at a quarter of its cost."""
+    exact) as two separable passes of shifted minima, cheaper than the filter."""
     m = np.minimum(a, np.roll(a, 1, axis=0))
     np.minimum(m, np.roll(a, -1, axis=0), out=m)
     out = m.copy()

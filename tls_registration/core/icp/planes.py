@@ -45,7 +45,8 @@ def voxel_planes(vc: VoxelCloud, min_points: int, max_planarity: float,
             # (rows gathered once each, by index: np.take)
             nj = np.take(vp.normals, j, axis=0)
             lj = vp.eigenvalues[j, 0]
-            off = np.abs(np.einsum("ij,ij->i", nj, np.take(vc.centroids, ti, axis=0) - np.take(vp.centroids, j, axis=0)))
+            off = np.abs(np.einsum("ij,ij->i", nj,
+                                   np.take(vc.centroids, ti, axis=0) - np.take(vp.centroids, j, axis=0)))
             good = off <= 3.0 * np.sqrt(lj) + 1e-4
             ti = ti[good]
             normals[ti] = nj[good]
@@ -62,21 +63,23 @@ def voxel_planes(vc: VoxelCloud, min_points: int, max_planarity: float,
 
 @dataclass
 class PlaneLevel:
+    """One level of the target's planes (fine or coarse voxel size), in the target frame."""
     voxel_size: float
-    centroids: np.ndarray
-    normals: np.ndarray
-    tree: cKDTree
-    sigmas: np.ndarray | None = None
+    centroids: np.ndarray               # (n, 3) plane centroids
+    normals: np.ndarray                 # (n, 3) unit normals, oriented towards the scanner
+    tree: cKDTree                       # k-d tree on the centroids
+    sigmas: np.ndarray | None = None    # (n,) each centroid's sigma along its normal (m)
     spreads: np.ndarray | None = None   # (n,) each plane's own thickness sqrt(lambda_min) (m)
 
     @classmethod
     def build(cls, vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool) -> "PlaneLevel":
+        """The planes of ``vc`` (:func:`voxel_planes`) with their k-d tree (no thicknesses)."""
         c, n, sg = voxel_planes(vc, min_points, max_planarity, parent)
         return cls(vc.voxel_size, c, n, kdtree(c), sg)
 
 
 def kdtree(c: np.ndarray) -> cKDTree:
-    """The plane centroids' k-d tree (32 points a leaf, no shrunk node boxes: a third less build time
+    """The plane centroids' k-d tree (32 points a leaf, no shrunk node boxes: less build time
     for the same query time on the ICP's look-ups; the same nearest neighbours)."""
     return cKDTree(c, leafsize=32, balanced_tree=False, compact_nodes=False)
 
@@ -108,7 +111,8 @@ class ReferenceModel:
             voxel_size = config.voxel_size
         pts = np.asarray(points, dtype=np.float64)
         vp = np.zeros(3) if sensor_origin is None else np.asarray(sensor_origin, float)
-        return cls.from_voxels(reduce(pts, voxel_size, viewpoint=vp), sensor_origin=sensor_origin, coarse_factor=coarse_factor,
+        return cls.from_voxels(reduce(pts, voxel_size, viewpoint=vp), sensor_origin=sensor_origin,
+                               coarse_factor=coarse_factor,
                                min_points=min_points, max_planarity=max_planarity, config=config,
                                free_space_points=pts)
 
@@ -142,6 +146,7 @@ class ReferenceModel:
 
 @dataclass
 class Samples:
+    """The source samples (the centroids of its usable voxels), in the source frame."""
     p: np.ndarray        # (n, 3) source-frame sample positions
     n: np.ndarray        # (n, 3) source-frame normals
     s: np.ndarray | None = None   # (n,) sigma of each sample along its normal (m)
@@ -151,11 +156,20 @@ class Samples:
 
 def source_samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng,
                    parent: bool) -> Samples:
+    """The samples of a source cloud: its usable voxels (:func:`voxel_planes`), at most ``max_n`` of them
+    by normal-space sampling (:func:`normal_space_sample`, drawing from ``rng``)."""
     c, n, sg, sp = voxel_planes(vc, min_points, max_planarity, parent, spread=True)
     if max_n and len(c) > max_n:
         idx = normal_space_sample(n, max_n, rng)
         c, n, sg, sp = c[idx], n[idx], sg[idx], sp[idx]
     return Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg, spread=sp)
+
+
+def coarse_source_planes(vc_coarse: VoxelCloud, cfg: ICPConfig) -> tuple[np.ndarray, ...]:
+    """(centroids, normals, sigmas) of the coarse stage's source samples at the coarse level: own
+    normals only (no ancestors above a coarse voxel) and a planarity of at least 0.06 (a coarse voxel
+    spans more of a surface's curvature)."""
+    return voxel_planes(vc_coarse, cfg.min_source_points, max(cfg.max_source_planarity, 0.06), False)
 
 
 def normal_space_sample(n: np.ndarray, max_n: int, rng) -> np.ndarray:

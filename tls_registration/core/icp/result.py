@@ -16,7 +16,9 @@ class RegistrationResult:
     overlap_fraction: matched / all source samples.  rms_m: RMS point-to-plane residual of the
     matched samples (voxel centroids).  information_eigenvalues: of the scaled information matrix
     (1/m^2, rotations as arc at lever_arm_m).  weak_directions: dicts with axis, kind, sigma (m or
-    rad), sigma_metric_m, text.  sigmas: sqrt(diag(covariance)).
+    rad), sigma_metric_m, text.  covariance_textbook: ``s0^2 H^-1`` of the data.  inflation: see the
+    package docstring.  correspondence_distance_m: the fine stage's last search distance (the final
+    correspondences are the nearest planes within it).  sigmas: sqrt(diag(covariance)).
     """
 
     T: np.ndarray
@@ -36,10 +38,10 @@ class RegistrationResult:
     lever_arm_m: float = 0.0
     inflation: float = 1.0
     covariance_textbook: np.ndarray | None = None
-    covariance_variants: dict | None = None
     freespace_fraction: float = float("nan")
     prior_chi2: float | None = None
     perturb_jumps: list[dict] = field(default_factory=list)
+    correspondence_distance_m: float = float("nan")
     time_s: float = 0.0
 
     @property

@@ -1,12 +1,12 @@
 """The solver: point-to-plane normal equations and Gauss-Newton in the parent-frame perturbation
-convention, the coarse and fine stages."""
+convention, the coarse and fine stages, and the final fit at the solution (:func:`final_fit`)."""
 from __future__ import annotations
 
 import numpy as np
 
 from ..transforms import boxplus, delta
 from .config import ICPConfig
-from .correspondences import Correspondences, correspond, informative_normals
+from .correspondences import Correspondences, FinalFit, correspond, informative_normals
 from .covariance import correlation_inflation
 from .planes import PlaneLevel, ReferenceModel, Samples
 from .prior import prior_on
@@ -15,7 +15,7 @@ from .prior import prior_on
 def normal_equations(c: Correspondences, clean: bool = True, min_support: int = 0, dirs: list | None = None):
     """H, g, J; with ``dirs`` (a list) it receives the translation directions taken out for lack of
     support (see :func:`informative_normals`)."""
-    sel = np.flatnonzero(c.ok)     # (row gathers by index: a third of the cost of a boolean mask)
+    sel = np.flatnonzero(c.ok)     # (row gathers by index: cheaper than a boolean mask)
     nt, q, r, w = (np.take(c.nt, sel, axis=0), np.take(c.q, sel, axis=0), np.take(c.r, sel),
                    np.take(c.w, sel))
     J = np.empty((len(r), 6))
@@ -29,8 +29,8 @@ def normal_equations(c: Correspondences, clean: bool = True, min_support: int = 
     # the rotation's moment arm is R p = q - t, not q: the pose is perturbed as R <- Exp(dphi) R,
     # t <- t + dt (transforms.boxplus, the covariance convention), which turns the source about its own
     # origin; with q (a turn about the target origin, the translation turning with it) H, the steps and
-    # the covariance belonged to the parameters (dt - dphi x t, dphi), and the stated covariance put a
-    # yaw's uncertainty into the wrong lateral translation by the baseline |t| (corridor_s1 0->1: 7 m)
+    # the covariance would belong to the parameters (dt - dphi x t, dphi), and the stated covariance would
+    # put a yaw's uncertainty into the lateral translation by the baseline |t|
     if c.t is not None:
         q = q - c.t
     # np.cross(q, nt), the same products and differences, without its copies and axis moves
@@ -42,13 +42,14 @@ def normal_equations(c: Correspondences, clean: bool = True, min_support: int = 
 
 
 def unit_variance(c: Correspondences) -> float:
+    """The a-posteriori variance of unit weight ``sum(w r^2) / (sum(w) - 6)`` of the matches (floored)."""
     ok = c.ok
     return max(float(np.sum(c.w[ok] * c.r[ok] ** 2) / max(c.w[ok].sum() - 6.0, 1.0)), 1e-12)
 
 
 def gauss_newton(S: Samples, L: PlaneLevel, T: np.ndarray, d0: float, dmin: float, iters: int,
                  cfg: ICPConfig, k0: float | None = None,
-                  prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int, bool, float, float]:
+                 prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int, bool, float, float]:
     """Returns T, iterations, converged, final dmax, final kernel scale.
 
     The robust kernel starts wide (``k0``, default half the first search distance) and shrinks at most
@@ -112,7 +113,7 @@ def coarse_stage(S_coarse: Samples | None, coarse: PlaneLevel | None, T0: np.nda
 
 def solve(S_fine: Samples, S_coarse: Samples | None, target: ReferenceModel, T0: np.ndarray,
           cfg: ICPConfig, prior: tuple[np.ndarray, np.ndarray] | None = None,
-           coarse_done: tuple[np.ndarray, int] | None = None):
+          coarse_done: tuple[np.ndarray, int] | None = None):
     """Coarse then fine stage: (T, iterations, converged, final dmax, final kernel scale).
     ``coarse_done``: the coarse stage's (T, iterations) if already run (:func:`register_pair`)."""
     T, iters = (coarse_stage(S_coarse, target.coarse, T0, cfg, prior) if coarse_done is None
@@ -124,5 +125,16 @@ def solve(S_fine: Samples, S_coarse: Samples | None, target: ReferenceModel, T0:
         return T, iters, False, cfg.max_correspondence_distance, cfg.max_correspondence_distance
     T, n, conv, dmax, k = gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
                                        1.5 * v, cfg.max_iterations, cfg,
-                                        k0=None, prior=prior)
+                                       k0=None, prior=prior)
     return T, iters + n, conv, dmax, k
+
+
+def final_fit(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig) -> FinalFit:
+    """The correspondences of the samples ``S`` with the plane level ``L`` at the solution ``T`` within
+    the last search distance ``dmax``, a fresh robust kernel, and the normal equations on them (the
+    directions without support taken out, as the solver took them out)."""
+    c = correspond(S, L, T, dmax, cfg, None)
+    dirs: list = []
+    H, _, J = normal_equations(c, min_support=cfg.min_support_solve, dirs=dirs)
+    ok = c.ok
+    return FinalFit(c, H, J, dirs, c.r[ok], c.w[ok], np.abs(c.z[ok]) <= 3.0 * c.k, len(S.p), float(dmax))
