@@ -5,9 +5,9 @@ Modules: :mod:`.config` (settings), :mod:`.planes` (target planes, source sample
 :mod:`.freespace` (the target's min-range image), :mod:`.correspondences` (nearest planes, robust
 weights, informative normals), :mod:`.prior` (the prior pose as an observation), :mod:`.solver` (normal
 equations, Gauss-Newton, the two stages, the final fit), :mod:`.covariance` (the covariance models),
-:mod:`.determinability` (weak directions), :mod:`.acceptance` (the failure tests), :mod:`.result`
-(:class:`RegistrationResult`), :mod:`.pairwise` (:func:`register`, :func:`register_pair`,
-:func:`register_voxels`).
+:mod:`.determinability` (weak directions), :mod:`.acceptance` (the failure tests), :mod:`.reasons`
+(their wording), :mod:`.result` (:class:`RegistrationResult`), :mod:`.pairwise` (:func:`register`,
+:func:`register_pair`, :func:`register_voxels`: the driver).
 
 Model
 -----
