@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .scan import PLACED
 from .transforms import inv, rotation_angle_deg
 
 
@@ -36,7 +37,7 @@ def relative_errors(est: dict[int, np.ndarray], truth: dict[int, np.ndarray], re
 def evaluate(scans: list[dict], truth: dict[int, np.ndarray]) -> tuple[list[PoseError], dict]:
     """``scans``: entries of poses.json. Returns per-scan errors and a summary (RMS, max, counts)."""
     est = {s["index"]: s["T_project_scan"] for s in scans
-           if s["T_project_scan"] is not None and s["status"] in ("registered", "flagged")}
+           if s["T_project_scan"] is not None and s["status"] in PLACED}
     errs = relative_errors(est, truth)
     rows = []
     for s in scans:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .scan import PLACED
 from .transforms import apply
 from .voxels import pack_keys, voxel_indices
 
@@ -59,7 +60,7 @@ class MergedMap:
     def registered(state, centroids: dict) -> dict[int, np.ndarray]:
         """The scans the map shows: registered or flagged, with a pose and reduced points."""
         return {s.index: s.T for s in state.scans
-                if s.T is not None and s.status in ("registered", "flagged") and s.index in centroids}
+                if s.T is not None and s.status in PLACED and s.index in centroids}
 
     def update(self, state, centroids: dict) -> None:
         want = self.registered(state, centroids)

@@ -17,6 +17,7 @@ import numpy as np
 
 from .adjustment import RHO_MGON, BlockAdjustment
 from .prealignment import inclination_variance
+from .scan import registration_name, scan_id
 from .transforms import rpy_of
 
 _WEAK_HEADING_VAR = math.pi ** 2     # heading of the first prior without a compass: 'unknown'
@@ -46,7 +47,7 @@ class ScanState:
 
     @property
     def id(self) -> str:
-        return f"scan_{self.index:04d}"
+        return scan_id(self.index)
 
 
 @dataclass
@@ -67,7 +68,7 @@ class RegistrationState:
 
     @property
     def name(self) -> str:
-        return f"registration scan_{self.a:04d}->scan_{self.b:04d}"
+        return registration_name(self.a, self.b)
 
 
 @dataclass

@@ -5,6 +5,7 @@ Every scan that comes in ends with a status and a reason (DEVELOPERS.md: never s
 from __future__ import annotations
 
 import enum
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,9 +18,45 @@ class ScanStatus(str, enum.Enum):
     FAILED = "failed"            # could not be used (reason says why); never enters the network
 
 
+#: the statuses of a scan the network has placed: a pose it holds (registered, or registered and flagged
+#: for a check); what the stages take back (/tls/scan_poses), what the map and the plan view show
+PLACED = (ScanStatus.REGISTERED.value, ScanStatus.FLAGGED.value)
+
+_SCAN_ID = re.compile(r"scan_([0-9]+)")
+
+
 def scan_id(index: int) -> str:
     """Scan ids in arrival order: scan_0000, scan_0001, ..."""
     return f"scan_{index:04d}"
+
+
+def scan_index(sid: str) -> int:
+    """The index of a scan id, the inverse of :func:`scan_id`: 'scan_0003' -> 3. Frame ids and record
+    names on the topics carry scan ids; anything else raises ValueError saying what was expected."""
+    m = _SCAN_ID.fullmatch(sid) if isinstance(sid, str) else None
+    if m is None:
+        raise ValueError(f"not a scan id (scan_NNNN): {sid!r}")
+    return int(m.group(1))
+
+
+def is_scan_id(name) -> bool:
+    """Whether ``name`` is a scan id ('scan_0003'), e.g. the name of a scan's status record."""
+    return isinstance(name, str) and _SCAN_ID.fullmatch(name) is not None
+
+
+def registration_name(a: int, b: int) -> str:
+    """The name of the pairwise registration of scan b (new) into scan a: 'registration scan_0002->scan_0003'
+    (its status record's name, its observation id in the block adjustment)."""
+    return f"registration {scan_id(a)}->{scan_id(b)}"
+
+
+def registration_ends(name: str) -> tuple[int, int]:
+    """(a, b) of a registration name, the inverse of :func:`registration_name`; ValueError for anything else."""
+    head, _, ends = name.partition(" ") if isinstance(name, str) else ("", "", "")
+    a, sep, b = ends.partition("->")
+    if head != "registration" or not sep:
+        raise ValueError(f"not a registration name (registration scan_NNNN->scan_NNNN): {name!r}")
+    return scan_index(a), scan_index(b)
 
 
 @dataclass

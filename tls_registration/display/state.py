@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.scan import snapshot_kind
+from ..core.scan import PLACED, scan_index, snapshot_kind
 
 #: partial redundancy classes (mean over the 6 components of a registration)
 R_CONTROLLED, R_WEAK = 0.3, 0.1
@@ -35,7 +35,6 @@ R_CONTROLLED, R_WEAK = 0.3, 0.1
 KIND_ORDER = ["failed", "blunder", "global_test", "dead_end", "uncontrolled", "accuracy", "prior_far", "weak_direction"]
 _AXIS = re.compile(r"(translation along|rotation about) \(([-\d.]+), ([-\d.]+), ([-\d.]+)\)")
 _SIGMA = re.compile(r"sigma ([\d.]+) (mm|m|cm)")
-_SCAN = re.compile(r"scan_(\d+)$")
 
 
 def redundancy_class(r: float | None) -> str:
@@ -44,9 +43,13 @@ def redundancy_class(r: float | None) -> str:
     return "controlled" if r >= R_CONTROLLED else ("weak" if r >= R_WEAK else "uncontrolled")
 
 
-def scan_index(sid: str) -> int:
-    m = _SCAN.search(sid or "")
-    return int(m.group(1)) if m else -1
+def _scan_order(sid: str) -> int:
+    """The index of a scan id for ordering (core/scan.py ``scan_index``); -1 for a name that is none: the
+    display shows whatever it is sent."""
+    try:
+        return scan_index(sid)
+    except ValueError:
+        return -1
 
 
 def _float(v) -> float | None:
@@ -217,7 +220,7 @@ class DisplayState:
     def _scan(self, sid: str) -> ScanView:
         s = self.scans.get(sid)
         if s is None:
-            s = self.scans[sid] = ScanView(sid, scan_index(sid))
+            s = self.scans[sid] = ScanView(sid, _scan_order(sid))
         return s
 
     # ------------------------------------------------------------ inputs
@@ -352,7 +355,7 @@ class DisplayState:
     def _position(self, s: ScanView):
         """(x, y, source) of a scan on the plan: adjusted pose, else marker, else prior."""
         p = self.poses.get(s.id)
-        if p is not None and s.status in ("registered", "flagged") and (not s.stamp_ns or p[0] == s.stamp_ns):
+        if p is not None and s.status in PLACED and (not s.stamp_ns or p[0] == s.stamp_ns):
             return float(p[1][0, 3]), float(p[1][1, 3]), "adjusted"
         if s.id in self.marker_pos and not s.from_snapshot:
             x, y, _ = self.marker_pos[s.id]
@@ -388,7 +391,7 @@ class DisplayState:
         lengths = [math.dist(pos[g.a][:2], pos[g.b][:2]) for g in active if g.a in pos and g.b in pos]
         spacing = float(np.clip(np.median(lengths), 2.0, 15.0)) if lengths else self.default_spacing
         out_regs, arrows = [], []
-        for g in sorted(self.regs.values(), key=lambda g: (scan_index(g.b), scan_index(g.a))):
+        for g in sorted(self.regs.values(), key=lambda g: (_scan_order(g.b), _scan_order(g.a))):
             if g.status == "rejected" or g.a not in pos or g.b not in pos:
                 continue
             r = g.redundancy
@@ -432,7 +435,7 @@ class DisplayState:
         lo, hi = max(2, round(0.75 * spacing)), max(3, round(1.2 * spacing))
         reach = f"~{lo}-{hi} m"
         by_id = {s.id: s for s in scans}
-        placed = [s.id for s in scans if s.id in pos and s.status in ("registered", "flagged")
+        placed = [s.id for s in scans if s.id in pos and s.status in PLACED
                   and pos[s.id][2] == "adjusted"]
 
         def warn(kind, level, subject, text, guidance="", at=None):
@@ -469,7 +472,7 @@ class DisplayState:
             if pf:
                 warn("prior_far", 1, [s.id], pf, "check the compass away from steel, or enter the prior by hand "
                      "if it keeps failing", pos[s.id][:2] if s.id in pos else None)
-        for g in sorted(self.regs.values(), key=lambda g: (scan_index(g.b), scan_index(g.a))):
+        for g in sorted(self.regs.values(), key=lambda g: (_scan_order(g.b), _scan_order(g.a))):
             label = f"registration {g.a} \u2192 {g.b}"
             mid = None
             if g.a in pos and g.b in pos:
@@ -508,7 +511,7 @@ class DisplayState:
             warn("global_test", 2, [], "the global test of the network failed: " + str(gt.get("text", ""))[:300],
                  "look at the removed and flagged registrations first")
         order = {k: i for i, k in enumerate(KIND_ORDER)}
-        W.sort(key=lambda w: (-w["lvl"], order.get(w["k"], 99), -max([scan_index(x) for x in w["s"]] or [-1])))
+        W.sort(key=lambda w: (-w["lvl"], order.get(w["k"], 99), -max([_scan_order(x) for x in w["s"]] or [-1])))
         del by_id
         return W, G
 
@@ -555,7 +558,7 @@ class DisplayState:
 
     def _prior_far(self, s: ScanView) -> str:
         p, q = self.poses.get(s.id), self.priors.get(s.id)
-        if p is None or q is None or s.status not in ("registered", "flagged"):
+        if p is None or q is None or s.status not in PLACED:
             return ""
         if s.stamp_ns and (p[0] != s.stamp_ns or q[0] != s.stamp_ns):
             return ""

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.scan import PLACED
+
 
 def _plan_png(session) -> str:
     import matplotlib
@@ -19,7 +21,7 @@ def _plan_png(session) -> str:
     st = session.state
     fig, ax = plt.subplots(figsize=(8, 6), dpi=90)
     clouds = [apply(s.T, session.centroids[s.index][::3]) for s in st.scans
-              if s.T is not None and s.index in session.centroids and s.status in ("registered", "flagged")]
+              if s.T is not None and s.index in session.centroids and s.status in PLACED]
     if clouds:
         p = np.concatenate(clouds)
         ax.scatter(p[:, 0], p[:, 1], s=0.15, c="0.7", linewidths=0)
@@ -127,7 +129,7 @@ def write_report(path: str | Path, session) -> None:
 <style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:3px 6px;font-size:12px}}
 tr.failed,tr.removed,tr.rejected{{background:#fdd}} tr.flagged{{background:#ffe9c6}}</style></head><body>
 <h1>Registration report</h1>
-<p>{len(st.scans)} scans, {sum(1 for s in st.scans if s.status in ('registered', 'flagged'))} registered,
+<p>{len(st.scans)} scans, {sum(1 for s in st.scans if s.status in PLACED)} registered,
 {sum(1 for s in st.scans if s.status == 'failed')} failed; {len(st.registrations)} pairwise registrations.</p>
 <p><b>Global test:</b> {e(str(g.get('text', 'n/a')))}</p>
 {img}

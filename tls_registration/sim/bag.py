@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.scan import scan_id
+from ..core.scan import scan_id, scan_index
 from ..io import messages as M
 from ..io.bags import BagWriter
 
@@ -66,5 +66,5 @@ def read_truth(path: str | Path) -> dict[int, np.ndarray]:
     out = {}
     for m in BagReader(path, [TRUTH_TOPIC]):
         _, _, child, T, _ = M.read_odometry(m.decode())
-        out[int(child.split("_")[-1])] = T
+        out[scan_index(child)] = T
     return out
