@@ -5,7 +5,7 @@ of the adjusted poses against the simulator's truth, and the variance factor of 
         [--campaigns two_rooms small_interior courtyard corridor] [--seeds 1 2 3] [--pps 80000] [--out out/nees]
 
 Every campaign (scene, seed, points per scan) is simulated once (the bag is cached in ``--out``) and run
-through the offline pipeline (core/pipeline.py:process_bag, the scene's preset).  Then:
+through the offline pipeline (app/offline.py:process_bag, the scene's preset).  Then:
 
 * pairwise: for every registration the adjustment used (ICP status accepted / flagged, not removed by
   data snooping), ``d = delta(T_true_a^-1 T_true_b, T_a_b)`` (parent(a)-frame perturbation, the
@@ -46,6 +46,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from tls_registration.core.scan import PLACED, scan_index  # noqa: E402
 from tls_registration.core.transforms import delta, from_xyz_rpy, inv, rpy_of  # noqa: E402
 
 PRESET = {"two_rooms": "small_interior", "small_interior": "small_interior", "corridor": "small_interior",
@@ -101,7 +102,7 @@ def params_file(scene: str, out: Path, icp_overrides: dict | None) -> Path:
 
 
 def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_overrides: dict | None = None) -> dict:
-    from tls_registration.core.pipeline import process_bag
+    from tls_registration.app.offline import process_bag
     from tls_registration.io.results import read_poses
     from tls_registration.sim.bag import read_truth, write_campaign_bag
     from tls_registration.sim.campaign import simulate_campaign
@@ -162,7 +163,7 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
     for r in regs["registrations"]:
         if r["status"] in ("rejected", "removed") or r["T_a_b"] is None:
             continue
-        a, b = int(r["a"].split("_")[-1]), int(r["b"].split("_")[-1])
+        a, b = scan_index(r["a"]), scan_index(r["b"])
         if a not in truth or b not in truth:
             continue
         T, C = np.array(r["T_a_b"], float), np.array(r["covariance"], float)
@@ -186,7 +187,7 @@ def run(scene: str, seed: int, pps: int, out: Path, reuse: bool = True, icp_over
                      "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))),
                      "n_corr": int(r["icp"].get("correspondences", 0))})
     # ---- adjusted poses
-    est = {s["index"]: s for s in poses if s["T_project_scan"] is not None and s["status"] in ("registered", "flagged")}
+    est = {s["index"]: s for s in poses if s["T_project_scan"] is not None and s["status"] in PLACED}
     datum = net.get("datum", {}).get("datum_scan")
     pose = []
     if datum is not None and datum in est and datum in truth:

@@ -83,12 +83,12 @@ from _memory import peak_rss_bytes as peak_rss
 
 case, path, voxel = sys.argv[1], Path(sys.argv[2]), float(sys.argv[3])
 import numpy as np
-from tls_registration.core.ingest import ScanIngest
+from tls_registration.app.ingest import CloudIngest
 from tls_registration.core.scan import Scan
 from tls_registration.io import messages as M
 from tls_registration.io import reduced
 from tls_registration.io.scan_files import read_scan_file
-ing = ScanIngest({"voxel_size": voxel})
+ing = CloudIngest({"voxel_size": voxel})
 # warm-up (imports, first-call costs) on a small scan so the timing is the ingest itself
 ing.process(Scan(0, 0, np.random.default_rng(0).uniform(-5, 5, (20000, 3))))
 base = peak_rss()

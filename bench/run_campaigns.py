@@ -40,7 +40,7 @@ CAMPAIGNS = [
 _RUN = """
 import json, sys
 from _memory import peak_rss_bytes
-from tls_registration.core.pipeline import process_bag
+from tls_registration.app.offline import process_bag
 
 
 s = process_bag(sys.argv[1], sys.argv[2], params_file=sys.argv[3], progress=False)
@@ -100,6 +100,7 @@ def pair_errors(reg_file: Path, truth: dict) -> dict:
     the network with a stated weakness: for those, the largest error along an axis in units of its own
     stated sigma on that axis, of the registration's 6x6 covariance, is given too)."""
     import numpy as np
+    from tls_registration.core.scan import scan_index
     from tls_registration.core.transforms import delta, inv
     out = {}
     try:
@@ -112,7 +113,7 @@ def pair_errors(reg_file: Path, truth: dict) -> dict:
         for r in regs:
             if r.get("status") != status:
                 continue
-            a, b = int(r["a"].split("_")[-1]), int(r["b"].split("_")[-1])
+            a, b = scan_index(r["a"]), scan_index(r["b"])
             if a not in T or b not in T:
                 continue
             e = delta(inv(T[a]) @ T[b], np.asarray(r["T_a_b"], float))

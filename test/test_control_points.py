@@ -104,7 +104,7 @@ def test_process_targets_scene_with_control_points(tmp_path):
     (total station sigma 1.5 mm, in the true project frame): the residual table of the sphere targets
     is at the level of the simulated noise, the whole table is consistent with the stated sigmas, and
     the report and registrations.json carry it."""
-    from tls_registration.core.pipeline import process_bag
+    from tls_registration.app.offline import process_bag
     from tls_registration.core.quality import format_control_point_table
     from tls_registration.sim.bag import write_campaign_bag
     from tls_registration.sim.campaign import simulate_campaign

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from tls_registration.core.pipeline import PoseUpdates, PreviousScanWait, detached_scans
+from tls_registration.core.feedback import PoseUpdates, PreviousScanWait, detached_scans
 from tls_registration.core.scan import status_record
 from tls_registration.io import messages as M
 

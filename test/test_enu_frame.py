@@ -10,7 +10,9 @@ import pytest
 import yaml
 
 from tls_registration.core.config import ConfigError, load_params
-from tls_registration.core.pipeline import Session, prior_from_values, prior_values, process_bag
+from tls_registration.app.offline import process_bag
+from tls_registration.app.priors import prior_from_values, prior_values
+from tls_registration.app.session import Session
 from tls_registration.core.prealignment import Prior
 from tls_registration.core.transforms import delta
 from tls_registration.sim.bag import write_campaign_bag

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from live import read_json, spin_until
 
-from tls_registration.core.pipeline import prior_values
+from tls_registration.app.priors import prior_values
 from tls_registration.core.prealignment import Prior
 from tls_registration.core.transforms import from_xyz_rpy
 from tls_registration.io import messages as M

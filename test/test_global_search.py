@@ -72,7 +72,7 @@ def test_no_overlap_is_rejected(camp, vox):
 def test_pipeline_wrong_manual_prior_registers_through_the_global_search(tmp_path):
     """A manual prior for scan 3 that claims 5 cm but is 3 m off: the ICP from it is rejected, the
     global search registers the scan anyway (sub-millimetre after the adjustment)."""
-    from tls_registration.core.pipeline import process_bag
+    from tls_registration.app.offline import process_bag
     from tls_registration.sim.bag import read_truth, write_campaign_bag
     c = simulate_campaign("two_rooms", seed=7, points_per_scan=80_000)
     c.scans, c.setups, c.truth = c.scans[:5], c.setups[:5], c.truth[:5]

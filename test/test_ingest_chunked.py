@@ -7,7 +7,7 @@ import pytest
 from tls_registration.core import parallel
 from tls_registration.core import transforms as tf
 from tls_registration.core.filters import FILTER_NAMES, FilterConfig, _angles, _angles32, filter_codes, filter_masks
-from tls_registration.core.ingest import ScanIngest
+from tls_registration.app.ingest import CloudIngest as ScanIngest
 from tls_registration.core.scan import Scan
 from tls_registration.core.voxels import reduce
 from tls_registration.io import messages as M

@@ -14,7 +14,7 @@ import pytest
 
 from tls_registration.core.chunks import (Assembled, ChunkAssembler, ChunkError, ChunkFailure, chunk_frame_id,
                                           parse_chunk_frame, split_cloud)
-from tls_registration.core.ingest import ScanIngest
+from tls_registration.app.ingest import CloudIngest as ScanIngest
 from tls_registration.io import messages as M
 from tls_registration.io.scan_files import ScanFileError, write_scan_file
 from tls_registration.io.scan_sources import scans_from_file

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 
 from tls_registration.core.network import NetworkState, RegistrationState, ScanState
-from tls_registration.core.pipeline import PoseUpdates, process_bag
+from tls_registration.app.offline import process_bag
+from tls_registration.core.feedback import PoseUpdates
+from tls_registration.core.output_policy import OutputPolicy
 from tls_registration.core.transforms import boxplus, from_xyz_rpy
 from tls_registration.core.scan import snapshot_kind
 from tls_registration.io import messages as M
-from tls_registration.io.outputs import DELETE, DELETEALL, NetworkOutputs, OutputPolicy
+from tls_registration.io.outputs import DELETE, DELETEALL, NetworkOutputs
 
 
 class Receiver:

@@ -341,7 +341,7 @@ def test_registered_pose_given_again_counts_once_and_replays_from_it():
 def test_manual_prior_with_a_zero_quaternion_is_refused_and_the_prior_stays():
     """/tls/manual_prealignment with orientation (0, 0, 0, 0): a clear error, and the scan keeps the prior
     its sensors give (nothing of the bad message enters the filter)."""
-    from tls_registration.core.pipeline import SensorFeed
+    from tls_registration.app.sensor_feed import SensorFeed
     from tls_registration.io import messages as M
     setups = make_setups(2, np.random.default_rng(95))
     log = simulate_sensors(setups, SITE, SENSOR_CONFIGS["IMU + compass"], np.random.default_rng(6))
@@ -367,7 +367,7 @@ def test_roll_pitch_carried_without_a_still_window_is_no_inclination_observation
     inclinometer observation (they are the previous pose's tilt again; on interior_200 such priors were
     30-75 mdeg off with 10-14 mdeg sigma)."""
     from tls_registration.core.network import Network
-    from tls_registration.core.pipeline import prior_from_values, prior_values
+    from tls_registration.app.priors import prior_from_values, prior_values
     setups = make_setups(3, np.random.default_rng(71))
     log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(8))
     truth = truth_project(setups)

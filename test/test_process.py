@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tls_registration.core.config import ConfigError
-from tls_registration.core.pipeline import process_bag
+from tls_registration.app.offline import process_bag
 from tls_registration.sim.bag import read_truth, write_campaign_bag
 from tls_registration.sim.campaign import simulate_campaign
 

@@ -189,7 +189,7 @@ def test_a_diverged_prior_is_reported_not_raised():
 def test_session_records_a_registration_error_as_a_failed_scan(monkeypatch):
     """Whatever the registration raises, the offline Session ends the scan failed with the error and goes
     on (as the ICP node does), instead of taking the whole run down."""
-    from tls_registration.core.pipeline import Session
+    from tls_registration.app.session import Session
     from tls_registration.core.scan import Scan
     s = Session({})
     rng = np.random.default_rng(5)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tls_registration.core.evaluation import relative_errors
-from tls_registration.core.pipeline import process_bag
+from tls_registration.app.offline import process_bag
 from tls_registration.core.transforms import boxplus
 from tls_registration.io import messages as M
 from tls_registration.io import pointcloud2

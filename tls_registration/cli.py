@@ -36,7 +36,7 @@ def _default_params() -> Path | None:
 
 
 def cmd_process(a) -> int:
-    from .core.pipeline import process_bag
+    from .app.offline import process_bag
     summary = process_bag(a.bag, a.out, params_file=a.params, priors_file=a.priors, progress=not a.quiet,
                           control_points_file=a.control_points)
     print(json.dumps(summary, indent=1))

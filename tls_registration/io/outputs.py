@@ -8,13 +8,17 @@ Shared by the block_adjuster node and the offline command, so both publish/recor
 
 :class:`NetworkOutputs` publishes them incrementally: after each network update only what changed
 (moved poses, changed markers and statuses), every ``outputs.snapshot_every``-th update and the last
-one in full (with /tls/map and /tls/poses, which only go out then). See :class:`OutputPolicy`.
+one in full (with /tls/map and /tls/poses, which only go out then). See core/output_policy.py
+``OutputPolicy``.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.scan import SNAPSHOT_RECORD, status_record
+from ..core.feedback import PoseUpdates
+from ..core.merged_map import MergedMap
+from ..core.output_policy import OutputPolicy
+from ..core.scan import PLACED, SNAPSHOT_RECORD, scan_id, status_record
 from . import messages as M
 
 # colours (r, g, b, a)
@@ -38,13 +42,12 @@ def accuracy_colour(sigma_mm: float | None, limit_mm: float):
 
 def pose_array(state, stamp_ns: int):
     return M.pose_array(stamp_ns, "project", [s.T for s in state.scans if s.T is not None
-                                               and s.status in ("registered", "flagged")])
+                                               and s.status in PLACED])
 
 
 def merged_map(state, voxels: dict, voxel_size: float, stamp_ns: int, max_points: int = 2_000_000):
     """Merged reduced map in ``project`` built from scratch: every registered scan's voxel centroids,
     re-reduced (the offline command and the block_adjuster keep it incrementally: core/merged_map.py)."""
-    from ..core.merged_map import MergedMap
     m = MergedMap.rebuilt(state, voxels, voxel_size)
     return map_cloud(m.centroids, m.counts, stamp_ns, max_points)
 
@@ -64,35 +67,6 @@ def map_cloud(centroids: np.ndarray, counts: np.ndarray, stamp_ns: int, max_poin
 ADD, DELETE, DELETEALL = 0, 2, 3
 
 
-class OutputPolicy:
-    """How often the network outputs go out in full (parameters ``outputs.*``).
-
-    * ``snapshot_every`` (10): every N-th network update (and the last one: at the end of the bag
-      offline, ``idle_flush_s`` after the last update in the graph) is a full snapshot: /tls/map and
-      /tls/poses (only then), every scan pose, DELETEALL + every marker, the whole status array. The
-      updates in between publish only what changed. 1 = every update in full (the behaviour before).
-    * ``pose_tolerance_m`` / ``pose_tolerance_rad`` (0.1 mm, 5 urad): a pose goes out on
-      /tls/scan_poses when it is new or moved by more than this since it last went out (the receivers
-      pass on exactly these: core.pipeline.PoseUpdates.from_params, the same parameters, which the
-      offline Session uses too), or when
-    * ``sigma_tolerance`` (0.05): its stationing accuracy (3D position sigma) changed by more than this
-      fraction since (the field display's error ellipse).
-    * ``marker_tolerance_m`` (0.001): a scan's marker is re-sent when it moved by more than this, or its
-      colour or label changed; a registration's line when one of its ends moved or its colour changed.
-    * ``idle_flush_s`` (1.0, block_adjuster only): the full snapshot after this long without an update
-      when the last update was not full (the trailing edge of the throttle).
-    """
-
-    def __init__(self, params: dict | None = None):
-        p = dict((params or {}).get("outputs", {}) or {})
-        self.snapshot_every = max(1, int(p.get("snapshot_every", 10)))
-        self.pose_tol_m = float(p.get("pose_tolerance_m", 1e-4))
-        self.pose_tol_rad = float(p.get("pose_tolerance_rad", 5e-6))
-        self.sigma_tol = float(p.get("sigma_tolerance", 0.05))
-        self.marker_tol_m = float(p.get("marker_tolerance_m", 0.001))
-        self.idle_flush_s = float(p.get("idle_flush_s", 1.0))
-
-
 def _scan_colour(s, limit_mm: float):
     if s.status == "failed":
         return RED
@@ -110,7 +84,7 @@ def _scan_values(s) -> dict:
 
 
 def _reg_values(r) -> dict:
-    return {"a": f"scan_{r.a:04d}", "b": f"scan_{r.b:04d}", **r.values}
+    return {"a": scan_id(r.a), "b": scan_id(r.b), **r.values}
 
 
 def _global_record(g: dict, stamp_ns: int):
@@ -133,7 +107,6 @@ class NetworkOutputs:
     """
 
     def __init__(self, policy: OutputPolicy | None = None, limit_mm: float = 10.0):
-        from ..core.pipeline import PoseUpdates
         self.policy = policy or OutputPolicy()
         self.limit_mm = float(limit_mm)
         self.moved = PoseUpdates(self.policy.pose_tol_m, self.policy.pose_tol_rad)
@@ -176,7 +149,7 @@ class NetworkOutputs:
         out = []
         tol = self.policy.sigma_tol
         for s in state.scans:
-            if s.T is None or s.status not in ("registered", "flagged"):
+            if s.T is None or s.status not in PLACED:
                 if s.index in self.sigma:        # no longer placed: a pose it gets again is new
                     del self.sigma[s.index]
                     self.moved.detached(s.index)

@@ -4,7 +4,7 @@ Subscribes /tls/prealignment (scans and their inclinometer roll/pitch), /tls/reg
 pairwise registrations), /tls/scans (reduced clouds, for the map), /tls/targets (the targets of each
 scan, for the control-point check when ``control_points.file`` is set) and /tls/network/status (the other
 stages' verdicts: failed scans, ICP reasons; and the prealignment's record of each prior with its project
-frame and averaged GNSS fix, ``core.pipeline.prior_values``: in the ENU project frame the fixes enter the
+frame and averaged GNSS fix, ``app.priors.prior_values``: in the ENU project frame the fixes enter the
 adjustment; with ``prealignment.project_frame`` enu or auto in the shared params the datum waits for the
 first scan's record, with the default first_scan it does not). After new registrations (checked every
 ``adjust_period_s``) it adjusts and publishes what changed on /tls/scan_poses (moved poses),
@@ -21,13 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
+from ..app.priors import prior_from_values
+from ..app.records import read_prior, read_registration, relative_pose_messages
+from ..app.session import Session
 from ..core.config import voxel_size_of
-from ..core.pipeline import Session, prior_from_values, relative_pose_messages
+from ..core.scan import PLACED, registration_ends, registration_name, scan_index
 from ..io import messages as M
 from ..io import reduced, target_cloud
 from ..io.report import write_report
 from ..io.results import write_json
-from .common import SCAN_POSES_KEPT, TARGETS_KEPT, TlsNode, params_dict, qos_events, qos_latched, run
+from .common import SCAN_POSES_KEPT, TARGETS_KEPT, TOPIC_KEYS, TlsNode, params_dict, qos_events, qos_latched, run
 
 
 class BlockAdjusterNode(TlsNode):
@@ -74,26 +77,24 @@ class BlockAdjusterNode(TlsNode):
 
     # ------------------------------------------------------------ inputs
     def on_prior(self, m):
-        stamp, _, child, T, C = M.read_odometry(m)
-        index = int(child.split("_")[-1])
+        index, stamp, T, C = read_prior(m)
         self.priors[index] = (stamp, T, C)
         self.session.network.add_scan(index, stamp, T, C)
         self.dirty = True
 
     def on_scan(self, m):
-        index = int(m.header.frame_id.split("_")[-1])
+        index = scan_index(m.header.frame_id)
         self.session.centroids[index] = reduced.from_msg(m, self.voxel_size).centroids
 
     def on_targets(self, m):
         if self.session.control is None:
             return
-        self.session.add_targets(int(m.header.frame_id.split("_")[-1]), target_cloud.from_msg(m))
+        self.session.add_targets(scan_index(m.header.frame_id), target_cloud.from_msg(m))
         self.dirty = True
 
     def on_registration(self, m):
-        _, frame, child, T, C = M.read_odometry(m)
-        a, b = int(frame.split("_")[-1]), int(child.split("_")[-1])
-        self.regs[f"registration {frame}->{child}"] = (a, b, T, C)
+        a, b, T, C = read_registration(m)
+        self.regs[registration_name(a, b)] = (a, b, T, C)
         self.dirty = True
 
     def on_status(self, m):
@@ -103,18 +104,18 @@ class BlockAdjusterNode(TlsNode):
                 continue
             name, v = rec["name"], rec["values"]
             if stage == "prealignment" and "project_frame" in v:
-                self.prior_values[int(name.split("_")[-1])] = dict(v)
+                self.prior_values[scan_index(name)] = dict(v)
             if name.startswith("registration "):
                 self.records[name] = rec
             elif v.get("status") == "failed":
-                index = int(name.split("_")[-1])
+                index = scan_index(name)
                 if v.get("role") == "unregistered":   # may still be connected by a later scan
                     self.session.network.unregistered(index, int(v.get("stamp_ns", 0)), v.get("reason", ""))
                     self.unregistered.add(index)
                 else:
                     self.session.network.fail_scan(index, int(v.get("stamp_ns", 0)), v.get("reason", rec["message"]))
             elif v.get("role") == "datum":
-                self.datum_pending = int(name.split("_")[-1])
+                self.datum_pending = scan_index(name)
             self.dirty = True
 
     # ------------------------------------------------------------ the adjustment
@@ -124,7 +125,7 @@ class BlockAdjusterNode(TlsNode):
                 and (self.datum_pending in self.prior_values or not self.frame_may_be_enu):
             i = self.datum_pending
             _, T, C = self.priors[i]
-            self.session.add_outcome(_Datum(i, T), self.priors[i][0], prior_from_values(T, C, self.prior_values.get(i)))
+            self.session.add_datum(i, T, prior_from_values(T, C, self.prior_values.get(i)))
             self.inclination_added.add(i)
             self.gnss_added.add(i)
         if net.datum_scan is None:
@@ -133,7 +134,7 @@ class BlockAdjusterNode(TlsNode):
             if name in self.entered:
                 continue
             status = rec["values"].get("icp_status", rec["values"].get("status"))
-            a, b = (int(x.split("_")[-1]) for x in name.split(" ", 1)[1].split("->"))
+            a, b = registration_ends(name)
             if status == "rejected":
                 net.add_registration(a, b, None, None, rec)
             elif name in self.regs and a in net.ba.poses:
@@ -201,9 +202,7 @@ class BlockAdjusterNode(TlsNode):
             except Exception as e:   # the ICP stage then starts from the absolute prior
                 self.get_logger().warning(f"relative poses not published: {type(e).__name__}: {e}")
         for o in self.session.network_outputs(now, full):
-            key = {"/tls/scan_poses": "scan_poses", "/tls/poses": "poses", "/tls/map": "map",
-                   "/tls/network/markers": "markers", "/tls/network/status": "status"}[o.topic]
-            self.pub[key](o.msg)
+            self.pub[TOPIC_KEYS[o.topic]](o.msg)
         last = self.session.outputs.last
         if last["full"] and self.output_dir is not None:
             # "final": written by the trailing snapshot (no adjustment since); a periodic full snapshot is
@@ -212,7 +211,7 @@ class BlockAdjusterNode(TlsNode):
             write_json(self.output_dir / "registrations.json", self.session.registrations_json())
             write_report(self.output_dir / "report.html", self.session)
         st = self.session.state
-        n_ok = sum(1 for s in st.scans if s.status in ("registered", "flagged"))
+        n_ok = sum(1 for s in st.scans if s.status in PLACED)
         what = (f"full snapshot ({len(st.scans)} scans)" if last["full"] else
                 f"{last['scan_poses']} poses, {last['markers']} markers, {last['status']} statuses changed")
         if full:
@@ -221,11 +220,6 @@ class BlockAdjusterNode(TlsNode):
         else:
             self.get_logger().info(f"adjusted: {n_ok}/{len(st.scans)} scans registered; "
                                    f"{st.global_test.get('text', '')}; published {what}")
-
-
-class _Datum:
-    def __init__(self, index, T):
-        self.index, self.T_project_scan, self.datum, self.pairs, self.accepted = index, T, True, [], []
 
 
 def main(args=None):

@@ -45,6 +45,8 @@ TOPICS = {
     "markers": ("/tls/network/markers", M.MARKER_ARRAY),
     "status": ("/tls/network/status", M.DIAGNOSTIC_ARRAY),
 }
+#: the contract's key of each default topic name: where a node publishes an app/records.py ``Output``
+TOPIC_KEYS = {topic: key for key, (topic, _) in TOPICS.items()}
 OUTPUT_TOPICS = ["/tls/scans", "/tls/targets", "/tls/prealignment", "/tls/prealignment/relative", "/tls/registrations",
                  "/tls/scan_poses", "/tls/network/relative_poses", "/tls/poses",
                  "/tls/map", "/tls/network/markers", "/tls/network/status"]

@@ -3,20 +3,20 @@
 Subscribes /tls/scans (reduced scans), /tls/prealignment (priors), /tls/prealignment/relative (the
 prior relative to its predecessor), /tls/network/relative_poses (the network's relative covariances to
 the latest registered scan: with the relative prior the ICP start's covariance, as offline in
-core.pipeline.Session), /tls/scan_poses (adjusted poses of the registered scans) and /tls/network/status
+app.session.Session), /tls/scan_poses (adjusted poses of the registered scans) and /tls/network/status
 (a scan the block adjuster detached is an island again). Scans are registered in index order as soon as
 scan and prior are both in (and the relative prior, once the prealignment node has sent any, for at
 most ``wait_for_relative_s``; without it the start comes from the absolute prior) and once the
 previous scan this node registered is placed by the block adjuster (its pose on /tls/scan_poses, so that
 the network's relative covariances to it are in) or known not placed (its registration failed here, or
 any stage reported it failed), for at most ``wait_for_previous_s`` (30 s) after the prior's arrival:
-offline (core.pipeline.Session) the adjustment after scan k-1 always comes before the registration of
+offline (app.session.Session) the adjustment after scan k-1 always comes before the registration of
 scan k, and on a starved machine a registration started from the stage's own unadjusted pose of k-1 and
 without the network's relative covariances is not what the offline pipeline computes;
 every accepted pairwise registration goes out on /tls/registrations (nav_msgs/Odometry, frame = scan A,
 child = scan B, covariance), and every registration - accepted, flagged or rejected, with its reasons,
 weak directions and numbers - and every scan that could not be registered gets a status on
-/tls/network/status. Parameters: ``icp.*``, ``network.*``, ``voxel_size`` / ``scene_preset``.
+/tls/network/status (app/records.py ``icp_outputs``, which the offline session records too). Parameters: ``icp.*``, ``network.*``, ``voxel_size`` / ``scene_preset``.
 """
 from __future__ import annotations
 
@@ -24,10 +24,12 @@ import time
 
 import numpy as np
 
+from ..app.records import (icp_outputs, read_prior, read_relative_pose, read_relative_prior, read_scan_pose,
+                           registration_error_record, status_output)
 from ..core.config import voxel_size_of
-from ..core.pipeline import PoseUpdates, PreviousScanWait, detached_scans, read_relative_prior
-from ..core.registration import RegistrationStage, pair_record
-from ..core.scan import scan_id, status_record
+from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
+from ..core.registration import RegistrationStage
+from ..core.scan import scan_id, scan_index
 from ..io import messages as M
 from ..io import reduced
 from .common import TlsNode, params_dict, qos_events, run
@@ -60,14 +62,13 @@ class IcpRegistrationNode(TlsNode):
         self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
 
     def on_scan(self, m):
-        index = int(m.header.frame_id.split("_")[-1])
+        index = scan_index(m.header.frame_id)
         self.clouds[index] = reduced.from_msg(m, self.voxel_size)
         self.stage.add_scan(index, self.clouds[index])
         self.step()
 
     def on_prior(self, m):
-        stamp, _, child, T, C = M.read_odometry(m)
-        index = int(child.split("_")[-1])
+        index, stamp, T, C = read_prior(m)
         self.priors[index] = (stamp, T, C)
         self.prior_arrival.setdefault(index, time.monotonic())
         self.step()
@@ -78,12 +79,10 @@ class IcpRegistrationNode(TlsNode):
         self.step()
 
     def on_relative_pose(self, m):
-        _, frame, child, _, C = M.read_odometry(m)
-        self.stage.add_relative_covariance(int(child.split("_")[-1]), int(frame.split("_")[-1]), C)
+        self.stage.add_relative_covariance(*read_relative_pose(m))
 
     def on_pose(self, m):
-        _, _, child, T, C = M.read_odometry(m)
-        index = int(child.split("_")[-1])
+        index, T, C = read_scan_pose(m)
         if index in self.stage.voxels and self.pose_updates.changed(index, T):   # moved poses only
             self.stage.anchor(index, T, C)   # C: its stationing accuracy
         if self.wait.placed_now(index):
@@ -121,25 +120,15 @@ class IcpRegistrationNode(TlsNode):
                 outcome = self.stage.register(index, T, C, self.relatives.get(index))
             except Exception as e:  # never take the graph down
                 self.get_logger().error(f"{scan_id(index)}: {type(e).__name__}: {e}")
-                self.pub_status(M.diagnostic_array(stamp, [status_record(
-                    scan_id(index), "failed", f"registration error: {type(e).__name__}: {e}", "icp_registration", stamp)]))
+                self.pub_status(status_output(stamp, [registration_error_record(index, stamp, e)]).msg)
                 self.wait.failed.add(index)
                 continue
-            records = []
-            if outcome.datum:
-                records.append(status_record(scan_id(index), "pending", outcome.reason, "icp_registration", stamp,
-                                             {"role": "datum"}))
             for p in outcome.pairs:
-                rec = pair_record(p, stamp)
-                records.append(rec)
-                if p.result.accepted:
-                    self.pub_reg(M.odometry(stamp, scan_id(p.a), scan_id(index), p.result.T, p.result.covariance))
                 self.get_logger().info(f"{p.name}: {p.result.summary()}")
             if not outcome.datum and not outcome.accepted:
                 self.wait.failed.add(index)
-                records.append(status_record(scan_id(index), "failed", outcome.reason, "icp_registration", stamp,
-                                             {"role": "unregistered"}))
-            self.pub_status(M.diagnostic_array(stamp, records))
+            for o in icp_outputs(index, outcome, stamp).outputs:
+                (self.pub_reg if o.topic == "/tls/registrations" else self.pub_status)(o.msg)
 
 
 def main(args=None):

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import time
 
+from ..app.ingest import CloudIngest
 from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
-from ..core.ingest import ScanIngest
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
 from ..io import reduced, target_cloud
@@ -31,7 +31,7 @@ from .common import TARGETS_KEPT, TlsNode, params_dict, qos_events, qos_latched,
 class ScanIngestNode(TlsNode):
     def __init__(self):
         super().__init__("scan_ingest")
-        self.ingest = ScanIngest(params_dict(self))
+        self.ingest = CloudIngest(params_dict(self))
         self.next_index = 0
         self.pub_scans = self.raw_publisher("scans", qos=qos_events(10))
         # latched: a block adjuster that matches this publisher late (discovery, a restart) still gets
@@ -140,7 +140,7 @@ class ScanIngestNode(TlsNode):
             return
         self.pub_targets(target_cloud.to_msg(stamp, scan.id, res.targets))
         self.pub_scans(reduced.to_msg(stamp, scan.id, res.reduced))
-        summary = ScanIngest.summary(res, n_in)
+        summary = CloudIngest.summary(res, n_in)
         if not frame:
             summary += " (empty frame_id)"
         self._status(scan.id, "pending", f"ingested: {summary}", stamp,

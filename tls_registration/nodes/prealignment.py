@@ -16,19 +16,20 @@ Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``site.*
 lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``.
 
 Each prior's status record on /tls/network/status carries, besides notes and sigmas, the values of
-``core.pipeline.prior_values``: ``project_frame`` and the setup's averaged GNSS fix (``gnss_enu_m``,
-``gnss_cov_m2``) that the block_adjuster enters in the ENU project frame.
+``app.priors.prior_values``: ``project_frame`` and the setup's averaged GNSS fix (``gnss_enu_m``,
+``gnss_cov_m2``) that the block_adjuster enters in the ENU project frame. The three messages of a prior are built by
+app/records.py ``prior_outputs``, which the offline session records too.
 """
 from __future__ import annotations
 
 import time
 
-import numpy as np
-
+from ..app.records import prior_error_record, prior_note, prior_outputs, read_scan_pose, status_output
+from ..app.sensor_feed import SensorFeed
 from ..core import prealignment
-from ..core.scan import scan_id, status_record
 from ..core.config import site_reference_of
-from ..core.pipeline import PoseUpdates, PreviousScanWait, SensorFeed, detached_scans, prior_values, relative_prior_msg
+from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
+from ..core.scan import scan_id, scan_index
 from ..io import messages as M
 from .common import TlsNode, params_dict, qos_events, qos_sensor, run
 
@@ -57,14 +58,13 @@ class PrealignmentNode(TlsNode):
         self.create_timer(0.2, self.flush)
 
     def on_scan(self, m):
-        index = int(m.header.frame_id.split("_")[-1])
+        index = scan_index(m.header.frame_id)
         self.pending[index] = (M.stamp_ns(m.header), time.monotonic())
         self.seen.append(index)
         self.flush()
 
     def on_pose(self, m):
-        _, _, child, T, C = M.read_odometry(m)
-        index = int(child.split("_")[-1])
+        index, T, C = read_scan_pose(m)
         if self.pose_updates.changed(index, T):       # a full snapshot re-sends every pose
             self.filter.set_registered_pose(index, T, C)
         self.wait.placed_now(index)
@@ -98,19 +98,13 @@ class PrealignmentNode(TlsNode):
                 prior = self.sensors.prior(index, stamp)
             except Exception as e:
                 self.get_logger().error(f"{scan_id(index)}: prior failed: {type(e).__name__}: {e}")
-                self.pub_status(M.diagnostic_array(stamp, [status_record(
-                    scan_id(index), "failed", f"prealignment error: {type(e).__name__}: {e}", "prealignment", stamp)]))
+                self.pub_status(status_output(stamp, [prior_error_record(index, stamp, e)]).msg)
                 continue
-            self.pub_rel(relative_prior_msg(stamp, index, prior))
-            self.pub(M.odometry(stamp, "project", scan_id(index), prior.T_project_scan, prior.covariance))
-            note = "; ".join(prior.notes) if prior.notes else "sources: " + ", ".join(prior.sources or ["none"])
-            sd = prior.sigma if hasattr(prior, "sigma") else np.sqrt(np.diag(prior.covariance))
-            self.pub_status(M.diagnostic_array(stamp, [status_record(
-                scan_id(index), "pending", f"prior from {', '.join(prior.sources) or 'no sensor'}", "prealignment",
-                stamp, {"notes": note, "sigma_xyz_m": " ".join(f"{x:.4f}" for x in sd[:3]),
-                        "sigma_rpy_deg": " ".join(f"{np.degrees(x):.4f}" for x in sd[3:]),
-                        **prior_values(prior)})]))
-            self.get_logger().info(f"{scan_id(index)}: prior published ({note})")
+            relative, absolute, status = prior_outputs(stamp, index, prior)
+            self.pub_rel(relative.msg)
+            self.pub(absolute.msg)
+            self.pub_status(status.msg)
+            self.get_logger().info(f"{scan_id(index)}: prior published ({prior_note(prior)})")
 
 
 def main(args=None):

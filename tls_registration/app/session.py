@@ -1,0 +1,305 @@
+"""One acquisition registered scan by scan: scan ingest -> prealignment -> ICP -> block adjustment.
+
+:class:`Session` holds one acquisition. The offline command (app/offline.py ``process_bag``) feeds it a
+bag's messages in log-time order in one process, deterministically; the nodes each run one of its stages
+(``ScanIngest``, ``Prealigner``, ``RegistrationStage``, ``Network``) behind their topics, and the
+block_adjuster node enters what it receives through :meth:`Session.add_datum` and builds its outputs
+with :meth:`Session.network_outputs`. Every stage's messages and records come from app/records.py,
+the same builders the nodes publish with.
+
+After each adjustment the poses it moved go back to the prealignment filter and the registration
+stage, and a scan it detached is forgotten there (core/feedback.py, "the one feedback loop").
+
+Control points (``control_points.file``, core/control_points.py): the targets the ingest stage extracts
+(core/targets.py; on the graph they travel on /tls/targets) are checked against the control points after
+every adjustment (:meth:`Session.check_control_points`, which the block_adjuster node calls too).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core import prealignment
+from ..core.adjustment import relative_covariances
+from ..core.config import ConfigError, site_reference_of, voxel_size_of
+from ..core.control_points import ControlPointCheck
+from ..core.feedback import PoseUpdates, relative_of
+from ..core.ingest import ScanIngest
+from ..core.merged_map import MergedMap
+from ..core.network import Network, NetworkState
+from ..core.output_policy import OutputPolicy
+from ..core.registration import RegistrationStage
+from ..core.scan import PLACED, Scan, scan_id, status_record
+from ..io import messages as M
+from ..io import reduced, target_cloud
+from ..io.outputs import NetworkOutputs, map_cloud
+from . import records
+from .ingest import CloudIngest
+from .records import Output
+from .sensor_feed import SensorFeed
+
+
+@dataclass
+class ScanTiming:
+    index: int
+    ingest_s: float = 0.0
+    prealign_s: float = 0.0
+    icp_s: float = 0.0
+    adjust_s: float = 0.0
+    # CPU time of this process (all threads) in the same two stages: on a shared machine the wall time
+    # follows the other processes' load; the CPU time follows the work
+    icp_cpu_s: float = 0.0
+    adjust_cpu_s: float = 0.0
+    # the whole scan in this process, from the ingest of its message to its outputs made (incl. the
+    # poses passed back to the stages and the merged map): what a scan really costs
+    scan_s: float = 0.0
+    scan_cpu_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        return self.ingest_s + self.prealign_s + self.icp_s + self.adjust_s
+
+
+class Session:
+    """One acquisition, registered scan by scan as the scans come in."""
+
+    def __init__(self, params: dict | None = None, priors: list[dict] | None = None):
+        self.params = params or {}
+        self.voxel_size = voxel_size_of(self.params)
+        self.map_voxel = float(self.params.get("map_voxel_size", 2 * self.voxel_size))
+        # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
+        # fraction of the map voxel (core/merged_map.py)
+        self.map = MergedMap(self.map_voxel, float(self.params.get("map_move_fraction", 0.1)))
+        self.ingest = CloudIngest(self.params)
+        self.site = site_reference_of(self.params)
+        try:
+            self.prealigner = prealignment.Prealigner(
+                prealignment.PrealignmentConfig.from_dict(self.params.get("prealignment")), self.site)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+        self.registration = RegistrationStage(self.params, self.voxel_size)
+        self.network = Network(self.params)
+        # the ICP start against a reference a: the prior relative to its predecessor p plus the network's
+        # relative uncertainty of (a, p), from the last adjustment's factor for the chosen neighbours only
+        self.registration.rel_cov_source = lambda p, scans: relative_covariances(self.network.ba, p, scans)
+        self.manual = priors or []
+        self.next_index = 0
+        self.centroids: dict[int, np.ndarray] = {}
+        self.timings: list[ScanTiming] = []
+        self.state: NetworkState | None = None
+        self.priors: dict[int, object] = {}
+        self.sensors = SensorFeed(self.prealigner)
+        self.control = ControlPointCheck.from_params(self.params)   # None without control_points.file
+        self.control_report: dict | None = None
+        self.pose_updates = PoseUpdates.from_params(self.params)
+        try:
+            self.outputs = NetworkOutputs(OutputPolicy(self.params), self.network.limit_mm)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"outputs: {e}") from None
+
+    # ------------------------------------------------------------ sensors
+    def on_sensor(self, kind: str, msg) -> None:
+        self.sensors.feed(kind, msg)
+
+    def on_manual(self, msg) -> None:
+        self.sensors.manual(msg)
+
+    # ------------------------------------------------------------ scans
+    def new_index(self) -> int:
+        i = self.next_index
+        self.next_index += 1
+        return i
+
+    def fail(self, index: int, stamp_ns: int, reason: str, stage: str) -> list[Output]:
+        self.network.fail_scan(index, stamp_ns, reason)
+        return self.network_outputs(stamp_ns)
+
+    def on_scan(self, scan: Scan) -> list[Output]:
+        """Register one scan; returns the messages the graph would publish for it. Call it when the
+        scan message arrives (the scan is finished); the end of its still window comes from the IMU."""
+        n_in = len(scan)
+        t0, c0 = time.perf_counter(), time.process_time()
+        return self._timed(self._register(self.ingest.process(scan), n_in), t0, c0)
+
+    def on_cloud(self, index: int, msg, stamp_ns: int | None = None, frame_id: str | None = None) -> list[Output]:
+        """:meth:`on_scan` for a PointCloud2 as it came in (checked and decoded by the ingest stage);
+        ``stamp_ns`` / ``frame_id``: those of a scan reassembled from chunks, else the message's."""
+        t0, c0 = time.perf_counter(), time.process_time()
+        res, n_in = self.ingest.process_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
+        return self._timed(self._register(res, n_in), t0, c0)
+
+    def _timed(self, outs: list[Output], t0: float, c0: float) -> list[Output]:
+        """``outs``, with the whole scan's wall and CPU time since ``t0`` / ``c0`` in its timing."""
+        if self.timings:
+            self.timings[-1].scan_s = time.perf_counter() - t0
+            self.timings[-1].scan_cpu_s = time.process_time() - c0
+        return outs
+
+    def _register(self, res, n_in: int) -> list[Output]:
+        """An ingested scan (core/ingest.py ``IngestResult``) through prealignment, ICP and the block
+        adjustment; the messages of every stage, in the order the graph sends them."""
+        scan = res.scan
+        timing = ScanTiming(scan.index)
+        self.timings.append(timing)
+        timing.ingest_s = res.seconds
+        if not res.ok:
+            return self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
+        sid = scan.id
+        outs = [Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(scan.stamp_ns, sid, res.reduced)),
+                Output("/tls/targets", M.POINTCLOUD2, target_cloud.to_msg(scan.stamp_ns, sid, res.targets))]
+        self.add_targets(scan.index, res.targets)
+        outs.append(records.status_output(scan.stamp_ns, [
+            status_record(sid, "pending", "ingested: " + ScanIngest.summary(res, n_in), "scan_ingest", scan.stamp_ns,
+                          res.scan.filter_report)]))
+        # prealignment
+        t0 = time.perf_counter()
+        self._apply_manual(scan.index, scan.stamp_ns)
+        prior = self.sensors.prior(scan.index, scan.stamp_ns)
+        self.priors[scan.index] = prior
+        timing.prealign_s = time.perf_counter() - t0
+        outs += records.prior_outputs(scan.stamp_ns, scan.index, prior)[:2]   # not yet its status record
+        # registration
+        self.registration.add_scan(scan.index, res.reduced)
+        self.centroids[scan.index] = res.reduced.centroids
+        self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance,
+                                                 relative_of(prior))
+        except Exception as e:  # never take the run down: the scan ends failed with the error (as the ICP node)
+            return outs + self.fail(scan.index, scan.stamp_ns, f"registration error: {type(e).__name__}: {e}",
+                                    "icp_registration")
+        timing.icp_s, timing.icp_cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        outs += self.add_outcome(outcome, scan.stamp_ns, prior)
+        # block adjustment
+        t0, c0 = time.perf_counter(), time.process_time()
+        self.state = self.network.adjust()
+        timing.adjust_s, timing.adjust_cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        self._feed_back(self.state)
+        self.check_control_points()
+        outs += self.network_outputs(scan.stamp_ns)
+        return outs
+
+    def _feed_back(self, state: NetworkState) -> None:
+        """The adjusted poses back to the stages (core/feedback.py): only those this adjustment moved
+        (O(changed), not O(scans)); a scan it detached is forgotten."""
+        for s in state.scans:
+            if s.T is not None and s.status in PLACED:
+                if self.pose_updates.changed(s.index, s.T):
+                    if s.index in self.registration.voxels:
+                        self.registration.anchor(s.index, s.T, s.covariance)
+                    self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None
+                                                        else np.zeros((6, 6)))
+            elif s.status == "failed" and self.pose_updates.detached(s.index):
+                # detached by the adjustment (its registrations removed as blunders): later priors no longer
+                # start from its pose, and a scan registered only to it is not placed in the network by it
+                self.prealigner.clear_registered_pose(s.index)
+                if s.index in self.registration.refs:
+                    self.registration.islands.add(s.index)
+
+    # ------------------------------------------------------------ the network
+    def add_datum(self, index: int, T: np.ndarray, prior) -> None:
+        """The first registered scan into the network: its inclination, the datum at ``T`` (in the frame
+        of the prior) and its GNSS fix. ``prior``: a core.prealignment.Prior, or on the graph the one
+        app/priors.py ``prior_from_values`` rebuilds from the prealignment's status record."""
+        self.network.add_inclination(index, prior.T_project_scan, prior.covariance,
+                                     measured=getattr(prior, "roll_pitch_measured", None))
+        self.network.set_datum(index, T, frame=getattr(prior, "frame", "first_scan"),
+                               heading_var=float(np.asarray(prior.covariance)[5, 5]))
+        self.network.add_gnss(index, getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
+
+    def add_outcome(self, outcome, stamp_ns: int, prior) -> list[Output]:
+        """Enter a registration outcome into the network (the same path the block_adjuster node takes
+        from /tls/registrations and the ICP status records); returns the ICP stage's messages of it
+        (app/records.py ``icp_outputs``, what the ICP node publishes)."""
+        icp = records.icp_outputs(outcome.index, outcome, stamp_ns)
+        if outcome.datum:
+            self.add_datum(outcome.index, outcome.T_project_scan, prior)
+            return []   # not yet the datum record
+        for p, rec in zip(outcome.pairs, icp.pair_records):
+            if p.result.accepted:
+                self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec,
+                                              T_b_initial=outcome.T_project_scan)
+            else:
+                self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
+        self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
+                                     measured=getattr(prior, "roll_pitch_measured", None))
+        self.network.add_gnss(outcome.index, getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
+        if not outcome.accepted:
+            self.network.unregistered(outcome.index, stamp_ns, outcome.reason)
+        return icp.outputs
+
+    def _apply_manual(self, index: int, stamp_ns: int):
+        for m in self.manual:
+            if m["index"] == index or (m["stamp_ns"] is not None and int(m["stamp_ns"]) == stamp_ns):
+                self.prealigner.set_manual_prior(index, m["T"], m["sigma_xyz_m"], m["sigma_rpy_deg"])
+
+    def add_targets(self, index: int, targets) -> None:
+        """The targets extracted from scan ``index`` (scan frame), for the control-point check."""
+        if self.control is not None:
+            self.control.set_targets(index, targets)
+
+    def check_control_points(self) -> dict | None:
+        """Check points after the latest adjustment (None without control points): the residual table of
+        the guide's Figure 31 for the registered scans (core/control_points.py)."""
+        if self.control is None or self.state is None:
+            return None
+        poses = {s.index: s.T for s in self.state.scans if s.T is not None and s.status in PLACED}
+        self.control_report = self.control.evaluate(poses)
+        return self.control_report
+
+    def network_outputs(self, stamp_ns: int, full: bool | None = None) -> list[Output]:
+        """The network outputs of this update (io/outputs.py NetworkOutputs): what changed since the last
+        update, and every ``outputs.snapshot_every``-th update (``full`` None) or when ``full`` is True the
+        full snapshot with /tls/map and /tls/poses. The merged map is brought up to date only then (one
+        merge for the scans since: core/merged_map.py)."""
+        if self.state is None:
+            self.state = self.network.adjust()
+        st = self.state
+        outs = [Output(*o) for o in self.outputs.build(st, stamp_ns, full)]
+        if self.outputs.last["full"]:
+            self.map.update(st, self.centroids)
+            k = next(i for i, o in enumerate(outs) if o.topic == "/tls/poses") + 1
+            outs.insert(k, Output("/tls/map", M.POINTCLOUD2, map_cloud(self.map.centroids, self.map.counts, stamp_ns)))
+        return outs
+
+    def final_outputs(self, stamp_ns: int | None = None) -> list[Output]:
+        """The full snapshot after the last update, if that one was not full (the end of a bag): what is
+        recorded last is the whole network, the map included. ``stamp_ns`` None: the last update's."""
+        if self.state is None or not self.outputs.pending:
+            return []
+        return self.network_outputs(self.outputs.last_stamp_ns if stamp_ns is None else stamp_ns, full=True)
+
+    # ------------------------------------------------------------ results
+    def poses_json(self) -> dict:
+        st = self.state or self.network.adjust()
+        frame = {"frame": "project", "project_frame": self.network.frame}
+        if self.network.frame == "enu" and self.site is not None:
+            frame["site_reference"] = {"lat_deg": self.site.lat_deg, "lon_deg": self.site.lon_deg,
+                                       "h_m": self.site.h_m, "method": "project = local east-north-up frame "
+                                       "at this WGS84 point (ellipsoidal height)"}
+        return frame | {"final": True, "scans": [
+            {"id": s.id, "index": s.index, "stamp_ns": int(s.stamp_ns), "status": s.status, "reason": s.reason,
+             "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
+             "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
+             "stationing_accuracy": None if s.sigma_position_mm is None else
+             {"position_mm": s.sigma_position_mm, "orientation_mgon": s.sigma_orientation_mgon,
+              "method": "sqrt of the 6x6 covariance block of the block adjustment (s0_prior^2 Q_xx), "
+                        "position 3D = 1000 sqrt(trace C_tt)"}}
+            for s in st.scans]}
+
+    def registrations_json(self) -> dict:
+        st = self.state or self.network.adjust()
+        out = {"registrations": [
+            {"name": r.name, "a": scan_id(r.a), "b": scan_id(r.b), "status": r.status, "reason": r.reason,
+             "T_a_b": r.T, "covariance": r.covariance, "icp": r.icp,
+             "partial_redundancy": {"mean": r.redundancy_mean, "components": r.redundancy,
+                                    "method": "r_i = (Q_vv P)_ii per component (x y z rx ry rz); mean over 6"},
+             "residuals": {"value": r.residuals, "method": "v = delta(T_a^-1 T_b, T_a_b), predicted - observed; m, rad"},
+             "w_max": r.w_max}
+            for r in st.registrations], "network": st.adjustment, "global_test": st.global_test}
+        if self.control is not None:
+            out["control_points"] = self.control_report or self.check_control_points()
+        return out
