@@ -159,7 +159,7 @@ class Session:
         prior = self.sensors.prior(scan.index, scan.stamp_ns)
         self.priors[scan.index] = prior
         timing.prealign_s = time.perf_counter() - t0
-        outs += records.prior_outputs(scan.stamp_ns, scan.index, prior)[:2]   # not yet its status record
+        outs += records.prior_outputs(scan.stamp_ns, scan.index, prior)
         # registration
         self.registration.add_scan(scan.index, res.reduced)
         self.centroids[scan.index] = res.reduced.centroids
@@ -169,8 +169,9 @@ class Session:
             outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance,
                                                  relative_of(prior))
         except Exception as e:  # never take the run down: the scan ends failed with the error (as the ICP node)
-            return outs + self.fail(scan.index, scan.stamp_ns, f"registration error: {type(e).__name__}: {e}",
-                                    "icp_registration")
+            err = records.registration_error_record(scan.index, scan.stamp_ns, e)
+            return outs + [records.status_output(scan.stamp_ns, [err])] + \
+                self.fail(scan.index, scan.stamp_ns, err["values"]["reason"], "icp_registration")
         timing.icp_s, timing.icp_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         outs += self.add_outcome(outcome, scan.stamp_ns, prior)
         # block adjustment
@@ -217,7 +218,7 @@ class Session:
         icp = records.icp_outputs(outcome.index, outcome, stamp_ns)
         if outcome.datum:
             self.add_datum(outcome.index, outcome.T_project_scan, prior)
-            return []   # not yet the datum record
+            return icp.outputs
         for p, rec in zip(outcome.pairs, icp.pair_records):
             if p.result.accepted:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec,
