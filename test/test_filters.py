@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from tls_registration.core import transforms as tf
-from tls_registration.core.filters import FILTER_NAMES, FilterConfig, _moving_one, apply_filters, filter_masks
+from tls_registration.core.filters import FILTER_NAMES, FilterConfig, apply_filters, filter_masks
+from tls_registration.core.filters.moving_objects import free_space_points as _moving_one
 from tls_registration.core.scan import Scan, ScanStatus
 
 _spec = importlib.util.spec_from_file_location(
@@ -289,7 +290,7 @@ def test_mixed_pixel_beside_a_one_pixel_pole_is_found_by_its_second_order_miss()
     row the pole side's three pixels (pole, wall, wall) are no surface: their curvature (about 4 m)
     hides the mixed pixel's miss of the pole's line, so the first-order test alone keeps most of
     them; the second-order continuation of that side (the pole's parabola) misses them by metres."""
-    from tls_registration.core.filters import _mixed_image
+    from tls_registration.core.filters.mixed_pixels import mixed_image as _mixed_image
     R = np.full((20, 40), 16.0, dtype=np.float32) + np.linspace(0, 0.2, 40, dtype=np.float32)[None, :]
     R[:, 20] = 12.3
     w = np.random.default_rng(0).uniform(0.2, 0.8, 20)
@@ -501,7 +502,7 @@ def test_free_space_suspects_are_mixed_pixels_unless_part_of_a_body():
     8-connected patch of free-space pixels holds suspects only (an edge of the static scene); a
     suspect in a patch with a non-suspect pixel (a person's curved flank beside its body) stays a
     moving object."""
-    from tls_registration.core.filters import _free_space_mixed
+    from tls_registration.core.filters.moving_objects import free_space_mixed as _free_space_mixed
     sus = np.zeros((6, 8), dtype=bool)
     cell_of = lambda r, c: r * 8 + c                      # noqa: E731
     # patch A: a vertical edge of two suspects (rows 0-1, col 1), nothing else free there

@@ -6,7 +6,8 @@ import pytest
 
 from tls_registration.core import parallel
 from tls_registration.core import transforms as tf
-from tls_registration.core.filters import FILTER_NAMES, FilterConfig, _angles, _angles32, filter_codes, filter_masks
+from tls_registration.core.filters import FILTER_NAMES, FilterConfig, filter_codes, filter_masks
+from tls_registration.core.filters.point_cells import angles as _angles, angles32 as _angles32
 from tls_registration.core.ingest import ScanIngest
 from tls_registration.core.scan import Scan
 from tls_registration.core.voxels import reduce
@@ -130,7 +131,9 @@ def test_pointcloud2_deserialize_is_a_view_equal_to_rosbags(frame, h, w, extra):
 
 
 def test_padded_image_is_used_in_place_and_decides_as_a_copy():
-    from tls_registration.core.filters import _mixed_image, _padded, _padded_image, _spike_image
+    from tls_registration.core.filters.flying_points import spike_image as _spike_image
+    from tls_registration.core.filters.mixed_pixels import mixed_image as _mixed_image
+    from tls_registration.core.filters.range_image import padded as _padded, padded_image as _padded_image
     rng = np.random.default_rng(3)
     R = (10.0 + rng.normal(0, 0.002, (60, 80))).astype(np.float32)
     R[:, 40:47] = 6.0                        # a pillar: range jumps along rows
