@@ -19,7 +19,7 @@ votes are scattered (chance matches of corners and edges); at the offset where a
 counterpart all its samples vote within the noise of one value.
 
 :func:`axial_profile` returns the profile, its best peak and the best peak farther than ``exclusion``
-from it; the caller (core/registration.py, ``RegistrationStage._axial``) decides whether the peak is
+from it; the caller (core/registration/axial_search.py, ``AxialSearch._axial``) decides whether the peak is
 distinct, verifies it by the fine ICP and the prior test, and says so in the result's reasons.
 """
 from __future__ import annotations

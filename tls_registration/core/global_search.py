@@ -368,7 +368,7 @@ def global_register(source: VoxelCloud, target, config=None, roll_pitch_known: b
                                            T_level_target)]
 
 
-def _freespace_image(vc: VoxelCloud) -> np.ndarray:
+def freespace_image(vc: VoxelCloud) -> np.ndarray:
     """Nearest return per 0.5 deg direction bin of a scan seen from its own origin (3x3 minimum), as
     the ICP's target model keeps it."""
     b, r = icp._sph_bins(vc.centroids)
@@ -385,7 +385,7 @@ def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceMo
     tests the source against the target's free space; without a prior the converse matters as much:
     a room matched onto an identical room elsewhere fits its walls, but the target scanner's view
     through the doorways then crosses the source's walls."""
-    img = _freespace_image(source) if img is None else img
+    img = freespace_image(source) if img is None else img
     from .overlap import freespace_violations
     q = target_model.fine.centroids
     if len(q) == 0:
@@ -451,7 +451,7 @@ def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: i
                                f"({len(res.weak_directions)} weakly determined)")
         if res.accepted:
             if img is None:
-                img = _freespace_image(source)
+                img = freespace_image(source)
             fs = reverse_freespace_fraction(source, target_model, res.T, cfg.freespace_margin_m, img)
             if fs > cfg.max_freespace_fraction:
                 res.accepted, res.status = False, "rejected"

@@ -1,0 +1,96 @@
+"""The checks the registration stage puts on a pairwise result beyond the ICP's own: agreement with
+the prior (chi-square with the prior's plus the result's covariance), the reverse free-space test, and
+whether a result determines its translation well enough to confirm another."""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import icp
+from ..global_search import freespace_image, reverse_freespace_fraction
+from ..transforms import delta, rotate_cov
+from ..voxels import VoxelCloud
+
+
+def prior_chi2(d: np.ndarray, prior_cov: np.ndarray, result_cov: np.ndarray) -> float:
+    """Chi-square of a result's distance ``d`` (6) from the prior, with the prior's covariance (its
+    undetermined components as 1e12) plus the result's, both in the same axes."""
+    C = np.where(np.isfinite(prior_cov), prior_cov, 1e12) + result_cov
+    try:
+        return float(d @ np.linalg.solve(C, d))
+    except np.linalg.LinAlgError:
+        return float(d @ np.linalg.pinv(C) @ d)
+
+
+def prior_undetermined(cov: np.ndarray, max_sigma_xy_m: float = 50.0, max_sigma_yaw_deg: float = 90.0) -> bool:
+    """The prior says (almost) nothing about x, y or yaw (huge or non-finite variance)."""
+    d = np.diag(np.asarray(cov, float))
+    if not np.all(np.isfinite(d[[0, 1, 5]])):
+        return True
+    return bool(max(d[0], d[1]) > max_sigma_xy_m ** 2 or d[5] > np.radians(max_sigma_yaw_deg) ** 2)
+
+
+def largest_translation_sigma(C: np.ndarray) -> tuple[float, np.ndarray]:
+    """The largest translation sigma of a 6x6 pose covariance and its direction (its largest component
+    positive): a result determines its translation to a third of a search step when the sigma is at most
+    step / 3 (the restarts' agreement and the axial search, :meth:`~.axial_search.AxialSearch._axial`)."""
+    Ct = 0.5 * (C[:3, :3] + C[:3, :3].T)
+    et, vt = np.linalg.eigh(Ct)
+    v = vt[:, -1] if vt[np.argmax(np.abs(vt[:, -1])), -1] >= 0 else -vt[:, -1]
+    return float(np.sqrt(max(et[-1], 0.0))), v
+
+
+def within_prior(res: icp.RegistrationResult, T_init: np.ndarray, cov: np.ndarray, cfg: icp.ICPConfig) -> bool:
+    """The prior test on a result that did not start at the prior: the ICP's own (its
+    ``prior_chi2``, when it was run against ``T_init``), else the chi-square of ``delta(T, T_init)``
+    with the prior's plus the result's covariance (the reference's axes); with ``prior_reject``
+    off a failing result is flagged instead of dropped."""
+    chi2 = res.prior_chi2
+    if chi2 is None:
+        chi2 = prior_chi2(delta(res.T, T_init), cov, res.covariance)
+    if chi2 <= cfg.prior_chi2:
+        return True
+    if cfg.prior_reject:
+        return False
+    if res.prior_chi2 is not None:       # the ICP flagged it already
+        return True
+    res.status = "flagged"
+    res.reasons = list(res.reasons) + [f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f}"]
+    return True
+
+
+def reverse_check(fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
+                  cfg: icp.ICPConfig, img: list) -> icp.RegistrationResult:
+    """The reverse free-space test (the target's planes must not lie where the source scanner saw
+    through) on an accepted result from the prior.  The ICP tests the source against the target's
+    free space only; a scan of one room started in the next of two rooms side by side fits that room's
+    floor, ceiling and two of its walls (the scan's own room's other walls lie behind them: no forward
+    conflict) - but the next room's other walls then lie in space the source scanner saw through.
+    ``img``: the source's free-space image, computed on the first call and kept there."""
+    if not res.accepted:
+        return res
+    if not img:
+        img.append(freespace_image(fine))
+    fs = reverse_freespace_fraction(fine, model, res.T, cfg.freespace_margin_m, img[0])
+    if fs > cfg.max_freespace_fraction:
+        res.accepted, res.status = False, "rejected"
+        res.reasons = list(res.reasons) + [
+            f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the source scanner saw "
+            f"through (more than {cfg.freespace_margin_m:.2f} m before its nearest return; limit "
+            f"{cfg.max_freespace_fraction:.0%})"]
+    return res
+
+
+def prior_flag(res: icp.RegistrationResult, T_a: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray,
+               config: icp.ICPConfig) -> None:
+    """A global-search result against a *determined* prior (the ICP from the prior was rejected): if
+    it disagrees with the prior beyond the prior's covariance it is flagged, not silently accepted -
+    either the prior was wrong (then the flag asks for a check) or the search matched symmetric
+    facades (a pose turned by 180 deg)."""
+    T_b = T_a @ res.T
+    d = delta(T_b, T_prior)
+    chi2 = prior_chi2(d, prior_cov, rotate_cov(res.covariance, T_a[:3, :3]))
+    if chi2 > config.prior_chi2:
+        res.status = "flagged"
+        res.reasons = list(res.reasons) + [
+            f"disagrees with the prior: chi-square {chi2:.1f} > {config.prior_chi2:.1f} (6 dof, p=0.999); "
+            f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior"]

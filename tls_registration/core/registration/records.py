@@ -1,0 +1,65 @@
+"""What the registration stage reports: one pairwise registration, the outcome of a new scan (every
+pair tried, accepted or not, with reasons) and the ``/tls/network/status`` record of a pair."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import icp
+from ..scan import status_record
+
+
+@dataclass
+class PairwiseRegistration:
+    """One pairwise registration ``T_a_b`` (x_a = T_a_b x_b): scan B (new) into scan A (registered)."""
+
+    a: int
+    b: int
+    result: icp.RegistrationResult
+    start: str = ""      # where the ICP started: 'relative' (relative prior + network), 'absolute', 'global'
+
+    @property
+    def name(self) -> str:
+        return f"registration scan_{self.a:04d}->scan_{self.b:04d}"
+
+
+@dataclass
+class RegistrationOutcome:
+    """The outcome of registering a new scan: every pair tried, the pose (from the best accepted pair, else
+    None) and why not, the candidate neighbours by overlap (scan, shared fraction)."""
+
+    index: int
+    pairs: list[PairwiseRegistration] = field(default_factory=list)
+    T_project_scan: np.ndarray | None = None
+    candidates: list[tuple[int, float]] = field(default_factory=list)
+    reason: str = ""
+    datum: bool = False          # the first scan: it defines the project frame, nothing to register
+
+    @property
+    def accepted(self) -> list[PairwiseRegistration]:
+        return [p for p in self.pairs if p.result.accepted]
+
+
+def pairs_text(pairs: list[PairwiseRegistration]) -> str:
+    """The pairs tried and why each was not taken, for a reason text."""
+    return "; ".join(f"against scan_{p.a:04d}: {', '.join(p.result.reasons) or p.result.status}" for p in pairs)
+
+
+def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
+    """The ``/tls/network/status`` entry of a pairwise registration as the ICP stage decided it; the
+    block adjuster builds its network from these records plus the ``/tls/registrations`` poses."""
+    r = pair.result
+    s = r.sigmas
+    values = {"icp_status": r.status, "overlap": f"{r.overlap_fraction:.3f}", "correspondences": r.n_correspondences,
+              "rms_mm": f"{1000 * r.rms_m:.3f}", "iterations": r.iterations, "converged": r.converged,
+              "sigma_xyz_mm": " ".join(f"{1000 * x:.3f}" for x in s[:3]),
+              "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
+              "covariance_inflation": f"{r.inflation:.2f}"}
+    if pair.start:
+        values["start"] = pair.start
+    for k, w in enumerate(r.weak_directions):
+        values[f"weak_direction_{k}"] = w["text"]
+    reason = "; ".join(r.reasons) if r.reasons else (
+        f"overlap {r.overlap_fraction:.0%}, RMS {1000 * r.rms_m:.2f} mm, {r.n_correspondences} correspondences")
+    return status_record(pair.name, r.status, reason, "icp_registration", stamp_ns, values)
