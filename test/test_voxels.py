@@ -146,7 +146,8 @@ def test_candidate_neighbours_ranking_and_dilation():
 def test_voxel_eig_skips_voxels_of_fewer_than_three_points_and_the_rebuild_matches():
     """Voxels of 1 or 2 points get (0, 0, trace) and a placeholder normal without an eigen-solve; the
     others exactly _sym3_eig_min's values; the reduced-scan message rebuilds the same cloud."""
-    from tls_registration.core.voxels import _sym3_eig_min, reduce, voxel_eig
+    from tls_registration.core.voxels import reduce, voxel_eig
+    from tls_registration.core.voxels.moments import sym3_eig_min as _sym3_eig_min
     from tls_registration.io import messages as M
     from tls_registration.io import reduced
     rng = np.random.default_rng(5)
