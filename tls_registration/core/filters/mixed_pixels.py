@@ -122,7 +122,6 @@ def _sigma(r, cfg: FilterConfig):
     return cfg.mixed_noise_m + cfg.mixed_noise_ppm * 1e-6 * r
 
 
-
 def mixed_image(R: np.ndarray, cfg: FilterConfig, suspects: bool = False):
     """Boolean image of the mixed pixels in range image R (NaN = no return; see the module docstring);
     with ``suspects`` also the image of the pixels that pass tests 1 and 2 (between both sides and off
