@@ -17,7 +17,7 @@
       marker_tolerance_m: 0.001     # a marker is re-sent when it moved by more than this or its colour / label changed
       idle_flush_s: 1.0       # block_adjuster: the full snapshot (and the files of output_dir) this long after the last update
     max_points: 60000000      # larger scans get a failed status (split them into chunks)
-    filters:                  # guide 3.3; see core/filters.py FilterConfig for all settings
+    filters:                  # guide 3.3; see core/filters/config.py FilterConfig for all settings
       min_range_m: 0.5        # range gate; 1.8 removes a robot carriage (guide Fig. 13)
       reflectance_min_db: -25.0   # careful: dark surfaces reach about -20 dB
       deviation_max: 10.0     # pulse-shape deviation above this = mixed signal
