@@ -25,11 +25,12 @@ from __future__ import annotations
 import csv
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .config import POSITIVE, ConfigError, load_section
 from .transforms import make_T
 from .targets import Target
 
@@ -39,7 +40,7 @@ __all__ = ["ControlPoint", "ControlPointError", "ControlPointConfig", "ControlPo
 ROLES = ("check",)
 
 
-class ControlPointError(ValueError):
+class ControlPointError(ConfigError):
     """A control-point file or setting that cannot be used; the message names the file and line."""
 
 
@@ -52,29 +53,19 @@ class ControlPoint:
 
 @dataclass
 class ControlPointConfig:
+    """Params section ``control_points``: the CSV (``file``, '' = none), the ``role`` of its points (only
+    ``check``: the 'control' datum from control points is not implemented in the session), the matching
+    gate, the default sigma of a point and the fewest matched points of a fit."""
+
     file: str = ""
-    role: str = "check"
-    match_gate_m: float = 0.1
-    default_sigma_m: float = 0.002
-    min_points: int = 3
+    role: str = field(default="check", metadata={"choices": ROLES})
+    match_gate_m: float = field(default=0.1, metadata=POSITIVE)
+    default_sigma_m: float = field(default=0.002, metadata=POSITIVE)
+    min_points: int = field(default=3, metadata={"min": 3})
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "ControlPointConfig":
-        d = dict(d or {})
-        known = {"file", "role", "match_gate_m", "default_sigma_m", "min_points"}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ControlPointError(f"unknown control_points parameter(s) {bad}; known: {sorted(known)}")
-        cfg = cls(**d)
-        cfg.file, cfg.role = str(cfg.file or ""), str(cfg.role)
-        cfg.match_gate_m, cfg.default_sigma_m = float(cfg.match_gate_m), float(cfg.default_sigma_m)
-        cfg.min_points = int(cfg.min_points)
-        if cfg.role not in ROLES:
-            raise ControlPointError(f"control_points.role must be one of {ROLES}, got {cfg.role!r} "
-                                    "(the 'control' datum from control points is not implemented in the session)")
-        if not cfg.match_gate_m > 0 or not cfg.default_sigma_m > 0 or cfg.min_points < 3:
-            raise ControlPointError("control_points: match_gate_m > 0, default_sigma_m > 0, min_points >= 3 required")
-        return cfg
+        return load_section(cls, d, "control_points", error=ControlPointError)
 
 
 def load_control_points(path: str | Path, default_sigma: float = 0.002) -> list[ControlPoint]:

@@ -57,6 +57,8 @@ import numpy as np
 import scipy.ndimage
 
 from . import parallel
+from .config import load_section
+from .config_ranges import FILTER_RANGES
 from .scan import Scan
 
 __all__ = ["FilterConfig", "FILTER_NAMES", "apply_filters", "filter_masks", "filter_codes", "range_image_from_grid",
@@ -138,13 +140,9 @@ class FilterConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FilterConfig":
-        """Build from a (YAML) dict; unknown keys raise ``ValueError`` naming them."""
-        d = dict(d or {})
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown filter settings: {', '.join(unknown)}")
-        return cls(**d)
+        """Build from a (YAML) dict; unknown keys, wrong types and values out of range raise
+        :class:`~tls_registration.core.config.ConfigError` naming them."""
+        return load_section(cls, d, "filters", rules=FILTER_RANGES)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -37,13 +37,14 @@ planes in the source's free space against 0.1 % for the right match, on the smal
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import fft as sfft
 from scipy.ndimage import gaussian_filter, maximum_filter
 
 from . import icp
+from .config import NON_NEGATIVE, POSITIVE, load_section
 from .transforms import make_T
 from .voxels import VoxelCloud
 
@@ -64,30 +65,25 @@ class GlobalSearchConfig:
         hypothesis error: half a yaw step at the range of the scan plus a cell).
     """
 
-    cell_m: float = 0.2
-    max_grid: int = 512
-    yaw_step_deg: float = 2.5
-    blur_cells: float = 0.8
-    max_range_m: float = 60.0
-    border_deg: float = 12.0
-    peaks_per_yaw: int = 2
-    min_peak_sep_m: float = 1.0
-    n_hypotheses: int = 8
-    nms_yaw_deg: float = 6.0
-    nms_dist_m: float = 1.0
-    z_bin_m: float = 0.05
-    max_dz_m: float = 5.0
-    n_verify: int = 6
-    icp_coarse_distance_m: float = 1.5
+    cell_m: float = field(default=0.2, metadata=POSITIVE)
+    max_grid: int = field(default=512, metadata={"min": 8})
+    yaw_step_deg: float = field(default=2.5, metadata=POSITIVE)
+    blur_cells: float = field(default=0.8, metadata=NON_NEGATIVE)
+    max_range_m: float = field(default=60.0, metadata=POSITIVE)
+    border_deg: float = field(default=12.0, metadata=NON_NEGATIVE)
+    peaks_per_yaw: int = field(default=2, metadata={"min": 1})
+    min_peak_sep_m: float = field(default=1.0, metadata=NON_NEGATIVE)
+    n_hypotheses: int = field(default=8, metadata={"min": 1})
+    nms_yaw_deg: float = field(default=6.0, metadata=NON_NEGATIVE)
+    nms_dist_m: float = field(default=1.0, metadata=NON_NEGATIVE)
+    z_bin_m: float = field(default=0.05, metadata=POSITIVE)
+    max_dz_m: float = field(default=5.0, metadata=NON_NEGATIVE)
+    n_verify: int = field(default=6, metadata={"min": 1})
+    icp_coarse_distance_m: float = field(default=1.5, metadata=POSITIVE)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "GlobalSearchConfig":
-        cfg = cls()
-        for k, v in dict(d or {}).items():
-            if not hasattr(cfg, k):
-                raise ValueError(f"unknown global search setting: {k}")
-            setattr(cfg, k, type(getattr(cfg, k))(v))
-        return cfg
+        return load_section(cls, d, "network.global_search_params")
 
 
 @dataclass

@@ -150,12 +150,14 @@ from __future__ import annotations
 import threading
 import time
 from concurrent.futures import Future
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from . import parallel
+from .config import check_choice, load_section, section_dict
+from .config_ranges import ICP_RANGES
 from .transforms import boxplus, delta
 from .voxels import PRESETS, VoxelCloud, reduce, voxel_keys
 
@@ -267,18 +269,14 @@ class ICPConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "ICPConfig":
-        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset.
-        Unknown keys raise ``ValueError``."""
-        d = dict(d or {})
+        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset. Unknown keys,
+        wrong types and values out of range raise :class:`~tls_registration.core.config.ConfigError`."""
+        d = section_dict(d, "icp")
         name = d.pop("preset", None)
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ValueError(f"unknown ICP settings: {', '.join(bad)}")
-        cfg = cls.preset(name) if name else cls()
-        for k, val in d.items():
-            setattr(cfg, k, type(getattr(cfg, k))(val))
-        return cfg
+        if name:
+            check_choice("icp.preset", name, tuple(PRESETS))
+        return load_section(cls, d, "icp", base=cls.preset(name) if name else None, rules=ICP_RANGES,
+                            extra_keys=("preset",))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +62,8 @@ from filterpy.kalman import KalmanFilter
 from scipy.stats import chi2
 
 from tls_registration.core import geodesy
+from tls_registration.core.config import load_section, section_dict
+from tls_registration.core.config_ranges import PREALIGNMENT_RANGES
 from tls_registration.core.sensors import GNSS_FIX, GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference
 from tls_registration.core.transforms import delta, exp_so3, make_T, orthonormalize, rotate_cov, rpy_of, skew, skew_batch
 
@@ -145,19 +147,11 @@ class PrealignmentConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "PrealignmentConfig":
-        d = dict(d or {})
+        d = section_dict(d, "prealignment")
         if "prealignment" in d and isinstance(d["prealignment"], dict):
             d = d["prealignment"]
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"unknown prealignment settings: {sorted(unknown)}")
-        out = cls(**d)
-        if out.project_frame not in PROJECT_FRAMES:
-            raise ValueError(f"prealignment.project_frame must be one of {PROJECT_FRAMES}, got {out.project_frame!r}")
-        if isinstance(out.gnss_default_sigma_m, list):
-            out.gnss_default_sigma_m = tuple(out.gnss_default_sigma_m)
-        return out
+        return load_section(cls, d, "prealignment",
+                            rules={**PREALIGNMENT_RANGES, "project_frame": {"choices": PROJECT_FRAMES}})
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> "PrealignmentConfig":

@@ -38,15 +38,16 @@ class SensorLog:
 @dataclass
 class SiteReference:
     """Where on Earth the site is: the origin of the local east-north-up frame and the local
-    geomagnetic field (used by the compass and its disturbance test)."""
+    geomagnetic field (used by the compass and its disturbance test). Params section ``site``; the
+    valid ranges are in the fields' metadata (core/config.py ``load_section``)."""
 
-    lat_deg: float = 49.99
-    lon_deg: float = 8.27
+    lat_deg: float = field(default=49.99, metadata={"min": -90, "max": 90})
+    lon_deg: float = field(default=8.27, metadata={"min": -180, "max": 180})
     h_m: float = 120.0
-    mag_total_T: float = 48.9e-6
-    mag_dip_deg: float = 64.5          # inclination, positive down
-    mag_declination_deg: float = 3.0   # east of true north
-    sea_level_pa: float = 101325.0
+    mag_total_T: float = field(default=48.9e-6, metadata={"min": 0, "exclusive_min": True})
+    mag_dip_deg: float = field(default=64.5, metadata={"min": -90, "max": 90})            # inclination, positive down
+    mag_declination_deg: float = field(default=3.0, metadata={"min": -180, "max": 180})   # east of true north
+    sea_level_pa: float = field(default=101325.0, metadata={"min": 0, "exclusive_min": True})
 
 
 class StillnessTracker:

@@ -31,11 +31,13 @@ ROS-free (numpy / scipy).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from .config import NON_NEGATIVE, POSITIVE, load_section
 
 __all__ = ["TargetConfig", "Target", "extract_targets", "KIND_FLAT", "KIND_SPHERE", "KIND_NAMES"]
 
@@ -49,36 +51,19 @@ class TargetConfig:
 
     enabled: bool = True
     min_reflectance_db: float = 0.0
-    link_m: float = 0.15
-    min_points: int = 5
-    max_rms_m: float = 0.005
-    flat_radius_m: tuple[float, float] = (0.01, 0.12)
-    sphere_radii_m: tuple[float, ...] = (0.0725,)
-    sphere_radius_tol_m: float = 0.015
-    sigma_floor_m: float = 0.0005
+    link_m: float = field(default=0.15, metadata=POSITIVE)
+    min_points: int = field(default=5, metadata={"min": 3})
+    max_rms_m: float = field(default=0.005, metadata=POSITIVE)
+    flat_radius_m: tuple[float, float] = field(default=(0.01, 0.12), metadata={**NON_NEGATIVE, "increasing": True})
+    sphere_radii_m: tuple[float, ...] = field(default=(0.0725,), metadata=POSITIVE)
+    sphere_radius_tol_m: float = field(default=0.015, metadata=NON_NEGATIVE)
+    sigma_floor_m: float = field(default=0.0005, metadata=NON_NEGATIVE)
     exempt_geometry_mixed: bool = True      # bright points removed only by the geometric mixed-pixel
                                             # test still count (core/ingest.py: _target_candidates)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "TargetConfig":
-        d = dict(d or {})
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ValueError(f"unknown targets parameter(s) {bad}; known: {sorted(known)}")
-        cfg = cls(**d)
-        cfg.enabled = bool(cfg.enabled)
-        cfg.exempt_geometry_mixed = bool(cfg.exempt_geometry_mixed)
-        cfg.min_points = int(cfg.min_points)
-        for k in ("min_reflectance_db", "link_m", "max_rms_m", "sphere_radius_tol_m", "sigma_floor_m"):
-            setattr(cfg, k, float(getattr(cfg, k)))
-        cfg.flat_radius_m = tuple(float(v) for v in cfg.flat_radius_m)
-        cfg.sphere_radii_m = tuple(float(v) for v in cfg.sphere_radii_m)
-        if len(cfg.flat_radius_m) != 2 or not 0 <= cfg.flat_radius_m[0] < cfg.flat_radius_m[1]:
-            raise ValueError(f"targets.flat_radius_m must be [min, max] with 0 <= min < max, got {cfg.flat_radius_m}")
-        if cfg.min_points < 3 or cfg.link_m <= 0 or cfg.max_rms_m <= 0:
-            raise ValueError("targets: min_points >= 3, link_m > 0 and max_rms_m > 0 are required")
-        return cfg
+        return load_section(cls, d, "targets")
 
 
 @dataclass
