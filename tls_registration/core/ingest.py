@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import ConfigError, voxel_size_of
+from .config import NON_NEGATIVE, POSITIVE, load_keys, voxel_size_of
 from . import parallel
 from .filters import FILTER_NAMES, FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
 from .scan import Scan, ScanStatus
@@ -53,29 +53,36 @@ def _kept_mask(code: np.ndarray, bad: np.ndarray | None) -> tuple[np.ndarray, in
     return keep, sum(parallel.run(part, parallel.spans(len(code))))
 
 
+@dataclass
+class IngestConfig:
+    """The ingest stage's top-level parameters: ``max_points`` (a larger scan fails as too large,
+    checked before decoding), ``min_voxels`` (fewer voxels left: too little to register),
+    ``keep_points`` (the filtered points kept in the result) and ``max_coordinate_m`` (points farther
+    from the scanner are invalid)."""
+
+    max_points: int = field(default=60_000_000, metadata={"min": 1})
+    min_voxels: int = field(default=200, metadata=NON_NEGATIVE)
+    keep_points: bool = False
+    max_coordinate_m: float = field(default=20_000.0, metadata=POSITIVE)
+
+
 class ScanIngest:
     """Filters (guide 3.3) and voxel reduction (guide 5.5, Table 2) of each incoming scan."""
 
     def __init__(self, params: dict | None = None):
         params = params or {}
-        try:
-            self.filters = FilterConfig.from_dict(params.get("filters"))
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"filters: {e}") from None
-        try:
-            self.targets = TargetConfig.from_dict(params.get("targets"))
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"targets: {e}") from None
+        self.filters = FilterConfig.from_dict(params.get("filters"))
+        self.targets = TargetConfig.from_dict(params.get("targets"))
         self.voxel_size = voxel_size_of(params)
-        self.max_points = int(params.get("max_points", 60_000_000))
-        self.min_voxels = int(params.get("min_voxels", 200))
+        cfg = load_keys(IngestConfig, params)
+        self.max_points = cfg.max_points
+        self.min_voxels = cfg.min_voxels
         # the filtered full-resolution points in IngestResult.scan (a copy as large as the scan):
         # off by default, nothing downstream of the ingest uses them
-        self.keep_points = bool(params.get("keep_points", False))
+        self.keep_points = cfg.keep_points
         # scanner-frame coordinates beyond this are not measurements (byte order, units, georeferenced
         # files); also bounded by what the voxel keys can hold (2**20 cells each way)
-        self.max_coordinate_m = min(float(params.get("max_coordinate_m", 20_000.0)),
-                                    0.99 * packable_extent_m(self.voxel_size))
+        self.max_coordinate_m = min(cfg.max_coordinate_m, 0.99 * packable_extent_m(self.voxel_size))
 
     def process(self, scan: Scan, registered_neighbours=None) -> IngestResult:
         t0 = time.perf_counter()

@@ -19,12 +19,30 @@ same counts; centroids to rounding): :meth:`MergedMap.rebuilt` gives that rebuil
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
+from .config import NON_NEGATIVE, POSITIVE
 from .transforms import apply
 from .voxels import pack_keys, voxel_indices
 
-__all__ = ["MergedMap"]
+__all__ = ["MapConfig", "MergedMap"]
+
+
+@dataclass
+class MapConfig:
+    """The map's top-level parameters: ``map_voxel_size`` (m; None: twice the reduction voxel, see
+    :meth:`at_voxel`) and ``map_move_fraction`` (a scan is placed again when it moved by more than this
+    fraction of the map voxel)."""
+
+    map_voxel_size: float | None = field(default=None, metadata=POSITIVE)
+    map_move_fraction: float = field(default=0.1, metadata=NON_NEGATIVE)
+
+    def at_voxel(self, voxel_size: float) -> "MapConfig":
+        """The map voxel left None filled in from the reduction voxel."""
+        return MapConfig(self.map_voxel_size if self.map_voxel_size is not None else 2 * voxel_size,
+                         self.map_move_fraction)
 
 
 def _contribution(T: np.ndarray, centroids: np.ndarray, voxel_size: float):

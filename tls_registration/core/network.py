@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .adjustment import RHO_MGON, BlockAdjustment
+from .config import POSITIVE, PROBABILITY, load_section
 from .prealignment import inclination_variance
 from .transforms import rpy_of
 
@@ -78,14 +79,39 @@ class NetworkState:
     adjustment: dict
 
 
+#: the datum of the block adjustment (core/adjustment.py ``BlockAdjustment.set_datum``)
+DATUMS = ("levelled", "first", "free", "control")
+
+
+@dataclass
+class AdjustmentConfig:
+    """Params section ``adjustment``: the datum (``levelled``: the first scan's position and heading,
+    its roll and pitch from the inclinometer; ``first``: the first scan's whole pose; ``free``;
+    ``control``), data ``snooping`` (Baarda, one blunder at a time) at the w-test significance
+    ``alpha0``, the global test at ``alpha``, the required stationing accuracy ``stationing_limit_mm``
+    (the display's colours, warnings) and the largest inclination sigma a prior's roll and pitch may
+    have to enter as an observation (``max_inclination_sigma_deg``)."""
+
+    datum: str = field(default="levelled", metadata={"choices": DATUMS})
+    snooping: bool = True
+    alpha0: float = field(default=0.001, metadata=PROBABILITY)
+    alpha: float = field(default=0.05, metadata=PROBABILITY)
+    stationing_limit_mm: float = field(default=10.0, metadata=POSITIVE)
+    max_inclination_sigma_deg: float = field(default=0.5, metadata=POSITIVE)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "AdjustmentConfig":
+        return load_section(cls, d, "adjustment")
+
+
 class Network:
     def __init__(self, params: dict | None = None):
-        p = dict((params or {}).get("adjustment", {}) or {})
-        self.datum = str(p.get("datum", "levelled"))
-        self.snooping = bool(p.get("snooping", True))
-        self.limit_mm = float(p.get("stationing_limit_mm", 10.0))
-        self.max_incl_sigma_deg = float(p.get("max_inclination_sigma_deg", 0.5))
-        self.ba = BlockAdjustment(alpha0=float(p.get("alpha0", 0.001)), alpha=float(p.get("alpha", 0.05)))
+        cfg = AdjustmentConfig.from_dict((params or {}).get("adjustment"))
+        self.datum = cfg.datum
+        self.snooping = cfg.snooping
+        self.limit_mm = cfg.stationing_limit_mm
+        self.max_incl_sigma_deg = cfg.max_inclination_sigma_deg
+        self.ba = BlockAdjustment(alpha0=cfg.alpha0, alpha=cfg.alpha)
         self.scans: dict[int, ScanState] = {}
         self.regs: list[RegistrationState] = []
         self.datum_scan: int | None = None

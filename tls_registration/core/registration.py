@@ -19,6 +19,7 @@ import numpy as np
 import scipy.linalg
 
 from . import icp, overlap
+from .registration_config import NetworkConfig, icp_config
 from .scan import status_record
 from .transforms import boxplus, delta, inv, rotate_cov, skew
 from .voxels import VoxelCloud, packable_extent_m
@@ -156,29 +157,27 @@ def composed_start_cov(cov_ap: np.ndarray | None, T_ap: np.ndarray, cov_pb: np.n
 class RegistrationStage:
     def __init__(self, params: dict | None = None, voxel_size: float = 0.05):
         params = params or {}
-        icp_params = dict(params.get("icp", {}) or {})
-        icp_params.setdefault("voxel_size", voxel_size)
-        self.config = icp.ICPConfig.from_dict(icp_params)
-        net = params.get("network", {}) or {}
-        self.max_neighbours = int(net.get("max_neighbours", 3))
-        self.max_attempts = int(net.get("max_attempts", 6))
-        self.min_accepted = int(net.get("min_accepted", 2))
-        self.overlap_voxel = float(net.get("overlap_voxel_m", max(0.5, 10 * self.config.voxel_size)))
-        self.min_shared = float(net.get("min_shared_fraction", 0.05))
+        self.config = icp_config(params.get("icp"), voxel_size)
+        net = NetworkConfig.from_dict(params.get("network")).at_voxel(self.config.voxel_size)
+        self.max_neighbours = net.max_neighbours
+        self.max_attempts = net.max_attempts
+        self.min_accepted = net.min_accepted
+        self.overlap_voxel = net.overlap_voxel_m
+        self.min_shared = net.min_shared_fraction
         # global fallback (core/global_search.py): no pair accepted from the prior, or the prior is
         # undetermined in x, y or yaw -> a levelled search without a start against 1-2 neighbours
-        self.global_search = bool(net.get("global_search", True))
+        self.global_search = net.global_search
         # restarts from offset starts when the ICP from the prior is rejected (see _from_prior)
-        self.restarts = int(net.get("prior_restarts", 6))
-        self.restart_sigmas = float(net.get("prior_restart_sigmas", 2.0))
-        self.restart_step_m = float(net.get("prior_restart_step_m", max(0.25, 5 * self.config.voxel_size)))
+        self.restarts = net.prior_restarts
+        self.restart_sigmas = net.prior_restart_sigmas
+        self.restart_step_m = net.prior_restart_step_m
         # the 1-D search along a weakly determined translation direction within the prior (see _axial)
-        self.axial_search = bool(net.get("axial_search", True))
-        self.axial_step_m = float(net.get("axial_step_m", 0.5 * self.config.voxel_size))
-        self.axial_ratio = float(net.get("axial_max_peak_ratio", 0.5))
-        self.axial_max_offsets = int(net.get("axial_max_offsets", 400))
-        self.global_neighbours = int(net.get("global_neighbours", 2))
-        self.global_params = dict(net.get("global_search_params", {}) or {})
+        self.axial_search = net.axial_search
+        self.axial_step_m = net.axial_step_m
+        self.axial_ratio = net.axial_max_peak_ratio
+        self.axial_max_offsets = net.axial_max_offsets
+        self.global_neighbours = net.global_neighbours
+        self.global_params = net.global_search_params
         self.refs: dict[int, _Ref] = {}
         self.voxels: dict[int, VoxelCloud] = {}
         self.poses: dict[int, np.ndarray] = {}

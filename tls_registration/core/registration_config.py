@@ -1,0 +1,83 @@
+"""The registration stage's configuration: the ICP at the reduction voxel (params section ``icp``) and
+the choice of neighbours with the fallback searches (params section ``network``), for
+core/registration.py ``RegistrationStage``.
+
+The ICP follows the reduction voxel (core/config.py ``voxel_size_of``): its lengths are those of
+``icp.preset`` when the section names one, else of the guide's Table 2 preset whose voxel is nearest
+the reduction voxel (on a log scale; the preset itself for a Table 2 voxel), and ``icp.voxel_size``
+defaults to the reduction voxel. So ``scene_preset: urban_outdoor`` alone gives 25 cm voxels with the
+correspondence distances scaled to them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from .config import FRACTION, NON_NEGATIVE, POSITIVE, load_section, section_dict
+from .global_search import GlobalSearchConfig
+from .icp import ICPConfig
+from .voxels import PRESETS
+
+__all__ = ["NetworkConfig", "icp_config", "nearest_preset"]
+
+
+def nearest_preset(voxel_size: float) -> str:
+    """The Table 2 scene preset whose voxel is nearest ``voxel_size`` (ratio on a log scale)."""
+    return min(PRESETS, key=lambda name: abs(math.log(PRESETS[name] / voxel_size)))
+
+
+def icp_config(icp_params: dict | None, voxel_size: float) -> ICPConfig:
+    """The ICP configuration of the params section ``icp`` at the reduction voxel ``voxel_size`` (see
+    the module docstring): the preset's lengths, every key of the section over them."""
+    d = section_dict(icp_params, "icp")
+    d.setdefault("preset", nearest_preset(voxel_size))
+    d.setdefault("voxel_size", voxel_size)
+    return ICPConfig.from_dict(d)
+
+
+@dataclass
+class NetworkConfig:
+    """Params section ``network``: which registered scans a new scan is registered against and the
+    searches when the ICP from the prior fails (core/registration.py ``RegistrationStage``).
+
+    max_neighbours: accepted registrations wanted per scan; max_attempts: candidates tried (ranked by the
+        voxels they share with the new scan placed by its prior, at least ``min_shared_fraction``);
+        min_accepted: accepted registrations that are enough once ``max_neighbours`` candidates were tried.
+    overlap_voxel_m: cell of that overlap test (None: ``max(0.5, 10 x the ICP voxel)``).
+    global_search: no pair accepted from the prior, or a prior undetermined in x, y or yaw: the levelled
+        search without a start (core/global_search.py, ``global_search_params``) against the best
+        ``global_neighbours`` candidates.
+    prior_restarts, prior_restart_sigmas, prior_restart_step_m: restarts from starts offset within the
+        prior after a rejected ICP (step None: ``max(0.25, 5 x the ICP voxel)``).
+    axial_search, axial_step_m, axial_max_peak_ratio, axial_max_offsets: the 1-D search along a weakly
+        determined translation direction within the prior (step None: half the ICP voxel).
+    """
+
+    max_neighbours: int = field(default=3, metadata={"min": 1})
+    max_attempts: int = field(default=6, metadata={"min": 1})
+    min_accepted: int = field(default=2, metadata={"min": 1})
+    overlap_voxel_m: float | None = field(default=None, metadata=POSITIVE)
+    min_shared_fraction: float = field(default=0.05, metadata=FRACTION)
+    global_search: bool = True
+    prior_restarts: int = field(default=6, metadata=NON_NEGATIVE)
+    prior_restart_sigmas: float = field(default=2.0, metadata=POSITIVE)
+    prior_restart_step_m: float | None = field(default=None, metadata=POSITIVE)
+    axial_search: bool = True
+    axial_step_m: float | None = field(default=None, metadata=POSITIVE)
+    axial_max_peak_ratio: float = field(default=0.5, metadata=NON_NEGATIVE)
+    axial_max_offsets: int = field(default=400, metadata={"min": 1})
+    global_neighbours: int = field(default=2, metadata={"min": 1})
+    global_search_params: GlobalSearchConfig = field(default_factory=GlobalSearchConfig)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "NetworkConfig":
+        return load_section(cls, d, "network")
+
+    def at_voxel(self, voxel_size: float) -> "NetworkConfig":
+        """The lengths left None filled in from the ICP voxel."""
+        return replace(
+            self,
+            overlap_voxel_m=self.overlap_voxel_m if self.overlap_voxel_m is not None else max(0.5, 10 * voxel_size),
+            prior_restart_step_m=(self.prior_restart_step_m if self.prior_restart_step_m is not None
+                                  else max(0.25, 5 * voxel_size)),
+            axial_step_m=self.axial_step_m if self.axial_step_m is not None else 0.5 * voxel_size)
