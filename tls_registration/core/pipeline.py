@@ -19,7 +19,7 @@ import numpy as np
 
 from . import prealignment
 from .chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
-from .config import ConfigError, load_params, site_reference_of, voxel_size_of
+from .config import ConfigError, load_params, site_reference_of
 from .control_points import ControlPointCheck
 from .ingest import ScanIngest
 from .merged_map import MergedMap
@@ -28,6 +28,7 @@ from .adjustment import relative_covariances
 from .registration import RegistrationStage, pair_record
 from .scan import Scan, scan_id, status_record
 from .sensors import StillnessTracker
+from .settings import Settings
 
 INPUT_TOPICS = {
     "/scanner/points": "points", "/scanner/imu": "imu", "/scanner/mag": "mag", "/scanner/gnss": "gnss",
@@ -306,11 +307,12 @@ class Session:
 
     def __init__(self, params: dict | None = None, priors: list[dict] | None = None):
         self.params = params or {}
-        self.voxel_size = voxel_size_of(self.params)
-        self.map_voxel = float(self.params.get("map_voxel_size", 2 * self.voxel_size))
+        self.settings = Settings.from_params(self.params)    # every key checked (core/settings.py)
+        self.voxel_size = self.settings.voxel_size
+        self.map_voxel = self.settings.map.map_voxel_size
         # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
         # fraction of the map voxel (core/merged_map.py)
-        self.map = MergedMap(self.map_voxel, float(self.params.get("map_move_fraction", 0.1)))
+        self.map = MergedMap(self.map_voxel, self.settings.map.map_move_fraction)
         self.ingest = ScanIngest(self.params)
         self.site = site_reference_of(self.params)
         try:

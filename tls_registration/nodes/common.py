@@ -173,7 +173,10 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     return 0
 
 def params_dict(node: Node) -> dict:
-    """All parameters of a node (from --params-file / -p) as a nested dict."""
+    """All parameters of a node (from --params-file / -p) as a nested dict, every key checked
+    (core/settings.py: an unknown key, a wrong type or a value out of range stops the node)."""
+    # imported here: the player, recorder and display nodes share this module and need none of the stages
     from ..core.config import nest
-    flat = {name: p.value for name, p in node._parameters.items() if name != "use_sim_time"}
-    return nest(flat)
+    from ..core.settings import ROS_PARAMETERS, check_params
+    flat = {name: p.value for name, p in node._parameters.items() if name not in ROS_PARAMETERS}
+    return check_params(nest(flat))

@@ -1,0 +1,170 @@
+"""A whole params dict as one checked object: :class:`Settings`.
+
+Every section is a dataclass read by core/config.py ``load_section`` (unknown keys refused with the
+valid ones listed, types and ranges checked); the top-level keys fall into groups, each a dataclass of
+the concept it configures:
+
+=================  ==========================================================================
+``scene``          ``scene_preset``, ``voxel_size``: the reduction voxel (core/config.py)
+``map``            ``map_voxel_size``, ``map_move_fraction`` (core/merged_map.py)
+``ingest``         ``max_points``, ``min_voxels``, ``keep_points``, ``max_coordinate_m`` (core/ingest.py)
+``nodes``          the graph nodes' own keys (:class:`NodeConfig`)
+=================  ==========================================================================
+
+and the sections ``outputs`` (:class:`OutputsConfig`), ``filters``, ``targets``, ``icp``,
+``prealignment``, ``network``, ``adjustment``, ``control_points`` and ``site``. A top-level key in no
+group that names no section is refused as well. The voxel size is resolved once (core/config.py ``voxel_size_of``); the ICP
+(core/registration_config.py ``icp_config``), the map voxel and the registration stage's lengths follow
+it. :meth:`Settings.to_params` gives the effective configuration with every default, which
+:meth:`Settings.dump` writes as a params file that reads back to the same settings.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+
+from .config import (NON_NEGATIVE, POSITIVE, SceneConfig, check_keys, load_keys, load_section, params_file_text,
+                     section_dict, site_reference_of)
+from .control_points import ControlPointConfig
+from .filters import FilterConfig
+from .icp import ICPConfig
+from .ingest import IngestConfig
+from .merged_map import MapConfig
+from .network import AdjustmentConfig
+from .prealignment import PrealignmentConfig
+from .registration_config import NetworkConfig, icp_config
+from .sensors import SiteReference
+from .targets import TargetConfig
+
+__all__ = ["NodeConfig", "OutputsConfig", "Settings", "ROS_PARAMETERS", "check_params"]
+
+#: parameters every ROS node declares itself: a params file may set them; the core does not read them
+ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+@dataclass
+class NodeConfig:
+    """The graph nodes' own top-level keys (the offline command does not read them; one params file
+    serves both).
+
+    wait_for_previous_s: how long the prealignment and ICP nodes wait for the previous scan's adjusted
+        pose before going on without it; wait_for_relative_s: how long the ICP node waits for a prior's
+        relative form. adjust_period_s: the block adjuster's timer; output_dir: its result files ('' none).
+    chunk_timeout_s: a chunked scan whose chunks stop arriving this long fails (scan_ingest).
+    watch_dir ('' none), watch_frame_id, watch_prior_sigma_xyz_m, watch_prior_sigma_rpy_deg,
+        watch_settle_s, watch_existing, watch_period_s: the scan_ingest node's watched folder.
+    """
+
+    wait_for_previous_s: float = field(default=30.0, metadata=NON_NEGATIVE)
+    wait_for_relative_s: float = field(default=5.0, metadata=NON_NEGATIVE)
+    adjust_period_s: float = field(default=0.5, metadata=POSITIVE)
+    output_dir: str = ""
+    chunk_timeout_s: float = field(default=10.0, metadata=POSITIVE)
+    watch_dir: str = ""
+    watch_frame_id: str = "scanner"
+    watch_prior_sigma_xyz_m: tuple[float, float, float] = field(default=(0.1, 0.1, 0.1), metadata=POSITIVE)
+    watch_prior_sigma_rpy_deg: tuple[float, float, float] = field(default=(1.0, 1.0, 5.0), metadata=POSITIVE)
+    watch_settle_s: float = field(default=2.0, metadata=NON_NEGATIVE)
+    watch_existing: bool = True
+    watch_period_s: float = field(default=0.5, metadata=POSITIVE)
+
+
+@dataclass
+class OutputsConfig:
+    """Params section ``outputs``: how often the network outputs go out in full (io/outputs.py
+    ``OutputPolicy`` reads the same keys).
+
+    snapshot_every: every N-th network update is a full snapshot (1: every update in full).
+    pose_tolerance_m, pose_tolerance_rad: a pose goes out (and is passed on to the stages) when new or
+        moved by more than this since it last went out.
+    sigma_tolerance: ... or when its stationing sigma changed by more than this fraction.
+    marker_tolerance_m: a marker is re-sent when it moved by more than this (or its colour or label changed).
+    idle_flush_s: the block adjuster's full snapshot this long after the last update.
+    """
+
+    snapshot_every: int = field(default=10, metadata={"min": 1})
+    pose_tolerance_m: float = field(default=1e-4, metadata=NON_NEGATIVE)
+    pose_tolerance_rad: float = field(default=5e-6, metadata=NON_NEGATIVE)
+    sigma_tolerance: float = field(default=0.05, metadata=NON_NEGATIVE)
+    marker_tolerance_m: float = field(default=0.001, metadata=NON_NEGATIVE)
+    idle_flush_s: float = field(default=1.0, metadata=NON_NEGATIVE)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "OutputsConfig":
+        return load_section(cls, d, "outputs")
+
+
+#: the groups of top-level keys (fields of :class:`Settings`), each a dataclass
+TOP_LEVEL = {"scene": SceneConfig, "map": MapConfig, "ingest": IngestConfig, "nodes": NodeConfig}
+
+
+@dataclass
+class Settings:
+    """Every parameter, checked, with the voxel size and the lengths that follow it resolved."""
+
+    scene: SceneConfig
+    map: MapConfig
+    ingest: IngestConfig
+    nodes: NodeConfig
+    outputs: OutputsConfig
+    filters: FilterConfig
+    targets: TargetConfig
+    icp: ICPConfig
+    prealignment: PrealignmentConfig
+    network: NetworkConfig
+    adjustment: AdjustmentConfig
+    control_points: ControlPointConfig
+    site: SiteReference | None = None
+
+    @property
+    def voxel_size(self) -> float:
+        return self.scene.voxel
+
+    @classmethod
+    def section_names(cls) -> list[str]:
+        return [f.name for f in fields(cls) if f.name not in TOP_LEVEL]
+
+    @classmethod
+    def from_params(cls, params: dict | None) -> "Settings":
+        """The settings of a nested params dict (core/config.py ``load_params``, or a node's parameters);
+        any key that is not a parameter, any value of the wrong type or out of range is a ConfigError."""
+        params = section_dict(params, "")
+        top = [f.name for group in TOP_LEVEL.values() for f in fields(group)]
+        check_keys(params, [*top, *cls.section_names(), *ROS_PARAMETERS], "")
+        scene = load_keys(SceneConfig, params)
+        voxel = scene.voxel
+        icp = icp_config(params.get("icp"), voxel)
+        return cls(scene=replace(scene, voxel_size=voxel), map=load_keys(MapConfig, params).at_voxel(voxel),
+                   ingest=load_keys(IngestConfig, params), nodes=load_keys(NodeConfig, params),
+                   outputs=OutputsConfig.from_dict(params.get("outputs")),
+                   filters=FilterConfig.from_dict(params.get("filters")),
+                   targets=TargetConfig.from_dict(params.get("targets")), icp=icp,
+                   prealignment=PrealignmentConfig.from_dict(params.get("prealignment")),
+                   network=NetworkConfig.from_dict(params.get("network")).at_voxel(icp.voxel_size),
+                   adjustment=AdjustmentConfig.from_dict(params.get("adjustment")),
+                   control_points=ControlPointConfig.from_dict(params.get("control_points")),
+                   site=site_reference_of(params))
+
+    def to_params(self) -> dict:
+        """The effective configuration as a nested params dict: every key with its value (the top-level
+        keys first, then the sections; no ``site`` without a site reference)."""
+        out: dict = {}
+        for name in TOP_LEVEL:
+            out.update(asdict(getattr(self, name)))
+        for name in self.section_names():
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = asdict(value)
+        return out
+
+    def dump(self, source: str = "") -> str:
+        """The effective configuration as a params file for every node (``/**``)."""
+        header = ("The effective configuration of tls_registration" + (f" for {source}" if source else "")
+                  + ", every default written out\n(tls-registration config --dump). A ROS parameter cannot be "
+                    "null: a setting that is None\n(no limit) is a comment.")
+        return params_file_text(self.to_params(), header)
+
+
+def check_params(params: dict) -> dict:
+    """``params`` itself, once :meth:`Settings.from_params` found every key and value valid."""
+    Settings.from_params(params)
+    return params
