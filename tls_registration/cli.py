@@ -8,6 +8,8 @@
   tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
   tls-registration ingest-files FILE... [--out BAG] | --watch DIR           scan files -> an input bag
   tls-registration demo                                                     run the bundled demo bag and evaluate
+  tls-registration config [--params FILE] [--dump]                          check a params file / write the
+                                                                           effective configuration with every default
 """
 from __future__ import annotations
 
@@ -186,6 +188,20 @@ def cmd_demo(a) -> int:
     return rc or rc2
 
 
+def cmd_config(a) -> int:
+    """Check every key of a params file (none: the defaults); ``--dump`` writes the effective
+    configuration, every default included, as a params file to stdout."""
+    # imported here, as in every command: the core's numpy / scipy stay out of the command line's start-up
+    from .core.config import load_params
+    from .core.settings import Settings
+    settings = Settings.from_params(load_params(a.params))
+    if a.dump:
+        sys.stdout.write(settings.dump(a.params or "the defaults"))
+    else:
+        print(f"{a.params or 'the defaults'}: every parameter valid (voxel {settings.voxel_size} m)", file=sys.stderr)
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="tls-registration", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -242,6 +258,10 @@ def main(argv=None) -> int:
     p.add_argument("--rate", type=float, default=8.0)
     p.add_argument("--domain-id", type=int)
     p.set_defaults(fn=cmd_demo)
+    p = sub.add_parser("config", help="check a params file; --dump: the effective configuration with every default")
+    p.add_argument("--params", help="params file (ROS 2 format; none: the defaults)")
+    p.add_argument("--dump", action="store_true", help="write the effective configuration as a params file to stdout")
+    p.set_defaults(fn=cmd_config)
     a = ap.parse_args(argv)
     try:
         return a.fn(a)
