@@ -23,7 +23,7 @@ import numpy as np
 
 from ..core import prealignment
 from ..core.adjustment import relative_covariances
-from ..core.config import ConfigError, site_reference_of, voxel_size_of
+from ..core.config import ConfigError, site_reference_of
 from ..core.control_points import ControlPointCheck
 from ..core.feedback import PoseUpdates, relative_of
 from ..core.ingest import ScanIngest
@@ -32,6 +32,7 @@ from ..core.network import Network, NetworkState
 from ..core.output_policy import OutputPolicy
 from ..core.registration import RegistrationStage
 from ..core.scan import PLACED, Scan, scan_id, status_record
+from ..core.settings import Settings
 from ..io import messages as M
 from ..io import reduced, target_cloud
 from ..io.outputs import NetworkOutputs, map_cloud
@@ -67,11 +68,12 @@ class Session:
 
     def __init__(self, params: dict | None = None, priors: list[dict] | None = None):
         self.params = params or {}
-        self.voxel_size = voxel_size_of(self.params)
-        self.map_voxel = float(self.params.get("map_voxel_size", 2 * self.voxel_size))
+        self.settings = Settings.from_params(self.params)    # every key checked (core/settings.py)
+        self.voxel_size = self.settings.voxel_size
+        self.map_voxel = self.settings.map.map_voxel_size
         # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
         # fraction of the map voxel (core/merged_map.py)
-        self.map = MergedMap(self.map_voxel, float(self.params.get("map_move_fraction", 0.1)))
+        self.map = MergedMap(self.map_voxel, self.settings.map.map_move_fraction)
         self.ingest = CloudIngest(self.params)
         self.site = site_reference_of(self.params)
         try:

@@ -5,6 +5,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from ..config import load_section
+from ..config_ranges import FILTER_RANGES
+
 FILTER_NAMES = ("invalid", "range_gate", "reflectance", "deviation", "mixed_pixels", "flying_points",
                 "moving_objects")
 
@@ -85,13 +88,9 @@ class FilterConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "FilterConfig":
-        """Build from a (YAML) dict; unknown keys raise ``ValueError`` naming them."""
-        d = dict(d or {})
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"unknown filter settings: {', '.join(unknown)}")
-        return cls(**d)
+        """Build from a (YAML) dict; unknown keys, wrong types and values out of range raise
+        :class:`~tls_registration.core.config.ConfigError` naming them."""
+        return load_section(cls, d, "filters", rules=FILTER_RANGES)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -1,8 +1,10 @@
 """The ICP's settings (:class:`ICPConfig`) and the prior test's chi-square bound."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 
+from ..config import check_choice, load_section, section_dict
+from ..config_ranges import ICP_RANGES
 from ..voxels import PRESETS
 
 CHI2_6DOF_999 = 22.4577  # chi-square 6 dof, p = 0.999
@@ -111,18 +113,14 @@ class ICPConfig:
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "ICPConfig":
-        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset.
-        Unknown keys raise ``ValueError``."""
-        d = dict(d or {})
+        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset. Unknown keys,
+        wrong types and values out of range raise :class:`~tls_registration.core.config.ConfigError`."""
+        d = section_dict(d, "icp")
         name = d.pop("preset", None)
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ValueError(f"unknown ICP settings: {', '.join(bad)}")
-        cfg = cls.preset(name) if name else cls()
-        for k, val in d.items():
-            setattr(cfg, k, type(getattr(cfg, k))(val))
-        return cfg
+        if name:
+            check_choice("icp.preset", name, tuple(PRESETS))
+        return load_section(cls, d, "icp", base=cls.preset(name) if name else None, rules=ICP_RANGES,
+                            extra_keys=("preset",))
 
     def to_dict(self) -> dict:
         return asdict(self)
