@@ -11,14 +11,15 @@ from pathlib import Path
 import pytest
 
 from tls_registration.cli import main
-from tls_registration.core.config import ConfigError, load_params, voxel_size_of
+from tls_registration.core.config import ConfigError, voxel_size_of
 from tls_registration.core.icp import ICPConfig
 from tls_registration.core.network import Network
-from tls_registration.core.pipeline import Session
+from tls_registration.app.session import Session
 from tls_registration.core.registration import RegistrationStage
 from tls_registration.core.registration.config import nearest_preset
 from tls_registration.core.settings import TOP_LEVEL, NodeConfig, OutputsConfig, Settings
 from tls_registration.core.voxels import PRESETS
+from tls_registration.io.params import load_params, settings_file_text
 
 REPO = Path(__file__).resolve().parent.parent
 PARAMS_FILES = sorted(p for p in (REPO / "config").glob("*.yaml") if "ros__parameters" in p.read_text())
@@ -178,7 +179,7 @@ def test_the_dump_round_trips(path, tmp_path, capsys):
     out.write_text(text)
     back = Settings.from_params(load_params(out))
     assert back == settings
-    assert back.dump(str(path) if path else "the defaults") == text
+    assert settings_file_text(back, str(path) if path else "the defaults") == text
     # every default is written out: each section lists each of its fields (None ones as comments)
     for name in Settings.section_names():
         value = getattr(settings, name)
@@ -191,7 +192,7 @@ def test_a_set_optional_and_a_site_round_trip(tmp_path):
     params = {"filters": {"max_range_m": 25.0}, "site": {"lat_deg": 50.0, "lon_deg": 8.0}, "voxel_size": 0.1}
     settings = Settings.from_params(params)
     out = tmp_path / "p.yaml"
-    out.write_text(settings.dump())
+    out.write_text(settings_file_text(settings))
     assert Settings.from_params(load_params(out)) == settings
     assert "# reflectance_max_db: (none)" in out.read_text()
 
@@ -207,7 +208,7 @@ def test_the_config_command_checks_a_file(tmp_path, capsys):
 def test_the_defaults_written_twice_agree():
     """The nodes read their own keys with their own defaults, OutputPolicy the outputs section: the
     dataclasses the dump writes hold the same defaults."""
-    from tls_registration.io.outputs import OutputPolicy
+    from tls_registration.core.output_policy import OutputPolicy
     from tls_registration.io.scan_sources import DEFAULT_SIGMA_RPY_DEG, DEFAULT_SIGMA_XYZ_M
     n = NodeConfig()
     assert n.watch_prior_sigma_xyz_m == DEFAULT_SIGMA_XYZ_M and n.watch_prior_sigma_rpy_deg == DEFAULT_SIGMA_RPY_DEG

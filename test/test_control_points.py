@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from tls_registration.core.control_points import (ControlPoint, ControlPointCheck, ControlPointConfig,
-                                                  ControlPointError, load_control_points)
+from tls_registration.core.control_points import ControlPoint, ControlPointCheck, ControlPointConfig, ControlPointError
+from tls_registration.io.control_points import load_control_points
 from tls_registration.core.targets import KIND_SPHERE, Target
 from tls_registration.core.transforms import from_xyz_rpy, inv
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from tls_registration.core.config import ConfigError, load_params
+from tls_registration.core.config import ConfigError
+from tls_registration.io.params import load_params
 from tls_registration.app.offline import process_bag
 from tls_registration.app.priors import prior_from_values, prior_values
 from tls_registration.app.session import Session

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
@@ -248,7 +249,7 @@ def test_streaming_single_samples_match_add_log():
 
 
 def test_config_yaml_matches_dataclass_defaults():
-    cfg = PrealignmentConfig.from_yaml(ROOT / "config" / "prealignment_defaults.yaml")
+    cfg = PrealignmentConfig.from_dict(yaml.safe_load((ROOT / "config" / "prealignment_defaults.yaml").read_text()))
     assert cfg == PrealignmentConfig()
     with pytest.raises(ValueError):
         PrealignmentConfig.from_dict({"no_such_setting": 1})

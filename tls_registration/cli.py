@@ -192,11 +192,11 @@ def cmd_config(a) -> int:
     """Check every key of a params file (none: the defaults); ``--dump`` writes the effective
     configuration, every default included, as a params file to stdout."""
     # imported here, as in every command: the core's numpy / scipy stay out of the command line's start-up
-    from .core.config import load_params
     from .core.settings import Settings
+    from .io.params import load_params, settings_file_text
     settings = Settings.from_params(load_params(a.params))
     if a.dump:
-        sys.stdout.write(settings.dump(a.params or "the defaults"))
+        sys.stdout.write(settings_file_text(settings, a.params or "the defaults"))
     else:
         print(f"{a.params or 'the defaults'}: every parameter valid (voxel {settings.voxel_size} m)", file=sys.stderr)
     return 0

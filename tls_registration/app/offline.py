@@ -11,7 +11,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..core.chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
-from ..core.config import load_params
+from ..io.params import load_params
 from ..core.scan import PLACED
 from ..io.bags import BagReader, BagWriter
 from ..io.messages import cdr_frame_id

@@ -24,7 +24,7 @@ import numpy as np
 from ..core import prealignment
 from ..core.adjustment import relative_covariances
 from ..core.config import ConfigError, site_reference_of
-from ..core.control_points import ControlPointCheck
+
 from ..core.feedback import PoseUpdates, relative_of
 from ..core.ingest import ScanIngest
 from ..core.merged_map import MergedMap
@@ -35,12 +35,12 @@ from ..core.scan import PLACED, Scan, scan_id, status_record
 from ..core.settings import Settings
 from ..io import messages as M
 from ..io import reduced, target_cloud
+from ..io.control_points import control_point_check
 from ..io.outputs import NetworkOutputs, map_cloud
 from . import records
 from .ingest import CloudIngest
 from .records import Output
 from .sensor_feed import SensorFeed
-
 
 @dataclass
 class ScanTiming:
@@ -61,7 +61,6 @@ class ScanTiming:
     @property
     def total_s(self) -> float:
         return self.ingest_s + self.prealign_s + self.icp_s + self.adjust_s
-
 
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
@@ -93,7 +92,7 @@ class Session:
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
         self.sensors = SensorFeed(self.prealigner)
-        self.control = ControlPointCheck.from_params(self.params)   # None without control_points.file
+        self.control = control_point_check(self.params)   # None without control_points.file
         self.control_report: dict | None = None
         self.pose_updates = PoseUpdates.from_params(self.params)
         try:

@@ -1,18 +1,4 @@
-"""Parameters: one YAML file (ROS 2 params-file format) serves the nodes and the offline command.
-
-A params file looks like::
-
-    /**:
-      ros__parameters:
-        scene_preset: small_interior
-        voxel_size: 0.05
-        filters: {min_range_m: 0.5, ...}
-        icp: {...}
-        prealignment: {...}
-        adjustment: {...}
-
-``/**`` applies to every node; a section named after a node (``scan_ingest:``) adds to it for that
-node only. Nested keys become dotted ROS parameter names (``filters.min_range_m``).
+"""Parameters: one dataclass per section of the params file (io/params.py reads and writes the file).
 
 Every section is a dataclass read by :func:`load_section`: a key that is no field of it, a value of the
 wrong type or out of its range is a :class:`ConfigError` naming the parameter (``section.key``), the
@@ -29,10 +15,8 @@ import types
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-import yaml
 
 from .sensors import SiteReference
 from .voxels import PRESETS
@@ -241,35 +225,7 @@ PROBABILITY = {"min": 0, "max": 1, "exclusive_min": True, "exclusive_max": True}
 FRACTION = {"min": 0, "max": 1}
 
 
-# ------------------------------------------------------------------------------- the params file
-
-def load_params(path: str | Path | None, node: str | None = None) -> dict:
-    """Nested parameter dict from a params file (``/**`` merged with the ``node`` section)."""
-    if path is None:
-        return {}
-    try:
-        doc = yaml.safe_load(Path(path).read_text()) or {}
-    except (OSError, yaml.YAMLError) as e:
-        raise ConfigError(f"cannot read parameter file {path}: {e}") from None
-    if not isinstance(doc, dict):
-        raise ConfigError(f"{path}: top level must be a mapping of node names")
-    out: dict = {}
-    for key in ("/**", node, f"/{node}" if node else None):
-        if key and key in doc:
-            sec = doc[key]
-            if not isinstance(sec, dict) or "ros__parameters" not in sec:
-                raise ConfigError(f"{path}: section {key!r} needs a 'ros__parameters' mapping")
-            _merge(out, sec["ros__parameters"] or {})
-    return out
-
-
-def _merge(a: dict, b: dict) -> None:
-    for k, v in b.items():
-        if isinstance(v, dict) and isinstance(a.get(k), dict):
-            _merge(a[k], v)
-        else:
-            a[k] = v
-
+# ------------------------------------------------------------------------------- ROS parameter names
 
 def nest(flat: dict) -> dict:
     """{'icp.max_iterations': 30} -> {'icp': {'max_iterations': 30}} (ROS parameter names to nested)."""
@@ -281,35 +237,6 @@ def nest(flat: dict) -> dict:
             cur = cur.setdefault(p, {})
         cur[parts[-1]] = v
     return out
-
-
-def params_file_text(params: Mapping, header: str = "") -> str:
-    """A nested parameter dict as a params file for every node (``/**``) that :func:`load_params`
-    reads back to the same dict. A ROS parameter cannot be null: a None value is written as a comment
-    (the key left out: its default). Floats are written with a decimal point (ROS types are strict)."""
-    lines = [f"# {h}".rstrip() for h in header.splitlines()]
-    lines += ["/**:", "  ros__parameters:"]
-    _write_mapping(lines, params, 4)
-    return "\n".join(lines) + "\n"
-
-
-def _write_mapping(lines: list, d: Mapping, indent: int) -> None:
-    pad = " " * indent
-    for k, v in d.items():
-        if isinstance(v, Mapping):
-            lines.append(f"{pad}{k}:")
-            _write_mapping(lines, v, indent + 2)
-        elif v is None:
-            lines.append(f"{pad}# {k}: (none)")
-        else:
-            lines.append(f"{pad}{k}: {_yaml_scalar(v)}")
-
-
-def _yaml_scalar(v) -> str:
-    if isinstance(v, (tuple, list)):
-        v = list(v)
-    text = yaml.safe_dump(v, default_flow_style=True, width=10_000)
-    return text.removesuffix("\n").removesuffix("\n...").strip()
 
 
 # ------------------------------------------------------------------------------- the reduction voxel

@@ -26,16 +26,16 @@ import csv
 import itertools
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from .config import POSITIVE, ConfigError, load_section
-from .transforms import make_T
+from .quality import control_point_table
+from .transforms import make_T, rpy_of
 from .targets import Target
 
 __all__ = ["ControlPoint", "ControlPointError", "ControlPointConfig", "ControlPointCheck",
-           "load_control_points", "rigid_fit"]
+           "parse_control_points", "rigid_fit"]
 
 ROLES = ("check",)
 
@@ -68,13 +68,9 @@ class ControlPointConfig:
         return load_section(cls, d, "control_points", error=ControlPointError)
 
 
-def load_control_points(path: str | Path, default_sigma: float = 0.002) -> list[ControlPoint]:
-    """Read ``name,x,y,z[,sigma]``; raises :class:`ControlPointError` for anything it cannot use."""
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ControlPointError(f"cannot read control points {p}: {e}") from None
+def parse_control_points(text: str, p: str = "control points", default_sigma: float = 0.002) -> list[ControlPoint]:
+    """The control points of a ``name,x,y,z[,sigma]`` CSV text (``p`` names its source in the messages;
+    io/control_points.py reads the file); raises :class:`ControlPointError` for anything it cannot use."""
     rows = [(n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip() and not line.lstrip().startswith("#")]
     if not rows:
         raise ControlPointError(f"{p}: no control points (empty file)")
@@ -143,13 +139,6 @@ class ControlPointCheck:
         self.T_fit: np.ndarray | None = None
         self.last: dict | None = None
 
-    @classmethod
-    def from_params(cls, params: dict) -> "ControlPointCheck | None":
-        cfg = ControlPointConfig.from_dict(params.get("control_points"))
-        if not cfg.file:
-            return None
-        return cls(load_control_points(cfg.file, cfg.default_sigma_m), cfg, str(cfg.file))
-
     def set_targets(self, scan: int, targets: list[Target]) -> None:
         self.targets[int(scan)] = list(targets)
 
@@ -198,7 +187,6 @@ class ControlPointCheck:
     def evaluate(self, poses: dict[int, np.ndarray], scan_ids: dict[int, str] | None = None) -> dict:
         """The check-point report after an adjustment: ``poses`` = adjusted T_project_scan of the
         registered scans. Returns a JSON-ready dict (rows, Figure 31 table, fit, method, thresholds)."""
-        from .quality import control_point_table
         cfg = self.cfg
         obs = []                                   # (scan, k, Target, X_project, C_project)
         for s in sorted(self.targets):
@@ -273,7 +261,6 @@ class ControlPointCheck:
                          "method": "d = T_control_project T_project_scan p_scan - X_known (control frame, m); "
                                    "sigma_dist = sqrt(trace(C_target + sigma_cp^2 I)) without the fit's own share"})
         n = len(rows)
-        from .transforms import rpy_of
         out.update({
             "rows": rows, "table": control_point_table(rows), "ok": True,
             "fit": {"n": n, "n_distinct": len({r["target"] for r in rows}), "parameters": 6, "redundancy": 3 * n - 6,

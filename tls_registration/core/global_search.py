@@ -41,10 +41,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import fft as sfft
-from scipy.ndimage import gaussian_filter, maximum_filter
+from scipy.ndimage import gaussian_filter, minimum_filter
+from scipy.spatial.transform import Rotation
 
 from . import icp
 from .config import NON_NEGATIVE, POSITIVE, load_section
+from .overlap import freespace_violations
 from .transforms import make_T
 from .voxels import VoxelCloud
 
@@ -129,7 +131,6 @@ def _estimate_level(n: np.ndarray) -> np.ndarray:
     s, c = np.linalg.norm(ax), float(up[2])
     if s < 1e-12:
         return np.eye(3)
-    from scipy.spatial.transform import Rotation
     return Rotation.from_rotvec(ax / s * np.arctan2(s, c)).as_matrix()
 
 
@@ -370,7 +371,6 @@ def freespace_image(vc: VoxelCloud) -> np.ndarray:
     b, r = icp.spherical_bins(vc.centroids)
     img = np.full(icp.AZ_BINS * icp.EL_BINS, np.inf)
     np.minimum.at(img, b, r)
-    from scipy.ndimage import minimum_filter
     return minimum_filter(img.reshape(icp.AZ_BINS, icp.EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
 
 
@@ -382,7 +382,6 @@ def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceMo
     a room matched onto an identical room elsewhere fits its walls, but the target scanner's view
     through the doorways then crosses the source's walls."""
     img = freespace_image(source) if img is None else img
-    from .overlap import freespace_violations
     q = target_model.fine.centroids
     if len(q) == 0:
         return 0.0

@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 import threading
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 
 import numpy as np
@@ -79,7 +79,6 @@ def submit(fn, *args):
     """``fn(*args)`` on the pool; a future (``.result()``). For one independent task that overlaps
     with the caller's own work; it must not wait on other pool tasks."""
     if WORKERS <= 1 or is_serial():
-        from concurrent.futures import Future
         f: Future = Future()
         f.set_result(fn(*args))
         return f

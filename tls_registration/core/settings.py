@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 
-from .config import (NON_NEGATIVE, POSITIVE, SceneConfig, check_keys, load_keys, load_section, params_file_text,
+from .config import (NON_NEGATIVE, POSITIVE, SceneConfig, check_keys, load_keys, load_section,
                      section_dict, site_reference_of)
 from .control_points import ControlPointConfig
 from .filters import FilterConfig
@@ -125,7 +125,7 @@ class Settings:
 
     @classmethod
     def from_params(cls, params: dict | None) -> "Settings":
-        """The settings of a nested params dict (core/config.py ``load_params``, or a node's parameters);
+        """The settings of a nested params dict (io/params.py ``load_params``, or a node's parameters);
         any key that is not a parameter, any value of the wrong type or out of range is a ConfigError."""
         params = section_dict(params, "")
         top = [f.name for group in TOP_LEVEL.values() for f in fields(group)]
@@ -155,13 +155,6 @@ class Settings:
             if value is not None:
                 out[name] = asdict(value)
         return out
-
-    def dump(self, source: str = "") -> str:
-        """The effective configuration as a params file for every node (``/**``)."""
-        header = ("The effective configuration of tls_registration" + (f" for {source}" if source else "")
-                  + ", every default written out\n(tls-registration config --dump). A ROS parameter cannot be "
-                    "null: a setting that is None\n(no limit) is a comment.")
-        return params_file_text(self.to_params(), header)
 
 
 def check_params(params: dict) -> dict:

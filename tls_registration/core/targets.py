@@ -34,6 +34,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -121,7 +122,6 @@ def _clusters(P: np.ndarray, link: float) -> np.ndarray:
     if len(P) == 1:
         return np.zeros(1, int)
     pairs = cKDTree(P).query_pairs(link, output_type="ndarray")
-    import scipy.sparse as sp
     n = len(P)
     g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else \
         sp.coo_matrix((n, n))

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 from tls_registration.core.config import load_section, section_dict
 from tls_registration.core.config_ranges import PREALIGNMENT_RANGES
@@ -74,10 +73,4 @@ class PrealignmentConfig:
             d = d["prealignment"]
         return load_section(cls, d, "prealignment",
                             rules={**PREALIGNMENT_RANGES, "project_frame": {"choices": PROJECT_FRAMES}})
-
-    @classmethod
-    def from_yaml(cls, path: str | Path) -> "PrealignmentConfig":
-        import yaml
-        with open(path) as fh:
-            return cls.from_dict(yaml.safe_load(fh))
 
