@@ -5,7 +5,7 @@ ROS_WHEELS ?= 1
 PY := $(VENV)/bin/python
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: setup demo test bench demo-bag docs-report clean
+.PHONY: setup demo test lint format bench demo-bag docs-report clean
 
 setup: $(VENV)/.installed
 
@@ -19,8 +19,17 @@ $(VENV)/.installed: requirements.txt requirements-ros.txt requirements-dev.txt s
 demo: setup
 	$(VENV)/bin/tls-registration demo
 
-test: setup
+test: setup lint
 	$(PY) -m pytest -q test
+
+# ruff (ruff.toml): the linter and the formatter's check; `make format` rewrites the tree
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: setup
+	$(VENV)/bin/ruff format .
+	$(VENV)/bin/ruff check --fix .
 
 bench: setup
 	$(PY) bench/run_all.py

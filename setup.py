@@ -9,9 +9,16 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/config", ["config/small_interior.yaml", "config/large_interior.yaml",
-                                                "config/urban_outdoor.yaml", "config/outer_urban.yaml",
-                                                "config/prealignment_defaults.yaml"]),
+        (
+            "share/" + package_name + "/config",
+            [
+                "config/small_interior.yaml",
+                "config/large_interior.yaml",
+                "config/urban_outdoor.yaml",
+                "config/outer_urban.yaml",
+                "config/prealignment_defaults.yaml",
+            ],
+        ),
         ("share/" + package_name + "/launch", ["launch/onboard.launch.py"]),
     ],
     package_data={"tls_registration": ["resources/*.xml", "sim/scenes/*.yaml", "display/static/*"]},

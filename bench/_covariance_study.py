@@ -19,6 +19,7 @@ covariance equal to the result's, bit for bit) and computes:
 
 Findings: docs/BENCHMARKS.md.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,8 +28,9 @@ from tls_registration.core import icp
 from tls_registration.core.voxels import VoxelCloud, pack_keys, voxel_indices
 
 
-def covariance_variants(vcs: VoxelCloud, target: icp.ReferenceModel, res: icp.RegistrationResult,
-                        config: icp.ICPConfig | None = None) -> dict:
+def covariance_variants(
+    vcs: VoxelCloud, target: icp.ReferenceModel, res: icp.RegistrationResult, config: icp.ICPConfig | None = None
+) -> dict:
     """The covariance variants (name -> 6x6) of ``res``, the result of ``register_voxels(vcs, target, ...,
     config)``; {} for a result rejected before its covariance was made.  Raises ``RuntimeError`` when the
     rebuilt fit is not the result's."""
@@ -39,7 +41,7 @@ def covariance_variants(vcs: VoxelCloud, target: icp.ReferenceModel, res: icp.Re
     try:
         S = icp.source_samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
     finally:
-        vcs.drop_coarser()                # (as register_voxels leaves the cloud)
+        vcs.drop_coarser()  # (as register_voxels leaves the cloud)
     fit = icp.final_fit(S, target.fine, res.T, res.correspondence_distance_m, cfg)
     cov = icp.data_covariance(fit, S, res.T, cfg, target.voxel_size)
     if not np.array_equal(cov.C_text, res.covariance_textbook):
@@ -47,13 +49,19 @@ def covariance_variants(vcs: VoxelCloud, target: icp.ReferenceModel, res: icp.Re
     c, ok = fit.c, fit.ok
     extra = {"inflation": cov.f_corr * cov.C_text + cov.C_edge}
     for pt in ("cells", "strips"):
-        extra["surface_bias_" + pt] = cov.C_text + cov.C_edge + icp.surface_bias_covariance(
-            c.q[ok], c.nt[ok], fit.J, fit.w, cov.Hinv_d, cfg, patches=pt, origin=res.T[:3, 3])
+        extra["surface_bias_" + pt] = (
+            cov.C_text
+            + cov.C_edge
+            + icp.surface_bias_covariance(
+                c.q[ok], c.nt[ok], fit.J, fit.w, cov.Hinv_d, cfg, patches=pt, origin=res.T[:3, 3]
+            )
+        )
     return sandwich_variants(fit, cov.Hinv, cfg.correlation_length, cov.C_bias, extra)
 
 
-def sandwich_variants(fit, Hinv: np.ndarray, length: float = 0.5, C_bias: np.ndarray | None = None,
-                      extra: dict | None = None) -> dict:
+def sandwich_variants(
+    fit, Hinv: np.ndarray, length: float = 0.5, C_bias: np.ndarray | None = None, extra: dict | None = None
+) -> dict:
     """The cluster sandwiches, the jackknife on patches of edge ``length`` and, with the surface-bias
     term ``C_bias``, the 0.5 m cluster sandwich and the jackknife each plus ``C_bias``; then ``extra``."""
     J, w, r = fit.J, fit.w, fit.r
@@ -87,8 +95,9 @@ def patch_index(q: np.ndarray, nt: np.ndarray, length: float) -> np.ndarray:
     return np.unique(key, return_inverse=True)[1].ravel()
 
 
-def patch_jackknife_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, r: np.ndarray,
-                               H: np.ndarray, length: float) -> np.ndarray:
+def patch_jackknife_covariance(
+    q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, r: np.ndarray, H: np.ndarray, length: float
+) -> np.ndarray:
     """Delete-one-patch jackknife of the weighted least-squares solution (cluster-robust, CR3 type):
     ``sum_s d_s d_s^T`` with ``d_s = (H - H_s)^-1 g_s`` the exact change of the linearised solution when
     patch s (a cell of edge ``length`` x one signed normal direction) is left out, ``H_s = sum_{i in s}

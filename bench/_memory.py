@@ -1,5 +1,6 @@
 """Peak resident memory of the running process, for the benchmarks: in their own process and in the
 child processes they time (which find this module through PYTHONPATH, see run_campaigns / bench_ingest)."""
+
 from __future__ import annotations
 
 import resource

@@ -9,6 +9,7 @@ be rejected.  Prints a markdown table.
 
     .venv/bin/python bench/bench_global.py [--campaigns two_rooms small_interior courtyard] [--pps N]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -24,9 +25,13 @@ from tls_registration.core.voxels import reduce
 from tls_registration.sim.campaign import simulate_campaign
 
 #: name, seed, points per scan, ICP preset
-CAMPAIGNS = {"two_rooms": (7, 100_000, "small_interior"), "small_interior": (3, 100_000, "small_interior"),
-             "courtyard": (3, 150_000, "urban_outdoor"), "large_hall": (3, 300_000, "large_interior"),
-             "corridor": (3, 200_000, "small_interior")}
+CAMPAIGNS = {
+    "two_rooms": (7, 100_000, "small_interior"),
+    "small_interior": (3, 100_000, "small_interior"),
+    "courtyard": (3, 150_000, "urban_outdoor"),
+    "large_hall": (3, 300_000, "large_interior"),
+    "corridor": (3, 200_000, "small_interior"),
+}
 MIN_SHARED = 0.2
 N_DISJOINT = 4
 
@@ -38,6 +43,7 @@ def run(name: str, pps: int | None = None) -> dict:
     v = cfg.voxel_size
     vox = [reduce(s.points, v, viewpoint=np.zeros(3)) for s in c.scans]
     keys = [overlap.scan_keys(x.centroids, T, 0.5, presample=0) for x, T in zip(vox, c.truth)]
+
     def shared_of(a, b):
         return len(np.intersect1d(keys[a], keys[b], assume_unique=True)) / max(len(keys[b]), 1)
 
@@ -60,11 +66,30 @@ def run(name: str, pps: int | None = None) -> dict:
         d = delta(T_true, res.T)
         et, er = float(np.linalg.norm(d[:3])), float(np.degrees(np.linalg.norm(d[3:])))
         ok = res.accepted and et < 0.01 and er < 0.05
-        k = next((i + 1 for i, h in enumerate(hyps) if np.linalg.norm(delta(T_true, h.T)[:3]) < 0.5
-                  and np.degrees(abs(delta(T_true, h.T)[5])) < 3.0), None)
-        rows.append(dict(pair=(a, b), shared=shared, overlapping=shared >= MIN_SHARED, accepted=res.accepted,
-                         found=ok, wrong=res.accepted and not ok, et=et, er=er, time=dt_total,
-                         search=t_search, rank=k, voxels=len(vox[b])))
+        k = next(
+            (
+                i + 1
+                for i, h in enumerate(hyps)
+                if np.linalg.norm(delta(T_true, h.T)[:3]) < 0.5 and np.degrees(abs(delta(T_true, h.T)[5])) < 3.0
+            ),
+            None,
+        )
+        rows.append(
+            dict(
+                pair=(a, b),
+                shared=shared,
+                overlapping=shared >= MIN_SHARED,
+                accepted=res.accepted,
+                found=ok,
+                wrong=res.accepted and not ok,
+                et=et,
+                er=er,
+                time=dt_total,
+                search=t_search,
+                rank=k,
+                voxels=len(vox[b]),
+            )
+        )
     return {"name": name, "voxel": v, "rows": rows}
 
 
@@ -92,9 +117,11 @@ def main():
     ap.add_argument("--pairs", action="store_true", help="also print every pair")
     a = ap.parse_args()
     print(f"cores: {len(os.sched_getaffinity(0))}")
-    lines = ["| campaign | voxel [m] | voxels/scan | overlapping pairs | found (no prior) | wrong accepted | "
-             "non-overlapping rejected | median / max time per pair [s] | search [s] | max err found [mm / deg] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| campaign | voxel [m] | voxels/scan | overlapping pairs | found (no prior) | wrong accepted | "
+        "non-overlapping rejected | median / max time per pair [s] | search [s] | max err found [mm / deg] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     tot_o = tot_f = 0
     for name in a.campaigns:
         r = run(name, a.pps)
@@ -107,17 +134,21 @@ def main():
         tm = [x["time"] for x in R]
         srch = [x["search"] for x in R]
         emax = (max(x["et"] for x in fo) * 1e3, max(x["er"] for x in fo)) if fo else (float("nan"),) * 2
-        lines.append(f"| {name} | {r['voxel']:.2f} | {int(np.median([x['voxels'] for x in R]))} | {len(ov)} | "
-                     f"{len(fo)} ({len(fo) / max(len(ov), 1):.0%}) | {sum(x['wrong'] for x in R)} | "
-                     f"{sum(not x['accepted'] for x in no)} of {len(no)} | {np.median(tm):.2f} / {max(tm):.2f} | "
-                     f"{np.median(srch):.2f} | {emax[0]:.2f} / {emax[1]:.4f} |")
+        lines.append(
+            f"| {name} | {r['voxel']:.2f} | {int(np.median([x['voxels'] for x in R]))} | {len(ov)} | "
+            f"{len(fo)} ({len(fo) / max(len(ov), 1):.0%}) | {sum(x['wrong'] for x in R)} | "
+            f"{sum(not x['accepted'] for x in no)} of {len(no)} | {np.median(tm):.2f} / {max(tm):.2f} | "
+            f"{np.median(srch):.2f} | {emax[0]:.2f} / {emax[1]:.4f} |"
+        )
         if a.pairs:
             for x in R:
                 print(name, x)
     cr = run_cross()["rows"]
-    lines.append(f"| two_rooms x small_interior (no overlap) | 0.05 | | 0 | | {sum(x['accepted'] for x in cr)} | "
-                 f"{sum(not x['accepted'] for x in cr)} of {len(cr)} | "
-                 f"{np.median([x['time'] for x in cr]):.2f} / {max(x['time'] for x in cr):.2f} | | |")
+    lines.append(
+        f"| two_rooms x small_interior (no overlap) | 0.05 | | 0 | | {sum(x['accepted'] for x in cr)} | "
+        f"{sum(not x['accepted'] for x in cr)} of {len(cr)} | "
+        f"{np.median([x['time'] for x in cr]):.2f} / {max(x['time'] for x in cr):.2f} | | |"
+    )
     lines.append(f"\nall: {tot_f} of {tot_o} overlapping pairs found with no prior ({tot_f / max(tot_o, 1):.0%})")
     print("\n".join(lines))
 

@@ -6,6 +6,7 @@ Uses the team simulator (tls_registration.sim, scene two_rooms) when it imports,
 of test/test_icp.py with --own (or if the simulator is missing).  Prints per pair: time of the
 target model build, of the registration, errors against the truth and the result's own sigmas.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -31,17 +32,28 @@ def start_offset(T, dt_m, drot_deg, rng):
 
 def pairs_sim(n_points, n_pairs):
     from tls_registration.sim.campaign import simulate_campaign
+
     c = simulate_campaign("two_rooms", seed=0, points_per_scan=n_points)
     best = sorted(range(1, len(c.scans)), key=lambda i: -min(len(c.scans[i]), len(c.scans[i - 1])))
     for i in sorted(best[:n_pairs]):
-        yield f"sim two_rooms {i - 1}->{i}", c.scans[i - 1].points, c.scans[i].points, tf.inv(c.truth[i - 1]) @ c.truth[i]
+        yield (
+            f"sim two_rooms {i - 1}->{i}",
+            c.scans[i - 1].points,
+            c.scans[i].points,
+            tf.inv(c.truth[i - 1]) @ c.truth[i],
+        )
 
 
 def pairs_own(n_points, n_pairs):
     from test_icp import pose, room_scene, scan
+
     sc = room_scene("a")
-    poses = [pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2), pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4),
-             pose(1.5, 3.8, 1.6, -30.0, 0.1, 0.2), pose(5.0, 1.5, 1.5, 160.0, -0.3, -0.1)]
+    poses = [
+        pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2),
+        pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4),
+        pose(1.5, 3.8, 1.6, -30.0, 0.1, 0.2),
+        pose(5.0, 1.5, 1.5, 160.0, -0.3, -0.1),
+    ]
     for i in range(1, min(n_pairs, len(poses) - 1) + 1):
         A = scan(sc, poses[i - 1], n_points, seed=2 * i)
         B = scan(sc, poses[i], n_points, seed=2 * i + 1)
@@ -61,6 +73,7 @@ def main(argv=None):
     if not a.own:
         try:
             import tls_registration.sim.campaign  # noqa: F401
+
             gen = pairs_sim
         except ImportError:
             print("simulator not available, using the box room")
@@ -79,12 +92,14 @@ def main(argv=None):
             tr.append(time.perf_counter() - t)
         d = tf.delta(T_true, res.T)
         s = res.sigmas
-        print(f"{name}: {len(A)} / {len(B)} points | build {min(tb):.3f} s, register {min(tr):.3f} s, "
-              f"total {min(tb) + min(tr):.3f} s | error {np.linalg.norm(d[:3]) * 1e3:.3f} mm, "
-              f"{np.degrees(np.linalg.norm(d[3:])):.5f} deg | sigma t {np.linalg.norm(s[:3]) * 1e3:.3f} mm, "
-              f"r {np.degrees(np.linalg.norm(s[3:])):.5f} deg | {res.status}, {res.iterations} it, "
-              f"rms {res.rms_m * 1e3:.2f} mm, overlap {res.overlap_fraction:.0%}"
-              + ("" if not res.reasons else " | " + "; ".join(res.reasons)))
+        print(
+            f"{name}: {len(A)} / {len(B)} points | build {min(tb):.3f} s, register {min(tr):.3f} s, "
+            f"total {min(tb) + min(tr):.3f} s | error {np.linalg.norm(d[:3]) * 1e3:.3f} mm, "
+            f"{np.degrees(np.linalg.norm(d[3:])):.5f} deg | sigma t {np.linalg.norm(s[:3]) * 1e3:.3f} mm, "
+            f"r {np.degrees(np.linalg.norm(s[3:])):.5f} deg | {res.status}, {res.iterations} it, "
+            f"rms {res.rms_m * 1e3:.2f} mm, overlap {res.overlap_fraction:.0%}"
+            + ("" if not res.reasons else " | " + "; ".join(res.reasons))
+        )
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ converges from it if it can:
   target: radius 3 voxels, at most 20 neighbours (its hybrid search).  One stage at 1 m alone left
   it 11 to 33 mm off.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,14 +52,25 @@ def ours(A, B, T0, v):
 def small_gicp_align(kind):
     def run(A, B, T0, v):
         import small_gicp
-        r = small_gicp.align(A, B, T0, registration_type=kind, voxel_resolution=4 * v, downsampling_resolution=v,
-                             max_correspondence_distance=1.0, num_threads=2)
+
+        r = small_gicp.align(
+            A,
+            B,
+            T0,
+            registration_type=kind,
+            voxel_resolution=4 * v,
+            downsampling_resolution=v,
+            max_correspondence_distance=1.0,
+            num_threads=2,
+        )
         return np.asarray(r.T_target_source)
+
     return run
 
 
 def open3d_p2plane(A, B, T0, v):
     import open3d as o3d
+
     reg = o3d.pipelines.registration
     o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
     pa = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(A)).voxel_down_sample(v)
@@ -67,8 +79,11 @@ def open3d_p2plane(A, B, T0, v):
     T = T0
     stages = (1.0, 0.3, 2 * v)
     for k, d in enumerate(stages):
-        est = (reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=0.01)) if k == len(stages) - 1
-               else reg.TransformationEstimationPointToPlane())
+        est = (
+            reg.TransformationEstimationPointToPlane(reg.TukeyLoss(k=0.01))
+            if k == len(stages) - 1
+            else reg.TransformationEstimationPointToPlane()
+        )
         T = reg.registration_icp(pb, pa, d, T, est, reg.ICPConvergenceCriteria(max_iteration=30)).transformation
     return np.asarray(T)
 
@@ -81,9 +96,12 @@ def main(argv=None):
     a = ap.parse_args(argv)
     load0 = f"{os.getloadavg()[0]:.2f}"
     camp = simulate_campaign("two_rooms", seed=7, points_per_scan=a.rays)
-    methods = {"ours (robust point-to-plane on voxel planes)": ours,
-               "small_gicp VGICP": small_gicp_align("VGICP"), "small_gicp GICP": small_gicp_align("GICP"),
-               "Open3D point-to-plane ICP": open3d_p2plane}
+    methods = {
+        "ours (robust point-to-plane on voxel planes)": ours,
+        "small_gicp VGICP": small_gicp_align("VGICP"),
+        "small_gicp GICP": small_gicp_align("GICP"),
+        "Open3D point-to-plane ICP": open3d_p2plane,
+    }
     rows = []
     for pair in a.pairs:
         i, j = (int(x) for x in pair.split("-"))
@@ -102,8 +120,18 @@ def main(argv=None):
                 if wall < best:
                     best, cpu = wall, time.process_time() - c
             d = delta(T_est, T)
-            rows.append((f"{i}->{j}", len(A), len(B), name, best, cpu, 1000 * np.linalg.norm(d[:3]),
-                         np.degrees(np.linalg.norm(d[3:]))))
+            rows.append(
+                (
+                    f"{i}->{j}",
+                    len(A),
+                    len(B),
+                    name,
+                    best,
+                    cpu,
+                    1000 * np.linalg.norm(d[:3]),
+                    np.degrees(np.linalg.norm(d[3:])),
+                )
+            )
     print(f"load average at start {load0}, at end {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     print("| pair | points A / B | method | time [s] | CPU [s] | translation error [mm] | rotation error [deg] |")
     print("|---|---|---|---|---|---|---|")

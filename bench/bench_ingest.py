@@ -17,6 +17,7 @@ The machine may be shared: every row also gives the CPU time (user + sys, all th
 part and the 1-minute load average after the case, so a slow wall time can be told from a slow code.
 ``--reuse`` keeps the inputs already in ``--keep DIR`` (same --points) instead of writing them again.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,15 +46,15 @@ def make_scan(n: int, seed: int = 0):
     lo = np.array([-4.0, -3.0, -1.6])
     hi = np.array([26.0, 17.0, 4.4])
     ce, se = np.cos(el), np.sin(el)
-    for k0 in range(0, n_az, 512):   # in blocks (bounded temporaries)
-        a = az[k0:k0 + 512]
+    for k0 in range(0, n_az, 512):  # in blocks (bounded temporaries)
+        a = az[k0 : k0 + 512]
         d = np.stack([np.outer(np.cos(a), ce), np.outer(np.sin(a), ce), np.broadcast_to(se, (len(a), n_el))], -1)
         d = d.reshape(-1, 3)
         with np.errstate(divide="ignore"):
             t = np.where(d > 0, hi / d, lo / d)
         r = np.min(np.where(t > 0, t, np.inf), axis=1)
         r += rng.normal(0, 0.002, r.shape)
-        out[k0 * n_el:(k0 + len(a)) * n_el] = d * r[:, None]
+        out[k0 * n_el : (k0 + len(a)) * n_el] = d * r[:, None]
     out = out[:n]
     refl = rng.normal(-10, 3, n).astype(np.float32)
     dev = rng.gamma(2.0, 1.5, n).astype(np.float32)
@@ -63,6 +64,7 @@ def make_scan(n: int, seed: int = 0):
 def prepare(n: int, d: Path, cases):
     from tls_registration.io import messages as M
     from tls_registration.io.scan_files import write_scan_file
+
     pts, refl, dev = make_scan(n)
     if "topic" in cases:
         msg = M.pointcloud(1_700_000_000_000_000_000, "riegl_vz_socs", pts, {"reflectance": refl, "deviation": dev})
@@ -120,9 +122,10 @@ print(json.dumps({"case": case, "n": n, "ok": res.ok, "reason": res.scan.reason,
 
 def run_case(case, path, voxel):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "bench"), env.get("PYTHONPATH", "")])   # bench/_memory.py
-    p = subprocess.run([sys.executable, "-c", CHILD, case, str(path), str(voxel)], env=env, capture_output=True,
-                       text=True)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(ROOT / "bench"), env.get("PYTHONPATH", "")])  # bench/_memory.py
+    p = subprocess.run(
+        [sys.executable, "-c", CHILD, case, str(path), str(voxel)], env=env, capture_output=True, text=True
+    )
     if p.returncode != 0:
         raise RuntimeError(f"{case}: {p.stderr[-2000:]}")
     return json.loads(p.stdout.strip().splitlines()[-1])
@@ -141,13 +144,17 @@ def main(argv=None):
     d = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="bench_ingest_"))
     d.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    todo = [c for c in cases if not (a.reuse and a.keep and (d / ("scan.cdr" if c == "topic" else f"scan.{c}")).is_file())]
+    todo = [
+        c for c in cases if not (a.reuse and a.keep and (d / ("scan.cdr" if c == "topic" else f"scan.{c}")).is_file())
+    ]
     if todo:
         prepare(a.points, d, todo)
-    print(f"inputs for {a.points:,} points written to {d} in {time.perf_counter() - t0:.1f} s "
-          f"({os.cpu_count()} cores; reused: {', '.join(c for c in cases if c not in todo) or 'none'}; "
-          f"load average {open('/proc/loadavg').read().split()[0] if os.path.exists('/proc/loadavg') else '?'})",
-          file=sys.stderr)
+    print(
+        f"inputs for {a.points:,} points written to {d} in {time.perf_counter() - t0:.1f} s "
+        f"({os.cpu_count()} cores; reused: {', '.join(c for c in cases if c not in todo) or 'none'}; "
+        f"load average {open('/proc/loadavg').read().split()[0] if os.path.exists('/proc/loadavg') else '?'})",
+        file=sys.stderr,
+    )
     raw = a.points * 16
     rows = []
     for c in cases:
@@ -156,15 +163,23 @@ def main(argv=None):
         r["input_mb"] = path.stat().st_size / 1e6
         r["load"] = open("/proc/loadavg").read().split()[0] if os.path.exists("/proc/loadavg") else "?"
         rows.append(r)
-    print(f"\n{a.points / 1e6:.0f} M points, raw scan size {raw / 1e6:.0f} MB (x, y, z, r float32), voxel {a.voxel} m, "
-          f"{os.cpu_count()} cores\n")
-    print("| path | input MB | read/decode s | publish s | total s | CPU s | peak RSS MB | peak / raw | over baseline / raw | voxels | ok | load avg |")
+    print(
+        f"\n{a.points / 1e6:.0f} M points, raw scan size {raw / 1e6:.0f} MB (x, y, z, r float32), voxel {a.voxel} m, "
+        f"{os.cpu_count()} cores\n"
+    )
+    print(
+        "| path | input MB | read/decode s | publish s | total s | CPU s | peak RSS MB | peak / raw | over "
+        "baseline / raw | voxels | ok | load avg |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         name = "topic (CDR PointCloud2)" if r["case"] == "topic" else f"file ({r['case'].upper()})"
-        print(f"| {name} | {r['input_mb']:.0f} | {r['read_s']:.2f} | {r['publish_s']:.2f} | {r['total_s']:.2f} | {r['cpu_s']:.2f} | {r['peak'] / 1e6:.0f} | "
-              f"{r['peak'] / raw:.2f} | {(r['peak'] - r['base']) / raw:.2f} | {r['voxels']:,} | "
-              f"{'yes' if r['ok'] else r['reason']} | {r['load']} |")
+        print(
+            f"| {name} | {r['input_mb']:.0f} | {r['read_s']:.2f} | {r['publish_s']:.2f} | {r['total_s']:.2f} "
+            f"| {r['cpu_s']:.2f} | {r['peak'] / 1e6:.0f} | "
+            f"{r['peak'] / raw:.2f} | {(r['peak'] - r['base']) / raw:.2f} | {r['voxels']:,} | "
+            f"{'yes' if r['ok'] else r['reason']} | {r['load']} |"
+        )
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
     if not a.keep:

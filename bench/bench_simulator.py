@@ -4,6 +4,7 @@
 
 Prints a markdown table: scene, setups, rays per scan, returned points, wall time, CPU time.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,6 +20,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
+
     print("| scene | setups | rays per scan | points returned | wall [s] | CPU [s] |")
     print("|---|---|---|---|---|---|")
     for name in a.scenes:

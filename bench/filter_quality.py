@@ -16,7 +16,8 @@ geometry of that scan (static scene + that scan's people) at the TRUE poses, tow
 margin (3 x the sum of both scans' 1-sigma range noise) before it hits anything, or hits nothing at
 all (a beam without return).  Independent of the filter's own free-space model.  The issue defines a
 moving object by exactly this evidence, so the 90 % is judged on the detectable points; the recall
-over all labelled moving points is printed beside it.  Filter -> class: ``deviation`` + ``mixed_pixels`` -> 1, ``flying_points`` -> 2,
+over all labelled moving points is printed beside it.  Filter -> class: ``deviation`` + ``mixed_pixels`` -> 1,
+``flying_points`` -> 2,
 ``moving_objects`` -> 3.  Precision of a filter = labelled points among the points it removed;
 recall = points of its class it removed / points of its class that reached it... no: of all points
 of its class in the scan (an earlier filter taking them counts as a miss for this one, reported
@@ -31,6 +32,7 @@ of that filter's parameters (``CHOSEN_ON``), with a verdict for each.
 ``--source synthetic`` (and the fallback when the simulator is not importable) uses the box-room
 ray caster below, which the unit tests share.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,9 +53,11 @@ SURFACE, MIXED, FLYING, MOVING, BLEND = 0, 1, 2, 3, 4
 # ----------------------------------------------------------------------------- synthetic box room
 
 ROOM = (np.array([0.0, 0.0, 0.0]), np.array([20.0, 12.0, 4.0]))
-PILLARS = [(np.array([6.0, 4.0, 0.0]), np.array([7.0, 5.0, 4.0])),
-           (np.array([14.0, 2.0, 0.0]), np.array([15.5, 2.6, 2.5])),
-           (np.array([3.0, 8.5, 0.0]), np.array([4.5, 9.5, 1.0]))]
+PILLARS = [
+    (np.array([6.0, 4.0, 0.0]), np.array([7.0, 5.0, 4.0])),
+    (np.array([14.0, 2.0, 0.0]), np.array([15.5, 2.6, 2.5])),
+    (np.array([3.0, 8.5, 0.0]), np.array([4.5, 9.5, 1.0])),
+]
 
 
 def _hit_box_inside(o, d, lo, hi):
@@ -105,12 +109,21 @@ def raycast(origin_world, yaw, people, step_deg=0.3, el_min=-60.0, el_max=80.0):
         hit_person |= tp < t
         obj[tp < t] = 100 + k
         t = np.minimum(t, tp)
-    return (t.reshape(E.shape), hit_person.reshape(E.shape), d_s.reshape(E.shape + (3,)),
-            obj.reshape(E.shape))
+    return (t.reshape(E.shape), hit_person.reshape(E.shape), d_s.reshape(E.shape + (3,)), obj.reshape(E.shape))
 
 
-def synthetic_scan(index, origin_world, yaw, people, rng, step_deg=0.3, noise_m=0.003,
-                   mixed_prob=0.6, flying_frac=0.003, with_deviation=False):
+def synthetic_scan(
+    index,
+    origin_world,
+    yaw,
+    people,
+    rng,
+    step_deg=0.3,
+    noise_m=0.003,
+    mixed_prob=0.6,
+    flying_frac=0.003,
+    with_deviation=False,
+):
     """A labelled organised Scan and its true pose T_world_scan."""
     Rimg, person, D, obj = raycast(np.asarray(origin_world, float), yaw, people, step_deg)
     rows, cols = Rimg.shape
@@ -145,8 +158,12 @@ def synthetic_scan(index, origin_world, yaw, people, rng, step_deg=0.3, noise_m=
     pw = tf.apply(tf.from_xyz_rpy(origin_world, [0, 0, yaw]), pts)
     refl[pw[:, 0] > 19.9] = rng.uniform(-22.0, -18.0, int((pw[:, 0] > 19.9).sum()))
     refl[(pw[:, 1] < 0.1) & (np.abs(pw[:, 0] - 10) < 0.3) & (np.abs(pw[:, 2] - 2) < 0.3)] = 3.0
-    attrs = {"reflectance": refl, "ring": ring.reshape(-1).astype(np.uint16),
-             "column": column.reshape(-1).astype(np.uint16), "label": label.reshape(-1)}
+    attrs = {
+        "reflectance": refl,
+        "ring": ring.reshape(-1).astype(np.uint16),
+        "column": column.reshape(-1).astype(np.uint16),
+        "label": label.reshape(-1),
+    }
     if with_deviation:
         dev = rng.uniform(0, 4, rows * cols).astype(np.float32)
         m = label.reshape(-1) == MIXED
@@ -166,10 +183,18 @@ def synthetic_campaign(seed=0, step_deg=0.3):
 
 # ------------------------------------------------------------------------------------- evaluation
 
-CLASSES = {"deviation": (MIXED, FLYING), "mixed_pixels": (MIXED,), "flying_points": (FLYING,),
-           "moving_objects": (MOVING,)}
-CLASS_NAMES = {"deviation": "mixed pixel + flying point", "mixed_pixels": "mixed pixel",
-               "flying_points": "flying point", "moving_objects": "moving object"}
+CLASSES = {
+    "deviation": (MIXED, FLYING),
+    "mixed_pixels": (MIXED,),
+    "flying_points": (FLYING,),
+    "moving_objects": (MOVING,),
+}
+CLASS_NAMES = {
+    "deviation": "mixed pixel + flying point",
+    "mixed_pixels": "mixed pixel",
+    "flying_points": "flying point",
+    "moving_objects": "moving object",
+}
 
 
 def evaluate(scans, truth, config=None, strip=(), neighbours=None, evidence=None):
@@ -192,9 +217,14 @@ def evaluate(scans, truth, config=None, strip=(), neighbours=None, evidence=None
         acc["moving_detectable"] = [0, 0, 0]
     for i, s in enumerate(scans):
         if strip:
-            s = Scan(index=s.index, stamp_ns=s.stamp_ns, points=s.points, frame_id=s.frame_id,
-                     attributes={k: v for k, v in s.attributes.items() if k not in strip},
-                     grid_shape=s.grid_shape)
+            s = Scan(
+                index=s.index,
+                stamp_ns=s.stamp_ns,
+                points=s.points,
+                frame_id=s.frame_id,
+                attributes={k: v for k, v in s.attributes.items() if k not in strip},
+                grid_shape=s.grid_shape,
+            )
         label = np.asarray(s.attributes["label"])
         others = [j for j in range(len(scans)) if j != i]
         if neighbours is not None:
@@ -230,9 +260,11 @@ def _pct(a, b):
 
 def table(rows) -> str:
     """rows: [(chain name, acc, any_removed)] -> markdown."""
-    out = ["| chain | filter | class | removed | precision | recall | class removed by the chain | "
-           "removed that are error points of any class (not judged) |",
-           "|---|---|---|---:|---:|---:|---:|---:|"]
+    out = [
+        "| chain | filter | class | removed | precision | recall | class removed by the chain | "
+        "removed that are error points of any class (not judged) |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
     for chain, acc, any_removed in rows:
         for name in FILTER_NAMES:
             tp, rem, reach = acc[name]
@@ -242,23 +274,29 @@ def table(rows) -> str:
                 continue
             cls = CLASSES[name]
             tot = [sum(any_removed[c][k] for c in cls) for k in (0, 1)]
-            out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | {rem} | {_pct(tp, rem)} | "
-                       f"{_pct(tp, reach)} | {_pct(*tot)} | {err} |")
+            out.append(
+                f"| {chain} | {name} | {CLASS_NAMES[name]} | {rem} | {_pct(tp, rem)} | "
+                f"{_pct(tp, reach)} | {_pct(*tot)} | {err} |"
+            )
             if name == "moving_objects" and "moving_detectable" in acc:
                 d = acc["moving_detectable"]
-                out.append(f"| {chain} | {name} | {DETECTABLE} ({_pct(d[2], tot[1])} of the class) | "
-                           f"{rem} | {_pct(tp, rem)} | {_pct(d[0], d[1])} | - | {err} |")
+                out.append(
+                    f"| {chain} | {name} | {DETECTABLE} ({_pct(d[2], tot[1])} of the class) | "
+                    f"{rem} | {_pct(tp, rem)} | {_pct(d[0], d[1])} | - | {err} |"
+                )
     return "\n".join(out)
 
 
 DETECTABLE = "moving object with free-space evidence"
-EVIDENCE_NOTE = ("moving objects: judged on the points with free-space evidence = the ray of one of the neighbour "
-                 "scans given to the filter, cast in that scan's TRUE geometry (static scene + its own people) from "
-                 "its TRUE pose towards the point (inside its elevation window and range), passes the point by more "
-                 "than 3 x (sum of both scans' 1-sigma range noise) before any hit, or hits nothing; the issue "
-                 "defines a moving object by this evidence. Recall over all labelled moving points is shown too. "
-                 "Mixed pixels: label 1 only if the noise-free point lies > 3 sigma of range noise off every "
-                 "surface hit by 4 x 4 sub-rays of its pixel; blends on a surface (label 4) count as surface points.")
+EVIDENCE_NOTE = (
+    "moving objects: judged on the points with free-space evidence = the ray of one of the neighbour "
+    "scans given to the filter, cast in that scan's TRUE geometry (static scene + its own people) from "
+    "its TRUE pose towards the point (inside its elevation window and range), passes the point by more "
+    "than 3 x (sum of both scans' 1-sigma range noise) before any hit, or hits nothing; the issue "
+    "defines a moving object by this evidence. Recall over all labelled moving points is shown too. "
+    "Mixed pixels: label 1 only if the noise-free point lies > 3 sigma of range noise off every "
+    "surface hit by 4 x 4 sub-rays of its pixel; blends on a surface (label 4) count as surface points."
+)
 
 
 def _pr_judged(name, acc):
@@ -280,18 +318,23 @@ def verdict(rows) -> tuple[bool, list[str]]:
         for name in CLASSES:
             tp, rem, reach = acc[name]
             if rem == 0 and name == "deviation":
-                continue   # no deviation field in this chain
+                continue  # no deviation field in this chain
             if reach < 10:
-                continue   # class already removed upstream in this chain (e.g. flying by deviation)
+                continue  # class already removed upstream in this chain (e.g. flying by deviation)
             p, r = _pr_judged(name, acc)
             if p < 0.9 or r < 0.9:
-                what = " (over the points with free-space evidence)" if "moving_detectable" in acc and name == "moving_objects" else ""
+                what = (
+                    " (over the points with free-space evidence)"
+                    if "moving_detectable" in acc and name == "moving_objects"
+                    else ""
+                )
                 bad.append(f"{chain}/{name}: precision {100 * p:.1f}%, recall{what} {100 * r:.1f}%")
     return not bad, bad
 
 
 def load_sim(seed, scene="two_rooms", points_per_scan=300_000, with_evidence=False):
     from tls_registration.sim.campaign import simulate_campaign  # noqa: WPS433
+
     camp = simulate_campaign(scene, seed=seed, points_per_scan=points_per_scan)
     out = list(camp.scans), [np.asarray(T) for T in camp.truth]
     return (*out, free_space_evidence(camp, points_per_scan)) if with_evidence else out
@@ -303,6 +346,7 @@ def free_space_evidence(camp, points_per_scan):
     passes by more than the noise margin, or that such a ray crosses without any return."""
     from tls_registration.sim.raycast import RayCaster  # noqa: WPS433
     from tls_registration.sim.scanner import ScannerConfig, place_people  # noqa: WPS433
+
     cfg = ScannerConfig(points_per_scan=points_per_scan)
     scene = camp.scene
     base = RayCaster(scene.primitives)
@@ -335,13 +379,13 @@ def free_space_evidence(camp, points_per_scan):
             v = p_w - Tj[:3, 3]
             L = np.linalg.norm(v, axis=1)
             u = v / L[:, None]
-            el = np.arcsin(np.clip(u @ Tj[:3, 2], -1.0, 1.0))        # elevation in scanner j's frame
+            el = np.arcsin(np.clip(u @ Tj[:3, 2], -1.0, 1.0))  # elevation in scanner j's frame
             ok = (el >= e0) & (el <= e1) & (L >= cfg.min_range_m) & (L <= cfg.max_range_m) & ~free
             if not ok.any():
                 continue
             k = np.flatnonzero(ok)
             hit = casters[j].cast(Tj[:3, 3], u[k], cfg.max_range_m).range
-            free[k] |= hit > L[k] + 3.0 * (sigma(L[k]) + sigma(r_i[k]))   # inf: no return at all
+            free[k] |= hit > L[k] + 3.0 * (sigma(L[k]) + sigma(r_i[k]))  # inf: no return at all
         out[mv[free]] = True
         return out
 
@@ -349,17 +393,27 @@ def free_space_evidence(camp, points_per_scan):
 
 
 #: the held-out suite: (scene, seed) of simulated campaigns
-SUITE = [("two_rooms", 0), ("two_rooms", 1), ("small_interior", 0), ("small_interior", 1),
-         ("courtyard", 0), ("courtyard", 1), ("interior_50", 0)]
+SUITE = [
+    ("two_rooms", 0),
+    ("two_rooms", 1),
+    ("small_interior", 0),
+    ("small_interior", 1),
+    ("courtyard", 0),
+    ("courtyard", 1),
+    ("interior_50", 0),
+]
 #: the runs each filter's parameters were chosen on (the others of SUITE are held out for it);
 #: None: not recorded, every run counts as held out
 #: moving_objects: no parameter changed; the azimuth-seam fix of the range image was found on
 #: interior_50 0 and the free-space evidence of the misses measured on two_rooms 1; the beams without
 #: return (moving_no_return) found from two_rooms 1's misses, its skyline rule from a false-removal
 #: failure of a first version on small_interior 0
-CHOSEN_ON = {"deviation": None, "moving_objects": {("interior_50", 0), ("two_rooms", 1), ("small_interior", 0)},
-             "mixed_pixels": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 0)},
-             "flying_points": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 1)}}
+CHOSEN_ON = {
+    "deviation": None,
+    "moving_objects": {("interior_50", 0), ("two_rooms", 1), ("small_interior", 0)},
+    "mixed_pixels": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 0)},
+    "flying_points": {("two_rooms", 1), ("small_interior", 0), ("courtyard", 1)},
+}
 
 
 def _judged(name, acc):
@@ -372,9 +426,11 @@ def _judged(name, acc):
 
 def summary(results) -> tuple[bool, str]:
     """results: [((scene, seed), rows)] -> (target met on every run, markdown summary)."""
-    out = ["| chain | filter | class | runs judged | min precision | min recall | worst run | "
-           "held out: min precision | held out: min recall | verdict (all runs) |",
-           "|---|---|---|---:|---:|---:|---|---:|---:|---|"]
+    out = [
+        "| chain | filter | class | runs judged | min precision | min recall | worst run | "
+        "held out: min precision | held out: min recall | verdict (all runs) |",
+        "|---|---|---|---:|---:|---:|---|---:|---:|---|",
+    ]
     ok_all = True
     chains = [c for c, _, _ in results[0][1]]
     for k, chain in enumerate(chains):
@@ -390,10 +446,15 @@ def summary(results) -> tuple[bool, str]:
                 if CHOSEN_ON.get(name) is None or run not in CHOSEN_ON[name]:
                     held.append(pr)
             if not got:
-                why = ("no deviation field" if name == "deviation" and not any(rows[k][1][name][1] for _, rows in results)
-                       else "class removed upstream")
-                out.append(f"| {chain} | {name} | {CLASS_NAMES[name]} | 0 | - | - | - | - | - | "
-                           f"not judged ({why}{'; ' + str(idle) + ' other points removed' if idle else ''}) |")
+                why = (
+                    "no deviation field"
+                    if name == "deviation" and not any(rows[k][1][name][1] for _, rows in results)
+                    else "class removed upstream"
+                )
+                out.append(
+                    f"| {chain} | {name} | {CLASS_NAMES[name]} | 0 | - | - | - | - | - | "
+                    f"not judged ({why}{'; ' + str(idle) + ' other points removed' if idle else ''}) |"
+                )
                 continue
             worst = min(got)[2]
             p = min(g[1][0] for g in got)
@@ -405,44 +466,72 @@ def summary(results) -> tuple[bool, str]:
             note = f"; not judged in {len(results) - len(got)} runs" if len(got) < len(results) else ""
             det = name == "moving_objects" and all("moving_detectable" in rows[k][1] for _, rows in results)
             cname = DETECTABLE if det else CLASS_NAMES[name]
-            out.append(f"| {chain} | {name} | {cname} | {len(got)} | {100 * p:.1f}% | {100 * r:.1f}% | "
-                       f"{worst[0]} {worst[1]} | {hp} | {hr} | {'met' if ok else 'NOT met'}{note} |")
+            out.append(
+                f"| {chain} | {name} | {cname} | {len(got)} | {100 * p:.1f}% | {100 * r:.1f}% | "
+                f"{worst[0]} {worst[1]} | {hp} | {hr} | {'met' if ok else 'NOT met'}{note} |"
+            )
             if det:
                 # recall over every labelled moving point, for information (not judged)
-                allr = [(rows[k][1][name][0] / rows[k][1][name][2], run) for run, rows in results
-                        if rows[k][1][name][2] >= 10]
+                allr = [
+                    (rows[k][1][name][0] / rows[k][1][name][2], run)
+                    for run, rows in results
+                    if rows[k][1][name][2] >= 10
+                ]
                 held_r = [a for a, run in allr if CHOSEN_ON.get(name) is None or run not in CHOSEN_ON[name]]
                 share = min(rows[k][1]["moving_detectable"][2] / max(rows[k][2][MOVING][1], 1) for _, rows in results)
                 w = min(allr)
-                out.append(f"| {chain} | {name} | {CLASS_NAMES[name]}, all labelled (min share with evidence "
-                           f"{100 * share:.1f}%) | {len(allr)} | - | {100 * w[0]:.1f}% | {w[1][0]} {w[1][1]} | - | "
-                           f"{100 * min(held_r):.1f}% | not judged (points without free-space evidence) |"
-                           if held_r else f"| {chain} | {name} | all labelled | - | - | - | - | - | - | - |")
+                out.append(
+                    f"| {chain} | {name} | {CLASS_NAMES[name]}, all labelled (min share with evidence "
+                    f"{100 * share:.1f}%) | {len(allr)} | - | {100 * w[0]:.1f}% | {w[1][0]} {w[1][1]} | - | "
+                    f"{100 * min(held_r):.1f}% | not judged (points without free-space evidence) |"
+                    if held_r
+                    else f"| {chain} | {name} | all labelled | - | - | - | - | - | - | - |"
+                )
     return ok_all, "\n".join(out)
 
 
 def run_suite(args) -> int:
     results, t_all = [], time.perf_counter()
-    print(f"suite: {len(SUITE)} simulated campaigns, {args.points} grid rays per scan, default FilterConfig; "
-          f"moving-object neighbours: the {args.neighbours} nearest scans\n")
+    print(
+        f"suite: {len(SUITE)} simulated campaigns, {args.points} grid rays per scan, default FilterConfig; "
+        f"moving-object neighbours: the {args.neighbours} nearest scans\n"
+    )
     print(EVIDENCE_NOTE + "\n")
     for scene, seed in SUITE:
         t0 = time.perf_counter()
         scans, truth, ev = load_sim(seed, scene, args.points, with_evidence=True)
-        rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours, evidence=ev)),
-                ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance"),
-                                            neighbours=args.neighbours, evidence=ev))]
+        rows = [
+            ("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours, evidence=ev)),
+            (
+                "geometry only",
+                *evaluate(
+                    scans,
+                    truth,
+                    FilterConfig(),
+                    strip=("deviation", "reflectance"),
+                    neighbours=args.neighbours,
+                    evidence=ev,
+                ),
+            ),
+        ]
         held = [n for n in ("mixed_pixels", "flying_points", "moving_objects") if (scene, seed) not in CHOSEN_ON[n]]
-        print(f"### {scene} seed {seed}: {len(scans)} scans, {sum(len(s) for s in scans)} points, "
-              f"{time.perf_counter() - t0:.0f} s; held out for: {', '.join(held) or 'none'}\n")
+        print(
+            f"### {scene} seed {seed}: {len(scans)} scans, {sum(len(s) for s in scans)} points, "
+            f"{time.perf_counter() - t0:.0f} s; held out for: {', '.join(held) or 'none'}\n"
+        )
         print(table(rows))
         ok, bad = verdict(rows)
         print(f"\ntarget precision and recall >= 90%: {'met' if ok else 'NOT met: ' + '; '.join(bad)}\n", flush=True)
         results.append(((scene, seed), rows))
     ok, text = summary(results)
     print(f"### summary over {len(SUITE)} runs ({time.perf_counter() - t_all:.0f} s)\n")
-    print("parameters chosen on: " + "; ".join(
-        f"{n}: {', '.join(f'{a} {b}' for a, b in sorted(v)) if v else 'not recorded'}" for n, v in CHOSEN_ON.items()) + "\n")
+    print(
+        "parameters chosen on: "
+        + "; ".join(
+            f"{n}: {', '.join(f'{a} {b}' for a, b in sorted(v)) if v else 'not recorded'}" for n, v in CHOSEN_ON.items()
+        )
+        + "\n"
+    )
     print(text)
     print(f"\ntarget precision and recall >= 90% on every run: {'met' if ok else 'NOT met'}")
     return 0 if ok else 1
@@ -455,8 +544,12 @@ def main(argv=None):
     ap.add_argument("--scene", default="two_rooms")
     ap.add_argument("--points", type=int, default=300_000, help="grid rays per simulated scan")
     ap.add_argument("--suite", action="store_true", help="run the fixed list SUITE of (scene, seed) and a summary")
-    ap.add_argument("--neighbours", type=int, default=None,
-                    help="moving-object neighbours: the N nearest scans (default: all; --suite: 4)")
+    ap.add_argument(
+        "--neighbours",
+        type=int,
+        default=None,
+        help="moving-object neighbours: the N nearest scans (default: all; --suite: 4)",
+    )
     args = ap.parse_args(argv)
     if args.suite:
         args.neighbours = args.neighbours or 4
@@ -475,15 +568,28 @@ def main(argv=None):
         scans, truth = synthetic_campaign(args.seed)
         source = "synthetic"
     t0 = time.perf_counter()
-    rows = [("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours, evidence=ev)),
-            ("geometry only", *evaluate(scans, truth, FilterConfig(), strip=("deviation", "reflectance"),
-                                        neighbours=args.neighbours, evidence=ev))]
+    rows = [
+        ("default", *evaluate(scans, truth, FilterConfig(), neighbours=args.neighbours, evidence=ev)),
+        (
+            "geometry only",
+            *evaluate(
+                scans,
+                truth,
+                FilterConfig(),
+                strip=("deviation", "reflectance"),
+                neighbours=args.neighbours,
+                evidence=ev,
+            ),
+        ),
+    ]
     dt = time.perf_counter() - t0
     npts = sum(len(s) for s in scans)
-    print(f"source: {source}, {len(scans)} scans, {npts} points, both chains {dt:.1f} s, "
-          f"default FilterConfig\n")
-    print("recall = removed of its class / points of its class reaching the filter (chain order: "
-          + " -> ".join(FILTER_NAMES) + ")\n")
+    print(f"source: {source}, {len(scans)} scans, {npts} points, both chains {dt:.1f} s, default FilterConfig\n")
+    print(
+        "recall = removed of its class / points of its class reaching the filter (chain order: "
+        + " -> ".join(FILTER_NAMES)
+        + ")\n"
+    )
     if ev is not None:
         print(EVIDENCE_NOTE + "\n")
     print(table(rows))

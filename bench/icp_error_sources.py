@@ -27,6 +27,7 @@ while z, roll and pitch spread 0.013 mm / 0.2-0.3 mdeg against surface_bias 0.07
 model puts its offset on the levelled floor (measured there: -0.01 to -0.06 mm over 4 grid shifts)
 and too little on the few y-facing surfaces.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,12 +50,26 @@ from tls_registration.sim.raycast import RayCaster  # noqa: E402
 from tls_registration.sim.scanner import ScannerConfig, simulate_scan  # noqa: E402
 from tls_registration.sim.scenes import load_scene  # noqa: E402
 
-PRESET = {"two_rooms": "small_interior", "small_interior": "small_interior", "corridor": "small_interior",
-          "courtyard": "urban_outdoor", "large_hall": "large_interior"}
+PRESET = {
+    "two_rooms": "small_interior",
+    "small_interior": "small_interior",
+    "corridor": "small_interior",
+    "courtyard": "urban_outdoor",
+    "large_hall": "large_interior",
+}
 
 
-def run(scene_name: str, a: int, b: int, draws: int, pps: int, modes=("clean", "noise", "grid", "noise+grid"),
-        people: bool = True, mixed: bool = True, variants: bool = False) -> None:
+def run(
+    scene_name: str,
+    a: int,
+    b: int,
+    draws: int,
+    pps: int,
+    modes=("clean", "noise", "grid", "noise+grid"),
+    people: bool = True,
+    mixed: bool = True,
+    variants: bool = False,
+) -> None:
     preset = PRESET[scene_name]
     scene = load_scene(scene_name)
     noisy = ScannerConfig(points_per_scan=pps)
@@ -70,10 +85,14 @@ def run(scene_name: str, a: int, b: int, draws: int, pps: int, modes=("clean", "
     cfg = icp.ICPConfig.preset(preset, covariance_model="surface_bias")
     caster = RayCaster(scene.primitives)
     rng = np.random.default_rng(7)
-    print(f"{scene_name} {a}->{b}, preset {preset}, {draws} draws, {pps} points per scan, people "
-          f"{'yes' if people else 'no'}, mixed pixels and flying points {'yes' if mixed else 'no'}\n")
-    print("| mode | mean t (mm) | sd t (mm) | textbook sigma t | surface_bias sigma t | mean r (mdeg) | sd r (mdeg) "
-          "| textbook sigma r | surface_bias sigma r |\n|---|---|---|---|---|---|---|---|---|")
+    print(
+        f"{scene_name} {a}->{b}, preset {preset}, {draws} draws, {pps} points per scan, people "
+        f"{'yes' if people else 'no'}, mixed pixels and flying points {'yes' if mixed else 'no'}\n"
+    )
+    print(
+        "| mode | mean t (mm) | sd t (mm) | textbook sigma t | surface_bias sigma t | mean r (mdeg) | sd r (mdeg) "
+        "| textbook sigma r | surface_bias sigma r |\n|---|---|---|---|---|---|---|---|---|"
+    )
     for mode in modes:
         E, St, Sb, Sv = [], [], [], {}
         for k in range(1 if mode == "clean" else draws):
@@ -83,7 +102,7 @@ def run(scene_name: str, a: int, b: int, draws: int, pps: int, modes=("clean", "
             scfg = clean if mode == "clean" else noisy
             sa = simulate_scan(scene, Tw[a], scfg, np.random.default_rng([seed, a, 2]), index=a, caster=caster)
             sb = simulate_scan(scene, Tw[b], scfg, np.random.default_rng([seed + 50, b, 2]), index=b, caster=caster)
-            sa.points = sa.points + oa        # a shifted grid = the points shifted, the truth shifted back
+            sa.points = sa.points + oa  # a shifted grid = the points shifted, the truth shifted back
             sb.points = sb.points + ob
             A, B = ing.process(sa).reduced, ing.process(sb).reduced
             Ta, Tb = make_T(np.eye(3), oa), make_T(np.eye(3), ob)
@@ -98,9 +117,13 @@ def run(scene_name: str, a: int, b: int, draws: int, pps: int, modes=("clean", "
         sd = E.std(0, ddof=1) if len(E) > 1 else np.full(6, np.nan)
         f = lambda x: " ".join(f"{y:+.3f}" for y in x)  # noqa: E731
         g = lambda x: " ".join(f"{y:.3f}" for y in x)  # noqa: E731
-        print(f"| {mode} | {f(E[:, :3].mean(0) * 1e3)} | {g(sd[:3] * 1e3)} | {g(St[:3] * 1e3)} | {g(Sb[:3] * 1e3)} | "
-              f"{f(np.degrees(E[:, 3:].mean(0)) * 1e3)} | {g(np.degrees(sd[3:]) * 1e3)} | {g(np.degrees(St[3:]) * 1e3)} | "
-              f"{g(np.degrees(Sb[3:]) * 1e3)} |", flush=True)
+        print(
+            f"| {mode} | {f(E[:, :3].mean(0) * 1e3)} | {g(sd[:3] * 1e3)} | {g(St[:3] * 1e3)} | {g(Sb[:3] * 1e3)} | "
+            f"{f(np.degrees(E[:, 3:].mean(0)) * 1e3)} | {g(np.degrees(sd[3:]) * 1e3)} | "
+            f"{g(np.degrees(St[3:]) * 1e3)} | "
+            f"{g(np.degrees(Sb[3:]) * 1e3)} |",
+            flush=True,
+        )
         if variants:
             for kk, V in Sv.items():
                 V = np.mean(V, axis=0)

@@ -12,7 +12,8 @@ the prior is rejected), with one registered scan A at its true pose and the new 
    of a planar voxel of A at the true poses (both scanners saw the same surface; shared coarse cells
    alone count the two faces of a wall and rooms seen through a doorway, and a shared floor or
    ground alone fixes only z, roll and pitch).  Pairs with enough overlap but walls below
-   ``MIN_WALL`` are run too and reported in their own row.  Each start is the true pose of B perturbed by exactly 0.5 m and
+   ``MIN_WALL`` are run too and reported in their own row.  Each start is the true pose of B perturbed by
+   exactly 0.5 m and
    5 deg: variant ``h+yaw`` = horizontal direction, rotation about the vertical; variant ``3d+axis`` =
    3-D direction, rotation about a random axis.  The prior covariance is what a prealigner would state
    for such a start: 0.25 m per axis, 2.5 deg on the perturbed rotations, 0.02 deg on roll / pitch in
@@ -33,6 +34,7 @@ the prior is rejected), with one registered scan A at its true pose and the new 
 
 Prints two markdown tables.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,9 +56,13 @@ from tls_registration.core.transforms import boxplus, delta, inv, make_T  # noqa
 from tls_registration.core.voxels import PRESETS, VoxelCloud, reduce  # noqa: E402
 
 #: scene -> (ICP preset, points per scan)
-SCENES = {"two_rooms": ("small_interior", 100_000), "small_interior": ("small_interior", 100_000),
-          "corridor": ("small_interior", 120_000), "courtyard": ("urban_outdoor", 150_000),
-          "large_hall": ("large_interior", 150_000)}
+SCENES = {
+    "two_rooms": ("small_interior", 100_000),
+    "small_interior": ("small_interior", 100_000),
+    "corridor": ("small_interior", 120_000),
+    "courtyard": ("urban_outdoor", 150_000),
+    "large_hall": ("large_interior", 150_000),
+}
 MIN_SURFACE = 0.25
 MIN_WALL = 0.15
 TOL_MM, TOL_DEG = 5.0, 0.05
@@ -89,13 +95,20 @@ def simulate(name: str, seed: int, pps: int, preset: str, setups: list[int] | No
     """Simulate a scene (only the given setups, if any) and reduce its scans at the preset's voxel size."""
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
+
     scene = load_scene(name)
     if setups is not None:
         scene.setups = [scene.setups[i] for i in setups]
     c = simulate_campaign(scene, seed=seed, points_per_scan=pps)
     v = PRESETS[preset]
-    return Camp(name, seed, preset, [reduce(s.points, v, viewpoint=np.zeros(3)) for s in c.scans],
-                [np.asarray(T) for T in c.truth], c.T_world_project)
+    return Camp(
+        name,
+        seed,
+        preset,
+        [reduce(s.points, v, viewpoint=np.zeros(3)) for s in c.scans],
+        [np.asarray(T) for T in c.truth],
+        c.T_world_project,
+    )
 
 
 def stage_for(preset: str) -> RegistrationStage:
@@ -104,7 +117,7 @@ def stage_for(preset: str) -> RegistrationStage:
 
 def prior_cov(variant: str) -> np.ndarray:
     rp = np.radians(0.02) if variant == "h+yaw" else np.radians(OFF_DEG / 2)
-    return np.diag([(OFF_M / 2) ** 2] * 3 + [rp ** 2, rp ** 2, np.radians(OFF_DEG / 2) ** 2])
+    return np.diag([(OFF_M / 2) ** 2] * 3 + [rp**2, rp**2, np.radians(OFF_DEG / 2) ** 2])
 
 
 def perturbed(T: np.ndarray, variant: str, rng) -> np.ndarray:
@@ -119,8 +132,16 @@ def perturbed(T: np.ndarray, variant: str, rng) -> np.ndarray:
     return boxplus(T, np.r_[u / np.linalg.norm(u) * OFF_M, ax / np.linalg.norm(ax) * np.radians(OFF_DEG)])
 
 
-def run_stage(stage: RegistrationStage, vox_a: VoxelCloud, T_a: np.ndarray, vox_b: VoxelCloud,
-              T_prior: np.ndarray, cov: np.ndarray, a: int = 0, b: int = 1):
+def run_stage(
+    stage: RegistrationStage,
+    vox_a: VoxelCloud,
+    T_a: np.ndarray,
+    vox_b: VoxelCloud,
+    T_prior: np.ndarray,
+    cov: np.ndarray,
+    a: int = 0,
+    b: int = 1,
+):
     """Register B (prior T_prior, cov) against A at its pose T_a through the stage; the stage is left
     as it was (A registered, B not)."""
     if a not in stage.refs:
@@ -164,14 +185,20 @@ def classify(out, T_true_ab: np.ndarray | None) -> tuple[str, dict]:
             if m2 <= 22.46:
                 kind = "flagged_honest"
         rank = {"wrong_unflagged": 4, "wrong_flagged": 3, "flagged_honest": 2, "correct": 1}[kind]
-        info = {"et_mm": et, "er_deg": er, "status": p.result.status, "global": any(
-            "global search" in r for r in p.result.reasons), "why": "; ".join(p.result.reasons)[:200]}
+        info = {
+            "et_mm": et,
+            "er_deg": er,
+            "status": p.result.status,
+            "global": any("global search" in r for r in p.result.reasons),
+            "why": "; ".join(p.result.reasons)[:200],
+        }
         if worst is None or rank > worst[0]:
             worst = (rank, kind, info)
     return worst[1], worst[2]
 
 
 # ------------------------------------------------------------------------------------ part 1
+
 
 def overlapping_pairs(c: Camp) -> list[tuple[int, int, float, float]]:
     """Pairs (a < b) with overlap: at least ``MIN_SURFACE`` of B's planar 0.2 m voxels on the same face
@@ -192,6 +219,7 @@ def surface_overlap(c: Camp, a: int, b: int) -> tuple[float, float]:
     (walls are >= 0.15 m thick: the other face does not count), and A's scanner in front of the
     surface; and the same fraction over B's wall voxels (|n_z| < 0.5 in the project frame)."""
     from scipy.spatial import cKDTree
+
     f = max(1, int(round(0.2 / c.voxels[b].voxel_size)))
     vb = c.voxels[b].coarsen(f)
     pb = (vb.planarity < 0.06) & (vb.counts >= 4)
@@ -207,7 +235,7 @@ def surface_overlap(c: Camp, a: int, b: int) -> tuple[float, float]:
         if nb:
             off = np.abs((ca[nb] - q[i]) @ nq[i])
             ok[i] = off.min() < 0.05
-    ok &= np.einsum("ij,ij->i", nq, -q) > 0          # A's scanner (origin) on the side the normal faces
+    ok &= np.einsum("ij,ij->i", nq, -q) > 0  # A's scanner (origin) on the side the normal faces
     wall = np.abs((vb.normals[pb] @ c.truth[b][:3, :3].T)[:, 2]) < 0.5
     return float(ok.mean()), float(ok[wall].mean()) if wall.any() else 0.0
 
@@ -221,7 +249,9 @@ def geometry_at_truth(model, vox_b: VoxelCloud, T_true: np.ndarray, cfg) -> tupl
     outcome there is the weak direction reported (flagged) or a rejection, as on the corridor.  Computed
     once per pair, independently of the starts."""
     from dataclasses import replace
+
     from tls_registration.core import icp
+
     r = icp.register_voxels(vox_b, model, T_true, replace(cfg, coarse_iterations=0))
     C = np.asarray(r.covariance, float)
     st = float(np.sqrt(max(np.linalg.eigvalsh(C[:3, :3]).max(), 0.0))) * 1e3
@@ -248,31 +278,58 @@ def good_pairs(c: Camp, starts: int, rng, verbose=False, only: set | None = None
                 kind, info = classify(out, T_true)
                 if geo is None:
                     geo = geometry_at_truth(st.refs[a].model, c.voxels[b], T_true, st.config)
-                rows.append(dict(scene=c.name, seed=c.seed, a=a, b=b, shared=sh, wall=wall, real=wall >= MIN_WALL,
-                                 variant=variant, kind=kind, time=dt, determined=geo[0], geo_sigma=geo[1], **info))
+                rows.append(
+                    dict(
+                        scene=c.name,
+                        seed=c.seed,
+                        a=a,
+                        b=b,
+                        shared=sh,
+                        wall=wall,
+                        real=wall >= MIN_WALL,
+                        variant=variant,
+                        kind=kind,
+                        time=dt,
+                        determined=geo[0],
+                        geo_sigma=geo[1],
+                        **info,
+                    )
+                )
                 if verbose and kind != "correct":
                     print(rows[-1], file=sys.stderr)
     return rows
 
 
 def table_good(rows: list[dict]) -> str:
-    lines = ["| scene | seeds | pairs | registrations | correct | correct and flagged | flagged, wrong within its "
-             "stated sigma | wrong, flagged | **wrong, unflagged** | rejected | via global fallback | "
-             "max error correct [mm / deg] | median time [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| scene | seeds | pairs | registrations | correct | correct and flagged | flagged, wrong within its "
+        "stated sigma | wrong, flagged | **wrong, unflagged** | rejected | via global fallback | "
+        "max error correct [mm / deg] | median time [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     real = [r for r in rows if r["real"]]
     for scene in dict.fromkeys(r["scene"] for r in real):
         lines.append(_good_line(scene, [r for r in real if r["scene"] == scene]))
     lines.append(_good_line("**all, real overlap**", real))
     if any(r["scene"] == "corridor" for r in real):
-        lines.append(_good_line("all but the corridor (axis undetermined)", [r for r in real if r["scene"] != "corridor"]))
+        lines.append(
+            _good_line("all but the corridor (axis undetermined)", [r for r in real if r["scene"] != "corridor"])
+        )
     det = [r for r in real if r.get("determined")]
     weak = [r for r in real if not r.get("determined", True)]
     if weak:
-        lines.append(_good_line(f"all scenes, geometry determined at the truth (every stated sigma there <= "
-                                f"{TOL_MM:.0f} mm / {TOL_DEG} deg)", det))
-        lines.append(_good_line("all scenes, geometry weak at the truth (right: rejected, or flagged within its "
-                                "stated sigma)", weak))
+        lines.append(
+            _good_line(
+                f"all scenes, geometry determined at the truth (every stated sigma there <= "
+                f"{TOL_MM:.0f} mm / {TOL_DEG} deg)",
+                det,
+            )
+        )
+        lines.append(
+            _good_line(
+                "all scenes, geometry weak at the truth (right: rejected, or flagged within its stated sigma)", weak
+            )
+        )
     low = [r for r in rows if not r["real"]]
     if low:
         lines.append(_good_line(f"(floor/ground overlap only: walls < {MIN_WALL:.0%})", low))
@@ -281,31 +338,46 @@ def table_good(rows: list[dict]) -> str:
 
 def _good_line(name, R):
     n = len(R)
-    cnt = {k: sum(r["kind"] == k for r in R) for k in ("correct", "flagged_honest", "wrong_flagged", "wrong_unflagged",
-                                                         "rejected")}
+    cnt = {
+        k: sum(r["kind"] == k for r in R)
+        for k in ("correct", "flagged_honest", "wrong_flagged", "wrong_unflagged", "rejected")
+    }
     cor = [r for r in R if r["kind"] == "correct"]
     emax = (max(r["et_mm"] for r in cor), max(r["er_deg"] for r in cor)) if cor else (float("nan"),) * 2
     seeds = sorted({r["seed"] for r in R})
     pairs = len({(r["seed"], r["a"], r["b"], r["scene"]) for r in R})
-    return (f"| {name} | {' '.join(map(str, seeds))} | {pairs} | {n} | {cnt['correct']} "
-            f"({cnt['correct'] / max(n, 1):.1%}) | {sum(r['status'] == 'flagged' for r in cor)} | "
-            f"{cnt['flagged_honest']} | {cnt['wrong_flagged']} | {cnt['wrong_unflagged']} | {cnt['rejected']} | "
-            f"{sum(bool(r.get('global')) for r in R if r['kind'] != 'rejected')} | "
-            f"{emax[0]:.2f} / {emax[1]:.4f} | {np.median([r['time'] for r in R]):.2f} |")
+    return (
+        f"| {name} | {' '.join(map(str, seeds))} | {pairs} | {n} | {cnt['correct']} "
+        f"({cnt['correct'] / max(n, 1):.1%}) | {sum(r['status'] == 'flagged' for r in cor)} | "
+        f"{cnt['flagged_honest']} | {cnt['wrong_flagged']} | {cnt['wrong_unflagged']} | {cnt['rejected']} | "
+        f"{sum(bool(r.get('global')) for r in R if r['kind'] != 'rejected')} | "
+        f"{emax[0]:.2f} / {emax[1]:.4f} | {np.median([r['time'] for r in R]):.2f} |"
+    )
 
 
 # ------------------------------------------------------------------------------------ part 2
 
+
 def _mirror(v: VoxelCloud) -> VoxelCloud:
     """The reduced scan mirrored in its own x-z plane (y -> -y): same walls, opposite handedness."""
     from tls_registration.core.voxels import pack_keys, voxel_indices
+
     M = np.diag([1.0, -1.0, 1.0])
     c = v.centroids @ M
     keys = pack_keys(voxel_indices(c, v.voxel_size))
     o = np.argsort(keys, kind="stable")
     cov = np.einsum("ij,njk,kl->nil", M, v.covariances, M)
-    return VoxelCloud(v.voxel_size, keys[o], c[o], v.counts[o], cov[o], v.eigenvalues[o], (v.normals @ M)[o],
-                      v.planarity[o], v.viewpoint)
+    return VoxelCloud(
+        v.voxel_size,
+        keys[o],
+        c[o],
+        v.counts[o],
+        cov[o],
+        v.eigenvalues[o],
+        (v.normals @ M)[o],
+        v.planarity[o],
+        v.viewpoint,
+    )
 
 
 def wrong_cases(camps: dict, pps_scale: float = 1.0) -> list[dict]:
@@ -314,64 +386,142 @@ def wrong_cases(camps: dict, pps_scale: float = 1.0) -> list[dict]:
     cases = []
 
     def add(name, what, expected, ca, a, vb, T_prior, T_true_ab, variant="h+yaw", T_a=None):
-        cases.append(dict(name=name, what=what, expected=expected, ca=ca, a=a,
-                          T_a=ca.truth[a] if T_a is None else T_a, vb=vb, T_prior=T_prior,
-                          T_true_ab=T_true_ab, cov=prior_cov(variant)))
+        cases.append(
+            dict(
+                name=name,
+                what=what,
+                expected=expected,
+                ca=ca,
+                a=a,
+                T_a=ca.truth[a] if T_a is None else T_a,
+                vb=vb,
+                T_prior=T_prior,
+                T_true_ab=T_true_ab,
+                cov=prior_cov(variant),
+            )
+        )
 
     tr, si, co = camps["two_rooms"], camps["small_interior"], camps["corridor"]
     lh, cy = camps.get("large_hall"), camps.get("courtyard")
     # 1. different scenes, no overlap: B placed on top of A (prior says same position)
     for i, (a, b) in enumerate([(2, 2), (3, 7), (5, 0), (6, 9)]):
-        add(f"cross-scene {i + 1}", f"two_rooms scan {a} vs small_interior scan {b}, B's prior on A's setup",
-            "rejected (no overlap)", tr, a, si.voxels[b], tr.truth[a], None)
+        add(
+            f"cross-scene {i + 1}",
+            f"two_rooms scan {a} vs small_interior scan {b}, B's prior on A's setup",
+            "rejected (no overlap)",
+            tr,
+            a,
+            si.voxels[b],
+            tr.truth[a],
+            None,
+        )
     # 2. same scene, no overlap at the true poses; B's prior on top of A (a wrong prior)
     for c in (tr, si):
         keys = [overlap.scan_keys(x.centroids, T, 0.5, presample=0) for x, T in zip(c.voxels, c.truth)]
-        far = [(a, b) for a in range(len(keys)) for b in range(a + 2, len(keys))
-               if len(np.intersect1d(keys[a], keys[b])) / len(keys[b]) < 0.02]
+        far = [
+            (a, b)
+            for a in range(len(keys))
+            for b in range(a + 2, len(keys))
+            if len(np.intersect1d(keys[a], keys[b])) / len(keys[b]) < 0.02
+        ]
         far.sort(key=lambda p: -np.linalg.norm(c.truth[p[0]][:3, 3] - c.truth[p[1]][:3, 3]))
         for a, b in far[:3]:
-            add(f"{c.name} disjoint {a}-{b}", f"{c.name} scans {a}, {b} share < 2 % of voxels; B's prior on A's setup",
-                "rejected, or at the truth", c, a, c.voxels[b], c.truth[a] @ make_T(None, np.r_[0.3, 0.2, 0.0]),
-                inv(c.truth[a]) @ c.truth[b])
+            add(
+                f"{c.name} disjoint {a}-{b}",
+                f"{c.name} scans {a}, {b} share < 2 % of voxels; B's prior on A's setup",
+                "rejected, or at the truth",
+                c,
+                a,
+                c.voxels[b],
+                c.truth[a] @ make_T(None, np.r_[0.3, 0.2, 0.0]),
+                inv(c.truth[a]) @ c.truth[b],
+            )
     # 3. corridor: translation-invariant along x (no period: any shift matches walls, floor, ceiling;
     #    only the two end walls 60 m apart tell); starts shifted by one setup spacing (7 m) and by 3 m
     for a, b, s in [(2, 3, 7.0), (3, 4, -7.0), (4, 5, 3.0), (5, 6, -3.0), (1, 2, 7.0)]:
         T0 = co.truth[b].copy()
-        T0[0, 3] += s       # project x = corridor axis (first setup yaw 0)
-        add(f"corridor shift {a}-{b} {s:+.0f} m", f"corridor scans {a}, {b}, start {s:+.0f} m along the axis",
-            "rejected or flagged (weak axis)", co, a, co.voxels[b], T0, inv(co.truth[a]) @ co.truth[b])
+        T0[0, 3] += s  # project x = corridor axis (first setup yaw 0)
+        add(
+            f"corridor shift {a}-{b} {s:+.0f} m",
+            f"corridor scans {a}, {b}, start {s:+.0f} m along the axis",
+            "rejected or flagged (weak axis)",
+            co,
+            a,
+            co.voxels[b],
+            T0,
+            inv(co.truth[a]) @ co.truth[b],
+        )
     # 4. two_rooms: a room-A scan started in room B (and back)
     shiftAB = np.r_[6.5, 0.3, 0.0]
     for a, b, sgn in [(5, 2, 1), (6, 3, 1), (2, 5, -1), (3, 6, -1)]:
         T0 = tr.truth[b].copy()
         T0[:3, 3] += sgn * (tr.T_world_project[:3, :3].T @ shiftAB)
-        add(f"wrong room {a}<-{b}", f"two_rooms scan {b} started {'in room B' if sgn > 0 else 'in room A'} "
-            f"({sgn * 6.5:+.1f} m), registered to scan {a} there", "rejected, or at the truth", tr, a,
-            tr.voxels[b], T0, inv(tr.truth[a]) @ tr.truth[b])
+        add(
+            f"wrong room {a}<-{b}",
+            f"two_rooms scan {b} started {'in room B' if sgn > 0 else 'in room A'} "
+            f"({sgn * 6.5:+.1f} m), registered to scan {a} there",
+            "rejected, or at the truth",
+            tr,
+            a,
+            tr.voxels[b],
+            T0,
+            inv(tr.truth[a]) @ tr.truth[b],
+        )
     # 5. small_interior: rooms in a row -> a scan started one room along (similar walls)
     for a, b, s in [(7, 2, 5.8), (9, 7, -5.0)]:
         T0 = si.truth[b].copy()
         T0[:3, 3] += si.T_world_project[:3, :3].T @ np.r_[s, 0.0, 0.0]
-        add(f"next room {a}<-{b}", f"small_interior scan {b} started {s:+.1f} m (one room along), against scan {a}",
-            "rejected, or at the truth", si, a, si.voxels[b], T0, inv(si.truth[a]) @ si.truth[b])
+        add(
+            f"next room {a}<-{b}",
+            f"small_interior scan {b} started {s:+.1f} m (one room along), against scan {a}",
+            "rejected, or at the truth",
+            si,
+            a,
+            si.voxels[b],
+            T0,
+            inv(si.truth[a]) @ si.truth[b],
+        )
     # 6. a scan against itself mirrored
     for c, a in [(tr, 2), (tr, 5), (si, 2)]:
-        add(f"mirror {c.name} {a}", f"{c.name} scan {a} against itself mirrored (y -> -y), start identity",
-            "rejected (mirror image)", c, a, _mirror(c.voxels[a]), c.truth[a], None)
+        add(
+            f"mirror {c.name} {a}",
+            f"{c.name} scan {a} against itself mirrored (y -> -y), start identity",
+            "rejected (mirror image)",
+            c,
+            a,
+            _mirror(c.voxels[a]),
+            c.truth[a],
+            None,
+        )
     # 7. repetitive structures: large-hall column grid (10 m), courtyard facade piers (3.6 m)
     if lh is not None:
         for a, b, s in [(6, 7, np.r_[10.0, 0.0, 0.0]), (2, 3, np.r_[0.0, 10.0, 0.0])]:
             T0 = lh.truth[b].copy()
             T0[:3, 3] += lh.T_world_project[:3, :3].T @ s
-            add(f"hall grid {a}-{b}", f"large_hall scans {a}, {b} started one column bay (10 m) off",
-                "rejected, or at the truth", lh, a, lh.voxels[b], T0, inv(lh.truth[a]) @ lh.truth[b])
+            add(
+                f"hall grid {a}-{b}",
+                f"large_hall scans {a}, {b} started one column bay (10 m) off",
+                "rejected, or at the truth",
+                lh,
+                a,
+                lh.voxels[b],
+                T0,
+                inv(lh.truth[a]) @ lh.truth[b],
+            )
     if cy is not None:
         for a, b, s in [(7, 8, np.r_[3.6, 0.0, 0.0]), (5, 6, np.r_[-3.6, 0.0, 0.0])]:
             T0 = cy.truth[b].copy()
             T0[:3, 3] += cy.T_world_project[:3, :3].T @ s
-            add(f"facade piers {a}-{b}", f"courtyard scans {a}, {b} started one pier spacing (3.6 m) along the facade",
-                "rejected, or at the truth", cy, a, cy.voxels[b], T0, inv(cy.truth[a]) @ cy.truth[b])
+            add(
+                f"facade piers {a}-{b}",
+                f"courtyard scans {a}, {b} started one pier spacing (3.6 m) along the facade",
+                "rejected, or at the truth",
+                cy,
+                a,
+                cy.voxels[b],
+                T0,
+                inv(cy.truth[a]) @ cy.truth[b],
+            )
     return cases
 
 
@@ -381,12 +531,26 @@ def run_wrong(cases: list[dict], verbose=False) -> list[dict]:
         st = stage_for(cs["ca"].preset)
         out, dt = run_stage(st, cs["ca"].voxels[cs["a"]], cs["T_a"], cs["vb"], cs["T_prior"], cs["cov"], 0, 1)
         kind, info = classify(out, cs["T_true_ab"])
-        outcome = {"rejected": "rejected", "correct": "accepted at the truth", "wrong_flagged": "flagged",
-                   "flagged_honest": "flagged", "wrong_unflagged": "ACCEPTED UNFLAGGED"}[kind]
+        outcome = {
+            "rejected": "rejected",
+            "correct": "accepted at the truth",
+            "wrong_flagged": "flagged",
+            "flagged_honest": "flagged",
+            "wrong_unflagged": "ACCEPTED UNFLAGGED",
+        }[kind]
         if kind == "correct":
             outcome += f" ({info['status']})"
-        rows.append(dict(name=cs["name"], what=cs["what"], expected=cs["expected"], outcome=outcome, ok=kind != "wrong_unflagged",
-                         time=dt, **info))
+        rows.append(
+            dict(
+                name=cs["name"],
+                what=cs["what"],
+                expected=cs["expected"],
+                outcome=outcome,
+                ok=kind != "wrong_unflagged",
+                time=dt,
+                **info,
+            )
+        )
         if verbose:
             print(rows[-1], file=sys.stderr)
     return rows
@@ -397,17 +561,24 @@ def table_wrong(rows: list[dict], cases: bool = True) -> str:
     if cases:
         out += ["| case | what | expected | outcome | reason (first) | time [s] |", "|---|---|---|---|---|---|"]
         for r in rows:
-            out.append(f"| {r['name']} | {r['what']} | {r['expected']} | {r['outcome']} | "
-                       f"{r['why'][:110].replace('|', '/')} | {r['time']:.1f} |")
+            out.append(
+                f"| {r['name']} | {r['what']} | {r['expected']} | {r['outcome']} | "
+                f"{r['why'][:110].replace('|', '/')} | {r['time']:.1f} |"
+            )
         out.append("")
     n = len(rows)
-    k = {o: sum(r["outcome"].startswith(o) for r in rows) for o in ("rejected", "flagged", "accepted at the truth",
-                                                                    "ACCEPTED UNFLAGGED")}
+    k = {
+        o: sum(r["outcome"].startswith(o) for r in rows)
+        for o in ("rejected", "flagged", "accepted at the truth", "ACCEPTED UNFLAGGED")
+    }
     good = n - k["ACCEPTED UNFLAGGED"]
-    out += ["| wrong cases | rejected | flagged | accepted at the truth (global fallback) | **accepted unflagged, "
-            "wrong** | rejected or flagged or right |", "|---|---|---|---|---|---|",
-            f"| {n} | {k['rejected']} | {k['flagged']} | {k['accepted at the truth']} | {k['ACCEPTED UNFLAGGED']} | "
-            f"{good} ({good / max(n, 1):.0%}) |"]
+    out += [
+        "| wrong cases | rejected | flagged | accepted at the truth (global fallback) | **accepted unflagged, "
+        "wrong** | rejected or flagged or right |",
+        "|---|---|---|---|---|---|",
+        f"| {n} | {k['rejected']} | {k['flagged']} | {k['accepted at the truth']} | {k['ACCEPTED UNFLAGGED']} | "
+        f"{good} ({good / max(n, 1):.0%}) |",
+    ]
     return "\n".join(out)
 
 
@@ -421,8 +592,12 @@ def main(argv=None):
     ap.add_argument("--no-good", action="store_true")
     ap.add_argument("-v", "--verbose", action="store_true")
     ap.add_argument("--json", help="also write every registration's row to this file")
-    ap.add_argument("--only", nargs="+", metavar="SCENE:SEED:A:B",
-                    help="run just these pairs, with the starts they get in the run over all --scenes")
+    ap.add_argument(
+        "--only",
+        nargs="+",
+        metavar="SCENE:SEED:A:B",
+        help="run just these pairs, with the starts they get in the run over all --scenes",
+    )
     a = ap.parse_args(argv)
     t0 = time.perf_counter()
     rng = np.random.default_rng(0)
@@ -431,9 +606,11 @@ def main(argv=None):
         preset, pps = SCENES[name]
         return campaign(name, seed, int(pps * a.pps_scale), preset)
 
-    print(f"start {OFF_M * 1e3:.0f} mm / {OFF_DEG:.0f} deg off the truth; prior sigma {OFF_M / 2 * 1e3:.0f} mm per axis, "
-          f"{OFF_DEG / 2:.1f} deg on the perturbed rotations; correct = within {TOL_MM:.0f} mm / {TOL_DEG} deg; "
-          f"cores: {len(os.sched_getaffinity(0))}, load {os.getloadavg()[0]:.1f}\n")
+    print(
+        f"start {OFF_M * 1e3:.0f} mm / {OFF_DEG:.0f} deg off the truth; prior sigma {OFF_M / 2 * 1e3:.0f} mm per axis, "
+        f"{OFF_DEG / 2:.1f} deg on the perturbed rotations; correct = within {TOL_MM:.0f} mm / {TOL_DEG} deg; "
+        f"cores: {len(os.sched_getaffinity(0))}, load {os.getloadavg()[0]:.1f}\n"
+    )
     if not a.no_good:
         rows = []
         only = None
@@ -442,28 +619,41 @@ def main(argv=None):
         for name in a.scenes:
             for seed in a.seeds:
                 rows += good_pairs(camp(name, seed), a.starts, rng, a.verbose, only)
-        print(f"### Pairs with real overlap ({a.starts} start(s) per pair and variant h+yaw, 3d+axis): >= "
-              f"{MIN_SURFACE:.0%} of the new scan's planar 0.2 m voxels and >= {MIN_WALL:.0%} of its wall voxels on "
-              f"the same face of the registered scan (true poses)\n")
+        print(
+            f"### Pairs with real overlap ({a.starts} start(s) per pair and variant h+yaw, 3d+axis): >= "
+            f"{MIN_SURFACE:.0%} of the new scan's planar 0.2 m voxels and >= {MIN_WALL:.0%} of its wall voxels on "
+            f"the same face of the registered scan (true poses)\n"
+        )
         print(table_good(rows))
         if a.json:
             import json
+
             Path(a.json).write_text(json.dumps(rows, default=float, indent=0))
         bad = [r for r in rows if r["kind"] != "correct"]
         if bad:
             print("\nnot correct:\n")
             for r in bad:
-                print(f"- {r['scene']} seed {r['seed']} {r['a']}->{r['b']} ({r['shared']:.0%} / walls {r['wall']:.0%} "
-                      f"shared{'' if r['real'] else ', not counted: floor/ground only'}; at the truth sigma "
-                      f"{r['geo_sigma'][0]:.3g} mm / {r['geo_sigma'][1]:.3g} deg{'' if r['determined'] else ': weak'}) "
-                      f"{r['variant']}: "
-                      f"{r['kind']}" + (f", {r['et_mm']:.1f} mm / {r['er_deg']:.3f} deg, {r['status']}"
-                                        if r['kind'] != 'rejected' else "") + f": {r['why'][:160]}")
+                print(
+                    f"- {r['scene']} seed {r['seed']} {r['a']}->{r['b']} ({r['shared']:.0%} / walls {r['wall']:.0%} "
+                    f"shared{'' if r['real'] else ', not counted: floor/ground only'}; at the truth sigma "
+                    f"{r['geo_sigma'][0]:.3g} mm / {r['geo_sigma'][1]:.3g} deg{'' if r['determined'] else ': weak'}) "
+                    f"{r['variant']}: "
+                    f"{r['kind']}"
+                    + (
+                        f", {r['et_mm']:.1f} mm / {r['er_deg']:.3f} deg, {r['status']}"
+                        if r["kind"] != "rejected"
+                        else ""
+                    )
+                    + f": {r['why'][:160]}"
+                )
         print()
     if not a.no_wrong:
         seed = a.seeds[0]
-        camps = {n: camp(n, seed) for n in ("two_rooms", "small_interior", "corridor", "large_hall", "courtyard")
-                 if n in a.scenes or n in ("two_rooms", "small_interior", "corridor")}
+        camps = {
+            n: camp(n, seed)
+            for n in ("two_rooms", "small_interior", "corridor", "large_hall", "courtyard")
+            if n in a.scenes or n in ("two_rooms", "small_interior", "corridor")
+        }
         rows = run_wrong(wrong_cases(camps), a.verbose)
         print(f"### Deliberately wrong cases (seed {seed})\n")
         print(table_wrong(rows))

@@ -19,6 +19,7 @@ the truth is ``T_enu_scanner_i = T_world_scanner_i``; there the first scan (prio
 compass heading) is reported in its own column "1st scan". Prints a markdown table for
 docs/BENCHMARKS.md.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,9 +51,20 @@ SENSOR_CONFIGS = {
 }
 
 
-def make_setups(n: int, rng: np.random.Generator, *, outdoor: bool = False, rtk: bool = False,
-                steel_every: int = 0, steel_T: float = 8e-6, carry_s: float = 15.0, scan_s: float = 40.0,
-                settle_s: float = 3.0, step_m: tuple = (4.0, 10.0), loop: bool = False) -> list[Setup]:
+def make_setups(
+    n: int,
+    rng: np.random.Generator,
+    *,
+    outdoor: bool = False,
+    rtk: bool = False,
+    steel_every: int = 0,
+    steel_T: float = 8e-6,
+    carry_s: float = 15.0,
+    scan_s: float = 40.0,
+    settle_s: float = 3.0,
+    step_m: tuple = (4.0, 10.0),
+    loop: bool = False,
+) -> list[Setup]:
     """A line (corridor walk with turns) or a loop of ``n`` setups; every ``steel_every``-th setup stands
     next to steel (a horizontal disturbance of ``steel_T``)."""
     setups = []
@@ -74,8 +86,16 @@ def make_setups(n: int, rng: np.random.Generator, *, outdoor: bool = False, rtk:
         if steel_every and i % steel_every == steel_every - 1:
             a = rng.uniform(-np.pi, np.pi)
             dist = (steel_T * np.cos(a), steel_T * np.sin(a), 0.0)
-        setups.append(Setup(from_xyz_rpy(pos.copy(), rpy), t, t + int(scan_s * 1e9), sky_open=outdoor, rtk=rtk,
-                            mag_disturbance_T=dist))
+        setups.append(
+            Setup(
+                from_xyz_rpy(pos.copy(), rpy),
+                t,
+                t + int(scan_s * 1e9),
+                sky_open=outdoor,
+                rtk=rtk,
+                mag_disturbance_T=dist,
+            )
+        )
         t += int((scan_s + carry_s + settle_s) * 1e9)
     return setups
 
@@ -91,8 +111,15 @@ def truth_enu(setups: list[Setup]) -> list[np.ndarray]:
     return [s.T_world_scanner.copy() for s in setups]
 
 
-def run_campaign(setups, site, sensor_cfg: dict, seed: int, filter_cfg: PrealignmentConfig | None = None,
-                 register: bool = True, first: bool = False):
+def run_campaign(
+    setups,
+    site,
+    sensor_cfg: dict,
+    seed: int,
+    filter_cfg: PrealignmentConfig | None = None,
+    register: bool = True,
+    first: bool = False,
+):
     """Simulate and filter one campaign. Returns a list of dicts per scan (from the second one; with
     ``first`` from the first one). The truth follows the filter's project frame (see the docstring)."""
     log = simulate_sensors(setups, site, sensor_cfg, np.random.default_rng(seed))
@@ -108,11 +135,21 @@ def run_campaign(setups, site, sensor_cfg: dict, seed: int, filter_cfg: Prealign
             det = prior.determined
             C = prior.covariance[np.ix_(det, det)]
             nees = float(d[det] @ np.linalg.solve(C, d[det])) / max(int(det.sum()), 1) if det.any() else np.nan
-            rows.append(dict(index=i, d=d, sigma=prior.sigma, det=det, nees=nees, prior=prior,
-                             rel_yaw_err_deg=abs(d[5]) / DEG, pos_err_m=float(np.linalg.norm(d[:3])),
-                             tilt_err_deg=float(np.max(np.abs(d[3:5]))) / DEG))
+            rows.append(
+                dict(
+                    index=i,
+                    d=d,
+                    sigma=prior.sigma,
+                    det=det,
+                    nees=nees,
+                    prior=prior,
+                    rel_yaw_err_deg=abs(d[5]) / DEG,
+                    pos_err_m=float(np.linalg.norm(d[:3])),
+                    tilt_err_deg=float(np.max(np.abs(d[3:5]))) / DEG,
+                )
+            )
         if register:
-            pa.set_registered_pose(i, truth[i], np.diag(REG_SIGMA ** 2))
+            pa.set_registered_pose(i, truth[i], np.diag(REG_SIGMA**2))
     return rows
 
 
@@ -141,9 +178,11 @@ def evaluate(n_setups: int, n_campaigns: int, seed0: int = 7):
 
 
 def table(results) -> str:
-    lines = ["| sensors | setups | determined | mean NEES/dof | pos err RMS / max (m) | yaw err RMS / max (deg) "
-             "| roll/pitch err max (deg) | sigma pos / yaw (median) | 1st scan: pos err max (m) / NEES | time (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| sensors | setups | determined | mean NEES/dof | pos err RMS / max (m) | yaw err RMS / max (deg) "
+        "| roll/pitch err max (deg) | sigma pos / yaw (median) | 1st scan: pos err max (m) / NEES | time (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     labels = np.array(["x", "y", "z", "rx", "ry", "rz"])
     for name, (all_rows, secs) in results.items():
         firsts = [r for r in all_rows if r["index"] == 0]
@@ -158,11 +197,16 @@ def table(results) -> str:
         te = np.array([r["tilt_err_deg"] for r in rows])
         sp = np.median([np.linalg.norm(r["sigma"][:3]) for r in rows])
         sy = np.median([r["sigma"][5] for r in rows]) / DEG
-        fe = (f"{max(r['pos_err_m'] for r in firsts):.3f} / {np.nanmean([r['nees'] for r in firsts]):.2f}"
-              if firsts else "-")
-        lines.append(f"| {name} | {len(rows)} | {det_str} | {np.nanmean(nees):.2f} | "
-                     f"{np.sqrt(np.mean(pe ** 2)):.3f} / {pe.max():.3f} | {np.sqrt(np.mean(ye ** 2)):.3f} / {ye.max():.3f} "
-                     f"| {te.max():.4f} | {sp:.3f} / {sy:.3f} | {fe} | {secs:.1f} |")
+        fe = (
+            f"{max(r['pos_err_m'] for r in firsts):.3f} / {np.nanmean([r['nees'] for r in firsts]):.2f}"
+            if firsts
+            else "-"
+        )
+        lines.append(
+            f"| {name} | {len(rows)} | {det_str} | {np.nanmean(nees):.2f} | "
+            f"{np.sqrt(np.mean(pe**2)):.3f} / {pe.max():.3f} | {np.sqrt(np.mean(ye**2)):.3f} / {ye.max():.3f} "
+            f"| {te.max():.4f} | {sp:.3f} / {sy:.3f} | {fe} | {secs:.1f} |"
+        )
     return "\n".join(lines)
 
 
@@ -173,13 +217,17 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=7)
     a = ap.parse_args(argv)
     res = evaluate(a.setups, a.campaigns, a.seed)
-    print(f"Prealignment priors relative to the previous true pose, {a.campaigns} campaigns x {a.setups} setups "
-          f"per configuration (15 s carries, 40 s scans; indoor campaigns have steel at every 7th setup).\n")
+    print(
+        f"Prealignment priors relative to the previous true pose, {a.campaigns} campaigns x {a.setups} setups "
+        f"per configuration (15 s carries, 40 s scans; indoor campaigns have steel at every 7th setup).\n"
+    )
     print(table(res))
-    print("\nNEES over the determined components (column 'determined'); position error = 3D norm; errors are the "
-          "parent-frame perturbation of transforms.delta. All columns but '1st scan' are over the second and later "
-          "scans; '1st scan' (ENU frame only: its prior = GNSS position + compass heading) gives the first scans' "
-          "largest position error and their mean NEES/dof.")
+    print(
+        "\nNEES over the determined components (column 'determined'); position error = 3D norm; errors are the "
+        "parent-frame perturbation of transforms.delta. All columns but '1st scan' are over the second and later "
+        "scans; '1st scan' (ENU frame only: its prior = GNSS position + compass heading) gives the first scans' "
+        "largest position error and their mean NEES/dof."
+    )
     return 0
 
 

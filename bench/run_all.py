@@ -5,6 +5,7 @@
 Each benchmark runs as its own process (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST); its stdout (markdown
 tables) goes into the file under the command that produced it, with the date and the machine's load.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -17,35 +18,82 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 BENCHES = [
-    ("campaigns", "Registration of simulated campaigns against ground truth (issue 3)",
-     ["bench/run_campaigns.py"]),
+    ("campaigns", "Registration of simulated campaigns against ground truth (issue 3)", ["bench/run_campaigns.py"]),
     ("simulator", "Simulator speed: 10 setups x 1 M rays (issue 3)", ["bench/bench_simulator.py"]),
     ("icp", "Pairwise ICP: ~300k-point pairs, start 300 mm / 3 deg off (issue 5)", ["bench/bench_icp.py"]),
     ("adjustment", "Block adjustment: loop closure and scale (issue 6)", ["bench/bench_adjustment.py"]),
-    ("prealignment", "Prealignment accuracy and covariance honesty, NEES (issue 4)",
-     ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"]),
-    ("filters", "Ingest filter precision / recall on simulated scans (issue 7)",
-     ["bench/filter_quality.py", "--source", "sim"]),
-    ("filters_suite", "Ingest filter precision / recall on 7 simulated campaigns, held out from the choice of "
-     "parameters (issue 7)", ["bench/filter_quality.py", "--suite"]),
+    (
+        "prealignment",
+        "Prealignment accuracy and covariance honesty, NEES (issue 4)",
+        ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"],
+    ),
+    (
+        "filters",
+        "Ingest filter precision / recall on simulated scans (issue 7)",
+        ["bench/filter_quality.py", "--source", "sim"],
+    ),
+    (
+        "filters_suite",
+        "Ingest filter precision / recall on 7 simulated campaigns, held out from the choice of parameters (issue 7)",
+        ["bench/filter_quality.py", "--suite"],
+    ),
     ("ingest", "Ingest of a 20 M-point scan, file and topic (issue 7)", ["bench/bench_ingest.py"]),
     ("global", "Global fallback: overlapping pairs found with no prior (issue 5)", ["bench/bench_global.py"]),
-    ("adjustment_nees", "Honest uncertainty on simulated campaigns: NEES of registrations and adjusted poses (issue 6)",
-     ["bench/adjustment_nees.py", "--campaigns", "two_rooms", "small_interior", "courtyard", "corridor",
-      "--seeds", "1", "2", "--pps", "80000"]),
-    ("adjustment_nees_inflation", "Honest uncertainty, ICP covariance_model=inflation, the former default (issues 5, 6)",
-     ["bench/adjustment_nees.py", "--campaigns", "two_rooms", "small_interior", "courtyard", "corridor",
-      "--seeds", "1", "2", "--pps", "80000", "--icp", "covariance_model=inflation"]),
-    ("icp_robustness", "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
-     ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"]),
+    (
+        "adjustment_nees",
+        "Honest uncertainty on simulated campaigns: NEES of registrations and adjusted poses (issue 6)",
+        [
+            "bench/adjustment_nees.py",
+            "--campaigns",
+            "two_rooms",
+            "small_interior",
+            "courtyard",
+            "corridor",
+            "--seeds",
+            "1",
+            "2",
+            "--pps",
+            "80000",
+        ],
+    ),
+    (
+        "adjustment_nees_inflation",
+        "Honest uncertainty, ICP covariance_model=inflation, the former default (issues 5, 6)",
+        [
+            "bench/adjustment_nees.py",
+            "--campaigns",
+            "two_rooms",
+            "small_interior",
+            "courtyard",
+            "corridor",
+            "--seeds",
+            "1",
+            "2",
+            "--pps",
+            "80000",
+            "--icp",
+            "covariance_model=inflation",
+        ],
+    ),
+    (
+        "icp_robustness",
+        "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
+        ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"],
+    ),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
 #: pointing at a benchmark-only environment (see each script's docstring)
 COMPARE = [
-    ("icp_compare", "ICP side by side with small_gicp and Open3D, same pairs and starts (issue 5)",
-     ["bench/bench_icp_compare.py"]),
-    ("adjustment_vs_open3d", "Block adjustment vs Open3D pose-graph optimisation, same graph (issue 6)",
-     ["bench/bench_adjustment_vs_open3d.py"]),
+    (
+        "icp_compare",
+        "ICP side by side with small_gicp and Open3D, same pairs and starts (issue 5)",
+        ["bench/bench_icp_compare.py"],
+    ),
+    (
+        "adjustment_vs_open3d",
+        "Block adjustment vs Open3D pose-graph optimisation, same graph (issue 6)",
+        ["bench/bench_adjustment_vs_open3d.py"],
+    ),
 ]
 
 
@@ -58,7 +106,7 @@ def main(argv=None):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     out = Path(a.out)
     sections = {}
-    if out.exists():   # keep the sections of benchmarks not re-run now
+    if out.exists():  # keep the sections of benchmarks not re-run now
         cur, buf = None, []
         for line in out.read_text().splitlines():
             if line.startswith("## ") and "<!-- bench:" in line:
@@ -77,21 +125,26 @@ def main(argv=None):
             continue
         print(f"running {key}: {' '.join(cmd)}", file=sys.stderr, flush=True)
         load = os.getloadavg()[0]
-        t0 = datetime.datetime.now(datetime.timezone.utc)
+        t0 = datetime.datetime.now(datetime.UTC)
         p = subprocess.run([py, *cmd], cwd=REPO, env=env, capture_output=True, text=True)
-        dt = (datetime.datetime.now(datetime.timezone.utc) - t0).total_seconds()
+        dt = (datetime.datetime.now(datetime.UTC) - t0).total_seconds()
         body = p.stdout.strip() or "(no output)"
         if p.returncode != 0:
             body += f"\n\n(exit code {p.returncode})\n```\n{p.stderr[-2000:]}\n```"
-        sections[key] = (f"## {title} <!-- bench: {key} -->\n\n"
-                         f"Command: `{'.venv/bin/python' if py == sys.executable else py} {' '.join(cmd)}` - run {t0:%Y-%m-%d %H:%M} UTC, "
-                         f"{dt:.0f} s, load average at start {load:.1f} on {os.cpu_count()} cores.\n\n{body}\n")
-    head = ("# Benchmarks\n\nLatest figures, each under the command that produced it (`make bench` reruns all and "
-            f"rewrites this file). Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
-            f"{platform.python_version()}. Simulated campaigns: see bench/run_campaigns.py for scenes, seeds and "
-            "points per scan; errors are datum-free (relative to the first scan); 'registered' counts registered and "
-            "flagged scans (a flagged scan has a pose and a reason to check it: dead end, stationing accuracy, ...); "
-            "failed scans have no pose and are not in the errors.\n\n")
+        sections[key] = (
+            f"## {title} <!-- bench: {key} -->\n\n"
+            f"Command: `{'.venv/bin/python' if py == sys.executable else py} {' '.join(cmd)}` - run "
+            f"{t0:%Y-%m-%d %H:%M} UTC, "
+            f"{dt:.0f} s, load average at start {load:.1f} on {os.cpu_count()} cores.\n\n{body}\n"
+        )
+    head = (
+        "# Benchmarks\n\nLatest figures, each under the command that produced it (`make bench` reruns all and "
+        f"rewrites this file). Machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}. Simulated campaigns: see bench/run_campaigns.py for scenes, seeds and "
+        "points per scan; errors are datum-free (relative to the first scan); 'registered' counts registered and "
+        "flagged scans (a flagged scan has a pose and a reason to check it: dead end, stationing accuracy, ...); "
+        "failed scans have no pose and are not in the errors.\n\n"
+    )
     order = [k for k, _, _ in BENCHES + COMPARE]
     out.write_text(head + "\n".join(sections[k] for k in order if k in sections) + "\n")
     print(f"wrote {out}", file=sys.stderr)

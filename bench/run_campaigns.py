@@ -6,8 +6,10 @@ For every campaign (scene, seed and points per scan fixed): simulate the bag, ru
 a fresh process (peak memory = that process's VmHWM), evaluate the poses against the truth (datum-free,
 relative to the first scan) and print one markdown table row: scans, registered, RMS / max translation
 and rotation error, per-scan latency (ingest + prior + ICP + adjustment) median / max, peak memory.
-The scaled campaigns (50 and 200 setups) also give the per-scan cost at the 10th and the last scan (means over 10 scans).
+The scaled campaigns (50 and 200 setups) also give the per-scan cost at the 10th and the last scan (means over
+10 scans).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,12 +22,12 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 CONFIG = REPO / "config"
-BENCH = Path(__file__).resolve().parent   # bench/_memory.py for the child process
+BENCH = Path(__file__).resolve().parent  # bench/_memory.py for the child process
 
 #: name, scene, seed, points per scan, params preset
 CAMPAIGNS = [
     ("two_rooms", "two_rooms", 7, 100_000, "small_interior"),
-    ("two_rooms_1M", "two_rooms", 7, 1_000_000, "small_interior"),   # latency of 1 M-point scans (issue 5)
+    ("two_rooms_1M", "two_rooms", 7, 1_000_000, "small_interior"),  # latency of 1 M-point scans (issue 5)
     ("small_interior", "small_interior", 3, 100_000, "small_interior"),
     ("large_hall", "large_hall", 3, 300_000, "large_interior"),
     ("corridor", "corridor", 3, 200_000, "small_interior"),
@@ -54,6 +56,7 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
     from tls_registration.io.results import read_poses
     from tls_registration.sim.bag import read_truth, write_campaign_bag
     from tls_registration.sim.campaign import simulate_campaign
+
     bag = out / f"{name}.mcap"
     t0 = time.perf_counter()
     camp = simulate_campaign(scene, seed=seed, points_per_scan=pps)
@@ -61,8 +64,12 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
     t_sim = time.perf_counter() - t0
     res_dir = out / name
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(BENCH), os.environ.get("PYTHONPATH")])))
-    p = subprocess.run([sys.executable, "-c", _RUN, str(bag), str(res_dir), str(CONFIG / f"{preset}.yaml")],
-                       capture_output=True, text=True, env=env)
+    p = subprocess.run(
+        [sys.executable, "-c", _RUN, str(bag), str(res_dir), str(CONFIG / f"{preset}.yaml")],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     if p.returncode != 0:
         raise RuntimeError(f"{name}: process failed:\n{p.stderr[-3000:]}")
     s = json.loads(p.stdout.strip().splitlines()[-1])
@@ -75,23 +82,45 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
         # (outputs.snapshot_every = 10; the map and all poses go out only then), so the whole-scan cost
         # is not flattered or penalised by where the snapshots fall
         def cost(k):  # ICP + adjustment, the parts that grow with the network
-            w = tim[max(0, k - 5):k + 5]
+            w = tim[max(0, k - 5) : k + 5]
             return sum(t["icp_s"] + t["adjust_s"] for t in w) / len(w)
-        def cpu(k, part=("icp_cpu_s", "adjust_cpu_s")):   # the same in CPU time (not the machine's load)
-            w = tim[max(0, k - 5):k + 5]
+
+        def cpu(k, part=("icp_cpu_s", "adjust_cpu_s")):  # the same in CPU time (not the machine's load)
+            w = tim[max(0, k - 5) : k + 5]
             return sum(sum(t.get(p, 0.0) for p in part) for t in w) / len(w)
-        growth = {"cost_10_s": cost(10), "cost_last_s": cost(len(tim) - 5),
-                  "cpu_10_s": cpu(10), "cpu_last_s": cpu(len(tim) - 5),
-                  "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)), "adjust_cpu_last_s": cpu(len(tim) - 5, ("adjust_cpu_s",)),
-                  "scan_cpu_10_s": cpu(10, ("scan_cpu_s",)), "scan_cpu_last_s": cpu(len(tim) - 5, ("scan_cpu_s",))}
+
+        growth = {
+            "cost_10_s": cost(10),
+            "cost_last_s": cost(len(tim) - 5),
+            "cpu_10_s": cpu(10),
+            "cpu_last_s": cpu(len(tim) - 5),
+            "adjust_cpu_10_s": cpu(10, ("adjust_cpu_s",)),
+            "adjust_cpu_last_s": cpu(len(tim) - 5, ("adjust_cpu_s",)),
+            "scan_cpu_10_s": cpu(10, ("scan_cpu_s",)),
+            "scan_cpu_last_s": cpu(len(tim) - 5, ("scan_cpu_s",)),
+        }
     pairs = pair_errors(res_dir / "registrations.json", read_truth(bag))
-    return {"name": name, "scene": scene, "seed": seed, "points_per_scan": pps, "preset": preset, "pairs": pairs,
-            "scans": summ["scans"], "registered": summ["registered"],
-            "rms_t_mm": summ["rms_translation_mm"], "max_t_mm": summ["max_translation_mm"],
-            "rms_r_deg": summ["rms_rotation_deg"], "max_r_deg": summ["max_rotation_deg"],
-            "lat_median_s": sorted(tot)[len(tot) // 2], "lat_max_s": max(tot),
-            "peak_rss_mb": s["peak_rss_mb"], "sim_s": t_sim, "process_s": s["seconds"], "growth": growth,
-            "failed": [(r.id, r.status) for r in rows if r.status == "failed"]}
+    return {
+        "name": name,
+        "scene": scene,
+        "seed": seed,
+        "points_per_scan": pps,
+        "preset": preset,
+        "pairs": pairs,
+        "scans": summ["scans"],
+        "registered": summ["registered"],
+        "rms_t_mm": summ["rms_translation_mm"],
+        "max_t_mm": summ["max_translation_mm"],
+        "rms_r_deg": summ["rms_rotation_deg"],
+        "max_r_deg": summ["max_rotation_deg"],
+        "lat_median_s": sorted(tot)[len(tot) // 2],
+        "lat_max_s": max(tot),
+        "peak_rss_mb": s["peak_rss_mb"],
+        "sim_s": t_sim,
+        "process_s": s["seconds"],
+        "growth": growth,
+        "failed": [(r.id, r.status) for r in rows if r.status == "failed"],
+    }
 
 
 def pair_errors(reg_file: Path, truth: dict) -> dict:
@@ -100,8 +129,10 @@ def pair_errors(reg_file: Path, truth: dict) -> dict:
     the network with a stated weakness: for those, the largest error along an axis in units of its own
     stated sigma on that axis, of the registration's 6x6 covariance, is given too)."""
     import numpy as np
+
     from tls_registration.core.scan import scan_index
     from tls_registration.core.transforms import delta, inv
+
     out = {}
     try:
         regs = json.loads(reg_file.read_text())["registrations"]
@@ -122,8 +153,13 @@ def pair_errors(reg_file: Path, truth: dict) -> dict:
             sd = np.sqrt(np.maximum(np.diag(np.asarray(r["covariance"], float)), 1e-30))
             z.append(float(np.max(np.abs(e) / sd)))
         if dt:
-            out[status] = {"n": len(dt), "rms_t_mm": float(np.sqrt(np.mean(np.square(dt)))), "max_t_mm": float(max(dt)),
-                           "rms_r_deg": float(np.sqrt(np.mean(np.square(dr)))), "max_z": float(max(z))}
+            out[status] = {
+                "n": len(dt),
+                "rms_t_mm": float(np.sqrt(np.mean(np.square(dt)))),
+                "max_t_mm": float(max(dt)),
+                "rms_r_deg": float(np.sqrt(np.mean(np.square(dr)))),
+                "max_z": float(max(z)),
+            }
     return out
 
 
@@ -132,20 +168,28 @@ def fmt(v, f):
 
 
 def table(results: list[dict]) -> str:
-    lines = ["| campaign | preset | pts/scan | scans | registered | RMS dt [mm] | max dt [mm] | RMS drot [deg] | "
-             "max drot [deg] | latency median / max [s] | peak RSS [MB] |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| campaign | preset | pts/scan | scans | registered | RMS dt [mm] | max dt [mm] | RMS drot [deg] | "
+        "max drot [deg] | latency median / max [s] | peak RSS [MB] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in results:
-        lines.append(f"| {r['name']} | {r['preset']} | {r['points_per_scan']:,} | {r['scans']} | {r['registered']} | "
-                     f"{fmt(r['rms_t_mm'], '.2f')} | {fmt(r['max_t_mm'], '.2f')} | {fmt(r['rms_r_deg'], '.4f')} | "
-                     f"{fmt(r['max_r_deg'], '.4f')} | {r['lat_median_s']:.2f} / {r['lat_max_s']:.2f} | "
-                     f"{r['peak_rss_mb']:.0f} |")
-    lines += ["", "Pairwise registrations against the truth (T_a_b vs inv(T_a) T_b; accepted, and flagged = in the "
-                  "network with a stated weakness, e.g. a weakly determined direction; max |error| / sigma = the "
-                  "largest error on one of the 6 axes in units of the registration's own stated sigma there):", "",
-              "| campaign | accepted | RMS dt [mm] | max dt [mm] | RMS drot [deg] | flagged | RMS dt [mm] | max dt [mm] | "
-              "RMS drot [deg] | max abs(error) / sigma |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {r['name']} | {r['preset']} | {r['points_per_scan']:,} | {r['scans']} | {r['registered']} | "
+            f"{fmt(r['rms_t_mm'], '.2f')} | {fmt(r['max_t_mm'], '.2f')} | {fmt(r['rms_r_deg'], '.4f')} | "
+            f"{fmt(r['max_r_deg'], '.4f')} | {r['lat_median_s']:.2f} / {r['lat_max_s']:.2f} | "
+            f"{r['peak_rss_mb']:.0f} |"
+        )
+    lines += [
+        "",
+        "Pairwise registrations against the truth (T_a_b vs inv(T_a) T_b; accepted, and flagged = in the "
+        "network with a stated weakness, e.g. a weakly determined direction; max |error| / sigma = the "
+        "largest error on one of the 6 axes in units of the registration's own stated sigma there):",
+        "",
+        "| campaign | accepted | RMS dt [mm] | max dt [mm] | RMS drot [deg] | flagged | RMS dt [mm] | max dt [mm] | "
+        "RMS drot [deg] | max abs(error) / sigma |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in results:
         A, F = r.get("pairs", {}).get("accepted"), r.get("pairs", {}).get("flagged")
 
@@ -154,23 +198,31 @@ def table(results: list[dict]) -> str:
                 return "0 | - | - | -" + (" | -" if z else "")
             c = f"{X['n']} | {X['rms_t_mm']:.2f} | {X['max_t_mm']:.2f} | {X['rms_r_deg']:.4f}"
             return c + (f" | {X['max_z']:.1f}" if z else "")
+
         lines.append(f"| {r['name']} | {cells(A)} | {cells(F, True)} |")
     g = [r for r in results if r["growth"]]
     if g:
-        lines += ["", "Per-scan cost, each the mean over 10 scans (scans 5-14 = 'the 10th', the last 10 = 'the last'; each "
-                  "window holds one full network snapshot, outputs.snapshot_every = 10):", "",
-                  "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio | "
-                      "the same in CPU time [s] | ratio | adjustment alone, CPU [s] | whole scan (ingest to outputs, incl. the map every 10th), "
-                      "CPU [s] | ratio |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            "Per-scan cost, each the mean over 10 scans (scans 5-14 = 'the 10th', the last 10 = 'the last'; each "
+            "window holds one full network snapshot, outputs.snapshot_every = 10):",
+            "",
+            "| campaign | ICP + adjustment per scan at the 10th scan [s] | at the last scan [s] | ratio | "
+            "the same in CPU time [s] | ratio | adjustment alone, CPU [s] | whole scan (ingest to outputs, "
+            "incl. the map every 10th), "
+            "CPU [s] | ratio |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in g:
             G = r["growth"]
             a, b = G["cost_10_s"], G["cost_last_s"]
             ca, cb = G.get("cpu_10_s") or float("nan"), G.get("cpu_last_s") or float("nan")
-            lines.append(f"| {r['name']} | {a:.2f} | {b:.2f} | {b / a:.2f} | {ca:.2f} / {cb:.2f} | {cb / ca:.2f} | "
-                         f"{G.get('adjust_cpu_10_s', float('nan')):.3f} / {G.get('adjust_cpu_last_s', float('nan')):.3f} | "
-                         f"{G.get('scan_cpu_10_s', float('nan')):.2f} / {G.get('scan_cpu_last_s', float('nan')):.2f} | "
-                         f"{G.get('scan_cpu_last_s', float('nan')) / (G.get('scan_cpu_10_s') or float('nan')):.2f} |")
+            lines.append(
+                f"| {r['name']} | {a:.2f} | {b:.2f} | {b / a:.2f} | {ca:.2f} / {cb:.2f} | {cb / ca:.2f} | "
+                f"{G.get('adjust_cpu_10_s', float('nan')):.3f} / {G.get('adjust_cpu_last_s', float('nan')):.3f} | "
+                f"{G.get('scan_cpu_10_s', float('nan')):.2f} / {G.get('scan_cpu_last_s', float('nan')):.2f} | "
+                f"{G.get('scan_cpu_last_s', float('nan')) / (G.get('scan_cpu_10_s') or float('nan')):.2f} |"
+            )
     return "\n".join(lines)
 
 
@@ -189,9 +241,12 @@ def main(argv=None):
         t = time.perf_counter()
         r = run_one(*c, out)
         results.append(r)
-        print(f"{c[0]}: {r['registered']}/{r['scans']} registered, RMS {fmt(r['rms_t_mm'], '.2f')} mm / "
-              f"{fmt(r['rms_r_deg'], '.4f')} deg, failed {r['failed']} ({time.perf_counter() - t:.0f} s)",
-              file=sys.stderr, flush=True)
+        print(
+            f"{c[0]}: {r['registered']}/{r['scans']} registered, RMS {fmt(r['rms_t_mm'], '.2f')} mm / "
+            f"{fmt(r['rms_r_deg'], '.4f')} deg, failed {r['failed']} ({time.perf_counter() - t:.0f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
     print(table(results))
     if a.json:
         Path(a.json).write_text(json.dumps(results, indent=1))

@@ -1,4 +1,5 @@
 """Test set-up: DDS discovery stays on loopback and every test session gets its own ROS domain."""
+
 import os
 import random
 

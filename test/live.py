@@ -1,5 +1,6 @@
 """What the tests that run real nodes share: a free local port, waiting for a condition, reading a
 results file that may be half written, spinning a probe node's executor until something arrived."""
+
 import json
 import socket
 import time

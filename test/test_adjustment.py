@@ -1,5 +1,6 @@
 """Block adjustment (core/adjustment.py) against ground truth, an independent dense solver and the
 geodetic identities (sum of partial redundancies = n - u)."""
+
 from __future__ import annotations
 
 import math
@@ -8,10 +9,9 @@ import numpy as np
 import pytest
 
 from tls_registration.core.adjustment import BlockAdjustment, _BlockFactor, joint_pose_covariance
-from tls_registration.core.transforms import (adjoint_delta, boxplus, delta, exp_so3, from_xyz_rpy, inv,
-                                              log_so3, rpy_of)
+from tls_registration.core.transforms import adjoint_delta, boxplus, delta, exp_so3, from_xyz_rpy, inv, rpy_of
 
-C_REG = np.diag([0.001] * 3 + [math.radians(0.005)] * 3) ** 2     # 1 mm / 0.005 deg
+C_REG = np.diag([0.001] * 3 + [math.radians(0.005)] * 3) ** 2  # 1 mm / 0.005 deg
 
 
 # ---------------------------------------------------------------------------------------- simulation
@@ -40,10 +40,15 @@ def grid_network(nx, ny, rng, step=10.0, diag=True, cross=False):
     poses, k = {}, 0
     for a in range(nx):
         for b in range(ny):
-            poses[k] = from_xyz_rpy([a * step + rng.normal(0, 1), b * step + rng.normal(0, 1), rng.normal(0, 0.3)],
-                                    [rng.normal(0, 0.02), rng.normal(0, 0.02), rng.uniform(-np.pi, np.pi)])
+            poses[k] = from_xyz_rpy(
+                [a * step + rng.normal(0, 1), b * step + rng.normal(0, 1), rng.normal(0, 0.3)],
+                [rng.normal(0, 0.02), rng.normal(0, 0.02), rng.uniform(-np.pi, np.pi)],
+            )
             k += 1
-    idx = lambda a, b: a * ny + b
+
+    def idx(a, b):
+        return a * ny + b
+
     edges = []
     for a in range(nx):
         for b in range(ny):
@@ -62,8 +67,10 @@ def loop_network(n, rng, radius=30.0):
     poses = {}
     for k in range(n):
         a = 2 * np.pi * k / n
-        poses[k] = from_xyz_rpy([radius * np.cos(a), radius * np.sin(a), rng.normal(0, 0.2)],
-                                [rng.normal(0, 0.01), rng.normal(0, 0.01), a + rng.normal(0, 0.3)])
+        poses[k] = from_xyz_rpy(
+            [radius * np.cos(a), radius * np.sin(a), rng.normal(0, 0.2)],
+            [rng.normal(0, 0.01), rng.normal(0, 0.01), a + rng.normal(0, 0.3)],
+        )
     edges = [(k, (k + 1) % n) for k in range(n)]
     return poses, edges
 
@@ -150,11 +157,11 @@ def test_selected_inverse_matches_dense_inverse():
     N = (A.T @ A).toarray()
     Q = np.linalg.inv(N)
     for k, b in bs.items():
-        assert np.allclose(res.pose_cov[k], Q[b * 6:b * 6 + 6, b * 6:b * 6 + 6], rtol=1e-6, atol=1e-14)
+        assert np.allclose(res.pose_cov[k], Q[b * 6 : b * 6 + 6, b * 6 : b * 6 + 6], rtol=1e-6, atol=1e-14)
     # the joint covariance of all poses: every block of the dense inverse, off-diagonal ones included
     order = sorted(bs, key=bs.get)
     J = joint_pose_covariance(ba, [0] + order)
-    assert np.all(J[:6, :] == 0) and np.all(J[:, :6] == 0)          # the fixed datum scan
+    assert np.all(J[:6, :] == 0) and np.all(J[:, :6] == 0)  # the fixed datum scan
     assert np.allclose(J[6:, 6:], Q, rtol=1e-6, atol=1e-14)
     with pytest.raises(ValueError):
         joint_pose_covariance(ba, ["no such scan"])
@@ -162,8 +169,9 @@ def test_selected_inverse_matches_dense_inverse():
     f.selected_inverse()
     for i, j in E:
         if i and j:
-            assert np.allclose(f.block(bs[i], bs[j]), Q[bs[i] * 6:bs[i] * 6 + 6, bs[j] * 6:bs[j] * 6 + 6],
-                               rtol=1e-6, atol=1e-14)
+            assert np.allclose(
+                f.block(bs[i], bs[j]), Q[bs[i] * 6 : bs[i] * 6 + 6, bs[j] * 6 : bs[j] * 6 + 6], rtol=1e-6, atol=1e-14
+            )
 
 
 # ---------------------------------------------------------------------------------------- dense reference solver
@@ -198,12 +206,12 @@ def _dense_reference(P0, regs, incl, gnss, tobs, ctrl, fixed_scan, T_fixed, iter
     def update(T, X, x):
         T2 = dict(T)
         for n, k in enumerate(free):
-            xi = x[6 * n:6 * n + 6]
+            xi = x[6 * n : 6 * n + 6]
             D = np.eye(4)
             D[:3, :3] = exp_so3(xi[3:])
             D[:3, 3] = xi[:3]
             T2[k] = T[k] @ D
-        X2 = {c: X[c] + x[6 * len(free) + 3 * m:6 * len(free) + 3 * m + 3] for m, c in enumerate(tg)}
+        X2 = {c: X[c] + x[6 * len(free) + 3 * m : 6 * len(free) + 3 * m + 3] for m, c in enumerate(tg)}
         return T2, X2
 
     u = 6 * len(free) + 3 * len(tg)
@@ -230,7 +238,7 @@ def test_same_solution_as_dense_reference():
     regs, incl, gnss, tobs, ctrl = [], [], [], [], {}
     for i, j in E:
         C = random_cov(rng, 0.003, 0.02)
-        Tm = noisy_reg(P[i], P[j], C * 4, rng)            # noise larger than stated: non-trivial residuals
+        Tm = noisy_reg(P[i], P[j], C * 4, rng)  # noise larger than stated: non-trivial residuals
         regs.append((i, j, Tm, C))
         ba.add_registration(i, j, Tm, C)
     for k in (1, 4, 7):
@@ -292,7 +300,7 @@ def test_sum_of_partial_redundancies_is_n_minus_u(datum):
     J = joint_pose_covariance(ba, sorted(P))
     for n, k in enumerate(sorted(P)):
         C = res.pose_cov.get(k, np.zeros((6, 6)))
-        assert np.allclose(J[6 * n:6 * n + 6, 6 * n:6 * n + 6], C, rtol=1e-6, atol=1e-14 + 1e-6 * np.abs(C).max())
+        assert np.allclose(J[6 * n : 6 * n + 6, 6 * n : 6 * n + 6], C, rtol=1e-6, atol=1e-14 + 1e-6 * np.abs(C).max())
 
 
 def test_open_chain_has_zero_redundancy_and_dead_end():
@@ -302,7 +310,7 @@ def test_open_chain_has_zero_redundancy_and_dead_end():
     # loop 0..5 closed, then an open spur 5 -> 6 -> 7
     for i, j in [(0, 1), (1, 2), (2, 3), (3, 4), (4, 5), (5, 0), (5, 6), (6, 7)]:
         ba.add_registration(i, j, noisy_reg(P[i], P[j], C_REG, rng), C_REG, id=f"r{i}{j}")
-    ba.add_scan(9)                     # not connected at all
+    ba.add_scan(9)  # not connected at all
     res = ba.solve({0: P[0]}, snooping=False)
     for rid in ("r56", "r67"):
         o = res.observations[rid]
@@ -360,18 +368,22 @@ def loop_figures(seed=11):
     close_adj = res.observations["r19-0"].v
     ec = np.array([pose_err(P[k], chain[k])[0] for k in P])
     ea = np.array([pose_err(P[k], res.poses[k])[0] for k in P])
-    return dict(gap_chain_mm=1000 * np.linalg.norm(close_chain[:3]),
-                gap_adjusted_mm=1000 * np.linalg.norm(close_adj[:3]),
-                chain_err_max_mm=1000 * ec.max(), chain_err_mean_mm=1000 * ec.mean(),
-                adj_err_max_mm=1000 * ea.max(), adj_err_mean_mm=1000 * ea.mean(),
-                sigma_max_mm=max(res.stationing[k]["position_mm"]["value"] for k in P),
-                errors_adj_mm={k: 1000 * e for k, e in zip(P, ea)},
-                result=res)
+    return dict(
+        gap_chain_mm=1000 * np.linalg.norm(close_chain[:3]),
+        gap_adjusted_mm=1000 * np.linalg.norm(close_adj[:3]),
+        chain_err_max_mm=1000 * ec.max(),
+        chain_err_mean_mm=1000 * ec.mean(),
+        adj_err_max_mm=1000 * ea.max(),
+        adj_err_mean_mm=1000 * ea.mean(),
+        sigma_max_mm=max(res.stationing[k]["position_mm"]["value"] for k in P),
+        errors_adj_mm={k: 1000 * e for k, e in zip(P, ea)},
+        result=res,
+    )
 
 
 def test_loop_closure_closes_the_gap():
     f = loop_figures()
-    assert 35 < f["gap_chain_mm"] < 70          # 50 mm systematic + accumulated noise
+    assert 35 < f["gap_chain_mm"] < 70  # 50 mm systematic + accumulated noise
     # the misclosure is distributed over all registrations: the remaining gap at the closing registration
     # is within the noise of a registration (3-sigma of a 1 mm / axis registration in 3D = 5.2 mm)
     assert f["gap_adjusted_mm"] < 3 * math.sqrt(3) * 1.0
@@ -379,7 +391,7 @@ def test_loop_closure_closes_the_gap():
     assert f["adj_err_mean_mm"] < f["chain_err_mean_mm"] / 3
     # what is left is within the stated stationing accuracy (3 sigma) of every scan
     res = f["result"]
-    for k, T in res.poses.items():
+    for k in res.poses:
         assert f["errors_adj_mm"][k] < 3 * res.stationing[k]["position_mm"]["value"] + 1.0
     # the systematic part is not noise: the global test sees it
     assert res.global_test["passed"] is False
@@ -463,8 +475,10 @@ def blunder_networks(n_networks=6, seed=200):
             if n in bad:
                 ax = rng.normal(size=3)
                 dt = rng.normal(size=3)
-                e = np.r_[dt / np.linalg.norm(dt) * rng.uniform(0.1, 1.0),
-                          ax / np.linalg.norm(ax) * math.radians(rng.uniform(1, 10))]
+                e = np.r_[
+                    dt / np.linalg.norm(dt) * rng.uniform(0.1, 1.0),
+                    ax / np.linalg.norm(ax) * math.radians(rng.uniform(1, 10)),
+                ]
                 T = boxplus(T, e)
             ba.add_registration(i, j, T, C, id=f"r{n}")
         out.append((ba, P, {f"r{n}" for n in bad}, len(E)))
@@ -497,6 +511,7 @@ def test_data_snooping_finds_blunders():
 # ---------------------------------------------------------------------------------------- GNSS / control
 def test_control_datum_gnss_and_control_points():
     from tls_registration.core.quality import control_point_table, format_control_point_table, summary
+
     rng = np.random.default_rng(300)
     P, E = grid_network(4, 4, rng)
     ba = BlockAdjustment()
@@ -516,7 +531,7 @@ def test_control_datum_gnss_and_control_points():
     res = ba.solve(P0, snooping=True)
     assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
     assert not res.warnings
-    for k in P:                                       # absolute poses without any fixed scan
+    for k in P:  # absolute poses without any fixed scan
         assert 1000 * pose_err(P[k], res.poses[k])[0] < 4 * res.stationing[k]["position_mm"]["value"]
         assert res.stationing[k]["position_mm"]["value"] < 5.0
     tab = control_point_table(res)
@@ -551,7 +566,7 @@ def test_heading_observation_and_gnss_datum():
     hid = ba.add_heading(0, rpy_of(P[0])[2] + rng.normal(0, yaw_sigma), sigma_deg=2.0)
     res = ba.solve(snooping=False)
     assert not res.warnings and res.redundancy["datum_defect"] == 0
-    assert res.pose_cov[0][5, 5] == pytest.approx(yaw_sigma ** 2, rel=0.05)
+    assert res.pose_cov[0][5, 5] == pytest.approx(yaw_sigma**2, rel=0.05)
     assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
     for k in P:
         d = delta(P[k], res.poses[k])
@@ -559,7 +574,7 @@ def test_heading_observation_and_gnss_datum():
     ba.add_gnss(8, rng.multivariate_normal(P[8][:3, 3], Cg), Cg)
     res2 = ba.solve(snooping=False)
     assert math.sqrt(res2.pose_cov[0][5, 5]) < 0.1 * yaw_sigma
-    ba.remove_observation(hid)             # two GNSS setups alone hold the heading: no defect left
+    ba.remove_observation(hid)  # two GNSS setups alone hold the heading: no defect left
     res3 = ba.solve(snooping=False)
     assert not res3.warnings and res3.redundancy["datum_defect"] == 0
     for k in P:
@@ -578,7 +593,7 @@ def test_free_network_minimum_norm_and_incremental_warm_start():
         if n == len(E) // 2:
             r_half = ba.solve({k: P0[k] for k in P0}, snooping=False)
             assert r_half.converged
-    res = ba.solve(snooping=False)                      # warm start from the previous solution
+    res = ba.solve(snooping=False)  # warm start from the previous solution
     assert res.iterations <= 5
     assert res.redundancy["datum_defect"] == 6
     assert res.redundancy["sum_r"] == pytest.approx(res.redundancy["n_minus_u"], abs=1e-6)
@@ -589,6 +604,7 @@ def test_free_network_minimum_norm_and_incremental_warm_start():
 # ---------------------------------------------------------------------------------------- cluster mode
 def test_cluster_mode_leaves_stress_at_borders():
     from tls_registration.core.adjustment import cluster_adjustment
+
     rng = np.random.default_rng(400)
     P, E = grid_network(6, 3, rng)
     ba = BlockAdjustment()
@@ -607,7 +623,7 @@ def test_cluster_mode_leaves_stress_at_borders():
     st = res.cluster["stress"]
     cl = sum(e["translation_mm_cluster"] for e in st.values())
     fu = sum(e["translation_mm_full"] for e in st.values())
-    assert cl > fu                        # frozen inner geometry pushes the contradictions to the borders
+    assert cl > fu  # frozen inner geometry pushes the contradictions to the borders
     assert not res.warnings
     for k in P:
         assert pose_err(P[k], res.poses[k])[0] < 0.02
@@ -625,6 +641,7 @@ def test_chained_registrations_keep_the_poses_on_so3():
     the adjustment projected measurements and poses back, this grew x2 per scan (1e-13 at the 5th scan
     of interior_50, 15 % at the 45th, which then failed to register)."""
     from tls_registration.core.transforms import orthonormalize, rotation_angle_deg
+
     rng = np.random.default_rng(4)
     ba = BlockAdjustment()
     ba.add_scan(0, np.eye(4))
@@ -633,8 +650,8 @@ def test_chained_registrations_keep_the_poses_on_so3():
     for b in range(1, 60):
         a = b - 1
         T_prior = boxplus(poses[a], np.r_[rng.normal(0, 2, 3), rng.normal(0, 0.5, 3)])
-        T_ab = inv(poses[a]) @ T_prior                  # what the ICP is seeded with and returns at best
-        T_ab[:3, :3] *= 1.0 + 1e-9                      # plus rounding of its own
+        T_ab = inv(poses[a]) @ T_prior  # what the ICP is seeded with and returns at best
+        T_ab[:3, :3] *= 1.0 + 1e-9  # plus rounding of its own
         ba.add_registration(a, b, T_ab, C_REG)
         ba.add_scan(b, poses[a] @ T_ab)
         res = ba.solve(snooping=False)
@@ -739,8 +756,11 @@ def test_snooping_keeps_a_cut_edge_whose_whole_observation_passes():
     critical value but the whole observation within its own test (T = v^T Qvv^+ v / s0^2): removing it
     would detach every scan beyond it for what is not locatable on it - it is kept and reported.  The
     same registration with a gross error (its group test fails) is removed."""
-    w0 = max(float(np.nanmax(np.abs(o.w))) for o in _chain_with_tilted_link(0.01).solve(snooping=False)
-             .observations.values() if o.id == "reg 1->2")
+    w0 = max(
+        float(np.nanmax(np.abs(o.w)))
+        for o in _chain_with_tilted_link(0.01).solve(snooping=False).observations.values()
+        if o.id == "reg 1->2"
+    )
     ba = _chain_with_tilted_link(0.01 * 3.5 / w0)
     pre = ba.solve(snooping=False)
     o = pre.observations["reg 1->2"]
@@ -751,7 +771,10 @@ def test_snooping_keeps_a_cut_edge_whose_whole_observation_passes():
     assert not ba.rejected and set(res.poses) == set(range(5))
     kept = [e for e in res.snooping if e.get("action") == "kept"]
     assert [e["id"] for e in kept] == ["reg 1->2"]
-    assert "translation redundancy 0" in kept[0]["rule"] and kept[0]["group_test"]["value"] <= kept[0]["group_test"]["threshold"]
+    assert (
+        "translation redundancy 0" in kept[0]["rule"]
+        and kept[0]["group_test"]["value"] <= kept[0]["group_test"]["threshold"]
+    )
     # a gross tilt in the same link fails its group test: removed as a blunder
     ba = _chain_with_tilted_link(0.5)
     res = ba.solve(snooping=True)

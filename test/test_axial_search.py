@@ -3,6 +3,7 @@ ICP from a prior 0.5 m off along the corridor's axis stays there (flagged: the a
 determined), though at the true pose the far end wall fixes it; the 1-D search within the prior
 finds the end wall's offset and the fine ICP from there is right.  With a second, equal peak in
 the profile the search must not pick one."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,12 +21,13 @@ def corridor_pair():
     pytest.importorskip("tls_registration.sim.campaign")
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
+
     sc = load_scene("corridor")
     sc.setups = [sc.setups[1], sc.setups[2]]
     return simulate_campaign(sc, seed=0, points_per_scan=120_000)
 
 
-PRIOR_COV = np.diag([0.25 ** 2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
+PRIOR_COV = np.diag([0.25**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
 
 
 def _register(camp, points_b, shift_m, **net):
@@ -33,7 +35,7 @@ def _register(camp, points_b, shift_m, **net):
     st = RegistrationStage({"icp": {"preset": "small_interior"}, "network": net}, voxel_size=0.05)
     st.add_scan(0, reduce(camp.scans[0].points, 0.05, viewpoint=np.zeros(3)))
     st.register(0, camp.truth[0], PRIOR_COV)
-    axis = camp.T_world_project[:3, :3].T @ np.r_[1.0, 0.0, 0.0]      # the corridor axis (world x), project axes
+    axis = camp.T_world_project[:3, :3].T @ np.r_[1.0, 0.0, 0.0]  # the corridor axis (world x), project axes
     T_prior = camp.truth[1].copy()
     T_prior[:3, 3] += shift_m * axis
     st.add_scan(1, reduce(points_b, 0.05, viewpoint=np.zeros(3)))
@@ -69,7 +71,7 @@ def test_two_comparable_peaks_not_picked(corridor_pair):
     P = camp.scans[1].points
     T_wb = camp.T_world_project @ camp.truth[1]
     xw = P @ T_wb[:3, :3].T + T_wb[:3, 3]
-    wall = xw[:, 0] < 0.05                          # the west end wall's inner face is at world x = 0
+    wall = xw[:, 0] < 0.05  # the west end wall's inner face is at world x = 0
     assert wall.sum() > 100
     ghost = xw[wall] - np.r_[0.35, 0.0, 0.0]
     P2 = np.vstack([P, (ghost - T_wb[:3, 3]) @ T_wb[:3, :3]])
@@ -78,8 +80,9 @@ def test_two_comparable_peaks_not_picked(corridor_pair):
     assert pairs
     for p in pairs:
         assert p.result.status in ("flagged", "rejected"), p.result.summary()
-    assert any("comparable peaks" in r and "not picked" in r for p in pairs for r in p.result.reasons), \
-        [p.result.reasons for p in pairs]
+    assert any("comparable peaks" in r and "not picked" in r for p in pairs for r in p.result.reasons), [
+        p.result.reasons for p in pairs
+    ]
     assert not any(r.startswith("from the axial search") for p in pairs for r in p.result.reasons)
 
 

@@ -1,4 +1,5 @@
 """MCAP files we write are readable by rosbags and mcap-ros2-support; we read rosbag2 folders too."""
+
 from pathlib import Path
 
 import numpy as np
@@ -11,13 +12,21 @@ def _write(path, n=30):
     rng = np.random.default_rng(0)
     with BagWriter(path, chunk_size=256 * 1024) as w:
         for i in range(n):
-            w.write_msg("/tls/scan_poses", M.ODOMETRY, M.odometry(i, "project", f"scan_{i:04d}", np.eye(4), np.eye(6) * i), 1000 + i)
-            w.write_msg("/scanner/points", M.POINTCLOUD2, M.pointcloud(i, "riegl_vz_socs", rng.normal(size=(5000, 3))), 1000 + i)
+            w.write_msg(
+                "/tls/scan_poses",
+                M.ODOMETRY,
+                M.odometry(i, "project", f"scan_{i:04d}", np.eye(4), np.eye(6) * i),
+                1000 + i,
+            )
+            w.write_msg(
+                "/scanner/points", M.POINTCLOUD2, M.pointcloud(i, "riegl_vz_socs", rng.normal(size=(5000, 3))), 1000 + i
+            )
 
 
 def test_mcap_read_back_by_rosbags_and_mcap_ros2(tmp_path):
     from mcap_ros2.reader import read_ros2_messages
     from rosbags.highlevel import AnyReader
+
     p = tmp_path / "a.mcap"
     _write(p)
     with AnyReader([p]) as r:
@@ -32,6 +41,7 @@ def test_mcap_read_back_by_rosbags_and_mcap_ros2(tmp_path):
 
 def test_rosbag2_folder_sqlite3(tmp_path):
     from rosbags.rosbag2 import StoragePlugin, Writer
+
     folder = tmp_path / "bag2"
     with Writer(folder, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
         c = w.add_connection("/scanner/imu", M.IMU, typestore=M.TYPESTORE)
@@ -56,5 +66,6 @@ def test_truncated_mcap_gives_messages_before_damage_and_a_reason(tmp_path):
 
 def test_missing_bag_is_a_clear_error(tmp_path):
     import pytest
+
     with pytest.raises(FileNotFoundError):
         BagReader(Path(tmp_path / "nope.mcap"))

@@ -1,6 +1,7 @@
 """One configuration pattern: every section of a params file is a dataclass read by one loader that
 refuses unknown keys (listing the valid ones), wrong types and values out of range; the voxel size is
 resolved in one place; ``tls-registration config --dump`` writes the effective configuration."""
+
 import dataclasses
 import os
 import subprocess
@@ -10,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
+from tls_registration.app.session import Session
 from tls_registration.cli import main
 from tls_registration.core.config import ConfigError, voxel_size_of
 from tls_registration.core.icp import ICPConfig
 from tls_registration.core.network import Network
-from tls_registration.app.session import Session
 from tls_registration.core.registration import RegistrationStage
 from tls_registration.core.registration.config import nearest_preset
 from tls_registration.core.settings import TOP_LEVEL, NodeConfig, OutputsConfig, Settings
@@ -53,7 +54,7 @@ def _valid_keys(section: str) -> list[str]:
     cls = Settings
     for part in section.split("."):
         tp = typing.get_type_hints(cls)[part]
-        cls = next((a for a in typing.get_args(tp) if a is not type(None)), tp)    # X | None: X
+        cls = next((a for a in typing.get_args(tp) if a is not type(None)), tp)  # X | None: X
     return [f.name for f in dataclasses.fields(cls)]
 
 
@@ -87,41 +88,50 @@ def test_the_entry_points_refuse_a_misspelt_key():
         ICPConfig.from_dict({"voxel_sise": 0.1})
 
 
-@pytest.mark.parametrize("params,name,what", [
-    ({"icp": {"noise_m": "0.002"}}, "icp.noise_m", "a number"),
-    ({"network": {"max_neighbours": True}}, "network.max_neighbours", "an integer"),
-    ({"network": {"max_neighbours": 2.5}}, "network.max_neighbours", "an integer"),
-    ({"adjustment": {"snooping": "yes"}}, "adjustment.snooping", "true or false"),
-    ({"targets": {"sphere_radii_m": 0.0725}}, "targets.sphere_radii_m", "a list of numbers"),
-    ({"prealignment": {"gnss_default_sigma_m": [3.0, 6.0]}}, "prealignment.gnss_default_sigma_m",
-     "a list of 3 numbers"),
-    ({"control_points": {"file": 3}}, "control_points.file", "a string"),
-    ({"outputs": 10}, "outputs", "a mapping"),
-    ({"max_points": "many"}, "max_points", "an integer"),
-])
+@pytest.mark.parametrize(
+    "params,name,what",
+    [
+        ({"icp": {"noise_m": "0.002"}}, "icp.noise_m", "a number"),
+        ({"network": {"max_neighbours": True}}, "network.max_neighbours", "an integer"),
+        ({"network": {"max_neighbours": 2.5}}, "network.max_neighbours", "an integer"),
+        ({"adjustment": {"snooping": "yes"}}, "adjustment.snooping", "true or false"),
+        ({"targets": {"sphere_radii_m": 0.0725}}, "targets.sphere_radii_m", "a list of numbers"),
+        (
+            {"prealignment": {"gnss_default_sigma_m": [3.0, 6.0]}},
+            "prealignment.gnss_default_sigma_m",
+            "a list of 3 numbers",
+        ),
+        ({"control_points": {"file": 3}}, "control_points.file", "a string"),
+        ({"outputs": 10}, "outputs", "a mapping"),
+        ({"max_points": "many"}, "max_points", "an integer"),
+    ],
+)
 def test_a_wrong_type_is_refused_naming_the_parameter(params, name, what):
     with pytest.raises(ConfigError) as e:
         Settings.from_params(params)
     assert name in str(e.value) and what in str(e.value)
 
 
-@pytest.mark.parametrize("params,name,what", [
-    ({"adjustment": {"alpha0": 1.5}}, "adjustment.alpha0 = 1.5", "in (0, 1)"),
-    ({"adjustment": {"datum": "fixed"}}, "adjustment.datum = 'fixed'", "one of levelled, first, free, control"),
-    ({"outputs": {"snapshot_every": 0}}, "outputs.snapshot_every = 0", ">= 1"),
-    ({"filters": {"flying_radius": 9}}, "filters.flying_radius = 9", "in [1, 4]"),
-    ({"filters": {"max_range_m": -1.0}}, "filters.max_range_m = -1.0", "> 0"),
-    ({"targets": {"flat_radius_m": [0.2, 0.1]}}, "targets.flat_radius_m", "increasing"),
-    ({"icp": {"covariance_model": "textbook"}}, "icp.covariance_model", "surface_bias, inflation"),
-    ({"icp": {"preset": "moon"}}, "icp.preset = 'moon'", "small_interior"),
-    ({"prealignment": {"project_frame": "utm"}}, "prealignment.project_frame", "first_scan, enu, auto"),
-    ({"network": {"global_search_params": {"cell_m": 0.0}}}, "network.global_search_params.cell_m", "> 0"),
-    ({"site": {"lat_deg": 91.0}}, "site.lat_deg = 91.0", "in [-90, 90]"),
-    ({"control_points": {"min_points": 2}}, "control_points.min_points = 2", ">= 3"),
-    ({"voxel_size": -0.05}, "voxel_size = -0.05", ">= 0"),
-    ({"scene_preset": "moon_base"}, "scene_preset = 'moon_base'", "outer_urban"),
-    ({"wait_for_previous_s": -1.0}, "wait_for_previous_s = -1.0", ">= 0"),
-])
+@pytest.mark.parametrize(
+    "params,name,what",
+    [
+        ({"adjustment": {"alpha0": 1.5}}, "adjustment.alpha0 = 1.5", "in (0, 1)"),
+        ({"adjustment": {"datum": "fixed"}}, "adjustment.datum = 'fixed'", "one of levelled, first, free, control"),
+        ({"outputs": {"snapshot_every": 0}}, "outputs.snapshot_every = 0", ">= 1"),
+        ({"filters": {"flying_radius": 9}}, "filters.flying_radius = 9", "in [1, 4]"),
+        ({"filters": {"max_range_m": -1.0}}, "filters.max_range_m = -1.0", "> 0"),
+        ({"targets": {"flat_radius_m": [0.2, 0.1]}}, "targets.flat_radius_m", "increasing"),
+        ({"icp": {"covariance_model": "textbook"}}, "icp.covariance_model", "surface_bias, inflation"),
+        ({"icp": {"preset": "moon"}}, "icp.preset = 'moon'", "small_interior"),
+        ({"prealignment": {"project_frame": "utm"}}, "prealignment.project_frame", "first_scan, enu, auto"),
+        ({"network": {"global_search_params": {"cell_m": 0.0}}}, "network.global_search_params.cell_m", "> 0"),
+        ({"site": {"lat_deg": 91.0}}, "site.lat_deg = 91.0", "in [-90, 90]"),
+        ({"control_points": {"min_points": 2}}, "control_points.min_points = 2", ">= 3"),
+        ({"voxel_size": -0.05}, "voxel_size = -0.05", ">= 0"),
+        ({"scene_preset": "moon_base"}, "scene_preset = 'moon_base'", "outer_urban"),
+        ({"wait_for_previous_s": -1.0}, "wait_for_previous_s = -1.0", ">= 0"),
+    ],
+)
 def test_a_value_out_of_range_is_refused_naming_the_parameter(params, name, what):
     with pytest.raises(ConfigError) as e:
         Settings.from_params(params)
@@ -210,20 +220,32 @@ def test_the_defaults_written_twice_agree():
     dataclasses the dump writes hold the same defaults."""
     from tls_registration.core.output_policy import OutputPolicy
     from tls_registration.io.scan_sources import DEFAULT_SIGMA_RPY_DEG, DEFAULT_SIGMA_XYZ_M
+
     n = NodeConfig()
     assert n.watch_prior_sigma_xyz_m == DEFAULT_SIGMA_XYZ_M and n.watch_prior_sigma_rpy_deg == DEFAULT_SIGMA_RPY_DEG
     o, pol = OutputsConfig(), OutputPolicy({})
-    assert (o.snapshot_every, o.pose_tolerance_m, o.pose_tolerance_rad, o.sigma_tolerance, o.marker_tolerance_m,
-            o.idle_flush_s) == (pol.snapshot_every, pol.pose_tol_m, pol.pose_tol_rad, pol.sigma_tol,
-                                pol.marker_tol_m, pol.idle_flush_s)
+    assert (
+        o.snapshot_every,
+        o.pose_tolerance_m,
+        o.pose_tolerance_rad,
+        o.sigma_tolerance,
+        o.marker_tolerance_m,
+        o.idle_flush_s,
+    ) == (pol.snapshot_every, pol.pose_tol_m, pol.pose_tol_rad, pol.sigma_tol, pol.marker_tol_m, pol.idle_flush_s)
 
 
 def test_a_node_stops_on_a_misspelt_key(tmp_path):
     from tls_registration.launcher import graph_env
+
     bad = tmp_path / "bad.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    filters: {min_rang_m: 0.5}\n")
     env = graph_env(int(os.environ.get("ROS_DOMAIN_ID", "50")) % 100 + 105)
-    r = subprocess.run([sys.executable, "-m", "tls_registration.nodes.ingest", "--ros-args", "--params-file", str(bad)],
-                       env=env, capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "tls_registration.nodes.ingest", "--ros-args", "--params-file", str(bad)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode != 0
     assert "filters.min_rang_m (did you mean filters.min_range_m?)" in r.stdout + r.stderr

@@ -1,6 +1,7 @@
 """A scan the block adjustment detaches (its registrations removed as blunders) is fed back to the
 prealignment and ICP stages: offline in Session._register, in the node graph through the adjuster's
 /tls/network/status snapshot. Here the nodes' handlers are driven with a real DiagnosticArray."""
+
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -17,11 +18,13 @@ def snapshot(records):
     return M.deserialize(M.serialize(msg, M.DIAGNOSTIC_ARRAY), M.DIAGNOSTIC_ARRAY)
 
 
-RECORDS = [status_record("scan_0003", "failed", "detached: its registrations were removed as blunders", "block_adjuster", 1),
-           status_record("scan_0004", "registered", "2 registrations", "block_adjuster", 1),
-           status_record("scan_0005", "failed", "registration error", "icp_registration", 1),
-           status_record("registration scan_0002->scan_0003", "failed", "removed", "block_adjuster", 1),
-           status_record("scan_0007", "failed", "no registration accepted", "block_adjuster", 1)]
+RECORDS = [
+    status_record("scan_0003", "failed", "detached: its registrations were removed as blunders", "block_adjuster", 1),
+    status_record("scan_0004", "registered", "2 registrations", "block_adjuster", 1),
+    status_record("scan_0005", "failed", "registration error", "icp_registration", 1),
+    status_record("registration scan_0002->scan_0003", "failed", "removed", "block_adjuster", 1),
+    status_record("scan_0007", "failed", "no registration accepted", "block_adjuster", 1),
+]
 
 
 def test_detached_scans_reads_only_the_adjusters_scan_records():
@@ -32,7 +35,7 @@ def test_pose_updates_forget_a_detached_pose_once():
     pu = PoseUpdates()
     assert pu.changed(3, np.eye(4))
     assert pu.detached(3) and not pu.detached(3) and not pu.detached(7)
-    assert pu.changed(3, np.eye(4))      # attached again: passed on again
+    assert pu.changed(3, np.eye(4))  # attached again: passed on again
 
 
 class _Filter:
@@ -46,25 +49,30 @@ class _Filter:
 
 def test_prealignment_node_forgets_a_detached_scan():
     from tls_registration.nodes.prealignment import PrealignmentNode
+
     flushes = []
-    fake = SimpleNamespace(pose_updates=PoseUpdates(), filter=_Filter(), wait=PreviousScanWait(),
-                           flush=lambda: flushes.append(1))
+    fake = SimpleNamespace(
+        pose_updates=PoseUpdates(), filter=_Filter(), wait=PreviousScanWait(), flush=lambda: flushes.append(1)
+    )
     fake.pose_updates.changed(3, np.eye(4))
     fake.pose_updates.changed(4, np.eye(4))
     PrealignmentNode.on_network_status(fake, snapshot(RECORDS))
-    assert fake.filter.cleared == [3]                  # 7 never had a pose passed on
+    assert fake.filter.cleared == [3]  # 7 never had a pose passed on
     # every scan failed by any stage is no longer waited for by the next prior (not the registration)
     assert fake.wait.failed == {3, 5, 7} and len(flushes) == 1
     PrealignmentNode.on_network_status(fake, snapshot(RECORDS))
-    assert fake.filter.cleared == [3]                  # once per detachment
-    assert len(flushes) == 1                           # nothing new failed: no flush
+    assert fake.filter.cleared == [3]  # once per detachment
+    assert len(flushes) == 1  # nothing new failed: no flush
 
 
 def test_icp_node_makes_a_detached_reference_an_island():
     from tls_registration.nodes.icp import IcpRegistrationNode
+
     stage = SimpleNamespace(refs={3: object(), 4: object()}, islands=set())
     steps = []
-    fake = SimpleNamespace(pose_updates=PoseUpdates(), stage=stage, wait=PreviousScanWait(), step=lambda: steps.append(1))
+    fake = SimpleNamespace(
+        pose_updates=PoseUpdates(), stage=stage, wait=PreviousScanWait(), step=lambda: steps.append(1)
+    )
     for i in (3, 4):
         fake.pose_updates.changed(i, np.eye(4))
     IcpRegistrationNode.on_network_status(fake, snapshot(RECORDS))
@@ -78,26 +86,39 @@ def test_icp_node_waits_for_the_adjustment_of_the_previous_scan():
     the block adjuster (on /tls/scan_poses) or reported failed: as offline, where the adjustment after
     scan 5 comes before the registration of scan 6."""
     import time
+
     from tls_registration.nodes.icp import IcpRegistrationNode
+
     registered = []
     outcome = SimpleNamespace(datum=False, pairs=[], accepted=True, reason="")
-    stage = SimpleNamespace(register=lambda i, T, C, rel: registered.append(i) or outcome, voxels={5: 1, 6: 1},
-                            anchor=lambda *a: None)
+    stage = SimpleNamespace(
+        register=lambda i, T, C, rel: registered.append(i) or outcome, voxels={5: 1, 6: 1}, anchor=lambda *a: None
+    )
 
     def fake_node():
-        f = SimpleNamespace(clouds={5: 1, 6: 1}, priors={6: (1, np.eye(4), np.eye(6))}, done={5}, relatives={},
-                            wait_rel_s=5.0, wait=PreviousScanWait(1e9), prior_arrival={6: time.monotonic()},
-                            stage=stage, pose_updates=PoseUpdates(),
-                            pub_reg=lambda m: None, pub_status=lambda m: None,
-                            get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None))
+        f = SimpleNamespace(
+            clouds={5: 1, 6: 1},
+            priors={6: (1, np.eye(4), np.eye(6))},
+            done={5},
+            relatives={},
+            wait_rel_s=5.0,
+            wait=PreviousScanWait(1e9),
+            prior_arrival={6: time.monotonic()},
+            stage=stage,
+            pose_updates=PoseUpdates(),
+            pub_reg=lambda m: None,
+            pub_status=lambda m: None,
+            get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None),
+        )
         f._previous_settled = lambda i: IcpRegistrationNode._previous_settled(f, i)
         f.step = lambda: IcpRegistrationNode.step(f)
         return f
 
     fake = fake_node()
     IcpRegistrationNode.step(fake)
-    assert registered == []                 # scan 5's adjusted pose is not in yet
+    assert registered == []  # scan 5's adjusted pose is not in yet
     from tls_registration.io import messages as M
+
     IcpRegistrationNode.on_pose(fake, M.odometry(1, "project", "scan_0005", np.eye(4), np.eye(6)))
     assert registered == [6] and 6 in fake.done
     # the same once scan 5 is reported failed instead
@@ -117,15 +138,23 @@ def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
     """The prior of scan 6 waits for scan 5's registered pose; once scan 5 is reported failed it is
     published at once (not after wait_for_previous_s of dead reckoning)."""
     import time
+
     from tls_registration.core.prealignment import Prealigner
     from tls_registration.nodes.prealignment import PrealignmentNode
+
     published, pre = [], Prealigner()
-    fake = SimpleNamespace(pending={6: (1, time.monotonic())}, seen=[5, 6], wait=PreviousScanWait(1e9),
-                           sensors=SimpleNamespace(prior=lambda i, st: published.append(i) or pre.prior_for_scan(i, st)),
-                           pub_rel=lambda m: None, pub=lambda m: None, pub_status=lambda m: None,
-                           get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None))
+    fake = SimpleNamespace(
+        pending={6: (1, time.monotonic())},
+        seen=[5, 6],
+        wait=PreviousScanWait(1e9),
+        sensors=SimpleNamespace(prior=lambda i, st: published.append(i) or pre.prior_for_scan(i, st)),
+        pub_rel=lambda m: None,
+        pub=lambda m: None,
+        pub_status=lambda m: None,
+        get_logger=lambda: SimpleNamespace(info=lambda *_: None, error=lambda *_: None),
+    )
     PrealignmentNode.flush(fake)
-    assert published == []                              # scan 5 is neither registered nor failed yet
+    assert published == []  # scan 5 is neither registered nor failed yet
     fake.wait.failed.add(5)
     PrealignmentNode.flush(fake)
     assert published == [6] and not fake.pending
@@ -136,21 +165,28 @@ def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
     waits for) goes out idle_flush_s after the last adjustment - also when that adjustment was itself a
     periodic full snapshot (nothing pending), whose files said final: false - and only once."""
     import time
+
     from tls_registration.nodes.adjuster import BlockAdjusterNode
+
     calls = []
     outputs = SimpleNamespace(pending=False, policy=SimpleNamespace(idle_flush_s=0.5))
-    fake = SimpleNamespace(dirty=False, files_final=False, last_update=time.monotonic() - 1.0,
-                           session=SimpleNamespace(outputs=outputs, state=object()),
-                           get_logger=lambda: SimpleNamespace(error=lambda *_: None))
+    fake = SimpleNamespace(
+        dirty=False,
+        files_final=False,
+        last_update=time.monotonic() - 1.0,
+        session=SimpleNamespace(outputs=outputs, state=object()),
+        get_logger=lambda: SimpleNamespace(error=lambda *_: None),
+    )
 
     def publish(full=None):
         calls.append(full)
         fake.files_final = bool(full)
+
     fake.publish = publish
     BlockAdjusterNode.tick(fake)
     assert calls == [True] and fake.files_final
     BlockAdjusterNode.tick(fake)
-    assert calls == [True]                  # nothing new: no second trailing snapshot
+    assert calls == [True]  # nothing new: no second trailing snapshot
     fake.files_final, fake.last_update = False, time.monotonic()
     BlockAdjusterNode.tick(fake)
-    assert calls == [True]                  # an update just now: wait for idle_flush_s
+    assert calls == [True]  # an update just now: wait for idle_flush_s

@@ -1,5 +1,6 @@
 """Field display without DDS: the state model fed with the records the graph publishes, and the
 read-only HTTP/SSE server."""
+
 import json
 import time
 import urllib.error
@@ -52,8 +53,15 @@ def chain(st, n, xs=None, extra_regs=(), cov_mm=2.0, dead_end_last=True, session
     recs = []
     for i in range(n):
         if i == n - 1 and dead_end_last and n > 1:
-            recs.append(scan_rec(i, "flagged", "dead end: one registration (add a connecting scan or a control point)",
-                                 2.0, st=session_stamp(i)))
+            recs.append(
+                scan_rec(
+                    i,
+                    "flagged",
+                    "dead end: one registration (add a connecting scan or a control point)",
+                    2.0,
+                    st=session_stamp(i),
+                )
+            )
         else:
             recs.append(scan_rec(i, "registered", "2 registrations", 1.0, st=session_stamp(i)))
     for i in range(1, n):
@@ -66,8 +74,15 @@ def chain(st, n, xs=None, extra_regs=(), cov_mm=2.0, dead_end_last=True, session
 
 def test_scans_statuses_and_edges_coloured_by_redundancy():
     st = DisplayState()
-    snap = chain(st, 4, extra_regs=[reg_rec(0, 2, "accepted", "", 0.2), reg_rec(1, 3, "flagged", "uncontrolled", 0.05),
-                                    reg_rec(0, 3, "removed", "removed as a blunder by data snooping: |w| = 9 > 3.3")])
+    snap = chain(
+        st,
+        4,
+        extra_regs=[
+            reg_rec(0, 2, "accepted", "", 0.2),
+            reg_rec(1, 3, "flagged", "uncontrolled", 0.05),
+            reg_rec(0, 3, "removed", "removed as a blunder by data snooping: |w| = 9 > 3.3"),
+        ],
+    )
     assert [s["id"] for s in snap["scans"]] == ["scan_0000", "scan_0001", "scan_0002", "scan_0003"]
     assert [s["st"] for s in snap["scans"]] == ["registered"] * 3 + ["flagged"]
     assert all(s["src"] == "adjusted" for s in snap["scans"])
@@ -76,7 +91,11 @@ def test_scans_statuses_and_edges_coloured_by_redundancy():
     assert cls[("scan_0000", "scan_0002")] == "weak"
     assert cls[("scan_0001", "scan_0003")] == "uncontrolled"
     assert cls[("scan_0000", "scan_0003")] == "removed"
-    assert redundancy_class(0.3) == "controlled" and redundancy_class(0.1) == "weak" and redundancy_class(0.099) == "uncontrolled"
+    assert (
+        redundancy_class(0.3) == "controlled"
+        and redundancy_class(0.1) == "weak"
+        and redundancy_class(0.099) == "uncontrolled"
+    )
     kinds = {w["k"] for w in snap["warnings"]}
     assert {"dead_end", "uncontrolled", "blunder"} <= kinds
     # stationing ellipse from the scan_poses covariance: 1-sigma semi-axes in m, major along x
@@ -95,8 +114,18 @@ def test_dead_end_warning_names_the_scan_and_guides_the_next_setup():
     C = np.diag([4e-6, 4e-6, 1e-6, 1e-8, 1e-8, 1e-8])
     st.on_scan_pose(stamp(4), "scan_0004", pose(9.0, 5.0), C)
     # the ICP stage already paired a newer scan with it: not yet adjusted, so still one registration
-    st.on_status([status_record("registration scan_0004->scan_0005", "accepted", "ok", "icp_registration", stamp(5),
-                                {"icp_status": "accepted"})])
+    st.on_status(
+        [
+            status_record(
+                "registration scan_0004->scan_0005",
+                "accepted",
+                "ok",
+                "icp_registration",
+                stamp(5),
+                {"icp_status": "accepted"},
+            )
+        ]
+    )
     snap = st.snapshot()
     w = [w for w in snap["warnings"] if w["k"] == "dead_end"]
     assert "only scan_0003 connects it" in w[0]["t"]
@@ -115,27 +144,40 @@ def test_failed_scan_prior_far_and_weak_direction():
     chain(st, 3, dead_end_last=False)
     # scan_0001's prior heading 30 deg off the adjusted pose with a tight prior: compass disturbed?
     st.on_prior(stamp(1), "scan_0001", pose(3.0, 0.0, np.radians(30)), np.diag([0.01] * 5 + [np.radians(2) ** 2]))
-    icp = status_record("registration scan_0001->scan_0002", "flagged", "weak", "icp_registration", stamp(2),
-                        {"icp_status": "flagged",
-                         "weak_direction_0": "translation along (1.00, 0.00, 0.00) weakly determined: sigma 12.0 mm vs 0.4 mm median"})
-    ingest = status_record("scan_0003", "failed", "too few points after filtering (1200 < 5000)", "scan_ingest", stamp(3))
+    icp = status_record(
+        "registration scan_0001->scan_0002",
+        "flagged",
+        "weak",
+        "icp_registration",
+        stamp(2),
+        {
+            "icp_status": "flagged",
+            "weak_direction_0": "translation along (1.00, 0.00, 0.00) weakly determined: "
+            "sigma 12.0 mm vs 0.4 mm median",
+        },
+    )
+    ingest = status_record(
+        "scan_0003", "failed", "too few points after filtering (1200 < 5000)", "scan_ingest", stamp(3)
+    )
     st.on_status([icp])
     st.on_status([ingest])
     recs = [scan_rec(i, "registered", "ok", 1.0) for i in range(3)] + [
-        reg_rec(0, 1, "accepted", "", 0.4), reg_rec(1, 2, "flagged", "translation along (1.00, 0.00, 0.00) weakly ...", 0.4),
-        scan_rec(3, "failed", "too few points after filtering (1200 < 5000)")]
+        reg_rec(0, 1, "accepted", "", 0.4),
+        reg_rec(1, 2, "flagged", "translation along (1.00, 0.00, 0.00) weakly ...", 0.4),
+        scan_rec(3, "failed", "too few points after filtering (1200 < 5000)"),
+    ]
     st.on_status(recs)
     snap = st.snapshot()
     by = {}
     for w in snap["warnings"]:
         by.setdefault(w["k"], []).append(w)
     assert "scan_0003 failed: too few points" in by["failed"][0]["t"]
-    assert by["failed"][0]["lvl"] == 2 and snap["warnings"][0]["lvl"] == 2     # errors first
+    assert by["failed"][0]["lvl"] == 2 and snap["warnings"][0]["lvl"] == 2  # errors first
     assert "compass disturbed?" in by["prior_far"][0]["t"] and by["prior_far"][0]["s"] == ["scan_0001"]
     wd = by["weak_direction"][0]
     assert wd["s"] == ["scan_0001", "scan_0002"] and "left-right axis" in wd["t"] and "corridor" in wd["t"]
     assert len(snap["arrows"]) == 1 and abs(snap["arrows"][0]["dx"]) == pytest.approx(1.0)
-    assert "scan_0003" not in {s["id"] for s in snap["scans"] if s["x"] is not None}   # no position known
+    assert "scan_0003" not in {s["id"] for s in snap["scans"] if s["x"] is not None}  # no position known
 
 
 def test_pending_scan_is_drawn_at_its_prior_and_stage_events_do_not_override_the_adjuster():
@@ -187,8 +229,12 @@ def test_500_scans_2000_registrations_stay_responsive():
     for i in range(n):
         st.on_prior(stamp(i), f"scan_{i:04d}", pose(*xy[i]), np.eye(6) * 0.01)
         st.on_scan_pose(stamp(i), f"scan_{i:04d}", pose(*xy[i]), C)
-    recs = [scan_rec(i, "flagged" if i % 50 == 0 else "registered",
-                     "dead end: one registration" if i % 50 == 0 else "ok", 1.5) for i in range(n)]
+    recs = [
+        scan_rec(
+            i, "flagged" if i % 50 == 0 else "registered", "dead end: one registration" if i % 50 == 0 else "ok", 1.5
+        )
+        for i in range(n)
+    ]
     pairs = set()
     while len(pairs) < 2000:
         a = int(rng.integers(0, n - 1))
@@ -214,10 +260,12 @@ def test_server_is_read_only_escapes_nothing_as_html_and_streams_updates():
         assert srv.httpd.server_address[0] == "127.0.0.1"
         with urllib.request.urlopen(srv.url, timeout=5) as r:
             html = r.read().decode()
-            assert "Content-Security-Policy" in r.headers and "script-src 'self'" in r.headers["Content-Security-Policy"]
+            assert (
+                "Content-Security-Policy" in r.headers and "script-src 'self'" in r.headers["Content-Security-Policy"]
+            )
         assert "<svg" in html and "/static/app.js" in html
         js = urllib.request.urlopen(srv.url + "static/app.js", timeout=5).read().decode()
-        assert "innerHTML" not in js            # every graph string goes in as textContent / attribute
+        assert "innerHTML" not in js  # every graph string goes in as textContent / attribute
         state = json.loads(urllib.request.urlopen(srv.url + "api/state", timeout=5).read())
         assert len(state["scans"]) == 3
         json.loads(urllib.request.urlopen(srv.url + "api/map", timeout=5).read())
@@ -240,6 +288,7 @@ def test_server_is_read_only_escapes_nothing_as_html_and_streams_updates():
                     data = json.loads(line[6:])
                 elif line == "\n" and data is not None:
                     return data
+
         first = next_event()
         assert len(first["scans"]) == 3
         t0 = time.monotonic()

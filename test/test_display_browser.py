@@ -5,6 +5,7 @@ Needs Debian's ``chromium`` + ``chromium-driver`` and the ``selenium`` package; 
 reason) only where they are missing. ``TLS_DISPLAY_SCREENSHOT=docs/field_display.png`` also saves
 the last view with a dead-end warning there (how the one in docs/ was made).
 """
+
 import json
 import os
 import shutil
@@ -30,7 +31,9 @@ except ImportError:  # pragma: no cover
 pytestmark = pytest.mark.skipif(
     webdriver is None or not CHROMIUM or not DRIVER,
     reason="headless browser test needs `apt-get install chromium chromium-driver` and `pip install selenium` "
-           f"(selenium {'ok' if webdriver else 'missing'}, chromium {CHROMIUM or 'missing'}, chromedriver {DRIVER or 'missing'})")
+    f"(selenium {'ok' if webdriver else 'missing'}, chromium {CHROMIUM or 'missing'}, chromedriver "
+    f"{DRIVER or 'missing'})",
+)
 
 
 def _registered_in(out: Path) -> int | None:
@@ -44,26 +47,52 @@ def _registered_in(out: Path) -> int | None:
 @pytest.fixture(scope="module")
 def running(tmp_path_factory):
     from tls_registration.launcher import graph_env
+
     tmp = tmp_path_factory.mktemp("display")
     domain = int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 120
     env = graph_env(domain)
     env.pop("TLS_DISPLAY_SCREENSHOT", None)
     port = free_port()
     disp_log = open(tmp / "field_display.log", "wb")
-    disp = subprocess.Popen([sys.executable, "-m", "tls_registration.nodes.display", "--ros-args", "-p", f"port:={port}"],
-                            env=env, stdout=disp_log, stderr=subprocess.STDOUT, start_new_session=True)
+    disp = subprocess.Popen(
+        [sys.executable, "-m", "tls_registration.nodes.display", "--ros-args", "-p", f"port:={port}"],
+        env=env,
+        stdout=disp_log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     url = f"http://127.0.0.1:{port}/"
     import urllib.request
+
     wait_for(lambda: _get(urllib.request, url + "healthz"), 20, "the display's web server")
     procs, logs = [], []
 
     def start_graph(bag: Path, out: Path, name: str):
         log = open(tmp / f"{name}.log", "wb")
         logs.append(log)
-        p = subprocess.Popen([sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(bag), "--out", str(out),
-                              "--rate", "8", "--domain-id", str(domain), "--no-record",
-                              "--params", str(REPO / "config" / "small_interior.yaml")],
-                             env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        p = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "tls_registration.cli",
+                "run",
+                "--bag",
+                str(bag),
+                "--out",
+                str(out),
+                "--rate",
+                "8",
+                "--domain-id",
+                str(domain),
+                "--no-record",
+                "--params",
+                str(REPO / "config" / "small_interior.yaml"),
+            ],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         procs.append(p)
         return p
 
@@ -71,8 +100,16 @@ def running(tmp_path_factory):
     graph = start_graph(DEMO, out, "graph")
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1400,900",
-              "--hide-scrollbars", "--no-first-run", "--disable-extensions"):
+    for a in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--window-size=1400,900",
+        "--hide-scrollbars",
+        "--no-first-run",
+        "--disable-extensions",
+    ):
         opts.add_argument(a)
     driver = webdriver.Chrome(service=Service(executable_path=DRIVER), options=opts)
     driver.set_page_load_timeout(20)
@@ -146,6 +183,7 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
         v = _snap(driver)
         dead = [w for w in v["warnings"] if w["kind"] == "dead_end"]
         return (v, dead[0]) if dead and v["guidance"] else None
+
     view, dead = wait_for(dead_end_view, 60, "a dead-end warning on the page")
     sid = dead["subject"]
     assert sid.startswith("scan_") and f"{sid} is a dead end" in dead["text"]
@@ -166,8 +204,11 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     k0 = _registered_in(out) or 0
     k1 = wait_for(lambda: (_registered_in(out) or 0) > k0 and _registered_in(out), 60, "a new adjustment")
     t_file = time.monotonic()
-    later = wait_for(lambda: (lambda v: v if _n_registered(v) >= k1 else None)(_snap(driver)), 3.0,
-                  f"the page to show {k1} registered scans after the adjustment")
+    later = wait_for(
+        lambda: (lambda v: v if _n_registered(v) >= k1 else None)(_snap(driver)),
+        3.0,
+        f"the page to show {k1} registered scans after the adjustment",
+    )
     latency = time.monotonic() - t_file
     print(f"page updated {latency:.2f} s after poses.json")
     assert len(later["scans"]) > n_early or len(later["scans"]) >= k1
@@ -180,26 +221,32 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     # Meanwhile the last view with a dead-end warning is kept (the screenshot in docs/ when asked for)
     doc_shot = os.environ.get("TLS_DISPLAY_SCREENSHOT")
     t0 = time.monotonic()
-    has_dead = lambda v: any(w["kind"] == "dead_end" for w in v["warnings"])
+
+    def has_dead(v):
+        return any(w["kind"] == "dead_end" for w in v["warnings"])
+
     while graph.poll() is None and time.monotonic() - t0 < 150:
         if doc_shot:
             v = _snap(driver)
             if has_dead(v) and len(v["scans"]) >= 5:
                 png = driver.get_screenshot_as_png()
-                if has_dead(_snap(driver)):      # still the same kind of view
+                if has_dead(_snap(driver)):  # still the same kind of view
                     Path(doc_shot).write_bytes(png)
         time.sleep(0.5)
     rc = graph.wait(timeout=10)
     assert rc == 0, (tmp / "graph.log").read_text()[-3000:]
     poses = json.loads((out / "poses.json").read_text())["scans"]
     final = {s["id"]: s["status"] for s in poses}
-    end = wait_for(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final else None)(_snap(driver)),
-                5, "the final statuses on the page")
+    end = wait_for(
+        lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final else None)(_snap(driver)),
+        5,
+        "the final statuses on the page",
+    )
     labels = sorted(int(g["label"]) for g in end["scans"])
     assert labels == sorted(s["index"] for s in poses)
     assert _n_registered(end) == sum(1 for s in poses if s["status"] in ("registered", "flagged"))
     assert end["map_points"] > 1000
-    assert end["ellipses"] >= len(poses) - 1   # datum: none
+    assert end["ellipses"] >= len(poses) - 1  # datum: none
     assert len(end["edges"]) >= len(poses) - 1
     assert set(end["edges"]) <= {"controlled", "weak", "uncontrolled", "removed", "unknown"}
     shot = tmp / "field_display.png"
@@ -212,24 +259,46 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     # the graph is restarted on a new acquisition (another site: the targets room, 5 setups) while the
     # display keeps running: the page, never reloaded, drops the old network and follows the new one
     bag2 = tmp / "restart.mcap"
-    sim = subprocess.run([sys.executable, "-m", "tls_registration.cli", "simulate", "--scene", "targets", "--seed", "3",
-                          "--points-per-scan", "30000", "--out", str(bag2)], capture_output=True, text=True,
-                         env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    sim = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tls_registration.cli",
+            "simulate",
+            "--scene",
+            "targets",
+            "--seed",
+            "3",
+            "--points-per-scan",
+            "30000",
+            "--out",
+            str(bag2),
+        ],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
+    )
     assert sim.returncode == 0, sim.stderr
     out2 = tmp / "run2"
     graph2 = start_graph(bag2, out2, "graph2")
     session0 = end["session"]
-    restarted = wait_for(lambda: (lambda v: v if v["session"] > session0 else None)(_snap(driver)), 60,
-                      "the page to start a new session after the graph restart")
+    restarted = wait_for(
+        lambda: (lambda v: v if v["session"] > session0 else None)(_snap(driver)),
+        60,
+        "the page to start a new session after the graph restart",
+    )
     assert "graph restarted" in restarted["adjusted_text"]
     rc2 = graph2.wait(timeout=120)
     assert rc2 == 0, (tmp / "graph2.log").read_text()[-3000:]
     poses2 = json.loads((out2 / "poses.json").read_text())["scans"]
     assert len(poses2) == 5
     final2 = {s["id"]: s["status"] for s in poses2}
-    end2 = wait_for(lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final2 else None)(_snap(driver)),
-                 5, "the restarted graph's final statuses on the page")
-    assert len(end2["scans"]) == 5            # nothing of the first acquisition's 10 scans is left over
+    end2 = wait_for(
+        lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final2 else None)(_snap(driver)),
+        5,
+        "the restarted graph's final statuses on the page",
+    )
+    assert len(end2["scans"]) == 5  # nothing of the first acquisition's 10 scans is left over
     assert _n_registered(end2) == sum(1 for s in poses2 if s["status"] in ("registered", "flagged"))
     assert end2["map_points"] > 100
     assert disp.poll() is None

@@ -2,6 +2,7 @@
 offline with a site reference and ``prealignment.project_frame: auto`` ends with scan poses in the ENU
 frame of the site reference, held by the GNSS fixes in the block adjustment. Real filter, ICP and
 adjustment; the truth is the simulator's world frame, which is that ENU frame."""
+
 import json
 from dataclasses import asdict
 
@@ -9,13 +10,13 @@ import numpy as np
 import pytest
 import yaml
 
-from tls_registration.core.config import ConfigError
-from tls_registration.io.params import load_params
 from tls_registration.app.offline import process_bag
 from tls_registration.app.priors import prior_from_values, prior_values
 from tls_registration.app.session import Session
+from tls_registration.core.config import ConfigError
 from tls_registration.core.prealignment import Prior
 from tls_registration.core.transforms import delta
+from tls_registration.io.params import load_params
 from tls_registration.sim.bag import write_campaign_bag
 from tls_registration.sim.campaign import simulate_campaign
 
@@ -33,8 +34,12 @@ def courtyard(tmp_path_factory):
     (d / "enu.yaml").write_text(yaml.safe_dump({"/**": {"ros__parameters": p}}))
     out = d / "out"
     summary = process_bag(d / "courtyard.mcap", out, params_file=d / "enu.yaml", progress=False)
-    return camp, summary, json.loads((out / "poses.json").read_text()), \
-        json.loads((out / "registrations.json").read_text())
+    return (
+        camp,
+        summary,
+        json.loads((out / "poses.json").read_text()),
+        json.loads((out / "registrations.json").read_text()),
+    )
 
 
 def test_campaign_ends_in_enu_within_centimetres(courtyard):
@@ -44,7 +49,7 @@ def test_campaign_ends_in_enu_within_centimetres(courtyard):
     assert regs["network"]["datum"]["kind"] == "control" and regs["network"]["datum"]["project_frame"] == "enu"
     for s, st in zip(poses["scans"], camp.setups):
         T, C = np.array(s["T_project_scan"]), np.array(s["covariance"])
-        e = delta(st.T_world_scanner, T)                     # truth = T_enu_scanner
+        e = delta(st.T_world_scanner, T)  # truth = T_enu_scanner
         sig = np.sqrt(np.diag(C))
         assert np.linalg.norm(e[:3]) < 0.04, (s["id"], e)
         assert np.degrees(abs(e[5])) < 0.1
@@ -76,13 +81,20 @@ def test_first_scan_mode_unchanged_without_site(courtyard, tmp_path):
 
 def test_prior_values_round_trip():
     """The block_adjuster node gets the frame and GNSS fix of a prior from the prealignment's status record."""
-    pr = Prior(3, 0, np.eye(4), np.eye(6) * 1e-4, frame="enu", gnss_enu=np.array([10.123456, -3.5, 0.25]),
-               gnss_cov=np.diag([6.4e-5, 6.4e-5, 2.25e-4]))
+    pr = Prior(
+        3,
+        0,
+        np.eye(4),
+        np.eye(6) * 1e-4,
+        frame="enu",
+        gnss_enu=np.array([10.123456, -3.5, 0.25]),
+        gnss_cov=np.diag([6.4e-5, 6.4e-5, 2.25e-4]),
+    )
     v = {k: str(x) for k, x in prior_values(pr).items()}
     back = prior_from_values(pr.T_project_scan, pr.covariance, v)
     assert back.frame == "enu" and np.allclose(back.gnss_enu, pr.gnss_enu, atol=1e-6)
     assert np.allclose(back.gnss_cov, pr.gnss_cov, rtol=1e-8)
-    old = prior_from_values(np.eye(4), np.eye(6), {"notes": "x"})          # a record without the values
+    old = prior_from_values(np.eye(4), np.eye(6), {"notes": "x"})  # a record without the values
     assert old.frame == "first_scan" and old.gnss_enu is None
 
 

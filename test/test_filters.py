@@ -1,4 +1,5 @@
 """Ingest filters on a synthetic ray-cast box room (bench/filter_quality.py builds it)."""
+
 import importlib.util
 import pathlib
 
@@ -11,7 +12,8 @@ from tls_registration.core.filters.moving_objects import free_space_points as _m
 from tls_registration.core.scan import Scan, ScanStatus
 
 _spec = importlib.util.spec_from_file_location(
-    "filter_quality", pathlib.Path(__file__).resolve().parents[1] / "bench" / "filter_quality.py")
+    "filter_quality", pathlib.Path(__file__).resolve().parents[1] / "bench" / "filter_quality.py"
+)
 fq = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(fq)
 
@@ -55,12 +57,15 @@ def test_deviation_removes_mixed_pixels():
 def test_reflectance_keeps_dark_and_retroreflective():
     p = np.array([[5.0, 0, 0], [6.0, 0, 0], [7.0, 0, 0], [8.0, 0, 0]])
     refl = np.array([-22.0, -40.0, 3.0, np.nan], dtype=np.float32)
-    out = apply_filters(Scan(0, 0, p, attributes={"reflectance": refl}),
-                        FilterConfig(mixed_pixels=False, flying_points=False))
+    out = apply_filters(
+        Scan(0, 0, p, attributes={"reflectance": refl}), FilterConfig(mixed_pixels=False, flying_points=False)
+    )
     assert out.filter_report["reflectance"] == 1
     assert sorted(out.attributes["reflectance"][:3].tolist())[:2] == [-22.0, 3.0]
-    out = apply_filters(Scan(0, 0, p, attributes={"reflectance": refl}),
-                        FilterConfig(reflectance_max_db=0.0, mixed_pixels=False, flying_points=False))
+    out = apply_filters(
+        Scan(0, 0, p, attributes={"reflectance": refl}),
+        FilterConfig(reflectance_max_db=0.0, mixed_pixels=False, flying_points=False),
+    )
     assert out.filter_report["reflectance"] == 2
 
 
@@ -125,17 +130,26 @@ def test_from_dict_rejects_unknown():
 
 def test_cheap_filters_are_fast():
     import time
+
     n = 4_000_000
     rng = np.random.default_rng(0)
     p = rng.normal(size=(n, 3)) * 10
-    s = Scan(0, 0, p, attributes={"reflectance": rng.uniform(-30, 3, n).astype(np.float32),
-                                  "deviation": rng.uniform(0, 12, n).astype(np.float32)})
+    s = Scan(
+        0,
+        0,
+        p,
+        attributes={
+            "reflectance": rng.uniform(-30, 3, n).astype(np.float32),
+            "deviation": rng.uniform(0, 12, n).astype(np.float32),
+        },
+    )
     t = time.perf_counter()
     apply_filters(s, FilterConfig(mixed_pixels=False, flying_points=False))
-    assert time.perf_counter() - t < 3.0    # ~0.5 s per 4 M points on 2 cores
+    assert time.perf_counter() - t < 3.0  # ~0.5 s per 4 M points on 2 cores
 
 
 # ------------------------------------------------- mixed pixels by geometry, on known geometry
+
 
 def _rays(el_deg, az_deg):
     """Unit ray directions (rows = elevations, cols = azimuths, 3) of a scanner grid."""
@@ -170,7 +184,7 @@ def _mix_edge(R, fg, bg, front, rng, axis):
     label = np.zeros(R.shape, np.uint8)
     f = np.moveaxis(front, axis, 0)
     n = f.shape[0]
-    last = n - 1 - np.argmax(f[::-1], axis=0)           # last front index along the axis
+    last = n - 1 - np.argmax(f[::-1], axis=0)  # last front index along the axis
     for side in (0, 1):
         k = last + side
         other = np.arange(k.size)
@@ -198,8 +212,8 @@ def test_mixed_pixels_at_a_step_edge_are_flagged(case):
         axis = 1
     else:
         D = _rays(np.arange(-14, -2, 0.2), np.arange(-20, 20, 0.2))
-        bg = _plane_range(D, [0, 0, -1], 1.5)              # floor 1.5 m below the scanner
-        fg = _plane_range(D, [1, 0, 0], 5.0)               # panel x = 5 up to 0.6 m above the floor
+        bg = _plane_range(D, [0, 0, -1], 1.5)  # floor 1.5 m below the scanner
+        fg = _plane_range(D, [1, 0, 0], 5.0)  # panel x = 5 up to 0.6 m above the floor
         front = fg * D[..., 2] < -0.9
         axis = 0
     R = np.where(front, fg, bg)
@@ -217,8 +231,8 @@ def test_steep_smooth_surfaces_are_not_mixed_pixels():
     the crease where they meet.  No return lies off both continuations: nothing is flagged."""
     rng = np.random.default_rng(6)
     D = _rays(np.arange(-30, -1.4, 0.2), np.arange(1.0, 60.0, 0.2))
-    floor = _plane_range(D, [0, 0, -1], 1.5)               # scanner 1.5 m above the floor
-    wall = _plane_range(D, [0, 1, 0], 1.2)                 # wall 1.2 m to the left
+    floor = _plane_range(D, [0, 0, -1], 1.5)  # scanner 1.5 m above the floor
+    wall = _plane_range(D, [0, 1, 0], 1.2)  # wall 1.2 m to the left
     for R in (floor, wall, np.fmin(floor, wall)):
         s = _grid_scan(D, np.where(R < 300, R, np.inf), rng)
         masks, _ = filter_masks(s, _MIXED_ONLY)
@@ -232,8 +246,8 @@ def test_narrow_grazing_face_is_not_a_mixed_pixel():
     kept.  A mixed pixel (a blend of the room and the jamb) beside it is still found."""
     rng = np.random.default_rng(7)
     D = _rays(np.arange(-20, 20, 0.2), np.arange(-5, 30, 0.2))
-    wall = _plane_range(D, [1, 0, 0], 3.0)                 # front face x = 3 where y > 1
-    jamb = _plane_range(D, [0, 1, 0], 1.0)                 # end face y = 1, 3.0 <= x <= 3.1
+    wall = _plane_range(D, [1, 0, 0], 3.0)  # front face x = 3 where y > 1
+    jamb = _plane_range(D, [0, 1, 0], 1.0)  # end face y = 1, 3.0 <= x <= 3.1
     room = _plane_range(D, [1, 0, 0], 10.0)
     xj = jamb * D[..., 0]
     on_jamb = (xj >= 3.0) & (xj <= 3.1)
@@ -242,7 +256,7 @@ def test_narrow_grazing_face_is_not_a_mixed_pixel():
     assert strip.any(axis=1).all() and strip.sum(axis=1).max() <= 3
     label = np.zeros(R.shape, np.uint8)
     i = 150
-    j = int(np.flatnonzero(strip[i]).min()) - 1             # last room pixel before the strip
+    j = int(np.flatnonzero(strip[i]).min()) - 1  # last room pixel before the strip
     R[i, j] = 0.5 * (R[i, j] + R[i, j + 1])
     label[i, j] = fq.MIXED
     s = _grid_scan(D, R, rng, label)
@@ -264,6 +278,7 @@ def test_mixed_pixels_on_facades_seen_at_grazing_incidence():
     from tls_registration.sim.campaign import make_setups
     from tls_registration.sim.scanner import ScannerConfig, simulate_scan
     from tls_registration.sim.scenes import load_scene
+
     scene = load_scene("courtyard")
     cfg = ScannerConfig(points_per_scan=300_000)
     setup = make_setups(scene, 6, cfg)[5]
@@ -291,13 +306,14 @@ def test_mixed_pixel_beside_a_one_pixel_pole_is_found_by_its_second_order_miss()
     hides the mixed pixel's miss of the pole's line, so the first-order test alone keeps most of
     them; the second-order continuation of that side (the pole's parabola) misses them by metres."""
     from tls_registration.core.filters.mixed_pixels import mixed_image as _mixed_image
+
     R = np.full((20, 40), 16.0, dtype=np.float32) + np.linspace(0, 0.2, 40, dtype=np.float32)[None, :]
     R[:, 20] = 12.3
     w = np.random.default_rng(0).uniform(0.2, 0.8, 20)
     R[:, 19] = 12.3 + w * (R[:, 18] + 0.005 - 12.3)
     inner = (slice(2, -2), 19)
     m = _mixed_image(R, FilterConfig())
-    assert m[inner].all() and m.sum() == m[:, 19].sum(), int(m.sum())     # nothing but mixed pixels
+    assert m[inner].all() and m.sum() == m[:, 19].sum(), int(m.sum())  # nothing but mixed pixels
     m1 = _mixed_image(R, FilterConfig(mixed_quadratic=False))
     assert m1[inner].sum() < m[inner].sum() - 3, (int(m1[inner].sum()), int(m[inner].sum()))
 
@@ -310,6 +326,7 @@ def test_sphere_target_limb_is_kept_by_the_limb_rule():
     from tls_registration.core.transforms import inv
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
+
     scene = load_scene("targets")
     scene.setups = scene.setups[:1]
     camp = simulate_campaign(scene, seed=4, points_per_scan=200_000)
@@ -330,7 +347,7 @@ def test_sphere_target_limb_is_kept_by_the_limb_rule():
     kept, lost = sphere_points_removed(), sphere_points_removed(mixed_limb=False)
     assert len(kept) == 6 and all(n >= 6 for n, _ in kept)
     assert sum(k for _, k in kept) < sum(k for _, k in lost), (kept, lost)
-    assert all(n - k >= 5 for n, k in kept), kept        # every sphere keeps at least 5 points
+    assert all(n - k >= 5 for n, k in kept), kept  # every sphere keeps at least 5 points
 
 
 # ------------------------------------------------------- flying points, on known geometry
@@ -344,6 +361,7 @@ def _fly(R, rng, keep_clear, lo=0.4, hi=0.85):
     """Flying points on a sparse lattice (7 steps apart, half of its nodes), none within 3 steps
     of ``keep_clear`` or of the image border, at lo..hi of their range; returns the label image."""
     from scipy.ndimage import binary_dilation
+
     label = np.zeros(R.shape, np.uint8)
     ii, jj = np.meshgrid(np.arange(R.shape[0]), np.arange(R.shape[1]), indexing="ij")
     m = (ii % 7 == 3) & (jj % 7 == 3) & (rng.random(R.shape) < 0.5) & np.isfinite(R)
@@ -363,7 +381,7 @@ def test_mixed_pixel_beside_a_gated_object_is_not_a_flying_point():
     rng = np.random.default_rng(11)
     D = _rays(np.arange(-20, 20, 0.2), np.arange(-20, 20, 0.2))
     wall = _plane_range(D, [1, 0, 0], 1.5)
-    jamb = _plane_range(D, [1, 0, 0], 0.4)                 # 5 - 12 deg to the left
+    jamb = _plane_range(D, [1, 0, 0], 0.4)  # 5 - 12 deg to the left
     az = np.degrees(np.arctan2(D[..., 1], D[..., 0]))
     gated = (az >= 5.0) & (az <= 12.0)
     R = np.where(gated, np.inf, wall)
@@ -374,13 +392,13 @@ def test_mixed_pixel_beside_a_gated_object_is_not_a_flying_point():
     w = rng.uniform(0.1, 0.9, R.shape)
     R = np.where(mixed, jamb + w * (wall - jamb), R)
     mixed &= R >= 0.5
-    R[R < 0.5] = np.inf                                    # below the minimum range: no return
+    R[R < 0.5] = np.inf  # below the minimum range: no return
     label[mixed] = fq.MIXED
     s = _grid_scan(D, R, rng, label)
     lab = s.attributes["label"]
     assert (lab == fq.MIXED).sum() > 100 and (lab == fq.FLYING).sum() > 200
     old, _ = filter_masks(s, _FLYING_3X3)
-    assert old["flying_points"][lab == fq.MIXED].sum() > 50      # the case the 3 x 3 rule got wrong
+    assert old["flying_points"][lab == fq.MIXED].sum() > 50  # the case the 3 x 3 rule got wrong
     masks, _ = filter_masks(s, _FLYING_ONLY)
     p, r = _pr(masks["flying_points"], lab, [fq.FLYING])
     assert p == 1.0 and r == 1.0, (p, r)
@@ -395,13 +413,13 @@ def test_mixed_pixels_pushed_back_beside_an_edge_are_not_flying_points():
     D = _rays(np.arange(-20, 20, 0.2), np.arange(-20, 20, 0.2))
     panel = _plane_range(D, [1, 0, 0], 4.0)
     wall = _plane_range(D, [1, 0, 0], 9.0)
-    front = D[..., 2] > 0.0                                # the panel above the scanner's horizon
+    front = D[..., 2] > 0.0  # the panel above the scanner's horizon
     R = np.where(front, panel, wall)
-    i_panel = int(np.argmax(front[:, 0]))                  # its first row; the wall's last: i_panel - 1
+    i_panel = int(np.argmax(front[:, 0]))  # its first row; the wall's last: i_panel - 1
     rows = np.arange(R.shape[0])[:, None]
     label = _fly(R, rng, keep_clear=np.broadcast_to(np.abs(rows - i_panel) < 2, R.shape))
     cols = np.arange(R.shape[1])
-    for i, lo, hi in ((i_panel, 0.6, 0.9), (i_panel - 1, 0.05, 0.3)):   # panel row pushed, wall row pulled
+    for i, lo, hi in ((i_panel, 0.6, 0.9), (i_panel - 1, 0.05, 0.3)):  # panel row pushed, wall row pulled
         m = cols[rng.random(cols.size) < 0.7]
         w = rng.uniform(lo, hi, m.size)
         R[i, m] = panel[i, m] + w * (wall[i, m] - panel[i, m])
@@ -409,7 +427,7 @@ def test_mixed_pixels_pushed_back_beside_an_edge_are_not_flying_points():
     s = _grid_scan(D, R, rng, label)
     lab = s.attributes["label"]
     old, _ = filter_masks(s, _FLYING_3X3)
-    assert old["flying_points"][lab == fq.MIXED].sum() > 5       # the case the 3 x 3 rule got wrong
+    assert old["flying_points"][lab == fq.MIXED].sum() > 5  # the case the 3 x 3 rule got wrong
     masks, _ = filter_masks(s, _FLYING_ONLY)
     p, r = _pr(masks["flying_points"], lab, [fq.FLYING])
     assert (lab == fq.FLYING).sum() > 200 and p == 1.0 and r == 1.0, (p, r)
@@ -425,9 +443,9 @@ def test_flying_points_beside_each_other_or_a_dropout_are_found():
     for k, (i, j) in enumerate([(20 + 12 * a, 20 + 15 * b) for a in range(15) for b in range(12)]):
         di, dj = [(0, 1), (1, 0), (1, 1), (1, -1)][k % 4]
         if k % 3 == 2:
-            R[i + di, j + dj] = np.inf                      # a dropout beside it
+            R[i + di, j + dj] = np.inf  # a dropout beside it
         else:
-            R[i + di, j + dj] *= rng.uniform(0.6, 0.9)     # a second flying point beside it
+            R[i + di, j + dj] *= rng.uniform(0.6, 0.9)  # a second flying point beside it
             label[i + di, j + dj] = fq.FLYING
         R[i, j] *= rng.uniform(0.3, 0.5)
         label[i, j] = fq.FLYING
@@ -448,21 +466,22 @@ def test_moving_depth_edge_same_at_the_azimuth_seam():
     space (the 3x3 window reaches the near returns). The answer must not depend on where the edge
     falls: at heading 180 deg the edge is the other scan's azimuth seam (atan2 = +-180 deg)."""
     cfg = FilterConfig()
-    step = 0.37                                   # not a divisor of 360: the seam bin is partial
+    step = 0.37  # not a divisor of 360: the seam bin is partial
     az = np.arange(-60.0, 60.0, step) + 0.011
     el = np.arange(-10.0, 10.0, step)
     A, E = (g.ravel() for g in np.meshgrid(az, el))
-    rng_other = np.where(A > 0.0, 2.4, 6.0)       # edge at relative azimuth 0
+    rng_other = np.where(A > 0.0, 2.4, 6.0)  # edge at relative azimuth 0
     el_this = np.arange(-5.0, 5.0, 0.3)
-    # this scan (same origin): points at 2.42 m a bit past the edge (within a bin: the edge of the near surface seen along another beam), and far from it
+    # this scan (same origin): points at 2.42 m a bit past the edge (within a bin: the edge of the near surface seen
+    # along another beam), and far from it
     rel_near = np.full(el_this.shape, -0.08)
     for heading in (0.0, 37.0, 90.0, 180.0, 270.0):
         other = _dirs(A + heading, E) * rng_other[:, None]
         this = _dirs(rel_near + heading, el_this) * 2.42
         free = np.concatenate([_dirs(np.full(el_this.shape, -20.0) + heading, el_this) * 3.0])
         f = _moving_one(np.vstack([this, free]), np.eye(4), other, cfg, np.random.default_rng(0))
-        assert not f[:len(this)].any(), (heading, int(f[:len(this)].sum()))
-        assert f[len(this):].all(), heading       # 3 m in front of the 6 m surface: free space
+        assert not f[: len(this)].any(), (heading, int(f[: len(this)].sum()))
+        assert f[len(this) :].all(), heading  # 3 m in front of the 6 m surface: free space
 
 
 def test_moving_beam_without_return_is_free_space():
@@ -471,7 +490,7 @@ def test_moving_beam_without_return_is_free_space():
     directions the other scan never measured (below its lowest return's elevation, the tripod shadow,
     above its highest, or an azimuth sector outside its window) stay unknown."""
     step = 0.3
-    az = np.arange(-90.0, 90.0, step) + 0.01      # the other scan measured azimuths -90..90 only
+    az = np.arange(-90.0, 90.0, step) + 0.01  # the other scan measured azimuths -90..90 only
     el = np.arange(-40.0, 60.0, step) + 0.01
     A, E = (g.ravel() for g in np.meshgrid(az, el))
     # a wall 8 m away in x, 2 m high, the scanner at 1.5 m: a return where the beam meets the wall or
@@ -479,19 +498,19 @@ def test_moving_beam_without_return_is_free_space():
     d = _dirs(A, E)
     t_wall = 8.0 / np.maximum(d[:, 0], 1e-9)
     z_wall = 1.5 + t_wall * d[:, 2]
-    high = (A > 60.0) & (A < 85.0)                # a tower there: the band of elevations measured reaches 45 deg
+    high = (A > 60.0) & (A < 85.0)  # a tower there: the band of elevations measured reaches 45 deg
     t = np.where((d[:, 0] > 0) & (z_wall <= np.where(high, 20.0, 2.0)) & (z_wall >= 0.0), t_wall, np.inf)
     t = np.where(d[:, 2] < 0, np.minimum(t, -1.5 / d[:, 2]), t)
     drop = np.argmin(np.abs(A - 10.0) + np.abs(E - 1.0))
     t[drop] = np.inf
     other = d[np.isfinite(t)] * t[np.isfinite(t), None]
-    head = _dirs(np.array([0.0, 3.0, -3.0]), np.array([15.0, 15.0, 16.0])) * 4.0     # sky behind
-    dropout = _dirs(np.array([10.0]), np.array([1.0])) * 5.0                        # wall at 8 m beyond, one missing return
-    unseen_az = _dirs(np.array([150.0]), np.array([10.0])) * 4.0                    # azimuth never measured
-    shadow = _dirs(np.array([20.0]), np.array([-55.0])) * 1.6                       # below its window
+    head = _dirs(np.array([0.0, 3.0, -3.0]), np.array([15.0, 15.0, 16.0])) * 4.0  # sky behind
+    dropout = _dirs(np.array([10.0]), np.array([1.0])) * 5.0  # wall at 8 m beyond, one missing return
+    unseen_az = _dirs(np.array([150.0]), np.array([10.0])) * 4.0  # azimuth never measured
+    shadow = _dirs(np.array([20.0]), np.array([-55.0])) * 1.6  # below its window
     pts = np.vstack([head, dropout, unseen_az, shadow])
     f = _moving_one(pts, np.eye(4), other, FilterConfig(), np.random.default_rng(0))
-    assert f[:3].all() and f[3]        # the dropout point is in front of the wall returns around it
+    assert f[:3].all() and f[3]  # the dropout point is in front of the wall returns around it
     assert not f[4] and not f[5]
     g = _moving_one(pts, np.eye(4), other, FilterConfig(moving_no_return=False), np.random.default_rng(0))
     assert not g[:3].any() and g[3] and not g[4:].any()
@@ -503,8 +522,9 @@ def test_free_space_suspects_are_mixed_pixels_unless_part_of_a_body():
     suspect in a patch with a non-suspect pixel (a person's curved flank beside its body) stays a
     moving object."""
     from tls_registration.core.filters.moving_objects import free_space_mixed as _free_space_mixed
+
     sus = np.zeros((6, 8), dtype=bool)
-    cell_of = lambda r, c: r * 8 + c                      # noqa: E731
+    cell_of = lambda r, c: r * 8 + c  # noqa: E731
     # patch A: a vertical edge of two suspects (rows 0-1, col 1), nothing else free there
     # patch B: a body at cols 5-6 (non-suspect) with a suspect flank at col 4
     sus[0, 1] = sus[1, 1] = True

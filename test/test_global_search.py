@@ -1,5 +1,6 @@
 """Global fallback of the ICP (core/global_search.py): a levelled yaw x translation search that needs
 no start, verified by the fine ICP; and its use in the registration stage when the prior is wrong."""
+
 import json
 
 import numpy as np
@@ -35,7 +36,7 @@ def test_pair_from_no_prior(camp, vox):
     T_true = inv(camp.truth[2]) @ camp.truth[3]
     cands = gs.global_register(vox[3], model, gs.GlobalSearchConfig())
     assert cands and all(T.shape == (4, 4) for T in cands)
-    assert min(_err(T_true, T)[0] for T in cands[:4]) < 0.3      # a good start among the best four
+    assert min(_err(T_true, T)[0] for T in cands[:4]) < 0.3  # a good start among the best four
     res = gs.global_then_icp(vox[3], model, cfg)
     assert res.accepted, res.reasons
     assert "from the global search (no usable prior): yaw hypothesis" in res.reasons[0]
@@ -48,7 +49,7 @@ def test_pair_with_a_rotated_and_shifted_source_frame(camp):
     """The source expressed in a frame turned 120 deg and shifted 3 m: found all the same."""
     cfg = icp.ICPConfig()
     model = icp.ReferenceModel.from_voxels(reduce(camp.scans[2].points, 0.05, viewpoint=np.zeros(3)), config=cfg)
-    T_off = from_xyz_rpy([3.0, -1.0, 0.2], [0.0, 0.0, np.radians(120.0)])     # new source <- old source
+    T_off = from_xyz_rpy([3.0, -1.0, 0.2], [0.0, 0.0, np.radians(120.0)])  # new source <- old source
     pts = camp.scans[3].points @ T_off[:3, :3].T + T_off[:3, 3]
     src = reduce(pts, 0.05, viewpoint=T_off[:3, 3])
     T_true = inv(camp.truth[2]) @ camp.truth[3] @ inv(T_off)
@@ -74,6 +75,7 @@ def test_pipeline_wrong_manual_prior_registers_through_the_global_search(tmp_pat
     global search registers the scan anyway (sub-millimetre after the adjustment)."""
     from tls_registration.app.offline import process_bag
     from tls_registration.sim.bag import read_truth, write_campaign_bag
+
     c = simulate_campaign("two_rooms", seed=7, points_per_scan=80_000)
     c.scans, c.setups, c.truth = c.scans[:5], c.setups[:5], c.truth[:5]
     bag = tmp_path / "five.mcap"
@@ -81,8 +83,20 @@ def test_pipeline_wrong_manual_prior_registers_through_the_global_search(tmp_pat
     truth = read_truth(bag)
     T_wrong = boxplus(truth[3], np.r_[3.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     pri = tmp_path / "priors.json"
-    pri.write_text(json.dumps({"scans": [{"index": 3, "T_project_scan": T_wrong.tolist(),
-                                          "sigma_xyz_m": [0.05, 0.05, 0.05], "sigma_rpy_deg": [0.05, 0.05, 0.5]}]}))
+    pri.write_text(
+        json.dumps(
+            {
+                "scans": [
+                    {
+                        "index": 3,
+                        "T_project_scan": T_wrong.tolist(),
+                        "sigma_xyz_m": [0.05, 0.05, 0.05],
+                        "sigma_rpy_deg": [0.05, 0.05, 0.5],
+                    }
+                ]
+            }
+        )
+    )
     s = process_bag(bag, tmp_path / "out", priors_file=pri, progress=False)
     assert s["registered"] == 5
     poses = {e["index"]: e for e in json.loads((tmp_path / "out" / "poses.json").read_text())["scans"]}
@@ -98,6 +112,7 @@ def test_stage_undetermined_prior_and_switch(camp, vox):
     the global search and is registered; with ``network.global_search: false`` nothing comes from
     the global search (the stage behaves as before)."""
     from tls_registration.core.registration import RegistrationStage
+
     huge = np.diag([1e6, 1e6, 1.0, 1e-6, 1e-6, 1e3])
     T_true = camp.truth[3]
     for on in (True, False):
@@ -124,7 +139,7 @@ def test_search_within_the_prior_window(camp, vox):
     model = icp.ReferenceModel.from_voxels(vox[2], config=cfg)
     T_true = inv(camp.truth[2]) @ camp.truth[3]
     T_prior = boxplus(T_true, np.r_[0.4, -0.3, 0.0, 0.0, 0.0, np.radians(5.0)])
-    cov = np.diag([0.25 ** 2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
+    cov = np.diag([0.25**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
     gcfg = gs.GlobalSearchConfig()
     yaw_half, radius = 3 * 2.5 + 0.5 * gcfg.yaw_step_deg, 3 * 0.25
     hyps = gs.global_hypotheses(vox[3], model, gcfg, window=(T_prior, yaw_half, radius))
@@ -132,12 +147,14 @@ def test_search_within_the_prior_window(camp, vox):
     for h in hyps:
         d = delta(T_prior, h.T)
         assert np.degrees(abs(d[5])) <= yaw_half + gcfg.yaw_step_deg, np.degrees(d[5])
-        assert np.all(np.abs(h.T[:2, 3] - T_prior[:2, 3]) <= radius + 2 * gcfg.cell_m + 1e-9), h.T[:2, 3] - T_prior[:2, 3]
+        assert np.all(np.abs(h.T[:2, 3] - T_prior[:2, 3]) <= radius + 2 * gcfg.cell_m + 1e-9), (
+            h.T[:2, 3] - T_prior[:2, 3]
+        )
     res = gs.global_then_icp(vox[3], model, cfg, prior=(T_prior, cov))
     assert res.accepted, res.reasons
     assert "from the global search (the prior's confidence region)" in res.reasons[0]
     dt, dr = _err(T_true, res.T)
     assert dt < 1e-3 and dr < 0.01, (dt, dr)
     T_far = boxplus(T_true, np.r_[2.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    res = gs.global_then_icp(vox[3], model, cfg, prior=(T_far, np.diag([0.1 ** 2] * 3 + [np.radians(0.5) ** 2] * 3)))
+    res = gs.global_then_icp(vox[3], model, cfg, prior=(T_far, np.diag([0.1**2] * 3 + [np.radians(0.5) ** 2] * 3)))
     assert not res.accepted

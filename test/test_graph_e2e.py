@@ -1,5 +1,6 @@
 """End to end over real DDS: the demo bag (plus a malformed scan) through the node graph as separate
 processes on this test's own ROS_DOMAIN_ID; the recorded MCAP is read back with rosbags."""
+
 import json
 import os
 import subprocess
@@ -15,8 +16,16 @@ from tls_registration.io.bags import BagReader, BagWriter
 
 REPO = Path(__file__).resolve().parent.parent
 DEMO = REPO / "bags" / "demo_two_rooms.mcap"
-OUTPUTS = ["/tls/scans", "/tls/prealignment", "/tls/registrations", "/tls/scan_poses", "/tls/poses",
-           "/tls/map", "/tls/network/markers", "/tls/network/status"]
+OUTPUTS = [
+    "/tls/scans",
+    "/tls/prealignment",
+    "/tls/registrations",
+    "/tls/scan_poses",
+    "/tls/poses",
+    "/tls/map",
+    "/tls/network/markers",
+    "/tls/network/status",
+]
 
 
 def _malformed_cloud(stamp_ns):
@@ -42,9 +51,28 @@ def graph_run(tmp_path_factory):
     out = tmp / "run"
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     domain = str(int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 100)
-    proc = subprocess.run([sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(bag), "--out", str(out),
-                           "--rate", "10", "--domain-id", domain, "--params", str(REPO / "config" / "small_interior.yaml")],
-                          env=env, capture_output=True, text=True, timeout=400)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "tls_registration.cli",
+            "run",
+            "--bag",
+            str(bag),
+            "--out",
+            str(out),
+            "--rate",
+            "10",
+            "--domain-id",
+            domain,
+            "--params",
+            str(REPO / "config" / "small_interior.yaml"),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=400,
+    )
     return proc, out, bag
 
 
@@ -52,7 +80,7 @@ def test_graph_exits_cleanly(graph_run):
     proc, out, _ = graph_run
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     # every node was stopped with SIGINT and exited 0 within the launcher's 5 s grace period
-    stopped = [l for l in proc.stdout.splitlines() if l.startswith("stopped:")][-1]
+    stopped = [line for line in proc.stdout.splitlines() if line.startswith("stopped:")][-1]
     for node in ("scan_ingest", "prealignment", "icp_registration", "block_adjuster", "mcap_recorder", "bag_player"):
         assert f"{node} rc=0" in stopped
 
@@ -64,7 +92,7 @@ def test_every_scan_has_a_status_and_the_malformed_one_failed(graph_run):
     assert all(s["status"] != "pending" and s["reason"] for s in poses)
     bad = poses[4]
     assert bad["status"] == "failed" and "malformed PointCloud2" in bad["reason"], bad
-    assert poses[5]["status"] in ("registered", "flagged"), poses[5]   # the next scan is still registered
+    assert poses[5]["status"] in ("registered", "flagged"), poses[5]  # the next scan is still registered
 
 
 def test_registered_scans_match_ground_truth(graph_run):
@@ -79,11 +107,12 @@ def test_registered_scans_match_ground_truth(graph_run):
     errs = relative_errors(est, truth_by_stamp)
     t = np.array([e[0] for e in errs.values()])
     r = np.array([e[1] for e in errs.values()])
-    assert np.sqrt(np.mean(t ** 2)) <= 0.005 and np.sqrt(np.mean(r ** 2)) <= 0.02, (t, r)
+    assert np.sqrt(np.mean(t**2)) <= 0.005 and np.sqrt(np.mean(r**2)) <= 0.02, (t, r)
 
 
 def test_recorded_mcap_holds_every_output_topic(graph_run):
     from rosbags.highlevel import AnyReader
+
     _, out, _ = graph_run
     poses = json.loads((out / "poses.json").read_text())["scans"]
     registered = {s["id"] for s in poses if s["status"] in ("registered", "flagged")}
@@ -91,8 +120,10 @@ def test_recorded_mcap_holds_every_output_topic(graph_run):
         topics = {c.topic for c in r.connections}
         for t in OUTPUTS:
             assert t in topics, t
-        sp = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(
-            connections=[c for c in r.connections if c.topic == "/tls/scan_poses"])]
-    final = [m.child_frame_id for m in sp[-len(registered):]]
-    assert sorted(final) == sorted(registered)      # the final adjustment: one message per scan
+        sp = [
+            r.deserialize(raw, c.msgtype)
+            for c, _, raw in r.messages(connections=[c for c in r.connections if c.topic == "/tls/scan_poses"])
+        ]
+    final = [m.child_frame_id for m in sp[-len(registered) :]]
+    assert sorted(final) == sorted(registered)  # the final adjustment: one message per scan
     assert all(m.header.frame_id == "project" for m in sp)

@@ -2,13 +2,14 @@
 
 The scene helpers (``room_scene``, ``corridor_scene``, ``scan``) are also used by bench/bench_icp.py.
 """
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tls_registration.core import transforms as tf
 from tls_registration.core import parallel
+from tls_registration.core import transforms as tf
 from tls_registration.core.icp import ICPConfig, ReferenceModel, register, register_pair
 
 # ------------------------------------------------------------------------------------------------
@@ -19,16 +20,20 @@ def room_scene(kind: str = "a"):
     """(room_min, room_max, boxes) in world coordinates (m)."""
     if kind == "a":
         room = (np.array([0.0, 0.0, 0.0]), np.array([6.0, 5.0, 3.0]))
-        boxes = [((0.5, 0.4, 0.0), (1.7, 1.2, 0.9)),      # table
-                 ((4.6, 0.0, 0.0), (6.0, 0.6, 2.1)),      # cupboard on a wall
-                 ((2.6, 3.9, 0.0), (3.4, 5.0, 1.2)),      # sideboard
-                 ((4.2, 3.0, 0.0), (4.7, 3.5, 0.5)),      # box on the floor
-                 ((0.0, 2.2, 1.0), (0.3, 3.3, 2.6))]      # recess / shelf
-    elif kind == "b":   # a different room: other size, other furniture
+        boxes = [
+            ((0.5, 0.4, 0.0), (1.7, 1.2, 0.9)),  # table
+            ((4.6, 0.0, 0.0), (6.0, 0.6, 2.1)),  # cupboard on a wall
+            ((2.6, 3.9, 0.0), (3.4, 5.0, 1.2)),  # sideboard
+            ((4.2, 3.0, 0.0), (4.7, 3.5, 0.5)),  # box on the floor
+            ((0.0, 2.2, 1.0), (0.3, 3.3, 2.6)),
+        ]  # recess / shelf
+    elif kind == "b":  # a different room: other size, other furniture
         room = (np.array([0.0, 0.0, 0.0]), np.array([4.2, 7.5, 2.7]))
-        boxes = [((1.0, 5.5, 0.0), (3.2, 6.5, 0.8)),
-                 ((0.0, 0.0, 0.0), (0.5, 2.5, 1.9)),
-                 ((3.3, 3.0, 0.0), (4.2, 3.6, 2.7))]
+        boxes = [
+            ((1.0, 5.5, 0.0), (3.2, 6.5, 0.8)),
+            ((0.0, 0.0, 0.0), (0.5, 2.5, 1.9)),
+            ((3.3, 3.0, 0.0), (4.2, 3.6, 2.7)),
+        ]
     else:
         raise ValueError(kind)
     return room[0], room[1], [(np.array(a, float), np.array(b, float)) for a, b in boxes]
@@ -55,8 +60,9 @@ def _spherical_dirs(n_az: int, n_el: int, el_min_deg: float = -60.0, el_max_deg:
     return np.stack([ce * np.cos(A), ce * np.sin(A), np.sin(E)], axis=1)
 
 
-def scan(scene, T_world_scan: np.ndarray, n_points: int = 60_000, noise_m: float = 0.0015,
-         ppm: float = 15.0, seed: int = 0) -> np.ndarray:
+def scan(
+    scene, T_world_scan: np.ndarray, n_points: int = 60_000, noise_m: float = 0.0015, ppm: float = 15.0, seed: int = 0
+) -> np.ndarray:
     """Ray-cast ``scene`` from the pose ``T_world_scan``; points in the scan frame, with range noise
     ``noise_m + ppm * range`` (1 sigma)."""
     lo, hi, boxes = scene
@@ -121,7 +127,7 @@ def test_room_good_start_accuracy(room_pair):
     ref = ReferenceModel.build(A, config=cfg)
     res = register(B, ref, perturb(T_true, 0.05, 1.0), cfg)
     et, er = errors(res.T, T_true)
-    print(res.summary(), f"err {et*1e3:.3f} mm {er:.5f} deg")
+    print(res.summary(), f"err {et * 1e3:.3f} mm {er:.5f} deg")
     assert res.accepted and res.status == "accepted", res.reasons
     assert et <= 0.001 and er <= 0.005
 
@@ -150,8 +156,7 @@ def test_register_pair_same_as_build_and_register(room_pair, workers, origin, mo
     assert par.accepted and et <= 0.001 and er <= 0.005
 
 
-@pytest.mark.parametrize("case", ["coarse_subset", "perturb", "prior", "no_coarse", "few_target_planes",
-                                  "no_source"])
+@pytest.mark.parametrize("case", ["coarse_subset", "perturb", "prior", "no_coarse", "few_target_planes", "no_source"])
 def test_register_pair_same_as_build_and_register_paths(room_pair, case):
     """register_pair's two threads hand over A's coarse level and B's coarse samples and run the coarse
     stage before A's fine planes exist: still ReferenceModel.build(A) + register(B) bit for bit on the
@@ -166,7 +171,7 @@ def test_register_pair_same_as_build_and_register_paths(room_pair, case):
     elif case == "perturb":
         cfg = ICPConfig(max_samples=2000, perturb_check=True)
     elif case == "prior":
-        prior_cov = np.diag([0.1 ** 2] * 3 + [np.radians(1.0) ** 2] * 3)
+        prior_cov = np.diag([0.1**2] * 3 + [np.radians(1.0) ** 2] * 3)
     elif case == "no_coarse":
         cfg = ICPConfig(coarse_factor=0)
     elif case == "few_target_planes":
@@ -199,7 +204,7 @@ def test_room_large_start_converges(room_pair):
     for seed in range(3):
         res = register(B, ref, perturb(T_true, 0.5, 5.0, seed=seed), cfg)
         et, er = errors(res.T, T_true)
-        print(res.summary(), f"err {et*1e3:.3f} mm {er:.5f} deg")
+        print(res.summary(), f"err {et * 1e3:.3f} mm {er:.5f} deg")
         assert res.accepted, res.reasons
         assert et <= 0.001 and er <= 0.005
 
@@ -226,7 +231,7 @@ def test_room_accuracy_and_covariance_over_noise_draws():
         assert res.inflation > 3.0
         assert np.all(np.isfinite(res.covariance)) and np.allclose(res.covariance, res.covariance.T)
     print("mean chi2 inflated", np.mean(chi), "textbook", np.mean(chi_tb))
-    assert np.mean(chi) < 12.6   # expectation 6 for a realistic covariance; 12.6 = chi2(6) 95 %
+    assert np.mean(chi) < 12.6  # expectation 6 for a realistic covariance; 12.6 = chi2(6) 95 %
 
 
 def test_surface_bias_covariance_over_noise_draws():
@@ -248,7 +253,7 @@ def test_surface_bias_covariance_over_noise_draws():
         res = register(B, ref, T0, cfg)
         res0 = register(B, ref, T0, ICPConfig(covariance_model="inflation"))
         assert res.status == "accepted", res.reasons
-        assert np.array_equal(res.T, res0.T)                     # the model changes no solution
+        assert np.array_equal(res.T, res0.T)  # the model changes no solution
         assert np.allclose(res.covariance_textbook, res0.covariance_textbook)
         d = tf.delta(T_true, res.T)
         chi.append(d @ np.linalg.solve(res.covariance, d))
@@ -264,12 +269,13 @@ def test_incidence_bias_factor():
     noise, ``(noise |cos|)^(3/2)``, both scans adding: a wall faced squarely by both gives sqrt(2), a floor
     seen at grazing incidence far less."""
     from tls_registration.core.icp import incidence_bias_factor
+
     q = np.array([[5.0, 0.0, 0.0], [5.0, 0.0, -1.5]])
     nt = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     f = incidence_bias_factor(q, nt, np.array([1.0, 0.0, 0.0]))
     c_t, c_s = 1.5 / np.hypot(5.0, 1.5), 1.5 / np.hypot(4.0, 1.5)
     assert f[0] == pytest.approx(np.sqrt(2.0))
-    assert f[1] == pytest.approx(np.sqrt(c_t ** 3 + c_s ** 3))
+    assert f[1] == pytest.approx(np.sqrt(c_t**3 + c_s**3))
     assert f[1] < 0.4
 
 
@@ -280,6 +286,7 @@ def test_surface_bias_strips_wall_height():
     (here 3 m / 0.5 m; the cubes also cut the wall at 20 deg to the grid into more pieces along it),
     and a levelled floor around the scanner is one patch."""
     from tls_registration.core.icp import surface_bias_covariance
+
     cfg = ICPConfig()
     b = np.radians(20.0)
     n = np.array([np.cos(b), np.sin(b), 0.0])
@@ -287,7 +294,7 @@ def test_surface_bias_strips_wall_height():
     s, z = np.meshgrid(np.arange(-2.0, 2.0, 0.05), np.arange(0.0, 3.0, 0.05))
     q = 3.0 * n + s.reshape(-1, 1) * t + z.reshape(-1, 1) * np.array([0.0, 0.0, 1.0])
     nt = np.tile(n, (len(q), 1))
-    J = np.c_[nt, np.cross(q - q.mean(axis=0), nt)]     # the pose at the wall's centre
+    J = np.c_[nt, np.cross(q - q.mean(axis=0), nt)]  # the pose at the wall's centre
     w = np.ones(len(q))
     H = J.T @ J
     Hinv = np.linalg.pinv(H, rcond=1e-10)
@@ -298,6 +305,7 @@ def test_surface_bias_strips_wall_height():
     assert 4.0 < vs / vc < 10.0
     # a levelled floor around the scanner is one patch: one common offset, sigma_b^2 H^-1 a a^T H^-1
     from tls_registration.core.icp import surface_bias_sigma
+
     qf = np.c_[s.reshape(-1), z.reshape(-1) - 1.5, np.full(s.size, -1.5)]
     nf = np.tile([0.0, 0.0, 1.0], (len(qf), 1))
     Jf = np.c_[nf, np.cross(qf, nf)]
@@ -336,11 +344,11 @@ def test_corridor_weak_axis_reported():
     et, er = errors(res.T, T_true)
     assert res.accepted and res.status == "flagged"
     assert et < 0.005 and er < 0.02
-    axis_A = tf.rot_of(tf.inv(Ta)) @ np.array([1.0, 0, 0])      # corridor axis in scan A's frame
+    axis_A = tf.rot_of(tf.inv(Ta)) @ np.array([1.0, 0, 0])  # corridor axis in scan A's frame
     wt = [w for w in res.weak_directions if w["kind"] == "translation"]
     assert wt and abs(np.dot(wt[0]["axis"], axis_A)) > 0.95
     assert "translation along" in wt[0]["text"] and "weakly determined" in wt[0]["text"]
-    assert res.weak_directions[0] is wt[0]                        # the weakest one
+    assert res.weak_directions[0] is wt[0]  # the weakest one
 
 
 def test_weak_direction_not_narrower_than_the_inflated_covariance():
@@ -366,12 +374,13 @@ def test_weak_direction_not_narrower_than_the_inflated_covariance():
     e = np.r_[wt[0]["axis"], 0, 0, 0]
     s2, s2_i = e @ res.covariance @ e, e @ res_i.covariance @ e
     assert s2 == pytest.approx(s2_i, rel=1e-6)
-    assert np.sqrt(s2) == pytest.approx(wt[0]["sigma"], rel=1e-6)      # the reported sigma is the stated one
+    assert np.sqrt(s2) == pytest.approx(wt[0]["sigma"], rel=1e-6)  # the reported sigma is the stated one
     assert np.trace(res.covariance[3:, 3:]) < np.trace(res_i.covariance[3:, 3:])
 
 
 def test_raise_along_sets_the_variance_along_a_direction_only():
     from tls_registration.core.icp import raise_along as _raise_along
+
     rng = np.random.default_rng(3)
     M = rng.normal(size=(6, 6))
     C = M @ M.T + 0.1 * np.eye(6)
@@ -383,7 +392,7 @@ def test_raise_along_sets_the_variance_along_a_direction_only():
     assert e @ C2 @ e == pytest.approx(e @ C_floor @ e, rel=1e-9)
     assert np.all(np.linalg.eigvalsh(C2) > 0)
     f = rng.normal(size=6)
-    f -= (f @ C @ e) / (e @ C @ C @ e) * (C @ e)        # f^T C e = 0: uncorrelated with e's functional
+    f -= (f @ C @ e) / (e @ C @ C @ e) * (C @ e)  # f^T C e = 0: uncorrelated with e's functional
     assert f @ C2 @ f == pytest.approx(f @ C @ f, rel=1e-9)
     # never lowered
     assert np.array_equal(_raise_along(C, 0.5 * C, [{"kind": "rotation", "axis": ax.tolist()}]), 0.5 * (C + C.T))
@@ -398,7 +407,7 @@ def test_repetitive_corridor_wrong_start_rejected():
     B = scan(co, Tb, 120_000, seed=2)
     T_wrong = tf.inv(Ta) @ tf.make_T(np.eye(3), [5.0, 0, 0]) @ Tb
     cfg = ICPConfig()
-    prior = np.diag([0.2 ** 2] * 3 + [np.radians(2) ** 2] * 3)
+    prior = np.diag([0.2**2] * 3 + [np.radians(2) ** 2] * 3)
     res = register(B, ReferenceModel.build(A, config=cfg), T_wrong, cfg, prior_cov=prior)
     print(res.summary())
     assert res.status in ("rejected", "flagged") and res.reasons
@@ -408,8 +417,8 @@ def test_repetitive_corridor_wrong_start_rejected():
 def test_prior_disagreement_rejected_or_flagged(room_pair):
     A, B, T_true = room_pair
     T0 = perturb(T_true, 0.3, 3.0, seed=5)
-    tight = np.diag([0.01 ** 2] * 3 + [np.radians(0.1) ** 2] * 3)   # prior claims 1 cm / 0.1 deg
-    cfg = ICPConfig()                                                # default: the prior is trusted
+    tight = np.diag([0.01**2] * 3 + [np.radians(0.1) ** 2] * 3)  # prior claims 1 cm / 0.1 deg
+    cfg = ICPConfig()  # default: the prior is trusted
     res = register(B, ReferenceModel.build(A, config=cfg), T0, cfg, prior_cov=tight)
     assert res.status == "rejected" and not res.accepted
     assert any("disagrees with the prior" in r for r in res.reasons)
@@ -418,7 +427,7 @@ def test_prior_disagreement_rejected_or_flagged(room_pair):
     assert res.status == "flagged" and res.accepted
     assert any("disagrees with the prior" in r for r in res.reasons)
     assert res.prior_chi2 > cfg.prior_chi2
-    loose = np.diag([0.5 ** 2] * 3 + [np.radians(5) ** 2] * 3)
+    loose = np.diag([0.5**2] * 3 + [np.radians(5) ** 2] * 3)
     res2 = register(B, ReferenceModel.build(A, config=cfg), T0, cfg, prior_cov=loose)
     assert res2.status == "accepted", res2.reasons
 
@@ -446,8 +455,8 @@ def test_flat_floor_undetermined_directions():
     assert res.status == "flagged"
     assert kinds == {"translation", "rotation"} and len(res.weak_directions) == 3
     rot = [w for w in res.weak_directions if w["kind"] == "rotation"][0]
-    assert abs(rot["axis"][2]) > 0.99                               # yaw
-    assert abs(tf.delta(res.T, np.eye(4))[2]) < 0.001               # z recovered
+    assert abs(rot["axis"][2]) > 0.99  # yaw
+    assert abs(tf.delta(res.T, np.eye(4))[2]) < 0.001  # z recovered
 
 
 def test_config_presets_and_from_dict():
@@ -467,15 +476,19 @@ def test_simulator_pairs_if_available():
     n_ok = 0
     for i in range(1, len(c.scans)):
         T_true = tf.inv(c.truth[i - 1]) @ c.truth[i]
-        res = register(c.scans[i].points, ReferenceModel.build(c.scans[i - 1].points, config=cfg),
-                       perturb(T_true, 0.1, 1.0, seed=i), cfg)
+        res = register(
+            c.scans[i].points,
+            ReferenceModel.build(c.scans[i - 1].points, config=cfg),
+            perturb(T_true, 0.1, 1.0, seed=i),
+            cfg,
+        )
         et, er = errors(res.T, T_true)
-        print(i, res.summary()[:120], f"err {et*1e3:.3f} mm {er:.5f} deg")
+        print(i, res.summary()[:120], f"err {et * 1e3:.3f} mm {er:.5f} deg")
         if res.accepted:
             n_ok += 1
             d = tf.delta(T_true, res.T)
-            assert d @ np.linalg.solve(res.covariance, d) < 22.5        # within its own covariance
-            if res.overlap_fraction >= 0.5:                              # the room-like pairs
+            assert d @ np.linalg.solve(res.covariance, d) < 22.5  # within its own covariance
+            if res.overlap_fraction >= 0.5:  # the room-like pairs
                 assert et <= 0.001 and er <= 0.005
     assert n_ok >= len(c.scans) - 3
 
@@ -487,6 +500,7 @@ def test_jacobian_is_that_of_boxplus():
     ``q x n`` (a turn about the target origin) the rotation columns were off by ``t x n`` and every
     stated covariance put the rotation's uncertainty into the wrong translation (corridor_s1 0->1)."""
     from tls_registration.core import icp
+
     rng = np.random.default_rng(3)
     n = 200
     p = rng.uniform(-5, 5, (n, 3))
@@ -497,6 +511,7 @@ def test_jacobian_is_that_of_boxplus():
 
     def resid(T_):
         return np.einsum("ij,ij->i", nt, p @ T_[:3, :3].T + T_[:3, 3] - c)
+
     q = p @ T[:3, :3].T + T[:3, 3]
     r = resid(T)
     ones = np.ones(n, bool)

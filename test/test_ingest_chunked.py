@@ -1,14 +1,16 @@
 """The chunked, float32-capable ingest (issue #7) decides exactly as the one-pass float64 code did:
 checked on simulator scans (ground-truth labels) with chunks much smaller than the scan, so every
 pass crosses chunk boundaries and runs on two threads."""
+
 import numpy as np
 import pytest
 
+from tls_registration.app.ingest import CloudIngest as ScanIngest
 from tls_registration.core import parallel
 from tls_registration.core import transforms as tf
 from tls_registration.core.filters import FILTER_NAMES, FilterConfig, filter_codes, filter_masks
-from tls_registration.core.filters.point_cells import angles as _angles, angles32 as _angles32
-from tls_registration.app.ingest import CloudIngest as ScanIngest
+from tls_registration.core.filters.point_cells import angles as _angles
+from tls_registration.core.filters.point_cells import angles32 as _angles32
 from tls_registration.core.scan import Scan
 from tls_registration.core.voxels import reduce
 from tls_registration.io import messages as M
@@ -18,13 +20,18 @@ from tls_registration.io import pointcloud2
 @pytest.fixture(scope="module")
 def sim():
     from tls_registration.sim.campaign import simulate_campaign
+
     camp = simulate_campaign("two_rooms", seed=0, points_per_scan=60_000)
     return list(camp.scans)[:2], [np.asarray(T) for T in camp.truth][:2]
 
 
 def _unorganised(s, dtype=np.float64):
-    return Scan(s.index, s.stamp_ns, np.asarray(s.points, dtype=dtype),
-                attributes={k: v for k, v in s.attributes.items() if k not in ("ring", "column")})
+    return Scan(
+        s.index,
+        s.stamp_ns,
+        np.asarray(s.points, dtype=dtype),
+        attributes={k: v for k, v in s.attributes.items() if k not in ("ring", "column")},
+    )
 
 
 def _codes(scan, cfg, nbs, chunk):
@@ -46,7 +53,9 @@ def test_chunks_and_threads_change_no_decision(sim, organised):
     assert np.array_equal(one, many) and ex1 == ex2
     # the simulator's artefacts are found (not a vacuous comparison)
     label = np.asarray(s.attributes["label"])
-    assert (one == 1 + FILTER_NAMES.index("mixed_pixels")).sum() > 0 or (one == 1 + FILTER_NAMES.index("deviation")).sum() > 0
+    assert (one == 1 + FILTER_NAMES.index("mixed_pixels")).sum() > 0 or (
+        one == 1 + FILTER_NAMES.index("deviation")
+    ).sum() > 0
     assert ((one > 0) & (label > 0)).sum() > 0.5 * (label > 0).sum()
 
 
@@ -66,7 +75,7 @@ def test_float32_angles_within_the_recheck_margin():
     az, el, weird = _angles32(p)
     az6, el6 = _angles(p)
     assert not weird.any()
-    assert np.abs(az - az6).max() < 1e-4 and np.abs(el - el6).max() < 1e-4   # margin is 5e-4 deg
+    assert np.abs(az - az6).max() < 1e-4 and np.abs(el - el6).max() < 1e-4  # margin is 5e-4 deg
 
 
 def test_reduce_keep_mask_chunks_float32_equal_subset(sim):
@@ -86,7 +95,7 @@ def test_reduce_keep_mask_chunks_float32_equal_subset(sim):
 
 def test_reduce_sorted_fallback_for_a_sparse_bounding_box():
     rng = np.random.default_rng(2)
-    p = np.concatenate([rng.normal(size=(3000, 3)), rng.normal(size=(3000, 3)) + 9000.0])   # 2 far clusters
+    p = np.concatenate([rng.normal(size=(3000, 3)), rng.normal(size=(3000, 3)) + 9000.0])  # 2 far clusters
     vc = reduce(p, 0.05)
     keys, inv = np.unique(np.floor(p / 0.05).astype(np.int64) @ np.array([1 << 42, 1 << 21, 1]), return_inverse=True)
     assert len(vc) == len(keys) and vc.counts.sum() == len(p)
@@ -105,15 +114,18 @@ def test_topic_decode_is_a_view_and_ingest_matches_float64(sim):
     ing = ScanIngest({"voxel_size": 0.05})
     res, n = ing.process_cloud(0, msg)
     ref = ScanIngest({"voxel_size": 0.05, "keep_points": True}).process(
-        Scan(0, 1, pts.astype(np.float64), attributes=attrs))
+        Scan(0, 1, pts.astype(np.float64), attributes=attrs)
+    )
     assert res.ok and n == len(pts) and res.kept == len(ref.scan) == int(res.keep.sum())
     assert res.scan.filter_report == ref.scan.filter_report
-    assert len(res.scan) == 0 and len(ref.scan.points) == res.kept      # points only on request
+    assert len(res.scan) == 0 and len(ref.scan.points) == res.kept  # points only on request
     assert np.array_equal(res.reduced.keys, ref.reduced.keys)
     assert np.array_equal(res.reduced.covariances, ref.reduced.covariances)
 
 
-@pytest.mark.parametrize("frame,h,w,extra", [("riegl_vz_socs", 1, 1001, True), ("", 3, 7, False), ("x" * 5, 2, 2, True)])
+@pytest.mark.parametrize(
+    "frame,h,w,extra", [("riegl_vz_socs", 1, 1001, True), ("", 3, 7, False), ("x" * 5, 2, 2, True)]
+)
 def test_pointcloud2_deserialize_is_a_view_equal_to_rosbags(frame, h, w, extra):
     rng = np.random.default_rng(h * w)
     pts = rng.normal(size=(h * w, 3)).astype(np.float32)
@@ -127,19 +139,21 @@ def test_pointcloud2_deserialize_is_a_view_equal_to_rosbags(frame, h, w, extra):
     for f in ("height", "width", "is_bigendian", "point_step", "row_step", "is_dense"):
         assert getattr(a, f) == getattr(b, f), f
     assert np.array_equal(a.data, b.data) and np.shares_memory(a.data, np.frombuffer(raw, np.uint8))
-    assert M._pointcloud2_view(raw[:60]) is None          # truncated: left to rosbags (which raises)
+    assert M._pointcloud2_view(raw[:60]) is None  # truncated: left to rosbags (which raises)
 
 
 def test_padded_image_is_used_in_place_and_decides_as_a_copy():
     from tls_registration.core.filters.flying_points import spike_image as _spike_image
     from tls_registration.core.filters.mixed_pixels import mixed_image as _mixed_image
-    from tls_registration.core.filters.range_image import padded as _padded, padded_image as _padded_image
+    from tls_registration.core.filters.range_image import padded as _padded
+    from tls_registration.core.filters.range_image import padded_image as _padded_image
+
     rng = np.random.default_rng(3)
     R = (10.0 + rng.normal(0, 0.002, (60, 80))).astype(np.float32)
-    R[:, 40:47] = 6.0                        # a pillar: range jumps along rows
-    R[:, 39] = rng.uniform(6.5, 9.5, 60)     # mixed pixels at its edge (a constant column would be a grazing strip)
-    R[rng.random(R.shape) < 0.01] = 4.0      # spikes
-    R[rng.random(R.shape) < 0.01] = np.nan   # no return
+    R[:, 40:47] = 6.0  # a pillar: range jumps along rows
+    R[:, 39] = rng.uniform(6.5, 9.5, 60)  # mixed pixels at its edge (a constant column would be a grazing strip)
+    R[rng.random(R.shape) < 0.01] = 4.0  # spikes
+    R[rng.random(R.shape) < 0.01] = np.nan  # no return
     img = _padded_image(R.shape)
     img[...] = R
     flat, width = _padded(img)
@@ -148,7 +162,7 @@ def test_padded_image_is_used_in_place_and_decides_as_a_copy():
     mixed, spikes = _mixed_image(img, cfg), _spike_image(img, cfg)
     assert mixed.any() and spikes.any()
     assert np.array_equal(mixed, _mixed_image(R.copy(), cfg)) and np.array_equal(spikes, _spike_image(R.copy(), cfg))
-    img.base[0, 0] = 1.0                     # border no longer NaN: copied, not trusted
+    img.base[0, 0] = 1.0  # border no longer NaN: copied, not trusted
     assert not np.shares_memory(_padded(img)[0], img)
 
 

@@ -3,6 +3,7 @@
 Clouds go through ScanIngest.process_cloud (the node's path, without DDS), scan files through
 io.scan_sources.scans_from_file, chunked scans through core.chunks.ChunkAssembler. Everything is
 built here in code (no binary fixtures)."""
+
 from __future__ import annotations
 
 import resource
@@ -12,9 +13,16 @@ import warnings
 import numpy as np
 import pytest
 
-from tls_registration.core.chunks import (Assembled, ChunkAssembler, ChunkError, ChunkFailure, chunk_frame_id,
-                                          parse_chunk_frame, split_cloud)
 from tls_registration.app.ingest import CloudIngest as ScanIngest
+from tls_registration.core.chunks import (
+    Assembled,
+    ChunkAssembler,
+    ChunkError,
+    ChunkFailure,
+    chunk_frame_id,
+    parse_chunk_frame,
+    split_cloud,
+)
 from tls_registration.io import messages as M
 from tls_registration.io.scan_files import ScanFileError, write_scan_file
 from tls_registration.io.scan_sources import scans_from_file
@@ -45,16 +53,23 @@ def fields(*spec):
 
 
 def raw_cloud(h, w, flds, step, row, data, big=False, frame="riegl_vz_socs"):
-    return M.T[M.POINTCLOUD2](header=M.header(STAMP, frame), height=h, width=w, fields=flds, is_bigendian=big,
-                              point_step=step, row_step=row, data=np.frombuffer(bytes(data), np.uint8),
-                              is_dense=False)
+    return M.T[M.POINTCLOUD2](
+        header=M.header(STAMP, frame),
+        height=h,
+        width=w,
+        fields=flds,
+        is_bigendian=big,
+        point_step=step,
+        row_step=row,
+        data=np.frombuffer(bytes(data), np.uint8),
+        is_dense=False,
+    )
 
 
-XYZ = ((("x", 0, 7, 1), ("y", 4, 7, 1), ("z", 8, 7, 1)))
+XYZ = (("x", 0, 7, 1), ("y", 4, 7, 1), ("z", 8, 7, 1))
 
 
 def _nan_all():
-    m = good(2000)
     return M.pointcloud(STAMP, "s", np.full((2000, 3), np.nan))
 
 
@@ -81,7 +96,7 @@ def _little_endian_flagged_big():
 
 def _organised_wrong_shape():
     m = M.pointcloud(STAMP, "s", room(2000))
-    m.height, m.width, m.row_step = 10, 100, 100 * m.point_step      # 1000 declared, 2000 in data
+    m.height, m.width, m.row_step = 10, 100, 100 * m.point_step  # 1000 declared, 2000 in data
     return m
 
 
@@ -111,42 +126,83 @@ CLOUDS = {
     "some_inf_and_nan": (_inf_some, True, ""),
     "zero_points": (lambda: raw_cloud(1, 0, fields(*XYZ), 12, 0, b""), False, "empty point cloud"),
     "zero_height": (lambda: raw_cloud(0, 100, fields(*XYZ), 12, 1200, b""), False, "empty point cloud"),
-    "point_step_too_small": (lambda: raw_cloud(1, 100, fields(*XYZ), 8, 800, bytes(800)), False,
-                             "do not fit point_step 8"),
-    "point_step_zero": (lambda: raw_cloud(1, 100, fields(*XYZ), 0, 0, bytes(0)), False,
-                        "point_step 0 must be positive"),
-    "row_step_too_small": (lambda: raw_cloud(1, 100, fields(*XYZ), 12, 600, bytes(1200)), False,
-                           "row_step 600 smaller than width*point_step = 1200"),
+    "point_step_too_small": (
+        lambda: raw_cloud(1, 100, fields(*XYZ), 8, 800, bytes(800)),
+        False,
+        "do not fit point_step 8",
+    ),
+    "point_step_zero": (
+        lambda: raw_cloud(1, 100, fields(*XYZ), 0, 0, bytes(0)),
+        False,
+        "point_step 0 must be positive",
+    ),
+    "row_step_too_small": (
+        lambda: raw_cloud(1, 100, fields(*XYZ), 12, 600, bytes(1200)),
+        False,
+        "row_step 600 smaller than width*point_step = 1200",
+    ),
     "row_step_padded_data_short": (_padded_rows_short, False, "malformed PointCloud2: data has"),
-    "unknown_datatype_9": (lambda: raw_cloud(1, 100, fields(*XYZ, ("r", 12, 9, 1)), 16, 1600, bytes(1600)), False,
-                           "field 'r' has unknown datatype 9"),
-    "unknown_datatype_0": (lambda: raw_cloud(1, 100, fields(("x", 0, 0, 1), *XYZ[1:]), 12, 1200, bytes(1200)),
-                           False, "field 'x' has unknown datatype 0"),
-    "missing_x": (lambda: raw_cloud(1, 100, fields(*XYZ[1:]), 12, 1200, bytes(1200)), False,
-                  "required field 'x' missing"),
-    "duplicate_field": (lambda: raw_cloud(1, 100, fields(*XYZ, ("y", 12, 7, 1)), 16, 1600, bytes(1600)), False,
-                        "field 'y' appears twice"),
+    "unknown_datatype_9": (
+        lambda: raw_cloud(1, 100, fields(*XYZ, ("r", 12, 9, 1)), 16, 1600, bytes(1600)),
+        False,
+        "field 'r' has unknown datatype 9",
+    ),
+    "unknown_datatype_0": (
+        lambda: raw_cloud(1, 100, fields(("x", 0, 0, 1), *XYZ[1:]), 12, 1200, bytes(1200)),
+        False,
+        "field 'x' has unknown datatype 0",
+    ),
+    "missing_x": (
+        lambda: raw_cloud(1, 100, fields(*XYZ[1:]), 12, 1200, bytes(1200)),
+        False,
+        "required field 'x' missing",
+    ),
+    "duplicate_field": (
+        lambda: raw_cloud(1, 100, fields(*XYZ, ("y", 12, 7, 1)), 16, 1600, bytes(1600)),
+        False,
+        "field 'y' appears twice",
+    ),
     "no_fields": (lambda: raw_cloud(1, 100, [], 12, 1200, bytes(1200)), False, "no fields"),
-    "field_past_point_step": (lambda: raw_cloud(1, 100, fields(*XYZ, ("r", 12, 7, 1)), 12, 1200, bytes(1200)),
-                              False, "do not fit point_step 12"),
-    "x_with_count_3": (lambda: raw_cloud(1, 100, fields(("x", 0, 7, 3), ("y", 12, 7, 1), ("z", 16, 7, 1)), 20,
-                                         2000, bytes(2000)), False, "field 'x' must have count 1"),
+    "field_past_point_step": (
+        lambda: raw_cloud(1, 100, fields(*XYZ, ("r", 12, 7, 1)), 12, 1200, bytes(1200)),
+        False,
+        "do not fit point_step 12",
+    ),
+    "x_with_count_3": (
+        lambda: raw_cloud(1, 100, fields(("x", 0, 7, 3), ("y", 12, 7, 1), ("z", 16, 7, 1)), 20, 2000, bytes(2000)),
+        False,
+        "field 'x' must have count 1",
+    ),
     "truncated_data": (_short_data, False, "malformed PointCloud2: data has"),
-    "extra_data": (lambda: raw_cloud(1, 100, fields(*XYZ), 12, 1200, bytes(2400)), False,
-                   "data has 2400 bytes but height*row_step = 1*1200 = 1200"),
+    "extra_data": (
+        lambda: raw_cloud(1, 100, fields(*XYZ), 12, 1200, bytes(2400)),
+        False,
+        "data has 2400 bytes but height*row_step = 1*1200 = 1200",
+    ),
     "big_endian_data_flagged_little": (_big_endian_unflagged, False, "implausible coordinates"),
     "little_endian_data_flagged_big": (_little_endian_flagged_big, False, "implausible coordinates"),
     "organised_wrong_height_width": (_organised_wrong_shape, False, "height x width 10x100 do not match the data"),
-    "huge_width_small_data": (lambda: raw_cloud(1, 10_000_000, fields(*XYZ), 12, 120_000_000, bytes(1200)),
-                              False, "data has 1200 bytes but height*row_step"),
-    "width_4e9_declared": (lambda: raw_cloud(1, 4_000_000_000, fields(*XYZ), 12, 48_000_000_000 % 2**32,
-                                             bytes(1200)), False, "scan too large: 4000000000 points declared"),
+    "huge_width_small_data": (
+        lambda: raw_cloud(1, 10_000_000, fields(*XYZ), 12, 120_000_000, bytes(1200)),
+        False,
+        "data has 1200 bytes but height*row_step",
+    ),
+    "width_4e9_declared": (
+        lambda: raw_cloud(1, 4_000_000_000, fields(*XYZ), 12, 48_000_000_000 % 2**32, bytes(1200)),
+        False,
+        "scan too large: 4000000000 points declared",
+    ),
     "empty_frame_id": (lambda: good(20_000, frame=""), True, ""),
     "every_point_within_range_gate": (_all_too_close, False, "all 5000 points removed by the filters (range_gate 5000"),
     "every_point_too_dark": (_all_dark, False, "all 5000 points removed by the filters (reflectance 5000"),
     "too_few_points": (lambda: M.pointcloud(STAMP, "s", room(60)), False, "too little left to register"),
-    "int16_coordinates": (lambda: raw_cloud(1, 100, fields(("x", 0, 3, 1), ("y", 2, 3, 1), ("z", 4, 3, 1)), 6, 600,
-                                            np.ones(300, "<i2").tobytes()), False, "too little left to register"),
+    "int16_coordinates": (
+        lambda: raw_cloud(
+            1, 100, fields(("x", 0, 3, 1), ("y", 2, 3, 1), ("z", 4, 3, 1)), 6, 600, np.ones(300, "<i2").tobytes()
+        ),
+        False,
+        "too little left to register",
+    ),
 }
 
 
@@ -160,7 +216,7 @@ def test_malformed_cloud_gets_expected_status(ingest, name):
     build, ok, reason = CLOUDS[name]
     msg = build()
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)    # casts of garbage values
+        warnings.simplefilter("ignore", RuntimeWarning)  # casts of garbage values
         res, n_in = ingest.process_cloud(7, msg)
     assert res.scan.index == 7 and res.scan.stamp_ns == STAMP
     assert res.ok == ok, (name, res.scan.reason)
@@ -184,7 +240,7 @@ def test_50M_point_scan_is_too_large_at_once_without_allocating(ingest):
     """50 M points declared with the full 800 MB of (untouched, lazily mapped) data: 'too large' in
     well under a second and without the memory of the points (decoding would need 1.2 GB)."""
     n = 50_000_000
-    data = np.zeros(n * 16, np.uint8)           # calloc'd: not resident until touched
+    data = np.zeros(n * 16, np.uint8)  # calloc'd: not resident until touched
     msg = raw_cloud(1, 1, fields(*XYZ, ("r", 12, 7, 1)), 16, 16, b"\0" * 16)
     msg.width, msg.row_step, msg.data = n, n * 16, data
     ing = ScanIngest({"max_points": 20_000_000})
@@ -196,7 +252,7 @@ def test_50M_point_scan_is_too_large_at_once_without_allocating(ingest):
     assert not res.ok and "scan too large: 50000000 points declared" in res.scan.reason
     assert "max_points 20000000" in res.scan.reason
     assert dt < 0.1, dt
-    assert (rss1 - rss0) * 1024 < 100e6, (rss1 - rss0)
+    assert (rss1 - rss0) * 1024 < 100e6, rss1 - rss0
     assert n_in == 0
 
 
@@ -205,6 +261,7 @@ def test_default_max_points_is_60M(ingest):
 
 
 # ---------------------------------------------------------------------------------------- scan files
+
 
 def _file(tmp, ext, **kw):
     p = tmp / f"scan{ext}"
@@ -225,6 +282,7 @@ def _truncate(frac):
         b = p.read_bytes()
         p.write_bytes(b[: int(len(b) * frac)])
         return p
+
     return f
 
 
@@ -298,15 +356,30 @@ def test_intact_file_of_each_format_reads(tmp_path, ext):
 
 # ---------------------------------------------------------------------------------------- chunks
 
+
 def _chunks(n_points=30_000, n=3, frame="riegl_vz_socs", organised=False):
     p = room(n_points)
-    msg = M.pointcloud(STAMP, frame, p, {"reflectance": np.full(n_points, -10.0, np.float32)},
-                       grid_shape=(100, n_points // 100) if organised else None)
+    msg = M.pointcloud(
+        STAMP,
+        frame,
+        p,
+        {"reflectance": np.full(n_points, -10.0, np.float32)},
+        grid_shape=(100, n_points // 100) if organised else None,
+    )
 
     def make(fid, h, w, row, data):
-        return M.T[M.POINTCLOUD2](header=M.header(STAMP, fid), height=h, width=w, fields=msg.fields,
-                                  is_bigendian=False, point_step=msg.point_step, row_step=row,
-                                  data=np.ascontiguousarray(data), is_dense=False)
+        return M.T[M.POINTCLOUD2](
+            header=M.header(STAMP, fid),
+            height=h,
+            width=w,
+            fields=msg.fields,
+            is_bigendian=False,
+            point_step=msg.point_step,
+            row_step=row,
+            data=np.ascontiguousarray(data),
+            is_dense=False,
+        )
+
     return msg, split_cloud(msg, n, make)
 
 
@@ -343,7 +416,7 @@ def case_missing_chunk_times_out():
     fails = asm.expire(int(1.1e9))
     assert len(fails) == 1 and fails[0].reason.startswith("incomplete: 2 of 3 chunks")
     assert fails[0].stamp_ns == STAMP and fails[0].frame == "riegl_vz_socs"
-    assert asm.add(parts[1], int(1.2e9)) is None and "already failed" in asm.notes[-1]   # no phantom scan
+    assert asm.add(parts[1], int(1.2e9)) is None and "already failed" in asm.notes[-1]  # no phantom scan
     assert asm.expire(int(10e9)) == []
 
 

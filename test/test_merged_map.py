@@ -1,4 +1,5 @@
 """The incremental merged map (core/merged_map.py) against a rebuild from scratch."""
+
 from __future__ import annotations
 
 from types import SimpleNamespace
@@ -13,8 +14,12 @@ V = 0.1
 
 
 def _state(poses: dict, failed=()):
-    return SimpleNamespace(scans=[SimpleNamespace(index=i, T=T, status="failed" if i in failed else "registered")
-                                  for i, T in sorted(poses.items())])
+    return SimpleNamespace(
+        scans=[
+            SimpleNamespace(index=i, T=T, status="failed" if i in failed else "registered")
+            for i, T in sorted(poses.items())
+        ]
+    )
 
 
 def _scans(n, rng):
@@ -36,10 +41,10 @@ def test_incremental_map_equals_a_rebuilt_one():
     shown = {}
     for i in range(12):
         shown[i] = poses[i]
-        if i == 6:   # the adjustment moves scans 2..5 well beyond a tenth of a voxel
+        if i == 6:  # the adjustment moves scans 2..5 well beyond a tenth of a voxel
             for k in range(2, 6):
                 shown[k] = boxplus(shown[k], np.r_[0.05, -0.03, 0.02, 0.0, 0.0, 0.004])
-        failed = {3} if i >= 8 else set()   # scan 3 loses its registrations: it leaves the map
+        failed = {3} if i >= 8 else set()  # scan 3 loses its registrations: it leaves the map
         st = _state(shown, failed)
         m.update(st, pts)
         # the new scan is in the map in the very update that registered it
@@ -70,5 +75,5 @@ def test_small_moves_leave_points_placed_within_the_tolerance():
             assert d <= 0.1 * V + 1e-12
         if m.last_update["replaced"] and replaced_at is None:
             replaced_at = step
-    assert replaced_at == 34     # 34 x 0.3 mm = 10.2 mm > 10 mm
+    assert replaced_at == 34  # 34 x 0.3 mm = 10.2 mm > 10 mm
     _same(m, MergedMap.rebuilt(_state({k: m.placed_pose(k) for k in shown}), pts, V))

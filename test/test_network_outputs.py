@@ -2,17 +2,18 @@
 that applies every message in order knows, after every update, each scan's status and reason, each
 registered scan's pose (within the tolerance) and every marker; after a full snapshot all of it exactly.
 The offline command ends its session with a full snapshot, /tls/map included."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from tls_registration.core.network import NetworkState, RegistrationState, ScanState
 from tls_registration.app.offline import process_bag
 from tls_registration.core.feedback import PoseUpdates
+from tls_registration.core.network import NetworkState, RegistrationState, ScanState
 from tls_registration.core.output_policy import OutputPolicy
-from tls_registration.core.transforms import boxplus, from_xyz_rpy
 from tls_registration.core.scan import snapshot_kind
+from tls_registration.core.transforms import boxplus, from_xyz_rpy
 from tls_registration.io import messages as M
 from tls_registration.io.outputs import DELETE, DELETEALL, NetworkOutputs
 
@@ -22,13 +23,13 @@ class Receiver:
 
     def __init__(self):
         self.poses, self.status, self.markers = {}, {}, {}
-        self.pose_updates = PoseUpdates()     # what the prealignment and ICP nodes pass on
+        self.pose_updates = PoseUpdates()  # what the prealignment and ICP nodes pass on
         self.passed = {}
         self.maps = 0
 
     def apply(self, outs):
         for topic, _, m in outs:
-            m = M.deserialize(M.serialize(m, _), _)    # what travels is the CDR
+            m = M.deserialize(M.serialize(m, _), _)  # what travels is the CDR
             if topic == "/tls/scan_poses":
                 _, _, child, T, C = M.read_odometry(m)
                 self.poses[child] = T
@@ -41,7 +42,7 @@ class Receiver:
                 for r in recs:
                     if r["name"] != "network snapshot":
                         self.status[r["name"]] = (r["values"]["status"], r["values"]["reason"])
-                for r in recs:   # a detached scan is forgotten (core.pipeline.detached_scans)
+                for r in recs:  # a detached scan is forgotten (core.pipeline.detached_scans)
                     if r["name"].startswith("scan_") and r["values"]["status"] == "failed":
                         self.pose_updates.detached(int(r["name"][5:]))
             elif topic == "/tls/network/markers":
@@ -62,16 +63,33 @@ def _network(rng, n_steps=40):
     scans: dict[int, ScanState] = {}
     regs: list[RegistrationState] = []
     for k in range(n_steps):
-        scans[k] = ScanState(k, 1000 + k, status="registered", reason="2 registrations",
-                             T=from_xyz_rpy([2.0 * k, 0.3 * k, 0.0], [0, 0, 0.1 * k]), covariance=np.eye(6) * 1e-6,
-                             sigma_position_mm=0.5 + 0.01 * k, sigma_orientation_mgon=1.0)
+        scans[k] = ScanState(
+            k,
+            1000 + k,
+            status="registered",
+            reason="2 registrations",
+            T=from_xyz_rpy([2.0 * k, 0.3 * k, 0.0], [0, 0, 0.1 * k]),
+            covariance=np.eye(6) * 1e-6,
+            sigma_position_mm=0.5 + 0.01 * k,
+            sigma_orientation_mgon=1.0,
+        )
         if k:
-            regs.append(RegistrationState(k - 1, k, np.eye(4), np.eye(6), 1000 + k, "accepted", "controlled",
-                                          values={"partial_redundancy_mean": "0.4"}))
-        for s in (s for s in scans.values() if s.T is not None):   # creeping (mostly below the tolerance)
+            regs.append(
+                RegistrationState(
+                    k - 1,
+                    k,
+                    np.eye(4),
+                    np.eye(6),
+                    1000 + k,
+                    "accepted",
+                    "controlled",
+                    values={"partial_redundancy_mean": "0.4"},
+                )
+            )
+        for s in (s for s in scans.values() if s.T is not None):  # creeping (mostly below the tolerance)
             s.T = boxplus(s.T, np.r_[rng.normal(0, 3e-5, 3), rng.normal(0, 1e-6, 3)])
             s.sigma_position_mm *= 1.0 + rng.normal(0, 0.02)
-        if k == 25:                # a loop closes: everything moves
+        if k == 25:  # a loop closes: everything moves
             for s in (s for s in scans.values() if s.T is not None):
                 s.T = boxplus(s.T, np.r_[0.004, -0.002, 0.0, 0.0, 0.0, 1e-4])
         if k == 12:
@@ -98,8 +116,11 @@ def _check(rx: Receiver, st: NetworkState, exact: bool):
         # within the tolerance of the last pose passed on; a pose re-sent for its sigma alone leaves the
         # reference of the tolerance where the receivers' PoseUpdates have it: within twice of the last sent
         assert d <= (1e-9 if exact else 2e-4 + 1e-9), (sid, d)
-    pos = {mk.id: np.array([mk.pose.position.x, mk.pose.position.y, mk.pose.position.z])
-           for (ns, _), mk in rx.markers.items() if ns == "scan_positions"}
+    pos = {
+        mk.id: np.array([mk.pose.position.x, mk.pose.position.y, mk.pose.position.z])
+        for (ns, _), mk in rx.markers.items()
+        if ns == "scan_positions"
+    }
     assert sorted(pos) == sorted(s.index for s in st.scans if s.T is not None)
     for s in st.scans:
         if s.T is not None:
@@ -112,7 +133,7 @@ def test_a_receiver_of_the_changes_knows_the_whole_network_after_every_update():
     rng = np.random.default_rng(3)
     out = NetworkOutputs(OutputPolicy({"outputs": {"snapshot_every": 10}}))
     rx = Receiver()
-    feedback = PoseUpdates()       # what the offline Session passes on itself
+    feedback = PoseUpdates()  # what the offline Session passes on itself
     sizes = []
     for k, st in enumerate(_network(rng)):
         outs = out.build(st, 2000 + k)
@@ -147,11 +168,12 @@ def test_snapshot_every_one_sends_everything_every_time():
 def test_the_display_keeps_what_a_delta_does_not_mention():
     from tls_registration.display.state import DisplayState
     from tls_registration.nodes.display import marker_changes
+
     states = list(_network(np.random.default_rng(2), 14))
     out = NetworkOutputs(OutputPolicy({"outputs": {"snapshot_every": 10}}))
     d = DisplayState()
     for k, st in enumerate(states):
-        for t, ty, m in out.build(st, 5000 + k):
+        for t, _ty, m in out.build(st, 5000 + k):
             if t == "/tls/network/status":
                 d.on_status(M.read_diagnostics(m))
             elif t == "/tls/network/markers":
@@ -163,7 +185,7 @@ def test_the_display_keeps_what_a_delta_does_not_mention():
     # a full snapshot without a scan (a restarted adjuster) removes it
     st = states[-1]
     st2 = NetworkState(st.scans[:5], [r for r in st.registrations if r.b < 5], st.global_test, {})
-    for t, ty, m in NetworkOutputs().build(st2, 9999, full=True):
+    for t, _ty, m in NetworkOutputs().build(st2, 9999, full=True):
         if t == "/tls/network/status":
             d.on_status(M.read_diagnostics(m))
         elif t == "/tls/network/markers":
@@ -176,6 +198,7 @@ def test_the_display_keeps_what_a_delta_does_not_mention():
 def processed(tmp_path_factory):
     from tls_registration.sim.bag import write_campaign_bag
     from tls_registration.sim.campaign import simulate_campaign
+
     d = tmp_path_factory.mktemp("outputs")
     camp = simulate_campaign("two_rooms", seed=7, points_per_scan=40_000).first(6)
     bag = d / "six.mcap"
@@ -188,7 +211,9 @@ def processed(tmp_path_factory):
 
 def test_the_offline_session_ends_with_the_full_network(processed):
     import json
+
     from tls_registration.io.bags import BagReader
+
     poses = json.loads((processed / "poses.json").read_text())["scans"]
     rx = Receiver()
     last = {}
@@ -198,10 +223,10 @@ def test_the_offline_session_ends_with_the_full_network(processed):
             if m.topic == "/tls/network/status":
                 recs = M.read_diagnostics(msg)
                 if not any(r["hardware_id"] == "block_adjuster" for r in recs):
-                    continue                        # a stage's event, not the adjuster's
+                    continue  # a stage's event, not the adjuster's
             rx.apply([(m.topic, m.msgtype, msg)])
             last[m.topic] = msg
-    assert rx.maps >= 2                             # the first update, every 4th and the last
+    assert rx.maps >= 2  # the first update, every 4th and the last
     assert snapshot_kind(M.read_diagnostics(last["/tls/network/status"])) == "full"
     assert len(last["/tls/poses"].poses) == sum(1 for s in poses if s["status"] in ("registered", "flagged"))
     assert any(mk.action == DELETEALL for mk in last["/tls/network/markers"].markers)

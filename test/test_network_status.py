@@ -1,5 +1,6 @@
 """Every scan ends with a status and a reason: also one whose only registrations the block adjustment
 removes as blunders (interior_50 left two such scans 'pending' with no reason)."""
+
 import math
 
 import numpy as np
@@ -20,7 +21,7 @@ def test_scan_whose_registrations_are_all_removed_fails_with_the_reason():
     C = np.diag([1e-6] * 3 + [D(0.002) ** 2] * 3)
     for a, b in [(0, 1), (1, 2)]:
         T = inv(P[a]) @ P[b]
-        if b == 2:   # 0.2 deg of pitch wrong: two inclinometer readings of scan 2 contradict it
+        if b == 2:  # 0.2 deg of pitch wrong: two inclinometer readings of scan 2 contradict it
             T = T @ from_xyz_rpy([0, 0, 0], [0, D(0.2), 0])
         net.add_registration(a, b, T, C, {"values": {"icp_status": "accepted", "stamp_ns": b}}, T_b_initial=P[b])
     for i in P:

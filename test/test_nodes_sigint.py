@@ -1,4 +1,5 @@
 """Every node is its own process and exits 0 within 5 s of SIGINT (also while it is busy)."""
+
 import os
 import signal
 import subprocess
@@ -19,12 +20,20 @@ def test_each_node_exits_zero_within_5s_of_sigint(tmp_path):
             w.write_msg("/scanner/imu", M.IMU, M.imu(i * 10**7, "s", [0, 0, 0], [0, 0, 9.81]), i * 10**7)
         w.write_msg("/scanner/points", M.POINTCLOUD2, M.pointcloud(0, "s", np.random.rand(50000, 3) * 10), 10**9)
     env = graph_env(int(os.environ.get("ROS_DOMAIN_ID", "50")) % 100 + 110)
-    extra = {"mcap_recorder": ["-p", f"output:={tmp_path / 'rec.mcap'}"],
-             "bag_player": ["-p", f"bag:={bag}", "-p", "loop:=true", "-p", "rate:=5.0"]}
-    procs = {name: subprocess.Popen([sys.executable, "-m", mod, "--ros-args", *extra.get(name, [])], env=env,
-                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-             for name, mod in MODULES.items()}
-    time.sleep(8.0)   # all started, the recorder discovered the player's topics (the bag loops)
+    extra = {
+        "mcap_recorder": ["-p", f"output:={tmp_path / 'rec.mcap'}"],
+        "bag_player": ["-p", f"bag:={bag}", "-p", "loop:=true", "-p", "rate:=5.0"],
+    }
+    procs = {
+        name: subprocess.Popen(
+            [sys.executable, "-m", mod, "--ros-args", *extra.get(name, [])],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
+        for name, mod in MODULES.items()
+    }
+    time.sleep(8.0)  # all started, the recorder discovered the player's topics (the bag loops)
     for name, p in procs.items():
         assert p.poll() is None, f"{name} died early: {p.stdout.read().decode()[-2000:]}"
     t0 = time.monotonic()
@@ -35,8 +44,9 @@ def test_each_node_exits_zero_within_5s_of_sigint(tmp_path):
             rc = p.wait(timeout=max(0.1, 5.0 - (time.monotonic() - t0)))
         except subprocess.TimeoutExpired:
             p.kill()
-            raise AssertionError(f"{name} did not exit within 5 s of SIGINT")
+            raise AssertionError(f"{name} did not exit within 5 s of SIGINT") from None
         assert rc == 0, f"{name} exited {rc}: {p.stdout.read().decode()[-2000:]}"
     from tls_registration.io.bags import BagReader
+
     r = BagReader(tmp_path / "rec.mcap")
-    assert sum(1 for _ in r) > 0 and r.error is None     # the recorder finished its file
+    assert sum(1 for _ in r) > 0 and r.error is None  # the recorder finished its file

@@ -1,4 +1,5 @@
 """PointCloud2 decoding for the layouts a driver may send, and clear errors for bad ones."""
+
 import numpy as np
 import pytest
 
@@ -14,12 +15,18 @@ def _cloud(arr: np.ndarray, fields, height=1, width=None, bigendian=False, row_p
     rows = arr.tobytes()
     if row_pad:
         rs = step * width
-        rows = b"".join(rows[i * rs:(i + 1) * rs] + b"\0" * row_pad for i in range(height))
+        rows = b"".join(rows[i * rs : (i + 1) * rs] + b"\0" * row_pad for i in range(height))
     return T[M.POINTCLOUD2](
-        header=M.header(5, frame), height=height, width=width,
+        header=M.header(5, frame),
+        height=height,
+        width=width,
         fields=[T["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=1) for n, o, d in fields],
-        is_bigendian=bigendian, point_step=step, row_step=step * width + row_pad,
-        data=np.frombuffer(rows, np.uint8), is_dense=True)
+        is_bigendian=bigendian,
+        point_step=step,
+        row_step=step * width + row_pad,
+        data=np.frombuffer(rows, np.uint8),
+        is_dense=True,
+    )
 
 
 def _roundtrip(msg):
@@ -39,38 +46,53 @@ def test_riegl_vz_layout_xyzr_float32():
 
 def test_float64_bigendian_padded_organised_with_intensity():
     h, w = 4, 50
-    dt = np.dtype({"names": ["x", "y", "z", "intensity"], "formats": [">f8", ">f8", ">f8", ">u2"],
-                   "offsets": [0, 8, 16, 28], "itemsize": 32})
+    dt = np.dtype(
+        {
+            "names": ["x", "y", "z", "intensity"],
+            "formats": [">f8", ">f8", ">f8", ">u2"],
+            "offsets": [0, 8, 16, 28],
+            "itemsize": 32,
+        }
+    )
     a = np.zeros(h * w, dtype=dt)
     a["x"] = np.arange(h * w) * 0.001 + 100.0
     a["y"] = -3.25
     a["z"] = 1.5
     a["intensity"] = np.arange(h * w) % 1000
-    msg = _cloud(a, [("x", 0, 8), ("y", 8, 8), ("z", 16, 8), ("intensity", 28, 4)], height=h, width=w,
-                 bigendian=True, row_pad=8)
+    msg = _cloud(
+        a, [("x", 0, 8), ("y", 8, 8), ("z", 16, 8), ("intensity", 28, 4)], height=h, width=w, bigendian=True, row_pad=8
+    )
     pts, attrs, grid = _roundtrip(msg)
     assert grid == (h, w)
-    assert np.array_equal(pts[:, 0], a["x"].astype("<f8"))   # float64 kept exactly
+    assert np.array_equal(pts[:, 0], a["x"].astype("<f8"))  # float64 kept exactly
     assert np.allclose(attrs["reflectance"], a["intensity"])
     assert attrs["ring"][w] == 1 and attrs["column"][w + 3] == 3
 
 
 def test_encoder_roundtrip_keeps_attributes():
     pts = np.random.default_rng(2).normal(size=(500, 3))
-    msg = M.pointcloud(7, "s", pts, {"reflectance": np.full(500, -4.0, np.float32),
-                                     "deviation": np.arange(500, dtype=np.float32)}, xyz_dtype=np.float64)
+    msg = M.pointcloud(
+        7,
+        "s",
+        pts,
+        {"reflectance": np.full(500, -4.0, np.float32), "deviation": np.arange(500, dtype=np.float32)},
+        xyz_dtype=np.float64,
+    )
     p, attrs, _ = _roundtrip(msg)
     assert np.array_equal(p, pts) and np.array_equal(attrs["deviation"], np.arange(500, dtype=np.float32))
 
 
-@pytest.mark.parametrize("mutate, words", [
-    (lambda m: setattr(m, "point_step", 8), "point_step"),
-    (lambda m: setattr(m, "row_step", 4), "row_step"),
-    (lambda m: setattr(m, "width", 0), "zero points"),
-    (lambda m: setattr(m, "data", m.data[:100]), "bytes"),
-    (lambda m: setattr(m, "fields", m.fields[1:]), "'x' missing"),
-    (lambda m: setattr(m.fields[0], "datatype", 42), "unknown datatype"),
-])
+@pytest.mark.parametrize(
+    "mutate, words",
+    [
+        (lambda m: setattr(m, "point_step", 8), "point_step"),
+        (lambda m: setattr(m, "row_step", 4), "row_step"),
+        (lambda m: setattr(m, "width", 0), "zero points"),
+        (lambda m: setattr(m, "data", m.data[:100]), "bytes"),
+        (lambda m: setattr(m, "fields", m.fields[1:]), "'x' missing"),
+        (lambda m: setattr(m.fields[0], "datatype", 42), "unknown datatype"),
+    ],
+)
 def test_malformed_clouds_raise_clear_errors(mutate, words):
     a = np.zeros(100, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "<f4")])
     msg = _cloud(a, [("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("r", 12, 7)])
@@ -84,8 +106,13 @@ def test_pointcloud2_serialisation_is_byte_identical_to_rosbags():
     the bytes are exactly rosbags', for empty, unorganised, organised, non-dense clouds and frame ids
     of every length modulo 4 (the alignment before the data's length)."""
     rng = np.random.default_rng(5)
-    for n, grid, frame in ((0, None, ""), (3, None, "a"), (1001, None, "riegl_vz_socs"), (12, (3, 4), "abc"),
-                           (7, None, "abcd")):
+    for n, grid, frame in (
+        (0, None, ""),
+        (3, None, "a"),
+        (1001, None, "riegl_vz_socs"),
+        (12, (3, 4), "abc"),
+        (7, None, "abcd"),
+    ):
         p = rng.normal(size=(n, 3))
         if n:
             p[0] = np.nan

@@ -1,8 +1,8 @@
 """Prealignment filter on simulated campaigns: accuracy, covariance honesty, compass disturbance,
 missing sensors and bad input. Real filter runs on simulated sensor streams, no mocks."""
+
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -20,7 +20,6 @@ from tls_registration.core.prealignment import Prealigner, PrealignmentConfig  #
 from tls_registration.core.sensors import GNSS_GBAS_FIX, GNSS_NO_FIX, SensorLog, SiteReference  # noqa: E402
 from tls_registration.core.transforms import delta, from_xyz_rpy  # noqa: E402
 from tls_registration.sim.sensors import simulate_sensors  # noqa: E402
-from tls_registration.sim.setups import Setup  # noqa: E402
 
 DEG = np.pi / 180.0
 SITE = SiteReference()
@@ -96,7 +95,7 @@ def test_disturbed_compass_detected_and_harmless():
     # a disturbance that keeps magnitude and dip nearly unchanged (only the heading is pulled, ~14 deg)
     B_h = SITE.mag_total_T * np.cos(SITE.mag_dip_deg * DEG)
     dec = SITE.mag_declination_deg * DEG
-    perp = np.array([np.cos(dec), -np.sin(dec), 0.0])        # horizontal, perpendicular to the field
+    perp = np.array([np.cos(dec), -np.sin(dec), 0.0])  # horizontal, perpendicular to the field
     bad, log1 = _two_scans(dist=tuple(0.25 * B_h * perp))
     p1, _ = _run(bad, log1)
     assert any("compass rejected" in n for n in p1[-1].notes)
@@ -180,22 +179,27 @@ def test_bad_values_rejected_with_notes():
     log.gnss_llh[0] = np.nan
     log.gnss_status[1] = GNSS_NO_FIX
     pa.add_log(log)
-    pa.add_imu(int(log.imu_t[10]), [0.0, 0.0, 0.0], [0.0, 0.0, 9.8])          # time going backwards
+    pa.add_imu(int(log.imu_t[10]), [0.0, 0.0, 0.0], [0.0, 0.0, 9.8])  # time going backwards
     pa.add_imu(int(log.imu_t[-1]) + 10_000_000, [np.nan, 0, 0], [0, 0, 9.8])
     pa.add_imu(int(log.imu_t[-1]) + 20_000_000, [0, 0, 0], [0, 0, 0])
     pa.add_mag(int(log.mag_t[-1]) + 1, [0.0, 0.0, 0.0])
     pa.add_gnss(int(log.gnss_t[-1]) + 1, [np.nan, 8.0, 100.0], np.eye(3), GNSS_GBAS_FIX)
     pa.add_gnss(int(log.gnss_t[-1]) + 2, [50.0, 8.0, 100.0], np.full((3, 3), np.nan), GNSS_NO_FIX)
     pa.add_pressure(int(log.pressure_t[-1]) + 1, float("nan"))
-    pa.add_pressure(int(log.pressure_t[0]), 100000.0)                          # backwards
+    pa.add_pressure(int(log.pressure_t[0]), 100000.0)  # backwards
     pr = pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
     text = " | ".join(pr.notes)
-    for frag in ["imu sample rejected: not finite", "imu sample rejected: time not increasing",
-                 "magnetometer sample rejected", "gnss sample rejected", "barometer sample rejected"]:
+    for frag in [
+        "imu sample rejected: not finite",
+        "imu sample rejected: time not increasing",
+        "magnetometer sample rejected",
+        "gnss sample rejected",
+        "barometer sample rejected",
+    ]:
         assert frag in text, (frag, text)
     truth = truth_project(setups)
     pa.set_registered_pose(0, truth[0], np.eye(6) * 1e-8)
-    pa.set_registered_pose(0, np.full((4, 4), np.nan), np.eye(6))               # rejected, no crash
+    pa.set_registered_pose(0, np.full((4, 4), np.nan), np.eye(6))  # rejected, no crash
     pr1 = pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_end_ns)
     assert np.all(np.isfinite(pr1.covariance)) and pr1.determined.all()
     assert any("registered pose of scan 0 rejected" in n for n in pr1.notes)
@@ -217,8 +221,8 @@ def test_late_registration_reprocesses_and_manual_prior_overrides():
     pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
     pa.set_registered_pose(0, truth[0], C)
     pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_end_ns)
-    pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns)   # before scan 1 is registered
-    pa.set_registered_pose(1, truth[1], C)                           # late: scan 2 is re-processed
+    pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns)  # before scan 1 is registered
+    pa.set_registered_pose(1, truth[1], C)  # late: scan 2 is re-processed
     pa.set_registered_pose(2, truth[2], C)
     late = pa.prior_for_scan(3, setups[3].t_start_ns, setups[3].t_end_ns)
     assert np.allclose(late.T_project_scan, in_order[3].T_project_scan, atol=1e-9)
@@ -316,7 +320,7 @@ def test_registered_pose_given_again_counts_once_and_replays_from_it():
     setups = make_setups(5, np.random.default_rng(71))
     log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(8))
     truth = truth_project(setups)
-    C = np.diag([1e-4] * 3 + [1e-6] * 3)          # a loose pose: a second measurement would show
+    C = np.diag([1e-4] * 3 + [1e-6] * 3)  # a loose pose: a second measurement would show
     once, again = Prealigner(None, SITE), Prealigner(None, SITE)
     for pa in (once, again):
         pa.add_log(log)
@@ -324,7 +328,7 @@ def test_registered_pose_given_again_counts_once_and_replays_from_it():
         for pa in (once, again):
             pa.prior_for_scan(i, setups[i].t_start_ns, setups[i].t_end_ns)
         once.set_registered_pose(i, truth[i], C)
-        for k in range(i + 1):                      # every pose again, as after each adjustment
+        for k in range(i + 1):  # every pose again, as after each adjustment
             again.set_registered_pose(k, truth[k], C)
     a = once.prior_for_scan(4, setups[4].t_start_ns, setups[4].t_end_ns)
     b = again.prior_for_scan(4, setups[4].t_start_ns, setups[4].t_end_ns)
@@ -344,6 +348,7 @@ def test_manual_prior_with_a_zero_quaternion_is_refused_and_the_prior_stays():
     its sensors give (nothing of the bad message enters the filter)."""
     from tls_registration.app.sensor_feed import SensorFeed
     from tls_registration.io import messages as M
+
     setups = make_setups(2, np.random.default_rng(95))
     log = simulate_sensors(setups, SITE, SENSOR_CONFIGS["IMU + compass"], np.random.default_rng(6))
     ref = Prealigner(None, SITE)
@@ -367,8 +372,9 @@ def test_roll_pitch_carried_without_a_still_window_is_no_inclination_observation
     gyros from the previous registered pose: the prior says so, and the network does not take them as an
     inclinometer observation (they are the previous pose's tilt again; on interior_200 such priors were
     30-75 mdeg off with 10-14 mdeg sigma)."""
-    from tls_registration.core.network import Network
     from tls_registration.app.priors import prior_from_values, prior_values
+    from tls_registration.core.network import Network
+
     setups = make_setups(3, np.random.default_rng(71))
     log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(8))
     truth = truth_project(setups)
@@ -377,7 +383,7 @@ def test_roll_pitch_carried_without_a_still_window_is_no_inclination_observation
     C = np.diag([1e-6] * 3 + [1e-8] * 3)
     p0 = pa.prior_for_scan(0, setups[0].t_start_ns, setups[0].t_end_ns)
     pa.set_registered_pose(0, truth[0], C)
-    p1 = pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_start_ns)   # no still window
+    p1 = pa.prior_for_scan(1, setups[1].t_start_ns, setups[1].t_start_ns)  # no still window
     assert p0.roll_pitch_measured is True and "accelerometer" in p0.sources
     assert p1.roll_pitch_measured is False and any("still window too short" in n for n in p1.notes)
     # the flag travels with the prior's status values (prealignment node -> block_adjuster)
@@ -417,7 +423,7 @@ def test_a_detached_scan_no_longer_anchors_later_priors():
 
     ref = run(False)
     cleared, anchored = run(True)
-    assert np.linalg.norm(anchored[:3, 3] - ref.T_project_scan[:3, 3]) > 0.1   # the wrong anchor mattered
+    assert np.linalg.norm(anchored[:3, 3] - ref.T_project_scan[:3, 3]) > 0.1  # the wrong anchor mattered
     assert np.allclose(cleared.T_project_scan, ref.T_project_scan, atol=1e-9)
     assert np.allclose(cleared.covariance, ref.covariance, atol=1e-12)
 
@@ -428,7 +434,6 @@ def test_registered_pose_feeds_back_what_the_filter_does_not_know():
     information is just that inclination's moves nothing, while position and heading follow the
     registered pose; a registered tilt much tighter than the inclination (the registrations determine
     it) is taken up.  With ``registered_tilt_feedback`` the adjusted tilt is always taken as given."""
-    from tls_registration.core.transforms import rpy_of
     setups = make_setups(3, np.random.default_rng(72))
     log = simulate_sensors(setups, SITE, dict(gnss=False, baro=False), np.random.default_rng(9))
     truth = truth_project(setups)
@@ -444,14 +449,16 @@ def test_registered_pose_feeds_back_what_the_filter_does_not_know():
         pa.set_registered_pose(1, T1, C)
         pr = pa.prior_for_scan(2, setups[2].t_start_ns, setups[2].t_end_ns)
         assert pr.relative_to == 1
-        return pr.T_project_scan, pr.T_project_scan @ np.linalg.inv(pr.T_relative)   # scan 2, the scan-1 pose it is relative to
+        return pr.T_project_scan, pr.T_project_scan @ np.linalg.inv(
+            pr.T_relative
+        )  # scan 2, the scan-1 pose it is relative to
 
-    shift = from_xyz_rpy([0.3, -0.2, 0.0], [0.0, 0.0, 0.5 * DEG])     # position and heading
-    tilt = from_xyz_rpy([0.0, 0.0, 0.0], [0.05 * DEG, 0.0, 0.0])      # 50 mdeg of roll (project frame)
+    shift = from_xyz_rpy([0.3, -0.2, 0.0], [0.0, 0.0, 0.5 * DEG])  # position and heading
+    tilt = from_xyz_rpy([0.0, 0.0, 0.0], [0.05 * DEG, 0.0, 0.0])  # 50 mdeg of roll (project frame)
     for fb in (True, False):
         T2, _ = run(fb, truth[1])
         T2s, _ = run(fb, shift @ truth[1])
-        d = delta(T2s, shift @ T2)                                      # scan 2 moves with scan 1
+        d = delta(T2s, shift @ T2)  # scan 2 moves with scan 1
         assert abs(d[5]) < 0.1 * DEG and np.linalg.norm(d[:3]) < 0.05, d
     # the registered tilt carries no more than the scan's own inclination: nothing of it is taken
     _, P1 = run(False, truth[1])

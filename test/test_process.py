@@ -1,11 +1,12 @@
 """The offline command: deterministic, manual priors, clear errors for wrong parameters."""
+
 import json
 
 import numpy as np
 import pytest
 
-from tls_registration.core.config import ConfigError
 from tls_registration.app.offline import process_bag
+from tls_registration.core.config import ConfigError
 from tls_registration.sim.bag import read_truth, write_campaign_bag
 from tls_registration.sim.campaign import simulate_campaign
 
@@ -38,15 +39,30 @@ def test_manual_priors_override_the_sensors(small_bag, tmp_path):
     from tls_registration.core.transforms import boxplus, delta
     from tls_registration.io import messages as M
     from tls_registration.io.bags import BagReader
+
     truth = read_truth(small_bag)
     T_manual = boxplus(truth[2], np.r_[0.3, 0.0, 0.0, 0.0, 0.0, np.radians(3.0)])
     pri = tmp_path / "priors.json"
-    pri.write_text(json.dumps({"scans": [{"index": 2, "T_project_scan": T_manual.tolist(),
-                                          "sigma_xyz_m": [0.5, 0.5, 0.5], "sigma_rpy_deg": [0.05, 0.05, 5.0]}]}))
+    pri.write_text(
+        json.dumps(
+            {
+                "scans": [
+                    {
+                        "index": 2,
+                        "T_project_scan": T_manual.tolist(),
+                        "sigma_xyz_m": [0.5, 0.5, 0.5],
+                        "sigma_rpy_deg": [0.05, 0.05, 5.0],
+                    }
+                ]
+            }
+        )
+    )
     s = process_bag(small_bag, tmp_path / "m", priors_file=pri, progress=False)
     assert s["registered"] == 5
-    priors = {M.read_odometry(m.decode())[2]: M.read_odometry(m.decode())[3]
-              for m in BagReader(tmp_path / "m" / "session.mcap", ["/tls/prealignment"])}
+    priors = {
+        M.read_odometry(m.decode())[2]: M.read_odometry(m.decode())[3]
+        for m in BagReader(tmp_path / "m" / "session.mcap", ["/tls/prealignment"])
+    }
     d = delta(priors["scan_0002"], T_manual)
     assert np.linalg.norm(d[:3]) < 0.02 and np.degrees(np.linalg.norm(d[3:])) < 0.1
 
@@ -70,9 +86,18 @@ def test_offline_command_reassembles_chunked_scans(small_bag, tmp_path):
 
     def make(msg):
         def mk(frame, h, w, row, data):
-            return M.T[M.POINTCLOUD2](header=M.header(M.stamp_ns(msg.header), frame), height=h, width=w,
-                                      fields=msg.fields, is_bigendian=False, point_step=msg.point_step,
-                                      row_step=row, data=np.asarray(data, np.uint8), is_dense=True)
+            return M.T[M.POINTCLOUD2](
+                header=M.header(M.stamp_ns(msg.header), frame),
+                height=h,
+                width=w,
+                fields=msg.fields,
+                is_bigendian=False,
+                point_step=msg.point_step,
+                row_step=row,
+                data=np.asarray(data, np.uint8),
+                is_dense=True,
+            )
+
         return mk
 
     bag = tmp_path / "chunked.mcap"

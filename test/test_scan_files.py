@@ -1,4 +1,5 @@
 """Scan file I/O: round trips, multi-scan E57 poses, PTX headers, truncated/corrupt files."""
+
 import numpy as np
 import pytest
 
@@ -6,7 +7,7 @@ from tls_registration.core import transforms as tf
 from tls_registration.io.scan_files import ScanFileError, read_scan_file, write_scan_file
 
 # pye57 stores single precision; LAS: 0.1 mm grid, read as float32 (+ |p| 2**-24 <= 2.4 um at 40 m)
-TOL = {"e57": 1e-5, "las": 5e-5 + 40 * 2.0 ** -24 + 1e-9, "ply": 0.0, "pcd": 0.0}
+TOL = {"e57": 1e-5, "las": 5e-5 + 40 * 2.0**-24 + 1e-9, "ply": 0.0, "pcd": 0.0}
 
 
 @pytest.fixture
@@ -14,15 +15,18 @@ def scan():
     rng = np.random.default_rng(1)
     n = 2000
     p = rng.uniform(-40, 40, (n, 3))
-    a = {"reflectance": rng.uniform(-30, 5, n).astype(np.float32),
-         "deviation": rng.uniform(0, 40, n).astype(np.float32),
-         "ring": rng.integers(0, 300, n).astype(np.uint16),
-         "column": rng.integers(0, 900, n).astype(np.uint32)}
+    a = {
+        "reflectance": rng.uniform(-30, 5, n).astype(np.float32),
+        "deviation": rng.uniform(0, 40, n).astype(np.float32),
+        "ring": rng.integers(0, 300, n).astype(np.uint16),
+        "column": rng.integers(0, 900, n).astype(np.uint32),
+    }
     return p, a, tf.from_xyz_rpy([10.0, -4.0, 1.5], [0.01, -0.02, 2.0])
 
 
-@pytest.mark.parametrize("ext,binary", [("e57", True), ("las", True), ("ply", True), ("ply", False),
-                                        ("pcd", True), ("pcd", False)])
+@pytest.mark.parametrize(
+    "ext,binary", [("e57", True), ("las", True), ("ply", True), ("ply", False), ("pcd", True), ("pcd", False)]
+)
 def test_round_trip(tmp_path, scan, ext, binary):
     p, a, T = scan
     f = tmp_path / f"s.{ext}"
@@ -36,7 +40,7 @@ def test_round_trip(tmp_path, scan, ext, binary):
     np.testing.assert_array_equal(e.attributes["reflectance"], a["reflectance"])
     np.testing.assert_array_equal(e.attributes["ring"], a["ring"])
     np.testing.assert_array_equal(e.attributes["column"], a["column"])
-    if ext != "e57":   # E57 has no pulse-deviation field
+    if ext != "e57":  # E57 has no pulse-deviation field
         np.testing.assert_array_equal(e.attributes["deviation"], a["deviation"])
 
 
@@ -62,8 +66,9 @@ def test_las_with_wrong_header_bounds_is_read_again_as_float64(tmp_path, scan):
     np.frombuffer(raw, dtype="<f8", count=6, offset=179)[:] = [1.0, -1.0, 1.0, -1.0, 1.0, -1.0]
     f.write_bytes(bytes(raw))
     import laspy
+
     with laspy.open(str(f)) as r:
-        assert np.abs(r.header.maxs).max() == 1.0           # the lie is in place
+        assert np.abs(r.header.maxs).max() == 1.0  # the lie is in place
     e = read_scan_file(f)[0]
     assert e.points.dtype == np.float64 and np.abs(e.points - far).max() <= 5.1e-5
 
@@ -87,7 +92,7 @@ def test_ptx_header_transform_is_the_prior(tmp_path):
     ring, col = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
     ring, col = ring.ravel(), col.ravel()
     p = np.column_stack([ring + 1.0, col + 2.0, np.full(ring.size, 3.0)])
-    keep = np.arange(ring.size) % 7 != 3            # holes: "no return" cells
+    keep = np.arange(ring.size) % 7 != 3  # holes: "no return" cells
     T = tf.from_xyz_rpy([100.0, 200.0, 5.0], [0.0, 0.0, 0.5])
     f = tmp_path / "s.ptx"
     write_scan_file(f, [p[keep], p[:5] + 9.0], [{"ring": ring[keep], "column": col[keep]}, None], [T, None])
@@ -106,15 +111,19 @@ def test_ptx_header_transform_is_the_prior(tmp_path):
 
 def test_hand_written_ptx(tmp_path):
     f = tmp_path / "leica.ptx"
-    f.write_text("2\n2\n1 2 3\n1 0 0\n0 1 0\n0 0 1\n1 0 0 0\n0 1 0 0\n0 0 1 0\n1 2 3 1\n"
-                 "1 0 0 0.5\n0 0 0 0.5\n2 0 0 0.5\n3 0 0 0.25\n")
+    f.write_text(
+        "2\n2\n1 2 3\n1 0 0\n0 1 0\n0 0 1\n1 0 0 0\n0 1 0 0\n0 0 1 0\n1 2 3 1\n"
+        "1 0 0 0.5\n0 0 0 0.5\n2 0 0 0.5\n3 0 0 0.25\n"
+    )
     (e,) = read_scan_file(f)
     assert len(e) == 3 and np.allclose(e.pose[:3, 3], [1, 2, 3])
     assert list(e.attributes["ring"]) == [0, 0, 1] and list(e.attributes["column"]) == [0, 1, 1]
 
 
-@pytest.mark.parametrize("ext,binary", [("e57", True), ("las", True), ("ply", True), ("ply", False),
-                                        ("pcd", True), ("pcd", False), ("ptx", False)])
+@pytest.mark.parametrize(
+    "ext,binary",
+    [("e57", True), ("las", True), ("ply", True), ("ply", False), ("pcd", True), ("pcd", False), ("ptx", False)],
+)
 @pytest.mark.parametrize("fraction", [0.0, 0.02, 0.6])
 def test_truncated_files_raise_scanfileerror(tmp_path, scan, ext, binary, fraction):
     p, a, T = scan
@@ -152,6 +161,7 @@ def test_corrupt_and_unsupported(tmp_path, scan):
 
 def test_laz_without_backend_is_a_clear_error(tmp_path, scan):
     import laspy
+
     p, a, T = scan
     f = tmp_path / "s.laz"
     if laspy.LazBackend.detect_available():

@@ -1,5 +1,6 @@
 """Scan files as a source: ingest_files -> an input bag that `process` registers; priors from file
 poses; the folder watcher; the RIEGL VZ layout of the demo bag registered end to end."""
+
 from __future__ import annotations
 
 import json
@@ -8,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tls_registration.core.evaluation import relative_errors
 from tls_registration.app.offline import process_bag
+from tls_registration.core.evaluation import relative_errors
 from tls_registration.core.transforms import boxplus
 from tls_registration.io import messages as M
 from tls_registration.io import pointcloud2
@@ -26,6 +27,7 @@ def campaign_files(tmp_path_factory):
     """Four setups of two_rooms as an E57 with 2 scans, a PTX and a PLY, each with a noisy pose prior
     (5 cm, 0.5 deg), plus a truncated LAS in the middle of the list."""
     from tls_registration.sim.campaign import simulate_campaign
+
     d = tmp_path_factory.mktemp("files")
     camp = simulate_campaign("two_rooms", seed=3, points_per_scan=60_000)
     S, T = camp.scans[:4], camp.truth[:4]
@@ -71,16 +73,19 @@ def test_process_registers_the_files_bag(campaign_files, tmp_path):
     ingest_files(files, bag)
     s = process_bag(bag, tmp_path / "out", progress=False)
     assert s["scans"] == 4 and s["registered"] == 4, s
-    est = {k: np.array(e["T_project_scan"]) for k, e in
-           enumerate(json.loads((tmp_path / "out" / "poses.json").read_text())["scans"])}
+    est = {
+        k: np.array(e["T_project_scan"])
+        for k, e in enumerate(json.loads((tmp_path / "out" / "poses.json").read_text())["scans"])
+    }
     errs = relative_errors(est, dict(enumerate(T)))
     t = np.array([e[0] for e in errs.values()])
     r = np.array([e[1] for e in errs.values()])
-    assert np.sqrt(np.mean(t ** 2)) < 0.01 and np.sqrt(np.mean(r ** 2)) < 0.05, (t, r)
+    assert np.sqrt(np.mean(t**2)) < 0.01 and np.sqrt(np.mean(r**2)) < 0.05, (t, r)
 
 
 def test_ptx_header_transform_and_pcd_viewpoint_are_priors(tmp_path):
     from scipy.spatial.transform import Rotation
+
     pose = np.eye(4)
     pose[:3, :3] = Rotation.from_euler("z", 30, degrees=True).as_matrix()
     pose[:3, 3] = [10.0, -2.0, 1.0]
@@ -91,9 +96,9 @@ def test_ptx_header_transform_and_pcd_viewpoint_are_priors(tmp_path):
     sc = scans_from_file(tmp_path / "a.ptx") + scans_from_file(tmp_path / "b.pcd") + scans_from_file(tmp_path / "c.las")
     assert np.allclose(sc[0].pose, pose) and np.allclose(sc[2].pose, pose)
     assert sc[3].pose is None
-    assert sc[1].stamp_ns > sc[0].stamp_ns            # one file, two scans: distinct increasing stamps
+    assert sc[1].stamp_ns > sc[0].stamp_ns  # one file, two scans: distinct increasing stamps
     r = ingest_files([tmp_path / "c.las"], tmp_path / "x.mcap")
-    assert [m.topic for m in BagReader(tmp_path / "x.mcap")] == ["/scanner/points"]      # no pose, no prior
+    assert [m.topic for m in BagReader(tmp_path / "x.mcap")] == ["/scanner/points"]  # no pose, no prior
     assert r["scans"][0]["prior"] is False
 
 
@@ -124,14 +129,14 @@ def test_dir_watcher_order_settle_and_rewrites(tmp_path):
     (tmp_path / "notes.txt").write_bytes(b"1")
     assert w.poll() == []
     now[0] = 0.5
-    (tmp_path / "a.ply").write_bytes(b"1")          # arrives after b
+    (tmp_path / "a.ply").write_bytes(b"1")  # arrives after b
     assert w.poll() == []
     now[0] = 1.2
-    assert w.poll() == [tmp_path / "b.ply"]          # a not settled yet
+    assert w.poll() == [tmp_path / "b.ply"]  # a not settled yet
     now[0] = 1.6
     assert w.poll() == [tmp_path / "a.ply"]
     assert w.poll() == []
-    (tmp_path / "b.ply").write_bytes(b"12")          # rewritten: handed out again once settled
+    (tmp_path / "b.ply").write_bytes(b"12")  # rewritten: handed out again once settled
     now[0] = 2.0
     assert w.poll() == []
     now[0] = 3.1
@@ -157,7 +162,7 @@ def test_watch_to_bag(tmp_path):
     d = tmp_path / "in"
     d.mkdir()
     write_scan_file(d / "a.pcd", np.random.default_rng(0).uniform(-5, 5, (2000, 3)))
-    (d / "z.ply").write_bytes(b"ply\nformat ascii 1.0\n")       # truncated header
+    (d / "z.ply").write_bytes(b"ply\nformat ascii 1.0\n")  # truncated header
     r = watch_to_bag(d, tmp_path / "w.mcap", settle_s=0.0, poll_s=0.05, idle_exit_s=0.5)
     assert len(r["scans"]) == 1 and len(r["failed"]) == 1 and "truncated header" in r["failed"][0]["reason"]
     assert [m.topic for m in BagReader(tmp_path / "w.mcap")] == ["/scanner/points"]
@@ -170,7 +175,12 @@ def test_demo_bag_is_the_riegl_vz_layout_and_registers_offline(tmp_path):
     assert len(clouds) == 10
     for c in clouds:
         assert [(f.name, f.offset, f.datatype, f.count) for f in c.fields] == [
-            ("x", 0, 7, 1), ("y", 4, 7, 1), ("z", 8, 7, 1), ("r", 12, 7, 1), ("deviation", 16, 7, 1)]
+            ("x", 0, 7, 1),
+            ("y", 4, 7, 1),
+            ("z", 8, 7, 1),
+            ("r", 12, 7, 1),
+            ("deviation", 16, 7, 1),
+        ]
         assert c.point_step == 20 and not c.is_bigendian and c.height == 1
         assert c.header.frame_id == "riegl_vz_socs"
     s = process_bag(DEMO, tmp_path / "demo", params_file=REPO / "config" / "small_interior.yaml", progress=False)
@@ -182,6 +192,7 @@ def test_exact_riegl_vz_driver_layout_xyzr_is_ingested_and_registered(tmp_path):
     no deviation field), frame riegl_vz_socs - goes through the offline command end to end: the demo
     bag with its clouds re-encoded so, every scan registered, the poses as with the demo's own layout."""
     from tls_registration.io.bags import BagWriter
+
     bag = tmp_path / "xyzr.mcap"
     with BagWriter(bag) as w:
         for m in BagReader(DEMO):
@@ -190,10 +201,18 @@ def test_exact_riegl_vz_driver_layout_xyzr_is_ingested_and_registered(tmp_path):
                 continue
             c = m.decode()
             pts, attrs, _ = pointcloud2.decode(c)
-            out = M.pointcloud(M.stamp_ns(c.header), c.header.frame_id, np.asarray(pts, np.float32),
-                               {"reflectance": np.asarray(attrs["reflectance"], np.float32)})
+            out = M.pointcloud(
+                M.stamp_ns(c.header),
+                c.header.frame_id,
+                np.asarray(pts, np.float32),
+                {"reflectance": np.asarray(attrs["reflectance"], np.float32)},
+            )
             assert [(f.name, f.offset, f.datatype) for f in out.fields] == [
-                ("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("r", 12, 7)] and out.point_step == 16
+                ("x", 0, 7),
+                ("y", 4, 7),
+                ("z", 8, 7),
+                ("r", 12, 7),
+            ] and out.point_step == 16
             assert out.header.frame_id == "riegl_vz_socs"
             w.write_msg(m.topic, m.msgtype, out, m.log_time_ns)
     s = process_bag(bag, tmp_path / "out", params_file=REPO / "config" / "small_interior.yaml", progress=False)
@@ -202,6 +221,7 @@ def test_exact_riegl_vz_driver_layout_xyzr_is_ingested_and_registered(tmp_path):
     assert ref["registered"] == 10
     a = json.loads((tmp_path / "out" / "poses.json").read_text())["scans"]
     b = json.loads((tmp_path / "ref" / "poses.json").read_text())["scans"]
-    d = max(np.abs(np.array(x["T_project_scan"])[:3, 3] - np.array(y["T_project_scan"])[:3, 3]).max()
-            for x, y in zip(a, b))
-    assert d < 0.002, d          # without the deviation field the geometric mixed-pixel test stands in
+    d = max(
+        np.abs(np.array(x["T_project_scan"])[:3, 3] - np.array(y["T_project_scan"])[:3, 3]).max() for x, y in zip(a, b)
+    )
+    assert d < 0.002, d  # without the deviation field the geometric mixed-pixel test stands in

@@ -1,4 +1,5 @@
 """Simulator sensor models: determinism, REP 145 conventions, error magnitudes of the guide's Table 1."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -11,16 +12,31 @@ from tls_registration.sim.setups import Setup
 
 SITE = SiteReference()
 DEG = np.pi / 180.0
-NOISE_FREE = dict(gyro_arw_deg_sqrt_h=0, gyro_bias_sigma_deg_s=0, gyro_bias_rw_deg_h_sqrt_h=0, gyro_scale_sigma=0,
-                  accel_vrw_m_s_sqrt_h=0, accel_bias_sigma_m_s2=0, accel_bias_rw_m_s2_sqrt_s=0, earth_rate=False)
+NOISE_FREE = dict(
+    gyro_arw_deg_sqrt_h=0,
+    gyro_bias_sigma_deg_s=0,
+    gyro_bias_rw_deg_h_sqrt_h=0,
+    gyro_scale_sigma=0,
+    accel_vrw_m_s_sqrt_h=0,
+    accel_bias_sigma_m_s2=0,
+    accel_bias_rw_m_s2_sqrt_s=0,
+    earth_rate=False,
+)
 
 
 def _setups(n=4, sky=(False, True, True, False), rtk=(False, True, False, False)):
     out, t = [], 0
     for i in range(n):
-        out.append(Setup(from_xyz_rpy([6.0 * i, 2.0 * (i % 2), 0.3 * i], [0.01, -0.02, 0.7 * i]), t, t + int(20e9),
-                         sky_open=sky[i % len(sky)], rtk=rtk[i % len(rtk)],
-                         mag_disturbance_T=(5e-6, 0.0, 0.0) if i == 3 else (0.0, 0.0, 0.0)))
+        out.append(
+            Setup(
+                from_xyz_rpy([6.0 * i, 2.0 * (i % 2), 0.3 * i], [0.01, -0.02, 0.7 * i]),
+                t,
+                t + int(20e9),
+                sky_open=sky[i % len(sky)],
+                rtk=rtk[i % len(rtk)],
+                mag_disturbance_T=(5e-6, 0.0, 0.0) if i == 3 else (0.0, 0.0, 0.0),
+            )
+        )
         t += int(38e9)
     return out
 
@@ -51,8 +67,18 @@ def test_noise_free_imu_reproduces_the_path():
     g = geodesy.normal_gravity(SITE.lat_deg, SITE.h_m)
     R, p = _strapdown(log, s[0].T_world_scanner, g, s[0].t_end_ns, s[-1].t_start_ns)
     assert np.linalg.norm(p - s[-1].T_world_scanner[:3, 3]) < 1e-3
-    assert np.degrees(np.linalg.norm(rpy_of(np.block([[R.T @ s[-1].T_world_scanner[:3, :3], np.zeros((3, 1))],
-                                                      [np.zeros((1, 3)), np.ones((1, 1))]])))) < 1e-6
+    assert (
+        np.degrees(
+            np.linalg.norm(
+                rpy_of(
+                    np.block(
+                        [[R.T @ s[-1].T_world_scanner[:3, :3], np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]
+                    )
+                )
+            )
+        )
+        < 1e-6
+    )
 
 
 def test_levelling_and_free_inertial_drift_match_table_1():
@@ -70,8 +96,8 @@ def test_levelling_and_free_inertial_drift_match_table_1():
         log.imu_gyro = log.imu_gyro - log.imu_gyro[rest].mean(axis=0)
         R, p = _strapdown(log, s[0].T_world_scanner, g, s[0].t_end_ns, s[1].t_start_ns - int(3e9))
         drifts.append(np.linalg.norm(p - s[1].T_world_scanner[:3, 3]))
-    assert np.max(tilts) < 0.02                         # ~0.01 deg levelling
-    assert 0.02 < np.median(drifts) < 1.0               # decimetres after 15 s (Table 1: ~30 cm)
+    assert np.max(tilts) < 0.02  # ~0.01 deg levelling
+    assert 0.02 < np.median(drifts) < 1.0  # decimetres after 15 s (Table 1: ~30 cm)
 
 
 def test_gnss_only_outdoors_with_status_and_sigma():
@@ -79,7 +105,7 @@ def test_gnss_only_outdoors_with_status_and_sigma():
     log = simulate_sensors(s, SITE, None, np.random.default_rng(3))
     ref = (SITE.lat_deg, SITE.lon_deg, SITE.h_m)
     enu = geodesy.llh_to_enu(log.gnss_llh, ref)
-    for i, st in enumerate(s):
+    for st in s:
         m = (log.gnss_t >= st.t_start_ns - int(3e9)) & (log.gnss_t <= st.t_end_ns)
         if not st.sky_open:
             assert not m.any()
@@ -114,7 +140,9 @@ def test_magnetometer_and_barometer():
 
 
 def test_sensors_can_be_switched_off_and_geodesy_round_trip():
-    log = simulate_sensors(_setups(), SITE, dict(imu=False, mag=False, gnss=False, baro=False), np.random.default_rng(5))
+    log = simulate_sensors(
+        _setups(), SITE, dict(imu=False, mag=False, gnss=False, baro=False), np.random.default_rng(5)
+    )
     assert len(log.imu_t) == len(log.mag_t) == len(log.gnss_t) == len(log.pressure_t) == 0
     ref = (SITE.lat_deg, SITE.lon_deg, SITE.h_m)
     enu = np.array([[123.4, -56.7, 8.9], [0.0, 0.0, 0.0]])

@@ -1,4 +1,5 @@
 """Simulated campaigns: ground truth consistency, frames, timeline, flags, scene library."""
+
 import csv
 import math
 
@@ -25,7 +26,7 @@ def _plane_residuals(pa, pb):
     """For points pb: nearest local plane of pa (PCA of 10 neighbours); returns pb, centres, normals."""
     tree = cKDTree(pa)
     dist, _ = tree.query(pb)
-    pb = pb[dist < 0.02]                            # shared surfaces only
+    pb = pb[dist < 0.02]  # shared surfaces only
     _, nn = tree.query(pb, k=10)
     nbh = pa[nn]
     cen = nbh.mean(1)
@@ -45,12 +46,12 @@ def test_truth_makes_overlapping_scans_agree_to_noise(camp, a, b):
     p, c, n = _plane_residuals(pa, pb)
     r = ((p - c) * n).sum(1)
     assert len(r) > 2000
-    assert np.median(np.abs(r)) < 0.002                 # sigma ~1.6 mm per point
+    assert np.median(np.abs(r)) < 0.002  # sigma ~1.6 mm per point
     # one Gauss-Newton step of point-to-plane ICP: n.(p + dphi x p + dt - c) = 0
     ctr = p.mean(0)
     A = np.hstack([n, np.cross(p - ctr, n)])
     x, *_ = np.linalg.lstsq(A, -r, rcond=None)
-    assert np.linalg.norm(x[:3]) < 0.0025                 # a 1 cm error shows as ~7 mm per axis
+    assert np.linalg.norm(x[:3]) < 0.0025  # a 1 cm error shows as ~7 mm per axis
     assert np.degrees(np.linalg.norm(x[3:])) < 0.01
 
 
@@ -71,7 +72,7 @@ def test_tilts_within_bounds(camp):
         assert cfg.residual_tilt_deg[0] - 1e-9 <= tilt <= cfg.residual_tilt_deg[1] + 1e-9
     st = make_setups(load_scene("targets"), seed=1)
     tilts = [math.degrees(math.acos(np.clip(s.T_world_scanner[2, 2], -1, 1))) for s in st]
-    assert tilts[-1] == pytest.approx(3.0, abs=1e-9)      # the unlevelled setup
+    assert tilts[-1] == pytest.approx(3.0, abs=1e-9)  # the unlevelled setup
     assert max(tilts[:-1]) <= 0.05 + 1e-9
 
 
@@ -83,7 +84,7 @@ def test_timeline_and_stamps(camp):
         assert st.t_end_ns - st.t_start_ns == 20_000_000_000
         if prev_end is not None:
             gap = (st.t_start_ns - prev_end) / 1e9
-            assert 13.0 <= gap <= 23.0 + 1e-6           # carry 10-20 s + settle 3 s (all walks < 15 m)
+            assert 13.0 <= gap <= 23.0 + 1e-6  # carry 10-20 s + settle 3 s (all walks < 15 m)
         prev_end = st.t_end_ns
 
 
@@ -92,7 +93,7 @@ def test_setup_flags_from_scene(camp):
     assert sky == [True] + [False] * 7 + [True, True]
     assert all(s.rtk == s.sky_open for s in camp.setups)
     dist = [np.linalg.norm(s.mag_disturbance_T) for s in camp.setups]
-    assert dist[6] > 1e-6                                 # 0.9 m from the steel shelf
+    assert dist[6] > 1e-6  # 0.9 m from the steel shelf
     assert dist[2] == 0.0 and dist[0] == 0.0
 
 
@@ -133,7 +134,7 @@ def test_scene_library_valid(name):
     scene = load_scene(name, **kw)
     assert len(scene.setups) >= 5
     solids = [p for p in scene.primitives if p.kind != "plane"]
-    for s in scene.setups:                 # scanner head and tripod foot are in free space
+    for s in scene.setups:  # scanner head and tripod foot are in free space
         for z in (s.floor_z + s.height, s.floor_z + 0.3):
             p = np.array([s.x, s.y, z])
             assert min(pr.distance_to(p) for pr in solids) > 0.05, (name, s)
@@ -158,9 +159,12 @@ def test_scaled_and_loop_campaigns():
     assert not load_scene("small_interior", violate_dead_end=True).flags["anchor_return"]
 
 
-@pytest.mark.parametrize("name", ["two_rooms", "small_interior", "large_hall", "corridor", "courtyard",
-                                  "sparse_outdoor", "targets", "loop_block"])
+@pytest.mark.parametrize(
+    "name",
+    ["two_rooms", "small_interior", "large_hall", "corridor", "courtyard", "sparse_outdoor", "targets", "loop_block"],
+)
 def test_yaml_files_match_builders(name):
     from tls_registration.sim.scenes import SCENE_DIR
+
     built, stored = load_scene(name), Scene.from_yaml(SCENE_DIR / f"{name}.yaml")
     assert stored.to_dict() == Scene.from_yaml(built.to_yaml()).to_dict()

@@ -1,4 +1,5 @@
 """Simulator geometry: ray caster against brute force, and the scanner model against its configuration."""
+
 import math
 
 import numpy as np
@@ -6,9 +7,26 @@ import pytest
 
 from tls_registration.core.transforms import make_T
 from tls_registration.sim.raycast import RayCaster
-from tls_registration.sim.scanner import (LABEL_FLYING, LABEL_MIXED, LABEL_MOVING, LABEL_SURFACE, ScannerConfig,
-                                          levelled_rotation, simulate_scan)
-from tls_registration.sim.scenes import Primitive, Scene, SetupSpec, box, cylinder, disc, ground, load_scene, sphere, square
+from tls_registration.sim.scanner import (
+    LABEL_FLYING,
+    LABEL_MIXED,
+    LABEL_MOVING,
+    LABEL_SURFACE,
+    ScannerConfig,
+    levelled_rotation,
+    simulate_scan,
+)
+from tls_registration.sim.scenes import (
+    Scene,
+    SetupSpec,
+    box,
+    cylinder,
+    disc,
+    ground,
+    load_scene,
+    sphere,
+    square,
+)
 
 CLEAN = dict(angular_noise_deg=0.0, mixed_pixel_prob=0.0, flying_point_rate=0.0, people_per_scan=0)
 
@@ -50,12 +68,18 @@ def test_raycast_culling_matches_brute_force(name):
 
 def test_primitive_intersections_analytic():
     o = np.zeros(3)
-    prims = [box((5, 0, 0), (1, 2, 2), yaw_deg=30.0), cylinder(0, 5, 0.5, -1, 1), sphere((0, -5, 0), 0.5),
-             disc((-5, 0, 0), (1, 0, 0), 0.3), square((0, 0, 5), (0, 0, -1), 0.2), ground(-2.0)]
+    prims = [
+        box((5, 0, 0), (1, 2, 2), yaw_deg=30.0),
+        cylinder(0, 5, 0.5, -1, 1),
+        sphere((0, -5, 0), 0.5),
+        disc((-5, 0, 0), (1, 0, 0), 0.3),
+        square((0, 0, 5), (0, 0, -1), 0.2),
+        ground(-2.0),
+    ]
     c = RayCaster(prims)
     D = np.array([[1, 0, 0], [0, 1, 0], [0, -1, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
     h = c.cast(o, D)
-    half_diag = 0.5 / math.cos(math.radians(30))      # slab of a 30 deg rotated box (|x| < 0.5 / cos)
+    half_diag = 0.5 / math.cos(math.radians(30))  # slab of a 30 deg rotated box (|x| < 0.5 / cos)
     np.testing.assert_allclose(h.range, [5 - half_diag, 4.5, 4.5, 5.0, 5.0, 2.0], atol=1e-9)
     np.testing.assert_array_equal(h.prim, [0, 1, 2, 3, 4, 5])
     np.testing.assert_allclose(h.normal[1], [0, -1, 0], atol=1e-9)
@@ -69,7 +93,7 @@ def test_range_noise_sigma_matches_config(dist):
     scan = simulate_scan(scene, np.eye(4), cfg, np.random.default_rng(3))
     p = scan.points
     u = p / np.linalg.norm(p, axis=1)[:, None]
-    near_normal = u[:, 0] > 0.97                       # points near normal incidence on the plane x = dist
+    near_normal = u[:, 0] > 0.97  # points near normal incidence on the plane x = dist
     r_true = dist / u[near_normal, 0]
     resid = np.linalg.norm(p[near_normal], axis=1) - r_true
     expected = cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * dist
@@ -85,10 +109,18 @@ def _edge_scene(wall_x=7.0):
 
 def test_mixed_pixels_rate_and_position():
     scene = _edge_scene()
-    base = dict(points_per_scan=120_000, range_noise_a_m=0.0, range_noise_b_ppm=0.0, angular_noise_deg=0.0,
-                flying_point_rate=0.0, people_per_scan=0)
-    runs = {p: simulate_scan(scene, np.eye(4), ScannerConfig(mixed_pixel_prob=p, **base), np.random.default_rng(5))
-            for p in (0.0, 0.4, 1.0)}
+    base = dict(
+        points_per_scan=120_000,
+        range_noise_a_m=0.0,
+        range_noise_b_ppm=0.0,
+        angular_noise_deg=0.0,
+        flying_point_rate=0.0,
+        people_per_scan=0,
+    )
+    runs = {
+        p: simulate_scan(scene, np.eye(4), ScannerConfig(mixed_pixel_prob=p, **base), np.random.default_rng(5))
+        for p in (0.0, 0.4, 1.0)
+    }
     n_edge = int((runs[1.0].attributes["label"] == LABEL_MIXED).sum())
     n_mixed = int((runs[0.4].attributes["label"] == LABEL_MIXED).sum())
     assert (runs[0.0].attributes["label"] == LABEL_MIXED).sum() == 0
@@ -103,16 +135,18 @@ def test_mixed_pixels_rate_and_position():
     m = mix.attributes["label"] == LABEL_MIXED
     r = np.linalg.norm(mix.points[m], axis=1)
     c, w = mix.attributes["column"][m].astype(int), mix.attributes["ring"][m].astype(int)
-    nb = np.stack([R[c, w], R[(c + 1) % cols, w], R[c - 1, w], R[c, np.minimum(w + 1, rows - 1)],
-                   R[c, np.maximum(w - 1, 0)]])
+    nb = np.stack(
+        [R[c, w], R[(c + 1) % cols, w], R[c - 1, w], R[c, np.minimum(w + 1, rows - 1)], R[c, np.maximum(w - 1, 0)]]
+    )
     assert (r > np.nanmin(nb, 0) + 1e-6).all() and (r < np.nanmax(nb, 0) - 1e-6).all()
     assert ((r > 3.7) & (r < 7.7)).all()
     # pulse-shape deviation separates them from surface points
     dev = mix.attributes["deviation"]
     assert (dev[m] > 20).all() and (dev[mix.attributes["label"] == LABEL_SURFACE] <= 8).all()
     # echoes further apart than the multi-target separation do not mix
-    far = simulate_scan(_edge_scene(12.0), np.eye(4), ScannerConfig(mixed_pixel_prob=1.0, **base),
-                        np.random.default_rng(5))
+    far = simulate_scan(
+        _edge_scene(12.0), np.eye(4), ScannerConfig(mixed_pixel_prob=1.0, **base), np.random.default_rng(5)
+    )
     assert (far.attributes["label"] == LABEL_MIXED).sum() == 0
 
 
@@ -172,9 +206,13 @@ def test_points_lie_on_scene_surfaces_in_scanner_frame():
     T = make_T(levelled_rotation(123.0, 4.0, 250.0), scene.setups[0].position)
     s = simulate_scan(scene, T, cfg, np.random.default_rng(0))
     pw = s.points[::97] @ T[:3, :3].T + T[:3, 3]
-    d = np.array([min(pr.distance_to(p) if pr.kind != "plane" else abs(p[2] - pr.center[2])
-                      for pr in scene.primitives) for p in pw])
-    assert np.median(d) < 0.0015 and np.percentile(d, 99) < 0.006    # range noise ~1.6 mm
+    d = np.array(
+        [
+            min(pr.distance_to(p) if pr.kind != "plane" else abs(p[2] - pr.center[2]) for pr in scene.primitives)
+            for p in pw
+        ]
+    )
+    assert np.median(d) < 0.0015 and np.percentile(d, 99) < 0.006  # range noise ~1.6 mm
 
 
 def test_levelled_rotation_tilt():
@@ -192,11 +230,13 @@ def test_blend_label_changes_no_generated_value():
     only labels 4 go back to 1; the points labelled 4 lie within 3 sigma (+ the noise drawn) of a
     surface, those labelled 1 off every one by more (noise-free), and blends are a minority."""
     from tls_registration.sim.scanner import LABEL_BLEND
+
     scene = load_scene("courtyard")
     T = make_T(levelled_rotation(10.0, 0.02, 30.0), scene.setups[0].position)
     on = simulate_scan(scene, T, ScannerConfig(points_per_scan=120_000), np.random.default_rng(7))
-    off = simulate_scan(scene, T, ScannerConfig(points_per_scan=120_000, mixed_truth_k_sigma=0.0),
-                        np.random.default_rng(7))
+    off = simulate_scan(
+        scene, T, ScannerConfig(points_per_scan=120_000, mixed_truth_k_sigma=0.0), np.random.default_rng(7)
+    )
     np.testing.assert_array_equal(on.points, off.points)
     for k in on.attributes:
         if k != "label":
@@ -209,8 +249,10 @@ def test_blend_label_changes_no_generated_value():
     # the blends are on a surface: distance to the nearest primitive within noise (+ angular noise)
     caster = RayCaster(scene.primitives)
     pw = on.points @ T[:3, :3].T + T[:3, 3]
+
     def nearest(p):
         return np.min([c.surface_distance(p) for c in caster._c], axis=0)
+
     d_blend = nearest(pw[la == LABEL_BLEND])
     d_mixed = nearest(pw[la == LABEL_MIXED])
     cfg = ScannerConfig()

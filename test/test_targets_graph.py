@@ -1,6 +1,7 @@
 """The graph path of the control-point check over real DDS: scan_ingest extracts the targets of a scan
 and publishes them on /tls/targets; block_adjuster (``control_points.file``) matches them and writes the
 residual table into registrations.json and report.html - the same core code as the offline command."""
+
 from __future__ import annotations
 
 import os
@@ -25,20 +26,27 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
     from tls_registration.nodes.common import msg_class, qos_events
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
+
     scene = load_scene("targets")
     scene.setups = scene.setups[:1]
     camp = simulate_campaign(scene, seed=4, points_per_scan=200_000)
     camp.write_control_points_csv(tmp_path / "cp.csv")
     scan, T = camp.scans[0], camp.truth[0]
-    cloud = M.pointcloud(scan.stamp_ns, "riegl_vz_socs", scan.points,
-                         {"reflectance": scan.attributes["reflectance"], "deviation": scan.attributes["deviation"]})
+    cloud = M.pointcloud(
+        scan.stamp_ns,
+        "riegl_vz_socs",
+        scan.points,
+        {"reflectance": scan.attributes["reflectance"], "deviation": scan.attributes["deviation"]},
+    )
 
     domain = (int(os.environ.get("ROS_DOMAIN_ID", "60")) * 7 + 5) % 90 + 120
     g = Graph(graph_env(domain), log_dir=tmp_path / "logs")
     out = tmp_path / "out"
     g.start("scan_ingest")
-    g.start("block_adjuster", params={"output_dir": str(out), "control_points.file": str(tmp_path / "cp.csv"),
-                                      "adjust_period_s": 0.2})
+    g.start(
+        "block_adjuster",
+        params={"output_dir": str(out), "control_points.file": str(tmp_path / "cp.csv"), "adjust_period_s": 0.2},
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         ctx = rclpy.Context()
@@ -47,11 +55,21 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     targets = []
-    node.create_subscription(msg_class(M.POINTCLOUD2), "/tls/targets",
-                             lambda d: targets.append(M.deserialize(d, M.POINTCLOUD2)), qos_events(10), raw=True)
-    pubs = {t: node.create_publisher(msg_class(mt), t, qos_events(10)) for t, mt in
-            (("/scanner/points", M.POINTCLOUD2), ("/tls/prealignment", M.ODOMETRY),
-             ("/tls/network/status", M.DIAGNOSTIC_ARRAY))}
+    node.create_subscription(
+        msg_class(M.POINTCLOUD2),
+        "/tls/targets",
+        lambda d: targets.append(M.deserialize(d, M.POINTCLOUD2)),
+        qos_events(10),
+        raw=True,
+    )
+    pubs = {
+        t: node.create_publisher(msg_class(mt), t, qos_events(10))
+        for t, mt in (
+            ("/scanner/points", M.POINTCLOUD2),
+            ("/tls/prealignment", M.ODOMETRY),
+            ("/tls/network/status", M.DIAGNOSTIC_ARRAY),
+        )
+    }
 
     def spin(seconds, until):
         return spin_until(ex, seconds, until)
@@ -60,18 +78,40 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
         return (read_json(out / "registrations.json") or {}).get("control_points")
 
     try:
-        assert spin(30, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values())
-                    and node.count_publishers("/tls/targets") >= 1), "nodes did not come up"
+        assert spin(
+            30,
+            lambda: (
+                all(p.get_subscription_count() >= 1 for p in pubs.values())
+                and node.count_publishers("/tls/targets") >= 1
+            ),
+        ), "nodes did not come up"
         # what prealignment and icp_registration would publish for the first scan (the datum)
-        pubs["/tls/prealignment"].publish(M.serialize(
-            M.odometry(scan.stamp_ns, "project", "scan_0000", T, np.zeros((6, 6))), M.ODOMETRY))
-        pubs["/tls/network/status"].publish(M.serialize(M.diagnostic_array(scan.stamp_ns, [status_record(
-            "scan_0000", "registered", "datum", "icp_registration", scan.stamp_ns, {"role": "datum"})]),
-            M.DIAGNOSTIC_ARRAY))
+        pubs["/tls/prealignment"].publish(
+            M.serialize(M.odometry(scan.stamp_ns, "project", "scan_0000", T, np.zeros((6, 6))), M.ODOMETRY)
+        )
+        pubs["/tls/network/status"].publish(
+            M.serialize(
+                M.diagnostic_array(
+                    scan.stamp_ns,
+                    [
+                        status_record(
+                            "scan_0000", "registered", "datum", "icp_registration", scan.stamp_ns, {"role": "datum"}
+                        )
+                    ],
+                ),
+                M.DIAGNOSTIC_ARRAY,
+            )
+        )
         pubs["/scanner/points"].publish(M.serialize(cloud, M.POINTCLOUD2))
         assert spin(60, lambda: targets and (table() or {}).get("ok")), (
-            "no table: " + str(table()) + "\n" + "".join((tmp_path / "logs" / f).read_text(errors="replace")[-2000:]
-                                                           for f in ("scan_ingest.log", "block_adjuster.log")))
+            "no table: "
+            + str(table())
+            + "\n"
+            + "".join(
+                (tmp_path / "logs" / f).read_text(errors="replace")[-2000:]
+                for f in ("scan_ingest.log", "block_adjuster.log")
+            )
+        )
     finally:
         ex.shutdown(timeout_sec=1.0)
         node.destroy_node()

@@ -1,16 +1,17 @@
 """tls-registration: the command line.
 
-  tls-registration process BAG --out DIR [--params FILE] [--priors FILE] [--control-points CSV]
-                                                                           offline, one process, deterministic
-  tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R] [--control-points CSV]
-                                                                           the node graph as separate processes
-  tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N]
-  tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
-  tls-registration ingest-files FILE... [--out BAG] | --watch DIR           scan files -> an input bag
-  tls-registration demo                                                     run the bundled demo bag and evaluate
-  tls-registration config [--params FILE] [--dump]                          check a params file / write the
-                                                                           effective configuration with every default
+tls-registration process BAG --out DIR [--params FILE] [--priors FILE] [--control-points CSV]
+                                                                         offline, one process, deterministic
+tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R] [--control-points CSV]
+                                                                         the node graph as separate processes
+tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N]
+tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
+tls-registration ingest-files FILE... [--out BAG] | --watch DIR           scan files -> an input bag
+tls-registration demo                                                     run the bundled demo bag and evaluate
+tls-registration config [--params FILE] [--dump]                          check a params file / write the
+                                                                         effective configuration with every default
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,6 +33,7 @@ def _default_params() -> Path | None:
         return DEMO_PARAMS
     try:
         from ament_index_python.packages import get_package_share_directory
+
         return Path(get_package_share_directory("tls_registration")) / "config" / "small_interior.yaml"
     except Exception:
         return None
@@ -39,14 +41,22 @@ def _default_params() -> Path | None:
 
 def cmd_process(a) -> int:
     from .app.offline import process_bag
-    summary = process_bag(a.bag, a.out, params_file=a.params, priors_file=a.priors, progress=not a.quiet,
-                          control_points_file=a.control_points)
+
+    summary = process_bag(
+        a.bag,
+        a.out,
+        params_file=a.params,
+        priors_file=a.priors,
+        progress=not a.quiet,
+        control_points_file=a.control_points,
+    )
     print(json.dumps(summary, indent=1))
     return 0 if summary.get("ok", True) else 1
 
 
 def count_scans(bag) -> int:
     from .io.bags import BagReader
+
     return sum(1 for _ in BagReader(bag, ["/scanner/points"]))
 
 
@@ -72,6 +82,7 @@ def wait_for_results(out: Path, n_scans: int, timeout: float, graph=None) -> boo
 
 def cmd_run(a) -> int:
     from .launcher import GRAPH, Graph, graph_env
+
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     for f in ("poses.json", "registrations.json"):
@@ -79,8 +90,10 @@ def cmd_run(a) -> int:
     params = a.params or _default_params()
     domain = a.domain_id if a.domain_id is not None else (os.getpid() % 200) + 20
     g = Graph(graph_env(domain), log_dir=out / "logs")
-    print(f"starting the graph on ROS_DOMAIN_ID={domain} "
-          f"(discovery {g.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}), params {params}, logs in {out / 'logs'}")
+    print(
+        f"starting the graph on ROS_DOMAIN_ID={domain} "
+        f"(discovery {g.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}), params {params}, logs in {out / 'logs'}"
+    )
     if a.record:
         g.start("mcap_recorder", params={"output": str(out / "session.mcap")})
     if getattr(a, "display", False):
@@ -96,8 +109,15 @@ def cmd_run(a) -> int:
         if a.bag:
             n = count_scans(a.bag)
             print(f"replaying {a.bag} ({n} scans) at rate {a.rate}")
-            p = g.start("bag_player", params={"bag": str(Path(a.bag).resolve()), "rate": float(a.rate),
-                                             "wait_for_subscribers": 2 if a.record else 1, "wait_timeout_s": 30.0})
+            p = g.start(
+                "bag_player",
+                params={
+                    "bag": str(Path(a.bag).resolve()),
+                    "rate": float(a.rate),
+                    "wait_for_subscribers": 2 if a.record else 1,
+                    "wait_timeout_s": 30.0,
+                },
+            )
             t0 = time.monotonic()
             last = -1
             while p.proc.poll() is None:
@@ -107,7 +127,7 @@ def cmd_run(a) -> int:
                     print(f"  {time.monotonic() - t0:6.1f} s  {k}/{n} scans done", flush=True)
                     last = k
             ok = wait_for_results(out, n, a.timeout, g)
-            time.sleep(1.0)   # the last adjustment's messages reach the recorder
+            time.sleep(1.0)  # the last adjustment's messages reach the recorder
             print(f"  {time.monotonic() - t0:6.1f} s  {_progress(out)}/{n} scans done" + ("" if ok else " (timed out)"))
         else:
             print("graph running; Ctrl-C to stop")
@@ -116,7 +136,7 @@ def cmd_run(a) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        codes = g.stop(timeout=10.0)   # a node in the middle of an ICP on a loaded machine
+        codes = g.stop(timeout=10.0)  # a node in the middle of an ICP on a loaded machine
         print("stopped: " + ", ".join(f"{k} rc={v}" for k, v in codes.items()))
     return 0 if ok and all(c == 0 for c in codes.values()) else 1
 
@@ -132,6 +152,7 @@ def _progress(out: Path) -> int:
 def cmd_simulate(a) -> int:
     from .sim.bag import write_campaign_bag
     from .sim.campaign import simulate_campaign
+
     t0 = time.perf_counter()
     camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan)
     t1 = time.perf_counter()
@@ -140,8 +161,10 @@ def cmd_simulate(a) -> int:
         cp = Path(a.out).with_suffix(".control_points.csv")
         camp.write_control_points_csv(cp)
         print(f"control points: {cp}")
-    print(f"simulated {len(camp.scans)} setups of scene {camp.scene_name} in {t1 - t0:.1f} s; wrote {a.out} "
-          f"({Path(a.out).stat().st_size / 1e6:.1f} MB): " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    print(
+        f"simulated {len(camp.scans)} setups of scene {camp.scene_name} in {t1 - t0:.1f} s; wrote {a.out} "
+        f"({Path(a.out).stat().st_size / 1e6:.1f} MB): " + ", ".join(f"{k} {v}" for k, v in counts.items())
+    )
     return 0
 
 
@@ -149,6 +172,7 @@ def cmd_evaluate(a) -> int:
     from .core.evaluation import evaluate, format_table
     from .io.results import read_poses
     from .sim.bag import read_truth
+
     poses = read_poses(Path(a.dir) / "poses.json")
     truth = read_truth(a.truth)
     rows, summary = evaluate(poses["scans"], truth)
@@ -165,6 +189,7 @@ def cmd_evaluate(a) -> int:
 
 def cmd_ingest_files(a) -> int:
     from .io.scan_sources import ingest_files, watch_to_bag
+
     kw = dict(frame_id=a.frame_id, period_s=a.period, chunk_points=a.chunk_points)
     log = None if a.quiet else (lambda s: print(s, file=sys.stderr))
     if a.watch:
@@ -179,11 +204,23 @@ def cmd_ingest_files(a) -> int:
 
 def cmd_demo(a) -> int:
     out = Path(a.out)
-    rc = cmd_run(argparse.Namespace(bag=str(DEMO_BAG), out=str(out), params=str(DEMO_PARAMS), rate=a.rate,
-                                    domain_id=a.domain_id, record=True, timeout=120.0, display=False,
-                                    control_points=None))
+    rc = cmd_run(
+        argparse.Namespace(
+            bag=str(DEMO_BAG),
+            out=str(out),
+            params=str(DEMO_PARAMS),
+            rate=a.rate,
+            domain_id=a.domain_id,
+            record=True,
+            timeout=120.0,
+            display=False,
+            control_points=None,
+        )
+    )
     print()
-    rc2 = cmd_evaluate(argparse.Namespace(dir=str(out), truth=str(DEMO_BAG), max_rms_mm=5.0, max_rms_deg=0.02, json=None))
+    rc2 = cmd_evaluate(
+        argparse.Namespace(dir=str(out), truth=str(DEMO_BAG), max_rms_mm=5.0, max_rms_deg=0.02, json=None)
+    )
     print(f"\nresults in {out}: poses.json, registrations.json, report.html, session.mcap")
     return rc or rc2
 
@@ -194,6 +231,7 @@ def cmd_config(a) -> int:
     # imported here, as in every command: the core's numpy / scipy stay out of the command line's start-up
     from .core.settings import Settings
     from .io.params import load_params, settings_file_text
+
     settings = Settings.from_params(load_params(a.params))
     if a.dump:
         sys.stdout.write(settings_file_text(settings, a.params or "the defaults"))
@@ -203,17 +241,21 @@ def cmd_config(a) -> int:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="tls-registration", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="tls-registration", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("process", help="register a bag offline (one process, deterministic)")
     p.add_argument("bag")
     p.add_argument("--out", required=True)
     p.add_argument("--params")
     p.add_argument("--priors", help="manual prealignment JSON")
-    p.add_argument("--control-points", metavar="CSV",
-                   help="control points name,x,y,z[,sigma] (m): check points after each adjustment, the "
-                        "report's residual table (sets the parameter control_points.file)")
+    p.add_argument(
+        "--control-points",
+        metavar="CSV",
+        help="control points name,x,y,z[,sigma] (m): check points after each adjustment, the "
+        "report's residual table (sets the parameter control_points.file)",
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(fn=cmd_process)
     p = sub.add_parser("run", help="start the node graph (and replay a bag)")

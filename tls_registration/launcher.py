@@ -5,6 +5,7 @@ starts the same graph where ``ros2 launch`` exists. Every process gets
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the caller set the variable (a scanner on another
 host needs SUBNET), a ``ROS_DOMAIN_ID`` and the Fast DDS profile for large clouds.
 """
+
 from __future__ import annotations
 
 import os
@@ -34,7 +35,9 @@ def graph_env(domain_id: int | None = None, base: dict | None = None) -> dict:
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     if "FASTDDS_DEFAULT_PROFILES_FILE" not in env:
-        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(resources.files("tls_registration") / "resources" / "fastdds_local.xml")
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(
+            resources.files("tls_registration") / "resources" / "fastdds_local.xml"
+        )
     env.setdefault("PYTHONUNBUFFERED", "1")
     return env
 
@@ -54,8 +57,9 @@ class Graph:
     log_dir: Path | None = None
     procs: list[NodeProcess] = field(default_factory=list)
 
-    def start(self, name: str, params_file: str | None = None, params: dict | None = None,
-              remaps: dict | None = None) -> NodeProcess:
+    def start(
+        self, name: str, params_file: str | None = None, params: dict | None = None, remaps: dict | None = None
+    ) -> NodeProcess:
         cmd = [sys.executable, "-m", MODULES[name], "--ros-args"]
         if params_file:
             cmd += ["--params-file", str(params_file)]
@@ -69,8 +73,9 @@ class Graph:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log = self.log_dir / f"{name}.log"
             out = open(log, "wb")
-        proc = subprocess.Popen(cmd, env=self.env, stdout=out or subprocess.DEVNULL, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            cmd, env=self.env, stdout=out or subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True
+        )
         np_ = NodeProcess(name, proc, log)
         self.procs.append(np_)
         return np_

@@ -1,6 +1,7 @@
 """The ingest stage fed with PointCloud2 messages: the cheap checks of a cloud's declared size, its
 decoding (io/pointcloud2.py) and the scan into the core stage (core/ingest.py ``ScanIngest``). The
 offline command and the scan_ingest node both ingest through it."""
+
 from __future__ import annotations
 
 import time
@@ -24,17 +25,22 @@ class CloudIngest(ScanIngest):
         step, row = int(msg.point_step), int(msg.row_step)
         n = h * w
         if n > self.max_points:
-            return (f"scan too large: {n} points declared ({h}x{w}) > max_points {self.max_points} "
-                    "(raise max_points or send the scan in chunks, see README 'Topic contract')")
+            return (
+                f"scan too large: {n} points declared ({h}x{w}) > max_points {self.max_points} "
+                "(raise max_points or send the scan in chunks, see README 'Topic contract')"
+            )
         data = msg.data
         size = data.nbytes if isinstance(data, np.ndarray) else len(memoryview(data).cast("B"))
         if n > 0 and step > 0 and row >= w * step and size != row * h:
-            return (f"malformed PointCloud2: data has {size} bytes but height*row_step = {h}*{row} = {row * h} "
-                    f"(height x width {h}x{w} do not match the data)")
+            return (
+                f"malformed PointCloud2: data has {size} bytes but height*row_step = {h}*{row} = {row * h} "
+                f"(height x width {h}x{w} do not match the data)"
+            )
         return None
 
-    def process_cloud(self, index: int, msg, stamp_ns: int | None = None,
-                      frame_id: str | None = None) -> tuple[IngestResult, int]:
+    def process_cloud(
+        self, index: int, msg, stamp_ns: int | None = None, frame_id: str | None = None
+    ) -> tuple[IngestResult, int]:
         """A PointCloud2 (rosbags, rclpy or duck-typed) -> (IngestResult, points in). Never raises for
         bad content: a cloud that cannot be decoded gives a FAILED scan with the reason."""
         t0 = time.perf_counter()

@@ -2,6 +2,7 @@
 in log-time order, in one process, deterministic (same input, same output). It writes what the graph
 would publish (session.mcap), poses.json, registrations.json, report.html and timing.json.
 """
+
 from __future__ import annotations
 
 import time
@@ -11,10 +12,10 @@ import numpy as np
 from tqdm import tqdm
 
 from ..core.chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
-from ..io.params import load_params
 from ..core.scan import PLACED
 from ..io.bags import BagReader, BagWriter
 from ..io.messages import cdr_frame_id
+from ..io.params import load_params
 from ..io.report import write_report
 from ..io.results import write_json
 from .priors import load_priors
@@ -22,8 +23,12 @@ from .records import Output
 from .session import Session
 
 INPUT_TOPICS = {
-    "/scanner/points": "points", "/scanner/imu": "imu", "/scanner/mag": "mag", "/scanner/gnss": "gnss",
-    "/scanner/pressure": "pressure", "/tls/manual_prealignment": "manual",
+    "/scanner/points": "points",
+    "/scanner/imu": "imu",
+    "/scanner/mag": "mag",
+    "/scanner/gnss": "gnss",
+    "/scanner/pressure": "pressure",
+    "/tls/manual_prealignment": "manual",
 }
 
 
@@ -36,8 +41,11 @@ def _points(session: Session, assembler: ChunkAssembler, msg, log_time_ns: int) 
         return session.fail(session.new_index(), 0, f"malformed chunk frame id: {e}", "scan_ingest")
     if chunk is not None:
         r = assembler.add(msg, log_time_ns)
-        outs = [o for f in assembler.take_evicted()
-                for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest")]
+        outs = [
+            o
+            for f in assembler.take_evicted()
+            for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest")
+        ]
         if r is None:
             return outs
         if isinstance(r, ChunkFailure):
@@ -70,8 +78,12 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
             try:
                 msg = m.decode()
             except Exception as e:
-                outs = session.fail(session.new_index(), 0,
-                                    f"malformed PointCloud2: cannot decode: {type(e).__name__}: {e}", "scan_ingest")
+                outs = session.fail(
+                    session.new_index(),
+                    0,
+                    f"malformed PointCloud2: cannot decode: {type(e).__name__}: {e}",
+                    "scan_ingest",
+                )
             else:
                 outs = _points(session, assembler, msg, m.log_time_ns)
             for o in outs:
@@ -95,7 +107,7 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
             w.write_msg(o.topic, o.msgtype, o.msg, f.stamp_ns)
         last_ns = f.stamp_ns
     if last_ns is None:
-        last_ns = m.log_time_ns if m is not None else 0   # the last message of the bag
+        last_ns = m.log_time_ns if m is not None else 0  # the last message of the bag
     for o in session.final_outputs():
         w.write_msg(o.topic, o.msgtype, o.msg, last_ns)
 
@@ -104,26 +116,34 @@ def _summary(session: Session, bag, out: Path, poses: dict, seconds: float, bag_
     """What `tls-registration process` prints (and timing.json holds): scans, registered, failed, run
     time, per-scan latency, the bag's read error and the control-point check."""
     tim = [t.total_s for t in session.timings]
-    summary = {"bag": str(bag), "out": str(out), "scans": len(poses["scans"]),
-               "registered": sum(1 for s in poses["scans"] if s["status"] in PLACED),
-               "failed": sum(1 for s in poses["scans"] if s["status"] == "failed"),
-               "seconds": seconds,
-               "latency_median_s": float(np.median(tim)) if tim else None,
-               "latency_max_s": float(np.max(tim)) if tim else None,
-               "bag_error": bag_error}
+    summary = {
+        "bag": str(bag),
+        "out": str(out),
+        "scans": len(poses["scans"]),
+        "registered": sum(1 for s in poses["scans"] if s["status"] in PLACED),
+        "failed": sum(1 for s in poses["scans"] if s["status"] == "failed"),
+        "seconds": seconds,
+        "latency_median_s": float(np.median(tim)) if tim else None,
+        "latency_max_s": float(np.max(tim)) if tim else None,
+        "bag_error": bag_error,
+    }
     cp = session.control_report
     if cp is not None:
         tab = cp["table"]["rows"]
-        summary["control_points"] = {"n": cp["table"]["n"], "role": cp["role"],
-                                     "mean_dist_m": tab.get("mean", {}).get("dist"),
-                                     "max_dist_m": tab.get("maximum", {}).get("dist"),
-                                     "redundancy": (cp.get("fit") or {}).get("redundancy"),
-                                     "reason": cp.get("reason", "")}
+        summary["control_points"] = {
+            "n": cp["table"]["n"],
+            "role": cp["role"],
+            "mean_dist_m": tab.get("mean", {}).get("dist"),
+            "max_dist_m": tab.get("maximum", {}).get("dist"),
+            "redundancy": (cp.get("fit") or {}).get("redundancy"),
+            "reason": cp.get("reason", ""),
+        }
     return summary
 
 
-def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool = True,
-                control_points_file=None) -> dict:
+def process_bag(
+    bag, out_dir, params_file=None, priors_file=None, progress: bool = True, control_points_file=None
+) -> dict:
     """The offline command: the same core in one process, deterministic (same input, same output).
     ``control_points_file`` (CSV name,x,y,z[,sigma]) overrides the parameter ``control_points.file``."""
     out = Path(out_dir)
@@ -144,6 +164,8 @@ def process_bag(bag, out_dir, params_file=None, priors_file=None, progress: bool
     write_json(out / "registrations.json", session.registrations_json())
     write_report(out / "report.html", session)
     summary = _summary(session, bag, out, poses, time.perf_counter() - t_start, reader.error)
-    write_json(out / "timing.json", {"scans": [t.__dict__ | {"total_s": t.total_s} for t in session.timings],
-                                     "summary": summary})
+    write_json(
+        out / "timing.json",
+        {"scans": [t.__dict__ | {"total_s": t.total_s} for t in session.timings], "summary": summary},
+    )
     return summary

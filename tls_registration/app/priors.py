@@ -1,5 +1,6 @@
 """Priors beyond the prealignment filter: manual priors from a JSON file, and what the block adjustment
 needs of a prior beyond its pose (its values on /tls/network/status) with the way back."""
+
 from __future__ import annotations
 
 import json
@@ -23,9 +24,15 @@ def load_priors(path: str | Path | None) -> list[dict]:
         T = np.asarray(e["T_project_scan"], float)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise ValueError(f"{path}: T_project_scan must be a finite 4x4 matrix")
-        out.append({"index": e.get("index"), "stamp_ns": e.get("stamp_ns"), "T": T,
-                    "sigma_xyz_m": list(e.get("sigma_xyz_m", [0.1, 0.1, 0.1])),
-                    "sigma_rpy_deg": list(e.get("sigma_rpy_deg", [1.0, 1.0, 5.0]))})
+        out.append(
+            {
+                "index": e.get("index"),
+                "stamp_ns": e.get("stamp_ns"),
+                "T": T,
+                "sigma_xyz_m": list(e.get("sigma_xyz_m", [0.1, 0.1, 0.1])),
+                "sigma_rpy_deg": list(e.get("sigma_rpy_deg", [1.0, 1.0, 5.0])),
+            }
+        )
     return out
 
 
@@ -49,9 +56,14 @@ def prior_from_values(T: np.ndarray, C: np.ndarray, values: dict | None):
     ``covariance``, ``frame``, ``gnss_enu``, ``gnss_cov`` (what :meth:`Session.add_datum` and
     :meth:`Session.add_outcome` read)."""
     v = values or {}
-    out = prealignment.Prior(index=-1, stamp_ns=0, T_project_scan=np.asarray(T, float),
-                             covariance=np.asarray(C, float), frame=v.get("project_frame", "first_scan"),
-                             roll_pitch_measured={"true": True, "false": False}.get(v.get("roll_pitch_measured")))
+    out = prealignment.Prior(
+        index=-1,
+        stamp_ns=0,
+        T_project_scan=np.asarray(T, float),
+        covariance=np.asarray(C, float),
+        frame=v.get("project_frame", "first_scan"),
+        roll_pitch_measured={"true": True, "false": False}.get(v.get("roll_pitch_measured")),
+    )
     try:
         if "gnss_enu_m" in v and "gnss_cov_m2" in v:
             g = np.array([float(x) for x in v["gnss_enu_m"].split()])

@@ -13,6 +13,7 @@ for the same result. Beside each builder is its reader, for the node that receiv
 The network outputs after each adjustment (poses, markers, statuses, map) are io/outputs.py
 ``NetworkOutputs``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -31,6 +32,7 @@ from .priors import prior_values
 @dataclass
 class Output:
     """A message to publish / record: topic (the contract's default name), rosbags message type, message."""
+
     topic: str
     msgtype: str
     msg: object
@@ -77,26 +79,40 @@ def prior_record(index: int, stamp_ns: int, prior) -> dict:
     :func:`~tls_registration.app.priors.prior_values` (project frame, GNSS fix) for the block adjustment."""
     note = prior_note(prior)
     sd = prior.sigma if hasattr(prior, "sigma") else np.sqrt(np.diag(prior.covariance))
-    return status_record(scan_id(index), "pending", f"prior from {', '.join(prior.sources) or 'no sensor'}",
-                         "prealignment", stamp_ns,
-                         {"notes": note, "sigma_xyz_m": " ".join(f"{x:.4f}" for x in sd[:3]),
-                          "sigma_rpy_deg": " ".join(f"{np.degrees(x):.4f}" for x in sd[3:]),
-                          **prior_values(prior)})
+    return status_record(
+        scan_id(index),
+        "pending",
+        f"prior from {', '.join(prior.sources) or 'no sensor'}",
+        "prealignment",
+        stamp_ns,
+        {
+            "notes": note,
+            "sigma_xyz_m": " ".join(f"{x:.4f}" for x in sd[:3]),
+            "sigma_rpy_deg": " ".join(f"{np.degrees(x):.4f}" for x in sd[3:]),
+            **prior_values(prior),
+        },
+    )
 
 
 def prior_error_record(index: int, stamp_ns: int, error: Exception) -> dict:
     """The prealignment's status record of a scan whose prior could not be computed."""
-    return status_record(scan_id(index), "failed", f"prealignment error: {type(error).__name__}: {error}",
-                         "prealignment", stamp_ns)
+    return status_record(
+        scan_id(index), "failed", f"prealignment error: {type(error).__name__}: {error}", "prealignment", stamp_ns
+    )
 
 
 def prior_outputs(stamp_ns: int, index: int, prior) -> list[Output]:
     """What the prealignment stage sends for a scan's prior, in this order: the relative prior (the ICP
     stage's start), the absolute prior, its status record."""
-    return [Output("/tls/prealignment/relative", M.ODOMETRY, relative_prior_msg(stamp_ns, index, prior)),
-            Output("/tls/prealignment", M.ODOMETRY,
-                   M.odometry(stamp_ns, "project", scan_id(index), prior.T_project_scan, prior.covariance)),
-            status_output(stamp_ns, [prior_record(index, stamp_ns, prior)])]
+    return [
+        Output("/tls/prealignment/relative", M.ODOMETRY, relative_prior_msg(stamp_ns, index, prior)),
+        Output(
+            "/tls/prealignment",
+            M.ODOMETRY,
+            M.odometry(stamp_ns, "project", scan_id(index), prior.T_project_scan, prior.covariance),
+        ),
+        status_output(stamp_ns, [prior_record(index, stamp_ns, prior)]),
+    ]
 
 
 # ---------------------------------------------------------------- ICP registration
@@ -104,6 +120,7 @@ class IcpOutputs(NamedTuple):
     """What the ICP stage sends for one scan (``outputs``: the accepted registrations' poses, then one
     status message) and the pairwise records among them (``pair_records``, in ``outcome.pairs`` order:
     what the block adjustment enters with each registration)."""
+
     outputs: list[Output]
     pair_records: list[dict]
 
@@ -123,18 +140,25 @@ def icp_outputs(index: int, outcome, stamp_ns: int) -> IcpOutputs:
         records.append(rec)
         pairs.append(rec)
         if p.result.accepted:
-            outs.append(Output("/tls/registrations", M.ODOMETRY,
-                               M.odometry(stamp_ns, scan_id(p.a), sid, p.result.T, p.result.covariance)))
+            outs.append(
+                Output(
+                    "/tls/registrations",
+                    M.ODOMETRY,
+                    M.odometry(stamp_ns, scan_id(p.a), sid, p.result.T, p.result.covariance),
+                )
+            )
     if not outcome.datum and not outcome.accepted:
-        records.append(status_record(sid, "failed", outcome.reason, "icp_registration", stamp_ns,
-                                     {"role": "unregistered"}))
+        records.append(
+            status_record(sid, "failed", outcome.reason, "icp_registration", stamp_ns, {"role": "unregistered"})
+        )
     return IcpOutputs(outs + [status_output(stamp_ns, records)], pairs)
 
 
 def registration_error_record(index: int, stamp_ns: int, error: Exception) -> dict:
     """The ICP stage's status record of a scan whose registration raised: failed with the error."""
-    return status_record(scan_id(index), "failed", f"registration error: {type(error).__name__}: {error}",
-                         "icp_registration", stamp_ns)
+    return status_record(
+        scan_id(index), "failed", f"registration error: {type(error).__name__}: {error}", "icp_registration", stamp_ns
+    )
 
 
 def read_registration(msg) -> tuple[int, int, np.ndarray, np.ndarray]:
@@ -155,8 +179,11 @@ def relative_pose_messages(network, stamp_ns: int, state) -> list:
     p = max(s.index for s in placed)
     covs = relative_covariances(network.ba, p, [s.index for s in placed])
     T = {s.index: s.T for s in placed}
-    return [M.odometry(stamp_ns, scan_id(a), scan_id(p), np.linalg.inv(T[a]) @ T[p], C)
-            for a, C in sorted(covs.items()) if a in T]
+    return [
+        M.odometry(stamp_ns, scan_id(a), scan_id(p), np.linalg.inv(T[a]) @ T[p], C)
+        for a, C in sorted(covs.items())
+        if a in T
+    ]
 
 
 def read_relative_pose(msg) -> tuple[int, int, np.ndarray]:

@@ -1,5 +1,6 @@
 """Decoded sensor messages into the prealignment filter: one place for the offline command and the
 prealignment node."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,8 +31,12 @@ class SensorFeed:
             b = msg.magnetic_field
             self.prealigner.add_mag(t, np.array([b.x, b.y, b.z]))
         elif kind == "gnss":
-            self.prealigner.add_gnss(t, np.array([msg.latitude, msg.longitude, msg.altitude]),
-                                     np.asarray(msg.position_covariance, float).reshape(3, 3), int(msg.status.status))
+            self.prealigner.add_gnss(
+                t,
+                np.array([msg.latitude, msg.longitude, msg.altitude]),
+                np.asarray(msg.position_covariance, float).reshape(3, 3),
+                int(msg.status.status),
+            )
         elif kind == "pressure":
             self.prealigner.add_pressure(t, float(msg.fluid_pressure), float(msg.variance))
 
@@ -43,7 +48,9 @@ class SensorFeed:
         except ValueError:
             raise ValueError(f"manual prealignment needs frame_id = scan id, got {msg.header.frame_id!r}") from None
         sd = np.sqrt(np.maximum(np.diag(np.asarray(msg.pose.covariance, float).reshape(6, 6)), 0.0))
-        self.prealigner.set_manual_prior(index, M.pose_to_T(msg.pose.pose), sd[:3].tolist(), np.degrees(sd[3:]).tolist())
+        self.prealigner.set_manual_prior(
+            index, M.pose_to_T(msg.pose.pose), sd[:3].tolist(), np.degrees(sd[3:]).tolist()
+        )
 
     def prior(self, index: int, stamp_ns: int):
         """The prior of a finished scan (its still window ends where the IMU first moves after it)."""

@@ -14,6 +14,7 @@ Control points (``control_points.file``, core/control_points.py): the targets th
 (core/targets.py; on the graph they travel on /tls/targets) are checked against the control points after
 every adjustment (:meth:`Session.check_control_points`, which the block_adjuster node calls too).
 """
+
 from __future__ import annotations
 
 import time
@@ -24,7 +25,6 @@ import numpy as np
 from ..core import prealignment
 from ..core.adjustment import relative_covariances
 from ..core.config import ConfigError, site_reference_of
-
 from ..core.feedback import PoseUpdates, relative_of
 from ..core.ingest import ScanIngest
 from ..core.merged_map import MergedMap
@@ -41,6 +41,7 @@ from . import records
 from .ingest import CloudIngest
 from .records import Output
 from .sensor_feed import SensorFeed
+
 
 @dataclass
 class ScanTiming:
@@ -62,12 +63,13 @@ class ScanTiming:
     def total_s(self) -> float:
         return self.ingest_s + self.prealign_s + self.icp_s + self.adjust_s
 
+
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
 
     def __init__(self, params: dict | None = None, priors: list[dict] | None = None):
         self.params = params or {}
-        self.settings = Settings.from_params(self.params)    # every key checked (core/settings.py)
+        self.settings = Settings.from_params(self.params)  # every key checked (core/settings.py)
         self.voxel_size = self.settings.voxel_size
         self.map_voxel = self.settings.map.map_voxel_size
         # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
@@ -77,7 +79,8 @@ class Session:
         self.site = site_reference_of(self.params)
         try:
             self.prealigner = prealignment.Prealigner(
-                prealignment.PrealignmentConfig.from_dict(self.params.get("prealignment")), self.site)
+                prealignment.PrealignmentConfig.from_dict(self.params.get("prealignment")), self.site
+            )
         except ValueError as e:
             raise ConfigError(str(e)) from None
         self.registration = RegistrationStage(self.params, self.voxel_size)
@@ -92,7 +95,7 @@ class Session:
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
         self.sensors = SensorFeed(self.prealigner)
-        self.control = control_point_check(self.params)   # None without control_points.file
+        self.control = control_point_check(self.params)  # None without control_points.file
         self.control_report: dict | None = None
         self.pose_updates = PoseUpdates.from_params(self.params)
         try:
@@ -148,12 +151,26 @@ class Session:
         if not res.ok:
             return self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
         sid = scan.id
-        outs = [Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(scan.stamp_ns, sid, res.reduced)),
-                Output("/tls/targets", M.POINTCLOUD2, target_cloud.to_msg(scan.stamp_ns, sid, res.targets))]
+        outs = [
+            Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(scan.stamp_ns, sid, res.reduced)),
+            Output("/tls/targets", M.POINTCLOUD2, target_cloud.to_msg(scan.stamp_ns, sid, res.targets)),
+        ]
         self.add_targets(scan.index, res.targets)
-        outs.append(records.status_output(scan.stamp_ns, [
-            status_record(sid, "pending", "ingested: " + ScanIngest.summary(res, n_in), "scan_ingest", scan.stamp_ns,
-                          res.scan.filter_report)]))
+        outs.append(
+            records.status_output(
+                scan.stamp_ns,
+                [
+                    status_record(
+                        sid,
+                        "pending",
+                        "ingested: " + ScanIngest.summary(res, n_in),
+                        "scan_ingest",
+                        scan.stamp_ns,
+                        res.scan.filter_report,
+                    )
+                ],
+            )
+        )
         # prealignment
         t0 = time.perf_counter()
         self._apply_manual(scan.index, scan.stamp_ns)
@@ -167,12 +184,14 @@ class Session:
         self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
         t0, c0 = time.perf_counter(), time.process_time()
         try:
-            outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance,
-                                                 relative_of(prior))
+            outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance, relative_of(prior))
         except Exception as e:  # never take the run down: the scan ends failed with the error (as the ICP node)
             err = records.registration_error_record(scan.index, scan.stamp_ns, e)
-            return outs + [records.status_output(scan.stamp_ns, [err])] + \
-                self.fail(scan.index, scan.stamp_ns, err["values"]["reason"], "icp_registration")
+            return (
+                outs
+                + [records.status_output(scan.stamp_ns, [err])]
+                + self.fail(scan.index, scan.stamp_ns, err["values"]["reason"], "icp_registration")
+            )
         timing.icp_s, timing.icp_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         outs += self.add_outcome(outcome, scan.stamp_ns, prior)
         # block adjustment
@@ -192,8 +211,9 @@ class Session:
                 if self.pose_updates.changed(s.index, s.T):
                     if s.index in self.registration.voxels:
                         self.registration.anchor(s.index, s.T, s.covariance)
-                    self.prealigner.set_registered_pose(s.index, s.T, s.covariance if s.covariance is not None
-                                                        else np.zeros((6, 6)))
+                    self.prealigner.set_registered_pose(
+                        s.index, s.T, s.covariance if s.covariance is not None else np.zeros((6, 6))
+                    )
             elif s.status == "failed" and self.pose_updates.detached(s.index):
                 # detached by the adjustment (its registrations removed as blunders): later priors no longer
                 # start from its pose, and a scan registered only to it is not placed in the network by it
@@ -206,10 +226,12 @@ class Session:
         """The first registered scan into the network: its inclination, the datum at ``T`` (in the frame
         of the prior) and its GNSS fix. ``prior``: a core.prealignment.Prior, or on the graph the one
         app/priors.py ``prior_from_values`` rebuilds from the prealignment's status record."""
-        self.network.add_inclination(index, prior.T_project_scan, prior.covariance,
-                                     measured=getattr(prior, "roll_pitch_measured", None))
-        self.network.set_datum(index, T, frame=getattr(prior, "frame", "first_scan"),
-                               heading_var=float(np.asarray(prior.covariance)[5, 5]))
+        self.network.add_inclination(
+            index, prior.T_project_scan, prior.covariance, measured=getattr(prior, "roll_pitch_measured", None)
+        )
+        self.network.set_datum(
+            index, T, frame=getattr(prior, "frame", "first_scan"), heading_var=float(np.asarray(prior.covariance)[5, 5])
+        )
         self.network.add_gnss(index, getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
 
     def add_outcome(self, outcome, stamp_ns: int, prior) -> list[Output]:
@@ -222,12 +244,14 @@ class Session:
             return icp.outputs
         for p, rec in zip(outcome.pairs, icp.pair_records):
             if p.result.accepted:
-                self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec,
-                                              T_b_initial=outcome.T_project_scan)
+                self.network.add_registration(
+                    p.a, p.b, p.result.T, p.result.covariance, rec, T_b_initial=outcome.T_project_scan
+                )
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
-        self.network.add_inclination(outcome.index, prior.T_project_scan, prior.covariance,
-                                     measured=getattr(prior, "roll_pitch_measured", None))
+        self.network.add_inclination(
+            outcome.index, prior.T_project_scan, prior.covariance, measured=getattr(prior, "roll_pitch_measured", None)
+        )
         self.network.add_gnss(outcome.index, getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
         if not outcome.accepted:
             self.network.unregistered(outcome.index, stamp_ns, outcome.reason)
@@ -279,29 +303,65 @@ class Session:
         st = self.state or self.network.adjust()
         frame = {"frame": "project", "project_frame": self.network.frame}
         if self.network.frame == "enu" and self.site is not None:
-            frame["site_reference"] = {"lat_deg": self.site.lat_deg, "lon_deg": self.site.lon_deg,
-                                       "h_m": self.site.h_m, "method": "project = local east-north-up frame "
-                                       "at this WGS84 point (ellipsoidal height)"}
-        return frame | {"final": True, "scans": [
-            {"id": s.id, "index": s.index, "stamp_ns": int(s.stamp_ns), "status": s.status, "reason": s.reason,
-             "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
-             "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
-             "stationing_accuracy": None if s.sigma_position_mm is None else
-             {"position_mm": s.sigma_position_mm, "orientation_mgon": s.sigma_orientation_mgon,
-              "method": "sqrt of the 6x6 covariance block of the block adjustment (s0_prior^2 Q_xx), "
-                        "position 3D = 1000 sqrt(trace C_tt)"}}
-            for s in st.scans]}
+            frame["site_reference"] = {
+                "lat_deg": self.site.lat_deg,
+                "lon_deg": self.site.lon_deg,
+                "h_m": self.site.h_m,
+                "method": "project = local east-north-up frame at this WGS84 point (ellipsoidal height)",
+            }
+        return frame | {
+            "final": True,
+            "scans": [
+                {
+                    "id": s.id,
+                    "index": s.index,
+                    "stamp_ns": int(s.stamp_ns),
+                    "status": s.status,
+                    "reason": s.reason,
+                    "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
+                    "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
+                    "stationing_accuracy": None
+                    if s.sigma_position_mm is None
+                    else {
+                        "position_mm": s.sigma_position_mm,
+                        "orientation_mgon": s.sigma_orientation_mgon,
+                        "method": "sqrt of the 6x6 covariance block of the block adjustment (s0_prior^2 Q_xx), "
+                        "position 3D = 1000 sqrt(trace C_tt)",
+                    },
+                }
+                for s in st.scans
+            ],
+        }
 
     def registrations_json(self) -> dict:
         st = self.state or self.network.adjust()
-        out = {"registrations": [
-            {"name": r.name, "a": scan_id(r.a), "b": scan_id(r.b), "status": r.status, "reason": r.reason,
-             "T_a_b": r.T, "covariance": r.covariance, "icp": r.icp,
-             "partial_redundancy": {"mean": r.redundancy_mean, "components": r.redundancy,
-                                    "method": "r_i = (Q_vv P)_ii per component (x y z rx ry rz); mean over 6"},
-             "residuals": {"value": r.residuals, "method": "v = delta(T_a^-1 T_b, T_a_b), predicted - observed; m, rad"},
-             "w_max": r.w_max}
-            for r in st.registrations], "network": st.adjustment, "global_test": st.global_test}
+        out = {
+            "registrations": [
+                {
+                    "name": r.name,
+                    "a": scan_id(r.a),
+                    "b": scan_id(r.b),
+                    "status": r.status,
+                    "reason": r.reason,
+                    "T_a_b": r.T,
+                    "covariance": r.covariance,
+                    "icp": r.icp,
+                    "partial_redundancy": {
+                        "mean": r.redundancy_mean,
+                        "components": r.redundancy,
+                        "method": "r_i = (Q_vv P)_ii per component (x y z rx ry rz); mean over 6",
+                    },
+                    "residuals": {
+                        "value": r.residuals,
+                        "method": "v = delta(T_a^-1 T_b, T_a_b), predicted - observed; m, rad",
+                    },
+                    "w_max": r.w_max,
+                }
+                for r in st.registrations
+            ],
+            "network": st.adjustment,
+            "global_test": st.global_test,
+        }
         if self.control is not None:
             out["control_points"] = self.control_report or self.check_control_points()
         return out

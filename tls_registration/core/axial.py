@@ -22,6 +22,7 @@ counterpart all its samples vote within the noise of one value.
 from it; the caller (core/registration/axial_search.py, ``AxialSearch._axial``) decides whether the peak is
 distinct, verifies it by the fine ICP and the prior test, and says so in the result's reasons.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -37,12 +38,12 @@ FACE_COS = 0.5
 
 @dataclass
 class AxialProfile:
-    u: np.ndarray                 # (3,) the direction, target frame
-    offsets: np.ndarray           # (k,) grid of the profile (m, along u from the result's position)
-    score: np.ndarray             # (k,) samples voting within +-h of each offset
-    n_facing: int                 # source samples facing u
-    n_votes: int                  # votes after merging
-    peak: float = float("nan")    # offset of the best peak (median of its votes)
+    u: np.ndarray  # (3,) the direction, target frame
+    offsets: np.ndarray  # (k,) grid of the profile (m, along u from the result's position)
+    score: np.ndarray  # (k,) samples voting within +-h of each offset
+    n_facing: int  # source samples facing u
+    n_votes: int  # votes after merging
+    peak: float = float("nan")  # offset of the best peak (median of its votes)
     peak_score: int = 0
     second: float = float("nan")  # best offset farther than the exclusion from the peak
     second_score: int = 0
@@ -61,9 +62,19 @@ def facing_samples(fine: VoxelCloud, cfg: icp.ICPConfig) -> tuple[np.ndarray, np
     return c, n
 
 
-def axial_profile(samples: tuple[np.ndarray, np.ndarray], model: icp.ReferenceModel, T: np.ndarray, u: np.ndarray,
-                  lo: float, hi: float, step: float, h: float, exclusion: float,
-                  normal_cos_min: float = 0.8, max_queries: int = 2_000_000) -> AxialProfile:
+def axial_profile(
+    samples: tuple[np.ndarray, np.ndarray],
+    model: icp.ReferenceModel,
+    T: np.ndarray,
+    u: np.ndarray,
+    lo: float,
+    hi: float,
+    step: float,
+    h: float,
+    exclusion: float,
+    normal_cos_min: float = 0.8,
+    max_queries: int = 2_000_000,
+) -> AxialProfile:
     """Profile of the pose ``T`` (target <- source) shifted by s u, s in [lo, hi] (grid ``step``):
     see the module docstring.  ``samples``: :func:`facing_samples` of the source.  The samples facing
     u are thinned evenly when offsets x samples would exceed ``max_queries``."""

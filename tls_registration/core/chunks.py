@@ -17,6 +17,7 @@ so does a scan whose chunks disagree (layout, ``n``), or whose declared size exc
 (this one fails as soon as the running total is over, without keeping the data). Chunks that arrive
 for a scan already finished or failed are reported, never assembled into a phantom scan.
 """
+
 from __future__ import annotations
 
 import re
@@ -25,17 +26,25 @@ from types import SimpleNamespace
 
 import numpy as np
 
-__all__ = ["CHUNK_RE", "ChunkInfo", "parse_chunk_frame", "chunk_frame_id", "ChunkAssembler", "Assembled",
-           "ChunkFailure", "split_cloud"]
+__all__ = [
+    "CHUNK_RE",
+    "ChunkInfo",
+    "parse_chunk_frame",
+    "chunk_frame_id",
+    "ChunkAssembler",
+    "Assembled",
+    "ChunkFailure",
+    "split_cloud",
+]
 
 CHUNK_RE = re.compile(r"^(?P<frame>.*)#chunk=(?P<i>\d+)/(?P<n>\d+)$")
 
 
 @dataclass(frozen=True)
 class ChunkInfo:
-    frame: str      # sensor frame without the suffix
-    index: int      # 0-based
-    count: int      # n
+    frame: str  # sensor frame without the suffix
+    index: int  # 0-based
+    count: int  # n
 
 
 class ChunkError(ValueError):
@@ -63,6 +72,7 @@ def chunk_frame_id(frame: str, i: int, n: int) -> str:
 @dataclass
 class Assembled:
     """A complete scan: ``msg`` is a PointCloud2-like object (duck-typed, for io.pointcloud2.decode)."""
+
     stamp_ns: int
     frame: str
     msg: object
@@ -85,21 +95,25 @@ class _Group:
     layout: tuple
     last_ns: int
     organised_width: int | None
-    parts: dict[int, tuple[np.ndarray, int]] = field(default_factory=dict)   # i -> (bytes, rows)
+    parts: dict[int, tuple[np.ndarray, int]] = field(default_factory=dict)  # i -> (bytes, rows)
     declared: int = 0
 
 
 def _layout(msg) -> tuple:
-    return (tuple((f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields),
-            int(msg.point_step), bool(msg.is_bigendian))
+    return (
+        tuple((f.name, int(f.offset), int(f.datatype), int(f.count)) for f in msg.fields),
+        int(msg.point_step),
+        bool(msg.is_bigendian),
+    )
 
 
 def _payload(msg) -> np.ndarray:
     """The chunk's point bytes without row padding (validated against the declared size)."""
     h, w, step, row = int(msg.height), int(msg.width), int(msg.point_step), int(msg.row_step)
     data = msg.data
-    raw = np.frombuffer(memoryview(np.ascontiguousarray(data) if isinstance(data, np.ndarray) else data).cast("B"),
-                        dtype=np.uint8)
+    raw = np.frombuffer(
+        memoryview(np.ascontiguousarray(data) if isinstance(data, np.ndarray) else data).cast("B"), dtype=np.uint8
+    )
     if h * w == 0:
         raise ValueError("empty chunk (zero points)")
     if step <= 0 or row < w * step:
@@ -107,7 +121,7 @@ def _payload(msg) -> np.ndarray:
     if raw.size != row * h:
         raise ValueError(f"data has {raw.size} bytes, expected row_step*height = {row * h}")
     if row == w * step:
-        return raw.copy()         # own the bytes: the transport buffer is not kept alive
+        return raw.copy()  # own the bytes: the transport buffer is not kept alive
     return np.ascontiguousarray(raw.reshape(h, row)[:, : w * step]).reshape(-1)
 
 
@@ -124,8 +138,8 @@ class ChunkAssembler:
         self.max_points = max_points
         self.max_pending = max_pending
         self.groups: dict[tuple[str, int], _Group] = {}
-        self.closed: dict[tuple[str, int], tuple[int, str]] = {}   # key -> (until_ns, what happened)
-        self.notes: list[str] = []     # late / duplicate chunks that were dropped (for the log)
+        self.closed: dict[tuple[str, int], tuple[int, str]] = {}  # key -> (until_ns, what happened)
+        self.notes: list[str] = []  # late / duplicate chunks that were dropped (for the log)
         self._evicted: list[ChunkFailure] = []
 
     def __len__(self):
@@ -140,34 +154,49 @@ class ChunkAssembler:
         key = (info.frame, stamp_ns)
         self._forget_closed(now_ns)
         if key in self.closed:
-            self.notes.append(f"chunk {info.index}/{info.count} of {info.frame}@{stamp_ns} dropped: "
-                              f"scan already {self.closed[key][1]}")
+            self.notes.append(
+                f"chunk {info.index}/{info.count} of {info.frame}@{stamp_ns} dropped: "
+                f"scan already {self.closed[key][1]}"
+            )
             return None
         g = self.groups.get(key)
         if g is None:
-            if len(self.groups) >= self.max_pending:       # bound the memory: the oldest waits no longer
+            if len(self.groups) >= self.max_pending:  # bound the memory: the oldest waits no longer
                 old = min(self.groups.values(), key=lambda x: x.last_ns)
-                fail = self._fail(old, now_ns, f"incomplete: {len(old.parts)} of {old.n} chunks "
-                                               f"(more than {self.max_pending} chunked scans pending)")
+                fail = self._fail(
+                    old,
+                    now_ns,
+                    f"incomplete: {len(old.parts)} of {old.n} chunks "
+                    f"(more than {self.max_pending} chunked scans pending)",
+                )
                 self._evicted.append(fail)
             w = int(msg.width) if int(msg.height) > 1 else None
             g = _Group(info.frame, stamp_ns, info.count, _layout(msg), now_ns, w)
             self.groups[key] = g
         g.last_ns = now_ns
         if info.count != g.n:
-            return self._fail(g, now_ns, f"incomplete: {len(g.parts)} of {g.n} chunks "
-                                         f"(chunk {info.index} says n = {info.count})")
+            return self._fail(
+                g, now_ns, f"incomplete: {len(g.parts)} of {g.n} chunks (chunk {info.index} says n = {info.count})"
+            )
         if _layout(msg) != g.layout:
-            return self._fail(g, now_ns, f"incomplete: {len(g.parts)} of {g.n} chunks "
-                                         f"(chunk {info.index}/{g.n} has different fields or point_step)")
+            return self._fail(
+                g,
+                now_ns,
+                f"incomplete: {len(g.parts)} of {g.n} chunks "
+                f"(chunk {info.index}/{g.n} has different fields or point_step)",
+            )
         if info.index in g.parts:
             self.notes.append(f"duplicate chunk {info.index}/{g.n} of {g.frame}@{stamp_ns} ignored")
             return None
         h, w = int(msg.height), int(msg.width)
         g.declared += h * w
         if self.max_points is not None and g.declared > self.max_points:
-            return self._fail(g, now_ns, f"scan too large: more than {self.max_points} points in "
-                                         f"{len(g.parts) + 1} of {g.n} chunks > max_points {self.max_points}")
+            return self._fail(
+                g,
+                now_ns,
+                f"scan too large: more than {self.max_points} points in "
+                f"{len(g.parts) + 1} of {g.n} chunks > max_points {self.max_points}",
+            )
         try:
             payload = _payload(msg)
         except ValueError as e:
@@ -187,8 +216,13 @@ class ChunkAssembler:
         out = self.take_evicted()
         for g in sorted(self.groups.values(), key=lambda x: x.last_ns):
             if now_ns - g.last_ns >= self.timeout_ns:
-                out.append(self._fail(g, now_ns, f"incomplete: {len(g.parts)} of {g.n} chunks "
-                                                 f"(none for {self.timeout_ns / 1e9:.1f} s)"))
+                out.append(
+                    self._fail(
+                        g,
+                        now_ns,
+                        f"incomplete: {len(g.parts)} of {g.n} chunks (none for {self.timeout_ns / 1e9:.1f} s)",
+                    )
+                )
         return out
 
     def flush(self, why: str = "shut down before the last chunk") -> list[ChunkFailure]:
@@ -222,9 +256,17 @@ class ChunkAssembler:
             height, width = 1, n_pts
         fields = [SimpleNamespace(name=nm, offset=off, datatype=dt, count=ct) for nm, off, dt, ct in fields_t]
         stamp = SimpleNamespace(sec=g.stamp_ns // 1_000_000_000, nanosec=g.stamp_ns % 1_000_000_000)
-        msg = SimpleNamespace(header=SimpleNamespace(stamp=stamp, frame_id=g.frame), height=height, width=width,
-                              fields=fields, is_bigendian=big, point_step=step, row_step=step * width, data=data,
-                              is_dense=False)
+        msg = SimpleNamespace(
+            header=SimpleNamespace(stamp=stamp, frame_id=g.frame),
+            height=height,
+            width=width,
+            fields=fields,
+            is_bigendian=big,
+            point_step=step,
+            row_step=step * width,
+            data=data,
+            is_dense=False,
+        )
         self._close(g, now_ns, "assembled")
         return Assembled(g.stamp_ns, g.frame, msg, g.n)
 
@@ -236,8 +278,12 @@ def split_cloud(msg, n_chunks: int, make_msg) -> list:
     typestore); organised clouds are split by rows. For drivers, tests and ``ingest-files --chunk-points``.
     """
     h, w, step, row = int(msg.height), int(msg.width), int(msg.point_step), int(msg.row_step)
-    raw = np.frombuffer(memoryview(msg.data).cast("B") if not isinstance(msg.data, np.ndarray)
-                        else np.ascontiguousarray(msg.data).view(np.uint8).reshape(-1), dtype=np.uint8)
+    raw = np.frombuffer(
+        memoryview(msg.data).cast("B")
+        if not isinstance(msg.data, np.ndarray)
+        else np.ascontiguousarray(msg.data).view(np.uint8).reshape(-1),
+        dtype=np.uint8,
+    )
     frame = msg.header.frame_id
     out = []
     n_chunks = max(1, min(int(n_chunks), h if h > 1 else w))
@@ -245,10 +291,10 @@ def split_cloud(msg, n_chunks: int, make_msg) -> list:
         bounds = np.linspace(0, h, n_chunks + 1).astype(int)
         for i in range(n_chunks):
             a, b = bounds[i], bounds[i + 1]
-            out.append(make_msg(chunk_frame_id(frame, i, n_chunks), b - a, w, row, raw[a * row:b * row]))
+            out.append(make_msg(chunk_frame_id(frame, i, n_chunks), b - a, w, row, raw[a * row : b * row]))
     else:
         bounds = np.linspace(0, w, n_chunks + 1).astype(int)
         for i in range(n_chunks):
             a, b = bounds[i], bounds[i + 1]
-            out.append(make_msg(chunk_frame_id(frame, i, n_chunks), 1, b - a, (b - a) * step, raw[a * step:b * step]))
+            out.append(make_msg(chunk_frame_id(frame, i, n_chunks), 1, b - a, (b - a) * step, raw[a * step : b * step]))
     return out

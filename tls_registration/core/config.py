@@ -4,6 +4,7 @@ Every section is a dataclass read by :func:`load_section`: a key that is no fiel
 wrong type or out of its range is a :class:`ConfigError` naming the parameter (``section.key``), the
 value and what is allowed. core/settings.py reads a whole params dict that way.
 """
+
 from __future__ import annotations
 
 import array
@@ -27,6 +28,7 @@ class ConfigError(ValueError):
 
 
 # ------------------------------------------------------------------------------- the generic loader
+
 
 def qualified(section: str, key) -> str:
     """The parameter's name as written in a params file: ``section.key`` (``key`` at the top level)."""
@@ -55,8 +57,10 @@ def check_keys(d: Mapping, valid, section: str, error: type[ConfigError] = Confi
         near = difflib.get_close_matches(str(k), names, n=1, cutoff=0.6)
         parts.append(qualified(section, k) + (f" (did you mean {qualified(section, near[0])}?)" if near else ""))
     where = f"of {section}" if section else "at the top level"
-    raise error(f"unknown setting{'s' if len(parts) > 1 else ''} {', '.join(parts)}; "
-                f"the valid keys {where} are: {', '.join(sorted(names))}")
+    raise error(
+        f"unknown setting{'s' if len(parts) > 1 else ''} {', '.join(parts)}; "
+        f"the valid keys {where} are: {', '.join(sorted(names))}"
+    )
 
 
 def check_choice(name: str, value, choices, error: type[ConfigError] = ConfigError) -> None:
@@ -65,8 +69,16 @@ def check_choice(name: str, value, choices, error: type[ConfigError] = ConfigErr
         raise error(f"{name} = {value!r}: must be one of {', '.join(str(c) for c in choices)}")
 
 
-def load_section(cls, d, section: str, *, base=None, rules: Mapping | None = None, extra_keys=(),
-                 error: type[ConfigError] = ConfigError):
+def load_section(
+    cls,
+    d,
+    section: str,
+    *,
+    base=None,
+    rules: Mapping | None = None,
+    extra_keys=(),
+    error: type[ConfigError] = ConfigError,
+):
     """An instance of the dataclass ``cls`` from the mapping ``d``, the params section ``section``
     ('' for the top level); the keys not in ``d`` keep the defaults of ``cls`` (or of ``base``, an
     instance of ``cls``).
@@ -100,11 +112,11 @@ def load_section(cls, d, section: str, *, base=None, rules: Mapping | None = Non
         return dataclasses.replace(base, **values)
     try:
         return cls(**values)
-    except TypeError as e:   # a field without a default that the section does not give
+    except TypeError as e:  # a field without a default that the section does not give
         raise error(f"{section}: {e}") from None
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _type_hints(cls) -> dict:
     return typing.get_type_hints(cls)
 
@@ -147,8 +159,9 @@ def _describe(tp) -> str:
 
 
 def _plural(kind: str) -> str:
-    return {"true or false": "booleans", "an integer": "integers", "a number": "numbers",
-            "a string": "strings"}.get(kind, kind)
+    return {"true or false": "booleans", "an integer": "integers", "a number": "numbers", "a string": "strings"}.get(
+        kind, kind
+    )
 
 
 def _parse_scalar(name: str, v, tp, error):
@@ -182,8 +195,10 @@ def _parse_sequence(name: str, v, tp, meta, error):
         kinds = args
     else:
         kinds = [args[0] if args else typing.Any] * len(items)
-    out = [x if k is typing.Any else parse_value(f"{name}[{i}]", x, k, meta, error)
-           for i, (x, k) in enumerate(zip(items, kinds))]
+    out = [
+        x if k is typing.Any else parse_value(f"{name}[{i}]", x, k, meta, error)
+        for i, (x, k) in enumerate(zip(items, kinds))
+    ]
     if meta.get("increasing") and any(b <= a for a, b in zip(out, out[1:])):
         raise error(f"{name} = {v!r}: must be increasing (each value larger than the one before)")
     return tuple(out) if origin is tuple else out
@@ -213,8 +228,7 @@ def load_keys(cls, params, error: type[ConfigError] = ConfigError):
     """The top-level keys that are fields of the dataclass ``cls``, read by :func:`load_section`; the
     other top-level keys belong to other groups (core/settings.py checks that each belongs to one)."""
     names = {f.name for f in dataclasses.fields(cls)}
-    return load_section(cls, {k: v for k, v in section_dict(params, "", error).items() if k in names}, "",
-                        error=error)
+    return load_section(cls, {k: v for k, v in section_dict(params, "", error).items() if k in names}, "", error=error)
 
 
 #: the range metadata of a length, a time or a factor that must be positive (or at least zero)
@@ -226,6 +240,7 @@ FRACTION = {"min": 0, "max": 1}
 
 
 # ------------------------------------------------------------------------------- ROS parameter names
+
 
 def nest(flat: dict) -> dict:
     """{'icp.max_iterations': 30} -> {'icp': {'max_iterations': 30}} (ROS parameter names to nested)."""
@@ -240,6 +255,7 @@ def nest(flat: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------- the reduction voxel
+
 
 @dataclass
 class SceneConfig:

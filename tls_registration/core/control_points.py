@@ -20,6 +20,7 @@ CSV: ``name,x,y,z[,sigma]`` with a header line (metres; sigma per axis, default
 ``control_points.default_sigma_m``); ``#`` starts a comment line. Anything else is a
 :class:`ControlPointError` naming the file and the line.
 """
+
 from __future__ import annotations
 
 import csv
@@ -31,11 +32,17 @@ import numpy as np
 
 from .config import POSITIVE, ConfigError, load_section
 from .quality import control_point_table
-from .transforms import make_T, rpy_of
 from .targets import Target
+from .transforms import make_T, rpy_of
 
-__all__ = ["ControlPoint", "ControlPointError", "ControlPointConfig", "ControlPointCheck",
-           "parse_control_points", "rigid_fit"]
+__all__ = [
+    "ControlPoint",
+    "ControlPointError",
+    "ControlPointConfig",
+    "ControlPointCheck",
+    "parse_control_points",
+    "rigid_fit",
+]
 
 ROLES = ("check",)
 
@@ -47,8 +54,8 @@ class ControlPointError(ConfigError):
 @dataclass
 class ControlPoint:
     name: str
-    X: np.ndarray          # (3,) control frame, m
-    sigma: float           # m, per axis
+    X: np.ndarray  # (3,) control frame, m
+    sigma: float  # m, per axis
 
 
 @dataclass
@@ -64,14 +71,16 @@ class ControlPointConfig:
     min_points: int = field(default=3, metadata={"min": 3})
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "ControlPointConfig":
+    def from_dict(cls, d: dict | None) -> ControlPointConfig:
         return load_section(cls, d, "control_points", error=ControlPointError)
 
 
 def parse_control_points(text: str, p: str = "control points", default_sigma: float = 0.002) -> list[ControlPoint]:
     """The control points of a ``name,x,y,z[,sigma]`` CSV text (``p`` names its source in the messages;
     io/control_points.py reads the file); raises :class:`ControlPointError` for anything it cannot use."""
-    rows = [(n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip() and not line.lstrip().startswith("#")]
+    rows = [
+        (n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip() and not line.lstrip().startswith("#")
+    ]
     if not rows:
         raise ControlPointError(f"{p}: no control points (empty file)")
     header = [h.strip().lower() for h in next(csv.reader([rows[0][1]]))]
@@ -82,7 +91,9 @@ def parse_control_points(text: str, p: str = "control points", default_sigma: fl
     for n, line in rows[1:]:
         vals = [v.strip() for v in next(csv.reader([line]))]
         if len(vals) != len(header):
-            raise ControlPointError(f"{p}:{n}: {len(vals)} fields, expected {len(header)} ({','.join(header)}): {line!r}")
+            raise ControlPointError(
+                f"{p}:{n}: {len(vals)} fields, expected {len(header)} ({','.join(header)}): {line!r}"
+            )
         name = vals[0]
         if not name:
             raise ControlPointError(f"{p}:{n}: empty name")
@@ -188,7 +199,7 @@ class ControlPointCheck:
         """The check-point report after an adjustment: ``poses`` = adjusted T_project_scan of the
         registered scans. Returns a JSON-ready dict (rows, Figure 31 table, fit, method, thresholds)."""
         cfg = self.cfg
-        obs = []                                   # (scan, k, Target, X_project, C_project)
+        obs = []  # (scan, k, Target, X_project, C_project)
         for s in sorted(self.targets):
             T = poses.get(s)
             if T is None:
@@ -197,16 +208,29 @@ class ControlPointCheck:
             for k, t in enumerate(self.targets[s]):
                 obs.append((s, k, t, R @ t.centre + T[:3, 3], R @ t.covariance @ R.T))
         X = np.array([o[3] for o in obs]) if obs else np.zeros((0, 3))
-        out = {"role": cfg.role, "file": self.source, "n_control_points": len(self.points),
-               "n_targets": len(obs), "gate_m": cfg.match_gate_m,
-               "method": ("check points: the control points are not in the adjustment; targets of registered "
-                          "scans are put into the project frame with the adjusted poses, a rigid 6-DOF "
-                          "transform project -> control frame is fitted (weighted least squares over the "
-                          "matched targets), d = T_control_project T_project_scan p_scan - X_known"),
-               "matching": (f"nearest control point within {cfg.match_gate_m:.3f} m of the target after the "
-                            "transform (last fit, identity, or a search over triangles with equal side lengths)"),
-               "rows": [], "table": control_point_table([]), "fit": None, "unmatched_targets": [],
-               "not_seen": [c.name for c in self.points], "ok": False}
+        out = {
+            "role": cfg.role,
+            "file": self.source,
+            "n_control_points": len(self.points),
+            "n_targets": len(obs),
+            "gate_m": cfg.match_gate_m,
+            "method": (
+                "check points: the control points are not in the adjustment; targets of registered "
+                "scans are put into the project frame with the adjusted poses, a rigid 6-DOF "
+                "transform project -> control frame is fitted (weighted least squares over the "
+                "matched targets), d = T_control_project T_project_scan p_scan - X_known"
+            ),
+            "matching": (
+                f"nearest control point within {cfg.match_gate_m:.3f} m of the target after the "
+                "transform (last fit, identity, or a search over triangles with equal side lengths)"
+            ),
+            "rows": [],
+            "table": control_point_table([]),
+            "fit": None,
+            "unmatched_targets": [],
+            "not_seen": [c.name for c in self.points],
+            "ok": False,
+        }
         if not obs:
             out["reason"] = "no targets extracted from the registered scans"
             self.last = out
@@ -224,8 +248,10 @@ class ControlPointCheck:
             if key > best_key:
                 best, best_key = T, key
         if best is None or best_key[0] < cfg.min_points:
-            out["reason"] = (f"{max(best_key[0], 0)} control point(s) matched within the gate of "
-                             f"{cfg.match_gate_m} m; the rigid fit needs >= {cfg.min_points} non-collinear")
+            out["reason"] = (
+                f"{max(best_key[0], 0)} control point(s) matched within the gate of "
+                f"{cfg.match_gate_m} m; the rigid fit needs >= {cfg.min_points} non-collinear"
+            )
             self.last = out
             return out
         T = best
@@ -235,8 +261,10 @@ class ControlPointCheck:
             ok = np.nonzero(j >= 0)[0]
             Y = self.Xk[j[ok]]
             if len(set(j[ok].tolist())) < cfg.min_points or not _non_collinear(Y, 0.05):
-                out["reason"] = (f"{len(set(j[ok].tolist()))} distinct control points matched (collinear or "
-                                 f"fewer than {cfg.min_points}): no rigid fit")
+                out["reason"] = (
+                    f"{len(set(j[ok].tolist()))} distinct control points matched (collinear or "
+                    f"fewer than {cfg.min_points}): no rigid fit"
+                )
                 self.last = out
                 return out
             w = np.array([1.0 / (np.trace(obs[i][4]) / 3 + self.points[jj].sigma ** 2) for i, jj in zip(ok, j[ok])])
@@ -254,24 +282,52 @@ class ControlPointCheck:
         for i, jj, d in zip(ok, j[ok], D):
             s, k, t, _, C = obs[i]
             Cc = T[:3, :3] @ C @ T[:3, :3].T + self.points[jj].sigma ** 2 * np.eye(3)
-            rows.append({"target": self.points[jj].name, "scan": ids.get(s, f"scan_{s:04d}"), "id": f"{s}:{k}",
-                         "used": True, "kind": t.kind_name, "n_points": t.n_points,
-                         "dX": float(d[0]), "dY": float(d[1]), "dZ": float(d[2]), "dist": float(np.linalg.norm(d)),
-                         "sigma_dist": float(np.sqrt(np.trace(Cc))),
-                         "method": "d = T_control_project T_project_scan p_scan - X_known (control frame, m); "
-                                   "sigma_dist = sqrt(trace(C_target + sigma_cp^2 I)) without the fit's own share"})
+            rows.append(
+                {
+                    "target": self.points[jj].name,
+                    "scan": ids.get(s, f"scan_{s:04d}"),
+                    "id": f"{s}:{k}",
+                    "used": True,
+                    "kind": t.kind_name,
+                    "n_points": t.n_points,
+                    "dX": float(d[0]),
+                    "dY": float(d[1]),
+                    "dZ": float(d[2]),
+                    "dist": float(np.linalg.norm(d)),
+                    "sigma_dist": float(np.sqrt(np.trace(Cc))),
+                    "method": "d = T_control_project T_project_scan p_scan - X_known (control frame, m); "
+                    "sigma_dist = sqrt(trace(C_target + sigma_cp^2 I)) without the fit's own share",
+                }
+            )
         n = len(rows)
-        out.update({
-            "rows": rows, "table": control_point_table(rows), "ok": True,
-            "fit": {"n": n, "n_distinct": len({r["target"] for r in rows}), "parameters": 6, "redundancy": 3 * n - 6,
-                    "T_control_project": T, "translation_m": T[:3, 3].tolist(),
+        out.update(
+            {
+                "rows": rows,
+                "table": control_point_table(rows),
+                "ok": True,
+                "fit": {
+                    "n": n,
+                    "n_distinct": len({r["target"] for r in rows}),
+                    "parameters": 6,
+                    "redundancy": 3 * n - 6,
+                    "T_control_project": T,
+                    "translation_m": T[:3, 3].tolist(),
                     "rotation_deg": np.degrees(rpy_of(T)).tolist(),
-                    "rms_m": float(np.sqrt(np.mean(np.sum(D ** 2, axis=1)))),
+                    "rms_m": float(np.sqrt(np.mean(np.sum(D**2, axis=1)))),
                     "method": "weighted least-squares rigid transform (Horn/Kabsch), weights 1 / (trace(C_target)/3 "
-                              "+ sigma_cp^2); redundancy = 3 n - 6"},
-            "unmatched_targets": [{"scan": ids.get(obs[i][0], f"scan_{obs[i][0]:04d}"), "kind": obs[i][2].kind_name,
-                                   "X_control": _apply(T, X[i:i + 1])[0].tolist()}
-                                  for i in range(len(obs)) if j[i] < 0],
-            "not_seen": [c.name for jj, c in enumerate(self.points) if jj not in set(j[ok].tolist())]})
+                    "+ sigma_cp^2); redundancy = 3 n - 6",
+                },
+                "unmatched_targets": [
+                    {
+                        "scan": ids.get(obs[i][0], f"scan_{obs[i][0]:04d}"),
+                        "kind": obs[i][2].kind_name,
+                        "X_control": _apply(T, X[i : i + 1])[0].tolist(),
+                    }
+                    for i in range(len(obs))
+                    if j[i] < 0
+                ],
+                "not_seen": [c.name for jj, c in enumerate(self.points) if jj not in set(j[ok].tolist())],
+            }
+        )
         self.last = out
         return out

@@ -9,6 +9,7 @@ registered poses (docs/ARCHITECTURE.md "The one feedback loop"), offline and in 
   before the prior and the registration of scan k.
 - :func:`relative_of`: the prior relative to the scan it was carried from, as the ICP start takes it.
 """
+
 from __future__ import annotations
 
 import time
@@ -35,7 +36,7 @@ class PoseUpdates:
         self.last: dict[int, np.ndarray] = {}
 
     @classmethod
-    def from_params(cls, params: dict | None) -> "PoseUpdates":
+    def from_params(cls, params: dict | None) -> PoseUpdates:
         """The tolerance of ``outputs.pose_tolerance_m`` / ``pose_tolerance_rad``: the block adjuster
         publishes on /tls/scan_poses the poses that moved by more than it, and the stages (offline and in
         the prealignment and ICP nodes) pass on those that moved by more than it: one tolerance for both."""
@@ -75,8 +76,11 @@ def _failed_scans(records: list[dict], stage: str | None = None) -> list[int]:
     out = []
     for r in records:
         name = str(r.get("name", ""))
-        if (r.get("values", {}).get("status") == "failed" and (stage is None or r.get("hardware_id") == stage)
-                and is_scan_id(name)):
+        if (
+            r.get("values", {}).get("status") == "failed"
+            and (stage is None or r.get("hardware_id") == stage)
+            and is_scan_id(name)
+        ):
             out.append(scan_index(name))
     return out
 
@@ -121,5 +125,4 @@ class PreviousScanWait:
     def ready(self, prev: int | None, since: float) -> bool:
         """Whether a scan whose predecessor is ``prev`` (None: none) and that has waited since ``since``
         (time.monotonic()) may go on."""
-        return (prev is None or prev in self.placed or prev in self.failed
-                or time.monotonic() - since >= self.wait_s)
+        return prev is None or prev in self.placed or prev in self.failed or time.monotonic() - since >= self.wait_s

@@ -4,14 +4,28 @@ standard-atmosphere barometric height.
 All angles of geographic coordinates are degrees, heights are ellipsoidal metres. Functions accept a
 single point (shape (3,)) or arrays (shape (N, 3)).
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 __all__ = [
-    "WGS84_A", "WGS84_F", "WGS84_E2", "EARTH_RATE",
-    "llh_to_ecef", "ecef_to_llh", "R_enu_ecef", "ecef_to_enu", "enu_to_ecef", "llh_to_enu", "enu_to_llh",
-    "normal_gravity", "earth_rate_enu", "pressure_from_height", "height_from_pressure", "dheight_dpressure",
+    "WGS84_A",
+    "WGS84_F",
+    "WGS84_E2",
+    "EARTH_RATE",
+    "llh_to_ecef",
+    "ecef_to_llh",
+    "R_enu_ecef",
+    "ecef_to_enu",
+    "enu_to_ecef",
+    "llh_to_enu",
+    "enu_to_llh",
+    "normal_gravity",
+    "earth_rate_enu",
+    "pressure_from_height",
+    "height_from_pressure",
+    "dheight_dpressure",
 ]
 
 WGS84_A = 6378137.0

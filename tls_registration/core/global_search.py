@@ -34,6 +34,7 @@ through).  Without a prior the reverse test matters: a room matched onto an iden
 target scanner's view through the doorways then crosses the source's walls (about 30 % of the target
 planes in the source's free space against 0.1 % for the right match, on the small_interior campaign).
 """
+
 from __future__ import annotations
 
 import time
@@ -84,7 +85,7 @@ class GlobalSearchConfig:
     icp_coarse_distance_m: float = field(default=1.5, metadata=POSITIVE)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "GlobalSearchConfig":
+    def from_dict(cls, d: dict | None) -> GlobalSearchConfig:
         return load_section(cls, d, "network.global_search_params")
 
 
@@ -136,13 +137,12 @@ def _estimate_level(n: np.ndarray) -> np.ndarray:
 
 @dataclass
 class _Features:
-    walls: np.ndarray     # (n, 2) plan positions of wall samples (levelled frame)
-    az: np.ndarray        # (n,) azimuth (rad) of their normals (towards the scanner)
-    floors: np.ndarray    # (m, 3) floor samples (levelled frame)
+    walls: np.ndarray  # (n, 2) plan positions of wall samples (levelled frame)
+    az: np.ndarray  # (n,) azimuth (rad) of their normals (towards the scanner)
+    floors: np.ndarray  # (m, 3) floor samples (levelled frame)
 
 
-def _features(c: np.ndarray, n: np.ndarray, R_level: np.ndarray, cfg: GlobalSearchConfig,
-              dedupe_m: float) -> _Features:
+def _features(c: np.ndarray, n: np.ndarray, R_level: np.ndarray, cfg: GlobalSearchConfig, dedupe_m: float) -> _Features:
     p = c @ R_level.T
     nl = n @ R_level.T
     near = np.linalg.norm(p, axis=1) <= cfg.max_range_m
@@ -162,7 +162,7 @@ def _features(c: np.ndarray, n: np.ndarray, R_level: np.ndarray, cfg: GlobalSear
     return _Features(np.ascontiguousarray(w), wa, np.ascontiguousarray(f))
 
 
-_SECTORS = 4    # signed normal-azimuth channels, centred on 0, 90, 180, 270 deg
+_SECTORS = 4  # signed normal-azimuth channels, centred on 0, 90, 180, 270 deg
 
 
 def _sector(az_deg: np.ndarray) -> np.ndarray:
@@ -186,12 +186,12 @@ def _subcell(C: np.ndarray, i: int, j: int) -> tuple[float, float]:
         den = a - 2 * b + c
         return 0.0 if abs(den) < 1e-12 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
 
-    return (off(C[(i - 1) % n0, j], C[i, j], C[(i + 1) % n0, j]),
-            off(C[i, (j - 1) % n1], C[i, j], C[i, (j + 1) % n1]))
+    return (off(C[(i - 1) % n0, j], C[i, j], C[(i + 1) % n0, j]), off(C[i, (j - 1) % n1], C[i, j], C[i, (j + 1) % n1]))
 
 
-def _height(src_f: np.ndarray, tgt_f: np.ndarray, R2: np.ndarray, t2: np.ndarray, cell: float,
-            cfg: GlobalSearchConfig) -> float:
+def _height(
+    src_f: np.ndarray, tgt_f: np.ndarray, R2: np.ndarray, t2: np.ndarray, cell: float, cfg: GlobalSearchConfig
+) -> float:
     """Height offset (target - source) from the 1-D correlation of the floors' heights, using the
     source floor samples that land on target floor cells in plan."""
     if len(src_f) < 10 or len(tgt_f) < 10:
@@ -210,7 +210,7 @@ def _height(src_f: np.ndarray, tgt_f: np.ndarray, R2: np.ndarray, t2: np.ndarray
     nb = int(np.ceil((max(zs.max(), zt.max()) + cfg.max_dz_m - lo) / b)) + 1
     hs = np.bincount(((zs - lo) / b).astype(np.int64), minlength=nb)[:nb].astype(float)
     ht = np.bincount(((zt - lo) / b).astype(np.int64), minlength=nb)[:nb].astype(float)
-    hs, ht = np.sqrt(hs), np.sqrt(ht)          # a big floor must not outvote the ceiling entirely
+    hs, ht = np.sqrt(hs), np.sqrt(ht)  # a big floor must not outvote the ceiling entirely
     L = sfft.next_fast_len(2 * nb)
     cc = sfft.irfft(sfft.rfft(ht, L) * np.conj(sfft.rfft(hs, L)), L)
     kmax = int(round(cfg.max_dz_m / b))
@@ -223,9 +223,15 @@ def _height(src_f: np.ndarray, tgt_f: np.ndarray, R2: np.ndarray, t2: np.ndarray
 # ------------------------------------------------------------------------------------ search
 
 
-def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | dict | None = None,
-                      roll_pitch_known: bool = True, T_level_source=None,
-                      T_level_target=None, window=None) -> list[Hypothesis]:
+def global_hypotheses(
+    source: VoxelCloud,
+    target,
+    config: GlobalSearchConfig | dict | None = None,
+    roll_pitch_known: bool = True,
+    T_level_source=None,
+    T_level_target=None,
+    window=None,
+) -> list[Hypothesis]:
     """The ranked hypotheses (with yaw and score) behind :func:`global_register`.
 
     ``window`` = (T_prior, yaw_half_deg, radius_m): search only the prior's confidence region - the
@@ -233,8 +239,11 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
     within ``radius_m`` of its (a box of that half-width).  A scene with repeated structure (rooms in
     a row, a column grid) has its best correlation peaks elsewhere; near a determined prior only the
     peaks the prior allows matter."""
-    cfg = config if isinstance(config, GlobalSearchConfig) else GlobalSearchConfig.from_dict(
-        config if isinstance(config, dict) else None)
+    cfg = (
+        config
+        if isinstance(config, GlobalSearchConfig)
+        else GlobalSearchConfig.from_dict(config if isinstance(config, dict) else None)
+    )
     cs, ns = _cloud_of(source)
     ct, nt = _cloud_of(target)
     Rls, Rlt = _level_rotation(T_level_source), _level_rotation(T_level_target)
@@ -246,13 +255,13 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
     if len(cs) == 0 or len(ct) == 0:
         return []
     # grid: padded target + source extent, at most max_grid cells per side
-    cell = max(cfg.cell_m, 2.0 * float(source.voxel_size))   # never finer than two voxels
+    cell = max(cfg.cell_m, 2.0 * float(source.voxel_size))  # never finer than two voxels
     ft0 = _features(ct, nt, Rlt, cfg, cell / 3.0)
     fs0 = _features(cs, ns, Rls, cfg, cell / 3.0)
     if len(ft0.walls) < 10 or len(fs0.walls) < 10:
         return []
     t_lo, t_hi = ft0.walls.min(axis=0), ft0.walls.max(axis=0)
-    r_s = float(np.linalg.norm(fs0.walls, axis=1).max())          # rotated source stays in this disc
+    r_s = float(np.linalg.norm(fs0.walls, axis=1).max())  # rotated source stays in this disc
     ext = (t_hi - t_lo) + 2 * r_s
     if ext.max() / cell + 4 > cfg.max_grid:
         cell = float(ext.max() / (cfg.max_grid - 4))
@@ -292,8 +301,10 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
         lj = np.arange(shape[1])
         lj = np.where(lj <= shape[1] // 2, lj, lj - shape[1])
         base = t_lo - s_origin
-        allowed = ((np.abs(base[0] + cell * li - t0[0]) <= radius + cell)[:, None]
-                   & (np.abs(base[1] + cell * lj - t0[1]) <= radius + cell)[None, :]).ravel()
+        allowed = (
+            (np.abs(base[0] + cell * li - t0[0]) <= radius + cell)[:, None]
+            & (np.abs(base[1] + cell * lj - t0[1]) <= radius + cell)[None, :]
+        ).ravel()
         if not allowed.any():
             return []
     for yaw in yaws:
@@ -313,8 +324,11 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
         kept: list[tuple[int, int]] = []
         for idx in top:
             i, j = divmod(int(idx), shape[1])
-            if any(min(abs(i - p) % shape[0], -abs(i - p) % shape[0]) <= sep
-                   and min(abs(j - q) % shape[1], -abs(j - q) % shape[1]) <= sep for p, q in kept):
+            if any(
+                min(abs(i - p) % shape[0], -abs(i - p) % shape[0]) <= sep
+                and min(abs(j - q) % shape[1], -abs(j - q) % shape[1]) <= sep
+                for p, q in kept
+            ):
                 continue
             if not np.isfinite(flat[idx]):
                 break
@@ -351,8 +365,9 @@ def global_hypotheses(source: VoxelCloud, target, config: GlobalSearchConfig | d
     return out
 
 
-def global_register(source: VoxelCloud, target, config=None, roll_pitch_known: bool = True,
-                    T_level_source=None, T_level_target=None) -> list[np.ndarray]:
+def global_register(
+    source: VoxelCloud, target, config=None, roll_pitch_known: bool = True, T_level_source=None, T_level_target=None
+) -> list[np.ndarray]:
     """Candidate ``T_target_source`` (4x4, best first) for a levelled pair with no start.
 
     source: the new scan reduced to voxels (its own frame).  target: the registered scan, a
@@ -361,8 +376,7 @@ def global_register(source: VoxelCloud, target, config=None, roll_pitch_known: b
     ``T_level_*`` (4x4 or 3x3 rotation, levelled <- scan) level them; False: level each scan from its
     horizontal surfaces.
     """
-    return [h.T for h in global_hypotheses(source, target, config, roll_pitch_known, T_level_source,
-                                           T_level_target)]
+    return [h.T for h in global_hypotheses(source, target, config, roll_pitch_known, T_level_source, T_level_target)]
 
 
 def freespace_image(vc: VoxelCloud) -> np.ndarray:
@@ -374,8 +388,9 @@ def freespace_image(vc: VoxelCloud) -> np.ndarray:
     return minimum_filter(img.reshape(icp.AZ_BINS, icp.EL_BINS), size=3, mode=("wrap", "nearest")).ravel()
 
 
-def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceModel, T: np.ndarray,
-                               margin_m: float, img: np.ndarray | None = None) -> float:
+def reverse_freespace_fraction(
+    source: VoxelCloud, target_model: icp.ReferenceModel, T: np.ndarray, margin_m: float, img: np.ndarray | None = None
+) -> float:
     """Fraction of the target's planes that lie where the SOURCE scanner saw through (closer to the
     source origin than its nearest return in that direction by more than ``margin_m``).  The ICP
     tests the source against the target's free space; without a prior the converse matters as much:
@@ -386,16 +401,24 @@ def reverse_freespace_fraction(source: VoxelCloud, target_model: icp.ReferenceMo
     if len(q) == 0:
         return 0.0
     R, t = T[:3, :3], T[:3, 3]
-    p = (q - t) @ R                      # target points in the source frame
+    p = (q - t) @ R  # target points in the source frame
     b, _ = icp.spherical_bins(p)
     bad, seen = freespace_violations(p, target_model.fine.normals @ R, img[b], margin_m)
     return float(bad) / max(seen, 1)
 
 
-def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: icp.ICPConfig | None = None,
-                    search_config=None, roll_pitch_known: bool = True, T_level_source=None,
-                    T_level_target=None, n_verify: int | None = None, prior=None,
-                    window_sigmas: float = 3.0) -> icp.RegistrationResult:
+def global_then_icp(
+    source: VoxelCloud,
+    target_model: icp.ReferenceModel,
+    cfg: icp.ICPConfig | None = None,
+    search_config=None,
+    roll_pitch_known: bool = True,
+    T_level_source=None,
+    T_level_target=None,
+    n_verify: int | None = None,
+    prior=None,
+    window_sigmas: float = 3.0,
+) -> icp.RegistrationResult:
     """Global search, then the fine ICP from the best ``n_verify`` hypotheses; the first accepted
     result (best score first), else the best rejected one (most correspondences).  The result's
     reasons say that it comes from the global search, which hypothesis and its score.
@@ -412,20 +435,28 @@ def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: i
     with a few mm of stated sigma (docs/BENCHMARKS.md, icp_robustness)."""
     t0 = time.perf_counter()
     cfg = cfg or icp.ICPConfig(voxel_size=target_model.voxel_size)
-    gcfg = search_config if isinstance(search_config, GlobalSearchConfig) else GlobalSearchConfig.from_dict(search_config)
+    gcfg = (
+        search_config if isinstance(search_config, GlobalSearchConfig) else GlobalSearchConfig.from_dict(search_config)
+    )
     window = None
     if prior is not None:
         P = np.where(np.isfinite(prior[1]), prior[1], 1e12)
         s_xy = float(np.sqrt(max(np.linalg.eigvalsh(P[:2, :2]).max(), 0.0)))
         s_yaw = float(np.degrees(np.sqrt(max(P[5, 5], 0.0))))
         window = (prior[0], window_sigmas * s_yaw + 0.5 * gcfg.yaw_step_deg, window_sigmas * s_xy)
-    hyps = global_hypotheses(source, target_model, gcfg, roll_pitch_known, T_level_source, T_level_target,
-                             window=window)
+    hyps = global_hypotheses(
+        source, target_model, gcfg, roll_pitch_known, T_level_source, T_level_target, window=window
+    )
     what = "the prior's confidence region" if prior is not None else "no usable prior"
     if not hyps:
-        return icp.RegistrationResult(np.eye(4), np.eye(6) * 1e6, False, "rejected",
-                                      [f"global search ({what}): too few wall features"],
-                                      time_s=time.perf_counter() - t0)
+        return icp.RegistrationResult(
+            np.eye(4),
+            np.eye(6) * 1e6,
+            False,
+            "rejected",
+            [f"global search ({what}): too few wall features"],
+            time_s=time.perf_counter() - t0,
+        )
     n = min(len(hyps), n_verify or gcfg.n_verify)
     icfg = replace(cfg, coarse_max_distance=max(cfg.coarse_max_distance, gcfg.icp_coarse_distance_m))
     best_rej = None
@@ -435,24 +466,30 @@ def global_then_icp(source: VoxelCloud, target_model: icp.ReferenceModel, cfg: i
             res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=None)
         else:
             res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=prior[1], T_prior=prior[0])
-        note = (f"from the global search ({what}): yaw hypothesis {k + 1} of {n}, score "
-                f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)")
+        note = (
+            f"from the global search ({what}): yaw hypothesis {k + 1} of {n}, score "
+            f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)"
+        )
         res.reasons = [note] + list(res.reasons)
         if res.accepted and res.weak_directions and prior is None:
             # without a prior nothing holds a weakly determined direction: such a hypothesis cannot be
             # told from its neighbours along that direction (repeated trees, a corridor)
             res.accepted, res.status = False, "rejected"
-            res.reasons.append("rejected: a registration found without a prior must determine every direction "
-                               f"({len(res.weak_directions)} weakly determined)")
+            res.reasons.append(
+                "rejected: a registration found without a prior must determine every direction "
+                f"({len(res.weak_directions)} weakly determined)"
+            )
         if res.accepted:
             if img is None:
                 img = freespace_image(source)
             fs = reverse_freespace_fraction(source, target_model, res.T, cfg.freespace_margin_m, img)
             if fs > cfg.max_freespace_fraction:
                 res.accepted, res.status = False, "rejected"
-                res.reasons.append(f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the "
-                                   f"source scanner saw through (more than {cfg.freespace_margin_m:.2f} m before "
-                                   f"its nearest return; limit {cfg.max_freespace_fraction:.0%})")
+                res.reasons.append(
+                    f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the "
+                    f"source scanner saw through (more than {cfg.freespace_margin_m:.2f} m before "
+                    f"its nearest return; limit {cfg.max_freespace_fraction:.0%})"
+                )
         if res.accepted:
             res.time_s = time.perf_counter() - t0
             return res

@@ -1,6 +1,7 @@
 """Scan ingest stage: a decoded scan -> filtered -> voxel-reduced, with a status and reason always;
 the retro-reflective targets (core/targets.py) are extracted from its kept bright points. A PointCloud2
 as it comes in is checked and decoded by app/ingest.py ``CloudIngest``, which hands the scan to this stage."""
+
 from __future__ import annotations
 
 import time
@@ -8,8 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import NON_NEGATIVE, POSITIVE, load_keys, voxel_size_of
 from . import parallel
+from .config import NON_NEGATIVE, POSITIVE, load_keys, voxel_size_of
 from .filters import FILTER_NAMES, FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
 from .scan import Scan, ScanStatus
 from .targets import Target, TargetConfig, extract_targets
@@ -18,15 +19,15 @@ from .voxels import VoxelCloud, packable_extent_m, reduce
 
 @dataclass
 class IngestResult:
-    scan: Scan                    # filtered; status FAILED with a reason if unusable
-    reduced: VoxelCloud | None    # None when failed
+    scan: Scan  # filtered; status FAILED with a reason if unusable
+    reduced: VoxelCloud | None  # None when failed
     seconds: float
     # points kept by the filters; ``scan`` holds them (points, attributes) only with the ingest
     # parameter ``keep_points: true`` (the reduced scan is what the stages use), else none
     n_kept: int | None = None
-    keep: np.ndarray | None = None   # (N,) mask over the input points: kept by the filters
-    targets: list[Target] = field(default_factory=list)          # scan frame (core/targets.py)
-    rejected_targets: list[dict] = field(default_factory=list)   # bright clusters that are no target, with reasons
+    keep: np.ndarray | None = None  # (N,) mask over the input points: kept by the filters
+    targets: list[Target] = field(default_factory=list)  # scan frame (core/targets.py)
+    rejected_targets: list[dict] = field(default_factory=list)  # bright clusters that are no target, with reasons
 
     @property
     def kept(self) -> int:
@@ -51,6 +52,7 @@ def _kept_mask(code: np.ndarray, bad: np.ndarray | None) -> tuple[np.ndarray, in
         if bad is not None:
             keep[a:b] &= ~bad[a:b]
         return int(np.count_nonzero(keep[a:b]))
+
     return keep, sum(parallel.run(part, parallel.spans(len(code))))
 
 
@@ -91,8 +93,10 @@ class ScanIngest:
             return IngestResult(scan, None, time.perf_counter() - t0)
         n = len(scan)
         if n > self.max_points:
-            scan.fail(f"scan too large: {n} points > max_points {self.max_points} "
-                      "(raise max_points or split the scan into chunks)")
+            scan.fail(
+                f"scan too large: {n} points > max_points {self.max_points} "
+                "(raise max_points or split the scan into chunks)"
+            )
             return IngestResult(scan, None, time.perf_counter() - t0)
         bad = self._implausible(scan)
         if scan.status == ScanStatus.FAILED:
@@ -100,8 +104,15 @@ class ScanIngest:
         pts = np.asarray(scan.points).reshape(-1, 3)
         code, extra = filter_codes(scan, self.filters, registered_neighbours, bad=bad)
         keep, n_kept = _kept_mask(code, bad)
-        out = Scan(index=scan.index, stamp_ns=scan.stamp_ns, points=np.zeros((0, 3)), frame_id=scan.frame_id,
-                   status=scan.status, reason=scan.reason, grid_shape=scan.grid_shape)
+        out = Scan(
+            index=scan.index,
+            stamp_ns=scan.stamp_ns,
+            points=np.zeros((0, 3)),
+            frame_id=scan.frame_id,
+            status=scan.status,
+            reason=scan.reason,
+            grid_shape=scan.grid_shape,
+        )
         if self.keep_points:
             out.points = np.asarray(pts[keep], dtype=np.float64)
             out.attributes = kept_attributes(scan.attributes, keep)
@@ -113,12 +124,20 @@ class ScanIngest:
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
         reduced = reduce(pts, self.voxel_size, viewpoint=np.zeros(3), keep=keep)
         if len(reduced) < self.min_voxels:
-            out.fail(f"too little left to register: {len(reduced)} voxels of {self.voxel_size} m "
-                     f"(< min_voxels {self.min_voxels}) from {n_kept} points")
+            out.fail(
+                f"too little left to register: {len(reduced)} voxels of {self.voxel_size} m "
+                f"(< min_voxels {self.min_voxels}) from {n_kept} points"
+            )
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
-        targets, rejected = ([], []) if target_sel is None else extract_targets(
-            np.asarray(pts[target_sel], dtype=np.float64), np.asarray(scan.attributes["reflectance"])[target_sel],
-            self.targets)
+        targets, rejected = (
+            ([], [])
+            if target_sel is None
+            else extract_targets(
+                np.asarray(pts[target_sel], dtype=np.float64),
+                np.asarray(scan.attributes["reflectance"])[target_sel],
+                self.targets,
+            )
+        )
         return IngestResult(out, reduced, time.perf_counter() - t0, n_kept, keep, targets, rejected)
 
     def _target_candidates(self, refl, code: np.ndarray, bad: np.ndarray | None) -> np.ndarray | None:
@@ -142,13 +161,14 @@ class ScanIngest:
             if bad is not None:
                 m &= ~bad[a:b]
             return np.flatnonzero(m) + a
+
         return np.concatenate(parallel.run(bright, parallel.spans(len(code))))
 
     def _implausible(self, scan: Scan) -> np.ndarray | None:
         """Mask of finite coordinates beyond ``max_coordinate_m``, or None: the filters treat them as
         NaN (the ``invalid`` filter removes and counts them; ``filter_report['implausible']`` says how
         many); a scan made mostly of them fails."""
-        lim = np.float64(self.max_coordinate_m)    # a float64 scalar: float32 points compare exactly
+        lim = np.float64(self.max_coordinate_m)  # a float64 scalar: float32 points compare exactly
         pts = np.asarray(scan.points).reshape(-1, 3)
         n = len(pts)
         if n == 0:
@@ -161,6 +181,7 @@ class ScanIngest:
             with np.errstate(invalid="ignore"):
                 bad[a:b] = np.maximum(np.maximum(c[0], c[1]), c[2]) > lim
             return int(np.count_nonzero(bad[a:b]))
+
         chunks = parallel.spans(n)
         k = sum(parallel.run(test, chunks))
         if k == 0:
@@ -169,9 +190,11 @@ class ScanIngest:
         finite = sum(int(_finite_rows(pts[a:b]).sum()) for a, b in chunks)
         if 2 * k > finite:
             big = float(np.nanmax(np.abs(np.asarray(pts[bad], dtype=np.float64))))
-            scan.fail(f"implausible coordinates: {k} of {n} points beyond +-{lim:.0f} m "
-                      f"(max |coordinate| {big:.3g} m): wrong byte order (is_bigendian), units or a "
-                      "georeferenced cloud (subtract an offset first)")
+            scan.fail(
+                f"implausible coordinates: {k} of {n} points beyond +-{lim:.0f} m "
+                f"(max |coordinate| {big:.3g} m): wrong byte order (is_bigendian), units or a "
+                "georeferenced cloud (subtract an offset first)"
+            )
         return bad
 
     @staticmethod

@@ -17,14 +17,15 @@ adjustment only what changed is redone:
 With every contribution placed at its current pose the map equals a rebuild from scratch (same voxels,
 same counts; centroids to rounding): :meth:`MergedMap.rebuilt` gives that rebuild, for tests.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .scan import PLACED
 from .config import NON_NEGATIVE, POSITIVE
+from .scan import PLACED
 from .transforms import apply
 from .voxels import pack_keys, voxel_indices
 
@@ -40,10 +41,11 @@ class MapConfig:
     map_voxel_size: float | None = field(default=None, metadata=POSITIVE)
     map_move_fraction: float = field(default=0.1, metadata=NON_NEGATIVE)
 
-    def at_voxel(self, voxel_size: float) -> "MapConfig":
+    def at_voxel(self, voxel_size: float) -> MapConfig:
         """The map voxel left None filled in from the reduction voxel."""
-        return MapConfig(self.map_voxel_size if self.map_voxel_size is not None else 2 * voxel_size,
-                         self.map_move_fraction)
+        return MapConfig(
+            self.map_voxel_size if self.map_voxel_size is not None else 2 * voxel_size, self.map_move_fraction
+        )
 
 
 def _contribution(T: np.ndarray, centroids: np.ndarray, voxel_size: float):
@@ -71,20 +73,22 @@ class MergedMap:
         self.keys = np.empty(0, np.int64)
         self.sums = np.empty((0, 3))
         self.n = np.empty(0, np.int64)
-        self._placed: dict[int, tuple] = {}     # scan -> (T placed at, r_max, keys, sums, counts)
+        self._placed: dict[int, tuple] = {}  # scan -> (T placed at, r_max, keys, sums, counts)
         self.last_update = {"added": 0, "removed": 0, "replaced": 0}
 
     @staticmethod
     def registered(state, centroids: dict) -> dict[int, np.ndarray]:
         """The scans the map shows: registered or flagged, with a pose and reduced points."""
-        return {s.index: s.T for s in state.scans
-                if s.T is not None and s.status in PLACED and s.index in centroids}
+        return {s.index: s.T for s in state.scans if s.T is not None and s.status in PLACED and s.index in centroids}
 
     def update(self, state, centroids: dict) -> None:
         want = self.registered(state, centroids)
         gone = [i for i in self._placed if i not in want]
-        moved = [i for i, T in want.items() if i in self._placed
-                 and _moved(self._placed[i][0], T, self._placed[i][1]) > self.tol_m]
+        moved = [
+            i
+            for i, T in want.items()
+            if i in self._placed and _moved(self._placed[i][0], T, self._placed[i][1]) > self.tol_m
+        ]
         new = [i for i in want if i not in self._placed]
         # one merge per update, not one per scan: a merge touches the whole map's arrays (a copy,
         # O(map)), the contributions only O(their points x log map)
@@ -102,7 +106,7 @@ class MergedMap:
         j = np.searchsorted(self.keys, k)
         self.sums[j] -= s
         self.n[j] -= c
-        self.sums[j[self.n[j] == 0]] = 0.0    # an emptied voxel keeps no rounding residue
+        self.sums[j[self.n[j] == 0]] = 0.0  # an emptied voxel keeps no rounding residue
 
     def _place(self, i: int, T: np.ndarray, pts: np.ndarray) -> tuple:
         """Scan ``i``'s contribution at ``T`` (remembered for taking it out again)."""
@@ -155,7 +159,7 @@ class MergedMap:
         return self._placed[i][0]
 
     @classmethod
-    def rebuilt(cls, state, centroids: dict, voxel_size: float) -> "MergedMap":
+    def rebuilt(cls, state, centroids: dict, voxel_size: float) -> MergedMap:
         """The map built from scratch at the current poses (what :meth:`update` approximates)."""
         m = cls(voxel_size, move_fraction=0.0)
         m.update(state, centroids)

@@ -8,6 +8,7 @@ blunder, stationing accuracy worse than required) and ``failed`` (never in the n
 reason. A registration is ``accepted``, ``flagged`` (ICP or adjustment asks for a check: weak
 direction, prior disagreement, uncontrolled), ``removed`` (data snooping) or ``rejected`` (ICP).
 """
+
 from __future__ import annotations
 
 import math
@@ -21,15 +22,17 @@ from .prealignment import inclination_variance
 from .scan import registration_name, scan_id
 from .transforms import rpy_of
 
-_WEAK_HEADING_VAR = math.pi ** 2     # heading of the first prior without a compass: 'unknown'
+_WEAK_HEADING_VAR = math.pi**2  # heading of the first prior without a compass: 'unknown'
 
 
 def _components_text(vc: dict) -> str:
     """'; by observation kind (s0_k^2 = v^T P v / r_k, 1 if its sigmas fit): registration 0.52 (r 103.2),
     ...' - which group the variance factor comes from (core/adjustment ``variance_components``)."""
-    parts = [f"{k} {c['value']:.2f} (r {c['redundancy']:.1f})" for k, c in (vc or {}).items()
-             if c.get("value") is not None]
+    parts = [
+        f"{k} {c['value']:.2f} (r {c['redundancy']:.1f})" for k, c in (vc or {}).items() if c.get("value") is not None
+    ]
     return ("; by observation kind (s0_k^2 = v^T P v / r_k, 1 if its sigmas fit): " + ", ".join(parts)) if parts else ""
+
 
 @dataclass
 class ScanState:
@@ -44,7 +47,7 @@ class ScanState:
     sigma_position_mm: float | None = None
     sigma_orientation_mgon: float | None = None
     notes: list[str] = field(default_factory=list)
-    stage_failed: bool = False      # failed by ingest / prealignment / ICP: final; else recomputed per solve
+    stage_failed: bool = False  # failed by ingest / prealignment / ICP: final; else recomputed per solve
 
     @property
     def id(self) -> str:
@@ -76,6 +79,7 @@ class RegistrationState:
 class _Outcome:
     """One adjustment's result (None: nothing adjusted) indexed for the status updates: the ids data
     snooping removed, its records by id, the dead ends and the unconnected scans by scan."""
+
     res: AdjustmentResult | None
     removed: set
     snoop_by_id: dict
@@ -83,10 +87,14 @@ class _Outcome:
     unconnected: dict
 
     @classmethod
-    def of(cls, res: AdjustmentResult | None) -> "_Outcome":
-        return cls(res, set(res.rejected) if res else set(), {e.get("id"): e for e in (res.snooping if res else [])},
-                   {d["scan"]: d for d in (res.dead_ends if res else [])},
-                   {d["scan"]: d for d in (res.unconnected if res else [])})
+    def of(cls, res: AdjustmentResult | None) -> _Outcome:
+        return cls(
+            res,
+            set(res.rejected) if res else set(),
+            {e.get("id"): e for e in (res.snooping if res else [])},
+            {d["scan"]: d for d in (res.dead_ends if res else [])},
+            {d["scan"]: d for d in (res.unconnected if res else [])},
+        )
 
 
 @dataclass
@@ -118,7 +126,7 @@ class AdjustmentConfig:
     max_inclination_sigma_deg: float = field(default=0.5, metadata=POSITIVE)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "AdjustmentConfig":
+    def from_dict(cls, d: dict | None) -> AdjustmentConfig:
         return load_section(cls, d, "adjustment")
 
 
@@ -133,11 +141,11 @@ class Network:
         self.scans: dict[int, ScanState] = {}
         self.regs: list[RegistrationState] = []
         self.datum_scan: int | None = None
-        self.frame = "first_scan"           # 'enu': the project frame is the ENU frame of the site reference
+        self.frame = "first_scan"  # 'enu': the project frame is the ENU frame of the site reference
         self.heading_id: str | None = None  # ENU frame: heading observation of the first prior
         self.heading_note = ""
         self.last = None
-        self.not_levelled: set[int] = set()   # scans whose prior's roll and pitch were not measured
+        self.not_levelled: set[int] = set()  # scans whose prior's roll and pitch were not measured
 
     # ------------------------------------------------------------ building
     def add_scan(self, index: int, stamp_ns: int, prior_T=None, prior_cov=None) -> ScanState:
@@ -171,8 +179,9 @@ class Network:
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
             return
         roll, pitch, _ = rpy_of(T_prior)
-        self.ba.add_inclination(index, float(roll), float(pitch), sigma_deg=None,
-                                cov=np.eye(2) * var, id=f"inclination scan_{index:04d}")
+        self.ba.add_inclination(
+            index, float(roll), float(pitch), sigma_deg=None, cov=np.eye(2) * var, id=f"inclination scan_{index:04d}"
+        )
 
     def set_datum(self, index: int, T: np.ndarray, frame: str = "first_scan", heading_var: float | None = None):
         """The first registered scan. ``frame`` 'first_scan': it defines the project frame (levelled by its
@@ -186,10 +195,17 @@ class Network:
         self.frame = "enu" if frame == "enu" else "first_scan"
         if self.frame == "enu":
             self.ba.set_datum("control")
-            var = float(heading_var) if heading_var is not None and np.isfinite(heading_var) and heading_var > 0 \
+            var = (
+                float(heading_var)
+                if heading_var is not None and np.isfinite(heading_var) and heading_var > 0
                 else _WEAK_HEADING_VAR
-            self.heading_id = self.ba.add_heading(index, float(rpy_of(T)[2]), cov=np.array([[min(var, _WEAK_HEADING_VAR)]]),
-                                                  id=f"heading scan_{index:04d}")
+            )
+            self.heading_id = self.ba.add_heading(
+                index,
+                float(rpy_of(T)[2]),
+                cov=np.array([[min(var, _WEAK_HEADING_VAR)]]),
+                id=f"heading scan_{index:04d}",
+            )
         else:
             self.ba.set_datum(self.datum, scan=index if self.datum in ("first", "levelled") else None)
         s = self.scans[index]
@@ -216,7 +232,9 @@ class Network:
         o = self.ba.obs.get(self.heading_id) if self.heading_id else None
         if o is None:
             return
-        regs = [r for r in self.ba.obs.values() if r.kind == "registration" and r.enabled and r.id not in self.ba.rejected]
+        regs = [
+            r for r in self.ba.obs.values() if r.kind == "registration" and r.enabled and r.id not in self.ba.rejected
+        ]
         adj: dict = {}
         for r in regs:
             adj.setdefault(r.i, set()).add(r.j)
@@ -227,8 +245,11 @@ class Network:
                 if b not in seen:
                     seen.add(b)
                     todo.append(b)
-        g = [x for x in self.ba.obs.values() if x.kind == "gnss" and x.enabled and x.id not in self.ba.rejected
-             and x.scan in seen]
+        g = [
+            x
+            for x in self.ba.obs.values()
+            if x.kind == "gnss" and x.enabled and x.id not in self.ba.rejected and x.scan in seen
+        ]
         best = float("inf")
         for a in range(len(g)):
             for b in range(a + 1, len(g)):
@@ -238,10 +259,14 @@ class Network:
                     best = min(best, math.sqrt(s2) / base)
         sig = math.sqrt(float(o.cov[0, 0]))
         o.enabled = not best < sig
-        self.heading_note = (f"heading from the GNSS fixes (best pair {math.degrees(best):.3f} deg) better than the "
-                             f"first prior's ({math.degrees(sig):.2f} deg): prior heading not used" if not o.enabled else
-                             f"heading held by the first prior ({math.degrees(sig):.2f} deg; GNSS pairs: "
-                             + ("none" if not np.isfinite(best) else f"{math.degrees(best):.2f} deg") + ")")
+        self.heading_note = (
+            f"heading from the GNSS fixes (best pair {math.degrees(best):.3f} deg) better than the "
+            f"first prior's ({math.degrees(sig):.2f} deg): prior heading not used"
+            if not o.enabled
+            else f"heading held by the first prior ({math.degrees(sig):.2f} deg; GNSS pairs: "
+            + ("none" if not np.isfinite(best) else f"{math.degrees(best):.2f} deg")
+            + ")"
+        )
 
     def add_registration(self, a: int, b: int, T_ab, cov, record: dict, T_b_initial=None):
         """A pairwise registration from the ICP stage: its pose and covariance and its status record
@@ -277,8 +302,12 @@ class Network:
         out = _Outcome.of(res)
         self._update_registrations(out)
         self._update_scans(out)
-        return NetworkState(sorted(self.scans.values(), key=lambda s: s.index), list(self.regs),
-                            _global_test_record(res), self._adjustment_info(res))
+        return NetworkState(
+            sorted(self.scans.values(), key=lambda s: s.index),
+            list(self.regs),
+            _global_test_record(res),
+            self._adjustment_info(res),
+        )
 
     def _update_registrations(self, out: _Outcome) -> None:
         """Status, reason and quality figures of every registration the adjustment used or removed."""
@@ -305,24 +334,37 @@ class Network:
         reg.w_max = None if not np.isfinite(o.w_max) else float(o.w_max)
         notes = [n for n in [reg.icp.get("reasons_text", "")] if n]
         if kev and kev.get("action") == "kept":
-            notes.append(f"data snooping: |w| = {abs(kev['w']['value']):.2f} > {kev['w']['threshold']:.2f} on "
-                         f"component {kev['w']['component']}, but {kev['rule']}")
+            notes.append(
+                f"data snooping: |w| = {abs(kev['w']['value']):.2f} > {kev['w']['threshold']:.2f} on "
+                f"component {kev['w']['component']}, but {kev['rule']}"
+            )
         if o.r_mean < self.ba.r_uncontrolled:
-            notes.append(f"uncontrolled: partial redundancy r = {o.r_mean:.3f} < {self.ba.r_uncontrolled} "
-                         "(r_i = (Q_vv P)_ii, mean over 6 components): no other observation checks it")
+            notes.append(
+                f"uncontrolled: partial redundancy r = {o.r_mean:.3f} < {self.ba.r_uncontrolled} "
+                "(r_i = (Q_vv P)_ii, mean over 6 components): no other observation checks it"
+            )
         reg.status = "flagged" if notes or reg.icp.get("status") == "flagged" else "accepted"
-        reg.reason = "; ".join(notes) if notes else (
-            f"controlled: partial redundancy r = {o.r_mean:.2f} ({o.controlled}), max |w| = "
-            f"{o.w_max:.2f} <= {self.ba.critical_w:.2f} (Baarda, alpha0 = {self.ba.alpha0})")
-        reg.values = {"partial_redundancy_mean": f"{o.r_mean:.4f}", "redundancy_class": o.controlled,
-                      "w_max": f"{o.w_max:.3f}", "w_critical": f"{self.ba.critical_w:.3f}",
-                      "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
-                      "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}"}
+        reg.reason = (
+            "; ".join(notes)
+            if notes
+            else (
+                f"controlled: partial redundancy r = {o.r_mean:.2f} ({o.controlled}), max |w| = "
+                f"{o.w_max:.2f} <= {self.ba.critical_w:.2f} (Baarda, alpha0 = {self.ba.alpha0})"
+            )
+        )
+        reg.values = {
+            "partial_redundancy_mean": f"{o.r_mean:.4f}",
+            "redundancy_class": o.controlled,
+            "w_max": f"{o.w_max:.3f}",
+            "w_critical": f"{self.ba.critical_w:.3f}",
+            "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
+            "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}",
+        }
 
     def _update_scans(self, out: _Outcome) -> None:
         """Status, reason, pose and stationing accuracy of every scan not failed by an earlier stage."""
         in_regs = self._in_registrations()
-        regs_of: dict[int, list] = {}      # the registrations of each scan (one pass, not one per scan)
+        regs_of: dict[int, list] = {}  # the registrations of each scan (one pass, not one per scan)
         for r in self.regs:
             regs_of.setdefault(r.a, []).append(r)
             if r.b != r.a:
@@ -348,10 +390,17 @@ class Network:
             gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
             if gone or s.status != "failed":
                 s.status = "failed"
-                s.reason = ("not registered: " + (
-                    "every registration of this scan was removed as a blunder by data snooping ("
-                    + ", ".join(gone) + ")" if gone else "no registration of this scan was accepted")
-                    + ("; " + s.notes[0] if s.notes else ""))
+                s.reason = (
+                    "not registered: "
+                    + (
+                        "every registration of this scan was removed as a blunder by data snooping ("
+                        + ", ".join(gone)
+                        + ")"
+                        if gone
+                        else "no registration of this scan was accepted"
+                    )
+                    + ("; " + s.notes[0] if s.notes else "")
+                )
                 s.T, s.covariance = None, None
                 s.sigma_position_mm = s.sigma_orientation_mgon = None
 
@@ -373,20 +422,25 @@ class Network:
         notes = self._scan_notes(s, out, regs_of)
         if s.index == self.datum_scan:
             s.status = "registered"
-            s.reason = (("first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
-                         "and inclinations; " + self.heading_note) if self.frame == "enu" else
-                        "datum: defines the project frame (position and heading; roll and pitch from "
-                        "the inclinometers)") + ("; " + "; ".join(notes) if notes else "")
+            s.reason = (
+                (
+                    "first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
+                    "and inclinations; " + self.heading_note
+                )
+                if self.frame == "enu"
+                else "datum: defines the project frame (position and heading; roll and pitch from the inclinometers)"
+            ) + ("; " + "; ".join(notes) if notes else "")
         elif notes:
             s.status, s.reason = "flagged", "; ".join(notes)
         else:
             n_reg = sum(1 for r in regs_of.get(s.index, ()) if r.status in ("accepted", "flagged"))
             s.status = "registered"
-            s.reason = (f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
-                        f"{s.sigma_orientation_mgon:.2f} mgon")
+            s.reason = (
+                f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
+                f"{s.sigma_orientation_mgon:.2f} mgon"
+            )
         if s.index in self.not_levelled:
-            s.reason += ("; roll and pitch not measured at this setup (no still window): held by its "
-                         "registrations only")
+            s.reason += "; roll and pitch not measured at this setup (no still window): held by its registrations only"
 
     def _scan_notes(self, s: ScanState, out: _Outcome, regs_of: dict) -> list[str]:
         """What asks for a check of a placed scan, in plain words with the numbers."""
@@ -395,31 +449,48 @@ class Network:
         if s.index in dead and s.index != self.datum_scan:
             notes.append(f"dead end: {dead[s.index]['reason']} (add a connecting scan or a control point)")
         if s.sigma_position_mm is not None and s.sigma_position_mm > self.limit_mm:
-            notes.append(f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
-                         f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))")
+            notes.append(
+                f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
+                f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))"
+            )
         removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
         if removed_here:
-            notes.append("a registration of this scan was removed as a blunder: " +
-                         ", ".join(r.name for r in removed_here))
-        sensor_gone = [oid for oid in out.removed if oid in self.ba.obs and self.ba.obs[oid].kind != "registration"
-                       and s.index in self.ba.obs[oid].scans]
+            notes.append(
+                "a registration of this scan was removed as a blunder: " + ", ".join(r.name for r in removed_here)
+            )
+        sensor_gone = [
+            oid
+            for oid in out.removed
+            if oid in self.ba.obs and self.ba.obs[oid].kind != "registration" and s.index in self.ba.obs[oid].scans
+        ]
         if sensor_gone:
-            notes.append("removed as a blunder by data snooping: " + "; ".join(
-                f"{oid} ({_evidence(out.snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})"
-                for oid in sensor_gone))
+            notes.append(
+                "removed as a blunder by data snooping: "
+                + "; ".join(
+                    f"{oid} ({_evidence(out.snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})"
+                    for oid in sensor_gone
+                )
+            )
         return notes
 
     def _adjustment_info(self, res) -> dict:
         """The adjustment's figures for the network status record ({} before any adjustment)."""
         if res is None:
             return {}
-        return {"redundancy": res.redundancy, "variance_factor": res.variance_factor,
-                "variance_components": res.variance_components,
-                "global_test": res.global_test, "snooping": res.snooping,
-                "datum": res.datum | {"project_frame": self.frame}
-                | ({"heading": self.heading_note} if self.frame == "enu" else {}),
-                "mode": res.mode, "iterations": res.iterations,
-                "converged": res.converged, "warnings": res.warnings}
+        return {
+            "redundancy": res.redundancy,
+            "variance_factor": res.variance_factor,
+            "variance_components": res.variance_components,
+            "global_test": res.global_test,
+            "snooping": res.snooping,
+            "datum": res.datum
+            | {"project_frame": self.frame}
+            | ({"heading": self.heading_note} if self.frame == "enu" else {}),
+            "mode": res.mode,
+            "iterations": res.iterations,
+            "converged": res.converged,
+            "warnings": res.warnings,
+        }
 
 
 def _global_test_record(res) -> dict:
@@ -429,11 +500,18 @@ def _global_test_record(res) -> dict:
     gt = res.global_test
     if gt.get("passed") is None:
         return {"passed": True, "text": gt["method"]}
-    return {"passed": gt["passed"], "value": f"{gt['value']:.2f}", "dof": gt["dof"],
-            "lower": f"{gt['lower']:.2f}", "upper": f"{gt['upper']:.2f}",
-            "text": (f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
-                     f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})"
-                     + _components_text(res.variance_components))}
+    return {
+        "passed": gt["passed"],
+        "value": f"{gt['value']:.2f}",
+        "dof": gt["dof"],
+        "lower": f"{gt['lower']:.2f}",
+        "upper": f"{gt['upper']:.2f}",
+        "text": (
+            f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
+            f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})"
+            + _components_text(res.variance_components)
+        ),
+    }
 
 
 def _evidence(ev: dict) -> str:
@@ -443,12 +521,16 @@ def _evidence(ev: dict) -> str:
         return "normalised residual above the critical value"
     res = ev.get("residual", {})
     unit = "m" if w.get("component") in ("x", "y", "z") else "rad"
-    text = (f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
-            f"(residual {res.get('value', float('nan')):.4g} {unit}; {w.get('method', '')})")
+    text = (
+        f"|w| = {abs(w['value']):.2f} > {w['threshold']:.2f} on component {w.get('component')} "
+        f"(residual {res.get('value', float('nan')):.4g} {unit}; {w.get('method', '')})"
+    )
     alt = ev.get("instead_of")
-    if ev.get("rule"):      # removed instead of the registration it conflicts with (adjustment.solve)
+    if ev.get("rule"):  # removed instead of the registration it conflicts with (adjustment.solve)
         text += "; " + ev["rule"]
     elif alt:
-        text += (f"; not separable from {alt['id']} (|w| = {abs(alt['w']):.2f} on {alt['component']}): "
-                 f"the registration is removed, the {alt['kind']} kept - check both")
+        text += (
+            f"; not separable from {alt['id']} (|w| = {abs(alt['w']):.2f} on {alt['component']}): "
+            f"the registration is removed, the {alt['kind']} kept - check both"
+        )
     return text

@@ -3,6 +3,7 @@
 Read by the network outputs (io/outputs.py ``NetworkOutputs``) and by the stages that take the adjusted
 poses back (core/feedback.py ``PoseUpdates.from_params``): one tolerance for the sender and the receivers.
 """
+
 from __future__ import annotations
 
 

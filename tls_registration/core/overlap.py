@@ -7,9 +7,10 @@ off.  Candidates are ranked by the number of shared voxels (and report the share
 new scan's voxels).  This is a cheap necessary condition for overlap, not a proof of it (the guide's
 3.1: overlap alone does not say which degrees of freedom are determined - ICP tells).
 """
+
 from __future__ import annotations
 
-from typing import Iterable, Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -19,9 +20,14 @@ from .voxels import pack_keys, reduce, unpack_keys, voxel_indices
 __all__ = ["scan_keys", "dilation_cells", "dilate_keys", "candidate_neighbours", "freespace_violations"]
 
 
-def scan_keys(points: np.ndarray, T_project_scan: np.ndarray, voxel_size: float = 0.5,
-              prior_cov: np.ndarray | None = None, presample: float | None = None,
-              max_dilation: int = 3) -> np.ndarray:
+def scan_keys(
+    points: np.ndarray,
+    T_project_scan: np.ndarray,
+    voxel_size: float = 0.5,
+    prior_cov: np.ndarray | None = None,
+    presample: float | None = None,
+    max_dilation: int = 3,
+) -> np.ndarray:
     """Sorted int64 keys of the project-frame voxels (edge ``voxel_size``) occupied by a scan.
 
     points: the scan in its own frame (raw or already reduced).  presample: reduce at this voxel
@@ -87,9 +93,14 @@ def _near(keys: np.ndarray, ref_sorted: np.ndarray, n: int) -> np.ndarray:
     return hit
 
 
-def candidate_neighbours(new_keys: Iterable[int] | np.ndarray, registered: Mapping[int, np.ndarray],
-                         k: int = 5, min_count: int = 1, base_keys: np.ndarray | None = None,
-                         dilation: int = 0) -> list[tuple[int, int, float]]:
+def candidate_neighbours(
+    new_keys: Iterable[int] | np.ndarray,
+    registered: Mapping[int, np.ndarray],
+    k: int = 5,
+    min_count: int = 1,
+    base_keys: np.ndarray | None = None,
+    dilation: int = 0,
+) -> list[tuple[int, int, float]]:
     """Rank registered scans by shared coarse voxels with the new scan.
 
     new_keys: voxel keys of the new scan in the project frame (from :func:`scan_keys` with its prior).
@@ -104,8 +115,9 @@ def candidate_neighbours(new_keys: Iterable[int] | np.ndarray, registered: Mappi
     the dilated set (each voxel grown to up to 7^3 cells) would make a well-overlapping scan with a
     0.5 m prior look like a 2 % neighbour and drop it below any minimum fraction.
     """
-    nk = np.unique(np.fromiter(new_keys, dtype=np.int64) if not isinstance(new_keys, np.ndarray)
-                   else new_keys.astype(np.int64))
+    nk = np.unique(
+        np.fromiter(new_keys, dtype=np.int64) if not isinstance(new_keys, np.ndarray) else new_keys.astype(np.int64)
+    )
     if len(nk) == 0:
         return []
     base = None if base_keys is None or dilation <= 0 else np.unique(np.asarray(base_keys, np.int64))
@@ -131,8 +143,9 @@ def candidate_neighbours(new_keys: Iterable[int] | np.ndarray, registered: Mappi
 FREESPACE_REACH_DEG = 1.0
 
 
-def freespace_violations(q: np.ndarray, n: np.ndarray | None, rt: np.ndarray, margin_m: float,
-                         reach_deg: float = FREESPACE_REACH_DEG) -> tuple[int, int]:
+def freespace_violations(
+    q: np.ndarray, n: np.ndarray | None, rt: np.ndarray, margin_m: float, reach_deg: float = FREESPACE_REACH_DEG
+) -> tuple[int, int]:
     """(violations, tested) of the free-space test of points ``q`` (in the frame of the scanner that
     made the image, its origin at 0) with plane normals ``n`` against that scanner's nearest return
     ``rt`` in each point's image bin (inf: no return near that direction, not tested).
@@ -154,7 +167,7 @@ def freespace_violations(q: np.ndarray, n: np.ndarray | None, rt: np.ndarray, ma
         tan_reach = np.tan(np.radians(reach_deg))
         sin_reach = np.sin(np.radians(reach_deg))
         seen &= sin_g > sin_reach
-        cos_g = np.sqrt(np.maximum(1.0 - sin_g ** 2, 0.0))
+        cos_g = np.sqrt(np.maximum(1.0 - sin_g**2, 0.0))
         extra = r * tan_reach * cos_g / np.maximum(sin_g, sin_reach)
     viol = seen & (r < rt - margin_m - extra)
     return int(viol.sum()), int(seen.sum())

@@ -9,6 +9,7 @@ on two threads stay near 50 MB and mostly in cache, and the threads' malloc aren
 (fresh multi-MB temporaries in the main thread are page-faulted in every time: about as costly as
 the arithmetic on them).
 """
+
 from __future__ import annotations
 
 import os
@@ -19,12 +20,12 @@ from contextlib import contextmanager
 
 import numpy as np
 
-CHUNK = 1 << 18                              # points per chunk
-WORKERS = min(2, os.cpu_count() or 1)        # the target computer has 2 cores
+CHUNK = 1 << 18  # points per chunk
+WORKERS = min(2, os.cpu_count() or 1)  # the target computer has 2 cores
 
 _pool: ThreadPoolExecutor | None = None
-_local = threading.local()      # .serial: this thread runs its passes alone (a pool thread, or a
-                                # thread inside :func:`serial`)
+_local = threading.local()  # .serial: this thread runs its passes alone (a pool thread, or a
+# thread inside :func:`serial`)
 
 
 def _mark_serial() -> None:

@@ -2,6 +2,7 @@
 
 Every scan that comes in ends with a status and a reason (DEVELOPERS.md: never silent loss).
 """
+
 from __future__ import annotations
 
 import enum
@@ -12,10 +13,10 @@ import numpy as np
 
 
 class ScanStatus(str, enum.Enum):
-    PENDING = "pending"          # received, not yet processed
-    REGISTERED = "registered"    # pose determined and accepted by the block adjustment
-    FLAGGED = "flagged"          # registered, but a quality test asks for a check (reason says which)
-    FAILED = "failed"            # could not be used (reason says why); never enters the network
+    PENDING = "pending"  # received, not yet processed
+    REGISTERED = "registered"  # pose determined and accepted by the block adjustment
+    FLAGGED = "flagged"  # registered, but a quality test asks for a check (reason says which)
+    FAILED = "failed"  # could not be used (reason says why); never enters the network
 
 
 #: the statuses of a scan the network has placed: a pose it holds (registered, or registered and flagged
@@ -76,7 +77,7 @@ class Scan:
     status: ScanStatus = ScanStatus.PENDING
     reason: str = ""
     filter_report: dict[str, int] = field(default_factory=dict)
-    grid_shape: tuple[int, int] | None = None   # (rows, cols) of an organised scan
+    grid_shape: tuple[int, int] | None = None  # (rows, cols) of an organised scan
 
     @property
     def id(self) -> str:
@@ -85,17 +86,23 @@ class Scan:
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
-    def fail(self, reason: str) -> "Scan":
+    def fail(self, reason: str) -> Scan:
         self.status = ScanStatus.FAILED
         self.reason = reason
         return self
 
-    def subset(self, mask: np.ndarray) -> "Scan":
+    def subset(self, mask: np.ndarray) -> Scan:
         """A copy with only the points where ``mask`` is true (attributes follow)."""
         return Scan(
-            index=self.index, stamp_ns=self.stamp_ns, points=self.points[mask], frame_id=self.frame_id,
-            attributes={k: v[mask] for k, v in self.attributes.items()}, status=self.status,
-            reason=self.reason, filter_report=dict(self.filter_report), grid_shape=None,
+            index=self.index,
+            stamp_ns=self.stamp_ns,
+            points=self.points[mask],
+            frame_id=self.frame_id,
+            attributes={k: v[mask] for k, v in self.attributes.items()},
+            status=self.status,
+            reason=self.reason,
+            filter_report=dict(self.filter_report),
+            grid_shape=None,
         )
 
 
@@ -103,8 +110,9 @@ class Scan:
 STATUS_LEVEL = {"registered": 0, "accepted": 0, "pending": 1, "flagged": 1, "failed": 2, "rejected": 2}
 
 
-def status_record(name: str, status: str, reason: str, stage: str, stamp_ns: int = 0,
-                  values: dict | None = None) -> dict:
+def status_record(
+    name: str, status: str, reason: str, stage: str, stamp_ns: int = 0, values: dict | None = None
+) -> dict:
     """One entry of ``/tls/network/status``: every scan and every registration gets one.
 
     name: the scan id (``scan_0003``) or ``registration scan_0002->scan_0003``; stage: the node or
@@ -112,8 +120,13 @@ def status_record(name: str, status: str, reason: str, stage: str, stamp_ns: int
     """
     v = {"status": status, "reason": reason, "stage": stage, "stamp_ns": str(int(stamp_ns))}
     v.update({k: str(x) for k, x in (values or {}).items()})
-    return {"level": STATUS_LEVEL.get(status, 1), "name": name, "message": f"{status}: {reason}" if reason else status,
-            "hardware_id": stage, "values": v}
+    return {
+        "level": STATUS_LEVEL.get(status, 1),
+        "name": name,
+        "message": f"{status}: {reason}" if reason else status,
+        "hardware_id": stage,
+        "values": v,
+    }
 
 
 #: the record that opens every block-adjuster status array: whether it is the full snapshot (every scan,

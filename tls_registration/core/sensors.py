@@ -3,6 +3,7 @@
 All stamps are integer nanoseconds. Frames follow REP 103/145: the IMU and magnetometer are in the
 scanner frame; specific force includes gravity (a levelled scanner at rest reads about +9.81 m/s^2 on z).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -22,13 +23,13 @@ class SensorLog:
     """Time-ordered sensor samples. Any stream may be empty (that sensor is absent)."""
 
     imu_t: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    imu_gyro: np.ndarray = field(default_factory=lambda: _empty(3))      # rad/s, scanner frame
-    imu_accel: np.ndarray = field(default_factory=lambda: _empty(3))     # m/s^2 specific force incl. gravity
+    imu_gyro: np.ndarray = field(default_factory=lambda: _empty(3))  # rad/s, scanner frame
+    imu_accel: np.ndarray = field(default_factory=lambda: _empty(3))  # m/s^2 specific force incl. gravity
     mag_t: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    mag_field: np.ndarray = field(default_factory=lambda: _empty(3))     # tesla, scanner frame
+    mag_field: np.ndarray = field(default_factory=lambda: _empty(3))  # tesla, scanner frame
     gnss_t: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    gnss_llh: np.ndarray = field(default_factory=lambda: _empty(3))      # lat deg, lon deg, ellipsoidal h m
-    gnss_cov: np.ndarray = field(default_factory=lambda: _empty(3, 3))   # ENU covariance m^2 (NavSatFix order)
+    gnss_llh: np.ndarray = field(default_factory=lambda: _empty(3))  # lat deg, lon deg, ellipsoidal h m
+    gnss_cov: np.ndarray = field(default_factory=lambda: _empty(3, 3))  # ENU covariance m^2 (NavSatFix order)
     gnss_status: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))  # GNSS_* above
     pressure_t: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     pressure_pa: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -45,8 +46,8 @@ class SiteReference:
     lon_deg: float = field(default=8.27, metadata={"min": -180, "max": 180})
     h_m: float = 120.0
     mag_total_T: float = field(default=48.9e-6, metadata={"min": 0, "exclusive_min": True})
-    mag_dip_deg: float = field(default=64.5, metadata={"min": -90, "max": 90})            # inclination, positive down
-    mag_declination_deg: float = field(default=3.0, metadata={"min": -180, "max": 180})   # east of true north
+    mag_dip_deg: float = field(default=64.5, metadata={"min": -90, "max": 90})  # inclination, positive down
+    mag_declination_deg: float = field(default=3.0, metadata={"min": -180, "max": 180})  # east of true north
     sea_level_pa: float = field(default=101325.0, metadata={"min": 0, "exclusive_min": True})
 
 
@@ -62,8 +63,14 @@ class StillnessTracker:
     nothing, a second of motion in the still window spoils the levelling and the zero-velocity update).
     """
 
-    def __init__(self, gyro_thresh_rad_s: float = np.radians(0.2), accel_thresh_m_s2: float = 0.05,
-                 gravity: float = 9.80665, keep_s: float = 600.0, margin_s: float = 1.0):
+    def __init__(
+        self,
+        gyro_thresh_rad_s: float = np.radians(0.2),
+        accel_thresh_m_s2: float = 0.05,
+        gravity: float = 9.80665,
+        keep_s: float = 600.0,
+        margin_s: float = 1.0,
+    ):
         self.g_th, self.a_th, self.g = gyro_thresh_rad_s, accel_thresh_m_s2, gravity
         self.margin_ns = int(margin_s * 1e9)
         self.keep_ns = int(keep_s * 1e9)

@@ -13,17 +13,27 @@ the concept it configures:
 
 and the sections ``outputs`` (:class:`OutputsConfig`), ``filters``, ``targets``, ``icp``,
 ``prealignment``, ``network``, ``adjustment``, ``control_points`` and ``site``. A top-level key in no
-group that names no section is refused as well. The voxel size is resolved once (core/config.py ``voxel_size_of``); the ICP
+group that names no section is refused as well. The voxel size is resolved once (core/config.py
+``voxel_size_of``); the ICP
 (core/registration/config.py ``icp_config``), the map voxel and the registration stage's lengths follow
 it. :meth:`Settings.to_params` gives the effective configuration with every default, which
 :meth:`Settings.dump` writes as a params file that reads back to the same settings.
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 
-from .config import (NON_NEGATIVE, POSITIVE, SceneConfig, check_keys, load_keys, load_section,
-                     section_dict, site_reference_of)
+from .config import (
+    NON_NEGATIVE,
+    POSITIVE,
+    SceneConfig,
+    check_keys,
+    load_keys,
+    load_section,
+    section_dict,
+    site_reference_of,
+)
 from .control_points import ControlPointConfig
 from .filters import FilterConfig
 from .icp import ICPConfig
@@ -89,7 +99,7 @@ class OutputsConfig:
     idle_flush_s: float = field(default=1.0, metadata=NON_NEGATIVE)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "OutputsConfig":
+    def from_dict(cls, d: dict | None) -> OutputsConfig:
         return load_section(cls, d, "outputs")
 
 
@@ -124,7 +134,7 @@ class Settings:
         return [f.name for f in fields(cls) if f.name not in TOP_LEVEL]
 
     @classmethod
-    def from_params(cls, params: dict | None) -> "Settings":
+    def from_params(cls, params: dict | None) -> Settings:
         """The settings of a nested params dict (io/params.py ``load_params``, or a node's parameters);
         any key that is not a parameter, any value of the wrong type or out of range is a ConfigError."""
         params = section_dict(params, "")
@@ -133,16 +143,21 @@ class Settings:
         scene = load_keys(SceneConfig, params)
         voxel = scene.voxel
         icp = icp_config(params.get("icp"), voxel)
-        return cls(scene=replace(scene, voxel_size=voxel), map=load_keys(MapConfig, params).at_voxel(voxel),
-                   ingest=load_keys(IngestConfig, params), nodes=load_keys(NodeConfig, params),
-                   outputs=OutputsConfig.from_dict(params.get("outputs")),
-                   filters=FilterConfig.from_dict(params.get("filters")),
-                   targets=TargetConfig.from_dict(params.get("targets")), icp=icp,
-                   prealignment=PrealignmentConfig.from_dict(params.get("prealignment")),
-                   network=NetworkConfig.from_dict(params.get("network")).at_voxel(icp.voxel_size),
-                   adjustment=AdjustmentConfig.from_dict(params.get("adjustment")),
-                   control_points=ControlPointConfig.from_dict(params.get("control_points")),
-                   site=site_reference_of(params))
+        return cls(
+            scene=replace(scene, voxel_size=voxel),
+            map=load_keys(MapConfig, params).at_voxel(voxel),
+            ingest=load_keys(IngestConfig, params),
+            nodes=load_keys(NodeConfig, params),
+            outputs=OutputsConfig.from_dict(params.get("outputs")),
+            filters=FilterConfig.from_dict(params.get("filters")),
+            targets=TargetConfig.from_dict(params.get("targets")),
+            icp=icp,
+            prealignment=PrealignmentConfig.from_dict(params.get("prealignment")),
+            network=NetworkConfig.from_dict(params.get("network")).at_voxel(icp.voxel_size),
+            adjustment=AdjustmentConfig.from_dict(params.get("adjustment")),
+            control_points=ControlPointConfig.from_dict(params.get("control_points")),
+            site=site_reference_of(params),
+        )
 
     def to_params(self) -> dict:
         """The effective configuration as a nested params dict: every key with its value (the top-level

@@ -29,6 +29,7 @@ Covariance of the centre (scan frame, m^2):
 
 ROS-free (numpy / scipy).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -59,11 +60,11 @@ class TargetConfig:
     sphere_radii_m: tuple[float, ...] = field(default=(0.0725,), metadata=POSITIVE)
     sphere_radius_tol_m: float = field(default=0.015, metadata=NON_NEGATIVE)
     sigma_floor_m: float = field(default=0.0005, metadata=NON_NEGATIVE)
-    exempt_geometry_mixed: bool = True      # bright points removed only by the geometric mixed-pixel
-                                            # test still count (core/ingest.py: _target_candidates)
+    exempt_geometry_mixed: bool = True  # bright points removed only by the geometric mixed-pixel
+    # test still count (core/ingest.py: _target_candidates)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "TargetConfig":
+    def from_dict(cls, d: dict | None) -> TargetConfig:
         return load_section(cls, d, "targets")
 
 
@@ -71,13 +72,13 @@ class TargetConfig:
 class Target:
     """One extracted target, scan frame (metres)."""
 
-    centre: np.ndarray            # (3,)
-    covariance: np.ndarray        # (3, 3) m^2
-    kind: int                     # KIND_FLAT | KIND_SPHERE
+    centre: np.ndarray  # (3,)
+    covariance: np.ndarray  # (3, 3) m^2
+    kind: int  # KIND_FLAT | KIND_SPHERE
     n_points: int
-    radius: float                 # flat: in-plane radius of the points; sphere: the (known) radius used
-    rms: float                    # fit RMS (plane or sphere), m
-    normal: np.ndarray = field(default_factory=lambda: np.zeros(3))   # flat: towards the scanner
+    radius: float  # flat: in-plane radius of the points; sphere: the (known) radius used
+    rms: float  # fit RMS (plane or sphere), m
+    normal: np.ndarray = field(default_factory=lambda: np.zeros(3))  # flat: towards the scanner
 
     @property
     def kind_name(self) -> str:
@@ -89,8 +90,9 @@ class Target:
         return float(np.sqrt(np.trace(self.covariance)))
 
 
-def extract_targets(points: np.ndarray, reflectance: np.ndarray | None,
-                    cfg: TargetConfig | None = None) -> tuple[list[Target], list[dict]]:
+def extract_targets(
+    points: np.ndarray, reflectance: np.ndarray | None, cfg: TargetConfig | None = None
+) -> tuple[list[Target], list[dict]]:
     """Targets of one scan and the bright clusters rejected, each with its reason:
     ``(targets, [{'centroid', 'n_points', 'reason'}])``. Without reflectance there are no targets."""
     cfg = cfg or TargetConfig()
@@ -123,8 +125,11 @@ def _clusters(P: np.ndarray, link: float) -> np.ndarray:
         return np.zeros(1, int)
     pairs = cKDTree(P).query_pairs(link, output_type="ndarray")
     n = len(P)
-    g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n)) if len(pairs) else \
-        sp.coo_matrix((n, n))
+    g = (
+        sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        if len(pairs)
+        else sp.coo_matrix((n, n))
+    )
     return connected_components(g, directed=False)[1]
 
 
@@ -137,20 +142,25 @@ def _classify(C: np.ndarray, cfg: TargetConfig) -> tuple[Target | None, str]:
     cov_pts = Q.T @ Q / n
     evals, evecs = np.linalg.eigh(cov_pts)
     normal = evecs[:, 0]
-    if normal @ m > 0:                      # towards the scanner (origin of the scan frame)
+    if normal @ m > 0:  # towards the scanner (origin of the scan frame)
         normal = -normal
     plane_rms = float(np.sqrt(max(evals[0], 0.0)))
-    floor = cfg.sigma_floor_m ** 2 * np.eye(3)
+    floor = cfg.sigma_floor_m**2 * np.eye(3)
     if plane_rms <= cfg.max_rms_m:
         inplane = Q - np.outer(Q @ normal, normal)
-        r = float(np.sqrt((inplane ** 2).sum(axis=1).max()))
+        r = float(np.sqrt((inplane**2).sum(axis=1).max()))
         lo, hi = cfg.flat_radius_m
         if not lo <= r <= hi:
-            return None, (f"flat but wrong size: in-plane radius {1000 * r:.0f} mm outside "
-                          f"[{1000 * lo:.0f}, {1000 * hi:.0f}] mm (targets.flat_radius_m)")
+            return None, (
+                f"flat but wrong size: in-plane radius {1000 * r:.0f} mm outside "
+                f"[{1000 * lo:.0f}, {1000 * hi:.0f}] mm (targets.flat_radius_m)"
+            )
         return Target(m, cov_pts / n + floor, KIND_FLAT, n, r, plane_rms, normal), ""
     if not cfg.sphere_radii_m:
-        return None, f"not planar: plane RMS {1000 * plane_rms:.1f} mm > {1000 * cfg.max_rms_m:.1f} mm and no sphere radii"
+        return (
+            None,
+            f"not planar: plane RMS {1000 * plane_rms:.1f} mm > {1000 * cfg.max_rms_m:.1f} mm and no sphere radii",
+        )
     if n < 6:
         return None, f"not planar (plane RMS {1000 * plane_rms:.1f} mm) and too few points for a sphere fit ({n} < 6)"
     c_free, r_free, _ = _sphere_fit_free(C)
@@ -159,19 +169,24 @@ def _classify(C: np.ndarray, cfg: TargetConfig) -> tuple[Target | None, str]:
         return None, f"not planar (plane RMS {1000 * plane_rms:.1f} mm) and no sphere fits"
     r0 = float(radii[np.argmin(np.abs(radii - r_free))])
     if abs(r_free - r0) > cfg.sphere_radius_tol_m:
-        return None, (f"not planar (plane RMS {1000 * plane_rms:.1f} mm) and not a sphere target: fitted radius "
-                      f"{1000 * r_free:.0f} mm, known {[round(1000 * float(x), 1) for x in radii]} mm "
-                      f"+- {1000 * cfg.sphere_radius_tol_m:.0f} mm")
+        return None, (
+            f"not planar (plane RMS {1000 * plane_rms:.1f} mm) and not a sphere target: fitted radius "
+            f"{1000 * r_free:.0f} mm, known {[round(1000 * float(x), 1) for x in radii]} mm "
+            f"+- {1000 * cfg.sphere_radius_tol_m:.0f} mm"
+        )
     # fixed radius, started behind the visible cap (away from the scanner)
     u = m / max(np.linalg.norm(m), 1e-9)
     c, rms, JtJ = _sphere_fit_fixed(C, r0, m + u * r0 * 0.6)
     if c is None:
         return None, "sphere fit with the known radius did not converge"
     if rms > cfg.max_rms_m:
-        return None, f"not spherical: RMS {1000 * rms:.1f} mm > {1000 * cfg.max_rms_m:.1f} mm with radius {1000 * r0:.1f} mm"
+        return (
+            None,
+            f"not spherical: RMS {1000 * rms:.1f} mm > {1000 * cfg.max_rms_m:.1f} mm with radius {1000 * r0:.1f} mm",
+        )
     if np.linalg.norm(c) <= np.linalg.norm(m):
         return None, "sphere centre in front of the surface (concave): not a sphere target"
-    s2 = max(rms ** 2 * n / max(n - 3, 1), cfg.sigma_floor_m ** 2)
+    s2 = max(rms**2 * n / max(n - 3, 1), cfg.sigma_floor_m**2)
     try:
         cov = s2 * np.linalg.inv(JtJ)
     except np.linalg.LinAlgError:
@@ -182,7 +197,7 @@ def _classify(C: np.ndarray, cfg: TargetConfig) -> tuple[Target | None, str]:
 def _sphere_fit_free(C: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Algebraic fit |x|^2 = 2 a.x + b, refined by Gauss-Newton on |x - a| - r."""
     A = np.c_[2 * C, np.ones(len(C))]
-    y = (C ** 2).sum(axis=1)
+    y = (C**2).sum(axis=1)
     sol, *_ = np.linalg.lstsq(A, y, rcond=None)
     a = sol[:3]
     r2 = sol[3] + a @ a

@@ -13,14 +13,28 @@ Covariance convention (6x6, order x, y, z, rotation about X, Y, Z; metres and ra
 So a translation sigma is directly the uncertainty of the scan's origin in the parent frame, and a
 rotation sigma is a rotation about the parent's axes (for a levelled scan: roll, pitch, yaw).
 """
+
 from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 __all__ = [
-    "make_T", "inv", "compose", "rot_of", "trans_of", "exp_so3", "log_so3", "skew",
-    "apply", "rpy_of", "from_xyz_rpy", "delta", "boxplus", "adjoint_delta", "rotation_angle_deg",
+    "make_T",
+    "inv",
+    "compose",
+    "rot_of",
+    "trans_of",
+    "exp_so3",
+    "log_so3",
+    "skew",
+    "apply",
+    "rpy_of",
+    "from_xyz_rpy",
+    "delta",
+    "boxplus",
+    "adjoint_delta",
+    "rotation_angle_deg",
     "orthonormalize",
 ]
 

@@ -6,6 +6,7 @@ at most every ``min_interval_s``), ``/healthz``. Nothing else: every other metho
 are no write endpoints. Bound to 127.0.0.1 unless told otherwise. The page puts every string from
 the graph into the DOM with ``textContent`` / attributes, never as HTML.
 """
+
 from __future__ import annotations
 
 import json
@@ -18,12 +19,16 @@ from pathlib import Path
 from .state import DisplayState
 
 STATIC = Path(__file__).resolve().parent / "static"
-_FILES = {"/": ("index.html", "text/html; charset=utf-8"),
-          "/index.html": ("index.html", "text/html; charset=utf-8"),
-          "/static/app.js": ("app.js", "text/javascript; charset=utf-8"),
-          "/static/app.css": ("app.css", "text/css; charset=utf-8")}
-_CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
-        "base-uri 'none'; form-action 'none'; frame-ancestors 'none'")
+_FILES = {
+    "/": ("index.html", "text/html; charset=utf-8"),
+    "/index.html": ("index.html", "text/html; charset=utf-8"),
+    "/static/app.js": ("app.js", "text/javascript; charset=utf-8"),
+    "/static/app.css": ("app.css", "text/css; charset=utf-8"),
+}
+_CSP = (
+    "default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; connect-src 'self'; "
+    "base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+)
 
 
 def dumps(obj) -> bytes:
@@ -51,9 +56,10 @@ class DisplayServer:
         host, port = self.httpd.server_address[:2]
         return f"http://{host}:{port}/"
 
-    def start(self) -> "DisplayServer":
-        self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2},
-                                       name="field-display-http", daemon=True)
+    def start(self) -> DisplayServer:
+        self.thread = threading.Thread(
+            target=self.httpd.serve_forever, kwargs={"poll_interval": 0.2}, name="field-display-http", daemon=True
+        )
         self.thread.start()
         return self
 
@@ -73,7 +79,7 @@ class DisplayServer:
             protocol_version = "HTTP/1.1"
             server_version = "tls-field-display"
 
-            def log_message(self, *args):   # quiet: the node logs what matters
+            def log_message(self, *args):  # quiet: the node logs what matters
                 pass
 
             def _headers(self, code, ctype, length=None, extra=None):
@@ -137,7 +143,7 @@ class DisplayServer:
                             self.wfile.flush()
                             continue
                         dt = time.monotonic() - last_sent
-                        if dt < server.min_interval_s:       # coalesce bursts (one adjustment = many messages)
+                        if dt < server.min_interval_s:  # coalesce bursts (one adjustment = many messages)
                             time.sleep(server.min_interval_s - dt)
                         snap = server.state.snapshot()
                         rev = snap["rev"]

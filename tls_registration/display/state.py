@@ -16,6 +16,7 @@ JSON snapshots out. Inputs:
 Scan ids may be published again by a restarted graph: a known id with another stamp starts a new
 session, and a block-adjuster snapshot replaces whatever an earlier snapshot said.
 """
+
 from __future__ import annotations
 
 import math
@@ -108,15 +109,25 @@ def decimate_plan(xyz: np.ndarray, max_points: int = 50_000) -> dict:
     xyz = np.asarray(xyz, float).reshape(-1, 3)
     xyz = xyz[np.all(np.isfinite(xyz), axis=1)]
     if len(xyz) == 0:
-        return {"n": 0, "res": 0.05, "x0": 0.0, "y0": 0.0, "xy": [], "z": [], "zmin": 0.0, "zmax": 0.0,
-                "source_points": 0, "bbox": None}
+        return {
+            "n": 0,
+            "res": 0.05,
+            "x0": 0.0,
+            "y0": 0.0,
+            "xy": [],
+            "z": [],
+            "zmin": 0.0,
+            "zmax": 0.0,
+            "source_points": 0,
+            "bbox": None,
+        }
     lo = xyz[:, :2].min(axis=0)
     span = float(np.max(xyz[:, :2].max(axis=0) - lo)) + 1e-9
     res = max(0.02, span / 2000.0)
     while True:
         ij = np.floor((xyz[:, :2] - lo) / res).astype(np.int64)
         key = ij[:, 0] * 1_000_003 + ij[:, 1]
-        order = np.lexsort((xyz[:, 2], key))          # per cell, the highest z last
+        order = np.lexsort((xyz[:, 2], key))  # per cell, the highest z last
         k_sorted = key[order]
         last = np.r_[k_sorted[1:] != k_sorted[:-1], True]
         if last.sum() <= max_points:
@@ -131,11 +142,19 @@ def decimate_plan(xyz: np.ndarray, max_points: int = 50_000) -> dict:
     count = np.diff(np.r_[pos_first, len(k_sorted)])
     zmin, zmax = 0.0, 12.0
     zq = np.clip(np.round(255 * (np.clip(count - 2, 0, zmax) / zmax)), 0, 255).astype(int)
-    return {"n": int(len(sel)), "res": float(res), "x0": float(lo[0]), "y0": float(lo[1]),
-            "xy": cells.reshape(-1).tolist(), "z": zq.tolist(), "zmin": zmin, "zmax": zmax,
-            "source_points": int(len(xyz)),
-            # where most of the map is (a few returns through windows and doors reach far out)
-            "bbox": [float(v) for v in np.r_[np.percentile(xyz[:, :2], 1, axis=0), np.percentile(xyz[:, :2], 99, axis=0)]]}
+    return {
+        "n": int(len(sel)),
+        "res": float(res),
+        "x0": float(lo[0]),
+        "y0": float(lo[1]),
+        "xy": cells.reshape(-1).tolist(),
+        "z": zq.tolist(),
+        "zmin": zmin,
+        "zmax": zmax,
+        "source_points": int(len(xyz)),
+        # where most of the map is (a few returns through windows and doors reach far out)
+        "bbox": [float(v) for v in np.r_[np.percentile(xyz[:, :2], 1, axis=0), np.percentile(xyz[:, :2], 99, axis=0)]],
+    }
 
 
 @dataclass
@@ -147,7 +166,7 @@ class ScanView:
     reason: str = ""
     stage: str = ""
     values: dict = field(default_factory=dict)
-    from_snapshot: bool = False       # last said by a block-adjuster snapshot
+    from_snapshot: bool = False  # last said by a block-adjuster snapshot
 
 
 @dataclass
@@ -158,7 +177,7 @@ class RegView:
     status: str = "pending"
     reason: str = ""
     values: dict = field(default_factory=dict)
-    icp: dict = field(default_factory=dict)   # the ICP stage's record values (weak directions)
+    icp: dict = field(default_factory=dict)  # the ICP stage's record values (weak directions)
     from_snapshot: bool = False
 
     @property
@@ -177,8 +196,9 @@ def _reg_ends(name: str) -> tuple[str, str] | None:
 class DisplayState:
     """Thread-safe: the node's callbacks write, the web server's threads read snapshots."""
 
-    def __init__(self, max_map_points: int = 50_000, prior_far_m: float = 0.5, prior_far_deg: float = 5.0,
-                 spacing_m: float = 6.5):
+    def __init__(
+        self, max_map_points: int = 50_000, prior_far_m: float = 0.5, prior_far_deg: float = 5.0, spacing_m: float = 6.5
+    ):
         self.max_map_points = int(max_map_points)
         self.prior_far_m, self.prior_far_deg = float(prior_far_m), float(prior_far_deg)
         self.default_spacing = float(spacing_m)
@@ -200,7 +220,7 @@ class DisplayState:
         self.global_test: dict = {}
         self.adjustments = 0
         self.last_adjustment_time: float | None = None
-        self._map = decimate_plan(np.zeros((0, 3)))   # the old acquisition's map is not this one's
+        self._map = decimate_plan(np.zeros((0, 3)))  # the old acquisition's map is not this one's
         self.map_revision += 1
         self.sessions += 1
 
@@ -274,13 +294,22 @@ class DisplayState:
                 g = self.regs.get(name)
                 if g is None:
                     g = self.regs[name] = RegView(name, *ends)
-                g.status, g.reason, g.values, g.from_snapshot = v.get("status", "accepted"), v.get("reason", ""), v, True
+                g.status, g.reason, g.values, g.from_snapshot = (
+                    v.get("status", "accepted"),
+                    v.get("reason", ""),
+                    v,
+                    True,
+                )
                 seen_regs.add(name)
             elif name.startswith("scan_"):
                 s = self._scan(name)
                 s.stamp_ns = _int(v.get("stamp_ns")) or s.stamp_ns
-                s.status, s.reason, s.stage, s.values = v.get("status", "pending"), v.get("reason", ""), \
-                    "block_adjuster", v
+                s.status, s.reason, s.stage, s.values = (
+                    v.get("status", "pending"),
+                    v.get("reason", ""),
+                    "block_adjuster",
+                    v,
+                )
                 s.from_snapshot = True
                 seen_scans.add(name)
             elif name == "network global test":
@@ -303,7 +332,7 @@ class DisplayState:
 
     def _pose_into(self, table: str, stamp_ns: int, child: str, T: np.ndarray, C: np.ndarray):
         with self.lock:
-            self._check_session(child, int(stamp_ns))   # may reset: look the table up after it
+            self._check_session(child, int(stamp_ns))  # may reset: look the table up after it
             getattr(self, table)[child] = (int(stamp_ns), np.asarray(T, float), np.asarray(C, float))
             s = self._scan(child)
             s.stamp_ns = s.stamp_ns or int(stamp_ns)
@@ -378,10 +407,19 @@ class DisplayState:
             pose = self.poses.get(s.id)
             if pose is not None and p is not None and p[2] == "adjusted":
                 e = ellipse(pose[2][:2, :2])
-            out_scans.append({"id": s.id, "n": s.index, "st": s.status, "r": s.reason[:400],
-                              "x": None if p is None else round(p[0], 3), "y": None if p is None else round(p[1], 3),
-                              "src": None if p is None else p[2], "mm": mm,
-                              "e": None if e is None else [round(e[0], 5), round(e[1], 5), round(e[2], 3)]})
+            out_scans.append(
+                {
+                    "id": s.id,
+                    "n": s.index,
+                    "st": s.status,
+                    "r": s.reason[:400],
+                    "x": None if p is None else round(p[0], 3),
+                    "y": None if p is None else round(p[1], 3),
+                    "src": None if p is None else p[2],
+                    "mm": mm,
+                    "e": None if e is None else [round(e[0], 5), round(e[1], 5), round(e[2], 3)],
+                }
+            )
         # the network as the adjuster has it (ICP pairs of a scan not yet adjusted are drawn, not counted)
         active = [g for g in self.regs.values() if g.status in ("accepted", "flagged") and g.from_snapshot]
         nbrs: dict[str, set[str]] = {}
@@ -396,18 +434,36 @@ class DisplayState:
                 continue
             r = g.redundancy
             cls = "removed" if g.status == "removed" else redundancy_class(r)
-            out_regs.append({"a": g.a, "b": g.b, "st": g.status, "c": cls,
-                             "rd": None if r is None else round(r, 3),
-                             "r": "" if g.status == "accepted" else g.reason[:400]})
+            out_regs.append(
+                {
+                    "a": g.a,
+                    "b": g.b,
+                    "st": g.status,
+                    "c": cls,
+                    "rd": None if r is None else round(r, 3),
+                    "r": "" if g.status == "accepted" else g.reason[:400],
+                }
+            )
             if g.status == "flagged":
                 arrows += self._weak_arrows(g, pos)
         warnings, guides = self._warnings(scans, pos, nbrs, spacing)
         counts = {k: sum(1 for s in scans if s.status == k) for k in ("registered", "pending", "failed", "flagged")}
-        return {"rev": self.revision, "map_rev": self.map_revision, "session": self.sessions,
-                "adjustments": self.adjustments, "time": time.time(),
-                "last_adjustment": self.last_adjustment_time, "scans": out_scans, "regs": out_regs,
-                "arrows": arrows, "warnings": warnings, "guides": guides, "global": self.global_test,
-                "counts": counts, "spacing_m": round(spacing, 2)}
+        return {
+            "rev": self.revision,
+            "map_rev": self.map_revision,
+            "session": self.sessions,
+            "adjustments": self.adjustments,
+            "time": time.time(),
+            "last_adjustment": self.last_adjustment_time,
+            "scans": out_scans,
+            "regs": out_regs,
+            "arrows": arrows,
+            "warnings": warnings,
+            "guides": guides,
+            "global": self.global_test,
+            "counts": counts,
+            "spacing_m": round(spacing, 2),
+        }
 
     def _weak_arrows(self, g: RegView, pos) -> list[dict]:
         """Weak translation directions of a flagged registration, as plan arrows at the edge's middle.
@@ -422,12 +478,21 @@ class DisplayState:
                 continue
             ax = R @ np.array([float(m.group(2)), float(m.group(3)), float(m.group(4))])
             h = float(np.hypot(ax[0], ax[1]))
-            if h < 0.3:          # mostly vertical: not drawable on a plan, the warning says it
+            if h < 0.3:  # mostly vertical: not drawable on a plan, the warning says it
                 continue
             mx = 0.5 * (pos[g.a][0] + pos[g.b][0])
             my = 0.5 * (pos[g.a][1] + pos[g.b][1])
-            out.append({"x": round(mx, 3), "y": round(my, 3), "dx": round(ax[0] / h, 3), "dy": round(ax[1] / h, 3),
-                        "a": g.a, "b": g.b, "t": text[:200]})
+            out.append(
+                {
+                    "x": round(mx, 3),
+                    "y": round(my, 3),
+                    "dx": round(ax[0] / h, 3),
+                    "dy": round(ax[1] / h, 3),
+                    "a": g.a,
+                    "b": g.b,
+                    "t": text[:200],
+                }
+            )
         return out
 
     def _warnings(self, scans, pos, nbrs, spacing):
@@ -435,60 +500,107 @@ class DisplayState:
         lo, hi = max(2, round(0.75 * spacing)), max(3, round(1.2 * spacing))
         reach = f"~{lo}-{hi} m"
         by_id = {s.id: s for s in scans}
-        placed = [s.id for s in scans if s.id in pos and s.status in PLACED
-                  and pos[s.id][2] == "adjusted"]
+        placed = [s.id for s in scans if s.id in pos and s.status in PLACED and pos[s.id][2] == "adjusted"]
 
         def warn(kind, level, subject, text, guidance="", at=None):
-            W.append({"k": kind, "lvl": level, "s": subject, "t": text, "g": guidance,
-                      "at": None if at is None else [round(at[0], 3), round(at[1], 3)]})
+            W.append(
+                {
+                    "k": kind,
+                    "lvl": level,
+                    "s": subject,
+                    "t": text,
+                    "g": guidance,
+                    "at": None if at is None else [round(at[0], 3), round(at[1], 3)],
+                }
+            )
 
         for s in scans:
             reason = s.reason or ""
             if s.status == "failed":
                 near = self._nearest(s.id, pos, placed)
                 if "not registered" in reason and near:
-                    gd = (f"move the setup closer to {near} so the scans overlap more (within {reach}), or add a "
-                          f"setup between them")
+                    gd = (
+                        f"move the setup closer to {near} so the scans overlap more (within {reach}), or add a "
+                        f"setup between them"
+                    )
                 else:
                     gd = "scan this setup again" + (f" (it should overlap {near})" if near else "")
-                warn("failed", 2, [s.id], f"{s.id} failed: {reason or 'no reason given'}", gd,
-                     pos[s.id][:2] if s.id in pos else None)
+                warn(
+                    "failed",
+                    2,
+                    [s.id],
+                    f"{s.id} failed: {reason or 'no reason given'}",
+                    gd,
+                    pos[s.id][:2] if s.id in pos else None,
+                )
             if s.status == "flagged" and "dead end" in reason:
                 g = self._dead_end_guidance(s.id, pos, nbrs, placed, spacing, reach)
                 nb = sorted(nbrs.get(s.id, ()))
                 via = f" (only {nb[0]} connects it)" if len(nb) == 1 else ""
-                warn("dead_end", 1, [s.id], f"{s.id} is a dead end: a single registration holds it{via}, so "
-                     "nothing checks its pose. Add a connecting scan or a control point.",
-                     g["t"] if g else "", pos[s.id][:2] if s.id in pos else None)
+                warn(
+                    "dead_end",
+                    1,
+                    [s.id],
+                    f"{s.id} is a dead end: a single registration holds it{via}, so "
+                    "nothing checks its pose. Add a connecting scan or a control point.",
+                    g["t"] if g else "",
+                    pos[s.id][:2] if s.id in pos else None,
+                )
                 if g:
                     G.append(g)
             if s.status == "flagged" and "stationing accuracy" in reason and "worse than" in reason:
                 m = re.search(r"stationing accuracy ([\d.]+) mm worse than the required ([\d.]+) mm", reason)
-                txt = (f"{s.id}: stationing accuracy {m.group(1)} mm is worse than the required {m.group(2)} mm"
-                       if m else f"{s.id}: stationing accuracy worse than required")
-                warn("accuracy", 1, [s.id], txt, f"add a setup that overlaps {s.id} and a well-determined neighbour",
-                     pos[s.id][:2] if s.id in pos else None)
+                txt = (
+                    f"{s.id}: stationing accuracy {m.group(1)} mm is worse than the required {m.group(2)} mm"
+                    if m
+                    else f"{s.id}: stationing accuracy worse than required"
+                )
+                warn(
+                    "accuracy",
+                    1,
+                    [s.id],
+                    txt,
+                    f"add a setup that overlaps {s.id} and a well-determined neighbour",
+                    pos[s.id][:2] if s.id in pos else None,
+                )
             pf = self._prior_far(s)
             if pf:
-                warn("prior_far", 1, [s.id], pf, "check the compass away from steel, or enter the prior by hand "
-                     "if it keeps failing", pos[s.id][:2] if s.id in pos else None)
+                warn(
+                    "prior_far",
+                    1,
+                    [s.id],
+                    pf,
+                    "check the compass away from steel, or enter the prior by hand if it keeps failing",
+                    pos[s.id][:2] if s.id in pos else None,
+                )
         for g in sorted(self.regs.values(), key=lambda g: (_scan_order(g.b), _scan_order(g.a))):
             label = f"registration {g.a} \u2192 {g.b}"
             mid = None
             if g.a in pos and g.b in pos:
                 mid = (0.5 * (pos[g.a][0] + pos[g.b][0]), 0.5 * (pos[g.a][1] + pos[g.b][1]))
             if g.status == "removed":
-                warn("blunder", 2, [g.a, g.b], f"{label} was removed as a blunder by the adjustment "
-                     f"({g.reason.replace('removed as a blunder by data snooping: ', '')[:200]})",
-                     f"check {g.a} and {g.b} (a person or an object moved?); rescan one of them if in doubt", mid)
+                warn(
+                    "blunder",
+                    2,
+                    [g.a, g.b],
+                    f"{label} was removed as a blunder by the adjustment "
+                    f"({g.reason.replace('removed as a blunder by data snooping: ', '')[:200]})",
+                    f"check {g.a} and {g.b} (a person or an object moved?); rescan one of them if in doubt",
+                    mid,
+                )
                 continue
             if g.status not in ("accepted", "flagged"):
                 continue
             r = g.redundancy
             if r is not None and r < R_WEAK:
-                warn("uncontrolled", 1, [g.a, g.b], f"{label} is uncontrolled: partial redundancy {r:.2f} < "
-                     f"{R_WEAK}, no other measurement checks it",
-                     f"add a setup that overlaps both {g.a} and {g.b}", mid)
+                warn(
+                    "uncontrolled",
+                    1,
+                    [g.a, g.b],
+                    f"{label} is uncontrolled: partial redundancy {r:.2f} < {R_WEAK}, no other measurement checks it",
+                    f"add a setup that overlaps both {g.a} and {g.b}",
+                    mid,
+                )
             for k in sorted(x for x in g.icp if x.startswith("weak_direction_")):
                 text = str(g.icp[k])
                 m = _AXIS.search(text)
@@ -498,18 +610,35 @@ class DisplayState:
                     ax = R @ np.array([float(m.group(2)), float(m.group(3)), float(m.group(4))])
                     sm = _SIGMA.search(text)
                     sig = f" (sigma {sm.group(1)} {sm.group(2)})" if sm else ""
-                    where = ("vertically" if abs(ax[2]) > 0.8 else
-                             f"along the {plan_axis(ax[0], ax[1])} axis of the plan")
-                    warn("weak_direction", 1, [g.a, g.b], f"{label} is weak {where}{sig}: the scans "
-                         "see too little structure across it (a corridor?)",
-                         "add a setup that sees a cross wall, a door or a corner, or a target, from both", mid)
+                    where = (
+                        "vertically" if abs(ax[2]) > 0.8 else f"along the {plan_axis(ax[0], ax[1])} axis of the plan"
+                    )
+                    warn(
+                        "weak_direction",
+                        1,
+                        [g.a, g.b],
+                        f"{label} is weak {where}{sig}: the scans see too little structure across it (a corridor?)",
+                        "add a setup that sees a cross wall, a door or a corner, or a target, from both",
+                        mid,
+                    )
                 else:
-                    warn("weak_direction", 1, [g.a, g.b], f"{label}: {text[:200]}",
-                         "add a setup with more structure in common with both", mid)
+                    warn(
+                        "weak_direction",
+                        1,
+                        [g.a, g.b],
+                        f"{label}: {text[:200]}",
+                        "add a setup with more structure in common with both",
+                        mid,
+                    )
         gt = self.global_test
         if gt and gt.get("passed") is False:
-            warn("global_test", 2, [], "the global test of the network failed: " + str(gt.get("text", ""))[:300],
-                 "look at the removed and flagged registrations first")
+            warn(
+                "global_test",
+                2,
+                [],
+                "the global test of the network failed: " + str(gt.get("text", ""))[:300],
+                "look at the removed and flagged registrations first",
+            )
         order = {k: i for i, k in enumerate(KIND_ORDER)}
         W.sort(key=lambda w: (-w["lvl"], order.get(w["k"], 99), -max([_scan_order(x) for x in w["s"]] or [-1])))
         del by_id
@@ -543,8 +672,14 @@ class DisplayState:
                 target, why = n, f"where it also sees {n}, so it registers to both and closes a loop"
         px, py = pos[sid][:2]
         if target is None:
-            return {"scan": sid, "x": px, "y": py, "tx": px, "ty": py,
-                    "t": f"place the next setup within {reach} of {sid} so that it overlaps it"}
+            return {
+                "scan": sid,
+                "x": px,
+                "y": py,
+                "tx": px,
+                "ty": py,
+                "t": f"place the next setup within {reach} of {sid} so that it overlaps it",
+            }
         tx, ty = pos[target][:2]
         d = math.hypot(tx - px, ty - py)
         if d < 1e-6:
@@ -552,9 +687,15 @@ class DisplayState:
         step = float(np.clip(0.5 * d, 0.5 * spacing, spacing))
         step = min(step, d) if target in nb else step
         gx, gy = px + (tx - px) / d * step, py + (ty - py) / d * step
-        return {"scan": sid, "x": round(px, 3), "y": round(py, 3), "tx": round(gx, 3), "ty": round(gy, 3),
-                "t": f"place the next setup within {reach} of {sid}, towards {target} ({plan_direction(tx - px, ty - py)} "
-                     f"on the plan, {target} is {d:.1f} m away), {why}"}
+        return {
+            "scan": sid,
+            "x": round(px, 3),
+            "y": round(py, 3),
+            "tx": round(gx, 3),
+            "ty": round(gy, 3),
+            "t": f"place the next setup within {reach} of {sid}, towards {target} ({plan_direction(tx - px, ty - py)} "
+            f"on the plan, {target} is {d:.1f} m away), {why}",
+        }
 
     def _prior_far(self, s: ScanView) -> str:
         p, q = self.poses.get(s.id), self.priors.get(s.id)
@@ -570,9 +711,13 @@ class DisplayState:
         far_yaw = dyaw > max(self.prior_far_deg, 3 * sig_yaw)
         far_pos = d > max(self.prior_far_m, 3 * sig_h)
         if far_yaw:
-            return (f"{s.id}: the prior heading was {dyaw:.0f}\u00b0 off the adjusted result "
-                    f"(prior 1-sigma {sig_yaw:.1f}\u00b0): compass disturbed?")
+            return (
+                f"{s.id}: the prior heading was {dyaw:.0f}\u00b0 off the adjusted result "
+                f"(prior 1-sigma {sig_yaw:.1f}\u00b0): compass disturbed?"
+            )
         if far_pos:
-            return (f"{s.id}: the prior position was {d:.2f} m from the adjusted result "
-                    f"(prior 1-sigma {sig_h:.2f} m): sensors disturbed or the scanner was carried unusually?")
+            return (
+                f"{s.id}: the prior position was {d:.2f} m from the adjusted result "
+                f"(prior 1-sigma {sig_h:.2f} m): sensors disturbed or the scanner was carried unusually?"
+            )
         return ""

@@ -5,12 +5,13 @@ so that mcap-ros2-support, rosbags and ``ros2 bag`` read them back. Reading a tr
 file yields every message that could be recovered and then records the problem in
 :attr:`BagReader.error` instead of raising in the middle of a replay.
 """
+
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
 
 from mcap.writer import CompressionType, Writer
 
@@ -20,9 +21,9 @@ from . import messages
 @dataclass
 class BagMessage:
     topic: str
-    msgtype: str          # e.g. 'sensor_msgs/msg/PointCloud2'
+    msgtype: str  # e.g. 'sensor_msgs/msg/PointCloud2'
     log_time_ns: int
-    data: bytes           # CDR
+    data: bytes  # CDR
 
     def decode(self):
         return messages.deserialize(self.data, self.msgtype)
@@ -47,18 +48,26 @@ class BagWriter:
         if key not in self._channels:
             if msgtype not in self._schemas:
                 self._schemas[msgtype] = self._w.register_schema(
-                    name=msgtype, encoding="ros2msg", data=messages.msgdef(msgtype).encode())
+                    name=msgtype, encoding="ros2msg", data=messages.msgdef(msgtype).encode()
+                )
             self._channels[key] = self._w.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=self._schemas[msgtype],
-                metadata={"offered_qos_profiles": ""})
+                topic=topic,
+                message_encoding="cdr",
+                schema_id=self._schemas[msgtype],
+                metadata={"offered_qos_profiles": ""},
+            )
         return self._channels[key]
 
     def write(self, topic: str, msgtype: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None):
         cid = self.channel(topic, msgtype)
         self._seq += 1
-        self._w.add_message(channel_id=cid, log_time=int(log_time_ns), data=bytes(data),
-                            publish_time=int(publish_time_ns if publish_time_ns is not None else log_time_ns),
-                            sequence=self._seq)
+        self._w.add_message(
+            channel_id=cid,
+            log_time=int(log_time_ns),
+            data=bytes(data),
+            publish_time=int(publish_time_ns if publish_time_ns is not None else log_time_ns),
+            sequence=self._seq,
+        )
         self.count += 1
 
     def write_msg(self, topic: str, msgtype: str, msg, log_time_ns: int):
@@ -99,6 +108,7 @@ class BagReader:
 
     def _iter_mcap(self) -> Iterator[BagMessage]:
         from mcap.reader import make_reader
+
         try:
             with open(self.path, "rb") as fh:
                 summary_ok = True
@@ -119,8 +129,9 @@ class BagReader:
             self.error = f"{type(e).__name__}: {e}"
 
     def _stream_mcap(self, fh) -> Iterator[BagMessage]:
-        from mcap.stream_reader import StreamReader
         from mcap.records import Channel, Message, Schema
+        from mcap.stream_reader import StreamReader
+
         fh.seek(0)
         schemas: dict[int, str] = {}
         channels: dict[int, tuple[str, int]] = {}
@@ -142,6 +153,7 @@ class BagReader:
 
     def _iter_rosbag2(self) -> Iterator[BagMessage]:
         from rosbags.highlevel import AnyReader
+
         try:
             with AnyReader([self.path], default_typestore=messages.TYPESTORE) as reader:
                 conns = [c for c in reader.connections if self.topics is None or c.topic in self.topics]

@@ -1,11 +1,17 @@
 """The control-point file: a ``name,x,y,z[,sigma]`` CSV (m) read into the control points that
 core/control_points.py matches targets to, and the check built from the params section ``control_points``."""
+
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..core.control_points import (ControlPoint, ControlPointCheck, ControlPointConfig, ControlPointError,
-                                   parse_control_points)
+from ..core.control_points import (
+    ControlPoint,
+    ControlPointCheck,
+    ControlPointConfig,
+    ControlPointError,
+    parse_control_points,
+)
 
 __all__ = ["load_control_points", "control_point_check"]
 

@@ -4,12 +4,13 @@ Pure Python (no rclpy): the offline command, the simulator and the nodes all bui
 messages here. CDR bytes from :func:`serialize` are what rclpy publishes (``publisher.publish(bytes)``)
 and what the MCAP recorder stores.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
 import struct
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
@@ -47,7 +48,7 @@ def _serialize_pointcloud2(msg) -> bytes:
     depend on the data, so the message is serialised with empty data and the buffer joined in."""
     data = np.ascontiguousarray(msg.data, dtype=np.uint8).reshape(-1)
     head = bytes(TYPESTORE.serialize_cdr(dataclasses.replace(msg, data=np.zeros(0, np.uint8)), POINTCLOUD2))
-    if head[:2] != b"\x00\x01" or head[-5:-1] != b"\x00\x00\x00\x00":      # not the expected layout
+    if head[:2] != b"\x00\x01" or head[-5:-1] != b"\x00\x00\x00\x00":  # not the expected layout
         return bytes(TYPESTORE.serialize_cdr(msg, POINTCLOUD2))
     return b"".join((head[:-5], struct.pack("<I", data.size), memoryview(data), head[-1:]))
 
@@ -66,9 +67,9 @@ def _pointcloud2_view(data):
     caller then uses rosbags, which also reports the error)."""
     try:
         buf = memoryview(data).cast("B")
-        if len(buf) < 4 or bytes(buf[:2]) != b"\x00\x01":      # CDR_LE only
+        if len(buf) < 4 or bytes(buf[:2]) != b"\x00\x01":  # CDR_LE only
             return None
-        pos = 4                                                 # alignment is relative to here
+        pos = 4  # alignment is relative to here
 
         def align(k):
             nonlocal pos
@@ -77,7 +78,7 @@ def _pointcloud2_view(data):
         def u32():
             nonlocal pos
             align(4)
-            v = int.from_bytes(buf[pos:pos + 4], "little")
+            v = int.from_bytes(buf[pos : pos + 4], "little")
             pos += 4
             return v
 
@@ -86,7 +87,7 @@ def _pointcloud2_view(data):
             n = u32()
             if n < 1 or pos + n > len(buf):
                 raise ValueError("bad string")
-            v = bytes(buf[pos:pos + n - 1]).decode("utf-8")
+            v = bytes(buf[pos : pos + n - 1]).decode("utf-8")
             pos += n
             return v
 
@@ -120,18 +121,27 @@ def _pointcloud2_view(data):
     except (ValueError, IndexError, UnicodeDecodeError):
         return None
     header = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec), frame_id=frame)
-    return T[POINTCLOUD2](header=header, height=height, width=width, fields=fields, is_bigendian=bool(big),
-                          point_step=point_step, row_step=row_step, data=arr, is_dense=bool(dense))
+    return T[POINTCLOUD2](
+        header=header,
+        height=height,
+        width=width,
+        fields=fields,
+        is_bigendian=bool(big),
+        point_step=point_step,
+        row_step=row_step,
+        data=arr,
+        is_dense=bool(dense),
+    )
 
 
 def cdr_frame_id(data: bytes) -> str:
     """The header frame_id of a CDR message whose first field is a std_msgs/Header, without decoding
     the rest (cheap for a 20 M-point cloud): encapsulation (4), stamp (8), string length (4), string."""
     n = int.from_bytes(data[12:16], "little" if data[1] == 1 else "big")
-    return bytes(data[16:16 + max(n - 1, 0)]).decode("utf-8", "replace")
+    return bytes(data[16 : 16 + max(n - 1, 0)]).decode("utf-8", "replace")
 
 
-@lru_cache(maxsize=None)
+@cache
 def msgdef(msgtype: str) -> str:
     """The ``ros2msg`` schema text of a type with all its dependencies (MCAP ROS 2 profile)."""
     return TYPESTORE.generate_msgdef(msgtype, ros_version=2)[0]
@@ -191,8 +201,10 @@ _I3 = np.eye(3)
 
 def pose_msg(Tm: np.ndarray):
     p = Tm[:3, 3]
-    return T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                                       orientation=_quat(Tm[:3, :3]))
+    return T["geometry_msgs/msg/Pose"](
+        position=T["geometry_msgs/msg/Point"](x=float(p[0]), y=float(p[1]), z=float(p[2])),
+        orientation=_quat(Tm[:3, :3]),
+    )
 
 
 def pose_to_T(pose) -> np.ndarray:
@@ -222,21 +234,32 @@ def odometry(ns: int, frame_id: str, child_frame_id: str, Tm: np.ndarray, cov: n
     """nav_msgs/Odometry: the pose of ``child`` in ``frame`` with 6x6 covariance (twist unused)."""
     twist = T["geometry_msgs/msg/TwistWithCovariance"](
         twist=T["geometry_msgs/msg/Twist"](linear=_vec3((0, 0, 0)), angular=_vec3((0, 0, 0))),
-        covariance=np.full(36, 0.0))
-    return T[ODOMETRY](header=header(ns, frame_id), child_frame_id=child_frame_id,
-                       pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose_msg(Tm), covariance=_cov36(cov)),
-                       twist=twist)
+        covariance=np.full(36, 0.0),
+    )
+    return T[ODOMETRY](
+        header=header(ns, frame_id),
+        child_frame_id=child_frame_id,
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose_msg(Tm), covariance=_cov36(cov)),
+        twist=twist,
+    )
 
 
 def read_odometry(msg) -> tuple[int, str, str, np.ndarray, np.ndarray]:
     """(stamp_ns, frame_id, child_frame_id, T, covariance 6x6)."""
-    return (stamp_ns(msg.header), msg.header.frame_id, msg.child_frame_id, pose_to_T(msg.pose.pose),
-            np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6))
+    return (
+        stamp_ns(msg.header),
+        msg.header.frame_id,
+        msg.child_frame_id,
+        pose_to_T(msg.pose.pose),
+        np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6),
+    )
 
 
 def pose_with_covariance_stamped(ns: int, frame_id: str, Tm: np.ndarray, cov: np.ndarray | None):
-    return T[POSE_WITH_COV_STAMPED](header=header(ns, frame_id),
-                                    pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose_msg(Tm), covariance=_cov36(cov)))
+    return T[POSE_WITH_COV_STAMPED](
+        header=header(ns, frame_id),
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose_msg(Tm), covariance=_cov36(cov)),
+    )
 
 
 def pose_array(ns: int, frame_id: str, poses: list[np.ndarray]):
@@ -244,16 +267,29 @@ def pose_array(ns: int, frame_id: str, poses: list[np.ndarray]):
 
 
 # ---------------------------------------------------------------- point clouds
-def pointcloud(ns: int, frame_id: str, points: np.ndarray, attributes: dict | None = None,
-               xyz_dtype=np.float32, grid_shape: tuple[int, int] | None = None, reflectance_name: str = "r"):
+def pointcloud(
+    ns: int,
+    frame_id: str,
+    points: np.ndarray,
+    attributes: dict | None = None,
+    xyz_dtype=np.float32,
+    grid_shape: tuple[int, int] | None = None,
+    reflectance_name: str = "r",
+):
     fields, step, data = pointcloud2.encode_fields(points, attributes, xyz_dtype, reflectance_name)
     n = points.shape[0]
     h, w = grid_shape if grid_shape else (1, n)
     return T[POINTCLOUD2](
-        header=header(ns, frame_id), height=h, width=w,
+        header=header(ns, frame_id),
+        height=h,
+        width=w,
         fields=[T["sensor_msgs/msg/PointField"](name=nm, offset=off, datatype=dt, count=1) for nm, off, dt in fields],
-        is_bigendian=False, point_step=step, row_step=step * w,
-        data=np.frombuffer(data, dtype=np.uint8), is_dense=bool(np.all(np.isfinite(points))))
+        is_bigendian=False,
+        point_step=step,
+        row_step=step * w,
+        data=np.frombuffer(data, dtype=np.uint8),
+        is_dense=bool(np.all(np.isfinite(points))),
+    )
 
 
 # ---------------------------------------------------------------- sensors
@@ -264,23 +300,34 @@ def imu(ns: int, frame_id: str, gyro, accel, gyro_var: float = 0.0, accel_var: f
     """sensor_msgs/Imu without orientation (REP 145: orientation_covariance[0] = -1)."""
     ocov = np.zeros(9)
     ocov[0] = -1.0
-    return T[IMU](header=header(ns, frame_id),
-                  orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
-                  orientation_covariance=ocov,
-                  angular_velocity=_vec3(gyro), angular_velocity_covariance=np.eye(3).reshape(9) * gyro_var,
-                  linear_acceleration=_vec3(accel), linear_acceleration_covariance=np.eye(3).reshape(9) * accel_var)
+    return T[IMU](
+        header=header(ns, frame_id),
+        orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        orientation_covariance=ocov,
+        angular_velocity=_vec3(gyro),
+        angular_velocity_covariance=np.eye(3).reshape(9) * gyro_var,
+        linear_acceleration=_vec3(accel),
+        linear_acceleration_covariance=np.eye(3).reshape(9) * accel_var,
+    )
 
 
 def magnetic_field(ns: int, frame_id: str, field, var: float = 0.0):
-    return T[MAGNETIC_FIELD](header=header(ns, frame_id), magnetic_field=_vec3(field),
-                             magnetic_field_covariance=np.eye(3).reshape(9) * var)
+    return T[MAGNETIC_FIELD](
+        header=header(ns, frame_id), magnetic_field=_vec3(field), magnetic_field_covariance=np.eye(3).reshape(9) * var
+    )
 
 
 def navsatfix(ns: int, frame_id: str, llh, cov3: np.ndarray, status: int):
     st = T["sensor_msgs/msg/NavSatStatus"](status=int(status), service=1)
-    return T[NAVSATFIX](header=header(ns, frame_id), status=st, latitude=float(llh[0]), longitude=float(llh[1]),
-                        altitude=float(llh[2]), position_covariance=np.asarray(cov3, float).reshape(9),
-                        position_covariance_type=3)
+    return T[NAVSATFIX](
+        header=header(ns, frame_id),
+        status=st,
+        latitude=float(llh[0]),
+        longitude=float(llh[1]),
+        altitude=float(llh[2]),
+        position_covariance=np.asarray(cov3, float).reshape(9),
+        position_covariance_type=3,
+    )
 
 
 def fluid_pressure(ns: int, frame_id: str, pa: float, var: float = 0.0):
@@ -293,35 +340,72 @@ def diagnostic_array(ns: int, statuses: list[dict]):
     out = []
     for s in statuses:
         kv = [T["diagnostic_msgs/msg/KeyValue"](key=str(k), value=str(v)) for k, v in s.get("values", {}).items()]
-        out.append(T["diagnostic_msgs/msg/DiagnosticStatus"](level=int(s["level"]),
-                                                             name=str(s["name"]), message=str(s["message"]),
-                                                             hardware_id=str(s.get("hardware_id", "")), values=kv))
+        out.append(
+            T["diagnostic_msgs/msg/DiagnosticStatus"](
+                level=int(s["level"]),
+                name=str(s["name"]),
+                message=str(s["message"]),
+                hardware_id=str(s.get("hardware_id", "")),
+                values=kv,
+            )
+        )
     return T[DIAGNOSTIC_ARRAY](header=header(ns, ""), status=out)
 
 
 def read_diagnostics(msg) -> list[dict]:
-    return [{"level": int(s.level), "name": s.name, "message": s.message, "hardware_id": s.hardware_id,
-             "values": {kv.key: kv.value for kv in s.values}} for s in msg.status]
+    return [
+        {
+            "level": int(s.level),
+            "name": s.name,
+            "message": s.message,
+            "hardware_id": s.hardware_id,
+            "values": {kv.key: kv.value for kv in s.values},
+        }
+        for s in msg.status
+    ]
 
 
 def color(r, g, b, a=1.0):
     return T["std_msgs/msg/ColorRGBA"](r=float(r), g=float(g), b=float(b), a=float(a))
 
 
-def marker(ns_stamp: int, frame_id: str, namespace: str, mid: int, mtype: int, points=None, colors=None,
-           pose: np.ndarray | None = None, scale=(0.2, 0.2, 0.2), rgba=(1, 1, 1, 1), text: str = "", action: int = 0):
+def marker(
+    ns_stamp: int,
+    frame_id: str,
+    namespace: str,
+    mid: int,
+    mtype: int,
+    points=None,
+    colors=None,
+    pose: np.ndarray | None = None,
+    scale=(0.2, 0.2, 0.2),
+    rgba=(1, 1, 1, 1),
+    text: str = "",
+    action: int = 0,
+):
     """visualization_msgs/Marker (types: 2 sphere, 4 line strip, 5 line list, 7 sphere list, 9 text)."""
     P = T["geometry_msgs/msg/Point"]
     return T["visualization_msgs/msg/Marker"](
-        header=header(ns_stamp, frame_id), ns=namespace, id=int(mid), type=int(mtype), action=int(action),
-        pose=pose_msg(pose if pose is not None else np.eye(4)), scale=_vec3(scale), color=color(*rgba),
-        lifetime=_MARKER_PARTS["lifetime"], frame_locked=False,
+        header=header(ns_stamp, frame_id),
+        ns=namespace,
+        id=int(mid),
+        type=int(mtype),
+        action=int(action),
+        pose=pose_msg(pose if pose is not None else np.eye(4)),
+        scale=_vec3(scale),
+        color=color(*rgba),
+        lifetime=_MARKER_PARTS["lifetime"],
+        frame_locked=False,
         points=[P(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in (points if points is not None else [])],
         colors=[color(*c) for c in (colors if colors is not None else [])],
-        texture_resource="", texture=_MARKER_PARTS["texture"],
-        uv_coordinates=[], text=text, mesh_resource="",
+        texture_resource="",
+        texture=_MARKER_PARTS["texture"],
+        uv_coordinates=[],
+        text=text,
+        mesh_resource="",
         mesh_file=_MARKER_PARTS["mesh_file"],
-        mesh_use_embedded_materials=False)
+        mesh_use_embedded_materials=False,
+    )
 
 
 #: the parts every marker of ours has empty (shared: messages are built, serialised and not changed)

@@ -11,6 +11,7 @@ Shared by the block_adjuster node and the offline command, so both publish/recor
 one in full (with /tls/map and /tls/poses, which only go out then). See core/output_policy.py
 ``OutputPolicy``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -22,8 +23,14 @@ from ..core.scan import PLACED, SNAPSHOT_RECORD, scan_id, status_record
 from . import messages as M
 
 # colours (r, g, b, a)
-GREEN, YELLOW, ORANGE, RED, GREY, BLUE = (0.1, 0.75, 0.2, 1), (0.95, 0.8, 0.1, 1), (1.0, 0.5, 0.0, 1), \
-    (0.9, 0.1, 0.1, 1), (0.6, 0.6, 0.6, 1), (0.2, 0.4, 1.0, 1)
+GREEN, YELLOW, ORANGE, RED, GREY, BLUE = (
+    (0.1, 0.75, 0.2, 1),
+    (0.95, 0.8, 0.1, 1),
+    (1.0, 0.5, 0.0, 1),
+    (0.9, 0.1, 0.1, 1),
+    (0.6, 0.6, 0.6, 1),
+    (0.2, 0.4, 1.0, 1),
+)
 
 
 def redundancy_colour(r: float | None):
@@ -41,8 +48,7 @@ def accuracy_colour(sigma_mm: float | None, limit_mm: float):
 
 
 def pose_array(state, stamp_ns: int):
-    return M.pose_array(stamp_ns, "project", [s.T for s in state.scans if s.T is not None
-                                               and s.status in PLACED])
+    return M.pose_array(stamp_ns, "project", [s.T for s in state.scans if s.T is not None and s.status in PLACED])
 
 
 def merged_map(state, voxels: dict, voxel_size: float, stamp_ns: int, max_points: int = 2_000_000):
@@ -88,8 +94,14 @@ def _reg_values(r) -> dict:
 
 
 def _global_record(g: dict, stamp_ns: int):
-    return status_record("network global test", "registered" if g.get("passed") else "flagged",
-                         g.get("text", ""), "block_adjuster", stamp_ns, {k: v for k, v in g.items() if k != "text"})
+    return status_record(
+        "network global test",
+        "registered" if g.get("passed") else "flagged",
+        g.get("text", ""),
+        "block_adjuster",
+        stamp_ns,
+        {k: v for k, v in g.items() if k != "text"},
+    )
 
 
 class NetworkOutputs:
@@ -110,14 +122,14 @@ class NetworkOutputs:
         self.policy = policy or OutputPolicy()
         self.limit_mm = float(limit_mm)
         self.moved = PoseUpdates(self.policy.pose_tol_m, self.policy.pose_tol_rad)
-        self.sigma: dict[int, float | None] = {}      # stationing sigma last sent with the pose
-        self.scan_sig: dict[int, tuple] = {}          # scan -> (status, reason) last sent
+        self.sigma: dict[int, float | None] = {}  # stationing sigma last sent with the pose
+        self.scan_sig: dict[int, tuple] = {}  # scan -> (status, reason) last sent
         self.reg_sig: dict[int, tuple] = {}
         self.global_sig: tuple | None = None
-        self.scan_mk: dict[int, tuple] = {}           # scan -> (x, y, z, colour, label) last drawn
+        self.scan_mk: dict[int, tuple] = {}  # scan -> (x, y, z, colour, label) last drawn
         self.reg_mk: dict[int, tuple] = {}
         self.updates = 0
-        self.pending = False          # an update since the last full one (the trailing snapshot is due)
+        self.pending = False  # an update since the last full one (the trailing snapshot is due)
         self.last_stamp_ns = 0
         self.last = {"full": False, "scan_poses": 0, "markers": 0, "status": 0}
 
@@ -140,8 +152,12 @@ class NetworkOutputs:
             out.append(("/tls/network/markers", M.MARKER_ARRAY, mk))
         st, n_rec = self._status(state, stamp_ns, full)
         out.append(("/tls/network/status", M.DIAGNOSTIC_ARRAY, st))
-        self.last = {"full": full, "scan_poses": len(poses), "markers": 0 if mk is None else len(mk.markers),
-                     "status": n_rec}
+        self.last = {
+            "full": full,
+            "scan_poses": len(poses),
+            "markers": 0 if mk is None else len(mk.markers),
+            "status": n_rec,
+        }
         return out
 
     # ------------------------------------------------------------ per topic
@@ -150,14 +166,15 @@ class NetworkOutputs:
         tol = self.policy.sigma_tol
         for s in state.scans:
             if s.T is None or s.status not in PLACED:
-                if s.index in self.sigma:        # no longer placed: a pose it gets again is new
+                if s.index in self.sigma:  # no longer placed: a pose it gets again is new
                     del self.sigma[s.index]
                     self.moved.detached(s.index)
                 continue
             moved = self.moved.changed(s.index, s.T)
             sig, old = s.sigma_position_mm, self.sigma.get(s.index, -1.0)
             sig_changed = (sig is None) != (old is None) or (
-                sig is not None and old is not None and abs(sig - old) > tol * max(abs(old), 1e-9))
+                sig is not None and old is not None and abs(sig - old) > tol * max(abs(old), 1e-9)
+            )
             if moved or sig_changed or full:
                 self.sigma[s.index] = sig
                 out.append(M.odometry(s.stamp_ns, "project", s.id, s.T, s.covariance))
@@ -184,16 +201,30 @@ class NetworkOutputs:
             self.scan_mk[s.index] = (p.copy(), col, label)
             pose = np.eye(4)
             pose[:3, 3] = p
-            out.append(M.marker(stamp_ns, "project", "scan_positions", s.index, 2, pose=pose, scale=(0.3, 0.3, 0.3),
-                                rgba=col))
+            out.append(
+                M.marker(stamp_ns, "project", "scan_positions", s.index, 2, pose=pose, scale=(0.3, 0.3, 0.3), rgba=col)
+            )
             pose = pose.copy()
             pose[2, 3] += 0.5
-            out.append(M.marker(stamp_ns, "project", "scan_labels", s.index, 9, pose=pose, scale=(0, 0, 0.25),
-                                rgba=(1, 1, 1, 1), text=label))
+            out.append(
+                M.marker(
+                    stamp_ns,
+                    "project",
+                    "scan_labels",
+                    s.index,
+                    9,
+                    pose=pose,
+                    scale=(0, 0, 0.25),
+                    rgba=(1, 1, 1, 1),
+                    text=label,
+                )
+            )
         for i in [i for i in self.scan_mk if i not in seen]:
             del self.scan_mk[i]
-            out += [M.marker(stamp_ns, "project", ns, i, 2 if ns == "scan_positions" else 9, action=DELETE)
-                    for ns in ("scan_positions", "scan_labels")]
+            out += [
+                M.marker(stamp_ns, "project", ns, i, 2 if ns == "scan_positions" else 9, action=DELETE)
+                for ns in ("scan_positions", "scan_labels")
+            ]
         drawn = set()
         for k, r in enumerate(state.registrations):
             a, b = by_index.get(r.a), by_index.get(r.b)
@@ -203,12 +234,17 @@ class NetworkOutputs:
             c = RED if r.status == "removed" else redundancy_colour(r.redundancy_mean)
             pa, pb = a.T[:3, 3], b.T[:3, 3]
             old = self.reg_mk.get(k)
-            if old is not None and old[2] == c and float(np.max(np.abs(old[0] - pa))) <= q \
-                    and float(np.max(np.abs(old[1] - pb))) <= q:
+            if (
+                old is not None
+                and old[2] == c
+                and float(np.max(np.abs(old[0] - pa))) <= q
+                and float(np.max(np.abs(old[1] - pb))) <= q
+            ):
                 continue
             self.reg_mk[k] = (pa.copy(), pb.copy(), c)
-            out.append(M.marker(stamp_ns, "project", "registrations", k, 5, points=[pa, pb], colors=[c, c],
-                                scale=(0.05, 0, 0)))
+            out.append(
+                M.marker(stamp_ns, "project", "registrations", k, 5, points=[pa, pb], colors=[c, c], scale=(0.05, 0, 0))
+            )
         for k in [k for k in self.reg_mk if k not in drawn]:
             del self.reg_mk[k]
             out.append(M.marker(stamp_ns, "project", "registrations", k, 5, action=DELETE))
@@ -236,10 +272,22 @@ class NetworkOutputs:
                 self.global_sig = sig
                 recs.append(_global_record(g, stamp_ns))
         kind = "full" if full else "delta"
-        head = {"level": 0, "name": SNAPSHOT_RECORD, "hardware_id": "block_adjuster",
-                "message": (f"full snapshot: {len(state.scans)} scans, {len(state.registrations)} registrations"
-                            if full else f"changes since the last update: {n_s} of {len(state.scans)} scans, "
-                            f"{n_r} of {len(state.registrations)} registrations"),
-                "values": {"snapshot": kind, "update": str(self.updates), "scans": str(len(state.scans)),
-                           "registrations": str(len(state.registrations)), "stamp_ns": str(int(stamp_ns))}}
+        head = {
+            "level": 0,
+            "name": SNAPSHOT_RECORD,
+            "hardware_id": "block_adjuster",
+            "message": (
+                f"full snapshot: {len(state.scans)} scans, {len(state.registrations)} registrations"
+                if full
+                else f"changes since the last update: {n_s} of {len(state.scans)} scans, "
+                f"{n_r} of {len(state.registrations)} registrations"
+            ),
+            "values": {
+                "snapshot": kind,
+                "update": str(self.updates),
+                "scans": str(len(state.scans)),
+                "registrations": str(len(state.registrations)),
+                "stamp_ns": str(int(stamp_ns)),
+            },
+        }
         return M.diagnostic_array(stamp_ns, [head] + recs), len(recs)

@@ -12,6 +12,7 @@ A params file looks like::
 ``/**`` applies to every node; a section named after a node (``scan_ingest:``) adds to it for that
 node only. Nested keys become dotted ROS parameter names (``filters.min_range_m``).
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -82,11 +83,12 @@ def _yaml_scalar(v) -> str:
     return text.removesuffix("\n").removesuffix("\n...").strip()
 
 
-
-
 def settings_file_text(settings: Settings, source: str = "") -> str:
     """The effective configuration as a params file for every node (``/**``)."""
-    header = ("The effective configuration of tls_registration" + (f" for {source}" if source else "")
-              + ", every default written out\n(tls-registration config --dump). A ROS parameter cannot be "
-                "null: a setting that is None\n(no limit) is a comment.")
+    header = (
+        "The effective configuration of tls_registration"
+        + (f" for {source}" if source else "")
+        + ", every default written out\n(tls-registration config --dump). A ROS parameter cannot be "
+        "null: a setting that is None\n(no limit) is a comment."
+    )
     return params_file_text(settings.to_params(), header)

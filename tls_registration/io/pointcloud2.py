@@ -7,14 +7,14 @@ with the reason, so the caller can record a failed status instead of crashing.
 
 The message object is duck-typed: rosbags typestore messages and rclpy messages both work.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 # sensor_msgs/PointField datatypes
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
-_DTYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4",
-           FLOAT32: "f4", FLOAT64: "f8"}
+_DTYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4", FLOAT32: "f4", FLOAT64: "f8"}
 _FROM_NUMPY = {np.dtype(v).str[1:]: k for k, v in _DTYPES.items()}
 
 #: attribute name in a Scan -> accepted PointCloud2 field names (first found wins)
@@ -100,8 +100,9 @@ def decode(msg, views: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray],
     f32 = np.dtype(np.float32)
     xyz = [dt.fields[c] for c in "xyz"]
     if views and all(t == f32 for t, _ in xyz) and xyz[1][1] == xyz[0][1] + 4 and xyz[2][1] == xyz[0][1] + 8:
-        pts = np.lib.stride_tricks.as_strided(arr["x"], shape=(arr.shape[0], 3), strides=(dt.itemsize, 4),
-                                              writeable=False)
+        pts = np.lib.stride_tricks.as_strided(
+            arr["x"], shape=(arr.shape[0], 3), strides=(dt.itemsize, 4), writeable=False
+        )
     else:
         out_dt = np.float32 if views and all(t.kind == "f" and t.itemsize == 4 for t, _ in xyz) else np.float64
         pts = np.empty((arr.shape[0], 3), dtype=out_dt)
@@ -126,8 +127,12 @@ def decode(msg, views: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray],
     return pts, attrs, grid
 
 
-def encode_fields(points: np.ndarray, attributes: dict[str, np.ndarray] | None = None,
-                  xyz_dtype=np.float32, reflectance_name: str = "r") -> tuple[list[tuple[str, int, int]], int, bytes]:
+def encode_fields(
+    points: np.ndarray,
+    attributes: dict[str, np.ndarray] | None = None,
+    xyz_dtype=np.float32,
+    reflectance_name: str = "r",
+) -> tuple[list[tuple[str, int, int]], int, bytes]:
     """Pack points (+ attributes) into PointCloud2 field tuples (name, offset, datatype), point_step, data."""
     attributes = attributes or {}
     cols: list[tuple[str, np.ndarray]] = [("x", points[:, 0]), ("y", points[:, 1]), ("z", points[:, 2])]

@@ -6,6 +6,7 @@ rebuilds the exact :class:`~tls_registration.core.voxels.VoxelCloud` (normals, p
 coarser level by merging moments), so ICP downstream works on the same data as in one process.
 Frame id = the scan id; stamp = the source PointCloud2's stamp.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -36,8 +37,17 @@ def from_msg(msg, voxel_size: float) -> VoxelCloud:
     tot = evals.sum(axis=1)
     planarity = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     planarity[counts < 3] = 1.0 / 3.0
-    flip = np.einsum("ij,ij->i", normals, -c) < 0   # towards the scanner, as core.voxels.reduce does
+    flip = np.einsum("ij,ij->i", normals, -c) < 0  # towards the scanner, as core.voxels.reduce does
     normals[flip] *= -1.0
     order = np.argsort(keys, kind="stable")
-    return VoxelCloud(voxel_size, keys[order], c[order], counts[order], cov[order], evals[order],
-                      normals[order], planarity[order], np.zeros(3))
+    return VoxelCloud(
+        voxel_size,
+        keys[order],
+        c[order],
+        counts[order],
+        cov[order],
+        evals[order],
+        normals[order],
+        planarity[order],
+        np.zeros(3),
+    )

@@ -6,6 +6,7 @@ poses.json = {"frame": "project", "scans": [{"id", "index", "stamp_ns", "status"
 "T_project_scan": 4x4, "covariance": 6x6 (x, y, z, rotation about X, Y, Z; m, rad; parent-frame
 perturbation, see core/transforms.py)}]}
 """
+
 from __future__ import annotations
 
 import json

@@ -25,6 +25,7 @@
 
 Truncated or corrupt files raise ``ScanFileError`` naming the file and the reason.
 """
+
 from __future__ import annotations
 
 import io
@@ -44,11 +45,11 @@ class ScanFileError(Exception):
 
 @dataclass
 class ScanFileEntry:
-    points: np.ndarray                               # (N, 3) float64, scan frame
+    points: np.ndarray  # (N, 3) float64, scan frame
     attributes: dict[str, np.ndarray] = field(default_factory=dict)
-    pose: np.ndarray | None = None                   # 4x4 T_file_scan prior, or None
+    pose: np.ndarray | None = None  # 4x4 T_file_scan prior, or None
     name: str = ""
-    grid_shape: tuple[int, int] | None = None        # (rows, cols) when the file is organised
+    grid_shape: tuple[int, int] | None = None  # (rows, cols) when the file is organised
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -68,18 +69,26 @@ def read_scan_file(path) -> list[ScanFileEntry]:
     ext = _ext(path)
     if not path.is_file():
         raise ScanFileError(f"{path}: no such file")
-    reader = {".e57": _read_e57, ".las": _read_las, ".laz": _read_las, ".ply": _read_ply,
-              ".pcd": _read_pcd, ".ptx": _read_ptx}[ext]
+    reader = {
+        ".e57": _read_e57,
+        ".las": _read_las,
+        ".laz": _read_las,
+        ".ply": _read_ply,
+        ".pcd": _read_pcd,
+        ".ptx": _read_ptx,
+    }[ext]
     try:
         entries = reader(path)
     except ScanFileError:
         raise
-    except Exception as exc:   # any decoder failure becomes a clear error
+    except Exception as exc:  # any decoder failure becomes a clear error
         raise ScanFileError(f"{path}: cannot read {ext[1:].upper()} file: {type(exc).__name__}: {exc}") from exc
     for e in entries:
         p = np.asarray(e.points)
         # float32 stays float32 (the binary PLY / PCD readers give it only where it is exact)
-        e.points = np.ascontiguousarray(p, dtype=p.dtype if p.dtype in (np.float32, np.float64) else np.float64).reshape(-1, 3)
+        e.points = np.ascontiguousarray(
+            p, dtype=p.dtype if p.dtype in (np.float32, np.float64) else np.float64
+        ).reshape(-1, 3)
         if not e.name:
             e.name = path.stem
     return entries
@@ -124,8 +133,10 @@ def write_scan_file(path, points, attributes=None, pose=None, *, binary: bool = 
 
 # ------------------------------------------------------------------------------------------- E57
 
+
 def _quat_wxyz(R: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
+
     x, y, z, w = Rotation.from_matrix(R).as_quat()
     return np.array([w, x, y, z])
 
@@ -142,9 +153,14 @@ def _read_e57(path: Path) -> list[ScanFileEntry]:
         for i in range(f.scan_count):
             h = f.get_header(i)
             fields = set(h.point_fields)
-            data = f.read_scan(i, intensity="intensity" in fields, colors="colorRed" in fields,
-                               row_column="rowIndex" in fields and "columnIndex" in fields,
-                               transform=False, ignore_missing_fields=True)
+            data = f.read_scan(
+                i,
+                intensity="intensity" in fields,
+                colors="colorRed" in fields,
+                row_column="rowIndex" in fields and "columnIndex" in fields,
+                transform=False,
+                ignore_missing_fields=True,
+            )
             pts = np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]])
             attrs: dict[str, np.ndarray] = {}
             if "intensity" in data:
@@ -211,15 +227,18 @@ def _write_e57(path: Path, scans, name: str) -> None:
 
 # ------------------------------------------------------------------------------------------- LAS
 
-_LAS_POSE_USER = "TLS_REG"         # user ids hold at most 15 characters
+_LAS_POSE_USER = "TLS_REG"  # user ids hold at most 15 characters
 _LAS_SCALE = 1e-4
 
 
 def _laz_backend_or_raise(path: Path):
     import laspy
+
     if not laspy.LazBackend.detect_available():
-        raise ScanFileError(f"{path}: LAZ needs a laspy compression backend, none is installed "
-                            "(pip install 'laspy[lazrs]' or 'laspy[laszip]'), or convert the file to LAS")
+        raise ScanFileError(
+            f"{path}: LAZ needs a laspy compression backend, none is installed "
+            "(pip install 'laspy[lazrs]' or 'laspy[laszip]'), or convert the file to LAS"
+        )
 
 
 def _read_las(path: Path, float32: bool | None = None) -> list[ScanFileEntry]:
@@ -243,13 +262,16 @@ def _read_las(path: Path, float32: bool | None = None) -> list[ScanFileEntry]:
         with laspy.open(str(path)) as reader:
             hdr = reader.header
             n_hdr = int(hdr.point_count)
-            limit = 0.1 * float(np.min(hdr.scales)) * 2.0 ** 24     # |coordinate| keeping float32 within scale / 10
+            limit = 0.1 * float(np.min(hdr.scales)) * 2.0**24  # |coordinate| keeping float32 within scale / 10
             if float32 is None:
                 float32 = max(np.abs(hdr.mins).max(), np.abs(hdr.maxs).max()) <= limit
             pf = hdr.point_format
             std = set(pf.standard_dimension_names)
-            names = (["intensity"] if "intensity" in std else []) + \
-                [c for c in ("red", "green", "blue") if c in std] + list(pf.extra_dimension_names)
+            names = (
+                (["intensity"] if "intensity" in std else [])
+                + [c for c in ("red", "green", "blue") if c in std]
+                + list(pf.extra_dimension_names)
+            )
             pts = np.empty((n_hdr, 3), dtype=np.float32 if float32 else np.float64)
             attrs: dict[str, np.ndarray] = {}
             done = 0
@@ -257,7 +279,7 @@ def _read_las(path: Path, float32: bool | None = None) -> list[ScanFileEntry]:
                 # uncompressed: fixed-size records straight from the file (laspy's own record dtype)
                 done = _read_las_records(path, hdr, names, pts, attrs, limit if float32 else None)
                 if done < 0:
-                    return _read_las(path, float32=False)         # the header's bounds were wrong
+                    return _read_las(path, float32=False)  # the header's bounds were wrong
                 chunks = ()
             else:
                 chunks = reader.chunk_iterator(1 << 20)
@@ -268,13 +290,13 @@ def _read_las(path: Path, float32: bool | None = None) -> list[ScanFileEntry]:
                 for i, c in enumerate((chunk.x, chunk.y, chunk.z)):
                     c = np.asarray(c, dtype=np.float64)
                     if float32 and np.abs(c).max(initial=0.0) > limit:
-                        return _read_las(path, float32=False)     # the header's bounds were wrong
-                    pts[done:done + k, i] = c
+                        return _read_las(path, float32=False)  # the header's bounds were wrong
+                    pts[done : done + k, i] = c
                 for nm in names:
                     col = np.asarray(chunk[nm])
                     if nm not in attrs:
                         attrs[nm] = np.empty((n_hdr,) + col.shape[1:], dtype=col.dtype)
-                    attrs[nm][done:done + k] = col
+                    attrs[nm][done : done + k] = col
                 done += k
     except ScanFileError:
         raise
@@ -283,7 +305,7 @@ def _read_las(path: Path, float32: bool | None = None) -> list[ScanFileEntry]:
     if done != n_hdr:
         raise ScanFileError(f"{path}: truncated LAS file: header says {n_hdr} points, {done} read")
     if "intensity" in attrs and not np.any(attrs["intensity"]):
-        del attrs["intensity"]          # LAS always has the field; all zero = not recorded
+        del attrs["intensity"]  # LAS always has the field; all zero = not recorded
     pose = None
     for v in hdr.vlrs:
         if getattr(v, "user_id", "") == _LAS_POSE_USER and getattr(v, "record_id", -1) == 1:
@@ -309,8 +331,10 @@ def _read_las_records(path: Path, hdr, names: list[str], pts: np.ndarray, attrs:
     off = int(hdr.offset_to_point_data)
     size = path.stat().st_size
     if dt.itemsize != int(hdr.point_format.size):
-        raise ScanFileError(f"{path}: point record size {hdr.point_format.size} B does not match its "
-                            f"format {hdr.point_format.id} with extra bytes ({dt.itemsize} B)")
+        raise ScanFileError(
+            f"{path}: point record size {hdr.point_format.size} B does not match its "
+            f"format {hdr.point_format.id} with extra bytes ({dt.itemsize} B)"
+        )
     have = max(size - off, 0) // dt.itemsize
     if have < n:
         raise ScanFileError(f"{path}: truncated LAS file: header says {n} points, {have} in the file")
@@ -330,8 +354,9 @@ def _read_las_records(path: Path, hdr, names: list[str], pts: np.ndarray, attrs:
             while got < want:
                 more = fh.readinto(memoryview(raw)[got:want])
                 if not more:
-                    raise ScanFileError(f"{path}: truncated LAS file: header says {n} points, "
-                                        f"{s + got // dt.itemsize} read")
+                    raise ScanFileError(
+                        f"{path}: truncated LAS file: header says {n} points, {s + got // dt.itemsize} read"
+                    )
                 got += more
             blk, t = buf[:k], tmp[:k]
             for i, c in enumerate("XYZ"):
@@ -339,9 +364,9 @@ def _read_las_records(path: Path, hdr, names: list[str], pts: np.ndarray, attrs:
                 t += offsets[i]
                 if limit is not None and np.abs(t).max(initial=0.0) > limit:
                     return -1
-                pts[s:s + k, i] = t
+                pts[s : s + k, i] = t
             for nm in names:
-                attrs[nm][s:s + k] = blk[nm]
+                attrs[nm][s : s + k] = blk[nm]
     return n
 
 
@@ -362,8 +387,14 @@ def _write_las(path: Path, p, a, T, laz: bool) -> None:
             dt = np.dtype(np.uint8)
         hdr.add_extra_dim(laspy.ExtraBytesParams(name=k, type=dt))
     if T is not None:
-        hdr.vlrs.append(laspy.VLR(user_id=_LAS_POSE_USER, record_id=1, description="T_file_scan 4x4 f8",
-                                  record_data=np.asarray(T, dtype="<f8").tobytes()))
+        hdr.vlrs.append(
+            laspy.VLR(
+                user_id=_LAS_POSE_USER,
+                record_id=1,
+                description="T_file_scan 4x4 f8",
+                record_data=np.asarray(T, dtype="<f8").tobytes(),
+            )
+        )
     las = laspy.LasData(hdr)
     las.x, las.y, las.z = p[:, 0], p[:, 1], p[:, 2]
     if "intensity" in a:
@@ -378,11 +409,34 @@ def _write_las(path: Path, p, a, T, laz: bool) -> None:
 
 # ------------------------------------------------------------------------------------------- PLY
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
-_NP_TO_PLY = {"i1": "char", "u1": "uchar", "i2": "short", "u2": "ushort", "i4": "int", "u4": "uint",
-              "f4": "float", "f8": "double"}
+_PLY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
+_NP_TO_PLY = {
+    "i1": "char",
+    "u1": "uchar",
+    "i2": "short",
+    "u2": "ushort",
+    "i4": "int",
+    "u4": "uint",
+    "f4": "float",
+    "f8": "double",
+}
 
 
 def _read_header_lines(fh, path, end_token: bytes, max_bytes=1 << 20) -> list[str]:
@@ -430,7 +484,7 @@ def _read_ply(path: Path) -> list[ScanFileEntry]:
         lines = _read_header_lines(fh, path, b"end_header")
         body_start = fh.tell()
         fmt = None
-        elements: list[list] = []      # [name, count, [(prop, dtype)], has_list]
+        elements: list[list] = []  # [name, count, [(prop, dtype)], has_list]
         pose = None
         for ln in lines:
             tok = ln.split()
@@ -479,8 +533,11 @@ def _read_ply(path: Path) -> list[ScanFileEntry]:
             if len(rows) < n:
                 raise ScanFileError(f"{path}: truncated PLY: {len(rows)} of {n} vertices")
             try:
-                vals = np.loadtxt(io.BytesIO(b"\n".join(rows)), dtype=np.float64, ndmin=2) if n else \
-                    np.zeros((0, len(props)))
+                vals = (
+                    np.loadtxt(io.BytesIO(b"\n".join(rows)), dtype=np.float64, ndmin=2)
+                    if n
+                    else np.zeros((0, len(props)))
+                )
             except ValueError as exc:
                 raise ScanFileError(f"{path}: corrupt ascii vertex data: {exc}") from exc
             if vals.shape[1] < len(props):
@@ -514,27 +571,30 @@ def _read_records(fh, dt: np.dtype, n: int, attr_names, chunk: int = 1 << 18):
     xyz32 = all(dt.fields[c][0].kind == "f" and dt.fields[c][0].itemsize <= 4 for c in "xyz")
     pts = np.empty((n, 3), dtype=np.float32)
     exact32 = True
-    attrs = {k: np.empty(n, dtype=dt.fields[k][0].newbyteorder("=")) if dt.fields[k][0].shape == ()
-             else np.empty((n,) + dt.fields[k][0].shape, dtype=dt.fields[k][0].base.newbyteorder("="))
-             for k in attr_names}
+    attrs = {
+        k: np.empty(n, dtype=dt.fields[k][0].newbyteorder("="))
+        if dt.fields[k][0].shape == ()
+        else np.empty((n,) + dt.fields[k][0].shape, dtype=dt.fields[k][0].base.newbyteorder("="))
+        for k in attr_names
+    }
     buf = np.empty(min(chunk, max(n, 1)) * dt.itemsize, dtype=np.uint8)
     done = 0
     while done < n:
         k = min(chunk, n - done)
-        got = fh.readinto(memoryview(buf)[:k * dt.itemsize])
+        got = fh.readinto(memoryview(buf)[: k * dt.itemsize])
         if got < k * dt.itemsize:
             raise ScanFileError(f"{getattr(fh, 'name', '?')}: truncated: {done + got // dt.itemsize} of {n} records")
-        arr = buf[:k * dt.itemsize].view(dt)
+        arr = buf[: k * dt.itemsize].view(dt)
         for i, c in enumerate("xyz"):
             col = arr[c]
             if exact32 and not xyz32:
                 with np.errstate(invalid="ignore"):
                     if not np.array_equal(col.astype(np.float32), col, equal_nan=True):
                         exact32 = False
-                        pts = pts.astype(np.float64)     # the rows so far were exact
-            pts[done:done + k, i] = col
+                        pts = pts.astype(np.float64)  # the rows so far were exact
+            pts[done : done + k, i] = col
         for name, out in attrs.items():
-            out[done:done + k] = arr[name]
+            out[done : done + k] = arr[name]
         done += k
         del arr
     return pts, attrs
@@ -597,8 +657,18 @@ def _write_ascii_rows(fh, arr, cols):
 
 # ------------------------------------------------------------------------------------------- PCD
 
-_PCD_TYPES = {("F", 4): "f4", ("F", 8): "f8", ("I", 1): "i1", ("I", 2): "i2", ("I", 4): "i4", ("I", 8): "i8",
-              ("U", 1): "u1", ("U", 2): "u2", ("U", 4): "u4", ("U", 8): "u8"}
+_PCD_TYPES = {
+    ("F", 4): "f4",
+    ("F", 8): "f8",
+    ("I", 1): "i1",
+    ("I", 2): "i2",
+    ("I", 4): "i4",
+    ("I", 8): "i8",
+    ("U", 1): "u1",
+    ("U", 2): "u2",
+    ("U", 4): "u4",
+    ("U", 8): "u8",
+}
 
 
 def _read_pcd(path: Path) -> list[ScanFileEntry]:
@@ -640,6 +710,7 @@ def _read_pcd(path: Path) -> list[ScanFileEntry]:
                 raise ScanFileError(f"{path}: VIEWPOINT needs 7 numbers")
             if vp != [0, 0, 0, 1, 0, 0, 0]:
                 from scipy.spatial.transform import Rotation
+
                 pose = np.eye(4)
                 pose[:3, :3] = Rotation.from_quat([vp[4], vp[5], vp[6], vp[3]]).as_matrix()
                 pose[:3, 3] = vp[:3]
@@ -652,8 +723,11 @@ def _read_pcd(path: Path) -> list[ScanFileEntry]:
                 raise ScanFileError(f"{path}: truncated PCD: {len(rows)} of {n} points")
             ncol = sum(ct for _, _, ct in parts)
             try:
-                vals = np.loadtxt(io.BytesIO(b"\n".join(rows[:n])), dtype=np.float64, ndmin=2) if n else \
-                    np.zeros((0, ncol))
+                vals = (
+                    np.loadtxt(io.BytesIO(b"\n".join(rows[:n])), dtype=np.float64, ndmin=2)
+                    if n
+                    else np.zeros((0, ncol))
+                )
             except ValueError as exc:
                 raise ScanFileError(f"{path}: corrupt ascii PCD data: {exc}") from exc
             if vals.shape[1] != ncol:
@@ -661,27 +735,33 @@ def _read_pcd(path: Path) -> list[ScanFileEntry]:
             arr = np.zeros(n, dtype=dt)
             k = 0
             for nm, _, ct in parts:
-                arr[nm] = vals[:, k] if ct == 1 else vals[:, k:k + ct]
+                arr[nm] = vals[:, k] if ct == 1 else vals[:, k : k + ct]
                 k += ct
         elif mode == "binary":
             fh.seek(body_start)
             have = path.stat().st_size - body_start
             if have < n * dt.itemsize:
                 raise ScanFileError(f"{path}: truncated PCD: {max(have, 0)} of {n * dt.itemsize} data bytes")
-            pts, attrs = _read_records(fh, dt, n, [nm for nm, _, _ in parts
-                                                    if nm not in ("x", "y", "z") and not nm.startswith("_pad")])
+            pts, attrs = _read_records(
+                fh, dt, n, [nm for nm, _, _ in parts if nm not in ("x", "y", "z") and not nm.startswith("_pad")]
+            )
             grid = _grid(attrs)
             if grid is None and height > 1 and width * height == n:
                 grid = (height, width)
             return [ScanFileEntry(pts, attrs, pose, path.stem, grid)]
         elif mode == "binary_compressed":
-            raise ScanFileError(f"{path}: PCD binary_compressed (LZF) is not supported; "
-                                "re-save as binary or ascii (pcl_convert_pcd_ascii_binary)")
+            raise ScanFileError(
+                f"{path}: PCD binary_compressed (LZF) is not supported; "
+                "re-save as binary or ascii (pcl_convert_pcd_ascii_binary)"
+            )
         else:
             raise ScanFileError(f"{path}: unknown PCD DATA mode {mode!r}")
     pts = np.column_stack([arr["x"], arr["y"], arr["z"]]).astype(np.float64)
-    attrs = {nm: np.ascontiguousarray(arr[nm]) for nm, _, _ in parts
-             if nm not in ("x", "y", "z") and not nm.startswith("_pad")}
+    attrs = {
+        nm: np.ascontiguousarray(arr[nm])
+        for nm, _, _ in parts
+        if nm not in ("x", "y", "z") and not nm.startswith("_pad")
+    }
     grid = _grid(attrs)
     if grid is None and height > 1 and width * height == n:
         grid = (height, width)
@@ -695,18 +775,25 @@ def _write_pcd(path: Path, p, a, T, binary: bool) -> None:
     if T is not None:
         q = _quat_wxyz(T[:3, :3])
         vp = " ".join(repr(float(x)) for x in list(T[:3, 3]) + list(q))
-    hdr = ["# .PCD v0.7 - tls_registration", "VERSION 0.7",
-           "FIELDS " + " ".join(k for k, _ in cols),
-           "SIZE " + " ".join(str(v.dtype.itemsize) for _, v in cols),
-           "TYPE " + " ".join(kinds[v.dtype.kind] for _, v in cols),
-           "COUNT " + " ".join("1" for _ in cols),
-           f"WIDTH {len(p)}", "HEIGHT 1", f"VIEWPOINT {vp}", f"POINTS {len(p)}",
-           f"DATA {'binary' if binary else 'ascii'}"]
+    hdr = [
+        "# .PCD v0.7 - tls_registration",
+        "VERSION 0.7",
+        "FIELDS " + " ".join(k for k, _ in cols),
+        "SIZE " + " ".join(str(v.dtype.itemsize) for _, v in cols),
+        "TYPE " + " ".join(kinds[v.dtype.kind] for _, v in cols),
+        "COUNT " + " ".join("1" for _ in cols),
+        f"WIDTH {len(p)}",
+        "HEIGHT 1",
+        f"VIEWPOINT {vp}",
+        f"POINTS {len(p)}",
+        f"DATA {'binary' if binary else 'ascii'}",
+    ]
     dt = np.dtype([(k, "<" + v.dtype.str[1:]) for k, v in cols])
     _write_table(path, hdr, dt, cols, binary)
 
 
 # ------------------------------------------------------------------------------------------- PTX
+
 
 def _read_ptx(path: Path) -> list[ScanFileEntry]:
     out = []
@@ -742,7 +829,7 @@ def _read_ptx(path: Path) -> list[ScanFileEntry]:
         M = np.array([nums(i + 6 + k, 4, "transform row") for k in range(4)])
         i += 10
         n = cols * rows
-        block = lines[i:i + n]
+        block = lines[i : i + n]
         if len(block) < n:
             raise ScanFileError(f"{path}: truncated PTX: scan {len(out)} has {len(block)} of {n} point lines")
         try:
@@ -763,10 +850,10 @@ def _read_ptx(path: Path) -> list[ScanFileEntry]:
         if vals.shape[1] == 7:
             for k, c in enumerate(("red", "green", "blue")):
                 attrs[c] = vals[valid, 4 + k].astype(np.uint8)
-        pose = M.T.copy()          # PTX stores the transform transposed (translation in the last row)
+        pose = M.T.copy()  # PTX stores the transform transposed (translation in the last row)
         extra = {"ptx_scanner_position": np.asarray(origin), "ptx_scanner_axes": np.asarray(axes)}
         e = ScanFileEntry(pts, attrs, pose, f"{path.stem}_{len(out)}", (rows, cols))
-        e.header = extra   # type: ignore[attr-defined]
+        e.header = extra  # type: ignore[attr-defined]
         out.append(e)
         while i < nlines and not lines[i].strip():
             i += 1

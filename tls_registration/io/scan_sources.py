@@ -20,6 +20,7 @@ and become the prior ``T_project_scan``: with priors on every scan the project f
 frame. Their sigma is ``sigma_xyz_m`` / ``sigma_rpy_deg`` (defaults as for ``--priors``).
 Scan ids in the bag's priors assume the bag is the session's only scan source (index = order in the bag).
 """
+
 from __future__ import annotations
 
 import math
@@ -32,10 +33,19 @@ import numpy as np
 
 from .scan_files import SUPPORTED_EXTENSIONS, ScanFileEntry, ScanFileError, read_scan_file
 
-__all__ = ["FileScan", "scans_from_file", "file_scan_cloud", "prior_message", "ingest_files", "DirWatcher",
-           "GPS_UNIX_OFFSET_S", "DEFAULT_SIGMA_XYZ_M", "DEFAULT_SIGMA_RPY_DEG"]
+__all__ = [
+    "FileScan",
+    "scans_from_file",
+    "file_scan_cloud",
+    "prior_message",
+    "ingest_files",
+    "DirWatcher",
+    "GPS_UNIX_OFFSET_S",
+    "DEFAULT_SIGMA_XYZ_M",
+    "DEFAULT_SIGMA_RPY_DEG",
+]
 
-GPS_UNIX_OFFSET_S = 315_964_800 - 18        # GPS epoch 1980-01-06 in Unix time, minus the leap seconds
+GPS_UNIX_OFFSET_S = 315_964_800 - 18  # GPS epoch 1980-01-06 in Unix time, minus the leap seconds
 DEFAULT_SIGMA_XYZ_M = (0.1, 0.1, 0.1)
 DEFAULT_SIGMA_RPY_DEG = (1.0, 1.0, 5.0)
 _STEP_NS = 1_000_000_000
@@ -44,10 +54,10 @@ _STEP_NS = 1_000_000_000
 @dataclass
 class FileScan:
     path: Path
-    entry_index: int             # position of the scan in its file
+    entry_index: int  # position of the scan in its file
     entry: ScanFileEntry
     stamp_ns: int
-    stamp_source: str            # 'e57 acquisitionStart' | 'las gps_time' | 'file mtime'
+    stamp_source: str  # 'e57 acquisitionStart' | 'las gps_time' | 'file mtime'
 
     @property
     def name(self) -> str:
@@ -61,6 +71,7 @@ class FileScan:
 def _e57_starts(path: Path) -> list[int | None]:
     try:
         import pye57
+
         f = pye57.E57(str(path), mode="r")
     except Exception:
         return []
@@ -82,14 +93,18 @@ def _las_start(path: Path, entry: ScanFileEntry) -> int | None:
     if t is None:
         try:
             import laspy
+
             with laspy.open(str(path)) as fh:
                 hdr = fh.header
                 if "gps_time" not in set(hdr.point_format.dimension_names):
                     return None
                 las = fh.read()
                 t = np.asarray(las.gps_time)
-                adjusted = bool(int(hdr.global_encoding.value) & 1) if hasattr(hdr.global_encoding, "value") \
+                adjusted = (
+                    bool(int(hdr.global_encoding.value) & 1)
+                    if hasattr(hdr.global_encoding, "value")
                     else bool(getattr(hdr.global_encoding, "gps_time_type", 0))
+                )
         except Exception:
             return None
     else:
@@ -99,7 +114,7 @@ def _las_start(path: Path, entry: ScanFileEntry) -> int | None:
     if t.size == 0:
         return None
     s = float(t.min()) + (1e9 if adjusted else 0.0)
-    if s < 1e8:   # GPS week seconds (legacy LAS): not an absolute time
+    if s < 1e8:  # GPS week seconds (legacy LAS): not an absolute time
         return None
     return int(round((s + GPS_UNIX_OFFSET_S) * 1e9))
 
@@ -150,6 +165,7 @@ def file_scan_cloud(fs: FileScan, frame_id: str = "scanner"):
     1 km: georeferenced points), ``r`` reflectance (dB) when the file has it, intensity, deviation,
     ring/column grid indices; organised when the file's grid is complete."""
     from . import messages as M
+
     e = fs.entry
     pts = e.points
     attrs = {}
@@ -167,20 +183,29 @@ def file_scan_cloud(fs: FileScan, frame_id: str = "scanner"):
         order, grid = org
         pts = pts[order]
         attrs = {k: v[order] for k, v in attrs.items() if k not in ("ring", "column")}
-    return M.pointcloud(fs.stamp_ns, frame_id, pts, attrs, xyz_dtype=np.float64 if big else np.float32,
-                        grid_shape=grid, reflectance_name="r")
+    return M.pointcloud(
+        fs.stamp_ns,
+        frame_id,
+        pts,
+        attrs,
+        xyz_dtype=np.float64 if big else np.float32,
+        grid_shape=grid,
+        reflectance_name="r",
+    )
 
 
-def prior_message(fs: FileScan, scan_index: int, sigma_xyz_m=DEFAULT_SIGMA_XYZ_M,
-                  sigma_rpy_deg=DEFAULT_SIGMA_RPY_DEG):
+def prior_message(fs: FileScan, scan_index: int, sigma_xyz_m=DEFAULT_SIGMA_XYZ_M, sigma_rpy_deg=DEFAULT_SIGMA_RPY_DEG):
     """/tls/manual_prealignment for a scan whose file holds a pose (None otherwise)."""
-    from . import messages as M
     from ..core.scan import scan_id
+    from . import messages as M
+
     if fs.pose is None:
         return None
-    sd = np.r_[np.broadcast_to(np.asarray(sigma_xyz_m, float), (3,)),
-               np.radians(np.broadcast_to(np.asarray(sigma_rpy_deg, float), (3,)))]
-    return M.pose_with_covariance_stamped(fs.stamp_ns, scan_id(scan_index), np.asarray(fs.pose, float), np.diag(sd ** 2))
+    sd = np.r_[
+        np.broadcast_to(np.asarray(sigma_xyz_m, float), (3,)),
+        np.radians(np.broadcast_to(np.asarray(sigma_rpy_deg, float), (3,))),
+    ]
+    return M.pose_with_covariance_stamped(fs.stamp_ns, scan_id(scan_index), np.asarray(fs.pose, float), np.diag(sd**2))
 
 
 class _BagSink:
@@ -188,6 +213,7 @@ class _BagSink:
 
     def __init__(self, out, frame_id, period_s, sigma_xyz_m, sigma_rpy_deg, chunk_points=None):
         from .bags import BagWriter
+
         self.w = BagWriter(out)
         self.frame_id, self.period_ns = frame_id, int(period_s * 1e9)
         self.sigma = (sigma_xyz_m, sigma_rpy_deg)
@@ -199,6 +225,7 @@ class _BagSink:
 
     def add(self, fs: FileScan):
         from . import messages as M
+
         log = fs.stamp_ns + self.period_ns if self.log_ns is None else self.log_ns + self.period_ns
         self.log_ns = log
         prior = prior_message(fs, self.index, *self.sigma)
@@ -208,14 +235,25 @@ class _BagSink:
         n_chunks = 1
         if self.chunk_points and len(fs.entry) > self.chunk_points:
             from ..core.chunks import split_cloud
+
             n_chunks = -(-len(fs.entry) // int(self.chunk_points))
             for j, c in enumerate(split_cloud(msg, n_chunks, _chunk_maker(msg))):
                 self.w.write_msg("/scanner/points", M.POINTCLOUD2, c, log + j * 1000)
         else:
             self.w.write_msg("/scanner/points", M.POINTCLOUD2, msg, log)
-        self.scans.append({"index": self.index, "file": str(fs.path), "entry": fs.entry_index, "name": fs.name,
-                           "points": len(fs.entry), "stamp_ns": fs.stamp_ns, "stamp_source": fs.stamp_source,
-                           "prior": prior is not None, "chunks": n_chunks})
+        self.scans.append(
+            {
+                "index": self.index,
+                "file": str(fs.path),
+                "entry": fs.entry_index,
+                "name": fs.name,
+                "points": len(fs.entry),
+                "stamp_ns": fs.stamp_ns,
+                "stamp_source": fs.stamp_source,
+                "prior": prior is not None,
+                "chunks": n_chunks,
+            }
+        )
         self.index += 1
         self.prev_stamp = fs.stamp_ns
 
@@ -227,14 +265,22 @@ def _chunk_maker(proto):
     from . import messages as M
 
     def make(frame_id, height, width, row_step, data):
-        return M.T[M.POINTCLOUD2](header=M.header(M.stamp_ns(proto.header), frame_id), height=int(height),
-                                  width=int(width), fields=proto.fields, is_bigendian=proto.is_bigendian,
-                                  point_step=proto.point_step, row_step=int(row_step),
-                                  data=np.ascontiguousarray(data), is_dense=proto.is_dense)
+        return M.T[M.POINTCLOUD2](
+            header=M.header(M.stamp_ns(proto.header), frame_id),
+            height=int(height),
+            width=int(width),
+            fields=proto.fields,
+            is_bigendian=proto.is_bigendian,
+            point_step=proto.point_step,
+            row_step=int(row_step),
+            data=np.ascontiguousarray(data),
+            is_dense=proto.is_dense,
+        )
+
     return make
 
 
-def _add_file(sink: "_BagSink", p, failed: list, log) -> None:
+def _add_file(sink: _BagSink, p, failed: list, log) -> None:
     """Every scan of file ``p`` into the bag; an unreadable file is listed in ``failed`` with the reason."""
     try:
         scans = scans_from_file(p, sink.prev_stamp)
@@ -247,13 +293,23 @@ def _add_file(sink: "_BagSink", p, failed: list, log) -> None:
         sink.add(fs)
         if log:
             s = sink.scans[-1]
-            log(f"scan_{s['index']:04d}: {p} [{fs.entry_index}] {s['points']} points, stamp from "
-                f"{fs.stamp_source}" + (", pose prior" if s["prior"] else ""))
+            log(
+                f"scan_{s['index']:04d}: {p} [{fs.entry_index}] {s['points']} points, stamp from "
+                f"{fs.stamp_source}" + (", pose prior" if s["prior"] else "")
+            )
 
 
-def ingest_files(paths, out, *, frame_id: str = "scanner", period_s: float = 1.0,
-                 sigma_xyz_m=DEFAULT_SIGMA_XYZ_M, sigma_rpy_deg=DEFAULT_SIGMA_RPY_DEG,
-                 chunk_points: int | None = None, log=None) -> dict:
+def ingest_files(
+    paths,
+    out,
+    *,
+    frame_id: str = "scanner",
+    period_s: float = 1.0,
+    sigma_xyz_m=DEFAULT_SIGMA_XYZ_M,
+    sigma_rpy_deg=DEFAULT_SIGMA_RPY_DEG,
+    chunk_points: int | None = None,
+    log=None,
+) -> dict:
     """Scan files -> an input bag at ``out``. Files are taken in the given order, the scans of one file
     in file order. A file that cannot be read is listed under ``failed`` with the reason (the others
     are still written). Returns ``{"out", "scans": [...], "failed": [{"file", "reason"}]}``."""
@@ -267,14 +323,29 @@ def ingest_files(paths, out, *, frame_id: str = "scanner", period_s: float = 1.0
     return {"out": str(out), "scans": sink.scans, "failed": failed}
 
 
-def watch_to_bag(folder, out, *, settle_s: float = 2.0, poll_s: float = 0.5, idle_exit_s: float | None = None,
-                 existing: bool = True, stop=None, log=None, **kw) -> dict:
+def watch_to_bag(
+    folder,
+    out,
+    *,
+    settle_s: float = 2.0,
+    poll_s: float = 0.5,
+    idle_exit_s: float | None = None,
+    existing: bool = True,
+    stop=None,
+    log=None,
+    **kw,
+) -> dict:
     """``ingest-files --watch DIR``: append every new file of ``folder`` to the bag ``out`` until
     ``stop()`` is true, Ctrl-C, or ``idle_exit_s`` without a new file. Unreadable files are listed
     under ``failed`` (a file that changes later is read again)."""
-    sink = _BagSink(out, kw.pop("frame_id", "scanner"), kw.pop("period_s", 1.0),
-                    kw.pop("sigma_xyz_m", DEFAULT_SIGMA_XYZ_M), kw.pop("sigma_rpy_deg", DEFAULT_SIGMA_RPY_DEG),
-                    kw.pop("chunk_points", None))
+    sink = _BagSink(
+        out,
+        kw.pop("frame_id", "scanner"),
+        kw.pop("period_s", 1.0),
+        kw.pop("sigma_xyz_m", DEFAULT_SIGMA_XYZ_M),
+        kw.pop("sigma_rpy_deg", DEFAULT_SIGMA_RPY_DEG),
+        kw.pop("chunk_points", None),
+    )
     watcher = DirWatcher(folder, settle_s=settle_s, existing=existing)
     failed = []
     last_new = time.monotonic()
@@ -310,7 +381,7 @@ class DirWatcher:
         self.clock = clock
         self._first_poll = True
         self.existing = existing
-        self._seen: dict[str, tuple] = {}       # name -> (size, mtime_ns, stable_since, first_seen, done_sig)
+        self._seen: dict[str, tuple] = {}  # name -> (size, mtime_ns, stable_since, first_seen, done_sig)
         self._order = 0
 
     def _candidates(self):
@@ -321,7 +392,11 @@ class DirWatcher:
         out = []
         for d in it:
             n = d.name
-            if n.startswith(".") or n.lower().endswith((".part", ".tmp")) or not n.lower().endswith(SUPPORTED_EXTENSIONS):
+            if (
+                n.startswith(".")
+                or n.lower().endswith((".part", ".tmp"))
+                or not n.lower().endswith(SUPPORTED_EXTENSIONS)
+            ):
                 continue
             try:
                 st = d.stat()

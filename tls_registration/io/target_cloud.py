@@ -6,6 +6,7 @@ covariance, m^2), kind (uint8: 1 flat, 2 sphere, see core/targets.py), n_points 
 gets an empty cloud (so the receiver knows the scan was searched). Published by scan_ingest (and the
 offline command) for every ingested scan; the block adjuster matches them to the control points.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,6 +39,14 @@ def from_msg(msg) -> list[Target]:
         C = np.empty((3, 3))
         for name, a, b in _COV:
             C[a, b] = C[b, a] = float(f[name][i])
-        out.append(Target(np.array([f["x"][i], f["y"][i], f["z"][i]], float), C, int(f["kind"][i]),
-                          int(f["n_points"][i]), float(f["radius"][i]), float(f["rms"][i])))
+        out.append(
+            Target(
+                np.array([f["x"][i], f["y"][i], f["z"][i]], float),
+                C,
+                int(f["kind"][i]),
+                int(f["n_points"][i]),
+                float(f["radius"][i]),
+                float(f["rms"][i]),
+            )
+        )
     return out

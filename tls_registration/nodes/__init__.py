@@ -4,6 +4,7 @@ Importing this package first installs SIGINT/SIGTERM handlers that only set :dat
 asked to stop while it is still importing its libraries (filterpy, scipy, rclpy take a second or two)
 then exits 0 as soon as it reaches its loop, instead of dying from a KeyboardInterrupt in an import.
 """
+
 import signal
 import threading
 

@@ -14,6 +14,7 @@ first scan's record, with the default first_scan it does not). After new registr
 OutputPolicy), and with each full snapshot, if ``output_dir`` is set, writes poses.json,
 registrations.json and report.html there.
 """
+
 from __future__ import annotations
 
 import time
@@ -37,23 +38,23 @@ class BlockAdjusterNode(TlsNode):
     def __init__(self):
         super().__init__("block_adjuster")
         p = params_dict(self)
-        self.session = Session(p)              # only its network and map parts are used here
+        self.session = Session(p)  # only its network and map parts are used here
         self.voxel_size = voxel_size_of(p)
         self.output_dir = Path(p["output_dir"]) if p.get("output_dir") else None
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
-        self.regs: dict[str, tuple] = {}        # name -> (a, b, T, C) from /tls/registrations
-        self.records: dict[str, dict] = {}      # registration name -> ICP status record
+        self.regs: dict[str, tuple] = {}  # name -> (a, b, T, C) from /tls/registrations
+        self.records: dict[str, dict] = {}  # registration name -> ICP status record
         self.datum_pending: int | None = None
         self.entered: set[str] = set()
         self.inclination_added: set[int] = set()
-        self.prior_values: dict[int, dict] = {}   # index -> the prealignment's status values of its prior
+        self.prior_values: dict[int, dict] = {}  # index -> the prealignment's status values of its prior
         self.gnss_added: set[int] = set()
         # the frame is decided by the prealignment node; wait for its record only when it may be ENU
         self.frame_may_be_enu = str((p.get("prealignment") or {}).get("project_frame", "first_scan")) != "first_scan"
         self.unregistered: set[int] = set()
         self.dirty = False
         self.last_update = time.monotonic()
-        self.files_final = True     # the output_dir files are of the trailing snapshot (no update since)
+        self.files_final = True  # the output_dir files are of the trailing snapshot (no update since)
         # /tls/map and /tls/poses go out with the full snapshots only (every outputs.snapshot_every-th
         # update, and outputs.idle_flush_s after the last one): the latest is kept (latched)
         self.pub = {k: self.raw_publisher(k, qos=qos_latched()) for k in ("poses", "map")}
@@ -109,7 +110,7 @@ class BlockAdjusterNode(TlsNode):
                 self.records[name] = rec
             elif v.get("status") == "failed":
                 index = scan_index(name)
-                if v.get("role") == "unregistered":   # may still be connected by a later scan
+                if v.get("role") == "unregistered":  # may still be connected by a later scan
                     self.session.network.unregistered(index, int(v.get("stamp_ns", 0)), v.get("reason", ""))
                     self.unregistered.add(index)
                 else:
@@ -121,8 +122,12 @@ class BlockAdjusterNode(TlsNode):
     # ------------------------------------------------------------ the adjustment
     def _enter(self):
         net = self.session.network
-        if self.datum_pending is not None and self.datum_pending in self.priors and net.datum_scan is None \
-                and (self.datum_pending in self.prior_values or not self.frame_may_be_enu):
+        if (
+            self.datum_pending is not None
+            and self.datum_pending in self.priors
+            and net.datum_scan is None
+            and (self.datum_pending in self.prior_values or not self.frame_may_be_enu)
+        ):
             i = self.datum_pending
             _, T, C = self.priors[i]
             self.session.add_datum(i, T, prior_from_values(T, C, self.prior_values.get(i)))
@@ -169,8 +174,11 @@ class BlockAdjusterNode(TlsNode):
     def tick(self):
         if not self.dirty:
             # the trailing edge: the full snapshot (map, poses, files) once the updates have stopped
-            if (self.session.outputs.pending or not self.files_final) and self.session.state is not None and \
-                    time.monotonic() - self.last_update >= self.session.outputs.policy.idle_flush_s:
+            if (
+                (self.session.outputs.pending or not self.files_final)
+                and self.session.state is not None
+                and time.monotonic() - self.last_update >= self.session.outputs.policy.idle_flush_s
+            ):
                 try:
                     self.publish(full=True)
                 except Exception as e:
@@ -182,7 +190,8 @@ class BlockAdjusterNode(TlsNode):
         try:
             self._enter()
             if self.session.network.datum_scan is None and not any(
-                    s.status == "failed" for s in self.session.network.scans.values()):
+                s.status == "failed" for s in self.session.network.scans.values()
+            ):
                 return
             self.session.state = self.session.network.adjust()
             self.session.check_control_points()
@@ -199,7 +208,7 @@ class BlockAdjusterNode(TlsNode):
             try:
                 for m in relative_pose_messages(self.session.network, now, self.session.state):
                     self.pub["relative_poses"](m)
-            except Exception as e:   # the ICP stage then starts from the absolute prior
+            except Exception as e:  # the ICP stage then starts from the absolute prior
                 self.get_logger().warning(f"relative poses not published: {type(e).__name__}: {e}")
         for o in self.session.network_outputs(now, full):
             self.pub[TOPIC_KEYS[o.topic]](o.msg)
@@ -212,14 +221,18 @@ class BlockAdjusterNode(TlsNode):
             write_report(self.output_dir / "report.html", self.session)
         st = self.session.state
         n_ok = sum(1 for s in st.scans if s.status in PLACED)
-        what = (f"full snapshot ({len(st.scans)} scans)" if last["full"] else
-                f"{last['scan_poses']} poses, {last['markers']} markers, {last['status']} statuses changed")
+        what = (
+            f"full snapshot ({len(st.scans)} scans)"
+            if last["full"]
+            else f"{last['scan_poses']} poses, {last['markers']} markers, {last['status']} statuses changed"
+        )
         if full:
             self.files_final = True
             self.get_logger().info(f"published the {what}")
         else:
-            self.get_logger().info(f"adjusted: {n_ok}/{len(st.scans)} scans registered; "
-                                   f"{st.global_test.get('text', '')}; published {what}")
+            self.get_logger().info(
+                f"adjusted: {n_ok}/{len(st.scans)} scans registered; {st.global_test.get('text', '')}; published {what}"
+            )
 
 
 def main(args=None):

@@ -3,6 +3,7 @@
 Messages are built and read with :mod:`tls_registration.io.messages` (rosbags typestore) and travel as
 CDR bytes: ``publisher.publish(bytes)`` and ``create_subscription(..., raw=True)``.
 """
+
 from __future__ import annotations
 
 import faulthandler
@@ -11,7 +12,7 @@ import os
 import signal
 import sys
 import time
-from typing import Callable
+from collections.abc import Callable
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
@@ -47,9 +48,19 @@ TOPICS = {
 }
 #: the contract's key of each default topic name: where a node publishes an app/records.py ``Output``
 TOPIC_KEYS = {topic: key for key, (topic, _) in TOPICS.items()}
-OUTPUT_TOPICS = ["/tls/scans", "/tls/targets", "/tls/prealignment", "/tls/prealignment/relative", "/tls/registrations",
-                 "/tls/scan_poses", "/tls/network/relative_poses", "/tls/poses",
-                 "/tls/map", "/tls/network/markers", "/tls/network/status"]
+OUTPUT_TOPICS = [
+    "/tls/scans",
+    "/tls/targets",
+    "/tls/prealignment",
+    "/tls/prealignment/relative",
+    "/tls/registrations",
+    "/tls/scan_poses",
+    "/tls/network/relative_poses",
+    "/tls/poses",
+    "/tls/map",
+    "/tls/network/markers",
+    "/tls/network/status",
+]
 
 
 def msg_class(msgtype: str):
@@ -60,8 +71,12 @@ def msg_class(msgtype: str):
 
 def qos_events(depth: int = 100) -> QoSProfile:
     """Reliable, volatile: for streams where every message matters (scans, priors, registrations)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def qos_sensor(depth: int = 2000) -> QoSProfile:
@@ -81,8 +96,12 @@ TARGETS_KEPT = 1000
 
 def qos_latched(depth: int = 1) -> QoSProfile:
     """Network state snapshots (map, poses, markers): transient local so a late display gets the latest."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
 
 
 class TlsNode(Node):
@@ -100,11 +119,13 @@ class TlsNode(Node):
 
         def publish(msg):
             pub.publish(M.serialize(msg, mtype))
+
         publish.publisher = pub
         return publish
 
-    def raw_subscription(self, key_or_topic: str, callback: Callable, msgtype: str | None = None,
-                         qos: QoSProfile | None = None):
+    def raw_subscription(
+        self, key_or_topic: str, callback: Callable, msgtype: str | None = None, qos: QoSProfile | None = None
+    ):
         """Subscribe; ``callback(msg)`` gets the decoded rosbags message. A message that cannot be
         decoded is logged and reported to ``on_bad_message`` (never raised into the executor)."""
         topic, mtype = TOPICS.get(key_or_topic, (key_or_topic, msgtype))
@@ -120,6 +141,7 @@ class TlsNode(Node):
             except Exception as e:  # a bug or bad content must not take the graph down
                 self.get_logger().error(f"error handling {topic}: {type(e).__name__}: {e}")
                 self.on_bad_message(topic, f"{type(e).__name__}: {e}")
+
         return self.create_subscription(msg_class(mtype), topic, cb, qos or qos_events(), raw=True)
 
     def on_bad_message(self, topic: str, reason: str):
@@ -141,7 +163,7 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from . import STOP as stop   # set by our SIGINT/SIGTERM handlers (installed at package import)
+    from . import STOP as stop  # set by our SIGINT/SIGTERM handlers (installed at package import)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -174,11 +196,13 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
         faulthandler.cancel_dump_traceback_later()
     return 0
 
+
 def params_dict(node: Node) -> dict:
     """All parameters of a node (from --params-file / -p) as a nested dict, every key checked
     (core/settings.py: an unknown key, a wrong type or a value out of range stops the node)."""
     # imported here: the player, recorder and display nodes share this module and need none of the stages
     from ..core.config import nest
     from ..core.settings import ROS_PARAMETERS, check_params
+
     flat = {name: p.value for name, p in node._parameters.items() if name not in ROS_PARAMETERS}
     return check_params(nest(flat))

@@ -13,6 +13,7 @@ The snapshot topics (map, poses, markers) are subscribed twice, transient local 
 late gets the latest at once from the adjuster) and volatile (a bag_player replay of a recorded
 session publishes volatile); duplicates are dropped.
 """
+
 from __future__ import annotations
 
 import threading
@@ -48,13 +49,14 @@ class FieldDisplayNode(TlsNode):
         # marker snapshot and the changes after it, the last scan poses, the map). Applied in order, they
         # give the whole network. A latched subscription matches only latched publishers;
         # a message that arrives on both is applied once
-        self._recent: OrderedDict = OrderedDict()     # identities of the latest messages (bounded)
+        self._recent: OrderedDict = OrderedDict()  # identities of the latest messages (bounded)
         for key, cb, ident, depth, kept in (
-                ("status", self.on_status, _key, 1000, SNAPSHOT_HISTORY),
-                ("scan_poses", self.on_scan_pose, _key, 1000, SCAN_POSES_KEPT),
-                ("map", self.on_map, _signature, 10, 1),
-                ("markers", self.on_markers, _signature, 100, SNAPSHOT_HISTORY),
-                ("poses", lambda m: None, _signature, 10, 1)):
+            ("status", self.on_status, _key, 1000, SNAPSHOT_HISTORY),
+            ("scan_poses", self.on_scan_pose, _key, 1000, SCAN_POSES_KEPT),
+            ("map", self.on_map, _signature, 10, 1),
+            ("markers", self.on_markers, _signature, 100, SNAPSHOT_HISTORY),
+            ("poses", lambda m: None, _signature, 10, 1),
+        ):
             once = self._once(key, cb, ident)
             self.raw_subscription(key, once, qos=qos_events(depth))
             self.raw_subscription(key, once, qos=qos_latched(kept))
@@ -69,6 +71,7 @@ class FieldDisplayNode(TlsNode):
             while len(self._recent) > SCAN_POSES_KEPT + 100:
                 self._recent.popitem(last=False)
             cb(m)
+
         return f
 
     # ------------------------------------------------------------ inputs
@@ -84,7 +87,7 @@ class FieldDisplayNode(TlsNode):
         self.state.on_prior(stamp, child, T, C)
 
     def on_map(self, m):
-        self._map_msg = m                 # latest wins; decimated off the executor thread
+        self._map_msg = m  # latest wins; decimated off the executor thread
         self._map_event.set()
 
     def _map_worker(self):
@@ -98,7 +101,7 @@ class FieldDisplayNode(TlsNode):
             try:
                 pts, _, _ = pointcloud2.decode(m)
                 self.state.on_map(pts)
-            except Exception as e:    # a bad map must not stop the display
+            except Exception as e:  # a bad map must not stop the display
                 self.get_logger().warning(f"cannot show /tls/map: {type(e).__name__}: {e}")
 
     def on_markers(self, m):
@@ -119,21 +122,39 @@ def _key(m) -> tuple:
         p = m.pose.pose.position
         return (M.stamp_ns(h), m.child_frame_id, p.x, p.y, p.z)
     st = getattr(m, "status", [])
-    return (M.stamp_ns(h), h.frame_id, len(st)) + tuple((x.name, x.message) for x in st[:2]) + \
-        tuple((x.name, x.message) for x in st[-2:])
+    return (
+        (M.stamp_ns(h), h.frame_id, len(st))
+        + tuple((x.name, x.message) for x in st[:2])
+        + tuple((x.name, x.message) for x in st[-2:])
+    )
 
 
 def _signature(m) -> tuple:
     h = getattr(m, "header", None)
     if h is not None:
-        return (M.stamp_ns(h), h.frame_id, getattr(m, "width", None), len(getattr(m, "data", b"")),
-                len(getattr(m, "poses", [])))
+        return (
+            M.stamp_ns(h),
+            h.frame_id,
+            getattr(m, "width", None),
+            len(getattr(m, "data", b"")),
+            len(getattr(m, "poses", [])),
+        )
     mk = getattr(m, "markers", [])
-    return (len(mk),) + tuple((M.stamp_ns(x.header), x.ns, x.id, x.action, len(x.points), x.text) for x in mk[:1]) + \
-        tuple((x.ns, x.id, x.action, len(x.points), x.text) for x in mk[-2:]) + tuple(
-            tuple(round(c, 4) for p in x.points[:50] for c in (p.x, p.y)) for x in mk if x.ns == "scan_positions"
-            and x.type == 7) + tuple((x.id, round(x.pose.position.x, 4), round(x.pose.position.y, 4))
-                                     for x in mk[:50] if x.ns == "scan_positions" and x.type == 2)
+    return (
+        (len(mk),)
+        + tuple((M.stamp_ns(x.header), x.ns, x.id, x.action, len(x.points), x.text) for x in mk[:1])
+        + tuple((x.ns, x.id, x.action, len(x.points), x.text) for x in mk[-2:])
+        + tuple(
+            tuple(round(c, 4) for p in x.points[:50] for c in (p.x, p.y))
+            for x in mk
+            if x.ns == "scan_positions" and x.type == 7
+        )
+        + tuple(
+            (x.id, round(x.pose.position.x, 4), round(x.pose.position.y, 4))
+            for x in mk[:50]
+            if x.ns == "scan_positions" and x.type == 2
+        )
+    )
 
 
 def marker_changes(m) -> tuple[dict[str, tuple[float, float, str]], list[str], bool]:

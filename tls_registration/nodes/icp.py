@@ -16,16 +16,25 @@ without the network's relative covariances is not what the offline pipeline comp
 every accepted pairwise registration goes out on /tls/registrations (nav_msgs/Odometry, frame = scan A,
 child = scan B, covariance), and every registration - accepted, flagged or rejected, with its reasons,
 weak directions and numbers - and every scan that could not be registered gets a status on
-/tls/network/status (app/records.py ``icp_outputs``, which the offline session records too). Parameters: ``icp.*``, ``network.*``, ``voxel_size`` / ``scene_preset``.
+/tls/network/status (app/records.py ``icp_outputs``, which the offline session records too). Parameters:
+``icp.*``, ``network.*``, ``voxel_size`` / ``scene_preset``.
 """
+
 from __future__ import annotations
 
 import time
 
 import numpy as np
 
-from ..app.records import (icp_outputs, read_prior, read_relative_pose, read_relative_prior, read_scan_pose,
-                           registration_error_record, status_output)
+from ..app.records import (
+    icp_outputs,
+    read_prior,
+    read_relative_pose,
+    read_relative_prior,
+    read_scan_pose,
+    registration_error_record,
+    status_output,
+)
 from ..core.config import voxel_size_of
 from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
 from ..core.registration import RegistrationStage
@@ -43,13 +52,13 @@ class IcpRegistrationNode(TlsNode):
         self.stage = RegistrationStage(p, self.voxel_size)
         self.clouds: dict[int, object] = {}
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
-        self.relatives: dict[int, tuple | None] = {}    # index -> (p, T_p_b, cov_p_b) or None (first scan)
+        self.relatives: dict[int, tuple | None] = {}  # index -> (p, T_p_b, cov_p_b) or None (first scan)
         self.wait_rel_s = float(p.get("wait_for_relative_s", 5.0))
         # the previous scan's adjustment (placed: seen on /tls/scan_poses; failed: here or elsewhere)
         self.wait = PreviousScanWait(float(p.get("wait_for_previous_s", 30.0)))
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
-        self.pose_updates = PoseUpdates.from_params(p)   # the tolerance the adjuster publishes with
+        self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.pub_reg = self.raw_publisher("registrations")
         self.pub_status = self.raw_publisher("status")
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
@@ -83,8 +92,8 @@ class IcpRegistrationNode(TlsNode):
 
     def on_pose(self, m):
         index, T, C = read_scan_pose(m)
-        if index in self.stage.voxels and self.pose_updates.changed(index, T):   # moved poses only
-            self.stage.anchor(index, T, C)   # C: its stationing accuracy
+        if index in self.stage.voxels and self.pose_updates.changed(index, T):  # moved poses only
+            self.stage.anchor(index, T, C)  # C: its stationing accuracy
         if self.wait.placed_now(index):
             self.step()
 
@@ -109,8 +118,11 @@ class IcpRegistrationNode(TlsNode):
         for index in sorted(set(self.clouds) & set(self.priors) - self.done):
             if any(i < index and i not in self.done for i in self.clouds):
                 break  # an earlier scan still waits for its prior
-            if self.relatives and index not in self.relatives and \
-                    time.monotonic() - self.prior_arrival.get(index, 0.0) < self.wait_rel_s:
+            if (
+                self.relatives
+                and index not in self.relatives
+                and time.monotonic() - self.prior_arrival.get(index, 0.0) < self.wait_rel_s
+            ):
                 break  # the prealignment node sends relative priors: this one is on its way
             if not self._previous_settled(index):
                 break  # the adjustment of the previous scan is on its way (the timer re-checks)

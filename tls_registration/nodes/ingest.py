@@ -16,6 +16,7 @@ Parameters: see config/*.yaml (``filters.*``, ``voxel_size`` / ``scene_preset``,
   ``watch_prior_sigma_rpy_deg``) before its scan; a file that cannot be read (truncated, corrupt) gets a
   scan id and a failed status with the reason. ``watch_frame_id`` ('scanner') is the source frame.
 """
+
 from __future__ import annotations
 
 import time
@@ -38,24 +39,33 @@ class ScanIngestNode(TlsNode):
         # the targets of the scans so far (one small message per scan)
         self.pub_targets = self.raw_publisher("targets", qos=qos_latched(TARGETS_KEPT))
         self.pub_status = self.raw_publisher("status")
-        self.chunks = ChunkAssembler(timeout_s=float(self.param("chunk_timeout_s", 10.0)),
-                                     max_points=self.ingest.max_points)
+        self.chunks = ChunkAssembler(
+            timeout_s=float(self.param("chunk_timeout_s", 10.0)), max_points=self.ingest.max_points
+        )
         self.watch_dir = str(self.param("watch_dir", ""))
         self.watcher = None
         if self.watch_dir:
             from ..io.scan_sources import DEFAULT_SIGMA_RPY_DEG, DEFAULT_SIGMA_XYZ_M, DirWatcher
+
             self.pub_manual = self.raw_publisher("manual")
             self.watch_frame = str(self.param("watch_frame_id", "scanner"))
-            self.watch_sigma = (list(self.param("watch_prior_sigma_xyz_m", list(DEFAULT_SIGMA_XYZ_M))),
-                                list(self.param("watch_prior_sigma_rpy_deg", list(DEFAULT_SIGMA_RPY_DEG))))
-            self.watcher = DirWatcher(self.watch_dir, settle_s=float(self.param("watch_settle_s", 2.0)),
-                                      existing=bool(self.param("watch_existing", True)))
+            self.watch_sigma = (
+                list(self.param("watch_prior_sigma_xyz_m", list(DEFAULT_SIGMA_XYZ_M))),
+                list(self.param("watch_prior_sigma_rpy_deg", list(DEFAULT_SIGMA_RPY_DEG))),
+            )
+            self.watcher = DirWatcher(
+                self.watch_dir,
+                settle_s=float(self.param("watch_settle_s", 2.0)),
+                existing=bool(self.param("watch_existing", True)),
+            )
             self.last_file_stamp = None
             self.create_timer(float(self.param("watch_period_s", 0.5)), self.on_watch)
         self.raw_subscription("points", self.on_points, qos=qos_events(10))
         self.create_timer(0.5, self.on_chunk_timer)
-        self.get_logger().info(f"ingest ready: voxel {self.ingest.voxel_size} m"
-                               + (f", watching {self.watch_dir}" if self.watch_dir else ""))
+        self.get_logger().info(
+            f"ingest ready: voxel {self.ingest.voxel_size} m"
+            + (f", watching {self.watch_dir}" if self.watch_dir else "")
+        )
 
     def _new_index(self) -> int:
         i = self.next_index
@@ -143,13 +153,19 @@ class ScanIngestNode(TlsNode):
         summary = CloudIngest.summary(res, n_in)
         if not frame:
             summary += " (empty frame_id)"
-        self._status(scan.id, "pending", f"ingested: {summary}", stamp,
-                     {**scan.filter_report, "ingest_s": f"{res.seconds:.3f}", "source_frame": frame, **(extra or {})})
+        self._status(
+            scan.id,
+            "pending",
+            f"ingested: {summary}",
+            stamp,
+            {**scan.filter_report, "ingest_s": f"{res.seconds:.3f}", "source_frame": frame, **(extra or {})},
+        )
         self.get_logger().info(f"{scan.id}: {summary} in {res.seconds:.2f} s")
 
     # ------------------------------------------------------------ watched folder source
     def on_watch(self):
         from ..io.scan_sources import ScanFileError, prior_message, scans_from_file
+
         for path in self.watcher.poll():
             try:
                 scans = scans_from_file(path, self.last_file_stamp)
@@ -160,8 +176,7 @@ class ScanIngestNode(TlsNode):
                 continue
             except Exception as e:
                 i = self._new_index()
-                self._status(scan_id(i), "failed", f"scan file error: {type(e).__name__}: {e}", 0,
-                             {"file": str(path)})
+                self._status(scan_id(i), "failed", f"scan file error: {type(e).__name__}: {e}", 0, {"file": str(path)})
                 continue
             for fs in scans:
                 i = self._new_index()
@@ -170,11 +185,12 @@ class ScanIngestNode(TlsNode):
                 if prior is not None:
                     self.pub_manual(prior)
                 extra = {"file": str(path), "file_entry": fs.entry_index, "stamp_source": fs.stamp_source}
-                self._guarded(i, fs.stamp_ns, lambda: self._ingest_file_scan(i, fs, extra))
+                self._guarded(i, fs.stamp_ns, lambda i=i, fs=fs, extra=extra: self._ingest_file_scan(i, fs, extra))
 
     def _ingest_file_scan(self, i, fs, extra):
         # the very cloud `ingest-files` writes to a bag: the same decoding, attributes and result
         from ..io.scan_sources import file_scan_cloud
+
         self._ingest(i, fs.stamp_ns, file_scan_cloud(fs, self.watch_frame), extra)
 
 

@@ -11,6 +11,7 @@ Parameters:
   start_delay_s (double, 0.5)  extra settle time after discovery
   shutdown_when_done (bool, true)
 """
+
 from __future__ import annotations
 
 import threading
@@ -86,10 +87,14 @@ class BagPlayer(TlsNode):
     def _wait_for_subscribers(self):
         if self.wait_subs > 0:
             deadline = time.monotonic() + self.wait_timeout
+
             # every topic needs a reader (the recorder takes all), the scan topic wait_for_subscribers
             def ready():
-                return all(p.get_subscription_count() >= (self.wait_subs if t.endswith("/points") else 1)
-                           for t, p in self.pubs.items())
+                return all(
+                    p.get_subscription_count() >= (self.wait_subs if t.endswith("/points") else 1)
+                    for t, p in self.pubs.items()
+                )
+
             while not self._stop.is_set() and time.monotonic() < deadline and not ready():
                 time.sleep(0.05)
             if not ready():

@@ -20,6 +20,7 @@ Each prior's status record on /tls/network/status carries, besides notes and sig
 ``gnss_cov_m2``) that the block_adjuster enters in the ENU project frame. The three messages of a prior are built by
 app/records.py ``prior_outputs``, which the offline session records too.
 """
+
 from __future__ import annotations
 
 import time
@@ -38,13 +39,14 @@ class PrealignmentNode(TlsNode):
     def __init__(self):
         super().__init__("prealignment")
         p = params_dict(self)
-        self.filter = prealignment.Prealigner(prealignment.PrealignmentConfig.from_dict(p.get("prealignment")),
-                                              site_reference_of(p))
+        self.filter = prealignment.Prealigner(
+            prealignment.PrealignmentConfig.from_dict(p.get("prealignment")), site_reference_of(p)
+        )
         self.wait = PreviousScanWait(float(p.get("wait_for_previous_s", 30.0)))
-        self.pending: dict[int, tuple[int, float]] = {}   # index -> (stamp_ns, arrival monotonic)
+        self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
-        self.pose_updates = PoseUpdates.from_params(p)   # the tolerance the adjuster publishes with
+        self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.sensors = SensorFeed(self.filter)
         self.pub = self.raw_publisher("prealignment")
         self.pub_rel = self.raw_publisher("prealignment_relative")
@@ -65,7 +67,7 @@ class PrealignmentNode(TlsNode):
 
     def on_pose(self, m):
         index, T, C = read_scan_pose(m)
-        if self.pose_updates.changed(index, T):       # a full snapshot re-sends every pose
+        if self.pose_updates.changed(index, T):  # a full snapshot re-sends every pose
             self.filter.set_registered_pose(index, T, C)
         self.wait.placed_now(index)
         self.flush()

@@ -7,6 +7,7 @@ Parameters:
 Messages are written as received (CDR) with the receive time as log time. The file is finished
 (summary and index written) on Ctrl-C / SIGTERM, so it is readable by rosbags and mcap tools.
 """
+
 from __future__ import annotations
 
 import time
@@ -16,7 +17,7 @@ from .common import TlsNode, msg_class, qos_events, run
 
 
 class McapRecorder(TlsNode):
-    drain_on_stop_s = 1.0   # on Ctrl-C, first record what is already on its way
+    drain_on_stop_s = 1.0  # on Ctrl-C, first record what is already on its way
 
     def __init__(self):
         super().__init__("mcap_recorder")
@@ -43,7 +44,8 @@ class McapRecorder(TlsNode):
                 self.subs[topic] = None
                 continue
             self.subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic, m=mtype: self.on_message(t, m, data), qos_events(1000), raw=True)
+                cls, topic, lambda data, t=topic, m=mtype: self.on_message(t, m, data), qos_events(1000), raw=True
+            )
 
     def on_message(self, topic: str, mtype: str, data: bytes):
         self.writer.write(topic, mtype, data, time.time_ns())

@@ -9,6 +9,7 @@ scans ``scan_duration_s`` (20 s; the scan's stamp is its start = ``Setup.t_start
 operator carries the scanner 10-20 s (longer for walks over 15 m, at 1.2 m/s) to the next setup.
 Everything is deterministic for a given seed (each setup uses its own generator ``[seed, i]``).
 """
+
 from __future__ import annotations
 
 import csv
@@ -40,15 +41,15 @@ class Campaign:
     scene_name: str
     setups: list[Setup]
     scans: list[Scan]
-    truth: list[np.ndarray]                 # T_project_scan, 4x4
+    truth: list[np.ndarray]  # T_project_scan, 4x4
     T_world_project: np.ndarray
     sensors: SensorLog
     site: SiteReference
-    control_points: list[dict[str, Any]] = field(default_factory=list)   # name, xyz_project, sigma_m
+    control_points: list[dict[str, Any]] = field(default_factory=list)  # name, xyz_project, sigma_m
     seed: int = 0
     scene: Scene | None = None
 
-    def first(self, n: int) -> "Campaign":
+    def first(self, n: int) -> Campaign:
         """The campaign cut to its first ``n`` setups (scans, setups and truth; the sensor log is kept
         whole): a short bag for a test."""
         return replace(self, setups=self.setups[:n], scans=self.scans[:n], truth=self.truth[:n])
@@ -96,8 +97,16 @@ def make_setups(scene: Scene, seed: int, scanner: ScannerConfig | None = None) -
         sky = scene.sky_open if s.sky_open is None else s.sky_open
         rtk = (scene.rtk if s.rtk is None else s.rtk) and sky
         dist = scene.mag_disturbance(p)
-        out.append(Setup(T_world_scanner=make_T(R, p), t_start_ns=t_start, t_end_ns=t_end, sky_open=bool(sky),
-                         mag_disturbance_T=tuple(float(v) for v in dist), rtk=bool(rtk)))
+        out.append(
+            Setup(
+                T_world_scanner=make_T(R, p),
+                t_start_ns=t_start,
+                t_end_ns=t_end,
+                sky_open=bool(sky),
+                mag_disturbance_T=tuple(float(v) for v in dist),
+                rtk=bool(rtk),
+            )
+        )
         t = t_end
         prev = p
     return out
@@ -119,8 +128,13 @@ def _sensors(setups: list[Setup], site: SiteReference, config: dict | None, seed
     return simulate_sensors(setups, site, config, np.random.default_rng([seed, 424242]))
 
 
-def simulate_campaign(scene: Scene | str = "two_rooms", seed: int = 0, points_per_scan: int | None = None,
-                      scanner: ScannerConfig | None = None, sensor_config: dict | None = None) -> Campaign:
+def simulate_campaign(
+    scene: Scene | str = "two_rooms",
+    seed: int = 0,
+    points_per_scan: int | None = None,
+    scanner: ScannerConfig | None = None,
+    sensor_config: dict | None = None,
+) -> Campaign:
     """Simulate every setup of ``scene`` (a :class:`Scene` or a name/path for :func:`load_scene`).
 
     ``points_per_scan`` overrides ``scanner.points_per_scan`` (grid size, not the number of returns).
@@ -139,10 +153,29 @@ def simulate_campaign(scene: Scene | str = "two_rooms", seed: int = 0, points_pe
     scans, truth = [], []
     for i, st in enumerate(setups):
         rng = np.random.default_rng([seed, i, 2])
-        scans.append(simulate_scan(scene, st.T_world_scanner, cfg, rng, index=i, stamp_ns=st.t_start_ns,
-                                   frame_id=FRAME_ID, caster=caster))
+        scans.append(
+            simulate_scan(
+                scene, st.T_world_scanner, cfg, rng, index=i, stamp_ns=st.t_start_ns, frame_id=FRAME_ID, caster=caster
+            )
+        )
         truth.append(T_project_world @ st.T_world_scanner)
-    cps = [{"name": c.name, "xyz_project": (T_project_world[:3, :3] @ np.asarray(c.xyz) + T_project_world[:3, 3]),
-            "sigma_m": c.sigma_m} for c in scene.control_points]
-    return Campaign(scene.name, setups, scans, truth, T_world_project, _sensors(setups, site, sensor_config, seed),
-                    site, cps, seed, scene)
+    cps = [
+        {
+            "name": c.name,
+            "xyz_project": (T_project_world[:3, :3] @ np.asarray(c.xyz) + T_project_world[:3, 3]),
+            "sigma_m": c.sigma_m,
+        }
+        for c in scene.control_points
+    ]
+    return Campaign(
+        scene.name,
+        setups,
+        scans,
+        truth,
+        T_world_project,
+        _sensors(setups, site, sensor_config, seed),
+        site,
+        cps,
+        seed,
+        scene,
+    )

@@ -10,11 +10,12 @@ Speed comes from culling, not from brute force:
 * the exact tests are the slab method for (rotated) boxes, quadratics for vertical cylinders and
   spheres, and a plane test for discs, squares and the ground.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -76,13 +77,20 @@ class _Compiled:
             self.axis_aligned = bool(np.allclose(self.R, np.eye(3)))
         elif prim.kind == "cylinder":
             r, c = self.r, self.c
-            world = np.array([[c[0] + sx * r, c[1] + sy * r, c[2] + sz * prim.height]
-                              for sx in (-1, 1) for sy in (-1, 1) for sz in (0, 1)])
+            world = np.array(
+                [
+                    [c[0] + sx * r, c[1] + sy * r, c[2] + sz * prim.height]
+                    for sx in (-1, 1)
+                    for sy in (-1, 1)
+                    for sz in (0, 1)
+                ]
+            )
             self.z0, self.z1 = c[2], c[2] + prim.height
         elif prim.kind == "sphere" or prim.kind in ("disc", "square"):
             r, c = self.r * (1.5 if prim.kind == "square" else 1.0), self.c
-            world = np.array([[c[0] + sx * r, c[1] + sy * r, c[2] + sz * r]
-                              for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+            world = np.array(
+                [[c[0] + sx * r, c[1] + sy * r, c[2] + sz * r] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+            )
             if prim.kind == "square":
                 ref = np.array([0.0, 0.0, 1.0]) if abs(self.n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
                 self.u = np.cross(ref, self.n)
@@ -105,7 +113,7 @@ class _Compiled:
             return (-math.pi, math.pi, -math.pi / 2, 0.0, o[2] - self.c[2])
         q = self.hull - o[:2]
         inside, hmin = _inside_and_dist(q)
-        hmax = float(np.sqrt((q ** 2).sum(1)).max())
+        hmax = float(np.sqrt((q**2).sum(1)).max())
         if inside:
             az_lo, az_hi = -math.pi, math.pi
         else:
@@ -190,7 +198,7 @@ class _Compiled:
         if self.kind == "box":
             q = np.abs((P - self.c) @ self.R / self.h)
             k = np.where((q[:, 0] >= q[:, 1]) & (q[:, 0] >= q[:, 2]), 0, np.where(q[:, 1] >= q[:, 2], 1, 2))
-            n = self.R.T[k]                            # local axis k in world = column k of R
+            n = self.R.T[k]  # local axis k in world = column k of R
             s = np.sign(((P - self.c) * n).sum(1))
             return n * s[:, None]
         if self.kind == "cylinder":
@@ -238,7 +246,7 @@ class _Compiled:
             eu = np.maximum(np.abs(d @ self.u) - self.r, 0.0)
             ev = np.maximum(np.abs(d @ self.v) - self.r, 0.0)
             return np.sqrt(h * h + eu * eu + ev * ev)
-        h = np.abs(d[:, 2])                                   # plane
+        h = np.abs(d[:, 2])  # plane
         if self.r > 0:
             return np.hypot(h, np.maximum(np.hypot(d[:, 0], d[:, 1]) - self.r, 0.0))
         return h
@@ -249,7 +257,7 @@ def _inside_and_dist(q: np.ndarray) -> tuple[bool, float]:
     distance from the origin to it (0 if inside)."""
     n = len(q)
     if n < 3:
-        return False, float(np.sqrt((q ** 2).sum(1)).min())
+        return False, float(np.sqrt((q**2).sum(1)).min())
     a, b = q, np.roll(q, -1, axis=0)
     e = b - a
     cross = e[:, 0] * (-a[:, 1]) - e[:, 1] * (-a[:, 0])
@@ -257,7 +265,7 @@ def _inside_and_dist(q: np.ndarray) -> tuple[bool, float]:
         return True, 0.0
     t = np.clip(-(a * e).sum(1) / np.maximum((e * e).sum(1), 1e-18), 0.0, 1.0)
     d = a + t[:, None] * e
-    return False, float(np.sqrt((d ** 2).sum(1)).min())
+    return False, float(np.sqrt((d**2).sum(1)).min())
 
 
 class RayCaster:
@@ -281,12 +289,12 @@ class RayCaster:
         H = np.zeros((len(finite), 8, 2))
         for k, i in enumerate(finite):
             h = self._c[i].hull
-            H[k, :len(h)] = h
-            H[k, len(h):] = h[-1]
+            H[k, : len(h)] = h
+            H[k, len(h) :] = h[-1]
         self._H = H
         self._z = np.array([[self._c[i].zmin, self._c[i].zmax] for i in finite]).reshape(-1, 2)
 
-    def extended(self, primitives: Sequence[Primitive]) -> "RayCaster":
+    def extended(self, primitives: Sequence[Primitive]) -> RayCaster:
         """A caster over these primitives plus ``primitives`` (appended; ids continue), sharing the
         already compiled ones (cheap: use it for per-scan moving objects)."""
         out = RayCaster.__new__(RayCaster)
@@ -305,14 +313,14 @@ class RayCaster:
             if w is not None:
                 out.append((w[4], i, w))
         if len(self._fin):
-            q = self._H - o[:2]                                   # (P, 8, 2)
+            q = self._H - o[:2]  # (P, 8, 2)
             e = np.roll(q, -1, axis=1) - q
             cross = e[..., 0] * (-q[..., 1]) + e[..., 1] * q[..., 0]
             inside = (cross >= -1e-12).all(1)
             t = np.clip(-(q * e).sum(2) / np.maximum((e * e).sum(2), 1e-18), 0.0, 1.0)
             dd = q + t[..., None] * e
-            hmin = np.where(inside, 0.0, np.sqrt((dd ** 2).sum(2)).min(1))
-            hmax = np.sqrt((q ** 2).sum(2)).max(1)
+            hmin = np.where(inside, 0.0, np.sqrt((dd**2).sum(2)).min(1))
+            hmax = np.sqrt((q**2).sum(2)).max(1)
             ang = np.arctan2(q[..., 1], q[..., 0])
             rel = (ang - ang[:, :1] + np.pi) % (2 * np.pi) - np.pi
             az_lo = np.where(inside, -np.pi, ang[:, 0] + rel.min(1))
@@ -322,8 +330,13 @@ class RayCaster:
             el_lo = np.arctan2(dz_lo, np.where(dz_lo < 0, hmin, hmax))
             dmin = np.hypot(hmin, np.maximum(np.maximum(dz_lo, -dz_hi), 0.0))
             for k in range(len(self._fin)):
-                out.append((float(dmin[k]), int(self._fin[k]),
-                            (float(az_lo[k]), float(az_hi[k]), float(el_lo[k]), float(el_hi[k]), float(dmin[k]))))
+                out.append(
+                    (
+                        float(dmin[k]),
+                        int(self._fin[k]),
+                        (float(az_lo[k]), float(az_hi[k]), float(el_lo[k]), float(el_hi[k]), float(dmin[k])),
+                    )
+                )
         out.sort()
         return out
 
@@ -346,7 +359,7 @@ class RayCaster:
         # per-primitive windows, front to back
         wins = [w for w in self.windows(o) if w[0] <= max_range]
         for s in range(0, n, self.chunk):
-            self._cast_chunk(o, D[s:s + self.chunk], best[s:s + self.chunk], pid[s:s + self.chunk], wins)
+            self._cast_chunk(o, D[s : s + self.chunk], best[s : s + self.chunk], pid[s : s + self.chunk], wins)
         best[best > max_range] = np.inf
         pid[~np.isfinite(best)] = -1
         normal = np.zeros((n, 3))

@@ -7,8 +7,10 @@ elevations, the head turns in azimuth).  Only rays with a return are kept; ``rin
 
 Per-point attributes: ``reflectance`` (float32, dB), ``deviation`` (float32, pulse-shape deviation:
 surfaces 0..8, mixed pixels > 20), ``label`` (uint8 truth: 0 surface, 1 mixed pixel, 2 flying point,
-3 moving object, 4 blended echo lying on a surface of its footprint: see ``ScannerConfig``), ``ring`` (uint16), ``column`` (uint32).  Deterministic given the generator.
+3 moving object, 4 blended echo lying on a surface of its footprint: see ``ScannerConfig``), ``ring`` (uint16),
+``column`` (uint32).  Deterministic given the generator.
 """
+
 from __future__ import annotations
 
 import math
@@ -20,9 +22,19 @@ from ..core.scan import Scan
 from .raycast import RayCaster
 from .scenes import Primitive, Scene
 
-__all__ = ["ScannerConfig", "LABEL_SURFACE", "LABEL_MIXED", "LABEL_FLYING", "LABEL_MOVING", "LABEL_BLEND",
-           "blend_on_surface",
-           "scan_grid", "simulate_scan", "place_people", "levelled_rotation"]
+__all__ = [
+    "ScannerConfig",
+    "LABEL_SURFACE",
+    "LABEL_MIXED",
+    "LABEL_FLYING",
+    "LABEL_MOVING",
+    "LABEL_BLEND",
+    "blend_on_surface",
+    "scan_grid",
+    "simulate_scan",
+    "place_people",
+    "levelled_rotation",
+]
 
 LABEL_SURFACE, LABEL_MIXED, LABEL_FLYING, LABEL_MOVING, LABEL_BLEND = 0, 1, 2, 3, 4
 
@@ -97,10 +109,11 @@ def levelled_rotation(yaw_deg: float, tilt_deg: float, tilt_azimuth_deg: float) 
     """R_world_scanner = Exp(tilt about the horizontal axis perpendicular to the tilt azimuth) Rz(yaw):
     the scanner's z axis leans by ``tilt_deg`` towards world azimuth ``tilt_azimuth_deg``."""
     from ..core.transforms import exp_so3
+
     y = math.radians(yaw_deg)
     Rz = np.array([[math.cos(y), -math.sin(y), 0.0], [math.sin(y), math.cos(y), 0.0], [0.0, 0.0, 1.0]])
     a = math.radians(tilt_azimuth_deg)
-    axis = np.array([-math.sin(a), math.cos(a), 0.0])   # rotating z about this axis leans it towards a
+    axis = np.array([-math.sin(a), math.cos(a), 0.0])  # rotating z about this axis leans it towards a
     return exp_so3(axis * math.radians(tilt_deg)) @ Rz
 
 
@@ -122,16 +135,40 @@ def place_people(scene: Scene, n: int, avoid_xy: np.ndarray, rng: np.random.Gene
             continue
         refl = float(rng.uniform(-18, -8))
         if rng.random() < 0.5:
-            out.append(Primitive("cylinder", (x, y, 0.0), radius=0.2, height=float(rng.uniform(1.6, 1.9)),
-                                 reflectance_db=refl, name=f"person{k}"))
+            out.append(
+                Primitive(
+                    "cylinder",
+                    (x, y, 0.0),
+                    radius=0.2,
+                    height=float(rng.uniform(1.6, 1.9)),
+                    reflectance_db=refl,
+                    name=f"person{k}",
+                )
+            )
         else:
-            out.append(Primitive("box", (x, y, 0.875), (0.45, 0.3, 1.75), (0, 0, float(rng.uniform(0, 180))),
-                                 reflectance_db=refl, name=f"person{k}"))
+            out.append(
+                Primitive(
+                    "box",
+                    (x, y, 0.875),
+                    (0.45, 0.3, 1.75),
+                    (0, 0, float(rng.uniform(0, 180))),
+                    reflectance_db=refl,
+                    name=f"person{k}",
+                )
+            )
     return out
 
 
-def blend_on_surface(caster: RayCaster, o: np.ndarray, R: np.ndarray, el: np.ndarray, az: np.ndarray,
-                     idx: np.ndarray, r0: np.ndarray, cfg: ScannerConfig) -> np.ndarray:
+def blend_on_surface(
+    caster: RayCaster,
+    o: np.ndarray,
+    R: np.ndarray,
+    el: np.ndarray,
+    az: np.ndarray,
+    idx: np.ndarray,
+    r0: np.ndarray,
+    cfg: ScannerConfig,
+) -> np.ndarray:
     """For the rays ``idx`` (column-major grid index) whose blended, noise-free range is ``r0``: does
     the returned point lie within ``cfg.mixed_truth_k_sigma`` x sigma_range(r0) of the surface of a
     primitive hit by one of the ``S x S`` sub-rays (``S = cfg.mixed_truth_subrays``) spread evenly
@@ -162,9 +199,16 @@ def blend_on_surface(caster: RayCaster, o: np.ndarray, R: np.ndarray, el: np.nda
     return np.isfinite(r0) & (dist.min(axis=1) <= cfg.mixed_truth_k_sigma * sigma)
 
 
-def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig, rng: np.random.Generator,
-                  index: int = 0, stamp_ns: int = 0, frame_id: str = "riegl_vz_socs",
-                  caster: RayCaster | None = None) -> Scan:
+def simulate_scan(
+    scene: Scene,
+    T_world_scanner: np.ndarray,
+    cfg: ScannerConfig,
+    rng: np.random.Generator,
+    index: int = 0,
+    stamp_ns: int = 0,
+    frame_id: str = "riegl_vz_socs",
+    caster: RayCaster | None = None,
+) -> Scan:
     """One scan from the true pose ``T_world_scanner``; points (float64, m) in the scanner frame.
 
     ``caster`` may be a prebuilt caster over ``scene.primitives`` (people are added per scan)."""
@@ -185,7 +229,7 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     d[:, :, 0] = ca[:, None] * ce[None, :]
     d[:, :, 1] = sa[:, None] * ce[None, :]
     d[:, :, 2] = se[None, :]
-    Dw = d.reshape(-1, 3) @ R.T          # world-frame ray directions
+    Dw = d.reshape(-1, 3) @ R.T  # world-frame ray directions
     del d
     hits = caster.cast(o, Dw, cfg.max_range_m)
     r_true = hits.range
@@ -206,7 +250,7 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     for shift, axis in ((1, 0), (-1, 0), (1, 1), (-1, 1)):
         g = np.roll(grid, shift, axis=axis)
         gi = np.roll(gid, shift, axis=axis)
-        if axis == 1:   # no wrap across the vertical window
+        if axis == 1:  # no wrap across the vertical window
             sl = (slice(None), 0) if shift == 1 else (slice(None), -1)
             g[sl] = np.nan
         with np.errstate(invalid="ignore"):
@@ -219,7 +263,7 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     fg, bg = fg.reshape(-1), bg.reshape(-1)
     mixed = edge & (rng.random(n) < cfg.mixed_pixel_prob)
     mix_idx = np.nonzero(mixed)[0]
-    w_mix = rng.uniform(0.1, 0.9, mix_idx.size)      # share of the background in the mixed echo
+    w_mix = rng.uniform(0.1, 0.9, mix_idx.size)  # share of the background in the mixed echo
     rng_meas[mix_idx] = fg[mix_idx] + w_mix * (bg[mix_idx] - fg[mix_idx])
     label[mix_idx] = LABEL_MIXED
     # truth only (no generator draw, no range changed): a blend lying on a surface of its footprint
@@ -256,14 +300,18 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     # grazing incidence), 20..80 for mixed pixels
     prim = hits.prim[idx]
     lab = label[idx]
-    surf = np.array([p.reflectance_db for p in caster.primitives] + [-25.0])[prim]   # -1 -> -25 dB
+    surf = np.array([p.reflectance_db for p in caster.primitives] + [-25.0])[prim]  # -1 -> -25 dB
     nrm = hits.normal[idx]
     dw = Dw[idx]
     cos_inc = np.clip(np.abs(nrm[:, 0] * dw[:, 0] + nrm[:, 1] * dw[:, 1] + nrm[:, 2] * dw[:, 2]), 0.05, 1.0)
     inc_term = np.where(surf > 0, 0.0, 10.0 * np.log10(cos_inc))
     refl_noise = rng.standard_normal(m)
-    refl = surf + inc_term - cfg.reflectance_falloff_db_per_100m * r / 100.0 \
+    refl = (
+        surf
+        + inc_term
+        - cfg.reflectance_falloff_db_per_100m * r / 100.0
         + cfg.reflectance_noise_db * (1.0 + r / 100.0) * refl_noise
+    )
     is_fly, is_mix = lab == LABEL_FLYING, (lab == LABEL_MIXED) | (lab == LABEL_BLEND)
     refl = np.where(is_fly, -25.0 + 3.0 * refl_noise, refl)
     refl = np.where(is_mix, refl - 3.0 - 3.0 * w_full[idx], refl)
@@ -271,7 +319,13 @@ def simulate_scan(scene: Scene, T_world_scanner: np.ndarray, cfg: ScannerConfig,
     odd = np.nonzero(is_fly | is_mix)[0]
     dev[odd] = rng.uniform(20.0, 80.0, odd.size) * np.where(is_fly[odd], 0.7, 1.0)
 
-    attrs = {"reflectance": refl.astype(np.float32), "deviation": dev.astype(np.float32), "label": lab,
-             "ring": row, "column": col}
-    return Scan(index=index, stamp_ns=int(stamp_ns), points=pts, frame_id=frame_id, attributes=attrs,
-                grid_shape=(rows, cols))
+    attrs = {
+        "reflectance": refl.astype(np.float32),
+        "deviation": dev.astype(np.float32),
+        "label": lab,
+        "ring": row,
+        "column": col,
+    }
+    return Scan(
+        index=index, stamp_ns=int(stamp_ns), points=pts, frame_id=frame_id, attributes=attrs, grid_shape=(rows, cols)
+    )

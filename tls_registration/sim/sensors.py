@@ -26,6 +26,7 @@ current terrestrial scanner and matching the guide's Table 1):
 
 Everything is deterministic for a given ``rng``.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -41,16 +42,22 @@ DEG = np.pi / 180.0
 
 DEFAULT_SENSOR_CONFIG: dict = {
     # which sensors exist
-    "imu": True, "mag": True, "gnss": True, "baro": True,
+    "imu": True,
+    "mag": True,
+    "gnss": True,
+    "baro": True,
     # rates
-    "imu_rate_hz": 100.0, "mag_rate_hz": 10.0, "gnss_rate_hz": 1.0, "baro_rate_hz": 10.0,
+    "imu_rate_hz": 100.0,
+    "mag_rate_hz": 10.0,
+    "gnss_rate_hz": 1.0,
+    "baro_rate_hz": 10.0,
     # carry path
-    "settle_s": 3.0,            # at rest before each scan starts
-    "lift_m": 0.25,             # tripod lifted while carried
-    "walk_bob_m": 0.01,         # vertical bob of the steps
+    "settle_s": 3.0,  # at rest before each scan starts
+    "lift_m": 0.25,  # tripod lifted while carried
+    "walk_bob_m": 0.01,  # vertical bob of the steps
     "step_hz": 1.8,
-    "yaw_swing_deg": 15.0,      # the operator's swing about the vertical (random sign)
-    "carry_tilt_deg": 10.0,     # the scanner tilts while carried (random sign / axis)
+    "yaw_swing_deg": 15.0,  # the operator's swing about the vertical (random sign)
+    "carry_tilt_deg": 10.0,  # the scanner tilts while carried (random sign / axis)
     # gyro
     "gyro_arw_deg_sqrt_h": 0.15,
     "gyro_bias_sigma_deg_s": 0.05,
@@ -66,8 +73,10 @@ DEFAULT_SENSOR_CONFIG: dict = {
     "hard_iron_sigma_T": 0.3e-6,
     "soft_iron_sigma": 5e-3,
     # GNSS
-    "rtk_sigma_h_m": 0.008, "rtk_sigma_v_m": 0.015,
-    "standalone_sigma_h_m": 2.5, "standalone_sigma_v_m": 5.0,
+    "rtk_sigma_h_m": 0.008,
+    "rtk_sigma_v_m": 0.015,
+    "standalone_sigma_h_m": 2.5,
+    "standalone_sigma_v_m": 5.0,
     "gnss_setup_fraction": 0.9,  # share of the variance that is constant during a setup
     # barometer
     "baro_noise_m": 0.1,
@@ -77,23 +86,24 @@ DEFAULT_SENSOR_CONFIG: dict = {
 
 def _min_jerk(tau: np.ndarray) -> np.ndarray:
     """Minimum-jerk profile 0 -> 1, clipped to [0, 1] (rounding gave 1 + 1e-15, which Slerp refuses)."""
-    return np.clip(tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2), 0.0, 1.0)
+    return np.clip(tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2), 0.0, 1.0)
 
 
 def _bump(tau: np.ndarray) -> np.ndarray:
     """Smooth bump 0 -> 1 -> 0 with zero first and second derivatives at both ends."""
-    return 64.0 * tau ** 3 * (1.0 - tau) ** 3
+    return 64.0 * tau**3 * (1.0 - tau) ** 3
 
 
 def _bump_dd(tau: np.ndarray) -> np.ndarray:
     """Second derivative of :func:`_bump` with respect to tau."""
     # with u = tau - tau^2: d2/dtau2 [64 u^3] = 64 (6 u (1 - 2 tau)^2 - 6 u^2)
-    u = tau - tau ** 2
-    return 64.0 * (6.0 * u * (1.0 - 2.0 * tau) ** 2 - 6.0 * u ** 2)
+    u = tau - tau**2
+    return 64.0 * (6.0 * u * (1.0 - 2.0 * tau) ** 2 - 6.0 * u**2)
 
 
-def carry_trajectory(T0: np.ndarray, T1: np.ndarray, t: np.ndarray, duration_s: float,
-                     params: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def carry_trajectory(
+    T0: np.ndarray, T1: np.ndarray, t: np.ndarray, duration_s: float, params: dict
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World pose along a carry from ``T0`` to ``T1`` at times ``t`` (s since departure, 0..duration).
 
     Returns rotations (N, 3, 3), positions (N, 3) and accelerations (N, 3) in the world frame.
@@ -102,11 +112,11 @@ def carry_trajectory(T0: np.ndarray, T1: np.ndarray, t: np.ndarray, duration_s: 
     D = float(duration_s)
     tau = np.clip(t / D, 0.0, 1.0)
     s = _min_jerk(tau)
-    s_dd = (60.0 * tau - 180.0 * tau ** 2 + 120.0 * tau ** 3) / D ** 2
+    s_dd = (60.0 * tau - 180.0 * tau**2 + 120.0 * tau**3) / D**2
     p0, p1 = T0[:3, 3], T1[:3, 3]
     dp = p1 - p0
     env = _bump(tau)
-    env_dd = _bump_dd(tau) / D ** 2
+    env_dd = _bump_dd(tau) / D**2
     w = 2.0 * np.pi * params["step_hz"]
     bob = params["walk_bob_m"]
     lift = params["lift_m"]
@@ -114,9 +124,10 @@ def carry_trajectory(T0: np.ndarray, T1: np.ndarray, t: np.ndarray, duration_s: 
     pos[:, 2] += lift * env + bob * env * np.sin(w * t)
     acc = s_dd[:, None] * dp
     # d2/dt2 [env * sin(wt)] = env'' sin + 2 env' w cos - env w^2 sin
-    env_d = 64.0 * 3.0 * (tau - tau ** 2) ** 2 * (1.0 - 2.0 * tau) / D
-    acc[:, 2] += lift * env_dd + bob * (env_dd * np.sin(w * t) + 2.0 * env_d * w * np.cos(w * t)
-                                        - env * w ** 2 * np.sin(w * t))
+    env_d = 64.0 * 3.0 * (tau - tau**2) ** 2 * (1.0 - 2.0 * tau) / D
+    acc[:, 2] += lift * env_dd + bob * (
+        env_dd * np.sin(w * t) + 2.0 * env_d * w * np.cos(w * t) - env * w**2 * np.sin(w * t)
+    )
     # orientation: geodesic interpolation, yaw swing about world z, tilt about a body axis
     slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0[:3, :3], T1[:3, :3]])))
     R_path = slerp(s)
@@ -136,8 +147,9 @@ def _random_walk(rng: np.random.Generator, n: int, sigma_step: float, dims: int 
     return np.cumsum(rng.normal(0.0, sigma_step, size=(n, dims)), axis=0)
 
 
-def simulate_sensors(setups: list[Setup], site: SiteReference, config: dict | None,
-                     rng: np.random.Generator) -> SensorLog:
+def simulate_sensors(
+    setups: list[Setup], site: SiteReference, config: dict | None, rng: np.random.Generator
+) -> SensorLog:
     """Sensor streams for a campaign (see the module docstring for the models and defaults).
 
     The timeline runs from ``settle_s`` before the first setup's start to the last setup's end. Each
@@ -165,12 +177,22 @@ def simulate_sensors(setups: list[Setup], site: SiteReference, config: dict | No
         axis = rng.normal(size=3)
         axis[2] = 0.0
         axis /= max(np.linalg.norm(axis), 1e-9)
-        carries.append(dict(t0=t0, t1=t0 + int(dur), dur=dur * 1e-9, i=i,
-                            params=dict(lift_m=cfg["lift_m"], walk_bob_m=cfg["walk_bob_m"],
-                                        step_hz=cfg["step_hz"],
-                                        yaw_swing=cfg["yaw_swing_deg"] * DEG * rng.choice([-1.0, 1.0]),
-                                        tilt=cfg["carry_tilt_deg"] * DEG * rng.uniform(0.3, 1.0),
-                                        tilt_axis=axis)))
+        carries.append(
+            dict(
+                t0=t0,
+                t1=t0 + int(dur),
+                dur=dur * 1e-9,
+                i=i,
+                params=dict(
+                    lift_m=cfg["lift_m"],
+                    walk_bob_m=cfg["walk_bob_m"],
+                    step_hz=cfg["step_hz"],
+                    yaw_swing=cfg["yaw_swing_deg"] * DEG * rng.choice([-1.0, 1.0]),
+                    tilt=cfg["carry_tilt_deg"] * DEG * rng.uniform(0.3, 1.0),
+                    tilt_axis=axis,
+                ),
+            )
+        )
 
     def truth(t_ns: np.ndarray):
         """World rotation, position, acceleration at integer-ns times; index of the setup being at."""
@@ -192,8 +214,9 @@ def simulate_sensors(setups: list[Setup], site: SiteReference, config: dict | No
             if not np.any(m):
                 continue
             tt = (t_ns[m] - c["t0"]) * 1e-9
-            Rc, pc, ac = carry_trajectory(setups[c["i"]].T_world_scanner, setups[c["i"] + 1].T_world_scanner,
-                                          tt, c["dur"], c["params"])
+            Rc, pc, ac = carry_trajectory(
+                setups[c["i"]].T_world_scanner, setups[c["i"] + 1].T_world_scanner, tt, c["dur"], c["params"]
+            )
             R[m], p[m], a[m] = Rc, pc, ac
             at_setup[m] = -1
         # rest between arrival and the settle window of the next setup
@@ -216,14 +239,15 @@ def simulate_sensors(setups: list[Setup], site: SiteReference, config: dict | No
         R_mid, _, a_mid, _ = truth(t + int(round(dt * 0.5e9)))
         w_true = _rates_from_rotations(R, dt) + np.einsum("nji,j->ni", R, w_ie)
         f_true = np.einsum("nji,nj->ni", R_mid, a_mid + np.array([0.0, 0.0, g]))
-        arw = cfg["gyro_arw_deg_sqrt_h"] * DEG / 60.0                 # rad/sqrt(s)
-        rrw = cfg["gyro_bias_rw_deg_h_sqrt_h"] * DEG / 3600.0 / 60.0   # rad/s/sqrt(s)
+        arw = cfg["gyro_arw_deg_sqrt_h"] * DEG / 60.0  # rad/sqrt(s)
+        rrw = cfg["gyro_bias_rw_deg_h_sqrt_h"] * DEG / 3600.0 / 60.0  # rad/s/sqrt(s)
         scale = 1.0 + rng.normal(0.0, cfg["gyro_scale_sigma"], 3)
         bg = rng.normal(0.0, cfg["gyro_bias_sigma_deg_s"] * DEG, 3) + _random_walk(rng, n, rrw * np.sqrt(dt))
         gyro = w_true * scale + bg + rng.normal(0.0, arw / np.sqrt(dt), (n, 3))
         vrw = cfg["accel_vrw_m_s_sqrt_h"] / 60.0
         ba = rng.normal(0.0, cfg["accel_bias_sigma_m_s2"], 3) + _random_walk(
-            rng, n, cfg["accel_bias_rw_m_s2_sqrt_s"] * np.sqrt(dt))
+            rng, n, cfg["accel_bias_rw_m_s2_sqrt_s"] * np.sqrt(dt)
+        )
         accel = f_true + ba + rng.normal(0.0, vrw / np.sqrt(dt), (n, 3))
         log.imu_t, log.imu_gyro, log.imu_accel = t, gyro, accel
 
@@ -257,13 +281,17 @@ def simulate_sensors(setups: list[Setup], site: SiteReference, config: dict | No
             else:
                 sig = np.array([cfg["standalone_sigma_h_m"]] * 2 + [cfg["standalone_sigma_v_m"]])
                 status = GNSS_FIX
-            te = np.arange(int(s.t_start_ns) - settle_ns, int(s.t_end_ns) + 1, int(round(1e9 / cfg["gnss_rate_hz"])),
-                           dtype=np.int64)
+            te = np.arange(
+                int(s.t_start_ns) - settle_ns,
+                int(s.t_end_ns) + 1,
+                int(round(1e9 / cfg["gnss_rate_hz"])),
+                dtype=np.int64,
+            )
             e_setup = rng.normal(0.0, sig * np.sqrt(f_set))
             enu = s.T_world_scanner[:3, 3] + e_setup + rng.normal(0.0, 1.0, (len(te), 3)) * sig * np.sqrt(1 - f_set)
             ts.append(te)
             llh.append(geodesy.enu_to_llh(enu, ref))
-            covs.append(np.tile(np.diag(sig ** 2), (len(te), 1, 1)))
+            covs.append(np.tile(np.diag(sig**2), (len(te), 1, 1)))
             st.append(np.full(len(te), status, np.int8))
         if ts:
             log.gnss_t = np.concatenate(ts)

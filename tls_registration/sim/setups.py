@@ -1,4 +1,5 @@
 """Ground truth of a campaign: where each setup stood and when, as the simulator's parts share it."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

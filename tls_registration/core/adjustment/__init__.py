@@ -39,6 +39,7 @@ selected inverse), :mod:`.datum` (defect and constraints), :mod:`.initial_values
 last factor), :mod:`.quality` (quality measures and results), :mod:`.snooping` (data snooping),
 :mod:`.clusters` (cluster mode).
 """
+
 from __future__ import annotations
 
 from .block_adjustment import BlockAdjustment
@@ -48,10 +49,21 @@ from .observations import ControlCoordinates, GnssObservation, Heading, Inclinat
 from .quality import RHO_MGON, AdjustmentResult, ObservationResult, redundancy_class
 from .sparse_solver import BlockFactor
 
-_BlockFactor = BlockFactor          # the name test_adjustment.py imports
+_BlockFactor = BlockFactor  # the name test_adjustment.py imports
 
 __all__ = [
-    "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
-    "ObservationResult", "AdjustmentResult", "BlockAdjustment", "cluster_adjustment",
-    "RHO_MGON", "redundancy_class", "relative_covariances", "joint_pose_covariance",
+    "Registration",
+    "Inclination",
+    "Heading",
+    "GnssObservation",
+    "TargetObservation",
+    "ControlCoordinates",
+    "ObservationResult",
+    "AdjustmentResult",
+    "BlockAdjustment",
+    "cluster_adjustment",
+    "RHO_MGON",
+    "redundancy_class",
+    "relative_covariances",
+    "joint_pose_covariance",
 ]

@@ -7,6 +7,7 @@ regularised normal equations, :mod:`.linear_system`, :mod:`.sparse_solver`; S-tr
 datum, :mod:`.datum`; update the poses), then the covariances (:mod:`.marginals`) and quality measures
 (:mod:`.quality`); :meth:`BlockAdjustment.solve` adds data snooping (:mod:`.snooping`).
 """
+
 from __future__ import annotations
 
 import math
@@ -24,10 +25,25 @@ from .datum import DatumConstraints, components, datum_report, null_space, rigid
 from .initial_values import chain_poses, initial_targets
 from .linear_system import Unknowns, assemble, block_pattern, regularised_normal_matrix
 from .marginals import Marginals
-from .observations import (ControlCoordinates, GnssObservation, Heading, Inclination, Registration, TargetObservation,
-                           as_cov, linearise)
-from .quality import (AdjustmentResult, control_point_records, global_test, network_control, observation_results,
-                      stationing_accuracy, variance_components)
+from .observations import (
+    ControlCoordinates,
+    GnssObservation,
+    Heading,
+    Inclination,
+    Registration,
+    TargetObservation,
+    as_cov,
+    linearise,
+)
+from .quality import (
+    AdjustmentResult,
+    control_point_records,
+    global_test,
+    network_control,
+    observation_results,
+    stationing_accuracy,
+    variance_components,
+)
 from .snooping import restored_records, retest_unlocated, snoop
 from .sparse_solver import BlockFactor, BlockSymbolic
 
@@ -38,6 +54,7 @@ __all__ = ["BlockAdjustment", "GaussNewton"]
 class GaussNewton:
     """Where the Gauss-Newton iteration ended: the groups linearised at the solution and their whitened
     residuals, the last factor, the datum constraints (None without a defect) and the defects found."""
+
     groups: list | None = None
     rw: np.ndarray | None = None
     factor: BlockFactor | None = None
@@ -58,30 +75,38 @@ class BlockAdjustment:
         res = ba.solve()                  # warm-started from the last solution
     """
 
-    def __init__(self, sigma0_prior: float = 1.0, alpha: float = 0.05, alpha0: float = 0.001,
-                 r_uncontrolled: float = 0.01, r_test_min: float = 1e-3, max_iterations: int = 30,
-                 tol: float = 1e-10, stationing_uses_posterior: bool = False):
+    def __init__(
+        self,
+        sigma0_prior: float = 1.0,
+        alpha: float = 0.05,
+        alpha0: float = 0.001,
+        r_uncontrolled: float = 0.01,
+        r_test_min: float = 1e-3,
+        max_iterations: int = 30,
+        tol: float = 1e-10,
+        stationing_uses_posterior: bool = False,
+    ):
         self.sigma0_prior = float(sigma0_prior)
-        self.alpha = float(alpha)                # global test, two-sided
-        self.alpha0 = float(alpha0)              # data snooping, per component, two-sided
+        self.alpha = float(alpha)  # global test, two-sided
+        self.alpha0 = float(alpha0)  # data snooping, per component, two-sided
         self.r_uncontrolled = float(r_uncontrolled)
-        self.r_test_min = float(r_test_min)      # components with r below are not w-tested
+        self.r_test_min = float(r_test_min)  # components with r below are not w-tested
         self.max_iterations = int(max_iterations)
         self.tol = float(tol)
         self.stationing_uses_posterior = bool(stationing_uses_posterior)
         self.obs: dict[str, Any] = {}
-        self.scans: list = []                    # insertion order
+        self.scans: list = []  # insertion order
         self._scan_set: set = set()
-        self.poses: dict = {}                    # current (last adjusted / initial) poses
-        self.targets: dict = {}                  # current target coordinates
+        self.poses: dict = {}  # current (last adjusted / initial) poses
+        self.targets: dict = {}  # current target coordinates
         self.frozen: set = set()
         self.datum = "first"
         self.datum_scan = None
-        self.rejected: dict[str, dict] = {}      # id -> evidence of its removal
+        self.rejected: dict[str, dict] = {}  # id -> evidence of its removal
         self._counter = 0
         self._n_put = 0
-        self._seq: dict[str, int] = {}           # id -> order in which the observation was added
-        self._sym_cache = None                   # BlockSymbolic of the last solve's block pattern
+        self._seq: dict[str, int] = {}  # id -> order in which the observation was added
+        self._sym_cache = None  # BlockSymbolic of the last solve's block pattern
         self.marginals: Marginals | None = None  # covariances of the last solve
 
     # ------------------------------------------------------------------ building the network
@@ -117,8 +142,7 @@ class BlockAdjustment:
         self._seq[o.id] = self._n_put
         return o.id
 
-    def add_registration(self, i, j, T_ij: np.ndarray, cov: np.ndarray, id: str | None = None,
-                         name: str = "") -> str:
+    def add_registration(self, i, j, T_ij: np.ndarray, cov: np.ndarray, id: str | None = None, name: str = "") -> str:
         """Pairwise registration ``x_i = T_ij x_j`` with its 6x6 covariance (parent(i) frame)."""
         self._add_scan(i)
         self._add_scan(j)
@@ -128,9 +152,16 @@ class BlockAdjustment:
         T_ij = orthonormalize(T_ij) if np.all(np.isfinite(T_ij)) else T_ij.copy()
         return self.add_observation(Registration(oid, i, j, T_ij, as_cov(cov, 6), name or oid))
 
-    def add_inclination(self, scan, roll: float | None = None, pitch: float | None = None,
-                        sigma_deg: float | None = 0.01, cov: np.ndarray | None = None,
-                        up_scan: np.ndarray | None = None, id: str | None = None) -> str:
+    def add_inclination(
+        self,
+        scan,
+        roll: float | None = None,
+        pitch: float | None = None,
+        sigma_deg: float | None = 0.01,
+        cov: np.ndarray | None = None,
+        up_scan: np.ndarray | None = None,
+        id: str | None = None,
+    ) -> str:
         """Inclinometer: roll and pitch of the scan (rad), or ``up_scan`` = the measured specific force /
         up direction in the scan frame (at rest +g on z when level).  sigma_deg per axis or cov 2x2 rad^2."""
         self._add_scan(scan)
@@ -143,29 +174,34 @@ class BlockAdjustment:
         oid = id if id is not None else f"incl:{scan}:{self._new_id('')}"
         return self.add_observation(Inclination(oid, scan, float(roll), float(pitch), c))
 
-    def add_heading(self, scan, yaw: float, sigma_deg: float | None = None, cov=None,
-                    id: str | None = None) -> str:
+    def add_heading(self, scan, yaw: float, sigma_deg: float | None = None, cov=None, id: str | None = None) -> str:
         """Heading (yaw, rad) of the scan: ``atan2(R[1,0], R[0,0])``; sigma_deg or cov (1x1 rad^2)."""
         self._add_scan(scan)
         c = as_cov(cov, 1, None if sigma_deg is None else math.radians(sigma_deg))
         oid = id if id is not None else f"heading:{scan}:{self._new_id('')}"
         return self.add_observation(Heading(oid, scan, float(yaw), c.reshape(1, 1)))
 
-    def add_gnss(self, scan, p_project: np.ndarray, cov: np.ndarray,
-                 antenna_scan: np.ndarray | None = None, id: str | None = None) -> str:
+    def add_gnss(
+        self,
+        scan,
+        p_project: np.ndarray,
+        cov: np.ndarray,
+        antenna_scan: np.ndarray | None = None,
+        id: str | None = None,
+    ) -> str:
         self._add_scan(scan)
         oid = id if id is not None else f"gnss:{scan}:{self._new_id('')}"
         a = np.zeros(3) if antenna_scan is None else np.asarray(antenna_scan, float)
         return self.add_observation(GnssObservation(oid, scan, np.asarray(p_project, float), as_cov(cov, 3), a))
 
-    def add_target_observation(self, scan, target, p_scan: np.ndarray, cov: np.ndarray,
-                               id: str | None = None) -> str:
+    def add_target_observation(self, scan, target, p_scan: np.ndarray, cov: np.ndarray, id: str | None = None) -> str:
         self._add_scan(scan)
         oid = id if id is not None else f"tgt:{target}@{scan}:{self._new_id('')}"
         return self.add_observation(TargetObservation(oid, scan, target, np.asarray(p_scan, float), as_cov(cov, 3)))
 
-    def set_control_coordinates(self, target, X_project: np.ndarray, cov: np.ndarray | None = None,
-                                fixed: bool = False, id: str | None = None) -> str:
+    def set_control_coordinates(
+        self, target, X_project: np.ndarray, cov: np.ndarray | None = None, fixed: bool = False, id: str | None = None
+    ) -> str:
         """Known project coordinates of a target (total station), with covariance or ``fixed``."""
         oid = id if id is not None else f"cp:{target}"
         if oid in self.obs:
@@ -175,9 +211,16 @@ class BlockAdjustment:
             fixed = True
         return self.add_observation(ControlCoordinates(oid, target, np.asarray(X_project, float), c, bool(fixed)))
 
-    def add_control_point(self, scan, target, p_scan: np.ndarray, cov_scan: np.ndarray,
-                          X_project: np.ndarray | None = None, cov_project: np.ndarray | None = None,
-                          fixed: bool = False) -> str:
+    def add_control_point(
+        self,
+        scan,
+        target,
+        p_scan: np.ndarray,
+        cov_scan: np.ndarray,
+        X_project: np.ndarray | None = None,
+        cov_project: np.ndarray | None = None,
+        fixed: bool = False,
+    ) -> str:
         """Target observed in ``scan`` at ``p_scan``; if ``X_project`` is given, the target's known project
         coordinates (sigma from the total station in ``cov_project``) are set too."""
         oid = self.add_target_observation(scan, target, p_scan, cov_scan)
@@ -220,7 +263,7 @@ class BlockAdjustment:
         """The observations the next solve uses: enabled and not removed by data snooping."""
         return [o for o in self.obs.values() if o.enabled and o.id not in self.rejected]
 
-    _active = active                     # the name test_adjustment.py uses
+    _active = active  # the name test_adjustment.py uses
 
     def fixed_datum_scan(self, scans_used: list):
         """The scan the 'first' datum holds fixed (the configured one, else the first scan used); None for
@@ -244,9 +287,14 @@ class BlockAdjustment:
     _assemble = staticmethod(assemble)
 
     # ------------------------------------------------------------------ solve
-    def solve(self, initial_poses: dict | None = None, snooping: bool = True,
-              max_removals: int | None = None, retest_rejected: bool = False,
-              compute_quality: bool = True) -> AdjustmentResult:
+    def solve(
+        self,
+        initial_poses: dict | None = None,
+        snooping: bool = True,
+        max_removals: int | None = None,
+        retest_rejected: bool = False,
+        compute_quality: bool = True,
+    ) -> AdjustmentResult:
         """Adjust (Gauss-Newton to convergence, warm start), compute the quality measures and, if
         ``snooping``, remove the worst blunder (whole observation) one at a time while a normalised
         residual exceeds the critical value (Baarda, alpha0; :mod:`.snooping`)."""
@@ -257,8 +305,16 @@ class BlockAdjustment:
         res = self._solve_once(initial_poses, compute_quality=compute_quality or snooping)
         log = []
         if snooping:
-            res, log = snoop(res, self._solve_once, self.rejected, crit=self.critical_w, alpha0=self.alpha0,
-                             r_test_min=self.r_test_min, n_observations=self._n_put, max_removals=max_removals)
+            res, log = snoop(
+                res,
+                self._solve_once,
+                self.rejected,
+                crit=self.critical_w,
+                alpha0=self.alpha0,
+                r_test_min=self.r_test_min,
+                n_observations=self._n_put,
+                max_removals=max_removals,
+            )
         res.snooping = log + restored_records(retested, self.rejected, self.obs)
         res.rejected = list(self.rejected)
         res.timing["total_s"] = time.perf_counter() - t0
@@ -276,8 +332,16 @@ class BlockAdjustment:
         gn = self._gauss_newton(active, unk, comp_of_block, ncomp)
         warnings = [] if gn.converged else [f"Gauss-Newton not converged after {self.max_iterations} iterations"]
         t_gn = time.perf_counter() - t0
-        datum, w, unconnected = datum_report(self.datum, self.datum_scan, unk.fixed, unk.datum_scan, gn.defects,
-                                             gn.datum is not None, unk.blocks_scan, comp_of_block)
+        datum, w, unconnected = datum_report(
+            self.datum,
+            self.datum_scan,
+            unk.fixed,
+            unk.datum_scan,
+            gn.defects,
+            gn.datum is not None,
+            unk.blocks_scan,
+            comp_of_block,
+        )
         warnings += w
         unk.unconnected += unconnected
         res = self._quality(gn, unk, datum, warnings, compute_quality)
@@ -292,8 +356,11 @@ class BlockAdjustment:
         for o in active:
             obs_scans.update(o.scans)
         used = [k for k in self.scans if k in obs_scans]
-        unconnected = [{"scan": k, "reason": "no active observation (scan not connected)"}
-                       for k in self.scans if k not in obs_scans]
+        unconnected = [
+            {"scan": k, "reason": "no active observation (scan not connected)"}
+            for k in self.scans
+            if k not in obs_scans
+        ]
         dscan = self.fixed_datum_scan(used)
         fixed = set(self.frozen)
         if dscan is not None:
@@ -325,8 +392,9 @@ class BlockAdjustment:
             N = (A.T @ A).tocsc()
             if it == 1 or H is not None:
                 G = rigid_basis(self.poses, self.targets, unk.blocks_scan, unk.blocks_tgt, comp_of_block, ncomp, nblk)
-                H, piv, gn.defects = null_space(A, G, comp_of_block, ncomp, unk.blocks_scan, N.diagonal(),
-                                                self.datum, self.datum_scan)
+                H, piv, gn.defects = null_space(
+                    A, G, comp_of_block, ncomp, unk.blocks_scan, N.diagonal(), self.datum, self.datum_scan
+                )
             b = -(A.T @ gn.rw)
             if sym is None:
                 sym = self._symbolic(gn.groups, nblk)
@@ -366,11 +434,11 @@ class BlockAdjustment:
             Tn[:, 3, 3] = 1.0
             Tn[:, :3, :3] = Rotation.from_rotvec(D[:, 3:]).as_matrix() @ T[:, :3, :3]
             Tn[:, :3, 3] = T[:, :3, 3] + D[:, :3]
-            Tn = orthonormalize(Tn)     # rounding of the warm-started updates must not accumulate
+            Tn = orthonormalize(Tn)  # rounding of the warm-started updates must not accumulate
             for k, Tk in zip(ks, Tn):
                 self.poses[k] = Tk
         for c, b in blocks_tgt.items():
-            self.targets[c] = self.targets[c] + dx[b * 6:b * 6 + 3]
+            self.targets[c] = self.targets[c] + dx[b * 6 : b * 6 + 3]
 
     # ------------------------------------------------------------------ quality
     def _quality(self, gn: GaussNewton, unk: Unknowns, datum: dict, warnings: list, compute: bool) -> AdjustmentResult:
@@ -385,31 +453,56 @@ class BlockAdjustment:
         omega = float(gn.rw @ gn.rw)
         gtest, vf, s0post2 = global_test(omega, f, s0, self.alpha)
         scale = s0post2 if self.stationing_uses_posterior and f > 0 else s0**2
-        marg = (Marginals(gn.factor, gn.datum, dict(unk.blocks_scan), set(unk.fixed), unk.nblk, scale)
-                if gn.factor is not None and unk.nblk else None)
+        marg = (
+            Marginals(gn.factor, gn.datum, dict(unk.blocks_scan), set(unk.fixed), unk.nblk, scale)
+            if gn.factor is not None and unk.nblk
+            else None
+        )
         self.marginals = marg
         obs_res, sum_r, by_kind = observation_results(gn.groups, marg, s0, self.alpha0, self.r_test_min)
-        red = {"n": n, "u": u, "n_minus_u": f, "sum_r": sum_r, "datum_defect": defect,
-               "method": "sum of partial redundancies r_i = (Q_vv P)_ii equals n - u"}
+        red = {
+            "n": n,
+            "u": u,
+            "n_minus_u": f,
+            "sum_r": sum_r,
+            "datum_defect": defect,
+            "method": "sum of partial redundancies r_i = (Q_vv P)_ii equals n - u",
+        }
         poses = {k: self.poses[k].copy() for k in unk.used}
         for k in unk.fixed:
             if k in self.poses:
                 poses[k] = self.poses[k].copy()
         pose_cov = marg.pose_covariances() if marg is not None else {k: np.zeros((6, 6)) for k in unk.fixed}
         target_cov = marg.target_covariances(unk.blocks_tgt) if marg is not None else {}
-        meth = ("stationing accuracy: sqrt of the diagonal of the 6x6 block of "
-                + ("s0_post^2" if self.stationing_uses_posterior else "s0_prior^2")
-                + " Q_xx (project-frame perturbation; w.r.t. the datum)")
+        meth = (
+            "stationing accuracy: sqrt of the diagonal of the 6x6 block of "
+            + ("s0_post^2" if self.stationing_uses_posterior else "s0_prior^2")
+            + " Q_xx (project-frame perturbation; w.r.t. the datum)"
+        )
         station = {k: stationing_accuracy(C, k in unk.fixed, meth) for k, C in pose_cov.items()}
         unc, dead, no_reg = network_control(obs_res, unk.used, unk.unconnected, self.r_uncontrolled)
         unk.unconnected += no_reg
         if compute and marg is not None and abs(sum_r - f) > 1e-6 * max(f, 1):
             warnings.append(f"sum of partial redundancies {sum_r:.6f} differs from n - u = {f}")
         return AdjustmentResult(
-            control_points=control_point_records(self.obs, self.poses, self.rejected), poses=poses,
-            pose_cov=pose_cov, stationing=station, targets={c: self.targets[c].copy() for c in self.targets},
-            target_cov=target_cov, observations=obs_res, redundancy=red, sigma0_prior=s0,
-            variance_factor=vf, global_test=gtest, snooping=[], rejected=list(self.rejected),
-            variance_components=variance_components(by_kind, s0), uncontrolled=unc, dead_ends=dead,
-            unconnected=unk.unconnected, datum=datum, warnings=warnings,
-            timing={"quality_s": time.perf_counter() - t0})
+            control_points=control_point_records(self.obs, self.poses, self.rejected),
+            poses=poses,
+            pose_cov=pose_cov,
+            stationing=station,
+            targets={c: self.targets[c].copy() for c in self.targets},
+            target_cov=target_cov,
+            observations=obs_res,
+            redundancy=red,
+            sigma0_prior=s0,
+            variance_factor=vf,
+            global_test=gtest,
+            snooping=[],
+            rejected=list(self.rejected),
+            variance_components=variance_components(by_kind, s0),
+            uncontrolled=unc,
+            dead_ends=dead,
+            unconnected=unk.unconnected,
+            datum=datum,
+            warnings=warnings,
+            timing={"quality_s": time.perf_counter() - t0},
+        )

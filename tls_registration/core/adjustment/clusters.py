@@ -10,6 +10,7 @@ registration of the cluster frames ``T_AB = T_A_i T_ij T_B_j^-1`` with the covar
 taken as errorless - optimistic).  The stress this leaves at the cluster borders is reported as the
 residuals of the border registrations, next to those of the full adjustment (all scans at once).
 """
+
 from __future__ import annotations
 
 import copy
@@ -24,12 +25,14 @@ from .quality import RHO_MGON, AdjustmentResult, stationing_accuracy
 
 __all__ = ["cluster_adjustment"]
 
-_STATIONING_METHOD = ("cluster mode: covariance of the cluster's rigid-body pose only (inner "
-                      "geometry treated as errorless - optimistic)")
+_STATIONING_METHOD = (
+    "cluster mode: covariance of the cluster's rigid-body pose only (inner geometry treated as errorless - optimistic)"
+)
 
 
-def cluster_adjustment(ba: BlockAdjustment, clusters: dict, snooping: bool = False,
-                       compare_full: bool = True) -> AdjustmentResult:
+def cluster_adjustment(
+    ba: BlockAdjustment, clusters: dict, snooping: bool = False, compare_full: bool = True
+) -> AdjustmentResult:
     """Cluster mode: adjust every cluster on its own (only its inner registrations), then keep each
     cluster's inner geometry frozen (a rigid body) and adjust the clusters together with the border
     registrations and the absolute observations.  The stress this leaves at the cluster borders is reported
@@ -48,10 +51,11 @@ def cluster_adjustment(ba: BlockAdjustment, clusters: dict, snooping: bool = Fal
     stress = _border_stress(ba, border, poses, res, full)
     res.poses, res.pose_cov, res.stationing, res.mode = poses, covs, station, "cluster"
     res.cluster = {
-        "clusters": {c: list(ks) for c, ks in clusters.items()}, "border_registrations": border,
+        "clusters": {c: list(ks) for c, ks in clusters.items()},
+        "border_registrations": border,
         "stress": stress,
         "method": "residuals v = delta(T_i^-1 T_j, T_ij) of the border registrations after the cluster "
-                  "adjustment (inner geometry frozen) and, for comparison, after the full adjustment",
+        "adjustment (inner geometry frozen) and, for comparison, after the full adjustment",
         "full_global_test": None if full is None else full.global_test,
     }
     return res
@@ -59,8 +63,9 @@ def cluster_adjustment(ba: BlockAdjustment, clusters: dict, snooping: bool = Fal
 
 def _like(ba: BlockAdjustment) -> BlockAdjustment:
     """An empty adjustment with the test settings of ``ba``."""
-    return BlockAdjustment(ba.sigma0_prior, ba.alpha, ba.alpha0, ba.r_uncontrolled, ba.r_test_min,
-                           ba.max_iterations, ba.tol)
+    return BlockAdjustment(
+        ba.sigma0_prior, ba.alpha, ba.alpha0, ba.r_uncontrolled, ba.r_test_min, ba.max_iterations, ba.tol
+    )
 
 
 def _inner_solutions(ba: BlockAdjustment, clusters: dict, of: dict, active: list, dscan, snooping: bool) -> dict:
@@ -78,13 +83,14 @@ def _inner_solutions(ba: BlockAdjustment, clusters: dict, of: dict, active: list
     return inner
 
 
-def _top_network(ba: BlockAdjustment, clusters: dict, of: dict, active: list, dscan,
-                 inner: dict) -> tuple[BlockAdjustment, list]:
+def _top_network(
+    ba: BlockAdjustment, clusters: dict, of: dict, active: list, dscan, inner: dict
+) -> tuple[BlockAdjustment, list]:
     """The adjustment of the cluster frames and the ids of the border registrations."""
     top = _like(ba)
     top.set_datum(ba.datum, of.get(dscan) if ba.datum == "first" else None)
     for c in clusters:
-        top.add_scan(c, np.eye(4))        # cluster frame = the frame of its inner solution
+        top.add_scan(c, np.eye(4))  # cluster frame = the frame of its inner solution
     if ba.datum == "first" and dscan in of:
         top.freeze(of[dscan], np.eye(4))
     border = []
@@ -146,13 +152,21 @@ def _border_stress(ba: BlockAdjustment, border: list, poses: dict, res: Adjustme
     for rid in border:
         o = ba.obs[rid]
         v = delta(inv(poses[o.i]) @ poses[o.j], o.T)
-        e = {"v_cluster": v, "translation_mm_cluster": float(1000 * np.linalg.norm(v[:3])),
-             "rotation_mgon_cluster": float(RHO_MGON * np.linalg.norm(v[3:]))}
+        e = {
+            "v_cluster": v,
+            "translation_mm_cluster": float(1000 * np.linalg.norm(v[:3])),
+            "rotation_mgon_cluster": float(RHO_MGON * np.linalg.norm(v[3:])),
+        }
         if full is not None and rid in full.observations:
             vf = full.observations[rid].v
-            e.update({"v_full": vf, "translation_mm_full": float(1000 * np.linalg.norm(vf[:3])),
-                      "rotation_mgon_full": float(RHO_MGON * np.linalg.norm(vf[3:])),
-                      "w_max_full": full.observations[rid].w_max})
+            e.update(
+                {
+                    "v_full": vf,
+                    "translation_mm_full": float(1000 * np.linalg.norm(vf[:3])),
+                    "rotation_mgon_full": float(RHO_MGON * np.linalg.norm(vf[3:])),
+                    "w_max_full": full.observations[rid].w_max,
+                }
+            )
         if rid in res.observations:
             e["w_max_cluster"] = res.observations[rid].w_max
         stress[rid] = e

@@ -18,6 +18,7 @@ with ``E`` the pivot unit vectors (minimal constraints: ``E^T dx_S = 0``) or, fo
 over the scan poses (inner constraints: the minimum-norm solution over the poses).  The covariances are
 transformed with the same ``S`` (:mod:`.marginals`).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -29,13 +30,15 @@ from tls_registration.core.transforms import skew
 
 __all__ = ["DatumConstraints", "components", "datum_report", "null_space", "rigid_basis"]
 
-_METHODS = {"first": "first scan fixed (plus frozen scans)",
-            "free": "free network: inner constraints over the scan poses "
-                    "(minimum-norm solution, pseudo-inverse in the datum defect)",
-            "control": "datum by GNSS / control points (plus frozen scans)",
-            "levelled": "levelled first scan: its position and heading fixed by minimal "
-                        "constraints, its roll and pitch estimated from all inclinometer "
-                        "observations"}
+_METHODS = {
+    "first": "first scan fixed (plus frozen scans)",
+    "free": "free network: inner constraints over the scan poses "
+    "(minimum-norm solution, pseudo-inverse in the datum defect)",
+    "control": "datum by GNSS / control points (plus frozen scans)",
+    "levelled": "levelled first scan: its position and heading fixed by minimal "
+    "constraints, its roll and pitch estimated from all inclinometer "
+    "observations",
+}
 
 
 def components(active: list, blocks_scan: dict, blocks_tgt: dict, nblk: int) -> tuple[np.ndarray, int]:
@@ -65,8 +68,9 @@ def components(active: list, blocks_scan: dict, blocks_tgt: dict, nblk: int) -> 
     return comp_of_block, len(roots)
 
 
-def rigid_basis(poses: dict, targets: dict, blocks_scan: dict, blocks_tgt: dict, comp_of_block: np.ndarray,
-                ncomp: int, nblk: int) -> np.ndarray:
+def rigid_basis(
+    poses: dict, targets: dict, blocks_scan: dict, blocks_tgt: dict, comp_of_block: np.ndarray, ncomp: int, nblk: int
+) -> np.ndarray:
     """G (6*nblk x 6*ncomp): the 6 rigid motions of each component (about its centroid), normalised."""
     pos = {}
     for k, b in blocks_scan.items():
@@ -88,16 +92,17 @@ def rigid_basis(poses: dict, targets: dict, blocks_scan: dict, blocks_tgt: dict,
         M[:3, 3:] = -skew(p - cent[c])
         if b not in tgt_blocks:
             M[3:, 3:] = np.eye(3)
-        G[b * 6:b * 6 + 6, c * 6:c * 6 + 6] = M
+        G[b * 6 : b * 6 + 6, c * 6 : c * 6 + 6] = M
     for c in range(ncomp):
-        Gc = G[:, c * 6:c * 6 + 6]
+        Gc = G[:, c * 6 : c * 6 + 6]
         nrm = np.linalg.norm(Gc, axis=0)
-        G[:, c * 6:c * 6 + 6] = Gc / np.where(nrm > 0, nrm, 1.0)
+        G[:, c * 6 : c * 6 + 6] = Gc / np.where(nrm > 0, nrm, 1.0)
     return G
 
 
-def null_space(A, G: np.ndarray, comp_of_block: np.ndarray, ncomp: int, blocks_scan: dict, diagN: np.ndarray,
-               kind: str, datum_scan) -> tuple[np.ndarray | None, list, list]:
+def null_space(
+    A, G: np.ndarray, comp_of_block: np.ndarray, ncomp: int, blocks_scan: dict, diagN: np.ndarray, kind: str, datum_scan
+) -> tuple[np.ndarray | None, list, list]:
     """Datum defect per component: H (u x D) basis of null(A) within the rigid motions, the pivot
     parameters that remove it (minimal constraints) and one info dict per component with a defect."""
     AG = A @ G
@@ -108,11 +113,11 @@ def null_space(A, G: np.ndarray, comp_of_block: np.ndarray, ncomp: int, blocks_s
         # the datum scan carries the minimal constraints of its component (position and heading;
         # with inclinometers its roll and pitch stay free)
         first_block[comp_of_block[blocks_scan[datum_scan]]] = blocks_scan[datum_scan]
-    for k, b in blocks_scan.items():
+    for b in blocks_scan.values():
         first_block.setdefault(comp_of_block[b], b)
     for c in range(ncomp):
-        M = AG[:, c * 6:c * 6 + 6]
-        Gc = G[:, c * 6:c * 6 + 6]
+        M = AG[:, c * 6 : c * 6 + 6]
+        Gc = G[:, c * 6 : c * 6 + 6]
         if not np.any(Gc):
             continue
         _, s, Vt = np.linalg.svd(np.asarray(M.T @ M), hermitian=True)
@@ -120,11 +125,11 @@ def null_space(A, G: np.ndarray, comp_of_block: np.ndarray, ncomp: int, blocks_s
         dfc = int(null.sum())
         if dfc == 0:
             continue
-        H = Gc @ Vt[null].T                                             # (u, d)
+        H = Gc @ Vt[null].T  # (u, d)
         b0 = first_block.get(c)
         if b0 is None:
             b0 = int(np.nonzero(np.any(Gc != 0, axis=1))[0][0] // 6)
-        Hb = H[b0 * 6:b0 * 6 + 6]                                       # (6, d)
+        Hb = H[b0 * 6 : b0 * 6 + 6]  # (6, d)
         _, _, pv = sla.qr(Hb.T, pivoting=True)
         piv.extend(int(b0 * 6 + p) for p in pv[:dfc])
         Hs.append(H)
@@ -140,19 +145,20 @@ class DatumConstraints:
     """The datum of one solve with a defect: ``H`` (u x d) the defect's basis, ``piv`` the pivot parameters
     of the minimal constraints, ``E`` (u x d) the datum's constraint directions and ``Wd = (E^T H)^-1``;
     ``S = I - H Wd E^T`` (module docstring)."""
+
     H: np.ndarray
     piv: list
     E: np.ndarray
     Wd: np.ndarray
 
     @classmethod
-    def of(cls, H: np.ndarray, piv: list, blocks_tgt: dict, kind: str) -> "DatumConstraints":
+    def of(cls, H: np.ndarray, piv: list, blocks_tgt: dict, kind: str) -> DatumConstraints:
         if kind == "free":
-            E = H.copy()                   # inner constraints over the scan poses only
+            E = H.copy()  # inner constraints over the scan poses only
             for b in blocks_tgt.values():
-                E[b * 6:b * 6 + 6] = 0.0
+                E[b * 6 : b * 6 + 6] = 0.0
         else:
-            E = np.zeros_like(H)           # minimal constraints on the pivot parameters
+            E = np.zeros_like(H)  # minimal constraints on the pivot parameters
             for c, p in enumerate(piv):
                 E[p, c] = 1.0
         return cls(H, piv, E, np.linalg.inv(E.T @ H))
@@ -162,14 +168,27 @@ class DatumConstraints:
         return dx - self.H @ (self.Wd @ (self.E.T @ dx))
 
 
-def datum_report(kind: str, datum_scan, fixed: set, dscan, dinfo: list, has_defect: bool, blocks_scan: dict,
-                 comp_of_block: np.ndarray) -> tuple[dict, list, list]:
+def datum_report(
+    kind: str,
+    datum_scan,
+    fixed: set,
+    dscan,
+    dinfo: list,
+    has_defect: bool,
+    blocks_scan: dict,
+    comp_of_block: np.ndarray,
+) -> tuple[dict, list, list]:
     """The datum record of a solve, with the warning and the scans 'not connected to the datum' when a
     component's defect is left to the minimal constraints (every datum but 'free').  ``datum_scan``: the
     configured datum scan, ``dscan``: the scan the 'first' datum fixed (or None)."""
     warnings, unconnected = [], []
-    datum = {"kind": kind, "fixed_scans": sorted(map(str, fixed)), "datum_scan": dscan, "defects": dinfo,
-             "method": _METHODS[kind]}
+    datum = {
+        "kind": kind,
+        "fixed_scans": sorted(map(str, fixed)),
+        "datum_scan": dscan,
+        "defects": dinfo,
+        "method": _METHODS[kind],
+    }
     if has_defect and kind == "levelled" and datum_scan in blocks_scan:
         dcomp = comp_of_block[blocks_scan[datum_scan]]
         datum["datum_scan"] = datum_scan
@@ -179,12 +198,19 @@ def datum_report(kind: str, datum_scan, fixed: set, dscan, dinfo: list, has_defe
         dinfo_left = dinfo
     if has_defect and dinfo_left and kind != "free":
         tot = sum(d["defect"] for d in dinfo_left)
-        warnings.append(f"datum defect of {tot} not fixed by the '{kind}' datum "
-                        f"({len(dinfo_left)} component(s) not connected to the datum); removed by "
-                        "minimal constraints on one scan per component")
+        warnings.append(
+            f"datum defect of {tot} not fixed by the '{kind}' datum "
+            f"({len(dinfo_left)} component(s) not connected to the datum); removed by "
+            "minimal constraints on one scan per component"
+        )
         for d in dinfo_left:
             comp_scans = [k for k, b in blocks_scan.items() if comp_of_block[b] == d["component"]]
             for k in comp_scans:
-                unconnected.append({"scan": k, "reason": f"not connected to the datum (component with "
-                                                         f"defect {d['defect']}, minimal constraints)"})
+                unconnected.append(
+                    {
+                        "scan": k,
+                        "reason": f"not connected to the datum (component with "
+                        f"defect {d['defect']}, minimal constraints)",
+                    }
+                )
     return datum, warnings, unconnected

@@ -6,6 +6,7 @@ position if it has one) and is chained from there.  Targets: their known coordin
 points, else the first observation placed with its scan's pose; fixed control points always take their
 known coordinates.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict, deque
@@ -20,7 +21,7 @@ __all__ = ["chain_poses", "initial_targets"]
 def chain_poses(poses: dict, scans: list, active: list) -> None:
     """Give every scan in ``scans`` without an entry in ``poses`` an initial pose (in place)."""
     if all(k in poses for k in scans):
-        return                      # every scan has a pose: nothing to chain
+        return  # every scan has a pose: nothing to chain
     regs = [o for o in active if o.kind == "registration"]
     adj = defaultdict(list)
     for o in regs:
@@ -36,7 +37,7 @@ def chain_poses(poses: dict, scans: list, active: list) -> None:
             if start in gnss:
                 T[:3, 3] = gnss[start]
             poses[start] = T
-            found = start           # chain the component from here
+            found = start  # chain the component from here
         _chain_from(found, adj, poses)
 
 

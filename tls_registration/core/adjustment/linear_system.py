@@ -9,10 +9,11 @@ Whitened rows: an observation with residual ``v``, Jacobian ``J`` and covariance
 rows ``W J`` and ``W v`` with ``W = L^-1``, so that ``N = A^T A = J^T C^-1 J`` and the step solves
 ``N dx = -A^T (W v)``.
 """
+
 from __future__ import annotations
 
+from collections.abc import Hashable
 from dataclasses import dataclass, field
-from typing import Hashable
 
 import numpy as np
 import scipy.sparse as sp
@@ -24,12 +25,13 @@ __all__ = ["Unknowns", "assemble", "block_pattern", "regularised_normal_matrix"]
 class Unknowns:
     """What one solve estimates: the scans it places, those it holds fixed, and the block of every free scan
     and target."""
-    used: list                    # scans with an active observation (network order)
-    fixed: set                    # scans held fixed: frozen ones and the 'first' datum's scan
-    datum_scan: Hashable | None   # the scan the 'first' datum fixes (None for the other datums)
-    blocks_scan: dict             # free scan -> block
-    blocks_tgt: dict              # free target -> block (after the scans)
-    unconnected: list = field(default_factory=list)   # scans without an active observation, with reason
+
+    used: list  # scans with an active observation (network order)
+    fixed: set  # scans held fixed: frozen ones and the 'first' datum's scan
+    datum_scan: Hashable | None  # the scan the 'first' datum fixes (None for the other datums)
+    blocks_scan: dict  # free scan -> block
+    blocks_tgt: dict  # free target -> block (after the scans)
+    unconnected: list = field(default_factory=list)  # scans without an active observation, with reason
 
     @property
     def nblk(self) -> int:
@@ -44,21 +46,20 @@ def assemble(groups: list, nblk: int) -> tuple[sp.csr_matrix, np.ndarray]:
     for g in groups:
         m, d = g.v.shape
         rw.append(np.einsum("mab,mb->ma", g.W, g.v).ravel())
-        r0 = off + np.arange(m)[:, None] * d + np.arange(d)[None, :]          # (m, d)
+        r0 = off + np.arange(m)[:, None] * d + np.arange(d)[None, :]  # (m, d)
         for bidx, J in g.slots:
             ok = bidx >= 0
             if not np.any(ok):
                 continue
-            WJ = g.W[ok] @ J[ok]                                                 # (mk, d, 6)
-            c0 = bidx[ok][:, None] * 6 + np.arange(6)[None, :]                   # (mk, 6)
+            WJ = g.W[ok] @ J[ok]  # (mk, d, 6)
+            c0 = bidx[ok][:, None] * 6 + np.arange(6)[None, :]  # (mk, 6)
             rows.append(np.broadcast_to(r0[ok][:, :, None], WJ.shape).ravel())
             cols.append(np.broadcast_to(c0[:, None, :], WJ.shape).ravel())
             vals.append(WJ.ravel())
         off += m * d
     n = off
     if rows:
-        A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                          shape=(n, nblk * 6))
+        A = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, nblk * 6))
     else:
         A = sp.csr_matrix((n, nblk * 6))
     return A, (np.concatenate(rw) if rw else np.zeros(0))
@@ -82,7 +83,7 @@ def regularised_normal_matrix(N: sp.spmatrix, piv: list, blocks_tgt: dict, nblk:
     diagN = N.diagonal()
     reg = np.zeros(nblk * 6)
     for b in blocks_tgt.values():
-        reg[b * 6 + 3:b * 6 + 6] = 1.0
+        reg[b * 6 + 3 : b * 6 + 6] = 1.0
     scale = float(np.mean(diagN[diagN > 0])) if np.any(diagN > 0) else 1.0
     if piv:
         reg[piv] += scale

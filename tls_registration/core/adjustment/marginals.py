@@ -13,6 +13,7 @@ Covariances are ``s^2 Q_xx`` with ``s^2 = s0_prior^2`` (or ``s0_post^2`` when th
 the a-posteriori variance factor), in the project-frame perturbation convention ``(dt, dphi)``; a fixed scan
 has zero covariance.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -37,8 +38,15 @@ class Marginals:
     without a defect), ``blocks_scan`` the block of every free scan, ``fixed`` the fixed scans, ``nblk`` the
     number of blocks and ``scale`` the variance factor ``s^2``."""
 
-    def __init__(self, factor: BlockFactor, datum: DatumConstraints | None, blocks_scan: dict, fixed: set,
-                 nblk: int, scale: float):
+    def __init__(
+        self,
+        factor: BlockFactor,
+        datum: DatumConstraints | None,
+        blocks_scan: dict,
+        fixed: set,
+        nblk: int,
+        scale: float,
+    ):
         self.factor, self.blocks_scan, self.fixed, self.nblk, self.scale = factor, blocks_scan, fixed, nblk, scale
         factor.selected_inverse()
         self.H = self.Wd = self.F = self.M = None
@@ -49,8 +57,9 @@ class Marginals:
             self.M = E.T @ self.F
 
     # ------------------------------------------------------------ the datum S-transformation
-    def s_transform(self, Q: np.ndarray, HW_a: np.ndarray, F_a: np.ndarray, HW_b: np.ndarray,
-                    F_b: np.ndarray) -> np.ndarray:
+    def s_transform(
+        self, Q: np.ndarray, HW_a: np.ndarray, F_a: np.ndarray, HW_b: np.ndarray, F_b: np.ndarray
+    ) -> np.ndarray:
         """The (a, b) part of ``S Q S^T`` from the (a, b) part of ``Q`` and the rows a and b of ``H W`` and
         ``F`` (matrices, or stacks of blocks)."""
         return Q - HW_a @ _T(F_b) - F_a @ _T(HW_b) + HW_a @ self.M @ _T(HW_b)
@@ -76,11 +85,11 @@ class Marginals:
     def covariance_columns(self, bp: int) -> np.ndarray:
         """The 6 columns of ``s^2 Q_xx`` that belong to block ``bp`` (n x 6): 6 solves with the factor."""
         E = np.zeros((self.nblk * B, B))
-        E[bp * B:bp * B + B, :] = np.eye(B)
+        E[bp * B : bp * B + B, :] = np.eye(B)
         col = np.column_stack([self.factor.solve(E[:, c]) for c in range(B)])
         if self.H is not None:
-            HW = self.H @ self.Wd                                                 # n x d
-            col = self.s_transform(col, HW, self.F, HW[bp * B:bp * B + B], self.F[bp * B:bp * B + B])
+            HW = self.H @ self.Wd  # n x d
+            col = self.s_transform(col, HW, self.F, HW[bp * B : bp * B + B], self.F[bp * B : bp * B + B])
         return self.scale * col
 
     # ------------------------------------------------------------ what the results need
@@ -107,15 +116,18 @@ class Marginals:
         rotation error moves p by the lever arm).  {} when p was not placed."""
         if p in self.blocks_scan:
             bp = self.blocks_scan[p]
-            col = self.covariance_columns(bp)                                      # s^2 Q[:, p]  (n x 6)
-            C_pp = 0.5 * (col[bp * B:bp * B + B] + col[bp * B:bp * B + B].T)
+            col = self.covariance_columns(bp)  # s^2 Q[:, p]  (n x 6)
+            C_pp = 0.5 * (col[bp * B : bp * B + B] + col[bp * B : bp * B + B].T)
         elif p in self.fixed:
             col, C_pp = None, np.zeros((B, B))
         else:
             return {}
         Tp = poses[p]
-        want = [a for a in (scans if scans is not None else list(self.blocks_scan) + sorted(self.fixed, key=str))
-                if a in poses and (a in self.blocks_scan or a in self.fixed)]
+        want = [
+            a
+            for a in (scans if scans is not None else list(self.blocks_scan) + sorted(self.fixed, key=str))
+            if a in poses and (a in self.blocks_scan or a in self.fixed)
+        ]
         free = [a for a in want if a in self.blocks_scan]
         bl = np.array([self.blocks_scan[a] for a in free], int)
         C_aa = dict(zip(free, self.covariance_blocks(bl))) if len(bl) else {}
@@ -126,7 +138,7 @@ class Marginals:
             else:
                 b = self.blocks_scan[a]
                 Caa = C_aa[a]
-                Cap = np.zeros((B, B)) if col is None else col[b * B:b * B + B]
+                Cap = np.zeros((B, B)) if col is None else col[b * B : b * B + B]
             Ta = poses[a]
             K = np.eye(B)
             K[:3, 3:] = -skew(Tp[:3, 3] - Ta[:3, 3])
@@ -150,7 +162,7 @@ class Marginals:
             for i, a in enumerate(scans):
                 if a in self.blocks_scan:
                     b = self.blocks_scan[a]
-                    C[i * B:i * B + B, j * B:j * B + B] = col[b * B:b * B + B]
+                    C[i * B : i * B + B, j * B : j * B + B] = col[b * B : b * B + B]
         return 0.5 * (C + C.T)
 
 

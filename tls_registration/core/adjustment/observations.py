@@ -11,10 +11,11 @@ A :class:`LinearisedGroup` holds the observations of one kind with their residua
 (one slot per unknown they touch) and their whitening ``W`` (``W^T W = C^-1``); the adjustment stacks the
 whitened rows ``W J`` and ``W v`` into the design matrix (:mod:`.linear_system`).
 """
+
 from __future__ import annotations
 
+from collections.abc import Hashable
 from dataclasses import dataclass, field
-from typing import Hashable
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -22,8 +23,17 @@ from scipy.spatial.transform import Rotation
 from tls_registration.core.transforms import skew, skew_batch
 
 __all__ = [
-    "Registration", "Inclination", "Heading", "GnssObservation", "TargetObservation", "ControlCoordinates",
-    "LinearisedGroup", "OBSERVATION_KINDS", "as_cov", "linearise", "whiteners",
+    "Registration",
+    "Inclination",
+    "Heading",
+    "GnssObservation",
+    "TargetObservation",
+    "ControlCoordinates",
+    "LinearisedGroup",
+    "OBSERVATION_KINDS",
+    "as_cov",
+    "linearise",
+    "whiteners",
 ]
 
 REG_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
@@ -34,15 +44,15 @@ REG_COMPONENTS = ("x", "y", "z", "rx", "ry", "rz")
 # ----------------------------------------------------------------------------------------------------
 @dataclass
 class LinearisedGroup:
-    obs: list                     # observation objects
-    d: int                        # components per observation
-    v: np.ndarray                 # (m, d)
-    slots: list                   # [(block index array (m,) -1 = fixed, J (m, d, 6))]
-    W: np.ndarray                 # (m, d, d) whitening
-    C: np.ndarray                 # (m, d, d) covariance
+    obs: list  # observation objects
+    d: int  # components per observation
+    v: np.ndarray  # (m, d)
+    slots: list  # [(block index array (m,) -1 = fixed, J (m, d, 6))]
+    W: np.ndarray  # (m, d, d) whitening
+    C: np.ndarray  # (m, d, d) covariance
 
     @classmethod
-    def of(cls, obs: list, d: int, v: np.ndarray, slots: list) -> "LinearisedGroup":
+    def of(cls, obs: list, d: int, v: np.ndarray, slots: list) -> LinearisedGroup:
         """The group of ``obs`` with residuals ``v`` and Jacobian ``slots``; whitening and covariance
         stacked from the observations."""
         return cls(obs, d, v, slots, whiteners(obs), np.stack([o.cov for o in obs]))
@@ -70,9 +80,9 @@ def as_cov(cov, dim: int, default_sigma: float | None = None) -> np.ndarray:
         return np.eye(dim) * default_sigma**2
     c = np.asarray(cov, float)
     if c.ndim == 0:
-        return np.eye(dim) * float(c) ** 2        # a scalar is a sigma
+        return np.eye(dim) * float(c) ** 2  # a scalar is a sigma
     if c.ndim == 1:
-        return np.diag(c**2)                      # a vector of sigmas
+        return np.diag(c**2)  # a vector of sigmas
     return c
 
 
@@ -107,11 +117,12 @@ class Registration:
     at the rotation residual:
     ``dv/d(dt_i, dphi_i) = [[-R_i^T, R_i^T [t_j - t_i]x], [0, -Jl^-1 R_i^T]]``,
     ``dv/d(dt_j, dphi_j) = [[R_i^T, 0], [0, Jl^-1 R_i^T]]``."""
+
     id: str
     i: Hashable
     j: Hashable
-    T: np.ndarray                 # T_i_j, x_i = T x_j
-    cov: np.ndarray               # 6x6 parent(i)-frame perturbation covariance
+    T: np.ndarray  # T_i_j, x_i = T x_j
+    cov: np.ndarray  # 6x6 parent(i)-frame perturbation covariance
     name: str = ""
     enabled: bool = True
     kind: str = "registration"
@@ -142,8 +153,9 @@ class Registration:
         Ji[:, 3:, 3:] = -Jl @ RiT
         Jj[:, :3, :3] = RiT
         Jj[:, 3:, 3:] = Jl @ RiT
-        return LinearisedGroup.of(regs, 6, v, [(_blocks([o.i for o in regs], bidx_scan), Ji),
-                                               (_blocks([o.j for o in regs], bidx_scan), Jj)])
+        return LinearisedGroup.of(
+            regs, 6, v, [(_blocks([o.i for o in regs], bidx_scan), Ji), (_blocks([o.j for o in regs], bidx_scan), Jj)]
+        )
 
 
 @dataclass
@@ -154,12 +166,13 @@ class Inclination:
     ``v = (atan2(u_y, u_z), asin(-u_x)) - (roll, pitch)`` (roll wrapped to (-pi, pi]).  A rotation ``dphi``
     of the scan moves ``u`` by ``du = R^T [e_z]x dphi``; the chain rule through the two angles gives
     ``dv/d(dphi)`` (no dependence on the position)."""
+
     id: str
     scan: Hashable
     roll: float
     pitch: float
-    cov: np.ndarray               # 2x2 rad^2
-    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
+    cov: np.ndarray  # 2x2 rad^2
+    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))  # sensor = scan @ R_offset
     enabled: bool = True
     kind: str = "inclination"
     components: tuple = ("roll", "pitch")
@@ -177,7 +190,7 @@ class Inclination:
         pitch = np.arcsin(np.clip(-u[:, 0], -1, 1))
         v = np.stack([roll - np.array([o.roll for o in incl]), pitch - np.array([o.pitch for o in incl])], 1)
         v[:, 0] = _wrap(v[:, 0])
-        du = RT @ skew(np.array([0.0, 0.0, 1.0]))          # (m, 3, 3) du/dphi
+        du = RT @ skew(np.array([0.0, 0.0, 1.0]))  # (m, 3, 3) du/dphi
         dr = np.zeros((len(incl), 2, 3))
         den = u[:, 1] ** 2 + u[:, 2] ** 2
         dr[:, 0, 1] = u[:, 2] / den
@@ -196,11 +209,12 @@ class Heading:
     ``v = wrap(atan2(x_1, x_0) - yaw)``; a rotation moves ``x`` by ``dx = dphi x x`` and
     ``d atan2(x_1, x_0) = (x_0 dx_1 - x_1 dx_0) / (x_0^2 + x_1^2)``, so
     ``dv/d(dphi) = (-x_0 x_2, -x_1 x_2, x_0^2 + x_1^2) / (x_0^2 + x_1^2)``."""
+
     id: str
     scan: Hashable
-    yaw: float                    # rad, atan2(R[1,0], R[0,0]) of the sensor frame
-    cov: np.ndarray               # 1x1 rad^2
-    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))   # sensor = scan @ R_offset
+    yaw: float  # rad, atan2(R[1,0], R[0,0]) of the sensor frame
+    cov: np.ndarray  # 1x1 rad^2
+    R_offset: np.ndarray = field(default_factory=lambda: np.eye(3))  # sensor = scan @ R_offset
     enabled: bool = True
     kind: str = "heading"
     components: tuple = ("yaw",)
@@ -226,10 +240,11 @@ class Heading:
 class GnssObservation:
     """GNSS position of the scan's antenna (``a`` in the scan frame, the origin by default) in the
     project frame: ``v = t + R a - p``, ``dv/d(dt, dphi) = [I, -[R a]x]``."""
+
     id: str
     scan: Hashable
-    p: np.ndarray                 # project coordinates of the antenna (3,)
-    cov: np.ndarray               # 3x3
+    p: np.ndarray  # project coordinates of the antenna (3,)
+    cov: np.ndarray  # 3x3
     antenna: np.ndarray = field(default_factory=lambda: np.zeros(3))  # antenna in scan frame
     enabled: bool = True
     kind: str = "gnss"
@@ -254,11 +269,12 @@ class GnssObservation:
 class TargetObservation:
     """Target ``c`` (control or tie point) seen in scan ``k`` at ``p_scan``: ``v = R_k^T (X_c - t_k) - p_scan``,
     ``dv/d(dt_k, dphi_k) = [-R_k^T, R_k^T [X_c - t_k]x]``, ``dv/dX_c = R_k^T``."""
+
     id: str
     scan: Hashable
     target: Hashable
-    p: np.ndarray                 # target in scan frame (3,)
-    cov: np.ndarray               # 3x3, scan frame
+    p: np.ndarray  # target in scan frame (3,)
+    cov: np.ndarray  # 3x3, scan frame
     enabled: bool = True
     kind: str = "target"
     components: tuple = ("x", "y", "z")
@@ -279,19 +295,21 @@ class TargetObservation:
         Jk[:, :, 3:] = RT @ skew_batch(dX)
         JX = np.zeros((len(to), 3, 6))
         JX[:, :, :3] = RT
-        return LinearisedGroup.of(to, 3, v, [(_blocks([o.scan for o in to], bidx_scan), Jk),
-                                             (_blocks([o.target for o in to], bidx_tgt), JX)])
+        return LinearisedGroup.of(
+            to, 3, v, [(_blocks([o.scan for o in to], bidx_scan), Jk), (_blocks([o.target for o in to], bidx_tgt), JX)]
+        )
 
 
 @dataclass
 class ControlCoordinates:
     """Known project coordinates of a target (total station): ``v = X_c - X_known``, ``dv/dX_c = I``.
     ``fixed``: the coordinates are errorless - the target is no unknown and this no observation."""
+
     id: str
     target: Hashable
-    X: np.ndarray                 # known project coordinates (3,)
-    cov: np.ndarray               # 3x3 (total station); see ``fixed``
-    fixed: bool = False           # True: coordinates are errorless (no unknown, no observation)
+    X: np.ndarray  # known project coordinates (3,)
+    cov: np.ndarray  # 3x3 (total station); see ``fixed``
+    fixed: bool = False  # True: coordinates are errorless (no unknown, no observation)
     enabled: bool = True
     kind: str = "control"
     components: tuple = ("X", "Y", "Z")
@@ -301,8 +319,7 @@ class ControlCoordinates:
         return ()
 
     @staticmethod
-    def linearise(cc: list, poses: dict, targets: dict, bidx_scan: dict,
-                  bidx_tgt: dict) -> LinearisedGroup | None:
+    def linearise(cc: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup | None:
         cc = [o for o in cc if not o.fixed and o.target in bidx_tgt]
         if not cc:
             return None

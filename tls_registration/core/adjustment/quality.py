@@ -15,12 +15,13 @@ For an observation group with residuals ``v``, covariance ``C`` (weight ``P = C^
 * uncontrolled registrations (mean r below ``r_uncontrolled``) and dead ends (scans that no controlled
   registration holds).
 """
+
 from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Hashable
 from dataclasses import dataclass, field
-from typing import Hashable
 
 import numpy as np
 from scipy.stats import chi2
@@ -29,11 +30,19 @@ from .marginals import Marginals
 from .observations import LinearisedGroup
 
 __all__ = [
-    "RHO_MGON", "AdjustmentResult", "ObservationResult", "control_point_records", "global_test", "network_control",
-    "observation_results", "redundancy_class", "stationing_accuracy", "variance_components",
+    "RHO_MGON",
+    "AdjustmentResult",
+    "ObservationResult",
+    "control_point_records",
+    "global_test",
+    "network_control",
+    "observation_results",
+    "redundancy_class",
+    "stationing_accuracy",
+    "variance_components",
 ]
 
-RHO_MGON = 200000.0 / math.pi          # mgon per radian
+RHO_MGON = 200000.0 / math.pi  # mgon per radian
 
 
 def redundancy_class(r_mean: float) -> str:
@@ -53,59 +62,66 @@ class ObservationResult:
     kind: str
     scans: tuple
     components: tuple
-    v: np.ndarray                 # residuals (predicted - observed), per component
-    sigma: np.ndarray             # a-priori standard deviation per component
-    qvv: np.ndarray               # diagonal of the residual cofactor block Q_vv,ii
-    w: np.ndarray                 # normalised residuals v / (s0 sqrt(qvv)); nan where qvv ~ 0
-    r: np.ndarray                 # partial redundancy per component, diag(Q_vv P)_ii
+    v: np.ndarray  # residuals (predicted - observed), per component
+    sigma: np.ndarray  # a-priori standard deviation per component
+    qvv: np.ndarray  # diagonal of the residual cofactor block Q_vv,ii
+    w: np.ndarray  # normalised residuals v / (s0 sqrt(qvv)); nan where qvv ~ 0
+    r: np.ndarray  # partial redundancy per component, diag(Q_vv P)_ii
     r_sum: float
     r_mean: float
-    controlled: str               # redundancy_class(r_mean)
+    controlled: str  # redundancy_class(r_mean)
     w_max: float
-    group_test: dict              # chi-square test of the whole observation v^T Qvv^+ v
+    group_test: dict  # chi-square test of the whole observation v^T Qvv^+ v
     target: Hashable | None = None
 
     def as_dict(self) -> dict:
         return {
-            "id": self.id, "kind": self.kind, "scans": list(self.scans),
+            "id": self.id,
+            "kind": self.kind,
+            "scans": list(self.scans),
             "residuals": {c: float(x) for c, x in zip(self.components, self.v)},
             "normalised_residuals": {
                 "value": {c: (None if not np.isfinite(x) else float(x)) for c, x in zip(self.components, self.w)},
-                "method": "normalised residual w = v / (s0 sqrt(qvv)) (Baarda)"},
+                "method": "normalised residual w = v / (s0 sqrt(qvv)) (Baarda)",
+            },
             "partial_redundancy": {
                 "value": {c: float(x) for c, x in zip(self.components, self.r)},
-                "sum": self.r_sum, "mean": self.r_mean, "class": self.controlled,
-                "method": "r_i = (Q_vv P)_ii", "threshold": 0.01},
+                "sum": self.r_sum,
+                "mean": self.r_mean,
+                "class": self.controlled,
+                "method": "r_i = (Q_vv P)_ii",
+                "threshold": 0.01,
+            },
             "group_test": self.group_test,
         }
 
 
 @dataclass
 class AdjustmentResult:
-    poses: dict                   # scan -> T_project_scan (4x4)
-    pose_cov: dict                # scan -> 6x6 (s0_prior^2 Q_xx block; project-frame perturbation)
-    stationing: dict              # scan -> stationing accuracy (mm, mgon, deg) with method
-    targets: dict                 # target -> project coordinates (3,)
-    target_cov: dict              # target -> 3x3
-    observations: dict            # id -> ObservationResult (the final, accepted observations)
-    redundancy: dict              # n, u, n - u, sum r_i
+    poses: dict  # scan -> T_project_scan (4x4)
+    pose_cov: dict  # scan -> 6x6 (s0_prior^2 Q_xx block; project-frame perturbation)
+    stationing: dict  # scan -> stationing accuracy (mm, mgon, deg) with method
+    targets: dict  # target -> project coordinates (3,)
+    target_cov: dict  # target -> 3x3
+    observations: dict  # id -> ObservationResult (the final, accepted observations)
+    redundancy: dict  # n, u, n - u, sum r_i
     sigma0_prior: float
-    variance_factor: dict         # a-posteriori s0^2 with method
-    variance_components: dict     # observation kind -> its own s0_k^2 (v^T P v / r of the group)
-    global_test: dict             # chi-square test of v^T P v
-    snooping: list                # one dict per removal, in order, with its evidence
-    rejected: list                # ids of observations removed by data snooping (all solves)
-    uncontrolled: list            # registration ids with r ~ 0 (dicts with value/method/threshold)
-    dead_ends: list               # scans no registration controls (dicts with reason)
-    unconnected: list             # scans without any usable connection (dicts with reason)
+    variance_factor: dict  # a-posteriori s0^2 with method
+    variance_components: dict  # observation kind -> its own s0_k^2 (v^T P v / r of the group)
+    global_test: dict  # chi-square test of v^T P v
+    snooping: list  # one dict per removal, in order, with its evidence
+    rejected: list  # ids of observations removed by data snooping (all solves)
+    uncontrolled: list  # registration ids with r ~ 0 (dicts with value/method/threshold)
+    dead_ends: list  # scans no registration controls (dicts with reason)
+    unconnected: list  # scans without any usable connection (dicts with reason)
     datum: dict
     mode: str = "full"
     iterations: int = 0
     converged: bool = False
     warnings: list = field(default_factory=list)
     timing: dict = field(default_factory=dict)
-    cluster: dict | None = None   # cluster mode: clusters, border registrations, border stress
-    control_points: list = field(default_factory=list)   # per target observation of a control point:
+    cluster: dict | None = None  # cluster mode: clusters, border registrations, border stress
+    control_points: list = field(default_factory=list)  # per target observation of a control point:
     #   {'target', 'scan', 'id', 'X_known', 'X_scan' (= T_project_scan p_scan, adjusted), 'enabled'}
 
     def registration_results(self) -> list:
@@ -125,8 +141,9 @@ def _chi2_ppf(q: float, dof: int) -> float:
 # ----------------------------------------------------------------------------------------------------
 # per observation
 # ----------------------------------------------------------------------------------------------------
-def observation_results(groups: list | None, marginals: Marginals | None, s0: float, alpha0: float,
-                        r_test_min: float) -> tuple[dict, float, dict]:
+def observation_results(
+    groups: list | None, marginals: Marginals | None, s0: float, alpha0: float, r_test_min: float
+) -> tuple[dict, float, dict]:
     """id -> :class:`ObservationResult` of every observation, the sum of the partial redundancies and, per
     observation kind, [v^T P v, sum of r, observations, components] (for :func:`variance_components`)."""
     obs_res: dict = {}
@@ -165,14 +182,26 @@ def _whole_observation_tests(g: LinearisedGroup, Qvv: np.ndarray, s0: float) -> 
 
 def _group_test(T: float, dof: int, alpha0: float) -> dict:
     if dof:
-        return {"value": float(T), "dof": dof, "threshold": _chi2_ppf(1 - alpha0, dof),
-                "method": "T = v^T Qvv^+ v / s0^2 ~ chi2(rank Qvv) (multi-dimensional "
-                          "outlier test of the whole observation)", "alpha": alpha0}
+        return {
+            "value": float(T),
+            "dof": dof,
+            "threshold": _chi2_ppf(1 - alpha0, dof),
+            "method": "T = v^T Qvv^+ v / s0^2 ~ chi2(rank Qvv) (multi-dimensional "
+            "outlier test of the whole observation)",
+            "alpha": alpha0,
+        }
     return {"value": None, "dof": 0, "threshold": None, "method": "not testable (no redundancy)"}
 
 
-def _group_results(g: LinearisedGroup, marginals: Marginals | None, s0: float, alpha0: float, r_test_min: float,
-                   obs_res: dict, by_kind: dict) -> float:
+def _group_results(
+    g: LinearisedGroup,
+    marginals: Marginals | None,
+    s0: float,
+    alpha0: float,
+    r_test_min: float,
+    obs_res: dict,
+    by_kind: dict,
+) -> float:
     """The results of one group into ``obs_res`` and ``by_kind``; returns the group's sum of r."""
     m, d = g.v.shape
     Qvv = _residual_cofactors(g, marginals)
@@ -196,10 +225,22 @@ def _group_results(g: LinearisedGroup, marginals: Marginals | None, s0: float, a
     for k, o in enumerate(g.obs):
         rs = float(r[k].sum())
         obs_res[o.id] = ObservationResult(
-            o.id, o.kind, tuple(o.scans), o.components, g.v[k], sig[k], qvv[k], w[k],
-            r[k], rs, rs / d, redundancy_class(rs / d),
-            float(wmaxs[k]) if wmaxs[k] >= 0 else float("nan"), _group_test(Tg[k], int(dofs[k]), alpha0),
-            target=getattr(o, "target", None))
+            o.id,
+            o.kind,
+            tuple(o.scans),
+            o.components,
+            g.v[k],
+            sig[k],
+            qvv[k],
+            w[k],
+            r[k],
+            rs,
+            rs / d,
+            redundancy_class(rs / d),
+            float(wmaxs[k]) if wmaxs[k] >= 0 else float("nan"),
+            _group_test(Tg[k], int(dofs[k]), alpha0),
+            target=getattr(o, "target", None),
+        )
     return float(r.sum())
 
 
@@ -213,38 +254,67 @@ def global_test(omega: float, f: int, s0: float, alpha: float) -> tuple[dict, di
         lo, hi = float(chi2.ppf(alpha / 2, f)), float(chi2.ppf(1 - alpha / 2, f))
         s0post2 = omega / f
         stat = omega / s0**2
-        gtest = {"value": stat, "dof": f, "lower": lo, "upper": hi, "alpha": alpha,
-                 "passed": bool(lo <= stat <= hi), "threshold": [lo, hi],
-                 "method": "global test: v^T P v / s0_prior^2 ~ chi2(n - u), two-sided"}
+        gtest = {
+            "value": stat,
+            "dof": f,
+            "lower": lo,
+            "upper": hi,
+            "alpha": alpha,
+            "passed": bool(lo <= stat <= hi),
+            "threshold": [lo, hi],
+            "method": "global test: v^T P v / s0_prior^2 ~ chi2(n - u), two-sided",
+        }
     else:
         s0post2 = float("nan")
-        gtest = {"value": omega / s0**2, "dof": f, "lower": None, "upper": None, "alpha": alpha,
-                 "passed": None, "threshold": None, "method": "no redundancy: global test not possible"}
-    vf = {"value": s0post2, "s0_post": math.sqrt(s0post2) if f > 0 else float("nan"),
-          "method": "s0_post^2 = v^T P v / (n - u)", "expected": s0**2}
+        gtest = {
+            "value": omega / s0**2,
+            "dof": f,
+            "lower": None,
+            "upper": None,
+            "alpha": alpha,
+            "passed": None,
+            "threshold": None,
+            "method": "no redundancy: global test not possible",
+        }
+    vf = {
+        "value": s0post2,
+        "s0_post": math.sqrt(s0post2) if f > 0 else float("nan"),
+        "method": "s0_post^2 = v^T P v / (n - u)",
+        "expected": s0**2,
+    }
     return gtest, vf, s0post2
 
 
 def variance_components(by_kind: dict, s0: float) -> dict:
     """Which observation group the variance factor comes from: each kind's own estimate."""
-    return {k: {"value": (om / (s0**2 * rs)) if rs > 1e-9 else None, "vtpv": om / s0**2, "redundancy": rs,
-                "observations": no, "components": nc,
-                "method": "s0_k^2 = v_k^T P_k v_k / (s0_prior^2 r_k), r_k = the group's sum of partial "
-                          "redundancies (Foerstner's simplified variance component estimate; 1 = the "
-                          "group's stated sigmas fit, < 1 too wide, > 1 too narrow)"}
-            for k, (om, rs, no, nc) in sorted(by_kind.items())}
+    return {
+        k: {
+            "value": (om / (s0**2 * rs)) if rs > 1e-9 else None,
+            "vtpv": om / s0**2,
+            "redundancy": rs,
+            "observations": no,
+            "components": nc,
+            "method": "s0_k^2 = v_k^T P_k v_k / (s0_prior^2 r_k), r_k = the group's sum of partial "
+            "redundancies (Foerstner's simplified variance component estimate; 1 = the "
+            "group's stated sigmas fit, < 1 too wide, > 1 too narrow)",
+        }
+        for k, (om, rs, no, nc) in sorted(by_kind.items())
+    }
 
 
 def stationing_accuracy(C: np.ndarray, fixed: bool, method: str) -> dict:
     """Stationing accuracy of a scan from its 6x6 pose covariance (project-frame perturbation)."""
     sd = np.sqrt(np.maximum(np.diag(C), 0))
     return {
-        "position_mm": {"value": float(1000 * math.sqrt(max(np.trace(C[:3, :3]), 0))),
-                        "method": "3D: 1000 sqrt(trace C_tt)"},
+        "position_mm": {
+            "value": float(1000 * math.sqrt(max(np.trace(C[:3, :3]), 0))),
+            "method": "3D: 1000 sqrt(trace C_tt)",
+        },
         "xyz_mm": (1000 * sd[:3]).tolist(),
         "orientation_mgon": (RHO_MGON * sd[3:]).tolist(),
         "orientation_deg": np.degrees(sd[3:]).tolist(),
-        "fixed": fixed, "method": method,
+        "fixed": fixed,
+        "method": method,
     }
 
 
@@ -259,24 +329,42 @@ def network_control(obs_res: dict, used: list, unconnected: list, r_uncontrolled
             for k in o.scans:
                 reg_by_scan[k].append(o)
             if o.r_mean < r_uncontrolled:
-                unc.append({"id": o.id, "scans": list(o.scans),
-                            "value": o.r_mean, "threshold": r_uncontrolled,
-                            "method": "mean partial redundancy r = sum diag(Q_vv P) / 6 of the registration"})
+                unc.append(
+                    {
+                        "id": o.id,
+                        "scans": list(o.scans),
+                        "value": o.r_mean,
+                        "threshold": r_uncontrolled,
+                        "method": "mean partial redundancy r = sum diag(Q_vv P) / 6 of the registration",
+                    }
+                )
     for k in used:
         lst = reg_by_scan.get(k, [])
         if not lst:
             continue
         ctl = [o for o in lst if o.r_mean >= r_uncontrolled]
         if len(lst) == 1:
-            dead.append({"scan": k, "reason": "only one registration connects this scan",
-                         "registrations": [o.id for o in lst], "value": lst[0].r_mean,
-                         "threshold": r_uncontrolled,
-                         "method": "count of connecting registrations; mean partial redundancy"})
+            dead.append(
+                {
+                    "scan": k,
+                    "reason": "only one registration connects this scan",
+                    "registrations": [o.id for o in lst],
+                    "value": lst[0].r_mean,
+                    "threshold": r_uncontrolled,
+                    "method": "count of connecting registrations; mean partial redundancy",
+                }
+            )
         elif not ctl:
-            dead.append({"scan": k, "reason": "all connecting registrations uncontrolled (r ~ 0)",
-                         "registrations": [o.id for o in lst],
-                         "value": max(o.r_mean for o in lst), "threshold": r_uncontrolled,
-                         "method": "max mean partial redundancy of the connecting registrations"})
+            dead.append(
+                {
+                    "scan": k,
+                    "reason": "all connecting registrations uncontrolled (r ~ 0)",
+                    "registrations": [o.id for o in lst],
+                    "value": max(o.r_mean for o in lst),
+                    "threshold": r_uncontrolled,
+                    "method": "max mean partial redundancy of the connecting registrations",
+                }
+            )
     no_reg = []
     for k in used:
         if k not in reg_by_scan and not any(u_["scan"] == k for u_ in unconnected):
@@ -292,8 +380,14 @@ def control_point_records(obs: dict, poses: dict, rejected: dict) -> list:
     for o in obs.values():
         if o.kind == "target" and o.target in ctrl and o.scan in poses:
             T = poses[o.scan]
-            cps.append({"target": o.target, "scan": o.scan, "id": o.id, "X_known": ctrl[o.target].X.copy(),
-                        "X_scan": T[:3, :3] @ o.p + T[:3, 3],
-                        "used": bool(o.enabled and o.id not in rejected
-                                     and ctrl[o.target].id not in rejected)})
+            cps.append(
+                {
+                    "target": o.target,
+                    "scan": o.scan,
+                    "id": o.id,
+                    "X_known": ctrl[o.target].X.copy(),
+                    "X_scan": T[:3, :3] @ o.p + T[:3, 3],
+                    "used": bool(o.enabled and o.id not in rejected and ctrl[o.target].id not in rejected),
+                }
+            )
     return cps

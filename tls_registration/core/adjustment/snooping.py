@@ -21,10 +21,11 @@ beyond it.  A cut edge that fails its group test too is removed as any blunder.
 Every decision is a record with its evidence: ``w`` with its threshold, the residual, the partial
 redundancy, the group test, the competitors and the rule applied.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -43,8 +44,9 @@ def retest_unlocated(rejected: dict, obs: dict, seq: dict) -> list[str]:
         if (ev.get("identifiable") or {}).get("value", True) or oid not in obs:
             continue
         sc = set(obs[oid].scans)
-        if any(seq.get(o.id, 0) > ev.get("n_observations", 0) and sc & set(o.scans)
-               for o in obs.values() if o.id != oid):
+        if any(
+            seq.get(o.id, 0) > ev.get("n_observations", 0) and sc & set(o.scans) for o in obs.values() if o.id != oid
+        ):
             del rejected[oid]
             out.append(oid)
     return out
@@ -52,10 +54,18 @@ def retest_unlocated(rejected: dict, obs: dict, seq: dict) -> list[str]:
 
 def restored_records(retested: list, rejected: dict, obs: dict) -> list:
     """One record per re-tested removal that the new solve no longer rejects."""
-    return [{"id": oid, "kind": obs[oid].kind, "scans": list(obs[oid].scans),
-             "action": "restored", "rule": "removed before without being locatable; re-tested "
-             "with the newer observations of its scans and no longer rejected"}
-            for oid in retested if oid not in rejected]
+    return [
+        {
+            "id": oid,
+            "kind": obs[oid].kind,
+            "scans": list(obs[oid].scans),
+            "action": "restored",
+            "rule": "removed before without being locatable; re-tested "
+            "with the newer observations of its scans and no longer rejected",
+        }
+        for oid in retested
+        if oid not in rejected
+    ]
 
 
 def _w_max(o: ObservationResult) -> float:
@@ -82,57 +92,89 @@ def _largest_w(res: AdjustmentResult, kept: set, crit: float):
 
 @dataclass
 class _Removal:
-    obs: ObservationResult                   # the observation removed
-    comp: int                                # its component with the largest |w|
-    competitors: list                        # observations the test cannot separate from it
-    instead_of: ObservationResult | None     # the candidate it is removed instead of
-    bridge: bool                             # removed because the registration is the only link of its scan
+    obs: ObservationResult  # the observation removed
+    comp: int  # its component with the largest |w|
+    competitors: list  # observations the test cannot separate from it
+    instead_of: ObservationResult | None  # the candidate it is removed instead of
+    bridge: bool  # removed because the registration is the only link of its scan
 
 
 def _decide(worst: ObservationResult, comp: int, comp_obs: list, crit: float, r_test_min: float) -> _Removal | None:
     """Which observation goes for the candidate ``worst`` (module docstring); None: it is a cut edge that
     passes its group test and is kept."""
-    regs = sorted((o for o in comp_obs if o.kind == "registration" and set(o.scans) & set(worst.scans)
-                   and _w_max(o) > crit), key=lambda o: (-_w_max(o), str(o.id)))
+    regs = sorted(
+        (o for o in comp_obs if o.kind == "registration" and set(o.scans) & set(worst.scans) and _w_max(o) > crit),
+        key=lambda o: (-_w_max(o), str(o.id)),
+    )
     sensors = [o for o in comp_obs if o.kind != "registration" and set(o.scans) & set(worst.scans)]
     reg = worst if worst.kind == "registration" else (regs[0] if regs else None)
     other = (sensors[0] if sensors else None) if worst.kind == "registration" else worst
     if reg is not None and other is not None and bool(np.all(np.asarray(reg.r[:3]) < r_test_min)):
-        return _Removal(other, _worst_component(other),
-                        [reg] + [o for o in comp_obs if o is not other and o is not reg],
-                        reg if worst is reg else None, True)
-    if (worst.kind == "registration" and bool(np.all(np.asarray(worst.r[:3]) < r_test_min))
-            and worst.group_test.get("threshold") is not None
-            and worst.group_test["value"] <= worst.group_test["threshold"]):
+        return _Removal(
+            other,
+            _worst_component(other),
+            [reg] + [o for o in comp_obs if o is not other and o is not reg],
+            reg if worst is reg else None,
+            True,
+        )
+    if (
+        worst.kind == "registration"
+        and bool(np.all(np.asarray(worst.r[:3]) < r_test_min))
+        and worst.group_test.get("threshold") is not None
+        and worst.group_test["value"] <= worst.group_test["threshold"]
+    ):
         return None
     if worst.kind != "registration" and regs:
-        return _Removal(regs[0], _worst_component(regs[0]), [worst] + [o for o in comp_obs if o is not regs[0]],
-                        worst, False)
+        return _Removal(
+            regs[0], _worst_component(regs[0]), [worst] + [o for o in comp_obs if o is not regs[0]], worst, False
+        )
     return _Removal(worst, comp, comp_obs, None, False)
 
 
 def _kept_record(o: ObservationResult, comp: int, crit: float) -> dict:
     gt = o.group_test
-    return {"id": o.id, "kind": o.kind, "scans": list(o.scans), "action": "kept",
-            "w": {"value": float(o.w[comp]), "component": o.components[comp],
-                  "threshold": crit, "method": "normalised residual w = v / (s0 sqrt(qvv))"},
-            "group_test": gt,
-            "rule": (f"the only registration placing the scans beyond it (translation redundancy 0) "
-                     f"and its whole observation passes its test (T = {gt['value']:.1f} <= "
-                     f"{gt['threshold']:.1f}, {gt['dof']} dof): kept, check it")}
+    return {
+        "id": o.id,
+        "kind": o.kind,
+        "scans": list(o.scans),
+        "action": "kept",
+        "w": {
+            "value": float(o.w[comp]),
+            "component": o.components[comp],
+            "threshold": crit,
+            "method": "normalised residual w = v / (s0 sqrt(qvv))",
+        },
+        "group_test": gt,
+        "rule": (
+            f"the only registration placing the scans beyond it (translation redundancy 0) "
+            f"and its whole observation passes its test (T = {gt['value']:.1f} <= "
+            f"{gt['threshold']:.1f}, {gt['dof']} dof): kept, check it"
+        ),
+    }
 
 
-def _removal_record(d: _Removal, n_removal: int, crit: float, alpha0: float, variance_factor: float,
-                    n_observations: int) -> dict:
+def _removal_record(
+    d: _Removal, n_removal: int, crit: float, alpha0: float, variance_factor: float, n_observations: int
+) -> dict:
     o, comp = d.obs, d.comp
     ev = {
-        "id": o.id, "kind": o.kind, "scans": list(o.scans), "removal": n_removal,
-        "w": {"value": float(o.w[comp]), "component": o.components[comp],
-              "method": "normalised residual w = v / (s0 sqrt(qvv)), largest |w| of all "
-                        "observations (Baarda data snooping, one removal per step)",
-              "threshold": crit, "alpha0": alpha0},
-        "residual": {"value": float(o.v[comp]), "component": o.components[comp],
-                     "all": {c: float(x) for c, x in zip(o.components, o.v)}},
+        "id": o.id,
+        "kind": o.kind,
+        "scans": list(o.scans),
+        "removal": n_removal,
+        "w": {
+            "value": float(o.w[comp]),
+            "component": o.components[comp],
+            "method": "normalised residual w = v / (s0 sqrt(qvv)), largest |w| of all "
+            "observations (Baarda data snooping, one removal per step)",
+            "threshold": crit,
+            "alpha0": alpha0,
+        },
+        "residual": {
+            "value": float(o.v[comp]),
+            "component": o.components[comp],
+            "all": {c: float(x) for c, x in zip(o.components, o.v)},
+        },
         "partial_redundancy": float(o.r[comp]),
         "group_test": o.group_test,
         "variance_factor_before": variance_factor,
@@ -140,40 +182,60 @@ def _removal_record(d: _Removal, n_removal: int, crit: float, alpha0: float, var
     comp_ids = [c.id for c in d.competitors]
     ev["n_observations"] = n_observations
     ev["identifiable"] = {
-        "value": not comp_ids, "competitors": comp_ids,
+        "value": not comp_ids,
+        "competitors": comp_ids,
         "method": "another observation with |w| >= 0.99 max|w| (e.g. two registrations in series "
-                  "at a scan with only two connections) makes the blunder not locatable"}
+        "at a scan with only two connections) makes the blunder not locatable",
+    }
     if d.bridge:
-        ev["rule"] = (f"not separable from {d.competitors[0].id}, which is the only registration placing its "
-                      f"scan (translation redundancy 0): the {o.kind} is removed rather than detach "
-                      "the scan; re-tested when the scan gets another observation")
+        ev["rule"] = (
+            f"not separable from {d.competitors[0].id}, which is the only registration placing its "
+            f"scan (translation redundancy 0): the {o.kind} is removed rather than detach "
+            "the scan; re-tested when the scan gets another observation"
+        )
     if d.instead_of is not None:
         alt = d.instead_of
         k = _worst_component(alt)
         ev["instead_of"] = {
-            "id": alt.id, "kind": alt.kind, "w": float(alt.w[k]), "component": alt.components[k],
-            "rule": ev["rule"] if d.bridge else
-                    f"the {alt.kind} observation had the largest |w| but the registration's "
-                    "is within 1 % of it (not separable): the registration is removed (it can be "
-                    f"registered again) and the {alt.kind} kept"}
+            "id": alt.id,
+            "kind": alt.kind,
+            "w": float(alt.w[k]),
+            "component": alt.components[k],
+            "rule": ev["rule"]
+            if d.bridge
+            else f"the {alt.kind} observation had the largest |w| but the registration's "
+            "is within 1 % of it (not separable): the registration is removed (it can be "
+            f"registered again) and the {alt.kind} kept",
+        }
     return ev
 
 
-def snoop(res: AdjustmentResult, solve_once: Callable[..., AdjustmentResult], rejected: dict, *, crit: float,
-          alpha0: float, r_test_min: float, n_observations: int,
-          max_removals: int | None = None) -> tuple[AdjustmentResult, list]:
+def snoop(
+    res: AdjustmentResult,
+    solve_once: Callable[..., AdjustmentResult],
+    rejected: dict,
+    *,
+    crit: float,
+    alpha0: float,
+    r_test_min: float,
+    n_observations: int,
+    max_removals: int | None = None,
+) -> tuple[AdjustmentResult, list]:
     """Data snooping from the solve ``res``: each removal goes into ``rejected`` (id -> its record, which
     ``solve_once`` leaves out) and is followed by a new solve.  Returns the last solve and the records of
     every removal and every kept cut edge, in order."""
     log = []
     n_rem = 0
-    kept: set = set()      # registrations over the critical value that are kept (the cut-edge rule)
+    kept: set = set()  # registrations over the critical value that are kept (the cut-edge rule)
     while max_removals is None or n_rem < max_removals:
         worst, wmax, comp = _largest_w(res, kept, crit)
         if worst is None or res.redundancy["n_minus_u"] <= 0:
             break
-        comp_obs = [o for o in res.observations.values() if o is not worst and o.w.size
-                    and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax]
+        comp_obs = [
+            o
+            for o in res.observations.values()
+            if o is not worst and o.w.size and np.isfinite(o.w).any() and np.nanmax(np.abs(o.w)) >= 0.99 * wmax
+        ]
         d = _decide(worst, comp, comp_obs, crit, r_test_min)
         if d is None:
             kept.add(worst.id)

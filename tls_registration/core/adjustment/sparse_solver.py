@@ -13,6 +13,7 @@ with it, and computes ``Z = N^-1`` on the block pattern of ``L`` by the Takahash
 (column J of L with its below-diagonal pattern S, from the last column to the first): every diagonal block
 and every block of an observed pair of Q_xx without a dense inverse.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,10 +28,9 @@ def block_graph_ordering(nb: int, brow: np.ndarray, bcol: np.ndarray) -> np.ndar
     if nb <= 2:
         return np.arange(nb)
     G = sp.coo_matrix((np.ones(len(brow)), (brow, bcol)), shape=(nb, nb)).tocsc()
-    G = G + G.T + sp.eye(nb) * (nb + 1.0)        # strictly diagonally dominant -> no pivoting
-    lu = spla.splu(G.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                   options={"SymmetricMode": True})
-    return np.argsort(np.asarray(lu.perm_c))      # perm_c maps old -> new position
+    G = G + G.T + sp.eye(nb) * (nb + 1.0)  # strictly diagonally dominant -> no pivoting
+    lu = spla.splu(G.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    return np.argsort(np.asarray(lu.perm_c))  # perm_c maps old -> new position
 
 
 class BlockSymbolic:
@@ -47,7 +47,7 @@ class BlockSymbolic:
         br, bc = key // nb, key % nb
         self.nb = nb
         self.pattern = key
-        perm = block_graph_ordering(nb, br, bc)          # new position -> old block
+        perm = block_graph_ordering(nb, br, bc)  # new position -> old block
         self.perm = perm
         iperm = np.empty(nb, int)
         iperm[perm] = np.arange(nb)
@@ -77,7 +77,7 @@ class BlockSymbolic:
         self._gather = None
 
     @classmethod
-    def of_matrix(cls, N: sp.spmatrix) -> "BlockSymbolic":
+    def of_matrix(cls, N: sp.spmatrix) -> BlockSymbolic:
         coo = sp.coo_matrix(N)
         nb = N.shape[0] // cls.B
         return cls(nb, coo.row // cls.B, coo.col // cls.B)
@@ -111,7 +111,7 @@ class BlockSymbolic:
                     out.append(None)
                     continue
                 m = len(p[0])
-                out.append((p[0], p[1], pos[o:o + m]))
+                out.append((p[0], p[1], pos[o : o + m]))
                 o += m
             self._gather = out
         return self._gather
@@ -135,8 +135,7 @@ class BlockFactor:
         self.perm, self.iperm, self.sperm = sym.perm, sym.iperm, sym.sperm
         self.struct, self._colptr, self._keys = sym.struct, sym.colptr, sym.keys
         Np = N[self.sperm][:, self.sperm].tocsc()
-        lu = spla.splu(Np, permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True, "Equil": False})
+        lu = spla.splu(Np, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True, "Equil": False})
         if not (np.all(lu.perm_r == np.arange(n)) and np.all(lu.perm_c == np.arange(n))):
             raise np.linalg.LinAlgError("block factor: unexpected pivoting")
         self.lu = lu
@@ -181,7 +180,7 @@ class BlockFactor:
         nb, B = self.nb, self.B
         Zdiag = np.zeros((nb, B, B))
         Zoff = np.zeros_like(self.Loff)
-        Linv = np.linalg.inv(self.Ldiag)                      # (nb, 6, 6)
+        Linv = np.linalg.inv(self.Ldiag)  # (nb, 6, 6)
         cp = self._colptr
         struct = self.struct
         gather = self.sym.gather()
@@ -193,7 +192,7 @@ class BlockFactor:
             if s == 0:
                 Zdiag[j] = base
                 continue
-            LSJ = self.Loff[cp[j]:cp[j + 1]]                    # (s, 6, 6)
+            LSJ = self.Loff[cp[j] : cp[j + 1]]  # (s, 6, 6)
             # gather Z[S, S] (6s x 6s)
             ZSS = np.empty((s, s, B, B))
             ar = np.arange(s)
@@ -201,13 +200,13 @@ class BlockFactor:
             g = gather[j]
             if g is not None:
                 ia, ib, pos = g
-                blk = Zoff[pos]                                 # Z[S_b, S_a]
+                blk = Zoff[pos]  # Z[S_b, S_a]
                 ZSS[ib, ia] = blk
                 ZSS[ia, ib] = np.transpose(blk, (0, 2, 1))
             Zm = ZSS.transpose(0, 2, 1, 3).reshape(s * B, s * B)
             Lm = LSJ.reshape(s * B, B)
-            ZSJ = -(Zm @ Lm) @ LiJ                             # (6s, 6)
-            Zoff[cp[j]:cp[j + 1]] = ZSJ.reshape(s, B, B)
+            ZSJ = -(Zm @ Lm) @ LiJ  # (6s, 6)
+            Zoff[cp[j] : cp[j + 1]] = ZSJ.reshape(s, B, B)
             Zjj = base - LiJ.T @ (Lm.T @ ZSJ)
             Zdiag[j] = 0.5 * (Zjj + Zjj.T)
         self._Zdiag, self._Zoff = Zdiag, Zoff
@@ -235,8 +234,8 @@ class BlockFactor:
         same = pa == pb
         out[same] = self._Zdiag[pa[same]]
         swap = pa < pb
-        lo = np.where(swap, pb, pa)        # row (larger position)
-        hi = np.where(swap, pa, pb)        # column (smaller position)
+        lo = np.where(swap, pb, pa)  # row (larger position)
+        hi = np.where(swap, pa, pb)  # column (smaller position)
         idx = np.nonzero(~same)[0]
         if len(idx):
             key = hi[idx] * self.nb + lo[idx]

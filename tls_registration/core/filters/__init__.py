@@ -36,9 +36,20 @@ individually enable-able in :class:`FilterConfig` (one module each):
 when the needed attribute is missing).  A scan with no point left is marked FAILED with the reason.
 The chain itself (the order, the codes, the report) is :mod:`.chain`.
 """
+
 from .chain import apply_filters, check_filtered, filter_codes, filter_masks, filter_report, kept_attributes
 from .config import FILTER_NAMES, FilterConfig
 from .range_image import range_image_from_grid, regrid_unorganised
 
-__all__ = ["FilterConfig", "FILTER_NAMES", "apply_filters", "filter_masks", "filter_codes", "range_image_from_grid",
-           "regrid_unorganised", "filter_report", "kept_attributes", "check_filtered"]
+__all__ = [
+    "FilterConfig",
+    "FILTER_NAMES",
+    "apply_filters",
+    "filter_masks",
+    "filter_codes",
+    "range_image_from_grid",
+    "regrid_unorganised",
+    "filter_report",
+    "kept_attributes",
+    "check_filtered",
+]

@@ -6,6 +6,7 @@ filters (mixed pixels, flying points) work on the range image of the points left
 the moving-object filter needs the registered neighbours.  A point removed by one filter is never
 tested by a later one.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -14,8 +15,16 @@ import numpy as np
 
 from .. import parallel
 from ..scan import Scan
-from .config import (CODE_DEVIATION, CODE_INVALID, CODE_MIXED, CODE_MOVING, CODE_RANGE_GATE, CODE_REFLECTANCE,
-                     FILTER_NAMES, FilterConfig)
+from .config import (
+    CODE_DEVIATION,
+    CODE_INVALID,
+    CODE_MIXED,
+    CODE_MOVING,
+    CODE_RANGE_GATE,
+    CODE_REFLECTANCE,
+    FILTER_NAMES,
+    FilterConfig,
+)
 from .deviation import deviation_mask
 from .flying_points import flying_filter
 from .mixed_pixels import mixed_image
@@ -26,8 +35,9 @@ from .range_gate import invalid_mask, range_gate_mask
 from .reflectance import reflectance_mask
 
 
-def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, registered_neighbours=None,
-                 bad: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, int]]:
+def filter_codes(
+    scan: Scan, config: FilterConfig | dict | None = None, registered_neighbours=None, bad: np.ndarray | None = None
+) -> tuple[np.ndarray, dict[str, int]]:
     """Which filter removes each input point: uint8 code, 0 = kept, ``k + 1`` = ``FILTER_NAMES[k]``
     (the first filter in order that removes it), plus extra report entries.
 
@@ -70,8 +80,9 @@ def filter_codes(scan: Scan, config: FilterConfig | dict | None = None, register
     return code, extra
 
 
-def _remove_moving(pts, bad, code, spans, all_finite: bool, cfg: FilterConfig, registered_neighbours,
-                   suspects, extra: dict) -> None:
+def _remove_moving(
+    pts, bad, code, spans, all_finite: bool, cfg: FilterConfig, registered_neighbours, suspects, extra: dict
+) -> None:
     """Filter 7 into ``code``: the kept points in a registered neighbour's free space are moving objects,
     or mixed pixels where ``suspects`` ((cell, suspect image) of the mixed-pixel test) says so."""
     idx = np.flatnonzero(alive_finite(pts, bad, code, spans, all_finite))
@@ -124,16 +135,16 @@ def point_filters(pts, bad, cfg: FilterConfig, attributes: dict, code, spans, gr
     return ctx, r32, all_finite
 
 
-def filter_masks(scan: Scan, config: FilterConfig | dict | None = None,
-                 registered_neighbours=None) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+def filter_masks(
+    scan: Scan, config: FilterConfig | dict | None = None, registered_neighbours=None
+) -> tuple[dict[str, np.ndarray], dict[str, int]]:
     """Per-filter removal masks over the *input* points (each point removed by at most one filter:
     the first in order that removes it), plus extra report entries (see :func:`filter_codes`)."""
     code, extra = filter_codes(scan, config, registered_neighbours)
     return {name: code == k + 1 for k, name in enumerate(FILTER_NAMES)}, extra
 
 
-def apply_filters(scan: Scan, config: FilterConfig | dict | None = None,
-                  registered_neighbours=None) -> Scan:
+def apply_filters(scan: Scan, config: FilterConfig | dict | None = None, registered_neighbours=None) -> Scan:
     """Filtered copy of ``scan`` (attributes follow, grid_shape kept) with ``filter_report`` filled.
 
     registered_neighbours: optional list of ``(T_this_other, other_points)``: a 4x4 mapping the
@@ -143,9 +154,16 @@ def apply_filters(scan: Scan, config: FilterConfig | dict | None = None,
     pts = np.asarray(scan.points if scan.points is not None else np.zeros((0, 3))).reshape(-1, 3)
     code, extra = filter_codes(dataclasses.replace(scan, points=pts), config, registered_neighbours)
     keep = code == 0
-    out = Scan(index=scan.index, stamp_ns=scan.stamp_ns, points=np.asarray(pts[keep], dtype=np.float64),
-               frame_id=scan.frame_id, attributes=kept_attributes(scan.attributes, keep),
-               status=scan.status, reason=scan.reason, grid_shape=scan.grid_shape)
+    out = Scan(
+        index=scan.index,
+        stamp_ns=scan.stamp_ns,
+        points=np.asarray(pts[keep], dtype=np.float64),
+        frame_id=scan.frame_id,
+        attributes=kept_attributes(scan.attributes, keep),
+        status=scan.status,
+        reason=scan.reason,
+        grid_shape=scan.grid_shape,
+    )
     out.filter_report = filter_report(scan.filter_report, code, extra)
     return check_filtered(out, len(pts), len(out))
 
@@ -159,8 +177,10 @@ def kept_attributes(attributes: dict, keep: np.ndarray) -> dict:
 def filter_report(report: dict, code: np.ndarray, extra: dict) -> dict:
     """``report`` + {filter name: points removed} + ``extra``."""
     # per chunk: np.bincount converts its input to int64 (a 20 M-point scan: 160 MB at once)
-    counts = sum(parallel.run(lambda a, b: np.bincount(code[a:b], minlength=len(FILTER_NAMES) + 1),
-                              parallel.spans(len(code))), np.zeros(len(FILTER_NAMES) + 1, dtype=np.int64))
+    counts = sum(
+        parallel.run(lambda a, b: np.bincount(code[a:b], minlength=len(FILTER_NAMES) + 1), parallel.spans(len(code))),
+        np.zeros(len(FILTER_NAMES) + 1, dtype=np.int64),
+    )
     out = dict(report)
     out.update({name: int(counts[k + 1]) for k, name in enumerate(FILTER_NAMES)})
     out.update(extra)

@@ -2,6 +2,7 @@
 targets in a row (an edge, the spokes of a bicycle) comes back with another shape than a single
 reflection; the scanner's deviation value measures that difference, and a point with a large
 deviation lies between real targets."""
+
 from __future__ import annotations
 
 import numpy as np

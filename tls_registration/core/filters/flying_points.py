@@ -7,6 +7,7 @@ or when it is a lone return with nothing else in the window; then once more arou
 with the flagged ones taken as no return (neighbouring flying points).  The range-normalised SOR
 confirmation (k-d tree, ``flying_sor``) is off by default.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,7 +44,8 @@ def spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     def candidates(a, b):
         # pixel k not close to k + 1 (shorter, or k + 1 without a return); in chunks on two threads
         with np.errstate(invalid="ignore"):
-            return np.flatnonzero(np.isfinite(P[a:b]) & ~(P[a + 1:b + 1] - P[a:b] <= cfg.flying_gap_m)) + a
+            return np.flatnonzero(np.isfinite(P[a:b]) & ~(P[a + 1 : b + 1] - P[a:b] <= cfg.flying_gap_m)) + a
+
     parts = parallel.run(candidates, parallel.spans(P.size - 1))
     c = np.concatenate(parts) if parts else np.zeros(0, dtype=np.intp)
     flag[c[_spike_test(P, width, c, rad, cfg)]] = True
@@ -51,8 +53,12 @@ def spike_image(R: np.ndarray, cfg: FilterConfig) -> np.ndarray:
         # a flying point does not hide another: the pixels in the window of a flagged pixel once
         # more, with the flagged pixels taken as no return
         k = np.flatnonzero(flag)
-        near = np.unique((k[:, None] + np.array([dr * width + dc for dr in range(-rad, rad + 1)
-                                                  for dc in range(-rad, rad + 1)])[None, :]).reshape(-1))
+        near = np.unique(
+            (
+                k[:, None]
+                + np.array([dr * width + dc for dr in range(-rad, rad + 1) for dc in range(-rad, rad + 1)])[None, :]
+            ).reshape(-1)
+        )
         c2 = near[np.isfinite(P[near]) & ~flag[near]]
         if c2.size:
             flag[c2[_spike_test(P, width, c2, rad, cfg, ignore=flag.copy())]] = True
@@ -74,12 +80,11 @@ def _spike_test(P, width, c, rad, cfg, ignore=None):
         thr = r0 + np.maximum(cfg.flying_gap_m, cfg.flying_gap_rel * r0)
         # behind (or no return) at the 8 neighbours, then the rest of the window
         ring1 = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
-        outer = [(dr, dc) for dr in range(-rad, rad + 1) for dc in range(-rad, rad + 1)
-                 if max(abs(dr), abs(dc)) > 1]
+        outer = [(dr, dc) for dr in range(-rad, rad + 1) for dc in range(-rad, rad + 1) if max(abs(dr), abs(dc)) > 1]
         for offs in (ring1, outer):
             behind = np.ones(c.size, dtype=bool)
             for dr, dc in offs:
-                behind &= ~(value(c + dr * width + dc) <= thr)      # NaN (no return) -> behind
+                behind &= ~(value(c + dr * width + dc) <= thr)  # NaN (no return) -> behind
             sel = np.flatnonzero(behind)
             c, thr, idx = c[sel], thr[sel], idx[sel]
             if c.size == 0:
@@ -96,7 +101,7 @@ def _spike_test(P, width, c, rad, cfg, ignore=None):
         for dr, dc in outer:
             if not lone.any():
                 break
-            if abs(dr) != abs(dc) and 0 not in (dr, dc):             # the cells off the 8 rays
+            if abs(dr) != abs(dc) and 0 not in (dr, dc):  # the cells off the 8 rays
                 lone &= ~np.isfinite(value(c + dr * width + dc))
         out[idx[(dirs >= cfg.flying_min_directions) | lone]] = True
     return out
@@ -127,7 +132,7 @@ def flying_filter(pts, bad, cfg: FilterConfig, code, cell, img, spans, all_finit
         n_af = int(alive_finite(pts, bad, code, spans, all_finite).sum())
     else:
         n_af = sum(parallel.run(lambda i0, i1: int(np.count_nonzero(code[i0:i1] == 0)), spans))
-    if n_af <= cfg.flying_k + 1:      # too few to judge otherwise
+    if n_af <= cfg.flying_k + 1:  # too few to judge otherwise
         return
     m = np.zeros(n, dtype=bool)
     if img is not None:
@@ -137,6 +142,7 @@ def flying_filter(pts, bad, cfg: FilterConfig, code, cell, img, spans, all_finit
             cc = cell[i0:i1]
             w = cc >= 0
             m[i0:i1][w] = flag[cc[w]]
+
         parallel.run(spikes, spans)
         del flag
         # a flagged cell that several points share (an unorganised scan re-gridded: the same range
@@ -158,4 +164,5 @@ def flying_filter(pts, bad, cfg: FilterConfig, code, cell, img, spans, all_finit
     def mark(i0, i1):
         c = code[i0:i1]
         c[(c == 0) & m[i0:i1]] = CODE_FLYING
+
     parallel.run(mark, spans)

@@ -49,6 +49,7 @@ Only pixels with a range jump to their predecessor along a line, off its continu
 (:func:`_jump_candidates`; the tests are vectorised on that candidate set), which keeps the filter at a
 few vector passes over the image.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -74,15 +75,15 @@ def _jump_candidates(P: np.ndarray, stride: int, min_jump: float, inverse: np.nd
 
     def plain(a, b):
         with np.errstate(invalid="ignore"):
-            d = np.abs(P[stride + a:stride + b] - P[a:b]) > min_jump
+            d = np.abs(P[stride + a : stride + b] - P[a:b]) > min_jump
         return np.flatnonzero(d) + (stride + a)
 
     def continued(a, b):
         k0, k1 = a + s2, b + s2
         U = inverse
         with np.errstate(invalid="ignore"):
-            up = U[k0 - stride:k1 - stride] * 2
-            up -= U[k0 - s2:k1 - s2]
+            up = U[k0 - stride : k1 - stride] * 2
+            up -= U[k0 - s2 : k1 - s2]
             d = U[k0:k1] - up
             np.abs(d, out=d)
             d *= P[k0:k1]
@@ -128,11 +129,11 @@ def mixed_image(R: np.ndarray, cfg: FilterConfig, suspects: bool = False):
     both sides' continuations) but that a later test or veto kept: (mixed, suspect)."""
     P, width = padded(R)
     flag = np.zeros(P.size, dtype=bool)
-    weak = np.zeros(P.size, dtype=bool)          # flagged only by the second-order test
+    weak = np.zeros(P.size, dtype=bool)  # flagged only by the second-order test
     sus = np.zeros(P.size, dtype=bool) if suspects else None
     max_run = max(1, min(int(cfg.mixed_max_run), PAD - 2))
     with np.errstate(invalid="ignore", divide="ignore"):
-        U = np.reciprocal(P)                       # inverse range, NaN where no return
+        U = np.reciprocal(P)  # inverse range, NaN where no return
         for stride, perp, length in _grid_lines(R.shape, width, cfg):
             if length < 3:
                 continue
@@ -231,8 +232,16 @@ def _off_continuations(P, c, left, right, stride: int, L: int, cfg: FilterConfig
     sel = np.flatnonzero(ok)
     if sel.size == 0:
         return None
-    return _Runs(c[sel], left[sel], left2[sel], right[sel], right2[sel], [x[sel] for x in inner],
-                 [x[sel] for x in gaps], [(ml[sel], mr[sel]) for ml, mr in miss])
+    return _Runs(
+        c[sel],
+        left[sel],
+        left2[sel],
+        right[sel],
+        right2[sel],
+        [x[sel] for x in inner],
+        [x[sel] for x in gaps],
+        [(ml[sel], mr[sel]) for ml, mr in miss],
+    )
 
 
 def _beyond_curvature(P, runs: _Runs, stride: int, perp, L: int, cfg: FilterConfig):
@@ -313,7 +322,7 @@ def _continues_line(P, flag, k, rk, gk, sk, tk, s: int, cfg: FilterConfig) -> np
         # ... or the surface continues past one flagged pixel (a real mixed pixel beside a one-pixel
         # strip of surface breaks the line next to it)
         b, b2, b3 = P[k + 2 * s], P[k + 3 * s], P[k + 4 * s]
-        out |= (flag[k + s] & (np.abs(rk - _side_prediction(b, b2, 2)) < tk) & (np.abs(b - 2 * b2 + b3) < gk))
+        out |= flag[k + s] & (np.abs(rk - _side_prediction(b, b2, 2)) < tk) & (np.abs(b - 2 * b2 + b3) < gk)
     return out
 
 

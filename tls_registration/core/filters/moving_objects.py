@@ -14,6 +14,7 @@ patch of free-space pixels that are all such suspects, is a mixed pixel instead
 (``mixed_free_space``, :func:`free_space_mixed`): the free space says there is no surface there, and
 it is no moving body.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -45,8 +46,8 @@ def _sph(pts: np.ndarray):
     x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
     rxy = np.hypot(x, y)
     r = np.hypot(rxy, z)
-    az = np.degrees(np.arctan2(y, x)) + 180.0           # [0, 360]
-    el = np.degrees(np.arctan2(z, rxy)) + 90.0          # [0, 180]
+    az = np.degrees(np.arctan2(y, x)) + 180.0  # [0, 360]
+    el = np.degrees(np.arctan2(z, rxy)) + 90.0  # [0, 180]
     return r, az, el
 
 
@@ -98,8 +99,9 @@ def _neighbour_view(other: np.ndarray, cfg: FilterConfig, rng: np.random.Generat
     return _NeighbourView(b, ba, na, ne, known, mn)
 
 
-def free_space_points(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarray,
-                      cfg: FilterConfig, rng: np.random.Generator) -> np.ndarray:
+def free_space_points(
+    pts_this: np.ndarray, T_this_other: np.ndarray, other: np.ndarray, cfg: FilterConfig, rng: np.random.Generator
+) -> np.ndarray:
     """Points of this scan in the free space seen by the other scan (``T_this_other`` maps the other
     scan's coordinates into this scan's frame, ``other``: its points in its own frame)."""
     if len(pts_this) == 0:
@@ -110,7 +112,7 @@ def free_space_points(pts_this: np.ndarray, T_this_other: np.ndarray, other: np.
     # this scan's points in the other scan's frame
     R = T_this_other[:3, :3]
     t = T_this_other[:3, 3]
-    p_o = (pts_this - t) @ R                              # = R^T (p - t)
+    p_o = (pts_this - t) @ R  # = R^T (p - t)
     rp, azp, elp = _sph(p_o)
     ie = np.clip((elp / view.b).astype(np.int64), 0, view.ne - 1)
     ia = (azp / view.ba).astype(np.int64) % view.na
@@ -134,8 +136,14 @@ def _no_return(view: _NeighbourView, ie: np.ndarray, ia: np.ndarray) -> np.ndarr
     top = np.where(known, rows_idx, -1).max(axis=0)
     top3 = np.maximum(top, np.maximum(np.roll(top, 1), np.roll(top, -1)))
     empty = ~np.isfinite(mn)
-    return empty[ie, ia] & (top3[ia] >= 0) & (ie > top3[ia] + 1) & (np.roll(top, 1) >= 0)[ia] \
-        & (np.roll(top, -1) >= 0)[ia] & (top[ia] >= 0)
+    return (
+        empty[ie, ia]
+        & (top3[ia] >= 0)
+        & (ie > top3[ia] + 1)
+        & (np.roll(top, 1) >= 0)[ia]
+        & (np.roll(top, -1) >= 0)[ia]
+        & (top[ia] >= 0)
+    )
 
 
 def free_space_mixed(sel: np.ndarray, cell: np.ndarray, sus: np.ndarray) -> np.ndarray:

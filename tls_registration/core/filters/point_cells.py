@@ -8,6 +8,7 @@ float64, with the angles computed in float32 (several times cheaper) and recompu
 every point whose float32 angle lies within ``ANG_EPS`` of a decision (a degree boundary, a rounding
 half-way point, an extreme angle).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ def grid_remove(code, cell, flag_img, value, spans):
         hit = np.zeros(i1 - i0, dtype=bool)
         hit[w] = flag[cc[w]]
         c[hit & (c == 0)] = value
+
     parallel.run(part, spans)
 
 
@@ -50,11 +52,11 @@ def context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans, r32:
         cell, shape = _regrid_cells(pts, ctx, n_ctx, bad, spans)
     if not (shape[0] and shape[1]):
         return np.full(n, -1, dtype=np.int32), None
-    img = padded_image(shape)           # filled through its padded buffer (img is a view of it)
+    img = padded_image(shape)  # filled through its padded buffer (img is a view of it)
     pflat = img.base.reshape(-1)
     cols, width = shape[1], shape[1] + 2 * PAD
 
-    idt = np.int32 if pflat.size < 2 ** 31 else np.int64
+    idt = np.int32 if pflat.size < 2**31 else np.int64
 
     def padded(cc):
         # flat cell of the image -> flat index into the padded buffer: cc + 2 PAD row + PAD (width + 1)
@@ -77,8 +79,9 @@ def context_image(scan: Scan, pts: np.ndarray, ctx: np.ndarray, bad, spans, r32:
         m = ctx[i0:i1]
         cc = cell[i0:i1]
         sub = cc[m]
-        sub[pflat[padded(sub)] != ranges(i0, i1, m)] = -1        # not the point written in its cell: never flagged
+        sub[pflat[padded(sub)] != ranges(i0, i1, m)] = -1  # not the point written in its cell: never flagged
         cc[m] = sub
+
     parallel.run(check, spans)
     return cell, img
 
@@ -109,7 +112,7 @@ def _grid_cells(scan: Scan, ctx: np.ndarray, spans):
         r0, c0 = int(rmin), int(cmin)
         shape = (int(rmax - rmin) + 1, int(cmax - cmin) + 1)
     width = shape[1]
-    cdt = np.int32 if shape[0] * shape[1] < 2 ** 31 else np.int64
+    cdt = np.int32 if shape[0] * shape[1] < 2**31 else np.int64
     cell = np.empty(n, dtype=cdt)
 
     def cells(i0, i1):
@@ -117,11 +120,12 @@ def _grid_cells(scan: Scan, ctx: np.ndarray, spans):
         out = np.full(i1 - i0, -1, dtype=cdt)
         out[m] = (ring_a[i0:i1][m].astype(np.int64) - r0) * width + (col_a[i0:i1][m].astype(np.int64) - c0)
         cell[i0:i1] = out
+
     parallel.run(cells, spans)
     return cell, shape
 
 
-ANG_EPS = 5e-4   # deg: a safe bound on |angle in float32 - angle in float64| (the tests check the error)
+ANG_EPS = 5e-4  # deg: a safe bound on |angle in float32 - angle in float64| (the tests check the error)
 
 
 def _angles_xyz(x: np.ndarray, y: np.ndarray, z: np.ndarray):
@@ -236,7 +240,7 @@ def _angular_survey(pts, ctx, n_ctx: int, spans) -> list[tuple]:
         sel = [s[rows] for s in sets]
         occ[np.floor(el64[sel[0]]).astype(np.int64) * 361 + np.floor(az64[sel[0]]).astype(np.int64)] = True
         ext = [(az64[sel[1]].min(), az64[sel[2]].max()), (el64[sel[3]].min(), el64[sel[4]].max())]
-        first = (-first_of[i0]) % stride             # ranks (over the context points) ::stride
+        first = (-first_of[i0]) % stride  # ranks (over the context points) ::stride
         sa, se = _angles_xyz(*(np.asarray(c[first::stride], dtype=np.float64) for c in cols))
         return occ, sa, se, ext[0][0], ext[0][1], ext[1][0], ext[1][1]
 
@@ -283,7 +287,7 @@ def _lattice_cells(pts, ctx, spans, lat: _Lattice) -> np.ndarray:
     n = len(pts)
     step, ph_az, ph_el, cmin, rmin = lat.step, lat.ph_az, lat.ph_el, lat.cmin, lat.rmin
     width = lat.shape[1]
-    cdt = np.int32 if lat.shape[0] * lat.shape[1] < 2 ** 31 else np.int64
+    cdt = np.int32 if lat.shape[0] * lat.shape[1] < 2**31 else np.int64
     cell = np.empty(n, dtype=cdt)
     tol = ANG_EPS / step + 1e-9
 
@@ -295,7 +299,7 @@ def _lattice_cells(pts, ctx, spans, lat: _Lattice) -> np.ndarray:
         if len(cols[0]):
             az, el, weird = _angles32_xyz(*cols)
             with np.errstate(invalid="ignore"):
-                u = az / np.float64(step)          # a float64 scalar: float64 arithmetic
+                u = az / np.float64(step)  # a float64 scalar: float64 arithmetic
                 u -= ph_az
                 w = el / np.float64(step)
                 w -= ph_el
@@ -306,5 +310,6 @@ def _lattice_cells(pts, ctx, spans, lat: _Lattice) -> np.ndarray:
                 col[amb] = np.round(a64 / step - ph_az)
                 row[amb] = np.round(e64 / step - ph_el)
             out[m] = (row.astype(np.int64) - rmin) * width + (col.astype(np.int64) - cmin)
+
     parallel.run(cells, spans)
     return cell

@@ -1,5 +1,6 @@
 """The scan's points as the filters read them: float64 columns of one chunk, the range of a point (the
 same bits from columns and from rows), and which points are still kept and finite."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -43,5 +44,6 @@ def alive_finite(pts, bad, code, spans, all_finite: bool) -> np.ndarray:
             m[i0:i1] &= np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
             if bad is not None:
                 m[i0:i1] &= ~bad[i0:i1]
+
     parallel.run(part, spans)
     return m

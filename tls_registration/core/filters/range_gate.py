@@ -1,6 +1,7 @@
 """Filters 1 and 2 (the guide's 3.3, Fig. 13): invalid points (NaN / inf coordinates, zero range) and
 the range gate (nearer than ``min_range_m``, e.g. 1.8 m for the robot carriage a scanner is mounted on,
 or farther than ``max_range_m``).  Each is a mask over one chunk's points from their ranges."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -2,13 +2,15 @@
 there is no return, built from an organised scan's ``ring`` / ``column`` or re-gridded from an
 unorganised scan's azimuth and elevation; and its padded flat form (a NaN border of ``PAD`` cells, so
 that the index arithmetic of a neighbour along a grid line never wraps)."""
+
 from __future__ import annotations
 
 import numpy as np
 
 
-def range_image_from_grid(ring: np.ndarray, column: np.ndarray, values: np.ndarray,
-                          shape: tuple[int, int] | None = None, fill=np.nan) -> np.ndarray:
+def range_image_from_grid(
+    ring: np.ndarray, column: np.ndarray, values: np.ndarray, shape: tuple[int, int] | None = None, fill=np.nan
+) -> np.ndarray:
     """Dense (rows, cols) image of ``values`` at (ring, column); missing cells get ``fill``."""
     ring = np.asarray(ring, dtype=np.int64)
     column = np.asarray(column, dtype=np.int64)
@@ -51,7 +53,7 @@ def regrid_unorganised(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, tupl
     return row, col, (int(row.max()) + 1, int(col.max()) + 1)
 
 
-PAD = 4      # border cells: the farthest a grid test reads from a pixel (a mixed run's far side, the flying window)
+PAD = 4  # border cells: the farthest a grid test reads from a pixel (a mixed run's far side, the flying window)
 
 
 def padded_image(shape) -> np.ndarray:
@@ -59,7 +61,7 @@ def padded_image(shape) -> np.ndarray:
     cells: :func:`padded` then uses that buffer as it is instead of copying the image."""
     rows, cols = shape
     P = np.full((rows + 2 * PAD, cols + 2 * PAD), np.nan, dtype=np.float32)
-    return P[PAD:PAD + rows, PAD:PAD + cols]
+    return P[PAD : PAD + rows, PAD : PAD + cols]
 
 
 def padded(R: np.ndarray) -> tuple[np.ndarray, int]:
@@ -69,21 +71,27 @@ def padded(R: np.ndarray) -> tuple[np.ndarray, int]:
     rows, cols = R.shape
     width = cols + 2 * PAD
     P = R.base
-    if (isinstance(P, np.ndarray) and P.dtype == np.float32 and P.shape == (rows + 2 * PAD, width)
-            and P.flags.c_contiguous and R.strides == P.strides
-            and R.__array_interface__["data"][0] - P.__array_interface__["data"][0] == 4 * (PAD * width + PAD)
-            and np.isnan(P[:PAD]).all() and np.isnan(P[-PAD:]).all()
-            and np.isnan(P[:, :PAD]).all() and np.isnan(P[:, -PAD:]).all()):
+    if (
+        isinstance(P, np.ndarray)
+        and P.dtype == np.float32
+        and P.shape == (rows + 2 * PAD, width)
+        and P.flags.c_contiguous
+        and R.strides == P.strides
+        and R.__array_interface__["data"][0] - P.__array_interface__["data"][0] == 4 * (PAD * width + PAD)
+        and np.isnan(P[:PAD]).all()
+        and np.isnan(P[-PAD:]).all()
+        and np.isnan(P[:, :PAD]).all()
+        and np.isnan(P[:, -PAD:]).all()
+    ):
         flat = P.reshape(-1).view()
         flat.flags.writeable = False
         return flat, width
     P = np.full((rows + 2 * PAD, width), np.nan, dtype=np.float32)
-    P[PAD:PAD + rows, PAD:PAD + cols] = R
+    P[PAD : PAD + rows, PAD : PAD + cols] = R
     return P.reshape(-1), width
 
 
 def unpad(flat: np.ndarray, shape, width: int) -> np.ndarray:
     """The (rows, cols) interior of a flat padded image of row width ``width`` (a view)."""
     rows, cols = shape
-    return flat.reshape(-1, width)[PAD:PAD + rows, PAD:PAD + cols]
-
+    return flat.reshape(-1, width)[PAD : PAD + rows, PAD : PAD + cols]

@@ -2,6 +2,7 @@
 distance (dB).  Very low values are particles in the air, distant or poorly reflecting targets; the
 floor is kept low so that dark surfaces survive.  Above 0 dB is usually a retro-reflective target (or
 total reflection at glass): no upper limit by default, so targets are kept."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +15,7 @@ def reflectance_mask(refl: np.ndarray, cfg: FilterConfig) -> np.ndarray:
     v = np.asarray(refl, dtype=np.float32)
     m = np.zeros(len(v), dtype=bool)
     if cfg.reflectance_min_db is not None:
-        m |= v < cfg.reflectance_min_db      # NaN reflectance: unknown, kept
+        m |= v < cfg.reflectance_min_db  # NaN reflectance: unknown, kept
     if cfg.reflectance_max_db is not None:
         m |= v > cfg.reflectance_max_db
     return m

@@ -89,12 +89,21 @@ nearest return in that direction, by ``freespace_margin_m``); disagreement with 
 check): disagreement with the prior otherwise; a jump when re-run from perturbed starts
 (``perturb_check``); weakly determined directions; directions held by the prior.
 """
+
 from __future__ import annotations
 
 from .config import CHI2_6DOF_999, ICPConfig
 from .correspondences import GRAZING_COS, Correspondences, FinalFit, correspond, informative_normals
-from .covariance import (TRUNCATION_INTEGRAL, DataCovariance, data_covariance, edge_covariance, incidence_bias_factor,
-                         raise_along, surface_bias_covariance, surface_bias_sigma)
+from .covariance import (
+    TRUNCATION_INTEGRAL,
+    DataCovariance,
+    data_covariance,
+    edge_covariance,
+    incidence_bias_factor,
+    raise_along,
+    surface_bias_covariance,
+    surface_bias_sigma,
+)
 from .determinability import determinability, support
 from .freespace import AZ_BINS, EL_BINS, min_range_image, spherical_bins
 from .pairwise import register, register_pair, register_voxels
@@ -102,11 +111,39 @@ from .planes import PlaneLevel, ReferenceModel, Samples, source_samples, voxel_p
 from .result import RegistrationResult
 from .solver import final_fit, normal_equations, solve
 
-__all__ = ["ICPConfig", "CHI2_6DOF_999", "ReferenceModel", "RegistrationResult", "register", "register_pair",
-           "register_voxels",
-           # the pieces other modules, the tests and the covariance study use
-           "PlaneLevel", "Samples", "voxel_planes", "source_samples", "AZ_BINS", "EL_BINS", "spherical_bins",
-           "min_range_image", "Correspondences", "correspond", "informative_normals", "GRAZING_COS",
-           "normal_equations", "solve", "FinalFit", "final_fit", "DataCovariance", "data_covariance",
-           "TRUNCATION_INTEGRAL", "surface_bias_sigma", "surface_bias_covariance",
-           "incidence_bias_factor", "edge_covariance", "raise_along", "determinability", "support"]
+__all__ = [
+    "ICPConfig",
+    "CHI2_6DOF_999",
+    "ReferenceModel",
+    "RegistrationResult",
+    "register",
+    "register_pair",
+    "register_voxels",
+    # the pieces other modules, the tests and the covariance study use
+    "PlaneLevel",
+    "Samples",
+    "voxel_planes",
+    "source_samples",
+    "AZ_BINS",
+    "EL_BINS",
+    "spherical_bins",
+    "min_range_image",
+    "Correspondences",
+    "correspond",
+    "informative_normals",
+    "GRAZING_COS",
+    "normal_equations",
+    "solve",
+    "FinalFit",
+    "final_fit",
+    "DataCovariance",
+    "data_covariance",
+    "TRUNCATION_INTEGRAL",
+    "surface_bias_sigma",
+    "surface_bias_covariance",
+    "incidence_bias_factor",
+    "edge_covariance",
+    "raise_along",
+    "determinability",
+    "support",
+]

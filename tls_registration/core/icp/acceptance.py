@@ -5,10 +5,11 @@ rejected: too few planar voxels or correspondences, too small an overlap, a resi
 the noise and the matched planes allow, no convergence, a free-space conflict, and (``prior_reject``)
 a disagreement with the prior.  flagged: a disagreement with the prior otherwise, a jump on a re-run
 from perturbed starts, and the weakly determined directions and those the prior holds."""
+
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -23,8 +24,9 @@ from .planes import PlaneLevel, ReferenceModel, Samples
 MIN_TARGET_PLANES = 10
 
 
-def expected_rms(S: Samples, L: PlaneLevel, c: Correspondences, ok: np.ndarray, inl: np.ndarray,
-                 T: np.ndarray) -> float:
+def expected_rms(
+    S: Samples, L: PlaneLevel, c: Correspondences, ok: np.ndarray, inl: np.ndarray, T: np.ndarray
+) -> float:
     """The residual RMS (scaled residuals ``z`` of the inliers, as the test measures it) expected at
     the true pose from the matched planes themselves: ``sqrt(mean(scale^2 (t_s^2 + t_t^2 + (d sin
     theta)^2)))`` with t_s, t_t the source sample's and the target plane's thickness ``sqrt(lambda_min)``
@@ -44,7 +46,7 @@ def expected_rms(S: Samples, L: PlaneLevel, c: Correspondences, ok: np.ndarray, 
     d_lat2 = np.maximum(np.einsum("ij,ij->i", d, d) - dn * dn, 0.0)
     cos = np.clip(np.einsum("ij,ij->i", S.n[sel] @ T[:3, :3].T, nt), -1.0, 1.0)
     tilt2 = d_lat2 * np.maximum(1.0 - cos * cos, 0.0)
-    return float(np.sqrt(np.mean(sc ** 2 * (S.spread[sel] ** 2 + L.spreads[jt] ** 2 + tilt2))))
+    return float(np.sqrt(np.mean(sc**2 * (S.spread[sel] ** 2 + L.spreads[jt] ** 2 + tilt2))))
 
 
 def freespace_counts(S: Samples, T: np.ndarray, target: ReferenceModel, cfg: ICPConfig) -> tuple[int, int]:
@@ -57,6 +59,7 @@ def freespace_counts(S: Samples, T: np.ndarray, target: ReferenceModel, cfg: ICP
 @dataclass
 class Verdict:
     """The reasons of a result, in the order the tests ran: rejections first, then flags."""
+
     rejected: list[str] = field(default_factory=list)
     flagged: list[str] = field(default_factory=list)
 
@@ -81,8 +84,10 @@ def planes_reason(n_samples: int, n_planes: int, cfg: ICPConfig) -> str | None:
     """Too few source samples (fewer than ``min_correspondences``) or target planes (fewer than
     :data:`MIN_TARGET_PLANES`) to register at all."""
     if n_samples < cfg.min_correspondences or n_planes < MIN_TARGET_PLANES:
-        return (f"too few planar voxels: {n_samples} source samples, "
-                f"{n_planes} target planes (minimum {cfg.min_correspondences})")
+        return (
+            f"too few planar voxels: {n_samples} source samples, "
+            f"{n_planes} target planes (minimum {cfg.min_correspondences})"
+        )
     return None
 
 
@@ -96,8 +101,10 @@ def correspondences_reason(n_corr: int, cfg: ICPConfig) -> str | None:
 def overlap_reason(fit: FinalFit, cfg: ICPConfig) -> str | None:
     """The overlap fraction (matched inliers / all source samples) below ``min_overlap``."""
     if fit.overlap < cfg.min_overlap:
-        return (f"overlap too small: {fit.overlap:.0%} of {fit.n_samples} source voxels found a target "
-                f"plane within {fit.dmax:.3f} m (minimum {cfg.min_overlap:.0%})")
+        return (
+            f"overlap too small: {fit.overlap:.0%} of {fit.n_samples} source voxels found a target "
+            f"plane within {fit.dmax:.3f} m (minimum {cfg.min_overlap:.0%})"
+        )
     return None
 
 
@@ -116,10 +123,12 @@ def rms_reason(rms: float, rms_exp: float, voxel_size: float, cfg: ICPConfig) ->
     rms_plane = v * np.sqrt(max(cfg.max_planarity, cfg.max_source_planarity) / 6.0)
     rms_lim = max(cfg.max_rms_factor * cfg.noise_m, rms_plane, rms_exp)
     if not np.isfinite(rms) or rms > rms_lim:
-        return (f"residual RMS {rms * 1e3:.2f} mm is {rms / cfg.noise_m:.1f} x the configured noise "
-                f"{cfg.noise_m * 1e3:.1f} mm (limit {rms_lim * 1e3:.1f} mm: {cfg.max_rms_factor:.1f} x the "
-                f"noise, the thickness a {v:.2f} m voxel may have as a plane ({rms_plane * 1e3:.1f} mm) or the RMS "
-                f"thickness of the matched planes ({rms_exp * 1e3:.1f} mm))")
+        return (
+            f"residual RMS {rms * 1e3:.2f} mm is {rms / cfg.noise_m:.1f} x the configured noise "
+            f"{cfg.noise_m * 1e3:.1f} mm (limit {rms_lim * 1e3:.1f} mm: {cfg.max_rms_factor:.1f} x the "
+            f"noise, the thickness a {v:.2f} m voxel may have as a plane ({rms_plane * 1e3:.1f} mm) or the RMS "
+            f"thickness of the matched planes ({rms_exp * 1e3:.1f} mm))"
+        )
     return None
 
 
@@ -136,14 +145,17 @@ def freespace_test(counts: tuple[int, int] | None, cfg: ICPConfig) -> tuple[floa
         return float("nan"), None
     fs = counts[0] / counts[1]
     if fs > cfg.max_freespace_fraction:
-        return fs, (f"free-space conflict: {fs:.0%} of the source voxels lie in space the target "
-                    f"scanner saw through (more than {cfg.freespace_margin_m:.2f} m, plus the image's 1 deg "
-                    f"reach along the ray, before its nearest return; limit {cfg.max_freespace_fraction:.0%})")
+        return fs, (
+            f"free-space conflict: {fs:.0%} of the source voxels lie in space the target "
+            f"scanner saw through (more than {cfg.freespace_margin_m:.2f} m, plus the image's 1 deg "
+            f"reach along the ray, before its nearest return; limit {cfg.max_freespace_fraction:.0%})"
+        )
     return fs, None
 
 
-def prior_test(T: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray | None, C: np.ndarray,
-               cfg: ICPConfig) -> tuple[float | None, str | None]:
+def prior_test(
+    T: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray | None, C: np.ndarray, cfg: ICPConfig
+) -> tuple[float | None, str | None]:
     """(chi-square, reason) of the result's agreement with the prior: ``d^T (P + C)^-1 d`` with
     ``d = delta(T, T_prior)``, against ``prior_chi2`` (6 dof); (None, None) without a prior."""
     if prior_cov is None:
@@ -155,14 +167,17 @@ def prior_test(T: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray | None,
     except np.linalg.LinAlgError:
         chi2 = float(d @ np.linalg.pinv(Sig) @ d)
     if chi2 > cfg.prior_chi2:
-        return chi2, (f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f} (6 dof, p=0.999); "
-                      f"moved {np.linalg.norm(d[:3]) * 1e3:.0f} mm and {np.degrees(np.linalg.norm(d[3:])):.2f} deg "
-                      f"from the prior")
+        return chi2, (
+            f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f} (6 dof, p=0.999); "
+            f"moved {np.linalg.norm(d[:3]) * 1e3:.0f} mm and {np.degrees(np.linalg.norm(d[3:])):.2f} deg "
+            f"from the prior"
+        )
     return chi2, None
 
 
-def perturbation_test(T: np.ndarray, C: np.ndarray, cfg: ICPConfig, rng,
-                      rerun: Callable[[np.ndarray], np.ndarray]) -> tuple[list[dict], str | None]:
+def perturbation_test(
+    T: np.ndarray, C: np.ndarray, cfg: ICPConfig, rng, rerun: Callable[[np.ndarray], np.ndarray]
+) -> tuple[list[dict], str | None]:
     """(runs, reason) of the re-run test: up to ``perturb_runs`` runs of ``rerun`` (the solver from a
     start) from ``T`` perturbed by ``perturb_translation_m`` / ``perturb_rotation_deg`` in random
     directions drawn from ``rng``; a run that converges farther than the chi-square bound ``prior_chi2``
@@ -183,5 +198,6 @@ def perturbation_test(T: np.ndarray, C: np.ndarray, cfg: ICPConfig, rng,
             return jumps, (
                 f"jump on re-run from a start perturbed by {cfg.perturb_translation_m * 1e3:.0f} mm / "
                 f"{cfg.perturb_rotation_deg:.1f} deg: converged {np.linalg.norm(dd[:3]) * 1e3:.2f} mm / "
-                f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})")
+                f"{np.degrees(np.linalg.norm(dd[3:])):.4f} deg away (chi-square {c2:.1f} > {cfg.prior_chi2:.1f})"
+            )
     return jumps, None

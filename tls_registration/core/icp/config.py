@@ -1,4 +1,5 @@
 """The ICP's settings (:class:`ICPConfig`) and the prior test's chi-square bound."""
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
@@ -95,32 +96,36 @@ class ICPConfig:
     seed: int = 0
 
     @classmethod
-    def preset(cls, name: str, **overrides) -> "ICPConfig":
+    def preset(cls, name: str, **overrides) -> ICPConfig:
         """Config for a Table 2 scene preset; every length scales with the voxel size."""
         v = PRESETS[name]
         s = v / 0.05
         base = cls()
-        cfg = cls(voxel_size=v, coarse_max_distance=base.coarse_max_distance * s,
-                  max_correspondence_distance=base.max_correspondence_distance * s,
-                  noise_m=base.noise_m * (1.0 if s <= 2 else 1.5),
-                  correlation_length=base.correlation_length * s,
-                  freespace_margin_m=base.freespace_margin_m * s,
-                  perturb_translation_m=base.perturb_translation_m * s,
-                  weak_min_sigma_m=base.weak_min_sigma_m * s)
+        cfg = cls(
+            voxel_size=v,
+            coarse_max_distance=base.coarse_max_distance * s,
+            max_correspondence_distance=base.max_correspondence_distance * s,
+            noise_m=base.noise_m * (1.0 if s <= 2 else 1.5),
+            correlation_length=base.correlation_length * s,
+            freespace_margin_m=base.freespace_margin_m * s,
+            perturb_translation_m=base.perturb_translation_m * s,
+            weak_min_sigma_m=base.weak_min_sigma_m * s,
+        )
         for k, val in overrides.items():
             setattr(cfg, k, val)
         return cfg
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "ICPConfig":
+    def from_dict(cls, d: dict | None) -> ICPConfig:
         """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset. Unknown keys,
         wrong types and values out of range raise :class:`~tls_registration.core.config.ConfigError`."""
         d = section_dict(d, "icp")
         name = d.pop("preset", None)
         if name:
             check_choice("icp.preset", name, tuple(PRESETS))
-        return load_section(cls, d, "icp", base=cls.preset(name) if name else None, rules=ICP_RANGES,
-                            extra_keys=("preset",))
+        return load_section(
+            cls, d, "icp", base=cls.preset(name) if name else None, rules=ICP_RANGES, extra_keys=("preset",)
+        )
 
     def to_dict(self) -> dict:
         return asdict(self)

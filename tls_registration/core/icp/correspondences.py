@@ -1,6 +1,7 @@
 """Correspondences of the source samples with the target planes: nearest plane centroids (kept
 between iterations by :class:`NearestCache`), the robust weights, the informative normals, and the
 final correspondences at a solution (:class:`FinalFit`)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,16 +17,17 @@ from .planes import PlaneLevel, Samples
 @dataclass
 class Correspondences:
     """The matches of every sample at one pose (arrays over all samples; valid where ``ok``)."""
-    ok: np.ndarray                # (n,) matched: a plane within the distance, normals agreeing
-    q: np.ndarray                 # (n, 3) the samples at the pose, target frame
-    r: np.ndarray                 # (n,) point-to-plane residuals n . (q - c)
-    w: np.ndarray                 # (n,) robust weights (0 where not ok)
-    nt: np.ndarray                # (n, 3) the matched target planes' normals
-    k: float                      # the robust kernel's scale (m)
-    z: np.ndarray | None = None   # residuals scaled to the median sample noise (r for most samples)
-    j: np.ndarray | None = None   # index of each sample's target plane (valid where ok)
-    scale: np.ndarray | None = None   # z / r
-    t: np.ndarray | None = None   # the pose's translation: the source origin in the target frame
+
+    ok: np.ndarray  # (n,) matched: a plane within the distance, normals agreeing
+    q: np.ndarray  # (n, 3) the samples at the pose, target frame
+    r: np.ndarray  # (n,) point-to-plane residuals n . (q - c)
+    w: np.ndarray  # (n,) robust weights (0 where not ok)
+    nt: np.ndarray  # (n, 3) the matched target planes' normals
+    k: float  # the robust kernel's scale (m)
+    z: np.ndarray | None = None  # residuals scaled to the median sample noise (r for most samples)
+    j: np.ndarray | None = None  # index of each sample's target plane (valid where ok)
+    scale: np.ndarray | None = None  # z / r
+    t: np.ndarray | None = None  # the pose's translation: the source origin in the target frame
 
 
 def nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -35,8 +37,9 @@ def nearest(tree: cKDTree, q: np.ndarray, dmax: float, k: int = 1) -> tuple[np.n
     n = len(q)
     if n < 2048 or parallel.WORKERS < 2:
         return tree.query(q, k=k, distance_upper_bound=dmax)
-    parts = parallel.run(lambda a, b: tree.query(q[a:b], k=k, distance_upper_bound=dmax),
-                         parallel.spans(n, (n + 1) // 2))
+    parts = parallel.run(
+        lambda a, b: tree.query(q[a:b], k=k, distance_upper_bound=dmax), parallel.spans(n, (n + 1) // 2)
+    )
     return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
@@ -57,7 +60,7 @@ class NearestCache:
     #: safety margin (m) on the reuse test: a sample this close to a tie is queried again
     EPS = 1e-9
 
-    def __init__(self, L: "PlaneLevel"):
+    def __init__(self, L: PlaneLevel):
         self.L = L
         self.dub = -1.0
         self.q0 = self.j = self.lb = self.has = None
@@ -105,8 +108,9 @@ def median(a: np.ndarray) -> float:
     return float(np.mean([part[:h].max(), part[h]]))
 
 
-def correspond(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig,
-               k_prev: float | None) -> Correspondences:
+def correspond(
+    S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPConfig, k_prev: float | None
+) -> Correspondences:
     """The correspondences of the samples ``S`` at pose ``T`` with the planes of level ``L``: the nearest
     plane centroid within ``dmax`` (:class:`NearestCache`), kept where the oriented normals agree
     (``normal_cos_min``) and the residual is within ``dmax``; the residuals scaled to the median match
@@ -134,7 +138,7 @@ def correspond(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPCo
     # discard it as an outlier, and it is weighted by 1/sigma^2 instead
     scale = np.ones(len(r))
     if S.s is not None and L.sigmas is not None and ok.sum() >= 6:
-        sig = np.sqrt(S.s ** 2 + np.take(L.sigmas, jj) ** 2)
+        sig = np.sqrt(S.s**2 + np.take(L.sigmas, jj) ** 2)
         sig_med = median(sig[ok])
         scale = sig_med / np.maximum(sig, sig_med)
     z = r * scale
@@ -143,10 +147,10 @@ def correspond(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPCo
         mad = 1.4826 * median(np.abs(ro - median(ro)))
         k = max(cfg.kernel_sigmas * mad, 0.5 * cfg.noise_m)
         if k_prev is not None:
-            k = max(k, 0.5 * k_prev)   # anneal: shrink at most by 2 per iteration
+            k = max(k, 0.5 * k_prev)  # anneal: shrink at most by 2 per iteration
     else:
         k = dmax
-    w = np.where(ok, (k * k / (k * k + z * z)) ** 2 * scale ** 2, 0.0)
+    w = np.where(ok, (k * k / (k * k + z * z)) ** 2 * scale**2, 0.0)
     return Correspondences(ok, q, r, w, nt, k, z, jj, scale, t.copy())
 
 
@@ -155,8 +159,9 @@ def correspond(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPCo
 GRAZING_COS = 0.25
 
 
-def informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = None,
-                        min_support: int = 0) -> tuple[np.ndarray, list[np.ndarray]]:
+def informative_normals(
+    nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = None, min_support: int = 0
+) -> tuple[np.ndarray, list[np.ndarray]]:
     """The translation Jacobian rows (normals) with the *spurious* information removed.
 
     Along a weakly determined translation direction u (a corridor's axis) the information
@@ -203,15 +208,16 @@ def informative_normals(nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = 
 class FinalFit:
     """The correspondences at the solution, with what the covariance and the acceptance tests take
     from them.  The arrays r, w, J, inl are over the matched samples (``c.ok``)."""
+
     c: Correspondences
-    H: np.ndarray               # 6x6 normal matrix J^T W J
-    J: np.ndarray               # (n_corr, 6) Jacobian rows (informative normals, rotation arms R p x n)
-    dirs: list                  # translation directions without support: taken out of J, the prior's there
-    r: np.ndarray               # residuals
-    w: np.ndarray               # weights
-    inl: np.ndarray             # inliers: |z| <= 3 k
+    H: np.ndarray  # 6x6 normal matrix J^T W J
+    J: np.ndarray  # (n_corr, 6) Jacobian rows (informative normals, rotation arms R p x n)
+    dirs: list  # translation directions without support: taken out of J, the prior's there
+    r: np.ndarray  # residuals
+    w: np.ndarray  # weights
+    inl: np.ndarray  # inliers: |z| <= 3 k
     n_samples: int
-    dmax: float                 # the final correspondence distance (m)
+    dmax: float  # the final correspondence distance (m)
 
     @property
     def ok(self) -> np.ndarray:
@@ -237,4 +243,3 @@ class FinalFit:
         """Target-frame positions of the inliers (of all matches when there are 6 or fewer inliers): the
         lever arm and the effective count are taken over them."""
         return self.c.q[self.ok][self.inl] if self.inl.sum() > 6 else self.c.q[self.ok]
-

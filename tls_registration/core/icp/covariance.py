@@ -1,5 +1,6 @@
 """The registration covariance models: the correlation inflation, the surface-bias term with its
 incidence factor, the edge term, and the raise along weak directions."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -35,8 +36,16 @@ def surface_bias_sigma(noise_m: float, voxel_size: float) -> float:
     return float(noise_m * np.sqrt(2.0 * TRUNCATION_INTEGRAL * noise_m / voxel_size))
 
 
-def surface_bias_covariance(q: np.ndarray, nt: np.ndarray, J: np.ndarray, w: np.ndarray, Hinv: np.ndarray,
-                            cfg: ICPConfig, patches: str = "cells", origin: np.ndarray | None = None) -> np.ndarray:
+def surface_bias_covariance(
+    q: np.ndarray,
+    nt: np.ndarray,
+    J: np.ndarray,
+    w: np.ndarray,
+    Hinv: np.ndarray,
+    cfg: ICPConfig,
+    patches: str = "cells",
+    origin: np.ndarray | None = None,
+) -> np.ndarray:
     """The part of the registration covariance that the residuals cannot show: a systematic offset of
     the voxel centroids along their surface normal, common to the correspondences of one surface patch.
 
@@ -105,7 +114,7 @@ def surface_bias_patches(q: np.ndarray, nt: np.ndarray, cfg: ICPConfig, patches:
         raise ValueError(f"unknown bias_patches {patches!r} (strips | cells)")
     ell = cfg.voxel_size / np.maximum(sin_b, 1e-9)
     lev = np.clip(np.floor(np.log2(np.maximum(ell / cfg.correlation_length, 1.0))), 0, 8).astype(np.int64)
-    L = cfg.correlation_length * 2.0 ** lev
+    L = cfg.correlation_length * 2.0**lev
     if patches == "strips":
         cell = _strip_cells(q, nt, ax, nax, L, cfg.correlation_length)
     else:
@@ -115,8 +124,9 @@ def surface_bias_patches(q: np.ndarray, nt: np.ndarray, cfg: ICPConfig, patches:
     return inv_.ravel()
 
 
-def _strip_cells(q: np.ndarray, nt: np.ndarray, ax: np.ndarray, nax: np.ndarray, L: np.ndarray,
-                 length: float) -> np.ndarray:
+def _strip_cells(
+    q: np.ndarray, nt: np.ndarray, ax: np.ndarray, nax: np.ndarray, L: np.ndarray, length: float
+) -> np.ndarray:
     """(n, 3) integer cells of the strips: the bin of width L along ``g`` (the direction in the plane
     along which its level along the nearest grid axis e changes), the bin of ``n.q`` of ``length``
     (one per plane), 0.  The offset depends only on the surface's level along e, and within the surface
@@ -149,11 +159,19 @@ def incidence_bias_factor(q: np.ndarray, nt: np.ndarray, origin: np.ndarray) -> 
     r_s = q - np.asarray(origin, float)[None, :]
     c_s = np.abs(np.einsum("ij,ij->i", r_s, nt)) / np.maximum(np.linalg.norm(r_s, axis=1), 1e-12)
     c_t = np.abs(np.einsum("ij,ij->i", q, nt)) / np.maximum(np.linalg.norm(q, axis=1), 1e-12)
-    return np.sqrt(c_s ** 3 + c_t ** 3)
+    return np.sqrt(c_s**3 + c_t**3)
 
 
-def edge_covariance(c: Correspondences, ok: np.ndarray, S: Samples, T: np.ndarray, J: np.ndarray, w: np.ndarray,
-                    Hinv: np.ndarray, voxel_size: float) -> np.ndarray:
+def edge_covariance(
+    c: Correspondences,
+    ok: np.ndarray,
+    S: Samples,
+    T: np.ndarray,
+    J: np.ndarray,
+    w: np.ndarray,
+    Hinv: np.ndarray,
+    voxel_size: float,
+) -> np.ndarray:
     """Covariance of the pose from the correspondences whose source and target normals disagree: with an
     angle theta between them the two planes meet within the voxel, and the distance of one centroid
     from the other plane is ambiguous by ``e = (v / 2) sin(theta)`` (v the voxel size) - an error of
@@ -206,21 +224,21 @@ def raise_along(C: np.ndarray, C_floor: np.ndarray, weak: list[dict]) -> np.ndar
     return 0.5 * (C + C.T)
 
 
-
 @dataclass
 class DataCovariance:
     """The covariance of a solution from the scan data alone (no prior), with its parts."""
-    C: np.ndarray               # the model's covariance + C_edge (symmetric), before the raise along weak directions
-    C_text: np.ndarray          # textbook s0^2 H^-1
-    C_edge: np.ndarray          # the edge term (:func:`edge_covariance`)
-    C_bias: np.ndarray | None   # the surface-bias term (``surface_bias`` only)
-    s0sq: float                 # a-posteriori variance of unit weight
-    f_corr: float               # correlation factor n / n_eff
-    inflation: float            # reported: f_corr, or the trace ratio tr(C_t) / tr(C_t textbook)
-    Hinv: np.ndarray            # H^-1, eigenvalues floored (an undetermined direction: a huge variance)
-    Hinv_d: np.ndarray          # H^-1 on the directions the data determine
-    shape: np.ndarray | None    # the information shape weak directions are found on (``surface_bias``: C_text)
-    floor: np.ndarray | None    # the correlation-inflated covariance f C_text + C_edge (``surface_bias``)
+
+    C: np.ndarray  # the model's covariance + C_edge (symmetric), before the raise along weak directions
+    C_text: np.ndarray  # textbook s0^2 H^-1
+    C_edge: np.ndarray  # the edge term (:func:`edge_covariance`)
+    C_bias: np.ndarray | None  # the surface-bias term (``surface_bias`` only)
+    s0sq: float  # a-posteriori variance of unit weight
+    f_corr: float  # correlation factor n / n_eff
+    inflation: float  # reported: f_corr, or the trace ratio tr(C_t) / tr(C_t textbook)
+    Hinv: np.ndarray  # H^-1, eigenvalues floored (an undetermined direction: a huge variance)
+    Hinv_d: np.ndarray  # H^-1 on the directions the data determine
+    shape: np.ndarray | None  # the information shape weak directions are found on (``surface_bias``: C_text)
+    floor: np.ndarray | None  # the correlation-inflated covariance f C_text + C_edge (``surface_bias``)
 
 
 def data_covariance(fit: FinalFit, S: Samples, T: np.ndarray, cfg: ICPConfig, voxel_size: float) -> DataCovariance:
@@ -240,8 +258,19 @@ def data_covariance(fit: FinalFit, S: Samples, T: np.ndarray, cfg: ICPConfig, vo
     C = C + C_edge
     C = 0.5 * (C + C.T)
     sb = cfg.covariance_model == "surface_bias"
-    return DataCovariance(C, C_text, C_edge, C_bias, s0sq, f_corr, inflation, Hinv, Hinv_d,
-                          C_text if sb else None, f_corr * C_text + C_edge if sb else None)
+    return DataCovariance(
+        C,
+        C_text,
+        C_edge,
+        C_bias,
+        s0sq,
+        f_corr,
+        inflation,
+        Hinv,
+        Hinv_d,
+        C_text if sb else None,
+        f_corr * C_text + C_edge if sb else None,
+    )
 
 
 def normal_inverses(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -258,16 +287,18 @@ def normal_inverses(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return Hinv, Hinv_d
 
 
-def model_covariance(fit: FinalFit, C_text: np.ndarray, f_corr: float, Hinv_d: np.ndarray, T: np.ndarray,
-                     cfg: ICPConfig) -> tuple[np.ndarray, np.ndarray | None, float]:
+def model_covariance(
+    fit: FinalFit, C_text: np.ndarray, f_corr: float, Hinv_d: np.ndarray, T: np.ndarray, cfg: ICPConfig
+) -> tuple[np.ndarray, np.ndarray | None, float]:
     """(C, C_bias, reported inflation) of ``cfg.covariance_model`` before the edge term:
     ``surface_bias`` ``C_text + C_bias`` (the incidence taken from the source scanner at ``T``'s
     translation), reported as the factor by which it widens the textbook translation variance;
     ``inflation`` ``f_corr C_text``."""
     if cfg.covariance_model == "surface_bias":
         c, ok = fit.c, fit.ok
-        C_bias = surface_bias_covariance(c.q[ok], c.nt[ok], fit.J, fit.w, Hinv_d, cfg, patches=cfg.bias_patches,
-                                         origin=T[:3, 3])
+        C_bias = surface_bias_covariance(
+            c.q[ok], c.nt[ok], fit.J, fit.w, Hinv_d, cfg, patches=cfg.bias_patches, origin=T[:3, 3]
+        )
         C = C_text + C_bias
         return C, C_bias, float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
     if cfg.covariance_model == "inflation":

@@ -1,10 +1,11 @@
 """The target scanner's free space: spherical direction bins and the min-range image (the nearest
 return per 0.5 deg direction), against which the free-space test checks the source samples."""
+
 from __future__ import annotations
 
 import numpy as np
 
-AZ_BINS, EL_BINS = 720, 360   # 0.5 deg spherical bins of the free-space image
+AZ_BINS, EL_BINS = 720, 360  # 0.5 deg spherical bins of the free-space image
 
 
 def spherical_bins(p: np.ndarray, origin: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -12,7 +13,7 @@ def spherical_bins(p: np.ndarray, origin: np.ndarray | None = None) -> tuple[np.
     column (contiguous copies; ``sqrt(x^2 + y^2 + z^2)`` is ``np.linalg.norm(axis=1)``, bit for bit,
     at a fraction of its cost; the steps in place, in the order of the plain expressions)."""
     if origin is None or not np.any(origin):
-        x, y, z = (np.array(p[:, i], dtype=np.float64) for i in range(3))     # (c - 0 = c)
+        x, y, z = (np.array(p[:, i], dtype=np.float64) for i in range(3))  # (c - 0 = c)
     else:
         x, y, z = (p[:, i] - origin[i] for i in range(3))
     r = x * x
@@ -24,12 +25,12 @@ def spherical_bins(p: np.ndarray, origin: np.ndarray | None = None) -> tuple[np.
     np.divide(z, x, out=z)
     np.clip(z, -1, 1, out=z)
     el = np.arcsin(z, out=z)
-    az += np.pi                      # ia = clip(int((az + pi) / (2 pi) * AZ), 0, AZ - 1)
+    az += np.pi  # ia = clip(int((az + pi) / (2 pi) * AZ), 0, AZ - 1)
     az /= 2 * np.pi
     az *= AZ_BINS
     ia = az.astype(np.int64)
     np.clip(ia, 0, AZ_BINS - 1, out=ia)
-    el += np.pi / 2                  # ie = clip(int((el + pi / 2) / pi * EL), 0, EL - 1)
+    el += np.pi / 2  # ie = clip(int((el + pi / 2) / pi * EL), 0, EL - 1)
     el /= np.pi
     el *= EL_BINS
     ie = el.astype(np.int64)
@@ -44,7 +45,7 @@ def min_range_image(pts: np.ndarray, origin: np.ndarray, block: int = 1 << 15) -
     of points: cache-sized temporaries; a minimum does not depend on the order)."""
     img = np.full(AZ_BINS * EL_BINS, np.inf)
     for a in range(0, len(pts), block):
-        b, r = spherical_bins(pts[a:a + block], origin)
+        b, r = spherical_bins(pts[a : a + block], origin)
         np.minimum.at(img, b, r)
     # nearest return over the 3x3 neighbouring bins (azimuth wraps): a sparse target and
     # grazing incidence must not make a source point look as if it were in free space

@@ -2,6 +2,7 @@
 threads that make the two scans' samples and planes side by side, and :func:`register_samples`, which
 runs the steps from the samples to the result: the two stages, the final fit, the covariance, the
 weak directions, the prior and the acceptance tests."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,37 +14,71 @@ import numpy as np
 
 from .. import parallel
 from ..voxels import VoxelCloud, reduce
-from .acceptance import (MIN_TARGET_PLANES, Verdict, convergence_reason, correspondences_reason, expected_rms,
-                         freespace_counts, freespace_test, overlap_reason, perturbation_test, planes_reason,
-                         prior_test, rms_reason)
+from .acceptance import (
+    MIN_TARGET_PLANES,
+    Verdict,
+    convergence_reason,
+    correspondences_reason,
+    expected_rms,
+    freespace_counts,
+    freespace_test,
+    overlap_reason,
+    perturbation_test,
+    planes_reason,
+    prior_test,
+    rms_reason,
+)
 from .config import ICPConfig
 from .covariance import data_covariance
 from .determinability import information_spectrum, lever_arm, weak_directions
 from .freespace import min_range_image
-from .planes import (PlaneLevel, ReferenceModel, Samples, coarse_source_planes, kdtree, normal_space_sample,
-                     source_samples, voxel_planes)
+from .planes import (
+    PlaneLevel,
+    ReferenceModel,
+    Samples,
+    coarse_source_planes,
+    kdtree,
+    normal_space_sample,
+    source_samples,
+    voxel_planes,
+)
 from .prior import covariance_with_prior, prior_of
 from .result import RegistrationResult
 from .solver import coarse_stage, final_fit, solve
 
 
-def register(source_points: np.ndarray, target: ReferenceModel, T_init: np.ndarray,
-             config: ICPConfig | None = None, prior_cov: np.ndarray | None = None) -> RegistrationResult:
+def register(
+    source_points: np.ndarray,
+    target: ReferenceModel,
+    T_init: np.ndarray,
+    config: ICPConfig | None = None,
+    prior_cov: np.ndarray | None = None,
+) -> RegistrationResult:
     """Register source scan B (points in its own frame) to the target model A.
 
     T_init: start value of ``T_target_source``.  prior_cov: 6x6 covariance of T_init (our
     convention); enables the prior-consistency test.  Returns a :class:`RegistrationResult`; never
     raises on bad data (a failure is a rejected result with reasons).
     """
-    return register_voxels(reduce(np.asarray(source_points, float), target.voxel_size, viewpoint=np.zeros(3)),
-                           target, T_init,
-                           config, prior_cov)
+    return register_voxels(
+        reduce(np.asarray(source_points, float), target.voxel_size, viewpoint=np.zeros(3)),
+        target,
+        T_init,
+        config,
+        prior_cov,
+    )
 
 
-def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray,
-                  config: ICPConfig | None = None, prior_cov: np.ndarray | None = None,
-                  T_prior: np.ndarray | None = None, sensor_origin=(0.0, 0.0, 0.0),
-                  source_viewpoint=(0.0, 0.0, 0.0)) -> RegistrationResult:
+def register_pair(
+    points_a: np.ndarray,
+    points_b: np.ndarray,
+    T_init: np.ndarray,
+    config: ICPConfig | None = None,
+    prior_cov: np.ndarray | None = None,
+    T_prior: np.ndarray | None = None,
+    sensor_origin=(0.0, 0.0, 0.0),
+    source_viewpoint=(0.0, 0.0, 0.0),
+) -> RegistrationResult:
     """Register scan B to scan A from the raw points of both (each in its own scanner frame): the
     same result, bit for bit, as ``register_voxels(reduce(points_b, v, viewpoint=source_viewpoint),
     ReferenceModel.build(points_a, sensor_origin=sensor_origin, config=config), ...)``, with the
@@ -71,36 +106,46 @@ def register_pair(points_a: np.ndarray, points_b: np.ndarray, T_init: np.ndarray
     rng = np.random.default_rng(cfg.seed)
     # A's coarse level: as ReferenceModel.from_voxels makes it
     fac = int(round(cfg.coarse_factor)) if cfg.coarse_factor and cfg.coarse_factor > 0 else 0
-    a_ready: Future = Future()       # A's cloud with its coarse level merged (this thread -> the pool)
-    coarse_src: Future = Future()    # B's coarse samples (the pool -> this thread)
+    a_ready: Future = Future()  # A's cloud with its coarse level merged (this thread -> the pool)
+    coarse_src: Future = Future()  # B's coarse samples (the pool -> this thread)
     # A's free-space image: made by the thread free first (the pool, if A's cloud is not ready when it
     # has B's samples; else this one after the coarse stage)
     img_task = None if origin is None else _Once(min_range_image, pts_a, origin)
     fut = parallel.submit(_pair_source_side, points_b, vp_b, cfg, fac, rng, a_ready, coarse_src, img_task)
     try:
-        va, coarse, Sc, coarse_done, img = _pair_target_side(pts_a, origin, cfg, fac, T_init, prior_cov, T_prior,
-                                                             a_ready, coarse_src, img_task)
+        va, coarse, Sc, coarse_done, img = _pair_target_side(
+            pts_a, origin, cfg, fac, T_init, prior_cov, T_prior, a_ready, coarse_src, img_task
+        )
     except BaseException as e:
         if not a_ready.done():
             a_ready.set_exception(e)
         raise
     finally:
-        S, fine = fut.result()          # (re-raises the pool's error)
+        S, fine = fut.result()  # (re-raises the pool's error)
     target = ReferenceModel(float(va.voxel_size), fine, coarse, va.keys, origin, img, int(va.counts.sum()))
     va.drop_coarser()
     if isinstance(coarse_done, BaseException) and len(fine.centroids) >= MIN_TARGET_PLANES:
         raise coarse_done
-    return register_samples(S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0,
-                            None if Sc is None or coarse is None else coarse_done)
+    return register_samples(
+        S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0, None if Sc is None or coarse is None else coarse_done
+    )
 
 
-def _pair_serial(pts_a: np.ndarray, points_b, T_init: np.ndarray, cfg: ICPConfig, prior_cov, T_prior,
-                 origin: np.ndarray | None, vp_b: np.ndarray | None) -> RegistrationResult:
+def _pair_serial(
+    pts_a: np.ndarray,
+    points_b,
+    T_init: np.ndarray,
+    cfg: ICPConfig,
+    prior_cov,
+    T_prior,
+    origin: np.ndarray | None,
+    vp_b: np.ndarray | None,
+) -> RegistrationResult:
     """:func:`register_pair` on one thread: B reduced with the levels its samples and the coarse stage
     read, A's model with its free-space image from A's points, then :func:`register_voxels`."""
     v = cfg.voxel_size
     vcs = reduce(np.asarray(points_b, float), v, viewpoint=vp_b)
-    for f in (2, 4, 8):        # the levels the samples' plane test and the coarse stage read
+    for f in (2, 4, 8):  # the levels the samples' plane test and the coarse stage read
         vcs.coarsen(f)
     img = None if origin is None else min_range_image(pts_a, origin)
     va = reduce(pts_a, v, viewpoint=np.zeros(3) if origin is None else origin)
@@ -109,8 +154,18 @@ def _pair_serial(pts_a: np.ndarray, points_b, T_init: np.ndarray, cfg: ICPConfig
     return register_voxels(vcs, target, T_init, cfg, prior_cov, T_prior)
 
 
-def _pair_target_side(pts_a: np.ndarray, origin: np.ndarray | None, cfg: ICPConfig, fac: int, T_init: np.ndarray,
-                      prior_cov, T_prior, a_ready: Future, coarse_src: Future, img_task: "_Once | None"):
+def _pair_target_side(
+    pts_a: np.ndarray,
+    origin: np.ndarray | None,
+    cfg: ICPConfig,
+    fac: int,
+    T_init: np.ndarray,
+    prior_cov,
+    T_prior,
+    a_ready: Future,
+    coarse_src: Future,
+    img_task: _Once | None,
+):
     """This thread's part of :func:`register_pair` (serial numpy: the pool runs the other part): A's
     reduction and coarse level (handed to the pool), the coarse stage on B's coarse samples as
     :func:`~.solver.solve` runs it (an error kept, to be raised only if :func:`register_voxels` would
@@ -121,8 +176,9 @@ def _pair_target_side(pts_a: np.ndarray, origin: np.ndarray | None, cfg: ICPConf
         va = reduce(pts_a, cfg.voxel_size, viewpoint=np.zeros(3) if origin is None else origin)
         coarse = None
         if fac:
-            coarse = PlaneLevel.build(va.coarsen(fac), cfg.min_target_points, max(cfg.max_planarity, 0.06),
-                                      parent=False)
+            coarse = PlaneLevel.build(
+                va.coarsen(fac), cfg.min_target_points, max(cfg.max_planarity, 0.06), parent=False
+            )
         a_ready.set_result(va)
         Sc = coarse_src.result()
         # the coarse stage as solve runs it (the source's coarse factor is the target level's)
@@ -131,7 +187,7 @@ def _pair_target_side(pts_a: np.ndarray, origin: np.ndarray | None, cfg: ICPConf
             try:
                 _, _, prior = prior_of(cfg, prior_cov, T_init, T_prior)
                 coarse_done = coarse_stage(Sc, coarse, T_init, cfg, prior)
-            except Exception as e:       # raised by register_pair only if register_voxels would have run it
+            except Exception as e:  # raised by register_pair only if register_voxels would have run it
                 coarse_done = e
         img = None if img_task is None else img_task.result()
     return va, coarse, Sc, coarse_done, img
@@ -155,7 +211,7 @@ class _Once:
         fn, args = self._call
         try:
             self._fut.set_result(fn(*args))
-        except BaseException as e:      # (handed to result())
+        except BaseException as e:  # (handed to result())
             self._fut.set_exception(e)
 
     def result(self):
@@ -163,8 +219,9 @@ class _Once:
         return self._fut.result()
 
 
-def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Future, coarse_src: Future,
-                      img_task: "_Once | None" = None):
+def _pair_source_side(
+    points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Future, coarse_src: Future, img_task: _Once | None = None
+):
     """The pool's part of :func:`register_pair`: B's reduction, its coarse samples (handed over as soon
     as they exist, unless they need a random subset: the fine samples draw from ``rng`` first), its fine
     samples, A's free-space image (``img_task``) if A's cloud is not ready then, and - once the other
@@ -193,12 +250,12 @@ def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Fu
             c, n, sg = c[idx], n[idx], sg[idx]
             coarse_src.set_result(Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg))
         if img_task is not None and not a_ready.done():
-            img_task.run()               # (A's cloud is not ready yet: the image meanwhile)
+            img_task.run()  # (A's cloud is not ready yet: the image meanwhile)
         va = a_ready.result()
         c, n, sg, sp = voxel_planes(va, cfg.min_target_points, cfg.max_planarity, True, spread=True)
         fine = PlaneLevel(va.voxel_size, c, n, kdtree(c), sg, sp)
         if img_task is not None:
-            img_task.run()               # (unless the other thread has made it, or is making it)
+            img_task.run()  # (unless the other thread has made it, or is making it)
         return S, fine
     except BaseException as e:
         if not coarse_src.done():
@@ -206,9 +263,14 @@ def _pair_source_side(points_b, vp_b, cfg: ICPConfig, fac: int, rng, a_ready: Fu
         raise
 
 
-def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
-                    config: ICPConfig | None = None, prior_cov: np.ndarray | None = None,
-                    T_prior: np.ndarray | None = None) -> RegistrationResult:
+def register_voxels(
+    vcs: VoxelCloud,
+    target: ReferenceModel,
+    T_init: np.ndarray,
+    config: ICPConfig | None = None,
+    prior_cov: np.ndarray | None = None,
+    T_prior: np.ndarray | None = None,
+) -> RegistrationResult:
     """:func:`register` for a source already reduced at the target's voxel size (``/tls/scans``).
 
     T_prior: the prior's mean when the start ``T_init`` is not the prior itself (a restart from an
@@ -219,9 +281,14 @@ def register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
         vcs.drop_coarser()
 
 
-def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray,
-                     config: ICPConfig | None, prior_cov: np.ndarray | None,
-                     T_prior: np.ndarray | None) -> RegistrationResult:
+def _register_voxels(
+    vcs: VoxelCloud,
+    target: ReferenceModel,
+    T_init: np.ndarray,
+    config: ICPConfig | None,
+    prior_cov: np.ndarray | None,
+    T_prior: np.ndarray | None,
+) -> RegistrationResult:
     """:func:`register_voxels` up to the source samples: the fine ones (on the pool) and the coarse ones
     at the target's coarse level, drawn from one generator in a fixed order, then :func:`register_samples`."""
     t0 = time.perf_counter()
@@ -239,11 +306,12 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
         # both merging); the 8x ancestors, which only the fine samples need, are merged there
         fac = int(round(target.coarse.voxel_size / v))
         vcc = vcs.coarsen(fac)
-        S = parallel.submit(source_samples, vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples,
-                            rng, True)
+        S = parallel.submit(
+            source_samples, vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True
+        )
         c, n, sg = coarse_source_planes(vcc, cfg)
         if cfg.max_samples and len(c) > cfg.max_samples:
-            S.result()                    # the random subsets in the same order: fine first
+            S.result()  # the random subsets in the same order: fine first
             idx = normal_space_sample(n, cfg.max_samples, rng)
             c, n, sg = c[idx], n[idx], sg[idx]
         Sc = Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg)
@@ -252,9 +320,18 @@ def _register_voxels(vcs: VoxelCloud, target: ReferenceModel, T_init: np.ndarray
     return register_samples(S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0)
 
 
-def register_samples(S, Sc: Samples | None, target: ReferenceModel, T_init: np.ndarray, cfg: ICPConfig,
-                     prior_cov: np.ndarray | None, T_prior: np.ndarray | None, rng, t0: float,
-                     coarse_done: tuple[np.ndarray, int] | None = None) -> RegistrationResult:
+def register_samples(
+    S,
+    Sc: Samples | None,
+    target: ReferenceModel,
+    T_init: np.ndarray,
+    cfg: ICPConfig,
+    prior_cov: np.ndarray | None,
+    T_prior: np.ndarray | None,
+    rng,
+    t0: float,
+    coarse_done: tuple[np.ndarray, int] | None = None,
+) -> RegistrationResult:
     """:func:`register_voxels` from the source samples on: ``S`` the fine samples (or a future of them),
     ``Sc`` the coarse ones, ``rng`` the generator that made them (the perturbation test draws from it
     next), ``t0`` the start time; ``coarse_done``: the coarse stage already run (:func:`register_pair`).
@@ -269,18 +346,36 @@ def register_samples(S, Sc: Samples | None, target: ReferenceModel, T_init: np.n
     S = S.result() if hasattr(S, "result") else S
     why = planes_reason(len(S.p), len(target.fine.centroids), cfg)
     if why:
-        return RegistrationResult(T_init.copy(), np.eye(6) * 1e6, False, "rejected", [why], n_samples=len(S.p),
-                                  time_s=time.perf_counter() - t0)
+        return RegistrationResult(
+            T_init.copy(),
+            np.eye(6) * 1e6,
+            False,
+            "rejected",
+            [why],
+            n_samples=len(S.p),
+            time_s=time.perf_counter() - t0,
+        )
     # the free-space test (the pose and the samples are final) on the second core while this one makes
     # the final correspondences and the covariance
     fs_job = None if target.min_range_image is None else parallel.submit(freespace_counts, S, T, target, cfg)
     fit = final_fit(S, target.fine, T, dmax, cfg)
     why = correspondences_reason(fit.n_corr, cfg)
     if why:
-        return RegistrationResult(T, np.full((6, 6), np.nan) if fit.n_corr < 6 else np.eye(6) * 1e6, False,
-                                  "rejected", [why], overlap_fraction=fit.overlap, n_correspondences=fit.n_corr,
-                                  n_samples=fit.n_samples, rms_m=fit.rms, iterations=iters, converged=converged,
-                                  correspondence_distance_m=fit.dmax, time_s=time.perf_counter() - t0)
+        return RegistrationResult(
+            T,
+            np.full((6, 6), np.nan) if fit.n_corr < 6 else np.eye(6) * 1e6,
+            False,
+            "rejected",
+            [why],
+            overlap_fraction=fit.overlap,
+            n_correspondences=fit.n_corr,
+            n_samples=fit.n_samples,
+            rms_m=fit.rms,
+            iterations=iters,
+            converged=converged,
+            correspondence_distance_m=fit.dmax,
+            time_s=time.perf_counter() - t0,
+        )
     rms_exp = expected_rms(S, target.fine, fit.c, fit.ok, fit.inl, T)
     cov = data_covariance(fit, S, T, cfg, target.voxel_size)
     lever = lever_arm(fit.q_matched)
@@ -289,8 +384,11 @@ def register_samples(S, Sc: Samples | None, target: ReferenceModel, T_init: np.n
     info_eig, cond = information_spectrum(C, lever)
 
     verdict = Verdict()
-    for why in (overlap_reason(fit, cfg), rms_reason(fit.rms, rms_exp, target.voxel_size, cfg),
-                convergence_reason(converged, iters)):
+    for why in (
+        overlap_reason(fit, cfg),
+        rms_reason(fit.rms, rms_exp, target.voxel_size, cfg),
+        convergence_reason(converged, iters),
+    ):
         verdict.reject(why)
     fs, why = freespace_test(None if fs_job is None else fs_job.result(), cfg)
     verdict.reject(why)
@@ -303,9 +401,26 @@ def register_samples(S, Sc: Samples | None, target: ReferenceModel, T_init: np.n
     for why in [wd["text"] for wd in weak] + prior_notes:
         verdict.flag(why)
     return RegistrationResult(
-        T=T, covariance=C, accepted=verdict.status != "rejected", status=verdict.status, reasons=verdict.reasons,
-        overlap_fraction=fit.overlap, n_correspondences=fit.n_corr, n_samples=fit.n_samples, rms_m=fit.rms,
-        iterations=iters, converged=converged, information_eigenvalues=info_eig, weak_directions=weak,
-        condition_number=cond, lever_arm_m=lever, inflation=cov.inflation, covariance_textbook=cov.C_text,
-        freespace_fraction=fs, prior_chi2=chi2, perturb_jumps=jumps, correspondence_distance_m=fit.dmax,
-        time_s=time.perf_counter() - t0)
+        T=T,
+        covariance=C,
+        accepted=verdict.status != "rejected",
+        status=verdict.status,
+        reasons=verdict.reasons,
+        overlap_fraction=fit.overlap,
+        n_correspondences=fit.n_corr,
+        n_samples=fit.n_samples,
+        rms_m=fit.rms,
+        iterations=iters,
+        converged=converged,
+        information_eigenvalues=info_eig,
+        weak_directions=weak,
+        condition_number=cond,
+        lever_arm_m=lever,
+        inflation=cov.inflation,
+        covariance_textbook=cov.C_text,
+        freespace_fraction=fs,
+        prior_chi2=chi2,
+        perturb_jumps=jumps,
+        correspondence_distance_m=fit.dmax,
+        time_s=time.perf_counter() - t0,
+    )

@@ -1,5 +1,6 @@
 """The sample / plane model: local planes of voxels, the target's plane levels and k-d tree
 (:class:`ReferenceModel`), and the source's samples with normal-space sampling."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -13,8 +14,9 @@ from .config import ICPConfig
 from .freespace import min_range_image
 
 
-def voxel_planes(vc: VoxelCloud, min_points: int, max_planarity: float,
-                 parent: bool, spread: bool = False) -> tuple[np.ndarray, ...]:
+def voxel_planes(
+    vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool, spread: bool = False
+) -> tuple[np.ndarray, ...]:
     """Centroids and normals of the usable voxels of ``vc`` (voxel size v).
 
     A voxel is used when it is planar with >= min_points points (own normal), or - with ``parent`` -
@@ -39,14 +41,15 @@ def voxel_planes(vc: VoxelCloud, min_points: int, max_planarity: float,
                 break
             vp = vc.coarsen(level)
             ti = np.flatnonzero(todo)
-            j = vc.parent_rows(level)[ti]     # the row of cell floor(i / level) among vp's keys
+            j = vc.parent_rows(level)[ti]  # the row of cell floor(i / level) among vp's keys
             pl = vp.planar(min_points, max_planarity)[j]
             ti, j = ti[pl], j[pl]
             # (rows gathered once each, by index: np.take)
             nj = np.take(vp.normals, j, axis=0)
             lj = vp.eigenvalues[j, 0]
-            off = np.abs(np.einsum("ij,ij->i", nj,
-                                   np.take(vc.centroids, ti, axis=0) - np.take(vp.centroids, j, axis=0)))
+            off = np.abs(
+                np.einsum("ij,ij->i", nj, np.take(vc.centroids, ti, axis=0) - np.take(vp.centroids, j, axis=0))
+            )
             good = off <= 3.0 * np.sqrt(lj) + 1e-4
             ti = ti[good]
             normals[ti] = nj[good]
@@ -55,7 +58,7 @@ def voxel_planes(vc: VoxelCloud, min_points: int, max_planarity: float,
     sel = np.flatnonzero(use)
     lam_u = np.take(lam, sel)
     sig = np.sqrt(np.maximum(lam_u, (2e-4) ** 2) / np.maximum(np.take(vc.counts, sel), 1))
-    c, n = np.take(vc.centroids, sel, axis=0), np.take(normals, sel, axis=0)      # (contiguous)
+    c, n = np.take(vc.centroids, sel, axis=0), np.take(normals, sel, axis=0)  # (contiguous)
     if spread:
         return c, n, sig, np.sqrt(np.maximum(lam_u, 0.0))
     return c, n, sig
@@ -64,15 +67,16 @@ def voxel_planes(vc: VoxelCloud, min_points: int, max_planarity: float,
 @dataclass
 class PlaneLevel:
     """One level of the target's planes (fine or coarse voxel size), in the target frame."""
+
     voxel_size: float
-    centroids: np.ndarray               # (n, 3) plane centroids
-    normals: np.ndarray                 # (n, 3) unit normals, oriented towards the scanner
-    tree: cKDTree                       # k-d tree on the centroids
-    sigmas: np.ndarray | None = None    # (n,) each centroid's sigma along its normal (m)
-    spreads: np.ndarray | None = None   # (n,) each plane's own thickness sqrt(lambda_min) (m)
+    centroids: np.ndarray  # (n, 3) plane centroids
+    normals: np.ndarray  # (n, 3) unit normals, oriented towards the scanner
+    tree: cKDTree  # k-d tree on the centroids
+    sigmas: np.ndarray | None = None  # (n,) each centroid's sigma along its normal (m)
+    spreads: np.ndarray | None = None  # (n,) each plane's own thickness sqrt(lambda_min) (m)
 
     @classmethod
-    def build(cls, vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool) -> "PlaneLevel":
+    def build(cls, vc: VoxelCloud, min_points: int, max_planarity: float, parent: bool) -> PlaneLevel:
         """The planes of ``vc`` (:func:`voxel_planes`) with their k-d tree (no thicknesses)."""
         c, n, sg = voxel_planes(vc, min_points, max_planarity, parent)
         return cls(vc.voxel_size, c, n, kdtree(c), sg)
@@ -102,24 +106,43 @@ class ReferenceModel:
     n_points: int = 0
 
     @classmethod
-    def build(cls, points: np.ndarray, voxel_size: float = 0.05, sensor_origin=(0.0, 0.0, 0.0),
-              coarse_factor: float = 4.0, min_points: int = 4, max_planarity: float = 0.04,
-              config: ICPConfig | None = None) -> "ReferenceModel":
+    def build(
+        cls,
+        points: np.ndarray,
+        voxel_size: float = 0.05,
+        sensor_origin=(0.0, 0.0, 0.0),
+        coarse_factor: float = 4.0,
+        min_points: int = 4,
+        max_planarity: float = 0.04,
+        config: ICPConfig | None = None,
+    ) -> ReferenceModel:
         """Build from the target's points (its own frame).  With ``config`` its voxel size, coarse
         factor and plane thresholds override the keyword values."""
         if config is not None:
             voxel_size = config.voxel_size
         pts = np.asarray(points, dtype=np.float64)
         vp = np.zeros(3) if sensor_origin is None else np.asarray(sensor_origin, float)
-        return cls.from_voxels(reduce(pts, voxel_size, viewpoint=vp), sensor_origin=sensor_origin,
-                               coarse_factor=coarse_factor,
-                               min_points=min_points, max_planarity=max_planarity, config=config,
-                               free_space_points=pts)
+        return cls.from_voxels(
+            reduce(pts, voxel_size, viewpoint=vp),
+            sensor_origin=sensor_origin,
+            coarse_factor=coarse_factor,
+            min_points=min_points,
+            max_planarity=max_planarity,
+            config=config,
+            free_space_points=pts,
+        )
 
     @classmethod
-    def from_voxels(cls, vc: VoxelCloud, sensor_origin=(0.0, 0.0, 0.0), coarse_factor: float = 4.0,
-                    min_points: int = 4, max_planarity: float = 0.04, config: ICPConfig | None = None,
-                    free_space_points: np.ndarray | None = None) -> "ReferenceModel":
+    def from_voxels(
+        cls,
+        vc: VoxelCloud,
+        sensor_origin=(0.0, 0.0, 0.0),
+        coarse_factor: float = 4.0,
+        min_points: int = 4,
+        max_planarity: float = 0.04,
+        config: ICPConfig | None = None,
+        free_space_points: np.ndarray | None = None,
+    ) -> ReferenceModel:
         """Build from the target's voxel-reduced scan (what ``/tls/scans`` carries).  The free-space
         image is made from ``free_space_points`` if given, else from the voxel centroids."""
         if config is not None:
@@ -136,8 +159,9 @@ class ReferenceModel:
         tree = parallel.submit(kdtree, c)
         coarse = None
         if coarse_factor and coarse_factor > 0:
-            coarse = PlaneLevel.build(vc.coarsen(int(round(coarse_factor))), min_points,
-                                      max(max_planarity, 0.06), parent=False)
+            coarse = PlaneLevel.build(
+                vc.coarsen(int(round(coarse_factor))), min_points, max(max_planarity, 0.06), parent=False
+            )
         fine = PlaneLevel(vc.voxel_size, c, n, tree.result(), sg, sp)
         img = None if img is None else img.result()
         vc.drop_coarser()
@@ -147,15 +171,15 @@ class ReferenceModel:
 @dataclass
 class Samples:
     """The source samples (the centroids of its usable voxels), in the source frame."""
-    p: np.ndarray        # (n, 3) source-frame sample positions
-    n: np.ndarray        # (n, 3) source-frame normals
-    s: np.ndarray | None = None   # (n,) sigma of each sample along its normal (m)
-    spread: np.ndarray | None = None   # (n,) the sample plane's own thickness sqrt(lambda_min) (m)
-    nn: dict = field(default_factory=dict, repr=False)   # id(plane level) -> its NearestCache
+
+    p: np.ndarray  # (n, 3) source-frame sample positions
+    n: np.ndarray  # (n, 3) source-frame normals
+    s: np.ndarray | None = None  # (n,) sigma of each sample along its normal (m)
+    spread: np.ndarray | None = None  # (n,) the sample plane's own thickness sqrt(lambda_min) (m)
+    nn: dict = field(default_factory=dict, repr=False)  # id(plane level) -> its NearestCache
 
 
-def source_samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng,
-                   parent: bool) -> Samples:
+def source_samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng, parent: bool) -> Samples:
     """The samples of a source cloud: its usable voxels (:func:`voxel_planes`), at most ``max_n`` of them
     by normal-space sampling (:func:`normal_space_sample`, drawing from ``rng``)."""
     c, n, sg, sp = voxel_planes(vc, min_points, max_planarity, parent, spread=True)
@@ -179,8 +203,9 @@ def normal_space_sample(n: np.ndarray, max_n: int, rng) -> np.ndarray:
     drowned by the floor and the ceiling. Sorted indices; deterministic for the rng."""
     az = np.arctan2(n[:, 1], n[:, 0])
     el = np.arcsin(np.clip(n[:, 2], -1.0, 1.0))
-    b = (np.clip(((az + np.pi) / (2 * np.pi) * 12).astype(int), 0, 11) * 6
-         + np.clip(((el + np.pi / 2) / np.pi * 6).astype(int), 0, 5))
+    b = np.clip(((az + np.pi) / (2 * np.pi) * 12).astype(int), 0, 11) * 6 + np.clip(
+        ((el + np.pi / 2) / np.pi * 6).astype(int), 0, 5
+    )
     order = np.argsort(b, kind="stable")
     counts = np.bincount(b, minlength=72)
     starts = np.r_[0, np.cumsum(counts)[:-1]]
@@ -199,7 +224,7 @@ def normal_space_sample(n: np.ndarray, max_n: int, rng) -> np.ndarray:
         level = int(sizes[-1])
     out = []
     for k in np.flatnonzero(counts):
-        members = order[starts[k]:starts[k] + counts[k]]
+        members = order[starts[k] : starts[k] + counts[k]]
         if counts[k] <= level:
             out.append(members)
         else:

@@ -5,6 +5,7 @@ Along a translation direction u that fewer than ``min_support_solve`` matched pl
 give no information; with a prior covariance P the prior enters there, in the solver (the observation
 ``delta(T, T_prior) ~ N(0, P)``) and in the covariance: ``C = (C_data^-1 + P_u)^-1`` with
 ``P_u = sum_u (u^T P^-1 u) u u^T`` the prior's information on those directions."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -45,8 +46,9 @@ def prior_of(cfg: ICPConfig, prior_cov: np.ndarray | None, T_init: np.ndarray, T
     return T_pr, Pinv, (None if Pinv is None else (T_pr, Pinv))
 
 
-def covariance_with_prior(C_data: np.ndarray, cov: DataCovariance, H: np.ndarray, dirs: list,
-                          Pinv: np.ndarray | None, cfg: ICPConfig) -> tuple[np.ndarray, list[str]]:
+def covariance_with_prior(
+    C_data: np.ndarray, cov: DataCovariance, H: np.ndarray, dirs: list, Pinv: np.ndarray | None, cfg: ICPConfig
+) -> tuple[np.ndarray, list[str]]:
     """The covariance with the prior as an observation along the directions ``dirs`` the data do not
     determine, and a note for every translation direction where the prior carries most of the
     information (its sigma below 0.7 of the data's).  ``C_data``: the data's covariance (after the raise
@@ -84,5 +86,6 @@ def prior_notes(C_data: np.ndarray, C: np.ndarray) -> list[str]:
         if s_c < 0.7 * s_d:
             notes.append(
                 f"translation along {format_axis(u)} not determined by the scan data (sigma from the data "
-                f"{format_length(s_d)}): the prior is kept there, sigma {format_length(s_c)} with the prior")
+                f"{format_length(s_d)}): the prior is kept there, sigma {format_length(s_c)} with the prior"
+            )
     return notes

@@ -1,5 +1,6 @@
 """The plain words of a registration's reasons: an axis and a length as the texts of the weak
 directions, the prior notes and the acceptance tests write them."""
+
 from __future__ import annotations
 
 import numpy as np

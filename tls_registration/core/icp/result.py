@@ -1,4 +1,5 @@
 """The outcome of a pairwise registration (:class:`RegistrationResult`)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -50,7 +51,9 @@ class RegistrationResult:
 
     def summary(self) -> str:
         s = self.sigmas
-        return (f"{self.status}: overlap {self.overlap_fraction:.0%}, {self.n_correspondences} corr, "
-                f"rms {self.rms_m * 1e3:.2f} mm, sigma t ({s[0]*1e3:.2f}, {s[1]*1e3:.2f}, {s[2]*1e3:.2f}) mm, "
-                f"r ({np.degrees(s[3]):.4f}, {np.degrees(s[4]):.4f}, {np.degrees(s[5]):.4f}) deg, "
-                f"{self.iterations} it" + ("" if not self.reasons else "; " + "; ".join(self.reasons)))
+        return (
+            f"{self.status}: overlap {self.overlap_fraction:.0%}, {self.n_correspondences} corr, "
+            f"rms {self.rms_m * 1e3:.2f} mm, sigma t ({s[0] * 1e3:.2f}, {s[1] * 1e3:.2f}, {s[2] * 1e3:.2f}) mm, "
+            f"r ({np.degrees(s[3]):.4f}, {np.degrees(s[4]):.4f}, {np.degrees(s[5]):.4f}) deg, "
+            f"{self.iterations} it" + ("" if not self.reasons else "; " + "; ".join(self.reasons))
+        )

@@ -1,5 +1,6 @@
 """The solver: point-to-plane normal equations and Gauss-Newton in the parent-frame perturbation
 convention, the coarse and fine stages, and the final fit at the solution (:func:`final_fit`)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,9 +16,8 @@ from .prior import prior_on
 def normal_equations(c: Correspondences, clean: bool = True, min_support: int = 0, dirs: list | None = None):
     """H, g, J; with ``dirs`` (a list) it receives the translation directions taken out for lack of
     support (see :func:`informative_normals`)."""
-    sel = np.flatnonzero(c.ok)     # (row gathers by index: cheaper than a boolean mask)
-    nt, q, r, w = (np.take(c.nt, sel, axis=0), np.take(c.q, sel, axis=0), np.take(c.r, sel),
-                   np.take(c.w, sel))
+    sel = np.flatnonzero(c.ok)  # (row gathers by index: cheaper than a boolean mask)
+    nt, q, r, w = (np.take(c.nt, sel, axis=0), np.take(c.q, sel, axis=0), np.take(c.r, sel), np.take(c.w, sel))
     J = np.empty((len(r), 6))
     inl = np.abs(np.take(c.z, sel)) <= 3.0 * c.k if c.z is not None else None
     if clean:
@@ -47,9 +47,17 @@ def unit_variance(c: Correspondences) -> float:
     return max(float(np.sum(c.w[ok] * c.r[ok] ** 2) / max(c.w[ok].sum() - 6.0, 1.0)), 1e-12)
 
 
-def gauss_newton(S: Samples, L: PlaneLevel, T: np.ndarray, d0: float, dmin: float, iters: int,
-                 cfg: ICPConfig, k0: float | None = None,
-                 prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int, bool, float, float]:
+def gauss_newton(
+    S: Samples,
+    L: PlaneLevel,
+    T: np.ndarray,
+    d0: float,
+    dmin: float,
+    iters: int,
+    cfg: ICPConfig,
+    k0: float | None = None,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, int, bool, float, float]:
     """Returns T, iterations, converged, final dmax, final kernel scale.
 
     The robust kernel starts wide (``k0``, default half the first search distance) and shrinks at most
@@ -66,7 +74,7 @@ def gauss_newton(S: Samples, L: PlaneLevel, T: np.ndarray, d0: float, dmin: floa
     k = 0.5 * d0 if k0 is None else k0
     converged = False
     it = 0
-    for it in range(1, iters + 1):
+    for it in range(1, iters + 1):  # noqa: B007 - the count of iterations run is returned
         c = correspond(S, L, T, dmax, cfg, k)
         k = c.k
         if c.ok.sum() < 12:
@@ -89,9 +97,9 @@ def gauss_newton(S: Samples, L: PlaneLevel, T: np.ndarray, d0: float, dmin: floa
         # converged: a step below the tolerances, or (weakly determined directions wander by
         # noise) a step far below its own textbook sigma
         s0sq = max(float(np.sum(c.w[c.ok] * c.r[c.ok] ** 2) / max(c.w.sum() - 6.0, 1.0)), 1e-12)
-        step_small = ((np.linalg.norm(dx[:3]) < cfg.tol_translation_m
-                       and np.linalg.norm(dx[3:]) < cfg.tol_rotation_rad)
-                      or float(dx @ H @ dx) / s0sq < 0.01)
+        step_small = (
+            np.linalg.norm(dx[:3]) < cfg.tol_translation_m and np.linalg.norm(dx[3:]) < cfg.tol_rotation_rad
+        ) or float(dx @ H @ dx) / s0sq < 0.01
         if step_small and new_d >= dmax * 0.999:
             converged = True
             dmax = new_d
@@ -100,32 +108,43 @@ def gauss_newton(S: Samples, L: PlaneLevel, T: np.ndarray, d0: float, dmin: floa
     return T, it, converged, dmax, (k if k is not None else dmax)
 
 
-def coarse_stage(S_coarse: Samples | None, coarse: PlaneLevel | None, T0: np.ndarray, cfg: ICPConfig,
-                 prior: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, int]:
+def coarse_stage(
+    S_coarse: Samples | None,
+    coarse: PlaneLevel | None,
+    T0: np.ndarray,
+    cfg: ICPConfig,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
+) -> tuple[np.ndarray, int]:
     """The coarse stage of :func:`solve` (none without coarse samples or level): (T, iterations)."""
     T = np.asarray(T0, float).copy()
     if S_coarse is None or coarse is None:
         return T, 0
-    T, n, _, _, _ = gauss_newton(S_coarse, coarse, T, cfg.coarse_max_distance, 1.5 * coarse.voxel_size,
-                                 cfg.coarse_iterations, cfg, prior=prior)
+    T, n, _, _, _ = gauss_newton(
+        S_coarse, coarse, T, cfg.coarse_max_distance, 1.5 * coarse.voxel_size, cfg.coarse_iterations, cfg, prior=prior
+    )
     return T, n
 
 
-def solve(S_fine: Samples, S_coarse: Samples | None, target: ReferenceModel, T0: np.ndarray,
-          cfg: ICPConfig, prior: tuple[np.ndarray, np.ndarray] | None = None,
-          coarse_done: tuple[np.ndarray, int] | None = None):
+def solve(
+    S_fine: Samples,
+    S_coarse: Samples | None,
+    target: ReferenceModel,
+    T0: np.ndarray,
+    cfg: ICPConfig,
+    prior: tuple[np.ndarray, np.ndarray] | None = None,
+    coarse_done: tuple[np.ndarray, int] | None = None,
+):
     """Coarse then fine stage: (T, iterations, converged, final dmax, final kernel scale).
     ``coarse_done``: the coarse stage's (T, iterations) if already run (:func:`register_pair`)."""
-    T, iters = (coarse_stage(S_coarse, target.coarse, T0, cfg, prior) if coarse_done is None
-                else coarse_done)
+    T, iters = coarse_stage(S_coarse, target.coarse, T0, cfg, prior) if coarse_done is None else coarse_done
     v = target.voxel_size
-    if hasattr(S_fine, "result"):         # made on the other core during the coarse stage
+    if hasattr(S_fine, "result"):  # made on the other core during the coarse stage
         S_fine = S_fine.result()
     if len(S_fine.p) < cfg.min_correspondences:
         return T, iters, False, cfg.max_correspondence_distance, cfg.max_correspondence_distance
-    T, n, conv, dmax, k = gauss_newton(S_fine, target.fine, T, cfg.max_correspondence_distance,
-                                       1.5 * v, cfg.max_iterations, cfg,
-                                       k0=None, prior=prior)
+    T, n, conv, dmax, k = gauss_newton(
+        S_fine, target.fine, T, cfg.max_correspondence_distance, 1.5 * v, cfg.max_iterations, cfg, k0=None, prior=prior
+    )
     return T, iters + n, conv, dmax, k
 
 

@@ -54,6 +54,7 @@ Determined components: a component of the prior is *determined* when its sigma i
 ``determined_sigma_m`` / ``determined_sigma_deg``; the others get ``undetermined_var_*`` in the output
 covariance (their correlations zeroed) and ICP must search them.
 """
+
 from .config import PROJECT_FRAMES, PrealignmentConfig
 from .feedback import inclination_variance
 from .prealigner import Prealigner

@@ -1,4 +1,5 @@
 """The barometer of the prealignment (guide Table 1): a setup's height from its mean static pressure."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,8 +13,9 @@ from .model import SensorModel
 from .state import IHB, N_STATES, FilterState
 
 
-def baro_update(kf: ErrorStateKalman, model: SensorModel, baro: SampleBuffer, st: FilterState, t0: int, t1: int,
-                notes, sources) -> None:
+def baro_update(
+    kf: ErrorStateKalman, model: SensorModel, baro: SampleBuffer, st: FilterState, t0: int, t1: int, notes, sources
+) -> None:
     """The barometer: the window's mean pressure as a standard-atmosphere height, h = hb + p_z (the
     barometric height ``hb`` of the project origin random-walks: the weather's drift); the first
     reading initialises ``hb``, later ones pass an innovation gate."""
@@ -26,7 +28,7 @@ def baro_update(kf: ErrorStateKalman, model: SensorModel, baro: SampleBuffer, st
     h = float(geodesy.height_from_pressure(pa, p0))
     var_pa = x[:, 1]
     dhdp = float(geodesy.dheight_dpressure(pa, p0))
-    var_h = (float(var_pa.mean()) * dhdp ** 2 / len(t) if np.all(var_pa > 0) else 1.0) + c.baro_floor_m ** 2
+    var_h = (float(var_pa.mean()) * dhdp**2 / len(t) if np.all(var_pa > 0) else 1.0) + c.baro_floor_m**2
     if not st.hb_init:
         J = np.zeros((1, N_STATES))
         J[0, 2] = -1.0

@@ -3,6 +3,7 @@ IMU (gyro / specific-force deviation over a 0.5 s moving average) and skipped; t
 ``still_margin_s`` before and after) is integrated strapdown, earth rate compensated, with the error
 covariance propagated in 0.1 s blocks.  Without IMU data (or with a gap in it) the motion is unknown:
 ``unknown_*`` process noise, the position stays at the previous pose."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,7 +13,7 @@ from tls_registration.core.transforms import skew, skew_batch
 from .inputs import SampleBuffer
 from .kalman import ErrorStateKalman
 from .model import SensorModel
-from .state import DEG, IBA, IBG, IHB, IP, IPSI, ISF, ITH, IV, N_STATES, Z, FilterState
+from .state import DEG, IBA, IBG, IHB, IP, IPSI, ISF, ITH, IV, N_STATES, FilterState, Z
 
 
 def static_time(model: SensorModel, st: FilterState, dt_s: float) -> None:
@@ -32,7 +33,7 @@ def unknown_motion(model: SensorModel, st: FilterState, dt_s: float) -> None:
     attitude), the velocity zero, then ``dt_s`` at rest."""
     c = model.cfg
     Q = np.zeros((N_STATES, N_STATES))
-    Q[IP, IP] = np.eye(3) * c.unknown_position_sigma_m ** 2
+    Q[IP, IP] = np.eye(3) * c.unknown_position_sigma_m**2
     tilt = (c.tilt_prior_sigma_deg * DEG) ** 2
     Q[ITH, ITH] = np.diag([tilt, tilt, (c.unknown_yaw_sigma_deg * DEG) ** 2])
     st.P = st.P + Q
@@ -40,15 +41,27 @@ def unknown_motion(model: SensorModel, st: FilterState, dt_s: float) -> None:
     static_time(model, st, dt_s)
 
 
-def carry(kf: ErrorStateKalman, model: SensorModel, imu: SampleBuffer, st: FilterState, t_from: int | None,
-          start: int, end: int, notes, sources) -> int:
+def carry(
+    kf: ErrorStateKalman,
+    model: SensorModel,
+    imu: SampleBuffer,
+    st: FilterState,
+    t_from: int | None,
+    start: int,
+    end: int,
+    notes,
+    sources,
+) -> int:
     """Propagate from the previous scan's end to this scan; returns the arrival time (still from then)."""
     if t_from is None:
         return start
     t, x = imu.window(t_from, start)
     gap_s = (start - t_from) * 1e-9
-    if len(t) < 2 or (t[0] - t_from) * 1e-9 > model.cfg.imu_max_gap_s or \
-            (start - t[-1]) * 1e-9 > model.cfg.imu_max_gap_s:
+    if (
+        len(t) < 2
+        or (t[0] - t_from) * 1e-9 > model.cfg.imu_max_gap_s
+        or (start - t[-1]) * 1e-9 > model.cfg.imu_max_gap_s
+    ):
         unknown_motion(model, st, gap_s)
         notes.append("no IMU data for the carry: position and heading from other sensors only")
         return start
@@ -71,7 +84,7 @@ def carry(kf: ErrorStateKalman, model: SensorModel, imu: SampleBuffer, st: Filte
     t0 = max(int(t[i_mv[0]]) - margin, int(t[0]))
     t1 = min(int(t[i_mv[-1]]) + margin, int(t[-1]))
     k0, k1 = int(np.searchsorted(t, t0)), int(np.searchsorted(t, t1, "right"))
-    seg_dt = dts[k0:k1 - 1] if k1 - 1 > k0 else np.zeros(0)
+    seg_dt = dts[k0 : k1 - 1] if k1 - 1 > k0 else np.zeros(0)
     if len(seg_dt) and seg_dt.max() > model.cfg.imu_max_gap_s:
         unknown_motion(model, st, gap_s)
         notes.append(f"IMU gap of {seg_dt.max():.1f} s during the carry: motion unknown")
@@ -82,8 +95,9 @@ def carry(kf: ErrorStateKalman, model: SensorModel, imu: SampleBuffer, st: Filte
     return t1
 
 
-def strapdown(kf: ErrorStateKalman, model: SensorModel, st: FilterState, gyro: np.ndarray, acc: np.ndarray,
-              dts: np.ndarray) -> None:
+def strapdown(
+    kf: ErrorStateKalman, model: SensorModel, st: FilterState, gyro: np.ndarray, acc: np.ndarray, dts: np.ndarray
+) -> None:
     """The strapdown integration of the moving part of a carry (earth rate compensated): the nominal
     pose and velocity from the IMU samples (``dts``: their intervals), the error covariance predicted
     by the carry's transition (:func:`_carry_transition`)."""
@@ -116,8 +130,15 @@ def strapdown(kf: ErrorStateKalman, model: SensorModel, st: FilterState, gyro: n
         kf.predict(st, *transition)
 
 
-def _carry_transition(model: SensorModel, st: FilterState, Rm: np.ndarray, f_hat: np.ndarray, w_hat: np.ndarray,
-                      dts: np.ndarray, w_ie_p: np.ndarray):
+def _carry_transition(
+    model: SensorModel,
+    st: FilterState,
+    Rm: np.ndarray,
+    f_hat: np.ndarray,
+    w_hat: np.ndarray,
+    dts: np.ndarray,
+    w_ie_p: np.ndarray,
+):
     """(Phi, Q) of the whole carry, or None when no block has a duration.  The covariance is propagated
     in blocks of ~0.1 s: the blocks' means of the error dynamics (one vectorised pass), their
     transition matrices and process noise composed into one (Phi, Q) of the whole carry
@@ -150,8 +171,8 @@ def _carry_transition(model: SensorModel, st: FilterState, Rm: np.ndarray, f_hat
     Phi = np.eye(N_STATES) + M + 0.5 * (M @ M)
     I3 = np.eye(3)
     Q = np.zeros((nb, N_STATES, N_STATES))
-    Q[:, IP, IP] = I3 * (model.q_a * Dt ** 3 / 3.0)[:, None, None]
-    Q[:, IP, IV] = Q[:, IV, IP] = I3 * (model.q_a * Dt ** 2 / 2.0)[:, None, None]
+    Q[:, IP, IP] = I3 * (model.q_a * Dt**3 / 3.0)[:, None, None]
+    Q[:, IP, IV] = Q[:, IV, IP] = I3 * (model.q_a * Dt**2 / 2.0)[:, None, None]
     Q[:, IV, IV] = I3 * (model.q_a * Dt)[:, None, None]
     Q[:, ITH, ITH] = I3 * (model.q_g * Dt)[:, None, None]
     Q[:, IBG, IBG] = I3 * (model.q_bg * Dt)[:, None, None]

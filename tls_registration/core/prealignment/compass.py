@@ -1,5 +1,6 @@
 """The compass of the prealignment (guide Table 1: the 3-axis magnetic field, rotation about z): the
 heading from the mean field direction of a setup's still window, unless the field is disturbed."""
+
 from __future__ import annotations
 
 import math
@@ -12,11 +13,12 @@ from tls_registration.core.transforms import skew
 from .inputs import SampleBuffer
 from .kalman import ErrorStateKalman
 from .model import SensorModel
-from .state import DEG, IPSI, ITH, N_STATES, Z, FilterState, Rz
+from .state import DEG, IPSI, ITH, N_STATES, FilterState, Rz, Z
 
 
-def compass_update(kf: ErrorStateKalman, model: SensorModel, mag: SampleBuffer, st: FilterState, t0: int, t1: int,
-                   notes, sources) -> None:
+def compass_update(
+    kf: ErrorStateKalman, model: SensorModel, mag: SampleBuffer, st: FilterState, t0: int, t1: int, notes, sources
+) -> None:
     """The compass: the mean field direction of the window t0..t1 as a measurement of the heading (and
     tilt) against the site's field ``B_enu`` in the project frame, after the disturbance tests (field
     magnitude and, with the tilt known, dip against the :class:`SiteReference`) and the innovation
@@ -60,13 +62,14 @@ def compass_update(kf: ErrorStateKalman, model: SensorModel, mag: SampleBuffer, 
     H[:, ITH] = st.R.T @ skew(b_p)
     H[:, IPSI] = -st.R.T @ skew(Z) @ b_p
     sig = c.compass_heading_sigma_deg * DEG * math.cos(model.site_ref.mag_dip_deg * DEG)
-    Rm = np.eye(3) * sig ** 2
+    Rm = np.eye(3) * sig**2
     y = m_mean / mag - h
     nis = kf.nis(st, y, H, Rm)
     if nis > chi2.ppf(c.mag_gate_prob, 2):
         hp = st.R @ h
-        yaw_off = math.degrees((math.atan2(m_p[0], m_p[1]) - math.atan2(hp[0], hp[1]) + math.pi)
-                               % (2 * math.pi) - math.pi)
+        yaw_off = math.degrees(
+            (math.atan2(m_p[0], m_p[1]) - math.atan2(hp[0], hp[1]) + math.pi) % (2 * math.pi) - math.pi
+        )
         notes.append(f"compass rejected: heading {yaw_off:+.1f} deg off the prediction (NIS {nis:.0f})")
         return
     kf.update(st, y, H, Rm)

@@ -1,4 +1,5 @@
 """Settings of the prealignment filter: noise model, gates and thresholds, and the project frame."""
+
 from __future__ import annotations
 
 import math
@@ -17,26 +18,26 @@ class PrealignmentConfig:
 
     # IMU (scanner-grade MEMS)
     gyro_arw_deg_sqrt_h: float = 0.15
-    gyro_bias_sigma_deg_s: float = 0.1          # turn-on bias, before the first still window
+    gyro_bias_sigma_deg_s: float = 0.1  # turn-on bias, before the first still window
     gyro_bias_rw_deg_h_sqrt_h: float = 10.0
     gyro_scale_sigma: float = 1e-3
     accel_vrw_m_s_sqrt_h: float = 0.06
-    accel_bias_sigma_m_s2: float = 1.0e-3       # residual after the compensator calibration
+    accel_bias_sigma_m_s2: float = 1.0e-3  # residual after the compensator calibration
     accel_bias_rw_m_s2_sqrt_s: float = 2.0e-5
     earth_rate: bool = True
-    static_accel_floor_m_s2: float = 1e-4       # vibration / model floor of a still-window mean
+    static_accel_floor_m_s2: float = 1e-4  # vibration / model floor of a still-window mean
     static_gyro_floor_rad_s: float = 2e-6
     zupt_sigma_m_s: float = 1e-4
     # stillness detection
-    still_gyro_rad_s: float = 0.005             # 0.5 s moving average of |w - bg|
-    still_accel_m_s2: float = 0.03              # 0.5 s moving average of ||f - ba| - g|
-    still_margin_s: float = 3.0                 # integrated before/after the detected motion
-    still_min_s: float = 1.0                    # shortest usable still window
-    imu_max_gap_s: float = 0.5                  # larger IMU gaps during a carry: motion unknown
+    still_gyro_rad_s: float = 0.005  # 0.5 s moving average of |w - bg|
+    still_accel_m_s2: float = 0.03  # 0.5 s moving average of ||f - ba| - g|
+    still_margin_s: float = 3.0  # integrated before/after the detected motion
+    still_min_s: float = 1.0  # shortest usable still window
+    imu_max_gap_s: float = 0.5  # larger IMU gaps during a carry: motion unknown
     # no IMU
-    tilt_prior_sigma_deg: float = 10.0          # levelled by the tripod bubble, nothing measured
+    tilt_prior_sigma_deg: float = 10.0  # levelled by the tripod bubble, nothing measured
     unknown_position_sigma_m: float = 100.0
-    unknown_yaw_sigma_deg: float = 104.0        # uniform heading
+    unknown_yaw_sigma_deg: float = 104.0  # uniform heading
     # compass
     compass_heading_sigma_deg: float = 2.0
     mag_magnitude_gate_T: float = 2.0e-6
@@ -44,9 +45,9 @@ class PrealignmentConfig:
     mag_gate_prob: float = 0.999
     # GNSS
     gnss_min_status: int = GNSS_FIX
-    gnss_default_sigma_m: tuple = (3.0, 3.0, 6.0)   # when a fix comes without covariance
+    gnss_default_sigma_m: tuple = (3.0, 3.0, 6.0)  # when a fix comes without covariance
     gnss_gate_prob: float = 0.999
-    gnss_heading_gate_deg: float = 3.0          # horizontal GNSS needs the project heading to this
+    gnss_heading_gate_deg: float = 3.0  # horizontal GNSS needs the project heading to this
     # barometer
     baro_floor_m: float = 0.05
     baro_drift_m_sqrt_h: float = 1.0
@@ -54,7 +55,7 @@ class PrealignmentConfig:
     determined_sigma_m: float = 5.0
     determined_sigma_deg: float = 10.0
     undetermined_var_m2: float = 1.0e6
-    undetermined_var_rad2: float = float(math.pi ** 2)
+    undetermined_var_rad2: float = float(math.pi**2)
     max_buffer_s: float = 7200.0
     # project frame: 'first_scan' (the levelled first scan: origin, heading), 'enu' (the local ENU frame of
     # the SiteReference: needs one) or 'auto' (ENU when a SiteReference is known and the first scan has a
@@ -67,10 +68,10 @@ class PrealignmentConfig:
     registered_tilt_feedback: bool = False
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "PrealignmentConfig":
+    def from_dict(cls, d: dict | None) -> PrealignmentConfig:
         d = section_dict(d, "prealignment")
         if "prealignment" in d and isinstance(d["prealignment"], dict):
             d = d["prealignment"]
-        return load_section(cls, d, "prealignment",
-                            rules={**PREALIGNMENT_RANGES, "project_frame": {"choices": PROJECT_FRAMES}})
-
+        return load_section(
+            cls, d, "prealignment", rules={**PREALIGNMENT_RANGES, "project_frame": {"choices": PROJECT_FRAMES}}
+        )

@@ -11,6 +11,7 @@ priors' tilt over-confident.  Feeding back position and heading only would leave
 resting on its accelerometer bias alone, and a scan whose prior came before its IMU data (tilt unknown)
 would turn its tilt by a heading measurement through their correlation.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,8 +31,9 @@ def inclination_variance(cov: np.ndarray) -> float:
     return 0.5 * float(cov[3, 3] + cov[4, 4])
 
 
-def pose_measurement(kf: ErrorStateKalman, st: FilterState, T: np.ndarray, C: np.ndarray,
-                     incl_var: float | None = None) -> None:
+def pose_measurement(
+    kf: ErrorStateKalman, st: FilterState, T: np.ndarray, C: np.ndarray, incl_var: float | None = None
+) -> None:
     """The registered pose as a measurement of the pose states.  ``incl_var``: the variance of this
     scan's own inclination observation in the adjustment (its prior's roll and pitch, i.e. this
     filter's levelling - already in the state): its information ``diag(0, 0, 0, 1/var, 1/var, 0)``
@@ -45,7 +47,7 @@ def pose_measurement(kf: ErrorStateKalman, st: FilterState, T: np.ndarray, C: np
         kf.update(st, y, H, C)
         return
     try:
-        Ia = np.linalg.inv(0.5 * (C + C.T))      # (set_registered_pose floors C's eigenvalues at 1e-12)
+        Ia = np.linalg.inv(0.5 * (C + C.T))  # (set_registered_pose floors C's eigenvalues at 1e-12)
     except np.linalg.LinAlgError:
         kf.update(st, y, H, C)
         return

@@ -1,5 +1,6 @@
 """GNSS in the prealignment (guide Table 1): the averaged fix of a setup as a position measurement in
 the ENU frame of the :class:`~tls_registration.core.sensors.SiteReference`."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -12,11 +13,12 @@ from tls_registration.core.transforms import skew
 from .inputs import SampleBuffer
 from .kalman import ErrorStateKalman
 from .model import SensorModel
-from .state import DEG, IO, IP, IPSI, N_STATES, Z, FilterState, Rz
+from .state import DEG, IO, IP, IPSI, N_STATES, FilterState, Rz, Z
 
 
-def gnss_update(kf: ErrorStateKalman, model: SensorModel, gnss: SampleBuffer, st: FilterState, t0: int, t1: int,
-                notes, sources):
+def gnss_update(
+    kf: ErrorStateKalman, model: SensorModel, gnss: SampleBuffer, st: FilterState, t0: int, t1: int, notes, sources
+):
     """GNSS: the epochs of the window t0..t1 with the best fix status are averaged and weighted as ONE
     epoch with the reported covariance (errors at one setup are time-correlated: multipath).  The
     horizontal part is used only once the project heading ``psi`` is known to
@@ -41,7 +43,7 @@ def gnss_update(kf: ErrorStateKalman, model: SensorModel, gnss: SampleBuffer, st
         notes.append("GNSS without covariance: default sigma used")
     Cz = 0.5 * (Cz + Cz.T)
     name = "gnss_rtk" if best >= GNSS_GBAS_FIX else "gnss"
-    R_ep = Rz(st.psi)          # R_enu_project
+    R_ep = Rz(st.psi)  # R_enu_project
     levelled = st.P[6, 6] < (1.0 * DEG) ** 2 and st.P[7, 7] < (1.0 * DEG) ** 2
     h_known = st.psi_init and (levelled or st.enu) and st.P[IPSI, IPSI] < (c.gnss_heading_gate_deg * DEG) ** 2
     rows = np.arange(3) if h_known else np.array([2])
@@ -64,7 +66,7 @@ def gnss_update(kf: ErrorStateKalman, model: SensorModel, gnss: SampleBuffer, st
         J[:, IPSI] = -skew(Z) @ R_ep @ st.p
         st.o = z - R_ep @ st.p
         st.o_init = True
-        if not h_known:   # the horizontal origin is unknown as long as the heading is
+        if not h_known:  # the horizontal origin is unknown as long as the heading is
             Cz = Cz.copy()
             Cz[:2, :2] += np.eye(2) * c.undetermined_var_m2
         kf.augment(st, IO, st.o, J, Cz)

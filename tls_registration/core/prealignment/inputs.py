@@ -1,6 +1,7 @@
 """The sensor samples the filter keeps: one time-ordered buffer per sensor (IMU, magnetometer, GNSS,
 barometer), and the acceptance of each sample (finite, plausible, time increasing).  A rejected sample
 is counted; the first rejection of each kind becomes a note of the next prior."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -66,7 +67,7 @@ class SensorInputs:
         self.cfg = config
         self.imu = SampleBuffer(6)
         self.mag = SampleBuffer(3)
-        self.gnss = SampleBuffer(13)     # llh(3), cov(9), status(1)
+        self.gnss = SampleBuffer(13)  # llh(3), cov(9), status(1)
         self.baro = SampleBuffer(2)
         self._notes = notes
         self._reject_counts: dict[str, int] = {}
@@ -139,6 +140,7 @@ class SensorInputs:
 
     def add_log(self, log: SensorLog) -> None:
         """All samples of a :class:`SensorLog` (bad samples are rejected individually)."""
+
         def clean(t, *vals):
             t = np.asarray(t, np.int64)
             ok = np.ones(len(t), bool)
@@ -175,7 +177,7 @@ class SensorInputs:
         last = buf.last_t if buf.last_t is not None else np.iinfo(np.int64).min
         t = np.asarray(t, np.int64)
         prev_max = np.maximum.accumulate(np.r_[last, t[:-1]]) if len(t) else t
-        ok = t > prev_max               # keep samples later than everything before them
+        ok = t > prev_max  # keep samples later than everything before them
         if not np.all(ok):
             self._reject(what, "time not increasing")
         return ok

@@ -2,6 +2,7 @@
 ``KalmanFilter`` (the Joseph-form update) on the error state, which is then injected into the nominal
 state and reset to zero.  The cross-covariance ``X`` with a cloned predecessor pose is carried through
 every prediction (``Phi X``) and update (``(I - K H) X``)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -55,7 +56,7 @@ class ErrorStateKalman:
         dx = kf.x[:, 0]
         st.P = 0.5 * (kf.P + kf.P.T)
         if st.X is not None:
-            st.X = st.X - kf.K @ (np.atleast_2d(H) @ st.X)      # (I - K H) X
+            st.X = st.X - kf.K @ (np.atleast_2d(H) @ st.X)  # (I - K H) X
         self.inject(st, dx)
 
     @staticmethod
@@ -92,4 +93,4 @@ class ErrorStateKalman:
         st.P[:, POSE_IDX] = 0.0
         st.P[np.ix_(POSE_IDX, POSE_IDX)] = C
         if st.X is not None:
-            st.X[POSE_IDX, :] = 0.0      # an override is independent of the predecessor
+            st.X[POSE_IDX, :] = 0.0  # an override is independent of the predecessor

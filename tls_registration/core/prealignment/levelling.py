@@ -1,6 +1,7 @@
 """Levelling in the still window of a setup: the scanner stands still while it scans, so the mean
 specific force measures its tilt (and the accelerometer bias), the mean angular rate the gyro bias,
 and its velocity is zero."""
+
 from __future__ import annotations
 
 import math
@@ -13,11 +14,20 @@ from .carry import static_time
 from .inputs import SampleBuffer
 from .kalman import ErrorStateKalman
 from .model import SensorModel
-from .state import DEG, IBA, IBG, IPSI, ITH, IV, N_STATES, Z, FilterState, Rz, yaw_of
+from .state import DEG, IBA, IBG, IPSI, ITH, IV, N_STATES, FilterState, Rz, Z, yaw_of
 
 
-def still_window(kf: ErrorStateKalman, model: SensorModel, imu: SampleBuffer, st: FilterState, t0: int, t1: int,
-                 notes, sources, first: bool) -> None:
+def still_window(
+    kf: ErrorStateKalman,
+    model: SensorModel,
+    imu: SampleBuffer,
+    st: FilterState,
+    t0: int,
+    t1: int,
+    notes,
+    sources,
+    first: bool,
+) -> None:
     """The still window t0..t1 (arrival .. scan end): coarse levelling when the tilt is not known to
     1 deg (or at the first scan), then the zero-velocity update, the mean specific force (tilt and
     accelerometer bias: f = R^T g z + ba) and the mean angular rate (gyro bias: w = bg + (1 + sf)
@@ -47,19 +57,19 @@ def still_window(kf: ErrorStateKalman, model: SensorModel, imu: SampleBuffer, st
         if sa > 1e-12:
             ang = math.asin(min(1.0, sa))
             st.R = exp_so3(axis / sa * ang) @ st.R
-        if first and not st.enu:   # yaw of the first scan is 0 by definition of the project frame
+        if first and not st.enu:  # yaw of the first scan is 0 by definition of the project frame
             st.R = Rz(-yaw_of(st.R)) @ st.R
     # zero velocity
     H = np.zeros((3, N_STATES))
     H[:, IV] = np.eye(3)
-    kf.update(st, -st.v, H, np.eye(3) * c.zupt_sigma_m_s ** 2)
+    kf.update(st, -st.v, H, np.eye(3) * c.zupt_sigma_m_s**2)
     # specific force: f = R^T g z + ba
     g_p = model.g * Z
     H = np.zeros((3, N_STATES))
     H[:, ITH] = st.R.T @ skew(g_p)
     H[:, IBA] = np.eye(3)
     y = f_mean - (st.R.T @ g_p + st.ba)
-    Rm = np.eye(3) * (model.q_a / T + c.static_accel_floor_m_s2 ** 2)
+    Rm = np.eye(3) * (model.q_a / T + c.static_accel_floor_m_s2**2)
     kf.update(st, y, H, Rm)
     # angular rate: w = bg + (1+sf) R^T w_ie
     w_ie_p = model.w_ie_project(st)
@@ -68,7 +78,7 @@ def still_window(kf: ErrorStateKalman, model: SensorModel, imu: SampleBuffer, st
     H[:, ITH] = st.R.T @ skew(w_ie_p)
     H[:, IPSI] = -st.R.T @ skew(Z) @ w_ie_p
     y = w_mean - (st.bg + (1.0 + st.sf) * (st.R.T @ w_ie_p))
-    Rm = np.eye(3) * (model.q_g / T + c.static_gyro_floor_rad_s ** 2)
+    Rm = np.eye(3) * (model.q_g / T + c.static_gyro_floor_rad_s**2)
     kf.update(st, y, H, Rm)
     # the whole window elapsed at rest
     static_time(model, st, T)

@@ -1,6 +1,7 @@
 """The sensor model the filter predicts with: its settings, the noise densities (SI) of the IMU and the barometer, and
 the site's reference fields (normal gravity, the earth rate in ENU, the direction of the earth's
 magnetic field) at the :class:`~tls_registration.core.sensors.SiteReference`."""
+
 from __future__ import annotations
 
 import math
@@ -35,23 +36,28 @@ class SensorModel:
     q_hb: float
 
     @classmethod
-    def build(cls, config: PrealignmentConfig, site: SiteReference | None) -> "SensorModel":
+    def build(cls, config: PrealignmentConfig, site: SiteReference | None) -> SensorModel:
         """The model at ``site`` (the default :class:`SiteReference` when None)."""
         site_ref = site if site is not None else SiteReference()
         s = site_ref
         g = geodesy.normal_gravity(s.lat_deg, s.h_m)
-        w_ie_enu = geodesy.earth_rate_enu(s.lat_deg) if (config.earth_rate and site is not None) \
-            else np.zeros(3)
+        w_ie_enu = geodesy.earth_rate_enu(s.lat_deg) if (config.earth_rate and site is not None) else np.zeros(3)
         dip, dec = s.mag_dip_deg * DEG, s.mag_declination_deg * DEG
         B_enu = np.array([math.cos(dip) * math.sin(dec), math.cos(dip) * math.cos(dec), -math.sin(dip)])
         # noise densities (SI)
         c = config
-        return cls(cfg=config, site_ref=site_ref, g=g, w_ie_enu=w_ie_enu, B_enu=B_enu,
-                   q_g=(c.gyro_arw_deg_sqrt_h * DEG / 60.0) ** 2,
-                   q_a=(c.accel_vrw_m_s_sqrt_h / 60.0) ** 2,
-                   q_bg=(c.gyro_bias_rw_deg_h_sqrt_h * DEG / 3600.0 / 60.0) ** 2,
-                   q_ba=c.accel_bias_rw_m_s2_sqrt_s ** 2,
-                   q_hb=(c.baro_drift_m_sqrt_h / 60.0) ** 2)
+        return cls(
+            cfg=config,
+            site_ref=site_ref,
+            g=g,
+            w_ie_enu=w_ie_enu,
+            B_enu=B_enu,
+            q_g=(c.gyro_arw_deg_sqrt_h * DEG / 60.0) ** 2,
+            q_a=(c.accel_vrw_m_s_sqrt_h / 60.0) ** 2,
+            q_bg=(c.gyro_bias_rw_deg_h_sqrt_h * DEG / 3600.0 / 60.0) ** 2,
+            q_ba=c.accel_bias_rw_m_s2_sqrt_s**2,
+            q_hb=(c.baro_drift_m_sqrt_h / 60.0) ** 2,
+        )
 
     def w_ie_project(self, st: FilterState) -> np.ndarray:
         """The earth rate in the project frame of state ``st`` (its heading ``psi`` in ENU)."""

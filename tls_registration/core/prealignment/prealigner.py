@@ -12,6 +12,7 @@ A registered pose (:meth:`Prealigner.set_registered_pose`) is a measurement on t
 prior is relative to the registered pose.  :meth:`Prealigner.set_manual_prior` replaces the pose (and
 its covariance) of that scan.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -47,10 +48,10 @@ class _ScanRecord:
     index: int
     start_ns: int
     end_ns: int
-    state: FilterState | None = None     # posterior after this scan (incl. registration / manual)
+    state: FilterState | None = None  # posterior after this scan (incl. registration / manual)
     prior: Prior | None = None
-    registered: tuple | None = None      # (T, cov)
-    manual: tuple | None = None          # (T, cov)
+    registered: tuple | None = None  # (T, cov)
+    manual: tuple | None = None  # (T, cov)
 
 
 class Prealigner:
@@ -64,7 +65,7 @@ class Prealigner:
         self._site_known = site is not None
         if config.project_frame == "enu" and site is None:
             raise ValueError("prealignment.project_frame 'enu' needs a SiteReference (the site's lat/lon/height)")
-        self._frame: str | None = None      # decided with the first scan ('first_scan' / 'enu')
+        self._frame: str | None = None  # decided with the first scan ('first_scan' / 'enu')
         self.model = SensorModel.build(config, site)
         self.site_ref = self.model.site_ref
         self._scans: dict[int, _ScanRecord] = {}
@@ -108,7 +109,7 @@ class Prealigner:
         if T is None:
             self._pending_notes.append(f"registered pose of scan {index} rejected: not finite")
             return
-        T = orthonormalize(T)   # rounding off SO(3) would pass on to every later prior
+        T = orthonormalize(T)  # rounding off SO(3) would pass on to every later prior
         rec = self._record(index)
         rec.registered = (T, C)
         if rec.state is not None:
@@ -191,8 +192,9 @@ class Prealigner:
             self._scans[index] = rec
         rec.start_ns, rec.end_ns, rec.state = stamp_ns, end, None
         # re-process scans whose state was invalidated, in time order
-        todo = sorted((r for r in self._scans.values() if r.state is None and r.start_ns >= 0),
-                      key=lambda r: r.start_ns)
+        todo = sorted(
+            (r for r in self._scans.values() if r.state is None and r.start_ns >= 0), key=lambda r: r.start_ns
+        )
         for r in todo:
             if r.start_ns > stamp_ns:
                 continue
@@ -202,8 +204,9 @@ class Prealigner:
 
     def _predecessor(self, rec: _ScanRecord) -> _ScanRecord | None:
         """The scan the filter carries ``rec``'s prior from: the latest processed one that ended before it."""
-        prev = [r for r in self._scans.values() if r.state is not None and 0 <= r.end_ns <= rec.start_ns
-                and r is not rec]
+        prev = [
+            r for r in self._scans.values() if r.state is not None and 0 <= r.end_ns <= rec.start_ns and r is not rec
+        ]
         return max(prev, key=lambda r: r.end_ns) if prev else None
 
     def _process(self, rec: _ScanRecord, notes: list[str]) -> None:
@@ -214,8 +217,11 @@ class Prealigner:
         if prev is None:
             enu = self._enu_frame(rec)
             st = initial_state(self.cfg, rec.start_ns, enu)
-            notes.append("first scan: project frame = ENU of the site reference (position from GNSS, heading from "
-                         "the compass)" if enu else "first scan: defines the project frame (origin, levelled, heading)")
+            notes.append(
+                "first scan: project frame = ENU of the site reference (position from GNSS, heading from the compass)"
+                if enu
+                else "first scan: defines the project frame (origin, levelled, heading)"
+            )
             t_from = None
         else:
             st = prev.state.copy()

@@ -5,6 +5,7 @@ Determined components: a component of the prior is *determined* when its sigma i
 ``determined_sigma_m`` / ``determined_sigma_deg``; the others get ``undetermined_var_*`` in the output
 covariance (their correlations zeroed) and ICP must search them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -24,13 +25,13 @@ class Prior:
     index: int
     stamp_ns: int
     T_project_scan: np.ndarray
-    covariance: np.ndarray                      # 6x6, (x y z rx ry rz), parent-frame perturbation
+    covariance: np.ndarray  # 6x6, (x y z rx ry rz), parent-frame perturbation
     sources: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     determined: np.ndarray = field(default_factory=lambda: np.zeros(6, bool))
-    frame: str = "first_scan"                   # the project frame: 'first_scan' or 'enu' (SiteReference)
-    gnss_enu: np.ndarray | None = None          # the setup's averaged GNSS fix used by the filter: ENU of the
-    gnss_cov: np.ndarray | None = None          # SiteReference (m, antenna = scanner origin) and its 3x3 cov
+    frame: str = "first_scan"  # the project frame: 'first_scan' or 'enu' (SiteReference)
+    gnss_enu: np.ndarray | None = None  # the setup's averaged GNSS fix used by the filter: ENU of the
+    gnss_cov: np.ndarray | None = None  # SiteReference (m, antenna = scanner origin) and its 3x3 cov
     # roll and pitch measured at this setup (accelerometer levelling in the still window, or a manual
     # prior); False: only carried by the gyros from the previous scan's pose - not an inclinometer
     # observation (it is that pose again, plus the carry's drift). None: unknown (treated as measured)
@@ -58,11 +59,20 @@ def make_prior(cfg: PrealignmentConfig, index: int, stamp_ns: int, st: FilterSta
     det = mark_undetermined(cfg, C)
     T = make_T(st.R, st.p)
     rel_to, T_rel, C_rel = relative_prior(cfg, st, T)
-    return Prior(index=index, stamp_ns=stamp_ns, T_project_scan=T, covariance=C,
-                 sources=list(dict.fromkeys(sources)), notes=list(notes), determined=det,
-                 frame="enu" if st.enu else "first_scan",
-                 roll_pitch_measured="accelerometer" in sources or "manual" in sources,
-                 relative_to=rel_to, T_relative=T_rel, relative_cov=C_rel)
+    return Prior(
+        index=index,
+        stamp_ns=stamp_ns,
+        T_project_scan=T,
+        covariance=C,
+        sources=list(dict.fromkeys(sources)),
+        notes=list(notes),
+        determined=det,
+        frame="enu" if st.enu else "first_scan",
+        roll_pitch_measured="accelerometer" in sources or "manual" in sources,
+        relative_to=rel_to,
+        T_relative=T_rel,
+        relative_cov=C_rel,
+    )
 
 
 def mark_undetermined(cfg: PrealignmentConfig, C: np.ndarray) -> np.ndarray:

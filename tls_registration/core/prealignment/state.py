@@ -10,6 +10,7 @@ the project frame in ENU (``R_enu_project = Rz(psi)``); the ENU position ``o`` o
 ``dp, dv, dtheta (parent frame), dbg, dba, dsf, dpsi, do, dhb``; the pose part uses the project
 convention of :mod:`tls_registration.core.transforms` (``R_true = Exp(dtheta) R``).
 """
+
 from __future__ import annotations
 
 import copy
@@ -26,10 +27,19 @@ DEG = math.pi / 180.0
 Z = np.array([0.0, 0.0, 1.0])
 
 # error-state layout
-IP, IV, ITH, IBG, IBA, ISF, IPSI, IO, IHB = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12),
-                                              slice(12, 15), slice(15, 18), 18, slice(19, 22), 22)
+IP, IV, ITH, IBG, IBA, ISF, IPSI, IO, IHB = (
+    slice(0, 3),
+    slice(3, 6),
+    slice(6, 9),
+    slice(9, 12),
+    slice(12, 15),
+    slice(15, 18),
+    18,
+    slice(19, 22),
+    22,
+)
 N_STATES = 23
-POSE_IDX = np.r_[0:3, 6:9]        # the pose's error states (dp, dtheta): the 6x6 pose covariance
+POSE_IDX = np.r_[0:3, 6:9]  # the pose's error states (dp, dtheta): the 6x6 pose covariance
 
 
 @dataclass
@@ -51,15 +61,15 @@ class FilterState:
     psi_init: bool = False
     o_init: bool = False
     hb_init: bool = False
-    enu: bool = False          # project frame = ENU of the SiteReference (psi = 0, o = 0 exactly)
-    p_init: bool = True        # False: position unknown until the first GNSS fix sets it (ENU frame)
+    enu: bool = False  # project frame = ENU of the SiteReference (psi = 0, o = 0 exactly)
+    p_init: bool = True  # False: position unknown until the first GNSS fix sets it (ENU frame)
     # cross-covariance of the error state with the predecessor's pose error at the start of the carry
     # (a stochastic clone of the predecessor's pose, tracked through every prediction and update;
     # 23 x 6, None when nothing is cloned): gives the prior relative to the predecessor
     X: np.ndarray | None = None
-    clone: tuple | None = None   # (predecessor index, its filter pose T, its 6x6 pose covariance) at the clone
+    clone: tuple | None = None  # (predecessor index, its filter pose T, its 6x6 pose covariance) at the clone
 
-    def copy(self) -> "FilterState":
+    def copy(self) -> FilterState:
         return copy.deepcopy(self)
 
 
@@ -69,17 +79,31 @@ def initial_state(cfg: PrealignmentConfig, t_ns: int, enu: bool = False) -> Filt
     c = cfg
     P = np.zeros((N_STATES, N_STATES))
     yaw_var = (c.unknown_yaw_sigma_deg * DEG) ** 2
-    P[IP, IP] = np.eye(3) * (c.unknown_position_sigma_m ** 2 if enu else 1e-12)
+    P[IP, IP] = np.eye(3) * (c.unknown_position_sigma_m**2 if enu else 1e-12)
     P[IV, IV] = np.eye(3) * 1e-6
     tilt = (c.tilt_prior_sigma_deg * DEG) ** 2
     P[ITH, ITH] = np.diag([tilt, tilt, yaw_var if enu else 1e-12])
     P[IBG, IBG] = np.eye(3) * (c.gyro_bias_sigma_deg_s * DEG) ** 2
-    P[IBA, IBA] = np.eye(3) * c.accel_bias_sigma_m_s2 ** 2
-    P[ISF, ISF] = np.eye(3) * c.gyro_scale_sigma ** 2
+    P[IBA, IBA] = np.eye(3) * c.accel_bias_sigma_m_s2**2
+    P[ISF, ISF] = np.eye(3) * c.gyro_scale_sigma**2
     P[IPSI, IPSI] = 0.0 if enu else yaw_var
-    return FilterState(R=np.eye(3), p=np.zeros(3), v=np.zeros(3), bg=np.zeros(3), ba=np.zeros(3),
-                       sf=np.zeros(3), psi=0.0, o=np.zeros(3), hb=0.0, P=P, t_ns=t_ns,
-                       psi_init=enu, o_init=enu, enu=enu, p_init=not enu)
+    return FilterState(
+        R=np.eye(3),
+        p=np.zeros(3),
+        v=np.zeros(3),
+        bg=np.zeros(3),
+        ba=np.zeros(3),
+        sf=np.zeros(3),
+        psi=0.0,
+        o=np.zeros(3),
+        hb=0.0,
+        P=P,
+        t_ns=t_ns,
+        psi_init=enu,
+        o_init=enu,
+        enu=enu,
+        p_init=not enu,
+    )
 
 
 def Rz(a: float) -> np.ndarray:

@@ -13,9 +13,16 @@ For a new scan B with its prior pose (prealignment) the stage (:mod:`.stage`)
    of B from the best accepted one.
 Only accepted registrations enter the network; a rejected one is reported and never used.
 """
+
 from .records import PairwiseRegistration, RegistrationOutcome, pair_record
 from .stage import RegistrationStage
 from .start import composed_start_cov, relative_start_cov
 
-__all__ = ["RegistrationStage", "PairwiseRegistration", "RegistrationOutcome", "pair_record", "relative_start_cov",
-           "composed_start_cov"]
+__all__ = [
+    "RegistrationStage",
+    "PairwiseRegistration",
+    "RegistrationOutcome",
+    "pair_record",
+    "relative_start_cov",
+    "composed_start_cov",
+]

@@ -6,6 +6,7 @@ A mixin of :class:`~.stage.RegistrationStage`: it reads the stage's settings ``a
 ``axial_step_m``, ``axial_max_peak_ratio`` (``axial_ratio``) and ``axial_max_offsets`` and calls its
 ``_reverse_check``.
 """
+
 from __future__ import annotations
 
 import time
@@ -22,8 +23,18 @@ from .checks import largest_translation_sigma, within_prior
 class AxialSearch:
     """The axial search on a result of the stage's search from the prior (see the module docstring)."""
 
-    def _axial(self, fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult, T_init: np.ndarray,
-               cov: np.ndarray, cfg: icp.ICPConfig, img: list, ax: dict, what: str) -> icp.RegistrationResult | None:
+    def _axial(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        res: icp.RegistrationResult,
+        T_init: np.ndarray,
+        cov: np.ndarray,
+        cfg: icp.ICPConfig,
+        img: list,
+        ax: dict,
+        what: str,
+    ) -> icp.RegistrationResult | None:
         """The 1-D search along the weakly determined translation direction u of ``res`` (accepted,
         flagged or rejected) within the prior (core/axial.py): the offsets over the prior's 3-sigma
         interval along u (grid ``axial_step_m``), scored by the source planes facing u that meet a
@@ -55,8 +66,11 @@ class AxialSearch:
                 # verified: the refined result is at the distinct peak of its least determined direction
                 steps.append(f"verified along its least determined direction {np.round(u, 2).tolist()}: {desc}")
                 came = f"; {what}: " + ", ".join(res.reasons) if res.reasons else ""
-                cur.reasons = [f"from the axial search: {'; '.join(steps)} ({time.perf_counter() - t0:.2f} s){came}"] \
-                    + ax["notes"] + list(cur.reasons)
+                cur.reasons = (
+                    [f"from the axial search: {'; '.join(steps)} ({time.perf_counter() - t0:.2f} s){came}"]
+                    + ax["notes"]
+                    + list(cur.reasons)
+                )
                 ax["notes"] = []
                 return cur
             if fail is None and rnd == 2:
@@ -67,8 +81,9 @@ class AxialSearch:
                 # gate), and take a wrong pose for a confirmed one
                 fail = "the result is at its peak: nothing to move"
             if fail is not None:
-                ax["notes"].append(f"axial search: {'; '.join(steps + [desc])}: {fail} "
-                                   f"({time.perf_counter() - t0:.2f} s)")
+                ax["notes"].append(
+                    f"axial search: {'; '.join(steps + [desc])}: {fail} ({time.perf_counter() - t0:.2f} s)"
+                )
                 return None
             r2, v_max, fail, text = self._fine_from_peak(fine, model, T, u, prof.peak, T_init, cov, cfg, img)
             steps.append(f"{desc}; the fine ICP from the peak: " + text)
@@ -85,8 +100,13 @@ class AxialSearch:
         pose was searched already (same direction, within a step across it and 0.02 deg; else it is
         recorded in ``ax['searched']``)."""
         weak = [w for w in res.weak_directions if w.get("kind") == "translation"]
-        if not self.axial_search or not weak or res.T is None or not np.all(np.isfinite(res.T)) \
-                or not np.all(np.isfinite(np.asarray(cov, float)[:3, :3])):
+        if (
+            not self.axial_search
+            or not weak
+            or res.T is None
+            or not np.all(np.isfinite(res.T))
+            or not np.all(np.isfinite(np.asarray(cov, float)[:3, :3]))
+        ):
             return None
         w = max(weak, key=lambda w_: float(w_.get("sigma", 0.0)))
         u = np.asarray(w["axis"], float)
@@ -94,14 +114,27 @@ class AxialSearch:
         step = self.axial_step_m
         for T_s, u_s in ax["searched"]:
             d = delta(T_s, res.T)
-            if abs(float(u @ u_s)) > 0.99 and np.linalg.norm(d[:3] - (d[:3] @ u) * u) <= step \
-                    and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
+            if (
+                abs(float(u @ u_s)) > 0.99
+                and np.linalg.norm(d[:3] - (d[:3] @ u) * u) <= step
+                and np.degrees(np.linalg.norm(d[3:])) <= 0.02
+            ):
                 return None
         ax["searched"].append((res.T.copy(), u))
         return u
 
-    def _fine_from_peak(self, fine: VoxelCloud, model: icp.ReferenceModel, T: np.ndarray, u: np.ndarray, peak: float,
-                        T_init: np.ndarray, cov: np.ndarray, cfg: icp.ICPConfig, img: list):
+    def _fine_from_peak(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        T: np.ndarray,
+        u: np.ndarray,
+        peak: float,
+        T_init: np.ndarray,
+        cov: np.ndarray,
+        cfg: icp.ICPConfig,
+        img: list,
+    ):
         """The fine ICP from ``T`` moved to the profile's ``peak`` along ``u`` (no coarse stage, the prior
         out of the solution, its chi-square test kept) and the reverse free-space test, with the checks
         of :meth:`_axial`: (result, its least determined translation direction, why it is not taken or
@@ -110,8 +143,9 @@ class AxialSearch:
         T1 = T.copy()
         T1[:3, 3] += peak * u
         c_ax = replace(cfg, coarse_factor=0.0, prior_in_solution=False)
-        r2 = self._reverse_check(fine, model, icp.register_voxels(fine, model, T1, c_ax, prior_cov=cov, T_prior=T_init),
-                                 cfg, img)
+        r2 = self._reverse_check(
+            fine, model, icp.register_voxels(fine, model, T1, c_ax, prior_cov=cov, T_prior=T_init), cfg, img
+        )
         s_max, v_max = largest_translation_sigma(r2.covariance)
         s_u = float(np.sqrt(max(u @ r2.covariance[:3, :3] @ u, 0.0)))
         moved = float((r2.T[:3, 3] - T1[:3, 3]) @ u)
@@ -119,42 +153,65 @@ class AxialSearch:
         if not r2.accepted:
             fail = "rejected: " + ", ".join(r2.reasons[:2])
         elif not s_max <= step / 3.0:
-            fail = (f"does not determine its translation: largest sigma "
-                    f"{s_max * 1e3:.1f} mm, {s_u * 1e3:.1f} mm along it (limit {step / 3 * 1e3:.1f} mm)")
+            fail = (
+                f"does not determine its translation: largest sigma "
+                f"{s_max * 1e3:.1f} mm, {s_u * 1e3:.1f} mm along it (limit {step / 3 * 1e3:.1f} mm)"
+            )
         elif any(w_.get("kind") == "rotation" for w_ in r2.weak_directions):
             fail = "its rotation is weakly determined (the search is along a translation only)"
         elif abs(moved) > step:
             fail = f"moved {moved * 1e3:+.0f} mm along it, off the peak"
         elif not within_prior(r2, T_init, cov, cfg):
             fail = "disagrees with the prior"
-        text = fail or (f"sigma along it {s_u * 1e3:.2f} mm (largest {s_max * 1e3:.2f} mm), "
-                        f"{moved * 1e3:+.1f} mm from the peak")
+        text = fail or (
+            f"sigma along it {s_u * 1e3:.2f} mm (largest {s_max * 1e3:.2f} mm), {moved * 1e3:+.1f} mm from the peak"
+        )
         return r2, v_max, fail, text
 
-    def _axial_profile(self, fine: VoxelCloud, model: icp.ReferenceModel, T: np.ndarray, u: np.ndarray,
-                       T_init: np.ndarray, cov: np.ndarray, cfg: icp.ICPConfig, ax: dict):
+    def _axial_profile(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        T: np.ndarray,
+        u: np.ndarray,
+        T_init: np.ndarray,
+        cov: np.ndarray,
+        cfg: icp.ICPConfig,
+        ax: dict,
+    ):
         """The profile of :meth:`_axial` at ``T`` along ``u`` over the prior's 3-sigma interval along
         u; (profile, its description, None) or (profile or None, description, why no peak is taken)."""
         step = self.axial_step_m
         u_txt = np.round(u, 2).tolist()
         s_p = float(np.sqrt(max(u @ np.asarray(cov, float)[:3, :3] @ u, 0.0)))
         if not np.isfinite(s_p) or 6.0 * s_p / step > self.axial_max_offsets:
-            return None, f"along {u_txt}", (f"not run: the prior's 3-sigma interval there (+-{3 * s_p:.3g} m) is wider "
-                                            f"than {self.axial_max_offsets} steps of {step * 1e3:.0f} mm")
+            return (
+                None,
+                f"along {u_txt}",
+                (
+                    f"not run: the prior's 3-sigma interval there (+-{3 * s_p:.3g} m) is wider "
+                    f"than {self.axial_max_offsets} steps of {step * 1e3:.0f} mm"
+                ),
+            )
         d0 = float((T[:3, 3] - T_init[:3, 3]) @ u)
         lo, hi = -3.0 * s_p - d0, 3.0 * s_p - d0
         h = max(3.0 * cfg.noise_m, 0.1 * cfg.voxel_size)
         if "samples" not in ax:
             ax["samples"] = axial.facing_samples(fine, cfg)
-        prof = axial.axial_profile(ax["samples"], model, T, u, lo, hi, step, h, max(2.0 * step, 4.0 * h),
-                                   cfg.normal_cos_min)
-        desc = (f"along {u_txt}, offsets {lo * 1e3:+.0f} to {hi * 1e3:+.0f} mm (the prior's 3 sigma, step "
-                f"{step * 1e3:.0f} mm), {prof.n_facing} source planes facing it: ")
+        prof = axial.axial_profile(
+            ax["samples"], model, T, u, lo, hi, step, h, max(2.0 * step, 4.0 * h), cfg.normal_cos_min
+        )
+        desc = (
+            f"along {u_txt}, offsets {lo * 1e3:+.0f} to {hi * 1e3:+.0f} mm (the prior's 3 sigma, step "
+            f"{step * 1e3:.0f} mm), {prof.n_facing} source planes facing it: "
+        )
         if prof.peak_score == 0:
             desc += "no votes"
         else:
-            desc += (f"best peak {prof.peak * 1e3:+.0f} mm with {prof.peak_score} votes, next {prof.second_score} at "
-                     f"{prof.second * 1e3:+.0f} mm (ratio {prof.ratio:.2f}, limit {self.axial_ratio:.2f})")
+            desc += (
+                f"best peak {prof.peak * 1e3:+.0f} mm with {prof.peak_score} votes, next {prof.second_score} at "
+                f"{prof.second * 1e3:+.0f} mm (ratio {prof.ratio:.2f}, limit {self.axial_ratio:.2f})"
+            )
         if prof.peak_score < cfg.min_support_solve:
             return prof, desc, f"no peak (minimum {cfg.min_support_solve} votes)"
         if prof.ratio > self.axial_ratio:

@@ -1,6 +1,7 @@
 """The checks the registration stage puts on a pairwise result beyond the ICP's own: agreement with
 the prior (chi-square with the prior's plus the result's covariance), the reverse free-space test, and
 whether a result determines its translation well enough to confirm another."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,7 +27,7 @@ def prior_undetermined(cov: np.ndarray, max_sigma_xy_m: float = 50.0, max_sigma_
     d = np.diag(np.asarray(cov, float))
     if not np.all(np.isfinite(d[[0, 1, 5]])):
         return True
-    return bool(max(d[0], d[1]) > max_sigma_xy_m ** 2 or d[5] > np.radians(max_sigma_yaw_deg) ** 2)
+    return bool(max(d[0], d[1]) > max_sigma_xy_m**2 or d[5] > np.radians(max_sigma_yaw_deg) ** 2)
 
 
 def largest_translation_sigma(C: np.ndarray) -> tuple[float, np.ndarray]:
@@ -51,15 +52,16 @@ def within_prior(res: icp.RegistrationResult, T_init: np.ndarray, cov: np.ndarra
         return True
     if cfg.prior_reject:
         return False
-    if res.prior_chi2 is not None:       # the ICP flagged it already
+    if res.prior_chi2 is not None:  # the ICP flagged it already
         return True
     res.status = "flagged"
     res.reasons = list(res.reasons) + [f"disagrees with the prior: chi-square {chi2:.1f} > {cfg.prior_chi2:.1f}"]
     return True
 
 
-def reverse_check(fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
-                  cfg: icp.ICPConfig, img: list) -> icp.RegistrationResult:
+def reverse_check(
+    fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult, cfg: icp.ICPConfig, img: list
+) -> icp.RegistrationResult:
     """The reverse free-space test (the target's planes must not lie where the source scanner saw
     through) on an accepted result from the prior.  The ICP tests the source against the target's
     free space only; a scan of one room started in the next of two rooms side by side fits that room's
@@ -76,12 +78,14 @@ def reverse_check(fine: VoxelCloud, model: icp.ReferenceModel, res: icp.Registra
         res.reasons = list(res.reasons) + [
             f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the source scanner saw "
             f"through (more than {cfg.freespace_margin_m:.2f} m before its nearest return; limit "
-            f"{cfg.max_freespace_fraction:.0%})"]
+            f"{cfg.max_freespace_fraction:.0%})"
+        ]
     return res
 
 
-def prior_flag(res: icp.RegistrationResult, T_a: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray,
-               config: icp.ICPConfig) -> None:
+def prior_flag(
+    res: icp.RegistrationResult, T_a: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray, config: icp.ICPConfig
+) -> None:
     """A global-search result against a *determined* prior (the ICP from the prior was rejected): if
     it disagrees with the prior beyond the prior's covariance it is flagged, not silently accepted -
     either the prior was wrong (then the flag asks for a check) or the search matched symmetric
@@ -93,4 +97,5 @@ def prior_flag(res: icp.RegistrationResult, T_a: np.ndarray, T_prior: np.ndarray
         res.status = "flagged"
         res.reasons = list(res.reasons) + [
             f"disagrees with the prior: chi-square {chi2:.1f} > {config.prior_chi2:.1f} (6 dof, p=0.999); "
-            f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior"]
+            f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior"
+        ]

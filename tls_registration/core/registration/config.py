@@ -8,6 +8,7 @@ the reduction voxel (on a log scale; the preset itself for a Table 2 voxel), and
 defaults to the reduction voxel. So ``scene_preset: urban_outdoor`` alone gives 25 cm voxels with the
 correspondence distances scaled to them.
 """
+
 from __future__ import annotations
 
 import math
@@ -70,14 +71,16 @@ class NetworkConfig:
     global_search_params: GlobalSearchConfig = field(default_factory=GlobalSearchConfig)
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "NetworkConfig":
+    def from_dict(cls, d: dict | None) -> NetworkConfig:
         return load_section(cls, d, "network")
 
-    def at_voxel(self, voxel_size: float) -> "NetworkConfig":
+    def at_voxel(self, voxel_size: float) -> NetworkConfig:
         """The lengths left None filled in from the ICP voxel."""
         return replace(
             self,
             overlap_voxel_m=self.overlap_voxel_m if self.overlap_voxel_m is not None else max(0.5, 10 * voxel_size),
-            prior_restart_step_m=(self.prior_restart_step_m if self.prior_restart_step_m is not None
-                                  else max(0.25, 5 * voxel_size)),
-            axial_step_m=self.axial_step_m if self.axial_step_m is not None else 0.5 * voxel_size)
+            prior_restart_step_m=(
+                self.prior_restart_step_m if self.prior_restart_step_m is not None else max(0.25, 5 * voxel_size)
+            ),
+            axial_step_m=self.axial_step_m if self.axial_step_m is not None else 0.5 * voxel_size,
+        )

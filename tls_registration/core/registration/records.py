@@ -1,5 +1,6 @@
 """What the registration stage reports: one pairwise registration, the outcome of a new scan (every
 pair tried, accepted or not, with reasons) and the ``/tls/network/status`` record of a pair."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -17,7 +18,7 @@ class PairwiseRegistration:
     a: int
     b: int
     result: icp.RegistrationResult
-    start: str = ""      # where the ICP started: 'relative' (relative prior + network), 'absolute', 'global'
+    start: str = ""  # where the ICP started: 'relative' (relative prior + network), 'absolute', 'global'
 
     @property
     def name(self) -> str:
@@ -34,7 +35,7 @@ class RegistrationOutcome:
     T_project_scan: np.ndarray | None = None
     candidates: list[tuple[int, float]] = field(default_factory=list)
     reason: str = ""
-    datum: bool = False          # the first scan: it defines the project frame, nothing to register
+    datum: bool = False  # the first scan: it defines the project frame, nothing to register
 
     @property
     def accepted(self) -> list[PairwiseRegistration]:
@@ -51,15 +52,24 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
     block adjuster builds its network from these records plus the ``/tls/registrations`` poses."""
     r = pair.result
     s = r.sigmas
-    values = {"icp_status": r.status, "overlap": f"{r.overlap_fraction:.3f}", "correspondences": r.n_correspondences,
-              "rms_mm": f"{1000 * r.rms_m:.3f}", "iterations": r.iterations, "converged": r.converged,
-              "sigma_xyz_mm": " ".join(f"{1000 * x:.3f}" for x in s[:3]),
-              "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
-              "covariance_inflation": f"{r.inflation:.2f}"}
+    values = {
+        "icp_status": r.status,
+        "overlap": f"{r.overlap_fraction:.3f}",
+        "correspondences": r.n_correspondences,
+        "rms_mm": f"{1000 * r.rms_m:.3f}",
+        "iterations": r.iterations,
+        "converged": r.converged,
+        "sigma_xyz_mm": " ".join(f"{1000 * x:.3f}" for x in s[:3]),
+        "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
+        "covariance_inflation": f"{r.inflation:.2f}",
+    }
     if pair.start:
         values["start"] = pair.start
     for k, w in enumerate(r.weak_directions):
         values[f"weak_direction_{k}"] = w["text"]
-    reason = "; ".join(r.reasons) if r.reasons else (
-        f"overlap {r.overlap_fraction:.0%}, RMS {1000 * r.rms_m:.2f} mm, {r.n_correspondences} correspondences")
+    reason = (
+        "; ".join(r.reasons)
+        if r.reasons
+        else (f"overlap {r.overlap_fraction:.0%}, RMS {1000 * r.rms_m:.2f} mm, {r.n_correspondences} correspondences")
+    )
     return status_record(pair.name, r.status, reason, "icp_registration", stamp_ns, values)

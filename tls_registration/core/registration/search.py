@@ -6,6 +6,7 @@ A mixin of :class:`~.stage.RegistrationStage`: it reads the stage's settings (``
 ``restart_sigmas``, ``restart_step_m``, ``global_search``, ``global_neighbours``, ``global_params``),
 its references (``refs``, ``voxels``, ``poses``, ``config``) and calls its ``_reverse_check``.
 """
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -24,8 +25,15 @@ from .start import level_of
 class PriorSearch(AxialSearch):
     """The ICP from the prior and what is tried when it is not accepted (see the module docstring)."""
 
-    def _from_prior(self, fine: VoxelCloud, model: icp.ReferenceModel, T_init: np.ndarray, cfg: icp.ICPConfig,
-                    cov: np.ndarray, T_a: np.ndarray | None = None) -> icp.RegistrationResult:
+    def _from_prior(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        T_init: np.ndarray,
+        cfg: icp.ICPConfig,
+        cov: np.ndarray,
+        T_a: np.ndarray | None = None,
+    ) -> icp.RegistrationResult:
         """The ICP from the prior (plus the reverse free-space test), then, while nothing is accepted,
         the search strategies in turn; the first accepted result is returned (its reasons say how it
         was found), else the first rejection with the notes of the searches on the way.
@@ -66,9 +74,17 @@ class PriorSearch(AxialSearch):
         r2 = self._restarts(fine, model, res, T_init, cfg, cov, img, ax)
         return r2 if r2 is not None else self._noted(res, ax)
 
-    def _axial_from_prior(self, fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
-                          T_init: np.ndarray, cov: np.ndarray, cfg: icp.ICPConfig, img: list,
-                          ax: dict) -> icp.RegistrationResult | None:
+    def _axial_from_prior(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        res: icp.RegistrationResult,
+        T_init: np.ndarray,
+        cov: np.ndarray,
+        cfg: icp.ICPConfig,
+        img: list,
+        ax: dict,
+    ) -> icp.RegistrationResult | None:
         """Step 1 of :meth:`_from_prior`: the axial search on the ICP's result from the prior, and after a
         rejected one on the prior itself along the result's weak direction."""
         r_ax = self._axial(fine, model, res, T_init, cov, cfg, img, ax, "the ICP from the prior")
@@ -76,51 +92,98 @@ class PriorSearch(AxialSearch):
             # a rejected run may have turned away from the prior's rotation too (a corridor: tens of
             # degrees of yaw from a start off along the axis): the prior itself along the same direction
             at_prior = replace(res, T=np.asarray(T_init, float).copy(), accepted=False, status="rejected", reasons=[])
-            r_ax = self._axial(fine, model, at_prior, T_init, cov, cfg, img, ax,
-                               "the prior itself (the weak direction of the ICP from it)")
+            r_ax = self._axial(
+                fine,
+                model,
+                at_prior,
+                T_init,
+                cov,
+                cfg,
+                img,
+                ax,
+                "the prior itself (the weak direction of the ICP from it)",
+            )
         return r_ax
 
-    def _windowed_global(self, fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
-                         T_init: np.ndarray, cfg: icp.ICPConfig, cov: np.ndarray, T_a: np.ndarray, img: list,
-                         ax: dict) -> icp.RegistrationResult | None:
+    def _windowed_global(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        res: icp.RegistrationResult,
+        T_init: np.ndarray,
+        cfg: icp.ICPConfig,
+        cov: np.ndarray,
+        T_a: np.ndarray,
+        img: list,
+        ax: dict,
+    ) -> icp.RegistrationResult | None:
         """Step 2 of :meth:`_from_prior`: the levelled search within the prior's confidence region, its
         result (after the axial search on it) when accepted and within the prior, else None."""
-        r3 = global_search.global_then_icp(fine, model, cfg, self.global_params, T_level_source=level_of(T_a @ T_init),
-                                           T_level_target=level_of(T_a), prior=(T_init, cov))
+        r3 = global_search.global_then_icp(
+            fine,
+            model,
+            cfg,
+            self.global_params,
+            T_level_source=level_of(T_a @ T_init),
+            T_level_target=level_of(T_a),
+            prior=(T_init, cov),
+        )
         if r3.accepted and within_prior(r3, T_init, cov, cfg):
             r3.reasons = list(r3.reasons) + ["from the prior: " + ", ".join(res.reasons)]
             r_ax = self._axial(fine, model, r3, T_init, cov, cfg, img, ax, "the windowed global search's result")
             return r_ax if r_ax is not None else self._noted(r3, ax)
         return None
 
-    def _restart_starts(self, res: icp.RegistrationResult, T_init: np.ndarray, cfg: icp.ICPConfig,
-                        cov: np.ndarray) -> list[tuple[np.ndarray, icp.ICPConfig, str]]:
+    def _restart_starts(
+        self, res: icp.RegistrationResult, T_init: np.ndarray, cfg: icp.ICPConfig, cov: np.ndarray
+    ) -> list[tuple[np.ndarray, icp.ICPConfig, str]]:
         """The restarts' (start, ICP settings, description): the rejected result +-1, +-2 steps along its
         first weak translation direction (coarse distance cut to the step), then the prior +-
         ``restart_sigmas`` sigmas along its largest position axis (when that is at least two voxels)."""
         C = np.where(np.isfinite(cov), cov, 0.0)
         step = self.restart_step_m
-        cfg_near = replace(cfg, prior_in_solution=False,
-                           coarse_max_distance=float(np.clip(step, 4 * cfg.voxel_size, cfg.coarse_max_distance)))
+        cfg_near = replace(
+            cfg,
+            prior_in_solution=False,
+            coarse_max_distance=float(np.clip(step, 4 * cfg.voxel_size, cfg.coarse_max_distance)),
+        )
         cfg_far = replace(cfg, prior_in_solution=False)
         starts = []
         weak = [np.asarray(w["axis"], float) for w in res.weak_directions if w.get("kind") == "translation"]
         for u in weak[:1]:
             for m in (1, -1, 2, -2):
-                starts.append((boxplus(res.T, np.r_[m * step * u, np.zeros(3)]), cfg_near,
-                               f"the rejected result {m * step * 1e3:+.0f} mm along its weak direction "
-                               f"{np.round(u, 2).tolist()}"))
+                starts.append(
+                    (
+                        boxplus(res.T, np.r_[m * step * u, np.zeros(3)]),
+                        cfg_near,
+                        f"the rejected result {m * step * 1e3:+.0f} mm along its weak direction "
+                        f"{np.round(u, 2).tolist()}",
+                    )
+                )
         et, vt = np.linalg.eigh(C[:3, :3])
         for sgn in (1, -1):
             d = np.r_[sgn * self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2], np.zeros(3)]
             if np.linalg.norm(d[:3]) >= 2 * cfg.voxel_size:
-                starts.append((boxplus(T_init, d), cfg_far, f"the prior {np.linalg.norm(d[:3]) * 1e3:.0f} mm off "
-                                                            f"({self.restart_sigmas:g} prior sigmas)"))
+                starts.append(
+                    (
+                        boxplus(T_init, d),
+                        cfg_far,
+                        f"the prior {np.linalg.norm(d[:3]) * 1e3:.0f} mm off ({self.restart_sigmas:g} prior sigmas)",
+                    )
+                )
         return starts
 
-    def _restarts(self, fine: VoxelCloud, model: icp.ReferenceModel, res: icp.RegistrationResult,
-                  T_init: np.ndarray, cfg: icp.ICPConfig, cov: np.ndarray, img: list,
-                  ax: dict) -> icp.RegistrationResult | None:
+    def _restarts(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        res: icp.RegistrationResult,
+        T_init: np.ndarray,
+        cfg: icp.ICPConfig,
+        cov: np.ndarray,
+        img: list,
+        ax: dict,
+    ) -> icp.RegistrationResult | None:
         """Step 3 of :meth:`_from_prior`: the restarts in turn; a restart's result found by the axial search
         is taken at once, an accepted one only when another restart, from a different start, converged
         to the same pose (:meth:`_agreement`).  None when no restart is taken."""
@@ -145,9 +208,10 @@ class PriorSearch(AxialSearch):
             agreed = self._agreement(done, r2, cfg)
             if agreed is not None:
                 k1, what1, dist = agreed
-                r2.reasons = [f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
-                              f"within {dist * 1e3:.1f} mm; from the prior: "
-                              + ", ".join(res.reasons)] + list(r2.reasons)
+                r2.reasons = [
+                    f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
+                    f"within {dist * 1e3:.1f} mm; from the prior: " + ", ".join(res.reasons)
+                ] + list(r2.reasons)
                 return self._noted(r2, ax)
             done.append((k, r2, what))
         return None
@@ -172,8 +236,14 @@ class PriorSearch(AxialSearch):
             ax["notes"] = []
         return res
 
-    def _global_fallback(self, index: int, ranked: list, T_prior: np.ndarray, out: RegistrationOutcome,
-                         prior_cov: np.ndarray | None = None) -> bool:
+    def _global_fallback(
+        self,
+        index: int,
+        ranked: list,
+        T_prior: np.ndarray,
+        out: RegistrationOutcome,
+        prior_cov: np.ndarray | None = None,
+    ) -> bool:
         """No pair accepted from the prior (or an undetermined prior): the levelled global search (no
         start, core/global_search.py) against the best ``global_neighbours`` candidates by overlap, or
         without a usable overlap the most recently registered scans.  Roll and pitch come from the prior
@@ -185,9 +255,14 @@ class PriorSearch(AxialSearch):
         cand = [i for i in dict.fromkeys(order) if i != index][: self.global_neighbours]
         R_ls = level_of(T_prior)
         for a in cand:
-            res = global_search.global_then_icp(self.voxels[index], self.refs[a].model, self.config,
-                                                self.global_params, T_level_source=R_ls,
-                                                T_level_target=level_of(self.poses[a]))
+            res = global_search.global_then_icp(
+                self.voxels[index],
+                self.refs[a].model,
+                self.config,
+                self.global_params,
+                T_level_source=R_ls,
+                T_level_target=level_of(self.poses[a]),
+            )
             if res.accepted and prior_cov is not None and not prior_undetermined(prior_cov):
                 prior_flag(res, self.poses[a], T_prior, prior_cov, self.config)
             out.pairs.append(PairwiseRegistration(a, index, res, "global"))

@@ -1,5 +1,6 @@
 """The registration stage: each new scan against the already-registered scans (the guide's 5.4 and
 5.3.1); see the package docstring for the steps."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -59,7 +60,7 @@ class RegistrationStage(PriorSearch):
         self.refs: dict[int, _Ref] = {}
         self.voxels: dict[int, VoxelCloud] = {}
         self.poses: dict[int, np.ndarray] = {}
-        self.islands: set[int] = set()     # placed by their prior only, not (yet) in the network
+        self.islands: set[int] = set()  # placed by their prior only, not (yet) in the network
         # pose covariance of each reference (project axes): its prior while placed by it, then the
         # block adjustment's stationing accuracy (see relative_start_cov)
         self.pose_covs: dict[int, np.ndarray] = {}
@@ -82,8 +83,9 @@ class RegistrationStage(PriorSearch):
         if index not in self.refs:
             model = icp.ReferenceModel.from_voxels(fine, config=self.config)
             self.refs[index] = _Ref(model, np.empty(0, np.int64))
-        self.refs[index].keys_project = overlap.scan_keys(fine.centroids, self.poses[index], self.overlap_voxel,
-                                                          presample=0)
+        self.refs[index].keys_project = overlap.scan_keys(
+            fine.centroids, self.poses[index], self.overlap_voxel, presample=0
+        )
 
     def set_relative_covariances(self, p: int, covs: dict):
         """The network's covariances of T_a^-1 T_p (a's axes) for the scans a, p = the scan the next
@@ -101,12 +103,13 @@ class RegistrationStage(PriorSearch):
         if self.rel_cov_source is not None:
             try:
                 return self.rel_cov_source(p, scans) or {}
-            except Exception:   # no usable factor: the absolute covariances are used
+            except Exception:  # no usable factor: the absolute covariances are used
                 return {}
         return self.rel_covs.get(p, {})
 
-    def start(self, a: int, T_prior: np.ndarray, prior_cov: np.ndarray, relative=None,
-              net_rel: dict | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+    def start(
+        self, a: int, T_prior: np.ndarray, prior_cov: np.ndarray, relative=None, net_rel: dict | None = None
+    ) -> tuple[np.ndarray, np.ndarray, str]:
         """The ICP start against reference a and its covariance (a's axes), and which it is.
 
         With the prior relative to its predecessor p (``relative`` = (p, T_p_b, cov_p_b), from the
@@ -120,9 +123,15 @@ class RegistrationStage(PriorSearch):
         T_a = self.poses[a]
         if relative is not None:
             p, T_pb, C_pb = relative
-            if p is not None and p in self.poses and T_pb is not None and C_pb is not None \
-                    and (a == p or (net_rel is not None and a in net_rel and a not in self.islands
-                                    and p not in self.islands)):
+            if (
+                p is not None
+                and p in self.poses
+                and T_pb is not None
+                and C_pb is not None
+                and (
+                    a == p or (net_rel is not None and a in net_rel and a not in self.islands and p not in self.islands)
+                )
+            ):
                 T_ap = inv(T_a) @ self.poses[p]
                 C_ap = None if a == p else net_rel[a]
                 return T_ap @ T_pb, composed_start_cov(C_ap, T_ap, C_pb, T_pb), "relative"
@@ -146,12 +155,14 @@ class RegistrationStage(PriorSearch):
             self.pose_covs[index] = np.asarray(prior_cov, float)
             return out
         T_prior = np.asarray(T_prior, float)
-        lim = 0.5 * packable_extent_m(self.overlap_voxel)   # half the voxel keys' range: 262 km at 0.5 m cells
+        lim = 0.5 * packable_extent_m(self.overlap_voxel)  # half the voxel keys' range: 262 km at 0.5 m cells
         if not np.all(np.isfinite(T_prior)) or np.max(np.abs(T_prior[:3, 3])) > lim:
             # a diverged or corrupt prior: no overlap can be found from it (and the voxel keys would
             # overflow); the scan is reported with the reason instead of taking the pipeline down
-            out.reason = (f"prior unusable: position {np.round(T_prior[:3, 3], 1).tolist()} m is not finite or "
-                          f"beyond {lim / 1e3:.0f} km from the project origin (a diverged prealignment?)")
+            out.reason = (
+                f"prior unusable: position {np.round(T_prior[:3, 3], 1).tolist()} m is not finite or "
+                f"beyond {lim / 1e3:.0f} km from the project origin (a diverged prealignment?)"
+            )
             return out
         ranked = self._ranked_neighbours(fine, T_prior, prior_cov)
         out.candidates = [(i, frac) for i, _, frac in ranked]
@@ -162,9 +173,14 @@ class RegistrationStage(PriorSearch):
             chosen, ranked = [], []
         if not chosen:
             if not self._global_fallback(index, ranked, T_prior, out, prior_cov):
-                out.reason = ("the prior does not determine x, y or yaw" if undetermined else
-                              f"no registered scan overlaps the prior position (best shared fraction "
-                              f"{ranked[0][2]:.0%} < {self.min_shared:.0%})" if ranked else "no candidate neighbours")
+                out.reason = (
+                    "the prior does not determine x, y or yaw"
+                    if undetermined
+                    else f"no registered scan overlaps the prior position (best shared fraction "
+                    f"{ranked[0][2]:.0%} < {self.min_shared:.0%})"
+                    if ranked
+                    else "no candidate neighbours"
+                )
                 if self.global_search:
                     out.reason += "; " + pairs_text(out.pairs)
                 self._island(index, T_prior, prior_cov)
@@ -184,11 +200,20 @@ class RegistrationStage(PriorSearch):
         keys = overlap.dilate_keys(keys0, n_dil)
         # the shared fraction is that of the new scan's own voxels within the prior's reach of a
         # registered scan (not of the dilated set, which is up to 343 x larger)
-        return overlap.candidate_neighbours(keys, {i: r.keys_project for i, r in self.refs.items()},
-                                            k=len(self.refs), base_keys=keys0, dilation=n_dil)
+        return overlap.candidate_neighbours(
+            keys, {i: r.keys_project for i, r in self.refs.items()}, k=len(self.refs), base_keys=keys0, dilation=n_dil
+        )
 
-    def _register_chosen(self, index: int, fine: VoxelCloud, chosen: list[int], T_prior: np.ndarray,
-                         prior_cov: np.ndarray, relative, out: RegistrationOutcome) -> None:
+    def _register_chosen(
+        self,
+        index: int,
+        fine: VoxelCloud,
+        chosen: list[int],
+        T_prior: np.ndarray,
+        prior_cov: np.ndarray,
+        relative,
+        out: RegistrationOutcome,
+    ) -> None:
         """The ICP from the prior (with its searches) against the chosen references in turn, each pair
         appended to ``out.pairs``: the best ``max_neighbours`` by overlap, further down the list only
         while fewer than ``min_accepted`` registrations were accepted (a second connection gives
@@ -215,7 +240,7 @@ class RegistrationStage(PriorSearch):
             anchored = [p for p in acc if p.a not in self.islands] or acc
             best = min(anchored, key=lambda p: np.trace(p.result.covariance[:3, :3]))
             out.T_project_scan = self.poses[best.a] @ best.result.T
-            self.set_pose(index, out.T_project_scan)   # usable for the next scan before the adjustment
+            self.set_pose(index, out.T_project_scan)  # usable for the next scan before the adjustment
             if all(p.a in self.islands for p in acc):
                 self.islands.add(index)
         else:

@@ -4,6 +4,7 @@ relative to the scan it was carried from composed with the network's relative po
 (:func:`relative_start_cov`); the coarse search reach that follows from it (:func:`coarse_config`).
 All covariances are 6x6, (x y z rx ry rz), left perturbation with additive translation
 (core/transforms.py)."""
+
 from __future__ import annotations
 
 from dataclasses import replace
@@ -33,7 +34,7 @@ def relative_start_cov(cov_b: np.ndarray, cov_a: np.ndarray | None, T_a_b: np.nd
     if cov_a is None or not np.all(np.isfinite(cov_a)):
         return B
     J = -np.eye(6)
-    J[:3, 3:] = skew(T_a_b[:3, 3])   # the reference's rotation moves the new scan by the lever arm
+    J[:3, 3:] = skew(T_a_b[:3, 3])  # the reference's rotation moves the new scan by the lever arm
     A = J @ cov_a @ J.T
     Bs = 0.5 * (B + B.T) + np.eye(6) * 1e-18
     try:

@@ -16,6 +16,7 @@ Modules: :mod:`.sizes` (Table 2 presets), :mod:`.keys` (packed keys), :mod:`.clo
 and its coarser levels), :mod:`.reduction` (:func:`reduce`), :mod:`.moments` (per-voxel moments and the
 eigen-solve).
 """
+
 from .cloud import VoxelCloud
 from .keys import pack_keys, packable_extent_m, unpack_keys, voxel_indices, voxel_keys
 from .moments import voxel_eig
@@ -23,6 +24,16 @@ from .reduction import reduce
 from .sizes import PRESETS, VoxelSizes, auto_voxel_size, preset_voxel_size
 
 __all__ = [
-    "VoxelSizes", "PRESETS", "preset_voxel_size", "auto_voxel_size", "voxel_indices", "pack_keys",
-    "unpack_keys", "voxel_keys", "VoxelCloud", "reduce", "packable_extent_m", "voxel_eig",
+    "VoxelSizes",
+    "PRESETS",
+    "preset_voxel_size",
+    "auto_voxel_size",
+    "voxel_indices",
+    "pack_keys",
+    "unpack_keys",
+    "voxel_keys",
+    "VoxelCloud",
+    "reduce",
+    "packable_extent_m",
+    "voxel_eig",
 ]

@@ -1,6 +1,7 @@
 """The voxel-reduced cloud (:class:`VoxelCloud`): per occupied voxel the centroid, the number of points,
 the 3x3 covariance of its points and what follows from it (normal, eigenvalues, planarity); its coarser
 levels merged from the voxel moments, and the test of a voxel as a point-to-plane target."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -34,29 +35,46 @@ class VoxelCloud:
     eigenvalues: np.ndarray
     normals: np.ndarray
     planarity: np.ndarray
-    viewpoint: np.ndarray | None = None   # the scanner origin the normals face (kept by coarsen)
+    viewpoint: np.ndarray | None = None  # the scanner origin the normals face (kept by coarsen)
 
     def __len__(self) -> int:
         return int(len(self.keys))
 
-    def select(self, mask: np.ndarray) -> "VoxelCloud":
+    def select(self, mask: np.ndarray) -> VoxelCloud:
         """The voxels where ``mask`` is true."""
-        return VoxelCloud(self.voxel_size, self.keys[mask], self.centroids[mask], self.counts[mask],
-                          self.covariances[mask], self.eigenvalues[mask], self.normals[mask],
-                          self.planarity[mask], self.viewpoint)
+        return VoxelCloud(
+            self.voxel_size,
+            self.keys[mask],
+            self.centroids[mask],
+            self.counts[mask],
+            self.covariances[mask],
+            self.eigenvalues[mask],
+            self.normals[mask],
+            self.planarity[mask],
+            self.viewpoint,
+        )
 
     @staticmethod
-    def concatenated(lo: "VoxelCloud", hi: "VoxelCloud", viewpoint) -> "VoxelCloud":
+    def concatenated(lo: VoxelCloud, hi: VoxelCloud, viewpoint) -> VoxelCloud:
         """The voxels of ``lo`` followed by those of ``hi``: two halves of one cloud, split at a cell
         column x = s (their keys, x leading, follow each other)."""
+
         def cat(a, b):
             return np.concatenate([a, b])
-        return VoxelCloud(lo.voxel_size, cat(lo.keys, hi.keys), cat(lo.centroids, hi.centroids),
-                          cat(lo.counts, hi.counts), cat(lo.covariances, hi.covariances),
-                          cat(lo.eigenvalues, hi.eigenvalues), cat(lo.normals, hi.normals),
-                          cat(lo.planarity, hi.planarity), viewpoint)
 
-    def coarsen(self, factor: int) -> "VoxelCloud":
+        return VoxelCloud(
+            lo.voxel_size,
+            cat(lo.keys, hi.keys),
+            cat(lo.centroids, hi.centroids),
+            cat(lo.counts, hi.counts),
+            cat(lo.covariances, hi.covariances),
+            cat(lo.eigenvalues, hi.eigenvalues),
+            cat(lo.normals, hi.normals),
+            cat(lo.planarity, hi.planarity),
+            viewpoint,
+        )
+
+    def coarsen(self, factor: int) -> VoxelCloud:
         """The same cloud at voxel size ``factor x voxel_size`` (integer factor), merged from the voxel
         moments (exact up to rounding: the same centroids, counts and covariances as reducing the
         points again, at a fraction of the cost).  Powers of two are merged level by level (4 = 2 x 2:
@@ -106,7 +124,7 @@ class VoxelCloud:
             cols = self.__dict__["_cells"] = tuple(np.ascontiguousarray(idx[:, a]) for a in range(3))
         return cols
 
-    def _merge(self, f: int) -> "VoxelCloud":
+    def _merge(self, f: int) -> VoxelCloud:
         sh = f.bit_length() - 1
         # parent cell of every child: floor(i / f) (an arithmetic shift for a power of two: the same)
         pc = [c >> sh if f == 1 << sh else np.floor_divide(c, f) for c in self.cell_columns()]
@@ -126,14 +144,16 @@ class VoxelCloud:
                     lo = self._merge_part(f, [c[:cut] for c in pc], 0, cut)
                 hi = upper.result()
                 out = VoxelCloud.concatenated(lo, hi, self.viewpoint)
-                out.__dict__["_cells"] = tuple(np.concatenate([a, b])
-                                               for a, b in zip(lo.cell_columns(), hi.cell_columns()))
-                out.__dict__["_child_rows"] = np.concatenate([lo.__dict__.pop("_child_rows"),
-                                                              hi.__dict__.pop("_child_rows") + len(lo.keys)])
+                out.__dict__["_cells"] = tuple(
+                    np.concatenate([a, b]) for a, b in zip(lo.cell_columns(), hi.cell_columns())
+                )
+                out.__dict__["_child_rows"] = np.concatenate(
+                    [lo.__dict__.pop("_child_rows"), hi.__dict__.pop("_child_rows") + len(lo.keys)]
+                )
                 return out
         return self._merge_part(f, pc, 0, nc)
 
-    def _merge_part(self, f: int, pc: list[np.ndarray], r0: int, r1: int) -> "VoxelCloud":
+    def _merge_part(self, f: int, pc: list[np.ndarray], r0: int, r1: int) -> VoxelCloud:
         """The parents of children r0:r1 (all their children), ``pc`` the children's parent cells."""
         v = self.voxel_size * f
         centroids_c, counts_c, cov_c = self.centroids[r0:r1], self.counts[r0:r1], self.covariances[r0:r1]
@@ -178,7 +198,7 @@ class VoxelCloud:
         mu = [centroids_c[:, a] - pc[a] * v for a in range(3)]
         mean = [np.bincount(group, weights=n_i * mu[a], minlength=m) / counts for a in range(3)]
         c9 = cov_c.reshape(-1, 9)
-        c6 = [c9[:, i].copy() for i in (0, 1, 2, 4, 5, 8)]      # contiguous columns
+        c6 = [c9[:, i].copy() for i in (0, 1, 2, 4, 5, 8)]  # contiguous columns
         ent = {}
         for e, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
             second = c6[e] + mu[a] * mu[b]
@@ -194,11 +214,12 @@ class VoxelCloud:
             normals *= signs(np.einsum("ij,ij->i", normals, self.viewpoint - centroids) < 0)
         out = VoxelCloud(v, uk, centroids, cnt, cov, evals, normals, planarity(evals, cnt), self.viewpoint)
         out.__dict__["_cells"] = parent_cells
-        out.__dict__["_child_rows"] = group        # each child's row among these parents
+        out.__dict__["_child_rows"] = group  # each child's row among these parents
         return out
 
-    def planar(self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05,
-               min_incidence_cos: float = 0.1) -> np.ndarray:
+    def planar(
+        self, min_count: int = 5, max_planarity: float = 0.05, min_spread: float = 0.05, min_incidence_cos: float = 0.1
+    ) -> np.ndarray:
         """Mask of voxels that represent a plane well enough to serve as a point-to-plane target:
         enough points, thin (planarity <= max_planarity) and two-dimensional (middle eigenvalue >=
         ``min_spread`` x largest: points along one scan line are thin too, but their normal is
@@ -207,8 +228,11 @@ class VoxelCloud:
         scan profile crossing a corner puts its points in one plane through the scanner - a "plane"
         that is no surface - and a surface seen that grazingly is too noisy to use anyway."""
         ev = self.eigenvalues
-        ok = ((self.counts >= max(int(min_count), 3)) & (self.planarity <= max_planarity)
-              & (ev[:, 1] >= min_spread * ev[:, 2]))
+        ok = (
+            (self.counts >= max(int(min_count), 3))
+            & (self.planarity <= max_planarity)
+            & (ev[:, 1] >= min_spread * ev[:, 2])
+        )
         if self.viewpoint is not None and min_incidence_cos > 0:
             los = self.centroids - self.viewpoint
             lx, ly, lz = los[:, 0], los[:, 1], los[:, 2]

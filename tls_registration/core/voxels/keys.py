@@ -1,12 +1,13 @@
 """Packed voxel keys: int64 numbers that pack the three integer cell indices (21 bits each, offset
 2**20), so the same cell has the same key in every cloud expressed in the same frame with the same voxel
 size; key sets are what :mod:`tls_registration.core.overlap` intersects."""
+
 from __future__ import annotations
 
 import numpy as np
 
 BITS = 21
-OFF = 1 << (BITS - 1)          # indices in [-2**20, 2**20): +-52 km at 5 cm, +-524 km at 0.5 m
+OFF = 1 << (BITS - 1)  # indices in [-2**20, 2**20): +-52 km at 5 cm, +-524 km at 0.5 m
 MASK = (1 << BITS) - 1
 
 

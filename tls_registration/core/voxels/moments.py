@@ -2,6 +2,7 @@
 points from their sums, the eigenvalues (ascending) and the normal (eigenvector of the smallest) in
 closed form, and the planarity ``lambda_min / sum(lambda)`` (the "surface variation": 0 for points on a
 perfect plane, 1/3 for an isotropic blob)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -42,7 +43,7 @@ def sym_stack(c00, c01, c02, c11, c12, c22) -> np.ndarray:
 def planarity(evals: np.ndarray, counts: np.ndarray) -> np.ndarray:
     """lambda_min / sum(lambda) of each voxel's eigenvalues, 1/3 for a voxel of fewer than 3 points
     (no defined normal) or without spread."""
-    tot = evals[:, 0] + evals[:, 1] + evals[:, 2]      # = evals.sum(axis=1), bit for bit
+    tot = evals[:, 0] + evals[:, 1] + evals[:, 2]  # = evals.sum(axis=1), bit for bit
     out = np.where(tot > 0, evals[:, 0] / np.where(tot > 0, tot, 1.0), 1.0 / 3.0)
     out[counts < 3] = 1.0 / 3.0
     return out
@@ -99,6 +100,7 @@ def _sym3_eig_min_chunked(cols: list[np.ndarray], size: int = 1 << 17) -> tuple[
 
     def block(a, b):
         _sym3_eig_min_cols(cols, a, b, evals[a:b], vecs[a:b])
+
     parallel.run(block, parallel.spans(m, min(size, -(-m // 2))))
     return evals, vecs
 
@@ -107,8 +109,9 @@ def _sym3_eig_min_chunked(cols: list[np.ndarray], size: int = 1 << 17) -> tuple[
 _EIG_BLOCK = 8192
 
 
-def sym3_eig_min(A: np.ndarray, evals: np.ndarray | None = None,
-                  vecs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def sym3_eig_min(
+    A: np.ndarray, evals: np.ndarray | None = None, vecs: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues (ascending) and the eigenvector of the smallest eigenvalue of many symmetric 3x3
     matrices, closed form (trigonometric solution; much cheaper than ``np.linalg.eigh`` on stacks),
     in blocks of :data:`_EIG_BLOCK` matrices (row-wise arithmetic: the result does not depend on the
@@ -125,7 +128,7 @@ def _sym3_eig_min_cols(cols: list[np.ndarray], r0: int, r1: int, evals: np.ndarr
     ``vecs`` (r1 - r0 rows), in blocks of :data:`_EIG_BLOCK`."""
     for a in range(r0, r1, _EIG_BLOCK):
         b = min(a + _EIG_BLOCK, r1)
-        _sym3_eig_min_block([np.ascontiguousarray(c[a:b]) for c in cols], evals[a - r0:b - r0], vecs[a - r0:b - r0])
+        _sym3_eig_min_block([np.ascontiguousarray(c[a:b]) for c in cols], evals[a - r0 : b - r0], vecs[a - r0 : b - r0])
 
 
 def _sym3_eig_min_block(cols: list[np.ndarray], evals: np.ndarray, vec: np.ndarray) -> None:
@@ -138,8 +141,8 @@ def _sym3_eig_min_block(cols: list[np.ndarray], evals: np.ndarray, vec: np.ndarr
     p = np.sqrt(p2 / 6.0)
     ok = p > 1e-300
     ps = np.where(ok, p, 1.0)
-    det = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
-    r = np.clip(det / (2.0 * ps ** 3), -1.0, 1.0)
+    det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
+    r = np.clip(det / (2.0 * ps**3), -1.0, 1.0)
     phi = np.arccos(r) / 3.0
     l_max = q + 2.0 * p * np.cos(phi)
     l_min = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
@@ -155,7 +158,7 @@ def _sym3_eig_min_block(cols: list[np.ndarray], evals: np.ndarray, vec: np.ndarr
     c02 = (a01 * d2 - a02 * a12, a02 * a02 - d0 * d2, d0 * a12 - a01 * a02)
     c12 = (d1 * d2 - a12 * a12, a12 * a02 - a01 * d2, a01 * a12 - d1 * a02)
     n01, n02, n12 = (x * x + y * y + z * z for x, y, z in (c01, c02, c12))
-    b02 = n02 > n01                  # argmax, first of equals
+    b02 = n02 > n01  # argmax, first of equals
     best = np.where(b02, n02, n01)
     b12 = n12 > best
     best = np.where(b12, n12, best)

@@ -7,6 +7,7 @@ chunk's distinct keys (:func:`_sparse_groups`); indexed adds in point order then
 moments relative to its corner (:func:`moment_sums`), and :mod:`.moments` turns them into the mean,
 covariance, normal and planarity.
 """
+
 from __future__ import annotations
 
 import functools
@@ -19,8 +20,9 @@ from .keys import MASK, OFF, pack_keys, sorted_unique
 from .moments import mean_cov
 
 
-def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None,
-           keep: np.ndarray | None = None) -> VoxelCloud:
+def reduce(
+    points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None = None, keep: np.ndarray | None = None
+) -> VoxelCloud:
     """Voxel-reduce ``points`` (N, 3) at ``voxel_size`` (m): per voxel centroid, count, covariance,
     normal and planarity (see :class:`VoxelCloud`).
 
@@ -51,8 +53,9 @@ def reduce(points: np.ndarray, voxel_size: float, viewpoint: np.ndarray | None =
     n = len(pts) if keep is None else int(keep.sum())
     if n == 0:
         z3 = np.empty((0, 3))
-        return VoxelCloud(v, np.empty(0, np.int64), z3, np.empty(0, np.int64), np.empty((0, 3, 3)),
-                          z3.copy(), z3.copy(), np.empty(0))
+        return VoxelCloud(
+            v, np.empty(0, np.int64), z3, np.empty(0, np.int64), np.empty((0, 3, 3)), z3.copy(), z3.copy(), np.empty(0)
+        )
     chunks = parallel.spans(len(pts))
     if _SPLIT_MIN <= n and len(pts) <= _SPLIT_MAX and parallel.threads() >= 2:
         s = _split_cell(pts, keep, v)
@@ -90,18 +93,21 @@ def _reduce_halves(pts, keep, v, viewpoint, s: int) -> VoxelCloud:
     each half pass by pass in its own thread; their keys are sorted with x as the leading index, so
     the result is the two halves one after the other - the same numbers as one reduction (every
     voxel's sums are taken over its points in point order, the rest is per voxel)."""
+
     def half(upper: bool):
         with parallel.serial():
+
             def part(a, b):
                 # floor(x / v) < s  <=>  x / v < s (s a whole number); x / v as float64, as
                 # _cell_index computes it
                 q = np.divide(pts[a:b, 0], v, dtype=np.float64)
-                if np.isnan(q).any():      # in neither half: the extent test below raises for inf
+                if np.isnan(q).any():  # in neither half: the extent test below raises for inf
                     raise ValueError("voxel index out of the packable range (+-2**20 cells): non-finite points")
                 m = q >= s if upper else q < s
                 if keep is not None:
                     m &= keep[a:b]
                 return m
+
             chunks = parallel.spans(len(pts))
             k = np.concatenate([part(a, b) for a, b in chunks])
             n = int(np.count_nonzero(k))
@@ -109,6 +115,7 @@ def _reduce_halves(pts, keep, v, viewpoint, s: int) -> VoxelCloud:
                 return None
             lo, hi = _cell_extent(pts, k, v, chunks)
             return _reduce(pts, k, v, viewpoint, chunks, lo, hi, n)
+
     other = parallel.submit(half, True)
     c0 = half(False)
     c1 = other.result()
@@ -127,7 +134,7 @@ def _reduce(pts, keep, v, viewpoint, chunks, lo, hi, n: int) -> VoxelCloud:
     else:
         ukeys, group_of, local_of = _sparse_groups(pts, keep, v, chunks, lo, size, keep_local=n <= _KEEP_LOCAL)
     counts, S = moment_sums(pts, keep, v, chunks, group_of, len(ukeys), local_of)
-    del group_of      # frees the dense look-up table
+    del group_of  # frees the dense look-up table
     mean, cov, cols = mean_cov(counts, S)
     del S
     return cloud_from_moments(v, ukeys, counts, mean, cov, viewpoint, cols)
@@ -144,7 +151,7 @@ def _cell_index(cols: list[np.ndarray], v: float) -> list[np.ndarray]:
     out = []
     for c in cols:
         q = c / v
-        out.append(np.floor(q, out=q))      # (in place: one temporary a column)
+        out.append(np.floor(q, out=q))  # (in place: one temporary a column)
     return out
 
 
@@ -156,6 +163,7 @@ def _packed(idx: list[np.ndarray]) -> np.ndarray:
 def _cell_extent(pts, keep, v, chunks) -> tuple[np.ndarray, np.ndarray]:
     """Lowest and highest cell index (int64, per axis) of the kept points; raises ValueError when they
     do not fit the packed keys (also for non-finite points)."""
+
     def extent(a, b):
         # min / max of the coordinates in their own type: converting to float64 and floor(p / v) are
         # monotone, so the extreme cells are those of the extreme coordinates
@@ -197,7 +205,7 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
     byte per cell to mark the occupied ones, then an int32 table cell -> voxel row. Dense cells are in
     (ix, iy, iz) lexicographic order, the order of the packed keys."""
     ncells = int(size[0]) * int(size[1]) * int(size[2])
-    cdt = np.int32 if ncells < 2 ** 31 else np.int64
+    cdt = np.int32 if ncells < 2**31 else np.int64
 
     lo_f, size_f = lo.astype(np.float64), size.astype(np.float64)
 
@@ -206,14 +214,14 @@ def _dense_groups(pts, keep, v, lo, size, chunks):
         return _box_cells(idx, lo_f, size_f, cdt)
 
     def mark(occ, a, b):
-        occ[dense_cell(_cell_index(_kept(pts, keep, a, b), v))] = True   # only ever sets True: safe on two threads
+        occ[dense_cell(_cell_index(_kept(pts, keep, a, b), v))] = True  # only ever sets True: safe on two threads
 
     occ = np.zeros(ncells, dtype=bool)
     parallel.run(functools.partial(mark, occ), chunks)
     cells = np.flatnonzero(occ)
     del occ
     m = len(cells)
-    lut = np.empty(ncells, dtype=np.int32 if m < 2 ** 31 else np.int64)   # only occupied cells are read
+    lut = np.empty(ncells, dtype=np.int32 if m < 2**31 else np.int64)  # only occupied cells are read
     lut[cells] = np.arange(m, dtype=lut.dtype)
     ix, rem = np.divmod(cells, size[1] * size[2])
     iy, iz = np.divmod(rem, size[2])
@@ -251,12 +259,12 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None, keep_local: bool = 
     local: dict = {}
     ncells = None if lo is None else int(size[0]) * int(size[1]) * int(size[2])
     bits = max(int(max(b - a for a, b in chunks) - 1).bit_length(), 1)
-    use_cells = ncells is not None and ncells <= 2 ** 53 and int(ncells - 1).bit_length() + bits <= 62
+    use_cells = ncells is not None and ncells <= 2**53 and int(ncells - 1).bit_length() + bits <= 62
     if use_cells:
         lo_f, size_f = lo.astype(np.float64), size.astype(np.float64)
 
     def cell_numbers(idx):
-        return _box_cells(idx, lo_f, size_f, np.int64)     # ncells <= 2**53
+        return _box_cells(idx, lo_f, size_f, np.int64)  # ncells <= 2**53
 
     def distinct(a, b):
         cols = _kept(pts, keep, a, b)
@@ -279,12 +287,13 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None, keep_local: bool = 
         new = np.empty(len(ks), dtype=bool)
         new[:1] = True
         np.not_equal(ks[1:], ks[:-1], out=new[1:])
-        inv = np.empty(len(ks), dtype=np.int32 if len(ks) < 2 ** 31 else np.int64)
-        g = np.cumsum(new, dtype=inv.dtype)       # (in inv's type: no int64 temporaries to cast)
+        inv = np.empty(len(ks), dtype=np.int32 if len(ks) < 2**31 else np.int64)
+        g = np.cumsum(new, dtype=inv.dtype)  # (in inv's type: no int64 temporaries to cast)
         g -= 1
         inv[order] = g
         memo[a] = (ks[new], inv)
         return memo[a][0]
+
     ucells = sorted_unique(np.concatenate(parallel.run(distinct, chunks)))
     if use_cells:
         ix, rem = np.divmod(ucells, int(size[1]) * int(size[2]))
@@ -295,7 +304,8 @@ def _sparse_groups(pts, keep, v, chunks, lo=None, size=None, keep_local: bool = 
 
     def group_of(idx, a):
         uk, inv = memo.pop(a)
-        return np.take(np.searchsorted(ucells, uk), inv)     # (a[inv], without converting inv to intp)
+        return np.take(np.searchsorted(ucells, uk), inv)  # (a[inv], without converting inv to intp)
+
     return ukeys, group_of, ((lambda a: local.pop(a)) if keep_local else None)
 
 
@@ -320,7 +330,7 @@ def moment_sums(pts, keep, v, chunks, group_of, m: int, local_of=None):
                 return None
             idx = _cell_index(cols, v)
             g = group_of(idx, a)
-            _local(cols, idx, v)     # local coordinates c - i v, in place
+            _local(cols, idx, v)  # local coordinates c - i v, in place
             del idx
         x, y, z = cols
         return g, (x, y, z, x * x, x * y, x * z, y * y, y * z, z * z)
@@ -339,5 +349,6 @@ def moment_sums(pts, keep, v, chunks, group_of, m: int, local_of=None):
         np.add.at(counts, g, 1)
         add_rows(g, ts, range(4))
         other.result()
+
     parallel.run_ordered(terms, add, chunks)
     return counts, S

@@ -1,4 +1,5 @@
 """Voxel sizes of the guide's Table 2 (scene presets) and the automatic choice from a scan's extent."""
+
 from __future__ import annotations
 
 import numpy as np
