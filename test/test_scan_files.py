@@ -166,7 +166,8 @@ def test_laz_without_backend_is_a_clear_error(tmp_path, scan):
     f = tmp_path / "s.laz"
     if laspy.LazBackend.detect_available():
         write_scan_file(f, p, a, T)
-        assert np.abs(read_scan_file(f)[0].points - p).max() < 5.1e-5
+        # LAS stores 0.1 mm steps (half a step of rounding), and the reader returns float32 points
+        assert np.abs(read_scan_file(f)[0].points - p).max() <= 0.5e-4 + np.abs(p).max() * np.finfo(np.float32).eps
     else:
         with pytest.raises(ScanFileError, match="backend"):
             write_scan_file(f, p, a, T)
