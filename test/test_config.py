@@ -18,7 +18,7 @@ from tls_registration.core.icp import ICPConfig
 from tls_registration.core.network import Network
 from tls_registration.core.registration import RegistrationStage
 from tls_registration.core.registration.config import nearest_preset
-from tls_registration.core.settings import TOP_LEVEL, NodeConfig, OutputsConfig, Settings
+from tls_registration.core.settings import TOP_LEVEL, NodeConfig, Settings
 from tls_registration.core.voxels import PRESETS
 from tls_registration.io.params import load_params, settings_file_text
 
@@ -216,22 +216,11 @@ def test_the_config_command_checks_a_file(tmp_path, capsys):
 
 
 def test_the_defaults_written_twice_agree():
-    """The nodes read their own keys with their own defaults, OutputPolicy the outputs section: the
-    dataclasses the dump writes hold the same defaults."""
-    from tls_registration.core.output_policy import OutputPolicy
+    """The watch folder's prior sigmas are defaults of io/scan_sources and of the nodes' section: the same."""
     from tls_registration.io.scan_sources import DEFAULT_SIGMA_RPY_DEG, DEFAULT_SIGMA_XYZ_M
 
     n = NodeConfig()
     assert n.watch_prior_sigma_xyz_m == DEFAULT_SIGMA_XYZ_M and n.watch_prior_sigma_rpy_deg == DEFAULT_SIGMA_RPY_DEG
-    o, pol = OutputsConfig(), OutputPolicy({})
-    assert (
-        o.snapshot_every,
-        o.pose_tolerance_m,
-        o.pose_tolerance_rad,
-        o.sigma_tolerance,
-        o.marker_tolerance_m,
-        o.idle_flush_s,
-    ) == (pol.snapshot_every, pol.pose_tol_m, pol.pose_tol_rad, pol.sigma_tol, pol.marker_tol_m, pol.idle_flush_s)
 
 
 def test_a_node_stops_on_a_misspelt_key(tmp_path):

@@ -131,7 +131,7 @@ def _check(rx: Receiver, st: NetworkState, exact: bool):
 
 def test_a_receiver_of_the_changes_knows_the_whole_network_after_every_update():
     rng = np.random.default_rng(3)
-    out = NetworkOutputs(OutputPolicy({"outputs": {"snapshot_every": 10}}))
+    out = NetworkOutputs(OutputPolicy(snapshot_every=10))
     rx = Receiver()
     feedback = PoseUpdates()  # what the offline Session passes on itself
     sizes = []
@@ -157,7 +157,7 @@ def test_a_receiver_of_the_changes_knows_the_whole_network_after_every_update():
 
 
 def test_snapshot_every_one_sends_everything_every_time():
-    out = NetworkOutputs(OutputPolicy({"outputs": {"snapshot_every": 1}}))
+    out = NetworkOutputs(OutputPolicy(snapshot_every=1))
     for k, st in enumerate(_network(np.random.default_rng(1), 6)):
         outs = out.build(st, k)
         assert out.last["full"]
@@ -170,7 +170,7 @@ def test_the_display_keeps_what_a_delta_does_not_mention():
     from tls_registration.nodes.display import marker_changes
 
     states = list(_network(np.random.default_rng(2), 14))
-    out = NetworkOutputs(OutputPolicy({"outputs": {"snapshot_every": 10}}))
+    out = NetworkOutputs(OutputPolicy(snapshot_every=10))
     d = DisplayState()
     for k, st in enumerate(states):
         for t, _ty, m in out.build(st, 5000 + k):

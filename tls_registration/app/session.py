@@ -29,7 +29,6 @@ from ..core.feedback import PoseUpdates, relative_of
 from ..core.ingest import ScanIngest
 from ..core.merged_map import MergedMap
 from ..core.network import Network, NetworkState
-from ..core.output_policy import OutputPolicy
 from ..core.registration import RegistrationStage
 from ..core.scan import PLACED, Scan, scan_id, status_record
 from ..core.settings import Settings
@@ -99,7 +98,7 @@ class Session:
         self.control_report: dict | None = None
         self.pose_updates = PoseUpdates.from_params(self.params)
         try:
-            self.outputs = NetworkOutputs(OutputPolicy(self.params), self.network.limit_mm)
+            self.outputs = NetworkOutputs(self.settings.outputs, self.network.limit_mm)
         except (TypeError, ValueError) as e:
             raise ConfigError(f"outputs: {e}") from None
 

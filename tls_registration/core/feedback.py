@@ -40,8 +40,8 @@ class PoseUpdates:
         """The tolerance of ``outputs.pose_tolerance_m`` / ``pose_tolerance_rad``: the block adjuster
         publishes on /tls/scan_poses the poses that moved by more than it, and the stages (offline and in
         the prealignment and ICP nodes) pass on those that moved by more than it: one tolerance for both."""
-        policy = OutputPolicy(params)
-        return cls(policy.pose_tol_m, policy.pose_tol_rad)
+        policy = OutputPolicy.from_params(params)
+        return cls(policy.pose_tolerance_m, policy.pose_tolerance_rad)
 
     def changed(self, index: int, T: np.ndarray) -> bool:
         """True (and remembered) if ``T`` is new for this scan or moved beyond the tolerance."""

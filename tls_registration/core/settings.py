@@ -11,7 +11,7 @@ the concept it configures:
 ``nodes``          the graph nodes' own keys (:class:`NodeConfig`)
 =================  ==========================================================================
 
-and the sections ``outputs`` (:class:`OutputsConfig`), ``filters``, ``targets``, ``icp``,
+and the sections ``outputs`` (core/output_policy.py :class:`OutputPolicy`), ``filters``, ``targets``, ``icp``,
 ``prealignment``, ``network``, ``adjustment``, ``control_points`` and ``site``. A top-level key in no
 group that names no section is refused as well. The voxel size is resolved once (core/config.py
 ``voxel_size_of``); the ICP
@@ -30,7 +30,6 @@ from .config import (
     SceneConfig,
     check_keys,
     load_keys,
-    load_section,
     section_dict,
     site_reference_of,
 )
@@ -40,12 +39,13 @@ from .icp import ICPConfig
 from .ingest import IngestConfig
 from .merged_map import MapConfig
 from .network import AdjustmentConfig
+from .output_policy import OutputPolicy
 from .prealignment import PrealignmentConfig
 from .registration.config import NetworkConfig, icp_config
 from .sensors import SiteReference
 from .targets import TargetConfig
 
-__all__ = ["NodeConfig", "OutputsConfig", "Settings", "ROS_PARAMETERS", "check_params"]
+__all__ = ["NodeConfig", "Settings", "ROS_PARAMETERS", "check_params"]
 
 #: parameters every ROS node declares itself: a params file may set them; the core does not read them
 ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -78,31 +78,6 @@ class NodeConfig:
     watch_period_s: float = field(default=0.5, metadata=POSITIVE)
 
 
-@dataclass
-class OutputsConfig:
-    """Params section ``outputs``: how often the network outputs go out in full (io/outputs.py
-    ``OutputPolicy`` reads the same keys).
-
-    snapshot_every: every N-th network update is a full snapshot (1: every update in full).
-    pose_tolerance_m, pose_tolerance_rad: a pose goes out (and is passed on to the stages) when new or
-        moved by more than this since it last went out.
-    sigma_tolerance: ... or when its stationing sigma changed by more than this fraction.
-    marker_tolerance_m: a marker is re-sent when it moved by more than this (or its colour or label changed).
-    idle_flush_s: the block adjuster's full snapshot this long after the last update.
-    """
-
-    snapshot_every: int = field(default=10, metadata={"min": 1})
-    pose_tolerance_m: float = field(default=1e-4, metadata=NON_NEGATIVE)
-    pose_tolerance_rad: float = field(default=5e-6, metadata=NON_NEGATIVE)
-    sigma_tolerance: float = field(default=0.05, metadata=NON_NEGATIVE)
-    marker_tolerance_m: float = field(default=0.001, metadata=NON_NEGATIVE)
-    idle_flush_s: float = field(default=1.0, metadata=NON_NEGATIVE)
-
-    @classmethod
-    def from_dict(cls, d: dict | None) -> OutputsConfig:
-        return load_section(cls, d, "outputs")
-
-
 #: the groups of top-level keys (fields of :class:`Settings`), each a dataclass
 TOP_LEVEL = {"scene": SceneConfig, "map": MapConfig, "ingest": IngestConfig, "nodes": NodeConfig}
 
@@ -115,7 +90,7 @@ class Settings:
     map: MapConfig
     ingest: IngestConfig
     nodes: NodeConfig
-    outputs: OutputsConfig
+    outputs: OutputPolicy
     filters: FilterConfig
     targets: TargetConfig
     icp: ICPConfig
@@ -148,7 +123,7 @@ class Settings:
             map=load_keys(MapConfig, params).at_voxel(voxel),
             ingest=load_keys(IngestConfig, params),
             nodes=load_keys(NodeConfig, params),
-            outputs=OutputsConfig.from_dict(params.get("outputs")),
+            outputs=OutputPolicy.from_dict(params.get("outputs")),
             filters=FilterConfig.from_dict(params.get("filters")),
             targets=TargetConfig.from_dict(params.get("targets")),
             icp=icp,

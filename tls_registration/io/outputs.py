@@ -121,7 +121,7 @@ class NetworkOutputs:
     def __init__(self, policy: OutputPolicy | None = None, limit_mm: float = 10.0):
         self.policy = policy or OutputPolicy()
         self.limit_mm = float(limit_mm)
-        self.moved = PoseUpdates(self.policy.pose_tol_m, self.policy.pose_tol_rad)
+        self.moved = PoseUpdates(self.policy.pose_tolerance_m, self.policy.pose_tolerance_rad)
         self.sigma: dict[int, float | None] = {}  # stationing sigma last sent with the pose
         self.scan_sig: dict[int, tuple] = {}  # scan -> (status, reason) last sent
         self.reg_sig: dict[int, tuple] = {}
@@ -163,7 +163,7 @@ class NetworkOutputs:
     # ------------------------------------------------------------ per topic
     def _scan_poses(self, state, full: bool) -> list:
         out = []
-        tol = self.policy.sigma_tol
+        tol = self.policy.sigma_tolerance
         for s in state.scans:
             if s.T is None or s.status not in PLACED:
                 if s.index in self.sigma:  # no longer placed: a pose it gets again is new
@@ -181,7 +181,7 @@ class NetworkOutputs:
         return out
 
     def _markers(self, state, stamp_ns: int, full: bool):
-        q = self.policy.marker_tol_m
+        q = self.policy.marker_tolerance_m
         out = []
         if full:
             out.append(M.marker(stamp_ns, "project", "", 0, 0, action=DELETEALL))
