@@ -31,7 +31,17 @@ from ..io import messages as M
 from ..io import reduced, target_cloud
 from ..io.report import write_report
 from ..io.results import write_json
-from .common import SCAN_POSES_KEPT, TARGETS_KEPT, TOPIC_KEYS, TlsNode, params_dict, qos_events, qos_latched, run
+from .common import (
+    SCAN_POSES_KEPT,
+    TARGETS_KEPT,
+    TOPIC_KEYS,
+    TlsNode,
+    node_config,
+    params_dict,
+    qos_events,
+    qos_latched,
+    run,
+)
 
 
 class BlockAdjusterNode(TlsNode):
@@ -40,7 +50,7 @@ class BlockAdjusterNode(TlsNode):
         p = params_dict(self)
         self.session = Session(p)  # only its network and map parts are used here
         self.voxel_size = voxel_size_of(p)
-        self.output_dir = Path(p["output_dir"]) if p.get("output_dir") else None
+        self.output_dir = Path(node_config(p).output_dir) if node_config(p).output_dir else None
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.regs: dict[str, tuple] = {}  # name -> (a, b, T, C) from /tls/registrations
         self.records: dict[str, dict] = {}  # registration name -> ICP status record
@@ -74,7 +84,7 @@ class BlockAdjusterNode(TlsNode):
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
         self.raw_subscription("targets", self.on_targets, qos=qos_latched(TARGETS_KEPT))
         self.raw_subscription("status", self.on_status, qos=qos_events(1000))
-        self.create_timer(float(p.get("adjust_period_s", 0.5)), self.tick)
+        self.create_timer(node_config(p).adjust_period_s, self.tick)
 
     # ------------------------------------------------------------ inputs
     def on_prior(self, m):

@@ -206,3 +206,12 @@ def params_dict(node: Node) -> dict:
 
     flat = {name: p.value for name, p in node._parameters.items() if name not in ROS_PARAMETERS}
     return check_params(nest(flat))
+
+
+def node_config(params: dict):
+    """The nodes' own top-level keys of a checked params dict (core/settings.py ``NodeConfig``: the one
+    place their defaults are written)."""
+    from ..core.config import load_keys
+    from ..core.settings import NodeConfig
+
+    return load_keys(NodeConfig, params)

@@ -41,7 +41,7 @@ from ..core.registration import RegistrationStage
 from ..core.scan import scan_id, scan_index
 from ..io import messages as M
 from ..io import reduced
-from .common import TlsNode, params_dict, qos_events, run
+from .common import TlsNode, node_config, params_dict, qos_events, run
 
 
 class IcpRegistrationNode(TlsNode):
@@ -53,9 +53,9 @@ class IcpRegistrationNode(TlsNode):
         self.clouds: dict[int, object] = {}
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.relatives: dict[int, tuple | None] = {}  # index -> (p, T_p_b, cov_p_b) or None (first scan)
-        self.wait_rel_s = float(p.get("wait_for_relative_s", 5.0))
+        self.wait_rel_s = node_config(p).wait_for_relative_s
         # the previous scan's adjustment (placed: seen on /tls/scan_poses; failed: here or elsewhere)
-        self.wait = PreviousScanWait(float(p.get("wait_for_previous_s", 30.0)))
+        self.wait = PreviousScanWait(node_config(p).wait_for_previous_s)
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with

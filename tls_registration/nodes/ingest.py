@@ -26,40 +26,40 @@ from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_fra
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
 from ..io import reduced, target_cloud
-from .common import TARGETS_KEPT, TlsNode, params_dict, qos_events, qos_latched, run
+from .common import TARGETS_KEPT, TlsNode, node_config, params_dict, qos_events, qos_latched, run
 
 
 class ScanIngestNode(TlsNode):
     def __init__(self):
         super().__init__("scan_ingest")
-        self.ingest = CloudIngest(params_dict(self))
+        p = params_dict(self)
+        cfg = node_config(p)
+        self.ingest = CloudIngest(p)
         self.next_index = 0
         self.pub_scans = self.raw_publisher("scans", qos=qos_events(10))
         # latched: a block adjuster that matches this publisher late (discovery, a restart) still gets
         # the targets of the scans so far (one small message per scan)
         self.pub_targets = self.raw_publisher("targets", qos=qos_latched(TARGETS_KEPT))
         self.pub_status = self.raw_publisher("status")
-        self.chunks = ChunkAssembler(
-            timeout_s=float(self.param("chunk_timeout_s", 10.0)), max_points=self.ingest.max_points
-        )
-        self.watch_dir = str(self.param("watch_dir", ""))
+        self.chunks = ChunkAssembler(timeout_s=cfg.chunk_timeout_s, max_points=self.ingest.max_points)
+        self.watch_dir = cfg.watch_dir
         self.watcher = None
         if self.watch_dir:
-            from ..io.scan_sources import DEFAULT_SIGMA_RPY_DEG, DEFAULT_SIGMA_XYZ_M, DirWatcher
+            from ..io.scan_sources import DirWatcher
 
             self.pub_manual = self.raw_publisher("manual")
-            self.watch_frame = str(self.param("watch_frame_id", "scanner"))
+            self.watch_frame = cfg.watch_frame_id
             self.watch_sigma = (
-                list(self.param("watch_prior_sigma_xyz_m", list(DEFAULT_SIGMA_XYZ_M))),
-                list(self.param("watch_prior_sigma_rpy_deg", list(DEFAULT_SIGMA_RPY_DEG))),
+                list(cfg.watch_prior_sigma_xyz_m),
+                list(cfg.watch_prior_sigma_rpy_deg),
             )
             self.watcher = DirWatcher(
                 self.watch_dir,
-                settle_s=float(self.param("watch_settle_s", 2.0)),
-                existing=bool(self.param("watch_existing", True)),
+                settle_s=cfg.watch_settle_s,
+                existing=cfg.watch_existing,
             )
             self.last_file_stamp = None
-            self.create_timer(float(self.param("watch_period_s", 0.5)), self.on_watch)
+            self.create_timer(cfg.watch_period_s, self.on_watch)
         self.raw_subscription("points", self.on_points, qos=qos_events(10))
         self.create_timer(0.5, self.on_chunk_timer)
         self.get_logger().info(

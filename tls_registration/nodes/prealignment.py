@@ -32,7 +32,7 @@ from ..core.config import site_reference_of
 from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
 from ..core.scan import scan_id, scan_index
 from ..io import messages as M
-from .common import TlsNode, params_dict, qos_events, qos_sensor, run
+from .common import TlsNode, node_config, params_dict, qos_events, qos_sensor, run
 
 
 class PrealignmentNode(TlsNode):
@@ -42,7 +42,7 @@ class PrealignmentNode(TlsNode):
         self.filter = prealignment.Prealigner(
             prealignment.PrealignmentConfig.from_dict(p.get("prealignment")), site_reference_of(p)
         )
-        self.wait = PreviousScanWait(float(p.get("wait_for_previous_s", 30.0)))
+        self.wait = PreviousScanWait(node_config(p).wait_for_previous_s)
         self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
