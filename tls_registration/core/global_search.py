@@ -31,8 +31,8 @@ RMS, free space) are what rejects a wrong hypothesis or a pair that does not ove
 passes the *reverse* free-space test (the target's planes must not lie where the source scanner saw
 through).  Without a prior the reverse test matters: a room matched onto an identical room elsewhere
 (rooms in a row, repeated storeys) fits its walls, and the forward test alone often passes, but the
-target scanner's view through the doorways then crosses the source's walls (about 30 % of the target
-planes in the source's free space against 0.1 % for the right match, on the small_interior campaign).
+target scanner's view through the doorways then crosses the source's walls: many of the target's planes
+lie in the source's free space, where the right match has next to none.
 """
 
 from __future__ import annotations

@@ -157,7 +157,7 @@ def freespace_violations(
     of each point is ``margin_m`` + that length, and a point whose plane contains the ray within the
     reach (g <= reach: a wall in the plane of the scanner, e.g. the inner face of a wall whose doorway
     the scanner stands in, which it sees at 0 deg and so never returns from) is not testable at all:
-    at the true pose of large_hall 1->9 such points were 6 % of the source samples, all "violations"."""
+    at the true pose every such point would be a "violation"."""
     q = np.asarray(q, float)
     r = np.linalg.norm(q, axis=1)
     seen = np.isfinite(rt)
