@@ -304,7 +304,7 @@ def _campaign_test(ba, pose: list, est: dict, draws: int = 20000, seed: int = 0)
     network are not independent samples: they share their registrations (every pose of a chain carries
     its first link's error), so under an honest covariance their mean NEES/dof spreads far wider than
     chi-square(6m)/(6m) - with all poses on one link, as wide as chi-square(6)/6 ([0.21, 2.41] at 95 %).
-    With the joint covariance S of the adjusted poses (core/adjustment.py:joint_pose_covariance, the same
+    With the joint covariance S of the adjusted poses (core/adjustment/marginals.py joint_pose_covariance, the same
     solve whose diagonal blocks C_k the poses state) the statistic q = sum_k d_k^T C_k^-1 d_k / (6m) has,
     for d ~ N(0, S), mean 1 and the distribution of a weighted sum of chi-square(1) (weights: the
     eigenvalues of W^1/2 S W^1/2, W = blockdiag(C_k^-1)); its 2.5 / 97.5 % quantiles are taken from

@@ -1,4 +1,4 @@
-"""Benchmark and figures of the block adjustment (core/adjustment.py).
+"""Benchmark and figures of the block adjustment (core/adjustment/).
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/bench_adjustment.py
         [--scans 100 1000 5000] [--regs-per-scan 5]

@@ -1,4 +1,4 @@
-"""Benchmark of core/icp.py: a pair of ~300k-point scans at 5 cm voxels, start 3 deg / 300 mm off.
+"""Benchmark of core/icp/: a pair of ~300k-point scans at 5 cm voxels, start 3 deg / 300 mm off.
 
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/bench_icp.py [--pairs N] [--own]
 

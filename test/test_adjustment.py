@@ -1,4 +1,4 @@
-"""Block adjustment (core/adjustment.py) against ground truth, an independent dense solver and the
+"""Block adjustment (core/adjustment/) against ground truth, an independent dense solver and the
 geodetic identities (sum of partial redundancies = n - u)."""
 
 from __future__ import annotations

@@ -131,7 +131,7 @@ def test_stage_undetermined_prior_and_switch(camp, vox):
 
 
 def test_search_within_the_prior_window(camp, vox):
-    """With a prior (core/registration.py runs this when the ICP from a determined prior is rejected)
+    """With a prior (core/registration/ runs this when the ICP from a determined prior is rejected)
     the search keeps to the prior's 3-sigma region: every hypothesis lies within its yaw and plan
     window, the ICP from them (with the prior's test) registers a start 0.5 m / 5 deg off; a prior
     whose window misses the truth gives no accepted result (the prior test rejects what the ICP finds)."""

@@ -1,4 +1,4 @@
-"""Tests of core/icp.py on small ray-cast scenes (boxes), built here so they run without the simulator.
+"""Tests of core/icp/ on small ray-cast scenes (boxes), built here so they run without the simulator.
 
 The scene helpers (``room_scene``, ``corridor_scene``, ``scan``) are also used by bench/bench_icp.py.
 """

@@ -5,7 +5,7 @@ for the same result. Beside each builder is its reader, for the node that receiv
 - prealignment: the prior relative to its predecessor (/tls/prealignment/relative), the absolute prior
   (/tls/prealignment) and the prior's status record with its values (app/priors.py ``prior_values``);
 - ICP registration: one /tls/registrations pose per accepted pairwise registration, and the status
-  records: the datum scan, every pairwise registration (core/registration.py ``pair_record``) and a
+  records: the datum scan, every pairwise registration (core/registration/records.py ``pair_record``) and a
   scan that could not be registered;
 - block adjustment back to the ICP stage: the network's relative poses to the latest registered scan
   (/tls/network/relative_poses) and the adjusted poses (/tls/scan_poses, built by io/outputs.py).
@@ -126,7 +126,7 @@ class IcpOutputs(NamedTuple):
 
 
 def icp_outputs(index: int, outcome, stamp_ns: int) -> IcpOutputs:
-    """The messages of the registration outcome of scan ``index`` (core/registration.py ``RegistrationOutcome``):
+    """The messages of the registration outcome of scan ``index`` (core/registration/records.py ``RegistrationOutcome``):
     /tls/registrations (nav_msgs/Odometry, frame = scan A, child = scan B, T_a_b and its covariance) for
     each accepted pair, and /tls/network/status with the datum record (the first scan: role 'datum'),
     every pair's record and, when none was accepted, the scan's 'failed' record (role 'unregistered': a

@@ -105,7 +105,7 @@ class NetworkState:
     adjustment: dict
 
 
-#: the datum of the block adjustment (core/adjustment.py ``BlockAdjustment.set_datum``)
+#: the datum of the block adjustment (core/adjustment/block_adjustment.py ``BlockAdjustment.set_datum``)
 DATUMS = ("levelled", "first", "free", "control")
 
 

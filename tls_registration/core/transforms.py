@@ -169,7 +169,7 @@ def orthonormalize(T: np.ndarray) -> np.ndarray:
     Products like ``T_a @ inv(T_a) @ T`` with ``inv`` using ``R^T`` double a rotation's departure from
     orthonormality; chained scan after scan (a registration inherits its reference's, the new pose gets
     twice that) it grows exponentially: 1e-13 at the 5th scan of a chain, 1 % at the 40th.  Poses and
-    measurements are projected back where they enter the network (core/adjustment.py)."""
+    measurements are projected back where they enter the network (core/adjustment/)."""
     A = np.array(T, dtype=float, copy=True)
     R = A[..., :3, :3]
     U, _, Vt = np.linalg.svd(R)

@@ -3,7 +3,7 @@
 For a new scan B with its prior pose (prealignment) the stage (:mod:`.stage`)
 1. finds candidate neighbours by overlap: the registered scans whose coarse voxels intersect B's
    voxels placed by the prior (core/overlap.py), ranked by shared voxels;
-2. registers B against the best ``max_neighbours`` of them with the fine ICP (core/icp.py), each
+2. registers B against the best ``max_neighbours`` of them with the fine ICP (core/icp/), each
    seeded by the prior expressed relative to that neighbour (:mod:`.start`: the start and its
    covariance), with the start's covariance for the Mahalanobis plausibility test; when the ICP from
    the prior is not accepted, the search strategies of :mod:`.search` and :mod:`.axial_search`
