@@ -128,7 +128,8 @@ class IcpOutputs(NamedTuple):
 def icp_outputs(index: int, outcome, stamp_ns: int) -> IcpOutputs:
     """The messages of the registration outcome of scan ``index``
     (core/registration/records.py ``RegistrationOutcome``): /tls/registrations (nav_msgs/Odometry, frame =
-    scan A, child = scan B, T_a_b and its covariance) for each accepted pair, and /tls/network/status with the datum record (the first scan: role 'datum'),
+    scan A, child = scan B, T_a_b and its covariance) for each accepted pair, and /tls/network/status with
+    the datum record (the first scan: role 'datum'),
     every pair's record and, when none was accepted, the scan's 'failed' record (role 'unregistered': a
     later scan may still connect it)."""
     sid = scan_id(index)
