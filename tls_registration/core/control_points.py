@@ -32,6 +32,7 @@ import numpy as np
 
 from .config import POSITIVE, ConfigError, load_section
 from .quality import control_point_table
+from .scan import scan_id
 from .targets import Target
 from .transforms import make_T, rpy_of
 
@@ -198,8 +199,21 @@ class ControlPointCheck:
     def evaluate(self, poses: dict[int, np.ndarray], scan_ids: dict[int, str] | None = None) -> dict:
         """The check-point report after an adjustment: ``poses`` = adjusted T_project_scan of the
         registered scans. Returns a JSON-ready dict (rows, Figure 31 table, fit, method, thresholds)."""
-        cfg = self.cfg
-        obs = []  # (scan, k, Target, X_project, C_project)
+        obs = self._targets_in_project(poses)
+        X = np.array([o[3] for o in obs]) if obs else np.zeros((0, 3))
+        out = self._report_head(len(obs))
+        T, reason = self._fit(X, obs) if obs else (None, "no targets extracted from the registered scans")
+        if T is None:
+            out["reason"] = reason
+        else:
+            self.T_fit = T
+            out.update(self._residuals(T, X, obs, scan_ids or {}))
+        self.last = out
+        return out
+
+    def _targets_in_project(self, poses: dict[int, np.ndarray]) -> list:
+        """(scan, k, Target, X_project, C_project) of every target of a registered scan."""
+        obs = []
         for s in sorted(self.targets):
             T = poses.get(s)
             if T is None:
@@ -207,12 +221,16 @@ class ControlPointCheck:
             R = T[:3, :3]
             for k, t in enumerate(self.targets[s]):
                 obs.append((s, k, t, R @ t.centre + T[:3, 3], R @ t.covariance @ R.T))
-        X = np.array([o[3] for o in obs]) if obs else np.zeros((0, 3))
-        out = {
+        return obs
+
+    def _report_head(self, n_targets: int) -> dict:
+        """The report before any fit: what was compared, how, and the thresholds."""
+        cfg = self.cfg
+        return {
             "role": cfg.role,
             "file": self.source,
             "n_control_points": len(self.points),
-            "n_targets": len(obs),
+            "n_targets": n_targets,
             "gate_m": cfg.match_gate_m,
             "method": (
                 "check points: the control points are not in the adjustment; targets of registered "
@@ -231,11 +249,10 @@ class ControlPointCheck:
             "not_seen": [c.name for c in self.points],
             "ok": False,
         }
-        if not obs:
-            out["reason"] = "no targets extracted from the registered scans"
-            self.last = out
-            return out
-        # the transform that matches most distinct control points
+
+    def _best_start(self, X: np.ndarray) -> tuple[np.ndarray | None, tuple]:
+        """Of the last fit, the identity and the triangle hypotheses, the transform that matches most
+        distinct control points (ties: the smaller mean distance), with its (count, -mean) key."""
         best, best_key = None, (-1, 0.0)
         cands = ([self.T_fit] if self.T_fit is not None else []) + [np.eye(4)] + self._hypotheses(X)
         for T in cands:
@@ -247,37 +264,41 @@ class ControlPointCheck:
             key = (len(set(j[ok].tolist())), -float(np.mean(d)))
             if key > best_key:
                 best, best_key = T, key
-        if best is None or best_key[0] < cfg.min_points:
-            out["reason"] = (
+        return best, best_key
+
+    def _fit(self, X: np.ndarray, obs: list) -> tuple[np.ndarray | None, str]:
+        """The rigid transform project -> control: from the best start, re-matched and re-fitted
+        (weights 1 / (trace(C_target)/3 + sigma_cp^2)) until it stops moving (5 rounds at most); or
+        None and the reason."""
+        cfg = self.cfg
+        T, best_key = self._best_start(X)
+        if T is None or best_key[0] < cfg.min_points:
+            return None, (
                 f"{max(best_key[0], 0)} control point(s) matched within the gate of "
                 f"{cfg.match_gate_m} m; the rigid fit needs >= {cfg.min_points} non-collinear"
             )
-            self.last = out
-            return out
-        T = best
-        w = None
         for _ in range(5):
             j = self._match(T, X)
             ok = np.nonzero(j >= 0)[0]
             Y = self.Xk[j[ok]]
             if len(set(j[ok].tolist())) < cfg.min_points or not _non_collinear(Y, 0.05):
-                out["reason"] = (
+                return None, (
                     f"{len(set(j[ok].tolist()))} distinct control points matched (collinear or "
                     f"fewer than {cfg.min_points}): no rigid fit"
                 )
-                self.last = out
-                return out
             w = np.array([1.0 / (np.trace(obs[i][4]) / 3 + self.points[jj].sigma ** 2) for i, jj in zip(ok, j[ok])])
             Tn = rigid_fit(X[ok], Y, w)
             if np.allclose(Tn, T, atol=1e-9):
-                T = Tn
-                break
+                return Tn, ""
             T = Tn
-        self.T_fit = T
+        return T, ""
+
+    def _residuals(self, T: np.ndarray, X: np.ndarray, obs: list, ids: dict) -> dict:
+        """The residual rows (guide Figure 31), the fit's summary, the unmatched targets and the control
+        points not seen, after the fit T."""
         j = self._match(T, X)
         ok = np.nonzero(j >= 0)[0]
         D = _apply(T, X[ok]) - self.Xk[j[ok]]
-        ids = scan_ids or {}
         rows = []
         for i, jj, d in zip(ok, j[ok], D):
             s, k, t, _, C = obs[i]
@@ -285,7 +306,7 @@ class ControlPointCheck:
             rows.append(
                 {
                     "target": self.points[jj].name,
-                    "scan": ids.get(s, f"scan_{s:04d}"),
+                    "scan": ids.get(s, scan_id(s)),
                     "id": f"{s}:{k}",
                     "used": True,
                     "kind": t.kind_name,
@@ -300,34 +321,30 @@ class ControlPointCheck:
                 }
             )
         n = len(rows)
-        out.update(
-            {
-                "rows": rows,
-                "table": control_point_table(rows),
-                "ok": True,
-                "fit": {
-                    "n": n,
-                    "n_distinct": len({r["target"] for r in rows}),
-                    "parameters": 6,
-                    "redundancy": 3 * n - 6,
-                    "T_control_project": T,
-                    "translation_m": T[:3, 3].tolist(),
-                    "rotation_deg": np.degrees(rpy_of(T)).tolist(),
-                    "rms_m": float(np.sqrt(np.mean(np.sum(D**2, axis=1)))),
-                    "method": "weighted least-squares rigid transform (Horn/Kabsch), weights 1 / (trace(C_target)/3 "
-                    "+ sigma_cp^2); redundancy = 3 n - 6",
-                },
-                "unmatched_targets": [
-                    {
-                        "scan": ids.get(obs[i][0], f"scan_{obs[i][0]:04d}"),
-                        "kind": obs[i][2].kind_name,
-                        "X_control": _apply(T, X[i : i + 1])[0].tolist(),
-                    }
-                    for i in range(len(obs))
-                    if j[i] < 0
-                ],
-                "not_seen": [c.name for jj, c in enumerate(self.points) if jj not in set(j[ok].tolist())],
-            }
-        )
-        self.last = out
-        return out
+        return {
+            "rows": rows,
+            "table": control_point_table(rows),
+            "ok": True,
+            "fit": {
+                "n": n,
+                "n_distinct": len({r["target"] for r in rows}),
+                "parameters": 6,
+                "redundancy": 3 * n - 6,
+                "T_control_project": T,
+                "translation_m": T[:3, 3].tolist(),
+                "rotation_deg": np.degrees(rpy_of(T)).tolist(),
+                "rms_m": float(np.sqrt(np.mean(np.sum(D**2, axis=1)))),
+                "method": "weighted least-squares rigid transform (Horn/Kabsch), weights 1 / (trace(C_target)/3 "
+                "+ sigma_cp^2); redundancy = 3 n - 6",
+            },
+            "unmatched_targets": [
+                {
+                    "scan": ids.get(obs[i][0], scan_id(obs[i][0])),
+                    "kind": obs[i][2].kind_name,
+                    "X_control": _apply(T, X[i : i + 1])[0].tolist(),
+                }
+                for i in range(len(obs))
+                if j[i] < 0
+            ],
+            "not_seen": [c.name for jj, c in enumerate(self.points) if jj not in set(j[ok].tolist())],
+        }
