@@ -23,9 +23,11 @@ import numpy as np
 
 from ..core.adjustment import relative_covariances
 from ..core.feedback import relative_of
+from ..core.ingest import ScanIngest
 from ..core.registration import pair_record
 from ..core.scan import PLACED, scan_id, scan_index, status_record
 from ..io import messages as M
+from ..io import reduced, target_cloud
 from .priors import prior_values
 
 
@@ -44,6 +46,26 @@ def status_output(stamp_ns: int, records: list[dict]) -> Output:
 
 
 # ---------------------------------------------------------------- prealignment
+def ingest_outputs(res, n_in: int, stamp_ns: int, values: dict | None = None, frame: str | None = None) -> list[Output]:
+    """The messages of an ingested scan (core/ingest.py ``IngestResult``; ``n_in`` points came in):
+    /tls/scans (the reduced scan) and /tls/targets, then /tls/network/status with the scan_ingest record
+    ('pending: ingested ...', the filter counts); a scan the ingest refused only the 'failed' record with
+    its reason. ``values`` adds to the record's values (the node: its source frame and timing, chunks);
+    ``frame`` is the source PointCloud2's frame id (an empty one is said in the summary)."""
+    scan = res.scan
+    vals = {**scan.filter_report, **(values or {})}
+    if not res.ok:
+        return [status_output(stamp_ns, [status_record(scan.id, "failed", scan.reason, "scan_ingest", stamp_ns, vals)])]
+    summary = ScanIngest.summary(res, n_in) + (" (empty frame_id)" if frame == "" else "")
+    return [
+        Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(stamp_ns, scan.id, res.reduced)),
+        Output("/tls/targets", M.POINTCLOUD2, target_cloud.to_msg(stamp_ns, scan.id, res.targets)),
+        status_output(
+            stamp_ns, [status_record(scan.id, "pending", f"ingested: {summary}", "scan_ingest", stamp_ns, vals)]
+        ),
+    ]
+
+
 def relative_prior_msg(stamp_ns: int, index: int, prior):
     """/tls/prealignment/relative: nav_msgs/Odometry, frame = the predecessor's scan id, child = the scan,
     pose T_p_b and its covariance (p's axes); the first scan (no predecessor): frame 'project' and the

@@ -26,14 +26,12 @@ from ..core import prealignment
 from ..core.adjustment import relative_covariances
 from ..core.config import ConfigError, site_reference_of
 from ..core.feedback import PoseUpdates, relative_of
-from ..core.ingest import ScanIngest
 from ..core.merged_map import MergedMap
 from ..core.network import Network, NetworkState
 from ..core.registration import RegistrationStage
-from ..core.scan import PLACED, Scan, scan_id, status_record
+from ..core.scan import PLACED, Scan, scan_id
 from ..core.settings import Settings
 from ..io import messages as M
-from ..io import reduced, target_cloud
 from ..io.control_points import control_point_check
 from ..io.outputs import NetworkOutputs, map_cloud
 from . import records
@@ -147,29 +145,10 @@ class Session:
         timing = ScanTiming(scan.index)
         self.timings.append(timing)
         timing.ingest_s = res.seconds
+        outs = records.ingest_outputs(res, n_in, scan.stamp_ns)
         if not res.ok:
-            return self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
-        sid = scan.id
-        outs = [
-            Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(scan.stamp_ns, sid, res.reduced)),
-            Output("/tls/targets", M.POINTCLOUD2, target_cloud.to_msg(scan.stamp_ns, sid, res.targets)),
-        ]
+            return outs + self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
         self.add_targets(scan.index, res.targets)
-        outs.append(
-            records.status_output(
-                scan.stamp_ns,
-                [
-                    status_record(
-                        sid,
-                        "pending",
-                        "ingested: " + ScanIngest.summary(res, n_in),
-                        "scan_ingest",
-                        scan.stamp_ns,
-                        res.scan.filter_report,
-                    )
-                ],
-            )
-        )
         # prealignment
         t0 = time.perf_counter()
         self._apply_manual(scan.index, scan.stamp_ns)

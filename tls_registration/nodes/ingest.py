@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import time
 
+from ..app import records
 from ..app.ingest import CloudIngest
 from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
-from ..io import reduced, target_cloud
-from .common import TARGETS_KEPT, TlsNode, node_config, params_dict, qos_events, qos_latched, run
+from .common import TARGETS_KEPT, TOPIC_KEYS, TlsNode, node_config, params_dict, qos_events, qos_latched, run
 
 
 class ScanIngestNode(TlsNode):
@@ -144,23 +144,14 @@ class ScanIngestNode(TlsNode):
         self._publish_result(res, n_in, stamp, msg.header.frame_id, extra)
 
     def _publish_result(self, res, n_in, stamp, frame, extra=None):
-        scan = res.scan
-        if not res.ok:
-            self._status(scan.id, "failed", scan.reason, stamp, {**scan.filter_report, **(extra or {})})
-            return
-        self.pub_targets(target_cloud.to_msg(stamp, scan.id, res.targets))
-        self.pub_scans(reduced.to_msg(stamp, scan.id, res.reduced))
-        summary = CloudIngest.summary(res, n_in)
-        if not frame:
-            summary += " (empty frame_id)"
-        self._status(
-            scan.id,
-            "pending",
-            f"ingested: {summary}",
-            stamp,
-            {**scan.filter_report, "ingest_s": f"{res.seconds:.3f}", "source_frame": frame, **(extra or {})},
-        )
-        self.get_logger().info(f"{scan.id}: {summary} in {res.seconds:.2f} s")
+        values = dict(extra or {})
+        if res.ok:
+            values.update({"ingest_s": f"{res.seconds:.3f}", "source_frame": frame})
+        pubs = {"scans": self.pub_scans, "targets": self.pub_targets, "status": self.pub_status}
+        for out in records.ingest_outputs(res, n_in, stamp, values, frame):
+            pubs[TOPIC_KEYS[out.topic]](out.msg)
+        if res.ok:
+            self.get_logger().info(f"{res.scan.id}: {CloudIngest.summary(res, n_in)} in {res.seconds:.2f} s")
 
     # ------------------------------------------------------------ watched folder source
     def on_watch(self):
