@@ -121,10 +121,11 @@ def test_icp_prior_mean_separate_from_start():
     assert np.linalg.norm(tf.delta(T_true, r_prior.T)[:3]) < 0.002
 
 
-def test_global_result_far_from_a_determined_prior_is_flagged(monkeypatch):
+def test_global_result_far_from_a_determined_prior_is_rejected(monkeypatch):
     """The ICP from a determined prior was rejected, the global fallback accepted a pose 23 m / 180 deg
-    from it (courtyard: symmetric facades): the stage flags it (chi-square against the prior) instead
-    of accepting it silently; with an undetermined prior there is nothing to compare with."""
+    from it (courtyard: symmetric facades): against a usable prior one such result is rejected (beyond
+    the prior's gate, no independent neighbour confirms it) and the scan is placed by its prior; with an
+    undetermined prior there is nothing to compare with."""
     from tls_registration.core import global_search, icp
     from tls_registration.core.registration import RegistrationStage
     from tls_registration.core.voxels import reduce
@@ -145,16 +146,18 @@ def test_global_result_far_from_a_determined_prior_is_flagged(monkeypatch):
     rng = np.random.default_rng(2)
     pts = rng.uniform(-3, 3, (5000, 3))
     cov = np.diag([0.25**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(2.5) ** 2])
-    for prior_cov, status in ((cov, "flagged"), (np.diag([1e6, 1e6, 1.0, 1e-6, 1e-6, 1e3]), "accepted")):
+    for prior_cov, status in ((cov, "rejected"), (np.diag([1e6, 1e6, 1.0, 1e-6, 1e-6, 1e3]), "accepted")):
         st = RegistrationStage({}, voxel_size=0.05)
         st.add_scan(0, reduce(pts, 0.05))
         st.register(0, np.eye(4), np.eye(6) * 1e-6)
         st.add_scan(1, reduce(pts, 0.05))
         out = st.register(1, np.eye(4), prior_cov)
-        res = out.accepted[-1].result
-        assert res.status == status, res.reasons
-        if status == "flagged":
-            assert "disagrees with the prior" in res.reasons[-1]
+        res = out.pairs[-1].result
+        assert out.pairs[-1].start == "global" and res.status == status, res.reasons
+        if status == "rejected":
+            assert not out.accepted and 1 in st.islands and np.allclose(st.poses[1], np.eye(4))
+            assert any("disagrees with the prior" in r and "23.00 m and 180.0 deg" in r for r in res.reasons)
+            assert "not confirmed by an independent neighbour" in res.reasons[-1]
 
 
 def test_rms_limit_covers_the_plane_thickness_of_large_voxels():

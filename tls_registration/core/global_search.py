@@ -48,10 +48,17 @@ from scipy.spatial.transform import Rotation
 from . import icp
 from .config import NON_NEGATIVE, POSITIVE, load_section
 from .overlap import freespace_violations
-from .transforms import make_T
+from .transforms import delta, make_T
 from .voxels import VoxelCloud
 
-__all__ = ["GlobalSearchConfig", "Hypothesis", "global_register", "global_hypotheses", "global_then_icp"]
+__all__ = [
+    "GlobalSearchConfig",
+    "Hypothesis",
+    "distinct_poses",
+    "global_register",
+    "global_hypotheses",
+    "global_then_icp",
+]
 
 
 @dataclass
@@ -66,6 +73,13 @@ class GlobalSearchConfig:
     n_verify: hypotheses verified with the ICP in :func:`global_then_icp`.
     icp_coarse_distance_m: the ICP's first correspondence distance from a hypothesis (>= the
         hypothesis error: half a yaw step at the range of the scan plus a cell).
+    ambiguity_score_ratio, ambiguity_overlap_ratio: the ambiguity test of :func:`global_then_icp`: after
+        an accepted hypothesis the others among the ``n_verify`` scoring at least ``ambiguity_score_ratio``
+        of its score are verified too; one that the ICP accepts at a pose its covariance does not cover,
+        with at least ``ambiguity_overlap_ratio`` of the accepted one's overlap, makes the result ambiguous
+        (the overlap fraction is no measure of which fits better: in a plain hall the 180-degree twin of a
+        pair can match more of the source than the true pose, the source's dense near field landing on the
+        target's).
     """
 
     cell_m: float = field(default=0.2, metadata=POSITIVE)
@@ -83,6 +97,8 @@ class GlobalSearchConfig:
     max_dz_m: float = field(default=5.0, metadata=NON_NEGATIVE)
     n_verify: int = field(default=6, metadata={"min": 1})
     icp_coarse_distance_m: float = field(default=1.5, metadata=POSITIVE)
+    ambiguity_score_ratio: float = field(default=0.6, metadata=NON_NEGATIVE)
+    ambiguity_overlap_ratio: float = field(default=0.25, metadata=NON_NEGATIVE)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> GlobalSearchConfig:
@@ -460,40 +476,117 @@ def global_then_icp(
     n = min(len(hyps), n_verify or gcfg.n_verify)
     icfg = replace(cfg, coarse_max_distance=max(cfg.coarse_max_distance, gcfg.icp_coarse_distance_m))
     best_rej = None
-    img = None
+    img: list = []
     for k, h in enumerate(hyps[:n]):
-        if prior is None:
-            res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=None)
-        else:
-            res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=prior[1], T_prior=prior[0])
-        note = (
-            f"from the global search ({what}): yaw hypothesis {k + 1} of {n}, score "
-            f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)"
-        )
-        res.reasons = [note] + list(res.reasons)
-        if res.accepted and res.weak_directions and prior is None:
-            # without a prior nothing holds a weakly determined direction: such a hypothesis cannot be
-            # told from its neighbours along that direction (repeated trees, a corridor)
-            res.accepted, res.status = False, "rejected"
-            res.reasons.append(
-                "rejected: a registration found without a prior must determine every direction "
-                f"({len(res.weak_directions)} weakly determined)"
-            )
+        res = _verify(source, target_model, cfg, icfg, h, k, n, what, prior, img)
         if res.accepted:
-            if img is None:
-                img = freespace_image(source)
-            fs = reverse_freespace_fraction(source, target_model, res.T, cfg.freespace_margin_m, img)
-            if fs > cfg.max_freespace_fraction:
-                res.accepted, res.status = False, "rejected"
-                res.reasons.append(
-                    f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the "
-                    f"source scanner saw through (more than {cfg.freespace_margin_m:.2f} m before "
-                    f"its nearest return; limit {cfg.max_freespace_fraction:.0%})"
-                )
-        if res.accepted:
+            _ambiguity(source, target_model, cfg, icfg, gcfg, hyps[:n], k, res, what, prior, img)
             res.time_s = time.perf_counter() - t0
             return res
         if best_rej is None or res.n_correspondences > best_rej.n_correspondences:
             best_rej = res
     best_rej.time_s = time.perf_counter() - t0
     return best_rej
+
+
+def _verify(
+    source: VoxelCloud,
+    target_model: icp.ReferenceModel,
+    cfg: icp.ICPConfig,
+    icfg: icp.ICPConfig,
+    h: Hypothesis,
+    k: int,
+    n: int,
+    what: str,
+    prior,
+    img: list,
+) -> icp.RegistrationResult:
+    """The fine ICP from hypothesis ``h`` (number ``k`` of ``n``) with the tests a result of the search
+    must pass beyond the ICP's own: without a prior every direction determined, and the reverse
+    free-space test.  ``img``: the source's free-space image, computed on the first use and kept there."""
+    if prior is None:
+        res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=None)
+    else:
+        res = icp.register_voxels(source, target_model, h.T, icfg, prior_cov=prior[1], T_prior=prior[0])
+    note = (
+        f"from the global search ({what}): yaw hypothesis {k + 1} of {n}, score "
+        f"{h.score:.0f} (yaw {h.yaw_deg:.1f} deg in the levelled frames)"
+    )
+    res.reasons = [note] + list(res.reasons)
+    if res.accepted and res.weak_directions and prior is None:
+        # without a prior nothing holds a weakly determined direction: such a hypothesis cannot be
+        # told from its neighbours along that direction (repeated trees, a corridor)
+        res.accepted, res.status = False, "rejected"
+        res.reasons.append(
+            "rejected: a registration found without a prior must determine every direction "
+            f"({len(res.weak_directions)} weakly determined)"
+        )
+    if res.accepted:
+        if not img:
+            img.append(freespace_image(source))
+        fs = reverse_freespace_fraction(source, target_model, res.T, cfg.freespace_margin_m, img[0])
+        if fs > cfg.max_freespace_fraction:
+            res.accepted, res.status = False, "rejected"
+            res.reasons.append(
+                f"reverse free-space conflict: {fs:.0%} of the target planes lie in space the "
+                f"source scanner saw through (more than {cfg.freespace_margin_m:.2f} m before "
+                f"its nearest return; limit {cfg.max_freespace_fraction:.0%})"
+            )
+    return res
+
+
+def distinct_poses(r1: icp.RegistrationResult, r2: icp.RegistrationResult, cfg: icp.ICPConfig) -> tuple[bool, str]:
+    """Whether two accepted results are different poses, not one pose found twice: their difference is
+    beyond the chi-square gate ``prior_chi2`` of their summed covariances (the stated uncertainty does not
+    cover both) and more than two voxels or 0.5 deg.  (distinct, 'X m and Y deg apart')."""
+    d = delta(r1.T, r2.T)
+    C = r1.covariance + r2.covariance
+    try:
+        chi2 = float(d @ np.linalg.solve(C, d))
+    except np.linalg.LinAlgError:
+        chi2 = float(d @ np.linalg.pinv(C) @ d)
+    dt, dr = float(np.linalg.norm(d[:3])), float(np.degrees(np.linalg.norm(d[3:])))
+    far = dt > 2 * cfg.voxel_size or dr > 0.5
+    return bool(far and chi2 > cfg.prior_chi2), f"{dt:.2f} m and {dr:.1f} deg apart (chi-square {chi2:.3g})"
+
+
+def _ambiguity(
+    source: VoxelCloud,
+    target_model: icp.ReferenceModel,
+    cfg: icp.ICPConfig,
+    icfg: icp.ICPConfig,
+    gcfg: GlobalSearchConfig,
+    hyps: list,
+    k_acc: int,
+    res: icp.RegistrationResult,
+    what: str,
+    prior,
+    img: list,
+) -> None:
+    """The ambiguity test on the accepted result ``res`` of hypothesis ``k_acc``: the later hypotheses
+    that score near it (at least ``ambiguity_score_ratio`` of its score) are verified too; one the ICP
+    also accepts, at a pose ``res``'s covariance does not cover (:func:`distinct_poses`) and with nearly
+    its overlap (``ambiguity_overlap_ratio``), means the scene repeats (a hall symmetric under a
+    180-degree turn, rooms in a row): the data cannot tell the two apart, and ``res`` is rejected with
+    both poses in its reason rather than kept with a sub-millimetre sigma for one of them."""
+    s_acc = hyps[k_acc].score
+    for k in range(k_acc + 1, len(hyps)):
+        h = hyps[k]
+        if h.score < gcfg.ambiguity_score_ratio * s_acc:
+            break  # ranked by score: the rest score lower still
+        d = delta(res.T, h.T)
+        if np.linalg.norm(d[:3]) <= gcfg.nms_dist_m and np.degrees(np.linalg.norm(d[3:])) <= gcfg.nms_yaw_deg:
+            continue  # a start near the accepted pose: it converges there
+        r2 = _verify(source, target_model, cfg, icfg, h, k, len(hyps), what, prior, img)
+        if not r2.accepted or r2.overlap_fraction < gcfg.ambiguity_overlap_ratio * res.overlap_fraction:
+            continue
+        distinct, apart = distinct_poses(res, r2, cfg)
+        if distinct:
+            res.accepted, res.status = False, "rejected"
+            res.reasons.append(
+                f"ambiguous: yaw hypothesis {k + 1} (score {h.score:.0f} against {s_acc:.0f}) fits as well, "
+                f"{apart} (overlap {r2.overlap_fraction:.0%} against {res.overlap_fraction:.0%}, RMS "
+                f"{r2.rms_m * 1e3:.2f} against {res.rms_m * 1e3:.2f} mm): a symmetric or repeated scene, the "
+                "data cannot tell the two apart"
+            )
+            return

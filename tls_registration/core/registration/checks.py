@@ -4,10 +4,12 @@ whether a result determines its translation well enough to confirm another."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .. import icp
-from ..global_search import freespace_image, reverse_freespace_fraction
+from ..global_search import distinct_poses, freespace_image, reverse_freespace_fraction
 from ..transforms import delta, rotate_cov
 from ..voxels import VoxelCloud
 
@@ -83,19 +85,75 @@ def reverse_check(
     return res
 
 
-def prior_flag(
+def prior_gate(
     res: icp.RegistrationResult, T_a: np.ndarray, T_prior: np.ndarray, prior_cov: np.ndarray, config: icp.ICPConfig
-) -> None:
-    """A global-search result against a *determined* prior (the ICP from the prior was rejected): if
-    it disagrees with the prior beyond the prior's covariance it is flagged, not silently accepted -
-    either the prior was wrong (then the flag asks for a check) or the search matched symmetric
-    facades (a pose turned by 180 deg)."""
+) -> dict | None:
+    """The prior's gate on a global-search result against a *determined* prior (the search ran without
+    it): None when ``delta(T_a T, T_prior)`` passes the chi-square test with the prior's plus the result's
+    covariance.  Otherwise the disagreement is noted on the result (still accepted by the ICP: the caller
+    decides, see :func:`confirm_against_prior` and :func:`reject_against_prior`) and returned:
+    {'chi2', 'd' (6, project axes)}."""
     T_b = T_a @ res.T
     d = delta(T_b, T_prior)
-    chi2 = prior_chi2(d, prior_cov, rotate_cov(res.covariance, T_a[:3, :3]))
-    if chi2 > config.prior_chi2:
-        res.status = "flagged"
-        res.reasons = list(res.reasons) + [
-            f"disagrees with the prior: chi-square {chi2:.1f} > {config.prior_chi2:.1f} (6 dof, p=0.999); "
-            f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior"
-        ]
+    C_res = rotate_cov(res.covariance, T_a[:3, :3])
+    chi2 = prior_chi2(d, prior_cov, C_res)
+    if chi2 <= config.prior_chi2:
+        return None
+    P = np.where(np.isfinite(prior_cov), prior_cov, 0.0)
+    s_t = float(np.sqrt(max(np.trace(P[:3, :3]), 0.0)))
+    s_r = float(np.degrees(np.sqrt(max(np.trace(P[3:, 3:]), 0.0))))
+    res.reasons = list(res.reasons) + [
+        f"disagrees with the prior: chi-square {chi2:.3g} > {config.prior_chi2:.1f} (6 dof, p=0.999); "
+        f"{np.linalg.norm(d[:3]):.2f} m and {np.degrees(np.linalg.norm(d[3:])):.1f} deg from the prior "
+        f"(its stated sigma {s_t * 1e3:.0f} mm, {s_r:.2f} deg)"
+    ]
+    return {"chi2": chi2, "d": d}
+
+
+def confirm_against_prior(held: list, poses: dict, islands: set, config: icp.ICPConfig) -> bool:
+    """The prior is evidence, not a veto: the global-search results ``held`` ((pair, disagreement of
+    :func:`prior_gate`), each accepted by the
+    ICP and its free-space tests but beyond the prior's gate) are accepted when two of them, against
+    independent neighbours placed in the network (not islands), put the new scan at the same project pose
+    (:func:`~tls_registration.core.global_search.distinct_poses` false) and each determines every
+    direction.  Both then carry the event "prior inconsistent by ..." (the prior is what is doubtful);
+    True when accepted."""
+    last, dis_last = held[-1]
+    if last.a in islands or last.result.weak_directions:
+        return False
+    for p, dis_p in held[:-1]:
+        if p.a in islands or p.result.weak_directions:
+            continue
+        r1, r2 = _in_project(p, poses), _in_project(last, poses)
+        distinct, apart = distinct_poses(r1, r2, config)
+        if distinct:
+            continue
+        for q, other, dis in ((p, last, dis_p), (last, p, dis_last)):
+            q.result.accepted, q.result.status = True, "flagged"
+            q.result.reasons = list(q.result.reasons) + [
+                f"prior inconsistent by {np.linalg.norm(dis['d'][:3]):.2f} m and "
+                f"{np.degrees(np.linalg.norm(dis['d'][3:])):.1f} deg (chi-square {dis['chi2']:.3g}): the global "
+                f"searches against scan_{q.a:04d} and scan_{other.a:04d} (independent neighbours) place the scan "
+                f"at the same pose ({apart}); the prior is doubtful, the registration kept"
+            ]
+        return True
+    return False
+
+
+def _in_project(p, poses: dict) -> icp.RegistrationResult:
+    """A pair's result as the new scan's project pose (T_a T, covariance in project axes)."""
+    T_a = poses[p.a]
+    return replace(p.result, T=T_a @ p.result.T, covariance=rotate_cov(p.result.covariance, T_a[:3, :3]))
+
+
+def reject_against_prior(res: icp.RegistrationResult, n_held: int) -> None:
+    """A global-search result beyond a usable prior's gate that no independent neighbour confirmed is
+    rejected, and the reason says which of the two is doubtful: only the prior speaks against it, so
+    either the prior (if its chain of carries is off) or the registration (a symmetric or repeated scene
+    matched in the wrong place) is wrong, and one registration cannot tell which."""
+    res.accepted, res.status = False, "rejected"
+    res.reasons = list(res.reasons) + [
+        "rejected: beyond the prior's gate and not confirmed by an independent neighbour "
+        f"({n_held} search result(s) beyond the gate, none agreeing with another): either the prior is wrong "
+        "or the search matched a symmetric or repeated part of the scene; placed by its prior instead"
+    ]

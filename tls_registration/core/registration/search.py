@@ -17,7 +17,14 @@ from .. import global_search, icp
 from ..transforms import boxplus, delta
 from ..voxels import VoxelCloud
 from .axial_search import AxialSearch
-from .checks import largest_translation_sigma, prior_flag, prior_undetermined, within_prior
+from .checks import (
+    confirm_against_prior,
+    largest_translation_sigma,
+    prior_gate,
+    prior_undetermined,
+    reject_against_prior,
+    within_prior,
+)
 from .records import PairwiseRegistration, RegistrationOutcome
 from .start import level_of
 
@@ -248,12 +255,21 @@ class PriorSearch(AxialSearch):
         start, core/global_search.py) against the best ``global_neighbours`` candidates by overlap, or
         without a usable overlap the most recently registered scans.  Roll and pitch come from the prior
         (inclinometer) and the neighbour's pose.  Each attempt is appended to ``out.pairs``; True when
-        one was accepted (it then places the scan like any accepted pair)."""
+        one was accepted (it then places the scan like any accepted pair).
+
+        Against a usable prior (determined in x, y and yaw) a result beyond the prior's gate is not kept
+        on its own (:func:`.checks.prior_gate`): the search matches a symmetric or repeated scene as
+        readily as the right one (a hall turned by 180 deg), and a flag would put the scan 13 m off with a
+        sub-millimetre sigma.  The prior is evidence, not a veto: when the searches against two
+        independent neighbours (not islands) place the scan at the same pose, both are accepted with the
+        event "prior inconsistent by ..." (:func:`.checks.confirm_against_prior`)."""
         if not self.global_search:
             return False
         order = [i for i, _, frac in ranked if frac > 0] + sorted(self.refs, reverse=True)
         cand = [i for i in dict.fromkeys(order) if i != index][: self.global_neighbours]
         R_ls = level_of(T_prior)
+        usable = prior_cov is not None and not prior_undetermined(prior_cov)
+        held: list[PairwiseRegistration] = []  # accepted by the search, beyond the prior's gate
         for a in cand:
             res = global_search.global_then_icp(
                 self.voxels[index],
@@ -263,9 +279,16 @@ class PriorSearch(AxialSearch):
                 T_level_source=R_ls,
                 T_level_target=level_of(self.poses[a]),
             )
-            if res.accepted and prior_cov is not None and not prior_undetermined(prior_cov):
-                prior_flag(res, self.poses[a], T_prior, prior_cov, self.config)
-            out.pairs.append(PairwiseRegistration(a, index, res, "global"))
+            pair = PairwiseRegistration(a, index, res, "global")
+            out.pairs.append(pair)
+            dis = prior_gate(res, self.poses[a], T_prior, prior_cov, self.config) if res.accepted and usable else None
+            if dis is not None:
+                held.append((pair, dis))
+                if confirm_against_prior(held, self.poses, self.islands, self.config):
+                    return True
+                continue
             if res.accepted:
-                return True
-        return False
+                break
+        for p, _ in held:
+            reject_against_prior(p.result, len(held))
+        return bool(out.pairs) and out.pairs[-1].result.accepted

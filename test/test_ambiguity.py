@@ -1,0 +1,116 @@
+"""No confidently wrong pose (issue 23): a plain rectangular hall repeats under a 180-degree turn, so the
+global search's twin fits as well as the truth - it must be rejected as ambiguous, never kept with a
+sub-millimetre sigma; a global-search result beyond a usable prior's gate is kept only when independent
+neighbours confirm it (then with the event "prior inconsistent by ...")."""
+
+import numpy as np
+import pytest
+from test_icp import errors, pose, scan
+
+from tls_registration.core import global_search as gs
+from tls_registration.core import icp
+from tls_registration.core import transforms as tf
+from tls_registration.core.registration import RegistrationStage
+from tls_registration.core.voxels import reduce
+
+HALL = (np.array([0.0, 0.0, 0.0]), np.array([12.0, 7.0, 3.5]), [])  # no distinguishing feature
+
+
+def _confidently_wrong(res, T_true) -> bool:
+    """Error beyond 5 sigma of the stated covariance and beyond 5 mm / 0.05 deg (CONTEXT: the worst case)."""
+    d = tf.delta(T_true, res.T)
+    dt, dr = errors(res.T, T_true)
+    z = np.abs(d) / np.maximum(res.sigmas, 1e-12)
+    return bool(res.accepted and np.max(z) > 5 and (dt > 0.005 or dr > 0.05))
+
+
+@pytest.fixture(scope="module")
+def hall_pair():
+    Ta, Tb = pose(3.0, 2.5, 1.5, 20.0), pose(8.0, 4.2, 1.4, 130.0)
+    A, B = scan(HALL, Ta, 40_000, seed=1), scan(HALL, Tb, 40_000, seed=2)
+    cfg = icp.ICPConfig()
+    return (
+        cfg,
+        reduce(A, cfg.voxel_size, viewpoint=np.zeros(3)),
+        reduce(B, cfg.voxel_size, viewpoint=np.zeros(3)),
+        Ta,
+        Tb,
+    )
+
+
+def test_symmetric_hall_global_search_is_ambiguous(hall_pair):
+    """Without a prior the best hypothesis is the 180-degree twin (4.2 m off); the true pose, hypothesis 2,
+    fits as well: the result is rejected as ambiguous, not accepted with its 0.1 mm sigma."""
+    cfg, va, vb, Ta, Tb = hall_pair
+    ref = icp.ReferenceModel.from_voxels(va, config=cfg)
+    T_true = tf.inv(Ta) @ Tb
+    res = gs.global_then_icp(vb, ref, cfg)
+    assert not _confidently_wrong(res, T_true), res.reasons
+    assert not res.accepted and any(r.startswith("ambiguous:") and "180.0 deg apart" in r for r in res.reasons)
+
+
+def test_symmetric_hall_stage_from_prior_and_without(hall_pair):
+    """The stage in the same hall: from an honest prior (0.25 m / 4 deg) the ICP finds the true pose; from
+    an undetermined prior (only the global search) the scan is not registered but placed by its prior -
+    in neither case a 180-degree-turned pose with a small sigma."""
+    cfg, va, vb, Ta, Tb = hall_pair
+    rng = np.random.default_rng(5)
+    good = np.diag([0.25**2] * 3 + [np.radians(0.05) ** 2] * 2 + [np.radians(4.0) ** 2])
+    undetermined = np.diag([1e6, 1e6, 1.0, np.radians(0.05) ** 2, np.radians(0.05) ** 2, 1e3])
+    for cov, want in ((good, True), (undetermined, False)):
+        st = RegistrationStage({}, voxel_size=cfg.voxel_size)
+        st.add_scan(0, va)
+        st.register(0, Ta, np.eye(6) * 1e-8)
+        st.add_scan(1, vb)
+        T_prior = tf.boxplus(Tb, np.r_[rng.normal(0, 0.15, 3) * [1, 1, 0.1], 0, 0, np.radians(2.0)])
+        out = st.register(1, T_prior, cov)
+        for p in out.pairs:
+            assert not _confidently_wrong(p.result, tf.inv(Ta) @ Tb), p.result.reasons
+        assert bool(out.accepted) is want, [p.result.reasons for p in out.pairs]
+        if want:
+            assert errors(st.poses[1], Tb)[0] < 0.005
+        else:
+            assert 1 in st.islands and np.allclose(st.poses[1], T_prior)
+            assert "ambiguous" in out.reason
+
+
+def test_global_twin_against_prior_confirmed_by_two_neighbours(monkeypatch):
+    """The prior is evidence, not a veto: when the global searches against two independent registered
+    neighbours place the scan at the same pose 2 m from a prior of 26 mm, both are kept (flagged) with
+    "prior inconsistent by ..."; when they place it at different poses, both are rejected."""
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(-3, 3, (5000, 3))
+    T0, T1 = np.eye(4), tf.from_xyz_rpy([4.0, 0.0, 0.0], [0.0, 0.0, np.radians(30.0)])
+    T_new = tf.from_xyz_rpy([2.0, 2.0, 0.0], [0.0, 0.0, np.radians(60.0)])
+    monkeypatch.setattr(
+        icp,
+        "register_voxels",
+        lambda *a, **k: icp.RegistrationResult(np.eye(4), np.eye(6), False, "rejected", ["residual RMS too high"]),
+    )
+    cov = np.diag([0.015**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(0.5) ** 2])
+    T_prior = tf.boxplus(T_new, np.r_[2.0, 0.3, 0.0, 0.0, 0.0, 0.0])
+    for shift, want in ((0.0, "flagged"), (0.8, "rejected")):
+
+        def fake(source, model, *a, **k):
+            T_ref = T0 if model is st.refs[0].model else T1
+            T_b = T_new if model is st.refs[0].model else tf.boxplus(T_new, np.r_[shift, 0, 0, 0, 0, 0])
+            return icp.RegistrationResult(
+                tf.inv(T_ref) @ T_b, np.eye(6) * 1e-8, True, "accepted", ["from the global search (no usable prior)"]
+            )
+
+        monkeypatch.setattr(gs, "global_then_icp", fake)
+        st = RegistrationStage({}, voxel_size=0.05)
+        for k, T in ((0, T0), (1, T1)):
+            st.add_scan(k, reduce(pts, 0.05))
+            st.set_pose(k, T)
+        st.add_scan(2, reduce(pts, 0.05))
+        out = st.register(2, T_prior, cov)
+        glob = [p for p in out.pairs if p.start == "global"]
+        assert len(glob) == 2 and all(p.result.status == want for p in glob), [
+            (p.result.status, p.result.reasons) for p in glob
+        ]
+        if want == "flagged":
+            assert all(any(r.startswith("prior inconsistent by 2.02 m") for r in p.result.reasons) for p in glob)
+            assert errors(st.poses[2], T_new)[0] < 1e-6 and 2 not in st.islands
+        else:
+            assert 2 in st.islands and all("not confirmed" in p.result.reasons[-1] for p in glob)
