@@ -89,17 +89,19 @@ def test_global_twin_against_prior_confirmed_by_two_neighbours(monkeypatch):
     )
     cov = np.diag([0.015**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(0.5) ** 2])
     T_prior = tf.boxplus(T_new, np.r_[2.0, 0.3, 0.0, 0.0, 0.0, 0.0])
+    stage = {}
     for shift, want in ((0.0, "flagged"), (0.8, "rejected")):
 
-        def fake(source, model, *a, **k):
-            T_ref = T0 if model is st.refs[0].model else T1
-            T_b = T_new if model is st.refs[0].model else tf.boxplus(T_new, np.r_[shift, 0, 0, 0, 0, 0])
+        def fake(source, model, *a, shift=shift, **k):
+            first = model is stage["st"].refs[0].model
+            T_ref = T0 if first else T1
+            T_b = T_new if first else tf.boxplus(T_new, np.r_[shift, 0, 0, 0, 0, 0])
             return icp.RegistrationResult(
                 tf.inv(T_ref) @ T_b, np.eye(6) * 1e-8, True, "accepted", ["from the global search (no usable prior)"]
             )
 
         monkeypatch.setattr(gs, "global_then_icp", fake)
-        st = RegistrationStage({}, voxel_size=0.05)
+        st = stage["st"] = RegistrationStage({}, voxel_size=0.05)
         for k, T in ((0, T0), (1, T1)):
             st.add_scan(k, reduce(pts, 0.05))
             st.set_pose(k, T)
