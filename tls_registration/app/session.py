@@ -309,8 +309,11 @@ class Session:
                 "h_m": self.site.h_m,
                 "method": "project = local east-north-up frame at this WGS84 point (ellipsoidal height)",
             }
+        last = self.network.last
+        offsets = {} if last is None else last.inclinometer_offsets
         return frame | {
             "final": True,
+            "inclinometer_offset": offsets or None,
             "scans": [
                 {
                     "id": s.id,

@@ -116,7 +116,12 @@ class AdjustmentConfig:
     ``control``), data ``snooping`` (Baarda, one blunder at a time) at the w-test significance
     ``alpha0``, the global test at ``alpha``, the required stationing accuracy ``stationing_limit_mm``
     (the display's colours, warnings) and the largest inclination sigma a prior's roll and pitch may
-    have to enter as an observation (``max_inclination_sigma_deg``)."""
+    have to enter as an observation (``max_inclination_sigma_deg``).  ``inclinometer_offset``: the
+    instrument's constant inclinometer tilt offset (two unknowns, one instrument per acquisition) is
+    estimated with the poses from the inclinations of setups at different headings, its prior zero within
+    ``inclinometer_offset_sigma_mrad`` (the calibration bound) - a common offset is then no blunder of
+    every inclination; reported with its sigma (AdjustmentResult.inclinometer_offsets, the network's
+    global-test record, poses.json)."""
 
     datum: str = field(default="levelled", metadata={"choices": DATUMS})
     snooping: bool = True
@@ -124,6 +129,8 @@ class AdjustmentConfig:
     alpha: float = field(default=0.05, metadata=PROBABILITY)
     stationing_limit_mm: float = field(default=10.0, metadata=POSITIVE)
     max_inclination_sigma_deg: float = field(default=0.5, metadata=POSITIVE)
+    inclinometer_offset: bool = True
+    inclinometer_offset_sigma_mrad: float = field(default=1.0, metadata=POSITIVE)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> AdjustmentConfig:
@@ -137,6 +144,9 @@ class Network:
         self.snooping = cfg.snooping
         self.limit_mm = cfg.stationing_limit_mm
         self.max_incl_sigma_deg = cfg.max_inclination_sigma_deg
+        # the instrument's inclinometer tilt offset as unknowns (None: not estimated)
+        self.offset_key = "instrument" if cfg.inclinometer_offset else None
+        self.offset_sigma_rad = 1e-3 * cfg.inclinometer_offset_sigma_mrad
         self.ba = BlockAdjustment(alpha0=cfg.alpha0, alpha=cfg.alpha)
         self.scans: dict[int, ScanState] = {}
         self.regs: list[RegistrationState] = []
@@ -179,8 +189,16 @@ class Network:
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
             return
         roll, pitch, _ = rpy_of(T_prior)
+        if self.offset_key is not None:
+            self.ba.add_inclinometer_offset(self.offset_key, self.offset_sigma_rad)
         self.ba.add_inclination(
-            index, float(roll), float(pitch), sigma_deg=None, cov=np.eye(2) * var, id=f"inclination scan_{index:04d}"
+            index,
+            float(roll),
+            float(pitch),
+            sigma_deg=None,
+            cov=np.eye(2) * var,
+            id=f"inclination scan_{index:04d}",
+            offset=self.offset_key,
         )
 
     def set_datum(self, index: int, T: np.ndarray, frame: str = "first_scan", heading_var: float | None = None):
@@ -486,6 +504,7 @@ class Network:
             "datum": res.datum
             | {"project_frame": self.frame}
             | ({"heading": self.heading_note} if self.frame == "enu" else {}),
+            "inclinometer_offset": res.inclinometer_offsets,
             "mode": res.mode,
             "iterations": res.iterations,
             "converged": res.converged,
@@ -498,8 +517,9 @@ def _global_test_record(res) -> dict:
     if res is None:
         return {}
     gt = res.global_test
+    off = _offset_text(res.inclinometer_offsets)
     if gt.get("passed") is None:
-        return {"passed": True, "text": gt["method"]}
+        return {"passed": True, "text": gt["method"] + off}
     return {
         "passed": gt["passed"],
         "value": f"{gt['value']:.2f}",
@@ -510,8 +530,19 @@ def _global_test_record(res) -> dict:
             f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
             f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})"
             + _components_text(res.variance_components)
+            + off
         ),
     }
+
+
+def _offset_text(offsets: dict) -> str:
+    """'inclinometer offset o_x 0.300 +- 0.040 mrad, o_y ...' of the adjustment's estimates ('' without)."""
+    parts = [
+        f"o_x {o['value_mrad'][0]:.3f} +- {o['sigma_mrad'][0]:.3f} mrad, o_y {o['value_mrad'][1]:.3f} +- "
+        f"{o['sigma_mrad'][1]:.3f} mrad" + ("" if k == "instrument" else f" ({k})")
+        for k, o in (offsets or {}).items()
+    ]
+    return ("; inclinometer offset " + "; ".join(parts)) if parts else ""
 
 
 def _evidence(ev: dict) -> str:

@@ -45,7 +45,15 @@ from __future__ import annotations
 from .block_adjustment import BlockAdjustment
 from .clusters import cluster_adjustment
 from .marginals import joint_pose_covariance, relative_covariances
-from .observations import ControlCoordinates, GnssObservation, Heading, Inclination, Registration, TargetObservation
+from .observations import (
+    ControlCoordinates,
+    GnssObservation,
+    Heading,
+    Inclination,
+    InclinometerOffsetPrior,
+    Registration,
+    TargetObservation,
+)
 from .quality import RHO_MGON, AdjustmentResult, ObservationResult, redundancy_class
 from .sparse_solver import BlockFactor
 
@@ -54,6 +62,7 @@ _BlockFactor = BlockFactor  # the name test_adjustment.py imports
 __all__ = [
     "Registration",
     "Inclination",
+    "InclinometerOffsetPrior",
     "Heading",
     "GnssObservation",
     "TargetObservation",

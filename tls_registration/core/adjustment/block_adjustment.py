@@ -30,6 +30,7 @@ from .observations import (
     GnssObservation,
     Heading,
     Inclination,
+    InclinometerOffsetPrior,
     Registration,
     TargetObservation,
     as_cov,
@@ -99,6 +100,7 @@ class BlockAdjustment:
         self._scan_set: set = set()
         self.poses: dict = {}  # current (last adjusted / initial) poses
         self.targets: dict = {}  # current target coordinates
+        self.offsets: dict = {}  # instrument -> current inclinometer tilt offset (o_x, o_y), rad
         self.frozen: set = set()
         self.datum = "first"
         self.datum_scan = None
@@ -161,9 +163,11 @@ class BlockAdjustment:
         cov: np.ndarray | None = None,
         up_scan: np.ndarray | None = None,
         id: str | None = None,
+        offset=None,
     ) -> str:
         """Inclinometer: roll and pitch of the scan (rad), or ``up_scan`` = the measured specific force /
-        up direction in the scan frame (at rest +g on z when level).  sigma_deg per axis or cov 2x2 rad^2."""
+        up direction in the scan frame (at rest +g on z when level).  sigma_deg per axis or cov 2x2 rad^2.
+        ``offset``: the instrument whose tilt offset (:meth:`add_inclinometer_offset`) the reading has."""
         self._add_scan(scan)
         if up_scan is not None:
             u = np.asarray(up_scan, float)
@@ -172,7 +176,18 @@ class BlockAdjustment:
             pitch = math.asin(float(np.clip(-u[0], -1.0, 1.0)))
         c = as_cov(cov, 2, None if sigma_deg is None else math.radians(sigma_deg))
         oid = id if id is not None else f"incl:{scan}:{self._new_id('')}"
-        return self.add_observation(Inclination(oid, scan, float(roll), float(pitch), c))
+        return self.add_observation(Inclination(oid, scan, float(roll), float(pitch), c, offset=offset))
+
+    def add_inclinometer_offset(self, instrument="instrument", sigma_rad: float = 1e-3) -> str:
+        """A constant tilt offset ``(o_x, o_y)`` of the instrument's inclinometer as unknowns (the readings
+        of :meth:`add_inclination` with ``offset=instrument``), with its prior: zero within ``sigma_rad``
+        per axis (the calibration bound).  Returns the prior's id; the estimate is
+        ``AdjustmentResult.inclinometer_offsets``."""
+        self.offsets.setdefault(instrument, np.zeros(2))
+        oid = f"inclinometer offset {instrument}"
+        if oid not in self.obs:
+            self.add_observation(InclinometerOffsetPrior(oid, instrument, np.eye(2) * float(sigma_rad) ** 2))
+        return oid
 
     def add_heading(self, scan, yaw: float, sigma_deg: float | None = None, cov=None, id: str | None = None) -> str:
         """Heading (yaw, rad) of the scan: ``atan2(R[1,0], R[0,0])``; sigma_deg or cov (1x1 rad^2)."""
@@ -281,8 +296,10 @@ class BlockAdjustment:
                 self.poses[k] = orthonormalize(T)
         chain_poses(self.poses, self.scans, active)
 
-    def _linearise(self, active, bidx_scan, bidx_tgt):
-        return linearise(active, self.poses, self.targets, bidx_scan, bidx_tgt)
+    def _linearise(self, active, bidx_scan, bidx_tgt, bidx_par=None):
+        if not bidx_par:
+            return linearise(active, self.poses, self.targets | self.offsets, bidx_scan, bidx_tgt)
+        return linearise(active, self.poses, self.targets | self.offsets, bidx_scan, bidx_tgt | bidx_par)
 
     _assemble = staticmethod(assemble)
 
@@ -371,7 +388,10 @@ class BlockAdjustment:
         blocks_scan = {k: b for b, k in enumerate(free_scans)}
         free_tgts = [c for c in tgt_obs if not (c in ctrl and ctrl[c].fixed)]
         blocks_tgt = {c: len(free_scans) + b for b, c in enumerate(free_tgts)}
-        return Unknowns(used, fixed, dscan, blocks_scan, blocks_tgt, unconnected)
+        # an instrument's inclinometer offset is an unknown while an active reading has it
+        pars = list(dict.fromkeys(o.offset for o in active if o.kind == "inclination" and o.offset in self.offsets))
+        blocks_par = {k: len(free_scans) + len(free_tgts) + b for b, k in enumerate(pars)}
+        return Unknowns(used, fixed, dscan, blocks_scan, blocks_tgt, unconnected, blocks_par)
 
     def _gauss_newton(self, active: list, unk: Unknowns, comp_of_block: np.ndarray, ncomp: int) -> GaussNewton:
         """Gauss-Newton on the minimal parametrisation from the current poses and targets: each step solves
@@ -384,7 +404,7 @@ class BlockAdjustment:
         last_step = float("inf")
         for it in range(1, self.max_iterations + 1):
             gn.iterations = it
-            gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt)
+            gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par)
             A, gn.rw = self._assemble(gn.groups, nblk)
             if nblk == 0:
                 gn.converged = True
@@ -398,16 +418,16 @@ class BlockAdjustment:
             b = -(A.T @ gn.rw)
             if sym is None:
                 sym = self._symbolic(gn.groups, nblk)
-            gn.factor = BlockFactor(regularised_normal_matrix(N, piv, unk.blocks_tgt, nblk), sym)
+            gn.factor = BlockFactor(regularised_normal_matrix(N, piv, unk.blocks_tgt, nblk, unk.blocks_par), sym)
             dx = gn.factor.solve(b)
             gn.datum = None if H is None else DatumConstraints.of(H, piv, unk.blocks_tgt, self.datum)
             if gn.datum is not None:
                 dx = gn.datum.project(dx)
-            self._apply(dx, unk.blocks_scan, unk.blocks_tgt)
+            self._apply(dx, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par)
             step = float(np.max(np.abs(dx))) if dx.size else 0.0
             if step < self.tol or (it > 1 and step < 1e-8 and step >= last_step * 0.9):
                 gn.converged = True
-                gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt)
+                gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par)
                 A, gn.rw = self._assemble(gn.groups, nblk)
                 break
             last_step = step
@@ -424,7 +444,7 @@ class BlockAdjustment:
         self._sym_cache = c
         return c
 
-    def _apply(self, dx, blocks_scan, blocks_tgt):
+    def _apply(self, dx, blocks_scan, blocks_tgt, blocks_par=None):
         if blocks_scan:
             ks = list(blocks_scan)
             b = np.fromiter(blocks_scan.values(), int, len(ks))
@@ -439,6 +459,8 @@ class BlockAdjustment:
                 self.poses[k] = Tk
         for c, b in blocks_tgt.items():
             self.targets[c] = self.targets[c] + dx[b * 6 : b * 6 + 3]
+        for k, b in (blocks_par or {}).items():
+            self.offsets[k] = self.offsets[k] + dx[b * 6 : b * 6 + 2]
 
     # ------------------------------------------------------------------ quality
     def _quality(self, gn: GaussNewton, unk: Unknowns, datum: dict, warnings: list, compute: bool) -> AdjustmentResult:
@@ -448,7 +470,7 @@ class BlockAdjustment:
         s0 = self.sigma0_prior
         n = int(sum(g.v.size for g in gn.groups)) if gn.groups else 0
         defect = 0 if gn.datum is None else gn.datum.H.shape[1]
-        u = len(unk.blocks_scan) * 6 + len(unk.blocks_tgt) * 3 - defect
+        u = len(unk.blocks_scan) * 6 + len(unk.blocks_tgt) * 3 + len(unk.blocks_par) * 2 - defect
         f = n - u
         omega = float(gn.rw @ gn.rw)
         gtest, vf, s0post2 = global_test(omega, f, s0, self.alpha)
@@ -474,6 +496,7 @@ class BlockAdjustment:
                 poses[k] = self.poses[k].copy()
         pose_cov = marg.pose_covariances() if marg is not None else {k: np.zeros((6, 6)) for k in unk.fixed}
         target_cov = marg.target_covariances(unk.blocks_tgt) if marg is not None else {}
+        offsets = _offset_records(self.offsets, unk.blocks_par, marg)
         meth = (
             "stationing accuracy: sqrt of the diagonal of the 6x6 block of "
             + ("s0_post^2" if self.stationing_uses_posterior else "s0_prior^2")
@@ -505,4 +528,20 @@ class BlockAdjustment:
             datum=datum,
             warnings=warnings,
             timing={"quality_s": time.perf_counter() - t0},
+            inclinometer_offsets=offsets,
         )
+
+
+def _offset_records(offsets: dict, blocks_par: dict, marg: Marginals | None) -> dict:
+    """instrument -> its estimated inclinometer tilt offset: value and sigma (mrad, about the instrument's x
+    and y axes: roll_obs = roll + o_x, pitch_obs = pitch + o_y) with the method."""
+    out = {}
+    for k, b in blocks_par.items():
+        C = marg.covariance_blocks(np.array([b]))[0][:2, :2] if marg is not None else np.full((2, 2), np.nan)
+        out[k] = {
+            "value_mrad": [float(1e3 * x) for x in offsets[k]],
+            "sigma_mrad": [float(1e3 * np.sqrt(max(C[i, i], 0.0))) for i in range(2)],
+            "method": "constant tilt offset of the inclinometer estimated with the poses (roll_obs = roll + o_x, "
+            "pitch_obs = pitch + o_y; prior: zero within the calibration bound)",
+        }
+    return out

@@ -25,6 +25,7 @@ from tls_registration.core.transforms import skew, skew_batch
 __all__ = [
     "Registration",
     "Inclination",
+    "InclinometerOffsetPrior",
     "Heading",
     "GnssObservation",
     "TargetObservation",
@@ -161,11 +162,17 @@ class Registration:
 @dataclass
 class Inclination:
     """Inclinometer: roll and pitch of the scan (``R = Rz(yaw) Ry(pitch) Rx(roll)``), equivalently the
-    gravity direction in the sensor frame ``u = R^T e_z`` (``R`` of the sensor: scan @ R_offset).
+    gravity direction in the sensor frame ``u = R^T e_z`` (``R`` of the sensor: scan @ R_offset), read
+    with the instrument's constant tilt offset ``o = (o_x, o_y)`` (its zero error, in the instrument's
+    frame; an unknown of the adjustment when ``offset`` names one, :class:`InclinometerOffsetPrior`):
+    ``roll_obs = roll + o_x``, ``pitch_obs = pitch + o_y``.
 
-    ``v = (atan2(u_y, u_z), asin(-u_x)) - (roll, pitch)`` (roll wrapped to (-pi, pi]).  A rotation ``dphi``
-    of the scan moves ``u`` by ``du = R^T [e_z]x dphi``; the chain rule through the two angles gives
-    ``dv/d(dphi)`` (no dependence on the position)."""
+    ``v = (atan2(u_y, u_z), asin(-u_x)) + o - (roll, pitch)`` (roll wrapped to (-pi, pi]).  A rotation
+    ``dphi`` of the scan moves ``u`` by ``du = R^T [e_z]x dphi``; the chain rule through the two angles
+    gives ``dv/d(dphi)`` (no dependence on the position); ``dv/do = I``.  A common offset shows in the
+    project frame turned with each setup's heading, so setups at different headings separate it from
+    the tilt of the whole block; without the unknown it is a bias of every inclination that data
+    snooping takes for blunders."""
 
     id: str
     scan: Hashable
@@ -176,6 +183,7 @@ class Inclination:
     enabled: bool = True
     kind: str = "inclination"
     components: tuple = ("roll", "pitch")
+    offset: Hashable | None = None  # the key of the instrument's tilt-offset unknown (None: no offset)
 
     @property
     def scans(self):
@@ -188,7 +196,8 @@ class Inclination:
         u = RT[:, :, 2]
         roll = np.arctan2(u[:, 1], u[:, 2])
         pitch = np.arcsin(np.clip(-u[:, 0], -1, 1))
-        v = np.stack([roll - np.array([o.roll for o in incl]), pitch - np.array([o.pitch for o in incl])], 1)
+        off = np.stack([np.asarray(targets.get(o.offset, np.zeros(2)), float)[:2] for o in incl])
+        v = np.stack([roll - np.array([o.roll for o in incl]), pitch - np.array([o.pitch for o in incl])], 1) + off
         v[:, 0] = _wrap(v[:, 0])
         du = RT @ skew(np.array([0.0, 0.0, 1.0]))  # (m, 3, 3) du/dphi
         dr = np.zeros((len(incl), 2, 3))
@@ -198,7 +207,42 @@ class Inclination:
         dr[:, 1, 0] = -1.0 / np.sqrt(np.maximum(1 - u[:, 0] ** 2, 1e-12))
         J = np.zeros((len(incl), 2, 6))
         J[:, :, 3:] = dr @ du
-        return LinearisedGroup.of(incl, 2, v, [(_blocks([o.scan for o in incl], bidx_scan), J)])
+        slots = [(_blocks([o.scan for o in incl], bidx_scan), J)]
+        ob = _blocks([o.offset for o in incl], bidx_tgt)
+        if np.any(ob >= 0):
+            Jo = np.zeros((len(incl), 2, 6))
+            Jo[:, 0, 0] = Jo[:, 1, 1] = 1.0
+            slots.append((ob, Jo))
+        return LinearisedGroup.of(incl, 2, v, slots)
+
+
+@dataclass
+class InclinometerOffsetPrior:
+    """What is known of an instrument's inclinometer tilt offset ``o`` (2, rad) before the campaign: zero
+    within the instrument's calibration bound (``cov``, 2x2 rad^2).  It makes the offset an unknown of the
+    adjustment (the key ``offset``) and keeps it determined when the headings of the setups do not
+    separate it from the block's tilt (all setups at one heading): ``v = o``, ``dv/do = I``."""
+
+    id: str
+    offset: Hashable
+    cov: np.ndarray  # 2x2 rad^2
+    enabled: bool = True
+    kind: str = "inclinometer_offset"
+    components: tuple = ("o_x", "o_y")
+
+    @property
+    def scans(self):
+        return ()
+
+    @staticmethod
+    def linearise(op: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup | None:
+        op = [o for o in op if o.offset in bidx_tgt]
+        if not op:
+            return None
+        v = np.stack([np.asarray(targets[o.offset], float)[:2] for o in op])
+        J = np.zeros((len(op), 2, 6))
+        J[:, 0, 0] = J[:, 1, 1] = 1.0
+        return LinearisedGroup.of(op, 2, v, [(np.array([bidx_tgt[o.offset] for o in op]), J)])
 
 
 @dataclass
@@ -330,12 +374,22 @@ class ControlCoordinates:
 
 
 # the order of the groups in the design matrix
-OBSERVATION_KINDS = (Registration, Inclination, Heading, GnssObservation, TargetObservation, ControlCoordinates)
+OBSERVATION_KINDS = (
+    Registration,
+    Inclination,
+    InclinometerOffsetPrior,
+    Heading,
+    GnssObservation,
+    TargetObservation,
+    ControlCoordinates,
+)
 
 
 def linearise(active: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> list[LinearisedGroup]:
     """The active observations linearised at ``poses`` and ``targets``, one group per kind present (in the
-    order of :data:`OBSERVATION_KINDS`).  ``bidx_scan`` / ``bidx_tgt``: block index of each unknown."""
+    order of :data:`OBSERVATION_KINDS`).  ``bidx_scan`` / ``bidx_tgt``: block index of each unknown;
+    ``targets`` and ``bidx_tgt`` also hold the instruments' inclinometer offsets (2-vectors, keyed by
+    their offset keys) and their blocks."""
     groups = []
     for cls in OBSERVATION_KINDS:
         obs = [o for o in active if o.kind == cls.kind]
