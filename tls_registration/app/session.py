@@ -207,7 +207,14 @@ class Session:
         """The adjusted poses back to the stages (core/feedback.py): only those this adjustment moved
         (O(changed), not O(scans)); a scan it detached is forgotten."""
         for s in state.scans:
-            if s.T is not None and s.status in PLACED:
+            if s.placed_by == "prior":
+                # placed by its prior only (not connected to the datum): no registered pose for the filter,
+                # and for the ICP an island (its pose is a prior) until a registration connects it
+                if self.pose_updates.detached(s.index):
+                    self.prealigner.clear_registered_pose(s.index)
+                if s.index in self.registration.refs:
+                    self.registration.islands.add(s.index)
+            elif s.T is not None and s.status in PLACED:
                 if self.pose_updates.changed(s.index, s.T):
                     if s.index in self.registration.voxels:
                         self.registration.anchor(s.index, s.T, s.covariance)
@@ -323,6 +330,7 @@ class Session:
                     "reason": s.reason,
                     "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
                     "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
+                    "placed_by": s.placed_by or ("adjustment" if s.T is not None and s.status != "failed" else None),
                     "stationing_accuracy": None
                     if s.sigma_position_mm is None
                     else {

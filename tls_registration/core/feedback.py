@@ -86,10 +86,17 @@ def _failed_scans(records: list[dict], stage: str | None = None) -> list[int]:
 
 
 def detached_scans(records: list[dict]) -> list[int]:
-    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
-    keep registered poses (prealignment, ICP) detach them as the offline ``Session`` does after each
-    adjustment (app/session.py)."""
-    return _failed_scans(records, "block_adjuster")
+    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed or placed by their
+    prior only (value ``placed_by`` 'prior': not connected to the datum): the nodes that keep registered
+    poses (prealignment, ICP) detach them as the offline ``Session`` does after each adjustment
+    (app/session.py)."""
+    out = _failed_scans(records, "block_adjuster")
+    for r in records:
+        name = str(r.get("name", ""))
+        v = r.get("values", {})
+        if v.get("placed_by") == "prior" and r.get("hardware_id") == "block_adjuster" and is_scan_id(name):
+            out.append(scan_index(name))
+    return list(dict.fromkeys(out))
 
 
 def failed_scans(records: list[dict]) -> set[int]:

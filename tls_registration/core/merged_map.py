@@ -79,7 +79,14 @@ class MergedMap:
     @staticmethod
     def registered(state, centroids: dict) -> dict[int, np.ndarray]:
         """The scans the map shows: registered or flagged, with a pose and reduced points."""
-        return {s.index: s.T for s in state.scans if s.T is not None and s.status in PLACED and s.index in centroids}
+        return {
+            s.index: s.T
+            for s in state.scans
+            if s.T is not None
+            and s.status in PLACED
+            and s.index in centroids
+            and getattr(s, "placed_by", "") != "prior"  # a pose from a prior only would blur the map
+        }
 
     def update(self, state, centroids: dict) -> None:
         want = self.registered(state, centroids)

@@ -20,7 +20,7 @@ from .adjustment import RHO_MGON, AdjustmentResult, BlockAdjustment
 from .config import POSITIVE, PROBABILITY, load_section
 from .prealignment import inclination_variance
 from .scan import registration_name, scan_id
-from .transforms import rpy_of
+from .transforms import rpy_of, skew
 
 _WEAK_HEADING_VAR = math.pi**2  # heading of the first prior without a compass: 'unknown'
 
@@ -48,6 +48,7 @@ class ScanState:
     sigma_orientation_mgon: float | None = None
     notes: list[str] = field(default_factory=list)
     stage_failed: bool = False  # failed by ingest / prealignment / ICP: final; else recomputed per solve
+    placed_by: str = ""  # 'prior': not connected to the datum, placed by its (or its component's) prior
 
     @property
     def id(self) -> str:
@@ -189,6 +190,10 @@ class Network:
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
             return
         roll, pitch, _ = rpy_of(T_prior)
+        if index not in self.ba.poses and np.all(np.isfinite(T_prior)):
+            # a scan no registration placed yet starts at its prior (not at the origin): if it stays
+            # unconnected, it is placed by it (:meth:`_place_by_prior`)
+            self.ba.add_scan(index, T_prior)
         if self.offset_key is not None:
             self.ba.add_inclinometer_offset(self.offset_key, self.offset_sigma_rad)
         self.ba.add_inclination(
@@ -390,6 +395,7 @@ class Network:
         for s in self.scans.values():
             if s.stage_failed:
                 continue
+            s.placed_by = ""
             if out.res is None or s.index not in out.res.poses or s.index not in in_regs:
                 self._unplaced_scan(s, in_regs, regs_of)
             else:
@@ -406,21 +412,12 @@ class Network:
             # every registration it had was removed as a blunder (or rejected): no longer placed.
             # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
             gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
-            if gone or s.status != "failed":
-                s.status = "failed"
-                s.reason = (
-                    "not registered: "
-                    + (
-                        "every registration of this scan was removed as a blunder by data snooping ("
-                        + ", ".join(gone)
-                        + ")"
-                        if gone
-                        else "no registration of this scan was accepted"
-                    )
-                    + ("; " + s.notes[0] if s.notes else "")
-                )
-                s.T, s.covariance = None, None
-                s.sigma_position_mm = s.sigma_orientation_mgon = None
+            why = (
+                "every registration of this scan was removed as a blunder by data snooping (" + ", ".join(gone) + ")"
+                if gone
+                else "no registration of this scan was accepted"
+            ) + ("; " + s.notes[0] if s.notes else "")
+            self._place_by_prior(s, why)
 
     def _placed_scan(self, s: ScanState, out: _Outcome, regs_of: dict) -> None:
         """A scan the adjustment placed: its pose and stationing accuracy, and its status from the quality
@@ -433,9 +430,16 @@ class Network:
             s.sigma_position_mm = float(st["position_mm"]["value"])
             s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
         if s.index in out.unconnected and s.index != self.datum_scan:
-            why = out.unconnected[s.index]["reason"]
-            s.status, s.reason = "failed", "not registered: " + why + ("; " + s.notes[0] if s.notes else "")
-            s.T = None
+            u = out.unconnected[s.index]
+            pivot = self.scans.get(u.get("pivot_scan"))
+            if pivot is None or not _usable_prior(pivot.prior_T, pivot.prior_cov):
+                self._place_by_prior(s, u["reason"])
+                return
+            n = len(u.get("component_scans", ()))
+            why = u["reason"] + (
+                f"; its component of {n} scans is held at the prior of {pivot.id}" if pivot is not s else ""
+            )
+            self._place_by_prior(s, why, s.T, _propagated(pivot.prior_cov, pivot.prior_T, s.T, C))
             return
         notes = self._scan_notes(s, out, regs_of)
         if s.index == self.datum_scan:
@@ -459,6 +463,30 @@ class Network:
             )
         if s.index in self.not_levelled:
             s.reason += "; roll and pitch not measured at this setup (no still window): held by its registrations only"
+
+    def _place_by_prior(self, s: ScanState, why: str, T=None, C=None) -> None:
+        """One broken link loses no scan: a scan not connected to the datum keeps a place - its own prior
+        (``T`` None) or its component's pose held at the component's pivot prior with that prior's
+        covariance propagated (``T``, ``C``) - flagged 'placed by prior' with the reason; it joins the
+        network when a registration connects it.  Without a usable prior (not determined in x, y or yaw)
+        it fails with the reason."""
+        if T is None:
+            T, C = s.prior_T, s.prior_cov
+        if not _usable_prior(T, C):
+            s.status, s.reason = "failed", "not registered: " + why + "; no usable prior to place it by"
+            s.T, s.covariance = None, None
+            s.sigma_position_mm = s.sigma_orientation_mgon = None
+            return
+        C = 0.5 * (np.asarray(C, float) + np.asarray(C, float).T)
+        s.T, s.covariance, s.placed_by = np.asarray(T, float), C, "prior"
+        s.sigma_position_mm = 1e3 * math.sqrt(max(np.trace(C[:3, :3]), 0.0))
+        s.sigma_orientation_mgon = RHO_MGON * math.sqrt(max(np.trace(C[3:, 3:]), 0.0))
+        s.status = "flagged"
+        s.reason = (
+            f"placed by prior: {why}; stationing accuracy of the prior {s.sigma_position_mm:.0f} mm, "
+            f"{math.degrees(math.sqrt(max(np.trace(C[3:, 3:]), 0.0))):.2f} deg (joins the network when a "
+            "registration connects it)"
+        )
 
     def _scan_notes(self, s: ScanState, out: _Outcome, regs_of: dict) -> list[str]:
         """What asks for a check of a placed scan, in plain words with the numbers."""
@@ -510,6 +538,34 @@ class Network:
             "converged": res.converged,
             "warnings": res.warnings,
         }
+
+
+def _usable_prior(T, C, max_sigma_xy_m: float = 50.0, max_sigma_yaw_deg: float = 90.0) -> bool:
+    """A prior that can place a scan: finite, and determined in x, y and yaw (a prior without position or
+    heading would put the scan anywhere)."""
+    if T is None or C is None:
+        return False
+    T, C = np.asarray(T, float), np.asarray(C, float)
+    if T.shape != (4, 4) or C.shape != (6, 6) or not (np.all(np.isfinite(T)) and np.all(np.isfinite(C))):
+        return False
+    d = np.diag(C)
+    return bool(max(d[0], d[1]) <= max_sigma_xy_m**2 and d[5] <= math.radians(max_sigma_yaw_deg) ** 2)
+
+
+def _propagated(P_pivot, T_pivot, T, C_internal) -> np.ndarray | None:
+    """The covariance of a scan at ``T`` in a component held at its pivot's prior: the pivot prior's
+    covariance ``P_pivot`` (project axes) carried over the lever arm, ``K P K^T`` with
+    ``K = [[I, -[t - t_pivot]x], [0, I]]`` (a rotation error of the pivot moves the scan), plus the
+    scan's covariance within the component (``C_internal``, the adjustment's with minimal constraints on
+    the pivot)."""
+    if P_pivot is None or T is None:
+        return None
+    K = np.eye(6)
+    K[:3, 3:] = -skew(np.asarray(T, float)[:3, 3] - np.asarray(T_pivot, float)[:3, 3])
+    C = K @ np.asarray(P_pivot, float) @ K.T
+    if C_internal is not None and np.all(np.isfinite(C_internal)):
+        C = C + np.asarray(C_internal, float)
+    return C
 
 
 def _global_test_record(res) -> dict:

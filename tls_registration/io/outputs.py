@@ -83,6 +83,8 @@ def _scan_colour(s, limit_mm: float):
 
 def _scan_values(s) -> dict:
     vals = {"index": s.index}
+    if getattr(s, "placed_by", ""):
+        vals["placed_by"] = s.placed_by
     if s.sigma_position_mm is not None:
         vals["stationing_sigma_position_mm"] = f"{s.sigma_position_mm:.3f}"
         vals["stationing_sigma_orientation_mgon"] = f"{s.sigma_orientation_mgon:.3f}"
@@ -165,7 +167,8 @@ class NetworkOutputs:
         out = []
         tol = self.policy.sigma_tol
         for s in state.scans:
-            if s.T is None or s.status not in PLACED:
+            # a scan placed by its prior has no adjusted pose to publish (the stages would take it for one)
+            if s.T is None or s.status not in PLACED or getattr(s, "placed_by", "") == "prior":
                 if s.index in self.sigma:  # no longer placed: a pose it gets again is new
                     del self.sigma[s.index]
                     self.moved.detached(s.index)

@@ -205,12 +205,16 @@ def datum_report(
         )
         for d in dinfo_left:
             comp_scans = [k for k, b in blocks_scan.items() if comp_of_block[b] == d["component"]]
+            pivot = next((k for k, b in blocks_scan.items() if b == d["pivot_block"]), None)
             for k in comp_scans:
                 unconnected.append(
                     {
                         "scan": k,
                         "reason": f"not connected to the datum (component with "
                         f"defect {d['defect']}, minimal constraints)",
+                        # the scan whose pose the minimal constraints hold: the component sits where it is
+                        "pivot_scan": pivot,
+                        "component_scans": comp_scans,
                     }
                 )
     return datum, warnings, unconnected
