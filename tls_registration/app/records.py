@@ -118,7 +118,8 @@ def prior_outputs(stamp_ns: int, index: int, prior) -> list[Output]:
 # ---------------------------------------------------------------- ICP registration
 class IcpOutputs(NamedTuple):
     """What the ICP stage sends for one scan (``outputs``: the accepted registrations' poses, then one
-    status message) and the pairwise records among them (``pair_records``, in ``outcome.pairs`` order:
+    status message) and the pairwise records among them (``pair_records``, in ``outcome.pairs`` then
+    ``outcome.retries`` order:
     what the block adjustment enters with each registration)."""
 
     outputs: list[Output]
@@ -135,7 +136,8 @@ def icp_outputs(index: int, outcome, stamp_ns: int) -> IcpOutputs:
     records, pairs, outs = [], [], []
     if outcome.datum:
         records.append(status_record(sid, "pending", outcome.reason, "icp_registration", stamp_ns, {"role": "datum"}))
-    for p in outcome.pairs:
+    # the pairs of this scan, then the islands re-tried against it (child = the island)
+    for p in list(outcome.pairs) + list(getattr(outcome, "retries", [])):
         rec = pair_record(p, stamp_ns)
         records.append(rec)
         pairs.append(rec)
@@ -144,7 +146,7 @@ def icp_outputs(index: int, outcome, stamp_ns: int) -> IcpOutputs:
                 Output(
                     "/tls/registrations",
                     M.ODOMETRY,
-                    M.odometry(stamp_ns, scan_id(p.a), sid, p.result.T, p.result.covariance),
+                    M.odometry(stamp_ns, scan_id(p.a), scan_id(p.b), p.result.T, p.result.covariance),
                 )
             )
     if not outcome.datum and not outcome.accepted:

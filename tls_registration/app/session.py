@@ -249,10 +249,15 @@ class Session:
         if outcome.datum:
             self.add_datum(outcome.index, outcome.T_project_scan, prior)
             return icp.outputs
-        for p, rec in zip(outcome.pairs, icp.pair_records):
+        for p, rec in zip(list(outcome.pairs) + list(outcome.retries), icp.pair_records):
             if p.result.accepted:
                 self.network.add_registration(
-                    p.a, p.b, p.result.T, p.result.covariance, rec, T_b_initial=outcome.T_project_scan
+                    p.a,
+                    p.b,
+                    p.result.T,
+                    p.result.covariance,
+                    rec,
+                    T_b_initial=outcome.T_project_scan if p.b == outcome.index else None,
                 )
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)

@@ -52,6 +52,9 @@ class NetworkConfig:
         prior after a rejected ICP (step None: ``max(0.25, 5 x the ICP voxel)``).
     axial_search, axial_step_m, axial_max_peak_ratio, axial_max_offsets: the 1-D search along a weakly
         determined translation direction within the prior (step None: half the ICP voxel).
+    island_retries: after a new scan is registered into the network, up to this many scans placed by
+        their prior only (islands) that overlap it are registered against it (0: off) - a component cut
+        off by one broken link joins again as the crew scans on.
     """
 
     max_neighbours: int = field(default=3, metadata={"min": 1})
@@ -68,6 +71,7 @@ class NetworkConfig:
     axial_max_peak_ratio: float = field(default=0.5, metadata=NON_NEGATIVE)
     axial_max_offsets: int = field(default=400, metadata={"min": 1})
     global_neighbours: int = field(default=2, metadata={"min": 1})
+    island_retries: int = field(default=2, metadata=NON_NEGATIVE)
     global_search_params: GlobalSearchConfig = field(default_factory=GlobalSearchConfig)
 
     @classmethod

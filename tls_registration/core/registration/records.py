@@ -36,6 +36,9 @@ class RegistrationOutcome:
     candidates: list[tuple[int, float]] = field(default_factory=list)
     reason: str = ""
     datum: bool = False  # the first scan: it defines the project frame, nothing to register
+    # islands (scans placed by their prior only) registered against this scan once it was placed in the
+    # network: pairs (a = this scan, b = the island), accepted or not
+    retries: list[PairwiseRegistration] = field(default_factory=list)
 
     @property
     def accepted(self) -> list[PairwiseRegistration]:

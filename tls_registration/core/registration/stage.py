@@ -56,6 +56,8 @@ class RegistrationStage(PriorSearch):
         self.axial_ratio = net.axial_max_peak_ratio
         self.axial_max_offsets = net.axial_max_offsets
         self.global_neighbours = net.global_neighbours
+        self.island_retries = net.island_retries
+        self._retried: set[tuple[int, int]] = set()  # (island, reference) pairs tried once
         self.global_params = net.global_search_params
         self.refs: dict[int, _Ref] = {}
         self.voxels: dict[int, VoxelCloud] = {}
@@ -190,7 +192,46 @@ class RegistrationStage(PriorSearch):
             if not out.accepted:
                 self._global_fallback(index, ranked, T_prior, out, prior_cov)
         self._place(index, T_prior, prior_cov, out)
+        if out.accepted and index not in self.islands:
+            self._retry_islands(index, out)
         return out
+
+    def _retry_islands(self, index: int, out: RegistrationOutcome) -> None:
+        """The islands (scans placed by their prior only) re-tried against the new scan ``index`` just placed
+        in the network: up to ``island_retries`` of them (the latest first) whose voxels placed by their
+        prior, dilated by its uncertainty, share at least ``min_shared_fraction`` with the new scan's.  Each
+        is the ICP of the island (source) against the new scan (reference) from the island's prior, with
+        the reverse free-space test; every attempt goes to ``out.retries`` (an accepted one connects the
+        island's component to the network at the next adjustment).  Each (island, reference) pair is tried
+        once."""
+        if self.island_retries <= 0:
+            return
+        n = 0
+        for i in sorted(self.islands, reverse=True):
+            if n >= self.island_retries:
+                break
+            if i == index or (i, index) in self._retried or i not in self.voxels:
+                continue
+            if any(p.a == i for p in out.accepted):
+                continue  # the new scan registered to it already
+            cov_i = self.pose_covs.get(i)
+            if cov_i is None or prior_undetermined(cov_i):
+                continue
+            fine = self.voxels[i]
+            shared = dict((k, frac) for k, _, frac in self._ranked_neighbours(fine, self.poses[i], cov_i))
+            if shared.get(index, 0.0) < self.min_shared:
+                continue
+            self._retried.add((i, index))
+            n += 1
+            T_init, cov_rel, _ = self.start(index, self.poses[i], cov_i)
+            cfg = coarse_config(self.config, fine, cov_rel)
+            model = self.refs[index].model
+            res = icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov_rel)
+            res = self._reverse_check(fine, model, res, cfg, [])
+            res.reasons = [f"island retry: scan_{i:04d} (placed by its prior) against scan_{index:04d}"] + list(
+                res.reasons
+            )
+            out.retries.append(PairwiseRegistration(index, i, res, "island retry"))
 
     def _ranked_neighbours(self, fine: VoxelCloud, T_prior: np.ndarray, prior_cov: np.ndarray) -> list:
         """The references ranked by overlap with the new scan placed by its prior, its voxels dilated by
