@@ -116,3 +116,34 @@ def test_global_twin_against_prior_confirmed_by_two_neighbours(monkeypatch):
             assert errors(st.poses[2], T_new)[0] < 1e-6 and 2 not in st.islands
         else:
             assert 2 in st.islands and all("not confirmed" in p.result.reasons[-1] for p in glob)
+
+
+def test_icp_against_a_wrong_confident_prior_kept_when_two_neighbours_agree():
+    """The prior is evidence, not a veto: a prior 0.25 m off with a stated 10 mm (a carry that lied) makes
+    the prior's test reject the right ICP result against both registered scans; re-run without the prior
+    both place the scan at the same well-determined pose, so it is kept (flagged, 'prior inconsistent by
+    ...') at the truth.  With one registered neighbour only, it is rejected and the reason says that only
+    the prior speaks against it."""
+    from test_icp import room_scene
+
+    sc = room_scene("a")
+    P = [pose(2.0, 2.0, 1.5, 10.0), pose(4.0, 2.8, 1.4, 75.0), pose(3.0, 1.5, 1.5, 140.0)]
+    V = [reduce(scan(sc, T, 40_000, seed=k + 1), 0.05, viewpoint=np.zeros(3)) for k, T in enumerate(P)]
+    cov = np.diag([0.01**2] * 3 + [np.radians(0.2) ** 2] * 3)
+    T_prior = tf.boxplus(P[2], np.r_[0.2, -0.15, 0.0, 0.0, 0.0, np.radians(1.0)])
+    for refs, want in (((0, 1), True), ((0,), False)):
+        st = RegistrationStage({"network": {"global_search": False, "prior_restarts": 0}}, voxel_size=0.05)
+        for k in refs:
+            st.add_scan(k, V[k])
+            st.set_pose(k, P[k])
+        st.add_scan(2, V[2])
+        out = st.register(2, T_prior, cov)
+        for p in out.pairs:
+            assert not _confidently_wrong(p.result, tf.inv(P[p.a]) @ P[2]), p.result.reasons
+        assert bool(out.accepted) is want, [p.result.reasons for p in out.pairs]
+        if want:
+            assert all(p.result.status == "flagged" for p in out.accepted)
+            assert all(p.result.reasons[0].startswith("prior inconsistent by 2") for p in out.accepted)
+            assert errors(st.poses[2], P[2])[0] < 0.002
+        else:
+            assert "only the prior speaks against it" in out.pairs[0].result.reasons[-1]

@@ -48,7 +48,8 @@ def _campaign(truth, offset_on: bool, seed: int = 4):
             rec = {"values": {"icp_status": "accepted", "stamp_ns": k}}
             net.add_registration(a, k, T_ab, C_reg, rec, T_b_initial=T_prior)
         net.add_inclination(k, T_prior, C_prior)
-    return net, net.adjust()
+        st = net.adjust()  # after every scan, as the session does
+    return net, st
 
 
 @pytest.mark.parametrize("scene", ["large_hall", "two_rooms", "corridor", "courtyard"])
@@ -62,7 +63,8 @@ def test_offset_recovered_and_no_registration_snooped(scene):
     assert not net.ba.rejected, net.ba.rejected
     assert all(r.status != "removed" for r in st.registrations)
     assert "inclinometer offset o_x" in st.global_test["text"]
-    assert st.adjustment["inclinometer_offset"]["instrument"]["value_mrad"] == off["value_mrad"]
+    rec = st.adjustment["inclinometer_offset"]["instrument"]
+    assert rec["value_mrad"] == off["value_mrad"] and rec["test"]["significant"]
     # the poses' tilt is the truth's, not the offset's
     for s in st.scans:
         assert np.linalg.norm(tf.delta(s.T, truth[s.index])[3:5]) < 4 * 1e-3 * math.sqrt(
@@ -81,3 +83,18 @@ def test_without_the_offset_unknown_the_inclinations_are_snooped():
     assert len(gone) >= 3, list(net.ba.rejected)
     net2, _ = _campaign(truth, True)
     assert not net2.ba.rejected
+
+
+def test_an_offset_that_is_not_there_is_not_estimated():
+    """Without an offset in the readings the additional parameters are not significant: held at zero
+    (reported with their test), the adjustment as without them."""
+    global OFFSET
+    saved, OFFSET = OFFSET, np.zeros(2)
+    try:
+        net, st = _campaign(_truth("large_hall"), True)
+    finally:
+        OFFSET = saved
+    assert not net.last.inclinometer_offsets
+    test = st.adjustment["inclinometer_offset"]["test"]
+    assert not test["significant"] and test["value"] < test["threshold"]
+    assert not net.ba.rejected

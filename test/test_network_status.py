@@ -64,8 +64,8 @@ def test_component_not_connected_to_the_datum_is_placed_by_prior_and_joins_later
     C = np.diag([0.3e-3**2] * 3 + [D(0.002) ** 2] * 3)
     net = Network({"adjustment": {}})
 
-    def link(a, b, status="accepted"):
-        rec = {"values": {"icp_status": status, "stamp_ns": b}}
+    def link(a, b, status="accepted", **values):
+        rec = {"values": {"icp_status": status, "stamp_ns": b, **values}}
         T_b = net.scans[a].T @ inv(P[a]) @ P[b] if net.scans[a].T is not None else prior[b]
         net.add_registration(a, b, inv(P[a]) @ P[b], C, rec, T_b_initial=T_b)
 
@@ -74,7 +74,7 @@ def test_component_not_connected_to_the_datum_is_placed_by_prior_and_joins_later
         if i == 0:
             net.set_datum(0, P[0])
         elif i == 2:
-            link(1, 2, "rejected")
+            link(1, 2, "rejected", prior_chi2="120")  # the ICP found 2's prior off: chi-square 120
             net.unregistered(2, 2, "no registration accepted: residual RMS too high")
             net.scans[2].T = prior[2]
         else:
@@ -91,6 +91,9 @@ def test_component_not_connected_to_the_datum_is_placed_by_prior_and_joins_later
         e = s.T[:3, 3] - P[i][:3, 3]
         assert float(e @ np.linalg.solve(s.covariance[:3, :3], e)) < 30.0
     assert np.allclose(by[2].T, prior[2], atol=1e-6)
+    # the prior its registration contradicted is not trusted with its own sigma: scaled by 120 / 6
+    assert np.allclose(by[2].covariance[:3, :3], 20.0 * C_prior[:3, :3], rtol=1e-2, atol=1e-9)
+    assert "prior's covariance scaled by 20.0" in by[2].reason
     assert by[0].status == "registered" and by[1].placed_by == ""
     # scan 4 connects the component to the network
     net.add_scan(4, 4 * 10**9, prior[4], C_prior)

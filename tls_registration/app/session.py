@@ -325,7 +325,8 @@ class Session:
         offsets = {} if last is None else last.inclinometer_offsets
         return frame | {
             "final": True,
-            "inclinometer_offset": offsets or None,
+            "inclinometer_offset": {k: v | {"test": self.network.offset_test} for k, v in offsets.items()}
+            or ({"test": self.network.offset_test} if self.network.offset_test else None),
             "scans": [
                 {
                     "id": s.id,

@@ -15,9 +15,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2
 
 from .adjustment import RHO_MGON, AdjustmentResult, BlockAdjustment
 from .config import POSITIVE, PROBABILITY, load_section
+from .icp.config import CHI2_6DOF_999
 from .prealignment import inclination_variance
 from .scan import registration_name, scan_id
 from .transforms import rpy_of, skew
@@ -148,6 +150,7 @@ class Network:
         # the instrument's inclinometer tilt offset as unknowns (None: not estimated)
         self.offset_key = "instrument" if cfg.inclinometer_offset else None
         self.offset_sigma_rad = 1e-3 * cfg.inclinometer_offset_sigma_mrad
+        self.offset_test: dict = {}  # the last significance test of the offset (see _test_offset)
         self.ba = BlockAdjustment(alpha0=cfg.alpha0, alpha=cfg.alpha)
         self.scans: dict[int, ScanState] = {}
         self.regs: list[RegistrationState] = []
@@ -320,6 +323,8 @@ class Network:
         """Adjust the network and update the status of every registration and scan from the result."""
         self._weak_heading()
         in_net = [k for k in self.ba.scans]
+        if len(in_net) > 1:
+            self._test_offset()
         res = self.ba.solve(snooping=self.snooping) if len(in_net) > 1 or self.ba.obs else None
         self.last = res
         out = _Outcome.of(res)
@@ -331,6 +336,39 @@ class Network:
             _global_test_record(res),
             self._adjustment_info(res),
         )
+
+    def _test_offset(self) -> None:
+        """Whether the instrument's inclinometer offset is estimated: an additional parameter enters the
+        adjustment when it is significant (Baarda's test of additional parameters): estimated with the
+        poses (a solve without data snooping), ``T = o^T C_o^-1 o`` against chi-square(2) at ``alpha0``.
+        An insignificant offset is held at zero - it would only absorb noise of the inclinations (and shift
+        the tilts the registrations are tested against); once significant it stays estimated."""
+        key = self.offset_key
+        if key is None or key not in self.ba.offsets:
+            return
+        if self.offset_test.get("significant"):
+            self.ba.estimate_offset(key, True)
+            return
+        self.ba.estimate_offset(key, True)
+        r = self.ba.solve(snooping=False)
+        o = r.inclinometer_offsets.get(key)
+        if o is None:
+            self.ba.estimate_offset(key, False)
+            return
+        v = 1e-3 * np.asarray(o["value_mrad"])
+        sig = 1e-3 * np.asarray(o["sigma_mrad"])
+        t = float(np.sum((v / np.maximum(sig, 1e-12)) ** 2))
+        crit = float(chi2.ppf(1.0 - self.ba.alpha0, 2))
+        self.offset_test = {
+            "value": t,
+            "threshold": crit,
+            "significant": t > crit,
+            "estimate_mrad": o["value_mrad"],
+            "sigma_mrad": o["sigma_mrad"],
+            "method": "test of the additional parameters: T = o^T C_o^-1 o ~ chi2(2) (alpha0); held at zero "
+            "while not significant, estimated once significant",
+        }
+        self.ba.estimate_offset(key, t > crit)
 
     def _update_registrations(self, out: _Outcome) -> None:
         """Status, reason and quality figures of every registration the adjustment used or removed."""
@@ -417,7 +455,8 @@ class Network:
                 if gone
                 else "no registration of this scan was accepted"
             ) + ("; " + s.notes[0] if s.notes else "")
-            self._place_by_prior(s, why)
+            C, note = _prior_inflated(s.prior_cov, regs_of.get(s.index, ()))
+            self._place_by_prior(s, why + note, s.prior_T, C)
 
     def _placed_scan(self, s: ScanState, out: _Outcome, regs_of: dict) -> None:
         """A scan the adjustment placed: its pose and stationing accuracy, and its status from the quality
@@ -439,7 +478,8 @@ class Network:
             why = u["reason"] + (
                 f"; its component of {n} scans is held at the prior of {pivot.id}" if pivot is not s else ""
             )
-            self._place_by_prior(s, why, s.T, _propagated(pivot.prior_cov, pivot.prior_T, s.T, C))
+            P, note = _prior_inflated(pivot.prior_cov, regs_of.get(pivot.index, ()))
+            self._place_by_prior(s, why + note, s.T, _propagated(P, pivot.prior_T, s.T, C))
             return
         notes = self._scan_notes(s, out, regs_of)
         if s.index == self.datum_scan:
@@ -532,7 +572,8 @@ class Network:
             "datum": res.datum
             | {"project_frame": self.frame}
             | ({"heading": self.heading_note} if self.frame == "enu" else {}),
-            "inclinometer_offset": res.inclinometer_offsets,
+            "inclinometer_offset": {k: v | {"test": self.offset_test} for k, v in res.inclinometer_offsets.items()}
+            or ({"test": self.offset_test} if self.offset_test else {}),
             "mode": res.mode,
             "iterations": res.iterations,
             "converged": res.converged,
@@ -550,6 +591,34 @@ def _usable_prior(T, C, max_sigma_xy_m: float = 50.0, max_sigma_yaw_deg: float =
         return False
     d = np.diag(C)
     return bool(max(d[0], d[1]) <= max_sigma_xy_m**2 and d[5] <= math.radians(max_sigma_yaw_deg) ** 2)
+
+
+#: the prior's chi-square test (6 dof, p = 0.999), as the ICP stage applies it (icp.ICPConfig.prior_chi2)
+_PRIOR_GATE = CHI2_6DOF_999
+
+
+def _prior_inflated(C, regs) -> tuple[np.ndarray | None, str]:
+    """The covariance of a scan placed by its own prior when its registrations contradicted that prior: the
+    ICP's prior test (chi-square ``X`` with 6 dof, value ``prior_chi2`` of the pair records) beyond its
+    gate says the prior claims too much, so its covariance is scaled by ``X / 6`` (the largest of them:
+    the factor that makes that disagreement a 1-sigma one on average) - the prior is demonstrably
+    inconsistent and must not place the scan with its own sigma.  (C, note for the reason)."""
+    if C is None:
+        return C, ""
+    x = []
+    for r in regs:
+        try:
+            x.append(float(r.icp.get("prior_chi2", "nan")))
+        except (TypeError, ValueError):
+            continue
+    x = [v for v in x if np.isfinite(v) and v > _PRIOR_GATE]
+    if not x:
+        return C, ""
+    k = max(x) / 6.0
+    return np.asarray(C, float) * k, (
+        f"; the prior's covariance scaled by {k:.1f} (its registrations found it off: chi-square up to "
+        f"{max(x):.0f} > {_PRIOR_GATE:.1f})"
+    )
 
 
 def _propagated(P_pivot, T_pivot, T, C_internal) -> np.ndarray | None:

@@ -101,6 +101,7 @@ class BlockAdjustment:
         self.poses: dict = {}  # current (last adjusted / initial) poses
         self.targets: dict = {}  # current target coordinates
         self.offsets: dict = {}  # instrument -> current inclinometer tilt offset (o_x, o_y), rad
+        self.offsets_fixed: set = set()  # instruments whose offset is held at zero (not estimated)
         self.frozen: set = set()
         self.datum = "first"
         self.datum_scan = None
@@ -296,6 +297,14 @@ class BlockAdjustment:
                 self.poses[k] = orthonormalize(T)
         chain_poses(self.poses, self.scans, active)
 
+    def estimate_offset(self, instrument, on: bool) -> None:
+        """Estimate the instrument's inclinometer offset (``on``) or hold it at zero (not an unknown)."""
+        if on:
+            self.offsets_fixed.discard(instrument)
+        elif instrument in self.offsets:
+            self.offsets_fixed.add(instrument)
+            self.offsets[instrument] = np.zeros(2)
+
     def _linearise(self, active, bidx_scan, bidx_tgt, bidx_par=None):
         if not bidx_par:
             return linearise(active, self.poses, self.targets | self.offsets, bidx_scan, bidx_tgt)
@@ -389,7 +398,13 @@ class BlockAdjustment:
         free_tgts = [c for c in tgt_obs if not (c in ctrl and ctrl[c].fixed)]
         blocks_tgt = {c: len(free_scans) + b for b, c in enumerate(free_tgts)}
         # an instrument's inclinometer offset is an unknown while an active reading has it
-        pars = list(dict.fromkeys(o.offset for o in active if o.kind == "inclination" and o.offset in self.offsets))
+        pars = list(
+            dict.fromkeys(
+                o.offset
+                for o in active
+                if o.kind == "inclination" and o.offset in self.offsets and o.offset not in self.offsets_fixed
+            )
+        )
         blocks_par = {k: len(free_scans) + len(free_tgts) + b for b, k in enumerate(pars)}
         return Unknowns(used, fixed, dscan, blocks_scan, blocks_tgt, unconnected, blocks_par)
 

@@ -66,6 +66,8 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
         "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
         "covariance_inflation": f"{r.inflation:.2f}",
     }
+    if r.prior_chi2 is not None and np.isfinite(r.prior_chi2):
+        values["prior_chi2"] = f"{r.prior_chi2:.4g}"  # the prior's test (6 dof): how far the prior is off
     if pair.start:
         values["start"] = pair.start
     for k, w in enumerate(r.weak_directions):

@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .. import icp, overlap
-from ..transforms import inv, rotate_cov
+from ..global_search import distinct_poses
+from ..transforms import delta, inv, rotate_cov
 from ..voxels import VoxelCloud, packable_extent_m
 from .checks import prior_undetermined, reverse_check
 from .config import NetworkConfig, icp_config
@@ -188,7 +189,9 @@ class RegistrationStage(PriorSearch):
                 self._island(index, T_prior, prior_cov)
                 return out
         else:
-            self._register_chosen(index, fine, chosen, T_prior, prior_cov, relative, out)
+            starts = self._register_chosen(index, fine, chosen, T_prior, prior_cov, relative, out)
+            if not out.accepted:
+                self._prior_as_evidence(fine, out, starts)
             if not out.accepted:
                 self._global_fallback(index, ranked, T_prior, out, prior_cov)
         self._place(index, T_prior, prior_cov, out)
@@ -254,11 +257,12 @@ class RegistrationStage(PriorSearch):
         prior_cov: np.ndarray,
         relative,
         out: RegistrationOutcome,
-    ) -> None:
+    ) -> dict:
         """The ICP from the prior (with its searches) against the chosen references in turn, each pair
         appended to ``out.pairs``: the best ``max_neighbours`` by overlap, further down the list only
         while fewer than ``min_accepted`` registrations were accepted (a second connection gives
-        redundancy)."""
+        redundancy).  Returns each reference's start: {a: (T_init, its covariance, the ICP settings)}."""
+        starts = {}
         net_rel = None
         if relative is not None and relative[0] is not None:
             net_rel = self._network_relative(int(relative[0]), [a for a in chosen if a != relative[0]])
@@ -271,6 +275,62 @@ class RegistrationStage(PriorSearch):
             cfg = coarse_config(self.config, fine, cov_rel)
             res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel, self.poses[a])
             out.pairs.append(PairwiseRegistration(a, index, res, kind))
+            starts[a] = (T_init, cov_rel, cfg)
+        return starts
+
+    def _prior_as_evidence(self, fine: VoxelCloud, out: RegistrationOutcome, starts: dict) -> None:
+        """The prior is evidence, not a veto.  Every pair rejected *by the prior's test* is re-run without
+        the prior in the solution or as a veto (from its own result; the prior's chi-square still
+        reported); where the ICP alone then accepts a well-determined pose (no weak direction; overlap,
+        RMS, convergence, forward and reverse free space passed) it is a candidate.  Two candidates
+        against different references (not islands) that put the new scan at the same project pose
+        (:func:`~tls_registration.core.global_search.distinct_poses`) are kept, flagged with the event
+        "prior inconsistent by ..." - two independent neighbours outweigh one prior.  A single candidate
+        is not kept, and its reason says which of the two is doubtful."""
+        cands = []
+        for p in out.pairs:
+            if p.result.accepted or p.a not in starts or p.a in self.islands:
+                continue
+            if not any(r.startswith("disagrees with the prior") for r in p.result.reasons):
+                continue
+            T_init, cov, cfg = starts[p.a]
+            c2 = replace(cfg, prior_reject=False, prior_in_solution=False)
+            model = self.refs[p.a].model
+            r = icp.register_voxels(fine, model, p.result.T, c2, prior_cov=cov, T_prior=T_init)
+            r = self._reverse_check(fine, model, r, cfg, [])
+            if r.accepted and not r.weak_directions:
+                cands.append((p, r))
+        for k, (p2, r2) in enumerate(cands):
+            for p1, r1 in cands[:k]:
+                if p1.a == p2.a:
+                    continue
+                distinct, apart = distinct_poses(self._project(p1.a, r1), self._project(p2.a, r2), self.config)
+                if distinct:
+                    continue
+                for p, r, other in ((p1, r1, p2), (p2, r2, p1)):
+                    d = delta(r.T, starts[p.a][0])
+                    r.status, r.accepted = "flagged", True
+                    r.reasons = [
+                        f"prior inconsistent by {np.linalg.norm(d[:3]) * 1e3:.0f} mm and "
+                        f"{np.degrees(np.linalg.norm(d[3:])):.2f} deg (chi-square {r.prior_chi2 or float('nan'):.3g}): "
+                        f"the ICP against scan_{p.a:04d} and scan_{other.a:04d} (independent neighbours) places the "
+                        f"scan at the same pose ({apart}), each well determined and free-space consistent; the prior "
+                        "is doubtful, the registration kept"
+                    ] + [x for x in r.reasons if not x.startswith("disagrees with the prior")]
+                    p.result = r
+                return
+        for p, r in cands:
+            p.result.reasons = list(p.result.reasons) + [
+                f"only the prior speaks against it: without the prior the ICP accepts this pose (overlap "
+                f"{r.overlap_fraction:.0%}, RMS {r.rms_m * 1e3:.2f} mm, every direction determined), so the "
+                "prior is the doubtful one - but no second neighbour confirms the pose, and one registration "
+                "alone is not kept against it"
+            ]
+
+    def _project(self, a: int, r: icp.RegistrationResult) -> icp.RegistrationResult:
+        """A result against reference a as the new scan's project pose (covariance in project axes)."""
+        T_a = self.poses[a]
+        return replace(r, T=T_a @ r.T, covariance=rotate_cov(r.covariance, T_a[:3, :3]))
 
     def _place(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray, out: RegistrationOutcome) -> None:
         """The new scan's pose from the best accepted pair (an island when all its partners are), or
