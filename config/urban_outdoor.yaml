@@ -33,6 +33,8 @@
       snooping: true          # Baarda data snooping, one blunder at a time
       alpha0: 0.001           # w-test significance (critical value 3.29)
       stationing_limit_mm: 10.0   # required stationing accuracy (display colours, warnings)
+      inclinometer_offset: true   # the instrument's tilt offset as 2 unknowns once significant (chi2(2), alpha0)
+      inclinometer_offset_sigma_mrad: 1.0   # its prior: zero within the calibration bound
     targets:                  # retro-reflective targets of each scan (core/targets.py), on /tls/targets
       enabled: true
       min_reflectance_db: 0.0     # retro-reflectors > 0 dB (guide 3.3); natural surfaces stay below
