@@ -80,6 +80,12 @@ BENCHES = [
         "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
         ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"],
     ),
+    (
+        "ambiguity",
+        "No confidently wrong pose in a symmetric hall: the global search's ambiguity test and the prior's gate "
+        "(issue 23)",
+        ["bench/bench_ambiguity.py", "--pairs", "10"],
+    ),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
 #: pointing at a benchmark-only environment (see each script's docstring)

@@ -143,7 +143,7 @@ def test_icp_against_a_wrong_confident_prior_kept_when_two_neighbours_agree():
         assert bool(out.accepted) is want, [p.result.reasons for p in out.pairs]
         if want:
             assert all(p.result.status == "flagged" for p in out.accepted)
-            assert all(p.result.reasons[0].startswith("prior inconsistent by 2") for p in out.accepted)
+            assert all(p.result.reasons[0].startswith("prior inconsistent by 25") for p in out.accepted)
             assert errors(st.poses[2], P[2])[0] < 0.002
         else:
             assert "only the prior speaks against it" in out.pairs[0].result.reasons[-1]

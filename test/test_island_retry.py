@@ -19,7 +19,7 @@ def test_island_joins_through_a_later_scan():
     original = st._register_chosen
 
     def broken_link(index, *a, **k):  # scan 2's registrations fail when it comes in (a broken link)
-        return None if index == 2 else original(index, *a, **k)
+        return {} if index == 2 else original(index, *a, **k)
 
     st._register_chosen = broken_link
     rng = np.random.default_rng(0)
