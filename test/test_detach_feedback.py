@@ -190,3 +190,14 @@ def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
     fake.files_final, fake.last_update = False, time.monotonic()
     BlockAdjusterNode.tick(fake)
     assert calls == [True]  # an update just now: wait for idle_flush_s
+
+
+def test_a_scan_placed_by_its_prior_is_detached_and_not_waited_for():
+    """A scan the adjuster places by its prior only (flagged, value placed_by 'prior') gets no adjusted pose:
+    the stages detach it and the next prior / registration do not wait for it."""
+    rec = status_record("scan_0008", "flagged", "placed by prior: ...", "block_adjuster", 1, {"placed_by": "prior"})
+    records = M.read_diagnostics(snapshot(RECORDS + [rec]))
+    assert detached_scans(records) == [3, 7, 8]
+    from tls_registration.core.feedback import failed_scans
+
+    assert 8 in failed_scans(records)

@@ -72,15 +72,16 @@ def relative_of(prior):
 
 def _failed_scans(records: list[dict], stage: str | None = None) -> list[int]:
     """The scans (in record order) that a ``/tls/network/status`` snapshot reports failed, by ``stage``
-    (its hardware_id) or by any stage."""
+    (its hardware_id) or by any stage - or placed by their prior only (the block adjuster's value
+    ``placed_by`` 'prior': flagged, but no adjusted pose will come for them either)."""
     out = []
     for r in records:
         name = str(r.get("name", ""))
-        if (
-            r.get("values", {}).get("status") == "failed"
-            and (stage is None or r.get("hardware_id") == stage)
-            and is_scan_id(name)
-        ):
+        v = r.get("values", {})
+        gone = v.get("status") == "failed" or (
+            v.get("placed_by") == "prior" and r.get("hardware_id") == "block_adjuster"
+        )
+        if gone and (stage is None or r.get("hardware_id") == stage) and is_scan_id(name):
             out.append(scan_index(name))
     return out
 
@@ -90,13 +91,7 @@ def detached_scans(records: list[dict]) -> list[int]:
     prior only (value ``placed_by`` 'prior': not connected to the datum): the nodes that keep registered
     poses (prealignment, ICP) detach them as the offline ``Session`` does after each adjustment
     (app/session.py)."""
-    out = _failed_scans(records, "block_adjuster")
-    for r in records:
-        name = str(r.get("name", ""))
-        v = r.get("values", {})
-        if v.get("placed_by") == "prior" and r.get("hardware_id") == "block_adjuster" and is_scan_id(name):
-            out.append(scan_index(name))
-    return list(dict.fromkeys(out))
+    return _failed_scans(records, "block_adjuster")
 
 
 def failed_scans(records: list[dict]) -> set[int]:
