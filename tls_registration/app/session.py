@@ -185,7 +185,14 @@ class Session:
         """The adjusted poses back to the stages (core/feedback.py): only those this adjustment moved
         (O(changed), not O(scans)); a scan it detached is forgotten."""
         for s in state.scans:
-            if s.T is not None and s.status in PLACED:
+            if s.placed_by == "prior":
+                # placed by its prior only (not connected to the datum): no registered pose for the filter,
+                # and for the ICP an island (its pose is a prior) until a registration connects it
+                if self.pose_updates.detached(s.index):
+                    self.prealigner.clear_registered_pose(s.index)
+                if s.index in self.registration.refs:
+                    self.registration.islands.add(s.index)
+            elif s.T is not None and s.status in PLACED:
                 if self.pose_updates.changed(s.index, s.T):
                     if s.index in self.registration.voxels:
                         self.registration.anchor(s.index, s.T, s.covariance)
@@ -220,10 +227,15 @@ class Session:
         if outcome.datum:
             self.add_datum(outcome.index, outcome.T_project_scan, prior)
             return icp.outputs
-        for p, rec in zip(outcome.pairs, icp.pair_records):
+        for p, rec in zip(list(outcome.pairs) + list(outcome.retries), icp.pair_records):
             if p.result.accepted:
                 self.network.add_registration(
-                    p.a, p.b, p.result.T, p.result.covariance, rec, T_b_initial=outcome.T_project_scan
+                    p.a,
+                    p.b,
+                    p.result.T,
+                    p.result.covariance,
+                    rec,
+                    T_b_initial=outcome.T_project_scan if p.b == outcome.index else None,
                 )
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
@@ -287,8 +299,12 @@ class Session:
                 "h_m": self.site.h_m,
                 "method": "project = local east-north-up frame at this WGS84 point (ellipsoidal height)",
             }
+        last = self.network.last
+        offsets = {} if last is None else last.inclinometer_offsets
         return frame | {
             "final": True,
+            "inclinometer_offset": {k: v | {"test": self.network.offset_test} for k, v in offsets.items()}
+            or ({"test": self.network.offset_test} if self.network.offset_test else None),
             "scans": [
                 {
                     "id": s.id,
@@ -298,6 +314,7 @@ class Session:
                     "reason": s.reason,
                     "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
                     "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
+                    "placed_by": s.placed_by or ("adjustment" if s.T is not None and s.status != "failed" else None),
                     "stationing_accuracy": None
                     if s.sigma_position_mm is None
                     else {

@@ -72,23 +72,25 @@ def relative_of(prior):
 
 def _failed_scans(records: list[dict], stage: str | None = None) -> list[int]:
     """The scans (in record order) that a ``/tls/network/status`` snapshot reports failed, by ``stage``
-    (its hardware_id) or by any stage."""
+    (its hardware_id) or by any stage - or placed by their prior only (the block adjuster's value
+    ``placed_by`` 'prior': flagged, but no adjusted pose will come for them either)."""
     out = []
     for r in records:
         name = str(r.get("name", ""))
-        if (
-            r.get("values", {}).get("status") == "failed"
-            and (stage is None or r.get("hardware_id") == stage)
-            and is_scan_id(name)
-        ):
+        v = r.get("values", {})
+        gone = v.get("status") == "failed" or (
+            v.get("placed_by") == "prior" and r.get("hardware_id") == "block_adjuster"
+        )
+        if gone and (stage is None or r.get("hardware_id") == stage) and is_scan_id(name):
             out.append(scan_index(name))
     return out
 
 
 def detached_scans(records: list[dict]) -> list[int]:
-    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed: the nodes that
-    keep registered poses (prealignment, ICP) detach them as the offline ``Session`` does after each
-    adjustment (app/session.py)."""
+    """The scans a ``/tls/network/status`` snapshot of the block adjuster reports failed or placed by their
+    prior only (value ``placed_by`` 'prior': not connected to the datum): the nodes that keep registered
+    poses (prealignment, ICP) detach them as the offline ``Session`` does after each adjustment
+    (app/session.py)."""
     return _failed_scans(records, "block_adjuster")
 
 

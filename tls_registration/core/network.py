@@ -15,12 +15,14 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.stats import chi2
 
 from .adjustment import RHO_MGON, AdjustmentResult, BlockAdjustment
 from .config import POSITIVE, PROBABILITY, load_section
+from .icp.config import CHI2_6DOF_999
 from .prealignment import inclination_variance
 from .scan import registration_name, scan_id
-from .transforms import rpy_of
+from .transforms import rpy_of, skew
 
 _WEAK_HEADING_VAR = math.pi**2  # heading of the first prior without a compass: 'unknown'
 
@@ -48,6 +50,7 @@ class ScanState:
     sigma_orientation_mgon: float | None = None
     notes: list[str] = field(default_factory=list)
     stage_failed: bool = False  # failed by ingest / prealignment / ICP: final; else recomputed per solve
+    placed_by: str = ""  # 'prior': not connected to the datum, placed by its (or its component's) prior
 
     @property
     def id(self) -> str:
@@ -116,7 +119,12 @@ class AdjustmentConfig:
     ``control``), data ``snooping`` (Baarda, one blunder at a time) at the w-test significance
     ``alpha0``, the global test at ``alpha``, the required stationing accuracy ``stationing_limit_mm``
     (the display's colours, warnings) and the largest inclination sigma a prior's roll and pitch may
-    have to enter as an observation (``max_inclination_sigma_deg``)."""
+    have to enter as an observation (``max_inclination_sigma_deg``).  ``inclinometer_offset``: the
+    instrument's constant inclinometer tilt offset (two unknowns, one instrument per acquisition) is
+    estimated with the poses from the inclinations of setups at different headings, its prior zero within
+    ``inclinometer_offset_sigma_mrad`` (the calibration bound) - a common offset is then no blunder of
+    every inclination; reported with its sigma (AdjustmentResult.inclinometer_offsets, the network's
+    global-test record, poses.json)."""
 
     datum: str = field(default="levelled", metadata={"choices": DATUMS})
     snooping: bool = True
@@ -124,6 +132,8 @@ class AdjustmentConfig:
     alpha: float = field(default=0.05, metadata=PROBABILITY)
     stationing_limit_mm: float = field(default=10.0, metadata=POSITIVE)
     max_inclination_sigma_deg: float = field(default=0.5, metadata=POSITIVE)
+    inclinometer_offset: bool = True
+    inclinometer_offset_sigma_mrad: float = field(default=1.0, metadata=POSITIVE)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> AdjustmentConfig:
@@ -137,6 +147,10 @@ class Network:
         self.snooping = cfg.snooping
         self.limit_mm = cfg.stationing_limit_mm
         self.max_incl_sigma_deg = cfg.max_inclination_sigma_deg
+        # the instrument's inclinometer tilt offset as unknowns (None: not estimated)
+        self.offset_key = "instrument" if cfg.inclinometer_offset else None
+        self.offset_sigma_rad = 1e-3 * cfg.inclinometer_offset_sigma_mrad
+        self.offset_test: dict = {}  # the last significance test of the offset (see _test_offset)
         self.ba = BlockAdjustment(alpha0=cfg.alpha0, alpha=cfg.alpha)
         self.scans: dict[int, ScanState] = {}
         self.regs: list[RegistrationState] = []
@@ -179,8 +193,20 @@ class Network:
         if not (np.isfinite(var) and var > 0 and math.degrees(math.sqrt(var)) <= self.max_incl_sigma_deg):
             return
         roll, pitch, _ = rpy_of(T_prior)
+        if index not in self.ba.poses and np.all(np.isfinite(T_prior)):
+            # a scan no registration placed yet starts at its prior (not at the origin): if it stays
+            # unconnected, it is placed by it (:meth:`_place_by_prior`)
+            self.ba.add_scan(index, T_prior)
+        if self.offset_key is not None:
+            self.ba.add_inclinometer_offset(self.offset_key, self.offset_sigma_rad)
         self.ba.add_inclination(
-            index, float(roll), float(pitch), sigma_deg=None, cov=np.eye(2) * var, id=f"inclination scan_{index:04d}"
+            index,
+            float(roll),
+            float(pitch),
+            sigma_deg=None,
+            cov=np.eye(2) * var,
+            id=f"inclination scan_{index:04d}",
+            offset=self.offset_key,
         )
 
     def set_datum(self, index: int, T: np.ndarray, frame: str = "first_scan", heading_var: float | None = None):
@@ -297,6 +323,8 @@ class Network:
         """Adjust the network and update the status of every registration and scan from the result."""
         self._weak_heading()
         in_net = [k for k in self.ba.scans]
+        if len(in_net) > 1:
+            self._test_offset()
         res = self.ba.solve(snooping=self.snooping) if len(in_net) > 1 or self.ba.obs else None
         self.last = res
         out = _Outcome.of(res)
@@ -308,6 +336,39 @@ class Network:
             _global_test_record(res),
             self._adjustment_info(res),
         )
+
+    def _test_offset(self) -> None:
+        """Whether the instrument's inclinometer offset is estimated: an additional parameter enters the
+        adjustment when it is significant (Baarda's test of additional parameters): estimated with the
+        poses (a solve without data snooping), ``T = o^T C_o^-1 o`` against chi-square(2) at ``alpha0``.
+        An insignificant offset is held at zero - it would only absorb noise of the inclinations (and shift
+        the tilts the registrations are tested against); once significant it stays estimated."""
+        key = self.offset_key
+        if key is None or key not in self.ba.offsets:
+            return
+        if self.offset_test.get("significant"):
+            self.ba.estimate_offset(key, True)
+            return
+        self.ba.estimate_offset(key, True)
+        r = self.ba.solve(snooping=False)
+        o = r.inclinometer_offsets.get(key)
+        if o is None:
+            self.ba.estimate_offset(key, False)
+            return
+        v = 1e-3 * np.asarray(o["value_mrad"])
+        sig = 1e-3 * np.asarray(o["sigma_mrad"])
+        t = float(np.sum((v / np.maximum(sig, 1e-12)) ** 2))
+        crit = float(chi2.ppf(1.0 - self.ba.alpha0, 2))
+        self.offset_test = {
+            "value": t,
+            "threshold": crit,
+            "significant": t > crit,
+            "estimate_mrad": o["value_mrad"],
+            "sigma_mrad": o["sigma_mrad"],
+            "method": "test of the additional parameters: T = o^T C_o^-1 o ~ chi2(2) (alpha0); held at zero "
+            "while not significant, estimated once significant",
+        }
+        self.ba.estimate_offset(key, t > crit)
 
     def _update_registrations(self, out: _Outcome) -> None:
         """Status, reason and quality figures of every registration the adjustment used or removed."""
@@ -372,6 +433,7 @@ class Network:
         for s in self.scans.values():
             if s.stage_failed:
                 continue
+            s.placed_by = ""
             if out.res is None or s.index not in out.res.poses or s.index not in in_regs:
                 self._unplaced_scan(s, in_regs, regs_of)
             else:
@@ -388,21 +450,13 @@ class Network:
             # every registration it had was removed as a blunder (or rejected): no longer placed.
             # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
             gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
-            if gone or s.status != "failed":
-                s.status = "failed"
-                s.reason = (
-                    "not registered: "
-                    + (
-                        "every registration of this scan was removed as a blunder by data snooping ("
-                        + ", ".join(gone)
-                        + ")"
-                        if gone
-                        else "no registration of this scan was accepted"
-                    )
-                    + ("; " + s.notes[0] if s.notes else "")
-                )
-                s.T, s.covariance = None, None
-                s.sigma_position_mm = s.sigma_orientation_mgon = None
+            why = (
+                "every registration of this scan was removed as a blunder by data snooping (" + ", ".join(gone) + ")"
+                if gone
+                else "no registration of this scan was accepted"
+            ) + ("; " + s.notes[0] if s.notes else "")
+            C, note = _prior_inflated(s.prior_cov, regs_of.get(s.index, ()))
+            self._place_by_prior(s, why + note, s.prior_T, C)
 
     def _placed_scan(self, s: ScanState, out: _Outcome, regs_of: dict) -> None:
         """A scan the adjustment placed: its pose and stationing accuracy, and its status from the quality
@@ -415,9 +469,17 @@ class Network:
             s.sigma_position_mm = float(st["position_mm"]["value"])
             s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
         if s.index in out.unconnected and s.index != self.datum_scan:
-            why = out.unconnected[s.index]["reason"]
-            s.status, s.reason = "failed", "not registered: " + why + ("; " + s.notes[0] if s.notes else "")
-            s.T = None
+            u = out.unconnected[s.index]
+            pivot = self.scans.get(u.get("pivot_scan"))
+            if pivot is None or not _usable_prior(pivot.prior_T, pivot.prior_cov):
+                self._place_by_prior(s, u["reason"])
+                return
+            n = len(u.get("component_scans", ()))
+            why = u["reason"] + (
+                f"; its component of {n} scans is held at the prior of {pivot.id}" if pivot is not s else ""
+            )
+            P, note = _prior_inflated(pivot.prior_cov, regs_of.get(pivot.index, ()))
+            self._place_by_prior(s, why + note, s.T, _propagated(P, pivot.prior_T, s.T, C))
             return
         notes = self._scan_notes(s, out, regs_of)
         if s.index == self.datum_scan:
@@ -441,6 +503,30 @@ class Network:
             )
         if s.index in self.not_levelled:
             s.reason += "; roll and pitch not measured at this setup (no still window): held by its registrations only"
+
+    def _place_by_prior(self, s: ScanState, why: str, T=None, C=None) -> None:
+        """One broken link loses no scan: a scan not connected to the datum keeps a place - its own prior
+        (``T`` None) or its component's pose held at the component's pivot prior with that prior's
+        covariance propagated (``T``, ``C``) - flagged 'placed by prior' with the reason; it joins the
+        network when a registration connects it.  Without a usable prior (not determined in x, y or yaw)
+        it fails with the reason."""
+        if T is None:
+            T, C = s.prior_T, s.prior_cov
+        if not _usable_prior(T, C):
+            s.status, s.reason = "failed", "not registered: " + why + "; no usable prior to place it by"
+            s.T, s.covariance = None, None
+            s.sigma_position_mm = s.sigma_orientation_mgon = None
+            return
+        C = 0.5 * (np.asarray(C, float) + np.asarray(C, float).T)
+        s.T, s.covariance, s.placed_by = np.asarray(T, float), C, "prior"
+        s.sigma_position_mm = 1e3 * math.sqrt(max(np.trace(C[:3, :3]), 0.0))
+        s.sigma_orientation_mgon = RHO_MGON * math.sqrt(max(np.trace(C[3:, 3:]), 0.0))
+        s.status = "flagged"
+        s.reason = (
+            f"placed by prior: {why}; stationing accuracy of the prior {s.sigma_position_mm:.0f} mm, "
+            f"{math.degrees(math.sqrt(max(np.trace(C[3:, 3:]), 0.0))):.2f} deg (joins the network when a "
+            "registration connects it)"
+        )
 
     def _scan_notes(self, s: ScanState, out: _Outcome, regs_of: dict) -> list[str]:
         """What asks for a check of a placed scan, in plain words with the numbers."""
@@ -486,6 +572,8 @@ class Network:
             "datum": res.datum
             | {"project_frame": self.frame}
             | ({"heading": self.heading_note} if self.frame == "enu" else {}),
+            "inclinometer_offset": {k: v | {"test": self.offset_test} for k, v in res.inclinometer_offsets.items()}
+            or ({"test": self.offset_test} if self.offset_test else {}),
             "mode": res.mode,
             "iterations": res.iterations,
             "converged": res.converged,
@@ -493,13 +581,70 @@ class Network:
         }
 
 
+def _usable_prior(T, C, max_sigma_xy_m: float = 50.0, max_sigma_yaw_deg: float = 90.0) -> bool:
+    """A prior that can place a scan: finite, and determined in x, y and yaw (a prior without position or
+    heading would put the scan anywhere)."""
+    if T is None or C is None:
+        return False
+    T, C = np.asarray(T, float), np.asarray(C, float)
+    if T.shape != (4, 4) or C.shape != (6, 6) or not (np.all(np.isfinite(T)) and np.all(np.isfinite(C))):
+        return False
+    d = np.diag(C)
+    return bool(max(d[0], d[1]) <= max_sigma_xy_m**2 and d[5] <= math.radians(max_sigma_yaw_deg) ** 2)
+
+
+#: the prior's chi-square test (6 dof, p = 0.999), as the ICP stage applies it (icp.ICPConfig.prior_chi2)
+_PRIOR_GATE = CHI2_6DOF_999
+
+
+def _prior_inflated(C, regs) -> tuple[np.ndarray | None, str]:
+    """The covariance of a scan placed by its own prior when its registrations contradicted that prior: the
+    ICP's prior test (chi-square ``X`` with 6 dof, value ``prior_chi2`` of the pair records) beyond its
+    gate says the prior claims too much, so its covariance is scaled by ``X / 6`` (the largest of them:
+    the factor that makes that disagreement a 1-sigma one on average) - the prior is demonstrably
+    inconsistent and must not place the scan with its own sigma.  (C, note for the reason)."""
+    if C is None:
+        return C, ""
+    x = []
+    for r in regs:
+        try:
+            x.append(float(r.icp.get("prior_chi2", "nan")))
+        except (TypeError, ValueError):
+            continue
+    x = [v for v in x if np.isfinite(v) and v > _PRIOR_GATE]
+    if not x:
+        return C, ""
+    k = max(x) / 6.0
+    return np.asarray(C, float) * k, (
+        f"; the prior's covariance scaled by {k:.1f} (its registrations found it off: chi-square up to "
+        f"{max(x):.0f} > {_PRIOR_GATE:.1f})"
+    )
+
+
+def _propagated(P_pivot, T_pivot, T, C_internal) -> np.ndarray | None:
+    """The covariance of a scan at ``T`` in a component held at its pivot's prior: the pivot prior's
+    covariance ``P_pivot`` (project axes) carried over the lever arm, ``K P K^T`` with
+    ``K = [[I, -[t - t_pivot]x], [0, I]]`` (a rotation error of the pivot moves the scan), plus the
+    scan's covariance within the component (``C_internal``, the adjustment's with minimal constraints on
+    the pivot)."""
+    if P_pivot is None or T is None:
+        return None
+    K = np.eye(6)
+    K[:3, 3:] = -skew(np.asarray(T, float)[:3, 3] - np.asarray(T_pivot, float)[:3, 3])
+    C = K @ np.asarray(P_pivot, float) @ K.T
+    if C_internal is not None and np.all(np.isfinite(C_internal)):
+        C = C + np.asarray(C_internal, float)
+    return C
+
+
 def _global_test_record(res) -> dict:
     """The global test in plain words for the network status record ({} before any adjustment)."""
     if res is None:
         return {}
     gt = res.global_test
+    off = _offset_text(res.inclinometer_offsets)
     if gt.get("passed") is None:
-        return {"passed": True, "text": gt["method"]}
+        return {"passed": True, "text": gt["method"] + off}
     return {
         "passed": gt["passed"],
         "value": f"{gt['value']:.2f}",
@@ -510,8 +655,19 @@ def _global_test_record(res) -> dict:
             f"{'passed' if gt['passed'] else 'FAILED'}: v^T P v / s0^2 = {gt['value']:.2f} with "
             f"{gt['dof']} dof, bounds [{gt['lower']:.2f}, {gt['upper']:.2f}] (alpha {gt['alpha']})"
             + _components_text(res.variance_components)
+            + off
         ),
     }
+
+
+def _offset_text(offsets: dict) -> str:
+    """'inclinometer offset o_x 0.300 +- 0.040 mrad, o_y ...' of the adjustment's estimates ('' without)."""
+    parts = [
+        f"o_x {o['value_mrad'][0]:.3f} +- {o['sigma_mrad'][0]:.3f} mrad, o_y {o['value_mrad'][1]:.3f} +- "
+        f"{o['sigma_mrad'][1]:.3f} mrad" + ("" if k == "instrument" else f" ({k})")
+        for k, o in (offsets or {}).items()
+    ]
+    return ("; inclinometer offset " + "; ".join(parts)) if parts else ""
 
 
 def _evidence(ev: dict) -> str:

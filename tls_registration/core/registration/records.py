@@ -36,6 +36,9 @@ class RegistrationOutcome:
     candidates: list[tuple[int, float]] = field(default_factory=list)
     reason: str = ""
     datum: bool = False  # the first scan: it defines the project frame, nothing to register
+    # islands (scans placed by their prior only) registered against this scan once it was placed in the
+    # network: pairs (a = this scan, b = the island), accepted or not
+    retries: list[PairwiseRegistration] = field(default_factory=list)
 
     @property
     def accepted(self) -> list[PairwiseRegistration]:
@@ -63,6 +66,8 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
         "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
         "covariance_inflation": f"{r.inflation:.2f}",
     }
+    if r.prior_chi2 is not None and np.isfinite(r.prior_chi2):
+        values["prior_chi2"] = f"{r.prior_chi2:.4g}"  # the prior's test (6 dof): how far the prior is off
     if pair.start:
         values["start"] = pair.start
     for k, w in enumerate(r.weak_directions):
