@@ -225,6 +225,32 @@ def cmd_demo(a) -> int:
     return rc or rc2
 
 
+def cmd_export(a) -> int:
+    """A result folder's registered scans (or poses) into E57, LAS/LAZ, PTX, CloudCompare or CSV."""
+    from .io.export import export_result
+
+    log = None if a.quiet else (lambda s: print(s, file=sys.stderr))
+    info = export_result(
+        a.dir,
+        a.to,
+        out=a.out,
+        crs=a.crs,
+        scan_ids=a.scans,
+        voxel=a.voxel,
+        bag=a.bag,
+        rigid_tolerance_m=a.rigid_tolerance / 1000.0,
+        las_scale=a.las_scale,
+        log=log,
+    )
+    print(
+        f"exported {len(info['scans'])} scans, {info['points']} points from {info['source']} "
+        f"in frame {info['frame']} to {info['out']}"
+    )
+    if info["not_placed"]:
+        print(f"not placed (not exported): {', '.join(info['not_placed'])}")
+    return 0
+
+
 def cmd_config(a) -> int:
     """Check every key of a params file (none: the defaults); ``--dump`` writes the effective
     configuration, every default included, as a params file to stdout."""
@@ -300,6 +326,38 @@ def main(argv=None) -> int:
     p.add_argument("--rate", type=float, default=8.0)
     p.add_argument("--domain-id", type=int)
     p.set_defaults(fn=cmd_demo)
+    from .io.export import FORMATS
+
+    p = sub.add_parser(
+        "export",
+        help="a result folder's registered scans into E57, LAS/LAZ, PTX, CloudCompare or CSV",
+        description="Export the placed scans of a result folder (poses.json + the input bag or session.mcap). "
+        "Writes an .export.json beside the output stating the frame, CRS and transformation.",
+    )
+    p.add_argument("dir", help="result folder of `process` / `run` (holds poses.json)")
+    p.add_argument(
+        "--to",
+        required=True,
+        choices=FORMATS,
+        help="e57: one file, every scan with its pose; las/laz: one merged cloud (point source id = scan index); "
+        "ptx: a file per scan, registration in the header; cloudcompare: a 4x4 matrix .txt per scan; "
+        "csv: position, omega/phi/kappa and sigmas per scan",
+    )
+    p.add_argument("--out", help="output file (e57, las, laz, csv) or folder (ptx, cloudcompare); default DIR/export/")
+    p.add_argument("--crs", metavar="EPSG:nnnn", help="a projected CRS (UTM, a national grid): needs an ENU run")
+    p.add_argument("--scans", nargs="+", metavar="ID", help="only these scan ids (e.g. scan_0000 scan_0003)")
+    p.add_argument("--voxel", type=float, metavar="V", help="keep one measured point per V m cube of each scan")
+    p.add_argument("--bag", help="the input bag, if not the one named in DIR/timing.json (points as measured)")
+    p.add_argument(
+        "--rigid-tolerance",
+        type=float,
+        default=2.0,
+        metavar="MM",
+        help="with --crs: refuse an E57/PTX whose rigid per-scan pose is off the exact CRS transform by more (mm)",
+    )
+    p.add_argument("--las-scale", type=float, default=1e-4, help="LAS/LAZ coordinate resolution (m)")
+    p.add_argument("--quiet", action="store_true", help="no per-scan progress lines")
+    p.set_defaults(fn=cmd_export)
     p = sub.add_parser("config", help="check a params file; --dump: the effective configuration with every default")
     p.add_argument("--params", help="params file (ROS 2 format; none: the defaults)")
     p.add_argument("--dump", action="store_true", help="write the effective configuration as a params file to stdout")
@@ -307,7 +365,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         return a.fn(a)
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, OSError) as e:
         print(f"tls-registration {a.cmd}: error: {e}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,211 @@
+"""`tls-registration export DIR --to FORMAT`: a result folder's registered scans into the user's tools.
+
+Formats (``FORMATS``): ``e57`` (one file, every scan with its pose), ``las`` / ``laz`` (one merged cloud),
+``ptx`` (a file per scan, the registration in its header), ``cloudcompare`` (a 4x4 matrix .txt per scan),
+``csv`` (one row per scan: position, omega/phi/kappa, sigmas). Writers: io/export_clouds.py and
+io/export_poses.py; the points and poses: io/export_source.py.
+
+Output frame: ``project`` (the adjusted poses of poses.json), or with ``crs='EPSG:nnnn'`` the projected CRS
+through core/georeference.py (needs an ENU project frame: poses.json ``project_frame: enu`` with its
+``site_reference``). LAS/LAZ and the CSV positions are transformed exactly; the per-scan rigid poses of
+E57, PTX and CloudCompare are exact at the scan origin, and an export whose rigid pose departs from the exact
+transform by more than ``rigid_tolerance_m`` at any exported point (E57, PTX) is refused, the figure named.
+
+Beside the output an ``.export.json`` (a folder's ``export.json``) states the source of the points, the
+frame, the CRS (WKT) and the transformation, the scans exported and, for a CRS, each scan's scale factor and
+rigid-pose error.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..core.georeference import GeoreferenceError, ProjectToCrs, crs_of
+from . import export_clouds as C
+from . import export_poses as P
+from .export_source import ExportError, ExportScan, ResultFolder
+from .results import write_json
+
+FORMATS = ("e57", "las", "laz", "ptx", "cloudcompare", "csv")
+_DEFAULT_NAMES = {
+    "e57": "registered.e57",
+    "las": "registered.las",
+    "laz": "registered.laz",
+    "ptx": "ptx",
+    "cloudcompare": "cloudcompare",
+    "csv": "poses.csv",
+}
+
+
+def thin(s: ExportScan, voxel: float | None) -> ExportScan:
+    """One measured point per ``voxel`` cube (the first in scan order; in the scanner frame): a point
+    keeps its own coordinates and attributes, never a centroid."""
+    if not voxel:
+        return s
+    keys = np.floor(s.points / float(voxel)).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    first.sort()
+    s.points = s.points[first]
+    s.attributes = {k: v[first] for k, v in s.attributes.items()}
+    return s
+
+
+def _georeference(rf: ResultFolder, crs: str | None) -> ProjectToCrs | None:
+    if not crs:
+        return None
+    frame = rf.poses.get("project_frame")
+    ref = rf.poses.get("site_reference")
+    if frame != "enu" or not ref:
+        raise ExportError(
+            f"--crs {crs}: the project frame of this result is {frame!r}, not tied to the Earth; georeferencing "
+            "needs a run in an east-north-up project frame (prealignment.project_frame: enu and a site section)"
+        )
+    try:
+        return ProjectToCrs(crs_of(crs), (ref["lat_deg"], ref["lon_deg"], ref["h_m"]))
+    except GeoreferenceError as e:
+        raise ExportError(str(e)) from None
+
+
+def _far_points(p: np.ndarray, k: int = 2000) -> np.ndarray:
+    """The ``k`` points farthest from the scanner (where a rigid pose's error is largest) plus an even
+    subset: enough to bound the rigid error without transforming a whole scan twice."""
+    if len(p) <= 2 * k:
+        return p
+    r = np.einsum("ij,ij->i", p, p)
+    far = np.argpartition(r, -k)[-k:]
+    even = np.linspace(0, len(p) - 1, k).astype(int)
+    return p[np.concatenate([far, even])]
+
+
+def export_result(
+    folder,
+    fmt: str,
+    out=None,
+    crs: str | None = None,
+    scan_ids: list[str] | None = None,
+    voxel: float | None = None,
+    bag=None,
+    rigid_tolerance_m: float = 0.002,
+    las_scale: float = 1e-4,
+    log=None,
+) -> dict:
+    """Export a result folder; returns a summary (what the CLI prints and .export.json holds)."""
+    if fmt not in FORMATS:
+        raise ExportError(f"unknown format {fmt!r} (formats: {', '.join(FORMATS)})")
+    if voxel is not None and not voxel > 0:
+        raise ExportError(f"--voxel must be > 0 (got {voxel})")
+    rf = ResultFolder.open(folder, bag)
+    geo = _georeference(rf, crs)
+    out = Path(out) if out else Path(folder) / "export" / _DEFAULT_NAMES[fmt]
+    to_dir = fmt in ("ptx", "cloudcompare")
+    if to_dir:
+        out.mkdir(parents=True, exist_ok=True)
+    else:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    rows = rf.placed(scan_ids)
+    say = log or (lambda _m: None)
+    info: dict = {
+        "format": fmt,
+        "out": str(out),
+        "result": str(rf.folder),
+        "frame": crs_of(crs).to_string() if geo else "project",
+        "scans": [s["id"] for s in rows],
+        "not_placed": [s["id"] for s in rf.poses["scans"] if s["id"] not in {r["id"] for r in rows} and not scan_ids],
+    }
+    if geo is not None:
+        info["crs_wkt"] = geo.crs.to_wkt()
+        info["transformation"] = geo.description
+        info["per_scan"] = {}
+
+    def pose_out(s_id: str, T: np.ndarray) -> np.ndarray:
+        if geo is None:
+            return T
+        Tc = geo.rigid_at(T)
+        k, _ = geo.scale_and_rotation(T[:3, 3])
+        info["per_scan"].setdefault(s_id, {})["scale_factor"] = k
+        return Tc
+
+    def checked(s: ExportScan) -> tuple[ExportScan, np.ndarray]:
+        T = pose_out(s.id, s.T_project_scan)
+        if geo is not None:
+            err = geo.rigid_error(s.T_project_scan, _far_points(s.points))
+            info["per_scan"][s.id]["rigid_error_m"] = err
+            if err > rigid_tolerance_m:
+                raise ExportError(
+                    f"{s.id}: in {geo.crs.to_string()} a rigid {fmt.upper()} pose departs from the exact "
+                    f"transformation by {err * 1000:.1f} mm at the scan's far points (scale factor "
+                    f"{info['per_scan'][s.id]['scale_factor']:.6f}) > {rigid_tolerance_m * 1000:.1f} mm: "
+                    "export LAS/LAZ (exact per point), or raise --rigid-tolerance"
+                )
+        return s, T
+
+    def scans():
+        for s in rf.scans(scan_ids):
+            s = thin(s, voxel)
+            say(f"  {s.id}: {len(s.points)} points")
+            yield s
+
+    if fmt in ("cloudcompare", "csv"):
+        info["source"] = "poses.json"
+        if fmt == "cloudcompare":
+            for s in rows:
+                P.write_cloudcompare(out, s["id"], pose_out(s["id"], s["T_project_scan"]))
+        else:
+            lines = []
+            for s in rows:
+                T = pose_out(s["id"], s["T_project_scan"])
+                R = np.eye(3) if geo is None else geo.scale_and_rotation(s["T_project_scan"][:3, 3])[1]
+                lines.append(P.csv_row(s, T, s["covariance"], R))
+            comments = [f"tls_registration export of {rf.folder}", f"frame: {info['frame']}"]
+            if geo is not None:
+                comments.append(f"transformation: {geo.description}")
+                comments.append("orientation: rigid pose exact at the scan origin (local Jacobian's rotation)")
+            P.write_csv(out, lines, comments)
+        info["points"] = 0
+    else:
+        info["source"] = rf.source
+        n_points = 0
+        if fmt == "e57":
+            counted = []
+
+            def counting():
+                for s, T in map(checked, scans()):
+                    counted.append(len(s.points))
+                    yield s, T
+
+            C.write_e57(out, counting())
+            n_points = sum(counted)
+        elif fmt in ("las", "laz"):
+            first_rgb = _any_rgb(rf, scan_ids)
+            n_points = C.write_las(
+                out,
+                scans(),
+                (lambda s: geo.points(s.points_project())) if geo else (lambda s: s.points_project()),
+                first_rgb,
+                geo.crs if geo else None,
+                las_scale,
+            )
+        else:
+            for s in scans():
+                s, T = checked(s)
+                C.write_ptx(out / f"{s.id}.ptx", s, T)
+                n_points += len(s.points)
+        info["points"] = n_points
+        info["voxel_m"] = voxel
+    if geo is not None and fmt in ("e57", "ptx", "cloudcompare"):  # the CRS beside a format without a field for it
+        prj = out / "crs.prj" if to_dir else out.with_suffix(".prj")
+        prj.write_text(geo.crs.to_wkt() + "\n")
+        info["crs_file"] = str(prj)
+    side = out / "export.json" if to_dir else out.with_name(out.name + ".export.json")
+    write_json(side, info)
+    return info
+
+
+def _any_rgb(rf: ResultFolder, scan_ids) -> bool:
+    """Whether the first placed scan carries colour (the LAS point format is fixed before the first point):
+    a cheap look at the source's first cloud."""
+    for s in rf.scans(scan_ids):
+        return C.has_rgb(s.attributes)
+    return False
