@@ -16,6 +16,7 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 
 from . import messages
+from .qos import TOPIC_QOS, QosSpec, qos_metadata
 
 
 @dataclass
@@ -43,7 +44,9 @@ class BagWriter:
         self._seq = 0
         self.count = 0
 
-    def channel(self, topic: str, msgtype: str) -> int:
+    def channel(self, topic: str, msgtype: str, qos: list[QosSpec] | None = None) -> int:
+        """The channel of (topic, type), registered on first use with the publishers' QoS ``qos`` (default:
+        the contract's, io/qos.py ``TOPIC_QOS``) as rosbag2's ``offered_qos_profiles``."""
         key = (topic, msgtype)
         if key not in self._channels:
             if msgtype not in self._schemas:
@@ -54,7 +57,7 @@ class BagWriter:
                 topic=topic,
                 message_encoding="cdr",
                 schema_id=self._schemas[msgtype],
-                metadata={"offered_qos_profiles": ""},
+                metadata={"offered_qos_profiles": qos_metadata(qos if qos is not None else TOPIC_QOS.get(topic))},
             )
         return self._channels[key]
 

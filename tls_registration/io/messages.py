@@ -31,6 +31,7 @@ POSE_ARRAY = "geometry_msgs/msg/PoseArray"
 POSE_WITH_COV_STAMPED = "geometry_msgs/msg/PoseWithCovarianceStamped"
 DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 DIAG_OK, DIAG_WARN, DIAG_ERROR, DIAG_STALE = 0, 1, 2, 3
 
@@ -260,6 +261,32 @@ def pose_with_covariance_stamped(ns: int, frame_id: str, Tm: np.ndarray, cov: np
         header=header(ns, frame_id),
         pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=pose_msg(Tm), covariance=_cov36(cov)),
     )
+
+
+def transform_stamped(ns: int, frame_id: str, child_frame_id: str, Tm: np.ndarray):
+    """geometry_msgs/TransformStamped: the pose of ``child_frame_id`` in ``frame_id`` (x_parent = T x_child)."""
+    return T["geometry_msgs/msg/TransformStamped"](
+        header=header(ns, frame_id),
+        child_frame_id=child_frame_id,
+        transform=T["geometry_msgs/msg/Transform"](translation=_vec3(Tm[:3, 3]), rotation=_quat(Tm[:3, :3])),
+    )
+
+
+def tf_message(transforms: list):
+    """tf2_msgs/TFMessage of TransformStamped messages (/tf, /tf_static)."""
+    return T[TF_MESSAGE](transforms=list(transforms))
+
+
+def read_tf(msg) -> dict[str, tuple[str, np.ndarray]]:
+    """child frame -> (parent frame, 4x4) of a TFMessage."""
+    out = {}
+    for t in msg.transforms:
+        tr, q = t.transform.translation, t.transform.rotation
+        Tm = np.eye(4)
+        Tm[:3, :3] = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+        Tm[:3, 3] = (tr.x, tr.y, tr.z)
+        out[t.child_frame_id] = (t.header.frame_id, Tm)
+    return out
 
 
 def pose_array(ns: int, frame_id: str, poses: list[np.ndarray]):

@@ -2,13 +2,14 @@
 
 Shared by the block_adjuster node and the offline command, so both publish/record the same messages:
 ``/tls/scan_poses`` (one nav_msgs/Odometry per registered scan, covariance = stationing accuracy),
-``/tls/poses`` (PoseArray), ``/tls/map`` (merged reduced map in ``project``), ``/tls/network/markers``
+``/tls/poses`` (PoseArray), ``/tf_static`` (tf2_msgs/TFMessage, project -> scan_NNNN), ``/tls/map``
+(merged reduced map in ``project``), ``/tls/network/markers``
 (scan positions coloured by stationing accuracy, registrations coloured by partial redundancy) and
 ``/tls/network/status`` (a status with reason for every scan and every registration).
 
 :class:`NetworkOutputs` publishes them incrementally: after each network update only what changed
 (moved poses, changed markers and statuses), every ``outputs.snapshot_every``-th update and the last
-one in full (with /tls/map and /tls/poses, which only go out then). See core/output_policy.py
+one in full (with /tls/map, /tls/poses and /tf_static, which only go out then). See core/output_policy.py
 ``OutputPolicy``.
 """
 
@@ -45,6 +46,18 @@ def accuracy_colour(sigma_mm: float | None, limit_mm: float):
     if sigma_mm is None or not np.isfinite(sigma_mm):
         return GREY
     return GREEN if sigma_mm <= 0.5 * limit_mm else (YELLOW if sigma_mm <= limit_mm else RED)
+
+
+def tf_static(state, stamp_ns: int):
+    """/tf_static: project -> scan_NNNN for every placed scan, the adjusted poses (a static broadcaster's
+    message: the full set each time, the latest replaces the earlier ones of this publisher)."""
+    return M.tf_message(
+        [
+            M.transform_stamped(stamp_ns, "project", s.id, s.T)
+            for s in state.scans
+            if s.T is not None and s.status in PLACED
+        ]
+    )
 
 
 def pose_array(state, stamp_ns: int):
@@ -147,6 +160,7 @@ class NetworkOutputs:
         out = [("/tls/scan_poses", M.ODOMETRY, m) for m in poses]
         if full:
             out.append(("/tls/poses", M.POSE_ARRAY, pose_array(state, stamp_ns)))
+            out.append(("/tf_static", M.TF_MESSAGE, tf_static(state, stamp_ns)))
         mk = self._markers(state, stamp_ns, full)
         if mk is not None:
             out.append(("/tls/network/markers", M.MARKER_ARRAY, mk))

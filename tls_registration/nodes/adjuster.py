@@ -13,6 +13,13 @@ first scan's record, with the default first_scan it does not). After new registr
 (every pose, DELETEALL + every marker, every status) with /tls/poses and /tls/map (io/outputs.py
 OutputPolicy), and with each full snapshot, if ``output_dir`` is set, writes poses.json,
 registrations.json and report.html there.
+
+TF: with each full snapshot /tf_static (tf2_msgs/TFMessage, reliable + transient local, depth 1, as tf2_ros'
+StaticTransformBroadcaster) carries project -> scan_NNNN for every placed scan, so RViz and Foxglove place
+the /tls/scans clouds. tf2_msgs is not on PyPI: where it cannot be imported (the PyPI wheels) the node
+says so once in its log and, with ``output_dir`` set, writes the latest /tf_static message to
+``output_dir/tf_static.mcap`` instead (open it in Foxglove beside session.mcap); `process` always records
+/tf_static in session.mcap (rosbags has the type).
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ from ..core.config import voxel_size_of
 from ..core.scan import PLACED, registration_ends, registration_name, scan_index
 from ..io import messages as M
 from ..io import reduced, target_cloud
+from ..io.bags import BagWriter
 from ..io.report import write_report
 from ..io.results import write_json
 from .common import SCAN_POSES_KEPT, TARGETS_KEPT, TOPIC_KEYS, TlsNode, params_dict, qos_events, qos_latched, run
@@ -69,6 +77,7 @@ class BlockAdjusterNode(TlsNode):
         # the network's relative poses to the latest registered scan, before /tls/scan_poses (the
         # prealignment node publishes the next prior once that scan's pose is in): the ICP start
         self.pub["relative_poses"] = self.raw_publisher("relative_poses", qos=qos_latched(SCAN_POSES_KEPT))
+        self.pub["tf_static"] = self._tf_publisher()
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("registrations", self.on_registration)
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
@@ -198,6 +207,29 @@ class BlockAdjusterNode(TlsNode):
             self.publish()
         except Exception as e:
             self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")
+
+    def _tf_publisher(self):
+        """/tf_static live where tf2_msgs is importable, else the stated fallback (module docstring)."""
+        try:
+            return self.raw_publisher("tf_static", qos=qos_latched())
+        except (ImportError, AttributeError) as e:
+            where = self.output_dir / "tf_static.mcap" if self.output_dir is not None else None
+            self.get_logger().warning(
+                f"/tf_static not published live: tf2_msgs cannot be imported ({e}; it is not on PyPI, a system "
+                "ROS 2 has it); "
+                + (
+                    f"the transforms project -> scan_NNNN go to {where}"
+                    if where
+                    else "set output_dir to get them in a file"
+                )
+            )
+
+            def write(msg):
+                if where is not None:
+                    with BagWriter(where) as w:  # the latest full set (a static broadcaster's message)
+                        w.write_msg("/tf_static", M.TF_MESSAGE, msg, self.get_clock().now().nanoseconds)
+
+            return write
 
     def publish(self, full: bool | None = None):
         """The outputs of an adjustment (``full`` None: the changes, every ``outputs.snapshot_every``-th

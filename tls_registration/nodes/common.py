@@ -22,6 +22,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from ..io import messages as M  # noqa: E402
+from ..io.qos import SCAN_POSES_KEPT, TARGETS_KEPT  # noqa: E402, F401  (the kept depths, shared with the bags)
 
 #: default topic names of the contract (all remappable with --ros-args -r old:=new)
 TOPICS = {
@@ -45,6 +46,8 @@ TOPICS = {
     "map": ("/tls/map", M.POINTCLOUD2),
     "markers": ("/tls/network/markers", M.MARKER_ARRAY),
     "status": ("/tls/network/status", M.DIAGNOSTIC_ARRAY),
+    # project -> scan_NNNN of every placed scan (REP 105 style static frames), with each full snapshot
+    "tf_static": ("/tf_static", M.TF_MESSAGE),
 }
 #: the contract's key of each default topic name: where a node publishes an app/records.py ``Output``
 TOPIC_KEYS = {topic: key for key, (topic, _) in TOPICS.items()}
@@ -60,6 +63,7 @@ OUTPUT_TOPICS = [
     "/tls/map",
     "/tls/network/markers",
     "/tls/network/status",
+    "/tf_static",
 ]
 
 
@@ -84,14 +88,10 @@ def qos_sensor(depth: int = 2000) -> QoSProfile:
     return qos_events(depth)
 
 
-#: how many /tls/scan_poses messages the adjuster keeps for late joiners (one batch = one per scan)
-SCAN_POSES_KEPT = 5000
 #: how many block-adjuster /tls/network/status and /tls/network/markers messages a late subscriber (the
 #: field display) asks for: the adjuster keeps the last outputs.snapshot_every (10) of them, the last full
 #: snapshot and the changes after it (a reader gets at most what the writer keeps)
 SNAPSHOT_HISTORY = 100
-#: how many /tls/targets messages (one per scan) the ingest node keeps for late joiners
-TARGETS_KEPT = 1000
 
 
 def qos_latched(depth: int = 1) -> QoSProfile:

@@ -6,14 +6,46 @@ Parameters:
   discovery_period_s (double, 0.5)              how often to look for new topics
 Messages are written as received (CDR) with the receive time as log time. The file is finished
 (summary and index written) on Ctrl-C / SIGTERM, so it is readable by rosbags and mcap tools.
+
+QoS as rosbag2 records it: a topic is subscribed once a publisher of it is seen, transient local when every
+publisher offers it (a latched topic's kept messages are recorded too) and best effort when one offers only
+that, with a queue as deep as the deepest publisher's; each channel's ``offered_qos_profiles`` metadata
+lists the publishers' QoS (io/qos.py), so a replay can offer latched topics as latched again.
 """
 
 from __future__ import annotations
 
 import time
 
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
 from ..io.bags import BagWriter
-from .common import TlsNode, msg_class, qos_events, run
+from ..io.qos import QosSpec
+from .common import TlsNode, msg_class, run
+
+
+def offered_spec(q) -> QosSpec:
+    """An rclpy QoSProfile (a publisher's, from get_publishers_info_by_topic) as a QosSpec."""
+    return QosSpec(
+        depth=int(q.depth),
+        reliability="best_effort" if q.reliability == ReliabilityPolicy.BEST_EFFORT else "reliable",
+        durability="transient_local" if q.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile",
+        history="keep_all" if q.history == HistoryPolicy.KEEP_ALL else "keep_last",
+    )
+
+
+def subscription_qos(specs: list[QosSpec]) -> QoSProfile:
+    """What rosbag2's recorder does: the QoS that matches every publisher and gets their kept messages."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max([1000] + [s.depth for s in specs]),
+        reliability=ReliabilityPolicy.BEST_EFFORT
+        if any(s.reliability == "best_effort" for s in specs)
+        else ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if specs and all(s.durability == "transient_local" for s in specs)
+        else DurabilityPolicy.VOLATILE,
+    )
 
 
 class McapRecorder(TlsNode):
@@ -37,14 +69,22 @@ class McapRecorder(TlsNode):
             if topic in ("/rosout", "/parameter_events") and not self.wanted:
                 continue
             mtype = types[0]
+            specs = [offered_spec(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+            if not specs:
+                continue  # no publisher yet: its QoS decides how to subscribe (next discovery)
             try:
                 cls = msg_class(mtype)
             except (ImportError, AttributeError):
                 self.get_logger().warning(f"cannot record {topic}: message type {mtype} not installed")
                 self.subs[topic] = None
                 continue
+            self.writer.channel(topic, mtype, specs)
             self.subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic, m=mtype: self.on_message(t, m, data), qos_events(1000), raw=True
+                cls,
+                topic,
+                lambda data, t=topic, m=mtype: self.on_message(t, m, data),
+                subscription_qos(specs),
+                raw=True,
             )
 
     def on_message(self, topic: str, mtype: str, data: bytes):
