@@ -153,6 +153,8 @@ def cmd_simulate(a) -> int:
     from .sim.bag import write_campaign_bag
     from .sim.campaign import simulate_campaign
 
+    if not Path(a.scene).is_file() and a.scene not in _scene_names():
+        raise ValueError(f"unknown scene {a.scene!r} (built-in: {', '.join(_scene_names())}; or a scene YAML file)")
     t0 = time.perf_counter()
     camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan)
     t1 = time.perf_counter()
@@ -266,15 +268,34 @@ def cmd_config(a) -> int:
     return 0
 
 
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _scene_names() -> list[str]:
+    from .sim.scenes import list_scenes
+
+    return list_scenes()
+
+
+def _wants_help(argv, cmd: str) -> bool:
+    """Whether this command line asks for ``cmd``'s help (the scene list imports the simulator: only then)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    return cmd in args and ("-h" in args or "--help" in args)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="tls-registration", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("process", help="register a bag offline (one process, deterministic)")
-    p.add_argument("bag")
-    p.add_argument("--out", required=True)
-    p.add_argument("--params")
+    p.add_argument("bag", help="input bag (MCAP file or rosbag2 folder) with /scanner/points")
+    p.add_argument("--out", required=True, help="result folder: poses.json, registrations.json, report.html, ...")
+    p.add_argument("--params", help="params file (ROS 2 format; default: the built-in defaults)")
     p.add_argument("--priors", help="manual prealignment JSON")
     p.add_argument(
         "--control-points",
@@ -282,49 +303,54 @@ def main(argv=None) -> int:
         help="control points name,x,y,z[,sigma] (m): check points after each adjustment, the "
         "report's residual table (sets the parameter control_points.file)",
     )
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(fn=cmd_process)
     p = sub.add_parser("run", help="start the node graph (and replay a bag)")
-    p.add_argument("--bag")
-    p.add_argument("--out", default="out/run")
-    p.add_argument("--params")
-    p.add_argument("--rate", type=float, default=1.0)
-    p.add_argument("--domain-id", type=int)
-    p.add_argument("--no-record", dest="record", action="store_false")
+    p.add_argument("--bag", help="replay this bag into the graph (without: run next to a live scanner driver)")
+    p.add_argument("--out", default="out/run", help="result folder (default %(default)s)")
+    p.add_argument("--params", help="params file for every node (default: config/small_interior.yaml)")
+    p.add_argument("--rate", type=float, default=1.0, help="replay speed, x real time (default %(default)s)")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: from the process id)")
+    p.add_argument("--no-record", dest="record", action="store_false", help="do not record session.mcap")
     p.add_argument("--timeout", type=float, default=120.0, help="wait this long for the last scan after playback")
     p.add_argument("--control-points", metavar="CSV", help="control points for the block adjuster (as for process)")
     p.add_argument("--display", action="store_true", help="also start the field display (web page)")
-    p.add_argument("--display-port", type=int, default=8765)
+    p.add_argument("--display-port", type=int, default=8765, help="field display port (default %(default)s)")
     p.add_argument("--display-host", default="127.0.0.1", help="0.0.0.0 to serve a tablet on the network")
     p.set_defaults(fn=cmd_run)
     p = sub.add_parser("simulate", help="simulate an acquisition campaign into an MCAP bag")
-    p.add_argument("--scene", required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--points-per-scan", type=int)
+    p.add_argument(
+        "--scene",
+        required=True,
+        help="a scene YAML file or a built-in scene"
+        + (": " + ", ".join(_scene_names()) if _wants_help(argv, "simulate") else " (see simulate --help)"),
+    )
+    p.add_argument("--out", required=True, help="bag to write (MCAP); control points, if any, beside it (.csv)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s): same seed, same bag")
+    p.add_argument("--points-per-scan", type=int, help="points per scan (default: the scene's)")
     p.set_defaults(fn=cmd_simulate)
     p = sub.add_parser("evaluate", help="per-scan errors against ground truth")
-    p.add_argument("dir")
-    p.add_argument("--truth", required=True)
-    p.add_argument("--max-rms-mm", type=float)
-    p.add_argument("--max-rms-deg", type=float)
-    p.add_argument("--json")
+    p.add_argument("dir", help="result folder (poses.json)")
+    p.add_argument("--truth", required=True, help="the simulated bag (holds the true poses)")
+    p.add_argument("--max-rms-mm", type=float, help="exit 1 if the translation RMS exceeds this (mm)")
+    p.add_argument("--max-rms-deg", type=float, help="exit 1 if the rotation RMS exceeds this (deg)")
+    p.add_argument("--json", help="also write the summary to this JSON file")
     p.set_defaults(fn=cmd_evaluate)
     p = sub.add_parser("ingest-files", help="scan files (E57, PTX, LAS/LAZ, PLY, PCD) -> an input bag for process/run")
-    p.add_argument("files", nargs="*")
-    p.add_argument("--out", default="scans.mcap")
+    p.add_argument("files", nargs="*", help="scan files (several scans per E57 / PTX file are fine)")
+    p.add_argument("--out", default="scans.mcap", help="input bag to write (default %(default)s)")
     p.add_argument("--watch", metavar="DIR", help="take new files from DIR as they appear, until Ctrl-C or --idle-exit")
     p.add_argument("--settle", type=float, default=2.0, help="--watch: read a file once unchanged this long (s)")
     p.add_argument("--idle-exit", type=float, help="--watch: stop after this many seconds without a new file")
     p.add_argument("--frame-id", default="scanner", help="sensor frame of the clouds")
     p.add_argument("--period", type=float, default=1.0, help="log-time spacing of the scans in the bag (s)")
     p.add_argument("--chunk-points", type=int, help="send scans larger than this as chunks (frame '#chunk=i/n')")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no per-file log lines")
     p.set_defaults(fn=cmd_ingest_files)
     p = sub.add_parser("demo", help="replay the bundled demo through the node graph and print the errors")
-    p.add_argument("--out", default="out/demo")
-    p.add_argument("--rate", type=float, default=8.0)
-    p.add_argument("--domain-id", type=int)
+    p.add_argument("--out", default="out/demo", help="result folder (default %(default)s)")
+    p.add_argument("--rate", type=float, default=8.0, help="replay speed, x real time (default %(default)s)")
+    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: from the process id)")
     p.set_defaults(fn=cmd_demo)
     from .io.export import FORMATS
 
