@@ -3,11 +3,19 @@ standard-atmosphere barometric height.
 
 All angles of geographic coordinates are degrees, heights are ellipsoidal metres. Functions accept a
 single point (shape (3,)) or arrays (shape (N, 3)).
+
+The coordinate conversions are PROJ's (pyproj): geographic 3D (EPSG:4979) <-> geocentric (EPSG:4978),
+and the topocentric (ENU) conversion at a reference point; only the ENU rotation matrix (for rotating
+covariances and vectors), normal gravity, the earth rate and the standard atmosphere are formulas here.
+A projected CRS (UTM, national grids) is core/georeference.py.
 """
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
+from pyproj import Transformer
 
 __all__ = [
     "WGS84_A",
@@ -38,29 +46,32 @@ _T0, _L, _G0, _M, _RGAS = 288.15, 0.0065, 9.80665, 0.0289644, 8.31446
 _EXP = _G0 * _M / (_RGAS * _L)  # 5.25588
 
 
+@lru_cache(maxsize=1)
+def _geodetic_to_geocentric() -> Transformer:
+    return Transformer.from_crs(4979, 4978, always_xy=True)
+
+
+@lru_cache(maxsize=64)
+def _topocentric(lat: float, lon: float, h: float) -> Transformer:
+    """ECEF -> ENU at (lat, lon, h) (PROJ's topocentric conversion); its inverse ENU -> ECEF."""
+    return Transformer.from_pipeline(f"+proj=topocentric +ellps=WGS84 +lat_0={lat!r} +lon_0={lon!r} +h_0={h!r}")
+
+
+def _ref(ref_llh) -> tuple[float, float, float]:
+    r = np.asarray(ref_llh, float).reshape(3)
+    return float(r[0]), float(r[1]), float(r[2])
+
+
 def llh_to_ecef(llh) -> np.ndarray:
     llh = np.asarray(llh, float)
-    lat, lon, h = np.radians(llh[..., 0]), np.radians(llh[..., 1]), llh[..., 2]
-    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
-    x = (n + h) * np.cos(lat) * np.cos(lon)
-    y = (n + h) * np.cos(lat) * np.sin(lon)
-    z = (n * (1.0 - WGS84_E2) + h) * np.sin(lat)
-    return np.stack([x, y, z], axis=-1)
+    x, y, z = _geodetic_to_geocentric().transform(llh[..., 1], llh[..., 0], llh[..., 2])
+    return np.stack([np.asarray(x, float), np.asarray(y, float), np.asarray(z, float)], axis=-1)
 
 
 def ecef_to_llh(xyz) -> np.ndarray:
-    """Iterative inverse (converges to < 1e-9 m in a few iterations for terrestrial points)."""
     xyz = np.asarray(xyz, float)
-    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
-    lon = np.arctan2(y, x)
-    p = np.hypot(x, y)
-    lat = np.arctan2(z, p * (1.0 - WGS84_E2))
-    h = np.zeros_like(p)
-    for _ in range(8):
-        n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
-        h = p / np.cos(lat) - n
-        lat = np.arctan2(z, p * (1.0 - WGS84_E2 * n / (n + h)))
-    return np.stack([np.degrees(lat), np.degrees(lon), h], axis=-1)
+    lon, lat, h = _geodetic_to_geocentric().transform(xyz[..., 0], xyz[..., 1], xyz[..., 2], direction="INVERSE")
+    return np.stack([np.asarray(lat, float), np.asarray(lon, float), np.asarray(h, float)], axis=-1)
 
 
 def R_enu_ecef(lat_deg: float, lon_deg: float) -> np.ndarray:
@@ -71,13 +82,15 @@ def R_enu_ecef(lat_deg: float, lon_deg: float) -> np.ndarray:
 
 
 def ecef_to_enu(xyz, ref_llh) -> np.ndarray:
-    ref = llh_to_ecef(ref_llh)
-    return (np.asarray(xyz, float) - ref) @ R_enu_ecef(ref_llh[0], ref_llh[1]).T
+    xyz = np.asarray(xyz, float)
+    e, n, u = _topocentric(*_ref(ref_llh)).transform(xyz[..., 0], xyz[..., 1], xyz[..., 2])
+    return np.stack([np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)], axis=-1)
 
 
 def enu_to_ecef(enu, ref_llh) -> np.ndarray:
-    ref = llh_to_ecef(ref_llh)
-    return np.asarray(enu, float) @ R_enu_ecef(ref_llh[0], ref_llh[1]) + ref
+    enu = np.asarray(enu, float)
+    x, y, z = _topocentric(*_ref(ref_llh)).transform(enu[..., 0], enu[..., 1], enu[..., 2], direction="INVERSE")
+    return np.stack([np.asarray(x, float), np.asarray(y, float), np.asarray(z, float)], axis=-1)
 
 
 def llh_to_enu(llh, ref_llh) -> np.ndarray:
