@@ -370,7 +370,11 @@ def main(argv=None) -> int:
         "csv: position, omega/phi/kappa and sigmas per scan",
     )
     p.add_argument("--out", help="output file (e57, las, laz, csv) or folder (ptx, cloudcompare); default DIR/export/")
-    p.add_argument("--crs", metavar="EPSG:nnnn", help="a projected CRS (UTM, a national grid): needs an ENU run")
+    p.add_argument(
+        "--crs",
+        metavar="EPSG:nnnn",
+        help="a projected CRS (UTM, a national grid), or 'site' for the params' site.crs: needs an ENU run",
+    )
     p.add_argument("--scans", nargs="+", metavar="ID", help="only these scan ids (e.g. scan_0000 scan_0003)")
     p.add_argument("--voxel", type=float, metavar="V", help="keep one measured point per V m cube of each scan")
     p.add_argument("--bag", help="the input bag, if not the one named in DIR/timing.json (points as measured)")

@@ -26,6 +26,7 @@ from ..core import prealignment
 from ..core.adjustment import relative_covariances
 from ..core.config import ConfigError, site_reference_of
 from ..core.feedback import PoseUpdates, relative_of
+from ..core.georeference import GeoreferenceError, ProjectToCrs, crs_of, crs_poses
 from ..core.ingest import ScanIngest
 from ..core.merged_map import MergedMap
 from ..core.network import Network, NetworkState
@@ -77,6 +78,14 @@ class Session:
         self.map = MergedMap(self.map_voxel, self.settings.map.map_move_fraction)
         self.ingest = CloudIngest(self.params)
         self.site = site_reference_of(self.params)
+        self.georeference = None  # project (ENU) -> the site's CRS, when site.crs is set
+        if self.site is not None and self.site.crs:
+            try:
+                self.georeference = ProjectToCrs(
+                    crs_of(self.site.crs), (self.site.lat_deg, self.site.lon_deg, self.site.h_m)
+                )
+            except GeoreferenceError as e:
+                raise ConfigError(f"site.crs: {e}") from None
         try:
             self.prealigner = prealignment.Prealigner(
                 prealignment.PrealignmentConfig.from_dict(self.params.get("prealignment")), self.site
@@ -309,6 +318,10 @@ class Session:
                 "h_m": self.site.h_m,
                 "method": "project = local east-north-up frame at this WGS84 point (ellipsoidal height)",
             }
+            if self.georeference is not None:
+                frame["site_reference"]["crs"] = self.site.crs
+                placed = [(s.id, s.T) for s in st.scans if s.T is not None and s.status in PLACED]
+                frame["crs"] = crs_poses(self.georeference, placed)
         return frame | {
             "final": True,
             "scans": [

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from pyproj import CRS, Transformer
 
-__all__ = ["GeoreferenceError", "ProjectToCrs", "crs_of"]
+__all__ = ["GeoreferenceError", "ProjectToCrs", "crs_of", "crs_poses"]
 
 
 class GeoreferenceError(ValueError):
@@ -120,3 +120,20 @@ class ProjectToCrs:
         exact = self.points(p @ T[:3, :3].T + T[:3, 3])
         rigid = p @ Tc[:3, :3].T + Tc[:3, 3]
         return float(np.max(np.linalg.norm(exact - rigid, axis=1), initial=0.0))
+
+
+def crs_poses(geo: ProjectToCrs, scans: list[tuple[str, np.ndarray]]) -> dict:
+    """poses.json's ``crs`` block: the CRS, the transformation, and for each (scan id, T_project_scan) its
+    origin in the CRS (exact) with the rigid pose there and the point scale factor."""
+    out = []
+    for sid, T in scans:
+        k, _ = geo.scale_and_rotation(T[:3, 3])
+        Tc = geo.rigid_at(T)
+        out.append({"id": sid, "position": Tc[:3, 3], "T_crs_scan": Tc, "scale_factor": k})
+    return {
+        "code": geo.crs.to_string(),
+        "name": geo.crs.name,
+        "transformation": geo.description,
+        "pose_method": "origin exact; rotation of the local Jacobian (meridian convergence), scale not in the pose",
+        "scans": out,
+    }

@@ -49,6 +49,10 @@ class SiteReference:
     mag_dip_deg: float = field(default=64.5, metadata={"min": -90, "max": 90})  # inclination, positive down
     mag_declination_deg: float = field(default=3.0, metadata={"min": -180, "max": 180})  # east of true north
     sea_level_pa: float = field(default=101325.0, metadata={"min": 0, "exclusive_min": True})
+    #: the site's projected CRS ('EPSG:nnnn': UTM, a national grid, compound with a height system), or ''
+    #: for none: poses.json then also gives every scan in it (core/georeference.py, through pyproj) and
+    #: `export --crs site` uses it
+    crs: str = ""
 
 
 class StillnessTracker:

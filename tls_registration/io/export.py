@@ -57,6 +57,10 @@ def _georeference(rf: ResultFolder, crs: str | None) -> ProjectToCrs | None:
         return None
     frame = rf.poses.get("project_frame")
     ref = rf.poses.get("site_reference")
+    if crs == "site":
+        crs = (ref or {}).get("crs")
+        if not crs:
+            raise ExportError("--crs site: this result's site has no crs (params site.crs: 'EPSG:nnnn')")
     if frame != "enu" or not ref:
         raise ExportError(
             f"--crs {crs}: the project frame of this result is {frame!r}, not tied to the Earth; georeferencing "
@@ -110,7 +114,7 @@ def export_result(
         "format": fmt,
         "out": str(out),
         "result": str(rf.folder),
-        "frame": crs_of(crs).to_string() if geo else "project",
+        "frame": geo.crs.to_string() if geo else "project",
         "scans": [s["id"] for s in rows],
         "not_placed": [s["id"] for s in rf.poses["scans"] if s["id"] not in {r["id"] for r in rows} and not scan_ids],
     }
