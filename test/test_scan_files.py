@@ -166,7 +166,8 @@ def test_laz_without_backend_is_a_clear_error(tmp_path, scan):
     f = tmp_path / "s.laz"
     if laspy.LazBackend.detect_available():
         write_scan_file(f, p, a, T)
-        assert np.abs(read_scan_file(f)[0].points - p).max() < 5.1e-5
+        # half the 0.1 mm grid, plus the float32 the reader keeps when within a tenth of the grid
+        assert np.abs(read_scan_file(f)[0].points - p).max() < 6e-5
     else:
         with pytest.raises(ScanFileError, match="backend"):
             write_scan_file(f, p, a, T)

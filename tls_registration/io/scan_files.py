@@ -84,6 +84,7 @@ def read_scan_file(path) -> list[ScanFileEntry]:
     except Exception as exc:  # any decoder failure becomes a clear error
         raise ScanFileError(f"{path}: cannot read {ext[1:].upper()} file: {type(exc).__name__}: {exc}") from exc
     for e in entries:
+        _common_names(e.attributes)
         p = np.asarray(e.points)
         # float32 stays float32 (the binary PLY / PCD readers give it only where it is exact)
         e.points = np.ascontiguousarray(
@@ -92,6 +93,46 @@ def read_scan_file(path) -> list[ScanFileEntry]:
         if not e.name:
             e.name = path.stem
     return entries
+
+
+#: per-point field names of other tools -> ours (CloudCompare's PLY "scalar_Intensity", PCL's "rgb", ...)
+INTENSITY_ALIASES = ("scalar_Intensity", "scalar_intensity", "Intensity", "intensities", "i")
+COLOUR_ALIASES = {
+    "r": "red",
+    "g": "green",
+    "b": "blue",
+    "diffuse_red": "red",
+    "diffuse_green": "green",
+    "diffuse_blue": "blue",
+    "Red": "red",
+    "Green": "green",
+    "Blue": "blue",
+}
+
+
+def _common_names(attrs: dict) -> None:
+    """Rename (in place) the intensity and colour fields of other tools to ``intensity`` and
+    ``red``/``green``/``blue`` (uint8; 16-bit colour scaled), and unpack a PCL ``rgb``/``rgba`` (packed in a
+    float32 or uint32). A PLY/PCD ``r`` is a colour only with ``g`` and ``b`` beside it."""
+    if "intensity" not in attrs:
+        for k in INTENSITY_ALIASES:
+            if k in attrs:
+                attrs["intensity"] = np.asarray(attrs.pop(k), np.float32)
+                break
+    if not all(c in attrs for c in ("red", "green", "blue")):
+        if all(k in attrs for k in ("r", "g", "b")) or any(k in attrs for k in ("diffuse_red", "Red")):
+            for k, v in list(COLOUR_ALIASES.items()):
+                if k in attrs and v not in attrs:
+                    attrs[v] = attrs.pop(k)
+    packed = next((k for k in ("rgb", "rgba") if k in attrs and np.asarray(attrs[k]).dtype.itemsize == 4), None)
+    if packed is not None and "red" not in attrs:
+        u = np.ascontiguousarray(attrs.pop(packed)).view(np.uint32)
+        attrs["red"], attrs["green"], attrs["blue"] = (((u >> s) & 0xFF).astype(np.uint8) for s in (16, 8, 0))
+    if all(c in attrs for c in ("red", "green", "blue")):
+        cols = [np.asarray(attrs[c]) for c in ("red", "green", "blue")]
+        deep = any(c.dtype.itemsize > 1 and c.size and float(c.max()) > 255 for c in cols)
+        for c, v in zip(("red", "green", "blue"), cols):
+            attrs[c] = (np.round(v.astype(np.float64) / 257.0) if deep else v).astype(np.uint8)
 
 
 def write_scan_file(path, points, attributes=None, pose=None, *, binary: bool = True, name: str = "") -> None:
@@ -156,7 +197,7 @@ def _read_e57(path: Path) -> list[ScanFileEntry]:
             data = f.read_scan(
                 i,
                 intensity="intensity" in fields,
-                colors="colorRed" in fields,
+                colors=False,  # read below: pye57's 8-bit buffers reject 16-bit colour
                 row_column="rowIndex" in fields and "columnIndex" in fields,
                 transform=False,
                 ignore_missing_fields=True,
@@ -171,9 +212,8 @@ def _read_e57(path: Path) -> list[ScanFileEntry]:
             if "rowIndex" in data:
                 attrs["ring"] = np.asarray(data["rowIndex"]).astype(np.uint32)
                 attrs["column"] = np.asarray(data["columnIndex"]).astype(np.uint32)
-            for src, dst in (("colorRed", "red"), ("colorGreen", "green"), ("colorBlue", "blue")):
-                if src in data:
-                    attrs[dst] = np.asarray(data[src]).astype(np.uint8)
+            if {"colorRed", "colorGreen", "colorBlue"} <= fields:
+                attrs.update(_e57_colours(f, h))
             pose = None
             if h.has_pose():
                 pose = np.eye(4)
@@ -189,6 +229,39 @@ def _read_e57(path: Path) -> list[ScanFileEntry]:
             out.append(ScanFileEntry(pts, attrs, pose, name, grid))
     finally:
         f.close()
+    return out
+
+
+def _e57_colours(f, h) -> dict[str, np.ndarray]:
+    """red/green/blue (uint8) of an E57 scan whatever its colour depth: read into 16-bit buffers (libE57
+    converts), scaled from the scan's colorLimits maximum (65535 when a value exceeds 255 and the limits
+    are missing or smaller) to 0..255."""
+    from pye57 import libe57
+
+    n = int(h.point_count)
+    names = {"colorRed": "red", "colorGreen": "green", "colorBlue": "blue"}
+    bufs = libe57.VectorSourceDestBuffer()
+    arrs = {}
+    for c in names:
+        a = np.empty(n, np.uint16)
+        arrs[c] = a
+        bufs.append(libe57.SourceDestBuffer(f.image_file, c, a, n, True, True))
+    reader = h.points.reader(bufs)
+    try:
+        reader.read()
+    finally:
+        reader.close()
+    try:
+        limit = max(float(h["colorLimits"][f"{c}Maximum"].value()) for c in names)
+    except Exception:
+        limit = 0.0
+    top = max(int(a.max(initial=0)) for a in arrs.values())
+    if limit <= 0 or top > limit:  # no limits, or limits that the values exceed: the depth from the values
+        limit = 65535.0 if top > 255 else 255.0
+    out = {}
+    for c, dst in names.items():
+        v = arrs[c].astype(np.float64)
+        out[dst] = (np.clip(np.round(v * 255.0 / limit), 0, 255) if limit != 255.0 else v).astype(np.uint8)
     return out
 
 

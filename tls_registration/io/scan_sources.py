@@ -163,7 +163,8 @@ def _organised(e: ScanFileEntry):
 def file_scan_cloud(fs: FileScan, frame_id: str = "scanner"):
     """The scan as a PointCloud2 of the contract: x, y, z (float32, float64 when a coordinate exceeds
     1 km: georeferenced points), ``r`` reflectance (dB) when the file has it, intensity, deviation,
-    ring/column grid indices; organised when the file's grid is complete."""
+    colour as PCL's packed ``rgb`` (float32), ring/column grid indices; organised when the file's grid is
+    complete."""
     from . import messages as M
 
     e = fs.entry
@@ -176,6 +177,9 @@ def file_scan_cloud(fs: FileScan, frame_id: str = "scanner"):
         del attrs["intensity"]
     if "intensity" in attrs and "reflectance" not in attrs:
         attrs["intensity"] = attrs["intensity"].astype(np.float32)
+    if all(c in e.attributes for c in ("red", "green", "blue")):  # PCL's packed rgb (float32 bits 0x00RRGGBB)
+        rgb = sum(np.asarray(e.attributes[c], np.uint32) << s for c, s in (("red", 16), ("green", 8), ("blue", 0)))
+        attrs["rgb"] = rgb.astype(np.uint32).view(np.float32)
     big = pts.size and float(np.nanmax(np.abs(pts))) > 1000.0
     org = _organised(e)
     grid = None
