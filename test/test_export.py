@@ -224,3 +224,35 @@ def test_georeferenced_las_carries_the_crs(result, tmp_path):
     # a rigid per-scan format is refused where the UTM scale factor makes it wrong beyond the tolerance
     with pytest.raises(ExportError, match="scale factor"):
         export_result(enu, "e57", tmp_path / "g.e57", crs="EPSG:25832", bag=bag, rigid_tolerance_m=1e-4)
+
+
+def test_without_the_input_bag_the_reduced_scans_of_session_mcap(result, tmp_path):
+    """A `run` folder (no timing.json naming the bag): the points are the reduced scans on /tls/scans, placed
+    with the same adjusted poses."""
+    import shutil
+
+    from tls_registration.io import reduced as R
+    from tls_registration.io.bags import BagReader as BR
+
+    res, _ = result
+    run = tmp_path / "run"
+    shutil.copytree(res, run)
+    (run / "timing.json").unlink()
+    info = export_result(run, "e57", tmp_path / "r.e57")
+    assert info["source"].startswith("session.mcap")
+    poses = {s["id"]: s["T_project_scan"] for s in read_poses(run / "poses.json")["scans"]}
+    cents = {}
+    for m in BR(run / "session.mcap", ["/tls/scans"]):
+        msg = m.decode()
+        cents[msg.header.frame_id] = R.from_msg(msg, 0.05).centroids
+    with pye57.E57(str(tmp_path / "r.e57")) as f:
+        assert f.scan_count == len(poses)
+        for i in range(f.scan_count):
+            sid = f.get_header(i)["name"].value()
+            d = f.read_scan(i, transform=True, ignore_missing_fields=True)
+            got = np.column_stack([d["cartesianX"], d["cartesianY"], d["cartesianZ"]])
+            T = poses[sid]
+            want = cents[sid] @ T[:3, :3].T + T[:3, 3]
+            assert got.shape == want.shape
+            # E57 holds scanner-frame float32 (pye57): the centroids' float32 rounding, far below 0.1 mm
+            assert np.max(np.linalg.norm(got - want, axis=1)) < TOL_M
