@@ -185,10 +185,14 @@ def test_crs_export_needs_an_earth_fixed_project_frame(result, tmp_path):
         export_result(res, "las", tmp_path / "x.las", crs="EPSG:25832")
 
 
-def test_cli_export_errors_are_one_line_exit_2(tmp_path, capsys):
+def test_cli_export_errors_are_one_line_exit_2(result, tmp_path, capsys):
     assert main(["export", str(tmp_path / "none"), "--to", "las"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a result folder" in err[0]
+    res, _ = result
+    assert main(["export", str(res), "--to", "csv", "--scans", "scan_0042", "--out", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown scan id(s): scan_0042" in err[0]
 
 
 def test_georeferenced_las_carries_the_crs(result, tmp_path):

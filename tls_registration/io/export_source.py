@@ -177,6 +177,10 @@ class ResultFolder:
             unknown = want - {s["id"] for s in self.poses["scans"]}
             if unknown:
                 raise ExportError(f"unknown scan id(s): {', '.join(sorted(unknown))}")
+            unplaced = sorted(want - {s["id"] for s in rows})
+            if unplaced:
+                status = {s["id"]: s["status"] for s in self.poses["scans"]}
+                raise ExportError("not placed, no pose to export: " + ", ".join(f"{i} ({status[i]})" for i in unplaced))
             rows = [s for s in rows if s["id"] in want]
         if not rows:
             raise ExportError(f"{self.folder}: no placed scan to export")
