@@ -127,3 +127,36 @@ def test_recorded_mcap_holds_every_output_topic(graph_run):
     final = [m.child_frame_id for m in sp[-len(registered) :]]
     assert sorted(final) == sorted(registered)  # the final adjustment: one message per scan
     assert all(m.header.frame_id == "project" for m in sp)
+
+
+def test_tf_of_the_live_graph_places_every_scan(graph_run):
+    """/tf_static from the block adjuster: live where tf2_msgs imports (then in session.mcap), else in the
+    fallback file output_dir/tf_static.mcap; either way the last message chains every placed scan to
+    ``project`` with its adjusted pose. session.mcap's channels carry the publishers' offered QoS."""
+    import numpy as np
+    from rosbags.highlevel import AnyReader
+    from rosbags.interfaces import QosDurability
+
+    from tls_registration.io.messages import read_tf
+
+    _, out, _ = graph_run
+    poses = {
+        s["id"]: np.array(s["T_project_scan"])
+        for s in json.loads((out / "poses.json").read_text())["scans"]
+        if s["status"] in ("registered", "flagged")
+    }
+    with AnyReader([out / "session.mcap"]) as r:
+        live = [c for c in r.connections if c.topic == "/tf_static"]
+        qos = {c.topic: c.ext.offered_qos_profiles for c in r.connections}
+    src = out / "session.mcap" if live else out / "tf_static.mcap"
+    with AnyReader([src]) as r:
+        conns = [c for c in r.connections if c.topic == "/tf_static"]
+        last = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages(connections=conns)][-1]
+    tf = read_tf(last)
+    assert set(tf) == set(poses)
+    for sid, T in poses.items():
+        parent, Tp = tf[sid]
+        assert parent == "project"
+        np.testing.assert_allclose(Tp, T, atol=1e-9)
+    assert all(q.durability == QosDurability.TRANSIENT_LOCAL for q in qos["/tls/map"])
+    assert qos["/tls/scans"] and all(q.durability == QosDurability.VOLATILE for q in qos["/tls/scans"])
