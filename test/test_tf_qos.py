@@ -73,3 +73,16 @@ def test_channels_carry_the_offered_qos_profiles(run: Path):
     assert qos["/tls/scans"][0].durability == QosDurability.VOLATILE
     assert all(q.reliability == QosReliability.RELIABLE for qs in qos.values() for q in qs)
     assert len(qos["/tls/network/status"]) == 4  # four publishers: ingest, prealignment, icp, block adjuster
+
+
+def test_replay_offers_latched_topics_as_latched_again(run: Path):
+    from rclpy.qos import DurabilityPolicy
+
+    from tls_registration.io.qos import recorded_qos
+    from tls_registration.nodes.player import replay_qos
+
+    rec = recorded_qos(run / "session.mcap")
+    assert replay_qos(rec["/tls/map"]).durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert replay_qos(rec["/tls/scan_poses"]).depth == 5000
+    assert replay_qos(rec["/tls/scans"]).durability == DurabilityPolicy.VOLATILE
+    assert replay_qos(None).durability == DurabilityPolicy.VOLATILE  # a bag recorded without QoS

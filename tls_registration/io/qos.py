@@ -80,3 +80,31 @@ def qos_metadata(specs: list[QosSpec] | None) -> str:
     if not specs:
         return ""
     return yaml.safe_dump([s.as_dict() for s in specs], default_flow_style=False, sort_keys=False).strip()
+
+
+def recorded_qos(bag) -> dict[str, list[QosSpec]]:
+    """topic -> the publishers' QoS recorded in a bag (MCAP channel metadata or a rosbag2 folder's
+    metadata.yaml, read by rosbags); topics recorded without QoS are absent, an unreadable bag gives {}."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, list[QosSpec]] = {}
+    try:
+        with AnyReader([Path(bag)]) as r:
+            for c in r.connections:
+                profiles = getattr(c.ext, "offered_qos_profiles", None) or []
+                specs = [
+                    QosSpec(
+                        depth=int(q.depth),
+                        reliability=q.reliability.name.lower(),
+                        durability=q.durability.name.lower(),
+                        history=q.history.name.lower(),
+                    )
+                    for q in profiles
+                ]
+                if specs:
+                    out.setdefault(c.topic, []).extend(specs)
+    except Exception:
+        return {}
+    return out

@@ -10,6 +10,10 @@ Parameters:
   wait_timeout_s (double, 30.0)
   start_delay_s (double, 0.5)  extra settle time after discovery
   shutdown_when_done (bool, true)
+
+QoS: a topic is published with the QoS its publishers offered when it was recorded (the bag's
+``offered_qos_profiles``, io/qos.py ``recorded_qos``): transient local when they all were (a latched topic
+stays latched on replay, with the recorded depth), else reliable volatile with a queue of 2000.
 """
 
 from __future__ import annotations
@@ -18,9 +22,23 @@ import threading
 import time
 
 import rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..io.bags import BagReader
+from ..io.qos import QosSpec, recorded_qos
 from .common import TlsNode, msg_class, qos_events, run
+
+
+def replay_qos(specs: list[QosSpec] | None) -> QoSProfile:
+    """The QoS to replay a topic with, from its recorded publishers' QoS (see the module docstring)."""
+    if specs and all(s.durability == "transient_local" for s in specs):
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=max(s.depth for s in specs),
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+    return qos_events(2000)
 
 
 class BagPlayer(TlsNode):
@@ -39,6 +57,7 @@ class BagPlayer(TlsNode):
         if self.rate <= 0:
             raise SystemExit(f"bag_player: rate must be > 0, got {self.rate}")
         self.pubs = {}
+        self.recorded_qos = recorded_qos(self.bag)
         self._stop = threading.Event()
         self.done = threading.Event()
         self.thread = threading.Thread(target=self.play, daemon=True)
@@ -46,7 +65,7 @@ class BagPlayer(TlsNode):
 
     def publisher(self, topic, mtype):
         if topic not in self.pubs:
-            self.pubs[topic] = self.create_publisher(msg_class(mtype), topic, qos_events(2000))
+            self.pubs[topic] = self.create_publisher(msg_class(mtype), topic, replay_qos(self.recorded_qos.get(topic)))
         return self.pubs[topic]
 
     def play(self):
