@@ -166,7 +166,7 @@ class Session:
                         "ingested: " + ScanIngest.summary(res, n_in),
                         "scan_ingest",
                         scan.stamp_ns,
-                        res.scan.filter_report,
+                        {**res.scan.filter_report, **(res.noise.values() if res.noise is not None else {})},
                     )
                 ],
             )
@@ -179,7 +179,7 @@ class Session:
         timing.prealign_s = time.perf_counter() - t0
         outs += records.prior_outputs(scan.stamp_ns, scan.index, prior)
         # registration
-        self.registration.add_scan(scan.index, res.reduced)
+        self.registration.add_scan(scan.index, res.reduced, res.noise)
         self.centroids[scan.index] = res.reduced.centroids
         self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
         t0, c0 = time.perf_counter(), time.process_time()
@@ -320,6 +320,7 @@ class Session:
                     "reason": s.reason,
                     "T_project_scan": None if s.T is None or s.status == "failed" else s.T,
                     "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
+                    "noise": self._noise_of(s.index),
                     "stationing_accuracy": None
                     if s.sigma_position_mm is None
                     else {
@@ -331,6 +332,17 @@ class Session:
                 }
                 for s in st.scans
             ],
+        }
+
+    def _noise_of(self, index: int) -> dict | None:
+        """The scan's measured noise and point spacing (core/noise.py ScanNoise), None for a scan that
+        failed before it was measured."""
+        n = self.registration.noise.get(index)
+        if n is None:
+            return None
+        return n.to_dict() | {
+            "method": "shortest-half mode of sqrt(lambda_min n/(n-3)) / |cos incidence| over planar voxels; "
+            "m, sigma(r) = a_m + b r"
         }
 
     def registrations_json(self) -> dict:

@@ -12,6 +12,7 @@ import numpy as np
 from . import parallel
 from .config import NON_NEGATIVE, POSITIVE, load_keys, voxel_size_of
 from .filters import FILTER_NAMES, FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
+from .noise import NoiseConfig, ScanNoise, estimate_noise, point_spacing
 from .scan import Scan, ScanStatus
 from .targets import Target, TargetConfig, extract_targets
 from .voxels import VoxelCloud, packable_extent_m, reduce
@@ -28,6 +29,7 @@ class IngestResult:
     keep: np.ndarray | None = None  # (N,) mask over the input points: kept by the filters
     targets: list[Target] = field(default_factory=list)  # scan frame (core/targets.py)
     rejected_targets: list[dict] = field(default_factory=list)  # bright clusters that are no target, with reasons
+    noise: ScanNoise | None = None  # the scan's measured range noise and point spacing (core/noise.py)
 
     @property
     def kept(self) -> int:
@@ -77,6 +79,7 @@ class ScanIngest:
         self.filters = FilterConfig.from_dict(params.get("filters"))
         self.targets = TargetConfig.from_dict(params.get("targets"))
         self.voxel_size = voxel_size_of(params)
+        self.noise = NoiseConfig.from_dict(params.get("noise"))
         cfg = load_keys(IngestConfig, params)
         self.max_points = cfg.max_points
         self.min_voxels = cfg.min_voxels
@@ -129,6 +132,12 @@ class ScanIngest:
                 f"(< min_voxels {self.min_voxels}) from {n_kept} points"
             )
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
+        # the scan's own noise from its reduced voxels (what the ICP stage measures from /tls/scans too)
+        # and its point spacing from the kept points
+        noise = estimate_noise(reduced, self.noise).with_spacing(
+            point_spacing(pts, scan.grid_shape, self.noise, keep=keep)
+        )
+        out.noise = noise
         targets, rejected = (
             ([], [])
             if target_sel is None
@@ -138,7 +147,7 @@ class ScanIngest:
                 self.targets,
             )
         )
-        return IngestResult(out, reduced, time.perf_counter() - t0, n_kept, keep, targets, rejected)
+        return IngestResult(out, reduced, time.perf_counter() - t0, n_kept, keep, targets, rejected, noise)
 
     def _target_candidates(self, refl, code: np.ndarray, bad: np.ndarray | None) -> np.ndarray | None:
         """Indices of the points targets are extracted from (core/targets.py): bright enough to be a
@@ -202,4 +211,5 @@ class ScanIngest:
         rep = ", ".join(f"{k} {v}" for k, v in result.scan.filter_report.items() if v)
         vox = f"{len(result.reduced)} voxels" if result.reduced is not None else "no voxels"
         tg = f", {len(result.targets)} targets" if result.targets else ""
-        return f"{n_in} points in, {result.kept} kept ({rep or 'nothing removed'}), {vox}{tg}"
+        nz = f"; {result.noise.text()}" if result.noise is not None else ""
+        return f"{n_in} points in, {result.kept} kept ({rep or 'nothing removed'}), {vox}{tg}{nz}"

@@ -78,6 +78,7 @@ class Scan:
     reason: str = ""
     filter_report: dict[str, int] = field(default_factory=dict)
     grid_shape: tuple[int, int] | None = None  # (rows, cols) of an organised scan
+    noise: object | None = None  # core/noise.py ScanNoise: measured at ingest (range noise, point spacing)
 
     @property
     def id(self) -> str:

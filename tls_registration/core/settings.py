@@ -11,7 +11,7 @@ the concept it configures:
 ``nodes``          the graph nodes' own keys (:class:`NodeConfig`)
 =================  ==========================================================================
 
-and the sections ``outputs`` (:class:`OutputsConfig`), ``filters``, ``targets``, ``icp``,
+and the sections ``outputs`` (:class:`OutputsConfig`), ``filters``, ``targets``, ``icp``, ``noise``,
 ``prealignment``, ``network``, ``adjustment``, ``control_points`` and ``site``. A top-level key in no
 group that names no section is refused as well. The voxel size is resolved once (core/config.py
 ``voxel_size_of``); the ICP
@@ -40,6 +40,7 @@ from .icp import ICPConfig
 from .ingest import IngestConfig
 from .merged_map import MapConfig
 from .network import AdjustmentConfig
+from .noise import NoiseConfig
 from .prealignment import PrealignmentConfig
 from .registration.config import NetworkConfig, icp_config
 from .sensors import SiteReference
@@ -119,6 +120,7 @@ class Settings:
     filters: FilterConfig
     targets: TargetConfig
     icp: ICPConfig
+    noise: NoiseConfig
     prealignment: PrealignmentConfig
     network: NetworkConfig
     adjustment: AdjustmentConfig
@@ -152,6 +154,7 @@ class Settings:
             filters=FilterConfig.from_dict(params.get("filters")),
             targets=TargetConfig.from_dict(params.get("targets")),
             icp=icp,
+            noise=NoiseConfig.from_dict(params.get("noise")),
             prealignment=PrealignmentConfig.from_dict(params.get("prealignment")),
             network=NetworkConfig.from_dict(params.get("network")).at_voxel(icp.voxel_size),
             adjustment=AdjustmentConfig.from_dict(params.get("adjustment")),

@@ -139,13 +139,17 @@ def write_report(path: str | Path, session) -> None:
     st = session.state
     e = html.escape
     rows = []
+    noise = getattr(getattr(session, "registration", None), "noise", {}) or {}
     for s in st.scans:
+        nz = noise.get(s.index)
+        nz_txt = "" if nz is None else f"{nz.sigma_m * 1e3:.2f}" + (" (default)" if nz.fallback else "")
+        sp_txt = "" if nz is None or not np.isfinite(nz.spacing_m) else f"{nz.spacing_m * 1e3:.1f}"
         pos = "" if s.T is None else " ".join(f"{x:.3f}" for x in s.T[:3, 3])
         sp = "" if s.sigma_position_mm is None else f"{s.sigma_position_mm:.2f}"
         so = "" if s.sigma_orientation_mgon is None else f"{s.sigma_orientation_mgon:.2f}"
         rows.append(
             f"<tr class='{e(s.status)}'><td>{e(s.id)}</td><td>{e(s.status)}</td><td>{pos}</td>"
-            f"<td>{sp}</td><td>{so}</td><td>{e(s.reason)}</td></tr>"
+            f"<td>{sp}</td><td>{so}</td><td>{nz_txt}</td><td>{sp_txt}</td><td>{e(s.reason)}</td></tr>"
         )
     regs = []
     for r in st.registrations:
@@ -173,8 +177,10 @@ tr.failed,tr.removed,tr.rejected{{background:#fdd}} tr.flagged{{background:#ffe9
 <h2>Scans: stationing accuracy</h2>
 <p>Method: square root of the 6x6 pose covariance block of the block adjustment (a-priori variance factor),
 position 3D = 1000 sqrt(trace C_tt) mm, orientation = norm of the three rotation sigmas in mgon; datum = first scan.</p>
+<p>Range noise: measured from the scan's own planar voxels (core/noise.py; 'default' where too few planar
+voxels); spacing: the median point spacing on the surfaces.</p>
 <table><tr><th>scan</th><th>status</th><th>position [m]</th><th>sigma pos [mm]</th><th>sigma rot [mgon]</th>
-<th>reason</th></tr>
+<th>range noise [mm]</th><th>spacing [mm]</th><th>reason</th></tr>
 {"".join(rows)}</table>
 <h2>Registrations: residuals and partial redundancy</h2>
 <p>Residual v = delta(T_a^-1 T_b, T_ab) after adjustment (translation norm shown); partial redundancy r = mean of

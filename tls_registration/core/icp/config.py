@@ -22,7 +22,10 @@ class ICPConfig:
         expected start error (translation + rotation x range).
     coarse_iterations, max_iterations: Gauss-Newton iterations per stage.
     max_correspondence_distance: first correspondence distance of the fine stage (m).
-    noise_m: 1-sigma range noise of the scanner (m); reference for the RMS test and kernel floor.
+    noise_m: 1-sigma range noise of the scanner (m); reference for the RMS test, kernel floor, plane
+        thickness limits, surface bias and the search tolerances. None (default): measured, the pair's
+        noise from both scans' own data (core/noise.py ``pair_noise``); a value overrides the measurement
+        (a value more than 3 x from it is reported with the registration).
     max_samples: source samples used (random subset of the planar source voxels).
     min_target_points, max_planarity: a target voxel becomes a plane with >= this many points and
         surface variation <= this.  min_source_points, max_source_planarity: same for samples.
@@ -37,6 +40,10 @@ class ICPConfig:
         prior_chi2: failure thresholds (see the package docstring and :mod:`.acceptance`).
     prior_reject: a result that disagrees with the prior beyond its covariance is rejected (True:
         the prior's covariance is honest, so the ICP slid into a wrong minimum) or only flagged.
+    soft_accept: a registration failing only the RMS test or the free-space test (up to twice its
+        limit) is kept, flagged, when it agrees with its prior (a ``prior_cov`` is needed) and the re-run
+        test from ``perturb_runs`` perturbed starts finds no other pose: real scans disagree beyond
+        their noise (motion, calibration, a changed scene) at the right pose too. False: rejected.
     prior_in_solution: with a ``prior_cov``, the prior enters the Gauss-Newton and the covariance as
         an observation (a direction the data do not determine keeps the prior and its sigma).
     min_support: a translation direction determined by fewer matched planes facing it
@@ -64,7 +71,7 @@ class ICPConfig:
     coarse_iterations: int = 25
     max_iterations: int = 25
     max_correspondence_distance: float = 0.2
-    noise_m: float = 0.002
+    noise_m: float | None = None
     max_samples: int = 20000
     min_target_points: int = 4
     max_planarity: float = 0.04
@@ -82,6 +89,7 @@ class ICPConfig:
     freespace_margin_m: float = 0.15
     prior_chi2: float = CHI2_6DOF_999
     prior_reject: bool = True
+    soft_accept: bool = True
     prior_in_solution: bool = True
     min_support: int = 30
     min_support_solve: int = 10
@@ -105,7 +113,6 @@ class ICPConfig:
             voxel_size=v,
             coarse_max_distance=base.coarse_max_distance * s,
             max_correspondence_distance=base.max_correspondence_distance * s,
-            noise_m=base.noise_m * (1.0 if s <= 2 else 1.5),
             correlation_length=base.correlation_length * s,
             freespace_margin_m=base.freespace_margin_m * s,
             perturb_translation_m=base.perturb_translation_m * s,

@@ -196,6 +196,30 @@ def edge_covariance(
     return B @ B.T
 
 
+#: the cluster sandwich replaces the textbook covariance where its translation variance exceeds the
+#: textbook's by more than this factor: the residuals are clearly correlated within the patches
+#: (a real scanner's per-beam or per-sweep offsets); for independent residuals the ratio scatters about 1
+CLUSTER_RATIO = 2.0
+
+
+def cluster_covariance(q: np.ndarray, J: np.ndarray, w: np.ndarray, r: np.ndarray, Hinv: np.ndarray, length: float):
+    """The residual-based cluster sandwich ``H^-1 (sum_s g_s g_s^T) H^-1 G / (G - 1)``, ``g_s = sum_{i in s}
+    w_i r_i J_i`` over the cells s (edge ``length``) of the correspondences ``q``: the covariance of the
+    pose when the residuals within a cell are correlated in any way and independent between cells (for
+    independent residuals it estimates ``s0^2 H^-1``). None with fewer than 10 cells."""
+    if len(q) == 0:
+        return None
+    _, inv_ = np.unique(pack_keys(np.floor(q / length).astype(np.int64)), return_inverse=True)
+    inv_ = inv_.ravel()
+    G = int(inv_.max()) + 1
+    if G < 10:
+        return None
+    Jw = J * (w * r)[:, None]
+    A = np.stack([np.bincount(inv_, weights=Jw[:, c], minlength=G) for c in range(6)], axis=1)
+    B = Hinv @ A.T
+    return (B @ B.T) * (G / (G - 1.0))
+
+
 def effective_count(q: np.ndarray, length: float) -> int:
     """The effective number of observations of ``q``: the cells of edge ``length`` holding a point
     (residuals within a cell are taken as one correlated observation)."""
@@ -299,7 +323,13 @@ def model_covariance(
         C_bias = surface_bias_covariance(
             c.q[ok], c.nt[ok], fit.J, fit.w, Hinv_d, cfg, patches=cfg.bias_patches, origin=T[:3, 3]
         )
-        C = C_text + C_bias
+        # residuals correlated within patches (a real scanner's per-beam, per-sweep offsets: more than
+        # the range noise the textbook assumes independent): their cluster sandwich in place of s0^2 H^-1
+        C_cl = cluster_covariance(c.q[ok], fit.J, fit.w, fit.r, Hinv_d, cfg.correlation_length)
+        C_base = C_text
+        if C_cl is not None and np.trace(C_cl[:3, :3]) > CLUSTER_RATIO * np.trace(C_text[:3, :3]):
+            C_base = C_cl
+        C = C_base + C_bias
         return C, C_bias, float(np.trace(C[:3, :3]) / max(np.trace(C_text[:3, :3]), 1e-300))
     if cfg.covariance_model == "inflation":
         return f_corr * C_text, None, f_corr

@@ -13,6 +13,7 @@ from concurrent.futures import Future
 import numpy as np
 
 from .. import parallel
+from ..noise import estimate_noise, pair_noise
 from ..voxels import VoxelCloud, reduce
 from .acceptance import (
     MIN_TARGET_PLANES,
@@ -97,6 +98,11 @@ def register_pair(
     t0 = time.perf_counter()
     cfg = config or ICPConfig()
     pts_a = np.asarray(points_a, dtype=np.float64)
+    if cfg.noise_m is None:  # measured: both scans' noise from their own voxels (core/noise.py)
+        vp = [np.zeros(3) if o is None else np.asarray(o, float) for o in (sensor_origin, source_viewpoint)]
+        na = estimate_noise(reduce(pts_a, cfg.voxel_size, viewpoint=vp[0])).sigma_m
+        nb = estimate_noise(reduce(np.asarray(points_b, float), cfg.voxel_size, viewpoint=vp[1])).sigma_m
+        cfg = dataclasses.replace(cfg, noise_m=pair_noise(na, nb))
     origin = None if sensor_origin is None else np.asarray(sensor_origin, float)
     vp_b = None if source_viewpoint is None else np.asarray(source_viewpoint, float)
     if parallel.WORKERS < 2 or parallel.is_serial():
@@ -292,7 +298,7 @@ def _register_voxels(
     """:func:`register_voxels` up to the source samples: the fine ones (on the pool) and the coarse ones
     at the target's coarse level, drawn from one generator in a fixed order, then :func:`register_samples`."""
     t0 = time.perf_counter()
-    cfg = config or ICPConfig()
+    cfg = measured_config(config or ICPConfig(), vcs, target)
     rng = np.random.default_rng(cfg.seed)
     T_init = np.asarray(T_init, float)
     v = target.voxel_size
@@ -318,6 +324,22 @@ def _register_voxels(
     else:
         S = source_samples(vcs, cfg.min_source_points, cfg.max_source_planarity, cfg.max_samples, rng, True)
     return register_samples(S, Sc, target, T_init, cfg, prior_cov, T_prior, rng, t0)
+
+
+#: a free-space conflict up to this many times ``max_freespace_fraction`` is a soft failure (see
+#: :func:`register_samples`); beyond it the registration is rejected
+SOFT_FREESPACE = 2.0
+
+
+def measured_config(cfg: ICPConfig, vcs: VoxelCloud, target: ReferenceModel) -> ICPConfig:
+    """``cfg`` with ``noise_m`` resolved: as configured, else the pair's noise (:func:`~..noise.pair_noise`)
+    of the source's and the target's measured noise (core/noise.py; the target model's own estimate, or
+    the source's when the model has none)."""
+    if cfg.noise_m is not None:
+        return cfg
+    nb = estimate_noise(vcs).sigma_m
+    na = nb if target.noise is None else target.noise.sigma_m
+    return dataclasses.replace(cfg, noise_m=pair_noise(na, nb))
 
 
 def register_samples(
@@ -384,18 +406,38 @@ def register_samples(
     info_eig, cond = information_spectrum(C, lever)
 
     verdict = Verdict()
-    for why in (
-        overlap_reason(fit, cfg),
-        rms_reason(fit.rms, rms_exp, target.voxel_size, cfg),
-        convergence_reason(converged, iters),
-    ):
+    for why in (overlap_reason(fit, cfg), convergence_reason(converged, iters)):
         verdict.reject(why)
+    # the tests a correct registration of real scans can fail too (scans that disagree beyond their
+    # noise: motion, calibration, a changed scene): decided below with the prior and the re-run test
+    soft = [rms_reason(fit.rms, rms_exp, target.voxel_size, cfg)]
     fs, why = freespace_test(None if fs_job is None else fs_job.result(), cfg)
-    verdict.reject(why)
+    if why and fs > SOFT_FREESPACE * cfg.max_freespace_fraction:
+        verdict.reject(why)  # far beyond the limit: a scan placed in space the other saw through
+    elif why:
+        soft.append(why)
+    soft = [w for w in soft if w]
     chi2, why = prior_test(T, T_pr, prior_cov, C_data, cfg)
     (verdict.reject if cfg.prior_reject else verdict.flag)(why)
     jumps: list[dict] = []
-    if cfg.perturb_check and not verdict.rejected:
+    if soft and (verdict.rejected or prior_cov is None or not cfg.soft_accept):
+        for why in soft:
+            verdict.reject(why)
+    elif soft:
+        # a registration that agrees with its prior and converges to the same pose from starts perturbed
+        # around it is the one minimum there: the excess is the scans' disagreement, not a wrong pose;
+        # it is kept, flagged, with the covariance from its own residuals (the cluster sandwich)
+        jumps, why = perturbation_test(T, C, cfg, rng, lambda T0: solve(S, Sc, target, T0, cfg, prior)[0])
+        if why:
+            for w in [*soft, why]:
+                verdict.reject(w)
+        else:
+            for w in soft:
+                verdict.flag(
+                    w + "; kept: agrees with the prior and converged to the same pose from "
+                    f"{cfg.perturb_runs} perturbed starts (the scans disagree beyond their noise)"
+                )
+    if cfg.perturb_check and not verdict.rejected and not jumps:
         jumps, why = perturbation_test(T, C, cfg, rng, lambda T0: solve(S, Sc, target, T0, cfg, prior)[0])
         verdict.flag(why)
     for why in [wd["text"] for wd in weak] + prior_notes:

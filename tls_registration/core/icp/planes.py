@@ -9,6 +9,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import parallel
+from ..noise import ScanNoise, estimate_noise
 from ..voxels import VoxelCloud, reduce
 from .config import ICPConfig
 from .freespace import min_range_image
@@ -104,6 +105,7 @@ class ReferenceModel:
     sensor_origin: np.ndarray | None
     min_range_image: np.ndarray | None
     n_points: int = 0
+    noise: ScanNoise | None = None  # the target scan's measured noise (core/noise.py)
 
     @classmethod
     def build(
@@ -164,8 +166,9 @@ class ReferenceModel:
             )
         fine = PlaneLevel(vc.voxel_size, c, n, tree.result(), sg, sp)
         img = None if img is None else img.result()
+        noise = estimate_noise(vc) if config is not None and config.noise_m is None else None
         vc.drop_coarser()
-        return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()))
+        return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()), noise)
 
 
 @dataclass

@@ -19,6 +19,8 @@ class PairwiseRegistration:
     b: int
     result: icp.RegistrationResult
     start: str = ""  # where the ICP started: 'relative' (relative prior + network), 'absolute', 'global'
+    noise_m: float | None = None  # the noise the ICP's thresholds and covariance used (core/noise.py)
+    noise_note: str | None = None  # a configured icp.noise_m far from the measured noise
 
     @property
     def name(self) -> str:
@@ -65,6 +67,10 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
     }
     if pair.start:
         values["start"] = pair.start
+    if pair.noise_m is not None:
+        values["noise_mm"] = f"{1000 * pair.noise_m:.3f}"
+    if pair.noise_note:
+        values["noise_note"] = pair.noise_note
     for k, w in enumerate(r.weak_directions):
         values[f"weak_direction_{k}"] = w["text"]
     reason = (
@@ -72,4 +78,6 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
         if r.reasons
         else (f"overlap {r.overlap_fraction:.0%}, RMS {1000 * r.rms_m:.2f} mm, {r.n_correspondences} correspondences")
     )
+    if pair.noise_note:
+        reason += "; " + pair.noise_note
     return status_record(pair.name, r.status, reason, "icp_registration", stamp_ns, values)

@@ -255,17 +255,18 @@ class PriorSearch(AxialSearch):
         cand = [i for i in dict.fromkeys(order) if i != index][: self.global_neighbours]
         R_ls = level_of(T_prior)
         for a in cand:
+            cfg, note = self.pair_config(self.config, a, index)
             res = global_search.global_then_icp(
                 self.voxels[index],
                 self.refs[a].model,
-                self.config,
+                cfg,
                 self.global_params,
                 T_level_source=R_ls,
                 T_level_target=level_of(self.poses[a]),
             )
             if res.accepted and prior_cov is not None and not prior_undetermined(prior_cov):
-                prior_flag(res, self.poses[a], T_prior, prior_cov, self.config)
-            out.pairs.append(PairwiseRegistration(a, index, res, "global"))
+                prior_flag(res, self.poses[a], T_prior, prior_cov, cfg)
+            out.pairs.append(PairwiseRegistration(a, index, res, "global", cfg.noise_m, note))
             if res.accepted:
                 return True
         return False

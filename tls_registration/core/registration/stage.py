@@ -3,11 +3,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .. import icp, overlap
+from ..noise import NoiseConfig, ScanNoise, configured_note, estimate_noise, pair_noise
 from ..transforms import inv, rotate_cov
 from ..voxels import VoxelCloud, packable_extent_m
 from .checks import prior_undetermined, reverse_check
@@ -37,6 +38,8 @@ class RegistrationStage(PriorSearch):
     def __init__(self, params: dict | None = None, voxel_size: float = 0.05):
         params = params or {}
         self.config = icp_config(params.get("icp"), voxel_size)
+        self.noise_config = NoiseConfig.from_dict(params.get("noise"))
+        self.noise: dict[int, ScanNoise] = {}  # each scan's measured noise (core/noise.py)
         net = NetworkConfig.from_dict(params.get("network")).at_voxel(self.config.voxel_size)
         self.max_neighbours = net.max_neighbours
         self.max_attempts = net.max_attempts
@@ -72,9 +75,20 @@ class RegistrationStage(PriorSearch):
         self.rel_cov_source = None
 
     # ------------------------------------------------------------ the registered scans
-    def add_scan(self, index: int, fine: VoxelCloud):
-        """A new (reduced) scan; it becomes a reference once it has a pose (:meth:`set_pose`)."""
+    def add_scan(self, index: int, fine: VoxelCloud, noise: ScanNoise | None = None):
+        """A new (reduced) scan; it becomes a reference once it has a pose (:meth:`set_pose`). ``noise``:
+        its measured noise (the ingest stage's); None: measured here from the same voxels."""
         self.voxels[index] = fine
+        self.noise[index] = noise if noise is not None else estimate_noise(fine, self.noise_config)
+
+    def pair_config(self, config: icp.ICPConfig, a: int, b: int) -> tuple[icp.ICPConfig, str | None]:
+        """The ICP configuration of the pair (a, b) with its noise: ``icp.noise_m`` when configured
+        (with a note when it is more than 3 x from the pair's measured noise), else the pair's measured
+        noise (:func:`~..noise.pair_noise` of the two scans' own)."""
+        measured = pair_noise(self.noise[a].sigma_m, self.noise[b].sigma_m)
+        if config.noise_m is not None:
+            return config, configured_note(config.noise_m, measured)
+        return replace(config, noise_m=measured), None
 
     def set_pose(self, index: int, T_project_scan: np.ndarray):
         """(Re)place a registered scan: after each block adjustment all poses are updated."""
@@ -227,9 +241,9 @@ class RegistrationStage(PriorSearch):
                 break
             T_init, cov_rel, kind = self.start(a, T_prior, prior_cov, relative, net_rel)
             # the coarse reach from the start's own uncertainty (against this reference)
-            cfg = coarse_config(self.config, fine, cov_rel)
+            cfg, note = self.pair_config(coarse_config(self.config, fine, cov_rel), a, index)
             res = self._from_prior(fine, self.refs[a].model, T_init, cfg, cov_rel, self.poses[a])
-            out.pairs.append(PairwiseRegistration(a, index, res, kind))
+            out.pairs.append(PairwiseRegistration(a, index, res, kind, cfg.noise_m, note))
 
     def _place(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray, out: RegistrationOutcome) -> None:
         """The new scan's pose from the best accepted pair (an island when all its partners are), or
