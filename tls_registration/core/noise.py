@@ -15,12 +15,12 @@ Which voxels: at least ``min_points`` points; spread in two directions (``lambda
 min_spread``: a scan line or a pole is no plane); thin (``lambda_min / lambda_mid <= max_thickness``);
 facing the scanner (``|cos i| >= min_cos_incidence``, so that dividing by it does not amplify the
 noise). Voxels whose thickness is curvature or an edge are thicker than the noise: they form the upper
-tail of the distribution, and the estimate is its shortest-half mode (the median of the densest half),
-which ignores up to half the voxels on one side. The voxel edge is the finest of the scan's own levels
+tail of the distribution: the estimate is the median of the voxels within a factor 3 of its
+shortest-half mode (the median of the densest half, which ignores up to half the voxels on one side). The voxel edge is the finest of the scan's own levels
 (the reduction voxel merged by 2, 4, 8, ... from its exact moments, up to ``max_voxel_m``) that has
-``min_voxels`` such voxels and is at least ``12 sigma`` (a voxel thinner than that only passes the
-thickness test when its noise happens to be small: the estimate would be low): a fine voxel holds the
-least curvature.
+``min_voxels / 2`` such voxels in the range bin and is at least ``20 sigma`` (in a voxel thinner than
+that the noise is a good part of the voxel's spread and the planar-voxel tests select the voxels whose
+noise happens to be small: the estimate would be low): a fine voxel holds the least curvature.
 
 Over range: the voxels are binned by range; where the bins' estimates grow with range (slope significant
 against their scatter) the model is ``a + b r`` (least squares), else a constant. Point spacing comes
@@ -43,7 +43,7 @@ from .config import FRACTION, POSITIVE, load_section
 from .voxels import VoxelCloud
 
 #: a voxel thinner than this many sigmas passes the thickness test only where its noise is small
-MIN_VOXEL_SIGMAS = 12.0
+MIN_VOXEL_SIGMAS = 20.0
 
 
 @dataclass
@@ -156,6 +156,18 @@ def shortest_half_mode(x: np.ndarray) -> float:
     return float(np.median(s[i : i + h]))
 
 
+def trimmed_median(x: np.ndarray, k: float = 3.0) -> float:
+    """The median of ``x`` within a factor ``k`` of its shortest-half mode: the mode finds the planes'
+    cluster whatever the tail of thick voxels (curvature, edges), the median within it is the less
+    biased location of a skewed cluster (sample sigmas of 20-100 points)."""
+    m0 = shortest_half_mode(x)
+    if not np.isfinite(m0):
+        return m0
+    x = np.asarray(x, float)
+    kept = x[(x <= k * m0) & (x >= m0 / k)]
+    return float(np.median(kept)) if len(kept) else m0
+
+
 def _voxel_sigmas(vc: VoxelCloud, cfg: NoiseConfig) -> tuple[np.ndarray, np.ndarray]:
     """(range noise per planar voxel, range of the voxel) at this level."""
     n = vc.counts
@@ -204,7 +216,7 @@ def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
     bad data: too few planar voxels give the default with the reason (``fallback``).
 
     Per range bin (octaves, :data:`RANGE_EDGES`) the finest level with ``min_voxels / 2`` planar voxels
-    there whose edge is at least 12 x their estimate gives the bin's noise (its shortest-half mode);
+    there whose edge is at least 20 x their estimate gives the bin's noise (:func:`trimmed_median`);
     ``sigma_m`` is the RMS of that noise (interpolated over range between the bins, constant beyond them)
     over the scan's voxels of at least 4 points: the noise where the registration's samples are (a
     near-range floor is denser in points but not in samples)."""
@@ -229,7 +241,7 @@ def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
             m = (r >= lo) & (r < hi)
             if m.sum() < need:
                 continue
-            mode = shortest_half_mode(sig[m])
+            mode = trimmed_median(sig[m])
             if v >= MIN_VOXEL_SIGMAS * mode:
                 bins.append((float(np.median(r[m])), mode, int(m.sum()), v))
                 break
@@ -238,9 +250,9 @@ def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
         best = max(levels, key=lambda t: len(t[1]), default=None)
         n_best = 0 if best is None else len(best[1])
         if best is not None and n_best >= cfg.min_voxels:
-            # every level thinner than 12 sigma: the best-supported one's estimate, a lower bound (flagged)
+            # every level thinner than 20 sigma: the best-supported one's estimate, a lower bound (flagged)
             v, sig, r = best
-            s = shortest_half_mode(sig)
+            s = trimmed_median(sig)
             return ScanNoise(
                 s,
                 s,
