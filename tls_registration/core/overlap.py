@@ -72,12 +72,19 @@ def dilate_keys(keys: np.ndarray, n: int) -> np.ndarray:
     """All keys within n cells (Chebyshev distance) of the given ones."""
     if n <= 0 or len(keys) == 0:
         return np.asarray(keys, np.int64)
-    idx = unpack_keys(np.asarray(keys, np.int64))
-    r = np.arange(-n, n + 1)
-    off = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
-    out = keys
-    for o in off:  # (2n+1)^3 <= 343 vectorised passes
-        out = np.union1d(out, pack_keys(idx + o)) if len(out) < 5_000_000 else out
+    # the Chebyshev ball is the product of three intervals: dilated along x, then y, then z (3 (2n+1)
+    # shifts of the growing set, one sort each, instead of (2n+1)^3 unions); at most ~5 M keys
+    out = np.unique(np.asarray(keys, np.int64))
+    for axis in range(3):
+        if len(out) >= 5_000_000:
+            break
+        idx = unpack_keys(out)
+        parts = []
+        for k in range(-n, n + 1):
+            sh = idx.copy()
+            sh[:, axis] += k
+            parts.append(pack_keys(sh))
+        out = np.unique(np.concatenate(parts))
     return out
 
 
