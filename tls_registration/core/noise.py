@@ -18,7 +18,7 @@ noise). Voxels whose thickness is curvature or an edge are thicker than the nois
 tail of the distribution: the estimate is the median of the voxels within a factor 3 of its
 shortest-half mode (the median of the densest half, which ignores up to half the voxels on one side). The voxel edge is the finest of the scan's own levels
 (the reduction voxel merged by 2, 4, 8, ... from its exact moments, up to ``max_voxel_m``) that has
-``min_voxels / 2`` such voxels in the range bin and is at least ``20 sigma`` (in a voxel thinner than
+``min_voxels / 2`` such voxels in the range bin and is at least ``40 sigma`` (in a voxel thinner than
 that the noise is a good part of the voxel's spread and the planar-voxel tests select the voxels whose
 noise happens to be small: the estimate would be low): a fine voxel holds the least curvature.
 
@@ -43,7 +43,7 @@ from .config import FRACTION, POSITIVE, load_section
 from .voxels import VoxelCloud
 
 #: a voxel thinner than this many sigmas passes the thickness test only where its noise is small
-MIN_VOXEL_SIGMAS = 20.0
+MIN_VOXEL_SIGMAS = 40.0
 
 
 @dataclass
@@ -216,7 +216,7 @@ def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
     bad data: too few planar voxels give the default with the reason (``fallback``).
 
     Per range bin (octaves, :data:`RANGE_EDGES`) the finest level with ``min_voxels / 2`` planar voxels
-    there whose edge is at least 20 x their estimate gives the bin's noise (:func:`trimmed_median`);
+    there whose edge is at least 40 x their estimate gives the bin's noise (:func:`trimmed_median`);
     ``sigma_m`` is the RMS of that noise (interpolated over range between the bins, constant beyond them)
     over the scan's voxels of at least 4 points: the noise where the registration's samples are (a
     near-range floor is denser in points but not in samples)."""
@@ -250,7 +250,7 @@ def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
         best = max(levels, key=lambda t: len(t[1]), default=None)
         n_best = 0 if best is None else len(best[1])
         if best is not None and n_best >= cfg.min_voxels:
-            # every level thinner than 20 sigma: the best-supported one's estimate, a lower bound (flagged)
+            # every level thinner than 40 sigma: the best-supported one's estimate, a lower bound (flagged)
             v, sig, r = best
             s = trimmed_median(sig)
             return ScanNoise(

@@ -1,0 +1,100 @@
+"""Scan noise (core/noise.py): the range noise and spacing measured from a scan's own data, its fallback,
+and the ICP at a noise the old fixed 2 mm would have refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_icp import errors, perturb, pose, room_scene, scan
+
+from tls_registration.core import transforms as tf
+from tls_registration.core.icp import ICPConfig, register_pair
+from tls_registration.core.noise import (
+    NoiseConfig,
+    configured_note,
+    estimate_noise,
+    pair_noise,
+    point_spacing,
+)
+from tls_registration.core.registration import RegistrationStage
+from tls_registration.core.voxels import reduce
+
+TA = pose(2.0, 2.0, 1.5, 10.0, 0.3, -0.2)
+TB = pose(4.0, 2.8, 1.4, 75.0, -0.2, 0.4)
+
+
+@pytest.mark.parametrize("noise_m", [0.0005, 0.002, 0.01, 0.02])
+def test_noise_estimate_within_20_percent_of_the_truth(noise_m):
+    pts = scan(room_scene("a"), TA, 80_000, noise_m=noise_m, ppm=0.0, seed=1)
+    n = estimate_noise(reduce(pts, 0.05, viewpoint=np.zeros(3)))
+    assert not n.fallback, n.reason
+    assert n.sigma_m == pytest.approx(noise_m, rel=0.2), n.text()
+    assert n.n_voxels >= NoiseConfig().min_voxels
+
+
+def test_too_few_planar_voxels_fall_back_with_a_reason():
+    rng = np.random.default_rng(0)
+    # a small cloud of scattered points (vegetation-like): no planar voxel holds 20 points
+    pts = rng.uniform(-0.5, 0.5, (3000, 3)) + np.array([5.0, 0.0, 0.0])
+    n = estimate_noise(reduce(pts, 0.05, viewpoint=np.zeros(3)), NoiseConfig(default_m=0.003))
+    assert n.fallback
+    assert n.sigma_m == 0.003
+    assert "too few planar voxels" in n.reason and "default 3.0 mm" in n.reason
+    assert n.values()["noise_fallback"] == "true" and "noise_reason" in n.values()
+
+
+def test_point_spacing_of_an_organised_and_an_unorganised_scan():
+    # an organised 0.1 deg grid on a sphere of 10 m: 17.5 mm spacing
+    az = np.radians(np.arange(0, 36, 0.1))
+    el = np.radians(np.arange(-10, 10, 0.1))
+    A, E = np.meshgrid(az, el)
+    d = np.stack([np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)], axis=-1).reshape(-1, 3)
+    pts = 10.0 * d
+    sp, step, how = point_spacing(pts, A.shape)
+    assert how == "grid" and step[0] == pytest.approx(0.1, rel=0.05) and step[1] == pytest.approx(0.1, rel=0.05)
+    assert sp == pytest.approx(10.0 * np.radians(0.1), rel=0.05)
+    sp2, step2, how2 = point_spacing(pts)
+    assert how2 == "nearest neighbour" and sp2 == pytest.approx(sp, rel=0.1)
+
+
+def test_pair_noise_and_the_configured_note():
+    assert pair_noise(0.002, 0.002) == pytest.approx(0.002)
+    assert pair_noise(0.001, 0.007) == pytest.approx(0.005)
+    assert configured_note(0.002, 0.010) is not None and "5 x" not in configured_note(0.002, 0.010)
+    assert "0.2 x the measured 10.00 mm" in configured_note(0.002, 0.010)
+    assert configured_note(0.002, 0.004) is None
+
+
+def test_a_scan_with_five_times_the_old_default_noise_registers():
+    sc = room_scene("a")
+    A = scan(sc, TA, 100_000, noise_m=0.010, ppm=0.0, seed=1)
+    B = scan(sc, TB, 100_000, noise_m=0.010, ppm=0.0, seed=2)
+    T_true = tf.inv(TA) @ TB
+    T0 = perturb(T_true, 0.05, 1.0)
+    res = register_pair(A, B, T0, ICPConfig())  # noise_m None: measured
+    et, er = errors(res.T, T_true)
+    assert res.accepted, res.summary()
+    assert et < 0.003 and er < 0.05, res.summary()
+    # its stated sigma is no tenth of a millimetre: the error is within 5 sigma on every axis
+    d = tf.delta(T_true, res.T)
+    assert np.all(np.abs(d) <= 5.0 * res.sigmas + 1e-4), (d, res.sigmas)
+    # the old fixed 2 mm refuses the same pair
+    old = register_pair(A, B, T0, ICPConfig(noise_m=0.002))
+    assert not old.accepted and "configured noise 2.0 mm" in " ".join(old.reasons)
+
+
+def test_the_registration_stage_uses_each_scans_noise_and_notes_a_far_configured_value():
+    sc = room_scene("a")
+    A = reduce(scan(sc, TA, 60_000, noise_m=0.008, ppm=0.0, seed=1), 0.05, viewpoint=np.zeros(3))
+    B = reduce(scan(sc, TB, 60_000, noise_m=0.002, ppm=0.0, seed=2), 0.05, viewpoint=np.zeros(3))
+    st = RegistrationStage({})
+    st.add_scan(0, A)
+    st.add_scan(1, B)
+    cfg, note = st.pair_config(st.config, 0, 1)
+    truth = pair_noise(0.008, 0.002)
+    assert note is None and cfg.noise_m == pytest.approx(truth, rel=0.2)
+    st2 = RegistrationStage({"icp": {"noise_m": 0.0005}})
+    st2.add_scan(0, A)
+    st2.add_scan(1, B)
+    cfg2, note2 = st2.pair_config(st2.config, 0, 1)
+    assert cfg2.noise_m == 0.0005 and note2 is not None and "configured noise 0.50 mm" in note2
