@@ -32,6 +32,7 @@ MISSPELT = [
     ("filters", "min_rang_m", "min_range_m"),
     ("targets", "min_point", "min_points"),
     ("icp", "max_iteration", "max_iterations"),
+    ("noise", "default_mm", "default_m"),
     ("prealignment", "gyro_arw_deg_sqrth", "gyro_arw_deg_sqrt_h"),
     ("network", "max_neighbors", "max_neighbours"),
     ("network.global_search_params", "cel_m", "cell_m"),

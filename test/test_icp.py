@@ -287,7 +287,7 @@ def test_surface_bias_strips_wall_height():
     and a levelled floor around the scanner is one patch."""
     from tls_registration.core.icp import surface_bias_covariance
 
-    cfg = ICPConfig()
+    cfg = ICPConfig(noise_m=0.002)  # the model needs a noise: the old default
     b = np.radians(20.0)
     n = np.array([np.cos(b), np.sin(b), 0.0])
     t = np.array([-np.sin(b), np.cos(b), 0.0])

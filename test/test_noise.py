@@ -60,6 +60,8 @@ def test_point_spacing_of_an_organised_and_an_unorganised_scan():
 def test_pair_noise_and_the_configured_note():
     assert pair_noise(0.002, 0.002) == pytest.approx(0.002)
     assert pair_noise(0.001, 0.007) == pytest.approx(0.005)
+    assert pair_noise(0.0005, 0.0005) == pytest.approx(NoiseConfig().floor_m)  # the floor
+    assert pair_noise(0.0005, 0.0005, floor_m=0.0) == pytest.approx(0.0005)
     assert configured_note(0.002, 0.010) is not None and "5 x" not in configured_note(0.002, 0.010)
     assert "0.2 x the measured 10.00 mm" in configured_note(0.002, 0.010)
     assert configured_note(0.002, 0.004) is None

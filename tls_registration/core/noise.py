@@ -51,6 +51,11 @@ class NoiseConfig:
     """Params section ``noise``: how a scan's range noise is measured (:func:`estimate_noise`).
 
     default_m: the noise used (and flagged) when a scan has too few planar voxels to measure it.
+    floor_m: the least pair noise the ICP's thresholds and covariance take (:func:`pair_noise`). The
+        covariance models (surface bias, kernel floor) were validated at 2 mm; below that the simulated
+        campaigns show registrations stated tighter than they are (the corridor: blunders detected in
+        correct registrations at the measured 1.2 mm), so a scan quieter than this is treated as this
+        noisy (conservative: wider sigmas, a more lenient RMS test). 0: the measurement as it is.
     min_points: points a voxel needs to give a thickness (its normal variance has n - 3 dof).
     min_voxels: planar voxels a level needs for an estimate.
     min_spread, max_thickness, min_cos_incidence: the planar-voxel tests (see the module docstring).
@@ -60,6 +65,7 @@ class NoiseConfig:
     """
 
     default_m: float = field(default=0.002, metadata=POSITIVE)
+    floor_m: float = field(default=0.002, metadata={"min": 0})
     min_points: int = field(default=20, metadata={"min": 5})
     min_voxels: int = field(default=30, metadata={"min": 3})
     min_spread: float = field(default=0.1, metadata=FRACTION)
@@ -351,12 +357,14 @@ def point_spacing(
     return float(np.median(d[good])), (step, step), "nearest neighbour"
 
 
-def pair_noise(sigma_a: float, sigma_b: float) -> float:
+def pair_noise(sigma_a: float, sigma_b: float, floor_m: float | None = None) -> float:
     """The noise of a pair of scans as the ICP's thresholds read it: they model the difference of two
     scans of ``noise_m`` each (variance 2 noise_m^2), and the difference of two scans of sigma_a and
     sigma_b has variance sigma_a^2 + sigma_b^2, so the equivalent common noise is the quadratic mean
-    ``sqrt((sigma_a^2 + sigma_b^2) / 2)`` (the noise itself for two scans of one scanner)."""
-    return float(np.sqrt(0.5 * (sigma_a**2 + sigma_b**2)))
+    ``sqrt((sigma_a^2 + sigma_b^2) / 2)`` (the noise itself for two scans of one scanner), at least
+    ``floor_m`` (default :attr:`NoiseConfig.floor_m`)."""
+    floor = NoiseConfig.floor_m if floor_m is None else floor_m
+    return max(float(np.sqrt(0.5 * (sigma_a**2 + sigma_b**2))), float(floor))
 
 
 def configured_note(configured: float, measured: float, factor: float = 3.0) -> str | None:

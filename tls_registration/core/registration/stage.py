@@ -85,7 +85,7 @@ class RegistrationStage(PriorSearch):
         """The ICP configuration of the pair (a, b) with its noise: ``icp.noise_m`` when configured
         (with a note when it is more than 3 x from the pair's measured noise), else the pair's measured
         noise (:func:`~..noise.pair_noise` of the two scans' own)."""
-        measured = pair_noise(self.noise[a].sigma_m, self.noise[b].sigma_m)
+        measured = pair_noise(self.noise[a].sigma_m, self.noise[b].sigma_m, self.noise_config.floor_m)
         if config.noise_m is not None:
             return config, configured_note(config.noise_m, measured)
         return replace(config, noise_m=measured), None
