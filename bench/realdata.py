@@ -262,7 +262,8 @@ def main(argv=None) -> int:
                 y2 = f"{kc[k][0] * 1e3:.1f} / {kc[k][1]:.3f}" if k < len(kc) else "-"
                 if "dt_m" in r:
                     print(
-                        f"| {name} | {seed} | {r['scan']} | {r['noise_mm']:.2f} | {r['status']} | {r['dt_m'] * 1e3:.1f} | "
+                        f"| {name} | {seed} | {r['scan']} | {r['noise_mm']:.2f} | {r['status']} | "
+                        f"{r['dt_m'] * 1e3:.1f} | "
                         f"{r['sigma_t_m'] * 1e3:.1f} | {r['dr_deg']:.3f} | {r['sigma_r_deg']:.3f} | {r['nees']:.2f} | "
                         f"{'yes' if r['confidently_wrong'] else 'no'} | {y1} | {y2} | {dt_s:.1f} |"
                     )

@@ -80,6 +80,11 @@ BENCHES = [
         "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
         ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"],
     ),
+    (
+        "realdata",
+        "Real scans (shared/realdata) at the default configuration, small_gicp and kiss-icp side by side (issue 18)",
+        ["bench/realdata.py", "--seeds", "3"],
+    ),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
 #: pointing at a benchmark-only environment (see each script's docstring)

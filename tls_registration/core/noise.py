@@ -16,11 +16,12 @@ min_spread``: a scan line or a pole is no plane); thin (``lambda_min / lambda_mi
 facing the scanner (``|cos i| >= min_cos_incidence``, so that dividing by it does not amplify the
 noise). Voxels whose thickness is curvature or an edge are thicker than the noise: they form the upper
 tail of the distribution: the estimate is the median of the voxels within a factor 3 of its
-shortest-half mode (the median of the densest half, which ignores up to half the voxels on one side). The voxel edge is the finest of the scan's own levels
-(the reduction voxel merged by 2, 4, 8, ... from its exact moments, up to ``max_voxel_m``) that has
-``min_voxels / 2`` such voxels in the range bin and is at least ``40 sigma`` (in a voxel thinner than
-that the noise is a good part of the voxel's spread and the planar-voxel tests select the voxels whose
-noise happens to be small: the estimate would be low): a fine voxel holds the least curvature.
+shortest-half mode (the median of the densest half, which ignores up to half the voxels on one side).
+The voxel edge is the finest of the scan's own levels (the reduction voxel merged by 2, 4, 8, ... from
+its exact moments, up to ``max_voxel_m``) that has ``min_voxels / 2`` such voxels in the range bin and
+is at least ``40 sigma`` (in a voxel thinner than that the noise is a good part of the voxel's spread
+and the planar-voxel tests select the voxels whose noise happens to be small: the estimate would be
+low): a fine voxel holds the least curvature.
 
 Over range: the voxels are binned by range; where the bins' estimates grow with range (slope significant
 against their scatter) the model is ``a + b r`` (least squares), else a constant. Point spacing comes
