@@ -235,6 +235,7 @@ def main(argv=None) -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     n_reg = n_all = n_wrong = 0
+    cmp: dict[str, list] = {"ours": [], "small_gicp": [], "kiss_icp": []}  # (dt, drot) per scan and seed
     for name, (acc_t, acc_r) in FOLDERS.items():
         folder = a.root / name
         if not folder.is_dir():
@@ -258,6 +259,12 @@ def main(argv=None) -> int:
                 ok = r["status"] in ("registered", "flagged")
                 n_reg += ok
                 n_wrong += bool(r.get("confidently_wrong"))
+                if "dt_m" in r:
+                    cmp["ours"].append((name, r["dt_m"], r["dr_deg"]))
+                if k < len(sg):
+                    cmp["small_gicp"].append((name, *sg[k]))
+                if k < len(kc):
+                    cmp["kiss_icp"].append((name, *kc[k]))
                 y1 = f"{sg[k][0] * 1e3:.1f} / {sg[k][1]:.3f}" if k < len(sg) else "-"
                 y2 = f"{kc[k][0] * 1e3:.1f} / {kc[k][1]:.3f}" if k < len(kc) else "-"
                 if "dt_m" in r:
@@ -275,7 +282,27 @@ def main(argv=None) -> int:
             if "error" in ys or "small_gicp_error" in ys or "kiss_icp_error" in ys:
                 print(f"\n(yardstick errors: {ys})\n")
         print(f"\n{name}: reference accuracy {acc_t * 1e3:.0f} mm / {acc_r} deg (realdata README)\n")
-    print(f"\n{n_reg} of {n_all} scans registered, {n_wrong} confidently wrong.")
+    print(f"\n{n_reg} of {n_all} scans registered, {n_wrong} confidently wrong.\n")
+    print("RMS error against the reference over the seeds (mm / deg), each method from the same priors:\n")
+    print("| data | ours | small_gicp GICP (0.25 m) | kiss-icp (adaptive threshold, 0.25 m voxels) |")
+    print("|---|---|---|---|")
+    for name in FOLDERS:
+        cells = []
+        for m in ("ours", "small_gicp", "kiss_icp"):
+            e = np.array([(t, r) for n, t, r in cmp[m] if n == name])
+            cells.append(
+                "-"
+                if not len(e)
+                else f"{np.sqrt(np.mean(e[:, 0] ** 2)) * 1e3:.1f} / {np.sqrt(np.mean(e[:, 1] ** 2)):.3f}"
+            )
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    ours = {(n, i % 10**6): (t, r) for i, (n, t, r) in enumerate(cmp["ours"])}
+    kiss = {(n, i % 10**6): (t, r) for i, (n, t, r) in enumerate(cmp["kiss_icp"])}
+    if kiss:
+        wins = sum(1 for k in kiss if k in ours and kiss[k][0] < ours[k][0] and kiss[k][1] < ours[k][1])
+        print(
+            f"\nkiss-icp closer to the reference than ours in translation and rotation on {wins} of {len(kiss)} scans."
+        )
     return 0
 
 
