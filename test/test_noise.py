@@ -100,3 +100,18 @@ def test_the_registration_stage_uses_each_scans_noise_and_notes_a_far_configured
     st2.add_scan(1, B)
     cfg2, note2 = st2.pair_config(st2.config, 0, 1)
     assert cfg2.noise_m == 0.0005 and note2 is not None and "configured noise 0.50 mm" in note2
+
+
+def test_the_ingest_status_record_carries_the_noise():
+    from tls_registration.app import records
+    from tls_registration.app.ingest import CloudIngest
+    from tls_registration.core.scan import Scan
+
+    pts = scan(room_scene("a"), TA, 60_000, noise_m=0.004, ppm=0.0, seed=1)
+    ing = CloudIngest({})
+    res = ing.process(Scan(index=0, stamp_ns=1, points=pts))
+    rec = records.ingest_record(res, ing.summary(res, len(pts)), 1)
+    assert rec["values"]["noise_fallback"] == "false"
+    assert float(rec["values"]["noise_mm"]) == pytest.approx(4.0, rel=0.2)
+    assert float(rec["values"]["spacing_mm"]) > 0
+    assert "; noise " in rec["message"] and "planar voxels" in rec["message"]

@@ -43,6 +43,22 @@ def status_output(stamp_ns: int, records: list[dict]) -> Output:
     return Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, M.diagnostic_array(stamp_ns, records))
 
 
+# ---------------------------------------------------------------- scan ingest
+def ingest_values(res) -> dict:
+    """The values of an ingested scan's status record (core/ingest.py ``IngestResult``): the filters'
+    counts and the scan's measured noise and point spacing (core/noise.py ``ScanNoise.values``)."""
+    return {**res.scan.filter_report, **(res.noise.values() if res.noise is not None else {})}
+
+
+def ingest_record(res, summary: str, stamp_ns: int, extra: dict | None = None) -> dict:
+    """The scan ingest's 'pending' status record of a scan it passed on (``summary``: core/ingest.py
+    ``ScanIngest.summary``): what the offline session records and the scan_ingest node publishes."""
+    sc = res.scan
+    return status_record(
+        sc.id, "pending", f"ingested: {summary}", "scan_ingest", stamp_ns, {**ingest_values(res), **(extra or {})}
+    )
+
+
 # ---------------------------------------------------------------- prealignment
 def relative_prior_msg(stamp_ns: int, index: int, prior):
     """/tls/prealignment/relative: nav_msgs/Odometry, frame = the predecessor's scan id, child = the scan,

@@ -31,7 +31,7 @@ from ..core.merged_map import MergedMap
 from ..core.network import Network, NetworkState
 from ..core.output_policy import OutputPolicy
 from ..core.registration import RegistrationStage
-from ..core.scan import PLACED, Scan, scan_id, status_record
+from ..core.scan import PLACED, Scan, scan_id
 from ..core.settings import Settings
 from ..io import messages as M
 from ..io import reduced, target_cloud
@@ -159,16 +159,7 @@ class Session:
         outs.append(
             records.status_output(
                 scan.stamp_ns,
-                [
-                    status_record(
-                        sid,
-                        "pending",
-                        "ingested: " + ScanIngest.summary(res, n_in),
-                        "scan_ingest",
-                        scan.stamp_ns,
-                        {**res.scan.filter_report, **(res.noise.values() if res.noise is not None else {})},
-                    )
-                ],
+                [records.ingest_record(res, ScanIngest.summary(res, n_in), scan.stamp_ns)],
             )
         )
         # prealignment

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import time
 
+from ..app import records
 from ..app.ingest import CloudIngest
 from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
 from ..core.scan import scan_id, status_record
@@ -158,7 +159,7 @@ class ScanIngestNode(TlsNode):
             "pending",
             f"ingested: {summary}",
             stamp,
-            {**scan.filter_report, "ingest_s": f"{res.seconds:.3f}", "source_frame": frame, **(extra or {})},
+            {**records.ingest_values(res), "ingest_s": f"{res.seconds:.3f}", "source_frame": frame, **(extra or {})},
         )
         self.get_logger().info(f"{scan.id}: {summary} in {res.seconds:.2f} s")
 
