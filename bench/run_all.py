@@ -86,6 +86,11 @@ BENCHES = [
         "(issue 23)",
         ["bench/bench_ambiguity.py", "--pairs", "10"],
     ),
+    (
+        "realdata",
+        "Real scans (shared/realdata) at the default configuration, small_gicp and kiss-icp side by side (issue 18)",
+        ["bench/realdata.py", "--seeds", "3"],
+    ),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
 #: pointing at a benchmark-only environment (see each script's docstring)

@@ -45,27 +45,43 @@ def status_output(stamp_ns: int, records: list[dict]) -> Output:
     return Output("/tls/network/status", M.DIAGNOSTIC_ARRAY, M.diagnostic_array(stamp_ns, records))
 
 
-# ---------------------------------------------------------------- prealignment
-def ingest_outputs(res, n_in: int, stamp_ns: int, values: dict | None = None, frame: str | None = None) -> list[Output]:
-    """The messages of an ingested scan (core/ingest.py ``IngestResult``; ``n_in`` points came in):
-    /tls/scans (the reduced scan) and /tls/targets, then /tls/network/status with the scan_ingest record
-    ('pending: ingested ...', the filter counts); a scan the ingest refused only the 'failed' record with
-    its reason. ``values`` adds to the record's values (the node: its source frame and timing, chunks);
-    ``frame`` is the source PointCloud2's frame id (an empty one is said in the summary)."""
+# ---------------------------------------------------------------- scan ingest
+def ingest_values(res) -> dict:
+    """The values of an ingested scan's status record (core/ingest.py ``IngestResult``): the filters'
+    counts and the scan's measured noise and point spacing (core/noise.py ``ScanNoise.values``)."""
+    return {**res.scan.filter_report, **(res.noise.values() if res.noise is not None else {})}
+
+
+def ingest_record(res, n_in: int, stamp_ns: int, values: dict | None = None, frame: str | None = None) -> dict:
+    """The scan_ingest status record of an ingested scan (core/ingest.py ``IngestResult``; ``n_in``
+    points came in): 'pending: ingested ...' with the filters' counts and the measured noise and
+    spacing, or 'failed' with the ingest's reason. ``values`` adds to the record's values (the node: its
+    source frame and timing, chunks); ``frame`` is the source PointCloud2's frame id (an empty one is
+    said in the summary)."""
     scan = res.scan
-    vals = {**scan.filter_report, **(values or {})}
+    vals = {**ingest_values(res), **(values or {})}
     if not res.ok:
-        return [status_output(stamp_ns, [status_record(scan.id, "failed", scan.reason, "scan_ingest", stamp_ns, vals)])]
+        return status_record(scan.id, "failed", scan.reason, "scan_ingest", stamp_ns, vals)
     summary = ScanIngest.summary(res, n_in) + (" (empty frame_id)" if frame == "" else "")
+    return status_record(scan.id, "pending", f"ingested: {summary}", "scan_ingest", stamp_ns, vals)
+
+
+def ingest_outputs(res, n_in: int, stamp_ns: int, values: dict | None = None, frame: str | None = None) -> list[Output]:
+    """The messages of an ingested scan: /tls/scans (the reduced scan) and /tls/targets, then
+    /tls/network/status with its :func:`ingest_record`; a scan the ingest refused only the record. The
+    offline session records them and the scan_ingest node publishes them."""
+    record = status_output(stamp_ns, [ingest_record(res, n_in, stamp_ns, values, frame)])
+    if not res.ok:
+        return [record]
+    scan = res.scan
     return [
         Output("/tls/scans", M.POINTCLOUD2, reduced.to_msg(stamp_ns, scan.id, res.reduced)),
         Output("/tls/targets", M.POINTCLOUD2, target_cloud.to_msg(stamp_ns, scan.id, res.targets)),
-        status_output(
-            stamp_ns, [status_record(scan.id, "pending", f"ingested: {summary}", "scan_ingest", stamp_ns, vals)]
-        ),
+        record,
     ]
 
 
+# ---------------------------------------------------------------- prealignment
 def relative_prior_msg(stamp_ns: int, index: int, prior):
     """/tls/prealignment/relative: nav_msgs/Odometry, frame = the predecessor's scan id, child = the scan,
     pose T_p_b and its covariance (p's axes); the first scan (no predecessor): frame 'project' and the

@@ -271,17 +271,18 @@ class PriorSearch(AxialSearch):
         usable = prior_cov is not None and not prior_undetermined(prior_cov)
         held: list[PairwiseRegistration] = []  # accepted by the search, beyond the prior's gate
         for a in cand:
+            cfg, note = self.pair_config(self.config, a, index)
             res = global_search.global_then_icp(
                 self.voxels[index],
                 self.refs[a].model,
-                self.config,
+                cfg,
                 self.global_params,
                 T_level_source=R_ls,
                 T_level_target=level_of(self.poses[a]),
             )
-            pair = PairwiseRegistration(a, index, res, "global")
+            pair = PairwiseRegistration(a, index, res, "global", cfg.noise_m, note)
             out.pairs.append(pair)
-            dis = prior_gate(res, self.poses[a], T_prior, prior_cov, self.config) if res.accepted and usable else None
+            dis = prior_gate(res, self.poses[a], T_prior, prior_cov, cfg) if res.accepted and usable else None
             if dis is not None:
                 held.append((pair, dis))
                 if confirm_against_prior(held, self.poses, self.islands, self.config):
