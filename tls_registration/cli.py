@@ -154,7 +154,10 @@ def cmd_simulate(a) -> int:
     from .sim.campaign import simulate_campaign
 
     t0 = time.perf_counter()
-    camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan)
+    from .sim.sensor_profiles import sensor_profile
+
+    profile = sensor_profile(a.sensor_profile, a.seed)
+    camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan, sensor_config=profile or None)
     t1 = time.perf_counter()
     counts = write_campaign_bag(camp, a.out)
     if getattr(camp, "control_points", None):
@@ -276,6 +279,13 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--points-per-scan", type=int)
+    p.add_argument(
+        "--sensor-profile",
+        default="default",
+        metavar="NAME",
+        help="sensors of the simulator: default, issue23, consumer_mems, low_rate, high_rate, rtk, standalone, "
+        "or random (drawn from --seed; see sim/sensor_profiles.py)",
+    )
     p.set_defaults(fn=cmd_simulate)
     p = sub.add_parser("evaluate", help="per-scan errors against ground truth")
     p.add_argument("dir")

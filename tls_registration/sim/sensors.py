@@ -24,6 +24,19 @@ current terrestrial scanner and matching the guide's Table 1):
 * barometer: standard-atmosphere pressure of the true height + white noise of 0.1 m equivalent per
   sample + a drift random walk of 1 m/sqrt(h) (weather).
 
+Sensor profiles (all off by default, so the default streams are those of the model above, draw for draw;
+:mod:`tls_registration.sim.sensor_profiles` names and draws combinations of them):
+
+* ``imu_still_rate_hz``: the IMU rate while the scanner stands (the carry keeps ``imu_rate_hz``; a rate
+  change at every departure and arrival), ``accel_bias_m_s2`` / ``gyro_bias_deg_s``: the turn-on biases as
+  fixed body-frame vectors (instead of the normal draw), ``imu_gaps``: the number of IMU drop-outs of
+  ``imu_gap_s`` (min, max) seconds at random times, ``imu_jitter_s``: white timestamp jitter (the sample
+  is taken at the true time, stamped off by it), ``imu_reorder_fraction``: the share of samples
+  delivered after their successor (swapped in the log's order, stamps unchanged);
+* ``mag_disturbed_fraction``: the share of setups with an extra steel disturbance of
+  ``mag_disturbance_T`` (min, max) tesla in a random direction (on top of the setup's own);
+* ``gnss_mode``: ``scene`` (the setups' flags), ``off``, ``standalone`` or ``rtk`` (every open-sky setup).
+
 Everything is deterministic for a given ``rng``.
 """
 
@@ -81,7 +94,20 @@ DEFAULT_SENSOR_CONFIG: dict = {
     # barometer
     "baro_noise_m": 0.1,
     "baro_drift_m_sqrt_h": 1.0,
+    # sensor profiles (see the module docstring; None / 0 / 'scene' = off)
+    "imu_still_rate_hz": None,
+    "accel_bias_m_s2": None,
+    "gyro_bias_deg_s": None,
+    "imu_gaps": 0,
+    "imu_gap_s": (0.3, 2.0),
+    "imu_jitter_s": 0.0,
+    "imu_reorder_fraction": 0.0,
+    "mag_disturbed_fraction": 0.0,
+    "mag_disturbance_T": (2e-6, 10e-6),
+    "gnss_mode": "scene",
 }
+
+GNSS_MODES = ("scene", "off", "standalone", "rtk")
 
 
 def _min_jerk(tau: np.ndarray) -> np.ndarray:
@@ -137,10 +163,52 @@ def carry_trajectory(
     return R, pos, acc
 
 
-def _rates_from_rotations(R: np.ndarray, dt: float) -> np.ndarray:
-    """Body-frame angular rate that takes R[k] exactly into R[k+1] over dt (last one repeated)."""
+def _rates_from_rotations(R: np.ndarray, dt) -> np.ndarray:
+    """Body-frame angular rate that takes R[k] exactly into R[k+1] over dt (a scalar, or the (N-1,)
+    sample intervals; last one repeated)."""
+    dt = dt if np.isscalar(dt) else np.asarray(dt, float)[:, None]
     inc = Rotation.from_matrix(np.einsum("nji,njk->nik", R[:-1], R[1:])).as_rotvec() / dt
     return np.vstack([inc, inc[-1:] if len(inc) else np.zeros((1, 3))])
+
+
+def _imu_times(cfg: dict, t_begin: int, t_finish: int, carries: list[dict]) -> np.ndarray:
+    """The IMU's sample times: ``imu_rate_hz`` throughout, or (``imu_still_rate_hz``) that rate while
+    standing and ``imu_rate_hz`` while carried (from each departure to its arrival)."""
+    step = int(round(1e9 / cfg["imu_rate_hz"]))
+    if not cfg["imu_still_rate_hz"]:
+        return np.arange(t_begin, t_finish, step, dtype=np.int64)
+    still = int(round(1e9 / cfg["imu_still_rate_hz"]))
+    parts, t = [], t_begin
+    for c in carries:
+        parts.append(np.arange(t, c["t0"], still, dtype=np.int64))
+        parts.append(np.arange(c["t0"], c["t1"], step, dtype=np.int64))
+        t = c["t1"]
+    parts.append(np.arange(t, t_finish, still, dtype=np.int64))
+    return np.concatenate(parts)
+
+
+def _imu_delivery(cfg: dict, t: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """What the driver delivers of the samples taken at ``t``: (stamps, index of the sample) after the
+    gaps (drop-outs), the timestamp jitter and the reordering of the profile (none by default)."""
+    keep = np.ones(len(t), bool)
+    lo, hi = cfg["imu_gap_s"]
+    for _ in range(int(cfg["imu_gaps"])):
+        t0 = rng.uniform(t[0], t[-1])
+        keep &= ~((t >= t0) & (t < t0 + rng.uniform(lo, hi) * 1e9))
+    idx = np.flatnonzero(keep)
+    stamps = t[idx].copy()
+    if cfg["imu_jitter_s"] > 0:
+        stamps = stamps + np.round(rng.normal(0.0, cfg["imu_jitter_s"] * 1e9, len(stamps))).astype(np.int64)
+        # a stamp never jumps over its neighbours' true times (jitter, not reordering)
+        stamps = np.maximum.accumulate(stamps)
+        stamps[1:] = np.maximum(stamps[1:], stamps[:-1] + 1)
+    if cfg["imu_reorder_fraction"] > 0 and len(idx) > 2:
+        sw = np.flatnonzero(rng.random(len(idx) - 1) < cfg["imu_reorder_fraction"])
+        sw = sw[np.r_[True, np.diff(sw) > 1]] if len(sw) else sw  # no sample swapped twice
+        order = np.arange(len(idx))
+        order[sw], order[sw + 1] = sw + 1, sw
+        idx, stamps = idx[order], stamps[order]
+    return stamps, idx
 
 
 def _random_walk(rng: np.random.Generator, n: int, sigma_step: float, dims: int = 3) -> np.ndarray:
@@ -232,23 +300,37 @@ def simulate_sensors(
 
     # --- IMU ---
     if cfg["imu"]:
-        dt = 1.0 / cfg["imu_rate_hz"]
-        t = np.arange(t_begin, t_finish, int(round(dt * 1e9)), dtype=np.int64)
+        t = _imu_times(cfg, t_begin, t_finish, carries)
         n = len(t)
+        if cfg["imu_still_rate_hz"]:
+            dt = np.diff(t, append=t[-1] + int(round(1e9 / cfg["imu_still_rate_hz"]))) * 1e-9  # (n,) intervals
+            half = np.round(dt * 0.5e9).astype(np.int64)
+            dt_col = dt[:, None]
+        else:
+            dt = 1.0 / cfg["imu_rate_hz"]
+            half = int(round(dt * 0.5e9))
+            dt_col = dt
         R, p, a, _ = truth(t)
-        R_mid, _, a_mid, _ = truth(t + int(round(dt * 0.5e9)))
-        w_true = _rates_from_rotations(R, dt) + np.einsum("nji,j->ni", R, w_ie)
+        R_mid, _, a_mid, _ = truth(t + half)
+        w_true = _rates_from_rotations(R, dt if np.isscalar(dt) else dt[:-1]) + np.einsum("nji,j->ni", R, w_ie)
         f_true = np.einsum("nji,nj->ni", R_mid, a_mid + np.array([0.0, 0.0, g]))
         arw = cfg["gyro_arw_deg_sqrt_h"] * DEG / 60.0  # rad/sqrt(s)
         rrw = cfg["gyro_bias_rw_deg_h_sqrt_h"] * DEG / 3600.0 / 60.0  # rad/s/sqrt(s)
         scale = 1.0 + rng.normal(0.0, cfg["gyro_scale_sigma"], 3)
-        bg = rng.normal(0.0, cfg["gyro_bias_sigma_deg_s"] * DEG, 3) + _random_walk(rng, n, rrw * np.sqrt(dt))
-        gyro = w_true * scale + bg + rng.normal(0.0, arw / np.sqrt(dt), (n, 3))
+        bg0 = rng.normal(0.0, cfg["gyro_bias_sigma_deg_s"] * DEG, 3)
+        if cfg["gyro_bias_deg_s"] is not None:
+            bg0 = np.asarray(cfg["gyro_bias_deg_s"], float) * DEG
+        bg = bg0 + _random_walk(rng, n, rrw * np.sqrt(dt_col))
+        gyro = w_true * scale + bg + rng.normal(0.0, arw / np.sqrt(dt_col), (n, 3))
         vrw = cfg["accel_vrw_m_s_sqrt_h"] / 60.0
-        ba = rng.normal(0.0, cfg["accel_bias_sigma_m_s2"], 3) + _random_walk(
-            rng, n, cfg["accel_bias_rw_m_s2_sqrt_s"] * np.sqrt(dt)
-        )
-        accel = f_true + ba + rng.normal(0.0, vrw / np.sqrt(dt), (n, 3))
+        ba0 = rng.normal(0.0, cfg["accel_bias_sigma_m_s2"], 3)
+        if cfg["accel_bias_m_s2"] is not None:
+            ba0 = np.asarray(cfg["accel_bias_m_s2"], float)
+        ba = ba0 + _random_walk(rng, n, cfg["accel_bias_rw_m_s2_sqrt_s"] * np.sqrt(dt_col))
+        accel = f_true + ba + rng.normal(0.0, vrw / np.sqrt(dt_col), (n, 3))
+        if cfg["imu_gaps"] or cfg["imu_jitter_s"] > 0 or cfg["imu_reorder_fraction"] > 0:
+            t, k = _imu_delivery(cfg, t, rng)
+            gyro, accel = gyro[k], accel[k]
         log.imu_t, log.imu_gyro, log.imu_accel = t, gyro, accel
 
     # --- magnetometer ---
@@ -258,8 +340,14 @@ def simulate_sensors(
         dip, dec = site.mag_dip_deg * DEG, site.mag_declination_deg * DEG
         B = site.mag_total_T * np.array([np.cos(dip) * np.sin(dec), np.cos(dip) * np.cos(dec), -np.sin(dip)])
         Bw = np.tile(B, (len(t), 1))
+        extra = np.zeros((len(setups), 3))
+        if cfg["mag_disturbed_fraction"] > 0:
+            lo, hi = cfg["mag_disturbance_T"]
+            for k in np.flatnonzero(rng.random(len(setups)) < cfg["mag_disturbed_fraction"]):
+                d = rng.normal(size=3)
+                extra[k] = d / np.linalg.norm(d) * rng.uniform(lo, hi)
         for k, s in enumerate(setups):
-            Bw[at == k] += np.asarray(s.mag_disturbance_T, float)
+            Bw[at == k] += np.asarray(s.mag_disturbance_T, float) + extra[k]
         S = rng.normal(0.0, cfg["soft_iron_sigma"], (3, 3))
         S = 0.5 * (S + S.T)
         hard = rng.normal(0.0, cfg["hard_iron_sigma_T"], 3)
@@ -268,14 +356,16 @@ def simulate_sensors(
         log.mag_field = body @ (np.eye(3) + S).T + hard + rng.normal(0.0, cfg["mag_noise_T"], (len(t), 3))
 
     # --- GNSS ---
-    if cfg["gnss"]:
+    if cfg["gnss_mode"] not in GNSS_MODES:
+        raise ValueError(f"gnss_mode {cfg['gnss_mode']!r}: one of {', '.join(GNSS_MODES)}")
+    if cfg["gnss"] and cfg["gnss_mode"] != "off":
         ts, llh, covs, st = [], [], [], []
         ref = (site.lat_deg, site.lon_deg, site.h_m)
         f_set = cfg["gnss_setup_fraction"]
         for s in setups:
             if not s.sky_open:
                 continue
-            if s.rtk:
+            if cfg["gnss_mode"] == "rtk" or (s.rtk and cfg["gnss_mode"] == "scene"):
                 sig = np.array([cfg["rtk_sigma_h_m"]] * 2 + [cfg["rtk_sigma_v_m"]])
                 status = GNSS_GBAS_FIX
             else:
