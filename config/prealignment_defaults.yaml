@@ -8,24 +8,29 @@ prealignment:
   gyro_bias_rw_deg_h_sqrt_h: 10.0    # rate random walk
   gyro_scale_sigma: 0.001            # scale factor (estimated as a state)
   accel_vrw_m_s_sqrt_h: 0.06         # velocity random walk (100 ug/sqrt(Hz))
-  accel_bias_sigma_m_s2: 0.001       # residual after the compensator calibration: levelling ~0.006 deg
+  accel_bias_sigma_m_s2: 0.025       # turn-on bias of a MEMS IMU (2.5 mg; up to 5 mg seen, issue 23)
   accel_bias_rw_m_s2_sqrt_s: 2.0e-5
   earth_rate: true                   # compensate the earth rotation (needs the site latitude)
   static_accel_floor_m_s2: 1.0e-4    # floor of a still-window mean (vibration, model)
   static_gyro_floor_rad_s: 2.0e-6
   zupt_sigma_m_s: 1.0e-4             # zero-velocity update while still
+  carry_accel_floor_m_s2: 1.0e-4     # relative prior floor: position >= b t^2, tilt >= b/g over a carry of t s
+  carry_gyro_floor_deg_s: 2.0e-4     # ... heading >= b_g t
+  innovation_gate_prob: 0.999        # arrival tests (zero velocity, specific force) failing: carry inflated
   # --- stillness detection (0.5 s moving averages) ---
   still_gyro_rad_s: 0.005
   still_accel_m_s2: 0.03
   still_margin_s: 3.0                # integrated before / after the detected motion
   still_min_s: 1.0                   # shortest still window used for levelling
   imu_max_gap_s: 0.5                 # longer IMU gaps during a carry: motion unknown
+  reorder_window_s: 1.0              # late samples up to this much older than the newest are put in order
   # --- without IMU ---
   tilt_prior_sigma_deg: 10.0         # tripod levelled by eye: not 'determined'
   unknown_position_sigma_m: 100.0    # carry without IMU: position unknown
   unknown_yaw_sigma_deg: 104.0       # uniform heading
   # --- compass ---
   compass_heading_sigma_deg: 2.0     # residual hard/soft iron after calibration (Table 1: several deg)
+  compass_unverified_sigma_deg: 12.0 # a compass nothing checks (heading unknown): steel the gates let through
   mag_magnitude_gate_T: 2.0e-6       # |B| vs SiteReference.mag_total_T
   mag_dip_gate_deg: 1.5              # dip vs SiteReference.mag_dip_deg (when levelled)
   mag_gate_prob: 0.999               # innovation gate (chi-square, 2 dof)
@@ -52,3 +57,4 @@ prealignment:
   # false: a registered (adjusted) pose is a measurement less the information of the scan's own
   # inclination (the prior's roll and pitch, already in the filter); true: the whole adjusted pose
   registered_tilt_feedback: false
+  registered_reset_prob: 0.9999      # a registered pose this far off (chi-square of position + heading) resets the pose

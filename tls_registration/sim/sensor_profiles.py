@@ -91,10 +91,7 @@ def sensor_profile(name: str, seed: int = 0) -> dict:
 
 
 def profile_class(p: dict) -> str:
-    """The class a benchmark reports a profile under: GNSS mode, accelerometer bias grade, IMU stream
-    (clean, or with gaps / jitter / reordering)."""
+    """The class a benchmark reports a profile under: GNSS mode and accelerometer bias grade."""
     gnss = p.get("gnss_mode", "scene")
     ba = float(np.linalg.norm(p["accel_bias_m_s2"])) / MG if p.get("accel_bias_m_s2") is not None else 0.1
-    grade = "bias <= 2 mg" if ba <= 2.0 else "bias 2-5 mg"
-    messy = p.get("imu_gaps", 0) or p.get("imu_jitter_s", 0) or p.get("imu_reorder_fraction", 0)
-    return f"GNSS {gnss}, {grade}, {'gaps/jitter/reorder' if messy else 'clean stream'}"
+    return f"GNSS {gnss}, {'bias <= 2 mg' if ba <= 2.0 else 'bias 2-5 mg'}"

@@ -91,6 +91,7 @@ def carry(
         return t1
     static_time(model, st, (t0 - t_from) * 1e-9)
     strapdown(kf, model, st, gyro[k0:k1], acc[k0:k1], seg_dt)
+    st.carry_s = float(t[i_mv[-1]] - t[i_mv[0]]) * 1e-9  # the detected motion (the floor's duration)
     sources.append("imu")
     return t1
 

@@ -46,22 +46,28 @@ def compass_update(
     # heading of the horizontal field in the project frame (azimuth, clockwise from +y)
     az_p = math.atan2(m_p[0], m_p[1])
     dec = model.site_ref.mag_declination_deg * DEG
+    sig_deg = c.compass_heading_sigma_deg
     if not st.psi_init:
         st.psi = float(az_p - dec)
         st.psi_init = True
     else:
-        # large heading uncertainty of the scanner (no gyro): move the linearisation point
+        # large heading uncertainty of the scanner (no gyro): move the linearisation point; nothing
+        # checks this compass, so (but at the first scan, whose compass defines the frame's heading) it
+        # is weighted with what a disturbance the gates let through can do
         var_yaw = st.P[8, 8]
         pred = st.psi + dec
         innov = (az_p - pred + math.pi) % (2 * math.pi) - math.pi
         if var_yaw > (20 * DEG) ** 2 and var_yaw > st.P[IPSI, IPSI]:
             st.R = Rz(innov) @ st.R
+            if st.clone is not None:  # a carried scan that lost its heading (the first one's compass is the frame's)
+                sig_deg = max(sig_deg, c.compass_unverified_sigma_deg)
+                notes.append(f"compass unverified (heading lost before it): weighted at {sig_deg:.0f} deg")
     b_p = Rz(-st.psi) @ model.B_enu
     h = st.R.T @ b_p
     H = np.zeros((3, N_STATES))
     H[:, ITH] = st.R.T @ skew(b_p)
     H[:, IPSI] = -st.R.T @ skew(Z) @ b_p
-    sig = c.compass_heading_sigma_deg * DEG * math.cos(model.site_ref.mag_dip_deg * DEG)
+    sig = sig_deg * DEG * math.cos(model.site_ref.mag_dip_deg * DEG)
     Rm = np.eye(3) * sig**2
     y = m_mean / mag - h
     nis = kf.nis(st, y, H, Rm)

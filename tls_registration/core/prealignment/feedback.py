@@ -15,6 +15,7 @@ would turn its tilt by a heading measurement through their correlation.
 from __future__ import annotations
 
 import numpy as np
+from scipy.stats import chi2
 
 from tls_registration.core.transforms import delta, make_T
 
@@ -32,8 +33,13 @@ def inclination_variance(cov: np.ndarray) -> float:
 
 
 def pose_measurement(
-    kf: ErrorStateKalman, st: FilterState, T: np.ndarray, C: np.ndarray, incl_var: float | None = None
-) -> None:
+    kf: ErrorStateKalman,
+    st: FilterState,
+    T: np.ndarray,
+    C: np.ndarray,
+    incl_var: float | None = None,
+    reset_prob: float | None = None,
+) -> str | None:
     """The registered pose as a measurement of the pose states.  ``incl_var``: the variance of this
     scan's own inclination observation in the adjustment (its prior's roll and pitch, i.e. this
     filter's levelling - already in the state): its information ``diag(0, 0, 0, 1/var, 1/var, 0)``
@@ -43,26 +49,40 @@ def pose_measurement(
     H = np.zeros((6, N_STATES))
     H[:, POSE_IDX] = np.eye(6)
     y = delta(T, make_T(st.R, st.p))
+    if reset_prob is not None:
+        # position and heading: what a registration accepted against the prior corrects (a tilt that
+        # differs is the inclination's business: the measurement below, less its information)
+        pk = [0, 1, 2, 5]
+        nis = kf.nis(st, y[pk], H[pk], C[np.ix_(pk, pk)])
+        if not np.isfinite(nis) or nis > chi2.ppf(reset_prob, len(pk)):
+            # the registration (accepted against this prior) says the filter was wrong: a reset, not a
+            # measurement whose innovation the biases would be dragged to explain
+            kf.pose_override(st, T, C)
+            return (
+                f"registered pose {np.linalg.norm(y[:3]):.2f} m / {np.degrees(np.linalg.norm(y[3:])):.2f} deg "
+                f"from the filter's (chi-square {nis:.0f}): pose reset"
+            )
     if incl_var is None or not (np.isfinite(incl_var) and incl_var > 0):
         kf.update(st, y, H, C)
-        return
+        return None
     try:
         Ia = np.linalg.inv(0.5 * (C + C.T))  # (set_registered_pose floors C's eigenvalues at 1e-12)
     except np.linalg.LinAlgError:
         kf.update(st, y, H, C)
-        return
+        return None
     Ir = Ia.copy()
     Ir[3, 3] -= 1.0 / incl_var
     Ir[4, 4] -= 1.0 / incl_var
     lam, V = np.linalg.eigh(0.5 * (Ir + Ir.T))
     k = lam > 1e-9 * max(float(lam.max()), 1e-300)
     if not np.any(k):
-        return
+        return None
     Vk, lk = V[:, k], lam[k]
     # the estimate of the other observations, x_r = Ir^-1 (Ia y - I_incl 0), in the kept subspace
     # (the inclination's value is the prior's tilt, the state itself: 0 in y's coordinates)
     z = (Vk.T @ (Ia @ y)) / lk
     kf.update(st, z, Vk.T @ H, np.diag(1.0 / lk))
+    return None
 
 
 def check_pose(T, C):

@@ -1,5 +1,6 @@
 """The sensor samples the filter keeps: one time-ordered buffer per sensor (IMU, magnetometer, GNSS,
-barometer), and the acceptance of each sample (finite, plausible, time increasing).  A rejected sample
+barometer), and the acceptance of each sample (finite, plausible, in time order: a sample delivered late,
+up to ``reorder_window_s`` behind the newest, is put in order; older ones are rejected).  A rejected sample
 is counted; the first rejection of each kind becomes a note of the next prior."""
 
 from __future__ import annotations
@@ -24,6 +25,21 @@ class SampleBuffer:
     def add(self, t: int, v) -> None:
         self._pend_t.append(int(t))
         self._pend_v.append(np.asarray(v, float).reshape(self.width))
+
+    def insert(self, t: np.ndarray, v: np.ndarray) -> None:
+        """Late samples (older than the newest): put in time order."""
+        self._flush()
+        t = np.asarray(t, np.int64)
+        v = np.asarray(v, float).reshape(-1, self.width)
+        tt = np.concatenate([self._t, t])
+        order = np.argsort(tt, kind="stable")
+        self._t, self._v = tt[order], np.vstack([self._v, v])[order]
+
+    def has(self, t: int) -> bool:
+        """A sample with exactly this stamp is buffered."""
+        tt, _ = self.arrays()
+        k = int(np.searchsorted(tt, int(t)))
+        return k < len(tt) and int(tt[k]) == int(t)
 
     def extend(self, t: np.ndarray, v: np.ndarray) -> None:
         self._flush()
@@ -83,12 +99,18 @@ class SensorInputs:
         if n == 0:
             self._notes.append(f"{what} sample rejected: {why}")
 
-    def _time_ok(self, buf: SampleBuffer, t_ns, what: str) -> bool:
+    def _put(self, buf: SampleBuffer, t_ns, v, what: str) -> None:
+        """A sample later than the newest is appended; one up to ``reorder_window_s`` older than the
+        newest (a driver that delivers out of order) is put in time order; older ones and repeated
+        stamps are rejected."""
         last = buf.last_t
-        if last is not None and int(t_ns) <= last:
+        t = int(t_ns)
+        if last is None or t > last:
+            buf.add(t, v)
+        elif t < last and last - t <= self.cfg.reorder_window_s * 1e9 and not buf.has(t):
+            buf.insert(np.array([t]), np.asarray(v, float)[None, :])
+        else:
             self._reject(what, "time not increasing")
-            return False
-        return True
 
     def add_imu(self, t_ns: int, gyro, accel) -> None:
         """One IMU sample: angular rate (rad/s) and specific force incl. gravity (m/s^2), scanner frame."""
@@ -99,8 +121,7 @@ class SensorInputs:
         if np.linalg.norm(a) < 1e-6:
             self._reject("imu", "zero specific force")
             return
-        if self._time_ok(self.imu, t_ns, "imu"):
-            self.imu.add(t_ns, np.r_[g, a])
+        self._put(self.imu, t_ns, np.r_[g, a], "imu")
 
     def add_mag(self, t_ns: int, field_T) -> None:
         """One magnetometer sample (tesla, scanner frame)."""
@@ -111,8 +132,7 @@ class SensorInputs:
         if np.linalg.norm(m) < 1e-9:
             self._reject("magnetometer", "zero field")
             return
-        if self._time_ok(self.mag, t_ns, "magnetometer"):
-            self.mag.add(t_ns, m)
+        self._put(self.mag, t_ns, m, "magnetometer")
 
     def add_gnss(self, t_ns: int, llh, cov, status: int) -> None:
         """One GNSS fix: lat, lon (deg), ellipsoidal height (m), ENU covariance (3x3, m^2), NavSatStatus."""
@@ -126,8 +146,7 @@ class SensorInputs:
             return
         if not np.all(np.isfinite(cov)):
             cov = np.zeros((3, 3))
-        if self._time_ok(self.gnss, t_ns, "gnss"):
-            self.gnss.add(t_ns, np.r_[llh, cov.ravel(), float(status)])
+        self._put(self.gnss, t_ns, np.r_[llh, cov.ravel(), float(status)], "gnss")
 
     def add_pressure(self, t_ns: int, pa: float, var: float = 0.0) -> None:
         """One static pressure sample (Pa) and its variance (Pa^2, 0 = unknown)."""
@@ -135,8 +154,7 @@ class SensorInputs:
             self._reject("barometer", "pressure not finite / implausible")
             return
         var = float(var) if np.isfinite(var) and var > 0 else 0.0
-        if self._time_ok(self.baro, t_ns, "barometer"):
-            self.baro.add(t_ns, [float(pa), var])
+        self._put(self.baro, t_ns, np.array([float(pa), var]), "barometer")
 
     def add_log(self, log: SensorLog) -> None:
         """All samples of a :class:`SensorLog` (bad samples are rejected individually)."""
@@ -154,13 +172,13 @@ class SensorInputs:
             if not np.all(ok):
                 self._reject("imu", "not finite or zero specific force")
             ok &= self._increasing(log.imu_t, self.imu, "imu")
-            self.imu.extend(log.imu_t[ok], np.hstack([log.imu_gyro, log.imu_accel])[ok])
+            self._extend(self.imu, log.imu_t[ok], np.hstack([log.imu_gyro, log.imu_accel])[ok])
         if len(log.mag_t):
             ok = clean(log.mag_t, log.mag_field) & (np.linalg.norm(log.mag_field, axis=1) > 1e-9)
             if not np.all(ok):
                 self._reject("magnetometer", "not finite or zero field")
             ok &= self._increasing(log.mag_t, self.mag, "magnetometer")
-            self.mag.extend(log.mag_t[ok], log.mag_field[ok])
+            self._extend(self.mag, log.mag_t[ok], log.mag_field[ok])
         for k in range(len(log.gnss_t)):
             self.add_gnss(log.gnss_t[k], log.gnss_llh[k], log.gnss_cov[k], log.gnss_status[k])
         if len(log.pressure_t):
@@ -171,13 +189,40 @@ class SensorInputs:
             if not np.all(ok):
                 self._reject("barometer", "pressure not finite / implausible")
             ok &= self._increasing(log.pressure_t, self.baro, "barometer")
-            self.baro.extend(log.pressure_t[ok], np.c_[pa, var][ok])
+            self._extend(self.baro, log.pressure_t[ok], np.c_[pa, var][ok])
 
     def _increasing(self, t: np.ndarray, buf: SampleBuffer, what: str) -> np.ndarray:
+        """Which samples of a batch (in delivery order) to keep: those later than everything delivered
+        before them, and late ones up to ``reorder_window_s`` behind (put in order by :meth:`_extend`);
+        not repeated stamps."""
         last = buf.last_t if buf.last_t is not None else np.iinfo(np.int64).min
         t = np.asarray(t, np.int64)
-        prev_max = np.maximum.accumulate(np.r_[last, t[:-1]]) if len(t) else t
-        ok = t > prev_max  # keep samples later than everything before them
+        if not len(t):
+            return np.zeros(0, bool)
+        prev_max = np.maximum.accumulate(np.r_[last, t[:-1]])
+        late = prev_max - t
+        ok = (t > prev_max) | ((late > 0) & (late <= self.cfg.reorder_window_s * 1e9))
+        srt = np.sort(t[ok])
+        if len(srt) > 1 and np.any(np.diff(srt) == 0):
+            # a repeated stamp: only its first delivery
+            _, first = np.unique(t, return_index=True)
+            keep_first = np.zeros(len(t), bool)
+            keep_first[first] = True
+            ok &= keep_first
+        if buf.last_t is not None:
+            ok &= ~np.isin(t, buf.window(int(t.min()), int(buf.last_t))[0])
         if not np.all(ok):
             self._reject(what, "time not increasing")
         return ok
+
+    @staticmethod
+    def _extend(buf: SampleBuffer, t: np.ndarray, v: np.ndarray) -> None:
+        """Append a batch, in time order (late samples of it, or older than the buffer's newest, inserted)."""
+        t = np.asarray(t, np.int64)
+        if not len(t):
+            return
+        last = buf.last_t
+        if np.all(np.diff(t) > 0) and (last is None or t[0] > last):
+            buf.extend(t, v)
+        else:
+            buf.insert(t, v)

@@ -75,6 +75,16 @@ class ErrorStateKalman:
             st.hb = float(st.hb + dx[IHB])
 
     @staticmethod
+    def inflate(st: FilterState, idx, k: float) -> None:
+        """Scale the variances of the states ``idx`` by ``k`` >= 1 (P <- D P D, D = sqrt(k) on ``idx``;
+        the cross-covariance with the clone X <- D X): positive semi-definite stays so."""
+        d = np.ones(N_STATES)
+        d[np.asarray(idx)] = np.sqrt(max(float(k), 1.0))
+        st.P = d[:, None] * st.P * d[None, :]
+        if st.X is not None:
+            st.X = d[:, None] * st.X
+
+    @staticmethod
     def augment(st: FilterState, idx, value, J: np.ndarray, Rm: np.ndarray) -> None:
         """Initialise an uninitialised state block as ``value`` = z - h(x): P_ss = J P J^T + R."""
         JP = J @ st.P

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.stats import chi2
 
 from tls_registration.core.transforms import exp_so3, skew
 
@@ -14,7 +15,32 @@ from .carry import static_time
 from .inputs import SampleBuffer
 from .kalman import ErrorStateKalman
 from .model import SensorModel
-from .state import DEG, IBA, IBG, IPSI, ITH, IV, N_STATES, FilterState, Rz, Z, yaw_of
+from .state import DEG, IBA, IBG, IP, IPSI, ITH, IV, N_STATES, FilterState, Rz, Z, yaw_of
+
+#: the states a failed arrival test inflates: for the zero velocity the carry's (position, velocity,
+#: attitude, and the biases it rests on), for the specific force the levelling's (attitude, accelerometer bias)
+CARRY_IDX = np.r_[IP, IV, ITH, IBG, IBA]
+LEVEL_IDX = np.r_[ITH, IBA]
+
+
+def inflate_on_failed_test(
+    kf: ErrorStateKalman, st: FilterState, y, H, Rm, idx, prob: float, what: str, size: str, notes
+) -> float:
+    """The innovation test of a measurement (NIS against chi-square(``prob``, dof)); when it fails, the
+    model behind the prediction was wrong (a bias beyond its sigma, a gap or a stamp error the carry
+    did not see): the states ``idx`` are inflated by ``k = NIS / dof`` (their rows and columns by
+    sqrt(k): the covariance stays positive semi-definite, the cross-covariance with the predecessor's
+    clone scales alike) so that the prediction covers what was measured, instead of the update
+    pulling an over-confident state.  Returns k (1: passed) and notes it."""
+    nis = kf.nis(st, np.asarray(y, float), H, Rm)
+    dof = len(y)
+    if not np.isfinite(nis) or nis <= chi2.ppf(prob, dof):
+        return 1.0
+    k = nis / dof
+    kf.inflate(st, idx, k)
+    notes.append(f"{what} test failed ({size} off, NIS {nis:.0f}): covariance inflated x{k:.1f}")
+    st.inflation = max(st.inflation, k)
+    return k
 
 
 def still_window(
@@ -59,17 +85,43 @@ def still_window(
             st.R = exp_so3(axis / sa * ang) @ st.R
         if first and not st.enu:  # yaw of the first scan is 0 by definition of the project frame
             st.R = Rz(-yaw_of(st.R)) @ st.R
-    # zero velocity
+    # zero velocity (the arrival's test of the carry: its velocity error against the carry's covariance)
     H = np.zeros((3, N_STATES))
     H[:, IV] = np.eye(3)
-    kf.update(st, -st.v, H, np.eye(3) * c.zupt_sigma_m_s**2)
-    # specific force: f = R^T g z + ba
+    Rm = np.eye(3) * c.zupt_sigma_m_s**2
+    inflate_on_failed_test(
+        kf,
+        st,
+        -st.v,
+        H,
+        Rm,
+        CARRY_IDX,
+        c.innovation_gate_prob,
+        "zero velocity",
+        f"{np.linalg.norm(st.v):.3f} m/s",
+        notes,
+    )
+    kf.update(st, -st.v, H, Rm)
+    # specific force: f = R^T g z + ba (a failed test: the tilt and the accelerometer bias are not what
+    # the filter believes - both inflated)
     g_p = model.g * Z
     H = np.zeros((3, N_STATES))
     H[:, ITH] = st.R.T @ skew(g_p)
     H[:, IBA] = np.eye(3)
     y = f_mean - (st.R.T @ g_p + st.ba)
     Rm = np.eye(3) * (model.q_a / T + c.static_accel_floor_m_s2**2)
+    inflate_on_failed_test(
+        kf,
+        st,
+        y,
+        H,
+        Rm,
+        LEVEL_IDX,
+        c.innovation_gate_prob,
+        "specific force",
+        f"{np.linalg.norm(y) * 1e3:.1f} mm/s^2",
+        notes,
+    )
     kf.update(st, y, H, Rm)
     # angular rate: w = bg + (1+sf) R^T w_ie
     w_ie_p = model.w_ie_project(st)

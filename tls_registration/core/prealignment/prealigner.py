@@ -15,7 +15,7 @@ its covariance) of that scan.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -52,6 +52,7 @@ class _ScanRecord:
     prior: Prior | None = None
     registered: tuple | None = None  # (T, cov)
     manual: tuple | None = None  # (T, cov)
+    reset_notes: list = field(default_factory=list)  # the registered pose reset the filter (noted once)
 
 
 class Prealigner:
@@ -225,6 +226,7 @@ class Prealigner:
             t_from = None
         else:
             st = prev.state.copy()
+            st.carry_s, st.inflation = 0.0, 1.0
             t_from = prev.end_ns
             # clone the predecessor's pose: its error's cross-covariance with the state is tracked
             st.X = st.P[:, POSE_IDX].copy()
@@ -252,7 +254,12 @@ class Prealigner:
             incl = None
             if rec.prior.roll_pitch_measured and not self.cfg.registered_tilt_feedback:
                 incl = inclination_variance(rec.prior.covariance)
-            pose_measurement(self._kf, prior_state, *rec.registered, incl_var=incl)
+            reset = pose_measurement(
+                self._kf, prior_state, *rec.registered, incl_var=incl, reset_prob=self.cfg.registered_reset_prob
+            )
+            if reset and reset not in rec.reset_notes:
+                rec.reset_notes.append(reset)
+                self._pending_notes.append(f"scan {rec.index}: {reset}")
         rec.state = prior_state
 
     def _enu_frame(self, rec: _ScanRecord) -> bool:

@@ -45,6 +45,11 @@ class Prior:
     relative_to: int | None = None
     T_relative: np.ndarray | None = None
     relative_cov: np.ndarray | None = None
+    # honesty of the carry (issue 23): its moving time (s), the largest inflation a failed innovation
+    # test at the arrival applied (1: none), and whether the relative prior was raised to its floor
+    carry_s: float = 0.0
+    inflation: float = 1.0
+    floored: bool = False
 
     @property
     def sigma(self) -> np.ndarray:
@@ -56,9 +61,24 @@ def make_prior(cfg: PrealignmentConfig, index: int, stamp_ns: int, st: FilterSta
     the pose and its 6x6 covariance (undetermined components marked), the sensors used, the notes, and
     the prior relative to the cloned predecessor."""
     C = st.P[np.ix_(POSE_IDX, POSE_IDX)].copy()
-    det = mark_undetermined(cfg, C)
     T = make_T(st.R, st.p)
     rel_to, T_rel, C_rel = relative_prior(cfg, st, T)
+    floored = False
+    if C_rel is not None:
+        add = carry_floor(cfg, st.carry_s, C_rel)
+        if np.any(add > 0):
+            floored = True
+            C_rel = C_rel + np.diag(add)
+            # the absolute prior covers the same floor (in the project axes)
+            C = C + rotate_cov(np.diag(add), st.clone[1][:3, :3])
+            sig = np.sqrt(np.diag(C_rel))
+            notes = [
+                *notes,
+                f"relative prior raised to its floor for a {st.carry_s:.0f} s carry: "
+                f"position {np.linalg.norm(sig[:3]):.3f} m, heading {sig[5] / DEG:.3f} deg",
+            ]
+        mark_undetermined(cfg, C_rel)
+    det = mark_undetermined(cfg, C)
     return Prior(
         index=index,
         stamp_ns=stamp_ns,
@@ -72,7 +92,24 @@ def make_prior(cfg: PrealignmentConfig, index: int, stamp_ns: int, st: FilterSta
         relative_to=rel_to,
         T_relative=T_rel,
         relative_cov=C_rel,
+        carry_s=float(st.carry_s),
+        inflation=float(st.inflation),
+        floored=floored,
     )
+
+
+def carry_floor(cfg: PrealignmentConfig, carry_s: float, C_rel: np.ndarray) -> np.ndarray:
+    """What the diagonal of the relative covariance ``C_rel`` lacks of the floor of a carry of ``carry_s``
+    moving seconds (6 values >= 0): a residual accelerometer bias ``b`` that nothing estimates moves the
+    position by b t^2 / 2 and, through the tilt error b / g it leaves in the levelling, by g (b / g)
+    t^2 / 2 again; the tilt is b / g off; a residual gyro bias ``b_g`` turns the heading by b_g t."""
+    b, bg = cfg.carry_accel_floor_m_s2, cfg.carry_gyro_floor_deg_s * DEG
+    t = max(float(carry_s), 0.0)
+    if t <= 0.0 or (b <= 0.0 and bg <= 0.0):
+        return np.zeros(6)
+    g = 9.80665
+    floor = np.r_[[b * t * t] * 3, [b / g] * 2, bg * t] ** 2
+    return np.maximum(floor - np.diag(C_rel), 0.0)
 
 
 def mark_undetermined(cfg: PrealignmentConfig, C: np.ndarray) -> np.ndarray:
@@ -96,7 +133,8 @@ def relative_prior(cfg: PrealignmentConfig, st: FilterState, T: np.ndarray):
     K X^T) R_p with X = cov(e_b, e_p).  Pure carry (IMU only): the carry's noise alone; a setup whose
     absolute sensors (compass, GNSS, barometer) moved the prior independently of p: p's uncertainty
     enters in those directions - never more than C_bb + K C_pp K^T (uncorrelated) allows.  Components
-    above the determined thresholds get the undetermined variance, as in the absolute prior."""
+    above the determined thresholds get the undetermined variance, as in the absolute prior (by
+    :func:`make_prior`, after the carry's floor)."""
     if st.X is None or st.clone is None:
         return None, None, None
     k, Tp, Cpp = st.clone
@@ -108,6 +146,5 @@ def relative_prior(cfg: PrealignmentConfig, st: FilterState, T: np.ndarray):
     C = 0.5 * (C + C.T)
     w, V = np.linalg.eigh(C)
     C = (V * np.maximum(w, 0.0)) @ V.T
-    mark_undetermined(cfg, C)
     T_rel = np.linalg.inv(Tp) @ T
     return int(k), T_rel, C

@@ -68,6 +68,10 @@ class FilterState:
     # 23 x 6, None when nothing is cloned): gives the prior relative to the predecessor
     X: np.ndarray | None = None
     clone: tuple | None = None  # (predecessor index, its filter pose T, its 6x6 pose covariance) at the clone
+    # this scan's carry: its integrated (moving) time in seconds (the relative prior's floor), and the
+    # largest inflation a failed innovation test of its arrival applied (1: none)
+    carry_s: float = 0.0
+    inflation: float = 1.0
 
     def copy(self) -> FilterState:
         return copy.deepcopy(self)
