@@ -148,3 +148,50 @@ def test_sensors_can_be_switched_off_and_geodesy_round_trip():
     enu = np.array([[123.4, -56.7, 8.9], [0.0, 0.0, 0.0]])
     assert np.allclose(geodesy.llh_to_enu(geodesy.enu_to_llh(enu, ref), ref), enu, atol=1e-6)
     assert abs(geodesy.height_from_pressure(geodesy.pressure_from_height(250.0)) - 250.0) < 1e-9
+
+
+def test_sensor_profiles_rate_change_biases_and_random_draws():
+    """The issue-23 profile: 100 Hz while carried, 10 Hz while set up, the fixed 3 mg turn-on bias in the
+    still accelerometer; random profiles are deterministic and stay within the issue's ranges; unknown
+    profile names are refused with the choices."""
+    from tls_registration.sim.sensor_profiles import MG, PROFILE_NAMES, random_profile, sensor_profile
+
+    s = _setups(sky=(False,), rtk=(False,))
+    prof = sensor_profile("issue23")
+    log = simulate_sensors(s, SITE, dict(prof, gyro_arw_deg_sqrt_h=0, accel_vrw_m_s_sqrt_h=0), np.random.default_rng(4))
+    dt = np.diff(log.imu_t) * 1e-9
+    still = (log.imu_t[:-1] > s[1].t_start_ns) & (log.imu_t[:-1] < s[1].t_end_ns)
+    carried = (log.imu_t[:-1] > s[0].t_end_ns + int(1e9)) & (log.imu_t[:-1] < s[0].t_end_ns + int(5e9))
+    assert np.allclose(dt[still], 0.1) and np.allclose(dt[carried], 0.01)
+    f = log.imu_accel[1:][still].mean(axis=0)
+    g = geodesy.normal_gravity(SITE.lat_deg, SITE.h_m)
+    f_true = s[1].T_world_scanner[:3, :3].T @ [0.0, 0.0, g]
+    assert abs(np.linalg.norm(f - f_true) / MG - 3.0) < 0.2
+    assert log.gnss_t.size == 0
+    a, b = random_profile(5), random_profile(5)
+    assert a == b
+    for k in range(30):
+        p = random_profile(k)
+        assert 10.0 <= p["imu_rate_hz"] <= 400.0
+        assert np.linalg.norm(p["accel_bias_m_s2"]) <= 5.0 * MG + 1e-12
+        assert np.linalg.norm(p["gyro_bias_deg_s"]) <= 0.05 + 1e-12
+        assert p["gnss_mode"] in ("off", "standalone", "rtk")
+    try:
+        sensor_profile("nope")
+    except ValueError as e:
+        assert all(n in str(e) for n in PROFILE_NAMES)
+    else:
+        raise AssertionError("unknown profile accepted")
+
+
+def test_default_profile_draws_the_streams_of_the_default_model():
+    """The default profile is the empty one: the same streams, sample for sample, as no configuration."""
+    from tls_registration.sim.sensor_profiles import sensor_profile
+
+    s = _setups()
+    a = simulate_sensors(s, SITE, None, np.random.default_rng(6))
+    b = simulate_sensors(s, SITE, sensor_profile("default") or None, np.random.default_rng(6))
+    c = simulate_sensors(s, SITE, dict(imu_still_rate_hz=None, imu_gaps=0, gnss_mode="scene"), np.random.default_rng(6))
+    for x in (b, c):
+        for f in ("imu_t", "imu_gyro", "imu_accel", "mag_field", "gnss_llh", "pressure_pa"):
+            assert np.array_equal(getattr(a, f), getattr(x, f)), f

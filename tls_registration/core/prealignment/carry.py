@@ -129,6 +129,11 @@ def strapdown(
     transition = _carry_transition(model, st, Rm, f_hat, w_hat, dts, w_ie_p)
     if transition is not None:
         kf.predict(st, *transition)
+    # the earth rate's unknown part (heading not known yet) turns the attitude by up to its size x the
+    # carry's time, the same way all along (one systematic term, not a random walk)
+    w_u = model.w_ie_unknown(st)
+    if w_u > 0.0:
+        st.P[ITH, ITH] += np.eye(3) * (w_u * float(dts.sum())) ** 2
 
 
 def _carry_transition(

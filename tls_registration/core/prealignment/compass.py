@@ -51,17 +51,21 @@ def compass_update(
         st.psi = float(az_p - dec)
         st.psi_init = True
     else:
-        # large heading uncertainty of the scanner (no gyro): move the linearisation point; nothing
-        # checks this compass, so (but at the first scan, whose compass defines the frame's heading) it
-        # is weighted with what a disturbance the gates let through can do
+        # large heading uncertainty of the scanner (no gyro): move the linearisation point
         var_yaw = st.P[8, 8]
         pred = st.psi + dec
         innov = (az_p - pred + math.pi) % (2 * math.pi) - math.pi
         if var_yaw > (20 * DEG) ** 2 and var_yaw > st.P[IPSI, IPSI]:
             st.R = Rz(innov) @ st.R
-            if st.clone is not None:  # a carried scan that lost its heading (the first one's compass is the frame's)
-                sig_deg = max(sig_deg, c.compass_unverified_sigma_deg)
-                notes.append(f"compass unverified (heading lost before it): weighted at {sig_deg:.0f} deg")
+        # the innovation gate cannot see a disturbance of the unverified sigma when the scanner's own
+        # heading is this loose (lost in a carry without IMU, then gyrocompassed to ~10 deg at best):
+        # weighted as unverified (not at the first scan, whose compass is the frame's heading)
+        if st.clone is not None and var_yaw > (0.5 * c.compass_unverified_sigma_deg * DEG) ** 2:
+            sig_deg = max(sig_deg, c.compass_unverified_sigma_deg)
+            notes.append(
+                f"compass unverified (heading {math.degrees(math.sqrt(var_yaw)):.0f} deg uncertain before it): "
+                f"weighted at {sig_deg:.0f} deg"
+            )
     b_p = Rz(-st.psi) @ model.B_enu
     h = st.R.T @ b_p
     H = np.zeros((3, N_STATES))

@@ -130,7 +130,7 @@ def still_window(
     H[:, ITH] = st.R.T @ skew(w_ie_p)
     H[:, IPSI] = -st.R.T @ skew(Z) @ w_ie_p
     y = w_mean - (st.bg + (1.0 + st.sf) * (st.R.T @ w_ie_p))
-    Rm = np.eye(3) * (model.q_g / T + c.static_gyro_floor_rad_s**2)
+    Rm = np.eye(3) * (model.q_g / T + c.static_gyro_floor_rad_s**2 + model.w_ie_unknown(st) ** 2)
     kf.update(st, y, H, Rm)
     # the whole window elapsed at rest
     static_time(model, st, T)

@@ -60,5 +60,16 @@ class SensorModel:
         )
 
     def w_ie_project(self, st: FilterState) -> np.ndarray:
-        """The earth rate in the project frame of state ``st`` (its heading ``psi`` in ENU)."""
+        """The earth rate in the project frame of state ``st`` (its heading ``psi`` in ENU).  Before the
+        heading is known (no compass yet) only its vertical part is: the horizontal part points anywhere
+        (see :meth:`w_ie_unknown`), and a guessed direction would be up to twice its size wrong - into
+        the gyro bias and the carried tilt, where a linearisation about a 100-degree heading sigma cannot
+        take it back."""
+        if not st.psi_init:
+            return np.array([0.0, 0.0, self.w_ie_enu[2]])
         return Rz(-st.psi) @ self.w_ie_enu
+
+    def w_ie_unknown(self, st: FilterState) -> float:
+        """The size (rad/s) of the earth rate's part :meth:`w_ie_project` does not know: its horizontal
+        part before the heading is known, else 0."""
+        return 0.0 if st.psi_init else float(np.hypot(self.w_ie_enu[0], self.w_ie_enu[1]))
