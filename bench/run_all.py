@@ -28,6 +28,11 @@ BENCHES = [
         ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"],
     ),
     (
+        "prealignment_profiles",
+        "Honest priors under 48 random sensor profiles: relative-prior NEES and 5-sigma misses (issue 23)",
+        ["bench/prealignment_profiles.py", "--profiles", "48"],
+    ),
+    (
         "filters",
         "Ingest filter precision / recall on simulated scans (issue 7)",
         ["bench/filter_quality.py", "--source", "sim"],

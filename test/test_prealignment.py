@@ -459,7 +459,9 @@ def test_registered_pose_feeds_back_what_the_filter_does_not_know():
         T2, _ = run(fb, truth[1])
         T2s, _ = run(fb, shift @ truth[1])
         d = delta(T2s, shift @ T2)  # scan 2 moves with scan 1
-        assert abs(d[5]) < 0.1 * DEG and np.linalg.norm(d[:3]) < 0.05, d
+        # (0.36 m off the prior is a reset of the pose: the biases learn nothing from it, as they do from
+        # the true pose, so the two carries differ by a few cm more than the 5 cm of a measurement)
+        assert abs(d[5]) < 0.1 * DEG and np.linalg.norm(d[:3]) < 0.1, d
     # the registered tilt carries no more than the scan's own inclination: nothing of it is taken
     _, P1 = run(False, truth[1])
     _, P1t = run(False, tilt @ truth[1])

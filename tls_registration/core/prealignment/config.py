@@ -78,9 +78,9 @@ class PrealignmentConfig:
     # filter already has): taken back whole it would count that levelling twice and make the relative
     # priors' tilt over-confident (see Prealigner.set_registered_pose).  True: the whole adjusted pose.
     registered_tilt_feedback: bool = False
-    # a registered pose this far from the filter's (chi-square of position and heading, both covariances) is a reset:
-    # the pose is replaced, its error decorrelated from the biases, rather than a measurement that would
-    # drag the biases to explain an ICP correction (core/prealignment/feedback.py)
+    # a registered pose this far from the filter's (chi-square of position and heading, both covariances) is a
+    # reset: the filter's pose, velocity and IMU errors are inflated by NIS / dof before it is measured, so
+    # the pose follows it and the biases learn from it, rather than an over-confident state fighting it
     registered_reset_prob: float = 0.9999
 
     @classmethod

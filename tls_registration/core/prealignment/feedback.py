@@ -20,7 +20,10 @@ from scipy.stats import chi2
 from tls_registration.core.transforms import delta, make_T
 
 from .kalman import ErrorStateKalman
-from .state import N_STATES, POSE_IDX, FilterState
+from .state import IBA, IBG, IP, ISF, ITH, IV, N_STATES, POSE_IDX, FilterState
+
+#: what a registered pose far off the filter's inflates: the pose, velocity and the IMU errors behind it
+RESET_IDX = np.r_[IP, IV, ITH, IBG, IBA, ISF]
 
 
 def inclination_variance(cov: np.ndarray) -> float:
@@ -49,40 +52,43 @@ def pose_measurement(
     H = np.zeros((6, N_STATES))
     H[:, POSE_IDX] = np.eye(6)
     y = delta(T, make_T(st.R, st.p))
+    note = None
     if reset_prob is not None:
         # position and heading: what a registration accepted against the prior corrects (a tilt that
-        # differs is the inclination's business: the measurement below, less its information)
+        # differs is the inclination's business: the measurement below, less its information).  Beyond
+        # the gate the filter's prediction was wrong (a bias, a gap, a disturbed compass): its pose,
+        # velocity and biases are inflated by NIS / dof first, so that the registered pose resets the
+        # pose and the biases learn from it in proportion, instead of an over-confident state fighting it
         pk = [0, 1, 2, 5]
         nis = kf.nis(st, y[pk], H[pk], C[np.ix_(pk, pk)])
         if not np.isfinite(nis) or nis > chi2.ppf(reset_prob, len(pk)):
-            # the registration (accepted against this prior) says the filter was wrong: a reset, not a
-            # measurement whose innovation the biases would be dragged to explain
-            kf.pose_override(st, T, C)
-            return (
+            k = nis / len(pk) if np.isfinite(nis) else 1e6
+            kf.inflate(st, RESET_IDX, k)
+            note = (
                 f"registered pose {np.linalg.norm(y[:3]):.2f} m / {np.degrees(np.linalg.norm(y[3:])):.2f} deg "
-                f"from the filter's (chi-square {nis:.0f}): pose reset"
+                f"from the filter's (chi-square {nis:.0f}): a reset, the filter's covariance inflated x{k:.0f}"
             )
     if incl_var is None or not (np.isfinite(incl_var) and incl_var > 0):
         kf.update(st, y, H, C)
-        return None
+        return note
     try:
         Ia = np.linalg.inv(0.5 * (C + C.T))  # (set_registered_pose floors C's eigenvalues at 1e-12)
     except np.linalg.LinAlgError:
         kf.update(st, y, H, C)
-        return None
+        return note
     Ir = Ia.copy()
     Ir[3, 3] -= 1.0 / incl_var
     Ir[4, 4] -= 1.0 / incl_var
     lam, V = np.linalg.eigh(0.5 * (Ir + Ir.T))
     k = lam > 1e-9 * max(float(lam.max()), 1e-300)
     if not np.any(k):
-        return None
+        return note
     Vk, lk = V[:, k], lam[k]
     # the estimate of the other observations, x_r = Ir^-1 (Ia y - I_incl 0), in the kept subspace
     # (the inclination's value is the prior's tilt, the state itself: 0 in y's coordinates)
     z = (Vk.T @ (Ia @ y)) / lk
     kf.update(st, z, Vk.T @ H, np.diag(1.0 / lk))
-    return None
+    return note
 
 
 def check_pose(T, C):

@@ -65,11 +65,15 @@ class SensorModel:
         (see :meth:`w_ie_unknown`), and a guessed direction would be up to twice its size wrong - into
         the gyro bias and the carried tilt, where a linearisation about a 100-degree heading sigma cannot
         take it back."""
-        if not st.psi_init:
+        if not (st.psi_init or st.psi_coarse):
             return np.array([0.0, 0.0, self.w_ie_enu[2]])
         return Rz(-st.psi) @ self.w_ie_enu
 
     def w_ie_unknown(self, st: FilterState) -> float:
         """The size (rad/s) of the earth rate's part :meth:`w_ie_project` does not know: its horizontal
-        part before the heading is known, else 0."""
-        return 0.0 if st.psi_init else float(np.hypot(self.w_ie_enu[0], self.w_ie_enu[1]))
+        part before the heading is known (times the compass's error with a coarse compass heading), else 0."""
+        if st.psi_init:
+            return 0.0
+        w_h = float(np.hypot(self.w_ie_enu[0], self.w_ie_enu[1]))
+        # with a coarse compass heading: its error (the compass sigma) times the horizontal rate
+        return w_h * (math.radians(self.cfg.compass_heading_sigma_deg) if st.psi_coarse else 1.0)

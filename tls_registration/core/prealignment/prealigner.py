@@ -234,6 +234,8 @@ class Prealigner:
         arrival = carry(self._kf, self.model, self.inputs.imu, st, t_from, rec.start_ns, rec.end_ns, notes, sources)
         if prev is None and st.enu:
             self._coarse_heading(st, arrival, rec.end_ns)
+        elif prev is None:
+            self._coarse_psi(st, arrival, rec.end_ns)
         still_window(self._kf, self.model, self.inputs.imu, st, arrival, rec.end_ns, notes, sources, first=prev is None)
         compass_update(self._kf, self.model, self.inputs.mag, st, arrival, rec.end_ns, notes, sources)
         gnss = gnss_update(self._kf, self.model, self.inputs.gnss, st, arrival, rec.end_ns, notes, sources)
@@ -271,6 +273,18 @@ class Prealigner:
                 mode = "enu" if self._site_known and len(t) else "first_scan"
             self._frame = mode
         return self._frame == "enu"
+
+    def _coarse_psi(self, st: FilterState, t0: int, t1: int) -> None:
+        """First scan, project frame 'first_scan': the nominal heading ``psi`` of the project frame from a
+        throw-away levelling + compass pass, so that the still window's earth rate points the right way
+        (within the compass's error, :meth:`SensorModel.w_ie_unknown`); ``psi`` itself stays unknown until
+        the real compass update."""
+        tmp = st.copy()
+        used: list[str] = []
+        still_window(self._kf, self.model, self.inputs.imu, tmp, t0, t1, [], used, first=True)
+        compass_update(self._kf, self.model, self.inputs.mag, tmp, t0, t1, [], used)
+        if "compass" in used:
+            st.psi, st.psi_coarse = tmp.psi, True
 
     def _coarse_heading(self, st: FilterState, t0: int, t1: int) -> None:
         """ENU frame, first scan: the nominal yaw from a throw-away levelling + compass pass, so that the

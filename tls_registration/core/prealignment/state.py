@@ -59,6 +59,7 @@ class FilterState:
     P: np.ndarray
     t_ns: int
     psi_init: bool = False
+    psi_coarse: bool = False  # the nominal psi is a compass's (first scan's throw-away pass), not yet estimated
     o_init: bool = False
     hb_init: bool = False
     enu: bool = False  # project frame = ENU of the SiteReference (psi = 0, o = 0 exactly)
