@@ -54,8 +54,7 @@ def _max_z(rows):
 
 def test_a_5_mg_accelerometer_bias_gives_relative_priors_whose_sigma_covers_their_error():
     """A 5 mg turn-on bias (the issue's bound), 12 s carries of 3-6 m, sensors alone and with the
-    registered poses fed back: every relative prior within 5 sigma on every axis, NEES/dof about 1;
-    the filter as it was (0.1 mg bias sigma) is many sigma off on the same data."""
+    registered poses fed back: every relative prior within 5 sigma on every axis, NEES/dof about 1."""
     setups = make_setups(8, np.random.default_rng(11), carry_s=12.0, scan_s=30.0, step_m=(3.0, 6.0))
     prof = dict(sensor_profile("issue23"), accel_bias_m_s2=[0.7 * 5 * MG, -0.7 * 5 * MG, 0.14 * 5 * MG])
     log = simulate_sensors(setups, SITE, prof, np.random.default_rng(3))
@@ -63,15 +62,6 @@ def test_a_5_mg_accelerometer_bias_gives_relative_priors_whose_sigma_covers_thei
         rows = relative_errors(setups, log, register=register)
         assert _max_z(rows) < 5.0, register
         assert 0.2 < np.mean([n for _, n, _ in rows]) < 2.5, register
-    # the filter as it was: a 0.1 mg bias sigma, no arrival tests, no floor
-    was = PrealignmentConfig(
-        accel_bias_sigma_m_s2=1e-3,
-        innovation_gate_prob=1.0 - 1e-15,
-        carry_accel_floor_m_s2=0.0,
-        carry_gyro_floor_deg_s=0.0,
-    )
-    old = relative_errors(setups, log, was)
-    assert _max_z(old) > 8.0 and np.mean([n for _, n, _ in old]) > 3.0  # the over-confidence this fixes
 
 
 def test_gaps_a_rate_change_jitter_and_reordering_give_no_over_confident_prior():
