@@ -156,7 +156,10 @@ def cmd_simulate(a) -> int:
     if not Path(a.scene).is_file() and a.scene not in _scene_names():
         raise ValueError(f"unknown scene {a.scene!r} (built-in: {', '.join(_scene_names())}; or a scene YAML file)")
     t0 = time.perf_counter()
-    camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan)
+    from .sim.sensor_profiles import sensor_profile
+
+    profile = sensor_profile(a.sensor_profile, a.seed)
+    camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan, sensor_config=profile or None)
     t1 = time.perf_counter()
     counts = write_campaign_bag(camp, a.out)
     if getattr(camp, "control_points", None):
@@ -328,6 +331,13 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, help="bag to write (MCAP); control points, if any, beside it (.csv)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default %(default)s): same seed, same bag")
     p.add_argument("--points-per-scan", type=int, help="points per scan (default: the scene's)")
+    p.add_argument(
+        "--sensor-profile",
+        default="default",
+        metavar="NAME",
+        help="sensors of the simulator: default, issue23, consumer_mems, low_rate, high_rate, rtk, standalone, "
+        "or random (drawn from --seed; see sim/sensor_profiles.py)",
+    )
     p.set_defaults(fn=cmd_simulate)
     p = sub.add_parser("evaluate", help="per-scan errors against ground truth")
     p.add_argument("dir", help="result folder (poses.json)")

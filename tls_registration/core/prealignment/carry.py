@@ -91,6 +91,7 @@ def carry(
         return t1
     static_time(model, st, (t0 - t_from) * 1e-9)
     strapdown(kf, model, st, gyro[k0:k1], acc[k0:k1], seg_dt)
+    st.carry_s = float(t[i_mv[-1]] - t[i_mv[0]]) * 1e-9  # the detected motion (the floor's duration)
     sources.append("imu")
     return t1
 
@@ -128,6 +129,11 @@ def strapdown(
     transition = _carry_transition(model, st, Rm, f_hat, w_hat, dts, w_ie_p)
     if transition is not None:
         kf.predict(st, *transition)
+    # the earth rate's unknown part (heading not known yet) turns the attitude by up to its size x the
+    # carry's time, the same way all along (one systematic term, not a random walk)
+    w_u = model.w_ie_unknown(st)
+    if w_u > 0.0:
+        st.P[ITH, ITH] += np.eye(3) * (w_u * float(dts.sum())) ** 2
 
 
 def _carry_transition(

@@ -15,7 +15,7 @@ its covariance) of that scan.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -52,6 +52,7 @@ class _ScanRecord:
     prior: Prior | None = None
     registered: tuple | None = None  # (T, cov)
     manual: tuple | None = None  # (T, cov)
+    reset_notes: list = field(default_factory=list)  # the registered pose reset the filter (noted once)
 
 
 class Prealigner:
@@ -225,6 +226,7 @@ class Prealigner:
             t_from = None
         else:
             st = prev.state.copy()
+            st.carry_s, st.inflation = 0.0, 1.0
             t_from = prev.end_ns
             # clone the predecessor's pose: its error's cross-covariance with the state is tracked
             st.X = st.P[:, POSE_IDX].copy()
@@ -232,6 +234,8 @@ class Prealigner:
         arrival = carry(self._kf, self.model, self.inputs.imu, st, t_from, rec.start_ns, rec.end_ns, notes, sources)
         if prev is None and st.enu:
             self._coarse_heading(st, arrival, rec.end_ns)
+        elif prev is None:
+            self._coarse_psi(st, arrival, rec.end_ns)
         still_window(self._kf, self.model, self.inputs.imu, st, arrival, rec.end_ns, notes, sources, first=prev is None)
         compass_update(self._kf, self.model, self.inputs.mag, st, arrival, rec.end_ns, notes, sources)
         gnss = gnss_update(self._kf, self.model, self.inputs.gnss, st, arrival, rec.end_ns, notes, sources)
@@ -252,7 +256,12 @@ class Prealigner:
             incl = None
             if rec.prior.roll_pitch_measured and not self.cfg.registered_tilt_feedback:
                 incl = inclination_variance(rec.prior.covariance)
-            pose_measurement(self._kf, prior_state, *rec.registered, incl_var=incl)
+            reset = pose_measurement(
+                self._kf, prior_state, *rec.registered, incl_var=incl, reset_prob=self.cfg.registered_reset_prob
+            )
+            if reset and reset not in rec.reset_notes:
+                rec.reset_notes.append(reset)
+                self._pending_notes.append(f"scan {rec.index}: {reset}")
         rec.state = prior_state
 
     def _enu_frame(self, rec: _ScanRecord) -> bool:
@@ -264,6 +273,18 @@ class Prealigner:
                 mode = "enu" if self._site_known and len(t) else "first_scan"
             self._frame = mode
         return self._frame == "enu"
+
+    def _coarse_psi(self, st: FilterState, t0: int, t1: int) -> None:
+        """First scan, project frame 'first_scan': the nominal heading ``psi`` of the project frame from a
+        throw-away levelling + compass pass, so that the still window's earth rate points the right way
+        (within the compass's error, :meth:`SensorModel.w_ie_unknown`); ``psi`` itself stays unknown until
+        the real compass update."""
+        tmp = st.copy()
+        used: list[str] = []
+        still_window(self._kf, self.model, self.inputs.imu, tmp, t0, t1, [], used, first=True)
+        compass_update(self._kf, self.model, self.inputs.mag, tmp, t0, t1, [], used)
+        if "compass" in used:
+            st.psi, st.psi_coarse = tmp.psi, True
 
     def _coarse_heading(self, st: FilterState, t0: int, t1: int) -> None:
         """ENU frame, first scan: the nominal yaw from a throw-away levelling + compass pass, so that the
