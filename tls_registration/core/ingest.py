@@ -62,8 +62,8 @@ def _kept_mask(code: np.ndarray, bad: np.ndarray | None) -> tuple[np.ndarray, in
 class IngestConfig:
     """The ingest stage's top-level parameters: ``max_points`` (a larger scan fails as too large,
     checked before decoding), ``min_voxels`` (fewer voxels left: too little to register),
-    ``keep_points`` (the filtered points kept in the result) and ``max_coordinate_m`` (points farther
-    from the scanner are invalid)."""
+    ``keep_points`` (the filtered points kept in the result) and ``max_coordinate_m`` (points beyond it,
+    counted from the scanner, are invalid)."""
 
     max_points: int = field(default=60_000_000, metadata={"min": 1})
     min_voxels: int = field(default=200, metadata=NON_NEGATIVE)

@@ -283,7 +283,7 @@ def _lattice(res: list[tuple], n_ctx: int) -> _Lattice:
 
 def _lattice_cells(pts, ctx, spans, lat: _Lattice) -> np.ndarray:
     """Every point's flat cell in the lattice (-1 outside the context): rounded from the float32 angles,
-    from the float64 ones where the rounding could go either way within ``ANG_EPS``."""
+    and from the float64 ones where the rounding could go either way within ``ANG_EPS``."""
     n = len(pts)
     step, ph_az, ph_el, cmin, rmin = lat.step, lat.ph_az, lat.ph_el, lat.cmin, lat.rmin
     width = lat.shape[1]

@@ -53,7 +53,7 @@ class NearestCache:
     distance, or ``dub`` when there is none; for a sample without any centroid within ``dub``, a bound
     on all of them).  A sample now at q, ``delta = |q - q0|`` away, still has j as its nearest when
     ``|q - c_j| <= lb - delta`` (triangle inequality: every other centroid is at least ``lb - delta``
-    from q), and still has none within ``dmax`` when ``dmax <= lb - delta``.  The samples for which
+    away from q), and still has none within ``dmax`` when ``dmax <= lb - delta``.  The samples for which
     this does not hold are queried again.  ``dub`` is the first (largest) search distance of the
     stage; a larger one queries everything again."""
 
@@ -166,7 +166,7 @@ def informative_normals(
 
     Along a weakly determined translation direction u (a corridor's axis) the information
     ``sum w (n.u)^2`` of the many planes parallel to u (the long walls, floor and ceiling) comes only
-    from the noise of their normals (a few-point voxel at grazing incidence, an ancestor's normal) and
+    out of the noise of their normals (a few-point voxel at grazing incidence, an ancestor's normal) and
     from the small tilts between source and target voxels - and their residuals are biased along u
     (the voxel centroids of a grazing wall shift with the sampling pattern).  Together they pull the
     solution along u and claim a sigma there that they do not have.  So for each of the two least
@@ -207,7 +207,7 @@ def informative_normals(
 @dataclass
 class FinalFit:
     """The correspondences at the solution, with what the covariance and the acceptance tests take
-    from them.  The arrays r, w, J, inl are over the matched samples (``c.ok``)."""
+    of them.  The arrays r, w, J, inl are over the matched samples (``c.ok``)."""
 
     c: Correspondences
     H: np.ndarray  # 6x6 normal matrix J^T W J

@@ -173,8 +173,8 @@ def edge_covariance(
     voxel_size: float,
 ) -> np.ndarray:
     """Covariance of the pose from the correspondences whose source and target normals disagree: with an
-    angle theta between them the two planes meet within the voxel, and the distance of one centroid
-    from the other plane is ambiguous by ``e = (v / 2) sin(theta)`` (v the voxel size) - an error of
+    angle theta between them the two planes meet within the voxel, and the distance of one centroid to
+    the other plane is ambiguous by ``e = (v / 2) sin(theta)`` (v the voxel size) - an error of
     each such correspondence on its own, not of the range noise, so it does not shrink with the point
     count.  The residuals show the part ``1 - h_i`` of it (h_i the correspondence's leverage, ``w_i
     J_i H^-1 J_i^T``), which s0^2 already holds; the part the fit absorbed is propagated through the
