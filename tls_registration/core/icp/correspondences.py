@@ -167,7 +167,7 @@ def informative_normals(
     Along a weakly determined translation direction u (a corridor's axis) the information
     ``sum w (n.u)^2`` of the many planes parallel to u (the long walls, floor and ceiling) comes only
     out of the noise of their normals (a few-point voxel at grazing incidence, an ancestor's normal) and
-    from the small tilts between source and target voxels - and their residuals are biased along u
+    out of the small tilts between source and target voxels - and their residuals are biased along u
     (the voxel centroids of a grazing wall shift with the sampling pattern).  Together they pull the
     solution along u and claim a sigma there that they do not have.  So for each of the two least
     informed translation directions u: if less than half of its information comes from planes that
