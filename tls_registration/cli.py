@@ -4,7 +4,7 @@ tls-registration process BAG --out DIR [--params FILE] [--priors FILE] [--contro
                                                                          offline, one process, deterministic
 tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R] [--control-points CSV]
                                                                          the node graph as separate processes
-tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N]
+tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N] [--profile NAME|random]
 tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
 tls-registration ingest-files FILE... [--out BAG] | --watch DIR           scan files -> an input bag
 tls-registration demo                                                     run the bundled demo bag and evaluate
@@ -24,6 +24,20 @@ from pathlib import Path
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 REPO = Path(__file__).resolve().parent.parent
+MAX_RAYS = 50_000_000  # simulate: rays per scan without an explicit --points-per-scan
+#: sim/scanner_profiles.py profile_names(), spelled out so that the command line starts without numpy (a test
+#: checks the two agree)
+PROFILE_NAMES = (
+    "default",
+    "phase_scanner_5m",
+    "pulsed_survey",
+    "compact_50m",
+    "robot_sick_half_sphere",
+    "mobile_multibeam_16",
+    "mobile_multibeam_32",
+    "mobile_multibeam_64",
+    "random",
+)
 DEMO_BAG = REPO / "bags" / "demo_two_rooms.mcap"
 DEMO_PARAMS = REPO / "config" / "small_interior.yaml"
 
@@ -152,11 +166,27 @@ def _progress(out: Path) -> int:
 def cmd_simulate(a) -> int:
     from .sim.bag import write_campaign_bag
     from .sim.campaign import simulate_campaign
+    from .sim.scanner_profiles import get_profile
 
+    prof = get_profile(a.profile, a.seed)
+    cfg = prof.scanner
+    if a.points_per_scan is not None:
+        cfg.points_per_scan = int(a.points_per_scan)
+    rows, cols = cfg.grid_shape()
+    if rows * cols > MAX_RAYS and a.points_per_scan is None:
+        raise ValueError(
+            f"profile {prof.name}: {rows} x {cols} = {rows * cols / 1e6:.0f} M rays per scan at its angular step; "
+            f"give --points-per-scan (at most {MAX_RAYS / 1e6:.0f} M without it)"
+        )
+    print(f"scanner profile {prof.summary()}")
     t0 = time.perf_counter()
-    camp = simulate_campaign(a.scene, seed=a.seed, points_per_scan=a.points_per_scan)
+    camp = simulate_campaign(a.scene, seed=a.seed, scanner=cfg)
     t1 = time.perf_counter()
     counts = write_campaign_bag(camp, a.out)
+    if a.profile != "default":  # the profile and its noise model (the truth for a noise estimate)
+        pf = Path(a.out).with_suffix(".scanner_profile.json")
+        pf.write_text(json.dumps(prof.to_dict(), indent=1))
+        print(f"scanner profile: {pf}")
     if getattr(camp, "control_points", None):
         cp = Path(a.out).with_suffix(".control_points.csv")
         camp.write_control_points_csv(cp)
@@ -275,7 +305,14 @@ def main(argv=None) -> int:
     p.add_argument("--scene", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--points-per-scan", type=int)
+    p.add_argument("--points-per-scan", type=int, help="rays per scan (sets the angular step; default: the profile's)")
+    p.add_argument(
+        "--profile",
+        default="default",
+        choices=PROFILE_NAMES,
+        help="scanner profile (sim/scanner_profiles.py; README 'Scanner profiles'): %(choices)s; 'random' draws "
+        "one from issue 18's ranges with --seed (written to BAG's .scanner_profile.json with its noise model)",
+    )
     p.set_defaults(fn=cmd_simulate)
     p = sub.add_parser("evaluate", help="per-scan errors against ground truth")
     p.add_argument("dir")

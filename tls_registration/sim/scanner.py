@@ -1,8 +1,12 @@
-"""Terrestrial laser scanner model (RIEGL VZ-like): spherical pattern, noise, artefacts.
+"""Laser scanner model: scan pattern, noise, artefacts (the default: a RIEGL VZ-like TLS).
 
 A scan is a grid of ``rows`` elevations x ``cols`` azimuths in the *scanner frame* (x forward at
 azimuth 0, z up of the instrument), ordered column by column (the line-scanning mirror sweeps the
-elevations, the head turns in azimuth).  Only rays with a return are kept; ``ring`` (row) and
+elevations, the head turns in azimuth).  Patterns (``ScannerConfig.pattern``): ``sphere`` (the full
+turn of the head over the elevation window), ``half_sphere`` (an azimuth window centred on x forward,
+``azimuth_span_deg``: a scanner that sees the front only) and ``multibeam`` (a spinning multi-beam lidar:
+one row per beam at the beam's fixed elevation, ``beam_elevations_deg``).  Named and random scanner
+profiles: ``sim/scanner_profiles.py``.  Only rays with a return are kept; ``ring`` (row) and
 ``column`` attributes and ``Scan.grid_shape`` recover the organised grid.
 
 Per-point attributes: ``reflectance`` (float32, dB), ``deviation`` (float32, pulse-shape deviation:
@@ -24,6 +28,8 @@ from .scenes import Primitive, Scene
 
 __all__ = [
     "ScannerConfig",
+    "PATTERNS",
+    "range_sigma",
     "LABEL_SURFACE",
     "LABEL_MIXED",
     "LABEL_FLYING",
@@ -34,6 +40,7 @@ __all__ = [
     "simulate_scan",
     "place_people",
     "levelled_rotation",
+    "true_range_sigma",
 ]
 
 LABEL_SURFACE, LABEL_MIXED, LABEL_FLYING, LABEL_MOVING, LABEL_BLEND = 0, 1, 2, 3, 4
@@ -47,7 +54,14 @@ class ScannerConfig:
         rays (``angular_step_deg`` is then ignored).
     elev_min_deg / elev_max_deg: vertical window (from horizontal); the lower bound is the tripod
         shadow: nothing is measured below it.
-    range_noise_a_m + range_noise_b_ppm * 1e-6 * range: 1-sigma range noise.
+    range_noise_a_m + range_noise_b_ppm * 1e-6 * range: 1-sigma range noise (along the ray) at normal
+        incidence; ``range_noise_incidence`` = c scales it at incidence angle alpha (between the ray and
+        the surface normal) by ``1 + c (1 / cos(alpha) - 1)`` (c = 1: the 1/cos law of the elongated
+        footprint, Soudarissanane et al. 2011; 1/cos capped at 1/cos(80 deg)): see :func:`range_sigma`.
+    pattern: ``sphere`` | ``half_sphere`` | ``multibeam`` (module docstring); ``azimuth_span_deg``: the
+        azimuth window of ``half_sphere`` (centred on azimuth 0); ``beam_elevations_deg``: the beams of
+        ``multibeam`` (degrees from horizontal; the elevation window is then ignored and the angular step
+        is the azimuth step).
     mixed_pixel_prob: probability that a ray at a depth discontinuity (a grid neighbour's range
         differs by more than ``edge_jump_m`` + ``edge_jump_rel`` * range) returns a mixed pixel;
         beyond ``mixed_max_separation_m`` the echoes are separable (multi-target) and no mixed pixel
@@ -85,23 +99,79 @@ class ScannerConfig:
     residual_tilt_deg: tuple[float, float] = (0.01, 0.05)
     scan_duration_s: float = 20.0
     settle_s: float = 3.0
+    range_noise_incidence: float = 0.0
+    pattern: str = "sphere"
+    azimuth_span_deg: float = 360.0
+    beam_elevations_deg: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        if self.pattern not in PATTERNS:
+            raise ValueError(f"scanner pattern {self.pattern!r}: one of {', '.join(PATTERNS)}")
+        if self.pattern == "multibeam" and not self.beam_elevations_deg:
+            raise ValueError("scanner pattern 'multibeam' needs beam_elevations_deg")
+        if not 0.0 < self.azimuth_span_deg <= 360.0:
+            raise ValueError(f"azimuth_span_deg {self.azimuth_span_deg}: in (0, 360]")
+
+    @property
+    def az_span_deg(self) -> float:
+        """The azimuth window actually swept (360 but for ``half_sphere``)."""
+        return self.azimuth_span_deg if self.pattern == "half_sphere" else 360.0
 
     def grid_shape(self) -> tuple[int, int]:
         """(rows, cols) of the scan grid."""
+        if self.pattern == "multibeam":
+            rows = len(self.beam_elevations_deg)
+            if self.points_per_scan:
+                return rows, max(int(round(self.points_per_scan / rows)), 1)
+            return rows, max(int(round(360.0 / self.angular_step_deg)), 1)
         span = self.elev_max_deg - self.elev_min_deg
+        az_span = self.az_span_deg
         if self.points_per_scan:
-            step = math.sqrt(360.0 * span / float(self.points_per_scan))
+            step = math.sqrt(az_span * span / float(self.points_per_scan))
         else:
             step = self.angular_step_deg
-        return max(int(round(span / step)), 1), max(int(round(360.0 / step)), 1)
+        return max(int(round(span / step)), 1), max(int(round(az_span / step)), 1)
+
+    def angular_steps_deg(self) -> tuple[float, float]:
+        """(vertical, horizontal) grid step, degrees (vertical: the mean beam spacing of ``multibeam``)."""
+        rows, cols = self.grid_shape()
+        if self.pattern == "multibeam":
+            b = sorted(self.beam_elevations_deg)
+            dv = (b[-1] - b[0]) / max(len(b) - 1, 1)
+        else:
+            dv = (self.elev_max_deg - self.elev_min_deg) / rows
+        return dv, self.az_span_deg / cols
+
+
+PATTERNS = ("sphere", "half_sphere", "multibeam")
+#: 1/cos(incidence) is capped here (80 deg): beyond, the footprint model breaks down (and few returns)
+_MAX_INCIDENCE_FACTOR = 1.0 / math.cos(math.radians(80.0))
+
+
+def range_sigma(cfg: ScannerConfig, r, cos_inc=None):
+    """1-sigma range noise (m, along the ray) of returns at range ``r`` and incidence cosine ``cos_inc``
+    (None: normal incidence): ``(a + b r) (1 + c (min(1 / cos, 1 / cos 80deg) - 1))``, the model the
+    simulator draws from (the truth a noise estimate is compared with)."""
+    s = cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * np.asarray(r, float)
+    if cfg.range_noise_incidence and cos_inc is not None:
+        inv_cos = np.minimum(1.0 / np.maximum(np.abs(np.asarray(cos_inc, float)), 1e-9), _MAX_INCIDENCE_FACTOR)
+        s = s * (1.0 + cfg.range_noise_incidence * (inv_cos - 1.0))
+    return s
 
 
 def scan_grid(cfg: ScannerConfig) -> tuple[np.ndarray, np.ndarray]:
     """Nominal elevations (rows,) and azimuths (cols,) of the grid, radians (cell centres)."""
     rows, cols = cfg.grid_shape()
-    e0, e1 = math.radians(cfg.elev_min_deg), math.radians(cfg.elev_max_deg)
-    el = e0 + (np.arange(rows) + 0.5) * (e1 - e0) / rows
-    az = (np.arange(cols) + 0.5) * (2 * math.pi / cols)
+    if cfg.pattern == "multibeam":
+        el = np.radians(np.sort(np.asarray(cfg.beam_elevations_deg, float)))
+    else:
+        e0, e1 = math.radians(cfg.elev_min_deg), math.radians(cfg.elev_max_deg)
+        el = e0 + (np.arange(rows) + 0.5) * (e1 - e0) / rows
+    if cfg.pattern == "half_sphere":
+        w = math.radians(cfg.azimuth_span_deg)
+        az = -0.5 * w + (np.arange(cols) + 0.5) * (w / cols)
+    else:
+        az = (np.arange(cols) + 0.5) * (2 * math.pi / cols)
     return el, az
 
 
@@ -182,10 +252,12 @@ def blend_on_surface(
         return out
     rows, cols = len(el), len(az)
     de = (el[-1] - el[0]) / max(rows - 1, 1) if rows > 1 else math.radians(cfg.elev_max_deg - cfg.elev_min_deg)
-    da = 2 * math.pi / cols
+    da = 2 * math.pi / cols if cfg.pattern != "half_sphere" else math.radians(cfg.azimuth_span_deg) / cols
     row, col = idx % rows, idx // rows
     S = max(int(cfg.mixed_truth_subrays), 1)
     f = (np.arange(S) + 0.5) / S - 0.5
+    if cfg.pattern == "multibeam":  # a beam's footprint: about the azimuth step in both directions
+        de = da
     e = el[row][:, None, None] + f[None, :, None] * de
     a = az[col][:, None, None] + f[None, None, :] * da
     e, a = np.broadcast_arrays(e, a)
@@ -195,7 +267,7 @@ def blend_on_surface(
     c = np.stack([np.cos(az[col]) * np.cos(el[row]), np.sin(az[col]) * np.cos(el[row]), np.sin(el[row])], axis=-1)
     p = o + (r0[:, None] * c) @ R.T
     dist = caster.surface_distance(hits.prim, np.repeat(p, S * S, axis=0)).reshape(idx.size, S * S)
-    sigma = cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * r0
+    sigma = range_sigma(cfg, r0)  # at normal incidence: the narrower band (a blend counts as mixed sooner)
     return np.isfinite(r0) & (dist.min(axis=1) <= cfg.mixed_truth_k_sigma * sigma)
 
 
@@ -247,12 +319,17 @@ def simulate_scan(
     bg = grid.copy()
     thr = cfg.edge_jump_m + cfg.edge_jump_rel * grid
     edge2 = np.zeros(grid.shape, bool)
-    for shift, axis in ((1, 0), (-1, 0), (1, 1), (-1, 1)):
+    # neighbours: along the azimuth (wrapping round the full turn) and along the elevation; the separate
+    # beams of a multi-beam lidar do not share a footprint (no mixing across rings)
+    shifts = ((1, 0), (-1, 0)) if cfg.pattern == "multibeam" else ((1, 0), (-1, 0), (1, 1), (-1, 1))
+    for shift, axis in shifts:
         g = np.roll(grid, shift, axis=axis)
         gi = np.roll(gid, shift, axis=axis)
         if axis == 1:  # no wrap across the vertical window
             sl = (slice(None), 0) if shift == 1 else (slice(None), -1)
             g[sl] = np.nan
+        elif cfg.pattern == "half_sphere":  # nor across the azimuth window
+            g[0 if shift == 1 else -1, :] = np.nan
         with np.errstate(invalid="ignore"):
             sep = np.abs(g - grid)
             jump = (gi != gid) & (sep > thr) & (sep <= cfg.mixed_max_separation_m)
@@ -285,7 +362,10 @@ def simulate_scan(
     row = (idx % rows).astype(np.uint16)
     col = (idx // rows).astype(np.uint32)
     r0 = rng_meas[idx]
-    r = r0 + rng.standard_normal(m) * (cfg.range_noise_a_m + cfg.range_noise_b_ppm * 1e-6 * r0)
+    nrm = hits.normal[idx]
+    dw = Dw[idx]
+    cos_inc = np.clip(np.abs(nrm[:, 0] * dw[:, 0] + nrm[:, 1] * dw[:, 1] + nrm[:, 2] * dw[:, 2]), 0.05, 1.0)
+    r = r0 + rng.standard_normal(m) * range_sigma(cfg, r0, cos_inc)
     ang = math.radians(cfg.angular_noise_deg)
     a = az[col] + rng.standard_normal(m) * ang
     e = el[row] + rng.standard_normal(m) * ang
@@ -301,9 +381,6 @@ def simulate_scan(
     prim = hits.prim[idx]
     lab = label[idx]
     surf = np.array([p.reflectance_db for p in caster.primitives] + [-25.0])[prim]  # -1 -> -25 dB
-    nrm = hits.normal[idx]
-    dw = Dw[idx]
-    cos_inc = np.clip(np.abs(nrm[:, 0] * dw[:, 0] + nrm[:, 1] * dw[:, 1] + nrm[:, 2] * dw[:, 2]), 0.05, 1.0)
     inc_term = np.where(surf > 0, 0.0, 10.0 * np.log10(cos_inc))
     refl_noise = rng.standard_normal(m)
     refl = (
@@ -329,3 +406,25 @@ def simulate_scan(
     return Scan(
         index=index, stamp_ns=int(stamp_ns), points=pts, frame_id=frame_id, attributes=attrs, grid_shape=(rows, cols)
     )
+
+
+def true_range_sigma(
+    scan: Scan, cfg: ScannerConfig, scene: Scene, T_world_scanner: np.ndarray, caster: RayCaster | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The truth of a simulated scan's noise: per point, the 1-sigma range noise the simulator drew it
+    with (:func:`range_sigma` at its range and the incidence of its nominal ray on the static scene) and
+    the incidence cosine.  Recomputed by casting the points' nominal rays (``ring`` / ``column``) again:
+    no generator draw, so the scan is unchanged; points off the static scene (people, flying points) get
+    the cosine of what their ray hits behind them (the caller masks them by ``label``)."""
+    el, az = scan_grid(cfg)
+    row = scan.attributes["ring"].astype(np.int64)
+    col = scan.attributes["column"].astype(np.int64)
+    e, a = el[row], az[col]
+    d = np.stack([np.cos(a) * np.cos(e), np.sin(a) * np.cos(e), np.sin(e)], axis=-1)
+    R, o = T_world_scanner[:3, :3], T_world_scanner[:3, 3]
+    Dw = d @ R.T
+    hits = (caster or RayCaster(scene.primitives)).cast(o, Dw, cfg.max_range_m)
+    cos_inc = np.clip(np.abs(np.sum(hits.normal * Dw, axis=1)), 0.05, 1.0)
+    cos_inc = np.where(hits.prim >= 0, cos_inc, 1.0)
+    r = np.linalg.norm(scan.points, axis=1)
+    return range_sigma(cfg, r, cos_inc), cos_inc
