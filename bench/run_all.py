@@ -80,6 +80,11 @@ BENCHES = [
         "ICP robustness: priors 0.5 m / 5 deg off, and deliberately wrong cases (issue 5)",
         ["bench/icp_robustness.py", "--seeds", "0", "1", "--starts", "1"],
     ),
+    (
+        "scanner_profiles",
+        "Scanner profiles: 20 random profiles x 3 scenes from priors 0.25 m / 4 deg, and the noise estimate (issue 18)",
+        ["bench/scanner_profiles.py", "--profiles", "20", "--jobs", "2"],
+    ),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
 #: pointing at a benchmark-only environment (see each script's docstring)

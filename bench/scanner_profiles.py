@@ -1,0 +1,461 @@
+"""Scanner-profile bench (issue 18): registration and noise estimate over random scanner profiles.
+
+    .venv/bin/python bench/scanner_profiles.py [--profiles 20] [--scenes two_rooms large_hall courtyard]
+        [--setups 5] [--pps 30000] [--jobs 2] [--out out/scanner_profiles] [--json FILE] [--reuse]
+
+For each random profile (sim/scanner_profiles.py random_profile(seed), seeds 0 .. N-1: range noise 0.5-20
+mm at 10 m, a + b r, incidence dependence, full / half sphere or 16/32/64-beam pattern) and each scene
+(its first ``--setups`` setups, ``--pps`` rays per scan: the profile's angular step gives way to the ray
+budget, the effective step is in the table):
+
+* the campaign is simulated and run through the offline process (app/offline.py process_bag, the scene's
+  params preset) with manual priors for every scan (app/priors.py JSON) drawn from the truth with a fixed
+  seed: position N(0, 0.25 m) per axis, heading N(0, 4 deg), roll / pitch N(0, 0.5 deg) (a levelled or
+  IMU-levelled instrument), each prior stating exactly these sigmas;
+* the truth of the noise is the simulator's own model per point (sim/scanner.py true_range_sigma: the
+  profile's sigma at the point's range and incidence); a campaign's "noise" is the median over its
+  surface points (along the ray), the band it falls in is its noise band;
+* results against the truth: scans registered (status registered or flagged), pose RMS (datum-free,
+  core/evaluation.py) and its ratio to the noise, pair NEES/dof of the registrations the network uses
+  (accepted and flagged: d = delta(inv(T_a) T_b, T_a_b), NEES/dof = d^T C^-1 d / 6 as in
+  bench/adjustment_nees.py), and CONFIDENTLY WRONG counts: a registration (or an adjusted pose, its truth
+  moved onto the datum scan as in bench/adjustment_nees.py) whose error exceeds 5 sigma of its stated
+  covariance on one of the 6 axes AND 5 mm / 0.05 deg;
+* the noise estimate of tls_registration.core.noise (if the module exists: imported guardedly; the output
+  says when it is absent) per scan against the truth (ratio; issue 18's bar: within 20 % for 0.5-20 mm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import re
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from tls_registration.core.scan import PLACED, scan_index  # noqa: E402
+from tls_registration.core.transforms import delta, from_xyz_rpy, inv, rpy_of  # noqa: E402
+
+PRESET = {"two_rooms": "small_interior", "large_hall": "large_interior", "courtyard": "urban_outdoor"}
+#: noise bands (mm, the campaign's median true range noise): a 1-2-5 series per decade
+BANDS = [(0.0, 1.0), (1.0, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, math.inf)]
+WRONG_SIGMA, WRONG_MM, WRONG_DEG = 5.0, 5.0, 0.05
+
+
+def band_of(mm: float) -> str:
+    for lo, hi in BANDS:
+        if lo <= mm < hi:
+            return f"{lo:g}-{hi:g}" if math.isfinite(hi) else f">= {lo:g}"
+    return "?"
+
+
+def draw_priors(truth: list[np.ndarray], seed: int, sig_m: float, sig_yaw: float, sig_tilt: float) -> dict:
+    """Manual priors (app/priors.py format) drawn from the truth: errors N(0, sigma), sigmas stated."""
+    rng = np.random.default_rng([seed, 2525])
+    scans = []
+    for i, T in enumerate(truth):
+        dx = rng.standard_normal(3) * sig_m
+        dr = np.radians(rng.standard_normal(3) * [sig_tilt, sig_tilt, sig_yaw])
+        xyz, rpy = T[:3, 3] + dx, rpy_of(T) + dr
+        scans.append(
+            {
+                "index": i,
+                "T_project_scan": from_xyz_rpy(xyz, rpy).tolist(),
+                "sigma_xyz_m": [sig_m] * 3,
+                "sigma_rpy_deg": [sig_tilt, sig_tilt, sig_yaw],
+            }
+        )
+    return {"scans": scans}
+
+
+def _wrong(d: np.ndarray, C: np.ndarray) -> bool:
+    """Error beyond 5 sigma of the stated covariance on an axis and beyond 5 mm / 0.05 deg."""
+    sd = np.sqrt(np.maximum(np.diag(C), 1e-30))
+    big = 1000 * np.linalg.norm(d[:3]) > WRONG_MM or np.degrees(np.linalg.norm(d[3:])) > WRONG_DEG
+    return bool(big and np.max(np.abs(d) / sd) > WRONG_SIGMA)
+
+
+def _nees(d: np.ndarray, C: np.ndarray) -> float:
+    C = 0.5 * (C + C.T)
+    try:
+        return float(d @ np.linalg.solve(C, d)) / len(d)
+    except np.linalg.LinAlgError:
+        return float(d @ np.linalg.pinv(C) @ d) / len(d)
+
+
+def noise_estimator():
+    """(callable(scan) -> estimate or None, note): the estimator of tls_registration.core.noise, if any.
+
+    The module is another helper's work in parallel; this adapter accepts the obvious spellings (a function
+    ``estimate_noise`` / ``estimate_scan_noise`` / ``estimate`` taking a Scan; a result with ``sigma_m`` /
+    ``noise_m`` / ``range_noise_m``, or ``a_m`` and ``b_ppm`` evaluated at the scan's median range, or a
+    float) and says so when it recognises none."""
+    try:
+        from tls_registration.core import noise as mod  # noqa: PLC0415
+    except ImportError as e:
+        return None, f"tls_registration.core.noise is absent in this tree ({e}): no noise estimate to compare"
+    fn = next((getattr(mod, n) for n in ("estimate_noise", "estimate_scan_noise", "estimate") if hasattr(mod, n)), None)
+    if fn is None:
+        names = ", ".join(n for n in dir(mod) if not n.startswith("_"))
+        return None, f"tls_registration.core.noise has no estimator this bench recognises (names: {names})"
+
+    def est(scan) -> float | None:
+        res = fn(scan)
+        if res is None:
+            return None
+        if isinstance(res, int | float):
+            return float(res)
+        for k in ("sigma_m", "noise_m", "range_noise_m"):
+            v = getattr(res, k, None) if not isinstance(res, dict) else res.get(k)
+            if v is not None:
+                return float(v)
+        g = (lambda k: res.get(k)) if isinstance(res, dict) else (lambda k: getattr(res, k, None))
+        if g("a_m") is not None:
+            r = float(np.median(np.linalg.norm(scan.points, axis=1)))
+            return float(g("a_m")) + float(g("b_ppm") or 0.0) * 1e-6 * r
+        raise TypeError(f"core.noise.{fn.__name__} returned {type(res).__name__}: no sigma_m / noise_m / a_m")
+
+    return est, f"noise estimate: tls_registration.core.noise.{fn.__name__}"
+
+
+def _key(a) -> str:
+    """What a campaign's result depends on (besides the code): the cache key of ``--reuse``."""
+    return f"setups{a.setups}_pps{a.pps}_prior{a.prior_m}_{a.prior_deg}_{a.tilt_deg}"
+
+
+def _worker(job) -> dict:
+    k, sc, a, out = job
+    cache = out / f"random_{k}_{sc}.{_key(a)}.result.json"
+    if a.reuse and cache.exists():
+        r = json.loads(cache.read_text())
+        r["reused"] = True
+        return r
+    estimator, _ = noise_estimator()
+    c0 = time.process_time()
+    r = run_one(k, sc, a, out, estimator)
+    r["cpu_s"] = time.process_time() - c0
+    cache.write_text(json.dumps(r))
+    return r
+
+
+def run_one(k: int, scene_name: str, a, out: Path, estimator) -> dict:
+    from tls_registration.app.offline import process_bag
+    from tls_registration.core.evaluation import evaluate
+    from tls_registration.io.results import read_poses
+    from tls_registration.sim.bag import write_campaign_bag
+    from tls_registration.sim.campaign import simulate_campaign
+    from tls_registration.sim.raycast import RayCaster
+    from tls_registration.sim.scanner import LABEL_SURFACE, true_range_sigma
+    from tls_registration.sim.scanner_profiles import random_profile
+    from tls_registration.sim.scenes import load_scene
+
+    prof = random_profile(k)
+    cfg = replace(prof.scanner, points_per_scan=a.pps)
+    scene = load_scene(scene_name)
+    scene = replace(scene, setups=scene.setups[: a.setups])
+    name = f"{prof.name}_{scene_name}"
+    t0 = time.perf_counter()
+    camp = simulate_campaign(scene, seed=k, scanner=cfg)
+    bag = out / f"{name}.mcap"
+    write_campaign_bag(camp, bag)
+    caster = RayCaster(scene.primitives)
+    sig_scan, est_scan = [], []
+    all_sig = []
+    for s, st in zip(camp.scans, camp.setups, strict=True):
+        sig, _ = true_range_sigma(s, cfg, scene, st.T_world_scanner, caster)
+        surf = s.attributes["label"] == LABEL_SURFACE
+        sig_scan.append(float(np.median(sig[surf])) if surf.any() else float("nan"))
+        all_sig.append(sig[surf])
+        if estimator is not None:
+            try:
+                est_scan.append(estimator(s))
+            except Exception as e:  # the other module's failure is a result, not a crash of the bench
+                est_scan.append(f"error: {type(e).__name__}: {e}"[:200])
+    noise_mm = 1000 * float(np.median(np.concatenate(all_sig)))
+    truth = {i: T for i, T in enumerate(camp.truth)}
+    pri = out / f"{name}.priors.json"
+    pri.write_text(json.dumps(draw_priors(camp.truth, k * 10 + len(scene_name), a.prior_m, a.prior_deg, a.tilt_deg)))
+    t_sim = time.perf_counter() - t0
+    res = out / name
+    t0 = time.perf_counter()
+    params = REPO / "config" / f"{PRESET.get(scene_name, 'small_interior')}.yaml"
+    process_bag(bag, res, params_file=params, priors_file=pri, progress=False)
+    t_proc = time.perf_counter() - t0
+    poses = read_poses(res / "poses.json")["scans"]
+    _, summ = evaluate(poses, truth)
+    regs = json.loads((res / "registrations.json").read_text())
+    pairs = []
+    for r in regs["registrations"]:
+        if r.get("status") not in ("accepted", "flagged") or r.get("T_a_b") is None:
+            continue
+        ia, ib = scan_index(r["a"]), scan_index(r["b"])
+        if ia not in truth or ib not in truth:
+            continue
+        C = np.asarray(r["covariance"], float)
+        if not np.all(np.isfinite(C)):
+            continue
+        d = delta(inv(truth[ia]) @ truth[ib], np.asarray(r["T_a_b"], float))
+        pairs.append(
+            {
+                "status": r["status"],
+                "nees": _nees(d, C),
+                "err_mm": 1000 * float(np.linalg.norm(d[:3])),
+                "wrong": _wrong(d, C),
+            }
+        )
+    # adjusted poses against the truth moved onto the datum scan (levelled: position and heading)
+    est = {s["index"]: s for s in poses if s["T_project_scan"] is not None and s["status"] in PLACED}
+    datum = regs.get("network", {}).get("datum", {}).get("datum_scan")
+    wrong_poses = 0
+    if datum in est and datum in truth:
+        Td, Tt = np.asarray(est[datum]["T_project_scan"], float), truth[datum]
+        A = from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, rpy_of(Td)[2] - rpy_of(Tt)[2]])
+        A[:3, 3] = Td[:3, 3] - A[:3, :3] @ Tt[:3, 3]
+        for i, s in est.items():
+            C = None if s.get("covariance") is None else np.asarray(s["covariance"], float)
+            if i == datum or i not in truth or C is None or not np.all(np.isfinite(C)) or np.trace(C) <= 0:
+                continue
+            wrong_poses += _wrong(delta(A @ truth[i], np.asarray(s["T_project_scan"], float)), C)
+    dv, dh = cfg.angular_steps_deg()
+    return {
+        "profile": prof.name,
+        "scene": scene_name,
+        "pattern": cfg.pattern + (f"{len(cfg.beam_elevations_deg)}" if cfg.pattern == "multibeam" else ""),
+        "noise_10m_mm": 1000 * prof.noise_at_reference_m,
+        "a_mm": 1000 * cfg.range_noise_a_m,
+        "b_ppm": cfg.range_noise_b_ppm,
+        "c_inc": cfg.range_noise_incidence,
+        "step_profile_deg": prof.scanner.angular_step_deg,
+        "step_deg": [dv, dh],
+        "noise_mm": noise_mm,
+        "band": band_of(noise_mm),
+        "scan_noise_mm": [1000 * x for x in sig_scan],
+        "scan_estimate_mm": [x if isinstance(x, str) or x is None else 1000 * x for x in est_scan],
+        "scans": summ["scans"],
+        "registered": summ["registered"],
+        # datum-free: with one scan placed there is no error to speak of
+        "rms_t_mm": summ["rms_translation_mm"] if summ["registered"] >= 2 else None,
+        "rms_r_deg": summ["rms_rotation_deg"] if summ["registered"] >= 2 else None,
+        "pairs": pairs,
+        "wrong_poses": int(wrong_poses),
+        "failed_reasons": sorted({s.get("reason") or s["status"] for s in poses if s["status"] not in PLACED}),
+        "sim_s": t_sim,
+        "proc_s": t_proc,
+    }
+
+
+def configured_noise_m(scene_name: str) -> float:
+    """icp.noise_m of the scene's params preset (the noise the registration assumes without an estimate)."""
+    from tls_registration.core.settings import Settings
+    from tls_registration.io.params import load_params
+
+    f = REPO / "config" / f"{PRESET.get(scene_name, 'small_interior')}.yaml"
+    return float(Settings.from_params(load_params(f)).icp.noise_m)
+
+
+def _f(v, f=".2f"):
+    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else format(v, f)
+
+
+def report(rs: list[dict], a, note: str) -> str:
+    L = []
+    P = lambda s="": L.append(s)  # noqa: E731
+    P(
+        f"{len({r['profile'] for r in rs})} random scanner profiles x {len(a.scenes)} scenes ({', '.join(a.scenes)}), "
+        f"the first {a.setups} setups, {a.pps:,} rays per scan; manual priors N(0, {a.prior_m} m) per axis, heading "
+        f"N(0, {a.prior_deg} deg), roll / pitch N(0, {a.tilt_deg} deg), stated as such; the scene's params preset "
+        "(its configured ICP noise: icp.noise_m). Noise = the campaign's median true range noise (1 sigma, along "
+        "the ray, the simulator's model at each point's range and incidence). Confidently wrong = error > 5 sigma "
+        "of the stated covariance on an axis and > 5 mm / 0.05 deg (pairs: the registrations the network uses, "
+        "accepted + flagged; poses: adjusted, datum-aligned)."
+    )
+    P()
+    P("Per profile (scans registered per scene in the order above; pose RMS datum-free):")
+    P()
+    P(
+        "| profile | pattern | noise at 10 m [mm] (a + b r, c) | step [deg] (profile / run) | noise [mm] | "
+        "registered | pose RMS [mm] | RMS / noise | pairs | mean NEES/dof | wrong pairs / poses |"
+    )
+    P("|---|---|---|---|---|---|---|---|---|---|---|")
+    for p in dict.fromkeys(r["profile"] for r in rs):
+        g = [r for r in rs if r["profile"] == p]
+        r0 = g[0]
+        prs = [x for r in g for x in r["pairs"]]
+        rms = [r["rms_t_mm"] for r in g]
+        ratio = [r["rms_t_mm"] / r["noise_mm"] if r["rms_t_mm"] is not None else None for r in g]
+        P(
+            f"| {p} | {r0['pattern']} | {r0['noise_10m_mm']:.2f} ({r0['a_mm']:.2f} mm + {r0['b_ppm']:.0f} ppm, "
+            f"{r0['c_inc']:.2f}) | {r0['step_profile_deg']:.3f} / {r0['step_deg'][0]:.2f} x {r0['step_deg'][1]:.2f} | "
+            + " / ".join(_f(r["noise_mm"], ".1f") for r in g)
+            + " | "
+            + " / ".join(f"{r['registered']}/{r['scans']}" for r in g)
+            + " | "
+            + " / ".join(_f(x, ".1f") for x in rms)
+            + " | "
+            + " / ".join(_f(x, ".1f") for x in ratio)
+            + f" | {len(prs)} | {_f(float(np.mean([x['nees'] for x in prs])) if prs else None)} | "
+            f"{sum(x['wrong'] for x in prs)} / {sum(r['wrong_poses'] for r in g)} |"
+        )
+    P()
+    P("Per noise band (campaigns by their noise; the issue's bars: >= 95 % registered, pose RMS <= 3 x noise, pair")
+    P("NEES/dof in [0.5, 2], no confidently wrong result):")
+    P()
+    P(
+        "| noise band [mm] | campaigns | scans registered | campaigns with RMS <= 3 x noise | median RMS / noise | "
+        "pairs | mean NEES/dof | median NEES/dof | wrong pairs | wrong poses |"
+    )
+    P("|---|---|---|---|---|---|---|---|---|---|")
+    tot = {"n": 0, "reg": 0, "scans": 0, "ok": 0, "prs": [], "wp": 0}
+    for lo, _hi in BANDS:
+        b = band_of(lo)
+        g = [r for r in rs if r["band"] == b]
+        if not g:
+            continue
+        reg, n = sum(r["registered"] for r in g), sum(r["scans"] for r in g)
+        ratio = [r["rms_t_mm"] / r["noise_mm"] for r in g if r["rms_t_mm"] is not None]
+        ok = sum(1 for r in g if r["rms_t_mm"] is not None and r["rms_t_mm"] <= 3 * r["noise_mm"] and r["registered"])
+        prs = [x for r in g for x in r["pairs"]]
+        ne = [x["nees"] for x in prs]
+        wp = sum(r["wrong_poses"] for r in g)
+        P(
+            f"| {b} | {len(g)} | {reg}/{n} ({100 * reg / max(n, 1):.0f} %) | {ok}/{len(g)} | "
+            f"{_f(float(np.median(ratio)) if ratio else None, '.1f')} | {len(prs)} | "
+            f"{_f(float(np.mean(ne)) if ne else None)} | {_f(float(np.median(ne)) if ne else None)} | "
+            f"{sum(x['wrong'] for x in prs)} | {wp} |"
+        )
+        tot["n"] += len(g)
+        tot["reg"] += reg
+        tot["scans"] += n
+        tot["ok"] += ok
+        tot["prs"] += prs
+        tot["wp"] += wp
+    ne = [x["nees"] for x in tot["prs"]]
+    P(
+        f"| all | {tot['n']} | {tot['reg']}/{tot['scans']} ({100 * tot['reg'] / max(tot['scans'], 1):.0f} %) | "
+        f"{tot['ok']}/{tot['n']} | - | {len(ne)} | {_f(float(np.mean(ne)) if ne else None)} | "
+        f"{_f(float(np.median(ne)) if ne else None)} | {sum(x['wrong'] for x in tot['prs'])} | {tot['wp']} |"
+    )
+    reasons: dict[str, int] = {}
+    for r in rs:  # grouped: the first clause, figures and scan names replaced
+        for x in {
+            re.sub(r"scan_\d+", "scan_K", re.sub(r"\d+(\.\d+)?", "N", x.split(";")[0]))[:110]
+            for x in r["failed_reasons"]
+        }:
+            reasons[x] = reasons.get(x, 0) + 1
+    if reasons:
+        P()
+        P("Why scans were not registered (campaigns with a scan of that reason, most frequent first):")
+        P()
+        for x, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:8]:
+            P(f"- {n} x `{x}`")
+    P()
+    P("Noise estimate from the scan against the truth (per scan: estimate / the scan's median true noise):")
+    P()
+    if not any(r["scan_estimate_mm"] for r in rs):
+        P(f"- {note}")
+    else:
+        P(f"- {note}")
+        P()
+        P("| noise band [mm] | scans | estimated | median ratio | ratio 5-95 % | within 20 % | errors |")
+        P("|---|---|---|---|---|---|---|")
+        for lo, _hi in BANDS:
+            rows = [
+                (t, e)
+                for r in rs
+                for t, e in zip(r["scan_noise_mm"], r["scan_estimate_mm"], strict=False)
+                if band_of(t) == band_of(lo)
+            ]
+            if not rows:
+                continue
+            q = [e / t for t, e in rows if isinstance(e, float) and t > 0]
+            err = sum(1 for _, e in rows if isinstance(e, str))
+            w = sum(1 for x in q if abs(x - 1) <= 0.2)
+            P(
+                f"| {band_of(lo)} | {len(rows)} | {len(q)} | {_f(float(np.median(q)) if q else None)} | "
+                + (f"{np.percentile(q, 5):.2f}-{np.percentile(q, 95):.2f}" if q else "-")
+                + f" | {w}/{len(rows)} | {err} |"
+            )
+    # what the code without a noise estimate assumes for every scan: the params preset's icp.noise_m
+    P()
+    P("For comparison, the configured noise the registration uses for every scan (icp.noise_m of the scene's preset) ")
+    P("against the same truth:")
+    P()
+    P("| noise band [mm] | scans | configured [mm] | median ratio configured / true | within 20 % |")
+    P("|---|---|---|---|---|")
+    conf = {sc: 1000 * configured_noise_m(sc) for sc in {r["scene"] for r in rs}}
+    for lo, _hi in BANDS:
+        rows = [(t, conf[r["scene"]]) for r in rs for t in r["scan_noise_mm"] if band_of(t) == band_of(lo)]
+        if rows:
+            q = [c / t for t, c in rows if t > 0]
+            P(
+                f"| {band_of(lo)} | {len(rows)} | {', '.join(f'{x:g}' for x in sorted({c for _, c in rows}))} | "
+                f"{float(np.median(q)):.2f} | {sum(1 for x in q if abs(x - 1) <= 0.2)}/{len(rows)} |"
+            )
+    P()
+    t = sum(r["sim_s"] + r["proc_s"] for r in rs)
+    cpu = sum(r.get("cpu_s", 0.0) for r in rs)
+    n_re = sum(1 for r in rs if r.get("reused"))
+    P(
+        f"Simulation + processing {t:.0f} s wall, {cpu:.0f} s CPU over {len(rs)} campaigns "
+        f"({cpu / 2 / 60:.1f} min on 2 idle cores)"
+        + (f"; {n_re} campaigns' results reused from an earlier run of the same code (--reuse)." if n_re else ".")
+    )
+    return "\n".join(L)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--profiles", type=int, default=20, help="random profiles: seeds 0 .. N-1")
+    ap.add_argument("--first-profile", type=int, default=0)
+    ap.add_argument("--scenes", nargs="*", default=["two_rooms", "large_hall", "courtyard"])
+    ap.add_argument("--setups", type=int, default=5)
+    ap.add_argument("--pps", type=int, default=30_000)
+    ap.add_argument("--jobs", type=int, default=2, help="campaigns run in parallel (processes)")
+    ap.add_argument("--prior-m", type=float, default=0.25)
+    ap.add_argument("--prior-deg", type=float, default=4.0, help="heading sigma of the priors")
+    ap.add_argument("--tilt-deg", type=float, default=0.5, help="roll / pitch sigma of the priors")
+    ap.add_argument("--out", default=str(REPO / "out" / "scanner_profiles"))
+    ap.add_argument("--json")
+    ap.add_argument(
+        "--reuse",
+        action="store_true",
+        help="take a campaign's result from --out if an earlier run left it (same profile, scene and settings; the "
+        "caller answers for the code being the same)",
+    )
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    estimator, note = noise_estimator()
+    print(note, file=sys.stderr)
+    jobs = [(k, sc, a, out) for k in range(a.first_profile, a.first_profile + a.profiles) for sc in a.scenes]
+    rs = []
+    t = time.perf_counter()
+    with ProcessPoolExecutor(a.jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
+        for r in ex.map(_worker, jobs):  # in job order: the output does not depend on --jobs
+            rs.append(r)
+            sc = r["scene"]
+            print(
+                f"{r['profile']} {sc} ({r['pattern']}, noise {r['noise_mm']:.1f} mm): {r['registered']}/{r['scans']} "
+                f"registered, RMS {_f(r['rms_t_mm'])} mm, {len(r['pairs'])} pairs, wrong "
+                f"{sum(x['wrong'] for x in r['pairs'])}/{r['wrong_poses']} ({r['sim_s'] + r['proc_s']:.0f} s; "
+                f"{len(rs)}/{len(jobs)} at {time.perf_counter() - t:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+    print(report(rs, a, note))
+    if a.json:
+        Path(a.json).write_text(json.dumps(rs, indent=1))
+
+
+if __name__ == "__main__":
+    main()
