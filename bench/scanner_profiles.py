@@ -128,15 +128,41 @@ def noise_estimator():
     return est, f"noise estimate: tls_registration.core.noise.{fn.__name__}"
 
 
+def code_version() -> str | None:
+    """The git tree hashes of tls_registration/ and config/ (what a campaign's result depends on besides
+    the settings), None if either has uncommitted changes or git is not there (then nothing is reused)."""
+    import subprocess
+
+    try:
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "tls_registration", "config"],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        if dirty:
+            return None
+        h = [
+            subprocess.run(
+                ["git", "rev-parse", f"HEAD:{d}"], cwd=REPO, capture_output=True, text=True, check=True
+            ).stdout.strip()[:12]
+            for d in ("tls_registration", "config")
+        ]
+        return "-".join(h)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
 def _key(a) -> str:
-    """What a campaign's result depends on (besides the code): the cache key of ``--reuse``."""
-    return f"setups{a.setups}_pps{a.pps}_prior{a.prior_m}_{a.prior_deg}_{a.tilt_deg}"
+    """The cache key of ``--reuse``: the settings and the code's version."""
+    return f"setups{a.setups}_pps{a.pps}_prior{a.prior_m}_{a.prior_deg}_{a.tilt_deg}_code{a.code}"
 
 
 def _worker(job) -> dict:
     k, sc, a, out = job
     cache = out / f"random_{k}_{sc}.{_key(a)}.result.json"
-    if a.reuse and cache.exists():
+    if a.reuse and a.code and cache.exists():
         r = json.loads(cache.read_text())
         r["reused"] = True
         return r
@@ -426,22 +452,40 @@ def main(argv=None):
     ap.add_argument("--tilt-deg", type=float, default=0.5, help="roll / pitch sigma of the priors")
     ap.add_argument("--out", default=str(REPO / "out" / "scanner_profiles"))
     ap.add_argument("--json")
+    ap.add_argument("--time-limit", type=float, help="start no campaign after this many seconds (a loaded machine)")
     ap.add_argument(
         "--reuse",
         action="store_true",
-        help="take a campaign's result from --out if an earlier run left it (same profile, scene and settings; the "
-        "caller answers for the code being the same)",
+        help="take a campaign's result from --out if an earlier run left it (same profile, scene, settings and git "
+        "tree of tls_registration/ and config/; never with uncommitted changes there)",
     )
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     estimator, note = noise_estimator()
     print(note, file=sys.stderr)
+    a.code = code_version()
+    if a.reuse and not a.code:
+        print("--reuse: tls_registration/ or config/ has uncommitted changes: every campaign is run", file=sys.stderr)
     jobs = [(k, sc, a, out) for k in range(a.first_profile, a.first_profile + a.profiles) for sc in a.scenes]
     rs = []
     t = time.perf_counter()
     with ProcessPoolExecutor(a.jobs, mp_context=multiprocessing.get_context("spawn")) as ex:
-        for r in ex.map(_worker, jobs):  # in job order: the output does not depend on --jobs
+        futs, todo = [], list(jobs)
+        # at most --jobs campaigns in flight; none started after --time-limit (results in job order: the output
+        # does not depend on --jobs)
+        while todo or futs:
+            while todo and len([f for f in futs if not f.done()]) < a.jobs:
+                if a.time_limit is not None and time.perf_counter() - t > a.time_limit:
+                    todo = []
+                    break
+                futs.append(ex.submit(_worker, todo.pop(0)))
+            if not futs:
+                break
+            if not futs[0].done():
+                time.sleep(0.2)
+                continue
+            r = futs.pop(0).result()
             rs.append(r)
             sc = r["scene"]
             print(
@@ -452,7 +496,13 @@ def main(argv=None):
                 file=sys.stderr,
                 flush=True,
             )
-    print(report(rs, a, note))
+    text = report(rs, a, note)
+    if len(rs) < len(jobs):
+        text = (
+            f"**Time limit ({a.time_limit:.0f} s) reached on a loaded machine: {len(rs)} of the {len(jobs)} planned "
+            f"campaigns were run; the tables cover those.**\n\n" + text
+        )
+    print(text)
     if a.json:
         Path(a.json).write_text(json.dumps(rs, indent=1))
 
