@@ -338,9 +338,9 @@ def report(rs: list[dict], a, note: str) -> str:
     P()
     P(
         "| noise band [mm] | campaigns | scans registered | campaigns with RMS <= 3 x noise | median RMS / noise | "
-        "pairs | mean NEES/dof | median NEES/dof | wrong pairs | wrong poses |"
+        "pairs | mean NEES/dof | median NEES/dof | max NEES/dof | wrong pairs | wrong poses |"
     )
-    P("|---|---|---|---|---|---|---|---|---|---|")
+    P("|---|---|---|---|---|---|---|---|---|---|---|")
     tot = {"n": 0, "reg": 0, "scans": 0, "ok": 0, "prs": [], "wp": 0}
     for lo, _hi in BANDS:
         b = band_of(lo)
@@ -357,7 +357,7 @@ def report(rs: list[dict], a, note: str) -> str:
             f"| {b} | {len(g)} | {reg}/{n} ({100 * reg / max(n, 1):.0f} %) | {ok}/{len(g)} | "
             f"{_f(float(np.median(ratio)) if ratio else None, '.1f')} | {len(prs)} | "
             f"{_f(float(np.mean(ne)) if ne else None)} | {_f(float(np.median(ne)) if ne else None)} | "
-            f"{sum(x['wrong'] for x in prs)} | {wp} |"
+            f"{_f(float(np.max(ne)) if ne else None, '.3g')} | {sum(x['wrong'] for x in prs)} | {wp} |"
         )
         tot["n"] += len(g)
         tot["reg"] += reg
@@ -369,7 +369,8 @@ def report(rs: list[dict], a, note: str) -> str:
     P(
         f"| all | {tot['n']} | {tot['reg']}/{tot['scans']} ({100 * tot['reg'] / max(tot['scans'], 1):.0f} %) | "
         f"{tot['ok']}/{tot['n']} | - | {len(ne)} | {_f(float(np.mean(ne)) if ne else None)} | "
-        f"{_f(float(np.median(ne)) if ne else None)} | {sum(x['wrong'] for x in tot['prs'])} | {tot['wp']} |"
+        f"{_f(float(np.median(ne)) if ne else None)} | {_f(float(np.max(ne)) if ne else None, '.3g')} | "
+        f"{sum(x['wrong'] for x in tot['prs'])} | {tot['wp']} |"
     )
     reasons: dict[str, int] = {}
     for r in rs:  # grouped: the first clause, figures and scan names replaced
