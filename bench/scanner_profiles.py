@@ -22,7 +22,8 @@ budget, the effective step is in the table):
   moved onto the datum scan as in bench/adjustment_nees.py) whose error exceeds 5 sigma of its stated
   covariance on one of the 6 axes AND 5 mm / 0.05 deg;
 * the noise estimate of tls_registration.core.noise (if the module exists: imported guardedly; the output
-  says when it is absent) per scan against the truth (ratio; issue 18's bar: within 20 % for 0.5-20 mm).
+  says when it is absent), as the pipeline measured and used it (poses.json ``noise``), per scan against the
+  truth (ratio; issue 18's bar: within 20 % for 0.5-20 mm).
 """
 
 from __future__ import annotations
@@ -94,38 +95,14 @@ def _nees(d: np.ndarray, C: np.ndarray) -> float:
 
 
 def noise_estimator():
-    """(callable(scan) -> estimate or None, note): the estimator of tls_registration.core.noise, if any.
-
-    The module is another helper's work in parallel; this adapter accepts the obvious spellings (a function
-    ``estimate_noise`` / ``estimate_scan_noise`` / ``estimate`` taking a Scan; a result with ``sigma_m`` /
-    ``noise_m`` / ``range_noise_m``, or ``a_m`` and ``b_ppm`` evaluated at the scan's median range, or a
-    float) and says so when it recognises none."""
+    """(None, note): whether tls_registration.core.noise (another helper's work in parallel) is there.  The
+    estimate compared with the truth is the one the pipeline measured and used, from poses.json ``noise``
+    (core/noise.py ScanNoise: sigma_m, a_m + b r, fallback), not a second call made here."""
     try:
-        from tls_registration.core import noise as mod  # noqa: PLC0415
+        from tls_registration.core import noise  # noqa: F401, PLC0415
     except ImportError as e:
         return None, f"tls_registration.core.noise is absent in this tree ({e}): no noise estimate to compare"
-    fn = next((getattr(mod, n) for n in ("estimate_noise", "estimate_scan_noise", "estimate") if hasattr(mod, n)), None)
-    if fn is None:
-        names = ", ".join(n for n in dir(mod) if not n.startswith("_"))
-        return None, f"tls_registration.core.noise has no estimator this bench recognises (names: {names})"
-
-    def est(scan) -> float | None:
-        res = fn(scan)
-        if res is None:
-            return None
-        if isinstance(res, int | float):
-            return float(res)
-        for k in ("sigma_m", "noise_m", "range_noise_m"):
-            v = getattr(res, k, None) if not isinstance(res, dict) else res.get(k)
-            if v is not None:
-                return float(v)
-        g = (lambda k: res.get(k)) if isinstance(res, dict) else (lambda k: getattr(res, k, None))
-        if g("a_m") is not None:
-            r = float(np.median(np.linalg.norm(scan.points, axis=1)))
-            return float(g("a_m")) + float(g("b_ppm") or 0.0) * 1e-6 * r
-        raise TypeError(f"core.noise.{fn.__name__} returned {type(res).__name__}: no sigma_m / noise_m / a_m")
-
-    return est, f"noise estimate: tls_registration.core.noise.{fn.__name__}"
+    return None, "noise estimate: tls_registration.core.noise, as the pipeline wrote it to poses.json (`noise`)"
 
 
 def code_version() -> str | None:
@@ -166,15 +143,14 @@ def _worker(job) -> dict:
         r = json.loads(cache.read_text())
         r["reused"] = True
         return r
-    estimator, _ = noise_estimator()
     c0 = time.process_time()
-    r = run_one(k, sc, a, out, estimator)
+    r = run_one(k, sc, a, out)
     r["cpu_s"] = time.process_time() - c0
     cache.write_text(json.dumps(r))
     return r
 
 
-def run_one(k: int, scene_name: str, a, out: Path, estimator) -> dict:
+def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     from tls_registration.app.offline import process_bag
     from tls_registration.core.evaluation import evaluate
     from tls_registration.io.results import read_poses
@@ -195,18 +171,14 @@ def run_one(k: int, scene_name: str, a, out: Path, estimator) -> dict:
     bag = out / f"{name}.mcap"
     write_campaign_bag(camp, bag)
     caster = RayCaster(scene.primitives)
-    sig_scan, est_scan = [], []
-    all_sig = []
+    sig_scan = []
+    all_sig, all_r = [], []
     for s, st in zip(camp.scans, camp.setups, strict=True):
         sig, _ = true_range_sigma(s, cfg, scene, st.T_world_scanner, caster)
         surf = s.attributes["label"] == LABEL_SURFACE
         sig_scan.append(float(np.median(sig[surf])) if surf.any() else float("nan"))
         all_sig.append(sig[surf])
-        if estimator is not None:
-            try:
-                est_scan.append(estimator(s))
-            except Exception as e:  # the other module's failure is a result, not a crash of the bench
-                est_scan.append(f"error: {type(e).__name__}: {e}"[:200])
+        all_r.append(np.linalg.norm(s.points[surf], axis=1))
     noise_mm = 1000 * float(np.median(np.concatenate(all_sig)))
     truth = {i: T for i, T in enumerate(camp.truth)}
     pri = out / f"{name}.priors.json"
@@ -219,6 +191,26 @@ def run_one(k: int, scene_name: str, a, out: Path, estimator) -> dict:
     t_proc = time.perf_counter() - t0
     poses = read_poses(res / "poses.json")["scans"]
     _, summ = evaluate(poses, truth)
+    # the noise the pipeline measured and used (poses.json "noise", core/noise.py ScanNoise) against the truth:
+    # its sigma_m against the scan's median true noise, and its range model a + b r at the scan's surface points
+    # against the true noise of those points (median ratio)
+    piped = []
+    for s in poses:
+        n, i = s.get("noise"), s["index"]
+        if not n or i >= len(all_sig) or n.get("sigma_m") is None:
+            piped.append(None)
+            continue
+        model = float(n.get("a_m") or 0.0) + float(n.get("b") or 0.0) * all_r[i]
+        piped.append(
+            {
+                "sigma_mm": 1000 * float(n["sigma_m"]),
+                "model_ratio": float(np.median(model / all_sig[i]))
+                if len(all_sig[i]) and n.get("a_m") is not None
+                else None,
+                "fallback": bool(n.get("fallback")),
+                "reason": (n.get("reason") or "")[:120],
+            }
+        )
     regs = json.loads((res / "registrations.json").read_text())
     pairs = []
     for r in regs["registrations"]:
@@ -266,7 +258,7 @@ def run_one(k: int, scene_name: str, a, out: Path, estimator) -> dict:
         "noise_mm": noise_mm,
         "band": band_of(noise_mm),
         "scan_noise_mm": [1000 * x for x in sig_scan],
-        "scan_estimate_mm": [x if isinstance(x, str) or x is None else 1000 * x for x in est_scan],
+        "pipeline_noise": piped,
         "scans": summ["scans"],
         "registered": summ["registered"],
         # datum-free: with one scan placed there is no error to speak of
@@ -280,13 +272,15 @@ def run_one(k: int, scene_name: str, a, out: Path, estimator) -> dict:
     }
 
 
-def configured_noise_m(scene_name: str) -> float:
-    """icp.noise_m of the scene's params preset (the noise the registration assumes without an estimate)."""
+def configured_noise_m(scene_name: str) -> float | None:
+    """icp.noise_m of the scene's params preset (the noise the registration assumes without an estimate;
+    None where it is an optional override left unset)."""
     from tls_registration.core.settings import Settings
     from tls_registration.io.params import load_params
 
     f = REPO / "config" / f"{PRESET.get(scene_name, 'small_interior')}.yaml"
-    return float(Settings.from_params(load_params(f)).icp.noise_m)
+    v = Settings.from_params(load_params(f)).icp.noise_m
+    return None if v is None else float(v)
 
 
 def _f(v, f=".2f"):
@@ -386,31 +380,34 @@ def report(rs: list[dict], a, note: str) -> str:
         for x, n in sorted(reasons.items(), key=lambda kv: -kv[1])[:8]:
             P(f"- {n} x `{x}`")
     P()
-    P("Noise estimate from the scan against the truth (per scan: estimate / the scan's median true noise):")
+    P("Noise estimate from the scan against the truth:")
     P()
-    if not any(r["scan_estimate_mm"] for r in rs):
-        P(f"- {note}")
-    else:
-        P(f"- {note}")
+    P(f"- {note}")
+    pn = [(t, x) for r in rs for t, x in zip(r["scan_noise_mm"], r.get("pipeline_noise") or [], strict=False) if x]
+    if pn:
         P()
-        P("| noise band [mm] | scans | estimated | median ratio | ratio 5-95 % | within 20 % | errors |")
-        P("|---|---|---|---|---|---|---|")
+        P(
+            "The noise the pipeline measured and used per scan (poses.json `noise`): sigma_m / the scan's median true "
+            "noise, and its range model a + b r at the scan's points / their true noise (median over the points); "
+            "fallback = too few planar voxels, the default used:"
+        )
+        P()
+        P(
+            "| noise band [mm] | scans | measured | fallback | median sigma_m / true | sigma_m within 20 % | "
+            "median model / true | model within 20 % |"
+        )
+        P("|---|---|---|---|---|---|---|---|")
         for lo, _hi in BANDS:
-            rows = [
-                (t, e)
-                for r in rs
-                for t, e in zip(r["scan_noise_mm"], r["scan_estimate_mm"], strict=False)
-                if band_of(t) == band_of(lo)
-            ]
+            rows = [x for t, x in pn if band_of(t) == band_of(lo)]
+            ts = [t for t, x in pn if band_of(t) == band_of(lo)]
             if not rows:
                 continue
-            q = [e / t for t, e in rows if isinstance(e, float) and t > 0]
-            err = sum(1 for _, e in rows if isinstance(e, str))
-            w = sum(1 for x in q if abs(x - 1) <= 0.2)
+            q = [x["sigma_mm"] / t for t, x in zip(ts, rows, strict=True) if not x["fallback"] and t > 0]
+            m = [x["model_ratio"] for x in rows if not x["fallback"] and x["model_ratio"] is not None]
             P(
-                f"| {band_of(lo)} | {len(rows)} | {len(q)} | {_f(float(np.median(q)) if q else None)} | "
-                + (f"{np.percentile(q, 5):.2f}-{np.percentile(q, 95):.2f}" if q else "-")
-                + f" | {w}/{len(rows)} | {err} |"
+                f"| {band_of(lo)} | {len(rows)} | {len(q)} | {sum(x['fallback'] for x in rows)} | "
+                f"{_f(float(np.median(q)) if q else None)} | {sum(abs(v - 1) <= 0.2 for v in q)}/{len(rows)} | "
+                f"{_f(float(np.median(m)) if m else None)} | {sum(abs(v - 1) <= 0.2 for v in m)}/{len(rows)} |"
             )
     # what the code without a noise estimate assumes for every scan: the params preset's icp.noise_m
     P()
@@ -419,8 +416,12 @@ def report(rs: list[dict], a, note: str) -> str:
     P()
     P("| noise band [mm] | scans | configured [mm] | median ratio configured / true | within 20 % |")
     P("|---|---|---|---|---|")
-    conf = {sc: 1000 * configured_noise_m(sc) for sc in {r["scene"] for r in rs}}
-    for lo, _hi in BANDS:
+    conf = {sc: configured_noise_m(sc) for sc in {r["scene"] for r in rs}}
+    if any(v is None for v in conf.values()):
+        P("| - | - | not set (icp.noise_m is an override; the measured noise is used) | - | - |")
+        conf = {}
+    conf = {k: 1000 * v for k, v in conf.items()}
+    for lo, _hi in BANDS if conf else ():
         rows = [(t, conf[r["scene"]]) for r in rs for t in r["scan_noise_mm"] if band_of(t) == band_of(lo)]
         if rows:
             q = [c / t for t, c in rows if t > 0]
@@ -463,7 +464,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    estimator, note = noise_estimator()
+    _, note = noise_estimator()
     print(note, file=sys.stderr)
     a.code = code_version()
     if a.reuse and not a.code:
