@@ -24,7 +24,7 @@ from .state import N_STATES, POSE_IDX, FilterState
 
 def inclination_variance(cov: np.ndarray) -> float:
     """The variance of a prior's roll and pitch as one inclination observation (rad^2, the mean of the
-    two): what the block adjustment weights a scan's inclination with (core/network.py
+    two): what the block adjustment weights a scan's inclination with (core/network/building.py
     ``add_inclination``), and so what the filter takes out of that scan's adjusted pose before it is
     fed back (:func:`pose_measurement`)."""
     cov = np.asarray(cov, float)

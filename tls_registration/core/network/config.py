@@ -1,0 +1,39 @@
+"""Params section ``adjustment``: the datum, data snooping, the tests' significance, the required stationing
+accuracy, the inclination observations and the inclinometer offset."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from ..config import POSITIVE, PROBABILITY, load_section
+
+#: the datum of the block adjustment (core/adjustment/block_adjustment.py ``BlockAdjustment.set_datum``)
+DATUMS = ("levelled", "first", "free", "control")
+
+
+@dataclass
+class AdjustmentConfig:
+    """Params section ``adjustment``: the datum (``levelled``: the first scan's position and heading,
+    its roll and pitch from the inclinometer; ``first``: the first scan's whole pose; ``free``;
+    ``control``), data ``snooping`` (Baarda, one blunder at a time) at the w-test significance
+    ``alpha0``, the global test at ``alpha``, the required stationing accuracy ``stationing_limit_mm``
+    (the display's colours, warnings) and the largest inclination sigma a prior's roll and pitch may
+    have to enter as an observation (``max_inclination_sigma_deg``).  ``inclinometer_offset``: the
+    instrument's constant inclinometer tilt offset (two unknowns, one instrument per acquisition) is
+    estimated with the poses from the inclinations of setups at different headings, its prior zero within
+    ``inclinometer_offset_sigma_mrad`` (the calibration bound) - a common offset is then no blunder of
+    every inclination; reported with its sigma (AdjustmentResult.inclinometer_offsets, the network's
+    global-test record, poses.json)."""
+
+    datum: str = field(default="levelled", metadata={"choices": DATUMS})
+    snooping: bool = True
+    alpha0: float = field(default=0.001, metadata=PROBABILITY)
+    alpha: float = field(default=0.05, metadata=PROBABILITY)
+    stationing_limit_mm: float = field(default=10.0, metadata=POSITIVE)
+    max_inclination_sigma_deg: float = field(default=0.5, metadata=POSITIVE)
+    inclinometer_offset: bool = True
+    inclinometer_offset_sigma_mrad: float = field(default=1.0, metadata=POSITIVE)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> AdjustmentConfig:
+        return load_section(cls, d, "adjustment")

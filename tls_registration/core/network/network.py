@@ -1,0 +1,109 @@
+"""The network of one acquisition (:class:`Network`): built from the stage results (building.py), adjusted
+(core/adjustment/), its statuses updated from the result (statuses.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import chi2
+
+from ..adjustment import BlockAdjustment
+from .building import NetworkBuilding
+from .config import AdjustmentConfig
+from .records import global_test_record
+from .state import AdjustmentOutcome, NetworkState, RegistrationState, ScanState
+from .statuses import NetworkStatuses
+
+
+class Network(NetworkBuilding, NetworkStatuses):
+    def __init__(self, params: dict | None = None):
+        cfg = AdjustmentConfig.from_dict((params or {}).get("adjustment"))
+        self.datum = cfg.datum
+        self.snooping = cfg.snooping
+        self.limit_mm = cfg.stationing_limit_mm
+        self.max_incl_sigma_deg = cfg.max_inclination_sigma_deg
+        # the instrument's inclinometer tilt offset as unknowns (None: not estimated)
+        self.offset_key = "instrument" if cfg.inclinometer_offset else None
+        self.offset_sigma_rad = 1e-3 * cfg.inclinometer_offset_sigma_mrad
+        self.offset_test: dict = {}  # the last significance test of the offset (see _test_offset)
+        self.ba = BlockAdjustment(alpha0=cfg.alpha0, alpha=cfg.alpha)
+        self.scans: dict[int, ScanState] = {}
+        self.regs: list[RegistrationState] = []
+        self.datum_scan: int | None = None
+        self.frame = "first_scan"  # 'enu': the project frame is the ENU frame of the site reference
+        self.heading_id: str | None = None  # ENU frame: heading observation of the first prior
+        self.heading_note = ""
+        self.last = None
+        self.not_levelled: set[int] = set()  # scans whose prior's roll and pitch were not measured
+
+    # ------------------------------------------------------------ adjusting
+    def adjust(self) -> NetworkState:
+        """Adjust the network and update the status of every registration and scan from the result."""
+        self.weak_heading()
+        in_net = [k for k in self.ba.scans]
+        if len(in_net) > 1:
+            self._test_offset()
+        res = self.ba.solve(snooping=self.snooping) if len(in_net) > 1 or self.ba.obs else None
+        self.last = res
+        out = AdjustmentOutcome.of(res)
+        self.update_registrations(out)
+        self.update_scans(out)
+        return NetworkState(
+            sorted(self.scans.values(), key=lambda s: s.index),
+            list(self.regs),
+            global_test_record(res),
+            self._adjustment_info(res),
+        )
+
+    def _test_offset(self) -> None:
+        """Whether the instrument's inclinometer offset is estimated: an additional parameter enters the
+        adjustment when it is significant (Baarda's test of additional parameters): estimated with the
+        poses (a solve without data snooping), ``T = o^T C_o^-1 o`` against chi-square(2) at ``alpha0``.
+        An insignificant offset is held at zero - it would only absorb noise of the inclinations (and shift
+        the tilts the registrations are tested against); once significant it stays estimated."""
+        key = self.offset_key
+        if key is None or key not in self.ba.offsets:
+            return
+        if self.offset_test.get("significant"):
+            self.ba.estimate_offset(key, True)
+            return
+        self.ba.estimate_offset(key, True)
+        r = self.ba.solve(snooping=False)
+        o = r.inclinometer_offsets.get(key)
+        if o is None:
+            self.ba.estimate_offset(key, False)
+            return
+        v = 1e-3 * np.asarray(o["value_mrad"])
+        sig = 1e-3 * np.asarray(o["sigma_mrad"])
+        t = float(np.sum((v / np.maximum(sig, 1e-12)) ** 2))
+        crit = float(chi2.ppf(1.0 - self.ba.alpha0, 2))
+        self.offset_test = {
+            "value": t,
+            "threshold": crit,
+            "significant": t > crit,
+            "estimate_mrad": o["value_mrad"],
+            "sigma_mrad": o["sigma_mrad"],
+            "method": "test of the additional parameters: T = o^T C_o^-1 o ~ chi2(2) (alpha0); held at zero "
+            "while not significant, estimated once significant",
+        }
+        self.ba.estimate_offset(key, t > crit)
+
+    def _adjustment_info(self, res) -> dict:
+        """The adjustment's figures for the network status record ({} before any adjustment)."""
+        if res is None:
+            return {}
+        return {
+            "redundancy": res.redundancy,
+            "variance_factor": res.variance_factor,
+            "variance_components": res.variance_components,
+            "global_test": res.global_test,
+            "snooping": res.snooping,
+            "datum": res.datum
+            | {"project_frame": self.frame}
+            | ({"heading": self.heading_note} if self.frame == "enu" else {}),
+            "inclinometer_offset": {k: v | {"test": self.offset_test} for k, v in res.inclinometer_offsets.items()}
+            or ({"test": self.offset_test} if self.offset_test else {}),
+            "mode": res.mode,
+            "iterations": res.iterations,
+            "converged": res.converged,
+            "warnings": res.warnings,
+        }

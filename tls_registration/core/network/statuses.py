@@ -1,0 +1,181 @@
+"""The statuses after an adjustment: every registration (accepted, flagged, removed) and every scan
+(registered, flagged, placed by prior, failed) with its reason, pose and stationing accuracy."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..adjustment import RHO_MGON
+from .by_prior import place_by_prior, prior_inflated, propagated, usable_prior
+from .records import evidence_text
+from .state import AdjustmentOutcome, RegistrationState, ScanState
+
+
+class NetworkStatuses:
+    """The status half of :class:`Network` (a mixin): it reads the network's ``ba``, ``scans``, ``regs``,
+    ``datum_scan``, ``frame``, ``heading_note``, ``limit_mm`` and ``not_levelled``."""
+
+    def update_registrations(self, out: AdjustmentOutcome) -> None:
+        """Status, reason and quality figures of every registration the adjustment used or removed."""
+        obs = out.res.observations if out.res else {}
+        for reg in self.regs:
+            if reg.status == "rejected":
+                continue
+            if reg.name in out.removed:
+                reg.status = "removed"
+                ev = out.snoop_by_id.get(reg.name) or self.ba.rejected.get(reg.name, {})
+                reg.reason = "removed as a blunder by data snooping: " + evidence_text(ev)
+                reg.redundancy_mean = None
+                continue
+            o = obs.get(reg.name)
+            if o is not None:
+                self._registration_quality(reg, o, out.snoop_by_id.get(reg.name))
+
+    def _registration_quality(self, reg: RegistrationState, o, kev: dict | None) -> None:
+        """A registration in the adjustment: accepted when controlled, flagged when the ICP stage flagged it,
+        it is uncontrolled, or data snooping kept it over the critical value (a cut edge)."""
+        reg.redundancy_mean = float(o.r_mean)
+        reg.redundancy = [float(x) for x in o.r]
+        reg.residuals = [float(x) for x in o.v]
+        reg.w_max = None if not np.isfinite(o.w_max) else float(o.w_max)
+        notes = [n for n in [reg.icp.get("reasons_text", "")] if n]
+        if kev and kev.get("action") == "kept":
+            notes.append(
+                f"data snooping: |w| = {abs(kev['w']['value']):.2f} > {kev['w']['threshold']:.2f} on "
+                f"component {kev['w']['component']}, but {kev['rule']}"
+            )
+        if o.r_mean < self.ba.r_uncontrolled:
+            notes.append(
+                f"uncontrolled: partial redundancy r = {o.r_mean:.3f} < {self.ba.r_uncontrolled} "
+                "(r_i = (Q_vv P)_ii, mean over 6 components): no other observation checks it"
+            )
+        reg.status = "flagged" if notes or reg.icp.get("status") == "flagged" else "accepted"
+        reg.reason = (
+            "; ".join(notes)
+            if notes
+            else (
+                f"controlled: partial redundancy r = {o.r_mean:.2f} ({o.controlled}), max |w| = "
+                f"{o.w_max:.2f} <= {self.ba.critical_w:.2f} (Baarda, alpha0 = {self.ba.alpha0})"
+            )
+        )
+        reg.values = {
+            "partial_redundancy_mean": f"{o.r_mean:.4f}",
+            "redundancy_class": o.controlled,
+            "w_max": f"{o.w_max:.3f}",
+            "w_critical": f"{self.ba.critical_w:.3f}",
+            "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
+            "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}",
+        }
+
+    def update_scans(self, out: AdjustmentOutcome) -> None:
+        """Status, reason, pose and stationing accuracy of every scan not failed by an earlier stage."""
+        in_regs = self.in_registrations()
+        regs_of: dict[int, list] = {}  # the registrations of each scan (one pass, not one per scan)
+        for r in self.regs:
+            regs_of.setdefault(r.a, []).append(r)
+            if r.b != r.a:
+                regs_of.setdefault(r.b, []).append(r)
+        for s in self.scans.values():
+            if s.stage_failed:
+                continue
+            s.placed_by = ""
+            if out.res is None or s.index not in out.res.poses or s.index not in in_regs:
+                self._unplaced_scan(s, in_regs, regs_of)
+            else:
+                self._placed_scan(s, out, regs_of)
+
+    def _unplaced_scan(self, s: ScanState, in_regs: set, regs_of: dict) -> None:
+        """A scan the adjustment did not place: the datum scan (before any adjustment), or a scan whose
+        registrations were all removed or rejected (no longer placed)."""
+        if s.index == self.datum_scan:
+            s.status, s.reason = "registered", "datum: defines the project frame (levelled first scan)"
+            s.covariance = np.zeros((6, 6))
+            s.sigma_position_mm, s.sigma_orientation_mgon = 0.0, 0.0
+        elif s.index not in in_regs and regs_of.get(s.index):
+            # every registration it had was removed as a blunder (or rejected): no longer placed.
+            # A scan the ICP stage failed itself keeps that stage's reason unless a removal is news
+            gone = [r.name for r in regs_of.get(s.index, ()) if r.status == "removed"]
+            why = (
+                "every registration of this scan was removed as a blunder by data snooping (" + ", ".join(gone) + ")"
+                if gone
+                else "no registration of this scan was accepted"
+            ) + ("; " + s.notes[0] if s.notes else "")
+            C, note = prior_inflated(s.prior_cov, regs_of.get(s.index, ()))
+            place_by_prior(s, why + note, s.prior_T, C)
+
+    def _placed_scan(self, s: ScanState, out: AdjustmentOutcome, regs_of: dict) -> None:
+        """A scan the adjustment placed: its pose and stationing accuracy, and its status from the quality
+        tests (dead end, stationing accuracy over the limit, a removed observation of it)."""
+        s.T = out.res.poses[s.index]
+        C = out.res.pose_cov.get(s.index)
+        s.covariance = C
+        st = out.res.stationing.get(s.index)
+        if st:
+            s.sigma_position_mm = float(st["position_mm"]["value"])
+            s.sigma_orientation_mgon = float(np.sqrt(np.sum(np.square(st["orientation_mgon"]))))
+        if s.index in out.unconnected and s.index != self.datum_scan:
+            u = out.unconnected[s.index]
+            pivot = self.scans.get(u.get("pivot_scan"))
+            if pivot is None or not usable_prior(pivot.prior_T, pivot.prior_cov):
+                place_by_prior(s, u["reason"])
+                return
+            n = len(u.get("component_scans", ()))
+            why = u["reason"] + (
+                f"; its component of {n} scans is held at the prior of {pivot.id}" if pivot is not s else ""
+            )
+            P, note = prior_inflated(pivot.prior_cov, regs_of.get(pivot.index, ()))
+            place_by_prior(s, why + note, s.T, propagated(P, pivot.prior_T, s.T, C))
+            return
+        notes = self._scan_notes(s, out, regs_of)
+        if s.index == self.datum_scan:
+            s.status = "registered"
+            s.reason = (
+                (
+                    "first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
+                    "and inclinations; " + self.heading_note
+                )
+                if self.frame == "enu"
+                else "datum: defines the project frame (position and heading; roll and pitch from the inclinometers)"
+            ) + ("; " + "; ".join(notes) if notes else "")
+        elif notes:
+            s.status, s.reason = "flagged", "; ".join(notes)
+        else:
+            n_reg = sum(1 for r in regs_of.get(s.index, ()) if r.status in ("accepted", "flagged"))
+            s.status = "registered"
+            s.reason = (
+                f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
+                f"{s.sigma_orientation_mgon:.2f} mgon"
+            )
+        if s.index in self.not_levelled:
+            s.reason += "; roll and pitch not measured at this setup (no still window): held by its registrations only"
+
+    def _scan_notes(self, s: ScanState, out: AdjustmentOutcome, regs_of: dict) -> list[str]:
+        """What asks for a check of a placed scan, in plain words with the numbers."""
+        notes = []
+        dead = out.dead_ends
+        if s.index in dead and s.index != self.datum_scan:
+            notes.append(f"dead end: {dead[s.index]['reason']} (add a connecting scan or a control point)")
+        if s.sigma_position_mm is not None and s.sigma_position_mm > self.limit_mm:
+            notes.append(
+                f"stationing accuracy {s.sigma_position_mm:.1f} mm worse than the required "
+                f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))"
+            )
+        removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
+        if removed_here:
+            notes.append(
+                "a registration of this scan was removed as a blunder: " + ", ".join(r.name for r in removed_here)
+            )
+        sensor_gone = [
+            oid
+            for oid in out.removed
+            if oid in self.ba.obs and self.ba.obs[oid].kind != "registration" and s.index in self.ba.obs[oid].scans
+        ]
+        if sensor_gone:
+            notes.append(
+                "removed as a blunder by data snooping: "
+                + "; ".join(
+                    f"{oid} ({evidence_text(out.snoop_by_id.get(oid) or self.ba.rejected.get(oid, {}))})"
+                    for oid in sensor_gone
+                )
+            )
+        return notes
