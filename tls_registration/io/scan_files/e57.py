@@ -10,7 +10,7 @@ from .common import ScanFileEntry, ScanFileError, quat_wxyz
 
 
 def read_e57(path: Path) -> list[ScanFileEntry]:
-    import pye57  # optional dependency: only E57 files need it
+    import pye57  # kept out of start-up: only E57 files need it
 
     try:
         f = pye57.E57(str(path), mode="r")
@@ -63,7 +63,7 @@ def _e57_colours(f, h) -> dict[str, np.ndarray]:
     """red/green/blue (uint8) of an E57 scan whatever its colour depth: read into 16-bit buffers (libE57
     converts), scaled from the scan's colorLimits maximum (65535 when a value exceeds 255 and the limits
     are missing or smaller) to 0..255."""
-    from pye57 import libe57  # optional dependency: only E57 files need it
+    from pye57 import libe57  # kept out of start-up: only E57 files need it
 
     n = int(h.point_count)
     names = {"colorRed": "red", "colorGreen": "green", "colorBlue": "blue"}
@@ -93,7 +93,7 @@ def _e57_colours(f, h) -> dict[str, np.ndarray]:
 
 
 def write_e57(path: Path, scans, name: str) -> None:
-    import pye57  # optional dependency: only E57 files need it
+    import pye57  # kept out of start-up: only E57 files need it
 
     if path.exists():
         path.unlink()

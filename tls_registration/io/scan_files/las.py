@@ -13,7 +13,7 @@ _LAS_SCALE = 1e-4
 
 
 def _laz_backend_or_raise(path: Path):
-    import laspy  # optional dependency: only LAS/LAZ files need it
+    import laspy  # kept out of start-up: only LAS/LAZ files need it
 
     if not laspy.LazBackend.detect_available():
         raise ScanFileError(
@@ -30,7 +30,7 @@ def read_las(path: Path, float32: bool | None = None) -> list[ScanFileEntry]:
     x 0.1; |coordinate| x 2**-24 bounds the float32 rounding: +-168 m at our 0.1 mm grid), float64
     otherwise (georeferenced files, coarse...). ``float32=None`` decides from the header's bounds and
     reads again as float64 should a coordinate exceed them."""
-    import laspy  # optional dependency: only LAS/LAZ files need it
+    import laspy  # kept out of start-up: only LAS/LAZ files need it
 
     if path.suffix.lower() == ".laz":
         _laz_backend_or_raise(path)
@@ -152,7 +152,7 @@ def _read_las_records(path: Path, hdr, names: list[str], pts: np.ndarray, attrs:
 
 
 def write_las(path: Path, p, a, T, laz: bool) -> None:
-    import laspy  # optional dependency: only LAS/LAZ files need it
+    import laspy  # kept out of start-up: only LAS/LAZ files need it
 
     if laz:
         _laz_backend_or_raise(path)
