@@ -60,13 +60,18 @@ def _kept_mask(code: np.ndarray, bad: np.ndarray | None) -> tuple[np.ndarray, in
 class IngestConfig:
     """The ingest stage's top-level parameters: ``max_points`` (a larger scan fails as too large,
     checked before decoding), ``min_voxels`` (fewer voxels left: too little to register),
-    ``keep_points`` (the filtered points kept in the result) and ``max_coordinate_m`` (points farther
-    from the scanner are invalid)."""
+    ``keep_points`` (the filtered points kept in the result), ``max_coordinate_m`` (points farther
+    from the scanner are invalid), ``max_median_range_m`` (a scan whose median point lies farther from
+    the scanner is no terrestrial scan: corrupt coordinates, e.g. a field declared INT16 over float32
+    bytes; the longest-range TLS reach about 6 km) and ``max_voxels`` (a reduced scan with more
+    voxels fails: the budget of the later stages' work and memory)."""
 
     max_points: int = field(default=60_000_000, metadata={"min": 1})
     min_voxels: int = field(default=200, metadata=NON_NEGATIVE)
     keep_points: bool = False
     max_coordinate_m: float = field(default=20_000.0, metadata=POSITIVE)
+    max_median_range_m: float = field(default=6_000.0, metadata=POSITIVE)
+    max_voxels: int = field(default=20_000_000, metadata={"min": 1})
 
 
 class ScanIngest:
@@ -86,6 +91,8 @@ class ScanIngest:
         # scanner-frame coordinates beyond this are not measurements (byte order, units, georeferenced
         # files); also bounded by what the voxel keys can hold (2**20 cells each way)
         self.max_coordinate_m = min(cfg.max_coordinate_m, 0.99 * packable_extent_m(self.voxel_size))
+        self.max_median_range_m = cfg.max_median_range_m
+        self.max_voxels = cfg.max_voxels
 
     def process(self, scan: Scan, registered_neighbours=None) -> IngestResult:
         t0 = time.perf_counter()
@@ -102,6 +109,10 @@ class ScanIngest:
         if scan.status == ScanStatus.FAILED:
             return IngestResult(scan, None, time.perf_counter() - t0)
         pts = np.asarray(scan.points).reshape(-1, 3)
+        why = self._too_spread(pts, bad)
+        if why is not None:
+            scan.fail(why)
+            return IngestResult(scan, None, time.perf_counter() - t0)
         code, extra = filter_codes(scan, self.filters, registered_neighbours, bad=bad)
         keep, n_kept = _kept_mask(code, bad)
         out = Scan(
@@ -123,6 +134,12 @@ class ScanIngest:
         if out.status == ScanStatus.FAILED:
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
         reduced = reduce(pts, self.voxel_size, viewpoint=np.zeros(3), keep=keep)
+        if len(reduced) > self.max_voxels:
+            out.fail(
+                f"scan over budget: {len(reduced)} voxels of {self.voxel_size} m > max_voxels {self.max_voxels} "
+                "(a larger voxel_size or raise max_voxels)"
+            )
+            return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
         if len(reduced) < self.min_voxels:
             out.fail(
                 f"too little left to register: {len(reduced)} voxels of {self.voxel_size} m "
@@ -163,6 +180,26 @@ class ScanIngest:
             return np.flatnonzero(m) + a
 
         return np.concatenate(parallel.run(bright, parallel.spans(len(code))))
+
+    def _too_spread(self, pts: np.ndarray, bad: np.ndarray | None) -> str | None:
+        """The reason a scan is spread too far to be a terrestrial scan, or None: the median distance
+        (max |coordinate|) of its finite plausible points from the scanner beyond
+        ``max_median_range_m``, on a subsample of at most 200 000 points (cheap for 60 M)."""
+        step = max(1, len(pts) // 200_000)
+        p = np.asarray(pts[::step], dtype=np.float64)
+        ok = _finite_rows(p)
+        if bad is not None:
+            ok &= ~bad[::step]
+        if not ok.any():
+            return None
+        med = float(np.median(np.abs(p[ok]).max(axis=1)))
+        if med <= self.max_median_range_m:
+            return None
+        return (
+            f"implausible extent: the median point lies {med:.0f} m from the scanner "
+            f"(> max_median_range_m {self.max_median_range_m:.0f} m): corrupt coordinates (field "
+            "datatypes or offsets, byte order, units) or a georeferenced cloud"
+        )
 
     def _implausible(self, scan: Scan) -> np.ndarray | None:
         """Mask of finite coordinates beyond ``max_coordinate_m``, or None: the filters treat them as

@@ -15,9 +15,18 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from .transforms import apply
+from .voxels.keys import BITS
 from .voxels import pack_keys, reduce, unpack_keys, voxel_indices
 
-__all__ = ["scan_keys", "dilation_cells", "dilate_keys", "candidate_neighbours", "freespace_violations"]
+__all__ = [
+    "scan_keys",
+    "dilation_cells",
+    "dilate_keys",
+    "OverlapBudgetError",
+    "MAX_DILATED_KEYS",
+    "candidate_neighbours",
+    "freespace_violations",
+]
 
 
 def scan_keys(
@@ -68,16 +77,41 @@ def dilation_cells(points: np.ndarray, prior_cov: np.ndarray, voxel_size: float 
     return 0
 
 
-def dilate_keys(keys: np.ndarray, n: int) -> np.ndarray:
-    """All keys within n cells (Chebyshev distance) of the given ones."""
+#: the most keys :func:`dilate_keys` makes (160 MB of int64): a scan's coarse voxels grown by its prior's
+#: uncertainty beyond this is no scan of a site (a corrupt cloud spread over tens of km, e.g. an ``x``
+#: field declared INT16 over float32 bytes), and it fails with this reason instead of running for minutes
+MAX_DILATED_KEYS = 20_000_000
+
+
+class OverlapBudgetError(ValueError):
+    """A scan's coarse voxels, dilated by its prior's uncertainty, exceed the work budget."""
+
+
+def dilate_keys(keys: np.ndarray, n: int, max_keys: int = MAX_DILATED_KEYS) -> np.ndarray:
+    """All keys within n cells (Chebyshev distance) of the given ones, sorted and unique.
+
+    The Chebyshev ball is a box, and a box dilation is separable: one pass of 2n+1 shifts along each
+    axis in turn (3 (2n+1) shifts, each set made unique once) instead of (2n+1)^3 unions of a growing
+    set. Raises :class:`OverlapBudgetError` when the result would hold more than ``max_keys`` keys
+    (checked before each pass allocates its shifted copies)."""
+    keys = np.unique(np.asarray(keys, np.int64))
     if n <= 0 or len(keys) == 0:
-        return np.asarray(keys, np.int64)
-    idx = unpack_keys(np.asarray(keys, np.int64))
+        return keys
     r = np.arange(-n, n + 1)
-    off = np.stack(np.meshgrid(r, r, r, indexing="ij"), axis=-1).reshape(-1, 3)
     out = keys
-    for o in off:  # (2n+1)^3 <= 343 vectorised passes
-        out = np.union1d(out, pack_keys(idx + o)) if len(out) < 5_000_000 else out
+    for axis in range(3):
+        if len(out) * len(r) > max_keys:
+            raise OverlapBudgetError(
+                f"overlap search over budget: {len(keys)} coarse voxels dilated by {n} cells for the prior's "
+                f"uncertainty would make more than {max_keys} keys (a scan spread over "
+                "far more space than a site: corrupt coordinates or field types?)"
+            )
+        # a shift along one axis is an addition to that axis' bit field of the packed key, valid while
+        # the field neither over- nor underflows (pack_keys' range check, once per axis)
+        col = unpack_keys(out[[0, -1]] if axis == 0 else out)[:, axis]
+        pack_keys(np.array([[int(col.min()) - n] * 3, [int(col.max()) + n] * 3]))
+        stride = np.int64(1) << np.int64(BITS * (2 - axis))
+        out = np.unique((out[:, None] + r[None, :] * stride).ravel())
     return out
 
 
