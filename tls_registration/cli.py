@@ -40,6 +40,9 @@ def _default_params() -> Path | None:
 
 
 def cmd_process(a) -> int:
+    """Exit 0: every scan placed (registered or flagged); 1: some scan failed or the bag was damaged
+    (poses.json says which and why); 2: bad input (a bag, params or priors file that cannot be used:
+    one line on stderr)."""
     from .app.offline import process_bag
 
     summary = process_bag(
@@ -51,6 +54,14 @@ def cmd_process(a) -> int:
         control_points_file=a.control_points,
     )
     print(json.dumps(summary, indent=1))
+    for line in summary.get("input_warnings", []):
+        print(f"tls-registration process: warning: {line}", file=sys.stderr)
+    if summary["registered"] < summary["scans"]:
+        print(
+            f"tls-registration process: {summary['registered']} of {summary['scans']} scans placed, "
+            f"{summary['failed']} failed (reasons in {Path(a.out) / 'poses.json'})",
+            file=sys.stderr,
+        )
     return 0 if summary.get("ok", True) else 1
 
 
@@ -307,9 +318,21 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         return a.fn(a)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"tls-registration {a.cmd}: error: {e}", file=sys.stderr)
+    except (FileNotFoundError, ValueError) as e:  # bad input: the message names the file, item or parameter
+        print(f"tls-registration {a.cmd}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
+    except (OSError, MemoryError) as e:
+        print(f"tls-registration {a.cmd}: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+    except Exception as e:  # a bug: one line (the traceback with TLS_REGISTRATION_TRACEBACK=1)
+        if os.environ.get("TLS_REGISTRATION_TRACEBACK"):
+            raise
+        print(
+            f"tls-registration {a.cmd}: internal error: {type(e).__name__}: {' '.join(str(e).split())} "
+            "(please report it; TLS_REGISTRATION_TRACEBACK=1 shows where)",
+            file=sys.stderr,
+        )
+        return 3
 
 
 if __name__ == "__main__":

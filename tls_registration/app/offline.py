@@ -12,14 +12,15 @@ import numpy as np
 from tqdm import tqdm
 
 from ..core.chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
-from ..core.scan import PLACED
-from ..io.bags import BagReader, BagWriter
+from ..core.scan import PLACED, status_record
+from ..core.stamps import StampCheck
+from ..io.bags import BagError, BagReader, BagWriter
 from ..io.messages import cdr_frame_id
 from ..io.params import load_params
 from ..io.report import write_report
 from ..io.results import write_json
-from .priors import load_priors
-from .records import Output
+from .priors import load_priors, unused_priors
+from .records import Output, status_output
 from .session import Session
 
 INPUT_TOPICS = {
@@ -32,13 +33,25 @@ INPUT_TOPICS = {
 }
 
 
-def _points(session: Session, assembler: ChunkAssembler, msg, log_time_ns: int) -> list[Output]:
+def _points(
+    session: Session, assembler: ChunkAssembler, msg, log_time_ns: int, stamps: StampCheck | None = None
+) -> list[Output]:
     """One /scanner/points message: a whole scan, or a chunk (frame '<frame>#chunk=i/n') that completes
-    one. A scan gets its id when it is complete (or has failed), as in the scan_ingest node."""
+    one. A scan gets its id when it is complete (or has failed), as in the scan_ingest node. A message
+    without a usable header fails as a scan of its own (never an exception), and so does one whose
+    stamp is an outlier against the sensor clock (core/stamps.py)."""
     try:
-        chunk = parse_chunk_frame(msg.header.frame_id)
+        frame_id = str(msg.header.frame_id)
+        stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    except (AttributeError, TypeError, ValueError) as e:
+        return session.fail(session.new_index(), 0, f"malformed PointCloud2: no usable header ({e})", "scan_ingest")
+    why = stamps.check_scan(stamp_ns, log_time_ns) if stamps is not None else None
+    if why is not None:
+        return session.fail(session.new_index(), log_time_ns, why, "scan_ingest")
+    try:
+        chunk = parse_chunk_frame(frame_id)
     except ChunkError as e:
-        return session.fail(session.new_index(), 0, f"malformed chunk frame id: {e}", "scan_ingest")
+        return session.fail(session.new_index(), stamp_ns, f"malformed chunk frame id: {e}", "scan_ingest")
     if chunk is not None:
         r = assembler.add(msg, log_time_ns)
         outs = [
@@ -66,7 +79,9 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
     message it came from; at the end the scans whose chunks never completed fail, and the session ends
     with the full network (the updates between the full snapshots carry only what changed)."""
     assembler = ChunkAssembler(max_points=session.ingest.max_points)
+    stamps = StampCheck()
     m = None
+    n_points = 0
     for m in reader:
         kind = INPUT_TOPICS.get(m.topic)
         # a chunked scan whose chunks stopped coming fails (and gets its id) before anything newer
@@ -74,18 +89,19 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
             for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest"):
                 w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
         if kind == "points":
+            n_points += 1
             outs = []
             try:
                 msg = m.decode()
             except Exception as e:
                 outs = session.fail(
                     session.new_index(),
-                    0,
-                    f"malformed PointCloud2: cannot decode: {type(e).__name__}: {e}",
+                    m.log_time_ns,
+                    f"malformed PointCloud2: cannot decode ({m.msgtype or 'no schema'}): {type(e).__name__}: {e}",
                     "scan_ingest",
                 )
             else:
-                outs = _points(session, assembler, msg, m.log_time_ns)
+                outs = _points(session, assembler, msg, m.log_time_ns, stamps)
             for o in outs:
                 w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
             if bar is not None:
@@ -94,13 +110,23 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
         elif kind == "manual":
             try:
                 session.on_manual(m.decode())
-            except ValueError:  # not a scan id: ignored, as the node does (it logs a warning)
-                pass
+            except Exception as e:  # not a scan id, a bad pose: rejected and counted (the node logs a warning)
+                session.sensors.checks.reject(m.topic, m.log_time_ns, _one_line(e))
         elif kind is not None:
             try:
-                session.on_sensor(kind, m.decode())
-            except Exception:  # a corrupt sensor message is skipped (the filter notes gaps)
-                pass
+                msg = m.decode()
+                stamps.add_sample(
+                    int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec), m.log_time_ns
+                )
+                session.on_sensor(kind, msg)
+            except Exception as e:  # a corrupt sensor message is rejected and counted (the filter notes gaps)
+                session.sensors.checks.reject(m.topic, m.log_time_ns, f"cannot decode: {_one_line(e)}")
+    if n_points == 0:
+        raise BagError(
+            f"{reader.path}: no scans: no message on /scanner/points"
+            + (f" ({reader.error})" if reader.error else "")
+            + (f"; the bag holds {m.topic} and others" if m is not None else "; no input message at all")
+        )
     last_ns = None
     for f in assembler.flush("the bag ended before the last chunk"):
         for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest"):
@@ -110,6 +136,27 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
         last_ns = m.log_time_ns if m is not None else 0  # the last message of the bag
     for o in session.final_outputs():
         w.write_msg(o.topic, o.msgtype, o.msg, last_ns)
+    lines = input_warnings(session, reader)
+    if lines:
+        rec = status_record("input", "flagged", "; ".join(lines), "scan_ingest", last_ns, {"warnings": len(lines)})
+        o = status_output(last_ns, [rec])
+        w.write_msg(o.topic, o.msgtype, o.msg, last_ns)
+
+
+def _one_line(e: Exception) -> str:
+    return f"{type(e).__name__}: {e}".splitlines()[0][:300]
+
+
+def input_warnings(session: Session, reader: BagReader) -> list[str]:
+    """What was wrong with the input beyond the scans (each scan carries its own status): rejected
+    sensor samples per topic, manual priors that matched no scan, the bag's read error."""
+    out = list(session.sensors.checks.lines())
+    st = session.state
+    scans = [(s.index, int(s.stamp_ns)) for s in st.scans] if st is not None else []
+    out += unused_priors(session.manual, scans)
+    if reader.error:
+        out.append(f"bag damaged: {reader.error}; the messages before the damage were processed")
+    return out
 
 
 def _summary(session: Session, bag, out: Path, poses: dict, seconds: float, bag_error) -> dict:
@@ -126,7 +173,9 @@ def _summary(session: Session, bag, out: Path, poses: dict, seconds: float, bag_
         "latency_median_s": float(np.median(tim)) if tim else None,
         "latency_max_s": float(np.max(tim)) if tim else None,
         "bag_error": bag_error,
+        "input_warnings": poses.get("input_warnings", []),
     }
+    summary["ok"] = summary["registered"] == summary["scans"] and not bag_error
     cp = session.control_report
     if cp is not None:
         tab = cp["table"]["rows"]
@@ -146,13 +195,13 @@ def process_bag(
 ) -> dict:
     """The offline command: the same core in one process, deterministic (same input, same output).
     ``control_points_file`` (CSV name,x,y,z[,sigma]) overrides the parameter ``control_points.file``."""
+    reader = BagReader(bag, INPUT_TOPICS)  # a path that cannot be a bag: BagError before anything is written
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     params = load_params(params_file)
     if control_points_file:
         params["control_points"] = {**(params.get("control_points") or {}), "file": str(control_points_file)}
     session = Session(params, load_priors(priors_file))
-    reader = BagReader(bag, INPUT_TOPICS)
+    out.mkdir(parents=True, exist_ok=True)
     bar = _progress_bar(bag) if progress else None
     t_start = time.perf_counter()
     with BagWriter(out / "session.mcap") as w:
@@ -160,6 +209,7 @@ def process_bag(
     if bar is not None:
         bar.close()
     poses = session.poses_json()
+    poses["input_warnings"] = input_warnings(session, reader)
     write_json(out / "poses.json", poses)
     write_json(out / "registrations.json", session.registrations_json())
     write_report(out / "report.html", session)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core import prealignment
+from ..core.sample_checks import SampleCheck, check_gnss, check_imu, check_mag, check_pressure
 from ..core.scan import scan_index
 from ..core.sensors import StillnessTracker
 from ..io import messages as M
@@ -14,40 +15,78 @@ from ..io import messages as M
 class SensorFeed:
     """Decoded sensor messages (``/scanner/imu``, ``mag``, ``gnss``, ``pressure``) into the prealignment
     filter, and the IMU into the stillness tracker that finds the end of each scan's still window: one
-    place for the offline command and the prealignment node."""
+    place for the offline command and the prealignment node.
+
+    Every sample is checked first (core/sample_checks.py): a non-finite or impossible one is rejected,
+    counted in ``checks`` (per topic, with the first reason) and never reaches the filter."""
+
+    TOPICS = {"imu": "/scanner/imu", "mag": "/scanner/mag", "gnss": "/scanner/gnss", "pressure": "/scanner/pressure"}
 
     def __init__(self, prealigner: prealignment.Prealigner):
         self.prealigner = prealigner
         self.stillness = StillnessTracker()
+        self.checks = SampleCheck()
 
-    def feed(self, kind: str, msg) -> None:
+    def reject(self, kind: str, stamp_ns: int, reason: str) -> None:
+        self.checks.reject(self.TOPICS.get(kind, kind), stamp_ns, reason)
+
+    def feed(self, kind: str, msg) -> bool:
+        """One decoded sample into the filter; False (and counted) when it was rejected."""
         t = M.stamp_ns(msg.header)
         if kind == "imu":
             a, g = msg.linear_acceleration, msg.angular_velocity
-            gyro, acc = np.array([g.x, g.y, g.z]), np.array([a.x, a.y, a.z])
-            self.prealigner.add_imu(t, gyro, acc)
-            self.stillness.add(t, gyro, acc)
+            gyro, acc = np.array([g.x, g.y, g.z], float), np.array([a.x, a.y, a.z], float)
+            why = check_imu(gyro, acc)
+            if why is None:
+                self.prealigner.add_imu(t, gyro, acc)
+                self.stillness.add(t, gyro, acc)
         elif kind == "mag":
             b = msg.magnetic_field
-            self.prealigner.add_mag(t, np.array([b.x, b.y, b.z]))
+            field_T = np.array([b.x, b.y, b.z], float)
+            why = check_mag(field_T)
+            if why is None:
+                self.prealigner.add_mag(t, field_T)
         elif kind == "gnss":
-            self.prealigner.add_gnss(
-                t,
-                np.array([msg.latitude, msg.longitude, msg.altitude]),
-                np.asarray(msg.position_covariance, float).reshape(3, 3),
-                int(msg.status.status),
-            )
+            llh = np.array([msg.latitude, msg.longitude, msg.altitude], float)
+            cov = np.asarray(msg.position_covariance, float).reshape(3, 3)
+            why = check_gnss(llh, cov)
+            if why is None:
+                self.prealigner.add_gnss(t, llh, cov, int(msg.status.status))
         elif kind == "pressure":
-            self.prealigner.add_pressure(t, float(msg.fluid_pressure), float(msg.variance))
+            pa, var = float(msg.fluid_pressure), float(msg.variance)
+            why = check_pressure(pa, var)
+            if why is None:
+                self.prealigner.add_pressure(t, pa, var)
+        else:
+            return False
+        if why is not None:
+            self.reject(kind, t, why)
+            return False
+        return True
 
     def manual(self, msg) -> None:
         """/tls/manual_prealignment (PoseWithCovarianceStamped, frame id = scan id): overrides the prior
-        of that scan with its own sigma. Raises ValueError for a frame id that is no scan id."""
+        of that scan with its own sigma. Raises ValueError (naming the field and the valid range) for a
+        frame id that is no scan id, a non-finite pose or covariance, or a quaternion that is not of
+        unit length (within 1 %)."""
         try:
             index = scan_index(msg.header.frame_id)
         except ValueError:
             raise ValueError(f"manual prealignment needs frame_id = scan id, got {msg.header.frame_id!r}") from None
-        sd = np.sqrt(np.maximum(np.diag(np.asarray(msg.pose.covariance, float).reshape(6, 6)), 0.0))
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        q = np.array([o.x, o.y, o.z, o.w], float)
+        t = np.array([p.x, p.y, p.z], float)
+        C = np.asarray(msg.pose.covariance, float).reshape(6, 6)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(t)) and np.all(np.isfinite(C))):
+            raise ValueError(
+                f"manual prealignment of {msg.header.frame_id}: non-finite position, orientation or covariance"
+            )
+        if abs(np.linalg.norm(q) - 1.0) > 0.01:
+            raise ValueError(
+                f"manual prealignment of {msg.header.frame_id}: orientation quaternion {q.round(6).tolist()} has "
+                f"length {np.linalg.norm(q):.6g} (must be 1 within 0.01)"
+            )
+        sd = np.sqrt(np.maximum(np.diag(C), 0.0))
         self.prealigner.set_manual_prior(
             index, M.pose_to_T(msg.pose.pose), sd[:3].tolist(), np.degrees(sd[3:]).tolist()
         )

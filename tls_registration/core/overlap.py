@@ -15,8 +15,8 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from .transforms import apply
-from .voxels.keys import BITS
 from .voxels import pack_keys, reduce, unpack_keys, voxel_indices
+from .voxels.keys import BITS
 
 __all__ = [
     "scan_keys",

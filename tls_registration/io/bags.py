@@ -17,6 +17,43 @@ from mcap.writer import CompressionType, Writer
 
 from . import messages
 
+#: the first 8 bytes of every MCAP file
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class BagError(ValueError):
+    """A bag that cannot be read at all (missing, empty, not MCAP, no rosbag2 folder, no scans): one
+    line naming the file and what is wrong with it."""
+
+
+class BagNotFoundError(BagError, FileNotFoundError):
+    """No file or folder at the bag's path."""
+
+
+def check_bag(path: str | os.PathLike) -> Path:
+    """``path`` as a Path if it can be a bag: an MCAP file (starts with the MCAP magic) or a rosbag2
+    folder (holds metadata.yaml); else :class:`BagError` naming the file and what is wrong."""
+    p = Path(path)
+    if not p.exists():
+        raise BagNotFoundError(f"bag not found: {p}")
+    if p.is_dir():
+        if not (p / "metadata.yaml").is_file():
+            raise BagError(
+                f"{p}: a directory but no rosbag2 folder (no metadata.yaml); give an .mcap file or a bag folder"
+            )
+        return p
+    size = p.stat().st_size
+    if size == 0:
+        raise BagError(f"{p}: empty file (0 bytes), no bag")
+    with open(p, "rb") as fh:
+        head = fh.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        raise BagError(
+            f"{p}: not an MCAP file (it starts with {head[:8]!r}, an MCAP file with {MCAP_MAGIC!r}); "
+            "give an .mcap file or a rosbag2 folder"
+        )
+    return p
+
 
 @dataclass
 class BagMessage:
@@ -90,15 +127,16 @@ class BagReader:
     """Iterate the messages of an MCAP file or a rosbag2 folder (MCAP or sqlite3 storage) in log-time order.
 
     ``topics`` restricts to a set of topic names. After iteration, ``error`` holds the reason if the
-    file was truncated or corrupt (the messages before the damage were still delivered).
+    file was truncated or corrupt (the messages before the damage were still delivered). A path that
+    cannot be a bag (missing, empty, not MCAP, a directory without metadata.yaml) raises
+    :class:`BagError` here, before anything is read.
     """
 
     def __init__(self, path: str | os.PathLike, topics: Iterable[str] | None = None):
         self.path = Path(path)
         self.topics = set(topics) if topics else None
         self.error: str | None = None
-        if not self.path.exists():
-            raise FileNotFoundError(f"bag not found: {self.path}")
+        check_bag(self.path)
 
     def __iter__(self) -> Iterator[BagMessage]:
         if self.path.is_dir():
