@@ -82,6 +82,7 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
     stamps = StampCheck()
     m = None
     n_points = 0
+    reported = 0  # the version of the rejected-sample counts last put on /tls/network/status
     for m in reader:
         kind = INPUT_TOPICS.get(m.topic)
         # a chunked scan whose chunks stopped coming fails (and gets its id) before anything newer
@@ -103,6 +104,10 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
             else:
                 outs = _points(session, assembler, msg, m.log_time_ns, stamps)
             for o in outs:
+                w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
+            if session.sensors.checks.version != reported:  # samples rejected since the last scan
+                reported = session.sensors.checks.version
+                o = _input_status(session.sensors.checks.lines(), m.log_time_ns)
                 w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
             if bar is not None:
                 bar.n = session.next_index
@@ -138,9 +143,14 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
         w.write_msg(o.topic, o.msgtype, o.msg, last_ns)
     lines = input_warnings(session, reader)
     if lines:
-        rec = status_record("input", "flagged", "; ".join(lines), "scan_ingest", last_ns, {"warnings": len(lines)})
-        o = status_output(last_ns, [rec])
+        o = _input_status(lines, last_ns)
         w.write_msg(o.topic, o.msgtype, o.msg, last_ns)
+
+
+def _input_status(lines: list[str], stamp_ns: int) -> Output:
+    """The ``input`` record on /tls/network/status: what was wrong with the input beyond the scans."""
+    rec = status_record("input", "flagged", "; ".join(lines), "scan_ingest", stamp_ns, {"warnings": len(lines)})
+    return status_output(stamp_ns, [rec])
 
 
 def _one_line(e: Exception) -> str:

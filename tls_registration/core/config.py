@@ -259,12 +259,13 @@ def nest(flat: dict) -> dict:
 
 @dataclass
 class SceneConfig:
-    """The reduction voxel (top-level keys): ``voxel_size`` (m; absent or 0: the scene preset's), else
+    """The reduction voxel (top-level keys): ``voxel_size`` (m, > 0; absent: the scene preset's; 0 is
+    refused: a zero voxel is a typo, not a request for the preset), else
     the ``scene_preset`` of the guide's Table 2 (``small_interior`` 5 cm, ``large_interior`` 10 cm,
     ``urban_outdoor`` 25 cm, ``outer_urban`` 50 cm)."""
 
     scene_preset: str = field(default="small_interior", metadata={"choices": tuple(PRESETS)})
-    voxel_size: float | None = field(default=None, metadata=NON_NEGATIVE)
+    voxel_size: float | None = field(default=None, metadata=POSITIVE)
 
     @property
     def voxel(self) -> float:
