@@ -127,7 +127,7 @@ def test_a_wrong_type_is_refused_naming_the_parameter(params, name, what):
         ({"network": {"global_search_params": {"cell_m": 0.0}}}, "network.global_search_params.cell_m", "> 0"),
         ({"site": {"lat_deg": 91.0}}, "site.lat_deg = 91.0", "in [-90, 90]"),
         ({"control_points": {"min_points": 2}}, "control_points.min_points = 2", ">= 3"),
-        ({"voxel_size": -0.05}, "voxel_size = -0.05", ">= 0"),
+        ({"voxel_size": -0.05}, "voxel_size = -0.05", "> 0"),
         ({"scene_preset": "moon_base"}, "scene_preset = 'moon_base'", "outer_urban"),
         ({"wait_for_previous_s": -1.0}, "wait_for_previous_s = -1.0", ">= 0"),
     ],

@@ -14,6 +14,7 @@ from tqdm import tqdm
 from ..core.chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
 from ..core.scan import PLACED, status_record
 from ..core.stamps import StampCheck
+from ..io import messages as M
 from ..io.bags import BagError, BagReader, BagWriter
 from ..io.messages import cdr_frame_id
 from ..io.params import load_params
@@ -63,8 +64,18 @@ def _points(
             return outs
         if isinstance(r, ChunkFailure):
             return outs + session.fail(session.new_index(), r.stamp_ns, r.reason, "scan_ingest")
-        return outs + session.on_cloud(session.new_index(), r.msg, stamp_ns=r.stamp_ns, frame_id=r.frame)
-    return session.on_cloud(session.new_index(), msg)
+        return outs + _cloud(session, r.msg, r.stamp_ns, r.frame)
+    return _cloud(session, msg, stamp_ns, frame_id)
+
+
+def _cloud(session: Session, msg, stamp_ns: int, frame_id: str) -> list[Output]:
+    """A whole scan into the session; an unforeseen error in its ingest fails this scan with the error
+    (one line), never the run."""
+    index = session.new_index()
+    try:
+        return session.on_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
+    except Exception as e:
+        return session.fail(index, stamp_ns, f"malformed PointCloud2: cannot ingest: {_one_line(e)}", "scan_ingest")
 
 
 def _progress_bar(bag) -> tqdm:
@@ -93,6 +104,8 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
             n_points += 1
             outs = []
             try:
+                if m.msgtype != M.POINTCLOUD2:
+                    raise TypeError(f"a {m.msgtype or 'schema-less'} message, not a sensor_msgs/msg/PointCloud2")
                 msg = m.decode()
             except Exception as e:
                 outs = session.fail(
