@@ -81,6 +81,8 @@ class SensorFeed:
             raise ValueError(
                 f"manual prealignment of {msg.header.frame_id}: non-finite position, orientation or covariance"
             )
+        if np.linalg.norm(q) < 1e-9:
+            raise ValueError(f"manual prealignment of {msg.header.frame_id}: a zero or non-finite quaternion")
         if abs(np.linalg.norm(q) - 1.0) > 0.01:
             raise ValueError(
                 f"manual prealignment of {msg.header.frame_id}: orientation quaternion {q.round(6).tolist()} has "
