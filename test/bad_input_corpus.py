@@ -200,7 +200,7 @@ _scan("all_inf", "every coordinate +Inf", with_points(lambda p: np.full_like(p, 
 _scan(
     "half_nan",
     "every second point NaN, rest 1e30",
-    with_points(lambda p: np.where(np.arange(len(p))[:, None] % 2, np.nan, 1e30)),
+    with_points(lambda p: np.where(np.arange(len(p))[:, None] % 2 == 1, np.nan, np.full_like(p, 1e30))),
 )
 _scan("far_1e30", "coordinates 1e30 m", with_points(lambda p: p * 1e30))
 _scan("km_units", "coordinates in mm (x1000)", with_points(lambda p: p * 1000.0))
@@ -755,7 +755,7 @@ def judge(case: Case, rc, dt, cpu, err, poses, ref: dict[int, np.ndarray], ref_m
     return o
 
 
-def run_cases(cases: list[Case], work: Path, log=print, jobs: int = 1) -> list[Outcome]:
+def run_cases(cases: list[Case], work: Path, log=print, jobs: int = 1, resume: bool = False) -> list[Outcome]:
     work.mkdir(parents=True, exist_ok=True)
     base = make_base(work)
     msgs = read_all(base)
@@ -767,8 +767,18 @@ def run_cases(cases: list[Case], work: Path, log=print, jobs: int = 1) -> list[O
 
     def one(c: Case) -> Outcome:
         d = case_dir(work, c)
+        if resume and (d / "result.json").exists():
+            r = json.loads((d / "result.json").read_text())
+            o = Outcome(c, r["rc"], r["wall_s"], r["cpu_s"], "", None, r["problems"], r["note"])
+            log(f"{'ok  ' if o.ok else 'FAIL'} {c.name:38s} (earlier result)")
+            return o
         d.mkdir(parents=True, exist_ok=True)
-        args = c.build(msgs, d)
+        try:
+            args = c.build(msgs, d)
+        except Exception as e:  # a defect of the corpus itself: reported, the others still run
+            o = Outcome(c, None, 0.0, 0.0, "", None, [f"case build failed: {type(e).__name__}: {e}"])
+            log(f"FAIL {c.name:38s} {o.problems[0]}")
+            return o
         o = judge(c, *run_process(args, d / "out"), ref, msgs)
         row = {"name": c.name, "what": c.what, "rc": o.rc, "wall_s": o.seconds, "cpu_s": o.cpu_s}
         (d / "result.json").write_text(json.dumps(row | {"problems": o.problems, "note": o.note}))
@@ -842,6 +852,7 @@ def main(argv=None) -> int:
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--write-doc", action="store_true", help="write docs/BAD_INPUT.md")
     ap.add_argument("--jobs", type=int, default=1, help="cases run at the same time")
+    ap.add_argument("--resume", action="store_true", help="keep the results of cases already run in --work")
     ap.add_argument("--doc-only", action="store_true", help="only write the table from the results in --work")
     a = ap.parse_args(argv)
     cases = all_cases()
@@ -856,7 +867,7 @@ def main(argv=None) -> int:
         (REPO / "docs" / "BAD_INPUT.md").write_text(doc_table(all_cases(), Path(a.work)))
         return 0
     t0 = time.monotonic()
-    outs = run_cases(cases, Path(a.work), log=lambda s: print(s, flush=True), jobs=a.jobs)
+    outs = run_cases(cases, Path(a.work), log=lambda s: print(s, flush=True), jobs=a.jobs, resume=a.resume)
     dt = time.monotonic() - t0
     print(f"{sum(o.ok for o in outs)} of {len(outs)} cases pass in {dt / 60:.1f} min")
     if a.write_doc:

@@ -18,7 +18,7 @@ every adjustment (:meth:`Session.check_control_points`, which the block_adjuster
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -117,7 +117,12 @@ class Session:
         return i
 
     def fail(self, index: int, stamp_ns: int, reason: str, stage: str) -> list[Output]:
+        """A scan that failed before the network (ingest, malformed): its final status. The network state
+        of the last adjustment gets the scan too (no new adjustment: nothing in it changed), so that a
+        failed scan after the last good one is in the outputs and poses.json."""
         self.network.fail_scan(index, stamp_ns, reason)
+        if self.state is not None:
+            self.state = replace(self.state, scans=sorted(self.network.scans.values(), key=lambda s: s.index))
         return self.network_outputs(stamp_ns)
 
     def on_scan(self, scan: Scan) -> list[Output]:
