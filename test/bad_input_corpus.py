@@ -243,7 +243,7 @@ _scan("cdr_empty", "an empty CDR message", lambda m: b"")
 _scan("cdr_cut", "the CDR message cut to 100 bytes", lambda m: M.serialize(m, M.POINTCLOUD2)[:100])
 _scan(
     "wrong_type_imu",
-    "an Imu message on /scanner/points",
+    "Imu bytes under the PointCloud2 schema",
     lambda m: M.serialize(M.imu(M.stamp_ns(m.header), "imu", [0, 0, 0], [0, 0, 9.8]), M.IMU),
 )
 
@@ -262,6 +262,23 @@ AT_END = (
     "cdr_empty",
     "wrong_type_imu",
 )
+
+
+def wrong_schema_case(where):
+    """An Imu message (with the Imu schema) on /scanner/points."""
+
+    def build(msgs, d):
+        t = points_msgs(msgs)[0]
+        imu = M.serialize(M.imu(M.stamp_ns(t.decode().header) + 5_000_000_000, "imu", [0, 0, 0], [0, 0, 9.8]), M.IMU)
+        return {
+            "bag": write(
+                d / "case.mcap", insert_after(msgs, {"middle": 0, "end": -1}[where], [pm(POINTS, M.IMU, imu, 0)])
+            )
+        }
+
+    return Case(
+        f"scan/imu_schema@{where}", "scan", f"an Imu message on /scanner/points ({where})", build, (1,), bad_scan=True
+    )
 
 
 def scan_case(name, what, fn, where):
@@ -581,6 +598,8 @@ def all_cases() -> list[Case]:
         cases.append(scan_case(name, what, fn, "middle"))
     for name in AT_END:  # the last message of the bag is the bad one: still a scan with its status
         cases.append(scan_case(name, *SCAN_BAD[name], "end"))
+    for where in ("middle", "end"):
+        cases.append(wrong_schema_case(where))
     for row in SENSOR_BAD:
         cases.append(sensor_case(*row))
     cases.append(sensor_case(*SENSOR_BAD[0], burst=200))
