@@ -44,7 +44,7 @@ def field_dtype(msg) -> np.dtype:
         if f.datatype not in _DTYPES:
             raise PointCloudError(f"field '{f.name}' has unknown datatype {f.datatype}")
         if f.name in ("x", "y", "z") and int(f.count) != 1:
-            raise PointCloudError(f"field '{f.name}' has count {f.count} (a coordinate needs count 1)")
+            raise PointCloudError(f"field '{f.name}' must have count 1 (a coordinate; it has count {f.count})")
         count = max(int(f.count), 1)  # an attribute declared with count 0: read as one element
         if f.name in names:
             raise PointCloudError(f"field '{f.name}' appears twice")
