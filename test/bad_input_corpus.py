@@ -852,7 +852,8 @@ def doc_table(cases: list[Case], work: Path) -> str:
         f"**{n_ok} of {len(rows)} cases pass**; {sum(r['rc'] is None and r['problems'] != ['not run'] for r in rows)} "
         f"hangs, {sum('traceback on stderr' in r['problems'] for r in rows)} tracebacks, "
         f"{sum(any('lost' in p or 'moved' in p for p in r['problems']) for r in rows)} cases with a good scan "
-        f"lost or moved; the most CPU a case took: {max(r['cpu_s'] for r in rows):.1f} s.",
+        f"lost or moved; the most CPU a case took: {max(r['cpu_s'] for r in rows):.1f} s, the whole corpus "
+        f"{sum(r['cpu_s'] for r in rows) / 60:.1f} CPU min.",
         "",
         "| case | bad item | exit | CPU s | outcome |",
         "|---|---|---|---|---|",
