@@ -453,7 +453,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     try:
         return a.fn(a)
-    except (FileNotFoundError, ValueError, OSError) as e:  # bad input: the message names the file, item or parameter
+    except (FileNotFoundError, ValueError) as e:  # bad input: the message names the file, item or parameter
         print(f"tls-registration {a.cmd}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     except (OSError, MemoryError) as e:
