@@ -383,21 +383,7 @@ def register_samples(
     fit = final_fit(S, target.fine, T, dmax, cfg)
     why = correspondences_reason(fit.n_corr, cfg)
     if why:
-        return RegistrationResult(
-            T,
-            np.full((6, 6), np.nan) if fit.n_corr < 6 else np.eye(6) * 1e6,
-            False,
-            "rejected",
-            [why],
-            overlap_fraction=fit.overlap,
-            n_correspondences=fit.n_corr,
-            n_samples=fit.n_samples,
-            rms_m=fit.rms,
-            iterations=iters,
-            converged=converged,
-            correspondence_distance_m=fit.dmax,
-            time_s=time.perf_counter() - t0,
-        )
+        return _too_few_correspondences(T, fit, why, iters, converged, t0)
     rms_exp = expected_rms(S, target.fine, fit.c, fit.ok, fit.inl, T)
     cov = data_covariance(fit, S, T, cfg, target.voxel_size)
     lever = lever_arm(fit.q_matched)
@@ -405,41 +391,13 @@ def register_samples(
     C, prior_notes = covariance_with_prior(C_data, cov, fit.H, fit.dirs, Pinv, cfg)
     info_eig, cond = information_spectrum(C, lever)
 
-    verdict = Verdict()
-    for why in (overlap_reason(fit, cfg), convergence_reason(converged, iters)):
-        verdict.reject(why)
-    # the tests a correct registration of real scans can fail too (scans that disagree beyond their
-    # noise: motion, calibration, a changed scene): decided below with the prior and the re-run test
-    soft = [rms_reason(fit.rms, rms_exp, target.voxel_size, cfg)]
-    fs, why = freespace_test(None if fs_job is None else fs_job.result(), cfg)
-    if why and fs > SOFT_FREESPACE * cfg.max_freespace_fraction:
-        verdict.reject(why)  # far beyond the limit: a scan placed in space the other saw through
-    elif why:
-        soft.append(why)
-    soft = [w for w in soft if w]
-    chi2, why = prior_test(T, T_pr, prior_cov, C_data, cfg)
-    (verdict.reject if cfg.prior_reject else verdict.flag)(why)
-    jumps: list[dict] = []
-    if soft and (verdict.rejected or prior_cov is None or not cfg.soft_accept):
-        for why in soft:
-            verdict.reject(why)
-    elif soft:
-        # a registration that agrees with its prior and converges to the same pose from starts perturbed
-        # around it is the one minimum there: the excess is the scans' disagreement, not a wrong pose;
-        # it is kept, flagged, with the covariance from its own residuals (the cluster sandwich)
-        jumps, why = perturbation_test(T, C, cfg, rng, lambda T0: solve(S, Sc, target, T0, cfg, prior)[0])
-        if why:
-            for w in [*soft, why]:
-                verdict.reject(w)
-        else:
-            for w in soft:
-                verdict.flag(
-                    w + "; kept: agrees with the prior and converged to the same pose from "
-                    f"{cfg.perturb_runs} perturbed starts (the scans disagree beyond their noise)"
-                )
-    if cfg.perturb_check and not verdict.rejected and not jumps:
-        jumps, why = perturbation_test(T, C, cfg, rng, lambda T0: solve(S, Sc, target, T0, cfg, prior)[0])
-        verdict.flag(why)
+    def rerun(T0):
+        return solve(S, Sc, target, T0, cfg, prior)[0]
+
+    fs = None if fs_job is None else fs_job.result()
+    verdict, fs, chi2, jumps = _acceptance(
+        T, C, C_data, fit, rms_exp, target, cfg, converged, iters, fs, T_pr, prior_cov, rng, rerun
+    )
     for why in [wd["text"] for wd in weak] + prior_notes:
         verdict.flag(why)
     return RegistrationResult(
@@ -466,3 +424,70 @@ def register_samples(
         correspondence_distance_m=fit.dmax,
         time_s=time.perf_counter() - t0,
     )
+
+
+def _too_few_correspondences(T, fit, why: str, iters: int, converged: bool, t0: float) -> RegistrationResult:
+    """The rejected result when the final fit has too few correspondences for a covariance: the pose and
+    the fit's figures as they stand, the covariance NaN below the six the pose has (nothing determined),
+    else a large diagonal (determined, but not to be trusted)."""
+    return RegistrationResult(
+        T,
+        np.full((6, 6), np.nan) if fit.n_corr < 6 else np.eye(6) * 1e6,
+        False,
+        "rejected",
+        [why],
+        overlap_fraction=fit.overlap,
+        n_correspondences=fit.n_corr,
+        n_samples=fit.n_samples,
+        rms_m=fit.rms,
+        iterations=iters,
+        converged=converged,
+        correspondence_distance_m=fit.dmax,
+        time_s=time.perf_counter() - t0,
+    )
+
+
+def _acceptance(T, C, C_data, fit, rms_exp, target, cfg, converged, iters, fs_counts, T_pr, prior_cov, rng, rerun):
+    """The acceptance tests of a registration with a covariance: the hard ones (overlap, convergence,
+    free space far beyond its limit) reject; the soft ones (the residual rms beyond the noise, free space
+    beyond its limit) reject unless the registration agrees with its prior and ``rerun`` (a solve from a
+    perturbed start) converges back to the same pose from every start, in which case they flag (the scans
+    disagree beyond their noise: motion, calibration, a changed scene; the pose is the one minimum). The
+    prior's chi-square test rejects or flags as configured. Returns the verdict, the free-space fraction,
+    the prior's chi-square and the perturbation jumps."""
+    verdict = Verdict()
+    for why in (overlap_reason(fit, cfg), convergence_reason(converged, iters)):
+        verdict.reject(why)
+    # the tests a correct registration of real scans can fail too (scans that disagree beyond their
+    # noise: motion, calibration, a changed scene): decided below with the prior and the re-run test
+    soft = [rms_reason(fit.rms, rms_exp, target.voxel_size, cfg)]
+    fs, why = freespace_test(fs_counts, cfg)
+    if why and fs > SOFT_FREESPACE * cfg.max_freespace_fraction:
+        verdict.reject(why)  # far beyond the limit: a scan placed in space the other saw through
+    elif why:
+        soft.append(why)
+    soft = [w for w in soft if w]
+    chi2, why = prior_test(T, T_pr, prior_cov, C_data, cfg)
+    (verdict.reject if cfg.prior_reject else verdict.flag)(why)
+    jumps: list[dict] = []
+    if soft and (verdict.rejected or prior_cov is None or not cfg.soft_accept):
+        for why in soft:
+            verdict.reject(why)
+    elif soft:
+        # a registration that agrees with its prior and converges to the same pose from starts perturbed
+        # around it is the one minimum there: the excess is the scans' disagreement, not a wrong pose;
+        # it is kept, flagged, with the covariance from its own residuals (the cluster sandwich)
+        jumps, why = perturbation_test(T, C, cfg, rng, rerun)
+        if why:
+            for w in [*soft, why]:
+                verdict.reject(w)
+        else:
+            for w in soft:
+                verdict.flag(
+                    w + "; kept: agrees with the prior and converged to the same pose from "
+                    f"{cfg.perturb_runs} perturbed starts (the scans disagree beyond their noise)"
+                )
+    if cfg.perturb_check and not verdict.rejected and not jumps:
+        jumps, why = perturbation_test(T, C, cfg, rng, rerun)
+        verdict.flag(why)
+    return verdict, fs, chi2, jumps
