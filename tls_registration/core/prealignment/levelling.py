@@ -61,31 +61,55 @@ def still_window(
     first scan, whose yaw is 0 by definition in the ``first_scan`` frame."""
     c = model.cfg
     t, x = imu.window(t0, t1)
+    if not _usable_window(t, x, st, c, notes):
+        return
+    T = (t[-1] - t[0]) * 1e-9
+    f_mean = x[:, 3:].mean(axis=0)
+    w_mean = x[:, :3].mean(axis=0)
+    if first or st.P[6, 6] > (1.0 * DEG) ** 2 or st.P[7, 7] > (1.0 * DEG) ** 2:
+        _coarse_level(st, f_mean, first)
+    _zero_velocity(kf, st, c, notes)
+    _specific_force(kf, model, st, f_mean, T, c, notes)
+    _angular_rate(kf, model, st, w_mean, T, c)
+    # the whole window elapsed at rest
+    static_time(model, st, T)
+    sources.append("accelerometer")
+
+
+def _usable_window(t, x, st: FilterState, c, notes) -> bool:
+    """Whether the window's IMU samples can level the scanner: at least two spanning ``still_min_s``, and
+    the scanner still (the 95th percentile of the gyro's deviation from its bias within 5 times the
+    still threshold); else the note saying why roll and pitch are not measured."""
     if len(t) < 2 or (t[-1] - t[0]) * 1e-9 < c.still_min_s:
         if len(t) == 0:
             notes.append("no IMU: roll and pitch not measured")
         else:
             notes.append("IMU still window too short: roll and pitch not measured")
-        return
-    gyro, acc = x[:, :3], x[:, 3:]
-    dev_w = np.linalg.norm(gyro - st.bg, axis=1)
+        return False
+    dev_w = np.linalg.norm(x[:, :3] - st.bg, axis=1)
     if np.percentile(dev_w, 95) > 5.0 * c.still_gyro_rad_s:
         notes.append("scanner not still during the scan: levelling skipped")
-        return
-    T = (t[-1] - t[0]) * 1e-9
-    f_mean = acc.mean(axis=0)
-    w_mean = gyro.mean(axis=0)
-    if first or st.P[6, 6] > (1.0 * DEG) ** 2 or st.P[7, 7] > (1.0 * DEG) ** 2:
-        # coarse levelling (keeps the heading): rotate the nominal so that it explains f_mean
-        f_w = st.R @ (f_mean - st.ba)
-        axis = np.cross(f_w / np.linalg.norm(f_w), Z)
-        sa = np.linalg.norm(axis)
-        if sa > 1e-12:
-            ang = math.asin(min(1.0, sa))
-            st.R = exp_so3(axis / sa * ang) @ st.R
-        if first and not st.enu:  # yaw of the first scan is 0 by definition of the project frame
-            st.R = Rz(-yaw_of(st.R)) @ st.R
-    # zero velocity (the arrival's test of the carry: its velocity error against the carry's covariance)
+        return False
+    return True
+
+
+def _coarse_level(st: FilterState, f_mean: np.ndarray, first: bool) -> None:
+    """Coarse levelling (keeps the heading): rotate the nominal attitude by the smallest rotation that
+    turns the mean specific force (bias removed, in the project frame) onto z; at the first scan in the
+    ``first_scan`` frame the yaw is then set to 0 (the project frame's definition)."""
+    f_w = st.R @ (f_mean - st.ba)
+    axis = np.cross(f_w / np.linalg.norm(f_w), Z)
+    sa = np.linalg.norm(axis)
+    if sa > 1e-12:
+        ang = math.asin(min(1.0, sa))
+        st.R = exp_so3(axis / sa * ang) @ st.R
+    if first and not st.enu:  # yaw of the first scan is 0 by definition of the project frame
+        st.R = Rz(-yaw_of(st.R)) @ st.R
+
+
+def _zero_velocity(kf: ErrorStateKalman, st: FilterState, c, notes) -> None:
+    """The zero-velocity update (y = -v, H on the velocity error), after the arrival's test of the carry:
+    its velocity error against the carry's covariance (a failed test inflates the carry's states)."""
     H = np.zeros((3, N_STATES))
     H[:, IV] = np.eye(3)
     Rm = np.eye(3) * c.zupt_sigma_m_s**2
@@ -102,8 +126,12 @@ def still_window(
         notes,
     )
     kf.update(st, -st.v, H, Rm)
-    # specific force: f = R^T g z + ba (a failed test: the tilt and the accelerometer bias are not what
-    # the filter believes - both inflated)
+
+
+def _specific_force(kf: ErrorStateKalman, model: SensorModel, st: FilterState, f_mean, T: float, c, notes) -> None:
+    """The mean specific force update: f = R^T g z + ba, its noise the accelerometer's white noise over
+    the window (q_a / T) plus a floor; a failed test means the tilt and the accelerometer bias are not
+    what the filter believes - both inflated first."""
     g_p = model.g * Z
     H = np.zeros((3, N_STATES))
     H[:, ITH] = st.R.T @ skew(g_p)
@@ -123,7 +151,12 @@ def still_window(
         notes,
     )
     kf.update(st, y, H, Rm)
-    # angular rate: w = bg + (1+sf) R^T w_ie
+
+
+def _angular_rate(kf: ErrorStateKalman, model: SensorModel, st: FilterState, w_mean, T: float, c) -> None:
+    """The mean angular rate update: w = bg + (1 + sf) R^T w_ie (the earth's rate in the project frame),
+    its noise the gyro's white noise over the window (q_g / T), a floor, and the earth rate's own
+    part not known before the heading is (:meth:`~.model.SensorModel.w_ie_unknown`)."""
     w_ie_p = model.w_ie_project(st)
     H = np.zeros((3, N_STATES))
     H[:, IBG] = np.eye(3)
@@ -132,6 +165,3 @@ def still_window(
     y = w_mean - (st.bg + (1.0 + st.sf) * (st.R.T @ w_ie_p))
     Rm = np.eye(3) * (model.q_g / T + c.static_gyro_floor_rad_s**2 + model.w_ie_unknown(st) ** 2)
     kf.update(st, y, H, Rm)
-    # the whole window elapsed at rest
-    static_time(model, st, T)
-    sources.append("accelerometer")
