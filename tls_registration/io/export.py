@@ -109,7 +109,29 @@ def export_result(
     else:
         out.parent.mkdir(parents=True, exist_ok=True)
     rows = rf.placed(scan_ids)
-    say = log or (lambda _m: None)
+    info = _summary(rf, fmt, out, geo, rows, scan_ids)
+    poses = _OutputPoses(geo, info, fmt, rigid_tolerance_m)
+    if fmt in ("cloudcompare", "csv"):
+        info["source"] = "poses.json"
+        _export_poses(rf, fmt, out, geo, rows, info, poses)
+        info["points"] = 0
+    else:
+        info["source"] = rf.source
+        info["points"] = _export_points(rf, fmt, out, geo, scan_ids, voxel, las_scale, log or (lambda _m: None), poses)
+        info["voxel_m"] = voxel
+    if geo is not None and fmt in ("e57", "ptx", "cloudcompare"):  # the CRS beside a format without a field for it
+        prj = out / "crs.prj" if to_dir else out.with_suffix(".prj")
+        prj.write_text(geo.crs.to_wkt() + "\n")
+        info["crs_file"] = str(prj)
+    side = out / "export.json" if to_dir else out.with_name(out.name + ".export.json")
+    write_json(side, info)
+    return info
+
+
+def _summary(rf: ResultFolder, fmt: str, out: Path, geo: ProjectToCrs | None, rows, scan_ids) -> dict:
+    """The export's summary as far as it is known before writing: format, output, result folder, frame,
+    the scans exported and (without a selection) the scans not placed; for a CRS its WKT, the
+    transformation and the per-scan figures filled in while writing."""
     info: dict = {
         "format": fmt,
         "out": str(out),
@@ -122,28 +144,66 @@ def export_result(
         info["crs_wkt"] = geo.crs.to_wkt()
         info["transformation"] = geo.description
         info["per_scan"] = {}
+    return info
 
-    def pose_out(s_id: str, T: np.ndarray) -> np.ndarray:
+
+class _OutputPoses:
+    """A scan's pose in the output frame: the project pose, or with a CRS the rigid pose exact at the scan
+    origin, its scale factor recorded in the summary's ``per_scan``; :meth:`checked` also measures the
+    rigid pose's departure from the exact transformation at the scan's far points and refuses the export
+    beyond ``rigid_tolerance_m`` (the formats that hold one rigid pose per scan)."""
+
+    def __init__(self, geo: ProjectToCrs | None, info: dict, fmt: str, rigid_tolerance_m: float):
+        self.geo, self.info, self.fmt, self.tol = geo, info, fmt, rigid_tolerance_m
+
+    def pose_out(self, s_id: str, T: np.ndarray) -> np.ndarray:
+        geo = self.geo
         if geo is None:
             return T
         Tc = geo.rigid_at(T)
         k, _ = geo.scale_and_rotation(T[:3, 3])
-        info["per_scan"].setdefault(s_id, {})["scale_factor"] = k
+        self.info["per_scan"].setdefault(s_id, {})["scale_factor"] = k
         return Tc
 
-    def checked(s: ExportScan) -> tuple[ExportScan, np.ndarray]:
-        T = pose_out(s.id, s.T_project_scan)
+    def checked(self, s: ExportScan) -> tuple[ExportScan, np.ndarray]:
+        geo, info, rigid_tolerance_m = self.geo, self.info, self.tol
+        T = self.pose_out(s.id, s.T_project_scan)
         if geo is not None:
             err = geo.rigid_error(s.T_project_scan, _far_points(s.points))
             info["per_scan"][s.id]["rigid_error_m"] = err
             if err > rigid_tolerance_m:
                 raise ExportError(
-                    f"{s.id}: in {geo.crs.to_string()} a rigid {fmt.upper()} pose departs from the exact "
+                    f"{s.id}: in {geo.crs.to_string()} a rigid {self.fmt.upper()} pose departs from the exact "
                     f"transformation by {err * 1000:.1f} mm at the scan's far points (scale factor "
                     f"{info['per_scan'][s.id]['scale_factor']:.6f}) > {rigid_tolerance_m * 1000:.1f} mm: "
                     "export LAS/LAZ (exact per point), or raise --rigid-tolerance"
                 )
         return s, T
+
+
+def _export_poses(rf: ResultFolder, fmt: str, out: Path, geo, rows, info: dict, poses: _OutputPoses) -> None:
+    """The pose-only formats from poses.json: a CloudCompare matrix per scan, or the CSV (a row per scan,
+    its orientation through the local Jacobian's rotation for a CRS, the frame in the comments)."""
+    if fmt == "cloudcompare":
+        for s in rows:
+            P.write_cloudcompare(out, s["id"], poses.pose_out(s["id"], s["T_project_scan"]))
+        return
+    lines = []
+    for s in rows:
+        T = poses.pose_out(s["id"], s["T_project_scan"])
+        R = np.eye(3) if geo is None else geo.scale_and_rotation(s["T_project_scan"][:3, 3])[1]
+        lines.append(P.csv_row(s, T, s["covariance"], R))
+    comments = [f"tls_registration export of {rf.folder}", f"frame: {info['frame']}"]
+    if geo is not None:
+        comments.append(f"transformation: {geo.description}")
+        comments.append("orientation: rigid pose exact at the scan origin (local Jacobian's rotation)")
+    P.write_csv(out, lines, comments)
+
+
+def _export_points(rf: ResultFolder, fmt, out: Path, geo, scan_ids, voxel, las_scale, say, poses: _OutputPoses) -> int:
+    """The point formats, scan by scan (thinned to ``voxel``): E57 (one file, rigid poses checked), LAS/LAZ
+    (one merged cloud, every point transformed exactly) or PTX (a file per scan, rigid poses checked).
+    Returns the number of points written."""
 
     def scans():
         for s in rf.scans(scan_ids):
@@ -151,60 +211,33 @@ def export_result(
             say(f"  {s.id}: {len(s.points)} points")
             yield s
 
-    if fmt in ("cloudcompare", "csv"):
-        info["source"] = "poses.json"
-        if fmt == "cloudcompare":
-            for s in rows:
-                P.write_cloudcompare(out, s["id"], pose_out(s["id"], s["T_project_scan"]))
-        else:
-            lines = []
-            for s in rows:
-                T = pose_out(s["id"], s["T_project_scan"])
-                R = np.eye(3) if geo is None else geo.scale_and_rotation(s["T_project_scan"][:3, 3])[1]
-                lines.append(P.csv_row(s, T, s["covariance"], R))
-            comments = [f"tls_registration export of {rf.folder}", f"frame: {info['frame']}"]
-            if geo is not None:
-                comments.append(f"transformation: {geo.description}")
-                comments.append("orientation: rigid pose exact at the scan origin (local Jacobian's rotation)")
-            P.write_csv(out, lines, comments)
-        info["points"] = 0
+    n_points = 0
+    if fmt == "e57":
+        counted = []
+
+        def counting():
+            for s, T in map(poses.checked, scans()):
+                counted.append(len(s.points))
+                yield s, T
+
+        C.write_e57(out, counting())
+        n_points = sum(counted)
+    elif fmt in ("las", "laz"):
+        first_rgb = _any_rgb(rf, scan_ids)
+        n_points = C.write_las(
+            out,
+            scans(),
+            (lambda s: geo.points(s.points_project())) if geo else (lambda s: s.points_project()),
+            first_rgb,
+            geo.crs if geo else None,
+            las_scale,
+        )
     else:
-        info["source"] = rf.source
-        n_points = 0
-        if fmt == "e57":
-            counted = []
-
-            def counting():
-                for s, T in map(checked, scans()):
-                    counted.append(len(s.points))
-                    yield s, T
-
-            C.write_e57(out, counting())
-            n_points = sum(counted)
-        elif fmt in ("las", "laz"):
-            first_rgb = _any_rgb(rf, scan_ids)
-            n_points = C.write_las(
-                out,
-                scans(),
-                (lambda s: geo.points(s.points_project())) if geo else (lambda s: s.points_project()),
-                first_rgb,
-                geo.crs if geo else None,
-                las_scale,
-            )
-        else:
-            for s in scans():
-                s, T = checked(s)
-                C.write_ptx(out / f"{s.id}.ptx", s, T)
-                n_points += len(s.points)
-        info["points"] = n_points
-        info["voxel_m"] = voxel
-    if geo is not None and fmt in ("e57", "ptx", "cloudcompare"):  # the CRS beside a format without a field for it
-        prj = out / "crs.prj" if to_dir else out.with_suffix(".prj")
-        prj.write_text(geo.crs.to_wkt() + "\n")
-        info["crs_file"] = str(prj)
-    side = out / "export.json" if to_dir else out.with_name(out.name + ".export.json")
-    write_json(side, info)
-    return info
+        for s in scans():
+            s, T = poses.checked(s)
+            C.write_ptx(out / f"{s.id}.ptx", s, T)
+            n_points += len(s.points)
+    return n_points
 
 
 def _any_rgb(rf: ResultFolder, scan_ids) -> bool:
