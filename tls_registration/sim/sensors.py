@@ -222,6 +222,8 @@ def simulate_sensors(
 
     The timeline runs from ``settle_s`` before the first setup's start to the last setup's end. Each
     carry starts at ``setups[i].t_end_ns`` and arrives ``settle_s`` before ``setups[i+1].t_start_ns``.
+    The sensors draw from ``rng`` in a fixed order (carries, IMU, magnetometer, GNSS, barometer), so a
+    campaign is the same draw for draw for a given generator.
     """
     cfg = dict(DEFAULT_SENSOR_CONFIG)
     if config:
@@ -235,8 +237,30 @@ def simulate_sensors(
     for a, b in zip(setups[:-1], setups[1:]):
         if b.t_start_ns <= a.t_end_ns:
             raise ValueError("setups must be time-ordered and non-overlapping")
+    carries = _plan_carries(setups, cfg, settle_ns, rng)
 
-    # --- carries (planned once so that every sensor sees the same path) ---
+    def truth(t_ns: np.ndarray):
+        return _truth(setups, carries, settle_ns, t_ns)
+
+    g = geodesy.normal_gravity(site.lat_deg, site.h_m)
+    w_ie = geodesy.earth_rate_enu(site.lat_deg) if cfg["earth_rate"] else np.zeros(3)
+    if cfg["imu"]:
+        _simulate_imu(log, cfg, t_begin, t_finish, carries, truth, g, w_ie, rng)
+    if cfg["mag"]:
+        _simulate_mag(log, cfg, setups, site, t_begin, t_finish, truth, rng)
+    if cfg["gnss_mode"] not in GNSS_MODES:
+        raise ValueError(f"gnss_mode {cfg['gnss_mode']!r}: one of {', '.join(GNSS_MODES)}")
+    if cfg["gnss"] and cfg["gnss_mode"] != "off":
+        _simulate_gnss(log, cfg, setups, site, settle_ns, rng)
+    if cfg["baro"]:
+        _simulate_baro(log, cfg, site, t_begin, t_finish, truth, rng)
+    return log
+
+
+def _plan_carries(setups: list[Setup], cfg: dict, settle_ns: int, rng: np.random.Generator) -> list[dict]:
+    """The carries between consecutive setups, planned once so that every sensor sees the same path: each
+    from the setup's end to ``settle_s`` before the next one's start (at most 70 % of the gap), with its
+    yaw swing's sign, the tilt's size and its horizontal axis drawn."""
     carries = []
     for i in range(len(setups) - 1):
         t0 = int(setups[i].t_end_ns)
@@ -261,143 +285,154 @@ def simulate_sensors(
                 ),
             )
         )
+    return carries
 
-    def truth(t_ns: np.ndarray):
-        """World rotation, position, acceleration at integer-ns times; index of the setup being at."""
-        n = len(t_ns)
-        R = np.empty((n, 3, 3))
-        p = np.empty((n, 3))
-        a = np.zeros((n, 3))
-        at_setup = np.full(n, -1)
-        # default: rest at the setup that is next (before its start) or last (after its end)
-        starts = np.array([s.t_start_ns for s in setups])
-        nxt = np.clip(np.searchsorted(starts - settle_ns, t_ns, side="right") - 1, 0, len(setups) - 1)
-        for k in range(len(setups)):
-            m = nxt == k
-            R[m] = setups[k].T_world_scanner[:3, :3]
-            p[m] = setups[k].T_world_scanner[:3, 3]
-            at_setup[m] = k
-        for c in carries:
-            m = (t_ns >= c["t0"]) & (t_ns < c["t1"])
-            if not np.any(m):
-                continue
-            tt = (t_ns[m] - c["t0"]) * 1e-9
-            Rc, pc, ac = carry_trajectory(
-                setups[c["i"]].T_world_scanner, setups[c["i"] + 1].T_world_scanner, tt, c["dur"], c["params"]
-            )
-            R[m], p[m], a[m] = Rc, pc, ac
-            at_setup[m] = -1
-        # rest between arrival and the settle window of the next setup
-        for c in carries:
-            m = (t_ns >= c["t1"]) & (t_ns < setups[c["i"] + 1].t_start_ns - settle_ns)
-            R[m] = setups[c["i"] + 1].T_world_scanner[:3, :3]
-            p[m] = setups[c["i"] + 1].T_world_scanner[:3, 3]
-            at_setup[m] = c["i"] + 1
-        return R, p, a, at_setup
 
-    g = geodesy.normal_gravity(site.lat_deg, site.h_m)
-    w_ie = geodesy.earth_rate_enu(site.lat_deg) if cfg["earth_rate"] else np.zeros(3)
+def _truth(setups: list[Setup], carries: list[dict], settle_ns: int, t_ns: np.ndarray):
+    """World rotation, position, acceleration at integer-ns times; index of the setup being at (-1 while
+    carried): at rest at the next setup before its start (the last after its end), on the carry's
+    trajectory while carried, at rest at the arrival's setup between arrival and its settle window."""
+    n = len(t_ns)
+    R = np.empty((n, 3, 3))
+    p = np.empty((n, 3))
+    a = np.zeros((n, 3))
+    at_setup = np.full(n, -1)
+    # default: rest at the setup that is next (before its start) or last (after its end)
+    starts = np.array([s.t_start_ns for s in setups])
+    nxt = np.clip(np.searchsorted(starts - settle_ns, t_ns, side="right") - 1, 0, len(setups) - 1)
+    for k in range(len(setups)):
+        m = nxt == k
+        R[m] = setups[k].T_world_scanner[:3, :3]
+        p[m] = setups[k].T_world_scanner[:3, 3]
+        at_setup[m] = k
+    for c in carries:
+        m = (t_ns >= c["t0"]) & (t_ns < c["t1"])
+        if not np.any(m):
+            continue
+        tt = (t_ns[m] - c["t0"]) * 1e-9
+        Rc, pc, ac = carry_trajectory(
+            setups[c["i"]].T_world_scanner, setups[c["i"] + 1].T_world_scanner, tt, c["dur"], c["params"]
+        )
+        R[m], p[m], a[m] = Rc, pc, ac
+        at_setup[m] = -1
+    # rest between arrival and the settle window of the next setup
+    for c in carries:
+        m = (t_ns >= c["t1"]) & (t_ns < setups[c["i"] + 1].t_start_ns - settle_ns)
+        R[m] = setups[c["i"] + 1].T_world_scanner[:3, :3]
+        p[m] = setups[c["i"] + 1].T_world_scanner[:3, 3]
+        at_setup[m] = c["i"] + 1
+    return R, p, a, at_setup
 
-    # --- IMU ---
-    if cfg["imu"]:
-        t = _imu_times(cfg, t_begin, t_finish, carries)
-        n = len(t)
-        if cfg["imu_still_rate_hz"]:
-            dt = np.diff(t, append=t[-1] + int(round(1e9 / cfg["imu_still_rate_hz"]))) * 1e-9  # (n,) intervals
-            half = np.round(dt * 0.5e9).astype(np.int64)
-            dt_col = dt[:, None]
+
+def _simulate_imu(log: SensorLog, cfg: dict, t_begin: int, t_finish: int, carries, truth, g: float, w_ie, rng) -> None:
+    """The IMU stream: gyro = (1 + s) w_true + bias (turn-on + random walk) + white noise (s the drawn
+    scale factor error), accel = the specific force at the sample interval's middle + bias (turn-on +
+    random walk) + white noise, the noise densities scaled by each sample's interval; then the profile's
+    drop-outs, jitter and reordering."""
+    t = _imu_times(cfg, t_begin, t_finish, carries)
+    n = len(t)
+    if cfg["imu_still_rate_hz"]:
+        dt = np.diff(t, append=t[-1] + int(round(1e9 / cfg["imu_still_rate_hz"]))) * 1e-9  # (n,) intervals
+        half = np.round(dt * 0.5e9).astype(np.int64)
+        dt_col = dt[:, None]
+    else:
+        dt = 1.0 / cfg["imu_rate_hz"]
+        half = int(round(dt * 0.5e9))
+        dt_col = dt
+    R, p, a, _ = truth(t)
+    R_mid, _, a_mid, _ = truth(t + half)
+    w_true = _rates_from_rotations(R, dt if np.isscalar(dt) else dt[:-1]) + np.einsum("nji,j->ni", R, w_ie)
+    f_true = np.einsum("nji,nj->ni", R_mid, a_mid + np.array([0.0, 0.0, g]))
+    arw = cfg["gyro_arw_deg_sqrt_h"] * DEG / 60.0  # rad/sqrt(s)
+    rrw = cfg["gyro_bias_rw_deg_h_sqrt_h"] * DEG / 3600.0 / 60.0  # rad/s/sqrt(s)
+    scale = 1.0 + rng.normal(0.0, cfg["gyro_scale_sigma"], 3)
+    bg0 = rng.normal(0.0, cfg["gyro_bias_sigma_deg_s"] * DEG, 3)
+    if cfg["gyro_bias_deg_s"] is not None:
+        bg0 = np.asarray(cfg["gyro_bias_deg_s"], float) * DEG
+    bg = bg0 + _random_walk(rng, n, rrw * np.sqrt(dt_col))
+    gyro = w_true * scale + bg + rng.normal(0.0, arw / np.sqrt(dt_col), (n, 3))
+    vrw = cfg["accel_vrw_m_s_sqrt_h"] / 60.0
+    ba0 = rng.normal(0.0, cfg["accel_bias_sigma_m_s2"], 3)
+    if cfg["accel_bias_m_s2"] is not None:
+        ba0 = np.asarray(cfg["accel_bias_m_s2"], float)
+    ba = ba0 + _random_walk(rng, n, cfg["accel_bias_rw_m_s2_sqrt_s"] * np.sqrt(dt_col))
+    accel = f_true + ba + rng.normal(0.0, vrw / np.sqrt(dt_col), (n, 3))
+    if cfg["imu_gaps"] or cfg["imu_jitter_s"] > 0 or cfg["imu_reorder_fraction"] > 0:
+        t, k = _imu_delivery(cfg, t, rng)
+        gyro, accel = gyro[k], accel[k]
+    log.imu_t, log.imu_gyro, log.imu_accel = t, gyro, accel
+
+
+def _simulate_mag(
+    log: SensorLog, cfg: dict, setups, site: SiteReference, t_begin: int, t_finish: int, truth, rng
+) -> None:
+    """The magnetometer stream: (I + soft iron) R^T (B_site + B_disturbance) + hard iron + white noise, the
+    setup's steel disturbance (and the profile's extra one) while the scanner stands at that setup."""
+    t = np.arange(t_begin, t_finish, int(round(1e9 / cfg["mag_rate_hz"])), dtype=np.int64)
+    R, _, _, at = truth(t)
+    dip, dec = site.mag_dip_deg * DEG, site.mag_declination_deg * DEG
+    B = site.mag_total_T * np.array([np.cos(dip) * np.sin(dec), np.cos(dip) * np.cos(dec), -np.sin(dip)])
+    Bw = np.tile(B, (len(t), 1))
+    extra = np.zeros((len(setups), 3))
+    if cfg["mag_disturbed_fraction"] > 0:
+        lo, hi = cfg["mag_disturbance_T"]
+        for k in np.flatnonzero(rng.random(len(setups)) < cfg["mag_disturbed_fraction"]):
+            d = rng.normal(size=3)
+            extra[k] = d / np.linalg.norm(d) * rng.uniform(lo, hi)
+    for k, s in enumerate(setups):
+        Bw[at == k] += np.asarray(s.mag_disturbance_T, float) + extra[k]
+    S = rng.normal(0.0, cfg["soft_iron_sigma"], (3, 3))
+    S = 0.5 * (S + S.T)
+    hard = rng.normal(0.0, cfg["hard_iron_sigma_T"], 3)
+    body = np.einsum("nji,nj->ni", R, Bw)
+    log.mag_t = t
+    log.mag_field = body @ (np.eye(3) + S).T + hard + rng.normal(0.0, cfg["mag_noise_T"], (len(t), 3))
+
+
+def _simulate_gnss(log: SensorLog, cfg: dict, setups, site: SiteReference, settle_ns: int, rng) -> None:
+    """The GNSS stream at open-sky setups, from the settle window to the setup's end: RTK or standalone by
+    the mode and the setup's flag, the error a per-setup constant (``gnss_setup_fraction`` of the
+    variance: multipath) plus white noise per epoch, the reported covariance the total."""
+    ts, llh, covs, st = [], [], [], []
+    ref = (site.lat_deg, site.lon_deg, site.h_m)
+    f_set = cfg["gnss_setup_fraction"]
+    for s in setups:
+        if not s.sky_open:
+            continue
+        if cfg["gnss_mode"] == "rtk" or (s.rtk and cfg["gnss_mode"] == "scene"):
+            sig = np.array([cfg["rtk_sigma_h_m"]] * 2 + [cfg["rtk_sigma_v_m"]])
+            status = GNSS_GBAS_FIX
         else:
-            dt = 1.0 / cfg["imu_rate_hz"]
-            half = int(round(dt * 0.5e9))
-            dt_col = dt
-        R, p, a, _ = truth(t)
-        R_mid, _, a_mid, _ = truth(t + half)
-        w_true = _rates_from_rotations(R, dt if np.isscalar(dt) else dt[:-1]) + np.einsum("nji,j->ni", R, w_ie)
-        f_true = np.einsum("nji,nj->ni", R_mid, a_mid + np.array([0.0, 0.0, g]))
-        arw = cfg["gyro_arw_deg_sqrt_h"] * DEG / 60.0  # rad/sqrt(s)
-        rrw = cfg["gyro_bias_rw_deg_h_sqrt_h"] * DEG / 3600.0 / 60.0  # rad/s/sqrt(s)
-        scale = 1.0 + rng.normal(0.0, cfg["gyro_scale_sigma"], 3)
-        bg0 = rng.normal(0.0, cfg["gyro_bias_sigma_deg_s"] * DEG, 3)
-        if cfg["gyro_bias_deg_s"] is not None:
-            bg0 = np.asarray(cfg["gyro_bias_deg_s"], float) * DEG
-        bg = bg0 + _random_walk(rng, n, rrw * np.sqrt(dt_col))
-        gyro = w_true * scale + bg + rng.normal(0.0, arw / np.sqrt(dt_col), (n, 3))
-        vrw = cfg["accel_vrw_m_s_sqrt_h"] / 60.0
-        ba0 = rng.normal(0.0, cfg["accel_bias_sigma_m_s2"], 3)
-        if cfg["accel_bias_m_s2"] is not None:
-            ba0 = np.asarray(cfg["accel_bias_m_s2"], float)
-        ba = ba0 + _random_walk(rng, n, cfg["accel_bias_rw_m_s2_sqrt_s"] * np.sqrt(dt_col))
-        accel = f_true + ba + rng.normal(0.0, vrw / np.sqrt(dt_col), (n, 3))
-        if cfg["imu_gaps"] or cfg["imu_jitter_s"] > 0 or cfg["imu_reorder_fraction"] > 0:
-            t, k = _imu_delivery(cfg, t, rng)
-            gyro, accel = gyro[k], accel[k]
-        log.imu_t, log.imu_gyro, log.imu_accel = t, gyro, accel
+            sig = np.array([cfg["standalone_sigma_h_m"]] * 2 + [cfg["standalone_sigma_v_m"]])
+            status = GNSS_FIX
+        te = np.arange(
+            int(s.t_start_ns) - settle_ns,
+            int(s.t_end_ns) + 1,
+            int(round(1e9 / cfg["gnss_rate_hz"])),
+            dtype=np.int64,
+        )
+        e_setup = rng.normal(0.0, sig * np.sqrt(f_set))
+        enu = s.T_world_scanner[:3, 3] + e_setup + rng.normal(0.0, 1.0, (len(te), 3)) * sig * np.sqrt(1 - f_set)
+        ts.append(te)
+        llh.append(geodesy.enu_to_llh(enu, ref))
+        covs.append(np.tile(np.diag(sig**2), (len(te), 1, 1)))
+        st.append(np.full(len(te), status, np.int8))
+    if ts:
+        log.gnss_t = np.concatenate(ts)
+        log.gnss_llh = np.concatenate(llh)
+        log.gnss_cov = np.concatenate(covs)
+        log.gnss_status = np.concatenate(st)
 
-    # --- magnetometer ---
-    if cfg["mag"]:
-        t = np.arange(t_begin, t_finish, int(round(1e9 / cfg["mag_rate_hz"])), dtype=np.int64)
-        R, _, _, at = truth(t)
-        dip, dec = site.mag_dip_deg * DEG, site.mag_declination_deg * DEG
-        B = site.mag_total_T * np.array([np.cos(dip) * np.sin(dec), np.cos(dip) * np.cos(dec), -np.sin(dip)])
-        Bw = np.tile(B, (len(t), 1))
-        extra = np.zeros((len(setups), 3))
-        if cfg["mag_disturbed_fraction"] > 0:
-            lo, hi = cfg["mag_disturbance_T"]
-            for k in np.flatnonzero(rng.random(len(setups)) < cfg["mag_disturbed_fraction"]):
-                d = rng.normal(size=3)
-                extra[k] = d / np.linalg.norm(d) * rng.uniform(lo, hi)
-        for k, s in enumerate(setups):
-            Bw[at == k] += np.asarray(s.mag_disturbance_T, float) + extra[k]
-        S = rng.normal(0.0, cfg["soft_iron_sigma"], (3, 3))
-        S = 0.5 * (S + S.T)
-        hard = rng.normal(0.0, cfg["hard_iron_sigma_T"], 3)
-        body = np.einsum("nji,nj->ni", R, Bw)
-        log.mag_t = t
-        log.mag_field = body @ (np.eye(3) + S).T + hard + rng.normal(0.0, cfg["mag_noise_T"], (len(t), 3))
 
-    # --- GNSS ---
-    if cfg["gnss_mode"] not in GNSS_MODES:
-        raise ValueError(f"gnss_mode {cfg['gnss_mode']!r}: one of {', '.join(GNSS_MODES)}")
-    if cfg["gnss"] and cfg["gnss_mode"] != "off":
-        ts, llh, covs, st = [], [], [], []
-        ref = (site.lat_deg, site.lon_deg, site.h_m)
-        f_set = cfg["gnss_setup_fraction"]
-        for s in setups:
-            if not s.sky_open:
-                continue
-            if cfg["gnss_mode"] == "rtk" or (s.rtk and cfg["gnss_mode"] == "scene"):
-                sig = np.array([cfg["rtk_sigma_h_m"]] * 2 + [cfg["rtk_sigma_v_m"]])
-                status = GNSS_GBAS_FIX
-            else:
-                sig = np.array([cfg["standalone_sigma_h_m"]] * 2 + [cfg["standalone_sigma_v_m"]])
-                status = GNSS_FIX
-            te = np.arange(
-                int(s.t_start_ns) - settle_ns,
-                int(s.t_end_ns) + 1,
-                int(round(1e9 / cfg["gnss_rate_hz"])),
-                dtype=np.int64,
-            )
-            e_setup = rng.normal(0.0, sig * np.sqrt(f_set))
-            enu = s.T_world_scanner[:3, 3] + e_setup + rng.normal(0.0, 1.0, (len(te), 3)) * sig * np.sqrt(1 - f_set)
-            ts.append(te)
-            llh.append(geodesy.enu_to_llh(enu, ref))
-            covs.append(np.tile(np.diag(sig**2), (len(te), 1, 1)))
-            st.append(np.full(len(te), status, np.int8))
-        if ts:
-            log.gnss_t = np.concatenate(ts)
-            log.gnss_llh = np.concatenate(llh)
-            log.gnss_cov = np.concatenate(covs)
-            log.gnss_status = np.concatenate(st)
-
-    # --- barometer ---
-    if cfg["baro"]:
-        dt = 1.0 / cfg["baro_rate_hz"]
-        t = np.arange(t_begin, t_finish, int(round(dt * 1e9)), dtype=np.int64)
-        _, p, _, _ = truth(t)
-        drift = _random_walk(rng, len(t), cfg["baro_drift_m_sqrt_h"] / 60.0 * np.sqrt(dt), 1)[:, 0]
-        h = site.h_m + p[:, 2] + drift + rng.normal(0.0, cfg["baro_noise_m"], len(t))
-        pa = geodesy.pressure_from_height(h, site.sea_level_pa)
-        log.pressure_t = t
-        log.pressure_pa = pa
-        log.pressure_var = (cfg["baro_noise_m"] / np.abs(geodesy.dheight_dpressure(pa, site.sea_level_pa))) ** 2
-    return log
+def _simulate_baro(log: SensorLog, cfg: dict, site: SiteReference, t_begin: int, t_finish: int, truth, rng) -> None:
+    """The barometer stream: the standard-atmosphere pressure of the true height plus a drift random walk
+    (weather) and white noise, its variance the height noise through dh/dp."""
+    dt = 1.0 / cfg["baro_rate_hz"]
+    t = np.arange(t_begin, t_finish, int(round(dt * 1e9)), dtype=np.int64)
+    _, p, _, _ = truth(t)
+    drift = _random_walk(rng, len(t), cfg["baro_drift_m_sqrt_h"] / 60.0 * np.sqrt(dt), 1)[:, 0]
+    h = site.h_m + p[:, 2] + drift + rng.normal(0.0, cfg["baro_noise_m"], len(t))
+    pa = geodesy.pressure_from_height(h, site.sea_level_pa)
+    log.pressure_t = t
+    log.pressure_pa = pa
+    log.pressure_var = (cfg["baro_noise_m"] / np.abs(geodesy.dheight_dpressure(pa, site.sea_level_pa))) ** 2
