@@ -283,7 +283,11 @@ def simulate_scan(
 ) -> Scan:
     """One scan from the true pose ``T_world_scanner``; points (float64, m) in the scanner frame.
 
-    ``caster`` may be a prebuilt caster over ``scene.primitives`` (people are added per scan)."""
+    ``caster`` may be a prebuilt caster over ``scene.primitives`` (people are added per scan).
+
+    The steps, drawing from ``rng`` in this order: people placed; the grid's rays cast; mixed pixels at
+    the grid's depth discontinuities; flying points; the kept returns with their range and angle noise;
+    reflectance and pulse deviation."""
     R, o = T_world_scanner[:3, :3], T_world_scanner[:3, 3]
     n_people = scene.people_per_scan if cfg.people_per_scan is None else cfg.people_per_scan
     people = place_people(scene, n_people, o[:2], rng)
@@ -294,33 +298,56 @@ def simulate_scan(
         caster = caster.extended(people)
     el, az = scan_grid(cfg)
     rows, cols = len(el), len(az)
-    ce, se = np.cos(el), np.sin(el)
-    ca, sa = np.cos(az), np.sin(az)
-    # column-major: ray k = col * rows + row
-    d = np.empty((cols, rows, 3))
-    d[:, :, 0] = ca[:, None] * ce[None, :]
-    d[:, :, 1] = sa[:, None] * ce[None, :]
-    d[:, :, 2] = se[None, :]
-    Dw = d.reshape(-1, 3) @ R.T  # world-frame ray directions
-    del d
+    Dw = _ray_directions(el, az, R)
     hits = caster.cast(o, Dw, cfg.max_range_m)
     r_true = hits.range
     n = r_true.size
     label = np.zeros(n, np.uint8)
     label[hits.prim >= n_static] = LABEL_MOVING
     rng_meas = r_true.copy()
+    edge, fg, bg = _depth_edges(r_true, hits.prim, rows, cols, cfg)
+    w_full = _mix_pixels(edge, fg, bg, rng_meas, label, caster, o, R, el, az, cfg, rng)
+    _add_flying_points(r_true, rng_meas, label, cfg, rng)
+    idx, row, col, r, cos_inc, pts = _measure_returns(rng_meas, hits, Dw, el, az, rows, cfg, rng)
+    lab = label[idx]
+    refl, dev = _reflectance_and_deviation(caster, hits.prim[idx], lab, r, cos_inc, w_full[idx], cfg, rng)
+    attrs = {
+        "reflectance": refl.astype(np.float32),
+        "deviation": dev.astype(np.float32),
+        "label": lab,
+        "ring": row,
+        "column": col,
+    }
+    return Scan(
+        index=index, stamp_ns=int(stamp_ns), points=pts, frame_id=frame_id, attributes=attrs, grid_shape=(rows, cols)
+    )
 
-    # --- mixed pixels at depth discontinuities of the grid: a grid neighbour on another primitive
-    # whose range differs by more than the jump threshold; the pixel takes a range between the
-    # foreground and the background
+
+def _ray_directions(el: np.ndarray, az: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The world-frame directions of the grid's rays, column-major: ray k = col * rows + row."""
+    rows, cols = len(el), len(az)
+    ce, se = np.cos(el), np.sin(el)
+    ca, sa = np.cos(az), np.sin(az)
+    d = np.empty((cols, rows, 3))
+    d[:, :, 0] = ca[:, None] * ce[None, :]
+    d[:, :, 1] = sa[:, None] * ce[None, :]
+    d[:, :, 2] = se[None, :]
+    return d.reshape(-1, 3) @ R.T
+
+
+def _depth_edges(r_true: np.ndarray, prim: np.ndarray, rows: int, cols: int, cfg: ScannerConfig):
+    """The grid's depth discontinuities: a ray whose grid neighbour lies on another primitive at a range
+    differing by more than the jump threshold (``edge_jump_m + edge_jump_rel r``) and at most
+    ``mixed_max_separation_m``. Neighbours along the azimuth (wrapping round the full turn, not across a
+    half sphere's window) and along the elevation (not across the vertical window; the separate beams of
+    a multi-beam lidar do not share a footprint, so no mixing across rings). Returns per ray: on an edge,
+    and the nearest (foreground) and farthest (background) range among it and its jumping neighbours."""
     grid = np.where(np.isfinite(r_true), r_true, np.nan).reshape(cols, rows)
-    gid = hits.prim.reshape(cols, rows)
+    gid = prim.reshape(cols, rows)
     fg = grid.copy()
     bg = grid.copy()
     thr = cfg.edge_jump_m + cfg.edge_jump_rel * grid
     edge2 = np.zeros(grid.shape, bool)
-    # neighbours: along the azimuth (wrapping round the full turn) and along the elevation; the separate
-    # beams of a multi-beam lidar do not share a footprint (no mixing across rings)
     shifts = ((1, 0), (-1, 0)) if cfg.pattern == "multibeam" else ((1, 0), (-1, 0), (1, 1), (-1, 1))
     for shift, axis in shifts:
         g = np.roll(grid, shift, axis=axis)
@@ -336,26 +363,41 @@ def simulate_scan(
         edge2 |= jump
         fg = np.where(jump, np.fmin(fg, g), fg)
         bg = np.where(jump, np.fmax(bg, g), bg)
-    edge = edge2.reshape(-1)
-    fg, bg = fg.reshape(-1), bg.reshape(-1)
+    return edge2.reshape(-1), fg.reshape(-1), bg.reshape(-1)
+
+
+def _mix_pixels(edge, fg, bg, rng_meas, label, caster, o, R, el, az, cfg: ScannerConfig, rng) -> np.ndarray:
+    """Mixed pixels: an edge ray becomes one with ``mixed_pixel_prob``, its range fg + w (bg - fg) with the
+    background's share w uniform in 0.1..0.9 (``rng_meas`` and ``label`` changed in place); a blend that
+    lies on a surface of its footprint is labelled so (truth only: no draw, no range changed). Returns w
+    per ray (0 where not mixed)."""
+    n = rng_meas.size
     mixed = edge & (rng.random(n) < cfg.mixed_pixel_prob)
     mix_idx = np.nonzero(mixed)[0]
     w_mix = rng.uniform(0.1, 0.9, mix_idx.size)  # share of the background in the mixed echo
     rng_meas[mix_idx] = fg[mix_idx] + w_mix * (bg[mix_idx] - fg[mix_idx])
     label[mix_idx] = LABEL_MIXED
-    # truth only (no generator draw, no range changed): a blend lying on a surface of its footprint
     on_surf = blend_on_surface(caster, o, R, el, az, mix_idx, rng_meas[mix_idx], cfg)
     label[mix_idx[on_surf]] = LABEL_BLEND
     w_full = np.zeros(n)
     w_full[mix_idx] = w_mix
+    return w_full
 
-    # --- flying points: spurious ranges along random rays (in front of any surface)
-    fly = np.nonzero(rng.random(n) < cfg.flying_point_rate)[0]
+
+def _add_flying_points(r_true, rng_meas, label, cfg: ScannerConfig, rng) -> None:
+    """Flying points: with ``flying_point_rate`` a ray takes a spurious range, uniform from the minimum
+    range to in front of its surface (to 60 m without one); ``rng_meas`` and ``label`` changed in place."""
+    fly = np.nonzero(rng.random(rng_meas.size) < cfg.flying_point_rate)[0]
     upper = np.where(np.isfinite(r_true[fly]), r_true[fly] * 0.95, 60.0)
     rng_meas[fly] = rng.uniform(cfg.min_range_m, np.maximum(upper, cfg.min_range_m + 0.1))
     label[fly] = LABEL_FLYING
 
-    # --- kept returns, then noise (range, angles) drawn per return
+
+def _measure_returns(rng_meas, hits, Dw, el, az, rows: int, cfg: ScannerConfig, rng):
+    """The kept returns (a finite range within the scanner's limits) with their noise drawn per return:
+    range noise :func:`range_sigma` at the range and incidence, angular noise ``angular_noise_deg`` on
+    azimuth and elevation. Returns the rays' indices, ring and column, the noisy range, the incidence
+    cosine (clipped to 0.05) and the points in the scanner frame."""
     keep = np.isfinite(rng_meas) & (rng_meas >= cfg.min_range_m) & (rng_meas <= cfg.max_range_m)
     idx = np.nonzero(keep)[0]
     m = idx.size
@@ -374,12 +416,15 @@ def simulate_scan(
     pts[:, 0] = r * ce_ * np.cos(a)
     pts[:, 1] = r * ce_ * np.sin(a)
     pts[:, 2] = r * np.sin(e)
+    return idx, row, col, r, cos_inc, pts
 
-    # --- reflectance (dB): surface value + Lambertian incidence term (not for retro-reflectors) -
-    # fall-off with range + noise growing with range; pulse deviation: 0..8 on surfaces (higher at
-    # grazing incidence), 20..80 for mixed pixels
-    prim = hits.prim[idx]
-    lab = label[idx]
+
+def _reflectance_and_deviation(caster, prim, lab, r, cos_inc, w_mix, cfg: ScannerConfig, rng):
+    """Reflectance (dB): the surface's value + a Lambertian incidence term (not for retro-reflectors) -
+    a fall-off with range + noise growing with range (flying points about -25 dB, mixed pixels lower by
+    their background share). Pulse deviation: 0..8 on surfaces (higher at grazing incidence), 20..80 for
+    mixed pixels (0.7 of that for flying points)."""
+    m = r.size
     surf = np.array([p.reflectance_db for p in caster.primitives] + [-25.0])[prim]  # -1 -> -25 dB
     inc_term = np.where(surf > 0, 0.0, 10.0 * np.log10(cos_inc))
     refl_noise = rng.standard_normal(m)
@@ -391,21 +436,11 @@ def simulate_scan(
     )
     is_fly, is_mix = lab == LABEL_FLYING, (lab == LABEL_MIXED) | (lab == LABEL_BLEND)
     refl = np.where(is_fly, -25.0 + 3.0 * refl_noise, refl)
-    refl = np.where(is_mix, refl - 3.0 - 3.0 * w_full[idx], refl)
+    refl = np.where(is_mix, refl - 3.0 - 3.0 * w_mix, refl)
     dev = np.clip(rng.gamma(2.0, 1.0, m) + 3.0 * (1.0 - cos_inc), 0.0, 8.0)
     odd = np.nonzero(is_fly | is_mix)[0]
     dev[odd] = rng.uniform(20.0, 80.0, odd.size) * np.where(is_fly[odd], 0.7, 1.0)
-
-    attrs = {
-        "reflectance": refl.astype(np.float32),
-        "deviation": dev.astype(np.float32),
-        "label": lab,
-        "ring": row,
-        "column": col,
-    }
-    return Scan(
-        index=index, stamp_ns=int(stamp_ns), points=pts, frame_id=frame_id, attributes=attrs, grid_shape=(rows, cols)
-    )
+    return refl, dev
 
 
 def true_range_sigma(
