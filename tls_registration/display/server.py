@@ -73,84 +73,90 @@ class DisplayServer:
             self.thread.join(timeout=2.0)
 
     def _handler(self):
-        server = self
+        """The request handler class bound to this server (http.server makes one instance per request)."""
+        return type("Handler", (DisplayRequestHandler,), {"display": self})
 
-        class Handler(BaseHTTPRequestHandler):
-            protocol_version = "HTTP/1.1"
-            server_version = "tls-field-display"
 
-            def log_message(self, *args):  # quiet: the node logs what matters
-                pass
+class DisplayRequestHandler(BaseHTTPRequestHandler):
+    """The display's read-only endpoints (the module docstring): GET and HEAD of the page, its static
+    files, the state and map snapshots, the health check and the event stream; 405 for every other
+    method. ``display`` is the :class:`DisplayServer` whose state it serves (set on the subclass that
+    :meth:`DisplayServer._handler` makes)."""
 
-            def _headers(self, code, ctype, length=None, extra=None):
-                self.send_response(code)
-                self.send_header("Content-Type", ctype)
-                self.send_header("Cache-Control", "no-store")
-                self.send_header("X-Content-Type-Options", "nosniff")
-                self.send_header("Content-Security-Policy", _CSP)
-                self.send_header("Referrer-Policy", "no-referrer")
-                if length is not None:
-                    self.send_header("Content-Length", str(length))
-                for k, v in (extra or {}).items():
-                    self.send_header(k, v)
-                self.end_headers()
+    display: DisplayServer
+    protocol_version = "HTTP/1.1"
+    server_version = "tls-field-display"
 
-            def _send(self, code, ctype, body: bytes):
-                self._headers(code, ctype, len(body))
-                if self.command != "HEAD":
-                    self.wfile.write(body)
+    def log_message(self, *args):  # quiet: the node logs what matters
+        pass
 
-            def do_HEAD(self):
-                self.do_GET()
+    def _headers(self, code, ctype, length=None, extra=None):
+        self.send_response(code)
+        self.send_header("Content-Type", ctype)
+        self.send_header("Cache-Control", "no-store")
+        self.send_header("X-Content-Type-Options", "nosniff")
+        self.send_header("Content-Security-Policy", _CSP)
+        self.send_header("Referrer-Policy", "no-referrer")
+        if length is not None:
+            self.send_header("Content-Length", str(length))
+        for k, v in (extra or {}).items():
+            self.send_header(k, v)
+        self.end_headers()
 
-            def do_GET(self):
-                path = self.path.split("?", 1)[0]
-                if path in _FILES:
-                    name, ctype = _FILES[path]
-                    try:
-                        body = (STATIC / name).read_bytes()
-                    except OSError:
-                        return self._send(404, "text/plain; charset=utf-8", b"not found")
-                    return self._send(200, ctype, body)
-                if path == "/api/state":
-                    return self._send(200, "application/json", dumps(server.state.snapshot()))
-                if path == "/api/map":
-                    return self._send(200, "application/json", dumps(server.state.map_json()))
-                if path == "/healthz":
-                    return self._send(200, "text/plain; charset=utf-8", b"ok")
-                if path == "/events" and self.command == "GET":
-                    return self._events()
+    def _send(self, code, ctype, body: bytes):
+        self._headers(code, ctype, len(body))
+        if self.command != "HEAD":
+            self.wfile.write(body)
+
+    def do_HEAD(self):
+        self.do_GET()
+
+    def do_GET(self):
+        path = self.path.split("?", 1)[0]
+        if path in _FILES:
+            name, ctype = _FILES[path]
+            try:
+                body = (STATIC / name).read_bytes()
+            except OSError:
                 return self._send(404, "text/plain; charset=utf-8", b"not found")
+            return self._send(200, ctype, body)
+        if path == "/api/state":
+            return self._send(200, "application/json", dumps(self.display.state.snapshot()))
+        if path == "/api/map":
+            return self._send(200, "application/json", dumps(self.display.state.map_json()))
+        if path == "/healthz":
+            return self._send(200, "text/plain; charset=utf-8", b"ok")
+        if path == "/events" and self.command == "GET":
+            return self._events()
+        return self._send(404, "text/plain; charset=utf-8", b"not found")
 
-            def _refuse(self):
-                self._send(HTTPStatus.METHOD_NOT_ALLOWED, "text/plain; charset=utf-8", b"read-only")
+    def _refuse(self):
+        self._send(HTTPStatus.METHOD_NOT_ALLOWED, "text/plain; charset=utf-8", b"read-only")
 
-            do_POST = do_PUT = do_DELETE = do_PATCH = do_OPTIONS = _refuse
+    do_POST = do_PUT = do_DELETE = do_PATCH = do_OPTIONS = _refuse
 
-            def _events(self):
-                self.close_connection = True
-                self._headers(200, "text/event-stream", extra={"Connection": "close"})
-                rev = -1
-                last_sent = 0.0
-                try:
-                    self.wfile.write(b"retry: 1000\n\n")
-                    while not server.stopping.is_set():
-                        cur = server.state.wait(rev, timeout=10.0)
-                        if server.stopping.is_set():
-                            break
-                        if cur == rev:
-                            self.wfile.write(b": keep-alive\n\n")
-                            self.wfile.flush()
-                            continue
-                        dt = time.monotonic() - last_sent
-                        if dt < server.min_interval_s:  # coalesce bursts (one adjustment = many messages)
-                            time.sleep(server.min_interval_s - dt)
-                        snap = server.state.snapshot()
-                        rev = snap["rev"]
-                        self.wfile.write(b"event: state\ndata: " + dumps(snap) + b"\n\n")
-                        self.wfile.flush()
-                        last_sent = time.monotonic()
-                except (BrokenPipeError, ConnectionResetError, OSError):
-                    pass
-
-        return Handler
+    def _events(self):
+        self.close_connection = True
+        self._headers(200, "text/event-stream", extra={"Connection": "close"})
+        rev = -1
+        last_sent = 0.0
+        try:
+            self.wfile.write(b"retry: 1000\n\n")
+            while not self.display.stopping.is_set():
+                cur = self.display.state.wait(rev, timeout=10.0)
+                if self.display.stopping.is_set():
+                    break
+                if cur == rev:
+                    self.wfile.write(b": keep-alive\n\n")
+                    self.wfile.flush()
+                    continue
+                dt = time.monotonic() - last_sent
+                if dt < self.display.min_interval_s:  # coalesce bursts (one adjustment = many messages)
+                    time.sleep(self.display.min_interval_s - dt)
+                snap = self.display.state.snapshot()
+                rev = snap["rev"]
+                self.wfile.write(b"event: state\ndata: " + dumps(snap) + b"\n\n")
+                self.wfile.flush()
+                last_sent = time.monotonic()
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            pass
