@@ -325,6 +325,24 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
+    _add_process_parser(sub)
+    _add_run_parser(sub)
+    _add_simulate_parser(sub, argv)
+    _add_evaluate_parser(sub)
+    _add_ingest_files_parser(sub)
+    _add_demo_parser(sub)
+    _add_export_parser(sub)
+    _add_config_parser(sub)
+    a = ap.parse_args(argv)
+    try:
+        return a.fn(a)
+    except (FileNotFoundError, ValueError, OSError) as e:
+        print(f"tls-registration {a.cmd}: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _add_process_parser(sub) -> None:
+    """The ``process`` subcommand's arguments: register a bag offline."""
     p = sub.add_parser("process", help="register a bag offline (one process, deterministic)")
     p.add_argument("bag", help="input bag (MCAP file or rosbag2 folder) with /scanner/points")
     p.add_argument("--out", required=True, help="result folder: poses.json, registrations.json, report.html, ...")
@@ -338,6 +356,10 @@ def main(argv=None) -> int:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(fn=cmd_process)
+
+
+def _add_run_parser(sub) -> None:
+    """The ``run`` subcommand's arguments: start the node graph, replaying a bag or beside a live driver."""
     p = sub.add_parser("run", help="start the node graph (and replay a bag)")
     p.add_argument("--bag", help="replay this bag into the graph (without: run next to a live scanner driver)")
     p.add_argument("--out", default="out/run", help="result folder (default %(default)s)")
@@ -351,6 +373,11 @@ def main(argv=None) -> int:
     p.add_argument("--display-port", type=int, default=8765, help="field display port (default %(default)s)")
     p.add_argument("--display-host", default="127.0.0.1", help="0.0.0.0 to serve a tablet on the network")
     p.set_defaults(fn=cmd_run)
+
+
+def _add_simulate_parser(sub, argv) -> None:
+    """The ``simulate`` subcommand's arguments: simulate a campaign into a bag (the scene list in the help
+    only when ``argv`` asks for it: it imports the simulator)."""
     p = sub.add_parser("simulate", help="simulate an acquisition campaign into an MCAP bag")
     p.add_argument(
         "--scene",
@@ -376,6 +403,10 @@ def main(argv=None) -> int:
         "one from issue 18's ranges with --seed (written to BAG's .scanner_profile.json with its noise model)",
     )
     p.set_defaults(fn=cmd_simulate)
+
+
+def _add_evaluate_parser(sub) -> None:
+    """The ``evaluate`` subcommand's arguments: per-scan errors against the simulated truth."""
     p = sub.add_parser("evaluate", help="per-scan errors against ground truth")
     p.add_argument("dir", help="result folder (poses.json)")
     p.add_argument("--truth", required=True, help="the simulated bag (holds the true poses)")
@@ -383,6 +414,10 @@ def main(argv=None) -> int:
     p.add_argument("--max-rms-deg", type=float, help="exit 1 if the rotation RMS exceeds this (deg)")
     p.add_argument("--json", help="also write the summary to this JSON file")
     p.set_defaults(fn=cmd_evaluate)
+
+
+def _add_ingest_files_parser(sub) -> None:
+    """The ``ingest-files`` subcommand's arguments: scan files into an input bag."""
     p = sub.add_parser("ingest-files", help="scan files (E57, PTX, LAS/LAZ, PLY, PCD) -> an input bag for process/run")
     p.add_argument("files", nargs="*", help="scan files (several scans per E57 / PTX file are fine)")
     p.add_argument("--out", default="scans.mcap", help="input bag to write (default %(default)s)")
@@ -394,12 +429,20 @@ def main(argv=None) -> int:
     p.add_argument("--chunk-points", type=int, help="send scans larger than this as chunks (frame '#chunk=i/n')")
     p.add_argument("--quiet", action="store_true", help="no per-file log lines")
     p.set_defaults(fn=cmd_ingest_files)
+
+
+def _add_demo_parser(sub) -> None:
+    """The ``demo`` subcommand's arguments: the bundled demo through the node graph."""
     p = sub.add_parser("demo", help="replay the bundled demo through the node graph and print the errors")
     p.add_argument("--out", default="out/demo", help="result folder (default %(default)s)")
     p.add_argument("--rate", type=float, default=8.0, help="replay speed, x real time (default %(default)s)")
     p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: from the process id)")
     p.set_defaults(fn=cmd_demo)
-    from .io.export import FORMATS
+
+
+def _add_export_parser(sub) -> None:
+    """The ``export`` subcommand's arguments: a result folder's scans into the user's formats."""
+    from .io.export import FORMATS  # kept out of start-up, as every command's imports
 
     p = sub.add_parser(
         "export",
@@ -435,16 +478,14 @@ def main(argv=None) -> int:
     p.add_argument("--las-scale", type=float, default=1e-4, help="LAS/LAZ coordinate resolution (m)")
     p.add_argument("--quiet", action="store_true", help="no per-scan progress lines")
     p.set_defaults(fn=cmd_export)
+
+
+def _add_config_parser(sub) -> None:
+    """The ``config`` subcommand's arguments: check a params file or dump the effective configuration."""
     p = sub.add_parser("config", help="check a params file; --dump: the effective configuration with every default")
     p.add_argument("--params", help="params file (ROS 2 format; none: the defaults)")
     p.add_argument("--dump", action="store_true", help="write the effective configuration as a params file to stdout")
     p.set_defaults(fn=cmd_config)
-    a = ap.parse_args(argv)
-    try:
-        return a.fn(a)
-    except (FileNotFoundError, ValueError, OSError) as e:
-        print(f"tls-registration {a.cmd}: error: {e}", file=sys.stderr)
-        return 2
 
 
 if __name__ == "__main__":
