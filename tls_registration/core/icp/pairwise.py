@@ -368,15 +368,7 @@ def register_samples(
     S = S.result() if hasattr(S, "result") else S
     why = planes_reason(len(S.p), len(target.fine.centroids), cfg)
     if why:
-        return RegistrationResult(
-            T_init.copy(),
-            np.eye(6) * 1e6,
-            False,
-            "rejected",
-            [why],
-            n_samples=len(S.p),
-            time_s=time.perf_counter() - t0,
-        )
+        return _too_few_planes(T_init, len(S.p), why, t0)
     # the free-space test (the pose and the samples are final) on the second core while this one makes
     # the final correspondences and the covariance
     fs_job = None if target.min_range_image is None else parallel.submit(freespace_counts, S, T, target, cfg)
@@ -422,6 +414,20 @@ def register_samples(
         prior_chi2=chi2,
         perturb_jumps=jumps,
         correspondence_distance_m=fit.dmax,
+        time_s=time.perf_counter() - t0,
+    )
+
+
+def _too_few_planes(T_init: np.ndarray, n_samples: int, why: str, t0: float) -> RegistrationResult:
+    """The rejected result when the source has too few samples or the target too few planes to register:
+    the initial pose kept, a large diagonal covariance (nothing determined by the data)."""
+    return RegistrationResult(
+        T_init.copy(),
+        np.eye(6) * 1e6,
+        False,
+        "rejected",
+        [why],
+        n_samples=n_samples,
         time_s=time.perf_counter() - t0,
     )
 
