@@ -1,4 +1,4 @@
-"""Real scans with reference poses (/work/shared/realdata, read in place) through the offline path.
+"""Real scans with reference poses (../shared/realdata beside the repository, read in place) through the offline path.
 
     .venv/bin/python bench/realdata.py [--root DIR] [--seeds N] [--no-yardsticks]
 
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -32,7 +33,8 @@ from scipy.spatial.transform import Rotation
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-ROOT = Path("/work/shared/realdata")
+#: the shared real scans beside the repository (the project's `../shared/realdata`), or TLS_REALDATA
+ROOT = Path(os.environ.get("TLS_REALDATA", REPO.parent / "shared" / "realdata"))
 #: folder -> (the reference's accuracy: translation m, rotation deg), from the realdata README
 FOLDERS = {"robot_hall_3dtk": (0.05, 1.0), "mobile_lidar_pair": (0.02, 0.25)}
 PRIOR_SIGMA_XYZ_M = 0.15

@@ -1,4 +1,5 @@
-"""Real scans of sensors that are not our simulator (/work/shared/realdata, read in place; see its README):
+"""Real scans of sensors that are not our simulator (../shared/realdata beside the repository, read in
+place; see its README):
 the robot hall (3 SICK scans) and the mobile lidar pair through the offline path (io/scan_files.py reads
 the PLY files, an app Session registers them) at the default configuration (no icp.noise_m: each scan's
 noise measured from its own data), with manual priors drawn from the reference poses at 0.15 m / 0.5 deg
