@@ -218,12 +218,14 @@ def process_bag(
 ) -> dict:
     """The offline command: the same core in one process, deterministic (same input, same output).
     ``control_points_file`` (CSV name,x,y,z[,sigma]) overrides the parameter ``control_points.file``."""
-    reader = BagReader(bag, INPUT_TOPICS)  # a path that cannot be a bag: BagError before anything is written
+    # the configuration first (params, control points, priors: each error names its file and line), then
+    # the bag (a path that cannot be a bag: BagError), all before anything is written
     out = Path(out_dir)
     params = load_params(params_file)
     if control_points_file:
         params["control_points"] = {**(params.get("control_points") or {}), "file": str(control_points_file)}
     session = Session(params, load_priors(priors_file))
+    reader = BagReader(bag, INPUT_TOPICS)
     out.mkdir(parents=True, exist_ok=True)
     bar = _progress_bar(bag) if progress else None
     t_start = time.perf_counter()
