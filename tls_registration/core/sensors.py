@@ -65,6 +65,13 @@ class StillnessTracker:
     specific force off gravity by more than ``accel_thresh_m_s2``; since a lift starts gently, the
     window ends ``margin_s`` before the first moving sample (a second less of still data costs
     nothing, a second of motion in the still window spoils the levelling and the zero-velocity update).
+
+    Motion must persist to count: a lift moves every sample for seconds, while the noise of a MEMS IMU
+    standing still crosses the thresholds in single samples (a gyro whose noise peaks at 0.19 deg/s
+    against 0.2). The first moving sample whose following ``persist_s`` holds at least ``persist_frac``
+    moving samples (and at least two samples) starts the motion; an isolated spike does not. Taking a
+    spike for the lift cut a 20 s still window to 0.7 s: the filter then integrated 19 s of standing
+    still as a carry, and the next prior was 0.9 m off (interior_200, scan 35).
     """
 
     def __init__(
@@ -74,9 +81,12 @@ class StillnessTracker:
         gravity: float = 9.80665,
         keep_s: float = 600.0,
         margin_s: float = 1.0,
+        persist_s: float = 0.5,
+        persist_frac: float = 0.5,
     ):
         self.g_th, self.a_th, self.g = gyro_thresh_rad_s, accel_thresh_m_s2, gravity
         self.margin_ns = int(margin_s * 1e9)
+        self.persist_ns, self.persist_frac = int(persist_s * 1e9), float(persist_frac)
         self.keep_ns = int(keep_s * 1e9)
         self.t: list[int] = []
         self.moving: list[bool] = []
@@ -103,10 +113,19 @@ class StillnessTracker:
         k = int(np.searchsorted(t, start_ns))
         if k >= len(t):
             return None
-        after = np.flatnonzero(mv[k:])
         # a short settle after the scan start may still shake: skip moving samples in the first 0.5 s
-        after = after[t[k + after] > start_ns + 500_000_000] if len(after) else after
-        if len(after) == 0:
+        j = self._motion_onset(t, mv, k, start_ns + 500_000_000)
+        if j is None:
             return int(t[-1])
-        j = k + int(after[0])
         return max(int(start_ns), int(t[j - 1]) - self.margin_ns)
+
+    def _motion_onset(self, t: np.ndarray, mv: np.ndarray, k: int, after_ns: int) -> int | None:
+        """Index of the first moving sample from ``k`` on, later than ``after_ns``, whose motion persists
+        (see the class docstring); None if there is none yet."""
+        cand = k + np.flatnonzero(mv[k:])
+        for j in cand[t[cand] > after_ns]:
+            m = int(np.searchsorted(t, t[j] + self.persist_ns, side="right"))
+            w = mv[j:m]
+            if len(w) >= 2 and w.mean() >= self.persist_frac:
+                return int(j)
+        return None
