@@ -147,3 +147,33 @@ def test_icp_against_a_wrong_confident_prior_kept_when_two_neighbours_agree():
             assert errors(st.poses[2], P[2])[0] < 0.002
         else:
             assert "only the prior speaks against it" in out.pairs[0].result.reasons[-1]
+
+
+def test_icp_from_a_prior_in_its_tail_is_kept_when_runs_without_the_prior_agree():
+    """A prior 5.5 sigma off on one axis (0.11 m at a stated 20 mm: the tail an honest filter reaches once
+    in a long campaign) fails the prior's chi-square test (about 30 > 22.5) with the one registered
+    neighbour there is.  The ICP without the prior reaches the same pose from the prior and from starts
+    either side of it, so the registration is kept (flagged, 'prior inconsistent by ...') at the truth;
+    a prior far beyond the bound (0.25 m at 10 mm) still rejects it."""
+    from test_icp import room_scene
+
+    sc = room_scene("a")
+    P = [pose(2.0, 2.0, 1.5, 10.0), pose(3.0, 1.5, 1.5, 140.0)]
+    V = [reduce(scan(sc, T, 40_000, seed=k + 1), 0.05, viewpoint=np.zeros(3)) for k, T in enumerate(P)]
+    cases = (
+        (np.diag([0.02**2] * 3 + [np.radians(0.2) ** 2] * 3), np.r_[0.11, 0.0, 0.0, 0.0, 0.0, 0.0], True),
+        (np.diag([0.01**2] * 3 + [np.radians(0.2) ** 2] * 3), np.r_[0.2, -0.15, 0.0, 0.0, 0.0, 0.0], False),
+    )
+    for cov, off, want in cases:
+        st = RegistrationStage({"network": {"global_search": False}}, voxel_size=0.05)
+        st.add_scan(0, V[0])
+        st.set_pose(0, P[0])
+        st.add_scan(1, V[1])
+        out = st.register(1, tf.boxplus(P[1], off), cov)
+        for p in out.pairs:
+            assert not _confidently_wrong(p.result, tf.inv(P[p.a]) @ P[1]), p.result.reasons
+        assert bool(out.accepted) is want, [p.result.reasons for p in out.pairs]
+        if want:
+            res = out.accepted[0].result
+            assert res.status == "flagged" and res.reasons[0].startswith("prior inconsistent by 11"), res.reasons
+            assert errors(st.poses[1], P[1])[0] < 0.002

@@ -52,6 +52,12 @@ class NetworkConfig:
         prior after a rejected ICP (step None: ``max(0.25, 5 x the ICP voxel)``).
     axial_search, axial_step_m, axial_max_peak_ratio, axial_max_offsets: the 1-D search along a weakly
         determined translation direction within the prior (step None: half the ICP voxel).
+    prior_confirm_chi2: the prior is evidence, not a veto: a result of the ICP from the prior that
+        fails only the prior's chi-square test (``icp.prior_chi2``, p = 0.999), but stays below this
+        bound (default: 6 dof, p = 1 - 1e-9), determines every direction and is reached again by the ICP
+        without the prior from the prior and from starts ``prior_restart_sigmas`` sigmas either side of
+        it, is kept (flagged: "prior inconsistent by ..."); 0: off. A 200-setup chain met a prior
+        4.8 sigma off once, and its correct registration, rejected, broke the chain.
     island_retries: after a new scan is registered into the network, up to this many scans placed by
         their prior only (islands) that overlap it are registered against it (0: off) - a component cut
         off by one broken link joins again as the crew scans on.
@@ -71,6 +77,7 @@ class NetworkConfig:
     axial_max_peak_ratio: float = field(default=0.5, metadata=NON_NEGATIVE)
     axial_max_offsets: int = field(default=400, metadata={"min": 1})
     global_neighbours: int = field(default=2, metadata={"min": 1})
+    prior_confirm_chi2: float = field(default=53.34, metadata=NON_NEGATIVE)
     island_retries: int = field(default=2, metadata=NON_NEGATIVE)
     global_search_params: GlobalSearchConfig = field(default_factory=GlobalSearchConfig)
 

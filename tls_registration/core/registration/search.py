@@ -69,6 +69,9 @@ class PriorSearch(AxialSearch):
         img: list = []
         ax: dict = {"notes": [], "searched": []}
         res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)
+        r_c = self._despite_prior(fine, model, res, T_init, cfg, cov, img)
+        if r_c is not None:
+            return r_c
         r_ax = self._axial_from_prior(fine, model, res, T_init, cov, cfg, img, ax)
         if r_ax is not None:
             return r_ax
@@ -80,6 +83,54 @@ class PriorSearch(AxialSearch):
                 return r3
         r2 = self._restarts(fine, model, res, T_init, cfg, cov, img, ax)
         return r2 if r2 is not None else self._noted(res, ax)
+
+    def _despite_prior(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        res: icp.RegistrationResult,
+        T_init: np.ndarray,
+        cfg: icp.ICPConfig,
+        cov: np.ndarray,
+        img: list,
+    ) -> icp.RegistrationResult | None:
+        """The prior is evidence, not a veto (``network.prior_confirm_chi2``): a result of the ICP from the
+        prior rejected by the prior's chi-square test alone (below the bound), that determines every
+        direction, is confirmed by three runs of the ICP *without* the prior - from the prior and from
+        the prior offset by ``restart_sigmas`` sigmas either way along its largest position axis - each
+        accepted, determining every direction and converging to the pose of the others (as the
+        restarts' agreement). The run from the prior is then kept, flagged "prior inconsistent by ...":
+        the prior's tail (or a carry gone wrong) is what is doubtful, and the adjusted pose fed back to
+        the filter resets it. None when the case does not arise or the runs do not confirm it."""
+        chi2 = res.prior_chi2
+        if res.accepted or self.prior_confirm_chi2 <= 0 or chi2 is None or res.weak_directions:
+            return None
+        if not (cfg.prior_chi2 < chi2 <= self.prior_confirm_chi2):
+            return None
+        C = np.where(np.isfinite(cov), cov, 0.0)
+        et, vt = np.linalg.eigh(C[:3, :3])
+        off = self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2]
+        free = replace(cfg, prior_in_solution=False)
+        runs = []
+        for d in (np.zeros(3), off, -off):
+            r = icp.register_voxels(fine, model, boxplus(T_init, np.r_[d, np.zeros(3)]), free)
+            r = self._reverse_check(fine, model, r, cfg, img)
+            if not r.accepted or r.weak_directions:
+                return None
+            if runs and self._agreement([(0, runs[0], "")], r, cfg) is None:
+                return None
+            runs.append(r)
+        out = runs[0]
+        dp = delta(T_init, out.T)
+        out.status = "flagged"
+        out.prior_chi2 = chi2
+        out.reasons = [
+            f"prior inconsistent by {np.linalg.norm(dp[:3]) * 1e3:.0f} mm and "
+            f"{np.degrees(np.linalg.norm(dp[3:])):.2f} deg (chi-square {chi2:.1f} > {cfg.prior_chi2:.1f}): the ICP "
+            f"without the prior converges to the same pose from the prior and from {np.linalg.norm(off) * 1e3:.0f} mm "
+            "either side of it; the prior is doubtful, the registration kept"
+        ] + [w for w in out.reasons if not w.startswith("disagrees with the prior")]
+        return out
 
     def _axial_from_prior(
         self,

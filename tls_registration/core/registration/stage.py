@@ -54,6 +54,7 @@ class RegistrationStage(PriorSearch):
         self.restarts = net.prior_restarts
         self.restart_sigmas = net.prior_restart_sigmas
         self.restart_step_m = net.prior_restart_step_m
+        self.prior_confirm_chi2 = net.prior_confirm_chi2
         # the 1-D search along a weakly determined translation direction within the prior
         self.axial_search = net.axial_search
         self.axial_step_m = net.axial_step_m
