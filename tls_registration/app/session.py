@@ -10,9 +10,11 @@ the same builders the nodes publish with.
 After each adjustment the poses it moved go back to the prealignment filter and the registration
 stage, and a scan it detached is forgotten there (core/feedback.py, "the one feedback loop").
 
-Control points (``control_points.file``, core/control_points.py): the targets the ingest stage extracts
-(core/targets.py; on the graph they travel on /tls/targets) are checked against the control points after
-every adjustment (:meth:`Session.check_control_points`, which the block_adjuster node calls too).
+Control points (``control_points.file``): the targets the ingest stage extracts (core/targets.py; on the
+graph they travel on /tls/targets) are checked against check points after every adjustment
+(core/control_points.py), and control points of role ``control`` (in the site's CRS) enter the block
+adjustment as its datum before it (core/control_datum.py): :meth:`Session.adjust`, which the
+block_adjuster node calls too.
 """
 
 from __future__ import annotations
@@ -28,12 +30,14 @@ from ..core.config import ConfigError, site_reference_of
 from ..core.feedback import PoseUpdates, relative_of
 from ..core.georeference import GeoreferenceError, ProjectToCrs, crs_of, crs_poses
 from ..core.merged_map import MergedMap
+from ..core.quality import control_point_table
 from ..core.network import Network, NetworkState
 from ..core.registration import RegistrationStage
 from ..core.scan import PLACED, Scan, scan_id
 from ..core.settings import Settings
 from ..io import messages as M
-from ..io.control_points import control_point_check
+from ..core.control_datum import ControlDatum
+from ..io.control_points import control_points_of
 from ..io.outputs import NetworkOutputs, map_cloud
 from . import records
 from .ingest import CloudIngest
@@ -101,7 +105,8 @@ class Session:
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
         self.sensors = SensorFeed(self.prealigner)
-        self.control = control_point_check(self.params)  # None without control_points.file
+        # None without control_points.file; check points, or the control datum (role control)
+        self.control = control_points_of(self.params, self.georeference)
         self.control_report: dict | None = None
         self.pose_updates = PoseUpdates.from_params(self.params)
         try:
@@ -188,10 +193,9 @@ class Session:
         outs += self.add_outcome(outcome, scan.stamp_ns, prior)
         # block adjustment
         t0, c0 = time.perf_counter(), time.process_time()
-        self.state = self.network.adjust()
+        self.adjust()
         timing.adjust_s, timing.adjust_cpu_s = time.perf_counter() - t0, time.process_time() - c0
         self._feed_back(self.state)
-        self.check_control_points()
         outs += self.network_outputs(scan.stamp_ns)
         return outs
 
@@ -271,13 +275,45 @@ class Session:
         if self.control is not None:
             self.control.set_targets(index, targets)
 
+    def adjust(self) -> NetworkState:
+        """The block adjustment after new observations: the control points of role ``control`` matched to
+        the targets of the scans placed so far and entered first (ENU project frame only: in a first-scan
+        frame they would hold the network in a frame they are not in), then the network adjusted, then the
+        control-point residuals."""
+        if isinstance(self.control, ControlDatum) and self.network.frame == "enu":
+            net = self.network
+            placed = {k for k, s in net.scans.items() if s.status != "failed" and s.placed_by != "prior"}
+            self.control.enter(net.ba, placed)
+            net.control_heading_sigma = self.control.datum_state(net.ba)["heading_sigma_rad"]
+        self.state = self.network.adjust()
+        self.check_control_points()
+        return self.state
+
     def check_control_points(self) -> dict | None:
-        """Check points after the latest adjustment (None without control points): the residual table of
-        the guide's Figure 31 for the registered scans (core/control_points.py)."""
+        """The control-point residuals after the latest adjustment (None without control points): the
+        residual table of the guide's Figure 31 for the placed scans (check points: core/control_points.py;
+        the control datum: core/control_datum.py)."""
         if self.control is None or self.state is None:
             return None
         poses = {s.index: s.T for s in self.state.scans if s.T is not None and s.status in PLACED}
-        self.control_report = self.control.evaluate(poses)
+        if not isinstance(self.control, ControlDatum):
+            self.control_report = self.control.evaluate(poses)
+        elif self.network.frame != "enu":
+            self.control_report = {
+                "role": "control",
+                "file": self.control.source,
+                "n_control_points": len(self.control.points),
+                "n_targets": 0,
+                "method": "control points as the datum of the adjustment",
+                "matching": "-",
+                "rows": [],
+                "table": control_point_table([]),
+                "ok": False,
+                "reason": "the project frame is the levelled first scan (no GNSS fix at the first scan, "
+                "prealignment.project_frame 'auto'): control points in the site's CRS not used",
+            }
+        else:
+            self.control_report = self.control.evaluate(poses, self.network.ba)
         return self.control_report
 
     def network_outputs(self, stamp_ns: int, full: bool | None = None) -> list[Output]:

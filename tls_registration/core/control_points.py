@@ -16,9 +16,13 @@ coordinates), or a search over triangles of targets and control points with the 
 then iterated. A target farther than the gate from every control point is a tie point only (listed as
 unmatched); a control point no target matched is listed as not seen.
 
-CSV: ``name,x,y,z[,sigma]`` with a header line (metres; sigma per axis, default
-``control_points.default_sigma_m``); ``#`` starts a comment line. Anything else is a
-:class:`ControlPointError` naming the file and the line.
+Role ``control`` (core/control_datum.py): the control points are the datum - weighted observations of the
+block adjustment, in the site's CRS (``site.crs``); points of role ``check`` in the same file stay
+independent check points of that adjustment (no rigid fit: the project frame is then the control frame).
+
+CSV: ``name,x,y,z[,sigma][,role]`` with a header line (metres; sigma per axis, default
+``control_points.default_sigma_m``; role ``control`` or ``check``, default ``control_points.role``); ``#``
+starts a comment line. Anything else is a :class:`ControlPointError` naming the file and the line.
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ __all__ = [
     "rigid_fit",
 ]
 
-ROLES = ("check",)
+ROLES = ("check", "control")
 
 
 class ControlPointError(ConfigError):
@@ -57,13 +61,15 @@ class ControlPoint:
     name: str
     X: np.ndarray  # (3,) control frame, m
     sigma: float  # m, per axis
+    role: str = ""  # 'control' / 'check' from the file's role column; '' = control_points.role
 
 
 @dataclass
 class ControlPointConfig:
-    """Params section ``control_points``: the CSV (``file``, '' = none), the ``role`` of its points (only
-    ``check``: the 'control' datum from control points is not implemented in the session), the matching
-    gate, the default sigma of a point and the fewest matched points of a fit."""
+    """Params section ``control_points``: the CSV (``file``, '' = none), the ``role`` of its points without
+    a role column (``check``: independent check points after a rigid fit; ``control``: the datum of the
+    block adjustment, coordinates in ``site.crs``, core/control_datum.py), the matching gate, the default
+    sigma of a point and the fewest matched points of a fit."""
 
     file: str = ""
     role: str = field(default="check", metadata={"choices": ROLES})
@@ -77,8 +83,9 @@ class ControlPointConfig:
 
 
 def parse_control_points(text: str, p: str = "control points", default_sigma: float = 0.002) -> list[ControlPoint]:
-    """The control points of a ``name,x,y,z[,sigma]`` CSV text (``p`` names its source in the messages;
-    io/control_points.py reads the file); raises :class:`ControlPointError` for anything it cannot use."""
+    """The control points of a ``name,x,y,z[,sigma][,role]`` CSV text (``p`` names its source in the
+    messages; io/control_points.py reads the file); raises :class:`ControlPointError` for anything it
+    cannot use."""
     rows = [
         (n, line) for n, line in enumerate(text.splitlines(), 1) if line.strip() and not line.lstrip().startswith("#")
     ]
@@ -86,8 +93,11 @@ def parse_control_points(text: str, p: str = "control points", default_sigma: fl
         raise ControlPointError(f"{p}: no control points (empty file)")
     header = [h.strip().lower() for h in next(csv.reader([rows[0][1]]))]
     need = ["name", "x", "y", "z"]
-    if header[:4] != need or any(h not in ("sigma",) for h in header[4:]):
-        raise ControlPointError(f"{p}:{rows[0][0]}: header must be 'name,x,y,z[,sigma]', got {','.join(header)!r}")
+    extra = header[4:]
+    if header[:4] != need or any(h not in ("sigma", "role") for h in extra) or len(set(extra)) != len(extra):
+        raise ControlPointError(
+            f"{p}:{rows[0][0]}: header must be 'name,x,y,z[,sigma][,role]', got {','.join(header)!r}"
+        )
     out, seen = [], set()
     for n, line in rows[1:]:
         vals = [v.strip() for v in next(csv.reader([line]))]
@@ -95,13 +105,14 @@ def parse_control_points(text: str, p: str = "control points", default_sigma: fl
             raise ControlPointError(
                 f"{p}:{n}: {len(vals)} fields, expected {len(header)} ({','.join(header)}): {line!r}"
             )
-        name = vals[0]
+        row = dict(zip(header, vals))
+        name = row["name"]
         if not name:
             raise ControlPointError(f"{p}:{n}: empty name")
         if name in seen:
             raise ControlPointError(f"{p}:{n}: control point {name!r} appears twice")
         try:
-            num = [float(v) for v in vals[1:]]
+            num = [float(row[k]) for k in ("x", "y", "z")] + ([float(row["sigma"])] if "sigma" in row else [])
         except ValueError:
             raise ControlPointError(f"{p}:{n}: not a number in {line!r}") from None
         if not all(math.isfinite(v) for v in num):
@@ -109,8 +120,11 @@ def parse_control_points(text: str, p: str = "control points", default_sigma: fl
         sigma = num[3] if len(num) > 3 else default_sigma
         if not sigma > 0:
             raise ControlPointError(f"{p}:{n}: sigma must be positive, got {sigma}")
+        role = row.get("role", "").lower()
+        if role not in ("",) + ROLES:
+            raise ControlPointError(f"{p}:{n}: role must be one of {', '.join(ROLES)}, got {row['role']!r}")
         seen.add(name)
-        out.append(ControlPoint(name, np.array(num[:3]), float(sigma)))
+        out.append(ControlPoint(name, np.array(num[:3]), float(sigma), role))
     if not out:
         raise ControlPointError(f"{p}: header only, no control points")
     return out

@@ -83,6 +83,17 @@ class ProjectToCrs:
             raise GeoreferenceError(f"{self.crs.to_string()}: points outside the CRS's area of use")
         return out
 
+    def to_project(self, X_crs: np.ndarray) -> np.ndarray:
+        """The exact inverse of :meth:`points`: (N, 3) CRS coordinates (easting, northing, height) into the
+        project frame (CRS -> ECEF -> ENU, PROJ both ways): control points given in the CRS."""
+        X = np.asarray(X_crs, float).reshape(-1, 3)
+        x, y, z = self._ecef_to_crs.transform(X[:, 0], X[:, 1], X[:, 2], direction="INVERSE")
+        e, n, u = self._enu_to_ecef.transform(x, y, z, direction="INVERSE")
+        out = np.column_stack([e, n, u])
+        if not np.all(np.isfinite(out)):
+            raise GeoreferenceError(f"{self.crs.to_string()}: coordinates outside the CRS's area of use")
+        return out
+
     def jacobian(self, p_project, step: float = 1.0) -> np.ndarray:
         """d(CRS)/d(project) at a point (central differences over +-``step`` m: the mapping is smooth on
         that scale, its second derivative ~1e-7/m)."""

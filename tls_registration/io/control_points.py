@@ -1,10 +1,15 @@
-"""The control-point file: a ``name,x,y,z[,sigma]`` CSV (m) read into the control points that
-core/control_points.py matches targets to, and the check built from the params section ``control_points``."""
+"""The control-point file: a ``name,x,y,z[,sigma][,role]`` CSV (m) read into the control points that
+core/control_points.py matches targets to, and what the params section ``control_points`` makes of them:
+check points (core/control_points.py) or, with a point of role ``control``, the datum of the block
+adjustment in the site's CRS (core/control_datum.py)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
+from ..core.control_datum import ControlDatum
 from ..core.control_points import (
     ControlPoint,
     ControlPointCheck,
@@ -13,7 +18,7 @@ from ..core.control_points import (
     parse_control_points,
 )
 
-__all__ = ["load_control_points", "control_point_check"]
+__all__ = ["load_control_points", "control_point_check", "control_points_of"]
 
 
 def load_control_points(path: str | Path, default_sigma: float = 0.002) -> list[ControlPoint]:
@@ -32,3 +37,32 @@ def control_point_check(params: dict) -> ControlPointCheck | None:
     if not cfg.file:
         return None
     return ControlPointCheck(load_control_points(cfg.file, cfg.default_sigma_m), cfg, str(cfg.file))
+
+
+def control_points_of(params: dict, georeference=None) -> ControlPointCheck | ControlDatum | None:
+    """What the params section ``control_points`` asks for: None without a ``file``; check points when no
+    point has the role ``control``; else the control datum, its points taken from the site's CRS into the
+    project ENU frame by ``georeference`` (core/georeference.py ProjectToCrs of ``site.crs``), which it
+    needs, as it needs an ENU project frame (``prealignment.project_frame`` 'enu' or 'auto')."""
+    cfg = ControlPointConfig.from_dict(params.get("control_points"))
+    if not cfg.file:
+        return None
+    points = load_control_points(cfg.file, cfg.default_sigma_m)
+    if not any((c.role or cfg.role) == "control" for c in points):
+        return ControlPointCheck(points, cfg, str(cfg.file))
+    if georeference is None:
+        raise ControlPointError(
+            f"{cfg.file}: control points of role 'control' are coordinates in the site's CRS: set site.crs "
+            "(e.g. 'EPSG:25832') and the site reference (site.lat_deg, lon_deg, h_m)"
+        )
+    frame = ((params.get("prealignment") or {}).get("project_frame")) or "first_scan"
+    if frame == "first_scan":
+        raise ControlPointError(
+            f"{cfg.file}: control points of role 'control' need the ENU project frame of the site: set "
+            "prealignment.project_frame to 'enu' or 'auto' (it is 'first_scan')"
+        )
+    try:
+        X = georeference.to_project(np.array([c.X for c in points]))
+    except ValueError as e:
+        raise ControlPointError(f"{cfg.file}: {e}") from None
+    return ControlDatum(points, X, cfg, georeference.points, str(cfg.file), georeference.crs.to_string())

@@ -74,11 +74,11 @@ _STATS = (
 
 
 def control_point_section(cp: dict | None) -> str:
-    """The guide's Figure 31 table of the check-point residuals, per-point rows, method and thresholds."""
+    """The guide's Figure 31 table of the control- and check-point residuals, per-point rows, method and
+    thresholds (check points after a rigid fit, or the control datum's tables: core/control_datum.py)."""
     if cp is None:
         return ""
     e = html.escape
-    tab = cp["table"]
     fit = cp.get("fit")
     head = (
         f"<h2>Control points: residuals (guide Fig. 31)</h2>"
@@ -88,13 +88,45 @@ def control_point_section(cp: dict | None) -> str:
     )
     if not cp.get("ok"):
         return head + f"<p><b>No residual table:</b> {e(cp.get('reason', ''))}</p>"
-    rot = ", ".join(f"{v:.4f}" for v in fit["rotation_deg"])
-    tr = ", ".join(f"{v:.4f}" for v in fit["translation_m"])
-    head += (
-        f"<p><b>Rigid fit project -> control:</b> {fit['n']} matched targets of {fit['n_distinct']} control "
-        f"points, {fit['parameters']} parameters, redundancy {fit['redundancy']} (3 n - 6); translation "
-        f"[{tr}] m, roll/pitch/yaw [{rot}] deg, RMS {1000 * fit['rms_m']:.1f} mm. {e(fit['method'])}.</p>"
+    if fit is not None:
+        rot = ", ".join(f"{v:.4f}" for v in fit["rotation_deg"])
+        tr = ", ".join(f"{v:.4f}" for v in fit["translation_m"])
+        head += (
+            f"<p><b>Rigid fit project -> control:</b> {fit['n']} matched targets of {fit['n_distinct']} control "
+            f"points, {fit['parameters']} parameters, redundancy {fit['redundancy']} (3 n - 6); translation "
+            f"[{tr}] m, roll/pitch/yaw [{rot}] deg, RMS {1000 * fit['rms_m']:.1f} mm. {e(fit['method'])}.</p>"
+        )
+    d = cp.get("datum")
+    if d:
+        head += (
+            f"<p><b>Datum:</b> {'the control points' if d['holds_datum'] else 'not yet the control points'} "
+            f"({d['n']} observed: {e(', '.join(d['control_points']))}; rule: {e(d['rule'])}).</p>"
+        )
+    for r in cp.get("rejected", []):
+        head += f"<p><b>Control point {e(r['control_point'])} removed by data snooping</b> (wrong coordinates?).</p>"
+    body = _residual_tables(cp["table"], cp["rows"])
+    if cp.get("check", {}).get("rows"):
+        body += "<h3>Check points (not in the adjustment)</h3>" + _residual_tables(
+            cp["check"]["table"], cp["check"]["rows"]
+        )
+    extra = []
+    if cp.get("not_seen"):
+        extra.append(f"not matched to any target: {e(', '.join(cp['not_seen']))}")
+    if cp.get("unmatched_targets"):
+        extra.append(
+            f"{len(cp['unmatched_targets'])} target(s) farther than the gate from every control point "
+            f"(tie points only): " + e(", ".join(f"{u['scan']} ({u['kind']})" for u in cp["unmatched_targets"]))
+        )
+    note = (
+        "<p>Small check-point residuals alone do not prove a good network (guide 6.3.1): read them with the "
+        "stationing accuracy and the partial redundancies above.</p>"
     )
+    return head + body + "".join(f"<p>{x}.</p>" for x in extra) + note
+
+
+def _residual_tables(tab: dict, cp_rows: list) -> str:
+    """The statistics table (Figure 31) and the per-point rows of one set of residuals."""
+    e = html.escape
     cols = tab["columns"]
     rows = "".join(
         f"<tr><th style='text-align:left'>{label}</th>"
@@ -111,28 +143,17 @@ def control_point_section(cp: dict | None) -> str:
     pts = "".join(
         f"<tr><td>{e(r['target'])}</td><td>{e(r['scan'])}</td><td>{e(r.get('kind', ''))}</td>"
         f"<td>{r.get('n_points', '')}</td><td>{r['dX']:.4f}</td><td>{r['dY']:.4f}</td><td>{r['dZ']:.4f}</td>"
-        f"<td>{r['dist']:.4f}</td><td>{1000 * r.get('sigma_dist', float('nan')):.1f}</td></tr>"
-        for r in sorted(cp["rows"], key=lambda r: (r["target"], r["scan"]))
+        f"<td>{r['dist']:.4f}</td><td>{1000 * r.get('sigma_dist', float('nan')):.1f}</td>"
+        f"<td>{e(r.get('rejected', '' if r.get('used', True) else 'not used'))}</td></tr>"
+        for r in sorted(cp_rows, key=lambda r: (r["target"], r["scan"]))
     )
     per = (
         f"<table><tr><th>control point</th><th>scan</th><th>target</th><th>points</th><th>dX [m]</th>"
-        f"<th>dY [m]</th><th>dZ [m]</th><th>dist [m]</th><th>sigma [mm]</th></tr>{pts}</table>"
+        f"<th>dY [m]</th><th>dZ [m]</th><th>dist [m]</th><th>sigma [mm]</th><th></th></tr>{pts}</table>"
         f"<p>sigma = predicted 3D standard deviation of the residual from the target centre's covariance and "
-        f"the control point's sigma (without the fit's share).</p>"
+        f"the control point's sigma (without the fit's or the pose's share).</p>"
     )
-    extra = []
-    if cp.get("not_seen"):
-        extra.append(f"not matched to any target: {e(', '.join(cp['not_seen']))}")
-    if cp.get("unmatched_targets"):
-        extra.append(
-            f"{len(cp['unmatched_targets'])} target(s) farther than the gate from every control point "
-            f"(tie points only): " + e(", ".join(f"{u['scan']} ({u['kind']})" for u in cp["unmatched_targets"]))
-        )
-    note = (
-        "<p>Small check-point residuals alone do not prove a good network (guide 6.3.1): read them with the "
-        "stationing accuracy and the partial redundancies above.</p>"
-    )
-    return head + stat_tab + per + "".join(f"<p>{x}.</p>" for x in extra) + note
+    return stat_tab + per
 
 
 def write_report(path: str | Path, session) -> None:

@@ -212,8 +212,7 @@ class BlockAdjusterNode(TlsNode):
                 s.status == "failed" for s in self.session.network.scans.values()
             ):
                 return
-            self.session.state = self.session.network.adjust()
-            self.session.check_control_points()
+            self.session.adjust()  # control points entered first (role control), then the residual tables
             self.publish()
         except Exception as e:
             self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")

@@ -54,17 +54,29 @@ class Campaign:
         whole): a short bag for a test."""
         return replace(self, setups=self.setups[:n], scans=self.scans[:n], truth=self.truth[:n])
 
-    def write_control_points_csv(self, path: str | Path, seed: int | None = None) -> Path:
-        """Control points as a total station delivers them: ``name,x,y,z,sigma`` (m, project frame),
-        each coordinate perturbed by N(0, sigma) (deterministic: seed defaults to the campaign's)."""
+    def write_control_points_csv(
+        self, path: str | Path, seed: int | None = None, crs: str | None = None, roles: dict | None = None
+    ) -> Path:
+        """Control points as a total station delivers them: ``name,x,y,z,sigma`` (m, project frame), each
+        coordinate perturbed by N(0, sigma) (deterministic: seed defaults to the campaign's). ``crs``
+        ('EPSG:nnnn', projected): the coordinates in that CRS instead (the world frame is the ENU frame of
+        the site reference, taken into the CRS by pyproj, core/georeference.py), the perturbation in
+        east/north/up. ``roles``: name -> 'control' / 'check', written as a ``role`` column."""
         rng = np.random.default_rng([self.seed if seed is None else seed, 7919])
+        X = np.array([cp["xyz_project"] for cp in self.control_points], float).reshape(-1, 3)
+        X = X + rng.standard_normal(X.shape) * np.array([cp["sigma_m"] for cp in self.control_points])[:, None]
+        if crs:
+            from ..core.georeference import ProjectToCrs, crs_of
+
+            geo = ProjectToCrs(crs_of(crs), (self.site.lat_deg, self.site.lon_deg, self.site.h_m))
+            X = geo.points(X @ self.T_world_project[:3, :3].T + self.T_world_project[:3, 3])
         path = Path(path)
         with path.open("w", newline="") as f:
             w = csv.writer(f)
-            w.writerow(["name", "x", "y", "z", "sigma"])
-            for cp in self.control_points:
-                xyz = np.asarray(cp["xyz_project"], float) + rng.standard_normal(3) * cp["sigma_m"]
-                w.writerow([cp["name"], *(f"{v:.4f}" for v in xyz), f"{cp['sigma_m']:.4f}"])
+            w.writerow(["name", "x", "y", "z", "sigma"] + (["role"] if roles else []))
+            for cp, xyz in zip(self.control_points, X):
+                role = [roles.get(cp["name"], "control")] if roles else []
+                w.writerow([cp["name"], *(f"{v:.4f}" for v in xyz), f"{cp['sigma_m']:.4f}", *role])
         return path
 
 

@@ -141,9 +141,14 @@ class NetworkBuilding:
                     s2 = 0.5 * (np.trace(g[a].cov[:2, :2]) + np.trace(g[b].cov[:2, :2]))
                     best = min(best, math.sqrt(s2) / base)
         sig = math.sqrt(float(o.cov[0, 0]))
-        o.enabled = not best < sig
+        # control points holding the datum (core/control_datum.py) give the heading too
+        cp = float(getattr(self, "control_heading_sigma", math.inf))
+        o.enabled = not min(best, cp) < sig
         self.heading_note = (
-            f"heading from the GNSS fixes (best pair {math.degrees(best):.3f} deg) better than the "
+            f"heading from the control points ({math.degrees(cp):.4f} deg) better than the first prior's "
+            f"({math.degrees(sig):.2f} deg): prior heading not used"
+            if cp < sig and cp <= best
+            else f"heading from the GNSS fixes (best pair {math.degrees(best):.3f} deg) better than the "
             f"first prior's ({math.degrees(sig):.2f} deg): prior heading not used"
             if not o.enabled
             else f"heading held by the first prior ({math.degrees(sig):.2f} deg; GNSS pairs: "

@@ -32,6 +32,7 @@ class Network(NetworkBuilding, NetworkStatuses):
         self.frame = "first_scan"  # 'enu': the project frame is the ENU frame of the site reference
         self.heading_id: str | None = None  # ENU frame: heading observation of the first prior
         self.heading_note = ""
+        self.control_heading_sigma = float("inf")  # rad: the heading the control points give (control datum)
         self.last = None
         self.not_levelled: set[int] = set()  # scans whose prior's roll and pitch were not measured
 

@@ -1,0 +1,159 @@
+"""Control points as the datum of the block adjustment (role ``control``, core/control_datum.py): the CSV's
+role column, CRS <-> project ENU by pyproj both ways, the observations in the adjustment against ground
+truth, the datum rule (3 non-collinear, or 2 with the level), and a wrong control point named by data
+snooping with the scans left where they belong."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tls_registration.core.adjustment import BlockAdjustment
+from tls_registration.core.control_datum import ControlDatum, control_key
+from tls_registration.core.control_points import ControlPoint, ControlPointConfig, parse_control_points
+from tls_registration.core.georeference import ProjectToCrs, crs_of
+from tls_registration.core.targets import KIND_SPHERE, Target
+from tls_registration.core.transforms import delta, from_xyz_rpy, inv
+
+SITE = (49.99, 8.27, 120.0)
+
+
+def test_csv_role_column_and_errors():
+    pts = parse_control_points("name,x,y,z,sigma,role\nA,1,2,3,0.002,control\nB,4,5,6,0.003,check\n")
+    assert [(c.name, c.role, c.sigma) for c in pts] == [("A", "control", 0.002), ("B", "check", 0.003)]
+    pts = parse_control_points("name,x,y,z,role\nA,1,2,3,CONTROL\n", default_sigma=0.004)
+    assert pts[0].role == "control" and pts[0].sigma == 0.004
+    with pytest.raises(ValueError, match=r":2: role must be one of check, control, got 'datum'"):
+        parse_control_points("name,x,y,z,role\nA,1,2,3,datum\n")
+    with pytest.raises(ValueError, match="header must be"):
+        parse_control_points("name,x,y,z,role,role\nA,1,2,3,check,check\n")
+    assert ControlPointConfig.from_dict({"role": "control"}).role == "control"
+
+
+def test_crs_to_project_is_the_exact_inverse():
+    geo = ProjectToCrs(crs_of("EPSG:25832"), SITE)
+    p = np.array([[10.0, -32.0, 1.5], [0.0, 0.0, 0.0], [800.0, -650.0, 40.0]])
+    X = geo.points(p)
+    assert np.all(np.abs(geo.to_project(X) - p) < 1e-6)
+    # UTM is not the ENU frame: 800 m away the grid differs from ENU by the convergence and scale (metres)
+    assert np.linalg.norm((X[2] - X[1]) - (p[2] - p[1])) > 0.1
+
+
+def _network(rng, blunder=None, n_points=5):
+    """Five setups 10 m apart (ENU), registrations between neighbours (1 mm / 5 mdeg), inclinations, and the
+    sphere targets each setup sees within 16 m (1 mm noise); control points 2 mm. ``blunder``: (name,
+    offset) added to one point's known coordinates."""
+    truth = {
+        k: from_xyz_rpy(
+            [10.0 * k, 3.0 * math.sin(k), 0.3 * k],
+            [rng.normal(0, 0.01), rng.normal(0, 0.01), rng.uniform(-math.pi, math.pi)],
+        )
+        for k in range(5)
+    }
+    X = np.array([[5.0, 4.0, 1.5], [15.0, -4.0, 1.3], [25.0, 5.0, 1.7], [35.0, -3.0, 1.4], [40.0, 6.0, 1.6]])[:n_points]
+    ba = BlockAdjustment()
+    ba.set_datum("control")
+    for k, T in truth.items():
+        ba.add_scan(k, from_xyz_rpy(T[:3, 3] + rng.normal(0, 0.03, 3), [0, 0, 0]) @ _rot(T))  # GNSS-like start
+        roll, pitch = _roll_pitch(T)
+        ba.add_inclination(k, roll + rng.normal(0, 1e-4), pitch + rng.normal(0, 1e-4), sigma_deg=math.degrees(1e-4))
+    for k in range(4):
+        cov = np.diag([1e-3] * 3 + [math.radians(0.005)] * 3) ** 2
+        Tm = inv(truth[k]) @ truth[k + 1]
+        e = rng.multivariate_normal(np.zeros(6), cov)
+        ba.add_registration(k, k + 1, from_xyz_rpy(e[:3], [0, 0, 0]) @ _expm(e[3:]) @ Tm, cov)
+    known = X + rng.normal(0, 0.002, X.shape)
+    if blunder is not None:
+        known[int(blunder[0][1:])] += blunder[1]
+    pts = [ControlPoint(f"C{j}", known[j], 0.002) for j in range(len(X))]
+    cd = ControlDatum(pts, known, ControlPointConfig(role="control"))
+    for k, T in truth.items():
+        tg = []
+        for x in X:
+            p = inv(T)[:3, :3] @ x + inv(T)[:3, 3]
+            if np.linalg.norm(p) < 16.0:
+                tg.append(Target(p + rng.normal(0, 0.001, 3), np.eye(3) * 1e-6, KIND_SPHERE, 40, 0.0725, 0.001))
+        cd.set_targets(k, tg)
+    return truth, ba, cd
+
+
+def _rot(T):
+    R = np.eye(4)
+    R[:3, :3] = T[:3, :3]
+    return R
+
+
+def _expm(phi):
+    from scipy.spatial.transform import Rotation
+
+    R = np.eye(4)
+    R[:3, :3] = Rotation.from_rotvec(phi).as_matrix()
+    return R
+
+
+def _roll_pitch(T):
+    u = T[:3, :3].T[:, 2]
+    return math.atan2(u[1], u[2]), math.asin(-u[0])
+
+
+def test_control_points_hold_the_network_within_their_accuracy():
+    rng = np.random.default_rng(4)
+    truth, ba, cd = _network(rng)
+    added = cd.enter(ba)
+    assert len([a for a in added if a.startswith("target")]) == sum(len(t) for t in cd.targets.values())
+    st = cd.datum_state(ba)
+    assert st["holds_datum"] and st["n"] == 5 and st["spread_m"] > 3.0
+    res = ba.solve()
+    assert not res.rejected
+    for k, T in truth.items():
+        e = delta(T, res.poses[k])
+        assert np.linalg.norm(e[:3]) < 0.004, (k, e)  # 2 mm control points, 1 mm targets
+        sig = np.sqrt(np.diag(res.pose_cov[k]))
+        assert np.all(np.abs(e) < 5 * sig + 1e-9), (k, e, sig)  # no confidently wrong pose
+    rep = cd.evaluate(res.poses, ba)
+    assert rep["ok"] and rep["table"]["n"] == len(rep["rows"]) > 5 and not rep["rejected"]
+    assert max(r["dist"] for r in rep["rows"]) < 0.01 and rep["datum"]["holds_datum"]
+    # entering again adds nothing: matches are kept
+    assert cd.enter(ba) == []
+
+
+def test_datum_rule_three_non_collinear_or_two_with_the_level():
+    ba = BlockAdjustment()
+    pts = [ControlPoint("A", np.array([0.0, 0, 0]), 0.002), ControlPoint("B", np.array([10.0, 0, 0]), 0.002)]
+    pts.append(ControlPoint("C", np.array([20.0, 0.01, 0]), 0.002))  # on the line A-B
+    cd = ControlDatum(pts, np.array([c.X for c in pts]), ControlPointConfig(role="control"))
+    ba.add_scan(0, np.eye(4))
+    cd.set_targets(0, [Target(c.X.copy(), np.eye(3) * 1e-6, KIND_SPHERE, 40, 0.0725, 0.001) for c in pts[:2]])
+    cd.enter(ba)
+    st = cd.datum_state(ba)
+    assert st["n"] == 2 and not st["holds_datum"]  # two points, no level
+    ba.add_inclination(0, 0.0, 0.0)
+    st = cd.datum_state(ba)
+    assert st["holds_datum"] and st["levelled"] and abs(st["heading_sigma_rad"] - math.sqrt(2) * 0.002 / 10) < 1e-12
+    ba2 = BlockAdjustment()
+    ba2.add_scan(0, np.eye(4))
+    cd2 = ControlDatum(pts, np.array([c.X for c in pts]), ControlPointConfig(role="control"))
+    cd2.set_targets(0, [Target(c.X.copy(), np.eye(3) * 1e-6, KIND_SPHERE, 40, 0.0725, 0.001) for c in pts])
+    cd2.enter(ba2)
+    assert not cd2.datum_state(ba2)["holds_datum"]  # three collinear points without the level
+
+
+def test_a_wrong_control_point_is_named_and_the_scans_stay():
+    """C2 is 4 cm off in the file (within the 10 cm gate, so it is matched): data snooping removes its
+    coordinates - the point is named - and not a registration; the poses stay within millimetres."""
+    rng = np.random.default_rng(5)
+    truth, ba, cd = _network(rng, blunder=("C2", np.array([0.03, -0.025, 0.0])))
+    cd.enter(ba)
+    res = ba.solve()
+    assert res.rejected[0] == control_key("C2"), res.rejected
+    assert not any(ba.obs[r].kind == "registration" for r in res.rejected)
+    for k, T in truth.items():
+        assert np.linalg.norm(delta(T, res.poses[k])[:3]) < 0.005, k
+    rep = cd.evaluate(res.poses, ba)
+    assert [r["control_point"] for r in rep["rejected"]] == ["C2"]
+    c2 = [r for r in rep["rows"] if r["target"] == "C2"]
+    assert c2 and all(not r["used"] and "C2" in r["rejected"] for r in c2)
+    assert all(r["target"] != "C2" for r in rep["rows"] if r["used"]) and rep["table"]["n"] > 5
+    assert all(0.02 < r["dist"] < 0.06 for r in c2)  # the blunder shows in its residuals
