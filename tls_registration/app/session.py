@@ -27,16 +27,16 @@ import numpy as np
 from ..core import prealignment
 from ..core.adjustment import relative_covariances
 from ..core.config import ConfigError, site_reference_of
+from ..core.control_datum import ControlDatum
 from ..core.feedback import PoseUpdates, relative_of
 from ..core.georeference import GeoreferenceError, ProjectToCrs, crs_of, crs_poses
 from ..core.merged_map import MergedMap
-from ..core.quality import control_point_table
 from ..core.network import Network, NetworkState
+from ..core.quality import control_point_table
 from ..core.registration import RegistrationStage
 from ..core.scan import PLACED, Scan, scan_id
 from ..core.settings import Settings
 from ..io import messages as M
-from ..core.control_datum import ControlDatum
 from ..io.control_points import control_points_of
 from ..io.outputs import NetworkOutputs, map_cloud
 from . import records
