@@ -157,3 +157,17 @@ def test_a_wrong_control_point_is_named_and_the_scans_stay():
     assert c2 and all(not r["used"] and "C2" in r["rejected"] for r in c2)
     assert all(r["target"] != "C2" for r in rep["rows"] if r["used"]) and rep["table"]["n"] > 5
     assert all(0.02 < r["dist"] < 0.06 for r in c2)  # the blunder shows in its residuals
+
+
+def test_in_a_first_scan_frame_they_are_check_points_after_a_rigid_fit():
+    """Where the project frame is the levelled first scan (no GNSS fix at the first scan), the control points
+    cannot be the datum: as check points (their ENU coordinates) the rigid fit finds the frame and the
+    residuals stay at the targets' noise."""
+    rng = np.random.default_rng(6)
+    truth, ba, cd = _network(rng)
+    T_p_enu = inv(truth[0])  # project = first scan's frame
+    poses = {k: T_p_enu @ T for k, T in truth.items()}
+    rep = cd.as_check().evaluate(poses)
+    assert rep["ok"] and rep["role"] == "check" and rep["fit"]["n_distinct"] == 5
+    assert np.allclose(rep["fit"]["T_control_project"], truth[0], atol=5e-3)
+    assert max(r["dist"] for r in rep["rows"]) < 0.01

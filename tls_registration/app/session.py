@@ -32,7 +32,6 @@ from ..core.feedback import PoseUpdates, relative_of
 from ..core.georeference import GeoreferenceError, ProjectToCrs, crs_of, crs_poses
 from ..core.merged_map import MergedMap
 from ..core.network import Network, NetworkState
-from ..core.quality import control_point_table
 from ..core.registration import RegistrationStage
 from ..core.scan import PLACED, Scan, scan_id
 from ..core.settings import Settings
@@ -108,6 +107,7 @@ class Session:
         # None without control_points.file; check points, or the control datum (role control)
         self.control = control_points_of(self.params, self.georeference)
         self.control_report: dict | None = None
+        self._control_check = None  # the control points as check points when they cannot be the datum
         self.pose_updates = PoseUpdates.from_params(self.params)
         try:
             self.outputs = NetworkOutputs(self.settings.outputs, self.network.limit_mm)
@@ -299,18 +299,17 @@ class Session:
         if not isinstance(self.control, ControlDatum):
             self.control_report = self.control.evaluate(poses)
         elif self.network.frame != "enu":
-            self.control_report = {
-                "role": "control",
-                "file": self.control.source,
-                "n_control_points": len(self.control.points),
-                "n_targets": 0,
-                "method": "control points as the datum of the adjustment",
-                "matching": "-",
-                "rows": [],
-                "table": control_point_table([]),
-                "ok": False,
-                "reason": "the project frame is the levelled first scan (no GNSS fix at the first scan, "
-                "prealignment.project_frame 'auto'): control points in the site's CRS not used",
+            # 'auto' without a GNSS fix at the first scan: the project frame is the levelled first scan, not
+            # the frame of the control points; they are check points after a rigid fit (in their ENU
+            # coordinates), said so in the report
+            if self._control_check is None:
+                self._control_check = self.control.as_check()
+            self.control_report = self._control_check.evaluate(poses) | {
+                "role": "check",
+                "note": "control_points.role 'control' not applied: the project frame is the levelled first "
+                "scan (no GNSS fix at the first scan with prealignment.project_frame 'auto'), not the ENU "
+                "frame of the site the control points are in; they are check points after a rigid fit "
+                "(their coordinates taken into the site's ENU frame by pyproj)",
             }
         else:
             self.control_report = self.control.evaluate(poses, self.network.ba)

@@ -18,7 +18,8 @@ the adjustment's.
 Datum. The control points hold the network (``datum_state``) once at least 3 distinct non-collinear
 points (spread about their best line >= ``min_spread_m``) are observed in the adjustment, or 2 (horizontal
 baseline >= ``min_spread_m``) with the inclinometers' level (inclinations in the adjustment); before that
-the datum is the ENU frame's as without control points: the GNSS fixes and the first prior's heading.
+the datum is the ENU frame's as without control points - the GNSS fixes and the first prior's heading -
+and the control points seen so far are observations beside them.
 Once the control points hold it the prior's heading is no longer used (core/network/building.py
 ``weak_heading``: the heading sigma the control points give, sigma_xy sqrt(2) / baseline of the widest
 pair).
@@ -43,11 +44,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .control_points import ControlPoint, ControlPointConfig
+from .control_points import ControlPoint, ControlPointCheck, ControlPointConfig
 from .quality import control_point_table
 from .scan import scan_id
 from .targets import Target
@@ -97,6 +98,15 @@ class ControlDatum:
 
     def set_targets(self, scan: int, targets: list[Target]) -> None:
         self.targets[int(scan)] = list(targets)
+
+    def as_check(self) -> ControlPointCheck:
+        """The same points as check points after a rigid fit (core/control_points.py), in their project ENU
+        coordinates (exact, no scale factor of the CRS in the fit), sharing the targets: for a run whose
+        project frame is not the ENU frame (the levelled first scan), where they cannot be the datum."""
+        pts = [ControlPoint(c.name, x, c.sigma, "check") for c, x in zip(self.points, self.X)]
+        chk = ControlPointCheck(pts, replace(self.cfg, role="check"), self.source)
+        chk.targets = self.targets
+        return chk
 
     # ------------------------------------------------------------ into the adjustment
     def enter(self, ba, scans: set[int] | None = None) -> list[str]:
@@ -169,8 +179,9 @@ class ControlDatum:
             "holds_datum": bool(holds),
             "heading_sigma_rad": math.sqrt(2.0) * sig / base if holds and base > 0 else math.inf,
             "rule": f">= 3 distinct non-collinear control points (spread about their line >= {self.min_spread_m} "
-            f"m) or 2 (baseline >= {self.min_spread_m} m) with the inclinometers' level; else the datum of the ENU "
-            "frame without control points (GNSS fixes, the first prior's heading)",
+            f"m) or 2 (baseline >= {self.min_spread_m} m) with the inclinometers' level; before that the datum of the "
+            "ENU frame without control points (GNSS fixes, the first prior's heading), the control points seen so "
+            "far observations beside them",
         }
 
     # ------------------------------------------------------------ residuals

@@ -86,6 +86,8 @@ def control_point_section(cp: dict | None) -> str:
         f"{cp['n_targets']} targets extracted from the registered scans; role <b>{e(cp['role'])}</b>.</p>"
         f"<p><b>Method:</b> {e(cp['method'])}.<br><b>Matching:</b> {e(cp['matching'])}.</p>"
     )
+    if cp.get("note"):
+        head += f"<p><b>Note:</b> {e(cp['note'])}.</p>"
     if not cp.get("ok"):
         return head + f"<p><b>No residual table:</b> {e(cp.get('reason', ''))}</p>"
     if fit is not None:
