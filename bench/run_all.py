@@ -23,6 +23,11 @@ BENCHES = [
     ("icp", "Pairwise ICP: ~300k-point pairs, start 300 mm / 3 deg off (issue 5)", ["bench/bench_icp.py"]),
     ("adjustment", "Block adjustment: loop closure and scale (issue 6)", ["bench/bench_adjustment.py"]),
     (
+        "georeference",
+        "Georeferencing: control points in EPSG:25832 as the datum of the block adjustment (issue 19)",
+        ["bench/bench_georeference.py"],
+    ),
+    (
         "prealignment",
         "Prealignment accuracy and covariance honesty, NEES (issue 4)",
         ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"],

@@ -284,8 +284,11 @@ class Session:
             net = self.network
             placed = {k for k, s in net.scans.items() if s.status != "failed" and s.placed_by != "prior"}
             self.control.enter(net.ba, placed)
+            self.control.retest(net.ba)  # a good point removed while the network was weak (masking)
             net.control_heading_sigma = self.control.datum_state(net.ba)["heading_sigma_rad"]
         self.state = self.network.adjust()
+        if isinstance(self.control, ControlDatum):
+            self.control.after_solve(self.network.ba)
         self.check_control_points()
         return self.state
 

@@ -27,7 +27,10 @@ pair).
 Blunders. A wrong control point (a coordinate off in the file, a target moved since the survey) disagrees
 with every scan that sees its target: the largest normalised residual is that of its control coordinates,
 which data snooping (core/adjustment/snooping.py) removes - the point is named (``rejected``), the scans
-are not moved by it. A point seen from one scan only has no redundancy of its own (its target observation
+are not moved by it. While the network is weak a wrong point can push the largest residual onto a good
+neighbour (masking), so a control point removed is tested again at every adjustment with newer
+observations than its removal (``retest``): taken out of the removals before the solve, removed again by
+its data snooping if it is still the worst, else restored (``restored``). A point seen from one scan only has no redundancy of its own (its target observation
 and its coordinates cannot be told apart; listed as 'uncontrolled' by the adjustment).
 
 Matching. A target of a scan with a pose in the adjustment is matched to the nearest control or check
@@ -95,6 +98,8 @@ class ControlDatum:
         self.targets: dict[int, list[Target]] = {}
         self.matches: dict[tuple[int, int], _Match] = {}
         self.last: dict | None = None
+        self.restored: list[str] = []  # control points removed while the network was weak, then restored
+        self._retested: list[str] = []
 
     def set_targets(self, scan: int, targets: list[Target]) -> None:
         self.targets[int(scan)] = list(targets)
@@ -150,6 +155,26 @@ class ControlDatum:
         oid = ba.add_target_observation(s, key, t.centre, t.covariance, id=f"target {c.name} in {scan_id(s)}")
         self.matches[(s, k)] = _Match(s, k, j, oid)
         return ids + [oid]
+
+    def retest(self, ba) -> list[str]:
+        """The control points removed by data snooping before the newest observations were added, taken
+        out of ``ba.rejected`` for the next solve to test again (module docstring); returns their keys."""
+        out = []
+        for c in self.points:
+            key = control_key(c.name)
+            ev = ba.rejected.get(key)
+            if ev is not None and ev.get("n_observations", 0) < ba.observations_added:
+                del ba.rejected[key]
+                out.append(key)
+        self._retested = out
+        return out
+
+    def after_solve(self, ba) -> None:
+        """The re-tested control points the solve kept: restored (named in the report)."""
+        for key in getattr(self, "_retested", []):
+            if key not in ba.rejected and key not in self.restored:
+                self.restored.append(key.removeprefix("control point "))
+        self._retested = []
 
     # ------------------------------------------------------------ the datum
     def datum_state(self, ba) -> dict:
@@ -225,6 +250,7 @@ class ControlDatum:
             "table": control_point_table(used),
             "check": {"rows": rows["check"], "table": control_point_table(rows["check"])},
             "rejected": rejected,
+            "restored": [n for n in self.restored if control_key(n) not in ba.rejected],
             "fit": None,
             "unmatched_targets": [
                 {

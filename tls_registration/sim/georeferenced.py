@@ -47,15 +47,18 @@ def georeferenced_campaign(
     roles: dict | None = None,
     offsets: dict | None = None,
     params_base: str = "config/urban_outdoor.yaml",
+    campaign: Campaign | None = None,
+    control_points: bool = True,
 ) -> GeoreferencedRun:
     """Simulate ``courtyard_georef`` (its first ``n_setups``), write the bag, the control points in ``crs``
     (``roles``: name -> 'control' / 'check'; ``offsets``: name -> (dE, dN, dU) m added to a point in the
-    file, a blunder) and the params file."""
+    file, a blunder) and the params file. ``campaign``: one simulated before (its bag is written again);
+    ``control_points`` False: the same params without them (the GNSS-only datum, for comparison)."""
     from ..io.params import load_params
 
     d = Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
-    camp = simulate_campaign("courtyard_georef", seed=seed, points_per_scan=points_per_scan)
+    camp = campaign or simulate_campaign("courtyard_georef", seed=seed, points_per_scan=points_per_scan)
     if n_setups is not None:
         camp = camp.first(n_setups)
     bag = d / "georef.mcap"
@@ -73,7 +76,8 @@ def georeferenced_campaign(
     p = load_params(params_base)
     p["site"] = asdict(camp.site) | {"crs": crs}
     p["prealignment"] = {**(p.get("prealignment") or {}), "project_frame": "auto"}
-    p["control_points"] = {"file": str(cp), "role": "control"}
+    if control_points:
+        p["control_points"] = {"file": str(cp), "role": "control"}
     params = d / "georef.yaml"
     params.write_text(yaml.safe_dump({"/**": {"ros__parameters": p}}))
     return GeoreferencedRun(camp, bag, params, cp, crs)

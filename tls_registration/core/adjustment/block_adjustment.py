@@ -122,6 +122,11 @@ class BlockAdjustment:
             c = self._critical_w = (self.alpha0, float(chi2.ppf(1.0 - self.alpha0, 1) ** 0.5))
         return c[1]
 
+    @property
+    def observations_added(self) -> int:
+        """How many observations were added so far (the order number of the newest)."""
+        return self._n_put
+
     def _add_scan(self, k):
         if k not in self._scan_set:
             self._scan_set.add(k)
