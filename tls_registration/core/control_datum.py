@@ -30,8 +30,8 @@ which data snooping (core/adjustment/snooping.py) removes - the point is named (
 are not moved by it. While the network is weak a wrong point can push the largest residual onto a good
 neighbour (masking), so a control point removed is tested again at every adjustment with newer
 observations than its removal (``retest``): taken out of the removals before the solve, removed again by
-its data snooping if it is still the worst, else restored (``restored``). A point seen from one scan only has no redundancy of its own (its target observation
-and its coordinates cannot be told apart; listed as 'uncontrolled' by the adjustment).
+its data snooping if it is still the worst, else restored (``restored``). A point seen from one scan only
+has no redundancy of its own (its target observation and its coordinates cannot be told apart).
 
 Matching. A target of a scan with a pose in the adjustment is matched to the nearest control or check
 point within ``match_gate_m`` of it, ``X = T_project_scan p``; each point at most once per scan (the
