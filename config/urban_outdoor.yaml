@@ -42,6 +42,6 @@
       max_rms_m: 0.005            # plane / sphere fit RMS above this: not the modelled shape
       sphere_radii_m: [0.0725]    # known sphere targets (145 mm); a fitted radius must be within 15 mm
     control_points:           # core/control_points.py; `process/run --control-points CSV` sets file
-      file: ''                # CSV name,x,y,z[,sigma] (m); '' = no control points
-      role: check             # check points after a rigid fit project -> control (the only role so far)
+      file: ''                # CSV name,x,y,z[,sigma][,role] (m); '' = no control points
+      role: check             # check: check points after a rigid fit project -> control; control: the datum of the adjustment (coordinates in site.crs, ENU project frame; core/control_datum.py)
       match_gate_m: 0.1       # a target matches the nearest control point within this distance

@@ -19,6 +19,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -205,8 +206,11 @@ def cmd_simulate(a) -> int:
         print(f"scanner profile: {pf}")
     if getattr(camp, "control_points", None):
         cp = Path(a.out).with_suffix(".control_points.csv")
-        camp.write_control_points_csv(cp)
-        print(f"control points: {cp}")
+        crs = getattr(a, "control_points_crs", None)
+        camp.write_control_points_csv(
+            cp, crs=crs, roles={c["name"]: "control" for c in camp.control_points} if crs else None
+        )
+        print(f"control points: {cp}" + (f" ({crs}; site: {asdict(camp.site)})" if crs else ""))
     print(
         f"simulated {len(camp.scans)} setups of scene {camp.scene_name} in {t1 - t0:.1f} s; wrote {a.out} "
         f"({Path(a.out).stat().st_size / 1e6:.1f} MB): " + ", ".join(f"{k} {v}" for k, v in counts.items())
@@ -424,6 +428,13 @@ def _add_simulate_parser(sub, argv) -> None:
         choices=PROFILE_NAMES,
         help="scanner profile (sim/scanner_profiles.py; README 'Scanner profiles'): %(choices)s; 'random' draws "
         "one from issue 18's ranges with --seed (written to BAG's .scanner_profile.json with its noise model)",
+    )
+    p.add_argument(
+        "--control-points-crs",
+        metavar="EPSG:nnnn",
+        help="write the scene's control points in this projected CRS (the scene's world frame is the ENU frame of "
+        "its site reference) with the role 'control', for a georeferenced run (README 'Control points as the "
+        "datum'); default: in the project frame, as check points",
     )
     p.set_defaults(fn=cmd_simulate)
 
