@@ -34,6 +34,7 @@ def test_scan_positions_in_the_crs_within_the_control_points_accuracy(run):
     assert s["registered"] == N
     poses = json.loads((out / "poses.json").read_text())
     assert poses["project_frame"] == "enu" and poses["crs"]["code"] == "EPSG:25832"
+    assert poses["crs"]["datum"]["holds_datum"] and poses["crs"]["datum"]["control_points"] == ["GCP0", "GCP1", "GCP2"]
     truth = r.truth_in_crs()
     for sc, p, t in zip(poses["scans"], poses["crs"]["scans"], truth):
         e = np.array(p["position"]) - t

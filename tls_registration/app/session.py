@@ -355,6 +355,16 @@ class Session:
                 frame["site_reference"]["crs"] = self.site.crs
                 placed = [(s.id, s.T) for s in st.scans if s.T is not None and s.status in PLACED]
                 frame["crs"] = crs_poses(self.georeference, placed)
+                if isinstance(self.control, ControlDatum) and self.control.last is not None:
+                    d = self.control.last["datum"]
+                    frame["crs"]["datum"] = {
+                        "control_points": d["control_points"],
+                        "holds_datum": d["holds_datum"],
+                        "rejected": [r["control_point"] for r in self.control.last["rejected"]],
+                        "file": self.control.source,
+                        "method": "control points in the CRS as weighted observations of the block adjustment "
+                        "(core/control_datum.py); " + d["rule"],
+                    }
         last = self.network.last
         offsets = {} if last is None else last.inclinometer_offsets
         return frame | {

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..adjustment import RHO_MGON
@@ -131,8 +133,10 @@ class NetworkStatuses:
             s.status = "registered"
             s.reason = (
                 (
-                    "first scan; project frame = ENU of the site reference, datum held by the GNSS fixes "
-                    "and inclinations; " + self.heading_note
+                    "first scan; project frame = ENU of the site reference, datum held by the "
+                    + ("control points, " if math.isfinite(self.control_heading_sigma) else "")
+                    + "GNSS fixes and inclinations; "
+                    + self.heading_note
                 )
                 if self.frame == "enu"
                 else "datum: defines the project frame (position and heading; roll and pitch from the inclinometers)"
