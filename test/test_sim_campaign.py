@@ -161,7 +161,17 @@ def test_scaled_and_loop_campaigns():
 
 @pytest.mark.parametrize(
     "name",
-    ["two_rooms", "small_interior", "large_hall", "corridor", "courtyard", "sparse_outdoor", "targets", "loop_block"],
+    [
+        "two_rooms",
+        "small_interior",
+        "large_hall",
+        "corridor",
+        "courtyard",
+        "courtyard_georef",
+        "sparse_outdoor",
+        "targets",
+        "loop_block",
+    ],
 )
 def test_yaml_files_match_builders(name):
     from tls_registration.sim.scenes import SCENE_DIR

@@ -13,7 +13,7 @@ from typing import Any
 
 from .halls import corridor, large_hall, loop_block
 from .model import BUILDERS, ControlPoint, Primitive, Scene, SetupSpec
-from .outdoor import courtyard, sparse_outdoor
+from .outdoor import courtyard, courtyard_georef, sparse_outdoor
 from .primitives import box, cylinder, disc, ground, sphere, square, wall, wall_with_openings
 from .rooms import small_interior, targets, two_rooms
 from .scaled import scaled_interior
@@ -40,6 +40,7 @@ __all__ = [
     "large_hall",
     "corridor",
     "courtyard",
+    "courtyard_georef",
     "sparse_outdoor",
     "targets",
     "scaled_interior",
@@ -56,6 +57,7 @@ BUILDERS.update(
         "large_hall": large_hall,
         "corridor": corridor,
         "courtyard": courtyard,
+        "courtyard_georef": courtyard_georef,
         "sparse_outdoor": sparse_outdoor,
         "targets": targets,
         "scaled_interior": scaled_interior,

@@ -1,6 +1,7 @@
 name: courtyard_georef
-description: 'The courtyard with ten 145 mm sphere targets on poles along the walk, surveyed as control points (2 mm): the
-  georeferenced campaign (control points in a projected CRS, issue 19)'
+description: 'The courtyard with ten 145 mm sphere targets on poles along the walk, each surveyed as a control point (2 mm):
+  the georeferenced campaign of issue 19 (control points in a projected CRS; the scene''s world frame is the ENU frame of
+  its site reference, sim/georeferenced.py).'
 sky_open: true
 rtk: true
 people_per_scan: 2

@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from .model import Primitive, Scene, SetupSpec
+from .model import ControlPoint, Primitive, Scene, SetupSpec
 from .parts import summary
-from .primitives import box, cylinder, ground, wall
+from .primitives import box, cylinder, ground, sphere, wall
 
 
 def _facade(
@@ -100,6 +100,35 @@ def courtyard(people_per_scan: int = 2) -> Scene:
         people_per_scan=people_per_scan,
         description=summary(courtyard),
     )
+
+
+#: sphere targets (145 mm) on poles of the georeferenced courtyard: 5-7 m from the setups along the walk
+GEOREF_TARGETS = [
+    (7.8, -27.0, 1.5),
+    (12.3, -17.0, 1.4),
+    (7.8, -6.0, 1.6),
+    (12.5, 2.5, 1.5),
+    (23.0, 3.0, 1.5),
+    (32.0, 12.0, 1.5),
+    (23.0, 15.0, 1.4),
+    (13.0, 21.0, 1.5),
+    (4.0, 11.0, 1.6),
+    (31.5, 21.0, 1.6),
+]
+
+
+def courtyard_georef(people_per_scan: int = 2) -> Scene:
+    """The courtyard with ten 145 mm sphere targets on poles along the walk, each surveyed as a control
+    point (2 mm): the georeferenced campaign of issue 19 (control points in a projected CRS; the scene's
+    world frame is the ENU frame of its site reference, sim/georeferenced.py)."""
+    sc = courtyard(people_per_scan)
+    for k, (x, y, z) in enumerate(GEOREF_TARGETS):
+        sc.primitives.append(sphere((x, y, z), 0.0725, 3.0, f"sphere{k}"))
+        sc.primitives.append(cylinder(x, y, 0.012, 0.0, z - 0.0725, -10.0, name=f"sphere{k}_pole"))
+        sc.control_points.append(ControlPoint(f"GCP{k}", (x, y, z), 0.002))
+    sc.name = "courtyard_georef"
+    sc.description = summary(courtyard_georef)
+    return sc
 
 
 def sparse_outdoor(n_trees: int = 30, seed: int = 3, people_per_scan: int = 0) -> Scene:
