@@ -171,3 +171,22 @@ def test_in_a_first_scan_frame_they_are_check_points_after_a_rigid_fit():
     assert rep["ok"] and rep["role"] == "check" and rep["fit"]["n_distinct"] == 5
     assert np.allclose(rep["fit"]["T_control_project"], truth[0], atol=5e-3)
     assert max(r["dist"] for r in rep["rows"]) < 0.01
+
+
+def test_matched_from_metres_off_as_with_standalone_gnss():
+    """Start poses 2.5 m and 1 deg off (standalone GNSS), far beyond the 10 cm gate: the rigid fit over
+    triangles of targets finds the frame, the targets are matched, and the control observations pull the
+    network onto the points."""
+    rng = np.random.default_rng(7)
+    truth, ba, cd = _network(rng)
+    off = from_xyz_rpy([2.0, -1.5, 0.3], [0.0, 0.0, math.radians(1.0)])
+    for k in truth:
+        ba.poses[k] = off @ ba.poses[k]
+    added = cd.enter(ba)
+    assert len([a for a in added if a.startswith("target")]) == sum(len(t) for t in cd.targets.values())
+    res = ba.solve()
+    assert not res.rejected
+    for k, T in truth.items():
+        e = delta(T, res.poses[k])
+        assert np.linalg.norm(e[:3]) < 0.006, (k, e)  # metres off at the start, millimetres at the end
+        assert np.all(np.abs(e) < 5 * np.sqrt(np.diag(res.pose_cov[k])) + 1e-9), (k, e)

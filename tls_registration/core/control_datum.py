@@ -34,9 +34,12 @@ its data snooping if it is still the worst, else restored (``restored``). A poin
 has no redundancy of its own (its target observation and its coordinates cannot be told apart).
 
 Matching. A target of a scan with a pose in the adjustment is matched to the nearest control or check
-point within ``match_gate_m`` of it, ``X = T_project_scan p``; each point at most once per scan (the
-nearer target). A match is kept (not re-decided at every adjustment); a target matched to nothing is
-retried with the next adjustment's pose and listed as a tie point only.
+point within ``match_gate_m`` of it, ``X = T_0 T_project_scan p``; each point at most once per scan (the
+nearer target). ``T_0`` is the identity, or the rigid fit project -> control points of the check points
+(core/control_points.py: triangles of equal side lengths) once that matches 3 points: with standalone
+GNSS the ENU poses are metres off the points (a target is matched when either puts it within the gate).
+A match is kept (not re-decided at every adjustment); a target matched to nothing is retried with the
+next adjustment's pose and listed as a tie point only.
 
 Residuals (guide Figure 31), per matched target after each adjustment:
 ``d = crs(T_project_scan p) - X_known`` in the CRS's axes (m): control points (in the adjustment) and check
@@ -100,6 +103,7 @@ class ControlDatum:
         self.last: dict | None = None
         self.restored: list[str] = []  # control points removed while the network was weak, then restored
         self._retested: list[str] = []
+        self._finder: ControlPointCheck | None = None  # the rigid fit the matching starts from
 
     def set_targets(self, scan: int, targets: list[Target]) -> None:
         self.targets[int(scan)] = list(targets)
@@ -118,24 +122,36 @@ class ControlDatum:
         """Match the targets of the scans with a pose in ``ba`` (``scans``: only these, e.g. the registered
         ones) and add the new control observations to it; returns the ids added."""
         added = []
-        for s in sorted(self.targets):
-            T = ba.poses.get(s)
-            if T is None or (scans is not None and s not in scans):
-                continue
+        poses = {s: T for s, T in ba.poses.items() if s in self.targets and (scans is None or s in scans)}
+        T0 = self._frame_start(poses)
+        for s in sorted(poses):
             todo = [k for k in range(len(self.targets[s])) if (s, k) not in self.matches]
             taken = {m.point for m in self.matches.values() if m.scan == s}
-            for k, j in self._match(s, T, todo, taken):
+            for k, j in self._match(s, [poses[s], T0 @ poses[s]], todo, taken):
                 added += self._add(ba, s, k, j)
         return added
 
-    def _match(self, s: int, T: np.ndarray, todo: list[int], taken: set[int]) -> list[tuple[int, int]]:
+    def _frame_start(self, poses: dict) -> np.ndarray:
+        """The transform project -> control points the matching starts from: the rigid fit of
+        core/control_points.py (from the last fit, the identity or triangles of equal side lengths) once it
+        matches >= 3 non-collinear points, else the identity. In an RTK run it is the identity within
+        millimetres; standalone GNSS puts the first scans metres off the points, beyond the gate - the
+        control observations then pull the network onto them."""
+        if self._finder is None:
+            self._finder = self.as_check()
+        rep = self._finder.evaluate(poses)
+        return np.asarray(rep["fit"]["T_control_project"], float) if rep.get("ok") else np.eye(4)
+
+    def _match(self, s: int, Ts: list[np.ndarray], todo: list[int], taken: set[int]) -> list[tuple[int, int]]:
         """(target index, point index) of the scan's targets ``todo`` within the gate of a point not yet
-        ``taken`` in this scan; one target per point, the nearer."""
+        ``taken`` in this scan, placed with the nearer of the poses ``Ts``; one target per point, the
+        nearer."""
         if not todo or not len(self.X):
             return []
         P = np.array([self.targets[s][k].centre for k in todo])
-        Y = P @ T[:3, :3].T + T[:3, 3]
-        D = np.linalg.norm(Y[:, None, :] - self.X[None], axis=2)
+        D = np.min(
+            [np.linalg.norm((P @ T[:3, :3].T + T[:3, 3])[:, None, :] - self.X[None], axis=2) for T in Ts], axis=0
+        )
         best: dict[int, tuple[float, int]] = {}
         for i, k in enumerate(todo):
             j = int(D[i].argmin())
