@@ -5,7 +5,9 @@ ETRS89 / UTM 32N (EPSG:25832), processed offline.
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python bench/bench_georeference.py [--pps 600000]
 
 Runs: (a) GNSS fixes only (no control points: the ENU datum as before); (b) seven control points as the
-datum, three check points; (c) as (b) with control point GCP1 4 cm off in the file (a blunder). Prints per
+datum, three check points; (c) as (b) with control point GCP1 4 cm off in the file (a blunder); (d), (e):
+(a) and (b) with standalone GNSS (sensor profile 'standalone': metres), where the targets are beyond the
+matching gate until the rigid fit over triangles of targets finds the control points. Prints per
 run the scan positions in the CRS against the simulated truth (PROJ's transform of the true origins), the
 count of confidently wrong poses (error > 5 sigma of the stated covariance and > 5 mm / 0.05 deg), the
 residual tables of guide Figure 31 for control and check points, what data snooping removed, and whether
@@ -125,6 +127,19 @@ def main():
     total += run_one("(b) control points as the datum", ctl, base / "control" / "out")["wrong"]
     bl = georeferenced_campaign(base / "blunder", campaign=camp, roles=CHECK, offsets={"GCP1": (0.03, -0.025, 0.0)})
     total += run_one("(c) as (b), GCP1 4 cm off in the file", bl, base / "blunder" / "out")["wrong"]
+    from tls_registration.sim.sensor_profiles import sensor_profile
+
+    sa = simulate_campaign(
+        "courtyard_georef", seed=a.seed, points_per_scan=a.pps, sensor_config=sensor_profile("standalone", a.seed)
+    )
+    sa_gnss = georeferenced_campaign(base / "sa_gnss", campaign=sa, control_points=False)
+    total += run_one("(d) standalone GNSS (metres), no control points", sa_gnss, base / "sa_gnss" / "out")["wrong"]
+    sa_ctl = georeferenced_campaign(base / "sa_control", campaign=sa, roles=CHECK)
+    total += run_one(
+        "(e) standalone GNSS, control points as the datum (matched from metres off)",
+        sa_ctl,
+        base / "sa_control" / "out",
+    )["wrong"]
     import laspy
     from pyproj import CRS
 
@@ -139,7 +154,7 @@ def main():
         f"LAS export of (b) in EPSG:25832: {las.header.point_count} points; the CRS read back by pyproj from the "
         f"LAS WKT: EPSG:{crs.to_epsg()} ({crs.name}); transformation: {info['transformation'][:160]}...\n"
     )
-    print(f"Confidently wrong poses over the three runs: {total}")
+    print(f"Confidently wrong poses over the five runs: {total}")
 
 
 if __name__ == "__main__":
