@@ -47,6 +47,8 @@ class RegistrationState:
     residuals: list | None = None
     w_max: float | None = None
     values: dict = field(default_factory=dict)
+    #: how far the scans move when it is removed, or put back when removed (core/adjustment/reliability.py)
+    effect: object = None
 
     @property
     def name(self) -> str:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..adjustment import RHO_MGON
+from ..adjustment.reliability import removal_effect
 from .by_prior import place_by_prior, prior_inflated, propagated, usable_prior
 from .records import evidence_text
 from .state import AdjustmentOutcome, RegistrationState, ScanState
@@ -26,6 +27,8 @@ class NetworkStatuses:
                 ev = out.snoop_by_id.get(reg.name) or self.ba.rejected.get(reg.name, {})
                 reg.reason = "removed as a blunder by data snooping: " + evidence_text(ev)
                 reg.redundancy_mean = None
+                reg.values = {k: v for k, v in reg.values.items() if not k.startswith("effect_")}
+                reg.effect = self._effect(reg)
                 continue
             o = obs.get(reg.name)
             if o is not None:
@@ -58,7 +61,9 @@ class NetworkStatuses:
                 f"{o.w_max:.2f} <= {self.ba.critical_w:.2f} (Baarda, alpha0 = {self.ba.alpha0})"
             )
         )
+        reg.effect = self._effect(reg) if reg.status == "flagged" else None
         reg.values = {
+            **self._effect_values(reg),
             "partial_redundancy_mean": f"{o.r_mean:.4f}",
             "redundancy_class": o.controlled,
             "w_max": f"{o.w_max:.3f}",
@@ -66,6 +71,23 @@ class NetworkStatuses:
             "residual_translation_mm": f"{1000 * np.linalg.norm(o.v[:3]):.3f}",
             "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}",
         }
+
+    def _effect(self, reg: RegistrationState):
+        """How far the scans move if this registration is removed (or, removed, put back): external
+        reliability in mm (core/adjustment/reliability.py); None where the last solve cannot say."""
+        try:
+            eff = removal_effect(self.ba, reg.name)
+        except (np.linalg.LinAlgError, ValueError):
+            eff = None
+        if eff is not None:
+            reg.values = {**reg.values, **self._effect_values(reg, eff)}
+        return eff
+
+    def _effect_values(self, reg: RegistrationState, eff=None) -> dict:
+        eff = eff if eff is not None else getattr(reg, "effect", None)
+        if eff is None:
+            return {}
+        return {**eff.as_values(), "effect_limit_mm": f"{self.limit_mm:.3f}"}
 
     def update_scans(self, out: AdjustmentOutcome) -> None:
         """Status, reason, pose and stationing accuracy of every scan not failed by an earlier stage."""
@@ -142,12 +164,35 @@ class NetworkStatuses:
         else:
             n_reg = sum(1 for r in regs_of.get(s.index, ()) if r.status in ("accepted", "flagged"))
             s.status = "registered"
-            s.reason = (
-                f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
-                f"{s.sigma_orientation_mgon:.2f} mgon"
+            s.reason = "; ".join(
+                [
+                    f"{n_reg} registrations; stationing accuracy {s.sigma_position_mm:.2f} mm, "
+                    f"{s.sigma_orientation_mgon:.2f} mgon"
+                ]
+                + self._quiet_notes(s, regs_of)
             )
         if s.index in self.not_levelled:
             s.reason += "; roll and pitch not measured at this setup (no still window): held by its registrations only"
+
+    def _moves(self, reg: RegistrationState, k) -> float | None:
+        """How far scan ``k`` moves (mm) when ``reg`` is removed or put back; None when unknown."""
+        eff = getattr(reg, "effect", None)
+        if eff is None or not eff.determined:
+            return None
+        return eff.position_mm.get(k)
+
+    def _quiet_notes(self, s: ScanState, regs_of: dict) -> list[str]:
+        """What is worth knowing of a placed scan but asks for nothing: a removed registration of it that
+        moves it by less than the required stationing accuracy."""
+        out = []
+        for r in regs_of.get(s.index, ()):
+            mm = self._moves(r, s.index) if r.status == "removed" else None
+            if mm is not None and mm <= self.limit_mm:
+                out.append(
+                    f"{r.name} was left out by the adjustment; with it this scan would move {mm:.2g} mm, "
+                    f"below the required {self.limit_mm:.1f} mm"
+                )
+        return out
 
     def _scan_notes(self, s: ScanState, out: AdjustmentOutcome, regs_of: dict) -> list[str]:
         """What asks for a check of a placed scan, in plain words with the numbers."""
@@ -161,9 +206,12 @@ class NetworkStatuses:
                 f"{self.limit_mm:.1f} mm (3D, 1000 sqrt(trace C_tt))"
             )
         removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
-        if removed_here:
+        # a removed registration asks for a check only when it matters: putting it back would move this
+        # scan by more than the required stationing accuracy (or the effect is unknown)
+        matters = [r for r in removed_here if self._moves(r, s.index) is None or self._moves(r, s.index) > self.limit_mm]
+        if matters:
             notes.append(
-                "a registration of this scan was removed as a blunder: " + ", ".join(r.name for r in removed_here)
+                "a registration of this scan was removed as a blunder: " + ", ".join(r.name for r in matters)
             )
         sensor_gone = [
             oid
