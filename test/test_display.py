@@ -174,8 +174,15 @@ def test_failed_scan_prior_far_and_weak_direction():
     assert "scan_0003 failed: too few points" in by["failed"][0]["t"]
     assert by["failed"][0]["lvl"] == 2 and snap["warnings"][0]["lvl"] == 2  # errors first
     assert "compass disturbed?" in by["prior_far"][0]["t"] and by["prior_far"][0]["s"] == ["scan_0001"]
+    # the adjusted scans are known to 2 mm along it (within the required 10 mm): a quiet note that says
+    # what holds them, the ICP figures one tap away
     wd = by["weak_direction"][0]
-    assert wd["s"] == ["scan_0001", "scan_0002"] and "left-right axis" in wd["t"] and "corridor" in wd["t"]
+    assert wd["lvl"] == 0 and wd["s"] == ["scan_0001", "scan_0002"] and "left-right axis" in wd["t"]
+    assert "hold" in wd["t"] and "2.0 mm" in wd["t"] and "sigma" not in wd["t"] and "sigma 12.0 mm" in wd["d"]
+    # known to 30 mm only along it: a warning with the action
+    st.on_scan_pose(stamp(2), "scan_0002", pose(6.0, 0.0), np.diag([0.03**2, 1e-6, 1e-6, 1e-8, 1e-8, 1e-8]))
+    wd = [w for w in st.snapshot()["warnings"] if w["k"] == "weak_direction"][0]
+    assert wd["lvl"] == 1 and "corridor" in wd["t"] and "3.0 cm" in wd["t"] and wd["mm"] == pytest.approx(30.0)
     assert len(snap["arrows"]) == 1 and abs(snap["arrows"][0]["dx"]) == pytest.approx(1.0)
     assert "scan_0003" not in {s["id"] for s in snap["scans"] if s["x"] is not None}  # no position known
 

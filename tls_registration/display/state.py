@@ -37,11 +37,17 @@ class DisplayState:
     """Thread-safe: the node's callbacks write, the web server's threads read snapshots."""
 
     def __init__(
-        self, max_map_points: int = 50_000, prior_far_m: float = 0.5, prior_far_deg: float = 5.0, spacing_m: float = 6.5
+        self,
+        max_map_points: int = 50_000,
+        prior_far_m: float = 0.5,
+        prior_far_deg: float = 5.0,
+        spacing_m: float = 6.5,
+        limit_mm: float = 10.0,
     ):
         self.max_map_points = int(max_map_points)
         self.prior_far_m, self.prior_far_deg = float(prior_far_m), float(prior_far_deg)
         self.default_spacing = float(spacing_m)
+        self.default_limit_mm = float(limit_mm)
         self.lock = threading.RLock()
         self.changed = threading.Condition(self.lock)
         self.revision = 0
@@ -58,6 +64,7 @@ class DisplayState:
         self.priors: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
         self.marker_pos: dict[str, tuple[float, float, str]] = {}
         self.global_test: dict = {}
+        self.limit_mm = self.default_limit_mm
         self.adjustments = 0
         self.last_adjustment_time: float | None = None
         self._map = decimate_plan(np.zeros((0, 3)))  # the old acquisition's map is not this one's
@@ -153,7 +160,9 @@ class DisplayState:
                 s.from_snapshot = True
                 seen_scans.add(name)
             elif name == "network global test":
-                self.global_test = {"passed": v.get("status") == "registered", "text": v.get("reason", "")}
+                self.global_test = {**v, "passed": v.get("status") == "registered", "text": v.get("reason", "")}
+                lim = as_float(v.get("stationing_limit_mm"))
+                self.limit_mm = lim if lim is not None and lim > 0 else self.limit_mm
         # what an earlier full snapshot said and this one does not (a restarted adjuster) is gone; scans
         # and registrations only stages have reported so far stay until the adjuster includes them
         if full:
@@ -251,6 +260,7 @@ class DisplayState:
             self.global_test,
             self.prior_far_m,
             self.prior_far_deg,
+            self.limit_mm,
         )
         warnings, guides = crew_warnings(sit)
         counts = {k: sum(1 for s in scans if s.status == k) for k in ("registered", "pending", "failed", "flagged")}
@@ -269,6 +279,7 @@ class DisplayState:
             "global": self.global_test,
             "counts": counts,
             "spacing_m": round(spacing, 2),
+            "limit_mm": self.limit_mm,
         }
 
     def _scan_rows(self, scans: list[ScanView]) -> tuple[dict, list[dict]]:

@@ -18,12 +18,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.scan import PLACED
-from .network import R_WEAK, RegView, ScanView, scan_order, translation_axis
+from .network import R_WEAK, RegView, ScanView, as_float, scan_order, translation_axis
 from .plan import plan_axis, plan_direction
 
 #: warnings of one level are listed in this order (what needs a decision on site first)
 KIND_ORDER = ["failed", "blunder", "global_test", "dead_end", "uncontrolled", "accuracy", "prior_far", "weak_direction"]
-_SIGMA = re.compile(r"sigma ([\d.]+) (mm|m|cm)")
 _ACCURACY = re.compile(r"stationing accuracy ([\d.]+) mm worse than the required ([\d.]+) mm")
 
 
@@ -48,6 +47,8 @@ class Situation:
     global_test: dict
     prior_far_m: float
     prior_far_deg: float
+    #: the required stationing accuracy (mm): a doubt that moves no scan by more is a quiet note
+    limit_mm: float = 10.0
     #: the scans placed by the adjustment, in scan order (candidates for "move closer to ...")
     placed: list[str] = field(init=False)
     #: the advised distance to the next setup, in words
@@ -71,7 +72,10 @@ class Situation:
         return None
 
 
-def warning(kind, level, subject, text, guidance="", at=None) -> dict:
+def warning(kind, level, subject, text, guidance="", at=None, details="", effect_mm=None) -> dict:
+    """A warning (level 2 or 1) or a quiet note (level 0: worth knowing, nothing to do). ``details``: the
+    statistics behind it (one tap away, never on the main view); ``effect_mm``: how far the scans would
+    move if what it is about were wrong (external reliability), None where unknown."""
     return {
         "k": kind,
         "lvl": level,
@@ -79,7 +83,20 @@ def warning(kind, level, subject, text, guidance="", at=None) -> dict:
         "t": text,
         "g": guidance,
         "at": None if at is None else [round(at[0], 3), round(at[1], 3)],
+        "d": details[:600],
+        "mm": None if effect_mm is None else round(float(effect_mm), 3),
     }
+
+
+def mm_text(mm: float) -> str:
+    """A length in mm as the crew reads it: '0.12 mm', '3.4 mm', '2.1 cm', '1.35 m'."""
+    if mm >= 1000:
+        return f"{mm / 1000:.2f} m"
+    if mm >= 100:
+        return f"{mm / 10:.0f} cm"
+    if mm >= 20:
+        return f"{mm / 10:.1f} cm"
+    return f"{mm:.2g} mm" if mm < 1 else f"{mm:.1f} mm"
 
 
 def _label(g: RegView) -> str:
@@ -102,7 +119,8 @@ def failed(sit: Situation) -> list[dict]:
             )
         else:
             gd = "scan this setup again" + (f" (it should overlap {near})" if near else "")
-        out.append(warning("failed", 2, [s.id], f"{s.id} failed: {reason or 'no reason given'}", gd, sit.at(s.id)))
+        short = re.split(r";|\s\(", reason or "no reason given", maxsplit=1)[0][:140]
+        out.append(warning("failed", 2, [s.id], f"{s.id} failed: {short}", gd, sit.at(s.id), reason))
     return out
 
 
@@ -178,20 +196,44 @@ def prior_far(sit: Situation) -> list[dict]:
 
 # ------------------------------------------------------------ registrations
 def blunders(sit: Situation) -> list[dict]:
-    """A registration the adjustment's data snooping removed."""
+    """A registration the adjustment's data snooping removed, by its effect: how far the scans would
+    move if it were put back (``effect_mm`` of the adjuster's record). Below the required stationing
+    accuracy it is a quiet note; above it (or unknown) the crew is asked to check the two scans."""
     out = []
     for g in sit.regs:
         if g.status != "removed":
             continue
+        mm = as_float(g.values.get("effect_mm"))
+        who = g.values.get("effect_scan") or g.b
+        details = "left out by data snooping: " + g.reason.replace("removed as a blunder by data snooping: ", "")
+        if mm is not None and mm <= sit.limit_mm:
+            out.append(
+                warning(
+                    "blunder",
+                    0,
+                    [g.a, g.b],
+                    f"{_label(g)} disagreed a little with the other links and was left out; with it no scan "
+                    f"would move more than {mm_text(mm)} (required {mm_text(sit.limit_mm)}): nothing to do",
+                    "",
+                    sit.mid(g),
+                    details,
+                    mm,
+                )
+            )
+            continue
+        moved = (
+            f": with it, {who} would move {mm_text(mm)} (required {mm_text(sit.limit_mm)})" if mm is not None else ""
+        )
         out.append(
             warning(
                 "blunder",
                 2,
                 [g.a, g.b],
-                f"{_label(g)} was removed as a blunder by the adjustment "
-                f"({g.reason.replace('removed as a blunder by data snooping: ', '')[:200]})",
+                f"{_label(g)} disagrees with the other links and was left out{moved}",
                 f"check {g.a} and {g.b} (a person or an object moved?); rescan one of them if in doubt",
                 sit.mid(g),
+                details,
+                mm,
             )
         )
     return out
@@ -210,10 +252,10 @@ def uncontrolled(sit: Situation) -> list[dict]:
                     "uncontrolled",
                     1,
                     [g.a, g.b],
-                    f"{_label(g)} is uncontrolled: partial redundancy {r:.2f} < {R_WEAK}, "
-                    "no other measurement checks it",
+                    f"nothing checks {_label(g)}: an error in it would go unnoticed",
                     f"add a setup that overlaps both {g.a} and {g.b}",
                     sit.mid(g),
+                    f"partial redundancy r = {r:.2f} < {R_WEAK}: no other measurement checks it",
                 )
             )
     return out
@@ -245,35 +287,91 @@ def weak_directions(sit: Situation) -> list[dict]:
             pa = sit.poses.get(g.a)
             R = pa[1][:3, :3] if pa is not None else np.eye(3)
             ax = R @ axis
-            sm = _SIGMA.search(text)
-            sig = f" (sigma {sm.group(1)} {sm.group(2)})" if sm else ""
             where = "vertically" if abs(ax[2]) > 0.8 else f"along the {plan_axis(ax[0], ax[1])} axis of the plan"
-            out.append(
-                warning(
-                    "weak_direction",
-                    1,
-                    [g.a, g.b],
-                    f"{label} is weak {where}{sig}: the scans see too little structure across it (a corridor?)",
-                    "add a setup that sees a cross wall, a door or a corner, or a target, from both",
-                    mid,
-                )
-            )
+            out.append(_weak_direction(sit, g, ax, where, text))
     return out
+
+
+def _along(sit: Situation, sid: str, ax: np.ndarray) -> float | None:
+    """The adjusted scan's 1-sigma position (mm) along the project-frame direction ``ax``; None unplaced."""
+    p = sit.poses.get(sid)
+    if p is None or sid not in sit.placed:
+        return None
+    C = np.asarray(p[2], float)[:3, :3]
+    u = ax / max(np.linalg.norm(ax), 1e-12)
+    v = float(u @ C @ u)
+    return 1000.0 * math.sqrt(v) if math.isfinite(v) and v >= 0 else None
+
+
+def _weak_direction(sit: Situation, g: RegView, ax: np.ndarray, where: str, text: str) -> dict:
+    """A weak direction of a registration, said with what holds the two scans in it: the adjusted
+    stationing accuracy along it. Within the required accuracy (the other links or the prior hold it) it
+    is a quiet note; else a warning with the action."""
+    label, mid = _label(g), sit.mid(g)
+    sig = [x for x in (_along(sit, g.a, ax), _along(sit, g.b, ax)) if x is not None]
+    worst = max(sig) if len(sig) == 2 else None
+    held = "its other links hold" if len(sit.nbrs.get(g.b, ())) > 1 else "the prior (the scanner's sensors) holds"
+    details = f"ICP: {text[:300]}"
+    if worst is not None and worst <= sit.limit_mm:
+        return warning(
+            "weak_direction",
+            0,
+            [g.a, g.b],
+            f"{label} sees little structure {where}; {held} both scans there to "
+            f"{mm_text(worst)} (required {mm_text(sit.limit_mm)})",
+            "",
+            mid,
+            details,
+            worst,
+        )
+    now = f"; the scans are known there to {mm_text(worst)} only" if worst is not None else ""
+    return warning(
+        "weak_direction",
+        1,
+        [g.a, g.b],
+        f"{label} is weak {where}: the scans see too little structure across it (a corridor?){now}",
+        "add a setup that sees a cross wall, a door or a corner, or a target, from both",
+        mid,
+        details,
+        worst,
+    )
 
 
 # ------------------------------------------------------------ the network
 def global_test(sit: Situation) -> list[dict]:
-    """The adjustment's global test failed."""
+    """The adjustment's global test in words: the scans fit together worse than their stated
+    uncertainties say (a warning), or better (a note: the uncertainties look pessimistic by about
+    sqrt(dof / value)). The statistic itself is in the details."""
     gt = sit.global_test
     if not (gt and gt.get("passed") is False):
         return []
+    v, dof = as_float(gt.get("value")), as_float(gt.get("dof"))
+    lo = as_float(gt.get("lower"))
+    details = "global test: " + str(gt.get("text", ""))[:500]
+    if v is not None and dof and lo is not None and v < lo:
+        f = math.sqrt(dof / max(v, 1e-12))
+        return [
+            warning(
+                "global_test",
+                0,
+                [],
+                f"the links agree better than their stated uncertainties: those look pessimistic "
+                f"(by about {f:.1f}×), so the stated accuracies are on the safe side",
+                "",
+                None,
+                details,
+            )
+        ]
+    f = f" (by about {math.sqrt(v / dof):.1f}×)" if v is not None and dof else ""
     return [
         warning(
             "global_test",
             2,
             [],
-            "the global test of the network failed: " + str(gt.get("text", ""))[:300],
-            "look at the removed and flagged registrations first",
+            f"the links disagree more than their stated uncertainties allow{f}",
+            "look at the links left out and the flagged ones first",
+            None,
+            details,
         )
     ]
 

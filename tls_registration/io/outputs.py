@@ -287,7 +287,7 @@ class NetworkOutputs:
             sig = (bool(g.get("passed")), g.get("text", ""))
             if full or sig != self.global_sig:
                 self.global_sig = sig
-                recs.append(_global_record(g, stamp_ns))
+                recs.append(_global_record(g | {"stationing_limit_mm": f"{self.limit_mm:g}"}, stamp_ns))
         kind = "full" if full else "delta"
         head = {
             "level": 0,

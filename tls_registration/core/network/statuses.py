@@ -7,6 +7,7 @@ import numpy as np
 
 from ..adjustment import RHO_MGON
 from ..adjustment.reliability import removal_effect
+from ..scan import scan_id
 from .by_prior import place_by_prior, prior_inflated, propagated, usable_prior
 from .records import evidence_text
 from .state import AdjustmentOutcome, RegistrationState, ScanState
@@ -87,7 +88,10 @@ class NetworkStatuses:
         eff = eff if eff is not None else getattr(reg, "effect", None)
         if eff is None:
             return {}
-        return {**eff.as_values(), "effect_limit_mm": f"{self.limit_mm:.3f}"}
+        vals = eff.as_values()
+        if isinstance(vals.get("effect_scan"), str) and vals["effect_scan"].isdigit():
+            vals["effect_scan"] = scan_id(int(vals["effect_scan"]))
+        return {**vals, "effect_limit_mm": f"{self.limit_mm:g}"}
 
     def update_scans(self, out: AdjustmentOutcome) -> None:
         """Status, reason, pose and stationing accuracy of every scan not failed by an earlier stage."""
@@ -208,11 +212,11 @@ class NetworkStatuses:
         removed_here = [r for r in regs_of.get(s.index, ()) if r.status == "removed"]
         # a removed registration asks for a check only when it matters: putting it back would move this
         # scan by more than the required stationing accuracy (or the effect is unknown)
-        matters = [r for r in removed_here if self._moves(r, s.index) is None or self._moves(r, s.index) > self.limit_mm]
+        matters = [
+            r for r in removed_here if self._moves(r, s.index) is None or self._moves(r, s.index) > self.limit_mm
+        ]
         if matters:
-            notes.append(
-                "a registration of this scan was removed as a blunder: " + ", ".join(r.name for r in matters)
-            )
+            notes.append("a registration of this scan was removed as a blunder: " + ", ".join(r.name for r in matters))
         sensor_gone = [
             oid
             for oid in out.removed
