@@ -259,12 +259,12 @@ def test_500_scans_2000_registrations_stay_responsive():
     assert len(body) < 600_000, len(body)
 
 
-def test_server_is_read_only_escapes_nothing_as_html_and_streams_updates():
+def test_server_escapes_nothing_as_html_and_streams_updates():
     st = DisplayState()
     chain(st, 3)
     srv = DisplayServer(st, "127.0.0.1", free_port(), min_interval_s=0.05).start()
     try:
-        assert srv.httpd.server_address[0] == "127.0.0.1"
+        assert srv.sock.getsockname()[0] == "127.0.0.1"
         with urllib.request.urlopen(srv.url, timeout=5) as r:
             html = r.read().decode()
             assert (
@@ -276,7 +276,7 @@ def test_server_is_read_only_escapes_nothing_as_html_and_streams_updates():
         state = json.loads(urllib.request.urlopen(srv.url + "api/state", timeout=5).read())
         assert len(state["scans"]) == 3
         json.loads(urllib.request.urlopen(srv.url + "api/map", timeout=5).read())
-        for method in ("POST", "PUT", "DELETE"):
+        for method in ("POST", "PUT", "DELETE"):  # the reads take no writes
             req = urllib.request.Request(srv.url + "api/state", data=b"{}", method=method)
             with pytest.raises(urllib.error.HTTPError) as e:
                 urllib.request.urlopen(req, timeout=5)
@@ -285,7 +285,7 @@ def test_server_is_read_only_escapes_nothing_as_html_and_streams_updates():
             urllib.request.urlopen(srv.url + "../../etc/passwd", timeout=5)
         # SSE: the current state at once, then a new event after a change
         r = urllib.request.urlopen(srv.url + "events", timeout=5)
-        assert r.headers["Content-Type"] == "text/event-stream"
+        assert r.headers["Content-Type"].startswith("text/event-stream")
 
         def next_event():
             data = None

@@ -53,6 +53,7 @@ class DisplayState:
         self.revision = 0
         self.map_revision = 0
         self.sessions = 0
+        self.run_ended_at: float | None = None  # the graph stopped publishing (the page keeps the state)
         self._reset()
         self._cache: tuple[int, dict] | None = None
 
@@ -210,7 +211,28 @@ class DisplayState:
             self.map_revision += 1
             self._bump()
 
+    def on_run_ended(self, ended: bool = True):
+        """The graph stopped (no publisher of the status left) or started again: the page keeps the final
+        state and says the run has ended."""
+        with self.lock:
+            now = time.time() if ended else None
+            if (self.run_ended_at is None) != (now is None):
+                self.run_ended_at = now
+                self._bump()
+
     # ------------------------------------------------------------ outputs
+    def details(self) -> dict:
+        """What is one tap away: every scan's and registration's full reason and figures, the global test."""
+        with self.lock:
+            return {
+                "scans": {s.id: {"status": s.status, "reason": s.reason, "values": dict(s.values)} for s in self.scans.values()},
+                "regs": {
+                    g.name: {"a": g.a, "b": g.b, "status": g.status, "reason": g.reason, "values": dict(g.values), "icp": dict(g.icp)}
+                    for g in self.regs.values()
+                },
+                "global": dict(self.global_test),
+            }
+
     def map_json(self) -> dict:
         with self.lock:
             return dict(self._map, rev=self.map_revision)
@@ -280,6 +302,7 @@ class DisplayState:
             "counts": counts,
             "spacing_m": round(spacing, 2),
             "limit_mm": self.limit_mm,
+            "ended": self.run_ended_at,
         }
 
     def _scan_rows(self, scans: list[ScanView]) -> tuple[dict, list[dict]]:
