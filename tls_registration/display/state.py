@@ -28,6 +28,7 @@ import numpy as np
 from ..core.scan import PLACED, snapshot_kind
 from .network import RegView, ScanView, as_float, as_int, redundancy_class, reg_ends, scan_order
 from .plan import decimate_plan, ellipse, weak_arrows
+from .links import bundle_summary, link_row
 from .warnings import Situation, crew_warnings
 
 __all__ = ["DisplayState", "decimate_plan", "ellipse", "redundancy_class"]
@@ -64,6 +65,7 @@ class DisplayState:
         self.poses: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
         self.priors: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
         self.marker_pos: dict[str, tuple[float, float, str]] = {}
+        self.link_figs: dict[tuple[str, str], dict] = {}  # (a, b) -> overlap and cloud-to-cloud figures
         self.global_test: dict = {}
         self.limit_mm = self.default_limit_mm
         self.adjustments = 0
@@ -96,7 +98,8 @@ class DisplayState:
         """One /tls/network/status message (``io.messages.read_diagnostics``)."""
         with self.lock:
             snap = [r for r in records if r.get("hardware_id") == "block_adjuster"]
-            events = [r for r in records if r.get("hardware_id") != "block_adjuster"]
+            # this display's own requests (an exclusion) come back on the topic: the adjuster answers them
+            events = [r for r in records if r.get("hardware_id") not in ("block_adjuster", "field_display")]
             for r in snap + events:
                 name = str(r.get("name", ""))
                 if name.startswith("scan_"):
@@ -211,6 +214,26 @@ class DisplayState:
             self.map_revision += 1
             self._bump()
 
+    def on_link_figures(self, figs: dict):
+        """The cloud-to-cloud figures of links ((a, b) -> display/slices.py ``cloud_to_cloud``)."""
+        with self.lock:
+            changed = False
+            for k, v in figs.items():
+                if v is not None and self.link_figs.get(k) != v:
+                    self.link_figs[k] = v
+                    changed = True
+            if changed:
+                self._bump()
+
+    def links_to_measure(self) -> list[tuple[str, str]]:
+        """The links of the adjusted network whose two scans are placed (for the cloud-to-cloud figures)."""
+        with self.lock:
+            return [
+                (g.a, g.b)
+                for g in self.regs.values()
+                if g.status in ("accepted", "flagged", "removed") and g.a in self.poses and g.b in self.poses
+            ]
+
     def on_run_ended(self, ended: bool = True):
         """The graph stopped (no publisher of the status left) or started again: the page keeps the final
         state and says the run has ended."""
@@ -225,9 +248,19 @@ class DisplayState:
         """What is one tap away: every scan's and registration's full reason and figures, the global test."""
         with self.lock:
             return {
-                "scans": {s.id: {"status": s.status, "reason": s.reason, "values": dict(s.values)} for s in self.scans.values()},
+                "scans": {
+                    s.id: {"status": s.status, "reason": s.reason, "values": dict(s.values)}
+                    for s in self.scans.values()
+                },
                 "regs": {
-                    g.name: {"a": g.a, "b": g.b, "status": g.status, "reason": g.reason, "values": dict(g.values), "icp": dict(g.icp)}
+                    g.name: {
+                        "a": g.a,
+                        "b": g.b,
+                        "status": g.status,
+                        "reason": g.reason,
+                        "values": dict(g.values),
+                        "icp": dict(g.icp),
+                    }
                     for g in self.regs.values()
                 },
                 "global": dict(self.global_test),
@@ -303,6 +336,7 @@ class DisplayState:
             "spacing_m": round(spacing, 2),
             "limit_mm": self.limit_mm,
             "ended": self.run_ended_at,
+            "bundle": bundle_summary(out_regs, self.global_test),
         }
 
     def _scan_rows(self, scans: list[ScanView]) -> tuple[dict, list[dict]]:
@@ -364,6 +398,7 @@ class DisplayState:
                     "c": cls,
                     "rd": None if r is None else round(r, 3),
                     "r": "" if g.status == "accepted" else g.reason[:400],
+                    **link_row(g, self.link_figs.get((g.a, g.b))),
                 }
             )
             if g.status == "flagged":

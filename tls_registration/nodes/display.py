@@ -1,13 +1,24 @@
-"""field_display node: a read-only web page for the crew's tablet, fed only by the published /tls/* topics.
+"""field_display node: the web page for the crew's tablet, fed only by the published /tls/* topics.
 
-Subscribes /tls/network/status, /tls/scan_poses, /tls/prealignment, /tls/map and /tls/network/markers;
-the model of what is shown lives in :mod:`tls_registration.display.state` (ROS-free), the HTTP/SSE
-server in :mod:`tls_registration.display.server`. Parameters:
+Subscribes /tls/network/status, /tls/scan_poses, /tls/prealignment, /tls/map, /tls/network/markers and
+/tls/scans (kept decimated, for the slice view of a link); publishes what the crew sends from the page:
+/tls/manual_prealignment (a scan dragged and turned on the plan, with the sigma of the gesture) and, on
+/tls/network/status, an exclusion request for a registration (a record of stage ``field_display``,
+``values.action = exclude``). The model of what is shown lives in
+:mod:`tls_registration.display.state` (ROS-free), the web server in :mod:`tls_registration.display.server`
+(starlette/uvicorn: writes need the token this node prints at start, as Jupyter does). When no publisher
+of /tls/network/status is left (the graph stopped, the replay ended), the page keeps the final state and
+says the run has ended. Parameters:
 
   host (string, "127.0.0.1")     interface to bind; set "0.0.0.0" to reach it from a tablet on the LAN
   port (int, 8765)                HTTP port (0: any free port, logged)
+  token (string, "")              the token of writes ("" : a random one, printed at start)
+  allowed_hosts (string, "")      more Host names the page may be reached by (comma-separated)
   max_map_points (int, 50000)     plan-view cells of the map sent to the page
   min_interval_s (double, 0.2)    at most one page update per this many seconds (bursts are coalesced)
+  max_connections (int, 64)       connections and tasks at once (503 beyond)
+  idle_timeout_s (double, 20.0)   a connection silent this long is closed
+  slice_points_per_scan (int, 200000) points of each /tls/scans cloud kept for the slice view
 
 The snapshot topics (map, poses, markers) are subscribed twice, transient local (a display started
 late gets the latest at once from the adjuster) and volatile (a bag_player replay of a recorded
@@ -17,14 +28,18 @@ session publishes volatile); duplicates are dropped.
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict
 
 import numpy as np
 
+from ..core.scan import status_record
+from ..display.commands import excluded_link, manual_prealignment
 from ..display.server import DisplayServer
+from ..display.slices import ScanClouds
 from ..display.state import DisplayState
 from ..io import messages as M
-from ..io import pointcloud2
+from ..io import pointcloud2, reduced
 from ..io.outputs import ADD, DELETE, DELETEALL
 from .common import SCAN_POSES_KEPT, SNAPSHOT_HISTORY, TlsNode, qos_events, qos_latched, run
 
@@ -37,13 +52,31 @@ class FieldDisplayNode(TlsNode):
         self.state = DisplayState(max_map_points=int(self.param("max_map_points", 50000)))
         host = str(self.param("host", "127.0.0.1"))
         port = int(self.param("port", 8765))
-        self.server = DisplayServer(self.state, host, port, float(self.param("min_interval_s", 0.2))).start()
-        self.get_logger().info(f"field display on {self.server.url}")
+        self.clouds = ScanClouds(int(self.param("slice_points_per_scan", 200_000)))
+        self.pub_manual = self.raw_publisher("manual", qos=qos_events(10))
+        self.pub_status = self.raw_publisher("status")
+        self.server = DisplayServer(
+            self.state,
+            host,
+            port,
+            float(self.param("min_interval_s", 0.2)),
+            token=str(self.param("token", "")) or None,
+            on_write=self.on_write,
+            max_connections=int(self.param("max_connections", 64)),
+            idle_timeout_s=float(self.param("idle_timeout_s", 20.0)),
+            allowed_hosts=tuple(h.strip() for h in str(self.param("allowed_hosts", "")).split(",") if h.strip()),
+            slice_source=self.slice,
+        ).start()
+        # as Jupyter does: the address with the token of writes, on stdout and in the log
+        print(f"field display on {self.server.url_with_token}", flush=True)
+        self.get_logger().info(f"field display on {self.server.url} (writes need the printed token)")
         self._map_msg = None
         self._map_event = threading.Event()
         self._closing = False
         self._map_thread = threading.Thread(target=self._map_worker, name="field-display-map", daemon=True)
         self._map_thread.start()
+        self._link_thread = threading.Thread(target=self._link_worker, name="field-display-links", daemon=True)
+        self._link_thread.start()
         # every topic on two subscriptions: a volatile one (the stream of every publisher) and a latched
         # one (what the adjuster keeps for a display that joins a running graph: its last full status and
         # marker snapshot and the changes after it, the last scan poses, the map). Applied in order, they
@@ -61,6 +94,10 @@ class FieldDisplayNode(TlsNode):
             self.raw_subscription(key, once, qos=qos_events(depth))
             self.raw_subscription(key, once, qos=qos_latched(kept))
         self.raw_subscription("prealignment", self.on_prior, qos=qos_events(1000))
+        self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
+        self._status_seen = False
+        self._quiet_checks = 0
+        self.create_timer(1.0, self._watch_graph)
 
     def _once(self, key, cb, ident):
         def f(m):
@@ -86,6 +123,55 @@ class FieldDisplayNode(TlsNode):
         stamp, _, child, T, C = M.read_odometry(m)
         self.state.on_prior(stamp, child, T, C)
 
+    def on_scan(self, m):
+        try:
+            vc = reduced.from_msg(m, 0.05)  # the voxel size only keys the cells: not used here
+            nrm = np.where((vc.planarity < 0.1)[:, None], vc.normals, np.nan)
+            self.clouds.put(m.header.frame_id, M.stamp_ns(m.header), vc.centroids, nrm)
+        except Exception as e:  # a bad cloud must not stop the display
+            self.get_logger().warning(f"cannot keep {m.header.frame_id} for slices: {type(e).__name__}: {e}")
+
+    def slice(self, a: str, b: str, thickness_m: float) -> dict:
+        with self.state.lock:
+            poses = {k: self.state.poses.get(k) for k in (a, b)}
+        return self.clouds.slice(a, b, poses, thickness_m)
+
+    def _watch_graph(self):
+        """The run has ended when no publisher of /tls/network/status is left (checked twice, 1 s apart)."""
+        n = self.count_publishers("/tls/network/status") - 1  # this node's own exclusion publisher
+        if n > 0:
+            self._status_seen, self._quiet_checks = True, 0
+            self.state.on_run_ended(False)
+        elif self._status_seen:
+            self._quiet_checks += 1
+            if self._quiet_checks >= 2:
+                self.state.on_run_ended(True)
+
+    # ------------------------------------------------------------ what the crew sends
+    def on_write(self, kind: str, payload: dict) -> dict:
+        if kind == "manual_prealignment":
+            with self.state.lock:
+                known = set(self.state.scans)
+                prior = self.state.priors.get(str(payload.get("scan", "")))
+                stamp = self.state.scans[payload["scan"]].stamp_ns if payload.get("scan") in known else 0
+            sid, T, C = manual_prealignment(payload, prior, known)
+            self.pub_manual(M.pose_with_covariance_stamped(stamp or self.get_clock().now().nanoseconds, sid, T, C))
+            sd = np.sqrt(np.diag(C))
+            self.get_logger().info(
+                f"manual prealignment of {sid} sent from the display: x {T[0, 3]:.2f} y {T[1, 3]:.2f} m, "
+                f"sigma {sd[0]:.2f} m, {np.degrees(sd[5]):.1f} deg"
+            )
+            return {"scan": sid, "sigma_xy_m": float(sd[0]), "sigma_yaw_deg": float(np.degrees(sd[5]))}
+        if kind == "exclude_link":
+            with self.state.lock:
+                name = excluded_link(payload, set(self.state.regs))
+            rec = status_record(name, "excluded", "excluded by the crew on the field display", "field_display", 0)
+            rec["values"]["action"] = "exclude"
+            self.pub_status(M.diagnostic_array(self.get_clock().now().nanoseconds, [rec]))
+            self.get_logger().info(f"{name}: exclusion sent from the display")
+            return {"registration": name}
+        raise ValueError(f"unknown request {kind!r}")
+
     def on_map(self, m):
         self._map_msg = m  # latest wins; decimated off the executor thread
         self._map_event.set()
@@ -104,6 +190,23 @@ class FieldDisplayNode(TlsNode):
             except Exception as e:  # a bad map must not stop the display
                 self.get_logger().warning(f"cannot show /tls/map: {type(e).__name__}: {e}")
 
+    def _link_worker(self):
+        """The cloud-to-cloud figures of every placed link, recomputed (cached per pose pair) at most every
+        2 s while the network changes."""
+        rev = -1
+        while not self._closing:
+            time.sleep(2.0)
+            if self.state.revision == rev:
+                continue
+            rev = self.state.revision
+            try:
+                links = self.state.links_to_measure()
+                with self.state.lock:
+                    poses = dict(self.state.poses)
+                self.state.on_link_figures({(a, b): self.clouds.link_figures(a, b, poses) for a, b in links})
+            except Exception as e:  # the figures must not stop the display
+                self.get_logger().warning(f"link figures: {type(e).__name__}: {e}")
+
     def on_markers(self, m):
         pos, deleted, reset = marker_changes(m)
         self.state.on_markers(pos, deleted, reset)
@@ -113,6 +216,7 @@ class FieldDisplayNode(TlsNode):
         self._map_event.set()
         self.server.stop()
         self._map_thread.join(timeout=2.0)
+        self._link_thread.join(timeout=3.0)
 
 
 def _key(m) -> tuple:
