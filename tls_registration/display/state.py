@@ -26,9 +26,9 @@ import time
 import numpy as np
 
 from ..core.scan import PLACED, snapshot_kind
+from .links import bundle_summary, link_row
 from .network import RegView, ScanView, as_float, as_int, redundancy_class, reg_ends, scan_order
 from .plan import decimate_plan, ellipse, weak_arrows
-from .links import bundle_summary, link_row
 from .warnings import Situation, crew_warnings
 
 __all__ = ["DisplayState", "decimate_plan", "ellipse", "redundancy_class"]
