@@ -107,6 +107,17 @@ def _js(d, script, *args):
     return d.execute_script(script, *args)
 
 
+def _tap_scan(d, sid):
+    js = "document.querySelector(`#scans g.scan[data-id='${arguments[0]}']`)"
+    _js(d, js + ".dispatchEvent(new MouseEvent('click', {bubbles: true}))", sid)
+
+
+SCALE_JS = (
+    "const t = document.getElementById('scale').textContent;"
+    "return parseFloat(t.split(' ')[1]) / parseFloat(t.split('= ')[1])"
+)
+
+
 def _loaded(d):
     return wait_for(lambda: _js(d, "return document.querySelectorAll('#scans g.scan').length") >= 5, 10, "the scans")
 
@@ -185,10 +196,7 @@ def test_a_write_without_the_token_is_refused_and_with_it_the_dragged_scan_is_se
     for url, want in ((srv.url, "403"), (srv.url_with_token, "200")):
         d.get(url)
         _loaded(d)
-        _js(
-            d,
-            "document.querySelector('#scans g.scan[data-id=\"scan_0004\"]').dispatchEvent(new MouseEvent('click', {bubbles: true}))",
-        )
+        _tap_scan(d, "scan_0004")
         wait_for(lambda: _js(d, "return !!document.getElementById('placebtn')"), 5, "the place-by-hand button")
         _js(d, "document.getElementById('placebtn').click()")
         ghost = wait_for(lambda: d.find_elements("css selector", "#ghost circle.grab"), 5, "the ghost")[0]
@@ -197,10 +205,7 @@ def test_a_write_without_the_token_is_refused_and_with_it_the_dragged_scan_is_se
             30, -20
         ).release().perform()
         _js(d, "document.getElementById('rotl').click(); document.getElementById('rotl').click()")
-        scale = _js(
-            d,
-            "return parseFloat(document.getElementById('scale').textContent.split(' ')[1]) / parseFloat(document.getElementById('scale').textContent.split('= ')[1])",
-        )
+        scale = _js(d, SCALE_JS)
         _js(d, "document.getElementById('movesend').click()")
         status = wait_for(
             lambda: _js(d, "const r = document.querySelector('#details .reply'); return r && r.dataset.status"),
@@ -232,8 +237,9 @@ def test_final_state_survives_the_end_of_the_run(page):
     time.sleep(1.5)
     view = _js(
         d,
-        "return {n: document.querySelectorAll('#scans g.scan').length, ended: document.getElementById('ended').textContent,"
-        " warnings: document.querySelectorAll('#warnings li.warning').length, conn: document.getElementById('conn').textContent}",
+        "const q = (s) => document.querySelectorAll(s), t = (id) => document.getElementById(id).textContent;"
+        "return {n: q('#scans g.scan').length, ended: t('ended'), warnings: q('#warnings li.warning').length,"
+        " conn: t('conn')}",
     )
     assert view["n"] == 5 and view["warnings"] >= 1 and "final state" in view["ended"], view
     assert "run ended" in view["conn"]
@@ -245,10 +251,7 @@ def test_tablet_portrait_puts_the_details_on_top_and_high_contrast(page):
     try:
         d.get(srv.url)
         _loaded(d)
-        _js(
-            d,
-            "document.querySelector('#scans g.scan[data-id=\"scan_0004\"]').dispatchEvent(new MouseEvent('click', {bubbles: true}))",
-        )
+        _tap_scan(d, "scan_0004")
         wait_for(lambda: _js(d, "return document.getElementById('details').dataset.id === 'scan_0004'"), 5, "details")
         geo = _js(
             d,
@@ -277,7 +280,8 @@ def test_wheel_zoom_changes_the_scale(page):
     before = _js(d, "return document.getElementById('scale').textContent")
     _js(
         d,
-        "document.getElementById('planbox').dispatchEvent(new WheelEvent('wheel', {deltaY: -100, clientX: 400, clientY: 300, bubbles: true, cancelable: true}))",
+        "const o = {deltaY: -100, clientX: 400, clientY: 300, bubbles: true, cancelable: true};"
+        "document.getElementById('planbox').dispatchEvent(new WheelEvent('wheel', o))",
     )
     after = _js(d, "return document.getElementById('scale').textContent")
     assert before != after
