@@ -151,7 +151,7 @@ return {
   session: parseInt(document.body.getAttribute("data-session") || "0") || 0,
   adjusted_text: (document.getElementById("adjusted") || {}).textContent,
   map_points: parseInt(document.body.getAttribute("data-map-points") || "0") || 0,
-  warnings: q("#warnings li.warning").map(w => ({kind: w.getAttribute("data-kind"),
+  warnings: q("#warnings li.warning, #notes li.note").map(w => ({kind: w.getAttribute("data-kind"),
                                                 subject: w.getAttribute("data-subject"), text: w.innerText})),
   scans: q("#scans g.scan").map(g => ({id: g.getAttribute("data-id"), status: g.getAttribute("data-status"),
                                         label: (g.querySelector("text") || {}).textContent})),
@@ -249,6 +249,23 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     assert end["ellipses"] >= len(poses) - 1  # datum: none
     assert len(end["edges"]) >= len(poses) - 1
     assert set(end["edges"]) <= {"controlled", "weak", "uncontrolled", "removed", "unknown"}
+    # warnings by practical effect: no action for a doubt that moves no scan beyond the required accuracy
+    # (the demo's link scan_0003->scan_0005, left out at |w| 3.30 vs 3.29, moves its scans by < 0.1 mm)
+    acts = driver.execute_script(
+        "return Array.from(document.querySelectorAll('#warnings li.warning, #notes li.note')).map(l => "
+        "({mm: l.dataset.effectMm ? parseFloat(l.dataset.effectMm) : null, t: l.textContent, lvl: l.dataset.level}))"
+    )
+    for w in acts:
+        if w["mm"] is not None and w["mm"] <= 10.0:
+            assert "rescan" not in w["t"] and w["lvl"] == "0", w
+    assert all(s["status"] != "flagged" or "removed as a blunder" not in s.get("reason", "") for s in poses)
+    docs = os.environ.get("TLS_DISPLAY_DOCS")
+    if docs:  # the screenshots of docs/: desktop and tablet portrait
+        for w, h in ((1280, 800), (768, 1024)):
+            driver.set_window_size(w, h)
+            time.sleep(1.5)
+            driver.save_screenshot(str(Path(docs) / f"field_display_demo_{w}x{h}.png"))
+        driver.set_window_size(1400, 900)
     shot = tmp / "field_display.png"
     driver.save_screenshot(str(shot))
     assert shot.stat().st_size > 10_000

@@ -20,7 +20,8 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from ..core.cloud_to_cloud import cloud_to_cloud
 
 #: the slab thickness a slice may have (m): thinner shows too few points, thicker blurs a doubled wall
 THICKNESS_RANGE = (0.05, 0.10)
@@ -85,31 +86,6 @@ class ScanClouds:
                 self.c2c_cache.clear()
             self.c2c_cache[key] = hit
         return hit
-
-
-def cloud_to_cloud(pa, na, Ta, pb, Tb, reach_m: float = 0.15, max_points: int = 30_000, seed: int = 0) -> dict:
-    """Overlap and point-to-plane distances of scan B's centroids to scan A's planar voxels (module
-    docstring): ``overlap`` (0..1), ``median_mm``, ``p95_mm``, ``n`` matched."""
-    ok = np.all(np.isfinite(na), axis=1)
-    A = np.asarray(pa, float)[ok] @ Ta[:3, :3].T + Ta[:3, 3]
-    N = np.asarray(na, float)[ok] @ Ta[:3, :3].T
-    B = np.asarray(pb, float)
-    if len(B) > max_points:
-        B = B[np.random.default_rng(seed).choice(len(B), max_points, replace=False)]
-    B = B @ Tb[:3, :3].T + Tb[:3, 3]
-    if len(A) < 10 or len(B) == 0:
-        return {"overlap": 0.0, "median_mm": None, "p95_mm": None, "n": 0}
-    dist, j = cKDTree(A).query(B, distance_upper_bound=reach_m)
-    hit = np.isfinite(dist)
-    d = np.abs(np.einsum("ij,ij->i", B[hit] - A[j[hit]], N[j[hit]]))
-    if len(d) == 0:
-        return {"overlap": 0.0, "median_mm": None, "p95_mm": None, "n": 0}
-    return {
-        "overlap": float(hit.mean()),
-        "median_mm": float(1000 * np.median(d)),
-        "p95_mm": float(1000 * np.percentile(d, 95)),
-        "n": int(len(d)),
-    }
 
 
 def section(pa: np.ndarray, Ta: np.ndarray, pb: np.ndarray, Tb: np.ndarray, thickness_m: float, seed: int = 0) -> dict:

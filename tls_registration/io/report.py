@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.scan import PLACED
+from ..core.scan import PLACED, scan_id
 
 
 def _plan_png(session) -> str:
@@ -135,6 +135,77 @@ def control_point_section(cp: dict | None) -> str:
     return head + stat_tab + per + "".join(f"<p>{x}.</p>" for x in extra) + note
 
 
+#: the report's style: 16 px type, colours within WCAG contrast (the display's palette), status by word and
+#: symbol as well as colour, long reasons folded
+_CSS = """body{font:16px/1.45 system-ui,sans-serif;margin:2em;color:#1d1f23;background:#fff}
+table{border-collapse:collapse} td,th{border:1px solid #5f6670;padding:4px 7px;font-size:16px;vertical-align:top}
+th{background:#eef3f8} tr.failed,tr.removed,tr.rejected{background:#fde8e8} tr.flagged{background:#fff4e0}
+details summary{cursor:pointer;color:#4a4f57} details p{margin:2px 0;color:#4a4f57;max-width:60em}
+.bundle{font-weight:600} .sym{font-weight:700}"""
+_SYMBOL = {
+    "registered": "\u25cf",
+    "flagged": "\u25c6",
+    "failed": "\u2716",
+    "pending": "\u25cb",
+    "accepted": "\u2501",
+    "removed": "\u2504",
+    "rejected": "\u2716",
+}
+
+
+#: the adjuster's reasons that open with a statistic, in plain words (the statistic stays in the details)
+_PLAIN = (
+    ("removed as a blunder by data snooping", "left out by the adjustment: it disagrees with the other links"),
+    ("controlled: partial redundancy", "checked by other links"),
+    ("uncontrolled: partial redundancy", "not checked by any other link"),
+    ("data snooping: |w|", "kept, though it disagrees a little with the other links"),
+)
+
+
+def short_reason(reason: str, limit: int = 110) -> str:
+    """The first clause of a reason (what the crew reads) in plain words, at most ``limit`` characters."""
+    first = (reason or "").split("; ")[0]
+    for prefix, words in _PLAIN:
+        if first.startswith(prefix):
+            return words
+    first = first.split(" (")[0]
+    return first if len(first) <= limit else first[: limit - 1] + "\u2026"
+
+
+def folded(reason: str) -> str:
+    """A reason cell: its first clause, the whole text (and its statistics) folded."""
+    e = html.escape
+    head = short_reason(reason)
+    if head == (reason or ""):
+        return e(head)
+    return f"{e(head)}<details><summary>details</summary><p>{e(reason)}</p></details>"
+
+
+def link_figures(session) -> dict:
+    """Per registration its overlap and cloud-to-cloud distance at the adjusted poses (core/cloud_to_cloud.py,
+    the display's measure), from the session's reduced scans; {} where a scan is missing."""
+    from ..core.cloud_to_cloud import cloud_to_cloud
+
+    by = {s.index: s for s in session.state.scans}
+    cents = getattr(session, "centroids", {}) or {}
+    out = {}
+    for r in session.state.registrations:
+        a, b = by.get(r.a), by.get(r.b)
+        if r.status == "rejected" or a is None or b is None or a.T is None or b.T is None:
+            continue
+        if r.a not in cents or r.b not in cents:
+            continue
+        try:
+            out[r.name] = cloud_to_cloud(cents[r.a], None, a.T, cents[r.b], b.T)
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+    return out
+
+
+def _mm(v) -> str:
+    return "" if v is None else f"{v:.2f}"
+
+
 def write_report(path: str | Path, session) -> None:
     st = session.state
     e = html.escape
@@ -148,31 +219,49 @@ def write_report(path: str | Path, session) -> None:
         sp = "" if s.sigma_position_mm is None else f"{s.sigma_position_mm:.2f}"
         so = "" if s.sigma_orientation_mgon is None else f"{s.sigma_orientation_mgon:.2f}"
         rows.append(
-            f"<tr class='{e(s.status)}'><td>{e(s.id)}</td><td>{e(s.status)}</td><td>{pos}</td>"
-            f"<td>{sp}</td><td>{so}</td><td>{nz_txt}</td><td>{sp_txt}</td><td>{e(s.reason)}</td></tr>"
+            f"<tr class='{e(s.status)}'><td>{e(s.id)}</td><td><span class='sym'>{_SYMBOL.get(s.status, '')}</span> "
+            f"{e(s.status)}</td><td>{pos}</td>"
+            f"<td>{sp}</td><td>{so}</td><td>{nz_txt}</td><td>{sp_txt}</td><td>{folded(s.reason)}</td></tr>"
         )
-    regs = []
+    regs, c2c_rows = [], []
+    figs = link_figures(session)
     for r in st.registrations:
         red = "" if r.redundancy_mean is None else f"{r.redundancy_mean:.3f}"
         res = "" if r.residuals is None else f"{1000 * np.linalg.norm(r.residuals[:3]):.2f} mm"
         w = "" if r.w_max is None else f"{r.w_max:.2f}"
+        f = figs.get(r.name) or {}
+        ov = f.get("overlap") if f.get("n") else _float(r.icp.get("overlap"))
+        fx = _float((r.values or {}).get("effect_mm"))
+        c2c_rows.append(
+            {
+                "a": scan_id(r.a),
+                "b": scan_id(r.b),
+                "st": r.status,
+                "md": f.get("median_mm"),
+                "p95": f.get("p95_mm"),
+                "res": None,
+            }
+        )
         regs.append(
-            f"<tr class='{e(r.status)}'><td>{e(r.name)}</td><td>{e(r.status)}</td><td>{red}</td>"
-            f"<td>{res}</td><td>{w}</td><td>{e(r.reason)}</td></tr>"
+            f"<tr class='{e(r.status)}'><td>{e(r.name)}</td><td><span class='sym'>{_SYMBOL.get(r.status, '')}</span> "
+            f"{e(r.status)}</td><td>{'' if ov is None else f'{100 * ov:.0f} %'}</td>"
+            f"<td>{_mm(f.get('median_mm'))}</td><td>{_mm(f.get('p95_mm'))}</td><td>{red}</td>"
+            f"<td>{res}</td><td>{w}</td><td>{_mm(fx)}</td><td>{folded(r.reason)}</td></tr>"
         )
     g = st.global_test or {}
+    bundle = _bundle_line(c2c_rows, g)
     try:
         img = f"<img src='data:image/png;base64,{_plan_png(session)}' alt='network plan view'>"
     except Exception as ex:  # a report without a picture is better than none
         img = f"<p>(plan view not available: {e(str(ex))})</p>"
     doc = f"""<!doctype html><html><head><meta charset="utf-8"><title>tls_registration report</title>
-<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid
- #ccc;padding:3px 6px;font-size:12px}}
-tr.failed,tr.removed,tr.rejected{{background:#fdd}} tr.flagged{{background:#ffe9c6}}</style></head><body>
+<style>{_CSS}</style></head><body>
 <h1>Registration report</h1>
 <p>{len(st.scans)} scans, {sum(1 for s in st.scans if s.status in PLACED)} registered,
 {sum(1 for s in st.scans if s.status == "failed")} failed; {len(st.registrations)} pairwise registrations.</p>
-<p><b>Global test:</b> {e(str(g.get("text", "n/a")))}</p>
+<p class="bundle">Bundle: {e(bundle)}</p>
+<p><b>Global test:</b> {e(_global_words(g))}<details><summary>statistics</summary><p>{e(str(g.get("text", "n/a")))}</p>
+</details></p>
 {img}
 <h2>Scans: stationing accuracy</h2>
 <p>Method: square root of the 6x6 pose covariance block of the block adjustment (a-priori variance factor),
@@ -186,8 +275,34 @@ voxels); spacing: the median point spacing on the surfaces.</p>
 <p>Residual v = delta(T_a^-1 T_b, T_ab) after adjustment (translation norm shown); partial redundancy r = mean of
 diag(Q_vv P) over 6 components (uncontrolled below 0.01); w_max = largest normalised residual |v|/(s0 sqrt(qvv)),
 critical value {session.network.ba.critical_w:.2f} (alpha0 = {session.network.ba.alpha0}).</p>
-<table><tr><th>registration</th><th>status</th><th>r</th><th>|v_t|</th><th>w_max</th><th>reason</th></tr>
+<p>Overlap: the share of scan B's points within 10 cm of a surface of scan A facing the same way, at the adjusted poses;
+cloud-to-cloud: their distance along A's surface normal (median and 95 %); effect: how far the scans would move
+if the registration were removed (or, left out, put back), in mm (external reliability, one rank-6 update of the
+adjustment; core/adjustment/reliability.py), against the required {session.network.limit_mm:g} mm.</p>
+<table><tr><th>registration</th><th>status</th><th>overlap</th><th>C2C median [mm]</th><th>C2C 95 % [mm]</th>
+<th>r</th><th>|v_t|</th><th>w_max</th><th>effect [mm]</th><th>reason</th></tr>
 {"".join(regs)}</table>
 {control_point_section(getattr(session, "control_report", None))}
 </body></html>"""
     Path(path).write_text(doc)
+
+
+def _float(v):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return None
+    return x if np.isfinite(x) else None
+
+
+def _global_words(g: dict) -> str:
+    """The global test in words (the display's wording, display/links.py)."""
+    from ..display.links import global_words
+
+    return global_words(g)
+
+
+def _bundle_line(rows: list[dict], g: dict) -> str:
+    from ..display.links import bundle_summary
+
+    return bundle_summary(rows, g)["t"]
