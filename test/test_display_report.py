@@ -13,7 +13,9 @@ def test_reasons_are_short_and_plain_with_the_statistics_folded():
     cell = folded(r)
     head, rest = cell.split("<details>", 1)
     assert "|w|" not in head and "|w| = 3.30" in rest and "<summary>" in rest
-    assert short_reason("controlled: partial redundancy r = 0.45 (controlled), max |w| = 1.2") == "checked by other links"
+    assert (
+        short_reason("controlled: partial redundancy r = 0.45 (controlled), max |w| = 1.2") == "checked by other links"
+    )
     long = "overlap too small: " + "x" * 300
     assert len(short_reason(long)) <= 110
     assert folded("4 registrations") == "4 registrations"  # nothing to fold

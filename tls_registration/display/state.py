@@ -129,6 +129,10 @@ class DisplayState:
             stamp = as_int(v.get("stamp_ns"))
             s.stamp_ns = stamp or s.stamp_ns
             status = v.get("status", "pending")
+            # the ICP stage's "not registered (yet)" of a scan a later one connected: the adjuster's later
+            # verdict holds (a late display gets both from the kept history, in no particular order)
+            if s.from_snapshot and s.status in PLACED and v.get("role") == "unregistered":
+                return
             # a stage event never overrides the adjuster's verdict on a registered scan, but a failure is news
             if not s.from_snapshot or status == "failed" or s.status == "pending":
                 s.status, s.reason, s.stage = status, v.get("reason", r.get("message", "")), r.get("hardware_id", "")

@@ -56,8 +56,12 @@ SCAN_POSES_KEPT = 5000
 TARGETS_KEPT = 1000
 #: the block adjuster keeps the last outputs.snapshot_every markers / status messages (the default)
 SNAPSHOTS_KEPT = 10
+#: the stages' status events kept for a late joiner (transient local, as the block adjuster's: a
+#: display's latched subscription then matches every publisher of the topic - a volatile writer and a
+#: transient-local reader are incompatible in DDS, and each side logs it)
+STAGE_EVENTS_KEPT = 100
 
-#: the publishers' QoS of each output topic of the graph (the status topic has four publishers)
+#: the publishers' QoS of each output topic of the graph (the status topic has four publishers, all transient local)
 TOPIC_QOS: dict[str, list[QosSpec]] = {
     "/tls/scans": [events(10)],
     "/tls/targets": [latched(TARGETS_KEPT)],
@@ -69,7 +73,7 @@ TOPIC_QOS: dict[str, list[QosSpec]] = {
     "/tls/poses": [latched()],
     "/tls/map": [latched()],
     "/tls/network/markers": [latched(SNAPSHOTS_KEPT)],
-    "/tls/network/status": [events(), events(), events(), latched(SNAPSHOTS_KEPT)],
+    "/tls/network/status": [latched(STAGE_EVENTS_KEPT)] * 3 + [latched(SNAPSHOTS_KEPT)],
     # tf2_ros StaticTransformBroadcaster: reliable, transient local, depth 1 (each message the full set)
     "/tf_static": [latched()],
 }

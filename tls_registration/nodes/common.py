@@ -22,7 +22,7 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from ..io import messages as M  # noqa: E402
-from ..io.qos import SCAN_POSES_KEPT, TARGETS_KEPT  # noqa: E402, F401  (the kept depths, shared with the bags)
+from ..io.qos import SCAN_POSES_KEPT, STAGE_EVENTS_KEPT, TARGETS_KEPT  # noqa: E402, F401  (the kept depths, shared with the bags)
 
 #: default topic names of the contract (all remappable with --ros-args -r old:=new)
 TOPICS = {

@@ -41,7 +41,7 @@ from ..display.state import DisplayState
 from ..io import messages as M
 from ..io import pointcloud2, reduced
 from ..io.outputs import ADD, DELETE, DELETEALL
-from .common import SCAN_POSES_KEPT, SNAPSHOT_HISTORY, TlsNode, qos_events, qos_latched, run
+from .common import SCAN_POSES_KEPT, SNAPSHOT_HISTORY, STAGE_EVENTS_KEPT, TlsNode, qos_events, qos_latched, run
 
 ORANGE_G = 0.5
 
@@ -54,7 +54,7 @@ class FieldDisplayNode(TlsNode):
         port = int(self.param("port", 8765))
         self.clouds = ScanClouds(int(self.param("slice_points_per_scan", 200_000)))
         self.pub_manual = self.raw_publisher("manual", qos=qos_events(10))
-        self.pub_status = self.raw_publisher("status")
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STAGE_EVENTS_KEPT))
         self.server = DisplayServer(
             self.state,
             host,

@@ -41,7 +41,7 @@ from ..core.registration import RegistrationStage
 from ..core.scan import scan_id, scan_index
 from ..io import messages as M
 from ..io import reduced
-from .common import TlsNode, node_config, params_dict, qos_events, run
+from .common import STAGE_EVENTS_KEPT, TlsNode, node_config, params_dict, qos_events, qos_latched, run
 
 
 class IcpRegistrationNode(TlsNode):
@@ -60,7 +60,7 @@ class IcpRegistrationNode(TlsNode):
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.pub_reg = self.raw_publisher("registrations")
-        self.pub_status = self.raw_publisher("status")
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STAGE_EVENTS_KEPT))
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
         self.raw_subscription("prealignment", self.on_prior)
         self.raw_subscription("prealignment_relative", self.on_relative_prior)

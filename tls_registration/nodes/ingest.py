@@ -26,7 +26,17 @@ from ..app.ingest import CloudIngest
 from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
-from .common import TARGETS_KEPT, TOPIC_KEYS, TlsNode, node_config, params_dict, qos_events, qos_latched, run
+from .common import (
+    STAGE_EVENTS_KEPT,
+    TARGETS_KEPT,
+    TOPIC_KEYS,
+    TlsNode,
+    node_config,
+    params_dict,
+    qos_events,
+    qos_latched,
+    run,
+)
 
 
 class ScanIngestNode(TlsNode):
@@ -40,7 +50,7 @@ class ScanIngestNode(TlsNode):
         # latched: a block adjuster that matches this publisher late (discovery, a restart) still gets
         # the targets of the scans so far (one small message per scan)
         self.pub_targets = self.raw_publisher("targets", qos=qos_latched(TARGETS_KEPT))
-        self.pub_status = self.raw_publisher("status")
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STAGE_EVENTS_KEPT))
         self.chunks = ChunkAssembler(timeout_s=cfg.chunk_timeout_s, max_points=self.ingest.max_points)
         self.watch_dir = cfg.watch_dir
         self.watcher = None

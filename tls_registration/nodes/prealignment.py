@@ -32,7 +32,7 @@ from ..core.config import site_reference_of
 from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
 from ..core.scan import scan_id, scan_index
 from ..io import messages as M
-from .common import TlsNode, node_config, params_dict, qos_events, qos_sensor, run
+from .common import STAGE_EVENTS_KEPT, TlsNode, node_config, params_dict, qos_events, qos_latched, qos_sensor, run
 
 
 class PrealignmentNode(TlsNode):
@@ -50,7 +50,7 @@ class PrealignmentNode(TlsNode):
         self.sensors = SensorFeed(self.filter)
         self.pub = self.raw_publisher("prealignment")
         self.pub_rel = self.raw_publisher("prealignment_relative")
-        self.pub_status = self.raw_publisher("status")
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STAGE_EVENTS_KEPT))
         for kind in ("imu", "mag", "gnss", "pressure"):
             self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
         self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
