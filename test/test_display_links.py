@@ -39,3 +39,28 @@ def test_bundle_summary_names_the_worst_link_and_the_global_test_in_words():
     assert b["links"] == 2 and b["rms_mm"] == pytest.approx(np.sqrt((0.4**2 + 0.8**2) / 2), abs=0.01)
     assert b["worst"] == ["scan_0001", "scan_0002"] and b["worst_mm"] == 2.9
     assert "pessimistic (by about 2.0\u00d7)" in b["t"] and "FAILED" not in b["t"]
+
+
+def test_foxglove_layout_shows_the_contracts_topics():
+    """docs/foxglove/tls_field_display.json: one import shows session.mcap or the live graph (via the
+    Foxglove bridge): the map, markers and poses in the project frame, the status as diagnostics."""
+    import json
+    from pathlib import Path
+
+    from tls_registration.nodes.common import OUTPUT_TOPICS
+
+    lay = json.loads(
+        (Path(__file__).resolve().parent.parent / "docs" / "foxglove" / "tls_field_display.json").read_text()
+    )
+    panels = lay["configById"]
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(lay["layout"])) == sorted(panels)
+    three_d = panels["3D!tlsplan"]
+    assert three_d["followTf"] == "project"
+    assert set(three_d["topics"]) <= set(OUTPUT_TOPICS)
+    assert {"/tls/map", "/tls/network/markers"} <= {t for t, c in three_d["topics"].items() if c["visible"]}
+    diag = [p for k, p in panels.items() if k.startswith("Diagnostic")]
+    assert len(diag) == 2 and all(p["topicToRender"] == "/tls/network/status" for p in diag)
