@@ -76,3 +76,32 @@ def test_an_observation_nothing_else_checks_is_undetermined_when_removed():
     spur = removal_effect(ba, "r34")
     assert spur is not None and not spur.determined
     assert removal_effect(ba, "r01").determined
+
+
+def test_a_registration_the_crew_excludes_leaves_the_adjustment():
+    from tls_registration.core.network import Network
+    from tls_registration.core.transforms import from_xyz_rpy
+
+    P = {i: from_xyz_rpy([4.0 * (i % 2), 4.0 * (i // 2), 0], [0, 0, 0.3 * i]) for i in range(4)}
+    net = Network({"adjustment": {"snooping": False}})
+    C_prior = np.diag([1e-6] * 3 + [1e-8] * 3)
+    for i in P:
+        net.add_scan(i, 10**9 * i, P[i], C_prior)
+    net.set_datum(0, P[0])
+    bad = (1, 3)
+    for a, b in [(0, 1), (1, 3), (3, 2), (2, 0), (0, 3)]:
+        T = inv(P[a]) @ P[b]
+        if (a, b) == bad:  # 5 cm off: what a person walking through the overlap does
+            T = T @ from_xyz_rpy([0.05, 0, 0], [0, 0, 0])
+        net.add_registration(a, b, T, C_REG, {"values": {"icp_status": "accepted", "stamp_ns": b}}, T_b_initial=P[b])
+    before = {s.index: s.T[:3, 3].copy() for s in net.adjust().scans}
+    assert max(np.linalg.norm(before[k] - P[k][:3, 3]) for k in P) > 0.005
+    assert net.exclude_registration("registration scan_0001->scan_0003", "excluded by the crew on the field display")
+    st = net.adjust()
+    reg = {r.name: r for r in st.registrations}["registration scan_0001->scan_0003"]
+    assert reg.status == "rejected" and "crew" in reg.reason
+    assert all(np.linalg.norm(s.T[:3, 3] - P[s.index][:3, 3]) < 1e-4 for s in st.scans)
+    # one excluded before it arrives is out when it does
+    assert not net.exclude_registration("registration scan_0002->scan_0001")
+    r = net.add_registration(2, 1, inv(P[2]) @ P[1], C_REG, {"values": {"icp_status": "accepted", "stamp_ns": 9}})
+    assert r.status == "rejected" and "registration scan_0002->scan_0001" not in net.ba.obs

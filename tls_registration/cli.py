@@ -122,8 +122,9 @@ def cmd_run(a) -> int:
     if a.record:
         g.start("mcap_recorder", params={"output": str(out / "session.mcap")})
     if getattr(a, "display", False):
-        g.start("field_display", params={"port": a.display_port, "host": a.display_host})
-        print(f"field display on http://{a.display_host}:{a.display_port}/")
+        token = __import__("secrets").token_urlsafe(24)  # as Jupyter: the page's writes need it
+        g.start("field_display", params={"port": a.display_port, "host": a.display_host, "token": token})
+        print(f"field display on http://{a.display_host}:{a.display_port}/?token={token}")
     for name in GRAPH:
         extra = {"output_dir": str(out)} if name == "block_adjuster" else {}
         if name == "block_adjuster" and getattr(a, "control_points", None):

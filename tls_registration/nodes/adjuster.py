@@ -123,6 +123,11 @@ class BlockAdjusterNode(TlsNode):
             if stage == "block_adjuster":
                 continue
             name, v = rec["name"], rec["values"]
+            if stage == "field_display":  # the crew's request from the display: leave a registration out
+                if v.get("action") == "exclude" and name.startswith("registration "):
+                    self.session.network.exclude_registration(name, "excluded by the crew on the field display")
+                    self.dirty = True
+                continue
             if stage == "prealignment" and "project_frame" in v:
                 self.prior_values[scan_index(name)] = dict(v)
             if name.startswith("registration "):

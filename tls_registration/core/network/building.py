@@ -161,12 +161,31 @@ class NetworkBuilding:
         T_ab = np.full((4, 4), np.nan) if T_ab is None else np.asarray(T_ab, float)
         cov = np.full((6, 6), np.nan) if cov is None else np.asarray(cov, float)
         reg = RegistrationState(a, b, T_ab, cov, int(v.get("stamp_ns", 0)), status, reason, info)
+        why = getattr(self, "excluded", {}).get(reg.name)
+        if why is not None:  # the crew excluded it before it arrived
+            status = reg.status = "rejected"
+            reg.reason = why
         self.regs.append(reg)
         if status != "rejected":
             self.ba.add_registration(a, b, reg.T, reg.covariance, id=reg.name, name=reg.name)
             if T_b_initial is not None and b not in self.ba.poses:
                 self.ba.add_scan(b, T_b_initial)
         return reg
+
+    def exclude_registration(self, name: str, why: str = "excluded by the crew") -> bool:
+        """A registration the crew knows is wrong (a person walked through, a door moved; sent from the
+        field display): out of the adjustment from now on, status 'rejected' with the crew's reason; one
+        that has not arrived yet is excluded when it does. True when it was already in the network."""
+        if not hasattr(self, "excluded"):
+            self.excluded = {}
+        self.excluded[name] = why
+        for r in self.regs:
+            if r.name == name:
+                r.status, r.reason, r.values = "rejected", why, {}
+                if name in self.ba.obs:
+                    self.ba.disable_observation(name)
+                return True
+        return False
 
     def in_registrations(self) -> set[int]:
         out = {self.datum_scan} if self.datum_scan is not None else set()
