@@ -2,8 +2,9 @@
 field_display node started on its own next to it, the page opened in headless Chromium.
 
 Needs Debian's ``chromium`` + ``chromium-driver`` and the ``selenium`` package; skipped (with the
-reason) only where they are missing. ``TLS_DISPLAY_SCREENSHOT=docs/field_display.png`` also saves
-the last view with a dead-end warning there (how the one in docs/ was made).
+reason) only where they are missing. ``TLS_DISPLAY_SCREENSHOT=out.png`` also saves the last view with a
+dead-end warning there, ``TLS_DISPLAY_DOCS=dir`` the final view at 1280x800 and 768x1024 (the pictures in
+docs/ are made by bench/display_screenshots.py from a recorded session, deterministically).
 """
 
 import json

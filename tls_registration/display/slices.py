@@ -76,7 +76,7 @@ class ScanClouds:
         with self.lock:
             ca, cb = self.clouds.get(a), self.clouds.get(b)
         pa, pb = poses.get(a), poses.get(b)
-        if ca is None or cb is None or ca[2] is None or pa is None or pb is None:
+        if ca is None or cb is None or pa is None or pb is None:
             return None
         key = (a, b, ca[0], cb[0], pa[1].tobytes(), pb[1].tobytes())
         hit = self.c2c_cache.get(key)

@@ -125,9 +125,9 @@ class FieldDisplayNode(TlsNode):
 
     def on_scan(self, m):
         try:
+            # the centroids only: the cloud-to-cloud measure takes its normals from them (as the report)
             vc = reduced.from_msg(m, 0.05)  # the voxel size only keys the cells: not used here
-            nrm = np.where((vc.planarity < 0.1)[:, None], vc.normals, np.nan)
-            self.clouds.put(m.header.frame_id, M.stamp_ns(m.header), vc.centroids, nrm)
+            self.clouds.put(m.header.frame_id, M.stamp_ns(m.header), vc.centroids)
         except Exception as e:  # a bad cloud must not stop the display
             self.get_logger().warning(f"cannot keep {m.header.frame_id} for slices: {type(e).__name__}: {e}")
 
