@@ -35,11 +35,21 @@ def pca_normals(X: np.ndarray, k: int = 10) -> np.ndarray:
 
 
 def cloud_to_cloud(
-    pa, na, Ta, pb, Tb, reach_m: float = 0.10, max_points: int = 30_000, seed: int = 0, max_angle_deg: float = 25.0
+    pa,
+    na,
+    Ta,
+    pb,
+    Tb,
+    reach_m: float = 0.10,
+    max_points: int = 30_000,
+    seed: int = 0,
+    max_angle_deg: float = 25.0,
+    nb=None,
 ) -> dict:
     """Overlap and point-to-plane distances of scan B's points to scan A's surfaces (module docstring):
     ``overlap`` (0..1), ``median_mm``, ``p95_mm``, ``n`` matched. ``pa``/``pb`` in their scan frames,
-    ``na`` A's normals in its frame (None: estimated), ``Ta``/``Tb`` the poses in the project frame."""
+    ``na``/``nb`` their normals in their frames (None: estimated, :func:`pca_normals`; pass them when a
+    scan is in several links), ``Ta``/``Tb`` the poses in the project frame."""
     pa = np.asarray(pa, float)
     if na is None:
         na = pca_normals(pa)
@@ -47,7 +57,7 @@ def cloud_to_cloud(
     A = pa[ok] @ Ta[:3, :3].T + Ta[:3, 3]
     N = np.asarray(na, float)[ok] @ Ta[:3, :3].T
     B = np.asarray(pb, float)
-    nb = pca_normals(B)  # before thinning: the neighbourhoods of the full cloud
+    nb = pca_normals(B) if nb is None else np.asarray(nb, float)  # of the full cloud, before thinning
     if len(B) > max_points:
         k = np.random.default_rng(seed).choice(len(B), max_points, replace=False)
         B, nb = B[k], nb[k]

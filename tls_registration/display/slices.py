@@ -21,7 +21,7 @@ import threading
 
 import numpy as np
 
-from ..core.cloud_to_cloud import cloud_to_cloud
+from ..core.cloud_to_cloud import cloud_to_cloud, pca_normals
 
 #: the slab thickness a slice may have (m): thinner shows too few points, thicker blurs a doubled wall
 THICKNESS_RANGE = (0.05, 0.10)
@@ -36,6 +36,7 @@ class ScanClouds:
         self.max_points, self.max_scans = int(max_points), int(max_scans)
         self.clouds: dict[str, tuple[int, np.ndarray, np.ndarray | None]] = {}
         self.c2c_cache: dict[tuple, dict] = {}
+        self.normals: dict[tuple, np.ndarray] = {}  # (scan id, stamp) -> normals of its centroids
         self.lock = threading.Lock()
         self.rng = np.random.default_rng(seed)
 
@@ -81,11 +82,22 @@ class ScanClouds:
         key = (a, b, ca[0], cb[0], pa[1].tobytes(), pb[1].tobytes())
         hit = self.c2c_cache.get(key)
         if hit is None:
-            hit = cloud_to_cloud(ca[1], ca[2], pa[1], cb[1], pb[1])
+            hit = cloud_to_cloud(ca[1], self._normals(a, ca), pa[1], cb[1], pb[1], nb=self._normals(b, cb))
             if len(self.c2c_cache) > 4 * self.max_scans:
                 self.c2c_cache.clear()
             self.c2c_cache[key] = hit
         return hit
+
+    def _normals(self, sid: str, c: tuple) -> np.ndarray:
+        """The scan's normals: given with it, else estimated once from its centroids."""
+        if c[2] is not None:
+            return c[2]
+        key = (sid, c[0])
+        if key not in self.normals:
+            if len(self.normals) > self.max_scans:
+                self.normals.clear()
+            self.normals[key] = pca_normals(c[1])
+        return self.normals[key]
 
 
 def section(pa: np.ndarray, Ta: np.ndarray, pb: np.ndarray, Tb: np.ndarray, thickness_m: float, seed: int = 0) -> dict:

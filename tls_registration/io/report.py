@@ -184,10 +184,17 @@ def folded(reason: str) -> str:
 def link_figures(session) -> dict:
     """Per registration its overlap and cloud-to-cloud distance at the adjusted poses (core/cloud_to_cloud.py,
     the display's measure), from the session's reduced scans; {} where a scan is missing."""
-    from ..core.cloud_to_cloud import cloud_to_cloud
+    from ..core.cloud_to_cloud import cloud_to_cloud, pca_normals
 
     by = {s.index: s for s in session.state.scans}
     cents = getattr(session, "centroids", {}) or {}
+    normals: dict = {}  # per scan, once (a scan is in several links)
+
+    def nrm(k):
+        if k not in normals:
+            normals[k] = pca_normals(cents[k])
+        return normals[k]
+
     out = {}
     for r in session.state.registrations:
         a, b = by.get(r.a), by.get(r.b)
@@ -196,7 +203,7 @@ def link_figures(session) -> dict:
         if r.a not in cents or r.b not in cents:
             continue
         try:
-            out[r.name] = cloud_to_cloud(cents[r.a], None, a.T, cents[r.b], b.T)
+            out[r.name] = cloud_to_cloud(cents[r.a], nrm(r.a), a.T, cents[r.b], b.T, nb=nrm(r.b))
         except (ValueError, np.linalg.LinAlgError):
             continue
     return out
@@ -206,7 +213,9 @@ def _mm(v) -> str:
     return "" if v is None else f"{v:.2f}"
 
 
-def write_report(path: str | Path, session) -> None:
+def write_report(path: str | Path, session, link_figures_too: bool = True) -> None:
+    """report.html of the session; ``link_figures_too``: with the cloud-to-cloud figures of every link (a
+    few seconds for a large network: the block adjuster computes them for its final report only)."""
     st = session.state
     e = html.escape
     rows = []
@@ -224,7 +233,7 @@ def write_report(path: str | Path, session) -> None:
             f"<td>{sp}</td><td>{so}</td><td>{nz_txt}</td><td>{sp_txt}</td><td>{folded(s.reason)}</td></tr>"
         )
     regs, c2c_rows = [], []
-    figs = link_figures(session)
+    figs = link_figures(session) if link_figures_too else {}
     for r in st.registrations:
         red = "" if r.redundancy_mean is None else f"{r.redundancy_mean:.3f}"
         res = "" if r.residuals is None else f"{1000 * np.linalg.norm(r.residuals[:3]):.2f} mm"

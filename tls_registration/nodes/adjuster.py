@@ -265,7 +265,7 @@ class BlockAdjusterNode(TlsNode):
             # not final - `tls-registration run` waits for a final poses.json with every scan done
             write_json(self.output_dir / "poses.json", self.session.poses_json() | {"final": bool(full)})
             write_json(self.output_dir / "registrations.json", self.session.registrations_json())
-            write_report(self.output_dir / "report.html", self.session)
+            write_report(self.output_dir / "report.html", self.session, link_figures_too=bool(full))
         st = self.session.state
         n_ok = sum(1 for s in st.scans if s.status in PLACED)
         what = (
