@@ -1,6 +1,7 @@
 """The crew's warnings by practical effect: an action only when the suspect observation moves a scan by
 more than the required stationing accuracy; the statistics in the details, never in the main text."""
 
+import numpy as np
 import pytest
 from test_display import chain, stamp
 
@@ -62,3 +63,29 @@ def test_a_too_small_global_test_says_the_uncertainties_look_pessimistic():
     st.on_status([_global(400.0, 100, 74.2, 129.6)])
     w = [w for w in st.snapshot()["warnings"] if w["k"] == "global_test"][0]
     assert w["lvl"] == 2 and "by about 2.0\u00d7" in w["t"] and not any(j in w["t"] for j in JARGON)
+
+
+def test_a_weak_rotation_says_what_holds_the_scans():
+    from test_display import pose
+
+    st = DisplayState()
+    chain(st, 3, dead_end_last=False)
+    icp = status_record(
+        "registration scan_0001->scan_0002",
+        "flagged",
+        "weak",
+        "icp_registration",
+        stamp(2),
+        {
+            "icp_status": "flagged",
+            "weak_direction_0": "rotation about (0.00, 0.00, 1.00) weakly determined: sigma 0.4 deg",
+        },
+    )
+    st.on_status([icp])
+    w = [w for w in st.snapshot()["warnings"] if w["k"] == "weak_direction"][0]
+    # chain(): orientation sigma 1e-4 rad per angle -> 1.7 mm at 10 m, within the required 10 mm
+    assert w["lvl"] == 0 and "heading" in w["t"] and "1.7 mm at 10 m" in w["t"] and "sigma 0.4 deg" in w["d"]
+    C = np.diag([1e-6, 1e-6, 1e-6, 1e-8, 1e-8, 4e-6])  # 2 mrad of heading: 20 mm at 10 m
+    st.on_scan_pose(stamp(2), "scan_0002", pose(6.0, 0.0), C)
+    w = [w for w in st.snapshot()["warnings"] if w["k"] == "weak_direction"][0]
+    assert w["lvl"] == 1 and "2.0 cm only" in w["t"] and w["g"]

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core.scan import PLACED
-from .network import R_WEAK, RegView, ScanView, as_float, scan_order, translation_axis
+from .network import AXIS, R_WEAK, RegView, ScanView, as_float, scan_order, translation_axis
 from .plan import plan_axis, plan_direction
 
 #: warnings of one level are listed in this order (what needs a decision on site first)
@@ -268,21 +268,11 @@ def weak_directions(sit: Situation) -> list[dict]:
     for g in sit.regs:
         if g.status not in ("accepted", "flagged"):
             continue
-        label, mid = _label(g), sit.mid(g)
         for k in sorted(x for x in g.icp if x.startswith("weak_direction_")):
             text = str(g.icp[k])
             axis = translation_axis(text)
             if axis is None:
-                out.append(
-                    warning(
-                        "weak_direction",
-                        1,
-                        [g.a, g.b],
-                        f"{label}: {text[:200]}",
-                        "add a setup with more structure in common with both",
-                        mid,
-                    )
-                )
+                out.append(_weak_rotation(sit, g, text))
                 continue
             pa = sit.poses.get(g.a)
             R = pa[1][:3, :3] if pa is not None else np.eye(3)
@@ -290,6 +280,57 @@ def weak_directions(sit: Situation) -> list[dict]:
             where = "vertically" if abs(ax[2]) > 0.8 else f"along the {plan_axis(ax[0], ax[1])} axis of the plan"
             out.append(_weak_direction(sit, g, ax, where, text))
     return out
+
+
+#: the lever arm (m) at which a scan's orientation uncertainty is read in mm: a typical target range
+LEVER_M = 10.0
+
+
+def _turn_mm(sit: Situation, sid: str) -> float | None:
+    """The adjusted scan's orientation uncertainty (1 sigma, all three angles) as the shift it gives a point
+    ``LEVER_M`` away (mm); None when the scan is not placed."""
+    p = sit.poses.get(sid)
+    if p is None or sid not in sit.placed:
+        return None
+    tr = float(np.trace(np.asarray(p[2], float)[3:, 3:]))
+    return 1000.0 * LEVER_M * math.sqrt(tr) if math.isfinite(tr) and tr >= 0 else None
+
+
+def _weak_rotation(sit: Situation, g: RegView, text: str) -> dict:
+    """A rotation the ICP stage could not determine well, said with what holds the scans' orientation
+    (their other links, the inclinometer and compass): the adjusted orientation uncertainty at 10 m."""
+    label, mid = _label(g), sit.mid(g)
+    m = AXIS.search(text)
+    what = "the turn"
+    if m:
+        z = abs(float(m.group(4)))
+        what = "the heading (turn about the vertical)" if z > 0.8 else "the tilt"
+    mm = [x for x in (_turn_mm(sit, g.a), _turn_mm(sit, g.b)) if x is not None]
+    worst = max(mm) if len(mm) == 2 else None
+    details = f"ICP: {text[:300]}"
+    if worst is not None and worst <= sit.limit_mm:
+        return warning(
+            "weak_direction",
+            0,
+            [g.a, g.b],
+            f"{label} fixes {what} only weakly; the other links and the sensors hold both scans to "
+            f"{mm_text(worst)} at {LEVER_M:.0f} m (required {mm_text(sit.limit_mm)})",
+            "",
+            mid,
+            details,
+            worst,
+        )
+    now = f"; at {LEVER_M:.0f} m the scans are known to {mm_text(worst)} only" if worst is not None else ""
+    return warning(
+        "weak_direction",
+        1,
+        [g.a, g.b],
+        f"{label} fixes {what} only weakly: the scans see too little structure in common{now}",
+        "add a setup with more structure in common with both",
+        mid,
+        details,
+        worst,
+    )
 
 
 def _along(sit: Situation, sid: str, ax: np.ndarray) -> float | None:
