@@ -215,7 +215,8 @@ def _mm(v) -> str:
 
 def write_report(path: str | Path, session, link_figures_too: bool = True) -> None:
     """report.html of the session; ``link_figures_too``: with the cloud-to-cloud figures of every link (a
-    few seconds for a large network: the block adjuster computes them for its final report only)."""
+    few seconds of CPU: the offline command's report has them, the block adjuster's live report does not,
+    the field display computes them itself)."""
     st = session.state
     e = html.escape
     rows = []
@@ -284,6 +285,7 @@ voxels); spacing: the median point spacing on the surfaces.</p>
 <p>Residual v = delta(T_a^-1 T_b, T_ab) after adjustment (translation norm shown); partial redundancy r = mean of
 diag(Q_vv P) over 6 components (uncontrolled below 0.01); w_max = largest normalised residual |v|/(s0 sqrt(qvv)),
 critical value {session.network.ba.critical_w:.2f} (alpha0 = {session.network.ba.alpha0}).</p>
+{"" if link_figures_too else "<p>(Cloud-to-cloud figures: on the field display and in the report of the offline command.)</p>"}
 <p>Overlap: the share of scan B's points within 10 cm of a surface of scan A facing the same way, at the adjusted poses;
 cloud-to-cloud: their distance along A's surface normal (median and 95 %); effect: how far the scans would move
 if the registration were removed (or, left out, put back), in mm (external reliability, one rank-6 update of the

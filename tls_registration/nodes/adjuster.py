@@ -265,7 +265,9 @@ class BlockAdjusterNode(TlsNode):
             # not final - `tls-registration run` waits for a final poses.json with every scan done
             write_json(self.output_dir / "poses.json", self.session.poses_json() | {"final": bool(full)})
             write_json(self.output_dir / "registrations.json", self.session.registrations_json())
-            write_report(self.output_dir / "report.html", self.session, link_figures_too=bool(full))
+            # without the cloud-to-cloud figures: seconds of CPU on the executor (the display shows them,
+            # the offline command's report has them)
+            write_report(self.output_dir / "report.html", self.session, link_figures_too=False)
         st = self.session.state
         n_ok = sum(1 for s in st.scans if s.status in PLACED)
         what = (
