@@ -285,7 +285,7 @@ voxels); spacing: the median point spacing on the surfaces.</p>
 <p>Residual v = delta(T_a^-1 T_b, T_ab) after adjustment (translation norm shown); partial redundancy r = mean of
 diag(Q_vv P) over 6 components (uncontrolled below 0.01); w_max = largest normalised residual |v|/(s0 sqrt(qvv)),
 critical value {session.network.ba.critical_w:.2f} (alpha0 = {session.network.ba.alpha0}).</p>
-{"" if link_figures_too else "<p>(Cloud-to-cloud figures: on the field display and in the report of the offline command.)</p>"}
+{"" if link_figures_too else _NO_C2C}
 <p>Overlap: the share of scan B's points within 10 cm of a surface of scan A facing the same way, at the adjusted poses;
 cloud-to-cloud: their distance along A's surface normal (median and 95 %); effect: how far the scans would move
 if the registration were removed (or, left out, put back), in mm (external reliability, one rank-6 update of the
@@ -296,6 +296,9 @@ adjustment; core/adjustment/reliability.py), against the required {session.netwo
 {control_point_section(getattr(session, "control_report", None))}
 </body></html>"""
     Path(path).write_text(doc)
+
+
+_NO_C2C = "<p>(Cloud-to-cloud figures: on the field display and in the report of the offline command.)</p>"
 
 
 def _float(v):
