@@ -78,7 +78,7 @@ class NetworkStatuses:
         reliability in mm (core/adjustment/reliability.py); None where the last solve cannot say."""
         try:
             eff = removal_effect(self.ba, reg.name)
-        except (np.linalg.LinAlgError, ValueError):
+        except (np.linalg.LinAlgError, ValueError, IndexError, KeyError):  # the statuses go out without it
             eff = None
         if eff is not None:
             reg.values = {**reg.values, **self._effect_values(reg, eff)}
