@@ -254,12 +254,18 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     # (the demo's link scan_0003->scan_0005, left out at |w| 3.30 vs 3.29, moves its scans by < 0.1 mm)
     acts = driver.execute_script(
         "return Array.from(document.querySelectorAll('#warnings li.warning, #notes li.note')).map(l => "
-        "({mm: l.dataset.effectMm ? parseFloat(l.dataset.effectMm) : null, t: l.textContent, lvl: l.dataset.level}))"
+        "({mm: l.dataset.effectMm ? parseFloat(l.dataset.effectMm) : null, t: l.textContent, lvl: l.dataset.level,"
+        " kind: l.dataset.kind, subject: l.dataset.subject}))"
     )
     for w in acts:
         if w["mm"] is not None and w["mm"] <= 10.0:
             assert "rescan" not in w["t"] and w["lvl"] == "0", w
-    assert all(s["status"] != "flagged" or "removed as a blunder" not in s.get("reason", "") for s in poses)
+    # a scan flagged for a link the adjustment left out: only when that link matters (moves it > 10 mm) or
+    # its effect is unknown
+    for s in poses:
+        if s["status"] == "flagged" and "registration of this scan was removed" in s.get("reason", ""):
+            ws = [w for w in acts if w["kind"] == "blunder" and s["id"] in (w["subject"] or "")]
+            assert ws and all(w["mm"] is None or w["mm"] > 10.0 for w in ws), (s, ws)
     docs = os.environ.get("TLS_DISPLAY_DOCS")
     if docs:  # the screenshots of docs/: desktop and tablet portrait
         for w, h in ((1280, 800), (768, 1024)):
