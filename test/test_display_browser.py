@@ -2,8 +2,9 @@
 field_display node started on its own next to it, the page opened in headless Chromium.
 
 Needs Debian's ``chromium`` + ``chromium-driver`` and the ``selenium`` package; skipped (with the
-reason) only where they are missing. ``TLS_DISPLAY_SCREENSHOT=docs/field_display.png`` also saves
-the last view with a dead-end warning there (how the one in docs/ was made).
+reason) only where they are missing. ``TLS_DISPLAY_SCREENSHOT=out.png`` also saves the last view with a
+dead-end warning there, ``TLS_DISPLAY_DOCS=dir`` the final view at 1280x800 and 768x1024 (the pictures in
+docs/ are made by bench/display_screenshots.py from a recorded session, deterministically).
 """
 
 import json
@@ -151,7 +152,7 @@ return {
   session: parseInt(document.body.getAttribute("data-session") || "0") || 0,
   adjusted_text: (document.getElementById("adjusted") || {}).textContent,
   map_points: parseInt(document.body.getAttribute("data-map-points") || "0") || 0,
-  warnings: q("#warnings li.warning").map(w => ({kind: w.getAttribute("data-kind"),
+  warnings: q("#warnings li.warning, #notes li.note").map(w => ({kind: w.getAttribute("data-kind"),
                                                 subject: w.getAttribute("data-subject"), text: w.innerText})),
   scans: q("#scans g.scan").map(g => ({id: g.getAttribute("data-id"), status: g.getAttribute("data-status"),
                                         label: (g.querySelector("text") || {}).textContent})),
@@ -249,6 +250,29 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     assert end["ellipses"] >= len(poses) - 1  # datum: none
     assert len(end["edges"]) >= len(poses) - 1
     assert set(end["edges"]) <= {"controlled", "weak", "uncontrolled", "removed", "unknown"}
+    # warnings by practical effect: no action for a doubt that moves no scan beyond the required accuracy
+    # (the demo's link scan_0003->scan_0005, left out at |w| 3.30 vs 3.29, moves its scans by < 0.1 mm)
+    acts = driver.execute_script(
+        "return Array.from(document.querySelectorAll('#warnings li.warning, #notes li.note')).map(l => "
+        "({mm: l.dataset.effectMm ? parseFloat(l.dataset.effectMm) : null, t: l.textContent, lvl: l.dataset.level,"
+        " kind: l.dataset.kind, subject: l.dataset.subject}))"
+    )
+    for w in acts:
+        if w["mm"] is not None and w["mm"] <= 10.0:
+            assert "rescan" not in w["t"] and w["lvl"] == "0", w
+    # a scan flagged for a link the adjustment left out: only when that link matters (moves it > 10 mm) or
+    # its effect is unknown
+    for s in poses:
+        if s["status"] == "flagged" and "registration of this scan was removed" in s.get("reason", ""):
+            ws = [w for w in acts if w["kind"] == "blunder" and s["id"] in (w["subject"] or "")]
+            assert ws and all(w["mm"] is None or w["mm"] > 10.0 for w in ws), (s, ws)
+    docs = os.environ.get("TLS_DISPLAY_DOCS")
+    if docs:  # the screenshots of docs/: desktop and tablet portrait
+        for w, h in ((1280, 800), (768, 1024)):
+            driver.set_window_size(w, h)
+            time.sleep(1.5)
+            driver.save_screenshot(str(Path(docs) / f"field_display_demo_{w}x{h}.png"))
+        driver.set_window_size(1400, 900)
     shot = tmp / "field_display.png"
     driver.save_screenshot(str(shot))
     assert shot.stat().st_size > 10_000

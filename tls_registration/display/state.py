@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from ..core.scan import PLACED, snapshot_kind
+from .links import bundle_summary, link_row
 from .network import RegView, ScanView, as_float, as_int, redundancy_class, reg_ends, scan_order
 from .plan import decimate_plan, ellipse, weak_arrows
 from .warnings import Situation, crew_warnings
@@ -37,16 +38,23 @@ class DisplayState:
     """Thread-safe: the node's callbacks write, the web server's threads read snapshots."""
 
     def __init__(
-        self, max_map_points: int = 50_000, prior_far_m: float = 0.5, prior_far_deg: float = 5.0, spacing_m: float = 6.5
+        self,
+        max_map_points: int = 50_000,
+        prior_far_m: float = 0.5,
+        prior_far_deg: float = 5.0,
+        spacing_m: float = 6.5,
+        limit_mm: float = 10.0,
     ):
         self.max_map_points = int(max_map_points)
         self.prior_far_m, self.prior_far_deg = float(prior_far_m), float(prior_far_deg)
         self.default_spacing = float(spacing_m)
+        self.default_limit_mm = float(limit_mm)
         self.lock = threading.RLock()
         self.changed = threading.Condition(self.lock)
         self.revision = 0
         self.map_revision = 0
         self.sessions = 0
+        self.run_ended_at: float | None = None  # the graph stopped publishing (the page keeps the state)
         self._reset()
         self._cache: tuple[int, dict] | None = None
 
@@ -57,7 +65,9 @@ class DisplayState:
         self.poses: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
         self.priors: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
         self.marker_pos: dict[str, tuple[float, float, str]] = {}
+        self.link_figs: dict[tuple[str, str], dict] = {}  # (a, b) -> overlap and cloud-to-cloud figures
         self.global_test: dict = {}
+        self.limit_mm = self.default_limit_mm
         self.adjustments = 0
         self.last_adjustment_time: float | None = None
         self._map = decimate_plan(np.zeros((0, 3)))  # the old acquisition's map is not this one's
@@ -88,7 +98,8 @@ class DisplayState:
         """One /tls/network/status message (``io.messages.read_diagnostics``)."""
         with self.lock:
             snap = [r for r in records if r.get("hardware_id") == "block_adjuster"]
-            events = [r for r in records if r.get("hardware_id") != "block_adjuster"]
+            # this display's own requests (an exclusion) come back on the topic: the adjuster answers them
+            events = [r for r in records if r.get("hardware_id") not in ("block_adjuster", "field_display")]
             for r in snap + events:
                 name = str(r.get("name", ""))
                 if name.startswith("scan_"):
@@ -118,6 +129,10 @@ class DisplayState:
             stamp = as_int(v.get("stamp_ns"))
             s.stamp_ns = stamp or s.stamp_ns
             status = v.get("status", "pending")
+            # the ICP stage's "not registered (yet)" of a scan a later one connected: the adjuster's later
+            # verdict holds (a late display gets both from the kept history, in no particular order)
+            if s.from_snapshot and s.status in PLACED and v.get("role") == "unregistered":
+                return
             # a stage event never overrides the adjuster's verdict on a registered scan, but a failure is news
             if not s.from_snapshot or status == "failed" or s.status == "pending":
                 s.status, s.reason, s.stage = status, v.get("reason", r.get("message", "")), r.get("hardware_id", "")
@@ -153,7 +168,9 @@ class DisplayState:
                 s.from_snapshot = True
                 seen_scans.add(name)
             elif name == "network global test":
-                self.global_test = {"passed": v.get("status") == "registered", "text": v.get("reason", "")}
+                self.global_test = {**v, "passed": v.get("status") == "registered", "text": v.get("reason", "")}
+                lim = as_float(v.get("stationing_limit_mm"))
+                self.limit_mm = lim if lim is not None and lim > 0 else self.limit_mm
         # what an earlier full snapshot said and this one does not (a restarted adjuster) is gone; scans
         # and registrations only stages have reported so far stay until the adjuster includes them
         if full:
@@ -201,7 +218,58 @@ class DisplayState:
             self.map_revision += 1
             self._bump()
 
+    def on_link_figures(self, figs: dict):
+        """The cloud-to-cloud figures of links ((a, b) -> display/slices.py ``cloud_to_cloud``)."""
+        with self.lock:
+            changed = False
+            for k, v in figs.items():
+                if v is not None and self.link_figs.get(k) != v:
+                    self.link_figs[k] = v
+                    changed = True
+            if changed:
+                self._bump()
+
+    def links_to_measure(self) -> list[tuple[str, str]]:
+        """The links of the adjusted network whose two scans are placed (for the cloud-to-cloud figures)."""
+        with self.lock:
+            return [
+                (g.a, g.b)
+                for g in self.regs.values()
+                if g.status in ("accepted", "flagged", "removed") and g.a in self.poses and g.b in self.poses
+            ]
+
+    def on_run_ended(self, ended: bool = True):
+        """The graph stopped (no publisher of the status left) or started again: the page keeps the final
+        state and says the run has ended."""
+        with self.lock:
+            now = time.time() if ended else None
+            if (self.run_ended_at is None) != (now is None):
+                self.run_ended_at = now
+                self._bump()
+
     # ------------------------------------------------------------ outputs
+    def details(self) -> dict:
+        """What is one tap away: every scan's and registration's full reason and figures, the global test."""
+        with self.lock:
+            return {
+                "scans": {
+                    s.id: {"status": s.status, "reason": s.reason, "values": dict(s.values)}
+                    for s in self.scans.values()
+                },
+                "regs": {
+                    g.name: {
+                        "a": g.a,
+                        "b": g.b,
+                        "status": g.status,
+                        "reason": g.reason,
+                        "values": dict(g.values),
+                        "icp": dict(g.icp),
+                    }
+                    for g in self.regs.values()
+                },
+                "global": dict(self.global_test),
+            }
+
     def map_json(self) -> dict:
         with self.lock:
             return dict(self._map, rev=self.map_revision)
@@ -251,6 +319,7 @@ class DisplayState:
             self.global_test,
             self.prior_far_m,
             self.prior_far_deg,
+            self.limit_mm,
         )
         warnings, guides = crew_warnings(sit)
         counts = {k: sum(1 for s in scans if s.status == k) for k in ("registered", "pending", "failed", "flagged")}
@@ -269,6 +338,9 @@ class DisplayState:
             "global": self.global_test,
             "counts": counts,
             "spacing_m": round(spacing, 2),
+            "limit_mm": self.limit_mm,
+            "ended": self.run_ended_at,
+            "bundle": bundle_summary(out_regs, self.global_test),
         }
 
     def _scan_rows(self, scans: list[ScanView]) -> tuple[dict, list[dict]]:
@@ -330,6 +402,7 @@ class DisplayState:
                     "c": cls,
                     "rd": None if r is None else round(r, 3),
                     "r": "" if g.status == "accepted" else g.reason[:400],
+                    **link_row(g, self.link_figs.get((g.a, g.b))),
                 }
             )
             if g.status == "flagged":

@@ -123,6 +123,11 @@ class BlockAdjusterNode(TlsNode):
             if stage == "block_adjuster":
                 continue
             name, v = rec["name"], rec["values"]
+            if stage == "field_display":  # the crew's request from the display: leave a registration out
+                if v.get("action") == "exclude" and name.startswith("registration "):
+                    self.session.network.exclude_registration(name, "excluded by the crew on the field display")
+                    self.dirty = True
+                continue
             if stage == "prealignment" and "project_frame" in v:
                 self.prior_values[scan_index(name)] = dict(v)
             if name.startswith("registration "):
@@ -259,7 +264,9 @@ class BlockAdjusterNode(TlsNode):
             # not final - `tls-registration run` waits for a final poses.json with every scan done
             write_json(self.output_dir / "poses.json", self.session.poses_json() | {"final": bool(full)})
             write_json(self.output_dir / "registrations.json", self.session.registrations_json())
-            write_report(self.output_dir / "report.html", self.session)
+            # without the cloud-to-cloud figures: seconds of CPU on the executor (the display shows them,
+            # the offline command's report has them)
+            write_report(self.output_dir / "report.html", self.session, link_figures_too=False)
         st = self.session.state
         n_ok = sum(1 for s in st.scans if s.status in PLACED)
         what = (
