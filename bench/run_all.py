@@ -33,6 +33,11 @@ BENCHES = [
         ["bench/prealignment_nees.py", "--campaigns", "4", "--setups", "40"],
     ),
     (
+        "campaign_profiles",
+        "When sensors lie, end to end: whole campaigns from the sensors alone under random sensor profiles (issue 23)",
+        ["bench/campaign_profiles.py", "--profiles", "12", "--pps", "50000"],
+    ),
+    (
         "prealignment_profiles",
         "Honest priors under 48 random sensor profiles: relative-prior NEES and 5-sigma misses (issue 23)",
         ["bench/prealignment_profiles.py", "--profiles", "48"],
