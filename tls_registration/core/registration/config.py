@@ -55,8 +55,8 @@ class NetworkConfig:
     prior_confirm_chi2: the prior is evidence, not a veto: a result of the ICP from the prior that
         fails only the prior's chi-square test (``icp.prior_chi2``, p = 0.999), but stays below this
         bound (default: 6 dof, p = 1 - 1e-9), determines every direction and is reached again by the ICP
-        without the prior from the prior and from starts ``prior_restart_sigmas`` sigmas either side of
-        it, is kept (flagged: "prior inconsistent by ..."); 0: off. A 200-setup chain met a prior
+        without the prior from the prior and from a start ``prior_restart_sigmas`` sigmas off it (no run accepted
+        elsewhere), is kept (flagged: "prior inconsistent by ..."); 0: off. A 200-setup chain met a prior
         4.8 sigma off once, and its correct registration, rejected, broke the chain.
     island_retries: after a new scan is registered into the network, up to this many scans placed by
         their prior only (islands) that overlap it are registered against it (0: off) - a component cut

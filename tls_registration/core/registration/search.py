@@ -96,10 +96,12 @@ class PriorSearch(AxialSearch):
     ) -> icp.RegistrationResult | None:
         """The prior is evidence, not a veto (``network.prior_confirm_chi2``): a result of the ICP from the
         prior rejected by the prior's chi-square test alone (below the bound), that determines every
-        direction, is confirmed by three runs of the ICP *without* the prior - from the prior and from
-        the prior offset by ``restart_sigmas`` sigmas either way along its largest position axis - each
-        accepted, determining every direction and converging to the pose of the others (as the
-        restarts' agreement). The run from the prior is then kept, flagged "prior inconsistent by ...":
+        direction, is confirmed by runs of the ICP *without* the prior - from the prior and from the prior
+        offset by ``restart_sigmas`` sigmas either way along its largest position axis: the run from the
+        prior and at least one offset run accepted, determining every direction and converging to the same
+        pose (as the restarts' agreement), and no run accepted at another pose (a start outside the basin
+        that finds nothing is no evidence either way). The run from the prior is then kept, flagged
+        "prior inconsistent by ...":
         the prior's tail (or a carry gone wrong) is what is doubtful, and the adjusted pose fed back to
         the filter resets it. None when the case does not arise or the runs do not confirm it."""
         chi2 = res.prior_chi2
@@ -112,14 +114,18 @@ class PriorSearch(AxialSearch):
         off = self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2]
         free = replace(cfg, prior_in_solution=False)
         runs = []
-        for d in (np.zeros(3), off, -off):
+        for k, d in enumerate((np.zeros(3), off, -off)):
             r = icp.register_voxels(fine, model, boxplus(T_init, np.r_[d, np.zeros(3)]), free)
             r = self._reverse_check(fine, model, r, cfg, img)
-            if not r.accepted or r.weak_directions:
-                return None
-            if runs and self._agreement([(0, runs[0], "")], r, cfg) is None:
-                return None
+            if not r.accepted:
+                if k == 0:
+                    return None
+                continue  # a start outside the basin found nothing: no evidence either way
+            if r.weak_directions or (runs and self._agreement([(0, runs[0], "")], r, cfg) is None):
+                return None  # another pose accepted from a start within the prior: ambiguous
             runs.append(r)
+        if len(runs) < 2:
+            return None
         out = runs[0]
         dp = delta(T_init, out.T)
         out.status = "flagged"
@@ -127,8 +133,8 @@ class PriorSearch(AxialSearch):
         out.reasons = [
             f"prior inconsistent by {np.linalg.norm(dp[:3]) * 1e3:.0f} mm and "
             f"{np.degrees(np.linalg.norm(dp[3:])):.2f} deg (chi-square {chi2:.1f} > {cfg.prior_chi2:.1f}): the ICP "
-            f"without the prior converges to the same pose from the prior and from {np.linalg.norm(off) * 1e3:.0f} mm "
-            "either side of it; the prior is doubtful, the registration kept"
+            f"without the prior converges to the same pose from the prior and from {len(runs) - 1} start(s) "
+            f"{np.linalg.norm(off) * 1e3:.0f} mm off it; the prior is doubtful, the registration kept"
         ] + [w for w in out.reasons if not w.startswith("disagrees with the prior")]
         return out
 
