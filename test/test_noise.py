@@ -115,3 +115,58 @@ def test_the_ingest_status_record_carries_the_noise():
     assert float(rec["values"]["noise_mm"]) == pytest.approx(4.0, rel=0.2)
     assert float(rec["values"]["spacing_mm"]) > 0
     assert "; noise " in rec["message"] and "planar voxels" in rec["message"]
+
+
+def _simulated_scan(a_m: float, b_ppm: float, rays: int = 300_000):
+    """One setup of the simulator's large_hall with a range-dependent profile (no incidence term, no mixed or
+    flying points): the points and the simulator's own per-point true range sigma."""
+    from dataclasses import replace
+
+    from tls_registration.sim.campaign import make_setups
+    from tls_registration.sim.raycast import RayCaster
+    from tls_registration.sim.scanner import LABEL_SURFACE, ScannerConfig, simulate_scan, true_range_sigma
+    from tls_registration.sim.scenes import load_scene
+
+    scene = load_scene("large_hall")
+    scene = replace(scene, setups=scene.setups[:1], people_per_scan=0)
+    cfg = ScannerConfig(
+        points_per_scan=rays,
+        range_noise_a_m=a_m,
+        range_noise_b_ppm=b_ppm,
+        range_noise_incidence=0.0,
+        mixed_pixel_prob=0.0,
+        flying_point_rate=0.0,
+    )
+    st = make_setups(scene, 0, cfg)[0]
+    caster = RayCaster(scene.primitives)
+    s = simulate_scan(scene, st.T_world_scanner, cfg, np.random.default_rng(0), caster=caster)
+    sig, _ = true_range_sigma(s, cfg, scene, st.T_world_scanner, caster)
+    surf = s.attributes["label"] == LABEL_SURFACE
+    return s.points, s.points[surf], sig[surf]
+
+
+def test_the_range_model_a_plus_b_r_follows_a_simulated_profile_with_b_above_0():
+    """1 mm + 500 ppm: 2.5 mm at 3 m, 15 mm at 28 m. The model measured from the scan's own voxels gives a
+    and b within 20 % and the noise at every surface point within 20 % of the simulator's truth; a constant
+    would be off by 2-5 x at the ends."""
+    pts, surf, sig = _simulated_scan(0.001, 500.0)
+    n = estimate_noise(reduce(pts, 0.1, viewpoint=np.zeros(3)))
+    assert not n.fallback, n.reason
+    assert n.b == pytest.approx(500e-6, rel=0.2), n.text()
+    assert n.a_m == pytest.approx(0.001, rel=0.2), n.text()
+    ratio = n.at_range(np.linalg.norm(surf, axis=1)) / sig
+    assert np.mean(np.abs(ratio - 1.0) <= 0.2) >= 0.95, (n.text(), np.percentile(ratio, [5, 50, 95]))
+    assert "ppm x range" in n.text()
+
+
+def test_a_floor_on_a_voxel_face_does_not_halve_the_noise_estimate():
+    """The simulated hall's floor lies exactly 1.5 m below the levelled scanner: on a face of the scanner-
+    centred grid, each floor voxel holds half the noise distribution (spread 0.6 sigma). Merged with their face
+    neighbours (core/noise.py face_merged) the voxels give the simulator's 2.5 mm within 10 %, at 0.1 m voxels
+    (the floor's level) and 0.2 m; no range slope is found where there is none."""
+    pts, _, sig = _simulated_scan(0.0025, 0.0)
+    assert np.allclose(sig, 0.0025)
+    for v in (0.1, 0.2):
+        n = estimate_noise(reduce(pts, v, viewpoint=np.zeros(3)))
+        assert n.sigma_m == pytest.approx(0.0025, rel=0.1), (v, n.text())
+        assert n.b == 0.0, n.text()

@@ -41,7 +41,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .config import FRACTION, POSITIVE, load_section
-from .voxels import VoxelCloud
+from .voxels import VoxelCloud, pack_keys, unpack_keys
 
 #: a voxel thinner than this many sigmas passes the thickness test only where its noise is small
 MIN_VOXEL_SIGMAS = 40.0
@@ -175,10 +175,56 @@ def trimmed_median(x: np.ndarray, k: float = 3.0) -> float:
     return float(np.median(kept)) if len(kept) else m0
 
 
+#: a voxel's plane counts as parallel to a voxel face when its normal's largest axis component is at least this
+FACE_PARALLEL_COS = 0.9
+
+
+def face_merged(vc: VoxelCloud) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(counts, smallest eigenvalue, middle eigenvalue) of every voxel merged from its exact moments with its
+    two face neighbours along the grid axis nearest its normal, where that normal is within
+    :data:`FACE_PARALLEL_COS` of the axis (a floor, a wall parallel to the grid); the voxel's own otherwise.
+
+    Why: a plane running parallel to a voxel face at a distance delta loses the points whose noise exceeds
+    delta to the neighbouring voxel (the voxel faces cut the range noise: the surface-bias physics of
+    core/icp/covariance.py). With delta ~ 0 (a floor at a round instrument height below a levelled scanner)
+    each voxel holds a half-normal of spread ``0.60 sigma``: the estimate comes out 40 % low. The column of
+    three voxels along the normal holds both halves; with nothing beside the plane the neighbours are empty
+    (or hold the tail) and the merge changes nothing."""
+    n = vc.counts.astype(float)
+    lam0, lam1 = vc.eigenvalues[:, 0].copy(), vc.eigenvalues[:, 1].copy()
+    if len(vc) == 0:
+        return n, lam0, lam1
+    ax = np.argmax(np.abs(vc.normals), axis=1)
+    par = np.abs(vc.normals[np.arange(len(vc)), ax]) >= FACE_PARALLEL_COS
+    rows = np.flatnonzero(par & (vc.counts >= 3))
+    if not len(rows):
+        return n, lam0, lam1
+    idx = unpack_keys(vc.keys[rows])
+    N = n[rows].copy()
+    S1 = vc.centroids[rows] * N[:, None]
+    S2 = (vc.covariances[rows] + np.einsum("ij,ik->ijk", vc.centroids[rows], vc.centroids[rows])) * N[:, None, None]
+    for step in (-1, 1):
+        nb = idx.copy()
+        nb[np.arange(len(rows)), ax[rows]] += step
+        k = pack_keys(nb)
+        j = np.minimum(np.searchsorted(vc.keys, k), len(vc) - 1)
+        hit = vc.keys[j] == k
+        jj, m = j[hit], n[j[hit]]
+        N[hit] += m
+        S1[hit] += vc.centroids[jj] * m[:, None]
+        S2[hit] += (vc.covariances[jj] + np.einsum("ij,ik->ijk", vc.centroids[jj], vc.centroids[jj])) * m[:, None, None]
+    mu = S1 / N[:, None]
+    C = S2 / N[:, None, None] - np.einsum("ij,ik->ijk", mu, mu)
+    ev = np.linalg.eigvalsh(0.5 * (C + np.swapaxes(C, 1, 2)))
+    n[rows], lam0[rows], lam1[rows] = N, np.maximum(ev[:, 0], 0.0), ev[:, 1]
+    return n, lam0, lam1
+
+
 def _voxel_sigmas(vc: VoxelCloud, cfg: NoiseConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(range noise per planar voxel, range of the voxel) at this level."""
-    n = vc.counts
-    e = vc.eigenvalues
+    """(range noise per planar voxel, range of the voxel) at this level (voxels parallel to a face merged
+    with their face neighbours: :func:`face_merged`)."""
+    n, lam0, lam1 = face_merged(vc)
+    e = np.c_[lam0, lam1, vc.eigenvalues[:, 2]]
     ok = n >= cfg.min_points
     with np.errstate(invalid="ignore", divide="ignore"):
         ok &= e[:, 1] >= cfg.min_spread * e[:, 2]
@@ -187,7 +233,7 @@ def _voxel_sigmas(vc: VoxelCloud, cfg: NoiseConfig) -> tuple[np.ndarray, np.ndar
     r = np.linalg.norm(c, axis=1)
     cos = np.abs(np.einsum("ij,ij->i", vc.normals[ok], c)) / np.maximum(r, 1e-9)
     keep = cos >= cfg.min_cos_incidence
-    nn = n[ok][keep].astype(float)
+    nn = n[ok][keep]
     sig = np.sqrt(np.maximum(e[ok, 0][keep], 0.0) * nn / (nn - 3.0)) / cos[keep]
     return sig, r[keep]
 
