@@ -316,6 +316,13 @@ def test_surface_bias_strips_wall_height():
     assert np.allclose(Cfs, sb * sb * np.outer(a, a), rtol=1e-9, atol=1e-18)
     with pytest.raises(ValueError):
         surface_bias_covariance(q, nt, J, w, Hinv, cfg, patches="cubes")
+    # the voxels' own thickness along the normal: thinner than the noise changes nothing, thicker (a rough or
+    # grazing surface, a coarse sparse voxel) scales the offset as t^(3/2) for each of the two centroids
+    thin = (np.full(len(qf), 0.001), np.full(len(qf), 0.001))
+    assert np.allclose(surface_bias_covariance(qf, nf, Jf, w, Hf, cfg, "strips", spreads=thin), Cfs)
+    thick = (np.full(len(qf), 0.008), np.full(len(qf), 0.008))  # 4 x the noise, two centroids: 2 x 4^3
+    Ct = surface_bias_covariance(qf, nf, Jf, w, Hf, cfg, "strips", spreads=thick)
+    assert np.allclose(Ct, Cfs * 2 * 4.0**3, rtol=1e-9, atol=1e-18)
 
 
 def test_two_different_rooms_rejected():

@@ -45,6 +45,7 @@ def surface_bias_covariance(
     cfg: ICPConfig,
     patches: str = "cells",
     origin: np.ndarray | None = None,
+    spreads: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """The part of the registration covariance that the residuals cannot show: a systematic offset of
     the voxel centroids along their surface normal, common to the correspondences of one surface patch.
@@ -67,6 +68,14 @@ def surface_bias_covariance(
     grazing incidence has a smaller offset than a wall faced squarely).  Without ``origin``: one
     centroid at normal incidence.
 
+    The noise along the normal measured by the voxels themselves (``spreads``: the source sample's and
+    the target plane's thickness ``sqrt(lambda_min)`` per correspondence): each centroid's offset is then
+    ``sqrt(2 I / v) t^(3/2)`` with t its voxel's thickness, so the correspondence's RMS offset is
+    ``sqrt(2 I / v) sqrt(t_s^3 + t_t^3)``, taken where it exceeds the model's from ``noise_m`` (the larger
+    of the two: a thickness is the noise where it matters - a wall seen at grazing incidence by a scanner
+    whose noise grows there, a sparse or coarse voxel on a rough facade - and never below the scan's noise,
+    which keeps the floor ``noise.floor_m`` the model was validated at).
+
     Patches (:func:`surface_bias_patches`): the offset is common to the correspondences of one patch
     and independent between patches.
 
@@ -81,6 +90,9 @@ def surface_bias_covariance(
     inv_ = surface_bias_patches(q, nt, cfg, patches)
     G = int(inv_.max()) + 1
     f = np.ones(len(q)) if origin is None else incidence_bias_factor(q, nt, origin)
+    if spreads is not None and cfg.noise_m > 0:
+        t_s, t_t = (np.abs(np.asarray(x, float)) for x in spreads)
+        f = np.maximum(f, np.sqrt(t_s**3 + t_t**3) / cfg.noise_m**1.5)
     Jw = J * (w * f)[:, None]
     A = np.stack([np.bincount(inv_, weights=Jw[:, c], minlength=G) for c in range(6)], axis=1)
     B = Hinv @ A.T
@@ -265,9 +277,18 @@ class DataCovariance:
     floor: np.ndarray | None  # the correlation-inflated covariance f C_text + C_edge (``surface_bias``)
 
 
-def data_covariance(fit: FinalFit, S: Samples, T: np.ndarray, cfg: ICPConfig, voxel_size: float) -> DataCovariance:
+def data_covariance(
+    fit: FinalFit,
+    S: Samples,
+    T: np.ndarray,
+    cfg: ICPConfig,
+    voxel_size: float,
+    target_spreads: np.ndarray | None = None,
+) -> DataCovariance:
     """The covariance of the solution ``T`` from the final fit, by ``cfg.covariance_model`` (see the
-    package docstring), with the edge term of the target's ``voxel_size`` added."""
+    package docstring), with the edge term of the target's ``voxel_size`` added. ``target_spreads``: the
+    thickness of the target planes (indexed by the correspondences' ``j``): with the samples' own, the
+    surface-bias term takes the noise along the normal the voxels show (:func:`surface_bias_covariance`)."""
     r, w = fit.r, fit.w
     s0sq = float(np.sum(w * r * r) / max(float(w.sum()) - 6.0, 1.0))
     # the correlation factor n / n_eff (cells of correlation_length holding a correspondence): the
@@ -277,7 +298,11 @@ def data_covariance(fit: FinalFit, S: Samples, T: np.ndarray, cfg: ICPConfig, vo
     C_text = s0sq * Hinv
     # C_edge on the second core while this one makes the model's covariance
     edge_job = parallel.submit(edge_covariance, fit.c, fit.ok, S, T, fit.J, w, Hinv_d, voxel_size)
-    C, C_bias, inflation = model_covariance(fit, C_text, f_corr, Hinv_d, T, cfg)
+    spreads = None
+    if target_spreads is not None and S.spread is not None and fit.c.j is not None:
+        ok = fit.ok
+        spreads = (S.spread[ok], np.asarray(target_spreads)[fit.c.j[ok]])
+    C, C_bias, inflation = model_covariance(fit, C_text, f_corr, Hinv_d, T, cfg, spreads)
     C_edge = edge_job.result()
     C = C + C_edge
     C = 0.5 * (C + C.T)
@@ -312,7 +337,13 @@ def normal_inverses(H: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def model_covariance(
-    fit: FinalFit, C_text: np.ndarray, f_corr: float, Hinv_d: np.ndarray, T: np.ndarray, cfg: ICPConfig
+    fit: FinalFit,
+    C_text: np.ndarray,
+    f_corr: float,
+    Hinv_d: np.ndarray,
+    T: np.ndarray,
+    cfg: ICPConfig,
+    spreads: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None, float]:
     """(C, C_bias, reported inflation) of ``cfg.covariance_model`` before the edge term:
     ``surface_bias`` ``C_text + C_bias`` (the incidence taken from the source scanner at ``T``'s
@@ -321,7 +352,7 @@ def model_covariance(
     if cfg.covariance_model == "surface_bias":
         c, ok = fit.c, fit.ok
         C_bias = surface_bias_covariance(
-            c.q[ok], c.nt[ok], fit.J, fit.w, Hinv_d, cfg, patches=cfg.bias_patches, origin=T[:3, 3]
+            c.q[ok], c.nt[ok], fit.J, fit.w, Hinv_d, cfg, patches=cfg.bias_patches, origin=T[:3, 3], spreads=spreads
         )
         # residuals correlated within patches (a real scanner's per-beam, per-sweep offsets: more than
         # the range noise the textbook assumes independent): their cluster sandwich in place of s0^2 H^-1

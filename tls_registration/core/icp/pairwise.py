@@ -377,7 +377,7 @@ def register_samples(
     if why:
         return _too_few_correspondences(T, fit, why, iters, converged, t0)
     rms_exp = expected_rms(S, target.fine, fit.c, fit.ok, fit.inl, T)
-    cov = data_covariance(fit, S, T, cfg, target.voxel_size)
+    cov = data_covariance(fit, S, T, cfg, target.voxel_size, target.fine.spreads)
     lever = lever_arm(fit.q_matched)
     C_data, weak = weak_directions(cov, fit, lever, cfg)
     C, prior_notes = covariance_with_prior(C_data, cov, fit.H, fit.dirs, Pinv, cfg)
