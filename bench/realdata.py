@@ -103,8 +103,17 @@ def pose_error(T_est0, T_est, T_ref0, T_ref) -> np.ndarray:
     return delta(np.linalg.inv(T_est0) @ T_est, np.linalg.inv(T_ref0) @ T_ref)
 
 
-def evaluate(session, T_ref: list[np.ndarray]) -> list[dict]:
-    """Per scan after the first: error vs the reference, stated sigmas, NEES/dof, status."""
+def reference_covariance(acc_t_m: float, acc_r_deg: float) -> np.ndarray:
+    """The covariance of a reference pose of the stated accuracy (the realdata README's figure read as the
+    RMS length of its 3-D error: acc / sqrt(3) per axis): the difference of our pose and the reference has
+    the covariance C + C_ref, so its NEES says whether our sigma is consistent with the difference, not
+    whether the reference is exact."""
+    return np.diag([(acc_t_m / np.sqrt(3.0)) ** 2] * 3 + [np.radians(acc_r_deg / np.sqrt(3.0)) ** 2] * 3)
+
+
+def evaluate(session, T_ref: list[np.ndarray], C_ref: np.ndarray | None = None) -> list[dict]:
+    """Per scan after the first: error vs the reference, stated sigmas, NEES/dof (with ``C_ref``: also
+    against C + C_ref, ``nees_ref``), status."""
     st = session.state
     scans = {s.index: s for s in st.scans}
     rows = []
@@ -128,11 +137,20 @@ def evaluate(session, T_ref: list[np.ndarray]) -> list[dict]:
             nees = float(e @ np.linalg.solve(C, e)) / 6.0
         except np.linalg.LinAlgError:
             nees = float("nan")
+        nees_ref = float("nan") if C_ref is None else float(e @ np.linalg.solve(C + C_ref, e)) / 6.0
         dt, dr = float(np.linalg.norm(e[:3])), float(np.degrees(np.linalg.norm(e[3:])))
         st_t = float(np.sqrt(np.trace(C[:3, :3])))
         st_r = float(np.degrees(np.sqrt(np.trace(C[3:, 3:]))))
         wrong = bool((dt > 5 * st_t and dt > 0.005) or (dr > 5 * st_r and dr > 0.05))
-        row |= {"dt_m": dt, "dr_deg": dr, "sigma_t_m": st_t, "sigma_r_deg": st_r, "sigmas": sig, "nees": nees}
+        row |= {
+            "dt_m": dt,
+            "dr_deg": dr,
+            "sigma_t_m": st_t,
+            "sigma_r_deg": st_r,
+            "sigmas": sig,
+            "nees": nees,
+            "nees_ref": nees_ref,
+        }
         row["confidently_wrong"] = wrong
         rows.append(row)
     return rows
@@ -228,14 +246,17 @@ def main(argv=None) -> int:
         f"{PRIOR_SIGMA_RPY_DEG[0]} / {PRIOR_SIGMA_RPY_DEG[1]} / {PRIOR_SIGMA_RPY_DEG[2]} deg) in roll / pitch / "
         "yaw, stated with these sigmas; scan 0 = the datum at its reference pose. Default configuration "
         "(no icp.noise_m). dt / drot: error of the pose relative to scan 0 against the reference; sigma: the "
-        "stated (block adjustment) sigma, sqrt(trace); NEES = e^T C^-1 e / 6; wrong = error > 5 sigma and "
+        "stated (block adjustment) sigma, sqrt(trace); NEES = e^T C^-1 e / 6; NEES incl. ref. = e^T (C + C_ref)^-1 e / "
+        "6 with C_ref the reference's stated accuracy (README) as acc / sqrt(3) per axis: the difference of two "
+        "uncertain poses; wrong = error > 5 sigma and "
         "> 5 mm / 0.05 deg.\n"
     )
     print(
         "| data | seed | scan | noise [mm] | status | dt [mm] | sigma t [mm] | drot [deg] | sigma rot [deg] | "
-        "NEES/dof | wrong | small_gicp dt [mm] / drot [deg] | kiss-icp dt [mm] / drot [deg] | time [s] |"
+        "NEES/dof | NEES/dof incl. ref. | wrong | small_gicp dt [mm] / drot [deg] | kiss-icp dt [mm] / drot [deg] | "
+        "time [s] |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     n_reg = n_all = n_wrong = 0
     cmp: dict[str, list] = {"ours": [], "small_gicp": [], "kiss_icp": []}  # (dt, drot) per scan and seed
     for name, (acc_t, acc_r) in FOLDERS.items():
@@ -248,7 +269,7 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             s = run_session(pts, priors)
             dt_s = time.perf_counter() - t0
-            rows = evaluate(s, T_ref)
+            rows = evaluate(s, T_ref, reference_covariance(acc_t, acc_r))
             ys = {} if a.no_yardsticks else yardsticks(pts, priors)
             sg = chain_errors([np.array(r["T"]) for r in ys.get("small_gicp", [])], T_ref)
             kc = kiss_chain = []
@@ -274,11 +295,13 @@ def main(argv=None) -> int:
                         f"| {name} | {seed} | {r['scan']} | {r['noise_mm']:.2f} | {r['status']} | "
                         f"{r['dt_m'] * 1e3:.1f} | "
                         f"{r['sigma_t_m'] * 1e3:.1f} | {r['dr_deg']:.3f} | {r['sigma_r_deg']:.3f} | {r['nees']:.2f} | "
+                        f"{r['nees_ref']:.2f} | "
                         f"{'yes' if r['confidently_wrong'] else 'no'} | {y1} | {y2} | {dt_s:.1f} |"
                     )
                 else:
                     print(
-                        f"| {name} | {seed} | {r['scan']} | - | {r['status']} | - | - | - | - | - | - | {y1} | {y2} | "
+                        f"| {name} | {seed} | {r['scan']} | - | {r['status']} | - | - | - | - | - | - | - | {y1} | "
+                        f"{y2} | "
                         f"{dt_s:.1f} |"
                     )
             if "error" in ys or "small_gicp_error" in ys or "kiss_icp_error" in ys:

@@ -190,7 +190,10 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     process_bag(bag, res, params_file=params, priors_file=pri, progress=False)
     t_proc = time.perf_counter() - t0
     poses = read_poses(res / "poses.json")["scans"]
-    _, summ = evaluate(poses, truth)
+    # registered = placed through registrations (status registered / flagged, not "placed by prior": a scan
+    # not connected to the datum keeps its prior and is no registration); the pose RMS is over those
+    _, summ = evaluate([s for s in poses if s.get("placed_by") != "prior"], truth)
+    by_prior = sum(1 for s in poses if s.get("placed_by") == "prior" and s["status"] in PLACED)
     # the noise the pipeline measured and used (poses.json "noise", core/noise.py ScanNoise) against the truth:
     # its sigma_m against the scan's median true noise, and its range model a + b r at the scan's surface points
     # against the true noise of those points (median ratio)
@@ -225,7 +228,11 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
         d = delta(inv(truth[ia]) @ truth[ib], np.asarray(r["T_a_b"], float))
         pairs.append(
             {
+                "a": ia,
+                "b": ib,
                 "status": r["status"],
+                "sigma_mm": 1000 * float(np.sqrt(max(np.trace(C[:3, :3]), 0.0))),
+                "reason": (r.get("reason") or "")[:200],
                 "nees": _nees(d, C),
                 "err_mm": 1000 * float(np.linalg.norm(d[:3])),
                 "wrong": _wrong(d, C),
@@ -235,6 +242,7 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     est = {s["index"]: s for s in poses if s["T_project_scan"] is not None and s["status"] in PLACED}
     datum = regs.get("network", {}).get("datum", {}).get("datum_scan")
     wrong_poses = 0
+    scan_rows = []  # per placed scan: error against the datum-aligned truth, stated sigmas, how it was placed
     if datum in est and datum in truth:
         Td, Tt = np.asarray(est[datum]["T_project_scan"], float), truth[datum]
         A = from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, rpy_of(Td)[2] - rpy_of(Tt)[2]])
@@ -243,7 +251,19 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
             C = None if s.get("covariance") is None else np.asarray(s["covariance"], float)
             if i == datum or i not in truth or C is None or not np.all(np.isfinite(C)) or np.trace(C) <= 0:
                 continue
-            wrong_poses += _wrong(delta(A @ truth[i], np.asarray(s["T_project_scan"], float)), C)
+            d = delta(A @ truth[i], np.asarray(s["T_project_scan"], float))
+            wrong_poses += _wrong(d, C)
+            scan_rows.append(
+                {
+                    "index": i,
+                    "placed_by": s.get("placed_by") or "",
+                    "err_mm": 1000 * float(np.linalg.norm(d[:3])),
+                    "err_deg": float(np.degrees(np.linalg.norm(d[3:]))),
+                    "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))),
+                    "nees": _nees(d, C),
+                    "wrong": _wrong(d, C),
+                }
+            )
     dv, dh = cfg.angular_steps_deg()
     return {
         "profile": prof.name,
@@ -261,6 +281,8 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
         "pipeline_noise": piped,
         "scans": summ["scans"],
         "registered": summ["registered"],
+        "placed_by_prior": by_prior,
+        "scan_rows": scan_rows,
         # datum-free: with one scan placed there is no error to speak of
         "rms_t_mm": summ["rms_translation_mm"] if summ["registered"] >= 2 else None,
         "rms_r_deg": summ["rms_rotation_deg"] if summ["registered"] >= 2 else None,
