@@ -101,7 +101,7 @@ BENCHES = [
         "Scanner profiles: 20 random profiles x 3 scenes from priors 0.25 m / 4 deg, and the noise estimate (issue 18)",
         # --reuse: results of campaigns already run with this very code (git tree of tls_registration/ and config/)
         # are taken from out/scanner_profiles; --time-limit: on a loaded machine the section covers what was run
-        ["bench/scanner_profiles.py", "--profiles", "20", "--jobs", "2", "--reuse", "--time-limit", "2940"],
+        ["bench/scanner_profiles.py", "--profiles", "20", "--jobs", "2", "--reuse", "--time-limit", "2100"],
     ),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python

@@ -142,6 +142,8 @@ def _worker(job) -> dict:
     if a.reuse and a.code and cache.exists():
         r = json.loads(cache.read_text())
         r["reused"] = True
+        if "scans_total" not in r:  # a result of the run before "scans" counted the scans placed by prior
+            r["scans"] = r["scans_total"] = r["scans"] + r.get("placed_by_prior", 0)
         return r
     c0 = time.process_time()
     r = run_one(k, sc, a, out)
@@ -279,8 +281,9 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
         "band": band_of(noise_mm),
         "scan_noise_mm": [1000 * x for x in sig_scan],
         "pipeline_noise": piped,
-        "scans": summ["scans"],
+        "scans": len(poses),
         "registered": summ["registered"],
+        "scans_total": len(poses),
         "placed_by_prior": by_prior,
         "scan_rows": scan_rows,
         # datum-free: with one scan placed there is no error to speak of
@@ -353,24 +356,26 @@ def report(rs: list[dict], a, note: str) -> str:
     P("NEES/dof in [0.5, 2], no confidently wrong result):")
     P()
     P(
-        "| noise band [mm] | campaigns | scans registered | campaigns with RMS <= 3 x noise | median RMS / noise | "
+        "| noise band [mm] | campaigns | scans registered (placed by prior: not registered) | "
+        "campaigns with RMS <= 3 x noise | median RMS / noise | "
         "pairs | mean NEES/dof | median NEES/dof | max NEES/dof | wrong pairs | wrong poses |"
     )
     P("|---|---|---|---|---|---|---|---|---|---|---|")
-    tot = {"n": 0, "reg": 0, "scans": 0, "ok": 0, "prs": [], "wp": 0}
+    tot = {"n": 0, "reg": 0, "scans": 0, "ok": 0, "prs": [], "wp": 0, "pri": 0}
     for lo, _hi in BANDS:
         b = band_of(lo)
         g = [r for r in rs if r["band"] == b]
         if not g:
             continue
         reg, n = sum(r["registered"] for r in g), sum(r["scans"] for r in g)
+        pri = sum(r.get("placed_by_prior", 0) for r in g)
         ratio = [r["rms_t_mm"] / r["noise_mm"] for r in g if r["rms_t_mm"] is not None]
         ok = sum(1 for r in g if r["rms_t_mm"] is not None and r["rms_t_mm"] <= 3 * r["noise_mm"] and r["registered"])
         prs = [x for r in g for x in r["pairs"]]
         ne = [x["nees"] for x in prs]
         wp = sum(r["wrong_poses"] for r in g)
         P(
-            f"| {b} | {len(g)} | {reg}/{n} ({100 * reg / max(n, 1):.0f} %) | {ok}/{len(g)} | "
+            f"| {b} | {len(g)} | {reg}/{n} ({100 * reg / max(n, 1):.0f} %; {pri} by prior) | {ok}/{len(g)} | "
             f"{_f(float(np.median(ratio)) if ratio else None, '.1f')} | {len(prs)} | "
             f"{_f(float(np.mean(ne)) if ne else None)} | {_f(float(np.median(ne)) if ne else None)} | "
             f"{_f(float(np.max(ne)) if ne else None, '.3g')} | {sum(x['wrong'] for x in prs)} | {wp} |"
@@ -378,12 +383,14 @@ def report(rs: list[dict], a, note: str) -> str:
         tot["n"] += len(g)
         tot["reg"] += reg
         tot["scans"] += n
+        tot["pri"] += pri
         tot["ok"] += ok
         tot["prs"] += prs
         tot["wp"] += wp
     ne = [x["nees"] for x in tot["prs"]]
     P(
-        f"| all | {tot['n']} | {tot['reg']}/{tot['scans']} ({100 * tot['reg'] / max(tot['scans'], 1):.0f} %) | "
+        f"| all | {tot['n']} | {tot['reg']}/{tot['scans']} ({100 * tot['reg'] / max(tot['scans'], 1):.0f} %; "
+        f"{tot['pri']} by prior) | "
         f"{tot['ok']}/{tot['n']} | - | {len(ne)} | {_f(float(np.mean(ne)) if ne else None)} | "
         f"{_f(float(np.median(ne)) if ne else None)} | {_f(float(np.max(ne)) if ne else None, '.3g')} | "
         f"{sum(x['wrong'] for x in tot['prs'])} | {tot['wp']} |"
