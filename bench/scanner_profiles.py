@@ -142,6 +142,8 @@ def _worker(job) -> dict:
     if a.reuse and a.code and cache.exists():
         r = json.loads(cache.read_text())
         r["reused"] = True
+        if "scans_total" not in r:  # a result of the run before "scans" counted the scans placed by prior
+            r["scans"] = r["scans_total"] = r["scans"] + r.get("placed_by_prior", 0)
         return r
     c0 = time.process_time()
     r = run_one(k, sc, a, out)
@@ -190,7 +192,10 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     process_bag(bag, res, params_file=params, priors_file=pri, progress=False)
     t_proc = time.perf_counter() - t0
     poses = read_poses(res / "poses.json")["scans"]
-    _, summ = evaluate(poses, truth)
+    # registered = placed through registrations (status registered / flagged, not "placed by prior": a scan
+    # not connected to the datum keeps its prior and is no registration); the pose RMS is over those
+    _, summ = evaluate([s for s in poses if s.get("placed_by") != "prior"], truth)
+    by_prior = sum(1 for s in poses if s.get("placed_by") == "prior" and s["status"] in PLACED)
     # the noise the pipeline measured and used (poses.json "noise", core/noise.py ScanNoise) against the truth:
     # its sigma_m against the scan's median true noise, and its range model a + b r at the scan's surface points
     # against the true noise of those points (median ratio)
@@ -225,7 +230,11 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
         d = delta(inv(truth[ia]) @ truth[ib], np.asarray(r["T_a_b"], float))
         pairs.append(
             {
+                "a": ia,
+                "b": ib,
                 "status": r["status"],
+                "sigma_mm": 1000 * float(np.sqrt(max(np.trace(C[:3, :3]), 0.0))),
+                "reason": (r.get("reason") or "")[:200],
                 "nees": _nees(d, C),
                 "err_mm": 1000 * float(np.linalg.norm(d[:3])),
                 "wrong": _wrong(d, C),
@@ -235,6 +244,7 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     est = {s["index"]: s for s in poses if s["T_project_scan"] is not None and s["status"] in PLACED}
     datum = regs.get("network", {}).get("datum", {}).get("datum_scan")
     wrong_poses = 0
+    scan_rows = []  # per placed scan: error against the datum-aligned truth, stated sigmas, how it was placed
     if datum in est and datum in truth:
         Td, Tt = np.asarray(est[datum]["T_project_scan"], float), truth[datum]
         A = from_xyz_rpy([0.0, 0.0, 0.0], [0.0, 0.0, rpy_of(Td)[2] - rpy_of(Tt)[2]])
@@ -243,7 +253,19 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
             C = None if s.get("covariance") is None else np.asarray(s["covariance"], float)
             if i == datum or i not in truth or C is None or not np.all(np.isfinite(C)) or np.trace(C) <= 0:
                 continue
-            wrong_poses += _wrong(delta(A @ truth[i], np.asarray(s["T_project_scan"], float)), C)
+            d = delta(A @ truth[i], np.asarray(s["T_project_scan"], float))
+            wrong_poses += _wrong(d, C)
+            scan_rows.append(
+                {
+                    "index": i,
+                    "placed_by": s.get("placed_by") or "",
+                    "err_mm": 1000 * float(np.linalg.norm(d[:3])),
+                    "err_deg": float(np.degrees(np.linalg.norm(d[3:]))),
+                    "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))),
+                    "nees": _nees(d, C),
+                    "wrong": _wrong(d, C),
+                }
+            )
     dv, dh = cfg.angular_steps_deg()
     return {
         "profile": prof.name,
@@ -259,8 +281,11 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
         "band": band_of(noise_mm),
         "scan_noise_mm": [1000 * x for x in sig_scan],
         "pipeline_noise": piped,
-        "scans": summ["scans"],
+        "scans": len(poses),
         "registered": summ["registered"],
+        "scans_total": len(poses),
+        "placed_by_prior": by_prior,
+        "scan_rows": scan_rows,
         # datum-free: with one scan placed there is no error to speak of
         "rms_t_mm": summ["rms_translation_mm"] if summ["registered"] >= 2 else None,
         "rms_r_deg": summ["rms_rotation_deg"] if summ["registered"] >= 2 else None,
@@ -331,24 +356,26 @@ def report(rs: list[dict], a, note: str) -> str:
     P("NEES/dof in [0.5, 2], no confidently wrong result):")
     P()
     P(
-        "| noise band [mm] | campaigns | scans registered | campaigns with RMS <= 3 x noise | median RMS / noise | "
+        "| noise band [mm] | campaigns | scans registered (placed by prior: not registered) | "
+        "campaigns with RMS <= 3 x noise | median RMS / noise | "
         "pairs | mean NEES/dof | median NEES/dof | max NEES/dof | wrong pairs | wrong poses |"
     )
     P("|---|---|---|---|---|---|---|---|---|---|---|")
-    tot = {"n": 0, "reg": 0, "scans": 0, "ok": 0, "prs": [], "wp": 0}
+    tot = {"n": 0, "reg": 0, "scans": 0, "ok": 0, "prs": [], "wp": 0, "pri": 0}
     for lo, _hi in BANDS:
         b = band_of(lo)
         g = [r for r in rs if r["band"] == b]
         if not g:
             continue
         reg, n = sum(r["registered"] for r in g), sum(r["scans"] for r in g)
+        pri = sum(r.get("placed_by_prior", 0) for r in g)
         ratio = [r["rms_t_mm"] / r["noise_mm"] for r in g if r["rms_t_mm"] is not None]
         ok = sum(1 for r in g if r["rms_t_mm"] is not None and r["rms_t_mm"] <= 3 * r["noise_mm"] and r["registered"])
         prs = [x for r in g for x in r["pairs"]]
         ne = [x["nees"] for x in prs]
         wp = sum(r["wrong_poses"] for r in g)
         P(
-            f"| {b} | {len(g)} | {reg}/{n} ({100 * reg / max(n, 1):.0f} %) | {ok}/{len(g)} | "
+            f"| {b} | {len(g)} | {reg}/{n} ({100 * reg / max(n, 1):.0f} %; {pri} by prior) | {ok}/{len(g)} | "
             f"{_f(float(np.median(ratio)) if ratio else None, '.1f')} | {len(prs)} | "
             f"{_f(float(np.mean(ne)) if ne else None)} | {_f(float(np.median(ne)) if ne else None)} | "
             f"{_f(float(np.max(ne)) if ne else None, '.3g')} | {sum(x['wrong'] for x in prs)} | {wp} |"
@@ -356,12 +383,14 @@ def report(rs: list[dict], a, note: str) -> str:
         tot["n"] += len(g)
         tot["reg"] += reg
         tot["scans"] += n
+        tot["pri"] += pri
         tot["ok"] += ok
         tot["prs"] += prs
         tot["wp"] += wp
     ne = [x["nees"] for x in tot["prs"]]
     P(
-        f"| all | {tot['n']} | {tot['reg']}/{tot['scans']} ({100 * tot['reg'] / max(tot['scans'], 1):.0f} %) | "
+        f"| all | {tot['n']} | {tot['reg']}/{tot['scans']} ({100 * tot['reg'] / max(tot['scans'], 1):.0f} %; "
+        f"{tot['pri']} by prior) | "
         f"{tot['ok']}/{tot['n']} | - | {len(ne)} | {_f(float(np.mean(ne)) if ne else None)} | "
         f"{_f(float(np.median(ne)) if ne else None)} | {_f(float(np.max(ne)) if ne else None, '.3g')} | "
         f"{sum(x['wrong'] for x in tot['prs'])} | {tot['wp']} |"
