@@ -84,6 +84,15 @@ def test_two_comparable_peaks_not_picked(corridor_pair):
         p.result.reasons for p in pairs
     ]
     assert not any(r.startswith("from the axial search") for p in pairs for r in p.result.reasons)
+    # a flag means "placed, with a covariance that covers its possible error": along the axis the kept
+    # result's sigma reaches the farther peak, so its error is within 3 sigma whichever wall is right
+    for p in pairs:
+        if p.result.accepted:
+            d = delta(T_true, p.result.T)
+            assert np.max(np.abs(d) / p.result.sigmas) < 3.0, (d, p.result.sigmas, p.result.reasons)
+    assert any(
+        r.startswith("covariance along") for p in pairs for r in p.result.reasons if p.result.accepted
+    ) or not any(p.result.accepted for p in pairs)
 
 
 def test_prior_far_off_along_the_axis_not_moved_to_the_truth_or_elsewhere(corridor_pair):

@@ -84,6 +84,8 @@ class AxialSearch:
                 ax["notes"].append(
                     f"axial search: {'; '.join(steps + [desc])}: {fail} ({time.perf_counter() - t0:.2f} s)"
                 )
+                if rnd == 0 and prof is not None and fail.startswith("comparable peaks"):
+                    _cover_peaks(res, u, prof)
                 return None
             r2, v_max, fail, text = self._fine_from_peak(fine, model, T, u, prof.peak, T_init, cov, cfg, img)
             steps.append(f"{desc}; the fine ICP from the peak: " + text)
@@ -217,3 +219,23 @@ class AxialSearch:
         if prof.ratio > self.axial_ratio:
             return prof, desc, "comparable peaks (a repetitive structure along it): not picked"
         return prof, desc, None
+
+
+def _cover_peaks(res: icp.RegistrationResult, u: np.ndarray, prof) -> None:
+    """Comparable peaks along ``u`` (a repetitive structure: the data cannot tell which is right): the
+    result keeps its pose, but its covariance along u widens to cover the farther of the two peaks
+    (offsets from the result), so that a flag says "placed, with a covariance that covers its possible
+    error" - not 35 mm at a pose 457 mm off the truth."""
+    reach = max(abs(float(prof.peak)), abs(float(prof.second)))
+    if not res.accepted or reach <= 0.0 or not np.all(np.isfinite(res.covariance)):
+        return
+    C = np.array(res.covariance, float)
+    s_old = float(np.sqrt(max(u @ C[:3, :3] @ u, 0.0)))
+    if s_old >= reach:
+        return
+    C[:3, :3] += (reach**2 - s_old**2) * np.outer(u, u)
+    res.covariance = C
+    res.reasons = list(res.reasons) + [
+        f"covariance along {np.round(u, 2).tolist()} widened from {s_old * 1e3:.0f} to {reach * 1e3:.0f} mm: "
+        "comparable peaks there (a repetitive structure), either may be right"
+    ]
