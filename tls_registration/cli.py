@@ -8,6 +8,7 @@ tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-sca
 tls-registration evaluate DIR --truth BAG                                 per-scan errors vs ground truth
 tls-registration ingest-files FILE... [--out BAG] | --watch DIR           scan files -> an input bag
 tls-registration demo                                                     run the bundled demo bag and evaluate
+tls-registration recover BAG [--out FILE]                                 a damaged MCAP -> a complete one
 tls-registration config [--params FILE] [--dump]                          check a params file / write the
                                                                          effective configuration with every default
 """
@@ -85,8 +86,9 @@ def count_scans(bag) -> int:
     return sum(1 for _ in BagReader(bag, ["/scanner/points"]))
 
 
-def wait_for_results(out: Path, n_scans: int, timeout: float, graph=None) -> bool:
-    """Wait until poses.json lists ``n_scans`` scans with a final status (none pending)."""
+def wait_for_results(out: Path, n_scans: int, timeout: float, graph=None, watch=None) -> bool:
+    """Wait until poses.json lists ``n_scans`` scans with a final status (none pending); ``watch``: the
+    supervision step (a node that dies meanwhile is restarted), stop early once a node is given up."""
     deadline = time.monotonic() + timeout
     poses = out / "poses.json"
     while time.monotonic() < deadline:
@@ -98,72 +100,160 @@ def wait_for_results(out: Path, n_scans: int, timeout: float, graph=None) -> boo
                     return True
             except (ValueError, KeyError):
                 pass
-        if graph is not None and len(graph.alive()) < 4:
-            print(f"nodes exited early: alive {graph.alive()}", file=sys.stderr)
+        if watch is not None:
+            watch.step()
+        if graph is not None and graph.given_up():
+            print(f"nodes given up: {graph.given_up()}; alive {graph.alive()}", file=sys.stderr)
             return False
         time.sleep(0.25)
     return False
 
 
+def _run_domain(a) -> int:
+    """--domain-id, else ROS_DOMAIN_ID of the environment, else one picked from the process id."""
+    from .launcher import domain_from_env
+
+    if a.domain_id is not None:
+        return a.domain_id
+    env = domain_from_env()
+    return env if env is not None else (os.getpid() % 200) + 20
+
+
+def _stop_on_signals():
+    """SIGTERM and SIGHUP stop `run` as Ctrl-C does (the graph is stopped in order, no child left);
+    a second signal while stopping is ignored."""
+    import signal
+
+    def handler(signum, _frame):
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(s, signal.SIG_IGN)
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, handler)
+
+
+def _start_graph(a, g, out: Path, params) -> None:
+    from .launcher import GRAPH
+
+    if a.record:
+        for old in out.glob("session*.mcap"):
+            old.unlink()
+        g.start("mcap_recorder", params={"output": str(out / "session.mcap")}, supervise=True)
+    if getattr(a, "display", False):
+        g.start("field_display", params={"port": a.display_port, "host": a.display_host}, supervise=True)
+        print(f"field display on http://{a.display_host}:{a.display_port}/")
+    for name in GRAPH:
+        extra = {"output_dir": str(out)} if name == "block_adjuster" else {}
+        if name == "block_adjuster" and getattr(a, "control_points", None):
+            extra["control_points.file"] = str(Path(a.control_points).resolve())
+        g.start(name, params_file=params, params=extra, supervise=True)
+    for p in g.procs:
+        print(f"started {p.name} (pid {p.proc.pid})", flush=True)
+
+
 def cmd_run(a) -> int:
-    from .launcher import GRAPH, Graph, graph_env
+    """The graph as separate processes, supervised (launcher.py): a node that dies is restarted and
+    reported; SIGTERM / SIGHUP / Ctrl-C stop every node."""
+    from .launcher import Graph, RestartPolicy, StatusReporter, graph_env
 
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     for f in ("poses.json", "registrations.json"):
         (out / f).unlink(missing_ok=True)
     params = a.params or _default_params()
-    domain = a.domain_id if a.domain_id is not None else (os.getpid() % 200) + 20
-    g = Graph(graph_env(domain), log_dir=out / "logs")
+    domain = _run_domain(a)
+    ns = getattr(a, "namespace", None) or ""
+    g = Graph(
+        graph_env(domain),
+        log_dir=out / "logs",
+        policy=RestartPolicy(max_restarts=getattr(a, "max_restarts", 3)),
+        ros_args=["-r", f"__ns:={ns}"] if ns else [],
+    )
     print(
         f"starting the graph on ROS_DOMAIN_ID={domain} "
         f"(discovery {g.env['ROS_AUTOMATIC_DISCOVERY_RANGE']}), params {params}, logs in {out / 'logs'}"
+        + (f", namespace {ns}" if ns else "")
     )
-    if a.record:
-        g.start("mcap_recorder", params={"output": str(out / "session.mcap")})
-    if getattr(a, "display", False):
-        g.start("field_display", params={"port": a.display_port, "host": a.display_host})
-        print(f"field display on http://{a.display_host}:{a.display_port}/")
-    for name in GRAPH:
-        extra = {"output_dir": str(out)} if name == "block_adjuster" else {}
-        if name == "block_adjuster" and getattr(a, "control_points", None):
-            extra["control_points.file"] = str(Path(a.control_points).resolve())
-        g.start(name, params_file=params, params=extra)
+    _stop_on_signals()
     ok = True
+    reporter = None
+    codes: dict[str, int] = {}
     try:
+        reporter = _reporter(StatusReporter, domain, ns)
+        _start_graph(a, g, out, params)
+        watch = _Supervision(g, reporter)
         if a.bag:
-            n = count_scans(a.bag)
-            print(f"replaying {a.bag} ({n} scans) at rate {a.rate}")
-            p = g.start(
-                "bag_player",
-                params={
-                    "bag": str(Path(a.bag).resolve()),
-                    "rate": float(a.rate),
-                    "wait_for_subscribers": 2 if a.record else 1,
-                    "wait_timeout_s": 30.0,
-                },
-            )
-            t0 = time.monotonic()
-            last = -1
-            while p.proc.poll() is None:
-                time.sleep(0.5)
-                k = _progress(out)
-                if k != last:
-                    print(f"  {time.monotonic() - t0:6.1f} s  {k}/{n} scans done", flush=True)
-                    last = k
-            ok = wait_for_results(out, n, a.timeout, g)
-            time.sleep(1.0)  # the last adjustment's messages reach the recorder
-            print(f"  {time.monotonic() - t0:6.1f} s  {_progress(out)}/{n} scans done" + ("" if ok else " (timed out)"))
+            ok = _replay(a, g, out, watch)
         else:
             print("graph running; Ctrl-C to stop")
-            while g.alive():
+            while g.alive() and not g.given_up():
+                watch.step()
                 time.sleep(0.5)
-    except KeyboardInterrupt:
-        pass
+    except KeyboardInterrupt as e:
+        print(f"stopping ({e or 'SIGINT'})", flush=True)
+        ok = False
     finally:
         codes = g.stop(timeout=10.0)  # a node in the middle of an ICP on a loaded machine
         print("stopped: " + ", ".join(f"{k} rc={v}" for k, v in codes.items()))
-    return 0 if ok and all(c == 0 for c in codes.values()) else 1
+        if reporter is not None:
+            reporter.close()
+    restarted = {p.name: p.restarts for p in g.procs if p.restarts}
+    if restarted:
+        print("restarted: " + ", ".join(f"{k} x{v}" for k, v in restarted.items()))
+    return 0 if ok and not g.given_up() and all(c == 0 for c in codes.values()) else 1
+
+
+def _reporter(cls, domain, ns):
+    try:
+        return cls(domain, ns)
+    except Exception as e:  # rclpy unusable here: the events still go to the log
+        print(f"supervision events not published on tls/network/status: {type(e).__name__}: {e}", file=sys.stderr)
+        return None
+
+
+class _Supervision:
+    """One supervision step: restart what died, print and publish what happened."""
+
+    def __init__(self, g, reporter):
+        self.g, self.reporter = g, reporter
+
+    def step(self):
+        for ev in self.g.supervise():
+            print(f"supervisor: {ev.text}", flush=True)
+            if self.reporter is not None:
+                try:
+                    self.reporter.report(ev)
+                except Exception as e:
+                    print(f"supervisor: cannot publish the event: {type(e).__name__}: {e}", file=sys.stderr)
+
+
+def _replay(a, g, out: Path, watch) -> bool:
+    n = count_scans(a.bag)
+    print(f"replaying {a.bag} ({n} scans) at rate {a.rate}")
+    p = g.start(
+        "bag_player",
+        params={
+            "bag": str(Path(a.bag).resolve()),
+            "rate": float(a.rate),
+            "wait_for_subscribers": 2 if a.record else 1,
+            "wait_timeout_s": 30.0,
+        },
+    )
+    print(f"started bag_player (pid {p.proc.pid})", flush=True)
+    t0 = time.monotonic()
+    last = -1
+    while p.proc.poll() is None:
+        watch.step()
+        time.sleep(0.5)
+        k = _progress(out)
+        if k != last:
+            print(f"  {time.monotonic() - t0:6.1f} s  {k}/{n} scans done", flush=True)
+            last = k
+    ok = wait_for_results(out, n, a.timeout, g, watch)
+    time.sleep(1.0)  # the last adjustment's messages reach the recorder
+    print(f"  {time.monotonic() - t0:6.1f} s  {_progress(out)}/{n} scans done" + ("" if ok else " (timed out)"))
+    return ok
 
 
 def _progress(out: Path) -> int:
@@ -297,6 +387,15 @@ def cmd_export(a) -> int:
     return 0
 
 
+def cmd_recover(a) -> int:
+    """A damaged MCAP (a killed recorder's) rewritten into a complete one (io/recover.py)."""
+    from .io.recover import recover
+
+    rep = recover(a.bag, a.out)
+    print(rep.summary())
+    return 0
+
+
 def cmd_config(a) -> int:
     """Check every key of a params file (none: the defaults); ``--dump`` writes the effective
     configuration, every default included, as a params file to stdout."""
@@ -344,6 +443,7 @@ def main(argv=None) -> int:
     _add_demo_parser(sub)
     _add_export_parser(sub)
     _add_config_parser(sub)
+    _add_recover_parser(sub)
     a = ap.parse_args(argv)
     try:
         return a.fn(a)
@@ -388,7 +488,13 @@ def _add_run_parser(sub) -> None:
     p.add_argument("--out", default="out/run", help="result folder (default %(default)s)")
     p.add_argument("--params", help="params file for every node (default: config/small_interior.yaml)")
     p.add_argument("--rate", type=float, default=1.0, help="replay speed, x real time (default %(default)s)")
-    p.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: from the process id)")
+    p.add_argument(
+        "--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID, else from the process id)"
+    )
+    p.add_argument("--namespace", help="ROS namespace of every node and topic (e.g. /site_a; default: none)")
+    p.add_argument(
+        "--max-restarts", type=int, default=3, help="restarts of a node that dies before the run fails (default 3)"
+    )
     p.add_argument("--no-record", dest="record", action="store_false", help="do not record session.mcap")
     p.add_argument("--timeout", type=float, default=120.0, help="wait this long for the last scan after playback")
     p.add_argument("--control-points", metavar="CSV", help="control points for the block adjuster (as for process)")
@@ -501,6 +607,15 @@ def _add_export_parser(sub) -> None:
     p.add_argument("--las-scale", type=float, default=1e-4, help="LAS/LAZ coordinate resolution (m)")
     p.add_argument("--quiet", action="store_true", help="no per-scan progress lines")
     p.set_defaults(fn=cmd_export)
+
+
+def _add_recover_parser(sub) -> None:
+    p = sub.add_parser(
+        "recover", help="rewrite a damaged MCAP (a killed recorder's: no end magic) into one the seeking readers open"
+    )
+    p.add_argument("bag", help="the damaged MCAP file")
+    p.add_argument("--out", help="the recovered file (default: BAG's name with .recovered.mcap)")
+    p.set_defaults(fn=cmd_recover)
 
 
 def _add_config_parser(sub) -> None:

@@ -113,6 +113,12 @@ class BagWriter:
     def write_msg(self, topic: str, msgtype: str, msg, log_time_ns: int):
         self.write(topic, msgtype, messages.serialize(msg, msgtype), log_time_ns)
 
+    def flush(self):
+        """Finish the chunk in progress and write it to the file (no fsync: a killed process loses
+        nothing the kernel already has; io/recover.py reads such a file back)."""
+        if self._fh is not None:
+            self._w.flush()
+
     def close(self):
         if self._fh is not None:
             self._w.finish()

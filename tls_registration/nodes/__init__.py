@@ -1,20 +1,75 @@
 """The ROS 2 nodes: thin adapters around the core, one process each.
 
-Importing this package first installs SIGINT/SIGTERM handlers that only set :data:`STOP`: a node
+Importing this package first installs SIGINT/SIGTERM/SIGHUP handlers that only set :data:`STOP`: a node
 asked to stop while it is still importing its libraries (filterpy, scipy, rclpy take a second or two)
 then exits 0 as soon as it reaches its loop, instead of dying from a KeyboardInterrupt in an import.
+
+A node started by the launcher (``TLS_LAUNCHER_PID`` = its parent) asks the kernel for SIGTERM when that
+parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``); if the parent is already gone it stops at once. A node
+told to stop whose launcher is gone (an orphan) exits hard after :data:`ORPHAN_GRACE_S` if its clean
+shutdown has not finished by then: nothing may outlive a killed launcher for long.
 """
 
+import os
 import signal
+import sys
 import threading
 
 STOP = threading.Event()
+#: the signals that stop a node cleanly (SIGHUP: the terminal or ssh session closed)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: an orphaned node (its launcher died) that is still shutting down after this long exits hard
+ORPHAN_GRACE_S = 3.0
+_PR_SET_PDEATHSIG = 1
+
+
+def _launcher_pid() -> int | None:
+    try:
+        return int(os.environ.get("TLS_LAUNCHER_PID", ""))
+    except ValueError:
+        return None
+
+
+def orphaned() -> bool:
+    """Whether this node was started by a launcher that is no longer its parent (the launcher died)."""
+    pid = _launcher_pid()
+    return pid is not None and os.getppid() != pid
+
+
+def _hard_exit_later():
+    t = threading.Timer(ORPHAN_GRACE_S, lambda: os._exit(1))
+    t.daemon = True
+    t.start()
 
 
 def _request_stop(*_):
+    if not STOP.is_set() and orphaned():
+        _hard_exit_later()
     STOP.set()
 
 
-if threading.current_thread() is threading.main_thread():
-    for _sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(_sig, _request_stop)
+def install_stop_handlers():
+    """SIGINT, SIGTERM and SIGHUP set :data:`STOP` (main thread only)."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, _request_stop)
+
+
+def _die_with_launcher():
+    """Ask for SIGTERM when the launcher dies (Linux); stop now if it already has."""
+    if _launcher_pid() is None:
+        return
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: the orphan check below and at stop still hold
+            pass
+    if orphaned():  # the launcher died before the request was in place
+        _request_stop()
+
+
+install_stop_handlers()
+_die_with_launcher()

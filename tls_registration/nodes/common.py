@@ -9,7 +9,6 @@ from __future__ import annotations
 import faulthandler
 import importlib
 import os
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -154,7 +153,7 @@ class TlsNode(Node):
 
 
 def run(node_factory: Callable[[], Node], args=None) -> int:
-    """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGINT / SIGTERM.
+    """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGINT / SIGTERM / SIGHUP.
 
     rclpy's own signal handlers are not used: ours only set a flag, the executor spins in short
     slices and the node is shut down between callbacks (never in the middle of one), so a node that
@@ -163,10 +162,10 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from . import STOP as stop  # set by our SIGINT/SIGTERM handlers (installed at package import)
+    from . import STOP as stop  # set by our SIGINT/SIGTERM/SIGHUP handlers (installed at package import)
+    from . import install_stop_handlers
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    install_stop_handlers()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()

@@ -4,8 +4,15 @@ Parameters:
   output (string, default 'session.mcap')       file to write (its folder is created)
   topics (string[], default [] = every topic)   record only these; otherwise every topic that appears
   discovery_period_s (double, 0.5)              how often to look for new topics
+  flush_period_s (double, 0.5)                  how often the chunk in progress is written out
 Messages are written as received (CDR) with the receive time as log time. The file is finished
-(summary and index written) on Ctrl-C / SIGTERM, so it is readable by rosbags and mcap tools.
+(summary and index written) on Ctrl-C / SIGTERM / SIGHUP, so it is readable by rosbags and mcap tools.
+
+Crash-safe: chunks are small (1 MiB) and the one in progress is written to the file every
+``flush_period_s``, so a SIGKILL (or a power cut after the kernel wrote the pages) loses at most the
+last ~0.5 s of messages; the file then lacks its summary and end magic, and ``tls-registration recover
+FILE`` (io/recover.py) rewrites it into a complete one. An existing ``output`` (a recorder restarted by
+the launcher) is never overwritten: the next free name ``<stem>.1.mcap``, ``<stem>.2.mcap``, ... is used.
 
 QoS as rosbag2 records it: a topic is subscribed once a publisher of it is seen, transient local when every
 publisher offers it (a latched topic's kept messages are recorded too) and best effort when one offers only
@@ -16,6 +23,7 @@ lists the publishers' QoS (io/qos.py), so a replay can offer latched topics as l
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -48,14 +56,31 @@ def subscription_qos(specs: list[QosSpec]) -> QoSProfile:
     )
 
 
+#: the chunk size of the record: small, so that little is held in memory between flushes
+CHUNK_BYTES = 1024 * 1024
+
+
+def free_name(output: str) -> str:
+    """``output`` if it does not exist (or is empty), else the first free ``<stem>.<k><suffix>``."""
+    p = Path(output)
+    if not p.exists() or p.stat().st_size == 0:
+        return str(p)
+    k = 1
+    while p.with_name(f"{p.stem}.{k}{p.suffix}").exists():
+        k += 1
+    return str(p.with_name(f"{p.stem}.{k}{p.suffix}"))
+
+
 class McapRecorder(TlsNode):
     drain_on_stop_s = 1.0  # on Ctrl-C, first record what is already on its way
 
     def __init__(self):
         super().__init__("mcap_recorder")
-        self.output = self.param("output", "session.mcap")
+        self.output = free_name(self.param("output", "session.mcap"))
         self.wanted = [t for t in self.param("topics", [""]) if t]
-        self.writer = BagWriter(self.output)
+        self.writer = BagWriter(self.output, chunk_size=CHUNK_BYTES)
+        self.unflushed = 0
+        self.create_timer(float(self.param("flush_period_s", 0.5)), self.flush)
         self.subs = {}
         self.counts: dict[str, int] = {}
         self.create_timer(float(self.param("discovery_period_s", 0.5)), self.discover)
@@ -90,6 +115,12 @@ class McapRecorder(TlsNode):
     def on_message(self, topic: str, mtype: str, data: bytes):
         self.writer.write(topic, mtype, data, time.time_ns())
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        self.unflushed += 1
+
+    def flush(self):
+        if self.unflushed:
+            self.writer.flush()
+            self.unflushed = 0
 
     def close(self):
         self.writer.close()
