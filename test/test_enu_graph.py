@@ -25,7 +25,7 @@ def test_adjuster_enters_the_gnss_fix_in_the_enu_frame(tmp_path):
     from rclpy.executors import SingleThreadedExecutor
 
     from tls_registration.core.scan import status_record
-    from tls_registration.nodes.common import msg_class, qos_events
+    from tls_registration.nodes.common import msg_class, qos_latched
 
     T0 = from_xyz_rpy([12.0, -30.0, 1.5], [0.001, -0.002, np.radians(40.0)])
     C0 = np.diag([0.008, 0.008, 0.015, 1e-4, 1e-4, np.radians(2.0)]) ** 2
@@ -52,7 +52,8 @@ def test_adjuster_enters_the_gnss_fix_in_the_enu_frame(tmp_path):
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     pubs = {
-        t: node.create_publisher(msg_class(mt), t, qos_events(10))
+        # as the stages publish them: latched (the adjuster subscribes transient local, nodes/rejoin.py)
+        t: node.create_publisher(msg_class(mt), t, qos_latched(10))
         for t, mt in (("/tls/prealignment", M.ODOMETRY), ("/tls/network/status", M.DIAGNOSTIC_ARRAY))
     }
 

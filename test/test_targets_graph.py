@@ -23,7 +23,7 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
 
     from tls_registration.core.scan import status_record
     from tls_registration.io import target_cloud
-    from tls_registration.nodes.common import msg_class, qos_events
+    from tls_registration.nodes.common import msg_class, qos_events, qos_latched
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
 
@@ -63,7 +63,8 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
         raw=True,
     )
     pubs = {
-        t: node.create_publisher(msg_class(mt), t, qos_events(10))
+        # as the stages publish them: latched (the adjuster subscribes transient local, nodes/rejoin.py)
+        t: node.create_publisher(msg_class(mt), t, qos_latched(10) if t.startswith("/tls/") else qos_events(10))
         for t, mt in (
             ("/scanner/points", M.POINTCLOUD2),
             ("/tls/prealignment", M.ODOMETRY),

@@ -64,6 +64,8 @@ class NodeConfig:
     chunk_timeout_s: a chunked scan whose chunks stop arriving this long fails (scan_ingest).
     watch_dir ('' none), watch_frame_id, watch_prior_sigma_xyz_m, watch_prior_sigma_rpy_deg,
         watch_settle_s, watch_existing, watch_period_s: the scan_ingest node's watched folder.
+    rejoin_wait_s: how long a node that starts (or is restarted) first takes in what the running graph
+        kept latched (poses, registrations, statuses; docs/ARCHITECTURE.md "Supervision") before it acts.
     """
 
     wait_for_previous_s: float = field(default=30.0, metadata=NON_NEGATIVE)
@@ -78,6 +80,7 @@ class NodeConfig:
     watch_settle_s: float = field(default=2.0, metadata=NON_NEGATIVE)
     watch_existing: bool = True
     watch_period_s: float = field(default=0.5, metadata=POSITIVE)
+    rejoin_wait_s: float = field(default=2.0, metadata=NON_NEGATIVE)
 
 
 #: the groups of top-level keys (fields of :class:`Settings`), each a dataclass

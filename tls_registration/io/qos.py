@@ -56,20 +56,33 @@ SCAN_POSES_KEPT = 5000
 TARGETS_KEPT = 1000
 #: the block adjuster keeps the last outputs.snapshot_every markers / status messages (the default)
 SNAPSHOTS_KEPT = 10
+#: what the stages keep (latched) for a node that (re)joins the running graph (docs/ARCHITECTURE.md
+#: "Supervision"): the reduced scans (one per scan; the largest messages: the ingest node holds them, as a
+#: map server holds its map), the priors and registrations (small, one or a few per scan) and the status
+#: messages of the ingest, prealignment and ICP stages (a few per scan)
+SCANS_KEPT = 500
+EVENTS_KEPT = 5000
+STATUS_KEPT = 5000
 
 #: the publishers' QoS of each output topic of the graph (the status topic has four publishers)
 TOPIC_QOS: dict[str, list[QosSpec]] = {
-    "/tls/scans": [events(10)],
+    "/tls/scans": [latched(SCANS_KEPT)],
     "/tls/targets": [latched(TARGETS_KEPT)],
-    "/tls/prealignment": [events()],
-    "/tls/prealignment/relative": [events()],
-    "/tls/registrations": [events()],
+    "/tls/prealignment": [latched(EVENTS_KEPT)],
+    "/tls/prealignment/relative": [latched(EVENTS_KEPT)],
+    "/tls/registrations": [latched(EVENTS_KEPT)],
     "/tls/scan_poses": [latched(SCAN_POSES_KEPT)],
     "/tls/network/relative_poses": [latched(SCAN_POSES_KEPT)],
     "/tls/poses": [latched()],
     "/tls/map": [latched()],
     "/tls/network/markers": [latched(SNAPSHOTS_KEPT)],
-    "/tls/network/status": [events(), events(), events(), latched(SNAPSHOTS_KEPT)],
+    # ingest, prealignment, ICP, block adjuster (and the launcher's supervision events, depth 100)
+    "/tls/network/status": [
+        latched(STATUS_KEPT),
+        latched(STATUS_KEPT),
+        latched(STATUS_KEPT),
+        latched(SNAPSHOTS_KEPT),
+    ],
     # tf2_ros StaticTransformBroadcaster: reliable, transient local, depth 1 (each message the full set)
     "/tf_static": [latched()],
 }

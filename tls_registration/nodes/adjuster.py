@@ -37,6 +37,7 @@ from ..core.scan import PLACED, registration_ends, registration_name, scan_index
 from ..io import messages as M
 from ..io import reduced, target_cloud
 from ..io.bags import BagWriter
+from ..io.qos import EVENTS_KEPT, SCANS_KEPT, STATUS_KEPT
 from ..io.report import write_report
 from ..io.results import write_json
 from .common import (
@@ -46,10 +47,10 @@ from .common import (
     TlsNode,
     node_config,
     params_dict,
-    qos_events,
     qos_latched,
     run,
 )
+from .rejoin import RejoinWindow
 
 
 class BlockAdjusterNode(TlsNode):
@@ -88,36 +89,44 @@ class BlockAdjusterNode(TlsNode):
         # prealignment node publishes the next prior once that scan's pose is in): the ICP start
         self.pub["relative_poses"] = self.raw_publisher("relative_poses", qos=qos_latched(SCAN_POSES_KEPT))
         self.pub["tf_static"] = self._tf_publisher()
-        self.raw_subscription("prealignment", self.on_prior)
-        self.raw_subscription("registrations", self.on_registration)
-        self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
+        # every input transient local: a restarted adjuster gets the whole network again from the stages'
+        # latched history (nodes/rejoin.py) and adjusts once it is in (``rejoin_wait_s``)
+        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s)
+        self.raw_subscription("prealignment", self.on_prior, qos=qos_latched(EVENTS_KEPT))
+        self.raw_subscription("registrations", self.on_registration, qos=qos_latched(EVENTS_KEPT))
+        self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
         self.raw_subscription("targets", self.on_targets, qos=qos_latched(TARGETS_KEPT))
-        self.raw_subscription("status", self.on_status, qos=qos_events(1000))
+        self.raw_subscription("status", self.on_status, qos=qos_latched(STATUS_KEPT))
         self.create_timer(node_config(p).adjust_period_s, self.tick)
 
     # ------------------------------------------------------------ inputs
     def on_prior(self, m):
+        self.rejoin.note()
         index, stamp, T, C = read_prior(m)
         self.priors[index] = (stamp, T, C)
         self.session.network.add_scan(index, stamp, T, C)
         self.dirty = True
 
     def on_scan(self, m):
+        self.rejoin.note()
         index = scan_index(m.header.frame_id)
         self.session.centroids[index] = reduced.from_msg(m, self.voxel_size).centroids
 
     def on_targets(self, m):
+        self.rejoin.note()
         if self.session.control is None:
             return
         self.session.add_targets(scan_index(m.header.frame_id), target_cloud.from_msg(m))
         self.dirty = True
 
     def on_registration(self, m):
+        self.rejoin.note()
         a, b, T, C = read_registration(m)
         self.regs[registration_name(a, b)] = (a, b, T, C)
         self.dirty = True
 
     def on_status(self, m):
+        self.rejoin.note()
         for rec in M.read_diagnostics(m):
             stage = rec["hardware_id"]
             if stage == "block_adjuster":
@@ -191,6 +200,8 @@ class BlockAdjusterNode(TlsNode):
         return {"true": True, "false": False}.get(self.prior_values.get(b, {}).get("roll_pitch_measured"))
 
     def tick(self):
+        if not self.rejoin.closed and not self.rejoin.closing():
+            return  # a (re)started adjuster first takes in the graph's latched history
         if not self.dirty:
             # the trailing edge: the full snapshot (map, poses, files) once the updates have stopped
             if (

@@ -23,7 +23,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ..io import messages as M  # noqa: E402
 from ..io.qos import SCAN_POSES_KEPT, TARGETS_KEPT  # noqa: E402, F401  (the kept depths, shared with the bags)
 
-#: default topic names of the contract (all remappable with --ros-args -r old:=new)
+#: default topic names of the contract, written absolute as they are without a namespace; the nodes
+#: create them relative (:func:`ros_name`: ``tls/scans``), so that ``-r __ns:=/site_a`` puts the graph
+#: under /site_a and ``-r tls/scans:=other`` remaps one (all remappable with --ros-args -r old:=new)
 TOPICS = {
     "points": ("/scanner/points", M.POINTCLOUD2),
     "imu": ("/scanner/imu", M.IMU),
@@ -48,6 +50,17 @@ TOPICS = {
     # project -> scan_NNNN of every placed scan (REP 105 style static frames), with each full snapshot
     "tf_static": ("/tf_static", M.TF_MESSAGE),
 }
+#: names that stay absolute under a namespace (tf2's convention: one /tf_static per ROS graph; remap it
+#: to a namespaced one where two graphs share a domain)
+ABSOLUTE_TOPICS = {"/tf_static", "/tf"}
+
+
+def ros_name(topic: str) -> str:
+    """The name a node creates for a contract topic: relative (``tls/scans``) unless it is one of
+    :data:`ABSOLUTE_TOPICS`; a name given without a leading slash is taken as it is."""
+    return topic if topic in ABSOLUTE_TOPICS else topic.lstrip("/")
+
+
 #: the contract's key of each default topic name: where a node publishes an app/records.py ``Output``
 TOPIC_KEYS = {topic: key for key, (topic, _) in TOPICS.items()}
 OUTPUT_TOPICS = [
@@ -114,7 +127,7 @@ class TlsNode(Node):
 
     def raw_publisher(self, key_or_topic: str, msgtype: str | None = None, qos: QoSProfile | None = None):
         topic, mtype = TOPICS.get(key_or_topic, (key_or_topic, msgtype))
-        pub = self.create_publisher(msg_class(mtype), topic, qos or qos_events())
+        pub = self.create_publisher(msg_class(mtype), ros_name(topic), qos or qos_events())
 
         def publish(msg):
             pub.publish(M.serialize(msg, mtype))
@@ -141,7 +154,7 @@ class TlsNode(Node):
                 self.get_logger().error(f"error handling {topic}: {type(e).__name__}: {e}")
                 self.on_bad_message(topic, f"{type(e).__name__}: {e}")
 
-        return self.create_subscription(msg_class(mtype), topic, cb, qos or qos_events(), raw=True)
+        return self.create_subscription(msg_class(mtype), ros_name(topic), cb, qos or qos_events(), raw=True)
 
     def on_bad_message(self, topic: str, reason: str):
         self.get_logger().warning(f"bad message on {topic}: {reason}")

@@ -18,6 +18,13 @@ child = scan B, covariance), and every registration - accepted, flagged or rejec
 weak directions and numbers - and every scan that could not be registered gets a status on
 /tls/network/status (app/records.py ``icp_outputs``, which the offline session records too). Parameters:
 ``icp.*``, ``network.*``, ``voxel_size`` / ``scene_preset``.
+
+Rejoining a running graph (a restart by the launcher, nodes/rejoin.py): every input is subscribed
+transient local, so the node first takes in what the graph kept (``rejoin_wait_s``); then every scan with
+an adjusted pose on /tls/scan_poses is a reference again at that pose (with its stationing accuracy),
+every scan the block adjuster reports placed by its prior or failed (with a cloud and a prior) an island
+at its prior, all of them done; the other scans are registered as they would have been. Its own
+registrations died with the old process; the block adjuster already holds them.
 """
 
 from __future__ import annotations
@@ -41,7 +48,9 @@ from ..core.registration import RegistrationStage
 from ..core.scan import scan_id, scan_index
 from ..io import messages as M
 from ..io import reduced
-from .common import TlsNode, node_config, params_dict, qos_events, run
+from ..io.qos import EVENTS_KEPT, SCANS_KEPT, STATUS_KEPT
+from .common import SCAN_POSES_KEPT, TlsNode, node_config, params_dict, qos_latched, run
+from .rejoin import GraphRecord, RejoinWindow
 
 
 class IcpRegistrationNode(TlsNode):
@@ -59,24 +68,28 @@ class IcpRegistrationNode(TlsNode):
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
-        self.pub_reg = self.raw_publisher("registrations")
-        self.pub_status = self.raw_publisher("status")
-        self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
-        self.raw_subscription("prealignment", self.on_prior)
-        self.raw_subscription("prealignment_relative", self.on_relative_prior)
-        self.raw_subscription("relative_poses", self.on_relative_pose, qos=qos_events(1000))
+        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s)
+        self.graph = GraphRecord()
+        self.pub_reg = self.raw_publisher("registrations", qos=qos_latched(EVENTS_KEPT))
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
+        self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
+        self.raw_subscription("prealignment", self.on_prior, qos=qos_latched(EVENTS_KEPT))
+        self.raw_subscription("prealignment_relative", self.on_relative_prior, qos=qos_latched(EVENTS_KEPT))
+        self.raw_subscription("relative_poses", self.on_relative_pose, qos=qos_latched(SCAN_POSES_KEPT))
         self.create_timer(0.2, self.step)
-        self.raw_subscription("scan_poses", self.on_pose, qos=qos_events(1000))
-        self.raw_subscription("status", self.on_network_status, qos=qos_events(1000))
+        self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
+        self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
 
     def on_scan(self, m):
+        self.rejoin.note()
         index = scan_index(m.header.frame_id)
         self.clouds[index] = reduced.from_msg(m, self.voxel_size)
         self.stage.add_scan(index, self.clouds[index])
         self.step()
 
     def on_prior(self, m):
+        self.rejoin.note()
         index, stamp, T, C = read_prior(m)
         self.priors[index] = (stamp, T, C)
         self.prior_arrival.setdefault(index, time.monotonic())
@@ -91,8 +104,12 @@ class IcpRegistrationNode(TlsNode):
         self.stage.add_relative_covariance(*read_relative_pose(m))
 
     def on_pose(self, m):
+        self.rejoin.note()
         index, T, C = read_scan_pose(m)
-        if index in self.stage.voxels and self.pose_updates.changed(index, T):  # moved poses only
+        self.graph.pose(index, T, C)
+        if (
+            self.rejoin.closed and index in self.stage.voxels and self.pose_updates.changed(index, T)
+        ):  # moved poses only
             self.stage.anchor(index, T, C)  # C: its stationing accuracy
         if self.wait.placed_now(index):
             self.step()
@@ -100,9 +117,11 @@ class IcpRegistrationNode(TlsNode):
     def on_network_status(self, m):
         """A scan the block adjuster detached (failed, registrations removed as blunders) is an island
         again: a scan registered only to it is not placed in the network by it (as offline)."""
+        self.rejoin.note()
         records = M.read_diagnostics(m)
+        self.graph.status(records)
         for index in detached_scans(records):
-            if self.pose_updates.detached(index) and index in self.stage.refs:
+            if self.pose_updates.detached(index) and index in self.stage.refs and self.rejoin.closed:
                 self.stage.islands.add(index)
         if self.wait.note_failures(records):
             self.step()
@@ -113,8 +132,38 @@ class IcpRegistrationNode(TlsNode):
         earlier = [i for i in self.done if i < index]
         return self.wait.ready(max(earlier) if earlier else None, self.prior_arrival.get(index, 0.0))
 
+    def _rejoin(self):
+        """The scans the running graph already settled (see the module docstring), as references again."""
+        detached = self.graph.detached()
+        for index in sorted(set(self.clouds) & set(self.graph.adjusted)):
+            T, C = self.graph.adjusted[index]
+            self.pose_updates.changed(index, T)
+            self.stage.anchor(index, T, C)
+            self.done.add(index)
+        for index in sorted(detached | self.wait.failed):
+            if index in self.done:  # placed by the adjustment, then detached: an island where it is
+                if index in detached:
+                    self.pose_updates.detached(index)
+                    self.stage.islands.add(index)
+            elif index in self.clouds and index in self.priors:  # never placed: an island at its prior
+                _, T, C = self.priors[index]
+                self.stage.set_pose(index, T)
+                self.stage.islands.add(index)
+                self.stage.pose_covs[index] = np.asarray(C, float)
+                self.wait.failed.add(index)
+                self.done.add(index)
+        if self.done:
+            self.get_logger().info(
+                f"rejoined the running graph: {len(self.done)} scans already settled "
+                f"({len(self.stage.islands)} islands), {len(set(self.clouds) - self.done)} to register"
+            )
+
     def step(self):
         """Register every scan that has both its cloud and its prior, in index order."""
+        if not self.rejoin.closed:
+            if not self.rejoin.closing():
+                return  # the graph's latched history is still coming in
+            self._rejoin()
         for index in sorted(set(self.clouds) & set(self.priors) - self.done):
             if any(i < index and i not in self.done for i in self.clouds):
                 break  # an earlier scan still waits for its prior

@@ -26,7 +26,9 @@ from ..app.ingest import CloudIngest
 from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
+from ..io.qos import SCANS_KEPT, STATUS_KEPT
 from .common import TARGETS_KEPT, TOPIC_KEYS, TlsNode, node_config, params_dict, qos_events, qos_latched, run
+from .rejoin import GraphRecord, RejoinWindow
 
 
 class ScanIngestNode(TlsNode):
@@ -36,11 +38,18 @@ class ScanIngestNode(TlsNode):
         cfg = node_config(p)
         self.ingest = CloudIngest(p)
         self.next_index = 0
-        self.pub_scans = self.raw_publisher("scans", qos=qos_events(10))
+        # a restarted ingest goes on after the last scan id the graph knows (nodes/rejoin.py): scans that
+        # come in meanwhile wait in ``held``
+        self.rejoin = RejoinWindow(cfg.rejoin_wait_s)
+        self.graph = GraphRecord()
+        self.held: list = []
+        self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
+        # latched (deep): a node that (re)joins the running graph gets every reduced scan so far
+        self.pub_scans = self.raw_publisher("scans", qos=qos_latched(SCANS_KEPT))
         # latched: a block adjuster that matches this publisher late (discovery, a restart) still gets
         # the targets of the scans so far (one small message per scan)
         self.pub_targets = self.raw_publisher("targets", qos=qos_latched(TARGETS_KEPT))
-        self.pub_status = self.raw_publisher("status")
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         self.chunks = ChunkAssembler(timeout_s=cfg.chunk_timeout_s, max_points=self.ingest.max_points)
         self.watch_dir = cfg.watch_dir
         self.watcher = None
@@ -67,6 +76,27 @@ class ScanIngestNode(TlsNode):
             + (f", watching {self.watch_dir}" if self.watch_dir else "")
         )
 
+    def on_network_status(self, m):
+        if not self.rejoin.closed:
+            self.rejoin.note()
+            self.graph.status(M.read_diagnostics(m))
+
+    def _rejoined(self) -> bool:
+        """Whether the rejoin window is over (at its end: the next scan id after the graph's last one,
+        and the scans held meanwhile ingested)."""
+        if self.rejoin.closed:
+            return True
+        if not self.rejoin.closing():
+            return False
+        known = self.graph.known()
+        if known:
+            self.next_index = max(self.next_index, max(known) + 1)
+            self.get_logger().info(f"rejoined the running graph: scan ids continue at {scan_id(self.next_index)}")
+        held, self.held = self.held, []
+        for msg in held:
+            self.on_points(msg)
+        return True
+
     def _new_index(self) -> int:
         i = self.next_index
         self.next_index += 1
@@ -84,6 +114,9 @@ class ScanIngestNode(TlsNode):
 
     # ------------------------------------------------------------ topic source (whole or chunked scans)
     def on_points(self, msg):
+        if not self._rejoined():
+            self.held.append(msg)
+            return
         stamp = M.stamp_ns(msg.header)
         try:
             info = parse_chunk_frame(msg.header.frame_id)
@@ -128,6 +161,7 @@ class ScanIngestNode(TlsNode):
         self.chunks.notes.clear()
 
     def on_chunk_timer(self):
+        self._rejoined()
         for f in self.chunks.expire(time.monotonic_ns()):
             self._chunk_failed(f)
         self._chunk_notes()
@@ -157,6 +191,8 @@ class ScanIngestNode(TlsNode):
     def on_watch(self):
         from ..io.scan_sources import ScanFileError, prior_message, scans_from_file
 
+        if not self._rejoined():
+            return
         for path in self.watcher.poll():
             try:
                 scans = scans_from_file(path, self.last_file_stamp)

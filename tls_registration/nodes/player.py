@@ -26,7 +26,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..io.bags import BagReader
 from ..io.qos import QosSpec, recorded_qos
-from .common import TlsNode, msg_class, qos_events, run
+from .common import TlsNode, msg_class, qos_events, ros_name, run
 
 
 def replay_qos(specs: list[QosSpec] | None) -> QoSProfile:
@@ -65,7 +65,10 @@ class BagPlayer(TlsNode):
 
     def publisher(self, topic, mtype):
         if topic not in self.pubs:
-            self.pubs[topic] = self.create_publisher(msg_class(mtype), topic, replay_qos(self.recorded_qos.get(topic)))
+            # relative (nodes/common.py ros_name): a namespace given to the player reaches the topics
+            self.pubs[topic] = self.create_publisher(
+                msg_class(mtype), ros_name(topic), replay_qos(self.recorded_qos.get(topic))
+            )
         return self.pubs[topic]
 
     def play(self):

@@ -32,7 +32,9 @@ from ..core.config import site_reference_of
 from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
 from ..core.scan import scan_id, scan_index
 from ..io import messages as M
-from .common import TlsNode, node_config, params_dict, qos_events, qos_sensor, run
+from ..io.qos import EVENTS_KEPT, SCANS_KEPT, STATUS_KEPT
+from .common import SCAN_POSES_KEPT, TlsNode, node_config, params_dict, qos_latched, qos_sensor, run
+from .rejoin import GraphRecord, RejoinWindow
 
 
 class PrealignmentNode(TlsNode):
@@ -48,25 +50,30 @@ class PrealignmentNode(TlsNode):
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.sensors = SensorFeed(self.filter)
-        self.pub = self.raw_publisher("prealignment")
-        self.pub_rel = self.raw_publisher("prealignment_relative")
-        self.pub_status = self.raw_publisher("status")
+        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s)
+        self.graph = GraphRecord()
+        self.pub = self.raw_publisher("prealignment", qos=qos_latched(EVENTS_KEPT))
+        self.pub_rel = self.raw_publisher("prealignment_relative", qos=qos_latched(EVENTS_KEPT))
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         for kind in ("imu", "mag", "gnss", "pressure"):
             self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
-        self.raw_subscription("scans", self.on_scan, qos=qos_events(10))
-        self.raw_subscription("scan_poses", self.on_pose, qos=qos_events(1000))
-        self.raw_subscription("status", self.on_network_status, qos=qos_events(1000))
+        self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
+        self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
+        self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         self.raw_subscription("manual", self.on_manual)
         self.create_timer(0.2, self.flush)
 
     def on_scan(self, m):
+        self.rejoin.note()
         index = scan_index(m.header.frame_id)
         self.pending[index] = (M.stamp_ns(m.header), time.monotonic())
         self.seen.append(index)
         self.flush()
 
     def on_pose(self, m):
+        self.rejoin.note()
         index, T, C = read_scan_pose(m)
+        self.graph.pose(index, T, C)
         if self.pose_updates.changed(index, T):  # a full snapshot re-sends every pose
             self.filter.set_registered_pose(index, T, C)
         self.wait.placed_now(index)
@@ -75,7 +82,9 @@ class PrealignmentNode(TlsNode):
     def on_network_status(self, m):
         """A scan the block adjuster detached: later priors no longer start from its pose (as offline).
         A scan that failed in any stage will not get a registered pose: the next prior stops waiting."""
+        self.rejoin.note()
         records = M.read_diagnostics(m)
+        self.graph.status(records)
         for index in detached_scans(records):
             if self.pose_updates.detached(index):
                 self.filter.clear_registered_pose(index)
@@ -88,7 +97,24 @@ class PrealignmentNode(TlsNode):
         except ValueError as e:
             self.get_logger().warning(str(e))
 
+    def _rejoin(self):
+        """The scans whose prior the running graph already has (the ICP or the block adjuster reported
+        them, or they have an adjusted pose): not published again (a prior from a filter that missed
+        their sensor data would differ from the one the others hold)."""
+        had = (self.graph.known("icp_registration", "block_adjuster") | set(self.graph.adjusted)) & set(self.pending)
+        for index in had:
+            del self.pending[index]
+            self.done.add(index)
+        if had:
+            self.get_logger().info(
+                f"rejoined the running graph: priors of {len(had)} scans already published, {len(self.pending)} to do"
+            )
+
     def flush(self):
+        if not self.rejoin.closed:
+            if not self.rejoin.closing():
+                return  # the graph's latched history is still coming in
+            self._rejoin()
         for index in sorted(self.pending):
             stamp, arrived = self.pending[index]
             earlier = [i for i in self.seen if i < index]

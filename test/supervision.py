@@ -1,0 +1,100 @@
+"""What the supervision tests share: a short cut of the demo bag, `tls-registration run` as a child process
+whose node pids are read from its output, and process checks."""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from tls_registration.io.bags import BagReader, BagWriter
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO = REPO / "bags" / "demo_two_rooms.mcap"
+PARAMS = REPO / "config" / "small_interior.yaml"
+
+
+def cut_demo(path: Path, n_scans: int) -> Path:
+    """The demo bag up to (and 2 s after) its ``n_scans``-th scan: every topic, ground truth included."""
+    scans = [m.log_time_ns for m in BagReader(DEMO, ["/scanner/points"])]
+    t_end = scans[n_scans - 1] + 2 * 10**9
+    with BagWriter(path) as w:
+        for m in BagReader(DEMO):
+            if m.log_time_ns <= t_end:
+                w.write(m.topic, m.msgtype, m.data, m.log_time_ns)
+    return path
+
+
+def domain(offset: int) -> str:
+    """A ROS domain of this helper's range (120-139), different per test."""
+    return str(120 + offset % 20)
+
+
+def alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+
+
+class Run:
+    """`tls-registration run` in the background; its output is collected line by line."""
+
+    def __init__(self, bag: Path, out: Path, dom: str, *extra: str, rate: float = 10.0, record: bool = False):
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+        cmd = [sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(bag), "--out", str(out)]
+        cmd += ["--rate", str(rate), "--domain-id", dom, "--params", str(PARAMS), "--timeout", "300", *extra]
+        if not record:
+            cmd.append("--no-record")
+        self.out = out
+        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    @property
+    def text(self) -> str:
+        return "\n".join(self.lines)
+
+    def pids(self) -> dict[str, int]:
+        """node -> its latest pid (the launcher prints 'started NAME (pid N)' and 'NAME restarted (... pid N)')."""
+        out = {}
+        for line in self.lines:
+            m = re.search(r"started (\w+) \(pid (\d+)\)", line) or re.search(r"(\w+) restarted \(.*pid (\d+)\)", line)
+            if m:
+                out[m.group(1)] = int(m.group(2))
+        return out
+
+    def wait(self, timeout: float) -> int:
+        rc = self.proc.wait(timeout=timeout)
+        self._t.join(timeout=5)
+        return rc
+
+    def kill_node(self, name: str, sig=signal.SIGKILL) -> int:
+        pid = self.pids()[name]
+        os.kill(pid, sig)
+        return pid
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def wait_for(pred, timeout: float, what: str, step: float = 0.2):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = pred()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
