@@ -71,6 +71,7 @@ class BlockAdjusterNode(TlsNode):
         # the frame is decided by the prealignment node; wait for its record only when it may be ENU
         self.frame_may_be_enu = str((p.get("prealignment") or {}).get("project_frame", "first_scan")) != "first_scan"
         self.unregistered: set[int] = set()
+        self.deferred: list[int] = []  # reference scans of registrations not entered yet (not in the network)
         self.dirty = False
         self.last_update = time.monotonic()
         self.files_final = True  # the output_dir files are of the trailing snapshot (no update since)
@@ -163,6 +164,7 @@ class BlockAdjusterNode(TlsNode):
             self.gnss_added.add(i)
         if net.datum_scan is None:
             return
+        self.deferred = []
         for name, rec in sorted(self.records.items()):
             if name in self.entered:
                 continue
@@ -179,6 +181,8 @@ class BlockAdjusterNode(TlsNode):
                     net.add_inclination(b, Tp, Cp, measured=self._levelled(b))
                     self.inclination_added.add(b)
             else:
+                if name in self.regs:  # its reference scan is not in the network yet: after this adjustment
+                    self.deferred.append(a)
                 continue
             self.entered.add(name)
         # every scan with a prior carries its inclination (islands too: a later scan may connect them)
@@ -226,6 +230,10 @@ class BlockAdjusterNode(TlsNode):
             self.session.state = self.session.network.adjust()
             self.session.check_control_points()
             self.publish()
+            # a registration whose reference scan this adjustment placed (a burst of inputs, a rejoin) is
+            # entered at the next tick, not only when another input comes
+            if any(a in self.session.network.ba.poses for a in self.deferred):
+                self.dirty = True
         except Exception as e:
             self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")
 

@@ -43,6 +43,7 @@ class ScanIngestNode(TlsNode):
         self.rejoin = RejoinWindow(cfg.rejoin_wait_s)
         self.graph = GraphRecord()
         self.held: list = []
+        self.had_stamps: set[int] = set()
         self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         # latched (deep): a node that (re)joins the running graph gets every reduced scan so far
         self.pub_scans = self.raw_publisher("scans", qos=qos_latched(SCANS_KEPT))
@@ -91,6 +92,8 @@ class ScanIngestNode(TlsNode):
         known = self.graph.known()
         if known:
             self.next_index = max(self.next_index, max(known) + 1)
+            # the scans the graph already has (a latched scan topic delivers them again): skipped by stamp
+            self.had_stamps = set(self.graph.stamps)
             self.get_logger().info(f"rejoined the running graph: scan ids continue at {scan_id(self.next_index)}")
         held, self.held = self.held, []
         for msg in held:
@@ -118,6 +121,10 @@ class ScanIngestNode(TlsNode):
             self.held.append(msg)
             return
         stamp = M.stamp_ns(msg.header)
+        if stamp in self.had_stamps and "#chunk=" not in msg.header.frame_id:
+            self.had_stamps.discard(stamp)
+            self.get_logger().info(f"scan of {msg.header.frame_id}@{stamp} already in the graph: skipped")
+            return
         try:
             info = parse_chunk_frame(msg.header.frame_id)
         except ChunkError as e:

@@ -13,7 +13,9 @@ Parameters:
 
 QoS: a topic is published with the QoS its publishers offered when it was recorded (the bag's
 ``offered_qos_profiles``, io/qos.py ``recorded_qos``): transient local when they all were (a latched topic
-stays latched on replay, with the recorded depth), else reliable volatile with a queue of 2000.
+stays latched on replay, with the recorded depth), else reliable volatile with a queue of 2000; /scanner/points
+recorded without QoS is replayed transient local with the last 4 scans kept, so that a scan_ingest restarted
+mid-replay gets the scans it missed (it skips those the graph already has).
 """
 
 from __future__ import annotations
@@ -28,9 +30,21 @@ from ..io.bags import BagReader
 from ..io.qos import QosSpec, recorded_qos
 from .common import TlsNode, msg_class, qos_events, ros_name, run
 
+#: the last scans the player keeps for a scan_ingest that (re)joins mid-replay (a restart by the launcher:
+#: the scans published while it was down are delivered when it is back; it skips those it already had)
+POINTS_KEPT = 4
 
-def replay_qos(specs: list[QosSpec] | None) -> QoSProfile:
-    """The QoS to replay a topic with, from its recorded publishers' QoS (see the module docstring)."""
+
+def replay_qos(specs: list[QosSpec] | None, topic: str = "") -> QoSProfile:
+    """The QoS to replay a topic with, from its recorded publishers' QoS (see the module docstring); the
+    scan topic without recorded QoS is kept latched for the last :data:`POINTS_KEPT` scans."""
+    if not specs and topic.endswith("scanner/points"):
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=POINTS_KEPT,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
     if specs and all(s.durability == "transient_local" for s in specs):
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
@@ -67,7 +81,7 @@ class BagPlayer(TlsNode):
         if topic not in self.pubs:
             # relative (nodes/common.py ros_name): a namespace given to the player reaches the topics
             self.pubs[topic] = self.create_publisher(
-                msg_class(mtype), ros_name(topic), replay_qos(self.recorded_qos.get(topic))
+                msg_class(mtype), ros_name(topic), replay_qos(self.recorded_qos.get(topic), topic)
             )
         return self.pubs[topic]
 

@@ -4,15 +4,16 @@ Parameters:
   output (string, default 'session.mcap')       file to write (its folder is created)
   topics (string[], default [] = every topic)   record only these; otherwise every topic that appears
   discovery_period_s (double, 0.5)              how often to look for new topics
-  flush_period_s (double, 0.5)                  how often the chunk in progress is written out
+  flush_period_s (double, 0.2)                  how often the chunk in progress is written out
 Messages are written as received (CDR) with the receive time as log time. The file is finished
 (summary and index written) on Ctrl-C / SIGTERM / SIGHUP, so it is readable by rosbags and mcap tools.
 
 Crash-safe: chunks are small (1 MiB) and the one in progress is written to the file every
-``flush_period_s``, so a SIGKILL (or a power cut after the kernel wrote the pages) loses at most the
-last ~0.5 s of messages; the file then lacks its summary and end magic, and ``tls-registration recover
-FILE`` (io/recover.py) rewrites it into a complete one. An existing ``output`` (a recorder restarted by
-the launcher) is never overwritten: the next free name ``<stem>.1.mcap``, ``<stem>.2.mcap``, ... is used.
+``flush_period_s``, so a SIGKILL loses at most the chunk in progress, the last ~0.2-0.5 s of messages
+(a power cut also what the kernel had not yet written to the disk); the file then lacks its summary
+and end magic, and ``tls-registration recover FILE`` (io/recover.py) rewrites it into a complete one.
+An existing ``output`` (a recorder restarted by the launcher) is never overwritten: the next free name
+``<stem>.1.mcap``, ``<stem>.2.mcap``, ... is used.
 
 QoS as rosbag2 records it: a topic is subscribed once a publisher of it is seen, transient local when every
 publisher offers it (a latched topic's kept messages are recorded too) and best effort when one offers only
@@ -80,7 +81,7 @@ class McapRecorder(TlsNode):
         self.wanted = [t for t in self.param("topics", [""]) if t]
         self.writer = BagWriter(self.output, chunk_size=CHUNK_BYTES)
         self.unflushed = 0
-        self.create_timer(float(self.param("flush_period_s", 0.5)), self.flush)
+        self.create_timer(float(self.param("flush_period_s", 0.2)), self.flush)
         self.subs = {}
         self.counts: dict[str, int] = {}
         self.create_timer(float(self.param("discovery_period_s", 0.5)), self.discover)

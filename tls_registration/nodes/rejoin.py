@@ -60,6 +60,7 @@ class GraphRecord:
         self.adjusted: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # index -> latest (T, C) on scan_poses
         self.adjuster: dict[int, dict] = {}  # index -> the block adjuster's latest record of the scan
         self.reported: dict[str, set[int]] = {}  # stage (hardware_id) -> scans it reported
+        self.stamps: set[int] = set()  # the acquisition stamps of the scans reported
 
     def pose(self, index: int, T, C) -> None:
         self.adjusted[int(index)] = (np.asarray(T, float), None if C is None else np.asarray(C, float))
@@ -72,6 +73,12 @@ class GraphRecord:
             i = scan_index(name)
             stage = str(r.get("hardware_id", ""))
             self.reported.setdefault(stage, set()).add(i)
+            try:
+                stamp = int(r.get("values", {}).get("stamp_ns", 0))
+            except (TypeError, ValueError):
+                stamp = 0
+            if stamp:
+                self.stamps.add(stamp)
             if stage == "block_adjuster":
                 self.adjuster[i] = r
 
