@@ -159,4 +159,5 @@ def test_tf_of_the_live_graph_places_every_scan(graph_run):
         assert parent == "project"
         np.testing.assert_allclose(Tp, T, atol=1e-9)
     assert all(q.durability == QosDurability.TRANSIENT_LOCAL for q in qos["/tls/map"])
-    assert qos["/tls/scans"] and all(q.durability == QosDurability.VOLATILE for q in qos["/tls/scans"])
+    assert qos["/tls/scans"] and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in qos["/tls/scans"])
+    assert qos["/scanner/imu"] and all(q.durability == QosDurability.VOLATILE for q in qos["/scanner/imu"])

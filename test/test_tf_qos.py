@@ -70,7 +70,8 @@ def test_channels_carry_the_offered_qos_profiles(run: Path):
     for t in ("/tls/map", "/tls/poses", "/tf_static", "/tls/scan_poses", "/tls/network/markers"):
         assert all(q.durability == QosDurability.TRANSIENT_LOCAL for q in qos[t]), t
     assert qos["/tf_static"][0].depth == 1
-    assert qos["/tls/scans"][0].durability == QosDurability.VOLATILE
+    # every stage output is latched with a deep history, for a node restarted into the graph (nodes/rejoin.py)
+    assert qos["/tls/scans"][0].durability == QosDurability.TRANSIENT_LOCAL and qos["/tls/scans"][0].depth == 500
     assert all(q.reliability == QosReliability.RELIABLE for qs in qos.values() for q in qs)
     assert len(qos["/tls/network/status"]) == 4  # four publishers: ingest, prealignment, icp, block adjuster
 
@@ -84,5 +85,7 @@ def test_replay_offers_latched_topics_as_latched_again(run: Path):
     rec = recorded_qos(run / "session.mcap")
     assert replay_qos(rec["/tls/map"]).durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert replay_qos(rec["/tls/scan_poses"]).depth == 5000
-    assert replay_qos(rec["/tls/scans"]).durability == DurabilityPolicy.VOLATILE
+    assert replay_qos(rec["/tls/scans"]).depth == 500
     assert replay_qos(None).durability == DurabilityPolicy.VOLATILE  # a bag recorded without QoS
+    # ... but the scan topic: its last scans kept for an ingest restarted mid-replay
+    assert replay_qos(None, "/scanner/points").durability == DurabilityPolicy.TRANSIENT_LOCAL
