@@ -20,6 +20,8 @@ Parameters: see config/*.yaml (``filters.*``, ``voxel_size`` / ``scene_preset``,
 from __future__ import annotations
 
 import time
+import zlib
+from collections import deque
 
 from ..app import records
 from ..app.ingest import CloudIngest
@@ -39,10 +41,12 @@ class ScanIngestNode(TlsNode):
         self.ingest = CloudIngest(p)
         self.next_index = 0
         # a restarted ingest goes on after the last scan id the graph knows (nodes/rejoin.py): scans that
-        # come in meanwhile wait in ``held``
+        # come in meanwhile wait in ``held`` (as many as the subscription's queue keeps), then go one per
+        # timer tick (a stop request is honoured between two scans)
         self.rejoin = RejoinWindow(cfg.rejoin_wait_s)
         self.graph = GraphRecord()
-        self.held: list = []
+        self.held: deque = deque(maxlen=10)
+        self.create_timer(0.05, self._take_held)
         self.had_stamps: set[int] = set()
         self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         # latched (deep): a node that (re)joins the running graph gets every reduced scan so far
@@ -70,7 +74,11 @@ class ScanIngestNode(TlsNode):
             )
             self.last_file_stamp = None
             self.create_timer(cfg.watch_period_s, self.on_watch)
+        # twice: volatile (a scanner driver) and transient local (bag_player keeps its last scans latched, so a
+        # restarted ingest gets those sent while it was down); a message delivered on both is taken once
+        self.recent: deque = deque(maxlen=64)
         self.raw_subscription("points", self.on_points, qos=qos_events(10))
+        self.raw_subscription("points", self.on_points, qos=qos_latched(10))
         self.create_timer(0.5, self.on_chunk_timer)
         self.get_logger().info(
             f"ingest ready: voxel {self.ingest.voxel_size} m"
@@ -84,7 +92,7 @@ class ScanIngestNode(TlsNode):
 
     def _rejoined(self) -> bool:
         """Whether the rejoin window is over (at its end: the next scan id after the graph's last one,
-        and the scans held meanwhile ingested)."""
+        and the scans held meanwhile go on, one per :meth:`_take_held`)."""
         if self.rejoin.closed:
             return True
         if not self.rejoin.closing():
@@ -95,10 +103,11 @@ class ScanIngestNode(TlsNode):
             # the scans the graph already has (a latched scan topic delivers them again): skipped by stamp
             self.had_stamps = set(self.graph.stamps)
             self.get_logger().info(f"rejoined the running graph: scan ids continue at {scan_id(self.next_index)}")
-        held, self.held = self.held, []
-        for msg in held:
-            self.on_points(msg)
         return True
+
+    def _take_held(self):
+        if self.held and self._rejoined():
+            self._on_points(self.held.popleft())
 
     def _new_index(self) -> int:
         i = self.next_index
@@ -116,10 +125,25 @@ class ScanIngestNode(TlsNode):
         self.pub_status(M.diagnostic_array(self.get_clock().now().nanoseconds, [rec]))
 
     # ------------------------------------------------------------ topic source (whole or chunked scans)
+    @staticmethod
+    def _key(msg) -> tuple:
+        """What tells one message on /scanner/points from another (not the same delivered twice)."""
+        data = memoryview(bytes(msg.data[:65536])), memoryview(bytes(msg.data[-65536:]))
+        return msg.header.frame_id, M.stamp_ns(msg.header), len(msg.data), zlib.crc32(data[0]), zlib.crc32(data[1])
+
     def on_points(self, msg):
-        if not self._rejoined():
+        key = self._key(msg)
+        if key in self.recent:
+            return  # the same message from the other subscription
+        self.recent.append(key)
+        if self.held or not self._rejoined():  # arrival order: behind the held ones
+            if len(self.held) == self.held.maxlen:
+                self.get_logger().warning("more scans waiting than the queue keeps (10): the oldest is dropped")
             self.held.append(msg)
             return
+        self._on_points(msg)
+
+    def _on_points(self, msg):
         stamp = M.stamp_ns(msg.header)
         if stamp in self.had_stamps and "#chunk=" not in msg.header.frame_id:
             self.had_stamps.discard(stamp)

@@ -100,9 +100,16 @@ class PrealignmentNode(TlsNode):
     def _rejoin(self):
         """The scans whose prior the running graph already has (the ICP or the block adjuster reported
         them, or they have an adjusted pose): not published again (a prior from a filter that missed
-        their sensor data would differ from the one the others hold)."""
+        their sensor data would differ from the one the others hold), but entered in the filter, in order,
+        with their registered poses."""
         had = (self.graph.known("icp_registration", "block_adjuster") | set(self.graph.adjusted)) & set(self.pending)
-        for index in had:
+        for index in sorted(had):
+            # the filter's record of the scan (its registered pose is in from /tls/scan_poses): the first one
+            # fixes the project frame again, the latest is where the next prior is carried from
+            try:
+                self.sensors.prior(index, self.pending[index][0])
+            except Exception as e:
+                self.get_logger().warning(f"{scan_id(index)}: not re-entered in the filter: {type(e).__name__}: {e}")
             del self.pending[index]
             self.done.add(index)
         if had:
