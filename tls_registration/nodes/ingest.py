@@ -29,8 +29,26 @@ from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_fra
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
 from ..io.qos import SCANS_KEPT, STATUS_KEPT
-from .common import TARGETS_KEPT, TOPIC_KEYS, TlsNode, node_config, params_dict, qos_events, qos_latched, run
+from .common import (
+    TARGETS_KEPT,
+    TOPIC_KEYS,
+    TOPICS,
+    TlsNode,
+    node_config,
+    params_dict,
+    qos_events,
+    qos_latched,
+    ros_name,
+    run,
+)
 from .rejoin import GraphRecord, RejoinWindow
+
+
+class _Undecodable:
+    """A /scanner/points message that could not be decoded, waiting for its scan id like the others."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
 
 
 class ScanIngestNode(TlsNode):
@@ -78,7 +96,8 @@ class ScanIngestNode(TlsNode):
         # restarted ingest gets those sent while it was down); a message delivered on both is taken once
         self.recent: deque = deque(maxlen=64)
         self.raw_subscription("points", self.on_points, qos=qos_events(10))
-        self.raw_subscription("points", self.on_points, qos=qos_latched(10))
+        self.points_latched = None  # the transient-local one, once a publisher offers it (no QoS warnings
+        self.create_timer(0.5, self._latched_points)  # at a volatile driver otherwise)
         self.create_timer(0.5, self.on_chunk_timer)
         self.get_logger().info(
             f"ingest ready: voxel {self.ingest.voxel_size} m"
@@ -107,7 +126,11 @@ class ScanIngestNode(TlsNode):
 
     def _take_held(self):
         if self.held and self._rejoined():
-            self._on_points(self.held.popleft())
+            item = self.held.popleft()
+            if isinstance(item, _Undecodable):
+                self._status(scan_id(self._new_index()), "failed", f"malformed PointCloud2: {item.reason}", 0)
+            else:
+                self._on_points(item)
 
     def _new_index(self) -> int:
         i = self.next_index
@@ -117,6 +140,9 @@ class ScanIngestNode(TlsNode):
     def on_bad_message(self, topic, reason):
         super().on_bad_message(topic, reason)
         if topic.endswith("points"):
+            if self.held or not self._rejoined():  # its id in arrival order, behind the held scans
+                self.held.append(_Undecodable(reason))
+                return
             i = self._new_index()
             self._status(scan_id(i), "failed", f"malformed PointCloud2: {reason}", 0)
 
@@ -125,6 +151,18 @@ class ScanIngestNode(TlsNode):
         self.pub_status(M.diagnostic_array(self.get_clock().now().nanoseconds, [rec]))
 
     # ------------------------------------------------------------ topic source (whole or chunked scans)
+    def _latched_points(self):
+        if self.points_latched is not None:
+            return
+        from rclpy.qos import DurabilityPolicy
+
+        topic = self.resolve_topic_name(ros_name(TOPICS["points"][0]))
+        if any(
+            i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            for i in self.get_publishers_info_by_topic(topic)
+        ):
+            self.points_latched = self.raw_subscription("points", self.on_points, qos=qos_latched(10))
+
     @staticmethod
     def _key(msg) -> tuple:
         """What tells one message on /scanner/points from another (not the same delivered twice)."""
