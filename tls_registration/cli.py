@@ -229,6 +229,8 @@ class _Supervision:
 
 
 def _replay(a, g, out: Path, watch) -> bool:
+    """Replay the bag and wait for every scan's final status. The player stays up after its last message
+    (stopped with the graph): its latched last scans reach a scan_ingest restarted after the playback."""
     n = count_scans(a.bag)
     print(f"replaying {a.bag} ({n} scans) at rate {a.rate}")
     p = g.start(
@@ -238,12 +240,13 @@ def _replay(a, g, out: Path, watch) -> bool:
             "rate": float(a.rate),
             "wait_for_subscribers": 2 if a.record else 1,
             "wait_timeout_s": 30.0,
+            "shutdown_when_done": False,
         },
     )
     print(f"started bag_player (pid {p.proc.pid})", flush=True)
     t0 = time.monotonic()
     last = -1
-    while p.proc.poll() is None:
+    while p.proc.poll() is None and not _played(p):
         watch.step()
         time.sleep(0.5)
         k = _progress(out)
@@ -254,6 +257,15 @@ def _replay(a, g, out: Path, watch) -> bool:
     time.sleep(1.0)  # the last adjustment's messages reach the recorder
     print(f"  {time.monotonic() - t0:6.1f} s  {_progress(out)}/{n} scans done" + ("" if ok else " (timed out)"))
     return ok
+
+
+def _played(p) -> bool:
+    """Whether the player's log says the playback is over."""
+    try:
+        text = p.log.read_bytes() if p.log is not None else b""
+        return b"playback finished" in text or b"playback failed" in text
+    except OSError:
+        return False
 
 
 def _progress(out: Path) -> int:
