@@ -5,7 +5,7 @@ ROS_WHEELS ?= 1
 PY := $(VENV)/bin/python
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
-.PHONY: setup demo test lint format bench demo-bag docs-report clean
+.PHONY: setup demo test test-fast lint format bench demo-bag docs-report clean
 
 setup: $(VENV)/.installed
 
@@ -21,6 +21,10 @@ demo: setup
 
 test: setup lint
 	$(PY) -m pytest -q test
+
+# without the tests marked slow (> 60 s each: whole graph runs with a node killed, test_rejoin's session)
+test-fast: setup lint
+	$(PY) -m pytest -q -m "not slow" test
 
 # ruff (ruff.toml): the linter and the formatter's check; `make format` rewrites the tree
 lint: setup
