@@ -45,9 +45,11 @@ def alive(pid: int) -> bool:
 class Run:
     """`tls-registration run` in the background; its output is collected line by line."""
 
-    def __init__(self, bag: Path, out: Path, dom: str, *extra: str, rate: float = 10.0, record: bool = False):
+    def __init__(self, bag: Path | None, out: Path, dom: str, *extra: str, rate: float = 10.0, record: bool = False):
+        """``bag`` None: the graph alone, as next to a live driver (until stopped)."""
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-        cmd = [sys.executable, "-m", "tls_registration.cli", "run", "--bag", str(bag), "--out", str(out)]
+        cmd = [sys.executable, "-m", "tls_registration.cli", "run", "--out", str(out)]
+        cmd += ["--bag", str(bag)] if bag is not None else []
         cmd += ["--rate", str(rate), "--domain-id", dom, "--params", str(PARAMS), "--timeout", "300", *extra]
         if not record:
             cmd.append("--no-record")

@@ -140,3 +140,51 @@ def test_a_node_exits_zero_on_sigterm_and_sighup(tmp_path, sig):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_a_restart_is_reported_on_the_status_topic(tmp_path):
+    """SIGKILL of a node of a running graph: the launcher's records (hardware_id 'launcher') on
+    /tls/network/status say it died and was restarted; the new process is up."""
+    import rclpy
+    from live import spin_until
+
+    from tls_registration.io import messages as M
+    from tls_registration.nodes.common import msg_class, qos_latched
+
+    dom = domain(6)
+    run = Run(None, tmp_path / "out", dom)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=int(dom))
+    node = rclpy.create_node("restart_probe", context=ctx)
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    got = []
+    node.create_subscription(
+        msg_class(M.DIAGNOSTIC_ARRAY),
+        "/tls/network/status",
+        lambda d: got.extend(
+            r for r in M.read_diagnostics(M.deserialize(d, M.DIAGNOSTIC_ARRAY)) if r["hardware_id"] == "launcher"
+        ),
+        qos_latched(100),
+        raw=True,
+    )
+    try:
+        wait_for(lambda: _ready(run, GRAPH_NODES), 120, "the graph up")
+        old = run.kill_node("icp_registration")
+
+        def states():
+            return {r["values"]["node_state"] for r in got if r["name"] == "node icp_registration"}
+
+        assert spin_until(ex, 60, lambda: states() >= {"died", "restarted"}), (got, run.text[-2000:])
+        new = run.pids()["icp_registration"]
+        assert new != old and alive(new)
+        died = next(r for r in got if r["values"]["node_state"] == "died")
+        assert died["values"]["exit_code"] == "-9" and "killed by SIGKILL" in died["message"]
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        run.proc.send_signal(signal.SIGTERM)
+        run.wait(60)
+    assert not [n for n, pid in run.pids().items() if alive(pid)]

@@ -62,6 +62,7 @@ class PrealignmentNode(TlsNode):
         self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         self.raw_subscription("manual", self.on_manual)
         self.create_timer(0.2, self.flush)
+        self.get_logger().info(f"prealignment ready: project frame {self.filter.cfg.project_frame}")
 
     def on_scan(self, m):
         self.rejoin.note()
