@@ -37,9 +37,10 @@ def orphaned() -> bool:
 
 
 def _hard_exit_later():
-    t = threading.Timer(ORPHAN_GRACE_S, lambda: os._exit(1))
-    t.daemon = True
-    t.start()
+    """SIGALRM with its default action in ORPHAN_GRACE_S: the kernel ends the process then, whatever the
+    interpreter is doing (a thread timer would need the GIL, which a call into DDS may hold)."""
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.alarm(int(ORPHAN_GRACE_S))
 
 
 def _request_stop(*_):

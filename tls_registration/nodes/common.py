@@ -176,7 +176,7 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from . import STOP as stop  # set by our SIGINT/SIGTERM/SIGHUP handlers (installed at package import)
-    from . import install_stop_handlers
+    from . import install_stop_handlers, orphaned
 
     install_stop_handlers()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -201,6 +201,9 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            if orphaned():  # the launcher died: its own work done (the recorder's file), no DDS teardown
+                sys.stdout.flush()
+                os._exit(0)
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown(timeout_sec=1.0)
