@@ -11,6 +11,7 @@ import numpy as np
 from tls_registration.core.feedback import PoseUpdates, PreviousScanWait, detached_scans
 from tls_registration.core.scan import status_record
 from tls_registration.io import messages as M
+from tls_registration.nodes.rejoin import GraphRecord, RejoinWindow
 
 
 def snapshot(records):
@@ -52,7 +53,12 @@ def test_prealignment_node_forgets_a_detached_scan():
 
     flushes = []
     fake = SimpleNamespace(
-        pose_updates=PoseUpdates(), filter=_Filter(), wait=PreviousScanWait(), flush=lambda: flushes.append(1)
+        rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
+        graph=GraphRecord(),
+        pose_updates=PoseUpdates(),
+        filter=_Filter(),
+        wait=PreviousScanWait(),
+        flush=lambda: flushes.append(1),
     )
     fake.pose_updates.changed(3, np.eye(4))
     fake.pose_updates.changed(4, np.eye(4))
@@ -71,7 +77,12 @@ def test_icp_node_makes_a_detached_reference_an_island():
     stage = SimpleNamespace(refs={3: object(), 4: object()}, islands=set())
     steps = []
     fake = SimpleNamespace(
-        pose_updates=PoseUpdates(), stage=stage, wait=PreviousScanWait(), step=lambda: steps.append(1)
+        rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
+        graph=GraphRecord(),
+        pose_updates=PoseUpdates(),
+        stage=stage,
+        wait=PreviousScanWait(),
+        step=lambda: steps.append(1),
     )
     for i in (3, 4):
         fake.pose_updates.changed(i, np.eye(4))
@@ -97,6 +108,8 @@ def test_icp_node_waits_for_the_adjustment_of_the_previous_scan():
 
     def fake_node():
         f = SimpleNamespace(
+            rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
+            graph=GraphRecord(),
             clouds={5: 1, 6: 1},
             priors={6: (1, np.eye(4), np.eye(6))},
             done={5},
@@ -144,6 +157,8 @@ def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
 
     published, pre = [], Prealigner()
     fake = SimpleNamespace(
+        rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
+        graph=GraphRecord(),
         pending={6: (1, time.monotonic())},
         seen=[5, 6],
         wait=PreviousScanWait(1e9),
@@ -171,6 +186,8 @@ def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
     calls = []
     outputs = SimpleNamespace(pending=False, policy=SimpleNamespace(idle_flush_s=0.5))
     fake = SimpleNamespace(
+        rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
+        graph=GraphRecord(),
         dirty=False,
         files_final=False,
         last_update=time.monotonic() - 1.0,
