@@ -92,8 +92,9 @@ class BlockAdjusterNode(TlsNode):
         self.pub["tf_static"] = self._tf_publisher()
         # every input transient local: a restarted adjuster gets the whole network again from the stages'
         # latched history (nodes/rejoin.py) and adjusts once it is in (``rejoin_wait_s``)
-        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s)
-        self.raw_subscription("prealignment", self.on_prior, qos=qos_latched(EVENTS_KEPT))
+        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s, ready=lambda: False)  # ready: below
+        priors = self.raw_subscription("prealignment", self.on_prior, qos=qos_latched(EVENTS_KEPT))
+        self.rejoin.ready = lambda: priors.get_publisher_count() > 0  # the prealignment is discovered
         self.raw_subscription("registrations", self.on_registration, qos=qos_latched(EVENTS_KEPT))
         self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
         self.raw_subscription("targets", self.on_targets, qos=qos_latched(TARGETS_KEPT))

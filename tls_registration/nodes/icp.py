@@ -68,7 +68,7 @@ class IcpRegistrationNode(TlsNode):
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
-        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s)
+        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s, ready=lambda: False)  # ready: below
         self.graph = GraphRecord()
         self.pub_reg = self.raw_publisher("registrations", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
@@ -77,7 +77,8 @@ class IcpRegistrationNode(TlsNode):
         self.raw_subscription("prealignment_relative", self.on_relative_prior, qos=qos_latched(EVENTS_KEPT))
         self.raw_subscription("relative_poses", self.on_relative_pose, qos=qos_latched(SCAN_POSES_KEPT))
         self.create_timer(0.2, self.step)
-        self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
+        poses = self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
+        self.rejoin.ready = lambda: poses.get_publisher_count() > 0  # the block adjuster is discovered
         self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
 

@@ -24,6 +24,9 @@ app/records.py ``prior_outputs``, which the offline session records too.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
+
+import numpy as np
 
 from ..app.records import prior_error_record, prior_note, prior_outputs, read_scan_pose, status_output
 from ..app.sensor_feed import SensorFeed
@@ -35,6 +38,9 @@ from ..io import messages as M
 from ..io.qos import EVENTS_KEPT, SCANS_KEPT, STATUS_KEPT
 from .common import SCAN_POSES_KEPT, TlsNode, node_config, params_dict, qos_latched, qos_sensor, run
 from .rejoin import GraphRecord, RejoinWindow
+
+#: the prior of a scan a restarted prealignment cannot carry (m, deg roll/pitch, deg heading)
+RESTART_SIGMA = (10.0, 10.0, 180.0)
 
 
 class PrealignmentNode(TlsNode):
@@ -50,15 +56,17 @@ class PrealignmentNode(TlsNode):
         self.done: set[int] = set()
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.sensors = SensorFeed(self.filter)
-        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s)
+        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s, ready=lambda: False)  # ready: below
         self.graph = GraphRecord()
+        self.rejoined = False  # True once it found the graph already running (its filter then starts blind)
         self.pub = self.raw_publisher("prealignment", qos=qos_latched(EVENTS_KEPT))
         self.pub_rel = self.raw_publisher("prealignment_relative", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         for kind in ("imu", "mag", "gnss", "pressure"):
             self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
         self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
-        self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
+        poses = self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
+        self.rejoin.ready = lambda: poses.get_publisher_count() > 0  # the block adjuster is discovered
         self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         self.raw_subscription("manual", self.on_manual)
         self.create_timer(0.2, self.flush)
@@ -114,9 +122,36 @@ class PrealignmentNode(TlsNode):
             del self.pending[index]
             self.done.add(index)
         if had:
+            self.rejoined = True
             self.get_logger().info(
                 f"rejoined the running graph: priors of {len(had)} scans already published, {len(self.pending)} to do"
             )
+
+    def _after_restart(self, index: int, prior):
+        """A prior the restarted filter made without a predecessor (it lost the earlier scans' sensor data)
+        while the graph already has a project frame: its pose is in a frame of its own, so it is not sent
+        as it is. Sent instead: the latest registered pose before the scan with the covariance of
+        :data:`RESTART_SIGMA` (an honest 'somewhere near the last setup'), roll and pitch not measured."""
+        prev = max(i for i in self.graph.adjusted if i < index)
+        T = self.graph.adjusted[prev][0]
+        sd = np.array([RESTART_SIGMA[0]] * 3 + [np.radians(RESTART_SIGMA[1])] * 2 + [np.radians(RESTART_SIGMA[2])])
+        note = (
+            f"prealignment restarted: no carry from the previous scan (its sensor data were lost); prior = the "
+            f"registered pose of {scan_id(prev)}, sigma {RESTART_SIGMA[0]:.0f} m, roll/pitch "
+            f"{RESTART_SIGMA[1]:.0f} deg, heading {RESTART_SIGMA[2]:.0f} deg"
+        )
+        self.get_logger().warning(f"{scan_id(index)}: {note}")
+        return replace(
+            prior,
+            T_project_scan=np.array(T, float),
+            covariance=np.diag(sd**2),
+            notes=[note],
+            determined=np.zeros(6, bool),
+            roll_pitch_measured=False,
+            relative_to=None,
+            T_relative=None,
+            relative_cov=None,
+        )
 
     def flush(self):
         if not self.rejoin.closed:
@@ -136,6 +171,8 @@ class PrealignmentNode(TlsNode):
                 self.get_logger().error(f"{scan_id(index)}: prior failed: {type(e).__name__}: {e}")
                 self.pub_status(status_output(stamp, [prior_error_record(index, stamp, e)]).msg)
                 continue
+            if self.rejoined and prior.relative_to is None and any(i < index for i in self.graph.adjusted):
+                prior = self._after_restart(index, prior)
             relative, absolute, status = prior_outputs(stamp, index, prior)
             self.pub_rel(relative.msg)
             self.pub(absolute.msg)

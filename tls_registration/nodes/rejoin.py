@@ -23,13 +23,17 @@ from ..core.scan import is_scan_id, scan_index
 
 
 class RejoinWindow:
-    """Open from the node's start for ``wait_s``, and while latched messages keep coming (each within
-    ``quiet_s`` of the last, up to ``3 * wait_s``); :meth:`closing` is True once, when it closes."""
+    """Open for ``wait_s`` from the moment ``ready()`` first holds (the node has matched a publisher of
+    the graph's state: discovery done; at most ``20 * wait_s`` after its start without one), and while
+    latched messages keep coming (each within ``quiet_s`` of the last, up to ``3 * wait_s``);
+    :meth:`closing` is True once, when it closes."""
 
-    def __init__(self, wait_s: float, quiet_s: float = 0.5):
-        self.t0 = time.monotonic()
+    def __init__(self, wait_s: float, quiet_s: float = 0.5, ready=None):
+        self.created = time.monotonic()
+        self.t0: float | None = None if ready is not None else self.created
+        self.ready = ready
         self.wait_s, self.quiet_s = float(wait_s), float(quiet_s)
-        self.last = self.t0
+        self.last = self.created
         self.closed = self.wait_s <= 0
 
     def note(self) -> None:
@@ -41,6 +45,10 @@ class RejoinWindow:
         if self.closed:
             return False
         now = time.monotonic()
+        if self.t0 is None:
+            if not (self.ready() or now - self.created > 20 * self.wait_s):
+                return True
+            self.t0 = self.last = now
         if now - self.t0 < self.wait_s:
             return True
         return now - self.last < self.quiet_s and now - self.t0 < 3 * self.wait_s
