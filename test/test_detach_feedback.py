@@ -55,6 +55,7 @@ def test_prealignment_node_forgets_a_detached_scan():
     fake = SimpleNamespace(
         rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
         graph=GraphRecord(),
+        rejoined=False,
         pose_updates=PoseUpdates(),
         filter=_Filter(),
         wait=PreviousScanWait(),
@@ -79,6 +80,7 @@ def test_icp_node_makes_a_detached_reference_an_island():
     fake = SimpleNamespace(
         rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
         graph=GraphRecord(),
+        rejoined=False,
         pose_updates=PoseUpdates(),
         stage=stage,
         wait=PreviousScanWait(),
@@ -110,6 +112,7 @@ def test_icp_node_waits_for_the_adjustment_of_the_previous_scan():
         f = SimpleNamespace(
             rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
             graph=GraphRecord(),
+            rejoined=False,
             clouds={5: 1, 6: 1},
             priors={6: (1, np.eye(4), np.eye(6))},
             done={5},
@@ -159,6 +162,7 @@ def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
     fake = SimpleNamespace(
         rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
         graph=GraphRecord(),
+        rejoined=False,
         pending={6: (1, time.monotonic())},
         seen=[5, 6],
         wait=PreviousScanWait(1e9),
@@ -188,6 +192,7 @@ def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
     fake = SimpleNamespace(
         rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
         graph=GraphRecord(),
+        rejoined=False,
         dirty=False,
         files_final=False,
         last_update=time.monotonic() - 1.0,
