@@ -9,7 +9,6 @@ from __future__ import annotations
 import faulthandler
 import importlib
 import os
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -22,9 +21,11 @@ from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
 from ..io import messages as M  # noqa: E402
-from ..io.qos import SCAN_POSES_KEPT, STAGE_EVENTS_KEPT, TARGETS_KEPT  # noqa: E402, F401  (the kept depths, shared with the bags)
+from ..io.qos import SCAN_POSES_KEPT, STATUS_KEPT, TARGETS_KEPT  # noqa: E402, F401  (the kept depths, shared with the bags)
 
-#: default topic names of the contract (all remappable with --ros-args -r old:=new)
+#: default topic names of the contract, written absolute as they are without a namespace; the nodes
+#: create them relative (:func:`ros_name`: ``tls/scans``), so that ``-r __ns:=/site_a`` puts the graph
+#: under /site_a and ``-r tls/scans:=other`` remaps one (all remappable with --ros-args -r old:=new)
 TOPICS = {
     "points": ("/scanner/points", M.POINTCLOUD2),
     "imu": ("/scanner/imu", M.IMU),
@@ -49,6 +50,17 @@ TOPICS = {
     # project -> scan_NNNN of every placed scan (REP 105 style static frames), with each full snapshot
     "tf_static": ("/tf_static", M.TF_MESSAGE),
 }
+#: names that stay absolute under a namespace (tf2's convention: one /tf_static per ROS graph; remap it
+#: to a namespaced one where two graphs share a domain)
+ABSOLUTE_TOPICS = {"/tf_static", "/tf"}
+
+
+def ros_name(topic: str) -> str:
+    """The name a node creates for a contract topic: relative (``tls/scans``) unless it is one of
+    :data:`ABSOLUTE_TOPICS`; a name given without a leading slash is taken as it is."""
+    return topic if topic in ABSOLUTE_TOPICS else topic.lstrip("/")
+
+
 #: the contract's key of each default topic name: where a node publishes an app/records.py ``Output``
 TOPIC_KEYS = {topic: key for key, (topic, _) in TOPICS.items()}
 OUTPUT_TOPICS = [
@@ -115,7 +127,7 @@ class TlsNode(Node):
 
     def raw_publisher(self, key_or_topic: str, msgtype: str | None = None, qos: QoSProfile | None = None):
         topic, mtype = TOPICS.get(key_or_topic, (key_or_topic, msgtype))
-        pub = self.create_publisher(msg_class(mtype), topic, qos or qos_events())
+        pub = self.create_publisher(msg_class(mtype), ros_name(topic), qos or qos_events())
 
         def publish(msg):
             pub.publish(M.serialize(msg, mtype))
@@ -142,7 +154,7 @@ class TlsNode(Node):
                 self.get_logger().error(f"error handling {topic}: {type(e).__name__}: {e}")
                 self.on_bad_message(topic, f"{type(e).__name__}: {e}")
 
-        return self.create_subscription(msg_class(mtype), topic, cb, qos or qos_events(), raw=True)
+        return self.create_subscription(msg_class(mtype), ros_name(topic), cb, qos or qos_events(), raw=True)
 
     def on_bad_message(self, topic: str, reason: str):
         self.get_logger().warning(f"bad message on {topic}: {reason}")
@@ -154,7 +166,7 @@ class TlsNode(Node):
 
 
 def run(node_factory: Callable[[], Node], args=None) -> int:
-    """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGINT / SIGTERM.
+    """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGINT / SIGTERM / SIGHUP.
 
     rclpy's own signal handlers are not used: ours only set a flag, the executor spins in short
     slices and the node is shut down between callbacks (never in the middle of one), so a node that
@@ -163,10 +175,10 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from . import STOP as stop  # set by our SIGINT/SIGTERM handlers (installed at package import)
+    from . import STOP as stop  # set by our SIGINT/SIGTERM/SIGHUP handlers (installed at package import)
+    from . import install_stop_handlers, orphaned
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    install_stop_handlers()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()
@@ -189,6 +201,9 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
             close = getattr(node, "close", None)
             if close is not None:
                 close()
+            if orphaned():  # the launcher died: its own work done (the recorder's file), no DDS teardown
+                sys.stdout.flush()
+                os._exit(0)
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown(timeout_sec=1.0)

@@ -20,23 +20,35 @@ Parameters: see config/*.yaml (``filters.*``, ``voxel_size`` / ``scene_preset``,
 from __future__ import annotations
 
 import time
+import zlib
+from collections import deque
 
 from ..app import records
 from ..app.ingest import CloudIngest
 from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
+from ..io.qos import SCANS_KEPT, STATUS_KEPT
 from .common import (
-    STAGE_EVENTS_KEPT,
     TARGETS_KEPT,
     TOPIC_KEYS,
+    TOPICS,
     TlsNode,
     node_config,
     params_dict,
     qos_events,
     qos_latched,
+    ros_name,
     run,
 )
+from .rejoin import GraphRecord, RejoinWindow
+
+
+class _Undecodable:
+    """A /scanner/points message that could not be decoded, waiting for its scan id like the others."""
+
+    def __init__(self, reason: str):
+        self.reason = reason
 
 
 class ScanIngestNode(TlsNode):
@@ -46,11 +58,21 @@ class ScanIngestNode(TlsNode):
         cfg = node_config(p)
         self.ingest = CloudIngest(p)
         self.next_index = 0
-        self.pub_scans = self.raw_publisher("scans", qos=qos_events(10))
+        # a restarted ingest goes on after the last scan id the graph knows (nodes/rejoin.py): scans that
+        # come in meanwhile wait in ``held`` (as many as the subscription's queue keeps), then go one per
+        # timer tick (a stop request is honoured between two scans)
+        self.rejoin = RejoinWindow(cfg.rejoin_wait_s)
+        self.graph = GraphRecord()
+        self.held: deque = deque(maxlen=10)
+        self.create_timer(0.05, self._take_held)
+        self.had_stamps: set[int] = set()
+        self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
+        # latched (deep): a node that (re)joins the running graph gets every reduced scan so far
+        self.pub_scans = self.raw_publisher("scans", qos=qos_latched(SCANS_KEPT))
         # latched: a block adjuster that matches this publisher late (discovery, a restart) still gets
         # the targets of the scans so far (one small message per scan)
         self.pub_targets = self.raw_publisher("targets", qos=qos_latched(TARGETS_KEPT))
-        self.pub_status = self.raw_publisher("status", qos=qos_latched(STAGE_EVENTS_KEPT))
+        self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         self.chunks = ChunkAssembler(timeout_s=cfg.chunk_timeout_s, max_points=self.ingest.max_points)
         self.watch_dir = cfg.watch_dir
         self.watcher = None
@@ -70,12 +92,45 @@ class ScanIngestNode(TlsNode):
             )
             self.last_file_stamp = None
             self.create_timer(cfg.watch_period_s, self.on_watch)
+        # twice: volatile (a scanner driver) and transient local (bag_player keeps its last scans latched, so a
+        # restarted ingest gets those sent while it was down); a message delivered on both is taken once
+        self.recent: deque = deque(maxlen=64)
         self.raw_subscription("points", self.on_points, qos=qos_events(10))
+        self.points_latched = None  # the transient-local one, once a publisher offers it (no QoS warnings
+        self.create_timer(0.5, self._latched_points)  # at a volatile driver otherwise)
         self.create_timer(0.5, self.on_chunk_timer)
         self.get_logger().info(
             f"ingest ready: voxel {self.ingest.voxel_size} m"
             + (f", watching {self.watch_dir}" if self.watch_dir else "")
         )
+
+    def on_network_status(self, m):
+        if not self.rejoin.closed:
+            self.rejoin.note()
+            self.graph.status(M.read_diagnostics(m))
+
+    def _rejoined(self) -> bool:
+        """Whether the rejoin window is over (at its end: the next scan id after the graph's last one,
+        and the scans held meanwhile go on, one per :meth:`_take_held`)."""
+        if self.rejoin.closed:
+            return True
+        if not self.rejoin.closing():
+            return False
+        known = self.graph.known()
+        if known:
+            self.next_index = max(self.next_index, max(known) + 1)
+            # the scans the graph already has (a latched scan topic delivers them again): skipped by stamp
+            self.had_stamps = set(self.graph.stamps)
+            self.get_logger().info(f"rejoined the running graph: scan ids continue at {scan_id(self.next_index)}")
+        return True
+
+    def _take_held(self):
+        if self.held and self._rejoined():
+            item = self.held.popleft()
+            if isinstance(item, _Undecodable):
+                self._status(scan_id(self._new_index()), "failed", f"malformed PointCloud2: {item.reason}", 0)
+            else:
+                self._on_points(item)
 
     def _new_index(self) -> int:
         i = self.next_index
@@ -85,6 +140,9 @@ class ScanIngestNode(TlsNode):
     def on_bad_message(self, topic, reason):
         super().on_bad_message(topic, reason)
         if topic.endswith("points"):
+            if self.held or not self._rejoined():  # its id in arrival order, behind the held scans
+                self.held.append(_Undecodable(reason))
+                return
             i = self._new_index()
             self._status(scan_id(i), "failed", f"malformed PointCloud2: {reason}", 0)
 
@@ -93,8 +151,42 @@ class ScanIngestNode(TlsNode):
         self.pub_status(M.diagnostic_array(self.get_clock().now().nanoseconds, [rec]))
 
     # ------------------------------------------------------------ topic source (whole or chunked scans)
+    def _latched_points(self):
+        if self.points_latched is not None:
+            return
+        from rclpy.qos import DurabilityPolicy
+
+        topic = self.resolve_topic_name(ros_name(TOPICS["points"][0]))
+        if any(
+            i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            for i in self.get_publishers_info_by_topic(topic)
+        ):
+            self.points_latched = self.raw_subscription("points", self.on_points, qos=qos_latched(10))
+
+    @staticmethod
+    def _key(msg) -> tuple:
+        """What tells one message on /scanner/points from another (not the same delivered twice)."""
+        data = memoryview(bytes(msg.data[:65536])), memoryview(bytes(msg.data[-65536:]))
+        return msg.header.frame_id, M.stamp_ns(msg.header), len(msg.data), zlib.crc32(data[0]), zlib.crc32(data[1])
+
     def on_points(self, msg):
+        key = self._key(msg)
+        if key in self.recent:
+            return  # the same message from the other subscription
+        self.recent.append(key)
+        if self.held or not self._rejoined():  # arrival order: behind the held ones
+            if len(self.held) == self.held.maxlen:
+                self.get_logger().warning("more scans waiting than the queue keeps (10): the oldest is dropped")
+            self.held.append(msg)
+            return
+        self._on_points(msg)
+
+    def _on_points(self, msg):
         stamp = M.stamp_ns(msg.header)
+        if stamp in self.had_stamps and "#chunk=" not in msg.header.frame_id:
+            self.had_stamps.discard(stamp)
+            self.get_logger().info(f"scan of {msg.header.frame_id}@{stamp} already in the graph: skipped")
+            return
         try:
             info = parse_chunk_frame(msg.header.frame_id)
         except ChunkError as e:
@@ -138,6 +230,7 @@ class ScanIngestNode(TlsNode):
         self.chunks.notes.clear()
 
     def on_chunk_timer(self):
+        self._rejoined()
         for f in self.chunks.expire(time.monotonic_ns()):
             self._chunk_failed(f)
         self._chunk_notes()
@@ -167,6 +260,8 @@ class ScanIngestNode(TlsNode):
     def on_watch(self):
         from ..io.scan_sources import ScanFileError, prior_message, scans_from_file
 
+        if not self._rejoined():
+            return
         for path in self.watcher.poll():
             try:
                 scans = scans_from_file(path, self.last_file_stamp)
