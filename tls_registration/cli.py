@@ -2,6 +2,9 @@
 
 tls-registration process BAG --out DIR [--params FILE] [--priors FILE] [--control-points CSV]
                                                                          offline, one process, deterministic
+tls-registration reprocess DIR --out DIR [--workers N | --scheduler tcp://host:8786] [--pairs registrations|overlap]
+                                                                         a finished project's registrations as Dask
+                                                                         tasks, the block adjustment central
 tls-registration run [--bag BAG] [--out DIR] [--params FILE] [--rate R] [--control-points CSV]
                                                                          the node graph as separate processes
 tls-registration simulate --scene NAME|FILE --out BAG --seed N [--points-per-scan N] [--profile NAME|random]
@@ -77,6 +80,33 @@ def cmd_process(a) -> int:
             file=sys.stderr,
         )
     return 0 if summary.get("ok", True) else 1
+
+
+def cmd_reprocess(a) -> int:
+    """Exit 0: every scan placed; 1: some scan failed (poses.json says which and why); 2: bad input."""
+    from .app.reprocess import reprocess
+
+    r = reprocess(
+        a.dir,
+        a.out,
+        bag=a.bag,
+        params_file=a.params,
+        workers=a.workers,
+        scheduler=a.scheduler,
+        pairs=a.pairs,
+        start_sigma_m=a.start_sigma_mm / 1e3,
+        start_sigma_deg=a.start_sigma_deg,
+    )
+    print(json.dumps(r.summary, indent=1))
+    s = r.summary
+    if s["registered"] < s["scans"]:
+        print(
+            f"tls-registration reprocess: {s['registered']} of {s['scans']} scans placed "
+            f"(reasons in {Path(a.out) / 'poses.json'})",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
 
 
 def count_scans(bag) -> int:
@@ -337,6 +367,7 @@ def main(argv=None) -> int:
     ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     _add_process_parser(sub)
+    _add_reprocess_parser(sub)
     _add_run_parser(sub)
     _add_simulate_parser(sub, argv)
     _add_evaluate_parser(sub)
@@ -379,6 +410,33 @@ def _add_process_parser(sub) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(fn=cmd_process)
+
+
+def _add_reprocess_parser(sub) -> None:
+    """The ``reprocess`` subcommand's arguments: a finished project's registrations on Dask."""
+    p = sub.add_parser(
+        "reprocess", help="re-run a finished project's pairwise registrations as Dask tasks, adjust once"
+    )
+    p.add_argument("dir", help="result folder of `process` (poses.json, registrations.json, session.mcap)")
+    p.add_argument("--out", required=True, help="result folder of the reprocessing")
+    p.add_argument("--bag", help="the input bag (default: the one the result folder's timing.json names)")
+    p.add_argument("--params", help="params file (ROS 2 format; default: the built-in defaults)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="local Dask worker processes (0: the tasks in this process, the single-process reference)",
+    )
+    p.add_argument("--scheduler", help="a running Dask scheduler, e.g. tcp://host:8786 (instead of --workers)")
+    p.add_argument(
+        "--pairs",
+        choices=("registrations", "overlap"),
+        default="registrations",
+        help="the candidate pairs: those of registrations.json, or recomputed from the poses by overlap",
+    )
+    p.add_argument("--start-sigma-mm", type=float, default=50.0, help="1-sigma of each pair's start, per axis")
+    p.add_argument("--start-sigma-deg", type=float, default=0.5, help="1-sigma of each pair's start rotation")
+    p.set_defaults(fn=cmd_reprocess)
 
 
 def _add_run_parser(sub) -> None:

@@ -9,7 +9,6 @@ A mixin of :class:`~.stage.RegistrationStage`: it reads the stage's settings ``a
 
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -56,7 +55,6 @@ class AxialSearch:
         if u is None:
             return None
         step = self.axial_step_m
-        t0 = time.perf_counter()
         T, cur, steps = res.T, res, []
         for rnd in range(3):
             prof, desc, fail = self._axial_profile(fine, model, T, u, T_init, cov, cfg, ax)
@@ -67,7 +65,7 @@ class AxialSearch:
                 steps.append(f"verified along its least determined direction {np.round(u, 2).tolist()}: {desc}")
                 came = f"; {what}: " + ", ".join(res.reasons) if res.reasons else ""
                 cur.reasons = (
-                    [f"from the axial search: {'; '.join(steps)} ({time.perf_counter() - t0:.2f} s){came}"]
+                    [f"from the axial search: {'; '.join(steps)}{came}"]
                     + ax["notes"]
                     + list(cur.reasons)
                 )
@@ -82,13 +80,13 @@ class AxialSearch:
                 fail = "the result is at its peak: nothing to move"
             if fail is not None:
                 ax["notes"].append(
-                    f"axial search: {'; '.join(steps + [desc])}: {fail} ({time.perf_counter() - t0:.2f} s)"
+                    f"axial search: {'; '.join(steps + [desc])}: {fail}"
                 )
                 return None
             r2, v_max, fail, text = self._fine_from_peak(fine, model, T, u, prof.peak, T_init, cov, cfg, img)
             steps.append(f"{desc}; the fine ICP from the peak: " + text)
             if fail is not None:
-                ax["notes"].append(f"axial search: {'; '.join(steps)} ({time.perf_counter() - t0:.2f} s)")
+                ax["notes"].append(f"axial search: {'; '.join(steps)}")
                 return None
             T, cur = r2.T, r2
             u = v_max

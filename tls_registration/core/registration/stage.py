@@ -104,6 +104,25 @@ class RegistrationStage(PriorSearch):
             fine.centroids, self.poses[index], self.overlap_voxel, presample=0
         )
 
+    def register_given(
+        self,
+        a: int,
+        b: int,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        T_a: np.ndarray,
+        T_init: np.ndarray,
+        cov_start: np.ndarray,
+        start: str = "given",
+    ) -> PairwiseRegistration:
+        """One pair outside the scan-by-scan flow (batch reprocessing, app/reprocess.py): scan b's voxels
+        ``fine`` against reference a's ``model`` (pose ``T_a``) from the start ``T_init`` (a's frame) with
+        its covariance ``cov_start`` (a's axes), by the same ICP and searches as a new scan's pairs
+        (:meth:`_from_prior`); the two scans' noises must be in :attr:`noise`."""
+        cfg, note = self.pair_config(coarse_config(self.config, fine, cov_start), a, b)
+        res = self._from_prior(fine, model, np.asarray(T_init, float), cfg, cov_start, np.asarray(T_a, float))
+        return PairwiseRegistration(a, b, res, start, cfg.noise_m, note)
+
     def set_relative_covariances(self, p: int, covs: dict):
         """The network's covariances of T_a^-1 T_p (a's axes) for the scans a, p = the scan the next
         prior will be carried from (the adjustment after p's registration)."""
