@@ -97,6 +97,12 @@ BENCHES = [
         ["bench/realdata.py", "--seeds", "3"],
     ),
     (
+        "reprocess",
+        "Batch reprocessing on Dask: a 200-setup campaign with 1, 2 and 4 local workers, scaling to 16 and 64 "
+        "(issue 21)",
+        ["bench/reprocess.py", "--setups", "200", "--points", "15000", "--workers", "1", "2", "4"],
+    ),
+    (
         "scanner_profiles",
         "Scanner profiles: 20 random profiles x 3 scenes from priors 0.25 m / 4 deg, and the noise estimate (issue 18)",
         # --reuse: results of campaigns already run with this very code (git tree of tls_registration/ and config/)

@@ -292,6 +292,7 @@ class LocalEngine:
     """The tasks in this process, one after the other (the single-process reference)."""
 
     workers = 0
+    startup_s = 0.0
 
     def put(self, fn: Callable, *args):
         return fn(*args)
@@ -304,6 +305,12 @@ class LocalEngine:
 
     def close(self):
         pass
+
+
+def _warm_up() -> bool:
+    from . import reprocess  # noqa: F401  (the worker's first import of the package and its core)
+
+    return True
 
 
 class DaskEngine:
@@ -324,6 +331,11 @@ class DaskEngine:
             )
             self.client = Client(self.cluster)
         self.workers = len(self.client.scheduler_info()["workers"])
+        # every worker imports the package once before the first task (a cold import is seconds): the
+        # start-up is timed apart from the tasks
+        t0 = time.perf_counter()
+        self.client.run(_warm_up)
+        self.startup_s = time.perf_counter() - t0
 
     def put(self, fn: Callable, *args):
         return self.client.submit(fn, *args, pure=False)
@@ -476,6 +488,7 @@ def reprocess(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     engine = engine_for(workers, scheduler)
+    t_start = time.perf_counter() - t0
     try:
         summaries, tasks, times = _run_tasks(
             project, params, engine, pairs, start_covariance(start_sigma_m, start_sigma_deg), progress
@@ -511,7 +524,8 @@ def reprocess(
         "pairs": len(tasks),
         "accepted": sum(1 for t in tasks if t.pair is not None and t.pair.result.accepted),
         "seconds": time.perf_counter() - t0,
-        "tasks_s": t_tasks,
+        "startup_s": t_start,
+        "tasks_s": t_tasks - t_start,
         "adjust_s": t_adjust,
     }
     task_times = times | {"pair_cpu_s": {f"{t.a}-{t.b}": t.cpu_s for t in tasks}}

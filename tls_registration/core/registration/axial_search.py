@@ -64,11 +64,7 @@ class AxialSearch:
                 # verified: the refined result is at the distinct peak of its least determined direction
                 steps.append(f"verified along its least determined direction {np.round(u, 2).tolist()}: {desc}")
                 came = f"; {what}: " + ", ".join(res.reasons) if res.reasons else ""
-                cur.reasons = (
-                    [f"from the axial search: {'; '.join(steps)}{came}"]
-                    + ax["notes"]
-                    + list(cur.reasons)
-                )
+                cur.reasons = [f"from the axial search: {'; '.join(steps)}{came}"] + ax["notes"] + list(cur.reasons)
                 ax["notes"] = []
                 return cur
             if fail is None and rnd == 2:
@@ -79,9 +75,7 @@ class AxialSearch:
                 # gate), and take a wrong pose for a confirmed one
                 fail = "the result is at its peak: nothing to move"
             if fail is not None:
-                ax["notes"].append(
-                    f"axial search: {'; '.join(steps + [desc])}: {fail}"
-                )
+                ax["notes"].append(f"axial search: {'; '.join(steps + [desc])}: {fail}")
                 return None
             r2, v_max, fail, text = self._fine_from_peak(fine, model, T, u, prof.peak, T_init, cov, cfg, img)
             steps.append(f"{desc}; the fine ICP from the peak: " + text)
