@@ -214,23 +214,34 @@ def _summary(session: Session, bag, out: Path, poses: dict, seconds: float, bag_
 
 
 def process_bag(
-    bag, out_dir, params_file=None, priors_file=None, progress: bool = True, control_points_file=None
+    bag,
+    out_dir,
+    params_file=None,
+    priors_file=None,
+    progress: bool = True,
+    control_points_file=None,
+    scan_cache: bool = True,
 ) -> dict:
     """The offline command: the same core in one process, deterministic (same input, same output).
-    ``control_points_file`` (CSV name,x,y,z[,sigma]) overrides the parameter ``control_points.file``."""
+    ``control_points_file`` (CSV name,x,y,z[,sigma]) overrides the parameter ``control_points.file``.
+    ``scan_cache``: the reduced scans and ICP models in a per-scan file cache under ``out_dir/.scan_cache``
+    (removed at the end), only the working set in memory (io/scan_store.py); False: all in memory."""
     # the configuration first (params, control points, priors: each error names its file and line), then
     # the bag (a path that cannot be a bag: BagError), all before anything is written
     out = Path(out_dir)
     params = load_params(params_file)
     if control_points_file:
         params["control_points"] = {**(params.get("control_points") or {}), "file": str(control_points_file)}
-    session = Session(params, load_priors(priors_file))
+    session = Session(params, load_priors(priors_file), scan_store=out / ".scan_cache" if scan_cache else None)
     reader = BagReader(bag, INPUT_TOPICS)
     out.mkdir(parents=True, exist_ok=True)
     bar = _progress_bar(bag) if progress else None
     t_start = time.perf_counter()
-    with BagWriter(out / "session.mcap") as w:
-        _run(session, reader, w, bar)
+    try:
+        with BagWriter(out / "session.mcap") as w:
+            _run(session, reader, w, bar)
+    finally:
+        session.close()
     if bar is not None:
         bar.close()
     poses = session.poses_json()

@@ -35,6 +35,7 @@ from ..core.settings import Settings
 from ..io import messages as M
 from ..io.control_points import control_point_check
 from ..io.outputs import NetworkOutputs, map_cloud
+from ..io.scan_store import ScanStore
 from . import records
 from .ingest import CloudIngest
 from .records import Output
@@ -65,7 +66,9 @@ class ScanTiming:
 class Session:
     """One acquisition, registered scan by scan as the scans come in."""
 
-    def __init__(self, params: dict | None = None, priors: list[dict] | None = None):
+    def __init__(self, params: dict | None = None, priors: list[dict] | None = None, scan_store=None):
+        """``scan_store``: a folder for the per-scan file cache (io/scan_store.py) of the reduced scans
+        and the ICP models, only the working set in memory; None: all in memory."""
         self.params = params or {}
         self.settings = Settings.from_params(self.params)  # every key checked (core/settings.py)
         self.voxel_size = self.settings.voxel_size
@@ -90,6 +93,14 @@ class Session:
         except ValueError as e:
             raise ConfigError(str(e)) from None
         self.registration = RegistrationStage(self.params, self.voxel_size)
+        self.scan_stores: list[ScanStore] = []
+        if scan_store is not None:
+            # the working set: a new scan's candidates and island retries, with room for the searches
+            net = self.registration
+            keep = 2 * (net.max_attempts + net.island_retries + net.global_neighbours) + 4
+            net.voxels = ScanStore(scan_store, "voxels", keep)
+            net.models = ScanStore(scan_store, "model", keep)
+            self.scan_stores = [net.voxels, net.models]
         self.network = Network(self.params)
         # the ICP start against a reference a: the prior relative to its predecessor p plus the network's
         # relative uncertainty of (a, p), from the last adjustment's factor for the chosen neighbours only
@@ -108,6 +119,11 @@ class Session:
             self.outputs = NetworkOutputs(self.settings.outputs, self.network.limit_mm)
         except (TypeError, ValueError) as e:
             raise ConfigError(f"outputs: {e}") from None
+
+    def close(self) -> None:
+        """Remove the per-scan file cache (the result files do not need it)."""
+        for st in self.scan_stores:
+            st.remove()
 
     # ------------------------------------------------------------ sensors
     def on_sensor(self, kind: str, msg) -> None:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, MutableMapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -21,11 +22,17 @@ from .start import coarse_config, composed_start_cov, finite_cov, relative_start
 
 @dataclass
 class _Ref:
-    """A registered scan as a reference: its ICP target model and its coarse voxel keys placed in the
-    project frame (for the overlap with a new scan's prior)."""
+    """A registered scan as a reference: its ICP target model (in the stage's ``models`` mapping, which
+    may keep it out of memory) and its coarse voxel keys placed in the project frame (for the overlap
+    with a new scan's prior; small, always in memory)."""
 
-    model: icp.ReferenceModel
+    models: Mapping
+    index: int
     keys_project: np.ndarray
+
+    @property
+    def model(self) -> icp.ReferenceModel:
+        return self.models[self.index]
 
 
 class RegistrationStage(PriorSearch):
@@ -64,7 +71,12 @@ class RegistrationStage(PriorSearch):
         self._retried: set[tuple[int, int]] = set()  # (island, reference) pairs tried once
         self.global_params = net.global_search_params
         self.refs: dict[int, _Ref] = {}
-        self.voxels: dict[int, VoxelCloud] = {}
+        # the reduced scans and the references' ICP models: plain dicts, or mappings that keep only the
+        # working set in memory (app/session.py injects io/scan_store.py ScanStore); each entry is set
+        # once and not changed in place; the centroids (for the overlap keys) stay in memory
+        self.voxels: MutableMapping[int, VoxelCloud] = {}
+        self.models: MutableMapping[int, icp.ReferenceModel] = {}
+        self.centroids: dict[int, np.ndarray] = {}
         self.poses: dict[int, np.ndarray] = {}
         self.islands: set[int] = set()  # placed by their prior only, not (yet) in the network
         # pose covariance of each reference (project axes): its prior while placed by it, then the
@@ -82,6 +94,7 @@ class RegistrationStage(PriorSearch):
         """A new (reduced) scan; it becomes a reference once it has a pose (:meth:`set_pose`). ``noise``:
         its measured noise (the ingest stage's); None: measured here from the same voxels."""
         self.voxels[index] = fine
+        self.centroids[index] = fine.centroids
         self.noise[index] = noise if noise is not None else estimate_noise(fine, self.noise_config)
 
     def pair_config(self, config: icp.ICPConfig, a: int, b: int) -> tuple[icp.ICPConfig, str | None]:
@@ -96,12 +109,11 @@ class RegistrationStage(PriorSearch):
     def set_pose(self, index: int, T_project_scan: np.ndarray):
         """(Re)place a registered scan: after each block adjustment all poses are updated."""
         self.poses[index] = np.asarray(T_project_scan, float)
-        fine = self.voxels[index]
         if index not in self.refs:
-            model = icp.ReferenceModel.from_voxels(fine, config=self.config)
-            self.refs[index] = _Ref(model, np.empty(0, np.int64))
+            self.models[index] = icp.ReferenceModel.from_voxels(self.voxels[index], config=self.config)
+            self.refs[index] = _Ref(self.models, index, np.empty(0, np.int64))
         self.refs[index].keys_project = overlap.scan_keys(
-            fine.centroids, self.poses[index], self.overlap_voxel, presample=0
+            self.centroids[index], self.poses[index], self.overlap_voxel, presample=0
         )
 
     def register_given(
