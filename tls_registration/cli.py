@@ -1,6 +1,6 @@
 """tls-registration: the command line.
 
-tls-registration process BAG --out DIR [--params FILE] [--priors FILE] [--control-points CSV]
+tls-registration process BAG --out DIR [--params FILE] [--priors FILE] [--control-points CSV] [--in-memory]
                                                                          offline, one process, deterministic
 tls-registration reprocess DIR --out DIR [--workers N | --scheduler tcp://host:8786] [--pairs registrations|overlap]
                                                                          a finished project's registrations as Dask
@@ -69,6 +69,7 @@ def cmd_process(a) -> int:
         priors_file=a.priors,
         progress=not a.quiet,
         control_points_file=a.control_points,
+        scan_cache=not a.in_memory,
     )
     print(json.dumps(summary, indent=1))
     for line in summary.get("input_warnings", []):
@@ -409,6 +410,12 @@ def _add_process_parser(sub) -> None:
         "report's residual table (sets the parameter control_points.file)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--in-memory",
+        action="store_true",
+        help="keep every reduced scan and ICP model in memory (default: a per-scan file cache under "
+        "OUT/.scan_cache with only the working set in memory, removed at the end)",
+    )
     p.set_defaults(fn=cmd_process)
 
 
