@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from .buildings import long_building
 from .halls import corridor, large_hall, loop_block
 from .model import BUILDERS, ControlPoint, Primitive, Scene, SetupSpec
 from .outdoor import courtyard, sparse_outdoor
@@ -44,6 +45,7 @@ __all__ = [
     "targets",
     "scaled_interior",
     "loop_block",
+    "long_building",
 ]
 
 #: the stored YAML scenes sit beside the builder modules
@@ -60,6 +62,7 @@ BUILDERS.update(
         "targets": targets,
         "scaled_interior": scaled_interior,
         "loop_block": loop_block,
+        "long_building": long_building,
     }
 )
 
