@@ -117,9 +117,10 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--out", default="/tmp/tls_bench_reprocess")
+    ap.add_argument("--reuse", action="store_true", help="take the runs already in --out (their reprocess.json)")
     a = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    from tls_registration.app.reprocess import reprocess
+    from tls_registration.app.reprocess import ReprocessResult, reprocess
     from tls_registration.io.params import load_params
     from tls_registration.io.results import read_poses
     from tls_registration.sim.bag import read_truth
@@ -132,11 +133,16 @@ def main(argv=None):
     prev = read_poses(project / "poses.json")
     runs = []
     load = os.getloadavg()[0]
+    reused = []
     for n in a.workers:
         d = out / f"w{n}"
-        t0 = time.perf_counter()
-        r = reprocess(project, d, params_file=params_file, workers=n)
-        wall = time.perf_counter() - t0
+        if a.reuse and (d / "reprocess.json").exists():
+            reused.append(n)
+        else:
+            reprocess(project, d, params_file=params_file, workers=n)
+        r = json.loads((d / "reprocess.json").read_text())
+        r = ReprocessResult(r["summary"], r["tasks"])
+        wall = r.summary["seconds"]
         runs.append((n, d, wall, r))
         print(f"workers {n}: {wall:.1f} s (load average {os.getloadavg()[0]:.1f})", file=sys.stderr, flush=True)
     ref_bytes = (runs[0][1] / "poses.json").read_bytes()
@@ -164,7 +170,8 @@ def main(argv=None):
         f"project's registrations.json, every pair from the project's adjusted poses (start sigma 50 mm / 0.5 deg).\n"
     )
     print(
-        "| workers | wall [s] | of which cluster start [s] | speed-up (wall less start) | pairs | accepted | "
+        "| workers | wall [s] (reprocess, the bag read incl.) | of which cluster start [s] | "
+        "speed-up (wall less start) | pairs | accepted | "
         "scans placed | poses.json identical to 1 worker |"
     )
     print("|---|---|---|---|---|---|---|---|")
@@ -177,6 +184,8 @@ def main(argv=None):
             f"{s['accepted']} | "
             f"{s['registered']}/{s['scans']} | {'yes' if same else 'NO'} |"
         )
+    if reused:
+        print(f"\n(The runs with {reused} workers were taken from {out}, made by the same code: `--reuse`.)")
     print(
         f"\nLoad average {load:.1f} at the first run, {os.getloadavg()[0]:.1f} after the last ({os.cpu_count()} cores):"
         " the wall times follow the other jobs on the machine; the CPU times below follow the work."
@@ -215,7 +224,8 @@ def main(argv=None):
     t1 = None
     for n in (1, 2, 4, 16, 64):
         par = max(work / n, crit)
-        net = (moved + n_pairs * per_pair * (n - 1) / n) / GBIT / max(1, min(n, 8))  # a switch: parallel links
+        # the client's link carries the scans once; the pair transfers between workers share a switch
+        net = moved / GBIT + n_pairs * per_pair * (n - 1) / n / GBIT / max(1, min(n, 8))
         tot = par + serial + net
         t1 = t1 or tot
         print(f"| {n} | {par:.1f} | {serial:.1f} | {net:.1f} | {tot:.1f} | {t1 / tot:.1f} |")

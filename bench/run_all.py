@@ -100,7 +100,8 @@ BENCHES = [
         "reprocess",
         "Batch reprocessing on Dask: a 200-setup campaign with 1, 2 and 4 local workers, scaling to 16 and 64 "
         "(issue 21)",
-        ["bench/reprocess.py", "--setups", "200", "--points", "15000", "--workers", "1", "2", "4"],
+        # --reuse: the runs already in /tmp/tls_bench_reprocess (delete it after a change to the code)
+        ["bench/reprocess.py", "--setups", "200", "--points", "15000", "--workers", "1", "2", "4", "--reuse"],
     ),
     (
         "scanner_profiles",
