@@ -186,10 +186,12 @@ def main(argv=None):
         )
     if reused:
         print(f"\n(The runs with {reused} workers were taken from {out}, made by the same code: `--reuse`.)")
-    print(
-        f"\nLoad average {load:.1f} at the first run, {os.getloadavg()[0]:.1f} after the last ({os.cpu_count()} cores):"
-        " the wall times follow the other jobs on the machine; the CPU times below follow the work."
-    )
+    if not reused:
+        print(
+            f"\nLoad average {load:.1f} at the first run, {os.getloadavg()[0]:.1f} after the last "
+            f"({os.cpu_count()} cores): the wall times follow the other jobs on the machine; the CPU times below "
+            "follow the work."
+        )
     print(
         f"\nposes.json byte-identical across worker counts: **{'yes' if identical else 'NO'}**; "
         f"registrations.json: **{'yes' if identical_regs else 'NO'}**.\n"
@@ -234,8 +236,10 @@ def main(argv=None):
         "spread over up to 8 parallel links of a switch (the client's link alone carries the scans once), "
         f"and no task shorter than the critical path (ingest + reference + the longest pair, {crit:.1f} s). "
         "What stays serial is the client's bag read and the one block adjustment: at 64 workers they "
-        "dominate. On this 2-core machine shared with other jobs the measured runs with 2 and 4 workers cannot "
-        "gain more than the free cores allow (4 workers on 2 cores: no gain over 2, the cluster's start costs)."
+        "dominate; the bag read is the client's decode of every PointCloud2 and its scatter, and was measured on "
+        "this loaded machine (a multiple of its cost on a quiet one). The measured speed-ups on this 2-core machine "
+        "shared with other jobs follow the free cores and the other jobs' load during each run as much as the "
+        "worker count."
     )
 
 
