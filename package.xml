@@ -37,7 +37,7 @@
   <exec_depend>python3-pyproj</exec_depend>
   <!-- Python libraries without a Debian package (no rosdep key to name): install them with
        `pip install -r requirements.txt`: kiss-icp, filterpy, mcap, mcap-ros2-support, rosbags, pye57,
-       laspy, lazrs -->
+       laspy, lazrs, starlette, uvicorn, dask[distributed] -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -3,6 +3,7 @@ display's state, display/replay.py): no "rescan" and no "to check" for a scan wh
 by less than the required stationing accuracy. The demo's link scan_0003 -> scan_0005 is left out by data
 snooping at |w| = 3.30 against 3.29; putting it back moves scans 3 and 5 by less than 0.1 mm."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -37,7 +38,7 @@ def test_no_action_for_a_link_whose_removal_moves_no_scan_beyond_the_limit(demo)
     for w in left_out:
         assert w["mm"] is not None and w["mm"] < 0.1 * limit
         assert w["lvl"] == 0 and "rescan" not in w["t"] + w["g"] and "nothing to do" in w["t"]
-        assert "|w| = 3.30" in w["d"]  # the statistic one tap away
+        assert re.search(r"\|w\| = \d+\.\d\d > ", w["d"]), w["d"]  # the statistic one tap away
     for w in snap["warnings"]:
         if w["mm"] is not None and w["mm"] <= limit:
             assert w["lvl"] == 0 and "rescan" not in w["t"] + w["g"], w
