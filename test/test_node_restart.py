@@ -6,6 +6,7 @@ runs already differ by up to a few mm (the prealignment's still window depends o
 docs/ARCHITECTURE.md "Supervision"); test_rejoin.py checks the rebuilt state deterministically."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -38,7 +39,16 @@ def _ingested(out) -> int:
         return 0
 
 
-@pytest.mark.parametrize("node", ["icp_registration", "block_adjuster", "prealignment", "scan_ingest"])
+#: every node in turn with TLS_FULL_FAULTS=1 (issue 22's Must-show; about 35 s each); by default the two that
+#: keep the most state (the ICP's references, the filter's carry), so that the suite stays short
+NODES = (
+    ["icp_registration", "block_adjuster", "prealignment", "scan_ingest"]
+    if os.environ.get("TLS_FULL_FAULTS") == "1"
+    else ["icp_registration", "prealignment"]
+)
+
+
+@pytest.mark.parametrize("node", NODES)
 def test_sigkill_of_a_node_mid_replay(bag, tmp_path, node):
     out = tmp_path / "out"
     run = Run(bag, out, domain(20 + len(node)), rate=10.0)

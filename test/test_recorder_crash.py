@@ -18,7 +18,7 @@ from tls_registration.launcher import Graph, graph_env
 
 pytestmark = pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning")
 RATE_HZ = 100.0
-SECONDS = 40.0
+SECONDS = 25.0  # 2500 messages: the 1 % allowed (25) is more than one flush interval (0.2 s = 20)
 
 
 def _imu(i: int):
