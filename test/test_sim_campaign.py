@@ -130,7 +130,9 @@ def test_control_points_csv(tmp_path):
 
 @pytest.mark.parametrize("name", sorted(BUILDERS))
 def test_scene_library_valid(name):
-    kw = {"n_setups": 50} if name == "scaled_interior" else {}
+    # the generators of long campaigns at a size the checks below (every setup against every solid) take
+    # in seconds; their full size has its own tests (test_long_building.py)
+    kw = {"n_setups": 50} if name in ("scaled_interior", "long_building") else {}
     scene = load_scene(name, **kw)
     assert len(scene.setups) >= 5
     solids = [p for p in scene.primitives if p.kind != "plane"]
