@@ -109,9 +109,7 @@ class PriorSearch(AxialSearch):
             return None
         if not (cfg.prior_chi2 < chi2 <= self.prior_confirm_chi2):
             return None
-        C = np.where(np.isfinite(cov), cov, 0.0)
-        et, vt = np.linalg.eigh(C[:3, :3])
-        off = self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2]
+        off = self._prior_offset(cov)
         free = replace(cfg, prior_in_solution=False)
         runs = []
         for k, d in enumerate((np.zeros(3), off, -off)):
@@ -198,13 +196,19 @@ class PriorSearch(AxialSearch):
             return r_ax if r_ax is not None else self._noted(r3, ax)
         return None
 
+    def _prior_offset(self, cov: np.ndarray) -> np.ndarray:
+        """``restart_sigmas`` prior sigmas along the prior's largest position axis (3,): the offset of the
+        restarts' starts from the prior and of the runs that confirm a result against it."""
+        C = np.where(np.isfinite(cov), cov, 0.0)
+        et, vt = np.linalg.eigh(C[:3, :3])
+        return self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2]
+
     def _restart_starts(
         self, res: icp.RegistrationResult, T_init: np.ndarray, cfg: icp.ICPConfig, cov: np.ndarray
     ) -> list[tuple[np.ndarray, icp.ICPConfig, str]]:
         """The restarts' (start, ICP settings, description): the rejected result +-1, +-2 steps along its
         first weak translation direction (coarse distance cut to the step), then the prior +-
         ``restart_sigmas`` sigmas along its largest position axis (when that is at least two voxels)."""
-        C = np.where(np.isfinite(cov), cov, 0.0)
         step = self.restart_step_m
         cfg_near = replace(
             cfg,
@@ -224,9 +228,9 @@ class PriorSearch(AxialSearch):
                         f"{np.round(u, 2).tolist()}",
                     )
                 )
-        et, vt = np.linalg.eigh(C[:3, :3])
+        off = self._prior_offset(cov)
         for sgn in (1, -1):
-            d = np.r_[sgn * self.restart_sigmas * np.sqrt(max(et[2], 0.0)) * vt[:, 2], np.zeros(3)]
+            d = np.r_[sgn * off, np.zeros(3)]
             if np.linalg.norm(d[:3]) >= 2 * cfg.voxel_size:
                 starts.append(
                     (
