@@ -37,9 +37,8 @@ from tls_registration.sim.scenes import Scene, box, ground, wall  # noqa: E402
 VOXEL = 0.05
 
 
-def plain_hall(lx: float = 16.0, ly: float = 9.0, h: float = 4.0) -> Scene:
-    """Four walls, a floor and a ceiling: symmetric under a 180-degree turn about its centre."""
-    t = 0.2
+def plain_hall(lx: float = 16.0, ly: float = 9.0, h: float = 4.0, t: float = 0.2) -> Scene:
+    """Four walls (and a ceiling) ``t`` thick, a floor: symmetric under a 180-degree turn about its centre."""
     prims = [
         wall((-t, -t / 2), (lx + t, -t / 2), t, 0.0, h, name="s"),
         wall((-t, ly + t / 2), (lx + t, ly + t / 2), t, 0.0, h, name="n"),

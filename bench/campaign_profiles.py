@@ -38,9 +38,12 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "bench"))
+
+from bench_ambiguity import plain_hall  # noqa: E402
 
 from tls_registration.core.transforms import delta, from_xyz_rpy, make_T, rpy_of  # noqa: E402
-from tls_registration.sim.scenes import Scene, box, ground, wall  # noqa: E402
+from tls_registration.sim.scenes import Scene  # noqa: E402
 from tls_registration.sim.scenes.model import SetupSpec  # noqa: E402
 from tls_registration.sim.sensor_profiles import profile_class, random_profile  # noqa: E402
 
@@ -53,15 +56,7 @@ def symmetric_hall(seed: int) -> Scene:
     """A 30 x 20 x 5 m hall with nothing in it: symmetric under a 180-degree turn about its centre; 9
     setups on a 3 x 3 grid (10 m x 7 m apart, walked as a serpentine), each turned by 0 or 180 deg plus a
     little (``seed``)."""
-    lx, ly, h, t = 30.0, 20.0, 5.0, 0.25
-    prims = [
-        wall((-t, -t / 2), (lx + t, -t / 2), t, 0.0, h, name="s"),
-        wall((-t, ly + t / 2), (lx + t, ly + t / 2), t, 0.0, h, name="n"),
-        wall((-t / 2, 0.0), (-t / 2, ly), t, 0.0, h, name="w"),
-        wall((lx + t / 2, 0.0), (lx + t / 2, ly), t, 0.0, h, name="e"),
-        box((lx / 2, ly / 2, h + t / 2), (lx, ly, t), name="ceiling"),
-        ground(0.0),
-    ]
+    prims = plain_hall(30.0, 20.0, 5.0, t=0.25).primitives
     rng = np.random.default_rng([seed, 77])
     setups = []
     for i in range(9):
