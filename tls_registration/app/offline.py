@@ -127,9 +127,12 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
                 bar.refresh()
         elif kind == "manual":
             try:
-                session.on_manual(m.decode())
+                outs = session.on_manual(m.decode())  # a scan whose prior was made: registered again
             except Exception as e:  # not a scan id, a bad pose: rejected and counted (the node logs a warning)
                 session.sensors.checks.reject(m.topic, m.log_time_ns, _one_line(e))
+            else:
+                for o in outs:
+                    w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
         elif kind is not None:
             try:
                 msg = m.decode()

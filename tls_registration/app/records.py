@@ -177,7 +177,7 @@ def icp_outputs(index: int, outcome, stamp_ns: int) -> IcpOutputs:
         records.append(status_record(sid, "pending", outcome.reason, "icp_registration", stamp_ns, {"role": "datum"}))
     # the pairs of this scan, then the islands re-tried against it (child = the island)
     for p in list(outcome.pairs) + list(getattr(outcome, "retries", [])):
-        rec = pair_record(p, stamp_ns)
+        rec = pair_record(p, stamp_ns, getattr(outcome, "attempt", 1))
         records.append(rec)
         pairs.append(rec)
         if p.result.accepted:

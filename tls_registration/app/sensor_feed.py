@@ -68,7 +68,8 @@ class SensorFeed:
         """/tls/manual_prealignment (PoseWithCovarianceStamped, frame id = scan id): overrides the prior
         of that scan with its own sigma. Raises ValueError (naming the field and the valid range) for a
         frame id that is no scan id, a non-finite pose or covariance, or a quaternion that is not of
-        unit length (within 1 %)."""
+        unit length (within 1 %). Returns (scan index, T_project_scan, 6x6 covariance: the message's
+        variances, as the filter takes them)."""
         try:
             index = scan_index(msg.header.frame_id)
         except ValueError:
@@ -89,9 +90,14 @@ class SensorFeed:
                 f"length {np.linalg.norm(q):.6g} (must be 1 within 0.01)"
             )
         sd = np.sqrt(np.maximum(np.diag(C), 0.0))
-        self.prealigner.set_manual_prior(
-            index, M.pose_to_T(msg.pose.pose), sd[:3].tolist(), np.degrees(sd[3:]).tolist()
-        )
+        T = M.pose_to_T(msg.pose.pose)
+        self.prealigner.set_manual_prior(index, T, sd[:3].tolist(), np.degrees(sd[3:]).tolist())
+        return index, T, np.diag(sd**2)
+
+    def retry_prior(self, earlier, T: np.ndarray, C: np.ndarray):
+        """The prior of a scan the crew placed by hand after its first registration (a manual prealignment
+        for a scan whose prior was already made): core.prealignment.manual_retry_prior."""
+        return prealignment.manual_retry_prior(self.prealigner.cfg, earlier, T, C)
 
     def prior(self, index: int, stamp_ns: int):
         """The prior of a finished scan (its still window ends where the IMU first moves after it)."""

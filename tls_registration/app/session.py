@@ -114,6 +114,7 @@ class Session:
         self.timings: list[ScanTiming] = []
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
+        self.attempts: dict[int, int] = {}  # scans registered again from a manual prealignment: the latest attempt
         self.sensors = SensorFeed(self.prealigner)
         # None without control_points.file; check points, or the control datum (role control)
         self.control = control_points_of(self.params, self.georeference)
@@ -134,8 +135,15 @@ class Session:
     def on_sensor(self, kind: str, msg) -> None:
         self.sensors.feed(kind, msg)
 
-    def on_manual(self, msg) -> None:
-        self.sensors.manual(msg)
+    def on_manual(self, msg) -> list[Output]:
+        """/tls/manual_prealignment: the prior of a scan still to come, or - for a scan whose prior was made
+        already (the crew dragged a failed or doubtful scan on the field display) - the scan registered
+        again from it (:meth:`retry`); returns the messages of that. Raises ValueError for a bad message
+        (sensor_feed.SensorFeed.manual) or a scan that cannot be registered again."""
+        index, T, C = self.sensors.manual(msg)
+        if index not in self.priors:
+            return []
+        return self.retry(index, T, C)
 
     # ------------------------------------------------------------ scans
     def new_index(self) -> int:
@@ -261,7 +269,20 @@ class Session:
         if outcome.datum:
             self.add_datum(outcome.index, outcome.T_project_scan, prior)
             return icp.outputs
-        for p, rec in zip(list(outcome.pairs) + list(outcome.retries), icp.pair_records):
+        self._enter_pairs(outcome, icp.pair_records)
+        self.network.add_inclination(
+            outcome.index, prior.T_project_scan, prior.covariance, measured=getattr(prior, "roll_pitch_measured", None)
+        )
+        self.network.add_gnss(outcome.index, getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
+        if not outcome.accepted:
+            self.network.unregistered(outcome.index, stamp_ns, outcome.reason)
+        return icp.outputs
+
+    def _enter_pairs(self, outcome, pair_records: list[dict]) -> None:
+        """The pairs of an outcome (and the islands re-tried against it) into the network; a scan registered
+        again (``outcome.attempt`` > 1) starts the adjustment at its new pose."""
+        again = outcome.attempt > 1
+        for p, rec in zip(list(outcome.pairs) + list(outcome.retries), pair_records):
             if p.result.accepted:
                 self.network.add_registration(
                     p.a,
@@ -270,16 +291,43 @@ class Session:
                     p.result.covariance,
                     rec,
                     T_b_initial=outcome.T_project_scan if p.b == outcome.index else None,
+                    replace_initial=again and p.b == outcome.index,
                 )
             else:
                 self.network.add_registration(p.a, p.b, p.result.T, p.result.covariance, rec)
-        self.network.add_inclination(
-            outcome.index, prior.T_project_scan, prior.covariance, measured=getattr(prior, "roll_pitch_measured", None)
-        )
-        self.network.add_gnss(outcome.index, getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None))
+
+    def retry(self, index: int, T: np.ndarray, C: np.ndarray) -> list[Output]:
+        """Scan ``index`` registered again from the crew's manual prealignment (pose ``T``, covariance ``C``
+        in the project frame): its new prior, its registration against every other registered scan
+        (RegistrationStage.retry), the registrations into it of the earlier attempt replaced by the new
+        ones (Network.supersede_registrations), the block adjustment; the messages of each stage, as the
+        graph sends them (the prealignment node's new prior, the ICP node's outcome with its ``attempt``,
+        the block adjuster's update). Raises ValueError for a scan without a cloud or the datum."""
+        earlier = self.priors[index]
+        if index == self.network.datum_scan:
+            raise ValueError(f"{scan_id(index)} is the datum (the project frame): it is not registered again")
+        if index not in self.registration.voxels:
+            raise ValueError(f"{scan_id(index)}: no reduced scan to register (it failed before registration)")
+        stamp = int(earlier.stamp_ns)
+        prior = self.sensors.retry_prior(earlier, T, C)
+        self.priors[index] = prior
+        outs = records.prior_outputs(stamp, index, prior)
+        self.attempts[index] = self.attempts.get(index, 1) + 1
+        try:
+            outcome = self.registration.retry(index, prior.T_project_scan, prior.covariance, self.attempts[index])
+        except Exception as e:  # never take the run down (as on_scan)
+            err = records.registration_error_record(index, stamp, e)
+            return outs + [records.status_output(stamp, [err])]
+        self.network.add_scan(index, stamp, prior.T_project_scan, prior.covariance)
+        icp = records.icp_outputs(index, outcome, stamp)
+        self.network.supersede_registrations(index)
+        self._enter_pairs(outcome, icp.pair_records)
         if not outcome.accepted:
-            self.network.unregistered(outcome.index, stamp_ns, outcome.reason)
-        return icp.outputs
+            self.network.unregistered(index, stamp, outcome.reason)
+        outs += icp.outputs
+        self.adjust()
+        self._feed_back(self.state)
+        return outs + self.network_outputs(stamp)
 
     def _apply_manual(self, index: int, stamp_ns: int):
         for m in self.manual:

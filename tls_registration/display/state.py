@@ -290,16 +290,18 @@ class DisplayState:
             return snap
 
     def _position(self, s: ScanView):
-        """(x, y, source) of a scan on the plan: adjusted pose, else marker, else prior."""
+        """(x, y, source, heading) of a scan on the plan: adjusted pose, else marker, else prior; the
+        heading (rad, counter-clockwise from project x: where a hand placing the scan starts) from the
+        same pose, None from a marker."""
         p = self.poses.get(s.id)
         if p is not None and s.status in PLACED and (not s.stamp_ns or p[0] == s.stamp_ns):
-            return float(p[1][0, 3]), float(p[1][1, 3]), "adjusted"
+            return float(p[1][0, 3]), float(p[1][1, 3]), "adjusted", _heading(p[1])
         if s.id in self.marker_pos and not s.from_snapshot:
             x, y, _ = self.marker_pos[s.id]
-            return float(x), float(y), "adjusted"
+            return float(x), float(y), "adjusted", None
         q = self.priors.get(s.id)
         if q is not None and np.all(np.isfinite(q[1][:2, 3])):
-            return float(q[1][0, 3]), float(q[1][1, 3]), "prior"
+            return float(q[1][0, 3]), float(q[1][1, 3]), "prior", _heading(q[1])
         return None
 
     def _build(self) -> dict:
@@ -366,6 +368,7 @@ class DisplayState:
                     "x": None if p is None else round(p[0], 3),
                     "y": None if p is None else round(p[1], 3),
                     "src": None if p is None else p[2],
+                    "yaw": None if p is None or p[3] is None else round(p[3], 5),
                     "mm": mm,
                     "e": None if e is None else [round(e[0], 5), round(e[1], 5), round(e[2], 3)],
                 }
@@ -408,3 +411,9 @@ class DisplayState:
             if g.status == "flagged":
                 arrows += weak_arrows(g, pos, self.poses)
         return out_regs, arrows
+
+
+def _heading(T: np.ndarray) -> float | None:
+    """The heading of pose ``T`` (rad, REP 103: counter-clockwise from x), None if not finite."""
+    h = math.atan2(float(T[1, 0]), float(T[0, 0]))
+    return h if math.isfinite(h) else None

@@ -71,6 +71,8 @@ class BlockAdjusterNode(TlsNode):
         # the frame is decided by the prealignment node; wait for its record only when it may be ENU
         self.frame_may_be_enu = str((p.get("prealignment") or {}).get("project_frame", "first_scan")) != "first_scan"
         self.unregistered: set[int] = set()
+        self.attempt_of: dict[int, int] = {}  # scan -> the latest attempt of its registration (records)
+        self.superseded: dict[int, int] = {}  # scan -> the attempt whose predecessors left the network
         self.deferred: list[int] = []  # reference scans of registrations not entered yet (not in the network)
         self.dirty = False
         self.last_update = time.monotonic()
@@ -143,6 +145,8 @@ class BlockAdjusterNode(TlsNode):
                 self.prior_values[scan_index(name)] = dict(v)
             if name.startswith("registration "):
                 self.records[name] = rec
+                b = registration_ends(name)[1]
+                self.attempt_of[b] = max(self.attempt_of.get(b, 1), _attempt(rec))
             elif v.get("status") == "failed":
                 index = scan_index(name)
                 if v.get("role") == "unregistered":  # may still be connected by a later scan
@@ -171,17 +175,26 @@ class BlockAdjusterNode(TlsNode):
         if net.datum_scan is None:
             return
         self.deferred = []
+        # a scan registered again (the crew's manual prealignment): the earlier attempt's registrations
+        # into it leave the network (as app/session.py Session.retry)
+        for b, n in sorted(self.attempt_of.items()):
+            if self.superseded.get(b, 1) < n:
+                self.entered -= set(net.supersede_registrations(b))
+                self.superseded[b] = n
         for name, rec in sorted(self.records.items()):
             if name in self.entered:
                 continue
             status = rec["values"].get("icp_status", rec["values"].get("status"))
             a, b = registration_ends(name)
+            n = _attempt(rec)
+            if n < self.attempt_of.get(b, 1):
+                continue  # of an attempt the newer one replaced
             if status == "rejected":
                 net.add_registration(a, b, None, None, rec)
-            elif name in self.regs and a in net.ba.poses:
+            elif name in self.regs and a in net.ba.poses and _same_pose(self.regs[name][2], rec):
                 _, _, T, C = self.regs[name]
                 Ta = net.ba.poses.get(a)
-                net.add_registration(a, b, T, C, rec, T_b_initial=None if Ta is None else Ta @ T)
+                net.add_registration(a, b, T, C, rec, T_b_initial=None if Ta is None else Ta @ T, replace_initial=n > 1)
                 if b not in self.inclination_added and b in self.priors:
                     _, Tp, Cp = self.priors[b]
                     net.add_inclination(b, Tp, Cp, measured=self._levelled(b))
@@ -301,6 +314,27 @@ class BlockAdjusterNode(TlsNode):
             self.get_logger().info(
                 f"adjusted: {n_ok}/{len(st.scans)} scans registered; {st.global_test.get('text', '')}; published {what}"
             )
+
+
+def _attempt(rec: dict) -> int:
+    """The attempt a pair record belongs to (core/registration/records.py ``pair_record``)."""
+    try:
+        return int(rec["values"].get("attempt", 1))
+    except (TypeError, ValueError):
+        return 1
+
+
+def _same_pose(T: np.ndarray, rec: dict) -> bool:
+    """Whether the /tls/registrations message ``T`` is the one of the pair record ``rec`` (its ``t_a_b_m``,
+    0.1 um; a record without it: any). The two come on two topics, so a scan registered again may have
+    the new record before the new message, or the reverse: each waits for its match."""
+    t = rec["values"].get("t_a_b_m")
+    if not t:
+        return True
+    try:
+        return bool(np.allclose(np.asarray(T, float)[:3, 3], [float(x) for x in str(t).split()], atol=1e-6))
+    except ValueError:
+        return True
 
 
 def main(args=None):

@@ -67,6 +67,8 @@ class IcpRegistrationNode(TlsNode):
         self.wait = PreviousScanWait(node_config(p).wait_for_previous_s)
         self.prior_arrival: dict[int, float] = {}
         self.done: set[int] = set()
+        self.attempts: dict[int, int] = {}  # scans with more than one prior: the latest attempt
+        self.retries: list[int] = []  # scans to register again (a manual prealignment after their prior)
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s, ready=lambda: False)  # ready: below
         self.graph = GraphRecord()
@@ -90,10 +92,19 @@ class IcpRegistrationNode(TlsNode):
         self.step()
 
     def on_prior(self, m):
+        """A scan's prior; a new one for a scan registered already is the crew's manual prealignment
+        (the prealignment node sends it): the scan is registered again from it (:meth:`_retry`). The
+        count of distinct priors is the attempt's number (a rejoining node counts them again from the
+        latched history, without re-running what the block adjuster already holds)."""
         self.rejoin.note()
         index, stamp, T, C = read_prior(m)
+        old = self.priors.get(index)
         self.priors[index] = (stamp, T, C)
         self.prior_arrival.setdefault(index, time.monotonic())
+        if old is not None and not (np.array_equal(old[1], T) and np.array_equal(old[2], C)):
+            self.attempts[index] = self.attempts.get(index, 1) + 1
+            if index in self.done and self.rejoin.closed:
+                self.retries.append(index)
         self.step()
 
     def on_relative_prior(self, m):
@@ -159,12 +170,36 @@ class IcpRegistrationNode(TlsNode):
                 f"({len(self.stage.islands)} islands), {len(set(self.clouds) - self.done)} to register"
             )
 
+    def _retry(self, index: int) -> None:
+        """Scan ``index`` registered again from its new prior (RegistrationStage.retry, as app/session.py
+        Session.retry): the outcome goes out as every outcome does, its records with the attempt's number
+        (the block adjuster replaces the earlier attempt's registrations into the scan)."""
+        stamp, T, C = self.priors[index]
+        try:
+            outcome = self.stage.retry(index, T, C, self.attempts.get(index, 2))
+        except ValueError as e:  # the datum, a scan without a cloud: nothing changes
+            self.get_logger().warning(f"manual prealignment not applied: {e}")
+            return
+        except Exception as e:  # never take the graph down
+            self.get_logger().error(f"{scan_id(index)}: not registered again: {type(e).__name__}: {e}")
+            self.pub_status(status_output(stamp, [registration_error_record(index, stamp, e)]).msg)
+            return
+        for p in outcome.pairs:
+            self.get_logger().info(f"{p.name} (attempt {outcome.attempt}): {p.result.summary()}")
+        if outcome.accepted:
+            self.wait.failed.discard(index)
+        for o in icp_outputs(index, outcome, stamp).outputs:
+            (self.pub_reg if o.topic == "/tls/registrations" else self.pub_status)(o.msg)
+
     def step(self):
-        """Register every scan that has both its cloud and its prior, in index order."""
+        """Register every scan that has both its cloud and its prior, in index order; first the scans to
+        register again."""
         if not self.rejoin.closed:
             if not self.rejoin.closing():
                 return  # the graph's latched history is still coming in
             self._rejoin()
+        while self.retries:
+            self._retry(self.retries.pop(0))
         for index in sorted(set(self.clouds) & set(self.priors) - self.done):
             if any(i < index and i not in self.done for i in self.clouds):
                 break  # an earlier scan still waits for its prior

@@ -54,6 +54,7 @@ class PrealignmentNode(TlsNode):
         self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
+        self.published: dict[int, prealignment.Prior] = {}  # the latest prior sent of each scan
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.sensors = SensorFeed(self.filter)
         self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s, ready=lambda: False)  # ready: below
@@ -101,10 +102,24 @@ class PrealignmentNode(TlsNode):
             self.flush()
 
     def on_manual(self, m):
+        """A manual prealignment: the prior of a scan still to come, or - for a scan whose prior went out
+        already (the crew dragged it on the field display) - a new prior for it (as app/session.py
+        Session.retry): the ICP node registers the scan again from it."""
         try:
-            self.sensors.manual(m)
+            index, T, C = self.sensors.manual(m)
         except ValueError as e:
             self.get_logger().warning(str(e))
+            return
+        earlier = self.published.get(index)
+        if earlier is None:
+            return
+        prior = self.sensors.retry_prior(earlier, T, C)
+        self.published[index] = prior
+        relative, absolute, status = prior_outputs(prior.stamp_ns, index, prior)
+        self.pub_rel(relative.msg)
+        self.pub(absolute.msg)
+        self.pub_status(status.msg)
+        self.get_logger().info(f"{scan_id(index)}: manual prealignment from the crew: new prior published")
 
     def _rejoin(self):
         """The scans whose prior the running graph already has (the ICP or the block adjuster reported
@@ -173,6 +188,7 @@ class PrealignmentNode(TlsNode):
                 continue
             if self.rejoined and prior.relative_to is None and any(i < index for i in self.graph.adjusted):
                 prior = self._after_restart(index, prior)
+            self.published[index] = prior
             relative, absolute, status = prior_outputs(stamp, index, prior)
             self.pub_rel(relative.msg)
             self.pub(absolute.msg)

@@ -156,9 +156,11 @@ class NetworkBuilding:
             + ")"
         )
 
-    def add_registration(self, a: int, b: int, T_ab, cov, record: dict, T_b_initial=None):
+    def add_registration(self, a: int, b: int, T_ab, cov, record: dict, T_b_initial=None, replace_initial=False):
         """A pairwise registration from the ICP stage: its pose and covariance and its status record
-        (core.registration.pair_record; on the graph it arrives on /tls/network/status)."""
+        (core.registration.pair_record; on the graph it arrives on /tls/network/status). ``T_b_initial``:
+        where the adjustment starts scan b if it has no pose yet (always with ``replace_initial``: a scan
+        registered again from the crew's prealignment, whose earlier pose was wrong or its prior's)."""
         v = record["values"]
         status = v.get("icp_status", v.get("status", "accepted"))
         reason = v.get("reason", "")
@@ -173,7 +175,7 @@ class NetworkBuilding:
         self.regs.append(reg)
         if status != "rejected":
             self.ba.add_registration(a, b, reg.T, reg.covariance, id=reg.name, name=reg.name)
-            if T_b_initial is not None and b not in self.ba.poses:
+            if T_b_initial is not None and (replace_initial or b not in self.ba.poses):
                 self.ba.add_scan(b, T_b_initial)
         return reg
 
@@ -191,6 +193,22 @@ class NetworkBuilding:
                     self.ba.disable_observation(name)
                 return True
         return False
+
+    def supersede_registrations(self, b: int) -> list[str]:
+        """Scan ``b`` is registered again (the crew's manual prealignment, RegistrationStage.retry): the
+        registrations into it of the earlier attempt (``x -> b``: its own and the island retries that
+        started from its old pose) leave the network and the adjustment; the new attempt's take their place.
+        The registrations later scans made *to* it (``b -> y``) are measurements of those scans and stay.
+        Returns the names removed."""
+        s = self.scans.get(b)
+        if s is not None and s.stage_failed:  # an error of the earlier attempt: decided by the new one now
+            s.stage_failed = False
+        gone = [r for r in self.regs if r.b == b]
+        self.regs = [r for r in self.regs if r.b != b]
+        for r in gone:
+            if r.name in self.ba.obs:
+                self.ba.remove_observation(r.name)
+        return [r.name for r in gone]
 
     def in_registrations(self) -> set[int]:
         out = {self.datum_scan} if self.datum_scan is not None else set()

@@ -58,7 +58,15 @@ covariance (their correlations zeroed) and ICP must search them.
 from .config import PROJECT_FRAMES, PrealignmentConfig
 from .feedback import inclination_variance
 from .prealigner import Prealigner
-from .prior import Prior
+from .prior import Prior, manual_retry_prior
 from .state import N_STATES
 
-__all__ = ["PrealignmentConfig", "Prior", "Prealigner", "N_STATES", "inclination_variance", "PROJECT_FRAMES"]
+__all__ = [
+    "PrealignmentConfig",
+    "Prior",
+    "Prealigner",
+    "N_STATES",
+    "inclination_variance",
+    "PROJECT_FRAMES",
+    "manual_retry_prior",
+]

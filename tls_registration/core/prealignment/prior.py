@@ -148,3 +148,27 @@ def relative_prior(cfg: PrealignmentConfig, st: FilterState, T: np.ndarray):
     C = (V * np.maximum(w, 0.0)) @ V.T
     T_rel = np.linalg.inv(Tp) @ T
     return int(k), T_rel, C
+
+
+def manual_retry_prior(
+    cfg: PrealignmentConfig, earlier: Prior, T_project_scan: np.ndarray, covariance: np.ndarray
+) -> Prior:
+    """The prior of a scan the crew placed by hand after its first registration (a failed, island or
+    doubtful scan dragged on the field display): the crew's pose and covariance in the project frame of
+    ``earlier`` (the scan's first prior), absolute (a hand on a plan is not carried from a predecessor).
+    Its roll and pitch are not a new inclinometer measurement (the display keeps the first prior's), so
+    they do not enter the block adjustment a second time. Components the gesture leaves wide are marked
+    undetermined as in every prior (:func:`mark_undetermined`: ICP searches them)."""
+    C = np.array(covariance, float)
+    det = mark_undetermined(cfg, C)
+    return Prior(
+        index=earlier.index,
+        stamp_ns=earlier.stamp_ns,
+        T_project_scan=np.asarray(T_project_scan, float),
+        covariance=C,
+        sources=["manual"],
+        notes=["manual prealignment by the crew (field display): registered again from it"],
+        determined=det,
+        frame=earlier.frame,
+        roll_pitch_measured=False,
+    )

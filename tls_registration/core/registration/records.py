@@ -41,6 +41,10 @@ class RegistrationOutcome:
     # islands (scans placed by their prior only) registered against this scan once it was placed in the
     # network: pairs (a = this scan, b = the island), accepted or not
     retries: list[PairwiseRegistration] = field(default_factory=list)
+    # 1: the scan's registration from its own prior; 2, 3, ...: registered again from a manual
+    # prealignment (RegistrationStage.retry); the records carry it, so that the block adjuster replaces
+    # the registrations of the earlier attempt (core/network/building.py supersede_registrations)
+    attempt: int = 1
 
     @property
     def accepted(self) -> list[PairwiseRegistration]:
@@ -52,9 +56,12 @@ def pairs_text(pairs: list[PairwiseRegistration]) -> str:
     return "; ".join(f"against scan_{p.a:04d}: {', '.join(p.result.reasons) or p.result.status}" for p in pairs)
 
 
-def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
+def pair_record(pair: PairwiseRegistration, stamp_ns: int, attempt: int = 1) -> dict:
     """The ``/tls/network/status`` entry of a pairwise registration as the ICP stage decided it; the
-    block adjuster builds its network from these records plus the ``/tls/registrations`` poses."""
+    block adjuster builds its network from these records plus the ``/tls/registrations`` poses.
+    ``t_a_b_m``: the translation found (m, 0.1 um), with which the block adjuster pairs the record with its
+    /tls/registrations message (two topics: their order is not guaranteed); ``attempt``: see
+    :class:`RegistrationOutcome`."""
     r = pair.result
     s = r.sigmas
     values = {
@@ -68,8 +75,13 @@ def pair_record(pair: PairwiseRegistration, stamp_ns: int) -> dict:
         "sigma_rpy_deg": " ".join(f"{np.degrees(x):.5f}" for x in s[3:]),
         "covariance_inflation": f"{r.inflation:.2f}",
     }
+    t = np.asarray(r.T, float)[:3, 3] if r.T is not None else None
+    if t is not None and np.all(np.isfinite(t)):
+        values["t_a_b_m"] = " ".join(f"{x:.7f}" for x in t)
     if r.prior_chi2 is not None and np.isfinite(r.prior_chi2):
         values["prior_chi2"] = f"{r.prior_chi2:.4g}"  # the prior's test (6 dof): how far the prior is off
+    if attempt > 1:
+        values["attempt"] = int(attempt)
     if pair.start:
         values["start"] = pair.start
     if pair.noise_m is not None:

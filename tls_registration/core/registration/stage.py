@@ -111,7 +111,8 @@ class RegistrationStage(PriorSearch):
         """(Re)place a registered scan: after each block adjustment all poses are updated."""
         self.poses[index] = np.asarray(T_project_scan, float)
         if index not in self.refs:
-            self.models[index] = icp.ReferenceModel.from_voxels(self.voxels[index], config=self.config)
+            if index not in self.models:  # a scan registered again (retry) keeps its model
+                self.models[index] = icp.ReferenceModel.from_voxels(self.voxels[index], config=self.config)
             self.refs[index] = _Ref(self.models, index, np.empty(0, np.int64))
         self.refs[index].keys_project = overlap.scan_keys(
             self.centroids[index], self.poses[index], self.overlap_voxel, presample=0
@@ -244,6 +245,42 @@ class RegistrationStage(PriorSearch):
         if out.accepted and index not in self.islands:
             self._retry_islands(index, out)
         return out
+
+    def retry(self, index: int, T_prior: np.ndarray, prior_cov: np.ndarray, attempt: int = 2) -> RegistrationOutcome:
+        """Register scan ``index`` again from a new prior: the crew's manual prealignment of a scan that
+        failed, is placed by its prior only, or is doubtful (sent from the field display). As
+        :meth:`register` from an absolute prior (a hand on a plan is not carried from a predecessor), against
+        every reference but the scan itself; its earlier pose, island state and pose covariance are
+        replaced by the outcome's. ``attempt``: the outcome's number (records.RegistrationOutcome).
+        Raises ValueError for a scan this stage has no cloud of, or the datum (it defines the frame)."""
+        if index not in self.voxels:
+            raise ValueError(f"scan_{index:04d}: no reduced scan to register (it failed before registration)")
+        if index in self.refs and len(self.refs) == 1:
+            raise ValueError(f"scan_{index:04d} is the datum (the project frame): it is not registered")
+        saved = (self.refs.pop(index, None), self.poses.pop(index, None), self.pose_covs.pop(index, None))
+        was_island = index in self.islands
+        self.islands.discard(index)
+        self._retried = {(i, r) for i, r in self._retried if i != index}  # its island retries: from the new pose
+        try:
+            out = self.register(index, T_prior, prior_cov, None)
+        except Exception:
+            self._restore(index, saved, was_island)
+            raise
+        if index not in self.refs:  # no pose from the outcome (an unusable prior): as it was
+            self._restore(index, saved, was_island)
+        out.attempt = int(attempt)
+        return out
+
+    def _restore(self, index: int, saved: tuple, was_island: bool) -> None:
+        ref, pose, cov = saved
+        if ref is not None:
+            self.refs[index] = ref
+        if pose is not None:
+            self.poses[index] = pose
+        if cov is not None:
+            self.pose_covs[index] = cov
+        if was_island:
+            self.islands.add(index)
 
     def _retry_islands(self, index: int, out: RegistrationOutcome) -> None:
         """The islands (scans placed by their prior only) re-tried against the new scan ``index`` just placed

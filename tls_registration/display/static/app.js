@@ -188,6 +188,7 @@
     d.className = selected ? "sel" : "muted";
     if (!selected || !state) { hel("p", "", "tap a scan or a link for details", d).id = "selected"; return; }
     if (selected.kind === "scan") showScan(d); else showLink(d);
+    if (selected.reply) drawReply(d, selected.reply.status, selected.reply.text);
     if (scrollUp) { const aside = d.parentElement; aside.scrollTop = 0; if (window.innerHeight < document.body.scrollHeight) d.scrollIntoView({ block: "nearest" }); }
   }
   function showScan(d) {
@@ -234,9 +235,16 @@
     }
   }
   function say(parent, j, okText) {
+    const text = j.status === 200 ? okText : (j.status === 403 ? "refused: " + (j.error || "open the address with the token the display printed") : "not sent: " + (j.error || j.status));
+    // kept with the selection: the details are drawn again at every update of the network (the graph's
+    // answer to this very request among them), and the crew's confirmation must not vanish with it
+    if (selected) selected.reply = { status: String(j.status), text: text };
+    drawReply(parent, String(j.status), text);
+  }
+  function drawReply(parent, status, text) {
     const p = hel("p", "reply", null, parent);
-    p.dataset.status = String(j.status);
-    p.textContent = j.status === 200 ? okText : (j.status === 403 ? "refused: " + (j.error || "open the address with the token the display printed") : "not sent: " + (j.error || j.status));
+    p.dataset.status = status;
+    p.textContent = text;
   }
 
   // ------------------------------------------------------------------ a scan placed by hand
