@@ -173,6 +173,7 @@ def test_a_scan_dragged_on_the_page_is_registered_by_the_graph(bags, tmp_path):
                 run.wait(30)
             except subprocess.TimeoutExpired:
                 run.stop()
+        print(run.text[-3000:])  # shown when the test fails
         log = out / "logs"
         if os.environ.get("TLS_KEEP_LOGS") and log.exists():
             print("\n".join(p.read_text()[-3000:] for p in sorted(log.glob("*.log"))))

@@ -158,8 +158,8 @@ class FieldDisplayNode(TlsNode):
             self.pub_manual(M.pose_with_covariance_stamped(stamp or self.get_clock().now().nanoseconds, sid, T, C))
             sd = np.sqrt(np.diag(C))
             self.get_logger().info(
-                f"manual prealignment of {sid} sent from the display: x {T[0, 3]:.2f} y {T[1, 3]:.2f} m, "
-                f"sigma {sd[0]:.2f} m, {np.degrees(sd[5]):.1f} deg"
+                f"manual prealignment of {sid} sent from the display: x {T[0, 3]:.2f} y {T[1, 3]:.2f} m, heading "
+                f"{np.degrees(np.arctan2(T[1, 0], T[0, 0])):.1f} deg, sigma {sd[0]:.2f} m, {np.degrees(sd[5]):.1f} deg"
             )
             return {"scan": sid, "sigma_xy_m": float(sd[0]), "sigma_yaw_deg": float(np.degrees(sd[5]))}
         if kind == "exclude_link":
