@@ -190,3 +190,107 @@ def test_matched_from_metres_off_as_with_standalone_gnss():
         e = delta(T, res.poses[k])
         assert np.linalg.norm(e[:3]) < 0.006, (k, e)  # metres off at the start, millimetres at the end
         assert np.all(np.abs(e) < 5 * np.sqrt(np.diag(res.pose_cov[k])) + 1e-9), (k, e)
+
+
+# ---------------------------------------------------------------- a levelled first-scan project frame
+def _first_scan_network(rng, blunder=None, n_points=5):
+    """The network of :func:`_network` in the frame of the levelled first scan (no GNSS fix at the first
+    scan): the adjustment's datum is that scan ('levelled'), the start poses a few cm / 0.05 deg off, and
+    the control points' site ENU coordinates differ from the project frame by the true levelled transform
+    ``T_site_project = [Rz(yaw_0), t_0]``."""
+    truth, _, cd = _network(rng, blunder, n_points)
+    T0 = truth[0]
+    T_sp = from_xyz_rpy(T0[:3, 3], [0.0, 0.0, math.atan2(T0[1, 0], T0[0, 0])])
+    P = {k: inv(T_sp) @ T for k, T in truth.items()}
+    ba = BlockAdjustment()
+    ba.set_datum("levelled", 0)
+    for k, T in P.items():
+        off = np.eye(4) if k == 0 else from_xyz_rpy(rng.normal(0, 0.03, 3), rng.normal(0, math.radians(0.05), 3))
+        ba.add_scan(k, off @ T)
+        roll, pitch = _roll_pitch(T)
+        ba.add_inclination(k, roll + rng.normal(0, 1e-4), pitch + rng.normal(0, 1e-4), sigma_deg=math.degrees(1e-4))
+    for k in range(4):
+        cov = np.diag([1e-3] * 3 + [math.radians(0.005)] * 3) ** 2
+        e = rng.multivariate_normal(np.zeros(6), cov)
+        ba.add_registration(k, k + 1, from_xyz_rpy(e[:3], [0, 0, 0]) @ _expm(e[3:]) @ inv(P[k]) @ P[k + 1], cov)
+    return truth, T_sp, ba, cd
+
+
+def _solve_first_scan(ba, cd):
+    cd.enter(ba, frame="first_scan")
+    cd.retest(ba)
+    res = ba.solve()
+    cd.after_solve(ba, res)
+    return res
+
+
+def test_first_scan_frame_control_points_give_the_site_transform():
+    """Project frame = the levelled first scan: the control points (site ENU) enter through the levelled
+    transform project -> site (4 unknowns); every pose in the site frame within 3 sigma of its stated
+    covariance (the transform's share included) and a few mm of the truth; the transform within its
+    sigma band of the truth; the residual table in the site's coordinates."""
+    rng = np.random.default_rng(11)
+    truth, T_sp, ba, cd = _first_scan_network(rng)
+    res = _solve_first_scan(ba, cd)
+    assert not res.rejected and res.datum["kind"] == "levelled" and res.datum["defects"][0]["defect"] == 4
+    f = res.site_frames["site ENU"]
+    e_f = f["value"] - np.array([*T_sp[:3, 3], math.atan2(T_sp[1, 0], T_sp[0, 0])])
+    s_f = np.sqrt(np.diag(f["covariance"]))
+    assert np.all(np.abs(e_f) < 3 * s_f), (e_f, s_f)
+    assert np.all(s_f[:3] < 0.003) and s_f[3] < math.radians(0.01)
+    assert float(e_f @ np.linalg.solve(f["covariance"], e_f)) < 16.3  # chi2(4) at 0.997
+    site = cd.site_poses(ba, list(truth))
+    assert sorted(site) == sorted(truth)
+    for k, (T, C) in site.items():
+        e = delta(truth[k], T)
+        sig = np.sqrt(np.diag(C))
+        assert np.linalg.norm(e[:3]) < 0.005, (k, e)
+        assert np.all(np.abs(e[:3]) < 3 * sig[:3]), (k, e, sig)  # the datum's uncertainty is in the sigmas
+        assert np.all(sig[:3] > 3e-4)  # the first scan too: it carries the transform's uncertainty
+    rep = cd.evaluate(res.poses, ba)
+    assert rep["applied"] and rep["ok"] and rep["datum"]["holds_datum"] and not rep["datum"]["pending"]
+    assert rep["table"]["n"] == len(rep["rows"]) > 5 and max(r["dist"] for r in rep["rows"]) < 0.008
+    st = rep["datum"]["site_transform"]
+    assert np.allclose(st["T_site_project"], T_sp, atol=0.005) and "Rz(kappa)" in st["method"]
+
+
+def test_first_scan_frame_a_wrong_control_point_is_named_the_others_hold():
+    rng = np.random.default_rng(12)
+    truth, T_sp, ba, cd = _first_scan_network(rng, blunder=("C2", np.array([0.03, -0.025, 0.01])))
+    res = _solve_first_scan(ba, cd)
+    assert res.rejected[0] == control_key("C2"), res.rejected
+    assert not any(ba.obs[r].kind == "registration" for r in res.rejected)
+    rep = cd.evaluate(res.poses, ba)
+    assert [r["control_point"] for r in rep["rejected"]] == ["C2"]
+    assert rep["datum"]["holds_datum"] and rep["datum"]["control_points"] == ["C0", "C1", "C3", "C4"]
+    assert all(0.02 < r["dist"] < 0.06 for r in rep["rows"] if r["target"] == "C2")
+    for k, (T, C) in cd.site_poses(ba, list(truth)).items():
+        e = delta(truth[k], T)
+        assert np.linalg.norm(e[:3]) < 0.005 and np.all(np.abs(e[:3]) < 3 * np.sqrt(np.diag(C))[:3]), (k, e)
+
+
+def test_first_scan_frame_one_control_point_is_not_applied():
+    """One control point cannot give the levelled transform (its heading): not applied, said why; the
+    network stays in the project frame, no site poses, no crash."""
+    rng = np.random.default_rng(13)
+    truth, T_sp, ba, cd = _first_scan_network(rng, n_points=1)
+    res = _solve_first_scan(ba, cd)
+    assert not res.site_frames and "site ENU" not in ba.frames and not res.warnings
+    assert cd.site_poses(ba, list(truth)) == {}
+    rep = cd.evaluate(res.poses, ba)
+    assert not rep["applied"] and not rep["ok"] and not rep["datum"]["holds_datum"]
+    assert "needs 2 apart in plan" in rep["reason"] and "not applied" in rep["note"]
+
+
+def test_first_scan_frame_two_control_points_suffice_with_the_level():
+    """Two control points 13 m apart in plan (no triangle for a rigid fit): matched by their plan distance
+    and height difference (both frames are level), the transform determined, the poses in the site frame
+    within 3 sigma."""
+    rng = np.random.default_rng(14)
+    truth, T_sp, ba, cd = _first_scan_network(rng, n_points=2)
+    res = _solve_first_scan(ba, cd)
+    rep = cd.evaluate(res.poses, ba)
+    assert rep["applied"] and rep["datum"]["holds_datum"] and rep["datum"]["control_points"] == ["C0", "C1"]
+    for k, (T, C) in cd.site_poses(ba, list(truth)).items():
+        e = delta(truth[k], T)
+        assert np.linalg.norm(e[:3]) < 0.01 and np.all(np.abs(e[:3]) < 3 * np.sqrt(np.diag(C))[:3]), (k, e)

@@ -7,6 +7,24 @@ it exactly (CRS -> ECEF -> ENU by pyproj, ``ProjectToCrs.to_project``): the adju
 frame where the scans' distances are true; the CRS's scale factor and meridian convergence are PROJ's,
 applied on the way out (poses.json ``crs``, the exports, the residuals below).
 
+Levelled first-scan frame (``prealignment.project_frame: first_scan``, or ``auto`` without a GNSS fix at
+the first scan). The project frame is then the levelled first scan, not the site's ENU frame: the control
+points enter through the unknown levelled transform ``X_site = Rz(kappa) X_project + t`` between the two
+(core/site_frame.py; four unknowns of the block adjustment, observations.py ``SiteFrame``, estimated with
+the poses, with its covariance): the control coordinates' observation is ``v = Rz(kappa) X_c + t -
+X_known`` (``ControlCoordinates.frame``). Datum defect: the network keeps its own datum - the first scan
+(``adjustment.datum``: fixed, or its position and heading by minimal constraints with ``levelled``) - and
+the transform carries project -> site; freeing the first scan instead would leave the same four degrees of
+freedom to fix and lose the project frame the crew sees. The transform is determined by two control
+points apart in plan (``min_spread_m``; their heights give t_z, the inclinometers the level): before that
+the matched control points are pending (not in the adjustment; the report says so, with the rigid fit of
+the check points when 3 are matched), once determined every match enters, and the poses in the site
+frame and the CRS are ``T_site_project T_project_scan`` with the transform's covariance propagated
+(``site_poses``). A control point removed by data snooping leaves the transform to the others; with fewer
+than two left it is no unknown (its control points are then not used) and the report says so. Matching
+starts from the rigid fit of the check points (>= 3 matched) until the transform is determined, then from
+the transform.
+
 Observations. A target (core/targets.py: centre ``p`` in the scan frame with its covariance ``C_p``)
 matched to control point ``c`` in scan ``k`` enters the block adjustment as a target observation
 ``v = R_k^T (X_c - t_k) - p`` with the unknown ``X_c``, and the point's known coordinates as an observation
@@ -48,18 +66,24 @@ points (independent of it, no rigid fit: the project frame is the control frame)
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .adjustment.observations import SiteFrame
 from .control_points import ControlPoint, ControlPointCheck, ControlPointConfig
 from .quality import control_point_table
 from .scan import scan_id
+from .site_frame import frame_sigmas, levelled_fit, site_poses
 from .targets import Target
 
-__all__ = ["ControlDatum", "control_key"]
+__all__ = ["ControlDatum", "control_key", "SITE_FRAME"]
+
+#: the key of the levelled transform project -> site ENU in the block adjustment (first-scan project frame)
+SITE_FRAME = "site ENU"
 
 
 def control_key(name: str) -> str:
@@ -104,6 +128,8 @@ class ControlDatum:
         self.restored: list[str] = []  # control points removed while the network was weak, then restored
         self._retested: list[str] = []
         self._finder: ControlPointCheck | None = None  # the rigid fit the matching starts from
+        self.frame = "enu"  # the project frame: 'enu', or 'first_scan' (through the site transform)
+        self.site_frame: dict | None = None  # the last solve's transform project -> site ENU (first_scan)
 
     def set_targets(self, scan: int, targets: list[Target]) -> None:
         self.targets[int(scan)] = list(targets)
@@ -118,17 +144,108 @@ class ControlDatum:
         return chk
 
     # ------------------------------------------------------------ into the adjustment
-    def enter(self, ba, scans: set[int] | None = None) -> list[str]:
+    @property
+    def levelled(self) -> bool:
+        """The project frame is the levelled first scan: the control points enter through the site transform."""
+        return self.frame != "enu"
+
+    def enter(self, ba, scans: set[int] | None = None, frame: str = "enu") -> list[str]:
         """Match the targets of the scans with a pose in ``ba`` (``scans``: only these, e.g. the registered
-        ones) and add the new control observations to it; returns the ids added."""
+        ones) and add the new control observations to it; returns the ids added. ``frame``: the project
+        frame ('enu', or 'first_scan': through the site transform, module docstring)."""
+        self.frame = frame
         added = []
         poses = {s: T for s, T in ba.poses.items() if s in self.targets and (scans is None or s in scans)}
-        T0 = self._frame_start(poses)
+        if self.levelled:
+            T0 = self._site_start(ba, poses)
+            starts = (lambda T: []) if T0 is None else (lambda T: [T0 @ T])
+        else:
+            T0 = self._frame_start(poses)
+            starts = lambda T: [T, T0 @ T]  # noqa: E731
         for s in sorted(poses):
             todo = [k for k in range(len(self.targets[s])) if (s, k) not in self.matches]
             taken = {m.point for m in self.matches.values() if m.scan == s}
-            for k, j in self._match(s, [poses[s], T0 @ poses[s]], todo, taken):
+            for k, j in self._match(s, starts(poses[s]), todo, taken):
                 added += self._add(ba, s, k, j)
+        if self.levelled and SITE_FRAME not in ba.frames:
+            added += self._determine(ba, poses)
+        return added
+
+    def _site_start(self, ba, poses: dict) -> np.ndarray | None:
+        """First-scan frame: the transform project -> site ENU the matching starts from - the adjustment's
+        estimate once the control points determine it, before that the rigid fit of the check points (>= 3
+        matched), else None (nothing can be matched yet)."""
+        if SITE_FRAME in ba.frames:
+            return SiteFrame.matrix(ba.frames[SITE_FRAME])
+        if self._finder is None:
+            self._finder = self.as_check()
+        rep = self._finder.evaluate(poses)
+        if rep.get("ok"):
+            return np.asarray(rep["fit"]["T_control_project"], float)
+        P = [T[:3, :3] @ t.centre + T[:3, 3] for s, T in poses.items() for t in self.targets[s]]
+        return self._pair_start(np.array(P).reshape(-1, 3))
+
+    def _pair_start(self, P: np.ndarray) -> np.ndarray | None:
+        """The levelled transform project -> site from two targets and two points (any role) with the same
+        plan distance (>= ``min_spread_m``) and height difference within twice the gate: both frames are
+        level, so two points fix it. The hypothesis that matches most distinct points within the gate, if
+        it is unique (another one as good elsewhere - a symmetric layout, equal heights that do not tell
+        the two ends apart - and nothing is matched); None without one."""
+        g = self.cfg.match_gate_m
+        reps: list[np.ndarray] = []
+        for x in P:
+            if all(np.linalg.norm(x - r) > g for r in reps):
+                reps.append(x)
+        if len(reps) < 2 or len(self.X) < 2:
+            return None
+        R = np.array(reps)
+        dX = self.X[:, None] - self.X[None]
+        dXh = np.linalg.norm(dX[..., :2], axis=2)
+        best: list[tuple[int, float, np.ndarray]] = []
+        for a, b in itertools.combinations(range(len(R)), 2):
+            d = R[a] - R[b]  # against dX[i, j] = X_i - X_j: target a is point i, b is j
+            dh = float(np.linalg.norm(d[:2]))
+            if dh < self.min_spread_m:
+                continue
+            for i, j in zip(*np.nonzero((np.abs(dXh - dh) < 2 * g) & (np.abs(dX[..., 2] - d[2]) < 2 * g))):
+                T = levelled_fit(R[[a, b]], self.X[[i, j]])
+                D = np.linalg.norm((R @ T[:3, :3].T + T[:3, 3])[:, None] - self.X[None], axis=2)
+                hit = D.min(axis=1) <= g
+                if not hit.any():
+                    continue
+                n = len(set(D.argmin(axis=1)[hit].tolist()))
+                best.append((n, -float(D.min(axis=1)[hit].mean()), T))
+        if not best:
+            return None
+        best.sort(key=lambda h: (h[0], h[1]), reverse=True)
+        n, _, T = best[0]
+        c = R.mean(axis=0)
+        rivals = [
+            h
+            for h in best[1:]
+            if h[0] == n and np.linalg.norm(h[2][:3, :3] @ c + h[2][:3, 3] - T[:3, :3] @ c - T[:3, 3]) > g
+        ]
+        return T if n >= 2 and not rivals else None
+
+    def _pending(self) -> list[_Match]:
+        """Matched control points not in the adjustment (first-scan frame, transform not yet determined)."""
+        return [m for m in self.matches.values() if m.obs_id is None and self.roles[m.point] == "control"]
+
+    def _determine(self, ba, poses: dict) -> list[str]:
+        """First-scan frame: once the pending control points determine the site transform (two apart in plan
+        by ``min_spread_m``), its start value (levelled fit of their targets placed with the current poses)
+        into the adjustment and every pending match entered; returns the ids added."""
+        pend = [m for m in self._pending() if m.scan in poses]
+        X = {m.point: self.X[m.point] for m in pend}
+        pts = list(X.values())
+        base = max((float(np.linalg.norm(a[:2] - b[:2])) for i, a in enumerate(pts) for b in pts[i + 1 :]), default=0)
+        if base < self.min_spread_m:
+            return []
+        P = np.array([poses[m.scan][:3, :3] @ self.targets[m.scan][m.k].centre + poses[m.scan][:3, 3] for m in pend])
+        ba.set_site_frame(SITE_FRAME, levelled_fit(P, np.array([self.X[m.point] for m in pend])))
+        added = []
+        for m in sorted(pend, key=lambda m: (m.scan, m.k)):
+            added += self._add(ba, m.scan, m.k, m.point)
         return added
 
     def _frame_start(self, poses: dict) -> np.ndarray:
@@ -146,7 +263,7 @@ class ControlDatum:
         """(target index, point index) of the scan's targets ``todo`` within the gate of a point not yet
         ``taken`` in this scan, placed with the nearer of the poses ``Ts``; one target per point, the
         nearer."""
-        if not todo or not len(self.X):
+        if not todo or not len(self.X) or not Ts:
             return []
         P = np.array([self.targets[s][k].centre for k in todo])
         D = np.min(
@@ -164,10 +281,14 @@ class ControlDatum:
         if self.roles[j] != "control":
             self.matches[(s, k)] = _Match(s, k, j, None)
             return []
+        if self.levelled and SITE_FRAME not in ba.frames:  # pending: the site transform is not determined yet
+            self.matches[(s, k)] = _Match(s, k, j, None)
+            return []
         key = control_key(c.name)
         ids = []
         if key not in ba.obs:
-            ids.append(ba.set_control_coordinates(key, self.X[j], cov=np.eye(3) * c.sigma**2, id=key))
+            frame = SITE_FRAME if self.levelled else None
+            ids.append(ba.set_control_coordinates(key, self.X[j], cov=np.eye(3) * c.sigma**2, id=key, frame=frame))
         oid = ba.add_target_observation(s, key, t.centre, t.covariance, id=f"target {c.name} in {scan_id(s)}")
         self.matches[(s, k)] = _Match(s, k, j, oid)
         return ids + [oid]
@@ -185,12 +306,27 @@ class ControlDatum:
         self._retested = out
         return out
 
-    def after_solve(self, ba) -> None:
-        """The re-tested control points the solve kept: restored (named in the report)."""
+    def after_solve(self, ba, res=None) -> None:
+        """The re-tested control points the solve kept: restored (named in the report); the solve's site
+        transform (``res``: its AdjustmentResult; first-scan frame), None while the control points do not
+        determine it."""
         for key in getattr(self, "_retested", []):
             if key not in ba.rejected and key not in self.restored:
                 self.restored.append(key.removeprefix("control point "))
         self._retested = []
+        if self.levelled:
+            self.site_frame = None if res is None else res.site_frames.get(SITE_FRAME)
+
+    def site_poses(self, ba, scans) -> dict:
+        """First-scan frame: scan -> (T_site_scan, 6x6 covariance in the site ENU frame) of the last solve
+        (core/site_frame.py), {} while the control points do not determine the site transform."""
+        if not self.levelled or self.site_frame is None:
+            return {}
+        return site_poses(ba.marginals, ba.poses, self.site_frame, scans)
+
+    def T_site_project(self) -> np.ndarray | None:
+        """The last solve's transform project -> site ENU (4x4), None when not determined or in the ENU frame."""
+        return None if self.site_frame is None or not self.levelled else SiteFrame.matrix(self.site_frame["value"])
 
     # ------------------------------------------------------------ the datum
     def datum_state(self, ba) -> dict:
@@ -211,6 +347,8 @@ class ControlDatum:
             len(X) >= 2 and levelled and base >= self.min_spread_m
         )
         sig = max((math.sqrt(ctrl[n].cov[0, 0]) for n in names), default=math.inf)
+        if self.levelled:
+            return self._site_datum_state(names, base, levelled, sig)
         return {
             "control_points": [n.removeprefix("control point ") for n in names],
             "n": len(names),
@@ -225,11 +363,52 @@ class ControlDatum:
             "far observations beside them",
         }
 
+    def _site_datum_state(self, names: list, base: float, levelled: bool, sig: float) -> dict:
+        """:meth:`datum_state` in the first-scan frame: whether the control points determine the site
+        transform (two active ones apart in plan), its estimate and sigmas."""
+        f = self.site_frame
+        holds = f is not None and len(names) >= 2 and base >= self.min_spread_m
+        pend = sorted({self.points[m.point].name for m in self._pending()})
+        out = {
+            "control_points": [n.removeprefix("control point ") for n in names],
+            "n": len(names),
+            "spread_m": 0.0,
+            "baseline_m": base,
+            "levelled": levelled,
+            "holds_datum": bool(holds),
+            "heading_sigma_rad": math.sqrt(2.0) * sig / base if holds and base > 0 else math.inf,
+            "pending": pend,
+            "rule": f"project frame = the levelled first scan: the control points give the levelled transform "
+            f"project -> site ENU (t_x, t_y, t_z, kappa; unknowns of the block adjustment) once 2 of them "
+            f"{self.min_spread_m} m apart in plan are matched; before that they are pending, not in the adjustment",
+        }
+        if holds:
+            C = np.asarray(f["covariance"], float)
+            out["site_transform"] = {
+                "t_m": np.asarray(f["value"][:3], float).tolist(),
+                "kappa_deg": math.degrees(float(f["value"][3])),
+                "sigma": frame_sigmas(C),
+                "covariance": C.tolist(),
+                "T_site_project": SiteFrame.matrix(f["value"]).tolist(),
+                "method": f["method"],
+            }
+        else:
+            n_seen = len(pend) + len(names)
+            out["reason"] = (
+                f"{n_seen} control point(s) matched"
+                + (f" ({', '.join(pend)} pending)" if pend else "")
+                + f": the transform project -> site needs 2 apart in plan by >= {self.min_spread_m} m (4 unknowns: "
+                "t_x, t_y, t_z, kappa); not applied yet, the scans stay in the project frame"
+            )
+        return out
+
     # ------------------------------------------------------------ residuals
     def evaluate(self, poses: dict[int, np.ndarray], ba, ids: dict[int, str] | None = None) -> dict:
         """The residual tables after an adjustment (``poses``: the adjusted T_project_scan of the placed
         scans; ``ba`` the adjustment, for what it used and rejected): a JSON-ready dict."""
         ids = ids or {}
+        if self.levelled and self.T_site_project() is None:
+            return self._evaluate_pending(poses, ba, ids)
         rows = {"control": [], "check": []}
         for m in sorted(self.matches.values(), key=lambda m: (m.scan, m.k)):
             T = poses.get(m.scan)
@@ -246,6 +425,7 @@ class ControlDatum:
         datum = self.datum_state(ba)
         out = {
             "role": "control",
+            "applied": True,
             "file": self.source,
             "crs": self.crs,
             "n_control_points": sum(r == "control" for r in self.roles),
@@ -258,6 +438,14 @@ class ControlDatum:
                 f"CRS coordinates taken into the project ENU frame by pyproj; residuals d = crs(T_project_scan "
                 f"p_scan) - X_known in {self.crs or 'the CRS'} (m); check points are not in the adjustment "
                 "(no rigid fit: the project frame is the control frame)"
+                if not self.levelled
+                else "control points: weighted observations of the block adjustment through the levelled "
+                "transform project (levelled first scan) -> site ENU, X_site = Rz(kappa) X + t, 4 unknowns "
+                "estimated with the poses (target observation v = R_k^T (X_c - t_k) - p_scan, coordinates "
+                "v = Rz(kappa) X_c + t - X_known with the point's sigma), the CRS coordinates taken into the "
+                f"site ENU frame by pyproj; residuals d = crs(T_site_project T_project_scan p_scan) - X_known in "
+                f"{self.crs or 'the CRS'} (m); check points are not in the adjustment (no rigid fit: the "
+                "adjustment's transform)"
             ),
             "matching": f"nearest control or check point within {self.cfg.match_gate_m:.3f} m of T_project_scan "
             "p_scan (one target per point and scan), kept once made",
@@ -287,8 +475,38 @@ class ControlDatum:
         self.last = out
         return out
 
+    def _evaluate_pending(self, poses: dict, ba, ids: dict) -> dict:
+        """First-scan frame before the control points determine the site transform: not applied, said why;
+        the residuals of the check-point evaluation (rigid fit) when 3 points are matched."""
+        if self._finder is None:
+            self._finder = self.as_check()
+        chk = self._finder.evaluate(poses, ids)
+        datum = self.datum_state(ba)
+        out = chk | {
+            "role": "control",
+            "crs": self.crs,
+            "applied": False,
+            "datum": datum,
+            "rejected": [],
+            "restored": [],
+            "check": {"rows": [], "table": control_point_table([])},
+            "note": "control_points.role 'control' not applied yet: "
+            + datum["reason"]
+            + (
+                "; the residuals below are those of a rigid fit (check points), not of the adjustment"
+                if chk.get("ok")
+                else ""
+            ),
+        }
+        if not chk.get("ok"):
+            out["reason"] = datum["reason"] + f" (rigid fit: {chk.get('reason', '')})"
+        self.last = out
+        return out
+
     def _row(self, m: _Match, T: np.ndarray, ba, ids: dict) -> dict:
         c, t = self.points[m.point], self.targets[m.scan][m.k]
+        if self.levelled:
+            T = self.T_site_project() @ T  # into the site ENU frame the known coordinates are in
         X = T[:3, :3] @ t.centre + T[:3, 3]
         known = self.X[m.point]
         if self.to_crs is not None:
@@ -311,8 +529,8 @@ class ControlDatum:
             "dZ": float(d[2]),
             "dist": float(np.linalg.norm(d)),
             "sigma_dist": float(np.sqrt(np.trace(C))),
-            "method": "d = crs(T_project_scan p_scan) - X_known (m, CRS axes); sigma_dist = sqrt(trace(C_target "
-            "+ sigma_cp^2 I)), without the pose's share",
+            "method": f"d = crs({'T_site_project ' if self.levelled else ''}T_project_scan p_scan) - X_known "
+            "(m, CRS axes); sigma_dist = sqrt(trace(C_target + sigma_cp^2 I)), without the pose's share",
         }
         if m.obs_id is not None and m.obs_id in ba.rejected:
             row["rejected"] = "target observation removed by data snooping"

@@ -32,6 +32,7 @@ from .observations import (
     Inclination,
     InclinometerOffsetPrior,
     Registration,
+    SiteFrame,
     TargetObservation,
     as_cov,
     linearise,
@@ -102,6 +103,9 @@ class BlockAdjustment:
         self.targets: dict = {}  # current target coordinates
         self.offsets: dict = {}  # instrument -> current inclinometer tilt offset (o_x, o_y), rad
         self.offsets_fixed: set = set()  # instruments whose offset is held at zero (not estimated)
+        # levelled transforms project -> site frame (t_x, t_y, t_z, kappa): unknowns of the solve while their
+        # control points determine them (observations.py SiteFrame, ControlCoordinates.frame)
+        self.frames: dict = {}
         self.frozen: set = set()
         self.datum = "first"
         self.datum_scan = None
@@ -221,16 +225,44 @@ class BlockAdjustment:
         return self.add_observation(TargetObservation(oid, scan, target, np.asarray(p_scan, float), as_cov(cov, 3)))
 
     def set_control_coordinates(
-        self, target, X_project: np.ndarray, cov: np.ndarray | None = None, fixed: bool = False, id: str | None = None
+        self,
+        target,
+        X_project: np.ndarray,
+        cov: np.ndarray | None = None,
+        fixed: bool = False,
+        id: str | None = None,
+        frame=None,
     ) -> str:
-        """Known project coordinates of a target (total station), with covariance or ``fixed``."""
+        """Known project coordinates of a target (total station), with covariance or ``fixed``. ``frame``: the
+        coordinates are in the site frame of that key (:meth:`set_site_frame`), not the project frame."""
         oid = id if id is not None else f"cp:{target}"
         if oid in self.obs:
             del self.obs[oid]
         c = np.zeros((3, 3)) if cov is None else as_cov(cov, 3)
         if cov is None:
             fixed = True
-        return self.add_observation(ControlCoordinates(oid, target, np.asarray(X_project, float), c, bool(fixed)))
+        if frame is not None and (fixed or frame not in self.frames):
+            raise ValueError(f"control coordinates in frame {frame!r}: need a covariance and set_site_frame first")
+        return self.add_observation(
+            ControlCoordinates(oid, target, np.asarray(X_project, float), c, bool(fixed), frame=frame)
+        )
+
+    def set_site_frame(self, key, T_site_project: np.ndarray) -> None:
+        """The levelled transform project -> site frame ``key`` as unknowns (observations.py ``SiteFrame``),
+        starting at ``T_site_project`` (its rotation taken about the vertical only). It is estimated with the
+        poses while the active control points in that frame determine it (two apart in plan, see
+        :meth:`frame_determined`); the estimate is ``AdjustmentResult.site_frames``."""
+        T = np.asarray(T_site_project, float)
+        self.frames[key] = np.array([T[0, 3], T[1, 3], T[2, 3], math.atan2(T[1, 0], T[0, 0])])
+
+    def frame_determined(self, key, active: list | None = None, min_baseline_m: float = 1e-3) -> bool:
+        """Whether the active control points in the site frame ``key`` (observed in a scan) determine its
+        levelled transform: two distinct points at least ``min_baseline_m`` apart in plan (their heights
+        then give t_z and the level is the inclinometers')."""
+        act = self.active() if active is None else active
+        seen = {o.target for o in act if o.kind == "target"}
+        X = [o.X for o in act if o.kind == "control" and o.frame == key and not o.fixed and o.target in seen]
+        return any(np.linalg.norm(a[:2] - b[:2]) >= min_baseline_m for i, a in enumerate(X) for b in X[i + 1 :])
 
     def add_control_point(
         self,
@@ -310,10 +342,16 @@ class BlockAdjustment:
             self.offsets_fixed.add(instrument)
             self.offsets[instrument] = np.zeros(2)
 
-    def _linearise(self, active, bidx_scan, bidx_tgt, bidx_par=None):
-        if not bidx_par:
+    def _linearise(self, active, bidx_scan, bidx_tgt, bidx_par=None, bidx_frame=None):
+        if not bidx_par and not bidx_frame:
             return linearise(active, self.poses, self.targets | self.offsets, bidx_scan, bidx_tgt)
-        return linearise(active, self.poses, self.targets | self.offsets, bidx_scan, bidx_tgt | bidx_par)
+        return linearise(
+            active,
+            self.poses,
+            self.targets | self.offsets | self.frames,
+            bidx_scan,
+            bidx_tgt | (bidx_par or {}) | (bidx_frame or {}),
+        )
 
     _assemble = staticmethod(assemble)
 
@@ -359,7 +397,7 @@ class BlockAdjustment:
         self.initialise(active, initial_poses)
         tgt_obs, ctrl = initial_targets(self.targets, self.poses, active)
         unk = self._unknowns(active, tgt_obs, ctrl)
-        comp_of_block, ncomp = components(active, unk.blocks_scan, unk.blocks_tgt, unk.nblk)
+        comp_of_block, ncomp = components(active, unk.blocks_scan, unk.blocks_tgt, unk.nblk, unk.blocks_frame)
         gn = self._gauss_newton(active, unk, comp_of_block, ncomp)
         warnings = [] if gn.converged else [f"Gauss-Newton not converged after {self.max_iterations} iterations"]
         t_gn = time.perf_counter() - t0
@@ -411,7 +449,11 @@ class BlockAdjustment:
             )
         )
         blocks_par = {k: len(free_scans) + len(free_tgts) + b for b, k in enumerate(pars)}
-        return Unknowns(used, fixed, dscan, blocks_scan, blocks_tgt, unconnected, blocks_par)
+        # a site frame is an unknown while its active control points determine it (else they are not used)
+        frames = [k for k in self.frames if self.frame_determined(k, active)]
+        n0 = len(free_scans) + len(free_tgts) + len(pars)
+        blocks_frame = {k: n0 + b for b, k in enumerate(frames)}
+        return Unknowns(used, fixed, dscan, blocks_scan, blocks_tgt, unconnected, blocks_par, blocks_frame)
 
     def _gauss_newton(self, active: list, unk: Unknowns, comp_of_block: np.ndarray, ncomp: int) -> GaussNewton:
         """Gauss-Newton on the minimal parametrisation from the current poses and targets: each step solves
@@ -424,30 +466,42 @@ class BlockAdjustment:
         last_step = float("inf")
         for it in range(1, self.max_iterations + 1):
             gn.iterations = it
-            gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par)
+            gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par, unk.blocks_frame)
             A, gn.rw = self._assemble(gn.groups, nblk)
             if nblk == 0:
                 gn.converged = True
                 break
             N = (A.T @ A).tocsc()
             if it == 1 or H is not None:
-                G = rigid_basis(self.poses, self.targets, unk.blocks_scan, unk.blocks_tgt, comp_of_block, ncomp, nblk)
+                G = rigid_basis(
+                    self.poses,
+                    self.targets,
+                    unk.blocks_scan,
+                    unk.blocks_tgt,
+                    comp_of_block,
+                    ncomp,
+                    nblk,
+                    self.frames,
+                    unk.blocks_frame,
+                )
                 H, piv, gn.defects = null_space(
                     A, G, comp_of_block, ncomp, unk.blocks_scan, N.diagonal(), self.datum, self.datum_scan
                 )
             b = -(A.T @ gn.rw)
             if sym is None:
                 sym = self._symbolic(gn.groups, nblk)
-            gn.factor = BlockFactor(regularised_normal_matrix(N, piv, unk.blocks_tgt, nblk, unk.blocks_par), sym)
+            gn.factor = BlockFactor(
+                regularised_normal_matrix(N, piv, unk.blocks_tgt, nblk, unk.blocks_par, unk.blocks_frame), sym
+            )
             dx = gn.factor.solve(b)
-            gn.datum = None if H is None else DatumConstraints.of(H, piv, unk.blocks_tgt, self.datum)
+            gn.datum = None if H is None else DatumConstraints.of(H, piv, unk.blocks_tgt | unk.blocks_frame, self.datum)
             if gn.datum is not None:
                 dx = gn.datum.project(dx)
-            self._apply(dx, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par)
+            self._apply(dx, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par, unk.blocks_frame)
             step = float(np.max(np.abs(dx))) if dx.size else 0.0
             if step < self.tol or (it > 1 and step < 1e-8 and step >= last_step * 0.9):
                 gn.converged = True
-                gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par)
+                gn.groups = self._linearise(active, unk.blocks_scan, unk.blocks_tgt, unk.blocks_par, unk.blocks_frame)
                 A, gn.rw = self._assemble(gn.groups, nblk)
                 break
             last_step = step
@@ -464,7 +518,7 @@ class BlockAdjustment:
         self._sym_cache = c
         return c
 
-    def _apply(self, dx, blocks_scan, blocks_tgt, blocks_par=None):
+    def _apply(self, dx, blocks_scan, blocks_tgt, blocks_par=None, blocks_frame=None):
         if blocks_scan:
             ks = list(blocks_scan)
             b = np.fromiter(blocks_scan.values(), int, len(ks))
@@ -481,6 +535,8 @@ class BlockAdjustment:
             self.targets[c] = self.targets[c] + dx[b * 6 : b * 6 + 3]
         for k, b in (blocks_par or {}).items():
             self.offsets[k] = self.offsets[k] + dx[b * 6 : b * 6 + 2]
+        for k, b in (blocks_frame or {}).items():
+            self.frames[k] = self.frames[k] + dx[b * 6 : b * 6 + 4]
 
     # ------------------------------------------------------------------ quality
     def _quality(self, gn: GaussNewton, unk: Unknowns, datum: dict, warnings: list, compute: bool) -> AdjustmentResult:
@@ -490,7 +546,13 @@ class BlockAdjustment:
         s0 = self.sigma0_prior
         n = int(sum(g.v.size for g in gn.groups)) if gn.groups else 0
         defect = 0 if gn.datum is None else gn.datum.H.shape[1]
-        u = len(unk.blocks_scan) * 6 + len(unk.blocks_tgt) * 3 + len(unk.blocks_par) * 2 - defect
+        u = (
+            len(unk.blocks_scan) * 6
+            + len(unk.blocks_tgt) * 3
+            + len(unk.blocks_par) * 2
+            + len(unk.blocks_frame) * 4
+            - defect
+        )
         f = n - u
         omega = float(gn.rw @ gn.rw)
         gtest, vf, s0post2 = global_test(omega, f, s0, self.alpha)
@@ -517,6 +579,7 @@ class BlockAdjustment:
         pose_cov = marg.pose_covariances() if marg is not None else {k: np.zeros((6, 6)) for k in unk.fixed}
         target_cov = marg.target_covariances(unk.blocks_tgt) if marg is not None else {}
         offsets = _offset_records(self.offsets, unk.blocks_par, marg)
+        frames = _frame_records(self.frames, unk.blocks_frame, marg)
         meth = (
             "stationing accuracy: sqrt of the diagonal of the 6x6 block of "
             + ("s0_post^2" if self.stationing_uses_posterior else "s0_prior^2")
@@ -549,6 +612,7 @@ class BlockAdjustment:
             warnings=warnings,
             timing={"quality_s": time.perf_counter() - t0},
             inclinometer_offsets=offsets,
+            site_frames=frames,
         )
 
 
@@ -563,5 +627,23 @@ def _offset_records(offsets: dict, blocks_par: dict, marg: Marginals | None) -> 
             "sigma_mrad": [float(1e3 * np.sqrt(max(C[i, i], 0.0))) for i in range(2)],
             "method": "constant tilt offset of the inclinometer estimated with the poses (roll_obs = roll + o_x, "
             "pitch_obs = pitch + o_y; prior: zero within the calibration bound)",
+        }
+    return out
+
+
+def _frame_records(frames: dict, blocks_frame: dict, marg: Marginals | None) -> dict:
+    """key -> the estimated levelled transform project -> site frame: ``value`` (t_x, t_y, t_z m, kappa rad),
+    its 4x4 ``covariance`` and ``block`` (for the cross-covariances with the poses, :mod:`.marginals`);
+    a frame its control points do not determine (not an unknown of this solve) is left out."""
+    out = {}
+    for k, b in blocks_frame.items():
+        C = marg.covariance_blocks(np.array([b]))[0][:4, :4] if marg is not None else np.full((4, 4), np.nan)
+        out[k] = {
+            "value": frames[k].copy(),
+            "T_site_project": SiteFrame.matrix(frames[k]),
+            "covariance": C,
+            "block": b,
+            "method": "levelled transform X_site = Rz(kappa) X_project + t, 4 unknowns of the block adjustment "
+            "estimated with the poses from the control points in the site frame",
         }
     return out

@@ -88,6 +88,7 @@ def _top_network(
 ) -> tuple[BlockAdjustment, list]:
     """The adjustment of the cluster frames and the ids of the border registrations."""
     top = _like(ba)
+    top.frames = {k: v.copy() for k, v in ba.frames.items()}
     top.set_datum(ba.datum, of.get(dscan) if ba.datum == "first" else None)
     for c in clusters:
         top.add_scan(c, np.eye(4))  # cluster frame = the frame of its inner solution
@@ -117,7 +118,7 @@ def _of_cluster_frame(o, of: dict, inner: dict):
     """An absolute observation of a scan as one of its cluster frame (the inner pose as the sensor offset);
     control coordinates unchanged; None for an observation of a scan in no cluster."""
     if o.kind == "control":
-        return ControlCoordinates(o.id, o.target, o.X, o.cov, o.fixed)
+        return ControlCoordinates(o.id, o.target, o.X, o.cov, o.fixed, frame=o.frame)
     if o.scan not in of:
         return None
     c = of[o.scan]

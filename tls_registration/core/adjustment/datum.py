@@ -41,9 +41,13 @@ _METHODS = {
 }
 
 
-def components(active: list, blocks_scan: dict, blocks_tgt: dict, nblk: int) -> tuple[np.ndarray, int]:
+def components(
+    active: list, blocks_scan: dict, blocks_tgt: dict, nblk: int, blocks_frame: dict | None = None
+) -> tuple[np.ndarray, int]:
     """Connected components of the free unknowns (union-find over the observations that link two free
-    blocks): the component of every block and their number."""
+    blocks; a control point in the site frame links its target to the transform to that frame): the
+    component of every block and their number."""
+    blocks_frame = blocks_frame or {}
     parent = list(range(nblk))
 
     def find(a):
@@ -58,6 +62,8 @@ def components(active: list, blocks_scan: dict, blocks_tgt: dict, nblk: int) -> 
             bl = [blocks_scan.get(o.i), blocks_scan.get(o.j)]
         elif o.kind == "target":
             bl = [blocks_scan.get(o.scan), blocks_tgt.get(o.target)]
+        elif o.kind == "control" and o.frame is not None:
+            bl = [blocks_tgt.get(o.target), blocks_frame.get(o.frame)]
         bl = [b for b in bl if b is not None]
         for b in bl[1:]:
             ra, rb = find(bl[0]), find(b)
@@ -69,9 +75,25 @@ def components(active: list, blocks_scan: dict, blocks_tgt: dict, nblk: int) -> 
 
 
 def rigid_basis(
-    poses: dict, targets: dict, blocks_scan: dict, blocks_tgt: dict, comp_of_block: np.ndarray, ncomp: int, nblk: int
+    poses: dict,
+    targets: dict,
+    blocks_scan: dict,
+    blocks_tgt: dict,
+    comp_of_block: np.ndarray,
+    ncomp: int,
+    nblk: int,
+    frames: dict | None = None,
+    blocks_frame: dict | None = None,
 ) -> np.ndarray:
-    """G (6*nblk x 6*ncomp): the 6 rigid motions of each component (about its centroid), normalised."""
+    """G (6*nblk x 6*ncomp): the 6 rigid motions of each component (about its centroid), normalised.
+
+    A levelled transform to the site frame in the component (``frames``: key -> (t, kappa),
+    observations.py ``SiteFrame``, ``X_site = Rz(kappa) X + t``) follows the motions it can take up, so
+    that the site coordinates stay where they are: a translation ``d`` of the project frame by
+    ``dt = -Rz d``, a rotation ``theta`` about the vertical through the centroid ``c`` by
+    ``dkappa = -theta``, ``dt = theta Rz (e_z x c)``; a tilt it cannot follow (its rows 0): the control
+    points in the site frame then hold the tilt with the inclinometers, and the motions the transform
+    follows stay the datum defect of the project frame (the datum scan's minimal constraints)."""
     pos = {}
     for k, b in blocks_scan.items():
         pos[b] = poses[k][:3, 3]
@@ -92,6 +114,15 @@ def rigid_basis(
         M[:3, 3:] = -skew(p - cent[c])
         if b not in tgt_blocks:
             M[3:, 3:] = np.eye(3)
+        G[b * 6 : b * 6 + 6, c * 6 : c * 6 + 6] = M
+    for key, b in (blocks_frame or {}).items():
+        c = comp_of_block[b]
+        k = float(np.asarray(frames[key], float)[3])
+        Rz = np.array([[np.cos(k), -np.sin(k), 0.0], [np.sin(k), np.cos(k), 0.0], [0.0, 0.0, 1.0]])
+        M = np.zeros((6, 6))
+        M[:3, :3] = -Rz
+        M[:3, 5] = Rz @ np.array([-cent[c, 1], cent[c, 0], 0.0])
+        M[3, 5] = -1.0
         G[b * 6 : b * 6 + 6, c * 6 : c * 6 + 6] = M
     for c in range(ncomp):
         Gc = G[:, c * 6 : c * 6 + 6]

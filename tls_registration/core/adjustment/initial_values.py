@@ -76,7 +76,7 @@ def initial_targets(targets: dict, poses: dict, active: list) -> tuple[dict, dic
     ctrl = {o.target: o for o in active if o.kind == "control"}
     for c, lst in tgt_obs.items():
         if c not in targets:
-            if c in ctrl:
+            if c in ctrl and ctrl[c].frame is None:  # known coordinates in the site frame are not project ones
                 targets[c] = ctrl[c].X.copy()
             else:
                 o = lst[0]

@@ -4,7 +4,8 @@ the regularised normal matrix with its block pattern.
 Unknowns: one 6-block per free scan pose (project-frame perturbation ``(dt, dphi)``), in the order of the
 network's scans, then one per free target: its 3 coordinates and 3 padding parameters that no observation
 touches (weight 1 on the diagonal of ``N``, so that every block is 6x6 and positive definite), then one per
-instrument parameter (an inclinometer's tilt offset: 2 parameters and 4 padding).
+instrument parameter (an inclinometer's tilt offset: 2 parameters and 4 padding), then one per levelled
+transform to the site frame (observations.py ``SiteFrame``: 4 parameters and 2 padding).
 
 Whitened rows: an observation with residual ``v``, Jacobian ``J`` and covariance ``C = L L^T`` gives the
 rows ``W J`` and ``W v`` with ``W = L^-1``, so that ``N = A^T A = J^T C^-1 J`` and the step solves
@@ -34,10 +35,11 @@ class Unknowns:
     blocks_tgt: dict  # free target -> block (after the scans)
     unconnected: list = field(default_factory=list)  # scans without an active observation, with reason
     blocks_par: dict = field(default_factory=dict)  # instrument parameter (inclinometer offset) -> block
+    blocks_frame: dict = field(default_factory=dict)  # levelled transform to the site frame -> block
 
     @property
     def nblk(self) -> int:
-        return len(self.blocks_scan) + len(self.blocks_tgt) + len(self.blocks_par)
+        return len(self.blocks_scan) + len(self.blocks_tgt) + len(self.blocks_par) + len(self.blocks_frame)
 
 
 def assemble(groups: list, nblk: int) -> tuple[sp.csr_matrix, np.ndarray]:
@@ -80,9 +82,15 @@ def block_pattern(groups: list, nblk: int) -> np.ndarray:
 
 
 def regularised_normal_matrix(
-    N: sp.spmatrix, piv: list, blocks_tgt: dict, nblk: int, blocks_par: dict | None = None
+    N: sp.spmatrix,
+    piv: list,
+    blocks_tgt: dict,
+    nblk: int,
+    blocks_par: dict | None = None,
+    blocks_frame: dict | None = None,
 ) -> sp.csc_matrix:
-    """``N`` plus 1 on the padding parameters of the targets and the instrument parameters and, on the pivot
+    """``N`` plus 1 on the padding parameters of the targets, the instrument parameters and the site frames
+    and, on the pivot
     parameters of the datum defect (minimal constraints, :mod:`.datum`), the weight ``mean(diag N)``."""
     diagN = N.diagonal()
     reg = np.zeros(nblk * 6)
@@ -90,6 +98,8 @@ def regularised_normal_matrix(
         reg[b * 6 + 3 : b * 6 + 6] = 1.0
     for b in (blocks_par or {}).values():
         reg[b * 6 + 2 : b * 6 + 6] = 1.0
+    for b in (blocks_frame or {}).values():
+        reg[b * 6 + 4 : b * 6 + 6] = 1.0
     scale = float(np.mean(diagN[diagN > 0])) if np.any(diagN > 0) else 1.0
     if piv:
         reg[piv] += scale

@@ -30,6 +30,7 @@ __all__ = [
     "GnssObservation",
     "TargetObservation",
     "ControlCoordinates",
+    "SiteFrame",
     "LinearisedGroup",
     "OBSERVATION_KINDS",
     "as_cov",
@@ -346,17 +347,25 @@ class TargetObservation:
 
 @dataclass
 class ControlCoordinates:
-    """Known project coordinates of a target (total station): ``v = X_c - X_known``, ``dv/dX_c = I``.
-    ``fixed``: the coordinates are errorless - the target is no unknown and this no observation."""
+    """Known coordinates of a target (total station, a control point of the site): ``v = X_c - X_known``,
+    ``dv/dX_c = I``.  ``fixed``: the coordinates are errorless - the target is no unknown and this no
+    observation.
+
+    ``frame``: the coordinates are in another frame than the project frame - the site's east-north-up
+    frame of a run whose project frame is the levelled first scan - tied to it by the unknown levelled
+    transform ``f = (t_x, t_y, t_z, kappa)`` of that key (:class:`SiteFrame`): ``X_site = Rz(kappa) X + t``.
+    Then ``v = Rz(kappa) X_c + t - X_known``, ``dv/dX_c = Rz(kappa)``, ``dv/dt = I`` and
+    ``dv/dkappa = e_z x (Rz(kappa) X_c)``."""
 
     id: str
     target: Hashable
-    X: np.ndarray  # known project coordinates (3,)
+    X: np.ndarray  # known coordinates (3,): project frame, or the frame ``frame``
     cov: np.ndarray  # 3x3 (total station); see ``fixed``
     fixed: bool = False  # True: coordinates are errorless (no unknown, no observation)
     enabled: bool = True
     kind: str = "control"
     components: tuple = ("X", "Y", "Z")
+    frame: Hashable | None = None  # the key of the levelled transform project -> the frame of X (None: project)
 
     @property
     def scans(self):
@@ -364,13 +373,50 @@ class ControlCoordinates:
 
     @staticmethod
     def linearise(cc: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup | None:
-        cc = [o for o in cc if not o.fixed and o.target in bidx_tgt]
+        # a control point in another frame counts only while that frame is an unknown of the solve
+        cc = [o for o in cc if not o.fixed and o.target in bidx_tgt and (o.frame is None or o.frame in bidx_tgt)]
         if not cc:
             return None
-        v = np.stack([targets[o.target] - o.X for o in cc])
+        Xc = np.stack([targets[o.target] for o in cc])
+        f = np.stack([np.asarray(targets[o.frame], float) if o.frame is not None else np.zeros(4) for o in cc])
+        c, s = np.cos(f[:, 3]), np.sin(f[:, 3])
+        Rz = np.zeros((len(cc), 3, 3))
+        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+        Y = np.einsum("mab,mb->ma", Rz, Xc)
+        v = Y + f[:, :3] - np.stack([o.X for o in cc])
         J = np.zeros((len(cc), 3, 6))
-        J[:, :, :3] = np.eye(3)
-        return LinearisedGroup.of(cc, 3, v, [(np.array([bidx_tgt[o.target] for o in cc]), J)])
+        J[:, :, :3] = Rz
+        Jf = np.zeros((len(cc), 3, 6))
+        Jf[:, :, :3] = np.eye(3)
+        Jf[:, 0, 3], Jf[:, 1, 3] = -Y[:, 1], Y[:, 0]
+        slots = [(np.array([bidx_tgt[o.target] for o in cc]), J)]
+        fb = _blocks([o.frame for o in cc], bidx_tgt)
+        if np.any(fb >= 0):
+            slots.append((fb, Jf))
+        return LinearisedGroup.of(cc, 3, v, slots)
+
+
+@dataclass
+class SiteFrame:
+    """The levelled transform from the project frame (the levelled first scan) to the site's east-north-up
+    frame, the unknowns ``f = (t_x, t_y, t_z, kappa)`` of a key: ``X_site = Rz(kappa) X_project + t``.  Both
+    frames are levelled (the project frame by the inclinometers, the site frame by its definition), so a
+    translation and a rotation about the vertical are the whole transform; it is determined by two control
+    points apart in plan (block_adjustment.py: with fewer it is no unknown, and its control points are not
+    used).  The update is additive: ``f <- f + df``."""
+
+    key: Hashable
+    value: np.ndarray  # (4,) t_x, t_y, t_z (m), kappa (rad)
+
+    @staticmethod
+    def matrix(f) -> np.ndarray:
+        """T_site_project (4x4) of ``f = (t_x, t_y, t_z, kappa)``."""
+        f = np.asarray(f, float)
+        c, s = np.cos(f[3]), np.sin(f[3])
+        T = np.eye(4)
+        T[:2, :2] = [[c, -s], [s, c]]
+        T[:3, 3] = f[:3]
+        return T
 
 
 # the order of the groups in the design matrix
