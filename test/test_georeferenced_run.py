@@ -70,7 +70,9 @@ def test_las_export_carries_the_crs(run, tmp_path):
     assert np.all(xyz.min(axis=0)[:2] < t.min(axis=0)[:2]) and np.all(xyz.max(axis=0)[:2] > t.max(axis=0)[:2])
 
 
-def test_control_role_needs_the_site_crs_and_an_enu_frame(run, tmp_path):
+def test_control_role_needs_the_site_crs(run, tmp_path):
+    """The control role needs the site's CRS; a first-scan project frame is tied to the site through the
+    control points' levelled transform (test_georeferenced_first_scan.py), no longer refused."""
     r, _, _ = run
     from tls_registration.io.params import load_params
 
@@ -82,5 +84,6 @@ def test_control_role_needs_the_site_crs_and_an_enu_frame(run, tmp_path):
         Session(p)
     p = load_params(r.params)
     p["prealignment"] = {"project_frame": "first_scan"}
-    with pytest.raises(ControlPointError, match="project_frame"):
-        Session(p)
+    from tls_registration.core.control_datum import ControlDatum
+
+    assert isinstance(Session(p).control, ControlDatum)

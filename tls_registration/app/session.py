@@ -118,7 +118,6 @@ class Session:
         # None without control_points.file; check points, or the control datum (role control)
         self.control = control_points_of(self.params, self.georeference)
         self.control_report: dict | None = None
-        self._control_check = None  # the control points as check points when they cannot be the datum
         self.pose_updates = PoseUpdates.from_params(self.params)
         try:
             self.outputs = NetworkOutputs(self.settings.outputs, self.network.limit_mm)
@@ -293,18 +292,19 @@ class Session:
 
     def adjust(self) -> NetworkState:
         """The block adjustment after new observations: the control points of role ``control`` matched to
-        the targets of the scans placed so far and entered first (ENU project frame only: in a first-scan
-        frame they would hold the network in a frame they are not in), then the network adjusted, then the
-        control-point residuals."""
-        if isinstance(self.control, ControlDatum) and self.network.frame == "enu":
+        the targets of the scans placed so far and entered first (in a first-scan project frame through the
+        levelled transform project -> site ENU they determine, core/control_datum.py), then the network
+        adjusted, then the control-point residuals."""
+        if isinstance(self.control, ControlDatum):
             net = self.network
             placed = {k for k, s in net.scans.items() if s.status != "failed" and s.placed_by != "prior"}
-            self.control.enter(net.ba, placed)
+            self.control.enter(net.ba, placed, frame=net.frame)
             self.control.retest(net.ba)  # a good point removed while the network was weak (masking)
-            net.control_heading_sigma = self.control.datum_state(net.ba)["heading_sigma_rad"]
+            if net.frame == "enu":
+                net.control_heading_sigma = self.control.datum_state(net.ba)["heading_sigma_rad"]
         self.state = self.network.adjust()
         if isinstance(self.control, ControlDatum):
-            self.control.after_solve(self.network.ba)
+            self.control.after_solve(self.network.ba, self.network.last)
         self.check_control_points()
         return self.state
 
@@ -317,19 +317,6 @@ class Session:
         poses = {s.index: s.T for s in self.state.scans if s.T is not None and s.status in PLACED}
         if not isinstance(self.control, ControlDatum):
             self.control_report = self.control.evaluate(poses)
-        elif self.network.frame != "enu":
-            # 'auto' without a GNSS fix at the first scan: the project frame is the levelled first scan, not
-            # the frame of the control points; they are check points after a rigid fit (in their ENU
-            # coordinates), said so in the report
-            if self._control_check is None:
-                self._control_check = self.control.as_check()
-            self.control_report = self._control_check.evaluate(poses) | {
-                "role": "check",
-                "note": "control_points.role 'control' not applied: the project frame is the levelled first "
-                "scan (no GNSS fix at the first scan with prealignment.project_frame 'auto'), not the ENU "
-                "frame of the site the control points are in; they are check points after a rigid fit "
-                "(their coordinates taken into the site's ENU frame by pyproj)",
-            }
         else:
             self.control_report = self.control.evaluate(poses, self.network.ba)
         return self.control_report
@@ -369,8 +356,9 @@ class Session:
             }
             if self.georeference is not None:
                 frame["site_reference"]["crs"] = self.site.crs
-                placed = [(s.id, s.T) for s in st.scans if s.T is not None and s.status in PLACED]
-                frame["crs"] = crs_poses(self.georeference, placed)
+                placed = [s for s in st.scans if s.T is not None and s.status in PLACED]
+                cov = {s.id: s.covariance for s in placed if s.covariance is not None}
+                frame["crs"] = crs_poses(self.georeference, [(s.id, s.T) for s in placed], cov)
                 if isinstance(self.control, ControlDatum) and self.control.last is not None:
                     d = self.control.last["datum"]
                     frame["crs"]["datum"] = {
@@ -381,6 +369,10 @@ class Session:
                         "method": "control points in the CRS as weighted observations of the block adjustment "
                         "(core/control_datum.py); " + d["rule"],
                     }
+        elif isinstance(self.control, ControlDatum) and self.control.T_site_project() is not None:
+            # a first-scan project frame the control points tied to the site: poses in the CRS through it
+            placed = [(s.id, s.index, s.T) for s in st.scans if s.T is not None and s.status in PLACED]
+            frame |= self.control.crs_json(self.network.ba, placed, self.georeference, self.site)
         last = self.network.last
         offsets = {} if last is None else last.inclinometer_offsets
         return frame | {

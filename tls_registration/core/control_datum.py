@@ -75,6 +75,7 @@ import numpy as np
 
 from .adjustment.observations import SiteFrame
 from .control_points import ControlPoint, ControlPointCheck, ControlPointConfig
+from .georeference import crs_poses
 from .quality import control_point_table
 from .scan import scan_id
 from .site_frame import frame_sigmas, levelled_fit, site_poses
@@ -323,6 +324,35 @@ class ControlDatum:
         if not self.levelled or self.site_frame is None:
             return {}
         return site_poses(ba.marginals, ba.poses, self.site_frame, scans)
+
+    def crs_json(self, ba, placed: list, georeference, site) -> dict:
+        """First-scan frame, the site transform determined: poses.json's ``site_reference`` (with the levelled
+        transform project -> ENU and its covariance) and ``crs`` (core/georeference.py ``crs_poses`` through
+        the transform, each pose's covariance with the transform's share) for ``placed`` = (scan id, index,
+        T_project_scan); ``georeference`` the ENU -> CRS ProjectToCrs, ``site`` the SiteReference."""
+        T_sp, d = self.T_site_project(), self.last["datum"]
+        sp = self.site_poses(ba, [k for _, k, _ in placed])
+        crs = crs_poses(
+            georeference.with_site_transform(T_sp),
+            [(sid, T) for sid, _, T in placed],
+            {sid: sp[k][1] for sid, k, _ in placed if k in sp},
+        )
+        crs["datum"] = {
+            "control_points": d["control_points"],
+            "holds_datum": d["holds_datum"],
+            "rejected": [r["control_point"] for r in self.last["rejected"]],
+            "file": self.source,
+            "method": "control points in the CRS as weighted observations of the block adjustment through the "
+            "levelled transform project -> site ENU (core/control_datum.py); " + d["rule"],
+        }
+        ref = {"lat_deg": site.lat_deg, "lon_deg": site.lon_deg, "h_m": site.h_m, "crs": self.crs}
+        ref |= {
+            "T_enu_project": T_sp,
+            "site_transform": d.get("site_transform"),
+            "method": "project = the levelled first scan; ENU (local east-north-up at this WGS84 point, ellipsoidal "
+            "height) = T_enu_project project, the control points' levelled transform (t, kappa about the vertical)",
+        }
+        return {"site_reference": ref, "crs": crs}
 
     def T_site_project(self) -> np.ndarray | None:
         """The last solve's transform project -> site ENU (4x4), None when not determined or in the ENU frame."""

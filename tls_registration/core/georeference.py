@@ -15,6 +15,10 @@ decomposition: the convergence and the deflection of the height system's vertica
 ``rigid_error`` states what that costs for given points (the distance between the rigid and the exact
 transform); a merged LAS/LAZ and the pose CSV use the exact transform.
 
+A run whose project frame is the levelled first scan (no GNSS fix at the first scan) reaches the ENU frame
+through the levelled transform its control points determine (core/site_frame.py, ``T_enu_project``):
+``ENU = T_enu_project project`` first, the rest as above (``with_site_transform``).
+
 The target CRS must be projected (or compound with a projected horizontal part): coordinates in metres,
 east/north axis order (pyproj ``always_xy``). WGS84 height vs a national height system: the datum
 transformation is PROJ's (grids where PROJ has them installed, else its ballpark, stated in ``description``).
@@ -22,7 +26,7 @@ transformation is PROJ's (grids where PROJ has them installed, else its ballpark
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pyproj import CRS, Transformer
@@ -56,6 +60,21 @@ class ProjectToCrs:
 
     crs: CRS
     ref_llh: tuple[float, float, float]  # WGS84 lat, lon (deg), ellipsoidal height (m)
+    # project -> ENU (4x4): None for an ENU project frame; the control points' levelled transform for a
+    # first-scan project frame (core/site_frame.py)
+    T_enu_project: np.ndarray | None = field(default=None, compare=False)
+
+    def with_site_transform(self, T_enu_project: np.ndarray) -> ProjectToCrs:
+        """The same transformation for a project frame that is ``T_enu_project`` away from the ENU frame."""
+        return replace(self, T_enu_project=np.asarray(T_enu_project, float))
+
+    @property
+    def R_enu_project(self) -> np.ndarray:
+        return np.eye(3) if self.T_enu_project is None else self.T_enu_project[:3, :3]
+
+    def _to_enu(self, p: np.ndarray) -> np.ndarray:
+        T = self.T_enu_project
+        return p if T is None else p @ T[:3, :3].T + T[:3, 3]
 
     def __post_init__(self):
         lat, lon, h = (float(v) for v in self.ref_llh)
@@ -67,15 +86,25 @@ class ProjectToCrs:
     @property
     def description(self) -> str:
         lat, lon, h = self.ref_llh
-        return (
-            f"project frame = local east-north-up (topocentric) at WGS84 lat {lat:.9f} deg, lon {lon:.9f} deg, "
+        pre = ""
+        if self.T_enu_project is not None:
+            T = self.T_enu_project
+            k = float(np.degrees(np.arctan2(T[1, 0], T[0, 0])))
+            pre = (
+                "project frame = the levelled first scan; ENU = Rz(kappa) project + t with the control points' "
+                f"levelled transform (block adjustment) t = [{T[0, 3]:.4f}, {T[1, 3]:.4f}, {T[2, 3]:.4f}] m, kappa "
+                f"{k:.6f} deg; "
+            )
+        return pre + (
+            f"{'ENU' if pre else 'project'} frame = local east-north-up (topocentric) at WGS84 lat {lat:.9f} deg, "
+            f"lon {lon:.9f} deg, "
             f"h {h:.4f} m (ellipsoidal) -> ECEF (EPSG:4978) -> {self.crs.to_string()} ({self.crs.name}) by "
             f"pyproj/PROJ: {self._ecef_to_crs.description}"
         )
 
     def points(self, p_project: np.ndarray) -> np.ndarray:
         """Exact transform of (N, 3) project coordinates into the CRS (easting, northing, height)."""
-        p = np.asarray(p_project, float).reshape(-1, 3)
+        p = self._to_enu(np.asarray(p_project, float).reshape(-1, 3))
         x, y, z = self._enu_to_ecef.transform(p[:, 0], p[:, 1], p[:, 2])
         e, n, u = self._ecef_to_crs.transform(x, y, z)
         out = np.column_stack([e, n, u])
@@ -92,7 +121,8 @@ class ProjectToCrs:
         out = np.column_stack([e, n, u])
         if not np.all(np.isfinite(out)):
             raise GeoreferenceError(f"{self.crs.to_string()}: coordinates outside the CRS's area of use")
-        return out
+        T = self.T_enu_project
+        return out if T is None else (out - T[:3, 3]) @ T[:3, :3]
 
     def jacobian(self, p_project, step: float = 1.0) -> np.ndarray:
         """d(CRS)/d(project) at a point (central differences over +-``step`` m: the mapping is smooth on
@@ -133,18 +163,34 @@ class ProjectToCrs:
         return float(np.max(np.linalg.norm(exact - rigid, axis=1), initial=0.0))
 
 
-def crs_poses(geo: ProjectToCrs, scans: list[tuple[str, np.ndarray]]) -> dict:
+def crs_poses(geo: ProjectToCrs, scans: list[tuple[str, np.ndarray]], covariances: dict | None = None) -> dict:
     """poses.json's ``crs`` block: the CRS, the transformation, and for each (scan id, T_project_scan) its
-    origin in the CRS (exact) with the rigid pose there and the point scale factor."""
+    origin in the CRS (exact) with the rigid pose there and the point scale factor. ``covariances``: scan id
+    -> 6x6 covariance of the pose in the ENU frame (perturbation (dt, dphi); for a first-scan project frame
+    with the site transform's share, core/site_frame.py), given in the CRS's axes as ``covariance`` with
+    the position sigmas (m): rotated by the Jacobian's rotation at the scan (meridian convergence), the
+    position scaled by the point scale factor."""
     out = []
     for sid, T in scans:
-        k, _ = geo.scale_and_rotation(T[:3, 3])
+        k, R = geo.scale_and_rotation(T[:3, 3])
         Tc = geo.rigid_at(T)
-        out.append({"id": sid, "position": Tc[:3, 3], "T_crs_scan": Tc, "scale_factor": k})
+        row = {"id": sid, "position": Tc[:3, 3], "T_crs_scan": Tc, "scale_factor": k}
+        C = None if covariances is None else covariances.get(sid)
+        if C is not None:
+            Re = R @ geo.R_enu_project.T  # ENU axes -> CRS axes at the scan
+            J = np.zeros((6, 6))
+            J[:3, :3], J[3:, 3:] = k * Re, Re
+            Cc = J @ np.asarray(C, float) @ J.T
+            row["covariance"] = 0.5 * (Cc + Cc.T)
+            row["sigma_position_m"] = np.sqrt(np.maximum(np.diag(Cc)[:3], 0.0))
+        out.append(row)
     return {
         "code": geo.crs.to_string(),
         "name": geo.crs.name,
         "transformation": geo.description,
         "pose_method": "origin exact; rotation of the local Jacobian (meridian convergence), scale not in the pose",
+        "covariance_method": "6x6 of the block adjustment in the ENU frame (for a first-scan project frame: through "
+        "the control points' levelled transform, its uncertainty included), rotated into the CRS's axes at the scan "
+        "(position scaled by the scale factor); dt (m) and dphi (rad)",
         "scans": out,
     }

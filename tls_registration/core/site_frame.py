@@ -71,7 +71,8 @@ def site_poses(marginals, poses: dict, frame: dict, scans) -> dict:
     ez = np.array([0.0, 0.0, 1.0])
     out = {}
     for s in scans:
-        if s not in poses:
+        # a scan the solve did not place (e.g. placed by its prior only) has no covariance with the frame
+        if s not in poses or (marginals is not None and s not in marginals.blocks_scan and s not in marginals.fixed):
             continue
         T = poses[s]
         Jp = np.zeros((6, 6))

@@ -42,8 +42,9 @@ def control_point_check(params: dict) -> ControlPointCheck | None:
 def control_points_of(params: dict, georeference=None) -> ControlPointCheck | ControlDatum | None:
     """What the params section ``control_points`` asks for: None without a ``file``; check points when no
     point has the role ``control``; else the control datum, its points taken from the site's CRS into the
-    project ENU frame by ``georeference`` (core/georeference.py ProjectToCrs of ``site.crs``), which it
-    needs, as it needs an ENU project frame (``prealignment.project_frame`` 'enu' or 'auto')."""
+    site's ENU frame by ``georeference`` (core/georeference.py ProjectToCrs of ``site.crs``), which it
+    needs; in an ENU project frame they hold it directly, in a first-scan frame through the levelled
+    transform they determine (core/control_datum.py)."""
     cfg = ControlPointConfig.from_dict(params.get("control_points"))
     if not cfg.file:
         return None
@@ -54,12 +55,6 @@ def control_points_of(params: dict, georeference=None) -> ControlPointCheck | Co
         raise ControlPointError(
             f"{cfg.file}: control points of role 'control' are coordinates in the site's CRS: set site.crs "
             "(e.g. 'EPSG:25832') and the site reference (site.lat_deg, lon_deg, h_m)"
-        )
-    frame = ((params.get("prealignment") or {}).get("project_frame")) or "first_scan"
-    if frame == "first_scan":
-        raise ControlPointError(
-            f"{cfg.file}: control points of role 'control' need the ENU project frame of the site: set "
-            "prealignment.project_frame to 'enu' or 'auto' (it is 'first_scan')"
         )
     try:
         X = georeference.to_project(np.array([c.X for c in points]))

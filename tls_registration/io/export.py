@@ -7,9 +7,11 @@ io/export_poses.py; the points and poses: io/export_source.py.
 
 Output frame: ``project`` (the adjusted poses of poses.json), or with ``crs='EPSG:nnnn'`` the projected CRS
 through core/georeference.py (needs an ENU project frame: poses.json ``project_frame: enu`` with its
-``site_reference``). LAS/LAZ and the CSV positions are transformed exactly; the per-scan rigid poses of
-E57, PTX and CloudCompare are exact at the scan origin, and an export whose rigid pose departs from the exact
-transform by more than ``rigid_tolerance_m`` at any exported point (E57, PTX) is refused, the figure named.
+``site_reference``, or a first-scan frame the control points tied to the site: its
+``site_reference.T_enu_project``). LAS/LAZ and the CSV positions are transformed exactly; the per-scan rigid
+poses of E57, PTX and CloudCompare are exact at the scan origin, and an export whose rigid pose departs from
+the exact transform by more than ``rigid_tolerance_m`` at any exported point (E57, PTX) is refused, the
+figure named.
 
 Beside the output an ``.export.json`` (a folder's ``export.json``) states the source of the points, the
 frame, the CRS (WKT) and the transformation, the scans exported and, for a CRS, each scan's scale factor and
@@ -61,13 +63,16 @@ def _georeference(rf: ResultFolder, crs: str | None) -> ProjectToCrs | None:
         crs = (ref or {}).get("crs")
         if not crs:
             raise ExportError("--crs site: this result's site has no crs (params site.crs: 'EPSG:nnnn')")
-    if frame != "enu" or not ref:
+    tied = (ref or {}).get("T_enu_project")  # a first-scan frame the control points tied to the site
+    if not ref or (frame != "enu" and tied is None):
         raise ExportError(
             f"--crs {crs}: the project frame of this result is {frame!r}, not tied to the Earth; georeferencing "
-            "needs a run in an east-north-up project frame (prealignment.project_frame: enu and a site section)"
+            "needs a run in an east-north-up project frame (prealignment.project_frame: enu and a site section) "
+            "or control points of role 'control' in the site's CRS (two apart in plan)"
         )
     try:
-        return ProjectToCrs(crs_of(crs), (ref["lat_deg"], ref["lon_deg"], ref["h_m"]))
+        geo = ProjectToCrs(crs_of(crs), (ref["lat_deg"], ref["lon_deg"], ref["h_m"]))
+        return geo if frame == "enu" else geo.with_site_transform(np.asarray(tied, float))
     except GeoreferenceError as e:
         raise ExportError(str(e)) from None
 

@@ -104,6 +104,16 @@ def control_point_section(cp: dict | None) -> str:
             f"<p><b>Datum:</b> {'the control points' if d['holds_datum'] else 'not yet the control points'} "
             f"({d['n']} observed: {e(', '.join(d['control_points']))}; rule: {e(d['rule'])}).</p>"
         )
+        st = d.get("site_transform")
+        if st:
+            sg = st["sigma"]
+            head += (
+                "<p><b>Site transform</b> (levelled transform project -> site ENU, estimated with the poses): t = ["
+                + ", ".join(f"{v:.4f}" for v in st["t_m"])
+                + "] m &plusmn; ["
+                + ", ".join(f"{1000 * v:.1f}" for v in sg["t_m"])
+                + f'] mm, kappa {st["kappa_deg"]:.5f} deg &plusmn; {sg["kappa_deg"] * 3600:.1f}".</p>'
+            )
     for r in cp.get("rejected", []):
         head += f"<p><b>Control point {e(r['control_point'])} removed by data snooping</b> (wrong coordinates?).</p>"
     body = _residual_tables(cp["table"], cp["rows"])

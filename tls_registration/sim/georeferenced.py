@@ -49,11 +49,14 @@ def georeferenced_campaign(
     params_base: str = "config/urban_outdoor.yaml",
     campaign: Campaign | None = None,
     control_points: bool = True,
+    project_frame: str = "auto",
 ) -> GeoreferencedRun:
     """Simulate ``courtyard_georef`` (its first ``n_setups``), write the bag, the control points in ``crs``
     (``roles``: name -> 'control' / 'check'; ``offsets``: name -> (dE, dN, dU) m added to a point in the
     file, a blunder) and the params file. ``campaign``: one simulated before (its bag is written again);
-    ``control_points`` False: the same params without them (the GNSS-only datum, for comparison)."""
+    ``control_points`` False: the same params without them (the GNSS-only datum, for comparison);
+    ``project_frame``: the prealignment's ('first_scan': the levelled first scan although the bag has GNSS,
+    the control points then tie it to the site through their levelled transform)."""
     from ..io.params import load_params
 
     d = Path(out_dir)
@@ -75,7 +78,7 @@ def georeferenced_campaign(
         cp.write_text("\n".join(out) + "\n")
     p = load_params(params_base)
     p["site"] = asdict(camp.site) | {"crs": crs}
-    p["prealignment"] = {**(p.get("prealignment") or {}), "project_frame": "auto"}
+    p["prealignment"] = {**(p.get("prealignment") or {}), "project_frame": project_frame}
     if control_points:
         p["control_points"] = {"file": str(cp), "role": "control"}
     params = d / "georef.yaml"
