@@ -7,7 +7,10 @@ ETRS89 / UTM 32N (EPSG:25832), processed offline.
 Runs: (a) GNSS fixes only (no control points: the ENU datum as before); (b) seven control points as the
 datum, three check points; (c) as (b) with control point GCP1 4 cm off in the file (a blunder); (d), (e):
 (a) and (b) with standalone GNSS (sensor profile 'standalone': metres), where the targets are beyond the
-matching gate until the rigid fit over triangles of targets finds the control points. Prints per
+matching gate until the rigid fit over triangles of targets finds the control points; (f) as (b) in the
+levelled first-scan project frame (``project_frame: first_scan``, as without a GNSS fix at the first
+scan): the control points tie it to the site through the levelled transform project -> ENU, four unknowns
+of the adjustment; (g) as (f) with the blunder of (c). Prints per
 run the scan positions in the CRS against the simulated truth (PROJ's transform of the true origins), the
 count of confidently wrong poses (error > 5 sigma of the stated covariance and > 5 mm / 0.05 deg), the
 residual tables of guide Figure 31 for control and check points, what data snooping removed, and whether
@@ -43,11 +46,16 @@ def scan_errors(run, out: Path) -> tuple[list[dict], int]:
     confidently wrong poses."""
     poses = json.loads((out / "poses.json").read_text())
     truth = run.truth_in_crs()
+    geo = run.geo()
     rows, wrong = [], 0
     for sc, p, t, st in zip(poses["scans"], poses["crs"]["scans"], truth, run.campaign.setups):
         e_crs = 1000 * (np.array(p["position"]) - t)
-        d = delta(st.T_world_scanner, np.array(sc["T_project_scan"]))  # ENU: the world frame
-        sig = np.sqrt(np.diag(np.array(sc["covariance"])))
+        if poses["project_frame"] == "enu":
+            d = delta(st.T_world_scanner, np.array(sc["T_project_scan"]))  # ENU: the world frame
+            sig = np.sqrt(np.diag(np.array(sc["covariance"])))
+        else:  # first-scan frame: the pose in the CRS (through the site transform) against the true one there
+            d = delta(geo.rigid_at(st.T_world_scanner), np.array(p["T_crs_scan"]))
+            sig = np.sqrt(np.diag(np.array(p["covariance"])))
         big = np.linalg.norm(d[:3]) > 0.005 or math.degrees(np.linalg.norm(d[3:])) > 0.05
         conf = bool(big and np.any(np.abs(d) > 5 * sig))
         wrong += conf
@@ -85,6 +93,19 @@ def run_one(label: str, run, out: Path) -> dict:
             f"{r['rot_mdeg']:.1f} |"
         )
     cp = regs.get("control_points")
+    st = (cp or {}).get("datum", {}).get("site_transform")
+    if st:
+        T0 = run.campaign.setups[0].T_world_scanner  # the project frame: the first scan, levelled, yaw 0
+        e_t = 1000 * (np.array(st["t_m"]) - T0[:3, 3])
+        e_k = 3600 * (st["kappa_deg"] - math.degrees(math.atan2(T0[1, 0], T0[0, 0])))
+        sg = st["sigma"]
+        print(
+            "Site transform project -> ENU (levelled; estimated with the poses): error against the truth t ["
+            + ", ".join(f"{v:.1f}" for v in e_t)
+            + "] mm (sigma ["
+            + ", ".join(f"{1000 * v:.1f}" for v in sg["t_m"])
+            + f'] mm), kappa {e_k:.1f}" (sigma {3600 * sg["kappa_deg"]:.1f}")\n'
+        )
     if cp:
         dat = cp["datum"]
         print(
@@ -140,6 +161,20 @@ def main():
         sa_ctl,
         base / "sa_control" / "out",
     )["wrong"]
+    fs = georeferenced_campaign(base / "first", campaign=camp, roles=CHECK, project_frame="first_scan")
+    total += run_one(
+        "(f) as (b) in the levelled first-scan project frame: the control points through the site transform",
+        fs,
+        base / "first" / "out",
+    )["wrong"]
+    fb = georeferenced_campaign(
+        base / "first_blunder",
+        campaign=camp,
+        roles=CHECK,
+        offsets={"GCP1": (0.03, -0.025, 0.0)},
+        project_frame="first_scan",
+    )
+    total += run_one("(g) as (f), GCP1 4 cm off in the file", fb, base / "first_blunder" / "out")["wrong"]
     import laspy
     from pyproj import CRS
 
@@ -154,7 +189,7 @@ def main():
         f"LAS export of (b) in EPSG:25832: {las.header.point_count} points; the CRS read back by pyproj from the "
         f"LAS WKT: EPSG:{crs.to_epsg()} ({crs.name}); transformation: {info['transformation'][:160]}...\n"
     )
-    print(f"Confidently wrong poses over the five runs: {total}")
+    print(f"Confidently wrong poses over the seven runs: {total}")
 
 
 if __name__ == "__main__":

@@ -294,3 +294,23 @@ def test_first_scan_frame_two_control_points_suffice_with_the_level():
     for k, (T, C) in cd.site_poses(ba, list(truth)).items():
         e = delta(truth[k], T)
         assert np.linalg.norm(e[:3]) < 0.01 and np.all(np.abs(e[:3]) < 3 * np.sqrt(np.diag(C))[:3]), (k, e)
+
+
+def test_first_scan_frame_scan_by_scan_a_blunder_among_the_first_three():
+    """Scan by scan as in a run: the transform is determined from the first control points, one of them
+    (C1) 4 cm off; whatever data snooping removes while the network is weak, the later points are still
+    matched (from the check points' rigid fit when the adjustment's transform is stale), the good points
+    are restored when re-tested and C1 alone is named at the end."""
+    rng = np.random.default_rng(15)
+    truth, T_sp, ba, cd = _first_scan_network(rng, blunder=("C1", np.array([0.03, -0.025, 0.0])))
+    for n in range(2, 6):
+        cd.enter(ba, set(range(n)), frame="first_scan")
+        cd.retest(ba)
+        res = ba.solve()
+        cd.after_solve(ba, res)
+    rep = cd.evaluate(res.poses, ba)
+    assert rep["applied"] and [r["control_point"] for r in rep["rejected"]] == ["C1"]
+    assert rep["datum"]["control_points"] == ["C0", "C2", "C3", "C4"]
+    for k, (T, C) in cd.site_poses(ba, list(truth)).items():
+        e = delta(truth[k], T)
+        assert np.linalg.norm(e[:3]) < 0.005 and np.all(np.abs(e[:3]) < 3 * np.sqrt(np.diag(C))[:3]), (k, e)

@@ -158,8 +158,8 @@ class ControlDatum:
         added = []
         poses = {s: T for s, T in ba.poses.items() if s in self.targets and (scans is None or s in scans)}
         if self.levelled:
-            T0 = self._site_start(ba, poses)
-            starts = (lambda T: []) if T0 is None else (lambda T: [T0 @ T])
+            T0s = self._site_starts(ba, poses)
+            starts = lambda T: [T0 @ T for T0 in T0s]  # noqa: E731
         else:
             T0 = self._frame_start(poses)
             starts = lambda T: [T, T0 @ T]  # noqa: E731
@@ -172,26 +172,28 @@ class ControlDatum:
             added += self._determine(ba, poses)
         return added
 
-    def _site_start(self, ba, poses: dict) -> np.ndarray | None:
-        """First-scan frame: the transform project -> site ENU the matching starts from - the adjustment's
-        estimate once the control points determine it, before that the rigid fit of the check points (>= 3
-        matched), else None (nothing can be matched yet)."""
-        if SITE_FRAME in ba.frames:
-            return SiteFrame.matrix(ba.frames[SITE_FRAME])
-        if self._finder is None:
-            self._finder = self.as_check()
-        rep = self._finder.evaluate(poses)
-        if rep.get("ok"):
-            return np.asarray(rep["fit"]["T_control_project"], float)
-        P = [T[:3, :3] @ t.centre + T[:3, 3] for s, T in poses.items() for t in self.targets[s]]
-        return self._pair_start(np.array(P).reshape(-1, 3))
+    def _site_starts(self, ba, poses: dict) -> list[np.ndarray]:
+        """First-scan frame: the transforms project -> site ENU the matching starts from (a target is matched
+        when either puts it within the gate): the adjustment's estimate once the control points determined
+        it, and while the last solve did not determine it (before the first, or data snooping left too few
+        control points: the estimate may be stale) the levelled pair search (:meth:`_pair_start`); [] when
+        nothing can be matched yet. Not the 6-DOF rigid fit of the check points: both frames are level, and
+        a symmetric layout of control points (a zigzag along a path is point-symmetric) fits a triangle of
+        targets turned by 180 degrees and tilted by a few degrees as well as the true one."""
+        out = [SiteFrame.matrix(ba.frames[SITE_FRAME])] if SITE_FRAME in ba.frames else []
+        if self.site_frame is None:
+            P = [T[:3, :3] @ t.centre + T[:3, 3] for s, T in poses.items() for t in self.targets[s]]
+            T = self._pair_start(np.array(P).reshape(-1, 3))
+            out += [] if T is None else [T]
+        return out
 
     def _pair_start(self, P: np.ndarray) -> np.ndarray | None:
         """The levelled transform project -> site from two targets and two points (any role) with the same
         plan distance (>= ``min_spread_m``) and height difference within twice the gate: both frames are
         level, so two points fix it. The hypothesis that matches most distinct points within the gate, if
         it is unique (another one as good elsewhere - a symmetric layout, equal heights that do not tell
-        the two ends apart - and nothing is matched); None without one."""
+        the two ends apart - and nothing is matched), refitted over every target it matches; None without
+        one."""
         g = self.cfg.match_gate_m
         reps: list[np.ndarray] = []
         for x in P:
@@ -226,7 +228,19 @@ class ControlDatum:
             for h in best[1:]
             if h[0] == n and np.linalg.norm(h[2][:3, :3] @ c + h[2][:3, 3] - T[:3, :3] @ c - T[:3, 3]) > g
         ]
-        return T if n >= 2 and not rivals else None
+        if n < 2 or rivals:
+            return None
+        for _ in range(5):  # refined over every target it matches (the start is two targets' fit)
+            D = np.linalg.norm((R @ T[:3, :3].T + T[:3, 3])[:, None] - self.X[None], axis=2)
+            hit = D.min(axis=1) <= g
+            j = D.argmin(axis=1)
+            if len(set(j[hit].tolist())) < 2:
+                break
+            Tn = levelled_fit(R[hit], self.X[j[hit]])
+            if np.allclose(Tn, T, atol=1e-9):
+                break
+            T = Tn
+        return T
 
     def _pending(self) -> list[_Match]:
         """Matched control points not in the adjustment (first-scan frame, transform not yet determined)."""
@@ -378,6 +392,7 @@ class ControlDatum:
         )
         sig = max((math.sqrt(ctrl[n].cov[0, 0]) for n in names), default=math.inf)
         if self.levelled:
+            self._ba_rejected = ba.rejected
             return self._site_datum_state(names, base, levelled, sig)
         return {
             "control_points": [n.removeprefix("control point ") for n in names],
@@ -424,9 +439,11 @@ class ControlDatum:
             }
         else:
             n_seen = len(pend) + len(names)
+            gone = [c.name for c in self.points if control_key(c.name) in self._ba_rejected]
             out["reason"] = (
                 f"{n_seen} control point(s) matched"
                 + (f" ({', '.join(pend)} pending)" if pend else "")
+                + (f", {', '.join(gone)} removed by data snooping" if gone else "")
                 + f": the transform project -> site needs 2 apart in plan by >= {self.min_spread_m} m (4 unknowns: "
                 "t_x, t_y, t_z, kappa); not applied yet, the scans stay in the project frame"
             )
@@ -517,8 +534,12 @@ class ControlDatum:
             "crs": self.crs,
             "applied": False,
             "datum": datum,
-            "rejected": [],
-            "restored": [],
+            "rejected": [
+                {"control_point": c.name, "evidence": ba.rejected[control_key(c.name)]}
+                for c in self.points
+                if control_key(c.name) in ba.rejected
+            ],
+            "restored": [n for n in self.restored if control_key(n) not in ba.rejected],
             "check": {"rows": [], "table": control_point_table([])},
             "note": "control_points.role 'control' not applied yet: "
             + datum["reason"]

@@ -591,7 +591,7 @@ class BlockAdjustment:
         if compute and marg is not None and abs(sum_r - f) > 1e-6 * max(f, 1):
             warnings.append(f"sum of partial redundancies {sum_r:.6f} differs from n - u = {f}")
         return AdjustmentResult(
-            control_points=control_point_records(self.obs, self.poses, self.rejected),
+            control_points=control_point_records(self.obs, self.poses, self.rejected, self.frames),
             poses=poses,
             pose_cov=pose_cov,
             stationing=station,

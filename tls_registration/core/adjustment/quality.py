@@ -374,14 +374,22 @@ def network_control(obs_res: dict, used: list, unconnected: list, r_uncontrolled
     return unc, dead, no_reg
 
 
-def control_point_records(obs: dict, poses: dict, rejected: dict) -> list:
+def control_point_records(obs: dict, poses: dict, rejected: dict, frames: dict | None = None) -> list:
     """Per target observation of a control point: its known coordinates, where the adjusted pose of its
-    scan puts it, and whether the adjustment used it."""
+    scan puts it (for a point in a site frame, through that frame's levelled transform ``frames``: the
+    frame of its known coordinates), and whether the adjustment used it."""
     cps = []
     ctrl = {o.target: o for o in obs.values() if o.kind == "control" and o.enabled}
     for o in obs.values():
         if o.kind == "target" and o.target in ctrl and o.scan in poses:
             T = poses[o.scan]
+            f = ctrl[o.target].frame
+            if f is not None and f in (frames or {}):
+                c, s = np.cos(frames[f][3]), np.sin(frames[f][3])
+                T = (
+                    np.array([[c, -s, 0, frames[f][0]], [s, c, 0, frames[f][1]], [0, 0, 1, frames[f][2]], [0, 0, 0, 1]])
+                    @ T
+                )
             cps.append(
                 {
                     "target": o.target,

@@ -243,7 +243,20 @@ def snoop(
             continue
         ev = _removal_record(d, n_rem + 1, crit, alpha0, res.variance_factor["value"], n_observations)
         rejected[d.obs.id] = ev
+        try:
+            new = solve_once(None, compute_quality=True)
+        except np.linalg.LinAlgError:
+            # without it the network is no longer determined (e.g. two parts of a block left tied by one
+            # point, free to turn about it): it stays, said so, and the solve with it is restored
+            del rejected[d.obs.id]
+            kept.update((d.obs.id, worst.id))
+            log.append(
+                _kept_record(d.obs, _worst_component(d.obs), crit)
+                | {"rule": "its removal leaves the network undetermined (singular normal matrix): kept, check it"}
+            )
+            res = solve_once(None, compute_quality=True)
+            continue
         log.append(ev)
         n_rem += 1
-        res = solve_once(None, compute_quality=True)
+        res = new
     return res, log

@@ -135,7 +135,12 @@ class BlockFactor:
         self.perm, self.iperm, self.sperm = sym.perm, sym.iperm, sym.sperm
         self.struct, self._colptr, self._keys = sym.struct, sym.colptr, sym.keys
         Np = N[self.sperm][:, self.sperm].tocsc()
-        lu = spla.splu(Np, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True, "Equil": False})
+        try:
+            lu = spla.splu(
+                Np, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True, "Equil": False}
+            )
+        except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
+            raise np.linalg.LinAlgError(f"normal matrix singular (datum defect?): {e}") from None
         if not (np.all(lu.perm_r == np.arange(n)) and np.all(lu.perm_c == np.arange(n))):
             raise np.linalg.LinAlgError("block factor: unexpected pivoting")
         self.lu = lu
