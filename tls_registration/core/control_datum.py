@@ -22,8 +22,9 @@ the check points when 3 are matched), once determined every match enters, and th
 frame and the CRS are ``T_site_project T_project_scan`` with the transform's covariance propagated
 (``site_poses``). A control point removed by data snooping leaves the transform to the others; with fewer
 than two left it is no unknown (its control points are then not used) and the report says so. Matching
-starts from the rigid fit of the check points (>= 3 matched) until the transform is determined, then from
-the transform.
+starts from a levelled pair search (two targets and two points with the same plan distance and height
+difference; the hypothesis matching most points, if unique) until the adjustment determines the
+transform, then from the transform.
 
 Observations. A target (core/targets.py: centre ``p`` in the scan frame with its covariance ``C_p``)
 matched to control point ``c`` in scan ``k`` enters the block adjustment as a target observation
