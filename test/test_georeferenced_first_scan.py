@@ -17,6 +17,7 @@ import pytest
 from pyproj import CRS
 
 from tls_registration.app.offline import process_bag
+from tls_registration.core.transforms import delta
 from tls_registration.io.export import export_result
 from tls_registration.sim.georeferenced import georeferenced_campaign
 
@@ -39,12 +40,17 @@ def test_scan_poses_in_the_crs_through_the_control_points_transform(run):
     d = poses["crs"]["datum"]
     assert d["holds_datum"] and len(d["control_points"]) >= 3 and not d["rejected"]
     truth = r.truth_in_crs()
-    for p, t in zip(poses["crs"]["scans"], truth):
+    geo = r.geo()
+    for p, t, st in zip(poses["crs"]["scans"], truth, r.campaign.setups):
         e = np.array(p["position"]) - t
         sig = np.array(p["sigma_position_m"])
         assert np.linalg.norm(e) < 0.006, (p["id"], e)
         assert np.all(np.abs(e) < 3 * sig), (p["id"], e, sig)  # the transform's share is in the sigmas
         assert np.all(sig < 0.004), sig
+        # the whole pose in the CRS (rigid at the origin) against the true one there, with its 6x6 covariance
+        d = delta(geo.rigid_at(st.T_world_scanner), np.array(p["T_crs_scan"]))
+        s6 = np.sqrt(np.diag(np.array(p["covariance"])))
+        assert np.all(np.abs(d[3:]) < 3 * s6[3:]) and math.degrees(np.linalg.norm(d[3:])) < 0.01, (p["id"], d, s6)
     # the transform project -> ENU against the truth: the first scan's true position and heading
     st = poses["site_reference"]["site_transform"]
     T0 = r.campaign.setups[0].T_world_scanner

@@ -685,7 +685,8 @@ def _add_export_parser(sub) -> None:
     p.add_argument(
         "--crs",
         metavar="EPSG:nnnn",
-        help="a projected CRS (UTM, a national grid), or 'site' for the params' site.crs: needs an ENU run",
+        help="a projected CRS (UTM, a national grid), or 'site' for the params' site.crs: needs an ENU run or "
+        "control points of role 'control' that tied the first-scan frame to the site",
     )
     p.add_argument("--scans", nargs="+", metavar="ID", help="only these scan ids (e.g. scan_0000 scan_0003)")
     p.add_argument("--voxel", type=float, metavar="V", help="keep one measured point per V m cube of each scan")
