@@ -100,7 +100,7 @@ def run_one(label: str, run, out: Path) -> dict:
         e_k = 3600 * (st["kappa_deg"] - math.degrees(math.atan2(T0[1, 0], T0[0, 0])))
         sg = st["sigma"]
         print(
-            "Site transform project -> ENU (levelled; estimated with the poses): error against the truth t ["
+            "\nSite transform project -> ENU (levelled; estimated with the poses): error against the truth t ["
             + ", ".join(f"{v:.1f}" for v in e_t)
             + "] mm (sigma ["
             + ", ".join(f"{1000 * v:.1f}" for v in sg["t_m"])
