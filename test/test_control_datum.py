@@ -193,7 +193,7 @@ def test_matched_from_metres_off_as_with_standalone_gnss():
 
 
 # ---------------------------------------------------------------- a levelled first-scan project frame
-def _first_scan_network(rng, blunder=None, n_points=5):
+def _first_scan_network(rng, blunder=None, n_points=5, datum="levelled"):
     """The network of :func:`_network` in the frame of the levelled first scan (no GNSS fix at the first
     scan): the adjustment's datum is that scan ('levelled'), the start poses a few cm / 0.05 deg off, and
     the control points' site ENU coordinates differ from the project frame by the true levelled transform
@@ -203,7 +203,7 @@ def _first_scan_network(rng, blunder=None, n_points=5):
     T_sp = from_xyz_rpy(T0[:3, 3], [0.0, 0.0, math.atan2(T0[1, 0], T0[0, 0])])
     P = {k: inv(T_sp) @ T for k, T in truth.items()}
     ba = BlockAdjustment()
-    ba.set_datum("levelled", 0)
+    ba.set_datum(datum, 0)
     for k, T in P.items():
         off = np.eye(4) if k == 0 else from_xyz_rpy(rng.normal(0, 0.03, 3), rng.normal(0, math.radians(0.05), 3))
         ba.add_scan(k, off @ T)
@@ -224,15 +224,19 @@ def _solve_first_scan(ba, cd):
     return res
 
 
-def test_first_scan_frame_control_points_give_the_site_transform():
+@pytest.mark.parametrize("datum", ["levelled", "first"])
+def test_first_scan_frame_control_points_give_the_site_transform(datum):
     """Project frame = the levelled first scan: the control points (site ENU) enter through the levelled
     transform project -> site (4 unknowns); every pose in the site frame within 3 sigma of its stated
     covariance (the transform's share included) and a few mm of the truth; the transform within its
     sigma band of the truth; the residual table in the site's coordinates."""
     rng = np.random.default_rng(11)
-    truth, T_sp, ba, cd = _first_scan_network(rng)
+    truth, T_sp, ba, cd = _first_scan_network(rng, datum=datum)
     res = _solve_first_scan(ba, cd)
-    assert not res.rejected and res.datum["kind"] == "levelled" and res.datum["defects"][0]["defect"] == 4
+    # the network keeps its own datum (the first scan: its position and heading, or all of it with 'first');
+    # the transform's four unknowns take up what the control points give
+    assert not res.rejected and res.datum["kind"] == datum
+    assert [d["defect"] for d in res.datum["defects"]] == ([4] if datum == "levelled" else [])
     f = res.site_frames["site ENU"]
     e_f = f["value"] - np.array([*T_sp[:3, 3], math.atan2(T_sp[1, 0], T_sp[0, 0])])
     s_f = np.sqrt(np.diag(f["covariance"]))
