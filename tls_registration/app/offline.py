@@ -34,11 +34,43 @@ INPUT_TOPICS = {
 }
 
 
+class WaitingScans:
+    """The complete scans whose prior the sensor data do not determine yet (app/sensor_feed.py
+    ``SensorFeed.ready``: the IMU has not shown the motion after the scan), in arrival order, as the
+    prealignment node holds them: a scan has its id when it comes in, and goes through the session once
+    the data determine its prior, once a later scan has come in, or at the end of the bag."""
+
+    def __init__(self, session: Session):
+        self.session = session
+        self.scans: list[tuple[int, object, int, str]] = []  # (index, msg, stamp_ns, frame_id)
+
+    def add(self, msg, stamp_ns: int, frame_id: str) -> list[Output]:
+        """A complete scan in: its id now; those before it go on (a later scan came in), then it if ready."""
+        outs = self.release(force=True)
+        self.scans.append((self.session.new_index(), msg, stamp_ns, frame_id))
+        self.session.sensors.note_scan(stamp_ns)
+        return outs + self.release()
+
+    def release(self, force: bool = False) -> list[Output]:
+        """The waiting scans whose prior is determined (all of them with ``force``), through the session."""
+        outs: list[Output] = []
+        while self.scans and (force or self.session.sensors.ready(self.scans[0][2])):
+            index, msg, stamp_ns, frame_id = self.scans.pop(0)
+            outs += _cloud(self.session, index, msg, stamp_ns, frame_id)
+        return outs
+
+
 def _points(
-    session: Session, assembler: ChunkAssembler, msg, log_time_ns: int, stamps: StampCheck | None = None
+    session: Session,
+    assembler: ChunkAssembler,
+    msg,
+    log_time_ns: int,
+    stamps: StampCheck | None = None,
+    waiting: WaitingScans | None = None,
 ) -> list[Output]:
     """One /scanner/points message: a whole scan, or a chunk (frame '<frame>#chunk=i/n') that completes
-    one. A scan gets its id when it is complete (or has failed), as in the scan_ingest node. A message
+    one. A scan gets its id when it is complete (or has failed), as in the scan_ingest node; a complete
+    scan goes on when its prior is determined (``waiting``; None: at once). A message
     without a usable header fails as a scan of its own (never an exception), and so does one whose
     stamp is an outlier against the sensor clock (core/stamps.py)."""
     try:
@@ -64,14 +96,20 @@ def _points(
             return outs
         if isinstance(r, ChunkFailure):
             return outs + session.fail(session.new_index(), r.stamp_ns, r.reason, "scan_ingest")
-        return outs + _cloud(session, r.msg, r.stamp_ns, r.frame)
-    return _cloud(session, msg, stamp_ns, frame_id)
+        return outs + _complete(session, r.msg, r.stamp_ns, r.frame, waiting)
+    return _complete(session, msg, stamp_ns, frame_id, waiting)
 
 
-def _cloud(session: Session, msg, stamp_ns: int, frame_id: str) -> list[Output]:
+def _complete(session: Session, msg, stamp_ns: int, frame_id: str, waiting: WaitingScans | None) -> list[Output]:
+    if waiting is not None:
+        return waiting.add(msg, stamp_ns, frame_id)
+    session.sensors.note_scan(stamp_ns)
+    return _cloud(session, session.new_index(), msg, stamp_ns, frame_id)
+
+
+def _cloud(session: Session, index: int, msg, stamp_ns: int, frame_id: str) -> list[Output]:
     """A whole scan into the session; an unforeseen error in its ingest fails this scan with the error
     (one line), never the run."""
-    index = session.new_index()
     try:
         return session.on_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
     except Exception as e:
@@ -91,6 +129,7 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
     with the full network (the updates between the full snapshots carry only what changed)."""
     assembler = ChunkAssembler(max_points=session.ingest.max_points)
     stamps = StampCheck()
+    waiting = WaitingScans(session)
     m = None
     n_points = 0
     reported = 0  # the version of the rejected-sample counts last put on /tls/network/status
@@ -115,7 +154,7 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
                     "scan_ingest",
                 )
             else:
-                outs = _points(session, assembler, msg, m.log_time_ns, stamps)
+                outs = _points(session, assembler, msg, m.log_time_ns, stamps, waiting)
             for o in outs:
                 w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
             if session.sensors.checks.version != reported:  # samples rejected since the last scan
@@ -139,12 +178,16 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
                 session.on_sensor(kind, msg)
             except Exception as e:  # a corrupt sensor message is rejected and counted (the filter notes gaps)
                 session.sensors.checks.reject(m.topic, m.log_time_ns, f"cannot decode: {_one_line(e)}")
+            for o in waiting.release():
+                w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
     if n_points == 0:
         raise BagError(
             f"{reader.path}: no scans: no message on /scanner/points"
             + (f" ({reader.error})" if reader.error else "")
             + (f"; the bag holds {m.topic} and others" if m is not None else "; no input message at all")
         )
+    for o in waiting.release(force=True):  # the end of the data: the newest samples end the last windows
+        w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
     last_ns = None
     for f in assembler.flush("the bag ended before the last chunk"):
         for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest"):

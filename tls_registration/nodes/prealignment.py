@@ -11,9 +11,16 @@ registration failed is no longer waited for) and /tls/manual_prealignment (overr
 id). A prior waits for the registered pose of the previous scan - or for its failure on
 /tls/network/status - at most ``wait_for_previous_s`` (30 s; then it is published from dead reckoning:
 under load, e.g. a global search on a busy machine, a registration can take longer than 10 s, and a
-prior carried past a pose about to arrive is what the offline pipeline never does).
+prior carried past a pose about to arrive is what the offline pipeline never does). A prior also waits
+until the sensor data determine it (app/sensor_feed.py ``SensorFeed.ready``: the IMU shows the motion
+after the scan, or reached the next scan's start; the other sensors reached the end of the still window),
+so that it is the prior the offline command computes from the same data, whatever the timing of the
+messages; it waits at most ``still_wait_s`` after the scan came in (30 s; a crew that does not lift the
+scanner) or until no IMU sample came for ``sensor_silence_s`` (2 s: the end of the data, the last scan
+of a replay), or until a later scan came in; then the newest samples end the window.
 Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``site.*`` (the SiteReference:
-lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``.
+lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``,
+``still_wait_s``, ``sensor_silence_s``.
 
 Each prior's status record on /tls/network/status carries, besides notes and sigmas, the values of
 ``app.priors.prior_values``: ``project_frame`` and the setup's averaged GNSS fix (``gnss_enu_m``,
@@ -51,6 +58,8 @@ class PrealignmentNode(TlsNode):
             prealignment.PrealignmentConfig.from_dict(p.get("prealignment")), site_reference_of(p)
         )
         self.wait = PreviousScanWait(node_config(p).wait_for_previous_s)
+        self.still_wait_s, self.silence_s = node_config(p).still_wait_s, node_config(p).sensor_silence_s
+        self.last_imu = time.monotonic()  # when the latest IMU sample came in
         self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
@@ -63,7 +72,7 @@ class PrealignmentNode(TlsNode):
         self.pub_rel = self.raw_publisher("prealignment_relative", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         for kind in ("imu", "mag", "gnss", "pressure"):
-            self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
+            self.raw_subscription(kind, lambda m, k=kind: self.on_sample(k, m), qos=qos_sensor())
         self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
         poses = self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
         self.rejoin.ready = lambda: poses.get_publisher_count() > 0  # the block adjuster is discovered
@@ -72,10 +81,16 @@ class PrealignmentNode(TlsNode):
         self.create_timer(0.2, self.flush)
         self.get_logger().info(f"prealignment ready: project frame {self.filter.cfg.project_frame}")
 
+    def on_sample(self, kind: str, m):
+        if kind == "imu":
+            self.last_imu = time.monotonic()
+        self.sensors.feed(kind, m)
+
     def on_scan(self, m):
         self.rejoin.note()
         index = scan_index(m.header.frame_id)
         self.pending[index] = (M.stamp_ns(m.header), time.monotonic())
+        self.sensors.note_scan(self.pending[index][0])
         self.seen.append(index)
         self.flush()
 
@@ -153,6 +168,18 @@ class PrealignmentNode(TlsNode):
             relative_cov=None,
         )
 
+    def _data_ready(self, index: int, stamp: int, arrived: float) -> bool:
+        """Whether the prior of ``index`` may be taken now: the data determine it, a later scan came in
+        (as offline: app/offline.py ``WaitingScans``), or the wait is over (``still_wait_s`` since the scan
+        came in, or no IMU sample for ``sensor_silence_s``: the newest samples end its window)."""
+        now = time.monotonic()
+        return (
+            self.sensors.ready(stamp)
+            or any(i > index for i in self.seen)
+            or now - arrived >= self.still_wait_s
+            or now - max(self.last_imu, arrived) >= self.silence_s
+        )
+
     def flush(self):
         if not self.rejoin.closed:
             if not self.rejoin.closing():
@@ -164,6 +191,8 @@ class PrealignmentNode(TlsNode):
             prev = max(earlier) if earlier else None
             if not self.wait.ready(prev, arrived):
                 break  # keep arrival order
+            if not self._data_ready(index, stamp, arrived):
+                break  # the IMU has not shown the end of the scan's still window yet (the timer re-checks)
             del self.pending[index]
             try:
                 prior = self.sensors.prior(index, stamp)
