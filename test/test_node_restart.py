@@ -1,16 +1,15 @@
 """Live fault (issue 22): SIGKILL of a node mid-replay -> the launcher restarts it and says so, the
 restarted node rebuilds its state from the graph's latched topics, and the run completes with every scan
-final, no scan lost, and the registered scans on the ground truth as in an undisturbed run (test_graph_e2e:
-RMS <= 5 mm, 0.02 deg). Poses are not compared with another graph run at 0.1 mm: two undisturbed graph
-runs already differ by up to a few mm (the prealignment's still window depends on message timing;
-docs/ARCHITECTURE.md "Supervision"); test_rejoin.py checks the rebuilt state deterministically."""
+final, no scan lost, and the same poses as an undisturbed run within 0.1 mm and 0.001 deg. The undisturbed
+run is `process` on the same bag (conftest.py ``demo_cut``): an undisturbed live replay equals it
+(test_live_determinism.py), so one offline run serves every fault case."""
 
 import json
 import os
 
 import numpy as np
 import pytest
-from supervision import Run, cut_demo, domain, wait_for
+from supervision import Run, domain, pose_differences, poses_of, wait_for
 
 from tls_registration.core.evaluation import relative_errors
 from tls_registration.io import messages as M
@@ -18,11 +17,6 @@ from tls_registration.io.bags import BagReader
 
 pytestmark = [pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"), pytest.mark.slow]
 N_SCANS = 5
-
-
-@pytest.fixture(scope="module")
-def bag(tmp_path_factory):
-    return cut_demo(tmp_path_factory.mktemp("restart") / "cut.mcap", N_SCANS)
 
 
 def _done(out) -> int:
@@ -49,7 +43,9 @@ NODES = (
 
 
 @pytest.mark.parametrize("node", NODES)
-def test_sigkill_of_a_node_mid_replay(bag, tmp_path, node):
+def test_sigkill_of_a_node_mid_replay(demo_cut, tmp_path, node):
+    bag, undisturbed = demo_cut
+    assert len(undisturbed) == N_SCANS
     out = tmp_path / "out"
     run = Run(bag, out, domain(20 + len(node)), rate=10.0)
     try:
@@ -76,3 +72,9 @@ def test_sigkill_of_a_node_mid_replay(bag, tmp_path, node):
     t = np.array([e[0] for e in errs.values()])
     r = np.array([e[1] for e in errs.values()])
     assert np.sqrt(np.mean(t**2)) <= 0.005 and np.sqrt(np.mean(r**2)) <= 0.02, (t, r)
+    # the same statuses and poses as the undisturbed run
+    live = poses_of(out)
+    assert {k: s for k, (s, _) in live.items()} == {k: s for k, (s, _) in undisturbed.items()}
+    diff = pose_differences(live, undisturbed)
+    assert len(diff) == sum(T is not None for _, T in undisturbed.values()), diff
+    assert max(d[0] for d in diff.values()) <= 0.1 and max(d[1] for d in diff.values()) <= 0.001, diff

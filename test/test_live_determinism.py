@@ -1,0 +1,28 @@
+"""The live graph computes what `process` computes (issue 22: the node graph and the offline command run
+the same code; a live run is a function of the bag's data, not of message timing). The demo cut is
+replayed through `tls-registration run` at 10x and every scan's pose must equal the offline result within
+0.1 mm and 0.001 deg, with the same status. Before the still windows were taken from the data
+(core/sensors.py ``StillnessTracker.window_end``) two live runs of this bag differed by 1-3 mm."""
+
+import pytest
+from supervision import Run, domain, pose_differences, poses_of
+
+pytestmark = [pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"), pytest.mark.slow]
+
+
+def test_a_live_replay_equals_process(demo_cut, tmp_path):
+    bag, offline = demo_cut
+    out = tmp_path / "out"
+    run = Run(bag, out, domain(7), rate=10.0)
+    try:
+        rc = run.wait(600)
+    finally:
+        run.stop()
+    assert rc == 0, run.text[-3000:]
+    live = poses_of(out)
+    assert list(live) == list(offline)
+    assert {k: s for k, (s, _) in live.items()} == {k: s for k, (s, _) in offline.items()}
+    diff = pose_differences(live, offline)
+    assert len(diff) == len(offline) and all(s in ("registered", "flagged") for s, _ in offline.values())
+    assert max(d[0] for d in diff.values()) <= 0.1, diff
+    assert max(d[1] for d in diff.values()) <= 0.001, diff
