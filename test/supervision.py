@@ -29,8 +29,9 @@ def cut_demo(path: Path, n_scans: int) -> Path:
 
 
 def domain(offset: int) -> str:
-    """A ROS domain of this helper's range (120-139), different per test."""
-    return str(120 + offset % 20)
+    """A ROS domain of the range 120-139 (``TLS_TEST_DOMAIN_BASE`` moves it: two sessions of the suite on one
+    machine must not share one, or their graphs hear each other), different per test."""
+    return str(int(os.environ.get("TLS_TEST_DOMAIN_BASE", "120")) + offset % 20)
 
 
 def alive(pid: int) -> bool:

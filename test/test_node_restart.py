@@ -47,7 +47,8 @@ def test_sigkill_of_a_node_mid_replay(demo_cut, tmp_path, node):
     bag, undisturbed = demo_cut
     assert len(undisturbed) == N_SCANS
     out = tmp_path / "out"
-    run = Run(bag, out, domain(20 + len(node)), rate=10.0)
+    # the prealignment restarted takes the sensor samples it missed from the graph's recording
+    run = Run(bag, out, domain(20 + len(node)), rate=10.0, record=node == "prealignment")
     try:
         # mid-run: two scans final, the rest still to come (the front nodes: as soon as a scan is in)
         wait_for(lambda: _done(out) >= 2, 400, "two scans done")

@@ -35,28 +35,44 @@ INPUT_TOPICS = {
 
 
 class WaitingScans:
-    """The complete scans whose prior the sensor data do not determine yet (app/sensor_feed.py
-    ``SensorFeed.ready``: the IMU has not shown the motion after the scan), in arrival order, as the
-    prealignment node holds them: a scan has its id when it comes in, and goes through the session once
-    the data determine its prior, once a later scan has come in, or at the end of the bag."""
+    """The ingested scans whose prior the sensor data do not determine yet (app/sensor_feed.py
+    ``SensorFeed.ready``: the IMU has not shown the motion after the scan), in arrival order, as the graph
+    holds them: a scan is ingested and has its id when it comes in (the scan_ingest node), and goes on
+    to the prior, the ICP and the adjustment (the prealignment node) once the data determine its prior,
+    once a later scan has been ingested, or at the end of the bag. A scan that fails its ingest ends at
+    once and is no later scan for the others (the prealignment node never sees it)."""
 
     def __init__(self, session: Session):
         self.session = session
-        self.scans: list[tuple[int, object, int, str]] = []  # (index, msg, stamp_ns, frame_id)
+        self.scans: list[tuple[object, int]] = []  # (IngestResult, points in)
 
     def add(self, msg, stamp_ns: int, frame_id: str) -> list[Output]:
-        """A complete scan in: its id now; those before it go on (a later scan came in), then it if ready."""
+        """A complete scan in: ingested now; if that fails, its failure, else those before it go on (a
+        later scan came in), then it if its prior is determined."""
+        index = self.session.new_index()
+        try:
+            res, n_in = self.session.ingest_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
+        except Exception as e:
+            return _ingest_error(self.session, index, stamp_ns, e)
+        if not res.ok:
+            try:
+                return self.session.register_ingested(res, n_in)  # its ingest records and its failure
+            except Exception as e:
+                return _ingest_error(self.session, index, stamp_ns, e)
         outs = self.release(force=True)
-        self.scans.append((self.session.new_index(), msg, stamp_ns, frame_id))
-        self.session.sensors.note_scan(stamp_ns)
+        self.scans.append((res, n_in))
+        self.session.sensors.note_scan(res.scan.stamp_ns)
         return outs + self.release()
 
     def release(self, force: bool = False) -> list[Output]:
         """The waiting scans whose prior is determined (all of them with ``force``), through the session."""
         outs: list[Output] = []
-        while self.scans and (force or self.session.sensors.ready(self.scans[0][2])):
-            index, msg, stamp_ns, frame_id = self.scans.pop(0)
-            outs += _cloud(self.session, index, msg, stamp_ns, frame_id)
+        while self.scans and (force or self.session.sensors.ready(self.scans[0][0].scan.stamp_ns)):
+            res, n_in = self.scans.pop(0)
+            try:
+                outs += self.session.register_ingested(res, n_in)
+            except Exception as e:  # never the run (as before on_cloud was split)
+                outs += _ingest_error(self.session, res.scan.index, res.scan.stamp_ns, e)
         return outs
 
 
@@ -101,19 +117,20 @@ def _points(
 
 
 def _complete(session: Session, msg, stamp_ns: int, frame_id: str, waiting: WaitingScans | None) -> list[Output]:
+    """A whole scan into the session (``waiting``: held until its prior is determined; None: at once); an
+    unforeseen error in its ingest fails this scan with the error (one line), never the run."""
     if waiting is not None:
         return waiting.add(msg, stamp_ns, frame_id)
+    index = session.new_index()
     session.sensors.note_scan(stamp_ns)
-    return _cloud(session, session.new_index(), msg, stamp_ns, frame_id)
-
-
-def _cloud(session: Session, index: int, msg, stamp_ns: int, frame_id: str) -> list[Output]:
-    """A whole scan into the session; an unforeseen error in its ingest fails this scan with the error
-    (one line), never the run."""
     try:
         return session.on_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
     except Exception as e:
-        return session.fail(index, stamp_ns, f"malformed PointCloud2: cannot ingest: {_one_line(e)}", "scan_ingest")
+        return _ingest_error(session, index, stamp_ns, e)
+
+
+def _ingest_error(session: Session, index: int, stamp_ns: int, e: Exception) -> list[Output]:
+    return session.fail(index, stamp_ns, f"malformed PointCloud2: cannot ingest: {_one_line(e)}", "scan_ingest")
 
 
 def _progress_bar(bag) -> tqdm:

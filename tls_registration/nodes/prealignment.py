@@ -37,6 +37,7 @@ import numpy as np
 
 from ..app.records import prior_error_record, prior_note, prior_outputs, read_scan_pose, status_output
 from ..app.sensor_feed import SensorFeed
+from ..app.sensor_history import replay_history
 from ..core import prealignment
 from ..core.config import site_reference_of
 from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
@@ -60,6 +61,11 @@ class PrealignmentNode(TlsNode):
         self.wait = PreviousScanWait(node_config(p).wait_for_previous_s)
         self.still_wait_s, self.silence_s = node_config(p).still_wait_s, node_config(p).sensor_silence_s
         self.last_imu = time.monotonic()  # when the latest IMU sample came in
+        # a node restarted into a running graph takes the sensor samples it missed from the graph's recording
+        # (app/sensor_history.py); until its rejoin window closes it holds those it receives
+        self.history = node_config(p).sensor_history
+        self.held: list[tuple[str, object]] | None = [] if self.history else None
+        self.sensor_topics: dict[str, str] = {}  # recorded topic name -> kind
         self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
@@ -72,7 +78,8 @@ class PrealignmentNode(TlsNode):
         self.pub_rel = self.raw_publisher("prealignment_relative", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         for kind in ("imu", "mag", "gnss", "pressure"):
-            self.raw_subscription(kind, lambda m, k=kind: self.on_sample(k, m), qos=qos_sensor())
+            sub = self.raw_subscription(kind, lambda m, k=kind: self.on_sample(k, m), qos=qos_sensor())
+            self.sensor_topics[sub.topic_name] = kind
         self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
         poses = self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
         self.rejoin.ready = lambda: poses.get_publisher_count() > 0  # the block adjuster is discovered
@@ -84,7 +91,19 @@ class PrealignmentNode(TlsNode):
     def on_sample(self, kind: str, m):
         if kind == "imu":
             self.last_imu = time.monotonic()
-        self.sensors.feed(kind, m)
+        if self.held is not None:
+            self.held.append((kind, m))
+        else:
+            self.sensors.feed(kind, m)
+
+    def _take_history(self):
+        """The sensor samples of the graph's recording, then those held (app/sensor_history.py)."""
+        held, self.held = self.held or [], None
+        n_rec, n_held, error = replay_history(self.sensors, self.history, self.sensor_topics, held)
+        if n_rec:
+            self.get_logger().info(f"sensor history: {n_rec} samples from {self.history}, then {n_held} received")
+        if error:
+            self.get_logger().warning(f"sensor history {self.history}: {error}")
 
     def on_scan(self, m):
         self.rejoin.note()
@@ -184,6 +203,8 @@ class PrealignmentNode(TlsNode):
         if not self.rejoin.closed:
             if not self.rejoin.closing():
                 return  # the graph's latched history is still coming in
+            if self.held is not None:
+                self._take_history()
             self._rejoin()
         for index in sorted(self.pending):
             stamp, arrived = self.pending[index]
