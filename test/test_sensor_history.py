@@ -31,8 +31,8 @@ def test_recorded_then_held_samples_each_once_in_order(tmp_path):
     assert [f.name for f in recordings(rec)] == ["session.mcap", "session.1.mcap"]
     held = [("imu", _imu(k)) for k in range(550, 800)]  # what the node received since it subscribed
     fed = _feed()
-    n_rec, n_held, err = replay_history(fed, rec, {"/scanner/imu": "imu"}, held)
-    assert (n_rec, n_held, err) == (700, 100, None)
+    n_rec, n_held, err, newest = replay_history(fed, rec, {"/scanner/imu": "imu"}, held)
+    assert (n_rec, n_held, err) == (700, 100, None) and newest == {"imu": M.stamp_ns(_imu(799).header)}
     ref = _feed()
     for k in range(800):
         ref.feed("imu", _imu(k))
@@ -44,5 +44,5 @@ def test_recorded_then_held_samples_each_once_in_order(tmp_path):
 
 def test_no_recording_feeds_the_held_samples(tmp_path):
     fed = _feed()
-    n_rec, n_held, err = replay_history(fed, tmp_path / "none.mcap", {"/scanner/imu": "imu"}, [("imu", _imu(0))])
+    n_rec, n_held, err, _ = replay_history(fed, tmp_path / "none.mcap", {"/scanner/imu": "imu"}, [("imu", _imu(0))])
     assert (n_rec, n_held, err) == (0, 1, None) and len(fed.stillness.t) == 1

@@ -33,10 +33,12 @@ def recordings(path: str | Path) -> list[Path]:
 
 def replay_history(
     sensors: SensorFeed, path: str | Path, topics: dict[str, str], held: list[tuple[str, object]]
-) -> tuple[int, int, str | None]:
+) -> tuple[int, int, str | None, dict[str, int]]:
     """Feed ``sensors`` the samples of the recording ``path`` on ``topics`` (recorded topic name -> kind:
     imu, mag, gnss, pressure), then the ``held`` (kind, message) samples newer than the recording's last of
-    their kind. Returns (samples from the recording, held samples fed, the first read error or None)."""
+    their kind. Returns (samples from the recording, held samples fed, the first read error or None, the
+    newest stamp fed per kind: a sample that comes in later and is not newer was fed already - the
+    recorder may have had it before the node did)."""
     newest: dict[str, int] = {}
     n_rec, error = 0, None
     for f in recordings(path):
@@ -64,4 +66,4 @@ def replay_history(
             newest[kind] = t
             sensors.feed(kind, msg)
             n_held += 1
-    return n_rec, n_held, error
+    return n_rec, n_held, error, newest

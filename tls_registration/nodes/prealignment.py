@@ -66,6 +66,7 @@ class PrealignmentNode(TlsNode):
         self.history = node_config(p).sensor_history
         self.held: list[tuple[str, object]] | None = [] if self.history else None
         self.sensor_topics: dict[str, str] = {}  # recorded topic name -> kind
+        self.history_newest: dict[str, int] = {}  # kind -> the newest sample stamp the history fed
         self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
@@ -93,17 +94,17 @@ class PrealignmentNode(TlsNode):
             self.last_imu = time.monotonic()
         if self.held is not None:
             self.held.append((kind, m))
-        else:
-            self.sensors.feed(kind, m)
+        elif not self.history_newest or M.stamp_ns(m.header) > self.history_newest.get(kind, -1):
+            self.sensors.feed(kind, m)  # (one the history fed already is not fed again)
 
     def _take_history(self):
         """The sensor samples of the graph's recording, then those held (app/sensor_history.py)."""
         held, self.held = self.held or [], None
-        n_rec, n_held, error = replay_history(self.sensors, self.history, self.sensor_topics, held)
-        if n_rec:
-            self.get_logger().info(f"sensor history: {n_rec} samples from {self.history}, then {n_held} received")
-        if error:
-            self.get_logger().warning(f"sensor history {self.history}: {error}")
+        n_rec, n_held, error, self.history_newest = replay_history(self.sensors, self.history, self.sensor_topics, held)
+        # a recording in progress has no summary yet: it is read up to where it is written (io/bags.py), so
+        # its "truncated" is the normal case; what was read is what counts
+        end = f" (read up to: {error})" if error else ""
+        self.get_logger().info(f"sensor history: {n_rec} samples from {self.history}{end}, then {n_held} received")
 
     def on_scan(self, m):
         self.rejoin.note()
