@@ -61,6 +61,9 @@ class PrealignmentNode(TlsNode):
         self.wait = PreviousScanWait(node_config(p).wait_for_previous_s)
         self.still_wait_s, self.silence_s = node_config(p).still_wait_s, node_config(p).sensor_silence_s
         self.last_imu = time.monotonic()  # when the latest IMU sample came in
+        # since when this node has been running without a stall (a starved node's timer can fire before the
+        # samples queued meanwhile are taken: its silence is not the sensors')
+        self.awake_since = self.last_flush = time.monotonic()
         # a node restarted into a running graph takes the sensor samples it missed from the graph's recording
         # (app/sensor_history.py); until its rejoin window closes it holds those it receives
         self.history = node_config(p).sensor_history
@@ -197,10 +200,14 @@ class PrealignmentNode(TlsNode):
             self.sensors.ready(stamp)
             or any(i > index for i in self.seen)
             or now - arrived >= self.still_wait_s
-            or now - max(self.last_imu, arrived) >= self.silence_s
+            or now - max(self.last_imu, arrived, self.awake_since) >= self.silence_s
         )
 
     def flush(self):
+        now = time.monotonic()
+        if now - self.last_flush > 1.0:  # the 0.2 s timer was held up: the node was starved
+            self.awake_since = now
+        self.last_flush = now
         if not self.rejoin.closed:
             if not self.rejoin.closing():
                 return  # the graph's latched history is still coming in
