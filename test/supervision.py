@@ -130,3 +130,14 @@ def pose_differences(a: dict, b: dict) -> dict[str, tuple[float, float]]:
         rot = np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
         out[k] = (float(np.linalg.norm(Ta[:3, 3] - Tb[:3, 3]) * 1e3), float(rot))
     return out
+
+
+def transport_losses(out: Path) -> list[str]:
+    """The prealignment's notes of sensor samples missing in its filter ("IMU gap ... during the carry"): on a
+    machine starved far beyond the sensor queues (io: SENSORS_KEPT) samples are lost in transport and the
+    priors cannot be those of `process`; a failed comparison says so."""
+    log = Path(out) / "logs" / "prealignment.log"
+    try:
+        return [line[:200] for line in log.read_text().splitlines() if "IMU gap" in line]
+    except OSError:
+        return []

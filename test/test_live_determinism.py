@@ -5,7 +5,7 @@ replayed through `tls-registration run` at 10x and every scan's pose must equal 
 (core/sensors.py ``StillnessTracker.window_end``) two live runs of this bag differed by 1-3 mm."""
 
 import pytest
-from supervision import Run, domain, pose_differences, poses_of
+from supervision import Run, domain, pose_differences, poses_of, transport_losses
 
 pytestmark = [pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"), pytest.mark.slow]
 
@@ -24,5 +24,5 @@ def test_a_live_replay_equals_process(demo_cut, tmp_path):
     assert {k: s for k, (s, _) in live.items()} == {k: s for k, (s, _) in offline.items()}
     diff = pose_differences(live, offline)
     assert len(diff) == len(offline) and all(s in ("registered", "flagged") for s, _ in offline.values())
-    assert max(d[0] for d in diff.values()) <= 0.1, diff
-    assert max(d[1] for d in diff.values()) <= 0.001, diff
+    worst = (max(d[0] for d in diff.values()), max(d[1] for d in diff.values()))
+    assert worst[0] <= 0.1 and worst[1] <= 0.001, (worst, diff, transport_losses(out))

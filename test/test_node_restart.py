@@ -9,7 +9,7 @@ import os
 
 import numpy as np
 import pytest
-from supervision import Run, domain, pose_differences, poses_of, wait_for
+from supervision import Run, domain, pose_differences, poses_of, transport_losses, wait_for
 
 from tls_registration.core.evaluation import relative_errors
 from tls_registration.io import messages as M
@@ -78,4 +78,5 @@ def test_sigkill_of_a_node_mid_replay(demo_cut, tmp_path, node):
     assert {k: s for k, (s, _) in live.items()} == {k: s for k, (s, _) in undisturbed.items()}
     diff = pose_differences(live, undisturbed)
     assert len(diff) == sum(T is not None for _, T in undisturbed.values()), diff
-    assert max(d[0] for d in diff.values()) <= 0.1 and max(d[1] for d in diff.values()) <= 0.001, diff
+    worst = (max(d[0] for d in diff.values()), max(d[1] for d in diff.values()))
+    assert worst[0] <= 0.1 and worst[1] <= 0.001, (worst, diff, transport_losses(out))
