@@ -17,7 +17,7 @@ after the scan, or reached the next scan's start; the other sensors reached the 
 so that it is the prior the offline command computes from the same data, whatever the timing of the
 messages; it waits at most ``still_wait_s`` after the scan came in (30 s; a crew that does not lift the
 scanner) or until no IMU sample came for ``sensor_silence_s`` (2 s: the end of the data, the last scan
-of a replay), or until a later scan came in; then the newest samples end the window.
+of a replay); then the newest samples end the window.
 Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``site.*`` (the SiteReference:
 lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``,
 ``still_wait_s``, ``sensor_silence_s``.
@@ -192,13 +192,14 @@ class PrealignmentNode(TlsNode):
         )
 
     def _data_ready(self, index: int, stamp: int, arrived: float) -> bool:
-        """Whether the prior of ``index`` may be taken now: the data determine it, a later scan came in
-        (as offline: app/offline.py ``WaitingScans``), or the wait is over (``still_wait_s`` since the scan
-        came in, or no IMU sample for ``sensor_silence_s``: the newest samples end its window)."""
+        """Whether the prior of ``index`` may be taken now: the data determine it (a later scan that came in
+        counts once the IMU has reached its start: the IMU can lag behind the scans, its queue is KEEP_ALL),
+        or the wait is over (``still_wait_s`` since the scan came in, or no IMU sample for
+        ``sensor_silence_s`` while the node ran: the IMU stopped, the newest samples end its window; offline,
+        app/offline.py ``WaitingScans``, a later scan ends it then, at the same newest sample)."""
         now = time.monotonic()
         return (
             self.sensors.ready(stamp)
-            or any(i > index for i in self.seen)
             or now - arrived >= self.still_wait_s
             or now - max(self.last_imu, arrived, self.awake_since) >= self.silence_s
         )
