@@ -96,22 +96,15 @@ def qos_events(depth: int = 100) -> QoSProfile:
 
 
 #: the queue of a sensor stream: Fast DDS's default resource limit (max_samples 5000; a deeper KEEP_LAST
-#: history is cut to it). A KEEP_LAST queue (2000, then 5000) of a prealignment node starved on a loaded
-#: 2-core machine dropped IMU samples ("IMU gap of 1.8 s during the carry"), and its prior was not the one
-#: `process` computes: the sensor topics are KEEP_ALL (:func:`qos_sensor`)
+#: history is cut to it). 5 s of a 100 Hz IMU replayed at 10x: with 2000 a prealignment node starved for
+#: 2 s on a loaded 2-core machine lost IMU samples ("IMU gap of 1.8 s during the carry"), and its prior
+#: was not the one `process` computes
 SENSORS_KEPT = 5000
 
 
 def qos_sensor(depth: int = SENSORS_KEPT) -> QoSProfile:
-    """Sensor streams (IMU at 100-200 Hz): reliable, KEEP_ALL (up to ``depth`` samples held), so that a busy
-    node loses nothing: a full queue holds the writer back instead of dropping the oldest sample (the bag
-    player waits; a live driver's own QoS decides for it)."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+    """Sensor streams (IMU at 100-200 Hz): reliable with a deep queue so a busy node loses nothing."""
+    return qos_events(depth)
 
 
 #: how many block-adjuster /tls/network/status and /tls/network/markers messages a late subscriber (the

@@ -13,9 +13,8 @@ Parameters:
 
 QoS: a topic is published with the QoS its publishers offered when it was recorded (the bag's
 ``offered_qos_profiles``, io/qos.py ``recorded_qos``): transient local when they all were (a latched topic
-stays latched on replay, with the recorded depth), else reliable volatile KEEP_ALL (nodes/common.py
-``qos_sensor``: a reader whose queue is full holds the replay back, nothing is dropped); /scanner/points
-recorded without QoS is replayed transient local with the last 4 scans kept, so
+stays latched on replay, with the recorded depth), else reliable volatile with a queue of SENSORS_KEPT
+(5000); /scanner/points recorded without QoS is replayed transient local with the last 4 scans kept, so
 that a scan_ingest restarted mid-replay gets the scans it missed (it skips those the graph already has).
 """
 
@@ -29,7 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..io.bags import BagReader
 from ..io.qos import QosSpec, recorded_qos
-from .common import TlsNode, msg_class, qos_sensor, ros_name, run
+from .common import SENSORS_KEPT, TlsNode, msg_class, qos_events, ros_name, run
 
 #: the last scans the player keeps for a scan_ingest that (re)joins mid-replay (a restart by the launcher:
 #: the scans published while it was down are delivered when it is back; it skips those it already had)
@@ -53,7 +52,7 @@ def replay_qos(specs: list[QosSpec] | None, topic: str = "") -> QoSProfile:
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
-    return qos_sensor()  # KEEP_ALL: a busy reader holds the replay back, it loses nothing
+    return qos_events(SENSORS_KEPT)  # as deep as the sensor subscriptions (a busy reader loses nothing)
 
 
 class BagPlayer(TlsNode):
@@ -109,7 +108,7 @@ class BagPlayer(TlsNode):
                         time.sleep(min(dt, 0.1))
                     if self._stop.is_set():
                         break
-                    self._publish(self.pubs[m.topic], m.data)
+                    self.pubs[m.topic].publish(m.data)
                 if not self.loop:
                     break
             self.get_logger().info("playback finished")
@@ -120,18 +119,6 @@ class BagPlayer(TlsNode):
             if self.shutdown_when_done and not self._stop.is_set():
                 time.sleep(1.0)  # let the last reliable messages go out
                 rclpy.try_shutdown()
-
-    def _publish(self, pub, data: bytes) -> None:
-        """Publish; a reader whose KEEP_ALL queue is full makes the write fail after its blocking time: the
-        replay waits for it (a replay is a function of the bag, not of how fast the readers are)."""
-        while True:
-            try:
-                pub.publish(data)
-                return
-            except Exception:
-                if self._stop.is_set() or not rclpy.ok():
-                    raise
-                time.sleep(0.01)
 
     def _wait_for_subscribers(self):
         if self.wait_subs > 0:
