@@ -193,7 +193,7 @@ class PrealignmentNode(TlsNode):
 
     def _data_ready(self, index: int, stamp: int, arrived: float) -> bool:
         """Whether the prior of ``index`` may be taken now: the data determine it (a later scan that came in
-        counts once the IMU has reached its start: the IMU can lag behind the scans, its queue is KEEP_ALL),
+        counts once the IMU has reached its start: the IMU can lag behind the scans by a queue's worth),
         or the wait is over (``still_wait_s`` since the scan came in, or no IMU sample for
         ``sensor_silence_s`` while the node ran: the IMU stopped, the newest samples end its window; offline,
         app/offline.py ``WaitingScans``, a later scan ends it then, at the same newest sample)."""
