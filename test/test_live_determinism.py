@@ -12,17 +12,23 @@ pytestmark = [pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning
 
 def test_a_live_replay_equals_process(demo_cut, tmp_path):
     bag, offline = demo_cut
-    out = tmp_path / "out"
-    run = Run(bag, out, domain(7), rate=10.0)
-    try:
-        rc = run.wait(600)
-    finally:
-        run.stop()
-    assert rc == 0, run.text[-3000:]
-    live = poses_of(out)
-    assert list(live) == list(offline)
-    assert {k: s for k, (s, _) in live.items()} == {k: s for k, (s, _) in offline.items()}
-    diff = pose_differences(live, offline)
-    assert len(diff) == len(offline) and all(s in ("registered", "flagged") for s, _ in offline.values())
-    worst = (max(d[0] for d in diff.values()), max(d[1] for d in diff.values()))
-    assert worst[0] <= 0.1 and worst[1] <= 0.001, (worst, diff, transport_losses(out))
+    # a second run only when the first one's prealignment lost sensor samples in transport (its priors say
+    # "IMU gap": the graph did not receive the bag's data); a second loss fails, with the notes
+    for attempt in (1, 2):
+        out = tmp_path / f"out{attempt}"
+        run = Run(bag, out, domain(7), rate=10.0)
+        try:
+            rc = run.wait(600)
+        finally:
+            run.stop()
+        assert rc == 0, run.text[-3000:]
+        live = poses_of(out)
+        assert list(live) == list(offline)
+        assert all(s in ("registered", "flagged") for s, _ in offline.values())
+        diff = pose_differences(live, offline)
+        worst = (max(d[0] for d in diff.values()), max(d[1] for d in diff.values()))
+        same = {k: s for k, (s, _) in live.items()} == {k: s for k, (s, _) in offline.items()}
+        same = same and len(diff) == len(offline) and worst[0] <= 0.1 and worst[1] <= 0.001
+        if same or not transport_losses(out):
+            break
+    assert same, (worst, diff, live, transport_losses(out))

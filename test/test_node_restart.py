@@ -42,11 +42,37 @@ NODES = (
 )
 
 
+def _compare(out, undisturbed) -> tuple[bool, str]:
+    """Whether the run in ``out`` has the statuses and poses of the undisturbed run (0.1 mm, 0.001 deg),
+    and what differs."""
+    live = poses_of(out)
+    if {k: s for k, (s, _) in live.items()} != {k: s for k, (s, _) in undisturbed.items()}:
+        return False, f"statuses {[(k, s) for k, (s, _) in live.items()]}"
+    diff = pose_differences(live, undisturbed)
+    if len(diff) != sum(T is not None for _, T in undisturbed.values()):
+        return False, f"placed scans {sorted(diff)}"
+    worst = (max(d[0] for d in diff.values()), max(d[1] for d in diff.values()))
+    return worst[0] <= 0.1 and worst[1] <= 0.001, f"max {worst[0]:.4f} mm, {worst[1]:.5f} deg: {diff}"
+
+
 @pytest.mark.parametrize("node", NODES)
 def test_sigkill_of_a_node_mid_replay(demo_cut, tmp_path, node):
     bag, undisturbed = demo_cut
     assert len(undisturbed) == N_SCANS
-    out = tmp_path / "out"
+    # a second run only when the first one's prealignment lost sensor samples in transport (its priors
+    # say "IMU gap"): the graph then did not receive the bag's data (a machine starved far beyond the
+    # sensor queues), and the comparison says nothing about the code; a second loss fails, with the notes
+    for attempt in (1, 2):
+        out = tmp_path / f"out{attempt}"
+        same, why = _killed_run(bag, out, node, undisturbed)
+        if same or not transport_losses(out):
+            break
+    assert same, (why, transport_losses(out))
+
+
+def _killed_run(bag, out, node, undisturbed) -> tuple[bool, str]:
+    """One replay with ``node`` killed mid-run: the launcher's and the outputs' checks, then
+    :func:`_compare` with the undisturbed run."""
     # the prealignment restarted takes the sensor samples it missed from the graph's recording
     run = Run(bag, out, domain(20 + len(node)), rate=10.0, record=node == "prealignment")
     try:
@@ -73,10 +99,4 @@ def test_sigkill_of_a_node_mid_replay(demo_cut, tmp_path, node):
     t = np.array([e[0] for e in errs.values()])
     r = np.array([e[1] for e in errs.values()])
     assert np.sqrt(np.mean(t**2)) <= 0.005 and np.sqrt(np.mean(r**2)) <= 0.02, (t, r)
-    # the same statuses and poses as the undisturbed run
-    live = poses_of(out)
-    assert {k: s for k, (s, _) in live.items()} == {k: s for k, (s, _) in undisturbed.items()}
-    diff = pose_differences(live, undisturbed)
-    assert len(diff) == sum(T is not None for _, T in undisturbed.values()), diff
-    worst = (max(d[0] for d in diff.values()), max(d[1] for d in diff.values()))
-    assert worst[0] <= 0.1 and worst[1] <= 0.001, (worst, diff, transport_losses(out))
+    return _compare(out, undisturbed)
