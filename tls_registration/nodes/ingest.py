@@ -122,20 +122,7 @@ class ScanIngestNode(TlsNode):
             # the scans the graph already has (a latched scan topic delivers them again): skipped by stamp
             self.had_stamps = set(self.graph.stamps)
             self.get_logger().info(f"rejoined the running graph: scan ids continue at {scan_id(self.next_index)}")
-        self._held_in_stamp_order()
         return True
-
-    def _held_in_stamp_order(self):
-        """The scans held during the rejoin window in acquisition order: the player's latched scans (taken on
-        a second subscription once it is offered) can come after a newer scan on the live one, and ids go in
-        stamp order as in an undisturbed run (a stable sort: chunks of one scan keep their order; a message
-        that could not be decoded keeps its place behind the one before it)."""
-        keyed, last = [], -1
-        for k, item in enumerate(self.held):
-            last = last if isinstance(item, _Undecodable) else M.stamp_ns(item.header)
-            keyed.append((last, k, item))
-        self.held.clear()
-        self.held.extend(item for _, _, item in sorted(keyed, key=lambda e: (e[0], e[1])))
 
     def _take_held(self):
         if self.held and self._rejoined():
