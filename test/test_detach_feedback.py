@@ -167,6 +167,10 @@ def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
         pending={6: (1, time.monotonic())},
         seen=[5, 6],
         published={},
+        last_flush=time.monotonic(),
+        awake_since=time.monotonic(),
+        held=None,
+        _data_ready=lambda *a: True,  # the scan's still window is over (test_stillness.py tests that wait)
         wait=PreviousScanWait(1e9),
         sensors=SimpleNamespace(prior=lambda i, st: published.append(i) or pre.prior_for_scan(i, st)),
         pub_rel=lambda m: None,
