@@ -1,8 +1,9 @@
 """Live fault (issue 22): SIGKILL of a node mid-replay -> the launcher restarts it and says so, the
 restarted node rebuilds its state from the graph's latched topics, and the run completes with every scan
 final, no scan lost, and the registered scans on the ground truth as in an undisturbed run (test_graph_e2e:
-RMS <= 5 mm, 0.02 deg). Poses are not compared with another graph run at 0.1 mm: two undisturbed graph
-runs already differ by up to a few mm (the prealignment's still window depends on message timing;
+RMS <= 5 mm, 0.02 deg). The nodes of NODES are killed in turn in one run, each once the one before it is back
+and has worked. Poses are not compared with another graph run at 0.1 mm: two undisturbed graph runs
+already differ by up to a few mm (the prealignment's still window depends on message timing;
 docs/ARCHITECTURE.md "Supervision"); test_rejoin.py checks the rebuilt state deterministically."""
 
 import json
@@ -17,12 +18,16 @@ from tls_registration.io import messages as M
 from tls_registration.io.bags import BagReader
 
 pytestmark = [pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"), pytest.mark.slow]
-N_SCANS = 5
 
-
-@pytest.fixture(scope="module")
-def bag(tmp_path_factory):
-    return cut_demo(tmp_path_factory.mktemp("restart") / "cut.mcap", N_SCANS)
+#: every node in turn with TLS_FULL_FAULTS=1 (issue 22's Must-show); by default the two that keep the most
+#: state (the ICP's references, the filter's carry), so that the suite stays short
+NODES = (
+    ["icp_registration", "block_adjuster", "prealignment", "scan_ingest"]
+    if os.environ.get("TLS_FULL_FAULTS") == "1"
+    else ["icp_registration", "prealignment"]
+)
+#: two scans final before the first kill, one more after each restart, and two still to come after the last
+N_SCANS = len(NODES) + 4
 
 
 def _done(out) -> int:
@@ -32,36 +37,41 @@ def _done(out) -> int:
         return 0
 
 
-def _ingested(out) -> int:
+@pytest.fixture(scope="module")
+def faulted_run(tmp_path_factory):
+    """One graph run in which every node of NODES is SIGKILLed in turn, mid-replay: the first once two scans
+    are final; each next one once the previous is back (its restart announced) and has worked (one more scan
+    final since its kill). One run serves every node's test (a graph run per node took about 35 s each)."""
+    tmp = tmp_path_factory.mktemp("restart")
+    bag = cut_demo(tmp / "cut.mcap", N_SCANS)
+    out = tmp / "out"
+    run = Run(bag, out, domain(20), rate=10.0)
+    killed = {}
     try:
-        return len(json.loads((out / "poses.json").read_text())["scans"])
-    except (OSError, ValueError, KeyError):
-        return 0
-
-
-#: every node in turn with TLS_FULL_FAULTS=1 (issue 22's Must-show; about 35 s each); by default the two that
-#: keep the most state (the ICP's references, the filter's carry), so that the suite stays short
-NODES = (
-    ["icp_registration", "block_adjuster", "prealignment", "scan_ingest"]
-    if os.environ.get("TLS_FULL_FAULTS") == "1"
-    else ["icp_registration", "prealignment"]
-)
-
-
-@pytest.mark.parametrize("node", NODES)
-def test_sigkill_of_a_node_mid_replay(bag, tmp_path, node):
-    out = tmp_path / "out"
-    run = Run(bag, out, domain(20 + len(node)), rate=10.0)
-    try:
-        # mid-run: two scans final, the rest still to come (the front nodes: as soon as a scan is in)
-        wait_for(lambda: _done(out) >= 2, 400, "two scans done")
-        pid = run.kill_node(node)
+        for k, node in enumerate(NODES):
+            if k:
+                prev = NODES[k - 1]
+                wait_for(lambda prev=prev: f"{prev} restarted" in run.text, 120, f"{prev} restarted")
+            wait_for(lambda k=k: _done(out) >= 2 + k, 400, f"{2 + k} scans done")
+            killed[node] = run.kill_node(node)
         rc = run.wait(600)
     finally:
         run.stop()
+    return run, rc, killed, bag, out
+
+
+@pytest.mark.parametrize("node", NODES)
+def test_sigkill_of_a_node_mid_replay(faulted_run, node):
+    run, rc, killed, _, _ = faulted_run
     assert rc == 0, run.text[-3000:]
     assert f"{node} died (killed by SIGKILL)" in run.text and f"{node} restarted (restart 1 of 3" in run.text
-    assert run.pids()[node] != pid
+    assert run.pids()[node] != killed[node]
+
+
+def test_the_faulted_run_completes_on_the_ground_truth(faulted_run):
+    """After the kills: every scan final, none lost, the registered scans on the ground truth."""
+    run, rc, _, bag, out = faulted_run
+    assert rc == 0, run.text[-3000:]
     scans = json.loads((out / "poses.json").read_text())["scans"]
     assert [s["id"] for s in scans] == [f"scan_{i:04d}" for i in range(N_SCANS)], scans  # none lost
     assert all(s["status"] != "pending" and s["reason"] for s in scans)
