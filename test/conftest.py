@@ -58,3 +58,38 @@ def demo_graph(tmp_path_factory):
     finally:
         run.stop()
 
+
+def _mapped_shm() -> set[str]:
+    """Names of the /dev/shm files some live process has mapped."""
+    names = set()
+    for maps in Path("/proc").glob("[0-9]*/maps"):
+        try:
+            text = maps.read_text()
+        except OSError:  # the process ended meanwhile, or is not ours to read
+            continue
+        names.update(line.rsplit("/", 1)[1] for line in text.splitlines() if "/dev/shm/fastdds_" in line)
+    return names
+
+
+@pytest.fixture(scope="session", autouse=True)
+def release_fast_dds_segments():
+    """Fast DDS gives each participant a 256 MiB shared-memory segment (resources/fastdds_local.xml); a node
+    that dies by SIGKILL (test_node_restart, test_supervision, test_recorder_crash) leaves its segment in
+    /dev/shm, held in RAM until reboot: run after run, the machine ran out of memory. At the end of the
+    session every segment made during it that no live process maps any more is removed."""
+    import re
+    import time
+
+    t0 = time.time()
+    yield
+    shm = Path("/dev/shm")
+    if not shm.is_dir():
+        return
+    mapped = _mapped_shm()
+    for f in shm.glob("fastdds_*"):
+        base = re.match(r"fastdds_[0-9a-f]{16}", f.name)
+        try:
+            if base and base.group(0) not in mapped and f.stat().st_mtime >= t0:
+                f.unlink()
+        except OSError:
+            pass
