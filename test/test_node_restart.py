@@ -2,7 +2,7 @@
 restarted node rebuilds its state from the graph's latched topics, and the run completes with every scan
 final, no scan lost, and the registered scans on the ground truth as in an undisturbed run (test_graph_e2e:
 RMS <= 5 mm, 0.02 deg). The nodes of NODES are killed in turn in one run, each once the one before it is back
-and has worked. Poses are not compared with another graph run at 0.1 mm: two undisturbed graph runs
+(restarted and rejoined). Poses are not compared with another graph run at 0.1 mm: two undisturbed graph runs
 already differ by up to a few mm (the prealignment's still window depends on message timing;
 docs/ARCHITECTURE.md "Supervision"); test_rejoin.py checks the rebuilt state deterministically."""
 
@@ -26,7 +26,7 @@ NODES = (
     if os.environ.get("TLS_FULL_FAULTS") == "1"
     else ["icp_registration", "prealignment"]
 )
-#: two scans final before the first kill, one more after each restart, and two still to come after the last
+#: two scans final before the first kill, the others killed in turn while the rest come in
 N_SCANS = len(NODES) + 4
 
 
@@ -37,27 +37,38 @@ def _done(out) -> int:
         return 0
 
 
+def _back(out, node: str, offset: int) -> bool:
+    """Whether the restarted ``node`` is up: it wrote to its log since the kill (``offset``: the log's size
+    then) and, the nodes that announce it, rejoined the running graph (nodes/rejoin.py)."""
+    try:
+        new = (out / "logs" / f"{node}.log").read_bytes()[offset:].decode(errors="replace")
+    except OSError:
+        return False
+    return "rejoined the running graph" in new if node != "block_adjuster" else bool(new.strip())
+
+
 @pytest.fixture(scope="module")
 def faulted_run(tmp_path_factory):
     """One graph run in which every node of NODES is SIGKILLed in turn, mid-replay: the first once two scans
-    are final; each next one once the previous is back (its restart announced) and has worked (one more scan
-    final since its kill). One run serves every node's test (a graph run per node took about 35 s each)."""
+    are final, each next one as soon as the one before is back (restarted and rejoined). One run serves every
+    node's test (a graph run per node took about 35 s each)."""
     tmp = tmp_path_factory.mktemp("restart")
     bag = cut_demo(tmp / "cut.mcap", N_SCANS)
     out = tmp / "out"
     run = Run(bag, out, domain(20), rate=10.0)
     killed = {}
     try:
+        wait_for(lambda: _done(out) >= 2, 400, "two scans done")
         for k, node in enumerate(NODES):
             if k:
-                prev = NODES[k - 1]
-                wait_for(lambda prev=prev: f"{prev} restarted" in run.text, 120, f"{prev} restarted")
-            wait_for(lambda k=k: _done(out) >= 2 + k, 400, f"{2 + k} scans done")
-            killed[node] = run.kill_node(node)
+                prev, offset = NODES[k - 1], killed[NODES[k - 1]][1]
+                wait_for(lambda prev=prev, o=offset: _back(out, prev, o), 120, f"{prev} back")
+            log = out / "logs" / f"{node}.log"
+            killed[node] = (run.kill_node(node), log.stat().st_size if log.exists() else 0)
         rc = run.wait(600)
     finally:
         run.stop()
-    return run, rc, killed, bag, out
+    return run, rc, {n: pid for n, (pid, _) in killed.items()}, bag, out
 
 
 @pytest.mark.parametrize("node", NODES)
