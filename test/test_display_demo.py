@@ -4,15 +4,25 @@ by less than the required stationing accuracy. The demo's link scan_0003 -> scan
 snooping at |w| = 3.30 against 3.29; putting it back moves scans 3 and 5 by less than 0.1 mm."""
 
 import re
+from pathlib import Path
 
 import pytest
 
+from tls_registration.app.offline import process_bag
 from tls_registration.display.replay import load
+
+REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
-def demo(demo_offline):
-    _, out = demo_offline  # process of the demo bag with config/small_interior.yaml (conftest.py, shared)
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    process_bag(
+        str(REPO / "bags" / "demo_two_rooms.mcap"),
+        str(out),
+        params_file=str(REPO / "config" / "small_interior.yaml"),
+        progress=False,
+    )
     st, clouds = load(out / "session.mcap")
     return st.snapshot(), out
 
