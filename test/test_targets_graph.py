@@ -86,6 +86,10 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
                 and node.count_publishers("/tls/targets") >= 1
             ),
         ), "nodes did not come up"
+        # the scan first, as the graph has it (a prior already on the graph before the scan would tell a
+        # starting scan_ingest that it rejoined a running graph, nodes/rejoin.py: it would skip the scan)
+        pubs["/scanner/points"].publish(M.serialize(cloud, M.POINTCLOUD2))
+        assert spin(60, lambda: targets), "no targets from scan_ingest"
         # what prealignment and icp_registration would publish for the first scan (the datum)
         pubs["/tls/prealignment"].publish(
             M.serialize(M.odometry(scan.stamp_ns, "project", "scan_0000", T, np.zeros((6, 6))), M.ODOMETRY)
@@ -103,7 +107,6 @@ def test_targets_reach_the_block_adjuster_and_its_table(tmp_path):
                 M.DIAGNOSTIC_ARRAY,
             )
         )
-        pubs["/scanner/points"].publish(M.serialize(cloud, M.POINTCLOUD2))
         assert spin(60, lambda: targets and (table() or {}).get("ok")), (
             "no table: "
             + str(table())
