@@ -11,14 +11,12 @@ from __future__ import annotations
 import json
 import math
 
-import laspy
 import numpy as np
 import pytest
-from pyproj import CRS
+from test_georeferenced_run import las_export_in_crs
 
 from tls_registration.app.offline import process_bag
 from tls_registration.core.transforms import delta
-from tls_registration.io.export import export_result
 from tls_registration.sim.georeferenced import georeferenced_campaign
 
 N = 4
@@ -73,12 +71,7 @@ def test_residual_table_in_the_crs(run):
 
 def test_las_export_in_the_crs(run, tmp_path):
     r, s, out = run
-    info = export_result(out, "las", tmp_path / "g.las", crs="EPSG:25832", bag=r.bag, voxel=0.2)
-    las = laspy.read(str(tmp_path / "g.las"))
-    assert CRS(las.header.parse_crs()).to_epsg() == 25832 and "levelled first scan" in info["transformation"]
-    xyz = np.column_stack([las.x, las.y, las.z])
-    t = r.truth_in_crs()
-    assert np.all(xyz.min(axis=0)[:2] < t.min(axis=0)[:2]) and np.all(xyz.max(axis=0)[:2] > t.max(axis=0)[:2])
+    assert "levelled first scan" in las_export_in_crs(r, out, tmp_path / "g.las")["transformation"]
 
 
 def test_one_control_point_is_not_applied(tmp_path):

@@ -60,14 +60,21 @@ def test_residual_tables_of_control_and_check_points(run):
     assert "Check points (not in the adjustment)" in html and "Datum:</b> the control points" in html
 
 
-def test_las_export_carries_the_crs(run, tmp_path):
-    r, s, out = run
-    info = export_result(out, "las", tmp_path / "g.las", crs="EPSG:25832", bag=r.bag, voxel=0.2)
-    las = laspy.read(str(tmp_path / "g.las"))
-    assert CRS(las.header.parse_crs()).to_epsg() == 25832 and "EPSG:25832" in info["transformation"]
+def las_export_in_crs(r, out, path) -> dict:
+    """The merged LAS export of the run in ``out`` in EPSG:25832, read back by laspy: the CRS pyproj reads from
+    its WKT is that one, and its points span the true scan positions in the CRS. Returns the export's info."""
+    info = export_result(out, "las", path, crs="EPSG:25832", bag=r.bag, voxel=0.2)
+    las = laspy.read(str(path))
+    assert CRS(las.header.parse_crs()).to_epsg() == 25832
     xyz = np.column_stack([las.x, las.y, las.z])
     t = r.truth_in_crs()
     assert np.all(xyz.min(axis=0)[:2] < t.min(axis=0)[:2]) and np.all(xyz.max(axis=0)[:2] > t.max(axis=0)[:2])
+    return info
+
+
+def test_las_export_carries_the_crs(run, tmp_path):
+    r, s, out = run
+    assert "EPSG:25832" in las_export_in_crs(r, out, tmp_path / "g.las")["transformation"]
 
 
 def test_control_role_needs_the_site_crs(run, tmp_path):

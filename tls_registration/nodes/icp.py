@@ -188,8 +188,7 @@ class IcpRegistrationNode(TlsNode):
             self.get_logger().info(f"{p.name} (attempt {outcome.attempt}): {p.result.summary()}")
         if outcome.accepted:
             self.wait.failed.discard(index)
-        for o in icp_outputs(index, outcome, stamp).outputs:
-            (self.pub_reg if o.topic == "/tls/registrations" else self.pub_status)(o.msg)
+        _send_outcome(self, index, outcome, stamp)
 
     def step(self):
         """Register every scan that has both its cloud and its prior, in index order; first the scans to
@@ -224,8 +223,14 @@ class IcpRegistrationNode(TlsNode):
                 self.get_logger().info(f"{p.name}: {p.result.summary()}")
             if not outcome.datum and not outcome.accepted:
                 self.wait.failed.add(index)
-            for o in icp_outputs(index, outcome, stamp).outputs:
-                (self.pub_reg if o.topic == "/tls/registrations" else self.pub_status)(o.msg)
+            _send_outcome(self, index, outcome, stamp)
+
+
+def _send_outcome(node, index: int, outcome, stamp: int) -> None:
+    """The messages of a registration outcome (app/records.py ``icp_outputs``) on /tls/registrations and
+    /tls/network/status: a new scan's and a scan registered again alike."""
+    for o in icp_outputs(index, outcome, stamp).outputs:
+        (node.pub_reg if o.topic == "/tls/registrations" else node.pub_status)(o.msg)
 
 
 def main(args=None):

@@ -113,12 +113,7 @@ class PrealignmentNode(TlsNode):
         earlier = self.published.get(index)
         if earlier is None:
             return
-        prior = self.sensors.retry_prior(earlier, T, C)
-        self.published[index] = prior
-        relative, absolute, status = prior_outputs(prior.stamp_ns, index, prior)
-        self.pub_rel(relative.msg)
-        self.pub(absolute.msg)
-        self.pub_status(status.msg)
+        _send_prior(self, index, earlier.stamp_ns, self.sensors.retry_prior(earlier, T, C))
         self.get_logger().info(f"{scan_id(index)}: manual prealignment from the crew: new prior published")
 
     def _rejoin(self):
@@ -188,12 +183,18 @@ class PrealignmentNode(TlsNode):
                 continue
             if self.rejoined and prior.relative_to is None and any(i < index for i in self.graph.adjusted):
                 prior = self._after_restart(index, prior)
-            self.published[index] = prior
-            relative, absolute, status = prior_outputs(stamp, index, prior)
-            self.pub_rel(relative.msg)
-            self.pub(absolute.msg)
-            self.pub_status(status.msg)
+            _send_prior(self, index, stamp, prior)
             self.get_logger().info(f"{scan_id(index)}: prior published ({prior_note(prior)})")
+
+
+def _send_prior(node, index: int, stamp: int, prior) -> None:
+    """A scan's prior out (app/records.py ``prior_outputs``: relative, absolute, status record) and kept as
+    the latest sent of it: a new scan's and the crew's manual prealignment of a scan alike."""
+    node.published[index] = prior
+    relative, absolute, status = prior_outputs(stamp, index, prior)
+    node.pub_rel(relative.msg)
+    node.pub(absolute.msg)
+    node.pub_status(status.msg)
 
 
 def main(args=None):
