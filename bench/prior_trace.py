@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     log: list[dict] = []
 
     def traced(self, index, stamp_ns):
-        end = self.stillness.still_end(stamp_ns)
+        end = self.stillness.still_end(stamp_ns, self._next_start(stamp_ns))
         pr = made(self, index, stamp_ns)
         row = {"scan": index, "still_s": None if end is None else (end - stamp_ns) / 1e9}
         if getattr(pr, "T_relative", None) is not None and index in truth and pr.relative_to in truth:

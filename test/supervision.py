@@ -29,8 +29,9 @@ def cut_demo(path: Path, n_scans: int) -> Path:
 
 
 def domain(offset: int) -> str:
-    """A ROS domain of this helper's range (120-139), different per test."""
-    return str(120 + offset % 20)
+    """A ROS domain of the range 120-139 (``TLS_TEST_DOMAIN_BASE`` moves it: two sessions of the suite on one
+    machine must not share one, or their graphs hear each other), different per test."""
+    return str(int(os.environ.get("TLS_TEST_DOMAIN_BASE", "120")) + offset % 20)
 
 
 def alive(pid: int) -> bool:
@@ -100,3 +101,43 @@ def wait_for(pred, timeout: float, what: str, step: float = 0.2):
             return v
         time.sleep(step)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def poses_of(out: Path) -> dict[str, tuple[str, object]]:
+    """poses.json of a run: scan id -> (status, 4x4 T_project_scan as a numpy array or None)."""
+    import json
+
+    import numpy as np
+
+    scans = json.loads((Path(out) / "poses.json").read_text())["scans"]
+    return {
+        s["id"]: (s["status"], None if s.get("T_project_scan") is None else np.array(s["T_project_scan"], float))
+        for s in scans
+    }
+
+
+def pose_differences(a: dict, b: dict) -> dict[str, tuple[float, float]]:
+    """Per scan placed in both: (translation difference mm, rotation difference deg) between two
+    :func:`poses_of` results."""
+    import numpy as np
+
+    out = {}
+    for k in sorted(set(a) & set(b)):
+        Ta, Tb = a[k][1], b[k][1]
+        if Ta is None or Tb is None:
+            continue
+        R = Ta[:3, :3].T @ Tb[:3, :3]
+        rot = np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+        out[k] = (float(np.linalg.norm(Ta[:3, 3] - Tb[:3, 3]) * 1e3), float(rot))
+    return out
+
+
+def transport_losses(out: Path) -> list[str]:
+    """The prealignment's notes of sensor samples missing in its filter ("IMU gap ... during the carry"): on a
+    machine starved far beyond the sensor queues (io: SENSORS_KEPT) samples are lost in transport and the
+    priors cannot be those of `process`; a failed comparison says so."""
+    log = Path(out) / "logs" / "prealignment.log"
+    try:
+        return [line[:200] for line in log.read_text().splitlines() if "IMU gap" in line]
+    except OSError:
+        return []

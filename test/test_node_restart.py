@@ -1,16 +1,15 @@
 """Live fault (issue 22): SIGKILL of a node mid-replay -> the launcher restarts it and says so, the
 restarted node rebuilds its state from the graph's latched topics, and the run completes with every scan
-final, no scan lost, and the registered scans on the ground truth as in an undisturbed run (test_graph_e2e:
-RMS <= 5 mm, 0.02 deg). Poses are not compared with another graph run at 0.1 mm: two undisturbed graph
-runs already differ by up to a few mm (the prealignment's still window depends on message timing;
-docs/ARCHITECTURE.md "Supervision"); test_rejoin.py checks the rebuilt state deterministically."""
+final, no scan lost, and the same poses as an undisturbed run within 0.1 mm and 0.001 deg. The undisturbed
+run is `process` on the same bag (conftest.py ``demo_cut``): an undisturbed live replay equals it
+(test_live_determinism.py), so one offline run serves every fault case."""
 
 import json
 import os
 
 import numpy as np
 import pytest
-from supervision import Run, cut_demo, domain, wait_for
+from supervision import Run, domain, pose_differences, poses_of, transport_losses, wait_for
 
 from tls_registration.core.evaluation import relative_errors
 from tls_registration.io import messages as M
@@ -18,11 +17,6 @@ from tls_registration.io.bags import BagReader
 
 pytestmark = [pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"), pytest.mark.slow]
 N_SCANS = 5
-
-
-@pytest.fixture(scope="module")
-def bag(tmp_path_factory):
-    return cut_demo(tmp_path_factory.mktemp("restart") / "cut.mcap", N_SCANS)
 
 
 def _done(out) -> int:
@@ -48,10 +42,39 @@ NODES = (
 )
 
 
+def _compare(out, undisturbed) -> tuple[bool, str]:
+    """Whether the run in ``out`` has the statuses and poses of the undisturbed run (0.1 mm, 0.001 deg),
+    and what differs."""
+    live = poses_of(out)
+    if {k: s for k, (s, _) in live.items()} != {k: s for k, (s, _) in undisturbed.items()}:
+        return False, f"statuses {[(k, s) for k, (s, _) in live.items()]}"
+    diff = pose_differences(live, undisturbed)
+    if len(diff) != sum(T is not None for _, T in undisturbed.values()):
+        return False, f"placed scans {sorted(diff)}"
+    worst = (max(d[0] for d in diff.values()), max(d[1] for d in diff.values()))
+    return worst[0] <= 0.1 and worst[1] <= 0.001, f"max {worst[0]:.4f} mm, {worst[1]:.5f} deg: {diff}"
+
+
 @pytest.mark.parametrize("node", NODES)
-def test_sigkill_of_a_node_mid_replay(bag, tmp_path, node):
-    out = tmp_path / "out"
-    run = Run(bag, out, domain(20 + len(node)), rate=10.0)
+def test_sigkill_of_a_node_mid_replay(demo_cut, tmp_path, node):
+    bag, undisturbed = demo_cut
+    assert len(undisturbed) == N_SCANS
+    # a second run only when the first one's prealignment lost sensor samples in transport (its priors
+    # say "IMU gap"): the graph then did not receive the bag's data (a machine starved far beyond the
+    # sensor queues), and the comparison says nothing about the code; a second loss fails, with the notes
+    for attempt in (1, 2):
+        out = tmp_path / f"out{attempt}"
+        same, why = _killed_run(bag, out, node, undisturbed)
+        if same or not transport_losses(out):
+            break
+    assert same, (why, transport_losses(out))
+
+
+def _killed_run(bag, out, node, undisturbed) -> tuple[bool, str]:
+    """One replay with ``node`` killed mid-run: the launcher's and the outputs' checks, then
+    :func:`_compare` with the undisturbed run."""
+    # the prealignment restarted takes the sensor samples it missed from the graph's recording
+    run = Run(bag, out, domain(20 + len(node)), rate=10.0, record=node == "prealignment")
     try:
         # mid-run: two scans final, the rest still to come (the front nodes: as soon as a scan is in)
         wait_for(lambda: _done(out) >= 2, 400, "two scans done")
@@ -76,3 +99,4 @@ def test_sigkill_of_a_node_mid_replay(bag, tmp_path, node):
     t = np.array([e[0] for e in errs.values()])
     r = np.array([e[1] for e in errs.values()])
     assert np.sqrt(np.mean(t**2)) <= 0.005 and np.sqrt(np.mean(r**2)) <= 0.02, (t, r)
+    return _compare(out, undisturbed)

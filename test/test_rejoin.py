@@ -1,10 +1,10 @@
 """A node (re)started into a running graph rebuilds its state from what the others keep latched
 (nodes/rejoin.py) and then computes what the node it replaces would have computed.
 
-The graph is not replayed live here (its run-to-run spread, docs/ARCHITECTURE.md "Supervision", would
-hide the comparison): a recorded graph session is published by this test, transient local as the stages
-publish it, into a fresh node, up to the moment the original node produced its result; the fresh node's
-result must be the original's within 0.1 mm.
+The graph is not replayed live here (a replay cannot start the fresh node at a chosen moment; the live
+SIGKILL runs are test_node_restart.py): a recorded graph session is published by this test, transient
+local as the stages publish it, into a fresh node, up to the moment the original node produced its result;
+the fresh node's result must be the original's within 0.1 mm.
 """
 
 import json

@@ -34,11 +34,59 @@ INPUT_TOPICS = {
 }
 
 
+class WaitingScans:
+    """The ingested scans whose prior the sensor data do not determine yet (app/sensor_feed.py
+    ``SensorFeed.ready``: the IMU has not shown the motion after the scan), in arrival order, as the graph
+    holds them: a scan is ingested and has its id when it comes in (the scan_ingest node), and goes on
+    to the prior, the ICP and the adjustment (the prealignment node) once the data determine its prior,
+    once a later scan has been ingested, or at the end of the bag. A scan that fails its ingest ends at
+    once and is no later scan for the others (the prealignment node never sees it)."""
+
+    def __init__(self, session: Session):
+        self.session = session
+        self.scans: list[tuple[object, int]] = []  # (IngestResult, points in)
+
+    def add(self, msg, stamp_ns: int, frame_id: str) -> list[Output]:
+        """A complete scan in: ingested now; if that fails, its failure, else those before it go on (a
+        later scan came in), then it if its prior is determined."""
+        index = self.session.new_index()
+        try:
+            res, n_in = self.session.ingest_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
+        except Exception as e:
+            return _ingest_error(self.session, index, stamp_ns, e)
+        if not res.ok:
+            try:
+                return self.session.register_ingested(res, n_in)  # its ingest records and its failure
+            except Exception as e:
+                return _ingest_error(self.session, index, stamp_ns, e)
+        outs = self.release(force=True)
+        self.scans.append((res, n_in))
+        self.session.sensors.note_scan(res.scan.stamp_ns)
+        return outs + self.release()
+
+    def release(self, force: bool = False) -> list[Output]:
+        """The waiting scans whose prior is determined (all of them with ``force``), through the session."""
+        outs: list[Output] = []
+        while self.scans and (force or self.session.sensors.ready(self.scans[0][0].scan.stamp_ns)):
+            res, n_in = self.scans.pop(0)
+            try:
+                outs += self.session.register_ingested(res, n_in)
+            except Exception as e:  # never the run (as before on_cloud was split)
+                outs += _ingest_error(self.session, res.scan.index, res.scan.stamp_ns, e)
+        return outs
+
+
 def _points(
-    session: Session, assembler: ChunkAssembler, msg, log_time_ns: int, stamps: StampCheck | None = None
+    session: Session,
+    assembler: ChunkAssembler,
+    msg,
+    log_time_ns: int,
+    stamps: StampCheck | None = None,
+    waiting: WaitingScans | None = None,
 ) -> list[Output]:
     """One /scanner/points message: a whole scan, or a chunk (frame '<frame>#chunk=i/n') that completes
-    one. A scan gets its id when it is complete (or has failed), as in the scan_ingest node. A message
+    one. A scan gets its id when it is complete (or has failed), as in the scan_ingest node; a complete
+    scan goes on when its prior is determined (``waiting``; None: at once). A message
     without a usable header fails as a scan of its own (never an exception), and so does one whose
     stamp is an outlier against the sensor clock (core/stamps.py)."""
     try:
@@ -64,18 +112,25 @@ def _points(
             return outs
         if isinstance(r, ChunkFailure):
             return outs + session.fail(session.new_index(), r.stamp_ns, r.reason, "scan_ingest")
-        return outs + _cloud(session, r.msg, r.stamp_ns, r.frame)
-    return _cloud(session, msg, stamp_ns, frame_id)
+        return outs + _complete(session, r.msg, r.stamp_ns, r.frame, waiting)
+    return _complete(session, msg, stamp_ns, frame_id, waiting)
 
 
-def _cloud(session: Session, msg, stamp_ns: int, frame_id: str) -> list[Output]:
-    """A whole scan into the session; an unforeseen error in its ingest fails this scan with the error
-    (one line), never the run."""
+def _complete(session: Session, msg, stamp_ns: int, frame_id: str, waiting: WaitingScans | None) -> list[Output]:
+    """A whole scan into the session (``waiting``: held until its prior is determined; None: at once); an
+    unforeseen error in its ingest fails this scan with the error (one line), never the run."""
+    if waiting is not None:
+        return waiting.add(msg, stamp_ns, frame_id)
     index = session.new_index()
+    session.sensors.note_scan(stamp_ns)
     try:
         return session.on_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
     except Exception as e:
-        return session.fail(index, stamp_ns, f"malformed PointCloud2: cannot ingest: {_one_line(e)}", "scan_ingest")
+        return _ingest_error(session, index, stamp_ns, e)
+
+
+def _ingest_error(session: Session, index: int, stamp_ns: int, e: Exception) -> list[Output]:
+    return session.fail(index, stamp_ns, f"malformed PointCloud2: cannot ingest: {_one_line(e)}", "scan_ingest")
 
 
 def _progress_bar(bag) -> tqdm:
@@ -91,6 +146,7 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
     with the full network (the updates between the full snapshots carry only what changed)."""
     assembler = ChunkAssembler(max_points=session.ingest.max_points)
     stamps = StampCheck()
+    waiting = WaitingScans(session)
     m = None
     n_points = 0
     reported = 0  # the version of the rejected-sample counts last put on /tls/network/status
@@ -115,7 +171,7 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
                     "scan_ingest",
                 )
             else:
-                outs = _points(session, assembler, msg, m.log_time_ns, stamps)
+                outs = _points(session, assembler, msg, m.log_time_ns, stamps, waiting)
             for o in outs:
                 w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
             if session.sensors.checks.version != reported:  # samples rejected since the last scan
@@ -142,12 +198,16 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
                 session.on_sensor(kind, msg)
             except Exception as e:  # a corrupt sensor message is rejected and counted (the filter notes gaps)
                 session.sensors.checks.reject(m.topic, m.log_time_ns, f"cannot decode: {_one_line(e)}")
+            for o in waiting.release():
+                w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
     if n_points == 0:
         raise BagError(
             f"{reader.path}: no scans: no message on /scanner/points"
             + (f" ({reader.error})" if reader.error else "")
             + (f"; the bag holds {m.topic} and others" if m is not None else "; no input message at all")
         )
+    for o in waiting.release(force=True):  # the end of the data: the newest samples end the last windows
+        w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
     last_ns = None
     for f in assembler.flush("the bag ended before the last chunk"):
         for o in session.fail(session.new_index(), f.stamp_ns, f.reason, "scan_ingest"):

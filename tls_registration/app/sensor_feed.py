@@ -18,7 +18,15 @@ class SensorFeed:
     place for the offline command and the prealignment node.
 
     Every sample is checked first (core/sample_checks.py): a non-finite or impossible one is rejected,
-    counted in ``checks`` (per topic, with the first reason) and never reaches the filter."""
+    counted in ``checks`` (per topic, with the first reason) and never reaches the filter.
+
+    A scan's prior is a function of the sensor data, not of when its message came in: the offline command
+    and the prealignment node both take it once :meth:`ready` (the IMU shows where the scan's still window
+    ends, and the other sensor streams have reached that end), or at the end of the data (offline) / after
+    a bounded wait (the node), from the samples there are then."""
+
+    #: a stream whose newest sample is older than this before a window's end is not waited for (it stopped)
+    STALE_NS = 30 * 10**9
 
     TOPICS = {"imu": "/scanner/imu", "mag": "/scanner/mag", "gnss": "/scanner/gnss", "pressure": "/scanner/pressure"}
 
@@ -26,6 +34,8 @@ class SensorFeed:
         self.prealigner = prealigner
         self.stillness = StillnessTracker()
         self.checks = SampleCheck()
+        self.newest: dict[str, int] = {}  # kind -> the newest sample stamp that came in (accepted or not)
+        self.scan_starts: list[int] = []  # the start stamps of the scans that came in, sorted
 
     def reject(self, kind: str, stamp_ns: int, reason: str) -> None:
         self.checks.reject(self.TOPICS.get(kind, kind), stamp_ns, reason)
@@ -33,6 +43,8 @@ class SensorFeed:
     def feed(self, kind: str, msg) -> bool:
         """One decoded sample into the filter; False (and counted) when it was rejected."""
         t = M.stamp_ns(msg.header)
+        if kind in self.TOPICS:
+            self.newest[kind] = max(t, self.newest.get(kind, t))
         if kind == "imu":
             a, g = msg.linear_acceleration, msg.angular_velocity
             gyro, acc = np.array([g.x, g.y, g.z], float), np.array([a.x, a.y, a.z], float)
@@ -99,6 +111,32 @@ class SensorFeed:
         for a scan whose prior was already made): core.prealignment.manual_retry_prior."""
         return prealignment.manual_retry_prior(self.prealigner.cfg, earlier, T, C)
 
+    def note_scan(self, stamp_ns: int) -> None:
+        """A scan (start ``stamp_ns``) came in: the still window of the scan before it ends before it."""
+        stamp_ns = int(stamp_ns)
+        if stamp_ns not in self.scan_starts:
+            self.scan_starts.append(stamp_ns)
+            self.scan_starts.sort()
+
+    def _next_start(self, stamp_ns: int) -> int | None:
+        later = [s for s in self.scan_starts if s > stamp_ns]
+        return min(later) if later else None
+
+    def ready(self, stamp_ns: int) -> bool:
+        """Whether the data determine the prior of the scan that started at ``stamp_ns``: the end of its
+        still window is known (core/sensors.py ``StillnessTracker.window_end``: the IMU shows the motion
+        after the scan, or reached the next scan's start) and every other stream that is still coming in
+        has a sample at or after that end. Without any IMU sample there is nothing to wait for."""
+        if "imu" not in self.newest:
+            return True
+        end = self.stillness.window_end(int(stamp_ns), self._next_start(int(stamp_ns)))
+        if end is None:
+            return False
+        return all(t >= end or t < end - self.STALE_NS for k, t in self.newest.items() if k != "imu")
+
     def prior(self, index: int, stamp_ns: int):
-        """The prior of a finished scan (its still window ends where the IMU first moves after it)."""
-        return self.prealigner.prior_for_scan(index, stamp_ns, self.stillness.still_end(stamp_ns))
+        """The prior of a finished scan: its still window ends where the IMU first moves after it (or at
+        the next scan's start), once :meth:`ready`; before that (the end of the data, a wait given up) at
+        the newest IMU sample."""
+        end = self.stillness.still_end(int(stamp_ns), self._next_start(int(stamp_ns)))
+        return self.prealigner.prior_for_scan(index, stamp_ns, end)

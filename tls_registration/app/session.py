@@ -173,6 +173,17 @@ class Session:
         res, n_in = self.ingest.process_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
         return self._timed(self._register(res, n_in), t0, c0)
 
+    def ingest_cloud(self, index: int, msg, stamp_ns: int | None = None, frame_id: str | None = None):
+        """The ingest stage of :meth:`on_cloud` alone (core/ingest.py ``IngestResult``, points in), as the
+        scan_ingest node runs it when the scan comes in; :meth:`register_ingested` does the rest once the
+        scan's prior can be taken (app/offline.py ``WaitingScans``)."""
+        return self.ingest.process_cloud(index, msg, stamp_ns=stamp_ns, frame_id=frame_id)
+
+    def register_ingested(self, res, n_in: int) -> list[Output]:
+        """An :meth:`ingest_cloud` result through prealignment, ICP and the block adjustment."""
+        t0, c0 = time.perf_counter(), time.process_time()
+        return self._timed(self._register(res, n_in), t0, c0)
+
     def _timed(self, outs: list[Output], t0: float, c0: float) -> list[Output]:
         """``outs``, with the whole scan's wall and CPU time since ``t0`` / ``c0`` in its timing."""
         if self.timings:

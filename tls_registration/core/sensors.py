@@ -60,8 +60,10 @@ class StillnessTracker:
 
     A scan message arrives when the scan is finished, but it carries only its start stamp. The
     scanner stands still from the start of the scan until the crew lifts it: the end of the scan's
-    still window is the last IMU sample before the first moving one after the start (or the newest
-    sample, if the scanner has not moved yet). Moving = angular rate above ``gyro_thresh_rad_s`` or
+    still window is the last IMU sample before the first moving one after the start. It is taken once the
+    IMU shows that motion (:meth:`window_end`: a function of the data, not of when the scan message came
+    in relative to the IMU samples), or the start of the next scan; at the end of the data, the newest
+    sample (:meth:`still_end`). Moving = angular rate above ``gyro_thresh_rad_s`` or
     specific force off gravity by more than ``accel_thresh_m_s2``; since a lift starts gently, the
     window ends ``margin_s`` before the first moving sample (a second less of still data costs
     nothing, a second of motion in the still window spoils the levelling and the zero-velocity update).
@@ -104,8 +106,29 @@ class StillnessTracker:
             del self.t[:cut]
             del self.moving[:cut]
 
-    def still_end(self, start_ns: int) -> int | None:
-        """End of the still window that contains ``start_ns`` (None without IMU data after it)."""
+    def still_end(self, start_ns: int, next_start_ns: int | None = None) -> int | None:
+        """End of the still window that contains ``start_ns`` from the samples seen so far (None without
+        IMU data after it): :meth:`window_end` once the data determine it, else the newest sample (the
+        scanner has not moved yet: the end of the data, or a wait that was given up). ``next_start_ns``:
+        the start of the next scan, if known (the window ends before it)."""
+        end = self.window_end(start_ns, next_start_ns, final=True)
+        if end is not None:
+            return end
+        if not self.t or self.t[-1] < start_ns:
+            return None
+        return int(self.t[-1])
+
+    def window_end(self, start_ns: int, next_start_ns: int | None = None, final: bool = False) -> int | None:
+        """End of the still window that contains ``start_ns`` if the samples seen so far determine it,
+        else None (wait for more): a function of the IMU stream alone, so that it does not depend on when
+        the samples arrived (the graph's prealignment and the offline command compute the same window).
+
+        Determined by a persistent motion onset after ``start_ns`` whose whole persistence span has been
+        seen (the window ends ``margin_s`` before it), or - the scanner standing still through the start
+        of the next scan (``next_start_ns``; two scans from one setup) - by samples reaching that start:
+        the window then ends at the last sample before it. A candidate onset whose persistence span is not
+        complete yet leaves the window undetermined (its verdict could change with the next samples);
+        ``final`` (no more samples will come): it is judged on the samples there are."""
         if not self.t:
             return None
         t = np.asarray(self.t)
@@ -113,19 +136,23 @@ class StillnessTracker:
         k = int(np.searchsorted(t, start_ns))
         if k >= len(t):
             return None
+        nxt = int(next_start_ns) if next_start_ns is not None and next_start_ns > start_ns else None
         # a short settle after the scan start may still shake: skip moving samples in the first 0.5 s
-        j = self._motion_onset(t, mv, k, start_ns + 500_000_000)
-        if j is None:
-            return int(t[-1])
-        return max(int(start_ns), int(t[j - 1]) - self.margin_ns)
-
-    def _motion_onset(self, t: np.ndarray, mv: np.ndarray, k: int, after_ns: int) -> int | None:
-        """Index of the first moving sample from ``k`` on, later than ``after_ns``, whose motion persists
-        (see the class docstring); None if there is none yet."""
         cand = k + np.flatnonzero(mv[k:])
-        for j in cand[t[cand] > after_ns]:
-            m = int(np.searchsorted(t, t[j] + self.persist_ns, side="right"))
-            w = mv[j:m]
-            if len(w) >= 2 and w.mean() >= self.persist_frac:
-                return int(j)
+        cand = cand[t[cand] > start_ns + 500_000_000]
+        if nxt is not None:
+            cand = cand[t[cand] < nxt]
+        for j in cand:
+            if t[-1] < t[j] + self.persist_ns and not final:
+                return None  # its persistence span is not all in yet
+            if self._persists(t, mv, int(j)):
+                return max(int(start_ns), int(t[j - 1]) - self.margin_ns) if j > k else int(start_ns)
+        if nxt is not None and t[-1] >= nxt:
+            return max(int(start_ns), int(t[np.searchsorted(t, nxt) - 1]))
         return None
+
+    def _persists(self, t: np.ndarray, mv: np.ndarray, j: int) -> bool:
+        """Whether the motion of moving sample ``j`` persists (see the class docstring)."""
+        m = int(np.searchsorted(t, t[j] + self.persist_ns, side="right"))
+        w = mv[j:m]
+        return len(w) >= 2 and w.mean() >= self.persist_frac

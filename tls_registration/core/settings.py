@@ -66,6 +66,12 @@ class NodeConfig:
         watch_settle_s, watch_existing, watch_period_s: the scan_ingest node's watched folder.
     rejoin_wait_s: how long a node that starts (or is restarted) first takes in what the running graph
         kept latched (poses, registrations, statuses; docs/ARCHITECTURE.md "Supervision") before it acts.
+    still_wait_s: how long the prealignment node waits, after a scan came in, for the IMU to show the
+        motion after it (the end of its still window, as the offline command takes it) before the newest
+        sample ends the window; sensor_silence_s: no IMU sample for this long ends that wait at once (the
+        end of the data). sensor_history: the graph's recording (`run` sets it to its session.mcap when it
+        records): a prealignment node restarted into the running graph takes the sensor samples it missed
+        from it ('' none: its next priors are made from what it receives after the restart).
     """
 
     wait_for_previous_s: float = field(default=30.0, metadata=NON_NEGATIVE)
@@ -81,6 +87,9 @@ class NodeConfig:
     watch_existing: bool = True
     watch_period_s: float = field(default=0.5, metadata=POSITIVE)
     rejoin_wait_s: float = field(default=2.0, metadata=NON_NEGATIVE)
+    still_wait_s: float = field(default=30.0, metadata=NON_NEGATIVE)
+    sensor_silence_s: float = field(default=2.0, metadata=POSITIVE)
+    sensor_history: str = ""
 
 
 #: the groups of top-level keys (fields of :class:`Settings`), each a dataclass

@@ -52,6 +52,9 @@ from .common import (
 )
 from .rejoin import RejoinWindow
 
+#: how long the registrations of one ICP outcome wait for one whose /tls/registrations message is missing (s)
+BATCH_HOLD_S = 5.0
+
 
 class BlockAdjusterNode(TlsNode):
     def __init__(self):
@@ -63,6 +66,9 @@ class BlockAdjusterNode(TlsNode):
         self.priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
         self.regs: dict[str, tuple] = {}  # name -> (a, b, T, C) from /tls/registrations
         self.records: dict[str, dict] = {}  # registration name -> ICP status record
+        self.record_batch: dict[str, int] = {}  # registration name -> the status message it came in (a count)
+        self.batches = 0
+        self.batch_time: dict[int, float] = {}  # status message count -> when it came in (monotonic)
         self.datum_pending: int | None = None
         self.entered: set[str] = set()
         self.inclination_added: set[int] = set()
@@ -73,6 +79,7 @@ class BlockAdjusterNode(TlsNode):
         self.unregistered: set[int] = set()
         self.attempt_of: dict[int, int] = {}  # scan -> the latest attempt of its registration (records)
         self.superseded: dict[int, int] = {}  # scan -> the attempt whose predecessors left the network
+        self.held = False  # registrations of an outcome held back (see _enter)
         self.deferred: list[int] = []  # reference scans of registrations not entered yet (not in the network)
         self.dirty = False
         self.last_update = time.monotonic()
@@ -131,6 +138,8 @@ class BlockAdjusterNode(TlsNode):
 
     def on_status(self, m):
         self.rejoin.note()
+        self.batches += 1
+        self.batch_time[self.batches] = time.monotonic()
         for rec in M.read_diagnostics(m):
             stage = rec["hardware_id"]
             if stage == "block_adjuster":
@@ -147,6 +156,7 @@ class BlockAdjusterNode(TlsNode):
                 self.records[name] = rec
                 b = registration_ends(name)[1]
                 self.attempt_of[b] = max(self.attempt_of.get(b, 1), _attempt(rec))
+                self.record_batch[name] = self.batches
             elif v.get("status") == "failed":
                 index = scan_index(name)
                 if v.get("role") == "unregistered":  # may still be connected by a later scan
@@ -181,10 +191,25 @@ class BlockAdjusterNode(TlsNode):
             if self.superseded.get(b, 1) < n:
                 self.entered -= set(net.supersede_registrations(b))
                 self.superseded[b] = n
+        # the registrations of one ICP outcome (one status message) go in together, as offline
+        # (Session.add_outcome): one whose /tls/registrations message is still on its way (another topic,
+        # no order between them) holds back the others, so that no adjustment sees a part of an outcome
+        # (for at most BATCH_HOLD_S: a record whose registration never comes does not block the rest)
+        now = time.monotonic()
+        incomplete = {
+            self.record_batch.get(n)
+            for n, r in self.records.items()
+            if n not in self.entered
+            and not (n in self.regs and _same_pose(self.regs[n][2], r))
+            and _icp_status(r) != "rejected"
+            and _attempt(r) >= self.attempt_of.get(registration_ends(n)[1], 1)  # not of a replaced attempt
+        }
+        incomplete = {b for b in incomplete if now - self.batch_time.get(b, now) < BATCH_HOLD_S}
+        self.held = bool(incomplete)  # the timer looks again (the hold may run out with no new input)
         for name, rec in sorted(self.records.items()):
-            if name in self.entered:
+            if name in self.entered or self.record_batch.get(name) in incomplete:
                 continue
-            status = rec["values"].get("icp_status", rec["values"].get("status"))
+            status = _icp_status(rec)
             a, b = registration_ends(name)
             n = _attempt(rec)
             if n < self.attempt_of.get(b, 1):
@@ -250,7 +275,7 @@ class BlockAdjusterNode(TlsNode):
             self.publish()
             # a registration whose reference scan this adjustment placed (a burst of inputs, a rejoin) is
             # entered at the next tick, not only when another input comes
-            if any(a in self.session.network.ba.poses for a in self.deferred):
+            if any(a in self.session.network.ba.poses for a in self.deferred) or self.held:
                 self.dirty = True
         except Exception as e:
             self.get_logger().error(f"adjustment failed: {type(e).__name__}: {e}")
@@ -335,6 +360,10 @@ def _same_pose(T: np.ndarray, rec: dict) -> bool:
         return bool(np.allclose(np.asarray(T, float)[:3, 3], [float(x) for x in str(t).split()], atol=1e-6))
     except ValueError:
         return True
+
+
+def _icp_status(rec: dict) -> str:
+    return rec["values"].get("icp_status", rec["values"].get("status"))
 
 
 def main(args=None):

@@ -95,7 +95,14 @@ def qos_events(depth: int = 100) -> QoSProfile:
     )
 
 
-def qos_sensor(depth: int = 2000) -> QoSProfile:
+#: the queue of a sensor stream: Fast DDS's default resource limit (max_samples 5000; a deeper KEEP_LAST
+#: history is cut to it). 5 s of a 100 Hz IMU replayed at 10x: with 2000 a prealignment node starved for
+#: 2 s on a loaded 2-core machine lost IMU samples ("IMU gap of 1.8 s during the carry"), and its prior
+#: was not the one `process` computes
+SENSORS_KEPT = 5000
+
+
+def qos_sensor(depth: int = SENSORS_KEPT) -> QoSProfile:
     """Sensor streams (IMU at 100-200 Hz): reliable with a deep queue so a busy node loses nothing."""
     return qos_events(depth)
 

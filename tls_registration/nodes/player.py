@@ -13,9 +13,9 @@ Parameters:
 
 QoS: a topic is published with the QoS its publishers offered when it was recorded (the bag's
 ``offered_qos_profiles``, io/qos.py ``recorded_qos``): transient local when they all were (a latched topic
-stays latched on replay, with the recorded depth), else reliable volatile with a queue of 2000; /scanner/points
-recorded without QoS is replayed transient local with the last 4 scans kept, so that a scan_ingest restarted
-mid-replay gets the scans it missed (it skips those the graph already has).
+stays latched on replay, with the recorded depth), else reliable volatile with a queue of SENSORS_KEPT
+(5000); /scanner/points recorded without QoS is replayed transient local with the last 4 scans kept, so
+that a scan_ingest restarted mid-replay gets the scans it missed (it skips those the graph already has).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from ..io.bags import BagReader
 from ..io.qos import QosSpec, recorded_qos
-from .common import TlsNode, msg_class, qos_events, ros_name, run
+from .common import SENSORS_KEPT, TlsNode, msg_class, qos_events, ros_name, run
 
 #: the last scans the player keeps for a scan_ingest that (re)joins mid-replay (a restart by the launcher:
 #: the scans published while it was down are delivered when it is back; it skips those it already had)
@@ -52,7 +52,7 @@ def replay_qos(specs: list[QosSpec] | None, topic: str = "") -> QoSProfile:
             reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL,
         )
-    return qos_events(2000)
+    return qos_events(SENSORS_KEPT)  # as deep as the sensor subscriptions (a busy reader loses nothing)
 
 
 class BagPlayer(TlsNode):

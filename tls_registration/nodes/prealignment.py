@@ -11,9 +11,16 @@ registration failed is no longer waited for) and /tls/manual_prealignment (overr
 id). A prior waits for the registered pose of the previous scan - or for its failure on
 /tls/network/status - at most ``wait_for_previous_s`` (30 s; then it is published from dead reckoning:
 under load, e.g. a global search on a busy machine, a registration can take longer than 10 s, and a
-prior carried past a pose about to arrive is what the offline pipeline never does).
+prior carried past a pose about to arrive is what the offline pipeline never does). A prior also waits
+until the sensor data determine it (app/sensor_feed.py ``SensorFeed.ready``: the IMU shows the motion
+after the scan, or reached the next scan's start; the other sensors reached the end of the still window),
+so that it is the prior the offline command computes from the same data, whatever the timing of the
+messages; it waits at most ``still_wait_s`` after the scan came in (30 s; a crew that does not lift the
+scanner) or until no IMU sample came for ``sensor_silence_s`` (2 s: the end of the data, the last scan
+of a replay); then the newest samples end the window.
 Parameters: ``prealignment.*`` (see config/prealignment_defaults.yaml), ``site.*`` (the SiteReference:
-lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``.
+lat_deg, lon_deg, h_m, ...; needed by ``prealignment.project_frame: enu``), ``wait_for_previous_s``,
+``still_wait_s``, ``sensor_silence_s``.
 
 Each prior's status record on /tls/network/status carries, besides notes and sigmas, the values of
 ``app.priors.prior_values``: ``project_frame`` and the setup's averaged GNSS fix (``gnss_enu_m``,
@@ -30,6 +37,7 @@ import numpy as np
 
 from ..app.records import prior_error_record, prior_note, prior_outputs, read_scan_pose, status_output
 from ..app.sensor_feed import SensorFeed
+from ..app.sensor_history import replay_history
 from ..core import prealignment
 from ..core.config import site_reference_of
 from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
@@ -51,6 +59,17 @@ class PrealignmentNode(TlsNode):
             prealignment.PrealignmentConfig.from_dict(p.get("prealignment")), site_reference_of(p)
         )
         self.wait = PreviousScanWait(node_config(p).wait_for_previous_s)
+        self.still_wait_s, self.silence_s = node_config(p).still_wait_s, node_config(p).sensor_silence_s
+        self.last_imu = time.monotonic()  # when the latest IMU sample came in
+        # since when this node has been running without a stall (a starved node's timer can fire before the
+        # samples queued meanwhile are taken: its silence is not the sensors')
+        self.awake_since = self.last_flush = time.monotonic()
+        # a node restarted into a running graph takes the sensor samples it missed from the graph's recording
+        # (app/sensor_history.py); until its rejoin window closes it holds those it receives
+        self.history = node_config(p).sensor_history
+        self.held: list[tuple[str, object]] | None = [] if self.history else None
+        self.sensor_topics: dict[str, str] = {}  # recorded topic name -> kind
+        self.history_newest: dict[str, int] = {}  # kind -> the newest sample stamp the history fed
         self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
@@ -64,7 +83,8 @@ class PrealignmentNode(TlsNode):
         self.pub_rel = self.raw_publisher("prealignment_relative", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         for kind in ("imu", "mag", "gnss", "pressure"):
-            self.raw_subscription(kind, lambda m, k=kind: self.sensors.feed(k, m), qos=qos_sensor())
+            sub = self.raw_subscription(kind, lambda m, k=kind: self.on_sample(k, m), qos=qos_sensor())
+            self.sensor_topics[sub.topic_name] = kind
         self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
         poses = self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
         self.rejoin.ready = lambda: poses.get_publisher_count() > 0  # the block adjuster is discovered
@@ -73,10 +93,28 @@ class PrealignmentNode(TlsNode):
         self.create_timer(0.2, self.flush)
         self.get_logger().info(f"prealignment ready: project frame {self.filter.cfg.project_frame}")
 
+    def on_sample(self, kind: str, m):
+        if kind == "imu":
+            self.last_imu = time.monotonic()
+        if self.held is not None:
+            self.held.append((kind, m))
+        elif not self.history_newest or M.stamp_ns(m.header) > self.history_newest.get(kind, -1):
+            self.sensors.feed(kind, m)  # (one the history fed already is not fed again)
+
+    def _take_history(self):
+        """The sensor samples of the graph's recording, then those held (app/sensor_history.py)."""
+        held, self.held = self.held or [], None
+        n_rec, n_held, error, self.history_newest = replay_history(self.sensors, self.history, self.sensor_topics, held)
+        # a recording in progress has no summary yet: it is read up to where it is written (io/bags.py), so
+        # its "truncated" is the normal case; what was read is what counts
+        end = f" (read up to: {error})" if error else ""
+        self.get_logger().info(f"sensor history: {n_rec} samples from {self.history}{end}, then {n_held} received")
+
     def on_scan(self, m):
         self.rejoin.note()
         index = scan_index(m.header.frame_id)
         self.pending[index] = (M.stamp_ns(m.header), time.monotonic())
+        self.sensors.note_scan(self.pending[index][0])
         self.seen.append(index)
         self.flush()
 
@@ -163,10 +201,29 @@ class PrealignmentNode(TlsNode):
             relative_cov=None,
         )
 
+    def _data_ready(self, index: int, stamp: int, arrived: float) -> bool:
+        """Whether the prior of ``index`` may be taken now: the data determine it (a later scan that came in
+        counts once the IMU has reached its start: the IMU can lag behind the scans by a queue's worth),
+        or the wait is over (``still_wait_s`` since the scan came in, or no IMU sample for
+        ``sensor_silence_s`` while the node ran: the IMU stopped, the newest samples end its window; offline,
+        app/offline.py ``WaitingScans``, a later scan ends it then, at the same newest sample)."""
+        now = time.monotonic()
+        return (
+            self.sensors.ready(stamp)
+            or now - arrived >= self.still_wait_s
+            or now - max(self.last_imu, arrived, self.awake_since) >= self.silence_s
+        )
+
     def flush(self):
+        now = time.monotonic()
+        if now - self.last_flush > 1.0:  # the 0.2 s timer was held up: the node was starved
+            self.awake_since = now
+        self.last_flush = now
         if not self.rejoin.closed:
             if not self.rejoin.closing():
                 return  # the graph's latched history is still coming in
+            if self.held is not None:
+                self._take_history()
             self._rejoin()
         for index in sorted(self.pending):
             stamp, arrived = self.pending[index]
@@ -174,6 +231,8 @@ class PrealignmentNode(TlsNode):
             prev = max(earlier) if earlier else None
             if not self.wait.ready(prev, arrived):
                 break  # keep arrival order
+            if not self._data_ready(index, stamp, arrived):
+                break  # the IMU has not shown the end of the scan's still window yet (the timer re-checks)
             del self.pending[index]
             try:
                 prior = self.sensors.prior(index, stamp)
