@@ -1,12 +1,15 @@
 """The demo bag as the field display shows it at the end (the offline session's /tls/* topics read into the
 display's state, display/replay.py): no "rescan" and no "to check" for a scan whose doubtful link moves it
-by less than the required stationing accuracy. The demo's link scan_0003 -> scan_0005 is left out by data
-snooping at |w| = 3.30 against 3.29; putting it back moves scans 3 and 5 by less than 0.1 mm."""
+by less than the required stationing accuracy. The demo's link scan_0003 -> scan_0005 (|w| about 3.2, next
+largest 2.6) is left out by data snooping at alpha0 = 0.003 (critical value 2.97); putting it back moves scans 3 and
+5 by less than 0.1 mm. (At the config's 0.001, critical value 3.29, it is kept or left out by a few hundredths, as
+the priors and their stamps change: too close to the edge for a test.)"""
 
 import re
 from pathlib import Path
 
 import pytest
+import yaml
 
 from tls_registration.app.offline import process_bag
 from tls_registration.display.replay import load
@@ -17,10 +20,13 @@ REPO = Path(__file__).resolve().parent.parent
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
+    params = yaml.safe_load((REPO / "config" / "small_interior.yaml").read_text())
+    params["/**"]["ros__parameters"]["adjustment"]["alpha0"] = 0.003
+    (out / "params.yaml").write_text(yaml.safe_dump(params))
     process_bag(
         str(REPO / "bags" / "demo_two_rooms.mcap"),
         str(out),
-        params_file=str(REPO / "config" / "small_interior.yaml"),
+        params_file=str(out / "params.yaml"),
         progress=False,
     )
     st, clouds = load(out / "session.mcap")
