@@ -27,3 +27,17 @@ def demo_cut(tmp_path_factory):
     bag = cut_demo(tmp / "cut.mcap", DEMO_CUT_SCANS)
     process_bag(bag, tmp / "offline", params_file=PARAMS, progress=False)
     return bag, poses_of(tmp / "offline")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def release_fast_dds_segments():
+    """The shared memory of the nodes the tests killed (test_node_restart, test_supervision,
+    test_recorder_crash: tls_registration/dds_shm.py), removed at the end of the session: files made during
+    it whose owner is dead (those of live processes, another session's too, are locked and kept)."""
+    import time
+
+    from tls_registration.dds_shm import release_dead_participants
+
+    t0 = time.time()
+    yield
+    release_dead_participants(newer_than=t0 - 1.0)

@@ -4,7 +4,7 @@ recording (app/sensor_history.py): its filter then holds every sample once, as o
 import numpy as np
 
 from tls_registration.app.sensor_feed import SensorFeed
-from tls_registration.app.sensor_history import recordings, replay_history
+from tls_registration.app.sensor_history import feed_history, history_gap, read_history, recordings, replay_history
 from tls_registration.core import prealignment
 from tls_registration.io import messages as M
 from tls_registration.io.bags import BagWriter
@@ -46,3 +46,26 @@ def test_no_recording_feeds_the_held_samples(tmp_path):
     fed = _feed()
     n_rec, n_held, err, _ = replay_history(fed, tmp_path / "none.mcap", {"/scanner/imu": "imu"}, [("imu", _imu(0))])
     assert (n_rec, n_held, err) == (0, 1, None) and len(fed.stillness.t) == 1
+
+
+def test_a_recording_behind_the_samples_received_is_a_gap_until_written(tmp_path):
+    rec = tmp_path / "session.mcap"
+    topics = {"/scanner/imu": "imu"}
+    held = [("imu", _imu(k)) for k in range(500, 520)]  # received live from sample 500 on
+    closed = 10**9 + 520 * 10**7
+    with BagWriter(rec) as w:  # the recorder has written up to sample 449 only: 450..499 not yet in
+        for k in range(450):
+            w.write_msg("/scanner/imu", M.IMU, _imu(k), 10**9 + k * 10**7)
+    gap = history_gap(read_history(rec, topics), held, closed)
+    assert "before the first sample received: imu 0.51 s" in gap
+    with BagWriter(rec) as w:  # the next flush: the recording reaches the held samples
+        for k in range(515):
+            w.write_msg("/scanner/imu", M.IMU, _imu(k), 10**9 + k * 10**7)
+    h = read_history(rec, topics)
+    assert history_gap(h, held, closed) == ""
+    fed = _feed()
+    n_rec, n_held, newest = feed_history(fed, h, held)
+    assert (n_rec, n_held) == (515, 5) and len(fed.stillness.t) == 520
+    # a stream the node received nothing of since: the recorder's clock must reach the window's closing
+    assert "received 6.6 s before" in history_gap(h, held, closed + 5 * 10**9 + 150 * 10**7)
+    assert history_gap(h, [], closed + 60 * 10**9) == ""  # nothing received: nothing was sent meanwhile

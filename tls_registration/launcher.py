@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from .dds_shm import release_dead_participants
+
 GRAPH = ["scan_ingest", "prealignment", "icp_registration", "block_adjuster"]
 MODULES = {
     "scan_ingest": "tls_registration.nodes.ingest",
@@ -228,6 +230,7 @@ class Graph:
                     )
                 )
             if now - p.died_at >= pol.delay(p.restarts):
+                release_dead_participants()  # the dead node's shared-memory ports, or the new one can't listen
                 p.proc = self._spawn(p.name, p.cmd)
                 p.restarts += 1
                 p.died_at = None
@@ -268,6 +271,8 @@ class Graph:
                 except ProcessLookupError:
                     p.proc.kill()
                 codes[p.name] = p.proc.wait()
+        if any(c == -signal.SIGKILL for c in codes.values()):
+            release_dead_participants()  # what the killed ones held in /dev/shm
         return codes
 
 

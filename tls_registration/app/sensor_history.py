@@ -7,11 +7,13 @@ flushes every 0.2 s, io/recover.py reads a file cut mid-write). The restarted no
 live until its rejoin window closes, then takes every sensor sample of the recording, then those of its own
 that are newer than the recording's last of that stream: the filter then holds the same samples, in the
 same order, as one that never died (a sample is never fed twice, none between the two is lost: the
-recording reaches past the moment the node subscribed)."""
+recording reaches past the moment the node subscribed: :func:`history_gap` says when it does not yet, and the
+node waits for the recorder's next flush)."""
 
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..io import messages as M
@@ -31,6 +33,79 @@ def recordings(path: str | Path) -> list[Path]:
     return [f for f in [p, *(f for _, f in sorted(more))] if f.is_file()]
 
 
+@dataclass
+class History:
+    """The sensor samples of a recording: (kind, message, stamp) in recorded order, each stream's newest
+    stamp, the newest log time (the recorder's clock when it received the message) and the read error."""
+
+    samples: list[tuple[str, object, int]] = field(default_factory=list)
+    newest: dict[str, int] = field(default_factory=dict)
+    last_log_ns: int = -1
+    error: str | None = None
+
+
+def read_history(path: str | Path, topics: dict[str, str]) -> History:
+    """The samples of the recording ``path`` (and its continuations) on ``topics`` (recorded topic name ->
+    kind: imu, mag, gnss, pressure); a sample not newer than its stream's last is skipped (the recorder
+    may have had it twice across a restart), a corrupt one too (the live node rejected it as well)."""
+    h = History()
+    for f in recordings(path):
+        try:
+            reader = BagReader(f, list(topics))
+            for m in reader:
+                kind = topics[m.topic]
+                h.last_log_ns = max(h.last_log_ns, int(m.log_time_ns))
+                try:
+                    msg = m.decode()
+                    t = M.stamp_ns(msg.header)
+                except Exception:
+                    continue
+                if t <= h.newest.get(kind, -1):
+                    continue
+                h.newest[kind] = t
+                h.samples.append((kind, msg, t))
+            h.error = h.error or reader.error
+        except BagError as e:
+            h.error = h.error or str(e)
+    return h
+
+
+def history_gap(h: History, held: list[tuple[str, object]], closed_ns: int, flush_s: float = 0.5) -> str:
+    """Why the recording ``h`` does not yet reach the samples the node ``held`` ('' when it does): for every
+    stream the node received, the recording must hold that stream up to its first sample received (else the
+    samples between were published before the node's subscription matched and are not yet written); and the
+    recorder must have written what it received up to ``flush_s`` before ``closed_ns`` (wall clock, the
+    node's rejoin window closing, while samples come in: those of a stream the node has not received since). The
+    recorder flushes every 0.2 s (nodes/recorder.py): a lagging file is a recorder behind, not data lost."""
+    first: dict[str, int] = {}
+    for kind, msg in held:
+        first.setdefault(kind, M.stamp_ns(msg.header))
+    behind = [f"{k} {(t - h.newest.get(k, -1)) / 1e9:.2f} s" for k, t in first.items() if h.newest.get(k, -1) < t]
+    if behind:
+        return "the recording ends before the first sample received: " + ", ".join(behind)
+    if first and h.last_log_ns < closed_ns - int(flush_s * 1e9):  # (nothing received: nothing was sent)
+        lag = (closed_ns - h.last_log_ns) / 1e9 if h.last_log_ns >= 0 else float("inf")
+        return f"the recording's newest sample was received {lag:.1f} s before the node's rejoin window closed"
+    return ""
+
+
+def feed_history(sensors: SensorFeed, h: History, held: list[tuple[str, object]]) -> tuple[int, int, dict[str, int]]:
+    """Feed ``sensors`` the recorded samples of ``h``, then the ``held`` (kind, message) samples newer than
+    the recording's last of their kind. Returns (samples from the recording, held samples fed, the newest
+    stamp fed per kind: a sample that comes in later and is not newer was fed already)."""
+    for kind, msg, _ in h.samples:
+        sensors.feed(kind, msg)
+    newest = dict(h.newest)
+    n_held = 0
+    for kind, msg in held:
+        t = M.stamp_ns(msg.header)
+        if t > newest.get(kind, -1):
+            newest[kind] = t
+            sensors.feed(kind, msg)
+            n_held += 1
+    return len(h.samples), n_held, newest
+
+
 def replay_history(
     sensors: SensorFeed, path: str | Path, topics: dict[str, str], held: list[tuple[str, object]]
 ) -> tuple[int, int, str | None, dict[str, int]]:
@@ -39,31 +114,6 @@ def replay_history(
     their kind. Returns (samples from the recording, held samples fed, the first read error or None, the
     newest stamp fed per kind: a sample that comes in later and is not newer was fed already - the
     recorder may have had it before the node did)."""
-    newest: dict[str, int] = {}
-    n_rec, error = 0, None
-    for f in recordings(path):
-        try:
-            reader = BagReader(f, list(topics))
-            for m in reader:
-                kind = topics[m.topic]
-                try:
-                    msg = m.decode()
-                    t = M.stamp_ns(msg.header)
-                except Exception:  # a corrupt message: the live node rejected it too
-                    continue
-                if t <= newest.get(kind, -1):
-                    continue
-                newest[kind] = t
-                sensors.feed(kind, msg)
-                n_rec += 1
-            error = error or reader.error
-        except BagError as e:
-            error = error or str(e)
-    n_held = 0
-    for kind, msg in held:
-        t = M.stamp_ns(msg.header)
-        if t > newest.get(kind, -1):
-            newest[kind] = t
-            sensors.feed(kind, msg)
-            n_held += 1
-    return n_rec, n_held, error, newest
+    h = read_history(path, topics)
+    n_rec, n_held, newest = feed_history(sensors, h, held)
+    return n_rec, n_held, h.error, newest

@@ -71,7 +71,8 @@ class NodeConfig:
         sample ends the window; sensor_silence_s: no IMU sample for this long ends that wait at once (the
         end of the data). sensor_history: the graph's recording (`run` sets it to its session.mcap when it
         records): a prealignment node restarted into the running graph takes the sensor samples it missed
-        from it ('' none: its next priors are made from what it receives after the restart).
+        from it ('' none: its next priors are made from what it receives after the restart); history_wait_s:
+        how long it waits for that recording to reach the samples it received itself (the recorder is behind).
     """
 
     wait_for_previous_s: float = field(default=30.0, metadata=NON_NEGATIVE)
@@ -90,6 +91,7 @@ class NodeConfig:
     still_wait_s: float = field(default=30.0, metadata=NON_NEGATIVE)
     sensor_silence_s: float = field(default=2.0, metadata=POSITIVE)
     sensor_history: str = ""
+    history_wait_s: float = field(default=5.0, metadata=NON_NEGATIVE)
 
 
 #: the groups of top-level keys (fields of :class:`Settings`), each a dataclass

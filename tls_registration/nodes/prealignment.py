@@ -37,7 +37,7 @@ import numpy as np
 
 from ..app.records import prior_error_record, prior_note, prior_outputs, read_scan_pose, status_output
 from ..app.sensor_feed import SensorFeed
-from ..app.sensor_history import replay_history
+from ..app.sensor_history import feed_history, history_gap, read_history
 from ..core import prealignment
 from ..core.config import site_reference_of
 from ..core.feedback import PoseUpdates, PreviousScanWait, detached_scans
@@ -70,6 +70,9 @@ class PrealignmentNode(TlsNode):
         self.held: list[tuple[str, object]] | None = [] if self.history else None
         self.sensor_topics: dict[str, str] = {}  # recorded topic name -> kind
         self.history_newest: dict[str, int] = {}  # kind -> the newest sample stamp the history fed
+        self.history_wait_s = node_config(p).history_wait_s
+        self.history_since: tuple[float, int] | None = None  # (monotonic, wall ns) the rejoin window closed
+        self.history_next = 0.0  # monotonic: when the recording is read again
         self.pending: dict[int, tuple[int, float]] = {}  # index -> (stamp_ns, arrival monotonic)
         self.seen: list[int] = []
         self.done: set[int] = set()
@@ -78,6 +81,7 @@ class PrealignmentNode(TlsNode):
         self.sensors = SensorFeed(self.filter)
         self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s, ready=lambda: False)  # ready: below
         self.graph = GraphRecord()
+        self.rejoin_pending = False  # the window closed, the sensor history not yet taken
         self.rejoined = False  # True once it found the graph already running (its filter then starts blind)
         self.pub = self.raw_publisher("prealignment", qos=qos_latched(EVENTS_KEPT))
         self.pub_rel = self.raw_publisher("prealignment_relative", qos=qos_latched(EVENTS_KEPT))
@@ -101,14 +105,29 @@ class PrealignmentNode(TlsNode):
         elif not self.history_newest or M.stamp_ns(m.header) > self.history_newest.get(kind, -1):
             self.sensors.feed(kind, m)  # (one the history fed already is not fed again)
 
-    def _take_history(self):
-        """The sensor samples of the graph's recording, then those held (app/sensor_history.py)."""
+    def _take_history(self) -> bool:
+        """The sensor samples of the graph's recording, then those held (app/sensor_history.py); False while
+        the recording does not reach the samples held yet (the recorder is behind: read again in 0.5 s, for
+        at most ``history_wait_s``; then the samples between are missing, and the log says so)."""
+        now = time.monotonic()
+        if self.history_since is None:
+            self.history_since = (now, time.time_ns())
+        if now < self.history_next:
+            return False
+        h = read_history(self.history, self.sensor_topics)
+        gap = history_gap(h, self.held or [], self.history_since[1])
+        if gap and now - self.history_since[0] < self.history_wait_s:
+            self.history_next = now + 0.5
+            return False
         held, self.held = self.held or [], None
-        n_rec, n_held, error, self.history_newest = replay_history(self.sensors, self.history, self.sensor_topics, held)
+        n_rec, n_held, self.history_newest = feed_history(self.sensors, h, held)
         # a recording in progress has no summary yet: it is read up to where it is written (io/bags.py), so
         # its "truncated" is the normal case; what was read is what counts
-        end = f" (read up to: {error})" if error else ""
+        end = f" (read up to: {h.error})" if h.error else ""
         self.get_logger().info(f"sensor history: {n_rec} samples from {self.history}{end}, then {n_held} received")
+        if gap:
+            self.get_logger().warning(f"sensor history incomplete after {self.history_wait_s:.0f} s: {gap}")
+        return True
 
     def on_scan(self, m):
         self.rejoin.note()
@@ -222,8 +241,11 @@ class PrealignmentNode(TlsNode):
         if not self.rejoin.closed:
             if not self.rejoin.closing():
                 return  # the graph's latched history is still coming in
-            if self.held is not None:
-                self._take_history()
+            self.rejoin_pending = True
+        if self.rejoin_pending:
+            if self.held is not None and not self._take_history():
+                return  # the recording does not reach what this node received yet
+            self.rejoin_pending = False
             self._rejoin()
         for index in sorted(self.pending):
             stamp, arrived = self.pending[index]
