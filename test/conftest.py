@@ -3,6 +3,7 @@ undisturbed result the live graph tests compare with."""
 
 import os
 import random
+from pathlib import Path
 
 import pytest
 
@@ -27,6 +28,56 @@ def demo_cut(tmp_path_factory):
     bag = cut_demo(tmp / "cut.mcap", DEMO_CUT_SCANS)
     process_bag(bag, tmp / "offline", params_file=PARAMS, progress=False)
     return bag, poses_of(tmp / "offline")
+
+
+REPO = Path(__file__).resolve().parent.parent
+DEMO = REPO / "bags" / "demo_two_rooms.mcap"
+SMALL_INTERIOR = REPO / "config" / "small_interior.yaml"
+
+
+@pytest.fixture(scope="session")
+def demo_offline(tmp_path_factory):
+    """`process` of the bundled demo bag with config/small_interior.yaml, once per session: (summary, result
+    folder). Shared by the tests that check that run (test_scan_sources, test_display_demo); the offline
+    run is deterministic (test_process), so one run stands for each of them. Tests must not write into it."""
+    from tls_registration.app.offline import process_bag
+
+    out = tmp_path_factory.mktemp("demo_offline")
+    summary = process_bag(DEMO, out, params_file=SMALL_INTERIOR, progress=False)
+    return summary, out
+
+
+@pytest.fixture(scope="session")
+def targets_bag(tmp_path_factory):
+    """`tls-registration simulate --scene targets --seed 5 --points-per-scan 30000` (5 setups), made once per
+    session by the command itself: the small second acquisition the live display tests replay
+    (test_display_browser's graph restart, test_display_late_join's idle graph). Read only."""
+    import subprocess
+    import sys
+
+    bag = tmp_path_factory.mktemp("targets") / "targets.mcap"
+    cmd = [sys.executable, "-m", "tls_registration.cli", "simulate", "--scene", "targets", "--seed", "5"]
+    cmd += ["--points-per-scan", "30000", "--out", str(bag)]
+    sim = subprocess.run(
+        cmd, capture_output=True, text=True, env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    )
+    assert sim.returncode == 0, sim.stderr
+    return bag
+
+
+@pytest.fixture(scope="session")
+def demo_graph(tmp_path_factory):
+    """One live graph run of the demo bag (plus a malformed scan) with the field display beside it
+    (live.LiveDemo), started on first use: test_display_browser watches it, test_graph_e2e checks its outputs
+    once it has ended. Every process it started is stopped at the end of the session."""
+    from live import LiveDemo
+
+    domain = int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 100
+    run = LiveDemo(tmp_path_factory.mktemp("demo_graph"), DEMO, SMALL_INTERIOR, domain)
+    try:
+        yield run
+    finally:
+        run.stop()
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -1,5 +1,6 @@
-"""The field display as a person sees it: the demo bag replayed through the node graph, the
-field_display node started on its own next to it, the page opened in headless Chromium.
+"""The field display as a person sees it: the demo bag (with a malformed scan) replayed through the node
+graph, the field_display node started on its own next to it (conftest.demo_graph, the run test_graph_e2e
+checks), the page opened in headless Chromium.
 
 Needs Debian's ``chromium`` + ``chromium-driver`` and the ``selenium`` package; skipped (with the
 reason) only where they are missing. ``TLS_DISPLAY_SCREENSHOT=out.png`` also saves the last view with a
@@ -10,16 +11,12 @@ docs/ are made by bench/display_screenshots.py from a recorded session, determin
 import json
 import os
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from live import free_port, wait_for
+from live import LiveDemo, wait_for
 
-REPO = Path(__file__).resolve().parent.parent
-DEMO = REPO / "bags" / "demo_two_rooms.mcap"
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
 DRIVER = shutil.which("chromedriver") or ("/usr/bin/chromedriver" if os.path.exists("/usr/bin/chromedriver") else None)
 
@@ -46,59 +43,10 @@ def _registered_in(out: Path) -> int | None:
 
 
 @pytest.fixture(scope="module")
-def running(tmp_path_factory):
-    from tls_registration.launcher import graph_env
-
-    tmp = tmp_path_factory.mktemp("display")
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 120
-    env = graph_env(domain)
-    env.pop("TLS_DISPLAY_SCREENSHOT", None)
-    port = free_port()
-    disp_log = open(tmp / "field_display.log", "wb")
-    disp = subprocess.Popen(
-        [sys.executable, "-m", "tls_registration.nodes.display", "--ros-args", "-p", f"port:={port}"],
-        env=env,
-        stdout=disp_log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
-    )
-    url = f"http://127.0.0.1:{port}/"
-    import urllib.request
-
-    wait_for(lambda: _get(urllib.request, url + "healthz"), 20, "the display's web server")
-    procs, logs = [], []
-
-    def start_graph(bag: Path, out: Path, name: str):
-        log = open(tmp / f"{name}.log", "wb")
-        logs.append(log)
-        p = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "tls_registration.cli",
-                "run",
-                "--bag",
-                str(bag),
-                "--out",
-                str(out),
-                "--rate",
-                "8",
-                "--domain-id",
-                str(domain),
-                "--no-record",
-                "--params",
-                str(REPO / "config" / "small_interior.yaml"),
-            ],
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        procs.append(p)
-        return p
-
-    out = tmp / "run"
-    graph = start_graph(DEMO, out, "graph")
+def running(demo_graph, targets_bag):
+    """The page opened on the field display of conftest.demo_graph (the display node started on its own,
+    then the demo bag with a malformed scan replayed through the graph at rate 8) while the graph runs."""
+    live = demo_graph
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
     for a in (
@@ -114,31 +62,13 @@ def running(tmp_path_factory):
         opts.add_argument(a)
     driver = webdriver.Chrome(service=Service(executable_path=DRIVER), options=opts)
     driver.set_page_load_timeout(20)
-    driver.get(url)
+    driver.get(live.url)
     try:
-        yield driver, out, graph, disp, tmp, start_graph
+        yield driver, live.out, live.graph, live.display, live.tmp, live.start_graph
     finally:
         driver.quit()
-        for p in procs + [disp]:
-            if p.poll() is None:
-                p.send_signal(2)
-        for p in procs + [disp]:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-        disp_log.close()
-        for log in logs:
-            log.close()
-
-
-def _get(ur, url):
-    try:
-        with ur.urlopen(url, timeout=1) as r:
-            return r.status == 200
-    except OSError:
-        return False
+        # the display and the restarted graph; the first run (test_graph_e2e checks what it left) ends alone
+        live.stop(live.procs[1:] + [live.display])
 
 
 # The page redraws itself on every update, so element handles go stale between two reads. Every
@@ -174,7 +104,7 @@ def _n_registered(snap) -> int:
     return snap["counts"]["registered"] + snap["counts"]["flagged"]
 
 
-def test_page_shows_the_network_live_with_a_dead_end_warning(running):
+def test_page_shows_the_network_live_with_a_dead_end_warning(running, targets_bag):
     driver, out, graph, disp, tmp, start_graph = running
     assert _snap(driver)["title"] == "TLS field display"
 
@@ -226,7 +156,7 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     def has_dead(v):
         return any(w["kind"] == "dead_end" for w in v["warnings"])
 
-    while graph.poll() is None and time.monotonic() - t0 < 150:
+    while graph.poll() is None and time.monotonic() - t0 < 150 + LiveDemo.TIMEOUT_S:
         if doc_shot:
             v = _snap(driver)
             if has_dead(v) and len(v["scans"]) >= 5:
@@ -237,18 +167,21 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
     rc = graph.wait(timeout=10)
     assert rc == 0, (tmp / "graph.log").read_text()[-3000:]
     poses = json.loads((out / "poses.json").read_text())["scans"]
-    final = {s["id"]: s["status"] for s in poses}
+    placed = [s for s in poses if s["T_project_scan"] is not None]  # drawn: all but the malformed scan
+    assert len(placed) >= len(poses) - 1
+    final = {s["id"]: s["status"] for s in placed}
     end = wait_for(
         lambda: (lambda v: v if {g["id"]: g["status"] for g in v["scans"]} == final else None)(_snap(driver)),
         5,
         "the final statuses on the page",
     )
     labels = sorted(int(g["label"]) for g in end["scans"])
-    assert labels == sorted(s["index"] for s in poses)
+    assert labels == sorted(s["index"] for s in placed)
     assert _n_registered(end) == sum(1 for s in poses if s["status"] in ("registered", "flagged"))
+    assert end["counts"]["failed"] == sum(1 for s in poses if s["status"] == "failed") >= 1  # the malformed one
     assert end["map_points"] > 1000
-    assert end["ellipses"] >= len(poses) - 1  # datum: none
-    assert len(end["edges"]) >= len(poses) - 1
+    assert end["ellipses"] >= len(placed) - 1  # datum: none
+    assert len(end["edges"]) >= len(placed) - 1
     assert set(end["edges"]) <= {"controlled", "weak", "uncontrolled", "removed", "unknown"}
     # warnings by practical effect: no action for a doubt that moves no scan beyond the required accuracy
     # (the demo's link scan_0003->scan_0005, left out at |w| 3.30 vs 3.29, moves its scans by < 0.1 mm)
@@ -282,27 +215,7 @@ def test_page_shows_the_network_live_with_a_dead_end_warning(running):
 
     # the graph is restarted on a new acquisition (another site: the targets room, 5 setups) while the
     # display keeps running: the page, never reloaded, drops the old network and follows the new one
-    bag2 = tmp / "restart.mcap"
-    sim = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tls_registration.cli",
-            "simulate",
-            "--scene",
-            "targets",
-            "--seed",
-            "3",
-            "--points-per-scan",
-            "30000",
-            "--out",
-            str(bag2),
-        ],
-        capture_output=True,
-        text=True,
-        env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
-    )
-    assert sim.returncode == 0, sim.stderr
+    bag2 = targets_bag  # 5 setups of the targets scene (conftest.py, made before the display started)
     out2 = tmp / "run2"
     graph2 = start_graph(bag2, out2, "graph2")
     session0 = end["session"]

@@ -5,8 +5,6 @@ Real nodes over real DDS on this test's own ROS_DOMAIN_ID."""
 
 import json
 import os
-import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
@@ -26,30 +24,10 @@ def _api(url):
 
 
 @pytest.fixture()
-def idle_graph(tmp_path):
+def idle_graph(tmp_path, targets_bag):
     from tls_registration.launcher import GRAPH, Graph, graph_env
 
-    bag = tmp_path / "targets.mcap"
-    sim = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tls_registration.cli",
-            "simulate",
-            "--scene",
-            "targets",
-            "--seed",
-            "5",
-            "--points-per-scan",
-            "30000",
-            "--out",
-            str(bag),
-        ],
-        capture_output=True,
-        text=True,
-        env={**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"},
-    )
-    assert sim.returncode == 0, sim.stderr
+    bag = targets_bag  # 5 setups of the targets scene (conftest.py, shared with test_display_browser)
     domain = int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 1
     g = Graph(graph_env(domain), log_dir=tmp_path / "logs")
     out = tmp_path / "run"

@@ -1,21 +1,16 @@
 """End to end over real DDS: the demo bag (plus a malformed scan) through the node graph as separate
-processes on this test's own ROS_DOMAIN_ID; the recorded MCAP is read back with rosbags."""
+processes on this test's own ROS_DOMAIN_ID (conftest.demo_graph); the recorded MCAP is read back with rosbags."""
 
 import json
-import os
 import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tls_registration.core.evaluation import relative_errors
 from tls_registration.io import messages as M
-from tls_registration.io.bags import BagReader, BagWriter
+from tls_registration.io.bags import BagReader
 
-REPO = Path(__file__).resolve().parent.parent
-DEMO = REPO / "bags" / "demo_two_rooms.mcap"
 OUTPUTS = [
     "/tls/scans",
     "/tls/prealignment",
@@ -28,52 +23,12 @@ OUTPUTS = [
 ]
 
 
-def _malformed_cloud(stamp_ns):
-    """A PointCloud2 whose data is shorter than row_step says (valid CDR, invalid cloud)."""
-    m = M.pointcloud(stamp_ns, "riegl_vz_socs", np.zeros((1000, 3)))
-    m.data = m.data[: len(m.data) // 3]
-    return m
-
-
 @pytest.fixture(scope="module")
-def graph_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("e2e")
-    bag = tmp / "demo_plus_malformed.mcap"
-    scans = [m for m in BagReader(DEMO, ["/scanner/points"])]
-    t_bad = (scans[3].log_time_ns + scans[4].log_time_ns) // 2
-    with BagWriter(bag) as w:
-        injected = False
-        for m in BagReader(DEMO):
-            if not injected and m.log_time_ns > t_bad:
-                w.write_msg("/scanner/points", M.POINTCLOUD2, _malformed_cloud(t_bad - 10**9), t_bad)
-                injected = True
-            w.write(m.topic, m.msgtype, m.data, m.log_time_ns)
-    out = tmp / "run"
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    domain = str(int(os.environ.get("ROS_DOMAIN_ID", "77")) % 100 + 100)
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "tls_registration.cli",
-            "run",
-            "--bag",
-            str(bag),
-            "--out",
-            str(out),
-            "--rate",
-            "10",
-            "--domain-id",
-            domain,
-            "--params",
-            str(REPO / "config" / "small_interior.yaml"),
-        ],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=400,
-    )
-    return proc, out, bag
+def graph_run(demo_graph):
+    """The finished live run of conftest.demo_graph (the demo bag with a malformed scan injected between its
+    4th and 5th, rate 8, recorded; test_display_browser watched the same run on the field display)."""
+    rc, text = demo_graph.wait(timeout=400 + demo_graph.TIMEOUT_S)
+    return subprocess.CompletedProcess([], rc, text, ""), demo_graph.out, demo_graph.bag
 
 
 def test_graph_exits_cleanly(graph_run):

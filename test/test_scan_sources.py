@@ -168,7 +168,7 @@ def test_watch_to_bag(tmp_path):
     assert [m.topic for m in BagReader(tmp_path / "w.mcap")] == ["/scanner/points"]
 
 
-def test_demo_bag_is_the_riegl_vz_layout_and_registers_offline(tmp_path):
+def test_demo_bag_is_the_riegl_vz_layout_and_registers_offline(demo_offline):
     """Issue 7 item 4: the demo bag's clouds are exactly the RIEGL VZ driver layout (x, y, z, r float32
     + deviation float32, frame riegl_vz_socs) and the offline command registers every scan."""
     clouds = [m.decode() for m in BagReader(DEMO, ["/scanner/points"])]
@@ -183,11 +183,11 @@ def test_demo_bag_is_the_riegl_vz_layout_and_registers_offline(tmp_path):
         ]
         assert c.point_step == 20 and not c.is_bigendian and c.height == 1
         assert c.header.frame_id == "riegl_vz_socs"
-    s = process_bag(DEMO, tmp_path / "demo", params_file=REPO / "config" / "small_interior.yaml", progress=False)
+    s, _ = demo_offline  # process of the demo bag with config/small_interior.yaml (conftest.py, shared)
     assert s["scans"] == 10 and s["registered"] == 10 and s["failed"] == 0, s
 
 
-def test_exact_riegl_vz_driver_layout_xyzr_is_ingested_and_registered(tmp_path):
+def test_exact_riegl_vz_driver_layout_xyzr_is_ingested_and_registered(tmp_path, demo_offline):
     """Issue 7: a PointCloud2 in exactly the RIEGL VZ driver layout - x, y, z, r float32 (point_step 16,
     no deviation field), frame riegl_vz_socs - goes through the offline command end to end: the demo
     bag with its clouds re-encoded so, every scan registered, the poses as with the demo's own layout."""
@@ -217,10 +217,10 @@ def test_exact_riegl_vz_driver_layout_xyzr_is_ingested_and_registered(tmp_path):
             w.write_msg(m.topic, m.msgtype, out, m.log_time_ns)
     s = process_bag(bag, tmp_path / "out", params_file=REPO / "config" / "small_interior.yaml", progress=False)
     assert s["scans"] == 10 and s["registered"] == 10 and s["failed"] == 0, s
-    ref = process_bag(DEMO, tmp_path / "ref", params_file=REPO / "config" / "small_interior.yaml", progress=False)
+    ref, ref_out = demo_offline  # the demo's own layout, same parameters (conftest.py, shared)
     assert ref["registered"] == 10
     a = json.loads((tmp_path / "out" / "poses.json").read_text())["scans"]
-    b = json.loads((tmp_path / "ref" / "poses.json").read_text())["scans"]
+    b = json.loads((ref_out / "poses.json").read_text())["scans"]
     d = max(
         np.abs(np.array(x["T_project_scan"])[:3, 3] - np.array(y["T_project_scan"])[:3, 3]).max() for x, y in zip(a, b)
     )
