@@ -170,6 +170,7 @@ def test_prealignment_node_does_not_wait_for_a_failed_previous_scan():
         last_flush=time.monotonic(),
         awake_since=time.monotonic(),
         held=None,
+        rejoin_pending=False,
         _data_ready=lambda *a: True,  # the scan's still window is over (test_stillness.py tests that wait)
         wait=PreviousScanWait(1e9),
         sensors=SimpleNamespace(prior=lambda i, st: published.append(i) or pre.prior_for_scan(i, st)),
