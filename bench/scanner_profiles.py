@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/scanner_profiles.py [--profiles 20] [--scenes two_rooms large_hall courtyard]
         [--setups 5] [--pps 30000] [--jobs 2] [--out out/scanner_profiles] [--json FILE] [--reuse]
+        [--scene-preset config|auto|small_interior|...]
 
 For each random profile (sim/scanner_profiles.py random_profile(seed), seeds 0 .. N-1: range noise 0.5-20
 mm at 10 m, a + b r, incidence dependence, full / half sphere or 16/32/64-beam pattern) and each scene
@@ -9,7 +10,9 @@ mm at 10 m, a + b r, incidence dependence, full / half sphere or 16/32/64-beam p
 budget, the effective step is in the table):
 
 * the campaign is simulated and run through the offline process (app/offline.py process_bag, the scene's
-  params preset) with manual priors for every scan (app/priors.py JSON) drawn from the truth with a fixed
+  params preset; ``--scene-preset auto``: that file with ``scene_preset: auto`` and no ``voxel_size`` /
+  ``map_voxel_size``, the voxel chosen from the first scan, core/voxels/choice.py; a Table 2 name: that
+  preset's voxel) with manual priors for every scan (app/priors.py JSON) drawn from the truth with a fixed
   seed: position N(0, 0.25 m) per axis, heading N(0, 4 deg), roll / pitch N(0, 0.5 deg) (a levelled or
   IMU-levelled instrument), each prior stating exactly these sigmas;
 * the truth of the noise is the simulator's own model per point (sim/scanner.py true_range_sigma: the
@@ -46,6 +49,7 @@ sys.path.insert(0, str(REPO))
 
 from tls_registration.core.scan import PLACED, scan_index  # noqa: E402
 from tls_registration.core.transforms import delta, from_xyz_rpy, inv, rpy_of  # noqa: E402
+from tls_registration.core.voxels import PRESETS as VOXEL_PRESETS  # noqa: E402
 
 PRESET = {"two_rooms": "small_interior", "large_hall": "large_interior", "courtyard": "urban_outdoor"}
 #: noise bands (mm, the campaign's median true range noise): a 1-2-5 series per decade
@@ -133,7 +137,8 @@ def code_version() -> str | None:
 
 def _key(a) -> str:
     """The cache key of ``--reuse``: the settings and the code's version."""
-    return f"setups{a.setups}_pps{a.pps}_prior{a.prior_m}_{a.prior_deg}_{a.tilt_deg}_code{a.code}"
+    mode = "" if a.scene_preset == "config" else f"_{a.scene_preset}"
+    return f"setups{a.setups}_pps{a.pps}_prior{a.prior_m}_{a.prior_deg}_{a.tilt_deg}{mode}_code{a.code}"
 
 
 def _worker(job) -> dict:
@@ -188,10 +193,12 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     t_sim = time.perf_counter() - t0
     res = out / name
     t0 = time.perf_counter()
-    params = REPO / "config" / f"{PRESET.get(scene_name, 'small_interior')}.yaml"
+    params = scene_params(scene_name, a.scene_preset, out / f"{name}.params.yaml")
     process_bag(bag, res, params_file=params, priors_file=pri, progress=False)
     t_proc = time.perf_counter() - t0
-    poses = read_poses(res / "poses.json")["scans"]
+    poses_doc = read_poses(res / "poses.json")
+    poses = poses_doc["scans"]
+    voxel = poses_doc.get("voxel") or {}
     # registered = placed through registrations (status registered / flagged, not "placed by prior": a scan
     # not connected to the datum keeps its prior and is no registration); the pose RMS is over those
     _, summ = evaluate([s for s in poses if s.get("placed_by") != "prior"], truth)
@@ -292,9 +299,30 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
         "pairs": pairs,
         "wrong_poses": int(wrong_poses),
         "failed_reasons": sorted({s.get("reason") or s["status"] for s in poses if s["status"] not in PLACED}),
+        "voxel_m": voxel.get("voxel_m"),
+        "voxel_reason": voxel.get("reason"),
         "sim_s": t_sim,
         "proc_s": t_proc,
     }
+
+
+def scene_params(scene_name: str, mode: str, path: Path) -> Path:
+    """The params file of a campaign: the scene's bundled preset file (``mode`` config), or that file with
+    ``scene_preset: mode`` and without ``voxel_size`` / ``map_voxel_size`` (auto: both follow the first
+    scan; a Table 2 name: its voxel), written to ``path``."""
+    import yaml
+
+    from tls_registration.io.params import load_params
+
+    f = REPO / "config" / f"{PRESET.get(scene_name, 'small_interior')}.yaml"
+    if mode == "config":
+        return f
+    p = load_params(f)
+    p.pop("voxel_size", None)
+    p.pop("map_voxel_size", None)
+    p["scene_preset"] = mode
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": p}}, sort_keys=False))
+    return path
 
 
 def configured_noise_m(scene_name: str) -> float | None:
@@ -319,7 +347,8 @@ def report(rs: list[dict], a, note: str) -> str:
         f"{len({r['profile'] for r in rs})} random scanner profiles x {len(a.scenes)} scenes ({', '.join(a.scenes)}), "
         f"the first {a.setups} setups, {a.pps:,} rays per scan; manual priors N(0, {a.prior_m} m) per axis, heading "
         f"N(0, {a.prior_deg} deg), roll / pitch N(0, {a.tilt_deg} deg), stated as such; the scene's params preset "
-        "(its configured ICP noise: icp.noise_m). Noise = the campaign's median true range noise (1 sigma, along "
+        + ("" if a.scene_preset == "config" else f"with scene_preset {a.scene_preset} (no voxel_size) ")
+        + "(its configured ICP noise: icp.noise_m). Noise = the campaign's median true range noise (1 sigma, along "
         "the ray, the simulator's model at each point's range and incidence). Confidently wrong = error > 5 sigma "
         "of the stated covariance on an axis and > 5 mm / 0.05 deg (pairs: the registrations the network uses, "
         "accepted + flagged; poses: adjusted, datum-aligned)."
@@ -329,9 +358,9 @@ def report(rs: list[dict], a, note: str) -> str:
     P()
     P(
         "| profile | pattern | noise at 10 m [mm] (a + b r, c) | step [deg] (profile / run) | noise [mm] | "
-        "registered | pose RMS [mm] | RMS / noise | pairs | mean NEES/dof | wrong pairs / poses |"
+        "voxel [m] | registered | pose RMS [mm] | RMS / noise | pairs | mean NEES/dof | wrong pairs / poses |"
     )
-    P("|---|---|---|---|---|---|---|---|---|---|---|")
+    P("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for p in dict.fromkeys(r["profile"] for r in rs):
         g = [r for r in rs if r["profile"] == p]
         r0 = g[0]
@@ -342,6 +371,8 @@ def report(rs: list[dict], a, note: str) -> str:
             f"| {p} | {r0['pattern']} | {r0['noise_10m_mm']:.2f} ({r0['a_mm']:.2f} mm + {r0['b_ppm']:.0f} ppm, "
             f"{r0['c_inc']:.2f}) | {r0['step_profile_deg']:.3f} / {r0['step_deg'][0]:.2f} x {r0['step_deg'][1]:.2f} | "
             + " / ".join(_f(r["noise_mm"], ".1f") for r in g)
+            + " | "
+            + " / ".join(_f(r.get("voxel_m")) for r in g)
             + " | "
             + " / ".join(f"{r['registered']}/{r['scans']}" for r in g)
             + " | "
@@ -483,6 +514,13 @@ def main(argv=None):
     ap.add_argument("--tilt-deg", type=float, default=0.5, help="roll / pitch sigma of the priors")
     ap.add_argument("--out", default=str(REPO / "out" / "scanner_profiles"))
     ap.add_argument("--json")
+    ap.add_argument(
+        "--scene-preset",
+        default="config",
+        choices=["config", "auto", *VOXEL_PRESETS],
+        help="config: each scene's bundled params file as it is; auto or a Table 2 name: that file with this "
+        "scene_preset and no voxel_size / map_voxel_size",
+    )
     ap.add_argument("--time-limit", type=float, help="start no campaign after this many seconds (a loaded machine)")
     ap.add_argument(
         "--reuse",

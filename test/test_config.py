@@ -17,7 +17,6 @@ from tls_registration.core.config import ConfigError, voxel_size_of
 from tls_registration.core.icp import ICPConfig
 from tls_registration.core.network import Network
 from tls_registration.core.registration import RegistrationStage
-from tls_registration.core.registration.config import nearest_preset
 from tls_registration.core.settings import TOP_LEVEL, NodeConfig, Settings
 from tls_registration.core.voxels import PRESETS
 from tls_registration.io.params import load_params, settings_file_text
@@ -158,10 +157,10 @@ def test_the_voxel_size_decides_and_an_explicit_icp_preset_wins():
     assert Settings.from_params({}).icp == ICPConfig() == ICPConfig.preset("small_interior")
     s = Settings.from_params({"scene_preset": "urban_outdoor", "voxel_size": 0.5})
     assert s.voxel_size == 0.5 and s.icp == ICPConfig.preset("outer_urban")
-    # a voxel between the presets takes the lengths of the nearest one (on a log scale)
-    assert nearest_preset(0.08) == "large_interior" and nearest_preset(0.06) == "small_interior"
+    # a voxel between the presets: every length scaled with it (0.08 m: 1.6 x the small interior's)
     s = Settings.from_params({"voxel_size": 0.08})
-    assert s.icp == dataclasses.replace(ICPConfig.preset("large_interior"), voxel_size=0.08)
+    assert s.icp == ICPConfig.at_voxel(0.08) and s.icp.voxel_size == 0.08
+    assert s.icp.max_correspondence_distance == pytest.approx(1.6 * ICPConfig().max_correspondence_distance)
     s = Settings.from_params({"scene_preset": "urban_outdoor", "icp": {"preset": "small_interior"}})
     assert s.icp == dataclasses.replace(ICPConfig.preset("small_interior"), voxel_size=0.25)
     s = Settings.from_params({"voxel_size": 0.25, "icp": {"voxel_size": 0.2, "noise_m": 0.004}})

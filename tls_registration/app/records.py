@@ -48,8 +48,16 @@ def status_output(stamp_ns: int, records: list[dict]) -> Output:
 # ---------------------------------------------------------------- scan ingest
 def ingest_values(res) -> dict:
     """The values of an ingested scan's status record (core/ingest.py ``IngestResult``): the filters'
-    counts and the scan's measured noise and point spacing (core/noise.py ``ScanNoise.values``)."""
-    return {**res.scan.filter_report, **(res.noise.values() if res.noise is not None else {})}
+    counts, the scan's measured noise and point spacing (core/noise.py ``ScanNoise.values``) and the voxel
+    it was reduced at with the reason (``voxel_m``, ``voxel_reason``; under ``scene_preset: auto`` also
+    ``voxel_need_m``, the finest voxel this scan's data carry, core/voxels/choice.py)."""
+    vals = {**res.scan.filter_report, **(res.noise.values() if res.noise is not None else {})}
+    if res.reduced is not None:
+        vals["voxel_m"] = f"{res.reduced.voxel_size:.3f}"
+        vals["voxel_reason"] = res.voxel_note
+        if res.voxel is not None:
+            vals["voxel_need_m"] = f"{res.voxel.need_m:.3f}"
+    return vals
 
 
 def ingest_record(res, n_in: int, stamp_ns: int, values: dict | None = None, frame: str | None = None) -> dict:

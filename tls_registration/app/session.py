@@ -26,11 +26,11 @@ import numpy as np
 
 from ..core import prealignment
 from ..core.adjustment import relative_covariances
-from ..core.config import ConfigError, site_reference_of
+from ..core.config import ConfigError, load_keys, site_reference_of
 from ..core.control_datum import ControlDatum
 from ..core.feedback import PoseUpdates, relative_of
 from ..core.georeference import GeoreferenceError, ProjectToCrs, crs_of, crs_poses
-from ..core.merged_map import MergedMap
+from ..core.merged_map import MapConfig, MergedMap
 from ..core.network import Network, NetworkState
 from ..core.registration import RegistrationStage
 from ..core.scan import PLACED, Scan, scan_id
@@ -109,6 +109,7 @@ class Session:
         # relative uncertainty of (a, p), from the last adjustment's factor for the chosen neighbours only
         self.registration.rel_cov_source = lambda p, scans: relative_covariances(self.network.ba, p, scans)
         self.manual = priors or []
+        self.voxel_notes: dict[int, str] = {}  # each ingested scan's words on its voxel (core/ingest.py)
         self.next_index = 0
         self.centroids: dict[int, np.ndarray] = {}
         self.timings: list[ScanTiming] = []
@@ -190,6 +191,8 @@ class Session:
         outs = records.ingest_outputs(res, n_in, scan.stamp_ns)
         if not res.ok:
             return outs + self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
+        self._follow_voxel(res)
+        self.voxel_notes[scan.index] = res.voxel_note
         self.add_targets(scan.index, res.targets)
         # prealignment
         t0 = time.perf_counter()
@@ -221,6 +224,20 @@ class Session:
         self._feed_back(self.state)
         outs += self.network_outputs(scan.stamp_ns)
         return outs
+
+    def _follow_voxel(self, res) -> None:
+        """``scene_preset: auto``: the first ingested scan decided the project voxel (core/ingest.py); the
+        registration stage (the ICP and its search lengths) and the map voxel follow it before that scan
+        enters them."""
+        v = res.reduced.voxel_size
+        if v == self.voxel_size or self.registration.voxels:
+            return
+        self.voxel_size = v
+        self.registration.set_voxel(v)
+        mc = load_keys(MapConfig, self.params)
+        if mc.map_voxel_size is None and not self.centroids:  # the map voxel follows the reduction voxel
+            self.map_voxel = mc.at_voxel(v).map_voxel_size
+            self.map = MergedMap(self.map_voxel, mc.map_move_fraction)
 
     def _feed_back(self, state: NetworkState) -> None:
         """The adjusted poses back to the stages (core/feedback.py): only those this adjustment moved
@@ -424,6 +441,7 @@ class Session:
         last = self.network.last
         offsets = {} if last is None else last.inclinometer_offsets
         return frame | {
+            "voxel": self._voxel_json(),
             "final": True,
             "inclinometer_offset": {k: v | {"test": self.network.offset_test} for k, v in offsets.items()}
             or ({"test": self.network.offset_test} if self.network.offset_test else None),
@@ -438,6 +456,7 @@ class Session:
                     "covariance": None if s.covariance is None or s.status == "failed" else s.covariance,
                     "placed_by": s.placed_by or ("adjustment" if s.T is not None and s.status != "failed" else None),
                     "noise": self._noise_of(s.index),
+                    "voxel_reason": self.voxel_notes.get(s.index),
                     "stationing_accuracy": None
                     if s.sigma_position_mm is None
                     else {
@@ -450,6 +469,22 @@ class Session:
                 for s in st.scans
             ],
         }
+
+    def _voxel_json(self) -> dict:
+        """The project's reduction voxel and why (``scene_preset: auto``: the choice of the first scan,
+        core/voxels/choice.py, with the rule's inputs)."""
+        sc = self.settings.scene
+        out = {"voxel_m": self.voxel_size, "scene_preset": sc.scene_preset, "voxel_size": sc.voxel_size}
+        choice = self.ingest.voxel_choice
+        if choice is not None:
+            out |= {"from_scan": scan_id(self.ingest.voxel_scan), "choice": choice.to_dict(), "reason": choice.text()}
+        else:
+            out["reason"] = (
+                "voxel_size as configured"
+                if sc.voxel_size
+                else ("no scan ingested yet" if sc.auto else f"scene_preset {sc.scene_preset} as configured")
+            )
+        return out
 
     def _noise_of(self, index: int) -> dict | None:
         """The scan's measured noise and point spacing (core/noise.py ScanNoise), None for a scan that

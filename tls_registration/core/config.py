@@ -257,24 +257,41 @@ def nest(flat: dict) -> dict:
 # ------------------------------------------------------------------------------- the reduction voxel
 
 
+#: the scene preset that picks the voxel from each project's first scan (core/voxels/choice.py)
+AUTO_PRESET = "auto"
+SCENE_PRESETS = (AUTO_PRESET, *PRESETS)
+
+
 @dataclass
 class SceneConfig:
     """The reduction voxel (top-level keys): ``voxel_size`` (m, > 0; absent: the scene preset's; 0 is
     refused: a zero voxel is a typo, not a request for the preset), else
-    the ``scene_preset`` of the guide's Table 2 (``small_interior`` 5 cm, ``large_interior`` 10 cm,
-    ``urban_outdoor`` 25 cm, ``outer_urban`` 50 cm)."""
+    the ``scene_preset``: ``auto`` (the default: the guide's Table 2 row of the first scan's extent,
+    coarsened until a voxel holds a plane at the scan's measured point spacing and noise;
+    core/voxels/choice.py) or a Table 2 row (``small_interior`` 5 cm, ``large_interior`` 10 cm,
+    ``urban_outdoor`` 25 cm, ``outer_urban`` 50 cm), which is kept as named."""
 
-    scene_preset: str = field(default="small_interior", metadata={"choices": tuple(PRESETS)})
+    scene_preset: str = field(default=AUTO_PRESET, metadata={"choices": SCENE_PRESETS})
     voxel_size: float | None = field(default=None, metadata=POSITIVE)
 
     @property
+    def auto(self) -> bool:
+        """The voxel is chosen from the project's first scan (no ``voxel_size``, ``scene_preset: auto``)."""
+        return not self.voxel_size and self.scene_preset == AUTO_PRESET
+
+    @property
     def voxel(self) -> float:
-        return self.voxel_size if self.voxel_size else PRESETS[self.scene_preset]
+        """The reduction voxel; under :attr:`auto` the provisional one until the first scan decides (the
+        finest Table 2 voxel: the ingest and the registration stage replace it, core/ingest.py)."""
+        if self.voxel_size:
+            return self.voxel_size
+        return PRESETS["small_interior" if self.auto else self.scene_preset]
 
 
 def voxel_size_of(params: dict) -> float:
-    """The reduction voxel size: explicit ``voxel_size``, else the ``scene_preset`` (Table 2). The one
-    place that decides it: the ingest, the ICP (core/registration/config.py) and the map follow it."""
+    """The reduction voxel size: explicit ``voxel_size``, else the ``scene_preset`` (Table 2; ``auto``:
+    the provisional voxel, :attr:`SceneConfig.voxel`). The one place that decides it: the ingest, the ICP
+    (core/registration/config.py) and the map follow it."""
     return load_keys(SceneConfig, params).voxel
 
 

@@ -10,12 +10,22 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import parallel
-from .config import NON_NEGATIVE, POSITIVE, load_keys, voxel_size_of
+from .config import NON_NEGATIVE, POSITIVE, SceneConfig, load_keys, section_dict
 from .filters import FILTER_NAMES, FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
 from .noise import NoiseConfig, ScanNoise, estimate_noise, point_spacing
 from .scan import Scan, ScanStatus
 from .targets import Target, TargetConfig, extract_targets
-from .voxels import VoxelCloud, packable_extent_m, reduce
+from .voxels import (
+    PRESETS,
+    VoxelChoice,
+    VoxelCloud,
+    choose_voxel,
+    extent_preset,
+    packable_extent_m,
+    reduce,
+    sampling_of,
+    scan_extent,
+)
 
 
 @dataclass
@@ -30,6 +40,10 @@ class IngestResult:
     targets: list[Target] = field(default_factory=list)  # scan frame (core/targets.py)
     rejected_targets: list[dict] = field(default_factory=list)  # bright clusters that are no target, with reasons
     noise: ScanNoise | None = None  # the scan's measured range noise and point spacing (core/noise.py)
+    # scene_preset auto (core/voxels/choice.py): the voxel this scan alone would take, and the record's words
+    # on the voxel it was reduced at (the project's, decided from the first scan)
+    voxel: VoxelChoice | None = None
+    voxel_note: str = ""
 
     @property
     def kept(self) -> int:
@@ -83,7 +97,14 @@ class ScanIngest:
         params = params or {}
         self.filters = FilterConfig.from_dict(params.get("filters"))
         self.targets = TargetConfig.from_dict(params.get("targets"))
-        self.voxel_size = voxel_size_of(params)
+        self.scene = load_keys(SceneConfig, params)
+        # scene_preset auto: the provisional (finest Table 2) voxel until the project's first scan decides
+        # (self.voxel_choice, core/voxels/choice.py); else the named preset's or voxel_size
+        self.voxel_size = self.scene.voxel
+        self.voxel_choice: VoxelChoice | None = None
+        self.voxel_scan: int | None = None  # the scan that decided it
+        # the ICP's plane test, which the auto voxel must pass at the measured noise
+        self.max_planarity = float(section_dict(params.get("icp"), "icp").get("max_planarity", 0.04))
         self.noise = NoiseConfig.from_dict(params.get("noise"))
         cfg = load_keys(IngestConfig, params)
         self.max_points = cfg.max_points
@@ -136,25 +157,22 @@ class ScanIngest:
         check_filtered(out, n, n_kept)
         if out.status == ScanStatus.FAILED:
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
-        reduced = reduce(pts, self.voxel_size, viewpoint=np.zeros(3), keep=keep)
+        spacing = point_spacing(pts, scan.grid_shape, self.noise, keep=keep)
+        reduced, noise, choice, decides = self._reduce(pts, keep, spacing)
         if len(reduced) > self.max_voxels:
             out.fail(
-                f"scan over budget: {len(reduced)} voxels of {self.voxel_size} m > max_voxels {self.max_voxels} "
+                f"scan over budget: {len(reduced)} voxels of {reduced.voxel_size:g} m > max_voxels {self.max_voxels} "
                 "(a larger voxel_size or raise max_voxels)"
             )
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
         if len(reduced) < self.min_voxels:
             out.fail(
-                f"too little left to register: {len(reduced)} voxels of {self.voxel_size} m "
+                f"too little left to register: {len(reduced)} voxels of {reduced.voxel_size:g} m "
                 f"(< min_voxels {self.min_voxels}) from {n_kept} points"
             )
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
-        # the scan's own noise from its reduced voxels (what the ICP stage measures from /tls/scans too)
-        # and its point spacing from the kept points
-        noise = estimate_noise(reduced, self.noise).with_spacing(
-            point_spacing(pts, scan.grid_shape, self.noise, keep=keep)
-        )
         out.noise = noise
+        note = self._voxel_note(scan.index, choice, decides)
         targets, rejected = (
             ([], [])
             if target_sel is None
@@ -164,7 +182,63 @@ class ScanIngest:
                 self.targets,
             )
         )
-        return IngestResult(out, reduced, time.perf_counter() - t0, n_kept, keep, targets, rejected, noise)
+        return IngestResult(
+            out, reduced, time.perf_counter() - t0, n_kept, keep, targets, rejected, noise, choice, note
+        )
+
+    def _reduce(self, pts: np.ndarray, keep: np.ndarray, spacing) -> tuple:
+        """(reduced scan, its noise, the voxel this scan alone would take or None, True when it decides the
+        project voxel). The noise is the scan's own, measured from its reduced voxels (what the ICP stage
+        measures from /tls/scans too), with its point spacing from the kept points.
+
+        ``scene_preset: auto``: the project's first scan is reduced at the Table 2 voxel of its extent, its
+        noise measured there, and the voxel chosen (core/voxels/choice.py ``choose_voxel``) is merged
+        from those voxels' moments (a power of two); every later scan is reduced at that project voxel,
+        and the voxel it alone would take is computed for its status record."""
+        first = self.scene.auto and self.voxel_choice is None
+        choice = None
+        if self.scene.auto:
+            step = max(1, len(pts) // 200_000)
+            extent = scan_extent(np.asarray(pts[::step])[np.asarray(keep[::step])])
+            preset = extent_preset(extent)
+        v = PRESETS[preset] if first else self.voxel_size
+        reduced = reduce(pts, v, viewpoint=np.zeros(3), keep=keep)
+        noise = estimate_noise(reduced, self.noise).with_spacing(spacing)
+        if self.scene.auto:
+            sampling = sampling_of(reduced, noise.angular_step_deg, noise.median_range_m, self.max_planarity)
+            choice = choose_voxel(
+                preset,
+                extent,
+                sampling,
+                noise.sigma_m,
+                noise_measured=not noise.fallback,
+                max_planarity=self.max_planarity,
+            )
+        if first:
+            f = int(round(choice.voxel_m / v))
+            if f > 1 and len(reduced):
+                reduced = reduced.coarsen(f)
+                reduced.drop_coarser()
+                noise = estimate_noise(reduced, self.noise).with_spacing(spacing)
+        return reduced, noise, choice, first
+
+    def _voxel_note(self, index: int, choice: VoxelChoice | None, decides: bool) -> str:
+        """The status record's words on the voxel a scan that passed the ingest was reduced at; the first
+        scan under ``scene_preset: auto`` fixes the project voxel here."""
+        if choice is None:
+            how = (
+                f"voxel_size {self.voxel_size:g} m"
+                if self.scene.voxel_size
+                else f"scene_preset {self.scene.scene_preset}"
+            )
+            return f"voxel {self.voxel_size:.2f} m: {how} as configured"
+        if decides:
+            self.voxel_choice, self.voxel_scan, self.voxel_size = choice, index, choice.voxel_m
+            return f"{choice.text()} (the project voxel, from this scan)"
+        head = f"voxel {self.voxel_size:.2f} m: the project's, from scan_{self.voxel_scan:04d}"
+        if choice.need_m > self.voxel_size * (1 + 1e-9):
+            return f"{head}; this scan alone would take {choice.voxel_m:.2f} m ({choice.text()})"
+        return head
 
     def _target_candidates(self, refl, code: np.ndarray, bad: np.ndarray | None) -> np.ndarray | None:
         """Indices of the points targets are extracted from (core/targets.py): bright enough to be a
@@ -246,7 +320,11 @@ class ScanIngest:
     @staticmethod
     def summary(result: IngestResult, n_in: int) -> str:
         rep = ", ".join(f"{k} {v}" for k, v in result.scan.filter_report.items() if v)
-        vox = f"{len(result.reduced)} voxels" if result.reduced is not None else "no voxels"
+        vox = (
+            f"{len(result.reduced)} voxels of {result.reduced.voxel_size:.2f} m"
+            if result.reduced is not None
+            else "no voxels"
+        )
         tg = f", {len(result.targets)} targets" if result.targets else ""
         nz = f"; {result.noise.text()}" if result.noise is not None else ""
         return f"{n_in} points in, {result.kept} kept ({rep or 'nothing removed'}), {vox}{tg}{nz}"

@@ -37,13 +37,14 @@ from .config import (
 from .control_points import ControlPointConfig
 from .filters import FilterConfig
 from .icp import ICPConfig
+from .icp.config import VOXEL_LENGTHS
 from .ingest import IngestConfig
 from .merged_map import MapConfig
 from .network import AdjustmentConfig
 from .noise import NoiseConfig
 from .output_policy import OutputPolicy
 from .prealignment import PrealignmentConfig
-from .registration.config import NetworkConfig, icp_config
+from .registration.config import NETWORK_VOXEL_LENGTHS, NetworkConfig, icp_config
 from .sensors import SiteReference
 from .targets import TargetConfig
 
@@ -105,6 +106,10 @@ class Settings:
     adjustment: AdjustmentConfig
     control_points: ControlPointConfig
     site: SiteReference | None = None
+    # scene_preset auto: the keys (section, name) left to follow the voxel the first scan chooses (the ICP's
+    # voxel and lengths, the network's voxel lengths, the map voxel): None in to_params, so that a dumped
+    # configuration still follows the voxel and does not pin the provisional one
+    follows_voxel: tuple[tuple[str, str], ...] = field(default=(), compare=False)
 
     @property
     def voxel_size(self) -> float:
@@ -112,7 +117,7 @@ class Settings:
 
     @classmethod
     def section_names(cls) -> list[str]:
-        return [f.name for f in fields(cls) if f.name not in TOP_LEVEL]
+        return [f.name for f in fields(cls) if f.name not in TOP_LEVEL and f.name != "follows_voxel"]
 
     @classmethod
     def from_params(cls, params: dict | None) -> Settings:
@@ -124,8 +129,17 @@ class Settings:
         scene = load_keys(SceneConfig, params)
         voxel = scene.voxel
         icp = icp_config(params.get("icp"), voxel)
+        follows: list[tuple[str, str]] = []
+        if scene.auto:
+            given_icp, given_net = (
+                section_dict(params.get("icp"), "icp"),
+                section_dict(params.get("network"), "network"),
+            )
+            follows += [("icp", k) for k in ("voxel_size", *VOXEL_LENGTHS) if k not in given_icp]
+            follows += [("network", k) for k in NETWORK_VOXEL_LENGTHS if k not in given_net]
+            follows += [("", "map_voxel_size")] if "map_voxel_size" not in params else []
         return cls(
-            scene=replace(scene, voxel_size=voxel),
+            scene=scene if scene.auto else replace(scene, voxel_size=voxel),
             map=load_keys(MapConfig, params).at_voxel(voxel),
             ingest=load_keys(IngestConfig, params),
             nodes=load_keys(NodeConfig, params),
@@ -139,6 +153,7 @@ class Settings:
             adjustment=AdjustmentConfig.from_dict(params.get("adjustment")),
             control_points=ControlPointConfig.from_dict(params.get("control_points")),
             site=site_reference_of(params),
+            follows_voxel=tuple(follows),
         )
 
     def to_params(self) -> dict:
@@ -151,6 +166,8 @@ class Settings:
             value = getattr(self, name)
             if value is not None:
                 out[name] = asdict(value)
+        for section, key in self.follows_voxel:
+            (out[section] if section else out)[key] = None
         return out
 
 

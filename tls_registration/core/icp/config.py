@@ -9,6 +9,15 @@ from ..config_ranges import ICP_RANGES
 from ..voxels import PRESETS
 
 CHI2_6DOF_999 = 22.4577  # chi-square 6 dof, p = 0.999
+#: the lengths that scale with the voxel (:meth:`ICPConfig.at_voxel`)
+VOXEL_LENGTHS = (
+    "coarse_max_distance",
+    "max_correspondence_distance",
+    "correlation_length",
+    "freespace_margin_m",
+    "perturb_translation_m",
+    "weak_min_sigma_m",
+)
 
 
 @dataclass
@@ -106,33 +115,30 @@ class ICPConfig:
     @classmethod
     def preset(cls, name: str, **overrides) -> ICPConfig:
         """Config for a Table 2 scene preset; every length scales with the voxel size."""
-        v = PRESETS[name]
+        return cls.at_voxel(PRESETS[name], **overrides)
+
+    @classmethod
+    def at_voxel(cls, v: float, **overrides) -> ICPConfig:
+        """Config at the voxel ``v`` (m): every length scaled by ``v / 0.05`` from the defaults (the small
+        interior preset), as :meth:`preset` for a Table 2 voxel."""
         s = v / 0.05
         base = cls()
-        cfg = cls(
-            voxel_size=v,
-            coarse_max_distance=base.coarse_max_distance * s,
-            max_correspondence_distance=base.max_correspondence_distance * s,
-            correlation_length=base.correlation_length * s,
-            freespace_margin_m=base.freespace_margin_m * s,
-            perturb_translation_m=base.perturb_translation_m * s,
-            weak_min_sigma_m=base.weak_min_sigma_m * s,
-        )
+        cfg = cls(voxel_size=v, **{k: getattr(base, k) * s for k in VOXEL_LENGTHS})
         for k, val in overrides.items():
             setattr(cfg, k, val)
         return cfg
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> ICPConfig:
-        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset. Unknown keys,
-        wrong types and values out of range raise :class:`~tls_registration.core.config.ConfigError`."""
+    def from_dict(cls, d: dict | None, base: ICPConfig | None = None) -> ICPConfig:
+        """From a dict (e.g. YAML); an optional ``preset`` key selects the base preset (else ``base``, else
+        the defaults). Unknown keys, wrong types and values out of range raise
+        :class:`~tls_registration.core.config.ConfigError`."""
         d = section_dict(d, "icp")
         name = d.pop("preset", None)
         if name:
             check_choice("icp.preset", name, tuple(PRESETS))
-        return load_section(
-            cls, d, "icp", base=cls.preset(name) if name else None, rules=ICP_RANGES, extra_keys=("preset",)
-        )
+            base = cls.preset(name)
+        return load_section(cls, d, "icp", base=base, rules=ICP_RANGES, extra_keys=("preset",))
 
     def to_dict(self) -> dict:
         return asdict(self)

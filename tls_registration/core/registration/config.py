@@ -2,38 +2,34 @@
 the choice of neighbours with the fallback searches (params section ``network``), for
 core/registration/stage.py ``RegistrationStage``.
 
-The ICP follows the reduction voxel (core/config.py ``voxel_size_of``): its lengths are those of
-``icp.preset`` when the section names one, else of the guide's Table 2 preset whose voxel is nearest
-the reduction voxel (on a log scale; the preset itself for a Table 2 voxel), and ``icp.voxel_size``
-defaults to the reduction voxel. So ``scene_preset: urban_outdoor`` alone gives 25 cm voxels with the
-correspondence distances scaled to them.
+The ICP follows the reduction voxel (core/config.py ``voxel_size_of``, or the voxel ``scene_preset:
+auto`` chose from the first scan): its lengths are those of ``icp.preset`` when the section names one,
+else scaled with the reduction voxel (core/icp/config.py ``ICPConfig.at_voxel``: the Table 2 preset's
+own for a Table 2 voxel), and ``icp.voxel_size`` defaults to the reduction voxel. So ``scene_preset:
+urban_outdoor`` alone gives 25 cm voxels with the correspondence distances scaled to them, and an auto
+voxel of 20 cm four times the small interior's.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 
 from ..config import FRACTION, NON_NEGATIVE, POSITIVE, load_section, section_dict
 from ..global_search import GlobalSearchConfig
 from ..icp import ICPConfig
-from ..voxels import PRESETS
 
-__all__ = ["NetworkConfig", "icp_config", "nearest_preset"]
+__all__ = ["NETWORK_VOXEL_LENGTHS", "NetworkConfig", "icp_config"]
 
-
-def nearest_preset(voxel_size: float) -> str:
-    """The Table 2 scene preset whose voxel is nearest ``voxel_size`` (ratio on a log scale)."""
-    return min(PRESETS, key=lambda name: abs(math.log(PRESETS[name] / voxel_size)))
+#: the network's lengths that follow the ICP voxel when left None (:meth:`NetworkConfig.at_voxel`)
+NETWORK_VOXEL_LENGTHS = ("overlap_voxel_m", "prior_restart_step_m", "axial_step_m")
 
 
 def icp_config(icp_params: dict | None, voxel_size: float) -> ICPConfig:
     """The ICP configuration of the params section ``icp`` at the reduction voxel ``voxel_size`` (see
     the module docstring): the preset's lengths, every key of the section over them."""
     d = section_dict(icp_params, "icp")
-    d.setdefault("preset", nearest_preset(voxel_size))
     d.setdefault("voxel_size", voxel_size)
-    return ICPConfig.from_dict(d)
+    return ICPConfig.from_dict(d, base=ICPConfig.at_voxel(voxel_size))
 
 
 @dataclass

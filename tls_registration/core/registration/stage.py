@@ -45,6 +45,7 @@ class RegistrationStage(PriorSearch):
 
     def __init__(self, params: dict | None = None, voxel_size: float = 0.05):
         params = params or {}
+        self._params = params
         self.config = icp_config(params.get("icp"), voxel_size)
         self.noise_config = NoiseConfig.from_dict(params.get("noise"))
         self.noise: dict[int, ScanNoise] = {}  # each scan's measured noise (core/noise.py)
@@ -89,6 +90,18 @@ class RegistrationStage(PriorSearch):
         # block adjustment's last factor, core.adjustment.relative_covariances)
         self.rel_covs: dict[int, dict[int, np.ndarray]] = {}
         self.rel_cov_source = None
+
+    def set_voxel(self, voxel_size: float) -> None:
+        """The project voxel ``scene_preset: auto`` chose from the first scan (core/voxels/choice.py):
+        the ICP and the voxel lengths of the searches follow it, as if the stage had been made with it.
+        Only before the first scan: every scan's model must share one voxel."""
+        if self.voxels:
+            raise ValueError("the project voxel is fixed once a scan is in the registration stage")
+        self.config = icp_config(self._params.get("icp"), voxel_size)
+        net = NetworkConfig.from_dict(self._params.get("network")).at_voxel(self.config.voxel_size)
+        self.overlap_voxel = net.overlap_voxel_m
+        self.restart_step_m = net.prior_restart_step_m
+        self.axial_step_m = net.axial_step_m
 
     # ------------------------------------------------------------ the registered scans
     def add_scan(self, index: int, fine: VoxelCloud, noise: ScanNoise | None = None):

@@ -12,22 +12,28 @@ size; key sets are what :mod:`tls_registration.core.overlap` intersects.
 Everything is vectorised numpy in chunks on two threads (a dense occupancy grid numbers the voxels,
 indexed adds in point order sum their moments).
 
-Modules: :mod:`.sizes` (Table 2 presets), :mod:`.keys` (packed keys), :mod:`.cloud` (:class:`VoxelCloud`
-and its coarser levels), :mod:`.reduction` (:func:`reduce`), :mod:`.moments` (per-voxel moments and the
-eigen-solve).
+Modules: :mod:`.sizes` (Table 2 presets), :mod:`.choice` (``scene_preset: auto``: the voxel from a scan's
+extent, spacing and noise), :mod:`.keys` (packed keys), :mod:`.cloud` (:class:`VoxelCloud` and its coarser
+levels), :mod:`.reduction` (:func:`reduce`), :mod:`.moments` (per-voxel moments and the eigen-solve).
 """
 
+from .choice import VoxelChoice, choose_voxel, sampling_of
 from .cloud import VoxelCloud
 from .keys import pack_keys, packable_extent_m, unpack_keys, voxel_indices, voxel_keys
 from .moments import voxel_eig
 from .reduction import reduce
-from .sizes import PRESETS, VoxelSizes, auto_voxel_size, preset_voxel_size
+from .sizes import PRESETS, VoxelSizes, auto_voxel_size, extent_preset, preset_voxel_size, scan_extent
 
 __all__ = [
     "VoxelSizes",
     "PRESETS",
     "preset_voxel_size",
     "auto_voxel_size",
+    "scan_extent",
+    "extent_preset",
+    "VoxelChoice",
+    "choose_voxel",
+    "sampling_of",
     "voxel_indices",
     "pack_keys",
     "unpack_keys",
