@@ -191,7 +191,7 @@ class Session:
         outs = records.ingest_outputs(res, n_in, scan.stamp_ns)
         if not res.ok:
             return outs + self.fail(scan.index, scan.stamp_ns, res.scan.reason, "scan_ingest")
-        self._follow_voxel(res)
+        self.follow_voxel(res.reduced.voxel_size)
         self.voxel_notes[scan.index] = res.voxel_note
         self.add_targets(scan.index, res.targets)
         # prealignment
@@ -225,11 +225,10 @@ class Session:
         outs += self.network_outputs(scan.stamp_ns)
         return outs
 
-    def _follow_voxel(self, res) -> None:
-        """``scene_preset: auto``: the first ingested scan decided the project voxel (core/ingest.py); the
-        registration stage (the ICP and its search lengths) and the map voxel follow it before that scan
-        enters them."""
-        v = res.reduced.voxel_size
+    def follow_voxel(self, v: float) -> None:
+        """``scene_preset: auto``: the first ingested scan decided the project voxel ``v`` (core/ingest.py;
+        on the graph the block_adjuster node reads it from /tls/scans); the registration stage (the ICP
+        and its search lengths) and the map voxel follow it before that scan enters them."""
         if v == self.voxel_size or self.registration.voxels:
             return
         self.voxel_size = v
@@ -482,7 +481,11 @@ class Session:
             out["reason"] = (
                 "voxel_size as configured"
                 if sc.voxel_size
-                else ("no scan ingested yet" if sc.auto else f"scene_preset {sc.scene_preset} as configured")
+                else f"scene_preset {sc.scene_preset} as configured"
+                if not sc.auto
+                else "chosen by the scan_ingest node from the first scan (its status record, voxel_reason)"
+                if self.centroids
+                else "no scan ingested yet"
             )
         return out
 

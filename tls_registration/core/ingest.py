@@ -205,11 +205,11 @@ class ScanIngest:
         reduced = reduce(pts, v, viewpoint=np.zeros(3), keep=keep)
         noise = estimate_noise(reduced, self.noise).with_spacing(spacing)
         if self.scene.auto:
-            sampling = sampling_of(reduced, noise.angular_step_deg, noise.median_range_m, self.max_planarity)
             choice = choose_voxel(
                 preset,
                 extent,
-                sampling,
+                sampling_of(reduced, self.max_planarity),
+                noise.median_range_m,
                 noise.sigma_m,
                 noise_measured=not noise.fallback,
                 max_planarity=self.max_planarity,

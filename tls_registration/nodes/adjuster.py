@@ -114,7 +114,9 @@ class BlockAdjusterNode(TlsNode):
     def on_scan(self, m):
         self.rejoin.note()
         index = scan_index(m.header.frame_id)
-        self.session.centroids[index] = reduced.from_msg(m, self.voxel_size).centroids
+        vc = reduced.from_msg(m, self.voxel_size)
+        self.session.follow_voxel(vc.voxel_size)  # scene_preset auto: the project voxel of the first scan
+        self.session.centroids[index] = vc.centroids
 
     def on_targets(self, m):
         self.rejoin.note()

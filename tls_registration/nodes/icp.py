@@ -87,7 +87,13 @@ class IcpRegistrationNode(TlsNode):
     def on_scan(self, m):
         self.rejoin.note()
         index = scan_index(m.header.frame_id)
-        self.clouds[index] = reduced.from_msg(m, self.voxel_size)
+        vc = reduced.from_msg(m, self.voxel_size)
+        if vc.voxel_size != self.voxel_size and not self.stage.voxels:
+            # scene_preset auto: the project voxel the ingest chose from the first scan (core/voxels/choice.py)
+            self.voxel_size = vc.voxel_size
+            self.stage.set_voxel(vc.voxel_size)
+            self.get_logger().info(f"project voxel {vc.voxel_size} m (chosen by the ingest from the first scan)")
+        self.clouds[index] = vc
         self.stage.add_scan(index, self.clouds[index])
         self.step()
 

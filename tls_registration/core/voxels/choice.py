@@ -4,30 +4,28 @@ The guide's Table 2 gives the voxel by the type of scene, i.e. roughly by the la
 extent of the scan picks that row (:func:`~.sizes.extent_preset`). A Table 2 voxel assumes a survey
 scanner's dense sampling and millimetre noise; a sparse or noisy scan (a compact scanner at 30,000
 rays, a robot's or a mobile mapper's lidar) needs a coarser voxel, because the ICP's samples and planes
-are voxels that must *be planes*. The model, for a plane facing the scanner at the scan's median range
-r, with the angular steps (rows, columns) giving surface spacings ``s1 = r dphi1 <= s2 = r dphi2`` and
-the measured range noise sigma (core/noise.py ``ScanNoise``):
+are voxels that must *be planes*. The model, for the scan's surfaces with the area per point ``s^2``
+(s: the spacing; ``s1 s2`` of the two angular steps for an anisotropic pattern) and the measured range
+noise sigma (core/noise.py ``ScanNoise``):
 
-* points: a voxel of edge v cut by the plane holds ``n ~ v^2 / (s1 s2)`` points. A plane fitted to n
+* points: a voxel of edge v cut by a plane holds ``n ~ v^2 / s^2`` points. A plane fitted to n
   points leaves n - 3 degrees of freedom for its thickness, and its normal has the angular sigma
   ``sqrt(12 / n) sigma / v``; ``n >= min_points`` (8: 5 dof, and a normal good to 0.05 rad at the edge
-  the noise rule gives) asks ``v >= sqrt(min_points s1 s2)``;
-* lines: a voxel narrower than the coarser step holds one scan line (a ring of a multi-beam lidar),
-  which is a line, not a plane: ``v >= max(s1, s2)`` (then at least half the voxels hold two lines);
+  the noise rule gives) asks ``v >= sqrt(min_points) s``. With s^2 = s1 s2 this also spans two scan lines
+  (rings of a multi-beam lidar) as long as ``s2 <= 8 s1``: a voxel holding one line is a line, not a plane;
 * noise: the points scatter ``sigma`` about the plane; the surface variation of a fully cut voxel is
   ``lambda_min / sum(lambda) ~ sigma^2 / (v^2 / 6)``. The ICP keeps a voxel as a plane up to
   ``icp.max_planarity`` (0.04); at the expected value half the planes would be refused, so the rule asks
   for half of it: ``v >= sqrt(12 / max_planarity) sigma`` (17 sigma: 3.5 cm at 2 mm, 35 cm at 2 cm).
 
-The sampling is measured, not assumed (:func:`sampling_of`): the area per point ``s1 s2`` from the
-scan's own planar voxels (a plane voxel of n points whose in-plane eigenvalues are l1, l2 covers
-``12 sqrt(l1 l2)`` m^2, a uniform rectangle's; divided by n, by ``r^2`` and multiplied by the incidence
-cosine it is the solid angle per point ``dphi1 dphi2``, the median over the voxels of the finest level that
-has enough of them), and the finer step s1 from the point spacing (the rows and columns of an organised
-scan, or the nearest-neighbour spacing: it sees only the finer step of a ring pattern, the density sees
-both); ``s2 = s1 s2 / s1``.
+The sampling is measured, not assumed (:func:`sampling_of`): the area per point from the scan's own
+planar voxels (a plane voxel of n points whose in-plane eigenvalues are l1, l2 covers ``12 sqrt(l1 l2)``
+m^2, a uniform rectangle's; divided by n it is the area per point there; the median over the planar voxels
+of a coarse level, i.e. over the surfaces' area). The nearest-neighbour spacing (core/noise.py
+``point_spacing``) would not do: it sees only the finer step of a ring pattern, and it is the spacing
+where the points are, i.e. where the scan is densest, not where its surfaces are.
 
-The voxel is the Table 2 voxel of the extent doubled until it meets all three (``v0 2^k``: the coarser
+The voxel is the Table 2 voxel of the extent doubled until it meets both (``v0 2^k``: the coarser
 cloud is merged exactly from the finer one's moments, :meth:`VoxelCloud.coarsen`), at most
 ``max_voxel_m`` (then the reason says that the data would want more). It is never finer than the
 Table 2 voxel of the extent.
@@ -62,31 +60,31 @@ class VoxelChoice:
     """The reduction voxel ``scene_preset: auto`` chose, and why.
 
     voxel_m: the chosen edge; preset / preset_voxel_m: the Table 2 row of the extent and its voxel;
-    extent_m: the scan's extent (90th percentile of the horizontal range); spacing_m: the surface
-    spacings (s1, s2) at the median range ``range_m``; noise_m: the range noise the rule used
-    (``noise_measured`` False: the noise module's default, nothing measured); need_points_m, need_lines_m,
-    need_noise_m: the least edge each rule allows; capped: the data want more than ``max_voxel_m``;
-    scan / project_scan: the scan it is the choice of and the scan that decided the project voxel.
+    extent_m: the scan's extent (90th percentile of the horizontal range); spacing_m: the point spacing on
+    its surfaces (square root of the median area per point, :func:`sampling_of`; nan: unknown), range_m
+    the scan's median range; noise_m: the range noise the rule used (``noise_measured`` False: the noise
+    module's default, nothing measured; measured at the Table 2 voxel, with its coarser levels);
+    need_points_m, need_noise_m: the least edge each rule allows; min_points: the points rule's count;
+    capped: the data want more than ``max_voxel_m``.
     """
 
     voxel_m: float
     preset: str
     preset_voxel_m: float
     extent_m: float
-    spacing_m: tuple[float, float]
+    spacing_m: float
     range_m: float
     noise_m: float
     noise_measured: bool
     need_points_m: float
-    need_lines_m: float
     need_noise_m: float
     min_points: int
     capped: bool
 
     @property
     def need_m(self) -> float:
-        """The finest voxel the data carry (the largest of the three rules; 0 without data)."""
-        return max(self.need_points_m, self.need_lines_m, self.need_noise_m, 0.0)
+        """The finest voxel the data carry (the larger of the two rules; 0 without data)."""
+        return max(self.need_points_m, self.need_noise_m, 0.0)
 
     def text(self) -> str:
         """'voxel 0.20 m: Table 2 large interior from extent 42 m; spacing 7 cm ... needs >= 0.20 m ...'."""
@@ -96,20 +94,9 @@ class VoxelChoice:
         )
         why = []
         if math.isfinite(self.need_points_m) and self.need_points_m > 0:
-            s1, s2 = self.spacing_m
-            sp = (
-                f"{min(s1, s2) * 100:.1f} x {max(s1, s2) * 100:.1f} cm"
-                if abs(s1 - s2) > 0.2 * max(s1, s2)
-                else f"{s1 * 100:.1f} cm"
-            )
             why.append(
-                f"spacing {sp} at median range {self.range_m:.1f} m needs >= {self.need_points_m:.2f} m for "
-                f"{self.min_points} points"
-                + (
-                    f" and >= {self.need_lines_m:.2f} m for two scan lines"
-                    if self.need_lines_m > self.need_points_m
-                    else ""
-                )
+                f"spacing {self.spacing_m * 100:.1f} cm at median range {self.range_m:.1f} m needs "
+                f">= {self.need_points_m:.2f} m for {self.min_points} points"
             )
         else:
             why.append("spacing unknown")
@@ -131,58 +118,39 @@ class VoxelChoice:
         }
 
 
-def sampling_of(
-    vc: VoxelCloud,
-    angular_step_deg: tuple[float, float],
-    range_m: float,
-    max_planarity: float = 0.04,
-    min_points: int = 12,
-    min_voxels: int = 30,
-) -> tuple[tuple[float, float], float]:
-    """((s1, s2) surface spacings in m with s1 <= s2, the range r they are at) of a reduced scan at its
-    median range ``range_m`` (see the module docstring): the solid angle per point from the planar voxels
-    (``min_points``, surface variation <= ``max_planarity``, in-plane spread ``l2 >= 0.1 l1``, incidence
-    cosine >= 0.5) of the finest of the levels v, 2v, ... 16v with ``min_voxels`` of them, the finer step
-    from ``angular_step_deg`` (core/noise.py ``point_spacing``). ((nan, nan), r) when neither is known;
-    without planar voxels both steps from ``angular_step_deg``."""
-    steps = sorted(float(x) for x in angular_step_deg)
-    r = float(range_m)
-    have_steps = math.isfinite(r) and r > 0 and all(math.isfinite(x) and x > 0 for x in steps)
-    omega = float("nan")
-    if vc is not None and len(vc) and math.isfinite(r) and r > 0:
-        had = "_coarser" in vc.__dict__
-        try:
-            for f in (1, 2, 4, 8, 16):
-                lvl = vc.coarsen(f)
-                e = lvl.eigenvalues
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    ok = (lvl.counts >= min_points) & (lvl.planarity <= max_planarity) & (e[:, 1] >= 0.1 * e[:, 2])
-                c = lvl.centroids[ok] - (np.zeros(3) if lvl.viewpoint is None else lvl.viewpoint)
-                rr = np.linalg.norm(c, axis=1)
-                cos = np.abs(np.einsum("ij,ij->i", lvl.normals[ok], c)) / np.maximum(rr, 1e-9)
-                good = cos >= 0.5
-                if good.sum() < min_voxels:
-                    continue
-                area = 12.0 * np.sqrt(np.maximum(e[ok, 1] * e[ok, 2], 0.0))
-                omega = float(np.median((area * cos / (lvl.counts[ok] * rr**2))[good]))
-                break
-        finally:
-            if not had:
-                vc.drop_coarser()
-    if not (math.isfinite(omega) and omega > 0):
-        if not have_steps:
-            return (float("nan"), float("nan")), r
-        return (r * math.radians(steps[0]), r * math.radians(steps[1])), r
-    area_r = omega * r * r
-    s1 = r * math.radians(steps[0]) if have_steps else math.sqrt(area_r)
-    s1 = min(s1, math.sqrt(area_r))
-    return (s1, area_r / s1), r
+def sampling_of(vc: VoxelCloud, max_planarity: float = 0.04, min_points: int = 12, min_voxels: int = 30) -> float:
+    """The point spacing on a reduced scan's surfaces (m; see the module docstring): the square root of
+    the median area per point of its planar voxels (``min_points``, surface variation <= ``max_planarity``,
+    in-plane spread ``l2 >= 0.1 l1``) at the level 8v (else 4v, 16v, 2v, v: the first with ``min_voxels`` of
+    them). A coarse level, because at a fine one only the densest surfaces (near the scanner, under its
+    zenith) hold ``min_points``: their median would be too dense. Each voxel is a tile of the surfaces,
+    so the median over voxels is over area: half the surface voxels of edge ``sqrt(k) s`` hold k points or
+    more. nan without planar voxels."""
+    if vc is None or not len(vc):
+        return float("nan")
+    had = "_coarser" in vc.__dict__
+    try:
+        for f in (8, 4, 16, 2, 1):
+            lvl = vc.coarsen(f)
+            e = lvl.eigenvalues
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ok = (lvl.counts >= min_points) & (lvl.planarity <= max_planarity) & (e[:, 1] >= 0.1 * e[:, 2])
+            if ok.sum() < min_voxels:
+                continue
+            # a uniform rectangle of sides a, b has the in-plane variances a^2 / 12, b^2 / 12
+            cover = 12.0 * np.sqrt(np.maximum(e[ok, 1] * e[ok, 2], 0.0))
+            return float(np.sqrt(np.median(cover / lvl.counts[ok])))
+    finally:
+        if not had:
+            vc.drop_coarser()
+    return float("nan")
 
 
 def choose_voxel(
     preset: str,
     extent_m: float,
-    spacing: tuple[tuple[float, float], float],
+    spacing_m: float,
+    range_m: float,
     noise_m: float,
     noise_measured: bool = True,
     max_planarity: float = 0.04,
@@ -191,16 +159,14 @@ def choose_voxel(
 ) -> VoxelChoice:
     """The voxel of ``scene_preset: auto`` for a scan (see the module docstring): the Table 2 voxel of
     ``preset`` (the extent's row) doubled until a voxel holds ``min_points`` points at the scan's
-    spacing, spans its coarser scan-line step and is a plane at ``noise_m`` (surface variation at most
-    half of ``max_planarity``); at most ``max_voxel_m`` (never below the Table 2 voxel). ``spacing``:
-    :func:`sampling_of`."""
+    surface spacing ``spacing_m`` (:func:`sampling_of`; ``range_m``, its median range, is reported) and is
+    a plane at ``noise_m`` (surface variation at most half of ``max_planarity``); at most ``max_voxel_m``
+    (never below the Table 2 voxel)."""
     v0 = PRESETS[preset]
-    (s1, s2), r = spacing
-    known = math.isfinite(s1) and math.isfinite(s2)
-    need_pts = math.sqrt(min_points * s1 * s2) if known else 0.0
-    need_lines = max(s1, s2) if known else 0.0
+    known = math.isfinite(spacing_m) and spacing_m > 0
+    need_pts = math.sqrt(min_points) * spacing_m if known else 0.0
     need_noise = math.sqrt(12.0 / max_planarity) * noise_m if noise_m > 0 and math.isfinite(noise_m) else 0.0
-    need = max(need_pts, need_lines, need_noise)
+    need = max(need_pts, need_noise)
     v = v0
     top = max(v0, max_voxel_m)
     while v < need * (1 - 1e-9) and 2 * v <= top * (1 + 1e-9):
@@ -210,12 +176,11 @@ def choose_voxel(
         preset=preset,
         preset_voxel_m=v0,
         extent_m=float(extent_m),
-        spacing_m=(float(s1), float(s2)),
-        range_m=float(r),
+        spacing_m=float(spacing_m),
+        range_m=float(range_m),
         noise_m=float(noise_m),
         noise_measured=bool(noise_measured),
         need_points_m=float(need_pts),
-        need_lines_m=float(need_lines),
         need_noise_m=float(need_noise),
         min_points=int(min_points),
         capped=bool(v < need * (1 - 1e-9)),
