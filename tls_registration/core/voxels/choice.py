@@ -20,10 +20,11 @@ noise sigma (core/noise.py ``ScanNoise``):
 
 The sampling is measured, not assumed (:func:`sampling_of`): the area per point from the scan's own
 planar voxels (a plane voxel of n points whose in-plane eigenvalues are l1, l2 covers ``12 sqrt(l1 l2)``
-m^2, a uniform rectangle's; divided by n it is the area per point there; the median over the planar voxels
-of a coarse level, i.e. over the surfaces' area). The nearest-neighbour spacing (core/noise.py
-``point_spacing``) would not do: it sees only the finer step of a ring pattern, and it is the spacing
-where the points are, i.e. where the scan is densest, not where its surfaces are.
+m^2, a uniform rectangle's; divided by n it is the area per point there; the median over the points of
+the planar voxels of a coarse level: half the scan's points lie where the spacing is at most this, so at
+the voxel of the points rule most of the points are in voxels of ``min_points`` or more). The
+nearest-neighbour spacing (core/noise.py ``point_spacing``) would not do: it sees only the finer step of
+an anisotropic pattern (along the rings of a multi-beam lidar), not the area per point.
 
 The voxel is the Table 2 voxel of the extent doubled until it meets both (``v0 2^k``: the coarser
 cloud is merged exactly from the finer one's moments, :meth:`VoxelCloud.coarsen`), at most
@@ -118,14 +119,20 @@ class VoxelChoice:
         }
 
 
+def weighted_median(x: np.ndarray, w: np.ndarray) -> float:
+    """The value below which half the weight ``w`` of ``x`` lies."""
+    o = np.argsort(x)
+    c = np.cumsum(np.asarray(w, float)[o])
+    return float(np.asarray(x)[o][np.searchsorted(c, 0.5 * c[-1])])
+
+
 def sampling_of(vc: VoxelCloud, max_planarity: float = 0.04, min_points: int = 12, min_voxels: int = 30) -> float:
     """The point spacing on a reduced scan's surfaces (m; see the module docstring): the square root of
     the median area per point of its planar voxels (``min_points``, surface variation <= ``max_planarity``,
     in-plane spread ``l2 >= 0.1 l1``) at the level 8v (else 4v, 16v, 2v, v: the first with ``min_voxels`` of
-    them). A coarse level, because at a fine one only the densest surfaces (near the scanner, under its
-    zenith) hold ``min_points``: their median would be too dense. Each voxel is a tile of the surfaces,
-    so the median over voxels is over area: half the surface voxels of edge ``sqrt(k) s`` hold k points or
-    more. nan without planar voxels."""
+    them), weighted by the voxels' points (:func:`weighted_median`). A coarse level, because at a fine one
+    only the densest surfaces (near the scanner, under its zenith) hold ``min_points``. Half the points
+    lie where a voxel of edge ``sqrt(k) s`` holds k points or more. nan without planar voxels."""
     if vc is None or not len(vc):
         return float("nan")
     had = "_coarser" in vc.__dict__
@@ -139,7 +146,7 @@ def sampling_of(vc: VoxelCloud, max_planarity: float = 0.04, min_points: int = 1
                 continue
             # a uniform rectangle of sides a, b has the in-plane variances a^2 / 12, b^2 / 12
             cover = 12.0 * np.sqrt(np.maximum(e[ok, 1] * e[ok, 2], 0.0))
-            return float(np.sqrt(np.median(cover / lvl.counts[ok])))
+            return float(np.sqrt(weighted_median(cover / lvl.counts[ok], lvl.counts[ok])))
     finally:
         if not had:
             vc.drop_coarser()
