@@ -84,6 +84,7 @@ class Project:
     priors: dict[int, tuple[int, np.ndarray, np.ndarray]] = field(default_factory=dict)  # index: (stamp, T, C)
     prior_values: dict[int, dict] = field(default_factory=dict)  # index: the prealignment's record values
     datum: int | None = None
+    voxel_m: float | None = None  # the project's reduction voxel (poses.json ``voxel``; None: an older result)
 
     @property
     def poses(self) -> dict[int, np.ndarray]:
@@ -113,7 +114,7 @@ def load_project(result_dir, bag=None) -> Project:
     bag = Path(bag)
     if not bag.exists():
         raise ReprocessError(f"{bag}: the input bag of {d} is not there (give it with --bag)")
-    p = Project(d, bag, poses["scans"], pairs)
+    p = Project(d, bag, poses["scans"], pairs, voxel_m=(poses.get("voxel") or {}).get("voxel_m"))
     if (d / "session.mcap").is_file():
         _read_session(p, d / "session.mcap")
     if p.datum is None:  # no session record: the first scan placed
@@ -482,8 +483,12 @@ def reprocess(
     if not (start_sigma_m > 0 and start_sigma_deg > 0):
         raise ReprocessError("the start sigmas must be > 0")
     params = load_params(params_file)
-    Settings.from_params(params)  # every key checked before anything runs
+    settings = Settings.from_params(params)  # every key checked before anything runs
     project = load_project(result_dir, bag)
+    if settings.scene.auto:
+        # scene_preset auto: every task at the project's voxel, the one the first scan decided (poses.json);
+        # each worker's ingest would otherwise decide again from the first scan it is given
+        params = {**params, "voxel_size": project.voxel_m or settings.voxel_size}
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
