@@ -115,10 +115,26 @@ BENCHES = [
     ),
     (
         "scanner_profiles",
-        "Scanner profiles: 20 random profiles x 3 scenes from priors 0.25 m / 4 deg, and the noise estimate (issue 18)",
+        "Scanner profiles: random profiles x 3 scenes from priors 0.25 m / 4 deg at scene_preset auto, and the noise "
+        "estimate (issue 18)",
         # --reuse: results of campaigns already run with this very code (git tree of tls_registration/ and config/)
-        # are taken from out/scanner_profiles; --time-limit: on a loaded machine the section covers what was run
-        ["bench/scanner_profiles.py", "--profiles", "20", "--jobs", "2", "--reuse", "--time-limit", "2100"],
+        # are taken from out/scanner_profiles; --time-limit: on a loaded machine the section covers what was run;
+        # --scene-preset auto: each scene's params file with the voxel chosen from the first scan (the default
+        # configuration's voxel; `--scene-preset config` runs the files' named Table 2 presets)
+        [
+            "bench/scanner_profiles.py",
+            "--profiles",
+            "10",
+            "--jobs",
+            "2",
+            "--scene-preset",
+            "auto",
+            "--reuse",
+            "--json",
+            "out/scanner_profiles/auto.json",
+            "--time-limit",
+            "2100",
+        ],
     ),
 ]
 #: these need small_gicp / open3d, which are not project dependencies: run with --compare-python
