@@ -5,7 +5,7 @@ as it comes in is checked and decoded by app/ingest.py ``CloudIngest``, which ha
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -193,7 +193,7 @@ class ScanIngest:
 
         ``scene_preset: auto``: the project's first scan is reduced at the Table 2 voxel of its extent, its
         noise measured there, and the voxel chosen (core/voxels/choice.py ``choose_voxel``) is merged
-        from those voxels' moments (a power of two); every later scan is reduced at that project voxel,
+        from those voxels' moments (a whole multiple); every later scan is reduced at that project voxel,
         and the voxel it alone would take is computed for its status record."""
         first = self.scene.auto and self.voxel_choice is None
         choice = None
@@ -217,8 +217,8 @@ class ScanIngest:
         if first:
             f = int(round(choice.voxel_m / v))
             if f > 1 and len(reduced):
-                reduced = reduced.coarsen(f)
-                reduced.drop_coarser()
+                # (its edge the choice's, not f x v0 in floating point: 0.15, not 0.15000000000000002)
+                reduced = replace(reduced.coarsen(f), voxel_size=choice.voxel_m)
                 noise = estimate_noise(reduced, self.noise).with_spacing(spacing)
         return reduced, noise, choice, first
 
