@@ -41,8 +41,8 @@ def test_a_sparse_scan_gets_a_coarser_voxel_with_its_reason():
     v = res.reduced.voxel_size
     assert v > 0.05 and v == ing.voxel_size == ing.voxel_choice.voxel_m
     # the rule's promise against the points: at the chosen voxel at least half the points lie in voxels of 8 or
-    # more; at the next finer multiple of the Table 2 voxel fewer than half
-    assert _share_in_voxels_of_8(pts, v - 0.05) < 0.5 <= _share_in_voxels_of_8(pts, v)
+    # more; at half of it fewer than half
+    assert _share_in_voxels_of_8(pts, v / 2) < 0.5 <= _share_in_voxels_of_8(pts, v)
     note = res.voxel_note
     assert note.startswith(f"voxel {v:.2f} m: Table 2 'small interior' (0.05 m) from extent")
     assert "for 8 points" in note and "the project voxel, from this scan" in note
@@ -81,13 +81,13 @@ def test_the_rule_of_points_and_noise():
         "voxel 0.20 m: Table 2 'large interior' (0.10 m) from extent 42 m; spacing 7.0 cm at median range 12.0 m "
         "needs >= 0.20 m for 8 points; noise 2.0 mm (measured) needs >= 0.03 m to be a plane"
     )
-    # noise: 20 mm needs sqrt(12 / 0.04) x 20 mm = 0.346 m to be a plane -> 7 x 5 cm
+    # noise: 20 mm needs sqrt(12 / 0.04) x 20 mm = 0.346 m to be a plane -> 5 cm doubled three times
     c = choose_voxel("small_interior", 5.0, 0.005, 3.0, 0.02)
-    assert c.voxel_m == 0.35 and c.need_noise_m == pytest.approx(0.346, abs=1e-3)
+    assert c.voxel_m == 0.4 and c.need_noise_m == pytest.approx(0.346, abs=1e-3)
     # dense and quiet: the Table 2 voxel; never coarser than max_voxel_m (said so); no spacing: the noise rule
     assert choose_voxel("urban_outdoor", 50.0, 0.005, 20.0, 0.001).voxel_m == 0.25
     c = choose_voxel("small_interior", 5.0, 0.5, 3.0, 0.002, max_voxel_m=1.0)
-    assert c.voxel_m == 1.0 and c.capped and "capped: the data want 1.41 m" in c.text()
+    assert c.voxel_m == 0.8 and c.capped and "capped: the data want 1.41 m" in c.text()
     c = choose_voxel("small_interior", 5.0, float("nan"), float("nan"), 0.002, noise_measured=False)
     assert c.voxel_m == 0.05 and "spacing unknown" in c.text() and "default (not measured)" in c.text()
 

@@ -193,7 +193,7 @@ class ScanIngest:
 
         ``scene_preset: auto``: the project's first scan is reduced at the Table 2 voxel of its extent, its
         noise measured there, and the voxel chosen (core/voxels/choice.py ``choose_voxel``) is merged
-        from those voxels' moments (a whole multiple); every later scan is reduced at that project voxel,
+        from those voxels' moments (a power of two); every later scan is reduced at that project voxel,
         and the voxel it alone would take is computed for its status record."""
         first = self.scene.auto and self.voxel_choice is None
         choice = None

@@ -26,10 +26,13 @@ the voxel of the points rule most of the points are in voxels of ``min_points`` 
 nearest-neighbour spacing (core/noise.py ``point_spacing``) would not do: it sees only the finer step of
 an anisotropic pattern (along the rings of a multi-beam lidar), not the area per point.
 
-The voxel is the smallest whole multiple ``k v0`` of the Table 2 voxel of the extent that meets both
-(the coarser cloud is merged exactly from the finer one's moments, :meth:`VoxelCloud.coarsen`; doubling
-instead would overshoot by up to 2x: 0.4 m where 0.22 m was needed), at most ``max_voxel_m`` (then the
-reason says that the data would want more). It is never finer than the Table 2 voxel of the extent.
+The voxel is the Table 2 voxel of the extent doubled until it meets both (``v0 2^k``: the coarser cloud is
+merged exactly from the finer one's moments, :meth:`VoxelCloud.coarsen`), at most ``max_voxel_m`` (then
+the reason says that the data would want more). It is never finer than the Table 2 voxel of the extent.
+Doubling, not the smallest whole multiple ``k v0`` that meets the rule: measured on 30 simulated campaigns
+of 10 random scanner profiles (docs/BENCHMARKS.md, scanner profiles), the whole multiples (often the
+25 cm of the urban row itself) registered 93 of 150 scans with 17 adjusted poses confidently wrong (the
+named presets: 88, 14), doubling 82 with 2: a wrong pose stated as certain is the worst outcome.
 
 One voxel per project: every registration compares two scans' voxel models, the correspondence
 distances, kernels, plane thickness limits and surface-bias patches of the ICP scale with the voxel, and
@@ -164,9 +167,9 @@ def choose_voxel(
     min_points: int = MIN_PLANE_POINTS,
     max_voxel_m: float = MAX_AUTO_VOXEL_M,
 ) -> VoxelChoice:
-    """The voxel of ``scene_preset: auto`` for a scan (see the module docstring): the smallest whole
-    multiple of the Table 2 voxel of ``preset`` (the extent's row) at which a voxel holds ``min_points``
-    points at the scan's surface spacing ``spacing_m`` (:func:`sampling_of`; ``range_m``, its median
+    """The voxel of ``scene_preset: auto`` for a scan (see the module docstring): the Table 2 voxel of
+    ``preset`` (the extent's row) doubled until a voxel holds ``min_points`` points at the scan's
+    surface spacing ``spacing_m`` (:func:`sampling_of`; ``range_m``, its median
     range, is reported) and is a plane at ``noise_m`` (surface variation at most half of
     ``max_planarity``); at most ``max_voxel_m`` (never below the Table 2 voxel)."""
     v0 = PRESETS[preset]
@@ -174,11 +177,11 @@ def choose_voxel(
     need_pts = math.sqrt(min_points) * spacing_m if known else 0.0
     need_noise = math.sqrt(12.0 / max_planarity) * noise_m if noise_m > 0 and math.isfinite(noise_m) else 0.0
     need = max(need_pts, need_noise)
-    # the smallest whole multiple of the Table 2 voxel that meets both (exact from its moments), at most top
+    # doubled from the Table 2 voxel (exact from its moments) until it meets both, at most top
+    v = v0
     top = max(v0, max_voxel_m)
-    k = max(1, math.ceil(need / v0 * (1 - 1e-9)))
-    k = min(k, max(1, math.floor(top / v0 * (1 + 1e-9))))
-    v = k * v0
+    while v < need * (1 - 1e-9) and 2 * v <= top * (1 + 1e-9):
+        v *= 2
     return VoxelChoice(
         voxel_m=round(v, 6),
         preset=preset,
