@@ -104,3 +104,16 @@ def test_prior_far_off_along_the_axis_not_moved_to_the_truth_or_elsewhere(corrid
         et, er = _err(T_true, p.result.T)
         assert p.result.status != "accepted" or (et <= 5.0 and er <= 0.05), p.result.summary()
         assert not any(r.startswith("from the axial search") for r in p.result.reasons)
+
+
+def test_a_non_finite_covariance_is_undetermined_not_a_linalg_error():
+    # a degenerate ICP result (NaN covariance) met the axial search's eigen-decomposition at 0.4 m voxels
+    # (scanner profile random_3, two_rooms): "LinAlgError: Eigenvalues did not converge" ended the scan
+    from tls_registration.core.registration.checks import largest_translation_sigma
+
+    C = np.diag([1e-6, 4e-6, 1e-6, 1e-8, 1e-8, 1e-8])
+    s, v = largest_translation_sigma(C)
+    assert s == pytest.approx(2e-3) and np.allclose(v, [0, 1, 0])
+    C[1, 1] = np.nan
+    s, v = largest_translation_sigma(C)
+    assert s == np.inf and np.allclose(v, [0, 1, 0])

@@ -35,8 +35,14 @@ def prior_undetermined(cov: np.ndarray, max_sigma_xy_m: float = 50.0, max_sigma_
 def largest_translation_sigma(C: np.ndarray) -> tuple[float, np.ndarray]:
     """The largest translation sigma of a 6x6 pose covariance and its direction (its largest component
     positive): a result determines its translation to a third of a search step when the sigma is at most
-    step / 3 (the restarts' agreement and the axial search, :meth:`~.axial_search.AxialSearch._axial`)."""
+    step / 3 (the restarts' agreement and the axial search, :meth:`~.axial_search.AxialSearch._axial`);
+    a non-finite covariance is undetermined (inf)."""
     Ct = 0.5 * (C[:3, :3] + C[:3, :3].T)
+    if not np.all(np.isfinite(Ct)):
+        # a degenerate result (an ICP without the data to solve): undetermined, along its worst axis (LAPACK
+        # does not converge on a non-finite matrix: a scanner-profile campaign at 0.4 m voxels failed so)
+        d = np.nan_to_num(np.abs(np.diag(Ct)), nan=np.inf)
+        return float("inf"), np.eye(3)[int(np.argmax(d))]
     et, vt = np.linalg.eigh(Ct)
     v = vt[:, -1] if vt[np.argmax(np.abs(vt[:, -1])), -1] >= 0 else -vt[:, -1]
     return float(np.sqrt(max(et[-1], 0.0))), v
