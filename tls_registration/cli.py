@@ -459,7 +459,8 @@ def cmd_config(a) -> int:
     if a.dump:
         sys.stdout.write(settings_file_text(settings, a.params or "the defaults"))
     else:
-        print(f"{a.params or 'the defaults'}: every parameter valid (voxel {settings.voxel_size} m)", file=sys.stderr)
+        vox = "scene_preset auto: chosen from the first scan" if settings.scene.auto else f"{settings.voxel_size} m"
+        print(f"{a.params or 'the defaults'}: every parameter valid (voxel {vox})", file=sys.stderr)
     return 0
 
 
