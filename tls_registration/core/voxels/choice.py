@@ -32,7 +32,7 @@ the reason says that the data would want more). It is never finer than the Table
 Doubling, not the smallest whole multiple ``k v0`` that meets the rule: measured on 30 simulated campaigns
 of 10 random scanner profiles (docs/BENCHMARKS.md, scanner profiles), the whole multiples (often the
 25 cm of the urban row itself) registered 93 of 150 scans with 17 adjusted poses confidently wrong (the
-named presets: 88, 14), doubling 82 with 2: a wrong pose stated as certain is the worst outcome.
+named presets: 88, 14), doubling 83 with 2: a wrong pose stated as certain is the worst outcome.
 
 One voxel per project: every registration compares two scans' voxel models, the correspondence
 distances, kernels, plane thickness limits and surface-bias patches of the ICP scale with the voxel, and
