@@ -29,10 +29,10 @@ an anisotropic pattern (along the rings of a multi-beam lidar), not the area per
 The voxel is the Table 2 voxel of the extent doubled until it meets both (``v0 2^k``: the coarser cloud is
 merged exactly from the finer one's moments, :meth:`VoxelCloud.coarsen`), at most ``max_voxel_m`` (then
 the reason says that the data would want more). It is never finer than the Table 2 voxel of the extent.
-Doubling, not the smallest whole multiple ``k v0`` that meets the rule: measured on 30 simulated campaigns
-of 10 random scanner profiles (docs/BENCHMARKS.md, scanner profiles), the whole multiples (often the
-25 cm of the urban row itself) registered 93 of 150 scans with 17 adjusted poses confidently wrong (the
-named presets: 88, 14), doubling 83 with 2: a wrong pose stated as certain is the worst outcome.
+Doubling, not the smallest whole multiple ``k v0`` that meets the rule: on the simulated scanner
+profiles the whole multiples (often the 25 cm of the urban row itself) registered a few more scans but
+left several times more adjusted poses confidently wrong (docs/BENCHMARKS.md, scanner profiles): a wrong
+pose stated as certain is the worst outcome.
 
 One voxel per project: every registration compares two scans' voxel models, the correspondence
 distances, kernels, plane thickness limits and surface-bias patches of the ICP scale with the voxel, and
