@@ -177,3 +177,77 @@ def test_icp_from_a_prior_in_its_tail_is_kept_when_runs_without_the_prior_agree(
             res = out.accepted[0].result
             assert res.status == "flagged" and res.reasons[0].startswith("prior inconsistent by 11"), res.reasons
             assert errors(st.poses[1], P[1])[0] < 0.002
+
+
+@pytest.fixture(scope="module")
+def far_hall_pair():
+    """Issue 23's profile-2 symmetric hall (30 x 20 x 5 m, nothing in it), setups 0 and 2: 20 m apart at
+    50,000 rays.  The true pose overlaps by 5 % (the far field is sparse), its 180-degree twin by 16 %, and
+    a 90-degree hypothesis matches floor, ceiling and the near walls by 86 %."""
+    Ta, Tb = pose(5.0, 3.0, 1.5, 3.2), pose(25.0, 3.0, 1.5, -3.7)
+    hall = (np.zeros(3), np.array([30.0, 20.0, 5.0]), [])
+    A, B = scan(hall, Ta, 50_000, seed=1), scan(hall, Tb, 50_000, seed=2)
+    cfg = icp.ICPConfig.preset("large_interior")
+    va = reduce(A, cfg.voxel_size, viewpoint=np.zeros(3))
+    vb = reduce(B, cfg.voxel_size, viewpoint=np.zeros(3))
+    return cfg, va, vb, tf.inv(Ta) @ Tb
+
+
+def test_free_space_by_area_rejects_the_far_walls_hypothesis(far_hall_pair):
+    """The 90-degree hypothesis: the far walls that contradict it are too sparse to reach 5 % of the
+    voxels, but weighted by the area their returns stand for they are well above it."""
+    from tls_registration.core.surface_area import area_freespace_fraction, area_samples
+
+    cfg, va, vb, T_true = far_hall_pair
+    ref = icp.ReferenceModel.from_voxels(va, config=cfg)
+    S = area_samples(vb, cfg.min_source_points, cfg.max_source_planarity)
+    turned = []
+    for h in gs.global_hypotheses(vb, ref, gs.GlobalSearchConfig()):
+        r = icp.register_voxels(vb, ref, h.T, cfg)
+        if r.accepted and abs(errors(r.T, T_true)[1] - 90.0) < 1.0:
+            turned.append(r)
+    assert turned, "no 90-degree hypothesis accepted by the ICP"
+    for r in turned:
+        fs = area_freespace_fraction(S, r.T, ref.min_range_image, ref.sensor_origin, cfg.freespace_margin_m)
+        assert r.freespace_fraction <= cfg.max_freespace_fraction < fs, (r.freespace_fraction, fs)
+    # at the true pose the area-weighted test is clean
+    fs0 = area_freespace_fraction(S, T_true, ref.min_range_image, ref.sensor_origin, cfg.freespace_margin_m)
+    assert fs0 < 0.01, fs0
+
+
+def test_far_setups_in_a_symmetric_hall_end_ambiguous(far_hall_pair):
+    """Without a prior the search's best surviving hypothesis is the 180-degree twin (24 m off); the truth
+    is none of its hypotheses.  The symmetry test turns the result about the centre of the target's walls,
+    finds the twin (the truth) fitting without a conflict, and rejects the result as ambiguous."""
+    cfg, va, vb, T_true = far_hall_pair
+    ref = icp.ReferenceModel.from_voxels(va, config=cfg)
+    res = gs.global_then_icp(vb, ref, cfg, target_voxels=va)
+    assert not _confidently_wrong(res, T_true), res.reasons
+    assert not res.accepted and any(r.startswith("ambiguous: its twin under a 180-degree turn") for r in res.reasons)
+
+
+def test_a_lone_search_result_is_rejected_when_another_neighbour_saw_twins():
+    """scene_repeats: the global searches of one scan without a usable prior, taken together - one found
+    the scene ambiguous, so the accepted result against another neighbour is rejected too; two accepted
+    results at different poses reject each other; two at the same pose stand."""
+    from tls_registration.core.registration.checks import scene_repeats
+    from tls_registration.core.registration.records import PairwiseRegistration
+
+    cfg = icp.ICPConfig()
+    poses = {0: np.eye(4), 1: tf.from_xyz_rpy([5.0, 0.0, 0.0], [0.0, 0.0, 0.0])}
+    T_new = tf.from_xyz_rpy([2.0, 1.0, 0.0], [0.0, 0.0, 0.3])
+
+    def pair(a, T_b, accepted=True, reasons=()):
+        res = icp.RegistrationResult(
+            tf.inv(poses[a]) @ T_b, np.eye(6) * 1e-8, accepted, "accepted" if accepted else "rejected", list(reasons)
+        )
+        return PairwiseRegistration(a, 2, res, "global")
+
+    amb = pair(0, T_new, False, ["ambiguous: yaw hypothesis 2 fits as well"])
+    lone = pair(1, T_new)
+    assert scene_repeats([amb, lone], poses, cfg) and not lone.result.accepted
+    assert lone.result.reasons[-1].startswith("ambiguous: the search against scan_0000 found the scene ambiguous")
+    p, q = pair(0, T_new), pair(1, tf.boxplus(T_new, np.r_[3.0, 0, 0, 0, 0, np.pi]))
+    assert scene_repeats([p, q], poses, cfg) and not p.result.accepted and not q.result.accepted
+    p, q = pair(0, T_new), pair(1, T_new)
+    assert not scene_repeats([p, q], poses, cfg) and p.result.accepted and q.result.accepted

@@ -26,6 +26,7 @@ __all__ = [
     "MAX_DILATED_KEYS",
     "candidate_neighbours",
     "freespace_violations",
+    "freespace_masks",
 ]
 
 
@@ -192,6 +193,14 @@ def freespace_violations(
     reach (g <= reach: a wall in the plane of the scanner, e.g. the inner face of a wall whose doorway
     the scanner stands in, which it sees at 0 deg and so never returns from) is not testable at all:
     at the true pose every such point would be a "violation"."""
+    viol, seen = freespace_masks(q, n, rt, margin_m, reach_deg)
+    return int(viol.sum()), int(seen.sum())
+
+
+def freespace_masks(
+    q: np.ndarray, n: np.ndarray | None, rt: np.ndarray, margin_m: float, reach_deg: float = FREESPACE_REACH_DEG
+) -> tuple[np.ndarray, np.ndarray]:
+    """The per-point masks (violates, tested) of :func:`freespace_violations`, for a weighted count."""
     q = np.asarray(q, float)
     r = np.linalg.norm(q, axis=1)
     seen = np.isfinite(rt)
@@ -204,4 +213,4 @@ def freespace_violations(
         cos_g = np.sqrt(np.maximum(1.0 - sin_g**2, 0.0))
         extra = r * tan_reach * cos_g / np.maximum(sin_g, sin_reach)
     viol = seen & (r < rt - margin_m - extra)
-    return int(viol.sum()), int(seen.sum())
+    return viol, seen

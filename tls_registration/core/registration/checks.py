@@ -157,3 +157,41 @@ def reject_against_prior(res: icp.RegistrationResult, n_held: int) -> None:
         f"({n_held} search result(s) beyond the gate, none agreeing with another): either the prior is wrong "
         "or the search matched a symmetric or repeated part of the scene; placed by its prior instead"
     ]
+
+
+def scene_repeats(pairs: list, poses: dict, config: icp.ICPConfig) -> bool:
+    """The global searches of one new scan without a usable prior, taken together: when one of them was
+    rejected as ambiguous (the scene repeats: a twin fits as well) or two accepted ones put the scan at
+    different project poses (:func:`~tls_registration.core.global_search.distinct_poses`), every accepted
+    one is rejected - the twin a search against one neighbour saw exists for the others too, even where
+    the sparse sampling of a distant setup hides it from their hypotheses; a pose kept from one of them
+    would be a twin as likely as the truth, with a sub-millimetre sigma.  True when it rejected any."""
+    glob = [p for p in pairs if p.start == "global"]
+    acc = [p for p in glob if p.result.accepted]
+    if not acc:
+        return False
+    why = next(
+        (
+            f"the search against scan_{p.a:04d} found the scene ambiguous"
+            for p in glob
+            if any(r.startswith("ambiguous:") for r in p.result.reasons)
+        ),
+        None,
+    )
+    for i, p in enumerate(acc):
+        if why is not None:
+            break
+        for q in acc[i + 1 :]:
+            distinct, apart = distinct_poses(_in_project(p, poses), _in_project(q, poses), config)
+            if distinct:
+                why = f"the searches against scan_{p.a:04d} and scan_{q.a:04d} place the scan {apart}"
+                break
+    if why is None:
+        return False
+    for p in acc:
+        p.result.accepted, p.result.status = False, "rejected"
+        p.result.reasons = list(p.result.reasons) + [
+            f"ambiguous: {why} (no usable prior to tell twins apart): a symmetric or repeated scene, this "
+            "search's pose may be a twin of the truth; placed by its prior instead"
+        ]
+    return True

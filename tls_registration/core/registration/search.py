@@ -23,6 +23,7 @@ from .checks import (
     prior_gate,
     prior_undetermined,
     reject_against_prior,
+    scene_repeats,
     within_prior,
 )
 from .records import PairwiseRegistration, RegistrationOutcome
@@ -323,7 +324,12 @@ class PriorSearch(AxialSearch):
         readily as the right one (a hall turned by 180 deg), and a flag would put the scan 13 m off with a
         sub-millimetre sigma.  The prior is evidence, not a veto: when the searches against two
         independent neighbours (not islands) place the scan at the same pose, both are accepted with the
-        event "prior inconsistent by ..." (:func:`.checks.confirm_against_prior`)."""
+        event "prior inconsistent by ..." (:func:`.checks.confirm_against_prior`).
+
+        Without a usable prior every candidate is searched (not only up to the first accepted one), and the
+        results are taken together (:func:`.checks.scene_repeats`): a search against one neighbour that
+        found the scene ambiguous (twins that fit alike), or two accepted results at different poses, mean
+        that the scene repeats, and a single accepted result elsewhere cannot tell the twins apart either."""
         if not self.global_search:
             return False
         order = [i for i, _, frac in ranked if frac > 0] + sorted(self.refs, reverse=True)
@@ -340,6 +346,7 @@ class PriorSearch(AxialSearch):
                 self.global_params,
                 T_level_source=R_ls,
                 T_level_target=level_of(self.poses[a]),
+                target_voxels=self.voxels.get(a),
             )
             pair = PairwiseRegistration(a, index, res, "global", cfg.noise_m, note)
             out.pairs.append(pair)
@@ -349,8 +356,10 @@ class PriorSearch(AxialSearch):
                 if confirm_against_prior(held, self.poses, self.islands, self.config):
                     return True
                 continue
-            if res.accepted:
+            if res.accepted and usable:
                 break
         for p, _ in held:
             reject_against_prior(p.result, len(held))
-        return bool(out.pairs) and out.pairs[-1].result.accepted
+        if not usable:
+            scene_repeats(out.pairs, self.poses, self.config)
+        return bool(out.pairs) and any(p.result.accepted for p in out.pairs)
