@@ -104,3 +104,35 @@ def test_prior_far_off_along_the_axis_not_moved_to_the_truth_or_elsewhere(corrid
         et, er = _err(T_true, p.result.T)
         assert p.result.status != "accepted" or (et <= 5.0 and er <= 0.05), p.result.summary()
         assert not any(r.startswith("from the axial search") for r in p.result.reasons)
+
+
+def test_courtyard_weak_direction_covers_the_icp_bias():
+    """Issue 23's profile-1 courtyard link 0->1 (50,000 rays, 0.25 m voxels): along y only a few sparse
+    facing planes fix the pair, and the ICP stops ~40 mm off the truth there from any start, with a data
+    sigma of 6 mm (6.5 sigma: confidently wrong).  The axial search finds the result at its peak - it
+    resolves no finer than a third of its 125 mm step - so the stated sigma along y is floored there and
+    covers the error; the well-determined directions keep their sigmas."""
+    pytest.importorskip("tls_registration.sim.campaign")
+    from tls_registration.sim.campaign import simulate_campaign
+    from tls_registration.sim.scenes import load_scene
+
+    sc = load_scene("courtyard")
+    sc.setups = sc.setups[:2]
+    camp = simulate_campaign(sc, seed=101, points_per_scan=50_000)
+    v = 0.25
+    cov = np.diag([0.028**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(0.3) ** 2])
+    st = RegistrationStage({"icp": {"preset": "urban_outdoor"}}, voxel_size=v)
+    st.add_scan(0, reduce(camp.scans[0].points, v, viewpoint=np.zeros(3)))
+    st.register(0, camp.truth[0], cov)
+    st.add_scan(1, reduce(camp.scans[1].points, v, viewpoint=np.zeros(3)))
+    T_prior = camp.truth[1].copy()
+    T_prior[:3, 3] += np.r_[0.0, 0.05, 0.0]
+    out = st.register(1, T_prior, cov)
+    assert out.accepted
+    r = out.accepted[0].result
+    d = delta(inv(camp.truth[0]) @ camp.truth[1], r.T)
+    z = np.abs(d) / r.sigmas
+    assert abs(d[1]) > 0.02, d  # the bias the floor must cover (if the ICP gets better, tighten the test)
+    assert z.max() < 3.0, (z, r.reasons)
+    assert r.sigmas[1] > 0.04 and r.sigmas[0] < 0.005 and r.sigmas[2] < 0.005, r.sigmas
+    assert any("resolves no finer than a third of its 125 mm step" in w for w in r.reasons), r.reasons

@@ -78,11 +78,25 @@ class AxialSearch:
                 ax["notes"].append(f"axial search: {'; '.join(steps + [desc])}: {fail}")
                 if rnd == 0 and prof is not None and fail.startswith("comparable peaks"):
                     _cover_peaks(res, u, prof)
+                elif rnd == 0 and fail.startswith("the result is at its peak"):
+                    # the search resolves u to its grid: "determined" means a sigma of a third of a step
+                    # (the restarts' and the fine ICP's test); the data sigma of a weak direction is no finer
+                    _cover_offset(
+                        res,
+                        u * step / 3.0,
+                        f"the axial search along it resolves no finer than a third of its {step * 1e3:.0f} mm step",
+                    )
                 return None
             r2, v_max, fail, text = self._fine_from_peak(fine, model, T, u, prof.peak, T_init, cov, cfg, img)
             steps.append(f"{desc}; the fine ICP from the peak: " + text)
             if fail is not None:
                 ax["notes"].append(f"axial search: {'; '.join(steps)}")
+                if r2.accepted and fail.startswith(UNRESOLVED):
+                    _cover_offset(
+                        res,
+                        T[:3, 3] + prof.peak * u - res.T[:3, 3],
+                        "a distinct peak there that the data can neither confirm nor rule out: either may be right",
+                    )
                 return None
             T, cur = r2.T, r2
             u = v_max
@@ -211,6 +225,33 @@ class AxialSearch:
         if prof.ratio > self.axial_ratio:
             return prof, desc, "comparable peaks (a repetitive structure along it): not picked"
         return prof, desc, None
+
+
+#: the failures of the fine ICP from a distinct peak that leave the peak possible (not refuted by the
+#: data or the prior): the result's covariance then widens to cover it (:func:`_cover_offset`)
+UNRESOLVED = ("does not determine its translation", "its rotation is weakly determined", "moved ")
+
+
+def _cover_offset(res: icp.RegistrationResult, d: np.ndarray, what: str) -> None:
+    """The result's covariance along ``d`` (m, target frame) widened to at least |d| (1 sigma), its pose
+    kept, with ``what`` as the reason: a distinct peak along a weak direction that the fine ICP from it
+    could neither confirm nor refute (it converged, but does not determine its translation to a third of
+    the search step), or the search's own resolution (a third of its step) when the result sits at its
+    peak.  The data sigma of a weakly determined direction (10 mm) says how the residuals curve near the
+    result, not how far off along that direction the ICP stopped (68 mm in issue 23's courtyard)."""
+    reach = float(np.linalg.norm(d))
+    if not res.accepted or reach <= 0.0 or not np.all(np.isfinite(res.covariance)):
+        return
+    u = d / reach
+    C = np.array(res.covariance, float)
+    s_old = float(np.sqrt(max(u @ C[:3, :3] @ u, 0.0)))
+    if s_old >= reach:
+        return
+    C[:3, :3] += (reach**2 - s_old**2) * np.outer(u, u)
+    res.covariance = C
+    res.reasons = list(res.reasons) + [
+        f"covariance along {np.round(u, 2).tolist()} widened from {s_old * 1e3:.0f} to {reach * 1e3:.0f} mm: {what}"
+    ]
 
 
 def _cover_peaks(res: icp.RegistrationResult, u: np.ndarray, prof) -> None:
