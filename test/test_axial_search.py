@@ -110,8 +110,8 @@ def test_courtyard_weak_direction_covers_the_icp_bias():
     """Issue 23's profile-1 courtyard link 0->1 (50,000 rays, 0.25 m voxels): along y only a few sparse
     facing planes fix the pair, and the ICP stops ~40 mm off the truth there from any start, with a data
     sigma of 6 mm (6.5 sigma: confidently wrong).  The axial search finds the result at its peak - it
-    resolves no finer than a third of its 125 mm step - so the stated sigma along y is floored there and
-    covers the error; the well-determined directions keep their sigmas."""
+    resolves offsets no finer than its vote half-width (25 mm) - so the stated sigma along y is floored
+    there and covers the error; the well-determined directions keep their sigmas."""
     pytest.importorskip("tls_registration.sim.campaign")
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
@@ -134,5 +134,5 @@ def test_courtyard_weak_direction_covers_the_icp_bias():
     z = np.abs(d) / r.sigmas
     assert abs(d[1]) > 0.02, d  # the bias the floor must cover (if the ICP gets better, tighten the test)
     assert z.max() < 3.0, (z, r.reasons)
-    assert r.sigmas[1] > 0.04 and r.sigmas[0] < 0.005 and r.sigmas[2] < 0.005, r.sigmas
-    assert any("resolves no finer than a third of its 125 mm step" in w for w in r.reasons), r.reasons
+    assert r.sigmas[1] > 0.024 and r.sigmas[0] < 0.005 and r.sigmas[2] < 0.005, r.sigmas
+    assert any("no finer than its vote half-width 25 mm" in w for w in r.reasons), r.reasons

@@ -79,12 +79,13 @@ class AxialSearch:
                 if rnd == 0 and prof is not None and fail.startswith("comparable peaks"):
                     _cover_peaks(res, u, prof)
                 elif rnd == 0 and fail.startswith("the result is at its peak"):
-                    # the search resolves u to its grid: "determined" means a sigma of a third of a step
-                    # (the restarts' and the fine ICP's test); the data sigma of a weak direction is no finer
+                    # the profile resolves offsets to its vote half-width h: the votes within +-h of an
+                    # offset are one peak; the data sigma of a weak direction is no finer than that
                     _cover_offset(
                         res,
-                        u * step / 3.0,
-                        f"the axial search along it resolves no finer than a third of its {step * 1e3:.0f} mm step",
+                        u * prof.h,
+                        f"the axial search along it resolves offsets no finer than its vote half-width "
+                        f"{prof.h * 1e3:.0f} mm",
                     )
                 return None
             r2, v_max, fail, text = self._fine_from_peak(fine, model, T, u, prof.peak, T_init, cov, cfg, img)
@@ -236,7 +237,7 @@ def _cover_offset(res: icp.RegistrationResult, d: np.ndarray, what: str) -> None
     """The result's covariance along ``d`` (m, target frame) widened to at least |d| (1 sigma), its pose
     kept, with ``what`` as the reason: a distinct peak along a weak direction that the fine ICP from it
     could neither confirm nor refute (it converged, but does not determine its translation to a third of
-    the search step), or the search's own resolution (a third of its step) when the result sits at its
+    the search step), or the search's own resolution (its vote half-width) when the result sits at its
     peak.  The data sigma of a weakly determined direction (10 mm) says how the residuals curve near the
     result, not how far off along that direction the ICP stopped (68 mm in issue 23's courtyard)."""
     reach = float(np.linalg.norm(d))
