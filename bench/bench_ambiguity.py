@@ -4,7 +4,8 @@ the true pose fits as well as the truth.  Pairs of setups at random positions an
 the simulator (core sim/scanner.py, RIEGL-like noise), registered
 
 - by the global search without a prior (core/global_search.py ``global_then_icp``), with its ambiguity
-  test and without it (``ambiguity_score_ratio`` out of reach: the search as before issue 23);
+  ambiguity and symmetry tests and without them (``ambiguity_score_ratio`` out of reach, ``symmetry_test``
+  off: the search as before issue 23);
 - by the registration stage from an honest prior (0.25 m / 4 deg) and from a confident prior 2 m off
   (26 mm stated: the issue's carry) - the prior's gate.
 
@@ -76,12 +77,12 @@ def main() -> None:
         k: dict.fromkeys(kinds, 0)
         for k in (
             "global search, no prior, ambiguity test",
-            "global search, no prior, without the ambiguity test",
+            "global search, no prior, without the ambiguity and symmetry tests",
             "stage, honest prior (0.25 m / 4 deg)",
             "stage, prior 2 m off stating 26 mm",
         )
     }
-    twins = 0
+    twins = sym = 0
     t0 = time.perf_counter()
     for k in range(args.pairs):
         T = []
@@ -95,10 +96,13 @@ def main() -> None:
         model = icp.ReferenceModel.from_voxels(V[0], config=cfg)
         T_true = tf.inv(T[0]) @ T[1]
         r_on = gs.global_then_icp(V[1], model, cfg)
-        r_off = gs.global_then_icp(V[1], model, cfg, gs.GlobalSearchConfig(ambiguity_score_ratio=1e9))
+        r_off = gs.global_then_icp(
+            V[1], model, cfg, gs.GlobalSearchConfig(ambiguity_score_ratio=1e9, symmetry_test=False)
+        )
         rows["global search, no prior, ambiguity test"][classify(r_on, T_true)] += 1
-        rows["global search, no prior, without the ambiguity test"][classify(r_off, T_true)] += 1
-        twins += int(any(r.startswith("ambiguous:") for r in r_on.reasons))
+        rows["global search, no prior, without the ambiguity and symmetry tests"][classify(r_off, T_true)] += 1
+        twins += int(any(r.startswith("ambiguous: yaw hypothesis") for r in r_on.reasons))
+        sym += int(any(r.startswith("ambiguous: its twin") for r in r_on.reasons))
         for name, dp, cov in (
             (
                 "stage, honest prior (0.25 m / 4 deg)",
@@ -137,8 +141,9 @@ def main() -> None:
     for name, c in rows.items():
         print(f"| {name} | " + " | ".join(str(c[k]) for k in kinds) + " |")
     print(
-        f"\nThe ambiguity test found the twin (a second hypothesis accepted by the ICP at a pose the first's "
-        f"covariance does not cover) in {twins} of {args.pairs} pairs; {time.perf_counter() - t0:.0f} s in all."
+        f"\nThe ambiguity test (a second hypothesis accepted by the ICP at a pose the first's covariance does not "
+        f"cover) found the twin in {twins} of {args.pairs} pairs, the symmetry test (the result turned about the "
+        f"centre of the target's walls fits without a conflict) in {sym}; {time.perf_counter() - t0:.0f} s in all."
     )
 
 

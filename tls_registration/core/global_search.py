@@ -161,7 +161,7 @@ def _first_accepted(
         res = _verify(source, target_model, cfg, icfg, h, k, n, what, prior, img)
         if res.accepted:
             _ambiguity(source, target_model, cfg, icfg, gcfg, hyps, k, res, what, prior, img)
-            if res.accepted and prior is None:
+            if res.accepted and prior is None and gcfg.symmetry_test:
                 _symmetry_twin(source, target_model, cfg, icfg, res, what, img)
             return res
         if best_rej is None or res.n_correspondences > best_rej.n_correspondences:

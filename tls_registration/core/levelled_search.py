@@ -62,6 +62,9 @@ class GlobalSearchConfig:
         (the overlap fraction is no measure of which fits better: in a plain hall the 180-degree twin of a
         pair can match more of the source than the true pose, the source's dense near field landing on the
         target's).
+    symmetry_test: the symmetry test of :func:`global_then_icp` on an accepted result without a prior (its
+        twins under turns about the centre of the target's walls, verified by the ICP; one that fits without
+        a conflict makes the result ambiguous).  Off only to show what it prevents (bench/bench_ambiguity.py).
     """
 
     cell_m: float = field(default=0.2, metadata=POSITIVE)
@@ -81,6 +84,7 @@ class GlobalSearchConfig:
     icp_coarse_distance_m: float = field(default=1.5, metadata=POSITIVE)
     ambiguity_score_ratio: float = field(default=0.6, metadata=NON_NEGATIVE)
     ambiguity_overlap_ratio: float = field(default=0.25, metadata=NON_NEGATIVE)
+    symmetry_test: bool = True
 
     @classmethod
     def from_dict(cls, d: dict | None) -> GlobalSearchConfig:
