@@ -106,27 +106,41 @@ def test_prior_far_off_along_the_axis_not_moved_to_the_truth_or_elsewhere(corrid
         assert not any(r.startswith("from the axial search") for r in p.result.reasons)
 
 
-def test_courtyard_weak_direction_covers_the_icp_bias():
-    """Issue 23's profile-1 courtyard link 0->1 (50,000 rays, 0.25 m voxels): along y only a few sparse
-    facing planes fix the pair, and the ICP stops ~40 mm off the truth there from any start, with a data
-    sigma of 6 mm (6.5 sigma: confidently wrong).  The axial search finds the result at its peak - it
-    resolves offsets no finer than its vote half-width (25 mm) - so the stated sigma along y is floored
-    there and covers the error; the well-determined directions keep their sigmas."""
+@pytest.fixture(scope="module")
+def courtyard_pair():
+    """Setups 0 and 1 of the courtyard scene at 50,000 rays (issue 23's profile-1 link 0->1, seed 101)."""
     pytest.importorskip("tls_registration.sim.campaign")
     from tls_registration.sim.campaign import simulate_campaign
     from tls_registration.sim.scenes import load_scene
 
     sc = load_scene("courtyard")
     sc.setups = sc.setups[:2]
-    camp = simulate_campaign(sc, seed=101, points_per_scan=50_000)
+    return simulate_campaign(sc, seed=101, points_per_scan=50_000)
+
+
+@pytest.mark.parametrize(
+    "dy, why",
+    [
+        (0.05, "the axial search along it resolves offsets no finer than its vote half-width 25 mm"),
+        (-0.10, "the axial search picks its peak no finer than its vote half-width 25 mm"),
+    ],
+)
+def test_courtyard_weak_direction_covers_the_icp_bias(courtyard_pair, dy, why):
+    """Issue 23's profile-1 courtyard link 0->1 (50,000 rays, 0.25 m voxels): along y only a few sparse
+    facing planes fix the pair, and the ICP stops ~40 mm off the truth there, with a data sigma of 6 mm
+    (6.5 sigma: confidently wrong).  Whether the axial search finds the result at its peak (prior +50 mm)
+    or moves it to a peak it verifies (prior -100 mm), the result stays weakly determined along y and the
+    search resolves offsets no finer than its vote half-width (25 mm): the stated sigma along y is
+    floored there and covers the error; the well-determined directions keep their sigmas."""
+    camp = courtyard_pair
     v = 0.25
-    cov = np.diag([0.028**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(0.3) ** 2])
+    cov = np.diag([0.031**2] * 3 + [np.radians(0.02) ** 2] * 2 + [np.radians(0.3) ** 2])
     st = RegistrationStage({"icp": {"preset": "urban_outdoor"}}, voxel_size=v)
     st.add_scan(0, reduce(camp.scans[0].points, v, viewpoint=np.zeros(3)))
     st.register(0, camp.truth[0], cov)
     st.add_scan(1, reduce(camp.scans[1].points, v, viewpoint=np.zeros(3)))
     T_prior = camp.truth[1].copy()
-    T_prior[:3, 3] += np.r_[0.0, 0.05, 0.0]
+    T_prior[:3, 3] += np.r_[0.0, dy, 0.0]
     out = st.register(1, T_prior, cov)
     assert out.accepted
     r = out.accepted[0].result
@@ -135,4 +149,4 @@ def test_courtyard_weak_direction_covers_the_icp_bias():
     assert abs(d[1]) > 0.02, d  # the bias the floor must cover (if the ICP gets better, tighten the test)
     assert z.max() < 3.0, (z, r.reasons)
     assert r.sigmas[1] > 0.024 and r.sigmas[0] < 0.005 and r.sigmas[2] < 0.005, r.sigmas
-    assert any("no finer than its vote half-width 25 mm" in w for w in r.reasons), r.reasons
+    assert any(why in w for w in r.reasons), r.reasons

@@ -66,6 +66,15 @@ class AxialSearch:
                 came = f"; {what}: " + ", ".join(res.reasons) if res.reasons else ""
                 cur.reasons = [f"from the axial search: {'; '.join(steps)}{came}"] + ax["notes"] + list(cur.reasons)
                 ax["notes"] = []
+                if any(w.get("kind") == "translation" for w in cur.weak_directions):
+                    # still weakly determined along it: the search picked the peak to its vote half-width,
+                    # and the fine ICP's data sigma there is no finer (a peak 100 mm off the truth at 12 mm)
+                    _cover_offset(
+                        cur,
+                        u * prof.h,
+                        f"still weakly determined along it, and the axial search picks its peak no finer than its "
+                        f"vote half-width {prof.h * 1e3:.0f} mm",
+                    )
                 return cur
             if fail is None and rnd == 2:
                 fail = f"its distinct peak is {prof.peak * 1e3:+.0f} mm away: not confirmed"
