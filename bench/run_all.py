@@ -35,7 +35,7 @@ BENCHES = [
     (
         "campaign_profiles",
         "When sensors lie, end to end: whole campaigns from the sensors alone under random sensor profiles (issue 23)",
-        ["bench/campaign_profiles.py", "--profiles", "21", "--pps", "50000", "--json", "out/campaign_profiles.json"],
+        ["bench/campaign_profiles.py", "--profiles", "40", "--pps", "50000", "--json", "out/campaign_profiles.json"],
     ),
     (
         "prealignment_profiles",
