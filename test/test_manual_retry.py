@@ -35,6 +35,9 @@ def bag_with_a_wrong_prior(tmp_path_factory):
         entries.append({"index": k, "T_project_scan": boxplus(T, off).tolist(), "sigma_xyz_m": sx, "sigma_rpy_deg": sr})
     pri = d / "priors.json"
     pri.write_text(json.dumps({"scans": entries}))
+    # at the Table 2 voxel of the room (5 cm): scene_preset auto picks 0.4 m for these 40k-ray scans, and
+    # there the global search registers scan 2 even from that prior (within 0.5 mm): no failed scan to drag
+    (d / "params.yaml").write_text("/**:\n  ros__parameters:\n    scene_preset: small_interior\n")
     return d, bag, pri, truth
 
 
@@ -63,7 +66,7 @@ def _scans(out):
 
 def test_a_failed_scan_dragged_by_the_crew_is_registered_again(bag_with_a_wrong_prior, tmp_path):
     d, bag, pri, truth = bag_with_a_wrong_prior
-    process_bag(bag, tmp_path / "before", priors_file=pri, progress=False)
+    process_bag(bag, tmp_path / "before", priors_file=pri, params_file=d / "params.yaml", progress=False)
     s0 = _scans(tmp_path / "before")
     assert s0[2]["status"] == "failed" or s0[2]["placed_by"] == "prior", s0[2]  # not registered
     assert "disagrees with the prior" in s0[2]["reason"]
@@ -71,7 +74,7 @@ def test_a_failed_scan_dragged_by_the_crew_is_registered_again(bag_with_a_wrong_
     # the crew drags scan 2 to about where it is (0.4 m and 6 deg off) with a gesture's sigma, after scan 3
     rough = boxplus(truth[2], np.r_[0.3, -0.25, 0.0, 0.0, 0.0, np.radians(6.0)])
     dragged = _with_manual(bag, d / "dragged.mcap", 2, rough, 0.5, 10.0, after_scan=3)
-    after = process_bag(dragged, tmp_path / "after", priors_file=pri, progress=False)
+    after = process_bag(dragged, tmp_path / "after", priors_file=pri, params_file=d / "params.yaml", progress=False)
     assert after["scans"] == 5
     s1 = _scans(tmp_path / "after")
     assert s1[2]["status"] in ("registered", "flagged") and s1[2]["placed_by"] == "adjustment", s1[2]
@@ -109,7 +112,7 @@ def test_a_failed_scan_dragged_by_the_crew_is_registered_again(bag_with_a_wrong_
 def test_a_drag_of_the_datum_or_an_unknown_scan_is_a_clear_rejection(bag_with_a_wrong_prior, tmp_path):
     d, bag, pri, truth = bag_with_a_wrong_prior
     dragged = _with_manual(bag, d / "datum.mcap", 0, truth[0], 0.5, 10.0, after_scan=2)
-    s = process_bag(dragged, tmp_path / "datum", priors_file=pri, progress=False)
+    s = process_bag(dragged, tmp_path / "datum", priors_file=pri, params_file=d / "params.yaml", progress=False)
     assert s["scans"] == 5  # the run goes on; scan 2 still placed by its prior
     poses = json.loads((tmp_path / "datum" / "poses.json").read_text())
     text = json.dumps(poses)
