@@ -79,8 +79,9 @@ def test_bad_input_case(outcomes, name):
 
 
 def test_the_issue_cases_say_what_happened(outcomes):
-    """The hang fails with its reason; the wild stamp is named as one; the rejected samples are counted."""
-    assert "implausible extent" in outcomes["scan/field_x_INT16@middle"].note
+    """The hang (x declared INT16) fails at decoding, with its reason; the wild stamp is named as one; the
+    rejected samples are counted."""
+    assert "coordinates must be FLOAT32 or FLOAT64" in outcomes["scan/field_x_INT16@middle"].note
     assert "stamp outlier" in outcomes["scan/wild_stamp@middle"].note
     w = outcomes["sensor/imu_nan_gyro"].poses["input_warnings"]
     assert any(x.startswith("1 sample of /scanner/imu rejected: non-finite angular_velocity") for x in w), w

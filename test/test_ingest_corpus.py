@@ -201,7 +201,7 @@ CLOUDS = {
             1, 100, fields(("x", 0, 3, 1), ("y", 2, 3, 1), ("z", 4, 3, 1)), 6, 600, np.ones(300, "<i2").tobytes()
         ),
         False,
-        "too little left to register",
+        "field 'x' is INT16: coordinates must be FLOAT32 or FLOAT64",
     ),
 }
 

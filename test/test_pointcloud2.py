@@ -120,3 +120,26 @@ def test_pointcloud2_serialisation_is_byte_identical_to_rosbags():
         assert M.serialize(m, M.POINTCLOUD2) == bytes(M.TYPESTORE.serialize_cdr(m, M.POINTCLOUD2)), (n, frame)
         back = M.deserialize(M.serialize(m, M.POINTCLOUD2), M.POINTCLOUD2)
         assert back.width * back.height == n and np.array_equal(np.asarray(back.data), np.asarray(m.data))
+
+
+def test_coordinates_of_an_integer_type_or_over_another_field_are_refused():
+    """x declared UINT8 / INT16 (integers: no unit, no scale), or FLOAT64 over the float32 bytes of x and y,
+    decode as garbage that looks like a scan (issue 22's corpus: such scans were placed, flagged, and moved
+    the good scans): refused at decoding, naming the field."""
+    import dataclasses
+
+    from tls_registration.io.pointcloud2 import PointCloudError, decode
+
+    msg = M.pointcloud(0, "s", np.random.default_rng(1).uniform(-5, 5, (100, 3)))
+    decode(msg)  # the valid cloud
+
+    def retyped(name, datatype):
+        fields = [dataclasses.replace(f, datatype=datatype) if f.name == name else f for f in msg.fields]
+        return dataclasses.replace(msg, fields=fields)
+
+    with pytest.raises(PointCloudError, match="field 'x' is UINT8: coordinates must be FLOAT32 or FLOAT64"):
+        decode(retyped("x", 2))
+    with pytest.raises(PointCloudError, match="field 'z' is INT16"):
+        decode(retyped("z", 3))
+    with pytest.raises(PointCloudError, match=r"fields 'x' \(bytes 0-7\) and 'y' \(from byte 4\) overlap"):
+        decode(retyped("x", 8))

@@ -14,6 +14,8 @@ import numpy as np
 
 # sensor_msgs/PointField datatypes
 INT8, UINT8, INT16, UINT16, INT32, UINT32, FLOAT32, FLOAT64 = range(1, 9)
+_TYPE_NAMES = {INT8: "INT8", UINT8: "UINT8", INT16: "INT16", UINT16: "UINT16", INT32: "INT32", UINT32: "UINT32"}
+_TYPE_NAMES.update({FLOAT32: "FLOAT32", FLOAT64: "FLOAT64"})
 _DTYPES = {INT8: "i1", UINT8: "u1", INT16: "i2", UINT16: "u2", INT32: "i4", UINT32: "u4", FLOAT32: "f4", FLOAT64: "f8"}
 _FROM_NUMPY = {np.dtype(v).str[1:]: k for k, v in _DTYPES.items()}
 
@@ -45,6 +47,10 @@ def field_dtype(msg) -> np.dtype:
             raise PointCloudError(f"field '{f.name}' has unknown datatype {f.datatype}")
         if f.name in ("x", "y", "z") and int(f.count) != 1:
             raise PointCloudError(f"field '{f.name}' must have count 1 (a coordinate; it has count {f.count})")
+        if f.name in ("x", "y", "z") and f.datatype not in (FLOAT32, FLOAT64):
+            raise PointCloudError(
+                f"field '{f.name}' is {_TYPE_NAMES[f.datatype]}: coordinates must be FLOAT32 or FLOAT64 (metres)"
+            )
         count = max(int(f.count), 1)  # an attribute declared with count 0: read as one element
         if f.name in names:
             raise PointCloudError(f"field '{f.name}' appears twice")
@@ -54,6 +60,10 @@ def field_dtype(msg) -> np.dtype:
         offsets.append(int(f.offset))
     if not names:
         raise PointCloudError("no fields")
+    spans = sorted((off, off + np.dtype(fmt).itemsize, n) for n, fmt, off in zip(names, formats, offsets))
+    for (a0, a1, a), (b0, _, b) in zip(spans, spans[1:]):
+        if b0 < a1 and {a, b} & {"x", "y", "z"}:  # a coordinate read over another field's bytes is garbage
+            raise PointCloudError(f"fields '{a}' (bytes {a0}-{a1 - 1}) and '{b}' (from byte {b0}) overlap")
     try:
         dt = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": int(msg.point_step)})
     except ValueError as e:  # overlapping fields or itemsize too small
