@@ -270,15 +270,4 @@ def _cover_peaks(res: icp.RegistrationResult, u: np.ndarray, prof) -> None:
     (offsets from the result), so that a flag says "placed, with a covariance that covers its possible
     error" - not 35 mm at a pose 457 mm off the truth."""
     reach = max(abs(float(prof.peak)), abs(float(prof.second)))
-    if not res.accepted or reach <= 0.0 or not np.all(np.isfinite(res.covariance)):
-        return
-    C = np.array(res.covariance, float)
-    s_old = float(np.sqrt(max(u @ C[:3, :3] @ u, 0.0)))
-    if s_old >= reach:
-        return
-    C[:3, :3] += (reach**2 - s_old**2) * np.outer(u, u)
-    res.covariance = C
-    res.reasons = list(res.reasons) + [
-        f"covariance along {np.round(u, 2).tolist()} widened from {s_old * 1e3:.0f} to {reach * 1e3:.0f} mm: "
-        "comparable peaks there (a repetitive structure), either may be right"
-    ]
+    _cover_offset(res, reach * u, "comparable peaks there (a repetitive structure), either may be right")
