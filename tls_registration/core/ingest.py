@@ -12,8 +12,10 @@ import numpy as np
 from . import parallel
 from .config import NON_NEGATIVE, POSITIVE, SceneConfig, load_keys, section_dict
 from .filters import FILTER_NAMES, FilterConfig, check_filtered, filter_codes, filter_report, kept_attributes
+from .icp.config import ICPConfig
 from .noise import NoiseConfig, ScanNoise, estimate_noise, point_spacing
 from .scan import Scan, ScanStatus
+from .surface_directions import one_plane_reason, too_few_surfaces_reason
 from .targets import Target, TargetConfig, extract_targets
 from .voxels import (
     PRESETS,
@@ -80,7 +82,9 @@ class IngestConfig:
     counted from the scanner, are invalid), ``max_median_range_m`` (a scan whose median point lies farther from
     the scanner is no terrestrial scan: corrupt coordinates, e.g. a field declared INT16 over float32
     bytes; the longest-range TLS reach about 6 km) and ``max_voxels`` (a reduced scan with more
-    voxels fails: the budget of the later stages' work and memory)."""
+    voxels fails: the budget of the later stages' work and memory) and ``min_normal_spread`` (a scan whose
+    surface normals scatter less than this about one direction is one plane and fails: its in-plane position
+    and heading cannot be registered, core/surface_directions.py; 0 turns the test off)."""
 
     max_points: int = field(default=60_000_000, metadata={"min": 1})
     min_voxels: int = field(default=200, metadata=NON_NEGATIVE)
@@ -88,6 +92,7 @@ class IngestConfig:
     max_coordinate_m: float = field(default=20_000.0, metadata=POSITIVE)
     max_median_range_m: float = field(default=6_000.0, metadata=POSITIVE)
     max_voxels: int = field(default=20_000_000, metadata={"min": 1})
+    min_normal_spread: float = field(default=1e-3, metadata={"min": 0.0, "max": 0.5})
 
 
 class ScanIngest:
@@ -105,6 +110,8 @@ class ScanIngest:
         self.voxel_scan: int | None = None  # the scan that decided it
         # the ICP's plane test, which the auto voxel must pass at the measured noise
         self.max_planarity = float(section_dict(params.get("icp"), "icp").get("max_planarity", 0.04))
+        # what the ICP needs of a scan to register it at all (core/surface_directions.py)
+        self.icp = ICPConfig.from_dict(params.get("icp"))
         self.noise = NoiseConfig.from_dict(params.get("noise"))
         cfg = load_keys(IngestConfig, params)
         self.max_points = cfg.max_points
@@ -117,6 +124,7 @@ class ScanIngest:
         self.max_coordinate_m = min(cfg.max_coordinate_m, 0.99 * packable_extent_m(self.voxel_size))
         self.max_median_range_m = cfg.max_median_range_m
         self.max_voxels = cfg.max_voxels
+        self.min_normal_spread = cfg.min_normal_spread
 
     def process(self, scan: Scan, registered_neighbours=None) -> IngestResult:
         t0 = time.perf_counter()
@@ -170,6 +178,18 @@ class ScanIngest:
                 f"too little left to register: {len(reduced)} voxels of {reduced.voxel_size:g} m "
                 f"(< min_voxels {self.min_voxels}) from {n_kept} points"
             )
+            return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
+        why = too_few_surfaces_reason(
+            reduced,
+            self.icp.min_correspondences,
+            self.icp.min_source_points,
+            self.icp.max_source_planarity,
+            spacing[0],
+        )
+        if why is None and self.min_normal_spread > 0:
+            why = one_plane_reason(reduced, self.min_normal_spread, max_planarity=self.max_planarity)
+        if why is not None:
+            out.fail(why)
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
         out.noise = noise
         note = self._voxel_note(scan.index, choice, decides)
