@@ -133,3 +133,41 @@ def test_the_reduced_message_carries_the_voxel_and_a_dumped_auto_config_still_fo
     assert dumped["network"]["overlap_voxel_m"] is None and dumped["map_voxel_size"] is None
     named = Settings.from_params({"scene_preset": "large_interior"}).to_params()
     assert named["voxel_size"] == 0.1 and named["icp"]["voxel_size"] == 0.1
+
+
+def test_a_restarted_ingest_takes_the_project_voxel_from_the_records_or_the_recording(tmp_path):
+    """A scan_ingest node restarted into a running graph reduces every later scan at the voxel the project's
+    first scan decided, read from the other stages' records or the recording (its own latched records died
+    with it), not at the voxel its next scan alone would decide."""
+    from tls_registration.app.sensor_history import recorded_project_voxel
+    from tls_registration.io import messages as M
+    from tls_registration.io.bags import BagWriter
+    from tls_registration.nodes.rejoin import GraphRecord
+
+    ing, res1, _ = _ingest({}, 30_000, 0.002)  # scan_0001 decides: sparse, a coarse voxel
+    v = res1.reduced.voxel_size
+    assert v > 0.05
+    _, res2, _ = _ingest({}, 30_000, 0.002, T=TB, seed=2, ingest=ing)
+    recs = [records.ingest_record(r, 30_000, k * 10**9) for k, r in ((1, res1), (2, res2))]
+    assert records.project_voxel_of(1, recs[0]["values"]) == (v, 1)
+    assert records.project_voxel_of(2, recs[1]["values"]) == (v, 1)  # "the project's, from scan_0001"
+    g = GraphRecord()
+    g.status([recs[1]])
+    assert g.voxel == (v, 1)
+    bag = tmp_path / "session.mcap"
+    with BagWriter(bag) as w:
+        for k, rec in enumerate(recs, 1):
+            w.write_msg("/tls/network/status", M.DIAGNOSTIC_ARRAY, M.diagnostic_array(k * 10**9, [rec]), k * 10**9)
+    assert recorded_project_voxel(bag, "/tls/network/status") == (v, 1)
+    assert recorded_project_voxel(tmp_path / "none.mcap", "/tls/network/status") is None
+    # the restarted ingest's next scan is dense: alone it would decide the fine voxel
+    fresh = ScanIngest({})
+    fresh.adopt_voxel(v, 1)
+    _, res3, _ = _ingest({}, 700_000, 0.001, T=TB, seed=3, ingest=fresh)
+    assert res3.reduced.voxel_size == v and res3.voxel_note.startswith(
+        f"voxel {v:.2f} m: the project's, from scan_0001"
+    )
+    # a configured preset is never replaced
+    named = ScanIngest({"scene_preset": "small_interior"})
+    named.adopt_voxel(v, 1)
+    assert named.voxel_size == 0.05

@@ -182,7 +182,9 @@ def _start_graph(a, g, out: Path, params) -> None:
         print(f"field display on http://{a.display_host}:{a.display_port}/?token={token}")
     for name in GRAPH:
         extra = {"output_dir": str(out)} if name == "block_adjuster" else {}
-        if name == "prealignment" and a.record:  # a restarted prealignment takes the sensor data it missed
+        # a restarted prealignment takes the sensor data it missed from the recording, a restarted scan_ingest
+        # the project voxel
+        if name in ("prealignment", "scan_ingest") and a.record:
             extra["sensor_history"] = str(out / "session.mcap")
         if name == "block_adjuster" and getattr(a, "control_points", None):
             extra["control_points.file"] = str(Path(a.control_points).resolve())

@@ -16,6 +16,7 @@ The network outputs after each adjustment (poses, markers, statuses, map) are io
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -25,7 +26,7 @@ from ..core.adjustment import relative_covariances
 from ..core.feedback import relative_of
 from ..core.ingest import ScanIngest
 from ..core.registration import pair_record
-from ..core.scan import PLACED, scan_id, scan_index, status_record
+from ..core.scan import PLACED, is_scan_id, scan_id, scan_index, status_record
 from ..io import messages as M
 from ..io import reduced, target_cloud
 from .priors import prior_values
@@ -58,6 +59,21 @@ def ingest_values(res) -> dict:
         if res.voxel is not None:
             vals["voxel_need_m"] = f"{res.voxel.need_m:.3f}"
     return vals
+
+
+def project_voxel_of(index: int, values: dict) -> tuple[float, int] | None:
+    """(project voxel m, the scan that decided it) from scan ``index``'s ingest record values (:func:`ingest_values`),
+    or None: "... (the project voxel, from this scan)" names its decider, "...: the project's, from
+    scan_0003" a later scan's (core/ingest.py ``ScanIngest._voxel_note``); a configured voxel names none."""
+    why = str(values.get("voxel_reason", ""))
+    try:
+        v = float(values.get("voxel_m", ""))
+    except (TypeError, ValueError):
+        return None
+    if why.endswith("(the project voxel, from this scan)"):
+        return v, int(index)
+    m = re.search(r"the project's, from (scan_\d+)", why)
+    return (v, scan_index(m[1])) if m and is_scan_id(m[1]) else None
 
 
 def ingest_record(res, n_in: int, stamp_ns: int, values: dict | None = None, frame: str | None = None) -> dict:

@@ -16,8 +16,10 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..core.scan import is_scan_id, scan_index
 from ..io import messages as M
 from ..io.bags import BagError, BagReader
+from .records import project_voxel_of
 from .sensor_feed import SensorFeed
 
 
@@ -68,6 +70,31 @@ def read_history(path: str | Path, topics: dict[str, str]) -> History:
         except BagError as e:
             h.error = h.error or str(e)
     return h
+
+
+def recorded_project_voxel(path: str | Path, status_topic: str) -> tuple[float, int] | None:
+    """(project voxel m, the scan that decided it) from the scan_ingest records on ``status_topic`` of the
+    recording ``path`` (and its continuations), or None (no such record, no recording): what a scan_ingest
+    node restarted into the running graph reduces every later scan at (``scene_preset: auto`` decides the
+    voxel once per project, from its first scan; the latched records died with the node that sent them)."""
+    best = None
+    for f in recordings(path):
+        try:
+            for m in BagReader(f, [status_topic]):
+                try:
+                    recs = M.read_diagnostics(m.decode())
+                except Exception:
+                    continue
+                for r in recs:
+                    name = str(r.get("name", ""))
+                    if r.get("hardware_id") != "scan_ingest" or not is_scan_id(name):
+                        continue
+                    pv = project_voxel_of(scan_index(name), r.get("values", {}))
+                    if pv is not None and (best is None or pv[1] < best[1]):
+                        best = pv
+        except BagError:
+            continue
+    return best
 
 
 def history_gap(h: History, held: list[tuple[str, object]], closed_ns: int, flush_s: float = 0.5) -> str:

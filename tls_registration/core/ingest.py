@@ -215,7 +215,7 @@ class ScanIngest:
         noise measured there, and the voxel chosen (core/voxels/choice.py ``choose_voxel``) is merged
         from those voxels' moments (a power of two); every later scan is reduced at that project voxel,
         and the voxel it alone would take is computed for its status record."""
-        first = self.scene.auto and self.voxel_choice is None
+        first = self.scene.auto and self.voxel_choice is None and self.voxel_scan is None
         choice = None
         if self.scene.auto:
             step = max(1, len(pts) // 200_000)
@@ -241,6 +241,17 @@ class ScanIngest:
                 reduced = replace(reduced.coarsen(f), voxel_size=choice.voxel_m)
                 noise = estimate_noise(reduced, self.noise).with_spacing(spacing)
         return reduced, noise, choice, first
+
+    def adopt_voxel(self, voxel_m: float, from_index: int) -> None:
+        """Take the project voxel that scan ``from_index`` decided earlier in this project (``scene_preset:
+        auto``): a restarted scan_ingest node reads it from the graph's latched status records
+        (nodes/rejoin.py ``GraphRecord.voxel``), so that it reduces every later scan at the voxel of the
+        scans already registered instead of deciding again from the next scan. Ignored unless ``auto`` and
+        still undecided here."""
+        if not self.scene.auto or self.voxel_choice is not None or self.voxel_scan is not None:
+            return
+        self.voxel_size, self.voxel_scan = float(voxel_m), int(from_index)
+        self.max_coordinate_m = min(self.max_coordinate_m, 0.99 * packable_extent_m(self.voxel_size))
 
     def _voxel_note(self, index: int, choice: VoxelChoice | None, decides: bool) -> str:
         """The status record's words on the voxel a scan that passed the ingest was reduced at; the first

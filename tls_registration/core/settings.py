@@ -72,7 +72,8 @@ class NodeConfig:
         sample ends the window; sensor_silence_s: no IMU sample for this long ends that wait at once (the
         end of the data). sensor_history: the graph's recording (`run` sets it to its session.mcap when it
         records): a prealignment node restarted into the running graph takes the sensor samples it missed
-        from it ('' none: its next priors are made from what it receives after the restart); history_wait_s:
+        from it ('' none: its next priors are made from what it receives after the restart), and a restarted
+        scan_ingest node the project voxel (``scene_preset: auto``) when no live record names it; history_wait_s:
         how long it waits for that recording to reach the samples it received itself (the recorder is behind).
     """
 

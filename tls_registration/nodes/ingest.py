@@ -25,6 +25,7 @@ from collections import deque
 
 from ..app import records
 from ..app.ingest import CloudIngest
+from ..app.sensor_history import recorded_project_voxel
 from ..core.chunks import Assembled, ChunkAssembler, ChunkError, parse_chunk_frame
 from ..core.scan import scan_id, status_record
 from ..io import messages as M
@@ -66,7 +67,9 @@ class ScanIngestNode(TlsNode):
         self.held: deque = deque(maxlen=10)
         self.create_timer(0.05, self._take_held)
         self.had_stamps: set[int] = set()
-        self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
+        sub = self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
+        # where a restarted node finds the project voxel when no live record names it: the graph's recording
+        self.recording, self.status_topic = cfg.sensor_history, sub.topic_name
         # latched (deep): a node that (re)joins the running graph gets every reduced scan so far
         self.pub_scans = self.raw_publisher("scans", qos=qos_latched(SCANS_KEPT))
         # latched: a block adjuster that matches this publisher late (discovery, a restart) still gets
@@ -122,7 +125,25 @@ class ScanIngestNode(TlsNode):
             # the scans the graph already has (a latched scan topic delivers them again): skipped by stamp
             self.had_stamps = set(self.graph.stamps)
             self.get_logger().info(f"rejoined the running graph: scan ids continue at {scan_id(self.next_index)}")
+            self._adopt_voxel()
         return True
+
+    def _adopt_voxel(self) -> None:
+        """scene_preset auto in a running graph: the project voxel its first scan decided (core/ingest.py
+        ``adopt_voxel``), from the other stages' latched records or the graph's recording; never decided again."""
+        if not self.ingest.scene.auto:
+            return
+        pv, where = self.graph.voxel, "the graph's records"
+        if pv is None and self.recording:
+            pv, where = recorded_project_voxel(self.recording, self.status_topic), self.recording
+        if pv is None:
+            self.get_logger().warning(
+                "the running graph's project voxel is unknown (no ingest record, no recording): "
+                "the next scan decides it again"
+            )
+            return
+        self.ingest.adopt_voxel(*pv)
+        self.get_logger().info(f"project voxel {pv[0]:g} m, decided by {scan_id(pv[1])} (from {where})")
 
     def _take_held(self):
         if self.held and self._rejoined():

@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from ..app.records import project_voxel_of
 from ..core.feedback import detached_scans
 from ..core.scan import is_scan_id, scan_index
 
@@ -69,6 +70,8 @@ class GraphRecord:
         self.adjuster: dict[int, dict] = {}  # index -> the block adjuster's latest record of the scan
         self.reported: dict[str, set[int]] = {}  # stage (hardware_id) -> scans it reported
         self.stamps: set[int] = set()  # the acquisition stamps of the scans reported
+        # (voxel m, the scan that decided it): the project voxel of scene_preset auto, from scan_ingest records
+        self.voxel: tuple[float, int] | None = None
 
     def pose(self, index: int, T, C) -> None:
         self.adjusted[int(index)] = (np.asarray(T, float), None if C is None else np.asarray(C, float))
@@ -89,6 +92,14 @@ class GraphRecord:
                 self.stamps.add(stamp)
             if stage == "block_adjuster":
                 self.adjuster[i] = r
+            elif stage == "scan_ingest":
+                self._note_voxel(i, r.get("values", {}))
+
+    def _note_voxel(self, index: int, values: dict) -> None:
+        """The project voxel (scene_preset auto) an ingest record names (app/records.py ``project_voxel_of``)."""
+        pv = project_voxel_of(index, values)
+        if pv is not None and (self.voxel is None or pv[1] < self.voxel[1]):
+            self.voxel = pv
 
     def detached(self) -> set[int]:
         """The scans whose latest block-adjuster record is failed or placed by their prior only."""
