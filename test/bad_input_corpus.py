@@ -493,10 +493,11 @@ PRIORS_BAD = [
 
 
 # ---------------------------------------------------------------- params files
-def params_case(name, what, body, named):
+def params_case(name, what, body, named, raw=False):
     def build(msgs, d):
         p = d / "params.yaml"
-        p.write_text("/**:\n  ros__parameters:\n" + "".join(f"    {line}\n" for line in body.splitlines()))
+        head, pad = ("", "") if raw else ("/**:\n  ros__parameters:\n", "    ")
+        p.write_text(head + "".join(f"{pad}{line}\n" for line in body.splitlines()))
         return {"bag": write(d / "case.mcap", msgs), "params": p}
 
     return Case(f"params/{name}", "params", what, build, (2,), named=named, good="none")
@@ -511,6 +512,8 @@ PARAMS_BAD = [
     ("filters_typo", "filters: {no_such_filter: 1}", "filters: {no_such_filter: 1.0}", ("no_such_filter",)),
     ("preset_unknown", "scene_preset: moon_base", "scene_preset: moon_base", ("moon_base",)),
     ("min_voxels_float", "min_voxels: [1, 2]", "min_voxels: [1, 2]", ("min_voxels",)),
+    # a plain YAML file, no node section: its keys were ignored without a word
+    ("plain_yaml", "scene_preset: auto without '/**: ros__parameters:'", "scene_preset: auto", ("scene_preset",), True),
 ]
 
 

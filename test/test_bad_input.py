@@ -148,3 +148,33 @@ def test_stamp_check_flags_only_the_outlier():
     assert sc.check_scan(t - 30 * 10**9, t) is None  # a scan started 30 s before it arrived
     assert "stamp outlier" in sc.check_scan((2**31 - 1) * 10**9, t)
     assert "stamp outlier" in sc.check_scan(t + 120 * 10**9, t)
+
+
+@pytest.mark.parametrize(
+    "body, match",
+    [
+        ("scene_preset: auto\n", "not a ROS 2 params file: top-level key 'scene_preset' is no node section"),
+        ("/**:\n  ros__parameters:\n    voxel_sise: 0.1\n", "unknown setting voxel_sise (did you mean voxel_size?)"),
+        ("/**:\n  ros__parameters:\n    scene_preset: auto\nscan_ingest: 3\n", "top-level key 'scan_ingest'"),
+    ],
+)
+def test_run_refuses_a_bad_params_file_in_one_line_before_any_node_starts(tmp_path, body, match):
+    """`run` checks the params file as every node of the graph reads it: one line, exit 2, no node started
+    (before, a plain YAML file stopped every node with an rcl traceback in its log, and the run waited out
+    its timeout; `process` ignored its keys without a word)."""
+    import subprocess
+
+    p = tmp_path / "params.yaml"
+    p.write_text(body)
+    out = tmp_path / "out"
+    for cmd in (["run", "--bag", str(tmp_path / "none.mcap")], ["process", str(tmp_path / "none.mcap")]):
+        r = subprocess.run(
+            [sys.executable, "-m", "tls_registration.cli", *cmd, "--out", str(out), "--params", str(p)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert r.returncode == 2, (cmd, r.stdout, r.stderr)
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and match in lines[0], lines
+        assert not (out / "logs").exists()  # no node was started

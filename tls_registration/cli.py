@@ -193,6 +193,18 @@ def _start_graph(a, g, out: Path, params) -> None:
         print(f"started {p.name} (pid {p.proc.pid})", flush=True)
 
 
+def _check_params_file(params) -> None:
+    """The params file as each node of the graph will read it, checked before any starts (io/params.py,
+    core/settings.py): a bad file is one line from `run` (exit 2), not a traceback in every node's log and
+    a graph that waits for nodes that keep dying."""
+    from .core.settings import check_params
+    from .io.params import load_params
+    from .launcher import GRAPH
+
+    for node in GRAPH:
+        check_params(load_params(params, node))
+
+
 def cmd_run(a) -> int:
     """The graph as separate processes, supervised (launcher.py): a node that dies is restarted and
     reported; SIGTERM / SIGHUP / Ctrl-C stop every node."""
@@ -203,6 +215,7 @@ def cmd_run(a) -> int:
     for f in ("poses.json", "registrations.json"):
         (out / f).unlink(missing_ok=True)
     params = a.params or _default_params()
+    _check_params_file(params)
     domain = _run_domain(a)
     ns = getattr(a, "namespace", None) or ""
     g = Graph(

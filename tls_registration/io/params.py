@@ -36,6 +36,15 @@ def load_params(path: str | Path | None, node: str | None = None) -> dict:
         raise ConfigError(f"cannot read parameter file {path}: {e}") from None
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: top level must be a mapping of node names")
+    # every top-level entry is a node section (what rcl itself requires of a --params-file: a plain
+    # ``scene_preset: auto`` at the top would be ignored here and stop every node of `run`)
+    for key, sec in doc.items():
+        if not isinstance(sec, dict) or "ros__parameters" not in sec:
+            raise ConfigError(
+                f"{path}: not a ROS 2 params file: top-level key {key!r} is no node section with "
+                "'ros__parameters'; put the parameters in a '/**:' section's 'ros__parameters:' mapping "
+                "(as in config/small_interior.yaml)"
+            )
     out: dict = {}
     for key in ("/**", node, f"/{node}" if node else None):
         if key and key in doc:
