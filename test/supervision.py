@@ -138,6 +138,30 @@ def transport_losses(out: Path) -> list[str]:
     priors cannot be those of `process`; a failed comparison says so."""
     log = Path(out) / "logs" / "prealignment.log"
     try:
-        return [line[:200] for line in log.read_text().splitlines() if "IMU gap" in line]
+        notes = [line[:200] for line in log.read_text().splitlines() if "IMU gap" in line]
+    except OSError:
+        notes = []
+    return notes + _recording_losses(out)
+
+
+def _recording_losses(out: Path) -> list[str]:
+    """The IMU samples the graph's recording (session*.mcap, when it recorded) lacks against the bag replayed
+    (the bag is the player's, named in its log): a restarted prealignment takes what it missed from that
+    recording, so a recorder starved beyond its queue makes its priors differ for want of data."""
+    from tls_registration.app.sensor_history import recordings
+    from tls_registration.io.bags import BagError, BagReader
+
+    rec = Path(out) / "session.mcap"
+    log = Path(out) / "logs" / "bag_player.log"
+    try:
+        m = re.search(r"playing \d+ messages from (\S+) at rate", log.read_text())
     except OSError:
         return []
+    if not m or not rec.exists():
+        return []
+    try:
+        n_bag = sum(1 for _ in BagReader(m[1], ["/scanner/imu"]))
+        n_rec = sum(sum(1 for _ in BagReader(f, ["/scanner/imu"])) for f in recordings(rec))
+    except BagError:
+        return []
+    return [f"the recording holds {n_rec} of the bag's {n_bag} IMU samples"] if n_rec < n_bag else []

@@ -69,3 +69,6 @@ def test_a_recording_behind_the_samples_received_is_a_gap_until_written(tmp_path
     # a stream the node received nothing of since: the recorder's clock must reach the window's closing
     assert "received 6.6 s before" in history_gap(h, held, closed + 5 * 10**9 + 150 * 10**7)
     assert history_gap(h, [], closed + 60 * 10**9) == ""  # nothing received: nothing was sent meanwhile
+    # nothing received while the recorder receives the sensors: the node's subscriptions have not matched
+    # yet (a loaded machine), and what is published until they do would be in no recording read now: a gap
+    assert "subscriptions not matched" in history_gap(h, [], closed)

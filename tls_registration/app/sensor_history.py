@@ -97,22 +97,31 @@ def recorded_project_voxel(path: str | Path, status_topic: str) -> tuple[float, 
     return best
 
 
-def history_gap(h: History, held: list[tuple[str, object]], closed_ns: int, flush_s: float = 0.5) -> str:
+def history_gap(
+    h: History, held: list[tuple[str, object]], closed_ns: int, flush_s: float = 0.5, live_s: float = 2.0
+) -> str:
     """Why the recording ``h`` does not yet reach the samples the node ``held`` ('' when it does): for every
     stream the node received, the recording must hold that stream up to its first sample received (else the
     samples between were published before the node's subscription matched and are not yet written); and the
     recorder must have written what it received up to ``flush_s`` before ``closed_ns`` (wall clock, the
     node's rejoin window closing, while samples come in: those of a stream the node has not received since). The
-    recorder flushes every 0.2 s (nodes/recorder.py): a lagging file is a recorder behind, not data lost."""
+    recorder flushes every 0.2 s (nodes/recorder.py): a lagging file is a recorder behind, not data lost.
+    Nothing received while the recorder received samples within ``live_s`` of ``closed_ns``: the node's own
+    subscriptions have not matched yet, and the samples published until they do would be lost between the
+    recording read now and the first live one: wait for that first one."""
     first: dict[str, int] = {}
     for kind, msg in held:
         first.setdefault(kind, M.stamp_ns(msg.header))
     behind = [f"{k} {(t - h.newest.get(k, -1)) / 1e9:.2f} s" for k, t in first.items() if h.newest.get(k, -1) < t]
     if behind:
         return "the recording ends before the first sample received: " + ", ".join(behind)
-    if first and h.last_log_ns < closed_ns - int(flush_s * 1e9):  # (nothing received: nothing was sent)
+    if first and h.last_log_ns < closed_ns - int(flush_s * 1e9):
         lag = (closed_ns - h.last_log_ns) / 1e9 if h.last_log_ns >= 0 else float("inf")
         return f"the recording's newest sample was received {lag:.1f} s before the node's rejoin window closed"
+    if not first and h.samples and h.last_log_ns >= closed_ns - int(live_s * 1e9):
+        # nothing received, but the recorder is receiving the sensors: this node's subscriptions have not
+        # matched yet (discovery on a loaded machine); what is published until they do is in no recording read now
+        return "no sensor sample received yet while the recording shows them coming in (subscriptions not matched)"
     return ""
 
 

@@ -28,9 +28,10 @@ from pathlib import Path
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ..io import messages as M
 from ..io.bags import BagWriter
 from ..io.qos import QosSpec
-from .common import TlsNode, msg_class, run
+from .common import SENSORS_KEPT, TlsNode, msg_class, run
 
 
 def offered_spec(q) -> QosSpec:
@@ -43,11 +44,19 @@ def offered_spec(q) -> QosSpec:
     )
 
 
-def subscription_qos(specs: list[QosSpec]) -> QoSProfile:
-    """What rosbag2's recorder does: the QoS that matches every publisher and gets their kept messages."""
+#: small messages at 100-1000 Hz (a replay at 10x): their queue holds SENSORS_KEPT, seconds of them, so that a
+#: recorder starved for a moment loses none (a reliable reader acknowledges a sample on arrival: one pushed
+#: out of a full queue before the recorder took it is lost, and 1000 were one second of a 10x replay)
+SENSOR_TYPES = (M.IMU, M.MAGNETIC_FIELD, M.NAVSATFIX, M.FLUID_PRESSURE)
+
+
+def subscription_qos(specs: list[QosSpec], mtype: str = "") -> QoSProfile:
+    """What rosbag2's recorder does: the QoS that matches every publisher and gets their kept messages
+    (a sensor stream's queue: :data:`SENSOR_TYPES`)."""
+    floor = SENSORS_KEPT if mtype in SENSOR_TYPES else 1000
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=max([1000] + [s.depth for s in specs]),
+        depth=max([floor] + [s.depth for s in specs]),
         reliability=ReliabilityPolicy.BEST_EFFORT
         if any(s.reliability == "best_effort" for s in specs)
         else ReliabilityPolicy.RELIABLE,
@@ -109,7 +118,7 @@ class McapRecorder(TlsNode):
                 cls,
                 topic,
                 lambda data, t=topic, m=mtype: self.on_message(t, m, data),
-                subscription_qos(specs),
+                subscription_qos(specs, mtype),
                 raw=True,
             )
 
