@@ -204,7 +204,7 @@ def processed(tmp_path_factory):
     bag = d / "six.mcap"
     write_campaign_bag(camp, bag)
     params = d / "params.yaml"
-    params.write_text("outputs:\n  snapshot_every: 4\n")
+    params.write_text("/**:\n  ros__parameters:\n    outputs:\n      snapshot_every: 4\n")
     process_bag(bag, d / "out", params_file=params, progress=False)
     return d / "out"
 

@@ -212,12 +212,14 @@ def test_a_diverged_prior_is_reported_not_raised():
 def test_session_records_a_registration_error_as_a_failed_scan(monkeypatch):
     """Whatever the registration raises, the offline Session ends the scan failed with the error and goes
     on (as the ICP node does), instead of taking the whole run down."""
+    from test_icp import pose, room_scene, scan
+
     from tls_registration.app.session import Session
     from tls_registration.core.scan import Scan
 
     s = Session({})
-    rng = np.random.default_rng(5)
-    pts = rng.uniform(-3, 3, (20000, 3)).astype(np.float32)
+    # a room (random points in a cube have no planes: they fail at ingest, before any registration)
+    pts = scan(room_scene("a"), pose(2.0, 2.0, 1.5, 10.0, 0.0, 0.0), 20_000, seed=5).astype(np.float32)
     s.on_scan(Scan(0, 10**9, pts))
 
     def boom(*a, **k):
