@@ -39,11 +39,11 @@ def test_a_room_passes_and_its_floor_alone_fails_as_one_plane():
     flat = np.c_[room[:, 0], room[:, 1], np.full(len(room), -1.5)]
     res = _ingest(flat)
     assert res.scan.status == ScanStatus.FAILED and res.reduced is None
-    assert res.scan.reason.startswith("one plane only: the normals of its")
-    assert "(-0.00, -0.00, 1.00)" in res.scan.reason or "(0.00, 0.00, 1.00)" in res.scan.reason
+    assert re.match(r"one plane only: 0 of its \d+ surface voxels face away from the plane normal to", res.scan.reason)
+    assert "(0.00, 0.00, 1.00)" in res.scan.reason
     assert "rotation about its normal cannot be registered" in res.scan.reason
     # the test can be turned off
-    assert _ingest(flat, {"min_normal_spread": 0.0}).ok
+    assert _ingest(flat, {"min_off_plane": 0}).ok
 
 
 def test_normal_spread_counts_the_directions_of_the_surfaces():
@@ -59,13 +59,32 @@ def test_normal_spread_counts_the_directions_of_the_surfaces():
     wall = np.c_[np.full(Y.size, 3.0), Y.ravel(), Z.ravel()]
     vc = reduce(np.r_[floor, wall], v, viewpoint=np.zeros(3))
     ns = normal_spread(vc)
-    assert ns.eigenvalues[0] < 1e-4 < 0.05 < ns.eigenvalues[1]
-    assert one_plane_reason(vc, 1e-3) is None
+    assert ns.eigenvalues[0] < 1e-4 < 0.05 < ns.eigenvalues[1] and ns.n_off > 100
+    assert one_plane_reason(vc, 10) is None
     # ground undulating by a few degrees (the slope of a field, RMS ~4 deg) is not one plane either
     ground = _grid(xs, xs, lambda x, y: -1.5 + 0.3 * np.sin(x / 3.0) * np.cos(y / 4.0))
     vc = reduce(ground, v, viewpoint=np.zeros(3))
-    assert normal_spread(vc).spread_deg > 2.5 and one_plane_reason(vc, 1e-3) is None
-    assert one_plane_reason(reduce(floor, v, viewpoint=np.zeros(3)), 1e-3) is not None
+    assert normal_spread(vc).spread_deg > 2.5 and one_plane_reason(vc, 10) is None
+    assert one_plane_reason(reduce(floor, v, viewpoint=np.zeros(3)), 10) is not None
+
+
+def test_a_floor_with_target_stands_is_registered_on_its_targets():
+    """The simulator's targets scene (flat ground, target stands): one plane for the ICP, registered on its
+    targets (core/targets.py), so its scans are not refused for their surfaces."""
+    import tempfile
+
+    from tls_registration.app.offline import process_bag
+    from tls_registration.sim.bag import write_campaign_bag
+    from tls_registration.sim.campaign import simulate_campaign
+
+    with tempfile.TemporaryDirectory() as d:
+        camp = simulate_campaign("targets", seed=5, points_per_scan=30_000).first(3)
+        bag = f"{d}/t.mcap"
+        write_campaign_bag(camp, bag)
+        summary = process_bag(bag, f"{d}/out", progress=False)
+        scans = __import__("json").loads(open(f"{d}/out/poses.json").read())["scans"]
+    assert len(scans) == 3 and not any("one plane only" in s["reason"] for s in scans), scans
+    assert summary["registered"] >= 2
 
 
 def test_a_scan_in_millimetres_has_too_few_surfaces_and_says_units():

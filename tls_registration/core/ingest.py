@@ -82,9 +82,9 @@ class IngestConfig:
     counted from the scanner, are invalid), ``max_median_range_m`` (a scan whose median point lies farther from
     the scanner is no terrestrial scan: corrupt coordinates, e.g. a field declared INT16 over float32
     bytes; the longest-range TLS reach about 6 km) and ``max_voxels`` (a reduced scan with more
-    voxels fails: the budget of the later stages' work and memory) and ``min_normal_spread`` (a scan whose
-    surface normals scatter less than this about one direction is one plane and fails: its in-plane position
-    and heading cannot be registered, core/surface_directions.py; 0 turns the test off)."""
+    voxels fails: the budget of the later stages' work and memory) and ``min_off_plane`` (a scan with fewer
+    planar voxels facing away from its dominant plane is one plane and fails: its in-plane position and heading
+    cannot be registered; unless it has targets; core/surface_directions.py; 0 turns the test off)."""
 
     max_points: int = field(default=60_000_000, metadata={"min": 1})
     min_voxels: int = field(default=200, metadata=NON_NEGATIVE)
@@ -92,7 +92,7 @@ class IngestConfig:
     max_coordinate_m: float = field(default=20_000.0, metadata=POSITIVE)
     max_median_range_m: float = field(default=6_000.0, metadata=POSITIVE)
     max_voxels: int = field(default=20_000_000, metadata={"min": 1})
-    min_normal_spread: float = field(default=1e-3, metadata={"min": 0.0, "max": 0.5})
+    min_off_plane: int = field(default=10, metadata=NON_NEGATIVE)
 
 
 class ScanIngest:
@@ -124,7 +124,7 @@ class ScanIngest:
         self.max_coordinate_m = min(cfg.max_coordinate_m, 0.99 * packable_extent_m(self.voxel_size))
         self.max_median_range_m = cfg.max_median_range_m
         self.max_voxels = cfg.max_voxels
-        self.min_normal_spread = cfg.min_normal_spread
+        self.min_off_plane = cfg.min_off_plane
 
     def process(self, scan: Scan, registered_neighbours=None) -> IngestResult:
         t0 = time.perf_counter()
@@ -179,20 +179,6 @@ class ScanIngest:
                 f"(< min_voxels {self.min_voxels}) from {n_kept} points"
             )
             return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
-        why = too_few_surfaces_reason(
-            reduced,
-            self.icp.min_correspondences,
-            self.icp.min_source_points,
-            self.icp.max_source_planarity,
-            spacing[0],
-        )
-        if why is None and self.min_normal_spread > 0:
-            why = one_plane_reason(reduced, self.min_normal_spread, max_planarity=self.max_planarity)
-        if why is not None:
-            out.fail(why)
-            return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
-        out.noise = noise
-        note = self._voxel_note(scan.index, choice, decides)
         targets, rejected = (
             ([], [])
             if target_sel is None
@@ -202,6 +188,12 @@ class ScanIngest:
                 self.targets,
             )
         )
+        why = self._unregistrable(reduced, spacing[0]) if len(targets) < 3 else None
+        if why is not None:
+            out.fail(why)
+            return IngestResult(out, None, time.perf_counter() - t0, n_kept, keep)
+        out.noise = noise
+        note = self._voxel_note(scan.index, choice, decides)
         return IngestResult(
             out, reduced, time.perf_counter() - t0, n_kept, keep, targets, rejected, noise, choice, note
         )
@@ -241,6 +233,21 @@ class ScanIngest:
                 reduced = replace(reduced.coarsen(f), voxel_size=choice.voxel_m)
                 noise = estimate_noise(reduced, self.noise).with_spacing(spacing)
         return reduced, noise, choice, first
+
+    def _unregistrable(self, reduced: VoxelCloud, spacing_m: float) -> str | None:
+        """Why the ICP could register this scan against no neighbour (core/surface_directions.py), or None:
+        too few planes for an accepted registration, or one plane only."""
+        why = too_few_surfaces_reason(
+            reduced, self.icp.min_correspondences, self.icp.min_source_points, self.icp.max_source_planarity, spacing_m
+        )
+        if why is None and self.min_off_plane > 0:
+            why = one_plane_reason(
+                reduced,
+                self.min_off_plane,
+                max_planarity=self.icp.max_source_planarity,
+                min_points=self.icp.min_source_points,
+            )
+        return why
 
     def adopt_voxel(self, voxel_m: float, from_index: int) -> None:
         """Take the project voxel that scan ``from_index`` decided earlier in this project (``scene_preset:

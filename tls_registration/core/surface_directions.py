@@ -12,21 +12,29 @@ bad-input corpus' `km_units` case spent 50 s there and ended placed by its prior
 
 Point-to-plane ICP determines a translation along a direction d only through surfaces whose normals have a
 component along d, and a rotation only through normals with a lever arm about the axis (guide 6.3, "weak
-directions"). The scatter of a scan's surface normals ``S = mean(n n^T)`` over its planar voxels tells, from
-the scan alone, how many independent normal directions it holds: its eigenvalues sum to 1; one plane gives
-(0, 0, 1), two planes (a floor and a wall) (0, a, 1 - a), a room three non-zero values.
+directions"). The scatter of a scan's surface normals ``S = mean(n n^T)`` over its planar voxels gives their
+dominant direction (the eigenvector of its largest eigenvalue; one plane: (0, 0, 1) for a floor).
 
-A scan whose second eigenvalue is ~0 is **one plane** (a flat field, a facade scanned face on, a scan of a
-floor only): its two translations within the plane and its rotation about the normal cannot come from its
-data, whatever the neighbour. Registering it keeps those three from the prior and fits the other three to
-the plane, a registration in name only, that still pulls its neighbours (the bad-input corpus' `plane_only`
-case moved the good scans by 0.2-0.3 mm). It fails at ingest with that reason, so the crew can rescan with
-something standing in view. Two planes leave one translation open (along their intersection): that is the
-ICP's weak-direction test's to report, with the neighbour in view, not a reason to refuse the scan.
+A scan with (almost) no planar voxel facing away from that direction is **one plane** (a flat field, a
+facade scanned face on, a floor only): its two translations within the plane and its rotation about the
+normal cannot come from its surfaces, whatever the neighbour. Registering it keeps those three from the
+prior and fits the other three to the plane, a registration in name only that still pulls its neighbours
+(the bad-input corpus' `plane_only` case moved the good scans by 0.2-0.3 mm). It fails at ingest with that
+reason, so the crew can rescan with something standing in view. One plane means both:
 
-Each planar voxel weighs the same: at one voxel size, that is its surface area. The second eigenvalue is the
-mean squared sine of the normals' angles away from the dominant direction (for small angles), so the
-default 1e-3 is an RMS spread of 1.8 deg: a scan whose surfaces all lie within about 2 deg of one plane.
+* fewer than ``min_off_plane`` (10) planar voxels face away from the dominant normal by more than 20 deg
+  (a wall, a kerb, a box do; the noise of a floor seen at grazing incidence, 2.2 deg RMS on the simulated
+  target field, never does), and
+* the normals scatter about the dominant one no more than their own noise explains (twice the RMS angle a
+  voxel's noise gives its normal, ``sqrt(l0 / (n l1) + l0 / (n l2))`` from its point covariance's
+  eigenvalues l0 <= l1 <= l2 and n points), or 1 deg: ground rolling by a few degrees carries the in-plane
+  position in its shape, and the ICP's weak-direction test judges how well.
+
+Two planes leave one translation open (along their intersection): that too is the ICP's weak-direction
+test's to report, with the neighbour in view.
+
+Both tests are about the ICP's means: a scan with targets (three or more, core/targets.py) is registered on
+them and is not refused for its surfaces.
 """
 
 from __future__ import annotations
@@ -39,15 +47,21 @@ import numpy as np
 from .icp.planes import voxel_planes
 from .voxels import VoxelCloud
 
+#: a planar voxel whose normal is more than this off the dominant one faces away from the dominant plane
+OFF_PLANE_DEG = 20.0
+
 
 @dataclass(frozen=True)
 class NormalSpread:
     """The eigenvalues (ascending, sum 1) and eigenvectors (columns) of the normal scatter of ``n_planar``
-    planar voxels; ``n_planar`` 0 leaves both empty."""
+    planar voxels, and ``n_off``: those more than :data:`OFF_PLANE_DEG` off the dominant normal
+    (``axes[:, 2]``); ``n_planar`` 0 leaves the arrays empty."""
 
     eigenvalues: np.ndarray
     axes: np.ndarray
     n_planar: int
+    n_off: int = 0
+    noise_deg: float = 0.0  # the RMS angle the voxels' own noise gives their normals
 
     @property
     def spread_deg(self) -> float:
@@ -58,31 +72,44 @@ class NormalSpread:
         return math.degrees(math.asin(math.sqrt(off)))
 
 
-def normal_spread(vc: VoxelCloud, max_planarity: float = 0.04) -> NormalSpread:
-    """The scatter of the normals of ``vc``'s planar voxels (:meth:`VoxelCloud.planar`)."""
-    sel = vc.planar(max_planarity=max_planarity) if len(vc) else np.zeros(0, bool)
-    n = np.asarray(vc.normals)[sel] if len(vc) else np.zeros((0, 3))
+def normal_spread(vc: VoxelCloud, max_planarity: float = 0.04, min_points: int = 4) -> NormalSpread:
+    """The scatter of the normals of ``vc``'s ICP samples: its voxels that are planes themselves or lie on
+    a planar 2v-8v ancestor (core/icp/planes.py ``voxel_planes``: a target stand or a kerb is a plane at
+    20 cm where the 5 cm voxels hold too few points); their noise from the voxels that are planes themselves."""
+    if len(vc) == 0:
+        return NormalSpread(np.zeros(0), np.zeros((3, 0)), 0)
+    n = voxel_planes(vc, min_points, max_planarity, True)[1]
+    sel = vc.planar(max_planarity=max_planarity)
     if len(n) == 0:
         return NormalSpread(np.zeros(0), np.zeros((3, 0)), 0)
     S = n.T @ n / len(n)
     w, V = np.linalg.eigh(S)
-    return NormalSpread(np.clip(w, 0.0, 1.0), V, int(len(n)))
+    cos = np.abs(n @ V[:, 2])
+    n_off = int(np.count_nonzero(cos < math.cos(math.radians(OFF_PLANE_DEG))))
+    ev = np.sort(np.asarray(vc.eigenvalues)[sel], axis=1)
+    cnt = np.asarray(vc.counts)[sel].astype(float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var = ev[:, 0] / (cnt * ev[:, 1]) + ev[:, 0] / (cnt * ev[:, 2])
+    noise = math.degrees(math.sqrt(float(np.mean(np.nan_to_num(var, nan=0.0, posinf=0.0)))))
+    return NormalSpread(np.clip(w, 0.0, 1.0), V, int(len(n)), n_off, noise)
 
 
 def one_plane_reason(
-    vc: VoxelCloud, min_second: float, min_planar: int = 30, max_planarity: float = 0.04
+    vc: VoxelCloud, min_off_plane: int, min_planar: int = 30, max_planarity: float = 0.04, min_points: int = 4
 ) -> str | None:
     """Why ``vc`` is one plane and cannot be registered, or None. A scan with fewer than ``min_planar`` planar
-    voxels is not judged here (the ICP's own tests speak for it)."""
-    ns = normal_spread(vc, max_planarity)
-    if ns.n_planar < min_planar or ns.eigenvalues[1] >= min_second:
+    voxels is not judged here (:func:`too_few_surfaces_reason` is)."""
+    ns = normal_spread(vc, max_planarity, min_points)
+    if ns.n_planar < min_planar or ns.n_off >= min_off_plane or ns.spread_deg > max(2.0 * ns.noise_deg, 1.0):
         return None
-    nrm = ns.axes[:, 2]
+    nrm = ns.axes[:, 2] * np.sign(ns.axes[np.argmax(np.abs(ns.axes[:, 2])), 2])  # its largest component positive
+    nrm = np.round(nrm, 2) + 0.0  # (no -0.00)
     return (
-        f"one plane only: the normals of its {ns.n_planar} surface voxels lie within {ns.spread_deg:.1f} deg "
-        f"(RMS) of ({nrm[0]:.2f}, {nrm[1]:.2f}, {nrm[2]:.2f}) (second eigenvalue of their scatter "
-        f"{ns.eigenvalues[1]:.1e} < min_normal_spread {min_second:g}): the two translations within the plane "
-        "and the rotation about its normal cannot be registered; rescan with walls or objects in view"
+        f"one plane only: {ns.n_off} of its {ns.n_planar} surface voxels face away from the plane normal to "
+        f"({nrm[0]:.2f}, {nrm[1]:.2f}, {nrm[2]:.2f}) by more than {OFF_PLANE_DEG:g} deg (min_off_plane "
+        f"{min_off_plane}), the rest within {ns.spread_deg:.1f} deg RMS (their noise {ns.noise_deg:.1f} deg): "
+        "the two translations within the plane and the rotation about its normal cannot be registered; "
+        "rescan with walls or objects in view"
     )
 
 
