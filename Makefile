@@ -20,7 +20,7 @@ demo: setup
 	$(VENV)/bin/tls-registration demo
 
 test: setup lint
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q --durations=25 test
 
 # without the tests marked slow (> 60 s each: whole graph runs with a node killed, test_rejoin's session)
 test-fast: setup lint

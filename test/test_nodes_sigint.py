@@ -33,7 +33,14 @@ def test_each_node_exits_zero_within_5s_of_sigint(tmp_path):
         )
         for name, mod in MODULES.items()
     }
-    time.sleep(8.0)  # all started, the recorder discovered the player's topics (the bag loops)
+    # the recorder writing (it discovered the player's topics; the bag loops); the nodes that are still
+    # importing their libraries when the signal comes (seven processes starting on two cores) exit at once
+    t_end = time.monotonic() + 90.0
+    while time.monotonic() < t_end and not (
+        (tmp_path / "rec.mcap").exists() and (tmp_path / "rec.mcap").stat().st_size
+    ):
+        time.sleep(0.5)
+    time.sleep(2.0)
     for name, p in procs.items():
         assert p.poll() is None, f"{name} died early: {p.stdout.read().decode()[-2000:]}"
     t0 = time.monotonic()
@@ -50,3 +57,21 @@ def test_each_node_exits_zero_within_5s_of_sigint(tmp_path):
 
     r = BagReader(tmp_path / "rec.mcap")
     assert sum(1 for _ in r) > 0 and r.error is None  # the recorder finished its file
+
+
+def test_a_node_stopped_while_it_starts_exits_zero_at_once():
+    """SIGINT while a node still imports its libraries: exit 0 within a second (nothing to save yet), not
+    after the imports (seconds on a loaded machine) nor with a KeyboardInterrupt traceback."""
+    env = graph_env(int(os.environ.get("ROS_DOMAIN_ID", "50")) % 100 + 111)
+    p = subprocess.Popen(
+        [sys.executable, "-m", MODULES["icp_registration"], "--ros-args"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    time.sleep(0.5)  # its stop handler installed (50 ms), its libraries not yet imported (about 2 s)
+    t0 = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    rc = p.wait(timeout=10)
+    out = p.stdout.read().decode()
+    assert rc == 0 and time.monotonic() - t0 < 1.5 and "Traceback" not in out, (rc, out[-2000:])

@@ -1,8 +1,9 @@
 """The ROS 2 nodes: thin adapters around the core, one process each.
 
-Importing this package first installs SIGINT/SIGTERM/SIGHUP handlers that only set :data:`STOP`: a node
-asked to stop while it is still importing its libraries (filterpy, scipy, rclpy take a second or two)
-then exits 0 as soon as it reaches its loop, instead of dying from a KeyboardInterrupt in an import.
+Importing this package first installs SIGINT/SIGTERM/SIGHUP handlers that set :data:`STOP`: a node asked to
+stop while it is still importing its libraries (filterpy, scipy, rclpy: two seconds alone, many more when a
+whole graph starts at once on two cores) or building itself exits 0 at once (:data:`STARTED`: nothing to
+save yet), instead of dying from a KeyboardInterrupt in an import or finishing the imports first.
 
 A node started by the launcher (``TLS_LAUNCHER_PID`` = its parent) asks the kernel for SIGTERM when that
 parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``); if the parent is already gone it stops at once. A node
@@ -43,10 +44,29 @@ def _hard_exit_later():
     signal.alarm(int(ORPHAN_GRACE_S))
 
 
+#: set by ``common.run`` while a node whose work may be cut short (``interrupt_on_stop``: its outputs are
+#: messages, a scan half done is simply not published) spins: a stop signal then also raises
+#: KeyboardInterrupt in the main thread, so that a node in the middle of a long callback (a scan's ingest
+#: or ICP on a loaded machine) stops within a moment instead of after it
+INTERRUPTIBLE = threading.Event()
+
+
+#: set by ``common.run`` once the node exists: a stop before (while the process still imports its libraries,
+#: seconds when a whole graph starts at once on two cores, or builds the node) has nothing to save or close
+STARTED = threading.Event()
+
+
 def _request_stop(*_):
+    if not STARTED.is_set():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
     if not STOP.is_set() and orphaned():
         _hard_exit_later()
     STOP.set()
+    if INTERRUPTIBLE.is_set():
+        INTERRUPTIBLE.clear()  # once: the node's shutdown itself is not interrupted
+        raise KeyboardInterrupt
 
 
 def install_stop_handlers():

@@ -175,15 +175,17 @@ class TlsNode(Node):
 def run(node_factory: Callable[[], Node], args=None) -> int:
     """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGINT / SIGTERM / SIGHUP.
 
-    rclpy's own signal handlers are not used: ours only set a flag, the executor spins in short
-    slices and the node is shut down between callbacks (never in the middle of one), so a node that
-    is busy with a scan still exits 0 within a second or two.
+    rclpy's own signal handlers are not used: ours set a flag, the executor spins in short slices and
+    the node is shut down between callbacks. A node whose work may be cut short (``interrupt_on_stop``:
+    scan_ingest, prealignment, icp_registration, whose outputs are messages) is also interrupted in the
+    middle of one, so that it exits 0 within a moment even when a scan takes it many seconds; the block
+    adjuster (its close writes the results) and the recorder (its file) finish their callback first.
     """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from . import INTERRUPTIBLE, STARTED, install_stop_handlers, orphaned
     from . import STOP as stop  # set by our SIGINT/SIGTERM/SIGHUP handlers (installed at package import)
-    from . import install_stop_handlers, orphaned
 
     install_stop_handlers()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -192,8 +194,16 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     try:
         node = node_factory()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        STARTED.set()  # from now on a stop shuts the node down cleanly (before: exit 0 at once)
+        if getattr(node, "interrupt_on_stop", False):
+            INTERRUPTIBLE.set()
+        try:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except KeyboardInterrupt:  # a stop signal in the middle of a callback (interrupt_on_stop)
+            pass
+        finally:
+            INTERRUPTIBLE.clear()
         # a node that must not lose what is already on its way (the recorder) takes it in first
         t_end = time.monotonic() + float(getattr(node, "drain_on_stop_s", 0.0))
         while rclpy.ok() and time.monotonic() < t_end:

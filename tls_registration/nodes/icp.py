@@ -54,6 +54,8 @@ from .rejoin import GraphRecord, RejoinWindow
 
 
 class IcpRegistrationNode(TlsNode):
+    interrupt_on_stop = True  # a stop signal may cut a scan's work short (nodes/common.py run)
+
     def __init__(self):
         super().__init__("icp_registration")
         p = params_dict(self)

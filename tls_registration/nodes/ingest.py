@@ -53,6 +53,8 @@ class _Undecodable:
 
 
 class ScanIngestNode(TlsNode):
+    interrupt_on_stop = True  # a stop signal may cut a scan's work short (nodes/common.py run)
+
     def __init__(self):
         super().__init__("scan_ingest")
         p = params_dict(self)

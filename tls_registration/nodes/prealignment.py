@@ -52,6 +52,8 @@ RESTART_SIGMA = (10.0, 10.0, 180.0)
 
 
 class PrealignmentNode(TlsNode):
+    interrupt_on_stop = True  # a stop signal may cut a scan's work short (nodes/common.py run)
+
     def __init__(self):
         super().__init__("prealignment")
         p = params_dict(self)
