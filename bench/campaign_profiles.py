@@ -180,6 +180,7 @@ def _line(name, n_camp, rows) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--profiles", type=int, default=40)
+    ap.add_argument("--only", type=int, nargs="+", help="run only these profiles k (default: 0..profiles-1)")
     ap.add_argument("--pps", type=int, default=20_000, help="rays per scan")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default=str(REPO / "out" / "campaign_profiles"))
@@ -189,7 +190,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     t0 = time.perf_counter()
-    ks = list(range(args.profiles))
+    ks = list(args.only) if args.only else list(range(args.profiles))
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
             results = list(ex.map(run_campaign, ks, [args.pps] * len(ks), [out] * len(ks)))
@@ -201,8 +202,8 @@ def main(argv=None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     print(
-        f"{args.profiles} random sensor profiles (`sim/sensor_profiles.py random_profile(k)`, "
-        f"k = 0..{args.profiles - 1}) "
+        f"{len(ks)} random sensor profiles (`sim/sensor_profiles.py random_profile(k)`, "
+        f"k = {', '.join(map(str, ks)) if args.only else f'0..{args.profiles - 1}'}) "
         f"over the scenes {', '.join(SCENES)} in turn, {args.pps:,} rays per scan, from the sensors alone (no manual "
         f"priors), each scene's params preset; {time.perf_counter() - t0:.0f} s. Errors against the truth moved onto "
         "the datum scan; confidently wrong = error > 5 sigma of the stated covariance on an axis and > 5 mm / 0.05 deg."

@@ -72,12 +72,8 @@ def gnss_update(
         kf.augment(st, IO, st.o, J, Cz)
         sources.append(name)
         return z, Cz
-    H = np.zeros((3, N_STATES))
-    H[:, IO] = np.eye(3)
-    H[:, IP] = R_ep
-    H[:, IPSI] = skew(Z) @ R_ep @ st.p
-    y = z - (st.o + R_ep @ st.p)
-    H, y, Rm = H[rows], y[rows], Cz[np.ix_(rows, rows)]
+    Rm = Cz[np.ix_(rows, rows)]
+    y, H = _iterated_innovation(st, z, rows, Rm)
     nis = kf.nis(st, y, H, Rm)
     if nis > chi2.ppf(c.gnss_gate_prob, len(rows)):
         notes.append(f"GNSS rejected: {np.linalg.norm(y):.2f} m off the prediction (NIS {nis:.0f})")
@@ -85,3 +81,43 @@ def gnss_update(
     kf.update(st, y, H, Rm)
     sources.append(name)
     return z, Cz
+
+
+def _measurement(p: np.ndarray, psi: float, o: np.ndarray):
+    """h = o + Rz(psi) p (the scanner's ENU position) and its Jacobian on the error state."""
+    R_ep = Rz(psi)
+    H = np.zeros((3, N_STATES))
+    H[:, IO] = np.eye(3)
+    H[:, IP] = R_ep
+    H[:, IPSI] = skew(Z) @ R_ep @ p
+    return o + R_ep @ p, H
+
+
+def _iterated_innovation(st: FilterState, z: np.ndarray, rows: np.ndarray, Rm: np.ndarray, n_iter: int = 5):
+    """The GNSS innovation and Jacobian linearised at the posterior (an iterated EKF update, Gauss-Newton on
+    the MAP): ``h = o + Rz(psi) p`` is bilinear in the heading and the position, and its heading
+    Jacobian ``[z]x Rz(psi) p`` is the lever arm of the position about the project origin.  After a carry
+    whose motion is unknown (an IMU gap) the nominal position is the previous setup's, far from where the
+    fix puts it: linearised there, the update moves the position onto the fix with the fix's sigma and no
+    correlation with the heading (the lever arm it is rotated about being wrong), so the project-frame
+    position would look known independently of ``psi``, and the next fix would then 'measure' ``psi``
+    against it to a few hundredths of a degree.  Relinearised at the updated position, the position
+    keeps the heading's uncertainty times its lever arm.  Returns (y, H) of the last linearisation, in
+    the prior's error coordinates: y = z - h(x_i) + H_i dx_i (dx_i = x_i - x_0), so that the standard
+    update with (y, H) gives the iterate's correction; with a good nominal position one iteration is the
+    EKF's."""
+    P = st.P
+    dx = np.zeros(N_STATES)
+    for _ in range(n_iter):
+        h, H = _measurement(st.p + dx[IP], st.psi + dx[IPSI], st.o + dx[IO])
+        H = H[rows]
+        y = (z - h)[rows] + H @ dx
+        S = H @ P @ H.T + Rm
+        dx_new = P @ H.T @ np.linalg.solve(S, y)
+        done = np.linalg.norm(dx_new[IP] - dx[IP]) < 1e-4 and abs(dx_new[IPSI] - dx[IPSI]) < 1e-7
+        dx = dx_new
+        if done:
+            break
+    h, H = _measurement(st.p + dx[IP], st.psi + dx[IPSI], st.o + dx[IO])
+    H = H[rows]
+    return (z - h)[rows] + H @ dx, H

@@ -15,7 +15,7 @@ import numpy as np
 from tls_registration.core.transforms import make_T, rotate_cov, skew
 
 from .config import PrealignmentConfig
-from .state import DEG, POSE_IDX, FilterState
+from .state import DEG, IPSI, POSE_IDX, FilterState
 
 
 @dataclass
@@ -50,6 +50,10 @@ class Prior:
     carry_s: float = 0.0
     inflation: float = 1.0
     floored: bool = False
+    # the heading of the project frame in ENU (``R_enu_project = Rz(psi)``, rad) as the filter holds it after
+    # this setup, and its sigma (rad); None before a compass or GNSS gave it.  In the ENU frame 0 exactly.
+    psi: float | None = None
+    psi_sigma: float | None = None
 
     @property
     def sigma(self) -> np.ndarray:
@@ -95,6 +99,8 @@ def make_prior(cfg: PrealignmentConfig, index: int, stamp_ns: int, st: FilterSta
         carry_s=float(st.carry_s),
         inflation=float(st.inflation),
         floored=floored,
+        psi=float(st.psi) if st.psi_init else None,
+        psi_sigma=float(np.sqrt(max(st.P[IPSI, IPSI], 0.0))) if st.psi_init else None,
     )
 
 
