@@ -96,11 +96,16 @@ def run_profile(k: int, mode: str) -> list[dict]:
     pa = Prealigner(PrealignmentConfig(), site)
     pa.add_log(log)
     truth = truth_project(setups)
+    psi_true = float(rpy_of(setups[0].T_world_scanner)[2])  # the world is the site's ENU
     rng = np.random.default_rng([k, 5])
     rows = []
     for i, s in enumerate(setups):
         stamp = int(s.t_start_ns + rng.uniform(0.0, 0.95) * (s.t_end_ns - s.t_start_ns))
         pr = pa.prior_for_scan(i, stamp, s.t_end_ns)
+        psi_e = psi_s = np.nan
+        if pr.psi is not None and pr.psi_sigma is not None and 0.0 < pr.psi_sigma < 10.0 * DEG:
+            psi_e = (pr.psi - psi_true + np.pi) % (2 * np.pi) - np.pi
+            psi_s = pr.psi_sigma
         if pr.T_relative is not None:
             C = pr.relative_cov
             sig = np.sqrt(np.diag(C))
@@ -128,6 +133,9 @@ def run_profile(k: int, mode: str) -> list[dict]:
                         inflated=pr.inflation > 1.0,
                         floored=pr.floored,
                         profile=k,
+                        psi_nees=float((psi_e / psi_s) ** 2),
+                        psi_off5=bool(abs(psi_e) > 5.0 * psi_s),
+                        psi_wrong=bool(abs(psi_e) > 5.0 * psi_s and abs(psi_e) > 0.05 * DEG),
                     )
                 )
         if mode == "registered":
@@ -157,8 +165,9 @@ def table(rows: list[dict], key: str) -> str:
     lines = [
         f"| {key} | profiles | setups | NEES/dof mean / median | > 5 sigma | confidently wrong "
         "| pos err median / max (m) "
-        "| pos sigma median (m) | yaw err median / max (deg) | yaw sigma median (deg) | inflated / floored |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| pos sigma median (m) | yaw err median / max (deg) | yaw sigma median (deg) | inflated / floored "
+        "| psi: setups / NEES mean / > 5 sigma / confidently wrong |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in sorted(groups) + ["all"]:
         g = rows if name == "all" else groups[name]
@@ -169,12 +178,18 @@ def table(rows: list[dict], key: str) -> str:
         ys = np.array([r["yaw_sig"] for r in g])
         off5 = sum(r["off5"] for r in g)
         wrong = sum(r["wrong"] for r in g)
+        pn = np.array([r["psi_nees"] for r in g if np.isfinite(r["psi_nees"])])
+        psi = (
+            f"{len(pn)} / {pn.mean():.2f} / {sum(r['psi_off5'] for r in g)} / {sum(r['psi_wrong'] for r in g)}"
+            if len(pn)
+            else "-"
+        )
         lines.append(
             f"| {'**all**' if name == 'all' else name} | {len({r['profile'] for r in g})} | {len(g)} "
             f"| {nees.mean():.2f} / {np.median(nees):.2f} | {off5} ({100.0 * off5 / len(g):.1f} %) | {wrong} "
             f"| {np.nanmedian(pe):.3f} / {np.nanmax(pe):.3f} | {np.nanmedian(ps):.3f} "
             f"| {np.nanmedian(ye):.3f} / {np.nanmax(ye):.2f} | {np.nanmedian(ys):.3f} "
-            f"| {sum(r['inflated'] for r in g)} / {sum(r['floored'] for r in g)} |"
+            f"| {sum(r['inflated'] for r in g)} / {sum(r['floored'] for r in g)} | {psi} |"
         )
     return "\n".join(lines)
 
@@ -182,11 +197,14 @@ def table(rows: list[dict], key: str) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--profiles", type=int, default=48, help="random profiles (seeds 0..N-1), scenes in turn")
+    ap.add_argument("--only", type=int, nargs="+", help="run only these profiles k")
     a = ap.parse_args(argv)
     t0 = time.time()
-    res = {m: [r for k in range(a.profiles) for r in run_profile(k, m)] for m in MODES}
+    ks = list(a.only) if a.only else list(range(a.profiles))
+    res = {m: [r for k in ks for r in run_profile(k, m)] for m in MODES}
+    kdesc = ", ".join(map(str, ks)) if a.only else f"0..{a.profiles - 1}"
     print(
-        f"{a.profiles} random sensor profiles (`sim/sensor_profiles.py random_profile(k)`, k = 0..{a.profiles - 1}) "
+        f"{len(ks)} random sensor profiles (`sim/sensor_profiles.py random_profile(k)`, k = {kdesc}) "
         f"over the scenes {', '.join(SCENES)} in turn; relative priors of the 2nd and later setups against the "
         f"truth, default PrealignmentConfig, no manual priors; {time.time() - t0:.0f} s.\n"
     )
@@ -206,7 +224,9 @@ def main(argv=None) -> int:
         "component more than 5 stated sigma off (target <= 1 % of the setups); 'confidently wrong': that and "
         "more than 5 mm / 0.05 deg off; position error and sigma: 3D norms where the position is determined; "
         "'inflated': a failed arrival test inflated the carry; 'floored': the relative prior was raised to "
-        "the carry's floor."
+        "the carry's floor; psi: the filter's heading of the project frame in ENU after each of these setups (where "
+        "its sigma is below 10 deg) against the true one, (error / sigma)^2 mean, more than 5 sigma off, and that "
+        "and more than 0.05 deg off."
     )
     return 0
 

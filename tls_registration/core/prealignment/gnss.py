@@ -24,7 +24,8 @@ def gnss_update(
     horizontal part is used only once the project heading ``psi`` is known to
     ``gnss_heading_gate_deg`` (compass) and the setup levelled, the vertical always.  In the ENU
     frame the first fix is the first scan's position; else the first fix initialises the project
-    origin ``o``, later ones are measurements of it (innovation gate).  Returns the setup's averaged
+    origin ``o``, later ones are measurements of it (innovation gate), linearised at the posterior
+    (:func:`_iterated_innovation`).  Returns the setup's averaged
     fix (ENU, 3x3 covariance) when the filter used it, else None."""
     c = model.cfg
     t, x = gnss.window(t0, t1)

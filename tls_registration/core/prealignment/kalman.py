@@ -77,30 +77,18 @@ class ErrorStateKalman:
     @staticmethod
     def inflate(st: FilterState, idx, k: float) -> None:
         """Raise the covariance of the states ``idx`` to ``k`` >= 1 times their own by ADDING ``(k - 1)``
-        times their block (the block of their error not explained by the cloned predecessor's pose, when
-        a clone is tracked: the extra error of a carry worse than modelled is its own, independent of the
-        predecessor, so the cross-covariance ``X`` stays).  Adding never creates information in any
-        direction (``P' >= P``); scaling the rows and columns instead (``D P D``) would keep the
-        correlations with the states left out while their variances grow, and so claim a combination
-        of them known that was not: with the scanner's yaw inflated and the project heading ``psi``
-        not, ``psi + yaw / sqrt(k)`` would look determined, and the next fix or compass, which measure
-        ``psi + yaw``, would then pin ``psi`` down to a few hundredths of a degree it does not have."""
+        times their block (an error the model did not have, independent of every other state and of the
+        cloned predecessor: their cross-covariances stay).  Adding never creates information in any
+        direction (``P' >= P``); scaling the rows and columns instead (``D P D``) keeps the correlations
+        with the states left out while their variances grow, and so claims a combination of them known
+        that was not: with the scanner's yaw inflated and the project heading ``psi`` not,
+        ``psi + yaw / sqrt(k)`` would look determined, and the next GNSS fix or compass, which measure
+        ``psi + yaw``, would then pin ``psi`` down to a few hundredths of a degree it does not have
+        (campaign_profiles profile 31: 1.1 deg off at a stated 0.05)."""
         k = max(float(k), 1.0)
-        if k <= 1.0:
-            return
-        i = np.arange(N_STATES)[idx]
-        B = st.P[np.ix_(i, i)]
-        if st.X is not None and st.clone is not None:
-            Cpp = st.clone[2]
-            Xi = st.X[i, :]
-            try:
-                B = B - Xi @ np.linalg.solve(Cpp + 1e-18 * np.eye(6), Xi.T)
-            except np.linalg.LinAlgError:
-                pass
-            B = 0.5 * (B + B.T)
-            w, V = np.linalg.eigh(B)
-            B = (V * np.maximum(w, 0.0)) @ V.T
-        st.P[np.ix_(i, i)] += (k - 1.0) * B
+        if k > 1.0:
+            i = np.arange(N_STATES)[idx]
+            st.P[np.ix_(i, i)] += (k - 1.0) * st.P[np.ix_(i, i)]
 
     @staticmethod
     def augment(st: FilterState, idx, value, J: np.ndarray, Rm: np.ndarray) -> None:

@@ -28,10 +28,10 @@ def inflate_on_failed_test(
 ) -> float:
     """The innovation test of a measurement (NIS against chi-square(``prob``, dof)); when it fails, the
     model behind the prediction was wrong (a bias beyond its sigma, a gap or a stamp error the carry
-    did not see): the states ``idx`` are inflated by ``k = NIS / dof`` (their rows and columns by
-    sqrt(k): the covariance stays positive semi-definite, the cross-covariance with the predecessor's
-    clone scales alike) so that the prediction covers what was measured, instead of the update
-    pulling an over-confident state.  Returns k (1: passed) and notes it."""
+    did not see): the covariance block of the states ``idx`` is added ``k - 1 = NIS / dof - 1`` times
+    (:meth:`~.kalman.ErrorStateKalman.inflate`: added, not scaled, so that no combination with the
+    states left out - the project heading - becomes known) so that the prediction covers what was
+    measured, instead of the update pulling an over-confident state.  Returns k (1: passed) and notes it."""
     nis = kf.nis(st, np.asarray(y, float), H, Rm)
     dof = len(y)
     if not np.isfinite(nis) or nis <= chi2.ppf(prob, dof):
