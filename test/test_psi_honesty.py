@@ -35,14 +35,19 @@ REG = np.diag(np.r_[[0.002] * 3, [0.005 * DEG] * 3] ** 2)
 def _profile_31():
     """The setups and sensor log of campaign_profiles profile 31 (as bench/campaign_profiles.py simulates it:
     seed 100 + 31, the campaign's sensor stream seed)."""
+    return _courtyard(31, 131, [131, 424242])
+
+
+def _courtyard(k: int, seed: int, log_seed):
+    """The courtyard's setups (``seed``) and the sensor log of random profile ``k``."""
     scene = load_scene("courtyard")
-    setups = make_setups(scene, 131)
+    setups = make_setups(scene, seed)
     site = _site(scene)
-    log = simulate_sensors(setups, site, random_profile(31), np.random.default_rng([131, 424242]))
+    log = simulate_sensors(setups, site, random_profile(k), np.random.default_rng(log_seed))
     return setups, site, log
 
 
-def _psi_rows(setups, site, log, register_first_only: bool):
+def _psi_rows(setups, site, log, register_first_only: bool | None):
     """Per setup: (psi error, its stated sigma) in rad against the true ENU -> project heading (the first
     setup's yaw: the project frame is the levelled first scan), and the prior."""
     pa = Prealigner(PrealignmentConfig(), site)
@@ -56,8 +61,8 @@ def _psi_rows(setups, site, log, register_first_only: bool):
         assert pr.psi is not None and pr.psi_sigma is not None
         e = (pr.psi - psi_true + np.pi) % (2 * np.pi) - np.pi
         rows.append((e, pr.psi_sigma, pr))
-        if i == 0 or not register_first_only:
-            # the campaign registered only its datum scan; the other mode feeds every true pose back
+        if register_first_only is not None and (i == 0 or not register_first_only):
+            # the campaign registered only its datum scan; False feeds every true pose back, None none
             pa.set_registered_pose(i, inv(T_wp) @ s.T_world_scanner, REG)
     return rows
 
@@ -72,6 +77,17 @@ def test_psi_error_is_covered_by_its_sigma_on_the_profile_that_placed_scans_conf
             # with the registered poses fed back the heading relative to the first scan is carried, and
             # the RTK baselines (tens of metres at ~1 cm) do determine psi: honest, and not useless
             assert rows[-1][1] < 0.2 * DEG
+
+
+def test_zero_velocity_after_a_carry_with_a_velocity_error_does_not_pin_psi_down():
+    """Random profile 268 on the courtyard (RTK, a 10 Hz IMU carried, accelerometer bias 4.9 mg: the carries
+    end 0.03-0.16 m/s off): the zero velocity at each arrival read that velocity error as a turn of the
+    project frame (its covariance's heading gauge was the carry's, at the wrong velocity), psi went 5 deg
+    off at a stated 0.65 deg (8 sigma) from the sensors alone (nothing fed back)."""
+    setups, site, log = _courtyard(268, 368, [268, 2024])
+    rows = _psi_rows(setups, site, log, register_first_only=None)
+    z = [abs(e) / s for e, s, _ in rows]
+    assert max(z) < 3.0, [(round(e / DEG, 3), round(s / DEG, 3)) for e, s, _ in rows]
 
 
 def test_a_position_from_gnss_after_an_unknown_carry_keeps_the_heading_lever_arm():

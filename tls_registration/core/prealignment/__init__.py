@@ -31,9 +31,9 @@ Per scan (``prior_for_scan``, :mod:`.prealigner`), with all samples up to the sc
 3. the compass (mean field direction, :mod:`.compass`), after the disturbance tests: field magnitude
    and dip against :class:`SiteReference`, and the innovation gate;
 4. GNSS (:mod:`.gnss`): epochs of the window with a usable fix are averaged and weighted as ONE epoch
-   with the reported covariance (errors at one setup are time-correlated: multipath), linearised at the
-   posterior (an iterated update: ``o + Rz(psi) p`` is bilinear in the heading and the position); the
-   horizontal part is used only once the project heading ``psi`` is known (compass), the vertical always;
+   with the reported covariance (errors at one setup are time-correlated: multipath); the horizontal
+   part is used only once the project heading ``psi`` is known (compass), the vertical always; after a
+   carry without IMU data the fix is the position (rotated by ``psi``, with its lever arm);
 5. the barometer (:mod:`.barometer`): mean pressure -> standard-atmosphere height (a drift random walk
    is modelled).
 

@@ -30,7 +30,8 @@ def static_time(model: SensorModel, st: FilterState, dt_s: float) -> None:
 
 def unknown_motion(model: SensorModel, st: FilterState, dt_s: float) -> None:
     """A carry without IMU data: the motion is unknown (``unknown_*`` process noise on position and
-    attitude), the velocity zero, then ``dt_s`` at rest."""
+    attitude; the position marked unknown, see :func:`~.gnss.gnss_update`), the velocity zero, then
+    ``dt_s`` at rest."""
     c = model.cfg
     Q = np.zeros((N_STATES, N_STATES))
     Q[IP, IP] = np.eye(3) * c.unknown_position_sigma_m**2
@@ -38,6 +39,7 @@ def unknown_motion(model: SensorModel, st: FilterState, dt_s: float) -> None:
     Q[ITH, ITH] = np.diag([tilt, tilt, (c.unknown_yaw_sigma_deg * DEG) ** 2])
     st.P = st.P + Q
     st.v = np.zeros(3)
+    st.p_init = False  # the next GNSS fix is the position (gnss.py), not a measurement linearised here
     static_time(model, st, dt_s)
 
 

@@ -24,8 +24,8 @@ def gnss_update(
     horizontal part is used only once the project heading ``psi`` is known to
     ``gnss_heading_gate_deg`` (compass) and the setup levelled, the vertical always.  In the ENU
     frame the first fix is the first scan's position; else the first fix initialises the project
-    origin ``o``, later ones are measurements of it (innovation gate), linearised at the posterior
-    (:func:`_iterated_innovation`).  Returns the setup's averaged
+    origin ``o``, later ones are measurements of it (innovation gate).  After a carry without IMU data
+    (position unknown) the fix is the position.  Returns the setup's averaged
     fix (ENU, 3x3 covariance) when the filter used it, else None."""
     c = model.cfg
     t, x = gnss.window(t0, t1)
@@ -50,8 +50,25 @@ def gnss_update(
     rows = np.arange(3) if h_known else np.array([2])
     if not h_known:
         notes.append("GNSS horizontal not used: project heading unknown (no compass / not levelled)")
-    if not st.p_init:
-        # ENU project frame, position unknown so far (first scan): the fix is the position
+    if not st.p_init and not st.enu and st.o_init and h_known:
+        # the position is unknown (a carry without IMU data): the fix is the position, rotated into the
+        # project frame by the heading psi, p = Rz(psi)^T (z - o), and its covariance that of the fix,
+        # the origin's and psi's times the lever arm about the project origin
+        # (dp = R^T (dz - do) - [z]x p dpsi).  An update linearised at the previous setup's position
+        # instead would rotate it about the wrong lever arm: the position would come out at the fix's
+        # 8 mm without psi's part (16 mm at 10 m from the origin with psi 2 deg uncertain), "known"
+        # independently of psi, and the next fix would then measure psi against it.
+        st.p = R_ep.T @ (z - st.o)
+        J = np.zeros((3, N_STATES))
+        J[:, IO] = -R_ep.T
+        J[:, IPSI] = -skew(Z) @ st.p
+        kf.augment(st, IP, st.p, J, R_ep.T @ Cz @ R_ep)
+        st.p_init = True
+        sources.append(name)
+        return z, Cz
+    if not st.p_init and st.enu:
+        # ENU project frame, position unknown so far (first scan, or after a carry without IMU data):
+        # the fix is the position
         st.p = z.copy()
         st.P[IP, :] = 0.0
         st.P[:, IP] = 0.0
@@ -73,8 +90,12 @@ def gnss_update(
         kf.augment(st, IO, st.o, J, Cz)
         sources.append(name)
         return z, Cz
-    Rm = Cz[np.ix_(rows, rows)]
-    y, H = _iterated_innovation(st, z, rows, Rm)
+    H = np.zeros((3, N_STATES))
+    H[:, IO] = np.eye(3)
+    H[:, IP] = R_ep
+    H[:, IPSI] = skew(Z) @ R_ep @ st.p
+    y = z - (st.o + R_ep @ st.p)
+    H, y, Rm = H[rows], y[rows], Cz[np.ix_(rows, rows)]
     nis = kf.nis(st, y, H, Rm)
     if nis > chi2.ppf(c.gnss_gate_prob, len(rows)):
         notes.append(f"GNSS rejected: {np.linalg.norm(y):.2f} m off the prediction (NIS {nis:.0f})")
@@ -82,43 +103,3 @@ def gnss_update(
     kf.update(st, y, H, Rm)
     sources.append(name)
     return z, Cz
-
-
-def _measurement(p: np.ndarray, psi: float, o: np.ndarray):
-    """h = o + Rz(psi) p (the scanner's ENU position) and its Jacobian on the error state."""
-    R_ep = Rz(psi)
-    H = np.zeros((3, N_STATES))
-    H[:, IO] = np.eye(3)
-    H[:, IP] = R_ep
-    H[:, IPSI] = skew(Z) @ R_ep @ p
-    return o + R_ep @ p, H
-
-
-def _iterated_innovation(st: FilterState, z: np.ndarray, rows: np.ndarray, Rm: np.ndarray, n_iter: int = 5):
-    """The GNSS innovation and Jacobian linearised at the posterior (an iterated EKF update, Gauss-Newton on
-    the MAP): ``h = o + Rz(psi) p`` is bilinear in the heading and the position, and its heading
-    Jacobian ``[z]x Rz(psi) p`` is the lever arm of the position about the project origin.  After a carry
-    whose motion is unknown (an IMU gap) the nominal position is the previous setup's, far from where the
-    fix puts it: linearised there, the update moves the position onto the fix with the fix's sigma and no
-    correlation with the heading (the lever arm it is rotated about being wrong), so the project-frame
-    position would look known independently of ``psi``, and the next fix would then 'measure' ``psi``
-    against it to a few hundredths of a degree.  Relinearised at the updated position, the position
-    keeps the heading's uncertainty times its lever arm.  Returns (y, H) of the last linearisation, in
-    the prior's error coordinates: y = z - h(x_i) + H_i dx_i (dx_i = x_i - x_0), so that the standard
-    update with (y, H) gives the iterate's correction; with a good nominal position one iteration is the
-    EKF's."""
-    P = st.P
-    dx = np.zeros(N_STATES)
-    for _ in range(n_iter):
-        h, H = _measurement(st.p + dx[IP], st.psi + dx[IPSI], st.o + dx[IO])
-        H = H[rows]
-        y = (z - h)[rows] + H @ dx
-        S = H @ P @ H.T + Rm
-        dx_new = P @ H.T @ np.linalg.solve(S, y)
-        done = np.linalg.norm(dx_new[IP] - dx[IP]) < 1e-4 and abs(dx_new[IPSI] - dx[IPSI]) < 1e-7
-        dx = dx_new
-        if done:
-            break
-    h, H = _measurement(st.p + dx[IP], st.psi + dx[IPSI], st.o + dx[IO])
-    H = H[rows]
-    return (z - h)[rows] + H @ dx, H

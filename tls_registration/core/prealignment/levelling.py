@@ -107,9 +107,31 @@ def _coarse_level(st: FilterState, f_mean: np.ndarray, first: bool) -> None:
         st.R = Rz(-yaw_of(st.R)) @ st.R
 
 
+def _gauge_at_rest(st: FilterState) -> None:
+    """Before the zero velocity: the covariance's heading gauge (:func:`~.state.heading_gauge`: a turn of the
+    project frame, which none of the setup's sensors sees) moved from the carry's end velocity ``v`` to
+    the velocity at rest, 0.  The carry propagated the gauge at its nominal velocity, ``dv = -[z]x v`` per
+    radian of psi; at rest the true velocity is 0 in every frame and the turn moves no velocity.  Left
+    as it is, the zero velocity (0.1 mm/s) would read the carry's velocity error ``v`` (0.03-0.3 m/s)
+    as a turn of the frame and pin psi down to 0.1 mm/s / |v| (~0.05 deg) at every arrival - psi
+    claimed known from no heading measurement at all.  The change of error coordinates
+    ``dv' = dv + [z]x v dpsi`` (P <- T P T^T, the clone's cross-covariance X <- T X) makes the gauge
+    that of the state at rest (a first-estimates Jacobian: the zero velocity's own linearisation
+    point)."""
+    if not st.psi_init:  # no heading yet: psi is coupled to nothing (its variance a placeholder)
+        return
+    T = np.eye(N_STATES)
+    T[IV, IPSI] = np.cross(Z, st.v)
+    st.P = T @ st.P @ T.T
+    st.P = 0.5 * (st.P + st.P.T)
+    if st.X is not None:
+        st.X = T @ st.X
+
+
 def _zero_velocity(kf: ErrorStateKalman, st: FilterState, c, notes) -> None:
     """The zero-velocity update (y = -v, H on the velocity error), after the arrival's test of the carry:
     its velocity error against the carry's covariance (a failed test inflates the carry's states)."""
+    _gauge_at_rest(st)
     H = np.zeros((3, N_STATES))
     H[:, IV] = np.eye(3)
     Rm = np.eye(3) * c.zupt_sigma_m_s**2

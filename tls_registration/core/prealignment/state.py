@@ -111,6 +111,23 @@ def initial_state(cfg: PrealignmentConfig, t_ns: int, enu: bool = False) -> Filt
     )
 
 
+def heading_gauge(st: FilterState) -> np.ndarray:
+    """The error-state direction of a turn of the project frame about the vertical (its heading ``psi`` in
+    ENU up by 1 rad, the scanner's attitude, position and velocity in the project frame turned back by
+    it): what none of the setup's own sensors can tell - GNSS (``o + Rz(psi) p``), the compass, the
+    gyrocompass and the levelling see the scanner in ENU, the zero velocity sees no velocity in any
+    frame.  Only what ties the scanner to the first scan (the gyros' carry from it, a registered pose)
+    tells psi apart: a measurement Jacobian ``H`` of the setup's own sensors with ``H u != 0`` claims psi
+    information it does not have, and so does a covariance whose ``u`` is that of a nominal state far
+    from the truth (the zero velocity, :func:`~.levelling._zero_velocity`)."""
+    u = np.zeros(N_STATES)
+    u[IPSI] = 1.0
+    u[ITH] = -Z
+    u[IP] = -np.cross(Z, st.p)
+    u[IV] = -np.cross(Z, st.v)
+    return u
+
+
 def Rz(a: float) -> np.ndarray:
     """Rotation by ``a`` (rad) about z."""
     c, s = math.cos(a), math.sin(a)
