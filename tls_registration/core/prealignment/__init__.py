@@ -32,7 +32,8 @@ Per scan (``prior_for_scan``, :mod:`.prealigner`), with all samples up to the sc
    and dip against :class:`SiteReference`, and the innovation gate;
 4. GNSS (:mod:`.gnss`): epochs of the window with a usable fix are averaged and weighted as ONE epoch
    with the reported covariance (errors at one setup are time-correlated: multipath); the horizontal
-   part is used only once the project heading ``psi`` is known (compass), the vertical always;
+   part is used only once the project heading ``psi`` is known (compass), the vertical always; after a
+   carry without IMU data the fix is the position (rotated by ``psi``, with its lever arm);
 5. the barometer (:mod:`.barometer`): mean pressure -> standard-atmosphere height (a drift random walk
    is modelled).
 

@@ -24,7 +24,8 @@ def gnss_update(
     horizontal part is used only once the project heading ``psi`` is known to
     ``gnss_heading_gate_deg`` (compass) and the setup levelled, the vertical always.  In the ENU
     frame the first fix is the first scan's position; else the first fix initialises the project
-    origin ``o``, later ones are measurements of it (innovation gate).  Returns the setup's averaged
+    origin ``o``, later ones are measurements of it (innovation gate).  After a carry without IMU data
+    (position unknown) the fix is the position.  Returns the setup's averaged
     fix (ENU, 3x3 covariance) when the filter used it, else None."""
     c = model.cfg
     t, x = gnss.window(t0, t1)
@@ -49,8 +50,25 @@ def gnss_update(
     rows = np.arange(3) if h_known else np.array([2])
     if not h_known:
         notes.append("GNSS horizontal not used: project heading unknown (no compass / not levelled)")
-    if not st.p_init:
-        # ENU project frame, position unknown so far (first scan): the fix is the position
+    if not st.p_init and not st.enu and st.o_init and h_known:
+        # the position is unknown (a carry without IMU data): the fix is the position, rotated into the
+        # project frame by the heading psi, p = Rz(psi)^T (z - o), and its covariance that of the fix,
+        # the origin's and psi's times the lever arm about the project origin
+        # (dp = R^T (dz - do) - [z]x p dpsi).  An update linearised at the previous setup's position
+        # instead would rotate it about the wrong lever arm: the position would come out at the fix's
+        # 8 mm without psi's part (16 mm at 10 m from the origin with psi 2 deg uncertain), "known"
+        # independently of psi, and the next fix would then measure psi against it.
+        st.p = R_ep.T @ (z - st.o)
+        J = np.zeros((3, N_STATES))
+        J[:, IO] = -R_ep.T
+        J[:, IPSI] = -skew(Z) @ st.p
+        kf.augment(st, IP, st.p, J, R_ep.T @ Cz @ R_ep)
+        st.p_init = True
+        sources.append(name)
+        return z, Cz
+    if not st.p_init and st.enu:
+        # ENU project frame, position unknown so far (first scan, or after a carry without IMU data):
+        # the fix is the position
         st.p = z.copy()
         st.P[IP, :] = 0.0
         st.P[:, IP] = 0.0

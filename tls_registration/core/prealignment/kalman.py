@@ -76,13 +76,19 @@ class ErrorStateKalman:
 
     @staticmethod
     def inflate(st: FilterState, idx, k: float) -> None:
-        """Scale the variances of the states ``idx`` by ``k`` >= 1 (P <- D P D, D = sqrt(k) on ``idx``;
-        the cross-covariance with the clone X <- D X): positive semi-definite stays so."""
-        d = np.ones(N_STATES)
-        d[np.asarray(idx)] = np.sqrt(max(float(k), 1.0))
-        st.P = d[:, None] * st.P * d[None, :]
-        if st.X is not None:
-            st.X = d[:, None] * st.X
+        """Raise the covariance of the states ``idx`` to ``k`` >= 1 times their own by ADDING ``(k - 1)``
+        times their block (an error the model did not have, independent of every other state and of the
+        cloned predecessor: their cross-covariances stay).  Adding never creates information in any
+        direction (``P' >= P``); scaling the rows and columns instead (``D P D``) keeps the correlations
+        with the states left out while their variances grow, and so claims a combination of them known
+        that was not: with the scanner's yaw inflated and the project heading ``psi`` not,
+        ``psi + yaw / sqrt(k)`` would look determined, and the next GNSS fix or compass, which measure
+        ``psi + yaw``, would then pin ``psi`` down to a few hundredths of a degree it does not have
+        (campaign_profiles profile 31: 1.1 deg off at a stated 0.05)."""
+        k = max(float(k), 1.0)
+        if k > 1.0:
+            i = np.arange(N_STATES)[idx]
+            st.P[np.ix_(i, i)] += (k - 1.0) * st.P[np.ix_(i, i)]
 
     @staticmethod
     def augment(st: FilterState, idx, value, J: np.ndarray, Rm: np.ndarray) -> None:
