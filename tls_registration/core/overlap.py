@@ -6,6 +6,11 @@ large the set is dilated by that many cells, so a true neighbour is not missed b
 off.  Candidates are ranked by the number of shared voxels (and report the shared fraction of the
 new scan's voxels).  This is a cheap necessary condition for overlap, not a proof of it (the guide's
 3.1: overlap alone does not say which degrees of freedom are determined - ICP tells).
+
+The ranking does not look at every registered scan: a :class:`FootprintIndex` (tiles of 16 x 16 x 16
+coarse voxels -> the scans with a voxel in them) gives the scans that share a tile with the new scan's
+dilated voxels, and only those are intersected.  A scan sharing a voxel shares its tile, so the ranking is
+the one over all scans, at a cost that follows the new scan's footprint, not the campaign's length.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ __all__ = [
     "OverlapBudgetError",
     "MAX_DILATED_KEYS",
     "candidate_neighbours",
+    "FootprintIndex",
+    "TILE_BITS",
     "freespace_violations",
     "freespace_masks",
 ]
@@ -171,6 +178,58 @@ def candidate_neighbours(
             out.append((idx, c, c / len(nk)))
     out.sort(key=lambda x: (-x[1], x[0]))
     return out[:k]
+
+
+#: a footprint tile holds 2**TILE_BITS coarse voxels along each axis (16: 8 m at the 0.5 m overlap voxel)
+TILE_BITS = 4
+
+
+def tiles_of(keys: np.ndarray, bits: int = TILE_BITS) -> np.ndarray:
+    """Sorted unique packed keys of the tiles (2**bits coarse voxels per axis) the voxel ``keys`` lie in."""
+    keys = np.asarray(keys, np.int64)
+    if len(keys) == 0:
+        return np.empty(0, np.int64)
+    return np.unique(pack_keys(unpack_keys(keys) >> bits))  # >>: floor division, negative indices too
+
+
+class FootprintIndex:
+    """Which scans occupy which tiles of coarse voxels: the spatial index of the overlap ranking.
+
+    ``set(scan, keys)`` (again when the scan's pose changed) and ``remove(scan)`` keep it; ``near(keys)``
+    gives, sorted, every scan with a voxel in a tile of ``keys`` - a superset of the scans that share a voxel
+    with them (the exact count is :func:`candidate_neighbours`' over those only).  Its cost follows the
+    number of tiles of ``keys`` and the scans in them, not the number of scans indexed."""
+
+    def __init__(self, bits: int = TILE_BITS):
+        self.bits = int(bits)
+        self._tiles: dict[int, set[int]] = {}
+        self._of: dict[int, np.ndarray] = {}
+
+    def set(self, scan: int, keys: np.ndarray) -> None:
+        self.remove(scan)
+        t = tiles_of(keys, self.bits)
+        self._of[scan] = t
+        for k in t.tolist():
+            self._tiles.setdefault(k, set()).add(scan)
+
+    def remove(self, scan: int) -> None:
+        for k in self._of.pop(scan, np.empty(0, np.int64)).tolist():
+            m = self._tiles[k]
+            m.discard(scan)
+            if not m:
+                del self._tiles[k]
+
+    def near(self, keys: np.ndarray) -> list[int]:
+        out: set[int] = set()
+        for k in tiles_of(keys, self.bits).tolist():
+            out |= self._tiles.get(k, set())
+        return sorted(out)
+
+    def __contains__(self, scan) -> bool:
+        return scan in self._of
+
+    def __len__(self) -> int:
+        return len(self._of)
 
 
 #: angular reach (deg) of a free-space image bin's nearest return: 0.5 deg bins with the 3 x 3 minimum

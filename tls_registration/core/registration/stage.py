@@ -73,12 +73,15 @@ class RegistrationStage(PriorSearch):
         self._retried: set[tuple[int, int]] = set()  # (island, reference) pairs tried once
         self.global_params = net.global_search_params
         self.refs: dict[int, _Ref] = {}
-        # the reduced scans and the references' ICP models: plain dicts, or mappings that keep only the
-        # working set in memory (app/session.py injects io/scan_store.py ScanStore); each entry is set
-        # once and not changed in place; the centroids (for the overlap keys) stay in memory
+        # the references' coarse voxels by tile: the overlap ranking intersects only the references that
+        # share a tile with the new scan (core/overlap.py FootprintIndex), not every registered scan
+        self.footprints = overlap.FootprintIndex()
+        # the reduced scans, the references' ICP models and the scans' centroids (for the overlap keys):
+        # plain dicts, or mappings that keep only the working set in memory (app/session.py injects
+        # io/scan_store.py ScanStore); each entry is set once and not changed in place
         self.voxels: MutableMapping[int, VoxelCloud] = {}
         self.models: MutableMapping[int, icp.ReferenceModel] = {}
-        self.centroids: dict[int, np.ndarray] = {}
+        self.centroids: MutableMapping[int, np.ndarray] = {}
         self.poses: dict[int, np.ndarray] = {}
         self.islands: set[int] = set()  # placed by their prior only, not (yet) in the network
         # pose covariance of each reference (project axes): its prior while placed by it, then the
@@ -130,6 +133,7 @@ class RegistrationStage(PriorSearch):
         self.refs[index].keys_project = overlap.scan_keys(
             self.centroids[index], self.poses[index], self.overlap_voxel, presample=0
         )
+        self.footprints.set(index, self.refs[index].keys_project)
 
     def register_given(
         self,
@@ -340,8 +344,10 @@ class RegistrationStage(PriorSearch):
         keys = overlap.dilate_keys(keys0, n_dil)
         # the shared fraction is that of the new scan's own voxels within the prior's reach of a
         # registered scan (not of the dilated set, which is up to 343 x larger)
+        # the references near the scan's footprint (a scan being registered again is out of refs meanwhile)
+        near = [i for i in self.footprints.near(keys) if i in self.refs]
         return overlap.candidate_neighbours(
-            keys, {i: r.keys_project for i, r in self.refs.items()}, k=len(self.refs), base_keys=keys0, dilation=n_dil
+            keys, {i: self.refs[i].keys_project for i in near}, k=len(self.refs), base_keys=keys0, dilation=n_dil
         )
 
     def _register_chosen(
