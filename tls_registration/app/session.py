@@ -97,13 +97,17 @@ class Session:
             raise ConfigError(str(e)) from None
         self.registration = RegistrationStage(self.params, self.voxel_size)
         self.scan_stores: list[ScanStore] = []
+        # each scan's reduced points (scan frame), for its overlap keys and the merged map
+        self.centroids: dict[int, np.ndarray] = {}
         if scan_store is not None:
             # the working set: a new scan's candidates and island retries, with room for the searches
             net = self.registration
             keep = 2 * (net.max_attempts + net.island_retries + net.global_neighbours) + 4
             net.voxels = ScanStore(scan_store, "voxels", keep)
             net.models = ScanStore(scan_store, "model", keep)
-            self.scan_stores = [net.voxels, net.models]
+            # one store of the points for the stage and the map: read when a scan moved, not all in memory
+            self.centroids = net.centroids = ScanStore(scan_store, "centroids", keep)
+            self.scan_stores = [net.voxels, net.models, self.centroids]
         self.network = Network(self.params)
         # the ICP start against a reference a: the prior relative to its predecessor p plus the network's
         # relative uncertainty of (a, p), from the last adjustment's factor for the chosen neighbours only
@@ -111,7 +115,6 @@ class Session:
         self.manual = priors or []
         self.voxel_notes: dict[int, str] = {}  # each ingested scan's words on its voxel (core/ingest.py)
         self.next_index = 0
-        self.centroids: dict[int, np.ndarray] = {}
         self.timings: list[ScanTiming] = []
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}

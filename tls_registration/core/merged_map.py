@@ -16,6 +16,11 @@ adjustment only what changed is redone:
 
 With every contribution placed at its current pose the map equals a rebuild from scratch (same voxels,
 same counts; centroids to rounding): :meth:`MergedMap.rebuilt` gives that rebuild, for tests.
+
+Per scan only the pose it was placed at is kept (not its contribution: that would hold a second copy of
+every scan's points in memory, O(scans)); taking a scan out recomputes its contribution from its points
+at that pose, which gives the same keys, sums and counts bit for bit (the same arithmetic on the same
+numbers), so what is subtracted is exactly what was added.
 """
 
 from __future__ import annotations
@@ -73,7 +78,7 @@ class MergedMap:
         self.keys = np.empty(0, np.int64)
         self.sums = np.empty((0, 3))
         self.n = np.empty(0, np.int64)
-        self._placed: dict[int, tuple] = {}  # scan -> (T placed at, r_max, keys, sums, counts)
+        self._placed: dict[int, tuple] = {}  # scan -> (T placed at, r_max)
         self.last_update = {"added": 0, "removed": 0, "replaced": 0}
 
     @staticmethod
@@ -100,7 +105,7 @@ class MergedMap:
         # one merge per update, not one per scan: a merge touches the whole map's arrays (a copy,
         # O(map)), the contributions only O(their points x log map)
         for i in sorted(gone + moved):
-            self._take_out(i)
+            self._take_out(i, centroids[i])
         parts = [self._place(i, want[i], centroids[i]) for i in sorted(moved + new)]
         self._merge([p for p in parts if len(p[0])])
         if len(self.n) and not (self.n > 0).all():
@@ -108,22 +113,26 @@ class MergedMap:
             self.keys, self.sums, self.n = self.keys[keep], self.sums[keep], self.n[keep]
         self.last_update = {"added": len(new), "removed": len(gone), "replaced": len(moved)}
 
-    def _take_out(self, i: int) -> None:
-        _, _, k, s, c = self._placed.pop(i)
+    def _take_out(self, i: int, pts: np.ndarray) -> None:
+        """Scan ``i``'s contribution (its points ``pts`` at the pose it was placed at) out of the map."""
+        T, _ = self._placed.pop(i)
+        if len(pts) == 0:
+            return
+        k, s, c = _contribution(T, np.asarray(pts, float), self.voxel_size)
         j = np.searchsorted(self.keys, k)
         self.sums[j] -= s
         self.n[j] -= c
         self.sums[j[self.n[j] == 0]] = 0.0  # an emptied voxel keeps no rounding residue
 
     def _place(self, i: int, T: np.ndarray, pts: np.ndarray) -> tuple:
-        """Scan ``i``'s contribution at ``T`` (remembered for taking it out again)."""
+        """Scan ``i``'s contribution at ``T`` (the pose remembered, for taking it out again)."""
         pts = np.asarray(pts, float)
         if len(pts) == 0:
             k, s, c, r_max = np.empty(0, np.int64), np.empty((0, 3)), np.empty(0, np.int64), 0.0
         else:
             k, s, c = _contribution(T, pts, self.voxel_size)
             r_max = float(np.sqrt(np.max(np.einsum("ij,ij->i", pts, pts))))
-        self._placed[i] = (np.asarray(T, float).copy(), r_max, k, s, c)
+        self._placed[i] = (np.asarray(T, float).copy(), r_max)
         return k, s, c
 
     def _merge(self, parts: list) -> None:

@@ -43,6 +43,9 @@ class ScanStore(MutableMapping):
 
     def __setitem__(self, key: int, value) -> None:
         key = int(key)
+        if key in self._hot and self._hot[key] is value:  # the same object set again (one store, two users)
+            self._hot.move_to_end(key)
+            return
         if not self._keys:
             self.folder.mkdir(parents=True, exist_ok=True)
         with open(self._path(key), "wb") as fh:
