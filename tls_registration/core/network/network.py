@@ -35,6 +35,7 @@ class Network(NetworkBuilding, NetworkStatuses):
         self.control_heading_sigma = float("inf")  # rad: the heading the control points give (control datum)
         self.last = None
         self.not_levelled: set[int] = set()  # scans whose prior's roll and pitch were not measured
+        self._effects: dict[str, tuple] = {}  # registration -> the inputs and result of its last effect
 
     # ------------------------------------------------------------ adjusting
     def adjust(self) -> NetworkState:

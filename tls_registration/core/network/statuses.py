@@ -75,13 +75,52 @@ class NetworkStatuses:
             "residual_rotation_mgon": f"{RHO_MGON * np.linalg.norm(o.v[3:]):.3f}",
         }
 
+    #: an effect is computed again once its registration's scans moved by more than this (m; or their
+    #: rotation by :attr:`EFFECT_ROT_TOL`), its partial redundancy by more than :attr:`EFFECT_R_TOL`, or the
+    #: adjusted network grew by more than :attr:`EFFECT_GROWTH` since it was computed
+    EFFECT_MOVE_TOL_M = 1e-3
+    EFFECT_ROT_TOL = 1e-4  # the rotation matrices' entries (rad): 0.1 mm at 1 m
+    EFFECT_R_TOL = 1e-3
+    EFFECT_GROWTH = 0.1
+
     def _effect(self, reg: RegistrationState):
         """How far the scans move if this registration is removed (or, removed, put back): external
-        reliability in mm (core/adjustment/reliability.py); None where the last solve cannot say."""
-        try:
-            eff = removal_effect(self.ba, reg.name)
-        except (np.linalg.LinAlgError, ValueError, IndexError, KeyError):  # the statuses go out without it
-            eff = None
+        reliability in mm (core/adjustment/reliability.py); None where the last solve cannot say.
+
+        Each one costs solves with the whole network's factor (O(scans)), and the flagged and removed
+        registrations grow with the campaign: computed for every one after every adjustment, that is
+        O(scans^2) per scan. So an effect is kept, and computed again only when it can have changed: the
+        registration's status changed, its partial redundancy or one of its two scans moved (the tolerances
+        above), or the network grew by a tenth. The effect on its own scans is the local geometry's and stays
+        exact to the tolerances; the largest effect (``worst``) can lie at the far end of a chain beyond it
+        (a removed link turns the rest of an open traverse), which grows with the chain: between two
+        computations it is the figure of a network up to a tenth smaller."""
+        cache = self._effects
+        poses = [self.ba.poses.get(k) for k in (reg.a, reg.b)]
+        n = len(self.ba.poses)
+        old = cache.get(reg.name)
+        if (
+            old is not None
+            and old[0] == reg.status
+            and n <= (1.0 + self.EFFECT_GROWTH) * old[3]
+            and (reg.redundancy_mean is None) == (old[1] is None)
+            and (reg.redundancy_mean is None or abs(reg.redundancy_mean - old[1]) <= self.EFFECT_R_TOL)
+            and all(
+                p is not None
+                and q is not None
+                and np.max(np.abs(p[:3, 3] - q[:3, 3])) <= self.EFFECT_MOVE_TOL_M
+                and np.max(np.abs(p[:3, :3] - q[:3, :3])) <= self.EFFECT_ROT_TOL
+                for p, q in zip(poses, old[2])
+            )
+        ):
+            eff = old[4]
+        else:
+            try:
+                eff = removal_effect(self.ba, reg.name)
+            except (np.linalg.LinAlgError, ValueError, IndexError, KeyError):  # the statuses go out without it
+                eff = None
+            kept = [None if p is None else p.copy() for p in poses]
+            cache[reg.name] = (reg.status, reg.redundancy_mean, kept, n, eff)
         if eff is not None:
             reg.values = {**reg.values, **self._effect_values(reg, eff)}
         return eff
