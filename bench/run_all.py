@@ -107,6 +107,12 @@ BENCHES = [
         ["bench/realdata.py", "--seeds", "3"],
     ),
     (
+        "long_campaign",
+        "A 1000-setup campaign through process: peak memory and per-scan cost along it (issue 21)",
+        # about an hour of CPU; --setups N for a cut of the same walk
+        ["bench/long_campaign.py", "--setups", "1000", "--json", "out/long_campaign.json"],
+    ),
+    (
         "reprocess",
         "Batch reprocessing on Dask: a 200-setup campaign with 1, 2 and 4 local workers, scaling to 16 and 64 "
         "(issue 21)",
