@@ -110,20 +110,145 @@ def window(tim: list[dict], lo: int, hi: int, parts: tuple[str, ...]) -> float |
 
 
 def weak_links(poses: dict, regs: dict, n: int = 5) -> dict:
-    """The network's weak links in its own words: the flagged scans by their reason's first clause, and
-    the accepted registrations with the lowest partial redundancy (a link nothing else checks)."""
-    kinds: dict[str, list[str]] = {}
+    """The network's weak links in its own words: the flagged scans by their reason's first clause (its
+    numbers as ``#``, with the range of the first), and the accepted registrations with the lowest partial
+    redundancy (a link nothing else checks)."""
+    import re
+
+    kinds: dict[str, list] = {}
     for s in poses["scans"]:
         if s["status"] == "flagged":
-            kinds.setdefault(str(s.get("reason") or "").split(":")[0].split(";")[0][:60], []).append(s["id"])
+            clause = str(s.get("reason") or "").split(";")[0].split(" (")[0][:80]
+            nums = re.findall(r"\d+(?:\.\d+)?", clause)
+            kinds.setdefault(re.sub(r"\d+(?:\.\d+)?", "#", clause), []).append(
+                (s["id"], float(nums[0]) if nums else None)
+            )
+    known = {s["id"] for s in poses["scans"]}
     low = sorted(
-        (r for r in regs["registrations"] if r["status"] in ("accepted", "flagged") and r.get("partial_redundancy")),
+        (
+            r
+            for r in regs["registrations"]
+            if r["status"] in ("accepted", "flagged")
+            and r.get("partial_redundancy")
+            and all(x in known for x in r["name"].split(" ")[-1].split("->"))
+        ),
         key=lambda r: r["partial_redundancy"]["mean"] if r["partial_redundancy"]["mean"] is not None else 1.0,
     )[:n]
+    flagged = {}
+    for k, v in sorted(kinds.items(), key=lambda kv: -len(kv[1])):
+        x = [b for _, b in v if b is not None]
+        flagged[k] = {"n": len(v), "scans": [a for a, _ in v][:4], "range": [min(x), max(x)] if x else None}
+    return {"flagged": flagged, "lowest_redundancy": [(r["name"], r["partial_redundancy"]["mean"]) for r in low]}
+
+
+def session_state(session_mcap: Path, work: Path) -> tuple[dict, dict]:
+    """poses.json- and registrations.json-like dicts of a run stopped before its end (the deadline of a
+    shared machine): its session.mcap recovered (io/recover.py: the chunks written so far), each scan's
+    latest pose and covariance from /tls/scan_poses and its latest status and reason from the block
+    adjuster's /tls/network/status records, the registrations' partial redundancy from theirs."""
+    import shutil
+
+    from tls_registration.core.scan import scan_index
+    from tls_registration.io import messages as M
+    from tls_registration.io.bags import BagReader
+    from tls_registration.io.recover import recover
+
+    cut = work / "session_cut.mcap"
+    shutil.copyfile(session_mcap, cut)  # the run may still be writing it
+    rec = work / "session_recovered.mcap"
+    recover(cut, rec)
+    poses: dict[int, tuple] = {}
+    status: dict[str, dict] = {}
+    for m in BagReader(rec, ["/tls/scan_poses", "/tls/network/status"]):
+        msg = m.decode()
+        if m.topic == "/tls/scan_poses":
+            _, _, child, T, C = M.read_odometry(msg)
+            poses[scan_index(child)] = (T, C)
+        else:
+            for r in M.read_diagnostics(msg):
+                if r["hardware_id"] == "block_adjuster" or r["name"] not in status:
+                    status[r["name"]] = r
+    scans = []
+    for name, r in status.items():
+        if not name.startswith("scan_"):
+            continue
+        i = scan_index(name)
+        st, why = r["values"].get("status", ""), r["values"].get("reason", "")
+        T, C = poses.get(i, (None, None))
+        placed = st in ("registered", "flagged") and T is not None
+        scans.append(
+            {
+                "id": name,
+                "index": i,
+                "status": st,
+                "reason": why,
+                "placed_by": "prior" if why.startswith("placed by prior") else "adjustment",
+                "T_project_scan": T if placed else None,
+                "covariance": C if placed else None,
+            }
+        )
+    regs = []
+    for name, r in status.items():
+        if name.startswith("registration "):
+            v = r["values"]
+            pr = v.get("partial_redundancy_mean")
+            regs.append(
+                {
+                    "name": name,
+                    "status": v.get("status"),
+                    "partial_redundancy": {"mean": float(pr)} if pr is not None else None,
+                }
+            )
+    return {"scans": sorted(scans, key=lambda s: s["index"])}, {"registrations": regs}
+
+
+def figures(tim: list[dict], rss: list, rows: list[dict], poses: dict, regs: dict) -> dict:
+    """The bench's figures from the per-scan timings, the RSS after each scan and the evaluated scans."""
+    err = [r["err_mm"] for r in rows if "err_mm" in r]
+    at100 = next((r for r in rss if r[0] >= 100), None)
+    last = tim[-1]["index"] + 1
+    icp_adj = ("icp_cpu_s", "adjust_cpu_s")
     return {
-        "flagged": {k: v for k, v in sorted(kinds.items(), key=lambda kv: -len(kv[1]))},
-        "lowest_redundancy": [(r["name"], r["partial_redundancy"]["mean"]) for r in low],
+        "voxel_m": poses.get("voxel", {}).get("voxel_m"),
+        "scans": len(rows),
+        "placed": sum(r["placed"] for r in rows),
+        "registered": sum(r["registered"] for r in rows),
+        "rms_mm": float(np.sqrt(np.mean(np.square(err)))) if err else None,
+        "max_mm": float(max(err)) if err else None,
+        "wrong": sum(r["wrong"] for r in rows),
+        "peak_rss_mb": max(r[2] for r in rss),
+        "rss_100_mb": None if at100 is None else at100[1],
+        "hwm_100_mb": None if at100 is None else at100[2],
+        "rss_curve": [r[:3] for r in rss[:: max(1, len(rss) // 20)]],
+        "cpu_10": window(tim, 10, 20, icp_adj),
+        "cpu_last": window(tim, last - 10, last, icp_adj),
+        "adjust_10": window(tim, 10, 20, ("adjust_cpu_s",)),
+        "adjust_last": window(tim, last - 10, last, ("adjust_cpu_s",)),
+        "scan_10": window(tim, 10, 20, ("scan_cpu_s",)),
+        "scan_last": window(tim, last - 10, last, ("scan_cpu_s",)),
+        "trend": [
+            (k, window(tim, k, k + 10, icp_adj), window(tim, k, k + 10, ("scan_cpu_s",)))
+            for k in range(10, last - 9, max(10, (last // 10) // 10 * 10))
+        ],
+        "weak": weak_links(poses, regs),
     }
+
+
+def from_session(out: Path, n_planned: int, points: int) -> dict:
+    """The figures of a run stopped before its end: the scans it finished (the largest cut)."""
+    from campaign_profiles import evaluate_scans
+
+    from tls_registration.sim.bag import read_truth
+
+    part = json.loads((out / f"rss_{n_planned}.json.partial").read_text())
+    tim, rss = part["timings"], part["rss"]
+    n = len(tim)
+    poses, regs = session_state(out / f"long_building_{n_planned}" / "session.mcap", out)
+    poses["scans"] = [s for s in poses["scans"] if s["index"] < n]
+    truth = {int(i): np.asarray(T) for i, T in read_truth(out / f"long_building_{n_planned}_{points}.mcap").items()}
+    rows = evaluate_scans(poses["scans"], truth)
+    head = {"setups": n, "points": points, "sim_s": 0.0, "process_s": rss[-1][3] - rss[0][3], "stopped": n_planned}
+    return head | figures(tim, rss, rows, poses, regs)
 
 
 def run(n: int, points: int, out: Path, keep_bag: bool) -> dict:
@@ -154,40 +279,10 @@ def run(n: int, points: int, out: Path, keep_bag: bool) -> dict:
     poses = read_poses(res / "poses.json")
     regs = json.loads((res / "registrations.json").read_text())
     rows = evaluate_scans(poses["scans"], truth)
-    err = [r["err_mm"] for r in rows if "err_mm" in r]
     tim = json.loads((res / "timing.json").read_text())["scans"]
     rss = json.loads(rss_file.read_text())
-    at100 = next((r for r in rss if r[0] >= 100), None)
-    last = tim[-1]["index"] + 1
-    icp_adj = ("icp_cpu_s", "adjust_cpu_s")
-    return {
-        "setups": n,
-        "points": points,
-        "voxel_m": poses.get("voxel", {}).get("voxel_m"),
-        "sim_s": t_sim,
-        "process_s": time.perf_counter() - t0,
-        "scans": len(rows),
-        "placed": sum(r["placed"] for r in rows),
-        "registered": sum(r["registered"] for r in rows),
-        "rms_mm": float(np.sqrt(np.mean(np.square(err)))) if err else None,
-        "max_mm": float(max(err)) if err else None,
-        "wrong": sum(r["wrong"] for r in rows),
-        "peak_rss_mb": s["peak_rss_mb"],
-        "rss_100_mb": None if at100 is None else at100[1],
-        "hwm_100_mb": None if at100 is None else at100[2],
-        "rss_curve": [r[:3] for r in rss[:: max(1, len(rss) // 20)]],
-        "cpu_10": window(tim, 10, 20, icp_adj),
-        "cpu_last": window(tim, last - 10, last, icp_adj),
-        "adjust_10": window(tim, 10, 20, ("adjust_cpu_s",)),
-        "adjust_last": window(tim, last - 10, last, ("adjust_cpu_s",)),
-        "scan_10": window(tim, 10, 20, ("scan_cpu_s",)),
-        "scan_last": window(tim, last - 10, last, ("scan_cpu_s",)),
-        "trend": [
-            (k, window(tim, k, k + 10, icp_adj), window(tim, k, k + 10, ("scan_cpu_s",)))
-            for k in range(10, last - 9, max(10, (last // 10) // 10 * 10))
-        ],
-        "weak": weak_links(poses, regs),
-    }
+    head = {"setups": n, "points": points, "sim_s": t_sim, "process_s": time.perf_counter() - t0}
+    return head | figures(tim, rss, rows, poses, regs) | {"peak_rss_mb": s["peak_rss_mb"]}
 
 
 def report(r: dict) -> str:
@@ -197,9 +292,16 @@ def report(r: dict) -> str:
     n = r["setups"]
     lines = [
         f"Campaign: the first {n} setups of `long_building_1000` (seed 11), {r['points']:,} rays per setup, "
-        f"config/small_interior.yaml with scene_preset auto (voxel {r.get('voxel_m')} m); simulated in "
+        f"config/small_interior.yaml with scene_preset auto (voxel {r.get('voxel_m') or 'auto'} m); simulated in "
         f"{r['sim_s']:.0f} s, `process` {r['process_s']:.0f} s wall "
-        "(nice 19 on a shared machine: the CPU times below are the process's own).",
+        "(nice 19 on a shared machine: the CPU times below are the process's own)."
+        + (
+            f" **The run of {r['stopped']} setups was stopped after setup {n - 1}** (a deadline): the figures are "
+            "those of the setups it finished, poses and statuses as its session.mcap recorded them "
+            "(/tls/scan_poses, /tls/network/status)."
+            if r.get("stopped")
+            else ""
+        ),
         "",
         "| setups | placed | registered | RMS error [mm] | max [mm] | confidently wrong | peak RSS at setup 100 [MB] | "
         "peak RSS at the end [MB] | ratio |",
@@ -231,7 +333,10 @@ def report(r: dict) -> str:
         "Weak links (the network's words): flagged scans by reason: "
         + (
             "; ".join(
-                f"{k} ({len(v)}: {', '.join(v[:4])}{' ...' if len(v) > 4 else ''})" for k, v in w["flagged"].items()
+                f"{k} ({v['n']} scans"
+                + (f", # = {v['range'][0]:g} to {v['range'][1]:g}" if v["range"] and "#" in k else "")
+                + f": {', '.join(v['scans'])}{' ...' if v['n'] > 4 else ''})"
+                for k, v in w["flagged"].items()
             )
             or "none"
         )
@@ -250,10 +355,19 @@ def main() -> None:
     ap.add_argument("--keep-bag", action="store_true")
     ap.add_argument("--json", default=None, help="write the figures to this file too")
     ap.add_argument("--from-json", default=None, help="print the report of an earlier run's --json")
+    ap.add_argument(
+        "--from-session",
+        action="store_true",
+        help="the figures of a run in --out stopped before its end (the scans it finished; needs --keep-bag)",
+    )
     a = ap.parse_args()
     sys.path.insert(0, str(BENCH))
     if a.from_json:
         r = json.loads(Path(a.from_json).read_text())
+    elif a.from_session:
+        r = from_session(Path(a.out), a.setups, a.points)
+        if a.json:
+            Path(a.json).write_text(json.dumps(r, indent=1))
     else:
         r = run(a.setups, a.points, Path(a.out), a.keep_bag)
         if a.json:
