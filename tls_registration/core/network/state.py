@@ -4,6 +4,7 @@ returns, and one adjustment's outcome indexed for the status updates."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -50,8 +51,10 @@ class RegistrationState:
     #: how far the scans move when it is removed, or put back when removed (core/adjustment/reliability.py)
     effect: object = None
 
-    @property
+    @cached_property
     def name(self) -> str:
+        """Its name (a and b are fixed once made; formatted once: every adjustment looks it up for every
+        registration)."""
         return registration_name(self.a, self.b)
 
 
