@@ -77,3 +77,25 @@ def test_small_moves_leave_points_placed_within_the_tolerance():
             replaced_at = step
     assert replaced_at == 34  # 34 x 0.3 mm = 10.2 mm > 10 mm
     _same(m, MergedMap.rebuilt(_state({k: m.placed_pose(k) for k in shown}), pts, V))
+
+
+def test_without_kept_contributions_the_map_is_the_same_bit_for_bit():
+    """keep_contributions=False (offline, the per-scan file cache): a scan's contribution recomputed from its
+    points to take it out gives exactly the map that keeps them."""
+    rng = np.random.default_rng(3)
+    pts, poses = _scans(10, rng)
+    kept, lean = MergedMap(V, 0.1), MergedMap(V, 0.1, keep_contributions=False)
+    shown = {}
+    for i in range(10):
+        shown[i] = poses[i]
+        if i in (4, 7):  # the adjustment moves the earlier scans beyond the tolerance
+            shown = {k: boxplus(T, np.r_[0.04, -0.02, 0.01, 0.0, 0.0, 0.003]) for k, T in shown.items()}
+        st = _state(shown, {2} if i >= 6 else set())
+        kept.update(st, pts)
+        lean.update(st, pts)
+        assert np.array_equal(kept.keys, lean.keys) and np.array_equal(kept.counts, lean.counts)
+        assert np.array_equal(kept.sums, lean.sums)
+        if i in (4, 7):
+            assert lean.last_update["replaced"] == len(lean.scans) - 1  # every earlier scan out and in again
+    assert kept.scans == lean.scans and 2 not in lean.scans
+    _same(lean, MergedMap.rebuilt(_state({k: lean.placed_pose(k) for k in lean.scans}), pts, V))

@@ -78,7 +78,8 @@ class Session:
         self.map_voxel = self.settings.map.map_voxel_size
         # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
         # fraction of the map voxel (core/merged_map.py)
-        self.map = MergedMap(self.map_voxel, self.settings.map.map_move_fraction)
+        # with the file cache, the map does not keep each scan's contribution (a second copy of its points)
+        self.map = MergedMap(self.map_voxel, self.settings.map.map_move_fraction, keep_contributions=scan_store is None)
         self.ingest = CloudIngest(self.params)
         self.site = site_reference_of(self.params)
         self.georeference = None  # project (ENU) -> the site's CRS, when site.crs is set
@@ -250,7 +251,7 @@ class Session:
         mc = load_keys(MapConfig, self.params)
         if mc.map_voxel_size is None and not self.centroids:  # the map voxel follows the reduction voxel
             self.map_voxel = mc.at_voxel(v).map_voxel_size
-            self.map = MergedMap(self.map_voxel, mc.map_move_fraction)
+            self.map = MergedMap(self.map_voxel, mc.map_move_fraction, self.map.keep_contributions)
 
     def _feed_back(self, state: NetworkState) -> None:
         """The adjusted poses back to the stages (core/feedback.py): only those this adjustment moved

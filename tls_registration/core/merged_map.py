@@ -17,10 +17,12 @@ adjustment only what changed is redone:
 With every contribution placed at its current pose the map equals a rebuild from scratch (same voxels,
 same counts; centroids to rounding): :meth:`MergedMap.rebuilt` gives that rebuild, for tests.
 
-Per scan only the pose it was placed at is kept (not its contribution: that would hold a second copy of
-every scan's points in memory, O(scans)); taking a scan out recomputes its contribution from its points
-at that pose, which gives the same keys, sums and counts bit for bit (the same arithmetic on the same
-numbers), so what is subtracted is exactly what was added.
+Per scan the pose it was placed at is kept, and its contribution (``keep_contributions``, the default),
+or not: that is a second copy of every scan's points in memory, O(scans); without it, taking a scan out
+recomputes its contribution from its points at that pose, which gives the same keys, sums and counts bit
+for bit (the same arithmetic on the same numbers) - as long as a scan's points are not replaced once it
+is placed (true offline, where each scan's reduced points are written once to the per-scan file cache;
+the block_adjuster node, which may receive a scan's cloud again, keeps the contributions).
 """
 
 from __future__ import annotations
@@ -72,13 +74,14 @@ def _moved(T_old: np.ndarray, T_new: np.ndarray, r_max: float) -> float:
 class MergedMap:
     """Incremental merged map; :meth:`update` after every adjustment, then :attr:`centroids` / :attr:`counts`."""
 
-    def __init__(self, voxel_size: float, move_fraction: float = 0.1):
+    def __init__(self, voxel_size: float, move_fraction: float = 0.1, keep_contributions: bool = True):
         self.voxel_size = float(voxel_size)
         self.tol_m = float(move_fraction) * self.voxel_size
+        self.keep_contributions = bool(keep_contributions)
         self.keys = np.empty(0, np.int64)
         self.sums = np.empty((0, 3))
         self.n = np.empty(0, np.int64)
-        self._placed: dict[int, tuple] = {}  # scan -> (T placed at, r_max)
+        self._placed: dict[int, tuple] = {}  # scan -> (T placed at, r_max, its contribution or None)
         self.last_update = {"added": 0, "removed": 0, "replaced": 0}
 
     @staticmethod
@@ -115,10 +118,15 @@ class MergedMap:
 
     def _take_out(self, i: int, pts: np.ndarray) -> None:
         """Scan ``i``'s contribution (its points ``pts`` at the pose it was placed at) out of the map."""
-        T, _ = self._placed.pop(i)
-        if len(pts) == 0:
+        T, _, kept = self._placed.pop(i)
+        if kept is not None:
+            k, s, c = kept
+        elif len(pts) == 0:
             return
-        k, s, c = _contribution(T, np.asarray(pts, float), self.voxel_size)
+        else:
+            k, s, c = _contribution(T, np.asarray(pts, float), self.voxel_size)
+        if len(k) == 0:
+            return
         j = np.searchsorted(self.keys, k)
         self.sums[j] -= s
         self.n[j] -= c
@@ -132,7 +140,7 @@ class MergedMap:
         else:
             k, s, c = _contribution(T, pts, self.voxel_size)
             r_max = float(np.sqrt(np.max(np.einsum("ij,ij->i", pts, pts))))
-        self._placed[i] = (np.asarray(T, float).copy(), r_max)
+        self._placed[i] = (np.asarray(T, float).copy(), r_max, (k, s, c) if self.keep_contributions else None)
         return k, s, c
 
     def _merge(self, parts: list) -> None:
