@@ -292,8 +292,10 @@ def report(r: dict) -> str:
     n = r["setups"]
     lines = [
         f"Campaign: the first {n} setups of `long_building_1000` (seed 11), {r['points']:,} rays per setup, "
-        f"config/small_interior.yaml with scene_preset auto (voxel {r.get('voxel_m') or 'auto'} m); simulated in "
-        f"{r['sim_s']:.0f} s, `process` {r['process_s']:.0f} s wall "
+        f"config/small_interior.yaml with scene_preset auto"
+        + (f" (voxel {r['voxel_m']} m)" if r.get("voxel_m") else "")
+        + (f"; simulated in {r['sim_s']:.0f} s" if r.get("sim_s") else "")
+        + f", `process` {r['process_s']:.0f} s wall "
         "(nice 19 on a shared machine: the CPU times below are the process's own)."
         + (
             f" **The run of {r['stopped']} setups was stopped after setup {n - 1}** (a deadline): the figures are "
