@@ -78,7 +78,8 @@ class Session:
         self.map_voxel = self.settings.map.map_voxel_size
         # /tls/map kept incrementally: a scan is (re)placed when it is new or moved by more than this
         # fraction of the map voxel (core/merged_map.py)
-        self.map = MergedMap(self.map_voxel, self.settings.map.map_move_fraction)
+        # with the file cache, the map does not keep each scan's contribution (a second copy of its points)
+        self.map = MergedMap(self.map_voxel, self.settings.map.map_move_fraction, keep_contributions=scan_store is None)
         self.ingest = CloudIngest(self.params)
         self.site = site_reference_of(self.params)
         self.georeference = None  # project (ENU) -> the site's CRS, when site.crs is set
@@ -97,13 +98,17 @@ class Session:
             raise ConfigError(str(e)) from None
         self.registration = RegistrationStage(self.params, self.voxel_size)
         self.scan_stores: list[ScanStore] = []
+        # each scan's reduced points (scan frame), for its overlap keys and the merged map
+        self.centroids: dict[int, np.ndarray] = {}
         if scan_store is not None:
             # the working set: a new scan's candidates and island retries, with room for the searches
             net = self.registration
             keep = 2 * (net.max_attempts + net.island_retries + net.global_neighbours) + 4
             net.voxels = ScanStore(scan_store, "voxels", keep)
             net.models = ScanStore(scan_store, "model", keep)
-            self.scan_stores = [net.voxels, net.models]
+            # one store of the points for the stage and the map: read when a scan moved, not all in memory
+            self.centroids = net.centroids = ScanStore(scan_store, "centroids", keep)
+            self.scan_stores = [net.voxels, net.models, self.centroids]
         self.network = Network(self.params)
         # the ICP start against a reference a: the prior relative to its predecessor p plus the network's
         # relative uncertainty of (a, p), from the last adjustment's factor for the chosen neighbours only
@@ -111,7 +116,6 @@ class Session:
         self.manual = priors or []
         self.voxel_notes: dict[int, str] = {}  # each ingested scan's words on its voxel (core/ingest.py)
         self.next_index = 0
-        self.centroids: dict[int, np.ndarray] = {}
         self.timings: list[ScanTiming] = []
         self.state: NetworkState | None = None
         self.priors: dict[int, object] = {}
@@ -247,7 +251,7 @@ class Session:
         mc = load_keys(MapConfig, self.params)
         if mc.map_voxel_size is None and not self.centroids:  # the map voxel follows the reduction voxel
             self.map_voxel = mc.at_voxel(v).map_voxel_size
-            self.map = MergedMap(self.map_voxel, mc.map_move_fraction)
+            self.map = MergedMap(self.map_voxel, mc.map_move_fraction, self.map.keep_contributions)
 
     def _feed_back(self, state: NetworkState) -> None:
         """The adjusted poses back to the stages (core/feedback.py): only those this adjustment moved
