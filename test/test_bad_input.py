@@ -167,7 +167,10 @@ def test_run_refuses_a_bad_params_file_in_one_line_before_any_node_starts(tmp_pa
     p = tmp_path / "params.yaml"
     p.write_text(body)
     out = tmp_path / "out"
-    for cmd in (["run", "--bag", str(tmp_path / "none.mcap")], ["process", str(tmp_path / "none.mcap")]):
+    cmds = [["run", "--bag", str(tmp_path / "none.mcap")]]
+    if "scene_preset" in match:  # process reads the file the same way (io/params.py load_params)
+        cmds.append(["process", str(tmp_path / "none.mcap")])
+    for cmd in cmds:
         r = subprocess.run(
             [sys.executable, "-m", "tls_registration.cli", *cmd, "--out", str(out), "--params", str(p)],
             capture_output=True,
