@@ -12,8 +12,9 @@ bad-input corpus' `km_units` case spent 50 s there and ended placed by its prior
 
 Point-to-plane ICP determines a translation along a direction d only through surfaces whose normals have a
 component along d, and a rotation only through normals with a lever arm about the axis (guide 6.3, "weak
-directions"). The scatter of a scan's surface normals ``S = mean(n n^T)`` over its planar voxels gives their
-dominant direction (the eigenvector of its largest eigenvalue; one plane: (0, 0, 1) for a floor).
+directions"). The scatter of the normals ``S = mean(n n^T)`` of the ICP's samples (the planar voxels and
+those on a planar ancestor, as above) gives their dominant direction (the eigenvector of its largest
+eigenvalue; (0, 0, 1) for a floor).
 
 A scan with (almost) no planar voxel facing away from that direction is **one plane** (a flat field, a
 facade scanned face on, a floor only): its two translations within the plane and its rotation about the
@@ -22,9 +23,9 @@ prior and fits the other three to the plane, a registration in name only that st
 (the bad-input corpus' `plane_only` case moved the good scans by 0.2-0.3 mm). It fails at ingest with that
 reason, so the crew can rescan with something standing in view. One plane means both:
 
-* fewer than ``min_off_plane`` (10) planar voxels face away from the dominant normal by more than 20 deg
-  (a wall, a kerb, a box do; the noise of a floor seen at grazing incidence, 2.2 deg RMS on the simulated
-  target field, never does), and
+* fewer than ``min_off_plane`` (10) samples face away from the dominant normal by more than 20 deg (a
+  wall, a kerb, a box, a target stand do; the noise of a floor seen at grazing incidence, 2.2 deg RMS on
+  the simulated target field's 5 cm voxels, never does), and
 * the normals scatter about the dominant one no more than their own noise explains (twice the RMS angle a
   voxel's noise gives its normal, ``sqrt(l0 / (n l1) + l0 / (n l2))`` from its point covariance's
   eigenvalues l0 <= l1 <= l2 and n points), or 1 deg: ground rolling by a few degrees carries the in-plane
