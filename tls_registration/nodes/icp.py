@@ -76,13 +76,15 @@ class IcpRegistrationNode(TlsNode):
         self.graph = GraphRecord()
         self.pub_reg = self.raw_publisher("registrations", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
-        self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
+        scans = self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))
         self.raw_subscription("prealignment", self.on_prior, qos=qos_latched(EVENTS_KEPT))
         self.raw_subscription("prealignment_relative", self.on_relative_prior, qos=qos_latched(EVENTS_KEPT))
         self.raw_subscription("relative_poses", self.on_relative_pose, qos=qos_latched(SCAN_POSES_KEPT))
         self.create_timer(0.2, self.step)
         poses = self.raw_subscription("scan_poses", self.on_pose, qos=qos_latched(SCAN_POSES_KEPT))
-        self.rejoin.ready = lambda: poses.get_publisher_count() > 0  # the block adjuster is discovered
+        # the block adjuster and the ingest discovered: the window for their latched history opens only then
+        # (one matched before the other left the scans out of a restarted node's history: all registered again)
+        self.rejoin.ready = lambda: poses.get_publisher_count() > 0 and scans.get_publisher_count() > 0
         self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
 
