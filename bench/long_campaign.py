@@ -25,8 +25,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -262,17 +260,10 @@ def run(n: int, points: int, out: Path, keep_bag: bool) -> dict:
     t_sim = simulate(n, points, bag)
     res = out / f"long_building_{n}"
     rss_file = out / f"rss_{n}.json"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(BENCH), os.environ.get("PYTHONPATH")])))
+    from run_campaigns import run_child
+
     t0 = time.perf_counter()
-    p = subprocess.run(
-        [sys.executable, "-c", _RUN, str(bag), str(res), str(auto_params(out)), str(rss_file)],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
-    if p.returncode != 0:
-        raise RuntimeError(f"process failed:\n{p.stderr[-3000:]}")
-    s = json.loads(p.stdout.strip().splitlines()[-1])
+    s = run_child(_RUN, [bag, res, auto_params(out), rss_file], "process")
     truth = {int(i): np.asarray(T) for i, T in read_truth(bag).items()}
     if not keep_bag:
         bag.unlink(missing_ok=True)

@@ -51,6 +51,16 @@ print(json.dumps(s))
 """
 
 
+def run_child(script: str, args: list, what: str) -> dict:
+    """``python -c script args...`` in a fresh process (its own peak RSS; bench/ on its path for _memory.py):
+    the JSON object its last line of output holds; a failure raises with the tail of its stderr."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(BENCH), os.environ.get("PYTHONPATH")])))
+    p = subprocess.run([sys.executable, "-c", script, *map(str, args)], capture_output=True, text=True, env=env)
+    if p.returncode != 0:
+        raise RuntimeError(f"{what} failed:\n{p.stderr[-3000:]}")
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
 def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
     from tls_registration.core.evaluation import evaluate
     from tls_registration.io.results import read_poses
@@ -63,16 +73,7 @@ def run_one(name, scene, seed, pps, preset, out: Path) -> dict:
     write_campaign_bag(camp, bag)
     t_sim = time.perf_counter() - t0
     res_dir = out / name
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(BENCH), os.environ.get("PYTHONPATH")])))
-    p = subprocess.run(
-        [sys.executable, "-c", _RUN, str(bag), str(res_dir), str(CONFIG / f"{preset}.yaml")],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
-    if p.returncode != 0:
-        raise RuntimeError(f"{name}: process failed:\n{p.stderr[-3000:]}")
-    s = json.loads(p.stdout.strip().splitlines()[-1])
+    s = run_child(_RUN, [bag, res_dir, CONFIG / f"{preset}.yaml"], f"{name}: process")
     rows, summ = evaluate(read_poses(res_dir / "poses.json")["scans"], read_truth(bag))
     tim = json.loads((res_dir / "timing.json").read_text())["scans"]
     tot = [t["total_s"] for t in tim]
