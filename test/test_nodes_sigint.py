@@ -75,3 +75,22 @@ def test_a_node_stopped_while_it_starts_exits_zero_at_once():
     rc = p.wait(timeout=10)
     out = p.stdout.read().decode()
     assert rc == 0 and time.monotonic() - t0 < 1.5 and "Traceback" not in out, (rc, out[-2000:])
+
+
+def test_a_stop_inside_code_run_from_a_string_still_exits_zero(tmp_path):
+    """The stop signal lands while the node runs code built from a string (rosbags makes its (de)serializers
+    with exec): the interrupt is caught, the node ends normally, and the process exits 0 - not -2 by the
+    interpreter's own SIGINT at exit (what CI saw once from the prealignment node, with no traceback)."""
+    (tmp_path / "stop_in_exec.py").write_text(
+        "import os, signal, threading\n"
+        "import tls_registration.nodes as N\n"
+        "N.STARTED.set(); N.INTERRUPTIBLE.set()\n"
+        "threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
+        "try:\n"
+        "    exec('import time\\nt = time.monotonic()\\nwhile time.monotonic() - t < 10: time.sleep(0.01)')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('stopped in exec', N.STOP.is_set())\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    p = subprocess.run([sys.executable, "-m", "stop_in_exec"], env=env, capture_output=True, text=True, timeout=30)
+    assert (p.returncode, p.stdout.strip()) == (0, "stopped in exec True"), (p.returncode, p.stdout, p.stderr)

@@ -152,16 +152,18 @@ def _run_domain(a) -> int:
 
 
 def _stop_on_signals():
-    """SIGTERM and SIGHUP stop `run` as Ctrl-C does (the graph is stopped in order, no child left);
-    a second signal while stopping is ignored."""
+    """Ctrl-C (SIGINT), SIGTERM and SIGHUP stop `run` (the graph is stopped in order, no child left; exit
+    code 1); a second signal while stopping is ignored."""
     import signal
+
+    from .interrupt import StopInterrupt
 
     def handler(signum, _frame):
         for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             signal.signal(s, signal.SIG_IGN)
-        raise KeyboardInterrupt(signal.Signals(signum).name)
+        raise StopInterrupt(signal.Signals(signum).name)
 
-    for s in (signal.SIGTERM, signal.SIGHUP):
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, handler)
 
 

@@ -16,6 +16,8 @@ import signal
 import sys
 import threading
 
+from ..interrupt import StopInterrupt
+
 STOP = threading.Event()
 #: the signals that stop a node cleanly (SIGHUP: the terminal or ssh session closed)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -66,7 +68,7 @@ def _request_stop(*_):
     STOP.set()
     if INTERRUPTIBLE.is_set():
         INTERRUPTIBLE.clear()  # once: the node's shutdown itself is not interrupted
-        raise KeyboardInterrupt
+        raise StopInterrupt
 
 
 def install_stop_handlers():
