@@ -112,3 +112,35 @@ def test_a_position_from_gnss_after_an_unknown_carry_keeps_the_heading_lever_arm
         assert sig_h > 0.5 * lever * pr.psi_sigma, (i, sig_h, lever, pr.psi_sigma / DEG)
         err_h = float(np.linalg.norm(pr.T_project_scan[:2, 3] - t[:2]))
         assert err_h < 3.0 * sig_h + 0.01, (i, err_h, sig_h)
+
+
+def test_a_rejected_gnss_fix_inflates_the_carry_it_disagreed_with():
+    """Random profile 268 with only the first scan registered (the courtyard's other registrations failed): at
+    setup 2 the carry is 1.45 m off and its RTK fix is rejected (1.17 m off, NIS 22). Kept at its own sigma,
+    the carry then made the next accepted fix read its error as a turn of psi: 5.8 deg off at a stated 0.8,
+    8 sigma, every later prior 3 m off at 0.4 m. The rejection now inflates the carry: that prior covers its
+    error, psi stays within 5 sigma (4.3 at worst; what remains is the carries' accelerometer bias beyond its
+    sigma, open), and from the sensors alone psi within 1.5 sigma and every prior after the rejection within
+    its covariance (3-dof NEES < 11.3, the 99 % point)."""
+    setups, site, log = _courtyard(268, 368, [268, 2024])
+    T0 = setups[0].T_world_scanner
+    psi_true = float(rpy_of(T0)[2])
+    T_wp = make_T(from_xyz_rpy([0, 0, 0], [0, 0, psi_true])[:3, :3], T0[:3, 3])
+
+    def nees(i, pr):
+        d = pr.T_project_scan[:3, 3] - (inv(T_wp) @ setups[i].T_world_scanner)[:3, 3]
+        return float(d @ np.linalg.solve(pr.covariance[:3, :3], d))
+
+    for register_first_only, psi_bound in ((True, 5.0), (None, 1.5)):
+        rows = _psi_rows(setups, site, log, register_first_only=register_first_only)
+        rejected = [i for i, (_, _, pr) in enumerate(rows) if any("GNSS rejected" in n for n in pr.notes)]
+        assert rejected, "the case must have a rejected fix"
+        for i in rejected:
+            assert any("carry's covariance inflated" in n for n in rows[i][2].notes)
+            assert nees(i, rows[i][2]) < 11.3, (i, nees(i, rows[i][2]))
+        z = [abs(e) / s for e, s, _ in rows]
+        assert max(z) < psi_bound, [(round(e / DEG, 2), round(s / DEG, 2)) for e, s, _ in rows]
+        if register_first_only is None:
+            assert all(nees(i, rows[i][2]) < 11.3 for i in range(rejected[0], len(rows))), [
+                round(nees(i, pr), 1) for i, (_, _, pr) in enumerate(rows)
+            ]

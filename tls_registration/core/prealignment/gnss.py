@@ -12,6 +12,7 @@ from tls_registration.core.transforms import skew
 
 from .inputs import SampleBuffer
 from .kalman import ErrorStateKalman
+from .levelling import CARRY_IDX
 from .model import SensorModel
 from .state import DEG, IO, IP, IPSI, N_STATES, FilterState, Rz, Z
 
@@ -98,7 +99,19 @@ def gnss_update(
     H, y, Rm = H[rows], y[rows], Cz[np.ix_(rows, rows)]
     nis = kf.nis(st, y, H, Rm)
     if nis > chi2.ppf(c.gnss_gate_prob, len(rows)):
-        notes.append(f"GNSS rejected: {np.linalg.norm(y):.2f} m off the prediction (NIS {nis:.0f})")
+        # the fix and the carried position disagree beyond both their covariances: one of them is wrong, and
+        # one fix cannot say which (multipath, or an IMU bias beyond its sigma). The fix is not used, and the
+        # carry's states are inflated to cover it (levelling.py inflate_on_failed_test's rule: added
+        # NIS/dof - 1 times): kept as it was, the carry stays stated at its own sigma, and the next fix
+        # that is accepted reads its position error as a turn of the project heading psi
+        # (campaign_profiles profile 268: 2.5 m off at a stated 1.2 m, then psi 5.8 deg off at 0.8)
+        k = nis / len(rows)
+        kf.inflate(st, CARRY_IDX, k)
+        st.inflation = max(st.inflation, k)
+        notes.append(
+            f"GNSS rejected: {np.linalg.norm(y):.2f} m off the prediction (NIS {nis:.0f}): "
+            f"the carry's covariance inflated x{k:.1f}"
+        )
         return None
     kf.update(st, y, H, Rm)
     sources.append(name)
