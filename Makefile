@@ -19,12 +19,13 @@ $(VENV)/.installed: requirements.txt requirements-ros.txt requirements-dev.txt s
 demo: setup
 	$(VENV)/bin/tls-registration demo
 
+# two workers: the tests that start ROS nodes on one, in order, the offline tests beside them (test/conftest.py)
 test: setup lint
-	$(PY) -m pytest -q --durations=25 test
+	$(PY) -m pytest -q --durations=25 -n 2 --dist loadgroup test
 
 # without the tests marked slow (> 60 s each: whole graph runs with a node killed, test_rejoin's session)
 test-fast: setup lint
-	$(PY) -m pytest -q -m "not slow" test
+	$(PY) -m pytest -q -n 2 --dist loadgroup -m "not slow" test
 
 # ruff (ruff.toml): the linter and the formatter's check; `make format` rewrites the tree
 lint: setup

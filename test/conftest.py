@@ -1,5 +1,11 @@
 """Test set-up: DDS discovery stays on loopback and every test session gets its own ROS domain; the
-undisturbed result the live graph tests compare with."""
+undisturbed result the live graph tests compare with; the split of the suite over two pytest-xdist workers.
+
+`make test` runs the suite on two workers (``-n 2 --dist loadgroup``): the tests that start ROS nodes (the
+files of :data:`GRAPH_FILES`) form one group, run one after the other by one worker - two node graphs at
+once on two cores make each other's timing fail -, while the other worker takes the offline tests. Those
+run at nice 10 (:func:`pytest_runtest_setup`): the graph's nodes, which keep up with a replay in real time,
+get the CPU first, and the offline tests, which only count CPU, the rest."""
 
 import os
 import random
@@ -9,6 +15,65 @@ import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(random.Random(os.getpid()).randint(30, 200)))
+
+#: the test files that start ROS nodes or DDS participants (test_suite_split.py checks that every file doing
+#: so is listed): one xdist group, on one worker, in order
+GRAPH_FILES = frozenset(
+    {
+        "test_config.py",
+        "test_display_browser.py",
+        "test_display_late_join.py",
+        "test_display_qos.py",
+        "test_display_retry.py",
+        "test_enu_graph.py",
+        "test_graph_e2e.py",
+        "test_ingest_node.py",
+        "test_live_determinism.py",
+        "test_namespace.py",
+        "test_node_restart.py",
+        "test_nodes_sigint.py",
+        "test_player_recorder.py",
+        "test_recorder_crash.py",
+        "test_rejoin.py",
+        "test_supervision.py",
+        "test_targets_graph.py",
+    }
+)
+#: the niceness of a worker while it runs an offline test (graph tests: 0)
+OFFLINE_NICE = 10
+
+
+#: whether this process ran a test of the graph group (the Fast DDS files of its killed nodes are its to remove)
+_RAN_GRAPH_TESTS = []
+
+
+def _group(item) -> str:
+    """The xdist group of a test: the graph group, the group of the tests that share the offline demo run
+    (a session fixture: made once, not once per worker), or its file (a module's fixtures made once)."""
+    if item.path.name in GRAPH_FILES:
+        return "graph"
+    if "demo_offline" in getattr(item, "fixturenames", ()):
+        return "demo_offline"
+    return item.path.name
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(_group(item)))
+
+
+def pytest_runtest_setup(item):
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return  # one process runs everything: no one to yield to
+    graph = item.path.name in GRAPH_FILES
+    if graph and not _RAN_GRAPH_TESTS:
+        _RAN_GRAPH_TESTS.append(True)
+    want = 0 if graph else OFFLINE_NICE
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, want)
+    except OSError:  # lowering the niceness needs root: the offline tests stay at 10, the graph ones too
+        pass
+
 
 #: the scans of the demo cut the live graph tests replay
 DEMO_CUT_SCANS = 5
@@ -91,4 +156,5 @@ def release_fast_dds_segments():
 
     t0 = time.time()
     yield
-    release_dead_participants(newer_than=t0 - 1.0)
+    if _RAN_GRAPH_TESTS or not os.environ.get("PYTEST_XDIST_WORKER"):  # not the other worker's, still running
+        release_dead_participants(newer_than=t0 - 1.0)
