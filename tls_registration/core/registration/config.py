@@ -54,6 +54,10 @@ class NetworkConfig:
         without the prior from the prior and from a start ``prior_restart_sigmas`` sigmas off it (no run accepted
         elsewhere), is kept (flagged: "prior inconsistent by ..."); 0: off. A 200-setup chain met a prior
         4.8 sigma off once, and its correct registration, rejected, broke the chain.
+    basin_check: a result of the ICP from the prior with a weakly determined rotation is run again from the
+        same start by the fine ICP alone (core/registration/basin_check.py); when both runs are accepted at
+        distinct poses the better fit is kept, flagged, its covariance widened to cover the other (a coarse
+        stage that walked into another basin: 8.4 deg off at a stated 0.43 deg in the scanner-profile bench).
     island_retries: after a new scan is registered into the network, up to this many scans placed by
         their prior only (islands) that overlap it are registered against it (0: off) - a component cut
         off by one broken link joins again as the crew scans on.
@@ -74,6 +78,7 @@ class NetworkConfig:
     axial_max_offsets: int = field(default=400, metadata={"min": 1})
     global_neighbours: int = field(default=2, metadata={"min": 1})
     prior_confirm_chi2: float = field(default=53.34, metadata=NON_NEGATIVE)
+    basin_check: bool = True
     island_retries: int = field(default=2, metadata=NON_NEGATIVE)
     global_search_params: GlobalSearchConfig = field(default_factory=GlobalSearchConfig)
 

@@ -16,6 +16,7 @@ import numpy as np
 from .. import global_search, icp
 from ..transforms import boxplus, delta
 from ..voxels import VoxelCloud
+from . import basin_check
 from .axial_search import AxialSearch
 from .checks import (
     confirm_against_prior,
@@ -66,7 +67,29 @@ class PriorSearch(AxialSearch):
            chi-square test (``T_prior``); each gets the axial search too.
 
         The axial search costs one k-d tree query of the facing samples per offset; a fine ICP runs
-        only from a distinct peak."""
+        only from a distinct peak.
+
+        Then the basin check (:mod:`.basin_check`, ``network.basin_check``) on what is returned: an
+        accepted result with a weakly determined rotation is run again from ``T_init`` by the fine ICP
+        alone; two accepted runs at distinct poses give the better fit, flagged, its covariance covering
+        the other."""
+        res = self._searched_from_prior(fine, model, T_init, cfg, cov, T_a)
+        if not (self.basin_check and basin_check.needs_check(res, cfg)):
+            return res
+        second = icp.register_voxels(fine, model, T_init, basin_check.fine_alone(cfg), prior_cov=cov)
+        second = self._reverse_check(fine, model, second, cfg, [])
+        return basin_check.settle(res, second, cfg)
+
+    def _searched_from_prior(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        T_init: np.ndarray,
+        cfg: icp.ICPConfig,
+        cov: np.ndarray,
+        T_a: np.ndarray | None = None,
+    ) -> icp.RegistrationResult:
+        """:meth:`_from_prior` before its basin check."""
         img: list = []
         ax: dict = {"notes": [], "searched": []}
         res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)

@@ -69,6 +69,8 @@ class RegistrationStage(PriorSearch):
         self.axial_ratio = net.axial_max_peak_ratio
         self.axial_max_offsets = net.axial_max_offsets
         self.global_neighbours = net.global_neighbours
+        # the second run of a result with a weak rotation by the fine ICP alone (see PriorSearch._from_prior)
+        self.basin_check = net.basin_check
         self.island_retries = net.island_retries
         self._retried: set[tuple[int, int]] = set()  # (island, reference) pairs tried once
         self.global_params = net.global_search_params
