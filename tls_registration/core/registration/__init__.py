@@ -8,7 +8,8 @@ For a new scan B with its prior pose (prealignment) the stage (:mod:`.stage`)
    covariance), with the start's covariance for the Mahalanobis plausibility test; when the ICP from
    the prior is not accepted, the search strategies of :mod:`.search` and :mod:`.axial_search`
    (axial search, windowed global search, restarts, the global fallback), each result checked
-   (:mod:`.checks`);
+   (:mod:`.checks`), and a result with a weakly determined rotation run again by the fine ICP alone
+   from the same start (:mod:`.basin_check`: two basins give a covariance that covers both);
 3. returns every pairwise result (accepted or not, with reasons; :mod:`.records`) and a pose estimate
    of B from the best accepted one.
 Only accepted registrations enter the network; a rejected one is reported and never used.

@@ -9,11 +9,11 @@ horizontal pose held by a few wall pieces) the coarse planes match across the wr
 coarse stage walks off - in the scanner-profile bench (random_1, two_rooms, scan_0001 -> scan_0002) by
 8.4 deg of yaw and 457 mm even from the true pose - while the fine ICP alone from the same start ends at
 the truth (16 % overlap, RMS 3.11 mm against 12.5 %, 3.42 mm).  Every test of the result passes: an
-overlap above the 10 % minimum, an RMS 1.08 x the measured noise, the prior's chi-square 6.7 (its 4 deg
-heading sigma spans the 9 deg move), no free-space conflict, and in the block adjustment the pair is the
-scan's only link (partial redundancy 0: data snooping cannot see it).  What the stated covariance says
-about the weak yaw (0.43 deg) is the curvature of the residuals at the basin's floor, not which basin
-the run found: a pose 19 sigma off, flagged only as "weakly determined".
+overlap above the 10 % minimum, an RMS 1.08 x the measured noise, the prior's chi-square 6.7 (a 5.2 deg
+move from a start 3.2 deg off, its heading sigma 4 deg), no free-space conflict, and in the block
+adjustment the pair is the scan's only link (partial redundancy 0: data snooping cannot see it).  What
+the stated covariance says about the weak yaw (0.43 deg) is the curvature of the residuals at the
+basin's floor, not which basin the run found: a pose 19 sigma off, flagged only as "weakly determined".
 
 What.  A result from the prior that is accepted (accepted or flagged) with a weakly determined
 rotation, by an ICP with a coarse stage, gets a second run: the fine ICP alone (no coarse stage) from
@@ -24,10 +24,9 @@ their summed covariances and more than two voxels or 0.5 deg apart), the start d
 the data.  Of the two, the run that fits better on both counts (larger overlap and no larger RMS) is
 kept, else the first; its covariance is widened by the rank-one term ``d d^T`` (d the 6-vector from it
 to the other pose on the components where the two disagree, :func:`cover_pose`), so that the other pose
-lies within about one sigma, and it is flagged
-with both poses in its reason: "placed, with a covariance that covers its possible error", not a
-confident pose in one of two basins.  A second run that is rejected or lands at the same pose is no
-evidence either way and changes nothing.
+lies within about one sigma, and it is flagged with both poses in its reason: "placed, with a covariance
+that covers its possible error", not a confident pose in one of two basins.  A second run that is
+rejected or lands at the same pose is no evidence either way and changes nothing.
 """
 
 from __future__ import annotations

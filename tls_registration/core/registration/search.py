@@ -3,7 +3,8 @@ axial search along a weakly determined direction, the levelled global search wit
 window, restarts from offset starts, and the global fallback without a start.
 
 A mixin of :class:`~.stage.RegistrationStage`: it reads the stage's settings (``restarts``,
-``restart_sigmas``, ``restart_step_m``, ``global_search``, ``global_neighbours``, ``global_params``),
+``restart_sigmas``, ``restart_step_m``, ``global_search``, ``global_neighbours``, ``global_params``,
+``basin_check``),
 its references (``refs``, ``voxels``, ``poses``, ``config``) and calls its ``_reverse_check``.
 """
 
