@@ -271,3 +271,27 @@ def _cover_peaks(res: icp.RegistrationResult, u: np.ndarray, prof) -> None:
     error" - not 35 mm at a pose 457 mm off the truth."""
     reach = max(abs(float(prof.peak)), abs(float(prof.second)))
     _cover_offset(res, reach * u, "comparable peaks there (a repetitive structure), either may be right")
+
+
+def cover_both(res: icp.RegistrationResult, other: icp.RegistrationResult) -> None:
+    """Two runs that converged to one pose (the restarts' agreement): ``res`` (the one returned) keeps
+    its pose, its covariance raised to cover ``other``'s too - ``C + P+(C_other - C)``, P+ the positive
+    part of the eigen-decomposition, the least covariance at least as wide as both - with ``other``'s
+    "covariance ... widened" reasons.  The axial search widens a result along a weak direction where a
+    distinct peak is left open (:func:`_cover_offset`), and a later run at the same pose is not searched
+    again: without this the agreement returned the later run's 22 mm where the earlier one had 270 mm to
+    cover the peak at the truth (the scanner-profile bench, random_7 courtyard scan_0000 -> scan_0001:
+    269 mm off, 12 sigma)."""
+    C, Co = np.asarray(res.covariance, float), np.asarray(other.covariance, float)
+    if not (np.all(np.isfinite(C)) and np.all(np.isfinite(Co))):
+        return
+    D = 0.5 * ((Co - C) + (Co - C).T)
+    e, V = np.linalg.eigh(D)
+    if e[-1] <= 0.0:
+        return
+    res.covariance = C + (V * np.maximum(e, 0.0)) @ V.T
+    res.reasons = list(res.reasons) + [
+        f"{r} (kept from the run it agrees with)"
+        for r in other.reasons
+        if r.startswith("covariance along") and r not in res.reasons
+    ]

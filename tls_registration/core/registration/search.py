@@ -18,7 +18,7 @@ from .. import global_search, icp
 from ..transforms import boxplus, delta
 from ..voxels import VoxelCloud
 from . import basin_check
-from .axial_search import AxialSearch
+from .axial_search import AxialSearch, cover_both
 from .checks import (
     confirm_against_prior,
     largest_translation_sigma,
@@ -300,7 +300,9 @@ class PriorSearch(AxialSearch):
                 continue
             agreed = self._agreement(done, r2, cfg)
             if agreed is not None:
-                k1, what1, dist = agreed
+                k1, what1, dist, r1 = agreed
+                # one pose found twice: what either run's axial search left open stays covered
+                cover_both(r2, r1)
                 r2.reasons = [
                     f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
                     f"within {dist * 1e3:.1f} mm; from the prior: " + ", ".join(res.reasons)
@@ -310,15 +312,15 @@ class PriorSearch(AxialSearch):
         return None
 
     @staticmethod
-    def _agreement(done: list, r2: icp.RegistrationResult, cfg: icp.ICPConfig) -> tuple[int, str, float] | None:
+    def _agreement(done: list, r2: icp.RegistrationResult, cfg: icp.ICPConfig) -> tuple | None:
         """The first earlier restart (k, result, start) in ``done`` that converged to the pose of ``r2``:
         within 3 sigma of their combined translation (at least twice the noise) and 0.02 deg; its (k,
-        start, distance in m), else None."""
+        start, distance in m, result), else None."""
         for k1, r1, what1 in done:
             d = delta(r1.T, r2.T)
             s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
             if np.linalg.norm(d[:3]) <= max(3.0 * s_t, 2 * cfg.noise_m) and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
-                return k1, what1, np.linalg.norm(d[:3])
+                return k1, what1, np.linalg.norm(d[:3]), r1
         return None
 
     @staticmethod

@@ -1,0 +1,131 @@
+"""The restarts' agreement keeps what either run's axial search left open (core/registration/axial_search.py
+``cover_both``), on the pair of the scanner-profile bench that was confidently wrong: random_7, courtyard,
+scan_0000 -> scan_0001 from the start and covariance the pipeline composed.  The ICP from the prior is
+rejected; restarts 2 and 6 converge to one pose 269 mm off the truth along the weakly determined y.  The
+axial search on restart 2's result finds a distinct peak at the truth that the fine ICP can neither
+confirm nor rule out and widens that result to 270 mm; restart 6's (the same pose, not searched again)
+said 22 mm, and it was the one returned: 12 sigma off.  Now the returned result covers both."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tls_registration.core import icp
+from tls_registration.core.registration import RegistrationStage
+from tls_registration.core.registration.axial_search import cover_both
+from tls_registration.core.transforms import boxplus, delta, inv
+
+REPO = Path(__file__).resolve().parent.parent
+
+#: delta(T_true, T_start) and the start's covariance (scan_0000's axes) as the bench's pipeline composed
+#: them (bench/scanner_profiles.py --first-profile 2 --profiles 6 --scenes two_rooms courtyard --setups 4,
+#: at 42c36bd); the restarts' paths are chaotic, so both are kept to full precision
+START = np.array(
+    [
+        0.10795089349194573,
+        -0.01662558757692523,
+        -0.5492919351875372,
+        0.00118838153185806,
+        0.00082240747809383,
+        -0.02220290234530695,
+    ]
+)
+COV = np.array(
+    [
+        6.2520357258060599e-02,
+        6.7494738551301348e-07,
+        -8.2960487911449455e-06,
+        -1.2523466772819301e-06,
+        3.9353541331382715e-05,
+        1.2864275760792358e-07,
+        6.7494738551301348e-07,
+        6.2523054416506629e-02,
+        -4.1970893652843442e-04,
+        -4.1900938707660711e-05,
+        -2.7076107218877252e-08,
+        -6.8869519664279047e-08,
+        -8.2960487911449455e-06,
+        -4.1970893652843442e-04,
+        7.0141644678460319e-02,
+        7.6280755811737719e-04,
+        8.2166599062465743e-06,
+        1.2794227845068804e-06,
+        -1.2523466772819301e-06,
+        -4.1900938707660711e-05,
+        7.6280755811737719e-04,
+        1.5232143175804649e-04,
+        2.5741600956217808e-08,
+        -7.7502484027514884e-06,
+        3.9353541331382715e-05,
+        -2.7076107218877252e-08,
+        8.2166599062465743e-06,
+        2.5741600956217808e-08,
+        1.5236079581280033e-04,
+        -1.5681962235377767e-05,
+        1.2864275760792358e-07,
+        -6.8869519664279047e-08,
+        1.2794227845068804e-06,
+        -7.7502484027514884e-06,
+        -1.5681962235377767e-05,
+        4.8738139098031853e-03,
+    ]
+).reshape(6, 6)
+
+
+def test_agreeing_restarts_keep_the_cover_of_a_distinct_peak():
+    pytest.importorskip("tls_registration.sim.campaign")
+    from tls_registration.core.ingest import ScanIngest
+    from tls_registration.io.params import load_params
+    from tls_registration.sim.campaign import simulate_campaign
+    from tls_registration.sim.scanner_profiles import random_profile
+    from tls_registration.sim.scenes import load_scene
+
+    scanner = replace(random_profile(7).scanner, points_per_scan=30_000)
+    scene = load_scene("courtyard")
+    camp = simulate_campaign(replace(scene, setups=scene.setups[:2]), seed=7, scanner=scanner)
+    params = load_params(REPO / "config" / "urban_outdoor.yaml")
+    ing = ScanIngest(params)
+    red = []
+    for s in camp.scans:  # float32, as the campaign bag stores the points
+        s.points = s.points.astype(np.float32).astype(np.float64)
+        red.append(ing.process(s))
+    T_ab = inv(camp.truth[0]) @ camp.truth[1]
+    st = RegistrationStage(params, voxel_size=0.25)
+    st.add_scan(0, red[0].reduced, red[0].noise)
+    st.add_scan(1, red[1].reduced, red[1].noise)
+    st.set_pose(0, camp.truth[0])
+    res = st.register_given(0, 1, red[1].reduced, st.refs[0].model, camp.truth[0], boxplus(T_ab, -START), COV).result
+    d = delta(T_ab, res.T)
+    assert res.accepted and res.reasons[0].startswith("from restarts"), res.reasons
+    # the mechanism: the agreed pose is off along the weak y by a quarter metre
+    assert 1e3 * abs(d[1]) > 100, d
+    # ... and the stated covariance covers it (not confidently wrong: every axis within 5 sigma)
+    assert np.max(np.abs(d / res.sigmas)) <= 5, d / res.sigmas
+    assert any(r.endswith("(kept from the run it agrees with)") for r in res.reasons), res.reasons
+
+
+def _res(C):
+    return icp.RegistrationResult(np.eye(4), np.asarray(C, float), True, "flagged", [])
+
+
+def test_cover_both_is_at_least_as_wide_as_either():
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        A, B = rng.normal(size=(6, 6)), rng.normal(size=(6, 6))
+        Ca, Cb = A @ A.T * 1e-4, B @ B.T * 1e-4
+        a, b = _res(Ca), _res(Cb)
+        b.reasons = ["covariance along [0, 1, 0] widened from 24 to 270 mm: a distinct peak", "other"]
+        cover_both(a, b)
+        for C in (Ca, Cb):
+            assert np.linalg.eigvalsh(a.covariance - C).min() >= -1e-12
+        assert a.reasons == [
+            "covariance along [0, 1, 0] widened from 24 to 270 mm: a distinct peak (kept from the run it agrees with)"
+        ]
+    # already wider: unchanged
+    a, b = _res(np.eye(6) * 2.0), _res(np.eye(6))
+    cover_both(a, b)
+    assert np.array_equal(a.covariance, np.eye(6) * 2.0) and a.reasons == []
