@@ -3,7 +3,8 @@ axial search along a weakly determined direction, the levelled global search wit
 window, restarts from offset starts, and the global fallback without a start.
 
 A mixin of :class:`~.stage.RegistrationStage`: it reads the stage's settings (``restarts``,
-``restart_sigmas``, ``restart_step_m``, ``global_search``, ``global_neighbours``, ``global_params``),
+``restart_sigmas``, ``restart_step_m``, ``global_search``, ``global_neighbours``, ``global_params``,
+``basin_check``),
 its references (``refs``, ``voxels``, ``poses``, ``config``) and calls its ``_reverse_check``.
 """
 
@@ -16,7 +17,8 @@ import numpy as np
 from .. import global_search, icp
 from ..transforms import boxplus, delta
 from ..voxels import VoxelCloud
-from .axial_search import AxialSearch
+from . import basin_check
+from .axial_search import AxialSearch, cover_both
 from .checks import (
     confirm_against_prior,
     largest_translation_sigma,
@@ -66,7 +68,29 @@ class PriorSearch(AxialSearch):
            chi-square test (``T_prior``); each gets the axial search too.
 
         The axial search costs one k-d tree query of the facing samples per offset; a fine ICP runs
-        only from a distinct peak."""
+        only from a distinct peak.
+
+        Then the basin check (:mod:`.basin_check`, ``network.basin_check``) on what is returned: an
+        accepted result with a weakly determined rotation is run again from ``T_init`` by the fine ICP
+        alone; two accepted runs at distinct poses give the better fit, flagged, its covariance covering
+        the other."""
+        res = self._searched_from_prior(fine, model, T_init, cfg, cov, T_a)
+        if not (self.basin_check and basin_check.needs_check(res, cfg)):
+            return res
+        second = icp.register_voxels(fine, model, T_init, basin_check.fine_alone(cfg), prior_cov=cov)
+        second = self._reverse_check(fine, model, second, cfg, [])
+        return basin_check.settle(res, second, cfg)
+
+    def _searched_from_prior(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        T_init: np.ndarray,
+        cfg: icp.ICPConfig,
+        cov: np.ndarray,
+        T_a: np.ndarray | None = None,
+    ) -> icp.RegistrationResult:
+        """:meth:`_from_prior` before its basin check."""
         img: list = []
         ax: dict = {"notes": [], "searched": []}
         res = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, cfg, prior_cov=cov), cfg, img)
@@ -276,7 +300,9 @@ class PriorSearch(AxialSearch):
                 continue
             agreed = self._agreement(done, r2, cfg)
             if agreed is not None:
-                k1, what1, dist = agreed
+                k1, what1, dist, r1 = agreed
+                # one pose found twice: what either run's axial search left open stays covered
+                cover_both(r2, r1)
                 r2.reasons = [
                     f"from restarts {k1 + 1} and {k + 1} (starts: {what1}; {what}), both converged to "
                     f"within {dist * 1e3:.1f} mm; from the prior: " + ", ".join(res.reasons)
@@ -286,15 +312,15 @@ class PriorSearch(AxialSearch):
         return None
 
     @staticmethod
-    def _agreement(done: list, r2: icp.RegistrationResult, cfg: icp.ICPConfig) -> tuple[int, str, float] | None:
+    def _agreement(done: list, r2: icp.RegistrationResult, cfg: icp.ICPConfig) -> tuple | None:
         """The first earlier restart (k, result, start) in ``done`` that converged to the pose of ``r2``:
         within 3 sigma of their combined translation (at least twice the noise) and 0.02 deg; its (k,
-        start, distance in m), else None."""
+        start, distance in m, result), else None."""
         for k1, r1, what1 in done:
             d = delta(r1.T, r2.T)
             s_t = np.sqrt(max(np.trace(r1.covariance[:3, :3] + r2.covariance[:3, :3]), 0.0))
             if np.linalg.norm(d[:3]) <= max(3.0 * s_t, 2 * cfg.noise_m) and np.degrees(np.linalg.norm(d[3:])) <= 0.02:
-                return k1, what1, np.linalg.norm(d[:3])
+                return k1, what1, np.linalg.norm(d[:3]), r1
         return None
 
     @staticmethod
