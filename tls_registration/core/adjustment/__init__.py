@@ -46,6 +46,7 @@ from .block_adjustment import BlockAdjustment
 from .clusters import cluster_adjustment
 from .marginals import joint_pose_covariance, relative_covariances
 from .observations import (
+    CommonTiltPrior,
     ControlCoordinates,
     GnssObservation,
     Heading,
@@ -63,6 +64,7 @@ __all__ = [
     "Registration",
     "Inclination",
     "InclinometerOffsetPrior",
+    "CommonTiltPrior",
     "Heading",
     "GnssObservation",
     "TargetObservation",

@@ -26,6 +26,7 @@ from .initial_values import chain_poses, initial_targets
 from .linear_system import Unknowns, assemble, block_pattern, regularised_normal_matrix
 from .marginals import Marginals
 from .observations import (
+    CommonTiltPrior,
     ControlCoordinates,
     GnssObservation,
     Heading,
@@ -103,6 +104,7 @@ class BlockAdjustment:
         self.targets: dict = {}  # current target coordinates
         self.offsets: dict = {}  # instrument -> current inclinometer tilt offset (o_x, o_y), rad
         self.offsets_fixed: set = set()  # instruments whose offset is held at zero (not estimated)
+        self.common_tilts: set = set()  # keys (in ``offsets``) of the inclinations' common tilt, project axes
         # levelled transforms project -> site frame (t_x, t_y, t_z, kappa): unknowns of the solve while their
         # control points determine them (observations.py SiteFrame, ControlCoordinates.frame)
         self.frames: dict = {}
@@ -174,10 +176,12 @@ class BlockAdjustment:
         up_scan: np.ndarray | None = None,
         id: str | None = None,
         offset=None,
+        common=None,
     ) -> str:
         """Inclinometer: roll and pitch of the scan (rad), or ``up_scan`` = the measured specific force /
         up direction in the scan frame (at rest +g on z when level).  sigma_deg per axis or cov 2x2 rad^2.
-        ``offset``: the instrument whose tilt offset (:meth:`add_inclinometer_offset`) the reading has."""
+        ``offset``: the instrument whose tilt offset (:meth:`add_inclinometer_offset`) the reading has;
+        ``common``: the common tilt of the inclinations (:meth:`add_common_tilt`) it shares."""
         self._add_scan(scan)
         if up_scan is not None:
             u = np.asarray(up_scan, float)
@@ -186,7 +190,7 @@ class BlockAdjustment:
             pitch = math.asin(float(np.clip(-u[0], -1.0, 1.0)))
         c = as_cov(cov, 2, None if sigma_deg is None else math.radians(sigma_deg))
         oid = id if id is not None else f"incl:{scan}:{self._new_id('')}"
-        return self.add_observation(Inclination(oid, scan, float(roll), float(pitch), c, offset=offset))
+        return self.add_observation(Inclination(oid, scan, float(roll), float(pitch), c, offset=offset, common=common))
 
     def add_inclinometer_offset(self, instrument="instrument", sigma_rad: float = 1e-3) -> str:
         """A constant tilt offset ``(o_x, o_y)`` of the instrument's inclinometer as unknowns (the readings
@@ -197,6 +201,19 @@ class BlockAdjustment:
         oid = f"inclinometer offset {instrument}"
         if oid not in self.obs:
             self.add_observation(InclinometerOffsetPrior(oid, instrument, np.eye(2) * float(sigma_rad) ** 2))
+        return oid
+
+    def add_common_tilt(self, key="levelling", sigma_rad: float = 1e-5) -> str:
+        """The tilt common to the inclinations of all setups (``c``, about the project's x and y axes: the
+        readings of :meth:`add_inclination` with ``common=key``) as two unknowns, with its prior: zero
+        within ``sigma_rad`` per axis (observations.py :class:`CommonTiltPrior`: the part of the
+        inclinations' errors that does not average down with their number).  Returns the prior's id; the
+        estimate is ``AdjustmentResult.common_tilt``."""
+        self.offsets.setdefault(key, np.zeros(2))
+        self.common_tilts.add(key)
+        oid = f"common tilt {key}"
+        if oid not in self.obs:
+            self.add_observation(CommonTiltPrior(oid, key, np.eye(2) * float(sigma_rad) ** 2))
         return oid
 
     def add_heading(self, scan, yaw: float, sigma_deg: float | None = None, cov=None, id: str | None = None) -> str:
@@ -443,9 +460,11 @@ class BlockAdjustment:
         # an instrument's inclinometer offset is an unknown while an active reading has it
         pars = list(
             dict.fromkeys(
-                o.offset
+                k
                 for o in active
-                if o.kind == "inclination" and o.offset in self.offsets and o.offset not in self.offsets_fixed
+                if o.kind == "inclination"
+                for k in (o.offset, o.common)
+                if k in self.offsets and k not in self.offsets_fixed
             )
         )
         blocks_par = {k: len(free_scans) + len(free_tgts) + b for b, k in enumerate(pars)}
@@ -578,7 +597,9 @@ class BlockAdjustment:
                 poses[k] = self.poses[k].copy()
         pose_cov = marg.pose_covariances() if marg is not None else {k: np.zeros((6, 6)) for k in unk.fixed}
         target_cov = marg.target_covariances(unk.blocks_tgt) if marg is not None else {}
-        offsets = _offset_records(self.offsets, unk.blocks_par, marg)
+        par = unk.blocks_par or {}
+        offsets = _offset_records(self.offsets, {k: b for k, b in par.items() if k not in self.common_tilts}, marg)
+        common = _common_tilt_records(self.offsets, {k: b for k, b in par.items() if k in self.common_tilts}, marg)
         frames = _frame_records(self.frames, unk.blocks_frame, marg)
         meth = (
             "stationing accuracy: sqrt of the diagonal of the 6x6 block of "
@@ -612,6 +633,7 @@ class BlockAdjustment:
             warnings=warnings,
             timing={"quality_s": time.perf_counter() - t0},
             inclinometer_offsets=offsets,
+            common_tilt=common,
             site_frames=frames,
         )
 
@@ -627,6 +649,20 @@ def _offset_records(offsets: dict, blocks_par: dict, marg: Marginals | None) -> 
             "sigma_mrad": [float(1e3 * np.sqrt(max(C[i, i], 0.0))) for i in range(2)],
             "method": "constant tilt offset of the inclinometer estimated with the poses (roll_obs = roll + o_x, "
             "pitch_obs = pitch + o_y; prior: zero within the calibration bound)",
+        }
+    return out
+
+
+def _common_tilt_records(offsets: dict, blocks: dict, marg: Marginals | None) -> dict:
+    """key -> the inclinations' common tilt: value and sigma (mrad, about the project's x and y axes)."""
+    out = {}
+    for k, b in blocks.items():
+        C = marg.covariance_blocks(np.array([b]))[0][:2, :2] if marg is not None else np.full((2, 2), np.nan)
+        out[k] = {
+            "value_mrad": [float(1e3 * x) for x in offsets[k]],
+            "sigma_mrad": [float(1e3 * np.sqrt(max(C[i, i], 0.0))) for i in range(2)],
+            "method": "tilt common to the inclinations of all setups (project axes), held by its prior only: "
+            "the block's tilt is known from the inclinations no better than that prior",
         }
     return out
 

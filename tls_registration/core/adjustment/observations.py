@@ -26,6 +26,7 @@ __all__ = [
     "Registration",
     "Inclination",
     "InclinometerOffsetPrior",
+    "CommonTiltPrior",
     "Heading",
     "GnssObservation",
     "TargetObservation",
@@ -173,7 +174,13 @@ class Inclination:
     gives ``dv/d(dphi)`` (no dependence on the position); ``dv/do = I``.  A common offset shows in the
     project frame turned with each setup's heading, so setups at different headings separate it from
     the tilt of the whole block; without the unknown it is a bias of every inclination that data
-    snooping takes for blunders."""
+    snooping takes for blunders.
+
+    ``common`` names the tilt ``c = (c_x, c_y)`` common to the inclinations of all setups, about the
+    *project* axes (:class:`CommonTiltPrior`): the readings are those of the sensor turned by ``Exp(c, 0)``,
+    ``dv/dc`` = the first two columns of ``dv/d(dphi)``.  Only its prior determines it - the block's tilt
+    and ``c`` enter the inclinations alike - so the estimate stays ``c = 0`` and its variance goes into the
+    tilt of the whole block, and with it into every height far from the datum."""
 
     id: str
     scan: Hashable
@@ -185,6 +192,7 @@ class Inclination:
     kind: str = "inclination"
     components: tuple = ("roll", "pitch")
     offset: Hashable | None = None  # the key of the instrument's tilt-offset unknown (None: no offset)
+    common: Hashable | None = None  # the key of the inclinations' common tilt unknown (None: none)
 
     @property
     def scans(self):
@@ -193,6 +201,10 @@ class Inclination:
     @staticmethod
     def linearise(incl: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup:
         R = np.stack([poses[o.scan][:3, :3] @ o.R_offset for o in incl])
+        cb = _blocks([o.common for o in incl], bidx_tgt)
+        if np.any(cb >= 0):
+            c = np.stack([np.asarray(targets.get(o.common, np.zeros(2)), float)[:2] for o in incl])
+            R = Rotation.from_rotvec(np.c_[c, np.zeros(len(incl))]).as_matrix() @ R
         RT = np.transpose(R, (0, 2, 1))
         u = RT[:, :, 2]
         roll = np.arctan2(u[:, 1], u[:, 2])
@@ -214,6 +226,10 @@ class Inclination:
             Jo = np.zeros((len(incl), 2, 6))
             Jo[:, 0, 0] = Jo[:, 1, 1] = 1.0
             slots.append((ob, Jo))
+        if np.any(cb >= 0):
+            Jc = np.zeros((len(incl), 2, 6))
+            Jc[:, :, :2] = J[:, :, 3:5]
+            slots.append((cb, Jc))
         return LinearisedGroup.of(incl, 2, v, slots)
 
 
@@ -244,6 +260,20 @@ class InclinometerOffsetPrior:
         J = np.zeros((len(op), 2, 6))
         J[:, 0, 0] = J[:, 1, 1] = 1.0
         return LinearisedGroup.of(op, 2, v, [(np.array([bidx_tgt[o.offset] for o in op]), J)])
+
+
+@dataclass
+class CommonTiltPrior(InclinometerOffsetPrior):
+    """What is known of the tilt common to the inclinations of all setups of a campaign (``c``, 2, rad, about
+    the project's x and y axes; the key ``offset``): zero within ``cov``.  The inclinations of one campaign
+    are not independent: the prealignment filter carries its tilt, its accelerometer bias and the adjusted
+    poses it is given from setup to setup (and on a real site the vertical itself is deflected by
+    arcseconds), so part of their errors is common to all of them and does not average down with their
+    number - the tilt of the whole block, and the height of a setup at distance ``d`` from the datum, is
+    known no better than ``sigma_c`` and ``sigma_c d`` from them.  ``v = c``, ``dv/dc = I``."""
+
+    kind: str = "common_tilt"
+    components: tuple = ("c_x", "c_y")
 
 
 @dataclass
@@ -424,6 +454,7 @@ OBSERVATION_KINDS = (
     Registration,
     Inclination,
     InclinometerOffsetPrior,
+    CommonTiltPrior,
     Heading,
     GnssObservation,
     TargetObservation,

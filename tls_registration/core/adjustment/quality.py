@@ -122,6 +122,7 @@ class AdjustmentResult:
     timing: dict = field(default_factory=dict)
     cluster: dict | None = None  # cluster mode: clusters, border registrations, border stress
     inclinometer_offsets: dict = field(default_factory=dict)  # instrument -> tilt offset (mrad) with sigma
+    common_tilt: dict = field(default_factory=dict)  # key -> the inclinations' common tilt (mrad) with sigma
     site_frames: dict = field(default_factory=dict)  # key -> levelled transform project -> site frame, with cov
     control_points: list = field(default_factory=list)  # per target observation of a control point:
     #   {'target', 'scan', 'id', 'X_known', 'X_scan' (= T_project_scan p_scan, adjusted), 'enabled'}

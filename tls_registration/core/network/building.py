@@ -17,7 +17,8 @@ _WEAK_HEADING_VAR = math.pi**2  # heading of the first prior without a compass: 
 class NetworkBuilding:
     """The building half of :class:`Network` (a mixin): it works on the network's ``ba`` (the
     BlockAdjustment), ``scans``, ``regs``, ``datum_scan``, ``frame``, ``heading_id``/``heading_note``,
-    ``offset_key``/``offset_sigma_rad``, ``max_incl_sigma_deg`` and ``not_levelled``."""
+    ``offset_key``/``offset_sigma_rad``, ``common_key``/``common_sigma_rad``, ``max_incl_sigma_deg`` and
+    ``not_levelled``."""
 
     def add_scan(self, index: int, stamp_ns: int, prior_T=None, prior_cov=None) -> ScanState:
         s = self.scans.setdefault(index, ScanState(index, stamp_ns))
@@ -56,6 +57,9 @@ class NetworkBuilding:
             self.ba.add_scan(index, T_prior)
         if self.offset_key is not None:
             self.ba.add_inclinometer_offset(self.offset_key, self.offset_sigma_rad)
+        common = getattr(self, "common_key", None)
+        if common is not None:
+            self.ba.add_common_tilt(common, self.common_sigma_rad)
         self.ba.add_inclination(
             index,
             float(roll),
@@ -64,6 +68,7 @@ class NetworkBuilding:
             cov=np.eye(2) * var,
             id=f"inclination scan_{index:04d}",
             offset=self.offset_key,
+            common=common,
         )
 
     def set_datum(self, index: int, T: np.ndarray, frame: str = "first_scan", heading_var: float | None = None):

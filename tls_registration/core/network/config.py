@@ -23,7 +23,14 @@ class AdjustmentConfig:
     estimated with the poses from the inclinations of setups at different headings, its prior zero within
     ``inclinometer_offset_sigma_mrad`` (the calibration bound) - a common offset is then no blunder of
     every inclination; reported with its sigma (AdjustmentResult.inclinometer_offsets, the network's
-    global-test record, poses.json)."""
+    global-test record, poses.json).  ``common_tilt``: the tilt common to the inclinations of all setups
+    (about the project axes; core/adjustment/observations.py ``CommonTiltPrior``) as two unknowns held by
+    their prior, zero within ``common_tilt_sigma_mrad``: the inclinations of one campaign share part of
+    their errors (the prealignment carries its tilt, accelerometer bias and the adjusted poses from setup
+    to setup; on a site the vertical is deflected by arcseconds), so the tilt of the whole block is not
+    known better than that however many setups there are, nor the height of a setup at distance d from
+    the datum better than sigma d (without it, a 550-setup traverse stated its far end's height 5 sigma
+    too well: docs/BENCHMARKS.md, the 1000-setup campaign)."""
 
     datum: str = field(default="levelled", metadata={"choices": DATUMS})
     snooping: bool = True
@@ -33,6 +40,8 @@ class AdjustmentConfig:
     max_inclination_sigma_deg: float = field(default=0.5, metadata=POSITIVE)
     inclinometer_offset: bool = True
     inclinometer_offset_sigma_mrad: float = field(default=1.0, metadata=POSITIVE)
+    common_tilt: bool = True
+    common_tilt_sigma_mrad: float = field(default=0.01, metadata=POSITIVE)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> AdjustmentConfig:

@@ -24,6 +24,9 @@ class Network(NetworkBuilding, NetworkStatuses):
         # the instrument's inclinometer tilt offset as unknowns (None: not estimated)
         self.offset_key = "instrument" if cfg.inclinometer_offset else None
         self.offset_sigma_rad = 1e-3 * cfg.inclinometer_offset_sigma_mrad
+        # the inclinations' common tilt as unknowns held by their prior (None: inclinations independent)
+        self.common_key = "levelling" if cfg.common_tilt else None
+        self.common_sigma_rad = 1e-3 * cfg.common_tilt_sigma_mrad
         self.offset_test: dict = {}  # the last significance test of the offset (see _test_offset)
         self.ba = BlockAdjustment(alpha0=cfg.alpha0, alpha=cfg.alpha)
         self.scans: dict[int, ScanState] = {}
@@ -104,6 +107,7 @@ class Network(NetworkBuilding, NetworkStatuses):
             | ({"heading": self.heading_note} if self.frame == "enu" else {}),
             "inclinometer_offset": {k: v | {"test": self.offset_test} for k, v in res.inclinometer_offsets.items()}
             or ({"test": self.offset_test} if self.offset_test else {}),
+            "common_tilt": res.common_tilt,  # the inclinations' common tilt: held by its prior (its sigma)
             "mode": res.mode,
             "iterations": res.iterations,
             "converged": res.converged,
