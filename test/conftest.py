@@ -5,7 +5,11 @@ undisturbed result the live graph tests compare with; the split of the suite ove
 files of :data:`GRAPH_FILES`) form one group, run one after the other by one worker - two node graphs at
 once on two cores make each other's timing fail -, while the other worker takes the offline tests. Those
 run at nice 10 (:func:`pytest_runtest_setup`): the graph's nodes, which keep up with a replay in real time,
-get the CPU first, and the offline tests, which only count CPU, the rest."""
+get the CPU first, and the offline tests, which only count CPU, the rest. With the kernel's autogroups
+(``/proc/sys/kernel/sched_autogroup_enabled``, on in most distributions) a process's nice counts only within
+its session, and the graphs run in sessions of their own: each worker therefore starts a session of its own
+(:func:`pytest_configure`) and sets the nice of that session's autogroup too. Without it a busy offline
+worker took half the CPU from a replaying graph, whose nodes then lost IMU samples (12 % in one run)."""
 
 import os
 import random
@@ -62,17 +66,35 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(pytest.mark.xdist_group(_group(item)))
 
 
+def pytest_configure(config):
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        try:
+            os.setsid()  # a session, so an autogroup, of this worker's own (the module docstring)
+        except OSError:  # already a session leader
+            pass
+
+
+def _set_nice(value: int) -> None:
+    """This worker's nice, and that of its autogroup where the kernel has them (lowering either needs root:
+    without it a worker stays at the highest value it was given)."""
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, value)
+    except OSError:
+        pass
+    try:
+        with open("/proc/self/autogroup", "w") as f:
+            f.write(str(value))
+    except OSError:
+        pass
+
+
 def pytest_runtest_setup(item):
     if not os.environ.get("PYTEST_XDIST_WORKER"):
         return  # one process runs everything: no one to yield to
     graph = item.path.name in GRAPH_FILES
     if graph and not _RAN_GRAPH_TESTS:
         _RAN_GRAPH_TESTS.append(True)
-    want = 0 if graph else OFFLINE_NICE
-    try:
-        os.setpriority(os.PRIO_PROCESS, 0, want)
-    except OSError:  # lowering the niceness needs root: the offline tests stay at 10, the graph ones too
-        pass
+    _set_nice(0 if graph else OFFLINE_NICE)
 
 
 #: the scans of the demo cut the live graph tests replay
