@@ -72,8 +72,15 @@ class IcpRegistrationNode(TlsNode):
         self.attempts: dict[int, int] = {}  # scans with more than one prior: the latest attempt
         self.retries: list[int] = []  # scans to register again (a manual prealignment after their prior)
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
-        self.rejoin = RejoinWindow(node_config(p).rejoin_wait_s, ready=lambda: False)  # ready: below
         self.graph = GraphRecord()
+        # the window also waits (at most 10 x rejoin_wait_s) until every scan with an adjusted pose has its cloud:
+        # the reduced scans are the big latched messages and came after the poses on a loaded machine (CI),
+        # and a scan settled without its cloud here was registered again
+        self.rejoin = RejoinWindow(
+            node_config(p).rejoin_wait_s,
+            ready=lambda: False,  # set below, once the subscriptions exist
+            complete=lambda: set(self.graph.adjusted) <= set(self.clouds),
+        )
         self.pub_reg = self.raw_publisher("registrations", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
         scans = self.raw_subscription("scans", self.on_scan, qos=qos_latched(SCANS_KEPT))

@@ -26,13 +26,16 @@ from ..core.scan import is_scan_id, scan_index
 class RejoinWindow:
     """Open for ``wait_s`` from the moment ``ready()`` first holds (the node has matched a publisher of
     the graph's state: discovery done; at most ``20 * wait_s`` after its start without one), and while
-    latched messages keep coming (each within ``quiet_s`` of the last, up to ``3 * wait_s``);
-    :meth:`closing` is True once, when it closes."""
+    latched messages keep coming (each within ``quiet_s`` of the last, up to ``3 * wait_s``), and - with
+    ``complete`` - until what has arrived is consistent (``complete()``: e.g. every scan with an adjusted
+    pose has its cloud; the big latched messages can come seconds after the small ones on a loaded
+    machine), at most ``10 * wait_s``; :meth:`closing` is True once, when it closes."""
 
-    def __init__(self, wait_s: float, quiet_s: float = 0.5, ready=None):
+    def __init__(self, wait_s: float, quiet_s: float = 0.5, ready=None, complete=None):
         self.created = time.monotonic()
         self.t0: float | None = None if ready is not None else self.created
         self.ready = ready
+        self.complete = complete
         self.wait_s, self.quiet_s = float(wait_s), float(quiet_s)
         self.last = self.created
         self.closed = self.wait_s <= 0
@@ -51,6 +54,8 @@ class RejoinWindow:
                 return True
             self.t0 = self.last = now
         if now - self.t0 < self.wait_s:
+            return True
+        if self.complete is not None and not self.complete() and now - self.t0 < 10 * self.wait_s:
             return True
         return now - self.last < self.quiet_s and now - self.t0 < 3 * self.wait_s
 

@@ -1,0 +1,33 @@
+"""nodes/rejoin.py RejoinWindow: a restarted node's window for the graph's latched history stays open until
+what arrived is consistent (every scan with an adjusted pose has its cloud), at most 10 x its wait."""
+
+import time
+
+from tls_registration.nodes.rejoin import RejoinWindow
+
+
+def _open_for(w: RejoinWindow, limit_s: float) -> float:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < limit_s and not w.closing():
+        time.sleep(0.005)
+    return time.monotonic() - t0
+
+
+def test_the_window_waits_for_the_history_to_be_complete():
+    have = {"poses": {1, 2, 3}, "clouds": {1}}
+    w = RejoinWindow(0.05, quiet_s=0.01, complete=lambda: have["poses"] <= have["clouds"])
+    assert _open_for(w, 0.3) >= 0.3 and not w.closed  # 6 x the wait: the clouds of 2 and 3 not in
+    have["clouds"] |= {2, 3}
+    assert _open_for(w, 1.0) < 0.1 and w.closed
+
+
+def test_an_incomplete_history_closes_the_window_after_ten_waits():
+    w = RejoinWindow(0.05, quiet_s=0.01, complete=lambda: False)
+    dt = _open_for(w, 2.0)
+    assert w.closed and 0.45 <= dt < 1.0, dt
+
+
+def test_without_a_completeness_test_the_window_closes_after_its_wait():
+    w = RejoinWindow(0.05, quiet_s=0.01)
+    dt = _open_for(w, 2.0)
+    assert w.closed and dt < 0.3, dt
