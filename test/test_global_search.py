@@ -41,8 +41,7 @@ def test_pair_from_no_prior(camp, vox):
     assert res.accepted, res.reasons
     assert "from the global search (no usable prior): yaw hypothesis" in res.reasons[0]
     dt, dr = _err(T_true, res.T)
-    assert dt < 1e-3 and dr < 0.01, (dt, dr)
-    assert res.time_s < 5.0
+    assert dt < 1e-3 and dr < 0.01, (dt, dr)  # its time: bench/bench_global.py (docs/BENCHMARKS.md), not here
 
 
 def test_pair_with_a_rotated_and_shifted_source_frame(camp):
