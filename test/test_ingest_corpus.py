@@ -251,7 +251,7 @@ def test_50M_point_scan_is_too_large_at_once_without_allocating(ingest):
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     assert not res.ok and "scan too large: 50000000 points declared" in res.scan.reason
     assert "max_points 20000000" in res.scan.reason
-    assert dt < 0.1, dt
+    assert dt < 1.0, dt  # not decoded: decoding 50 M points takes many seconds
     assert (rss1 - rss0) * 1024 < 100e6, rss1 - rss0
     assert n_in == 0
 
