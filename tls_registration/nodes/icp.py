@@ -73,13 +73,14 @@ class IcpRegistrationNode(TlsNode):
         self.retries: list[int] = []  # scans to register again (a manual prealignment after their prior)
         self.pose_updates = PoseUpdates.from_params(p)  # the tolerance the adjuster publishes with
         self.graph = GraphRecord()
-        # the window also waits (at most 10 x rejoin_wait_s) until every scan with an adjusted pose has its cloud:
-        # the reduced scans are the big latched messages and came after the poses on a loaded machine (CI),
-        # and a scan settled without its cloud here was registered again
+        # the window also waits (at most 10 x rejoin_wait_s) until the history is consistent: every scan the
+        # block adjuster reports placed has its adjusted pose, and every scan with an adjusted pose its cloud.
+        # On a loaded machine (CI) parts of the latched history came seconds after the rest, and a settled
+        # scan without its pose or its cloud here was registered again
         self.rejoin = RejoinWindow(
             node_config(p).rejoin_wait_s,
             ready=lambda: False,  # set below, once the subscriptions exist
-            complete=lambda: set(self.graph.adjusted) <= set(self.clouds),
+            complete=self._history_complete,
         )
         self.pub_reg = self.raw_publisher("registrations", qos=qos_latched(EVENTS_KEPT))
         self.pub_status = self.raw_publisher("status", qos=qos_latched(STATUS_KEPT))
@@ -94,6 +95,10 @@ class IcpRegistrationNode(TlsNode):
         self.rejoin.ready = lambda: poses.get_publisher_count() > 0 and scans.get_publisher_count() > 0
         self.raw_subscription("status", self.on_network_status, qos=qos_latched(STATUS_KEPT))
         self.get_logger().info(f"ICP ready: voxel {self.voxel_size} m, {self.stage.max_neighbours} neighbours")
+
+    def _history_complete(self) -> bool:
+        placed = set(self.graph.adjuster) - self.graph.detached()
+        return placed <= set(self.graph.adjusted) and set(self.graph.adjusted) <= set(self.clouds)
 
     def on_scan(self, m):
         self.rejoin.note()
