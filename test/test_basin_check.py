@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from profile_scans import profile_scans
 
 from tls_registration.core import icp
 from tls_registration.core.registration import RegistrationStage, basin_check
@@ -80,22 +81,7 @@ def bench_pair():
     """Scans 1 and 2 of two_rooms under scanner profile random_1 (seed 1, 30,000 rays), their points
     rounded to float32 as the campaign bag stores them, through the ingest of the small-interior params."""
     pytest.importorskip("tls_registration.sim.campaign")
-    from tls_registration.core.ingest import ScanIngest
-    from tls_registration.io.params import load_params
-    from tls_registration.sim.campaign import simulate_campaign
-    from tls_registration.sim.scanner_profiles import random_profile
-    from tls_registration.sim.scenes import load_scene
-
-    scanner = replace(random_profile(1).scanner, points_per_scan=30_000)
-    scene = load_scene("two_rooms")
-    camp = simulate_campaign(replace(scene, setups=scene.setups[:3]), seed=1, scanner=scanner)
-    params = load_params(REPO / "config" / "small_interior.yaml")
-    ing = ScanIngest(params)
-    out = []
-    for i in (1, 2):
-        s = camp.scans[i]
-        s.points = s.points.astype(np.float32).astype(np.float64)
-        out.append(ing.process(s))
+    params, camp, out = profile_scans(1, "two_rooms", 3, 1, "small_interior.yaml", indices=(1, 2))
     return params, out, camp.truth[1], inv(camp.truth[1]) @ camp.truth[2]
 
 

@@ -8,11 +8,11 @@ said 22 mm, and it was the one returned: 12 sigma off.  Now the returned result 
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from profile_scans import profile_scans
 
 from tls_registration.core import icp
 from tls_registration.core.registration import RegistrationStage
@@ -78,21 +78,7 @@ COV = np.array(
 
 def test_agreeing_restarts_keep_the_cover_of_a_distinct_peak():
     pytest.importorskip("tls_registration.sim.campaign")
-    from tls_registration.core.ingest import ScanIngest
-    from tls_registration.io.params import load_params
-    from tls_registration.sim.campaign import simulate_campaign
-    from tls_registration.sim.scanner_profiles import random_profile
-    from tls_registration.sim.scenes import load_scene
-
-    scanner = replace(random_profile(7).scanner, points_per_scan=30_000)
-    scene = load_scene("courtyard")
-    camp = simulate_campaign(replace(scene, setups=scene.setups[:2]), seed=7, scanner=scanner)
-    params = load_params(REPO / "config" / "urban_outdoor.yaml")
-    ing = ScanIngest(params)
-    red = []
-    for s in camp.scans:  # float32, as the campaign bag stores the points
-        s.points = s.points.astype(np.float32).astype(np.float64)
-        red.append(ing.process(s))
+    params, camp, red = profile_scans(7, "courtyard", 2, 7, "urban_outdoor.yaml")
     T_ab = inv(camp.truth[0]) @ camp.truth[1]
     st = RegistrationStage(params, voxel_size=0.25)
     st.add_scan(0, red[0].reduced, red[0].noise)
