@@ -2,8 +2,12 @@
 confidently wrong (issues 18 and 23): random_1, two_rooms, scan_0001 -> scan_0002 from the start and its
 covariance as the pipeline composed them.  The ICP's coarse stage walks 8.4 deg of yaw and 457 mm away
 (even from the true pose) into a basin where every test passes, the pair was flagged "weakly
-determined" with a yaw sigma of 0.43 deg: 19 sigma off.  The fine ICP alone from the same start ends at
-the truth; with the check the pair keeps the better fit and a covariance that covers the other pose."""
+determined" with a yaw sigma of 0.43 deg: 19 sigma off.  The fine ICP alone from the same start ended at
+the truth; with the check the pair kept the better fit and a covariance that covered the other pose.
+Since the floor's planes no longer claim a heading (core/icp/correspondences.py ``informative_arms``,
+test_icp_rotation_support.py) the coarse stage itself stays out of that basin: the pair ends at the truth
+with or without the check, and the check does not fire (no weakly determined rotation); the check's
+choice between two runs is tested on synthetic results (:func:`test_settle_on_synthetic_results`)."""
 
 from __future__ import annotations
 
@@ -103,29 +107,25 @@ def _z(res, T_true) -> tuple[np.ndarray, float, float]:
     return d / res.sigmas, float(np.linalg.norm(d[:3])) * 1e3, float(np.degrees(np.linalg.norm(d[3:])))
 
 
-def test_wrong_basin_without_the_check(bench_pair):
-    """The mechanism: accepted (flagged only as weakly determined), 8 deg and 0.4 m off, stated sigmas
-    that exclude the error (confidently wrong: > 5 sigma and > 5 mm / 0.05 deg)."""
+def test_coarse_stage_stays_out_of_the_wrong_basin(bench_pair):
+    """Without the check: the pair (8.4 deg and 457 mm off at a stated 0.43 deg before) ends at the truth,
+    every axis within 5 sigma, with no weakly determined rotation."""
     res, T_ab = _register(bench_pair, check=False)
     z, mm, deg = _z(res, T_ab)
-    assert res.accepted and res.status == "flagged", res.reasons
-    assert any(w["kind"] == "rotation" for w in res.weak_directions)
-    assert mm > 100 and deg > 2, (mm, deg)
-    assert np.max(np.abs(z)) > 5, z
-    assert not any(r.startswith("start-dependent") for r in res.reasons)
-
-
-def test_basin_check_keeps_the_better_fit_and_covers_the_other(bench_pair):
-    res, T_ab = _register(bench_pair, check=True)
-    z, mm, deg = _z(res, T_ab)
-    assert res.accepted and res.status == "flagged"
-    assert res.reasons[0].startswith("start-dependent pose: the ICP with its coarse stage and the fine ICP alone")
-    assert "within about 1 now" in res.reasons[0]
-    # not confidently wrong: every axis within 5 sigma; here the fine ICP alone's pose is the truth
-    assert np.max(np.abs(z)) <= 5, z
+    assert res.accepted, res.reasons
     assert mm < 5 and deg < 0.05, (mm, deg)
-    # the covariance covers the coarse stage's pose too (8 deg of yaw): the data do not decide between them
-    assert np.degrees(res.sigmas[5]) > 5
+    assert np.max(np.abs(z)) <= 5, z
+    assert not any(w["kind"] == "rotation" for w in res.weak_directions), res.weak_directions
+
+
+def test_basin_check_changes_nothing_on_a_settled_pair(bench_pair):
+    """With the check: the same result (the check runs only on a weakly determined rotation)."""
+    res, T_ab = _register(bench_pair, check=True)
+    ref, _ = _register(bench_pair, check=False)
+    assert not any(r.startswith("start-dependent") for r in res.reasons)
+    assert np.array_equal(res.T, ref.T) and np.array_equal(res.covariance, ref.covariance)
+    z, mm, deg = _z(res, T_ab)
+    assert mm < 5 and deg < 0.05 and np.max(np.abs(z)) <= 5, (mm, deg, z)
 
 
 def _result(T, sig_t, sig_r, overlap, rms, weak_rotation=True):

@@ -4,7 +4,10 @@ scan_0000 -> scan_0001 from the start and covariance the pipeline composed.  The
 rejected; restarts 2 and 6 converge to one pose 269 mm off the truth along the weakly determined y.  The
 axial search on restart 2's result finds a distinct peak at the truth that the fine ICP can neither
 confirm nor rule out and widens that result to 270 mm; restart 6's (the same pose, not searched again)
-said 22 mm, and it was the one returned: 12 sigma off.  Now the returned result covers both."""
+said 22 mm, and it was the one returned: 12 sigma off; then the returned result covered both.  Since the
+floor's planes no longer claim a heading (core/icp/correspondences.py ``informative_arms``) the restarts
+take other paths: the pair is now rejected (the ICP from the prior does not converge; 112 mm off along y
+at a stated 37 mm, 3 sigma); ``cover_both`` is tested on synthetic results below."""
 
 from __future__ import annotations
 
@@ -76,7 +79,7 @@ COV = np.array(
 ).reshape(6, 6)
 
 
-def test_agreeing_restarts_keep_the_cover_of_a_distinct_peak():
+def test_pair_of_the_distinct_peak_is_not_confidently_wrong():
     pytest.importorskip("tls_registration.sim.campaign")
     params, camp, red = profile_scans(7, "courtyard", 2, 7, "urban_outdoor.yaml")
     T_ab = inv(camp.truth[0]) @ camp.truth[1]
@@ -86,12 +89,8 @@ def test_agreeing_restarts_keep_the_cover_of_a_distinct_peak():
     st.set_pose(0, camp.truth[0])
     res = st.register_given(0, 1, red[1].reduced, st.refs[0].model, camp.truth[0], boxplus(T_ab, -START), COV).result
     d = delta(T_ab, res.T)
-    assert res.accepted and res.reasons[0].startswith("from restarts"), res.reasons
-    # the mechanism: the agreed pose is off along the weak y by a quarter metre
-    assert 1e3 * abs(d[1]) > 100, d
-    # ... and the stated covariance covers it (not confidently wrong: every axis within 5 sigma)
-    assert np.max(np.abs(d / res.sigmas)) <= 5, d / res.sigmas
-    assert any(r.endswith("(kept from the run it agrees with)") for r in res.reasons), res.reasons
+    # not confidently wrong (accepted or not): its stated covariance covers its error on every axis
+    assert np.max(np.abs(d / res.sigmas)) <= 5, (res.status, d / res.sigmas)
 
 
 def _res(C):

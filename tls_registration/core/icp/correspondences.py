@@ -204,6 +204,48 @@ def informative_normals(
     return out, cleaned
 
 
+#: a plane whose normal is within ~14.5 deg of a rotation axis u (``|n x u|`` below this) carries no
+#: usable information about the rotation about u (a floor about the vertical): its arm ``n . (u x p)`` is
+#: the noise of its normal
+AXIAL_SIN = GRAZING_COS
+
+
+def informative_arms(
+    J_rot: np.ndarray, nt: np.ndarray, w: np.ndarray, inl: np.ndarray | None = None, min_support: int = 0
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """The rotation Jacobian rows ``(R p) x n`` with the *spurious* information removed: the rotation
+    counterpart of :func:`informative_normals`.
+
+    About a rotation axis u the row of a plane is ``u . (R p x n) = n . (u x R p)``: zero for a plane
+    whose normal is parallel to u (a floor or a ceiling about the vertical), whatever its lever. A
+    few-point voxel's normal is tilted by its noise (a strip at the rim of the scanner's blind cone under
+    its tripod, a far sparse floor), and a floor of hundreds of such voxels then claims a heading it does
+    not have; worse, their residuals (the tilt times the offset between the sample and the plane's
+    centroid) pull the heading: at 30,000 rays in the large hall's gate the fine ICP walked 4-30 deg of
+    yaw away from the true pose with a stated 0.4-0.7 deg. So for the least informed rotation axis u: if
+    less than half of its information comes from planes whose normals are away from u (``|n x u| >=``
+    :data:`AXIAL_SIN`, the walls for a heading), the u-component of the other planes' rows is dropped;
+    with ``min_support``, an axis u that fewer than that many inlier planes with ``|n x u| >= 0.5`` see is
+    taken out of all rows (the data do not determine it; with a prior, the prior holds it). Returns the
+    cleaned rows and the axes taken out entirely (as 6-vectors ``(0, 0, 0, u)``, the solver's and the
+    covariance's prior directions)."""
+    if len(J_rot) < 6:
+        return J_rot, []
+    Hrr = (J_rot * w[:, None]).T @ J_rot
+    _, V = np.linalg.eigh(Hrr)
+    u = V[:, 0]
+    sin = np.linalg.norm(np.cross(nt, u), axis=1)
+    a = J_rot @ u
+    if min_support and inl is not None and int(np.sum(inl & (sin >= 0.5))) < min_support:
+        return J_rot - np.outer(a, u), [np.r_[np.zeros(3), u]]
+    axial = sin < AXIAL_SIN
+    waa = w * a * a
+    raw = float(np.sum(waa))
+    if raw > 0 and float(np.sum(waa[~axial])) < 0.5 * raw:
+        return J_rot - np.outer(np.where(axial, a, 0.0), u), []
+    return J_rot, []
+
+
 @dataclass
 class FinalFit:
     """The correspondences at the solution, with what the covariance and the acceptance tests take
@@ -212,7 +254,9 @@ class FinalFit:
     c: Correspondences
     H: np.ndarray  # 6x6 normal matrix J^T W J
     J: np.ndarray  # (n_corr, 6) Jacobian rows (informative normals, rotation arms R p x n)
-    dirs: list  # translation directions without support: taken out of J, the prior's there
+    # directions without support (translations: 3-vectors; rotation axes: (0, 0, 0, u)): taken out of J,
+    # the prior's there
+    dirs: list
     r: np.ndarray  # residuals
     w: np.ndarray  # weights
     inl: np.ndarray  # inliers: |z| <= 3 k

@@ -16,10 +16,14 @@ from .reasons import format_axis, format_length
 
 
 def prior_on(dirs: list, Pinv: np.ndarray) -> np.ndarray:
-    """The prior's information restricted to the translation directions the data do not determine."""
+    """The prior's information restricted to the directions the data do not determine: translations
+    (3-vectors u) and rotation axes (6-vectors ``(0, 0, 0, u)``)."""
     out = np.zeros((6, 6))
     for u in dirs:
-        out[:3, :3] += float(u @ Pinv[:3, :3] @ u) * np.outer(u, u)
+        if len(u) == 6:
+            out += float(u @ Pinv @ u) * np.outer(u, u)
+        else:
+            out[:3, :3] += float(u @ Pinv[:3, :3] @ u) * np.outer(u, u)
     return out
 
 

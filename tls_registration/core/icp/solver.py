@@ -7,15 +7,16 @@ import numpy as np
 
 from ..transforms import boxplus, delta
 from .config import ICPConfig
-from .correspondences import Correspondences, FinalFit, correspond, informative_normals
+from .correspondences import Correspondences, FinalFit, correspond, informative_arms, informative_normals
 from .covariance import correlation_inflation
 from .planes import PlaneLevel, ReferenceModel, Samples
 from .prior import prior_on
 
 
 def normal_equations(c: Correspondences, clean: bool = True, min_support: int = 0, dirs: list | None = None):
-    """H, g, J; with ``dirs`` (a list) it receives the translation directions taken out for lack of
-    support (see :func:`informative_normals`)."""
+    """H, g, J; with ``dirs`` (a list) it receives the directions taken out for lack of support: the
+    translations (3-vectors, :func:`informative_normals`) and the rotation axes (6-vectors ``(0, 0, 0,
+    u)``, :func:`informative_arms`)."""
     sel = np.flatnonzero(c.ok)  # (row gathers by index: cheaper than a boolean mask)
     nt, q, r, w = (np.take(c.nt, sel, axis=0), np.take(c.q, sel, axis=0), np.take(c.r, sel), np.take(c.w, sel))
     J = np.empty((len(r), 6))
@@ -37,6 +38,10 @@ def normal_equations(c: Correspondences, clean: bool = True, min_support: int = 
     J[:, 3] = q[:, 1] * nt[:, 2] - q[:, 2] * nt[:, 1]
     J[:, 4] = q[:, 2] * nt[:, 0] - q[:, 0] * nt[:, 2]
     J[:, 5] = q[:, 0] * nt[:, 1] - q[:, 1] * nt[:, 0]
+    if clean:
+        J[:, 3:], rot = informative_arms(J[:, 3:], nt, w, inl, min_support)
+        if dirs is not None:
+            dirs.extend(rot)
     Jw = J * w[:, None]
     return Jw.T @ J, Jw.T @ r, J
 
