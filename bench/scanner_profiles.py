@@ -179,13 +179,14 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     write_campaign_bag(camp, bag)
     caster = RayCaster(scene.primitives)
     sig_scan = []
-    all_sig, all_r = [], []
+    all_sig, all_r, all_cos = [], [], []
     for s, st in zip(camp.scans, camp.setups, strict=True):
-        sig, _ = true_range_sigma(s, cfg, scene, st.T_world_scanner, caster)
+        sig, cos = true_range_sigma(s, cfg, scene, st.T_world_scanner, caster)
         surf = s.attributes["label"] == LABEL_SURFACE
         sig_scan.append(float(np.median(sig[surf])) if surf.any() else float("nan"))
         all_sig.append(sig[surf])
         all_r.append(np.linalg.norm(s.points[surf], axis=1))
+        all_cos.append(cos[surf])
     noise_mm = 1000 * float(np.median(np.concatenate(all_sig)))
     truth = {i: T for i, T in enumerate(camp.truth)}
     pri = out / f"{name}.priors.json"
@@ -204,7 +205,8 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
     _, summ = evaluate([s for s in poses if s.get("placed_by") != "prior"], truth)
     by_prior = sum(1 for s in poses if s.get("placed_by") == "prior" and s["status"] in PLACED)
     # the noise the pipeline measured and used (poses.json "noise", core/noise.py ScanNoise) against the truth:
-    # its sigma_m against the scan's median true noise, and its range model a + b r at the scan's surface points
+    # its sigma_m against the scan's median true noise, and its model (a + b r) (1 + c (1 / cos i - 1)) at the
+    # scan's surface points
     # against the true noise of those points (median ratio)
     piped = []
     for s in poses:
@@ -212,7 +214,11 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
         if not n or i >= len(all_sig) or n.get("sigma_m") is None:
             piped.append(None)
             continue
+        # (a + b r) (1 + c (1 / cos i - 1)) at each point's range and true incidence (secant capped at 80 deg,
+        # as core/noise.py ScanNoise.at_range; c absent: a tree without the incidence term)
         model = float(n.get("a_m") or 0.0) + float(n.get("b") or 0.0) * all_r[i]
+        sec = np.minimum(1.0 / np.maximum(all_cos[i], 1e-9), 1.0 / np.cos(np.radians(80.0)))
+        model = model * (1.0 + float(n.get("c") or 0.0) * (sec - 1.0))
         piped.append(
             {
                 "sigma_mm": 1000 * float(n["sigma_m"]),
@@ -448,7 +454,8 @@ def report(rs: list[dict], a, note: str) -> str:
         P()
         P(
             "The noise the pipeline measured and used per scan (poses.json `noise`): sigma_m / the scan's median true "
-            "noise, and its range model a + b r at the scan's points / their true noise (median over the points); "
+            "noise, and its model (a + b r) (1 + c (1 / cos i - 1)) at the scan's points (their range and true "
+            "incidence) / their true noise (median over the points); "
             "fallback = too few planar voxels, the default used:"
         )
         P()

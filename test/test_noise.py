@@ -117,9 +117,9 @@ def test_the_ingest_status_record_carries_the_noise():
     assert "; noise " in rec["message"] and "planar voxels" in rec["message"]
 
 
-def _simulated_scan(a_m: float, b_ppm: float, rays: int = 300_000):
-    """One setup of the simulator's large_hall with a range-dependent profile (no incidence term, no mixed or
-    flying points): the points and the simulator's own per-point true range sigma."""
+def _simulated_scan(a_m: float, b_ppm: float, rays: int = 300_000, c: float = 0.0, with_cos: bool = False):
+    """One setup of the simulator's large_hall with a range-dependent profile (incidence term ``c``, no mixed
+    or flying points): the points and the simulator's own per-point true range sigma (and incidence cosine)."""
     from dataclasses import replace
 
     from tls_registration.sim.campaign import make_setups
@@ -133,15 +133,17 @@ def _simulated_scan(a_m: float, b_ppm: float, rays: int = 300_000):
         points_per_scan=rays,
         range_noise_a_m=a_m,
         range_noise_b_ppm=b_ppm,
-        range_noise_incidence=0.0,
+        range_noise_incidence=c,
         mixed_pixel_prob=0.0,
         flying_point_rate=0.0,
     )
     st = make_setups(scene, 0, cfg)[0]
     caster = RayCaster(scene.primitives)
     s = simulate_scan(scene, st.T_world_scanner, cfg, np.random.default_rng(0), caster=caster)
-    sig, _ = true_range_sigma(s, cfg, scene, st.T_world_scanner, caster)
+    sig, cos = true_range_sigma(s, cfg, scene, st.T_world_scanner, caster)
     surf = s.attributes["label"] == LABEL_SURFACE
+    if with_cos:
+        return s.points, s.points[surf], sig[surf], cos[surf]
     return s.points, s.points[surf], sig[surf]
 
 
@@ -170,3 +172,28 @@ def test_a_floor_on_a_voxel_face_does_not_halve_the_noise_estimate():
         n = estimate_noise(reduce(pts, v, viewpoint=np.zeros(3)))
         assert n.sigma_m == pytest.approx(0.0025, rel=0.1), (v, n.text())
         assert n.b == 0.0, n.text()
+
+
+def test_the_incidence_term_follows_a_simulated_profile_whose_noise_grows_at_grazing_incidence():
+    """3 mm x (1 + 0.6 (1 / cos i - 1)) at 30,000 rays (the scanner-profile bench's budget), reduced at 0.2 m:
+    a quarter of the hall's points (its far floor) lie beyond 70 deg of incidence, where the noise is up to
+    3.9 x the facing walls' (median 4.7 mm, 90th percentile 11.6 mm). The model from the voxels facing the
+    scanner alone (no incidence term) was 0.64 of the truth at the median point; with the incidence term
+    fitted to the planar voxels down to 75 deg: c within 0.2 (0.61) and the noise at the median point within
+    20 % (1.01); the same scan without an incidence term gives c = 0. (sigma_m, the median over the scan's
+    voxels at their own incidence, is 0.86 of the truth's median either way: a far floor voxel's normal is
+    rarely a plane's at 30,000 rays.)"""
+    for c_true in (0.6, 0.0):
+        pts, surf, sig, cos = _simulated_scan(0.003, 0.0, rays=30_000, c=c_true, with_cos=True)
+        n = estimate_noise(reduce(pts, 0.2, viewpoint=np.zeros(3)))
+        assert not n.fallback, n.reason
+        assert n.c == pytest.approx(c_true, abs=0.2), n.text()
+        ratio = n.at_range(np.linalg.norm(surf, axis=1), cos) / sig
+        assert abs(np.median(ratio) - 1.0) <= 0.2, (c_true, n.text(), np.percentile(ratio, [5, 50, 95]))
+        assert n.sigma_m == pytest.approx(float(np.median(sig)), rel=0.2), (c_true, n.text(), np.median(sig))
+        if c_true == 0:
+            assert n.c == 0.0 and "cos(incidence)" not in n.text()
+        else:
+            assert "cos(incidence)" in n.text() and float(n.values()["noise_c_incidence"]) == pytest.approx(
+                n.c, abs=1e-3
+            )

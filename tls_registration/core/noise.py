@@ -24,7 +24,18 @@ and the planar-voxel tests select the voxels whose noise happens to be small: th
 low): a fine voxel holds the least curvature.
 
 Over range: the voxels are binned by range; where the bins' estimates grow with range (slope significant
-against their scatter) the model is ``a + b r`` (least squares), else a constant. Point spacing comes
+against their scatter) the model is ``a + b r`` (least squares), else a constant.
+
+Over incidence: a phase scanner's noise grows at grazing incidence (the footprint spreads along the ray);
+the model is ``(a + b r) (1 + c (1 / cos i - 1))`` (the secant capped at 80 deg), c fitted to the planar
+voxels down to 75 deg (:data:`INCIDENCE_FIT_MIN_COS`; the noise itself comes from those facing the
+scanner) together with the range terms, robustly (:func:`_incidence_model`); c = 0 unless the slope is
+significant. Why: on the simulated scanner profiles every scan outside 20 % of its median true noise had
+an incidence term (the median point of a hall lies on its floor at 70-80 deg), none of those without
+(docs/BENCHMARKS.md, scanner profiles). With c > 0 the bins' noise is taken at normal incidence and
+``sigma_m`` is the median over the scan's points of the model at each voxel's range and incidence
+(:func:`voxel_secant_excess`). A rough or slightly curved surface at grazing incidence thickens the same
+way (its thickness over cos i): on a sub-millimetre scanner that can show as an incidence term. Point spacing comes
 from the scan's points (:func:`point_spacing`): the angular step of an organised cloud's rows and
 columns, else the nearest-neighbour distance (over the range: the angular step).
 
@@ -42,6 +53,7 @@ from scipy.spatial import cKDTree
 
 from .config import FRACTION, POSITIVE, load_section
 from .voxels import VoxelCloud, pack_keys, unpack_keys
+from .voxels.choice import weighted_median
 
 #: a voxel thinner than this many sigmas passes the thickness test only where its noise is small
 MIN_VOXEL_SIGMAS = 40.0
@@ -86,7 +98,9 @@ class ScanNoise:
 
     sigma_m: the 1-sigma range noise (m) the registration uses: the shortest-half mode of the planar
         voxels' estimates (the noise where the scan's planes are), or ``default_m`` on a fallback.
-    a_m, b: the range model ``sigma(r) = a_m + b r`` (b = 0: constant, the data do not show a slope).
+    a_m, b: the range model ``sigma(r) = a_m + b r`` at normal incidence (b = 0: constant, the data do not
+        show a slope); c: its incidence term, ``sigma(r, i) = (a_m + b r) (1 + c (1 / cos i - 1))`` (0: none
+        shown by the data).
     median_range_m: median range of the supporting voxels.
     n_voxels: supporting planar voxels; voxel_m: their edge.
     spacing_m: median point spacing on the surfaces (m); angular_step_deg: the angular step (deg) along
@@ -106,11 +120,19 @@ class ScanNoise:
     spacing_method: str = "none"
     fallback: bool = False
     reason: str = ""
+    c: float = 0.0
 
-    def at_range(self, r) -> np.ndarray:
-        """sigma(r) of the range model (the default everywhere on a fallback)."""
+    def at_range(self, r, cos_incidence=None) -> np.ndarray:
+        """sigma(r, i) of the model ``(a + b r) (1 + c (1 / cos i - 1))`` (the secant capped at 80 deg;
+        without ``cos_incidence``: at normal incidence; the default everywhere on a fallback)."""
         r = np.asarray(r, float)
-        return np.full_like(r, self.sigma_m) if self.fallback else self.a_m + self.b * r
+        if self.fallback:
+            return np.full_like(r, self.sigma_m)
+        out = self.a_m + self.b * r
+        if self.c and cos_incidence is not None:
+            sec = np.minimum(1.0 / np.maximum(np.abs(np.asarray(cos_incidence, float)), 1e-9), MAX_SECANT)
+            out = out * (1.0 + self.c * (sec - 1.0))
+        return out
 
     def with_spacing(self, spacing: tuple[float, tuple[float, float], str]) -> ScanNoise:
         self.spacing_m, self.angular_step_deg, self.spacing_method = spacing
@@ -121,6 +143,8 @@ class ScanNoise:
         if self.fallback:
             return f"noise {self.sigma_m * 1e3:.2f} mm (default: {self.reason})"
         model = f" ({self.a_m * 1e3:.2f} mm + {self.b * 1e6:.0f} ppm x range)" if self.b > 0 else ""
+        if self.c > 0:
+            model += f" (x (1 + {self.c:.2f} (1/cos(incidence) - 1)))"
         return (
             f"noise {self.sigma_m * 1e3:.2f} mm{model} from {self.n_voxels} planar voxels of "
             f"{self.voxel_m:.2f} m, spacing {self.spacing_m * 1e3:.1f} mm"
@@ -132,6 +156,7 @@ class ScanNoise:
             "noise_mm": f"{self.sigma_m * 1e3:.3f}",
             "noise_a_mm": f"{self.a_m * 1e3:.3f}",
             "noise_b_ppm": f"{self.b * 1e6:.1f}",
+            "noise_c_incidence": f"{self.c:.3f}",
             "noise_voxels": str(self.n_voxels),
             "noise_voxel_m": f"{self.voxel_m:.3f}",
             "noise_median_range_m": f"{self.median_range_m:.2f}",
@@ -220,9 +245,15 @@ def face_merged(vc: VoxelCloud) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return n, lam0, lam1
 
 
-def _voxel_sigmas(vc: VoxelCloud, cfg: NoiseConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(range noise per planar voxel, range of the voxel) at this level (voxels parallel to a face merged
-    with their face neighbours: :func:`face_merged`)."""
+#: the incidence term is fitted to the planar voxels down to this incidence cosine (75 deg: the leverage a
+#: grazing floor gives); the noise itself is measured on those facing the scanner (``min_cos_incidence``)
+INCIDENCE_FIT_MIN_COS = 0.25
+
+
+def _voxel_sigmas(vc: VoxelCloud, cfg: NoiseConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(range noise per planar voxel, range of the voxel, its incidence cosine) at this level (voxels
+    parallel to a face merged with their face neighbours: :func:`face_merged`), down to the incidence
+    cosine :data:`INCIDENCE_FIT_MIN_COS`."""
     n, lam0, lam1 = face_merged(vc)
     e = np.c_[lam0, lam1, vc.eigenvalues[:, 2]]
     ok = n >= cfg.min_points
@@ -232,10 +263,10 @@ def _voxel_sigmas(vc: VoxelCloud, cfg: NoiseConfig) -> tuple[np.ndarray, np.ndar
     c = vc.centroids[ok] - (np.zeros(3) if vc.viewpoint is None else vc.viewpoint)
     r = np.linalg.norm(c, axis=1)
     cos = np.abs(np.einsum("ij,ij->i", vc.normals[ok], c)) / np.maximum(r, 1e-9)
-    keep = cos >= cfg.min_cos_incidence
+    keep = cos >= min(cfg.min_cos_incidence, INCIDENCE_FIT_MIN_COS)
     nn = n[ok][keep]
     sig = np.sqrt(np.maximum(e[ok, 0][keep], 0.0) * nn / (nn - 3.0)) / cos[keep]
-    return sig, r[keep]
+    return sig, r[keep], cos[keep]
 
 
 #: range bins of the estimate (m): octaves, the scanner's noise changes over range more than within one
@@ -264,6 +295,99 @@ def _range_model(rb: np.ndarray, sb: np.ndarray, wb: np.ndarray) -> tuple[float,
     return float(a), float(b)
 
 
+#: the incidence term's secant is capped here (80 deg): beyond it a voxel's normal, and the model, are guesses
+MAX_SECANT = 1.0 / np.cos(np.radians(80.0))
+
+
+#: the incidence slope counts when it exceeds this many of its standard errors
+INCIDENCE_SIGNIFICANCE = 3.0
+
+
+def _incidence_model(x: np.ndarray, r: np.ndarray, sig: np.ndarray) -> float:
+    """The incidence coefficient c of ``sigma = (a + b r) (1 + c x)`` (``x = 1 / cos i - 1``, the secant
+    excess) from the planar voxels' estimates ``sig`` at their ranges ``r``: the model is linear in
+    ``(a, b, a c, b c)``, fitted by iteratively reweighted least squares (Tukey's biweight at 4.685 robust
+    sigmas of the residuals: the thick voxels of curvature and edges carry no weight); c = the fitted
+    incidence slope over the noise at normal incidence, both at the voxels' median range, when the slope
+    is positive and more than 3 of its standard errors, else 0 (no incidence term: the noise of a phase
+    scanner grows at grazing incidence, a pulsed one's hardly). Within one range bin the voxels' ranges
+    and incidences are mixed (near walls face the scanner, the far floor grazes): both terms are fitted
+    together, not one after the other."""
+    if len(x) < 40 or float(np.ptp(x)) < 0.2:
+        return 0.0
+    rm = float(np.median(r))
+    A = np.c_[np.ones(len(x)), r - rm, x, (r - rm) * x]
+    w = np.ones(len(x))
+    theta = np.zeros(4)
+    for _ in range(20):
+        Aw = A * w[:, None]
+        try:
+            theta = np.linalg.solve(Aw.T @ A + 1e-12 * np.eye(4), Aw.T @ sig)
+        except np.linalg.LinAlgError:
+            return 0.0
+        e = sig - A @ theta
+        s_rob = 1.4826 * float(np.median(np.abs(e - np.median(e)))) + 1e-12
+        u = e / (4.685 * s_rob)
+        w_new = np.where(np.abs(u) < 1.0, (1.0 - u**2) ** 2, 0.0)
+        if np.allclose(w_new, w, atol=1e-6):
+            break
+        w = w_new
+    Aw = A * w[:, None]
+    keep = w > 0
+    dof = max(float(keep.sum()) - 4.0, 1.0)
+    s2 = float(np.sum(w * e**2) / dof) / max(float(np.mean(w[keep])), 1e-9)
+    try:
+        se = float(np.sqrt(s2 * np.linalg.inv(Aw.T @ A)[2, 2]))
+    except np.linalg.LinAlgError:
+        return 0.0
+    a0, slope = float(theta[0]), float(theta[2])
+    if a0 <= 0 or slope <= 0 or slope < INCIDENCE_SIGNIFICANCE * se:
+        return 0.0
+    return slope / a0
+
+
+def secant_excess(vc: VoxelCloud, rows: np.ndarray) -> np.ndarray:
+    """``1 / cos i - 1`` of the voxels ``rows`` (their normals against the ray from the viewpoint, capped at
+    :data:`MAX_SECANT`)."""
+    c = vc.centroids[rows] - (np.zeros(3) if vc.viewpoint is None else vc.viewpoint)
+    r = np.linalg.norm(c, axis=1)
+    cos = np.abs(np.einsum("ij,ij->i", vc.normals[rows], c)) / np.maximum(r, 1e-9)
+    return np.minimum(1.0 / np.maximum(cos, 1e-9), MAX_SECANT) - 1.0
+
+
+def voxel_secant_excess(vc: VoxelCloud, rows: np.ndarray, cfg: NoiseConfig) -> np.ndarray:
+    """``1 / cos i - 1`` (capped at :data:`MAX_SECANT`) of the voxels ``rows``: each voxel's ray against the
+    normal of the finest of the levels v, 2v, 4v where the voxel (or its parent) is a plane (6 points or
+    more, thin, spread in two directions: a voxel that holds one scan line of a multi-beam scan is no
+    plane, its parent holding two lines is); a voxel that is none at any of them (a far floor's sparse
+    points, an edge, clutter) takes the normal of the nearest voxel that is (the surface it lies on, most
+    often), against its own ray."""
+    had = "_coarser" in vc.__dict__
+    nrm = np.full((len(rows), 3), np.nan)
+    try:
+        for f in (1, 2, 4):
+            lvl = vc.coarsen(f)
+            pr = vc.parent_rows(f)[rows] if f > 1 else rows
+            e = lvl.eigenvalues[pr]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                planar = (lvl.counts[pr] >= 6) & (e[:, 0] <= 0.1 * e[:, 1]) & (e[:, 1] >= cfg.min_spread * e[:, 2])
+            todo = np.isnan(nrm[:, 0]) & planar
+            nrm[todo] = lvl.normals[pr[todo]]
+    finally:
+        if not had:
+            vc.drop_coarser()
+    known = np.isfinite(nrm[:, 0])
+    c = vc.centroids[rows]
+    if known.any() and not known.all():
+        _, j = cKDTree(c[known]).query(c[~known])
+        nrm[~known] = nrm[known][j]
+    elif not known.any():
+        return np.zeros(len(rows))
+    ray = c - (np.zeros(3) if vc.viewpoint is None else vc.viewpoint)
+    cos = np.abs(np.einsum("ij,ij->i", nrm, ray)) / np.maximum(np.linalg.norm(ray, axis=1), 1e-9)
+    return np.minimum(1.0 / np.maximum(cos, 1e-9), MAX_SECANT) - 1.0
+
+
 def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
     """The range noise of a reduced scan (its voxel moments; see the module docstring). Never raises on
     bad data: too few planar voxels give the default with the reason (``fallback``).
@@ -282,29 +406,52 @@ def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
         f = 1
         while vc.voxel_size * f <= cfg.max_voxel_m * (1 + 1e-9):
             lvl = vc.coarsen(f)
-            levels.append((lvl.voxel_size, *_voxel_sigmas(lvl, cfg)))
+            sig, r, cos = _voxel_sigmas(lvl, cfg)
+            # (the noise from the voxels facing the scanner; the incidence term from all: ``wide``)
+            face = cos >= cfg.min_cos_incidence
+            levels.append((lvl.voxel_size, sig[face], r[face], cos[face], (sig, r, cos)))
             f *= 2
     finally:
         if not had_levels:
             vc.drop_coarser()
     need = max(cfg.min_voxels // 2, 5)
     bins = []  # (median range, noise, voxels, voxel edge)
+    inc_x, inc_ratio, picked = [], [], []  # the bins' voxels: secant excess, (range, noise)
     for lo, hi in zip(RANGE_EDGES[:-1], RANGE_EDGES[1:]):
-        for v, sig, r in levels:
+        for v, sig, r, cos, (sig_w, r_w, cos_w) in levels:
             m = (r >= lo) & (r < hi)
             if m.sum() < need:
                 continue
             mode = trimmed_median(sig[m])
             if v >= MIN_VOXEL_SIGMAS * mode:
                 bins.append((float(np.median(r[m])), mode, int(m.sum()), v))
+                mw = (r_w >= lo) & (r_w < hi)
+                inc_x.append(1.0 / cos_w[mw] - 1.0)
+                inc_ratio.append((r_w[mw], sig_w[mw]))
+                picked.append((sig[m], 1.0 / cos[m] - 1.0))
                 break
+    # the incidence term: where the bins' voxels' noise grows with their secant, the bins' noise is taken at
+    # normal incidence (each voxel's estimate divided by its incidence factor) and the factor is applied
+    # again per voxel below
+    c_inc = (
+        _incidence_model(
+            np.concatenate(inc_x), np.concatenate([t[0] for t in inc_ratio]), np.concatenate([t[1] for t in inc_ratio])
+        )
+        if inc_x
+        else 0.0
+    )
+    if c_inc > 0:
+        bins = [
+            (rm, trimmed_median(sg / (1.0 + c_inc * xx)), nv, v)
+            for (rm, _, nv, v), (sg, xx) in zip(bins, picked, strict=True)
+        ]
     support = sum(b[2] for b in bins)
     if support < cfg.min_voxels:
         best = max(levels, key=lambda t: len(t[1]), default=None)
         n_best = 0 if best is None else len(best[1])
         if best is not None and n_best >= cfg.min_voxels:
             # every level thinner than 40 sigma: the best-supported one's estimate, a lower bound (flagged)
-            v, sig, r = best
+            v, sig, r, _, _ = best
             s = trimmed_median(sig)
             return ScanNoise(
                 s,
@@ -331,9 +478,23 @@ def estimate_noise(vc: VoxelCloud, cfg: NoiseConfig | None = None) -> ScanNoise:
     c = vc.centroids[keep] - (np.zeros(3) if vc.viewpoint is None else vc.viewpoint)
     r_all = np.linalg.norm(c, axis=1)
     sig_r = np.interp(r_all, rb, sb) if len(r_all) else sb
-    sigma = float(np.sqrt(np.mean(sig_r**2)))
+    if c_inc > 0 and len(r_all):
+        # the median of the model over the scan's points, each voxel at its range and incidence: with the
+        # incidence term the voxels' noise spreads over up to 1 + 4.8 c, and an RMS over the voxels would be
+        # the grazing floor's
+        rows = np.flatnonzero(keep)
+        base = a + b * r_all if b > 0 else sig_r
+        sigma = weighted_median(base * (1.0 + c_inc * voxel_secant_excess(vc, rows, cfg)), vc.counts[rows])
+    else:
+        sigma = float(np.sqrt(np.mean(sig_r**2)))
     return ScanNoise(
-        sigma, a, b, float(np.median(r_all)) if len(r_all) else float(np.median(rb)), support, float(vb.min())
+        sigma,
+        a,
+        b,
+        float(np.median(r_all)) if len(r_all) else float(np.median(rb)),
+        support,
+        float(vb.min()),
+        c=c_inc,
     )
 
 
