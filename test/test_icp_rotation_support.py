@@ -61,6 +61,7 @@ def test_gate_pair_is_an_honest_flag(gate_pair, start):
     assert np.degrees(res.sigmas[5]) > 0.9 * np.degrees(np.sqrt(P[5, 5])), np.degrees(res.sigmas[5])
     assert np.all(res.sigmas[:2] > 0.3), res.sigmas
     assert any(r.startswith("rotation about (-0.00, -0.00, 1.00) weakly determined") for r in res.reasons)
+    assert any(r.startswith("rotation about (") and "the prior is kept there" in r for r in res.reasons), res.reasons
     # the floor fixes height, roll and pitch
     assert res.sigmas[2] < 1e-3 and np.all(np.degrees(res.sigmas[3:5]) < 0.01), res.sigmas
     if start == "truth":

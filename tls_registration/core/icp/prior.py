@@ -79,8 +79,9 @@ def covariance_with_prior(
 
 
 def prior_notes(C_data: np.ndarray, C: np.ndarray) -> list[str]:
-    """The translation directions (eigenvectors of the data's translation block, largest first) where
-    the covariance with the prior ``C`` is below 0.7 of the data's sigma: the prior is kept there."""
+    """The translation directions (eigenvectors of the data's translation block, largest first), and the
+    least determined rotation axis, where the covariance with the prior ``C`` is below 0.7 of the data's
+    sigma: the prior is kept there."""
     notes = []
     ep, vp = np.linalg.eigh(C_data[:3, :3])
     for i in (2, 1, 0):
@@ -92,4 +93,15 @@ def prior_notes(C_data: np.ndarray, C: np.ndarray) -> list[str]:
                 f"translation along {format_axis(u)} not determined by the scan data (sigma from the data "
                 f"{format_length(s_d)}): the prior is kept there, sigma {format_length(s_c)} with the prior"
             )
+    # a rotation axis the data do not see (informative_arms: a heading from a floor alone)
+    er, vr = np.linalg.eigh(C_data[3:, 3:])
+    u = vr[:, 2]
+    s_d = float(np.sqrt(max(er[2], 0.0)))
+    s_c = float(np.sqrt(max(u @ C[3:, 3:] @ u, 0.0)))
+    if s_c < 0.7 * s_d:
+        data = "> 90 deg (undetermined)" if s_d > np.pi / 2 else f"{np.degrees(s_d):.2f} deg"
+        notes.append(
+            f"rotation about {format_axis(u)} not determined by the scan data (sigma from the data {data}): "
+            f"the prior is kept there, sigma {np.degrees(s_c):.2f} deg with the prior"
+        )
     return notes
