@@ -108,8 +108,11 @@ def evaluate_scans(scans: list[dict], truth: dict[int, np.ndarray]) -> list[dict
     return rows
 
 
-def run_campaign(k: int, pps: int, out: Path) -> dict:
-    """Simulate, process and evaluate campaign ``k``; returns its rows with the profile's class."""
+def run_campaign(k: int, pps: int, out: Path, manual: tuple[float, float] | None = None) -> dict:
+    """Simulate, process and evaluate campaign ``k``; returns its rows with the profile's class.
+    ``manual`` = (sigma m, heading sigma deg): manual priors for every scan but the datum drawn from the truth with
+    those errors and stated as such (roll / pitch 0.5 deg; bench/scanner_profiles.py ``draw_priors``),
+    to tell whether the scene's geometry determines the scans at this ray count when the start is honest."""
     from tls_registration.app.offline import process_bag
     from tls_registration.io.results import read_poses
     from tls_registration.sim.bag import read_truth, write_campaign_bag
@@ -124,7 +127,19 @@ def run_campaign(k: int, pps: int, out: Path) -> dict:
     write_campaign_bag(camp, bag)
     res_dir = out / f"p{k:03d}_{scene_name}"
     params = REPO / "config" / f"{PRESET[scene_name]}.yaml"
-    summary = process_bag(str(bag), str(res_dir), params_file=str(params), progress=False)
+    priors = None
+    if manual is not None:
+        from scanner_profiles import draw_priors
+
+        # every scan but the first (the datum: its sensors' prior is the project frame's origin, as the
+        # truth's), so that the errors are against the frame the priors are given in
+        drawn = draw_priors(camp.truth, 100 + k, manual[0], manual[1], 0.5)
+        drawn["scans"] = drawn["scans"][1:]
+        priors = out / f"p{k:03d}_{scene_name}.priors.json"
+        priors.write_text(json.dumps(drawn))
+    summary = process_bag(
+        str(bag), str(res_dir), params_file=str(params), priors_file=priors and str(priors), progress=False
+    )
     truth = {int(i): np.asarray(T) for i, T in read_truth(bag).items()}
     rows = evaluate_scans(read_poses(res_dir / "poses.json")["scans"], truth)
     bag.unlink(missing_ok=True)  # the bags are large; the results stay
@@ -185,6 +200,14 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default=str(REPO / "out" / "campaign_profiles"))
     ap.add_argument("--json", help="write the per-scan rows here")
+    ap.add_argument(
+        "--manual-priors",
+        type=float,
+        nargs=2,
+        metavar=("SIGMA_M", "SIGMA_DEG"),
+        help="manual priors for every scan drawn from the truth with these sigmas (position, heading), stated "
+        "honestly: does the geometry determine the scans at this ray count? (default: the sensors alone)",
+    )
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -193,20 +216,27 @@ def main(argv=None) -> int:
     ks = list(args.only) if args.only else list(range(args.profiles))
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
-            results = list(ex.map(run_campaign, ks, [args.pps] * len(ks), [out] * len(ks)))
+            n = len(ks)
+            results = list(ex.map(run_campaign, ks, [args.pps] * n, [out] * n, [args.manual_priors] * n))
     else:
         results = []
         for k in ks:
-            results.append(run_campaign(k, args.pps, out))
+            results.append(run_campaign(k, args.pps, out, args.manual_priors))
             print(f"profile {k}: {results[-1]['scene']} {results[-1]['seconds']:.0f} s", file=sys.stderr, flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
+    start = (
+        "from the sensors alone (no manual priors)"
+        if args.manual_priors is None
+        else f"with manual priors for every scan but the first (truth + N(0, {args.manual_priors[0]} m) per axis, "
+        f"heading N(0, {args.manual_priors[1]} deg), roll / pitch N(0, 0.5 deg), stated as such)"
+    )
     print(
         f"{len(ks)} random sensor profiles (`sim/sensor_profiles.py random_profile(k)`, "
         f"k = {', '.join(map(str, ks)) if args.only else f'0..{args.profiles - 1}'}) "
-        f"over the scenes {', '.join(SCENES)} in turn, {args.pps:,} rays per scan, from the sensors alone (no manual "
-        f"priors), each scene's params preset; {time.perf_counter() - t0:.0f} s. Errors against the truth moved onto "
-        "the datum scan; confidently wrong = error > 5 sigma of the stated covariance on an axis and > 5 mm / 0.05 deg."
+        f"over the scenes {', '.join(SCENES)} in turn, {args.pps:,} rays per scan, {start}, each scene's params "
+        f"preset; {time.perf_counter() - t0:.0f} s. Errors against the truth moved onto the datum scan; "
+        "confidently wrong = error > 5 sigma of the stated covariance on an axis and > 5 mm / 0.05 deg."
     )
     print("\nPer scene:\n")
     print(table(results, "scene"))
