@@ -13,7 +13,8 @@ voxels, 15 % of the area.
 Each voxel's returns stand for the surface area they were shot at: ``count r^2 dtheta^2 / sin g``;
 dtheta is the same for every voxel of one scan and cancels in a fraction, so the weight is
 ``count r^2 / max(sin g, MIN_SIN_GRAZING)`` (the floor bounds the weight of a voxel seen at a grazing
-angle, whose normal is least certain).  The test then says what fraction of the *surface* the scanner
+angle, whose normal is least certain; core/icp/planes.py ``area_weights``, which the ICP's overlap test
+shares).  The test then says what fraction of the *surface* the scanner
 saw lies where the other scanner saw through - for near and far surfaces alike.
 """
 
@@ -22,11 +23,9 @@ from __future__ import annotations
 import numpy as np
 
 from .icp import spherical_bins, voxel_planes
+from .icp.planes import area_weights
 from .overlap import freespace_masks
-from .voxels import VoxelCloud, pack_keys, voxel_indices
-
-#: the grazing-angle floor of the area weight (sin 6 deg): a voxel at a shallower angle counts as at 6 deg
-MIN_SIN_GRAZING = 0.1
+from .voxels import VoxelCloud
 
 
 def area_samples(vc: VoxelCloud, min_points: int, max_planarity: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -34,14 +33,7 @@ def area_samples(vc: VoxelCloud, min_points: int, max_planarity: float) -> tuple
     the ICP's samples) in its scanner's frame (origin at the scanner), each weighted by the surface area
     its returns stand for (module docstring; relative units)."""
     c, n, _ = voxel_planes(vc, min_points, max_planarity, True)
-    if len(c) == 0:
-        return c, n, np.zeros(0)
-    rows = np.searchsorted(vc.keys, pack_keys(voxel_indices(c, vc.voxel_size)))
-    rows = np.clip(rows, 0, len(vc.keys) - 1)
-    counts = np.asarray(vc.counts, float)[rows]
-    r = np.linalg.norm(c, axis=1)
-    sin_g = np.abs(np.einsum("ij,ij->i", n, c)) / np.maximum(r, 1e-12)
-    return c, n, counts * r**2 / np.maximum(sin_g, MIN_SIN_GRAZING)
+    return c, n, area_weights(vc, c, n)
 
 
 def area_freespace_fraction(

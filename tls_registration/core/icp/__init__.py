@@ -80,7 +80,8 @@ arc at L).
 Acceptance tests (``reasons`` in plain words with numbers)
 ---------------------------------------------------------
 rejected: too few planar voxels or correspondences; overlap fraction (matched inliers / all source
-samples) below ``min_overlap``; RMS above the largest of ``max_rms_factor`` x ``noise_m``, the thickness a
+samples) below ``min_overlap`` counted by voxel and by the surface area the samples stand for
+(:func:`~.planes.area_weights`); RMS above the largest of ``max_rms_factor`` x ``noise_m``, the thickness a
 voxel may have as a plane (``voxel_size x sqrt(max_planarity / 6)``) and the RMS thickness of the
 matched planes themselves (:func:`expected_rms`); no convergence; free-space violation (more than
 ``max_freespace_fraction`` of the matched source samples lie closer to the target scanner than its

@@ -99,10 +99,16 @@ def correspondences_reason(n_corr: int, cfg: ICPConfig) -> str | None:
 
 
 def overlap_reason(fit: FinalFit, cfg: ICPConfig) -> str | None:
-    """The overlap fraction (matched inliers / all source samples) below ``min_overlap``."""
-    if fit.overlap < cfg.min_overlap:
+    """The overlap below ``min_overlap`` counted both ways: matched inliers over all source samples, and
+    the surface area they stand for over the source's (:attr:`FinalFit.area_overlap`).  Voxels count a
+    scanner's near surfaces many times over and its far ones (sparse single returns) little; the other
+    scanner sees the source's near field from afar, so two scans that share a long stretch of surface
+    can share few of the source's voxels.  Short of overlap is short by both counts."""
+    area = fit.area_overlap
+    if fit.overlap < cfg.min_overlap and not area >= cfg.min_overlap:
+        by_area = "" if not np.isfinite(area) else f" ({area:.0%} of the surface area they stand for)"
         return (
-            f"overlap too small: {fit.overlap:.0%} of {fit.n_samples} source voxels found a target "
+            f"overlap too small: {fit.overlap:.0%} of {fit.n_samples} source voxels{by_area} found a target "
             f"plane within {fit.dmax:.3f} m (minimum {cfg.min_overlap:.0%})"
         )
     return None

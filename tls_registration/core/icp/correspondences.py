@@ -218,6 +218,7 @@ class FinalFit:
     inl: np.ndarray  # inliers: |z| <= 3 k
     n_samples: int
     dmax: float  # the final correspondence distance (m)
+    area: np.ndarray | None = None  # (n_samples,) the surface area each source sample stands for
 
     @property
     def ok(self) -> np.ndarray:
@@ -231,6 +232,21 @@ class FinalFit:
     def overlap(self) -> float:
         """Matched inliers over all source samples."""
         return float(self.inl.sum()) / max(self.n_samples, 1)
+
+    @property
+    def area_overlap(self) -> float:
+        """The surface area the matched inliers stand for over that of all source samples (the samples'
+        ``area``, :func:`~.planes.area_weights`); nan without the weights.  Counted by voxel, the source's
+        near surfaces dominate (many full voxels per square metre), which the other scanner, set up
+        metres away, sees sparsely: at 50,000 rays two setups 7 m apart in a 2 m corridor share 5 % of the
+        source's voxels and 17 % of the surface they stand for."""
+        if self.area is None or len(self.area) != self.n_samples:
+            return float("nan")
+        tot = float(np.sum(self.area))
+        if not tot > 0.0:
+            return float("nan")
+        matched = np.flatnonzero(self.c.ok)[self.inl]
+        return float(np.sum(self.area[matched])) / tot
 
     @property
     def rms(self) -> float:

@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from .. import parallel
 from ..noise import ScanNoise, estimate_noise
-from ..voxels import VoxelCloud, reduce
+from ..voxels import VoxelCloud, pack_keys, reduce, voxel_indices
 from .config import ICPConfig
 from .freespace import min_range_image
 
@@ -171,6 +171,29 @@ class ReferenceModel:
         return cls(float(voxel_size), fine, coarse, vc.keys, origin, img, int(vc.counts.sum()), noise)
 
 
+#: the grazing-angle floor of the area weight (sin 6 deg): a voxel at a shallower angle counts as at 6 deg
+MIN_SIN_GRAZING = 0.1
+
+
+def area_weights(vc: VoxelCloud, c: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """The surface area the returns of each usable voxel of ``vc`` stand for (centroids ``c``, normals
+    ``n`` of :func:`voxel_planes`, in the scanner's frame), relative units.
+
+    A scanner samples a surface at range r and grazing angle g with a spacing of about ``r dtheta /
+    sqrt(sin g)`` (dtheta its angular step): near surfaces fill every voxel with many returns, far ones
+    leave most voxels empty and hold one return in the others.  Each voxel's returns stand for the area
+    they were shot at, ``count r^2 dtheta^2 / sin g``; dtheta is the same for every voxel of one scan and
+    cancels in a fraction, so the weight is ``count r^2 / max(sin g, MIN_SIN_GRAZING)`` (the floor
+    bounds the weight of a voxel seen at a grazing angle, whose normal is least certain)."""
+    if len(c) == 0:
+        return np.zeros(0)
+    rows = np.clip(np.searchsorted(vc.keys, pack_keys(voxel_indices(c, vc.voxel_size))), 0, len(vc.keys) - 1)
+    counts = np.asarray(vc.counts, float)[rows]
+    r = np.linalg.norm(c, axis=1)
+    sin_g = np.abs(np.einsum("ij,ij->i", n, c)) / np.maximum(r, 1e-12)
+    return counts * r**2 / np.maximum(sin_g, MIN_SIN_GRAZING)
+
+
 @dataclass
 class Samples:
     """The source samples (the centroids of its usable voxels), in the source frame."""
@@ -179,17 +202,19 @@ class Samples:
     n: np.ndarray  # (n, 3) source-frame normals
     s: np.ndarray | None = None  # (n,) sigma of each sample along its normal (m)
     spread: np.ndarray | None = None  # (n,) the sample plane's own thickness sqrt(lambda_min) (m)
+    area: np.ndarray | None = None  # (n,) the surface area each sample's returns stand for (area_weights)
     nn: dict = field(default_factory=dict, repr=False)  # id(plane level) -> its NearestCache
 
 
 def source_samples(vc: VoxelCloud, min_points: int, max_planarity: float, max_n: int, rng, parent: bool) -> Samples:
     """The samples of a source cloud: its usable voxels (:func:`voxel_planes`), at most ``max_n`` of them
-    by normal-space sampling (:func:`normal_space_sample`, drawing from ``rng``)."""
+    by normal-space sampling (:func:`normal_space_sample`, drawing from ``rng``), each with the surface
+    area it stands for (:func:`area_weights`: the overlap test counts area as well as voxels)."""
     c, n, sg, sp = voxel_planes(vc, min_points, max_planarity, parent, spread=True)
     if max_n and len(c) > max_n:
         idx = normal_space_sample(n, max_n, rng)
         c, n, sg, sp = c[idx], n[idx], sg[idx], sp[idx]
-    return Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg, spread=sp)
+    return Samples(np.ascontiguousarray(c), np.ascontiguousarray(n), sg, spread=sp, area=area_weights(vc, c, n))
 
 
 def coarse_source_planes(vc_coarse: VoxelCloud, cfg: ICPConfig) -> tuple[np.ndarray, ...]:

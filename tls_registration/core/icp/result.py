@@ -14,7 +14,8 @@ class RegistrationResult:
     T: 4x4 ``T_target_source`` (x_target = T x_source).  covariance: 6x6 (x, y, z, rx, ry, rz; m, rad)
     parent-frame perturbation in the target frame.  status: 'accepted' | 'flagged' | 'rejected'
     (accepted is False only for 'rejected').  reasons: plain-words findings with numbers.
-    overlap_fraction: matched / all source samples.  rms_m: RMS point-to-plane residual of the
+    overlap_fraction: matched / all source samples; area_overlap_fraction: the same weighted by the surface
+    area each sample stands for (nan when not known).  rms_m: RMS point-to-plane residual of the
     matched samples (voxel centroids).  information_eigenvalues: of the scaled information matrix
     (1/m^2, rotations as arc at lever_arm_m).  weak_directions: dicts with axis, kind, sigma (m or
     rad), sigma_metric_m, text.  covariance_textbook: ``s0^2 H^-1`` of the data.  inflation: see the
@@ -28,6 +29,7 @@ class RegistrationResult:
     status: str
     reasons: list[str] = field(default_factory=list)
     overlap_fraction: float = 0.0
+    area_overlap_fraction: float = float("nan")
     n_correspondences: int = 0
     n_samples: int = 0
     rms_m: float = float("nan")

@@ -156,4 +156,5 @@ def final_fit(S: Samples, L: PlaneLevel, T: np.ndarray, dmax: float, cfg: ICPCon
     dirs: list = []
     H, _, J = normal_equations(c, min_support=cfg.min_support_solve, dirs=dirs)
     ok = c.ok
-    return FinalFit(c, H, J, dirs, c.r[ok], c.w[ok], np.abs(c.z[ok]) <= 3.0 * c.k, len(S.p), float(dmax))
+    inl = np.abs(c.z[ok]) <= 3.0 * c.k
+    return FinalFit(c, H, J, dirs, c.r[ok], c.w[ok], inl, len(S.p), float(dmax), S.area)
