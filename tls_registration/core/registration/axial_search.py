@@ -87,6 +87,8 @@ class AxialSearch:
                 ax["notes"].append(f"axial search: {'; '.join(steps + [desc])}: {fail}")
                 if rnd == 0 and prof is not None and fail.startswith("comparable peaks"):
                     _cover_peaks(res, u, prof)
+                elif rnd == 0 and prof is not None and fail.startswith("no peak"):
+                    _cover_unsupported(res, u, T_init, cov, prof)
                 elif rnd == 0 and fail.startswith("the result is at its peak"):
                     # the profile resolves offsets to its vote half-width h: the votes within +-h of an
                     # offset are one peak; the data sigma of a weak direction is no finer than that
@@ -262,6 +264,31 @@ def _cover_offset(res: icp.RegistrationResult, d: np.ndarray, what: str) -> None
     res.reasons = list(res.reasons) + [
         f"covariance along {np.round(u, 2).tolist()} widened from {s_old * 1e3:.0f} to {reach * 1e3:.0f} mm: {what}"
     ]
+
+
+def _cover_unsupported(res: icp.RegistrationResult, u: np.ndarray, T_init: np.ndarray, cov: np.ndarray, prof) -> None:
+    """No source plane facing the weak direction ``u`` meets a target plane at any offset within the
+    prior's 3 sigma (fewer votes than the solver needs to move along a direction at all): the data do not
+    determine the result along u.  What the ICP states there comes from the planes parallel to u (the long
+    walls, floor and ceiling of a corridor: their normal noise, their voxel centroids shifting with the
+    sampling pattern) and from a few odd planes, and where it stopped along u is where they left it - the
+    corridor at 50,000 rays: 50 mm from the truth with a stated 4 mm, started at the truth.  The result
+    keeps its pose, and its covariance along u widens to what is known there: the start's sigma along u and
+    the result's distance from the start along u (1 sigma at least their root sum square)."""
+    C0 = np.asarray(cov, float)[:3, :3]
+    s_p = float(np.sqrt(max(u @ C0 @ u, 0.0))) if np.all(np.isfinite(C0)) else float("inf")
+    off = float((res.T[:3, 3] - np.asarray(T_init, float)[:3, 3]) @ u)
+    reach = float(np.hypot(s_p, off))
+    s_old = float(np.sqrt(max(u @ np.asarray(res.covariance, float)[:3, :3] @ u, 0.0)))
+    if not np.isfinite(reach) or s_old >= 0.9 * reach:
+        return  # (already about as wide: the prior holds the direction in the ICP's own covariance)
+    votes = "no votes" if prof.peak_score == 0 else f"at most {prof.peak_score} votes"
+    _cover_offset(
+        res,
+        reach * u,
+        f"no plane facing it supports an offset there ({votes} within the prior's 3 sigma): the data do not "
+        f"determine it; the start's sigma along it {s_p * 1e3:.0f} mm and the result {off * 1e3:+.0f} mm from it",
+    )
 
 
 def _cover_peaks(res: icp.RegistrationResult, u: np.ndarray, prof) -> None:
