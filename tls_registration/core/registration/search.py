@@ -66,6 +66,8 @@ class PriorSearch(AxialSearch):
            free-space test rejects it.  Restarts leave the prior out of the solution (along a direction
            the data do not yet determine it would pull the run back to the prior's value) but keep its
            chi-square test (``T_prior``); each gets the axial search too.
+        4. The fine ICP alone from the prior (:meth:`_fine_alone_from_prior`): the coarse stage may have
+           walked off from a good start.
 
         The axial search costs one k-d tree query of the facing samples per offset; a fine ICP runs
         only from a distinct peak.
@@ -107,7 +109,13 @@ class PriorSearch(AxialSearch):
             if r3 is not None:
                 return r3
         r2 = self._restarts(fine, model, res, T_init, cfg, cov, img, ax)
-        return r2 if r2 is not None else self._noted(res, ax)
+        if r2 is not None:
+            return r2
+        r_f = self._fine_alone_from_prior(fine, model, T_init, cfg, cov, img, ax)
+        if r_f is not None:
+            r_f.reasons = list(r_f.reasons) + ["from the prior: " + ", ".join(res.reasons)]
+            return self._noted(r_f, ax)
+        return self._noted(res, ax)
 
     def _despite_prior(
         self,
@@ -191,6 +199,40 @@ class PriorSearch(AxialSearch):
                 "the prior itself (the weak direction of the ICP from it)",
             )
         return r_ax
+
+    def _fine_alone_from_prior(
+        self,
+        fine: VoxelCloud,
+        model: icp.ReferenceModel,
+        T_init: np.ndarray,
+        cfg: icp.ICPConfig,
+        cov: np.ndarray,
+        img: list,
+        ax: dict,
+    ) -> icp.RegistrationResult | None:
+        """Step 4 of :meth:`_from_prior`, when nothing else was accepted: the fine ICP alone from the
+        prior (no coarse stage, its first correspondence distance the coarse stage's reach,
+        :func:`.basin_check.fine_alone`; the prior as in the first run), with the reverse free-space test
+        and the axial search on its result.  The coarse stage decides the basin, and where the scans share
+        little it can walk off from a good start (:mod:`.basin_check`): in a featureless corridor at 50,000
+        rays the coarse planes turned the scan by 13.5 deg from a prior 1 cm and 0.08 deg from the truth
+        (rejected: free-space conflict), while the fine ICP alone from the same start ended 9 mm from the
+        truth (sigma along the corridor axis the prior's).  Its result must pass every test of the ICP,
+        the prior's included; None when it does not, or when there is no coarse stage to leave out."""
+        if cfg.coarse_factor <= 0:
+            return None
+        c_f = basin_check.fine_alone(cfg)
+        r = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, c_f, prior_cov=cov), c_f, img)
+        r_ax = self._axial(fine, model, r, T_init, cov, cfg, img, ax, "the fine ICP alone from the prior")
+        if r_ax is not None:
+            return r_ax
+        if not r.accepted:
+            ax["notes"].append("the fine ICP alone from the prior (no coarse stage): " + ", ".join(r.reasons[:2]))
+            return None
+        r.reasons = ["from the fine ICP alone from the prior (no coarse stage: the coarse stage walked off)"] + list(
+            r.reasons
+        )
+        return r
 
     def _windowed_global(
         self,
