@@ -320,8 +320,13 @@ def _ambiguity(
 
 
 #: the rejections a twin of the symmetry test may have and still fit: too little overlap is no conflict (a
-#: twin farther from the target scanner meets only its sparse far field); anything else refutes the twin
-TWIN_SPARSE_ONLY = ("overlap too small",)
+#: twin farther from the target scanner meets only its sparse far field), nor is a weakly determined
+#: direction (the rule for a result without a prior: the sparse far field that the overlap counted by area
+#: lets through holds roll and pitch loosely); anything else refutes the twin
+TWIN_SPARSE_ONLY = (
+    "overlap too small",
+    "rejected: a registration found without a prior must determine every direction",
+)
 #: ... and its overlap must be at least this fraction of the result's (a twin that lands beyond the scene
 #: has no conflict either, nor anything to fit)
 TWIN_MIN_OVERLAP_RATIO = 0.15
