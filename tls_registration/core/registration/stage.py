@@ -256,6 +256,7 @@ class RegistrationStage(PriorSearch):
                 return out
         else:
             starts = self._register_chosen(index, fine, chosen, T_prior, prior_cov, relative, out)
+            self._spare_area_overlaps(out)
             if not out.accepted:
                 self._prior_as_evidence(fine, out, starts)
             if not out.accepted:
@@ -381,6 +382,27 @@ class RegistrationStage(PriorSearch):
             out.pairs.append(PairwiseRegistration(a, index, res, kind, cfg.noise_m, note))
             starts[a] = (T_init, cov_rel, cfg)
         return starts
+
+    def _spare_area_overlaps(self, out: RegistrationOutcome) -> None:
+        """A pair the ICP accepted although too few of the source's voxels found a target plane - its
+        overlap passed by the surface area they stand for (core/icp/acceptance.py ``overlap_reason``) - is the
+        weakest evidence a registration gives: it rests on the sparse far field of one scan.  It is what
+        connects a corridor's setups at 50,000 rays, but where the scan has ``min_accepted`` registrations
+        whose overlap passes by voxel count it adds little and can pull the network: two_rooms' scan_0001 ->
+        scan_0005 (5 % of the voxels, 0.75 mm off at 2.3 sigma) made data snooping remove a correct
+        registration (scan_0003 -> scan_0005, |w| 3.19 -> 3.40).  There it is rejected with that reason."""
+        full = [p for p in out.accepted if p.result.overlap_fraction >= self.config.min_overlap]
+        if len(full) < self.min_accepted:
+            return
+        for p in out.pairs:
+            r = p.result
+            if r.accepted and r.overlap_fraction < self.config.min_overlap:
+                r.accepted, r.status = False, "rejected"
+                r.reasons = [
+                    f"not needed: its overlap passed only by area ({r.overlap_fraction:.0%} of the source voxels, "
+                    f"{r.area_overlap_fraction:.0%} of the surface they stand for), and {len(full)} registrations "
+                    "of this scan pass it by voxel count"
+                ] + list(r.reasons)
 
     def _prior_as_evidence(self, fine: VoxelCloud, out: RegistrationOutcome, starts: dict) -> None:
         """The prior is evidence, not a veto.  Every pair rejected *by the prior's test* is re-run without
