@@ -387,12 +387,14 @@ class RegistrationStage(PriorSearch):
         """A pair the ICP accepted although too few of the source's voxels found a target plane - its
         overlap passed by the surface area they stand for (core/icp/acceptance.py ``overlap_reason``) - is the
         weakest evidence a registration gives: it rests on the sparse far field of one scan.  It is what
-        connects a corridor's setups at 50,000 rays, but where the scan has ``min_accepted`` registrations
-        whose overlap passes by voxel count it adds little and can pull the network: two_rooms' scan_0001 ->
-        scan_0005 (5 % of the voxels, 0.75 mm off at 2.3 sigma) made data snooping remove a correct
-        registration (scan_0003 -> scan_0005, |w| 3.19 -> 3.40).  There it is rejected with that reason."""
+        connects a corridor's setups at 50,000 rays, but where a registration whose overlap passes by voxel
+        count connects the scan it adds little and can pull the network: two_rooms' scan_0001 -> scan_0005
+        (5 % of the voxels, 0.75 mm off at 2.3 sigma) made data snooping remove a correct registration
+        (scan_0003 -> scan_0005, |w| 3.19 -> 3.40), and scan_0000 -> scan_0002 (9 %, 0.46 mm off) alone
+        still pushed it to 3.30.  So it is the fallback: rejected with that reason where the scan has a
+        registration that passes by voxel count."""
         full = [p for p in out.accepted if p.result.overlap_fraction >= self.config.min_overlap]
-        if len(full) < self.min_accepted:
+        if not full:
             return
         for p in out.pairs:
             r = p.result
@@ -400,7 +402,7 @@ class RegistrationStage(PriorSearch):
                 r.accepted, r.status = False, "rejected"
                 r.reasons = [
                     f"not needed: its overlap passed only by area ({r.overlap_fraction:.0%} of the source voxels, "
-                    f"{r.area_overlap_fraction:.0%} of the surface they stand for), and {len(full)} registrations "
+                    f"{r.area_overlap_fraction:.0%} of the surface they stand for), and {len(full)} registration(s) "
                     "of this scan pass it by voxel count"
                 ] + list(r.reasons)
 
