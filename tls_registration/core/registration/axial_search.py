@@ -56,6 +56,8 @@ class AxialSearch:
             return None
         step = self.axial_step_m
         T, cur, steps = res.T, res, []
+        # what this search leaves open at res's pose, for a later run that ends there (not searched again)
+        opened = ax.setdefault("open", {}).setdefault(len(ax["searched"]) - 1, [])
         for rnd in range(3):
             prof, desc, fail = self._axial_profile(fine, model, T, u, T_init, cov, cfg, ax)
             if rnd == 0:
@@ -86,9 +88,9 @@ class AxialSearch:
             if fail is not None:
                 ax["notes"].append(f"axial search: {'; '.join(steps + [desc])}: {fail}")
                 if rnd == 0 and prof is not None and fail.startswith("comparable peaks"):
-                    _cover_peaks(res, u, prof)
+                    _cover_peaks(res, u, prof, opened)
                 elif rnd == 0 and prof is not None and fail.startswith("no peak"):
-                    _cover_unsupported(res, u, T_init, cov, prof)
+                    _cover_unsupported(res, u, T_init, cov, prof, opened)
                 elif rnd == 0 and fail.startswith("the result is at its peak"):
                     # the profile resolves offsets to its vote half-width h: the votes within +-h of an
                     # offset are one peak; the data sigma of a weak direction is no finer than that
@@ -97,6 +99,7 @@ class AxialSearch:
                         u * prof.h,
                         f"the axial search along it resolves offsets no finer than its vote half-width "
                         f"{prof.h * 1e3:.0f} mm",
+                        opened,
                     )
                 return None
             r2, v_max, fail, text = self._fine_from_peak(fine, model, T, u, prof.peak, T_init, cov, cfg, img)
@@ -108,6 +111,7 @@ class AxialSearch:
                         res,
                         T[:3, 3] + prof.peak * u - res.T[:3, 3],
                         "a distinct peak there that the data can neither confirm nor rule out: either may be right",
+                        opened,
                     )
                 return None
             T, cur = r2.T, r2
@@ -132,13 +136,18 @@ class AxialSearch:
         u = np.asarray(w["axis"], float)
         u = u / np.linalg.norm(u)
         step = self.axial_step_m
-        for T_s, u_s in ax["searched"]:
+        for k, (T_s, u_s) in enumerate(ax["searched"]):
             d = delta(T_s, res.T)
             if (
                 abs(float(u @ u_s)) > 0.99
                 and np.linalg.norm(d[:3] - (d[:3] @ u) * u) <= step
                 and np.degrees(np.linalg.norm(d[3:])) <= 0.02
             ):
+                # not searched again, but what that search left open stays open: the fine ICP alone from
+                # the prior ended where the rejected ICP from the prior had (random_7 courtyard, 217 mm off
+                # along y) and said 21 mm, where that search had found a distinct peak at the truth
+                for p, what in ax.get("open", {}).get(k, []):
+                    _cover_offset(res, p - res.T[:3, 3], what + " (found by the search of an earlier run there)")
                 return None
         ax["searched"].append((res.T.copy(), u))
         return u
@@ -244,13 +253,17 @@ class AxialSearch:
 UNRESOLVED = ("does not determine its translation", "its rotation is weakly determined", "moved ")
 
 
-def _cover_offset(res: icp.RegistrationResult, d: np.ndarray, what: str) -> None:
+def _cover_offset(res: icp.RegistrationResult, d: np.ndarray, what: str, opened: list | None = None) -> None:
     """The result's covariance along ``d`` (m, target frame) widened to at least |d| (1 sigma), its pose
     kept, with ``what`` as the reason: a distinct peak along a weak direction that the fine ICP from it
     could neither confirm nor refute (it converged, but does not determine its translation to a third of
     the search step), or the search's own resolution (its vote half-width) when the result sits at its
     peak.  The data sigma of a weakly determined direction (10 mm) says how the residuals curve near the
-    result, not how far off along that direction the ICP stopped (68 mm in issue 23's courtyard)."""
+    result, not how far off along that direction the ICP stopped (68 mm in issue 23's courtyard).
+    ``opened`` (a list) receives the point left open, ``(res's position + d, what)``, whatever ``res``'s
+    status: a later accepted run at the same pose is covered by it (:meth:`AxialSearch._axial_direction`)."""
+    if opened is not None and res.T is not None:
+        opened.append((np.asarray(res.T, float)[:3, 3] + np.asarray(d, float), what))
     reach = float(np.linalg.norm(d))
     if not res.accepted or reach <= 0.0 or not np.all(np.isfinite(res.covariance)):
         return
@@ -266,7 +279,9 @@ def _cover_offset(res: icp.RegistrationResult, d: np.ndarray, what: str) -> None
     ]
 
 
-def _cover_unsupported(res: icp.RegistrationResult, u: np.ndarray, T_init: np.ndarray, cov: np.ndarray, prof) -> None:
+def _cover_unsupported(
+    res: icp.RegistrationResult, u: np.ndarray, T_init: np.ndarray, cov: np.ndarray, prof, opened: list | None = None
+) -> None:
     """No source plane facing the weak direction ``u`` meets a target plane at any offset within the
     prior's 3 sigma (fewer votes than the solver needs to move along a direction at all): the data do not
     determine the result along u.  What the ICP states there comes from the planes parallel to u (the long
@@ -280,24 +295,27 @@ def _cover_unsupported(res: icp.RegistrationResult, u: np.ndarray, T_init: np.nd
     off = float((res.T[:3, 3] - np.asarray(T_init, float)[:3, 3]) @ u)
     reach = float(np.hypot(s_p, off))
     s_old = float(np.sqrt(max(u @ np.asarray(res.covariance, float)[:3, :3] @ u, 0.0)))
-    if not np.isfinite(reach) or s_old >= 0.9 * reach:
-        return  # (already about as wide: the prior holds the direction in the ICP's own covariance)
+    if not np.isfinite(reach):
+        return
     votes = "no votes" if prof.peak_score == 0 else f"at most {prof.peak_score} votes"
-    _cover_offset(
-        res,
-        reach * u,
+    what = (
         f"no plane facing it supports an offset there ({votes} within the prior's 3 sigma): the data do not "
-        f"determine it; the start's sigma along it {s_p * 1e3:.0f} mm and the result {off * 1e3:+.0f} mm from it",
+        f"determine it; the start's sigma along it {s_p * 1e3:.0f} mm and the result {off * 1e3:+.0f} mm from it"
     )
+    if opened is not None:
+        opened.append((np.asarray(res.T, float)[:3, 3] + reach * u, what))
+    if s_old >= 0.9 * reach:
+        return  # (already about as wide: the prior holds the direction in the ICP's own covariance)
+    _cover_offset(res, reach * u, what)
 
 
-def _cover_peaks(res: icp.RegistrationResult, u: np.ndarray, prof) -> None:
+def _cover_peaks(res: icp.RegistrationResult, u: np.ndarray, prof, opened: list | None = None) -> None:
     """Comparable peaks along ``u`` (a repetitive structure: the data cannot tell which is right): the
     result keeps its pose, but its covariance along u widens to cover the farther of the two peaks
     (offsets from the result), so that a flag says "placed, with a covariance that covers its possible
     error" - not 35 mm at a pose 457 mm off the truth."""
     reach = max(abs(float(prof.peak)), abs(float(prof.second)))
-    _cover_offset(res, reach * u, "comparable peaks there (a repetitive structure), either may be right")
+    _cover_offset(res, reach * u, "comparable peaks there (a repetitive structure), either may be right", opened)
 
 
 def cover_both(res: icp.RegistrationResult, other: icp.RegistrationResult) -> None:
