@@ -116,6 +116,8 @@ def prior_values(prior) -> dict:
     v = {"project_frame": getattr(prior, "frame", "first_scan")}
     if getattr(prior, "roll_pitch_measured", None) is not None:
         v["roll_pitch_measured"] = "true" if prior.roll_pitch_measured else "false"
+    if getattr(prior, "absolute", False):
+        v["prior_absolute"] = "true"  # a manual prior: its error against the plan's frame (Prior.absolute)
     g, C = getattr(prior, "gnss_enu", None), getattr(prior, "gnss_cov", None)
     if g is not None and C is not None:
         v["gnss_enu_m"] = " ".join(f"{x:.6f}" for x in np.asarray(g, float).ravel())
@@ -135,6 +137,7 @@ def prior_from_values(T: np.ndarray, C: np.ndarray, values: dict | None):
         covariance=np.asarray(C, float),
         frame=v.get("project_frame", "first_scan"),
         roll_pitch_measured={"true": True, "false": False}.get(v.get("roll_pitch_measured")),
+        absolute=v.get("prior_absolute") == "true",
     )
     try:
         if "gnss_enu_m" in v and "gnss_cov_m2" in v:

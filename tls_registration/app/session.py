@@ -219,7 +219,13 @@ class Session:
         # registration
         self.registration.add_scan(scan.index, res.reduced, res.noise)
         self.centroids[scan.index] = res.reduced.centroids
-        self.network.add_scan(scan.index, scan.stamp_ns, prior.T_project_scan, prior.covariance)
+        self.network.add_scan(
+            scan.index,
+            scan.stamp_ns,
+            prior.T_project_scan,
+            prior.covariance,
+            absolute=getattr(prior, "absolute", False),
+        )
         t0, c0 = time.perf_counter(), time.process_time()
         try:
             outcome = self.registration.register(scan.index, prior.T_project_scan, prior.covariance, relative_of(prior))

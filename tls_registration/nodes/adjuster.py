@@ -115,7 +115,8 @@ class BlockAdjusterNode(TlsNode):
         self.rejoin.note()
         index, stamp, T, C = read_prior(m)
         self.priors[index] = (stamp, T, C)
-        self.session.network.add_scan(index, stamp, T, C)
+        absolute = self.prior_values.get(index, {}).get("prior_absolute") == "true"
+        self.session.network.add_scan(index, stamp, T, C, absolute=absolute)
         self.dirty = True
 
     def on_scan(self, m):
@@ -154,6 +155,9 @@ class BlockAdjusterNode(TlsNode):
                 continue
             if stage == "prealignment" and "project_frame" in v:
                 self.prior_values[scan_index(name)] = dict(v)
+                s = self.session.network.scans.get(scan_index(name))
+                if s is not None:  # a manual prior: absolute (app/priors.py prior_values)
+                    s.prior_absolute = v.get("prior_absolute") == "true"
             if name.startswith("registration "):
                 self.records[name] = rec
                 b = registration_ends(name)[1]

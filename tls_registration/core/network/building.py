@@ -20,9 +20,11 @@ class NetworkBuilding:
     ``offset_key``/``offset_sigma_rad``, ``common_key``/``common_sigma_rad``, ``max_incl_sigma_deg`` and
     ``not_levelled``."""
 
-    def add_scan(self, index: int, stamp_ns: int, prior_T=None, prior_cov=None) -> ScanState:
+    def add_scan(self, index: int, stamp_ns: int, prior_T=None, prior_cov=None, absolute: bool = False) -> ScanState:
+        """A scan and its prior; ``absolute``: the prior's error is against the frame the manual priors are
+        given in, not the project frame (``Prior.absolute``; see by_prior.against_project_frame)."""
         s = self.scans.setdefault(index, ScanState(index, stamp_ns))
-        s.prior_T, s.prior_cov = prior_T, prior_cov
+        s.prior_T, s.prior_cov, s.prior_absolute = prior_T, prior_cov, bool(absolute)
         return s
 
     def fail_scan(self, index: int, stamp_ns: int, reason: str):

@@ -1,5 +1,12 @@
 """Scans placed by prior: a scan not connected to the datum keeps a place - its own prior, or its component's
-pose held at the component's pivot prior with that prior's covariance propagated - flagged with the reason."""
+pose held at the component's pivot prior with that prior's covariance propagated - flagged with the reason.
+
+Which frame a prior's error is against decides its covariance in the project frame
+(:func:`against_project_frame`): a prior the prealignment filter carried in the project frame (from the
+first scan, which defines that frame with no error, or from registered poses fed back) is there already;
+an *absolute* prior (``Prior.absolute``: the crew's manual prior, given on a plan) has its error against
+the plan's frame, while a first-scan project frame is where the datum scan's own prior put it - off the
+plan by that prior's error, which reaches the placed scan over the lever arm."""
 
 from __future__ import annotations
 
@@ -76,6 +83,27 @@ def prior_inflated(C, regs) -> tuple[np.ndarray | None, str]:
         f"; the prior's covariance scaled by {k:.1f} (its registrations found it off: chi-square up to "
         f"{max(x):.0f} > {PRIOR_GATE:.1f})"
     )
+
+
+def against_project_frame(C, T, P_datum, T_datum, levelled: bool = True) -> tuple[np.ndarray | None, float]:
+    """The covariance of an absolute prior (``C`` at pose ``T``, its error against the frame the priors are
+    given in) against a project frame defined by the datum scan held at its own absolute prior (``T_datum``,
+    covariance ``P_datum``): the placed scan's error there is ``e - K e_datum`` (the frame is off by the
+    datum prior's error ``e_datum``; its rotation error moves the scan by the lever arm), the two priors
+    independent (a manual prior overrides the filter, uncorrelated with the rest), so
+    ``C + K P_datum K^T`` (:func:`propagated`).  ``levelled`` (datum 'levelled'): the frame is held at the
+    datum's position and heading only - its roll and pitch are the inclinometers', as every scan's - so
+    the datum prior's roll and pitch rows are left out.  (C, the added position sigma in m)."""
+    if C is None or P_datum is None or T_datum is None:
+        return C, 0.0
+    P = np.array(P_datum, float)
+    if P.shape != (6, 6) or not np.all(np.isfinite(P)):
+        return C, 0.0
+    if levelled:
+        P[3:5, :] = 0.0
+        P[:, 3:5] = 0.0
+    C_new = propagated(P, T_datum, T, np.asarray(C, float))
+    return C_new, math.sqrt(max(float(np.trace(C_new[:3, :3] - np.asarray(C, float)[:3, :3])), 0.0))
 
 
 def propagated(P_pivot, T_pivot, T, C_internal) -> np.ndarray | None:

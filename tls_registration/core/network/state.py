@@ -27,6 +27,9 @@ class ScanState:
     notes: list[str] = field(default_factory=list)
     stage_failed: bool = False  # failed by ingest / prealignment / ICP: final; else recomputed per solve
     placed_by: str = ""  # 'prior': not connected to the datum, placed by its (or its component's) prior
+    # the prior is absolute (a manual prior: its error against the plan's frame, not the project frame's;
+    # by_prior.against_project_frame)
+    prior_absolute: bool = False
 
     @property
     def id(self) -> str:

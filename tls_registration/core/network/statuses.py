@@ -10,7 +10,7 @@ import numpy as np
 from ..adjustment import RHO_MGON
 from ..adjustment.reliability import removal_effect
 from ..scan import scan_id
-from .by_prior import place_by_prior, prior_inflated, propagated, usable_prior
+from .by_prior import against_project_frame, place_by_prior, prior_inflated, propagated, usable_prior
 from .records import evidence_text
 from .state import AdjustmentOutcome, RegistrationState, ScanState
 
@@ -168,7 +168,33 @@ class NetworkStatuses:
                 else "no registration of this scan was accepted"
             ) + ("; " + s.notes[0] if s.notes else "")
             C, note = prior_inflated(s.prior_cov, regs_of.get(s.index, ()))
-            place_by_prior(s, why + note, s.prior_T, C)
+            C, frame_note = self._in_project_frame(s, C)
+            place_by_prior(s, why + note + frame_note, s.prior_T, C)
+
+    def _in_project_frame(self, s: ScanState, C) -> tuple[np.ndarray | None, str]:
+        """The covariance ``C`` of scan ``s``'s prior against the project frame, and a note for the reason.
+        An absolute prior (a manual one) in a first-scan project frame whose datum is held at its own prior
+        (datum 'levelled' or 'first'): the datum prior's error carried over the lever arm is added
+        (by_prior.against_project_frame).  A prior the filter carried in the project frame, or an ENU
+        project frame (held by GNSS and control, not by one prior): ``C`` as it is."""
+        d = self.scans.get(self.datum_scan) if self.datum_scan is not None else None
+        if (
+            not s.prior_absolute
+            or d is None
+            or d is s
+            or self.frame != "first_scan"
+            or self.ba.datum not in ("levelled", "first")
+            or s.prior_T is None
+        ):
+            return C, ""
+        T_d = d.T if d.T is not None else d.prior_T
+        C2, add_m = against_project_frame(C, s.prior_T, d.prior_cov, T_d, levelled=self.ba.datum == "levelled")
+        if add_m < 1e-3:
+            return C2, ""
+        return C2, (
+            f"; {d.id}'s prior error added ({1e3 * add_m:.0f} mm here): this prior and the datum's are absolute "
+            f"(manual), and the project frame is where {d.id}'s prior put it"
+        )
 
     def _placed_scan(self, s: ScanState, out: AdjustmentOutcome, regs_of: dict) -> None:
         """A scan the adjustment placed: its pose and stationing accuracy, and its status from the quality
@@ -191,7 +217,8 @@ class NetworkStatuses:
                 f"; its component of {n} scans is held at the prior of {pivot.id}" if pivot is not s else ""
             )
             P, note = prior_inflated(pivot.prior_cov, regs_of.get(pivot.index, ()))
-            place_by_prior(s, why + note, s.T, propagated(P, pivot.prior_T, s.T, C))
+            P, frame_note = self._in_project_frame(pivot, P)
+            place_by_prior(s, why + note + frame_note, s.T, propagated(P, pivot.prior_T, s.T, C))
             return
         notes = self._scan_notes(s, out, regs_of)
         if s.index == self.datum_scan:

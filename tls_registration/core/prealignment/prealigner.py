@@ -145,6 +145,7 @@ class Prealigner:
         rec.manual = (T, C)
         if rec.state is not None:
             self._kf.pose_override(rec.state, T, C)
+            rec.state.absolute = True
             rec.prior = make_prior(self.cfg, rec.index, rec.start_ns, rec.state, ["manual"], ["manual prealignment"])
             self._invalidate_after(rec)
 
@@ -244,6 +245,7 @@ class Prealigner:
         prior_state = st.copy()
         if rec.manual is not None:
             self._kf.pose_override(prior_state, *rec.manual)
+            prior_state.absolute = True
             sources.append("manual")
             notes.append("manual prealignment overrides the sensors")
         rec.prior = make_prior(self.cfg, rec.index, rec.start_ns, prior_state, sources, notes)
@@ -259,6 +261,7 @@ class Prealigner:
             reset = pose_measurement(
                 self._kf, prior_state, *rec.registered, incl_var=incl, reset_prob=self.cfg.registered_reset_prob
             )
+            prior_state.absolute = False  # later priors carried from the registered pose: the project frame
             if reset and reset not in rec.reset_notes:
                 rec.reset_notes.append(reset)
                 self._pending_notes.append(f"scan {rec.index}: {reset}")

@@ -54,6 +54,11 @@ class Prior:
     # this setup, and its sigma (rad); None before a compass or GNSS gave it.  In the ENU frame 0 exactly.
     psi: float | None = None
     psi_sigma: float | None = None
+    # absolute: the pose is the crew's manual prior (given on a plan, independent of the other priors) or
+    # carried from one by the sensors since the last registered pose: its error is against the plan's frame,
+    # not the project frame, which in a first-scan frame is where the datum scan's own prior put it
+    # (core/network/by_prior.py against_project_frame)
+    absolute: bool = False
 
     @property
     def sigma(self) -> np.ndarray:
@@ -101,6 +106,7 @@ def make_prior(cfg: PrealignmentConfig, index: int, stamp_ns: int, st: FilterSta
         floored=floored,
         psi=float(st.psi) if st.psi_init else None,
         psi_sigma=float(np.sqrt(max(st.P[IPSI, IPSI], 0.0))) if st.psi_init else None,
+        absolute=bool(st.absolute),
     )
 
 

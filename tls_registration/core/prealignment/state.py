@@ -73,6 +73,9 @@ class FilterState:
     # largest inflation a failed innovation test of its arrival applied (1: none)
     carry_s: float = 0.0
     inflation: float = 1.0
+    # the pose is the crew's manual prior, or carried from one: its error against the plan's frame, not the
+    # project frame (the first scan's, or a registered pose's); Prior.absolute
+    absolute: bool = False
 
     def copy(self) -> FilterState:
         return copy.deepcopy(self)
