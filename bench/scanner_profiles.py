@@ -276,6 +276,8 @@ def run_one(k: int, scene_name: str, a, out: Path) -> dict:
                     "err_deg": float(np.degrees(np.linalg.norm(d[3:]))),
                     "sigma_mm": 1000 * float(np.sqrt(np.trace(C[:3, :3]))),
                     "nees": _nees(d, C),
+                    # the largest error over the 6 axes in its own stated sigma (confidently wrong above 5)
+                    "z": float(np.max(np.abs(d) / np.sqrt(np.maximum(np.diag(C), 1e-30)))),
                     "wrong": _wrong(d, C),
                 }
             )
