@@ -26,6 +26,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from . import heap
+
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 REPO = Path(__file__).resolve().parent.parent
@@ -518,6 +520,7 @@ def main(argv=None) -> int:
     _add_config_parser(sub)
     _add_recover_parser(sub)
     a = ap.parse_args(argv)
+    heap.configure()
     try:
         return a.fn(a)
     except (FileNotFoundError, ValueError) as e:  # bad input: the message names the file, item or parameter

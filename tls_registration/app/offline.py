@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from .. import heap
 from ..core.chunks import ChunkAssembler, ChunkError, ChunkFailure, parse_chunk_frame
 from ..core.scan import PLACED, status_record
 from ..core.stamps import StampCheck
@@ -174,6 +175,7 @@ def _run(session: Session, reader: BagReader, w: BagWriter, bar: tqdm | None) ->
                 outs = _points(session, assembler, msg, m.log_time_ns, stamps, waiting)
             for o in outs:
                 w.write_msg(o.topic, o.msgtype, o.msg, m.log_time_ns)
+            heap.release()  # between scans: the scan's freed temporaries back to the system (tls_registration/heap.py)
             if session.sensors.checks.version != reported:  # samples rejected since the last scan
                 reported = session.sensors.checks.version
                 o = _input_status(session.sensors.checks.lines(), m.log_time_ns)

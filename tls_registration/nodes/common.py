@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
+from .. import heap  # noqa: E402
 from ..io import messages as M  # noqa: E402
 from ..io.qos import SCAN_POSES_KEPT, STATUS_KEPT, TARGETS_KEPT  # noqa: E402, F401  (the kept depths, shared with the bags)
 
@@ -172,6 +173,10 @@ class TlsNode(Node):
         return self.get_parameter(name).value
 
 
+#: a node returns its heap's free memory to the system at most this often (tls_registration/heap.py)
+RELEASE_EVERY_S = 10.0
+
+
 def run(node_factory: Callable[[], Node], args=None) -> int:
     """main() of a node: init, spin, and a clean exit (code 0) on Ctrl-C / SIGINT / SIGTERM / SIGHUP.
 
@@ -188,6 +193,7 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
     from . import STOP as stop  # set by our SIGINT/SIGTERM/SIGHUP handlers (installed at package import)
 
     install_stop_handlers()
+    heap.configure()
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = SingleThreadedExecutor()
@@ -200,6 +206,7 @@ def run(node_factory: Callable[[], Node], args=None) -> int:
         try:
             while not stop.is_set() and rclpy.ok():
                 executor.spin_once(timeout_sec=0.1)
+                heap.release(RELEASE_EVERY_S)
         except KeyboardInterrupt:  # a stop signal in the middle of a callback (interrupt_on_stop)
             pass
         finally:
