@@ -57,8 +57,9 @@ _last = 0.0
 
 
 def release(min_interval_s: float = 0.0) -> bool:
-    """Return the heap's free memory to the system (``malloc_trim(0)``: a few milliseconds for a heap of
-    some hundred MB); at most once per ``min_interval_s``. True if memory was released."""
+    """Return the heap's free memory to the system (``malloc_trim(0)``: some tens of milliseconds when it
+    returns a few hundred MB, nothing when the heap has nothing free); at most once per
+    ``min_interval_s``. True if memory was released."""
     global _last
     lib = _glibc()
     if lib is None:
