@@ -117,6 +117,7 @@ class BlockAdjustment:
         self._seq: dict[str, int] = {}  # id -> order in which the observation was added
         self._sym_cache = None  # BlockSymbolic of the last solve's block pattern
         self.marginals: Marginals | None = None  # covariances of the last solve
+        self.last_unknowns: Unknowns | None = None
 
     # ------------------------------------------------------------------ building the network
     @property
@@ -430,6 +431,7 @@ class BlockAdjustment:
         )
         warnings += w
         unk.unconnected += unconnected
+        self.last_unknowns = unk  # the unknowns of the last solve (a local adjustment's prior reads them)
         res = self._quality(gn, unk, datum, warnings, compute_quality)
         res.iterations, res.converged = gn.iterations, gn.converged
         res.timing.update({"gauss_newton_s": t_gn, "solve_s": time.perf_counter() - t0})

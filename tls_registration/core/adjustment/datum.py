@@ -64,6 +64,8 @@ def components(
             bl = [blocks_scan.get(o.scan), blocks_tgt.get(o.target)]
         elif o.kind == "control" and o.frame is not None:
             bl = [blocks_tgt.get(o.target), blocks_frame.get(o.frame)]
+        elif o.kind == "pose_prior":  # the joint prior of a local adjustment links its scans
+            bl = [blocks_scan.get(k) for k in o.keys] + [blocks_tgt.get(p) for p in o.params]
         bl = [b for b in bl if b is not None]
         for b in bl[1:]:
             ra, rb = find(bl[0]), find(b)

@@ -32,6 +32,7 @@ __all__ = [
     "TargetObservation",
     "ControlCoordinates",
     "SiteFrame",
+    "PosePrior",
     "LinearisedGroup",
     "OBSERVATION_KINDS",
     "as_cov",
@@ -449,6 +450,66 @@ class SiteFrame:
         return T
 
 
+@dataclass
+class PosePrior:
+    """What the rest of the network knows of some scans and parameters, as one observation: their values
+    ``x0`` (poses ``T0`` of ``keys``, 2-vectors ``p0`` of ``params``: an inclinometer offset, the common
+    tilt) with their joint covariance ``cov`` (6 per scan, project-frame perturbation (dt, dphi); 2 per
+    parameter) - the marginal of a full adjustment's solution on them (:mod:`.local_adjustment`: the
+    exact summary of the observations left out, to first order, for the observations that touch only
+    them and new unknowns).  ``v = (t - t0, Log(R R0^T))`` per scan, ``p - p0`` per parameter;
+    ``dv/d(dt, dphi) = [[I, 0], [0, Jl^-1]]`` (Jl^-1 the inverse left Jacobian at the rotation residual),
+    ``dv/dp = I``.  Not a measurement: data snooping never removes it (a conflict with it is a misclosure
+    of the whole network, for a full adjustment to judge)."""
+
+    id: str
+    keys: tuple  # scans
+    T0: np.ndarray  # (len(keys), 4, 4)
+    params: tuple  # parameter keys (in the adjustment's offsets)
+    p0: np.ndarray  # (len(params), 2)
+    cov: np.ndarray  # (6 len(keys) + 2 len(params))^2
+    enabled: bool = True
+    kind: str = "pose_prior"
+
+    @property
+    def scans(self):
+        return tuple(self.keys)
+
+    @property
+    def components(self) -> tuple:
+        return tuple(f"{k}:{c}" for k in self.keys for c in REG_COMPONENTS) + tuple(
+            f"{p}:{c}" for p in self.params for c in ("x", "y")
+        )
+
+    @staticmethod
+    def linearise(pp: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup | None:
+        if len(pp) != 1:
+            raise ValueError("one pose prior per adjustment")
+        o = pp[0]
+        ns, d = len(o.keys), 6 * len(o.keys) + 2 * len(o.params)
+        v = np.zeros((1, d))
+        slots = []
+        if ns:
+            T = np.stack([poses[k] for k in o.keys])
+            dv = np.empty((ns, 6))
+            dv[:, :3] = T[:, :3, 3] - o.T0[:, :3, 3]
+            dv[:, 3:] = Rotation.from_matrix(T[:, :3, :3] @ np.transpose(o.T0[:, :3, :3], (0, 2, 1))).as_rotvec()
+            v[0, : 6 * ns] = dv.ravel()
+            Jl = _batch_jl_inv(dv[:, 3:])
+            for n, k in enumerate(o.keys):
+                J = np.zeros((1, d, 6))
+                J[0, 6 * n : 6 * n + 3, :3] = np.eye(3)
+                J[0, 6 * n + 3 : 6 * n + 6, 3:] = Jl[n]
+                slots.append((np.array([bidx_scan.get(k, -1)]), J))
+        for n, p in enumerate(o.params):
+            r = 6 * ns + 2 * n
+            v[0, r : r + 2] = np.asarray(targets.get(p, np.zeros(2)), float)[:2] - o.p0[n]
+            J = np.zeros((1, d, 6))
+            J[0, r, 0] = J[0, r + 1, 1] = 1.0
+            slots.append((np.array([bidx_tgt.get(p, -1)]), J))
+        return LinearisedGroup.of([o], d, v, slots)
+
+
 # the order of the groups in the design matrix
 OBSERVATION_KINDS = (
     Registration,
@@ -459,6 +520,7 @@ OBSERVATION_KINDS = (
     GnssObservation,
     TargetObservation,
     ControlCoordinates,
+    PosePrior,
 )
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from ..config import POSITIVE, PROBABILITY, load_section
+from ..config import FRACTION, POSITIVE, PROBABILITY, load_section
 
 #: the datum of the block adjustment (core/adjustment/block_adjustment.py ``BlockAdjustment.set_datum``)
 DATUMS = ("levelled", "first", "free", "control")
@@ -30,7 +30,14 @@ class AdjustmentConfig:
     to setup; on a site the vertical is deflected by arcseconds), so the tilt of the whole block is not
     known better than that however many setups there are, nor the height of a setup at distance d from
     the datum better than sigma d (without it, a 550-setup traverse stated its far end's height 5 sigma
-    too well: docs/BENCHMARKS.md, the 1000-setup campaign)."""
+    too well: docs/BENCHMARKS.md, the 1000-setup campaign).  ``full_every_growth``: a full adjustment (every
+    observation, every quality measure and status) once the network grew by this fraction of its scans
+    since the last one; between two, each new scan gets a local adjustment (core/adjustment/
+    local_adjustment.py: the scans since the last full one with their observations, their neighbours held
+    by their joint covariance from it - the full adjustment's figures for them to first order), unless it
+    asks for a full one (a loop, a misclosure, a blunder candidate, a changed network); and a full one at
+    the end of a run.  The full one costs O(scans), so at a fixed fraction its cost per scan stays flat;
+    0: a full adjustment after every scan."""
 
     datum: str = field(default="levelled", metadata={"choices": DATUMS})
     snooping: bool = True
@@ -42,6 +49,7 @@ class AdjustmentConfig:
     inclinometer_offset_sigma_mrad: float = field(default=1.0, metadata=POSITIVE)
     common_tilt: bool = True
     common_tilt_sigma_mrad: float = field(default=0.01, metadata=POSITIVE)
+    full_every_growth: float = field(default=0.02, metadata=FRACTION)
 
     @classmethod
     def from_dict(cls, d: dict | None) -> AdjustmentConfig:

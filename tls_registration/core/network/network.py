@@ -3,10 +3,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.stats import chi2
 
 from ..adjustment import BlockAdjustment
+from ..adjustment.local_adjustment import FullSnapshot, local_adjustment
 from .building import NetworkBuilding
 from .config import AdjustmentConfig
 from .records import global_test_record
@@ -39,11 +42,26 @@ class Network(NetworkBuilding, NetworkStatuses):
         self.last = None
         self.not_levelled: set[int] = set()  # scans whose prior's roll and pitch were not measured
         self._effects: dict[str, tuple] = {}  # registration -> the inputs and result of its last effect
+        self.full_growth = cfg.full_every_growth
+        self.snapshot: FullSnapshot | None = None  # the last full adjustment (for the local ones)
+        self.snapshot_scans = 0  # len(ba.scans) at the last full adjustment
+        self.full_info: dict = {}  # the last full adjustment's figures for the network status record
+        self.local_ba: BlockAdjustment | None = None  # the last local adjustment (None: the last was full)
+        self.local_note = ""  # why the last adjustment was full (when a local one was possible)
+        self._effect_ba: BlockAdjustment | None = None
 
     # ------------------------------------------------------------ adjusting
-    def adjust(self) -> NetworkState:
-        """Adjust the network and update the status of every registration and scan from the result."""
+    def adjust(self, full: bool = False) -> NetworkState:
+        """Adjust the network and update the statuses from the result: a local adjustment of the scans since
+        the last full adjustment while the network grew by less than ``adjustment.full_every_growth`` since
+        it (and the local one does not ask for a full one), else (and with ``full``) the full adjustment,
+        every registration and scan updated."""
         self.weak_heading()
+        if not full:
+            st = self._adjust_local()
+            if st is not None:
+                return st
+        self.local_ba = None
         in_net = [k for k in self.ba.scans]
         if len(in_net) > 1:
             self._test_offset()
@@ -52,12 +70,79 @@ class Network(NetworkBuilding, NetworkStatuses):
         out = AdjustmentOutcome.of(res)
         self.update_registrations(out)
         self.update_scans(out)
+        self.snapshot = FullSnapshot.of(self.ba, res) if res is not None else None
+        self.snapshot_scans = len(self.ba.scans)
+        self.full_info = self._adjustment_info(res)
+        info = self.full_info | ({"full_because": self.local_note} if self.local_note else {})
+        self.local_note = ""
         return NetworkState(
             sorted(self.scans.values(), key=lambda s: s.index),
             list(self.regs),
             global_test_record(res),
-            self._adjustment_info(res),
+            info,
         )
+
+    @property
+    def settled(self) -> bool:
+        """Whether the last adjustment was a full one (the end of a run needs it)."""
+        return self.local_ba is None
+
+    def local_period(self) -> int:
+        """How many scans may join before the next full adjustment: ``ceil(full_every_growth x scans)``."""
+        snap = self.snapshot
+        if snap is None or self.full_growth <= 0:
+            return 1
+        return max(1, math.ceil(self.full_growth * snap.n_scans))
+
+    def _adjust_local(self) -> NetworkState | None:
+        """The local adjustment of the scans since the last full adjustment (core/adjustment/
+        local_adjustment.py), their statuses and those of their registrations updated; None when a full
+        adjustment is due (the period, or the local one asks for it: why in ``local_note``)."""
+        snap = self.snapshot
+        if (
+            snap is None
+            or self.full_growth <= 0
+            or self.frame != "first_scan"
+            or self.datum not in ("levelled", "first")
+        ):
+            return None
+        if len(self.ba.scans) - self.snapshot_scans >= self.local_period():
+            return None
+        res, loc, verdict = local_adjustment(self.ba, snap)
+        if not verdict.ok:
+            self.local_note = verdict.reason
+            return None
+        new = set(res.poses)
+        for k in new:  # the next full adjustment starts there
+            self.ba.poses[k] = res.poses[k].copy()
+        self.local_ba = loc
+        out = AdjustmentOutcome.of(res)
+        self._effect_ba = loc
+        try:
+            self.update_registrations(out, [r for r in self.regs if r.a in new or r.b in new])
+            self.update_scans(out, new)
+        finally:
+            self._effect_ba = None
+        info = self.full_info | {
+            "mode": "local",
+            "global_test": res.global_test,
+            "variance_factor": res.variance_factor,
+            "local": verdict.record
+            | {"full_every_scans": self.local_period(), "since_full": len(self.ba.scans) - self.snapshot_scans},
+            "iterations": res.iterations,
+            "converged": res.converged,
+        }
+        return NetworkState(
+            sorted(self.scans.values(), key=lambda s: s.index), list(self.regs), global_test_record(res), info
+        )
+
+    def solution_of(self, p) -> BlockAdjustment:
+        """The block adjustment whose last solve placed scan ``p`` (its covariances): the last local
+        adjustment for the scans it placed, else the full one."""
+        loc = self.local_ba
+        if loc is not None and loc.marginals is not None and (p in loc.marginals.blocks_scan or p in loc.frozen):
+            return loc
+        return self.ba
 
     def _test_offset(self) -> None:
         """Whether the instrument's inclinometer offset is estimated: an additional parameter enters the

@@ -19,10 +19,11 @@ class NetworkStatuses:
     """The status half of :class:`Network` (a mixin): it reads the network's ``ba``, ``scans``, ``regs``,
     ``datum_scan``, ``frame``, ``heading_note``, ``limit_mm`` and ``not_levelled``."""
 
-    def update_registrations(self, out: AdjustmentOutcome) -> None:
-        """Status, reason and quality figures of every registration the adjustment used or removed."""
+    def update_registrations(self, out: AdjustmentOutcome, regs: list | None = None) -> None:
+        """Status, reason and quality figures of every registration the adjustment used or removed (``regs``:
+        only these, those of a local adjustment)."""
         obs = out.res.observations if out.res else {}
-        for reg in self.regs:
+        for reg in self.regs if regs is None else regs:
             if reg.status == "rejected":
                 continue
             if reg.name in out.removed:
@@ -95,6 +96,15 @@ class NetworkStatuses:
         exact to the tolerances; the largest effect (``worst``) can lie at the far end of a chain beyond it
         (a removed link turns the rest of an open traverse), which grows with the chain: between two
         computations it is the figure of a network up to a tenth smaller."""
+        loc = getattr(self, "_effect_ba", None)
+        if loc is not None:  # a local adjustment's registration: its effect within it (not kept)
+            try:
+                eff = removal_effect(loc, reg.name)
+            except (np.linalg.LinAlgError, ValueError, IndexError, KeyError):
+                eff = None
+            if eff is not None:
+                reg.values = {**reg.values, **self._effect_values(reg, eff)}
+            return eff
         cache = self._effects
         poses = [self.ba.poses.get(k) for k in (reg.a, reg.b)]
         n = len(self.ba.poses)
@@ -134,15 +144,16 @@ class NetworkStatuses:
             vals["effect_scan"] = scan_id(int(vals["effect_scan"]))
         return {**vals, "effect_limit_mm": f"{self.limit_mm:g}"}
 
-    def update_scans(self, out: AdjustmentOutcome) -> None:
-        """Status, reason, pose and stationing accuracy of every scan not failed by an earlier stage."""
+    def update_scans(self, out: AdjustmentOutcome, only: set | None = None) -> None:
+        """Status, reason, pose and stationing accuracy of every scan not failed by an earlier stage
+        (``only``: of these, the scans of a local adjustment)."""
         in_regs = self.in_registrations()
         regs_of: dict[int, list] = {}  # the registrations of each scan (one pass, not one per scan)
         for r in self.regs:
             regs_of.setdefault(r.a, []).append(r)
             if r.b != r.a:
                 regs_of.setdefault(r.b, []).append(r)
-        for s in self.scans.values():
+        for s in self.scans.values() if only is None else (self.scans[k] for k in only if k in self.scans):
             if s.stage_failed:
                 continue
             s.placed_by = ""

@@ -1,0 +1,146 @@
+"""The local adjustment between full ones (core/adjustment/local_adjustment.py, ``adjustment.full_every_growth``)
+against the full adjustment: a serpentine of corridors (rows of setups, doors between the rows: loops),
+registrations and inclinations drawn from their stated covariances about the truth, grown scan by scan."""
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from tls_registration.core.network import Network
+from tls_registration.core.transforms import boxplus, delta, from_xyz_rpy, rpy_of
+
+DEG = math.pi / 180.0
+SD = np.array([1e-3, 1e-3, 1e-3, 0.005 * DEG, 0.005 * DEG, 0.01 * DEG])
+
+
+def corridors(n, row=20, door_every=7, seed=3):
+    """Truth, priors and registrations (into scan i: from i-1, i-2, and through a door from the row before)."""
+    rng = np.random.default_rng(seed)
+    truth = {}
+    for i in range(n):
+        r, c = divmod(i, row)
+        x = 2.0 * (c if r % 2 == 0 else row - 1 - c)
+        truth[i] = from_xyz_rpy([x, 8.0 * r, rng.normal(0, 0.02)], [*rng.normal(0, 0.003, 2), rng.uniform(-3, 3)])
+    regs = {}
+    for i in range(1, n):
+        r, c = divmod(i, row)
+        into = [i - 1] + ([i - 2] if i > 1 else [])
+        if r > 0 and c % door_every == 3:
+            into.append((r - 1) * row + (row - 1 - c))
+        regs[i] = [(a, boxplus(np.linalg.inv(truth[a]) @ truth[i], -rng.normal(0, SD))) for a in into]
+    priors = {}
+    for i in range(n):
+        ro, pi, ya = rpy_of(truth[i])
+        T = from_xyz_rpy(
+            truth[i][:3, 3] + rng.normal(0, 0.05, 3), [*(np.array([ro, pi]) + rng.normal(0, 4.7e-5, 2)), ya]
+        )
+        priors[i] = (T, np.diag([0.05**2] * 3 + [4.7e-5**2] * 2 + [DEG**2]))
+    return truth, priors, regs
+
+
+def grow(n, growth, each=None, **kw):
+    """The network grown scan by scan as app/session.py does; ``each(i, net, state)`` after each adjustment."""
+    truth, priors, regs = corridors(n, **kw)
+    net = Network({"adjustment": {"full_every_growth": growth}})
+    for i in range(n):
+        T, C = priors[i]
+        net.add_scan(i, i, T, C)
+        if i == 0:
+            net.add_inclination(0, T, C, measured=True)
+            net.set_datum(0, truth[0])
+        else:
+            for a, Tab in regs[i]:
+                net.add_registration(
+                    a, i, Tab, np.diag(SD**2), {"values": {"status": "accepted"}}, net.ba.poses[a] @ Tab
+                )
+            net.add_inclination(i, T, C, measured=True)
+        st = net.adjust()
+        if each is not None:
+            each(i, net, st)
+    return truth, net, st
+
+
+def test_local_equals_full_for_the_new_scans_and_loops_go_full():
+    """Every local adjustment's new scans: pose, covariance and status as the full adjustment of the same
+    network gives them (first order: to micrometres and 1e-4 of the covariance); a scan that closes a loop
+    through a door far from the row's turn gets a full adjustment (one near the turn closes a loop of
+    a few scans, most of them in the local adjustment); between full ones the cost is the new scans' only."""
+    checked, doors, modes = [], [], []
+
+    def each(i, net, st):
+        modes.append(st.adjustment["mode"])
+        if i % 20 in (10, 17) and i > 20:  # a door far from the row's turn: a loop of 20 and more scans
+            doors.append((i, st.adjustment["mode"], st.adjustment.get("full_because", "")))
+        if st.adjustment["mode"] != "local":
+            return
+        new = [int(k) for k in st.adjustment["local"]["new_scans"]]
+        # a copy of the network now (without the factors, which do not copy), adjusted in full
+        memo = {id(x): None for x in (net.ba.marginals, net.snapshot, net.local_ba)}
+        ref = copy.deepcopy(net, memo).adjust(full=True)
+        by = {s.index: s for s in ref.scans}
+        for s in st.scans:
+            if s.index in new:
+                f = by[s.index]
+                assert np.max(np.abs(delta(f.T, s.T))) < 5e-6
+                assert np.max(np.abs(s.covariance - f.covariance)) < 1e-4 * np.max(np.abs(f.covariance))
+                assert s.status == f.status
+                checked.append(s.index)
+        # the whole network's global test from the full one's v^T P v plus the local one's
+        assert st.adjustment["global_test"]["dof"] == ref.adjustment["global_test"]["dof"]
+        assert st.adjustment["global_test"]["value"] == pytest.approx(ref.adjustment["global_test"]["value"], rel=1e-3)
+
+    truth, net, st = grow(60, 0.1, each)
+    assert modes.count("local") >= 20 and len(set(checked)) >= 20
+    assert doors and all(m == "full" for _, m, _ in doors), doors
+
+
+def test_the_end_of_a_run_equals_the_full_adjustment_after_every_scan():
+    """Grown with local adjustments, then the full one at the end (Session.settle): the same poses,
+    covariances and statuses as a network adjusted in full after every scan; none confidently wrong."""
+    truth, a, sa = grow(50, 0.0)
+    _, b, _ = grow(50, 0.2)
+    sb = b.adjust(full=True)
+    assert b.settled and sa.adjustment["mode"] == sb.adjustment["mode"] == "full"
+    wrong = 0
+    for x, y in zip(sa.scans, sb.scans):
+        assert np.max(np.abs(delta(x.T, y.T))) < 1e-9
+        assert np.allclose(x.covariance, y.covariance, atol=1e-12)
+        assert (x.status, x.reason) == (y.status, y.reason)
+        if x.index:
+            e = delta(truth[x.index], y.T)
+            z = np.abs(e) / np.sqrt(np.diag(y.covariance))
+            wrong += bool(np.max(z) > 5 and (np.linalg.norm(e[:3]) > 5e-3 or np.linalg.norm(e[3:]) > 0.05 * DEG))
+    assert wrong == 0
+    assert [r.status for r in sa.registrations] == [r.status for r in sb.registrations]
+
+
+def test_a_blunder_goes_to_the_full_adjustment_and_is_removed():
+    """A registration 5 cm off into a scan between full adjustments: the local adjustment does not take it,
+    the full one's data snooping removes it."""
+    truth, priors, regs = corridors(60)
+    net = Network({"adjustment": {"full_every_growth": 0.5}})
+    seen = {}
+    for i in range(60):
+        T, C = priors[i]
+        net.add_scan(i, i, T, C)
+        if i == 0:
+            net.add_inclination(0, T, C, measured=True)
+            net.set_datum(0, truth[0])
+        else:
+            for a, Tab in regs[i]:
+                if i == 45 and a == 43:
+                    Tab = Tab.copy()
+                    Tab[:3, 3] += [0.05, 0.0, 0.0]
+                net.add_registration(
+                    a, i, Tab, np.diag(SD**2), {"values": {"status": "accepted"}}, net.ba.poses[a] @ Tab
+                )
+            net.add_inclination(i, T, C, measured=True)
+        st = net.adjust()
+        seen[i] = st.adjustment
+    assert seen[44]["mode"] == "local"
+    assert seen[45]["mode"] == "full"
+    assert "|w|" in seen[45]["full_because"] or "disagree" in seen[45]["full_because"], seen[45]["full_because"]
+    r = next(r for r in st.registrations if (r.a, r.b) == (43, 45))
+    assert r.status == "removed"
