@@ -18,9 +18,14 @@ inclinations drawn from their stated covariances about the truth. The adjusted p
 held against the truth: confidently wrong = error > 5 sigma on a component of the stated covariance and
 > 5 mm / 0.05 deg.
 
-Printed: CPU per adjustment (means over setups 10-19, 540-549, 990-999 where there are), the trend, a
-cProfile of one adjustment at ``--profile-at`` scans, and the figures of the last adjustment (placed scans,
-statuses, global test, confidently wrong).
+Each network is grown once per ``--growth`` (``adjustment.full_every_growth``: 0 = a full adjustment
+after every scan, the code before issue 21's flat cost; > 0: local adjustments between full ones,
+core/adjustment/local_adjustment.py), and ended with the full adjustment a run ends with
+(Session.settle). Printed: CPU per adjustment (means over setups 10-19, 540-549, 990-999 where there are),
+the trend, how many adjustments were local and why the others were full, the final state of each growth
+against that of the first (poses, covariances, statuses), the confidently wrong count against the truth
+(synthetic: every 25th state in full and every local state's new scans), and a cProfile of the
+adjustments at ``--profile-at`` and the scan after.
 """
 
 from __future__ import annotations
@@ -132,7 +137,7 @@ def replay(net_data: dict, n: int, params: dict, profile_at: int | None = None, 
                 start = ref @ Tab if (ref is not None and b == i) else None
                 net.add_registration(a, b, Tab, Cab, {"values": {"status": "accepted"}}, T_b_initial=start)
             net.add_inclination(i, T, C, measured=True)
-        prof = cProfile.Profile() if profile_at == i else None
+        prof = cProfile.Profile() if profile_at is not None and i in (profile_at, profile_at + 1) else None
         c0 = time.process_time()
         if prof is not None:
             prof.enable()
@@ -142,11 +147,20 @@ def replay(net_data: dict, n: int, params: dict, profile_at: int | None = None, 
         cpu[i] = time.process_time() - c0
         if prof is not None:
             s = io.StringIO()
-            pstats.Stats(prof, stream=s).sort_stats("cumulative").print_stats(28)
-            prof_text = s.getvalue()
+            pstats.Stats(prof, stream=s).sort_stats("cumulative").print_stats(24)
+            prof_text += f"scan {i}, {state.adjustment.get('mode')} adjustment, {cpu[i]:.3f} s CPU:\n" + s.getvalue()
         if on_scan is not None:
             on_scan(i, state)
     return cpu, state, prof_text, net
+
+
+def settle(net):
+    """The full adjustment at the end of a run (app/session.py Session.settle) and its CPU time."""
+    if net.settled:
+        return None, 0.0
+    c0 = time.process_time()
+    st = net.adjust(full=True)
+    return st, time.process_time() - c0
 
 
 def wrong_count(state, truth: dict) -> dict:
@@ -170,44 +184,85 @@ def window(cpu: dict, lo: int) -> float | None:
     return float(np.mean(v)) if len(v) == 10 else None
 
 
-def summary(name: str, cpu: dict, state, wall: float, truth: dict | None = None) -> dict:
+def pose_diff(a, b) -> dict:
+    """Two final network states: largest pose difference (mm, mrad), largest covariance difference
+    (relative to the largest entry), statuses and reasons the same."""
+    from tls_registration.core.transforms import delta
+
+    dt = dr = dc = 0.0
+    same = reasons = 0
+    for x, y in zip(a.scans, b.scans):
+        same += x.status == y.status
+        reasons += x.reason == y.reason
+        if x.T is not None and y.T is not None:
+            e = delta(x.T, y.T)
+            dt, dr = max(dt, float(np.linalg.norm(e[:3]))), max(dr, float(np.linalg.norm(e[3:])))
+        if x.covariance is not None and y.covariance is not None:
+            dc = max(dc, float(np.max(np.abs(x.covariance - y.covariance)) / max(np.max(np.abs(x.covariance)), 1e-30)))
+    rs = sum(x.status == y.status for x, y in zip(a.registrations, b.registrations))
+    return {
+        "pose_mm": dt * 1e3,
+        "rotation_mrad": dr * 1e3,
+        "covariance_rel": dc,
+        "scan_status_same": f"{same}/{len(a.scans)}",
+        "scan_reason_same": f"{reasons}/{len(a.scans)}",
+        "registration_status_same": f"{rs}/{len(a.registrations)}",
+    }
+
+
+KINDS = (
+    ("|w|", "a new observation's |w| over the critical value"),
+    ("disagree", "misclosure against the network (prior test)"),
+    ("loop closes", "a loop closes"),
+    ("shrank", "a reference's sigma shrank (a loop)"),
+    ("moved", "a reference moved over the tolerance"),
+    ("not connected", "new scans not connected (an island)"),
+)
+
+
+def reason_kind(r: str | None) -> str:
+    """Why a full adjustment ran, in a few words (None: the period, or the network before its first one)."""
+    if not r:
+        return "period"
+    return next((k for key, k in KINDS if key in r), r[:60])
+
+
+def summary(name: str, growth: float, cpu: dict, state, modes: list, wall: float, final_cpu: float) -> dict:
     from collections import Counter
 
     st = Counter(s.status for s in state.scans)
     rs = Counter(r.status for r in state.registrations)
-    out = {
+    why = Counter(reason_kind(r) for m, r in modes if m == "full")
+    return {
         "network": name,
+        "growth": growth,
         "scans": len(state.scans),
         "windows": {k: window(cpu, k) for k in (10, 540, 990)},
         "trend": {k: window(cpu, k) for k in range(10, max(cpu) + 1, 50) if window(cpu, k) is not None},
         "total_cpu_s": float(sum(cpu.values())),
+        "final_full_cpu_s": final_cpu,
         "wall_s": wall,
+        "local": sum(1 for m, _ in modes if m == "local"),
+        "full": sum(1 for m, _ in modes if m == "full"),
+        "full_because": dict(why.most_common(8)),
         "scan_status": dict(st),
         "registration_status": dict(rs),
-        "global_test": state.global_test.get("values", state.global_test),
-        "adjustment": {k: state.adjustment.get(k) for k in ("mode", "iterations", "converged")},
+        "global_test": state.global_test.get("text", "")[:120],
     }
-    if truth is not None:
-        out["truth"] = wrong_count(state, truth)
-    return out
 
 
-def report(r: dict) -> str:
+def f3(x):
+    return "-" if x is None else f"{x:.3f}"
+
+
+def row(r: dict) -> str:
     w = r["windows"]
-
-    def f(x):
-        return "-" if x is None else f"{x:.3f}"
-
-    lines = [
-        f"| {r['network']} | {r['scans']} | {f(w[10])} | {f(w[540])} | {f(w[990])} | "
-        + (
-            f"{w[990] / w[10]:.2f}"
-            if w[990] and w[10]
-            else (f"{w[540] / w[10]:.2f} (540)" if w[540] and w[10] else "-")
-        )
-        + f" | {r['total_cpu_s']:.0f} |"
-    ]
-    return "\n".join(lines)
+    last = 990 if w[990] else 540
+    ratio = f"{w[last] / w[10]:.2f} ({last}-{last + 9})" if w[last] and w[10] else "-"
+    return (
+        f"| {r['network']} | {r['growth']:g} | {f3(w[10])} | {f3(w[540])} | {f3(w[990])} | {ratio} | "
+        f"{r['local']} / {r['full']} | {r['final_full_cpu_s']:.2f} | {r['total_cpu_s']:.0f} |"
+    )
 
 
 def main() -> None:
@@ -217,56 +272,87 @@ def main() -> None:
     ap.add_argument("--params", default=str(PARAMS))
     ap.add_argument("--setups", type=int, default=550, help="replay the first N setups of the session (0: none)")
     ap.add_argument("--synthetic", type=int, default=0, help="also a synthetic corridor network of N setups")
+    ap.add_argument("--growth", type=float, nargs="+", default=[0.0, 0.02], help="adjustment.full_every_growth")
     ap.add_argument("--profile-at", type=int, default=500)
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
 
     from tls_registration.io.params import load_params
 
-    params = load_params(a.params) if Path(a.params).exists() else {}
-    results, profiles = [], {}
+    base = load_params(a.params) if Path(a.params).exists() else {}
+    nets = []
     if a.setups:
         data = recorded(Path(a.session), Path(a.cache) if a.cache else None)
-        n = min(a.setups, len(data["priors"]))
-        t0 = time.perf_counter()
-        cpu, state, prof, _ = replay(data, n, params, a.profile_at if a.profile_at < n else None)
-        results.append(summary(f"recorded long_building_1000, first {n}", cpu, state, time.perf_counter() - t0))
-        results[-1]["cpu"] = {int(k): v for k, v in cpu.items()}
-        profiles[results[-1]["network"]] = prof
+        nets.append((f"recorded long_building_1000, first {min(a.setups, len(data['priors']))}", data))
     if a.synthetic:
-        data = synthetic(a.synthetic)
-        t0 = time.perf_counter()
-        cpu, state, prof, _ = replay(data, a.synthetic, params, a.profile_at if a.profile_at < a.synthetic else None)
-        results.append(
-            summary(f"synthetic corridors, {a.synthetic}", cpu, state, time.perf_counter() - t0, data["truth"])
-        )
-        results[-1]["cpu"] = {int(k): v for k, v in cpu.items()}
-        profiles[results[-1]["network"]] = prof
+        nets.append((f"synthetic corridors, {a.synthetic}", synthetic(a.synthetic)))
+    results, profiles, compare = [], {}, {}
+    for name, data in nets:
+        n = len(data["priors"]) if "truth" in data else min(a.setups, len(data["priors"]))
+        finals = []
+        for g in a.growth:
+            params = {**base, "adjustment": {**(base.get("adjustment") or {}), "full_every_growth": g}}
+            modes, wrong = [], {"checked": 0, "wrong": 0}
+            truth = data.get("truth")
+
+            def each(i, st, modes=modes, wrong=wrong, truth=truth):
+                modes.append((st.adjustment.get("mode"), st.adjustment.get("full_because")))
+                if truth is None:
+                    return
+                new = st.adjustment.get("local", {}).get("new_scans")
+                if new is None and i % 25:
+                    return
+                keep = None if new is None else {int(k) for k in new}
+                sub = [s for s in st.scans if keep is None or s.index in keep]
+                w = wrong_count(type(st)(sub, [], {}, {}), truth)
+                wrong["checked"] += w["n"]
+                wrong["wrong"] += w["wrong"]
+
+            t0 = time.perf_counter()
+            cpu, state, prof, net = replay(data, n, params, a.profile_at if a.profile_at < n else None, each)
+            fin, fcpu = settle(net)
+            state = fin or state
+            r = summary(name, g, cpu, state, modes, time.perf_counter() - t0, fcpu)
+            if truth is not None:
+                r["truth"] = wrong_count(state, truth) | {"along_the_way": wrong}
+            r["cpu"] = {int(k): v for k, v in cpu.items()}
+            results.append(r)
+            profiles[f"{name}, full_every_growth {g:g}"] = prof
+            finals.append((g, state))
+        for g, st in finals[1:]:
+            compare[f"{name}: growth {g:g} against {finals[0][0]:g}"] = pose_diff(finals[0][1], st)
     print("CPU per adjustment [s] (process time of Network.adjust after each scan), means over ten setups:\n")
-    print("| network | scans | setups 10-19 | 540-549 | 990-999 | ratio (last / 10-19) | CPU of the whole replay [s] |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| network | full_every_growth | setups 10-19 | 540-549 | 990-999 | ratio (last / 10-19) | "
+        "adjustments local / full | final full adjustment [s] | CPU of the whole replay [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
-        print(report(r))
+        print(row(r))
     for r in results:
         print(
-            f"\n{r['network']}: trend (mean over ten from k) "
+            f"\n{r['network']}, full_every_growth {r['growth']:g}: trend (mean over ten from k) "
             + "; ".join(f"{k}: {v:.3f}" for k, v in r["trend"].items())
-            + f". Last adjustment: scans {r['scan_status']}, registrations {r['registration_status']}, "
-            f"{r['adjustment']}"
+            + f". Full adjustments because: {r['full_because']}. Final: scans {r['scan_status']}, registrations "
+            f"{r['registration_status']}; {r['global_test']}"
             + (
-                f"; against the truth RMS {r['truth']['rms_mm']:.2f} mm, confidently wrong {r['truth']['wrong']} "
-                f"of {r['truth']['n']}"
+                f"; against the truth RMS {r['truth']['rms_mm']:.2f} mm, confidently wrong {r['truth']['wrong']} of "
+                f"{r['truth']['n']} (along the way: {r['truth']['along_the_way']['wrong']} of "
+                f"{r['truth']['along_the_way']['checked']} poses checked)"
                 if "truth" in r
                 else ""
             )
         )
+    print("\nFinal state (after the run's closing full adjustment) against the first growth setting:\n")
+    for k, v in compare.items():
+        print(f"- {k}: {v}")
     for name, p in profiles.items():
         if p:
-            print(f"\ncProfile of the adjustment at scan {a.profile_at}, {name} (cumulative, top):\n```")
-            print("\n".join(p.strip().splitlines()[:40]))
+            print(f"\ncProfile, {name} (cumulative, top):\n```")
+            print("\n".join(line for line in p.strip().splitlines() if line.strip()))
             print("```")
     if a.json:
-        Path(a.json).write_text(json.dumps(results, indent=1, default=str))
+        Path(a.json).write_text(json.dumps({"results": results, "compare": compare}, indent=1, default=str))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from tls_registration.core.adjustment import local_adjustment  # the module (its tolerances)
 from tls_registration.core.network import Network
 from tls_registration.core.transforms import boxplus, delta, from_xyz_rpy, rpy_of
 
@@ -144,3 +145,50 @@ def test_a_blunder_goes_to_the_full_adjustment_and_is_removed():
     assert "|w|" in seen[45]["full_because"] or "disagree" in seen[45]["full_because"], seen[45]["full_because"]
     r = next(r for r in st.registrations if (r.a, r.b) == (43, 45))
     assert r.status == "removed"
+
+
+def test_process_with_local_adjustments_ends_with_the_full_adjustment(tmp_path, monkeypatch):
+    """`process` (app/offline.py, the code the block_adjuster node runs too) with local adjustments between
+    full ones (full_every_growth 1: up to as many scans as the network has): its poses.json has the full
+    adjustment's figures - the same scans, statuses, poses and covariances as a run adjusting in full after
+    every scan, to the ICP's own repeatability (the ICP starts from the local adjustment's relative
+    covariances there)."""
+    import json
+
+    from tls_registration.app.offline import process_bag
+    from tls_registration.sim.bag import write_campaign_bag
+    from tls_registration.sim.campaign import simulate_campaign
+
+    modes = []
+    adjust = Network.adjust
+
+    def recorded(self, full=False):
+        st = adjust(self, full)
+        modes.append((full, st.adjustment.get("mode")))
+        return st
+
+    monkeypatch.setattr(Network, "adjust", recorded)
+    # two rooms' six scans all see each other: each new one shrinks its references' sigmas by more than
+    # the loop rule's tenth, and every adjustment would be full; without that rule some are local
+    monkeypatch.setattr(local_adjustment, "SHRINK_TOL", 1.0)
+    bag = tmp_path / "six.mcap"
+    write_campaign_bag(simulate_campaign("two_rooms", seed=7, points_per_scan=40_000).first(6), bag)
+    out = {}
+    for g in (0.0, 1.0):
+        p = tmp_path / f"params_{g}.yaml"
+        p.write_text(f"/**:\n  ros__parameters:\n    adjustment:\n      full_every_growth: {g}\n")
+        process_bag(bag, tmp_path / str(g), params_file=p, progress=False)
+        out[g] = json.loads((tmp_path / str(g) / "poses.json").read_text())
+        assert any(m == "local" for _, m in modes) == (g > 0), modes
+        # the run ends with a full adjustment: the last scan's, or the one Session.settle adds after a local
+        assert modes[-1][1] == "full" and (modes[-1][0] or len(modes) == 6), modes
+        modes.clear()
+        timing = json.loads((tmp_path / str(g) / "timing.json").read_text())
+        assert len(timing["scans"]) == 6
+    a, b = out[0.0]["scans"], out[1.0]["scans"]
+    assert [s["status"] for s in a] == [s["status"] for s in b] and len(a) == 6
+    assert sum(s["status"] in ("registered", "flagged") for s in b) == 6
+    for x, y in zip(a, b):
+        assert np.max(np.abs(np.array(x["T_project_scan"]) - np.array(y["T_project_scan"]))) < 2e-4
+        Cx, Cy = np.array(x["covariance"]), np.array(y["covariance"])
+        assert np.max(np.abs(Cx - Cy)) <= 0.05 * np.max(np.abs(Cx)) + 1e-12

@@ -242,7 +242,7 @@ def relative_pose_messages(network, stamp_ns: int, state) -> list:
     if not placed:
         return []
     p = max(s.index for s in placed)
-    covs = relative_covariances(network.ba, p, [s.index for s in placed])
+    covs = relative_covariances(network.solution_of(p), p, [s.index for s in placed])
     T = {s.index: s.T for s in placed}
     return [
         M.odometry(stamp_ns, scan_id(a), scan_id(p), np.linalg.inv(T[a]) @ T[p], C)

@@ -461,7 +461,7 @@ def adjust(project: Project, params: dict, summaries: dict, tasks: list[PairTask
                 net.unregistered(i, s.stamp_ns, f"no registration accepted in the reprocessing: {why}")
         if i in missing:
             net.unregistered(i, s.stamp_ns, "not found in the bag by its stamp: not reprocessed")
-    session.state = net.adjust()
+    session.state = net.adjust(full=True)
     return session
 
 

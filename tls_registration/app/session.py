@@ -112,7 +112,8 @@ class Session:
         self.network = Network(self.params)
         # the ICP start against a reference a: the prior relative to its predecessor p plus the network's
         # relative uncertainty of (a, p), from the last adjustment's factor for the chosen neighbours only
-        self.registration.rel_cov_source = lambda p, scans: relative_covariances(self.network.ba, p, scans)
+        # (the last local adjustment's for the scans it placed: Network.solution_of)
+        self.registration.rel_cov_source = lambda p, scans: relative_covariances(self.network.solution_of(p), p, scans)
         self.manual = priors or []
         self.voxel_notes: dict[int, str] = {}  # each ingested scan's words on its voxel (core/ingest.py)
         self.next_index = 0
@@ -369,11 +370,11 @@ class Session:
         if self.control is not None:
             self.control.set_targets(index, targets)
 
-    def adjust(self) -> NetworkState:
-        """The block adjustment after new observations: the control points of role ``control`` matched to
-        the targets of the scans placed so far and entered first (in a first-scan project frame through the
-        levelled transform project -> site ENU they determine, core/control_datum.py), then the network
-        adjusted, then the control-point residuals."""
+    def adjust(self, full: bool = False) -> NetworkState:
+        """The block adjustment after new observations (``full``: the full adjustment, no local one): the
+        control points of role ``control`` matched to the targets of the scans placed so far and entered
+        first (in a first-scan project frame through the levelled transform project -> site ENU they
+        determine, core/control_datum.py), then the network adjusted, then the control-point residuals."""
         if isinstance(self.control, ControlDatum):
             net = self.network
             placed = {k for k, s in net.scans.items() if s.status != "failed" and s.placed_by != "prior"}
@@ -381,11 +382,22 @@ class Session:
             self.control.retest(net.ba)  # a good point removed while the network was weak (masking)
             if net.frame == "enu":
                 net.control_heading_sigma = self.control.datum_state(net.ba)["heading_sigma_rad"]
-        self.state = self.network.adjust()
+        # with control points every adjustment is a full one (as the datum they enter and leave it; as
+        # check points their residuals come from the whole network's covariances)
+        self.state = self.network.adjust(full=full or self.control is not None)
         if isinstance(self.control, ControlDatum):
             self.control.after_solve(self.network.ba, self.network.last)
         self.check_control_points()
         return self.state
+
+    def settle(self) -> bool:
+        """The full adjustment after local ones (core/network Network.adjust): at the end of a run (the
+        offline command's last outputs, the block_adjuster's trailing snapshot) every scan and registration
+        gets the full adjustment's pose, covariance and status. True when it ran."""
+        if self.state is None or self.network.settled:
+            return False
+        self.adjust(full=True)
+        return True
 
     def check_control_points(self) -> dict | None:
         """The control-point residuals after the latest adjustment (None without control points): the
@@ -418,12 +430,14 @@ class Session:
     def final_outputs(self, stamp_ns: int | None = None) -> list[Output]:
         """The full snapshot after the last update, if that one was not full (the end of a bag): what is
         recorded last is the whole network, the map included. ``stamp_ns`` None: the last update's."""
-        if self.state is None or not self.outputs.pending:
+        settled = self.settle()
+        if self.state is None or not (self.outputs.pending or settled):
             return []
         return self.network_outputs(self.outputs.last_stamp_ns if stamp_ns is None else stamp_ns, full=True)
 
     # ------------------------------------------------------------ results
     def poses_json(self) -> dict:
+        self.settle()
         st = self.state or self.network.adjust()
         frame = {"frame": "project", "project_frame": self.network.frame}
         if self.network.frame == "enu" and self.site is not None:
@@ -516,6 +530,7 @@ class Session:
         }
 
     def registrations_json(self) -> dict:
+        self.settle()
         st = self.state or self.network.adjust()
         out = {
             "registrations": [

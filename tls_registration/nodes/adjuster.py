@@ -260,6 +260,7 @@ class BlockAdjusterNode(TlsNode):
                 and time.monotonic() - self.last_update >= self.session.outputs.policy.idle_flush_s
             ):
                 try:
+                    self.session.settle()  # the full adjustment after local ones
                     self.publish(full=True)
                 except Exception as e:
                     self.get_logger().error(f"snapshot failed: {type(e).__name__}: {e}")

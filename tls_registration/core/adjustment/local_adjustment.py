@@ -206,7 +206,10 @@ def local_adjustment(ba, snap: FullSnapshot):
         tol=ba.tol,
         stationing_uses_posterior=ba.stationing_uses_posterior,
     )
-    loc.set_datum("control")  # held by the prior (no defect left)
+    # the datum of the full adjustment: where the prior leaves a direction free (the levelled datum scan's
+    # position and heading, held by minimal constraints) the same constraints hold it; elsewhere the prior
+    # holds every direction and there is no defect
+    loc.set_datum(ba.datum, ba.datum_scan)
     for k in R:
         loc.add_scan(k, snap.poses[k])
         if k in snap.fixed:
@@ -225,7 +228,11 @@ def local_adjustment(ba, snap: FullSnapshot):
     if free or P:
         T0 = np.stack([snap.poses[k] for k in free]) if free else np.zeros((0, 4, 4))
         p0 = np.stack([snap.offsets[p][:2] for p in P]) if P else np.zeros((0, 2))
-        loc.add_observation(PosePrior(PRIOR_ID, tuple(free), T0, tuple(P), p0, 0.5 * (C + C.T)))
+        lam, V = np.linalg.eigh(0.5 * (C + C.T))
+        held = lam > 1e-12 * max(float(lam.max()), 1e-30)
+        U = None if held.all() else V[:, held]
+        cov = 0.5 * (C + C.T) if U is None else np.diag(lam[held])
+        loc.add_observation(PosePrior(PRIOR_ID, tuple(free), T0, tuple(P), p0, cov, U))
     try:
         res = loc.solve(snooping=False)
     except (np.linalg.LinAlgError, ValueError) as e:

@@ -459,15 +459,19 @@ class PosePrior:
     exact summary of the observations left out, to first order, for the observations that touch only
     them and new unknowns).  ``v = (t - t0, Log(R R0^T))`` per scan, ``p - p0`` per parameter;
     ``dv/d(dt, dphi) = [[I, 0], [0, Jl^-1]]`` (Jl^-1 the inverse left Jacobian at the rotation residual),
-    ``dv/dp = I``.  Not a measurement: data snooping never removes it (a conflict with it is a misclosure
-    of the whole network, for a full adjustment to judge)."""
+    ``dv/dp = I``.  ``U`` (d x r, orthonormal columns): the prior holds only these directions (``v <- U^T v``,
+    ``J <- U^T J``, ``cov`` then r x r): a covariance singular in the others - the components of the
+    levelled datum scan its minimal constraints hold - leaves them to the datum.  Not a measurement: data
+    snooping never removes it (a conflict with it is a misclosure of the whole network, for a full
+    adjustment to judge)."""
 
     id: str
     keys: tuple  # scans
     T0: np.ndarray  # (len(keys), 4, 4)
     params: tuple  # parameter keys (in the adjustment's offsets)
     p0: np.ndarray  # (len(params), 2)
-    cov: np.ndarray  # (6 len(keys) + 2 len(params))^2
+    cov: np.ndarray  # (6 len(keys) + 2 len(params))^2, or r x r with U
+    U: np.ndarray | None = None  # (6 len(keys) + 2 len(params)) x r: the directions the prior holds
     enabled: bool = True
     kind: str = "pose_prior"
 
@@ -477,6 +481,8 @@ class PosePrior:
 
     @property
     def components(self) -> tuple:
+        if self.U is not None:
+            return tuple(f"direction {n}" for n in range(self.U.shape[1]))
         return tuple(f"{k}:{c}" for k in self.keys for c in REG_COMPONENTS) + tuple(
             f"{p}:{c}" for p in self.params for c in ("x", "y")
         )
@@ -507,6 +513,10 @@ class PosePrior:
             J = np.zeros((1, d, 6))
             J[0, r, 0] = J[0, r + 1, 1] = 1.0
             slots.append((np.array([bidx_tgt.get(p, -1)]), J))
+        if o.U is not None:
+            v = v @ o.U
+            slots = [(b, o.U.T @ J) for b, J in slots]
+            d = o.U.shape[1]
         return LinearisedGroup.of([o], d, v, slots)
 
 
