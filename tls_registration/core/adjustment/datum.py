@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from tls_registration.core.transforms import skew
+from tls_registration.core.transforms import skew_batch
 
 __all__ = ["DatumConstraints", "components", "datum_report", "null_space", "rigid_basis"]
 
@@ -96,27 +96,28 @@ def rigid_basis(
     ``dkappa = -theta``, ``dt = theta Rz (e_z x c)``; a tilt it cannot follow (its rows 0): the control
     points in the site frame then hold the tilt with the inclinometers, and the motions the transform
     follows stay the datum defect of the project frame (the datum scan's minimal constraints)."""
-    pos = {}
-    for k, b in blocks_scan.items():
-        pos[b] = poses[k][:3, 3]
-    for c, b in blocks_tgt.items():
-        pos[b] = targets[c]
+    # one row block per scan and target (vectorised: this runs at every Gauss-Newton step of every solve)
+    bs = np.fromiter(blocks_scan.values(), int, len(blocks_scan))
+    bt = np.fromiter(blocks_tgt.values(), int, len(blocks_tgt))
+    P = np.zeros((len(bs) + len(bt), 3))
+    if len(bs):
+        P[: len(bs)] = np.stack([poses[k][:3, 3] for k in blocks_scan])
+    if len(bt):
+        P[len(bs) :] = np.stack([np.asarray(targets[c], float)[:3] for c in blocks_tgt])
+    blocks = np.concatenate([bs, bt])
+    comp = comp_of_block[blocks] if len(blocks) else np.zeros(0, int)
     cent = np.zeros((ncomp, 3))
-    cnt = np.zeros(ncomp)
-    for b, p in pos.items():
-        cent[comp_of_block[b]] += p
-        cnt[comp_of_block[b]] += 1
+    np.add.at(cent, comp, P)
+    cnt = np.bincount(comp, minlength=ncomp)[:ncomp]
     cent /= np.maximum(cnt, 1)[:, None]
     G = np.zeros((nblk * 6, ncomp * 6))
-    tgt_blocks = set(blocks_tgt.values())
-    for b, p in pos.items():
-        c = comp_of_block[b]
-        M = np.zeros((6, 6))
-        M[:3, :3] = np.eye(3)
-        M[:3, 3:] = -skew(p - cent[c])
-        if b not in tgt_blocks:
-            M[3:, 3:] = np.eye(3)
-        G[b * 6 : b * 6 + 6, c * 6 : c * 6 + 6] = M
+    M = np.zeros((len(blocks), 6, 6))
+    M[:, :3, :3] = np.eye(3)
+    M[:, :3, 3:] = -skew_batch(P - cent[comp])
+    M[: len(bs), 3:, 3:] = np.eye(3)  # a target moves with the translation and the lever arm only
+    r = blocks[:, None] * 6 + np.arange(6)
+    c6 = comp[:, None] * 6 + np.arange(6)
+    G[r[:, :, None], c6[:, None, :]] = M
     for key, b in (blocks_frame or {}).items():
         c = comp_of_block[b]
         k = float(np.asarray(frames[key], float)[3])

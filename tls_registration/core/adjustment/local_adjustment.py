@@ -93,6 +93,35 @@ class FullSnapshot:
     n_scans: int
     sigma_pos: dict = field(default_factory=dict)  # scan -> sqrt(trace C_tt) of the full adjustment
     sigma_rot: dict = field(default_factory=dict)  # scan -> the largest sigma of its rotation (rad)
+    adjacency: dict | None = None  # scan -> the scans its registrations reach (built at the first local one)
+    columns: dict = field(default_factory=dict)  # block -> its 6 columns of s^2 Q_xx (computed once)
+
+    def neighbours(self, ba) -> dict:
+        """The registration graph of the full adjustment (its observations do not change while this
+        snapshot is used: a local adjustment checks that)."""
+        if self.adjacency is None:
+            adj: dict = {}
+            for o in ba.obs.values():
+                if o.kind == "registration" and o.id in self.active_ids:
+                    adj.setdefault(o.i, set()).add(o.j)
+                    adj.setdefault(o.j, set()).add(o.i)
+            self.adjacency = adj
+        return self.adjacency
+
+    def joint_covariance(self, blocks: list) -> np.ndarray:
+        """``s^2 Q_xx`` of the full adjustment on ``blocks`` (6m x 6m), each block's columns computed once
+        (6 solves with its factor) and kept: the references of the next local adjustments are mostly the
+        same scans."""
+        B = 6
+        m = len(blocks)
+        C = np.zeros((B * m, B * m))
+        for j, bp in enumerate(blocks):
+            col = self.columns.get(bp)
+            if col is None:
+                col = self.columns[bp] = self.marginals.covariance_columns(int(bp))
+            for i, a in enumerate(blocks):
+                C[i * B : i * B + B, j * B : j * B + B] = col[int(a) * B : int(a) * B + B]
+        return 0.5 * (C + C.T)
 
     @classmethod
     def of(cls, ba, res) -> FullSnapshot | None:
@@ -131,15 +160,11 @@ def _full(reason: str) -> tuple[None, None, LocalVerdict]:
     return None, None, LocalVerdict(False, reason)
 
 
-def _far_references(R: list, regs: list):
-    """Two of the references ``R`` more than :data:`LOOP_LINKS` registrations apart in the network of the
-    registrations ``regs`` (a breadth-first search of that depth from each), or None."""
+def _far_references(R: list, adj: dict):
+    """Two of the references ``R`` more than :data:`LOOP_LINKS` registrations apart in the registration
+    graph ``adj`` (a breadth-first search of that depth from each), or None."""
     if len(R) < 2:
         return None
-    adj: dict = {}
-    for o in regs:
-        adj.setdefault(o.i, set()).add(o.j)
-        adj.setdefault(o.j, set()).add(o.i)
     for n, a in enumerate(R[:-1]):
         seen, front = {a}, [a]
         for _ in range(LOOP_LINKS):
@@ -176,14 +201,13 @@ def local_adjustment(ba, snap: FullSnapshot):
     Ls = set(L)
     if any(o.kind == "registration" and not (set(o.scans) & Ls) for o in new):
         return _full("a new registration between scans of the full adjustment (a loop or a retry)")
-    if any(Ls & set(o.scans) for o in active if o.id in snap.active_ids):
-        return _full("a new scan has observations of the full adjustment")
+    # (a scan with an observation of the full adjustment was one of its unknowns: not in L)
     R = [k for k in dict.fromkeys(k for o in new for k in o.scans) if k not in Ls]
     if not R:
         return _full("the new scans are not connected to the network (an island)")
     if any(k in snap.unconnected for k in R):
         return _full("a reference was not connected to the datum in the full adjustment")
-    far = _far_references(R, [o for o in active if o.kind == "registration" and o.id in snap.active_ids])
+    far = _far_references(R, snap.neighbours(ba))
     if far is not None:
         return _full(f"a loop closes: scans {far[0]} and {far[1]} are more than {LOOP_LINKS} registrations apart")
     est = {k for k in ba.offsets if k not in ba.offsets_fixed}
@@ -192,7 +216,7 @@ def local_adjustment(ba, snap: FullSnapshot):
         return _full("an inclination parameter is estimated now but was not in the full adjustment")
     free = [k for k in R if k not in snap.fixed]
     blocks = [snap.blocks_scan[k] for k in free] + [snap.blocks_par[p] for p in P]
-    C = snap.marginals.joint_covariance(blocks)
+    C = snap.joint_covariance(blocks)
     # every component of a scan's block, the first two of a parameter's (the rest is padding)
     keep = list(range(6 * len(free))) + [6 * len(free) + 6 * n + c for n in range(len(P)) for c in (0, 1)]
     C = C[np.ix_(keep, keep)]

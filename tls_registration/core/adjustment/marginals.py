@@ -92,17 +92,6 @@ class Marginals:
             col = self.s_transform(col, HW, self.F, HW[bp * B : bp * B + B], self.F[bp * B : bp * B + B])
         return self.scale * col
 
-    def joint_covariance(self, blocks: list) -> np.ndarray:
-        """``s^2 Q_xx`` on the given blocks (6m x 6m, in this order; scans, targets or parameters), from
-        their columns (6 solves with the factor per block)."""
-        m = len(blocks)
-        C = np.zeros((B * m, B * m))
-        for j, bp in enumerate(blocks):
-            col = self.covariance_columns(int(bp))
-            for i, a in enumerate(blocks):
-                C[i * B : i * B + B, j * B : j * B + B] = col[int(a) * B : int(a) * B + B]
-        return 0.5 * (C + C.T)
-
     # ------------------------------------------------------------ what the results need
     def pose_covariances(self) -> dict:
         """scan -> 6x6 covariance of every free scan, fixed scans -> zeros."""

@@ -201,7 +201,7 @@ class Inclination:
 
     @staticmethod
     def linearise(incl: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tgt: dict) -> LinearisedGroup:
-        R = np.stack([poses[o.scan][:3, :3] @ o.R_offset for o in incl])
+        R = np.stack([poses[o.scan] for o in incl])[:, :3, :3] @ np.stack([o.R_offset for o in incl])
         cb = _blocks([o.common for o in incl], bidx_tgt)
         if np.any(cb >= 0):
             c = np.stack([np.asarray(targets.get(o.common, np.zeros(2)), float)[:2] for o in incl])
@@ -539,9 +539,12 @@ def linearise(active: list, poses: dict, targets: dict, bidx_scan: dict, bidx_tg
     order of :data:`OBSERVATION_KINDS`).  ``bidx_scan`` / ``bidx_tgt``: block index of each unknown;
     ``targets`` and ``bidx_tgt`` also hold the instruments' inclinometer offsets (2-vectors, keyed by
     their offset keys) and their blocks."""
+    by_kind: dict = {}
+    for o in active:
+        by_kind.setdefault(o.kind, []).append(o)
     groups = []
     for cls in OBSERVATION_KINDS:
-        obs = [o for o in active if o.kind == cls.kind]
+        obs = by_kind.get(cls.kind)
         g = cls.linearise(obs, poses, targets, bidx_scan, bidx_tgt) if obs else None
         if g is not None:
             groups.append(g)
