@@ -64,7 +64,7 @@ class Network(NetworkBuilding, NetworkStatuses):
         self.local_ba = None
         in_net = [k for k in self.ba.scans]
         if len(in_net) > 1:
-            self._test_offset()
+            self._test_offset(force=full)
         res = self.ba.solve(snooping=self.snooping) if len(in_net) > 1 or self.ba.obs else None
         self.last = res
         out = AdjustmentOutcome.of(res)
@@ -144,18 +144,32 @@ class Network(NetworkBuilding, NetworkStatuses):
             return loc
         return self.ba
 
-    def _test_offset(self) -> None:
+    #: the offset test runs again once the network's scans grew by this fraction since the last test (at
+    #: every adjustment below 1 / this many scans)
+    OFFSET_RETEST_GROWTH = 0.05
+
+    def _test_offset(self, force: bool = False) -> None:
         """Whether the instrument's inclinometer offset is estimated: an additional parameter enters the
         adjustment when it is significant (Baarda's test of additional parameters): estimated with the
         poses (a solve without data snooping), ``T = o^T C_o^-1 o`` against chi-square(2) at ``alpha0``.
         An insignificant offset is held at zero - it would only absorb noise of the inclinations (and shift
-        the tilts the registrations are tested against); once significant it stays estimated."""
+        the tilts the registrations are tested against); once significant it stays estimated.
+
+        The test is a whole solve of the network (as costly as the adjustment itself): while the offset
+        is not significant it runs again only once the network grew by :attr:`OFFSET_RETEST_GROWTH` since
+        the last test (the offset's evidence grows with the setups at different headings, not from one
+        scan to the next), and at every adjustment asked to be full (``force``: the end of a run)."""
         key = self.offset_key
         if key is None or key not in self.ba.offsets:
             return
         if self.offset_test.get("significant"):
             self.ba.estimate_offset(key, True)
             return
+        n = len(self.ba.scans)
+        last = getattr(self, "_offset_tested_at", None)
+        if not force and last is not None and n < last + max(1, math.ceil(self.OFFSET_RETEST_GROWTH * last)):
+            return
+        self._offset_tested_at = n
         self.ba.estimate_offset(key, True)
         r = self.ba.solve(snooping=False)
         o = r.inclinometer_offsets.get(key)
@@ -172,8 +186,9 @@ class Network(NetworkBuilding, NetworkStatuses):
             "significant": t > crit,
             "estimate_mrad": o["value_mrad"],
             "sigma_mrad": o["sigma_mrad"],
+            "scans": n,
             "method": "test of the additional parameters: T = o^T C_o^-1 o ~ chi2(2) (alpha0); held at zero "
-            "while not significant, estimated once significant",
+            "while not significant (tested again once the network grew by 5 %), estimated once significant",
         }
         self.ba.estimate_offset(key, t > crit)
 
