@@ -113,6 +113,14 @@ BENCHES = [
         ["bench/long_campaign.py", "--setups", "1000", "--json", "out/long_campaign.json"],
     ),
     (
+        "adjustment_growth",
+        "The block adjustment's cost per scan along a long campaign: the network's growth replayed, local "
+        "adjustments between full ones (issue 21)",
+        # 20-40 min at nice 19 (the full adjustment after every scan of 1000 is most of it); needs the session
+        # of a long_campaign run (--session) for the recorded network
+        ["bench/adjustment_growth.py", "--setups", "550", "--synthetic", "1000", "--growth", "0", "0.02"],
+    ),
+    (
         "reprocess",
         "Batch reprocessing on Dask: a 200-setup campaign with 1, 2 and 4 local workers, scaling to 16 and 64 "
         "(issue 21)",
