@@ -194,7 +194,7 @@ def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
 
     from tls_registration.nodes.adjuster import BlockAdjusterNode
 
-    calls = []
+    calls, settled = [], []
     outputs = SimpleNamespace(pending=False, policy=SimpleNamespace(idle_flush_s=0.5))
     fake = SimpleNamespace(
         rejoin=RejoinWindow(0),  # a node that has taken in the graph's history (nodes/rejoin.py)
@@ -203,7 +203,7 @@ def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
         dirty=False,
         files_final=False,
         last_update=time.monotonic() - 1.0,
-        session=SimpleNamespace(outputs=outputs, state=object()),
+        session=SimpleNamespace(outputs=outputs, state=object(), settle=lambda: settled.append(True)),
         get_logger=lambda: SimpleNamespace(error=lambda *_: None),
     )
 
@@ -213,7 +213,8 @@ def test_block_adjuster_writes_a_final_snapshot_once_the_updates_stop():
 
     fake.publish = publish
     BlockAdjusterNode.tick(fake)
-    assert calls == [True] and fake.files_final
+    # the trailing snapshot is the full adjustment's (after local ones: core/adjustment/local_adjustment.py)
+    assert calls == [True] and fake.files_final and settled == [True]
     BlockAdjusterNode.tick(fake)
     assert calls == [True]  # nothing new: no second trailing snapshot
     fake.files_final, fake.last_update = False, time.monotonic()
