@@ -218,10 +218,14 @@ class PriorSearch(AxialSearch):
         rays the coarse planes turned the scan by 13.5 deg from a prior 1 cm and 0.08 deg from the truth
         (rejected: free-space conflict), while the fine ICP alone from the same start ended 9 mm from the
         truth (sigma along the corridor axis the prior's).  Its result must pass every test of the ICP,
-        the prior's included; None when it does not, or when there is no coarse stage to leave out."""
+        the prior's included, with no soft acceptance; None when it does not, or when there is no coarse
+        stage to leave out."""
         if cfg.coarse_factor <= 0:
             return None
-        c_f = basin_check.fine_alone(cfg)
+        # strict: a last resort that fails the RMS or free-space test is not kept as the scans'
+        # disagreement (soft_accept): random_5 courtyard, 0.4 m voxels at 30,000 rays, kept a result 2.7 m off
+        # at a stated 358 mm with an RMS of 334 mm against planes 203 mm thick
+        c_f = replace(basin_check.fine_alone(cfg), soft_accept=False)
         r = self._reverse_check(fine, model, icp.register_voxels(fine, model, T_init, c_f, prior_cov=cov), c_f, img)
         r_ax = self._axial(fine, model, r, T_init, cov, cfg, img, ax, "the fine ICP alone from the prior")
         if r_ax is not None:
