@@ -41,8 +41,9 @@ def corridors(n, row=20, door_every=7, seed=3):
     return truth, priors, regs
 
 
-def grow(n, growth, each=None, **kw):
-    """The network grown scan by scan as app/session.py does; ``each(i, net, state)`` after each adjustment."""
+def grow(n, growth, each=None, observed=None, **kw):
+    """The network grown scan by scan as app/session.py does; ``each(i, net, state)`` after each adjustment;
+    ``observed(i, a, T_ab)``: the registration a -> i as entered (default: the simulated one)."""
     truth, priors, regs = corridors(n, **kw)
     net = Network({"adjustment": {"full_every_growth": growth}})
     for i in range(n):
@@ -53,6 +54,8 @@ def grow(n, growth, each=None, **kw):
             net.set_datum(0, truth[0])
         else:
             for a, Tab in regs[i]:
+                if observed is not None:
+                    Tab = observed(i, a, Tab)
                 net.add_registration(
                     a, i, Tab, np.diag(SD**2), {"values": {"status": "accepted"}}, net.ba.poses[a] @ Tab
                 )
@@ -120,26 +123,16 @@ def test_the_end_of_a_run_equals_the_full_adjustment_after_every_scan():
 def test_a_blunder_goes_to_the_full_adjustment_and_is_removed():
     """A registration 5 cm off into a scan between full adjustments: the local adjustment does not take it,
     the full one's data snooping removes it."""
-    truth, priors, regs = corridors(60)
-    net = Network({"adjustment": {"full_every_growth": 0.5}})
     seen = {}
-    for i in range(60):
-        T, C = priors[i]
-        net.add_scan(i, i, T, C)
-        if i == 0:
-            net.add_inclination(0, T, C, measured=True)
-            net.set_datum(0, truth[0])
-        else:
-            for a, Tab in regs[i]:
-                if i == 45 and a == 43:
-                    Tab = Tab.copy()
-                    Tab[:3, 3] += [0.05, 0.0, 0.0]
-                net.add_registration(
-                    a, i, Tab, np.diag(SD**2), {"values": {"status": "accepted"}}, net.ba.poses[a] @ Tab
-                )
-            net.add_inclination(i, T, C, measured=True)
-        st = net.adjust()
-        seen[i] = st.adjustment
+
+    def blunder(i, a, Tab):
+        if (i, a) != (45, 43):
+            return Tab
+        Tab = Tab.copy()
+        Tab[:3, 3] += [0.05, 0.0, 0.0]
+        return Tab
+
+    _, _, st = grow(60, 0.5, each=lambda i, net, st: seen.__setitem__(i, st.adjustment), observed=blunder)
     assert seen[44]["mode"] == "local"
     assert seen[45]["mode"] == "full"
     assert "|w|" in seen[45]["full_because"] or "disagree" in seen[45]["full_because"], seen[45]["full_because"]

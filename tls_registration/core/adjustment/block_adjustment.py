@@ -119,6 +119,20 @@ class BlockAdjustment:
         self.marginals: Marginals | None = None  # covariances of the last solve
         self.last_unknowns: Unknowns | None = None
 
+    def empty_like(self) -> BlockAdjustment:
+        """An adjustment with no scans or observations and this one's settings (tests, limits): the
+        inner adjustments of the cluster mode and the local adjustment."""
+        return BlockAdjustment(
+            sigma0_prior=self.sigma0_prior,
+            alpha=self.alpha,
+            alpha0=self.alpha0,
+            r_uncontrolled=self.r_uncontrolled,
+            r_test_min=self.r_test_min,
+            max_iterations=self.max_iterations,
+            tol=self.tol,
+            stationing_uses_posterior=self.stationing_uses_posterior,
+        )
+
     # ------------------------------------------------------------------ building the network
     @property
     def critical_w(self) -> float:

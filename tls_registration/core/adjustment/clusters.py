@@ -61,18 +61,11 @@ def cluster_adjustment(
     return res
 
 
-def _like(ba: BlockAdjustment) -> BlockAdjustment:
-    """An empty adjustment with the test settings of ``ba``."""
-    return BlockAdjustment(
-        ba.sigma0_prior, ba.alpha, ba.alpha0, ba.r_uncontrolled, ba.r_test_min, ba.max_iterations, ba.tol
-    )
-
-
 def _inner_solutions(ba: BlockAdjustment, clusters: dict, of: dict, active: list, dscan, snooping: bool) -> dict:
     """cluster -> scan -> inner pose T_A_k (in the frame of the cluster's held scan)."""
     inner = {}
     for c, ks in clusters.items():
-        sub = _like(ba)
+        sub = ba.empty_like()
         anchor = dscan if dscan in ks else ks[0]
         sub.freeze(anchor, ba.poses[anchor])
         for o in active:
@@ -87,7 +80,7 @@ def _top_network(
     ba: BlockAdjustment, clusters: dict, of: dict, active: list, dscan, inner: dict
 ) -> tuple[BlockAdjustment, list]:
     """The adjustment of the cluster frames and the ids of the border registrations."""
-    top = _like(ba)
+    top = ba.empty_like()
     top.frames = {k: v.copy() for k, v in ba.frames.items()}
     top.set_datum(ba.datum, of.get(dscan) if ba.datum == "first" else None)
     for c in clusters:

@@ -180,7 +180,6 @@ def local_adjustment(ba, snap: FullSnapshot):
     """The local adjustment of the scans ``ba`` gained since ``snap`` (module docstring): (result, the local
     BlockAdjustment, verdict); result and local adjustment None when the verdict asks for a full one.
     ``ba`` is not changed; the result's poses of the new scans are the ones to keep."""
-    from .block_adjustment import BlockAdjustment
 
     active = ba.active()
     if snap.rejected != frozenset(ba.rejected):
@@ -220,16 +219,7 @@ def local_adjustment(ba, snap: FullSnapshot):
     # every component of a scan's block, the first two of a parameter's (the rest is padding)
     keep = list(range(6 * len(free))) + [6 * len(free) + 6 * n + c for n in range(len(P)) for c in (0, 1)]
     C = C[np.ix_(keep, keep)]
-    loc = BlockAdjustment(
-        sigma0_prior=ba.sigma0_prior,
-        alpha=ba.alpha,
-        alpha0=ba.alpha0,
-        r_uncontrolled=ba.r_uncontrolled,
-        r_test_min=ba.r_test_min,
-        max_iterations=ba.max_iterations,
-        tol=ba.tol,
-        stationing_uses_posterior=ba.stationing_uses_posterior,
-    )
+    loc = ba.empty_like()
     # the datum of the full adjustment: where the prior leaves a direction free (the levelled datum scan's
     # position and heading, held by minimal constraints) the same constraints hold it; elsewhere the prior
     # holds every direction and there is no defect
